@@ -1,0 +1,156 @@
+"""Scripted policies with one protocol: ``act(observations) -> actions``.
+
+Every policy maps a dict ``{agent: observation}`` to a dict ``{agent: action}`` of
+actions in the env's action space ``Box(-1, 1, (2,))`` (normalised accelerations).
+The work is done by ``act_array`` on stacked ``(..., D)`` observations, so the same
+policy drives the PettingZoo env and the batched core.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from ca_env.config import EnvConfig
+from ca_env.dynamics import project_to_disk
+
+
+class Policy(Protocol):
+    def act(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]: ...
+
+
+class ArrayPolicy:
+    """Base class: implements :meth:`act` on top of :meth:`act_array`."""
+
+    def act_array(self, observations: np.ndarray) -> np.ndarray:
+        """``(..., D)`` observations -> ``(..., 2)`` actions in the unit disk."""
+        raise NotImplementedError
+
+    def act(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        if not observations:
+            return {}
+        agents = list(observations)
+        actions = self.act_array(np.stack([observations[a] for a in agents]))
+        return {agent: actions[i].astype(np.float32) for i, agent in enumerate(agents)}
+
+
+class ZeroPolicy(ArrayPolicy):
+    """Zero acceleration: every vehicle coasts."""
+
+    def act_array(self, observations: np.ndarray) -> np.ndarray:
+        return np.zeros(observations.shape[:-1] + (2,))
+
+
+class RandomPolicy(ArrayPolicy):
+    """Uniform random actions in the unit disk, from its own seeded generator."""
+
+    def __init__(self, seed: int | None = None):
+        self.rng = np.random.default_rng(seed)
+
+    def act_array(self, observations: np.ndarray) -> np.ndarray:
+        shape = observations.shape[:-1]
+        radius = np.sqrt(self.rng.uniform(size=shape))
+        angle = self.rng.uniform(0.0, 2.0 * np.pi, size=shape)
+        return np.stack([radius * np.cos(angle), radius * np.sin(angle)], axis=-1)
+
+
+class GoalSeeker(ArrayPolicy):
+    """Saturated PD controller to the goal, from the observation alone.
+
+    ``a = damping * (sat(gain * e, cruise_speed) - v)`` with ``e`` the goal offset,
+    i.e. a PD law ``kp e - kd v`` with ``kd = damping`` and ``kp = gain * damping``,
+    whose velocity set-point saturates at ``cruise_speed`` and whose output saturates
+    at ``a_max``. It plays the role of the paper's trajectory tracker.
+
+    Args:
+        position_scale, velocity_scale: the env's observation scales (m, m/s).
+        a_max: acceleration bound used to normalise the action, m/s^2.
+        gain: 1/s, set-point speed per metre of goal offset.
+        damping: 1/s, velocity-error gain.
+        cruise_speed: m/s.
+    """
+
+    def __init__(self, position_scale=10.0, velocity_scale=3.0, a_max=1.7, gain=0.5, damping=1.2, cruise_speed=3.0):
+        self.position_scale = position_scale
+        self.velocity_scale = velocity_scale
+        self.a_max = np.asarray(a_max, dtype=float)
+        self.gain = gain
+        self.damping = damping
+        self.cruise_speed = cruise_speed
+
+    @classmethod
+    def for_config(cls, config: EnvConfig, **kwargs) -> "GoalSeeker":
+        a_max = config.a_max if isinstance(config.a_max, float) else np.asarray(config.a_max)[:, None]
+        return cls(config.position_scale, config.velocity_scale, a_max, **kwargs)
+
+    def act_array(self, observations: np.ndarray) -> np.ndarray:
+        offset = observations[..., 0:2] * self.position_scale
+        velocity = observations[..., 2:4] * self.velocity_scale
+        set_point = project_to_disk(self.gain * offset, self.cruise_speed)
+        acceleration = self.damping * (set_point - velocity)
+        return project_to_disk(acceleration / self.a_max, 1.0)
+
+
+class Pursuer(ArrayPolicy):
+    """Full acceleration at the nearest observed neighbour: the paper's malicious pilots."""
+
+    def act_array(self, observations: np.ndarray) -> np.ndarray:
+        if observations.shape[-1] < 9:
+            return np.zeros(observations.shape[:-1] + (2,))
+        toward = observations[..., 4:6] * observations[..., 8:9]
+        length = np.linalg.norm(toward, axis=-1, keepdims=True)
+        return np.where(length > 1e-12, toward / np.maximum(length, 1e-12), 0.0)
+
+
+class SB3Policy(ArrayPolicy):
+    """A saved stable-baselines3 model, acting deterministically.
+
+    Args:
+        path: a ``.zip`` written by ``model.save`` (e.g. by ``ca-train``).
+    """
+
+    def __init__(self, path: str | Path):
+        from stable_baselines3 import PPO
+
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"no model file at {path}")
+        try:
+            self.model = PPO.load(str(path), device="cpu")
+        except Exception as error:  # SB3 raises many types for a corrupt zip
+            raise ValueError(f"could not load an SB3 PPO model from {path}: {error}") from error
+
+    def act_array(self, observations: np.ndarray) -> np.ndarray:
+        flat = observations.reshape(-1, observations.shape[-1]).astype(np.float32)
+        actions, _ = self.model.predict(flat, deterministic=True)
+        return project_to_disk(np.asarray(actions, dtype=float), 1.0).reshape(observations.shape[:-1] + (2,))
+
+
+SCRIPTED = ("goal", "random", "zero", "pursuer")
+
+
+def make_policy(spec: str, config: EnvConfig, seed: int | None = None) -> ArrayPolicy:
+    """A policy by name (``goal``, ``random``, ``zero``, ``pursuer``) or a path to an SB3 model."""
+    if spec == "goal":
+        return GoalSeeker.for_config(config)
+    if spec == "random":
+        return RandomPolicy(seed)
+    if spec == "zero":
+        return ZeroPolicy()
+    if spec == "pursuer":
+        return Pursuer()
+    if spec.endswith(".zip") or Path(spec).exists():
+        policy = SB3Policy(spec)
+        expected = (config.observation_size,)
+        if policy.model.observation_space.shape != expected:
+            raise ValueError(
+                f"model {spec} expects observations of shape {policy.model.observation_space.shape}, "
+                f"but this config gives {expected} (neighbors_observed={config.neighbors_observed})"
+            )
+        return policy
+    raise ValueError(f"unknown policy {spec!r}: use one of {list(SCRIPTED)} or a path to a saved SB3 model (.zip)")
+
+
+__all__ = ["ArrayPolicy", "GoalSeeker", "Policy", "Pursuer", "RandomPolicy", "SB3Policy", "ZeroPolicy", "make_policy"]

@@ -1,0 +1,230 @@
+"""Batched swarm simulation: B independent copies of N vehicles, stepped as arrays.
+
+This is the only place where the environment advances physics. The PettingZoo env
+(B = 1) and the SB3 adapter (B copies) are thin translation layers over it; the
+equations themselves live in :mod:`ca_env.dynamics`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from ca_env.config import EnvConfig
+from ca_env.dynamics import integrate, nearest_neighbors, pairwise_distances, project_to_disk, separation_summary
+from ca_env.scenarios import SCENARIOS
+
+RESET_OPTION_KEYS = ("positions", "velocities", "goals")
+#: Observations are clipped to +-this (in scaled units: 1 km and 300 m/s at the default
+#: scales) so that the observation space is a finite box.
+OBSERVATION_LIMIT = 100.0
+
+
+@dataclass(frozen=True)
+class PhysicalState:
+    """Physical state of one swarm, as the shield reads it.
+
+    Attributes:
+        positions: ``(N, 2)`` m.
+        velocities: ``(N, 2)`` m/s.
+        goals: ``(N, 2)`` m.
+        a_max: ``(N,)`` m/s^2.
+    """
+
+    positions: np.ndarray
+    velocities: np.ndarray
+    goals: np.ndarray
+    a_max: np.ndarray
+
+
+@dataclass(frozen=True)
+class StepOutput:
+    """Arrays produced by one batched step; ``B`` copies of ``N`` vehicles.
+
+    Attributes:
+        observations: ``(B, N, D)`` float32, the layout of :class:`ca_env.SwarmEnv`.
+        rewards: ``(B, N)``.
+        terminated: ``(B,)`` bool: every goal reached, or a collision when configured.
+        truncated: ``(B,)`` bool: ``max_steps`` reached.
+        cost: ``(B, N)`` 1.0 where the vehicle is closer than ``d_min`` to another.
+        min_separation: ``(B, N)`` distance to the nearest neighbour, m.
+        goal_distance: ``(B, N)`` m.
+        reached: ``(B, N)`` bool, goal reached at some step of this episode.
+        violating_pairs: ``(B,)`` int, unordered pairs closer than ``d_min``.
+        accelerations: ``(B, N, 2)`` accelerations actually applied, m/s^2.
+    """
+
+    observations: np.ndarray
+    rewards: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    cost: np.ndarray
+    min_separation: np.ndarray
+    goal_distance: np.ndarray
+    reached: np.ndarray
+    violating_pairs: np.ndarray
+    accelerations: np.ndarray
+
+
+def _checked_array(name: str, value: Any, n_agents: int) -> np.ndarray:
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"reset options[{name!r}] must be a numeric array of shape ({n_agents}, 2)") from None
+    if array.shape != (n_agents, 2):
+        raise ValueError(f"reset options[{name!r}] has shape {array.shape}, expected ({n_agents}, 2)")
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"reset options[{name!r}] contains NaN or inf")
+    return array
+
+
+class SwarmCore:
+    """``B`` copies of the swarm, stepped together.
+
+    Every copy owns a ``np.random.Generator``; all randomness (scenario sampling) flows
+    from the seeds given to :meth:`reset`, so a copy's episodes are reproducible.
+
+    Args:
+        config: the environment configuration.
+        batch_size: number of independent copies ``B``.
+    """
+
+    def __init__(self, config: EnvConfig, batch_size: int = 1):
+        if batch_size < 1:
+            raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        self.config = config
+        self.batch_size = batch_size
+        n = config.n_agents
+        self.scenario = SCENARIOS[config.scenario]
+        self.rngs = [np.random.default_rng() for _ in range(batch_size)]
+        self.positions = np.zeros((batch_size, n, 2))
+        self.velocities = np.zeros((batch_size, n, 2))
+        self.goals = np.zeros((batch_size, n, 2))
+        self.a_max = np.broadcast_to(config.a_max_array, (batch_size, n)).copy()
+        self.steps = np.zeros(batch_size, dtype=np.int64)
+        self.reached = np.zeros((batch_size, n), dtype=bool)
+        self.goal_distance = np.zeros((batch_size, n))
+        self._distances = np.full((batch_size, n, n), np.inf)
+
+    def reset(
+        self,
+        indices: Sequence[int] | None = None,
+        seeds: Sequence[int | None] | None = None,
+        options: Mapping[str, Any] | None = None,
+    ) -> None:
+        """Start new episodes in the copies ``indices`` (default: all).
+
+        Args:
+            indices: copies to reset.
+            seeds: one seed per index; a seed re-creates that copy's generator, ``None``
+                keeps drawing from the current one.
+            options: optional ``positions``, ``velocities`` and ``goals`` ``(N, 2)`` that
+                replace the scenario's; validated for shape, finiteness and separation.
+                Other keys are ignored, except near-misses of these names, which raise.
+        """
+        indices = range(self.batch_size) if indices is None else indices
+        options = dict(options or {})
+        for key in set(options) - set(RESET_OPTION_KEYS):
+            # Other keys are left to wrappers (PettingZoo's API test passes one), but a
+            # singular or differently-cased form of ours is a typo that would be ignored.
+            stem = str(key).lower().rstrip("s")
+            for valid in RESET_OPTION_KEYS:
+                if stem == valid.rstrip("s"):
+                    raise ValueError(f"unknown reset option {key!r}; did you mean {valid!r}?")
+        config = self.config
+        n = config.n_agents
+        custom = {key: _checked_array(key, options[key], n) for key in RESET_OPTION_KEYS if key in options}
+        if "positions" in custom:
+            distances = pairwise_distances(custom["positions"])
+            if n > 1 and distances.min() < config.d_min:
+                i, j = np.unravel_index(np.argmin(distances), distances.shape)
+                raise ValueError(
+                    f"reset options['positions']: quad_{i} and quad_{j} are {distances[i, j]:.3f} m apart, "
+                    f"closer than d_min = {config.d_min} m"
+                )
+        for position, b in enumerate(indices):
+            if seeds is not None and seeds[position] is not None:
+                self.rngs[b] = np.random.default_rng(seeds[position])
+            state = self.scenario(n, self.rngs[b], config.d_min, **config.scenario_params)
+            self.positions[b] = custom.get("positions", state.positions)
+            self.velocities[b] = custom.get("velocities", state.velocities)
+            self.goals[b] = custom.get("goals", state.goals)
+        index = np.fromiter(indices, dtype=np.int64)
+        self.steps[index] = 0
+        self._distances[index] = pairwise_distances(self.positions[index])
+        self.goal_distance[index] = np.linalg.norm(self.goals[index] - self.positions[index], axis=-1)
+        self.reached[index] = self.goal_distance[index] <= config.goal_tolerance
+
+    def physical_state(self, b: int = 0) -> PhysicalState:
+        """Copies of copy ``b``'s positions, velocities, goals ``(N, 2)`` and ``a_max`` ``(N,)``."""
+        return PhysicalState(self.positions[b].copy(), self.velocities[b].copy(), self.goals[b].copy(), self.a_max[b].copy())
+
+    def commanded_accelerations(self, actions: np.ndarray) -> np.ndarray:
+        """Map normalised actions ``(B, N, 2)`` to accelerations ``a_max * action`` on the disk, m/s^2."""
+        return project_to_disk(actions * self.a_max[..., None], self.a_max)
+
+    def observe(self) -> np.ndarray:
+        """``(B, N, 4 + 5 K)`` float32 observations of the current state (layout: :class:`ca_env.SwarmEnv`)."""
+        config = self.config
+        b, n, _ = self.positions.shape
+        k = config.neighbors_observed
+        observation = np.zeros((b, n, config.observation_size), dtype=np.float32)
+        observation[..., 0:2] = (self.goals - self.positions) / config.position_scale
+        observation[..., 2:4] = self.velocities / config.velocity_scale
+        k_seen = min(k, n - 1)
+        if k_seen > 0:
+            neighbors = nearest_neighbors(self._distances, k_seen)
+            rows = np.arange(b)[:, None, None]
+            mask = np.take_along_axis(self._distances, neighbors, axis=-1) <= config.sensing_radius
+            relative_position = (self.positions[rows, neighbors] - self.positions[:, :, None, :]) / config.position_scale
+            relative_velocity = (self.velocities[rows, neighbors] - self.velocities[:, :, None, :]) / config.velocity_scale
+            block = np.concatenate([relative_position, relative_velocity, np.ones((b, n, k_seen, 1))], axis=-1)
+            block *= mask[..., None]
+            observation[..., 4 : 4 + 5 * k_seen] = block.reshape(b, n, 5 * k_seen)
+        return np.clip(observation, -OBSERVATION_LIMIT, OBSERVATION_LIMIT, out=observation)
+
+    def step(self, accelerations: np.ndarray) -> StepOutput:
+        """Advance every copy by ``dt`` under ``accelerations`` ``(B, N, 2)`` m/s^2.
+
+        Accelerations are projected onto ``|a| <= a_max`` first. Copies are not reset
+        here; callers reset finished copies with :meth:`reset`.
+        """
+        config = self.config
+        applied = project_to_disk(np.asarray(accelerations, dtype=float), self.a_max)
+        self.positions, self.velocities = integrate(self.positions, self.velocities, applied, config.dt)
+        if config.v_max is not None:
+            self.velocities = project_to_disk(self.velocities, config.v_max)
+        self.steps += 1
+        self._distances = pairwise_distances(self.positions)
+        min_separation, cost, violating_pairs = separation_summary(self._distances, config.d_min)
+        previous_distance = self.goal_distance
+        self.goal_distance = np.linalg.norm(self.goals - self.positions, axis=-1)
+        newly_reached = (self.goal_distance <= config.goal_tolerance) & ~self.reached
+        self.reached = self.reached | newly_reached
+        effort = np.sum(applied * applied, axis=-1) / self.a_max**2
+        rewards = (
+            config.reward_progress * (previous_distance - self.goal_distance)
+            + config.reward_goal * newly_reached
+            - config.penalty_separation * cost
+            - config.penalty_effort * effort
+        )
+        terminated = np.zeros(self.batch_size, dtype=bool)
+        if config.terminate_on_all_goals:
+            terminated |= self.reached.all(axis=-1)
+        if config.terminate_on_collision:
+            terminated |= violating_pairs > 0
+        truncated = self.steps >= config.max_steps
+        return StepOutput(
+            observations=self.observe(),
+            rewards=rewards,
+            terminated=terminated,
+            truncated=truncated,
+            cost=cost,
+            min_separation=min_separation,
+            goal_distance=self.goal_distance.copy(),
+            reached=self.reached.copy(),
+            violating_pairs=violating_pairs,
+            accelerations=applied,
+        )

@@ -1,0 +1,106 @@
+"""The physics: every equation of the vehicle model lives here, once.
+
+Vehicles are undamped planar double integrators (paper eq. (2)): the state of vehicle i
+is position ``p_i`` and velocity ``v_i``; the control is an acceleration with
+``|a_i| <= a_max_i`` (an l2 bound, not a per-axis box). All functions are pure and
+vectorized with batch axes in front: ``(..., N, 2)`` per-vehicle vectors, ``(..., N)``
+per-vehicle scalars and ``(..., N, N)`` pairwise quantities, where entry ``[..., i, j]``
+describes vehicle j as seen from vehicle i (relative quantities are ``x_j - x_i``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def project_to_disk(vectors: np.ndarray, radius: np.ndarray | float) -> np.ndarray:
+    """Project ``vectors`` onto the disk ``|x| <= radius`` (radial scaling).
+
+    Args:
+        vectors: ``(..., 2)``.
+        radius: ``(...)`` or scalar, >= 0.
+
+    Returns:
+        ``(..., 2)``: unchanged where ``|x| <= radius``, else ``x * radius / |x|``.
+    """
+    length = np.sqrt(np.sum(vectors * vectors, axis=-1))
+    scale = np.minimum(1.0, np.asarray(radius) / np.maximum(length, 1e-300))
+    return vectors * scale[..., None]
+
+
+def integrate(positions: np.ndarray, velocities: np.ndarray, accelerations: np.ndarray, dt: float):
+    """Exact zero-order-hold step of eq. (2) over ``dt`` seconds.
+
+    ``p' = p + v dt + a dt^2 / 2`` and ``v' = v + a dt``, exact for an acceleration held
+    constant over the step (there is no drag).
+
+    Args:
+        positions, velocities, accelerations: ``(..., N, 2)`` in m, m/s, m/s^2.
+        dt: step, s.
+
+    Returns:
+        ``(positions', velocities')``, each ``(..., N, 2)``.
+    """
+    return positions + velocities * dt + 0.5 * dt * dt * accelerations, velocities + accelerations * dt
+
+
+def pairwise_displacements(vectors: np.ndarray) -> np.ndarray:
+    """``(..., N, 2) -> (..., N, N, 2)`` with entry ``[..., i, j] = x_j - x_i``."""
+    return vectors[..., None, :, :] - vectors[..., :, None, :]
+
+
+def pairwise_distances(positions: np.ndarray) -> np.ndarray:
+    """``(..., N, 2) -> (..., N, N)`` centre distances, m, with ``inf`` on the diagonal."""
+    delta = pairwise_displacements(positions)
+    distances = np.sqrt(np.sum(delta * delta, axis=-1))
+    n = positions.shape[-2]
+    distances[..., np.arange(n), np.arange(n)] = np.inf
+    return distances
+
+
+def separation_summary(distances: np.ndarray, d_min: float):
+    """Safety signals from pairwise distances (paper eq. (1)).
+
+    Args:
+        distances: ``(..., N, N)`` from :func:`pairwise_distances`.
+        d_min: minimum allowed separation, m.
+
+    Returns:
+        ``(min_separation, cost, violating_pairs)``: ``(..., N)`` distance to the nearest
+        neighbour (``inf`` when N = 1), ``(..., N)`` 1.0 where that is below ``d_min``
+        else 0.0, and ``(...)`` the number of unordered pairs closer than ``d_min``.
+    """
+    min_separation = distances.min(axis=-1) if distances.shape[-1] > 0 else np.zeros(distances.shape[:-1])
+    cost = (min_separation < d_min).astype(float)
+    violating_pairs = np.count_nonzero(distances < d_min, axis=(-2, -1)) // 2
+    return min_separation, cost, violating_pairs
+
+
+def nearest_neighbors(distances: np.ndarray, k: int) -> np.ndarray:
+    """Indices of the ``k`` nearest neighbours of each vehicle, nearest first.
+
+    Args:
+        distances: ``(..., N, N)`` with ``inf`` on the diagonal.
+        k: number of neighbours; must be ``<= N - 1`` (callers pad the rest).
+
+    Returns:
+        ``(..., N, k)`` int indices. Ties are broken by index (stable sort).
+    """
+    return np.argsort(distances, axis=-1, kind="stable")[..., :k]
+
+
+def braking_acceleration(velocities: np.ndarray, a_max: np.ndarray | float, dt: float) -> np.ndarray:
+    """Maximum braking that stops exactly, without reversing, in a sampled loop.
+
+    ``a = -v / |v| * min(a_max, |v| / dt)``: full deceleration while ``|v| >= a_max dt``,
+    then the acceleration that brings the vehicle to rest at the end of the step.
+
+    Args:
+        velocities: ``(..., N, 2)``, m/s.
+        a_max: ``(..., N)`` or scalar, m/s^2.
+        dt: step, s.
+
+    Returns:
+        ``(..., N, 2)`` accelerations, m/s^2.
+    """
+    return -project_to_disk(velocities / dt, a_max)

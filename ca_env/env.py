@@ -1,0 +1,199 @@
+"""The PettingZoo parallel environment: a thin dict <-> array layer over :class:`SwarmCore`."""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from ca_env.config import EnvConfig
+from ca_env.core import OBSERVATION_LIMIT, PhysicalState, StepOutput, SwarmCore
+
+
+def make_config(config: EnvConfig | None = None, **overrides: Any) -> EnvConfig:
+    """``config`` (default ``EnvConfig()``) with ``overrides`` applied and validated."""
+    if config is not None and not isinstance(config, EnvConfig):
+        raise TypeError(f"config must be an EnvConfig, got {type(config).__name__}")
+    base = config or EnvConfig()
+    return base.replace(**overrides) if overrides else base
+
+
+class SwarmEnv(ParallelEnv):
+    """N planar quadrotors (undamped double integrators, paper eq. (2)) going to goals.
+
+    Agents are ``quad_0 ... quad_{N-1}``; the set is fixed for the episode. Separation
+    violations are counted and penalised but never remove an agent. The episode ends
+    for all agents together: terminated once every goal has been reached (or at the first
+    violation if ``terminate_on_collision``), truncated after ``max_steps``.
+
+    **Action** ``Box(-1, 1, (2,))``: the commanded acceleration is ``a_max_i * action``,
+    projected onto the disk ``|a| <= a_max_i``. Actions inside the box but outside the
+    unit disk, and actions outside the box, are projected radially (not clipped per
+    axis). NaN/inf, a wrong shape or an unknown agent raise ``ValueError``. An agent
+    missing from the action dict coasts (zero acceleration) for that step.
+
+    **Observation** ``Box((4 + 5K,), float32)``, independent of N
+    (``P = position_scale``, ``V = velocity_scale``, ``K = neighbors_observed``):
+
+    | index | content | unit |
+    |---|---|---|
+    | 0:2 | goal minus own position | / P |
+    | 2:4 | own velocity | / V |
+    | 4+5k : 6+5k | position of k-th nearest neighbour minus own | / P |
+    | 6+5k : 8+5k | velocity of k-th nearest neighbour minus own | / V |
+    | 8+5k | 1.0 if neighbour slot k is valid, else 0.0 | - |
+
+    Neighbours are sorted nearest first; slots beyond N - 1 or beyond
+    ``sensing_radius`` are all zeros, mask included. Entries are clipped to
+    ``+-OBSERVATION_LIMIT`` (100, i.e. 1 km at the default scale); masks lie in [0, 1].
+
+    **Reward** per agent and step: ``reward_progress * (decrease of goal distance, m)
+    + reward_goal * [goal first reached] - penalty_separation * cost
+    - penalty_effort * (|a| / a_max)^2``.
+
+    **Infos** per agent: ``cost`` (1.0 when closer than ``d_min`` to any other vehicle,
+    the Safety-Gymnasium convention), ``min_separation`` (m), ``goal_distance`` (m),
+    ``reached`` (bool) and ``acceleration`` (applied, m/s^2).
+
+    Args:
+        config: an :class:`EnvConfig`; keyword ``overrides`` replace its fields.
+    """
+
+    metadata = {"name": "quadswarm_v0", "render_modes": ["rgb_array", "human"], "is_parallelizable": True}
+
+    def __init__(self, config: EnvConfig | None = None, **overrides: Any):
+        self.config = make_config(config, **overrides)
+        self.render_mode = self.config.render_mode
+        self.possible_agents = self.config.agent_ids
+        self.agents: list[str] = []
+        self.core = SwarmCore(self.config, batch_size=1)
+        self._index = {agent: i for i, agent in enumerate(self.possible_agents)}
+        self._trail: list[np.ndarray] = []
+        self._renderer = None
+        self._overlay = None
+        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.config.dt))}
+
+    @functools.lru_cache(maxsize=None)
+    def observation_space(self, agent: str) -> spaces.Box:
+        low = np.full(self.config.observation_size, -OBSERVATION_LIMIT, dtype=np.float32)
+        high = -low
+        low[8::5] = 0.0
+        high[8::5] = 1.0
+        return spaces.Box(low, high, dtype=np.float32)
+
+    @functools.lru_cache(maxsize=None)
+    def action_space(self, agent: str) -> spaces.Box:
+        return spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        self.core.reset(seeds=[seed], options=options)
+        self.agents = list(self.possible_agents)
+        self._trail = [self.core.positions[0].copy()]
+        self._overlay = None
+        observations = self.core.observe()[0]
+        infos = self._infos(
+            cost=np.zeros(self.config.n_agents),
+            min_separation=self.core._distances[0].min(axis=-1),
+            goal_distance=self.core.goal_distance[0],
+            reached=self.core.reached[0],
+            accelerations=np.zeros((self.config.n_agents, 2)),
+        )
+        return {agent: observations[i] for agent, i in self._index.items()}, infos
+
+    def actions_to_array(self, actions: dict[str, Any]) -> np.ndarray:
+        """Validate an action dict and stack it into ``(N, 2)`` normalised actions.
+
+        Raises:
+            ValueError: unknown agent, wrong shape, or a non-finite value (names the agent).
+        """
+        if not isinstance(actions, dict):
+            raise ValueError(f"actions must be a dict {{agent: action}}, got {type(actions).__name__}")
+        array = np.zeros((self.config.n_agents, 2))
+        for agent, action in actions.items():
+            if agent not in self._index:
+                raise ValueError(f"unknown agent {agent!r} in actions; agents are quad_0 ... quad_{self.config.n_agents - 1}")
+            try:
+                value = np.asarray(action, dtype=float)
+            except (TypeError, ValueError):
+                raise ValueError(f"action for agent {agent!r} is not numeric: {action!r}") from None
+            if value.shape != (2,):
+                raise ValueError(f"action for agent {agent!r} has shape {value.shape}, expected (2,)")
+            if not np.all(np.isfinite(value)):
+                raise ValueError(f"action for agent {agent!r} contains NaN or inf: {value}")
+            array[self._index[agent]] = value
+        return array
+
+    def step(self, actions: dict[str, Any]):
+        if not self.agents:
+            raise RuntimeError("step() called on a finished episode; call reset() first")
+        commanded = self.core.commanded_accelerations(self.actions_to_array(actions)[None])
+        output = self.core.step(commanded)
+        self._trail.append(self.core.positions[0].copy())
+        done = bool(output.terminated[0] or output.truncated[0])
+        observations = output.observations[0]
+        agents = self.agents
+        result = (
+            {a: observations[self._index[a]] for a in agents},
+            {a: float(output.rewards[0, self._index[a]]) for a in agents},
+            {a: bool(output.terminated[0]) for a in agents},
+            {a: bool(output.truncated[0]) for a in agents},
+            self._step_infos(output),
+        )
+        if done:
+            self.agents = []
+        return result
+
+    def _step_infos(self, output: StepOutput) -> dict[str, dict[str, Any]]:
+        return self._infos(
+            cost=output.cost[0],
+            min_separation=output.min_separation[0],
+            goal_distance=output.goal_distance[0],
+            reached=output.reached[0],
+            accelerations=output.accelerations[0],
+        )
+
+    def _infos(self, cost, min_separation, goal_distance, reached, accelerations) -> dict[str, dict[str, Any]]:
+        return {
+            agent: {
+                "cost": float(cost[i]),
+                "min_separation": float(min_separation[i]),
+                "goal_distance": float(goal_distance[i]),
+                "reached": bool(reached[i]),
+                "acceleration": accelerations[i].copy(),
+            }
+            for agent, i in self._index.items()
+        }
+
+    def physical_state(self) -> PhysicalState:
+        """Current ``positions``, ``velocities``, ``goals`` ``(N, 2)`` and ``a_max`` ``(N,)``.
+
+        This is the public accessor the shield reads; the arrays are copies.
+        """
+        return self.core.physical_state(0)
+
+    def set_render_overlay(self, overlay: Any) -> None:
+        """Extra drawing for the next frames (used by the shield to show avoid sets)."""
+        self._overlay = overlay
+
+    def render(self):
+        if self.render_mode is None:
+            return None
+        from ca_env.rendering import Renderer
+
+        if self._renderer is None:
+            self._renderer = Renderer(self.config, human=self.render_mode == "human")
+        frame = self._renderer.draw(self.physical_state(), np.asarray(self._trail[-40:]), overlay=self._overlay)
+        return frame if self.render_mode == "rgb_array" else None
+
+    def state(self) -> np.ndarray:
+        """Global state ``(N * 6,)``: positions, velocities and goals of every vehicle."""
+        s = self.physical_state()
+        return np.concatenate([s.positions, s.velocities, s.goals], axis=-1).ravel().astype(np.float32)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

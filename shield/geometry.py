@@ -1,0 +1,94 @@
+"""Small vectorized planar geometry helpers shared by the shield laws.
+
+All functions broadcast over leading axes; vectors live on the last axis (size 2).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+EPS = 1e-12
+
+
+def norm(vectors: np.ndarray) -> np.ndarray:
+    """Euclidean norm over the last axis. ``(..., 2) -> (...)``."""
+    return np.sqrt(np.sum(vectors * vectors, axis=-1))
+
+
+def safe_normalize(vectors: np.ndarray, fallback: np.ndarray | None = None) -> np.ndarray:
+    """Unit vectors along ``vectors``; where the norm is ~0, ``fallback`` (default +x).
+
+    Args:
+        vectors: ``(..., 2)``.
+        fallback: ``(..., 2)`` unit vectors broadcastable to ``vectors``, used where
+            ``|vectors| < 1e-12``. Never produces NaN.
+    """
+    length = norm(vectors)[..., None]
+    if fallback is None:
+        fallback = np.array([1.0, 0.0])
+    small = length < EPS
+    return np.where(small, fallback, vectors / np.where(small, 1.0, length))
+
+
+def rotate(vectors: np.ndarray, angle: np.ndarray | float) -> np.ndarray:
+    """Rotate ``(..., 2)`` vectors counter-clockwise by ``angle`` (rad, broadcast over ``...``)."""
+    c = np.cos(angle)
+    s = np.sin(angle)
+    x = vectors[..., 0]
+    y = vectors[..., 1]
+    return np.stack([c * x - s * y, s * x + c * y], axis=-1)
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Scalar 2-D cross product ``a_x b_y - a_y b_x``. ``(..., 2) -> (...)``."""
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+def closest_point_on_segment(points: np.ndarray, start: np.ndarray, end: np.ndarray):
+    """Closest point of segment ``[start, end]`` to ``points``.
+
+    Args:
+        points, start, end: ``(..., 2)``, broadcastable.
+
+    Returns:
+        ``(closest, s)``: the closest points ``(..., 2)`` and the segment parameter
+        ``s`` in ``[0, 1]`` ``(...)``. A zero-length segment returns ``start`` and ``s = 0``.
+    """
+    direction = end - start
+    length_sq = np.sum(direction * direction, axis=-1)
+    s = np.sum((points - start) * direction, axis=-1) / np.where(length_sq > EPS, length_sq, 1.0)
+    s = np.where(length_sq > EPS, np.clip(s, 0.0, 1.0), 0.0)
+    return start + s[..., None] * direction, s
+
+
+def point_segment_distance(points: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
+    """Distance from ``points`` to segment ``[start, end]``. ``(..., 2) -> (...)``."""
+    closest, _ = closest_point_on_segment(points, start, end)
+    return norm(points - closest)
+
+
+def segment_segment_distance(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray) -> np.ndarray:
+    """Minimum distance between segments ``[a0, a1]`` and ``[b0, b1]`` in the plane.
+
+    Zero when they intersect, otherwise the smallest of the four endpoint-to-segment
+    distances (exact in 2-D). Degenerate (zero-length) segments are points.
+
+    Args:
+        a0, a1, b0, b1: ``(..., 2)``, broadcastable.
+
+    Returns:
+        ``(...)`` distances, m.
+    """
+    da = a1 - a0
+    db = b1 - b0
+    d1 = cross(da, b0 - a0)
+    d2 = cross(da, b1 - a0)
+    d3 = cross(db, a0 - b0)
+    d4 = cross(db, a1 - b0)
+    # Proper crossing: each segment's endpoints lie strictly on opposite sides of the other.
+    crossing = (d1 * d2 < 0.0) & (d3 * d4 < 0.0)
+    distance = np.minimum(
+        np.minimum(point_segment_distance(a0, b0, b1), point_segment_distance(a1, b0, b1)),
+        np.minimum(point_segment_distance(b0, a0, a1), point_segment_distance(b1, a0, a1)),
+    )
+    return np.where(crossing, 0.0, distance)
