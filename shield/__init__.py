@@ -2,5 +2,6 @@
 
 from shield.filter import LAWS, filter_accelerations
 from shield.result import ShieldResult
+from shield.wrapper import ShieldWrapper
 
-__all__ = ["LAWS", "ShieldResult", "filter_accelerations"]
+__all__ = ["LAWS", "ShieldResult", "ShieldWrapper", "filter_accelerations"]

@@ -136,8 +136,9 @@ def many_vehicle_law(positions, velocities, nominal_accelerations, *, d_min, a_m
     lies on or inside the capsule ``A_ij`` (depth >= 0). The capsule radius is
     ``d_eff = d_min + m`` with ``m = sampled_data_margin(v_ij, a_max_i + a_max_j, a_max_i, dt)``
     (our correction of Sec. III's discrete-time margin, shield/margin.py; ``a_bar`` is the
-    largest relative acceleration two nominal controllers can produce), or the paper's own
-    ``m = v_ij * dt`` when ``margin=False``. Inactive vehicles apply the nominal projected onto
+    largest relative acceleration two nominal controllers can produce; it was derived for the
+    two-vehicle set and is reused unchanged, not re-derived for the capsule), or the paper's
+    own ``m = v_ij * dt`` when ``margin=False``. Inactive vehicles apply the nominal projected onto
     ``|a| <= a_max_i``; active ones apply ``|a| = a_max_i`` in the direction given by
     ``combination``:
 

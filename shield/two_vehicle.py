@@ -143,14 +143,15 @@ def closest_approach_angle(y, speed, d_min, alpha, iterations: int = 60) -> np.n
     """
     y, v, d, a = np.broadcast_arrays(_f(y), _f(speed), _f(d_min), _f(alpha))
     k = v * v / (2.0 * a)
-    hi = _sin_critical(v, d, a)
-    y = np.clip(y, 0.0, _cubic(hi, k, d))
-    lo = np.zeros_like(hi)
+    z_c = _sin_critical(v, d, a)
+    y_top = _cubic(z_c, k, d)
+    lo, hi = np.zeros_like(z_c), z_c
     for _ in range(iterations):
         mid = 0.5 * (lo + hi)
         below = _cubic(mid, k, d) < y
         lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
-    return np.arcsin(np.clip(0.5 * (lo + hi), 0.0, 1.0))
+    z = np.where(y <= 0.0, 0.0, np.where(y >= y_top, z_c, 0.5 * (lo + hi)))
+    return np.arcsin(np.clip(z, 0.0, 1.0))
 
 
 def in_avoid_set(relative_position, relative_velocity, d_min, alpha) -> np.ndarray:
