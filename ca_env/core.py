@@ -17,6 +17,7 @@ from ca_env.dynamics import integrate, nearest_neighbors, pairwise_distances, pr
 from ca_env.scenarios import SCENARIOS
 
 RESET_OPTION_KEYS = ("positions", "velocities", "goals")
+_SINGULAR = {"positions": "position", "velocities": "velocity", "goals": "goal"}
 #: Observations are clipped to +-this (in scaled units: 1 km and 300 m/s at the default
 #: scales) so that the observation space is a finite box.
 OBSERVATION_LIMIT = 100.0
@@ -131,7 +132,7 @@ class SwarmCore:
             # singular or differently-cased form of ours is a typo that would be ignored.
             stem = str(key).lower().rstrip("s")
             for valid in RESET_OPTION_KEYS:
-                if stem == valid.rstrip("s"):
+                if stem in (valid.rstrip("s"), _SINGULAR[valid]):
                     raise ValueError(f"unknown reset option {key!r}; did you mean {valid!r}?")
         config = self.config
         n = config.n_agents
@@ -177,12 +178,16 @@ class SwarmCore:
         if k_seen > 0:
             neighbors = nearest_neighbors(self._distances, k_seen)
             rows = np.arange(b)[:, None, None]
-            mask = np.take_along_axis(self._distances, neighbors, axis=-1) <= config.sensing_radius
-            relative_position = (self.positions[rows, neighbors] - self.positions[:, :, None, :]) / config.position_scale
-            relative_velocity = (self.velocities[rows, neighbors] - self.velocities[:, :, None, :]) / config.velocity_scale
-            block = np.concatenate([relative_position, relative_velocity, np.ones((b, n, k_seen, 1))], axis=-1)
-            block *= mask[..., None]
-            observation[..., 4 : 4 + 5 * k_seen] = block.reshape(b, n, 5 * k_seen)
+            slots = observation[..., 4 : 4 + 5 * k_seen].reshape(b, n, k_seen, 5)
+            slots[..., 0:2] = self.positions[rows, neighbors] - self.positions[:, :, None, :]
+            slots[..., 0:2] /= config.position_scale
+            slots[..., 2:4] = self.velocities[rows, neighbors] - self.velocities[:, :, None, :]
+            slots[..., 2:4] /= config.velocity_scale
+            slots[..., 4] = 1.0
+            if np.isfinite(config.sensing_radius):
+                hidden = np.take_along_axis(self._distances, neighbors, axis=-1) > config.sensing_radius
+                slots[hidden] = 0.0
+            observation[..., 4 : 4 + 5 * k_seen] = slots.reshape(b, n, 5 * k_seen)
         return np.clip(observation, -OBSERVATION_LIMIT, OBSERVATION_LIMIT, out=observation)
 
     def step(self, accelerations: np.ndarray) -> StepOutput:

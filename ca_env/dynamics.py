@@ -24,7 +24,9 @@ def project_to_disk(vectors: np.ndarray, radius: np.ndarray | float) -> np.ndarr
         ``(..., 2)``: unchanged where ``|x| <= radius``, else ``x * radius / |x|``.
     """
     length = np.sqrt(np.sum(vectors * vectors, axis=-1))
-    scale = np.minimum(1.0, np.asarray(radius) / np.maximum(length, 1e-300))
+    radius = np.asarray(radius, dtype=float)
+    outside = length > radius
+    scale = np.where(outside, radius / np.where(outside, length, 1.0), 1.0)
     return vectors * scale[..., None]
 
 
@@ -51,8 +53,11 @@ def pairwise_displacements(vectors: np.ndarray) -> np.ndarray:
 
 def pairwise_distances(positions: np.ndarray) -> np.ndarray:
     """``(..., N, 2) -> (..., N, N)`` centre distances, m, with ``inf`` on the diagonal."""
-    delta = pairwise_displacements(positions)
-    distances = np.sqrt(np.sum(delta * delta, axis=-1))
+    x = positions[..., 0]
+    y = positions[..., 1]
+    dx = x[..., None, :] - x[..., :, None]
+    dy = y[..., None, :] - y[..., :, None]
+    distances = np.sqrt(dx * dx + dy * dy)
     n = positions.shape[-2]
     distances[..., np.arange(n), np.arange(n)] = np.inf
     return distances

@@ -21,6 +21,20 @@ def make_config(config: EnvConfig | None = None, **overrides: Any) -> EnvConfig:
     return base.replace(**overrides) if overrides else base
 
 
+def observation_space_for(config: EnvConfig) -> spaces.Box:
+    """One agent's observation space (layout: :class:`SwarmEnv`), shared by every adapter."""
+    low = np.full(config.observation_size, -OBSERVATION_LIMIT, dtype=np.float32)
+    high = -low
+    low[8::5] = 0.0
+    high[8::5] = 1.0
+    return spaces.Box(low, high, dtype=np.float32)
+
+
+def action_space_for(config: EnvConfig | None = None) -> spaces.Box:
+    """One agent's action space: ``Box(-1, 1, (2,), float32)``, normalised acceleration."""
+    return spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+
+
 class SwarmEnv(ParallelEnv):
     """N planar quadrotors (undamped double integrators, paper eq. (2)) going to goals.
 
@@ -78,15 +92,11 @@ class SwarmEnv(ParallelEnv):
 
     @functools.lru_cache(maxsize=None)
     def observation_space(self, agent: str) -> spaces.Box:
-        low = np.full(self.config.observation_size, -OBSERVATION_LIMIT, dtype=np.float32)
-        high = -low
-        low[8::5] = 0.0
-        high[8::5] = 1.0
-        return spaces.Box(low, high, dtype=np.float32)
+        return observation_space_for(self.config)
 
     @functools.lru_cache(maxsize=None)
     def action_space(self, agent: str) -> spaces.Box:
-        return spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        return action_space_for(self.config)
 
     def reset(self, seed: int | None = None, options: dict | None = None):
         self.core.reset(seeds=[seed], options=options)

@@ -18,6 +18,9 @@ Corrections and interpretations of the paper (see ``/work/shared/paper/NOTES.md`
   ``|x| < x_b(y)`` below ``y_top = y(theta_c)``. Note ``y_top`` equals the head-on stopping
   distance ``d_min + v^2 / (2 alpha)`` only when ``v^2 <= 2 d_min alpha``; faster, swerving
   beats braking and ``y_top = v sqrt(2 d_min / alpha)`` (smaller, by AM-GM).
+* Evasion direction: the paper solves eq. (16) at the current ``y`` (exact only on the
+  boundary). By default we use the angle that is optimal for the current state
+  (:func:`optimal_closest_approach_angle`); the literal recipe is kept as ``paper_angle=True``.
 """
 
 from __future__ import annotations
@@ -182,14 +185,46 @@ def in_avoid_set(relative_position, relative_velocity, d_min, alpha) -> np.ndarr
     return (norm(_f(relative_position)) < d) | region
 
 
-def evasion_direction(relative_position, relative_velocity, d_min, alpha) -> np.ndarray:
+def optimal_closest_approach_angle(position_rot, speed, alpha, iterations: int = 60) -> np.ndarray:
+    """Closest-approach angle of the best constant-direction evasion from the *current* state.
+
+    Eliminating ``d`` from eqs. (15)-(16) (alpha for a_max) gives the condition for the state
+    to lie on the boundary of ``A(d')`` for some ``d'``: ``cos th (y / sin th - v^2/alpha) = |x|``.
+    On ``s = sin th`` in ``[0, min(1, y alpha / v^2)]`` (where ``d' >= 0`` and ``th <= theta_c(d')``)
+    ``sqrt(1 - s^2) (y - s v^2/alpha) - |x| s`` decreases from ``y`` to ``<= 0``, so the root is
+    unique; we bisect. Accelerating along it (eq. (13)) attains ``max_theta min_t |p(t)| = d'``.
+    On the boundary of ``A(d)`` it equals :func:`closest_approach_angle` of ``y`` (the paper's
+    recipe, Sec. III-B end); inside the set the paper's ``y``-only angle is suboptimal.
+
+    Args:
+        position_rot: ``(..., 2)`` rotated-frame position (use for ``y >= 0``), m.
+        speed: ``(...)`` m/s. alpha: m/s^2 (> 0).
+
+    Returns:
+        ``(...)`` theta0 in ``[0, pi/2]`` for ``|x|`` (mirror for ``x < 0``), rad.
+    """
+    x, y, k2, _ = np.broadcast_arrays(np.abs(position_rot[..., 0]), np.maximum(position_rot[..., 1], 0.0),
+                                      _f(speed) ** 2 / _f(alpha), 0.0)
+    lo, hi = np.zeros_like(y), np.where(y < k2, y / np.where(y < k2, k2, 1.0), 1.0)
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        ahead = np.sqrt(1.0 - mid * mid) * (y - k2 * mid) - x * mid > 0.0
+        lo, hi = np.where(ahead, mid, lo), np.where(ahead, hi, mid)
+    return np.arcsin(np.clip(0.5 * (lo + hi), 0.0, 1.0))
+
+
+def evasion_direction(relative_position, relative_velocity, d_min, alpha, *, paper_angle: bool = False):
     """Unit acceleration direction for vehicle ``i`` to evade ``j``, eq. (13) (Sec. III-B end).
 
     Vehicle ``j`` accelerates along theta0 in the rotated frame (away from the closest-approach
     point on the keepout circle, eq. (13)); vehicle ``i`` accelerates opposite to it, rotated
-    back by phi (corrected eq. (14)). theta0 comes from eq. (16) with ``alpha`` for ``a_max``
-    and ``d = d_min``; for rotated ``x < 0`` it is mirrored, ``theta0 -> pi - theta0``. If the
-    vehicles move apart (``y < 0``) or the relative velocity is zero, ``i`` accelerates
+    back by phi (corrected eq. (14)); for rotated ``x < 0`` theta0 is mirrored,
+    ``theta0 -> pi - theta0``. By default theta0 is the optimum for the current state
+    (:func:`optimal_closest_approach_angle`, exact max-min); ``paper_angle=True`` takes the
+    paper's literal recipe, eq. (16) solved at the current ``y`` with ``d = d_min`` and alpha
+    for a_max (:func:`closest_approach_angle`). Both agree on the avoid-set boundary; inside
+    it the literal one loses separation (a sampled loop reached 1.97 m < d_min = 2 m).
+    If the vehicles move apart (``y < 0``) or the relative velocity is zero, ``i`` accelerates
     straight away from ``j``, ``-p/|p|``; with coincident positions too, along the relative
     velocity rotated by -90 deg (``(0, -1)`` if it is zero as well).
 
@@ -200,7 +235,7 @@ def evasion_direction(relative_position, relative_velocity, d_min, alpha) -> np.
     Args:
         relative_position: ``(..., 2)`` ``p_j - p_i``, m.
         relative_velocity: ``(..., 2)`` ``v_j - v_i``, m/s.
-        d_min: m; alpha: m/s^2 (> 0); broadcast over ``...``.
+        d_min: m (used only with ``paper_angle``); alpha: m/s^2 (> 0); broadcast over ``...``.
 
     Returns:
         ``(..., 2)`` unit vectors.
@@ -208,7 +243,10 @@ def evasion_direction(relative_position, relative_velocity, d_min, alpha) -> np.
     p = _f(relative_position)
     c, s, speed = _frame(relative_velocity)
     rot, _ = to_rotated_frame(p, relative_velocity)
-    theta0 = closest_approach_angle(rot[..., 1], speed, d_min, alpha)
+    if paper_angle:
+        theta0 = closest_approach_angle(rot[..., 1], speed, d_min, alpha)
+    else:
+        theta0 = optimal_closest_approach_angle(rot, speed, alpha)
     theta0 = np.where(rot[..., 0] < 0.0, np.pi - theta0, theta0)
     ux, uy = np.cos(theta0), np.sin(theta0)
     toward_cpa = np.stack([c * ux - s * uy, s * ux + c * uy], axis=-1)  # j's direction, rotated by +phi
@@ -320,7 +358,7 @@ def _project(acc, a_max):
 
 
 def two_vehicle_law(positions, velocities, nominal_accelerations, *, d_min, a_max, dt,
-                    alpha_mode: str = "single", margin: bool = True) -> ShieldResult:
+                    alpha_mode: str = "single", margin: bool = True, paper_angle: bool = False) -> ShieldResult:
     """Optimal two-vehicle switching law of Sec. III, for exactly two vehicles.
 
     Each vehicle ``i`` tests the relative state ``x_j - x_i`` against the avoid set (with
@@ -336,6 +374,8 @@ def two_vehicle_law(positions, velocities, nominal_accelerations, *, d_min, a_ma
         d_min: keepout radius, m. a_max: ``(..., 2)`` per-vehicle bounds or scalar, m/s^2.
         dt: control period, s. alpha_mode: "single" or "cooperative" (see :func:`alpha_for`).
         margin: use the sampled-data margin (True) or the paper's ``v_ij dt`` (False).
+        paper_angle: evade along the paper's ``y``-only closest-approach angle instead of the
+            state-optimal one (see :func:`evasion_direction`); for comparison only.
 
     Returns:
         ShieldResult with ``threats`` = 1 where active.
@@ -359,7 +399,7 @@ def two_vehicle_law(positions, velocities, nominal_accelerations, *, d_min, a_ma
     grow = sampled_data_margin(speed, a_max + a_other, alpha, dt) if margin else speed * dt
     d_eff = _f(d_min) + grow
     active = in_avoid_set(rel_p, rel_v, d_eff, alpha)
-    direction = evasion_direction(rel_p, rel_v, d_eff, alpha)
+    direction = evasion_direction(rel_p, rel_v, d_eff, alpha, paper_angle=paper_angle)
     # p = v = 0 has no antisymmetric direction: let vehicle 1 mirror vehicle 0.
     degenerate = (norm(rel_p[..., 0, :]) < EPS) & (speed[..., 0] < EPS)
     direction[..., 1, :] = np.where(degenerate[..., None], -direction[..., 0, :], direction[..., 1, :])

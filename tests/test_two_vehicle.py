@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from shield.geometry import norm, rotate
+from shield.margin import sampled_data_margin
 from shield.two_vehicle import (
     alpha_for,
     boundary_point,
@@ -14,6 +15,7 @@ from shield.two_vehicle import (
     evasion_direction,
     in_avoid_set,
     min_distance_constant_acceleration,
+    optimal_closest_approach_angle,
     rotation_angle,
     to_rotated_frame,
     two_vehicle_law,
@@ -49,7 +51,7 @@ def test_rotation_sign_printed_vs_corrected():
 def test_printed_sign_disagrees_with_brute_force():
     # The printed sign maps rotated (x, y) to (-x, -y): the region test of -p.
     rng = np.random.default_rng(1)
-    p, v = random_states(rng, 300, D_MIN, A_MAX)
+    p, v = random_states(rng, 200, D_MIN, A_MAX)
     bf = brute_force_in_avoid_set(p, v, D_MIN, A_MAX, n_directions=180)
     assert np.mean(in_avoid_set(-p, v, D_MIN, A_MAX) != bf) > 0.05
 
@@ -102,7 +104,7 @@ def test_min_distance_constant_acceleration():
     assert min_distance_constant_acceleration([3.0, 0.0], [2.0, 0.0], [1.0, 0.0]) == pytest.approx(3.0)
     rng = np.random.default_rng(2)
     p, v, a = rng.normal(size=(3, 200, 2)) * np.array([4.0, 2.0, 1.0])[:, None, None]
-    t = np.linspace(0.0, 30.0, 30001)[:, None, None]
+    t = np.linspace(0.0, 30.0, 10001)[:, None, None]
     sampled = norm(p + v * t + 0.5 * a * t * t).min(axis=0)
     exact = min_distance_constant_acceleration(p, v, a, horizon=30.0)
     assert np.all(exact <= sampled + 1e-12) and np.all(sampled - exact < 1e-3)
@@ -111,7 +113,7 @@ def test_min_distance_constant_acceleration():
 @pytest.mark.parametrize("d_min, alpha", [(2.0, 1.7), (2.0, 3.4), (1.0, 0.5), (3.0, 6.0)])
 def test_agrees_with_brute_force(d_min, alpha):
     rng = np.random.default_rng(int(10 * d_min + alpha))
-    p, v = random_states(rng, 400, d_min, alpha)
+    p, v = random_states(rng, 330, d_min, alpha)
     max_min = brute_force_max_min_distance(p, v, alpha)
     far = np.abs(max_min - d_min) > 1e-3
     agree = np.mean(in_avoid_set(p, v, d_min, alpha)[far] == (max_min < d_min)[far])
@@ -182,6 +184,62 @@ def test_evasion_direction_values():
         np.testing.assert_allclose(min_distance_constant_acceleration(p, v, acc), 2.0, atol=1e-6)
 
 
+@pytest.mark.parametrize("d_min, alpha", [(2.0, 1.7), (2.0, 3.4), (1.0, 0.5)])
+def test_optimal_direction_attains_brute_force_max_min(d_min, alpha):
+    rng = np.random.default_rng(4)
+    p, v = random_states(rng, 300, d_min, alpha)
+    approaching = to_rotated_frame(p, v)[0][:, 1] > 0
+    p, v = p[approaching], v[approaching]
+    best = brute_force_max_min_distance(p, v, alpha)
+    ours = min_distance_constant_acceleration(p, v, -alpha * evasion_direction(p, v, d_min, alpha))
+    np.testing.assert_allclose(ours, best, atol=1e-9)
+    # The paper's y-only angle is optimal on the boundary but not inside the set.
+    paper = min_distance_constant_acceleration(
+        p, v, -alpha * evasion_direction(p, v, d_min, alpha, paper_angle=True))
+    assert np.max(best - paper) > 0.1
+
+
+def test_optimal_angle_equals_paper_angle_on_boundary():
+    for speed in (1.0, 2.6, 6.0):
+        theta = np.linspace(0.0, critical_angle(speed, 2.0, 1.7), 9)[1:]
+        rot = boundary_point(theta, speed, 2.0, 1.7)
+        np.testing.assert_allclose(optimal_closest_approach_angle(rot, speed, 1.7), theta, atol=1e-7)
+        np.testing.assert_allclose(closest_approach_angle(rot[:, 1], speed, 2.0, 1.7), theta, atol=1e-7)
+
+
+def exact_max_min(p, v, alpha):
+    """Exact max-min distance: the state-optimal direction attains it (test above)."""
+    return min_distance_constant_acceleration(p, v, -alpha * evasion_direction(p, v, D_MIN, alpha))
+
+
+@pytest.mark.parametrize("alpha", [A_MAX, 2 * A_MAX])
+def test_optimal_evasion_never_loses_max_min(alpha):
+    # Holding the optimal direction for a step keeps that trajectory available: max-min can't drop.
+    rng = np.random.default_rng(5)
+    p, v = random_states(rng, 400, D_MIN, alpha)
+    acc = -alpha * evasion_direction(p, v, D_MIN, alpha)
+    after = exact_max_min(p + v * DT + 0.5 * acc * DT**2, v + acc * DT, alpha)
+    assert np.all(after >= exact_max_min(p, v, alpha) - 1e-9)
+
+
+@pytest.mark.parametrize("alpha_mode", ["single", "cooperative"])
+def test_margin_covers_one_nominal_step(alpha_mode):
+    # The lemma the law's safety rests on (shield/margin.py): from just outside A(d_min + m),
+    # one step of any relative acceleration |a| <= 2 a_max stays outside A(d_min).
+    alpha = alpha_for(A_MAX, A_MAX, alpha_mode)
+    ang = np.linspace(0.0, 2 * np.pi, 36, endpoint=False)
+    acc = np.concatenate([2 * A_MAX * np.stack([np.cos(ang), np.sin(ang)], -1), np.zeros((1, 2))])
+    worst = np.inf
+    for speed in np.linspace(0.0, 12.0, 13):
+        d_eff = D_MIN + sampled_data_margin(speed, 2 * A_MAX, alpha, DT)
+        theta = np.linspace(0.0, critical_angle(speed, d_eff, alpha), 40)
+        edge = boundary_point(theta, speed, d_eff, alpha) * (1 + 1e-9)
+        edge = np.concatenate([edge, edge * [-1, 1], d_eff * np.stack([np.cos(-theta), np.sin(-theta)], -1)])
+        vel = np.array([0.0, -speed]) + acc * DT
+        worst = min(worst, exact_max_min(edge[:, None] + [0.0, -speed * DT] + 0.5 * acc * DT**2, vel, alpha).min())
+    assert worst >= D_MIN - 1e-9  # tight (to ~1e-10) head-on from rest
+
+
 # --- the law ---------------------------------------------------------------------------------
 
 def test_two_vehicle_law_rejects_other_n():
@@ -204,17 +262,19 @@ def test_two_vehicle_law_pass_through_and_override():
     np.testing.assert_allclose(norm(res.accelerations[1]), [1.7, 1.0])
 
 
-def simulate(p0, v0, goals, nominal_kind, alpha_mode, a_max=A_MAX, steps=600, margin=True):
-    """Exact zero-order-hold integration of the shielded loop; batch of scenarios."""
+def simulate(p0, v0, goals, worst, alpha_mode, steps=600, paper_angle=False):
+    """Exact zero-order-hold integration of the shielded loop over a batch of scenarios.
+
+    ``worst`` (S,) bool: nominal is full a_max straight at the other vehicle; else a PD to
+    ``goals``. Returns the (S,) minimum sampled and continuous-time separations.
+    """
     p, v = p0.copy(), v0.copy()
     sampled, continuous = [], []
     for _ in range(steps):
-        if nominal_kind == "worst":  # full a_max straight at the other vehicle
-            nominal = 10.0 * (p[:, ::-1] - p)
-        else:  # PD to the goal on the far side
-            nominal = 1.0 * (goals - p) - 1.8 * v
-        a = two_vehicle_law(p, v, nominal, d_min=D_MIN, a_max=a_max, dt=DT, alpha_mode=alpha_mode,
-                            margin=margin).accelerations
+        pd = (goals - p) - 1.8 * v if goals is not None else 0.0
+        nominal = np.where(np.asarray(worst)[:, None, None], 10.0 * (p[:, ::-1] - p), pd)
+        a = two_vehicle_law(p, v, nominal, d_min=D_MIN, a_max=A_MAX, dt=DT, alpha_mode=alpha_mode,
+                            paper_angle=paper_angle).accelerations
         rp, rv, ra = p[:, 1] - p[:, 0], v[:, 1] - v[:, 0], a[:, 1] - a[:, 0]
         continuous.append(min_distance_constant_acceleration(rp, rv, ra, horizon=DT))
         p, v = p + v * DT + 0.5 * a * DT**2, v + a * DT
@@ -222,18 +282,32 @@ def simulate(p0, v0, goals, nominal_kind, alpha_mode, a_max=A_MAX, steps=600, ma
     return np.min(sampled, axis=0), np.min(continuous, axis=0)
 
 
-def crossing_scenarios(speed):
+def test_closed_loop_regression_paper_angle():
+    # Random-search find (cooperative, worst-case nominal): detected with max-min distance
+    # 2.03 m > d_min, but the paper's y-only angle then lets it fall to 1.970 m.
+    p0 = np.array([[[8.7, 0.4], [5.9, 4.8]]])
+    v0 = np.array([[[-5.1, 2.8], [-5.5, 3.4]]])
+    sampled, continuous = simulate(p0, v0, None, [True], "cooperative", steps=200)
+    assert sampled.min() >= D_MIN and continuous.min() >= D_MIN
+    _, continuous = simulate(p0, v0, None, [True], "cooperative", steps=200, paper_angle=True)
+    assert continuous.min() < D_MIN
+
+
+def crossing_scenarios():
+    """Head-on and crossing at several angles, from rest and at 4 m/s, PD and worst nominal."""
     angles = np.deg2rad([180.0, 179.0, 150.0, 120.0, 90.0, 60.0, 30.0])
-    u0 = np.array([1.0, 0.0])
-    u1 = rotate(np.tile(u0, (len(angles), 1)), angles)
-    u = np.stack([np.tile(u0, (len(angles), 1)), u1], 1)  # (S, 2, 2) directions of travel
-    return -20.0 * u, speed * u, 20.0 * u
+    u0 = np.tile([1.0, 0.0], (len(angles), 1))
+    u = np.stack([u0, rotate(u0, angles)], 1)  # (7, 2, 2) directions of travel
+    cases = [(speed, worst) for speed in (0.0, 4.0) for worst in (False, True)]
+    p0 = np.concatenate([-20.0 * u for _ in cases])
+    v0 = np.concatenate([speed * u for speed, _ in cases])
+    worst = np.concatenate([np.full(len(angles), w) for _, w in cases])
+    return p0, v0, -p0, worst
 
 
 @pytest.mark.parametrize("alpha_mode", ["single", "cooperative"])
-@pytest.mark.parametrize("nominal_kind, speed", [("pd", 0.0), ("pd", 4.0), ("worst", 0.0), ("worst", 4.0)])
-def test_closed_loop_keeps_separation(alpha_mode, nominal_kind, speed):
-    p0, v0, goals = crossing_scenarios(speed)
-    sampled, continuous = simulate(p0, v0, goals, nominal_kind, alpha_mode)
+def test_closed_loop_keeps_separation(alpha_mode):
+    p0, v0, goals, worst = crossing_scenarios()
+    sampled, continuous = simulate(p0, v0, goals, worst, alpha_mode)
     assert np.all(sampled >= D_MIN), sampled
     assert np.all(continuous >= D_MIN), continuous

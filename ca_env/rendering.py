@@ -1,0 +1,786 @@
+"""Drawing the swarm: RGB frames, avoid-set overlays, GIFs and separation plots.
+
+Everything here renders off-screen with matplotlib's Agg canvas on a private
+:class:`matplotlib.figure.Figure`; pyplot (and its global state) is only touched in the
+optional ``human`` mode of :class:`Renderer`.
+
+Conventions follow :mod:`ca_env.dynamics`: positions are ``(N, 2)`` m, relative quantities
+of neighbour ``j`` seen from vehicle ``i`` are ``x_j - x_i``.
+
+* :class:`Renderer` draws one frame per call (used by :meth:`ca_env.SwarmEnv.render`).
+* :class:`AvoidSetOverlay` and :func:`avoid_set_overlay` show which vehicles the shield
+  overrides and the avoid sets that triggered it (the paper's Fig. 6(b)); the polygons come
+  from the pure helpers :func:`capsule_polygon` (many-vehicle and robust laws, Sec. IV-B)
+  and :func:`two_vehicle_polygon` (Sec. III, eqs. (14)-(17)).
+* :func:`save_gif` and :func:`record_episode` make animations.
+* :func:`pairwise_separation_series` and :func:`plot_separation` make the separation-vs-time
+  plots of the paper's Figs. 7 and 9.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+#: Vehicle colours: matplotlib's tab10 without red, pink or grey, which are kept for the
+#: shield (red = shielded) and for goal lines.
+_PALETTE = np.array(
+    [
+        (0.122, 0.467, 0.706),  # blue
+        (1.000, 0.498, 0.055),  # orange
+        (0.173, 0.627, 0.173),  # green
+        (0.580, 0.404, 0.741),  # purple
+        (0.549, 0.337, 0.294),  # brown
+        (0.737, 0.741, 0.133),  # olive
+        (0.090, 0.745, 0.812),  # cyan
+        (0.000, 0.000, 0.502),  # navy
+    ]
+)
+_SHIELD_RED = np.array([0.85, 0.05, 0.05])
+_LAWS = ("none", "two-vehicle", "many-vehicle", "robust")
+
+
+def _vehicle_colors(n: int) -> np.ndarray:
+    """``(n, 3)`` RGB colours, cycling through :data:`_PALETTE`."""
+    return _PALETTE[np.arange(n) % len(_PALETTE)]
+
+
+# ----------------------------------------------------------------------------------------
+# Avoid-set polygons and the overlay
+# ----------------------------------------------------------------------------------------
+
+
+@dataclass
+class AvoidSetOverlay:
+    """Extra drawing for a frame: what the shield is doing.
+
+    Attributes:
+        active: ``(N,)`` bool, vehicles whose acceleration the shield overrides; they are
+            drawn with a red dot and a red keepout circle (the paper's Fig. 6(b)).
+        regions: polygons, each ``(M, 2)`` in world coordinates (m), shaded translucent red.
+            For a pair ``(i, j)`` the region is the avoid set in relative-position space,
+            centred on vehicle ``i``: the positions of ``j`` that make ``i`` evade.
+        threat_pairs: ``(P, 2)`` int pairs ``(i, j)`` in conflict, joined by thin red lines.
+        law: name of the law the regions belong to (for the title), optional.
+    """
+
+    active: np.ndarray
+    regions: list[np.ndarray] = field(default_factory=list)
+    threat_pairs: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), dtype=np.int64))
+    law: str | None = None
+
+    def __post_init__(self) -> None:
+        self.active = np.asarray(self.active, dtype=bool).reshape(-1)
+        self.regions = [np.asarray(r, dtype=float).reshape(-1, 2) for r in self.regions]
+        self.threat_pairs = np.asarray(self.threat_pairs, dtype=np.int64).reshape(-1, 2)
+
+
+def _capsule_polygons(a: np.ndarray, b: np.ndarray, radius: np.ndarray, n: int) -> np.ndarray:
+    """Batched capsules around segments ``[a, b]``: ``(P, 2), (P, 2), (P,) -> (P, 2 n + 2, 2)``.
+
+    Counter-clockwise: the half circle around ``b`` (the far cap), then the one around ``a``.
+    A zero-length segment gives a circle (direction +x).
+    """
+    along = b - a
+    length = np.linalg.norm(along, axis=-1)
+    base = np.where(length > 1e-12, np.arctan2(along[:, 1], along[:, 0]), 0.0)
+    half = np.linspace(-0.5 * np.pi, 0.5 * np.pi, n + 1)
+    far = base[:, None] + half[None, :]
+    near = far + np.pi
+    r = radius[:, None, None]
+    far_points = b[:, None, :] + r * np.stack([np.cos(far), np.sin(far)], axis=-1)
+    near_points = a[:, None, :] + r * np.stack([np.cos(near), np.sin(near)], axis=-1)
+    return np.concatenate([far_points, near_points], axis=1)
+
+
+def capsule_polygon(center, start_rel, end_rel, radius: float, n: int = 24) -> np.ndarray:
+    """Polygon of a capsule: all points within ``radius`` of a segment.
+
+    The segment runs from ``center + start_rel`` to ``center + end_rel``; this is the shape
+    of the many-vehicle avoid set ``A_ij`` (:func:`shield.many_vehicle.capsule_segment`),
+    drawn around vehicle ``i`` at ``center``.
+
+    Args:
+        center: ``(2,)`` m.
+        start_rel, end_rel: ``(2,)`` segment ends relative to ``center``, m.
+        radius: capsule radius, m (> 0).
+        n: segments per half circle (>= 2).
+
+    Returns:
+        ``(2 n + 2, 2)`` vertices, counter-clockwise, every one exactly ``radius`` from the
+        segment. A zero-length segment gives a circle.
+    """
+    if not (np.isfinite(radius) and radius > 0):
+        raise ValueError(f"capsule radius must be finite and > 0, got {radius!r}")
+    if int(n) < 2:
+        raise ValueError(f"n must be >= 2, got {n!r}")
+    center = np.asarray(center, dtype=float).reshape(2)
+    a = center + np.asarray(start_rel, dtype=float).reshape(2)
+    b = center + np.asarray(end_rel, dtype=float).reshape(2)
+    return _capsule_polygons(a[None], b[None], np.array([float(radius)]), int(n))[0]
+
+
+def two_vehicle_polygon(center, relative_velocity, d_min: float, alpha: float, n: int = 32) -> np.ndarray:
+    """Polygon of the two-vehicle avoid set (Sec. III-B), centred on vehicle ``i``.
+
+    In the rotated frame of the corrected eq. (14) (relative velocity ``(0, -v)``, so
+    ``y > 0`` is upstream, where ``j`` comes from) the boundary is eqs. (15)-(16),
+    :func:`shield.two_vehicle.boundary_point`, for ``theta0`` in ``[0, theta_c]``
+    (eq. (17), :func:`shield.two_vehicle.critical_angle`), mirrored about the y axis and
+    closed by the keepout arc ``|p| = d_min`` for ``y < 0``. It is rotated back by
+    ``+phi = two_vehicle.rotation_angle(relative_velocity)`` and translated to ``center``.
+
+    Head-on with ``v^2 <= 2 d_min alpha`` the tip is at the stopping distance
+    ``d_min + v^2 / (2 alpha)`` upstream; faster it is ``v sqrt(2 d_min / alpha)``.
+
+    Args:
+        center: ``(2,)`` position of vehicle ``i``, m.
+        relative_velocity: ``(2,)`` ``v_j - v_i``, m/s.
+        d_min: keepout radius, m (> 0).
+        alpha: relative acceleration authority, m/s^2 (> 0); ``a_max_i`` for the paper's
+            equations as printed (only ``i`` evades), ``a_i + a_j`` for the cooperative set.
+        n: points per side of the boundary (>= 3).
+
+    Returns:
+        ``(M, 2)`` vertices in world coordinates, counter-clockwise: the positions of ``j``
+        for which ``i`` must evade.
+    """
+    from shield import two_vehicle
+
+    if not (np.isfinite(d_min) and d_min > 0):
+        raise ValueError(f"d_min must be finite and > 0, got {d_min!r}")
+    if not (np.isfinite(alpha) and alpha > 0):
+        raise ValueError(f"alpha must be finite and > 0, got {alpha!r}")
+    n = int(n)
+    if n < 3:
+        raise ValueError(f"n must be >= 3, got {n!r}")
+    center = np.asarray(center, dtype=float).reshape(2)
+    velocity = np.asarray(relative_velocity, dtype=float).reshape(2)
+    speed = float(np.hypot(*velocity))
+    theta_c = float(two_vehicle.critical_angle(speed, d_min, alpha))
+    theta = np.linspace(0.0, theta_c, n)
+    right = np.asarray(two_vehicle.boundary_point(theta, speed, d_min, alpha), dtype=float).reshape(n, 2)
+    # The two sides meet on the axis at theta_c (x(theta_c) = 0 in both regimes of eq. (17)),
+    # so the mirrored side starts one point lower.
+    left = right[-2::-1] * np.array([-1.0, 1.0])
+    arc = np.linspace(np.pi, 2.0 * np.pi, 2 * (n // 2) + 1)[1:-1]  # odd count: includes the far point
+    bottom = d_min * np.stack([np.cos(arc), np.sin(arc)], axis=-1)
+    rotated = np.concatenate([right, left, bottom])
+    phi = float(two_vehicle.rotation_angle(velocity))
+    c, s = math.cos(phi), math.sin(phi)
+    back = rotated @ np.array([[c, s], [-s, c]])  # rows times R(+phi)^T
+    return center + back
+
+
+def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance from points ``p`` to segments ``[a, b]``, all ``(..., 2)`` -> ``(...)``."""
+    along = b - a
+    length_sq = np.sum(along * along, axis=-1)
+    s = np.sum((p - a) * along, axis=-1) / np.where(length_sq > 1e-24, length_sq, 1.0)
+    s = np.clip(np.where(length_sq > 1e-24, s, 0.0), 0.0, 1.0)
+    return np.linalg.norm(p - (a + s[..., None] * along), axis=-1)
+
+
+def _threatening_pairs(positions, velocities, a_max, active, d_min, dt, law) -> np.ndarray:
+    """Default pairs ``(i, j)`` for :func:`avoid_set_overlay`: threats of the active vehicles.
+
+    Two-vehicle law: every other vehicle. Capsule laws: every ``j`` inside the capsule of
+    radius ``d_min + |v_ij| dt`` (the paper's margin; the shield's own margin may be larger),
+    or, if there is none, the nearest neighbour.
+    """
+    from shield import many_vehicle
+
+    n = positions.shape[0]
+    rows = np.flatnonzero(active)
+    if n < 2 or rows.size == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    others = ~np.eye(n, dtype=bool)[rows]
+    if law == "two-vehicle":
+        mask = others
+    else:
+        p = positions[None, :, :] - positions[rows, None, :]
+        v = velocities[None, :, :] - velocities[rows, None, :]
+        length = many_vehicle.avoid_length(v, velocities[rows, None, :], a_max[rows, None])
+        start, end = many_vehicle.capsule_segment(v, length)
+        radius = d_min + np.linalg.norm(v, axis=-1) * dt
+        mask = (_segment_distance(p, start, end) <= radius * (1.0 + 1e-9)) & others
+        distance = np.where(others, np.linalg.norm(p, axis=-1), np.inf)
+        nearest = np.zeros_like(mask)
+        nearest[np.arange(rows.size), np.argmin(distance, axis=-1)] = True
+        mask = np.where(mask.any(axis=-1, keepdims=True), mask, nearest)
+    i, j = np.nonzero(mask)
+    return np.stack([rows[i], j], axis=-1).astype(np.int64)
+
+
+def avoid_set_overlay(state, config, law: str, active, pairs=None, n: int | None = None) -> AvoidSetOverlay:
+    """An :class:`AvoidSetOverlay` showing the avoid sets of the shielded vehicles.
+
+    For every pair ``(i, j)`` the region is ``A_ij`` in relative-position space, drawn
+    around vehicle ``i`` (the positions of ``j`` that make ``i`` evade):
+
+    * ``"many-vehicle"`` and ``"robust"``: the capsule of radius ``d_min`` around
+      ``many_vehicle.capsule_segment(v_ij, many_vehicle.avoid_length(v_ij, v_i, a_max_i))``;
+    * ``"two-vehicle"``: :func:`two_vehicle_polygon` with ``alpha = a_max_i``;
+    * ``"none"``: no regions.
+
+    The regions use the nominal ``d_min`` without the sampled-data margin the shields add.
+
+    Args:
+        state: a :class:`ca_env.PhysicalState` (``positions``, ``velocities``, ``a_max``).
+        config: the :class:`ca_env.EnvConfig` (``d_min``, ``dt``).
+        law: ``"two-vehicle"``, ``"many-vehicle"``, ``"robust"`` or ``"none"``.
+        active: ``(N,)`` bool, the shielded vehicles (e.g. ``ShieldResult.active``).
+        pairs: optional ``(P, 2)`` int pairs ``(i, j)`` to draw, exactly. By default, to keep
+            frames readable, only active vehicles get regions, one per threatening
+            neighbour: every other vehicle for the two-vehicle law; for the capsule laws
+            every ``j`` inside ``i``'s capsule grown by ``|v_ij| dt``, else the nearest one.
+        n: polygon resolution (default: that of :func:`capsule_polygon` or
+            :func:`two_vehicle_polygon`).
+
+    Returns:
+        The overlay; its ``threat_pairs`` are the pairs drawn.
+    """
+    if law not in _LAWS:
+        raise ValueError(f"unknown shield law {law!r}; choose one of {list(_LAWS)}")
+    positions = np.asarray(state.positions, dtype=float)
+    velocities = np.asarray(state.velocities, dtype=float)
+    count = positions.shape[0]
+    a_max = np.broadcast_to(np.asarray(getattr(state, "a_max", config.a_max_array), dtype=float), (count,))
+    active = np.asarray(active, dtype=bool).reshape(-1)
+    if active.shape != (count,):
+        raise ValueError(f"active has {active.size} entries but the state has {count} vehicles")
+    if law == "none":
+        return AvoidSetOverlay(active=active, law=law)
+    if pairs is None:
+        pairs = _threatening_pairs(positions, velocities, a_max, active, config.d_min, config.dt, law)
+    else:
+        pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+        if pairs.size and (pairs.min() < 0 or pairs.max() >= count or np.any(pairs[:, 0] == pairs[:, 1])):
+            raise ValueError(f"pairs must be (i, j) with i != j in [0, {count}), got {pairs.tolist()}")
+    if pairs.shape[0] == 0:
+        return AvoidSetOverlay(active=active, law=law)
+    i, j = pairs[:, 0], pairs[:, 1]
+    relative_velocity = velocities[j] - velocities[i]
+    if law == "two-vehicle":
+        regions = [
+            two_vehicle_polygon(positions[a], relative_velocity[k], config.d_min, a_max[a], n=32 if n is None else n)
+            for k, a in enumerate(i)
+        ]
+    else:
+        from shield import many_vehicle
+
+        length = many_vehicle.avoid_length(relative_velocity, velocities[i], a_max[i])
+        start, end = many_vehicle.capsule_segment(relative_velocity, length)
+        radius = np.full(len(i), float(config.d_min))
+        polygons = _capsule_polygons(positions[i] + start, positions[i] + end, radius, 24 if n is None else int(n))
+        regions = list(polygons)
+    return AvoidSetOverlay(active=active, regions=regions, threat_pairs=pairs, law=law)
+
+
+# ----------------------------------------------------------------------------------------
+# Frames
+# ----------------------------------------------------------------------------------------
+
+
+def _interactive_backends() -> set[str]:
+    try:
+        from matplotlib.backends import BackendFilter, backend_registry
+
+        return {b.lower() for b in backend_registry.list_builtin(BackendFilter.INTERACTIVE)}
+    except ImportError:  # matplotlib < 3.9
+        from matplotlib import rcsetup
+
+        return {b.lower() for b in rcsetup.interactive_bk}
+
+
+class Renderer:
+    """Draws frames of one swarm with matplotlib, reusing one figure.
+
+    Each frame shows, with one colour per vehicle:
+
+    * vehicles as dots, each inside a **keepout circle of radius d_min / 2**, so two circles
+      touch exactly when the vehicles are ``d_min`` apart and overlap on a separation
+      violation;
+    * velocity arrows (length: the distance covered in ``arrow_time`` seconds);
+    * goals as small crosses, with a faint line from each vehicle to its goal;
+    * short trails of recent positions;
+    * a title with the time, when given, and the number of shielded vehicles;
+    * an optional :class:`AvoidSetOverlay`: shielded vehicles get a red dot and a red
+      keepout circle, avoid-set regions are shaded translucent red and threat pairs joined
+      by thin red dashed lines.
+
+    The axis limits are fixed for an episode, so frames do not jump: a square around the
+    bounding box of the positions and goals of the first state drawn, padded. They are
+    recomputed when a new episode is detected (a trail of length 1, or shorter than the
+    previous one, as :meth:`ca_env.SwarmEnv.render` passes after ``reset``) or after
+    :meth:`reset_limits`.
+
+    Args:
+        config: the :class:`ca_env.EnvConfig` (``d_min``, ``scenario``, ``n_agents``).
+        human: draw into an on-screen matplotlib window (needs an interactive backend,
+            else ``RuntimeError``); :meth:`draw` still returns the frame.
+        size_px: frame width and height in pixels.
+        dpi: figure resolution (sets the size of text and markers relative to the frame).
+        arrow_time: velocity arrows show the displacement over this many seconds.
+    """
+
+    def __init__(self, config, human: bool = False, size_px: int = 480, dpi: int = 100, arrow_time: float = 1.0):
+        if int(size_px) < 64:
+            raise ValueError(f"size_px must be >= 64, got {size_px!r}")
+        self.config = config
+        self.human = bool(human)
+        self.size_px = int(size_px)
+        self.dpi = int(dpi)
+        self.arrow_time = float(arrow_time)
+        self.d_min = float(config.d_min)
+        self.limits: tuple[float, float, float, float] | None = None
+        self._figure = None
+        self._n = None
+        self._last_trail_length = 0
+        if self.human:
+            self._check_human()
+
+    # -- set-up ---------------------------------------------------------------------------
+
+    def _check_human(self) -> None:
+        import matplotlib
+
+        backend = matplotlib.get_backend().lower()
+        if backend not in _interactive_backends():
+            raise RuntimeError(
+                f"render_mode='human' needs an interactive matplotlib backend (e.g. TkAgg, QtAgg) and a display, "
+                f"but the backend is {backend!r}; use render_mode='rgb_array' and save frames with "
+                f"ca_env.rendering.save_gif instead"
+            )
+
+    def reset_limits(self) -> None:
+        """Recompute the axis limits from the next state drawn."""
+        self.limits = None
+
+    def _compute_limits(self, positions: np.ndarray, goals: np.ndarray) -> tuple[float, float, float, float]:
+        points = np.concatenate([positions, goals])
+        points = points[np.all(np.isfinite(points), axis=-1)]
+        if points.size == 0:
+            points = np.zeros((1, 2))
+        low, high = points.min(axis=0), points.max(axis=0)
+        middle = 0.5 * (low + high)
+        half = 0.5 * float(np.max(high - low))
+        half = max(half + max(1.5 * self.d_min, 0.08 * half), 2.0 * self.d_min)
+        return (middle[0] - half, middle[0] + half, middle[1] - half, middle[1] + half)
+
+    def _build(self, n: int) -> None:
+        from matplotlib.collections import EllipseCollection, LineCollection, PolyCollection
+
+        if self._figure is not None:
+            self._close_figure()
+        inches = self.size_px / self.dpi
+        if self.human:
+            import matplotlib.pyplot as plt
+
+            figure = plt.figure(figsize=(inches, inches), dpi=self.dpi)
+            plt.ion()
+            plt.show(block=False)
+        else:
+            from matplotlib.backends.backend_agg import FigureCanvasAgg
+            from matplotlib.figure import Figure
+
+            figure = Figure(figsize=(inches, inches), dpi=self.dpi)
+            FigureCanvasAgg(figure)
+        axes = figure.add_axes((0.12, 0.09, 0.84, 0.84))
+        axes.set_aspect("equal", adjustable="box")
+        axes.set_xlabel("x (m)", fontsize=8, labelpad=1)
+        axes.set_ylabel("y (m)", fontsize=8, labelpad=1)
+        axes.tick_params(labelsize=7, pad=1)
+        axes.grid(True, linewidth=0.3, alpha=0.4)
+
+        colors = _vehicle_colors(n)
+        zeros = np.zeros((n, 2))
+        self._colors = colors
+        self._face = np.concatenate([colors, np.full((n, 1), 0.10)], axis=1)
+        self._edge = np.concatenate([colors, np.full((n, 1), 0.75)], axis=1)
+
+        self._regions = PolyCollection([], facecolors=(0.9, 0.1, 0.1, 0.16), edgecolors=(0.8, 0.0, 0.0, 0.45),
+                                       linewidths=0.6, zorder=1.0)
+        self._goal_lines = LineCollection([], colors=(0.4, 0.4, 0.4, 0.25), linewidths=0.7, zorder=1.2)
+        self._trails = LineCollection([], colors=colors, linewidths=1.1, alpha=0.55, zorder=1.5)
+        self._keepout = EllipseCollection(
+            np.full(n, self.d_min), np.full(n, self.d_min), np.zeros(n), units="xy",
+            offsets=zeros, offset_transform=axes.transData,
+            facecolors=self._face, edgecolors=self._edge, linewidths=0.8, zorder=2.0,
+        )
+        self._threats = LineCollection([], colors=[_SHIELD_RED], linewidths=0.8, linestyles="--", zorder=2.5)
+        for collection in (self._regions, self._goal_lines, self._trails, self._keepout, self._threats):
+            axes.add_collection(collection, autolim=False)
+        self._goals = axes.scatter(zeros[:, 0], zeros[:, 1], s=28, marker="x", c=colors, linewidths=1.0, zorder=1.8)
+        self._arrows = axes.quiver(
+            zeros[:, 0], zeros[:, 1], zeros[:, 0], zeros[:, 1], angles="xy", scale_units="xy",
+            scale=1.0 / self.arrow_time, width=0.004, headwidth=3.5, headlength=4.0, color="0.15", zorder=3.0,
+        )
+        self._dots = axes.scatter(zeros[:, 0], zeros[:, 1], s=14, c=colors, edgecolors="none", zorder=4.0)
+        self._title = axes.set_title("", fontsize=9, pad=4)
+        # Blitting: everything that changes between frames is "animated" (skipped by
+        # canvas.draw()); the static rest (axes, ticks, grid) is drawn once per episode into
+        # a background that each frame restores before drawing the dynamic artists on top.
+        self._dynamic = [self._regions, self._goal_lines, self._trails, self._goals, self._keepout,
+                         self._threats, self._arrows, self._dots, self._title]
+        for artist in self._dynamic:
+            artist.set_animated(True)
+        self._background = None
+        if self.human:  # a resized window invalidates the saved background
+            figure.canvas.mpl_connect("resize_event", lambda event: setattr(self, "_background", None))
+        self._figure, self._axes, self._n = figure, axes, n
+
+    # -- drawing --------------------------------------------------------------------------
+
+    def draw(self, state, trail=None, overlay=None, time: float | None = None, title: str | None = None) -> np.ndarray:
+        """Draw one frame.
+
+        Args:
+            state: a :class:`ca_env.PhysicalState` (``positions``, ``velocities``, ``goals``).
+            trail: ``(T, N, 2)`` recent positions, oldest first (``None``: no trails).
+            overlay: an :class:`AvoidSetOverlay` (or any object with ``active``, ``regions``
+                and optionally ``threat_pairs``), or ``None``.
+            time: simulation time, s, shown in the title when given.
+            title: text replacing the default title prefix (scenario and N).
+
+        Returns:
+            ``(size_px, size_px, 3)`` uint8 RGB frame.
+        """
+        positions = np.asarray(state.positions, dtype=float)
+        velocities = np.asarray(state.velocities, dtype=float)
+        goals = np.asarray(state.goals, dtype=float)
+        n = positions.shape[0]
+        for name, array in (("positions", positions), ("velocities", velocities), ("goals", goals)):
+            if array.shape != (n, 2):
+                raise ValueError(f"state.{name} has shape {array.shape}, expected ({n}, 2)")
+        trail = None if trail is None else np.asarray(trail, dtype=float)
+        if trail is not None and (trail.ndim != 3 or trail.shape[1:] != (n, 2)):
+            raise ValueError(f"trail has shape {trail.shape}, expected (T, {n}, 2)")
+        trail_length = 0 if trail is None else trail.shape[0]
+        if trail is not None and (trail_length == 1 or trail_length < self._last_trail_length):
+            self.limits = None  # a new episode
+        self._last_trail_length = trail_length
+        if self._figure is None or self._n != n:
+            self._build(n)
+        if self.limits is None:
+            self.limits = self._compute_limits(positions, goals)
+            self._axes.set_xlim(self.limits[0], self.limits[1])
+            self._axes.set_ylim(self.limits[2], self.limits[3])
+            self._background = None
+
+        self._dots.set_offsets(positions)
+        self._keepout.set_offsets(positions)
+        self._goals.set_offsets(goals)
+        self._goal_lines.set_segments(np.stack([positions, goals], axis=1))
+        self._arrows.set_offsets(positions)
+        self._arrows.set_UVC(velocities[:, 0], velocities[:, 1])
+        self._trails.set_segments(np.swapaxes(trail, 0, 1) if trail_length > 1 else [])
+
+        face, edge, dots = self._face.copy(), self._edge.copy(), self._colors.copy()
+        regions, threat_segments, shielded = [], [], None
+        if overlay is not None:
+            active = np.asarray(getattr(overlay, "active", np.zeros(n, dtype=bool)), dtype=bool).reshape(-1)
+            if active.shape != (n,):
+                raise ValueError(f"overlay.active has {active.size} entries, expected {n}")
+            face[active] = np.append(_SHIELD_RED, 0.28)
+            edge[active] = np.append(_SHIELD_RED, 1.0)
+            dots[active] = _SHIELD_RED
+            shielded = int(active.sum())
+            regions = [np.asarray(r, dtype=float).reshape(-1, 2) for r in getattr(overlay, "regions", [])]
+            pairs = np.asarray(getattr(overlay, "threat_pairs", np.zeros((0, 2))), dtype=np.int64).reshape(-1, 2)
+            if pairs.size:
+                pairs = np.unique(np.sort(pairs, axis=1), axis=0)  # (i, j) and (j, i): one line
+                threat_segments = np.stack([positions[pairs[:, 0]], positions[pairs[:, 1]]], axis=1)
+        self._keepout.set_facecolor(face)
+        self._keepout.set_edgecolor(edge)
+        self._dots.set_facecolor(dots)
+        self._regions.set_verts(regions)
+        self._threats.set_segments(threat_segments)
+
+        parts = [title if title is not None else f"{self.config.scenario}, N = {n}"]
+        if time is not None:
+            parts.append(f"t = {time:6.2f} s")
+        if shielded is not None:
+            parts.append(f"shielded {shielded}/{n}")
+        self._title.set_text("   ".join(parts))
+        return self._render()
+
+    def _render(self) -> np.ndarray:
+        figure = self._figure
+        canvas = figure.canvas
+        if self._background is None:
+            canvas.draw()
+            self._background = canvas.copy_from_bbox(figure.bbox)
+        else:
+            canvas.restore_region(self._background)
+        for artist in self._dynamic:
+            figure.draw_artist(artist)
+        frame = np.asarray(canvas.buffer_rgba())[..., :3].copy()
+        if self.human:
+            canvas.blit(figure.bbox)
+            canvas.flush_events()
+        return frame
+
+    def _close_figure(self) -> None:
+        if self._figure is not None and self.human:
+            import matplotlib.pyplot as plt
+
+            plt.close(self._figure)
+        self._figure = None
+        self._n = None
+
+    def close(self) -> None:
+        """Release the figure (closes the window in human mode)."""
+        self._close_figure()
+        self.limits = None
+        self._last_trail_length = 0
+
+
+# ----------------------------------------------------------------------------------------
+# Animations
+# ----------------------------------------------------------------------------------------
+
+
+def _checked_path(path, suffix: str) -> Path:
+    path = Path(path)
+    if path.suffix.lower() != suffix:
+        raise ValueError(f"path must end in {suffix}, got {str(path)!r}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def save_gif(frames: Sequence[np.ndarray], path, fps: float = 20) -> Path:
+    """Write ``frames`` as a looping animated GIF with Pillow.
+
+    Args:
+        frames: non-empty list of ``(H, W, 3)`` uint8 RGB frames, all the same shape.
+        path: output file; must end in ``.gif``; parent folders are created.
+        fps: frames per second (> 0). GIF stores delays in 10 ms units, so the rate is
+            rounded accordingly.
+
+    Returns:
+        The path written.
+
+    Raises:
+        ValueError: no frames, a bad frame, mismatched shapes, a bad ``fps`` or a path not
+            ending in ``.gif``.
+
+    Note: Pillow merges consecutive identical frames into one longer frame.
+    """
+    from PIL import Image
+
+    frames = list(frames)
+    if not frames:
+        raise ValueError("save_gif needs at least one frame, got none")
+    if not (np.isfinite(fps) and fps > 0):
+        raise ValueError(f"fps must be > 0, got {fps!r}")
+    shape = np.asarray(frames[0]).shape
+    for k, frame in enumerate(frames):
+        frame = np.asarray(frame)
+        if frame.ndim != 3 or frame.shape[-1] != 3 or frame.dtype != np.uint8:
+            raise ValueError(f"frame {k} must be an (H, W, 3) uint8 array, got shape {frame.shape} dtype {frame.dtype}")
+        if frame.shape != shape:
+            raise ValueError(f"frame {k} has shape {frame.shape}, but frame 0 has {shape}")
+    path = _checked_path(path, ".gif")
+    images = [Image.fromarray(np.ascontiguousarray(frame)) for frame in frames]
+    duration = max(10, int(round(100.0 / fps)) * 10)
+    images[0].save(path, format="GIF", save_all=True, append_images=images[1:], duration=duration, loop=0)
+    return path
+
+
+def record_episode(env, policy, path, max_frames: int = 400, seed: int | None = None,
+                   frame_every: int = 2) -> dict[str, Any]:
+    """Run one episode, render it every ``frame_every`` steps and save a GIF.
+
+    Only ``reset``, ``step``, ``render`` and ``agents`` of the env are used, so PettingZoo
+    wrappers (e.g. a shield wrapper) work. The episode runs to its end; after
+    ``max_frames`` frames no more are rendered. The first and the last state are always
+    drawn (if the frame budget allows). The GIF plays in real time, at
+    ``env.metadata["render_fps"] / frame_every`` frames per second.
+
+    Args:
+        env: a PettingZoo parallel env created with ``render_mode="rgb_array"``.
+        policy: an object with ``act(observations) -> actions`` (dicts keyed by agent).
+        path: GIF path (must end in ``.gif``).
+        max_frames: most frames to keep (>= 1).
+        seed: passed to ``env.reset``.
+        frame_every: render every this many steps (>= 1).
+
+    Returns:
+        ``{"path", "frames", "steps", "infos"}``: the GIF path, the number of frames, the
+        number of steps, and the list of per-step info dicts (``infos[0]`` from ``reset``).
+        With the :class:`ca_env.SwarmEnv` infos, also ``"min_separation"`` (m, over the
+        episode), ``"cost"`` (summed over agents and steps) and ``"goals_reached"``.
+
+    Raises:
+        ValueError: bad arguments, or an env that does not return RGB frames.
+    """
+    if int(max_frames) < 1 or int(frame_every) < 1:
+        raise ValueError(f"max_frames and frame_every must be >= 1, got {max_frames!r} and {frame_every!r}")
+    path = Path(path)
+    if path.suffix.lower() != ".gif":
+        raise ValueError(f"path must end in .gif, got {str(path)!r}")
+
+    def render() -> np.ndarray:
+        frame = env.render()
+        if not isinstance(frame, np.ndarray) or frame.ndim != 3:
+            raise ValueError("env.render() did not return an RGB array; create the env with render_mode='rgb_array'")
+        return frame
+
+    observations, info = env.reset(seed=seed)
+    infos = [info]
+    frames = [render()]
+    steps = 0
+    rendered_last = True
+    while env.agents:
+        observations, _, _, _, info = env.step(policy.act(observations))
+        infos.append(info)
+        steps += 1
+        rendered_last = False
+        if steps % int(frame_every) == 0 and len(frames) < int(max_frames):
+            frames.append(render())
+            rendered_last = True
+    if not rendered_last and len(frames) < int(max_frames):
+        frames.append(render())
+    save_gif(frames, path, fps=max(1.0, _env_fps(env) / int(frame_every)))
+    summary: dict[str, Any] = {"path": path, "frames": len(frames), "steps": steps, "infos": infos}
+    try:
+        step_infos = infos[1:] or infos
+        summary["min_separation"] = float(min(d["min_separation"] for i in step_infos for d in i.values()))
+        summary["cost"] = float(sum(d["cost"] for i in infos[1:] for d in i.values()))
+        summary["goals_reached"] = int(sum(bool(d["reached"]) for d in infos[-1].values()))
+    except (KeyError, TypeError, AttributeError, ValueError):
+        pass
+    return summary
+
+
+def _env_fps(env) -> float:
+    metadata = getattr(env, "metadata", None) or {}
+    try:
+        fps = float(metadata.get("render_fps", 20))
+    except (TypeError, ValueError):
+        fps = 20.0
+    return fps if np.isfinite(fps) and fps > 0 else 20.0
+
+
+# ----------------------------------------------------------------------------------------
+# Separation plots
+# ----------------------------------------------------------------------------------------
+
+
+def pair_indices(n_agents: int) -> np.ndarray:
+    """``(P, 2)`` pairs ``(i, j)``, ``i < j``, in the column order of
+    :func:`pairwise_separation_series` (row-major upper triangle, ``P = N (N - 1) / 2``)."""
+    i, j = np.triu_indices(int(n_agents), k=1)
+    return np.stack([i, j], axis=-1)
+
+
+def pairwise_separation_series(position_history) -> np.ndarray:
+    """Centre distances of every pair over time.
+
+    Args:
+        position_history: ``(T, N, 2)`` positions, m.
+
+    Returns:
+        ``(T, P)`` distances, m, for the pairs ``i < j`` of :func:`pair_indices`
+        (``(0, 1), (0, 2), ..., (1, 2), ...``).
+    """
+    history = np.asarray(position_history, dtype=float)
+    if history.ndim != 3 or history.shape[-1] != 2:
+        raise ValueError(f"position_history must have shape (T, N, 2), got {history.shape}")
+    i, j = np.triu_indices(history.shape[1], k=1)
+    delta = history[:, j, :] - history[:, i, :]
+    return np.sqrt(np.sum(delta * delta, axis=-1))
+
+
+def plot_separation(times, pair_distances, d_min: float, path, title: str | None = None,
+                    labels: Sequence[str] | None = None, max_pairs: int = 200) -> Path:
+    """Separation distance of every pair against time, with a ``d_min`` line (Figs. 7, 9).
+
+    With more than ``max_pairs`` pairs only those that ever come within ``3 d_min`` are
+    drawn (thin), plus the minimum over *all* pairs at each time as a bold black line; the
+    legend says how many pairs are shown.
+
+    Args:
+        times: ``(T,)`` s.
+        pair_distances: ``(T, P)`` m (e.g. from :func:`pairwise_separation_series`); ``(T,)``
+            is one pair.
+        d_min: minimum separation, m, drawn as a red dashed line.
+        path: output PNG (must end in ``.png``); parent folders are created.
+        title: plot title.
+        labels: ``P`` pair names for the legend, used when all pairs are drawn and
+            ``P <= 12``.
+        max_pairs: above this many pairs, draw only the close ones.
+
+    Returns:
+        The path written.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.collections import LineCollection
+    from matplotlib.figure import Figure
+
+    times = np.asarray(times, dtype=float).reshape(-1)
+    distances = np.asarray(pair_distances, dtype=float)
+    if distances.ndim == 1:
+        distances = distances[:, None]
+    if distances.ndim != 2 or distances.shape[0] != times.shape[0]:
+        raise ValueError(f"pair_distances has shape {distances.shape}, expected ({times.shape[0]}, P) to match times")
+    if not (np.isfinite(d_min) and d_min > 0):
+        raise ValueError(f"d_min must be finite and > 0, got {d_min!r}")
+    if labels is not None and len(labels) != distances.shape[1]:
+        raise ValueError(f"got {len(labels)} labels for {distances.shape[1]} pairs")
+    path = _checked_path(path, ".png")
+    total = distances.shape[1]
+
+    figure = Figure(figsize=(7.0, 4.0), dpi=110)
+    FigureCanvasAgg(figure)
+    axes = figure.add_subplot()
+    finite = np.where(np.isfinite(distances), distances, np.nan)
+    few = total <= max_pairs
+    if few:
+        shown = np.arange(total)
+    else:
+        with np.errstate(invalid="ignore"):
+            shown = np.flatnonzero(np.nanmin(np.where(np.isnan(finite), np.inf, finite), axis=0) < 3.0 * d_min)
+    if few and labels is not None and total <= 12:
+        for k in shown:
+            axes.plot(times, finite[:, k], linewidth=1.2, label=str(labels[k]))
+    elif shown.size:
+        colors = _vehicle_colors(shown.size) if shown.size <= 12 else None
+        segments = [np.stack([times, finite[:, k]], axis=-1) for k in shown]
+        lines = LineCollection(segments, colors=colors if colors is not None else "tab:blue",
+                               linewidths=1.0 if shown.size <= 12 else 0.6,
+                               alpha=1.0 if shown.size <= 12 else 0.35)
+        what = f"{total} pair{'s' if total != 1 else ''}" if few else f"{shown.size} of {total} pairs (within 3 d_min)"
+        lines.set_label(what)
+        axes.add_collection(lines)
+    if total and not few:
+        with np.errstate(invalid="ignore"):
+            envelope = np.nanmin(np.where(np.isnan(finite), np.inf, finite), axis=1)
+        axes.plot(times, np.where(np.isfinite(envelope), envelope, np.nan), color="black", linewidth=2.0,
+                  label=f"minimum over all {total} pairs")
+    axes.axhline(d_min, color=_SHIELD_RED, linestyle="--", linewidth=1.3, label=f"d_min = {d_min:g} m")
+
+    drawn = finite[:, shown] if shown.size else np.zeros((0,))
+    top = np.nanmax(drawn) if drawn.size and np.isfinite(np.nanmax(drawn)) else 2.0 * d_min
+    axes.set_xlim(times[0] if times.size else 0.0, times[-1] if times.size > 1 else 1.0)
+    axes.set_ylim(0.0, 1.05 * max(top, 1.5 * d_min))
+    axes.set_xlabel("time (s)")
+    axes.set_ylabel("separation distance (m)")
+    axes.grid(True, linewidth=0.3, alpha=0.5)
+    if title:
+        axes.set_title(title)
+    axes.legend(loc="upper right", fontsize=8)
+    figure.tight_layout()
+    figure.savefig(path, format="png")
+    return path
+
+
+__all__ = [
+    "AvoidSetOverlay", "Renderer", "avoid_set_overlay", "capsule_polygon", "pair_indices",
+    "pairwise_separation_series", "plot_separation", "record_episode", "save_gif", "two_vehicle_polygon",
+]

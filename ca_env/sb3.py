@@ -1,0 +1,473 @@
+"""Stable-Baselines3 adapter: ``B`` copies of the swarm as one ``VecEnv`` of ``B * N`` rows.
+
+Parameter-shared training treats every (copy, agent) pair as one SB3 "environment":
+row ``b * N + i`` is agent ``quad_i`` of copy ``b`` (copy-major). All copies live in one
+:class:`ca_env.core.SwarmCore` and are stepped as arrays; the only per-row Python work
+is building the ``infos`` list that SB3's API requires.
+
+The contract is that of SB3's ``DummyVecEnv`` wrapped in a ``Monitor``:
+
+* ``dones = terminated | truncated``; an episode ends for all ``N`` rows of a copy
+  together, and the finished copies are reset in the same step. Their rows carry
+  ``infos[r]["terminal_observation"]`` (the last observation of the episode) and the
+  returned observation is the first of the next episode.
+* ``infos[r]["TimeLimit.truncated"] = truncated and not terminated`` on every step.
+* At episode end ``infos[r]["episode"] = {"r": return, "l": length, "t": elapsed}`` as
+  SB3's ``Monitor`` writes it, so SB3 algorithms log ``ep_rew_mean``/``ep_len_mean``.
+* Every row carries ``cost``, ``min_separation``, ``goal_distance`` and ``reached``
+  (see :class:`ca_env.SwarmEnv`), and when a shield is used ``shield_active`` (bool)
+  and ``shield_correction`` (``|applied - proposed|``, m/s^2).
+* At episode end the first row of the copy (``b * N``) carries ``episode_stats``:
+  swarm-level safety statistics of that episode (see :meth:`SwarmVecEnv.mean_episode_stats`).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import numbers
+import time
+import warnings
+from collections import deque
+from typing import Any, Mapping
+
+import numpy as np
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
+
+from ca_env.config import EnvConfig
+from ca_env.core import SwarmCore
+from ca_env.env import action_space_for, observation_space_for
+
+#: Number of finished episodes kept in :attr:`SwarmVecEnv.episode_stats_buffer`.
+STATS_WINDOW = 100
+
+EPISODE_STATS_KEYS = (
+    "goals_reached",
+    "violations",
+    "violations_per_1000_agent_steps",
+    "min_separation",
+    "intervention_rate",
+    "mean_correction",
+    "length",
+    "mean_return",
+)
+
+
+def _observe_copies(core: SwarmCore, index: np.ndarray) -> np.ndarray:
+    """Observations ``(len(index), N, D)`` of the copies ``index`` only.
+
+    Runs :meth:`SwarmCore.observe` itself (the one observation implementation) on a
+    shallow view of ``core`` whose batched arrays are restricted to ``index``, so that
+    resetting a few copies does not re-observe the whole batch.
+    """
+    view = copy.copy(core)
+    batch = core.batch_size
+    for name, value in vars(core).items():
+        if isinstance(value, np.ndarray) and value.ndim >= 1 and value.shape[0] == batch:
+            setattr(view, name, value[index])
+    view.batch_size = len(index)
+    return view.observe()
+
+
+class SwarmVecEnv(VecEnv):
+    """``n_envs`` copies of the swarm as an SB3 ``VecEnv`` with one row per (copy, agent).
+
+    Args:
+        config: the environment configuration (shared by every copy).
+        n_envs: number of independent copies ``B``; ``num_envs = B * N``.
+        shield: a law of :data:`shield.LAWS`; ``"none"`` applies the policy's commands.
+        shield_options: keyword options of the law (e.g. ``alpha_mode``).
+        intervention_penalty: reward penalty per m/s^2 of shield correction, >= 0.
+        seed: if given, the first :meth:`reset` seeds copy ``b`` with ``seed + b``
+            (as :meth:`seed` does).
+
+    Observation space: the per-agent ``Box`` of :class:`ca_env.SwarmEnv`; action space
+    ``Box(-1, 1, (2,))``. Observations and rewards are float32, dones bool.
+
+    The running safety statistics of the last :data:`STATS_WINDOW` episodes are kept in
+    :attr:`episode_stats_buffer`; :meth:`mean_episode_stats` averages them for a logger.
+
+    Raises:
+        ValueError: invalid ``n_envs``, unknown shield law, options for law ``"none"``,
+            or a negative / non-finite ``intervention_penalty``.
+    """
+
+    #: Attributes that :meth:`set_attr` refuses to change (they fix the batch layout).
+    READ_ONLY_ATTRIBUTES = frozenset(
+        {"config", "core", "n_envs", "n_agents", "num_envs", "observation_space", "action_space", "shield",
+         "render_mode", "metadata", "episode_stats_buffer"}
+    )
+
+    def __init__(
+        self,
+        config: EnvConfig,
+        n_envs: int = 1,
+        *,
+        shield: str = "none",
+        shield_options: Mapping[str, Any] | None = None,
+        intervention_penalty: float = 0.0,
+        seed: int | None = None,
+    ):
+        import shield as shield_package
+
+        if not isinstance(config, EnvConfig):
+            raise TypeError(f"config must be an EnvConfig, got {type(config).__name__}")
+        if isinstance(n_envs, bool) or not isinstance(n_envs, numbers.Integral) or n_envs < 1:
+            raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
+        if not isinstance(shield, str) or shield not in shield_package.LAWS:
+            raise ValueError(f"unknown shield law {shield!r}; choose one of {list(shield_package.LAWS)}")
+        if shield_options is None:
+            shield_options = {}
+        if not isinstance(shield_options, Mapping):
+            raise ValueError(f"shield_options must be a dict, got {type(shield_options).__name__}")
+        if shield == "none" and shield_options:
+            raise ValueError(f"shield law 'none' takes no options, got {sorted(shield_options)}")
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, numbers.Integral)):
+            raise ValueError(f"seed must be an integer or None, got {seed!r}")
+
+        self.config = config
+        self.n_envs = int(n_envs)
+        self.n_agents = config.n_agents
+        self.shield = shield
+        self.shield_options = dict(shield_options)
+        self.intervention_penalty = intervention_penalty  # validated by the property
+        self.render_mode = config.render_mode
+        self.core = SwarmCore(config, batch_size=self.n_envs)
+        self.episode_stats_buffer: deque[dict[str, float]] = deque(maxlen=STATS_WINDOW)
+
+        super().__init__(self.n_envs * self.n_agents, observation_space_for(config), action_space_for(config))
+
+        self._actions: np.ndarray | None = None
+        self._started = False
+        self._t_start = time.time()
+        self._renderer = None
+        self._trail: deque[np.ndarray] = deque(maxlen=40)
+        self._clear_episode_statistics(np.arange(self.n_envs))
+        if seed is not None:
+            self.seed(int(seed))
+
+    # ------------------------------------------------------------------ properties
+
+    @property
+    def intervention_penalty(self) -> float:
+        """Reward penalty per m/s^2 of shield correction (settable; validated)."""
+        return self._intervention_penalty
+
+    @intervention_penalty.setter
+    def intervention_penalty(self, value: float) -> None:
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, numbers.Real)
+            or not math.isfinite(value)
+            or value < 0
+        ):
+            raise ValueError(f"intervention_penalty must be a finite number >= 0, got {value!r}")
+        self._intervention_penalty = float(value)
+
+    @property
+    def shielded(self) -> bool:
+        """Whether a shield law other than ``"none"`` filters the policy's commands."""
+        return self.shield != "none"
+
+    # ------------------------------------------------------------------ episode statistics
+
+    def _clear_episode_statistics(self, index: np.ndarray) -> None:
+        if not hasattr(self, "_ep_return"):
+            b, n = self.n_envs, self.n_agents
+            self._ep_return = np.zeros((b, n))
+            self._ep_violations = np.zeros(b, dtype=np.int64)
+            self._ep_min_separation = np.full(b, np.inf)
+            self._ep_active = np.zeros(b, dtype=np.int64)
+            self._ep_correction = np.zeros(b)
+        self._ep_return[index] = 0.0
+        self._ep_violations[index] = 0
+        self._ep_min_separation[index] = np.inf
+        self._ep_active[index] = 0
+        self._ep_correction[index] = 0.0
+
+    def mean_episode_stats(self) -> dict[str, float]:
+        """Mean of each ``episode_stats`` entry over the last :data:`STATS_WINDOW` episodes.
+
+        Keys: ``goals_reached`` (fraction of vehicles that reached their goal),
+        ``violations`` (pair-steps closer than ``d_min``), ``violations_per_1000_agent_steps``,
+        ``min_separation`` (m, smallest of the episode), ``intervention_rate`` (fraction of
+        agent-steps the shield overrode), ``mean_correction`` (m/s^2 per agent-step),
+        ``length`` (steps) and ``mean_return`` (per agent). Empty before any episode ended.
+        """
+        if not self.episode_stats_buffer:
+            return {}
+        return {key: float(np.mean([stats[key] for stats in self.episode_stats_buffer])) for key in EPISODE_STATS_KEYS}
+
+    # ------------------------------------------------------------------ VecEnv API
+
+    def seed(self, seed: int | None = None) -> list[int | None]:
+        """Seed the next :meth:`reset`: copy ``b`` gets ``seed + b`` (all rows of a copy share it).
+
+        Returns the per-row seeds (``num_envs`` entries, ``seed + row // N``).
+        """
+        if seed is None:
+            seed = int(np.random.randint(0, np.iinfo(np.uint32).max, dtype=np.uint32))
+        n = self.n_agents
+        self._seeds = [int(seed) + row // n for row in range(self.num_envs)]
+        return list(self._seeds)
+
+    def reset(self) -> np.ndarray:
+        """Start new episodes in every copy; returns ``(num_envs, D)`` float32 observations.
+
+        Seeds set by :meth:`seed` (or the constructor) and options set by
+        :meth:`set_options` are used once, then cleared. A copy's options are those of its
+        first row (``b * N``): ``positions``, ``velocities``, ``goals`` as in
+        :meth:`ca_env.SwarmEnv.reset`.
+        """
+        n = self.n_agents
+        seeds = [self._seeds[b * n] for b in range(self.n_envs)]
+        options = [self._options[b * n] for b in range(self.n_envs)]
+        if any(options):
+            for b in range(self.n_envs):
+                self.core.reset(indices=[b], seeds=[seeds[b]], options=options[b] or None)
+        else:
+            self.core.reset(seeds=seeds)
+        self._reset_seeds()
+        self._reset_options()
+        self._clear_episode_statistics(np.arange(self.n_envs))
+        self.reset_infos = [{} for _ in range(self.num_envs)]
+        self._actions = None
+        self._started = True
+        self._trail.clear()
+        if self.render_mode is not None:
+            self._trail.append(self.core.positions[0].copy())
+        return self.core.observe().reshape(self.num_envs, -1)
+
+    def step_async(self, actions: np.ndarray) -> None:
+        """Validate and store ``(num_envs, 2)`` normalised actions for :meth:`step_wait`.
+
+        Raises:
+            RuntimeError: :meth:`reset` was never called.
+            ValueError: wrong shape or a NaN/inf entry (names the row, copy and agent).
+        """
+        if not self._started:
+            raise RuntimeError("step() called before reset(); call reset() first")
+        try:
+            array = np.array(actions, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"actions must be a numeric array of shape ({self.num_envs}, 2)") from None
+        if array.shape != (self.num_envs, 2):
+            raise ValueError(
+                f"actions have shape {array.shape}, expected ({self.num_envs}, 2): "
+                f"one row per (copy, agent), {self.n_envs} copies x {self.n_agents} agents"
+            )
+        finite = np.isfinite(array).all(axis=-1)
+        if not finite.all():
+            bad = np.flatnonzero(~finite)
+            row = int(bad[0])
+            raise ValueError(
+                f"action row {row} (copy {row // self.n_agents}, agent quad_{row % self.n_agents}) contains NaN or inf: "
+                f"{array[row]}" + (f" ({len(bad)} bad rows in all)" if len(bad) > 1 else "")
+            )
+        self._actions = array.reshape(self.n_envs, self.n_agents, 2)
+
+    def step_wait(self) -> VecEnvStepReturn:
+        if self._actions is None:
+            raise RuntimeError("step_wait() called without a pending step_async()")
+        actions, self._actions = self._actions, None
+        core, n = self.core, self.n_agents
+        commanded = core.commanded_accelerations(actions)
+        if self.shielded:
+            from shield import filter as shield_filter  # resolved per call: tests may replace it
+
+            result = shield_filter.filter_accelerations(
+                core.positions,
+                core.velocities,
+                commanded,
+                d_min=self.config.d_min,
+                a_max=core.a_max,
+                dt=self.config.dt,
+                law=self.shield,
+                **self.shield_options,
+            )
+            applied = result.accelerations
+            active = np.asarray(result.active, dtype=bool)
+            correction = np.asarray(result.correction, dtype=np.float64)
+        else:
+            applied = commanded
+        output = core.step(applied)
+
+        rewards = output.rewards
+        if self.shielded:
+            if self._intervention_penalty:
+                rewards = rewards - self._intervention_penalty * correction
+            self._ep_active += active.sum(axis=-1)
+            self._ep_correction += correction.sum(axis=-1)
+        self._ep_return += rewards
+        self._ep_violations += output.violating_pairs
+        np.minimum(self._ep_min_separation, output.min_separation.min(axis=-1), out=self._ep_min_separation)
+
+        observations = output.observations
+        done_copies = output.terminated | output.truncated
+        time_limit = np.repeat(output.truncated & ~output.terminated, n).tolist()
+        columns = [
+            output.cost.reshape(-1).tolist(),
+            output.min_separation.reshape(-1).tolist(),
+            output.goal_distance.reshape(-1).tolist(),
+            output.reached.reshape(-1).tolist(),
+            time_limit,
+        ]
+        if self.shielded:
+            columns += [active.reshape(-1).tolist(), correction.reshape(-1).tolist()]
+            infos = [
+                {
+                    "cost": c, "min_separation": m, "goal_distance": g, "reached": r,
+                    "TimeLimit.truncated": t, "shield_active": a, "shield_correction": x,
+                }
+                for c, m, g, r, t, a, x in zip(*columns)
+            ]
+        else:
+            infos = [
+                {"cost": c, "min_separation": m, "goal_distance": g, "reached": r, "TimeLimit.truncated": t}
+                for c, m, g, r, t in zip(*columns)
+            ]
+
+        if done_copies.any():
+            finished = np.flatnonzero(done_copies)
+            self._finish_episodes(finished, observations, output.reached, infos)
+            core.reset(indices=finished.tolist())
+            observations[finished] = _observe_copies(core, finished)
+            self._clear_episode_statistics(finished)
+            for b in finished.tolist():
+                for row in range(b * n, (b + 1) * n):
+                    self.reset_infos[row] = {}
+
+        if self.render_mode is not None:
+            if done_copies[0]:
+                self._trail.clear()
+            self._trail.append(core.positions[0].copy())
+        return (
+            observations.reshape(self.num_envs, -1),
+            rewards.astype(np.float32).reshape(-1),
+            np.repeat(done_copies, n),
+            infos,
+        )
+
+    def _finish_episodes(self, finished: np.ndarray, observations: np.ndarray, reached: np.ndarray, infos: list) -> None:
+        """Write ``terminal_observation``, ``episode`` and ``episode_stats`` for the copies ``finished``."""
+        n = self.n_agents
+        terminal = observations[finished].copy()
+        lengths = self.core.steps[finished].tolist()
+        returns = self._ep_return[finished]
+        rounded_returns = np.round(returns, 6).tolist()
+        goals = reached[finished].mean(axis=-1).tolist()
+        violations = self._ep_violations[finished].tolist()
+        min_separation = self._ep_min_separation[finished].tolist()
+        active = self._ep_active[finished].tolist()
+        correction = self._ep_correction[finished].tolist()
+        mean_return = returns.mean(axis=-1).tolist()
+        elapsed = round(time.time() - self._t_start, 6)
+        for k, b in enumerate(finished.tolist()):
+            length = lengths[k]
+            agent_steps = max(length * n, 1)
+            for i in range(n):
+                info = infos[b * n + i]
+                info["terminal_observation"] = terminal[k, i]
+                info["episode"] = {"r": rounded_returns[k][i], "l": length, "t": elapsed}
+            stats = {
+                "goals_reached": goals[k],
+                "violations": violations[k],
+                "violations_per_1000_agent_steps": 1000.0 * violations[k] / agent_steps,
+                "min_separation": min_separation[k],
+                "intervention_rate": active[k] / agent_steps,
+                "mean_correction": correction[k] / agent_steps,
+                "length": length,
+                "mean_return": mean_return[k],
+            }
+            infos[b * n]["episode_stats"] = stats
+            self.episode_stats_buffer.append(stats)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            close = getattr(self._renderer, "close", None)
+            if close is not None:
+                close()
+            self._renderer = None
+
+    def _frame(self):
+        if self.render_mode is None:
+            return None
+        try:
+            from ca_env.rendering import Renderer
+        except ImportError:
+            warnings.warn("ca_env.rendering is not available; SwarmVecEnv.render() returns None", stacklevel=3)
+            return None
+        if self._renderer is None:
+            self._renderer = Renderer(self.config, human=self.render_mode == "human")
+        trail = np.asarray(self._trail) if self._trail else self.core.positions[:1].copy()
+        frame = self._renderer.draw(
+            self.core.physical_state(0), trail, overlay=None, time=float(self.core.steps[0]) * self.config.dt
+        )
+        return frame if self.render_mode == "rgb_array" else None
+
+    def get_images(self) -> list:
+        """A one-element list: the frame of copy 0 (drawing every copy would be costly)."""
+        return [self._frame()]
+
+    def render(self, mode: str | None = None):
+        """Draw copy 0: an RGB array when ``config.render_mode == "rgb_array"``, else None."""
+        if mode is not None and mode != self.render_mode:
+            warnings.warn(f"render mode is fixed by config.render_mode={self.render_mode!r}, got mode={mode!r}", stacklevel=2)
+            return None
+        return self._frame()
+
+    # ------------------------------------------------------------------ attribute access
+
+    def _rows(self, indices: VecEnvIndices) -> list[int]:
+        rows = list(self._get_indices(indices))
+        for row in rows:
+            if isinstance(row, bool) or not isinstance(row, numbers.Integral) or not -self.num_envs <= row < self.num_envs:
+                raise IndexError(f"env index {row!r} out of range for {self.num_envs} rows")
+        return rows
+
+    def _own_attribute(self, name: str, kind: str) -> Any:
+        if not isinstance(name, str) or name.startswith("_") or not hasattr(self, name):
+            raise AttributeError(
+                f"SwarmVecEnv has no public {kind} {name!r}: all rows share one adapter over one SwarmCore, "
+                f"so get_attr/set_attr/env_method reach only the adapter's own attributes (e.g. 'config', "
+                f"'shield', 'intervention_penalty', 'core')"
+            )
+        return getattr(self, name)
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        """The adapter's attribute ``attr_name``, once per requested row (the value is shared)."""
+        rows = self._rows(indices)
+        value = self._own_attribute(attr_name, "attribute")
+        return [value for _ in rows]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        """Set the adapter's attribute ``attr_name``; it is shared, so ``indices`` must cover every row.
+
+        Raises:
+            AttributeError: unknown or private attribute, or one of :data:`READ_ONLY_ATTRIBUTES`.
+            ValueError: ``indices`` is a strict subset of the rows.
+        """
+        rows = self._rows(indices)
+        self._own_attribute(attr_name, "attribute")
+        if attr_name in self.READ_ONLY_ATTRIBUTES:
+            raise AttributeError(f"SwarmVecEnv.{attr_name} is read-only; build a new SwarmVecEnv instead")
+        if callable(getattr(self, attr_name)) and not callable(value):
+            raise AttributeError(f"SwarmVecEnv.{attr_name} is a method; refusing to overwrite it")
+        if sorted(row % self.num_envs for row in rows) != list(range(self.num_envs)):
+            raise ValueError(
+                f"SwarmVecEnv.{attr_name} is shared by all {self.num_envs} rows; set_attr needs indices=None (all rows)"
+            )
+        setattr(self, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs) -> list[Any]:
+        """Call the adapter's method ``method_name`` once; its result is repeated per requested row."""
+        rows = self._rows(indices)
+        method = self._own_attribute(method_name, "method")
+        if not callable(method):
+            raise AttributeError(f"SwarmVecEnv.{method_name} is not a method")
+        result = method(*method_args, **method_kwargs)
+        return [result for _ in rows]
+
+    def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
+        """No row is a wrapped gym env: ``[False] * len(indices)``."""
+        return [False for _ in self._rows(indices)]

@@ -1,0 +1,581 @@
+"""``ca-eval``: evaluate a policy, with or without a shield, and report safety metrics.
+
+In the style of cleanrl, the :class:`EvalArgs` dataclass *is* the command line: every
+field becomes a flag, and so does every field of :class:`ca_env.EnvConfig` (generated
+from ``dataclasses.fields``, so a new config field appears here automatically, with the
+help text of its docstring entry). The script reads top to bottom:
+
+1. :func:`parse_args` turns ``argv`` into an :class:`EvalArgs` and checks everything it
+   can before any long work starts (argparse errors exit with code 2);
+2. :func:`evaluate` runs every episode in one batch through :func:`train.rollout.rollout`,
+   writes the JSON summary, then the separation plot and the GIF of the first episode;
+3. :func:`main` is the console script: it prints a short table and maps errors and
+   Ctrl-C to exit codes (2: bad arguments, 130: interrupted).
+
+Examples::
+
+    ca-eval --scenario antipodal --n-agents 8 --policy goal --episodes 3 --json out.json
+    ca-eval --scenario random --n-agents 16 --shield many-vehicle --gif first.gif
+    ca-eval --scenario-file my_start.json --policy runs/ppo/model.zip --plot sep.png
+
+Episode ``k`` uses reset seed ``seed + k``; the ``random`` policy of episode ``k`` draws
+from its own generator seeded with the same number, so every episode, the GIF's
+included, can be reproduced on its own.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import re
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from agents import SCRIPTED, ArrayPolicy, make_policy
+from ca_env.config import EnvConfig
+from ca_env.core import RESET_OPTION_KEYS, SwarmCore
+from ca_env.scenarios import SCENARIOS
+from shield.filter import LAWS, filter_accelerations
+
+#: Steps per episode above which a progress bar is shown (unless ``--no-progress``).
+PROGRESS_MIN_STEPS = 300
+#: The GIF keeps at most this many frames; a longer episode is subsampled.
+GIF_MAX_FRAMES = 400
+#: EnvConfig fields that are not flags of ``ca-eval``.
+SKIPPED_CONFIG_FIELDS = ("render_mode",)
+#: Keys of a ``--scenario-file``; ``velocities`` may be left out (vehicles start at rest).
+SCENARIO_FILE_REQUIRED = ("positions", "goals")
+
+
+def arg(default: Any = dataclasses.MISSING, *, factory: Any = dataclasses.MISSING, help: str, flag: str | None = None, **kwargs: Any):
+    """A dataclass field that is also a command-line flag (``flag`` defaults to ``--field-name``)."""
+    metadata = {"help": help, "flag": flag, "argparse": kwargs}
+    if factory is not dataclasses.MISSING:
+        return field(default_factory=factory, metadata=metadata)
+    return field(default=default, metadata=metadata)
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
+    return value
+
+
+def _key_value(text: str) -> tuple[str, Any]:
+    key, sep, raw = text.partition("=")
+    if not sep or not key.strip():
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    try:
+        value = json.loads(raw)
+    except json.JSONDecodeError:
+        value = raw
+    return key.strip().replace("-", "_"), value
+
+
+@dataclass
+class EvalArgs:
+    """Arguments of ``ca-eval``; each field is a flag, ``config`` expands to one flag per EnvConfig field."""
+
+    policy: str = arg("goal", metavar="goal|random|zero|pursuer|PATH.zip",
+                      help="scripted policy name, or a stable-baselines3 model saved by ca-train")
+    episodes: int = arg(5, type=_positive_int, metavar="E", help="number of episodes, run side by side in one batch")
+    seed: int = arg(0, type=int, metavar="S", help="episode k uses reset seed S + k (and policy seed S + k for 'random')")
+    shield: str = arg("none", choices=LAWS, help="shield law between the policy and the vehicles")
+    shield_options: dict[str, Any] = arg(factory=dict, flag="--shield-option", action="append", type=_key_value,
+                                         metavar="KEY=VALUE",
+                                         help="option of the shield law (repeatable); VALUE is parsed as JSON when possible")
+    scenario_file: str | None = arg(None, metavar="PATH",
+                                    help='JSON starting state {"positions": [[x, y], ...], "goals": [...], '
+                                         '"velocities": [...] (optional, default at rest)}; N is inferred')
+    json: str | None = arg(None, metavar="PATH", help="write the JSON summary here")
+    gif: str | None = arg(None, metavar="PATH", help="record the first episode as a GIF")
+    plot: str | None = arg(None, metavar="PATH", help="plot the first episode's pair separations against time (PNG)")
+    progress: bool = arg(True, flag="--no-progress", action="store_false", help="no progress bar")
+    config: EnvConfig = field(default_factory=EnvConfig)
+
+    @property
+    def seeds(self) -> list[int]:
+        """Reset seeds of the episodes: ``seed, seed + 1, ...``."""
+        return [self.seed + k for k in range(self.episodes)]
+
+
+# --- the command line, generated from the dataclasses -------------------------------------------
+
+def _config_docs() -> dict[str, str]:
+    """``{field: one-line help}`` from the ``Attributes:`` section of EnvConfig's docstring."""
+    docs: dict[str, str] = {}
+    current = None
+    in_attributes = False
+    for line in (EnvConfig.__doc__ or "").splitlines():
+        stripped = line.strip()
+        if stripped == "Attributes:":
+            in_attributes = True
+            continue
+        if not in_attributes or not stripped:
+            continue
+        match = re.match(r"^(\w+): (.*)$", stripped)
+        if match and match.group(1) in {f.name for f in dataclasses.fields(EnvConfig)}:
+            current = match.group(1)
+            docs[current] = match.group(2)
+        elif current:
+            docs[current] += " " + stripped
+    # Drop reST markup: ``x`` -> x, :data:`x` -> x.
+    return {name: re.sub(r":\w+:`([^`]*)`", r"\1", text).replace("``", "") for name, text in docs.items()}
+
+
+def _float(text: str) -> float:
+    return float(text)  # accepts "inf"; EnvConfig rejects what it must
+
+
+def _optional(parse):
+    def parser(text: str):
+        return None if text.lower() in ("none", "null") else parse(text)
+
+    parser.__name__ = getattr(parse, "__name__", "value")
+    return parser
+
+
+def _float_or_list(text: str) -> float | tuple[float, ...]:
+    try:
+        values = tuple(float(part) for part in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number or a comma-separated list of numbers, got {text!r}") from None
+    return values[0] if len(values) == 1 else values
+
+
+def _json_object(text: str) -> dict[str, Any]:
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as error:
+        raise argparse.ArgumentTypeError(f"not valid JSON ({error}): {text!r}") from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"expected a JSON object like '{{\"radius\": 20}}', got {text!r}")
+    return value
+
+
+def _config_flag_kwargs(f: dataclasses.Field) -> dict[str, Any]:
+    """argparse keywords for one EnvConfig field, from its annotation."""
+    words = set(re.findall(r"\w+", str(f.type)))
+    optional = "None" in words
+    if f.name == "scenario":
+        return {"choices": sorted(SCENARIOS)}
+    if words & {"Sequence", "list", "tuple"}:
+        return {"type": _float_or_list, "metavar": "A|A1,A2,..."}
+    if words & {"Mapping", "dict"}:
+        return {"type": _json_object, "metavar": "JSON"}
+    if words == {"bool"}:
+        return {"action": argparse.BooleanOptionalAction}
+    if "int" in words:
+        return {"type": _optional(int) if optional else int, "metavar": "INT"}
+    if "float" in words:
+        return {"type": _optional(_float) if optional else _float, "metavar": "FLOAT"}
+    return {"type": _optional(str) if optional else str}
+
+
+def _config_default(f: dataclasses.Field) -> Any:
+    return f.default_factory() if f.default_factory is not dataclasses.MISSING else f.default
+
+
+def _flag(name: str) -> str:
+    return "--" + name.replace("_", "-")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argparse parser of ``ca-eval``: EvalArgs' fields, then one flag per EnvConfig field."""
+    parser = argparse.ArgumentParser(
+        prog="ca-eval",
+        description="Evaluate a policy on the quadrotor-swarm env, optionally shielded, and report "
+        "separation violations, goals reached and shield activity.",
+    )
+    for f in dataclasses.fields(EvalArgs):
+        if f.name == "config":
+            continue
+        meta = f.metadata
+        kwargs = dict(meta["argparse"])
+        default = _config_default(f)
+        help_text = meta["help"]
+        if kwargs.get("action") == "append":
+            default = None
+        elif default is not None and not isinstance(default, bool):
+            help_text += f" (default: {default})"
+        parser.add_argument(meta["flag"] or _flag(f.name), dest=f.name, default=default, help=help_text, **kwargs)
+    group = parser.add_argument_group(
+        "environment (EnvConfig fields; unset flags keep the EnvConfig default)",
+    )
+    docs = _config_docs()
+    for f in dataclasses.fields(EnvConfig):
+        if f.name in SKIPPED_CONFIG_FIELDS:
+            continue
+        help_text = f"{docs.get(f.name, f.name)} (EnvConfig default: {_config_default(f)!r})".replace("%", "%%")
+        # Flags left unset are absent from the namespace, so EnvConfig applies its own default.
+        group.add_argument(_flag(f.name), dest=f"config.{f.name}", default=argparse.SUPPRESS, help=help_text,
+                           **_config_flag_kwargs(f))
+    return parser
+
+
+# --- the scenario file ----------------------------------------------------------------------------
+
+def load_scenario_file(path: str | Path) -> dict[str, np.ndarray]:
+    """Read a starting state: ``positions`` and ``goals`` (and optional ``velocities``), each N x 2.
+
+    Returns:
+        ``{"positions", "velocities", "goals"}`` as ``(N, 2)`` float arrays, to pass as
+        reset options; missing velocities are zeros.
+
+    Raises:
+        FileNotFoundError: no such file.
+        ValueError: not JSON, not an object, missing or unknown keys, a value that is not
+            an N x 2 list of finite numbers, or arrays of different N. The message names
+            the file and the problem.
+    """
+    path = Path(path)
+    where = f"scenario file {str(path)!r}"
+    if not path.is_file():
+        raise FileNotFoundError(f"{where}: no such file")
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise ValueError(f"{where}: invalid JSON: {error}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{where}: expected a JSON object with keys {list(RESET_OPTION_KEYS)}, got a {type(data).__name__}")
+    missing = [key for key in SCENARIO_FILE_REQUIRED if key not in data]
+    extra = sorted(set(data) - set(RESET_OPTION_KEYS))
+    if missing or extra:
+        problems = ([f"missing key(s) {missing}"] if missing else []) + ([f"unknown key(s) {extra}"] if extra else [])
+        raise ValueError(f"{where}: {' and '.join(problems)}; expected {list(SCENARIO_FILE_REQUIRED)} and optionally 'velocities'")
+    arrays: dict[str, np.ndarray] = {}
+    for key in RESET_OPTION_KEYS:
+        if key not in data:
+            continue
+        try:
+            array = np.asarray(data[key], dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"{where}: {key!r} must be an N x 2 list of numbers") from None
+        if array.ndim != 2 or array.shape[1] != 2 or array.shape[0] < 1:
+            raise ValueError(f"{where}: {key!r} must be an N x 2 list of numbers, got shape {array.shape}")
+        if not np.all(np.isfinite(array)):
+            raise ValueError(f"{where}: {key!r} contains NaN, infinite or null values")
+        arrays[key] = array
+    n = arrays["positions"].shape[0]
+    arrays.setdefault("velocities", np.zeros((n, 2)))
+    for key, array in arrays.items():
+        if array.shape[0] != n:
+            raise ValueError(f"{where}: {key!r} has {array.shape[0]} rows but 'positions' has {n}")
+    return {key: arrays[key] for key in RESET_OPTION_KEYS}
+
+
+# --- parsing and checking -----------------------------------------------------------------------
+
+def _config_error_flag(message: str) -> str:
+    """The flag a config error message is about (messages name ``EnvConfig.<field>``)."""
+    match = re.search(r"EnvConfig\.(\w+)", message) or re.search(r"^(scenario_params)", message)
+    return f"argument {_flag(match.group(1))}: " if match else ""
+
+
+def check_setup(args: EvalArgs, reset_options: dict[str, np.ndarray] | None = None) -> None:
+    """Fail fast, before any long work: the first episode's reset, the policy and the shield law.
+
+    Raises:
+        ValueError: with a message that says which argument is wrong.
+        FileNotFoundError: a model path that does not exist.
+    """
+    config = args.config
+    for flag, path, suffix in (("--gif", args.gif, ".gif"), ("--plot", args.plot, ".png")):
+        if path is not None and Path(path).suffix.lower() != suffix:
+            raise ValueError(f"argument {flag}: the path must end in {suffix}, got {str(path)!r}")
+    if reset_options is not None and reset_options["positions"].shape[0] != config.n_agents:
+        raise ValueError(f"argument --n-agents: {config.n_agents} does not match the "
+                         f"{reset_options['positions'].shape[0]} vehicles of scenario file {args.scenario_file!r}")
+    core = SwarmCore(config, batch_size=1)
+    try:
+        core.reset(seeds=[args.seed], options=reset_options)
+    except ValueError as error:
+        where = f"scenario file {args.scenario_file!r}" if reset_options is not None and "reset options" in str(error) \
+            else f"scenario {config.scenario!r} with scenario_params {config.scenario_params}"
+        raise ValueError(f"{where}: {error}") from None
+    if args.policy not in SCRIPTED:
+        path = Path(args.policy)
+        if not args.policy.endswith(".zip") and not path.exists():
+            raise ValueError(f"argument --policy: unknown policy {args.policy!r}; use one of {list(SCRIPTED)} "
+                             "or a path to a saved SB3 model (.zip)")
+        if not path.is_file():
+            raise FileNotFoundError(f"argument --policy: no model file at {args.policy!r}")
+    try:
+        filter_accelerations(
+            core.positions[0], core.velocities[0], np.zeros_like(core.positions[0]),
+            d_min=config.d_min, a_max=core.a_max[0], dt=config.dt, law=args.shield, **args.shield_options,
+        )
+    except ImportError as error:
+        raise ValueError(f"argument --shield: law {args.shield!r} is not available ({error})") from None
+    except ValueError as error:
+        raise ValueError(f"argument --shield/--shield-option: {error}") from None
+
+
+def parse_args(argv: Sequence[str] | None = None) -> EvalArgs:
+    """Parse and check the command line; any problem exits through ``parser.error`` (code 2)."""
+    parser = build_parser()
+    namespace = vars(parser.parse_args(argv))
+    overrides = {key.split(".", 1)[1]: namespace.pop(key) for key in list(namespace) if key.startswith("config.")}
+    namespace["shield_options"] = dict(namespace["shield_options"] or [])
+    reset_options = None
+    if namespace["scenario_file"] is not None:
+        try:
+            reset_options = load_scenario_file(namespace["scenario_file"])
+        except (FileNotFoundError, ValueError) as error:
+            parser.error(f"argument --scenario-file: {error}")
+        n = reset_options["positions"].shape[0]
+        if overrides.get("n_agents") not in (None, n):
+            parser.error(f"argument --n-agents: {overrides['n_agents']} does not match the {n} vehicles "
+                         f"of scenario file {namespace['scenario_file']!r}")
+        overrides["n_agents"] = n
+    try:
+        config = EnvConfig(**overrides)
+    except ValueError as error:
+        parser.error(f"{_config_error_flag(str(error))}{error}")
+    args = EvalArgs(config=config, **namespace)
+    try:
+        check_setup(args, reset_options)
+    except (ValueError, FileNotFoundError) as error:
+        parser.error(str(error))
+    return args
+
+
+# --- the evaluation -----------------------------------------------------------------------------
+
+class PerEpisodePolicy(ArrayPolicy):
+    """One policy per batch copy, so a stateful policy (``random``) gives each episode its own stream."""
+
+    def __init__(self, policies: Sequence[ArrayPolicy]):
+        self.policies = list(policies)
+
+    def act_array(self, observations: np.ndarray) -> np.ndarray:
+        return np.stack([p.act_array(o) for p, o in zip(self.policies, observations)])
+
+
+def batch_policy(spec: str, config: EnvConfig, seeds: Sequence[int]) -> ArrayPolicy:
+    """The policy for a batch of episodes: ``random`` gets one generator per episode, seeded with its seed."""
+    if spec == "random":
+        return PerEpisodePolicy([make_policy(spec, config, seed=s) for s in seeds])
+    return make_policy(spec, config, seed=seeds[0])
+
+
+def _json_safe(value: Any) -> Any:
+    """Non-finite floats become None (strict JSON); numpy scalars and arrays become Python values."""
+    if isinstance(value, dict):
+        return {str(k): _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _json_safe(value.tolist())
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def first_episode_separations(result, config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
+    """``(times (T+1,), pair distances (T+1, P))`` of the first episode of a recorded rollout."""
+    from ca_env.rendering import pairwise_separation_series
+
+    steps = result.episodes[0]["steps"]
+    positions = result.positions[: steps + 1, 0]
+    return np.arange(steps + 1) * config.dt, pairwise_separation_series(positions)
+
+
+class _ExactActions:
+    """``act`` without the float32 cast of :meth:`agents.ArrayPolicy.act`, so the PettingZoo
+    episode applies bit-for-bit the actions of the batched run."""
+
+    def __init__(self, policy: ArrayPolicy):
+        self.policy = policy
+
+    def act(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        if not observations:
+            return {}
+        agents = list(observations)
+        actions = self.policy.act_array(np.stack([observations[a] for a in agents]))
+        return {agent: actions[i] for i, agent in enumerate(agents)}
+
+
+class _ResetOptions:
+    """Parallel-env wrapper that passes fixed reset options (a scenario file) to every reset."""
+
+    def __init__(self, env, options: dict[str, np.ndarray]):
+        self.env = env
+        self.options = options
+
+    def __getattr__(self, name: str):
+        return getattr(self.env, name)
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        return self.env.reset(seed=seed, options={**self.options, **(options or {})})
+
+
+def record_first_episode(args: EvalArgs, reset_options, steps: int, path: str | Path):
+    """GIF of episode 0 through the PettingZoo env (shielded when asked): same seed, fresh policy.
+
+    Returns:
+        The unwrapped env after the episode, to compare its state with the batched run.
+    """
+    import ca_env
+    from ca_env.rendering import record_episode
+
+    config = args.config
+    seed = args.seeds[0]
+    env = ca_env.parallel_env(config, render_mode="rgb_array")
+    env.reset(seed=seed, options=reset_options)  # a real state for the shield's construction check
+    if args.shield != "none":
+        from shield.wrapper import ShieldWrapper
+
+        env = ShieldWrapper(env, args.shield, **args.shield_options)
+    if reset_options is not None:
+        env = _ResetOptions(env, reset_options)
+    policy = make_policy(args.policy, config, seed=seed)
+    if isinstance(policy, ArrayPolicy):
+        policy = _ExactActions(policy)
+    frame_every = max(2, math.ceil(steps / (GIF_MAX_FRAMES - 2)))
+    try:
+        record_episode(env, policy, str(path), max_frames=GIF_MAX_FRAMES, seed=seed, frame_every=frame_every)
+    finally:
+        env.close()
+    return env.unwrapped
+
+
+def evaluate(args: EvalArgs) -> dict[str, Any]:
+    """Run ``args.episodes`` episodes in one batch and write the requested outputs.
+
+    The JSON summary is written first, so a GIF or plot that fails or is interrupted
+    leaves it behind. Returns the summary: ``config``, ``policy``, ``shield`` (``law``,
+    ``options``), ``seeds``, ``scenario_file``, ``metrics`` (from
+    :func:`train.rollout.rollout`), ``episodes`` (one dict per seed) and ``outputs``.
+    """
+    from train.rollout import rollout
+
+    config = args.config
+    reset_options = load_scenario_file(args.scenario_file) if args.scenario_file is not None else None
+    check_setup(args, reset_options)
+    seeds = args.seeds
+    policy = batch_policy(args.policy, config, seeds)
+    result = rollout(
+        config, policy, seeds,
+        law=args.shield, shield_options=args.shield_options,
+        record=bool(args.plot or args.gif),
+        progress=args.progress and config.max_steps > PROGRESS_MIN_STEPS,
+        reset_options=reset_options,
+    )
+    summary: dict[str, Any] = {
+        "config": config.to_dict(),
+        "policy": args.policy,
+        "shield": {"law": args.shield, "options": dict(args.shield_options)},
+        "seeds": seeds,
+        "scenario_file": args.scenario_file,
+        "metrics": result.metrics,
+        "episodes": result.episodes,
+        "outputs": {"json": args.json, "gif": args.gif, "plot": args.plot},
+    }
+    summary = _json_safe(summary)
+    if args.json:
+        write_json(summary, args.json)
+    if args.plot:
+        from ca_env.rendering import plot_separation
+
+        times, distances = first_episode_separations(result, config)
+        plot_separation(times, distances, config.d_min, str(args.plot),
+                        title=f"{config.scenario} N={config.n_agents}, policy {args.policy}, shield {args.shield}, seed {seeds[0]}")
+    if args.gif:
+        steps = result.episodes[0]["steps"]
+        env = record_first_episode(args, reset_options, steps, args.gif)
+        # The GIF must show the metrics' first episode: same length, same end state.
+        recorded = int(env.core.steps[0])
+        expected = result.positions[min(recorded, steps), 0]
+        gap = float(np.max(np.abs(env.core.positions[0] - expected)))
+        matches = recorded == steps and gap <= 1e-9
+        summary["gif_matches_first_episode"] = matches
+        if not matches:
+            print(f"ca-eval: warning: the GIF's episode ({recorded} steps) departs from the batched first episode "
+                  f"({steps} steps; max position gap {gap:.3g} m)", file=sys.stderr)
+        if args.json:
+            write_json(summary, args.json)
+    return summary
+
+
+def write_json(summary: dict[str, Any], path: str | Path) -> None:
+    path = Path(path)
+    if path.parent and not path.parent.exists():
+        path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+
+
+def format_table(summary: dict[str, Any]) -> str:
+    """A short human-readable report of a summary."""
+    config, metrics = summary["config"], summary["metrics"]
+
+    def number(value, digits=3):
+        if value is None:
+            return "-"
+        return f"{value:.{digits}f}" if isinstance(value, float) else str(value)
+
+    law = summary["shield"]["law"]
+    options = summary["shield"]["options"]
+    seeds = summary["seeds"]
+    lines = [
+        f"{config['scenario']}  N={config['n_agents']}  policy={summary['policy']}  "
+        f"shield={law}{' ' + json.dumps(options) if options else ''}  "
+        f"episodes={len(seeds)} (seeds {seeds[0]}..{seeds[-1]})",
+        f"  violations (pair-steps < d_min={config['d_min']} m)  {metrics['violations']}",
+        f"  violations / 1000 agent-steps        {number(metrics['violations_per_1000_agent_steps'])}",
+        f"  episodes with a violation            {number(metrics['episodes_with_violation'])}",
+        f"  min separation (m)                   {number(metrics['min_separation'])}",
+        f"  goals reached                        {number(metrics['goals_reached'])}",
+        f"  mean time to goal (s)                {number(metrics['mean_time_to_goal'], 2)}",
+        f"  mean episode return                  {number(metrics['mean_return'], 2)}",
+    ]
+    if law != "none":
+        lines += [
+            f"  shield intervention rate             {number(metrics['intervention_rate'])}",
+            f"  mean correction (m/s^2)              {number(metrics['mean_correction'])}",
+        ]
+    lines.append(f"  deadlocked vehicles                  {metrics['deadlocked']}")
+    lines.append("  seed   steps  violations  min_sep  goals  return")
+    for e in summary["episodes"][:20]:
+        lines.append(f"  {e['seed']:<6} {e['steps']:>5}  {e['violations']:>10}  {number(e['min_separation'], 2):>7}"
+                     f"  {number(e['goals_reached'], 2):>5}  {number(e['mean_return'], 1):>6}")
+    if len(summary["episodes"]) > 20:
+        lines.append(f"  ... {len(summary['episodes']) - 20} more episodes in the JSON summary")
+    for kind in ("json", "plot", "gif"):
+        if summary["outputs"].get(kind):
+            lines.append(f"  wrote {kind}: {summary['outputs'][kind]}")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Console script ``ca-eval``. Exit codes: 0 ok, 2 bad arguments, 130 interrupted."""
+    started = time.time()
+    args = None
+    try:
+        args = parse_args(argv)
+        summary = evaluate(args)
+    except KeyboardInterrupt:
+        paths = (args.json, args.plot) if args is not None else ()
+        written = [p for p in paths if p and Path(p).exists() and Path(p).stat().st_mtime >= started - 1]
+        print("\nca-eval: interrupted" + (f"; already written: {', '.join(written)}" if written else "; nothing written"),
+              file=sys.stderr)
+        return 130
+    except (ValueError, FileNotFoundError) as error:
+        print(f"ca-eval: error: {error}", file=sys.stderr)
+        return 2
+    print(format_table(summary))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
