@@ -60,8 +60,23 @@ import numpy as np
 
 from shield.result import ShieldResult
 
-#: Unit candidate directions (16 points of the compass).
-COMPASS = np.stack([np.cos(np.arange(16) * np.pi / 8), np.sin(np.arange(16) * np.pi / 8)], axis=-1)
+# Candidate fan around a vehicle's heading: 16 directions at full and at half authority.
+_FAN_ANGLES = np.tile(np.arange(16) * np.pi / 8, 2)
+FAN_COS, FAN_SIN = np.cos(_FAN_ANGLES), np.sin(_FAN_ANGLES)
+FAN_SCALE = np.repeat([1.0, 0.5], 16)
+
+
+def _unit_or(vectors: np.ndarray, threshold, fallback: np.ndarray) -> np.ndarray:
+    """Unit vectors of ``(V, 2)`` ``vectors``, or ``fallback`` where ``|vectors| <= threshold``."""
+    length = np.sqrt(np.sum(vectors * vectors, axis=-1))
+    usable = length > np.maximum(threshold, 1e-300)
+    return np.where(usable[:, None], vectors / np.where(usable, length, 1.0)[:, None], fallback)
+
+
+def _turn(vectors: np.ndarray, angle: float) -> np.ndarray:
+    """Rotate ``(V, 2)`` vectors counter-clockwise by ``angle`` rad."""
+    c, s = np.cos(angle), np.sin(angle)
+    return np.stack([c * vectors[:, 0] - s * vectors[:, 1], s * vectors[:, 0] + c * vectors[:, 1]], axis=-1)
 _SLACK = 1e-9  # floating-point slack on every certificate comparison, m
 
 
@@ -179,9 +194,9 @@ def robust_law(
     d_min,
     a_max,
     dt,
-    turn: float = np.pi / 3,
+    turn: float = np.pi / 2,
     keep_moving: bool = True,
-    yield_priority: bool = True,
+    yield_priority: bool = False,
     yield_turn: float = 0.0,
 ) -> ShieldResult:
     """The robust law (module docstring) for any N and leading batch shape.
@@ -197,8 +212,9 @@ def robust_law(
             that a vehicle boxed in at rest backs out instead of waiting for ever.
         yield_priority: a vehicle whose threats include a lower-indexed vehicle gives
             way, aiming away from those vehicles (rotated clockwise by ``yield_turn``)
-            instead of at its nominal direction: a fixed priority order dissolves the
-            ring-shaped jams in which every vehicle blocks its neighbours.
+            instead of at its nominal direction. A fixed priority order dissolves more
+            of the ring-shaped jams in which every vehicle blocks its neighbours, but
+            makes the output depend on the labels, so it is off by default.
         yield_turn: clockwise rotation of the give-way direction, rad.
 
     Returns:
@@ -256,42 +272,35 @@ def robust_law(
     velocity = v[vehicles]
 
     # Right-of-way: an overriding vehicle aims to the right of where it wants to go (its
-    # nominal input, else its velocity), by the angle `turn`, at full authority. Every
-    # vehicle turning the same way makes symmetric encounters circulate instead of stall.
-    base_norm = np.sqrt(np.sum(base * base, axis=-1))
-    speed_here = speed[vehicles]
-    heading = np.where(
-        (base_norm > 1e-6 * a)[:, None],
-        base / np.maximum(base_norm, 1e-300)[:, None],
-        np.where((speed_here > 1e-9)[:, None], velocity / np.maximum(speed_here, 1e-300)[:, None], np.array([1.0, 0.0])),
-    )
-    c, s_ = np.cos(-turn), np.sin(-turn)
-    desired = a[:, None] * np.stack([c * heading[:, 0] - s_ * heading[:, 1], s_ * heading[:, 0] + c * heading[:, 1]], axis=-1)
+    # nominal input, else its velocity, else away from its threats), by the angle `turn`,
+    # at full authority. Every vehicle turning the same way makes symmetric encounters
+    # circulate instead of stall, and the rule commutes with rotations and relabelling.
     mine = slot[src] >= 0
+    away = p[src[mine]] - p[dst[mine]]
+    away = away / np.maximum(np.sum(away * away, axis=-1), 1e-24)[:, None]
+    push = np.zeros((vehicles.size, 2))
+    np.add.at(push, slot[src[mine]], away)
+    heading = _unit_or(base, 1e-6 * a, _unit_or(velocity, 1e-9, _unit_or(push, 1e-12, np.array([1.0, 0.0]))))
+    desired = a[:, None] * _turn(heading, -turn)
     if yield_priority:
-        # Priority by index within a swarm copy: a vehicle with a threatening neighbour of
-        # lower index gives way, sidestepping away from (and to the right of) those neighbours.
-        higher = mine & (dst < src)
-        away = p[src[higher]] - p[dst[higher]]
-        away = away / np.maximum(np.sum(away * away, axis=-1), 1e-12)[:, None]
-        push = np.zeros((vehicles.size, 2))
-        np.add.at(push, slot[src[higher]], away)
-        push_norm = np.sqrt(np.sum(push * push, axis=-1))
-        yields = push_norm > 0
-        c2, s2 = np.cos(-yield_turn), np.sin(-yield_turn)
-        push = push / np.maximum(push_norm, 1e-300)[:, None]
-        push = np.stack([c2 * push[:, 0] - s2 * push[:, 1], s2 * push[:, 0] + c2 * push[:, 1]], axis=-1)
-        desired = np.where(yields[:, None], a[:, None] * push, desired)
+        # A vehicle with a threatening neighbour of lower index gives way, aiming away from
+        # those neighbours. This breaks exact symmetries, but not relabelling invariance.
+        higher = dst[mine] < src[mine]
+        give_way = np.zeros((vehicles.size, 2))
+        np.add.at(give_way, slot[src[mine][higher]], away[higher])
+        yields = np.sum(give_way * give_way, axis=-1) > 0
+        desired = np.where(yields[:, None], a[:, None] * _turn(_unit_or(give_way, 0.0, heading), -yield_turn), desired)
 
-    # Candidates (V, C): the desired input, compass directions at full and half
-    # authority, half the nominal, coasting and braking.
+    # Candidates (V, C): the desired input; 16 directions around the heading at full and
+    # half authority; half the nominal; coasting; braking.
     brake = -velocity / dt
     brake_norm = np.sqrt(np.sum(brake * brake, axis=-1))
     brake = brake * np.minimum(1.0, a / np.maximum(brake_norm, 1e-300))[:, None]
-    compass_x = np.concatenate([COMPASS[:, 0], 0.5 * COMPASS[:, 0]]) * a[:, None]
-    compass_y = np.concatenate([COMPASS[:, 1], 0.5 * COMPASS[:, 1]]) * a[:, None]
-    cand_x = np.concatenate([desired[:, :1], compass_x, 0.5 * base[:, :1], np.zeros((vehicles.size, 1)), brake[:, :1]], axis=1)
-    cand_y = np.concatenate([desired[:, 1:], compass_y, 0.5 * base[:, 1:], np.zeros((vehicles.size, 1)), brake[:, 1:]], axis=1)
+    hx, hy = heading[:, :1], heading[:, 1:]
+    around_x = (FAN_COS * hx - FAN_SIN * hy) * FAN_SCALE * a[:, None]
+    around_y = (FAN_SIN * hx + FAN_COS * hy) * FAN_SCALE * a[:, None]
+    cand_x = np.concatenate([desired[:, :1], around_x, 0.5 * base[:, :1], np.zeros((vehicles.size, 1)), brake[:, :1]], axis=1)
+    cand_y = np.concatenate([desired[:, 1:], around_y, 0.5 * base[:, 1:], np.zeros((vehicles.size, 1)), brake[:, 1:]], axis=1)
     n_candidates = cand_x.shape[1]
 
     src, dst = src[mine], dst[mine]
