@@ -96,7 +96,7 @@ def _point_segment_sq(px, py, ax, ay, bx, by):
     dy = by - ay
     length_sq = dx * dx + dy * dy
     t = ((px - ax) * dx + (py - ay) * dy) / np.maximum(length_sq, 1e-300)
-    np.clip(t, 0.0, 1.0, out=t)
+    t = np.clip(t, 0.0, 1.0)
     ex = ax + t * dx - px
     ey = ay + t * dy - py
     return ex * ex + ey * ey

@@ -62,6 +62,11 @@ class ShieldWrapper(BaseParallelWrapper):
         index = {agent: i for i, agent in enumerate(base.possible_agents)}
         live = list(self.env.agents)
         observations, rewards, terminated, truncated, infos = self.env.step({a: shielded[index[a]] for a in live})
+        if base.render_mode is not None:
+            from ca_env.rendering import avoid_set_overlay
+
+            # Frames show the avoid sets of the vehicles this step overrode (paper Fig. 6).
+            base.set_render_overlay(avoid_set_overlay(base.physical_state(), config, self.law, result.active))
         correction = result.correction
         self.steps += 1
         self.active_steps += result.active
