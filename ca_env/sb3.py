@@ -471,3 +471,84 @@ class SwarmVecEnv(VecEnv):
     def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
         """No row is a wrapped gym env: ``[False] * len(indices)``."""
         return [False for _ in self._rows(indices)]
+
+
+class MixedSwarmVecEnv(VecEnv):
+    """Several :class:`SwarmVecEnv` (e.g. different scenarios and N) as one ``VecEnv``.
+
+    Rows are the sub-environments' rows, concatenated in order. Every sub-environment
+    must share the observation and action spaces (the same ``neighbors_observed``),
+    which is what lets one shared policy train on a mix of swarm sizes.
+
+    Args:
+        envs: the sub-environments.
+    """
+
+    def __init__(self, envs: list[SwarmVecEnv]):
+        if not envs:
+            raise ValueError("MixedSwarmVecEnv needs at least one sub-environment")
+        first = envs[0]
+        for env in envs[1:]:
+            if env.observation_space != first.observation_space:
+                raise ValueError("all sub-environments must share one observation space (same neighbors_observed)")
+        self.envs = list(envs)
+        self._bounds = np.cumsum([0] + [env.num_envs for env in envs])
+        super().__init__(int(self._bounds[-1]), first.observation_space, first.action_space)
+
+    def _split(self, array: np.ndarray) -> list[np.ndarray]:
+        return [array[self._bounds[k] : self._bounds[k + 1]] for k in range(len(self.envs))]
+
+    def seed(self, seed: int | None = None) -> list[int | None]:
+        """Sub-environment ``k`` is seeded with ``seed + 1000 * k`` (its copies then add their index)."""
+        return [s for k, env in enumerate(self.envs) for s in env.seed(None if seed is None else seed + 1000 * k)]
+
+    def reset(self) -> np.ndarray:
+        observations = [env.reset() for env in self.envs]
+        self.reset_infos = [info for env in self.envs for info in env.reset_infos]
+        return np.concatenate(observations)
+
+    def step_async(self, actions: np.ndarray) -> None:
+        actions = np.asarray(actions)
+        if actions.shape[:1] != (self.num_envs,):
+            raise ValueError(f"actions must have shape ({self.num_envs}, 2), got {actions.shape}")
+        for env, part in zip(self.envs, self._split(actions)):
+            env.step_async(part)
+
+    def step_wait(self) -> VecEnvStepReturn:
+        results = [env.step_wait() for env in self.envs]
+        observations, rewards, dones, infos = zip(*results)
+        return np.concatenate(observations), np.concatenate(rewards), np.concatenate(dones), [i for part in infos for i in part]
+
+    def mean_episode_stats(self) -> dict[str, float]:
+        """Episode-weighted mean of the sub-environments' :meth:`SwarmVecEnv.mean_episode_stats`."""
+        buffers = [stats for env in self.envs for stats in env.episode_stats_buffer]
+        if not buffers:
+            return {}
+        return {key: float(np.mean([stats[key] for stats in buffers])) for key in EPISODE_STATS_KEYS}
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
+
+    def _locate(self, indices: VecEnvIndices) -> list[tuple[SwarmVecEnv, int]]:
+        rows = range(self.num_envs) if indices is None else ([indices] if isinstance(indices, int) else list(indices))
+        located = []
+        for row in rows:
+            k = int(np.searchsorted(self._bounds, row, side="right") - 1)
+            located.append((self.envs[k], row - int(self._bounds[k])))
+        return located
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        return [env.get_attr(attr_name, row)[0] for env, row in self._locate(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        if indices is not None:
+            raise ValueError("MixedSwarmVecEnv.set_attr sets a value on every sub-environment; pass indices=None")
+        for env in self.envs:
+            env.set_attr(attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs) -> list[Any]:
+        return [env.env_method(method_name, *method_args, indices=row, **method_kwargs)[0] for env, row in self._locate(indices)]
+
+    def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
+        return [False for _ in self._locate(indices)]

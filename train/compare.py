@@ -1,0 +1,464 @@
+"""``ca-compare``: what does the shield cost and buy a learned multi-agent policy?
+
+Trains PPO policies with and without the shield over several seeds, evaluates every
+condition on held-out starts, larger swarms and the paper's ring scenarios, and writes
+a results folder. Reads top to bottom:
+
+1. the conditions and evaluation sets (module constants), and the presets;
+2. :func:`train_all` trains each distinct (training law, penalty) once per seed, reusing
+   runs that already finished, so an interrupted comparison resumes where it stopped;
+3. :func:`evaluate_all` evaluates every (condition, seed) on every evaluation set;
+4. :func:`summarise` aggregates over seeds (mean and 95% confidence interval, Student t),
+   and :func:`write_outputs` writes ``summary.json``, ``summary.md`` and the plots.
+
+``summary.json`` schema::
+
+    {
+      "preset": str, "seeds": [int], "timesteps": int, "wall_time_s": float,
+      "eval_sets": {name: {"description": str, "episodes": int, "max_steps": int}},
+      "conditions": {
+        name: {
+          "train_law": str, "eval_law": str, "intervention_penalty": float,
+          "training": {"agent_steps_per_s": STAT, "runs": [str]},
+          "eval": {eval_set: {metric: STAT}}
+        }
+      }
+    }
+    STAT = {"mean": float | null, "ci95": float | null, "values": [float | null]}  (one value per seed)
+
+Metrics are those of :mod:`train.rollout`: goals_reached, mean_time_to_goal (s),
+mean_return, violations_per_1000_agent_steps, episodes_with_violation, min_separation (m),
+intervention_rate, mean_correction (m/s^2), deadlocked.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from ca_env.config import EnvConfig
+from train.train import TRAIN_SCENARIO_PARAMS, TrainArgs
+
+
+@dataclass(frozen=True)
+class Condition:
+    """One arm of the comparison."""
+
+    name: str
+    train_law: str
+    eval_law: str
+    intervention_penalty: float = 0.0
+
+    @property
+    def training_key(self) -> str:
+        """Folder name of the training this condition uses (shared by equal trainings)."""
+        penalty = f"-penalty{self.intervention_penalty:g}" if self.intervention_penalty else ""
+        return f"train-{self.train_law}{penalty}"
+
+
+#: Intervention penalty of the shield-aware condition, per m/s^2 of correction.
+SHIELD_AWARE_PENALTY = 0.5
+CONDITIONS = (
+    Condition("unshielded", "none", "none"),
+    Condition("shielded", "robust", "robust"),
+    Condition("deploy-only", "none", "robust"),
+    Condition("shield-aware", "robust", "robust", SHIELD_AWARE_PENALTY),
+    Condition("paper-law", "many-vehicle", "many-vehicle"),
+)
+
+
+@dataclass(frozen=True)
+class EvalSet:
+    """Starting conditions of one evaluation: scenario, N, params and episode length."""
+
+    name: str
+    scenario: str
+    n_agents: int
+    max_steps: int
+    params: dict
+    description: str
+    episodes_scale: float = 1.0  # fraction of the preset's episode count (big swarms run fewer)
+
+    def config(self, neighbors_observed: int) -> EnvConfig:
+        return EnvConfig(scenario=self.scenario, n_agents=self.n_agents, max_steps=self.max_steps,
+                         neighbors_observed=neighbors_observed, scenario_params=self.params)
+
+
+EVAL_SETS = (
+    EvalSet("antipodal-8", "antipodal", 8, 500, TRAIN_SCENARIO_PARAMS["antipodal"], "held-out starts of the training distribution"),
+    EvalSet("random-8", "random", 8, 500, TRAIN_SCENARIO_PARAMS["random"], "held-out starts of the training distribution"),
+    EvalSet("antipodal-32", "antipodal", 32, 1200, TRAIN_SCENARIO_PARAMS["antipodal"], "larger swarm than trained", 0.5),
+    EvalSet("random-64", "random", 64, 1600, {}, "larger swarm than trained", 0.5),
+    EvalSet("rings", "rings", 48, 1200, {}, "paper Fig. 8 (one goal for all)", 0.25),
+    EvalSet("converging_ring", "converging_ring", 64, 1200, {}, "paper Fig. 10 (one goal for all)", 0.25),
+)
+METRICS = (
+    "goals_reached", "mean_time_to_goal", "mean_return", "violations_per_1000_agent_steps",
+    "episodes_with_violation", "min_separation", "intervention_rate", "mean_correction", "deadlocked",
+)
+#: Held-out evaluation seeds start here; training seeds are small integers.
+EVAL_SEED_BASE = 10_000
+#: The start on which every condition is drawn and plotted (antipodal N = 8).
+SHOWCASE_SEED = 424_242
+
+PRESETS = {
+    "quick": {"seeds": [0], "timesteps": 24_000, "episodes": 2, "max_steps_scale": 0.5},
+    "standard": {"seeds": [0, 1, 2], "timesteps": 1_000_000, "episodes": 8, "max_steps_scale": 1.0},
+}
+
+
+@dataclass
+class CompareArgs:
+    """Arguments of ``ca-compare``."""
+
+    out: str = "results/compare"
+    preset: str = "quick"
+    seeds: int | None = None  # override: number of training seeds
+    timesteps: int | None = None  # override: agent-steps per training
+    episodes: int | None = None  # override: evaluation episodes per set
+    jobs: int = 2
+    progress: bool = True
+
+    def settings(self) -> dict[str, Any]:
+        """The preset with overrides applied."""
+        settings = dict(PRESETS[self.preset])
+        if self.seeds is not None:
+            settings["seeds"] = list(range(self.seeds))
+        if self.timesteps is not None:
+            settings["timesteps"] = self.timesteps
+        if self.episodes is not None:
+            settings["episodes"] = self.episodes
+        return settings
+
+
+def parse_args(argv: Sequence[str] | None = None) -> CompareArgs:
+    parser = argparse.ArgumentParser(prog="ca-compare", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", default="results/compare", help="results folder (default: results/compare)")
+    parser.add_argument("--preset", choices=sorted(PRESETS), default="quick",
+                        help="quick: a smoke run of a few minutes; standard: 3 seeds, long enough to compare (default: quick)")
+    parser.add_argument("--seeds", type=int, help="override the preset's number of training seeds")
+    parser.add_argument("--timesteps", type=int, help="override the preset's agent-steps per training")
+    parser.add_argument("--episodes", type=int, help="override the preset's evaluation episodes per set")
+    parser.add_argument("--jobs", type=int, default=2, help="parallel processes (default: 2)")
+    parser.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
+    args = CompareArgs(**vars(parser.parse_args(argv)))
+    for name in ("seeds", "timesteps", "episodes"):
+        value = getattr(args, name)
+        if value is not None and value < 1:
+            parser.error(f"argument --{name}: must be >= 1, got {value}")
+    if args.jobs < 1:
+        parser.error(f"argument --jobs: must be >= 1, got {args.jobs}")
+    return args
+
+
+# --- training -------------------------------------------------------------------------------------
+
+def training_args(condition: Condition, seed: int, timesteps: int, out: Path) -> TrainArgs:
+    return TrainArgs(
+        run_dir=str(out / "runs" / f"{condition.training_key}-seed{seed}"), seed=seed, timesteps=timesteps,
+        shield=condition.train_law, intervention_penalty=condition.intervention_penalty, progress=False, force=True,
+    )
+
+
+def _train_one(args: TrainArgs) -> dict[str, Any]:
+    from train.train import train
+
+    done = Path(args.run_dir) / "model.zip"
+    info = Path(args.run_dir) / "train_result.json"
+    if done.is_file() and info.is_file():
+        return json.loads(info.read_text())  # finished earlier: reuse
+    if (Path(args.run_dir) / "checkpoint.zip").is_file():
+        args = replace(args, resume=args.run_dir, force=False)
+    result = train(args)
+    if not result["interrupted"]:
+        info.write_text(json.dumps(result))
+    return result
+
+
+def _run_parallel(function, jobs: list, workers: int, progress: bool, desc: str) -> list:
+    from tqdm.auto import tqdm
+
+    results: list = [None] * len(jobs)
+    bar = tqdm(total=len(jobs), desc=desc, disable=not progress)
+    try:
+        if workers == 1:
+            for k, job in enumerate(jobs):
+                results[k] = function(job)
+                bar.update()
+        else:
+            with ProcessPoolExecutor(max_workers=workers) as pool:
+                futures = {pool.submit(function, job): k for k, job in enumerate(jobs)}
+                from concurrent.futures import as_completed
+
+                for future in as_completed(futures):
+                    results[futures[future]] = future.result()
+                    bar.update()
+    finally:
+        bar.close()
+    return results
+
+
+def train_all(args: CompareArgs, out: Path) -> dict[tuple[str, int], dict[str, Any]]:
+    """Train each distinct (law, penalty) once per seed; returns ``{(training_key, seed): result}``."""
+    settings = args.settings()
+    unique = {c.training_key: c for c in CONDITIONS}
+    jobs = [(key, seed) for key in unique for seed in settings["seeds"]]
+    train_args = [training_args(unique[key], seed, settings["timesteps"], out) for key, seed in jobs]
+    results = _run_parallel(_train_one, train_args, args.jobs, args.progress, "training")
+    for result in results:
+        if result["interrupted"]:
+            raise KeyboardInterrupt
+    return dict(zip(jobs, results))
+
+
+# --- evaluation -----------------------------------------------------------------------------------
+
+def _evaluate_one(job: tuple) -> dict[str, dict[str, Any]]:
+    import torch
+
+    from agents import SB3Policy
+    from train.rollout import rollout
+
+    torch.set_num_threads(1)
+    model_path, eval_law, episodes, max_steps_scale, neighbors = job
+    policy = SB3Policy(model_path)
+    metrics = {}
+    for k, eval_set in enumerate(EVAL_SETS):
+        count = max(1, int(round(episodes * eval_set.episodes_scale)))
+        config = eval_set.config(neighbors).replace(max_steps=max(50, int(eval_set.max_steps * max_steps_scale)))
+        seeds = [EVAL_SEED_BASE + 100 * k + e for e in range(count)]
+        metrics[eval_set.name] = rollout(config, policy, seeds, law=eval_law).metrics
+    return metrics
+
+
+def evaluate_all(args: CompareArgs, out: Path, trained: dict) -> dict[tuple[str, int], dict]:
+    """Metrics of every (condition, seed) on every evaluation set."""
+    settings = args.settings()
+    jobs, keys = [], []
+    for condition in CONDITIONS:
+        for seed in settings["seeds"]:
+            run = Path(trained[(condition.training_key, seed)]["run_dir"])
+            jobs.append((str(run / "model.zip"), condition.eval_law, settings["episodes"], settings["max_steps_scale"],
+                         TrainArgs().neighbors_observed))
+            keys.append((condition.name, seed))
+    return dict(zip(keys, _run_parallel(_evaluate_one, jobs, args.jobs, args.progress, "evaluation")))
+
+
+# --- aggregation ----------------------------------------------------------------------------------
+
+T_95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262, 10: 2.228}
+
+
+def stat(values: Sequence[float | None]) -> dict[str, Any]:
+    """Mean and 95% CI half-width (Student t over seeds) of the non-missing values."""
+    present = [float(v) for v in values if v is not None and math.isfinite(float(v))]
+    if not present:
+        return {"mean": None, "ci95": None, "values": list(values)}
+    mean = float(np.mean(present))
+    n = len(present)
+    ci = float(T_95.get(n - 1, 1.96) * np.std(present, ddof=1) / math.sqrt(n)) if n > 1 else None
+    return {"mean": mean, "ci95": ci, "values": [None if v is None else float(v) for v in values]}
+
+
+def summarise(args: CompareArgs, trained: dict, evaluated: dict, wall_time: float) -> dict[str, Any]:
+    settings = args.settings()
+    seeds = settings["seeds"]
+    summary = {
+        "preset": args.preset, "seeds": seeds, "timesteps": settings["timesteps"], "wall_time_s": wall_time,
+        "eval_sets": {
+            s.name: {"description": s.description, "episodes": max(1, int(round(settings["episodes"] * s.episodes_scale))),
+                     "max_steps": max(50, int(s.max_steps * settings["max_steps_scale"]))}
+            for s in EVAL_SETS
+        },
+        "conditions": {},
+    }
+    for c in CONDITIONS:
+        runs = [trained[(c.training_key, seed)] for seed in seeds]
+        summary["conditions"][c.name] = {
+            "train_law": c.train_law, "eval_law": c.eval_law, "intervention_penalty": c.intervention_penalty,
+            "training": {"agent_steps_per_s": stat([r["agent_steps_per_s"] for r in runs]), "runs": [r["run_dir"] for r in runs]},
+            "eval": {
+                s.name: {m: stat([evaluated[(c.name, seed)][s.name][m] for seed in seeds]) for m in METRICS}
+                for s in EVAL_SETS
+            },
+        }
+    return summary
+
+
+# --- outputs --------------------------------------------------------------------------------------
+
+def _cell(entry: dict[str, Any], digits: int = 2) -> str:
+    if entry["mean"] is None:
+        return "n/a"
+    text = f"{entry['mean']:.{digits}f}"
+    return text + (f" ± {entry['ci95']:.{digits}f}" if entry["ci95"] is not None else "")
+
+
+TABLE_METRICS = (
+    ("goals_reached", "goals", 2), ("mean_time_to_goal", "time to goal (s)", 1), ("mean_return", "return", 1),
+    ("violations_per_1000_agent_steps", "viol./1000", 2), ("episodes_with_violation", "ep. w/ viol.", 2),
+    ("min_separation", "min sep. (m)", 2), ("intervention_rate", "interv. rate", 3), ("mean_correction", "corr. (m/s²)", 3),
+)
+
+
+def markdown(summary: dict[str, Any]) -> str:
+    lines = [
+        f"# Shield comparison ({summary['preset']} preset)", "",
+        f"Seeds {summary['seeds']}, {summary['timesteps']:,} agent-steps of PPO per training, "
+        f"wall time {summary['wall_time_s'] / 60:.1f} min. Cells: mean ± 95% CI over training seeds.", "",
+        "| condition | train law | eval law | penalty | training agent-steps/s |", "|---|---|---|---|---|",
+    ]
+    for name, c in summary["conditions"].items():
+        lines.append(f"| {name} | {c['train_law']} | {c['eval_law']} | {c['intervention_penalty']:g} | "
+                     f"{_cell(c['training']['agent_steps_per_s'], 0)} |")
+    for set_name, info in summary["eval_sets"].items():
+        lines += ["", f"## {set_name}: {info['description']} ({info['episodes']} episodes per seed, {info['max_steps']} steps)", "",
+                  "| condition | " + " | ".join(label for _, label, _ in TABLE_METRICS) + " |",
+                  "|---|" + "---|" * len(TABLE_METRICS)]
+        for name, c in summary["conditions"].items():
+            row = c["eval"][set_name]
+            lines.append(f"| {name} | " + " | ".join(_cell(row[m], d) for m, _, d in TABLE_METRICS) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_bars(summary: dict[str, Any], out: Path) -> list[Path]:
+    """One grouped bar chart per metric: evaluation sets on x, a bar per condition, 95% CIs."""
+    from matplotlib.figure import Figure
+
+    paths = []
+    names = list(summary["conditions"])
+    sets = list(summary["eval_sets"])
+    width = 0.8 / len(names)
+    for metric, label, _ in TABLE_METRICS:
+        figure = Figure(figsize=(9, 3.6), dpi=100)
+        axes = figure.subplots()
+        for k, name in enumerate(names):
+            entries = [summary["conditions"][name]["eval"][s][metric] for s in sets]
+            means = [e["mean"] if e["mean"] is not None else np.nan for e in entries]
+            errors = [e["ci95"] if e["ci95"] is not None else 0.0 for e in entries]
+            axes.bar(np.arange(len(sets)) + (k - (len(names) - 1) / 2) * width, means, width, yerr=errors, capsize=2, label=name)
+        axes.set_xticks(np.arange(len(sets)), sets, fontsize=8)
+        axes.set_ylabel(label)
+        axes.set_title(f"{label} by condition (mean ± 95% CI over seeds)", fontsize=10)
+        axes.legend(fontsize=7, ncol=len(names))
+        axes.grid(axis="y", alpha=0.3)
+        figure.tight_layout()
+        path = out / f"bar_{metric}.png"
+        figure.savefig(path)
+        paths.append(path)
+    return paths
+
+
+def plot_learning_curves(summary: dict[str, Any], out: Path) -> Path:
+    """Return and violations per 1000 agent-steps against timesteps, per training."""
+    import csv
+
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=(10, 3.8), dpi=100)
+    ax_return, ax_violations = figure.subplots(1, 2)
+    seen = set()
+    for name, condition in summary["conditions"].items():
+        key = (condition["train_law"], condition["intervention_penalty"])
+        if key in seen:
+            continue  # deploy-only shares the unshielded training
+        seen.add(key)
+        label = name if name != "unshielded" else "unshielded / deploy-only"
+        color = None
+        for k, run in enumerate(condition["training"]["runs"]):
+            path = Path(run) / "metrics.csv"
+            if not path.is_file():
+                continue
+            with path.open() as handle:
+                rows = [r for r in csv.DictReader(handle) if r["ep_return_mean"] not in ("", "nan")]
+            if not rows:
+                continue
+            steps = [float(r["timesteps"]) for r in rows]
+            (line,) = ax_return.plot(steps, [float(r["ep_return_mean"]) for r in rows], color=color, lw=1,
+                                     label=label if k == 0 else None)
+            color = line.get_color()
+            ax_violations.plot(steps, [float(r["violations_per_1000_agent_steps"]) for r in rows], color=color, lw=1)
+    ax_return.set(xlabel="timesteps (agent-steps)", ylabel="episode return (per agent)", title="learning curves: return")
+    ax_violations.set(xlabel="timesteps (agent-steps)", ylabel="violations / 1000 agent-steps", title="training violations")
+    for axes in (ax_return, ax_violations):
+        axes.grid(alpha=0.3)
+    ax_return.legend(fontsize=7)
+    figure.tight_layout()
+    path = out / "learning_curves.png"
+    figure.savefig(path)
+    return path
+
+
+def showcase(summary: dict[str, Any], out: Path, progress: bool) -> list[Path]:
+    """Separation-against-time plot and GIF of each condition on one antipodal N = 8 start."""
+    import ca_env
+    from agents import SB3Policy
+    from ca_env.rendering import pairwise_separation_series, plot_separation, record_episode
+    from shield import ShieldWrapper
+    from train.rollout import rollout
+
+    eval_set = EVAL_SETS[0]
+    config = eval_set.config(TrainArgs().neighbors_observed)
+    paths = []
+    for name, condition in summary["conditions"].items():
+        model = Path(condition["training"]["runs"][0]) / "model.zip"
+        policy = SB3Policy(model)
+        result = rollout(config, policy, [SHOWCASE_SEED], law=condition["eval_law"], record=True)
+        steps = result.episodes[0]["steps"]
+        series = pairwise_separation_series(result.positions[: steps + 1, 0])
+        path = out / f"separation_{name}.png"
+        plot_separation(np.arange(steps + 1) * config.dt, series, config.d_min, path,
+                        title=f"{name}: antipodal N=8, seed {SHOWCASE_SEED} (training seed {summary['seeds'][0]})")
+        paths.append(path)
+        env = ca_env.parallel_env(config, render_mode="rgb_array")
+        if condition["eval_law"] != "none":
+            env = ShieldWrapper(env, condition["eval_law"])
+        gif = out / f"episode_{name}.gif"
+        record_episode(env, policy, str(gif), max_frames=200, seed=SHOWCASE_SEED, frame_every=3)
+        env.close()
+        paths.append(gif)
+    return paths
+
+
+def write_outputs(summary: dict[str, Any], out: Path, progress: bool = True) -> str:
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    table = markdown(summary)
+    (out / "summary.md").write_text(table)
+    plot_bars(summary, out)
+    plot_learning_curves(summary, out)
+    showcase(summary, out, progress)
+    return table
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    try:
+        trained = train_all(args, out)
+        evaluated = evaluate_all(args, out, trained)
+    except KeyboardInterrupt:
+        print(f"ca-compare: interrupted; finished trainings are kept under {out / 'runs'} and are reused "
+              "when the same command runs again", file=sys.stderr)
+        return 130
+    summary = summarise(args, trained, evaluated, time.perf_counter() - start)
+    table = write_outputs(summary, out, args.progress)
+    summary["wall_time_s"] = time.perf_counter() - start
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    print(table)
+    print(f"ca-compare: results in {out} ({summary['wall_time_s'] / 60:.1f} min)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

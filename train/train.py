@@ -1,0 +1,390 @@
+"""``ca-train``: PPO with one policy shared by every vehicle, optionally shielded.
+
+Reads top to bottom, like cleanrl: :class:`TrainArgs` is the command line; the script
+builds a scenario mix through our SB3 adapter (the shield runs inside its batched path),
+trains stable-baselines3 PPO, and writes a run folder:
+
+* ``model.zip``: the final model (``ca-eval --policy RUN/model.zip`` evaluates it);
+* ``config.json``: every argument, the environment configs, package versions, git commit;
+* ``metrics.csv``: one row per PPO rollout (return, goals reached, violations per 1000
+  agent-steps, shield intervention rate, throughput), also logged to ``tb/`` (TensorBoard);
+* ``checkpoint.zip`` + ``checkpoint.json`` after Ctrl-C, which ``--resume RUN`` continues.
+
+Timesteps are agent-steps: one row of the VecEnv is one (swarm copy, vehicle) pair.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import json
+import math
+import platform
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from ca_env.config import EnvConfig
+from ca_env.scenarios import SCENARIOS
+
+TRAIN_LAWS = ("none", "many-vehicle", "robust")
+#: Randomised starts of the training distribution (and of its held-out evaluation).
+TRAIN_SCENARIO_PARAMS = {
+    "random": {},
+    "antipodal": {"jitter": 0.5, "angle_offset": None},
+}
+METRIC_COLUMNS = (
+    "timesteps", "wall_time_s", "agent_steps_per_s", "episodes", "ep_return_mean", "goals_reached",
+    "violations_per_1000_agent_steps", "episodes_with_violation", "min_separation", "intervention_rate", "mean_correction",
+)
+
+
+@dataclass
+class TrainArgs:
+    """Arguments of ``ca-train`` (each field is a ``--flag``)."""
+
+    run_dir: str = "runs/ppo"  # run folder (created; an existing model there is not overwritten without --force)
+    seed: int = 0  # seeds PPO, torch and every environment copy
+    timesteps: int = 300_000  # agent-steps of training
+    shield: str = "none"  # none | many-vehicle | robust, applied during training
+    intervention_penalty: float = 0.0  # LAMBDA: reward -= LAMBDA * |applied - proposed| (m/s^2)
+    scenarios: str = "random,antipodal"  # comma-separated training mix
+    n_agents: str = "4,6,8"  # comma-separated swarm sizes of the mix
+    n_envs: int = 2  # swarm copies per (scenario, N) entry of the mix
+    max_steps: int = 500  # episode length, steps
+    neighbors_observed: int = 4  # K of the observation
+    penalty_separation: float = 0.25  # EnvConfig.penalty_separation used for training (reward per step below d_min)
+    learning_rate: float = 5e-4
+    n_steps: int = 128  # PPO rollout length per row
+    batch_size: int = 1152
+    n_epochs: int = 10
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip_range: float = 0.2
+    ent_coef: float = 0.0
+    net_arch: str = "64,64"  # hidden layer sizes of the policy and value networks
+    log_std_init: float = -0.5  # initial log standard deviation of the Gaussian policy
+    torch_threads: int = 1  # torch CPU threads (1 keeps runs reproducible and leaves a core to the env)
+    resume: str | None = None  # continue the interrupted run in this folder (its own arguments are used)
+    force: bool = False  # overwrite an existing run folder
+    progress: bool = True  # progress bar (--no-progress to hide)
+
+    def validate(self) -> None:
+        """Raise ``ValueError`` naming the flag for a bad value."""
+        positive = ("timesteps", "n_envs", "max_steps", "n_steps", "batch_size", "n_epochs", "torch_threads")
+        for name in positive:
+            if getattr(self, name) < 1:
+                raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(self, name)}")
+        if self.shield not in TRAIN_LAWS:
+            raise ValueError(f"--shield must be one of {list(TRAIN_LAWS)}, got {self.shield!r}")
+        if not (math.isfinite(self.intervention_penalty) and self.intervention_penalty >= 0):
+            raise ValueError(f"--intervention-penalty must be a finite number >= 0, got {self.intervention_penalty}")
+        if self.intervention_penalty > 0 and self.shield == "none":
+            raise ValueError("--intervention-penalty needs a shield (--shield robust or many-vehicle)")
+        for name in ("learning_rate", "clip_range"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"--{name.replace('_', '-')} must be > 0")
+        if not (0 < self.gamma <= 1 and 0 < self.gae_lambda <= 1):
+            raise ValueError("--gamma and --gae-lambda must lie in (0, 1]")
+        self.mix()
+        self.layers()
+
+    def mix(self) -> list[tuple[str, int]]:
+        """The ``(scenario, N)`` entries of the training mix."""
+        names = [s.strip() for s in self.scenarios.split(",") if s.strip()]
+        unknown = [s for s in names if s not in SCENARIOS]
+        if not names or unknown:
+            raise ValueError(f"--scenarios: unknown scenario(s) {unknown}; choose from {sorted(SCENARIOS)}")
+        try:
+            sizes = [int(n) for n in self.n_agents.split(",")]
+        except ValueError:
+            raise ValueError(f"--n-agents must be comma-separated integers, got {self.n_agents!r}") from None
+        if not sizes or min(sizes) < 2:
+            raise ValueError(f"--n-agents: swarm sizes must be >= 2, got {self.n_agents!r}")
+        return [(s, n) for s in names for n in sizes]
+
+    def layers(self) -> list[int]:
+        try:
+            layers = [int(w) for w in self.net_arch.split(",")]
+        except ValueError:
+            raise ValueError(f"--net-arch must be comma-separated integers, got {self.net_arch!r}") from None
+        if not layers or min(layers) < 1:
+            raise ValueError(f"--net-arch must be positive integers, got {self.net_arch!r}")
+        return layers
+
+    def env_configs(self) -> list[EnvConfig]:
+        """One :class:`EnvConfig` per entry of the mix (raises ``ValueError`` naming the field)."""
+        return [
+            EnvConfig(
+                scenario=s, n_agents=n, max_steps=self.max_steps, neighbors_observed=self.neighbors_observed,
+                penalty_separation=self.penalty_separation, scenario_params=TRAIN_SCENARIO_PARAMS.get(s, {}),
+            )
+            for s, n in self.mix()
+        ]
+
+
+def parse_args(argv: Sequence[str] | None = None) -> TrainArgs:
+    """The command line, generated from :class:`TrainArgs` (argparse exits with code 2 on errors)."""
+    parser = argparse.ArgumentParser(prog="ca-train", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    comments = _field_comments()
+    for f in dataclasses.fields(TrainArgs):
+        flag = "--" + f.name.replace("_", "-")
+        help_text = comments.get(f.name, "") + f" (default: {f.default})"
+        if f.type in ("bool", bool):
+            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=f.default, help=help_text)
+        else:
+            kind = {"int": int, "float": float}.get(str(f.type), str)
+            parser.add_argument(flag, type=kind, default=f.default, help=help_text,
+                                choices=TRAIN_LAWS if f.name == "shield" else None)
+    args = TrainArgs(**vars(parser.parse_args(argv)))
+    try:
+        args.validate()
+        args.env_configs()
+    except ValueError as error:
+        parser.error(str(error))
+    return args
+
+
+def _field_comments() -> dict[str, str]:
+    """Help texts: the ``# comments`` beside TrainArgs' fields in this file's source."""
+    import inspect
+
+    comments = {}
+    for line in inspect.getsource(TrainArgs).splitlines():
+        name, sep, rest = line.strip().partition(":")
+        if sep and "#" in rest and name.isidentifier():
+            comments[name] = rest.split("#", 1)[1].strip()
+    return comments
+
+
+# --- the environment and the run folder ----------------------------------------------------------
+
+def make_vec_env(args: TrainArgs, seed_offset: int = 0):
+    """The training VecEnv: one :class:`SwarmVecEnv` per mix entry, concatenated."""
+    from ca_env.sb3 import MixedSwarmVecEnv, SwarmVecEnv
+
+    envs = [
+        SwarmVecEnv(config, args.n_envs, shield=args.shield, intervention_penalty=args.intervention_penalty,
+                    seed=args.seed * 100_000 + 1000 * k + seed_offset)
+        for k, config in enumerate(args.env_configs())
+    ]
+    return MixedSwarmVecEnv(envs)
+
+
+def run_metadata(args: TrainArgs) -> dict[str, Any]:
+    """Everything needed to reproduce the run: arguments, env configs, versions, git commit."""
+    import gymnasium
+    import pettingzoo
+    import stable_baselines3
+    import torch
+
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=Path(__file__).parent,
+                                timeout=10).stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        commit = None
+    return {
+        "args": dataclasses.asdict(args),
+        "env_configs": [config.to_dict() for config in args.env_configs()],
+        "versions": {
+            "python": platform.python_version(), "numpy": np.__version__, "torch": torch.__version__,
+            "stable_baselines3": stable_baselines3.__version__, "gymnasium": gymnasium.__version__,
+            "pettingzoo": pettingzoo.__version__,
+        },
+        "git_commit": commit,
+    }
+
+
+class MetricsLogger:
+    """SB3 callback: per-rollout safety metrics to ``metrics.csv`` and TensorBoard, plus a progress bar."""
+
+    def __init__(self, path: Path, total: int, progress: bool, start_timesteps: int = 0):
+        from stable_baselines3.common.callbacks import BaseCallback
+
+        logger = self
+
+        class Callback(BaseCallback):
+            def _on_training_start(self) -> None:
+                logger.start(self.model)
+
+            def _on_step(self) -> bool:
+                logger.collect(self.locals["infos"], self.model)
+                return True
+
+            def _on_rollout_end(self) -> None:
+                logger.write(self.model, self.logger)
+
+            def _on_training_end(self) -> None:
+                logger.close()
+
+        self.callback = Callback()
+        self.path = path
+        self.total = total
+        self.progress = progress
+        self.bar = None
+        self.episodes: list[dict[str, float]] = []
+        self.returns: list[float] = []
+        self.start_timesteps = start_timesteps
+        self.t0 = time.perf_counter()
+
+    def start(self, model) -> None:
+        new = not self.path.exists()
+        self.file = self.path.open("a", newline="")
+        self.writer = csv.DictWriter(self.file, fieldnames=METRIC_COLUMNS)
+        if new:
+            self.writer.writeheader()
+        self.t0 = time.perf_counter()
+        self.steps0 = model.num_timesteps
+        if self.progress:
+            from tqdm.auto import tqdm
+
+            self.bar = tqdm(total=self.total, initial=model.num_timesteps, unit="step", unit_scale=True, desc="ca-train")
+
+    def collect(self, infos, model) -> None:
+        for info in infos:
+            stats = info.get("episode_stats")
+            if stats is not None:
+                self.episodes.append(stats)
+            episode = info.get("episode")
+            if episode is not None:
+                self.returns.append(float(episode["r"]))
+
+    def write(self, model, sb3_logger) -> None:
+        elapsed = time.perf_counter() - self.t0
+        row = {"timesteps": model.num_timesteps, "wall_time_s": round(elapsed, 3),
+               "agent_steps_per_s": (model.num_timesteps - self.steps0) / max(elapsed, 1e-9), "episodes": len(self.episodes)}
+        row["ep_return_mean"] = float(np.mean(self.returns)) if self.returns else float("nan")
+        for key in ("goals_reached", "violations_per_1000_agent_steps", "min_separation", "intervention_rate", "mean_correction"):
+            row[key] = float(np.mean([e[key] for e in self.episodes])) if self.episodes else float("nan")
+        row["episodes_with_violation"] = float(np.mean([e["violations"] > 0 for e in self.episodes])) if self.episodes else float("nan")
+        self.writer.writerow(row)
+        self.file.flush()
+        for key, value in row.items():
+            if key != "timesteps":
+                sb3_logger.record(f"safety/{key}" if key not in ("wall_time_s", "agent_steps_per_s") else f"time/{key}", value)
+        self.episodes.clear()
+        self.returns.clear()
+        if self.bar is not None:
+            self.bar.n = min(model.num_timesteps, self.total)
+            self.bar.set_postfix(goals=f"{row['goals_reached']:.2f}", viol=f"{row['violations_per_1000_agent_steps']:.1f}")
+            self.bar.refresh()
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+        if getattr(self, "file", None) is not None and not self.file.closed:
+            self.file.close()
+
+
+# --- training ------------------------------------------------------------------------------------
+
+def load_checkpoint(run_dir: Path, env):
+    """The PPO model of an interrupted run, with ``num_timesteps`` as saved."""
+    from stable_baselines3 import PPO
+
+    checkpoint = run_dir / "checkpoint.zip"
+    if not checkpoint.is_file():
+        raise FileNotFoundError(f"no checkpoint to resume in {run_dir} (expected {checkpoint})")
+    try:
+        return PPO.load(str(checkpoint), env=env, device="cpu")
+    except Exception as error:  # a truncated or foreign zip raises many types
+        raise ValueError(f"checkpoint {checkpoint} is corrupt or not a PPO model: {error}") from error
+
+
+def train(args: TrainArgs) -> dict[str, Any]:
+    """Train (or resume) a run; returns ``{"run_dir", "timesteps", "interrupted", "agent_steps_per_s"}``.
+
+    Raises:
+        FileExistsError: the run folder already holds a model and ``force`` is off.
+        KeyboardInterrupt: never; an interrupt saves a checkpoint and returns ``interrupted=True``.
+    """
+    import torch
+    from stable_baselines3 import PPO
+
+    torch.set_num_threads(args.torch_threads)
+    run_dir = Path(args.run_dir)
+    resuming = args.resume is not None
+    if not resuming:
+        if (run_dir / "model.zip").exists() or (run_dir / "checkpoint.zip").exists():
+            if not args.force:
+                raise FileExistsError(f"{run_dir} already holds a run; pass --force to overwrite or --resume {run_dir}")
+            for name in ("model.zip", "checkpoint.zip", "checkpoint.json", "metrics.csv"):
+                (run_dir / name).unlink(missing_ok=True)
+        run_dir.mkdir(parents=True, exist_ok=True)
+        (run_dir / "config.json").write_text(json.dumps(run_metadata(args), indent=2))
+    env = make_vec_env(args, seed_offset=0)
+    if resuming:
+        model = load_checkpoint(run_dir, env)
+        env.seed(args.seed * 100_000 + 7)  # a resumed run starts fresh episodes
+    else:
+        model = PPO(
+            "MlpPolicy", env, learning_rate=args.learning_rate, n_steps=args.n_steps, batch_size=args.batch_size,
+            n_epochs=args.n_epochs, gamma=args.gamma, gae_lambda=args.gae_lambda, clip_range=args.clip_range,
+            ent_coef=args.ent_coef, policy_kwargs={"net_arch": args.layers(), "log_std_init": args.log_std_init}, seed=args.seed, device="cpu",
+            tensorboard_log=str(run_dir / "tb"), verbose=0,
+        )
+    logger = MetricsLogger(run_dir / "metrics.csv", args.timesteps, args.progress)
+    remaining = args.timesteps - model.num_timesteps
+    interrupted = False
+    start = time.perf_counter()
+    steps0 = model.num_timesteps
+    try:
+        if remaining > 0:
+            model.learn(total_timesteps=remaining, callback=logger.callback, reset_num_timesteps=not resuming,
+                        tb_log_name="ppo")
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        logger.close()
+    rate = (model.num_timesteps - steps0) / max(time.perf_counter() - start, 1e-9)
+    if interrupted:
+        model.save(str(run_dir / "checkpoint.zip"))
+        (run_dir / "checkpoint.json").write_text(json.dumps({"timesteps": model.num_timesteps, "target": args.timesteps}))
+    else:
+        model.save(str(run_dir / "model.zip"))
+        for name in ("checkpoint.zip", "checkpoint.json"):
+            (run_dir / name).unlink(missing_ok=True)
+    env.close()
+    return {"run_dir": str(run_dir), "timesteps": int(model.num_timesteps), "interrupted": interrupted, "agent_steps_per_s": rate}
+
+
+def resume_args(run_dir: str, progress: bool = True) -> TrainArgs:
+    """The arguments an interrupted run was started with, set to resume it."""
+    path = Path(run_dir) / "config.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"--resume: {run_dir} has no config.json; is it a ca-train run folder?")
+    try:
+        saved = json.loads(path.read_text())["args"]
+    except (json.JSONDecodeError, KeyError, TypeError) as error:
+        raise ValueError(f"--resume: {path} is not a valid ca-train config ({error})") from None
+    saved.update(resume=run_dir, run_dir=run_dir, progress=progress)
+    return TrainArgs(**saved)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parse_args(argv)
+    try:
+        if args.resume is not None:
+            args = resume_args(args.resume, args.progress)
+        result = train(args)
+    except (FileExistsError, FileNotFoundError, ValueError) as error:
+        print(f"ca-train: error: {error}", file=sys.stderr)
+        return 2
+    if result["interrupted"]:
+        print(f"ca-train: interrupted at {result['timesteps']} timesteps; checkpoint saved. "
+              f"Continue with: ca-train --resume {result['run_dir']}", file=sys.stderr)
+        return 130
+    print(f"ca-train: {result['timesteps']} timesteps at {result['agent_steps_per_s']:,.0f} agent-steps/s; "
+          f"model: {Path(result['run_dir']) / 'model.zip'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
