@@ -195,7 +195,9 @@ class SwarmEnv(ParallelEnv):
 
         if self._renderer is None:
             self._renderer = Renderer(self.config, human=self.render_mode == "human")
-        frame = self._renderer.draw(self.physical_state(), np.asarray(self._trail[-40:]), overlay=self._overlay)
+        frame = self._renderer.draw(
+            self.physical_state(), np.asarray(self._trail[-40:]), overlay=self._overlay, time=float(self.core.steps[0]) * self.config.dt
+        )
         return frame if self.render_mode == "rgb_array" else None
 
     def state(self) -> np.ndarray:

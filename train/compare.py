@@ -111,7 +111,7 @@ EVAL_SEED_BASE = 10_000
 SHOWCASE_SEED = 424_242
 
 PRESETS = {
-    "quick": {"seeds": [0], "timesteps": 24_000, "episodes": 2, "max_steps_scale": 0.5},
+    "quick": {"seeds": [0], "timesteps": 80_000, "episodes": 2, "max_steps_scale": 0.4},
     "standard": {"seeds": [0, 1, 2], "timesteps": 1_000_000, "episodes": 8, "max_steps_scale": 1.0},
 }
 
@@ -387,11 +387,16 @@ def plot_learning_curves(summary: dict[str, Any], out: Path) -> Path:
                                      label=label if k == 0 else None)
             color = line.get_color()
             ax_violations.plot(steps, [float(r["violations_per_1000_agent_steps"]) for r in rows], color=color, lw=1)
+    if not ax_return.lines:
+        for axes in (ax_return, ax_violations):
+            axes.text(0.5, 0.5, "no training episode finished yet\n(budget shorter than one episode)", ha="center",
+                      va="center", transform=axes.transAxes)
     ax_return.set(xlabel="timesteps (agent-steps)", ylabel="episode return (per agent)", title="learning curves: return")
     ax_violations.set(xlabel="timesteps (agent-steps)", ylabel="violations / 1000 agent-steps", title="training violations")
     for axes in (ax_return, ax_violations):
         axes.grid(alpha=0.3)
-    ax_return.legend(fontsize=7)
+    if ax_return.lines:
+        ax_return.legend(fontsize=7)
     figure.tight_layout()
     path = out / "learning_curves.png"
     figure.savefig(path)
@@ -429,13 +434,16 @@ def showcase(summary: dict[str, Any], out: Path, progress: bool) -> list[Path]:
     return paths
 
 
-def write_outputs(summary: dict[str, Any], out: Path, progress: bool = True) -> str:
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    table = markdown(summary)
-    (out / "summary.md").write_text(table)
+def write_outputs(summary: dict[str, Any], out: Path, progress: bool = True, start: float | None = None) -> str:
+    """Plots and GIFs first, then ``summary.json`` and ``summary.md`` with the total wall time."""
     plot_bars(summary, out)
     plot_learning_curves(summary, out)
     showcase(summary, out, progress)
+    if start is not None:
+        summary["wall_time_s"] = time.perf_counter() - start
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    table = markdown(summary)
+    (out / "summary.md").write_text(table)
     return table
 
 
@@ -452,9 +460,7 @@ def main(argv: Sequence[str] | None = None) -> int:
               "when the same command runs again", file=sys.stderr)
         return 130
     summary = summarise(args, trained, evaluated, time.perf_counter() - start)
-    table = write_outputs(summary, out, args.progress)
-    summary["wall_time_s"] = time.perf_counter() - start
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    table = write_outputs(summary, out, args.progress, start)
     print(table)
     print(f"ca-compare: results in {out} ({summary['wall_time_s'] / 60:.1f} min)")
     return 0

@@ -486,7 +486,10 @@ def render_markdown(data: dict[str, Any]) -> str:
         lines += [
             f"One episode per row, reset seed {s['seed']}. Fixed simulated time T_sim = {s['t_sim']:g} s per row"
             + (f", **except dt = 0.01 rows, cut to T_sim = {s['t_sim_fine']:g} s** to fit the compute budget "
-               "(measured: the full 120 s table would have taken ~30 min on 2 loaded cores)" if fine else "")
+               "(from timings of the first rollouts, the full 120 s table was estimated at ~26 min with 2 jobs on this loaded "
+               "2-core machine, beyond the session's time limit; the suite as run took the runtime above). The shorter episode "
+               "also lowers those rows' goal shares and changes their deadlock counts, so compare dt = 0.01 goal figures "
+               "with care" if fine else "")
             + "; an episode ends earlier only when every vehicle has reached its goal (`terminate_on_all_goals`). "
             f"dt in {{{', '.join(f'{d:g}' for d in s['dts'])}}} s; d_min = 2 m, a_max = 1.7 m/s^2 (scenario defaults). "
             "Nominal: GoalSeeker (saturated PD to the goal) or Pursuer (every vehicle running Pursuer: full acceleration at "
