@@ -30,10 +30,17 @@ input fails the *certificate*: i's exact motion over the step (its chord, widene
 parabola's ``a_i dt^2 / 8`` sag) stays ``d_min + a_j dt^2 / 2`` from ``W_j``, and its
 stopping segment from the resulting state stays ``d_min + rho_j`` from ``W_j``. Outside every ``A_ij`` any input passes, so the
 law overrides only on or inside an avoid-set boundary. When it overrides, the vehicle
-takes the certified candidate closest to the nominal (full or half authority in 16
-directions around the nominal, coasting, braking), preferring clockwise turns on ties:
-a consistent right-of-way that breaks exactly symmetric deadlocks (head-on pairs pass
-each other, rings circulate). With no certified candidate it brakes.
+aims for its nominal direction turned 90 degrees clockwise, at full authority, and takes
+the certified candidate closest to that aim (the aim itself, full or half authority in 16
+directions around the nominal, half the nominal, coasting, braking; standing still is
+penalised so that a boxed-in vehicle backs out). Every vehicle turning the same way is a
+consistent right-of-way that breaks exactly symmetric deadlocks: head-on pairs pass each
+other and converging groups circulate like a roundabout. A threatened vehicle slower
+than ``creep_speed`` follows this rule even when its nominal input would pass, so that a
+jammed group keeps turning instead of being pulled back into the jam every other step.
+With no certified candidate the vehicle brakes. The rule only chooses among certified
+inputs, so it cannot affect safety; it commutes with rotations, translations and
+relabelling of the vehicles (tested).
 
 **Why it is safe.** Let ``S`` be "every pair's stopping segments are at least d_min
 apart". Each step, every vehicle either applies an input certified against every
@@ -198,6 +205,8 @@ def robust_law(
     keep_moving: bool = True,
     yield_priority: bool = False,
     yield_turn: float = 0.0,
+    spread: float = 0.0,
+    creep_speed: float = 0.3,
 ) -> ShieldResult:
     """The robust law (module docstring) for any N and leading batch shape.
 
@@ -216,6 +225,9 @@ def robust_law(
             of the ring-shaped jams in which every vehicle blocks its neighbours, but
             makes the output depend on the labels, so it is off by default.
         yield_turn: clockwise rotation of the give-way direction, rad.
+        spread: weight of "away from the threats" added to the aimed-for direction.
+        creep_speed: m/s; a threatened vehicle slower than this is overridden even when its
+            nominal input is certified (0 disables).
 
     Returns:
         :class:`ShieldResult` with ``accelerations`` ``(..., N, 2)``, ``active`` and
@@ -261,6 +273,11 @@ def robust_law(
     dst = np.concatenate([l, k])
     ok = _certified(src, dst, nominal_flat[src, 0], nominal_flat[src, 1], px, py, vx, vy, a_max, corridor, rho, dt, d_min)
     active = np.bincount(src[~ok], minlength=m) > 0
+    if creep_speed > 0:
+        # Inside an avoid set and nearly at rest: follow the right-of-way rule even where the
+        # nominal would pass, so that a jammed group keeps turning the same way instead of
+        # being pulled back into the jam every other step.
+        active |= (threats > 0) & (speed < creep_speed)
     if not active.any():
         return finish()
 
@@ -281,7 +298,11 @@ def robust_law(
     push = np.zeros((vehicles.size, 2))
     np.add.at(push, slot[src[mine]], away)
     heading = _unit_or(base, 1e-6 * a, _unit_or(velocity, 1e-9, _unit_or(push, 1e-12, np.array([1.0, 0.0]))))
-    desired = a[:, None] * _turn(heading, -turn)
+    desired = _turn(heading, -turn)
+    if spread > 0:
+        # Also lean away from the threats, so that a jammed group opens up as it turns.
+        desired = _unit_or(desired + spread * _unit_or(push, 1e-12, np.zeros(2)), 1e-12, desired)
+    desired = a[:, None] * desired
     if yield_priority:
         # A vehicle with a threatening neighbour of lower index gives way, aiming away from
         # those neighbours. This breaks exact symmetries, but not relabelling invariance.
