@@ -103,7 +103,7 @@ def _point_segment_sq(px, py, ax, ay, bx, by):
     dy = by - ay
     length_sq = dx * dx + dy * dy
     t = ((px - ax) * dx + (py - ay) * dy) / np.maximum(length_sq, 1e-300)
-    t = np.clip(t, 0.0, 1.0)
+    t = np.minimum(np.maximum(t, 0.0), 1.0)  # not np.clip: its wrapper costs more than the math here
     ex = ax + t * dx - px
     ey = ay + t * dy - py
     return ex * ex + ey * ey

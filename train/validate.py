@@ -34,7 +34,7 @@ import numpy as np
 LAWS = ("none", "two-vehicle", "many-vehicle", "robust")
 NOMINALS = ("goal", "pursuer")
 NOMINAL_NAMES = {"goal": "GoalSeeker", "pursuer": "Pursuer"}
-#: (row id, scenario, N)
+#: (row id, scenario, N); ROW_T_SIM gives rows that need a longer episode than T_sim.
 ROWS = (
     ("crossing2", "crossing", 2),
     ("random8", "random", 8),
@@ -48,6 +48,9 @@ ROWS = (
     ("line6", "line", 6),
 )
 QUICK_ROWS = ("crossing2", "random8", "antipodal8", "line6")
+#: 128 vehicles on a 61 m circle need about 45 s unobstructed and far longer through the
+#: crowd in the middle, so that row gets twice the common episode length.
+ROW_T_SIM = {"antipodal128": 240.0}
 DTS = (0.01, 0.05, 0.1)
 GOAL_TARGET = 0.95
 GOAL_TARGET_SCENARIOS = ("crossing", "random", "antipodal")
@@ -66,7 +69,7 @@ def settings(quick: bool, seed: int, jobs: int, t_sim: float | None = None, t_si
                  t_sim=10.0, t_sim_fine=10.0, bench_sizes=[2, 8, 32], bench_steps=20)
     else:
         s = dict(avoid_states=2000, mc_encounters=10000, mc_time=40.0, rows=[r[0] for r in ROWS], dts=list(DTS),
-                 t_sim=120.0, t_sim_fine=60.0, bench_sizes=list(BENCH_SIZES), bench_steps=100)
+                 t_sim=120.0, t_sim_fine=120.0, bench_sizes=list(BENCH_SIZES), bench_steps=100)
     if t_sim is not None:
         s["t_sim"] = float(t_sim)
     if t_sim_fine is not None:
@@ -228,6 +231,8 @@ def table_plan(s: dict[str, Any]) -> list[dict[str, Any]]:
             _, scenario, n = rows[row]
             for dt in s["dts"]:
                 t_sim = s["t_sim_fine"] if dt < 0.05 - 1e-12 else s["t_sim"]
+                if not s.get("quick"):
+                    t_sim = max(t_sim, ROW_T_SIM.get(row, 0.0))
                 for nominal in s["nominals"]:
                     plan.append({
                         "key": row_key(law, row, dt, nominal), "law": law, "row": row, "scenario": scenario, "n_agents": n,
