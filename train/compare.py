@@ -66,7 +66,7 @@ class Condition:
 
 
 #: Intervention penalty of the shield-aware condition, per m/s^2 of correction.
-SHIELD_AWARE_PENALTY = 0.5
+SHIELD_AWARE_PENALTY = 0.1
 CONDITIONS = (
     Condition("unshielded", "none", "none"),
     Condition("shielded", "robust", "robust"),
