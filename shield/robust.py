@@ -205,7 +205,6 @@ def robust_law(
     keep_moving: bool = True,
     yield_priority: bool = False,
     yield_turn: float = 0.0,
-    spread: float = 0.0,
     creep_speed: float = 0.3,
 ) -> ShieldResult:
     """The robust law (module docstring) for any N and leading batch shape.
@@ -225,7 +224,6 @@ def robust_law(
             of the ring-shaped jams in which every vehicle blocks its neighbours, but
             makes the output depend on the labels, so it is off by default.
         yield_turn: clockwise rotation of the give-way direction, rad.
-        spread: weight of "away from the threats" added to the aimed-for direction.
         creep_speed: m/s; a threatened vehicle slower than this is overridden even when its
             nominal input is certified (0 disables).
 
@@ -298,11 +296,7 @@ def robust_law(
     push = np.zeros((vehicles.size, 2))
     np.add.at(push, slot[src[mine]], away)
     heading = _unit_or(base, 1e-6 * a, _unit_or(velocity, 1e-9, _unit_or(push, 1e-12, np.array([1.0, 0.0]))))
-    desired = _turn(heading, -turn)
-    if spread > 0:
-        # Also lean away from the threats, so that a jammed group opens up as it turns.
-        desired = _unit_or(desired + spread * _unit_or(push, 1e-12, np.zeros(2)), 1e-12, desired)
-    desired = a[:, None] * desired
+    desired = a[:, None] * _turn(heading, -turn)
     if yield_priority:
         # A vehicle with a threatening neighbour of lower index gives way, aiming away from
         # those neighbours. This breaks exact symmetries, but not relabelling invariance.
