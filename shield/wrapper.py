@@ -40,6 +40,7 @@ class ShieldWrapper(BaseParallelWrapper):
         self.correction_sum = np.zeros(len(env.possible_agents))
         self.steps = 0
         self.last_result = None
+        self.index = {agent: i for i, agent in enumerate(env.possible_agents)}
 
     def reset(self, seed: int | None = None, options: dict | None = None):
         self.active_steps[:] = 0
@@ -59,7 +60,7 @@ class ShieldWrapper(BaseParallelWrapper):
         )
         self.last_result = result
         shielded = result.accelerations / state.a_max[:, None]
-        index = {agent: i for i, agent in enumerate(base.possible_agents)}
+        index = self.index
         live = list(self.env.agents)
         observations, rewards, terminated, truncated, infos = self.env.step({a: shielded[index[a]] for a in live})
         if base.render_mode is not None:

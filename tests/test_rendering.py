@@ -225,7 +225,7 @@ def test_save_gif_roundtrip(tmp_path):
         assert image.format == "GIF"
         assert image.n_frames == 5
         assert image.size == (40, 32)
-        assert image.info.get("duration") == 100
+        assert image.info.get("duration") == 100  # GIF frame-delay metadata (ms at fps=10), not a timing
 
 
 def test_save_gif_errors(tmp_path):

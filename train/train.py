@@ -101,22 +101,11 @@ class TrainArgs:
         unknown = [s for s in names if s not in SCENARIOS]
         if not names or unknown:
             raise ValueError(f"--scenarios: unknown scenario(s) {unknown}; choose from {sorted(SCENARIOS)}")
-        try:
-            sizes = [int(n) for n in self.n_agents.split(",")]
-        except ValueError:
-            raise ValueError(f"--n-agents must be comma-separated integers, got {self.n_agents!r}") from None
-        if not sizes or min(sizes) < 2:
-            raise ValueError(f"--n-agents: swarm sizes must be >= 2, got {self.n_agents!r}")
+        sizes = _int_list(self.n_agents, "--n-agents", minimum=2)
         return [(s, n) for s in names for n in sizes]
 
     def layers(self) -> list[int]:
-        try:
-            layers = [int(w) for w in self.net_arch.split(",")]
-        except ValueError:
-            raise ValueError(f"--net-arch must be comma-separated integers, got {self.net_arch!r}") from None
-        if not layers or min(layers) < 1:
-            raise ValueError(f"--net-arch must be positive integers, got {self.net_arch!r}")
-        return layers
+        return _int_list(self.net_arch, "--net-arch", minimum=1)
 
     def env_configs(self) -> list[EnvConfig]:
         """One :class:`EnvConfig` per entry of the mix (raises ``ValueError`` naming the field)."""
@@ -127,6 +116,17 @@ class TrainArgs:
             )
             for s, n in self.mix()
         ]
+
+
+def _int_list(text: str, flag: str, minimum: int) -> list[int]:
+    """Comma-separated integers, each ``>= minimum``; ``ValueError`` naming ``flag`` otherwise."""
+    try:
+        values = [int(part) for part in text.split(",")]
+    except ValueError:
+        raise ValueError(f"{flag} must be comma-separated integers, got {text!r}") from None
+    if not values or min(values) < minimum:
+        raise ValueError(f"{flag}: values must be >= {minimum}, got {text!r}")
+    return values
 
 
 def parse_args(argv: Sequence[str] | None = None) -> TrainArgs:
