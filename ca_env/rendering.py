@@ -176,15 +176,6 @@ def two_vehicle_polygon(center, relative_velocity, d_min: float, alpha: float, n
     return center + back
 
 
-def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distance from points ``p`` to segments ``[a, b]``, all ``(..., 2)`` -> ``(...)``."""
-    along = b - a
-    length_sq = np.sum(along * along, axis=-1)
-    s = np.sum((p - a) * along, axis=-1) / np.where(length_sq > 1e-24, length_sq, 1.0)
-    s = np.clip(np.where(length_sq > 1e-24, s, 0.0), 0.0, 1.0)
-    return np.linalg.norm(p - (a + s[..., None] * along), axis=-1)
-
-
 def _threatening_pairs(positions, velocities, a_max, active, d_min, dt, law) -> np.ndarray:
     """Default pairs ``(i, j)`` for :func:`avoid_set_overlay`: threats of the active vehicles.
 
@@ -193,6 +184,7 @@ def _threatening_pairs(positions, velocities, a_max, active, d_min, dt, law) -> 
     or, if there is none, the nearest neighbour.
     """
     from shield import many_vehicle
+    from shield.geometry import point_segment_distance
 
     n = positions.shape[0]
     rows = np.flatnonzero(active)
@@ -207,7 +199,7 @@ def _threatening_pairs(positions, velocities, a_max, active, d_min, dt, law) -> 
         length = many_vehicle.avoid_length(v, velocities[rows, None, :], a_max[rows, None])
         start, end = many_vehicle.capsule_segment(v, length)
         radius = d_min + np.linalg.norm(v, axis=-1) * dt
-        mask = (_segment_distance(p, start, end) <= radius * (1.0 + 1e-9)) & others
+        mask = (point_segment_distance(p, start, end) <= radius * (1.0 + 1e-9)) & others
         distance = np.where(others, np.linalg.norm(p, axis=-1), np.inf)
         nearest = np.zeros_like(mask)
         nearest[np.arange(rows.size), np.argmin(distance, axis=-1)] = True

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -76,12 +77,14 @@ def filter_accelerations(
         if array.shape != positions.shape:
             raise ValueError(f"{name} has shape {array.shape}, expected {positions.shape} like positions")
     for name, array in (("positions", positions), ("velocities", velocities), ("nominal_accelerations", nominal_accelerations)):
-        if not np.all(np.isfinite(array)):
+        if not np.isfinite(array).all():
             raise ValueError(f"{name} contains NaN or inf")
-    a_max = np.broadcast_to(np.asarray(a_max, dtype=float), positions.shape[:-1])
-    if not np.all(a_max > 0):
-        raise ValueError("a_max must be > 0")
-    if not (np.isfinite(d_min) and d_min > 0 and np.isfinite(dt) and dt > 0):
+    a_max = np.asarray(a_max, dtype=float)
+    if a_max.shape != positions.shape[:-1]:
+        a_max = np.broadcast_to(a_max, positions.shape[:-1])
+    if not ((a_max > 0).all() and np.isfinite(a_max).all()):
+        raise ValueError("a_max must be finite and > 0")
+    if not (math.isfinite(d_min) and d_min > 0 and math.isfinite(dt) and dt > 0):
         raise ValueError(f"d_min and dt must be finite and > 0, got d_min={d_min}, dt={dt}")
     if law == "none" and options:
         raise ValueError(f"law 'none' takes no options, got {sorted(options)}")

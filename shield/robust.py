@@ -56,141 +56,173 @@ possible, and the right-of-way rule is a heuristic that resolves the symmetric c
 With per-vehicle ``a_max`` each vehicle brakes with its own authority and bounds the
 other's uncertainty with the other's authority; nothing is assumed equal.
 
-The computation is O(N log N + P): candidate pairs come from a sweep over x-sorted
-positions, not from an all-pairs matrix, and only the few pairs in conflict go through
-the certificate.
+**Computation.** O(N log N + P), vectorized over the batch and the pairs; no loop over
+vehicles or pairs. Candidate pairs come from a sweep over positions sorted by strip
+and x (:func:`candidate_pairs`), not from an all-pairs matrix. Points are complex
+numbers ``x + iy``, so one numpy call does a vector operation, and the segment distance
+is a compiled ufunc (:func:`shield.geometry.segment_distance`). Three bounds make the
+certificate cheap without changing its outcome:
+
+* every input's step ends within ``r_i = a_i dt^2 / 2`` of the coasting end
+  ``p_i + v_i dt``, so its chord is within ``r_i`` (Hausdorff) of the coasting chord, and
+  one distance per pair decides the chord test for every input except where it lies
+  within ``r_i`` of the threshold (those are measured input by input);
+* for the same reason every stopping segment starts within ``r_i`` of the coasting end:
+  a pair whose coasting chord is closer to ``W_j`` than the in-step clearance less
+  ``r_i``, or whose coasting end is closer than ``d_min + rho_j - r_i``, fails every
+  input, so that vehicle brakes without trying the candidates (the rule would pick
+  braking anyway);
+* only vehicles that override try the candidates, and only against their own threats.
 """
 
 from __future__ import annotations
 
+import cmath
+from typing import NamedTuple
+
 import numpy as np
 
+from shield.geometry import as_complex, segment_distance
 from shield.result import ShieldResult
 
-# Candidate fan around a vehicle's heading: 16 directions at full and at half authority.
-_FAN_ANGLES = np.tile(np.arange(16) * np.pi / 8, 2)
-FAN_COS, FAN_SIN = np.cos(_FAN_ANGLES), np.sin(_FAN_ANGLES)
-FAN_SCALE = np.repeat([1.0, 0.5], 16)
-
-
-def _unit_or(vectors: np.ndarray, threshold, fallback: np.ndarray) -> np.ndarray:
-    """Unit vectors of ``(V, 2)`` ``vectors``, or ``fallback`` where ``|vectors| <= threshold``."""
-    length = np.sqrt(np.sum(vectors * vectors, axis=-1))
-    usable = length > np.maximum(threshold, 1e-300)
-    return np.where(usable[:, None], vectors / np.where(usable, length, 1.0)[:, None], fallback)
-
-
-def _turn(vectors: np.ndarray, angle: float) -> np.ndarray:
-    """Rotate ``(V, 2)`` vectors counter-clockwise by ``angle`` rad."""
-    c, s = np.cos(angle), np.sin(angle)
-    return np.stack([c * vectors[:, 0] - s * vectors[:, 1], s * vectors[:, 0] + c * vectors[:, 1]], axis=-1)
+# Candidate fan around a vehicle's heading: 16 directions at full and at half authority,
+# as complex factors on the unit heading.
+FAN = np.repeat([1.0, 0.5], 16) * np.exp(1j * np.tile(np.arange(16) * np.pi / 8, 2))
 _SLACK = 1e-9  # floating-point slack on every certificate comparison, m
+_EMPTY = np.zeros(0, dtype=np.int64)
 
 
 def stopping_length(speed: np.ndarray, a_max: np.ndarray, dt: float) -> np.ndarray:
     """Length of the sampled braking path from ``speed``, m (see the module docstring)."""
-    return speed * speed / (2.0 * a_max) + np.minimum(a_max * dt * dt / 8.0, speed * dt / 2.0)
+    return speed * speed / (2.0 * a_max) + np.minimum(a_max * (dt * dt / 8.0), speed * (0.5 * dt))
 
 
 def uncertainty_radius(speed: np.ndarray, a_max: np.ndarray, dt: float) -> np.ndarray:
     """``rho``: how far one unknown step then braking can stray from the corridor, m."""
-    return speed * dt + 1.625 * a_max * dt * dt
+    return speed * dt + a_max * (1.625 * dt * dt)
 
 
-def _point_segment_sq(px, py, ax, ay, bx, by):
-    """Squared distance from points to segments, on component arrays."""
-    dx = bx - ax
-    dy = by - ay
-    length_sq = dx * dx + dy * dy
-    t = ((px - ax) * dx + (py - ay) * dy) / np.maximum(length_sq, 1e-300)
-    t = np.minimum(np.maximum(t, 0.0), 1.0)  # not np.clip: its wrapper costs more than the math here
-    ex = ax + t * dx - px
-    ey = ay + t * dy - py
-    return ex * ex + ey * ey
-
-
-def segment_distance(ax, ay, bx, by, cx, cy, ex, ey):
-    """Distance between segments ``[a, b]`` and ``[c, e]`` given as component arrays.
-
-    Zero when they properly cross, else the least endpoint-to-segment distance (exact in
-    2-D). The same quantity as :func:`shield.geometry.segment_segment_distance`, written on
-    x/y arrays because this is the law's inner loop.
-    """
-    ux, uy = bx - ax, by - ay
-    wx, wy = ex - cx, ey - cy
-    d1 = ux * (cy - ay) - uy * (cx - ax)
-    d2 = ux * (ey - ay) - uy * (ex - ax)
-    d3 = wx * (ay - cy) - wy * (ax - cx)
-    d4 = wx * (by - cy) - wy * (bx - cx)
-    crossing = (d1 * d2 < 0.0) & (d3 * d4 < 0.0)
-    best = np.minimum(
-        np.minimum(_point_segment_sq(ax, ay, cx, cy, ex, ey), _point_segment_sq(bx, by, cx, cy, ex, ey)),
-        np.minimum(_point_segment_sq(cx, cy, ax, ay, bx, by), _point_segment_sq(ex, ey, ax, ay, bx, by)),
-    )
-    return np.where(crossing, 0.0, np.sqrt(best))
-
-
-def candidate_pairs(x: np.ndarray, y: np.ndarray, reach: np.ndarray, batch: np.ndarray, d_min: float):
+def candidate_pairs(position: np.ndarray, reach: np.ndarray, batch: np.ndarray | None, d_min: float):
     """Pairs ``(k, l)``, ``k != l`` in the same batch row, with ``|p_k - p_l| < d_min + reach_k + reach_l``.
 
-    A sweep over positions sorted by x (rows of the batch are shifted apart along x), so
-    the cost grows with the number of nearby pairs, not with N^2.
+    Vehicles are binned into horizontal strips one window high, each batch row in its own
+    run of strips, and sorted by (strip, x): a pair closer than the window lies in one
+    strip or in two adjacent ones, and within a window in x. The cost grows with the
+    number of nearby pairs, not with N^2.
 
     Args:
-        x, y, reach: ``(M,)`` flat positions (m) and interaction reaches (m).
-        batch: ``(M,)`` batch-row index of each vehicle.
+        position: ``(M,)`` complex flat positions ``x + iy``, m.
+        reach: ``(M,)`` interaction reaches, m.
+        batch: ``(M,)`` batch-row index of each vehicle, or None for a single row.
         d_min: m.
 
     Returns:
         ``(k, l)`` index arrays, each unordered pair once.
     """
-    window = d_min + 2.0 * float(reach.max())
-    span = float(x.max() - x.min()) + window + 1.0
-    shifted = x + batch * span
-    order = np.argsort(shifted, kind="stable")
-    sorted_x = shifted[order]
-    upper = np.searchsorted(sorted_x, sorted_x + window, side="right")
-    counts = upper - np.arange(1, len(order) + 1)
+    window = (d_min + 2.0 * float(np.maximum.reduce(reach))) * (1.0 + 1e-9)
+    x = position.real - np.minimum.reduce(position.real)
+    strip = np.floor((position.imag - np.minimum.reduce(position.imag)) * (1.0 / window))
+    span = float(np.maximum.reduce(x)) + 2.0 * window + 1.0
+    key = strip * span + x
+    if batch is not None:
+        key += batch * ((float(np.maximum.reduce(strip)) + 2.0) * span)  # an empty strip between rows
+    order = key.argsort(kind="stable")
+    key = key[order]
+    size = key.size
+    reach_x = window + 8.0 * np.finfo(float).eps * float(key[-1])  # rounding in the keys cannot drop a pair
+    # Partners of each vehicle: those after it in its own strip, and those in the strip
+    # above, within the window in x.
+    bounds = key.searchsorted(np.concatenate([key + reach_x, key + (span - reach_x), key + (span + reach_x)]))
+    rank = np.arange(size)
+    starts = np.concatenate([rank + 1, bounds[size:2 * size]])
+    counts = np.concatenate([bounds[:size] - starts[:size], bounds[2 * size:] - starts[size:]])
     total = int(counts.sum())
     if total == 0:
-        empty = np.zeros(0, dtype=np.int64)
-        return empty, empty
-    first = np.repeat(np.arange(len(order)), counts)
-    offsets = np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts)
-    k = order[first]
-    l = order[first + 1 + offsets]
-    gap = d_min + reach[k] + reach[l]
-    close = (x[k] - x[l]) ** 2 + (y[k] - y[l]) ** 2 < gap * gap
+        return _EMPTY, _EMPTY
+    k = order[np.concatenate([rank, rank]).repeat(counts)]
+    l = order[(starts - counts.cumsum() + counts).repeat(counts) + np.arange(total)]
+    close = np.abs(position[k] - position[l]) < d_min + reach[k] + reach[l]
     return k[close], l[close]
 
 
-def _certified(src, dst, ax, ay, px, py, vx, vy, amax, corridor, rho, dt, d_min):
-    """Certificate of inputs ``(ax, ay)`` of vehicles ``src`` against neighbours ``dst``.
+class _State(NamedTuple):
+    """The law's flat per-vehicle arrays, ``(M,)``; points are complex ``x + iy``."""
 
-    Arrays broadcast: ``src``/``dst`` index the flat vehicle arrays. True where the step
-    chord clears ``W_dst`` by ``d_min + a_dst dt^2 / 2 + a_src dt^2 / 8`` (the other's
-    in-step deviation plus the parabola's sag) and the stopping segment after the step
-    clears it by ``d_min + rho_dst``.
+    position: np.ndarray  # m
+    velocity: np.ndarray  # m/s
+    coast_end: np.ndarray  # position after a step without input, m
+    corridor_end: np.ndarray  # far end of the corridor W, m
+    a_max: np.ndarray  # m/s^2
+    rho: np.ndarray  # m
+
+
+def _step_and_stop(src, inputs: np.ndarray, state: _State, dt: float):
+    """Where inputs take vehicles ``src`` over one step, and where braking then stops them.
+
+    Args:
+        src: indices into the flat arrays, broadcastable against ``inputs``.
+        inputs: complex accelerations, m/s^2.
+
+    Returns:
+        ``(middle, end)``: the position after the step and the end of its stopping segment, m.
     """
-    x0, y0 = px[src], py[src]
-    wx0, wy0, wx1, wy1 = corridor
-    cx0, cy0, cx1, cy1 = wx0[dst], wy0[dst], wx1[dst], wy1[dst]
-    a = amax[src]
-    nvx = vx[src] + ax * dt
-    nvy = vy[src] + ay * dt
-    x1 = x0 + vx[src] * dt + 0.5 * dt * dt * ax
-    y1 = y0 + vy[src] * dt + 0.5 * dt * dt * ay
-    speed = np.sqrt(nvx * nvx + nvy * nvy)
-    scale = stopping_length(speed, a, dt) / np.maximum(speed, 1e-300)
-    x2 = x1 + nvx * scale
-    y2 = y1 + nvy * scale
-    # During the step j strays at most a_j dt^2 / 2 from its corridor and i at most its
-    # parabola's sag from the chord; from the next sample on, j may stray by rho_j.
-    during = d_min + 0.5 * amax[dst] * dt * dt + a * dt * dt / 8.0 + _SLACK
-    after = d_min + rho[dst] + _SLACK
-    return (segment_distance(x0, y0, x1, y1, cx0, cy0, cx1, cy1) >= during) & (
-        segment_distance(x1, y1, x2, y2, cx0, cy0, cx1, cy1) >= after
-    )
+    middle = state.coast_end[src] + (0.5 * dt * dt) * inputs
+    new_velocity = state.velocity[src] + dt * inputs
+    speed = np.abs(new_velocity)
+    return middle, middle + new_velocity * (stopping_length(speed, state.a_max[src], dt) / np.maximum(speed, 1e-300))
+
+
+def _clearances(src, dst, state: _State, dt: float, d_min: float):
+    """The certificate's two clearances from ``W_dst``, m: ``(during, after)`` the step.
+
+    During the step j strays at most ``a_j dt^2 / 2`` from its corridor and i at most its
+    parabola's sag ``a_i dt^2 / 8`` from the chord; from the next sample on, j may stray
+    by ``rho_j``. Both carry the floating-point slack.
+    """
+    during = (d_min + _SLACK) + state.a_max[dst] * (0.5 * dt * dt) + state.a_max[src] * (dt * dt / 8.0)
+    return during, (d_min + _SLACK) + state.rho[dst]
+
+
+def _chords_clear(src, dst, middle, coast_gap, reach, during, state: _State) -> np.ndarray:
+    """Whether step chords ``[p_src, middle]`` clear ``W_dst`` by ``during``.
+
+    Every input's step ends within ``reach = a dt^2 / 2`` of the coasting end, so its
+    chord lies within that (Hausdorff) distance of the coasting chord, whose distance
+    ``coast_gap`` to ``W_dst`` is known: that decides nearly every pair at once, and only
+    the pairs too close to call are measured input by input.
+
+    Args:
+        src, dst, coast_gap, reach, during: ``(P,)`` per directed pair.
+        middle: ``(P,)`` or ``(P, C)`` complex step ends, m.
+
+    Returns:
+        Bool broadcastable to ``middle``'s shape.
+    """
+    clear = coast_gap - reach >= during
+    unsure = np.flatnonzero(~clear & (coast_gap + reach >= during))
+    if middle.ndim == 2:
+        clear = clear[:, None]
+    if unsure.size:
+        clear = np.broadcast_to(clear, middle.shape).copy()
+        index = (unsure,) + (None,) * (middle.ndim - 1)
+        clear[unsure] = segment_distance(state.position[src[index]], middle[unsure], state.position[dst[index]],
+                                         state.corridor_end[dst[index]]) >= during[index]
+    return clear
+
+
+def _direction(vectors: np.ndarray, threshold):
+    """Unit complex ``vectors``, and where ``|vectors| <= threshold`` (those are left unscaled)."""
+    length = np.abs(vectors)
+    short = length <= threshold
+    return vectors / np.where(short, 1.0, length), short
+
+
+def _repulsion(owner, src, dst, position, size: int) -> np.ndarray:
+    """Per owner, the sum over its pairs of ``(p_src - p_dst) / |p_src - p_dst|^2``."""
+    away = position[src] - position[dst]
+    push = np.zeros(size, dtype=complex)
+    np.add.at(push, owner, away / np.maximum((away * np.conj(away)).real, 1e-24))
+    return push
 
 
 def robust_law(
@@ -233,105 +265,127 @@ def robust_law(
     """
     shape = positions.shape
     n = shape[-2]
-    a_max = np.broadcast_to(np.asarray(a_max, dtype=float), shape[:-1]).reshape(-1)
-    p = positions.reshape(-1, 2)
-    v = velocities.reshape(-1, 2)
-    nominal_flat = nominal_accelerations.reshape(-1, 2)
-    norm = np.sqrt(np.sum(nominal_flat * nominal_flat, axis=-1))
-    nominal_flat = nominal_flat * np.minimum(1.0, a_max / np.maximum(norm, 1e-300))[:, None]
-    nominal = nominal_flat.reshape(shape)
-    m = p.shape[0]
+    a_max = np.asarray(a_max, dtype=float)
+    a_max = (a_max if a_max.shape == shape[:-1] else np.broadcast_to(a_max, shape[:-1])).reshape(-1)
+    # Points are complex x + iy: one numpy call per vector operation.
+    position = as_complex(positions.reshape(-1, 2))
+    velocity = as_complex(velocities.reshape(-1, 2))
+    proposed = as_complex(nominal_accelerations.reshape(-1, 2))
+    proposed = proposed * np.minimum(1.0, a_max / np.maximum(np.abs(proposed), 1e-300))
+    m = position.size
     active = np.zeros(m, dtype=bool)
     threats = np.zeros(m, dtype=np.int64)
-    result = nominal_flat.copy()
+    result = proposed.copy()
 
     def finish() -> ShieldResult:
-        return ShieldResult(result.reshape(shape), active.reshape(shape[:-1]), threats.reshape(shape[:-1]), nominal)
+        as_vectors = lambda values: values.view(float).reshape(shape)  # noqa: E731
+        return ShieldResult(as_vectors(result), active.reshape(shape[:-1]), threats.reshape(shape[:-1]), as_vectors(proposed))
 
     if n < 2:
         return finish()
-    px, py = p[:, 0].copy(), p[:, 1].copy()
-    vx, vy = v[:, 0].copy(), v[:, 1].copy()
-    speed = np.sqrt(vx * vx + vy * vy)
+    speed = np.abs(velocity)
     length = speed * dt + speed * speed / (2.0 * a_max)
-    direction_scale = length / np.maximum(speed, 1e-300)
-    corridor = (px, py, px + vx * direction_scale, py + vy * direction_scale)
     rho = uncertainty_radius(speed, a_max, dt)
-    batch = np.repeat(np.arange(m // n), n)
-    k, l = candidate_pairs(px, py, length + rho, batch, d_min)
+    k, l = candidate_pairs(position, length + rho, np.arange(m) // n if m > n else None, d_min)
     if k.size == 0:
         return finish()
-    gap = segment_distance(*(c[k] for c in corridor), *(c[l] for c in corridor))
-    threat = gap < d_min + rho[k] + rho[l]
-    k, l = k[threat], l[threat]
-    if k.size == 0:
-        return finish()
-    threats += np.bincount(k, minlength=m) + np.bincount(l, minlength=m)
+    state = _State(position, velocity, position + velocity * dt,
+                   position + velocity * (length / np.maximum(speed, 1e-300)), a_max, rho)
+    middle, end = _step_and_stop(..., proposed, state, dt)
+    # One call measures each pair's corridor gap and, both ways round, the distances from
+    # W_j to vehicle i's coasting chord [p_i, p_i + v_i dt], to that chord's end, and to
+    # the nominal input's stopping segment.
     src = np.concatenate([k, l])
     dst = np.concatenate([l, k])
-    ok = _certified(src, dst, nominal_flat[src, 0], nominal_flat[src, 1], px, py, vx, vy, a_max, corridor, rho, dt, d_min)
-    active = np.bincount(src[~ok], minlength=m) > 0
+    firsts = np.concatenate([position, state.coast_end, middle])
+    seconds = np.concatenate([state.corridor_end, state.coast_end, end])
+    targets = np.concatenate([l, dst, dst, dst])
+    distances = segment_distance(
+        firsts[np.concatenate([k, src, src + m, src + 2 * m])],
+        seconds[np.concatenate([k, src + m, src + m, src + 2 * m])],
+        position[targets],
+        state.corridor_end[targets],
+    )
+    pairs = k.size
+    threat = distances[:pairs] < d_min + rho[k] + rho[l]
+    if not np.count_nonzero(threat):
+        return finish()
+    directed = np.concatenate([threat, threat])
+    src, dst = src[directed], dst[directed]
+    threats = np.bincount(src, minlength=m)
+    coast_gap, coast_end_gap, nominal_stop = distances[pairs:].reshape(3, -1)[:, directed]
+    during, after = _clearances(src, dst, state, dt, d_min)
+    reach = state.a_max[src] * (0.5 * dt * dt)
+    # Vehicle i overrides where its nominal input fails the certificate against any threat.
+    fails = (nominal_stop < after) | ~_chords_clear(src, dst, middle[src], coast_gap, reach, during, state)
+    active = np.bincount(src[fails], minlength=m) > 0
     if creep_speed > 0:
         # Inside an avoid set and nearly at rest: follow the right-of-way rule even where the
         # nominal would pass, so that a jammed group keeps turning the same way instead of
         # being pulled back into the jam every other step.
         active |= (threats > 0) & (speed < creep_speed)
-    if not active.any():
+    if not np.count_nonzero(active):
         return finish()
 
-    vehicles = np.flatnonzero(active)
+    # Every input's step ends within `reach` of the coasting end (see _chords_clear). A
+    # pair whose coasting chord, or that chord's end, is closer than this to failing rules
+    # out every input: such a vehicle brakes without trying candidates.
+    blocked = (coast_gap + reach < during) | (coast_end_gap + reach < after)
+    brake = -velocity / dt
+    brake = brake * np.minimum(1.0, a_max / np.maximum(np.abs(brake), 1e-300))
+    braking = active & (np.bincount(src[blocked], minlength=m) > 0)
+    result[braking] = brake[braking]
+    free = active & ~braking
+    if not np.count_nonzero(free):
+        return finish()
+
+    vehicles = np.flatnonzero(free)
     slot = np.full(m, -1)
     slot[vehicles] = np.arange(vehicles.size)
+    mine = free[src]
+    src, dst = src[mine], dst[mine]
+    coast_gap, during, after, reach = np.stack([coast_gap, during, after, reach])[:, mine]
+    owner = slot[src]
     a = a_max[vehicles]
-    base = nominal_flat[vehicles]
-    velocity = v[vehicles]
+    base = proposed[vehicles]
+    brake = brake[vehicles]
 
     # Right-of-way: an overriding vehicle aims to the right of where it wants to go (its
     # nominal input, else its velocity, else away from its threats), by the angle `turn`,
     # at full authority. Every vehicle turning the same way makes symmetric encounters
     # circulate instead of stall, and the rule commutes with rotations and relabelling.
-    mine = slot[src] >= 0
-    away = p[src[mine]] - p[dst[mine]]
-    away = away / np.maximum(np.sum(away * away, axis=-1), 1e-24)[:, None]
-    push = np.zeros((vehicles.size, 2))
-    np.add.at(push, slot[src[mine]], away)
-    heading = _unit_or(base, 1e-6 * a, _unit_or(velocity, 1e-9, _unit_or(push, 1e-12, np.array([1.0, 0.0]))))
-    desired = a[:, None] * _turn(heading, -turn)
+    heading, missing = _direction(base, 1e-6 * a)
+    if np.count_nonzero(missing):
+        along_velocity, still = _direction(velocity[vehicles], 1e-9)
+        away_from_threats, surrounded = _direction(_repulsion(owner, src, dst, position, vehicles.size), 1e-12)
+        heading = np.where(missing, np.where(still, np.where(surrounded, 1.0, away_from_threats), along_velocity), heading)
+    desired = a * heading * cmath.exp(-1j * turn)
     if yield_priority:
         # A vehicle with a threatening neighbour of lower index gives way, aiming away from
         # those neighbours. This breaks exact symmetries, but not relabelling invariance.
-        higher = dst[mine] < src[mine]
-        give_way = np.zeros((vehicles.size, 2))
-        np.add.at(give_way, slot[src[mine][higher]], away[higher])
-        yields = np.sum(give_way * give_way, axis=-1) > 0
-        desired = np.where(yields[:, None], a[:, None] * _turn(_unit_or(give_way, 0.0, heading), -yield_turn), desired)
+        higher = dst < src
+        give_way, none = _direction(_repulsion(owner[higher], src[higher], dst[higher], position, vehicles.size), 1e-300)
+        desired = np.where(none, desired, a * give_way * cmath.exp(-1j * yield_turn))
 
     # Candidates (V, C): the desired input; 16 directions around the heading at full and
-    # half authority; half the nominal; coasting; braking.
-    brake = -velocity / dt
-    brake_norm = np.sqrt(np.sum(brake * brake, axis=-1))
-    brake = brake * np.minimum(1.0, a / np.maximum(brake_norm, 1e-300))[:, None]
-    hx, hy = heading[:, :1], heading[:, 1:]
-    around_x = (FAN_COS * hx - FAN_SIN * hy) * FAN_SCALE * a[:, None]
-    around_y = (FAN_SIN * hx + FAN_COS * hy) * FAN_SCALE * a[:, None]
-    cand_x = np.concatenate([desired[:, :1], around_x, 0.5 * base[:, :1], np.zeros((vehicles.size, 1)), brake[:, :1]], axis=1)
-    cand_y = np.concatenate([desired[:, 1:], around_y, 0.5 * base[:, 1:], np.zeros((vehicles.size, 1)), brake[:, 1:]], axis=1)
-    n_candidates = cand_x.shape[1]
-
-    src, dst = src[mine], dst[mine]
-    owner = slot[src]
-    ok = _certified(
-        src[:, None], dst[:, None], cand_x[owner], cand_y[owner], px, py, vx, vy, a_max, corridor, rho, dt, d_min
+    # half authority; half the nominal; coasting; braking. The vehicle takes the certified
+    # candidate closest to the desired input, else brakes.
+    candidates = np.concatenate(
+        [desired[:, None], (a * heading)[:, None] * FAN, 0.5 * base[:, None], np.zeros((vehicles.size, 1)), brake[:, None]],
+        axis=1,
     )
+    n_candidates = candidates.shape[1]
+    middle, end = _step_and_stop(vehicles[:, None], candidates, state, dt)
+    middle, end = middle[owner], end[owner]
+    ok = segment_distance(middle, end, position[dst, None], state.corridor_end[dst, None]) >= after[:, None]
+    ok &= _chords_clear(src, dst, middle, coast_gap, reach, during, state)
     failures = np.bincount((owner[:, None] * n_candidates + np.arange(n_candidates)).ravel(), weights=(~ok).ravel(),
                            minlength=vehicles.size * n_candidates)
     safe = failures.reshape(vehicles.size, n_candidates) == 0
-    cost = (cand_x - desired[:, :1]) ** 2 + (cand_y - desired[:, 1:]) ** 2
+    cost = np.abs(candidates - desired[:, None])  # at most 2 a
     if keep_moving:
-        cost[:, -2:] += 4.0 * (a * a)[:, None]
-    cost = np.where(safe, cost, np.inf)
-    choice = np.argmin(cost, axis=1)
-    pick = np.arange(vehicles.size)
-    chosen = np.stack([cand_x[pick, choice], cand_y[pick, choice]], axis=-1)
-    result[vehicles] = np.where(safe.any(axis=1)[:, None], chosen, brake)
+        cost[:, -2:] += 2.0 * a[:, None]  # so any certified moving candidate beats coasting and braking
+    choice = np.argmin(np.where(safe, cost, np.inf), axis=1)
+    chosen = candidates[np.arange(vehicles.size), choice]
+    result[vehicles] = np.where(safe.any(axis=1), chosen, brake)
     return finish()

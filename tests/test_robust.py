@@ -8,8 +8,8 @@ from hypothesis import strategies as st
 from agents import GoalSeeker, Pursuer, RandomPolicy
 from ca_env import EnvConfig
 from shield import filter_accelerations
-from shield.geometry import segment_segment_distance
-from shield.robust import candidate_pairs, segment_distance, stopping_length, uncertainty_radius
+from shield.geometry import segment_distance, segment_segment_distance
+from shield.robust import candidate_pairs, stopping_length, uncertainty_radius
 from train.rollout import rollout
 
 D_MIN, A_MAX, DT = 2.0, 1.7, 0.05
@@ -28,30 +28,24 @@ def test_stopping_length_bounds_sampled_braking():
     assert uncertainty_radius(np.array(2.0), A_MAX, DT) == pytest.approx(2.0 * DT + 1.625 * A_MAX * DT * DT)
 
 
-def test_segment_distance_matches_geometry_helper():
+def test_segment_distance_by_hand_and_against_a_dense_sampling():
+    # Hand-computed: parallel unit segments 2 m apart, a proper crossing, a T, and points.
+    assert segment_distance(0j, 1 + 0j, 2j, 1 + 2j) == pytest.approx(2.0)
+    assert segment_distance(-1 + 0j, 1 + 0j, -1j, 1j) == 0.0
+    assert segment_distance(0j, 2 + 0j, 1 + 1j, 1 + 3j) == pytest.approx(1.0)
+    assert segment_distance(3 + 4j, 3 + 4j, 0j, 0j) == pytest.approx(5.0)
+    # Random segments: the closed form equals the least distance between densely sampled points
+    # to within the sampling step, and never exceeds it.
     rng = np.random.default_rng(0)
-    a0, a1, b0, b1 = (rng.uniform(-3, 3, size=(500, 2)) for _ in range(4))
-    ours = segment_distance(a0[:, 0], a0[:, 1], a1[:, 0], a1[:, 1], b0[:, 0], b0[:, 1], b1[:, 0], b1[:, 1])
-    np.testing.assert_allclose(ours, segment_segment_distance(a0, a1, b0, b1), atol=1e-12)
-    # Hand-computed: parallel unit segments 2 m apart, and a proper crossing.
-    assert segment_distance(*np.array([0, 0, 1, 0, 0, 2, 1, 2.0])) == pytest.approx(2.0)
-    assert segment_distance(*np.array([-1, 0, 1, 0, 0, -1, 0, 1.0])) == 0.0
-
-
-def test_candidate_pairs_equal_brute_force():
-    rng = np.random.default_rng(1)
-    x, y = rng.uniform(-50, 50, size=(2, 300))
-    reach = rng.uniform(0, 3, size=300)
-    batch = np.repeat(np.arange(3), 100)
-    k, l = candidate_pairs(x, y, reach, batch, D_MIN)
-    found = {tuple(sorted(pair)) for pair in zip(k.tolist(), l.tolist())}
-    expected = {
-        (i, j)
-        for i in range(300)
-        for j in range(i + 1, 300)
-        if batch[i] == batch[j] and np.hypot(x[i] - x[j], y[i] - y[j]) < D_MIN + reach[i] + reach[j]
-    }
-    assert found == expected and len(k) == len(found)
+    a0, a1, b0, b1 = (rng.uniform(-3, 3, size=(300, 2)) for _ in range(4))
+    closed = segment_segment_distance(a0, a1, b0, b1)
+    s = np.linspace(0.0, 1.0, 101)
+    points_a = a0[:, None] + s[None, :, None] * (a1 - a0)[:, None]
+    points_b = b0[:, None] + s[None, :, None] * (b1 - b0)[:, None]
+    sampled = np.linalg.norm(points_a[:, :, None] - points_b[:, None, :], axis=-1).min(axis=(1, 2))
+    step = np.maximum(np.linalg.norm(a1 - a0, axis=-1), np.linalg.norm(b1 - b0, axis=-1)) / 100
+    assert np.all(closed <= sampled + 1e-12)
+    assert np.all(sampled - closed <= step)
 
 
 def test_head_on_pair_is_overridden_and_far_pair_is_not():
@@ -99,6 +93,135 @@ def test_antipodal_goals_reached_with_shield():
     metrics = rollout(config, GoalSeeker.for_config(config), seeds=[0], law="robust").metrics
     assert metrics["violations"] == 0
     assert metrics["goals_reached"] == 1.0
+
+
+# --- the fast path against a plain all-pairs statement of the law ------------------------
+
+
+def _all_pairs_certificate(positions, velocities, inputs, a_max, dt):
+    """The module docstring's avoid set and certificate, all pairs at once, no shortcuts.
+
+    Args: ``(N, 2)`` arrays, ``inputs`` ``(N, C, 2)``, ``a_max`` ``(N,)``.
+    Returns: ``threat`` ``(N, N)`` and ``certified`` ``(N, C)`` (against every threat).
+    """
+    n = len(positions)
+    speed = np.linalg.norm(velocities, axis=-1)
+    length = speed * dt + speed**2 / (2 * a_max)
+    unit = velocities / np.maximum(speed, 1e-300)[:, None]
+    corridor_end = positions + unit * length[:, None]
+    rho = uncertainty_radius(speed, a_max, dt)
+    gap = segment_segment_distance(positions[:, None], corridor_end[:, None], positions[None], corridor_end[None])
+    threat = (gap < D_MIN + rho[:, None] + rho[None]) & ~np.eye(n, dtype=bool)
+    middle = positions[:, None] + velocities[:, None] * dt + 0.5 * dt * dt * inputs  # (N, C, 2)
+    new_velocity = velocities[:, None] + dt * inputs
+    new_speed = np.linalg.norm(new_velocity, axis=-1)
+    end = middle + new_velocity * (stopping_length(new_speed, a_max[:, None], dt) / np.maximum(new_speed, 1e-300))[..., None]
+    # (N, C, N): vehicle i's input c against vehicle j's corridor
+    chord = segment_segment_distance(positions[:, None, None], middle[:, :, None], positions[None, None], corridor_end[None, None])
+    stop = segment_segment_distance(middle[:, :, None], end[:, :, None], positions[None, None], corridor_end[None, None])
+    during = D_MIN + 1e-9 + 0.5 * a_max[None, None] * dt * dt + a_max[:, None, None] * dt * dt / 8
+    after = D_MIN + 1e-9 + rho[None, None]
+    passes = (chord >= during) & (stop >= after)
+    return threat, np.all(passes | ~threat[:, None, :], axis=-1)
+
+
+def _candidates(nominal, velocity, a):
+    """The module docstring's candidate set for vehicles with a nominal direction; ``(N, 36, 2)``."""
+    heading = nominal / np.linalg.norm(nominal, axis=-1, keepdims=True)
+    right = np.stack([heading[:, 1], -heading[:, 0]], axis=-1)
+    angles = np.arange(16) * np.pi / 8
+    fan = [scale * a[:, None] * (np.cos(t) * heading + np.sin(t) * np.stack([-heading[:, 1], heading[:, 0]], -1))
+           for scale in (1.0, 0.5) for t in angles]
+    brake = -velocity / DT
+    brake *= np.minimum(1, a / np.maximum(np.linalg.norm(brake, axis=-1), 1e-300))[:, None]
+    return np.stack([a[:, None] * right, *fan, 0.5 * nominal, np.zeros_like(nominal), brake], axis=1), brake
+
+
+def _dense_states(policy_name, n=30, steps=120, seed=0):
+    from ca_env.core import SwarmCore
+
+    config = EnvConfig(scenario="random", n_agents=n, max_steps=steps, scenario_params={"spacing": 4.0})
+    core = SwarmCore(config, batch_size=1)
+    core.reset(seeds=[seed])
+    policy = GoalSeeker.for_config(config) if policy_name == "goal" else Pursuer()
+    for _ in range(steps):
+        nominal = core.commanded_accelerations(policy.act_array(core.observe()))
+        yield core.positions[0].copy(), core.velocities[0].copy(), nominal[0].copy(), core.a_max[0].copy()
+        core.step(filter_accelerations(core.positions, core.velocities, nominal, d_min=D_MIN, a_max=core.a_max, dt=DT).accelerations)
+
+
+@pytest.mark.parametrize("policy_name", ["goal", "pursuer"])
+def test_fast_path_equals_the_all_pairs_statement(policy_name):
+    # The law's shortcuts (strip sweep, chord bounds, braking when a pair rules out every
+    # input) must not change its decisions: threats, who overrides, and the input chosen.
+    checked = overriding = braking = 0
+    for positions, velocities, nominal, a_max in _dense_states(policy_name):
+        result = filter_accelerations(positions, velocities, nominal, d_min=D_MIN, a_max=a_max, dt=DT)
+        threat, nominal_ok = _all_pairs_certificate(positions, velocities, result.nominal[:, None], a_max, DT)
+        np.testing.assert_array_equal(result.threats, threat.sum(axis=1))
+        speed = np.linalg.norm(velocities, axis=-1)
+        expected_active = ~nominal_ok[:, 0] | ((result.threats > 0) & (speed < 0.3))
+        np.testing.assert_array_equal(result.active, expected_active)
+        directed = np.linalg.norm(result.nominal, axis=-1) > 1e-6 * a_max  # the candidate set has its simple form
+        rows = np.flatnonzero(result.active & directed)
+        if rows.size == 0:
+            continue
+        candidates, brake = _candidates(result.nominal[rows], velocities[rows], a_max[rows])
+        inputs = np.zeros((len(positions),) + candidates.shape[1:])
+        inputs[rows] = candidates
+        certified = _all_pairs_certificate(positions, velocities, inputs, a_max, DT)[1][rows]
+        applied = result.accelerations[rows]
+        cost = np.linalg.norm(candidates - candidates[:, :1], axis=-1)
+        cost[:, -2:] += 2 * a_max[rows, None]
+        # The applied input is a certified candidate of least cost (symmetric candidates tie),
+        # or braking when none is certified.
+        match = np.linalg.norm(candidates - applied[:, None], axis=-1) < 1e-9
+        least = np.where(certified, cost, np.inf).min(axis=1)
+        chosen_ok = np.any(match & certified & (cost <= least[:, None] + 1e-9), axis=1)
+        none = ~certified.any(axis=1)
+        np.testing.assert_allclose(applied[none], brake[none], atol=1e-9)
+        assert np.all(chosen_ok | none)
+        checked += 1
+        overriding += rows.size
+        braking += int((~certified.any(axis=1)).sum())
+    assert checked > 20 and overriding > 100 and braking > 10  # the scenes exercise every branch
+
+
+def test_chord_bound_decides_like_the_exact_distance():
+    # _chords_clear decides most pairs from the coasting chord; it must agree with the exact
+    # distance for every input, including pairs right at the threshold.
+    from shield.robust import _chords_clear, _State
+
+    rng = np.random.default_rng(3)
+    m, c = 400, 8
+    position = rng.uniform(-5, 5, m) + 1j * rng.uniform(-5, 5, m)
+    velocity = rng.uniform(-3, 3, m) + 1j * rng.uniform(-3, 3, m)
+    a_max = rng.uniform(0.5, 2.5, m)
+    state = _State(position, velocity, position + velocity * DT, position + velocity * 0.8, a_max, np.zeros(m))
+    src = rng.integers(0, m, 300)
+    dst = (src + 1 + rng.integers(0, m - 1, 300)) % m
+    reach = a_max[src] * 0.5 * DT * DT
+    coast_gap = segment_distance(position[src], state.coast_end[src], position[dst], state.corridor_end[dst])
+    # thresholds spread around the coasting gap, many within `reach` of it
+    during = coast_gap + rng.uniform(-2, 2, 300) * reach
+    angle = rng.uniform(0, 2 * np.pi, (300, c))
+    inputs = a_max[src, None] * rng.uniform(0, 1, (300, c)) * np.exp(1j * angle)
+    middle = state.coast_end[src, None] + 0.5 * DT * DT * inputs
+    clear = np.broadcast_to(_chords_clear(src, dst, middle, coast_gap, reach, during, state), middle.shape)
+    exact = segment_distance(position[src, None], middle, position[dst, None], state.corridor_end[dst, None]) >= during[:, None]
+    np.testing.assert_array_equal(clear, exact)
+    assert 0 < exact.mean() < 1
+
+
+def test_candidate_pairs_single_row_equals_brute_force():
+    rng = np.random.default_rng(2)
+    position = rng.uniform(-30, 30, 200) + 1j * rng.uniform(-30, 30, 200)
+    reach = rng.uniform(0, 4, 200)
+    k, l = candidate_pairs(position, reach, None, D_MIN)
+    found = {tuple(sorted(pair)) for pair in zip(k.tolist(), l.tolist())}
+    close = np.abs(position[:, None] - position[None]) < D_MIN + reach[:, None] + reach[None]
+    expected = {(i, j) for i, j in zip(*np.nonzero(np.triu(close, 1)))}
+    assert found == expected and len(k) == len(found) and len(found) > 50
 
 
 # --- properties -------------------------------------------------------------------------

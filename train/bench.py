@@ -4,6 +4,7 @@ These are benchmarks that report figures, not tests: nothing here asserts on tim
 
     ca-bench core     # agent-steps/s of SwarmCore, N = 8, B = 1, 64, 1024, no shield
     ca-bench shield   # ms per step of a law for all N vehicles of the `random` scenario
+                      # (replayed states, fastest of --repeats calls; and in the loop)
 """
 
 from __future__ import annotations
@@ -57,13 +58,26 @@ def bench_core(n_agents: int = 8, batch_sizes: Sequence[int] = (1, 64, 1024), se
 
 
 def bench_shield(
-    law: str = "robust", sizes: Sequence[int] = (2, 8, 32, 64, 100, 200, 1000), steps: int = 200, seed: int = 0, **options
+    law: str = "robust",
+    sizes: Sequence[int] = (2, 8, 32, 64, 100, 200, 1000),
+    steps: int = 200,
+    seed: int = 0,
+    repeats: int = 5,
+    **options,
 ) -> list[dict]:
     """Milliseconds per step for one call of ``law`` on all N vehicles of ``random``.
 
     The states are those of a GoalSeeker episode under the same law, so the timing
-    covers the conflicts the law really meets, not an idle scene. Reports the median and
-    the mean over ``steps`` steps, and the mean number of overriding vehicles.
+    covers the conflicts the law really meets, not an idle scene. Each step is timed
+    twice over:
+
+    * ``in_loop_*``: the one call made while the episode runs, between environment steps;
+    * ``median_ms`` / ``mean_ms``: the recorded states replayed afterwards, each the
+      fastest of ``repeats`` calls (a single call where one takes over 5 ms, since noise is
+      then small beside it), so that the figure measures the law rather than whatever
+      else the machine was doing. Calls are back to back, so caches are warm.
+
+    Also reports the mean number of overriding vehicles.
     """
     rows = []
     for n in sizes:
@@ -73,20 +87,35 @@ def bench_shield(
         core = SwarmCore(config, batch_size=1)
         core.reset(seeds=[seed])
         policy = GoalSeeker.for_config(config)
-        times, active = [], []
+
+        def call(positions, velocities, nominal):
+            return filter_accelerations(positions, velocities, nominal, d_min=config.d_min, a_max=core.a_max, dt=config.dt,
+                                        law=law, **options)
+
+        in_loop, active, states = [], [], []
         for _ in range(steps):
             nominal = core.commanded_accelerations(policy.act_array(core.observe()))
+            states.append((core.positions.copy(), core.velocities.copy(), nominal))
             start = time.perf_counter()
-            result = filter_accelerations(
-                core.positions, core.velocities, nominal, d_min=config.d_min, a_max=core.a_max, dt=config.dt, law=law, **options
-            )
-            times.append(time.perf_counter() - start)
+            result = call(core.positions, core.velocities, nominal)
+            in_loop.append(time.perf_counter() - start)
             active.append(int(result.active.sum()))
             core.step(result.accelerations)
-        times_ms = 1e3 * np.asarray(times)
+        replay = []
+        for state in states:
+            best = np.inf
+            for _ in range(repeats):
+                start = time.perf_counter()
+                call(*state)
+                best = min(best, time.perf_counter() - start)
+                if best > 5e-3:
+                    break
+            replay.append(best)
+        replay_ms, in_loop_ms = 1e3 * np.asarray(replay), 1e3 * np.asarray(in_loop)
         rows.append({
-            "law": law, "n_agents": n, "median_ms": float(np.median(times_ms)), "mean_ms": float(times_ms.mean()),
-            "per_vehicle_ms": float(np.median(times_ms) / n), "mean_active": float(np.mean(active)),
+            "law": law, "n_agents": n, "median_ms": float(np.median(replay_ms)), "mean_ms": float(replay_ms.mean()),
+            "per_vehicle_ms": float(np.median(replay_ms) / n), "in_loop_median_ms": float(np.median(in_loop_ms)),
+            "in_loop_mean_ms": float(in_loop_ms.mean()), "mean_active": float(np.mean(active)), "repeats": repeats,
         })
     return rows
 
@@ -102,6 +131,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     shield.add_argument("--law", choices=[law for law in LAWS if law != "none"], default="robust")
     shield.add_argument("--sizes", type=int, nargs="+", default=[2, 8, 32, 64, 100, 200, 1000])
     shield.add_argument("--steps", type=int, default=200)
+    shield.add_argument("--repeats", type=int, default=5, help="replay each recorded state this many times, keep the fastest")
     for p in (core, shield):
         p.add_argument("--json", help="also write the rows to this JSON file")
     args = parser.parse_args(argv)
@@ -113,13 +143,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         for row in rows:
             print(f"{row['n_agents']:>5} {row['batch']:>6} {row['agent_steps_per_s']:>15,.0f}")
     else:
-        if any(n < 1 for n in args.sizes) or args.steps < 1:
-            parser.error("--sizes and --steps must be >= 1")
-        rows = bench_shield(args.law, args.sizes, args.steps)
-        print(f"{'law':>12} {'N':>5} {'median ms':>10} {'mean ms':>9} {'ms/vehicle':>11} {'overriding':>10}")
+        if any(n < 1 for n in args.sizes) or args.steps < 1 or args.repeats < 1:
+            parser.error("--sizes, --steps and --repeats must be >= 1")
+        rows = bench_shield(args.law, args.sizes, args.steps, repeats=args.repeats)
+        print("ms per step for all N vehicles; replay: fastest of --repeats calls on each recorded state, "
+              "in loop: the call made during the episode")
+        print(f"{'law':>12} {'N':>5} {'replay median':>14} {'replay mean':>12} {'in-loop median':>15} {'ms/vehicle':>11} "
+              f"{'overriding':>10}")
         for row in rows:
-            print(f"{row['law']:>12} {row['n_agents']:>5} {row['median_ms']:>10.3f} {row['mean_ms']:>9.3f} "
-                  f"{row['per_vehicle_ms']:>11.4f} {row['mean_active']:>10.1f}")
+            print(f"{row['law']:>12} {row['n_agents']:>5} {row['median_ms']:>14.3f} {row['mean_ms']:>12.3f} "
+                  f"{row['in_loop_median_ms']:>15.3f} {row['per_vehicle_ms']:>11.4f} {row['mean_active']:>10.1f}")
     if args.json:
         with open(args.json, "w") as handle:
             json.dump(rows, handle, indent=2)

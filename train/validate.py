@@ -271,9 +271,9 @@ def benchmark(sizes: Sequence[int], steps: int, seed: int) -> dict[str, Any]:
     from train.bench import bench_shield
 
     load_before = os.getloadavg()
-    out = {"sizes": list(sizes), "steps": steps, "load_before": list(load_before)}
+    out = {"sizes": list(sizes), "steps": steps, "repeats": 5, "load_before": list(load_before)}
     for law in ("robust", "many-vehicle", "two-vehicle"):
-        out[law] = bench_shield(law, sizes=sizes if law != "two-vehicle" else (2,), steps=steps, seed=seed)
+        out[law] = bench_shield(law, sizes=sizes if law != "two-vehicle" else (2,), steps=steps, seed=seed, repeats=out["repeats"])
     out["load_after"] = list(os.getloadavg())
     return out
 
@@ -574,22 +574,26 @@ def render_markdown(data: dict[str, Any]) -> str:
         cores = meta["cpu_count"] or 1
         loaded = load > 0.5
         lines += [
-            f"`train.bench.bench_shield(law, sizes={tuple(bench['sizes'])}, steps={bench['steps']})`: median wall time of one "
+            f"`train.bench.bench_shield(law, sizes={tuple(bench['sizes'])}, steps={bench['steps']})`: wall time of one "
             "`filter_accelerations` call for ALL N vehicles of the `random` scenario, states from a GoalSeeker episode under "
-            "the same law (numpy, one process). Per-vehicle = per-step / N. The paper's Table I is per vehicle, Matlab on one "
-            "core of a 2.16 GHz Core Duo (NOTES.md section 7); the paper's decentralized law runs on each vehicle, ours computes "
-            "all vehicles in one vectorised call, so per-vehicle figures are not like for like.",
+            "the same law (one process). *Replay*: each recorded state timed again afterwards, the fastest of "
+            f"{bench.get('repeats', 1)} back-to-back calls (one where a call takes over 5 ms), then the median or mean "
+            "over states. *In loop*: the one call made during the episode, between environment steps, with colder caches; "
+            "on this shared machine it is the noisier figure. Per-vehicle = replay median / N. The paper's Table I is per "
+            "vehicle, Matlab on one core of a 2.16 GHz Core Duo (NOTES.md section 7); the paper's decentralized law runs on "
+            "each vehicle, ours computes all vehicles in one vectorised call, so per-vehicle figures are not like for like.",
             "",
             f"Machine load: load average {load:.2f} before and {bench['load_after'][0]:.2f} after the benchmark on {cores} cores"
             + (" — **the machine was loaded** (another process used about one core), so these times are pessimistic." if loaded else "."),
             "",
-            "| law | N | ours: ms per step (median) | ours: mean ms per step | ours: ms per vehicle | overriding vehicles (mean) | paper Table I: ms per vehicle |",
-            "|---|---|---|---|---|---|---|",
+            "| law | N | replay: ms per step (median) | replay: mean | in loop: median | ms per vehicle | overriding vehicles (mean) | paper Table I: ms per vehicle |",
+            "|---|---|---|---|---|---|---|---|",
         ]
         for law in ("two-vehicle", "many-vehicle", "robust"):
             for r in bench.get(law, []):
                 paper = PAPER_TABLE_I.get(law, {}).get(r["n_agents"])
-                lines.append(f"| {law} | {r['n_agents']} | {r['median_ms']:.3f} | {r['mean_ms']:.3f} | {r['per_vehicle_ms']:.4f} | "
+                lines.append(f"| {law} | {r['n_agents']} | {r['median_ms']:.3f} | {r['mean_ms']:.3f} | "
+                             f"{_fmt(r.get('in_loop_median_ms'))} | {r['per_vehicle_ms']:.4f} | "
                              f"{r['mean_active']:.1f} | {_fmt(paper, 2) if paper is not None else '—'} |")
         lines.append("")
     else:
