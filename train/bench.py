@@ -72,10 +72,11 @@ def bench_shield(
     twice over:
 
     * ``in_loop_*``: the one call made while the episode runs, between environment steps;
-    * ``median_ms`` / ``mean_ms``: the recorded states replayed afterwards, each the
-      fastest of ``repeats`` calls (a single call where one takes over 5 ms, since noise is
-      then small beside it), so that the figure measures the law rather than whatever
-      else the machine was doing. Calls are back to back, so caches are warm.
+    * ``median_ms`` / ``mean_ms``: the recorded states replayed afterwards in ``repeats``
+      passes, each state's figure the fastest of its calls (one pass where calls take
+      over 5 ms, since noise is then small beside them), so that the figure measures the
+      law rather than whatever else the machine was doing. Calls are back to back, so
+      caches are warmer than in the loop.
 
     Also reports the mean number of overriding vehicles.
     """
@@ -101,16 +102,16 @@ def bench_shield(
             in_loop.append(time.perf_counter() - start)
             active.append(int(result.active.sum()))
             core.step(result.accelerations)
-        replay = []
-        for state in states:
-            best = np.inf
-            for _ in range(repeats):
+        # Passes over all states rather than repeats of one state, so that a slow spell of
+        # the machine costs one pass, not every repeat of the states it falls on.
+        replay = np.full(len(states), np.inf)
+        for _ in range(repeats):
+            for i, state in enumerate(states):
                 start = time.perf_counter()
                 call(*state)
-                best = min(best, time.perf_counter() - start)
-                if best > 5e-3:
-                    break
-            replay.append(best)
+                replay[i] = min(replay[i], time.perf_counter() - start)
+            if np.median(replay) > 5e-3:
+                break
         replay_ms, in_loop_ms = 1e3 * np.asarray(replay), 1e3 * np.asarray(in_loop)
         rows.append({
             "law": law, "n_agents": n, "median_ms": float(np.median(replay_ms)), "mean_ms": float(replay_ms.mean()),
@@ -146,7 +147,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if any(n < 1 for n in args.sizes) or args.steps < 1 or args.repeats < 1:
             parser.error("--sizes, --steps and --repeats must be >= 1")
         rows = bench_shield(args.law, args.sizes, args.steps, repeats=args.repeats)
-        print("ms per step for all N vehicles; replay: fastest of --repeats calls on each recorded state, "
+        print("ms per step for all N vehicles; replay: fastest of --repeats passes over the recorded states, "
               "in loop: the call made during the episode")
         print(f"{'law':>12} {'N':>5} {'replay median':>14} {'replay mean':>12} {'in-loop median':>15} {'ms/vehicle':>11} "
               f"{'overriding':>10}")

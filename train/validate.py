@@ -576,9 +576,9 @@ def render_markdown(data: dict[str, Any]) -> str:
         lines += [
             f"`train.bench.bench_shield(law, sizes={tuple(bench['sizes'])}, steps={bench['steps']})`: wall time of one "
             "`filter_accelerations` call for ALL N vehicles of the `random` scenario, states from a GoalSeeker episode under "
-            "the same law (one process). *Replay*: each recorded state timed again afterwards, the fastest of "
-            f"{bench.get('repeats', 1)} back-to-back calls (one where a call takes over 5 ms), then the median or mean "
-            "over states. *In loop*: the one call made during the episode, between environment steps, with colder caches; "
+            "the same law (one process). *Replay*: the recorded states timed again afterwards in "
+            f"{bench.get('repeats', 1)} passes (one where calls take over 5 ms), each state's fastest call, then the median "
+            "or mean over states. *In loop*: the one call made during the episode, between environment steps, with colder caches; "
             "on this shared machine it is the noisier figure. Per-vehicle = replay median / N. The paper's Table I is per "
             "vehicle, Matlab on one core of a 2.16 GHz Core Duo (NOTES.md section 7); the paper's decentralized law runs on "
             "each vehicle, ours computes all vehicles in one vectorised call, so per-vehicle figures are not like for like.",
