@@ -584,7 +584,8 @@ def render_markdown(data: dict[str, Any]) -> str:
             "each vehicle, ours computes all vehicles in one vectorised call, so per-vehicle figures are not like for like.",
             "",
             f"Machine load: load average {load:.2f} before and {bench['load_after'][0]:.2f} after the benchmark on {cores} cores"
-            + (" — **the machine was loaded** (another process used about one core), so these times are pessimistic." if loaded else "."),
+            + (" — above 0.5, so the machine was busy in the minute before (the 1-minute load average also counts "
+               "processes that had just finished); the times may be pessimistic." if loaded else "."),
             "",
             "| law | N | replay: ms per step (median) | replay: mean | in loop: median | ms per vehicle | overriding vehicles (mean) | paper Table I: ms per vehicle |",
             "|---|---|---|---|---|---|---|---|",
