@@ -68,7 +68,6 @@ def as_complex(vectors: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(vectors, dtype=float).view(np.complex128)[..., 0]
 
 
-@numba.vectorize(["float64(complex128, complex128, complex128, complex128)"], cache=True)
 def _segment_distance_kernel(a, b, c, e):  # pragma: no cover - compiled; exercised through segment_distance
     ux, uy = b.real - a.real, b.imag - a.imag
     wx, wy = e.real - c.real, e.imag - c.imag
@@ -88,6 +87,18 @@ def _segment_distance_kernel(a, b, c, e):  # pragma: no cover - compiled; exerci
     best = min(best, (cx + t * wx) ** 2 + (cy + t * wy) ** 2)
     t = min(max((bx * wx + by * wy) / w_sq, 0.0), 1.0)  # b onto [c, e]
     return np.sqrt(min(best, (bx - t * wx) ** 2 + (by - t * wy) ** 2))
+
+
+def _compile(kernel):
+    """The kernel as a numpy ufunc, its machine code cached on disk where numba can write."""
+    signature = ["float64(complex128, complex128, complex128, complex128)"]
+    try:
+        return numba.vectorize(signature, cache=True)(kernel)
+    except RuntimeError:  # no writable cache location (read-only install and home): compile each time
+        return numba.vectorize(signature)(kernel)
+
+
+_segment_distance_kernel = _compile(_segment_distance_kernel)
 
 
 def segment_distance(a, b, c, e):
