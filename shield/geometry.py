@@ -1,6 +1,8 @@
 """Small vectorized planar geometry helpers shared by the shield laws.
 
-All functions broadcast over leading axes; vectors live on the last axis (size 2).
+All functions broadcast over leading axes. Vectors live on the last axis (size 2),
+except in :func:`segment_distance`, the robust law's inner loop, whose points are complex
+numbers ``x + iy`` (:func:`as_complex` views ``(..., 2)`` arrays that way without a copy).
 """
 
 from __future__ import annotations
