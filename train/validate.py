@@ -368,6 +368,15 @@ def run_suite(out: Path, quick: bool, jobs: int, seed: int, sections: Sequence[i
 # ---------------------------------------------------------------- markdown
 
 
+def _incomplete_row(lead: str, result: dict | None, blanks: int, not_run: str = "not run") -> str | None:
+    """The table row for a result that is missing or failed (``lead`` holds its first cells), else None."""
+    if result is None:
+        return f"{lead} {not_run} |" + " |" * blanks
+    if result.get("status") == "error":
+        return f"{lead} error: {result['error']} |" + " |" * blanks
+    return None
+
+
 def _fmt(value, digits=3):
     if value is None:
         return "—"
@@ -433,10 +442,9 @@ def render_markdown(data: dict[str, Any]) -> str:
         for box in ("wide", "tight"):
           for d, a in AVOID_CASES:
             r = data["avoid_set"].get(f"{d:g}|{a:g}|{box}")
-            if r is None:
-                lines.append(f"| {box} | {d:g} | {a:g} | not run | | | | | | | | |")
-            elif r.get("status") == "error":
-                lines.append(f"| {box} | {d:g} | {a:g} | error: {r['error']} | | | | | | | | |")
+            incomplete = _incomplete_row(f"| {box} | {d:g} | {a:g} |", r, 8)
+            if incomplete:
+                lines.append(incomplete)
             else:
                 lines.append(f"| {box} | {d:g} | {a:g} | {r['states']} | {r['excluded']} | {r['evaluated']} | {r['in_set_brute_force']} | "
                              f"{r['agree']} | {100 * r['agreement']:.2f} % | {r['false_safe']} | {r['false_unsafe']} | "
@@ -464,10 +472,9 @@ def render_markdown(data: dict[str, Any]) -> str:
         ]
         for mode in ("single", "cooperative"):
             r = data["monte_carlo"].get(mode)
-            if r is None:
-                lines.append(f"| {mode} | not run | | | | | | | | |")
-            elif r.get("status") == "error":
-                lines.append(f"| {mode} | error: {r['error']} | | | | | | | | |")
+            incomplete = _incomplete_row(f"| {mode} |", r, 8)
+            if incomplete:
+                lines.append(incomplete)
             else:
                 lines.append(f"| {mode} | {r['encounters']} | {r['steps']} | {r['start_separation_min']:.1f}-{r['start_separation_max']:.1f} | "
                              f"{r['violations']} | {r['encounters_with_violation']} | {r['min_separation']:.4f} | {r['active_encounters']} | "
@@ -543,11 +550,9 @@ def render_markdown(data: dict[str, Any]) -> str:
                     continue
                 r = rows.get(c["key"])
                 lead = base + f" {c['dt']:g} | {NOMINAL_NAMES[c['nominal']]} |"
-                if r is None:
-                    lines.append(lead + " not run (interrupted) | | | | | | | |")
-                    continue
-                if r.get("status") == "error":
-                    lines.append(lead + f" error: {r['error']} | | | | | | | |")
+                incomplete = _incomplete_row(lead, r, 7, not_run="not run (interrupted)")
+                if incomplete:
+                    lines.append(incomplete)
                     continue
                 notes = []
                 if c["t_sim"] != s["t_sim"]:
