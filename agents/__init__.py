@@ -15,6 +15,7 @@ import numpy as np
 
 from ca_env.config import EnvConfig
 from ca_env.dynamics import project_to_disk
+from ca_env.observation import GOAL_OFFSET, OWN_SIZE, OWN_VELOCITY, SLOT_MASK, SLOT_POSITION, SLOT_SIZE, neighbor_slots
 
 
 class Policy(Protocol):
@@ -86,8 +87,8 @@ class GoalSeeker(ArrayPolicy):
         return cls(config.position_scale, config.velocity_scale, a_max, **kwargs)
 
     def act_array(self, observations: np.ndarray) -> np.ndarray:
-        offset = observations[..., 0:2] * self.position_scale
-        velocity = observations[..., 2:4] * self.velocity_scale
+        offset = observations[..., GOAL_OFFSET] * self.position_scale
+        velocity = observations[..., OWN_VELOCITY] * self.velocity_scale
         set_point = project_to_disk(self.gain * offset, self.cruise_speed)
         acceleration = self.damping * (set_point - velocity)
         return project_to_disk(acceleration / self.a_max, 1.0)
@@ -97,9 +98,10 @@ class Pursuer(ArrayPolicy):
     """Full acceleration at the nearest observed neighbour: the paper's malicious pilots."""
 
     def act_array(self, observations: np.ndarray) -> np.ndarray:
-        if observations.shape[-1] < 9:
+        if observations.shape[-1] < OWN_SIZE + SLOT_SIZE:
             return np.zeros(observations.shape[:-1] + (2,))
-        toward = observations[..., 4:6] * observations[..., 8:9]
+        nearest = neighbor_slots(observations)[..., 0, :]
+        toward = nearest[..., SLOT_POSITION] * nearest[..., SLOT_MASK, None]
         length = np.linalg.norm(toward, axis=-1, keepdims=True)
         return np.where(length > 1e-12, toward / np.maximum(length, 1e-12), 0.0)
 

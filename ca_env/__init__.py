@@ -1,25 +1,41 @@
-"""Quadrotor-swarm environment: a PettingZoo parallel env over a batched physics core."""
+"""Quadrotor-swarm environment: a PettingZoo parallel env over a batched physics core.
+
+The physics (:mod:`ca_env.dynamics`, :mod:`ca_env.core`, :mod:`ca_env.episode`) needs only
+numpy; PettingZoo and Gymnasium are imported when the env itself is first used, so that
+``import shield`` (which builds on the physics) does not load them.
+"""
 
 from __future__ import annotations
 
+import importlib
 from typing import Any
-
-from pettingzoo.utils.conversions import parallel_to_aec
 
 from ca_env.config import EnvConfig
 from ca_env.core import PhysicalState, StepOutput, SwarmCore
-from ca_env.env import SwarmEnv, make_config
 from ca_env.scenarios import SCENARIOS, Scenario, ScenarioState
 
+#: Names served lazily from the module that defines them (PettingZoo is imported there).
+_LAZY = {"SwarmEnv": "ca_env.parallel", "make_config": "ca_env.parallel"}
 
-def parallel_env(config: EnvConfig | None = None, **overrides: Any) -> SwarmEnv:
-    """The PettingZoo ``ParallelEnv``; ``overrides`` replace fields of ``config``."""
+
+def parallel_env(config: EnvConfig | None = None, **overrides: Any):
+    """The PettingZoo ``ParallelEnv`` (:class:`ca_env.parallel.SwarmEnv`); ``overrides`` replace fields of ``config``."""
+    from ca_env.parallel import SwarmEnv
+
     return SwarmEnv(config, **overrides)
 
 
 def env(config: EnvConfig | None = None, **overrides: Any):
     """The AEC form, through PettingZoo's ``parallel_to_aec`` conversion."""
+    from pettingzoo.utils.conversions import parallel_to_aec
+
     return parallel_to_aec(parallel_env(config, **overrides))
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'ca_env' has no attribute {name!r}")
 
 
 __all__ = [

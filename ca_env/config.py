@@ -8,6 +8,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from ca_env.observation import observation_size
+
 RENDER_MODES = (None, "rgb_array", "human")
 
 
@@ -50,26 +52,26 @@ class EnvConfig:
         render_mode: ``None``, ``"rgb_array"`` or ``"human"``.
     """
 
-    scenario: str = "random"
-    n_agents: int | None = None
-    d_min: float = 2.0
-    a_max: float | Sequence[float] = 1.7
-    dt: float = 0.05
-    max_steps: int = 800
-    neighbors_observed: int = 4
-    sensing_radius: float = math.inf
-    v_max: float | None = None
-    goal_tolerance: float = 0.5
-    position_scale: float = 10.0
-    velocity_scale: float = 3.0
-    reward_progress: float = 1.0
-    reward_goal: float = 10.0
-    penalty_separation: float = 1.0
-    penalty_effort: float = 0.005
-    terminate_on_collision: bool = False
-    terminate_on_all_goals: bool = True
-    scenario_params: Mapping[str, Any] = field(default_factory=dict)
-    render_mode: str | None = None
+    scenario: str = field(default="random", metadata={"help": "name of a builder in ca_env.SCENARIOS."})
+    n_agents: int | None = field(default=None, metadata={"help": "number of vehicles N; None takes the scenario's default."})
+    d_min: float = field(default=2.0, metadata={"help": "minimum allowed centre-to-centre separation, m (paper eq. (1))."})
+    a_max: float | Sequence[float] = field(default=1.7, metadata={"help": "acceleration bound, m/s^2: a scalar, or one value per vehicle (heterogeneous fleet). Default 1.7, the paper's flight value."})
+    dt: float = field(default=0.05, metadata={"help": "control period, s."})
+    max_steps: int = field(default=800, metadata={"help": "episode length in steps; the episode is truncated after it."})
+    neighbors_observed: int = field(default=4, metadata={"help": "K, the number of nearest neighbours in each observation."})
+    sensing_radius: float = field(default=math.inf, metadata={"help": "neighbours farther than this (m) are masked out of observations."})
+    v_max: float | None = field(default=None, metadata={"help": "optional speed limit, m/s (None: no limit, the paper's model)."})
+    goal_tolerance: float = field(default=0.5, metadata={"help": "a vehicle has reached its goal once within this distance, m."})
+    position_scale: float = field(default=10.0, metadata={"help": "observations divide positions by this, m."})
+    velocity_scale: float = field(default=3.0, metadata={"help": "observations divide velocities by this, m/s."})
+    reward_progress: float = field(default=1.0, metadata={"help": "reward per metre of progress toward the goal."})
+    reward_goal: float = field(default=10.0, metadata={"help": "one-off reward when a vehicle first reaches its goal."})
+    penalty_separation: float = field(default=1.0, metadata={"help": "penalty per step in which the vehicle is closer than d_min to another (the Safety-Gymnasium cost)."})
+    penalty_effort: float = field(default=0.005, metadata={"help": "penalty per step times (|a| / a_max)^2."})
+    terminate_on_collision: bool = field(default=False, metadata={"help": "end the episode at the first separation violation."})
+    terminate_on_all_goals: bool = field(default=True, metadata={"help": "end the episode once every vehicle has reached its goal."})
+    scenario_params: Mapping[str, Any] = field(default_factory=dict, metadata={"help": "keyword parameters of the scenario builder."})
+    render_mode: str | None = field(default=None, metadata={"help": 'None, "rgb_array" or "human".'})
 
     def __post_init__(self) -> None:
         from ca_env.scenarios import SCENARIOS  # local: scenarios import this module
@@ -130,8 +132,8 @@ class EnvConfig:
 
     @property
     def observation_size(self) -> int:
-        """Length of one agent's observation vector: ``4 + 5 K``."""
-        return 4 + 5 * self.neighbors_observed
+        """Length of one agent's observation vector: ``4 + 5 K`` (:mod:`ca_env.observation`)."""
+        return observation_size(self.neighbors_observed)
 
     @property
     def agent_ids(self) -> list[str]:

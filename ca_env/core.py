@@ -14,13 +14,13 @@ import numpy as np
 
 from ca_env.config import EnvConfig
 from ca_env.dynamics import integrate, nearest_neighbors, pairwise_distances, project_to_disk, separation_summary
+from ca_env.observation import (
+    GOAL_OFFSET, OBSERVATION_LIMIT, OWN_VELOCITY, SLOT_MASK, SLOT_POSITION, SLOT_VELOCITY, neighbor_slots,
+)
 from ca_env.scenarios import SCENARIOS
 
 RESET_OPTION_KEYS = ("positions", "velocities", "goals")
 _SINGULAR = {"positions": "position", "velocities": "velocity", "goals": "goal"}
-#: Observations are clipped to +-this (in scaled units: 1 km and 300 m/s at the default
-#: scales) so that the observation space is a finite box.
-OBSERVATION_LIMIT = 100.0
 
 
 @dataclass(frozen=True)
@@ -45,7 +45,7 @@ class StepOutput:
     """Arrays produced by one batched step; ``B`` copies of ``N`` vehicles.
 
     Attributes:
-        observations: ``(B, N, D)`` float32, the layout of :class:`ca_env.SwarmEnv`.
+        observations: ``(B, N, D)`` float32, the layout of :mod:`ca_env.observation`.
         rewards: ``(B, N)``.
         terminated: ``(B,)`` bool: every goal reached, or a collision when configured.
         truncated: ``(B,)`` bool: ``max_steps`` reached.
@@ -69,13 +69,17 @@ class StepOutput:
     accelerations: np.ndarray
 
 
-def _checked_array(name: str, value: Any, n_agents: int) -> np.ndarray:
+def _checked_array(name: str, value: Any, n_agents: int, copies: int) -> np.ndarray:
+    """A reset option as ``(copies, N, 2)``: one ``(N, 2)`` start for every copy, or one per copy."""
+    expected = f"({n_agents}, 2)" + (f" or ({copies}, {n_agents}, 2)" if copies > 1 else "")
     try:
         array = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"reset options[{name!r}] must be a numeric array of shape ({n_agents}, 2)") from None
-    if array.shape != (n_agents, 2):
-        raise ValueError(f"reset options[{name!r}] has shape {array.shape}, expected ({n_agents}, 2)")
+        raise ValueError(f"reset options[{name!r}] must be a numeric array of shape {expected}") from None
+    if array.shape == (n_agents, 2):
+        array = np.broadcast_to(array, (copies, n_agents, 2))
+    elif array.shape != (copies, n_agents, 2):
+        raise ValueError(f"reset options[{name!r}] has shape {array.shape}, expected {expected}")
     if not np.all(np.isfinite(array)):
         raise ValueError(f"reset options[{name!r}] contains NaN or inf")
     return array
@@ -86,6 +90,11 @@ class SwarmCore:
 
     Every copy owns a ``np.random.Generator``; all randomness (scenario sampling) flows
     from the seeds given to :meth:`reset`, so a copy's episodes are reproducible.
+
+    The state is public and read-only for callers (write it through :meth:`reset`):
+    ``positions``, ``velocities``, ``goals`` ``(B, N, 2)``; ``a_max`` ``(B, N)``; ``steps``
+    ``(B,)``; ``reached`` and ``goal_distance`` ``(B, N)``; ``distances`` ``(B, N, N)`` the
+    current pair distances (``inf`` on the diagonal).
 
     Args:
         config: the environment configuration.
@@ -107,7 +116,7 @@ class SwarmCore:
         self.steps = np.zeros(batch_size, dtype=np.int64)
         self.reached = np.zeros((batch_size, n), dtype=bool)
         self.goal_distance = np.zeros((batch_size, n))
-        self._distances = np.full((batch_size, n, n), np.inf)
+        self.distances = np.full((batch_size, n, n), np.inf)
 
     def reset(
         self,
@@ -121,11 +130,12 @@ class SwarmCore:
             indices: copies to reset.
             seeds: one seed per index; a seed re-creates that copy's generator, ``None``
                 keeps drawing from the current one.
-            options: optional ``positions``, ``velocities`` and ``goals`` ``(N, 2)`` that
-                replace the scenario's; validated for shape, finiteness and separation.
+            options: optional ``positions``, ``velocities`` and ``goals`` that replace the
+                scenario's: ``(N, 2)`` for every reset copy, or ``(len(indices), N, 2)``
+                with one start per copy. Validated for shape, finiteness and separation.
                 Other keys are ignored, except near-misses of these names, which raise.
         """
-        indices = range(self.batch_size) if indices is None else indices
+        indices = list(range(self.batch_size) if indices is None else indices)
         options = dict(options or {})
         for key in set(options) - set(RESET_OPTION_KEYS):
             # Other keys are left to wrappers (PettingZoo's API test passes one), but a
@@ -136,25 +146,28 @@ class SwarmCore:
                     raise ValueError(f"unknown reset option {key!r}; did you mean {valid!r}?")
         config = self.config
         n = config.n_agents
-        custom = {key: _checked_array(key, options[key], n) for key in RESET_OPTION_KEYS if key in options}
-        if "positions" in custom:
+        custom = {key: _checked_array(key, options[key], n, len(indices)) for key in RESET_OPTION_KEYS if key in options}
+        if "positions" in custom and n > 1:
             distances = pairwise_distances(custom["positions"])
-            if n > 1 and distances.min() < config.d_min:
-                i, j = np.unravel_index(np.argmin(distances), distances.shape)
+            closest = distances.reshape(len(indices), -1).min(axis=-1)
+            if closest.min() < config.d_min:
+                c = int(np.argmin(closest))
+                i, j = np.unravel_index(np.argmin(distances[c]), distances[c].shape)
+                where = f" (copy {indices[c]})" if len(indices) > 1 else ""
                 raise ValueError(
-                    f"reset options['positions']: quad_{i} and quad_{j} are {distances[i, j]:.3f} m apart, "
+                    f"reset options['positions']{where}: quad_{i} and quad_{j} are {distances[c, i, j]:.3f} m apart, "
                     f"closer than d_min = {config.d_min} m"
                 )
         for position, b in enumerate(indices):
             if seeds is not None and seeds[position] is not None:
                 self.rngs[b] = np.random.default_rng(seeds[position])
             state = self.scenario(n, self.rngs[b], config.d_min, **config.scenario_params)
-            self.positions[b] = custom.get("positions", state.positions)
-            self.velocities[b] = custom.get("velocities", state.velocities)
-            self.goals[b] = custom.get("goals", state.goals)
-        index = np.fromiter(indices, dtype=np.int64)
+            self.positions[b] = custom["positions"][position] if "positions" in custom else state.positions
+            self.velocities[b] = custom["velocities"][position] if "velocities" in custom else state.velocities
+            self.goals[b] = custom["goals"][position] if "goals" in custom else state.goals
+        index = np.asarray(indices, dtype=np.int64)
         self.steps[index] = 0
-        self._distances[index] = pairwise_distances(self.positions[index])
+        self.distances[index] = pairwise_distances(self.positions[index])
         self.goal_distance[index] = np.linalg.norm(self.goals[index] - self.positions[index], axis=-1)
         self.reached[index] = self.goal_distance[index] <= config.goal_tolerance
 
@@ -166,28 +179,35 @@ class SwarmCore:
         """Map normalised actions ``(B, N, 2)`` to accelerations ``a_max * action`` on the disk, m/s^2."""
         return project_to_disk(actions * self.a_max[..., None], self.a_max)
 
-    def observe(self) -> np.ndarray:
-        """``(B, N, 4 + 5 K)`` float32 observations of the current state (layout: :class:`ca_env.SwarmEnv`)."""
+    def observe(self, index: np.ndarray | None = None) -> np.ndarray:
+        """``(B, N, 4 + 5 K)`` float32 observations of the current state (layout: :mod:`ca_env.observation`).
+
+        Args:
+            index: optional copies to observe (``(B',)`` ints); default all.
+        """
         config = self.config
-        b, n, _ = self.positions.shape
+        positions, velocities, goals, distances = (
+            (self.positions, self.velocities, self.goals, self.distances) if index is None
+            else (self.positions[index], self.velocities[index], self.goals[index], self.distances[index])
+        )
+        b, n, _ = positions.shape
         k = config.neighbors_observed
         observation = np.zeros((b, n, config.observation_size), dtype=np.float32)
-        observation[..., 0:2] = (self.goals - self.positions) / config.position_scale
-        observation[..., 2:4] = self.velocities / config.velocity_scale
+        observation[..., GOAL_OFFSET] = (goals - positions) / config.position_scale
+        observation[..., OWN_VELOCITY] = velocities / config.velocity_scale
         k_seen = min(k, n - 1)
         if k_seen > 0:
-            neighbors = nearest_neighbors(self._distances, k_seen)
+            neighbors = nearest_neighbors(distances, k_seen)
             rows = np.arange(b)[:, None, None]
-            slots = observation[..., 4 : 4 + 5 * k_seen].reshape(b, n, k_seen, 5)
-            slots[..., 0:2] = self.positions[rows, neighbors] - self.positions[:, :, None, :]
-            slots[..., 0:2] /= config.position_scale
-            slots[..., 2:4] = self.velocities[rows, neighbors] - self.velocities[:, :, None, :]
-            slots[..., 2:4] /= config.velocity_scale
-            slots[..., 4] = 1.0
+            slots = neighbor_slots(observation)[..., :k_seen, :]
+            slots[..., SLOT_POSITION] = positions[rows, neighbors] - positions[:, :, None, :]
+            slots[..., SLOT_POSITION] /= config.position_scale
+            slots[..., SLOT_VELOCITY] = velocities[rows, neighbors] - velocities[:, :, None, :]
+            slots[..., SLOT_VELOCITY] /= config.velocity_scale
+            slots[..., SLOT_MASK] = 1.0
             if np.isfinite(config.sensing_radius):
-                hidden = np.take_along_axis(self._distances, neighbors, axis=-1) > config.sensing_radius
+                hidden = np.take_along_axis(distances, neighbors, axis=-1) > config.sensing_radius
                 slots[hidden] = 0.0
-            observation[..., 4 : 4 + 5 * k_seen] = slots.reshape(b, n, 5 * k_seen)
         return np.clip(observation, -OBSERVATION_LIMIT, OBSERVATION_LIMIT, out=observation)
 
     def step(self, accelerations: np.ndarray) -> StepOutput:
@@ -202,8 +222,8 @@ class SwarmCore:
         if config.v_max is not None:
             self.velocities = project_to_disk(self.velocities, config.v_max)
         self.steps += 1
-        self._distances = pairwise_distances(self.positions)
-        min_separation, cost, violating_pairs = separation_summary(self._distances, config.d_min)
+        self.distances = pairwise_distances(self.positions)
+        min_separation, cost, violating_pairs = separation_summary(self.distances, config.d_min)
         previous_distance = self.goal_distance
         self.goal_distance = np.linalg.norm(self.goals - self.positions, axis=-1)
         newly_reached = (self.goal_distance <= config.goal_tolerance) & ~self.reached

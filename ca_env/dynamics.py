@@ -17,17 +17,19 @@ def project_to_disk(vectors: np.ndarray, radius: np.ndarray | float) -> np.ndarr
     """Project ``vectors`` onto the disk ``|x| <= radius`` (radial scaling).
 
     Args:
-        vectors: ``(..., 2)``.
+        vectors: ``(..., 2)`` real vectors, or ``(...)`` complex numbers ``x + iy`` (the
+            form the robust shield computes in).
         radius: ``(...)`` or scalar, >= 0.
 
     Returns:
-        ``(..., 2)``: unchanged where ``|x| <= radius``, else ``x * radius / |x|``.
+        The same shape: unchanged where ``|x| <= radius``, else ``x * radius / |x|``.
     """
-    length = np.sqrt(np.sum(vectors * vectors, axis=-1))
+    complex_form = np.iscomplexobj(vectors)
+    length = np.abs(vectors) if complex_form else np.sqrt(np.sum(vectors * vectors, axis=-1))
     radius = np.asarray(radius, dtype=float)
     outside = length > radius
     scale = np.where(outside, radius / np.where(outside, length, 1.0), 1.0)
-    return vectors * scale[..., None]
+    return vectors * scale if complex_form else vectors * scale[..., None]
 
 
 def integrate(positions: np.ndarray, velocities: np.ndarray, accelerations: np.ndarray, dt: float):
@@ -101,11 +103,11 @@ def braking_acceleration(velocities: np.ndarray, a_max: np.ndarray | float, dt: 
     then the acceleration that brings the vehicle to rest at the end of the step.
 
     Args:
-        velocities: ``(..., N, 2)``, m/s.
+        velocities: ``(..., N, 2)``, m/s (or ``(..., N)`` complex, see :func:`project_to_disk`).
         a_max: ``(..., N)`` or scalar, m/s^2.
         dt: step, s.
 
     Returns:
-        ``(..., N, 2)`` accelerations, m/s^2.
+        ``(..., N, 2)`` accelerations, m/s^2 (complex in, complex out).
     """
     return -project_to_disk(velocities / dt, a_max)

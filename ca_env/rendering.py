@@ -8,18 +8,21 @@ Conventions follow :mod:`ca_env.dynamics`: positions are ``(N, 2)`` m, relative 
 of neighbour ``j`` seen from vehicle ``i`` are ``x_j - x_i``.
 
 * :class:`Renderer` draws one frame per call (used by :meth:`ca_env.SwarmEnv.render`).
-* :class:`AvoidSetOverlay` and :func:`avoid_set_overlay` show which vehicles the shield
-  overrides and the avoid sets that triggered it (the paper's Fig. 6(b)); the polygons come
-  from the pure helpers :func:`capsule_polygon` (many-vehicle and robust laws, Sec. IV-B)
-  and :func:`two_vehicle_polygon` (Sec. III, eqs. (14)-(17)).
-* :func:`save_gif` and :func:`record_episode` make animations.
+* :class:`AvoidSetOverlay` shows which vehicles the shield overrode and the avoid regions
+  the shield itself tested (each law returns them: :attr:`shield.ShieldResult.regions`);
+  :func:`overlay_of` builds one from a law's regions, :func:`capsule_polygons` outlines
+  capsule-shaped regions.
+* :func:`save_episode_gif` draws a recorded episode (:class:`ca_env.episode.EpisodeRecord`),
+  the one that was measured; :func:`record_episode` runs and draws a PettingZoo episode;
+  :func:`save_gif` writes frames.
 * :func:`pairwise_separation_series` and :func:`plot_separation` make the separation-vs-time
   plots of the paper's Figs. 7 and 9.
+
+This module imports nothing from the shield: regions arrive as outlines.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
@@ -41,7 +44,6 @@ _PALETTE = np.array(
     ]
 )
 _SHIELD_RED = np.array([0.85, 0.05, 0.05])
-_LAWS = ("none", "two-vehicle", "many-vehicle", "robust")
 
 
 def _vehicle_colors(n: int) -> np.ndarray:
@@ -61,9 +63,10 @@ class AvoidSetOverlay:
     Attributes:
         active: ``(N,)`` bool, vehicles whose acceleration the shield overrides; they are
             drawn with a red dot and a red keepout circle (the paper's Fig. 6(b)).
-        regions: polygons, each ``(M, 2)`` in world coordinates (m), shaded translucent red.
-            For a pair ``(i, j)`` the region is the avoid set in relative-position space,
-            centred on vehicle ``i``: the positions of ``j`` that make ``i`` evade.
+        regions: polygons, each ``(M, 2)`` in world coordinates (m), shaded translucent red:
+            the avoid regions the shield tested, as its law draws them (the stopping
+            corridors of ``robust``, the capsules of ``many-vehicle`` around vehicle ``i``,
+            the two-vehicle set around vehicle ``i``).
         threat_pairs: ``(P, 2)`` int pairs ``(i, j)`` in conflict, joined by thin red lines.
         law: name of the law the regions belong to (for the title), optional.
     """
@@ -79,16 +82,20 @@ class AvoidSetOverlay:
         self.threat_pairs = np.asarray(self.threat_pairs, dtype=np.int64).reshape(-1, 2)
 
 
-def _capsule_polygons(a: np.ndarray, b: np.ndarray, radius: np.ndarray, n: int) -> np.ndarray:
-    """Batched capsules around segments ``[a, b]``: ``(P, 2), (P, 2), (P,) -> (P, 2 n + 2, 2)``.
+def capsule_polygons(start: np.ndarray, end: np.ndarray, radius: np.ndarray, n: int = 24) -> np.ndarray:
+    """Batched capsules (all points within ``radius`` of ``[start, end]``): ``(C, 2), (C, 2), (C,) -> (C, 2 n + 2, 2)``.
 
-    Counter-clockwise: the half circle around ``b`` (the far cap), then the one around ``a``.
-    A zero-length segment gives a circle (direction +x).
+    Counter-clockwise: the half circle around ``end`` (the far cap), then the one around
+    ``start``. A zero-length segment gives a circle. Every vertex is exactly ``radius``
+    from the segment.
     """
+    a = np.asarray(start, dtype=float).reshape(-1, 2)
+    b = np.asarray(end, dtype=float).reshape(-1, 2)
+    radius = np.asarray(radius, dtype=float).reshape(-1)
     along = b - a
     length = np.linalg.norm(along, axis=-1)
     base = np.where(length > 1e-12, np.arctan2(along[:, 1], along[:, 0]), 0.0)
-    half = np.linspace(-0.5 * np.pi, 0.5 * np.pi, n + 1)
+    half = np.linspace(-0.5 * np.pi, 0.5 * np.pi, int(n) + 1)
     far = base[:, None] + half[None, :]
     near = far + np.pi
     r = radius[:, None, None]
@@ -100,9 +107,8 @@ def _capsule_polygons(a: np.ndarray, b: np.ndarray, radius: np.ndarray, n: int) 
 def capsule_polygon(center, start_rel, end_rel, radius: float, n: int = 24) -> np.ndarray:
     """Polygon of a capsule: all points within ``radius`` of a segment.
 
-    The segment runs from ``center + start_rel`` to ``center + end_rel``; this is the shape
-    of the many-vehicle avoid set ``A_ij`` (:func:`shield.many_vehicle.capsule_segment`),
-    drawn around vehicle ``i`` at ``center``.
+    The segment runs from ``center + start_rel`` to ``center + end_rel`` (for example the
+    many-vehicle avoid set ``A_ij`` drawn around vehicle ``i`` at ``center``).
 
     Args:
         center: ``(2,)`` m.
@@ -121,156 +127,14 @@ def capsule_polygon(center, start_rel, end_rel, radius: float, n: int = 24) -> n
     center = np.asarray(center, dtype=float).reshape(2)
     a = center + np.asarray(start_rel, dtype=float).reshape(2)
     b = center + np.asarray(end_rel, dtype=float).reshape(2)
-    return _capsule_polygons(a[None], b[None], np.array([float(radius)]), int(n))[0]
+    return capsule_polygons(a[None], b[None], np.array([float(radius)]), int(n))[0]
 
 
-def two_vehicle_polygon(center, relative_velocity, d_min: float, alpha: float, n: int = 32) -> np.ndarray:
-    """Polygon of the two-vehicle avoid set (Sec. III-B), centred on vehicle ``i``.
-
-    In the rotated frame of the corrected eq. (14) (relative velocity ``(0, -v)``, so
-    ``y > 0`` is upstream, where ``j`` comes from) the boundary is eqs. (15)-(16),
-    :func:`shield.two_vehicle.boundary_point`, for ``theta0`` in ``[0, theta_c]``
-    (eq. (17), :func:`shield.two_vehicle.critical_angle`), mirrored about the y axis and
-    closed by the keepout arc ``|p| = d_min`` for ``y < 0``. It is rotated back by
-    ``+phi = two_vehicle.rotation_angle(relative_velocity)`` and translated to ``center``.
-
-    Head-on with ``v^2 <= 2 d_min alpha`` the tip is at the stopping distance
-    ``d_min + v^2 / (2 alpha)`` upstream; faster it is ``v sqrt(2 d_min / alpha)``.
-
-    Args:
-        center: ``(2,)`` position of vehicle ``i``, m.
-        relative_velocity: ``(2,)`` ``v_j - v_i``, m/s.
-        d_min: keepout radius, m (> 0).
-        alpha: relative acceleration authority, m/s^2 (> 0); ``a_max_i`` for the paper's
-            equations as printed (only ``i`` evades), ``a_i + a_j`` for the cooperative set.
-        n: points per side of the boundary (>= 3).
-
-    Returns:
-        ``(M, 2)`` vertices in world coordinates, counter-clockwise: the positions of ``j``
-        for which ``i`` must evade.
-    """
-    from shield import two_vehicle
-
-    if not (np.isfinite(d_min) and d_min > 0):
-        raise ValueError(f"d_min must be finite and > 0, got {d_min!r}")
-    if not (np.isfinite(alpha) and alpha > 0):
-        raise ValueError(f"alpha must be finite and > 0, got {alpha!r}")
-    n = int(n)
-    if n < 3:
-        raise ValueError(f"n must be >= 3, got {n!r}")
-    center = np.asarray(center, dtype=float).reshape(2)
-    velocity = np.asarray(relative_velocity, dtype=float).reshape(2)
-    speed = float(np.hypot(*velocity))
-    theta_c = float(two_vehicle.critical_angle(speed, d_min, alpha))
-    theta = np.linspace(0.0, theta_c, n)
-    right = np.asarray(two_vehicle.boundary_point(theta, speed, d_min, alpha), dtype=float).reshape(n, 2)
-    # The two sides meet on the axis at theta_c (x(theta_c) = 0 in both regimes of eq. (17)),
-    # so the mirrored side starts one point lower.
-    left = right[-2::-1] * np.array([-1.0, 1.0])
-    arc = np.linspace(np.pi, 2.0 * np.pi, 2 * (n // 2) + 1)[1:-1]  # odd count: includes the far point
-    bottom = d_min * np.stack([np.cos(arc), np.sin(arc)], axis=-1)
-    rotated = np.concatenate([right, left, bottom])
-    phi = float(two_vehicle.rotation_angle(velocity))
-    c, s = math.cos(phi), math.sin(phi)
-    back = rotated @ np.array([[c, s], [-s, c]])  # rows times R(+phi)^T
-    return center + back
-
-
-def _threatening_pairs(positions, velocities, a_max, active, d_min, dt, law) -> np.ndarray:
-    """Default pairs ``(i, j)`` for :func:`avoid_set_overlay`: threats of the active vehicles.
-
-    Two-vehicle law: every other vehicle. Capsule laws: every ``j`` inside the capsule of
-    radius ``d_min + |v_ij| dt`` (the paper's margin; the shield's own margin may be larger),
-    or, if there is none, the nearest neighbour.
-    """
-    from shield import many_vehicle
-    from shield.geometry import point_segment_distance
-
-    n = positions.shape[0]
-    rows = np.flatnonzero(active)
-    if n < 2 or rows.size == 0:
-        return np.zeros((0, 2), dtype=np.int64)
-    others = ~np.eye(n, dtype=bool)[rows]
-    if law == "two-vehicle":
-        mask = others
-    else:
-        p = positions[None, :, :] - positions[rows, None, :]
-        v = velocities[None, :, :] - velocities[rows, None, :]
-        length = many_vehicle.avoid_length(v, velocities[rows, None, :], a_max[rows, None])
-        start, end = many_vehicle.capsule_segment(v, length)
-        radius = d_min + np.linalg.norm(v, axis=-1) * dt
-        mask = (point_segment_distance(p, start, end) <= radius * (1.0 + 1e-9)) & others
-        distance = np.where(others, np.linalg.norm(p, axis=-1), np.inf)
-        nearest = np.zeros_like(mask)
-        nearest[np.arange(rows.size), np.argmin(distance, axis=-1)] = True
-        mask = np.where(mask.any(axis=-1, keepdims=True), mask, nearest)
-    i, j = np.nonzero(mask)
-    return np.stack([rows[i], j], axis=-1).astype(np.int64)
-
-
-def avoid_set_overlay(state, config, law: str, active, pairs=None, n: int | None = None) -> AvoidSetOverlay:
-    """An :class:`AvoidSetOverlay` showing the avoid sets of the shielded vehicles.
-
-    For every pair ``(i, j)`` the region is ``A_ij`` in relative-position space, drawn
-    around vehicle ``i`` (the positions of ``j`` that make ``i`` evade):
-
-    * ``"many-vehicle"`` and ``"robust"``: the capsule of radius ``d_min`` around
-      ``many_vehicle.capsule_segment(v_ij, many_vehicle.avoid_length(v_ij, v_i, a_max_i))``;
-    * ``"two-vehicle"``: :func:`two_vehicle_polygon` with ``alpha = a_max_i``;
-    * ``"none"``: no regions.
-
-    The regions use the nominal ``d_min`` without the sampled-data margin the shields add.
-
-    Args:
-        state: a :class:`ca_env.PhysicalState` (``positions``, ``velocities``, ``a_max``).
-        config: the :class:`ca_env.EnvConfig` (``d_min``, ``dt``).
-        law: ``"two-vehicle"``, ``"many-vehicle"``, ``"robust"`` or ``"none"``.
-        active: ``(N,)`` bool, the shielded vehicles (e.g. ``ShieldResult.active``).
-        pairs: optional ``(P, 2)`` int pairs ``(i, j)`` to draw, exactly. By default, to keep
-            frames readable, only active vehicles get regions, one per threatening
-            neighbour: every other vehicle for the two-vehicle law; for the capsule laws
-            every ``j`` inside ``i``'s capsule grown by ``|v_ij| dt``, else the nearest one.
-        n: polygon resolution (default: that of :func:`capsule_polygon` or
-            :func:`two_vehicle_polygon`).
-
-    Returns:
-        The overlay; its ``threat_pairs`` are the pairs drawn.
-    """
-    if law not in _LAWS:
-        raise ValueError(f"unknown shield law {law!r}; choose one of {list(_LAWS)}")
-    positions = np.asarray(state.positions, dtype=float)
-    velocities = np.asarray(state.velocities, dtype=float)
-    count = positions.shape[0]
-    a_max = np.broadcast_to(np.asarray(getattr(state, "a_max", config.a_max_array), dtype=float), (count,))
-    active = np.asarray(active, dtype=bool).reshape(-1)
-    if active.shape != (count,):
-        raise ValueError(f"active has {active.size} entries but the state has {count} vehicles")
-    if law == "none":
-        return AvoidSetOverlay(active=active, law=law)
-    if pairs is None:
-        pairs = _threatening_pairs(positions, velocities, a_max, active, config.d_min, config.dt, law)
-    else:
-        pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
-        if pairs.size and (pairs.min() < 0 or pairs.max() >= count or np.any(pairs[:, 0] == pairs[:, 1])):
-            raise ValueError(f"pairs must be (i, j) with i != j in [0, {count}), got {pairs.tolist()}")
-    if pairs.shape[0] == 0:
-        return AvoidSetOverlay(active=active, law=law)
-    i, j = pairs[:, 0], pairs[:, 1]
-    relative_velocity = velocities[j] - velocities[i]
-    if law == "two-vehicle":
-        regions = [
-            two_vehicle_polygon(positions[a], relative_velocity[k], config.d_min, a_max[a], n=32 if n is None else n)
-            for k, a in enumerate(i)
-        ]
-    else:
-        from shield import many_vehicle
-
-        length = many_vehicle.avoid_length(relative_velocity, velocities[i], a_max[i])
-        start, end = many_vehicle.capsule_segment(relative_velocity, length)
-        radius = np.full(len(i), float(config.d_min))
-        polygons = _capsule_polygons(positions[i] + start, positions[i] + end, radius, 24 if n is None else int(n))
-        regions = list(polygons)
-    return AvoidSetOverlay(active=active, regions=regions, threat_pairs=pairs, law=law)
+def overlay_of(active, regions, law: str | None = None) -> AvoidSetOverlay:
+    """The overlay of one swarm: ``active`` ``(N,)`` and a law's ``(outlines, pairs)`` for it
+    (``ShieldResult.regions.select(copy)``, or None)."""
+    outlines, pairs = regions if regions is not None else ([], np.zeros((0, 2), dtype=np.int64))
+    return AvoidSetOverlay(active=active, regions=list(outlines), threat_pairs=pairs, law=law)
 
 
 # ----------------------------------------------------------------------------------------
@@ -650,6 +514,54 @@ def record_episode(env, policy, path, max_frames: int = 400, seed: int | None = 
     return summary
 
 
+def save_episode_gif(record, config, path, copy: int = 0, max_frames: int = 400, frame_every: int = 2,
+                     title: str | None = None) -> dict[str, Any]:
+    """Draw copy ``copy`` of a recorded episode (:class:`ca_env.episode.EpisodeRecord`) as a GIF.
+
+    This draws the episode that was measured, never a re-run. Frame ``t`` shows sample
+    ``t`` with the shield's overrides and the regions it tested in the step that led
+    there. The first and last samples are always drawn (within ``max_frames``); the GIF
+    plays in real time, at ``1 / (dt * frame_every)`` frames per second.
+
+    Args:
+        record: the recorded episode(s); ``record.regions`` holds the copy's regions if any.
+        config: the :class:`ca_env.EnvConfig` of the episode (scales, ``d_min``, scenario).
+        path: GIF path (must end in ``.gif``); parent folders are created.
+        copy: which recorded copy to draw.
+        max_frames: most frames (>= 2).
+        frame_every: draw every this many samples (>= 1).
+        title: frame title (default: scenario and N).
+
+    Returns:
+        ``{"path", "frames", "steps"}``.
+    """
+    from ca_env.core import PhysicalState
+
+    if int(max_frames) < 2 or int(frame_every) < 1:
+        raise ValueError(f"max_frames must be >= 2 and frame_every >= 1, got {max_frames!r} and {frame_every!r}")
+    path = _checked_path(path, ".gif")
+    steps = int(record.steps[copy]) if record.steps is not None else record.positions.shape[0] - 1
+    samples = list(range(0, steps + 1, int(frame_every)))[: int(max_frames) - 1]
+    if samples[-1] != steps:
+        samples.append(steps)
+    regions = record.regions.get(copy)
+    a_max = config.a_max_array
+    renderer = Renderer(config)
+    frames = []
+    try:
+        for t in samples:
+            state = PhysicalState(record.positions[t, copy], record.velocities[t, copy], record.goals[copy], a_max)
+            overlay = None
+            if t > 0 and record.law is not None:
+                overlay = overlay_of(record.active[t - 1, copy], regions[t - 1] if regions else None, record.law)
+            frames.append(renderer.draw(state, record.positions[max(0, t - 39): t + 1, copy], overlay=overlay,
+                                        time=t * record.dt, title=title))
+    finally:
+        renderer.close()
+    save_gif(frames, path, fps=max(1.0, 1.0 / (record.dt * int(frame_every))))
+    return {"path": path, "frames": len(frames), "steps": steps}
+
+
 def _env_fps(env) -> float:
     metadata = getattr(env, "metadata", None) or {}
     try:
@@ -679,14 +591,15 @@ def pairwise_separation_series(position_history) -> np.ndarray:
 
     Returns:
         ``(T, P)`` distances, m, for the pairs ``i < j`` of :func:`pair_indices`
-        (``(0, 1), (0, 2), ..., (1, 2), ...``).
+        (``(0, 1), (0, 2), ..., (1, 2), ...``), from :func:`ca_env.dynamics.pairwise_distances`.
     """
+    from ca_env.dynamics import pairwise_distances
+
     history = np.asarray(position_history, dtype=float)
     if history.ndim != 3 or history.shape[-1] != 2:
         raise ValueError(f"position_history must have shape (T, N, 2), got {history.shape}")
     i, j = np.triu_indices(history.shape[1], k=1)
-    delta = history[:, j, :] - history[:, i, :]
-    return np.sqrt(np.sum(delta * delta, axis=-1))
+    return pairwise_distances(history)[:, i, j]
 
 
 def plot_separation(times, pair_distances, d_min: float, path, title: str | None = None,
@@ -773,6 +686,6 @@ def plot_separation(times, pair_distances, d_min: float, path, title: str | None
 
 
 __all__ = [
-    "AvoidSetOverlay", "Renderer", "avoid_set_overlay", "capsule_polygon", "pair_indices",
-    "pairwise_separation_series", "plot_separation", "record_episode", "save_gif", "two_vehicle_polygon",
+    "AvoidSetOverlay", "Renderer", "capsule_polygon", "capsule_polygons", "overlay_of", "pair_indices",
+    "pairwise_separation_series", "plot_separation", "record_episode", "save_episode_gif", "save_gif",
 ]

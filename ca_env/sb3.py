@@ -15,58 +15,61 @@ The contract is that of SB3's ``DummyVecEnv`` wrapped in a ``Monitor``:
 * At episode end ``infos[r]["episode"] = {"r": return, "l": length, "t": elapsed}`` as
   SB3's ``Monitor`` writes it, so SB3 algorithms log ``ep_rew_mean``/``ep_len_mean``.
 * Every row carries ``cost``, ``min_separation``, ``goal_distance`` and ``reached``
-  (see :class:`ca_env.SwarmEnv`), and when a shield is used ``shield_active`` (bool)
-  and ``shield_correction`` (``|applied - proposed|``, m/s^2).
+  (see :class:`ca_env.SwarmEnv`), and when a shield is used ``shield``: the same dict as
+  the PettingZoo wrapper's ``infos[agent]["shield"]`` (``active``, ``proposed``,
+  ``applied``, ``correction``, ``threats``).
 * At episode end the first row of the copy (``b * N``) carries ``episode_stats``:
-  swarm-level safety statistics of that episode (see :meth:`SwarmVecEnv.mean_episode_stats`).
+  swarm-level metrics of that episode, from :func:`ca_env.episode.episode_metrics`.
+
+The shield is passed in (any shield callable, :mod:`ca_env.episode`; for example
+``shield.Shield("robust", d_min=config.d_min, dt=config.dt)``), and every step goes
+through :func:`ca_env.episode.shielded_step`, the path all callers share.
 """
 
 from __future__ import annotations
 
-import copy
 import math
 import numbers
 import time
 import warnings
 from collections import deque
-from typing import Any, Mapping
+from typing import Any, Callable
 
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
 from ca_env.config import EnvConfig
 from ca_env.core import SwarmCore
-from ca_env.env import action_space_for, observation_space_for
+from ca_env.parallel import action_space_for, observation_space_for
+from ca_env.episode import EpisodeTally, shielded_step
 
 #: Number of finished episodes kept in :attr:`SwarmVecEnv.episode_stats_buffer`.
 STATS_WINDOW = 100
 
+#: The swarm-level metrics in ``episode_stats`` (see :func:`ca_env.episode.episode_metrics`).
 EPISODE_STATS_KEYS = (
-    "goals_reached",
+    "steps",
     "violations",
     "violations_per_1000_agent_steps",
     "min_separation",
+    "goals_reached",
+    "mean_time_to_goal",
+    "mean_return",
     "intervention_rate",
     "mean_correction",
-    "length",
-    "mean_return",
+    "deadlocked",
 )
 
 
-def _observe_copies(core: SwarmCore, index: np.ndarray) -> np.ndarray:
-    """Observations ``(len(index), N, D)`` of the copies ``index`` only.
-
-    Runs :meth:`SwarmCore.observe` itself (the one observation implementation) on a
-    shallow view of ``core`` whose batched arrays are restricted to ``index``, so that
-    resetting a few copies does not re-observe the whole batch.
-    """
-    view = copy.copy(core)
-    batch = core.batch_size
-    for name, value in vars(core).items():
-        if isinstance(value, np.ndarray) and value.ndim >= 1 and value.shape[0] == batch:
-            setattr(view, name, value[index])
-    view.batch_size = len(index)
-    return view.observe()
+def _mean_stats(episodes) -> dict[str, float]:
+    """Mean of each :data:`EPISODE_STATS_KEYS` entry over ``episodes`` (missing values skipped)."""
+    if not episodes:
+        return {}
+    means = {}
+    for key in EPISODE_STATS_KEYS:
+        values = [stats[key] for stats in episodes if stats[key] is not None]
+        means[key] = float(np.mean(values)) if values else float("nan")
+    return means
 
 
 class SwarmVecEnv(VecEnv):
@@ -75,8 +78,8 @@ class SwarmVecEnv(VecEnv):
     Args:
         config: the environment configuration (shared by every copy).
         n_envs: number of independent copies ``B``; ``num_envs = B * N``.
-        shield: a law of :data:`shield.LAWS`; ``"none"`` applies the policy's commands.
-        shield_options: keyword options of the law (e.g. ``alpha_mode``).
+        shield: a shield callable (:mod:`ca_env.episode`), e.g. :class:`shield.Shield`;
+            None applies the policy's commands.
         intervention_penalty: reward penalty per m/s^2 of shield correction, >= 0.
         seed: if given, the first :meth:`reset` seeds copy ``b`` with ``seed + b``
             (as :meth:`seed` does).
@@ -84,18 +87,18 @@ class SwarmVecEnv(VecEnv):
     Observation space: the per-agent ``Box`` of :class:`ca_env.SwarmEnv`; action space
     ``Box(-1, 1, (2,))``. Observations and rewards are float32, dones bool.
 
-    The running safety statistics of the last :data:`STATS_WINDOW` episodes are kept in
+    The metrics of the last :data:`STATS_WINDOW` episodes are kept in
     :attr:`episode_stats_buffer`; :meth:`mean_episode_stats` averages them for a logger.
 
     Raises:
-        ValueError: invalid ``n_envs``, unknown shield law, options for law ``"none"``,
-            or a negative / non-finite ``intervention_penalty``.
+        ValueError: invalid ``n_envs``, a shield that is not callable, or a negative /
+            non-finite ``intervention_penalty``.
     """
 
     #: Attributes that :meth:`set_attr` refuses to change (they fix the batch layout).
     READ_ONLY_ATTRIBUTES = frozenset(
         {"config", "core", "n_envs", "n_agents", "num_envs", "observation_space", "action_space", "shield",
-         "render_mode", "metadata", "episode_stats_buffer"}
+         "render_mode", "metadata", "episode_stats_buffer", "tally"}
     )
 
     def __init__(
@@ -103,25 +106,19 @@ class SwarmVecEnv(VecEnv):
         config: EnvConfig,
         n_envs: int = 1,
         *,
-        shield: str = "none",
-        shield_options: Mapping[str, Any] | None = None,
+        shield: Callable | None = None,
         intervention_penalty: float = 0.0,
         seed: int | None = None,
     ):
-        import shield as shield_package
-
         if not isinstance(config, EnvConfig):
             raise TypeError(f"config must be an EnvConfig, got {type(config).__name__}")
         if isinstance(n_envs, bool) or not isinstance(n_envs, numbers.Integral) or n_envs < 1:
             raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
-        if not isinstance(shield, str) or shield not in shield_package.LAWS:
-            raise ValueError(f"unknown shield law {shield!r}; choose one of {list(shield_package.LAWS)}")
-        if shield_options is None:
-            shield_options = {}
-        if not isinstance(shield_options, Mapping):
-            raise ValueError(f"shield_options must be a dict, got {type(shield_options).__name__}")
-        if shield == "none" and shield_options:
-            raise ValueError(f"shield law 'none' takes no options, got {sorted(shield_options)}")
+        if shield is not None and not callable(shield):
+            raise ValueError(
+                f"shield must be a shield callable or None, got {shield!r}; "
+                "build one with shield.Shield(law, d_min=config.d_min, dt=config.dt)"
+            )
         if seed is not None and (isinstance(seed, bool) or not isinstance(seed, numbers.Integral)):
             raise ValueError(f"seed must be an integer or None, got {seed!r}")
 
@@ -129,10 +126,10 @@ class SwarmVecEnv(VecEnv):
         self.n_envs = int(n_envs)
         self.n_agents = config.n_agents
         self.shield = shield
-        self.shield_options = dict(shield_options)
         self.intervention_penalty = intervention_penalty  # validated by the property
         self.render_mode = config.render_mode
         self.core = SwarmCore(config, batch_size=self.n_envs)
+        self.tally = EpisodeTally(self.core)
         self.episode_stats_buffer: deque[dict[str, float]] = deque(maxlen=STATS_WINDOW)
 
         super().__init__(self.n_envs * self.n_agents, observation_space_for(config), action_space_for(config))
@@ -142,7 +139,6 @@ class SwarmVecEnv(VecEnv):
         self._t_start = time.time()
         self._renderer = None
         self._trail: deque[np.ndarray] = deque(maxlen=40)
-        self._clear_episode_statistics(np.arange(self.n_envs))
         if seed is not None:
             self.seed(int(seed))
 
@@ -166,37 +162,19 @@ class SwarmVecEnv(VecEnv):
 
     @property
     def shielded(self) -> bool:
-        """Whether a shield law other than ``"none"`` filters the policy's commands."""
-        return self.shield != "none"
+        """Whether a shield filters the policy's commands."""
+        return self.shield is not None
 
     # ------------------------------------------------------------------ episode statistics
-
-    def _clear_episode_statistics(self, index: np.ndarray) -> None:
-        if not hasattr(self, "_ep_return"):
-            b, n = self.n_envs, self.n_agents
-            self._ep_return = np.zeros((b, n))
-            self._ep_violations = np.zeros(b, dtype=np.int64)
-            self._ep_min_separation = np.full(b, np.inf)
-            self._ep_active = np.zeros(b, dtype=np.int64)
-            self._ep_correction = np.zeros(b)
-        self._ep_return[index] = 0.0
-        self._ep_violations[index] = 0
-        self._ep_min_separation[index] = np.inf
-        self._ep_active[index] = 0
-        self._ep_correction[index] = 0.0
 
     def mean_episode_stats(self) -> dict[str, float]:
         """Mean of each ``episode_stats`` entry over the last :data:`STATS_WINDOW` episodes.
 
-        Keys: ``goals_reached`` (fraction of vehicles that reached their goal),
-        ``violations`` (pair-steps closer than ``d_min``), ``violations_per_1000_agent_steps``,
-        ``min_separation`` (m, smallest of the episode), ``intervention_rate`` (fraction of
-        agent-steps the shield overrode), ``mean_correction`` (m/s^2 per agent-step),
-        ``length`` (steps) and ``mean_return`` (per agent). Empty before any episode ended.
+        Keys: :data:`EPISODE_STATS_KEYS`, as defined by :func:`ca_env.episode.episode_metrics`
+        (``mean_time_to_goal`` over the episodes where some vehicle arrived). Empty before
+        any episode ended.
         """
-        if not self.episode_stats_buffer:
-            return {}
-        return {key: float(np.mean([stats[key] for stats in self.episode_stats_buffer])) for key in EPISODE_STATS_KEYS}
+        return _mean_stats(self.episode_stats_buffer)
 
     # ------------------------------------------------------------------ VecEnv API
 
@@ -229,7 +207,7 @@ class SwarmVecEnv(VecEnv):
             self.core.reset(seeds=seeds)
         self._reset_seeds()
         self._reset_options()
-        self._clear_episode_statistics(np.arange(self.n_envs))
+        self.tally.start(np.arange(self.n_envs))
         self.reset_infos = [{} for _ in range(self.num_envs)]
         self._actions = None
         self._started = True
@@ -271,36 +249,12 @@ class SwarmVecEnv(VecEnv):
             raise RuntimeError("step_wait() called without a pending step_async()")
         actions, self._actions = self._actions, None
         core, n = self.core, self.n_agents
-        commanded = core.commanded_accelerations(actions)
-        if self.shielded:
-            from shield import filter as shield_filter  # resolved per call: tests may replace it
-
-            result = shield_filter.filter_accelerations(
-                core.positions,
-                core.velocities,
-                commanded,
-                d_min=self.config.d_min,
-                a_max=core.a_max,
-                dt=self.config.dt,
-                law=self.shield,
-                **self.shield_options,
-            )
-            applied = result.accelerations
-            active = np.asarray(result.active, dtype=bool)
-            correction = np.asarray(result.correction, dtype=np.float64)
-        else:
-            applied = commanded
-        output = core.step(applied)
-
+        transition = shielded_step(core, actions, self.shield)
+        output = transition.output
         rewards = output.rewards
-        if self.shielded:
-            if self._intervention_penalty:
-                rewards = rewards - self._intervention_penalty * correction
-            self._ep_active += active.sum(axis=-1)
-            self._ep_correction += correction.sum(axis=-1)
-        self._ep_return += rewards
-        self._ep_violations += output.violating_pairs
-        np.minimum(self._ep_min_separation, output.min_separation.min(axis=-1), out=self._ep_min_separation)
+        if self.shielded and self._intervention_penalty:
+            rewards = rewards - self._intervention_penalty * transition.correction
+        self.tally.add(transition, rewards)
 
         observations = output.observations
         done_copies = output.terminated | output.truncated
@@ -313,13 +267,15 @@ class SwarmVecEnv(VecEnv):
             time_limit,
         ]
         if self.shielded:
-            columns += [active.reshape(-1).tolist(), correction.reshape(-1).tolist()]
+            columns += [transition.active.reshape(-1).tolist(), list(transition.proposed.reshape(-1, 2)),
+                        list(transition.applied.reshape(-1, 2)), transition.correction.reshape(-1).tolist(),
+                        np.asarray(transition.threats).reshape(-1).tolist()]
             infos = [
                 {
-                    "cost": c, "min_separation": m, "goal_distance": g, "reached": r,
-                    "TimeLimit.truncated": t, "shield_active": a, "shield_correction": x,
+                    "cost": c, "min_separation": m, "goal_distance": g, "reached": r, "TimeLimit.truncated": t,
+                    "shield": {"active": a, "proposed": p, "applied": q, "correction": x, "threats": k},
                 }
-                for c, m, g, r, t, a, x in zip(*columns)
+                for c, m, g, r, t, a, p, q, x, k in zip(*columns)
             ]
         else:
             infos = [
@@ -329,10 +285,10 @@ class SwarmVecEnv(VecEnv):
 
         if done_copies.any():
             finished = np.flatnonzero(done_copies)
-            self._finish_episodes(finished, observations, output.reached, infos)
+            self._finish_episodes(finished, observations, infos)
             core.reset(indices=finished.tolist())
-            observations[finished] = _observe_copies(core, finished)
-            self._clear_episode_statistics(finished)
+            observations[finished] = core.observe(finished)
+            self.tally.start(finished)
             for b in finished.tolist():
                 for row in range(b * n, (b + 1) * n):
                     self.reset_infos[row] = {}
@@ -348,37 +304,20 @@ class SwarmVecEnv(VecEnv):
             infos,
         )
 
-    def _finish_episodes(self, finished: np.ndarray, observations: np.ndarray, reached: np.ndarray, infos: list) -> None:
+    def _finish_episodes(self, finished: np.ndarray, observations: np.ndarray, infos: list) -> None:
         """Write ``terminal_observation``, ``episode`` and ``episode_stats`` for the copies ``finished``."""
         n = self.n_agents
         terminal = observations[finished].copy()
-        lengths = self.core.steps[finished].tolist()
-        returns = self._ep_return[finished]
-        rounded_returns = np.round(returns, 6).tolist()
-        goals = reached[finished].mean(axis=-1).tolist()
-        violations = self._ep_violations[finished].tolist()
-        min_separation = self._ep_min_separation[finished].tolist()
-        active = self._ep_active[finished].tolist()
-        correction = self._ep_correction[finished].tolist()
-        mean_return = returns.mean(axis=-1).tolist()
+        rounded_returns = np.round(self.tally.returns[finished], 6).tolist()
+        episodes, _ = self.tally.finish(finished)
         elapsed = round(time.time() - self._t_start, 6)
         for k, b in enumerate(finished.tolist()):
-            length = lengths[k]
-            agent_steps = max(length * n, 1)
+            length = episodes[k]["steps"]
             for i in range(n):
                 info = infos[b * n + i]
                 info["terminal_observation"] = terminal[k, i]
                 info["episode"] = {"r": rounded_returns[k][i], "l": length, "t": elapsed}
-            stats = {
-                "goals_reached": goals[k],
-                "violations": violations[k],
-                "violations_per_1000_agent_steps": 1000.0 * violations[k] / agent_steps,
-                "min_separation": min_separation[k],
-                "intervention_rate": active[k] / agent_steps,
-                "mean_correction": correction[k] / agent_steps,
-                "length": length,
-                "mean_return": mean_return[k],
-            }
+            stats = {key: episodes[k][key] for key in EPISODE_STATS_KEYS}
             infos[b * n]["episode_stats"] = stats
             self.episode_stats_buffer.append(stats)
 
@@ -521,10 +460,7 @@ class MixedSwarmVecEnv(VecEnv):
 
     def mean_episode_stats(self) -> dict[str, float]:
         """Episode-weighted mean of the sub-environments' :meth:`SwarmVecEnv.mean_episode_stats`."""
-        buffers = [stats for env in self.envs for stats in env.episode_stats_buffer]
-        if not buffers:
-            return {}
-        return {key: float(np.mean([stats[key] for stats in buffers])) for key in EPISODE_STATS_KEYS}
+        return _mean_stats([stats for env in self.envs for stats in env.episode_stats_buffer])
 
     def close(self) -> None:
         for env in self.envs:

@@ -20,7 +20,7 @@ distinct nor all reachable, as in the paper, so "goals reached" is not a target 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Callable, Mapping
 
 import numpy as np

@@ -1,7 +1,23 @@
-"""Collision-avoidance shields after Hoffmann & Tomlin (CDC 2008), plus our robust law."""
+"""Collision-avoidance shields after Hoffmann & Tomlin (CDC 2008), plus our robust law.
 
-from shield.filter import LAWS, filter_accelerations
-from shield.result import ShieldResult
-from shield.wrapper import ShieldWrapper
+``import shield`` loads numpy only; :class:`ShieldWrapper` imports PettingZoo when first
+used, and each law is imported when first run.
+"""
 
-__all__ = ["LAWS", "ShieldResult", "ShieldWrapper", "filter_accelerations"]
+from __future__ import annotations
+
+from typing import Any
+
+from shield.filter import LAWS, Shield, filter_accelerations, law_function
+from shield.result import CapsuleRegions, ShieldResult
+
+
+def __getattr__(name: str) -> Any:
+    if name == "ShieldWrapper":
+        from shield.wrapper import ShieldWrapper
+
+        return ShieldWrapper
+    raise AttributeError(f"module 'shield' has no attribute {name!r}")
+
+
+__all__ = ["CapsuleRegions", "LAWS", "Shield", "ShieldResult", "ShieldWrapper", "filter_accelerations", "law_function"]

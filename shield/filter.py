@@ -1,41 +1,46 @@
-"""Functional entry point: one call filters a batch of nominal accelerations."""
+"""Functional entry point: the law registry, one call that filters a batch, and the shield object."""
 
 from __future__ import annotations
 
+import importlib
 import math
-from typing import Any
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
 from ca_env.dynamics import project_to_disk
-from shield.result import ShieldResult
-
-LAWS = ("none", "two-vehicle", "many-vehicle", "robust")
+from shield.result import CapsuleRegions, ShieldResult
 
 
 def passthrough(positions, velocities, nominal_accelerations, *, d_min, a_max, dt) -> ShieldResult:
     """Law ``"none"``: the nominal accelerations, projected onto ``|a| <= a_max``."""
     nominal = project_to_disk(nominal_accelerations, a_max)
     shape = nominal.shape[:-1]
-    return ShieldResult(nominal, np.zeros(shape, dtype=bool), np.zeros(shape, dtype=np.int64), nominal)
+    return ShieldResult(nominal, np.zeros(shape, dtype=bool), np.zeros(shape, dtype=np.int64), nominal,
+                        CapsuleRegions.empty())
 
 
-def _law(name: str):
-    if name == "none":
-        return passthrough
-    if name == "two-vehicle":
-        from shield.two_vehicle import two_vehicle_law
+#: The one registry of shield laws: name -> ``"module:function"`` (imported on first use,
+#: so that ``import shield`` loads no law it does not run).
+LAWS: dict[str, str] = {
+    "none": "shield.filter:passthrough",
+    "two-vehicle": "shield.two_vehicle:two_vehicle_law",
+    "many-vehicle": "shield.many_vehicle:many_vehicle_law",
+    "robust": "shield.robust:robust_law",
+}
 
-        return two_vehicle_law
-    if name == "many-vehicle":
-        from shield.many_vehicle import many_vehicle_law
 
-        return many_vehicle_law
-    if name == "robust":
-        from shield.robust import robust_law
+def law_function(name: str) -> Callable[..., ShieldResult]:
+    """The function of law ``name`` from :data:`LAWS`.
 
-        return robust_law
-    raise ValueError(f"unknown shield law {name!r}; choose one of {list(LAWS)}")
+    Raises:
+        ValueError: unknown law.
+    """
+    if not isinstance(name, str) or name not in LAWS:
+        raise ValueError(f"unknown shield law {name!r}; choose one of {list(LAWS)}")
+    module, function = LAWS[name].split(":")
+    return getattr(importlib.import_module(module), function)
 
 
 def filter_accelerations(
@@ -58,7 +63,8 @@ def filter_accelerations(
         d_min: minimum separation, m.
         a_max: scalar or ``(..., N)`` acceleration bound, m/s^2.
         dt: control period, s.
-        law: ``"none"``, ``"two-vehicle"`` (N = 2 only), ``"many-vehicle"`` or ``"robust"``.
+        law: a name of :data:`LAWS`: ``"none"``, ``"two-vehicle"`` (N = 2 only),
+            ``"many-vehicle"`` or ``"robust"``.
         **options: passed to the law (e.g. ``alpha_mode`` or ``combination``).
 
     Returns:
@@ -67,7 +73,7 @@ def filter_accelerations(
     Raises:
         ValueError: unknown law or option, mismatched shapes, non-finite input.
     """
-    implementation = _law(law)
+    implementation = law_function(law)
     positions = np.asarray(positions, dtype=float)
     velocities = np.asarray(velocities, dtype=float)
     nominal_accelerations = np.asarray(nominal_accelerations, dtype=float)
@@ -94,3 +100,45 @@ def filter_accelerations(
         if "unexpected keyword" in str(error):
             raise ValueError(f"shield law {law!r}: {error}") from None
         raise
+
+
+@dataclass(frozen=True)
+class Shield:
+    """A law with its parameters, as the callable that every stepping path takes.
+
+    ``shield(positions, velocities, nominal, a_max)`` is :func:`filter_accelerations` with
+    this law, ``d_min``, ``dt`` and options: the form :func:`ca_env.episode.shielded_step`,
+    the SB3 adapter and the PettingZoo wrapper expect.
+
+    Args:
+        law: a name of :data:`LAWS`.
+        d_min: minimum separation, m.
+        dt: control period, s.
+        options: keyword options of the law.
+
+    Raises:
+        ValueError: unknown law or option, or bad ``d_min``/``dt`` (checked at construction).
+    """
+
+    law: str
+    d_min: float
+    dt: float
+    options: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.options, Mapping):
+            raise ValueError(f"shield options must be a dict, got {type(self.options).__name__}")
+        object.__setattr__(self, "options", dict(self.options))
+        # Fail now, not at the first step, for a bad law, option, d_min or dt: a dry run on
+        # two vehicles at rest, far apart (every law accepts N = 2).
+        rest = np.array([[0.0, 0.0], [1e3 * self.d_min if math.isfinite(self.d_min) else 0.0, 0.0]])
+        self(rest, np.zeros((2, 2)), np.zeros((2, 2)), np.ones(2))
+
+    @classmethod
+    def for_config(cls, law: str, config, **options: Any) -> "Shield":
+        """The shield for an :class:`ca_env.EnvConfig`'s ``d_min`` and ``dt``."""
+        return cls(law, config.d_min, config.dt, options)
+
+    def __call__(self, positions, velocities, nominal_accelerations, a_max) -> ShieldResult:
+        return filter_accelerations(positions, velocities, nominal_accelerations, d_min=self.d_min, a_max=a_max,
+                                    dt=self.dt, law=self.law, **self.options)

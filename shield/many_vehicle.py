@@ -4,7 +4,7 @@ Every function is vectorized numpy with batch axes in front: positions and veloc
 ``(..., N, 2)``; pairwise quantities are ``(..., N, N)`` where ``[..., i, j]`` describes
 neighbour ``j`` as seen by vehicle ``i`` and relative quantities are ``x_j - x_i``.
 
-Avoid set (our interpretation of the missing Fig. 4, NOTES.md section 5). ``A_ij`` is the
+Avoid set (our interpretation of the missing Fig. 4, docs/paper-notes.md section 5). ``A_ij`` is the
 *capsule* of relative positions within ``d`` of the segment from ``0`` to
 ``-L_ij * v_ij / |v_ij|``: a long region "oriented opposite the direction of relative
 velocity", i.e. reaching upstream along the approach of ``j``. Its sides are the paper's
@@ -16,40 +16,17 @@ from __future__ import annotations
 
 import numpy as np
 
+from ca_env.dynamics import pairwise_displacements, project_to_disk
 from shield.geometry import EPS, closest_point_on_segment, norm, safe_normalize
 from shield.margin import sampled_data_margin
-from shield.result import ShieldResult
+from shield.result import CapsuleRegions, ShieldResult
 
 COMBINATIONS = ("paper", "centroid", "largest")
-
-
-def _clip_norm(vectors: np.ndarray, limit: np.ndarray) -> np.ndarray:
-    """Project ``(..., 2)`` vectors onto the disk ``|a| <= limit`` (``limit`` broadcast over ``...``)."""
-    length = norm(vectors)
-    scale = np.minimum(1.0, limit / np.maximum(length, EPS))
-    return vectors * scale[..., None]
 
 
 def _perp(vectors: np.ndarray) -> np.ndarray:
     """Rotate ``(..., 2)`` vectors by +90 degrees."""
     return np.stack([-vectors[..., 1], vectors[..., 0]], axis=-1)
-
-
-def pairwise_relative(positions: np.ndarray, velocities: np.ndarray):
-    """Relative states of every neighbour, Sec. II: ``x_ij = x_j - x_i``.
-
-    Args:
-        positions: ``(..., N, 2)``, m.
-        velocities: ``(..., N, 2)``, m/s.
-
-    Returns:
-        ``(relative_position, relative_velocity)``, each ``(..., N, N, 2)``; ``[..., i, j]``
-        is ``x_j - x_i`` (m) and ``v_j - v_i`` (m/s). The diagonal is zero.
-    """
-    positions = np.asarray(positions, dtype=float)
-    velocities = np.asarray(velocities, dtype=float)
-    return (positions[..., None, :, :] - positions[..., :, None, :],
-            velocities[..., None, :, :] - velocities[..., :, None, :])
 
 
 def avoid_length(relative_velocity: np.ndarray, velocity_i: np.ndarray, a_max_i) -> np.ndarray:
@@ -166,7 +143,10 @@ def many_vehicle_law(positions, velocities, nominal_accelerations, *, d_min, a_m
 
     Returns:
         :class:`shield.result.ShieldResult` with ``accelerations`` ``(..., N, 2)``,
-        ``active`` ``(..., N)``, ``threats`` ``(..., N)`` and the projected ``nominal``.
+        ``active`` ``(..., N)``, ``threats`` ``(..., N)``, the projected ``nominal`` and
+        ``regions``, a :class:`shield.result.CapsuleRegions` with the capsule of every
+        active pair ``(i, j)`` around ``p_i``, radius ``d_min`` plus the margin (the sets the
+        law tested; empty where nothing is active).
     """
     if combination not in COMBINATIONS:
         raise ValueError(f"unknown combination {combination!r}; valid: {', '.join(COMBINATIONS)}")
@@ -178,14 +158,15 @@ def many_vehicle_law(positions, velocities, nominal_accelerations, *, d_min, a_m
         raise ValueError("a_max must be positive")
     a_i, a_j = a_max[..., :, None], a_max[..., None, :]
 
-    p, v = pairwise_relative(positions, velocities)
+    p, v = pairwise_displacements(positions), pairwise_displacements(velocities)
     v_ij = norm(v)
     length = avoid_length(v, velocities[..., :, None, :], a_i)
     start, end = capsule_segment(v, length)
     grow = sampled_data_margin(v_ij, a_i + a_j, a_i, dt) if margin else v_ij * dt
+    radius = d_min + grow
     index = np.arange(n)
     pair_fallback = np.where(index[None, :, None] >= index[:, None, None], [1.0, 0.0], [-1.0, 0.0])
-    depth, normal, on_edge = penetration(p, start, end, d_min + grow, fallback=pair_fallback)
+    depth, normal, on_edge = penetration(p, start, end, radius, fallback=pair_fallback)
 
     pair_active = (depth >= 0.0) & ~np.eye(n, dtype=bool)
     threats = pair_active.sum(axis=-1)
@@ -205,6 +186,24 @@ def many_vehicle_law(positions, velocities, nominal_accelerations, *, d_min, a_m
             edge = pair_active & on_edge
             direction = np.where(edge.any(axis=-1)[..., None], -deepest_normal(edge), direction)
 
-    nominal = _clip_norm(np.asarray(nominal_accelerations, dtype=float), a_max)
+    nominal = project_to_disk(np.asarray(nominal_accelerations, dtype=float), a_max)
     accelerations = np.where(active[..., None], a_max[..., None] * direction, nominal)
-    return ShieldResult(accelerations=accelerations, active=active, threats=threats, nominal=nominal)
+    return ShieldResult(accelerations=accelerations, active=active, threats=threats, nominal=nominal,
+                        regions=_tested_capsules(positions, pair_active, start, end, radius))
+
+
+def _tested_capsules(positions, pair_active, start, end, radius) -> CapsuleRegions:
+    """The capsules ``A_ij`` of the active pairs, in world coordinates around vehicle ``i``.
+
+    Exactly the sets the law tested: segment ``p_i + [start_ij, end_ij]`` and radius
+    ``d_min + grow_ij``. One ``np.nonzero`` on the ``(B, N, N)`` mask, then gathers.
+    """
+    n = positions.shape[-2]
+    row, i, j = np.nonzero(pair_active.reshape(-1, n, n))
+    centre = np.broadcast_to(positions, pair_active.shape[:-1] + (2,)).reshape(-1, n, 2)[row, i]
+    flat = (row, i, j)
+    return CapsuleRegions(
+        copy=row, start=centre + np.broadcast_to(start, pair_active.shape + (2,)).reshape(-1, n, n, 2)[flat],
+        end=centre + np.broadcast_to(end, pair_active.shape + (2,)).reshape(-1, n, n, 2)[flat],
+        radius=np.broadcast_to(radius, pair_active.shape).reshape(-1, n, n)[flat],
+        pair_copy=row, pairs=np.stack([i, j], axis=-1))

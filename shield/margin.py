@@ -1,4 +1,5 @@
-"""Discrete-time margin for the paper's avoid sets (Sec. III, last paragraphs; NOTES.md section 4).
+"""Discrete-time margin for the paper's avoid sets (Sec. III, last paragraphs; docs/paper-notes.md
+section 4).
 
 The paper grows ``d_min`` by ``v_ij * dt`` (Sec. III) to account for the boundary being
 crossed by up to one step before it is detected. That is not enough in a sampled-data
@@ -8,8 +9,9 @@ loop: during the step in which the crossing happens, both vehicles still apply t
 Derivation (our correction of the paper). Let the relative state at sample ``k`` lie
 outside ``A(d_min + m)``, the avoid set for the grown keepout radius. During the step the
 relative acceleration is anything with ``|a_rel| <= a_bar`` (``a_bar = a_i + a_j``). The
-worst case is head-on, where the avoid set reaches ``y = d + v^2 / (2 alpha)`` (the
-stopping distance, NOTES.md section 3). After one step
+worst case is head-on, where the avoid set reaches at most ``y = d + v^2 / (2 alpha)``, the
+stopping distance (exactly that while ``v^2 <= 2 d alpha``; lower beyond, where swerving
+beats braking: docs/paper-notes.md section 3). After one step
 
 * the distance has shrunk by at most ``v dt + a_bar dt^2 / 2``;
 * the relative speed has grown to at most ``v + a_bar dt``, so the stopping distance has
@@ -22,7 +24,7 @@ it suffices that
     m = v dt + a_bar dt^2 / 2 + ((v + a_bar dt)^2 - v^2) / (2 alpha).
 
 The first term is the paper's ``v_ij dt``; the rest is the one step of worst-case relative
-acceleration that NOTES.md section 4 shows to be missing. The same bound also keeps the
+acceleration that docs/paper-notes.md section 4 shows to be missing. The same bound also keeps the
 continuous-time distance during the nominal step above ``d_min``, since the distance can
 shrink by at most ``v dt + a_bar dt^2 / 2 <= m`` within it.
 """

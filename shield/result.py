@@ -1,10 +1,49 @@
-"""The value every shield law returns."""
+"""The value every shield law returns, and the avoid regions it tested."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+
+
+@dataclass(frozen=True)
+class CapsuleRegions:
+    """Capsule-shaped avoid regions a law tested, in world coordinates, for a whole batch.
+
+    A capsule is every point within ``radius`` of the segment ``[start, end]``. Leading
+    batch axes are flattened: ``copy`` names the batch row of each capsule and of each
+    threat pair, and vehicle indices are local to their row.
+
+    Attributes:
+        copy: ``(C,)`` int, batch row of each capsule.
+        start, end: ``(C, 2)`` segment ends, m.
+        radius: ``(C,)`` m.
+        pair_copy: ``(P,)`` int, batch row of each threat pair.
+        pairs: ``(P, 2)`` int ``(i, j)``: vehicle ``i`` is in an avoid set with ``j``.
+    """
+
+    copy: np.ndarray
+    start: np.ndarray
+    end: np.ndarray
+    radius: np.ndarray
+    pair_copy: np.ndarray
+    pairs: np.ndarray
+
+    @classmethod
+    def empty(cls) -> "CapsuleRegions":
+        """No regions (nothing was near enough to test)."""
+        none = np.zeros(0, dtype=np.int64)
+        return cls(none, np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), none, np.zeros((0, 2), dtype=np.int64))
+
+    def select(self, copy: int) -> tuple[list[np.ndarray], np.ndarray]:
+        """``(outlines, pairs)`` of batch row ``copy``: ``(M, 2)`` polygons (m) and ``(P, 2)`` pairs."""
+        from ca_env.rendering import capsule_polygons
+
+        mine = self.copy == copy
+        polygons = capsule_polygons(self.start[mine], self.end[mine], self.radius[mine])
+        return list(polygons), self.pairs[self.pair_copy == copy]
 
 
 @dataclass(frozen=True)
@@ -17,12 +56,19 @@ class ShieldResult:
         threats: ``(..., N)`` int, number of neighbours whose avoid set the vehicle is in.
         nominal: ``(..., N, 2)`` the nominal (proposed) accelerations after projection onto
             the disk ``|a| <= a_max``, m/s^2.
+        regions: the avoid regions the law tested: an object with ``select(copy) ->
+            (outlines, pairs)`` giving, for batch row ``copy`` (leading axes flattened), the
+            world-coordinate outlines ``(M, 2)`` of the regions that made a vehicle a threat
+            and the threat pairs ``(P, 2)`` (both empty when nothing was near). Laws build it
+            from arrays they computed anyway; outlines are made only when ``select`` is
+            called (for drawing).
     """
 
     accelerations: np.ndarray
     active: np.ndarray
     threats: np.ndarray
     nominal: np.ndarray
+    regions: Any = None
 
     @property
     def correction(self) -> np.ndarray:

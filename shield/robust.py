@@ -1,15 +1,16 @@
 """The robust many-vehicle law: stopping-corridor separation (our own design).
 
 The paper's many-vehicle rules (Sec. IV, eqs. (19)-(20)) do not keep separation in
-dense symmetric scenes (NOTES.md section 6). This law keeps the paper's structure, a
+dense symmetric scenes (docs/paper-notes.md section 6). This law keeps the paper's structure, a
 decentralized switching law that leaves the nominal input alone until a vehicle is on
 or inside an avoid set, but replaces the avoid set and the combination rule by ones
 with an inductive safety argument for the sampled-data loop.
 
 **Stopping corridor.** Braking at full authority from speed ``v`` (Sec. IV-B.4 uses the
 same manoeuvre) moves a vehicle along a straight segment of length
-``l(v) = v^2 / (2 a) + min(a dt^2 / 8, v dt / 2)``; the second term bounds how far the
-sampled braking of :func:`ca_env.dynamics.braking_acceleration` overshoots the
+``l(v) = v^2 / (2 a) + min(a dt^2 / 8, v dt / 2)`` (:func:`stopping_length`); the second
+term bounds how far the sampled braking of :func:`ca_env.dynamics.braking_acceleration`
+(the braking this law applies) overshoots the
 continuous stopping point. Vehicle j, whose next input i does not know, may first apply
 any ``|a_j| <= a_j,max`` for one step and then brake. Every point of that motion lies
 within ``rho_j = v_j dt + (3/2 + 1/8) a_j dt^2`` of the *corridor*
@@ -60,7 +61,7 @@ other's uncertainty with the other's authority; nothing is assumed equal.
 vehicles or pairs. Candidate pairs come from a sweep over positions sorted by strip
 and x (:func:`candidate_pairs`), not from an all-pairs matrix. Points are complex
 numbers ``x + iy``, so one numpy call does a vector operation, and the segment distance
-is a compiled ufunc (:func:`shield.geometry.segment_distance`). Three bounds make the
+is a compiled ufunc (:func:`shield.segments.segment_distance`). Three bounds make the
 certificate cheap without changing its outcome:
 
 * every input's step ends within ``r_i = a_i dt^2 / 2`` of the coasting end
@@ -82,8 +83,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from shield.geometry import as_complex, segment_distance
-from shield.result import ShieldResult
+from ca_env.dynamics import braking_acceleration, project_to_disk
+from shield.segments import as_complex, segment_distance
+from shield.result import CapsuleRegions, ShieldResult
 
 # Candidate fan around a vehicle's heading: 16 directions at full and at half authority,
 # as complex factors on the unit heading.
@@ -143,6 +145,20 @@ def candidate_pairs(position: np.ndarray, reach: np.ndarray, batch: np.ndarray |
     l = order[(starts - counts.cumsum() + counts).repeat(counts) + np.arange(total)]
     close = np.abs(position[k] - position[l]) < d_min + reach[k] + reach[l]
     return k[close], l[close]
+
+
+def corridor_regions(state: "_State", k: np.ndarray, l: np.ndarray, threats: np.ndarray, n: int, d_min: float):
+    """The regions the law tested, to draw: each threatened vehicle's corridor ``W_i`` widened
+    by ``d_min / 2 + rho_i``.
+
+    Two such capsules overlap exactly when ``segment_distance(W_i, W_j) < d_min + rho_i +
+    rho_j``, i.e. when the pair is in the avoid set ``A_ij``; ``(k, l)`` are the threat pairs
+    (flat indices, ``n`` vehicles per batch row).
+    """
+    owners = np.flatnonzero(threats)
+    as_vectors = lambda values: np.stack([values.real, values.imag], axis=-1)  # noqa: E731
+    return CapsuleRegions(owners // n, as_vectors(state.position[owners]), as_vectors(state.corridor_end[owners]),
+                          0.5 * d_min + state.rho[owners], k // n, np.stack([k % n, l % n], axis=-1))
 
 
 class _State(NamedTuple):
@@ -271,15 +287,17 @@ def robust_law(
     position = as_complex(positions.reshape(-1, 2))
     velocity = as_complex(velocities.reshape(-1, 2))
     proposed = as_complex(nominal_accelerations.reshape(-1, 2))
-    proposed = proposed * np.minimum(1.0, a_max / np.maximum(np.abs(proposed), 1e-300))
+    proposed = project_to_disk(proposed, a_max)
     m = position.size
     active = np.zeros(m, dtype=bool)
     threats = np.zeros(m, dtype=np.int64)
     result = proposed.copy()
+    regions = CapsuleRegions.empty()
 
     def finish() -> ShieldResult:
         as_vectors = lambda values: values.view(float).reshape(shape)  # noqa: E731
-        return ShieldResult(as_vectors(result), active.reshape(shape[:-1]), threats.reshape(shape[:-1]), as_vectors(proposed))
+        return ShieldResult(as_vectors(result), active.reshape(shape[:-1]), threats.reshape(shape[:-1]), as_vectors(proposed),
+                            regions)
 
     if n < 2:
         return finish()
@@ -313,6 +331,7 @@ def robust_law(
     directed = np.concatenate([threat, threat])
     src, dst = src[directed], dst[directed]
     threats = np.bincount(src, minlength=m)
+    regions = corridor_regions(state, k[threat], l[threat], threats, n, d_min)
     coast_gap, coast_end_gap, nominal_stop = distances[pairs:].reshape(3, -1)[:, directed]
     during, after = _clearances(src, dst, state, dt, d_min)
     reach = state.a_max[src] * (0.5 * dt * dt)
@@ -331,8 +350,7 @@ def robust_law(
     # pair whose coasting chord, or that chord's end, is closer than this to failing rules
     # out every input: such a vehicle brakes without trying candidates.
     blocked = (coast_gap + reach < during) | (coast_end_gap + reach < after)
-    brake = -velocity / dt
-    brake = brake * np.minimum(1.0, a_max / np.maximum(np.abs(brake), 1e-300))
+    brake = braking_acceleration(velocity, a_max, dt)
     braking = active & (np.bincount(src[blocked], minlength=m) > 0)
     result[braking] = brake[braking]
     free = active & ~braking

@@ -4,29 +4,37 @@ Conventions: batch axes in front, planar vectors on the last axis (size 2). Rela
 quantities are always ``x_j - x_i`` (``relative_position = p_j - p_i``,
 ``relative_velocity = v_j - v_i``), seen from vehicle ``i``. Units: m, m/s, m/s^2, rad.
 
-Corrections and interpretations of the paper (see ``/work/shared/paper/NOTES.md``):
+Corrections and interpretations of the paper (see ``docs/paper-notes.md``):
 
 * Eq. (14) has the wrong sign: we use ``phi = atan2(vy, vx) + pi/2``, so that rotating the
   relative frame by ``-phi`` turns the relative velocity into ``(0, -v)``, the frame that
-  eqs. (15)-(17) assume.
+  eqs. (15)-(17) assume (section 1). The frame is computed once, by ``_frame``, and every
+  rotation into it and back goes through ``_into_frame`` / ``_out_of_frame``.
 * Eqs. (15)-(17) are written with ``2 a_max`` in the text but are exact for a *relative*
-  acceleration authority ``alpha`` (NOTES.md section 2). ``alpha`` is an explicit argument;
-  :func:`alpha_for` picks ``a_i`` ("single": only vehicle ``i`` evades, the equations as
+  acceleration authority ``alpha`` (docs/paper-notes.md section 2). ``alpha`` is an explicit
+  argument; :func:`alpha_for` picks ``a_i`` ("single": only vehicle ``i`` evades, the equations as
   printed with ``a_max``) or ``a_i + a_j`` ("cooperative", the paper's text).
-* The ``d`` in eq. (16) is ``d_min``.
+* The ``d`` in eq. (16) is ``d_min`` (section 2).
 * The avoid set in the rotated frame is the keepout disk ``|p| < d_min`` plus, for ``y >= 0``,
   ``|x| < x_b(y)`` below ``y_top = y(theta_c)``. Note ``y_top`` equals the head-on stopping
   distance ``d_min + v^2 / (2 alpha)`` only when ``v^2 <= 2 d_min alpha``; faster, swerving
-  beats braking and ``y_top = v sqrt(2 d_min / alpha)`` (smaller, by AM-GM).
+  beats braking and ``y_top = v sqrt(2 d_min / alpha)`` (smaller, by AM-GM; section 3).
+  :func:`avoid_set_polygon` draws this region.
 * Evasion direction: the paper solves eq. (16) at the current ``y`` (exact only on the
   boundary). By default we use the angle that is optimal for the current state
   (:func:`optimal_closest_approach_angle`); the literal recipe is kept as ``paper_angle=True``.
+* The discrete-time margin is ours, :mod:`shield.margin` (section 4).
+
+The brute-force references these functions are tested against live in :mod:`shield.testing`.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
+from ca_env.dynamics import pairwise_displacements, project_to_disk
 from shield.geometry import EPS, norm, rotate, safe_normalize
 from shield.margin import sampled_data_margin
 from shield.result import ShieldResult
@@ -42,7 +50,9 @@ def _frame(relative_velocity: np.ndarray):
     """``(cos phi, sin phi, speed)`` of the corrected eq. (14), computed without trig.
 
     ``cos phi = -vy / v`` and ``sin phi = vx / v``; ``phi = 0`` for ``v < 1e-12``. Computing
-    them algebraically makes the frame exactly antisymmetric under ``x_ij -> x_ji``.
+    them algebraically makes the frame exactly antisymmetric under ``x_ij -> x_ji``. Every
+    rotation in this module goes through this and the pair :func:`_into_frame` /
+    :func:`_out_of_frame`.
     """
     v = _f(relative_velocity)
     speed = norm(v)
@@ -51,20 +61,34 @@ def _frame(relative_velocity: np.ndarray):
     return np.where(moving, -v[..., 1] / safe, 1.0), np.where(moving, v[..., 0] / safe, 0.0), speed
 
 
+def _into_frame(vectors: np.ndarray, cos_phi, sin_phi) -> np.ndarray:
+    """Rotate ``(..., 2)`` world-frame vectors by ``-phi`` into the frame of eqs. (15)-(17)."""
+    x, y = vectors[..., 0], vectors[..., 1]
+    return np.stack([cos_phi * x + sin_phi * y, -sin_phi * x + cos_phi * y], axis=-1)
+
+
+def _out_of_frame(vectors: np.ndarray, cos_phi, sin_phi) -> np.ndarray:
+    """Rotate ``(..., 2)`` rotated-frame vectors by ``+phi`` back to the world frame."""
+    x, y = vectors[..., 0], vectors[..., 1]
+    return np.stack([cos_phi * x - sin_phi * y, sin_phi * x + cos_phi * y], axis=-1)
+
+
 def rotation_angle(relative_velocity: np.ndarray) -> np.ndarray:
     """Rotation angle of the avoid region, corrected eq. (14).
 
     The paper prints ``atan2(vy, vx) - pi/2``; rotating by minus that gives ``(0, +v)``. We use
-    ``phi = atan2(vy, vx) + pi/2`` so that rotating by ``-phi`` gives ``(0, -v)``.
+    ``phi = atan2(vy, vx) + pi/2`` so that rotating by ``-phi`` gives ``(0, -v)``
+    (docs/paper-notes.md section 1). Returned as ``atan2(sin phi, cos phi)`` of the frame the
+    law uses, i.e. wrapped to ``(-pi, pi]``.
 
     Args:
         relative_velocity: ``(..., 2)`` ``v_j - v_i``, m/s.
 
     Returns:
-        ``(...)`` phi, rad; 0 where the relative velocity is zero (|v| < 1e-12).
+        ``(...)`` phi, rad, in ``(-pi, pi]``; 0 where the relative velocity is zero (|v| < 1e-12).
     """
-    v = _f(relative_velocity)
-    return np.where(norm(v) > EPS, np.arctan2(v[..., 1], v[..., 0]) + 0.5 * np.pi, 0.0)
+    c, s, _ = _frame(relative_velocity)
+    return np.arctan2(s, c)
 
 
 def to_rotated_frame(relative_position: np.ndarray, relative_velocity: np.ndarray):
@@ -80,10 +104,7 @@ def to_rotated_frame(relative_position: np.ndarray, relative_velocity: np.ndarra
         ``(position_rot (..., 2) m, speed (...) m/s)``. Zero velocity: identity rotation.
     """
     c, s, speed = _frame(relative_velocity)
-    p = _f(relative_position)
-    x = c * p[..., 0] + s * p[..., 1]
-    y = -s * p[..., 0] + c * p[..., 1]
-    return np.stack([x, y], axis=-1), speed
+    return _into_frame(_f(relative_position), c, s), speed
 
 
 def _sin_critical(speed, d_min, alpha) -> np.ndarray:
@@ -176,13 +197,18 @@ def in_avoid_set(relative_position, relative_velocity, d_min, alpha) -> np.ndarr
         ``(...)`` bool.
     """
     rot, speed = to_rotated_frame(relative_position, relative_velocity)
+    return _in_avoid_set(_f(relative_position), rot, speed, d_min, alpha)
+
+
+def _in_avoid_set(p, rot, speed, d_min, alpha) -> np.ndarray:
+    """:func:`in_avoid_set` given the world-frame ``p``, its rotated ``rot`` and the speed."""
     x, y = rot[..., 0], rot[..., 1]
     d, a = _f(d_min), _f(alpha)
     k = speed**2 / (2.0 * a)
     y_top = _cubic(_sin_critical(speed, d, a), k, d)
     x_b = boundary_point(closest_approach_angle(y, speed, d, a), speed, d, a)[..., 0]
     region = (y >= 0.0) & (y <= y_top) & (np.abs(x) < x_b)
-    return (norm(_f(relative_position)) < d) | region
+    return (norm(p) < d) | region
 
 
 def optimal_closest_approach_angle(position_rot, speed, alpha, iterations: int = 60) -> np.ndarray:
@@ -240,24 +266,27 @@ def evasion_direction(relative_position, relative_velocity, d_min, alpha, *, pap
     Returns:
         ``(..., 2)`` unit vectors.
     """
-    p = _f(relative_position)
-    c, s, speed = _frame(relative_velocity)
-    rot, _ = to_rotated_frame(p, relative_velocity)
+    p, v = _f(relative_position), _f(relative_velocity)
+    c, s, speed = _frame(v)
+    return _evasion_direction(p, v, _into_frame(p, c, s), c, s, speed, d_min, alpha, paper_angle)
+
+
+def _evasion_direction(p, v, rot, c, s, speed, d_min, alpha, paper_angle: bool) -> np.ndarray:
+    """:func:`evasion_direction` given ``p``, ``v``, the rotated ``rot`` and the frame ``(c, s, speed)``."""
     if paper_angle:
         theta0 = closest_approach_angle(rot[..., 1], speed, d_min, alpha)
     else:
         theta0 = optimal_closest_approach_angle(rot, speed, alpha)
     theta0 = np.where(rot[..., 0] < 0.0, np.pi - theta0, theta0)
-    ux, uy = np.cos(theta0), np.sin(theta0)
-    toward_cpa = np.stack([c * ux - s * uy, s * ux + c * uy], axis=-1)  # j's direction, rotated by +phi
-    fallback = rotate(safe_normalize(_f(relative_velocity)), -0.5 * np.pi)
+    toward_cpa = _out_of_frame(np.stack([np.cos(theta0), np.sin(theta0)], axis=-1), c, s)  # j's direction
+    fallback = rotate(safe_normalize(v), -0.5 * np.pi)
     away = safe_normalize(-p, fallback=np.broadcast_to(fallback, p.shape))
     use_cpa = (rot[..., 1] >= 0.0) & (speed > EPS)
     return np.where(use_cpa[..., None], -toward_cpa, away)
 
 
 def alpha_for(a_i, a_j, mode: str) -> np.ndarray:
-    """Relative acceleration authority alpha for eqs. (15)-(17) (NOTES.md section 2).
+    """Relative acceleration authority alpha for eqs. (15)-(17) (docs/paper-notes.md section 2).
 
     Args:
         a_i, a_j: acceleration bounds of vehicles i and j, m/s^2.
@@ -274,87 +303,84 @@ def alpha_for(a_i, a_j, mode: str) -> np.ndarray:
     raise ValueError(f"unknown alpha_mode {mode!r}; expected one of {ALPHA_MODES}")
 
 
-def min_distance_constant_acceleration(relative_position, relative_velocity, acceleration, horizon=None):
-    """Exact ``min_{0 <= t <= horizon} |p + v t + a t^2 / 2|`` (horizon None: ``t >= 0``).
+def avoid_set_polygon(center, relative_velocity, d_min: float, alpha: float, n: int = 32) -> np.ndarray:
+    """Polygon of the two-vehicle avoid set (Sec. III-B), centred on vehicle ``i``, for drawing.
 
-    Candidates: ``t = 0``, the horizon, the real parts of the roots of the cubic
-    ``d/dt |r|^2 / 2 = |a|^2/2 t^3 + 3/2 (v.a) t^2 + (|v|^2 + p.a) t + p.v`` (companion-matrix
-    eigenvalues, batched) and the zero-acceleration stationary time ``-p.v/|v|^2``, all
-    clipped to ``[0, horizon]``. Every candidate is a feasible time, and the minimiser is one
-    of them, so the min over candidates is exact.
+    In the rotated frame of the corrected eq. (14) (relative velocity ``(0, -v)``, so
+    ``y > 0`` is upstream, where ``j`` comes from) the boundary is eqs. (15)-(16),
+    :func:`boundary_point`, for ``theta0`` in ``[0, theta_c]`` (eq. (17),
+    :func:`critical_angle`), mirrored about the y axis and closed by the keepout arc
+    ``|p| = d_min`` for ``y < 0``: the region :func:`in_avoid_set` tests. It is rotated back
+    by ``+phi`` (the same frame as the law) and translated to ``center``.
+
+    Head-on with ``v^2 <= 2 d_min alpha`` the tip is at the stopping distance
+    ``d_min + v^2 / (2 alpha)`` upstream; faster it is ``v sqrt(2 d_min / alpha)``
+    (docs/paper-notes.md section 3).
 
     Args:
-        relative_position, relative_velocity, acceleration: ``(..., 2)``, broadcastable (m, m/s,
-            m/s^2). horizon: s, scalar or ``(...)``, or None.
+        center: ``(2,)`` position of vehicle ``i``, m.
+        relative_velocity: ``(2,)`` ``v_j - v_i``, m/s.
+        d_min: keepout radius, m (> 0); the law passes its grown ``d_eff``.
+        alpha: relative acceleration authority, m/s^2 (> 0); ``a_max_i`` for the paper's
+            equations as printed (only ``i`` evades), ``a_i + a_j`` for the cooperative set.
+        n: points per side of the boundary (>= 3).
 
     Returns:
-        ``(...)`` minimum distance, m.
+        ``(M, 2)`` vertices in world coordinates, counter-clockwise: the positions of ``j``
+        for which ``i`` must evade.
+
+    Raises:
+        ValueError: for a non-positive or non-finite ``d_min`` or ``alpha``, or ``n < 3``.
     """
-    p, v, a = np.broadcast_arrays(_f(relative_position), _f(relative_velocity), _f(acceleration))
-    dot = lambda u, w: np.sum(u * w, axis=-1)  # noqa: E731
-    aa, va, vv, pa, pv = dot(a, a), dot(v, a), dot(v, v), dot(p, a), dot(p, v)
-    has_a = aa > EPS**2
-    lead = np.where(has_a, 0.5 * aa, 1.0)
-    coef = np.stack([1.5 * va, vv + pa, pv], axis=-1) / lead[..., None]  # monic t^3 + c2 t^2 + c1 t + c0
-    coef = np.where(has_a[..., None], coef, 0.0)
-    companion = np.zeros(p.shape[:-1] + (3, 3))
-    companion[..., 0, :] = -coef
-    companion[..., 1, 0] = companion[..., 2, 1] = 1.0
-    roots = np.linalg.eigvals(companion).real if companion.size else np.zeros(p.shape[:-1] + (3,))
-    t_lin = -pv / np.where(vv > EPS**2, vv, 1.0)
-    t_max = np.inf if horizon is None else np.broadcast_to(_f(horizon), aa.shape)[..., None]
-    t_end = np.zeros_like(aa) if horizon is None else np.broadcast_to(_f(horizon), aa.shape)
-    t = np.concatenate([roots, t_lin[..., None], t_end[..., None], np.zeros_like(aa)[..., None]], axis=-1)
-    t = np.clip(np.nan_to_num(t, nan=0.0, posinf=0.0, neginf=0.0), 0.0, t_max)[..., None]
-    r = p[..., None, :] + v[..., None, :] * t + 0.5 * a[..., None, :] * t * t
-    return norm(r).min(axis=-1)
+    if not (np.isfinite(d_min) and d_min > 0):
+        raise ValueError(f"d_min must be finite and > 0, got {d_min!r}")
+    if not (np.isfinite(alpha) and alpha > 0):
+        raise ValueError(f"alpha must be finite and > 0, got {alpha!r}")
+    n = int(n)
+    if n < 3:
+        raise ValueError(f"n must be >= 3, got {n!r}")
+    center = _f(center).reshape(2)
+    c, s, speed = _frame(_f(relative_velocity).reshape(2))
+    theta = np.linspace(0.0, float(critical_angle(speed, d_min, alpha)), n)
+    right = boundary_point(theta, speed, d_min, alpha)
+    # The two sides meet on the axis at theta_c (x(theta_c) = 0 in both regimes of eq. (17)),
+    # so the mirrored side starts one point lower.
+    left = right[-2::-1] * np.array([-1.0, 1.0])
+    arc = np.linspace(np.pi, 2.0 * np.pi, 2 * (n // 2) + 1)[1:-1]  # odd count: includes the far point
+    bottom = float(d_min) * np.stack([np.cos(arc), np.sin(arc)], axis=-1)
+    return center + _out_of_frame(np.concatenate([right, left, bottom]), c, s)
 
 
-def brute_force_max_min_distance(relative_position, relative_velocity, alpha, n_directions: int = 720,
-                                 refine_iterations: int = 40) -> np.ndarray:
-    """``max_theta min_{t>=0} |p(t)|`` over constant relative accelerations ``alpha (cos, sin)``.
+@dataclass(frozen=True)
+class TwoVehicleRegions:
+    """The avoid sets :func:`two_vehicle_law` found a vehicle in, for a whole batch.
 
-    Dense grid of ``n_directions`` angles, then golden-section refinement within one grid
-    step of the best angle. Validation only. Shapes: ``(..., 2)`` inputs -> ``(...)`` m.
+    One entry per active vehicle ``i`` (its pair is ``(i, 1 - i)``). Leading batch axes are
+    flattened: ``copy`` is the batch row. Only arrays are stored; :meth:`select` makes the
+    polygons (:func:`avoid_set_polygon`) of one row when asked, for drawing.
+
+    Attributes:
+        copy: ``(C,)`` int, batch row of each region.
+        pairs: ``(C, 2)`` int ``(i, j)``, vehicle indices within the row.
+        center: ``(C, 2)`` position of vehicle ``i``, m.
+        relative_velocity: ``(C, 2)`` ``v_j - v_i``, m/s.
+        d_eff: ``(C,)`` keepout radius the law tested, ``d_min`` plus its margin, m.
+        alpha: ``(C,)`` relative acceleration authority the law tested, m/s^2.
     """
-    p, v = np.broadcast_arrays(_f(relative_position), _f(relative_velocity))
-    alpha = np.broadcast_to(_f(alpha), p.shape[:-1])
 
-    def value(theta):  # theta (..., m) -> (..., m)
-        acc = alpha[..., None, None] * np.stack([np.cos(theta), np.sin(theta)], axis=-1)
-        return min_distance_constant_acceleration(p[..., None, :], v[..., None, :], acc)
+    copy: np.ndarray
+    pairs: np.ndarray
+    center: np.ndarray
+    relative_velocity: np.ndarray
+    d_eff: np.ndarray
+    alpha: np.ndarray
 
-    step = 2.0 * np.pi / n_directions
-    grid = value(np.broadcast_to(np.arange(n_directions) * step, p.shape[:-1] + (n_directions,)))
-    best = np.take_along_axis(grid, grid.argmax(axis=-1)[..., None], -1)[..., 0]
-    centre = grid.argmax(axis=-1) * step
-    g = (np.sqrt(5.0) - 1.0) / 2.0
-    lo, hi = centre - step, centre + step
-    c, d = hi - g * (hi - lo), lo + g * (hi - lo)
-    fc, fd = value(c[..., None])[..., 0], value(d[..., None])[..., 0]
-    for _ in range(refine_iterations):
-        left = fc > fd  # maximum in [lo, d]
-        hi, lo = np.where(left, d, hi), np.where(left, lo, c)
-        new = np.where(left, hi - g * (hi - lo), lo + g * (hi - lo))
-        f_new = value(new[..., None])[..., 0]
-        c, d, fc, fd = (np.where(left, new, d), np.where(left, c, new),
-                        np.where(left, f_new, fd), np.where(left, fc, f_new))
-    return np.maximum(best, np.maximum(fc, fd))
-
-
-def brute_force_in_avoid_set(relative_position, relative_velocity, d_min, alpha, n_directions: int = 720):
-    """Reference avoid-set test: True iff no constant-direction relative acceleration of magnitude
-    ``alpha`` keeps ``min_{t>=0} |p(t)| >= d_min`` (exact by eq. (13), NOTES.md section 2).
-
-    Shapes: ``(..., 2)`` inputs, ``d_min``/``alpha`` broadcast -> ``(...)`` bool. Validation only.
-    """
-    return brute_force_max_min_distance(relative_position, relative_velocity, alpha, n_directions) < _f(d_min)
-
-
-def _project(acc, a_max):
-    """Project ``(..., 2)`` accelerations onto the disk ``|a| <= a_max`` (``(...)``)."""
-    length = norm(acc)
-    return acc * np.minimum(1.0, a_max / np.where(length > EPS, length, 1.0))[..., None]
+    def select(self, copy: int, n: int = 32) -> tuple[list[np.ndarray], np.ndarray]:
+        """``(outlines, pairs)`` of batch row ``copy``: ``(M, 2)`` polygons (m) and ``(P, 2)`` pairs."""
+        mine = np.flatnonzero(self.copy == copy)
+        outlines = [avoid_set_polygon(self.center[k], self.relative_velocity[k], float(self.d_eff[k]),
+                                      float(self.alpha[k]), n) for k in mine]
+        return outlines, self.pairs[mine]
 
 
 def two_vehicle_law(positions, velocities, nominal_accelerations, *, d_min, a_max, dt,
@@ -365,8 +391,8 @@ def two_vehicle_law(positions, velocities, nominal_accelerations, *, d_min, a_ma
     ``alpha = alpha_for(a_i, a_j, alpha_mode)`` and keepout grown to ``d_eff``) and, if inside,
     applies ``a_max_i * evasion_direction`` (eq. (13)); otherwise its nominal acceleration,
     projected onto ``|a| <= a_max_i``. ``d_eff = d_min + sampled_data_margin(v_ij, a_i + a_j,
-    alpha, dt)`` with ``margin=True`` (our correction, NOTES.md section 4), else the paper's
-    ``d_min + v_ij dt``. Both vehicles reach the same decision whenever alpha and d_eff agree
+    alpha, dt)`` with ``margin=True`` (our correction, docs/paper-notes.md section 4), else the
+    paper's ``d_min + v_ij dt``. Both vehicles reach the same decision whenever alpha and d_eff agree
     (cooperative mode, or equal a_max), since the rotated relative state is exactly symmetric.
 
     Args:
@@ -378,7 +404,9 @@ def two_vehicle_law(positions, velocities, nominal_accelerations, *, d_min, a_ma
             state-optimal one (see :func:`evasion_direction`); for comparison only.
 
     Returns:
-        ShieldResult with ``threats`` = 1 where active.
+        ShieldResult with ``threats`` = 1 where active and ``regions`` a
+        :class:`TwoVehicleRegions` holding, for every active vehicle, the avoid set it tested
+        (``d_eff`` and ``alpha`` included; empty where nothing is active).
 
     Raises:
         ValueError: if the vehicle axis is not 2, or for an unknown ``alpha_mode``.
@@ -394,15 +422,23 @@ def two_vehicle_law(positions, velocities, nominal_accelerations, *, d_min, a_ma
     a_max = np.broadcast_to(_f(a_max), shape[:-1])
     a_other = a_max[..., ::-1]
     alpha = alpha_for(a_max, a_other, alpha_mode)
-    rel_p, rel_v = p[..., ::-1, :] - p, v[..., ::-1, :] - v
-    speed = norm(rel_v)
+    # x_j - x_i for j = 1 - i: entries [..., 0, 1] and [..., 1, 0], i.e. 1 and 2 of the flat 2 x 2 table.
+    rel_p, rel_v = (pairwise_displacements(x).reshape(shape[:-2] + (4, 2))[..., 1:3, :] for x in (p, v))
+    c, s, speed = _frame(rel_v)
+    rot = _into_frame(rel_p, c, s)
     grow = sampled_data_margin(speed, a_max + a_other, alpha, dt) if margin else speed * dt
     d_eff = _f(d_min) + grow
-    active = in_avoid_set(rel_p, rel_v, d_eff, alpha)
-    direction = evasion_direction(rel_p, rel_v, d_eff, alpha, paper_angle=paper_angle)
+    active = _in_avoid_set(rel_p, rot, speed, d_eff, alpha)
+    direction = _evasion_direction(rel_p, rel_v, rot, c, s, speed, d_eff, alpha, paper_angle)
     # p = v = 0 has no antisymmetric direction: let vehicle 1 mirror vehicle 0.
     degenerate = (norm(rel_p[..., 0, :]) < EPS) & (speed[..., 0] < EPS)
     direction[..., 1, :] = np.where(degenerate[..., None], -direction[..., 0, :], direction[..., 1, :])
-    projected = _project(nominal, a_max)
+    projected = project_to_disk(nominal, a_max)
     accelerations = np.where(active[..., None], a_max[..., None] * direction, projected)
-    return ShieldResult(accelerations, active, active.astype(int), projected)
+    row, i = np.nonzero(active.reshape(-1, 2))
+    regions = TwoVehicleRegions(
+        copy=row, pairs=np.stack([i, 1 - i], axis=-1), center=p.reshape(-1, 2, 2)[row, i],
+        relative_velocity=rel_v.reshape(-1, 2, 2)[row, i],
+        d_eff=np.broadcast_to(d_eff, active.shape).reshape(-1, 2)[row, i],
+        alpha=np.broadcast_to(alpha, active.shape).reshape(-1, 2)[row, i])
+    return ShieldResult(accelerations, active, active.astype(int), projected, regions=regions)

@@ -5,13 +5,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from ca_env.dynamics import pairwise_displacements
+from shield.geometry import point_segment_distance
 from shield.many_vehicle import (
     avoid_length,
     capsule_segment,
     many_vehicle_law,
-    pairwise_relative,
     penetration,
 )
+from shield.result import CapsuleRegions
 
 D_MIN, A_MAX, DT = 2.0, 1.7, 0.05
 COMBOS = ["paper", "centroid", "largest"]
@@ -32,10 +34,10 @@ def unit(x):
 # --- geometry -------------------------------------------------------------------------------
 
 
-def test_pairwise_relative_is_j_minus_i():
+def test_pairwise_displacements_is_j_minus_i():
     p = np.array([[0.0, 0.0], [1.0, 2.0], [-3.0, 1.0]])
     v = np.array([[1.0, 0.0], [0.0, 1.0], [2.0, 2.0]])
-    rp, rv = pairwise_relative(p, v)
+    rp, rv = pairwise_displacements(p), pairwise_displacements(v)
     assert rp.shape == rv.shape == (3, 3, 2)
     np.testing.assert_array_equal(rp[0, 1], [1.0, 2.0])
     np.testing.assert_array_equal(rp[1, 2], [-4.0, -1.0])
@@ -55,9 +57,8 @@ def test_avoid_length_hand_values():
 
 
 def test_avoid_length_uses_own_a_max():
-    p = np.array([[0.0, 0.0], [20.0, 0.0]])
     v = np.array([[3.0, 0.0], [-3.0, 0.0]])
-    _, rv = pairwise_relative(p, v)
+    rv = pairwise_displacements(v)
     a = np.array([1.0, 2.0])
     length = avoid_length(rv, v[:, None, :], a[:, None])
     assert length[0, 1] == pytest.approx(36.0) and length[1, 0] == pytest.approx(18.0)
@@ -275,3 +276,59 @@ def test_less_agile_vehicle_reacts_earlier():
         r = law(p, v, a_max=a_max, combination=combination)
         np.testing.assert_array_equal(r.active, [True, False])
         np.testing.assert_allclose(r.accelerations[0], a0, atol=1e-15)
+
+
+# --- the regions the law reports ------------------------------------------------------------
+
+
+@pytest.mark.parametrize("margin", [True, False])
+def test_law_regions_are_the_tested_capsules(margin):
+    rng = np.random.default_rng(21)
+    b, n = (4, 5), 6
+    p = rng.uniform(-6.0, 6.0, b + (n, 2))
+    v = rng.uniform(-3.0, 3.0, b + (n, 2))
+    a_max = rng.uniform(0.5, 2.5, b + (n,))
+    res = many_vehicle_law(p, v, np.zeros_like(p), d_min=D_MIN, a_max=a_max, dt=DT, margin=margin)
+    regions = res.regions
+    assert isinstance(regions, CapsuleRegions)
+    threats = res.threats.reshape(-1, n)
+    assert 0 < len(regions.copy) == threats.sum() and (threats == 0).any()
+    np.testing.assert_array_equal(regions.copy, regions.pair_copy)
+    flat_p, flat_v = p.reshape(-1, n, 2), v.reshape(-1, n, 2)
+    row, (i, j) = regions.copy, regions.pairs.T
+    assert np.all(i != j)
+    np.testing.assert_array_equal(np.bincount(row * n + i, minlength=threats.size), threats.reshape(-1))
+    # Exactly the law's capsule: around p_i, against v_ij, radius d_min plus the margin; j is in it.
+    np.testing.assert_array_equal(regions.start, flat_p[row, i])
+    v_ij = flat_v[row, j] - flat_v[row, i]
+    length = avoid_length(v_ij, flat_v[row, i], a_max.reshape(-1, n)[row, i])
+    np.testing.assert_allclose(regions.end - regions.start, capsule_segment(v_ij, length)[1], atol=1e-12)
+    assert np.all(regions.radius > D_MIN)
+    assert np.all(point_segment_distance(flat_p[row, j], regions.start, regions.end) <= regions.radius)
+    # select(): one outline per pair, j inside it (the polygon's chords cut at most r (1 - cos(pi/48))).
+    rendering = pytest.importorskip("ca_env.rendering")
+    if not hasattr(rendering, "capsule_polygons"):
+        pytest.skip("ca_env.rendering.capsule_polygons not there yet")
+    from matplotlib.path import Path
+
+    for copy in range(threats.shape[0]):
+        outlines, pairs = regions.select(copy)
+        assert len(outlines) == len(pairs) == threats[copy].sum()
+        for outline, (a, k), radius in zip(outlines, pairs, regions.radius[regions.copy == copy]):
+            point = flat_p[copy, k]
+            gap = point_segment_distance(point, outline, np.roll(outline, -1, axis=0)).min()
+            assert Path(outline).contains_point(point) or gap <= (1.0 - np.cos(np.pi / 48)) * radius, (copy, a, k)
+
+
+def test_law_regions_empty_when_nothing_active():
+    p = np.array([[[0.0, 0.0], [100.0, 0.0], [0.0, 100.0]]] * 2)
+    res = law(p, np.zeros_like(p))
+    assert not res.active.any()
+    assert res.regions.copy.shape == (0,) and res.regions.pairs.shape == (0, 2)
+    assert res.regions.start.shape == res.regions.end.shape == (0, 2)
+    if hasattr(pytest.importorskip("ca_env.rendering"), "capsule_polygons"):
+        outlines, pairs = res.regions.select(1)
+        assert outlines == [] and pairs.shape == (0, 2)
+    one = law([[0.0, 0.0], [1.0, 0.0]], np.zeros((2, 2)))  # unbatched: row 0
+    np.testing.assert_array_equal(one.regions.copy, [0, 0])
+    np.testing.assert_array_equal(one.regions.pairs, [[0, 1], [1, 0]])

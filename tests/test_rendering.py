@@ -11,15 +11,18 @@ from ca_env import EnvConfig, PhysicalState, SwarmEnv
 from ca_env.rendering import (
     AvoidSetOverlay,
     Renderer,
-    avoid_set_overlay,
     capsule_polygon,
+    capsule_polygons,
+    overlay_of,
     pair_indices,
     pairwise_separation_series,
     plot_separation,
     record_episode,
+    save_episode_gif,
     save_gif,
-    two_vehicle_polygon,
 )
+from shield import filter_accelerations
+from train.rollout import rollout
 
 
 def _segment_distance(points, a, b):
@@ -81,15 +84,15 @@ def test_limits_fixed_within_episode_and_reset_on_new_episode():
 def test_overlay_highlights_active_vehicles_and_regions():
     config = EnvConfig(scenario="random", n_agents=3)
     positions = np.array([[0.0, 0.0], [3.0, 0.0], [-6.0, 6.0]])
-    velocities = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 0.0]])
+    velocities = np.array([[2.0, 0.0], [-2.0, 0.0], [0.0, 0.0]])
     state = PhysicalState(positions, velocities, -positions, np.full(3, 1.7))
     renderer = Renderer(config, size_px=240)
     plain = renderer.draw(state, positions[None])
-    active = np.array([True, True, False])
-    overlay = avoid_set_overlay(state, config, "many-vehicle", active)
+    result = filter_accelerations(positions, velocities, np.zeros((3, 2)), d_min=2.0, a_max=1.7, dt=0.05, law="robust")
+    overlay = overlay_of(result.active, result.regions.select(0), "robust")
     assert isinstance(overlay, AvoidSetOverlay)
-    assert {tuple(p) for p in overlay.threat_pairs} == {(0, 1), (1, 0)}
-    assert len(overlay.regions) == 2
+    assert {tuple(p) for p in overlay.threat_pairs} == {(0, 1)}
+    assert len(overlay.regions) == 2  # the two threatened vehicles' corridors
     shaded = renderer.draw(state, positions[None], overlay=overlay, time=1.25)
     assert shaded.shape == plain.shape
     assert _red_pixels(shaded) > _red_pixels(plain) + 50
@@ -107,7 +110,8 @@ def test_env_overlay_via_set_render_overlay():
     env.reset(seed=0)
     plain = env.render()
     state = env.physical_state()
-    env.set_render_overlay(avoid_set_overlay(state, env.config, "two-vehicle", np.array([True, False])))
+    region = capsule_polygon(state.positions[0], [0.0, 0.0], [4.0, 0.0], 2.0)
+    env.set_render_overlay(AvoidSetOverlay(np.array([True, False]), [region]))
     shaded = env.render()
     env.close()
     assert _red_pixels(shaded) > _red_pixels(plain)
@@ -147,63 +151,14 @@ def test_capsule_polygon_rejects_bad_radius():
         capsule_polygon([0, 0], [0, 0], [1, 0], 0.0)
 
 
-@pytest.mark.parametrize("incoming", [(1.0, 0.0), (0.0, 1.0), (-0.6, 0.8)])
-def test_two_vehicle_polygon_head_on_tip_is_stopping_distance(incoming):
-    d_min, alpha, speed = 2.0, 1.7, 2.0  # v^2 = 4 <= 2 d_min alpha = 6.8: braking regime
-    incoming = np.array(incoming)
-    center = np.array([3.0, -4.0])
-    # j sits upstream along `incoming` and flies towards i: v_ij = -speed * incoming.
-    polygon = two_vehicle_polygon(center, -speed * incoming, d_min, alpha)
-    reach = (polygon - center) @ incoming
-    assert reach.max() == pytest.approx(d_min + speed**2 / (2 * alpha), rel=1e-9)
-    assert reach.min() == pytest.approx(-d_min, rel=1e-9)  # only the keepout disk downstream
-    side = (polygon - center) @ np.array([-incoming[1], incoming[0]])
-    assert side.max() >= d_min - 1e-9 and side.max() == pytest.approx(-side.min())  # mirror-symmetric
-
-
-def test_two_vehicle_polygon_fast_tip_and_zero_speed():
-    d_min, alpha, speed = 2.0, 1.7, 6.0  # swerving beats braking: tip at v sqrt(2 d / alpha)
-    polygon = two_vehicle_polygon([0.0, 0.0], [-speed, 0.0], d_min, alpha)
-    assert polygon[:, 0].max() == pytest.approx(speed * np.sqrt(2 * d_min / alpha), rel=1e-9)
-    circle = two_vehicle_polygon([1.0, 1.0], [0.0, 0.0], d_min, alpha)
-    np.testing.assert_allclose(np.linalg.norm(circle - 1.0, axis=-1), d_min, atol=1e-9)
-
-
-def test_two_vehicle_polygon_matches_avoid_set_test():
-    two_vehicle = pytest.importorskip("shield.two_vehicle")
-    if not hasattr(two_vehicle, "in_avoid_set"):
-        pytest.skip("shield.two_vehicle.in_avoid_set not available")
-    rng = np.random.default_rng(0)
-    for _ in range(20):
-        velocity = rng.normal(size=2) * rng.uniform(0.2, 6.0)
-        alpha = rng.uniform(0.5, 4.0)
-        polygon = two_vehicle_polygon([0.0, 0.0], velocity, 2.0, alpha, n=64)
-        assert np.all(two_vehicle.in_avoid_set(0.99 * polygon, velocity, 2.0, alpha))
-        assert not np.any(two_vehicle.in_avoid_set(1.01 * polygon, velocity, 2.0, alpha))
-
-
-def test_avoid_set_overlay_laws_and_pairs():
-    config = EnvConfig(scenario="random", n_agents=3)
-    positions = np.array([[0.0, 0.0], [3.0, 0.0], [-6.0, 6.0]])
-    velocities = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 0.0]])
-    state = PhysicalState(positions, velocities, -positions, np.full(3, 1.7))
-    active = np.array([True, False, False])
-    two = avoid_set_overlay(state, config, "two-vehicle", active, pairs=[(0, 1)])
-    expected = two_vehicle_polygon(positions[0], velocities[1] - velocities[0], config.d_min, 1.7)
-    np.testing.assert_allclose(two.regions[0], expected)
-    robust = avoid_set_overlay(state, config, "robust", active)
-    np.testing.assert_array_equal(robust.threat_pairs, [[0, 1]])
-    # capsule: from vehicle 0 towards +x (opposite v_ij = (-2, 0)), L = 2 * 2 / 1.7, radius d_min
-    length = 2.0 * 2.0 / 1.7
-    np.testing.assert_allclose(robust.regions[0][:, 0].max(), length + config.d_min)
-    none = avoid_set_overlay(state, config, "none", active)
-    assert none.regions == [] and none.threat_pairs.shape == (0, 2)
-    with pytest.raises(ValueError, match="unknown shield law"):
-        avoid_set_overlay(state, config, "bogus", active)
-    with pytest.raises(ValueError, match="pairs"):
-        avoid_set_overlay(state, config, "robust", active, pairs=[(0, 0)])
-    with pytest.raises(ValueError, match="active"):
-        avoid_set_overlay(state, config, "robust", [True])
+def test_capsule_polygons_batched_equal_single():
+    start = np.array([[0.0, 0.0], [1.0, 2.0]])
+    end = np.array([[3.0, 0.0], [1.0, 2.0]])
+    radius = np.array([1.0, 0.5])
+    batched = capsule_polygons(start, end, radius, n=12)
+    assert batched.shape == (2, 26, 2)
+    for k in range(2):
+        np.testing.assert_allclose(batched[k], capsule_polygon([0.0, 0.0], start[k], end[k], radius[k], n=12))
 
 
 # ---------------------------------------------------------------------------- GIFs
@@ -241,6 +196,37 @@ def test_save_gif_errors(tmp_path):
         save_gif([np.zeros((4, 4, 3))], tmp_path / "a.gif")
     with pytest.raises(ValueError, match="fps"):
         save_gif(_frames(2), tmp_path / "a.gif", fps=0)
+
+
+def test_gif_draws_the_recorded_shielded_episode(tmp_path):
+    """The GIF is drawn from the episode that was measured: same length, same states, and red
+    (shield) marks exactly in the frames after a step the shield overrode or tested regions in."""
+    config = EnvConfig(scenario="antipodal", n_agents=6, max_steps=160)
+    result = rollout(config, GoalSeeker.for_config(config), [3, 4], law="robust", record=True)
+    record = result.record
+    # The record is the measured episode: its own pair distances give the metrics' figures.
+    for copy, episode in enumerate(result.episodes):
+        times, distances = record.pair_distances(copy)
+        assert len(times) == episode["steps"] + 1
+        assert distances.min() == pytest.approx(episode["min_separation"])
+        assert int(np.count_nonzero(distances[1:] < config.d_min)) == episode["violations"]
+        assert record.active[: episode["steps"], copy].sum() == pytest.approx(
+            episode["intervention_rate"] * episode["steps"] * config.n_agents)
+    assert record.active[:, 0].any(), "the antipodal swap should make the shield act"
+    summary = save_episode_gif(record, config, tmp_path / "shielded.gif", copy=0, frame_every=4)
+    steps = result.episodes[0]["steps"]
+    samples = list(range(0, steps + 1, 4))
+    samples += [steps] if samples[-1] != steps else []
+    assert summary["steps"] == steps and summary["frames"] == len(samples)
+    with Image.open(summary["path"]) as image:
+        assert image.n_frames == len(samples)
+        frames = []
+        for k in range(image.n_frames):
+            image.seek(k)
+            frames.append(np.asarray(image.convert("RGB")))
+    for k, t in zip(range(len(frames)), samples):
+        shielded = t > 0 and (record.active[t - 1, 0].any() or len(record.regions[0][t - 1][0]) > 0)
+        assert (_red_pixels(frames[k]) > 0) == shielded, (k, t)
 
 
 def test_record_episode(tmp_path):

@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 from agents import GoalSeeker, Pursuer, RandomPolicy
 from ca_env import EnvConfig
 from shield import filter_accelerations
-from shield.geometry import segment_distance, segment_segment_distance
+from shield.segments import segment_distance, segment_segment_distance
 from shield.robust import candidate_pairs, stopping_length, uncertainty_radius
 from train.rollout import rollout
 

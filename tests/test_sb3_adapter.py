@@ -14,9 +14,9 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import VecEnv
 
 import ca_env
-import shield.filter
 from ca_env import EnvConfig, SwarmCore
 from ca_env.sb3 import EPISODE_STATS_KEYS, SwarmVecEnv
+from shield import Shield
 from shield.result import ShieldResult
 
 ROW_KEYS = {"cost", "min_separation", "goal_distance", "reached", "TimeLimit.truncated"}
@@ -169,9 +169,9 @@ def test_episode_stats_count_violations():
     stats = infos[0]["episode_stats"]
     assert stats["violations"] == pair_steps
     assert stats["violations_per_1000_agent_steps"] == pytest.approx(1000 * pair_steps / (5 * 2))
-    assert stats["min_separation"] == pytest.approx(min(separations))
+    assert stats["min_separation"] == pytest.approx(min([2.1] + separations))  # the start counts too
     assert stats["intervention_rate"] == 0.0 and stats["mean_correction"] == 0.0
-    assert stats["length"] == 5
+    assert stats["steps"] == 5
     assert env.mean_episode_stats()["violations"] == pair_steps
 
 
@@ -279,9 +279,8 @@ def test_nan_action_raises_naming_the_row():
         ({"n_envs": -2}, "n_envs"),
         ({"n_envs": 1.5}, "n_envs"),
         ({"n_envs": True}, "n_envs"),
-        ({"shield": "bogus"}, "unknown shield law"),
-        ({"shield": "none", "shield_options": {"alpha_mode": "x"}}, "takes no options"),
-        ({"shield": "robust", "shield_options": ["x"]}, "shield_options"),
+        ({"shield": "robust"}, "shield callable"),
+        ({"shield": 3}, "shield callable"),
         ({"intervention_penalty": -0.1}, "intervention_penalty"),
         ({"intervention_penalty": math.nan}, "intervention_penalty"),
         ({"intervention_penalty": math.inf}, "intervention_penalty"),
@@ -306,13 +305,13 @@ def test_get_set_attr_env_method_env_is_wrapped():
     config = small_config(n_agents=2)
     env = SwarmVecEnv(config, n_envs=3)
     assert env.get_attr("config") == [config] * 6
-    assert env.get_attr("shield", indices=[0, 5]) == ["none", "none"]
+    assert env.get_attr("shield", indices=[0, 5]) == [None, None]
     assert env.get_attr("render_mode", indices=2) == [None]
     assert env.has_attr("config") and not env.has_attr("no_such_thing")
     with pytest.raises(AttributeError, match="no public attribute 'no_such_thing'"):
         env.get_attr("no_such_thing")
     with pytest.raises(AttributeError):
-        env.get_attr("_ep_return")
+        env.get_attr("_actions")
     with pytest.raises(IndexError):
         env.get_attr("config", indices=[6])
 
@@ -360,35 +359,38 @@ def test_render_rgb_array_draws_copy_0():
 # --- shield and intervention penalty --------------------------------------------------------------
 
 
-def test_shield_none_equals_no_shield():
+def test_law_none_flies_like_no_shield():
     config = small_config(n_agents=4, max_steps=10)
     a = run(SwarmVecEnv(config, n_envs=2, seed=1), 25)
-    b = run(SwarmVecEnv(config, n_envs=2, seed=1, shield="none", intervention_penalty=3.0), 25)
-    for x, y in zip(a, b):
-        np.testing.assert_array_equal(x, y)
-    env = SwarmVecEnv(config, n_envs=2, seed=1, shield="none")
+    passthrough = Shield.for_config("none", config)
+    b = run(SwarmVecEnv(config, n_envs=2, seed=1, shield=passthrough, intervention_penalty=3.0), 25)
+    for x, y in zip(a, b):  # law "none" projects once more: equal up to rounding
+        np.testing.assert_allclose(x, y, rtol=1e-6, atol=1e-9)
+    env = SwarmVecEnv(config, n_envs=2, seed=1)
     env.reset()
     _, _, _, infos = env.step(np.zeros((8, 2), dtype=np.float32))
     assert all(set(info) == ROW_KEYS for info in infos)
+    env = SwarmVecEnv(config, n_envs=2, seed=1, shield=passthrough)
+    env.reset()
+    _, _, _, infos = env.step(np.zeros((8, 2), dtype=np.float32))
+    assert all(set(info) == ROW_KEYS | {"shield"} and not info["shield"]["active"] for info in infos)
 
 
-def test_intervention_penalty_subtracts_correction(monkeypatch):
-    """A fake law that brakes every vehicle to zero acceleration: correction = |commanded|."""
+def test_intervention_penalty_subtracts_correction():
+    """A fake shield that sets agent 0's acceleration to zero: correction = |commanded|."""
     calls = []
 
-    def fake_filter(positions, velocities, nominal, *, d_min, a_max, dt, law, **options):
-        calls.append(dict(shape=nominal.shape, d_min=d_min, a_max=np.array(a_max), dt=dt, law=law, options=options))
+    def fake_shield(positions, velocities, nominal, a_max):
+        calls.append(dict(shape=nominal.shape, a_max=np.array(a_max)))
         active = np.zeros(nominal.shape[:-1], dtype=bool)
         active[..., 0] = True  # only agent 0 of each copy is overridden
         applied = nominal.copy()
         applied[..., 0, :] = 0.0
         return ShieldResult(applied, active, active.astype(np.int64), nominal)
 
-    monkeypatch.setattr(shield.filter, "filter_accelerations", fake_filter)
     config = small_config(n_agents=3, max_steps=4, a_max=(1.0, 2.0, 3.0))
     penalty = 0.7
-    env = SwarmVecEnv(config, n_envs=2, seed=4, shield="many-vehicle", shield_options={"combination": "paper"},
-                      intervention_penalty=penalty)
+    env = SwarmVecEnv(config, n_envs=2, seed=4, shield=fake_shield, intervention_penalty=penalty)
     env.reset()
     reference = SwarmCore(config, batch_size=2)
     reference.reset(seeds=[4, 5])
@@ -403,13 +405,13 @@ def test_intervention_penalty_subtracts_correction(monkeypatch):
         applied[:, 0] = 0.0
         expected = reference.step(applied)
         np.testing.assert_allclose(rewards, (expected.rewards - penalty * correction).ravel(), rtol=1e-5, atol=1e-6)
-        assert [info["shield_active"] for info in infos] == [True, False, False] * 2
-        np.testing.assert_allclose([info["shield_correction"] for info in infos], correction.ravel(), atol=1e-12)
+        assert [info["shield"]["active"] for info in infos] == [True, False, False] * 2
+        np.testing.assert_allclose([info["shield"]["correction"] for info in infos], correction.ravel(), atol=1e-12)
+        np.testing.assert_allclose(np.stack([info["shield"]["applied"] for info in infos]), applied.reshape(-1, 2))
         corrections.append(correction)
     assert dones.all()
     call = calls[0]
-    assert call["shape"] == (2, 3, 2) and call["law"] == "many-vehicle" and call["options"] == {"combination": "paper"}
-    assert call["d_min"] == config.d_min and call["dt"] == config.dt
+    assert call["shape"] == (2, 3, 2)
     np.testing.assert_array_equal(call["a_max"], [[1.0, 2.0, 3.0]] * 2)
     stats = infos[3]["episode_stats"]
     assert stats["intervention_rate"] == pytest.approx(1 / 3)

@@ -2,6 +2,7 @@
 
 import csv
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -11,7 +12,7 @@ import pytest
 from train import train as train_module
 from train.train import TrainArgs, load_checkpoint, make_vec_env, parse_args, resume_args, train
 
-TINY = dict(timesteps=2000, n_steps=32, batch_size=192, n_epochs=1, n_agents="3", n_envs=1, max_steps=40, progress=False)
+TINY = dict(timesteps=2000, n_steps=32, batch_size=192, n_epochs=1, n_agents=[3], n_envs=1, max_steps=40, progress=False)
 
 
 def _metrics(run_dir):
@@ -21,11 +22,18 @@ def _metrics(run_dir):
     return [{k: v for k, v in row.items() if k not in ("wall_time_s", "agent_steps_per_s")} for row in rows]
 
 
-def test_same_seed_gives_identical_metrics(tmp_path):
-    first = train(TrainArgs(run_dir=str(tmp_path / "a"), seed=3, **TINY))
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    """One tiny PPO training (seed 3), shared by the tests of this module that need a trained run."""
+    run = tmp_path_factory.mktemp("tiny") / "run"
+    return run, train(TrainArgs(run_dir=str(run), seed=3, **TINY))
+
+
+def test_same_seed_gives_identical_metrics(tiny_run, tmp_path):
+    run, first = tiny_run
     second = train(TrainArgs(run_dir=str(tmp_path / "b"), seed=3, **TINY))
     assert first["timesteps"] == second["timesteps"] >= TINY["timesteps"]
-    rows = _metrics(tmp_path / "a")
+    rows = _metrics(run)
     assert rows and rows == _metrics(tmp_path / "b")
     other = train(TrainArgs(run_dir=str(tmp_path / "c"), seed=4, **TINY))
     assert other["timesteps"] == first["timesteps"] and _metrics(tmp_path / "c") != rows
@@ -59,9 +67,10 @@ def test_interrupt_saves_a_checkpoint_that_resume_continues(tmp_path, monkeypatc
     assert (run / "model.zip").is_file() and not (run / "checkpoint.zip").exists()
 
 
-def test_corrupt_checkpoint_and_missing_runs_give_clear_errors(tmp_path):
+def test_corrupt_checkpoint_and_missing_runs_give_clear_errors(tiny_run, tmp_path):
     run = tmp_path / "run"
-    train(TrainArgs(run_dir=str(run), seed=0, **TINY))
+    shutil.copytree(tiny_run[0], run)
+    (run / "config.json").write_text((run / "config.json").read_text().replace(str(tiny_run[0]), str(run)))
     (run / "checkpoint.zip").write_bytes(b"not a zip")
     with pytest.raises(ValueError, match="corrupt"):
         load_checkpoint(run, make_vec_env(resume_args(str(run), progress=False)))
@@ -71,6 +80,27 @@ def test_corrupt_checkpoint_and_missing_runs_give_clear_errors(tmp_path):
         resume_args(str(tmp_path / "nowhere"))
     with pytest.raises(FileExistsError, match="--force"):
         train(TrainArgs(run_dir=str(run), seed=0, **TINY))
+
+
+def test_trained_model_evaluates_through_ca_eval(tiny_run, tmp_path):
+    from train import evaluate
+
+    model = tiny_run[0] / "model.zip"
+    out = tmp_path / "eval.json"
+    code = evaluate.main(["--policy", str(model), "--scenario", "antipodal", "--n-agents", "3", "--max-steps", "30",
+                          "--seeds", "2", "--shield", "robust", "--json", str(out), "--no-progress"])
+    assert code == 0
+    summary = json.loads(out.read_text())
+    assert summary["metrics"]["episodes"] == 2 and summary["metrics"]["violations"] == 0
+
+
+def test_shielded_training_logs_the_shield(tmp_path):
+    run = tmp_path / "shielded"
+    train(TrainArgs(run_dir=str(run), seed=1, shield="robust", intervention_penalty=0.1,
+                    scenarios="crossing", **{**TINY, "n_agents": [2], "max_steps": 200, "batch_size": 64}))
+    rows = [row for row in csv.DictReader((run / "metrics.csv").open()) if row["intervention_rate"] not in ("", "nan")]
+    assert rows and max(float(row["intervention_rate"]) for row in rows) > 0
+    assert all(float(row["violations_per_1000_agent_steps"]) == 0.0 for row in rows)
 
 
 @pytest.mark.parametrize(
@@ -91,6 +121,13 @@ def test_bad_flags_exit_with_code_2(argv, message, capsys):
         parse_args(argv)
     assert exit_info.value.code == 2
     assert message in capsys.readouterr().err
+
+
+def test_n_agents_is_a_list_and_old_run_folders_still_parse():
+    assert parse_args(["--n-agents", "4,6"]).n_agents == [4, 6]
+    assert parse_args(["--out", "x"]).run_dir == parse_args(["--run-dir", "x"]).run_dir == "x"
+    # config.json of runs made before the shared --n-agents flag stored the sizes as text
+    assert TrainArgs(n_agents="4,6").mix() == TrainArgs(n_agents=[4, 6]).mix()
 
 
 def test_compare_bad_flags_exit_with_code_2(capsys):
@@ -117,7 +154,7 @@ def _run(*argv, cwd):
 
 @pytest.mark.slow
 def test_ca_train_subprocess_writes_a_run_folder(tmp_path):
-    done = _run("train.train", "--run-dir", str(tmp_path / "run"), "--timesteps", "1500", "--n-steps", "32",
+    done = _run("train.train", "--out", str(tmp_path / "run"), "--timesteps", "1500", "--n-steps", "32",
                 "--batch-size", "192", "--n-epochs", "1", "--n-agents", "3", "--n-envs", "1", "--no-progress",
                 cwd=Path(__file__).parents[1])
     assert done.returncode == 0, done.stderr
@@ -128,7 +165,7 @@ def test_ca_train_subprocess_writes_a_run_folder(tmp_path):
     assert (run / "model.zip").is_file() and any((run / "tb").rglob("events.*"))
     assert _metrics(run)
     evaluated = _run("train.evaluate", "--policy", str(run / "model.zip"), "--scenario", "antipodal", "--n-agents", "5",
-                     "--episodes", "1", "--max-steps", "30", "--shield", "robust", "--json", str(tmp_path / "e.json"),
+                     "--seeds", "1", "--max-steps", "30", "--shield", "robust", "--json", str(tmp_path / "e.json"),
                      "--no-progress", cwd=Path(__file__).parents[1])
     assert evaluated.returncode == 0, evaluated.stderr
     assert json.loads((tmp_path / "e.json").read_text())["metrics"]["violations"] == 0

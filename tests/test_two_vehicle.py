@@ -1,20 +1,24 @@
-"""Tests for the two-vehicle law (Sec. III of Hoffmann & Tomlin 2008; NOTES.md sections 1-4)."""
+"""Tests for the two-vehicle law (Sec. III of Hoffmann & Tomlin 2008; docs/paper-notes.md sections 1-4)."""
 
 import numpy as np
 import pytest
+from matplotlib.path import Path
 
-from shield.geometry import norm, rotate
+from shield.geometry import norm, point_segment_distance, rotate
 from shield.margin import sampled_data_margin
+from shield.testing import brute_force_in_avoid_set, brute_force_max_min_distance, min_distance_constant_acceleration
 from shield.two_vehicle import (
+    TwoVehicleRegions,
+    _frame,
+    _into_frame,
+    _out_of_frame,
     alpha_for,
+    avoid_set_polygon,
     boundary_point,
-    brute_force_in_avoid_set,
-    brute_force_max_min_distance,
     closest_approach_angle,
     critical_angle,
     evasion_direction,
     in_avoid_set,
-    min_distance_constant_acceleration,
     optimal_closest_approach_angle,
     rotation_angle,
     to_rotated_frame,
@@ -46,6 +50,24 @@ def test_rotation_sign_printed_vs_corrected():
     np.testing.assert_allclose(rot, rotate(p, -rotation_angle(v)), atol=1e-12)
     np.testing.assert_allclose(s, speed)
     assert rotation_angle(np.zeros(2)) == 0.0
+
+
+def test_one_frame_into_and_back():
+    # rotation_angle, to_rotated_frame and the evasion direction share one frame: R(-phi), R(+phi).
+    rng = np.random.default_rng(7)
+    v = np.concatenate([rng.normal(size=(50, 2)) * 3.0, [[0.0, 0.0], [1e-13, 0.0], [0.0, -2.0]]])
+    p = rng.normal(size=v.shape) * 4.0
+    c, s, speed = _frame(v)
+    np.testing.assert_allclose(c * c + s * s, 1.0)
+    np.testing.assert_allclose(_out_of_frame(_into_frame(p, c, s), c, s), p, atol=1e-12)
+    moving = speed > 1e-12
+    assert moving.sum() == 51  # not the zero and 1e-13 velocities: identity frame there
+    np.testing.assert_allclose(_into_frame(v, c, s)[moving], np.c_[np.zeros(51), -speed[moving]], atol=1e-12)
+    np.testing.assert_array_equal(_into_frame(p, c, s)[~moving], p[~moving])
+    np.testing.assert_allclose(np.cos(rotation_angle(v)), c, atol=1e-15)
+    np.testing.assert_allclose(np.sin(rotation_angle(v)), s, atol=1e-15)
+    np.testing.assert_array_equal(to_rotated_frame(p, v)[0], _into_frame(p, c, s))
+    assert np.all(np.abs(rotation_angle(v)) <= np.pi)
 
 
 def test_printed_sign_disagrees_with_brute_force():
@@ -311,3 +333,105 @@ def test_closed_loop_keeps_separation(alpha_mode):
     sampled, continuous = simulate(p0, v0, goals, worst, alpha_mode)
     assert np.all(sampled >= D_MIN), sampled
     assert np.all(continuous >= D_MIN), continuous
+
+
+# --- the avoid-set polygon (drawing) -----------------------------------------------------------
+
+@pytest.mark.parametrize("incoming", [(1.0, 0.0), (0.0, 1.0), (-0.6, 0.8)])
+def test_avoid_set_polygon_head_on_tip_is_stopping_distance(incoming):
+    d_min, alpha, speed = 2.0, 1.7, 2.0  # v^2 = 4 <= 2 d_min alpha = 6.8: braking regime
+    incoming = np.array(incoming)
+    center = np.array([3.0, -4.0])
+    # j sits upstream along `incoming` and flies towards i: v_ij = -speed * incoming.
+    polygon = avoid_set_polygon(center, -speed * incoming, d_min, alpha)
+    reach = (polygon - center) @ incoming
+    assert reach.max() == pytest.approx(d_min + speed**2 / (2 * alpha), rel=1e-9)
+    assert reach.min() == pytest.approx(-d_min, rel=1e-9)  # only the keepout disk downstream
+    side = (polygon - center) @ np.array([-incoming[1], incoming[0]])
+    assert side.max() >= d_min - 1e-9 and side.max() == pytest.approx(-side.min())  # mirror-symmetric
+
+
+def test_avoid_set_polygon_fast_tip_and_zero_speed():
+    d_min, alpha, speed = 2.0, 1.7, 6.0  # swerving beats braking: tip at v sqrt(2 d / alpha)
+    polygon = avoid_set_polygon([0.0, 0.0], [-speed, 0.0], d_min, alpha)
+    assert polygon[:, 0].max() == pytest.approx(speed * np.sqrt(2 * d_min / alpha), rel=1e-9)
+    circle = avoid_set_polygon([1.0, 1.0], [0.0, 0.0], d_min, alpha)
+    np.testing.assert_allclose(np.linalg.norm(circle - 1.0, axis=-1), d_min, atol=1e-9)
+
+
+def test_avoid_set_polygon_matches_avoid_set_test():
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        velocity = rng.normal(size=2) * rng.uniform(0.2, 6.0)
+        alpha = rng.uniform(0.5, 4.0)
+        polygon = avoid_set_polygon([0.0, 0.0], velocity, 2.0, alpha, n=64)
+        assert np.all(in_avoid_set(0.99 * polygon, velocity, 2.0, alpha))
+        assert not np.any(in_avoid_set(1.01 * polygon, velocity, 2.0, alpha))
+
+
+def test_avoid_set_polygon_counter_clockwise_and_rejects_bad_arguments():
+    polygon = avoid_set_polygon([0.0, 0.0], [1.0, -3.0], 2.0, 1.7)
+    x, y = polygon[:, 0], polygon[:, 1]
+    assert 0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y) > 0.0  # shoelace: CCW
+    for bad in ({"d_min": 0.0}, {"alpha": -1.0}, {"alpha": np.inf}, {"n": 2}):
+        kw = {"d_min": 2.0, "alpha": 1.7, "n": 32, **bad}
+        with pytest.raises(ValueError):
+            avoid_set_polygon([0.0, 0.0], [1.0, 0.0], **kw)
+
+
+# --- the regions the law reports ---------------------------------------------------------------
+
+def _inside_or_on(outline, point, tol):
+    """``point`` inside the closed polygon ``outline``, or within ``tol`` of its boundary."""
+    if Path(outline).contains_point(point):
+        return True
+    return point_segment_distance(point, outline, np.roll(outline, -1, axis=0)).min() <= tol
+
+
+@pytest.mark.parametrize("alpha_mode", ["single", "cooperative"])
+def test_law_regions_contain_the_neighbour(alpha_mode):
+    rng = np.random.default_rng(11)
+    p = rng.uniform(-5.0, 5.0, (6, 40, 2, 2))
+    v = rng.uniform(-4.0, 4.0, (6, 40, 2, 2))
+    a_max = rng.uniform(0.5, 3.0, (6, 40, 2))
+    res = two_vehicle_law(p, v, np.zeros_like(p), d_min=D_MIN, a_max=a_max, dt=DT, alpha_mode=alpha_mode)
+    regions = res.regions
+    assert isinstance(regions, TwoVehicleRegions)
+    active = res.active.reshape(-1, 2)
+    assert 0 < active.sum() < active.size
+    row, i = np.nonzero(active)
+    np.testing.assert_array_equal(regions.copy, row)
+    np.testing.assert_array_equal(regions.pairs, np.stack([i, 1 - i], -1))
+    flat_p, flat_v, flat_a = p.reshape(-1, 2, 2), v.reshape(-1, 2, 2), a_max.reshape(-1, 2)
+    speed = norm(flat_v[row, 1 - i] - flat_v[row, i])
+    alpha = alpha_for(flat_a[row, i], flat_a[row, 1 - i], alpha_mode)
+    np.testing.assert_array_equal(regions.alpha, alpha)
+    np.testing.assert_allclose(regions.d_eff, D_MIN + sampled_data_margin(speed, flat_a[row].sum(-1), alpha, DT))
+    checked = 0
+    for copy in range(active.shape[0]):
+        outlines, pairs = regions.select(copy, n=64)
+        assert len(outlines) == len(pairs) == active[copy].sum()
+        if not active[copy].any():
+            assert pairs.shape == (0, 2)
+            continue
+        for outline, (a, b) in zip(outlines, pairs):
+            assert outline.ndim == 2 and outline.shape[1] == 2
+            assert _inside_or_on(outline, flat_p[copy, b], tol=1e-2), (copy, a, b)
+            checked += 1
+    assert checked == active.sum()
+
+
+def test_law_regions_empty_when_nothing_active():
+    p = np.array([[[0.0, 0.0], [50.0, 0.0]]] * 3)
+    v = np.array([[[1.0, 0.0], [1.0, 0.0]]] * 3)
+    res = two_vehicle_law(p, v, np.zeros_like(p), d_min=D_MIN, a_max=A_MAX, dt=DT)
+    assert not res.active.any()
+    assert res.regions.copy.shape == (0,) and res.regions.pairs.shape == (0, 2)
+    outlines, pairs = res.regions.select(0)
+    assert outlines == [] and pairs.shape == (0, 2)
+    # Unbatched input is batch row 0.
+    one = two_vehicle_law([[0.0, 0.0], [2.5, 0.0]], [[0.0, 0.0], [-2.0, 0.0]], np.zeros((2, 2)),
+                          d_min=D_MIN, a_max=A_MAX, dt=DT)
+    outlines, pairs = one.regions.select(0)
+    np.testing.assert_array_equal(pairs, [[0, 1], [1, 0]])
+    assert one.regions.select(1)[0] == []

@@ -7,6 +7,7 @@ import json
 import pytest
 
 from train import validate
+from train.validation_report import render_markdown
 
 ROW_KEYS = {"violations", "min_separation", "intervention_rate", "mean_correction", "goals_reached", "deadlocked",
             "steps", "status"}
@@ -14,7 +15,7 @@ ROW_KEYS = {"violations", "min_separation", "intervention_rate", "mean_correctio
 
 def test_quick_suite_writes_report_and_json(tmp_path):
     code = validate.main(["--quick", "--out", str(tmp_path), "--jobs", "1", "--no-progress",
-                          "--sections", "1", "2", "3", "--rows", "crossing2", "antipodal8", "--t-sim", "5"])
+                          "--sections", "1,2,3", "--rows", "crossing2,antipodal8", "--t-sim", "5"])
     assert code == 0
     report = (tmp_path / "validation.md").read_text()
     data = json.loads((tmp_path / "validation.json").read_text())
@@ -52,7 +53,7 @@ def test_report_marks_robust_failures_and_goal_target():
             "table": {"plan": plan, "rows": {plan[0]["key"]: {
                 "status": "done", "violations": 3, "min_separation": 1.5, "intervention_rate": 0.1, "mean_correction": 0.2,
                 "goals_reached": 0.5, "deadlocked": 0, "steps": 10}}}}
-    report = validate.render_markdown(data)
+    report = render_markdown(data)
     assert "**FAIL 3**" in report and "below target" in report
 
 

@@ -5,6 +5,7 @@ These are benchmarks that report figures, not tests: nothing here asserts on tim
     ca-bench core     # agent-steps/s of SwarmCore, N = 8, B = 1, 64, 1024, no shield
     ca-bench shield   # ms per step of a law for all N vehicles of the `random` scenario
                       # (replayed states, fastest of --repeats calls; and in the loop)
+    ca-bench shield --shield robust,many-vehicle --n-agents 8,32
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import argparse
 import json
 import sys
 import time
+from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
@@ -20,7 +22,9 @@ import numpy as np
 from agents import GoalSeeker
 from ca_env.config import EnvConfig
 from ca_env.core import SwarmCore
-from shield.filter import LAWS, filter_accelerations
+from shield import LAWS
+from shield.filter import filter_accelerations
+from train import cli
 
 
 def bench_core(n_agents: int = 8, batch_sizes: Sequence[int] = (1, 64, 1024), seconds: float = 2.0, seed: int = 0) -> list[dict]:
@@ -121,32 +125,58 @@ def bench_shield(
     return rows
 
 
+@dataclass
+class CoreArgs:
+    """Arguments of ``ca-bench core``: each field is a flag (:mod:`train.cli`)."""
+
+    n_agents: int = cli.n_agents_arg(8, many=False, help="swarm size N (one value)")
+    batch: list[int] = cli.list_arg([1, 64, 1024], item=int, what="integers", minimum=1, metavar="B",
+                                    help="comma-separated batch sizes B")
+    seconds: float = cli.arg(2.0, type=float, metavar="S", help="time per batch size, s")
+    seed: int = cli.seed_arg(0, help="first reset seed")
+    json: str | None = cli.arg(None, metavar="PATH", help="also write the rows to this JSON file")
+
+    def validate(self) -> None:
+        if not self.seconds > 0:
+            raise ValueError(f"argument --seconds: must be > 0, got {self.seconds}")
+
+
+@dataclass
+class ShieldArgs:
+    """Arguments of ``ca-bench shield``: each field is a flag (:mod:`train.cli`)."""
+
+    shield: list[str] = cli.shield_arg(["robust"], many=True, choices=[law for law in LAWS if law != "none"],
+                                       help="comma-separated shield laws to time")
+    n_agents: list[int] = cli.n_agents_arg([2, 8, 32, 64, 100, 200, 1000], help="comma-separated swarm sizes N")
+    steps: int = cli.arg(200, type=cli.positive_int, metavar="T", help="steps of the recorded episode")
+    repeats: int = cli.arg(5, type=cli.positive_int, metavar="R",
+                           help="replay each recorded state this many times, keep the fastest")
+    seed: int = cli.seed_arg(0, help="reset seed of the episode")
+    json: str | None = cli.arg(None, metavar="PATH", help="also write the rows to this JSON file")
+
+
+SUBCOMMANDS = {
+    "core": (CoreArgs, "agent-steps/s of the batched core"),
+    "shield": (ShieldArgs, "ms per step of a shield law on the random scenario"),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line, generated from :data:`SUBCOMMANDS` by :mod:`train.cli`."""
+    return cli.build_parser(SUBCOMMANDS, prog="ca-bench", description=__doc__,
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="ca-bench", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = parser.add_subparsers(dest="what", required=True)
-    core = sub.add_parser("core", help="agent-steps/s of the batched core")
-    core.add_argument("--n-agents", type=int, default=8)
-    core.add_argument("--batch", type=int, nargs="+", default=[1, 64, 1024])
-    core.add_argument("--seconds", type=float, default=2.0)
-    shield = sub.add_parser("shield", help="ms per step of a shield law on the random scenario")
-    shield.add_argument("--law", choices=[law for law in LAWS if law != "none"], default="robust")
-    shield.add_argument("--sizes", type=int, nargs="+", default=[2, 8, 32, 64, 100, 200, 1000])
-    shield.add_argument("--steps", type=int, default=200)
-    shield.add_argument("--repeats", type=int, default=5, help="replay each recorded state this many times, keep the fastest")
-    for p in (core, shield):
-        p.add_argument("--json", help="also write the rows to this JSON file")
-    args = parser.parse_args(argv)
-    if args.what == "core":
-        if args.n_agents < 1 or any(b < 1 for b in args.batch) or args.seconds <= 0:
-            parser.error("--n-agents and --batch must be >= 1 and --seconds > 0")
-        rows = bench_core(args.n_agents, args.batch, args.seconds)
+    args = cli.parse_into(build_parser(), SUBCOMMANDS, argv)
+    if isinstance(args, CoreArgs):
+        rows = bench_core(args.n_agents, args.batch, args.seconds, seed=args.seed)
         print(f"{'N':>5} {'B':>6} {'agent-steps/s':>15}")
         for row in rows:
             print(f"{row['n_agents']:>5} {row['batch']:>6} {row['agent_steps_per_s']:>15,.0f}")
     else:
-        if any(n < 1 for n in args.sizes) or args.steps < 1 or args.repeats < 1:
-            parser.error("--sizes, --steps and --repeats must be >= 1")
-        rows = bench_shield(args.law, args.sizes, args.steps, repeats=args.repeats)
+        rows = [row for law in args.shield
+                for row in bench_shield(law, args.n_agents, args.steps, seed=args.seed, repeats=args.repeats)]
         print("ms per step for all N vehicles; replay: fastest of --repeats passes over the recorded states, "
               "in loop: the call made during the episode")
         print(f"{'law':>12} {'N':>5} {'replay median':>14} {'replay mean':>12} {'in-loop median':>15} {'ms/vehicle':>11} "

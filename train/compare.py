@@ -46,6 +46,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ca_env.config import EnvConfig
+from train import cli
 from train.train import TRAIN_SCENARIO_PARAMS, TrainArgs
 
 
@@ -118,21 +119,26 @@ PRESETS = {
 
 @dataclass
 class CompareArgs:
-    """Arguments of ``ca-compare``."""
+    """Arguments of ``ca-compare``: each field is a flag (:mod:`train.cli`)."""
 
-    out: str = "results/compare"
-    preset: str = "quick"
-    seeds: int | None = None  # override: number of training seeds
-    timesteps: int | None = None  # override: agent-steps per training
-    episodes: int | None = None  # override: evaluation episodes per set
-    jobs: int = 2
-    progress: bool = True
+    out: str = cli.out_arg("results/compare", help="results folder")
+    preset: str = cli.arg("quick", choices=sorted(PRESETS),
+                          help="quick: a smoke run of a few minutes; standard: 3 seeds, long enough to compare")
+    seed: int = cli.seed_arg(0, help="first training seed")
+    seeds: int | None = cli.seeds_arg(None, help="override the preset's number of training seeds "
+                                                 "(seed, seed + 1, ...)")
+    timesteps: int | None = cli.arg(None, type=cli.positive_int, metavar="INT",
+                                    help="override the preset's agent-steps per training")
+    episodes: int | None = cli.arg(None, type=cli.positive_int, metavar="INT",
+                                   help="override the preset's evaluation episodes per set")
+    jobs: int = cli.jobs_arg(2, help="parallel processes")
+    progress: bool = cli.progress_arg()
 
     def settings(self) -> dict[str, Any]:
         """The preset with overrides applied."""
         settings = dict(PRESETS[self.preset])
-        if self.seeds is not None:
-            settings["seeds"] = list(range(self.seeds))
+        count = self.seeds if self.seeds is not None else len(settings["seeds"])
+        settings["seeds"] = cli.seed_list(self.seed, count)
         if self.timesteps is not None:
             settings["timesteps"] = self.timesteps
         if self.episodes is not None:
@@ -140,24 +146,14 @@ class CompareArgs:
         return settings
 
 
+def build_parser() -> argparse.ArgumentParser:
+    """The command line, generated from :class:`CompareArgs` by :mod:`train.cli`."""
+    return cli.build_parser(CompareArgs, prog="ca-compare", description=__doc__.split("\n\n")[0])
+
+
 def parse_args(argv: Sequence[str] | None = None) -> CompareArgs:
-    parser = argparse.ArgumentParser(prog="ca-compare", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", default="results/compare", help="results folder (default: results/compare)")
-    parser.add_argument("--preset", choices=sorted(PRESETS), default="quick",
-                        help="quick: a smoke run of a few minutes; standard: 3 seeds, long enough to compare (default: quick)")
-    parser.add_argument("--seeds", type=int, help="override the preset's number of training seeds")
-    parser.add_argument("--timesteps", type=int, help="override the preset's agent-steps per training")
-    parser.add_argument("--episodes", type=int, help="override the preset's evaluation episodes per set")
-    parser.add_argument("--jobs", type=int, default=2, help="parallel processes (default: 2)")
-    parser.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bars")
-    args = CompareArgs(**vars(parser.parse_args(argv)))
-    for name in ("seeds", "timesteps", "episodes"):
-        value = getattr(args, name)
-        if value is not None and value < 1:
-            parser.error(f"argument --{name}: must be >= 1, got {value}")
-    if args.jobs < 1:
-        parser.error(f"argument --jobs: must be >= 1, got {args.jobs}")
-    return args
+    """Parse the command line (bad values exit with code 2, naming the flag)."""
+    return cli.parse_into(build_parser(), CompareArgs, argv)
 
 
 # --- training -------------------------------------------------------------------------------------
@@ -404,11 +400,12 @@ def plot_learning_curves(summary: dict[str, Any], out: Path) -> Path:
 
 
 def showcase(summary: dict[str, Any], out: Path, progress: bool) -> list[Path]:
-    """Separation-against-time plot and GIF of each condition on one antipodal N = 8 start."""
-    import ca_env
+    """Separation-against-time plot and GIF of each condition on one antipodal N = 8 start.
+
+    Both are drawn from the one recorded, measured episode of each condition.
+    """
     from agents import SB3Policy
-    from ca_env.rendering import pairwise_separation_series, plot_separation, record_episode
-    from shield import ShieldWrapper
+    from ca_env.rendering import plot_separation, save_episode_gif
     from train.rollout import rollout
 
     eval_set = EVAL_SETS[0]
@@ -416,20 +413,15 @@ def showcase(summary: dict[str, Any], out: Path, progress: bool) -> list[Path]:
     paths = []
     for name, condition in summary["conditions"].items():
         model = Path(condition["training"]["runs"][0]) / "model.zip"
-        policy = SB3Policy(model)
-        result = rollout(config, policy, [SHOWCASE_SEED], law=condition["eval_law"], record=True)
-        steps = result.episodes[0]["steps"]
-        series = pairwise_separation_series(result.positions[: steps + 1, 0])
+        result = rollout(config, SB3Policy(model), [SHOWCASE_SEED], law=condition["eval_law"], record=True)
+        times, distances = result.record.pair_distances(0)
         path = out / f"separation_{name}.png"
-        plot_separation(np.arange(steps + 1) * config.dt, series, config.d_min, path,
+        plot_separation(times, distances, config.d_min, path,
                         title=f"{name}: antipodal N=8, seed {SHOWCASE_SEED} (training seed {summary['seeds'][0]})")
         paths.append(path)
-        env = ca_env.parallel_env(config, render_mode="rgb_array")
-        if condition["eval_law"] != "none":
-            env = ShieldWrapper(env, condition["eval_law"])
         gif = out / f"episode_{name}.gif"
-        record_episode(env, policy, str(gif), max_frames=200, seed=SHOWCASE_SEED, frame_every=3)
-        env.close()
+        save_episode_gif(result.record, config, gif, max_frames=200, frame_every=3,
+                         title=f"{name} ({condition['eval_law']})")
         paths.append(gif)
     return paths
 

@@ -1,9 +1,10 @@
 """``ca-eval``: evaluate a policy, with or without a shield, and report safety metrics.
 
-In the style of cleanrl, the :class:`EvalArgs` dataclass *is* the command line: every
-field becomes a flag, and so does every field of :class:`ca_env.EnvConfig` (generated
-from ``dataclasses.fields``, so a new config field appears here automatically, with the
-help text of its docstring entry). The script reads top to bottom:
+In the style of cleanrl, the :class:`EvalArgs` dataclass *is* the command line (through
+:mod:`train.cli`, shared by every command): every field becomes a flag, and so does every
+field of :class:`ca_env.EnvConfig` (generated from ``dataclasses.fields``, so a new config
+field appears here automatically, with the help text of its ``metadata``). The script
+reads top to bottom:
 
 1. :func:`parse_args` turns ``argv`` into an :class:`EvalArgs` and checks everything it
    can before any long work starts (argparse errors exit with code 2);
@@ -14,7 +15,7 @@ help text of its docstring entry). The script reads top to bottom:
 
 Examples::
 
-    ca-eval --scenario antipodal --n-agents 8 --policy goal --episodes 3 --json out.json
+    ca-eval --scenario antipodal --n-agents 8 --policy goal --seeds 3 --json out.json
     ca-eval --scenario random --n-agents 16 --shield many-vehicle --gif first.gif
     ca-eval --scenario-file my_start.json --policy runs/ppo/model.zip --plot sep.png
 
@@ -26,7 +27,6 @@ included, can be reproduced on its own.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import math
 import re
@@ -42,7 +42,8 @@ from agents import SCRIPTED, ArrayPolicy, make_policy
 from ca_env.config import EnvConfig
 from ca_env.core import RESET_OPTION_KEYS, SwarmCore
 from ca_env.scenarios import SCENARIOS
-from shield.filter import LAWS, filter_accelerations
+from shield.filter import filter_accelerations
+from train import cli
 
 #: Steps per episode above which a progress bar is shown (unless ``--no-progress``).
 PROGRESS_MIN_STEPS = 300
@@ -54,170 +55,58 @@ SKIPPED_CONFIG_FIELDS = ("render_mode",)
 SCENARIO_FILE_REQUIRED = ("positions", "goals")
 
 
-def arg(default: Any = dataclasses.MISSING, *, factory: Any = dataclasses.MISSING, help: str, flag: str | None = None, **kwargs: Any):
-    """A dataclass field that is also a command-line flag (``flag`` defaults to ``--field-name``)."""
-    metadata = {"help": help, "flag": flag, "argparse": kwargs}
-    if factory is not dataclasses.MISSING:
-        return field(default_factory=factory, metadata=metadata)
-    return field(default=default, metadata=metadata)
-
-
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}")
-    return value
-
-
-def _key_value(text: str) -> tuple[str, Any]:
-    key, sep, raw = text.partition("=")
-    if not sep or not key.strip():
-        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
-    try:
-        value = json.loads(raw)
-    except json.JSONDecodeError:
-        value = raw
-    return key.strip().replace("-", "_"), value
+_key_value = cli.key_value  # KEY=VALUE of --shield-option
 
 
 @dataclass
 class EvalArgs:
     """Arguments of ``ca-eval``; each field is a flag, ``config`` expands to one flag per EnvConfig field."""
 
-    policy: str = arg("goal", metavar="goal|random|zero|pursuer|PATH.zip",
-                      help="scripted policy name, or a stable-baselines3 model saved by ca-train")
-    episodes: int = arg(5, type=_positive_int, metavar="E", help="number of episodes, run side by side in one batch")
-    seed: int = arg(0, type=int, metavar="S", help="episode k uses reset seed S + k (and policy seed S + k for 'random')")
-    shield: str = arg("none", choices=LAWS, help="shield law between the policy and the vehicles")
-    shield_options: dict[str, Any] = arg(factory=dict, flag="--shield-option", action="append", type=_key_value,
-                                         metavar="KEY=VALUE",
-                                         help="option of the shield law (repeatable); VALUE is parsed as JSON when possible")
-    scenario_file: str | None = arg(None, metavar="PATH",
-                                    help='JSON starting state {"positions": [[x, y], ...], "goals": [...], '
-                                         '"velocities": [...] (optional, default at rest)}; N is inferred')
-    json: str | None = arg(None, metavar="PATH", help="write the JSON summary here")
-    gif: str | None = arg(None, metavar="PATH", help="record the first episode as a GIF")
-    plot: str | None = arg(None, metavar="PATH", help="plot the first episode's pair separations against time (PNG)")
-    progress: bool = arg(True, flag="--no-progress", action="store_false", help="no progress bar")
+    policy: str = cli.arg("goal", metavar="goal|random|zero|pursuer|PATH.zip",
+                          help="scripted policy name, or a stable-baselines3 model saved by ca-train")
+    episodes: int = cli.seeds_arg(5, help="number of episodes (one per seed), run side by side in one batch")
+    seed: int = cli.seed_arg(0, help="episode k uses reset seed S + k (and policy seed S + k for 'random')")
+    shield: str = cli.shield_arg("none")
+    shield_options: dict[str, Any] = cli.arg(factory=dict, flag="--shield-option", action="append", type=cli.key_value,
+                                             metavar="KEY=VALUE",
+                                             help="option of the shield law (repeatable); VALUE is parsed as JSON when possible")
+    scenario_file: str | None = cli.arg(None, metavar="PATH",
+                                        help='JSON starting state {"positions": [[x, y], ...], "goals": [...], '
+                                             '"velocities": [...] (optional, default at rest)}; N is inferred')
+    json: str | None = cli.arg(None, metavar="PATH", help="write the JSON summary here")
+    gif: str | None = cli.arg(None, metavar="PATH", help="record the first episode as a GIF")
+    plot: str | None = cli.arg(None, metavar="PATH", help="plot the first episode's pair separations against time (PNG)")
+    progress: bool = cli.progress_arg(help="progress bar")
     config: EnvConfig = field(default_factory=EnvConfig)
 
     @property
     def seeds(self) -> list[int]:
-        """Reset seeds of the episodes: ``seed, seed + 1, ...``."""
-        return [self.seed + k for k in range(self.episodes)]
+        """Reset seeds of the episodes: ``seed, seed + 1, ...`` (``--seed S --seeds COUNT``)."""
+        return cli.seed_list(self.seed, self.episodes)
 
 
 # --- the command line, generated from the dataclasses -------------------------------------------
 
-def _config_docs() -> dict[str, str]:
-    """``{field: one-line help}`` from the ``Attributes:`` section of EnvConfig's docstring."""
-    docs: dict[str, str] = {}
-    current = None
-    in_attributes = False
-    for line in (EnvConfig.__doc__ or "").splitlines():
-        stripped = line.strip()
-        if stripped == "Attributes:":
-            in_attributes = True
-            continue
-        if not in_attributes or not stripped:
-            continue
-        match = re.match(r"^(\w+): (.*)$", stripped)
-        if match and match.group(1) in {f.name for f in dataclasses.fields(EnvConfig)}:
-            current = match.group(1)
-            docs[current] = match.group(2)
-        elif current:
-            docs[current] += " " + stripped
-    # Drop reST markup: ``x`` -> x, :data:`x` -> x.
-    return {name: re.sub(r":\w+:`([^`]*)`", r"\1", text).replace("``", "") for name, text in docs.items()}
-
-
-def _float(text: str) -> float:
-    return float(text)  # accepts "inf"; EnvConfig rejects what it must
-
-
-def _optional(parse):
-    def parser(text: str):
-        return None if text.lower() in ("none", "null") else parse(text)
-
-    parser.__name__ = getattr(parse, "__name__", "value")
-    return parser
-
-
-def _float_or_list(text: str) -> float | tuple[float, ...]:
-    try:
-        values = tuple(float(part) for part in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number or a comma-separated list of numbers, got {text!r}") from None
-    return values[0] if len(values) == 1 else values
-
-
-def _json_object(text: str) -> dict[str, Any]:
-    try:
-        value = json.loads(text)
-    except json.JSONDecodeError as error:
-        raise argparse.ArgumentTypeError(f"not valid JSON ({error}): {text!r}") from None
-    if not isinstance(value, dict):
-        raise argparse.ArgumentTypeError(f"expected a JSON object like '{{\"radius\": 20}}', got {text!r}")
-    return value
-
-
-def _config_flag_kwargs(f: dataclasses.Field) -> dict[str, Any]:
-    """argparse keywords for one EnvConfig field, from its annotation."""
-    words = set(re.findall(r"\w+", str(f.type)))
-    optional = "None" in words
-    if f.name == "scenario":
-        return {"choices": sorted(SCENARIOS)}
-    if words & {"Sequence", "list", "tuple"}:
-        return {"type": _float_or_list, "metavar": "A|A1,A2,..."}
-    if words & {"Mapping", "dict"}:
-        return {"type": _json_object, "metavar": "JSON"}
-    if words == {"bool"}:
-        return {"action": argparse.BooleanOptionalAction}
-    if "int" in words:
-        return {"type": _optional(int) if optional else int, "metavar": "INT"}
-    if "float" in words:
-        return {"type": _optional(_float) if optional else _float, "metavar": "FLOAT"}
-    return {"type": _optional(str) if optional else str}
-
-
-def _config_default(f: dataclasses.Field) -> Any:
-    return f.default_factory() if f.default_factory is not dataclasses.MISSING else f.default
-
-
 def _flag(name: str) -> str:
-    return "--" + name.replace("_", "-")
+    return cli.flag_name(name)
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The argparse parser of ``ca-eval``: EvalArgs' fields, then one flag per EnvConfig field."""
-    parser = argparse.ArgumentParser(
-        prog="ca-eval",
+    parser = cli.build_parser(
+        EvalArgs, prog="ca-eval",
         description="Evaluate a policy on the quadrotor-swarm env, optionally shielded, and report "
         "separation violations, goals reached and shield activity.",
     )
-    for f in dataclasses.fields(EvalArgs):
-        if f.name == "config":
-            continue
-        meta = f.metadata
-        kwargs = dict(meta["argparse"])
-        default = _config_default(f)
-        help_text = meta["help"]
-        if kwargs.get("action") == "append":
-            default = None
-        elif default is not None and not isinstance(default, bool):
-            help_text += f" (default: {default})"
-        parser.add_argument(meta["flag"] or _flag(f.name), dest=f.name, default=default, help=help_text, **kwargs)
     group = parser.add_argument_group(
         "environment (EnvConfig fields; unset flags keep the EnvConfig default)",
     )
-    docs = _config_docs()
-    for f in dataclasses.fields(EnvConfig):
-        if f.name in SKIPPED_CONFIG_FIELDS:
-            continue
-        help_text = f"{docs.get(f.name, f.name)} (EnvConfig default: {_config_default(f)!r})".replace("%", "%%")
-        # Flags left unset are absent from the namespace, so EnvConfig applies its own default.
-        group.add_argument(_flag(f.name), dest=f"config.{f.name}", default=argparse.SUPPRESS, help=help_text,
-                           **_config_flag_kwargs(f))
+    # Unset flags are absent from the namespace, so EnvConfig applies its own default.
+    cli.add_fields(group, EnvConfig, prefix="config.", skip=SKIPPED_CONFIG_FIELDS, suppress_defaults=True,
+                   default_label="EnvConfig default", overrides={
+                       "scenario": {"argparse": {"choices": sorted(SCENARIOS)}},
+                       "n_agents": cli.n_agents_arg(None, many=False),  # the shared --n-agents, one value here
+                   })
     return parser
 
 
@@ -384,79 +273,17 @@ def _json_safe(value: Any) -> Any:
 
 def first_episode_separations(result, config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
     """``(times (T+1,), pair distances (T+1, P))`` of the first episode of a recorded rollout."""
-    from ca_env.rendering import pairwise_separation_series
-
-    steps = result.episodes[0]["steps"]
-    positions = result.positions[: steps + 1, 0]
-    return np.arange(steps + 1) * config.dt, pairwise_separation_series(positions)
-
-
-class _ExactActions:
-    """``act`` without the float32 cast of :meth:`agents.ArrayPolicy.act`, so the PettingZoo
-    episode applies bit-for-bit the actions of the batched run."""
-
-    def __init__(self, policy: ArrayPolicy):
-        self.policy = policy
-
-    def act(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        if not observations:
-            return {}
-        agents = list(observations)
-        actions = self.policy.act_array(np.stack([observations[a] for a in agents]))
-        return {agent: actions[i] for i, agent in enumerate(agents)}
-
-
-class _ResetOptions:
-    """Parallel-env wrapper that passes fixed reset options (a scenario file) to every reset."""
-
-    def __init__(self, env, options: dict[str, np.ndarray]):
-        self.env = env
-        self.options = options
-
-    def __getattr__(self, name: str):
-        return getattr(self.env, name)
-
-    def reset(self, seed: int | None = None, options: dict | None = None):
-        return self.env.reset(seed=seed, options={**self.options, **(options or {})})
-
-
-def record_first_episode(args: EvalArgs, reset_options, steps: int, path: str | Path):
-    """GIF of episode 0 through the PettingZoo env (shielded when asked): same seed, fresh policy.
-
-    Returns:
-        The unwrapped env after the episode, to compare its state with the batched run.
-    """
-    import ca_env
-    from ca_env.rendering import record_episode
-
-    config = args.config
-    seed = args.seeds[0]
-    env = ca_env.parallel_env(config, render_mode="rgb_array")
-    env.reset(seed=seed, options=reset_options)  # a real state for the shield's construction check
-    if args.shield != "none":
-        from shield.wrapper import ShieldWrapper
-
-        env = ShieldWrapper(env, args.shield, **args.shield_options)
-    if reset_options is not None:
-        env = _ResetOptions(env, reset_options)
-    policy = make_policy(args.policy, config, seed=seed)
-    if isinstance(policy, ArrayPolicy):
-        policy = _ExactActions(policy)
-    frame_every = max(2, math.ceil(steps / (GIF_MAX_FRAMES - 2)))
-    try:
-        record_episode(env, policy, str(path), max_frames=GIF_MAX_FRAMES, seed=seed, frame_every=frame_every)
-    finally:
-        env.close()
-    return env.unwrapped
+    return result.record.pair_distances(0)
 
 
 def evaluate(args: EvalArgs) -> dict[str, Any]:
     """Run ``args.episodes`` episodes in one batch and write the requested outputs.
 
     The JSON summary is written first, so a GIF or plot that fails or is interrupted
-    leaves it behind. Returns the summary: ``config``, ``policy``, ``shield`` (``law``,
-    ``options``), ``seeds``, ``scenario_file``, ``metrics`` (from
-    :func:`train.rollout.rollout`), ``episodes`` (one dict per seed) and ``outputs``.
+    leaves it behind. The plot and the GIF are drawn from the first episode as it was
+    measured (the rollout's record), never from a re-run. Returns the summary: ``config``,
+    ``policy``, ``shield`` (``law``, ``options``), ``seeds``, ``scenario_file``, ``metrics``
+    (from :func:`train.rollout.rollout`), ``episodes`` (one dict per seed) and ``outputs``.
     """
     from train.rollout import rollout
 
@@ -485,26 +312,18 @@ def evaluate(args: EvalArgs) -> dict[str, Any]:
     summary = _json_safe(summary)
     if args.json:
         write_json(summary, args.json)
+    title = f"{config.scenario} N={config.n_agents}, policy {args.policy}, shield {args.shield}, seed {seeds[0]}"
     if args.plot:
         from ca_env.rendering import plot_separation
 
         times, distances = first_episode_separations(result, config)
-        plot_separation(times, distances, config.d_min, str(args.plot),
-                        title=f"{config.scenario} N={config.n_agents}, policy {args.policy}, shield {args.shield}, seed {seeds[0]}")
+        plot_separation(times, distances, config.d_min, str(args.plot), title=title)
     if args.gif:
+        from ca_env.rendering import save_episode_gif
+
         steps = result.episodes[0]["steps"]
-        env = record_first_episode(args, reset_options, steps, args.gif)
-        # The GIF must show the metrics' first episode: same length, same end state.
-        recorded = int(env.core.steps[0])
-        expected = result.positions[min(recorded, steps), 0]
-        gap = float(np.max(np.abs(env.core.positions[0] - expected)))
-        matches = recorded == steps and gap <= 1e-9
-        summary["gif_matches_first_episode"] = matches
-        if not matches:
-            print(f"ca-eval: warning: the GIF's episode ({recorded} steps) departs from the batched first episode "
-                  f"({steps} steps; max position gap {gap:.3g} m)", file=sys.stderr)
-        if args.json:
-            write_json(summary, args.json)
+        save_episode_gif(result.record, config, args.gif, copy=0, max_frames=GIF_MAX_FRAMES,
+                         frame_every=max(2, math.ceil(steps / (GIF_MAX_FRAMES - 2))))
     return summary
 
 

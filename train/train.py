@@ -24,7 +24,7 @@ import platform
 import subprocess
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -32,6 +32,8 @@ import numpy as np
 
 from ca_env.config import EnvConfig
 from ca_env.scenarios import SCENARIOS
+from train import cli
+from train.cli import arg
 
 TRAIN_LAWS = ("none", "many-vehicle", "robust")
 #: Randomised starts of the training distribution (and of its held-out evaluation).
@@ -47,33 +49,37 @@ METRIC_COLUMNS = (
 
 @dataclass
 class TrainArgs:
-    """Arguments of ``ca-train`` (each field is a ``--flag``)."""
+    """Arguments of ``ca-train``: each field is a flag (:mod:`train.cli`), its help text in the field's metadata."""
 
-    run_dir: str = "runs/ppo"  # run folder (created; an existing model there is not overwritten without --force)
-    seed: int = 0  # seeds PPO, torch and every environment copy
-    timesteps: int = 300_000  # agent-steps of training
-    shield: str = "none"  # none | many-vehicle | robust, applied during training
-    intervention_penalty: float = 0.0  # LAMBDA: reward -= LAMBDA * |applied - proposed| (m/s^2)
-    scenarios: str = "random,antipodal"  # comma-separated training mix
-    n_agents: str = "4,6,8"  # comma-separated swarm sizes of the mix
-    n_envs: int = 2  # swarm copies per (scenario, N) entry of the mix
-    max_steps: int = 500  # episode length, steps
-    neighbors_observed: int = 4  # K of the observation
-    penalty_separation: float = 0.25  # EnvConfig.penalty_separation used for training (reward per step below d_min)
-    learning_rate: float = 5e-4
-    n_steps: int = 128  # PPO rollout length per row
-    batch_size: int = 1152
-    n_epochs: int = 10
-    gamma: float = 0.99
-    gae_lambda: float = 0.95
-    clip_range: float = 0.2
-    ent_coef: float = 0.0
-    net_arch: str = "64,64"  # hidden layer sizes of the policy and value networks
-    log_std_init: float = -0.5  # initial log standard deviation of the Gaussian policy
-    torch_threads: int = 1  # torch CPU threads (1 keeps runs reproducible and leaves a core to the env)
-    resume: str | None = None  # continue the interrupted run in this folder (its own arguments are used)
-    force: bool = False  # overwrite an existing run folder
-    progress: bool = True  # progress bar (--no-progress to hide)
+    run_dir: str = cli.out_arg("runs/ppo", help="run folder (created; an existing model there is not overwritten "
+                                                "without --force)")
+    seed: int = cli.seed_arg(0, help="seeds PPO, torch and every environment copy")
+    timesteps: int = arg(300_000, help="agent-steps of training")
+    shield: str = cli.shield_arg("none", choices=TRAIN_LAWS, help="shield law applied during training")
+    intervention_penalty: float = arg(0.0, metavar="LAMBDA",
+                                      help="LAMBDA: reward -= LAMBDA * |applied - proposed| (m/s^2)")
+    scenarios: str = arg("random,antipodal", help="comma-separated training mix")
+    n_agents: list[int] = cli.n_agents_arg([4, 6, 8], help="comma-separated swarm sizes of the mix")
+    n_envs: int = arg(2, help="swarm copies per (scenario, N) entry of the mix")
+    max_steps: int = arg(500, help="episode length, steps")
+    neighbors_observed: int = arg(4, help="K of the observation")
+    penalty_separation: float = arg(0.25, help="EnvConfig.penalty_separation used for training "
+                                               "(reward per step below d_min)")
+    learning_rate: float = arg(5e-4, help="PPO learning rate")
+    n_steps: int = arg(128, help="PPO rollout length per row")
+    batch_size: int = arg(1152, help="PPO minibatch size")
+    n_epochs: int = arg(10, help="PPO epochs per rollout")
+    gamma: float = arg(0.99, help="discount factor")
+    gae_lambda: float = arg(0.95, help="GAE lambda")
+    clip_range: float = arg(0.2, help="PPO clip range")
+    ent_coef: float = arg(0.0, help="entropy coefficient")
+    net_arch: str = arg("64,64", help="hidden layer sizes of the policy and value networks")
+    log_std_init: float = arg(-0.5, help="initial log standard deviation of the Gaussian policy")
+    torch_threads: int = arg(1, help="torch CPU threads (1 keeps runs reproducible and leaves a core to the env)")
+    resume: str | None = arg(None, metavar="RUN", help="continue the interrupted run in this folder "
+                                                       "(its own arguments are used)")
+    force: bool = arg(False, help="overwrite an existing run folder")
+    progress: bool = cli.progress_arg()
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the flag for a bad value."""
@@ -118,49 +124,33 @@ class TrainArgs:
         ]
 
 
-def _int_list(text: str, flag: str, minimum: int) -> list[int]:
-    """Comma-separated integers, each ``>= minimum``; ``ValueError`` naming ``flag`` otherwise."""
+def _int_list(values: str | Sequence[int], flag: str, minimum: int) -> list[int]:
+    """Integers, each ``>= minimum``: a list, or comma-separated text (as in older run folders'
+    ``config.json``); ``ValueError`` naming ``flag`` otherwise."""
+    text = values if isinstance(values, str) else ",".join(str(v) for v in values)
     try:
-        values = [int(part) for part in text.split(",")]
+        ints = [int(part) for part in text.split(",")]
     except ValueError:
         raise ValueError(f"{flag} must be comma-separated integers, got {text!r}") from None
-    if not values or min(values) < minimum:
+    if not ints or min(ints) < minimum:
         raise ValueError(f"{flag}: values must be >= {minimum}, got {text!r}")
-    return values
+    return ints
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line, generated from :class:`TrainArgs` by :mod:`train.cli`."""
+    return cli.build_parser(TrainArgs, prog="ca-train", description=__doc__,
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
+
+
+def _check(args: TrainArgs) -> None:
+    args.validate()
+    args.env_configs()
 
 
 def parse_args(argv: Sequence[str] | None = None) -> TrainArgs:
-    """The command line, generated from :class:`TrainArgs` (argparse exits with code 2 on errors)."""
-    parser = argparse.ArgumentParser(prog="ca-train", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    comments = _field_comments()
-    for f in dataclasses.fields(TrainArgs):
-        flag = "--" + f.name.replace("_", "-")
-        help_text = comments.get(f.name, "") + f" (default: {f.default})"
-        if f.type in ("bool", bool):
-            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=f.default, help=help_text)
-        else:
-            kind = {"int": int, "float": float}.get(str(f.type), str)
-            parser.add_argument(flag, type=kind, default=f.default, help=help_text,
-                                choices=TRAIN_LAWS if f.name == "shield" else None)
-    args = TrainArgs(**vars(parser.parse_args(argv)))
-    try:
-        args.validate()
-        args.env_configs()
-    except ValueError as error:
-        parser.error(str(error))
-    return args
-
-
-def _field_comments() -> dict[str, str]:
-    """Help texts: the ``# comments`` beside TrainArgs' fields in this file's source."""
-    import inspect
-
-    comments = {}
-    for line in inspect.getsource(TrainArgs).splitlines():
-        name, sep, rest = line.strip().partition(":")
-        if sep and "#" in rest and name.isidentifier():
-            comments[name] = rest.split("#", 1)[1].strip()
-    return comments
+    """Parse and check the command line (argparse exits with code 2 on errors, naming the flag)."""
+    return cli.parse_into(build_parser(), TrainArgs, argv, check=_check)
 
 
 # --- the environment and the run folder ----------------------------------------------------------
@@ -168,10 +158,11 @@ def _field_comments() -> dict[str, str]:
 def make_vec_env(args: TrainArgs, seed_offset: int = 0):
     """The training VecEnv: one :class:`SwarmVecEnv` per mix entry, concatenated."""
     from ca_env.sb3 import MixedSwarmVecEnv, SwarmVecEnv
+    from shield import Shield
 
     envs = [
-        SwarmVecEnv(config, args.n_envs, shield=args.shield, intervention_penalty=args.intervention_penalty,
-                    seed=args.seed * 100_000 + 1000 * k + seed_offset)
+        SwarmVecEnv(config, args.n_envs, shield=None if args.shield == "none" else Shield.for_config(args.shield, config),
+                    intervention_penalty=args.intervention_penalty, seed=args.seed * 100_000 + 1000 * k + seed_offset)
         for k, config in enumerate(args.env_configs())
     ]
     return MixedSwarmVecEnv(envs)

@@ -20,18 +20,20 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import multiprocessing
 import os
 import platform
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
 
-LAWS = ("none", "two-vehicle", "many-vehicle", "robust")
+from shield import LAWS
+from train import cli
+
 NOMINALS = ("goal", "pursuer")
 NOMINAL_NAMES = {"goal": "GoalSeeker", "pursuer": "Pursuer"}
 #: (row id, scenario, N); ROW_T_SIM gives rows that need a longer episode than T_sim.
@@ -55,7 +57,7 @@ DTS = (0.01, 0.05, 0.1)
 GOAL_TARGET = 0.95
 GOAL_TARGET_SCENARIOS = ("crossing", "random", "antipodal")
 AVOID_CASES = ((2.0, 1.7), (2.0, 3.4), (1.0, 1.7), (3.0, 0.8))
-PAPER_TABLE_I = {  # ms per vehicle, Matlab, one core of a 2.16 GHz Core Duo (NOTES.md section 7)
+PAPER_TABLE_I = {  # ms per vehicle, Matlab, one core of a 2.16 GHz Core Duo (docs/paper-notes.md section 7)
     "two-vehicle": {2: 0.23},
     "many-vehicle": {2: 0.16, 8: 0.41, 32: 1.6, 64: 3.6, 100: 4.6, 200: 9.2},
 }
@@ -88,7 +90,8 @@ def avoid_set_case(d_min: float, alpha: float, count: int, seed: int, box: str =
     ``"tight"``: side ``2 (d_min + v^2 / (2 alpha))``, the set's own extent, so that a large
     share of the states lies in or near the avoid set.
     """
-    from shield.two_vehicle import brute_force_max_min_distance, in_avoid_set
+    from shield.testing import brute_force_max_min_distance
+    from shield.two_vehicle import in_avoid_set
 
     rng = np.random.default_rng([seed, int(100 * d_min), int(100 * alpha), 0 if box == "wide" else 1])
     speed = rng.uniform(0.0, 8.0, count)
@@ -131,16 +134,14 @@ def monte_carlo(alpha_mode: str, encounters: int, sim_time: float, dt: float, d_
     """
     from agents import GoalSeeker, Pursuer
     from ca_env.config import EnvConfig
-    from ca_env.core import SwarmCore
-    from ca_env.dynamics import pairwise_distances
-    from shield.filter import filter_accelerations
     from shield.margin import sampled_data_margin
     from shield.two_vehicle import alpha_for, in_avoid_set
+    from train.rollout import rollout
 
     rng = np.random.default_rng([seed, 2, 0 if alpha_mode == "single" else 1])
     b = encounters
     steps = int(round(sim_time / dt))
-    config = EnvConfig(scenario="crossing", n_agents=2, dt=dt, d_min=d_min, a_max=a_max, max_steps=steps + 1,
+    config = EnvConfig(scenario="crossing", n_agents=2, dt=dt, d_min=d_min, a_max=a_max, max_steps=steps,
                        terminate_on_all_goals=False)
     positions = np.zeros((b, 2, 2))
     velocities = np.zeros((b, 2, 2))
@@ -172,32 +173,19 @@ def monte_carlo(alpha_mode: str, encounters: int, sim_time: float, dt: float, d_
         todo[ok] = False
     kind = rng.integers(0, 3, b)  # 0: both GoalSeeker, 1: both Pursuer, 2: one of each
     pursuing = np.stack([kind == 1, kind >= 1], axis=-1)  # (b, 2)
-    core = SwarmCore(config, batch_size=b)
-    core.reset()
-    core.positions[:], core.velocities[:], core.goals[:] = positions, velocities, goals
-    # refresh the caches reset() computed from the scenario's own state
-    core._distances = pairwise_distances(core.positions)
-    core.goal_distance = np.linalg.norm(core.goals - core.positions, axis=-1)
-    core.reached = core.goal_distance <= config.goal_tolerance
     start_separation = np.linalg.norm(positions[:, 1] - positions[:, 0], axis=-1)
     seeker, pursuer = GoalSeeker.for_config(config), Pursuer()
-    violations = np.zeros(b, dtype=np.int64)
-    min_sep = start_separation.copy()
-    active_any = np.zeros(b, dtype=bool)
-    active_steps = 0
-    observations = core.observe()
-    for _ in range(steps):
-        action = np.where(pursuing[..., None], pursuer.act_array(observations), seeker.act_array(observations))
-        nominal = core.commanded_accelerations(action)
-        result = filter_accelerations(core.positions, core.velocities, nominal, d_min=d_min, a_max=core.a_max, dt=dt,
-                                      law="two-vehicle", alpha_mode=alpha_mode)
-        output = core.step(result.accelerations)
-        observations = output.observations
-        distance = np.linalg.norm(core.positions[:, 1] - core.positions[:, 0], axis=-1)
-        violations += distance < d_min
-        min_sep = np.minimum(min_sep, distance)
-        active_any |= result.active.any(axis=-1)
-        active_steps += int(result.active.sum())
+
+    class Controllers:  # each encounter's own pair of nominal controllers
+        def act_array(self, observations):
+            return np.where(pursuing[..., None], pursuer.act_array(observations), seeker.act_array(observations))
+
+    result = rollout(config, Controllers(), range(b), law="two-vehicle", shield_options={"alpha_mode": alpha_mode},
+                     reset_options={"positions": positions, "velocities": velocities, "goals": goals})
+    episodes = result.episodes
+    violations = np.array([e["violations"] for e in episodes])
+    min_sep = np.array([e["min_separation"] for e in episodes])
+    active_any = np.array([e["intervention_rate"] > 0 for e in episodes])
     names = ("GoalSeeker x2", "Pursuer x2", "GoalSeeker + Pursuer")
     per_kind = {
         names[c]: {"encounters": int(np.sum(kind == c)), "violations": int(violations[kind == c].sum()),
@@ -209,7 +197,7 @@ def monte_carlo(alpha_mode: str, encounters: int, sim_time: float, dt: float, d_
         "alpha_mode": alpha_mode, "encounters": b, "steps": steps, "dt": dt, "sim_time": sim_time, "d_min": d_min, "a_max": a_max,
         "violations": int(violations.sum()), "encounters_with_violation": int(np.sum(violations > 0)),
         "min_separation": float(min_sep.min()), "active_encounters": int(active_any.sum()),
-        "intervention_rate": active_steps / float(2 * b * steps), "redraws": int(redraws),
+        "intervention_rate": result.metrics["intervention_rate"], "redraws": int(redraws),
         "start_separation_min": float(start_separation.min()), "start_separation_max": float(start_separation.max()),
         "by_controller": per_kind, "pass": bool(violations.sum() == 0),
     }
@@ -361,279 +349,56 @@ def run_suite(out: Path, quick: bool, jobs: int, seed: int, sections: Sequence[i
     data["meta"]["runtime_s"] = time.time() - started
     data["meta"]["load_at_end"] = list(os.getloadavg())
     _write_json(json_path, data)
+    from train.validation_report import render_markdown
+
     (out / "validation.md").write_text(render_markdown(data))
     return data
 
 
-# ---------------------------------------------------------------- markdown
+@dataclass
+class ValidateArgs:
+    """Arguments of ``ca-validate``: each field is a flag (:mod:`train.cli`)."""
+
+    out: str = cli.out_arg("docs", help="output folder for validation.md and validation.json")
+    quick: bool = cli.arg(False, action="store_true", help="tiny sizes (for tests)")
+    jobs: int = cli.jobs_arg(2, help="worker processes over rows")
+    seed: int = cli.seed_arg(0, help="seed of every section")
+    report_only: bool = cli.arg(False, action="store_true", help="rebuild validation.md from validation.json")
+    sections: list[int] = cli.list_arg([1, 2, 3, 4], item=int, what="section numbers", choices=(1, 2, 3, 4),
+                                       metavar="K", help="comma-separated sections to run")
+    rows: list[str] | None = cli.list_arg(None, item=str, what="row ids", choices=[r[0] for r in ROWS], metavar="ROW",
+                                          help="comma-separated table rows to run (default: all)")
+    shield: list[str] | None = cli.shield_arg(None, many=True, help="comma-separated laws of the table (default: all)")
+    dts: list[float] | None = cli.list_arg(None, item=float, what="numbers", metavar="DT",
+                                           help="comma-separated control periods of the table")
+    t_sim: float | None = cli.arg(None, type=float, metavar="S", help="simulated time per table row, s")
+    t_sim_fine: float | None = cli.arg(None, type=float, metavar="S", help="simulated time of dt < 0.05 rows, s")
+    progress: bool = cli.progress_arg()
 
 
-def _incomplete_row(lead: str, result: dict | None, blanks: int, not_run: str = "not run") -> str | None:
-    """The table row for a result that is missing or failed (``lead`` holds its first cells), else None."""
-    if result is None:
-        return f"{lead} {not_run} |" + " |" * blanks
-    if result.get("status") == "error":
-        return f"{lead} error: {result['error']} |" + " |" * blanks
-    return None
-
-
-def _fmt(value, digits=3):
-    if value is None:
-        return "—"
-    if isinstance(value, float):
-        if math.isnan(value):
-            return "nan"
-        if math.isinf(value):
-            return "inf"
-        return f"{value:.{digits}f}"
-    return str(value)
-
-
-def law_summaries(data: dict[str, Any]) -> dict[str, dict[str, Any]]:
-    rows = data["table"]["rows"]
-    out = {}
-    for law in data["meta"]["settings"]["laws"]:
-        done = [(c, rows[c["key"]]) for c in data["table"]["plan"] if c["law"] == law and rows.get(c["key"], {}).get("status") == "done"]
-        if not done:
-            out[law] = {"rows": 0}
-            continue
-        out[law] = {
-            "rows": len(done),
-            "violations": sum(r["violations"] for _, r in done),
-            "rows_with_violations": sum(r["violations"] > 0 for _, r in done),
-            "worst_min_separation": min(r["min_separation"] for _, r in done),
-            "planned": sum(c["law"] == law and c["status"] == "todo" for c in data["table"]["plan"]),
-        }
-    return out
-
-
-def render_markdown(data: dict[str, Any]) -> str:
-    s = data["meta"]["settings"]
-    meta = data["meta"]
-    lines = ["# Shield validation", ""]
-    lines += [
-        "Generated by `ca-validate" + (" --quick" if s["quick"] else "") + f" --seed {s['seed']} --jobs {s['jobs']}` "
-        f"(started {meta['started']}, finished {meta.get('finished') or 'NOT FINISHED (partial results)'}"
-        + (f", runtime {meta['runtime_s'] / 60:.1f} min" if meta.get("runtime_s") else "") + ").",
-        f"Raw numbers: `validation.json`. Python {meta['python']}, numpy {meta['numpy']}, {meta['cpu_count']} CPU cores; "
-        f"load average at start {meta['load_at_start'][0]:.2f}" + (f", at end {meta['load_at_end'][0]:.2f}" if meta.get("load_at_end") else "") + ".",
-        "Rebuild this file from the JSON with `ca-validate --report-only --out <dir>`.",
-        "",
-    ]
-    if s["quick"]:
-        lines += ["**Quick mode**: tiny sizes for tests; these numbers are not the validation results.", ""]
-
-    # 1
-    lines += ["## 1. Two-vehicle avoid set against brute force", ""]
-    if data["avoid_set"]:
-        lines += [
-            f"{s['avoid_states']} random relative states per case and box: relative speed uniform in 0..8 m/s with a uniform "
-            "heading, relative position uniform in a square centred on vehicle i, of side 4 (d_min + v^2 / alpha) (box "
-            "*wide*, as specified; most of its states are far outside the set) or of side 2 (d_min + v^2 / (2 alpha)) "
-            "(box *tight*: the set's own extent, so many states are inside or near it). "
-            "`shield.two_vehicle.in_avoid_set` is compared with the brute force "
-            "(`brute_force_max_min_distance` < d_min: 720 constant-direction relative accelerations of magnitude alpha "
-            "plus golden-section refinement, exact min over t >= 0 for each). States whose brute-force max-min distance is "
-            "within 1e-3 m of d_min are excluded (boundary: the grid resolution decides them). PASS if agreement >= 99.5 %.",
-            "",
-            "| box | d_min (m) | alpha (m/s^2) | states | excluded | evaluated | in set (brute force) | agree | agreement | false safe | false unsafe | result |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|",
-        ]
-        for box in ("wide", "tight"):
-          for d, a in AVOID_CASES:
-            r = data["avoid_set"].get(f"{d:g}|{a:g}|{box}")
-            incomplete = _incomplete_row(f"| {box} | {d:g} | {a:g} |", r, 8)
-            if incomplete:
-                lines.append(incomplete)
-            else:
-                lines.append(f"| {box} | {d:g} | {a:g} | {r['states']} | {r['excluded']} | {r['evaluated']} | {r['in_set_brute_force']} | "
-                             f"{r['agree']} | {100 * r['agreement']:.2f} % | {r['false_safe']} | {r['false_unsafe']} | "
-                             f"{'PASS' if r['pass'] else '**FAIL**'} |")
-        lines += ["", "False safe: the formula says outside but no evasion keeps d_min. False unsafe: the reverse (conservative).", ""]
-    else:
-        lines += ["Not run.", ""]
-
-    # 2
-    lines += ["## 2. Monte Carlo, two vehicles", ""]
-    if data["monte_carlo"]:
-        lines += [
-            f"{s['mc_encounters']} random encounters per alpha mode, run as one batch of `SwarmCore` (scenario `crossing`, "
-            f"N = 2, batch size = encounters) with per-encounter initial states written after `reset()`. dt = {s['mc_dt']} s, "
-            f"d_min = {s['d_min']} m, a_max = {s['a_max']} m/s^2, {s['mc_time']:g} s simulated per encounter (no early "
-            "termination). Vehicle 0 heads for a crossing point 12.5-20 m ahead; vehicle 1 crosses its path at a uniform "
-            "angle in [0, 180] deg (either side) with a lateral offset of up to 6 m, also 12.5-20 m from the crossing point; "
-            "speeds uniform in 0.5-4 m/s. Starts closer than d_min + 3 m or inside the avoid set grown by the sampled-data "
-            "margin + 0.5 m are re-drawn. Nominal controllers per encounter, uniformly: both GoalSeeker (goals mirrored on "
-            "the far side of the crossing), both Pursuer, or GoalSeeker + Pursuer. Violations are pair-steps with the "
-            "sampled distance < d_min; law `two-vehicle` with the sampled-data margin.",
-            "",
-            "| alpha mode | encounters | steps each | start separation (m) | violations | encounters with violation | min separation (m) | encounters with shield active | intervention rate | result |",
-            "|---|---|---|---|---|---|---|---|---|---|",
-        ]
-        for mode in ("single", "cooperative"):
-            r = data["monte_carlo"].get(mode)
-            incomplete = _incomplete_row(f"| {mode} |", r, 8)
-            if incomplete:
-                lines.append(incomplete)
-            else:
-                lines.append(f"| {mode} | {r['encounters']} | {r['steps']} | {r['start_separation_min']:.1f}-{r['start_separation_max']:.1f} | "
-                             f"{r['violations']} | {r['encounters_with_violation']} | {r['min_separation']:.4f} | {r['active_encounters']} | "
-                             f"{100 * r['intervention_rate']:.2f} % | {'PASS' if r['pass'] else '**FAIL**'} |")
-        lines += ["", "By nominal controller:", "", "| alpha mode | controllers | encounters | violations | min separation (m) | shield active |", "|---|---|---|---|---|---|"]
-        for mode in ("single", "cooperative"):
-            r = data["monte_carlo"].get(mode)
-            if r and r.get("status") != "error":
-                for name, k in r["by_controller"].items():
-                    lines.append(f"| {mode} | {name} | {k['encounters']} | {k['violations']} | {_fmt(k['min_separation'], 4)} | {k['active']} |")
-        lines.append("")
-    else:
-        lines += ["Not run.", ""]
-
-    # 3
-    lines += ["## 3. Scenario table", ""]
-    plan = data["table"]["plan"]
-    rows = data["table"]["rows"]
-    if plan:
-        fine = s["t_sim_fine"] != s["t_sim"] and any(d < 0.05 for d in s["dts"])
-        lines += [
-            f"One episode per row, reset seed {s['seed']}. Fixed simulated time T_sim = {s['t_sim']:g} s per row"
-            + (f", **except dt = 0.01 rows, cut to T_sim = {s['t_sim_fine']:g} s** to fit the compute budget "
-               "(from timings of the first rollouts, the full 120 s table was estimated at ~26 min with 2 jobs on this loaded "
-               "2-core machine, beyond the session's time limit; the suite as run took the runtime above). The shorter episode "
-               "also lowers those rows' goal shares and changes their deadlock counts, so compare dt = 0.01 goal figures "
-               "with care" if fine else "")
-            + "; an episode ends earlier only when every vehicle has reached its goal (`terminate_on_all_goals`). "
-            f"dt in {{{', '.join(f'{d:g}' for d in s['dts'])}}} s; d_min = 2 m, a_max = 1.7 m/s^2 (scenario defaults). "
-            "Nominal: GoalSeeker (saturated PD to the goal) or Pursuer (every vehicle running Pursuer: full acceleration at "
-            "its nearest neighbour). Shield options are the laws' defaults (two-vehicle: alpha_mode single, sampled-data "
-            "margin; many-vehicle: combination \"paper\").",
-            "",
-            "**Definitions.**",
-            "",
-            "- *violations*: pair-steps (unordered pairs) with sampled centre distance < d_min, over the whole episode.",
-            "- *min separation*: smallest pair distance at any sample, start included (m).",
-            "- *intervention rate*: share of agent-steps in which the shield overrode the nominal input.",
-            "- *mean correction*: mean |applied - proposed| over all agent-steps (m/s^2).",
-            "- *goals reached*: share of vehicles that came within 0.5 m of their goal at some sample.",
-            "- *deadlocked vehicles* (train/rollout.py): vehicles that did not reach their goal and moved less than 1 m over "
-            "the last 10 s of the episode (only counted in episodes at least 10 s long): stuck, not merely slow.",
-            f"- *goal target* {100 * GOAL_TARGET:.0f} %: meaningful only for scenarios with distinct goals (crossing, random, "
-            "antipodal, line); rings and converging_ring send every vehicle to the same point. Robust GoalSeeker rows below "
-            "it on crossing/random/antipodal are marked \"below target\"; line rows are shown but not marked. Pursuer rows "
-            "do not seek goals, so their goal share is not a target.",
-            "- A robust row with violations > 0 is marked **FAIL**.",
-            "",
-        ]
-        summaries = law_summaries(data)
-        lines += ["**Summary per law** (over all rows the law was run on):", "",
-                  "| law | rows run / planned | total violations | rows with violations | worst min separation (m) |", "|---|---|---|---|---|"]
-        for law in s["laws"]:
-            sm = summaries[law]
-            planned = sum(c["law"] == law and c["status"] == "todo" for c in plan)
-            if sm["rows"]:
-                lines.append(f"| {law} | {sm['rows']} / {planned} | {sm['violations']} | {sm['rows_with_violations']} | {sm['worst_min_separation']:.3f} |")
-            else:
-                lines.append(f"| {law} | 0 / {planned} | — | — | — |")
-        lines.append("")
-        header = ("| law | scenario | N | dt (s) | nominal | violations | min separation (m) | intervention rate | "
-                  "mean correction (m/s^2) | goals reached | deadlocked vehicles | steps | note |")
-        for law in s["laws"]:
-            cells = [c for c in plan if c["law"] == law]
-            lines += [f"### law `{law}`", "", header, "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-            shown_na = set()
-            for c in cells:
-                base = f"| {law} | {c['scenario']} | {c['n_agents']} |"
-                if c["status"] == "n/a":
-                    if c["row"] not in shown_na:
-                        shown_na.add(c["row"])
-                        lines.append(base + " all | both | n/a — law defined for N=2 only | | | | | | | |")
-                    continue
-                r = rows.get(c["key"])
-                lead = base + f" {c['dt']:g} | {NOMINAL_NAMES[c['nominal']]} |"
-                incomplete = _incomplete_row(lead, r, 7, not_run="not run (interrupted)")
-                if incomplete:
-                    lines.append(incomplete)
-                    continue
-                notes = []
-                if c["t_sim"] != s["t_sim"]:
-                    notes.append(f"T_sim {c['t_sim']:g} s")
-                viol = str(r["violations"])
-                if law == "robust" and r["violations"] > 0:
-                    viol = f"**FAIL {r['violations']}**"
-                    notes.append("**FAIL**")
-                if (law == "robust" and c["nominal"] == "goal" and c["scenario"] in GOAL_TARGET_SCENARIOS
-                        and r["goals_reached"] < GOAL_TARGET):
-                    notes.append("below target")
-                lines.append(lead + f" {viol} | {r['min_separation']:.3f} | {100 * r['intervention_rate']:.2f} % | "
-                             f"{r['mean_correction']:.4f} | {100 * r['goals_reached']:.1f} % | {r['deadlocked']} | {r['steps']} | "
-                             f"{'; '.join(notes)} |")
-            lines.append("")
-    else:
-        lines += ["Not run.", ""]
-
-    # 4
-    lines += ["## 4. Compute speed", ""]
-    bench = data.get("bench")
-    if bench:
-        load = bench["load_before"][0]
-        cores = meta["cpu_count"] or 1
-        loaded = load > 0.5
-        lines += [
-            f"`train.bench.bench_shield(law, sizes={tuple(bench['sizes'])}, steps={bench['steps']})`: wall time of one "
-            "`filter_accelerations` call for ALL N vehicles of the `random` scenario, states from a GoalSeeker episode under "
-            "the same law (one process). *Replay*: the recorded states timed again afterwards in "
-            f"{bench.get('repeats', 1)} passes (one where calls take over 5 ms), each state's fastest call, then the median "
-            "or mean over states. *In loop*: the one call made during the episode, between environment steps, with colder caches; "
-            "on this shared machine it is the noisier figure. Per-vehicle = replay median / N. The paper's Table I is per "
-            "vehicle, Matlab on one core of a 2.16 GHz Core Duo (NOTES.md section 7); the paper's decentralized law runs on "
-            "each vehicle, ours computes all vehicles in one vectorised call, so per-vehicle figures are not like for like.",
-            "",
-            f"Machine load: load average {load:.2f} before and {bench['load_after'][0]:.2f} after the benchmark on {cores} cores"
-            + (" — above 0.5, so the machine was busy in the minute before (the 1-minute load average also counts "
-               "processes that had just finished); the times may be pessimistic." if loaded else "."),
-            "",
-            "| law | N | replay: ms per step (median) | replay: mean | in loop: median | ms per vehicle | overriding vehicles (mean) | paper Table I: ms per vehicle |",
-            "|---|---|---|---|---|---|---|---|",
-        ]
-        for law in ("two-vehicle", "many-vehicle", "robust"):
-            for r in bench.get(law, []):
-                paper = PAPER_TABLE_I.get(law, {}).get(r["n_agents"])
-                lines.append(f"| {law} | {r['n_agents']} | {r['median_ms']:.3f} | {r['mean_ms']:.3f} | "
-                             f"{_fmt(r.get('in_loop_median_ms'))} | {r['per_vehicle_ms']:.4f} | "
-                             f"{r['mean_active']:.1f} | {_fmt(paper, 2) if paper is not None else '—'} |")
-        lines.append("")
-    else:
-        lines += ["Not run.", ""]
-    return "\n".join(lines) + "\n"
+def build_parser() -> argparse.ArgumentParser:
+    """The command line, generated from :class:`ValidateArgs` by :mod:`train.cli`."""
+    return cli.build_parser(ValidateArgs, prog="ca-validate", description=__doc__,
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="ca-validate", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--out", default="docs", help="output folder for validation.md and validation.json")
-    parser.add_argument("--quick", action="store_true", help="tiny sizes (for tests)")
-    parser.add_argument("--jobs", type=int, default=2, help="worker processes over rows")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--report-only", action="store_true", help="rebuild validation.md from validation.json")
-    parser.add_argument("--sections", type=int, nargs="+", default=[1, 2, 3, 4], choices=[1, 2, 3, 4])
-    parser.add_argument("--rows", nargs="+", choices=[r[0] for r in ROWS], help="table rows to run (default: all)")
-    parser.add_argument("--laws", nargs="+", choices=list(LAWS), help="laws of the table (default: all)")
-    parser.add_argument("--dts", type=float, nargs="+", help="control periods of the table")
-    parser.add_argument("--t-sim", type=float, help="simulated time per table row, s")
-    parser.add_argument("--t-sim-fine", type=float, help="simulated time of dt < 0.05 rows, s")
-    parser.add_argument("--no-progress", action="store_true")
-    args = parser.parse_args(argv)
+    parser = build_parser()
+    args = cli.parse_into(parser, ValidateArgs, argv)
     out = Path(args.out)
     if args.report_only:
         path = out / "validation.json"
         if not path.is_file():
             parser.error(f"no {path} to rebuild the report from")
+        from train.validation_report import render_markdown
+
         (out / "validation.md").write_text(render_markdown(json.loads(path.read_text())))
         print(f"wrote {out / 'validation.md'}")
         return 0
-    if args.jobs < 1:
-        parser.error("--jobs must be >= 1")
-    data = run_suite(out, args.quick, args.jobs, args.seed, args.sections, args.rows, args.laws, args.dts,
-                     args.t_sim, args.t_sim_fine, progress=not args.no_progress)
+    data = run_suite(out, args.quick, args.jobs, args.seed, args.sections, args.rows, args.shield, args.dts,
+                     args.t_sim, args.t_sim_fine, progress=args.progress)
+    from train.validation_report import law_summaries
+
     for law, sm in law_summaries(data).items():
         if sm["rows"]:
             print(f"{law}: {sm['violations']} violations over {sm['rows']} rows, {sm['rows_with_violations']} rows with "

@@ -10,7 +10,9 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from ca_env.config import EnvConfig
-from ca_env.core import OBSERVATION_LIMIT, PhysicalState, StepOutput, SwarmCore
+from ca_env.core import PhysicalState, SwarmCore
+from ca_env.episode import EpisodeTally, Transition, shielded_step
+from ca_env.observation import observation_bounds
 
 
 def make_config(config: EnvConfig | None = None, **overrides: Any) -> EnvConfig:
@@ -22,11 +24,8 @@ def make_config(config: EnvConfig | None = None, **overrides: Any) -> EnvConfig:
 
 
 def observation_space_for(config: EnvConfig) -> spaces.Box:
-    """One agent's observation space (layout: :class:`SwarmEnv`), shared by every adapter."""
-    low = np.full(config.observation_size, -OBSERVATION_LIMIT, dtype=np.float32)
-    high = -low
-    low[8::5] = 0.0
-    high[8::5] = 1.0
+    """One agent's observation space (layout: :mod:`ca_env.observation`), shared by every adapter."""
+    low, high = observation_bounds(config.neighbors_observed)
     return spaces.Box(low, high, dtype=np.float32)
 
 
@@ -49,20 +48,9 @@ class SwarmEnv(ParallelEnv):
     axis). NaN/inf, a wrong shape or an unknown agent raise ``ValueError``. An agent
     missing from the action dict coasts (zero acceleration) for that step.
 
-    **Observation** ``Box((4 + 5K,), float32)``, independent of N
-    (``P = position_scale``, ``V = velocity_scale``, ``K = neighbors_observed``):
-
-    | index | content | unit |
-    |---|---|---|
-    | 0:2 | goal minus own position | / P |
-    | 2:4 | own velocity | / V |
-    | 4+5k : 6+5k | position of k-th nearest neighbour minus own | / P |
-    | 6+5k : 8+5k | velocity of k-th nearest neighbour minus own | / V |
-    | 8+5k | 1.0 if neighbour slot k is valid, else 0.0 | - |
-
-    Neighbours are sorted nearest first; slots beyond N - 1 or beyond
-    ``sensing_radius`` are all zeros, mask included. Entries are clipped to
-    ``+-OBSERVATION_LIMIT`` (100, i.e. 1 km at the default scale); masks lie in [0, 1].
+    **Observation** ``Box((4 + 5K,), float32)``, independent of N: own goal offset and
+    velocity, then the K nearest neighbours' relative positions and velocities with a
+    validity mask; the layout table is in :mod:`ca_env.observation`.
 
     **Reward** per agent and step: ``reward_progress * (decrease of goal distance, m)
     + reward_goal * [goal first reached] - penalty_separation * cost
@@ -70,7 +58,15 @@ class SwarmEnv(ParallelEnv):
 
     **Infos** per agent: ``cost`` (1.0 when closer than ``d_min`` to any other vehicle,
     the Safety-Gymnasium convention), ``min_separation`` (m), ``goal_distance`` (m),
-    ``reached`` (bool) and ``acceleration`` (applied, m/s^2).
+    ``reached`` (bool) and ``acceleration`` (applied, m/s^2). On the last step of an
+    episode, ``episode``: that episode's metrics (:func:`ca_env.episode.episode_metrics`).
+    When a shield filters the step (:meth:`step` with ``shield``, as
+    :class:`shield.ShieldWrapper` does) also ``shield``: ``active``, ``proposed``,
+    ``applied``, ``correction`` and ``threats``, plus on the last step ``episode`` with the
+    agent's ``active_steps``, ``steps``, ``intervention_rate`` and ``mean_correction``.
+
+    **State** ``state()`` ``(6 N,)`` float32: positions, velocities and goals of every
+    vehicle, one row of six per vehicle; ``state_space`` bounds it.
 
     Args:
         config: an :class:`EnvConfig`; keyword ``overrides`` replace its fields.
@@ -88,7 +84,11 @@ class SwarmEnv(ParallelEnv):
         self._trail: list[np.ndarray] = []
         self._renderer = None
         self._overlay = None
+        self._tally: EpisodeTally | None = None
+        self.last_transition: Transition | None = None
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.config.dt))}
+        limit = np.finfo(np.float32).max
+        self.state_space = spaces.Box(-limit, limit, shape=(6 * self.config.n_agents,), dtype=np.float32)
 
     @functools.lru_cache(maxsize=None)
     def observation_space(self, agent: str) -> spaces.Box:
@@ -103,14 +103,12 @@ class SwarmEnv(ParallelEnv):
         self.agents = list(self.possible_agents)
         self._trail = [self.core.positions[0].copy()]
         self._overlay = None
+        self._tally = EpisodeTally(self.core)
+        self.last_transition = None
         observations = self.core.observe()[0]
-        infos = self._infos(
-            cost=np.zeros(self.config.n_agents),
-            min_separation=self.core._distances[0].min(axis=-1),
-            goal_distance=self.core.goal_distance[0],
-            reached=self.core.reached[0],
-            accelerations=np.zeros((self.config.n_agents, 2)),
-        )
+        core = self.core
+        infos = self._infos(np.zeros(self.config.n_agents), core.distances[0].min(axis=-1), core.goal_distance[0],
+                            core.reached[0], np.zeros((self.config.n_agents, 2)))
         return {agent: observations[i] for agent, i in self._index.items()}, infos
 
     def actions_to_array(self, actions: dict[str, Any]) -> np.ndarray:
@@ -136,34 +134,49 @@ class SwarmEnv(ParallelEnv):
             array[self._index[agent]] = value
         return array
 
-    def step(self, actions: dict[str, Any]):
+    def step(self, actions: dict[str, Any], shield=None):
+        """One step; ``shield`` (a shield callable, :mod:`ca_env.episode`) filters the actions.
+
+        Both cases go through :func:`ca_env.episode.shielded_step`, the path every batched
+        caller uses.
+        """
         if not self.agents:
             raise RuntimeError("step() called on a finished episode; call reset() first")
-        commanded = self.core.commanded_accelerations(self.actions_to_array(actions)[None])
-        output = self.core.step(commanded)
+        transition = shielded_step(self.core, self.actions_to_array(actions)[None], shield)
+        output = transition.output
+        self.last_transition = transition
+        self._tally.add(transition, output.rewards)
         self._trail.append(self.core.positions[0].copy())
         done = bool(output.terminated[0] or output.truncated[0])
         observations = output.observations[0]
         agents = self.agents
+        infos = self._infos(output.cost[0], output.min_separation[0], output.goal_distance[0], output.reached[0],
+                            output.accelerations[0])
+        episode = self._tally.finish([0])[0][0] if done else None
+        for agent in agents:
+            i = self._index[agent]
+            if episode is not None:
+                infos[agent]["episode"] = {k: v for k, v in episode.items() if not k.startswith("agent_")}
+            if shield is not None:
+                report = transition.shield_info(0, i)
+                if episode is not None:
+                    steps = episode["steps"]
+                    report["episode"] = {
+                        "active_steps": episode["agent_active_steps"][i], "steps": steps,
+                        "intervention_rate": episode["agent_intervention_rate"][i],
+                        "mean_correction": episode["agent_mean_correction"][i],
+                    }
+                infos[agent]["shield"] = report
         result = (
             {a: observations[self._index[a]] for a in agents},
             {a: float(output.rewards[0, self._index[a]]) for a in agents},
             {a: bool(output.terminated[0]) for a in agents},
             {a: bool(output.truncated[0]) for a in agents},
-            self._step_infos(output),
+            infos,
         )
         if done:
             self.agents = []
         return result
-
-    def _step_infos(self, output: StepOutput) -> dict[str, dict[str, Any]]:
-        return self._infos(
-            cost=output.cost[0],
-            min_separation=output.min_separation[0],
-            goal_distance=output.goal_distance[0],
-            reached=output.reached[0],
-            accelerations=output.accelerations[0],
-        )
 
     def _infos(self, cost, min_separation, goal_distance, reached, accelerations) -> dict[str, dict[str, Any]]:
         return {
@@ -185,18 +198,26 @@ class SwarmEnv(ParallelEnv):
         return self.core.physical_state(0)
 
     def set_render_overlay(self, overlay: Any) -> None:
-        """Extra drawing for the next frames (used by the shield to show avoid sets)."""
+        """Extra drawing for the next frames (an :class:`ca_env.rendering.AvoidSetOverlay`).
+
+        By default frames show what the shield did in the last step: the vehicles it
+        overrode and the avoid regions it tested.
+        """
         self._overlay = overlay
 
     def render(self):
         if self.render_mode is None:
             return None
-        from ca_env.rendering import Renderer
+        from ca_env.rendering import Renderer, overlay_of
 
         if self._renderer is None:
             self._renderer = Renderer(self.config, human=self.render_mode == "human")
+        overlay = self._overlay
+        if overlay is None and self.last_transition is not None and self.last_transition.regions is not None:
+            transition = self.last_transition
+            overlay = overlay_of(transition.active[0], transition.regions.select(0))
         frame = self._renderer.draw(
-            self.physical_state(), np.asarray(self._trail[-40:]), overlay=self._overlay, time=float(self.core.steps[0]) * self.config.dt
+            self.physical_state(), np.asarray(self._trail[-40:]), overlay=overlay, time=float(self.core.steps[0]) * self.config.dt
         )
         return frame if self.render_mode == "rgb_array" else None
 

@@ -1,0 +1,327 @@
+"""The one stepping path: a batch of swarms through a shield, episode metrics, and recording.
+
+Every caller that moves vehicles goes through :func:`shielded_step`: the PettingZoo env
+(with or without :class:`shield.ShieldWrapper`), the SB3 adapter, evaluation rollouts,
+the validation Monte Carlo and the recorded episodes that GIFs and plots are drawn from.
+:class:`EpisodeTally` accumulates every episode metric for all of them, and
+:func:`episode_metrics` is the one place where those metrics are defined.
+
+A *shield* is any callable ``shield(positions, velocities, nominal, a_max) -> result``
+on ``(B, N, 2)`` arrays (``a_max`` ``(B, N)``) whose result has ``accelerations``,
+``active``, ``threats``, ``nominal`` and ``correction`` (and optionally ``regions``), as
+:class:`shield.Shield` does. This module imports nothing from the shield package: the
+shield is passed in.
+
+Metric definitions (all counted from the vehicles' actual sampled positions):
+
+* ``violations``: pair-steps with centre distance < ``d_min`` (unordered pairs).
+* ``violations_per_1000_agent_steps``: ``1000 * violations / agent_steps``.
+* ``episodes_with_violation``: share of episodes with at least one violation.
+* ``min_separation``: smallest pair distance seen at any step (m), start included.
+* ``goals_reached``: share of vehicles that came within ``goal_tolerance`` of their goal.
+* ``mean_time_to_goal``: mean first-arrival time over the vehicles that arrived (s).
+* ``mean_return``: per-agent episode return (shaped reward minus any intervention
+  penalty), averaged over agents and episodes.
+* ``intervention_rate``: share of agent-steps in which the shield overrode the policy.
+* ``mean_correction``: mean ``|applied - proposed|`` over all agent-steps (m/s^2).
+* ``deadlocked``: vehicles that did not reach their goal and whose position moved less
+  than ``deadlock_distance`` over the last ``deadlock_window`` seconds of the episode
+  (only counted in episodes at least that long): stuck, not merely slow.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from ca_env.core import StepOutput, SwarmCore
+from ca_env.dynamics import pairwise_distances
+
+#: Default deadlock test (see the module docstring): window, s, and distance, m.
+DEADLOCK_WINDOW = 10.0
+DEADLOCK_DISTANCE = 1.0
+
+
+@dataclass(frozen=True)
+class Transition:
+    """One step of ``B`` swarms of ``N`` vehicles through :func:`shielded_step`.
+
+    Attributes:
+        output: what the core returned (observations, rewards, safety signals).
+        proposed: ``(B, N, 2)`` the policy's accelerations on the ``a_max`` disk, m/s^2.
+        applied: ``(B, N, 2)`` the accelerations the vehicles flew, m/s^2.
+        active: ``(B, N)`` bool, where the shield overrode the proposal.
+        threats: ``(B, N)`` int, neighbours whose avoid set the vehicle is in.
+        correction: ``(B, N)`` ``|applied - proposed|``, m/s^2.
+        regions: the avoid regions the shield tested (``select(copy) -> (outlines, pairs)``),
+            or None.
+    """
+
+    output: StepOutput
+    proposed: np.ndarray
+    applied: np.ndarray
+    active: np.ndarray
+    threats: np.ndarray
+    correction: np.ndarray
+    regions: Any = None
+
+    def shield_info(self, b: int, i: int) -> dict[str, Any]:
+        """The per-agent shield report of copy ``b``, vehicle ``i`` (the ``info["shield"]`` schema)."""
+        return {
+            "active": bool(self.active[b, i]),
+            "proposed": self.proposed[b, i],
+            "applied": self.applied[b, i],
+            "correction": float(self.correction[b, i]),
+            "threats": int(self.threats[b, i]),
+        }
+
+
+def shielded_step(core: SwarmCore, actions: np.ndarray, shield: Callable | None = None) -> Transition:
+    """Advance every copy of ``core`` by one step, the policy's actions filtered by ``shield``.
+
+    Args:
+        core: the batched simulation; it is stepped in place.
+        actions: ``(B, N, 2)`` normalised actions (``a_max * action``, projected onto the disk).
+        shield: a shield callable (module docstring) or None for none.
+
+    Returns:
+        The :class:`Transition`.
+    """
+    proposed = core.commanded_accelerations(actions)
+    if shield is None:
+        shape = proposed.shape[:-1]
+        output = core.step(proposed)
+        return Transition(output, proposed, proposed, np.zeros(shape, dtype=bool), np.zeros(shape, dtype=np.int64),
+                          np.zeros(shape))
+    result = shield(core.positions, core.velocities, proposed, core.a_max)
+    output = core.step(result.accelerations)
+    return Transition(output, result.nominal, result.accelerations, np.asarray(result.active, dtype=bool),
+                      np.asarray(result.threats), np.asarray(result.correction, dtype=float),
+                      getattr(result, "regions", None))
+
+
+def episode_metrics(
+    *, steps: np.ndarray, returns: np.ndarray, violations: np.ndarray, min_separation: np.ndarray,
+    arrival_step: np.ndarray, active_steps: np.ndarray, correction_sum: np.ndarray, deadlocked: np.ndarray,
+    dt: float,
+) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """Every episode metric (module docstring), per episode and over all of them.
+
+    Args:
+        steps: ``(E,)`` episode lengths.
+        returns: ``(E, N)`` per-agent returns.
+        violations: ``(E,)`` violating pair-steps.
+        min_separation: ``(E,)`` m.
+        arrival_step: ``(E, N)`` first step at the goal, ``-1`` if never.
+        active_steps: ``(E, N)`` steps the shield overrode each agent.
+        correction_sum: ``(E, N)`` summed correction, m/s^2.
+        deadlocked: ``(E, N)`` bool.
+        dt: control period, s.
+
+    Returns:
+        ``(episodes, summary)``: one dict per episode (``steps``, ``violations``,
+        ``violations_per_1000_agent_steps``, ``min_separation``, ``goals_reached``,
+        ``mean_time_to_goal``, ``mean_return``, ``intervention_rate``, ``mean_correction``,
+        ``deadlocked``, and per agent ``agent_active_steps``, ``agent_intervention_rate``,
+        ``agent_mean_correction``), and the summary over all episodes (the same figures,
+        plus ``episodes``, ``n_agents``, ``agent_steps`` and ``episodes_with_violation``).
+    """
+    e, n = returns.shape
+    reached = arrival_step >= 0
+    agent_steps = steps[:, None] * np.ones((1, n))
+    episode_agent_steps = np.maximum(agent_steps.sum(axis=-1), 1.0)
+    times = arrival_step * dt
+    per_agent_steps = np.maximum(steps, 1)[:, None]
+    episodes = [
+        {
+            "steps": int(steps[k]),
+            "violations": int(violations[k]),
+            "violations_per_1000_agent_steps": 1000.0 * float(violations[k]) / float(episode_agent_steps[k]),
+            "min_separation": float(min_separation[k]),
+            "goals_reached": float(reached[k].mean()),
+            "mean_time_to_goal": float(times[k][reached[k]].mean()) if reached[k].any() else None,
+            "mean_return": float(returns[k].mean()),
+            "intervention_rate": float(active_steps[k].sum() / episode_agent_steps[k]),
+            "mean_correction": float(correction_sum[k].sum() / episode_agent_steps[k]),
+            "deadlocked": int(deadlocked[k].sum()),
+            "agent_active_steps": active_steps[k].astype(int).tolist(),
+            "agent_intervention_rate": (active_steps[k] / per_agent_steps[k]).tolist(),
+            "agent_mean_correction": (correction_sum[k] / per_agent_steps[k]).tolist(),
+        }
+        for k in range(e)
+    ]
+    total_agent_steps = max(float(agent_steps.sum()), 1.0)
+    summary = {
+        "episodes": e,
+        "n_agents": n,
+        "agent_steps": int(agent_steps.sum()),
+        "violations": int(violations.sum()),
+        "violations_per_1000_agent_steps": 1000.0 * float(violations.sum()) / total_agent_steps,
+        "episodes_with_violation": float(np.mean(violations > 0)),
+        "min_separation": float(min_separation.min()),
+        "goals_reached": float(reached.mean()),
+        "mean_time_to_goal": float(times[reached].mean()) if reached.any() else None,
+        "mean_return": float(returns.mean()),
+        "intervention_rate": float(active_steps.sum() / total_agent_steps),
+        "mean_correction": float(correction_sum.sum() / total_agent_steps),
+        "deadlocked": int(deadlocked.sum()),
+    }
+    return episodes, summary
+
+
+class EpisodeTally:
+    """Running per-copy accumulators of the episode metrics for ``B`` swarms.
+
+    Call :meth:`start` when copies begin an episode, :meth:`add` after every step, and
+    :meth:`finish` when copies end one; :meth:`finish` returns what
+    :func:`episode_metrics` computes.
+
+    Args:
+        core: the batched simulation whose episodes are measured.
+        deadlock_window, deadlock_distance: the deadlock test (module docstring), s and m.
+    """
+
+    def __init__(self, core: SwarmCore, deadlock_window: float = DEADLOCK_WINDOW,
+                 deadlock_distance: float = DEADLOCK_DISTANCE):
+        b, n = core.batch_size, core.config.n_agents
+        self.core = core
+        self.dt = core.config.dt
+        self.window = max(1, int(round(deadlock_window / self.dt)))
+        self.deadlock_distance = deadlock_distance
+        self.steps = np.zeros(b, dtype=np.int64)
+        self.returns = np.zeros((b, n))
+        self.violations = np.zeros(b, dtype=np.int64)
+        self.min_separation = np.full(b, np.inf)
+        self.arrival_step = np.full((b, n), -1, dtype=np.int64)
+        self.active_steps = np.zeros((b, n), dtype=np.int64)
+        self.correction_sum = np.zeros((b, n))
+        # Positions of the last `window` + 1 samples of each copy, for the deadlock test.
+        self.trail = np.zeros((self.window + 1, b, n, 2))
+        self.start(np.arange(b))
+
+    def start(self, index: np.ndarray) -> None:
+        """Begin episodes in the copies ``index``, from the core's current (reset) state."""
+        index = np.asarray(index, dtype=np.int64)
+        core = self.core
+        self.steps[index] = 0
+        self.returns[index] = 0.0
+        self.violations[index] = 0
+        n = core.config.n_agents
+        self.min_separation[index] = core.distances[index].min(axis=(-2, -1)) if n > 1 else np.inf
+        self.arrival_step[index] = np.where(core.reached[index], 0, -1)
+        self.active_steps[index] = 0
+        self.correction_sum[index] = 0.0
+        self.trail[0, index] = core.positions[index]
+
+    def add(self, transition: Transition, rewards: np.ndarray, alive: np.ndarray | None = None) -> None:
+        """Count one step; ``rewards`` ``(B, N)`` as credited (penalties included), ``alive`` ``(B,)``
+        masks copies whose episode already ended (they are not counted)."""
+        output = transition.output
+        alive = np.ones(self.steps.shape, dtype=bool) if alive is None else alive
+        live = alive[:, None]
+        self.steps += alive
+        self.returns += live * rewards
+        self.violations += alive * output.violating_pairs
+        self.active_steps += live & transition.active
+        self.correction_sum += live * transition.correction
+        self.arrival_step = np.where((self.arrival_step < 0) & output.reached & live, self.steps[:, None],
+                                     self.arrival_step)
+        self.min_separation = np.where(alive, np.minimum(self.min_separation, output.min_separation.min(axis=-1)),
+                                       self.min_separation)
+        rows = np.flatnonzero(alive)
+        self.trail[self.steps[rows] % (self.window + 1), rows] = self.core.positions[rows]
+
+    def finish(self, index: np.ndarray) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+        """:func:`episode_metrics` of the copies ``index`` (their episodes end now)."""
+        index = np.asarray(index, dtype=np.int64)
+        steps = self.steps[index]
+        # Deadlock: displacement over the last `window` steps of each copy's own episode.
+        start = np.clip(steps - self.window, 0, None) % (self.window + 1)
+        end = steps % (self.window + 1)
+        displacement = np.linalg.norm(self.trail[end, index] - self.trail[start, index], axis=-1)
+        reached = self.arrival_step[index] >= 0
+        deadlocked = (steps >= self.window)[:, None] & ~reached & (displacement < self.deadlock_distance)
+        return episode_metrics(
+            steps=steps, returns=self.returns[index], violations=self.violations[index],
+            min_separation=self.min_separation[index], arrival_step=self.arrival_step[index],
+            active_steps=self.active_steps[index], correction_sum=self.correction_sum[index], deadlocked=deadlocked,
+            dt=self.dt,
+        )
+
+
+@dataclass
+class EpisodeRecord:
+    """A recorded batch of episodes, the source of every GIF and separation plot.
+
+    Attributes:
+        dt: control period, s.
+        d_min: minimum separation, m.
+        positions: ``(T + 1, B, N, 2)`` m, sample 0 the start.
+        velocities: ``(T + 1, B, N, 2)`` m/s.
+        goals: ``(B, N, 2)`` m.
+        active: ``(T, B, N)`` bool, the shield's overrides in the step from sample t to t + 1.
+        threats: ``(T, B, N)`` int.
+        regions: ``{copy: [(outlines, pairs) per step]}`` for the copies asked for, the
+            regions the shield tested in each step (empty lists without a shield).
+        steps: ``(B,)`` each copy's own episode length (samples beyond it are not part of it).
+        law: the shield's name, or None.
+    """
+
+    dt: float
+    d_min: float
+    positions: np.ndarray
+    velocities: np.ndarray
+    goals: np.ndarray
+    active: np.ndarray
+    threats: np.ndarray
+    regions: dict[int, list] = field(default_factory=dict)
+    steps: np.ndarray | None = None
+    law: str | None = None
+
+    def pair_distances(self, copy: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """``(times (T+1,), distances (T+1, P))`` of copy ``copy``'s own episode, pairs ``i < j`` row-major."""
+        length = int(self.steps[copy]) if self.steps is not None else self.positions.shape[0] - 1
+        history = self.positions[: length + 1, copy]
+        i, j = np.triu_indices(history.shape[1], k=1)
+        return np.arange(length + 1) * self.dt, pairwise_distances(history)[:, i, j]
+
+
+class EpisodeRecorder:
+    """Collects an :class:`EpisodeRecord` from the transitions of one batch of episodes.
+
+    Args:
+        core: the batched simulation, already reset.
+        region_copies: copies whose avoid regions are kept (drawing them costs memory).
+        law: the shield's name, for titles.
+    """
+
+    def __init__(self, core: SwarmCore, region_copies: Sequence[int] = (0,), law: str | None = None):
+        self.core = core
+        self.law = law
+        self.positions = [core.positions.copy()]
+        self.velocities = [core.velocities.copy()]
+        self.goals = core.goals.copy()
+        self.active: list[np.ndarray] = []
+        self.threats: list[np.ndarray] = []
+        self.regions: dict[int, list] = {int(c): [] for c in region_copies}
+
+    def add(self, transition: Transition) -> None:
+        self.positions.append(self.core.positions.copy())
+        self.velocities.append(self.core.velocities.copy())
+        self.active.append(transition.active.copy())
+        self.threats.append(np.asarray(transition.threats).copy())
+        for copy, steps in self.regions.items():
+            empty = ([], np.zeros((0, 2), dtype=np.int64))
+            steps.append(empty if transition.regions is None else transition.regions.select(copy))
+
+    def record(self, steps: np.ndarray | None = None) -> EpisodeRecord:
+        config = self.core.config
+        n, b = config.n_agents, self.core.batch_size
+        stack = lambda items, shape: np.stack(items) if items else np.zeros((0,) + shape)  # noqa: E731
+        return EpisodeRecord(
+            dt=config.dt, d_min=config.d_min, positions=np.stack(self.positions), velocities=np.stack(self.velocities),
+            goals=self.goals, active=stack(self.active, (b, n)).astype(bool), threats=stack(self.threats, (b, n)),
+            regions=self.regions, steps=None if steps is None else np.asarray(steps).copy(), law=self.law,
+        )

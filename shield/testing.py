@@ -1,0 +1,106 @@
+"""Reference implementations for tests and validation (not used by any shield law).
+
+Like ``pettingzoo.test``, this module ships with the package so that tests, the validation
+report (``train/validate.py``) and users can check the laws against an independent oracle:
+
+* :func:`min_distance_constant_acceleration`: the exact closest approach of a relative
+  trajectory under constant acceleration (closed form over the roots of a cubic);
+* :func:`brute_force_max_min_distance`: the best closest approach over *all* constant-direction
+  relative accelerations of magnitude ``alpha``, by a dense angular grid plus refinement;
+* :func:`brute_force_in_avoid_set`: the two-vehicle avoid set by that brute force. By eq. (13)
+  the optimal evasion has a constant direction, so this is exact up to the grid resolution
+  (docs/paper-notes.md section 2).
+
+They are slow (hundreds of trajectories per state) and meant for a few thousand states.
+Conventions as in :mod:`shield.two_vehicle`: batch axes in front, planar vectors on the last
+axis, relative quantities ``x_j - x_i``; m, m/s, m/s^2, rad.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from shield.geometry import EPS, norm
+
+__all__ = ["brute_force_in_avoid_set", "brute_force_max_min_distance", "min_distance_constant_acceleration"]
+
+
+def _f(x) -> np.ndarray:
+    return np.asarray(x, dtype=float)
+
+
+def min_distance_constant_acceleration(relative_position, relative_velocity, acceleration, horizon=None):
+    """Exact ``min_{0 <= t <= horizon} |p + v t + a t^2 / 2|`` (horizon None: ``t >= 0``).
+
+    Candidates: ``t = 0``, the horizon, the real parts of the roots of the cubic
+    ``d/dt |r|^2 / 2 = |a|^2/2 t^3 + 3/2 (v.a) t^2 + (|v|^2 + p.a) t + p.v`` (companion-matrix
+    eigenvalues, batched) and the zero-acceleration stationary time ``-p.v/|v|^2``, all
+    clipped to ``[0, horizon]``. Every candidate is a feasible time, and the minimiser is one
+    of them, so the min over candidates is exact.
+
+    Args:
+        relative_position, relative_velocity, acceleration: ``(..., 2)``, broadcastable (m, m/s,
+            m/s^2). horizon: s, scalar or ``(...)``, or None.
+
+    Returns:
+        ``(...)`` minimum distance, m.
+    """
+    p, v, a = np.broadcast_arrays(_f(relative_position), _f(relative_velocity), _f(acceleration))
+    dot = lambda u, w: np.sum(u * w, axis=-1)  # noqa: E731
+    aa, va, vv, pa, pv = dot(a, a), dot(v, a), dot(v, v), dot(p, a), dot(p, v)
+    has_a = aa > EPS**2
+    lead = np.where(has_a, 0.5 * aa, 1.0)
+    coef = np.stack([1.5 * va, vv + pa, pv], axis=-1) / lead[..., None]  # monic t^3 + c2 t^2 + c1 t + c0
+    coef = np.where(has_a[..., None], coef, 0.0)
+    companion = np.zeros(p.shape[:-1] + (3, 3))
+    companion[..., 0, :] = -coef
+    companion[..., 1, 0] = companion[..., 2, 1] = 1.0
+    roots = np.linalg.eigvals(companion).real if companion.size else np.zeros(p.shape[:-1] + (3,))
+    t_lin = -pv / np.where(vv > EPS**2, vv, 1.0)
+    t_max = np.inf if horizon is None else np.broadcast_to(_f(horizon), aa.shape)[..., None]
+    t_end = np.zeros_like(aa) if horizon is None else np.broadcast_to(_f(horizon), aa.shape)
+    t = np.concatenate([roots, t_lin[..., None], t_end[..., None], np.zeros_like(aa)[..., None]], axis=-1)
+    t = np.clip(np.nan_to_num(t, nan=0.0, posinf=0.0, neginf=0.0), 0.0, t_max)[..., None]
+    r = p[..., None, :] + v[..., None, :] * t + 0.5 * a[..., None, :] * t * t
+    return norm(r).min(axis=-1)
+
+
+def brute_force_max_min_distance(relative_position, relative_velocity, alpha, n_directions: int = 720,
+                                 refine_iterations: int = 40) -> np.ndarray:
+    """``max_theta min_{t>=0} |p(t)|`` over constant relative accelerations ``alpha (cos, sin)``.
+
+    Dense grid of ``n_directions`` angles, then golden-section refinement within one grid
+    step of the best angle. Validation only. Shapes: ``(..., 2)`` inputs -> ``(...)`` m.
+    """
+    p, v = np.broadcast_arrays(_f(relative_position), _f(relative_velocity))
+    alpha = np.broadcast_to(_f(alpha), p.shape[:-1])
+
+    def value(theta):  # theta (..., m) -> (..., m)
+        acc = alpha[..., None, None] * np.stack([np.cos(theta), np.sin(theta)], axis=-1)
+        return min_distance_constant_acceleration(p[..., None, :], v[..., None, :], acc)
+
+    step = 2.0 * np.pi / n_directions
+    grid = value(np.broadcast_to(np.arange(n_directions) * step, p.shape[:-1] + (n_directions,)))
+    best = np.take_along_axis(grid, grid.argmax(axis=-1)[..., None], -1)[..., 0]
+    centre = grid.argmax(axis=-1) * step
+    g = (np.sqrt(5.0) - 1.0) / 2.0
+    lo, hi = centre - step, centre + step
+    c, d = hi - g * (hi - lo), lo + g * (hi - lo)
+    fc, fd = value(c[..., None])[..., 0], value(d[..., None])[..., 0]
+    for _ in range(refine_iterations):
+        left = fc > fd  # maximum in [lo, d]
+        hi, lo = np.where(left, d, hi), np.where(left, lo, c)
+        new = np.where(left, hi - g * (hi - lo), lo + g * (hi - lo))
+        f_new = value(new[..., None])[..., 0]
+        c, d, fc, fd = (np.where(left, new, d), np.where(left, c, new),
+                        np.where(left, f_new, fd), np.where(left, fc, f_new))
+    return np.maximum(best, np.maximum(fc, fd))
+
+
+def brute_force_in_avoid_set(relative_position, relative_velocity, d_min, alpha, n_directions: int = 720):
+    """Reference avoid-set test: True iff no constant-direction relative acceleration of magnitude
+    ``alpha`` keeps ``min_{t>=0} |p(t)| >= d_min`` (exact by eq. (13), docs/paper-notes.md section 2).
+
+    Shapes: ``(..., 2)`` inputs, ``d_min``/``alpha`` broadcast -> ``(...)`` bool. Validation only.
+    """
+    return brute_force_max_min_distance(relative_position, relative_velocity, alpha, n_directions) < _f(d_min)

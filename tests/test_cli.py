@@ -1,0 +1,253 @@
+"""train/cli.py: one mechanism for all five commands; the shared flags mean the same everywhere."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import pytest
+
+from ca_env import EnvConfig
+from shield import LAWS
+from train import bench, cli, compare, validate
+from train import evaluate as ev
+from train import train as tr
+
+
+def _validate_args(argv):
+    return cli.parse_into(validate.build_parser(), validate.ValidateArgs, argv)
+
+
+def _bench(sub):
+    return lambda argv: cli.parse_into(bench.build_parser(), bench.SUBCOMMANDS, [sub, *argv])
+
+
+#: command -> argv -> parsed arguments dataclass
+PARSE = {
+    "ca-eval": ev.parse_args,
+    "ca-train": tr.parse_args,
+    "ca-compare": compare.parse_args,
+    "ca-validate": _validate_args,
+    "ca-bench core": _bench("core"),
+    "ca-bench shield": _bench("shield"),
+}
+MAINS = {"ca-eval": ev.main, "ca-train": tr.main, "ca-compare": compare.main, "ca-validate": validate.main,
+         "ca-bench": bench.main}
+
+
+def exits_2(parse, argv, capsys) -> str:
+    with pytest.raises(SystemExit) as error:
+        parse(argv)
+    assert error.value.code == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    assert len([line for line in err.splitlines() if "error:" in line]) == 1
+    return err
+
+
+# --- the shared flags ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("command", list(PARSE))
+def test_seed_is_the_first_seed_everywhere(command, capsys):
+    assert PARSE[command]([]).seed == 0
+    assert PARSE[command](["--seed", "3"]).seed == 3
+    assert "--seed" in exits_2(PARSE[command], ["--seed", "-1"], capsys)
+    assert "--seed" in exits_2(PARSE[command], ["--seed", "x"], capsys)
+
+
+def test_seeds_is_a_count_from_seed():
+    assert ev.parse_args(["--seed", "3", "--seeds", "2"]).seeds == [3, 4]
+    assert compare.parse_args(["--seed", "3", "--seeds", "2"]).settings()["seeds"] == [3, 4]
+    assert ev.parse_args([]).seeds == [0, 1, 2, 3, 4]
+    assert compare.parse_args([]).settings()["seeds"] == [0]  # the quick preset
+    assert compare.parse_args(["--preset", "standard", "--seed", "5"]).settings()["seeds"] == [5, 6, 7]
+    assert cli.seed_list(3, 2) == [3, 4]
+
+
+@pytest.mark.parametrize("command", ["ca-eval", "ca-compare"])
+def test_bad_seed_counts_exit_2(command, capsys):
+    for value in ("0", "-2", "two"):
+        assert "--seeds" in exits_2(PARSE[command], ["--seeds", value], capsys)
+
+
+@pytest.mark.parametrize("command, default", [("ca-train", [4, 6, 8]), ("ca-bench shield", [2, 8, 32, 64, 100, 200, 1000])])
+def test_n_agents_is_a_list_where_several_make_sense(command, default, capsys):
+    parse = PARSE[command]
+    assert parse([]).n_agents == default
+    assert parse(["--n-agents", "4,6"]).n_agents == [4, 6]
+    assert parse(["--n-agents", "4", "6"]).n_agents == [4, 6]
+    assert parse(["--n-agents", "5"]).n_agents == [5]
+    for bad in ("4,x", "0", "4,,6"):
+        assert "--n-agents" in exits_2(parse, ["--n-agents", bad], capsys)
+
+
+@pytest.mark.parametrize("command, default", [("ca-eval", EnvConfig().n_agents), ("ca-bench core", 8)])
+def test_n_agents_is_one_value_where_a_command_takes_one_n(command, default, capsys):
+    parse = PARSE[command]
+    n = (lambda args: args.config.n_agents) if command == "ca-eval" else (lambda args: args.n_agents)
+    assert n(parse([])) == default
+    assert n(parse(["--n-agents", "4"])) == 4
+    err = exits_2(parse, ["--n-agents", "4,6"], capsys)
+    assert "--n-agents" in err and "exactly one value" in err
+    assert "--n-agents" in exits_2(parse, ["--n-agents", "x"], capsys)
+    assert "--n-agents" in exits_2(parse, ["--n-agents", "0"], capsys)
+
+
+def test_shield_is_the_law_everywhere(capsys):
+    assert ev.parse_args(["--shield", "robust"]).shield == "robust"
+    assert tr.parse_args(["--shield", "robust"]).shield == "robust"
+    assert _validate_args(["--shield", "robust,none"]).shield == ["robust", "none"]
+    assert _validate_args([]).shield is None  # all laws
+    assert PARSE["ca-bench shield"](["--shield", "robust,many-vehicle"]).shield == ["robust", "many-vehicle"]
+    assert PARSE["ca-bench shield"]([]).shield == ["robust"]
+    for command in ("ca-eval", "ca-train", "ca-validate", "ca-bench shield"):
+        assert "--shield" in exits_2(PARSE[command], ["--shield", "magic"], capsys)
+    assert "--shield" in exits_2(tr.parse_args, ["--shield", "two-vehicle"], capsys)  # TRAIN_LAWS only
+    assert "--shield" in exits_2(PARSE["ca-bench shield"], ["--shield", "none"], capsys)
+    assert set(tr.TRAIN_LAWS) <= set(LAWS)
+
+
+@pytest.mark.parametrize("command", ["ca-compare", "ca-validate"])
+def test_jobs_and_out(command, capsys):
+    parse = PARSE[command]
+    args = parse(["--jobs", "3", "--out", "somewhere"])
+    assert (args.jobs, args.out) == (3, "somewhere")
+    assert parse([]).jobs == 2
+    assert "--jobs" in exits_2(parse, ["--jobs", "0"], capsys)
+
+
+def test_out_is_the_run_folder_of_ca_train():
+    assert tr.parse_args(["--out", "runs/a"]).run_dir == "runs/a"
+    assert tr.parse_args(["--run-dir", "runs/b"]).run_dir == "runs/b"  # old spelling
+    assert tr.parse_args([]).run_dir == "runs/ppo"
+
+
+@pytest.mark.parametrize("command", ["ca-eval", "ca-train", "ca-compare", "ca-validate"])
+def test_progress_flags(command):
+    parse = PARSE[command]
+    assert parse([]).progress is True
+    assert parse(["--no-progress"]).progress is False
+    assert parse(["--no-progress", "--progress"]).progress is True
+
+
+# --- help, aliases, errors ----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("argv", [[name, "--help"] for name in MAINS] + [["ca-bench", "core", "--help"],
+                                                                          ["ca-bench", "shield", "--help"]])
+def test_every_help_works(argv, capsys):
+    with pytest.raises(SystemExit) as error:
+        MAINS[argv[0]](argv[1:])
+    assert error.value.code == 0
+    out = capsys.readouterr().out
+    assert out.startswith("usage: " + " ".join(a for a in argv[:-1]))
+
+
+def test_old_spellings_still_work():
+    assert ev.parse_args(["--episodes", "2", "--seed", "3"]).seeds == [3, 4]
+    assert tr.parse_args(["--run-dir", "x"]).run_dir == "x"
+    assert _validate_args(["--laws", "robust", "none"]).shield == ["robust", "none"]
+    args = PARSE["ca-bench shield"](["--law", "many-vehicle", "--sizes", "2", "8"])
+    assert (args.shield, args.n_agents) == (["many-vehicle"], [2, 8])
+    # the old nargs="+" lists still take space-separated values
+    args = _validate_args(["--sections", "1", "3", "--rows", "crossing2", "line6", "--dts", "0.05", "0.1"])
+    assert (args.sections, args.rows, args.dts) == ([1, 3], ["crossing2", "line6"], [0.05, 0.1])
+    assert PARSE["ca-bench core"](["--batch", "1", "64"]).batch == [1, 64]
+
+
+@pytest.mark.parametrize("command", list(cli.RENAMED_FLAGS))
+def test_renamed_flags_are_hidden_and_listed(command, capsys):
+    parser = bench.build_parser().subcommand_parsers["shield"] if command == "ca-bench shield" else \
+        {"ca-eval": ev.build_parser, "ca-train": tr.build_parser, "ca-validate": validate.build_parser}[command]()
+    usage = parser.format_usage()
+    for old, new in cli.RENAMED_FLAGS[command].items():
+        assert old + " " not in usage and new in usage
+        assert f"{old} -> {new}" in parser.format_help().replace("\n", " ")
+
+
+@pytest.mark.parametrize(
+    "command, argv, flag",
+    [
+        ("ca-eval", ["--d-min", "0"], "--d-min"),
+        ("ca-eval", ["--episodes", "0"], "--episodes"),
+        ("ca-train", ["--timesteps", "0"], "--timesteps"),
+        ("ca-train", ["--n-agents", "1"], "--n-agents"),  # TrainArgs.validate: N >= 2
+        ("ca-train", ["--intervention-penalty", "0.5"], "--intervention-penalty"),
+        ("ca-compare", ["--timesteps", "0"], "--timesteps"),
+        ("ca-compare", ["--preset", "huge"], "--preset"),
+        ("ca-validate", ["--sections", "5"], "--sections"),
+        ("ca-validate", ["--rows", "nowhere"], "--rows"),
+        ("ca-validate", ["--dts", "x"], "--dts"),
+        ("ca-validate", ["--laws", "magic"], "--laws"),
+        ("ca-bench core", ["--seconds", "0"], "--seconds"),
+        ("ca-bench core", ["--batch", "0"], "--batch"),
+        ("ca-bench shield", ["--steps", "0"], "--steps"),
+        ("ca-bench shield", ["--sizes", "0"], "--sizes"),
+    ],
+)
+def test_bad_values_exit_2_naming_the_flag(command, argv, flag, capsys):
+    assert flag in exits_2(PARSE[command], argv, capsys)
+
+
+def test_validate_report_only_without_json_exits_2(tmp_path, capsys):
+    err = exits_2(validate.main, ["--report-only", "--out", str(tmp_path)], capsys)
+    assert "validation.json" in err
+
+
+def test_bench_needs_a_subcommand(capsys):
+    exits_2(bench.main, [], capsys)
+
+
+# --- the mechanism ------------------------------------------------------------------------------
+
+
+def test_every_env_config_field_is_a_flag_with_its_metadata_help():
+    parser = ev.build_parser()
+    helps = {option: action.help for action in parser._actions for option in action.option_strings}
+    for f in dataclasses.fields(EnvConfig):
+        assert f.metadata.get("help"), f"EnvConfig.{f.name} has no help metadata"
+        if f.name not in ev.SKIPPED_CONFIG_FIELDS:
+            assert helps[cli.flag_name(f.name)].startswith(f.metadata["help"].replace("%", "%%")), f.name
+
+
+def test_fields_generate_flags_from_metadata_and_annotations():
+    @dataclass
+    class Args:
+        count: int = cli.arg(3, help="a count")
+        scale: float | None = cli.arg(None, help="a scale")
+        fast: bool = cli.arg(False, help="go fast")
+        sizes: list[int] = cli.list_arg([1, 2], item=int, help="sizes")
+        name: str = cli.arg("a", flag="--label", choices=("a", "b"), help="a name")
+        shield: str = cli.shield_arg()
+        nested: dict = dataclasses.field(default_factory=dict)  # no help: not a flag
+
+    parser = cli.build_parser(Args, prog="demo")
+    assert cli.parse_into(parser, Args, []) == Args()
+    args = cli.parse_into(parser, Args, ["--count", "4", "--scale", "none", "--fast", "--sizes", "5,6", "--label", "b",
+                                         "--shield", "robust"])
+    assert (args.count, args.scale, args.fast, args.sizes, args.name, args.shield) == (4, None, True, [5, 6], "b", "robust")
+    assert cli.parse_into(parser, Args, ["--scale", "2.5", "--no-fast"]).scale == 2.5
+    assert "--nested" not in parser.format_help()
+    assert cli.field_flag(Args, "name") == "--label"
+
+
+def test_subcommands_and_validate(capsys):
+    @dataclass
+    class One:
+        x: int = cli.arg(1, help="x")
+
+        def validate(self):
+            if self.x > 9:
+                raise ValueError("argument --x: must be <= 9")
+
+    @dataclass
+    class Two:
+        y: str = cli.arg("b", help="y")
+
+    spec = {"one": (One, "first"), "two": (Two, "second")}
+    parser = cli.build_parser(spec, prog="demo")
+    assert cli.parse_into(parser, spec, ["one", "--x", "5"]) == One(5)
+    assert cli.parse_into(parser, spec, ["two"]) == Two()
+    err = exits_2(lambda argv: cli.parse_into(parser, spec, argv), ["one", "--x", "10"], capsys)
+    assert "demo one: error: argument --x: must be <= 9" in err

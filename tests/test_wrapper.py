@@ -1,0 +1,141 @@
+"""ShieldWrapper: PettingZoo conformance, its infos, and the same trajectory as the batched path."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from pettingzoo.test import parallel_api_test, state_test
+
+import ca_env
+from agents import GoalSeeker, Pursuer
+from ca_env import EnvConfig
+from ca_env.sb3 import SwarmVecEnv
+from shield import Shield, ShieldWrapper
+from train.rollout import rollout
+
+SHIELD_KEYS = {"active", "proposed", "applied", "correction", "threats"}
+LAW_SCENES = [("robust", "antipodal", 6), ("many-vehicle", "antipodal", 6), ("two-vehicle", "crossing", 2)]
+
+
+@pytest.mark.parametrize("law, scenario, n", LAW_SCENES)
+def test_parallel_api_on_the_wrapped_env(law, scenario, n):
+    env = ShieldWrapper(ca_env.parallel_env(scenario=scenario, n_agents=n, max_steps=40), law)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        parallel_api_test(env, num_cycles=60)
+
+
+def test_state_space_and_state_test():
+    config = EnvConfig(scenario="antipodal", n_agents=4, max_steps=30)
+    parallel = ca_env.parallel_env(config)
+    assert parallel.state_space.shape == (24,)
+    state_test(ca_env.env(config), ca_env.parallel_env(config), num_cycles=20)
+    parallel.reset(seed=0)
+    assert parallel.state_space.contains(parallel.state())
+
+
+@pytest.mark.parametrize("law, scenario, n", LAW_SCENES)
+def test_shield_infos(law, scenario, n):
+    env = ShieldWrapper(ca_env.parallel_env(scenario=scenario, n_agents=n, max_steps=120), law)
+    observations, _ = env.reset(seed=2)
+    policy = Pursuer()  # aims every vehicle at its neighbour: the shield must act
+    a_max = env.unwrapped.physical_state().a_max
+    active_steps = np.zeros(n, dtype=int)
+    steps = 0
+    overridden = False
+    while env.agents:
+        observations, _, _, _, infos = env.step(policy.act(observations))
+        steps += 1
+        for agent, info in infos.items():
+            i = env.unwrapped.possible_agents.index(agent)
+            report = info["shield"]
+            assert SHIELD_KEYS <= set(report)
+            assert isinstance(report["active"], bool) and isinstance(report["threats"], int)
+            assert report["proposed"].shape == report["applied"].shape == (2,)
+            assert np.linalg.norm(report["applied"]) <= a_max[i] * (1 + 1e-9)
+            assert report["correction"] == pytest.approx(np.linalg.norm(report["applied"] - report["proposed"]))
+            np.testing.assert_allclose(info["acceleration"], report["applied"], atol=1e-12)
+            if not report["active"]:
+                np.testing.assert_array_equal(report["applied"], report["proposed"])
+            active_steps[i] += report["active"]
+            overridden |= report["active"]
+    assert overridden
+    for agent, info in infos.items():
+        i = env.unwrapped.possible_agents.index(agent)
+        episode = info["shield"]["episode"]
+        assert episode["steps"] == steps and episode["active_steps"] == active_steps[i]
+        assert episode["intervention_rate"] == pytest.approx(active_steps[i] / steps)
+        assert info["episode"]["steps"] == steps
+        assert info["episode"]["intervention_rate"] == pytest.approx(active_steps.sum() / (steps * n))
+
+
+@pytest.mark.parametrize("law", ["robust", "many-vehicle"])
+def test_wrapper_flies_exactly_the_batched_trajectory(law):
+    config = EnvConfig(scenario="antipodal", n_agents=6, max_steps=200)
+    policy = GoalSeeker.for_config(config)
+    batched = rollout(config, policy, [7], law=law, record=True)
+    env = ShieldWrapper(ca_env.parallel_env(config), law)
+    observations, _ = env.reset(seed=7)
+    agents = list(env.unwrapped.possible_agents)
+    positions = [env.unwrapped.physical_state().positions]
+    active = []
+    while env.agents:
+        # the same float64 actions the batched path computes from the same observations
+        actions = policy.act_array(np.stack([observations[a] for a in agents]))
+        observations, _, _, _, infos = env.step({a: actions[k] for k, a in enumerate(agents)})
+        positions.append(env.unwrapped.physical_state().positions)
+        active.append([infos[a]["shield"]["active"] for a in agents])
+    steps = batched.episodes[0]["steps"]
+    assert len(positions) == steps + 1
+    np.testing.assert_array_equal(np.stack(positions), batched.record.positions[: steps + 1, 0])
+    np.testing.assert_array_equal(np.array(active), batched.record.active[:steps, 0])
+    assert batched.record.active[:steps, 0].any()
+
+
+def test_vecenv_shield_info_has_the_wrapper_schema():
+    config = EnvConfig(scenario="antipodal", n_agents=4, max_steps=50)
+    vec = SwarmVecEnv(config, n_envs=2, seed=0, shield=Shield.for_config("robust", config))
+    vec.reset()
+    _, _, _, rows = vec.step(np.zeros((8, 2), dtype=np.float32))
+    env = ShieldWrapper(ca_env.parallel_env(config), "robust")
+    env.reset(seed=0)
+    _, _, _, _, infos = env.step({a: np.zeros(2, dtype=np.float32) for a in env.agents})
+    wrapper_report = infos["quad_0"]["shield"]
+    for row in rows:
+        assert set(row["shield"]) == set(wrapper_report) == SHIELD_KEYS
+        for key in SHIELD_KEYS:
+            assert type(row["shield"][key]) is type(wrapper_report[key]) or (
+                isinstance(row["shield"][key], np.ndarray) and isinstance(wrapper_report[key], np.ndarray))
+
+
+def test_render_shows_the_robust_corridors():
+    config = EnvConfig(scenario="antipodal", n_agents=4, max_steps=400, render_mode="rgb_array",
+                       scenario_params={"radius": 6.0})
+    env = ShieldWrapper(ca_env.parallel_env(config), "robust")
+    observations, _ = env.reset(seed=0)
+    policy = GoalSeeker.for_config(config)
+    base = env.unwrapped
+    for _ in range(400):
+        env.step(policy.act(observations))
+        transition = base.last_transition
+        if transition.threats[0].any():
+            break
+    outlines, pairs = transition.regions.select(0)
+    assert len(outlines) == int(np.count_nonzero(transition.threats[0])) and len(pairs) > 0
+    assert isinstance(env.render(), np.ndarray)
+    env.close()
+
+
+def test_wrapper_errors():
+    with pytest.raises(ValueError, match="unknown shield law"):
+        ShieldWrapper(ca_env.parallel_env(scenario="antipodal", n_agents=4), "bogus")
+    with pytest.raises(ValueError, match="combination"):
+        ShieldWrapper(ca_env.parallel_env(scenario="antipodal", n_agents=4), "many-vehicle", combination="x")
+    with pytest.raises(ValueError, match="unexpected keyword"):
+        ShieldWrapper(ca_env.parallel_env(scenario="antipodal", n_agents=4), "robust", no_such_option=1)
+    from pettingzoo.utils import BaseParallelWrapper
+
+    with pytest.raises(ValueError, match="directly"):
+        ShieldWrapper(BaseParallelWrapper(ca_env.parallel_env(scenario="antipodal", n_agents=4)), "robust")
