@@ -139,6 +139,7 @@ class SwarmVecEnv(VecEnv):
         self._t_start = time.time()
         self._renderer = None
         self._trail: deque[np.ndarray] = deque(maxlen=40)
+        self._last_transition = None
         if seed is not None:
             self.seed(int(seed))
 
@@ -212,6 +213,7 @@ class SwarmVecEnv(VecEnv):
         self._actions = None
         self._started = True
         self._trail.clear()
+        self._last_transition = None
         if self.render_mode is not None:
             self._trail.append(self.core.positions[0].copy())
         return self.core.observe().reshape(self.num_envs, -1)
@@ -294,6 +296,7 @@ class SwarmVecEnv(VecEnv):
                     self.reset_infos[row] = {}
 
         if self.render_mode is not None:
+            self._last_transition = None if done_copies[0] else transition
             if done_copies[0]:
                 self._trail.clear()
             self._trail.append(core.positions[0].copy())
@@ -332,15 +335,19 @@ class SwarmVecEnv(VecEnv):
         if self.render_mode is None:
             return None
         try:
-            from ca_env.rendering import Renderer
+            from ca_env.rendering import Renderer, overlay_of
         except ImportError:
             warnings.warn("ca_env.rendering is not available; SwarmVecEnv.render() returns None", stacklevel=3)
             return None
         if self._renderer is None:
             self._renderer = Renderer(self.config, human=self.render_mode == "human")
         trail = np.asarray(self._trail) if self._trail else self.core.positions[:1].copy()
+        overlay = None
+        last = self._last_transition
+        if last is not None and last.regions is not None:  # what the shield did in copy 0's last step
+            overlay = overlay_of(last.active[0], last.regions.select(0))
         frame = self._renderer.draw(
-            self.core.physical_state(0), trail, overlay=None, time=float(self.core.steps[0]) * self.config.dt
+            self.core.physical_state(0), trail, overlay=overlay, time=float(self.core.steps[0]) * self.config.dt
         )
         return frame if self.render_mode == "rgb_array" else None
 

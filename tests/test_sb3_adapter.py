@@ -356,6 +356,24 @@ def test_render_rgb_array_draws_copy_0():
     env.close()
 
 
+def test_render_shows_the_shield_of_copy_0():
+    config = small_config(scenario="antipodal", n_agents=4, max_steps=400, render_mode="rgb_array",
+                          scenario_params={"radius": 5.0})
+    env = SwarmVecEnv(config, n_envs=1, seed=0, shield=Shield.for_config("robust", config))
+    observations = env.reset()
+    plain = env.render()
+    toward_goal = observations[:, 0:2] / np.linalg.norm(observations[:, 0:2], axis=-1, keepdims=True)
+    for _ in range(100):
+        _, _, _, infos = env.step(toward_goal.astype(np.float32))
+        if any(info["shield"]["active"] for info in infos):
+            break
+    assert any(info["shield"]["active"] for info in infos)
+    frame = env.render()
+    red = lambda f: np.count_nonzero((f[..., 0] > 180) & (f[..., 1] < 80) & (f[..., 2] < 80))  # noqa: E731
+    assert red(frame) > red(plain)
+    env.close()
+
+
 # --- shield and intervention penalty --------------------------------------------------------------
 
 

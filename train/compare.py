@@ -26,7 +26,7 @@ a results folder. Reads top to bottom:
     }
     STAT = {"mean": float | null, "ci95": float | null, "values": [float | null]}  (one value per seed)
 
-Metrics are those of :mod:`train.rollout`: goals_reached, mean_time_to_goal (s),
+Metrics are those of :func:`ca_env.episode.episode_metrics`: goals_reached, mean_time_to_goal (s),
 mean_return, violations_per_1000_agent_steps, episodes_with_violation, min_separation (m),
 intervention_rate, mean_correction (m/s^2), deadlocked.
 """

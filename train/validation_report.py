@@ -103,7 +103,7 @@ def render_markdown(data: dict[str, Any]) -> str:
     if data["monte_carlo"]:
         lines += [
             f"{s['mc_encounters']} random encounters per alpha mode, run as one batch of `SwarmCore` (scenario `crossing`, "
-            f"N = 2, batch size = encounters) with per-encounter initial states written after `reset()`. dt = {s['mc_dt']} s, "
+            f"N = 2, batch size = encounters) with per-encounter initial states given to `reset` as per-copy options, through `train.rollout.rollout`. dt = {s['mc_dt']} s, "
             f"d_min = {s['d_min']} m, a_max = {s['a_max']} m/s^2, {s['mc_time']:g} s simulated per encounter (no early "
             "termination). Vehicle 0 heads for a crossing point 12.5-20 m ahead; vehicle 1 crosses its path at a uniform "
             "angle in [0, 180] deg (either side) with a lateral offset of up to 6 m, also 12.5-20 m from the crossing point; "
