@@ -1,8 +1,17 @@
-"""Environment configuration: one frozen, validated dataclass."""
+"""Environment configuration: one frozen, validated dataclass, and the checks every boundary shares.
+
+The model's magnitude bounds (:data:`POSITION_LIMIT`, :data:`VELOCITY_LIMIT`,
+:data:`NOMINAL_LIMIT`, :data:`A_MAX_RANGE`, :data:`DT_RANGE`, :data:`D_MIN_RANGE`) are
+checked where values enter: here, in reset options and scenario starts
+(:mod:`ca_env.core`, :mod:`ca_env.scenarios`) and in :func:`shield.filter_accelerations`.
+:class:`Range`, :class:`Flag` and :class:`OneOf` declare an accepted value once, so that
+the check and its error message come from the same place.
+"""
 
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any, Mapping, Sequence
 
@@ -11,16 +20,185 @@ import numpy as np
 from ca_env.observation import observation_size
 
 RENDER_MODES = (None, "rgb_array", "human")
+START_CHECKS = ("error", "warn", "off")
+
+# Magnitude bounds. Every law's arithmetic is a low-degree polynomial or ratio of these
+# quantities (v^2 / a, a dt^2, v / dt, |p| / window in the robust law's sweep keys), so
+# within them no intermediate value comes near float overflow (1.8e308: the largest are
+# the sweep keys, below 1e40 per batch row); outside them a law can overflow (|v| ~ 1e154
+# squares to inf) and return NaN or raise from deep inside numpy. The bounds are far
+# beyond any quadrotor: a d_min of 1000 km or a speed of 1000 km/s is a unit error.
+POSITION_LIMIT = 1e9  #: m, each coordinate of a position or goal
+VELOCITY_LIMIT = 1e6  #: m/s, each coordinate of a velocity
+NOMINAL_LIMIT = 1e9  #: m/s^2, each coordinate of a nominal acceleration (projected onto a_max before use)
+A_MAX_RANGE = (1e-6, 1e6)  #: m/s^2, closed interval for every a_max
+DT_RANGE = (1e-6, 1e3)  #: s, closed interval for the control period
+D_MIN_RANGE = (0.0, 1e6)  #: m, d_min in (0, 1e6]
 
 
-def _positive(name: str, value: float) -> None:
-    if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0):
-        raise ValueError(f"EnvConfig.{name} must be a finite number > 0, got {value!r}")
+def is_real(value: Any) -> bool:
+    """Whether ``value`` is a real number: a Python or numpy int or float, not a bool (nor complex, str, None)."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
 
 
-def _non_negative(name: str, value: float) -> None:
-    if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value >= 0):
-        raise ValueError(f"EnvConfig.{name} must be a finite number >= 0, got {value!r}")
+def is_integer(value: Any) -> bool:
+    """Whether ``value`` is a Python or numpy integer, not a bool."""
+    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+
+
+def _number(x: float) -> str:
+    if math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    return f"{x:g}".replace("e+0", "e").replace("e+", "e").replace("e-0", "e-")
+
+
+@dataclass(frozen=True)
+class Range:
+    """Accepted values: real numbers (or integers) in an interval, optionally also ``None``.
+
+    Attributes:
+        low, high: the interval's ends (either may be infinite).
+        low_open, high_open: whether that end is excluded; a closed infinite end accepts
+            ``inf`` itself (``sensing_radius``). NaN is never accepted.
+        integer: accept integers only (Python or numpy, not bool).
+        none: when set, ``None`` is also accepted and this text says what it means.
+        unit: shown after the interval in messages.
+    """
+
+    low: float = -math.inf
+    high: float = math.inf
+    low_open: bool = True
+    high_open: bool = True
+    integer: bool = False
+    none: str | None = None
+    unit: str = ""
+
+    def describe(self) -> str:
+        """The accepted values, in words, for error messages and docs."""
+        if self.integer:
+            if self.high == math.inf:
+                text = f"an integer >= {_number(self.low)}" if self.low > -math.inf else "an integer"
+            else:
+                text = f"an integer in [{_number(self.low)}, {_number(self.high)}]"
+        else:
+            left = "(" if self.low_open else "["
+            right = ")" if self.high_open else "]"
+            finite = self.low_open and self.high_open and self.low == -math.inf and self.high == math.inf
+            text = "a finite number" if finite else f"a number in {left}{_number(self.low)}, {_number(self.high)}{right}"
+        if self.unit:
+            text += f" {self.unit}"
+        return f"None ({self.none}) or {text}" if self.none is not None else text
+
+    def accepts(self, value: Any) -> bool:
+        if value is None:
+            return self.none is not None
+        if not (is_integer(value) if self.integer else is_real(value)):
+            return False
+        if self.integer:
+            x = int(value)  # compared exactly, however large
+        else:
+            try:
+                x = float(value)
+            except (OverflowError, ValueError):  # an int beyond float's range
+                return False
+            if math.isnan(x):
+                return False
+        above = x > self.low if self.low_open else x >= self.low
+        below = x < self.high if self.high_open else x <= self.high
+        return above and below
+
+    def check(self, where: str, value: Any) -> Any:
+        """``value`` as ``int``/``float`` (or None); ``ValueError`` naming ``where`` and the range otherwise."""
+        if not self.accepts(value):
+            raise ValueError(f"{where} must be {self.describe()}, got {value!r}")
+        return None if value is None else int(value) if self.integer else float(value)
+
+
+@dataclass(frozen=True)
+class Flag:
+    """Accepted values: ``True`` or ``False`` (numpy's bool too), nothing else."""
+
+    def describe(self) -> str:
+        return "a bool (True or False)"
+
+    def accepts(self, value: Any) -> bool:
+        return isinstance(value, (bool, np.bool_))
+
+    def check(self, where: str, value: Any) -> bool:
+        if not self.accepts(value):
+            raise ValueError(f"{where} must be {self.describe()}, got {value!r}")
+        return bool(value)
+
+
+@dataclass(frozen=True)
+class OneOf:
+    """Accepted values: one of ``choices`` (compared with ``==``, by type too)."""
+
+    choices: tuple
+
+    def describe(self) -> str:
+        return "one of " + ", ".join(repr(c) for c in self.choices)
+
+    def accepts(self, value: Any) -> bool:
+        return any(type(value) is type(c) and value == c for c in self.choices)
+
+    def check(self, where: str, value: Any) -> Any:
+        if not self.accepts(value):
+            raise ValueError(f"{where} must be {self.describe()}, got {value!r}")
+        return value
+
+
+def real_array(where: str, value: Any) -> np.ndarray:
+    """``value`` as a float array; ``ValueError`` naming ``where`` unless it holds real numbers.
+
+    Accepted: anything ``numpy.asarray`` turns into an integer or floating-point array.
+    Refused: bools (``True`` is not a coordinate), complex numbers (the imaginary part
+    would be dropped), strings, objects, and ragged nestings.
+    """
+    try:
+        array = np.asarray(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{where} must be a numeric array, got a ragged or non-numeric {type(value).__name__}") from None
+    if array.dtype.kind not in "iuf":
+        kind = {"b": "bool", "c": "complex"}.get(array.dtype.kind, str(array.dtype))
+        raise ValueError(f"{where} must hold real numbers (int or float), got dtype {kind}")
+    with np.errstate(over="ignore"):  # float128 beyond float64's range becomes inf: reported by within_bound
+        return np.asarray(array, dtype=float)
+
+
+def within_bound(where: str, array: np.ndarray, limit: float, unit: str = "") -> None:
+    """``ValueError`` naming ``where`` unless every value of ``array`` is finite and ``|x| <= limit``."""
+    inside = np.abs(array) <= limit  # False for NaN
+    if not inside.all():
+        if not np.isfinite(array).all():
+            raise ValueError(f"{where} contains NaN or inf")
+        unit = f" {unit}" if unit else ""
+        worst = float(np.abs(array).max())
+        raise ValueError(f"{where} has a coordinate of magnitude {_number(worst)}{unit}, beyond the model's bound of "
+                         f"{_number(limit)}{unit} (ca_env.config explains the bounds)")
+
+
+#: Reward weights: bounded so that a reward (weight times a distance or a count) stays finite.
+_WEIGHT = Range(0.0, 1e6, low_open=False, high_open=False)
+#: Every numeric field of :class:`EnvConfig` but ``a_max`` (a number or a sequence, each
+#: value in :data:`A_MAX_RANGE`), with its accepted values.
+FIELD_RANGES: dict[str, Range] = {
+    "d_min": Range(D_MIN_RANGE[0], D_MIN_RANGE[1], low_open=True, high_open=False, unit="m"),
+    "dt": Range(DT_RANGE[0], DT_RANGE[1], low_open=False, high_open=False, unit="s"),
+    "max_steps": Range(1, math.inf, low_open=False, integer=True),
+    "neighbors_observed": Range(0, math.inf, low_open=False, integer=True),
+    "sensing_radius": Range(0.0, math.inf, low_open=True, high_open=False, none="no limit, stored as inf", unit="m"),
+    "v_max": Range(0.0, math.inf, low_open=True, high_open=True, none="no speed limit", unit="m/s"),
+    "goal_tolerance": Range(0.0, POSITION_LIMIT, low_open=True, high_open=False, unit="m"),
+    "position_scale": Range(0.0, math.inf, low_open=True, high_open=True, unit="m"),
+    "velocity_scale": Range(0.0, math.inf, low_open=True, high_open=True, unit="m/s"),
+    "reward_progress": _WEIGHT,
+    "reward_goal": _WEIGHT,
+    "penalty_separation": _WEIGHT,
+    "penalty_effort": _WEIGHT,
+}
+_A_MAX = Range(A_MAX_RANGE[0], A_MAX_RANGE[1], low_open=False, high_open=False, unit="m/s^2")
+_FLAGS = ("terminate_on_collision", "terminate_on_all_goals")
 
 
 @dataclass(frozen=True)
@@ -50,6 +228,14 @@ class EnvConfig:
         terminate_on_all_goals: end the episode once every vehicle has reached its goal.
         scenario_params: keyword parameters of the scenario builder.
         render_mode: ``None``, ``"rgb_array"`` or ``"human"``.
+        start_check: what a shielded run does when a start breaks the shield law's
+            certified start condition: ``"error"`` (raise), ``"warn"`` or ``"off"``; with
+            warn or off the run's outputs say the safety claim does not apply.
+
+    Every field is checked at construction (``ValueError`` naming the field and the
+    accepted values): numbers must be real numbers (not bools) in their range, the
+    flags real bools, and ``d_min``, ``dt`` and ``a_max`` within the model's bounds
+    (:data:`D_MIN_RANGE`, :data:`DT_RANGE`, :data:`A_MAX_RANGE`).
     """
 
     scenario: str = field(default="random", metadata={"help": "name of a builder in ca_env.SCENARIOS."})
@@ -72,58 +258,52 @@ class EnvConfig:
     terminate_on_all_goals: bool = field(default=True, metadata={"help": "end the episode once every vehicle has reached its goal."})
     scenario_params: Mapping[str, Any] = field(default_factory=dict, metadata={"help": "keyword parameters of the scenario builder."})
     render_mode: str | None = field(default=None, metadata={"help": 'None, "rgb_array" or "human".'})
+    start_check: str = field(default="error", metadata={"help": "what a shielded run does when a start breaks the shield law's certified start condition: raise, warn, or nothing; with warn or off the run's outputs say the safety claim does not apply."})
 
     def __post_init__(self) -> None:
         from ca_env.scenarios import SCENARIOS  # local: scenarios import this module
 
-        if self.scenario not in SCENARIOS:
+        if not isinstance(self.scenario, str) or self.scenario not in SCENARIOS:
             raise ValueError(f"EnvConfig.scenario: unknown scenario {self.scenario!r}; choose one of {sorted(SCENARIOS)}")
         scenario = SCENARIOS[self.scenario]
         if self.n_agents is None:
             object.__setattr__(self, "n_agents", scenario.default_n_agents)
-        if isinstance(self.n_agents, bool) or not isinstance(self.n_agents, (int, np.integer)) or self.n_agents < 1:
+        if not is_integer(self.n_agents) or self.n_agents < 1:
             raise ValueError(f"EnvConfig.n_agents must be an integer >= 1, got {self.n_agents!r}")
         object.__setattr__(self, "n_agents", int(self.n_agents))
-        _positive("d_min", self.d_min)
-        _positive("dt", self.dt)
-        _positive("goal_tolerance", self.goal_tolerance)
-        _positive("position_scale", self.position_scale)
-        _positive("velocity_scale", self.velocity_scale)
         if self.sensing_radius is None:
             object.__setattr__(self, "sensing_radius", math.inf)
-        if not (isinstance(self.sensing_radius, (int, float)) and self.sensing_radius > 0):
-            raise ValueError(f"EnvConfig.sensing_radius must be > 0 (inf allowed), got {self.sensing_radius!r}")
-        if self.v_max is not None:
-            _positive("v_max", self.v_max)
-        if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, (int, np.integer)) or self.max_steps < 1:
-            raise ValueError(f"EnvConfig.max_steps must be an integer >= 1, got {self.max_steps!r}")
-        if (
-            isinstance(self.neighbors_observed, bool)
-            or not isinstance(self.neighbors_observed, (int, np.integer))
-            or self.neighbors_observed < 0
-        ):
-            raise ValueError(f"EnvConfig.neighbors_observed must be an integer >= 0, got {self.neighbors_observed!r}")
-        for name in ("reward_progress", "reward_goal", "penalty_separation", "penalty_effort"):
-            _non_negative(name, getattr(self, name))
-        if isinstance(self.a_max, (int, float)) and not isinstance(self.a_max, bool):
-            _positive("a_max", self.a_max)
-            object.__setattr__(self, "a_max", float(self.a_max))
-        else:
-            try:
-                values = tuple(float(a) for a in self.a_max)
-            except (TypeError, ValueError):
-                raise ValueError(f"EnvConfig.a_max must be a number or a sequence of numbers, got {self.a_max!r}") from None
-            if len(values) != self.n_agents:
-                raise ValueError(f"EnvConfig.a_max has {len(values)} values but n_agents is {self.n_agents}")
-            if not all(math.isfinite(a) and a > 0 for a in values):
-                raise ValueError(f"EnvConfig.a_max values must be finite and > 0, got {values}")
-            object.__setattr__(self, "a_max", values)
-        if self.render_mode not in RENDER_MODES:
+        for name, accepted in FIELD_RANGES.items():
+            object.__setattr__(self, name, accepted.check(f"EnvConfig.{name}", getattr(self, name)))
+        for name in _FLAGS:
+            object.__setattr__(self, name, Flag().check(f"EnvConfig.{name}", getattr(self, name)))
+        object.__setattr__(self, "a_max", self._checked_a_max())
+        if not any(self.render_mode is mode or (isinstance(self.render_mode, str) and self.render_mode == mode)
+                   for mode in RENDER_MODES):
             raise ValueError(f"EnvConfig.render_mode must be one of {RENDER_MODES}, got {self.render_mode!r}")
+        OneOf(START_CHECKS).check("EnvConfig.start_check", self.start_check)
         if not isinstance(self.scenario_params, Mapping):
             raise ValueError(f"EnvConfig.scenario_params must be a dict, got {type(self.scenario_params).__name__}")
         object.__setattr__(self, "scenario_params", dict(self.scenario_params))
         scenario.check(self.n_agents, self.scenario_params)
+
+    def _checked_a_max(self) -> float | tuple[float, ...]:
+        """``a_max`` as a float or a tuple of ``n_agents`` floats, each in :data:`A_MAX_RANGE`."""
+        value = self.a_max
+        if isinstance(value, np.ndarray) and value.ndim == 0:
+            value = value[()]
+        if is_real(value):
+            return _A_MAX.check("EnvConfig.a_max", value)
+        if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, (Sequence, np.ndarray)):
+            raise ValueError(f"EnvConfig.a_max must be a number or a sequence of numbers, got {value!r}")
+        values = list(value)
+        if len(values) != self.n_agents:
+            raise ValueError(f"EnvConfig.a_max has {len(values)} values but n_agents is {self.n_agents}")
+        bad = [(i, a) for i, a in enumerate(values) if not _A_MAX.accepts(a)]
+        if bad:
+            i, a = bad[0]
+            raise ValueError(f"EnvConfig.a_max values must each be {_A_MAX.describe()}, got {a!r} for quad_{i}")
+        return tuple(float(a) for a in values)
 
     @property
     def a_max_array(self) -> np.ndarray:

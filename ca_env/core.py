@@ -12,15 +12,16 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from ca_env.config import EnvConfig
+from ca_env.config import POSITION_LIMIT, VELOCITY_LIMIT, EnvConfig, real_array, within_bound
 from ca_env.dynamics import integrate, nearest_neighbors, pairwise_distances, project_to_disk, separation_summary
 from ca_env.observation import (
     GOAL_OFFSET, OBSERVATION_LIMIT, OWN_VELOCITY, SLOT_MASK, SLOT_POSITION, SLOT_VELOCITY, neighbor_slots,
 )
-from ca_env.scenarios import SCENARIOS
+from ca_env.scenarios import SCENARIOS, check_start
 
 RESET_OPTION_KEYS = ("positions", "velocities", "goals")
 _SINGULAR = {"positions": "position", "velocities": "velocity", "goals": "goal"}
+_OPTION_LIMITS = {"positions": (POSITION_LIMIT, "m"), "velocities": (VELOCITY_LIMIT, "m/s"), "goals": (POSITION_LIMIT, "m")}
 
 
 @dataclass(frozen=True)
@@ -70,18 +71,23 @@ class StepOutput:
 
 
 def _checked_array(name: str, value: Any, n_agents: int, copies: int) -> np.ndarray:
-    """A reset option as ``(copies, N, 2)``: one ``(N, 2)`` start for every copy, or one per copy."""
+    """A reset option as ``(copies, N, 2)``: one ``(N, 2)`` start for every copy, or one per copy.
+
+    Real numbers only (not bools or complex), finite and within the model's bounds
+    (:data:`ca_env.config.POSITION_LIMIT` for positions and goals, ``VELOCITY_LIMIT`` for
+    velocities).
+    """
     expected = f"({n_agents}, 2)" + (f" or ({copies}, {n_agents}, 2)" if copies > 1 else "")
+    where = f"reset options[{name!r}]"
     try:
-        array = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"reset options[{name!r}] must be a numeric array of shape {expected}") from None
+        array = real_array(where, value)
+    except ValueError as error:
+        raise ValueError(f"{error}; expected a numeric array of shape {expected}") from None
     if array.shape == (n_agents, 2):
         array = np.broadcast_to(array, (copies, n_agents, 2))
     elif array.shape != (copies, n_agents, 2):
-        raise ValueError(f"reset options[{name!r}] has shape {array.shape}, expected {expected}")
-    if not np.all(np.isfinite(array)):
-        raise ValueError(f"reset options[{name!r}] contains NaN or inf")
+        raise ValueError(f"{where} has shape {array.shape}, expected {expected}")
+    within_bound(where, array, *_OPTION_LIMITS[name])
     return array
 
 
@@ -134,8 +140,16 @@ class SwarmCore:
                 scenario's: ``(N, 2)`` for every reset copy, or ``(len(indices), N, 2)``
                 with one start per copy. Validated for shape, finiteness and separation.
                 Other keys are ignored, except near-misses of these names, which raise.
+                The scenario's start is checked too (:func:`ca_env.scenarios.check_start`) for
+                what the options do not replace.
+
+        Raises:
+            ValueError: ``options`` not a mapping, a bad option array, or a start that is not
+                finite, beyond the model's bounds, or with vehicles closer than ``d_min``.
         """
         indices = list(range(self.batch_size) if indices is None else indices)
+        if options is not None and not isinstance(options, Mapping):
+            raise ValueError(f"reset options must be a dict (or None), got {type(options).__name__}")
         options = dict(options or {})
         for key in set(options) - set(RESET_OPTION_KEYS):
             # Other keys are left to wrappers (PettingZoo's API test passes one), but a
@@ -161,7 +175,11 @@ class SwarmCore:
         for position, b in enumerate(indices):
             if seeds is not None and seeds[position] is not None:
                 self.rngs[b] = np.random.default_rng(seeds[position])
-            state = self.scenario(n, self.rngs[b], config.d_min, **config.scenario_params)
+            state = self.scenario.sample(n, self.rngs[b], config.d_min, **config.scenario_params)
+            built = [key for key in RESET_OPTION_KEYS if key not in custom]
+            if built:
+                check_start(state, config.d_min, source=self.scenario.describe_call(config.scenario_params, config.d_min),
+                            parts=built)
             self.positions[b] = custom["positions"][position] if "positions" in custom else state.positions
             self.velocities[b] = custom["velocities"][position] if "velocities" in custom else state.velocities
             self.goals[b] = custom["goals"][position] if "goals" in custom else state.goals

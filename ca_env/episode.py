@@ -9,7 +9,9 @@ the validation Monte Carlo and the recorded episodes that GIFs and plots are dra
 A *shield* is any callable ``shield(positions, velocities, nominal, a_max) -> result``
 on ``(B, N, 2)`` arrays (``a_max`` ``(B, N)``) whose result has ``accelerations``,
 ``active``, ``threats``, ``nominal`` and ``correction`` (and optionally ``regions``), as
-:class:`shield.Shield` does. This module imports nothing from the shield package: the
+:class:`shield.Shield` does. A shield whose law makes a safety claim from a certified start
+also has ``certified_start(positions, velocities, a_max) -> (B, N, N) bool`` (or None),
+which :func:`check_starts` enforces as ``EnvConfig.start_check`` says. This module imports nothing from the shield package: the
 shield is passed in.
 
 Metric definitions (all counted from the vehicles' actual sampled positions):
@@ -31,6 +33,7 @@ Metric definitions (all counted from the vehicles' actual sampled positions):
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
@@ -100,6 +103,55 @@ def shielded_step(core: SwarmCore, actions: np.ndarray, shield: Callable | None 
     return Transition(output, result.nominal, result.accelerations, np.asarray(result.active, dtype=bool),
                       np.asarray(result.threats), np.asarray(result.correction, dtype=float),
                       getattr(result, "regions", None))
+
+
+def check_starts(core: SwarmCore, shield: Callable | None, index: Sequence[int] | None = None) -> np.ndarray | None:
+    """Whether the starts of copies ``index`` meet the shield law's certified start condition.
+
+    The condition is the law's own (for ``robust``, :func:`shield.robust.certified_start`:
+    every pair's stopping segments at least ``d_min`` apart); its safety claim holds only
+    from such a start. ``core.config.start_check`` says what happens otherwise: ``"error"``
+    raises, ``"warn"`` warns, ``"off"`` says nothing; the returned flags go into the
+    run's outputs either way, so that they say when the claim does not apply.
+
+    Args:
+        core: the simulation, just reset.
+        shield: the shield callable, or None.
+        index: the copies that were reset (default all).
+
+    Returns:
+        ``(len(index),)`` bool, or None when there is no shield or its law states no
+        certified condition.
+
+    Raises:
+        ValueError: a start outside the condition with ``start_check="error"``; the message
+            names the copy, the pair, their distance and what the condition needs.
+    """
+    certify = getattr(shield, "certified_start", None)
+    index = np.arange(core.batch_size) if index is None else np.asarray(index, dtype=np.int64)
+    certified = None if certify is None else certify(core.positions[index], core.velocities[index], core.a_max[index])
+    if certified is None:
+        return None
+    n = core.config.n_agents
+    ok = np.asarray(certified).reshape(len(index), n * n).all(axis=-1)
+    mode = getattr(core.config, "start_check", "error")
+    if mode != "off" and not ok.all():
+        c = int(np.flatnonzero(~ok)[0])
+        i, j = (int(x) for x in np.argwhere(~np.asarray(certified)[c])[0])
+        b = int(index[c])
+        distance = float(np.linalg.norm(core.positions[b, j] - core.positions[b, i]))
+        speeds = np.linalg.norm(core.velocities[b, [i, j]], axis=-1)
+        message = (
+            f"start{f' of copy {b}' if core.batch_size > 1 else ''}: quad_{i} and quad_{j} ({distance:.3f} m apart, at "
+            f"{speeds[0]:.3g} and {speeds[1]:.3g} m/s) break the {getattr(shield, 'law', 'shield')} law's certified "
+            f"start condition, which needs their stopping segments at least d_min = {core.config.d_min} m apart "
+            f"(shield.robust.certified_start); {int((~ok).sum())} of {len(ok)} starts are outside it. Set "
+            "EnvConfig.start_check='warn' or 'off' to start outside it on purpose (the safety claim then does not apply)"
+        )
+        if mode == "error":
+            raise ValueError(message)
+        warnings.warn(message, stacklevel=2)
+    return ok
 
 
 def episode_metrics(

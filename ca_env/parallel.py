@@ -9,7 +9,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from ca_env.config import EnvConfig
+from ca_env.config import EnvConfig, real_array
 from ca_env.core import PhysicalState, SwarmCore
 from ca_env.episode import EpisodeTally, Transition, shielded_step
 from ca_env.observation import observation_bounds
@@ -32,6 +32,11 @@ def observation_space_for(config: EnvConfig) -> spaces.Box:
 def action_space_for(config: EnvConfig | None = None) -> spaces.Box:
     """One agent's action space: ``Box(-1, 1, (2,), float32)``, normalised acceleration."""
     return spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+
+
+#: Largest accepted |action| coordinate: past 1 an action is projected onto the unit disk, and
+#: far past it its square would overflow.
+ACTION_LIMIT = 1e6
 
 
 class SwarmEnv(ParallelEnv):
@@ -123,14 +128,14 @@ class SwarmEnv(ParallelEnv):
         for agent, action in actions.items():
             if agent not in self._index:
                 raise ValueError(f"unknown agent {agent!r} in actions; agents are quad_0 ... quad_{self.config.n_agents - 1}")
-            try:
-                value = np.asarray(action, dtype=float)
-            except (TypeError, ValueError):
-                raise ValueError(f"action for agent {agent!r} is not numeric: {action!r}") from None
+            value = real_array(f"action for agent {agent!r}", action)
             if value.shape != (2,):
                 raise ValueError(f"action for agent {agent!r} has shape {value.shape}, expected (2,)")
             if not np.all(np.isfinite(value)):
                 raise ValueError(f"action for agent {agent!r} contains NaN or inf: {value}")
+            if np.abs(value).max() > ACTION_LIMIT:
+                raise ValueError(f"action for agent {agent!r} is {value}: normalised actions beyond +-{ACTION_LIMIT:g} "
+                                 "are refused (anything past 1 is projected onto the unit disk anyway)")
             array[self._index[agent]] = value
         return array
 

@@ -19,7 +19,9 @@ The contract is that of SB3's ``DummyVecEnv`` wrapped in a ``Monitor``:
   the PettingZoo wrapper's ``infos[agent]["shield"]`` (``active``, ``proposed``,
   ``applied``, ``correction``, ``threats``).
 * At episode end the first row of the copy (``b * N``) carries ``episode_stats``:
-  swarm-level metrics of that episode, from :func:`ca_env.episode.episode_metrics`.
+  swarm-level metrics of that episode, from :func:`ca_env.episode.episode_metrics`, and
+  ``certified_start`` (whether its start met the shield law's certified start condition,
+  checked at every reset as ``EnvConfig.start_check`` says; None without one).
 
 The shield is passed in (any shield callable, :mod:`ca_env.episode`; for example
 ``shield.Shield("robust", d_min=config.d_min, dt=config.dt)``), and every step goes
@@ -38,10 +40,10 @@ from typing import Any, Callable
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
-from ca_env.config import EnvConfig
+from ca_env.config import EnvConfig, real_array
 from ca_env.core import SwarmCore
-from ca_env.parallel import action_space_for, observation_space_for
-from ca_env.episode import EpisodeTally, shielded_step
+from ca_env.parallel import ACTION_LIMIT, action_space_for, observation_space_for
+from ca_env.episode import EpisodeTally, check_starts, shielded_step
 
 #: Number of finished episodes kept in :attr:`SwarmVecEnv.episode_stats_buffer`.
 STATS_WINDOW = 100
@@ -130,6 +132,7 @@ class SwarmVecEnv(VecEnv):
         self.render_mode = config.render_mode
         self.core = SwarmCore(config, batch_size=self.n_envs)
         self.tally = EpisodeTally(self.core)
+        self._certified = np.zeros(self.n_envs, dtype=object)
         self.episode_stats_buffer: deque[dict[str, float]] = deque(maxlen=STATS_WINDOW)
 
         super().__init__(self.n_envs * self.n_agents, observation_space_for(config), action_space_for(config))
@@ -208,6 +211,7 @@ class SwarmVecEnv(VecEnv):
             self.core.reset(seeds=seeds)
         self._reset_seeds()
         self._reset_options()
+        self._certified[:] = check_starts(self.core, self.shield)
         self.tally.start(np.arange(self.n_envs))
         self.reset_infos = [{} for _ in range(self.num_envs)]
         self._actions = None
@@ -227,10 +231,9 @@ class SwarmVecEnv(VecEnv):
         """
         if not self._started:
             raise RuntimeError("step() called before reset(); call reset() first")
-        try:
-            array = np.array(actions, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise ValueError(f"actions must be a numeric array of shape ({self.num_envs}, 2)") from None
+        array = np.array(real_array("actions", actions))
+        if np.isfinite(array).all() and array.size and np.abs(array).max() > ACTION_LIMIT:
+            raise ValueError(f"actions beyond +-{ACTION_LIMIT:g} are refused (past 1 they are projected onto the unit disk)")
         if array.shape != (self.num_envs, 2):
             raise ValueError(
                 f"actions have shape {array.shape}, expected ({self.num_envs}, 2): "
@@ -289,6 +292,7 @@ class SwarmVecEnv(VecEnv):
             finished = np.flatnonzero(done_copies)
             self._finish_episodes(finished, observations, infos)
             core.reset(indices=finished.tolist())
+            self._certified[finished] = check_starts(core, self.shield, finished)
             observations[finished] = core.observe(finished)
             self.tally.start(finished)
             for b in finished.tolist():
@@ -321,6 +325,7 @@ class SwarmVecEnv(VecEnv):
                 info["terminal_observation"] = terminal[k, i]
                 info["episode"] = {"r": rounded_returns[k][i], "l": length, "t": elapsed}
             stats = {key: episodes[k][key] for key in EPISODE_STATS_KEYS}
+            stats["certified_start"] = None if self._certified[b] is None else bool(self._certified[b])
             infos[b * n]["episode_stats"] = stats
             self.episode_stats_buffer.append(stats)
 

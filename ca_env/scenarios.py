@@ -15,15 +15,23 @@ passed through ``EnvConfig.scenario_params``; unknown names are rejected.
 
 In ``rings`` and ``converging_ring`` every goal is the centre: the goals are neither
 distinct nor all reachable, as in the paper, so "goals reached" is not a target there.
+
+Every parameter has a declared type and range (``Scenario.params``, a
+:class:`ca_env.config.Range` each), checked by :meth:`Scenario.check` when the
+:class:`ca_env.EnvConfig` is built. What depends on ``d_min``, N or the seed is checked on
+each built start (:func:`check_start`, at reset): every value finite and within the
+model's bounds, and no two vehicles closer than ``d_min``.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Any, Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any, Callable, Collection, Mapping
 
 import numpy as np
+
+from ca_env.config import POSITION_LIMIT, VELOCITY_LIMIT, Range
 
 
 @dataclass(frozen=True)
@@ -47,6 +55,8 @@ class Scenario:
         description: one line for tables and ``--help``.
         n_agents_rule: ``rule(n, params) -> error message or None``.
         distinct_goals: whether every vehicle has its own reachable goal.
+        params: every parameter's accepted values, a :class:`ca_env.config.Range` each
+            (the same names as ``defaults``).
     """
 
     name: str
@@ -56,24 +66,94 @@ class Scenario:
     description: str
     n_agents_rule: Callable[[int, Mapping[str, Any]], str | None] = lambda n, p: None
     distinct_goals: bool = True
+    params: Mapping[str, Range] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if set(self.params) != set(self.defaults):
+            raise ValueError(f"scenario {self.name!r}: params declares {sorted(self.params)}, defaults {sorted(self.defaults)}")
+        for name, value in self.defaults.items():
+            self.params[name].check(f"scenario {self.name!r}: default of {name}", value)
 
     def check(self, n_agents: int, params: Mapping[str, Any]) -> None:
-        """Raise ``ValueError`` for a bad ``n_agents`` or unknown parameter names."""
+        """Raise ``ValueError`` for a bad ``n_agents``, an unknown parameter name, or a
+        parameter value outside its declared range (the message names
+        ``scenario_params.<name>`` and the accepted values)."""
         unknown = set(params) - set(self.defaults)
         if unknown:
             raise ValueError(
-                f"scenario_params: unknown parameter(s) {sorted(unknown)} for scenario {self.name!r}; "
+                f"scenario_params: unknown parameter(s) {sorted(unknown, key=repr)} for scenario {self.name!r}; "
                 f"accepted: {sorted(self.defaults)}"
             )
+        for name, value in params.items():
+            self.params[name].check(f"scenario_params.{name} (scenario {self.name!r})", value)
         problem = self.n_agents_rule(n_agents, {**self.defaults, **params})
         if problem:
             raise ValueError(f"EnvConfig.n_agents: {problem} for scenario {self.name!r}")
 
-    def __call__(self, n_agents: int, rng: np.random.Generator, d_min: float, **params: Any) -> ScenarioState:
+    def sample(self, n_agents: int, rng: np.random.Generator, d_min: float, **params: Any) -> ScenarioState:
+        """The start the builder draws, parameters checked, before :func:`check_start`
+        (for callers that replace part of it and check the rest themselves)."""
         self.check(n_agents, params)
         merged = {**self.defaults, **params}
-        state = self.build(n_agents, rng, d_min, **merged)
-        return ScenarioState(*(np.asarray(a, dtype=float).reshape(n_agents, 2) for a in (state.positions, state.velocities, state.goals)))
+        with np.errstate(all="ignore"):  # an overflow is reported by check_start, by name
+            try:
+                state = self.build(n_agents, rng, d_min, **merged)
+            except ValueError as error:
+                raise ValueError(f"{self.describe_call(params, d_min)}: {error}") from None
+            arrays = (np.asarray(a, dtype=float).reshape(n_agents, 2) for a in (state.positions, state.velocities, state.goals))
+            return ScenarioState(*arrays)
+
+    def __call__(self, n_agents: int, rng: np.random.Generator, d_min: float, **params: Any) -> ScenarioState:
+        """Build a start and check it (:func:`check_start`); ``ValueError`` if it is not valid."""
+        state = self.sample(n_agents, rng, d_min, **params)
+        check_start(state, d_min, source=self.describe_call(params, d_min))
+        return state
+
+    def describe_call(self, params: Mapping[str, Any], d_min: float) -> str:
+        """``scenario 'line' (scenario_params {...}, d_min = 2.0 m)``, for error messages."""
+        return f"scenario {self.name!r} (scenario_params {dict(params)}, d_min = {d_min} m)"
+
+
+_LIMITS = {"positions": POSITION_LIMIT, "velocities": VELOCITY_LIMIT, "goals": POSITION_LIMIT}
+
+
+def check_start(state: ScenarioState, d_min: float, *, source: str,
+                parts: Collection[str] = ("positions", "velocities", "goals")) -> None:
+    """Raise ``ValueError`` unless the start ``state`` is valid.
+
+    Valid: every value of ``parts`` finite and within the model's bounds (each
+    coordinate at most :data:`ca_env.config.POSITION_LIMIT` for positions and goals,
+    :data:`ca_env.config.VELOCITY_LIMIT` for velocities), and, when ``positions`` is one
+    of ``parts``, every pair of vehicles at least ``d_min`` apart.
+
+    Args:
+        state: the start, ``(N, 2)`` arrays.
+        d_min: m.
+        source: what built it, for the message (e.g. :meth:`Scenario.describe_call`).
+        parts: the arrays to check.
+    """
+    for name in ("positions", "velocities", "goals"):
+        if name not in parts:
+            continue
+        array = getattr(state, name)
+        limit = _LIMITS[name]
+        bad = ~(np.abs(array) <= limit)  # NaN compares False
+        if bad.any():
+            i = int(np.flatnonzero(bad.any(axis=-1))[0])
+            problem = "is not finite" if not np.isfinite(array[i]).all() else f"is outside +-{limit:g} per coordinate"
+            raise ValueError(f"{source}: the start {name} of quad_{i} {problem}: {array[i].tolist()}")
+    positions = state.positions
+    n = positions.shape[0]
+    if "positions" in parts and n > 1:
+        difference = positions[:, None, :] - positions[None, :, :]
+        distances = np.sqrt(np.sum(difference * difference, axis=-1))
+        distances[np.arange(n), np.arange(n)] = np.inf
+        i, j = np.unravel_index(np.argmin(distances), distances.shape)
+        if distances[i, j] < d_min:
+            i, j = sorted((int(i), int(j)))
+            raise ValueError(
+                f"{source}: quad_{i} and quad_{j} start {distances[i, j]:.6g} m apart, closer than d_min = {d_min} m"
+            )
 
 
 def _unit(angles: np.ndarray) -> np.ndarray:
@@ -141,7 +221,7 @@ def _antipodal(n, rng, d_min, radius, spacing_factor, jitter, angle_offset):
         positions = positions + rng.uniform(-jitter, jitter, size=(n, 2))
     chord = 2.0 * radius * math.sin(math.pi / n) if n > 1 else math.inf
     if chord - 2.0 * math.sqrt(2.0) * jitter < d_min:
-        raise ValueError(f"antipodal: radius {radius:.1f} m is too small for {n} vehicles {d_min} m apart")
+        raise ValueError(f"radius {radius:.4g} m is too small for {n} vehicles {d_min} m apart")
     return ScenarioState(positions, np.zeros((n, 2)), -radius * _unit(angles))
 
 
@@ -177,6 +257,18 @@ def _line(n, rng, d_min, spacing, lead_speed, speed_step, goal_distance):
     return ScenarioState(positions, velocities, goals)
 
 
+_LENGTH = 1e6  # m: the largest length parameter (starts must also stay within POSITION_LIMIT)
+_SPEED = 1e3  # m/s: the largest speed parameter
+
+
+def _length(low: float = 0.0, *, low_open: bool = True, none: str | None = None) -> Range:
+    return Range(low, _LENGTH, low_open=low_open, high_open=False, none=none, unit="m")
+
+
+def _speed(low: float = 0.0, *, low_open: bool = False) -> Range:
+    return Range(low, _SPEED, low_open=low_open, high_open=False, unit="m/s")
+
+
 SCENARIOS: dict[str, Scenario] = {
     s.name: s
     for s in (
@@ -185,33 +277,58 @@ SCENARIOS: dict[str, Scenario] = {
             dict(angle_deg=90.0, speed_0=3.0, speed_1=3.0, offset=0.0, distance=20.0),
             "two vehicles on crossing paths (Fig. 5)",
             lambda n, p: None if n == 2 else f"needs exactly 2 vehicles, got {n}",
+            params=dict(
+                angle_deg=Range(-360.0, 360.0, low_open=False, high_open=False, unit="deg"),
+                speed_0=_speed(low_open=True), speed_1=_speed(low_open=True),
+                offset=_length(-_LENGTH, low_open=False), distance=_length(),
+            ),
         ),
         Scenario(
             "random", _random, 8, dict(spacing=11.5, separation_factor=1.5, initial_speed=0.0),
             "random starts and goals in a box of side spacing*sqrt(N) (Fig. 6, Table I)",
             lambda n, p: None if n >= 1 else "needs at least 1 vehicle",
+            params=dict(
+                spacing=_length(), separation_factor=Range(1.0, 1e3, low_open=False, high_open=False),
+                initial_speed=_speed(),
+            ),
         ),
         Scenario(
             "antipodal", _antipodal, 8, dict(radius=None, spacing_factor=3.0, jitter=0.0, angle_offset=0.0),
             "vehicles on a circle swap to the opposite point",
             lambda n, p: None if n >= 2 else f"needs at least 2 vehicles, got {n}",
+            params=dict(
+                radius=_length(none="arc spacing spacing_factor * d_min, at least 10 m"),
+                spacing_factor=Range(0.0, 1e3, low_open=True, high_open=False),
+                jitter=_length(low_open=False),
+                angle_offset=Range(-1e6, 1e6, low_open=False, high_open=False, none="a random rotation", unit="rad"),
+            ),
         ),
         Scenario(
             "rings", _rings, 48, dict(rings=3, radius_inner=20.0, ring_gap=10.0, time_to_center=10.0),
             "3 rings of 16 converging on one point, outer rings faster (Fig. 8)",
             lambda n, p: None if n >= p["rings"] >= 1 and n % p["rings"] == 0 else f"needs a multiple of the ring count ({p['rings']}), got {n}",
             distinct_goals=False,
+            params=dict(
+                rings=Range(1, math.inf, low_open=False, integer=True),
+                radius_inner=_length(), ring_gap=_length(low_open=False),
+                time_to_center=Range(1e-3, 1e6, low_open=False, high_open=False, unit="s"),
+            ),
         ),
         Scenario(
             "converging_ring", _converging_ring, 64, dict(radius=None, speed=2.0),
             "a ring converging on its centre (Fig. 10)",
             lambda n, p: None if n >= 2 else f"needs at least 2 vehicles, got {n}",
             distinct_goals=False,
+            params=dict(radius=_length(none="arc spacing 2 d_min, at least 10 m"), speed=_speed()),
         ),
         Scenario(
             "line", _line, 6, dict(spacing=12.0, lead_speed=1.0, speed_step=0.5, goal_distance=60.0),
             "a string of vehicles following one another, closing up (Sec. IV-B.4)",
             lambda n, p: None if n >= 1 else "needs at least 1 vehicle",
+            params=dict(
+                spacing=_length(), lead_speed=_speed(-_SPEED), speed_step=_speed(-_SPEED),
+                goal_distance=_length(-_LENGTH, low_open=False),
+            ),
         ),
     )
 }

@@ -2,13 +2,19 @@
 
 from __future__ import annotations
 
+import functools
 import importlib
+import inspect
 import math
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from ca_env.config import (
+    A_MAX_RANGE, D_MIN_RANGE, DT_RANGE, NOMINAL_LIMIT, POSITION_LIMIT, VELOCITY_LIMIT, Flag, OneOf, Range,
+    real_array, within_bound,
+)
 from ca_env.dynamics import project_to_disk
 from shield.result import CapsuleRegions, ShieldResult
 
@@ -30,6 +36,45 @@ LAWS: dict[str, str] = {
     "robust": "shield.robust:robust_law",
 }
 
+#: Laws whose safety claim holds from a certified start: name -> ``"module:function"`` of
+#: the condition, ``f(positions, velocities, *, d_min, a_max, dt) -> (..., N, N) bool``.
+CERTIFIED_STARTS: dict[str, str] = {
+    "robust": "shield.robust:certified_start",
+}
+
+
+_FINITE = Range()
+#: Every law's options with their accepted values (:class:`ca_env.config.Range`, ``Flag``,
+#: ``OneOf``), checked by :func:`filter_accelerations` before the law runs. Declared here,
+#: not in the law modules, so that ``import shield`` imports no law; tests check that the
+#: names match each law's keyword parameters and the choices its module's constants.
+LAW_OPTIONS: dict[str, dict[str, Any]] = {
+    "none": {},
+    "two-vehicle": {
+        "alpha_mode": OneOf(("single", "cooperative")),  # shield.two_vehicle.ALPHA_MODES
+        "margin": Flag(),
+        "paper_angle": Flag(),
+    },
+    "many-vehicle": {
+        "combination": OneOf(("paper", "centroid", "largest")),  # shield.many_vehicle.COMBINATIONS
+        "margin": Flag(),
+    },
+    "robust": {
+        "turn": _FINITE,
+        "keep_moving": Flag(),
+        "yield_priority": Flag(),
+        "yield_turn": _FINITE,
+        "creep_speed": Range(0.0, math.inf, low_open=False, high_open=True, unit="m/s"),
+        "recover_speed": Range(0.0, math.inf, low_open=True, high_open=True, unit="m/s"),
+    },
+}
+_D_MIN = Range(D_MIN_RANGE[0], D_MIN_RANGE[1], low_open=True, high_open=False, unit="m")
+_DT = Range(DT_RANGE[0], DT_RANGE[1], low_open=False, high_open=False, unit="s")
+_A_MAX = Range(A_MAX_RANGE[0], A_MAX_RANGE[1], low_open=False, high_open=False, unit="m/s^2")
+_ARRAY_INPUTS = (("positions", POSITION_LIMIT, "m"), ("velocities", VELOCITY_LIMIT, "m/s"),
+                 ("nominal_accelerations", NOMINAL_LIMIT, "m/s^2"))
+_STATE_ARGUMENTS = ("positions", "velocities", "nominal_accelerations", "d_min", "a_max", "dt")
+
 
 def law_function(name: str) -> Callable[..., ShieldResult]:
     """The function of law ``name`` from :data:`LAWS`.
@@ -41,6 +86,60 @@ def law_function(name: str) -> Callable[..., ShieldResult]:
         raise ValueError(f"unknown shield law {name!r}; choose one of {list(LAWS)}")
     module, function = LAWS[name].split(":")
     return getattr(importlib.import_module(module), function)
+
+
+@functools.lru_cache(maxsize=None)
+def _keyword_options(name: str) -> frozenset[str]:
+    """The option names law ``name``'s function takes (its parameters beyond the state)."""
+    parameters = inspect.signature(law_function(name)).parameters
+    return frozenset(p for p in parameters if p not in _STATE_ARGUMENTS)
+
+
+def _check_options(law: str, options: Mapping[str, Any]) -> None:
+    """``ValueError`` naming the law and option for an unknown option or a bad value.
+
+    Options declared in :data:`LAW_OPTIONS` are checked against their spec; an option the
+    law's function takes but the table does not declare yet passes unchecked (a test keeps
+    the two in step).
+    """
+    spec = LAW_OPTIONS.get(law, {})
+    accepted = sorted(set(spec) | _keyword_options(law))
+    unknown = sorted((name for name in options if name not in accepted), key=repr)
+    if unknown:
+        if not accepted:
+            raise ValueError(f"law {law!r} takes no options, got {unknown}")
+        raise ValueError(f"shield law {law!r}: unexpected keyword option(s) {unknown}; accepted: {', '.join(accepted)}")
+    for name, value in options.items():
+        if name in spec:
+            spec[name].check(f"shield law {law!r}: option {name}", value)
+
+
+def _checked_arrays(positions, velocities, nominal_accelerations, a_max):
+    """The array inputs of :func:`filter_accelerations` as float arrays, or ``ValueError`` naming the input."""
+    arrays = [real_array(name, value) for (name, _, _), value in zip(_ARRAY_INPUTS, (positions, velocities, nominal_accelerations))]
+    positions = arrays[0]
+    if positions.ndim < 2 or positions.shape[-1] != 2:
+        raise ValueError(f"positions must have shape (..., N, 2), got {positions.shape}")
+    if positions.size == 0:
+        raise ValueError(f"positions has shape {positions.shape}: need at least one vehicle in at least one copy "
+                         f"(N >= 1, every batch axis >= 1)")
+    for (name, _, _), array in zip(_ARRAY_INPUTS[1:], arrays[1:]):
+        if array.shape != positions.shape:
+            raise ValueError(f"{name} has shape {array.shape}, expected {positions.shape} like positions")
+    for (name, limit, unit), array in zip(_ARRAY_INPUTS, arrays):
+        within_bound(name, array, limit, unit)
+    a_max = real_array("a_max", a_max)
+    vehicles = positions.shape[:-1]
+    if a_max.shape != vehicles:
+        try:
+            a_max = np.broadcast_to(a_max, vehicles)
+        except ValueError:
+            raise ValueError(f"a_max has shape {a_max.shape}, expected a scalar or shape {vehicles} (one value per "
+                             f"vehicle, or any shape broadcasting to it), for positions of shape {positions.shape}") from None
+    inside = (a_max >= A_MAX_RANGE[0]) & (a_max <= A_MAX_RANGE[1])  # False for NaN
+    if not inside.all():
+        raise ValueError(f"a_max must be finite, each {_A_MAX.describe()}, got {float(a_max[~inside].flat[0])!r}")
+    return (*arrays, a_max)
 
 
 def filter_accelerations(
@@ -65,35 +164,34 @@ def filter_accelerations(
         dt: control period, s.
         law: a name of :data:`LAWS`: ``"none"``, ``"two-vehicle"`` (N = 2 only),
             ``"many-vehicle"`` or ``"robust"``.
-        **options: passed to the law (e.g. ``alpha_mode`` or ``combination``).
+        **options: passed to the law (e.g. ``alpha_mode`` or ``combination``); the accepted
+            ones and their values are :data:`LAW_OPTIONS`.
+
+    Every input is checked here, once, before the law runs. The arrays must hold real
+    numbers (ints or floats; bools and complex numbers are refused), have the shapes above
+    with ``N >= 1``, and stay within the model's magnitude bounds
+    (:mod:`ca_env.config`): each coordinate ``|p| <= 1e9`` m, ``|v| <= 1e6`` m/s,
+    ``|nominal| <= 1e9`` m/s^2, and ``1e-6 <= a_max <= 1e6`` m/s^2, ``1e-6 <= dt <= 1e3`` s,
+    ``0 < d_min <= 1e6`` m (real numbers, not bools). Every law's arithmetic is a low-degree
+    polynomial or ratio of these (``v^2 / a``, ``a dt^2``, ``v / dt``, ``|p| / window``), so
+    within the bounds nothing comes near float overflow; beyond them a law could overflow
+    (``|v| ~ 1e154`` squares to inf) and return NaN or fail deep inside numpy.
 
     Returns:
         A :class:`ShieldResult`; its accelerations are finite and within ``a_max``.
 
     Raises:
-        ValueError: unknown law or option, mismatched shapes, non-finite input.
+        ValueError: unknown law or option, a bad option value (naming the law and option),
+            non-numeric, bool or complex arrays, mismatched shapes, N = 0, a non-finite or
+            out-of-bounds value, or a bad ``d_min``/``dt``.
     """
     implementation = law_function(law)
-    positions = np.asarray(positions, dtype=float)
-    velocities = np.asarray(velocities, dtype=float)
-    nominal_accelerations = np.asarray(nominal_accelerations, dtype=float)
-    if positions.ndim < 2 or positions.shape[-1] != 2:
-        raise ValueError(f"positions must have shape (..., N, 2), got {positions.shape}")
-    for name, array in (("velocities", velocities), ("nominal_accelerations", nominal_accelerations)):
-        if array.shape != positions.shape:
-            raise ValueError(f"{name} has shape {array.shape}, expected {positions.shape} like positions")
-    for name, array in (("positions", positions), ("velocities", velocities), ("nominal_accelerations", nominal_accelerations)):
-        if not np.isfinite(array).all():
-            raise ValueError(f"{name} contains NaN or inf")
-    a_max = np.asarray(a_max, dtype=float)
-    if a_max.shape != positions.shape[:-1]:
-        a_max = np.broadcast_to(a_max, positions.shape[:-1])
-    if not ((a_max > 0).all() and np.isfinite(a_max).all()):
-        raise ValueError("a_max must be finite and > 0")
-    if not (math.isfinite(d_min) and d_min > 0 and math.isfinite(dt) and dt > 0):
-        raise ValueError(f"d_min and dt must be finite and > 0, got d_min={d_min}, dt={dt}")
     if law == "none" and options:
         raise ValueError(f"law 'none' takes no options, got {sorted(options)}")
+    _check_options(law, options)
+    _D_MIN.check("d_min", d_min)
+    _DT.check("dt", dt)
+    positions, velocities, nominal_accelerations, a_max = _checked_arrays(positions, velocities, nominal_accelerations, a_max)
     try:
         return implementation(positions, velocities, nominal_accelerations, d_min=d_min, a_max=a_max, dt=dt, **options)
     except TypeError as error:
@@ -142,3 +240,12 @@ class Shield:
     def __call__(self, positions, velocities, nominal_accelerations, a_max) -> ShieldResult:
         return filter_accelerations(positions, velocities, nominal_accelerations, d_min=self.d_min, a_max=a_max,
                                     dt=self.dt, law=self.law, **self.options)
+
+    def certified_start(self, positions, velocities, a_max) -> np.ndarray | None:
+        """``(..., N, N)`` bool: the law's certified start condition per pair (:data:`CERTIFIED_STARTS`),
+        or None for a law that states none. :func:`ca_env.episode.check_starts` enforces it."""
+        if self.law not in CERTIFIED_STARTS:
+            return None
+        module, function = CERTIFIED_STARTS[self.law].split(":")
+        condition = getattr(importlib.import_module(module), function)
+        return condition(positions, velocities, d_min=self.d_min, a_max=a_max, dt=self.dt)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ca_env.config import Flag
 from ca_env.dynamics import pairwise_displacements, project_to_disk
 from shield.geometry import EPS, closest_point_on_segment, norm, safe_normalize
 from shield.margin import sampled_data_margin
@@ -148,8 +149,9 @@ def many_vehicle_law(positions, velocities, nominal_accelerations, *, d_min, a_m
         active pair ``(i, j)`` around ``p_i``, radius ``d_min`` plus the margin (the sets the
         law tested; empty where nothing is active).
     """
-    if combination not in COMBINATIONS:
+    if not (isinstance(combination, str) and combination in COMBINATIONS):
         raise ValueError(f"unknown combination {combination!r}; valid: {', '.join(COMBINATIONS)}")
+    Flag().check("many_vehicle_law: margin", margin)
     positions = np.asarray(positions, dtype=float)
     velocities = np.asarray(velocities, dtype=float)
     n = positions.shape[-2]

@@ -52,7 +52,8 @@ class ShieldResult:
 
     Attributes:
         accelerations: ``(..., N, 2)`` applied accelerations, m/s^2, ``|a_i| <= a_max_i``.
-        active: ``(..., N)`` bool, True where the law overrode the nominal acceleration.
+        active: ``(..., N)`` bool, True exactly where the applied acceleration differs from
+            the (projected) nominal one: the law overrode it.
         threats: ``(..., N)`` int, number of neighbours whose avoid set the vehicle is in.
         nominal: ``(..., N, 2)`` the nominal (proposed) accelerations after projection onto
             the disk ``|a| <= a_max``, m/s^2.
@@ -62,6 +63,10 @@ class ShieldResult:
             and the threat pairs ``(P, 2)`` (both empty when nothing was near). Laws build it
             from arrays they computed anyway; outlines are made only when ``select`` is
             called (for drawing).
+        engaged: ``(..., N)`` bool or None: where the law's switching rule chose the input,
+            whether or not it differs from the nominal (the robust law's right-of-way rule
+            for slow threatened vehicles may choose the nominal itself). None for laws
+            where that is ``active``.
     """
 
     accelerations: np.ndarray
@@ -69,6 +74,7 @@ class ShieldResult:
     threats: np.ndarray
     nominal: np.ndarray
     regions: Any = None
+    engaged: np.ndarray | None = None
 
     @property
     def correction(self) -> np.ndarray:

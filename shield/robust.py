@@ -44,7 +44,10 @@ inputs, so it cannot affect safety; it commutes with rotations, translations and
 relabelling of the vehicles (tested).
 
 **Why it is safe.** Let ``S`` be "every pair's stopping segments are at least d_min
-apart". Each step, every vehicle either applies an input certified against every
+apart", the stopping segment of vehicle i being ``[p_i, p_i + v_i/|v_i| l(v_i)]`` with the
+sampled stopping length ``l`` above. :func:`certified_start` is exactly this condition,
+pair by pair; it is what a start must meet for the claim below to hold (vehicles at rest
+at least ``d_min`` apart meet it). Each step, every vehicle either applies an input certified against every
 neighbour's worst case, or brakes. For a pair: if either vehicle is certified, the
 certificate covers whatever the other does; if both brake, their new stopping segments
 lie inside the old ones. So ``S`` holds at every sample and the separation holds in
@@ -54,8 +57,31 @@ velocities plus the vehicle's own nominal input (no joint optimisation), and ass
 every vehicle runs the law. It says nothing about reaching goals: deadlock is
 possible, and the right-of-way rule is a heuristic that resolves the symmetric cases.
 
+**Recovery.** A pair outside ``S`` (a start outside it, a fault, a vehicle that did not
+run the shield) can certify no input, and braking alone would leave two vehicles at rest
+inside ``d_min`` there for ever. Such a pair *recovers* instead: each of the two accepts
+only inputs that move it away from the other, measured along ``u``, the unit vector from
+the other to itself at the start of the step: its away speed ``w = v . u`` must reach
+``min(w + a dt / 2, recover_speed)`` by the end of the step (or stay at least
+``recover_speed`` once there); a vehicle still closing (``w < 0``) must push away along
+``u`` at full authority. Against its other threats it still needs the certificate. When both vehicles of the pair have ``w >= 0`` (at rest, or already
+separating) and both run the law, each one's position along its ``u`` is non-decreasing
+within the step (its velocity along ``u`` is linear in time and non-negative at both
+ends), so the distance, which is at least the gap along ``u``, never decreases; braking,
+the fallback, keeps ``w >= 0`` too. The away speed grows by ``a dt / 2`` per step, so the
+pair regains ``d_min``, and then ``S`` (its stopping segments point apart), in bounded
+time, after which the certificate takes over. Pairs in ``S`` stay in ``S`` as before. A
+recovering vehicle takes the accepted candidate closest to its nominal input (least
+change), with a full-authority escape away from its recovering neighbours among the
+candidates. Recovery needs the pair to start at rest or separating: a pair already closing
+inside ``d_min`` may lose more distance before it turns.
+
 With per-vehicle ``a_max`` each vehicle brakes with its own authority and bounds the
 other's uncertainty with the other's authority; nothing is assumed equal.
+
+**Outputs.** ``active`` is exactly "the applied input differs from the nominal".
+``engaged`` marks the vehicles whose input the switching rule chose, including slow
+threatened vehicles kept turning by ``creep_speed`` whose choice may equal the nominal.
 
 **Computation.** O(N log N + P), vectorized over the batch and the pairs; no loop over
 vehicles or pairs. Candidate pairs come from a sweep over positions sorted by strip
@@ -91,12 +117,56 @@ from shield.result import CapsuleRegions, ShieldResult
 # as complex factors on the unit heading.
 FAN = np.repeat([1.0, 0.5], 16) * np.exp(1j * np.tile(np.arange(16) * np.pi / 8, 2))
 _SLACK = 1e-9  # floating-point slack on every certificate comparison, m
+_COAST, _BRAKE = 1 + FAN.size + 1, 1 + FAN.size + 2  # columns of the candidate table (see robust_law)
 _EMPTY = np.zeros(0, dtype=np.int64)
 
 
 def stopping_length(speed: np.ndarray, a_max: np.ndarray, dt: float) -> np.ndarray:
     """Length of the sampled braking path from ``speed``, m (see the module docstring)."""
     return speed * speed / (2.0 * a_max) + np.minimum(a_max * (dt * dt / 8.0), speed * (0.5 * dt))
+
+
+def stopping_gaps(positions, velocities, *, a_max, dt) -> np.ndarray:
+    """``(..., N, N)`` distances between the vehicles' stopping segments, m (``inf`` on the diagonal).
+
+    The stopping segment of vehicle i is ``[p_i, p_i + v_i/|v_i| l(v_i)]`` with
+    :func:`stopping_length`: where sampled braking at full authority can take it.
+
+    Args:
+        positions, velocities: ``(..., N, 2)`` m, m/s.
+        a_max: scalar or ``(..., N)`` m/s^2.
+        dt: control period, s.
+    """
+    positions = np.asarray(positions, dtype=float)
+    a_max = np.broadcast_to(np.asarray(a_max, dtype=float), positions.shape[:-1])
+    start = as_complex(positions)
+    velocity = as_complex(np.asarray(velocities, dtype=float))
+    speed = np.abs(velocity)
+    end = start + velocity * (stopping_length(speed, a_max, dt) / np.maximum(speed, 1e-300))
+    gaps = segment_distance(start[..., :, None], end[..., :, None], start[..., None, :], end[..., None, :])
+    n = positions.shape[-2]
+    gaps[..., np.arange(n), np.arange(n)] = np.inf
+    return gaps
+
+
+def certified_start(positions, velocities, *, d_min, a_max, dt) -> np.ndarray:
+    """The start condition the robust law's safety claim needs, pair by pair.
+
+    True where the two vehicles' stopping segments (:func:`stopping_gaps`) are at least
+    ``d_min`` apart: the invariant ``S`` of the module docstring. From a state where every
+    pair is certified, every vehicle running this law, no pair comes closer than ``d_min``
+    at any time. Vehicles at rest are certified exactly when they are ``d_min`` apart.
+
+    Args:
+        positions, velocities: ``(..., N, 2)`` m, m/s.
+        d_min: m.
+        a_max: scalar or ``(..., N)`` m/s^2.
+        dt: control period, s.
+
+    Returns:
+        ``(..., N, N)`` bool, symmetric, True on the diagonal.
+    """
+    return stopping_gaps(positions, velocities, a_max=a_max, dt=dt) >= d_min
 
 
 def uncertainty_radius(speed: np.ndarray, a_max: np.ndarray, dt: float) -> np.ndarray:
@@ -233,6 +303,37 @@ def _direction(vectors: np.ndarray, threshold):
     return vectors / np.where(short, 1.0, length), short
 
 
+def _recovers(src, dst, inputs, state: "_State", dt: float, recover_speed: float) -> np.ndarray:
+    """Whether inputs move vehicles ``src`` away from ``dst`` fast enough (the recovery rule).
+
+    The away speed ``w = v . u`` (``u``: unit vector from ``dst`` to ``src``) must reach
+    ``min(w + a dt / 2, recover_speed)`` by the end of the step, or stay at least
+    ``recover_speed`` once there; a vehicle still closing (``w < 0``) must push away at full
+    authority along ``u``. Coincident vehicles take ``u = -+1`` by index order, so
+    the two of a pair choose opposite directions.
+
+    Args:
+        src, dst: ``(P,)`` directed recovering pairs.
+        inputs: ``(P,)`` or ``(P, C)`` complex accelerations, m/s^2.
+
+    Returns:
+        Bool of ``inputs``' shape.
+    """
+    away = state.position[src] - state.position[dst]
+    length = np.abs(away)
+    u = np.where(length > 1e-12, away / np.maximum(length, 1e-300), np.where(src < dst, -1.0, 1.0))
+    w = (state.velocity[src] * np.conj(u)).real
+    gain = state.a_max[src] * dt
+    # Separating (or at rest): build up to recover_speed, by at least half authority per
+    # step. Closing: nothing short of full authority along u (already too close: every
+    # bit of separation counts).
+    need = np.where(w < -_SLACK, w + gain * (1.0 - 1e-9),
+                    np.where(w < recover_speed, np.minimum(w + 0.5 * gain, recover_speed), recover_speed))
+    if inputs.ndim == 2:
+        u, w, need = u[:, None], w[:, None], need[:, None]
+    return w + dt * (inputs * np.conj(u)).real >= need - _SLACK
+
+
 def _repulsion(owner, src, dst, position, size: int) -> np.ndarray:
     """Per owner, the sum over its pairs of ``(p_src - p_dst) / |p_src - p_dst|^2``."""
     away = position[src] - position[dst]
@@ -254,6 +355,7 @@ def robust_law(
     yield_priority: bool = False,
     yield_turn: float = 0.0,
     creep_speed: float = 0.3,
+    recover_speed: float = 0.5,
 ) -> ShieldResult:
     """The robust law (module docstring) for any N and leading batch shape.
 
@@ -272,12 +374,14 @@ def robust_law(
             of the ring-shaped jams in which every vehicle blocks its neighbours, but
             makes the output depend on the labels, so it is off by default.
         yield_turn: clockwise rotation of the give-way direction, rad.
-        creep_speed: m/s; a threatened vehicle slower than this is overridden even when its
-            nominal input is certified (0 disables).
+        creep_speed: m/s; a threatened vehicle slower than this follows the right-of-way
+            rule even when its nominal input is certified (0 disables).
+        recover_speed: m/s (> 0), the away speed that a vehicle of a pair outside the
+            invariant builds up to while it recovers (module docstring, "Recovery").
 
     Returns:
-        :class:`ShieldResult` with ``accelerations`` ``(..., N, 2)``, ``active`` and
-        ``threats`` ``(..., N)``.
+        :class:`ShieldResult` with ``accelerations`` ``(..., N, 2)``, ``active``,
+        ``engaged`` and ``threats`` ``(..., N)``, and the corridors as ``regions``.
     """
     shape = positions.shape
     n = shape[-2]
@@ -296,8 +400,11 @@ def robust_law(
 
     def finish() -> ShieldResult:
         as_vectors = lambda values: values.view(float).reshape(shape)  # noqa: E731
-        return ShieldResult(as_vectors(result), active.reshape(shape[:-1]), threats.reshape(shape[:-1]), as_vectors(proposed),
-                            regions)
+        # `active` is exactly "applied differs from the nominal"; `engaged` is where the
+        # switching rule chose the input (it may have chosen the nominal itself).
+        overridden = (result != proposed).reshape(shape[:-1])
+        return ShieldResult(as_vectors(result), overridden, threats.reshape(shape[:-1]), as_vectors(proposed),
+                            regions, engaged=active.reshape(shape[:-1]))
 
     if n < 2:
         return finish()
@@ -335,8 +442,21 @@ def robust_law(
     coast_gap, coast_end_gap, nominal_stop = distances[pairs:].reshape(3, -1)[:, directed]
     during, after = _clearances(src, dst, state, dt, d_min)
     reach = state.a_max[src] * (0.5 * dt * dt)
+    # Pairs outside the invariant S recover instead of certifying (module docstring). The
+    # corridor W contains the stopping segment, so only pairs whose corridors are closer
+    # than d_min can be outside S: those alone are measured.
+    recovering = np.zeros(src.size, dtype=bool)
+    close = np.flatnonzero(distances[:pairs][threat] < d_min - _SLACK)
+    if close.size:
+        tk, tl = k[threat][close], l[threat][close]
+        stop_end = position + velocity * (stopping_length(speed, a_max, dt) / np.maximum(speed, 1e-300))
+        broken = np.zeros(src.size // 2, dtype=bool)
+        broken[close] = segment_distance(position[tk], stop_end[tk], position[tl], stop_end[tl]) < d_min - _SLACK
+        recovering = np.concatenate([broken, broken])
     # Vehicle i overrides where its nominal input fails the certificate against any threat.
     fails = (nominal_stop < after) | ~_chords_clear(src, dst, middle[src], coast_gap, reach, during, state)
+    if recovering.any():
+        fails = np.where(recovering, ~_recovers(src, dst, proposed[src], state, dt, recover_speed), fails)
     active = np.bincount(src[fails], minlength=m) > 0
     if creep_speed > 0:
         # Inside an avoid set and nearly at rest: follow the right-of-way rule even where the
@@ -349,7 +469,7 @@ def robust_law(
     # Every input's step ends within `reach` of the coasting end (see _chords_clear). A
     # pair whose coasting chord, or that chord's end, is closer than this to failing rules
     # out every input: such a vehicle brakes without trying candidates.
-    blocked = (coast_gap + reach < during) | (coast_end_gap + reach < after)
+    blocked = ((coast_gap + reach < during) | (coast_end_gap + reach < after)) & ~recovering
     brake = braking_acceleration(velocity, a_max, dt)
     braking = active & (np.bincount(src[blocked], minlength=m) > 0)
     result[braking] = brake[braking]
@@ -361,7 +481,7 @@ def robust_law(
     slot = np.full(m, -1)
     slot[vehicles] = np.arange(vehicles.size)
     mine = free[src]
-    src, dst = src[mine], dst[mine]
+    src, dst, recovering = src[mine], dst[mine], recovering[mine]
     coast_gap, during, after, reach = np.stack([coast_gap, during, after, reach])[:, mine]
     owner = slot[src]
     a = a_max[vehicles]
@@ -388,21 +508,36 @@ def robust_law(
     # Candidates (V, C): the desired input; 16 directions around the heading at full and
     # half authority; half the nominal; coasting; braking. The vehicle takes the certified
     # candidate closest to the desired input, else brakes.
-    candidates = np.concatenate(
-        [desired[:, None], (a * heading)[:, None] * FAN, 0.5 * base[:, None], np.zeros((vehicles.size, 1)), brake[:, None]],
-        axis=1,
-    )
+    columns = [desired[:, None], (a * heading)[:, None] * FAN, 0.5 * base[:, None], np.zeros((vehicles.size, 1)),
+               brake[:, None]]
+    rescuing = None
+    if recovering.any():
+        # A recovering vehicle aims at its nominal input (least change) and may also escape
+        # at full authority away from its recovering neighbours; for the others that last
+        # column repeats braking, which the choice below never prefers to the real one.
+        rescuing = np.bincount(owner[recovering], minlength=vehicles.size) > 0
+        escape, none = _direction(_repulsion(owner[recovering], src[recovering], dst[recovering], position,
+                                             vehicles.size), 1e-300)
+        columns[0] = np.where(rescuing, base, desired)[:, None]
+        columns.append(np.where(rescuing & ~none, a * escape, brake)[:, None])
+        desired = columns[0][:, 0]
+    candidates = np.concatenate(columns, axis=1)
     n_candidates = candidates.shape[1]
     middle, end = _step_and_stop(vehicles[:, None], candidates, state, dt)
     middle, end = middle[owner], end[owner]
     ok = segment_distance(middle, end, position[dst, None], state.corridor_end[dst, None]) >= after[:, None]
     ok &= _chords_clear(src, dst, middle, coast_gap, reach, during, state)
+    if rescuing is not None:
+        ok[recovering] = _recovers(src[recovering], dst[recovering], candidates[owner[recovering]], state, dt,
+                                   recover_speed)
     failures = np.bincount((owner[:, None] * n_candidates + np.arange(n_candidates)).ravel(), weights=(~ok).ravel(),
                            minlength=vehicles.size * n_candidates)
     safe = failures.reshape(vehicles.size, n_candidates) == 0
     cost = np.abs(candidates - desired[:, None])  # at most 2 a
     if keep_moving:
-        cost[:, -2:] += 2.0 * a[:, None]  # so any certified moving candidate beats coasting and braking
+        cost[:, _COAST:_BRAKE + 1] += 2.0 * a[:, None]  # so any certified moving candidate beats coasting and braking
+        if rescuing is not None:
+            cost[~rescuing, _BRAKE + 1] += 2.0 * a[~rescuing]  # the repeated braking column
     choice = np.argmin(np.where(safe, cost, np.inf), axis=1)
     chosen = candidates[np.arange(vehicles.size), choice]
     result[vehicles] = np.where(safe.any(axis=1), chosen, brake)

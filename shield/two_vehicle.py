@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ca_env.config import Flag
 from ca_env.dynamics import pairwise_displacements, project_to_disk
 from shield.geometry import EPS, norm, rotate, safe_normalize
 from shield.margin import sampled_data_margin
@@ -409,8 +410,13 @@ def two_vehicle_law(positions, velocities, nominal_accelerations, *, d_min, a_ma
         (``d_eff`` and ``alpha`` included; empty where nothing is active).
 
     Raises:
-        ValueError: if the vehicle axis is not 2, or for an unknown ``alpha_mode``.
+        ValueError: if the vehicle axis is not 2, for an unknown ``alpha_mode``, or a
+            ``margin``/``paper_angle`` that is not a bool.
     """
+    for name, value in (("margin", margin), ("paper_angle", paper_angle)):
+        Flag().check(f"two_vehicle_law: {name}", value)
+    if not (isinstance(alpha_mode, str) and alpha_mode in ALPHA_MODES):
+        raise ValueError(f"unknown alpha_mode {alpha_mode!r}; expected one of {ALPHA_MODES}")
     p, v, nominal = (_f(x) for x in (positions, velocities, nominal_accelerations))
     for name, arr in (("positions", p), ("velocities", v), ("nominal_accelerations", nominal)):
         if arr.ndim < 2 or arr.shape[-2:] != (2, 2):

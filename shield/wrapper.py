@@ -6,6 +6,8 @@ from typing import Any
 
 from pettingzoo.utils import BaseParallelWrapper
 
+from ca_env.episode import check_starts
+
 from shield.filter import Shield
 
 
@@ -19,6 +21,9 @@ class ShieldWrapper(BaseParallelWrapper):
     accelerations (m/s^2, ``(2,)``), ``correction`` (``|applied - proposed|``, m/s^2) and
     ``threats`` (int); on the last step of an episode it also holds ``episode``: the
     agent's ``active_steps``, ``steps``, ``intervention_rate`` and ``mean_correction``.
+    ``reset`` checks the start against the law's certified start condition as
+    ``EnvConfig.start_check`` says (:func:`ca_env.episode.check_starts`) and reports it in
+    every agent's reset info as ``certified_start`` (None for laws that state none).
     Frames drawn by ``render()`` show the vehicles the shield overrode and the avoid
     regions the law tested (for ``robust``, the stopping corridors).
 
@@ -37,6 +42,13 @@ class ShieldWrapper(BaseParallelWrapper):
             raise ValueError("ShieldWrapper must wrap a ca_env SwarmEnv directly; put other wrappers outside it")
         self.law = law
         self.shield = Shield.for_config(law, env.config, **options)
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        observations, infos = self.env.reset(seed=seed, options=options)
+        certified = check_starts(self.env.core, self.shield)
+        for info in infos.values():
+            info["certified_start"] = None if certified is None else bool(certified[0])
+        return observations, infos
 
     def step(self, actions: dict[str, Any]):
         return self.env.step(actions, shield=self.shield)

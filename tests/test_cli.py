@@ -251,3 +251,146 @@ def test_subcommands_and_validate(capsys):
     assert cli.parse_into(parser, spec, ["two"]) == Two()
     err = exits_2(lambda argv: cli.parse_into(parser, spec, argv), ["one", "--x", "10"], capsys)
     assert "demo one: error: argument --x: must be <= 9" in err
+
+
+# --- numbers: every float flag of every command is finite and in range --------------------------
+
+FLOAT_SPECS = {"ca-train": tr.TrainArgs, "ca-compare": compare.CompareArgs, "ca-validate": validate.ValidateArgs,
+               "ca-bench core": bench.CoreArgs, "ca-bench shield": bench.ShieldArgs}
+
+
+def _float_flags(cls):
+    return [cli.field_flag(cls, f.name) for f in dataclasses.fields(cls) if "float" in str(f.type) and "help" in f.metadata]
+
+
+@pytest.mark.parametrize("command", list(FLOAT_SPECS))
+def test_every_float_flag_rejects_nan_and_inf(command, capsys):
+    flags = _float_flags(FLOAT_SPECS[command])
+    for flag in flags:
+        for value in ("nan", "inf", "-inf", "NaN", "x"):
+            assert flag in exits_2(PARSE[command], [flag, value], capsys), (flag, value)
+
+
+def test_every_float_flag_of_ca_eval_rejects_nan(capsys):
+    flags = [cli.flag_name(f.name) for f in dataclasses.fields(EnvConfig)
+             if "float" in str(f.type) and f.name not in ev.SKIPPED_CONFIG_FIELDS]
+    assert "--dt" in flags and "--sensing-radius" in flags
+    for flag in flags:
+        assert flag in exits_2(PARSE["ca-eval"], [flag, "nan"], capsys), flag
+    assert PARSE["ca-eval"](["--sensing-radius", "inf"]).config.sensing_radius == float("inf")  # a valid inf
+
+
+@pytest.mark.parametrize(
+    "command, argv, flag",
+    [
+        ("ca-validate", ["--dts", "0"], "--dts"),
+        ("ca-validate", ["--dts", "nan"], "--dts"),
+        ("ca-validate", ["--dts", "-0.05"], "--dts"),
+        ("ca-validate", ["--dts", "0.05,inf"], "--dts"),
+        ("ca-validate", ["--t-sim", "0"], "--t-sim"),
+        ("ca-validate", ["--t-sim-fine", "-1"], "--t-sim-fine"),
+        ("ca-validate", ["--quick", "--dts", "50"], "--dts"),  # longer than a row: zero steps
+        ("ca-validate", ["--quick", "--dts", "0.5", "--t-sim", "0.1"], "--t-sim"),
+        ("ca-bench core", ["--seconds", "nan"], "--seconds"),
+        ("ca-train", ["--learning-rate", "inf"], "--learning-rate"),
+        ("ca-train", ["--ent-coef", "nan"], "--ent-coef"),
+        ("ca-train", ["--log-std-init", "nan"], "--log-std-init"),
+        ("ca-train", ["--gamma", "1.5"], "--gamma"),
+        ("ca-train", ["--checkpoint-every", "-1"], "--checkpoint-every"),
+        ("ca-eval", ["--shield", "robust", "--shield-option", "turn=nan"], "--shield-option"),
+        ("ca-eval", ["--shield", "robust", "--shield-option", 'creep_speed="x"'], "--shield-option"),
+        ("ca-eval", ["--scenario", "antipodal", "--scenario-params", '{"radius": NaN}'], "--scenario-params"),
+        ("ca-eval", ["--scenario", "antipodal", "--scenario-params", '{"radius": 1e999}'], "--scenario-params"),
+        ("ca-eval", ["--a-max", "1,nan", "--n-agents", "2"], "--a-max"),
+    ],
+)
+def test_bad_numbers_exit_2_naming_the_flag(command, argv, flag, capsys):
+    assert flag in exits_2(PARSE[command], argv, capsys)
+
+
+def test_number_parsers():
+    assert cli.finite_float("-2.5") == -2.5 and cli.positive_float("1e-9") == 1e-9
+    assert cli.non_negative_float("0") == 0.0 and cli.unit_interval("1") == 1.0
+    for parse, bad in ((cli.finite_float, "inf"), (cli.positive_float, "0"), (cli.non_negative_float, "-1e-12"),
+                       (cli.unit_interval, "0"), (cli.unit_interval, "1.0001"), (cli.not_nan_float, "nan")):
+        with pytest.raises(Exception, match="must be"):
+            parse(bad)
+    assert cli.not_nan_float("inf") == float("inf")
+    with pytest.raises(ValueError, match="--x"):
+        cli.check_finite(float("nan"), "--x")
+    with pytest.raises(ValueError, match="--x"):
+        cli.check_finite(0.0, "--x", minimum=0.0, min_open=True)
+    cli.check_finite(1.0, "--x", minimum=0.0, min_open=True, maximum=1.0)
+
+
+# --- outputs: checked before any work ------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "command, argv, flag",
+    [
+        ("ca-eval", ["--json", "{dir}"], "--json"),
+        ("ca-eval", ["--json", "{file}/x.json"], "--json"),
+        ("ca-eval", ["--gif", "{file}/x.gif"], "--gif"),
+        ("ca-eval", ["--plot", "{dir}/sub/"], "--plot"),
+        ("ca-bench core", ["--json", "{dir}"], "--json"),
+        ("ca-bench shield", ["--json", "{file}/a/b.json"], "--json"),
+        ("ca-train", ["--out", "{file}"], "--out"),
+        ("ca-train", ["--out", "{file}/run"], "--out"),
+        ("ca-compare", ["--out", "{file}"], "--out"),
+        ("ca-validate", ["--out", "{file}"], "--out"),
+    ],
+)
+def test_output_paths_are_checked_before_the_work(command, argv, flag, tmp_path, capsys):
+    (tmp_path / "file").write_text("keep me")
+    argv = [a.format(dir=tmp_path, file=tmp_path / "file") for a in argv]
+    assert flag in exits_2(PARSE[command], argv, capsys)
+    assert (tmp_path / "file").read_text() == "keep me"
+
+
+def test_output_checks_create_nothing(tmp_path):
+    cli.check_output_file(tmp_path / "a" / "b" / "c.json", "--json")
+    cli.check_output_dir(tmp_path / "x" / "y", "--out")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_atomic_writes_replace_whole_files(tmp_path):
+    path = tmp_path / "sub" / "f.txt"
+    cli.atomic_write_text(path, "one")
+    cli.atomic_write_text(path, "two")
+    assert path.read_text() == "two" and [p.name for p in path.parent.iterdir()] == ["f.txt"]
+    with pytest.raises(RuntimeError):
+        with cli.atomic_open(path) as handle:
+            handle.write(b"half")
+            raise RuntimeError
+    with pytest.raises(KeyboardInterrupt):
+        with cli.atomic_path(tmp_path / "sub" / "g.png") as tmp:
+            tmp.write_bytes(b"half")
+            raise KeyboardInterrupt
+    assert path.read_text() == "two" and [p.name for p in path.parent.iterdir()] == ["f.txt"]
+
+
+def test_signal_guard_defers_and_restores(monkeypatch):
+    import os
+    import signal
+
+    previous = signal.getsignal(signal.SIGTERM)
+    guard = cli.SignalGuard("test")
+    with pytest.raises(cli.Interrupted) as caught:
+        with guard:
+            with guard.deferring():
+                os.kill(os.getpid(), signal.SIGTERM)
+                done = True  # the block finishes first
+    assert done and caught.value.signum == signal.SIGTERM and cli.exit_code(caught.value.signum) == 143
+    assert signal.getsignal(signal.SIGTERM) == previous
+    with cli.SignalGuard("test") as guard:
+        guard.stop()
+        os.kill(os.getpid(), signal.SIGINT)  # ignored
+    assert cli.exit_code(signal.SIGINT) == 130
+
+
+def test_given_dests_sees_only_the_flags_on_the_command_line():
+    parser = tr.build_parser()
+    assert cli.given_dests(parser, ["--timesteps", "5", "--no-progress"]) == {"timesteps", "progress"}
+    assert cli.given_dests(parser, []) == set()
+    assert parser.parse_args([]).timesteps == 300_000  # defaults restored

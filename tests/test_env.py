@@ -1,5 +1,6 @@
 """The PettingZoo environment: API conformance, determinism, spaces, errors, infos and rewards."""
 
+import dataclasses
 import math
 import warnings
 
@@ -9,7 +10,7 @@ from pettingzoo.test import api_test, parallel_api_test
 
 import ca_env
 from agents import GoalSeeker, RandomPolicy
-from ca_env import SCENARIOS, EnvConfig, SwarmEnv
+from ca_env import SCENARIOS, EnvConfig, SwarmCore, SwarmEnv
 
 #: Small but valid vehicle counts, so that the large default scenarios stay fast.
 SMALL_N = {"crossing": 2, "random": 5, "antipodal": 6, "rings": 6, "converging_ring": 6, "line": 4}
@@ -154,7 +155,7 @@ def env2():
         ([1.0, 0.0, 0.0], "shape"),
         ([[1.0, 0.0]], "shape"),
         (0.5, "shape"),
-        ("up", "not numeric"),
+        ("up", "real numbers"),
     ],
 )
 def test_bad_actions_raise_naming_the_agent(env2, action, message):
@@ -239,6 +240,39 @@ def test_step_before_reset_raises():
         (dict(reward_goal=-1.0), "reward_goal"),
         (dict(penalty_separation=math.nan), "penalty_separation"),
         (dict(render_mode="ascii"), "render_mode"),
+        (dict(render_mode=["rgb_array"]), "render_mode"),
+        # every bool field a real bool, every number a real number (not a bool), in range
+        (dict(terminate_on_collision="yes"), "terminate_on_collision"),
+        (dict(terminate_on_collision=1), "terminate_on_collision"),
+        (dict(terminate_on_all_goals=None), "terminate_on_all_goals"),
+        (dict(d_min=True), "d_min"),
+        (dict(d_min="2"), "d_min"),
+        (dict(d_min=2e6), "d_min"),
+        (dict(dt=1e4), "dt"),
+        (dict(dt=1e-9), "dt"),
+        (dict(sensing_radius=True), "sensing_radius"),
+        (dict(sensing_radius=math.nan), "sensing_radius"),
+        (dict(v_max=math.inf), "v_max"),
+        (dict(v_max=True), "v_max"),
+        (dict(goal_tolerance=math.inf), "goal_tolerance"),
+        (dict(position_scale=math.inf), "position_scale"),
+        (dict(max_steps=True), "max_steps"),
+        (dict(max_steps=10.0), "max_steps"),
+        (dict(neighbors_observed=2.0), "neighbors_observed"),
+        (dict(reward_progress=1e300), "reward_progress"),
+        (dict(penalty_effort=math.inf), "penalty_effort"),
+        (dict(reward_goal=10**400), "reward_goal"),
+        (dict(a_max=True), "a_max"),
+        (dict(a_max=1e7), "a_max"),
+        (dict(a_max=1e-9), "a_max"),
+        (dict(n_agents=1, a_max="1"), "a_max"),
+        (dict(n_agents=2, a_max=(True, 1.0)), "a_max"),
+        (dict(n_agents=2, a_max=(1.0, "2")), "a_max"),
+        (dict(n_agents=2, a_max={1.0: 1, 2.0: 2}), "a_max"),
+        (dict(scenario=["random"]), "scenario"),
+        (dict(start_check="maybe"), "start_check"),
+        (dict(start_check=None), "start_check"),
+        (dict(scenario_params={1: 2, "x": 3}), "scenario_params"),
     ],
 )
 def test_invalid_config_names_the_field(overrides, field):
@@ -246,6 +280,30 @@ def test_invalid_config_names_the_field(overrides, field):
         EnvConfig(**overrides)
     with pytest.raises(ValueError, match=field):
         ca_env.parallel_env(**overrides)
+
+
+def test_config_normalises_numbers_and_flags():
+    config = EnvConfig(scenario="random", n_agents=np.int64(2), d_min=np.float32(2.5), dt=1, max_steps=np.int32(5),
+                       a_max=np.array([1.0, 2.0]), terminate_on_collision=np.bool_(True), sensing_radius=None)
+    assert type(config.n_agents) is int and type(config.max_steps) is int
+    assert type(config.d_min) is float and config.d_min == 2.5 and type(config.dt) is float
+    assert config.a_max == (1.0, 2.0) and config.terminate_on_collision is True
+    assert config.sensing_radius == math.inf
+    assert EnvConfig(a_max=np.float32(1.5)).a_max == 1.5 and EnvConfig(a_max=np.array(2.0)).a_max == 2.0
+
+
+def test_start_check_field():
+    assert EnvConfig().start_check == "error"
+    for value in ("error", "warn", "off"):
+        assert EnvConfig(start_check=value).start_check == value
+    field = {f.name: f for f in dataclasses.fields(EnvConfig)}["start_check"]
+    assert "safety claim does not apply" in field.metadata["help"]
+    assert EnvConfig(start_check="off").to_dict()["start_check"] == "off"
+
+
+def test_every_field_has_help():
+    for f in dataclasses.fields(EnvConfig):
+        assert f.metadata.get("help"), f.name
 
 
 def test_replace_rejects_unknown_fields():
@@ -280,12 +338,28 @@ def test_config_to_dict_is_complete_and_round_trips():
         ({"position": far_apart(2)}, "did you mean 'positions'"),
         ({"Goals": far_apart(2)}, "did you mean 'goals'"),
         ({"velocity": far_apart(2)}, "did you mean 'velocities'"),
+        ({"positions": far_apart(2) > 10}, "must hold real numbers.*bool"),
+        ({"positions": far_apart(2) + 1j}, "must hold real numbers.*complex"),
+        ({"positions": [[0.0, 0.0], [1.0]]}, "numeric array"),
+        ({"positions": far_apart(2) + 2e9}, r"reset options\['positions'\] has a coordinate of magnitude"),
+        ({"velocities": np.full((2, 2), 1e7)}, r"reset options\['velocities'\] has a coordinate of magnitude"),
+        ({"goals": np.full((2, 2), 1e300)}, r"reset options\['goals'\]"),
+        ({"goals": np.full((2, 2), 10**400)}, r"reset options\['goals'\] must hold real numbers"),
     ],
 )
 def test_bad_reset_options_raise(options, message):
     env = ca_env.parallel_env(scenario="random", n_agents=2)
     with pytest.raises(ValueError, match=message):
         env.reset(seed=0, options=options)
+
+
+@pytest.mark.parametrize("options", [[1, 2], "positions", 3, ("positions", np.zeros((2, 2))), np.zeros((2, 2))])
+def test_reset_options_must_be_a_mapping(options):
+    env = ca_env.parallel_env(scenario="random", n_agents=2)
+    with pytest.raises(ValueError, match=f"reset options must be a dict \\(or None\\), got {type(options).__name__}"):
+        env.reset(seed=0, options=options)
+    with pytest.raises(ValueError, match="reset options must be a dict"):
+        SwarmCore(env.config).reset(options=options)
 
 
 def test_reset_options_replace_the_scenario_and_others_are_ignored():

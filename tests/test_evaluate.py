@@ -311,3 +311,57 @@ def test_module_runs_as_a_script(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "train.evaluate", "--d-min", "-1"], cwd=ROOT, env=env,
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "--d-min" in bad.stderr
+
+
+# --- checked before the work, blamed on the right flag ---------------------------------------------
+
+
+@pytest.mark.parametrize("flag, value", [("--json", "{tmp}"), ("--json", "{file}/s.json"), ("--plot", "{file}/p.png"),
+                                         ("--gif", "{tmp}/")])
+def test_bad_output_paths_exit_2_before_the_rollout(flag, value, tmp_path, monkeypatch, capsys):
+    (tmp_path / "file").write_text("x")
+
+    def no_rollout(*args, **kwargs):
+        pytest.fail("the evaluation ran before the output path was checked")
+
+    import train.rollout
+
+    monkeypatch.setattr(train.rollout, "rollout", no_rollout)
+    argv = ["--scenario", "crossing", "--seeds", "1", "--no-progress", flag, value.format(tmp=tmp_path, file=tmp_path / "file")]
+    with pytest.raises(SystemExit) as error:
+        ev.main(argv)
+    assert error.value.code == 2
+    err = capsys.readouterr().err
+    assert f"argument {flag}" in err and "Traceback" not in err
+
+
+def test_outputs_go_into_new_folders(tmp_path):
+    out = tmp_path / "a" / "b"
+    run(["--scenario", "crossing", "--seeds", "1", "--max-steps", "20", "--json", str(out / "s.json"),
+         "--plot", str(out / "p.png"), "--gif", str(out / "e.gif")])
+    assert sorted(p.name for p in out.iterdir()) == ["e.gif", "p.png", "s.json"]  # no temporary files left
+
+
+def test_a_non_finite_start_is_blamed_on_scenario_params(monkeypatch):
+    """A scenario parameter that gives NaN positions is reported as --scenario-params, not as a shield problem."""
+    args = ev.parse_args(["--scenario", "antipodal", "--seeds", "1", "--no-progress"])
+    original = ev.SwarmCore.reset
+
+    def nan_reset(self, *a, **k):
+        original(self, *a, **k)
+        self.positions[...] = np.nan
+
+    monkeypatch.setattr(ev.SwarmCore, "reset", nan_reset)
+    args = dataclasses.replace(args, config=args.config.replace(scenario_params={"radius": 20}))
+    with pytest.raises(ValueError, match=r"^argument --scenario-params: .*NaN or infinite positions"):
+        ev.check_setup(args)
+
+
+def test_shield_option_errors_name_the_flag(capsys):
+    err = exits_with_2(["--shield", "robust", "--shield-option", 'creep_speed="x"'], capsys)
+    assert "argument --shield-option" in err and "creep_speed" in err
+    err = exits_with_2(["--shield", "robust", "--shield-option", "turn=nan"], capsys)
+    assert "argument --shield-option" in err and "turn" in err
+
+    err = exits_with_2(["--shield", "none", "--shield-option", "gain=3"], capsys)
+    assert "argument --shield-option: " in err and "gain" in err

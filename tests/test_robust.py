@@ -9,7 +9,8 @@ from agents import GoalSeeker, Pursuer, RandomPolicy
 from ca_env import EnvConfig
 from shield import filter_accelerations
 from shield.segments import segment_distance, segment_segment_distance
-from shield.robust import candidate_pairs, stopping_length, uncertainty_radius
+from ca_env.dynamics import integrate, pairwise_distances
+from shield.robust import candidate_pairs, certified_start, stopping_gaps, stopping_length, uncertainty_radius
 from train.rollout import rollout
 
 D_MIN, A_MAX, DT = 2.0, 1.7, 0.05
@@ -161,9 +162,11 @@ def test_fast_path_equals_the_all_pairs_statement(policy_name):
         np.testing.assert_array_equal(result.threats, threat.sum(axis=1))
         speed = np.linalg.norm(velocities, axis=-1)
         expected_active = ~nominal_ok[:, 0] | ((result.threats > 0) & (speed < 0.3))
-        np.testing.assert_array_equal(result.active, expected_active)
+        np.testing.assert_array_equal(result.engaged, expected_active)
+        np.testing.assert_array_equal(result.active, np.any(result.accelerations != result.nominal, axis=-1))
+        assert not (result.active & ~result.engaged).any()
         directed = np.linalg.norm(result.nominal, axis=-1) > 1e-6 * a_max  # the candidate set has its simple form
-        rows = np.flatnonzero(result.active & directed)
+        rows = np.flatnonzero(result.engaged & directed)
         if rows.size == 0:
             continue
         candidates, brake = _candidates(result.nominal[rows], velocities[rows], a_max[rows])
@@ -308,3 +311,91 @@ def test_rotating_and_translating_the_scene_transforms_the_output(law, scene, qu
     )
     np.testing.assert_allclose(moved.accelerations, base.accelerations @ rotation.T, atol=1e-9)
     np.testing.assert_array_equal(moved.active, base.active)
+
+
+# ---------------------------------------------------------------------------- the certified start
+
+
+def test_certified_start_is_the_laws_stopping_segment_condition():
+    # At rest: certified exactly when d_min apart.
+    rest = np.zeros((2, 2))
+    assert certified_start(np.array([[0.0, 0.0], [2.0, 0.0]]), rest, d_min=2.0, a_max=1.7, dt=0.05)[0, 1]
+    assert not certified_start(np.array([[0.0, 0.0], [1.99, 0.0]]), rest, d_min=2.0, a_max=1.7, dt=0.05)[0, 1]
+    # Head-on at 5.4 m/s, a_max = 4, dt = 0.3 (issue 9): each stopping length is
+    # 5.4^2 / 8 + min(4 * 0.09 / 8, 5.4 * 0.15) = 3.69 m, so 9.34 m apart leaves 1.96 m:
+    # not certified, although the braking distances v^2 / (2 a) alone leave 2.05 m.
+    positions, velocities = np.array([[0.0, 0.0], [9.34, 0.0]]), np.array([[5.4, 0.0], [-5.4, 0.0]])
+    gaps = stopping_gaps(positions, velocities, a_max=4.0, dt=0.3)
+    assert gaps[0, 1] == pytest.approx(9.34 - 2 * 3.69)
+    assert np.isinf(gaps[0, 0])
+    certified = certified_start(positions, velocities, d_min=2.0, a_max=4.0, dt=0.3)
+    np.testing.assert_array_equal(certified, [[True, False], [False, True]])
+    # ... and the condition is needed: 9 m apart (gap 1.62 m), pushing apart at full
+    # authority from the first step, the pair still comes within d_min.
+    tighter = np.array([[0.0, 0.0], [9.0, 0.0]])
+    assert not certified_start(tighter, velocities, d_min=2.0, a_max=4.0, dt=0.3)[0, 1]
+    closest = _fly(tighter, velocities, lambda p, v: np.zeros_like(p), steps=40, dt=0.3, a_max=4.0).min()
+    assert closest < 2.0
+    # Batched and per-vehicle a_max broadcast like the law's inputs.
+    batch = certified_start(np.stack([positions, positions + 5.0]), np.stack([velocities, 0 * velocities]), d_min=2.0,
+                            a_max=np.array([[4.0, 4.0], [1.0, 2.0]]), dt=0.3)
+    assert batch.shape == (2, 2, 2) and not batch[0, 0, 1] and batch[1, 0, 1]
+
+
+def _fly(positions, velocities, nominal, steps, dt=DT, a_max=A_MAX, law="robust"):
+    """Pair distances (T + 1, N, N) of an episode under ``law`` with nominal(p, v) -> accelerations."""
+    p, v = np.array(positions, dtype=float), np.array(velocities, dtype=float)
+    history = [pairwise_distances(p)]
+    for _ in range(steps):
+        result = filter_accelerations(p, v, nominal(p, v), d_min=D_MIN, a_max=a_max, dt=dt, law=law)
+        p, v = integrate(p, v, result.accelerations, dt)
+        history.append(pairwise_distances(p))
+    return np.stack(history)
+
+
+# ---------------------------------------------------------------------------- recovery inside d_min
+
+
+@pytest.mark.parametrize("nominal", ["away", "zero", "toward"])
+def test_a_pair_at_rest_inside_d_min_separates(nominal):
+    push = {"away": [[-A_MAX, 0.0], [A_MAX, 0.0]], "zero": [[0.0, 0.0], [0.0, 0.0]], "toward": [[A_MAX, 0.0], [-A_MAX, 0.0]]}
+    history = _fly([[0.0, 0.0], [1.5, 0.0]], np.zeros((2, 2)), lambda p, v: np.array(push[nominal]), steps=200)
+    distance = history[:, 0, 1]
+    assert np.all(np.diff(distance[: np.argmax(distance >= D_MIN) + 1]) >= -1e-12)  # never closer while recovering
+    recovered = int(np.argmax(distance >= D_MIN))
+    assert distance[recovered] >= D_MIN and recovered <= 20  # within 1 s at dt = 0.05 s
+    assert distance[recovered:].min() >= D_MIN
+
+
+@pytest.mark.parametrize("nominal", ["zero", "to the centre"])
+def test_a_cluster_started_inside_d_min_recovers_and_then_keeps_d_min(nominal):
+    rng = np.random.default_rng(0)
+    start = rng.uniform(-3.0, 3.0, size=(10, 2))
+    push = {"zero": lambda p, v: np.zeros_like(p),
+            "to the centre": lambda p, v: -A_MAX * p / np.maximum(np.linalg.norm(p, axis=-1, keepdims=True), 1e-9)}
+    history = _fly(start, np.zeros((10, 2)), push[nominal], steps=400)
+    i, j = np.triu_indices(10, k=1)
+    series = history[:, i, j]
+    inside = series[0] < D_MIN
+    assert inside.sum() >= 5  # several pairs start inside d_min
+    # Every pair that starts at >= d_min stays there.
+    assert series[:, ~inside].min() >= D_MIN
+    # Every pair that starts inside reaches d_min within a bounded time (here 10 s) ...
+    assert np.all((series[:, inside] >= D_MIN).any(axis=0))
+    recovered = max(int(np.argmax(series[:, k] >= D_MIN)) for k in np.flatnonzero(inside))
+    assert recovered * DT <= 10.0
+    # ... and after that no pair is below d_min.
+    assert series[recovered:].min() >= D_MIN
+
+
+def test_recovery_leaves_certified_episodes_untouched():
+    # From certified starts no pair ever leaves the invariant, so recovery never runs and the
+    # decisions are those of the certificate alone: the engaged vehicles are never recovering.
+    config = EnvConfig(scenario="random", n_agents=16, scenario_params={"spacing": 5.0}, max_steps=300)
+    result = rollout(config, GoalSeeker.for_config(config), [0, 1, 2], law="robust", record=True)
+    assert result.metrics["violations"] == 0
+    record = result.record
+    for t in range(0, record.positions.shape[0], 10):
+        certified = certified_start(record.positions[t], record.velocities[t], d_min=D_MIN, a_max=A_MAX, dt=DT)
+        assert certified.all()
+

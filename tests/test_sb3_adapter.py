@@ -106,7 +106,7 @@ def test_truncation_auto_resets_with_terminal_observation():
         assert set(episode) == {"r", "l", "t"}
         assert episode["l"] == 5 and episode["t"] >= 0
         assert episode["r"] == pytest.approx(returns[row], abs=1e-4)
-    assert set(infos[0]["episode_stats"]) == set(EPISODE_STATS_KEYS)
+    assert set(infos[0]["episode_stats"]) == set(EPISODE_STATS_KEYS) | {"certified_start"}
     assert "episode_stats" in infos[3]
     assert all("episode_stats" not in infos[row] for row in (1, 2, 4, 5))
     # the next episode counts from zero again

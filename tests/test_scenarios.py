@@ -192,3 +192,120 @@ def test_line_closes_up_from_behind():
     np.testing.assert_array_equal(state.velocities[:, 0], [1.0, 1.5, 2.0, 2.5, 3.0])
     np.testing.assert_array_equal(state.velocities[:, 1], 0.0)
     np.testing.assert_allclose(state.goals[:, 0], [60.0, 57.0, 54.0, 51.0, 48.0])
+
+
+# --- parameter validation: declared ranges at config time, every start at reset ---------------
+
+BAD_VALUES = [math.nan, math.inf, -math.inf, 0, 0.0, -1, -1.0, -1e300, 1e300, 10**400, 1e-300, "3", None, True, False,
+              [1.0], 1j, np.float64(math.nan)]
+
+
+def test_every_parameter_declares_its_accepted_values():
+    for scenario in SCENARIOS.values():
+        assert set(scenario.params) == set(scenario.defaults)
+        for name, value in scenario.defaults.items():
+            assert scenario.params[name].accepts(value), (scenario.name, name)
+
+
+@pytest.mark.parametrize("name, param", [(s.name, p) for s in SCENARIOS.values() for p in sorted(s.defaults)])
+@pytest.mark.parametrize("d_min", [0.5, 2.0, 20.0])
+def test_bad_parameter_values_give_a_clear_error_or_a_valid_start(name, param, d_min):
+    """Every parameter over bad values: a ValueError naming it at config time, a ValueError
+    at reset naming the problem, or a finite start with every pair at least d_min apart."""
+    outcomes = []
+    for value in BAD_VALUES:
+        try:
+            config = EnvConfig(scenario=name, d_min=d_min, scenario_params={param: value})
+        except ValueError as error:
+            message = str(error)
+            named = f"scenario_params.{param}" in message and "must be" in message
+            assert named or (param == "rings" and "EnvConfig.n_agents" in message), message
+            outcomes.append("config")
+            continue
+        assert SCENARIOS[name].params[param].accepts(value)
+        env = ca_env.parallel_env(config)
+        try:
+            env.reset(seed=0)
+        except ValueError as error:
+            message = str(error)
+            assert message.startswith(f"scenario {name!r} (scenario_params {{{param!r}: "), message
+            outcomes.append("reset")
+            continue
+        state = env.physical_state()
+        for array in (state.positions, state.velocities, state.goals):
+            assert np.all(np.isfinite(array))
+        if config.n_agents > 1:
+            assert pairwise_distances(state.positions).min() >= d_min
+        outcomes.append("valid")
+    # The non-numbers, bools and NaN never get past the config.
+    for value, outcome in zip(BAD_VALUES, outcomes):
+        if isinstance(value, (bool, str, list, complex)) or (isinstance(value, float) and math.isnan(value)):
+            assert outcome == "config" or (value is None and SCENARIOS[name].params[param].none), (value, outcome)
+
+
+@pytest.mark.parametrize(
+    "name, params, message",
+    [
+        ("antipodal", dict(radius=math.nan), r"scenario_params.radius .*must be None .* or a number in \(0, 1e6\] m"),
+        ("rings", dict(time_to_center=0.0), r"scenario_params.time_to_center .*\[0.001, 1e6\] s"),
+        ("rings", dict(rings=True), "scenario_params.rings .*an integer >= 1"),
+        ("rings", dict(rings=3.0), "scenario_params.rings .*an integer >= 1"),
+        ("line", dict(spacing=math.inf), "scenario_params.spacing"),
+        ("line", dict(spacing=0.0), "scenario_params.spacing"),
+        ("converging_ring", dict(radius=0.0), "scenario_params.radius"),
+        ("random", dict(spacing=math.inf), "scenario_params.spacing"),
+        ("crossing", dict(speed_0="3"), "scenario_params.speed_0"),
+        ("random", {1: 2.0, "x": 1.0}, "unknown parameter"),
+    ],
+)
+def test_issue_examples_fail_at_config_time(name, params, message):
+    with pytest.raises(ValueError, match=message):
+        EnvConfig(scenario=name, scenario_params=params)
+
+
+@pytest.mark.parametrize(
+    "name, params, d_min, message",
+    [
+        ("crossing", dict(angle_deg=0.0), 2.0, "quad_0 and quad_1 start 0 m apart, closer than d_min = 2.0 m"),
+        ("line", dict(spacing=1.0), 2.0, "quad_0 and quad_1 start 1 m apart"),
+        ("converging_ring", dict(radius=1.0), 2.0, "start .* m apart, closer than d_min"),
+        ("rings", dict(ring_gap=0.0, radius_inner=1.0), 2.0, "closer than d_min"),
+        ("rings", dict(radius_inner=1e6, time_to_center=1e-3), 2.0, "start velocities of quad_0 is outside"),
+        ("line", dict(spacing=1e6), 2.0, None),  # valid: 5e6 m long
+    ],
+)
+def test_starts_are_checked_at_reset(name, params, d_min, message):
+    config = EnvConfig(scenario=name, d_min=d_min, scenario_params=params)
+    core = ca_env.SwarmCore(config)
+    if message is None:
+        core.reset(seeds=[0])
+        return
+    with pytest.raises(ValueError, match=message) as error:
+        core.reset(seeds=[0])
+    assert f"scenario {name!r}" in str(error.value) and "scenario_params" in str(error.value)
+
+
+def test_reset_options_replace_a_bad_scenario_start():
+    """Only what the scenario provides is checked: positions given as options replace it."""
+    config = EnvConfig(scenario="line", n_agents=2, scenario_params=dict(spacing=1.0))
+    core = ca_env.SwarmCore(config)
+    core.reset(seeds=[0], options={"positions": [[0.0, 0.0], [-5.0, 0.0]]})
+    np.testing.assert_array_equal(core.positions[0], [[0.0, 0.0], [-5.0, 0.0]])
+    with pytest.raises(ValueError, match="quad_0 and quad_1 start 1 m apart"):
+        core.reset(seeds=[0], options={"velocities": np.zeros((2, 2))})
+
+
+def test_check_start_names_the_vehicle_and_the_problem():
+    from ca_env.scenarios import check_start
+
+    good = ca_env.ScenarioState(np.array([[0.0, 0.0], [3.0, 0.0]]), np.zeros((2, 2)), np.zeros((2, 2)))
+    check_start(good, 2.0, source="test")
+    with pytest.raises(ValueError, match=r"test: the start positions of quad_1 is not finite"):
+        check_start(ca_env.ScenarioState(np.array([[0.0, 0.0], [np.nan, 0.0]]), np.zeros((2, 2)), np.zeros((2, 2))),
+                    2.0, source="test")
+    with pytest.raises(ValueError, match=r"the start goals of quad_0 is outside"):
+        check_start(ca_env.ScenarioState(good.positions, np.zeros((2, 2)), np.array([[2e9, 0.0], [0.0, 0.0]])),
+                    2.0, source="test")
+    with pytest.raises(ValueError, match=r"quad_0 and quad_1 start 3 m apart, closer than d_min = 4.0 m"):
+        check_start(good, 4.0, source="test")
+    check_start(good, 4.0, source="test", parts=("velocities", "goals"))  # positions not checked

@@ -1,14 +1,18 @@
-"""ca-train and ca-compare: determinism, resume, errors, and subprocess smoke runs."""
+"""ca-train and ca-compare: determinism, resume, signals and checkpoints, run folders, reuse, subprocess runs."""
 
 import csv
 import json
+import os
 import shutil
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
 
+from train import compare as compare_module
 from train import train as train_module
 from train.train import TrainArgs, load_checkpoint, make_vec_env, parse_args, resume_args, train
 
@@ -195,3 +199,262 @@ def test_ca_compare_subprocess_writes_results_with_the_documented_schema(tmp_pat
     assert (out / "learning_curves.png").is_file() and (out / "bar_goals_reached.png").is_file()
     assert len(list(out.glob("episode_*.gif"))) == len(CONDITIONS) == len(list(out.glob("separation_*.png")))
     assert "Shield comparison" in done.stdout
+
+
+# --- signals, checkpoints and the run folder -----------------------------------------------------
+
+def _interrupt_at(monkeypatch, call, action):
+    """MetricsLogger.write runs ``action()`` after its ``call``-th row (the interrupt test's hook)."""
+    calls = {"n": 0}
+    original = train_module.MetricsLogger.write
+
+    def write(self, model, logger):
+        original(self, model, logger)
+        calls["n"] += 1
+        if calls["n"] == call:
+            action()
+
+    monkeypatch.setattr(train_module.MetricsLogger, "write", write)
+    return original
+
+
+def test_sigterm_saves_a_checkpoint_that_resume_continues(tmp_path, monkeypatch):
+    run = tmp_path / "run"
+    original = _interrupt_at(monkeypatch, 2, lambda: os.kill(os.getpid(), signal.SIGTERM))
+    previous = signal.getsignal(signal.SIGTERM)
+    result = train(TrainArgs(run_dir=str(run), seed=0, **{**TINY, "timesteps": 4000}))
+    assert signal.getsignal(signal.SIGTERM) == previous  # handlers restored
+    assert result["interrupted"] and result["signal"] == "SIGTERM"
+    assert (run / "checkpoint.zip").is_file() and not (run / "model.zip").exists()
+    assert json.loads((run / "checkpoint.json").read_text())["timesteps"] == result["timesteps"]
+    assert not [p for p in run.iterdir() if p.name.startswith(".")]  # no temporary file left
+    monkeypatch.setattr(train_module.MetricsLogger, "write", original)
+    resumed = train(resume_args(str(run), progress=False))
+    assert not resumed["interrupted"] and resumed["timesteps"] >= 4000 and (run / "model.zip").is_file()
+    assert not (run / "checkpoint.zip").exists()
+
+
+def test_a_second_signal_while_saving_is_ignored(tmp_path, monkeypatch, capsys):
+    run = tmp_path / "run"
+    _interrupt_at(monkeypatch, 2, lambda: os.kill(os.getpid(), signal.SIGINT))
+    save = train_module.save_model
+
+    def save_under_fire(model, path):
+        os.kill(os.getpid(), signal.SIGINT)  # the impatient second Ctrl-C, while the checkpoint is written
+        os.kill(os.getpid(), signal.SIGTERM)
+        save(model, path)
+
+    monkeypatch.setattr(train_module, "save_model", save_under_fire)
+    code = train_module.main(["--out", str(run), "--timesteps", "4000", "--n-steps", "32", "--batch-size", "192",
+                              "--n-epochs", "1", "--n-agents", "3", "--n-envs", "1", "--max-steps", "40", "--no-progress"])
+    assert code == 130  # the first signal's code, after a finished save
+    err = capsys.readouterr().err
+    assert "ignored while saving" in err and "--resume" in err
+    assert load_checkpoint(run, make_vec_env(resume_args(str(run), progress=False))).num_timesteps > 0
+
+
+def test_signal_during_a_periodic_checkpoint_waits_for_the_save(tmp_path, monkeypatch):
+    run = tmp_path / "run"
+    saves = []
+    original = train_module.save_checkpoint
+
+    def save_then_signal(model, run_dir, target):
+        if not saves:
+            os.kill(os.getpid(), signal.SIGTERM)  # arrives during the first periodic save
+        original(model, run_dir, target)
+        saves.append(model.num_timesteps)
+
+    monkeypatch.setattr(train_module, "save_checkpoint", save_then_signal)
+    result = train(TrainArgs(run_dir=str(run), seed=0, checkpoint_every=300, **{**TINY, "timesteps": 4000}))
+    assert result["interrupted"] and result["signal"] == "SIGTERM"
+    assert len(saves) == 2 and saves[0] >= 300  # the periodic save finished, then the interrupt's own
+    assert saved_steps(run) == result["timesteps"]
+
+
+def saved_steps(run):
+    return train_module.saved_timesteps(run / "checkpoint.zip")
+
+
+def test_periodic_checkpoint_survives_a_crash_and_resume_drops_later_rows(tmp_path, monkeypatch):
+    run = tmp_path / "run"
+
+    def crash():
+        raise RuntimeError("power cut")
+
+    original = _interrupt_at(monkeypatch, 6, crash)
+    with pytest.raises(RuntimeError, match="power cut"):
+        train(TrainArgs(run_dir=str(run), seed=0, checkpoint_every=400, **{**TINY, "timesteps": 4000}))
+    at = saved_steps(run)
+    assert 400 <= at < 4000
+    assert max(int(r["timesteps"]) for r in _metrics(run)) > at  # rows logged after the checkpoint
+    monkeypatch.setattr(train_module.MetricsLogger, "write", original)
+    resumed = train(resume_args(str(run), progress=False))
+    assert resumed["timesteps"] >= 4000 and not resumed["interrupted"]
+    steps = [int(r["timesteps"]) for r in _metrics(run)]
+    assert steps == sorted(set(steps)), "a resumed run's metrics continue the run, never repeat it"
+
+
+class _HalfWriter:
+    """A model whose save writes half a file and is interrupted."""
+
+    num_timesteps = 5
+
+    def save(self, handle):
+        handle.write(b"PK-half")
+        raise KeyboardInterrupt
+
+
+def test_an_interrupted_save_keeps_the_previous_file(tmp_path):
+    path = tmp_path / "checkpoint.zip"
+    path.write_bytes(b"the previous checkpoint")
+    with pytest.raises(KeyboardInterrupt):
+        train_module.save_model(_HalfWriter(), path)
+    assert path.read_bytes() == b"the previous checkpoint"
+    assert [p.name for p in tmp_path.iterdir()] == ["checkpoint.zip"]
+
+
+def test_a_folder_holding_a_run_is_never_mixed(tiny_run, tmp_path, capsys):
+    run = tmp_path / "old"
+    run.mkdir()
+    (run / "metrics.csv").write_text("timesteps\n1\n")
+    with pytest.raises(FileExistsError, match="metrics.csv"):
+        train(TrainArgs(run_dir=str(run), seed=0, **TINY))
+    with pytest.raises(SystemExit) as error:
+        train_module.main(["--out", str(run), "--no-progress"])
+    assert error.value.code == 2
+    err = capsys.readouterr().err
+    assert "argument --out" in err and "--force" in err and "--resume" in err
+    assert (run / "metrics.csv").read_text() == "timesteps\n1\n"  # nothing lost
+    forced = train(TrainArgs(run_dir=str(run), seed=0, force=True, **TINY))
+    assert [int(r["timesteps"]) for r in _metrics(run)][-1] == forced["timesteps"]
+    assert all(r["timesteps"] != "1" for r in _metrics(run))
+
+
+def _copy_run(tiny_run, tmp_path):
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run[0], run)
+    return run
+
+
+def test_resume_with_timesteps_extends_or_refuses(tiny_run, tmp_path, capsys):
+    run = _copy_run(tiny_run, tmp_path)
+    trained = tiny_run[1]["timesteps"]
+    with pytest.raises(FileNotFoundError, match="extend"):
+        resume_args(str(run), progress=False)  # finished, and no new target
+    with pytest.raises(ValueError, match="--timesteps"):
+        resume_args(str(run), progress=False, timesteps=trained)
+    with pytest.raises(SystemExit) as error:
+        train_module.main(["--resume", str(run), "--timesteps", "100", "--no-progress"])
+    assert error.value.code == 2 and "already trained" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        train_module.main(["--resume", str(run), "--learning-rate", "0.1", "--timesteps", "9000"])
+    assert "--learning-rate cannot be changed" in capsys.readouterr().err
+    args = resume_args(str(run), progress=False, timesteps=trained + 500)
+    extended = train(args)
+    assert extended["timesteps"] >= trained + 500 and not extended["interrupted"]
+    assert json.loads((run / "config.json").read_text())["args"]["timesteps"] == trained + 500
+    steps = [int(r["timesteps"]) for r in _metrics(run)]
+    assert steps == sorted(set(steps)) and steps[-1] == extended["timesteps"]
+
+
+def test_resume_with_an_unknown_config_key_is_a_clear_error(tiny_run, tmp_path):
+    run = _copy_run(tiny_run, tmp_path)
+    config = json.loads((run / "config.json").read_text())
+    config["args"]["warp_drive"] = True
+    (run / "config.json").write_text(json.dumps(config))
+    with pytest.raises(ValueError, match=r"unknown argument\(s\) \['warp_drive'\]"):
+        resume_args(str(run), timesteps=10**6)
+    config["args"].pop("warp_drive")
+    config["args"]["learning_rate"] = "fast"
+    (run / "config.json").write_text(json.dumps(config))
+    with pytest.raises(ValueError, match="--learning-rate"):
+        resume_args(str(run), timesteps=10**6)
+
+
+@pytest.mark.parametrize("flag", ["--learning-rate", "--ent-coef", "--log-std-init", "--gamma", "--clip-range",
+                                  "--intervention-penalty", "--penalty-separation", "--gae-lambda"])
+@pytest.mark.parametrize("value", ["nan", "inf", "-inf"])
+def test_every_float_flag_of_ca_train_is_finite(flag, value, capsys):
+    with pytest.raises(SystemExit) as error:
+        parse_args([flag, value])
+    assert error.value.code == 2 and flag in capsys.readouterr().err
+    with pytest.raises(ValueError, match=flag):  # the Python API checks the same
+        TrainArgs(**{flag[2:].replace("-", "_"): float(value)}).validate()
+
+
+def test_ca_train_sigterm_exits_143_with_a_checkpoint(tmp_path):
+    """The real signal from outside, in a subprocess: exit code 143 and a checkpoint to resume."""
+    run = tmp_path / "run"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "train.train", "--out", str(run), "--timesteps", "10000000", "--n-steps", "32",
+         "--batch-size", "192", "--n-epochs", "1", "--n-agents", "3", "--n-envs", "1", "--max-steps", "40",
+         "--no-progress"], cwd=Path(__file__).parents[1], stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 300  # a safety net, not a timing assertion
+        while not (run / "metrics.csv").is_file() or len((run / "metrics.csv").read_text().splitlines()) < 3:
+            assert process.poll() is None, process.stderr.read()
+            assert time.monotonic() < deadline, "training never logged a row"
+            time.sleep(0.2)
+        process.send_signal(signal.SIGTERM)
+        _, err = process.communicate(timeout=300)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == 143, err
+    assert "SIGTERM" in err and "--resume" in err and "Traceback" not in err
+    assert (run / "checkpoint.zip").is_file() and not (run / "model.zip").exists()
+    assert train_module.saved_timesteps(run / "checkpoint.zip") == json.loads((run / "checkpoint.json").read_text())["timesteps"]
+
+
+# --- ca-compare: reuse only a training of the same configuration --------------------------------
+
+def _fake_trainings(args, out, **changes):
+    """Run folders as ca-compare leaves them, without training (config.json, model.zip, train_result.json)."""
+    import dataclasses
+
+    for train_args in compare_module.all_training_args(args, out):
+        run = Path(train_args.run_dir)
+        run.mkdir(parents=True, exist_ok=True)
+        saved = {**dataclasses.asdict(train_args), **changes}
+        (run / "config.json").write_text(json.dumps({"args": saved}))
+        (run / "model.zip").write_bytes(b"model")
+        (run / "train_result.json").write_text(json.dumps({"run_dir": str(run), "timesteps": 1, "interrupted": False,
+                                                           "agent_steps_per_s": 1.0}))
+
+
+def test_compare_reuses_only_trainings_of_the_same_configuration(tmp_path, capsys):
+    out = tmp_path / "results"
+    first = compare_module.parse_args(["--out", str(out), "--timesteps", "1000"])
+    _fake_trainings(first, out)
+    compare_module.check_reuse(first, out)  # same arguments: reused
+    result = compare_module._train_one((compare_module.all_training_args(first, out)[0], False))
+    assert result["timesteps"] == 1  # the saved result, no training
+    second = compare_module.parse_args(["--out", str(out), "--timesteps", "160000"])
+    with pytest.raises(ValueError, match=r"timesteps 1000 -> 160000"):
+        compare_module.check_reuse(second, out)
+    with pytest.raises(SystemExit) as error:
+        compare_module.main(["--out", str(out), "--timesteps", "160000", "--no-progress"])
+    assert error.value.code == 2
+    err = capsys.readouterr().err
+    assert "argument --out" in err and "--force" in err and "new --out" in err
+    compare_module.check_reuse(compare_module.parse_args(["--out", str(out), "--timesteps", "160000", "--force"]), out)
+    with pytest.raises(ValueError, match="timesteps"):  # quick and standard do not mix either
+        compare_module.check_reuse(compare_module.parse_args(["--out", str(out), "--preset", "standard"]), out)
+
+
+def test_compare_ignores_arguments_that_do_not_change_the_training(tmp_path):
+    out = tmp_path / "results"
+    args = compare_module.parse_args(["--out", str(out), "--timesteps", "1000"])
+    _fake_trainings(args, out, progress=True, checkpoint_every=500, n_agents="4,6,8")
+    compare_module.check_reuse(args, out)
+    _fake_trainings(args, out, learning_rate=1e-3)
+    with pytest.raises(ValueError, match="learning_rate"):
+        compare_module.check_reuse(args, out)
+
+
+def test_compare_out_that_is_a_file_exits_2(tmp_path, capsys):
+    path = tmp_path / "file"
+    path.write_text("x")
+    with pytest.raises(SystemExit) as error:
+        compare_module.main(["--out", str(path)])
+    assert error.value.code == 2 and "--out" in capsys.readouterr().err

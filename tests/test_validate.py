@@ -62,3 +62,45 @@ def test_quick_suite_all_rows_two_jobs(tmp_path):
     assert validate.main(["--quick", "--out", str(tmp_path), "--jobs", "2", "--no-progress"]) == 0
     data = json.loads((tmp_path / "validation.json").read_text())
     assert data["bench"]["robust"]
+
+
+def _data_with(rows_result, law="robust"):
+    s = validate.settings(True, 0, 1)
+    s["rows"], s["dts"], s["nominals"], s["laws"] = ["crossing2"], [0.05], ["goal"], [law]
+    plan = validate.table_plan(s)
+    return {"meta": {"settings": {**s, "sections": [3]}, "started": "x", "finished": "y", "python": "3", "numpy": "2",
+                     "cpu_count": 2, "load_at_start": [0.0]},
+            "avoid_set": {}, "monte_carlo": {}, "bench": None,
+            "table": {"plan": plan, "rows": {plan[0]["key"]: rows_result}}}
+
+
+FAILED_ROW = {"status": "done", "violations": 3, "min_separation": 1.5, "intervention_rate": 0.1, "mean_correction": 0.2,
+              "goals_reached": 0.5, "deadlocked": 0, "steps": 10}
+
+
+def test_a_robust_fail_or_an_error_row_exits_1(tmp_path, monkeypatch, capsys):
+    assert validate.failures(_data_with(FAILED_ROW)) == ["table robust|crossing2|0.05|goal: FAIL (3 violations)"]
+    assert validate.failures(_data_with(FAILED_ROW, law="many-vehicle")) == []  # reported as measured, not a claim
+    assert validate.failures(_data_with({"status": "error", "error": "ValueError: x"}))
+    monkeypatch.setattr(validate, "run_suite", lambda *a, **k: {**_data_with(FAILED_ROW), "meta": {
+        **_data_with(FAILED_ROW)["meta"], "runtime_s": 1.0}})
+    assert validate.main(["--quick", "--out", str(tmp_path), "--no-progress"]) == 1
+    err = capsys.readouterr().err
+    assert "FAIL" in err and "exit code 1" in err
+    (tmp_path / "validation.json").write_text(json.dumps(_data_with(FAILED_ROW)))
+    assert validate.main(["--report-only", "--out", str(tmp_path)]) == 1
+    assert "**FAIL 3**" in (tmp_path / "validation.md").read_text()
+
+
+@pytest.mark.parametrize("content, message", [("{bad", "not valid JSON"), ("{}", "not a validation.json"),
+                                              ("[1, 2]", "not a validation.json")])
+def test_report_only_with_a_corrupt_json_exits_2(tmp_path, capsys, content, message):
+    (tmp_path / "validation.json").write_text(content)
+    (tmp_path / "validation.md").write_text("the old report")
+    with pytest.raises(SystemExit) as error:
+        validate.main(["--report-only", "--out", str(tmp_path)])
+    assert error.value.code == 2
+    err = capsys.readouterr().err
+    assert message in err and "--report-only" in err and "Traceback" not in err
+    assert len([line for line in err.splitlines() if "error:" in line]) == 1
+    assert (tmp_path / "validation.md").read_text() == "the old report"  # nothing lost

@@ -139,3 +139,50 @@ def test_wrapper_errors():
 
     with pytest.raises(ValueError, match="directly"):
         ShieldWrapper(BaseParallelWrapper(ca_env.parallel_env(scenario="antipodal", n_agents=4)), "robust")
+
+
+# ---------------------------------------------------------------------------- the certified start
+
+UNCERTIFIED = {"positions": [[0.0, 0.0], [9.34, 0.0]], "velocities": [[5.4, 0.0], [-5.4, 0.0]],
+               "goals": [[9.34, 0.0], [0.0, 0.0]]}
+
+
+def _pair_config(**changes):
+    return EnvConfig(scenario="crossing", n_agents=2, a_max=4.0, dt=0.3, max_steps=40, **changes)
+
+
+def test_reset_rejects_a_start_outside_the_certified_condition():
+    env = ShieldWrapper(ca_env.parallel_env(_pair_config()), "robust")
+    with pytest.raises(ValueError, match=r"quad_0 and quad_1 \(9.340 m apart.*stopping segments at least d_min"):
+        env.reset(seed=0, options=UNCERTIFIED)
+    _, infos = env.reset(seed=0)  # the crossing scenario's own start is certified
+    assert all(info["certified_start"] is True for info in infos.values())
+
+
+def test_start_check_warn_and_off_say_the_claim_does_not_apply():
+    env = ShieldWrapper(ca_env.parallel_env(_pair_config(start_check="warn")), "robust")
+    with pytest.warns(UserWarning, match="certified start"):
+        _, infos = env.reset(seed=0, options=UNCERTIFIED)
+    assert all(info["certified_start"] is False for info in infos.values())
+    config = _pair_config(start_check="off")
+    result = rollout(config, GoalSeeker.for_config(config), [0], law="robust", reset_options=UNCERTIFIED)
+    assert result.metrics["certified_start"] is False and result.episodes[0]["certified_start"] is False
+    with pytest.raises(ValueError, match="certified start"):
+        rollout(_pair_config(), GoalSeeker.for_config(config), [0], law="robust", reset_options=UNCERTIFIED)
+    # Laws that make no such claim check nothing.
+    assert rollout(config, GoalSeeker.for_config(config), [0], law="many-vehicle",
+                   reset_options=UNCERTIFIED).metrics["certified_start"] is None
+
+
+def test_vecenv_checks_every_reset():
+    config = EnvConfig(scenario="antipodal", n_agents=4, max_steps=5, start_check="off")
+    vec = SwarmVecEnv(config, n_envs=2, seed=0, shield=Shield.for_config("robust", config))
+    vec.reset()
+    for _ in range(5):
+        _, _, _, rows = vec.step(np.zeros((8, 2), dtype=np.float32))
+    assert rows[0]["episode_stats"]["certified_start"] is True and rows[4]["episode_stats"]["certified_start"] is True
+    strict = EnvConfig(scenario="crossing", n_agents=2, a_max=4.0, dt=0.3, max_steps=5)
+    vec = SwarmVecEnv(strict, n_envs=1, seed=0, shield=Shield.for_config("robust", strict))
+    vec.set_options(UNCERTIFIED)
+    with pytest.raises(ValueError, match="certified start"):
+        vec.reset()

@@ -132,13 +132,13 @@ class CoreArgs:
     n_agents: int = cli.n_agents_arg(8, many=False, help="swarm size N (one value)")
     batch: list[int] = cli.list_arg([1, 64, 1024], item=int, what="integers", minimum=1, metavar="B",
                                     help="comma-separated batch sizes B")
-    seconds: float = cli.arg(2.0, type=float, metavar="S", help="time per batch size, s")
+    seconds: float = cli.arg(2.0, type=cli.positive_float, metavar="S", help="time per batch size, s")
     seed: int = cli.seed_arg(0, help="first reset seed")
     json: str | None = cli.arg(None, metavar="PATH", help="also write the rows to this JSON file")
 
     def validate(self) -> None:
-        if not self.seconds > 0:
-            raise ValueError(f"argument --seconds: must be > 0, got {self.seconds}")
+        cli.check_finite(self.seconds, "--seconds", minimum=0.0, min_open=True)
+        cli.check_output_file(self.json, "--json")
 
 
 @dataclass
@@ -154,6 +154,9 @@ class ShieldArgs:
     seed: int = cli.seed_arg(0, help="reset seed of the episode")
     json: str | None = cli.arg(None, metavar="PATH", help="also write the rows to this JSON file")
 
+    def validate(self) -> None:
+        cli.check_output_file(self.json, "--json")
+
 
 SUBCOMMANDS = {
     "core": (CoreArgs, "agent-steps/s of the batched core"),
@@ -168,7 +171,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Console script ``ca-bench``. Exit codes: 0 done, 2 bad arguments, 130 interrupted (SIGINT), 143 SIGTERM."""
     args = cli.parse_into(build_parser(), SUBCOMMANDS, argv)
+    try:
+        with cli.SignalGuard("ca-bench"):
+            return _run(args)
+    except KeyboardInterrupt as error:
+        print("ca-bench: interrupted; nothing written", file=sys.stderr)
+        return cli.exit_code(cli.interrupt_signum(error))
+
+
+def _run(args) -> int:
     if isinstance(args, CoreArgs):
         rows = bench_core(args.n_agents, args.batch, args.seconds, seed=args.seed)
         print(f"{'N':>5} {'B':>6} {'agent-steps/s':>15}")
@@ -185,8 +198,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"{row['law']:>12} {row['n_agents']:>5} {row['median_ms']:>14.3f} {row['mean_ms']:>12.3f} "
                   f"{row['in_loop_median_ms']:>15.3f} {row['per_vehicle_ms']:>11.4f} {row['mean_active']:>10.1f}")
     if args.json:
-        with open(args.json, "w") as handle:
-            json.dump(rows, handle, indent=2)
+        cli.atomic_write_text(args.json, json.dumps(rows, indent=2))
     return 0
 
 

@@ -46,9 +46,16 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import contextlib
 import json
+import math
+import os
 import re
+import signal
 import sys
+import tempfile
+import threading
+from pathlib import Path
 from dataclasses import MISSING
 from typing import Any, Callable, Mapping, Sequence
 
@@ -90,6 +97,65 @@ def _int_at_least(text: str, minimum: int) -> int:
     return value
 
 
+def number(minimum: float | None = None, maximum: float | None = None, *, min_open: bool = False,
+           max_open: bool = False, allow_inf: bool = False, name: str | None = None) -> Callable[[str], float]:
+    """A parser of a number in a range: never NaN, finite unless ``allow_inf``.
+
+    ``minimum``/``maximum`` bound it (``min_open``/``max_open``: the bound itself is excluded);
+    the error says what was expected (``must be a finite number > 0, got 'nan'``).
+    """
+    bounds = []
+    if minimum is not None and maximum is not None:
+        bounds.append(f"in {'(' if min_open else '['}{minimum:g}, {maximum:g}{')' if max_open else ']'}")
+    elif minimum is not None:
+        bounds.append(f"{'>' if min_open else '>='} {minimum:g}")
+    elif maximum is not None:
+        bounds.append(f"{'<' if max_open else '<='} {maximum:g}")
+    expected = ("a number" if allow_inf else "a finite number") + (" " + bounds[0] if bounds else "")
+
+    def parser(text: str) -> float:
+        try:
+            value = float(text)
+        except (TypeError, ValueError):
+            raise argparse.ArgumentTypeError(f"must be {expected}, got {text!r}") from None
+        if math.isnan(value) or (math.isinf(value) and not allow_inf):
+            raise argparse.ArgumentTypeError(f"must be {expected}, got {text!r}")
+        if minimum is not None and (value < minimum or (min_open and value == minimum)):
+            raise argparse.ArgumentTypeError(f"must be {expected}, got {text!r}")
+        if maximum is not None and (value > maximum or (max_open and value == maximum)):
+            raise argparse.ArgumentTypeError(f"must be {expected}, got {text!r}")
+        return value
+
+    parser.__name__ = name or "number"
+    return parser
+
+
+#: A finite number (``nan``, ``inf`` rejected).
+finite_float = number(name="finite number")
+#: A finite number > 0.
+positive_float = number(0.0, min_open=True, name="positive number")
+#: A finite number >= 0.
+non_negative_float = number(0.0, name="non-negative number")
+#: A number in (0, 1] (a discount factor, GAE lambda).
+unit_interval = number(0.0, 1.0, min_open=True, name="number in (0, 1]")
+#: Any number but NaN (``inf`` allowed; the dataclass decides its range): the inferred type of a float field.
+not_nan_float = number(allow_inf=True, name="number")
+
+
+def check_finite(value: float, flag: str, *, minimum: float | None = None, min_open: bool = False,
+                 maximum: float | None = None) -> None:
+    """``ValueError`` naming ``flag`` unless ``value`` is a finite number in range (the Python API's check)."""
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if ok and minimum is not None:
+        ok = value > minimum if min_open else value >= minimum
+    if ok and maximum is not None:
+        ok = value <= maximum
+    if not ok:
+        bound = "" if minimum is None else f" {'>' if min_open else '>='} {minimum:g}"
+        bound += "" if maximum is None else f"{' and' if bound else ''} <= {maximum:g}"
+        raise ValueError(f"argument {flag}: must be a finite number{bound}, got {value!r}")
+
+
 def optional(parse: Callable[[str], Any]) -> Callable[[str], Any]:
     """``parse``, except that ``none`` / ``null`` give ``None``."""
     def parser(text: str):
@@ -129,40 +195,71 @@ def comma_list(item: Callable[[str], Any] = str, *, what: str = "values", choice
     return parser
 
 
+def _has_nan(value: Any) -> bool:
+    if isinstance(value, float):
+        return math.isnan(value)
+    if isinstance(value, dict):
+        return any(_has_nan(v) for v in value.values())
+    if isinstance(value, (list, tuple)):
+        return any(_has_nan(v) for v in value)
+    return False
+
+
 def key_value(text: str) -> tuple[str, Any]:
-    """``KEY=VALUE``, VALUE parsed as JSON when possible; dashes in KEY become underscores."""
+    """``KEY=VALUE``, VALUE parsed as JSON when possible; dashes in KEY become underscores.
+
+    ``nan``, ``inf`` and ``-inf`` (any case) are numbers, not strings; a NaN anywhere in VALUE is an error.
+    """
     key, sep, raw = text.partition("=")
     if not sep or not key.strip():
         raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
-    try:
-        value = json.loads(raw)
-    except json.JSONDecodeError:
-        value = raw
+    if raw.strip().lower() in ("nan", "inf", "+inf", "-inf", "infinity", "+infinity", "-infinity"):
+        value: Any = float(raw)
+    else:
+        try:
+            value = json.loads(raw)
+        except json.JSONDecodeError:
+            value = raw
+    if _has_nan(value):
+        raise argparse.ArgumentTypeError(f"{key.strip()}: NaN is not a valid value, got {text!r}")
     return key.strip().replace("-", "_"), value
 
 
+def _reject_constant(name: str):
+    raise ValueError(f"{name} is not a valid number here")
+
+
 def json_object(text: str) -> dict[str, Any]:
-    """A JSON object."""
+    """A JSON object, strict: ``NaN``/``Infinity`` and numbers too large for a float are errors."""
     try:
-        value = json.loads(text)
-    except json.JSONDecodeError as error:
+        value = json.loads(text, parse_constant=_reject_constant,
+                           parse_float=lambda s: _finite_json_number(s))
+    except ValueError as error:  # JSONDecodeError is a ValueError
         raise argparse.ArgumentTypeError(f"not valid JSON ({error}): {text!r}") from None
     if not isinstance(value, dict):
         raise argparse.ArgumentTypeError(f"expected a JSON object like '{{\"radius\": 20}}', got {text!r}")
     return value
 
 
+def _finite_json_number(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value):
+        raise ValueError(f"{text} is too large for a float")
+    return value
+
+
 def float_or_list(text: str) -> float | tuple[float, ...]:
-    """A number, or a comma-separated list of numbers (a tuple)."""
+    """A number, or a comma-separated list of numbers (a tuple); NaN is an error."""
     try:
         values = tuple(float(part) for part in text.split(","))
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number or a comma-separated list of numbers, got {text!r}") from None
+    if any(math.isnan(v) for v in values):
+        raise argparse.ArgumentTypeError(f"expected numbers, got NaN in {text!r}")
     return values[0] if len(values) == 1 else values
 
 
-def _float(text: str) -> float:
-    return float(text)  # accepts "inf"; the dataclass rejects what it must
+_float = not_nan_float  # a float field's inferred type: NaN never parses, the dataclass rejects what else it must
 
 
 class ListAction(argparse.Action):
@@ -437,3 +534,200 @@ def parse(spec: type | Mapping[str, tuple[type, str]], argv: Sequence[str] | Non
     """:func:`build_parser` then :func:`parse_into`."""
     parser = build_parser(spec, prog=prog, description=description, formatter_class=formatter_class)
     return parse_into(parser, spec, argv, check=check)
+
+
+# --- outputs: checked before the work, written atomically ---------------------------------------
+
+def _nearest_existing(path: Path) -> Path:
+    """``path`` or its nearest existing ancestor."""
+    current = path
+    while not current.exists() and current != current.parent:
+        current = current.parent
+    return current
+
+
+def _check_creatable(path: Path, flag: str, what: str) -> None:
+    """The folder ``path`` exists or can be created, and is writable."""
+    if path.exists():
+        if not path.is_dir():
+            raise ValueError(f"argument {flag}: {str(path)!r} is not a folder, so the {what} cannot go there")
+        if not os.access(path, os.W_OK | os.X_OK):
+            raise ValueError(f"argument {flag}: folder {str(path)!r} is not writable")
+        return
+    ancestor = _nearest_existing(path)
+    if not ancestor.is_dir():
+        raise ValueError(f"argument {flag}: {str(ancestor)!r} is a file, so folder {str(path)!r} cannot be created")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise ValueError(f"argument {flag}: cannot create {str(path)!r}: {str(ancestor)!r} is not writable")
+
+
+def check_output_file(path: str | os.PathLike | None, flag: str) -> None:
+    """``ValueError`` naming ``flag`` unless a file can be written at ``path`` (``None``: nothing to check).
+
+    The path must not be a folder (nor end in a separator); its folder must exist or be
+    creatable and be writable; an existing file must be writable. Nothing is created.
+    """
+    if path is None:
+        return
+    text = os.fspath(path)
+    if not text or text.endswith(("/", os.sep)):
+        raise ValueError(f"argument {flag}: expected a file path, got {text!r}")
+    path = Path(text)
+    if path.is_dir():
+        raise ValueError(f"argument {flag}: {text!r} is a folder; give a file path")
+    if path.exists() and not os.access(path, os.W_OK):
+        raise ValueError(f"argument {flag}: file {text!r} is not writable")
+    _check_creatable(path.parent if str(path.parent) else Path("."), flag, f"file {text!r}")
+
+
+def check_output_dir(path: str | os.PathLike, flag: str) -> None:
+    """``ValueError`` naming ``flag`` unless ``path`` is a writable folder or can be created as one."""
+    text = os.fspath(path)
+    if not text:
+        raise ValueError(f"argument {flag}: expected a folder path, got ''")
+    _check_creatable(Path(text), flag, "outputs")
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file in the same folder and ``os.replace``."""
+    with atomic_open(path) as handle:
+        handle.write(data)
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> None:
+    """:func:`atomic_write_bytes` of UTF-8 text."""
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+_UMASK = os.umask(0o022)
+os.umask(_UMASK)
+
+
+@contextlib.contextmanager
+def atomic_open(path: str | os.PathLike):
+    """A binary file handle whose contents replace ``path`` only if the block finishes.
+
+    The temporary file lies in the same folder (so ``os.replace`` is atomic) and is
+    removed if the block raises (an interrupt included): ``path`` then keeps its old contents.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the file the mode open() would
+        with os.fdopen(fd, "wb") as handle:
+            yield handle
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike):
+    """A temporary path beside ``path``, with the same suffix, for a writer that takes a file name
+    (matplotlib, PIL); it replaces ``path`` only if the block finishes, and is removed otherwise."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
+    os.close(fd)
+    try:
+        os.chmod(tmp, 0o666 & ~_UMASK)
+        yield Path(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+# --- signals: SIGTERM like Ctrl-C, none while saving ---------------------------------------------
+
+def exit_code(signum: int) -> int:
+    """Exit code of a command stopped by signal ``signum``: 128 + its number (130 SIGINT, 143 SIGTERM)."""
+    return 128 + int(signum)
+
+
+class Interrupted(KeyboardInterrupt):
+    """The ``KeyboardInterrupt`` a :class:`SignalGuard` raises for SIGINT or SIGTERM (``signum``)."""
+
+    def __init__(self, signum: int = signal.SIGINT):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = int(signum)
+
+
+def interrupt_signum(error: BaseException) -> int:
+    """The signal behind a ``KeyboardInterrupt`` (SIGINT unless it is an :class:`Interrupted`)."""
+    return getattr(error, "signum", int(signal.SIGINT))
+
+
+class SignalGuard:
+    """SIGINT and SIGTERM as a ``KeyboardInterrupt`` (:class:`Interrupted`), but never during a save.
+
+    Inside ``with guard:`` the first signal raises :class:`Interrupted`; inside
+    ``with guard.deferring():`` (a save) signals are held back and the first one is raised
+    when the save has finished. After :meth:`stop` (the work was interrupted and what it
+    did is being saved), every further signal is ignored, with a note on stderr. Outside
+    the main thread, where Python cannot set handlers, the guard does nothing.
+    """
+
+    def __init__(self, name: str):
+        self.name = name
+        self.received: list[int] = []
+        self._mode = "raise"  # "raise" | "defer" | "ignore"
+        self._pending: int | None = None
+        self._previous: dict[int, Any] = {}
+
+    def _handler(self, signum, frame):
+        self.received.append(int(signum))
+        if self._mode == "raise":
+            raise Interrupted(signum)
+        if self._mode == "defer":
+            if self._pending is None:
+                self._pending = int(signum)
+            print(f"{self.name}: {signal.Signals(signum).name} received while saving; stopping once the save is done",
+                  file=sys.stderr, flush=True)
+        else:
+            print(f"{self.name}: {signal.Signals(signum).name} ignored while saving", file=sys.stderr, flush=True)
+
+    def __enter__(self) -> "SignalGuard":
+        if threading.current_thread() is threading.main_thread():
+            self._previous = {s: signal.signal(s, self._handler) for s in (signal.SIGINT, signal.SIGTERM)}
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for s, old in self._previous.items():
+            signal.signal(s, old)
+        self._previous = {}
+
+    def stop(self) -> None:
+        """From now on signals are ignored (the interrupted work is being saved)."""
+        self._mode = "ignore"
+
+    @contextlib.contextmanager
+    def deferring(self):
+        """A block that no signal cuts short; a signal received inside is raised after it."""
+        mode, self._mode = self._mode, ("defer" if self._mode == "raise" else self._mode)
+        try:
+            yield
+        finally:
+            self._mode = mode
+        pending, self._pending = self._pending, None
+        if pending is not None and mode == "raise":
+            raise Interrupted(pending)
+
+
+def given_dests(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> set[str]:
+    """The destinations of the flags given on the command line ``argv`` (not their defaults)."""
+    saved = [(action, action.default) for action in parser._actions]
+    try:
+        for action, _ in saved:
+            action.default = argparse.SUPPRESS
+        namespace, _ = parser.parse_known_args(argv)
+    finally:
+        for action, default in saved:
+            action.default = default
+    return set(vars(namespace))

@@ -6,7 +6,10 @@ a results folder. Reads top to bottom:
 
 1. the conditions and evaluation sets (module constants), and the presets;
 2. :func:`train_all` trains each distinct (training law, penalty) once per seed, reusing
-   runs that already finished, so an interrupted comparison resumes where it stopped;
+   runs that already finished, so an interrupted comparison resumes where it stopped; a
+   training is reused (or resumed) only when its ``config.json`` holds the same arguments
+   (every :class:`train.train.TrainArgs` field but :data:`NOT_TRAINING_ARGS`): otherwise
+   :func:`check_reuse` refuses before any work, and ``--force`` retrains;
 3. :func:`evaluate_all` evaluates every (condition, seed) on every evaluation set;
 4. :func:`summarise` aggregates over seeds (mean and 95% confidence interval, Student t),
    and :func:`write_outputs` writes ``summary.json``, ``summary.md`` and the plots.
@@ -39,7 +42,7 @@ import math
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -132,7 +135,19 @@ class CompareArgs:
     episodes: int | None = cli.arg(None, type=cli.positive_int, metavar="INT",
                                    help="override the preset's evaluation episodes per set")
     jobs: int = cli.jobs_arg(2, help="parallel processes")
+    force: bool = cli.arg(False, help="retrain every condition, even where --out holds trainings (made with other "
+                                      "arguments, or finished)")
     progress: bool = cli.progress_arg()
+
+    def validate(self) -> None:
+        """``ValueError`` naming the flag: a bad override, or an ``--out`` that cannot be a results folder."""
+        for name in ("timesteps", "episodes", "seeds"):
+            value = getattr(self, name)
+            if value is not None and not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
+                raise ValueError(f"argument {cli.field_flag(CompareArgs, name)}: must be an integer >= 1, got {value!r}")
+        if self.preset not in PRESETS:
+            raise ValueError(f"argument --preset: must be one of {sorted(PRESETS)}, got {self.preset!r}")
+        cli.check_output_dir(self.out, "--out")
 
     def settings(self) -> dict[str, Any]:
         """The preset with overrides applied."""
@@ -165,18 +180,84 @@ def training_args(condition: Condition, seed: int, timesteps: int, out: Path) ->
     )
 
 
-def _train_one(args: TrainArgs) -> dict[str, Any]:
+#: TrainArgs fields that do not change what a training learns: a saved training is reused whatever they are.
+NOT_TRAINING_ARGS = ("run_dir", "progress", "force", "resume", "checkpoint_every")
+
+
+def _comparable(args: dict[str, Any]) -> dict[str, Any]:
+    """TrainArgs as a dict of the fields that change the training, normalised as config.json stores them."""
+    from train.train import _int_list
+
+    out = {k: v for k, v in json.loads(json.dumps(args)).items() if k not in NOT_TRAINING_ARGS}
+    if "n_agents" in out:
+        try:
+            out["n_agents"] = _int_list(out["n_agents"], "--n-agents", minimum=0)
+        except (ValueError, TypeError):
+            pass
+    return out
+
+
+def training_differences(args: TrainArgs) -> list[str] | None:
+    """How the training saved in ``args.run_dir`` differs from ``args`` (``[]``: same configuration;
+    ``None``: the folder holds no training). Each entry reads ``name saved -> wanted``."""
+    from train.train import held_run_files
+
+    run_dir = Path(args.run_dir)
+    if not held_run_files(run_dir):
+        return None
+    try:
+        saved = json.loads((run_dir / "config.json").read_text())["args"]
+        if not isinstance(saved, dict):
+            raise TypeError
+    except (OSError, ValueError, KeyError, TypeError):
+        return ["config.json missing or unreadable"]
+    defaults = _comparable(asdict(TrainArgs()))
+    saved = {**defaults, **_comparable(saved)}  # a field added since the run was made has its default
+    wanted = _comparable(asdict(args))
+    return [f"{key} {saved.get(key)!r} -> {wanted[key]!r}" for key in wanted if saved.get(key) != wanted[key]] + \
+           [f"{key} {saved[key]!r} (unknown argument)" for key in saved if key not in wanted]
+
+
+def check_reuse(args: CompareArgs, out: Path) -> None:
+    """Before any work: every training already in ``out`` was made with the arguments this run would use.
+
+    Raises:
+        ValueError: naming ``--out``, the trainings and the differing arguments, and what to do.
+    """
+    if args.force:
+        return
+    problems = []
+    for train_args in all_training_args(args, out):
+        differences = training_differences(train_args)
+        if differences:
+            problems.append(f"{Path(train_args.run_dir).name} ({', '.join(differences)})")
+    if problems:
+        shown = "; ".join(problems[:3]) + (f"; and {len(problems) - 3} more" if len(problems) > 3 else "")
+        raise ValueError(f"argument --out: {out} holds trainings made with other arguments, which would be reused as "
+                         f"if they matched: {shown}. Use a new --out, or --force to retrain them")
+
+
+def all_training_args(args: CompareArgs, out: Path) -> list[TrainArgs]:
+    """The TrainArgs of every training of the comparison, in job order."""
+    settings = args.settings()
+    unique = {c.training_key: c for c in CONDITIONS}
+    return [training_args(unique[key], seed, settings["timesteps"], out) for key in unique for seed in settings["seeds"]]
+
+
+def _train_one(job: tuple[TrainArgs, bool]) -> dict[str, Any]:
     from train.train import train
 
+    args, force = job if isinstance(job, tuple) else (job, False)
     done = Path(args.run_dir) / "model.zip"
     info = Path(args.run_dir) / "train_result.json"
-    if done.is_file() and info.is_file():
-        return json.loads(info.read_text())  # finished earlier: reuse
-    if (Path(args.run_dir) / "checkpoint.zip").is_file():
+    same = training_differences(args) == []
+    if not force and same and done.is_file() and info.is_file():
+        return json.loads(info.read_text())  # finished earlier with the same arguments: reuse
+    if not force and same and (Path(args.run_dir) / "checkpoint.zip").is_file():
         args = replace(args, resume=args.run_dir, force=False)
     result = train(args)
     if not result["interrupted"]:
-        info.write_text(json.dumps(result))
+        cli.atomic_write_text(info, json.dumps(result))
     return result
 
 
@@ -191,28 +272,69 @@ def _run_parallel(function, jobs: list, workers: int, progress: bool, desc: str)
                 results[k] = function(job)
                 bar.update()
         else:
-            with ProcessPoolExecutor(max_workers=workers) as pool:
+            with ProcessPoolExecutor(max_workers=workers, initializer=_worker_signals) as pool:
                 futures = {pool.submit(function, job): k for k, job in enumerate(jobs)}
                 from concurrent.futures import as_completed
 
-                for future in as_completed(futures):
-                    results[futures[future]] = future.result()
-                    bar.update()
+                try:
+                    for future in as_completed(futures):
+                        results[futures[future]] = future.result()
+                        bar.update()
+                except KeyboardInterrupt:
+                    for future in futures:
+                        future.cancel()
+                    _stop_workers(pool)
+                    raise
     finally:
         bar.close()
     return results
 
 
+def _worker_signals() -> None:
+    """Workers leave Ctrl-C to the parent, which sends them SIGTERM (a training then saves its checkpoint,
+    as :func:`train.train.train` handles both signals itself; anything else stops)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """After an interrupt: cancel the queued jobs and SIGTERM the workers until all have stopped (a
+    worker saving a checkpoint ignores the signal until its save is done; a job already handed to a
+    worker is stopped the same way, not run to the end)."""
+    import os
+    import signal
+
+    for s in (signal.SIGINT, signal.SIGTERM):  # we are stopping already; the caller restores its handlers
+        signal.signal(s, signal.SIG_IGN)
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    while True:
+        alive = [process for process in processes if process.is_alive()]
+        if not alive:
+            return
+        for process in alive:
+            try:
+                os.kill(process.pid, signal.SIGTERM)
+            except OSError:
+                pass
+        time.sleep(0.5)
+
+
 def train_all(args: CompareArgs, out: Path) -> dict[tuple[str, int], dict[str, Any]]:
     """Train each distinct (law, penalty) once per seed; returns ``{(training_key, seed): result}``."""
+    check_reuse(args, out)
     settings = args.settings()
     unique = {c.training_key: c for c in CONDITIONS}
     jobs = [(key, seed) for key in unique for seed in settings["seeds"]]
-    train_args = [training_args(unique[key], seed, settings["timesteps"], out) for key, seed in jobs]
+    train_args = [(a, args.force) for a in all_training_args(args, out)]
     results = _run_parallel(_train_one, train_args, args.jobs, args.progress, "training")
     for result in results:
         if result["interrupted"]:
-            raise KeyboardInterrupt
+            import signal
+
+            raise cli.Interrupted(signal.Signals[result.get("signal") or "SIGINT"])
     return dict(zip(jobs, results))
 
 
@@ -433,24 +555,32 @@ def write_outputs(summary: dict[str, Any], out: Path, progress: bool = True, sta
     showcase(summary, out, progress)
     if start is not None:
         summary["wall_time_s"] = time.perf_counter() - start
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    cli.atomic_write_text(out / "summary.json", json.dumps(summary, indent=2))
     table = markdown(summary)
-    (out / "summary.md").write_text(table)
+    cli.atomic_write_text(out / "summary.md", table)
     return table
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = parse_args(argv)
+    """Console script ``ca-compare``. Exit codes: 0 done, 2 bad arguments or an ``--out`` holding other
+    trainings, 130 interrupted by SIGINT (Ctrl-C), 143 by SIGTERM; interrupted trainings keep a checkpoint."""
+    parser = build_parser()
+    args = cli.parse_into(parser, CompareArgs, argv)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        check_reuse(args, out)
+        out.mkdir(parents=True, exist_ok=True)
+    except (ValueError, OSError) as error:
+        parser.error(str(error))
     start = time.perf_counter()
     try:
-        trained = train_all(args, out)
-        evaluated = evaluate_all(args, out, trained)
-    except KeyboardInterrupt:
+        with cli.SignalGuard("ca-compare"):
+            trained = train_all(args, out)
+            evaluated = evaluate_all(args, out, trained)
+    except KeyboardInterrupt as error:
         print(f"ca-compare: interrupted; finished trainings are kept under {out / 'runs'} and are reused "
               "when the same command runs again", file=sys.stderr)
-        return 130
+        return cli.exit_code(cli.interrupt_signum(error))
     summary = summarise(args, trained, evaluated, time.perf_counter() - start)
     table = write_outputs(summary, out, args.progress, start)
     print(table)

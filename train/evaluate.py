@@ -42,7 +42,7 @@ from agents import SCRIPTED, ArrayPolicy, make_policy
 from ca_env.config import EnvConfig
 from ca_env.core import RESET_OPTION_KEYS, SwarmCore
 from ca_env.scenarios import SCENARIOS
-from shield.filter import filter_accelerations
+from shield.filter import Shield, filter_accelerations
 from train import cli
 
 #: Steps per episode above which a progress bar is shown (unless ``--no-progress``).
@@ -177,19 +177,30 @@ def check_setup(args: EvalArgs, reset_options: dict[str, np.ndarray] | None = No
         FileNotFoundError: a model path that does not exist.
     """
     config = args.config
-    for flag, path, suffix in (("--gif", args.gif, ".gif"), ("--plot", args.plot, ".png")):
-        if path is not None and Path(path).suffix.lower() != suffix:
+    for flag, path, suffix in (("--json", args.json, None), ("--gif", args.gif, ".gif"), ("--plot", args.plot, ".png")):
+        if path is not None and suffix is not None and Path(path).suffix.lower() != suffix:
             raise ValueError(f"argument {flag}: the path must end in {suffix}, got {str(path)!r}")
+        cli.check_output_file(path, flag)
     if reset_options is not None and reset_options["positions"].shape[0] != config.n_agents:
         raise ValueError(f"argument --n-agents: {config.n_agents} does not match the "
                          f"{reset_options['positions'].shape[0]} vehicles of scenario file {args.scenario_file!r}")
+    from_file = reset_options is not None
+    where = f"scenario {config.scenario!r} with scenario_params {config.scenario_params}"
+    start_flag = "--scenario-params" if config.scenario_params else "--scenario"
     core = SwarmCore(config, batch_size=1)
     try:
         core.reset(seeds=[args.seed], options=reset_options)
     except ValueError as error:
-        where = f"scenario file {args.scenario_file!r}" if reset_options is not None and "reset options" in str(error) \
-            else f"scenario {config.scenario!r} with scenario_params {config.scenario_params}"
-        raise ValueError(f"{where}: {error}") from None
+        if from_file and "reset options" in str(error):
+            raise ValueError(f"argument --scenario-file: scenario file {args.scenario_file!r}: {error}") from None
+        raise ValueError(f"argument {start_flag}: {where}: {error}") from None
+    except (ArithmeticError, TypeError) as error:  # a parameter the scenario's arithmetic cannot use
+        raise ValueError(f"argument {start_flag}: {where}: {type(error).__name__}: {error}") from None
+    for name in ("positions", "velocities", "goals"):
+        if not np.all(np.isfinite(getattr(core, name))):
+            source = f"argument --scenario-file: scenario file {args.scenario_file!r}" if from_file \
+                else f"argument {start_flag}: {where}"
+            raise ValueError(f"{source}: the start has NaN or infinite {name}")
     if args.policy not in SCRIPTED:
         path = Path(args.policy)
         if not args.policy.endswith(".zip") and not path.exists():
@@ -197,15 +208,21 @@ def check_setup(args: EvalArgs, reset_options: dict[str, np.ndarray] | None = No
                              "or a path to a saved SB3 model (.zip)")
         if not path.is_file():
             raise FileNotFoundError(f"argument --policy: no model file at {args.policy!r}")
-    try:
-        filter_accelerations(
-            core.positions[0], core.velocities[0], np.zeros_like(core.positions[0]),
-            d_min=config.d_min, a_max=core.a_max[0], dt=config.dt, law=args.shield, **args.shield_options,
-        )
-    except ImportError as error:
-        raise ValueError(f"argument --shield: law {args.shield!r} is not available ({error})") from None
-    except ValueError as error:
-        raise ValueError(f"argument --shield/--shield-option: {error}") from None
+    # The law alone first (blamed on --shield), then with its options (blamed on --shield-option):
+    # the shield object every step uses, and one call on the real start.
+    for flag, options in (("--shield", {}), ("--shield-option", args.shield_options)):
+        if flag == "--shield-option" and not options:
+            break
+        try:
+            Shield.for_config(args.shield, config, **options)
+            filter_accelerations(
+                core.positions[0], core.velocities[0], np.zeros_like(core.positions[0]),
+                d_min=config.d_min, a_max=core.a_max[0], dt=config.dt, law=args.shield, **options,
+            )
+        except ImportError as error:
+            raise ValueError(f"argument --shield: law {args.shield!r} is not available ({error})") from None
+        except (ValueError, TypeError) as error:
+            raise ValueError(f"argument {flag}: {error}") from None
 
 
 def parse_args(argv: Sequence[str] | None = None) -> EvalArgs:
@@ -317,21 +334,21 @@ def evaluate(args: EvalArgs) -> dict[str, Any]:
         from ca_env.rendering import plot_separation
 
         times, distances = first_episode_separations(result, config)
-        plot_separation(times, distances, config.d_min, str(args.plot), title=title)
+        with cli.atomic_path(args.plot) as tmp:
+            plot_separation(times, distances, config.d_min, str(tmp), title=title)
     if args.gif:
         from ca_env.rendering import save_episode_gif
 
         steps = result.episodes[0]["steps"]
-        save_episode_gif(result.record, config, args.gif, copy=0, max_frames=GIF_MAX_FRAMES,
-                         frame_every=max(2, math.ceil(steps / (GIF_MAX_FRAMES - 2))))
+        with cli.atomic_path(args.gif) as tmp:
+            save_episode_gif(result.record, config, str(tmp), copy=0, max_frames=GIF_MAX_FRAMES,
+                             frame_every=max(2, math.ceil(steps / (GIF_MAX_FRAMES - 2))))
     return summary
 
 
 def write_json(summary: dict[str, Any], path: str | Path) -> None:
-    path = Path(path)
-    if path.parent and not path.parent.exists():
-        path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    """The summary as strict JSON, written atomically (parent folders created)."""
+    cli.atomic_write_text(path, json.dumps(summary, indent=2, allow_nan=False) + "\n")
 
 
 def format_table(summary: dict[str, Any]) -> str:
@@ -364,6 +381,10 @@ def format_table(summary: dict[str, Any]) -> str:
             f"  mean correction (m/s^2)              {number(metrics['mean_correction'])}",
         ]
     lines.append(f"  deadlocked vehicles                  {metrics['deadlocked']}")
+    certified = metrics.get("certified_start")
+    if certified is not None:
+        lines.append("  certified start (safety claim)       " + ("yes" if certified else
+                     "NO: some start breaks the law's certified start condition; the safety claim does not apply"))
     lines.append("  seed   steps  violations  min_sep  goals  return")
     for e in summary["episodes"][:20]:
         lines.append(f"  {e['seed']:<6} {e['steps']:>5}  {e['violations']:>10}  {number(e['min_separation'], 2):>7}"
@@ -377,18 +398,19 @@ def format_table(summary: dict[str, Any]) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Console script ``ca-eval``. Exit codes: 0 ok, 2 bad arguments, 130 interrupted."""
+    """Console script ``ca-eval``. Exit codes: 0 ok, 2 bad arguments, 130 interrupted (SIGINT), 143 SIGTERM."""
     started = time.time()
     args = None
     try:
-        args = parse_args(argv)
-        summary = evaluate(args)
-    except KeyboardInterrupt:
-        paths = (args.json, args.plot) if args is not None else ()
+        with cli.SignalGuard("ca-eval"):
+            args = parse_args(argv)
+            summary = evaluate(args)
+    except KeyboardInterrupt as error:
+        paths = (args.json, args.plot, args.gif) if args is not None else ()
         written = [p for p in paths if p and Path(p).exists() and Path(p).stat().st_mtime >= started - 1]
         print("\nca-eval: interrupted" + (f"; already written: {', '.join(written)}" if written else "; nothing written"),
               file=sys.stderr)
-        return 130
+        return cli.exit_code(cli.interrupt_signum(error))
     except (ValueError, FileNotFoundError) as error:
         print(f"ca-eval: error: {error}", file=sys.stderr)
         return 2

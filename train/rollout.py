@@ -16,7 +16,9 @@ import numpy as np
 
 from ca_env.config import EnvConfig
 from ca_env.core import SwarmCore
-from ca_env.episode import DEADLOCK_DISTANCE, DEADLOCK_WINDOW, EpisodeRecord, EpisodeRecorder, EpisodeTally, shielded_step
+from ca_env.episode import (
+    DEADLOCK_DISTANCE, DEADLOCK_WINDOW, EpisodeRecord, EpisodeRecorder, EpisodeTally, check_starts, shielded_step,
+)
 from shield import Shield
 
 
@@ -25,8 +27,11 @@ class RolloutResult:
     """What :func:`rollout` measured.
 
     Attributes:
-        metrics: the summary over all episodes (see :mod:`ca_env.episode`).
-        episodes: one dict per seed with that episode's own figures (and its ``seed``).
+        metrics: the summary over all episodes (see :mod:`ca_env.episode`), and
+            ``certified_start``: whether every start met the law's certified start
+            condition (:func:`ca_env.episode.check_starts`; None for laws that state none).
+        episodes: one dict per seed with that episode's own figures, its ``seed`` and its
+            ``certified_start``.
         record: the recorded episodes when ``record=True`` (GIFs and plots are drawn from
             it), else None.
     """
@@ -75,6 +80,7 @@ def rollout(
     shield = Shield.for_config(law, config, **dict(shield_options or {}))
     core = SwarmCore(config, batch_size=len(seeds))
     core.reset(seeds=seeds, options=reset_options)
+    certified = check_starts(core, shield)
     tally = EpisodeTally(core, deadlock_window, deadlock_distance)
     recorder = EpisodeRecorder(core, law=law) if record else None
     observations = core.observe()
@@ -95,6 +101,8 @@ def rollout(
         if not alive.any():
             break
     episodes, metrics = tally.finish(np.arange(len(seeds)))
-    for seed, episode in zip(seeds, episodes):
+    for k, (seed, episode) in enumerate(zip(seeds, episodes)):
         episode["seed"] = seed
+        episode["certified_start"] = None if certified is None else bool(certified[k])
+    metrics["certified_start"] = None if certified is None else bool(certified.all())
     return RolloutResult(metrics, episodes, recorder.record(tally.steps) if recorder is not None else None)

@@ -8,7 +8,20 @@ trains stable-baselines3 PPO, and writes a run folder:
 * ``config.json``: every argument, the environment configs, package versions, git commit;
 * ``metrics.csv``: one row per PPO rollout (return, goals reached, violations per 1000
   agent-steps, shield intervention rate, throughput), also logged to ``tb/`` (TensorBoard);
-* ``checkpoint.zip`` + ``checkpoint.json`` after Ctrl-C, which ``--resume RUN`` continues.
+* ``checkpoint.zip`` + ``checkpoint.json`` after Ctrl-C or SIGTERM (and every
+  ``--checkpoint-every`` agent-steps), which ``--resume RUN`` continues.
+
+Every file is written to a temporary file in the run folder and renamed, so an
+interrupted write leaves the previous version whole; a signal that arrives while a
+checkpoint or the model is being saved is held back until the save is done (a second
+Ctrl-C does not cut it short). Exit codes: 0 done, 2 bad arguments or run folder, 130
+interrupted by SIGINT (Ctrl-C), 143 by SIGTERM, both with a checkpoint saved.
+
+A run folder holds one run: training into a folder that holds one (``model.zip``,
+``checkpoint.zip`` or ``metrics.csv``) needs ``--force`` (start over) or ``--resume``.
+``--resume RUN`` continues with the run's own arguments (``config.json``) up to their
+``--timesteps``; ``--resume RUN --timesteps N`` extends the run, interrupted or finished,
+to N agent-steps, and is refused when RUN already trained N or more.
 
 Timesteps are agent-steps: one row of the VecEnv is one (swarm copy, vehicle) pair.
 """
@@ -18,12 +31,16 @@ from __future__ import annotations
 import argparse
 import csv
 import dataclasses
+import io
 import json
 import math
 import platform
+import shutil
+import signal
 import subprocess
 import sys
 import time
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
@@ -41,6 +58,11 @@ TRAIN_SCENARIO_PARAMS = {
     "random": {},
     "antipodal": {"jitter": 0.5, "angle_offset": None},
 }
+#: Files of a run folder; any of the first three means the folder already holds a run.
+RUN_FILES = ("model.zip", "checkpoint.zip", "metrics.csv", "checkpoint.json", "config.json", "train_result.json")
+RUN_MARKERS = RUN_FILES[:3]
+#: Flags that may go with ``--resume`` (the others come from the run's config.json).
+RESUME_FLAGS = ("resume", "run_dir", "timesteps", "checkpoint_every", "torch_threads", "progress")
 METRIC_COLUMNS = (
     "timesteps", "wall_time_s", "agent_steps_per_s", "episodes", "ep_return_mean", "goals_reached",
     "violations_per_1000_agent_steps", "episodes_with_violation", "min_separation", "intervention_rate", "mean_correction",
@@ -51,53 +73,64 @@ METRIC_COLUMNS = (
 class TrainArgs:
     """Arguments of ``ca-train``: each field is a flag (:mod:`train.cli`), its help text in the field's metadata."""
 
-    run_dir: str = cli.out_arg("runs/ppo", help="run folder (created; an existing model there is not overwritten "
-                                                "without --force)")
+    run_dir: str = cli.out_arg("runs/ppo", help="run folder (created; a folder that already holds a run needs "
+                                                "--force or --resume)")
     seed: int = cli.seed_arg(0, help="seeds PPO, torch and every environment copy")
-    timesteps: int = arg(300_000, help="agent-steps of training")
+    timesteps: int = arg(300_000, type=cli.positive_int, metavar="INT",
+                         help="agent-steps of training (with --resume: extend the run to this many)")
     shield: str = cli.shield_arg("none", choices=TRAIN_LAWS, help="shield law applied during training")
-    intervention_penalty: float = arg(0.0, metavar="LAMBDA",
+    intervention_penalty: float = arg(0.0, type=cli.non_negative_float, metavar="LAMBDA",
                                       help="LAMBDA: reward -= LAMBDA * |applied - proposed| (m/s^2)")
     scenarios: str = arg("random,antipodal", help="comma-separated training mix")
     n_agents: list[int] = cli.n_agents_arg([4, 6, 8], help="comma-separated swarm sizes of the mix")
-    n_envs: int = arg(2, help="swarm copies per (scenario, N) entry of the mix")
-    max_steps: int = arg(500, help="episode length, steps")
-    neighbors_observed: int = arg(4, help="K of the observation")
-    penalty_separation: float = arg(0.25, help="EnvConfig.penalty_separation used for training "
-                                               "(reward per step below d_min)")
-    learning_rate: float = arg(5e-4, help="PPO learning rate")
-    n_steps: int = arg(128, help="PPO rollout length per row")
-    batch_size: int = arg(1152, help="PPO minibatch size")
-    n_epochs: int = arg(10, help="PPO epochs per rollout")
-    gamma: float = arg(0.99, help="discount factor")
-    gae_lambda: float = arg(0.95, help="GAE lambda")
-    clip_range: float = arg(0.2, help="PPO clip range")
-    ent_coef: float = arg(0.0, help="entropy coefficient")
+    n_envs: int = arg(2, type=cli.positive_int, metavar="INT", help="swarm copies per (scenario, N) entry of the mix")
+    max_steps: int = arg(500, type=cli.positive_int, metavar="INT", help="episode length, steps")
+    neighbors_observed: int = arg(4, type=cli.non_negative_int, metavar="INT", help="K of the observation")
+    penalty_separation: float = arg(0.25, type=cli.non_negative_float, metavar="FLOAT",
+                                    help="EnvConfig.penalty_separation used for training (reward per step below d_min)")
+    learning_rate: float = arg(5e-4, type=cli.positive_float, metavar="FLOAT", help="PPO learning rate")
+    n_steps: int = arg(128, type=cli.positive_int, metavar="INT", help="PPO rollout length per row")
+    batch_size: int = arg(1152, type=cli.positive_int, metavar="INT", help="PPO minibatch size")
+    n_epochs: int = arg(10, type=cli.positive_int, metavar="INT", help="PPO epochs per rollout")
+    gamma: float = arg(0.99, type=cli.unit_interval, metavar="FLOAT", help="discount factor, in (0, 1]")
+    gae_lambda: float = arg(0.95, type=cli.unit_interval, metavar="FLOAT", help="GAE lambda, in (0, 1]")
+    clip_range: float = arg(0.2, type=cli.positive_float, metavar="FLOAT", help="PPO clip range")
+    ent_coef: float = arg(0.0, type=cli.non_negative_float, metavar="FLOAT", help="entropy coefficient")
     net_arch: str = arg("64,64", help="hidden layer sizes of the policy and value networks")
-    log_std_init: float = arg(-0.5, help="initial log standard deviation of the Gaussian policy")
-    torch_threads: int = arg(1, help="torch CPU threads (1 keeps runs reproducible and leaves a core to the env)")
-    resume: str | None = arg(None, metavar="RUN", help="continue the interrupted run in this folder "
-                                                       "(its own arguments are used)")
-    force: bool = arg(False, help="overwrite an existing run folder")
+    log_std_init: float = arg(-0.5, type=cli.finite_float, metavar="FLOAT",
+                              help="initial log standard deviation of the Gaussian policy")
+    torch_threads: int = arg(1, type=cli.positive_int, metavar="INT",
+                             help="torch CPU threads (1 keeps runs reproducible and leaves a core to the env)")
+    checkpoint_every: int = arg(0, type=cli.non_negative_int, metavar="N",
+                                help="also save a checkpoint every N agent-steps (0: only on Ctrl-C or SIGTERM)")
+    resume: str | None = arg(None, metavar="RUN", help="continue the run in this folder with its own arguments "
+                                                       "(add --timesteps N to extend it to N agent-steps)")
+    force: bool = arg(False, help="start over in a run folder that already holds a run (its files are deleted)")
     progress: bool = cli.progress_arg()
 
     def validate(self) -> None:
-        """Raise ``ValueError`` naming the flag for a bad value."""
-        positive = ("timesteps", "n_envs", "max_steps", "n_steps", "batch_size", "n_epochs", "torch_threads")
-        for name in positive:
-            if getattr(self, name) < 1:
-                raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(self, name)}")
+        """Raise ``ValueError`` naming the flag for a bad value (the command line and the Python API)."""
+        for name in ("timesteps", "n_envs", "max_steps", "n_steps", "batch_size", "n_epochs", "torch_threads"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
+                raise ValueError(f"argument {cli.field_flag(TrainArgs, name)}: must be an integer >= 1, got {value!r}")
+        for name in ("neighbors_observed", "checkpoint_every", "seed"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and not isinstance(value, bool) and value >= 0):
+                raise ValueError(f"argument {cli.field_flag(TrainArgs, name)}: must be an integer >= 0, got {value!r}")
         if self.shield not in TRAIN_LAWS:
-            raise ValueError(f"--shield must be one of {list(TRAIN_LAWS)}, got {self.shield!r}")
-        if not (math.isfinite(self.intervention_penalty) and self.intervention_penalty >= 0):
-            raise ValueError(f"--intervention-penalty must be a finite number >= 0, got {self.intervention_penalty}")
+            raise ValueError(f"argument --shield: must be one of {list(TRAIN_LAWS)}, got {self.shield!r}")
+        for name, minimum, min_open, maximum in (
+            ("intervention_penalty", 0.0, False, None), ("penalty_separation", 0.0, False, None),
+            ("learning_rate", 0.0, True, None), ("clip_range", 0.0, True, None), ("ent_coef", 0.0, False, None),
+            ("gamma", 0.0, True, 1.0), ("gae_lambda", 0.0, True, 1.0), ("log_std_init", None, False, None),
+        ):
+            cli.check_finite(getattr(self, name), cli.field_flag(TrainArgs, name), minimum=minimum, min_open=min_open,
+                             maximum=maximum)
         if self.intervention_penalty > 0 and self.shield == "none":
-            raise ValueError("--intervention-penalty needs a shield (--shield robust or many-vehicle)")
-        for name in ("learning_rate", "clip_range"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"--{name.replace('_', '-')} must be > 0")
-        if not (0 < self.gamma <= 1 and 0 < self.gae_lambda <= 1):
-            raise ValueError("--gamma and --gae-lambda must lie in (0, 1]")
+            raise ValueError("argument --intervention-penalty: needs a shield (--shield robust or many-vehicle)")
+        if self.resume is None:
+            cli.check_output_dir(self.run_dir, "--out")
         self.mix()
         self.layers()
 
@@ -225,7 +258,7 @@ class MetricsLogger:
         self.t0 = time.perf_counter()
 
     def start(self, model) -> None:
-        new = not self.path.exists()
+        new = not self.path.exists() or self.path.stat().st_size == 0
         self.file = self.path.open("a", newline="")
         self.writer = csv.DictWriter(self.file, fieldnames=METRIC_COLUMNS)
         if new:
@@ -274,13 +307,68 @@ class MetricsLogger:
             self.file.close()
 
 
-# --- training ------------------------------------------------------------------------------------
+# --- checkpoints and the run folder --------------------------------------------------------------
 
-def load_checkpoint(run_dir: Path, env):
-    """The PPO model of an interrupted run, with ``num_timesteps`` as saved."""
+def save_model(model, path: Path) -> None:
+    """``model.save`` to a temporary file beside ``path``, then renamed onto it (the old file stays whole
+    until the new one is complete)."""
+    with cli.atomic_open(path) as handle:
+        model.save(handle)
+
+
+def saved_timesteps(path: Path) -> int:
+    """The ``num_timesteps`` stored in a model zip saved by SB3 (read without loading the networks).
+
+    Raises:
+        ValueError: not a readable SB3 model zip.
+    """
+    try:
+        with zipfile.ZipFile(path) as archive:
+            data = json.loads(archive.read("data"))
+        return int(data["num_timesteps"])
+    except (OSError, zipfile.BadZipFile, KeyError, ValueError, TypeError) as error:
+        raise ValueError(f"{path} is corrupt or not a PPO model ({type(error).__name__}: {error})") from None
+
+
+def held_run_files(run_dir: Path) -> list[str]:
+    """The files of :data:`RUN_MARKERS` that ``run_dir`` holds (any of them: the folder holds a run)."""
+    return [name for name in RUN_MARKERS if (run_dir / name).exists()]
+
+
+def check_run_folder(args: TrainArgs) -> None:
+    """A new run (not ``--resume``) may start in ``args.run_dir``: it holds no run, or ``--force`` is on.
+
+    Raises:
+        FileExistsError: naming ``--out``, the files found and what to do.
+    """
+    run_dir = Path(args.run_dir)
+    held = held_run_files(run_dir)
+    if held and not args.force:
+        raise FileExistsError(f"argument --out: {run_dir} already holds a run ({', '.join(held)}); pass --force to "
+                              f"start over there, --resume {run_dir} to continue it, or choose another --out")
+
+
+def clear_run_folder(run_dir: Path) -> None:
+    """Delete the files of an earlier run (``--force``): :data:`RUN_FILES` and the TensorBoard logs."""
+    for name in RUN_FILES:
+        (run_dir / name).unlink(missing_ok=True)
+    if (run_dir / "tb").is_dir():
+        shutil.rmtree(run_dir / "tb")
+
+
+def resume_source(run_dir: Path) -> Path:
+    """The model a resumed run starts from: its checkpoint, else its finished model (to extend it)."""
+    for name in ("checkpoint.zip", "model.zip"):
+        if (run_dir / name).is_file():
+            return run_dir / name
+    raise FileNotFoundError(f"no checkpoint to resume in {run_dir} (expected {run_dir / 'checkpoint.zip'})")
+
+
+def load_checkpoint(run_dir: Path, env, path: Path | None = None):
+    """The PPO model of an interrupted run (or ``path``), with ``num_timesteps`` as saved."""
     from stable_baselines3 import PPO
 
-    checkpoint = run_dir / "checkpoint.zip"
+    checkpoint = path if path is not None else run_dir / "checkpoint.zip"
     if not checkpoint.is_file():
         raise FileNotFoundError(f"no checkpoint to resume in {run_dir} (expected {checkpoint})")
     try:
@@ -289,89 +377,244 @@ def load_checkpoint(run_dir: Path, env):
         raise ValueError(f"checkpoint {checkpoint} is corrupt or not a PPO model: {error}") from error
 
 
+def save_checkpoint(model, run_dir: Path, target: int) -> None:
+    """``checkpoint.zip`` then ``checkpoint.json``, each written atomically."""
+    save_model(model, run_dir / "checkpoint.zip")
+    cli.atomic_write_text(run_dir / "checkpoint.json", json.dumps({"timesteps": int(model.num_timesteps), "target": target}))
+
+
+def _truncate_metrics(path: Path, timesteps: int) -> None:
+    """Drop the rows of ``metrics.csv`` logged after the checkpoint a run resumes from (a run killed
+    after a periodic checkpoint logged rollouts that the resumed run trains again)."""
+    if not path.is_file():
+        return
+    with path.open(newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    keep = [row for row in rows if _row_steps(row) <= timesteps]
+    if len(keep) == len(rows):
+        return
+    text = io.StringIO()
+    writer = csv.DictWriter(text, fieldnames=METRIC_COLUMNS)
+    writer.writeheader()
+    writer.writerows(keep)
+    cli.atomic_write_text(path, text.getvalue())
+
+
+def _row_steps(row: dict) -> float:
+    try:
+        return float(row.get("timesteps") or "nan")
+    except ValueError:
+        return math.nan
+
+
+def _periodic_checkpoint(every: int, save):
+    """SB3 callback: ``save(model)`` at the start of a rollout once ``every`` agent-steps have passed since the
+    last save (every rollout before it has then been trained on)."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class PeriodicCheckpoint(BaseCallback):
+        def _on_training_start(self) -> None:
+            self.last = self.model.num_timesteps
+
+        def _on_rollout_start(self) -> None:
+            if self.model.num_timesteps - self.last >= every:
+                save(self.model)
+                self.last = self.model.num_timesteps
+
+        def _on_step(self) -> bool:
+            return True
+
+    return PeriodicCheckpoint()
+
+
+# --- training ------------------------------------------------------------------------------------
+
 def train(args: TrainArgs) -> dict[str, Any]:
-    """Train (or resume) a run; returns ``{"run_dir", "timesteps", "interrupted", "agent_steps_per_s"}``.
+    """Train (or resume) a run; returns ``{"run_dir", "timesteps", "interrupted", "signal", "agent_steps_per_s"}``.
+
+    ``signal`` is ``"SIGINT"`` or ``"SIGTERM"`` when interrupted (else None). SIGTERM is handled like
+    Ctrl-C; a signal during a save is held back until the save is done.
 
     Raises:
-        FileExistsError: the run folder already holds a model and ``force`` is off.
-        KeyboardInterrupt: never; an interrupt saves a checkpoint and returns ``interrupted=True``.
+        ValueError: a bad argument (naming its flag) or a corrupt checkpoint.
+        FileExistsError: the run folder already holds a run and neither ``force`` nor ``resume`` is on.
+        FileNotFoundError: ``resume`` names a folder without a checkpoint or model.
+        KeyboardInterrupt: only when interrupted before training started (nothing to save yet);
+            an interrupt during training saves a checkpoint and returns ``interrupted=True``.
     """
+    _check(args)
     import torch
     from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import CallbackList
 
     torch.set_num_threads(args.torch_threads)
     run_dir = Path(args.run_dir)
     resuming = args.resume is not None
-    if not resuming:
-        if (run_dir / "model.zip").exists() or (run_dir / "checkpoint.zip").exists():
-            if not args.force:
-                raise FileExistsError(f"{run_dir} already holds a run; pass --force to overwrite or --resume {run_dir}")
-            for name in ("model.zip", "checkpoint.zip", "checkpoint.json", "metrics.csv"):
-                (run_dir / name).unlink(missing_ok=True)
-        run_dir.mkdir(parents=True, exist_ok=True)
-        (run_dir / "config.json").write_text(json.dumps(run_metadata(args), indent=2))
-    env = make_vec_env(args, seed_offset=0)
+    source = None
     if resuming:
-        model = load_checkpoint(run_dir, env)
-        env.seed(args.seed * 100_000 + 7)  # a resumed run starts fresh episodes
+        source = resume_source(run_dir)
+        trained = saved_timesteps(source)
+        if source.name == "model.zip" and args.timesteps <= trained:
+            raise ValueError(f"argument --timesteps: {run_dir} already finished {trained} agent-steps; pass "
+                             f"--timesteps N with N > {trained} to extend it")
+        _truncate_metrics(run_dir / "metrics.csv", trained)
+        _record_target(run_dir, args)
     else:
-        model = PPO(
-            "MlpPolicy", env, learning_rate=args.learning_rate, n_steps=args.n_steps, batch_size=args.batch_size,
-            n_epochs=args.n_epochs, gamma=args.gamma, gae_lambda=args.gae_lambda, clip_range=args.clip_range,
-            ent_coef=args.ent_coef, policy_kwargs={"net_arch": args.layers(), "log_std_init": args.log_std_init}, seed=args.seed, device="cpu",
-            tensorboard_log=str(run_dir / "tb"), verbose=0,
-        )
-    logger = MetricsLogger(run_dir / "metrics.csv", args.timesteps, args.progress)
-    remaining = args.timesteps - model.num_timesteps
-    interrupted = False
-    start = time.perf_counter()
-    steps0 = model.num_timesteps
-    try:
-        if remaining > 0:
-            model.learn(total_timesteps=remaining, callback=logger.callback, reset_num_timesteps=not resuming,
-                        tb_log_name="ppo")
-    except KeyboardInterrupt:
-        interrupted = True
-    finally:
+        check_run_folder(args)
+        run_dir.mkdir(parents=True, exist_ok=True)
+        if args.force:
+            clear_run_folder(run_dir)
+        cli.atomic_write_text(run_dir / "config.json", json.dumps(run_metadata(args), indent=2))
+    guard = cli.SignalGuard("ca-train")
+    with guard:
+        env = make_vec_env(args, seed_offset=0)
+        if resuming:
+            model = load_checkpoint(run_dir, env, source)
+            env.seed(args.seed * 100_000 + 7)  # a resumed run starts fresh episodes
+        else:
+            model = PPO(
+                "MlpPolicy", env, learning_rate=args.learning_rate, n_steps=args.n_steps, batch_size=args.batch_size,
+                n_epochs=args.n_epochs, gamma=args.gamma, gae_lambda=args.gae_lambda, clip_range=args.clip_range,
+                ent_coef=args.ent_coef, policy_kwargs={"net_arch": args.layers(), "log_std_init": args.log_std_init},
+                seed=args.seed, device="cpu", tensorboard_log=str(run_dir / "tb"), verbose=0,
+            )
+        logger = MetricsLogger(run_dir / "metrics.csv", args.timesteps, args.progress)
+        callbacks = [logger.callback]
+        if args.checkpoint_every:
+            def periodic(model_):
+                with guard.deferring():
+                    save_checkpoint(model_, run_dir, args.timesteps)
+            callbacks.append(_periodic_checkpoint(args.checkpoint_every, periodic))
+        remaining = args.timesteps - model.num_timesteps
+        signum = None
+        start = time.perf_counter()
+        steps0 = model.num_timesteps
+        try:
+            if remaining > 0:
+                model.learn(total_timesteps=remaining, callback=CallbackList(callbacks), reset_num_timesteps=not resuming,
+                            tb_log_name="ppo")
+        except KeyboardInterrupt as error:
+            guard.stop()  # from here on we save what was done; further signals are ignored
+            signum = cli.interrupt_signum(error)
+        guard.stop()
         logger.close()
-    rate = (model.num_timesteps - steps0) / max(time.perf_counter() - start, 1e-9)
-    if interrupted:
-        model.save(str(run_dir / "checkpoint.zip"))
-        (run_dir / "checkpoint.json").write_text(json.dumps({"timesteps": model.num_timesteps, "target": args.timesteps}))
-    else:
-        model.save(str(run_dir / "model.zip"))
-        for name in ("checkpoint.zip", "checkpoint.json"):
-            (run_dir / name).unlink(missing_ok=True)
-    env.close()
-    return {"run_dir": str(run_dir), "timesteps": int(model.num_timesteps), "interrupted": interrupted, "agent_steps_per_s": rate}
+        rate = (model.num_timesteps - steps0) / max(time.perf_counter() - start, 1e-9)
+        if signum is not None:
+            save_checkpoint(model, run_dir, args.timesteps)
+        else:
+            save_model(model, run_dir / "model.zip")
+            for name in ("checkpoint.zip", "checkpoint.json"):
+                (run_dir / name).unlink(missing_ok=True)
+        env.close()
+    return {"run_dir": str(run_dir), "timesteps": int(model.num_timesteps), "interrupted": signum is not None,
+            "signal": None if signum is None else signal_name(signum), "agent_steps_per_s": rate}
 
 
-def resume_args(run_dir: str, progress: bool = True) -> TrainArgs:
-    """The arguments an interrupted run was started with, set to resume it."""
-    path = Path(run_dir) / "config.json"
+def signal_name(signum: int) -> str:
+    return signal.Signals(signum).name
+
+
+def _record_target(run_dir: Path, args: TrainArgs) -> None:
+    """A resumed run with a new ``--timesteps`` target: ``config.json`` records it (and the earlier ones)."""
+    path = run_dir / "config.json"
+    try:
+        metadata = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return
+    saved = metadata.get("args", {}).get("timesteps")
+    if saved == args.timesteps:
+        return
+    metadata.setdefault("timesteps_history", []).append(saved)
+    metadata["args"]["timesteps"] = args.timesteps
+    cli.atomic_write_text(path, json.dumps(metadata, indent=2))
+
+
+def resume_args(run_dir: str, progress: bool = True, timesteps: int | None = None,
+                checkpoint_every: int | None = None, torch_threads: int | None = None) -> TrainArgs:
+    """The arguments a run was started with, set to resume it (``timesteps``: a new target, to extend it).
+
+    Raises:
+        FileNotFoundError: no ``config.json``, or nothing to resume (no checkpoint, and no model when
+            ``timesteps`` is not given).
+        ValueError: a ``config.json`` that is not ca-train's (unknown or bad arguments), a corrupt
+            checkpoint, or a ``timesteps`` that is not more than the run already trained.
+    """
+    run = Path(run_dir)
+    path = run / "config.json"
     if not path.is_file():
-        raise FileNotFoundError(f"--resume: {run_dir} has no config.json; is it a ca-train run folder?")
+        raise FileNotFoundError(f"argument --resume: {run_dir} has no config.json; is it a ca-train run folder?")
     try:
         saved = json.loads(path.read_text())["args"]
-    except (json.JSONDecodeError, KeyError, TypeError) as error:
-        raise ValueError(f"--resume: {path} is not a valid ca-train config ({error})") from None
-    saved.update(resume=run_dir, run_dir=run_dir, progress=progress)
-    return TrainArgs(**saved)
+        if not isinstance(saved, dict):
+            raise TypeError(f"'args' is a {type(saved).__name__}, not an object")
+    except (json.JSONDecodeError, KeyError, TypeError, UnicodeDecodeError) as error:
+        raise ValueError(f"argument --resume: {path} is not a valid ca-train config ({error})") from None
+    known = {f.name for f in dataclasses.fields(TrainArgs)}
+    unknown = sorted(set(saved) - known)
+    if unknown:
+        raise ValueError(f"argument --resume: {path} has unknown argument(s) {unknown}; it was written by another "
+                         "version of ca-train (remove them, or start a new run)")
+    saved.update(resume=run_dir, run_dir=run_dir, progress=progress, force=False)
+    if checkpoint_every is not None:
+        saved["checkpoint_every"] = checkpoint_every
+    if torch_threads is not None:
+        saved["torch_threads"] = torch_threads
+    args = TrainArgs(**saved)
+    try:
+        _check(args)
+    except (ValueError, TypeError) as error:
+        raise ValueError(f"argument --resume: {path} holds bad arguments: {error}") from None
+    source = resume_source(run)
+    trained = saved_timesteps(source)
+    if timesteps is None:
+        if source.name == "model.zip":
+            raise FileNotFoundError(f"argument --resume: {run_dir} has no checkpoint: the run finished at {trained} "
+                                    f"agent-steps; add --timesteps N with N > {trained} to extend it")
+        return args
+    if timesteps <= trained:
+        raise ValueError(f"argument --timesteps: {run_dir} already trained {trained} agent-steps, so --timesteps "
+                         f"{timesteps} would not extend it; pass a larger N, or leave --timesteps out to finish the "
+                         f"run at its own target ({args.timesteps})")
+    return dataclasses.replace(args, timesteps=timesteps)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = parse_args(argv)
+    """Console script ``ca-train``. Exit codes: 0 done, 2 bad arguments, 130 SIGINT, 143 SIGTERM."""
+    parser = build_parser()
+    args = cli.parse_into(parser, TrainArgs, argv, check=_check)
+    given = cli.given_dests(parser, argv)
     try:
         if args.resume is not None:
-            args = resume_args(args.resume, args.progress)
+            if args.force:
+                parser.error("argument --force: --resume continues a run; --force would start it over (pass one)")
+            if "run_dir" in given and Path(args.run_dir) != Path(args.resume):
+                parser.error(f"argument --out: --resume {args.resume} trains in its own folder, not {args.run_dir}")
+            fixed = sorted(given - set(RESUME_FLAGS))
+            if fixed:
+                flags = ", ".join(cli.field_flag(TrainArgs, name) for name in fixed)
+                parser.error(f"argument {cli.field_flag(TrainArgs, fixed[0])}: --resume continues {args.resume} with "
+                             f"the arguments in its config.json; {flags} cannot be changed (start a new run with "
+                             "another --out instead)")
+            args = resume_args(args.resume, args.progress,
+                               timesteps=args.timesteps if "timesteps" in given else None,
+                               checkpoint_every=args.checkpoint_every if "checkpoint_every" in given else None,
+                               torch_threads=args.torch_threads if "torch_threads" in given else None)
+        else:
+            check_run_folder(args)
+    except (FileExistsError, FileNotFoundError, ValueError) as error:
+        parser.error(str(error))
+    try:
         result = train(args)
     except (FileExistsError, FileNotFoundError, ValueError) as error:
         print(f"ca-train: error: {error}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt as error:
+        print("ca-train: interrupted before training started; nothing to keep", file=sys.stderr)
+        return cli.exit_code(cli.interrupt_signum(error))
     if result["interrupted"]:
-        print(f"ca-train: interrupted at {result['timesteps']} timesteps; checkpoint saved. "
+        print(f"ca-train: {result['signal']} at {result['timesteps']} timesteps; checkpoint saved. "
               f"Continue with: ca-train --resume {result['run_dir']}", file=sys.stderr)
-        return 130
+        return cli.exit_code(signal.Signals[result["signal"]])
     print(f"ca-train: {result['timesteps']} timesteps at {result['agent_steps_per_s']:,.0f} agent-steps/s; "
           f"model: {Path(result['run_dir']) / 'model.zip'}")
     return 0

@@ -241,12 +241,14 @@ def run_cell(cell: dict[str, Any], seed: int) -> dict[str, Any]:
     from ca_env.config import EnvConfig
     from train.rollout import rollout
 
-    config = EnvConfig(scenario=cell["scenario"], n_agents=cell["n_agents"], dt=cell["dt"], max_steps=cell["max_steps"])
+    # start_check "off": every start is run and its certified flag reported in the row.
+    config = EnvConfig(scenario=cell["scenario"], n_agents=cell["n_agents"], dt=cell["dt"], max_steps=cell["max_steps"],
+                       start_check="off")
     start = time.perf_counter()
     result = rollout(config, make_policy(cell["nominal"], config, seed=seed), [seed], law=cell["law"])
     m = result.metrics
     keys = ("violations", "min_separation", "intervention_rate", "mean_correction", "goals_reached", "deadlocked",
-            "mean_time_to_goal", "agent_steps")
+            "mean_time_to_goal", "agent_steps", "certified_start")
     out = {k: m[k] for k in keys}
     out.update(steps=result.episodes[0]["steps"], wall_s=time.perf_counter() - start, seed=seed, status="done")
     return out
@@ -282,10 +284,16 @@ def _task(task: tuple) -> tuple:
         return kind, key, {"status": "error", "error": f"{type(error).__name__}: {error}"}
 
 
+def _worker_signals() -> None:
+    """Workers leave Ctrl-C to the parent (which terminates the pool) and die on SIGTERM."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 def _write_json(path: Path, data: dict[str, Any]) -> None:
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(data, indent=1, default=float))
-    os.replace(tmp, path)
+    cli.atomic_write_text(path, json.dumps(data, indent=1, default=float))
 
 
 def run_suite(out: Path, quick: bool, jobs: int, seed: int, sections: Sequence[int] = (1, 2, 3, 4),
@@ -332,7 +340,7 @@ def run_suite(out: Path, quick: bool, jobs: int, seed: int, sections: Sequence[i
     bar = tqdm(total=len(tasks), desc="ca-validate", unit="row", disable=not progress, file=sys.stderr)
     target = {"avoid": data["avoid_set"], "mc": data["monte_carlo"], "cell": data["table"]["rows"]}
     if jobs > 1 and len(tasks) > 1:
-        with multiprocessing.get_context("fork").Pool(jobs) as pool:
+        with multiprocessing.get_context("fork").Pool(jobs, initializer=_worker_signals) as pool:
             for kind, key, result in pool.imap_unordered(_task, tasks):
                 target[kind][key] = result
                 _write_json(json_path, data)
@@ -351,7 +359,7 @@ def run_suite(out: Path, quick: bool, jobs: int, seed: int, sections: Sequence[i
     _write_json(json_path, data)
     from train.validation_report import render_markdown
 
-    (out / "validation.md").write_text(render_markdown(data))
+    cli.atomic_write_text(out / "validation.md", render_markdown(data))
     return data
 
 
@@ -369,11 +377,38 @@ class ValidateArgs:
     rows: list[str] | None = cli.list_arg(None, item=str, what="row ids", choices=[r[0] for r in ROWS], metavar="ROW",
                                           help="comma-separated table rows to run (default: all)")
     shield: list[str] | None = cli.shield_arg(None, many=True, help="comma-separated laws of the table (default: all)")
-    dts: list[float] | None = cli.list_arg(None, item=float, what="numbers", metavar="DT",
-                                           help="comma-separated control periods of the table")
-    t_sim: float | None = cli.arg(None, type=float, metavar="S", help="simulated time per table row, s")
-    t_sim_fine: float | None = cli.arg(None, type=float, metavar="S", help="simulated time of dt < 0.05 rows, s")
+    dts: list[float] | None = cli.list_arg(None, item=cli.positive_float, what="positive numbers", metavar="DT",
+                                           help="comma-separated control periods of the table, s")
+    t_sim: float | None = cli.arg(None, type=cli.positive_float, metavar="S", help="simulated time per table row, s")
+    t_sim_fine: float | None = cli.arg(None, type=cli.positive_float, metavar="S",
+                                       help="simulated time of dt < 0.05 rows, s")
     progress: bool = cli.progress_arg()
+
+    def validate(self) -> None:
+        """``ValueError`` naming the flag: a bad time or period, a table row shorter than one step, a bad --out."""
+        for name in ("t_sim", "t_sim_fine"):
+            if getattr(self, name) is not None:
+                cli.check_finite(getattr(self, name), cli.field_flag(ValidateArgs, name), minimum=0.0, min_open=True)
+        for dt in self.dts or ():
+            cli.check_finite(dt, "--dts", minimum=0.0, min_open=True)
+        cli.check_output_dir(self.out, "--out")
+        if self.report_only or 3 not in self.sections:
+            return
+        from ca_env.config import EnvConfig
+
+        s = settings(self.quick, self.seed, self.jobs, self.t_sim, self.t_sim_fine)
+        if self.dts:
+            s["dts"] = list(self.dts)
+        for cell in table_plan({**s, "rows": s["rows"][:1], "laws": ["none"], "nominals": s["nominals"][:1]}):
+            flag = "--t-sim-fine" if cell["dt"] < 0.05 - 1e-12 else "--t-sim"
+            if self.dts and getattr(self, flag[2:].replace("-", "_")) is None:
+                flag = "--dts"
+            if cell["max_steps"] < 1:
+                raise ValueError(f"argument {flag}: {cell['t_sim']:g} s is shorter than one step of dt = {cell['dt']:g} s")
+            try:
+                EnvConfig(scenario=cell["scenario"], n_agents=cell["n_agents"], dt=cell["dt"], max_steps=cell["max_steps"])
+            except ValueError as error:
+                raise ValueError(f"argument --dts: dt = {cell['dt']:g} s: {error}") from None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -382,21 +417,76 @@ def build_parser() -> argparse.ArgumentParser:
                             formatter_class=argparse.RawDescriptionHelpFormatter)
 
 
+def failures(data: dict[str, Any]) -> list[str]:
+    """What failed in a validation run: a robust table row with violations (the safety claim), an avoid-set
+    case or Monte Carlo mode marked FAIL, and every task that raised (status "error")."""
+    out = []
+    for key, r in data.get("avoid_set", {}).items():
+        if r.get("status") == "error":
+            out.append(f"avoid set {key}: error: {r['error']}")
+        elif not r.get("pass", True):
+            out.append(f"avoid set {key}: FAIL (agreement {100 * r['agreement']:.2f} %)")
+    for key, r in data.get("monte_carlo", {}).items():
+        if r.get("status") == "error":
+            out.append(f"Monte Carlo {key}: error: {r['error']}")
+        elif not r.get("pass", True):
+            out.append(f"Monte Carlo {key}: FAIL ({r['violations']} violations)")
+    rows = data.get("table", {}).get("rows", {})
+    for cell in data.get("table", {}).get("plan", []):
+        r = rows.get(cell["key"])
+        if r is None:
+            continue
+        if r.get("status") == "error":
+            out.append(f"table {cell['key']}: error: {r['error']}")
+        elif cell["law"] == "robust" and r.get("violations", 0) > 0:
+            out.append(f"table {cell['key']}: FAIL ({r['violations']} violations)")
+    return out
+
+
+def _report_failures(data: dict[str, Any]) -> int:
+    """Print the failures to stderr; the exit code: 1 if any, else 0."""
+    found = failures(data)
+    if found:
+        print(f"ca-validate: FAIL: {len(found)} failed check(s); exit code 1", file=sys.stderr)
+        for line in found[:20]:
+            print(f"  {line}", file=sys.stderr)
+        if len(found) > 20:
+            print(f"  ... {len(found) - 20} more in validation.md", file=sys.stderr)
+    return 1 if found else 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """Console script ``ca-validate``. Exit codes: 0 every check passed, 1 a check failed (a robust row with
+    violations, an avoid-set case or Monte Carlo mode marked FAIL, a task that raised), 2 bad arguments,
+    130 interrupted (SIGINT), 143 SIGTERM; an interrupted run keeps validation.json."""
+    from train.validation_report import render_markdown
+
     parser = build_parser()
     args = cli.parse_into(parser, ValidateArgs, argv)
     out = Path(args.out)
     if args.report_only:
         path = out / "validation.json"
         if not path.is_file():
-            parser.error(f"no {path} to rebuild the report from")
-        from train.validation_report import render_markdown
-
-        (out / "validation.md").write_text(render_markdown(json.loads(path.read_text())))
+            parser.error(f"argument --report-only: no {path} to rebuild the report from")
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+            report = render_markdown(data)
+        except (ValueError, UnicodeDecodeError) as error:  # JSONDecodeError is a ValueError
+            parser.error(f"argument --report-only: {path} is not valid JSON ({error})")
+        except (KeyError, TypeError, AttributeError, IndexError) as error:
+            parser.error(f"argument --report-only: {path} is not a validation.json of ca-validate "
+                         f"({type(error).__name__}: {error})")
+        cli.atomic_write_text(out / "validation.md", report)
         print(f"wrote {out / 'validation.md'}")
-        return 0
-    data = run_suite(out, args.quick, args.jobs, args.seed, args.sections, args.rows, args.shield, args.dts,
-                     args.t_sim, args.t_sim_fine, progress=args.progress)
+        return _report_failures(data)
+    try:
+        with cli.SignalGuard("ca-validate"):
+            data = run_suite(out, args.quick, args.jobs, args.seed, args.sections, args.rows, args.shield, args.dts,
+                             args.t_sim, args.t_sim_fine, progress=args.progress)
+    except KeyboardInterrupt as error:
+        print(f"ca-validate: interrupted; the results so far are in {out / 'validation.json'} "
+              f"(rebuild the report with --report-only --out {out})", file=sys.stderr)
+        return cli.exit_code(cli.interrupt_signum(error))
     from train.validation_report import law_summaries
 
     for law, sm in law_summaries(data).items():
@@ -404,7 +494,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"{law}: {sm['violations']} violations over {sm['rows']} rows, {sm['rows_with_violations']} rows with "
                   f"violations, worst min separation {sm['worst_min_separation']:.3f} m")
     print(f"wrote {out / 'validation.md'} and {out / 'validation.json'} in {data['meta']['runtime_s']:.0f} s")
-    return 0
+    return _report_failures(data)
 
 
 if __name__ == "__main__":

@@ -166,6 +166,10 @@ def render_markdown(data: dict[str, Any]) -> str:
             "antipodal, line); rings and converging_ring send every vehicle to the same point. Robust GoalSeeker rows below "
             "it on crossing/random/antipodal are marked \"below target\"; line rows are shown but not marked. Pursuer rows "
             "do not seek goals, so their goal share is not a target.",
+            "- *certified start*: whether the start meets the robust law's certified start condition "
+            "(`shield.robust.certified_start`: every pair's stopping segments at least d_min apart), the condition its "
+            "safety claim needs; rows run with `start_check=\"off\"` so that every start is reported (— for laws that "
+            "state no such condition).",
             "- A robust row with violations > 0 is marked **FAIL**.",
             "",
         ]
@@ -180,22 +184,22 @@ def render_markdown(data: dict[str, Any]) -> str:
             else:
                 lines.append(f"| {law} | 0 / {planned} | — | — | — |")
         lines.append("")
-        header = ("| law | scenario | N | dt (s) | nominal | violations | min separation (m) | intervention rate | "
-                  "mean correction (m/s^2) | goals reached | deadlocked vehicles | steps | note |")
+        header = ("| law | scenario | N | dt (s) | nominal | certified start | violations | min separation (m) | "
+                  "intervention rate | mean correction (m/s^2) | goals reached | deadlocked vehicles | steps | note |")
         for law in s["laws"]:
             cells = [c for c in plan if c["law"] == law]
-            lines += [f"### law `{law}`", "", header, "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+            lines += [f"### law `{law}`", "", header, "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
             shown_na = set()
             for c in cells:
                 base = f"| {law} | {c['scenario']} | {c['n_agents']} |"
                 if c["status"] == "n/a":
                     if c["row"] not in shown_na:
                         shown_na.add(c["row"])
-                        lines.append(base + " all | both | n/a — law defined for N=2 only | | | | | | | |")
+                        lines.append(base + " all | both | n/a — law defined for N=2 only | | | | | | | | |")
                     continue
                 r = rows.get(c["key"])
                 lead = base + f" {c['dt']:g} | {NOMINAL_NAMES[c['nominal']]} |"
-                incomplete = _incomplete_row(lead, r, 7, not_run="not run (interrupted)")
+                incomplete = _incomplete_row(lead, r, 8, not_run="not run (interrupted)")
                 if incomplete:
                     lines.append(incomplete)
                     continue
@@ -209,7 +213,8 @@ def render_markdown(data: dict[str, Any]) -> str:
                 if (law == "robust" and c["nominal"] == "goal" and c["scenario"] in GOAL_TARGET_SCENARIOS
                         and r["goals_reached"] < GOAL_TARGET):
                     notes.append("below target")
-                lines.append(lead + f" {viol} | {r['min_separation']:.3f} | {100 * r['intervention_rate']:.2f} % | "
+                certified = {True: "yes", False: "**no**", None: "—"}[r.get("certified_start")]
+                lines.append(lead + f" {certified} | {viol} | {r['min_separation']:.3f} | {100 * r['intervention_rate']:.2f} % | "
                              f"{r['mean_correction']:.4f} | {100 * r['goals_reached']:.1f} % | {r['deadlocked']} | {r['steps']} | "
                              f"{'; '.join(notes)} |")
             lines.append("")
