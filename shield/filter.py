@@ -19,12 +19,14 @@ from ca_env.dynamics import project_to_disk
 from shield.result import CapsuleRegions, ShieldResult
 
 
+_NO_REGIONS = CapsuleRegions.empty()
+
+
 def passthrough(positions, velocities, nominal_accelerations, *, d_min, a_max, dt) -> ShieldResult:
     """Law ``"none"``: the nominal accelerations, projected onto ``|a| <= a_max``."""
     nominal = project_to_disk(nominal_accelerations, a_max)
     shape = nominal.shape[:-1]
-    return ShieldResult(nominal, np.zeros(shape, dtype=bool), np.zeros(shape, dtype=np.int64), nominal,
-                        CapsuleRegions.empty())
+    return ShieldResult(nominal, np.zeros(shape, dtype=bool), np.zeros(shape, dtype=np.int64), nominal, _NO_REGIONS)
 
 
 #: The one registry of shield laws: name -> ``"module:function"`` (imported on first use,
@@ -185,12 +187,23 @@ def filter_accelerations(
             non-numeric, bool or complex arrays, mismatched shapes, N = 0, a non-finite or
             out-of-bounds value, or a bad ``d_min``/``dt``.
     """
+    implementation = _checked_law(law, d_min, dt, options)
+    return _filter(implementation, law, positions, velocities, nominal_accelerations, a_max, d_min, dt, options)
+
+
+def _checked_law(law: str, d_min, dt, options: Mapping[str, Any]) -> Callable[..., ShieldResult]:
+    """The law's function, once its options, ``d_min`` and ``dt`` are checked (``ValueError`` otherwise)."""
     implementation = law_function(law)
     if law == "none" and options:
         raise ValueError(f"law 'none' takes no options, got {sorted(options)}")
     _check_options(law, options)
     _D_MIN.check("d_min", d_min)
     _DT.check("dt", dt)
+    return implementation
+
+
+def _filter(implementation, law, positions, velocities, nominal_accelerations, a_max, d_min, dt, options) -> ShieldResult:
+    """Check the arrays, then run the (already checked) law."""
     positions, velocities, nominal_accelerations, a_max = _checked_arrays(positions, velocities, nominal_accelerations, a_max)
     try:
         return implementation(positions, velocities, nominal_accelerations, d_min=d_min, a_max=a_max, dt=dt, **options)
@@ -206,7 +219,8 @@ class Shield:
 
     ``shield(positions, velocities, nominal, a_max)`` is :func:`filter_accelerations` with
     this law, ``d_min``, ``dt`` and options: the form :func:`ca_env.episode.shielded_step`,
-    the SB3 adapter and the PettingZoo wrapper expect.
+    the SB3 adapter and the PettingZoo wrapper expect. The law, its options, ``d_min`` and
+    ``dt`` are checked once, here; each call checks only the arrays.
 
     Args:
         law: a name of :data:`LAWS`.
@@ -227,6 +241,7 @@ class Shield:
         if not isinstance(self.options, Mapping):
             raise ValueError(f"shield options must be a dict, got {type(self.options).__name__}")
         object.__setattr__(self, "options", dict(self.options))
+        object.__setattr__(self, "_implementation", _checked_law(self.law, self.d_min, self.dt, self.options))
         # Fail now, not at the first step, for a bad law, option, d_min or dt: a dry run on
         # two vehicles at rest, far apart (every law accepts N = 2).
         rest = np.array([[0.0, 0.0], [1e3 * self.d_min if math.isfinite(self.d_min) else 0.0, 0.0]])
@@ -238,8 +253,8 @@ class Shield:
         return cls(law, config.d_min, config.dt, options)
 
     def __call__(self, positions, velocities, nominal_accelerations, a_max) -> ShieldResult:
-        return filter_accelerations(positions, velocities, nominal_accelerations, d_min=self.d_min, a_max=a_max,
-                                    dt=self.dt, law=self.law, **self.options)
+        return _filter(self._implementation, self.law, positions, velocities, nominal_accelerations, a_max, self.d_min,
+                       self.dt, self.options)
 
     def certified_start(self, positions, velocities, a_max) -> np.ndarray | None:
         """``(..., N, N)`` bool: the law's certified start condition per pair (:data:`CERTIFIED_STARTS`),

@@ -105,6 +105,7 @@ certificate cheap without changing its outcome:
 from __future__ import annotations
 
 import cmath
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -119,6 +120,7 @@ FAN = np.repeat([1.0, 0.5], 16) * np.exp(1j * np.tile(np.arange(16) * np.pi / 8,
 _SLACK = 1e-9  # floating-point slack on every certificate comparison, m
 _COAST, _BRAKE = 1 + FAN.size + 1, 1 + FAN.size + 2  # columns of the candidate table (see robust_law)
 _EMPTY = np.zeros(0, dtype=np.int64)
+_NO_REGIONS = CapsuleRegions.empty()
 
 
 def stopping_length(speed: np.ndarray, a_max: np.ndarray, dt: float) -> np.ndarray:
@@ -217,18 +219,42 @@ def candidate_pairs(position: np.ndarray, reach: np.ndarray, batch: np.ndarray |
     return k[close], l[close]
 
 
-def corridor_regions(state: "_State", k: np.ndarray, l: np.ndarray, threats: np.ndarray, n: int, d_min: float):
+@dataclass(frozen=True)
+class CorridorRegions:
     """The regions the law tested, to draw: each threatened vehicle's corridor ``W_i`` widened
     by ``d_min / 2 + rho_i``.
 
     Two such capsules overlap exactly when ``segment_distance(W_i, W_j) < d_min + rho_i +
-    rho_j``, i.e. when the pair is in the avoid set ``A_ij``; ``(k, l)`` are the threat pairs
-    (flat indices, ``n`` vehicles per batch row).
+    rho_j``, i.e. when the pair is in the avoid set ``A_ij``. The law keeps references to
+    arrays it computed anyway; :meth:`select` builds the outlines only when asked.
+
+    Attributes:
+        state: the law's flat per-vehicle arrays.
+        k, l: ``(P,)`` flat indices of the threat pairs.
+        threats: ``(M,)`` threats per vehicle.
+        n: vehicles per batch row.
+        d_min: m.
     """
-    owners = np.flatnonzero(threats)
-    as_vectors = lambda values: np.stack([values.real, values.imag], axis=-1)  # noqa: E731
-    return CapsuleRegions(owners // n, as_vectors(state.position[owners]), as_vectors(state.corridor_end[owners]),
-                          0.5 * d_min + state.rho[owners], k // n, np.stack([k % n, l % n], axis=-1))
+
+    state: "_State"
+    k: np.ndarray
+    l: np.ndarray
+    threats: np.ndarray
+    n: int
+    d_min: float
+
+    def capsules(self) -> CapsuleRegions:
+        """The corridors as :class:`shield.result.CapsuleRegions` for the whole batch."""
+        owners = np.flatnonzero(self.threats)
+        as_vectors = lambda values: np.stack([values.real, values.imag], axis=-1)  # noqa: E731
+        n, state = self.n, self.state
+        return CapsuleRegions(owners // n, as_vectors(state.position[owners]), as_vectors(state.corridor_end[owners]),
+                              0.5 * self.d_min + state.rho[owners], self.k // n,
+                              np.stack([self.k % n, self.l % n], axis=-1))
+
+    def select(self, copy: int) -> tuple[list[np.ndarray], np.ndarray]:
+        """``(outlines, pairs)`` of batch row ``copy`` (see :attr:`shield.ShieldResult.regions`)."""
+        return self.capsules().select(copy)
 
 
 class _State(NamedTuple):
@@ -396,7 +422,7 @@ def robust_law(
     active = np.zeros(m, dtype=bool)
     threats = np.zeros(m, dtype=np.int64)
     result = proposed.copy()
-    regions = CapsuleRegions.empty()
+    regions = _NO_REGIONS
 
     def finish() -> ShieldResult:
         as_vectors = lambda values: values.view(float).reshape(shape)  # noqa: E731
@@ -438,24 +464,26 @@ def robust_law(
     directed = np.concatenate([threat, threat])
     src, dst = src[directed], dst[directed]
     threats = np.bincount(src, minlength=m)
-    regions = corridor_regions(state, k[threat], l[threat], threats, n, d_min)
+    regions = CorridorRegions(state, k[threat], l[threat], threats, n, d_min)
     coast_gap, coast_end_gap, nominal_stop = distances[pairs:].reshape(3, -1)[:, directed]
     during, after = _clearances(src, dst, state, dt, d_min)
     reach = state.a_max[src] * (0.5 * dt * dt)
     # Pairs outside the invariant S recover instead of certifying (module docstring). The
     # corridor W contains the stopping segment, so only pairs whose corridors are closer
     # than d_min can be outside S: those alone are measured.
-    recovering = np.zeros(src.size, dtype=bool)
-    close = np.flatnonzero(distances[:pairs][threat] < d_min - _SLACK)
-    if close.size:
+    recovering = None  # (P,) bool over the directed threat pairs, where any pair recovers
+    corridor_gap = distances[:pairs][threat]
+    if np.minimum.reduce(corridor_gap) < d_min - _SLACK:
+        close = np.flatnonzero(corridor_gap < d_min - _SLACK)
         tk, tl = k[threat][close], l[threat][close]
         stop_end = position + velocity * (stopping_length(speed, a_max, dt) / np.maximum(speed, 1e-300))
-        broken = np.zeros(src.size // 2, dtype=bool)
+        broken = np.zeros(corridor_gap.size, dtype=bool)
         broken[close] = segment_distance(position[tk], stop_end[tk], position[tl], stop_end[tl]) < d_min - _SLACK
-        recovering = np.concatenate([broken, broken])
+        if broken.any():
+            recovering = np.concatenate([broken, broken])
     # Vehicle i overrides where its nominal input fails the certificate against any threat.
     fails = (nominal_stop < after) | ~_chords_clear(src, dst, middle[src], coast_gap, reach, during, state)
-    if recovering.any():
+    if recovering is not None:
         fails = np.where(recovering, ~_recovers(src, dst, proposed[src], state, dt, recover_speed), fails)
     active = np.bincount(src[fails], minlength=m) > 0
     if creep_speed > 0:
@@ -469,7 +497,9 @@ def robust_law(
     # Every input's step ends within `reach` of the coasting end (see _chords_clear). A
     # pair whose coasting chord, or that chord's end, is closer than this to failing rules
     # out every input: such a vehicle brakes without trying candidates.
-    blocked = ((coast_gap + reach < during) | (coast_end_gap + reach < after)) & ~recovering
+    blocked = (coast_gap + reach < during) | (coast_end_gap + reach < after)
+    if recovering is not None:
+        blocked &= ~recovering
     brake = braking_acceleration(velocity, a_max, dt)
     braking = active & (np.bincount(src[blocked], minlength=m) > 0)
     result[braking] = brake[braking]
@@ -481,7 +511,9 @@ def robust_law(
     slot = np.full(m, -1)
     slot[vehicles] = np.arange(vehicles.size)
     mine = free[src]
-    src, dst, recovering = src[mine], dst[mine], recovering[mine]
+    src, dst = src[mine], dst[mine]
+    if recovering is not None:
+        recovering = recovering[mine]
     coast_gap, during, after, reach = np.stack([coast_gap, during, after, reach])[:, mine]
     owner = slot[src]
     a = a_max[vehicles]
@@ -511,7 +543,7 @@ def robust_law(
     columns = [desired[:, None], (a * heading)[:, None] * FAN, 0.5 * base[:, None], np.zeros((vehicles.size, 1)),
                brake[:, None]]
     rescuing = None
-    if recovering.any():
+    if recovering is not None and recovering.any():
         # A recovering vehicle aims at its nominal input (least change) and may also escape
         # at full authority away from its recovering neighbours; for the others that last
         # column repeats braking, which the choice below never prefers to the real one.

@@ -238,6 +238,8 @@ def render_markdown(data: dict[str, Any]) -> str:
             "vehicle, Matlab on one core of a 2.16 GHz Core Duo (docs/paper-notes.md section 7); the paper's decentralized law runs on "
             "each vehicle, ours computes all vehicles in one vectorised call, so per-vehicle figures are not like for like.",
             "",
+            *([f"This section was run again on its own after the suite: {meta['bench_rerun']}.", ""]
+              if meta.get("bench_rerun") else []),
             f"Machine load: load average {load:.2f} before and {bench['load_after'][0]:.2f} after the benchmark on {cores} cores"
             + (" — above 0.5, so the machine was busy in the minute before (the 1-minute load average also counts "
                "processes that had just finished); the times may be pessimistic." if loaded else "."),
