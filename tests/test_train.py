@@ -393,7 +393,8 @@ def test_ca_train_sigterm_exits_143_with_a_checkpoint(tmp_path):
         deadline = time.monotonic() + 300  # a safety net, not a timing assertion
         while not (run / "metrics.csv").is_file() or len((run / "metrics.csv").read_text().splitlines()) < 3:
             assert process.poll() is None, process.stderr.read()
-            assert time.monotonic() < deadline, "training never logged a row"
+            if time.monotonic() > deadline:
+                pytest.fail("training never logged a row")
             time.sleep(0.2)
         process.send_signal(signal.SIGTERM)
         _, err = process.communicate(timeout=300)
