@@ -251,6 +251,7 @@ class EpisodeTally:
         self.correction_sum = np.zeros((b, n))
         # Positions of the last `window` + 1 samples of each copy, for the deadlock test.
         self.trail = np.zeros((self.window + 1, b, n, 2))
+        self._everyone = np.ones(b, dtype=bool)  # the default mask of add(): every copy counts
         self.start(np.arange(b))
 
     def start(self, index: np.ndarray) -> None:
@@ -271,7 +272,7 @@ class EpisodeTally:
         """Count one step; ``rewards`` ``(B, N)`` as credited (penalties included), ``alive`` ``(B,)``
         masks copies whose episode already ended (they are not counted)."""
         output = transition.output
-        alive = np.ones(self.steps.shape, dtype=bool) if alive is None else alive
+        alive = self._everyone if alive is None else alive
         live = alive[:, None]
         self.steps += alive
         self.returns += live * rewards
