@@ -32,6 +32,8 @@ POSITION_LIMIT = 1e9  #: m, each coordinate of a position or goal
 VELOCITY_LIMIT = 1e6  #: m/s, each coordinate of a velocity
 NOMINAL_LIMIT = 1e9  #: m/s^2, each coordinate of a nominal acceleration (projected onto a_max before use)
 A_MAX_RANGE = (1e-6, 1e6)  #: m/s^2, closed interval for every a_max
+N_AGENTS_LIMIT = 1_000_000  #: the most vehicles one env copy may hold (its arrays are sized by N)
+NEIGHBORS_LIMIT = 1_000  #: the most neighbours one observation may list (its length is 4 + 5 K)
 DT_RANGE = (1e-6, 1e3)  #: s, closed interval for the control period
 D_MIN_RANGE = (0.0, 1e6)  #: m, d_min in (0, 1e6]
 
@@ -186,7 +188,7 @@ FIELD_RANGES: dict[str, Range] = {
     "d_min": Range(D_MIN_RANGE[0], D_MIN_RANGE[1], low_open=True, high_open=False, unit="m"),
     "dt": Range(DT_RANGE[0], DT_RANGE[1], low_open=False, high_open=False, unit="s"),
     "max_steps": Range(1, math.inf, low_open=False, integer=True),
-    "neighbors_observed": Range(0, math.inf, low_open=False, integer=True),
+    "neighbors_observed": Range(0, NEIGHBORS_LIMIT, low_open=False, high_open=False, integer=True),
     "sensing_radius": Range(0.0, math.inf, low_open=True, high_open=False, none="no limit, stored as inf", unit="m"),
     "v_max": Range(0.0, math.inf, low_open=True, high_open=True, none="no speed limit", unit="m/s"),
     "goal_tolerance": Range(0.0, POSITION_LIMIT, low_open=True, high_open=False, unit="m"),
@@ -268,8 +270,8 @@ class EnvConfig:
         scenario = SCENARIOS[self.scenario]
         if self.n_agents is None:
             object.__setattr__(self, "n_agents", scenario.default_n_agents)
-        if not is_integer(self.n_agents) or self.n_agents < 1:
-            raise ValueError(f"EnvConfig.n_agents must be an integer >= 1, got {self.n_agents!r}")
+        if not is_integer(self.n_agents) or not 1 <= self.n_agents <= N_AGENTS_LIMIT:
+            raise ValueError(f"EnvConfig.n_agents must be an integer in [1, {N_AGENTS_LIMIT:_}], got {self.n_agents!r}")
         object.__setattr__(self, "n_agents", int(self.n_agents))
         if self.sensing_radius is None:
             object.__setattr__(self, "sensing_radius", math.inf)

@@ -496,3 +496,18 @@ def test_valid_input_of_every_dtype_gives_the_float_result(law):
         other = filter_accelerations(positions.astype(dtype), velocities.astype(dtype), nominal.astype(dtype),
                                      d_min=2.0, a_max=1.7, dt=0.05, law=law)
         np.testing.assert_array_equal(other.accelerations, base.accelerations)
+
+
+@pytest.mark.parametrize("field, value", [("n_agents", 10**6 + 1), ("n_agents", 10**400),
+                                          ("neighbors_observed", 1001), ("neighbors_observed", 2**62)])
+def test_sizes_that_would_exhaust_memory_are_rejected(field, value):
+    """Array sizes come from n_agents and neighbors_observed: a huge one is a ValueError, not an OOM kill."""
+    with pytest.raises(ValueError, match=f"EnvConfig.{field}"):
+        EnvConfig(**{field: value})
+
+
+def test_the_size_limits_themselves_are_accepted():
+    from ca_env.config import N_AGENTS_LIMIT, NEIGHBORS_LIMIT
+
+    assert EnvConfig(n_agents=N_AGENTS_LIMIT).n_agents == N_AGENTS_LIMIT
+    assert EnvConfig(neighbors_observed=NEIGHBORS_LIMIT).observation_size == 4 + 5 * NEIGHBORS_LIMIT
