@@ -570,11 +570,7 @@ def robust_law(
         cost[:, _COAST:_BRAKE + 1] += 2.0 * a[:, None]  # so any certified moving candidate beats coasting and braking
         if rescuing is not None:
             cost[~rescuing, _BRAKE + 1] += 2.0 * a[~rescuing]  # the repeated braking column
-    # Ties (a recovering vehicle with a zero nominal finds every full-authority direction
-    # equally far from it) go to the first column, whose order is relative to the heading:
-    # a tolerance, because rounding in the heading differs between a scene and its rotation.
-    cost = np.where(safe, cost, np.inf)
-    choice = np.argmax(cost <= cost.min(axis=1, keepdims=True) + 1e-9 * a[:, None], axis=1)
+    choice = np.argmin(np.where(safe, cost, np.inf), axis=1)
     chosen = candidates[np.arange(vehicles.size), choice]
     result[vehicles] = np.where(safe.any(axis=1), chosen, brake)
     return finish()
