@@ -41,7 +41,12 @@ than ``creep_speed`` follows this rule even when its nominal input would pass, s
 jammed group keeps turning instead of being pulled back into the jam every other step.
 With no certified candidate the vehicle brakes. The rule only chooses among certified
 inputs, so it cannot affect safety; it commutes with rotations, translations and
-relabelling of the vehicles (tested).
+relabelling of the vehicles (tested), except at exact ties between equally good
+candidates (two directions mirrored about the aim, or every direction for a recovering
+vehicle with no nominal input), where rounding in the heading picks one. That rounding
+breaks symmetric jams: an exactly equivariant tie-break (the candidate furthest right)
+was measured worse on the validation rows (antipodal 64: 69 vehicles deadlocked against
+9; all rows: 349 against 263, still 0 violations), so ties are left to rounding.
 
 **Why it is safe.** Let ``S`` be "every pair's stopping segments are at least d_min
 apart", the stopping segment of vehicle i being ``[p_i, p_i + v_i/|v_i| l(v_i)]`` with the
@@ -523,7 +528,8 @@ def robust_law(
     # Right-of-way: an overriding vehicle aims to the right of where it wants to go (its
     # nominal input, else its velocity, else away from its threats), by the angle `turn`,
     # at full authority. Every vehicle turning the same way makes symmetric encounters
-    # circulate instead of stall, and the rule commutes with rotations and relabelling.
+    # circulate instead of stall, and the rule commutes with rotations and relabelling
+    # (up to ties between equally good candidates: see the module docstring).
     heading, missing = _direction(base, 1e-6 * a)
     if np.count_nonzero(missing):
         along_velocity, still = _direction(velocity[vehicles], 1e-9)

@@ -299,10 +299,17 @@ def test_relabelling_permutes_output(law, scene, data):
 
 @pytest.mark.parametrize("law", LAWS)
 @settings(max_examples=60, deadline=None)
-@given(scene=scenes(), quarter_turns=st.integers(0, 3), shift=st.tuples(st.integers(-50, 50), st.integers(-50, 50)))
-def test_rotating_and_translating_the_scene_transforms_the_output(law, scene, quarter_turns, shift):
+@given(scene=scenes(), quarter_turns=st.integers(0, 3), shift=st.tuples(st.integers(-50, 50), st.integers(-50, 50)),
+       jitter_seed=st.integers(0, 2**16))
+def test_rotating_and_translating_the_scene_transforms_the_output(law, scene, quarter_turns, shift, jitter_seed):
     positions, velocities, nominal = scene
     assume(_distinct(positions))
+    if law == "robust":
+        # The robust law leaves exact ties between equally good candidates to rounding (its
+        # module docstring says why), and grid scenes at rest meet its certificates with
+        # equality: test it on generic scenes, every state and nominal moved off the grid.
+        rng = np.random.default_rng(jitter_seed)
+        positions, velocities, nominal = (x + rng.uniform(-1e-3, 1e-3, x.shape) for x in (positions, velocities, nominal))
     rotation = np.linalg.matrix_power(np.array([[0.0, -1.0], [1.0, 0.0]]), quarter_turns)
     base = filter_accelerations(positions, velocities, nominal, d_min=D_MIN, a_max=A_MAX, dt=DT, law=law)
     moved = filter_accelerations(
