@@ -21,6 +21,7 @@ from ca_env.observation import observation_size
 
 RENDER_MODES = (None, "rgb_array", "human")
 START_CHECKS = ("error", "warn", "off")
+TASKS = ("goal", "search")  #: EnvConfig.task values (issue 12)
 
 # Magnitude bounds. Every law's arithmetic is a low-degree polynomial or ratio of these
 # quantities (v^2 / a, a dt^2, v / dt, |p| / window in the robust law's sweep keys), so
@@ -233,6 +234,14 @@ class EnvConfig:
         start_check: what a shielded run does when a start breaks the shield law's
             certified start condition: ``"error"`` (raise), ``"warn"`` or ``"off"``; with
             warn or off the run's outputs say the safety claim does not apply.
+        task: ``"goal"`` (reach goals; the default and the behaviour before tasks existed)
+            or ``"search"`` (bearings-only target search with a particle-filter belief,
+            :mod:`ca_env.search`; observations gain a belief block, rewards are entropy
+            decrease, episodes end on localisation).
+        task_params: the task's parameters, validated like ``scenario_params``: for
+            ``"search"`` any of :data:`ca_env.search.SEARCH_PARAMS` (defaults in
+            :class:`ca_env.search.SearchParams`, kept as :attr:`search`); must be empty for
+            ``"goal"``.
 
     Every field is checked at construction (``ValueError`` naming the field and the
     accepted values): numbers must be real numbers (not bools) in their range, the
@@ -261,6 +270,9 @@ class EnvConfig:
     scenario_params: Mapping[str, Any] = field(default_factory=dict, metadata={"help": "keyword parameters of the scenario builder."})
     render_mode: str | None = field(default=None, metadata={"help": 'None, "rgb_array" or "human".'})
     start_check: str = field(default="error", metadata={"help": "what a shielded run does when a start breaks the shield law's certified start condition: raise, warn, or nothing; with warn or off the run's outputs say the safety claim does not apply."})
+    # --- task (issue 12): what the vehicles are for; "goal" is the behaviour before it.
+    task: str = field(default="goal", metadata={"help": 'the task: "goal" (reach goals) or "search" (bearings-only target search, ca_env/search.py).'})
+    task_params: Mapping[str, Any] = field(default_factory=dict, metadata={"help": "parameters of the task (search: ca_env.search.SEARCH_PARAMS); empty for goal."})
 
     def __post_init__(self) -> None:
         from ca_env.scenarios import SCENARIOS  # local: scenarios import this module
@@ -288,6 +300,29 @@ class EnvConfig:
             raise ValueError(f"EnvConfig.scenario_params must be a dict, got {type(self.scenario_params).__name__}")
         object.__setattr__(self, "scenario_params", dict(self.scenario_params))
         scenario.check(self.n_agents, self.scenario_params)
+        self._check_task()
+
+    def _check_task(self) -> None:
+        """Validate ``task`` and ``task_params``; the search parameters are kept as :attr:`search`."""
+        from ca_env.search import SearchParams  # local: search imports this module
+
+        OneOf(TASKS).check("EnvConfig.task", self.task)
+        if not isinstance(self.task_params, Mapping):
+            raise ValueError(f"EnvConfig.task_params must be a dict, got {type(self.task_params).__name__}")
+        if self.task == "goal" and self.task_params:
+            raise ValueError(f"EnvConfig.task_params {sorted(self.task_params, key=repr)} given, but task 'goal' has "
+                             "no parameters (task='search' has: ca_env.search.SEARCH_PARAMS)")
+        search = SearchParams.from_params(self.task_params) if self.task == "search" else None
+        if search is not None:  # keep the values as checked (ints as int, floats as float)
+            object.__setattr__(self, "task_params", {name: getattr(search, name) for name in self.task_params})
+        else:
+            object.__setattr__(self, "task_params", dict(self.task_params))
+        object.__setattr__(self, "_search", search)
+
+    @property
+    def search(self):
+        """The search task's :class:`ca_env.search.SearchParams` (defaults filled in), or None for task 'goal'."""
+        return self._search
 
     def _checked_a_max(self) -> float | tuple[float, ...]:
         """``a_max`` as a float or a tuple of ``n_agents`` floats, each in :data:`A_MAX_RANGE`."""
@@ -313,9 +348,14 @@ class EnvConfig:
         return np.broadcast_to(np.asarray(self.a_max, dtype=float), (self.n_agents,)).copy()
 
     @property
+    def n_targets(self) -> int:
+        """Targets in the observation: ``task_params.n_targets`` for task 'search', 0 for 'goal'."""
+        return 0 if self._search is None else self._search.n_targets
+
+    @property
     def observation_size(self) -> int:
-        """Length of one agent's observation vector: ``4 + 5 K`` (:mod:`ca_env.observation`)."""
-        return observation_size(self.neighbors_observed)
+        """Length of one agent's observation vector: ``4 + 5 K (+ 6 T)`` (:mod:`ca_env.observation`)."""
+        return observation_size(self.neighbors_observed, self.n_targets)
 
     @property
     def agent_ids(self) -> list[str]:

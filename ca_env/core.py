@@ -15,7 +15,8 @@ import numpy as np
 from ca_env.config import POSITION_LIMIT, VELOCITY_LIMIT, EnvConfig, real_array, within_bound
 from ca_env.dynamics import integrate, nearest_neighbors, pairwise_distances, project_to_disk, separation_summary
 from ca_env.observation import (
-    GOAL_OFFSET, OBSERVATION_LIMIT, OWN_VELOCITY, SLOT_MASK, SLOT_POSITION, SLOT_VELOCITY, neighbor_slots,
+    BELIEF_SLOT_SIZE, GOAL_OFFSET, OBSERVATION_LIMIT, OWN_POSITION, OWN_VELOCITY, SLOT_MASK, SLOT_POSITION,
+    SLOT_VELOCITY, belief_slots, neighbor_slots,
 )
 from ca_env.scenarios import SCENARIOS, check_start
 
@@ -123,6 +124,12 @@ class SwarmCore:
         self.reached = np.zeros((batch_size, n), dtype=bool)
         self.goal_distance = np.zeros((batch_size, n))
         self.distances = np.full((batch_size, n, n), np.inf)
+        #: Task 'search': the targets and the team's belief (:class:`ca_env.search.SearchBelief`); else None.
+        self.search = None
+        if config.search is not None:
+            from ca_env.search import SearchBelief
+
+            self.search = SearchBelief(config.search, batch_size, n)
 
     def reset(
         self,
@@ -183,6 +190,8 @@ class SwarmCore:
             self.positions[b] = custom["positions"][position] if "positions" in custom else state.positions
             self.velocities[b] = custom["velocities"][position] if "velocities" in custom else state.velocities
             self.goals[b] = custom["goals"][position] if "goals" in custom else state.goals
+            if self.search is not None:  # its own generator: the starts are the goal task's
+                self.search.reset(b, None if seeds is None else seeds[position])
         index = np.asarray(indices, dtype=np.int64)
         self.steps[index] = 0
         self.distances[index] = pairwise_distances(self.positions[index])
@@ -198,7 +207,7 @@ class SwarmCore:
         return project_to_disk(actions * self.a_max[..., None], self.a_max)
 
     def observe(self, index: np.ndarray | None = None) -> np.ndarray:
-        """``(B, N, 4 + 5 K)`` float32 observations of the current state (layout: :mod:`ca_env.observation`).
+        """``(B, N, 4 + 5 K (+ 6 T))`` float32 observations of the current state (layout: :mod:`ca_env.observation`).
 
         Args:
             index: optional copies to observe (``(B',)`` ints); default all.
@@ -211,13 +220,19 @@ class SwarmCore:
         b, n, _ = positions.shape
         k = config.neighbors_observed
         observation = np.zeros((b, n, config.observation_size), dtype=np.float32)
-        observation[..., GOAL_OFFSET] = (goals - positions) / config.position_scale
+        if self.search is None:
+            observation[..., GOAL_OFFSET] = (goals - positions) / config.position_scale
+        else:
+            observation[..., OWN_POSITION] = positions / config.position_scale
+            belief = belief_slots(observation, config.n_targets)
+            belief[:] = self.search.summary(positions, index)
+            belief[..., 0:4] /= config.position_scale
         observation[..., OWN_VELOCITY] = velocities / config.velocity_scale
         k_seen = min(k, n - 1)
         if k_seen > 0:
             neighbors = nearest_neighbors(distances, k_seen)
             rows = np.arange(b)[:, None, None]
-            slots = neighbor_slots(observation)[..., :k_seen, :]
+            slots = neighbor_slots(observation, config.n_targets)[..., :k_seen, :]
             slots[..., SLOT_POSITION] = positions[rows, neighbors] - positions[:, :, None, :]
             slots[..., SLOT_POSITION] /= config.position_scale
             slots[..., SLOT_VELOCITY] = velocities[rows, neighbors] - velocities[:, :, None, :]
@@ -247,15 +262,23 @@ class SwarmCore:
         newly_reached = (self.goal_distance <= config.goal_tolerance) & ~self.reached
         self.reached = self.reached | newly_reached
         effort = np.sum(applied * applied, axis=-1) / self.a_max**2
-        rewards = (
-            config.reward_progress * (previous_distance - self.goal_distance)
-            + config.reward_goal * newly_reached
-            - config.penalty_separation * cost
-            - config.penalty_effort * effort
-        )
         terminated = np.zeros(self.batch_size, dtype=bool)
-        if config.terminate_on_all_goals:
-            terminated |= self.reached.all(axis=-1)
+        if self.search is None:
+            rewards = (
+                config.reward_progress * (previous_distance - self.goal_distance)
+                + config.reward_goal * newly_reached
+                - config.penalty_separation * cost
+                - config.penalty_effort * effort
+            )
+            if config.terminate_on_all_goals:
+                terminated |= self.reached.all(axis=-1)
+        else:  # the search task (ca_env.search): entropy decrease, the same penalties; ends on localisation
+            rewards = (
+                config.search.reward_entropy * self.search.sense(self.positions, self.steps)
+                - config.penalty_separation * cost
+                - config.penalty_effort * effort
+            )
+            terminated |= self.search.localised
         if config.terminate_on_collision:
             terminated |= violating_pairs > 0
         truncated = self.steps >= config.max_steps

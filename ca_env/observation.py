@@ -13,6 +13,19 @@ One agent's observation is a flat float32 vector of ``4 + 5 K`` entries, indepen
 
 Neighbours are sorted nearest first; slots beyond N - 1 or beyond ``sensing_radius`` are
 all zeros, mask included. Entries are clipped to ``+-OBSERVATION_LIMIT``.
+
+**Search task** (``EnvConfig(task="search")``, :mod:`ca_env.search`): entries 0:2 hold the
+vehicle's own position (relative to the search region's centre, the origin) instead of the
+goal offset, and ``T = n_targets`` belief slots of 6 follow the neighbour slots, so the
+length is ``4 + 5 K + 6 T``, still independent of N. Belief slot t, from index
+``4 + 5 K + 6 t``:
+
+| offset | content | unit |
+|---|---|---|
+| 0:2 | belief mean of target t minus own position | / P |
+| 2:4 | standard deviations of the belief along x and y | / P |
+| 4 | correlation coefficient of the belief | - (in [-1, 1]) |
+| 5 | 1.0 once target t is localised (entropy <= threshold) | - |
 """
 
 from __future__ import annotations
@@ -33,21 +46,44 @@ SLOT_VELOCITY = slice(2, 4)
 SLOT_MASK = 4
 
 
-def observation_size(neighbors: int) -> int:
-    """Length of one agent's observation with ``neighbors`` slots: ``4 + 5 K``."""
-    return OWN_SIZE + SLOT_SIZE * neighbors
+#: Search task: own position (relative to the region's centre) in place of the goal offset.
+OWN_POSITION = GOAL_OFFSET
+#: Entries per belief slot (search task), and their meaning within a slot.
+BELIEF_SLOT_SIZE = 6
+BELIEF_MEAN_OFFSET = slice(0, 2)
+BELIEF_STD = slice(2, 4)
+BELIEF_CORRELATION = 4
+BELIEF_LOCALISED = 5
 
 
-def neighbor_slots(observations: np.ndarray) -> np.ndarray:
-    """``(..., 4 + 5 K) -> (..., K, 5)`` view of the neighbour slots (nearest first)."""
-    slots = observations[..., OWN_SIZE:]
+def observation_size(neighbors: int, targets: int = 0) -> int:
+    """Length of one agent's observation with ``neighbors`` slots and ``targets`` belief slots: ``4 + 5 K + 6 T``."""
+    return OWN_SIZE + SLOT_SIZE * neighbors + BELIEF_SLOT_SIZE * targets
+
+
+def neighbor_slots(observations: np.ndarray, targets: int = 0) -> np.ndarray:
+    """``(..., 4 + 5 K + 6 T) -> (..., K, 5)`` view of the neighbour slots (nearest first)."""
+    slots = observations[..., OWN_SIZE: observations.shape[-1] - BELIEF_SLOT_SIZE * targets]
     return slots.reshape(slots.shape[:-1] + (-1, SLOT_SIZE))
 
 
-def observation_bounds(neighbors: int) -> tuple[np.ndarray, np.ndarray]:
-    """``(low, high)`` float32 bounds of one observation: ``+-OBSERVATION_LIMIT``, masks in [0, 1]."""
-    high = np.full(observation_size(neighbors), OBSERVATION_LIMIT, dtype=np.float32)
+def belief_slots(observations: np.ndarray, targets: int) -> np.ndarray:
+    """``(..., 4 + 5 K + 6 T) -> (..., T, 6)`` view of the belief slots (search task)."""
+    slots = observations[..., observations.shape[-1] - BELIEF_SLOT_SIZE * targets:]
+    return slots.reshape(slots.shape[:-1] + (targets, BELIEF_SLOT_SIZE))
+
+
+def observation_bounds(neighbors: int, targets: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """``(low, high)`` float32 bounds of one observation: ``+-OBSERVATION_LIMIT``, masks and flags in [0, 1],
+    correlations in [-1, 1]."""
+    high = np.full(observation_size(neighbors, targets), OBSERVATION_LIMIT, dtype=np.float32)
     low = -high
-    neighbor_slots(low)[..., SLOT_MASK] = 0.0
-    neighbor_slots(high)[..., SLOT_MASK] = 1.0
+    neighbor_slots(low, targets)[..., SLOT_MASK] = 0.0
+    neighbor_slots(high, targets)[..., SLOT_MASK] = 1.0
+    if targets:
+        belief_slots(low, targets)[..., BELIEF_STD] = 0.0
+        belief_slots(low, targets)[..., BELIEF_CORRELATION] = -1.0
+        belief_slots(high, targets)[..., BELIEF_CORRELATION] = 1.0
+        belief_slots(low, targets)[..., BELIEF_LOCALISED] = 0.0
+        belief_slots(high, targets)[..., BELIEF_LOCALISED] = 1.0
     return low, high

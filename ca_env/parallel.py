@@ -25,7 +25,7 @@ def make_config(config: EnvConfig | None = None, **overrides: Any) -> EnvConfig:
 
 def observation_space_for(config: EnvConfig) -> spaces.Box:
     """One agent's observation space (layout: :mod:`ca_env.observation`), shared by every adapter."""
-    low, high = observation_bounds(config.neighbors_observed)
+    low, high = observation_bounds(config.neighbors_observed, config.n_targets)
     return spaces.Box(low, high, dtype=np.float32)
 
 
@@ -69,6 +69,12 @@ class SwarmEnv(ParallelEnv):
     :class:`shield.ShieldWrapper` does) also ``shield``: ``active``, ``proposed``,
     ``applied``, ``correction`` and ``threats``, plus on the last step ``episode`` with the
     agent's ``active_steps``, ``steps``, ``intervention_rate`` and ``mean_correction``.
+
+    **Search task** (``config.task == "search"``, :mod:`ca_env.search`): the reward is the
+    entropy decrease of the team's belief minus the same penalties, the episode terminates
+    once every target is localised, the observation ends with belief slots, and every
+    agent's info has ``search``: ``entropy``, ``target_entropy``, ``mean``, ``cov``,
+    ``localised``, ``localisation_error`` and ``bearings``; :meth:`belief` adds the particles.
 
     **State** ``state()`` ``(6 N,)`` float32: positions, velocities and goals of every
     vehicle, one row of six per vehicle; ``state_space`` bounds it.
@@ -184,7 +190,7 @@ class SwarmEnv(ParallelEnv):
         return result
 
     def _infos(self, cost, min_separation, goal_distance, reached, accelerations) -> dict[str, dict[str, Any]]:
-        return {
+        infos = {
             agent: {
                 "cost": float(cost[i]),
                 "min_separation": float(min_separation[i]),
@@ -194,6 +200,15 @@ class SwarmEnv(ParallelEnv):
             }
             for agent, i in self._index.items()
         }
+        if self.core.search is not None:
+            for agent in infos:
+                infos[agent]["search"] = self.core.search.info(0)
+        return infos
+
+    def belief(self, particles: bool = True) -> dict[str, Any] | None:
+        """The search task's belief (:meth:`ca_env.search.SearchBelief.info`), with particles and
+        weights by default; None for the goal task."""
+        return None if self.core.search is None else self.core.search.info(0, particles=particles)
 
     def physical_state(self) -> PhysicalState:
         """Current ``positions``, ``velocities``, ``goals`` ``(N, 2)`` and ``a_max`` ``(N,)``.

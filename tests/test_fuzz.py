@@ -87,6 +87,8 @@ VALID_FIELDS = {
     "scenario_params": st.just({}),
     "render_mode": st.sampled_from([None, "rgb_array", "human"]),
     "start_check": st.sampled_from(["error", "warn", "off"]),
+    "task": st.sampled_from(["goal", "search"]),
+    "task_params": st.just({}),
 }
 BAD_FIELDS = {
     "scenario_params": st.one_of(
@@ -95,6 +97,12 @@ BAD_FIELDS = {
     ),
     "a_max": st.one_of(anything, st.lists(anything, max_size=9), st.tuples(anything, anything)),
     "start_check": st.one_of(st.just("ERROR"), anything),
+    "task": st.one_of(st.just("Search"), anything),
+    "task_params": st.one_of(
+        st.dictionaries(st.sampled_from(["n_targets", "bearing_noise", "n_particles", "credit", "nope"]), anything,
+                        max_size=2),
+        junk,
+    ),
 }
 
 
