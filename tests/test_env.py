@@ -62,9 +62,13 @@ def _assert_same(a, b, where):
         assert type(a) is type(b) and a == b, f"{where}: {a!r} != {b!r}"
 
 
-def test_full_episode_determinism():
+@pytest.mark.parametrize("task", ["goal", "search"])
+def test_full_episode_determinism(task):
     """Same seed, same seeded actions: identical everything at every one of 300 steps."""
-    config = EnvConfig(scenario="random", n_agents=6, max_steps=500)
+    # The search task's localisation threshold is out of reach, so that it runs all 300 steps too.
+    search = dict(n_particles=300, sensing_period=2, entropy_threshold=-10.0)
+    config = EnvConfig(scenario="random", n_agents=6, max_steps=500, task=task,
+                       task_params=search if task == "search" else {})
     env_a, env_b = ca_env.parallel_env(config), ca_env.parallel_env(config)
     obs_a, info_a = env_a.reset(seed=123)
     obs_b, info_b = env_b.reset(seed=123)

@@ -217,8 +217,10 @@ def test_seed_method_seeds_each_copy_and_is_used_once():
 # --- agreement with the PettingZoo env ------------------------------------------------------------
 
 
-def test_rows_equal_the_pettingzoo_env():
-    config = EnvConfig(scenario="random", n_agents=4, max_steps=12, goal_tolerance=1.0)
+@pytest.mark.parametrize("task", ["goal", "search"])
+def test_rows_equal_the_pettingzoo_env(task):
+    config = EnvConfig(scenario="random", n_agents=4, max_steps=12, goal_tolerance=1.0, task=task,
+                       task_params=dict(n_particles=200, sensing_period=2) if task == "search" else {})
     n_envs, seed, n = 3, 11, 4
     adapter = SwarmVecEnv(config, n_envs=n_envs, seed=seed)
     envs = [ca_env.parallel_env(config) for _ in range(n_envs)]

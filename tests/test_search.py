@@ -1,0 +1,294 @@
+"""The search task (ca_env/search.py): formulas, the particle filter against Bayes' rule on a grid,
+configuration, observations, rewards, termination and PettingZoo conformance."""
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+from pettingzoo.test import parallel_api_test
+
+import ca_env
+from ca_env import EnvConfig, SwarmCore
+from ca_env.observation import belief_slots, observation_bounds
+from ca_env.search import (
+    SearchParams, bearing_log_likelihood, effective_sample_size, gaussian_entropy, regularisation_factor,
+    systematic_resample, weighted_moments, wrap_angle,
+)
+
+REGION = 25.0
+
+
+def search_config(env=None, **params):
+    return EnvConfig(scenario="random", n_agents=3, max_steps=400, task="search", task_params=params, **(env or {}))
+
+
+# --- formulas, by hand ---------------------------------------------------------------------------
+
+
+def test_systematic_resample_by_hand():
+    weights = np.array([[0.5, 0.25, 0.25], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.1, 0.6, 0.3]])
+    # points (0.5 + k) / 3 = 1/6, 1/2, 5/6 against cumulative sums [.5 .75 1], [1 1 1], [0 0 1], [.1 .7 1]
+    index = systematic_resample(weights, np.full(4, 0.5))
+    np.testing.assert_array_equal(index, [[0, 1, 2], [0, 0, 0], [2, 2, 2], [1, 1, 2]])
+    # batch axes in front are kept
+    assert systematic_resample(np.full((2, 3, 5), 0.2), np.zeros((2, 3))).shape == (2, 3, 5)
+
+
+def test_gaussian_entropy_and_moments_by_hand():
+    assert gaussian_entropy(np.eye(2)) == pytest.approx(math.log(2 * math.pi * math.e))
+    cov = np.array([[4.0, 1.0], [1.0, 1.0]])  # det 3
+    assert gaussian_entropy(cov) == pytest.approx(math.log(2 * math.pi * math.e) + 0.5 * math.log(3.0))
+    particles = np.array([[0.0, 0.0], [2.0, 0.0], [0.0, 4.0]])
+    mean, cov = weighted_moments(particles, np.array([0.5, 0.25, 0.25]))
+    np.testing.assert_allclose(mean, [0.5, 1.0])
+    # E[x^2] - m^2 = 1 - 0.25; E[y^2] - m^2 = 4 - 1; E[xy] - mx my = 0 - 0.5
+    np.testing.assert_allclose(cov, [[0.75, -0.5], [-0.5, 3.0]])
+    assert effective_sample_size(np.array([0.5, 0.25, 0.25])) == pytest.approx(1 / 0.375)
+
+
+def test_bearing_likelihood_wraps_at_pi():
+    sensor = np.zeros(2)
+    just_below = np.array([-1.0, -0.01])  # bearing just above -pi
+    measured = math.pi - 0.01  # just below +pi: 0.02 rad from the true bearing across the cut
+    error = wrap_angle(measured - math.atan2(-0.01, -1.0))
+    assert abs(error) < 0.03
+    assert bearing_log_likelihood(measured, sensor, just_below, 0.1) == pytest.approx(-0.5 * (error / 0.1) ** 2)
+
+
+def test_regularisation_kernel_has_the_bandwidth_times_the_covariance():
+    cov = np.array([[2.0, 0.3], [0.3, 0.5]])
+    factor = regularisation_factor(cov, 64, 1.0)
+    h = 64 ** (-1 / 6)  # (4 / (P (d + 2)))^(1 / (d + 4)) with d = 2
+    np.testing.assert_allclose(factor @ factor.T, h * h * (cov + 1e-9 * np.eye(2)), rtol=1e-12)
+
+
+# --- the filter against Bayes' rule --------------------------------------------------------------
+
+
+SENSORS = np.array([[-12.0, -10.0], [10.0, -12.0], [0.0, 14.0]])
+
+
+def _measure(config, seed, rounds):
+    """Vehicles at rest at SENSORS; ``rounds`` sensing steps; returns the core and every bearing."""
+    core = SwarmCore(config)
+    core.reset(seeds=[seed], options={"positions": SENSORS, "velocities": np.zeros((3, 2))})
+    bearings = []
+    for _ in range(rounds):
+        core.step(np.zeros((1, 3, 2)))
+        bearings.append(core.search.bearings[0, :, 0].copy())
+    return core, np.array(bearings)
+
+
+def _grid_posterior(bearings, noise, cells=801):
+    """Mean and covariance of the exact posterior on a grid: uniform prior on the region times the
+    product of the bearing likelihoods (the same wrapped-Gaussian formula)."""
+    axis = np.linspace(-REGION, REGION, cells)
+    grid = np.stack(np.meshgrid(axis, axis, indexing="ij"), axis=-1).reshape(-1, 2)
+    log_posterior = np.zeros(len(grid))
+    for row in bearings:
+        for sensor, z in zip(SENSORS, row):
+            log_posterior += bearing_log_likelihood(z, sensor, grid, noise)
+    w = np.exp(log_posterior - log_posterior.max())
+    return weighted_moments(grid, w / w.sum())
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_filter_without_resampling_matches_the_grid_posterior(seed):
+    """Importance sampling from the uniform prior (no resampling) is Bayes' rule by Monte Carlo: its
+    mean must be within 5 Monte Carlo standard errors (sqrt(var / ESS) per axis) of the grid's, and
+    its variances within 5 standard errors (var sqrt(2 / ESS)). The grid's cell (6 cm) adds under
+    1e-3 m^2 to a variance (cell^2 / 12), far inside that."""
+    noise = 0.2
+    config = search_config(n_particles=60_000, sensing_period=1, resample_threshold=0.0, bearing_noise=noise,
+                           entropy_threshold=-10.0)
+    core, bearings = _measure(config, seed, rounds=2)
+    mean, cov = _grid_posterior(bearings, noise)
+    belief = core.search
+    ess = effective_sample_size(belief.weights[0, 0])
+    assert ess > 500, "too few effective particles for the test's tolerance to mean anything"
+    variance = np.diag(cov)
+    np.testing.assert_array_less(np.abs(belief.mean[0, 0] - mean), 5 * np.sqrt(variance / ess))
+    np.testing.assert_array_less(np.abs(np.diag(belief.cov[0, 0]) - variance), 5 * variance * np.sqrt(2 / ess))
+    error = belief.targets[0, 0] - mean  # and the truth lies within the posterior's reach
+    assert error @ np.linalg.solve(cov, error) < 25.0
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_filter_with_resampling_matches_the_grid_posterior(seed):
+    """With resampling and roughening (the defaults), 4 rounds of 3 bearings, P = 60 000.
+
+    Tolerances, in units of the grid posterior's standard deviation sigma per axis: each of the
+    at most 4 resamplings happens at an ESS of some 800 or more (the ESS the test above sees after
+    2 rounds), a standard error of about 0.035 sigma per stage, 0.07 sigma over 4 stages in
+    quadrature; the mean must be within 0.15 sigma (about twice that). Each resampling's
+    roughening widens the covariance by (1 + h^2), h = P^(-1/6), compounded over 4 stages (+10.6 %);
+    the variances must be within -15 % and +15 % plus that. (Seen over seeds 0-5 when the test was
+    written: means within 0.056 sigma, variances within -1 % .. +7 %.)"""
+    noise, p, rounds = 0.2, 60_000, 4
+    config = search_config(n_particles=p, sensing_period=1, bearing_noise=noise, entropy_threshold=-10.0)
+    core, bearings = _measure(config, seed, rounds=rounds)
+    mean, cov = _grid_posterior(bearings, noise)
+    belief = core.search
+    sigma = np.sqrt(np.diag(cov))
+    np.testing.assert_array_less(np.abs(belief.mean[0, 0] - mean) / sigma, 0.15)
+    inflation = (1 + p ** (-1 / 3)) ** rounds - 1
+    ratio = np.diag(belief.cov[0, 0]) / sigma**2 - 1
+    assert np.all((ratio > -0.15) & (ratio < 0.15 + inflation)), ratio
+
+
+def test_entropy_falls_as_bearings_accumulate():
+    config = search_config(sensing_period=1, entropy_threshold=-10.0)
+    for seed in range(5):
+        core = SwarmCore(config)
+        core.reset(seeds=[seed], options={"positions": SENSORS, "velocities": np.zeros((3, 2))})
+        entropies = [core.search.entropy[0]]
+        assert entropies[0] == pytest.approx(math.log(2 * math.pi * math.e) + math.log((2 * REGION) ** 2 / 12), abs=0.1)
+        for _ in range(30):
+            core.step(np.zeros((1, 3, 2)))
+            entropies.append(core.search.entropy[0])
+        entropies = np.array(entropies)
+        # every 10 rounds of bearings leave the belief narrower than before
+        assert entropies[0] > entropies[1] > entropies[10] > entropies[20] > entropies[30], entropies[[0, 1, 10, 20, 30]]
+        assert core.search.localisation_error()[0] < 2.0
+
+
+# --- configuration -------------------------------------------------------------------------------
+
+
+def test_goal_task_takes_no_parameters_and_is_the_default():
+    assert EnvConfig().task == "goal" and EnvConfig().search is None
+    with pytest.raises(ValueError, match="task 'goal' has no parameters"):
+        EnvConfig(task_params={"n_targets": 2})
+
+
+@pytest.mark.parametrize("params, match", [
+    ({"n_targets": 0}, "n_targets"), ({"bearing_noise": 0.9}, "bearing_noise"), ({"n_particles": 2.5}, "n_particles"),
+    ({"credit": "mine"}, "credit"), ({"particles": 10}, "unknown parameter"), ({"detection_range": -1.0}, "detection_range"),
+])
+def test_bad_search_parameters_raise_naming_them(params, match):
+    with pytest.raises(ValueError, match=match):
+        search_config(**params)
+
+
+def test_bad_task_raises():
+    with pytest.raises(ValueError, match="EnvConfig.task"):
+        EnvConfig(task="hunt")
+    with pytest.raises(ValueError, match="task_params must be a dict"):
+        EnvConfig(task="search", task_params=[1])
+
+
+def test_search_parameters_round_trip_and_defaults():
+    config = search_config(n_targets=2, n_particles=np.int64(300))
+    assert config.search == SearchParams(n_targets=2, n_particles=300)
+    assert type(config.task_params["n_particles"]) is int
+    assert EnvConfig(**config.to_dict()) == config
+
+
+def test_search_starts_are_the_goal_tasks_starts():
+    goal, search = SwarmCore(EnvConfig(scenario="random", n_agents=5), 2), SwarmCore(search_config().replace(n_agents=5), 2)
+    goal.reset(seeds=[3, 4])
+    search.reset(seeds=[3, 4])
+    np.testing.assert_array_equal(goal.positions, search.positions)
+    np.testing.assert_array_equal(goal.velocities, search.velocities)
+    assert not np.array_equal(search.search.targets[0], search.search.targets[1])
+    again = SwarmCore(search_config().replace(n_agents=5), 2)
+    again.reset(seeds=[3, 4])
+    np.testing.assert_array_equal(again.search.targets, search.search.targets)
+    assert np.all(np.abs(search.search.targets) <= REGION)
+
+
+# --- observations, rewards, episodes -------------------------------------------------------------
+
+
+def test_observation_has_the_documented_belief_slots():
+    config = search_config(n_targets=2)
+    core = SwarmCore(config)
+    core.reset(seeds=[0], options={"positions": SENSORS, "velocities": np.zeros((3, 2))})
+    observation = core.observe()[0]
+    assert observation.shape == (3, 4 + 5 * 4 + 6 * 2) == (3, config.observation_size)
+    scale = config.position_scale
+    np.testing.assert_allclose(observation[:, 0:2], SENSORS / scale, rtol=1e-6)
+    slots = belief_slots(observation, 2)
+    belief = core.search
+    np.testing.assert_allclose(slots[1, 1, 0:2], (belief.mean[0, 1] - SENSORS[1]) / scale, rtol=1e-5)
+    np.testing.assert_allclose(slots[0, 0, 2:4], np.sqrt(np.diag(belief.cov[0, 0])) / scale, rtol=1e-5)
+    cov = belief.cov[0, 0]
+    assert slots[2, 0, 4] == pytest.approx(cov[0, 1] / math.sqrt(cov[0, 0] * cov[1, 1]), abs=1e-6)
+    np.testing.assert_array_equal(slots[..., 5], 0.0)  # nothing localised at the start
+    low, high = observation_bounds(config.neighbors_observed, 2)
+    assert np.all((observation >= low) & (observation <= high))
+
+
+def test_team_reward_is_the_entropy_decrease_minus_penalties():
+    config = search_config(dict(penalty_effort=0.0), sensing_period=2, reward_entropy=2.0)
+    core = SwarmCore(config)
+    core.reset(seeds=[1], options={"positions": SENSORS, "velocities": np.zeros((3, 2))})
+    before = core.search.entropy[0]
+    output = core.step(np.zeros((1, 3, 2)))
+    np.testing.assert_array_equal(output.rewards, 0.0)  # step 1: no measurement
+    output = core.step(np.zeros((1, 3, 2)))
+    np.testing.assert_allclose(output.rewards[0], 2.0 * (before - core.search.entropy[0]))
+    assert before - core.search.entropy[0] > 0
+
+
+def test_agent_credit_is_each_vehicles_own_bearing_decrease():
+    config = search_config(dict(penalty_effort=0.0), sensing_period=1, credit="agent")
+    core = SwarmCore(config)
+    core.reset(seeds=[2], options={"positions": SENSORS, "velocities": np.zeros((3, 2))})
+    prior = (core.search.particles[0, 0].copy(), core.search.weights[0, 0].copy(), core.search.entropy[0])
+    output = core.step(np.zeros((1, 3, 2)))
+    z = core.search.bearings[0, :, 0]
+    for i in range(3):
+        log_w = np.log(prior[1]) + bearing_log_likelihood(z[i], SENSORS[i], prior[0], config.search.bearing_noise)
+        w = np.exp(log_w - log_w.max())
+        own = gaussian_entropy(weighted_moments(prior[0], w / w.sum())[1])
+        assert output.rewards[0, i] == pytest.approx(prior[2] - own, rel=1e-9)
+
+
+def test_episode_terminates_on_localisation():
+    config = search_config(sensing_period=1)
+    core = SwarmCore(config)
+    core.reset(seeds=[0], options={"positions": SENSORS, "velocities": np.zeros((3, 2))})
+    for step in range(1, 400):
+        output = core.step(np.zeros((1, 3, 2)))
+        assert output.terminated[0] == bool(core.search.target_entropy[0, 0] <= config.search.entropy_threshold)
+        if output.terminated[0]:
+            break
+    assert output.terminated[0], "three sensors at rest should localise the target within 400 rounds"
+
+
+def test_detection_range_leaves_far_targets_unmeasured():
+    config = search_config(sensing_period=1, detection_range=1.0)
+    core = SwarmCore(config)
+    core.reset(seeds=[0], options={"positions": SENSORS, "velocities": np.zeros((3, 2))})
+    before = core.search.entropy.copy()
+    output = core.step(np.zeros((1, 3, 2)))
+    distances = np.linalg.norm(core.search.targets[0, 0] - SENSORS, axis=-1)
+    assert np.all(distances > 1.0)
+    assert np.isnan(core.search.bearings).all()
+    np.testing.assert_array_equal(core.search.entropy, before)
+    np.testing.assert_array_equal(output.rewards, 0.0)
+
+
+# --- PettingZoo --------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("scenario, n", [("random", 4), ("antipodal", 6)])
+def test_parallel_api_on_the_search_task(scenario, n):
+    env = ca_env.parallel_env(scenario=scenario, n_agents=n, max_steps=80, task="search",
+                              task_params=dict(n_particles=300, n_targets=2))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        parallel_api_test(env, num_cycles=100)
+
+
+def test_infos_expose_the_belief_and_the_accessor_the_particles():
+    env = ca_env.parallel_env(scenario="random", n_agents=4, task="search", task_params=dict(n_particles=300))
+    _, infos = env.reset(seed=0)
+    report = infos["quad_0"]["search"]
+    assert set(report) == {"entropy", "target_entropy", "mean", "cov", "localised", "localisation_error", "bearings"}
+    assert report["mean"].shape == (1, 2) and report["cov"].shape == (1, 2, 2)
+    belief = env.belief()
+    assert belief["particles"].shape == (1, 300, 2) and belief["weights"].sum() == pytest.approx(1.0)
+    assert ca_env.parallel_env(scenario="random", n_agents=4).belief() is None
