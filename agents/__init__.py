@@ -15,7 +15,8 @@ import numpy as np
 
 from ca_env.config import EnvConfig
 from ca_env.dynamics import project_to_disk
-from ca_env.observation import GOAL_OFFSET, OWN_SIZE, OWN_VELOCITY, SLOT_MASK, SLOT_POSITION, SLOT_SIZE, neighbor_slots
+from ca_env.observation import GOAL_OFFSET, OWN_SIZE, OWN_VELOCITY, SLOT_MASK, SLOT_POSITION, SLOT_SIZE
+from agents.search import InfoSeeker
 
 
 class Policy(Protocol):
@@ -100,7 +101,7 @@ class Pursuer(ArrayPolicy):
     def act_array(self, observations: np.ndarray) -> np.ndarray:
         if observations.shape[-1] < OWN_SIZE + SLOT_SIZE:
             return np.zeros(observations.shape[:-1] + (2,))
-        nearest = neighbor_slots(observations)[..., 0, :]
+        nearest = observations[..., OWN_SIZE: OWN_SIZE + SLOT_SIZE]  # slot 0, whatever follows the slots
         toward = nearest[..., SLOT_POSITION] * nearest[..., SLOT_MASK, None]
         length = np.linalg.norm(toward, axis=-1, keepdims=True)
         return np.where(length > 1e-12, toward / np.maximum(length, 1e-12), 0.0)
@@ -130,11 +131,17 @@ class SB3Policy(ArrayPolicy):
         return project_to_disk(np.asarray(actions, dtype=float), 1.0).reshape(observations.shape[:-1] + (2,))
 
 
-SCRIPTED = ("goal", "random", "zero", "pursuer")
+SCRIPTED = ("goal", "random", "zero", "pursuer", "info")
 
 
 def make_policy(spec: str, config: EnvConfig, seed: int | None = None) -> ArrayPolicy:
-    """A policy by name (``goal``, ``random``, ``zero``, ``pursuer``) or a path to an SB3 model."""
+    """A policy by name (``goal``, ``random``, ``zero``, ``pursuer``, ``info``) or a path to an SB3 model.
+
+    ``info`` is :class:`InfoSeeker` (search task only); it reads the belief of the simulation it is
+    bound to (:meth:`InfoSeeker.bind`; :func:`train.rollout.rollout` binds it).
+    """
+    if spec == "info":
+        return InfoSeeker(config)
     if spec == "goal":
         return GoalSeeker.for_config(config)
     if spec == "random":
@@ -155,4 +162,5 @@ def make_policy(spec: str, config: EnvConfig, seed: int | None = None) -> ArrayP
     raise ValueError(f"unknown policy {spec!r}: use one of {list(SCRIPTED)} or a path to a saved SB3 model (.zip)")
 
 
-__all__ = ["ArrayPolicy", "GoalSeeker", "Policy", "Pursuer", "RandomPolicy", "SB3Policy", "ZeroPolicy", "make_policy"]
+__all__ = ["ArrayPolicy", "GoalSeeker", "InfoSeeker", "Policy", "Pursuer", "RandomPolicy", "SB3Policy", "ZeroPolicy",
+           "make_policy"]

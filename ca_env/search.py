@@ -36,8 +36,10 @@ Model (all of it here, once):
   the targets (their filters are independent). The Gaussian has the largest entropy for
   a given covariance, so this is an upper bound on the belief's entropy; it is what the
   reward and the localisation test use.
-* **Localised**: every target's entropy at or below ``entropy_threshold`` (default 1.5
-  nats, about a 0.5 m standard deviation on each axis).
+* **Localised**: every target's entropy at or below ``entropy_threshold`` (default -0.5
+  nats: an isotropic Gaussian of 0.19 m standard deviation per axis; ``H = log(2 pi e) + 2 log s``).
+  The default bearing noise, 0.3 rad (17 deg), makes the vehicles' motion matter: sensors at
+  rest at the starts do not get there within 800 steps.
 * **Reward** (:meth:`SwarmCore.step`): ``reward_entropy`` times the decrease of the team
   entropy in the step, the same for every vehicle (``credit="team"``), or with
   ``credit="agent"`` the decrease that vehicle's own bearings alone would have given the
@@ -99,11 +101,11 @@ class SearchParams:
 
     n_targets: int = 1
     region: float = 25.0
-    bearing_noise: float = 0.1
+    bearing_noise: float = 0.3
     detection_range: float | None = None
     sensing_period: int = 5
     n_particles: int = 2000
-    entropy_threshold: float = 1.5
+    entropy_threshold: float = -0.5
     resample_threshold: float = 0.5
     roughening: float = 1.0
     reward_entropy: float = 1.0

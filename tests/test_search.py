@@ -138,7 +138,7 @@ def test_filter_with_resampling_matches_the_grid_posterior(seed):
 
 
 def test_entropy_falls_as_bearings_accumulate():
-    config = search_config(sensing_period=1, entropy_threshold=-10.0)
+    config = search_config(sensing_period=1, entropy_threshold=-10.0, bearing_noise=0.1)
     for seed in range(5):
         core = SwarmCore(config)
         core.reset(seeds=[seed], options={"positions": SENSORS, "velocities": np.zeros((3, 2))})
@@ -247,7 +247,7 @@ def test_agent_credit_is_each_vehicles_own_bearing_decrease():
 
 
 def test_episode_terminates_on_localisation():
-    config = search_config(sensing_period=1)
+    config = search_config(sensing_period=1, bearing_noise=0.1, entropy_threshold=1.5)
     core = SwarmCore(config)
     core.reset(seeds=[0], options={"positions": SENSORS, "velocities": np.zeros((3, 2))})
     for step in range(1, 400):
@@ -292,3 +292,76 @@ def test_infos_expose_the_belief_and_the_accessor_the_particles():
     belief = env.belief()
     assert belief["particles"].shape == (1, 300, 2) and belief["weights"].sum() == pytest.approx(1.0)
     assert ca_env.parallel_env(scenario="random", n_agents=4).belief() is None
+
+
+# --- InfoSeeker ----------------------------------------------------------------------------------
+
+
+def test_info_seeker_needs_a_search_config_and_a_belief():
+    from agents import InfoSeeker
+
+    with pytest.raises(ValueError, match="search-task config"):
+        InfoSeeker(EnvConfig())
+    config = search_config()
+    core = SwarmCore(config)
+    core.reset(seeds=[0])
+    with pytest.raises(RuntimeError, match="bind"):
+        InfoSeeker(config).act_array(core.observe())
+    with pytest.raises(ValueError, match="search task"):
+        InfoSeeker(config).bind(SwarmCore(EnvConfig(scenario="random", n_agents=3)))
+
+
+def _line_belief(core):
+    """Copy 0's belief: every particle on the x axis between 5 and 15 m, equally weighted."""
+    p = core.search.particles.shape[-2]
+    core.search.particles[0, 0] = np.stack([np.linspace(5.0, 15.0, p), np.zeros(p)], axis=-1)
+    core.search.weights[0, 0] = 1.0 / p
+
+
+def test_info_seeker_moves_across_the_line_of_a_line_shaped_belief():
+    """Seen from the origin, a belief along the x axis gives the same bearing for every particle:
+    hovering or moving along the axis learns nothing, moving across it spreads the bearings."""
+    from agents import InfoSeeker
+
+    config = EnvConfig(scenario="random", n_agents=1, task="search", task_params=dict(n_particles=400, bearing_noise=0.1))
+    core = SwarmCore(config)
+    core.reset(seeds=[0], options={"positions": np.zeros((1, 2)), "velocities": np.zeros((1, 2))})
+    _line_belief(core)
+    seeker = InfoSeeker(config, samples=64).bind(core)
+    value = seeker.information(core.observe())[0, 0]  # hover, then headings 0, 45, ..., 315 deg
+    np.testing.assert_allclose(value[[0, 1, 5]], 0.0, atol=1e-12)  # hover, along +x, along -x
+    assert value[3] > 0.05 and value[3] == pytest.approx(value[7])  # +y and -y mirror each other
+    assert np.argmax(value) in (2, 8)  # 45 deg, -45 deg: across the line and toward it
+    action = seeker.act_array(core.observe())[0, 0]
+    np.testing.assert_allclose(np.abs(action), [math.sqrt(0.5)] * 2, rtol=1e-9)  # saturated toward the set-point
+
+
+def test_pairwise_term_discounts_a_neighbours_redundant_measurement():
+    """Vehicle 1 hovers at (0, 2) above a belief on the x axis; vehicle 0 hovers at the origin, where
+    it learns nothing. Vehicle 1's plans are not discounted (its neighbour's measurement carries no
+    information); vehicle 0's informative plans are, partly: two noisy bearings from nearby points
+    are redundant but not identical."""
+    from agents import InfoSeeker
+
+    config = EnvConfig(scenario="random", n_agents=2, task="search", task_params=dict(n_particles=400, bearing_noise=0.1))
+    core = SwarmCore(config)
+    core.reset(seeds=[0], options={"positions": np.array([[0.0, 0.0], [0.0, 2.0]]), "velocities": np.zeros((2, 2))})
+    _line_belief(core)
+    alone = InfoSeeker(config, pairwise=False).bind(core).information(core.observe())[0]
+    shared = InfoSeeker(config, pairwise=True).bind(core).information(core.observe())[0]
+    np.testing.assert_allclose(shared[1], alone[1], atol=1e-12)
+    discount = alone[0] - shared[0]
+    np.testing.assert_allclose(discount[[0, 1, 5]], 0.0, atol=1e-12)
+    assert np.all(discount[[2, 3, 7, 8]] > 0) and np.all(discount[[2, 3, 7, 8]] < alone[0, [2, 3, 7, 8]])
+
+
+def test_info_seeker_localises_where_sensors_at_rest_do_not():
+    from agents import InfoSeeker, ZeroPolicy
+    from train.rollout import rollout
+
+    config = EnvConfig(scenario="random", n_agents=4, task="search", max_steps=300, task_params=dict(n_particles=500))
+    seeds = [0, 1, 2]
+    seeking = rollout(config, InfoSeeker(config, samples=32), seeds)
+    resting = rollout(config, ZeroPolicy(), seeds)
+    assert all(e["steps"] < 300 for e in seeking.episodes), [e["steps"] for e in seeking.episodes]
+    assert all(e["steps"] == 300 for e in resting.episodes)

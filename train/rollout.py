@@ -81,6 +81,9 @@ def rollout(
     core = SwarmCore(config, batch_size=len(seeds))
     core.reset(seeds=seeds, options=reset_options)
     certified = check_starts(core, shield)
+    bind = getattr(policy, "bind", None)
+    if callable(bind):  # a policy that plans on the simulation's public state (agents.InfoSeeker's belief)
+        bind(core)
     tally = EpisodeTally(core, deadlock_window, deadlock_distance)
     recorder = EpisodeRecorder(core, law=law) if record else None
     observations = core.observe()
