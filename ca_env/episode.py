@@ -29,6 +29,18 @@ Metric definitions (all counted from the vehicles' actual sampled positions):
 * ``deadlocked``: vehicles that did not reach their goal and whose position moved less
   than ``deadlock_distance`` over the last ``deadlock_window`` seconds of the episode
   (only counted in episodes at least that long): stuck, not merely slow.
+
+Search task only (``EnvConfig(task="search")``, :mod:`ca_env.search`; goals and deadlocks
+mean nothing there):
+
+* ``localised``: share of episodes in which every target was localised (entropy at or below
+  the threshold) at some step.
+* ``time_to_localise``: first step of localisation times ``dt`` (s), over the episodes that
+  localised (None if none did).
+* ``final_entropy``: the team belief's entropy at the episode's last step (nats), and
+  ``entropy_decrease``: its start's minus that.
+* ``localisation_error``: distance from the belief mean to the target at the last step (m),
+  mean over targets.
 """
 
 from __future__ import annotations
@@ -157,7 +169,7 @@ def check_starts(core: SwarmCore, shield: Callable | None, index: Sequence[int] 
 def episode_metrics(
     *, steps: np.ndarray, returns: np.ndarray, violations: np.ndarray, min_separation: np.ndarray,
     arrival_step: np.ndarray, active_steps: np.ndarray, correction_sum: np.ndarray, deadlocked: np.ndarray,
-    dt: float,
+    dt: float, search: dict[str, np.ndarray] | None = None,
 ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """Every episode metric (module docstring), per episode and over all of them.
 
@@ -171,6 +183,9 @@ def episode_metrics(
         correction_sum: ``(E, N)`` summed correction, m/s^2.
         deadlocked: ``(E, N)`` bool.
         dt: control period, s.
+        search: search task only: ``localised_step`` ``(E,)`` (first step localised, -1 if
+            never), ``initial_entropy``, ``final_entropy`` (nats) and ``localisation_error``
+            (m), each ``(E,)``.
 
     Returns:
         ``(episodes, summary)``: one dict per episode (``steps``, ``violations``,
@@ -220,6 +235,23 @@ def episode_metrics(
         "mean_correction": float(correction_sum.sum() / total_agent_steps),
         "deadlocked": int(deadlocked.sum()),
     }
+    if search is not None:
+        localised = search["localised_step"] >= 0
+        time_to_localise = search["localised_step"] * dt
+        decrease = search["initial_entropy"] - search["final_entropy"]
+        for k, episode in enumerate(episodes):
+            episode.update({
+                "localised": bool(localised[k]),
+                "time_to_localise": float(time_to_localise[k]) if localised[k] else None,
+                "final_entropy": float(search["final_entropy"][k]), "entropy_decrease": float(decrease[k]),
+                "localisation_error": float(search["localisation_error"][k]),
+            })
+        summary.update({
+            "localised": float(localised.mean()),
+            "time_to_localise": float(time_to_localise[localised].mean()) if localised.any() else None,
+            "final_entropy": float(search["final_entropy"].mean()), "entropy_decrease": float(decrease.mean()),
+            "localisation_error": float(search["localisation_error"].mean()),
+        })
     return episodes, summary
 
 
@@ -252,6 +284,12 @@ class EpisodeTally:
         # Positions of the last `window` + 1 samples of each copy, for the deadlock test.
         self.trail = np.zeros((self.window + 1, b, n, 2))
         self._everyone = np.ones(b, dtype=bool)  # the default mask of add(): every copy counts
+        self.search = core.search  # the search task's belief, or None
+        if self.search is not None:
+            self.localised_step = np.full(b, -1, dtype=np.int64)
+            self.initial_entropy = np.zeros(b)
+            self.final_entropy = np.zeros(b)
+            self.localisation_error = np.zeros(b)
         self.start(np.arange(b))
 
     def start(self, index: np.ndarray) -> None:
@@ -267,6 +305,11 @@ class EpisodeTally:
         self.active_steps[index] = 0
         self.correction_sum[index] = 0.0
         self.trail[0, index] = core.positions[index]
+        if self.search is not None:
+            self.localised_step[index] = np.where(self.search.localised[index], 0, -1)
+            self.initial_entropy[index] = self.search.entropy[index]
+            self.final_entropy[index] = self.search.entropy[index]
+            self.localisation_error[index] = self.search.localisation_error()[index]
 
     def add(self, transition: Transition, rewards: np.ndarray, alive: np.ndarray | None = None) -> None:
         """Count one step; ``rewards`` ``(B, N)`` as credited (penalties included), ``alive`` ``(B,)``
@@ -285,6 +328,12 @@ class EpisodeTally:
                                        self.min_separation)
         rows = np.flatnonzero(alive)
         self.trail[self.steps[rows] % (self.window + 1), rows] = self.core.positions[rows]
+        if self.search is not None:
+            search = self.search
+            self.localised_step = np.where((self.localised_step < 0) & search.localised & alive, self.steps,
+                                           self.localised_step)
+            self.final_entropy = np.where(alive, search.entropy, self.final_entropy)
+            self.localisation_error = np.where(alive, search.localisation_error(), self.localisation_error)
 
     def finish(self, index: np.ndarray) -> tuple[list[dict[str, Any]], dict[str, Any]]:
         """:func:`episode_metrics` of the copies ``index`` (their episodes end now)."""
@@ -300,7 +349,10 @@ class EpisodeTally:
             steps=steps, returns=self.returns[index], violations=self.violations[index],
             min_separation=self.min_separation[index], arrival_step=self.arrival_step[index],
             active_steps=self.active_steps[index], correction_sum=self.correction_sum[index], deadlocked=deadlocked,
-            dt=self.dt,
+            dt=self.dt, search=None if self.search is None else {
+                "localised_step": self.localised_step[index], "initial_entropy": self.initial_entropy[index],
+                "final_entropy": self.final_entropy[index], "localisation_error": self.localisation_error[index],
+            },
         )
 
 

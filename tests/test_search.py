@@ -365,3 +365,54 @@ def test_info_seeker_localises_where_sensors_at_rest_do_not():
     resting = rollout(config, ZeroPolicy(), seeds)
     assert all(e["steps"] < 300 for e in seeking.episodes), [e["steps"] for e in seeking.episodes]
     assert all(e["steps"] == 300 for e in resting.episodes)
+
+
+# --- metrics and the study command ---------------------------------------------------------------
+
+
+def test_rollout_reports_the_search_metrics_and_the_entropy_trace():
+    from agents import InfoSeeker
+    from train.rollout import rollout
+
+    config = EnvConfig(scenario="random", n_agents=3, task="search", max_steps=200,
+                       task_params=dict(n_particles=300, bearing_noise=0.1, entropy_threshold=1.0))
+    result = rollout(config, InfoSeeker(config, samples=24), [0, 1, 2])
+    trace = result.entropy
+    assert trace.shape[1] == 3
+    for k, episode in enumerate(result.episodes):
+        steps = episode["steps"]
+        assert not np.isnan(trace[: steps + 1, k]).any() and np.isnan(trace[steps + 1:, k]).all()
+        assert episode["final_entropy"] == trace[steps, k]
+        assert episode["entropy_decrease"] == pytest.approx(trace[0, k] - trace[steps, k])
+        if episode["localised"]:  # the episode ends on localisation, at its last step
+            assert episode["time_to_localise"] == pytest.approx(steps * config.dt)
+            assert trace[steps, k] <= 1.0 < trace[steps - 1, k]
+        else:
+            assert episode["time_to_localise"] is None and steps == 200
+    localised = [e["localised"] for e in result.episodes]
+    assert result.metrics["localised"] == pytest.approx(np.mean(localised))
+
+
+def test_search_study_writes_its_outputs(tmp_path):
+    from train.search_study import main
+
+    out = tmp_path / "study"
+    code = main(["--seeds", "2", "--max-steps", "40", "--n-agents", "3", "--no-progress", "--out", str(out),
+                 "--task-params", '{"n_particles": 200, "bearing_noise": 0.1, "entropy_threshold": 1.0}'])
+    assert code == 0
+    assert {p.name for p in out.iterdir()} == {"entropy.png", "summary.md", "summary.json"}
+    import json
+
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["laws"]) == {"none", "robust"}
+    assert summary["laws"]["robust"]["violations_total"] == 0
+    assert "robust" in summary["verdict"]
+
+
+def test_search_study_refuses_bad_parameters(capsys):
+    from train.search_study import main
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--task-params", '{"n_targets": 0}', "--seeds", "1"])
+    assert exit_info.value.code == 2
+    assert "n_targets" in capsys.readouterr().err

@@ -3,6 +3,7 @@
 These are benchmarks that report figures, not tests: nothing here asserts on time.
 
     ca-bench core     # agent-steps/s of SwarmCore, N = 8, B = 1, 64, 1024, no shield
+    ca-bench core --task goal,search   # the search task's belief update beside the goal task
     ca-bench shield   # ms per step of a law for all N vehicles of the `random` scenario
                       # (replayed states, fastest of --repeats calls; and in the loop)
     ca-bench shield --shield robust,many-vehicle --n-agents 8,32
@@ -27,15 +28,18 @@ from shield.filter import filter_accelerations
 from train import cli
 
 
-def bench_core(n_agents: int = 8, batch_sizes: Sequence[int] = (1, 64, 1024), seconds: float = 2.0, seed: int = 0) -> list[dict]:
+def bench_core(n_agents: int = 8, batch_sizes: Sequence[int] = (1, 64, 1024), seconds: float = 2.0, seed: int = 0,
+               task: str = "goal") -> list[dict]:
     """Agent-steps per second of :class:`SwarmCore` under random actions, with auto-reset.
 
     Each batch size runs for about ``seconds``; the figure is the median of 5 timed
-    chunks, so a burst of load elsewhere on the machine does not dominate.
+    chunks, so a burst of load elsewhere on the machine does not dominate. ``task="search"``
+    times the search task with its default parameters (:mod:`ca_env.search`: the particle
+    filter's update every ``sensing_period`` steps, observations with the belief slots).
     """
     rows = []
     for batch in batch_sizes:
-        config = EnvConfig(scenario="random", n_agents=n_agents, max_steps=400)
+        config = EnvConfig(scenario="random", n_agents=n_agents, max_steps=400, task=task)
         core = SwarmCore(config, batch_size=batch)
         core.reset(seeds=[seed + b for b in range(batch)])
         rng = np.random.default_rng(seed)
@@ -57,7 +61,7 @@ def bench_core(n_agents: int = 8, batch_sizes: Sequence[int] = (1, 64, 1024), se
             start = time.perf_counter()
             run(chunk)
             rates.append(chunk * batch * n_agents / (time.perf_counter() - start))
-        rows.append({"n_agents": n_agents, "batch": batch, "agent_steps_per_s": float(np.median(rates))})
+        rows.append({"task": task, "n_agents": n_agents, "batch": batch, "agent_steps_per_s": float(np.median(rates))})
     return rows
 
 
@@ -134,6 +138,8 @@ class CoreArgs:
                                     help="comma-separated batch sizes B")
     seconds: float = cli.arg(2.0, type=cli.positive_float, metavar="S", help="time per batch size, s")
     seed: int = cli.seed_arg(0, help="first reset seed")
+    task: list[str] = cli.list_arg(["goal"], item=str, what="tasks", choices=["goal", "search"], metavar="TASK",
+                                   help="comma-separated tasks (EnvConfig.task) to time, side by side")
     json: str | None = cli.arg(None, metavar="PATH", help="also write the rows to this JSON file")
 
     def validate(self) -> None:
@@ -183,10 +189,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _run(args) -> int:
     if isinstance(args, CoreArgs):
-        rows = bench_core(args.n_agents, args.batch, args.seconds, seed=args.seed)
-        print(f"{'N':>5} {'B':>6} {'agent-steps/s':>15}")
+        rows = [row for task in args.task for row in bench_core(args.n_agents, args.batch, args.seconds, seed=args.seed,
+                                                                    task=task)]
+        print(f"{'task':>7} {'N':>5} {'B':>6} {'agent-steps/s':>15}")
         for row in rows:
-            print(f"{row['n_agents']:>5} {row['batch']:>6} {row['agent_steps_per_s']:>15,.0f}")
+            print(f"{row['task']:>7} {row['n_agents']:>5} {row['batch']:>6} {row['agent_steps_per_s']:>15,.0f}")
     else:
         rows = [row for law in args.shield
                 for row in bench_shield(law, args.n_agents, args.steps, seed=args.seed, repeats=args.repeats)]

@@ -34,11 +34,14 @@ class RolloutResult:
             ``certified_start``.
         record: the recorded episodes when ``record=True`` (GIFs and plots are drawn from
             it), else None.
+        entropy: search task only: ``(T + 1, B)`` the team belief's entropy (nats) at the
+            start and after every step, NaN once a copy's episode has ended; else None.
     """
 
     metrics: dict[str, Any]
     episodes: list[dict[str, Any]] = field(default_factory=list)
     record: EpisodeRecord | None = None
+    entropy: np.ndarray | None = None
 
 
 def rollout(
@@ -88,6 +91,7 @@ def rollout(
     recorder = EpisodeRecorder(core, law=law) if record else None
     observations = core.observe()
     alive = np.ones(len(seeds), dtype=bool)
+    entropy = None if core.search is None else [core.search.entropy.copy()]
     steps = range(config.max_steps)
     if progress:
         from tqdm.auto import tqdm
@@ -100,6 +104,8 @@ def rollout(
         tally.add(transition, output.rewards - intervention_penalty * transition.correction, alive)
         if recorder is not None:
             recorder.add(transition)
+        if entropy is not None:
+            entropy.append(np.where(alive, core.search.entropy, np.nan))
         alive &= ~(output.terminated | output.truncated)
         if not alive.any():
             break
@@ -108,4 +114,5 @@ def rollout(
         episode["seed"] = seed
         episode["certified_start"] = None if certified is None else bool(certified[k])
     metrics["certified_start"] = None if certified is None else bool(certified.all())
-    return RolloutResult(metrics, episodes, recorder.record(tally.steps) if recorder is not None else None)
+    return RolloutResult(metrics, episodes, recorder.record(tally.steps) if recorder is not None else None,
+                         None if entropy is None else np.stack(entropy))

@@ -1,0 +1,249 @@
+"""``ca-search``: the paper's Sec. V-C claim, measured on the search task.
+
+The paper (Hoffmann & Tomlin, CDC 2008, Sec. V-C, Fig. 11; ``docs/paper-notes.md``) ran its
+mutual-information search (ref. [4]) with the many-vehicle collision-avoidance law in the loop
+and reports "no discernible change in performance, as measured by decrease in entropy". This
+command runs :class:`agents.InfoSeeker` on the search task (:mod:`ca_env.search`) under each
+``--shield`` law, one episode per seed, the same seeds for every law (so the comparison is
+paired), through :func:`train.rollout.rollout`, and writes to ``--out``:
+
+* ``entropy.png``: the team belief's entropy against time, mean and 95 % CI over seeds per law.
+  After an episode ends (on localisation) its entropy is held at its last value: the search
+  is over and the belief no longer changes.
+* ``summary.md`` and ``summary.json``: per law, mean and 95 % CI (Student t over seeds,
+  :func:`train.compare.stat`) of time to localise, share localised, final entropy,
+  localisation error, violations, minimum separation, intervention rate and mean correction;
+  the paired per-seed differences against the first law; and the verdict under the rule
+  stated in the summary.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from ca_env.config import EnvConfig
+from train import cli
+
+#: Per-episode figures summarised (keys of :func:`ca_env.episode.episode_metrics`).
+METRICS = ("time_to_localise", "localised", "final_entropy", "entropy_decrease", "localisation_error", "violations",
+           "min_separation", "intervention_rate", "mean_correction", "steps")
+
+
+@dataclass
+class SearchStudyArgs:
+    """Arguments of ``ca-search``: each field is a flag (:mod:`train.cli`)."""
+
+    shield: list[str] = cli.shield_arg(["none", "robust"], many=True,
+                                       help="comma-separated shield laws; the first is the reference of the paired differences")
+    seeds: int = cli.seeds_arg(20, help="episodes per law, seeds seed, seed + 1, ... (the same for every law)")
+    seed: int = cli.seed_arg(0)
+    n_agents: int = cli.n_agents_arg(4, many=False, help="vehicles N (the paper's Fig. 11 has 4)")
+    scenario: str = cli.arg("random", metavar="NAME", help="starts of the vehicles (a name of ca_env.SCENARIOS)")
+    max_steps: int = cli.arg(800, type=cli.positive_int, metavar="T", help="episode length limit, steps")
+    task_params: dict[str, Any] = cli.arg(factory=dict, type=cli.json_object, metavar="JSON",
+                                          help="search parameters (ca_env.search.SEARCH_PARAMS) as a JSON object")
+    out: str = cli.out_arg("docs/search", help="output folder (entropy.png, summary.md, summary.json)")
+    progress: bool = cli.progress_arg(help="progress bars")
+
+    def validate(self) -> None:
+        cli.check_output_dir(self.out, "--out")
+        self.config()  # a bad --task-params, --scenario or --n-agents: ValueError naming the field
+
+    def config(self) -> EnvConfig:
+        return EnvConfig(scenario=self.scenario, n_agents=self.n_agents, max_steps=self.max_steps, task="search",
+                         task_params=self.task_params)
+
+
+def held_entropy(entropy: np.ndarray) -> np.ndarray:
+    """``(T + 1, B)`` entropy traces with each copy's NaNs (after its episode ended) set to its last value."""
+    held = entropy.copy()
+    for t in range(1, held.shape[0]):
+        held[t] = np.where(np.isnan(held[t]), held[t - 1], held[t])
+    return held
+
+
+def run_study(args: SearchStudyArgs) -> dict[str, Any]:
+    """Every law's rollout; returns the JSON summary (module docstring) with the traces under ``_traces``."""
+    from agents import InfoSeeker
+    from train.compare import stat
+    from train.rollout import rollout
+
+    config = args.config()
+    seeds = cli.seed_list(args.seed, args.seeds)
+    laws, traces = {}, {}
+    for law in args.shield:
+        started = time.time()
+        result = rollout(config, InfoSeeker(config), seeds, law=law, progress=args.progress)
+        wall = time.time() - started
+        episodes = result.episodes
+        laws[law] = {
+            "metrics": {key: stat([e[key] for e in episodes]) for key in METRICS},
+            "violations_total": int(result.metrics["violations"]),
+            "min_separation_overall": float(result.metrics["min_separation"]),
+            "certified_start": result.metrics["certified_start"],
+            "wall_time_s": wall,
+        }
+        traces[law] = held_entropy(result.entropy)
+    reference = args.shield[0]
+    for law in args.shield[1:]:
+        paired = {}
+        for key in ("time_to_localise", "final_entropy", "localisation_error", "steps"):
+            a, b = laws[law]["metrics"][key]["values"], laws[reference]["metrics"][key]["values"]
+            paired[key] = stat([None if x is None or y is None else x - y for x, y in zip(a, b)])
+        laws[law]["paired_minus_" + reference] = paired
+    summary = {
+        "command": "ca-search " + " ".join(_argv(args)), "config": config.to_dict(), "seeds": seeds,
+        "policy": "InfoSeeker (agents/search.py, defaults)", "laws": laws, "_traces": traces,
+    }
+    summary["verdict"] = verdict(summary, reference)
+    return summary
+
+
+def verdict(summary: dict[str, Any], reference: str) -> dict[str, str]:
+    """The rule, per law against ``reference``: "no discernible change" holds when the 95 % CI of the
+    paired difference in time to localise contains 0 and every episode localised under both laws."""
+    out = {}
+    base = summary["laws"][reference]["metrics"]
+    for law, entry in summary["laws"].items():
+        if law == reference:
+            continue
+        paired = entry["paired_minus_" + reference]["time_to_localise"]
+        all_localised = entry["metrics"]["localised"]["mean"] == 1.0 and base["localised"]["mean"] == 1.0
+        mean, ci = paired["mean"], paired["ci95"]
+        contains_zero = mean is not None and ci is not None and abs(mean) <= ci
+        holds = all_localised and contains_zero
+        text = ("holds" if holds else "does not hold") + (
+            f": paired difference in time to localise {mean:+.2f} s +- {ci:.2f} s (95 % CI)" if mean is not None and ci
+            is not None else ": no paired times to compare")
+        if not all_localised:
+            text += "; not every episode localised under both laws"
+        out[law] = text
+    return out
+
+
+def _argv(args: SearchStudyArgs) -> list[str]:
+    words = [f"--shield {','.join(args.shield)}", f"--seeds {args.seeds}", f"--seed {args.seed}",
+             f"--n-agents {args.n_agents}", f"--scenario {args.scenario}", f"--max-steps {args.max_steps}"]
+    if args.task_params:
+        words.append(f"--task-params '{json.dumps(args.task_params)}'")
+    return words + [f"--out {args.out}"]
+
+
+def plot_entropy(summary: dict[str, Any], path: Path) -> None:
+    """Entropy against time, mean and 95 % CI band over seeds, one line per law."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from train.compare import T_95
+
+    dt = summary["config"]["dt"]
+    figure, axes = plt.subplots(figsize=(7, 4.2))
+    for law, trace in summary["_traces"].items():
+        n = trace.shape[1]
+        times = np.arange(trace.shape[0]) * dt
+        mean = trace.mean(axis=1)
+        half = T_95.get(n - 1, 1.96) * trace.std(axis=1, ddof=1) / math.sqrt(n) if n > 1 else np.zeros_like(mean)
+        axes.plot(times, mean, label=f"InfoSeeker, shield {law}")
+        axes.fill_between(times, mean - half, mean + half, alpha=0.25)
+    threshold = summary["config"]["task_params"].get("entropy_threshold")
+    if threshold is None:
+        from ca_env.search import SearchParams
+
+        threshold = SearchParams().entropy_threshold
+    axes.axhline(threshold, color="grey", linestyle=":", label="localisation threshold")
+    axes.set_xlabel("time (s)")
+    axes.set_ylabel("team belief entropy (nats, Gaussian fit)")
+    axes.set_title(f"Bearings-only search, N={summary['config']['n_agents']}, {len(summary['seeds'])} seeds (mean, 95% CI)")
+    axes.legend()
+    axes.grid(alpha=0.3)
+    figure.tight_layout()
+    with cli.atomic_path(path) as temporary:
+        figure.savefig(temporary, format="png", dpi=120)
+    plt.close(figure)
+
+
+def _cell(entry: dict[str, Any], digits: int = 2) -> str:
+    if entry["mean"] is None:
+        return "-"
+    ci = "" if entry["ci95"] is None else f" +- {entry['ci95']:.{digits}f}"
+    return f"{entry['mean']:.{digits}f}{ci}"
+
+
+def format_markdown(summary: dict[str, Any]) -> str:
+    laws = summary["laws"]
+    reference = next(iter(laws))
+    lines = [
+        "# Search task: InfoSeeker with and without the shield (paper Sec. V-C, Fig. 11)", "",
+        f"Command: `{summary['command']}`", "",
+        f"Seeds {summary['seeds'][0]}..{summary['seeds'][-1]} ({len(summary['seeds'])} episodes per law, the same seeds "
+        f"for every law); scenario `{summary['config']['scenario']}`, N = {summary['config']['n_agents']}, "
+        f"max_steps = {summary['config']['max_steps']}, dt = {summary['config']['dt']} s; search parameters "
+        f"`{json.dumps(summary['config']['task_params'])}` over the defaults of `ca_env.search.SearchParams`. "
+        "Figures: mean +- 95 % CI half-width (Student t over seeds).", "",
+        "![entropy against time](entropy.png)", "",
+        "| metric | " + " | ".join(f"shield {law}" for law in laws) + " |",
+        "|---|" + "---|" * len(laws),
+    ]
+    names = {"time_to_localise": "time to localise (s)", "localised": "share localised", "final_entropy": "final entropy (nats)",
+             "entropy_decrease": "entropy decrease (nats)", "localisation_error": "final localisation error (m)",
+             "violations": "violations (pair-steps < d_min) per episode", "min_separation": "min separation per episode (m)",
+             "intervention_rate": "intervention rate", "mean_correction": "mean correction (m/s^2)",
+             "steps": "episode length (steps)"}
+    for key in METRICS:
+        digits = 3 if key in ("intervention_rate", "mean_correction", "localisation_error") else 2
+        lines.append(f"| {names[key]} | " + " | ".join(_cell(entry["metrics"][key], digits) for entry in laws.values()) + " |")
+    lines.append("| violations, all episodes | " + " | ".join(str(e["violations_total"]) for e in laws.values()) + " |")
+    lines.append("| min separation, all episodes (m) | " + " | ".join(f"{e['min_separation_overall']:.3f}" for e in laws.values()) + " |")
+    lines.append("| certified starts | " + " | ".join(str(e["certified_start"]) for e in laws.values()) + " |")
+    lines += ["", f"Paired differences (law minus `{reference}`, per seed):", ""]
+    for law, entry in laws.items():
+        if law == reference:
+            continue
+        paired = entry["paired_minus_" + reference]
+        lines.append(f"- `{law}`: time to localise {_cell(paired['time_to_localise'])} s, final entropy "
+                     f"{_cell(paired['final_entropy'])} nats, localisation error {_cell(paired['localisation_error'], 3)} m")
+    lines += ["", "Verdict (rule: \"no discernible change\" holds when the 95 % CI of the paired difference in time to "
+              "localise contains 0 and every episode localised under both laws):", ""]
+    for law, text in summary["verdict"].items():
+        lines.append(f"- `{law}` against `{reference}`: the claim **{text}**.")
+    lines.append("")
+    return "\n".join(lines)
+
+
+def write_outputs(summary: dict[str, Any], out: Path) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    plot_entropy(summary, out / "entropy.png")
+    public = {key: value for key, value in summary.items() if not key.startswith("_")}
+    cli.atomic_write_text(out / "summary.json", json.dumps(public, indent=2))
+    cli.atomic_write_text(out / "summary.md", format_markdown(summary))
+
+
+def build_parser():
+    return cli.build_parser(SearchStudyArgs, prog="ca-search", description=__doc__.split("\n\n")[0])
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Console script ``ca-search``. Exit codes: 0 done, 2 bad arguments, 130 interrupted (SIGINT), 143 SIGTERM."""
+    args = cli.parse_into(build_parser(), SearchStudyArgs, argv)
+    try:
+        with cli.SignalGuard("ca-search"):
+            summary = run_study(args)
+            write_outputs(summary, Path(args.out))
+    except KeyboardInterrupt as error:
+        print("ca-search: interrupted; nothing written", file=sys.stderr)
+        return cli.exit_code(cli.interrupt_signum(error))
+    print(format_markdown(summary))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
