@@ -140,13 +140,37 @@ def bearing(sensors: np.ndarray, points: np.ndarray) -> np.ndarray:
     return np.arctan2(d[..., 1], d[..., 0])
 
 
+def _bearing_log_likelihood_kernel(cz, sz, sx, sy, px, py, noise):  # pragma: no cover - compiled
+    dx, dy = px - sx, py - sy
+    # (cz, sz) = (cos z, sin z) of the measured bearing z. The angle from the measured bearing to the particle's, in (-pi, pi]: atan2 of the
+    # rotated offset, so no separate wrap.
+    error = math.atan2(dy * cz - dx * sz, dx * cz + dy * sz)
+    return -0.5 * (error / noise) ** 2
+
+
+def _compile(kernel):
+    """The kernel as a numpy ufunc (numba), its machine code cached on disk where numba can write
+    (as :mod:`shield.segments` does): numpy would spend a dozen temporaries of ``(B, N, T, P)``
+    on each evaluation, the filter's whole cost."""
+    import numba
+
+    signature = ["float64(float64, float64, float64, float64, float64, float64, float64)"]
+    try:
+        return numba.vectorize(signature, cache=True)(kernel)
+    except RuntimeError:  # no writable cache location: compile each time
+        return numba.vectorize(signature)(kernel)
+
+
+_bearing_log_likelihood_kernel = _compile(_bearing_log_likelihood_kernel)
+
+
 def bearing_log_likelihood(measured: np.ndarray, sensors: np.ndarray, points: np.ndarray, noise: float) -> np.ndarray:
     """Log-likelihood of measured bearings given target positions, up to a constant.
 
     The wrapped Gaussian (issue 12; ref. [4] of the paper uses a Gaussian bearing sensor)
     kept to its nearest wrap: ``-0.5 (wrap(z - bearing(sensor, x)) / sigma)^2``. The
     neglected wraps weigh at most ``2 exp(-pi^2 / (2 sigma^2))`` of the peak, below 6e-9 for
-    the accepted ``sigma <= 0.5`` rad.
+    the accepted ``sigma <= 0.5`` rad. A compiled ufunc; the arguments broadcast.
 
     Args:
         measured: bearings ``z``, rad (broadcast against the others' leading axes).
@@ -154,15 +178,17 @@ def bearing_log_likelihood(measured: np.ndarray, sensors: np.ndarray, points: np
         points: ``(..., 2)`` hypothesised target positions (particles), m.
         noise: ``sigma``, rad.
     """
-    error = wrap_angle(np.asarray(measured) - bearing(sensors, points))
-    return -0.5 * (error / noise) ** 2
+    sensors, points = np.asarray(sensors, dtype=float), np.asarray(points, dtype=float)
+    measured = np.asarray(measured, dtype=float)
+    return _bearing_log_likelihood_kernel(np.cos(measured), np.sin(measured), sensors[..., 0], sensors[..., 1],
+                                          points[..., 0], points[..., 1], float(noise))
 
 
 def weighted_moments(particles: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Mean ``(..., 2)`` and covariance ``(..., 2, 2)`` of ``(..., P, 2)`` particles with ``(..., P)`` weights summing to 1."""
-    mean = np.einsum("...p,...pk->...k", weights, particles)
+    mean = np.matmul(weights[..., None, :], particles)[..., 0, :]
     centred = particles - mean[..., None, :]
-    cov = np.einsum("...p,...pk,...pl->...kl", weights, centred, centred)
+    cov = np.matmul(np.swapaxes(centred, -1, -2) * weights[..., None, :], centred)  # (..., 2, P) @ (..., P, 2)
     return mean, cov
 
 
@@ -313,7 +339,8 @@ class SearchBelief:
         # (D, N, T, P): each vehicle's bearing of each target, for every particle.
         log_likelihood = bearing_log_likelihood(measured[..., None], sensors[:, :, None, None, :], particles[:, None],
                                                 params.bearing_noise)
-        log_likelihood = np.where(seen[..., None], log_likelihood, 0.0)
+        if params.detection_range is not None:  # an unseen target: no measurement, no information
+            log_likelihood = np.where(seen[..., None], log_likelihood, 0.0)
         prior_entropy = self.target_entropy[due]
         if params.credit == "agent":
             own = _normalised(_log(prior)[:, None] + log_likelihood)
@@ -323,8 +350,8 @@ class SearchBelief:
         resample = effective_sample_size(weights) < params.resample_threshold * p  # (D, T)
         if resample.any():
             drawn = np.take_along_axis(particles, systematic_resample(weights, offsets)[..., None], axis=-2)
-            drawn = drawn + np.einsum("...kl,...pl->...pk", regularisation_factor(weighted_moments(particles, weights)[1],
-                                                                               p, params.roughening), jitter)
+            factor = regularisation_factor(weighted_moments(particles, weights)[1], p, params.roughening)
+            drawn = drawn + np.matmul(jitter, np.swapaxes(factor, -1, -2))  # each row: factor @ jitter
             particles = np.where(resample[..., None, None], drawn, particles)
             weights = np.where(resample[..., None], 1.0 / p, weights)
         self.particles[due], self.weights[due] = particles, weights

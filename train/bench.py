@@ -52,10 +52,14 @@ def bench_core(n_agents: int = 8, batch_sizes: Sequence[int] = (1, 64, 1024), se
                 if done.size:
                     core.reset(indices=done)
 
+        # Chunks are whole sensing periods: the search task's filter runs every `period` steps,
+        # and a chunk that skipped it would time the cheap steps only.
+        period = config.search.sensing_period if config.search is not None else 1
+        warmup = period * max(1, -(-5 // period))
         start = time.perf_counter()
-        run(5)
-        per_step = max((time.perf_counter() - start) / 5, 1e-6)
-        chunk = max(1, int(seconds / 5 / per_step))
+        run(warmup)
+        per_step = max((time.perf_counter() - start) / warmup, 1e-6)
+        chunk = period * max(1, int(seconds / 5 / per_step / period))
         rates = []
         for _ in range(5):
             start = time.perf_counter()
