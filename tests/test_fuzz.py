@@ -88,7 +88,12 @@ VALID_FIELDS = {
     "render_mode": st.sampled_from([None, "rgb_array", "human"]),
     "start_check": st.sampled_from(["error", "warn", "off"]),
     "task": st.sampled_from(["goal", "search"]),
-    "task_params": st.just({}),
+    # Valid for task "search" (a ValueError with task "goal", which takes none).
+    "task_params": st.one_of(st.just({}), st.fixed_dictionaries({}, optional={
+        "n_targets": st.integers(1, 16), "bearing_noise": st.floats(1e-3, 0.5), "n_particles": st.integers(16, 4000),
+        "sensing_period": st.integers(1, 50), "credit": st.sampled_from(["team", "agent"]),
+        "detection_range": st.one_of(st.none(), st.floats(0.1, 1e3)),
+    })),
 }
 BAD_FIELDS = {
     "scenario_params": st.one_of(

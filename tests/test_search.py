@@ -416,3 +416,33 @@ def test_search_study_refuses_bad_parameters(capsys):
         main(["--task-params", '{"n_targets": 0}', "--seeds", "1"])
     assert exit_info.value.code == 2
     assert "n_targets" in capsys.readouterr().err
+
+
+def test_train_takes_the_task(tmp_path, capsys):
+    from train.train import parse_args
+
+    args = parse_args(["--task", "search", "--task-params", '{"n_particles": 300}', "--out", str(tmp_path / "run")])
+    assert all(config.task == "search" and config.search.n_particles == 300 for config in args.env_configs())
+    with pytest.raises(SystemExit) as exit_info:
+        parse_args(["--task", "search", "--task-params", '{"credit": "me"}', "--out", str(tmp_path / "run")])
+    assert exit_info.value.code == 2 and "credit" in capsys.readouterr().err
+
+
+def test_bench_core_times_the_search_task():
+    from train.bench import bench_core
+
+    rows = bench_core(n_agents=3, batch_sizes=[2], seconds=0.05, task="search")
+    assert rows[0]["task"] == "search" and rows[0]["agent_steps_per_s"] > 0
+
+
+def test_info_seeker_drives_the_pettingzoo_env():
+    from agents import InfoSeeker
+
+    env = ca_env.parallel_env(scenario="random", n_agents=3, task="search", task_params=dict(n_particles=200))
+    seeker = InfoSeeker(env.config, samples=16).bind(env)
+    observations, _ = env.reset(seed=1)
+    for _ in range(5):
+        actions = seeker.act(observations)
+        assert set(actions) == set(env.agents)
+        assert all(env.action_space(a).contains(action) for a, action in actions.items())
+        observations, *_ = env.step(actions)

@@ -107,6 +107,10 @@ class TrainArgs:
                                                        "(add --timesteps N to extend it to N agent-steps)")
     force: bool = arg(False, help="start over in a run folder that already holds a run (its files are deleted)")
     progress: bool = cli.progress_arg()
+    # --- task (issue 12): the search task trains on the same mix of starts
+    task: str = arg("goal", choices=["goal", "search"], help="EnvConfig.task: goal reaching, or bearings-only target search")
+    task_params: dict[str, Any] = arg(factory=dict, type=cli.json_object, metavar="JSON",
+                                      help="EnvConfig.task_params (search: ca_env.search.SEARCH_PARAMS) as a JSON object")
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the flag for a bad value (the command line and the Python API)."""
@@ -152,6 +156,7 @@ class TrainArgs:
             EnvConfig(
                 scenario=s, n_agents=n, max_steps=self.max_steps, neighbors_observed=self.neighbors_observed,
                 penalty_separation=self.penalty_separation, scenario_params=TRAIN_SCENARIO_PARAMS.get(s, {}),
+                task=self.task, task_params=self.task_params,
             )
             for s, n in self.mix()
         ]
