@@ -101,7 +101,8 @@ class SwarmCore:
     The state is public and read-only for callers (write it through :meth:`reset`):
     ``positions``, ``velocities``, ``goals`` ``(B, N, 2)``; ``a_max`` ``(B, N)``; ``steps``
     ``(B,)``; ``reached`` and ``goal_distance`` ``(B, N)``; ``distances`` ``(B, N, N)`` the
-    current pair distances (``inf`` on the diagonal).
+    current pair distances (``inf`` on the diagonal); ``search``, for ``task="search"``, the
+    targets and the team's belief (:class:`ca_env.search.SearchBelief`, its own generators), else None.
 
     Args:
         config: the environment configuration.

@@ -148,20 +148,23 @@ def _bearing_log_likelihood_kernel(cz, sz, sx, sy, px, py, noise):  # pragma: no
     return -0.5 * (error / noise) ** 2
 
 
-def _compile(kernel):
-    """The kernel as a numpy ufunc (numba), its machine code cached on disk where numba can write
-    (as :mod:`shield.segments` does): numpy would spend a dozen temporaries of ``(B, N, T, P)``
-    on each evaluation, the filter's whole cost."""
-    import numba
-
-    signature = ["float64(float64, float64, float64, float64, float64, float64, float64)"]
-    try:
-        return numba.vectorize(signature, cache=True)(kernel)
-    except RuntimeError:  # no writable cache location: compile each time
-        return numba.vectorize(signature)(kernel)
+_COMPILED: dict[str, Any] = {}
 
 
-_bearing_log_likelihood_kernel = _compile(_bearing_log_likelihood_kernel)
+def _compiled_kernel():
+    """The kernel as a numpy ufunc (numba), compiled on first use and its machine code cached on disk
+    where numba can write (as :mod:`shield.segments` does): numpy would spend a dozen temporaries of
+    ``(B, N, T, P)`` on each evaluation, the filter's whole cost. Lazily, so that building an
+    :class:`ca_env.EnvConfig` (which validates :class:`SearchParams`) does not load numba."""
+    if "likelihood" not in _COMPILED:
+        import numba
+
+        signature = ["float64(float64, float64, float64, float64, float64, float64, float64)"]
+        try:
+            _COMPILED["likelihood"] = numba.vectorize(signature, cache=True)(_bearing_log_likelihood_kernel)
+        except RuntimeError:  # no writable cache location: compile each time
+            _COMPILED["likelihood"] = numba.vectorize(signature)(_bearing_log_likelihood_kernel)
+    return _COMPILED["likelihood"]
 
 
 def bearing_log_likelihood(measured: np.ndarray, sensors: np.ndarray, points: np.ndarray, noise: float) -> np.ndarray:
@@ -180,8 +183,8 @@ def bearing_log_likelihood(measured: np.ndarray, sensors: np.ndarray, points: np
     """
     sensors, points = np.asarray(sensors, dtype=float), np.asarray(points, dtype=float)
     measured = np.asarray(measured, dtype=float)
-    return _bearing_log_likelihood_kernel(np.cos(measured), np.sin(measured), sensors[..., 0], sensors[..., 1],
-                                          points[..., 0], points[..., 1], float(noise))
+    return _compiled_kernel()(np.cos(measured), np.sin(measured), sensors[..., 0], sensors[..., 1],
+                              points[..., 0], points[..., 1], float(noise))
 
 
 def weighted_moments(particles: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
