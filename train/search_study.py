@@ -10,6 +10,9 @@ paired), through :func:`train.rollout.rollout`, and writes to ``--out``:
 * ``entropy.png``: the team belief's entropy against time, mean and 95 % CI over seeds per law.
   After an episode ends (on localisation) its entropy is held at its last value: the search
   is over and the belief no longer changes.
+* ``snapshots.png``: one episode (the first seed, the last ``--shield`` law) at three
+  moments: the particles, the true target, each vehicle's last bearing ray and its path,
+  the vehicles the shield overrode in that step ringed.
 * ``summary.md`` and ``summary.json``: per law, mean and 95 % CI (Student t over seeds,
   :func:`train.compare.stat`) of time to localise, share localised, final entropy,
   localisation error, violations, minimum separation, intervention rate and mean correction;
@@ -189,7 +192,7 @@ def format_markdown(summary: dict[str, Any]) -> str:
         f"max_steps = {summary['config']['max_steps']}, dt = {summary['config']['dt']} s; search parameters "
         f"`{json.dumps(summary['config']['task_params'])}` over the defaults of `ca_env.search.SearchParams`. "
         "Figures: mean +- 95 % CI half-width (Student t over seeds).", "",
-        "![entropy against time](entropy.png)", "",
+        "![entropy against time](entropy.png)", "", "![one episode](snapshots.png)", "",
         "| metric | " + " | ".join(f"shield {law}" for law in laws) + " |",
         "|---|" + "---|" * len(laws),
     ]
@@ -219,9 +222,69 @@ def format_markdown(summary: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def write_outputs(summary: dict[str, Any], out: Path) -> None:
+def plot_snapshots(config: EnvConfig, law: str, seed: int, path: Path, fractions=(0.0, 0.3, 1.0)) -> None:
+    """Particles, target, bearings and paths of one episode (seed ``seed``, shield ``law``) at the
+    given fractions of its length, stepped through the PettingZoo env (the one stepping path)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from agents import InfoSeeker
+    from ca_env.parallel import SwarmEnv
+    from shield import Shield
+
+    env = SwarmEnv(config)
+    shield = None if law == "none" else Shield.for_config(law, config)
+    seeker = InfoSeeker(config).bind(env)
+    observations, infos = env.reset(seed=seed)
+    frames = [(0, env.physical_state().positions, env.belief(), infos["quad_0"]["search"]["bearings"], None)]
+    bearings = np.full_like(frames[0][3], np.nan)
+    paths = [env.physical_state().positions]
+    step = 0
+    while env.agents:
+        observations, _, _, _, infos = env.step(seeker.act(observations), shield=shield)
+        step += 1
+        paths.append(env.physical_state().positions)
+        measured = infos["quad_0"]["search"]["bearings"]
+        bearings = np.where(np.isnan(measured), bearings, measured)
+        active = None if shield is None else np.array([infos[a]["shield"]["active"] for a in config.agent_ids])
+        frames.append((step, paths[-1], env.belief(), bearings.copy(), active))
+    paths = np.asarray(paths)
+    chosen = [frames[min(len(frames) - 1, int(round(f * (len(frames) - 1))))] for f in fractions]
+    region = config.search.region
+    figure, axes = plt.subplots(1, len(chosen), figsize=(4.2 * len(chosen), 4.4))
+    for ax, (k, positions, belief, rays, active) in zip(np.atleast_1d(axes), chosen):
+        particles = belief["particles"]
+        for t in range(particles.shape[0]):
+            ax.scatter(particles[t, ::4, 0], particles[t, ::4, 1], s=2, alpha=0.3, color="tab:blue")
+        ax.plot(paths[: k + 1, :, 0], paths[: k + 1, :, 1], color="grey", linewidth=0.8)
+        ax.scatter(positions[:, 0], positions[:, 1], s=30, color="black", zorder=3)
+        if active is not None and active.any():
+            ax.scatter(positions[active, 0], positions[active, 1], s=160, facecolors="none", edgecolors="red", zorder=4)
+        for i in range(positions.shape[0]):
+            for t in range(rays.shape[1]):
+                if np.isfinite(rays[i, t]):
+                    end = positions[i] + 3 * region * np.array([np.cos(rays[i, t]), np.sin(rays[i, t])])
+                    ax.plot([positions[i, 0], end[0]], [positions[i, 1], end[1]], color="tab:orange", linewidth=0.6)
+        target = env.core.search.targets[0]
+        ax.scatter(target[:, 0], target[:, 1], marker="*", s=150, color="tab:red", zorder=5)
+        ax.set_xlim(-region, region)
+        ax.set_ylim(-region, region)
+        ax.set_aspect("equal")
+        ax.set_title(f"t = {k * config.dt:.1f} s, entropy {belief['entropy']:.2f} nats", fontsize=9)
+    figure.suptitle(f"seed {seed}, shield {law}: particles (blue), target (star), last bearings (orange), "
+                    "overridden vehicles (red rings)", fontsize=9)
+    figure.tight_layout()
+    with cli.atomic_path(path) as temporary:
+        figure.savefig(temporary, format="png", dpi=110)
+    plt.close(figure)
+
+
+def write_outputs(summary: dict[str, Any], out: Path, config: EnvConfig | None = None, law: str | None = None) -> None:
     out.mkdir(parents=True, exist_ok=True)
     plot_entropy(summary, out / "entropy.png")
+    if config is not None and law is not None:
+        plot_snapshots(config, law, summary["seeds"][0], out / "snapshots.png")
     public = {key: value for key, value in summary.items() if not key.startswith("_")}
     cli.atomic_write_text(out / "summary.json", json.dumps(public, indent=2))
     cli.atomic_write_text(out / "summary.md", format_markdown(summary))
@@ -237,7 +300,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         with cli.SignalGuard("ca-search"):
             summary = run_study(args)
-            write_outputs(summary, Path(args.out))
+            write_outputs(summary, Path(args.out), args.config(), args.shield[-1])
     except KeyboardInterrupt as error:
         print("ca-search: interrupted; nothing written", file=sys.stderr)
         return cli.exit_code(cli.interrupt_signum(error))
