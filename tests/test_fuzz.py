@@ -87,6 +87,13 @@ VALID_FIELDS = {
     "scenario_params": st.just({}),
     "render_mode": st.sampled_from([None, "rgb_array", "human"]),
     "start_check": st.sampled_from(["error", "warn", "off"]),
+    "task": st.sampled_from(["goal", "search"]),
+    # Valid for task "search" (a ValueError with task "goal", which takes none).
+    "task_params": st.one_of(st.just({}), st.fixed_dictionaries({}, optional={
+        "n_targets": st.integers(1, 16), "bearing_noise": st.floats(1e-3, 0.5), "n_particles": st.integers(16, 4000),
+        "sensing_period": st.integers(1, 50), "credit": st.sampled_from(["team", "agent"]),
+        "detection_range": st.one_of(st.none(), st.floats(0.1, 1e3)),
+    })),
 }
 BAD_FIELDS = {
     "scenario_params": st.one_of(
@@ -95,6 +102,12 @@ BAD_FIELDS = {
     ),
     "a_max": st.one_of(anything, st.lists(anything, max_size=9), st.tuples(anything, anything)),
     "start_check": st.one_of(st.just("ERROR"), anything),
+    "task": st.one_of(st.just("Search"), anything),
+    "task_params": st.one_of(
+        st.dictionaries(st.sampled_from(["n_targets", "bearing_noise", "n_particles", "credit", "nope"]), anything,
+                        max_size=2),
+        junk,
+    ),
 }
 
 
