@@ -198,9 +198,29 @@ FIELD_RANGES: dict[str, Range] = {
     "reward_goal": _WEIGHT,
     "penalty_separation": _WEIGHT,
     "penalty_effort": _WEIGHT,
+    # Real-world conditions (ca_env.comms): all 0 by default, perfect information.
+    "broadcast_period": Range(0.0, DT_RANGE[1], low_open=False, high_open=False, unit="s"),
+    "latency": Range(0.0, DT_RANGE[1], low_open=False, high_open=False, unit="s"),
+    "packet_loss": Range(0.0, 1.0, low_open=False, high_open=False),
+    "position_noise": Range(0.0, POSITION_LIMIT, low_open=False, high_open=False, unit="m"),
+    "velocity_noise": Range(0.0, VELOCITY_LIMIT, low_open=False, high_open=False, unit="m/s"),
 }
+#: The fields of :data:`FIELD_RANGES` that describe communication and sensing (:mod:`ca_env.comms`).
+CONDITION_FIELDS = ("broadcast_period", "latency", "packet_loss", "position_noise", "velocity_noise")
 _A_MAX = Range(A_MAX_RANGE[0], A_MAX_RANGE[1], low_open=False, high_open=False, unit="m/s^2")
 _FLAGS = ("terminate_on_collision", "terminate_on_all_goals")
+
+
+def parse_non_cooperative(text: str) -> int | tuple[bool, ...]:
+    """The command-line form of ``EnvConfig.non_cooperative``: ``"2"`` (a count) or ``"0,1,0"`` (a mask)."""
+    parts = [part.strip() for part in str(text).replace(" ", ",").split(",") if part.strip()]
+    try:
+        if len(parts) == 1 and parts[0] not in ("true", "false"):
+            return int(parts[0])
+        return tuple({"1": True, "0": False, "true": True, "false": False}[part.lower()] for part in parts)
+    except (KeyError, ValueError):
+        raise ValueError(f"non_cooperative must be a count or a comma-separated mask of 0/1, got {text!r}") from None
+
 
 
 @dataclass(frozen=True)
@@ -233,6 +253,15 @@ class EnvConfig:
         start_check: what a shielded run does when a start breaks the shield law's
             certified start condition: ``"error"`` (raise), ``"warn"`` or ``"off"``; with
             warn or off the run's outputs say the safety claim does not apply.
+        broadcast_period: each vehicle broadcasts its state every this many seconds, from
+            a per-vehicle phase drawn at reset (0: at every step). :mod:`ca_env.comms`.
+        latency: a message is delivered this long after it was sent, s.
+        packet_loss: probability that one receiver misses one message (independent per
+            message and receiver).
+        position_noise, velocity_noise: bounds on the error of a broadcast state, m and
+            m/s; the error is drawn uniformly in the disk of that radius, once per message.
+        non_cooperative: vehicles that fly their nominal input without any shield: a count
+            k (the first k vehicles, quad_0 ... quad_{k-1}) or a mask of N bools.
 
     Every field is checked at construction (``ValueError`` naming the field and the
     accepted values): numbers must be real numbers (not bools) in their range, the
@@ -261,6 +290,13 @@ class EnvConfig:
     scenario_params: Mapping[str, Any] = field(default_factory=dict, metadata={"help": "keyword parameters of the scenario builder."})
     render_mode: str | None = field(default=None, metadata={"help": 'None, "rgb_array" or "human".'})
     start_check: str = field(default="error", metadata={"help": "what a shielded run does when a start breaks the shield law's certified start condition: raise, warn, or nothing; with warn or off the run's outputs say the safety claim does not apply."})
+    # --- real-world conditions (issue 11; ca_env.comms): all off by default ---
+    broadcast_period: float = field(default=0.0, metadata={"help": "state broadcast period, s, with a per-vehicle phase (0: every step)."})
+    latency: float = field(default=0.0, metadata={"help": "delay between sending and delivering a message, s."})
+    packet_loss: float = field(default=0.0, metadata={"help": "probability that one receiver misses one message."})
+    position_noise: float = field(default=0.0, metadata={"help": "bound on the position error of a broadcast state, m (uniform in the disk)."})
+    velocity_noise: float = field(default=0.0, metadata={"help": "bound on the velocity error of a broadcast state, m/s (uniform in the disk)."})
+    non_cooperative: int | tuple[bool, ...] = field(default=0, metadata={"help": "vehicles flying their nominal input without a shield: a count k (the first k) or a comma-separated mask of N 0/1 values.", "argparse": {"type": parse_non_cooperative, "metavar": "K|M1,M2,..."}})
 
     def __post_init__(self) -> None:
         from ca_env.scenarios import SCENARIOS  # local: scenarios import this module
@@ -280,6 +316,7 @@ class EnvConfig:
         for name in _FLAGS:
             object.__setattr__(self, name, Flag().check(f"EnvConfig.{name}", getattr(self, name)))
         object.__setattr__(self, "a_max", self._checked_a_max())
+        object.__setattr__(self, "non_cooperative", self._checked_non_cooperative())
         if not any(self.render_mode is mode or (isinstance(self.render_mode, str) and self.render_mode == mode)
                    for mode in RENDER_MODES):
             raise ValueError(f"EnvConfig.render_mode must be one of {RENDER_MODES}, got {self.render_mode!r}")
@@ -306,6 +343,33 @@ class EnvConfig:
             i, a = bad[0]
             raise ValueError(f"EnvConfig.a_max values must each be {_A_MAX.describe()}, got {a!r} for quad_{i}")
         return tuple(float(a) for a in values)
+
+    def _checked_non_cooperative(self) -> int | tuple[bool, ...]:
+        """``non_cooperative`` as an int in ``[0, N]`` or a tuple of ``n_agents`` bools."""
+        value = self.non_cooperative
+        if is_integer(value):
+            return Range(0, self.n_agents, low_open=False, high_open=False, integer=True).check(
+                "EnvConfig.non_cooperative", value)
+        if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, (Sequence, np.ndarray)):
+            raise ValueError(f"EnvConfig.non_cooperative must be a count or a sequence of {self.n_agents} bools, "
+                             f"got {value!r}")
+        values = list(value)
+        if len(values) != self.n_agents or not all(isinstance(x, (bool, np.bool_)) for x in values):
+            raise ValueError(f"EnvConfig.non_cooperative must be a count or a sequence of {self.n_agents} bools "
+                             f"(n_agents), got {value!r}")
+        return tuple(bool(x) for x in values)
+
+    @property
+    def non_cooperative_mask(self) -> np.ndarray:
+        """``(N,)`` bool: the vehicles that fly their nominal input without a shield."""
+        if isinstance(self.non_cooperative, tuple):
+            return np.array(self.non_cooperative, dtype=bool)
+        return np.arange(self.n_agents) < self.non_cooperative
+
+    @property
+    def has_conditions(self) -> bool:
+        """Whether any communication or sensing condition is on (:mod:`ca_env.comms`); off: perfect information."""
+        return any(getattr(self, name) > 0 for name in CONDITION_FIELDS)
 
     @property
     def a_max_array(self) -> np.ndarray:
@@ -338,4 +402,7 @@ class EnvConfig:
         values = asdict(self)
         values["a_max"] = list(self.a_max) if isinstance(self.a_max, tuple) else self.a_max
         values["sensing_radius"] = None if math.isinf(self.sensing_radius) else self.sensing_radius
+        if isinstance(self.non_cooperative, tuple):
+            values["non_cooperative"] = list(self.non_cooperative)
         return values
+

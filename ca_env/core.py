@@ -12,8 +12,11 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from ca_env.comms import Comms, ReceivedView, perfect_view
 from ca_env.config import POSITION_LIMIT, VELOCITY_LIMIT, EnvConfig, real_array, within_bound
-from ca_env.dynamics import integrate, nearest_neighbors, pairwise_distances, project_to_disk, separation_summary
+from ca_env.dynamics import (
+    integrate, nearest_neighbors, pairwise_distances, project_to_disk, separation_summary, speed_limited,
+)
 from ca_env.observation import (
     GOAL_OFFSET, OBSERVATION_LIMIT, OWN_VELOCITY, SLOT_MASK, SLOT_POSITION, SLOT_VELOCITY, neighbor_slots,
 )
@@ -123,6 +126,10 @@ class SwarmCore:
         self.reached = np.zeros((batch_size, n), dtype=bool)
         self.goal_distance = np.zeros((batch_size, n))
         self.distances = np.full((batch_size, n, n), np.inf)
+        # The broadcast link (ca_env.comms), only when a condition is on: off, every vehicle
+        # knows every exact state and nothing below draws a number or costs a step.
+        self.comms = Comms(config, batch_size) if config.has_conditions else None
+        self.non_cooperative = config.non_cooperative_mask
 
     def reset(
         self,
@@ -188,6 +195,18 @@ class SwarmCore:
         self.distances[index] = pairwise_distances(self.positions[index])
         self.goal_distance[index] = np.linalg.norm(self.goals[index] - self.positions[index], axis=-1)
         self.reached[index] = self.goal_distance[index] <= config.goal_tolerance
+        if self.comms is not None:
+            self.comms.reset(indices, seeds, self.positions, self.velocities)
+
+    def received_view(self) -> ReceivedView:
+        """What each vehicle knows of the others now (:class:`ca_env.comms.ReceivedView`, ``(B, N, N, ...)``).
+
+        With no condition on (``EnvConfig.has_conditions`` False) every receiver holds every
+        exact state at age 0.
+        """
+        if self.comms is None:
+            return perfect_view(self.positions, self.velocities)
+        return self.comms.view(self.positions, self.velocities, self.steps)
 
     def physical_state(self, b: int = 0) -> PhysicalState:
         """Copies of copy ``b``'s positions, velocities, goals ``(N, 2)`` and ``a_max`` ``(N,)``."""
@@ -231,15 +250,18 @@ class SwarmCore:
     def step(self, accelerations: np.ndarray) -> StepOutput:
         """Advance every copy by ``dt`` under ``accelerations`` ``(B, N, 2)`` m/s^2.
 
-        Accelerations are projected onto ``|a| <= a_max`` first. Copies are not reset
-        here; callers reset finished copies with :meth:`reset`.
+        Accelerations are projected onto ``|a| <= a_max`` first, then limited by ``v_max``
+        (:func:`ca_env.dynamics.speed_limited`: the speed stays within it during the whole
+        step, and the step is integrated exactly). Copies are not reset here; callers reset
+        finished copies with :meth:`reset`.
         """
         config = self.config
         applied = project_to_disk(np.asarray(accelerations, dtype=float), self.a_max)
+        applied = speed_limited(self.velocities, applied, config.v_max, self.a_max, config.dt)
         self.positions, self.velocities = integrate(self.positions, self.velocities, applied, config.dt)
-        if config.v_max is not None:
-            self.velocities = project_to_disk(self.velocities, config.v_max)
         self.steps += 1
+        if self.comms is not None:
+            self.comms.after_step(self.positions, self.velocities, self.steps)
         self.distances = pairwise_distances(self.positions)
         min_separation, cost, violating_pairs = separation_summary(self.distances, config.d_min)
         previous_distance = self.goal_distance

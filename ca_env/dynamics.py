@@ -111,3 +111,46 @@ def braking_acceleration(velocities: np.ndarray, a_max: np.ndarray | float, dt: 
         ``(..., N, 2)`` accelerations, m/s^2 (complex in, complex out).
     """
     return -project_to_disk(velocities / dt, a_max)
+
+
+def speed_limited(velocities: np.ndarray, accelerations: np.ndarray, v_max: np.ndarray | float | None,
+                  a_max: np.ndarray | float, dt: float) -> np.ndarray:
+    """The acceleration actually applied under the speed limit ``v_max``: part of eq. (2)'s dynamics.
+
+    For an acceleration ``a`` held over the step the speed along it is ``|v + a t|``, a
+    convex function of ``t``, so it stays within ``v_max`` for the whole step exactly when
+    it does at both ends. The applied acceleration is ``(P(v + a dt) - v) / dt``, with ``P``
+    the projection onto the disk ``|w| <= v_max``, then projected onto ``|a| <= a_max``:
+
+    * from ``|v| <= v_max``, ``P`` is non-expansive and ``P(v) = v``, so
+      ``|(P(v + a dt) - v) / dt| <= |a|``: the limit never asks for more than ``a_max``, the
+      end speed is ``<= v_max``, and inputs that keep within it (braking among them: it only
+      reduces the speed) are unchanged;
+    * from ``|v| > v_max`` (a start above the limit) the end velocity is a convex
+      combination of ``v`` and ``P(v + a dt)``, so the speed does not grow.
+
+    Applying this twice gives the same result (it is idempotent), so a shield that
+    certifies ``speed_limited`` inputs certifies what the vehicle flies.
+
+    Args:
+        velocities: ``(..., N, 2)`` m/s (or ``(..., N)`` complex).
+        accelerations: same shape, m/s^2, already within ``a_max``.
+        v_max: scalar or ``(..., N)`` m/s, or None (no limit: ``accelerations`` unchanged).
+        a_max: scalar or ``(..., N)`` m/s^2.
+        dt: step, s.
+
+    Returns:
+        The applied accelerations, same shape.
+    """
+    if v_max is None:
+        return accelerations
+    end = velocities + accelerations * dt
+    limited = project_to_disk(end, v_max)
+    # Only where the end speed exceeds the limit: elsewhere the input is returned bit for bit.
+    complex_form = np.iscomplexobj(end)
+    speed = np.abs(end) if complex_form else np.sqrt(np.sum(end * end, axis=-1))
+    over = speed > np.asarray(v_max, dtype=float)
+    if not np.any(over):
+        return accelerations
+    changed = project_to_disk((limited - velocities) / dt, a_max)
+    return np.where(over if complex_form else over[..., None], changed, accelerations)

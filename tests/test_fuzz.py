@@ -87,6 +87,7 @@ VALID_FIELDS = {
     "scenario_params": st.just({}),
     "render_mode": st.sampled_from([None, "rgb_array", "human"]),
     "start_check": st.sampled_from(["error", "warn", "off"]),
+    "non_cooperative": st.one_of(st.integers(0, 2), st.lists(st.booleans(), min_size=8, max_size=8)),
 }
 BAD_FIELDS = {
     "scenario_params": st.one_of(
@@ -135,6 +136,12 @@ def test_env_config_accepts_only_valid_fields(kwargs):
     assert config.sensing_radius > 0 and not math.isnan(config.sensing_radius)
     assert np.all((config.a_max_array >= A_MAX_RANGE[0]) & (config.a_max_array <= A_MAX_RANGE[1]))
     assert config.start_check in ("error", "warn", "off")
+    for name in ("broadcast_period", "latency", "packet_loss", "position_noise", "velocity_noise"):
+        value = getattr(config, name)
+        assert type(value) is float and math.isfinite(value) and value >= 0, name
+    assert config.packet_loss <= 1
+    mask = config.non_cooperative_mask
+    assert mask.shape == (config.n_agents,) and mask.dtype == bool
     assert EnvConfig(**config.to_dict()) == config
 
 

@@ -1,0 +1,186 @@
+"""What each vehicle knows of the others: state broadcasts with a period, latency, loss and noise.
+
+The paper's quadrotors broadcast their states over a radio at 10 Hz (Sec. VI). This module
+models that link for a batch of ``B`` swarms of ``N`` vehicles, vectorized over
+``(B, N, N)`` receiver x sender (entry ``[b, i, j]``: what vehicle i holds of vehicle j):
+
+* **Broadcast.** Vehicle j sends its state at the times ``phase_j + k P``
+  (``P = EnvConfig.broadcast_period``, ``phase_j`` uniform in ``[0, P)`` drawn at reset);
+  the simulation is sampled every ``dt``, so a message carries the state of the first
+  sample at or after its broadcast time, stamped with that sample's time. ``P = 0`` (or
+  ``P <= dt``): at every sample.
+* **Noise.** The broadcast position and velocity carry errors drawn uniformly in the
+  disks of radius ``position_noise`` (m) and ``velocity_noise`` (m/s), once per message
+  (every receiver of one message gets the same error): bounded, so that a guarantee can
+  be stated (:mod:`shield.robust`).
+* **Latency.** A message reaches its receivers ``ceil(latency / dt)`` samples after it
+  was sent (the first sample at or after ``send time + latency``).
+* **Loss.** Each receiver misses each message with probability ``packet_loss``,
+  independently.
+* **Start.** At reset every vehicle holds one message from every other: the start state
+  with its noise, age 0 (the vehicles exchanged states before the episode).
+
+Each receiver keeps the last delivered message from each sender; the message's *age* is
+the time since the state it carries was sampled, which the receiver knows from the stamp.
+A vehicle's own state is exact. All randomness (phases, noise, loss) comes from one
+generator per copy, seeded from the reset seed on a stream separate from the scenario's,
+so turning these conditions on does not change the starts.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+#: The spawn key of the communication stream of a reset seed (the scenario uses the seed itself).
+COMMS_STREAM = (11,)
+
+
+@dataclass(frozen=True)
+class ReceivedView:
+    """What every vehicle believes about every vehicle, ``B`` copies of ``N`` receivers x ``N`` senders.
+
+    Attributes:
+        positions: ``(B, N, N, 2)`` m, ``[b, i, j]`` the position in the last message vehicle i
+            received from j (the state at its stamp, not extrapolated); ``[b, i, i]`` exact.
+        velocities: ``(B, N, N, 2)`` m/s, likewise.
+        ages: ``(B, N, N)`` s, time since the state of that message was sampled (0 on the diagonal).
+        position_noise: m, bound on a message's position error.
+        velocity_noise: m/s, bound on a message's velocity error.
+    """
+
+    positions: np.ndarray
+    velocities: np.ndarray
+    ages: np.ndarray
+    position_noise: float
+    velocity_noise: float
+
+    def receiver(self, b: int, i: int) -> "ReceivedView":
+        """The view of vehicle ``i`` of copy ``b`` alone: arrays ``(N, 2)`` and ``(N,)``."""
+        return ReceivedView(self.positions[b, i], self.velocities[b, i], self.ages[b, i], self.position_noise,
+                            self.velocity_noise)
+
+
+def perfect_view(positions: np.ndarray, velocities: np.ndarray) -> ReceivedView:
+    """The view with perfect information: every receiver holds every exact state, age 0.
+
+    Args:
+        positions, velocities: ``(B, N, 2)`` m, m/s.
+    """
+    b, n, _ = positions.shape
+    return ReceivedView(np.broadcast_to(positions[:, None], (b, n, n, 2)),
+                        np.broadcast_to(velocities[:, None], (b, n, n, 2)), np.zeros((b, n, n)), 0.0, 0.0)
+
+
+def uniform_disk(rng: np.random.Generator, radius: float, shape: tuple[int, ...]) -> np.ndarray:
+    """``shape + (2,)`` points uniform in the disk of ``radius`` (polar sampling with ``r = R sqrt(u)``)."""
+    u = rng.random(shape + (2,))
+    r = radius * np.sqrt(u[..., 0])
+    angle = 2.0 * np.pi * u[..., 1]
+    return np.stack([r * np.cos(angle), r * np.sin(angle)], axis=-1)
+
+
+def broadcasts(steps: np.ndarray, phase: np.ndarray, period: float, dt: float) -> np.ndarray:
+    """``(B, N)`` bool: whether vehicle j sends at sample ``steps[b]`` (a broadcast time in ``((s-1) dt, s dt]``).
+
+    Args:
+        steps: ``(B,)`` sample index ``s >= 1`` of each copy.
+        phase: ``(B, N)`` s, in ``[0, period)``.
+        period: s (``<= dt``: every sample).
+        dt: s.
+    """
+    if period <= dt:
+        return np.ones(phase.shape, dtype=bool)
+    now = steps[:, None] * dt - phase
+    # A small tolerance so that a broadcast time on a sample counts at that sample.
+    tol = 1e-9 * dt
+    return np.floor((now + tol) / period) > np.floor((now - dt + tol) / period)
+
+
+class Comms:
+    """The broadcast link of ``B`` swarms (module docstring); :class:`ca_env.core.SwarmCore` owns one.
+
+    Args:
+        config: the :class:`ca_env.EnvConfig` (its condition fields).
+        batch_size: ``B``.
+    """
+
+    def __init__(self, config, batch_size: int):
+        n = config.n_agents
+        self.config = config
+        self.delay = int(math.ceil(config.latency / config.dt - 1e-9)) if config.latency > 0 else 0
+        self.rngs = [np.random.default_rng() for _ in range(batch_size)]
+        self.phase = np.zeros((batch_size, n))
+        slots = self.delay + 1  # messages in flight, by the sample they were sent at
+        self.sent_positions = np.zeros((slots, batch_size, n, 2))
+        self.sent_velocities = np.zeros((slots, batch_size, n, 2))
+        self.sent = np.zeros((slots, batch_size, n), dtype=bool)
+        self.positions = np.zeros((batch_size, n, n, 2))
+        self.velocities = np.zeros((batch_size, n, n, 2))
+        self.stamps = np.zeros((batch_size, n, n), dtype=np.int64)
+
+    def _noisy(self, rng: np.random.Generator, positions: np.ndarray, velocities: np.ndarray):
+        """One copy's broadcast states ``(N, 2)`` with their errors."""
+        n = positions.shape[0]
+        return (positions + uniform_disk(rng, self.config.position_noise, (n,)),
+                velocities + uniform_disk(rng, self.config.velocity_noise, (n,)))
+
+    def reset(self, indices, seeds, positions: np.ndarray, velocities: np.ndarray) -> None:
+        """New episodes in copies ``indices`` (``seeds`` as :meth:`SwarmCore.reset` got them), from their starts.
+
+        Args:
+            indices: copies reset.
+            seeds: one seed per index (None keeps drawing from the copy's generator), or None.
+            positions, velocities: ``(B, N, 2)`` the core's state after the reset.
+        """
+        config = self.config
+        n = config.n_agents
+        for position, b in enumerate(indices):
+            if seeds is not None and seeds[position] is not None:
+                self.rngs[b] = np.random.default_rng(np.random.SeedSequence(seeds[position], spawn_key=COMMS_STREAM))
+            rng = self.rngs[b]
+            self.phase[b] = rng.uniform(0.0, config.broadcast_period, n) if config.broadcast_period > 0 else 0.0
+            p, v = self._noisy(rng, positions[b], velocities[b])
+            self.positions[b] = p[None]
+            self.velocities[b] = v[None]
+            self.stamps[b] = 0
+            self.sent[:, b] = False
+
+    def after_step(self, positions: np.ndarray, velocities: np.ndarray, steps: np.ndarray) -> None:
+        """Broadcast and deliver at the new sample ``steps`` ``(B,)`` of the states ``(B, N, 2)``."""
+        config = self.config
+        b, n, _ = positions.shape
+        rows = np.arange(b)
+        sending = broadcasts(steps, self.phase, config.broadcast_period, config.dt)
+        noisy = [self._noisy(rng, positions[k], velocities[k]) for k, rng in enumerate(self.rngs)]
+        slot = steps % (self.delay + 1)
+        self.sent_positions[slot, rows] = np.stack([p for p, _ in noisy])
+        self.sent_velocities[slot, rows] = np.stack([v for _, v in noisy])
+        self.sent[slot, rows] = sending
+        # The messages sent `delay` samples ago arrive now (those of the start are already held).
+        due = (steps - self.delay) % (self.delay + 1)
+        arriving = self.sent[due, rows] & (steps - self.delay >= 1)[:, None]  # (B, N) by sender
+        delivered = np.broadcast_to(arriving[:, None, :], (b, n, n))
+        if config.packet_loss > 0:
+            lost = np.stack([rng.random((n, n)) for rng in self.rngs]) < config.packet_loss
+            delivered = delivered & ~lost
+        delivered = delivered & ~np.eye(n, dtype=bool)
+        where = np.nonzero(delivered)
+        sender = where[2]
+        self.positions[where] = self.sent_positions[due[where[0]], where[0], sender]
+        self.velocities[where] = self.sent_velocities[due[where[0]], where[0], sender]
+        self.stamps[where] = (steps - self.delay)[where[0]]
+
+    def view(self, positions: np.ndarray, velocities: np.ndarray, steps: np.ndarray) -> ReceivedView:
+        """The :class:`ReceivedView` now: the held messages, their ages, and each vehicle's exact own state."""
+        n = positions.shape[1]
+        diagonal = np.arange(n)
+        p = self.positions.copy()
+        v = self.velocities.copy()
+        p[:, diagonal, diagonal] = positions
+        v[:, diagonal, diagonal] = velocities
+        ages = (steps[:, None, None] - self.stamps) * self.config.dt
+        ages[:, diagonal, diagonal] = 0.0
+        return ReceivedView(p, v, ages, self.config.position_noise, self.config.velocity_noise)
