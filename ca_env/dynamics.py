@@ -129,8 +129,9 @@ def speed_limited(velocities: np.ndarray, accelerations: np.ndarray, v_max: np.n
     * from ``|v| > v_max`` (a start above the limit) the end velocity is a convex
       combination of ``v`` and ``P(v + a dt)``, so the speed does not grow.
 
-    Applying this twice gives the same result (it is idempotent), so a shield that
-    certifies ``speed_limited`` inputs certifies what the vehicle flies.
+    Applying this twice gives the same result (it is idempotent: an end speed within a
+    relative ``1e-9`` of ``v_max``, what the projection's rounding leaves, counts as within
+    it), so a shield that certifies ``speed_limited`` inputs certifies what the vehicle flies.
 
     Args:
         velocities: ``(..., N, 2)`` m/s (or ``(..., N)`` complex).
@@ -149,7 +150,7 @@ def speed_limited(velocities: np.ndarray, accelerations: np.ndarray, v_max: np.n
     # Only where the end speed exceeds the limit: elsewhere the input is returned bit for bit.
     complex_form = np.iscomplexobj(end)
     speed = np.abs(end) if complex_form else np.sqrt(np.sum(end * end, axis=-1))
-    over = speed > np.asarray(v_max, dtype=float)
+    over = speed > np.asarray(v_max, dtype=float) * (1.0 + 1e-9)
     if not np.any(over):
         return accelerations
     changed = project_to_disk((limited - velocities) / dt, a_max)

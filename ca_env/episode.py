@@ -84,6 +84,11 @@ class Transition:
 def shielded_step(core: SwarmCore, actions: np.ndarray, shield: Callable | None = None) -> Transition:
     """Advance every copy of ``core`` by one step, the policy's actions filtered by ``shield``.
 
+    With communication and sensing conditions on (``core.comms``), a shield that has
+    ``filter_view`` (:class:`shield.Shield`) gets each vehicle's received view
+    (:meth:`ca_env.core.SwarmCore.received_view`) instead of the exact states. Vehicles of
+    ``EnvConfig.non_cooperative`` fly their nominal input whatever the shield says.
+
     Args:
         core: the batched simulation; it is stepped in place.
         actions: ``(B, N, 2)`` normalised actions (``a_max * action``, projected onto the disk).
@@ -98,11 +103,21 @@ def shielded_step(core: SwarmCore, actions: np.ndarray, shield: Callable | None 
         output = core.step(proposed)
         return Transition(output, proposed, proposed, np.zeros(shape, dtype=bool), np.zeros(shape, dtype=np.int64),
                           np.zeros(shape))
-    result = shield(core.positions, core.velocities, proposed, core.a_max)
-    output = core.step(result.accelerations)
-    return Transition(output, result.nominal, result.accelerations, np.asarray(result.active, dtype=bool),
-                      np.asarray(result.threats), np.asarray(result.correction, dtype=float),
-                      getattr(result, "regions", None))
+    if core.comms is not None and hasattr(shield, "filter_view"):
+        # Each vehicle's shield sees only what it received (ca_env.comms); its own state is exact.
+        result = shield.filter_view(core.received_view(), proposed, core.a_max)
+    else:
+        result = shield(core.positions, core.velocities, proposed, core.a_max)
+    applied, active = result.accelerations, np.asarray(result.active, dtype=bool)
+    threats, correction = np.asarray(result.threats), np.asarray(result.correction, dtype=float)
+    free = core.non_cooperative
+    if free.any():
+        # Non-cooperative vehicles fly their nominal input, unshielded.
+        applied = np.where(free[:, None], proposed, applied)
+        active, threats, correction = active & ~free, np.where(free, 0, threats), np.where(free, 0.0, correction)
+    output = core.step(applied)
+    return Transition(output, result.nominal if not free.any() else np.where(free[:, None], proposed, result.nominal),
+                      applied, active, threats, correction, getattr(result, "regions", None))
 
 
 def check_starts(core: SwarmCore, shield: Callable | None, index: Sequence[int] | None = None) -> np.ndarray | None:

@@ -202,6 +202,22 @@ class SwarmEnv(ParallelEnv):
         """
         return self.core.physical_state(0)
 
+    def received_view(self, agent: str | None = None):
+        """What each vehicle knows of the others (:class:`ca_env.comms.ReceivedView`).
+
+        Args:
+            agent: one agent's view (arrays ``(N, 2)``, ``(N,)``: the last message it received
+                from each vehicle, its age, the noise bounds; its own state exact), or None for
+                every agent's (``(N, N, ...)``, receiver x sender).
+        """
+        view = self.core.received_view()
+        if agent is None:
+            return type(view)(view.positions[0], view.velocities[0], view.ages[0], view.position_noise,
+                              view.velocity_noise)
+        if agent not in self._index:
+            raise ValueError(f"unknown agent {agent!r}; agents are {self.possible_agents[0]} ... {self.possible_agents[-1]}")
+        return view.receiver(0, self._index[agent])
+
     def set_render_overlay(self, overlay: Any) -> None:
         """Extra drawing for the next frames (an :class:`ca_env.rendering.AvoidSetOverlay`).
 

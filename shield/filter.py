@@ -68,6 +68,7 @@ LAW_OPTIONS: dict[str, dict[str, Any]] = {
         "yield_turn": _FINITE,
         "creep_speed": Range(0.0, math.inf, low_open=False, high_open=True, unit="m/s"),
         "recover_speed": Range(0.0, math.inf, low_open=True, high_open=True, unit="m/s"),
+        "v_max": Range(0.0, math.inf, low_open=True, high_open=True, none="no speed limit", unit="m/s"),
     },
 }
 _D_MIN = Range(D_MIN_RANGE[0], D_MIN_RANGE[1], low_open=True, high_open=False, unit="m")
@@ -222,11 +223,19 @@ class Shield:
     the SB3 adapter and the PettingZoo wrapper expect. The law, its options, ``d_min`` and
     ``dt`` are checked once, here; each call checks only the arrays.
 
+    With communication and sensing conditions on (``EnvConfig.has_conditions``),
+    :func:`ca_env.episode.shielded_step` calls :meth:`filter_view` instead: each vehicle's
+    law sees only its received view (:class:`ca_env.comms.ReceivedView`).
+
     Args:
         law: a name of :data:`LAWS`.
         d_min: minimum separation, m.
         dt: control period, s.
         options: keyword options of the law.
+        compensate: in :meth:`filter_view`, whether the ``robust`` law treats each
+            neighbour through the set its message allows (:func:`shield.robust.robust_view_law`);
+            False takes messages as exact current states (for comparison). Other laws never
+            compensate.
 
     Raises:
         ValueError: unknown law or option, or bad ``d_min``/``dt`` (checked at construction).
@@ -236,8 +245,10 @@ class Shield:
     d_min: float
     dt: float
     options: Mapping[str, Any] = field(default_factory=dict)
+    compensate: bool = True
 
     def __post_init__(self) -> None:
+        Flag().check("Shield.compensate", self.compensate)
         if not isinstance(self.options, Mapping):
             raise ValueError(f"shield options must be a dict, got {type(self.options).__name__}")
         object.__setattr__(self, "options", dict(self.options))
@@ -248,9 +259,53 @@ class Shield:
         self(rest, np.zeros((2, 2)), np.zeros((2, 2)), np.ones(2))
 
     @classmethod
-    def for_config(cls, law: str, config, **options: Any) -> "Shield":
-        """The shield for an :class:`ca_env.EnvConfig`'s ``d_min`` and ``dt``."""
-        return cls(law, config.d_min, config.dt, options)
+    def for_config(cls, law: str, config, compensate: bool = True, **options: Any) -> "Shield":
+        """The shield for an :class:`ca_env.EnvConfig`'s ``d_min`` and ``dt``; the ``robust`` law also
+        gets the env's ``v_max`` (unless ``options`` name one), so that it certifies what the vehicles fly."""
+        if law == "robust" and config.v_max is not None:
+            options = {"v_max": config.v_max, **options}
+        return cls(law, config.d_min, config.dt, options, compensate)
+
+    def filter_view(self, view, nominal_accelerations, a_max) -> ShieldResult:
+        """Filter a batch where each vehicle knows only its received view.
+
+        Args:
+            view: a :class:`ca_env.comms.ReceivedView` over ``(B, N, N)`` receivers x senders.
+            nominal_accelerations: ``(B, N, 2)`` m/s^2.
+            a_max: ``(B, N)`` m/s^2 (every vehicle knows every bound).
+
+        Returns:
+            A :class:`ShieldResult` over ``(B, N)``: vehicle i's output is the law's output for
+            vehicle i on i's view. ``robust`` forms only each receiver's own pairs
+            (:func:`shield.robust.robust_view_law`); the other laws run on the views as a
+            batch of ``B N`` swarms and keep each receiver's own row.
+        """
+        positions = real_array("view positions", view.positions)
+        velocities = real_array("view velocities", view.velocities)
+        nominal = real_array("nominal_accelerations", nominal_accelerations)
+        b, n = nominal.shape[:2]
+        if positions.shape != (b, n, n, 2) or velocities.shape != positions.shape:
+            raise ValueError(f"view positions/velocities have shapes {positions.shape}/{velocities.shape}, expected "
+                             f"{(b, n, n, 2)} for nominal accelerations of shape {nominal.shape}")
+        if self.law == "robust":
+            from shield.robust import robust_view_law
+
+            _checked_arrays(positions.reshape(b * n, n, 2), velocities.reshape(b * n, n, 2),
+                            np.broadcast_to(nominal[:, None], (b, n, n, 2)).reshape(b * n, n, 2),
+                            np.broadcast_to(np.asarray(a_max, dtype=float)[:, None], (b, n, n)).reshape(b * n, n))
+            return robust_view_law(positions, velocities, view.ages, nominal, d_min=self.d_min, a_max=a_max,
+                                   dt=self.dt, position_noise=view.position_noise,
+                                   velocity_noise=view.velocity_noise, compensate=self.compensate, **self.options)
+        a = np.broadcast_to(np.asarray(a_max, dtype=float), (b, n))
+        rows = self(positions.reshape(b * n, n, 2), velocities.reshape(b * n, n, 2),
+                    np.broadcast_to(nominal[:, None], (b, n, n, 2)).reshape(b * n, n, 2),
+                    np.broadcast_to(a[:, None], (b, n, n)).reshape(b * n, n))
+        owners = np.arange(b * n) * n + np.tile(np.arange(n), b)
+        pick = lambda values: np.asarray(values).reshape((b * n * n,) + np.shape(values)[2:])[owners].reshape(  # noqa: E731
+            (b, n) + np.shape(values)[2:])
+        engaged = None if rows.engaged is None else pick(rows.engaged)
+        return ShieldResult(pick(rows.accelerations), pick(rows.active), pick(rows.threats), pick(rows.nominal),
+                            _NO_REGIONS, engaged=engaged)
 
     def __call__(self, positions, velocities, nominal_accelerations, a_max) -> ShieldResult:
         return _filter(self._implementation, self.law, positions, velocities, nominal_accelerations, a_max, self.d_min,

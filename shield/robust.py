@@ -105,12 +105,13 @@ certificate cheap without changing its outcome:
 from __future__ import annotations
 
 import cmath
+import inspect
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
-from ca_env.dynamics import braking_acceleration, project_to_disk
+from ca_env.dynamics import braking_acceleration, project_to_disk, speed_limited
 from shield.segments import as_complex, segment_distance
 from shield.result import CapsuleRegions, ShieldResult
 
@@ -382,6 +383,7 @@ def robust_law(
     yield_turn: float = 0.0,
     creep_speed: float = 0.3,
     recover_speed: float = 0.5,
+    v_max: float | None = None,
 ) -> ShieldResult:
     """The robust law (module docstring) for any N and leading batch shape.
 
@@ -404,10 +406,29 @@ def robust_law(
             rule even when its nominal input is certified (0 disables).
         recover_speed: m/s (> 0), the away speed that a vehicle of a pair outside the
             invariant builds up to while it recovers (module docstring, "Recovery").
+        v_max: the env's speed limit, m/s, or None (module docstring, "Speed limit"): the
+            law certifies the inputs as :func:`ca_env.dynamics.speed_limited` makes them.
 
     Returns:
         :class:`ShieldResult` with ``accelerations`` ``(..., N, 2)``, ``active``,
         ``engaged`` and ``threats`` ``(..., N)``, and the corridors as ``regions``.
+    """
+    return _robust(positions, velocities, nominal_accelerations, d_min=d_min, a_max=a_max, dt=dt, turn=turn,
+                   keep_moving=keep_moving, yield_priority=yield_priority, yield_turn=yield_turn,
+                   creep_speed=creep_speed, recover_speed=recover_speed, v_max=v_max)
+
+
+def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, turn, keep_moving, yield_priority,
+            yield_turn, creep_speed, recover_speed, v_max, owners=None, blur=None, rho_speed=None) -> ShieldResult:
+    """:func:`robust_law`, and its per-receiver form (:func:`robust_view_law`).
+
+    Args:
+        owners: ``(R,)`` flat indices, one per batch row: only that vehicle's output is
+            wanted in its row (the row is its receiver's view), so only pairs with it are
+            formed; None: every vehicle of every row.
+        blur: ``(M,)`` flat, m: how far each vehicle's true corridor and stopping segment
+            can lie from those drawn from its (believed) state (0 for exact states).
+        rho_speed: ``(M,)`` flat, m/s: the largest speed each vehicle may have, for ``rho``.
     """
     shape = positions.shape
     n = shape[-2]
@@ -417,7 +438,7 @@ def robust_law(
     position = as_complex(positions.reshape(-1, 2))
     velocity = as_complex(velocities.reshape(-1, 2))
     proposed = as_complex(nominal_accelerations.reshape(-1, 2))
-    proposed = project_to_disk(proposed, a_max)
+    proposed = speed_limited(velocity, project_to_disk(proposed, a_max), v_max, a_max, dt)
     m = position.size
     active = np.zeros(m, dtype=bool)
     threats = np.zeros(m, dtype=np.int64)
@@ -436,8 +457,16 @@ def robust_law(
         return finish()
     speed = np.abs(velocity)
     length = speed * dt + speed * speed / (2.0 * a_max)
-    rho = uncertainty_radius(speed, a_max, dt)
-    k, l = candidate_pairs(position, length + rho, np.arange(m) // n if m > n else None, d_min)
+    rho = uncertainty_radius(speed if rho_speed is None else rho_speed, a_max, dt)
+    if owners is None:
+        k, l = candidate_pairs(position, length + rho, np.arange(m) // n if m > n else None, d_min)
+    else:
+        # Receiver rows: only the pairs of each row's own vehicle, with every other of its row.
+        reach = length + rho + (0.0 if blur is None else blur)
+        others = (owners - owners % n)[:, None] + np.arange(n)[None, :]
+        k = np.broadcast_to(owners[:, None], others.shape)
+        keep = (others != k) & (np.abs(position[others] - position[k]) < d_min + reach[others] + reach[k])
+        k, l = k[keep], others[keep]
     if k.size == 0:
         return finish()
     state = _State(position, velocity, position + velocity * dt,
@@ -458,7 +487,7 @@ def robust_law(
         state.corridor_end[targets],
     )
     pairs = k.size
-    threat = distances[:pairs] < d_min + rho[k] + rho[l]
+    threat = distances[:pairs] < d_min + rho[k] + rho[l] + (0.0 if blur is None else blur[k] + blur[l])
     if not np.count_nonzero(threat):
         return finish()
     directed = np.concatenate([threat, threat])
@@ -467,6 +496,8 @@ def robust_law(
     regions = CorridorRegions(state, k[threat], l[threat], threats, n, d_min)
     coast_gap, coast_end_gap, nominal_stop = distances[pairs:].reshape(3, -1)[:, directed]
     during, after = _clearances(src, dst, state, dt, d_min)
+    if blur is not None:
+        during, after = during + blur[dst], after + blur[dst]
     reach = state.a_max[src] * (0.5 * dt * dt)
     # Pairs outside the invariant S recover instead of certifying (module docstring). The
     # corridor W contains the stopping segment, so only pairs whose corridors are closer
@@ -478,7 +509,10 @@ def robust_law(
         tk, tl = k[threat][close], l[threat][close]
         stop_end = position + velocity * (stopping_length(speed, a_max, dt) / np.maximum(speed, 1e-300))
         broken = np.zeros(corridor_gap.size, dtype=bool)
-        broken[close] = segment_distance(position[tk], stop_end[tk], position[tl], stop_end[tl]) < d_min - _SLACK
+        # With uncertain states only a pair outside S for every state its sets allow (the
+        # true one among them) recovers: a pair in S keeps certifying.
+        sure = d_min - _SLACK - (0.0 if blur is None else blur[tk] + blur[tl])
+        broken[close] = segment_distance(position[tk], stop_end[tk], position[tl], stop_end[tl]) < sure
         if broken.any():
             recovering = np.concatenate([broken, broken])
     # Vehicle i overrides where its nominal input fails the certificate against any threat.
@@ -491,6 +525,10 @@ def robust_law(
         # nominal would pass, so that a jammed group keeps turning the same way instead of
         # being pulled back into the jam every other step.
         active |= (threats > 0) & (speed < creep_speed)
+    if owners is not None:
+        mine = np.zeros(m, dtype=bool)
+        mine[owners] = True
+        active &= mine  # the other vehicles of a receiver row are beliefs, not decisions
     if not np.count_nonzero(active):
         return finish()
 
@@ -554,6 +592,8 @@ def robust_law(
         columns.append(np.where(rescuing & ~none, a * escape, brake)[:, None])
         desired = columns[0][:, 0]
     candidates = np.concatenate(columns, axis=1)
+    # The inputs as the speed limit lets the vehicle fly them (braking is never changed).
+    candidates = speed_limited(velocity[vehicles, None], candidates, v_max, a[:, None], dt)
     n_candidates = candidates.shape[1]
     middle, end = _step_and_stop(vehicles[:, None], candidates, state, dt)
     middle, end = middle[owner], end[owner]
@@ -574,3 +614,164 @@ def robust_law(
     chosen = candidates[np.arange(vehicles.size), choice]
     result[vehicles] = np.where(safe.any(axis=1), chosen, brake)
     return finish()
+
+
+def neighbour_sets(positions, velocities, ages, *, position_noise, velocity_noise, a_max, v_max=None):
+    """The set each vehicle's state can be in now, from a message of age ``tau`` (module docstring, "Received views").
+
+    A message states ``(p, v)`` within ``e_p``, ``e_v`` of the true state at its stamp;
+    since then the vehicle has applied some ``|a| <= a_max``, so now its position lies within
+    ``r_p = e_p + e_v tau + a_max tau^2 / 2`` of ``p + v tau`` and its velocity within
+    ``r_v = e_v + a_max tau`` of ``v`` (and its speed is at most ``v_max``).
+
+    Args:
+        positions, velocities: ``(..., N, 2)`` the messages, m, m/s.
+        ages: ``(..., N)`` s, the messages' ages ``tau`` (0 for an exact state).
+        position_noise, velocity_noise: ``e_p`` m, ``e_v`` m/s.
+        a_max: ``(..., N)`` or scalar, the senders' bounds, m/s^2.
+        v_max: m/s or None.
+
+    Returns:
+        ``(centres (..., N, 2), velocities (..., N, 2), r_p (..., N), r_v (..., N))``, m and m/s;
+        exact states (age 0 with no noise) get radii 0.
+    """
+    ages = np.asarray(ages, dtype=float)
+    a_max = np.broadcast_to(np.asarray(a_max, dtype=float), ages.shape)
+    centres = np.asarray(positions, dtype=float) + np.asarray(velocities, dtype=float) * ages[..., None]
+    r_p = position_noise + velocity_noise * ages + 0.5 * a_max * ages * ages
+    r_v = velocity_noise + a_max * ages
+    return centres, np.asarray(velocities, dtype=float), r_p, r_v
+
+
+def set_blur(speed, r_p, r_v, a_max, dt, v_max=None):
+    """``(blur, top speed)``: how far the true corridor and stopping segment can lie from the believed ones, m.
+
+    The corridor's far end is ``p + f(v)`` with ``f(v) = v dt + v |v| / (2 a)``, whose
+    Jacobian has norm at most ``dt + |v| / a``; over the velocity disk of radius ``r_v``
+    about ``v`` that is at most ``dt + s / a`` with ``s = min(|v| + r_v, v_max)`` the top
+    speed. Both ends move by at most ``r_p + r_v (dt + s / a)``, and the Hausdorff distance
+    between two segments is at most the larger end displacement. The stopping segment's end
+    ``v / |v| l(|v|)`` has the smaller Lipschitz constant ``s / a + dt / 2``.
+
+    Args:
+        speed: ``(...)`` believed speed, m/s; r_p, r_v: ``(...)`` the set's radii, m, m/s.
+        a_max: ``(...)`` m/s^2; dt: s; v_max: m/s or None.
+    """
+    top = speed + r_v
+    if v_max is not None:
+        top = np.minimum(top, np.maximum(speed, v_max))
+    return r_p + r_v * (dt + top / a_max), top
+
+
+def compensated_claim(config, *, compensate: bool = True, position_noise: float | None = None,
+                      velocity_noise: float | None = None, v_max: float | None = None,
+                      non_cooperative=None) -> str | None:
+    """Whether the robust law's safety claim holds under ``config``'s conditions: None if it does, else why not.
+
+    The claim (module docstring, "Received views"): from a start where every pair is
+    certified (:func:`certified_start`, on the true states), no pair comes closer than
+    ``d_min`` at any time, provided
+
+    1. every vehicle runs the law (no ``non_cooperative`` vehicle);
+    2. the law compensates (``compensate``) with noise bounds at least the env's
+       (``position_noise >= config.position_noise``, ``velocity_noise >= config.velocity_noise``);
+    3. the law certifies inputs under the env's speed limit (``v_max == config.v_max``), or
+       the env has none;
+    4. every vehicle holds a message from every other (always: the start exchange of
+       :mod:`ca_env.comms`), of any finite age. There is no maximum age: loss and latency
+       make ``tau`` grow, the sets grow with it, and a vehicle with stale data sees a
+       larger threat, certifies less and brakes more (safety is kept, progress is not).
+
+    Args:
+        config: an :class:`ca_env.EnvConfig`.
+        compensate: whether the law compensates.
+        position_noise, velocity_noise: the bounds the law assumes (default: the env's).
+        v_max: the speed limit the law assumes (default: the env's).
+        non_cooperative: the ``(N,)`` mask of vehicles without the law (default: the env's).
+    """
+    mask = config.non_cooperative_mask if non_cooperative is None else np.asarray(non_cooperative, dtype=bool)
+    if mask.any():
+        return f"{int(mask.sum())} non-cooperative vehicle(s) do not run the law"
+    conditions = config.has_conditions
+    if conditions and not compensate:
+        return "the law does not compensate for the communication and sensing conditions"
+    e_p = config.position_noise if position_noise is None else position_noise
+    e_v = config.velocity_noise if velocity_noise is None else velocity_noise
+    if conditions and (e_p < config.position_noise or e_v < config.velocity_noise):
+        return (f"the law assumes noise bounds {e_p:g} m, {e_v:g} m/s below the env's "
+                f"{config.position_noise:g} m, {config.velocity_noise:g} m/s")
+    limit = config.v_max if v_max is None else v_max
+    if config.v_max is not None and limit != config.v_max:
+        return f"the law certifies under v_max = {limit} but the env limits the speed to {config.v_max}"
+    return None
+
+
+def robust_view_law(
+    positions,
+    velocities,
+    ages,
+    nominal_accelerations,
+    *,
+    d_min,
+    a_max,
+    dt,
+    position_noise: float = 0.0,
+    velocity_noise: float = 0.0,
+    compensate: bool = True,
+    v_max: float | None = None,
+    **options,
+) -> ShieldResult:
+    """The robust law where each vehicle decides from its own received view (module docstring, "Received views").
+
+    Receivers are a batch axis: row ``(b, i)`` is vehicle i's view of copy b (its own state
+    exact, the others' from their last messages), and only vehicle i's pairs are formed in
+    it, so the cost is that of the pairs involving each receiver (``O(B N^2)`` array work
+    for the views themselves, no loop over vehicles or pairs).
+
+    Args:
+        positions, velocities: ``(B, N, N, 2)`` m, m/s, ``[b, i, j]`` what i holds of j.
+        ages: ``(B, N, N)`` s.
+        nominal_accelerations: ``(B, N, 2)`` m/s^2.
+        d_min: m; a_max: ``(B, N)`` m/s^2 (each vehicle knows the others' bounds); dt: s.
+        position_noise, velocity_noise: the bounds the law assumes, m and m/s.
+        compensate: treat each neighbour through its set (:func:`neighbour_sets`); False takes
+            the messages as exact, current states (for comparison; no claim).
+        v_max: the env's speed limit, m/s, or None.
+        **options: the other options of :func:`robust_law`.
+
+    Returns:
+        :class:`ShieldResult` over ``(B, N)`` vehicles (no regions).
+    """
+    options = {**_VIEW_DEFAULTS, **options}
+    positions = np.asarray(positions, dtype=float)
+    b, n = positions.shape[:2]
+    a_max = np.broadcast_to(np.asarray(a_max, dtype=float), (b, n))
+    senders = np.broadcast_to(a_max[:, None, :], (b, n, n))
+    rows = b * n
+    diagonal = np.arange(n)
+    nominal = np.zeros((b, n, n, 2))
+    nominal[:, diagonal, diagonal] = nominal_accelerations
+    owners = np.arange(rows) * n + np.tile(diagonal, b)
+    blur = rho_speed = None
+    velocities = np.asarray(velocities, dtype=float)
+    if compensate:
+        positions, velocities, r_p, r_v = neighbour_sets(positions, velocities, ages, position_noise=position_noise,
+                                                         velocity_noise=velocity_noise, a_max=senders, v_max=v_max)
+        r_p = r_p.copy()
+        r_v = r_v.copy()
+        r_p[:, diagonal, diagonal] = 0.0  # own state: exact
+        r_v[:, diagonal, diagonal] = 0.0
+        blur, rho_speed = set_blur(np.linalg.norm(velocities, axis=-1), r_p, r_v, senders, dt, v_max)
+        blur, rho_speed = blur.reshape(-1), rho_speed.reshape(-1)
+    result = _robust(positions.reshape(rows, n, 2), velocities.reshape(rows, n, 2), nominal.reshape(rows, n, 2),
+                     d_min=d_min, a_max=senders.reshape(rows, n), dt=dt, v_max=v_max, owners=owners, blur=blur,
+                     rho_speed=rho_speed, **options)
+    pick = lambda values: values.reshape((rows * n,) + values.shape[2:])[owners].reshape((b, n) + values.shape[2:])  # noqa: E731
+    return ShieldResult(pick(result.accelerations), pick(result.active), pick(result.threats), pick(result.nominal),
+                        _NO_REGIONS, engaged=pick(result.engaged))
+
+
+#: The defaults of robust_law's options (taken from its signature, so they are declared once).
+_VIEW_DEFAULTS = {name: parameter.default for name, parameter in inspect.signature(robust_law).parameters.items()
+                  if parameter.kind is inspect.Parameter.KEYWORD_ONLY and parameter.default is not inspect.Parameter.empty
+                  and name != "v_max"}

@@ -30,18 +30,23 @@ class ShieldWrapper(BaseParallelWrapper):
     Args:
         env: a :class:`ca_env.SwarmEnv` (wrap it directly; put other wrappers outside).
         law: a name from :data:`shield.LAWS`.
+        compensate: when the env declares communication and sensing conditions
+            (``EnvConfig.has_conditions``), each vehicle's shield sees only its received view
+            (:meth:`ca_env.SwarmEnv.received_view`) and ``robust`` compensates for the age and
+            error of each message (:func:`shield.robust.robust_view_law`); False turns the
+            compensation off (for comparison).
         **options: passed to the law.
 
     Raises:
         ValueError: unknown law or option, or ``env`` is not a bare ``SwarmEnv``.
     """
 
-    def __init__(self, env, law: str = "robust", **options: Any):
+    def __init__(self, env, law: str = "robust", compensate: bool = True, **options: Any):
         super().__init__(env)
         if env is not env.unwrapped or not hasattr(env, "physical_state"):
             raise ValueError("ShieldWrapper must wrap a ca_env SwarmEnv directly; put other wrappers outside it")
         self.law = law
-        self.shield = Shield.for_config(law, env.config, **options)
+        self.shield = Shield.for_config(law, env.config, compensate=compensate, **options)
 
     def reset(self, seed: int | None = None, options: dict | None = None):
         observations, infos = self.env.reset(seed=seed, options=options)

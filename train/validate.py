@@ -64,6 +64,38 @@ PAPER_TABLE_I = {  # ms per vehicle, Matlab, one core of a 2.16 GHz Core Duo (do
 BENCH_SIZES = (2, 8, 32, 64, 100, 200, 1000)
 
 
+#: ``--conditions starmac``: the STARMAC testbed's link (paper Sec. VI: 10 Hz broadcasts) with
+#: a latency, loss and GPS-like errors (issue 11).
+CONDITION_PRESETS = {
+    "starmac": {"broadcast_period": 0.1, "latency": 0.05, "packet_loss": 0.1, "position_noise": 0.1,
+                "velocity_noise": 0.1},
+}
+
+
+def checked_conditions(conditions: Any) -> dict[str, Any]:
+    """``conditions`` (a preset name of :data:`CONDITION_PRESETS` or a dict of EnvConfig condition fields) as a dict.
+
+    Raises:
+        ValueError: an unknown preset or a key that is not a condition field (``broadcast_period``,
+            ``latency``, ``packet_loss``, ``position_noise``, ``velocity_noise``, ``non_cooperative``,
+            ``v_max``).
+    """
+    from ca_env.config import CONDITION_FIELDS
+
+    if conditions is None:
+        return {}
+    if isinstance(conditions, str):
+        if conditions not in CONDITION_PRESETS:
+            raise ValueError(f"unknown conditions preset {conditions!r}; choose one of {sorted(CONDITION_PRESETS)} "
+                             "or give a JSON object of EnvConfig condition fields")
+        return dict(CONDITION_PRESETS[conditions])
+    allowed = set(CONDITION_FIELDS) | {"non_cooperative", "v_max"}
+    unknown = sorted(set(conditions) - allowed)
+    if unknown:
+        raise ValueError(f"conditions: unknown field(s) {unknown}; accepted: {sorted(allowed)}")
+    return dict(conditions)
+
+
 def settings(quick: bool, seed: int, jobs: int, t_sim: float | None = None, t_sim_fine: float | None = None) -> dict[str, Any]:
     """Every size the suite uses, for ``quick`` or full mode."""
     if quick:
@@ -76,7 +108,8 @@ def settings(quick: bool, seed: int, jobs: int, t_sim: float | None = None, t_si
         s["t_sim"] = float(t_sim)
     if t_sim_fine is not None:
         s["t_sim_fine"] = float(t_sim_fine)
-    s.update(quick=quick, seed=seed, jobs=jobs, laws=list(LAWS), nominals=list(NOMINALS), mc_dt=0.05, d_min=2.0, a_max=1.7)
+    s.update(quick=quick, seed=seed, jobs=jobs, laws=list(LAWS), nominals=list(NOMINALS), mc_dt=0.05, d_min=2.0, a_max=1.7,
+             conditions={}, compensate=True)
     return s
 
 
@@ -226,6 +259,7 @@ def table_plan(s: dict[str, Any]) -> list[dict[str, Any]]:
                         "key": row_key(law, row, dt, nominal), "law": law, "row": row, "scenario": scenario, "n_agents": n,
                         "dt": dt, "nominal": nominal, "t_sim": t_sim, "max_steps": int(round(t_sim / dt)),
                         "status": "n/a" if law == "two-vehicle" and n != 2 else "todo",
+                        "conditions": dict(s.get("conditions") or {}), "compensate": bool(s.get("compensate", True)),
                     })
     return plan
 
@@ -242,10 +276,13 @@ def run_cell(cell: dict[str, Any], seed: int) -> dict[str, Any]:
     from train.rollout import rollout
 
     # start_check "off": every start is run and its certified flag reported in the row.
+    # The conditions (communication, sensing, non-cooperative vehicles) of the whole run, if any.
     config = EnvConfig(scenario=cell["scenario"], n_agents=cell["n_agents"], dt=cell["dt"], max_steps=cell["max_steps"],
-                       start_check="off")
+                       start_check="off", **cell.get("conditions", {}))
     start = time.perf_counter()
-    result = rollout(config, make_policy(cell["nominal"], config, seed=seed), [seed], law=cell["law"])
+    shield_options = {} if cell["law"] == "none" else {"compensate": cell.get("compensate", True)}
+    result = rollout(config, make_policy(cell["nominal"], config, seed=seed), [seed], law=cell["law"],
+                     shield_options=shield_options)
     m = result.metrics
     keys = ("violations", "min_separation", "intervention_rate", "mean_correction", "goals_reached", "deadlocked",
             "mean_time_to_goal", "agent_steps", "certified_start")
@@ -298,7 +335,8 @@ def _write_json(path: Path, data: dict[str, Any]) -> None:
 
 def run_suite(out: Path, quick: bool, jobs: int, seed: int, sections: Sequence[int] = (1, 2, 3, 4),
               rows: Sequence[str] | None = None, laws: Sequence[str] | None = None, dts: Sequence[float] | None = None,
-              t_sim: float | None = None, t_sim_fine: float | None = None, progress: bool = True) -> dict[str, Any]:
+              t_sim: float | None = None, t_sim_fine: float | None = None, progress: bool = True,
+              conditions: Any = None, compensate: bool = True, seeds: int = 1) -> dict[str, Any]:
     from tqdm.auto import tqdm
 
     out.mkdir(parents=True, exist_ok=True)
@@ -311,6 +349,9 @@ def run_suite(out: Path, quick: bool, jobs: int, seed: int, sections: Sequence[i
     if dts:
         s["dts"] = [float(d) for d in dts]
     s["sections"] = list(sections)
+    s["conditions"] = checked_conditions(conditions)
+    s["compensate"] = bool(compensate)
+    s["seeds"] = int(seeds)
     started = time.time()
     data: dict[str, Any] = {
         "meta": {"settings": s, "started": time.strftime("%Y-%m-%d %H:%M:%S %Z", time.localtime(started)),
@@ -335,7 +376,9 @@ def run_suite(out: Path, quick: bool, jobs: int, seed: int, sections: Sequence[i
         plan = table_plan(s)
         data["table"]["plan"] = plan
         cells = sorted((c for c in plan if c["status"] == "todo"), key=_cost, reverse=True)
-        tasks += [("cell", c["key"], (c, seed)) for c in cells]
+        # With --seeds K each cell runs seeds seed .. seed + K - 1, each its own row (key "|s<seed>").
+        tasks += [("cell", c["key"] if k == 0 else f"{c['key']}|s{seed + k}", (c, seed + k))
+                  for c in cells for k in range(s["seeds"])]
     # MC and avoid-set tasks go first: their cost is in between the largest and smallest cells
     bar = tqdm(total=len(tasks), desc="ca-validate", unit="row", disable=not progress, file=sys.stderr)
     target = {"avoid": data["avoid_set"], "mc": data["monte_carlo"], "cell": data["table"]["rows"]}
@@ -382,6 +425,12 @@ class ValidateArgs:
     t_sim: float | None = cli.arg(None, type=cli.positive_float, metavar="S", help="simulated time per table row, s")
     t_sim_fine: float | None = cli.arg(None, type=cli.positive_float, metavar="S",
                                        help="simulated time of dt < 0.05 rows, s")
+    conditions: str | None = cli.arg(None, metavar="PRESET|JSON",
+                                     help="communication and sensing conditions of every table row: a preset "
+                                          "(starmac) or a JSON object of EnvConfig condition fields")
+    compensate: bool = cli.arg(True, action=argparse.BooleanOptionalAction,
+                               help="the robust law compensates for the conditions (--no-compensate: for comparison)")
+    seeds: int = cli.arg(1, type=int, metavar="K", help="seeds per table row: seed, seed + 1, ...")
     progress: bool = cli.progress_arg()
 
     def validate(self) -> None:
@@ -392,6 +441,17 @@ class ValidateArgs:
         for dt in self.dts or ():
             cli.check_finite(dt, "--dts", minimum=0.0, min_open=True)
         cli.check_output_dir(self.out, "--out")
+        if self.seeds < 1:
+            raise ValueError(f"argument --seeds: must be >= 1, got {self.seeds}")
+        if self.conditions is not None:
+            text = self.conditions.strip()
+            try:
+                parsed = checked_conditions(cli.json_object(text) if text.startswith("{") else text)
+                from ca_env.config import EnvConfig
+
+                EnvConfig(**parsed)
+            except (ValueError, TypeError, argparse.ArgumentTypeError) as error:
+                raise ValueError(f"argument --conditions: {error}") from None
         if self.report_only or 3 not in self.sections:
             return
         from ca_env.config import EnvConfig
@@ -432,14 +492,11 @@ def failures(data: dict[str, Any]) -> list[str]:
         elif not r.get("pass", True):
             out.append(f"Monte Carlo {key}: FAIL ({r['violations']} violations)")
     rows = data.get("table", {}).get("rows", {})
-    for cell in data.get("table", {}).get("plan", []):
-        r = rows.get(cell["key"])
-        if r is None:
-            continue
+    for key, r in rows.items():  # every seed's row (keys "law|row|dt|nominal" and, past the first seed, "|s<seed>")
         if r.get("status") == "error":
-            out.append(f"table {cell['key']}: error: {r['error']}")
-        elif cell["law"] == "robust" and r.get("violations", 0) > 0:
-            out.append(f"table {cell['key']}: FAIL ({r['violations']} violations)")
+            out.append(f"table {key}: error: {r['error']}")
+        elif key.split("|")[0] == "robust" and r.get("violations", 0) > 0:
+            out.append(f"table {key}: FAIL ({r['violations']} violations)")
     return out
 
 
@@ -481,8 +538,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _report_failures(data)
     try:
         with cli.SignalGuard("ca-validate"):
+            conditions = args.conditions
+            if conditions is not None and conditions.strip().startswith("{"):
+                conditions = cli.json_object(conditions)
             data = run_suite(out, args.quick, args.jobs, args.seed, args.sections, args.rows, args.shield, args.dts,
-                             args.t_sim, args.t_sim_fine, progress=args.progress)
+                             args.t_sim, args.t_sim_fine, progress=args.progress, conditions=conditions,
+                             compensate=args.compensate, seeds=args.seeds)
     except KeyboardInterrupt as error:
         print(f"ca-validate: interrupted; the results so far are in {out / 'validation.json'} "
               f"(rebuild the report with --report-only --out {out})", file=sys.stderr)

@@ -1,0 +1,242 @@
+"""Real-world conditions (issue 11): the broadcast link, the speed limit in the dynamics, received views,
+the compensated robust law and non-cooperative vehicles."""
+
+import numpy as np
+import pytest
+
+import ca_env
+from agents import make_policy
+from ca_env.comms import perfect_view
+from ca_env.config import EnvConfig
+from ca_env.core import SwarmCore
+from ca_env.dynamics import speed_limited
+from ca_env.episode import shielded_step
+from shield import Shield, ShieldWrapper, filter_accelerations
+from shield.robust import compensated_claim, neighbour_sets, robust_law, robust_view_law
+from train.rollout import rollout
+
+STARMAC = dict(broadcast_period=0.1, latency=0.05, packet_loss=0.1, position_noise=0.1, velocity_noise=0.1)
+
+
+# --- config ------------------------------------------------------------------------------------
+
+
+def test_conditions_are_off_by_default_and_validated():
+    config = EnvConfig()
+    assert not config.has_conditions and not config.non_cooperative_mask.any()
+    assert SwarmCore(config).comms is None
+    assert EnvConfig(**STARMAC).has_conditions
+    for bad, name in ((dict(packet_loss=1.5), "packet_loss"), (dict(latency=-0.1), "latency"),
+                      (dict(position_noise=float("nan")), "position_noise"), (dict(non_cooperative=9), "non_cooperative"),
+                      (dict(non_cooperative=[True] * 3), "non_cooperative"), (dict(broadcast_period=True), "broadcast_period")):
+        with pytest.raises(ValueError, match=name):
+            EnvConfig(**bad)
+    mask = EnvConfig(n_agents=3, non_cooperative=(False, True, False)).non_cooperative_mask
+    np.testing.assert_array_equal(mask, [False, True, False])
+    np.testing.assert_array_equal(EnvConfig(n_agents=3, non_cooperative=2).non_cooperative_mask, [True, True, False])
+
+
+def test_turning_conditions_on_does_not_change_the_starts():
+    plain, noisy = SwarmCore(EnvConfig(n_agents=10), 3), SwarmCore(EnvConfig(n_agents=10, **STARMAC), 3)
+    for core in (plain, noisy):
+        core.reset(seeds=[0, 1, 2])
+    for name in ("positions", "velocities", "goals"):
+        np.testing.assert_array_equal(getattr(plain, name), getattr(noisy, name))
+
+
+# --- the link ------------------------------------------------------------------------------------
+
+
+def _run(config, steps, seed=0, copies=1):
+    core = SwarmCore(config, copies)
+    core.reset(seeds=[seed + k for k in range(copies)])
+    rng = np.random.default_rng(5)
+    history = [(core.positions.copy(), core.velocities.copy())]
+    views = [core.received_view()]
+    for _ in range(steps):
+        core.step(rng.uniform(-2.0, 2.0, core.positions.shape))
+        history.append((core.positions.copy(), core.velocities.copy()))
+        views.append(core.received_view())
+    return core, history, views
+
+
+def test_ages_follow_the_period_and_latency():
+    dt = 0.05
+    config = EnvConfig(n_agents=6, dt=dt, broadcast_period=0.2, latency=0.1)
+    _, _, views = _run(config, 40)
+    ages = np.stack([v.ages for v in views[10:]])  # (T, 1, N, N)
+    off = ~np.eye(6, dtype=bool)
+    # Every message is 2 samples old on arrival (latency 0.1 s) and replaced every 4 samples (period 0.2 s).
+    assert ages[..., off].min() == pytest.approx(0.1)
+    assert ages[..., off].max() == pytest.approx(0.1 + 0.2 - dt)
+    np.testing.assert_array_equal(ages[:, :, np.arange(6), np.arange(6)], 0.0)
+
+
+def test_messages_carry_bounded_noise_of_the_stamped_state():
+    config = EnvConfig(n_agents=5, position_noise=0.3, velocity_noise=0.2)
+    _, history, views = _run(config, 20)
+    errors_p, errors_v = [], []
+    for (positions, velocities), view in zip(history, views):
+        errors_p.append(np.linalg.norm(view.positions[0] - positions[0][None], axis=-1))
+        errors_v.append(np.linalg.norm(view.velocities[0] - velocities[0][None], axis=-1))
+    errors_p, errors_v = np.array(errors_p), np.array(errors_v)
+    assert errors_p.max() <= 0.3 and errors_v.max() <= 0.2
+    assert errors_p.max() > 0.2 and errors_v.max() > 0.1  # the errors are drawn, not zero
+    np.testing.assert_array_equal(errors_p[:, np.arange(5), np.arange(5)], 0.0)  # own state exact
+
+
+def test_total_loss_leaves_the_start_message_and_the_link_is_reproducible():
+    config = EnvConfig(n_agents=4, packet_loss=1.0)
+    core, history, views = _run(config, 12)
+    off = ~np.eye(4, dtype=bool)
+    np.testing.assert_allclose(views[-1].ages[0][off], 12 * config.dt)
+    np.testing.assert_array_equal(views[-1].positions[0][off], np.broadcast_to(history[0][0][0][None], (4, 4, 2))[off])
+    config = EnvConfig(n_agents=4, **STARMAC)
+    a, b = _run(config, 15, seed=3)[2], _run(config, 15, seed=3)[2]
+    c = _run(config, 15, seed=4)[2]
+    np.testing.assert_array_equal(a[-1].positions, b[-1].positions)
+    assert not np.array_equal(a[-1].positions, c[-1].positions)
+
+
+def test_the_neighbour_sets_contain_the_true_states():
+    """The lemma the compensated law's claim rests on, on the simulated link."""
+    config = EnvConfig(n_agents=6, **{**STARMAC, "packet_loss": 0.4})
+    core, history, views = _run(config, 60)
+    for (positions, velocities), view in zip(history, views):
+        centres, _, r_p, r_v = neighbour_sets(view.positions, view.velocities, view.ages, position_noise=0.1,
+                                              velocity_noise=0.1, a_max=core.a_max[:, None, :])
+        assert np.all(np.linalg.norm(centres - positions[:, None], axis=-1) <= r_p + 1e-12)
+        assert np.all(np.linalg.norm(view.velocities - velocities[:, None], axis=-1) <= r_v + 1e-12)
+
+
+def test_env_received_view_accessor():
+    env = ca_env.parallel_env(n_agents=4, **STARMAC)
+    env.reset(seed=0)
+    view = env.received_view("quad_1")
+    state = env.physical_state()
+    assert view.positions.shape == (4, 2) and view.ages.shape == (4,)
+    np.testing.assert_array_equal(view.positions[1], state.positions[1])
+    assert view.position_noise == 0.1 and env.received_view().positions.shape == (4, 4, 2)
+    with pytest.raises(ValueError, match="unknown agent"):
+        env.received_view("quad_9")
+
+
+# --- the speed limit ----------------------------------------------------------------------------
+
+
+def test_speed_limited_by_hand():
+    a = speed_limited(np.array([1.0, 0.0]), np.array([1.7, 0.0]), 1.2, 1.7, 0.5)
+    np.testing.assert_allclose(a, [0.4, 0.0])  # (1.2 - 1) / 0.5
+    untouched = np.array([0.3, -0.2])
+    assert speed_limited(np.array([0.0, 1.0]), untouched, 5.0, 1.7, 0.1) is untouched
+    assert speed_limited(np.ones(2), untouched, None, 1.7, 0.1) is untouched
+    # above the limit (a start): the speed does not grow
+    v = np.array([3.0, 0.0])
+    out = speed_limited(v, np.array([0.0, 1.7]), 1.0, 1.7, 0.1)
+    assert np.linalg.norm(v + 0.1 * out) <= 3.0 and np.linalg.norm(out) <= 1.7 + 1e-12
+
+
+def test_no_vehicle_exceeds_v_max_and_the_robust_shield_stays_safe():
+    for scenario in ("antipodal", "random"):
+        config = EnvConfig(scenario=scenario, n_agents=8, v_max=1.0, max_steps=500)
+        core = SwarmCore(config, 2)
+        core.reset(seeds=[0, 1])
+        shield = Shield.for_config("robust", config)
+        assert shield.options["v_max"] == 1.0
+        policy = make_policy("goal", config, seed=0)
+        observations, violations, top = core.observe(), 0, 0.0
+        for _ in range(config.max_steps):
+            transition = shielded_step(core, policy.act_array(observations), shield)
+            observations = transition.output.observations
+            violations += int(transition.output.violating_pairs.sum())
+            top = max(top, float(np.linalg.norm(core.velocities, axis=-1).max()))
+            # what the shield certified is what flew: the limit left it unchanged (up to the a_max
+            # projection's rounding, which the core applied before this issue too)
+            np.testing.assert_allclose(transition.output.accelerations, transition.applied, rtol=0, atol=1e-12)
+        assert violations == 0 and top <= 1.0 + 1e-9 and top > 0.99
+
+
+# --- received views and compensation ------------------------------------------------------------
+
+
+def test_the_view_law_on_perfect_views_is_the_robust_law():
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        positions = rng.uniform(-6.0, 6.0, (2, 7, 2))
+        velocities = rng.uniform(-2.0, 2.0, (2, 7, 2))
+        nominal = rng.uniform(-2.0, 2.0, (2, 7, 2))
+        a_max = np.full((2, 7), 1.7)
+        base = robust_law(positions, velocities, nominal, d_min=2.0, a_max=a_max, dt=0.05)
+        view = perfect_view(positions, velocities)
+        for compensate in (True, False):
+            out = robust_view_law(view.positions, view.velocities, view.ages, nominal, d_min=2.0, a_max=a_max, dt=0.05,
+                                  compensate=compensate)
+            np.testing.assert_array_equal(out.accelerations, base.accelerations)
+            np.testing.assert_array_equal(out.active, base.active)
+            np.testing.assert_array_equal(out.threats, base.threats)
+
+
+def test_other_laws_run_on_views_row_by_row():
+    config = EnvConfig(n_agents=5, **STARMAC)
+    core = SwarmCore(config, 2)
+    core.reset(seeds=[0, 1])
+    view = core.received_view()
+    nominal = np.ones((2, 5, 2))
+    out = Shield.for_config("many-vehicle", config).filter_view(view, nominal, core.a_max)
+    for b in range(2):
+        for i in range(5):
+            row = filter_accelerations(view.positions[b, i], view.velocities[b, i], nominal[b], d_min=2.0,
+                                       a_max=core.a_max[b], dt=config.dt, law="many-vehicle")
+            np.testing.assert_array_equal(out.accelerations[b, i], row.accelerations[i])
+
+
+def test_compensated_claim_names_what_breaks_it():
+    assert compensated_claim(EnvConfig(**STARMAC)) is None
+    assert compensated_claim(EnvConfig()) is None
+    assert "compensate" in compensated_claim(EnvConfig(**STARMAC), compensate=False)
+    assert "non-cooperative" in compensated_claim(EnvConfig(non_cooperative=1))
+    assert "noise" in compensated_claim(EnvConfig(**STARMAC), position_noise=0.05)
+    assert "v_max" in compensated_claim(EnvConfig(v_max=2.0), v_max=3.0)
+
+
+@pytest.mark.parametrize("scenario", ["antipodal", "random"])
+def test_compensated_robust_is_safe_under_starmac_conditions_and_uncompensated_is_not(scenario):
+    config = EnvConfig(scenario=scenario, n_agents=8, max_steps=500, **STARMAC)
+    assert compensated_claim(config) is None
+    seeds = [0, 1, 2]
+    policy = make_policy("goal", config, seed=0)
+    safe = rollout(config, policy, seeds, law="robust")
+    assert safe.metrics["certified_start"] and safe.metrics["violations"] == 0
+    assert safe.metrics["min_separation"] >= config.d_min
+    naive = rollout(config, policy, seeds, law="robust", shield_options={"compensate": False})
+    assert naive.metrics["violations"] > 0
+
+
+def test_wrapper_hands_views_and_compensates_by_default():
+    env = ShieldWrapper(ca_env.parallel_env(scenario="antipodal", n_agents=6, max_steps=200, **STARMAC))
+    assert env.shield.compensate
+    assert not ShieldWrapper(ca_env.parallel_env(**STARMAC), compensate=False).shield.compensate
+    env.reset(seed=0)
+    for _ in range(200):
+        _, _, _, _, infos = env.step({a: np.array([1.0, 0.0]) for a in env.agents})
+        assert all(info["cost"] == 0.0 for info in infos.values())
+
+
+# --- non-cooperative vehicles -------------------------------------------------------------------
+
+
+def test_non_cooperative_vehicles_fly_their_nominal():
+    config = EnvConfig(scenario="antipodal", n_agents=6, max_steps=300, non_cooperative=1, start_check="off")
+    core = SwarmCore(config)
+    core.reset(seeds=[0])
+    shield = Shield.for_config("robust", config)
+    policy = make_policy("goal", config, seed=0)
+    observations, engaged_others = core.observe(), 0
+    for _ in range(config.max_steps):
+        transition = shielded_step(core, policy.act_array(observations), shield)
+        observations = transition.output.observations
+        np.testing.assert_array_equal(transition.applied[:, 0], transition.proposed[:, 0])
+        assert not transition.active[:, 0].any()
+        engaged_others += int(transition.active[:, 1:].sum())
+    assert engaged_others > 0
+    assert compensated_claim(config) is not None
