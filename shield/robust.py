@@ -79,6 +79,53 @@ inside ``d_min`` may lose more distance before it turns.
 With per-vehicle ``a_max`` each vehicle brakes with its own authority and bounds the
 other's uncertainty with the other's authority; nothing is assumed equal.
 
+**Speed limit.** With ``EnvConfig.v_max`` the env applies
+:func:`ca_env.dynamics.speed_limited` to every input (the speed stays within ``v_max``
+during the whole step). The law certifies its candidates and the nominal input as that
+function makes them (``v_max`` option, which :meth:`shield.Shield.for_config` sets from the
+config), so what it certified is what flies. Braking only reduces the speed, so the limit
+never changes it and the fallback stays feasible. A neighbour's worst case (any
+``|a| <= a_max`` for one step, then braking) includes every speed-limited motion, so the
+argument below holds unchanged. Each vehicle must know every other vehicle's ``a_max``
+(for its ``rho`` and, below, its set); ``v_max`` is one value for the whole fleet.
+
+**Received views (issue 11).** With the communication and sensing conditions of
+:mod:`ca_env.comms` vehicle i knows vehicle j only through j's last message received:
+``(p, v)``, of age ``tau``, within ``e_p``, ``e_v`` of j's true state at its stamp. Since then
+j applied some ``|a| <= a_j``, so j's state now lies in the set (:func:`neighbour_sets`)
+``|p_j - (p + v tau)| <= r_p = e_p + e_v tau + a_j tau^2 / 2``, ``|v_j - v| <= r_v = e_v + a_j tau``
+(its speed at most ``v_max``). Over that set, j's corridor and stopping segment lie within
+``blur_j = r_p + r_v (dt + s_j / a_j)`` (Hausdorff) of those drawn from ``(p + v tau, v)``,
+with ``s_j = min(|v| + r_v, v_max)`` the top speed (:func:`set_blur`: the corridor's far end
+``v dt + v |v| / (2 a)`` is Lipschitz with constant ``dt + |v| / a``), and its ``rho`` is at
+most that of speed ``s_j``. The compensated law (:func:`robust_view_law`) runs the rules
+above on vehicle i's view with j's corridor drawn from the extrapolated state, ``rho_j``
+taken at ``s_j``, and every clearance against j (the avoid set, both certificate
+clearances) grown by ``blur_j``; i's own state is exact. A pair recovers only when it is
+outside ``S`` for every state the sets allow (gap ``< d_min - blur_i - blur_j`` in the view),
+so a pair in ``S`` never recovers. The argument "Why it is safe" then carries over word for
+word: i's input is certified against every state of j's set, the true state among them,
+so "the certificate covers whatever the other does" still holds, and braking pairs do not
+depend on what either believes. The claim holds exactly under :func:`compensated_claim`
+(every vehicle runs the compensated law; its noise bounds at least the env's; the env's
+``v_max`` certified) from a :func:`certified_start` of the true states. It needs no bound
+on the age: every vehicle holds a message from every other from the start exchange on,
+and each set is bounded for any finite ``tau``. Loss (and latency) make ``tau`` grow; the
+set grows with ``tau^2``, the neighbour becomes a threat from farther away, fewer inputs
+certify, and the vehicle brakes: safety is kept, progress is not. Because the in-step
+clearance is measured from the vehicle's current position, two vehicles that come to rest
+within ``d_min + blur_i + blur_j`` of each other (in the view) certify no input and stay
+braked: position error costs liveness (measured in docs/conditions.md). Without
+compensation (``compensate=False``) the law takes messages as exact current states and
+makes no claim.
+
+**Non-cooperative vehicles.** A vehicle that does not run the law (``EnvConfig.non_cooperative``)
+breaks the argument's "if both brake" case: a cooperative vehicle that finds no certified
+input brakes, and the other may fly into it. Against a vehicle flying its nominal course
+the certificate still covers one step of anything followed by braking, not a vehicle that
+keeps going, so nothing is guaranteed; against a pursuer with equal or greater authority
+no law can guarantee separation. docs/conditions.md gives the measured figures.
+
 **Outputs.** ``active`` is exactly "the applied input differs from the nominal".
 ``engaged`` marks the vehicles whose input the switching rule chose, including slow
 threatened vehicles kept turning by ``creep_speed`` whose choice may equal the nominal.

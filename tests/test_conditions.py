@@ -240,3 +240,18 @@ def test_non_cooperative_vehicles_fly_their_nominal():
         engaged_others += int(transition.active[:, 1:].sum())
     assert engaged_others > 0
     assert compensated_claim(config) is not None
+
+
+# --- ca-validate --conditions ---------------------------------------------------------------------
+
+
+def test_validate_takes_conditions_by_preset_or_json():
+    from train.validate import ValidateArgs, checked_conditions, settings, table_plan
+
+    assert checked_conditions("starmac") == STARMAC and checked_conditions(None) == {}
+    for bad in ("nope", '{"latency": -1}', '{"dt": 0.1}'):
+        with pytest.raises(ValueError, match="--conditions"):
+            ValidateArgs(out="/tmp/quadswarm-test-validate", conditions=bad).validate()
+    s = {**settings(True, 0, 1), "conditions": checked_conditions("starmac"), "compensate": False}
+    cells = table_plan(s)
+    assert cells and all(c["conditions"] == STARMAC and c["compensate"] is False for c in cells)
