@@ -255,3 +255,22 @@ def test_validate_takes_conditions_by_preset_or_json():
     s = {**settings(True, 0, 1), "conditions": checked_conditions("starmac"), "compensate": False}
     cells = table_plan(s)
     assert cells and all(c["conditions"] == STARMAC and c["compensate"] is False for c in cells)
+
+
+# --- ca-envelope -------------------------------------------------------------------------------------
+
+
+def test_envelope_quick_writes_the_grid_and_refuses_bad_values(tmp_path, capsys):
+    import json
+
+    from train import envelope
+
+    assert envelope.main(["--quick", "--no-progress", "--out", str(tmp_path)]) == 0
+    data = json.loads((tmp_path / "envelope.json").read_text())
+    assert len(data["grid"]) == 2 * 2 * 2 and len(data["loss"]) == 2 * 2
+    assert all(c["violations"] == 0 for c in data["grid"] + data["loss"] if c["compensate"])
+    for name in ("latency_position.png", "packet_loss.png"):
+        assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with pytest.raises(SystemExit) as exit_info:
+        envelope.main(["--packet-losses", "1.5", "--out", str(tmp_path)])
+    assert exit_info.value.code == 2 and "packet_loss" in capsys.readouterr().err

@@ -1,0 +1,186 @@
+"""``ca-envelope``: where the robust law's safety ends under communication and sensing conditions (issue 11).
+
+    ca-envelope --out docs/envelope                       # antipodal 8, GoalSeekers, 60 s, seed 0
+    ca-envelope --quick --out /tmp/e                      # tiny grid (tests)
+
+Over a grid of latency x position error, and over packet loss, with the other conditions
+at the STARMAC-like preset (:data:`train.validate.CONDITION_PRESETS`), the robust law runs
+compensated and uncompensated on the same seeds (:func:`train.rollout.rollout`): violations
+(pair-steps below d_min from the actual positions), minimum separation, goals reached and
+intervention rate. Writes ``envelope.json`` and heat maps ``latency_position.png`` and
+``packet_loss.png`` (each file atomically).
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from train import cli
+
+METRICS = ("violations", "min_separation", "goals_reached", "intervention_rate")
+
+
+def run_cell(scenario: str, n_agents: int, t_sim: float, seeds: Sequence[int], conditions: dict[str, Any],
+             compensate: bool) -> dict[str, Any]:
+    """One grid point: the robust law under ``conditions``, one episode per seed, its summary metrics."""
+    from agents import make_policy
+    from ca_env.config import EnvConfig
+    from train.rollout import rollout
+
+    config = EnvConfig(scenario=scenario, n_agents=n_agents, max_steps=max(1, int(round(t_sim / 0.05))),
+                       start_check="off", **conditions)
+    result = rollout(config, make_policy("goal", config, seed=seeds[0]), list(seeds), law="robust",
+                     shield_options={"compensate": compensate})
+    m = result.metrics
+    return {**{k: m[k] for k in METRICS}, "certified_start": m["certified_start"], "conditions": conditions,
+            "compensate": compensate}
+
+
+def envelope(scenario: str, n_agents: int, t_sim: float, seeds: Sequence[int], latencies: Sequence[float],
+             position_noises: Sequence[float], packet_losses: Sequence[float], progress: bool = False) -> dict[str, Any]:
+    """Every grid point for both settings of ``compensate`` (module docstring)."""
+    from tqdm.auto import tqdm
+
+    from train.validate import CONDITION_PRESETS
+
+    base = dict(CONDITION_PRESETS["starmac"])
+    grid = [("grid", {**base, "latency": float(l), "position_noise": float(e)}) for l in latencies for e in position_noises]
+    loss = [("loss", {**base, "packet_loss": float(p)}) for p in packet_losses]
+    cells = [(kind, conditions, c) for kind, conditions in grid + loss for c in (True, False)]
+    out = {"scenario": scenario, "n_agents": n_agents, "t_sim": t_sim, "seeds": list(seeds), "base": base,
+           "latencies": list(latencies), "position_noises": list(position_noises), "packet_losses": list(packet_losses),
+           "grid": [], "loss": []}
+    for kind, conditions, compensate in tqdm(cells, desc="ca-envelope", disable=not progress, file=sys.stderr):
+        out[kind].append(run_cell(scenario, n_agents, t_sim, seeds, conditions, compensate))
+    return out
+
+
+def _figure_png(draw) -> bytes:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure = draw(plt)
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=110, bbox_inches="tight")
+    plt.close(figure)
+    return buffer.getvalue()
+
+
+def heat_maps(data: dict[str, Any]) -> bytes:
+    """PNG: rows compensated / uncompensated, columns the metrics, over latency x position error."""
+    latencies, errors = data["latencies"], data["position_noises"]
+
+    def draw(plt):
+        figure, axes = plt.subplots(2, len(METRICS), figsize=(4.0 * len(METRICS), 7.0), squeeze=False)
+        for row, compensate in enumerate((True, False)):
+            cells = [c for c in data["grid"] if c["compensate"] is compensate]
+            for col, metric in enumerate(METRICS):
+                values = np.array([c[metric] for c in cells], dtype=float).reshape(len(latencies), len(errors))
+                ax = axes[row, col]
+                image = ax.imshow(values, origin="lower", aspect="auto", cmap="viridis")
+                for (i, j), v in np.ndenumerate(values):
+                    ax.text(j, i, f"{v:.0f}" if metric == "violations" else f"{v:.2f}", ha="center", va="center",
+                            color="w", fontsize=8)
+                ax.set_xticks(range(len(errors)), [f"{e:g}" for e in errors])
+                ax.set_yticks(range(len(latencies)), [f"{l:g}" for l in latencies])
+                ax.set_xlabel("position error bound, m")
+                ax.set_ylabel("latency, s")
+                ax.set_title(f"{metric} ({'compensated' if compensate else 'uncompensated'})", fontsize=9)
+                figure.colorbar(image, ax=ax)
+        figure.suptitle(f"robust law, {data['scenario']} N={data['n_agents']}, {data['t_sim']:g} s, seeds "
+                        f"{data['seeds']}; other conditions {data['base']}", fontsize=9)
+        return figure
+
+    return _figure_png(draw)
+
+
+def loss_plot(data: dict[str, Any]) -> bytes:
+    """PNG: each metric against packet loss, compensated and uncompensated."""
+    losses = data["packet_losses"]
+
+    def draw(plt):
+        figure, axes = plt.subplots(1, len(METRICS), figsize=(4.0 * len(METRICS), 3.4), squeeze=False)
+        for col, metric in enumerate(METRICS):
+            ax = axes[0, col]
+            for compensate in (True, False):
+                values = [c[metric] for c in data["loss"] if c["compensate"] is compensate]
+                ax.plot(losses, values, marker="o", label="compensated" if compensate else "uncompensated")
+            ax.set_xlabel("packet loss")
+            ax.set_title(metric, fontsize=9)
+            ax.legend(fontsize=8)
+        figure.suptitle(f"robust law, {data['scenario']} N={data['n_agents']}, {data['t_sim']:g} s, seeds "
+                        f"{data['seeds']}", fontsize=9)
+        return figure
+
+    return _figure_png(draw)
+
+
+@dataclass
+class EnvelopeArgs:
+    """Arguments of ``ca-envelope``: each field is a flag (:mod:`train.cli`)."""
+
+    out: str = cli.out_arg("docs/envelope", help="output folder for envelope.json and the PNG heat maps")
+    quick: bool = cli.arg(False, action="store_true", help="a 2 x 2 grid, two loss values, 5 s (for tests)")
+    scenario: str = cli.arg("antipodal", help="scenario name (ca_env.SCENARIOS)")
+    n_agents: int = cli.arg(8, type=cli.positive_int, metavar="N", help="swarm size")
+    seed: int = cli.seed_arg(0)
+    seeds: int = cli.seeds_arg(1)
+    t_sim: float = cli.arg(60.0, type=cli.positive_float, metavar="S", help="simulated time per episode, s (dt 0.05)")
+    latencies: list[float] = cli.list_arg([0.0, 0.05, 0.1, 0.2], item=float, minimum=0.0, metavar="S",
+                                          help="comma-separated latencies of the grid, s")
+    position_noises: list[float] = cli.list_arg([0.0, 0.05, 0.1, 0.2], item=float, minimum=0.0, metavar="M",
+                                                help="comma-separated position error bounds of the grid, m")
+    packet_losses: list[float] = cli.list_arg([0.0, 0.1, 0.3, 0.5, 0.9], item=float, minimum=0.0, metavar="P",
+                                              help="comma-separated packet-loss probabilities")
+    progress: bool = cli.progress_arg()
+
+    def validate(self) -> None:
+        """``ValueError`` naming the flag: a bad --out, scenario, N or condition value."""
+        from ca_env.config import EnvConfig
+
+        cli.check_output_dir(self.out, "--out")
+        try:
+            EnvConfig(scenario=self.scenario, n_agents=self.n_agents)
+        except ValueError as error:
+            raise ValueError(f"argument --scenario/--n-agents: {error}") from None
+        for flag, name, values in (("--latencies", "latency", self.latencies),
+                                   ("--position-noises", "position_noise", self.position_noises),
+                                   ("--packet-losses", "packet_loss", self.packet_losses)):
+            for value in values:
+                try:
+                    EnvConfig(**{name: value})
+                except ValueError as error:
+                    raise ValueError(f"argument {flag}: {error}") from None
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Console script ``ca-envelope``. Exit codes: 0 done, 2 bad arguments."""
+    parser = cli.build_parser(EnvelopeArgs, prog="ca-envelope", description=__doc__,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    args = cli.parse_into(parser, EnvelopeArgs, argv)
+    if args.quick:
+        args.latencies, args.position_noises, args.packet_losses, args.t_sim = [0.0, 0.1], [0.0, 0.1], [0.0, 0.5], 5.0
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    data = envelope(args.scenario, args.n_agents, args.t_sim, cli.seed_list(args.seed, args.seeds), args.latencies,
+                    args.position_noises, args.packet_losses, progress=args.progress)
+    data["command"] = "ca-envelope " + " ".join(sys.argv[1:] if argv is None else argv)
+    cli.atomic_write_text(out / "envelope.json", json.dumps(data, indent=1, default=float))
+    cli.atomic_write_bytes(out / "latency_position.png", heat_maps(data))
+    cli.atomic_write_bytes(out / "packet_loss.png", loss_plot(data))
+    print(f"wrote {out / 'envelope.json'}, {out / 'latency_position.png'} and {out / 'packet_loss.png'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
