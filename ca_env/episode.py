@@ -26,6 +26,9 @@ Metric definitions (all counted from the vehicles' actual sampled positions):
   penalty), averaged over agents and episodes.
 * ``intervention_rate``: share of agent-steps in which the shield overrode the policy.
 * ``mean_correction``: mean ``|applied - proposed|`` over all agent-steps (m/s^2).
+* ``counters`` (only for a shield law that keeps failure counters, such as ``orca`` or
+  ``cbf``): ``{name: count}``, the law's per-vehicle-step counters summed over the
+  episode (``shield.ShieldResult.counters``).
 * ``deadlocked``: vehicles that did not reach their goal and whose position moved less
   than ``deadlock_distance`` over the last ``deadlock_window`` seconds of the episode
   (only counted in episodes at least that long): stuck, not merely slow.
@@ -60,6 +63,7 @@ class Transition:
         correction: ``(B, N)`` ``|applied - proposed|``, m/s^2.
         regions: the avoid regions the shield tested (``select(copy) -> (outlines, pairs)``),
             or None.
+        counters: the shield law's failure counters of this step, ``{name: (B, N) int}``, or None.
     """
 
     output: StepOutput
@@ -69,6 +73,7 @@ class Transition:
     threats: np.ndarray
     correction: np.ndarray
     regions: Any = None
+    counters: Any = None
 
     def shield_info(self, b: int, i: int) -> dict[str, Any]:
         """The per-agent shield report of copy ``b``, vehicle ``i`` (the ``info["shield"]`` schema)."""
@@ -102,7 +107,7 @@ def shielded_step(core: SwarmCore, actions: np.ndarray, shield: Callable | None 
     output = core.step(result.accelerations)
     return Transition(output, result.nominal, result.accelerations, np.asarray(result.active, dtype=bool),
                       np.asarray(result.threats), np.asarray(result.correction, dtype=float),
-                      getattr(result, "regions", None))
+                      getattr(result, "regions", None), getattr(result, "counters", None))
 
 
 def check_starts(core: SwarmCore, shield: Callable | None, index: Sequence[int] | None = None) -> np.ndarray | None:
@@ -157,7 +162,7 @@ def check_starts(core: SwarmCore, shield: Callable | None, index: Sequence[int] 
 def episode_metrics(
     *, steps: np.ndarray, returns: np.ndarray, violations: np.ndarray, min_separation: np.ndarray,
     arrival_step: np.ndarray, active_steps: np.ndarray, correction_sum: np.ndarray, deadlocked: np.ndarray,
-    dt: float,
+    dt: float, counters: dict[str, np.ndarray] | None = None,
 ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """Every episode metric (module docstring), per episode and over all of them.
 
@@ -171,6 +176,8 @@ def episode_metrics(
         correction_sum: ``(E, N)`` summed correction, m/s^2.
         deadlocked: ``(E, N)`` bool.
         dt: control period, s.
+        counters: ``{name: (E,) int}`` the shield law's failure counters summed per episode,
+            or None (then no ``counters`` key is written).
 
     Returns:
         ``(episodes, summary)``: one dict per episode (``steps``, ``violations``,
@@ -204,6 +211,9 @@ def episode_metrics(
         }
         for k in range(e)
     ]
+    if counters:
+        for k, episode in enumerate(episodes):
+            episode["counters"] = {name: int(values[k]) for name, values in counters.items()}
     total_agent_steps = max(float(agent_steps.sum()), 1.0)
     summary = {
         "episodes": e,
@@ -220,6 +230,8 @@ def episode_metrics(
         "mean_correction": float(correction_sum.sum() / total_agent_steps),
         "deadlocked": int(deadlocked.sum()),
     }
+    if counters:
+        summary["counters"] = {name: int(np.sum(values)) for name, values in counters.items()}
     return episodes, summary
 
 
@@ -251,6 +263,7 @@ class EpisodeTally:
         self.correction_sum = np.zeros((b, n))
         # Positions of the last `window` + 1 samples of each copy, for the deadlock test.
         self.trail = np.zeros((self.window + 1, b, n, 2))
+        self.counters: dict[str, np.ndarray] = {}  # name -> (B,) per-copy sums, made at a law's first count
         self._everyone = np.ones(b, dtype=bool)  # the default mask of add(): every copy counts
         self.start(np.arange(b))
 
@@ -266,6 +279,8 @@ class EpisodeTally:
         self.arrival_step[index] = np.where(core.reached[index], 0, -1)
         self.active_steps[index] = 0
         self.correction_sum[index] = 0.0
+        for values in self.counters.values():
+            values[index] = 0
         self.trail[0, index] = core.positions[index]
 
     def add(self, transition: Transition, rewards: np.ndarray, alive: np.ndarray | None = None) -> None:
@@ -279,6 +294,10 @@ class EpisodeTally:
         self.violations += alive * output.violating_pairs
         self.active_steps += live & transition.active
         self.correction_sum += live * transition.correction
+        for name, values in (transition.counters or {}).items():
+            if name not in self.counters:
+                self.counters[name] = np.zeros(len(alive), dtype=np.int64)
+            self.counters[name] += alive * np.asarray(values).reshape(len(alive), -1).sum(axis=-1)
         self.arrival_step = np.where((self.arrival_step < 0) & output.reached & live, self.steps[:, None],
                                      self.arrival_step)
         self.min_separation = np.where(alive, np.minimum(self.min_separation, output.min_separation.min(axis=-1)),
@@ -300,7 +319,7 @@ class EpisodeTally:
             steps=steps, returns=self.returns[index], violations=self.violations[index],
             min_separation=self.min_separation[index], arrival_step=self.arrival_step[index],
             active_steps=self.active_steps[index], correction_sum=self.correction_sum[index], deadlocked=deadlocked,
-            dt=self.dt,
+            dt=self.dt, counters={name: values[index] for name, values in self.counters.items()} or None,
         )
 
 

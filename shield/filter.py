@@ -36,7 +36,16 @@ LAWS: dict[str, str] = {
     "two-vehicle": "shield.two_vehicle:two_vehicle_law",
     "many-vehicle": "shield.many_vehicle:many_vehicle_law",
     "robust": "shield.robust:robust_law",
+    "cbf": "shield.cbf:cbf_law",
+    "orca": "shield.orca:orca_law",
 }
+
+#: Laws defined for one swarm size only: name -> N (the others take any N >= 1).
+LAW_N_AGENTS: dict[str, int] = {"two-vehicle": 2}
+
+#: Laws that need an optional library: name -> (module, extra). The law imports it when it
+#: runs and names the extra in its ``ImportError`` (``pip install "quadswarm-shield[peers]"``).
+LAW_REQUIRES: dict[str, tuple[str, str]] = {"orca": ("pyrvo", "peers")}
 
 #: Laws whose safety claim holds from a certified start: name -> ``"module:function"`` of
 #: the condition, ``f(positions, velocities, *, d_min, a_max, dt) -> (..., N, N) bool``.
@@ -68,6 +77,19 @@ LAW_OPTIONS: dict[str, dict[str, Any]] = {
         "yield_turn": _FINITE,
         "creep_speed": Range(0.0, math.inf, low_open=False, high_open=True, unit="m/s"),
         "recover_speed": Range(0.0, math.inf, low_open=True, high_open=True, unit="m/s"),
+    },
+    "cbf": {
+        "gamma": Range(0.0, 1e6, low_open=True, high_open=False, unit="1/(m^2 s)"),
+        "margin": Range(0.0, 1e6, low_open=False, high_open=False, unit="m"),
+        "sides": Range(3, 1024, low_open=False, high_open=False, integer=True),
+        "max_neighbors": Range(1, 1000, low_open=False, high_open=False, integer=True),
+        "solver": OneOf(("exact", "osqp")),  # shield.cbf.SOLVERS
+    },
+    "orca": {
+        "margin": Range(0.0, 1e6, low_open=False, high_open=False, unit="m"),
+        "time_horizon": Range(0.0, 1e4, low_open=True, high_open=False, unit="s"),
+        "neighbor_dist": Range(0.0, 1e9, low_open=False, high_open=False, unit="m"),
+        "max_neighbors": Range(0, 1000, low_open=False, high_open=False, integer=True),
     },
 }
 _D_MIN = Range(D_MIN_RANGE[0], D_MIN_RANGE[1], low_open=True, high_open=False, unit="m")
@@ -165,7 +187,9 @@ def filter_accelerations(
         a_max: scalar or ``(..., N)`` acceleration bound, m/s^2.
         dt: control period, s.
         law: a name of :data:`LAWS`: ``"none"``, ``"two-vehicle"`` (N = 2 only),
-            ``"many-vehicle"`` or ``"robust"``.
+            ``"many-vehicle"``, ``"robust"``, or the peer filters ``"cbf"`` (safety barrier
+            certificates, :mod:`shield.cbf`) and ``"orca"`` (RVO2, :mod:`shield.orca`,
+            extra ``peers``).
         **options: passed to the law (e.g. ``alpha_mode`` or ``combination``); the accepted
             ones and their values are :data:`LAW_OPTIONS`.
 

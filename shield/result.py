@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -67,6 +67,10 @@ class ShieldResult:
             whether or not it differs from the nominal (the robust law's right-of-way rule
             for slow threatened vehicles may choose the nominal itself). None for laws
             where that is ``active``.
+        counters: the law's own failure counters for this step, ``{name: (..., N) int}``
+            (for example ``orca_projection_binds``, ``cbf_infeasible``), or None for a law
+            that keeps none; :class:`ca_env.episode.EpisodeTally` sums them into the
+            episode metrics.
     """
 
     accelerations: np.ndarray
@@ -75,6 +79,7 @@ class ShieldResult:
     nominal: np.ndarray
     regions: Any = None
     engaged: np.ndarray | None = None
+    counters: Mapping[str, np.ndarray] | None = None
 
     @property
     def correction(self) -> np.ndarray:

@@ -1,0 +1,283 @@
+"""Peer law ``cbf``: decentralized safety barrier certificates for double integrators.
+
+After L. Wang, A. D. Ames, M. Egerstedt, "Safety Barrier Certificates for Collisions-Free
+Multirobot Systems", IEEE Transactions on Robotics 33(3), 2017. (The equation numbers of
+that paper could not be checked here, so the formulas below are cited by their role and
+derived in full instead.)
+
+**Barrier.** For a pair ``(i, j)`` with ``dp = p_i - p_j``, ``dv = v_i - v_j`` and
+``d = |dp|``, the pairwise safety barrier of double integrators with acceleration
+authority ``alpha_i + alpha_j`` (the paper's pairwise barrier, Sec. III) is
+
+    h_ij = sqrt(2 (alpha_i + alpha_j) (d - D_s)) + dp . dv / d,
+
+which with ``alpha_i = alpha_j = a`` is ``sqrt(4 a (d - D_s)) + dp . dv / d``
+(:func:`barrier`): ``h_ij >= 0`` says the pair can still stop its approach before it
+comes within ``D_s`` by braking along ``dp`` at full authority.
+
+**Certificate.** The paper's constraint ``dh/dt >= -gamma h^3`` (its class-K function is
+``gamma h^3``) is linear in the accelerations, since ``dh/dt`` is affine in
+``da = a_i - a_j``:
+
+    -dp . da <= b_ij = gamma h^3 d + |dv|^2 - (dp . dv)^2 / d^2
+                       + (alpha_i + alpha_j) (dp . dv) / sqrt(2 (alpha_i + alpha_j) (d - D_s))
+
+(:func:`barrier_constraint`; differentiate ``h`` with ``d' = dp . dv / d``).
+
+**Decentralized split.** As in the paper's decentralized certificates, each vehicle takes
+half of the pair's budget: ``-dp . a_i <= b_ij / 2`` for ``i`` and ``dp . a_j <= b_ij / 2``
+for ``j``; both met give the pair's constraint. Each vehicle then solves its own QP
+``min |a_i - a_nom_i|^2`` under its barrier constraints and a ``sides``-gon inscribed in
+its disk ``|a_i| <= a_max_i`` (the l2 bound made linear, an inner bound so that every
+feasible point is within the real bound).
+
+Adaptations to our model, each ours, not the paper's:
+
+* **l2 acceleration bound.** The paper bounds accelerations per axis; our vehicles have
+  ``|a| <= a_max`` in the l2 norm, so the braking authority along ``dp`` is ``a_max`` and
+  the barrier uses ``alpha = a_max``; the QP's bound is the inscribed polygon.
+* **Heterogeneous a_max.** Both vehicles of a pair use the pair's smaller ``a_max`` in
+  the barrier (``alpha_i = alpha_j = min(a_i, a_j)``, so ``h = sqrt(4 min(a_i, a_j)
+  (d - D_s)) + ...``), and the budget is split half to each: conservative for the more
+  agile one.
+* **D_s = d_min + margin**: the margin (default 0.1 m) absorbs the sampled-data loop; the
+  certificate is a continuous-time condition that we enforce only at the samples, with
+  the acceleration held for ``dt``.
+* **Neighbours**: each vehicle takes the constraints of its ``max_neighbors`` nearest
+  neighbours (ties by index), whatever their distance; a far pair's constraint is slack.
+* **Nominal kept when certified.** A nominal acceleration (projected onto the disk) that
+  meets all barrier constraints is applied as it is, even where it lies outside the
+  inscribed polygon: the QP's optimum under the real disk bound is then the nominal itself.
+* **Inside D_s** (``d <= D_s``) the square root is 0: a closing pair's constraint becomes
+  unsatisfiable (the QP is infeasible), a separating pair's is dropped.
+* **Infeasible QP.** We could not check what the paper does when a vehicle's QP is
+  infeasible; the vehicle brakes at full authority
+  (:func:`ca_env.dynamics.braking_acceleration`), counted as ``cbf_infeasible``.
+
+``threats`` counts the vehicle's barrier constraints that its nominal acceleration
+violates. ``active`` is exactly "the applied acceleration differs from the projected
+nominal".
+
+**Solver.** ``solver="exact"`` (default) solves every QP exactly, vectorized: the
+minimiser of a distance over a polygon is the point itself, its projection onto one
+constraint line, or a vertex of two, so the nearest feasible one of those candidates
+is the optimum (:func:`solve_small_qp`; the tests check it against OSQP).
+``solver="osqp"`` solves each vehicle's QP with OSQP (extra ``peers``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ca_env.dynamics import braking_acceleration, nearest_neighbors, pairwise_distances, project_to_disk
+from shield.result import CapsuleRegions, ShieldResult
+
+SOLVERS = ("exact", "osqp")
+EXTRA = "peers"
+_NO_REGIONS = CapsuleRegions.empty()
+_TINY = 1e-12  # floor of distances and square roots, m (and m/s)
+
+
+def barrier(dp: np.ndarray, dv: np.ndarray, a_pair, d_s: float) -> np.ndarray:
+    """The pairwise safety barrier ``h = sqrt(4 a (d - D_s)) + dp . dv / d`` (module docstring).
+
+    Args:
+        dp, dv: ``(..., 2)`` relative position ``p_i - p_j`` (m) and velocity (m/s).
+        a_pair: ``(...)`` the pair's braking authority ``a`` (each vehicle's), m/s^2.
+        d_s: safety distance ``D_s``, m.
+
+    Returns:
+        ``(...)`` h, m/s (the square root is 0 inside ``D_s``).
+    """
+    d = np.maximum(np.linalg.norm(dp, axis=-1), _TINY)
+    return np.sqrt(4.0 * a_pair * np.maximum(d - d_s, 0.0)) + np.sum(dp * dv, axis=-1) / d
+
+
+def barrier_constraint(dp: np.ndarray, dv: np.ndarray, a_pair, d_s: float, gamma: float):
+    """The certificate ``dh/dt >= -gamma h^3`` as ``-dp . (a_i - a_j) <= b`` (module docstring).
+
+    Args:
+        dp, dv: ``(..., 2)`` ``p_i - p_j``, ``v_i - v_j``.
+        a_pair: ``(...)`` m/s^2; the barrier's ``alpha_i + alpha_j = 2 a_pair``.
+        d_s: m.
+        gamma: 1/(m^2 s).
+
+    Returns:
+        ``(b, h)``, each ``(...)``: ``b`` in m^2/s^2 (``-inf`` for a pair closing inside
+        ``D_s``, ``+inf`` for one separating there).
+    """
+    d = np.maximum(np.linalg.norm(dp, axis=-1), _TINY)
+    closing = np.sum(dp * dv, axis=-1)
+    total = 2.0 * a_pair
+    root = np.sqrt(2.0 * total * np.maximum(d - d_s, 0.0))
+    h = root + closing / d
+    inside = root <= _TINY
+    with np.errstate(divide="ignore", invalid="ignore"):
+        brake_term = np.where(inside, np.sign(closing) * np.inf, total * closing / np.where(inside, 1.0, root))
+    b = gamma * h**3 * d + np.sum(dv * dv, axis=-1) - (closing / d) ** 2 + brake_term
+    b = np.where(inside & (closing == 0.0), gamma * h**3 * d + np.sum(dv * dv, axis=-1), b)
+    return b, h
+
+
+def polygon(a_max: np.ndarray, sides: int) -> tuple[np.ndarray, np.ndarray]:
+    """The ``sides``-gon inscribed in ``|a| <= a_max`` as ``G a <= h``.
+
+    Returns:
+        ``((sides, 2) unit normals, (..., sides) bounds a_max cos(pi / sides))``.
+    """
+    angles = (2.0 * np.arange(sides) + 1.0) * np.pi / sides
+    normals = np.stack([np.cos(angles), np.sin(angles)], axis=-1)
+    return normals, np.asarray(a_max, dtype=float)[..., None] * np.cos(np.pi / sides) * np.ones(sides)
+
+
+def solve_small_qp(G: np.ndarray, h: np.ndarray, x0: np.ndarray, tol: float = 1e-9):
+    """Exactly solve ``min |x - x0|^2`` s.t. ``G x <= h`` in the plane, for a batch.
+
+    The minimiser is ``x0`` (if feasible), its projection onto one constraint line, or the
+    intersection of two: the feasible candidate nearest ``x0`` is the optimum.
+
+    Args:
+        G: ``(..., M, 2)`` constraint normals (any length; zero rows allowed).
+        h: ``(..., M)`` bounds (``inf`` rows are inactive).
+        x0: ``(..., 2)``.
+        tol: feasibility slack, relative to ``1 + |h|``.
+
+    Returns:
+        ``(x (..., 2), feasible (...) bool)``; ``x`` is ``x0`` where infeasible.
+    """
+    m = G.shape[-2]
+    finite_h = np.where(np.isfinite(h), h, 0.0)
+    norm2 = np.sum(G * G, axis=-1)
+    usable = (norm2 > 0.0) & np.isfinite(h)
+    excess = np.sum(G * x0[..., None, :], axis=-1) - finite_h
+    scale = np.where(usable, excess / np.where(usable, norm2, 1.0), 0.0)
+    projections = x0[..., None, :] - scale[..., None] * G  # (..., M, 2)
+    i, j = np.triu_indices(m, k=1)
+    gi, gj = G[..., i, :], G[..., j, :]
+    det = gi[..., 0] * gj[..., 1] - gi[..., 1] * gj[..., 0]
+    hi, hj = finite_h[..., i], finite_h[..., j]
+    ok_pair = usable[..., i] & usable[..., j] & (np.abs(det) > 1e-12 * np.sqrt(norm2[..., i] * norm2[..., j]))
+    safe_det = np.where(ok_pair, det, 1.0)
+    vertices = np.stack([(hi * gj[..., 1] - hj * gi[..., 1]) / safe_det,
+                         (gi[..., 0] * hj - gj[..., 0] * hi) / safe_det], axis=-1)
+    candidates = np.concatenate([x0[..., None, :], projections, vertices], axis=-2)  # (..., 1 + M + P, 2)
+    valid = np.concatenate([np.ones(x0.shape[:-1] + (1,), dtype=bool), usable, ok_pair], axis=-1)
+    slack = tol * (1.0 + np.abs(finite_h))
+    values = np.einsum("...mk,...ck->...cm", G, candidates)
+    feasible = valid & np.all(values <= (h + slack)[..., None, :], axis=-1)  # h = inf: always, -inf: never
+    distance = np.where(feasible, np.sum((candidates - x0[..., None, :]) ** 2, axis=-1), np.inf)
+    best = np.argmin(distance, axis=-1)
+    x = np.take_along_axis(candidates, best[..., None, None], axis=-2)[..., 0, :]
+    found = np.isfinite(np.take_along_axis(distance, best[..., None], axis=-1)[..., 0])
+    return np.where(found[..., None], x, x0), found
+
+
+def _solve_osqp(G: np.ndarray, h: np.ndarray, x0: np.ndarray):
+    """:func:`solve_small_qp` through OSQP, one problem per row of the batch (``(K, M, 2)`` etc.)."""
+    try:
+        import osqp
+        import scipy.sparse as sparse
+    except ImportError as error:
+        raise ImportError(f"shield law 'cbf' with solver='osqp' needs OSQP: pip install \"quadswarm-shield[{EXTRA}]\" "
+                          f"({error})") from error
+    x = x0.copy()
+    found = np.zeros(x0.shape[0], dtype=bool)
+    P = sparse.csc_matrix(np.eye(2))
+    for k in range(x0.shape[0]):
+        keep = np.isfinite(h[k]) & (np.sum(G[k] ** 2, axis=-1) > 0)
+        if np.any(~np.isfinite(h[k]) & (h[k] < 0)):
+            continue  # an unsatisfiable row (-inf)
+        if not keep.any():
+            found[k] = True
+            continue
+        problem = osqp.OSQP()
+        problem.setup(P, -x0[k], sparse.csc_matrix(G[k][keep]), np.full(int(keep.sum()), -np.inf), h[k][keep],
+                      verbose=False, eps_abs=1e-10, eps_rel=1e-10, polish=True, max_iter=20000)
+        result = problem.solve()
+        if result.info.status == "solved":
+            x[k], found[k] = result.x, True
+    return x, found
+
+
+def cbf_law(
+    positions,
+    velocities,
+    nominal_accelerations,
+    *,
+    d_min,
+    a_max,
+    dt,
+    gamma: float = 1.0,
+    margin: float = 0.1,
+    sides: int = 16,
+    max_neighbors: int = 10,
+    solver: str = "exact",
+) -> ShieldResult:
+    """Decentralized safety barrier certificates (module docstring) for any N and batch shape.
+
+    Args:
+        positions, velocities, nominal_accelerations: ``(..., N, 2)`` m, m/s, m/s^2.
+        d_min: minimum separation, m.
+        a_max: ``(..., N)`` m/s^2.
+        dt: control period, s (the law is continuous-time; only the braking fallback uses it).
+        gamma: the class-K coefficient of ``dh/dt >= -gamma h^3``, 1/(m^2 s).
+        margin: ``D_s = d_min + margin``, m.
+        sides: sides of the polygon inscribed in the acceleration disk.
+        max_neighbors: constraints of this many nearest neighbours per vehicle.
+        solver: ``"exact"`` or ``"osqp"``.
+
+    Returns:
+        :class:`ShieldResult` with counter ``cbf_infeasible`` (``(..., N)`` int).
+
+    Raises:
+        ValueError: unknown solver.
+        ImportError: ``solver="osqp"`` without OSQP (the message names the extra).
+    """
+    if solver not in SOLVERS:
+        raise ValueError(f"shield law 'cbf': solver must be one of {SOLVERS}, got {solver!r}")
+    shape = positions.shape
+    n = shape[-2]
+    vehicles = shape[:-1]
+    a_max = np.broadcast_to(np.asarray(a_max, dtype=float), vehicles)
+    nominal = project_to_disk(nominal_accelerations, a_max)
+    applied = nominal.copy()
+    infeasible = np.zeros(vehicles, dtype=bool)
+    threats = np.zeros(vehicles, dtype=np.int64)
+    k = min(int(max_neighbors), n - 1)
+    if k > 0:
+        neighbors = nearest_neighbors(pairwise_distances(positions), k)  # (..., N, k)
+        take = lambda x: np.take_along_axis(x[..., None, :, :], neighbors[..., None], axis=-2)  # noqa: E731
+        dp = positions[..., :, None, :] - take(positions)
+        dv = velocities[..., :, None, :] - take(velocities)
+        a_other = np.take_along_axis(np.broadcast_to(a_max[..., None, :], vehicles + (n,)), neighbors, axis=-1)
+        with np.errstate(over="ignore", invalid="ignore"):
+            b, _ = barrier_constraint(dp, dv, np.minimum(a_max[..., None], a_other), d_min + margin, gamma)
+        d = np.linalg.norm(dp, axis=-1)
+        apart = d > _TINY
+        # Vehicle i's half: n . a_i <= b / (2 d), n = -dp / d the unit vector towards j.
+        normals = np.where(apart[..., None], -dp / np.where(apart, d, 1.0)[..., None], 0.0)
+        bounds = np.where(apart, 0.5 * b / np.where(apart, d, 1.0), -1.0)  # coincident: unsatisfiable
+        bounds = np.where(np.isnan(bounds), -np.inf, bounds)
+        violated = np.sum(normals * nominal[..., None, :], axis=-1) > bounds
+        threats = violated.sum(axis=-1)
+        rows = np.flatnonzero(violated.any(axis=-1).reshape(-1))
+        if rows.size:
+            sides = int(sides)
+            edge_normals, edge_bounds = polygon(a_max.reshape(-1)[rows], sides)
+            G = np.concatenate([normals.reshape(-1, k, 2)[rows], np.broadcast_to(edge_normals, (rows.size, sides, 2))],
+                               axis=-2)
+            h = np.concatenate([bounds.reshape(-1, k)[rows], edge_bounds], axis=-1)
+            x0 = nominal.reshape(-1, 2)[rows]
+            if solver == "exact":
+                with np.errstate(over="ignore", invalid="ignore"):
+                    x, found = solve_small_qp(G, h, x0)
+            else:
+                x, found = _solve_osqp(G, h, x0)
+            flat = applied.reshape(-1, 2)
+            brake = braking_acceleration(velocities.reshape(-1, 2)[rows], a_max.reshape(-1)[rows], dt)
+            flat[rows] = np.where(found[:, None], project_to_disk(x, a_max.reshape(-1)[rows]), brake)
+            applied = flat.reshape(shape)
+            infeasible.reshape(-1)[rows] = ~found
+    active = np.any(applied != nominal, axis=-1)
+    return ShieldResult(applied, active, threats, nominal, _NO_REGIONS,
+                        counters={"cbf_infeasible": infeasible.astype(np.int64)})
