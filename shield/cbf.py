@@ -192,8 +192,8 @@ def _solve_osqp(G: np.ndarray, h: np.ndarray, x0: np.ndarray):
             continue
         problem = osqp.OSQP()
         problem.setup(P, -x0[k], sparse.csc_matrix(G[k][keep]), np.full(int(keep.sum()), -np.inf), h[k][keep],
-                      verbose=False, eps_abs=1e-10, eps_rel=1e-10, polish=True, max_iter=20000)
-        result = problem.solve()
+                      verbose=False, eps_abs=1e-10, eps_rel=1e-10, polishing=True, max_iter=20000)
+        result = problem.solve(raise_error=False)
         if result.info.status == "solved":
             x[k], found[k] = result.x, True
     return x, found

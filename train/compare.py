@@ -50,7 +50,7 @@ import numpy as np
 
 from ca_env.config import EnvConfig
 from train import cli
-from train.train import TRAIN_SCENARIO_PARAMS, TrainArgs
+from train.train import TRAIN_LAWS, TRAIN_SCENARIO_PARAMS, TrainArgs
 
 
 @dataclass(frozen=True)
@@ -78,6 +78,11 @@ CONDITIONS = (
     Condition("shield-aware", "robust", "robust", SHIELD_AWARE_PENALTY),
     Condition("paper-law", "many-vehicle", "many-vehicle"),
 )
+#: Further conditions, run when named in ``--conditions``: one per other law a training can
+#: use (the peer filters ``cbf`` and ``orca``), trained and evaluated under that law.
+EXTRA_CONDITIONS = tuple(Condition(f"{law}-shielded", law, law) for law in TRAIN_LAWS
+                         if law not in {c.train_law for c in CONDITIONS})
+ALL_CONDITIONS = {c.name: c for c in CONDITIONS + EXTRA_CONDITIONS}
 
 
 @dataclass(frozen=True)
@@ -137,7 +142,14 @@ class CompareArgs:
     jobs: int = cli.jobs_arg(2, help="parallel processes")
     force: bool = cli.arg(False, help="retrain every condition, even where --out holds trainings (made with other "
                                       "arguments, or finished)")
+    conditions: list[str] | None = cli.list_arg(None, item=str, what="condition names", choices=list(ALL_CONDITIONS),
+                                                metavar="NAME", help="comma-separated conditions to run (default: "
+                                                + ", ".join(c.name for c in CONDITIONS) + ")")
     progress: bool = cli.progress_arg()
+
+    def selected(self) -> tuple[Condition, ...]:
+        """The conditions this run compares (``--conditions``, or the default five)."""
+        return CONDITIONS if not self.conditions else tuple(ALL_CONDITIONS[name] for name in dict.fromkeys(self.conditions))
 
     def validate(self) -> None:
         """``ValueError`` naming the flag: a bad override, or an ``--out`` that cannot be a results folder."""
@@ -240,7 +252,7 @@ def check_reuse(args: CompareArgs, out: Path) -> None:
 def all_training_args(args: CompareArgs, out: Path) -> list[TrainArgs]:
     """The TrainArgs of every training of the comparison, in job order."""
     settings = args.settings()
-    unique = {c.training_key: c for c in CONDITIONS}
+    unique = {c.training_key: c for c in args.selected()}
     return [training_args(unique[key], seed, settings["timesteps"], out) for key in unique for seed in settings["seeds"]]
 
 
@@ -326,7 +338,7 @@ def train_all(args: CompareArgs, out: Path) -> dict[tuple[str, int], dict[str, A
     """Train each distinct (law, penalty) once per seed; returns ``{(training_key, seed): result}``."""
     check_reuse(args, out)
     settings = args.settings()
-    unique = {c.training_key: c for c in CONDITIONS}
+    unique = {c.training_key: c for c in args.selected()}
     jobs = [(key, seed) for key in unique for seed in settings["seeds"]]
     train_args = [(a, args.force) for a in all_training_args(args, out)]
     results = _run_parallel(_train_one, train_args, args.jobs, args.progress, "training")
@@ -362,7 +374,7 @@ def evaluate_all(args: CompareArgs, out: Path, trained: dict) -> dict[tuple[str,
     """Metrics of every (condition, seed) on every evaluation set."""
     settings = args.settings()
     jobs, keys = [], []
-    for condition in CONDITIONS:
+    for condition in args.selected():
         for seed in settings["seeds"]:
             run = Path(trained[(condition.training_key, seed)]["run_dir"])
             jobs.append((str(run / "model.zip"), condition.eval_law, settings["episodes"], settings["max_steps_scale"],
@@ -399,7 +411,7 @@ def summarise(args: CompareArgs, trained: dict, evaluated: dict, wall_time: floa
         },
         "conditions": {},
     }
-    for c in CONDITIONS:
+    for c in args.selected():
         runs = [trained[(c.training_key, seed)] for seed in seeds]
         summary["conditions"][c.name] = {
             "train_law": c.train_law, "eval_law": c.eval_law, "intervention_penalty": c.intervention_penalty,

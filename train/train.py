@@ -49,10 +49,12 @@ import numpy as np
 
 from ca_env.config import EnvConfig
 from ca_env.scenarios import SCENARIOS
+from shield.filter import LAW_N_AGENTS, LAWS
 from train import cli
 from train.cli import arg
 
-TRAIN_LAWS = ("none", "many-vehicle", "robust")
+#: Laws a training mix of several N can use: every registered law that takes any N.
+TRAIN_LAWS = tuple(law for law in LAWS if law not in LAW_N_AGENTS)
 #: Randomised starts of the training distribution (and of its held-out evaluation).
 TRAIN_SCENARIO_PARAMS = {
     "random": {},
