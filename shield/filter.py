@@ -43,6 +43,10 @@ LAWS: dict[str, str] = {
 #: Laws defined for one swarm size only: name -> N (the others take any N >= 1).
 LAW_N_AGENTS: dict[str, int] = {"two-vehicle": 2}
 
+#: Published methods of others, implemented as laws to compare ours against (the leaderboard,
+#: docs/leaderboard.md); the validation suite runs the project's own laws unless asked.
+PEER_LAWS: tuple[str, ...] = ("cbf", "orca")
+
 #: Laws that need an optional library: name -> (module, extra). The law imports it when it
 #: runs and names the extra in its ``ImportError`` (``pip install "quadswarm-shield[peers]"``).
 LAW_REQUIRES: dict[str, tuple[str, str]] = {"orca": ("pyrvo", "peers")}

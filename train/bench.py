@@ -6,6 +6,8 @@ These are benchmarks that report figures, not tests: nothing here asserts on tim
     ca-bench shield   # ms per step of a law for all N vehicles of the `random` scenario
                       # (replayed states, fastest of --repeats calls; and in the loop)
     ca-bench shield --shield robust,many-vehicle --n-agents 8,32
+    ca-bench laws     # the leaderboard: every law on the validation scenarios, and its
+                      # compute time at N = 8, 32, 200 (docs/leaderboard.md; train/leaderboard.py)
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import json
 import sys
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Sequence
 
 import numpy as np
@@ -25,6 +28,7 @@ from ca_env.core import SwarmCore
 from shield import LAWS
 from shield.filter import filter_accelerations
 from train import cli
+from train.leaderboard import LawsArgs
 
 
 def bench_core(n_agents: int = 8, batch_sizes: Sequence[int] = (1, 64, 1024), seconds: float = 2.0, seed: int = 0) -> list[dict]:
@@ -161,6 +165,7 @@ class ShieldArgs:
 SUBCOMMANDS = {
     "core": (CoreArgs, "agent-steps/s of the batched core"),
     "shield": (ShieldArgs, "ms per step of a shield law on the random scenario"),
+    "laws": (LawsArgs, "the leaderboard: every shield law on the validation scenarios (docs/leaderboard.md)"),
 }
 
 
@@ -177,11 +182,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         with cli.SignalGuard("ca-bench"):
             return _run(args)
     except KeyboardInterrupt as error:
-        print("ca-bench: interrupted; nothing written", file=sys.stderr)
+        kept = f"; the results so far are in {Path(args.out) / 'leaderboard.json'}" if isinstance(args, LawsArgs) else \
+            "; nothing written"
+        print(f"ca-bench: interrupted{kept}", file=sys.stderr)
         return cli.exit_code(cli.interrupt_signum(error))
 
 
 def _run(args) -> int:
+    if isinstance(args, LawsArgs):
+        from train.leaderboard import main as leaderboard
+
+        return leaderboard(args)
     if isinstance(args, CoreArgs):
         rows = bench_core(args.n_agents, args.batch, args.seconds, seed=args.seed)
         print(f"{'N':>5} {'B':>6} {'agent-steps/s':>15}")

@@ -32,6 +32,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from shield import LAWS
+from shield.filter import LAW_N_AGENTS, PEER_LAWS
 from train import cli
 
 NOMINALS = ("goal", "pursuer")
@@ -76,7 +77,7 @@ def settings(quick: bool, seed: int, jobs: int, t_sim: float | None = None, t_si
         s["t_sim"] = float(t_sim)
     if t_sim_fine is not None:
         s["t_sim_fine"] = float(t_sim_fine)
-    s.update(quick=quick, seed=seed, jobs=jobs, laws=list(LAWS), nominals=list(NOMINALS), mc_dt=0.05, d_min=2.0, a_max=1.7)
+    s.update(quick=quick, seed=seed, jobs=jobs, laws=[law for law in LAWS if law not in PEER_LAWS], nominals=list(NOMINALS), mc_dt=0.05, d_min=2.0, a_max=1.7)
     return s
 
 
@@ -225,7 +226,7 @@ def table_plan(s: dict[str, Any]) -> list[dict[str, Any]]:
                     plan.append({
                         "key": row_key(law, row, dt, nominal), "law": law, "row": row, "scenario": scenario, "n_agents": n,
                         "dt": dt, "nominal": nominal, "t_sim": t_sim, "max_steps": int(round(t_sim / dt)),
-                        "status": "n/a" if law == "two-vehicle" and n != 2 else "todo",
+                        "status": "n/a" if LAW_N_AGENTS.get(law, n) != n else "todo",
                     })
     return plan
 
@@ -236,7 +237,8 @@ def _cost(cell: dict[str, Any]) -> float:
     return cell["max_steps"] * per_step
 
 
-def run_cell(cell: dict[str, Any], seed: int) -> dict[str, Any]:
+def run_cell(cell: dict[str, Any], seed: int, count: int = 1) -> dict[str, Any]:
+    """One table cell: ``count`` episodes (seeds ``seed, seed + 1, ...``) of its law, row, dt and nominal."""
     from agents import make_policy
     from ca_env.config import EnvConfig
     from train.rollout import rollout
@@ -245,11 +247,16 @@ def run_cell(cell: dict[str, Any], seed: int) -> dict[str, Any]:
     config = EnvConfig(scenario=cell["scenario"], n_agents=cell["n_agents"], dt=cell["dt"], max_steps=cell["max_steps"],
                        start_check="off")
     start = time.perf_counter()
-    result = rollout(config, make_policy(cell["nominal"], config, seed=seed), [seed], law=cell["law"])
+    seeds = [seed + k for k in range(count)]
+    result = rollout(config, make_policy(cell["nominal"], config, seed=seed), seeds, law=cell["law"])
     m = result.metrics
     keys = ("violations", "min_separation", "intervention_rate", "mean_correction", "goals_reached", "deadlocked",
             "mean_time_to_goal", "agent_steps", "certified_start")
     out = {k: m[k] for k in keys}
+    if "counters" in m:  # the law's own failure counters (peer laws)
+        out["counters"] = m["counters"]
+    if count > 1:
+        out["seeds"] = seeds
     out.update(steps=result.episodes[0]["steps"], wall_s=time.perf_counter() - start, seed=seed, status="done")
     return out
 
@@ -278,8 +285,7 @@ def _task(task: tuple) -> tuple:
             return kind, key, avoid_set_case(*payload)
         if kind == "mc":
             return kind, key, monte_carlo(*payload)
-        cell, seed = payload
-        return kind, key, run_cell(cell, seed)
+        return kind, key, run_cell(*payload)
     except Exception as error:  # keep the suite going; the report shows the failure
         return kind, key, {"status": "error", "error": f"{type(error).__name__}: {error}"}
 
@@ -292,6 +298,29 @@ def _worker_signals() -> None:
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
+def run_tasks(tasks: Sequence[tuple], jobs: int, progress: bool, desc: str):
+    """Run ``("avoid" | "mc" | "cell", key, payload)`` tasks, in ``jobs`` worker processes, with a
+    progress bar; yields ``(kind, key, result)`` as each finishes (a task that raised gives a
+    result with ``status`` "error")."""
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=len(tasks), desc=desc, unit="row", disable=not progress, file=sys.stderr)
+    try:
+        if jobs > 1 and len(tasks) > 1:
+            with multiprocessing.get_context("fork").Pool(jobs, initializer=_worker_signals) as pool:
+                for kind, key, result in pool.imap_unordered(_task, tasks):
+                    bar.set_postfix_str(key, refresh=False)
+                    bar.update()
+                    yield kind, key, result
+        else:
+            for task in tasks:
+                kind, key, result = _task(task)
+                bar.update()
+                yield kind, key, result
+    finally:
+        bar.close()
+
+
 def _write_json(path: Path, data: dict[str, Any]) -> None:
     cli.atomic_write_text(path, json.dumps(data, indent=1, default=float))
 
@@ -299,8 +328,6 @@ def _write_json(path: Path, data: dict[str, Any]) -> None:
 def run_suite(out: Path, quick: bool, jobs: int, seed: int, sections: Sequence[int] = (1, 2, 3, 4),
               rows: Sequence[str] | None = None, laws: Sequence[str] | None = None, dts: Sequence[float] | None = None,
               t_sim: float | None = None, t_sim_fine: float | None = None, progress: bool = True) -> dict[str, Any]:
-    from tqdm.auto import tqdm
-
     out.mkdir(parents=True, exist_ok=True)
     json_path = out / "validation.json"
     s = settings(quick, seed, jobs, t_sim, t_sim_fine)
@@ -337,22 +364,10 @@ def run_suite(out: Path, quick: bool, jobs: int, seed: int, sections: Sequence[i
         cells = sorted((c for c in plan if c["status"] == "todo"), key=_cost, reverse=True)
         tasks += [("cell", c["key"], (c, seed)) for c in cells]
     # MC and avoid-set tasks go first: their cost is in between the largest and smallest cells
-    bar = tqdm(total=len(tasks), desc="ca-validate", unit="row", disable=not progress, file=sys.stderr)
     target = {"avoid": data["avoid_set"], "mc": data["monte_carlo"], "cell": data["table"]["rows"]}
-    if jobs > 1 and len(tasks) > 1:
-        with multiprocessing.get_context("fork").Pool(jobs, initializer=_worker_signals) as pool:
-            for kind, key, result in pool.imap_unordered(_task, tasks):
-                target[kind][key] = result
-                _write_json(json_path, data)
-                bar.set_postfix_str(key, refresh=False)
-                bar.update()
-    else:
-        for task in tasks:
-            kind, key, result = _task(task)
-            target[kind][key] = result
-            _write_json(json_path, data)
-            bar.update()
-    bar.close()
+    for kind, key, result in run_tasks(tasks, jobs, progress, "ca-validate"):
+        target[kind][key] = result
+        _write_json(json_path, data)
     data["meta"]["finished"] = time.strftime("%Y-%m-%d %H:%M:%S %Z")
     data["meta"]["runtime_s"] = time.time() - started
     data["meta"]["load_at_end"] = list(os.getloadavg())

@@ -1,0 +1,288 @@
+"""``ca-bench laws``: every shield law on the validation scenarios, one leaderboard.
+
+    ca-bench laws --out docs            # docs/leaderboard.md, leaderboard.json, leaderboard.png
+    ca-bench laws --quick --out /tmp/l  # tiny sizes (tests)
+
+Runs every law of :data:`shield.LAWS` (``none``, ``two-vehicle`` where N = 2,
+``many-vehicle``, ``robust`` and the peer filters ``cbf`` and ``orca``) on the rows of the
+validation suite (:data:`train.validate.ROWS`: the paper's scenarios, antipodal
+8/32/64/128, random 200) at dt = 0.05 s under the GoalSeeker and all-Pursuer nominals,
+through the validation suite's own cells (:func:`train.validate.run_cell`, hence
+:func:`train.rollout.rollout`), and times every law at N = 8, 32 and 200 in the same run
+(:func:`train.bench.bench_shield`). Metrics are those of :mod:`ca_env.episode`;
+each law's own failure counters (ORCA projections that bind, infeasible barrier QPs)
+come from :attr:`shield.ShieldResult.counters`.
+
+``leaderboard.json`` is rewritten as every cell finishes (an interrupted run keeps what
+it did); ``leaderboard.md`` and the plot are written at the end. All three are written
+atomically.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from shield import LAWS
+from shield.filter import LAW_N_AGENTS
+from train import cli
+from train import validate
+
+#: Swarm sizes of the compute-time columns.
+BENCH_SIZES = (8, 32, 200)
+DT = 0.05
+COLUMNS = (
+    ("violations", "violations", 0), ("min_separation", "min sep. (m)", 3), ("goals_reached", "goals", 3),
+    ("mean_time_to_goal", "time to goal (s)", 1), ("intervention_rate", "intervention", 3),
+    ("mean_correction", "mean corr. (m/s²)", 3), ("deadlocked", "deadlocked", 0),
+)
+
+
+def leaderboard_settings(quick: bool, seed: int, seeds: int, jobs: int, rows: Sequence[str] | None = None,
+                         laws: Sequence[str] | None = None) -> dict[str, Any]:
+    """The validation suite's settings, narrowed to dt = 0.05 s and every law."""
+    s = validate.settings(quick, seed, jobs)
+    s.update(dts=[DT], laws=list(laws or LAWS), seeds=seeds,
+             bench_sizes=[8] if quick else list(BENCH_SIZES), bench_steps=10 if quick else 100,
+             bench_repeats=1 if quick else 3)
+    if rows:
+        s["rows"] = list(rows)
+    return s
+
+
+def benchmark(laws: Sequence[str], sizes: Sequence[int], steps: int, seed: int, repeats: int) -> dict[str, Any]:
+    """ms per step (all vehicles) of every law at each size, side by side in this run."""
+    from train.bench import bench_shield
+
+    out: dict[str, Any] = {"sizes": list(sizes), "steps": steps, "repeats": repeats,
+                           "load_before": list(os.getloadavg()), "laws": {}}
+    for law in laws:
+        sizes_here = [n for n in sizes if LAW_N_AGENTS.get(law, n) == n]
+        if sizes_here:
+            out["laws"][law] = bench_shield(law, sizes=sizes_here, steps=steps, seed=seed, repeats=repeats)
+    out["load_after"] = list(os.getloadavg())
+    return out
+
+
+def run_leaderboard(out: Path, quick: bool = False, seed: int = 0, seeds: int = 1, jobs: int = 2,
+                    rows: Sequence[str] | None = None, laws: Sequence[str] | None = None,
+                    progress: bool = True) -> dict[str, Any]:
+    """Run the leaderboard and write ``leaderboard.json``, ``leaderboard.md`` and ``leaderboard.png`` in ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    json_path = out / "leaderboard.json"
+    s = leaderboard_settings(quick, seed, seeds, jobs, rows, laws)
+    started = time.time()
+    data: dict[str, Any] = {
+        "meta": {"settings": s, "started": time.strftime("%Y-%m-%d %H:%M:%S %Z", time.localtime(started)),
+                 "python": platform.python_version(), "numpy": np.__version__, "cpu_count": os.cpu_count(),
+                 "load_at_start": list(os.getloadavg()), "finished": None},
+        "plan": [], "rows": {}, "bench": None,
+    }
+    write = lambda: cli.atomic_write_text(json_path, json.dumps(data, indent=1, default=float))  # noqa: E731
+    write()
+    # Timing first, alone, so that the worker pool does not load the machine during it.
+    data["bench"] = benchmark(s["laws"], s["bench_sizes"], s["bench_steps"], seed, s["bench_repeats"])
+    write()
+    plan = validate.table_plan(s)
+    data["plan"] = plan
+    cells = sorted((c for c in plan if c["status"] == "todo"), key=validate._cost, reverse=True)
+    tasks = [("cell", c["key"], (c, seed, seeds)) for c in cells]
+    for _, key, result in validate.run_tasks(tasks, jobs, progress, "ca-bench laws"):
+        data["rows"][key] = result
+        write()
+    data["meta"]["finished"] = time.strftime("%Y-%m-%d %H:%M:%S %Z")
+    data["meta"]["runtime_s"] = time.time() - started
+    data["meta"]["load_at_end"] = list(os.getloadavg())
+    write()
+    cli.atomic_write_text(out / "leaderboard.md", render_markdown(data))
+    plot(data, out / "leaderboard.png")
+    return data
+
+
+# ---------------------------------------------------------------- report
+
+
+def _fmt(value: Any, digits: int) -> str:
+    if value is None:
+        return "—"
+    if isinstance(value, float) and not np.isfinite(value):
+        return str(value)
+    return f"{value:.{digits}f}" if digits else f"{int(value)}"
+
+
+def _counters(result: dict[str, Any]) -> str:
+    counters = result.get("counters")
+    if not counters:
+        return "—"
+    return ", ".join(f"{name} {count}" for name, count in counters.items())
+
+
+def law_totals(data: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """Per law, over its finished cells: cells, violations, cells with violations, worst separation,
+    mean of the cells' mean corrections, deadlocked vehicles, summed counters."""
+    totals = {}
+    for law in data["meta"]["settings"]["laws"]:
+        done = [data["rows"][c["key"]] for c in data["plan"]
+                if c["law"] == law and data["rows"].get(c["key"], {}).get("status") == "done"]
+        if not done:
+            continue
+        counters: dict[str, int] = {}
+        for r in done:
+            for name, count in (r.get("counters") or {}).items():
+                counters[name] = counters.get(name, 0) + count
+        totals[law] = {
+            "cells": len(done), "violations": sum(r["violations"] for r in done),
+            "cells_with_violations": sum(r["violations"] > 0 for r in done),
+            "worst_min_separation": min(r["min_separation"] for r in done),
+            "mean_correction": float(np.mean([r["mean_correction"] for r in done])),
+            "deadlocked": sum(r["deadlocked"] for r in done), "counters": counters,
+        }
+    return totals
+
+
+def render_markdown(data: dict[str, Any]) -> str:
+    """``leaderboard.md`` from ``leaderboard.json``'s contents."""
+    s, meta = data["meta"]["settings"], data["meta"]
+    flags = (" --quick" if s["quick"] else "") + f" --seed {s['seed']} --seeds {s['seeds']} --jobs {s['jobs']}"
+    lines = [
+        "# Leaderboard: every shield law on the validation scenarios", "",
+        f"Generated by `ca-bench laws{flags}` (started {meta['started']}, finished "
+        f"{meta.get('finished') or 'NOT FINISHED (partial results)'}"
+        + (f", runtime {meta['runtime_s'] / 60:.1f} min" if meta.get("runtime_s") else "") + "). "
+        f"Raw numbers: `leaderboard.json`; plot: `leaderboard.png`. Python {meta['python']}, numpy {meta['numpy']}, "
+        f"{meta['cpu_count']} CPU cores, load average at start {meta['load_at_start'][0]:.2f}"
+        + (f", at end {meta['load_at_end'][0]:.2f}" if meta.get("load_at_end") else "")
+        + " (the machine was shared with other work: compare times only within this run).", "",
+        f"dt = {DT:g} s, d_min = {s['d_min']:g} m, a_max = {s['a_max']:g} m/s², {s['seeds']} episode(s) per cell "
+        f"(seeds {s['seed']}..{s['seed'] + s['seeds'] - 1}), episodes of {s['t_sim']:g} s "
+        + ("" if s["quick"] else f"({', '.join(f'{r} {t:g} s' for r, t in validate.ROW_T_SIM.items())}) ")
+        + "with `start_check=\"off\"`. Every law runs with its defaults: `cbf` gamma = 1, D_s = d_min + 0.1 m, "
+        "16-gon, 10 nearest neighbours (shield/cbf.py); `orca` radius d_min/2 + 0.1 m, 3 s horizon, "
+        "15 m neighbour distance, 10 neighbours (shield/orca.py). Metrics as defined in ca_env/episode.py, "
+        "counted from the vehicles' actual positions. Counters: `orca_projection_binds` = vehicle-steps where "
+        "ORCA's velocity change needed more than a_max (its guarantee ends there); `orca_fallbacks` = non-finite "
+        "ORCA output (braked); `cbf_infeasible` = vehicle-steps whose barrier QP was infeasible (braked).", "",
+        "## Per law, over all cells", "",
+        "| law | cells | violations | cells with violations | worst min sep. (m) | mean of mean corr. (m/s²) "
+        "| deadlocked | counters |", "|---|---|---|---|---|---|---|---|",
+    ]
+    for law, t in law_totals(data).items():
+        counters = ", ".join(f"{k} {v}" for k, v in t["counters"].items()) or "—"
+        lines.append(f"| {law} | {t['cells']} | {t['violations']} | {t['cells_with_violations']} | "
+                     f"{t['worst_min_separation']:.3f} | {t['mean_correction']:.3f} | {t['deadlocked']} | {counters} |")
+    bench = data.get("bench") or {}
+    if bench.get("laws"):
+        sizes = bench["sizes"]
+        lines += ["", "## Compute time per step (all vehicles)", "",
+                  f"ms per call for all N vehicles of a `random` GoalSeeker episode of {bench['steps']} steps under the "
+                  f"law (train/bench.py `bench_shield`): median over the recorded states of the fastest of "
+                  f"{bench['repeats']} replays; in brackets the median of the call made in the loop. One process, "
+                  "measured one law after the other in this run.", "",
+                  "| law | " + " | ".join(f"N = {n}" for n in sizes) + " |", "|---|" + "---|" * len(sizes)]
+        for law, rows in bench["laws"].items():
+            by_n = {r["n_agents"]: r for r in rows}
+            cells = [f"{by_n[n]['median_ms']:.3f} ({by_n[n]['in_loop_median_ms']:.3f})" if n in by_n else "n/a"
+                     for n in sizes]
+            lines.append(f"| {law} | " + " | ".join(cells) + " |")
+    lines += ["", "## Every cell", ""]
+    header = "| law | " + " | ".join(label for _, label, _ in COLUMNS) + " | counters | certified start |"
+    for row in s["rows"]:
+        for nominal in s["nominals"]:
+            cells = [c for c in data["plan"] if c["row"] == row and c["nominal"] == nominal]
+            if not cells:
+                continue
+            first = cells[0]
+            lines += [f"### {row} ({first['scenario']}, N = {first['n_agents']}), "
+                      f"{validate.NOMINAL_NAMES[nominal]}, {first['t_sim']:g} s", "",
+                      header, "|---" * (len(COLUMNS) + 3) + "|"]
+            for cell in cells:
+                result = data["rows"].get(cell["key"])
+                lead = f"| {cell['law']} |"
+                if cell["status"] == "n/a":
+                    lines.append(f"{lead} n/a (N = {LAW_N_AGENTS.get(cell['law'])} only) |" + " |" * (len(COLUMNS) + 1))
+                elif result is None:
+                    lines.append(f"{lead} not run |" + " |" * (len(COLUMNS) + 1))
+                elif result.get("status") == "error":
+                    lines.append(f"{lead} error: {result['error']} |" + " |" * (len(COLUMNS) + 1))
+                else:
+                    values = " | ".join(_fmt(result[key], digits) for key, _, digits in COLUMNS)
+                    certified = result.get("certified_start")
+                    lines.append(f"{lead} {values} | {_counters(result)} | "
+                                 f"{'—' if certified is None else 'yes' if certified else 'no'} |")
+            lines.append("")
+    return "\n".join(lines) + "\n"
+
+
+def plot(data: dict[str, Any], path: Path) -> None:
+    """Mean correction against violations, one point per cell and law (the invasiveness-safety trade-off)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, axes = plt.subplots(figsize=(7.0, 4.5))
+    markers = "os^Dvp*hX"
+    for k, law in enumerate(data["meta"]["settings"]["laws"]):
+        done = [data["rows"][c["key"]] for c in data["plan"]
+                if c["law"] == law and data["rows"].get(c["key"], {}).get("status") == "done"]
+        if not done:
+            continue
+        x = [r["mean_correction"] for r in done]
+        y = [r["violations"] for r in done]
+        axes.scatter(x, y, marker=markers[k % len(markers)], alpha=0.6, label=law)
+    axes.set_yscale("symlog", linthresh=1.0)
+    axes.set_xlabel("mean correction |applied - proposed| per agent-step (m/s²)")
+    axes.set_ylabel("violating pair-steps (symlog)")
+    axes.set_title(f"Invasiveness against safety, one point per cell (dt = {DT:g} s)", fontsize=10)
+    axes.grid(alpha=0.3)
+    axes.legend(fontsize=8)
+    figure.tight_layout()
+    with cli.atomic_path(path) as tmp:
+        figure.savefig(tmp, dpi=120)
+    plt.close(figure)
+
+
+# ---------------------------------------------------------------- command line
+
+
+@dataclass
+class LawsArgs:
+    """Arguments of ``ca-bench laws``: each field is a flag (:mod:`train.cli`)."""
+
+    out: str = cli.out_arg("docs", help="output folder for leaderboard.md, leaderboard.json and leaderboard.png")
+    quick: bool = cli.arg(False, action="store_true", help="tiny sizes (for tests)")
+    seed: int = cli.seed_arg(0, help="first seed of every cell")
+    seeds: int = cli.seeds_arg(1, help="episodes per cell: seeds seed, seed + 1, ...")
+    jobs: int = cli.jobs_arg(2, help="worker processes over cells")
+    rows: list[str] | None = cli.list_arg(None, item=str, what="row ids", choices=[r[0] for r in validate.ROWS],
+                                          metavar="ROW", help="comma-separated rows to run (default: all)")
+    shield: list[str] | None = cli.shield_arg(None, many=True, help="comma-separated laws (default: all)")
+    progress: bool = cli.progress_arg()
+
+    def validate(self) -> None:
+        cli.check_output_dir(self.out, "--out")
+
+
+def main(args: LawsArgs) -> int:
+    """Run ``ca-bench laws`` (called by :func:`train.bench.main`); exit code 0."""
+    out = Path(args.out)
+    data = run_leaderboard(out, args.quick, args.seed, args.seeds, args.jobs, args.rows, args.shield, args.progress)
+    for law, t in law_totals(data).items():
+        print(f"{law}: {t['violations']} violations in {t['cells_with_violations']} of {t['cells']} cells, mean "
+              f"correction {t['mean_correction']:.3f} m/s^2, {t['deadlocked']} deadlocked", file=sys.stdout)
+    print(f"wrote {out / 'leaderboard.md'}, {out / 'leaderboard.json'} and {out / 'leaderboard.png'} in "
+          f"{data['meta']['runtime_s']:.0f} s")
+    errors = [key for key, r in data["rows"].items() if r.get("status") == "error"]
+    if errors:
+        print(f"ca-bench laws: {len(errors)} cell(s) failed, e.g. {errors[0]}: {data['rows'][errors[0]]['error']}",
+              file=sys.stderr)
+        return 1
+    return 0
