@@ -203,3 +203,26 @@ def test_counters_reach_the_episode_metrics(law):
 def test_laws_without_counters_keep_their_outputs():
     result = _episodes("robust", "antipodal", 8, [0], 50)
     assert "counters" not in result.metrics and "counters" not in result.episodes[0]
+
+
+@pytest.mark.parametrize("law", PEERS)
+@pytest.mark.parametrize("corner", range(8))
+def test_peer_laws_at_the_corners_of_the_bounds(law, corner):
+    """The model's magnitude bounds keep the peers' arithmetic finite too (as test_fuzz does for our laws)."""
+    import warnings
+
+    from ca_env.config import A_MAX_RANGE, DT_RANGE, NOMINAL_LIMIT, POSITION_LIMIT, VELOCITY_LIMIT
+
+    rng = np.random.default_rng(corner)
+    scale_p = [POSITION_LIMIT, 1.0][corner % 2]
+    a_max = [A_MAX_RANGE[0], A_MAX_RANGE[1]][(corner // 2) % 2]
+    dt = [DT_RANGE[0], DT_RANGE[1]][(corner // 4) % 2]
+    positions = np.clip(rng.uniform(-1, 1, (4, 2)) * scale_p, -POSITION_LIMIT, POSITION_LIMIT)
+    velocities = np.sign(rng.uniform(-1, 1, (4, 2))) * VELOCITY_LIMIT
+    nominal = np.sign(rng.uniform(-1, 1, (4, 2))) * NOMINAL_LIMIT
+    for d_min in (1e6, 1e-9, 2.0):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", RuntimeWarning)
+            result = filter_accelerations(positions, velocities, nominal, d_min=d_min, a_max=a_max, dt=dt, law=law)
+        assert np.isfinite(result.accelerations).all()
+        assert np.all(np.linalg.norm(result.accelerations, axis=-1) <= a_max * (1 + 1e-9))

@@ -61,12 +61,13 @@ class Condition:
     train_law: str
     eval_law: str
     intervention_penalty: float = 0.0
+    lagrangian: bool = False  # PPO-Lagrangian against --cost-limit (train/lagrangian.py)
 
     @property
     def training_key(self) -> str:
         """Folder name of the training this condition uses (shared by equal trainings)."""
         penalty = f"-penalty{self.intervention_penalty:g}" if self.intervention_penalty else ""
-        return f"train-{self.train_law}{penalty}"
+        return f"train-{self.train_law}{penalty}" + ("-lagrangian" if self.lagrangian else "")
 
 
 #: Intervention penalty of the shield-aware condition, per m/s^2 of correction.
@@ -80,8 +81,10 @@ CONDITIONS = (
 )
 #: Further conditions, run when named in ``--conditions``: one per other law a training can
 #: use (the peer filters ``cbf`` and ``orca``), trained and evaluated under that law.
-EXTRA_CONDITIONS = tuple(Condition(f"{law}-shielded", law, law) for law in TRAIN_LAWS
-                         if law not in {c.train_law for c in CONDITIONS})
+EXTRA_CONDITIONS = (Condition("lagrangian", "none", "none", lagrangian=True),) + tuple(
+    Condition(f"{law}-shielded", law, law) for law in TRAIN_LAWS if law not in {c.train_law for c in CONDITIONS})
+#: Default limit of the lagrangian condition on the mean episode cost (steps below d_min per agent and episode).
+COST_LIMIT = 1.0
 ALL_CONDITIONS = {c.name: c for c in CONDITIONS + EXTRA_CONDITIONS}
 
 
@@ -142,6 +145,9 @@ class CompareArgs:
     jobs: int = cli.jobs_arg(2, help="parallel processes")
     force: bool = cli.arg(False, help="retrain every condition, even where --out holds trainings (made with other "
                                       "arguments, or finished)")
+    cost_limit: float = cli.arg(COST_LIMIT, type=cli.non_negative_float, metavar="C",
+                                help="the lagrangian condition's limit on the mean episode cost (steps below d_min per "
+                                     "agent and episode)")
     conditions: list[str] | None = cli.list_arg(None, item=str, what="condition names", choices=list(ALL_CONDITIONS),
                                                 metavar="NAME", help="comma-separated conditions to run (default: "
                                                 + ", ".join(c.name for c in CONDITIONS) + ")")
@@ -185,10 +191,11 @@ def parse_args(argv: Sequence[str] | None = None) -> CompareArgs:
 
 # --- training -------------------------------------------------------------------------------------
 
-def training_args(condition: Condition, seed: int, timesteps: int, out: Path) -> TrainArgs:
+def training_args(condition: Condition, seed: int, timesteps: int, out: Path, cost_limit: float = COST_LIMIT) -> TrainArgs:
     return TrainArgs(
         run_dir=str(out / "runs" / f"{condition.training_key}-seed{seed}"), seed=seed, timesteps=timesteps,
         shield=condition.train_law, intervention_penalty=condition.intervention_penalty, progress=False, force=True,
+        cost_limit=cost_limit if condition.lagrangian else None,
     )
 
 
@@ -253,7 +260,8 @@ def all_training_args(args: CompareArgs, out: Path) -> list[TrainArgs]:
     """The TrainArgs of every training of the comparison, in job order."""
     settings = args.settings()
     unique = {c.training_key: c for c in args.selected()}
-    return [training_args(unique[key], seed, settings["timesteps"], out) for key in unique for seed in settings["seeds"]]
+    return [training_args(unique[key], seed, settings["timesteps"], out, args.cost_limit) for key in unique
+            for seed in settings["seeds"]]
 
 
 def _train_one(job: tuple[TrainArgs, bool]) -> dict[str, Any]:

@@ -83,6 +83,12 @@ class TrainArgs:
     shield: str = cli.shield_arg("none", choices=TRAIN_LAWS, help="shield law applied during training")
     intervention_penalty: float = arg(0.0, type=cli.non_negative_float, metavar="LAMBDA",
                                       help="LAMBDA: reward -= LAMBDA * |applied - proposed| (m/s^2)")
+    cost_limit: float | None = arg(None, type=cli.optional(cli.non_negative_float), metavar="C",
+                                   help="PPO-Lagrangian (train/lagrangian.py): reward -= lambda * cost, lambda by dual "
+                                        "ascent so that the mean episode cost (steps below d_min per agent) meets C; "
+                                        "none: off")
+    lagrange_lr: float = arg(0.05, type=cli.positive_float, metavar="LR",
+                             help="dual-ascent step of the Lagrange multiplier, per unit of episode cost over the limit")
     scenarios: str = arg("random,antipodal", help="comma-separated training mix")
     n_agents: list[int] = cli.n_agents_arg([4, 6, 8], help="comma-separated swarm sizes of the mix")
     n_envs: int = arg(2, type=cli.positive_int, metavar="INT", help="swarm copies per (scenario, N) entry of the mix")
@@ -126,9 +132,12 @@ class TrainArgs:
             ("intervention_penalty", 0.0, False, None), ("penalty_separation", 0.0, False, None),
             ("learning_rate", 0.0, True, None), ("clip_range", 0.0, True, None), ("ent_coef", 0.0, False, None),
             ("gamma", 0.0, True, 1.0), ("gae_lambda", 0.0, True, 1.0), ("log_std_init", None, False, None),
+            ("lagrange_lr", 0.0, True, None),
         ):
             cli.check_finite(getattr(self, name), cli.field_flag(TrainArgs, name), minimum=minimum, min_open=min_open,
                              maximum=maximum)
+        if self.cost_limit is not None:
+            cli.check_finite(self.cost_limit, "--cost-limit", minimum=0.0)
         if self.intervention_penalty > 0 and self.shield == "none":
             raise ValueError("argument --intervention-penalty: needs a shield (--shield robust or many-vehicle)")
         if self.resume is None:
@@ -258,11 +267,13 @@ class MetricsLogger:
         self.returns: list[float] = []
         self.start_timesteps = start_timesteps
         self.t0 = time.perf_counter()
+        self.extra_columns: tuple[str, ...] = ()  # columns beyond METRIC_COLUMNS (a Lagrangian run's)
+        self.extra: dict[str, float] = {}  # their values, set by another callback before each write
 
     def start(self, model) -> None:
         new = not self.path.exists() or self.path.stat().st_size == 0
         self.file = self.path.open("a", newline="")
-        self.writer = csv.DictWriter(self.file, fieldnames=METRIC_COLUMNS)
+        self.writer = csv.DictWriter(self.file, fieldnames=METRIC_COLUMNS + self.extra_columns)
         if new:
             self.writer.writeheader()
         self.t0 = time.perf_counter()
@@ -289,6 +300,7 @@ class MetricsLogger:
         for key in ("goals_reached", "violations_per_1000_agent_steps", "min_separation", "intervention_rate", "mean_correction"):
             row[key] = float(np.mean([e[key] for e in self.episodes])) if self.episodes else float("nan")
         row["episodes_with_violation"] = float(np.mean([e["violations"] > 0 for e in self.episodes])) if self.episodes else float("nan")
+        row.update({key: self.extra.get(key, float("nan")) for key in self.extra_columns})
         self.writer.writerow(row)
         self.file.flush()
         for key, value in row.items():
@@ -391,12 +403,14 @@ def _truncate_metrics(path: Path, timesteps: int) -> None:
     if not path.is_file():
         return
     with path.open(newline="") as handle:
-        rows = list(csv.DictReader(handle))
+        reader = csv.DictReader(handle)
+        rows = list(reader)
+        columns = reader.fieldnames or METRIC_COLUMNS
     keep = [row for row in rows if _row_steps(row) <= timesteps]
     if len(keep) == len(rows):
         return
     text = io.StringIO()
-    writer = csv.DictWriter(text, fieldnames=METRIC_COLUMNS)
+    writer = csv.DictWriter(text, fieldnames=columns)
     writer.writeheader()
     writer.writerows(keep)
     cli.atomic_write_text(path, text.getvalue())
@@ -482,6 +496,12 @@ def train(args: TrainArgs) -> dict[str, Any]:
             )
         logger = MetricsLogger(run_dir / "metrics.csv", args.timesteps, args.progress)
         callbacks = [logger.callback]
+        if args.cost_limit is not None:  # PPO-Lagrangian; before the logger, which logs its lambda
+            from train import lagrangian
+
+            logger.extra_columns = lagrangian.COLUMNS
+            initial = lagrangian.last_multiplier(run_dir / "metrics.csv") if resuming else 0.0
+            callbacks.insert(0, lagrangian.lagrangian_callback(args.cost_limit, args.lagrange_lr, logger, initial))
         if args.checkpoint_every:
             def periodic(model_):
                 with guard.deferring():
