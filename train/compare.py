@@ -50,7 +50,7 @@ import numpy as np
 
 from ca_env.config import EnvConfig
 from train import cli
-from train.train import TRAIN_SCENARIO_PARAMS, TrainArgs
+from train.train import TRAIN_LAWS, TRAIN_SCENARIO_PARAMS, TrainArgs
 
 
 @dataclass(frozen=True)
@@ -61,12 +61,13 @@ class Condition:
     train_law: str
     eval_law: str
     intervention_penalty: float = 0.0
+    lagrangian: bool = False  # PPO-Lagrangian against --cost-limit (train/lagrangian.py)
 
     @property
     def training_key(self) -> str:
         """Folder name of the training this condition uses (shared by equal trainings)."""
         penalty = f"-penalty{self.intervention_penalty:g}" if self.intervention_penalty else ""
-        return f"train-{self.train_law}{penalty}"
+        return f"train-{self.train_law}{penalty}" + ("-lagrangian" if self.lagrangian else "")
 
 
 #: Intervention penalty of the shield-aware condition, per m/s^2 of correction.
@@ -78,6 +79,13 @@ CONDITIONS = (
     Condition("shield-aware", "robust", "robust", SHIELD_AWARE_PENALTY),
     Condition("paper-law", "many-vehicle", "many-vehicle"),
 )
+#: Further conditions, run when named in ``--conditions``: one per other law a training can
+#: use (the peer filters ``cbf`` and ``orca``), trained and evaluated under that law.
+EXTRA_CONDITIONS = (Condition("lagrangian", "none", "none", lagrangian=True),) + tuple(
+    Condition(f"{law}-shielded", law, law) for law in TRAIN_LAWS if law not in {c.train_law for c in CONDITIONS})
+#: Default limit of the lagrangian condition on the mean episode cost (steps below d_min per agent and episode).
+COST_LIMIT = 1.0
+ALL_CONDITIONS = {c.name: c for c in CONDITIONS + EXTRA_CONDITIONS}
 
 
 @dataclass(frozen=True)
@@ -137,7 +145,17 @@ class CompareArgs:
     jobs: int = cli.jobs_arg(2, help="parallel processes")
     force: bool = cli.arg(False, help="retrain every condition, even where --out holds trainings (made with other "
                                       "arguments, or finished)")
+    cost_limit: float = cli.arg(COST_LIMIT, type=cli.non_negative_float, metavar="C",
+                                help="the lagrangian condition's limit on the mean episode cost (steps below d_min per "
+                                     "agent and episode)")
+    conditions: list[str] | None = cli.list_arg(None, item=str, what="condition names", choices=list(ALL_CONDITIONS),
+                                                metavar="NAME", help="comma-separated conditions to run (default: "
+                                                + ", ".join(c.name for c in CONDITIONS) + ")")
     progress: bool = cli.progress_arg()
+
+    def selected(self) -> tuple[Condition, ...]:
+        """The conditions this run compares (``--conditions``, or the default five)."""
+        return CONDITIONS if not self.conditions else tuple(ALL_CONDITIONS[name] for name in dict.fromkeys(self.conditions))
 
     def validate(self) -> None:
         """``ValueError`` naming the flag: a bad override, or an ``--out`` that cannot be a results folder."""
@@ -173,10 +191,11 @@ def parse_args(argv: Sequence[str] | None = None) -> CompareArgs:
 
 # --- training -------------------------------------------------------------------------------------
 
-def training_args(condition: Condition, seed: int, timesteps: int, out: Path) -> TrainArgs:
+def training_args(condition: Condition, seed: int, timesteps: int, out: Path, cost_limit: float = COST_LIMIT) -> TrainArgs:
     return TrainArgs(
         run_dir=str(out / "runs" / f"{condition.training_key}-seed{seed}"), seed=seed, timesteps=timesteps,
         shield=condition.train_law, intervention_penalty=condition.intervention_penalty, progress=False, force=True,
+        cost_limit=cost_limit if condition.lagrangian else None,
     )
 
 
@@ -240,8 +259,9 @@ def check_reuse(args: CompareArgs, out: Path) -> None:
 def all_training_args(args: CompareArgs, out: Path) -> list[TrainArgs]:
     """The TrainArgs of every training of the comparison, in job order."""
     settings = args.settings()
-    unique = {c.training_key: c for c in CONDITIONS}
-    return [training_args(unique[key], seed, settings["timesteps"], out) for key in unique for seed in settings["seeds"]]
+    unique = {c.training_key: c for c in args.selected()}
+    return [training_args(unique[key], seed, settings["timesteps"], out, args.cost_limit) for key in unique
+            for seed in settings["seeds"]]
 
 
 def _train_one(job: tuple[TrainArgs, bool]) -> dict[str, Any]:
@@ -326,7 +346,7 @@ def train_all(args: CompareArgs, out: Path) -> dict[tuple[str, int], dict[str, A
     """Train each distinct (law, penalty) once per seed; returns ``{(training_key, seed): result}``."""
     check_reuse(args, out)
     settings = args.settings()
-    unique = {c.training_key: c for c in CONDITIONS}
+    unique = {c.training_key: c for c in args.selected()}
     jobs = [(key, seed) for key in unique for seed in settings["seeds"]]
     train_args = [(a, args.force) for a in all_training_args(args, out)]
     results = _run_parallel(_train_one, train_args, args.jobs, args.progress, "training")
@@ -362,7 +382,7 @@ def evaluate_all(args: CompareArgs, out: Path, trained: dict) -> dict[tuple[str,
     """Metrics of every (condition, seed) on every evaluation set."""
     settings = args.settings()
     jobs, keys = [], []
-    for condition in CONDITIONS:
+    for condition in args.selected():
         for seed in settings["seeds"]:
             run = Path(trained[(condition.training_key, seed)]["run_dir"])
             jobs.append((str(run / "model.zip"), condition.eval_law, settings["episodes"], settings["max_steps_scale"],
@@ -403,7 +423,7 @@ def summarise(args: CompareArgs, trained: dict, evaluated: dict, wall_time: floa
         },
         "conditions": {},
     }
-    for c in CONDITIONS:
+    for c in args.selected():
         runs = [trained[(c.training_key, seed)] for seed in seeds]
         summary["conditions"][c.name] = {
             "train_law": c.train_law, "eval_law": c.eval_law, "intervention_penalty": c.intervention_penalty,
