@@ -53,6 +53,8 @@ from train import cli
 from train.cli import arg
 
 TRAIN_LAWS = ("none", "many-vehicle", "robust")
+#: Training backends: stable-baselines3 in this process, or Ray RLlib (:mod:`train.rllib`).
+BACKENDS = ("sb3", "rllib")
 #: Randomised starts of the training distribution (and of its held-out evaluation).
 TRAIN_SCENARIO_PARAMS = {
     "random": {},
@@ -60,7 +62,7 @@ TRAIN_SCENARIO_PARAMS = {
 }
 #: Files of a run folder; any of the first three means the folder already holds a run.
 RUN_FILES = ("model.zip", "checkpoint.zip", "metrics.csv", "checkpoint.json", "config.json", "train_result.json")
-RUN_MARKERS = RUN_FILES[:3]
+RUN_MARKERS = RUN_FILES[:3] + ("rllib_checkpoint",)
 #: Flags that may go with ``--resume`` (the others come from the run's config.json).
 RESUME_FLAGS = ("resume", "run_dir", "timesteps", "checkpoint_every", "torch_threads", "progress")
 METRIC_COLUMNS = (
@@ -107,6 +109,10 @@ class TrainArgs:
                                                        "(add --timesteps N to extend it to N agent-steps)")
     force: bool = arg(False, help="start over in a run folder that already holds a run (its files are deleted)")
     progress: bool = cli.progress_arg()
+    backend: str = arg("sb3", choices=BACKENDS, help="sb3: stable-baselines3 PPO in this process; rllib: Ray RLlib "
+                                                    "multi-agent PPO (train.rllib; needs the [ray] extra)")
+    num_env_runners: int = arg(0, type=cli.non_negative_int, metavar="INT",
+                               help="--backend rllib: Ray env-runner processes that sample (0: the driver samples)")
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the flag for a bad value (the command line and the Python API)."""
@@ -114,7 +120,11 @@ class TrainArgs:
             value = getattr(self, name)
             if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
                 raise ValueError(f"argument {cli.field_flag(TrainArgs, name)}: must be an integer >= 1, got {value!r}")
-        for name in ("neighbors_observed", "checkpoint_every", "seed"):
+        if self.backend not in BACKENDS:
+            raise ValueError(f"argument --backend: must be one of {list(BACKENDS)}, got {self.backend!r}")
+        if self.num_env_runners and self.backend != "rllib":
+            raise ValueError("argument --num-env-runners: needs --backend rllib")
+        for name in ("neighbors_observed", "checkpoint_every", "seed", "num_env_runners"):
             value = getattr(self, name)
             if not (isinstance(value, int) and not isinstance(value, bool) and value >= 0):
                 raise ValueError(f"argument {cli.field_flag(TrainArgs, name)}: must be an integer >= 0, got {value!r}")
@@ -220,9 +230,18 @@ def run_metadata(args: TrainArgs) -> dict[str, Any]:
             "python": platform.python_version(), "numpy": np.__version__, "torch": torch.__version__,
             "stable_baselines3": stable_baselines3.__version__, "gymnasium": gymnasium.__version__,
             "pettingzoo": pettingzoo.__version__,
+            **({"ray": _ray_version()} if args.backend == "rllib" else {}),
         },
         "git_commit": commit,
     }
+
+
+def _ray_version() -> str | None:
+    try:
+        import ray
+    except ImportError:
+        return None
+    return ray.__version__
 
 
 class MetricsLogger:
@@ -352,8 +371,9 @@ def clear_run_folder(run_dir: Path) -> None:
     """Delete the files of an earlier run (``--force``): :data:`RUN_FILES` and the TensorBoard logs."""
     for name in RUN_FILES:
         (run_dir / name).unlink(missing_ok=True)
-    if (run_dir / "tb").is_dir():
-        shutil.rmtree(run_dir / "tb")
+    for name in ("tb", "rllib_checkpoint"):
+        if (run_dir / name).is_dir():
+            shutil.rmtree(run_dir / name)
 
 
 def resume_source(run_dir: Path) -> Path:
@@ -443,6 +463,8 @@ def train(args: TrainArgs) -> dict[str, Any]:
             an interrupt during training saves a checkpoint and returns ``interrupted=True``.
     """
     _check(args)
+    if args.backend == "rllib":
+        return _train_rllib(args)
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import CallbackList
@@ -510,6 +532,34 @@ def train(args: TrainArgs) -> dict[str, Any]:
             "signal": None if signum is None else signal_name(signum), "agent_steps_per_s": rate}
 
 
+def _train_rllib(args: TrainArgs) -> dict[str, Any]:
+    """:func:`train` on the RLlib backend: the same run-folder checks, then :func:`train.rllib.train_rllib`."""
+    from train import rllib
+
+    rllib.require_ray()  # before touching the run folder
+    torch_threads(args)
+    run_dir = Path(args.run_dir)
+    if args.resume is not None:
+        trained = rllib.saved_timesteps(run_dir)
+        if args.timesteps <= trained:
+            raise ValueError(f"argument --timesteps: {run_dir} already finished {trained} agent-steps; pass "
+                             f"--timesteps N with N > {trained} to extend it")
+        _record_target(run_dir, args)
+    else:
+        check_run_folder(args)
+        run_dir.mkdir(parents=True, exist_ok=True)
+        if args.force:
+            clear_run_folder(run_dir)
+        cli.atomic_write_text(run_dir / "config.json", json.dumps(run_metadata(args), indent=2))
+    return rllib.train_rllib(args)
+
+
+def torch_threads(args: TrainArgs) -> None:
+    import torch
+
+    torch.set_num_threads(args.torch_threads)
+
+
 def signal_name(signum: int) -> str:
     return signal.Signals(signum).name
 
@@ -564,9 +614,19 @@ def resume_args(run_dir: str, progress: bool = True, timesteps: int | None = Non
         _check(args)
     except (ValueError, TypeError) as error:
         raise ValueError(f"argument --resume: {path} holds bad arguments: {error}") from None
-    source = resume_source(run)
-    trained = saved_timesteps(source)
+    if args.backend == "rllib":
+        from train.rllib import saved_timesteps as rllib_timesteps
+
+        trained = rllib_timesteps(run)
+        if timesteps is None and trained >= args.timesteps:
+            raise FileNotFoundError(f"argument --resume: {run_dir} finished at {trained} agent-steps; add "
+                                    f"--timesteps N with N > {trained} to extend it")
+    else:
+        source = resume_source(run)
+        trained = saved_timesteps(source)
     if timesteps is None:
+        if args.backend == "rllib":
+            return args
         if source.name == "model.zip":
             raise FileNotFoundError(f"argument --resume: {run_dir} has no checkpoint: the run finished at {trained} "
                                     f"agent-steps; add --timesteps N with N > {trained} to extend it")
@@ -605,7 +665,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(str(error))
     try:
         result = train(args)
-    except (FileExistsError, FileNotFoundError, ValueError) as error:
+    except (FileExistsError, FileNotFoundError, ValueError, ImportError) as error:
         print(f"ca-train: error: {error}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as error:

@@ -1,0 +1,88 @@
+"""The RLlib backend of ca-train (train/rllib.py): the missing-extra error, and a short shielded training.
+
+The training tests need the [ray] extra (``pytest.importorskip("ray")``) and run on a local Ray
+instance started here (``num_cpus=2``, no dashboard, no network).
+"""
+
+from __future__ import annotations
+
+import builtins
+import csv
+import json
+import resource
+
+import numpy as np
+import pytest
+
+from train import rllib
+from train.train import TrainArgs, main, resume_args, train
+
+
+def _hide_ray(monkeypatch):
+    real = builtins.__import__
+
+    def fake(name, *args, **kwargs):
+        if name == "ray" or name.startswith("ray."):
+            raise ModuleNotFoundError(f"No module named {name!r}")
+        return real(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", fake)
+
+
+def test_missing_ray_is_an_error_naming_the_extra(monkeypatch, tmp_path, capsys):
+    _hide_ray(monkeypatch)
+    with pytest.raises(ModuleNotFoundError, match=r'pip install "quadswarm-shield\[ray\]"'):
+        rllib.require_ray()
+    out = tmp_path / "run"
+    assert main(["--backend", "rllib", "--out", str(out), "--timesteps", "100", "--no-progress"]) == 2
+    assert 'pip install "quadswarm-shield[ray]"' in capsys.readouterr().err
+    assert not out.exists()  # refused before the run folder was made
+
+
+def test_num_env_runners_needs_the_rllib_backend():
+    with pytest.raises(ValueError, match="--num-env-runners"):
+        TrainArgs(num_env_runners=2).validate()
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    """A local Ray instance; the suite's address-space ceiling (tests/conftest.py) is lifted while it runs,
+    since Ray's processes map far more virtual memory than they use (the object store, thread stacks)."""
+    ray = pytest.importorskip("ray")
+    pytest.importorskip("ray.rllib")
+    limit = resource.getrlimit(resource.RLIMIT_AS)
+    resource.setrlimit(resource.RLIMIT_AS, (limit[1], limit[1]))
+    try:
+        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, object_store_memory=200 * 2**20)
+        yield ray
+    finally:
+        ray.shutdown()
+        resource.setrlimit(resource.RLIMIT_AS, limit)
+
+
+def _rows(path):
+    with path.open(newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+@pytest.mark.slow
+def test_shielded_rllib_training_raises_the_return_and_resumes(local_ray, tmp_path):
+    run = tmp_path / "run"
+    args = TrainArgs(run_dir=str(run), backend="rllib", timesteps=2400, scenarios="random", n_agents=[2], n_envs=4,
+                     max_steps=60, n_steps=60, batch_size=120, n_epochs=8, learning_rate=3e-3, shield="robust",
+                     intervention_penalty=0.1, progress=False)
+    first = train(args)
+    assert first["timesteps"] == 2400 and not first["interrupted"]
+    assert {"config.json", "metrics.csv", "tb", "rllib_checkpoint", "checkpoint.json"} <= {p.name for p in run.iterdir()}
+    assert json.loads((run / "config.json").read_text())["args"]["backend"] == "rllib"
+    # Extend the run from its checkpoint: the metrics continue where they stopped.
+    second = train(resume_args(str(run), progress=False, timesteps=4800))
+    assert second["timesteps"] == 4800
+    rows = _rows(run / "metrics.csv")
+    steps = [int(row["timesteps"]) for row in rows]
+    assert steps == sorted(steps) and steps[-1] == 4800 and len(steps) == 10
+    returns = np.array([float(row["ep_return_mean"]) for row in rows])
+    assert returns[-3:].mean() > returns[:2].mean() + 0.3, returns
+    # The shield ran: interventions were counted, and no training episode came within d_min.
+    assert np.nanmean([float(row["intervention_rate"]) for row in rows]) > 0
+    assert all(float(row["violations_per_1000_agent_steps"]) == 0 for row in rows)
