@@ -6,6 +6,8 @@ These are benchmarks that report figures, not tests: nothing here asserts on tim
     ca-bench shield   # ms per step of a law for all N vehicles of the `random` scenario
                       # (replayed states, fastest of --repeats calls; and in the loop)
     ca-bench shield --shield robust,many-vehicle --n-agents 8,32
+    ca-bench pettingzoo  # us per PettingZoo step, N = 8, bare and in ShieldWrapper (robust)
+    ca-bench train       # agent-steps/s of ca-train (default arguments), unshielded and robust
 """
 
 from __future__ import annotations
@@ -125,6 +127,62 @@ def bench_shield(
     return rows
 
 
+def bench_pettingzoo(n_agents: int = 8, law: str | None = None, steps: int = 2000, seed: int = 0) -> dict:
+    """Microseconds per ``step`` of the PettingZoo env (``law`` given: inside :class:`shield.ShieldWrapper`).
+
+    Random actions, auto-reset; the figure is the median of 5 timed chunks of ``steps / 5``
+    steps (reset calls excluded from the timing).
+    """
+    from ca_env import SwarmEnv
+    from shield import ShieldWrapper
+
+    config = EnvConfig(scenario="random", n_agents=n_agents, max_steps=400)
+    env = SwarmEnv(config)
+    if law is not None:
+        env = ShieldWrapper(env, law)
+    rng = np.random.default_rng(seed)
+    env.reset(seed=seed)
+    agents = list(env.possible_agents)
+    chunk = max(1, steps // 5)
+    timings = []
+    for _ in range(5):
+        actions = [dict(zip(agents, rng.uniform(-1, 1, size=(len(agents), 2)))) for _ in range(chunk)]
+        elapsed = 0.0
+        for action in actions:
+            start = time.perf_counter()
+            _, _, terminated, truncated, _ = env.step(action)
+            elapsed += time.perf_counter() - start
+            if any(terminated.values()) or any(truncated.values()):
+                env.reset()
+        timings.append(elapsed / chunk)
+    return {"n_agents": n_agents, "law": law or "none", "us_per_step": 1e6 * float(np.median(timings))}
+
+
+def bench_train(laws: Sequence[str] = ("none", "robust"), timesteps: int = 46_080, seed: int = 0, **overrides) -> list[dict]:
+    """Agent-steps/s of ``ca-train`` (SB3 backend, default arguments and ``overrides``) for each law.
+
+    Two figures per law: ``learn``, the rate :func:`train.train.train` reports (PPO's
+    ``learn``, rollouts and updates), and ``process``, agent-steps over the whole call
+    (building the envs and PPO, and saving the model, included; imports excluded, as
+    they are paid once per process). The run folders go to a temporary directory.
+    """
+    import tempfile
+
+    from train.train import TrainArgs, train
+
+    rows = []
+    with tempfile.TemporaryDirectory() as folder:
+        for law in laws:
+            args = TrainArgs(run_dir=f"{folder}/{law}", seed=seed, timesteps=timesteps, shield=law, progress=False,
+                             force=True, **overrides)
+            start = time.perf_counter()
+            result = train(args)
+            elapsed = time.perf_counter() - start
+            rows.append({"law": law, "timesteps": result["timesteps"], "learn_agent_steps_per_s": result["agent_steps_per_s"],
+                         "process_agent_steps_per_s": result["timesteps"] / elapsed})
+    return rows
+
+
 @dataclass
 class CoreArgs:
     """Arguments of ``ca-bench core``: each field is a flag (:mod:`train.cli`)."""
@@ -158,9 +216,40 @@ class ShieldArgs:
         cli.check_output_file(self.json, "--json")
 
 
+@dataclass
+class PettingZooArgs:
+    """Arguments of ``ca-bench pettingzoo``: each field is a flag (:mod:`train.cli`)."""
+
+    n_agents: list[int] = cli.n_agents_arg([8], help="comma-separated swarm sizes N")
+    shield: list[str] = cli.shield_arg(["none", "robust"], many=True, choices=list(LAWS),
+                                       help="comma-separated laws (none: the bare env; others: in ShieldWrapper)")
+    steps: int = cli.arg(2000, type=cli.positive_int, metavar="T", help="timed steps per (N, law)")
+    seed: int = cli.seed_arg(0, help="reset seed")
+    json: str | None = cli.arg(None, metavar="PATH", help="also write the rows to this JSON file")
+
+    def validate(self) -> None:
+        cli.check_output_file(self.json, "--json")
+
+
+@dataclass
+class TrainBenchArgs:
+    """Arguments of ``ca-bench train``: each field is a flag (:mod:`train.cli`)."""
+
+    shield: list[str] = cli.shield_arg(["none", "robust"], many=True, choices=["none", "many-vehicle", "robust"],
+                                       help="comma-separated training laws")
+    timesteps: int = cli.arg(46_080, type=cli.positive_int, metavar="INT", help="agent-steps per training")
+    seed: int = cli.seed_arg(0, help="training seed")
+    json: str | None = cli.arg(None, metavar="PATH", help="also write the rows to this JSON file")
+
+    def validate(self) -> None:
+        cli.check_output_file(self.json, "--json")
+
+
 SUBCOMMANDS = {
     "core": (CoreArgs, "agent-steps/s of the batched core"),
     "shield": (ShieldArgs, "ms per step of a shield law on the random scenario"),
+    "pettingzoo": (PettingZooArgs, "us per step of the PettingZoo env, bare and in ShieldWrapper"),
+    "train": (TrainBenchArgs, "agent-steps/s of ca-train (SB3 backend, default arguments)"),
 }
 
 
@@ -187,6 +276,19 @@ def _run(args) -> int:
         print(f"{'N':>5} {'B':>6} {'agent-steps/s':>15}")
         for row in rows:
             print(f"{row['n_agents']:>5} {row['batch']:>6} {row['agent_steps_per_s']:>15,.0f}")
+    elif isinstance(args, PettingZooArgs):
+        rows = [bench_pettingzoo(n, None if law == "none" else law, args.steps, seed=args.seed)
+                for n in args.n_agents for law in args.shield]
+        print(f"{'N':>5} {'law':>12} {'us/step':>10}")
+        for row in rows:
+            print(f"{row['n_agents']:>5} {row['law']:>12} {row['us_per_step']:>10.1f}")
+    elif isinstance(args, TrainBenchArgs):
+        rows = bench_train(args.shield, args.timesteps, seed=args.seed)
+        print("agent-steps/s of ca-train; learn: PPO's rollouts and updates; process: the whole train() call")
+        print(f"{'law':>12} {'timesteps':>10} {'learn':>10} {'process':>10}")
+        for row in rows:
+            print(f"{row['law']:>12} {row['timesteps']:>10} {row['learn_agent_steps_per_s']:>10,.0f} "
+                  f"{row['process_agent_steps_per_s']:>10,.0f}")
     else:
         rows = [row for law in args.shield
                 for row in bench_shield(law, args.n_agents, args.steps, seed=args.seed, repeats=args.repeats)]
