@@ -37,6 +37,7 @@ the functions that need it.
 from __future__ import annotations
 
 import csv
+import itertools
 import json
 import shutil
 import time
@@ -57,6 +58,7 @@ CHECKPOINT_DIR = "rllib_checkpoint"
 RAY_EXTRA = 'pip install "quadswarm-shield[ray]"'
 
 _ENV_CLASS = None
+_INSTANCES = itertools.count()
 
 
 def require_ray():
@@ -90,9 +92,10 @@ def env_class():
 
         Args:
             env_config: ``{"args": TrainArgs as a dict, "offset": int}`` (an ``EnvContext``
-                adds ``worker_index`` and ``vector_index``). The env's first episode uses
-                mix entry ``(offset + worker_index * 7 + vector_index) % len(mix)``, then it
-                moves to the next entry at every reset.
+                adds ``worker_index``).
+            instance: the env's number among those made in this process (:func:`make_env`).
+                The env's first episode uses mix entry ``(offset + 7 * worker_index +
+                instance) % len(mix)``, then it moves to the next entry at every reset.
 
         Observations are the per-agent float32 vectors of :class:`ca_env.SwarmEnv`; actions
         ``Box(-1, 1, (2,))``, clipped to that box (RLlib's Gaussian samples are not). Each
@@ -100,8 +103,9 @@ def env_class():
         ``quad_0``'s info holds ``episode_stats`` (:data:`ca_env.sb3.EPISODE_STATS_KEYS`).
         """
 
-        def __init__(self, env_config: dict | None = None):
+        def __init__(self, env_config: dict | None = None, instance: int = 0):
             super().__init__()
+            worker = int(getattr(env_config, "worker_index", 0))
             env_config = dict(env_config or {})
             args = TrainArgs(**{**env_config["args"], "progress": False})
             self.configs = args.env_configs()
@@ -109,10 +113,8 @@ def env_class():
             self.shields = [None if law == "none" else Shield.for_config(law, config) for config in self.configs]
             self.penalty = float(args.intervention_penalty)
             self.cores = [SwarmCore(config, batch_size=1) for config in self.configs]
-            worker = int(getattr(env_config, "worker_index", 0))
-            vector = int(getattr(env_config, "vector_index", 0))
-            self._entry = (int(env_config.get("offset", 0)) + 7 * worker + vector - 1) % len(self.configs)
-            self._rng = np.random.default_rng([int(args.seed), worker, vector])
+            self._entry = (int(env_config.get("offset", 0)) + 7 * worker + instance - 1) % len(self.configs)
+            self._rng = np.random.default_rng([int(args.seed), worker, instance])
             n_max = max(config.n_agents for config in self.configs)
             self.possible_agents = [f"quad_{i}" for i in range(n_max)]
             self.agents = []
@@ -173,8 +175,14 @@ def env_class():
 
 
 def make_env(env_config: dict | None = None):
-    """Env creator registered with Ray (a module-level function, so that workers import it by name)."""
-    return env_class()(env_config)
+    """Env creator registered with Ray (a module-level function, so that workers import it by name).
+
+    RLlib hands every env of an env runner the same ``EnvContext`` (``vector_index`` 0), so
+    each env made in a process is numbered here, in creation order, to spread the envs over
+    the mix.
+    """
+    env = env_class()(env_config, instance=next(_INSTANCES))
+    return env
 
 
 def shared_policy(agent_id, episode=None, **kwargs) -> str:
