@@ -10,6 +10,7 @@ import builtins
 import csv
 import json
 import resource
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -86,3 +87,38 @@ def test_shielded_rllib_training_raises_the_return_and_resumes(local_ray, tmp_pa
     # The shield ran: interventions were counted, and no training episode came within d_min.
     assert np.nanmean([float(row["intervention_rate"]) for row in rows]) > 0
     assert all(float(row["violations_per_1000_agent_steps"]) == 0 for row in rows)
+
+
+def test_compare_ray_without_the_extra_exits_2_naming_it(monkeypatch, tmp_path, capsys):
+    from train import compare
+
+    _hide_ray(monkeypatch)
+    with pytest.raises(SystemExit) as exit_info:
+        compare.main(["--out", str(tmp_path / "results"), "--ray", "local", "--no-progress"])
+    assert exit_info.value.code == 2
+    assert 'pip install "quadswarm-shield[ray]"' in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_compare_on_ray_tasks_writes_the_local_schema_and_reuses_trainings(local_ray, tmp_path, capsys):
+    from train import compare
+    from train.compare import CONDITIONS, EVAL_SETS, METRICS
+
+    out = tmp_path / "results"
+    argv = ["--out", str(out), "--timesteps", "600", "--episodes", "1", "--ray", "auto", "--no-progress"]
+    assert compare.main(argv) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert {"preset", "seeds", "timesteps", "wall_time_s", "eval_sets", "conditions"} <= set(summary)
+    assert set(summary["conditions"]) == {c.name for c in CONDITIONS}
+    for condition in summary["conditions"].values():
+        assert {"train_law", "eval_law", "intervention_penalty", "training", "eval"} <= set(condition)
+        assert set(condition["eval"]) == {s.name for s in EVAL_SETS}
+        for metrics in condition["eval"].values():
+            assert set(metrics) == set(METRICS)
+    models = sorted(out.glob("runs/*/model.zip"))
+    assert len(models) == len({c.training_key for c in CONDITIONS})
+    stamps = [m.stat().st_mtime_ns for m in models]
+    # Training again on Ray reuses the finished trainings (their results come back, nothing is retrained).
+    again = compare.train_all(compare.parse_args(argv), out)
+    assert {Path(result["run_dir"]).resolve() for result in again.values()} == {m.parent.resolve() for m in models}
+    assert [m.stat().st_mtime_ns for m in models] == stamps

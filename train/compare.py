@@ -10,7 +10,9 @@ a results folder. Reads top to bottom:
    training is reused (or resumed) only when its ``config.json`` holds the same arguments
    (every :class:`train.train.TrainArgs` field but :data:`NOT_TRAINING_ARGS`): otherwise
    :func:`check_reuse` refuses before any work, and ``--force`` retrains;
-3. :func:`evaluate_all` evaluates every (condition, seed) on every evaluation set;
+3. :func:`evaluate_all` evaluates every (condition, seed) on every evaluation set (trainings and
+   evaluations run in a local process pool, ``--jobs``, or with ``--ray ADDRESS`` as Ray tasks on a
+   cluster, with the same outputs and the same reuse of finished work);
 4. :func:`summarise` aggregates over seeds (mean and 95% confidence interval, Student t),
    and :func:`write_outputs` writes ``summary.json``, ``summary.md`` and the plots.
 
@@ -138,6 +140,11 @@ class CompareArgs:
     force: bool = cli.arg(False, help="retrain every condition, even where --out holds trainings (made with other "
                                       "arguments, or finished)")
     progress: bool = cli.progress_arg()
+    ray: str | None = cli.arg(None, metavar="ADDRESS",
+                              help="run every training and evaluation as a Ray task instead of the local process "
+                                   "pool: ADDRESS of a running cluster (host:port, or 'auto' for the one started "
+                                   "with `ray start`), or 'local' to start Ray on this machine; --out must then be "
+                                   "on a filesystem every node sees. Needs the [ray] extra")
 
     def validate(self) -> None:
         """``ValueError`` naming the flag: a bad override, or an ``--out`` that cannot be a results folder."""
@@ -261,13 +268,15 @@ def _train_one(job: tuple[TrainArgs, bool]) -> dict[str, Any]:
     return result
 
 
-def _run_parallel(function, jobs: list, workers: int, progress: bool, desc: str) -> list:
+def _run_parallel(function, jobs: list, workers: int, progress: bool, desc: str, ray_address: str | None = None) -> list:
     from tqdm.auto import tqdm
 
     results: list = [None] * len(jobs)
     bar = tqdm(total=len(jobs), desc=desc, disable=not progress)
     try:
-        if workers == 1:
+        if ray_address is not None:
+            results = _run_ray(function, jobs, ray_address, bar)
+        elif workers == 1:
             for k, job in enumerate(jobs):
                 results[k] = function(job)
                 bar.update()
@@ -287,6 +296,47 @@ def _run_parallel(function, jobs: list, workers: int, progress: bool, desc: str)
                     raise
     finally:
         bar.close()
+    return results
+
+
+def connect_ray(address: str):
+    """``ray``, initialised: joined to the cluster at ``address`` (``auto``: the running one) or, for
+    ``local``, a Ray instance started here; a session already initialised in this process is used as it is.
+
+    Raises:
+        ModuleNotFoundError: Ray is not installed (the message names the extra).
+        ConnectionError: no cluster at ``address``.
+    """
+    from train.rllib import require_ray
+
+    ray = require_ray()
+    if not ray.is_initialized():
+        if address == "local":
+            ray.init(include_dashboard=False, log_to_driver=False, configure_logging=False)
+        else:
+            ray.init(address=address, log_to_driver=False, configure_logging=False)
+    return ray
+
+
+def _run_ray(function, jobs: list, address: str, bar) -> list:
+    """``function(job)`` for every job as a Ray task (one CPU each), results in job order. An interrupt
+    cancels the tasks (a training task saves its checkpoint, as it does on Ctrl-C) and is raised again."""
+    ray = connect_ray(address)
+    task = ray.remote(num_cpus=1, max_retries=0)(function)
+    refs = [task.remote(job) for job in jobs]
+    where = {ref: k for k, ref in enumerate(refs)}
+    results: list = [None] * len(jobs)
+    pending = list(refs)
+    try:
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            for ref in done:
+                results[where[ref]] = ray.get(ref)
+                bar.update()
+    except KeyboardInterrupt:
+        for ref in pending:
+            ray.cancel(ref)
+        raise
     return results
 
 
@@ -329,7 +379,7 @@ def train_all(args: CompareArgs, out: Path) -> dict[tuple[str, int], dict[str, A
     unique = {c.training_key: c for c in CONDITIONS}
     jobs = [(key, seed) for key in unique for seed in settings["seeds"]]
     train_args = [(a, args.force) for a in all_training_args(args, out)]
-    results = _run_parallel(_train_one, train_args, args.jobs, args.progress, "training")
+    results = _run_parallel(_train_one, train_args, args.jobs, args.progress, "training", args.ray)
     for result in results:
         if result["interrupted"]:
             import signal
@@ -368,7 +418,7 @@ def evaluate_all(args: CompareArgs, out: Path, trained: dict) -> dict[tuple[str,
             jobs.append((str(run / "model.zip"), condition.eval_law, settings["episodes"], settings["max_steps_scale"],
                          TrainArgs().neighbors_observed))
             keys.append((condition.name, seed))
-    return dict(zip(keys, _run_parallel(_evaluate_one, jobs, args.jobs, args.progress, "evaluation")))
+    return dict(zip(keys, _run_parallel(_evaluate_one, jobs, args.jobs, args.progress, "evaluation", args.ray)))
 
 
 # --- aggregation ----------------------------------------------------------------------------------
@@ -566,11 +616,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     trainings, 130 interrupted by SIGINT (Ctrl-C), 143 by SIGTERM; interrupted trainings keep a checkpoint."""
     parser = build_parser()
     args = cli.parse_into(parser, CompareArgs, argv)
+    if args.ray is not None:  # Ray workers need not share this process's working directory
+        args = replace(args, out=str(Path(args.out).resolve()))
     out = Path(args.out)
     try:
         check_reuse(args, out)
+        if args.ray is not None:
+            connect_ray(args.ray)
         out.mkdir(parents=True, exist_ok=True)
-    except (ValueError, OSError) as error:
+    except (ValueError, OSError, ImportError) as error:  # ConnectionError is an OSError
         parser.error(str(error))
     start = time.perf_counter()
     try:
