@@ -83,10 +83,41 @@ def test_shielded_rllib_training_raises_the_return_and_resumes(local_ray, tmp_pa
     steps = [int(row["timesteps"]) for row in rows]
     assert steps == sorted(steps) and steps[-1] == 4800 and len(steps) == 10
     returns = np.array([float(row["ep_return_mean"]) for row in rows])
-    assert returns[-3:].mean() > returns[:2].mean() + 0.3, returns
-    # The shield ran: interventions were counted, and no training episode came within d_min.
-    assert np.nanmean([float(row["intervention_rate"]) for row in rows]) > 0
+    assert returns[-3:].mean() > returns[:2].mean() + 0.5, returns
+    # The shield's statistics were logged for every iteration, and no training episode came within d_min
+    # (that the shield does intervene in this env is the next test's).
+    assert all(np.isfinite(float(row["intervention_rate"])) for row in rows)
     assert all(float(row["violations_per_1000_agent_steps"]) == 0 for row in rows)
+
+
+def _fly_crossing(penalty: float) -> tuple[int, dict]:
+    import dataclasses
+
+    args = TrainArgs(run_dir="unused", backend="rllib", scenarios="crossing", n_agents=[2], max_steps=200,
+                     shield="robust", intervention_penalty=penalty)
+    env = rllib.make_env({"args": dataclasses.asdict(args)})
+    observations, _ = env.reset(seed=3)
+    active, stats = 0, None
+    for _ in range(200):
+        actions = {a: o[:2] / max(np.linalg.norm(o[:2]), 1e-9) for a, o in observations.items()}  # toward the goal
+        observations, rewards, terminated, truncated, infos = env.step(actions)
+        active += sum(info["shield_active"] for info in infos.values())
+        stats = infos["quad_0"].get("episode_stats", stats)
+        if terminated["__all__"] or truncated["__all__"]:
+            break
+    return active, stats
+
+
+def test_multi_agent_env_steps_through_the_shield_with_the_penalty(local_ray):
+    """Two vehicles of `crossing` flown straight at their goals meet mid-way: the robust shield overrides
+    them, and the return is lowered by exactly penalty x correction (the trajectory is the same)."""
+    active, penalised = _fly_crossing(0.5)
+    _, free = _fly_crossing(0.0)
+    assert active > 0 and penalised["intervention_rate"] > 0 and penalised["violations"] == 0
+    assert penalised["steps"] == free["steps"] and penalised["mean_correction"] == free["mean_correction"] > 0
+    # mean_return: per-agent sum over the episode; mean_correction: per agent-step.
+    expected = free["mean_return"] - 0.5 * penalised["mean_correction"] * penalised["steps"]
+    assert penalised["mean_return"] == pytest.approx(expected, rel=1e-9, abs=1e-9)
 
 
 def test_compare_ray_without_the_extra_exits_2_naming_it(monkeypatch, tmp_path, capsys):
