@@ -31,8 +31,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+
+from ca_env.config import CONDITION_FIELDS
 
 #: The spawn key of the communication stream of a reset seed (the scenario uses the seed itself).
 COMMS_STREAM = (11,)
@@ -184,3 +187,51 @@ class Comms:
         ages = (steps[:, None, None] - self.stamps) * self.config.dt
         ages[:, diagonal, diagonal] = 0.0
         return ReceivedView(p, v, ages, self.config.position_noise, self.config.velocity_noise)
+
+
+#: ``--conditions starmac``: the STARMAC testbed's link (paper Sec. VI: 10 Hz broadcasts) with
+#: a latency, loss and GPS-like errors (issue 11).
+CONDITION_PRESETS = {
+    "starmac": {"broadcast_period": 0.1, "latency": 0.05, "packet_loss": 0.1, "position_noise": 0.1,
+                "velocity_noise": 0.1},
+}
+
+
+def checked_conditions(conditions: Any) -> dict[str, Any]:
+    """``conditions`` (a preset name of :data:`CONDITION_PRESETS` or a dict of EnvConfig condition fields) as a dict.
+
+    Raises:
+        ValueError: an unknown preset or a key that is not a condition field (``broadcast_period``,
+            ``latency``, ``packet_loss``, ``position_noise``, ``velocity_noise``, ``non_cooperative``,
+            ``v_max``).
+    """
+    if conditions is None:
+        return {}
+    if isinstance(conditions, str):
+        if conditions not in CONDITION_PRESETS:
+            raise ValueError(f"unknown conditions preset {conditions!r}; choose one of {sorted(CONDITION_PRESETS)} "
+                             "or give a JSON object of EnvConfig condition fields")
+        return dict(CONDITION_PRESETS[conditions])
+    allowed = set(CONDITION_FIELDS) | {"non_cooperative", "v_max"}
+    unknown = sorted(set(conditions) - allowed)
+    if unknown:
+        raise ValueError(f"conditions: unknown field(s) {unknown}; accepted: {sorted(allowed)}")
+    return dict(conditions)
+
+
+def parse_conditions(text: str | None) -> dict[str, Any]:
+    """A command line's conditions: a preset name, a JSON object of condition fields, or None (none)."""
+    import json
+
+    if text is None:
+        return {}
+    text = text.strip()
+    if text.startswith("{"):
+        try:
+            value = json.loads(text)
+        except ValueError as error:
+            raise ValueError(f"conditions: not a JSON object ({error})") from None
+        if not isinstance(value, dict):
+            raise ValueError("conditions: not a JSON object")
+        return checked_conditions(value)
+    return checked_conditions(text)

@@ -274,3 +274,51 @@ def test_envelope_quick_writes_the_grid_and_refuses_bad_values(tmp_path, capsys)
     with pytest.raises(SystemExit) as exit_info:
         envelope.main(["--packet-losses", "1.5", "--out", str(tmp_path)])
     assert exit_info.value.code == 2 and "packet_loss" in capsys.readouterr().err
+
+
+# --- training and comparison under the conditions ------------------------------------------------
+
+
+def test_ca_train_env_conditions_reach_every_training_config_and_bad_ones_exit_2(capsys):
+    from train.train import TrainArgs, parse_args
+
+    args = parse_args(["--env-conditions", "starmac", "--out", "runs/never-made"])
+    assert all(config.broadcast_period == 0.1 and config.packet_loss == 0.1 and config.position_noise == 0.1
+               for config in args.env_configs())
+    custom = parse_args(["--env-conditions", '{"latency": 0.1, "non_cooperative": 1}', "--out", "runs/never-made"])
+    assert {(c.latency, c.non_cooperative) for c in custom.env_configs()} == {(0.1, 1)}
+    assert TrainArgs().env_configs() == TrainArgs(env_conditions=None).env_configs()  # default: no conditions
+    assert not any(config.has_conditions for config in TrainArgs().env_configs())
+    for bad, why in (("mars", "unknown conditions preset"), ('{"latency": -1}', "latency"),
+                     ('{"dt": 0.1}', "unknown field"), ("{not json", "JSON")):
+        with pytest.raises(SystemExit) as exit_info:
+            parse_args(["--env-conditions", bad, "--out", "runs/never-made"])
+        assert exit_info.value.code == 2
+        err = capsys.readouterr().err
+        assert "--env-conditions" in err and why in err, err
+
+
+def test_a_vec_env_of_a_conditioned_training_gives_the_shield_received_views():
+    """The SB3 path under the conditions: compensated robust shield, safe on its rows."""
+    from ca_env.sb3 import SwarmVecEnv
+    from shield import Shield
+    from train.train import TrainArgs
+
+    config = TrainArgs(env_conditions="starmac", n_agents=[4]).env_configs()[1]  # antipodal, N = 4
+    env = SwarmVecEnv(config, 2, shield=Shield.for_config("robust", config), seed=3)
+    env.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(120):
+        _, _, _, infos = env.step(rng.uniform(-1, 1, (env.num_envs, 2)).astype(np.float32))
+        assert all(info["min_separation"] >= config.d_min for info in infos)
+
+
+def test_ca_compare_env_conditions_reach_trainings_and_evaluations(tmp_path):
+    from train import compare as compare_module
+
+    args = compare_module.parse_args(["--out", str(tmp_path / "c"), "--env-conditions", "starmac"])
+    trainings = compare_module.all_training_args(args, tmp_path / "c")
+    assert trainings and all(t.env_conditions == "starmac" for t in trainings)
+    assert compare_module.EVAL_SETS[0].config(4, args.env_fields()).latency == 0.05
+    plain = compare_module.parse_args(["--out", str(tmp_path / "c")])
+    assert plain.env_fields() == {} and all(t.env_conditions is None for t in compare_module.all_training_args(plain, tmp_path / "c"))

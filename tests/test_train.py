@@ -184,7 +184,8 @@ def test_ca_compare_subprocess_writes_results_with_the_documented_schema(tmp_pat
     summary = json.loads((out / "summary.json").read_text())
     from train.compare import CONDITIONS, EVAL_SETS, METRICS
 
-    assert {"preset", "seeds", "timesteps", "wall_time_s", "eval_sets", "conditions"} <= set(summary)
+    assert {"preset", "seeds", "timesteps", "wall_time_s", "env_conditions", "eval_sets", "conditions"} <= set(summary)
+    assert summary["env_conditions"] == {}
     assert set(summary["conditions"]) == {c.name for c in CONDITIONS}
     for condition in summary["conditions"].values():
         assert {"train_law", "eval_law", "intervention_penalty", "training", "eval"} <= set(condition)

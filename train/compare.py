@@ -20,6 +20,7 @@ a results folder. Reads top to bottom:
 
     {
       "preset": str, "seeds": [int], "timesteps": int, "wall_time_s": float,
+      "env_conditions": {field: value},  (the --env-conditions, {} without)
       "eval_sets": {name: {"description": str, "episodes": int, "max_steps": int}},
       "conditions": {
         name: {
@@ -102,9 +103,9 @@ class EvalSet:
     description: str
     episodes_scale: float = 1.0  # fraction of the preset's episode count (big swarms run fewer)
 
-    def config(self, neighbors_observed: int) -> EnvConfig:
+    def config(self, neighbors_observed: int, conditions: dict[str, Any] | None = None) -> EnvConfig:
         return EnvConfig(scenario=self.scenario, n_agents=self.n_agents, max_steps=self.max_steps,
-                         neighbors_observed=neighbors_observed, scenario_params=self.params)
+                         neighbors_observed=neighbors_observed, scenario_params=self.params, **(conditions or {}))
 
 
 EVAL_SETS = (
@@ -153,6 +154,10 @@ class CompareArgs:
     conditions: list[str] | None = cli.list_arg(None, item=str, what="condition names", choices=list(ALL_CONDITIONS),
                                                 metavar="NAME", help="comma-separated conditions to run (default: "
                                                 + ", ".join(c.name for c in CONDITIONS) + ")")
+    env_conditions: str | None = cli.arg(None, metavar="PRESET|JSON",
+                                         help="train and evaluate every condition under real-world conditions: a "
+                                              "preset (starmac) or a JSON object of EnvConfig condition fields "
+                                              "(ca_env.comms.CONDITION_PRESETS)")
     progress: bool = cli.progress_arg()
     ray: str | None = cli.arg(None, metavar="ADDRESS",
                               help="run every training and evaluation as a Ray task instead of the local process "
@@ -172,7 +177,17 @@ class CompareArgs:
                 raise ValueError(f"argument {cli.field_flag(CompareArgs, name)}: must be an integer >= 1, got {value!r}")
         if self.preset not in PRESETS:
             raise ValueError(f"argument --preset: must be one of {sorted(PRESETS)}, got {self.preset!r}")
+        self.env_fields()
         cli.check_output_dir(self.out, "--out")
+
+    def env_fields(self) -> dict[str, Any]:
+        """``--env-conditions`` as EnvConfig fields (``{}`` without; ``ValueError`` naming the flag)."""
+        from ca_env.comms import parse_conditions
+
+        try:
+            return parse_conditions(self.env_conditions)
+        except ValueError as error:
+            raise ValueError(f"argument --env-conditions: {error}") from None
 
     def settings(self) -> dict[str, Any]:
         """The preset with overrides applied."""
@@ -198,11 +213,12 @@ def parse_args(argv: Sequence[str] | None = None) -> CompareArgs:
 
 # --- training -------------------------------------------------------------------------------------
 
-def training_args(condition: Condition, seed: int, timesteps: int, out: Path, cost_limit: float = COST_LIMIT) -> TrainArgs:
+def training_args(condition: Condition, seed: int, timesteps: int, out: Path, cost_limit: float = COST_LIMIT,
+                  env_conditions: str | None = None) -> TrainArgs:
     return TrainArgs(
         run_dir=str(out / "runs" / f"{condition.training_key}-seed{seed}"), seed=seed, timesteps=timesteps,
         shield=condition.train_law, intervention_penalty=condition.intervention_penalty, progress=False, force=True,
-        cost_limit=cost_limit if condition.lagrangian else None,
+        cost_limit=cost_limit if condition.lagrangian else None, env_conditions=env_conditions,
     )
 
 
@@ -267,8 +283,8 @@ def all_training_args(args: CompareArgs, out: Path) -> list[TrainArgs]:
     """The TrainArgs of every training of the comparison, in job order."""
     settings = args.settings()
     unique = {c.training_key: c for c in args.selected()}
-    return [training_args(unique[key], seed, settings["timesteps"], out, args.cost_limit) for key in unique
-            for seed in settings["seeds"]]
+    return [training_args(unique[key], seed, settings["timesteps"], out, args.cost_limit, args.env_conditions)
+            for key in unique for seed in settings["seeds"]]
 
 
 def _train_one(job: tuple[TrainArgs, bool]) -> dict[str, Any]:
@@ -417,12 +433,12 @@ def _evaluate_one(job: tuple) -> dict[str, dict[str, Any]]:
     from train.rollout import rollout
 
     torch.set_num_threads(1)
-    model_path, eval_law, episodes, max_steps_scale, neighbors = job
+    model_path, eval_law, episodes, max_steps_scale, neighbors, conditions = job
     policy = SB3Policy(model_path)
     metrics = {}
     for k, eval_set in enumerate(EVAL_SETS):
         count = max(1, int(round(episodes * eval_set.episodes_scale)))
-        config = eval_set.config(neighbors).replace(max_steps=max(50, int(eval_set.max_steps * max_steps_scale)))
+        config = eval_set.config(neighbors, conditions).replace(max_steps=max(50, int(eval_set.max_steps * max_steps_scale)))
         seeds = [EVAL_SEED_BASE + 100 * k + e for e in range(count)]
         metrics[eval_set.name] = rollout(config, policy, seeds, law=eval_law).metrics
     return metrics
@@ -436,7 +452,7 @@ def evaluate_all(args: CompareArgs, out: Path, trained: dict) -> dict[tuple[str,
         for seed in settings["seeds"]:
             run = Path(trained[(condition.training_key, seed)]["run_dir"])
             jobs.append((str(run / "model.zip"), condition.eval_law, settings["episodes"], settings["max_steps_scale"],
-                         TrainArgs().neighbors_observed))
+                         TrainArgs().neighbors_observed, args.env_fields()))
             keys.append((condition.name, seed))
     return dict(zip(keys, _run_parallel(_evaluate_one, jobs, args.jobs, args.progress, "evaluation", args.ray)))
 
@@ -466,6 +482,7 @@ def summarise(args: CompareArgs, trained: dict, evaluated: dict, wall_time: floa
     seeds = settings["seeds"]
     summary = {
         "preset": args.preset, "seeds": seeds, "timesteps": settings["timesteps"], "wall_time_s": wall_time,
+        "env_conditions": args.env_fields(),
         "eval_sets": {
             s.name: {"description": s.description, "episodes": max(1, int(round(settings["episodes"] * s.episodes_scale))),
                      "max_steps": max(50, int(s.max_steps * settings["max_steps_scale"]))}
@@ -507,6 +524,8 @@ def markdown(summary: dict[str, Any]) -> str:
         f"# Shield comparison ({summary['preset']} preset)", "",
         f"Seeds {summary['seeds']}, {summary['timesteps']:,} agent-steps of PPO per training, "
         f"wall time {summary['wall_time_s'] / 60:.1f} min. Cells: mean ± 95% CI over training seeds.", "",
+        *([f"Trained and evaluated under the real-world conditions {summary['env_conditions']} (EnvConfig fields; "
+           "each vehicle's shield sees only its received view).", ""] if summary.get("env_conditions") else []),
         "| condition | train law | eval law | penalty | training agent-steps/s |", "|---|---|---|---|---|",
     ]
     for name, c in summary["conditions"].items():
@@ -605,7 +624,7 @@ def showcase(summary: dict[str, Any], out: Path, progress: bool) -> list[Path]:
     from train.rollout import rollout
 
     eval_set = EVAL_SETS[0]
-    config = eval_set.config(TrainArgs().neighbors_observed)
+    config = eval_set.config(TrainArgs().neighbors_observed, summary.get("env_conditions"))
     paths = []
     for name, condition in summary["conditions"].items():
         model = Path(condition["training"]["runs"][0]) / "model.zip"

@@ -125,6 +125,11 @@ class TrainArgs:
                                                     "multi-agent PPO (train.rllib; needs the [ray] extra)")
     num_env_runners: int = arg(0, type=cli.non_negative_int, metavar="INT",
                                help="--backend rllib: Ray env-runner processes that sample (0: the driver samples)")
+    # --- real-world conditions (issue 11): what each vehicle's shield receives of the others
+    env_conditions: str | None = arg(None, metavar="PRESET|JSON",
+                                     help="train under real-world conditions: a preset (starmac: 10 Hz broadcasts, "
+                                          "50 ms latency, 10%% loss, 0.1 m and 0.1 m/s errors) or a JSON object of "
+                                          "EnvConfig condition fields (ca_env.comms.CONDITION_PRESETS)")
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the flag for a bad value (the command line and the Python API)."""
@@ -158,6 +163,7 @@ class TrainArgs:
             cli.check_output_dir(self.run_dir, "--out")
         self.mix()
         self.layers()
+        self.env_fields()
 
     def mix(self) -> list[tuple[str, int]]:
         """The ``(scenario, N)`` entries of the training mix."""
@@ -168,6 +174,15 @@ class TrainArgs:
         sizes = _int_list(self.n_agents, "--n-agents", minimum=2)
         return [(s, n) for s in names for n in sizes]
 
+    def env_fields(self) -> dict[str, Any]:
+        """``--env-conditions`` as EnvConfig fields (``{}`` without; ``ValueError`` naming the flag)."""
+        from ca_env.comms import parse_conditions
+
+        try:
+            return parse_conditions(self.env_conditions)
+        except ValueError as error:
+            raise ValueError(f"argument --env-conditions: {error}") from None
+
     def layers(self) -> list[int]:
         return _int_list(self.net_arch, "--net-arch", minimum=1)
 
@@ -177,7 +192,7 @@ class TrainArgs:
             EnvConfig(
                 scenario=s, n_agents=n, max_steps=self.max_steps, neighbors_observed=self.neighbors_observed,
                 penalty_separation=self.penalty_separation, scenario_params=TRAIN_SCENARIO_PARAMS.get(s, {}),
-                task=self.task, task_params=self.task_params,
+                task=self.task, task_params=self.task_params, **self.env_fields(),
             )
             for s, n in self.mix()
         ]

@@ -65,36 +65,7 @@ PAPER_TABLE_I = {  # ms per vehicle, Matlab, one core of a 2.16 GHz Core Duo (do
 BENCH_SIZES = (2, 8, 32, 64, 100, 200, 1000)
 
 
-#: ``--conditions starmac``: the STARMAC testbed's link (paper Sec. VI: 10 Hz broadcasts) with
-#: a latency, loss and GPS-like errors (issue 11).
-CONDITION_PRESETS = {
-    "starmac": {"broadcast_period": 0.1, "latency": 0.05, "packet_loss": 0.1, "position_noise": 0.1,
-                "velocity_noise": 0.1},
-}
-
-
-def checked_conditions(conditions: Any) -> dict[str, Any]:
-    """``conditions`` (a preset name of :data:`CONDITION_PRESETS` or a dict of EnvConfig condition fields) as a dict.
-
-    Raises:
-        ValueError: an unknown preset or a key that is not a condition field (``broadcast_period``,
-            ``latency``, ``packet_loss``, ``position_noise``, ``velocity_noise``, ``non_cooperative``,
-            ``v_max``).
-    """
-    from ca_env.config import CONDITION_FIELDS
-
-    if conditions is None:
-        return {}
-    if isinstance(conditions, str):
-        if conditions not in CONDITION_PRESETS:
-            raise ValueError(f"unknown conditions preset {conditions!r}; choose one of {sorted(CONDITION_PRESETS)} "
-                             "or give a JSON object of EnvConfig condition fields")
-        return dict(CONDITION_PRESETS[conditions])
-    allowed = set(CONDITION_FIELDS) | {"non_cooperative", "v_max"}
-    unknown = sorted(set(conditions) - allowed)
-    if unknown:
-        raise ValueError(f"conditions: unknown field(s) {unknown}; accepted: {sorted(allowed)}")
-    return dict(conditions)
+from ca_env.comms import CONDITION_PRESETS, checked_conditions  # noqa: E402,F401  (re-exported)
 
 
 def settings(quick: bool, seed: int, jobs: int, t_sim: float | None = None, t_sim_fine: float | None = None) -> dict[str, Any]:
