@@ -18,7 +18,7 @@ from ca_env.dynamics import (
     integrate, nearest_neighbors, pairwise_distances, project_to_disk, separation_summary, speed_limited,
 )
 from ca_env.observation import (
-    BELIEF_SLOT_SIZE, GOAL_OFFSET, OBSERVATION_LIMIT, OWN_POSITION, OWN_VELOCITY, SLOT_MASK, SLOT_POSITION,
+    GOAL_OFFSET, OBSERVATION_LIMIT, OWN_POSITION, OWN_VELOCITY, SLOT_MASK, SLOT_POSITION,
     SLOT_VELOCITY, belief_slots, neighbor_slots,
 )
 from ca_env.scenarios import SCENARIOS, check_start

@@ -2,7 +2,6 @@
 the others run the robust law (compensated where conditions are on). Case A: quad_0 a GoalSeeker (its nominal course),
 case B: quad_0 a Pursuer (full acceleration at its nearest neighbour), the others GoalSeekers. Seeds 0-4, dt 0.05, 120 s."""
 import json, sys
-import numpy as np
 from agents import GoalSeeker, Pursuer
 from ca_env.config import EnvConfig
 from train.rollout import rollout
