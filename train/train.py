@@ -410,6 +410,15 @@ def clear_run_folder(run_dir: Path) -> None:
             shutil.rmtree(run_dir / name)
 
 
+def start_run_folder(args: TrainArgs, run_dir: Path) -> None:
+    """A new run: check the folder (:func:`check_run_folder`), clear it with ``--force``, write ``config.json``."""
+    check_run_folder(args)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    if args.force:
+        clear_run_folder(run_dir)
+    cli.atomic_write_text(run_dir / "config.json", json.dumps(run_metadata(args), indent=2))
+
+
 def resume_source(run_dir: Path) -> Path:
     """The model a resumed run starts from: its checkpoint, else its finished model (to extend it)."""
     for name in ("checkpoint.zip", "model.zip"):
@@ -518,11 +527,7 @@ def train(args: TrainArgs) -> dict[str, Any]:
         _truncate_metrics(run_dir / "metrics.csv", trained)
         _record_target(run_dir, args)
     else:
-        check_run_folder(args)
-        run_dir.mkdir(parents=True, exist_ok=True)
-        if args.force:
-            clear_run_folder(run_dir)
-        cli.atomic_write_text(run_dir / "config.json", json.dumps(run_metadata(args), indent=2))
+        start_run_folder(args, run_dir)
     guard = cli.SignalGuard("ca-train")
     with guard:
         env = make_vec_env(args, seed_offset=0)
@@ -588,11 +593,7 @@ def _train_rllib(args: TrainArgs) -> dict[str, Any]:
                              f"--timesteps N with N > {trained} to extend it")
         _record_target(run_dir, args)
     else:
-        check_run_folder(args)
-        run_dir.mkdir(parents=True, exist_ok=True)
-        if args.force:
-            clear_run_folder(run_dir)
-        cli.atomic_write_text(run_dir / "config.json", json.dumps(run_metadata(args), indent=2))
+        start_run_folder(args, run_dir)
     return rllib.train_rllib(args)
 
 
