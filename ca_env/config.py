@@ -209,7 +209,7 @@ FIELD_RANGES: dict[str, Range] = {
 #: The fields of :data:`FIELD_RANGES` that describe communication and sensing (:mod:`ca_env.comms`).
 CONDITION_FIELDS = ("broadcast_period", "latency", "packet_loss", "position_noise", "velocity_noise")
 _A_MAX = Range(A_MAX_RANGE[0], A_MAX_RANGE[1], low_open=False, high_open=False, unit="m/s^2")
-_FLAGS = ("terminate_on_collision", "terminate_on_all_goals")
+_FLAGS = ("terminate_on_collision", "terminate_on_all_goals", "observe_received_view")
 
 
 def parse_non_cooperative(text: str) -> int | tuple[bool, ...]:
@@ -271,6 +271,10 @@ class EnvConfig:
             m/s; the error is drawn uniformly in the disk of that radius, once per message.
         non_cooperative: vehicles that fly their nominal input without any shield: a count
             k (the first k vehicles, quad_0 ... quad_{k-1}) or a mask of N bools.
+        observe_received_view: observations list each vehicle's neighbours as it received
+            them (the last message's position and velocity, not extrapolated; the age is not
+            observed), so that a policy learns under the conditions its shield works under.
+            False: exact states (the default; with no condition on the two are the same).
 
     Every field is checked at construction (``ValueError`` naming the field and the
     accepted values): numbers must be real numbers (not bools) in their range, the
@@ -309,6 +313,7 @@ class EnvConfig:
     position_noise: float = field(default=0.0, metadata={"help": "bound on the position error of a broadcast state, m (uniform in the disk)."})
     velocity_noise: float = field(default=0.0, metadata={"help": "bound on the velocity error of a broadcast state, m/s (uniform in the disk)."})
     non_cooperative: int | tuple[bool, ...] = field(default=0, metadata={"help": "vehicles flying their nominal input without a shield: a count k (the first k) or a comma-separated mask of N 0/1 values.", "argparse": {"type": parse_non_cooperative, "metavar": "K|M1,M2,..."}})
+    observe_received_view: bool = field(default=False, metadata={"help": "observations list the neighbours as each vehicle received them (ca_env.comms) instead of their exact states."})
 
     def __post_init__(self) -> None:
         from ca_env.scenarios import SCENARIOS  # local: scenarios import this module

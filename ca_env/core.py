@@ -250,12 +250,25 @@ class SwarmCore:
         observation[..., OWN_VELOCITY] = velocities / config.velocity_scale
         k_seen = min(k, n - 1)
         if k_seen > 0:
-            neighbors = nearest_neighbors(distances, k_seen)
             rows = np.arange(b)[:, None, None]
+            if config.observe_received_view and self.comms is not None:
+                # Neighbours as each receiver last heard them: [b, i, j] is i's message from j.
+                view = self.received_view()
+                seen_p, seen_v = (view.positions, view.velocities) if index is None else (
+                    view.positions[index], view.velocities[index])
+                offsets = seen_p - positions[:, :, None, :]
+                distances = np.sqrt(np.sum(offsets * offsets, axis=-1))
+                distances[:, np.arange(n), np.arange(n)] = np.inf
+                neighbors = nearest_neighbors(distances, k_seen)
+                receivers = np.arange(n)[None, :, None]
+                neighbor_p, neighbor_v = seen_p[rows, receivers, neighbors], seen_v[rows, receivers, neighbors]
+            else:
+                neighbors = nearest_neighbors(distances, k_seen)
+                neighbor_p, neighbor_v = positions[rows, neighbors], velocities[rows, neighbors]
             slots = neighbor_slots(observation, config.n_targets)[..., :k_seen, :]
-            slots[..., SLOT_POSITION] = positions[rows, neighbors] - positions[:, :, None, :]
+            slots[..., SLOT_POSITION] = neighbor_p - positions[:, :, None, :]
             slots[..., SLOT_POSITION] /= config.position_scale
-            slots[..., SLOT_VELOCITY] = velocities[rows, neighbors] - velocities[:, :, None, :]
+            slots[..., SLOT_VELOCITY] = neighbor_v - velocities[:, :, None, :]
             slots[..., SLOT_VELOCITY] /= config.velocity_scale
             slots[..., SLOT_MASK] = 1.0
             if np.isfinite(config.sensing_radius):

@@ -322,3 +322,42 @@ def test_ca_compare_env_conditions_reach_trainings_and_evaluations(tmp_path):
     assert compare_module.EVAL_SETS[0].config(4, args.env_fields()).latency == 0.05
     plain = compare_module.parse_args(["--out", str(tmp_path / "c")])
     assert plain.env_fields() == {} and all(t.env_conditions is None for t in compare_module.all_training_args(plain, tmp_path / "c"))
+
+
+def test_observations_can_list_the_neighbours_as_received():
+    """observe_received_view: the neighbour slots hold receiver i's last messages, by hand; off or with
+    perfect information they are the exact states."""
+    from ca_env.observation import SLOT_MASK, SLOT_POSITION, SLOT_VELOCITY, neighbor_slots
+
+    starmac = dict(broadcast_period=0.1, latency=0.05, packet_loss=0.1, position_noise=0.1, velocity_noise=0.1)
+    config = EnvConfig(scenario="random", n_agents=6, neighbors_observed=3, **starmac, observe_received_view=True)
+    core = SwarmCore(config, batch_size=2)
+    core.reset(seeds=[4, 5])
+    rng = np.random.default_rng(0)
+    for _ in range(7):  # long enough for stale, noisy messages
+        core.step(rng.uniform(-1.7, 1.7, (2, 6, 2)))
+    view = core.received_view()
+    observation = core.observe()
+    slots = neighbor_slots(observation, 0)
+    for b in range(2):
+        for i in range(6):
+            offsets = view.positions[b, i] - core.positions[b, i]
+            distance = np.linalg.norm(offsets, axis=-1)
+            distance[i] = np.inf
+            nearest = np.argsort(distance, kind="stable")[:3]
+            np.testing.assert_allclose(slots[b, i, :, SLOT_POSITION], offsets[nearest] / config.position_scale, rtol=1e-6)
+            np.testing.assert_allclose(slots[b, i, :, SLOT_VELOCITY],
+                                       (view.velocities[b, i, nearest] - core.velocities[b, i]) / config.velocity_scale,
+                                       rtol=1e-6, atol=1e-7)
+            assert (slots[b, i, :, SLOT_MASK] == 1).all()
+    exact = SwarmCore(config.replace(observe_received_view=False), batch_size=2)
+    exact.reset(seeds=[4, 5])
+    for _ in range(7):
+        exact.step(np.zeros((2, 6, 2)))
+    assert not np.array_equal(neighbor_slots(exact.observe(), 0)[..., SLOT_POSITION], slots[..., SLOT_POSITION])
+    perfect = EnvConfig(scenario="random", n_agents=6, neighbors_observed=3)
+    a, c = SwarmCore(perfect, batch_size=2), SwarmCore(perfect.replace(observe_received_view=True), batch_size=2)
+    a.reset(seeds=[4, 5])
+    c.reset(seeds=[4, 5])
+    np.testing.assert_array_equal(a.observe(), c.observe())
+    np.testing.assert_array_equal(core.observe(np.array([1]))[0], observation[1])

@@ -94,6 +94,7 @@ VALID_FIELDS = {
         "sensing_period": st.integers(1, 50), "credit": st.sampled_from(["team", "agent"]),
         "detection_range": st.one_of(st.none(), st.floats(0.1, 1e3)),
     })),
+    "observe_received_view": st.booleans(),
     "non_cooperative": st.one_of(st.integers(0, 2), st.lists(st.booleans(), min_size=8, max_size=8)),
 }
 BAD_FIELDS = {
@@ -137,7 +138,7 @@ def test_env_config_accepts_only_valid_fields(kwargs):
     for name, accepted in (("d_min", Range(*D_MIN_RANGE, low_open=True, high_open=False)),
                            ("dt", Range(*DT_RANGE, low_open=False, high_open=False))):
         assert accepted.accepts(getattr(config, name)), name
-    for name in ("terminate_on_collision", "terminate_on_all_goals"):
+    for name in ("terminate_on_collision", "terminate_on_all_goals", "observe_received_view"):
         assert type(getattr(config, name)) is bool
     for name in ("goal_tolerance", "position_scale", "velocity_scale", "reward_progress", "reward_goal",
                  "penalty_separation", "penalty_effort"):
