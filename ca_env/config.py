@@ -238,7 +238,8 @@ class EnvConfig:
         max_steps: episode length in steps; the episode is truncated after it.
         neighbors_observed: K, the number of nearest neighbours in each observation.
         sensing_radius: neighbours farther than this (m) are masked out of observations.
-        v_max: optional speed limit, m/s (``None``: no limit, the paper's model).
+        v_max: optional speed limit, m/s (``None``: no limit, the paper's model), part of the
+            dynamics (:func:`ca_env.dynamics.speed_limited`); a start faster than it is refused at reset.
         goal_tolerance: a vehicle has reached its goal once within this distance, m.
         position_scale: observations divide positions by this, m.
         velocity_scale: observations divide velocities by this, m/s.

@@ -195,8 +195,17 @@ class SwarmCore:
             if built:
                 check_start(state, config.d_min, source=self.scenario.describe_call(config.scenario_params, config.d_min),
                             parts=built)
+            velocities = custom["velocities"][position] if "velocities" in custom else state.velocities
+            if config.v_max is not None:
+                # The dynamics never raise a speed above v_max but cannot lower a start's.
+                speeds = np.linalg.norm(velocities, axis=-1)
+                if (speeds > config.v_max * (1.0 + 1e-9)).any():
+                    i = int(np.argmax(speeds))
+                    where = f" of copy {b}" if self.batch_size > 1 else ""
+                    raise ValueError(f"start{where}: quad_{i} starts at {speeds[i]:.4g} m/s, above v_max = {config.v_max} "
+                                     "m/s; lower the start speeds (scenario_params or reset options) or raise v_max")
             self.positions[b] = custom["positions"][position] if "positions" in custom else state.positions
-            self.velocities[b] = custom["velocities"][position] if "velocities" in custom else state.velocities
+            self.velocities[b] = velocities
             self.goals[b] = custom["goals"][position] if "goals" in custom else state.goals
             if self.search is not None:  # its own generator: the starts are the goal task's
                 self.search.reset(b, None if seeds is None else seeds[position])

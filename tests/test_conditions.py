@@ -361,3 +361,14 @@ def test_observations_can_list_the_neighbours_as_received():
     c.reset(seeds=[4, 5])
     np.testing.assert_array_equal(a.observe(), c.observe())
     np.testing.assert_array_equal(core.observe(np.array([1]))[0], observation[1])
+
+
+def test_a_start_faster_than_v_max_is_refused_at_reset():
+    config = EnvConfig(scenario="crossing", v_max=1.0)  # crossing starts both vehicles at 3 m/s
+    with pytest.raises(ValueError, match=r"quad_0 starts at 3 m/s, above v_max = 1.0"):
+        SwarmCore(config).reset(seeds=[0])
+    core = SwarmCore(config.replace(scenario_params={"speed_0": 1.0, "speed_1": 0.5}))
+    core.reset(seeds=[0])
+    assert np.linalg.norm(core.velocities, axis=-1).max() <= 1.0
+    with pytest.raises(ValueError, match="above v_max"):
+        core.reset(seeds=[0], options={"velocities": [[2.0, 0.0], [0.0, 0.0]]})
