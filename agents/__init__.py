@@ -16,26 +16,12 @@ import numpy as np
 from ca_env.config import EnvConfig
 from ca_env.dynamics import project_to_disk
 from ca_env.observation import GOAL_OFFSET, OWN_SIZE, OWN_VELOCITY, SLOT_MASK, SLOT_POSITION, SLOT_SIZE
+from agents.base import ArrayPolicy
 from agents.search import InfoSeeker
 
 
 class Policy(Protocol):
     def act(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]: ...
-
-
-class ArrayPolicy:
-    """Base class: implements :meth:`act` on top of :meth:`act_array`."""
-
-    def act_array(self, observations: np.ndarray) -> np.ndarray:
-        """``(..., D)`` observations -> ``(..., 2)`` actions in the unit disk."""
-        raise NotImplementedError
-
-    def act(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        if not observations:
-            return {}
-        agents = list(observations)
-        actions = self.act_array(np.stack([observations[a] for a in agents]))
-        return {agent: actions[i].astype(np.float32) for i, agent in enumerate(agents)}
 
 
 class ZeroPolicy(ArrayPolicy):

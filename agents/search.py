@@ -42,6 +42,7 @@ import numpy as np
 from ca_env.config import EnvConfig
 from ca_env.dynamics import project_to_disk
 from ca_env.observation import OWN_POSITION, OWN_VELOCITY, SLOT_MASK, SLOT_POSITION, SLOT_VELOCITY, neighbor_slots
+from agents.base import ArrayPolicy
 from ca_env.search import bearing, wrap_angle
 
 
@@ -57,7 +58,7 @@ def bearing_kernel(means: np.ndarray, noise: float) -> np.ndarray:
     return np.exp(-0.125 * (difference / noise) ** 2)
 
 
-class InfoSeeker:
+class InfoSeeker(ArrayPolicy):
     """Mutual-information seeking over a candidate set (module docstring).
 
     Args:
@@ -133,11 +134,3 @@ class InfoSeeker:
         velocity = batch[..., OWN_VELOCITY] * self.velocity_scale
         actions = project_to_disk(self.damping * (set_point - velocity) / self.a_max, 1.0)
         return actions[0] if single else actions
-
-    def act(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        """The :class:`agents.Policy` protocol on one copy's ``{agent: observation}``."""
-        if not observations:
-            return {}
-        agents = list(observations)
-        actions = self.act_array(np.stack([observations[a] for a in agents]))
-        return {agent: actions[i].astype(np.float32) for i, agent in enumerate(agents)}
