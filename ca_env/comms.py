@@ -227,8 +227,11 @@ def parse_conditions(text: str | None) -> dict[str, Any]:
         return {}
     text = text.strip()
     if text.startswith("{"):
+        def reject(constant: str):
+            raise ValueError(f"{constant} is not a finite number")
+
         try:
-            value = json.loads(text)
+            value = json.loads(text, parse_constant=reject)
         except ValueError as error:
             raise ValueError(f"conditions: not a JSON object ({error})") from None
         if not isinstance(value, dict):

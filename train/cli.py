@@ -229,6 +229,17 @@ def _reject_constant(name: str):
     raise ValueError(f"{name} is not a valid number here")
 
 
+def env_conditions(text: str | None, flag: str) -> dict[str, Any]:
+    """A ``PRESET|JSON`` flag of real-world conditions as EnvConfig fields (:func:`ca_env.comms.parse_conditions`;
+    ``{}`` for None), or ``ValueError`` naming ``flag``."""
+    from ca_env.comms import parse_conditions
+
+    try:
+        return parse_conditions(text)
+    except ValueError as error:
+        raise ValueError(f"argument {flag}: {error}") from None
+
+
 def json_object(text: str) -> dict[str, Any]:
     """A JSON object, strict: ``NaN``/``Infinity`` and numbers too large for a float are errors."""
     try:

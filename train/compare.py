@@ -182,12 +182,7 @@ class CompareArgs:
 
     def env_fields(self) -> dict[str, Any]:
         """``--env-conditions`` as EnvConfig fields (``{}`` without; ``ValueError`` naming the flag)."""
-        from ca_env.comms import parse_conditions
-
-        try:
-            return parse_conditions(self.env_conditions)
-        except ValueError as error:
-            raise ValueError(f"argument --env-conditions: {error}") from None
+        return cli.env_conditions(self.env_conditions, "--env-conditions")
 
     def settings(self) -> dict[str, Any]:
         """The preset with overrides applied."""

@@ -430,13 +430,12 @@ class ValidateArgs:
         if self.seeds < 1:
             raise ValueError(f"argument --seeds: must be >= 1, got {self.seeds}")
         if self.conditions is not None:
-            text = self.conditions.strip()
-            try:
-                parsed = checked_conditions(cli.json_object(text) if text.startswith("{") else text)
-                from ca_env.config import EnvConfig
+            from ca_env.config import EnvConfig
 
-                EnvConfig(**parsed)
-            except (ValueError, TypeError, argparse.ArgumentTypeError) as error:
+            fields = cli.env_conditions(self.conditions, "--conditions")
+            try:
+                EnvConfig(**fields)
+            except (ValueError, TypeError) as error:
                 raise ValueError(f"argument --conditions: {error}") from None
         if self.report_only or 3 not in self.sections:
             return
@@ -524,9 +523,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _report_failures(data)
     try:
         with cli.SignalGuard("ca-validate"):
-            conditions = args.conditions
-            if conditions is not None and conditions.strip().startswith("{"):
-                conditions = cli.json_object(conditions)
+            conditions = cli.env_conditions(args.conditions, "--conditions")
             data = run_suite(out, args.quick, args.jobs, args.seed, args.sections, args.rows, args.shield, args.dts,
                              args.t_sim, args.t_sim_fine, progress=args.progress, conditions=conditions,
                              compensate=args.compensate, seeds=args.seeds)
