@@ -11,12 +11,22 @@ These are benchmarks that report figures, not tests: nothing here asserts on tim
                       # compute time at N = 8, 32, 200 (docs/leaderboard.md; train/leaderboard.py)
     ca-bench pettingzoo  # us per PettingZoo step, N = 8, bare and in ShieldWrapper (robust)
     ca-bench train       # agent-steps/s of ca-train (default arguments), unshielded and robust
+    ca-bench scale       # ms per call of the robust law at fixed density, N = 1,000 ... 100,000
+    ca-bench core --shield none,robust     # the batched core stepped through shielded_step
+
+Side by side with another version of the code: ``--against TREE`` (core, shield,
+pettingzoo, scale) runs the same benchmark in subprocesses, alternately with this tree's
+code and with the code of the source tree ``TREE`` (e.g. a ``git worktree`` of an older
+commit), ``--rounds`` times each, and prints both with their ratio. On a shared machine
+only such ratios mean much.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import subprocess
 import sys
 import time
 from dataclasses import dataclass
@@ -35,14 +45,20 @@ from train.leaderboard import LawsArgs
 
 
 def bench_core(n_agents: int = 8, batch_sizes: Sequence[int] = (1, 64, 1024), seconds: float = 2.0, seed: int = 0,
-               task: str = "goal") -> list[dict]:
+               task: str = "goal", law: str = "none") -> list[dict]:
     """Agent-steps per second of :class:`SwarmCore` under random actions, with auto-reset.
+
+    Each step goes through :func:`ca_env.episode.shielded_step` with ``law`` (``"none"``:
+    no shield), as every stepping path does.
 
     Each batch size runs for about ``seconds``; the figure is the median of 5 timed
     chunks, so a burst of load elsewhere on the machine does not dominate. ``task="search"``
     times the search task with its default parameters (:mod:`ca_env.search`: the particle
     filter's update every ``sensing_period`` steps, observations with the belief slots).
     """
+    from ca_env.episode import shielded_step
+    from shield import Shield
+
     rows = []
     for batch in batch_sizes:
         config = EnvConfig(scenario="random", n_agents=n_agents, max_steps=400, task=task)
@@ -50,10 +66,11 @@ def bench_core(n_agents: int = 8, batch_sizes: Sequence[int] = (1, 64, 1024), se
         core.reset(seeds=[seed + b for b in range(batch)])
         rng = np.random.default_rng(seed)
         actions = rng.uniform(-1, 1, size=(batch, n_agents, 2))
+        shield = None if law == "none" else Shield.for_config(law, config)
 
         def run(steps: int) -> None:
             for _ in range(steps):
-                output = core.step(core.commanded_accelerations(actions))
+                output = shielded_step(core, actions, shield).output
                 done = np.flatnonzero(output.terminated | output.truncated)
                 if done.size:
                     core.reset(indices=done)
@@ -71,7 +88,8 @@ def bench_core(n_agents: int = 8, batch_sizes: Sequence[int] = (1, 64, 1024), se
             start = time.perf_counter()
             run(chunk)
             rates.append(chunk * batch * n_agents / (time.perf_counter() - start))
-        rows.append({"task": task, "n_agents": n_agents, "batch": batch, "agent_steps_per_s": float(np.median(rates))})
+        rows.append({"task": task, "law": law, "n_agents": n_agents, "batch": batch,
+                     "agent_steps_per_s": float(np.median(rates))})
     return rows
 
 
@@ -195,6 +213,150 @@ def bench_train(laws: Sequence[str] = ("none", "robust"), timesteps: int = 46_08
     return rows
 
 
+def fixed_density_scene(n_agents: int, seed: int = 0, *, batch: int | None = None, spacing: float = 6.0,
+                        jitter: float = 1.5, speed: float = 3.0, a_max: float = 1.7):
+    """A swarm at fixed density: ``(positions, velocities, nominal)``, ``(..., N, 2)`` m, m/s, m/s^2.
+
+    Vehicle i sits on a square grid of ``spacing`` (row-major, ``ceil(sqrt(N))`` per row),
+    jittered uniformly by up to ``jitter`` m in each coordinate; velocities are uniform on
+    the disk of radius ``speed`` and nominal accelerations uniform on the disk of radius
+    ``a_max``. The density, and so the work per vehicle, does not change with N. ``batch``
+    adds a leading axis of independent scenes.
+    """
+    rng = np.random.default_rng(seed)
+    shape = (n_agents,) if batch is None else (batch, n_agents)
+    side = int(np.ceil(np.sqrt(n_agents)))
+    grid = spacing * np.stack(np.divmod(np.arange(n_agents), side), axis=-1)[:, ::-1].astype(float)
+    positions = grid + rng.uniform(-jitter, jitter, size=shape + (2,))
+
+    def disk(radius: float) -> np.ndarray:
+        angle = rng.uniform(0.0, 2.0 * np.pi, size=shape)
+        length = radius * np.sqrt(rng.uniform(0.0, 1.0, size=shape))
+        return np.stack([length * np.cos(angle), length * np.sin(angle)], axis=-1)
+
+    return positions, disk(speed), disk(a_max)
+
+
+def bench_scale(sizes: Sequence[int] = (200, 1000, 5000, 10000, 100000), law: str = "robust", seed: int = 0,
+                repeats: int = 5, batch: int | None = None, dt: float = 0.05, d_min: float = 2.0,
+                a_max: float = 1.7, **scene) -> list[dict]:
+    """Milliseconds per call of ``law`` for all N vehicles of a :func:`fixed_density_scene`.
+
+    Two figures per N, each the fastest of ``repeats`` calls after one warm-up call:
+    ``law_ms``, the law's function itself, and ``shield_ms``, through :class:`shield.Shield`
+    (the array checks every stepping path pays). Also reports how many vehicles are
+    threatened and overriding, so that runs of different code can be checked to face the
+    same conflicts.
+    """
+    from shield import Shield
+    from shield.filter import law_function
+
+    function = law_function(law)
+    shield = Shield(law, d_min, dt)
+    rows = []
+    for n in sizes:
+        positions, velocities, nominal = fixed_density_scene(n, seed, batch=batch, a_max=a_max, **scene)
+        bounds = np.full(positions.shape[:-1], a_max)
+        figures = {}
+        for name, call in (("law", lambda: function(positions, velocities, nominal, d_min=d_min, a_max=bounds, dt=dt)),
+                           ("shield", lambda: shield(positions, velocities, nominal, bounds))):
+            result = call()
+            best = np.inf
+            for _ in range(repeats):
+                start = time.perf_counter()
+                call()
+                best = min(best, time.perf_counter() - start)
+            figures[name] = 1e3 * best
+        vehicles = n * (batch or 1)
+        rows.append({"law": law, "n_agents": n, "batch": batch or 1, "law_ms": figures["law"],
+                     "shield_ms": figures["shield"], "us_per_vehicle": 1e3 * figures["law"] / vehicles,
+                     "threatened": int(np.count_nonzero(result.threats)), "overriding": int(np.count_nonzero(result.active)),
+                     "repeats": repeats})
+    return rows
+
+
+#: The benchmark functions that ``--against`` can run in another source tree, by subcommand.
+SIDE_BY_SIDE = {"core": "bench_core", "shield": "bench_shield", "pettingzoo": "bench_pettingzoo", "scale": "bench_scale"}
+
+_WORKER = """
+import importlib.util, json, sys
+tree, bench_file, name, calls = sys.argv[1], sys.argv[2], sys.argv[3], json.loads(sys.argv[4])
+sys.path.insert(0, tree)
+spec = importlib.util.spec_from_file_location("_ca_bench_side_by_side", bench_file)
+module = importlib.util.module_from_spec(spec)
+sys.modules[spec.name] = module  # dataclasses look their module up there
+spec.loader.exec_module(module)
+import shield
+if not shield.__file__.startswith(tree):
+    raise SystemExit(f"shield imported from {shield.__file__}, not from {tree}")
+rows = []
+for kwargs in calls:
+    result = getattr(module, name)(**kwargs)
+    rows.extend(result if isinstance(result, list) else [result])
+print(json.dumps(rows))
+"""
+
+
+def run_in_tree(tree: str | os.PathLike, name: str, calls: Sequence[dict]) -> list[dict]:
+    """Rows of ``bench.<name>(**kwargs)`` for each of ``calls``, run in a subprocess on the code of source tree ``tree``.
+
+    The benchmark functions are this file's, so both versions are timed by the same code;
+    ``ca_env``, ``shield``, ``agents`` and ``train`` are imported from ``tree``.
+    """
+    tree = str(Path(tree).resolve())
+    environment = {**os.environ, "PYTHONPATH": tree}
+    done = subprocess.run([sys.executable, "-c", _WORKER, tree, str(Path(__file__).resolve()), name, json.dumps(calls)],
+                          capture_output=True, text=True, env=environment, cwd=tree)
+    if done.returncode != 0:
+        raise RuntimeError(f"benchmark in {tree} failed:\n{done.stderr.strip()}")
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def side_by_side(name: str, calls: Sequence[dict], against: str | os.PathLike, rounds: int = 3,
+                 figure: str = "law_ms", lower_is_better: bool = True) -> list[dict]:
+    """This tree's code against ``against``'s, alternately in ``rounds`` rounds of subprocesses (:func:`run_in_tree`).
+
+    The order within a round alternates (this, base; base, this; ...), so that a slow
+    spell of the shared machine falls on both. Each row keeps the best ``figure`` over the
+    rounds for each version, as ``<figure>`` (this code) and ``base_<figure>``, and their
+    ratio ``base / this`` (> 1: this code is faster) for times, ``this / base`` for rates.
+    """
+    here = Path(__file__).resolve().parents[1]
+    best: dict[str, list[dict]] = {}
+    for round_ in range(rounds):
+        for version, tree in ((("this", here), ("base", against)) if round_ % 2 == 0 else
+                              (("base", against), ("this", here))):
+            rows = run_in_tree(tree, name, calls)
+            if version not in best:
+                best[version] = rows
+                continue
+            for kept, row in zip(best[version], rows):
+                better = row[figure] < kept[figure] if lower_is_better else row[figure] > kept[figure]
+                if better:
+                    kept.update(row)
+    rows = []
+    for this, base in zip(best["this"], best["base"]):
+        ratio = base[figure] / this[figure] if lower_is_better else this[figure] / base[figure]
+        rows.append({**this, **{f"base_{key}": value for key, value in base.items()}, "ratio": ratio,
+                     "rounds": rounds, "against": str(against)})
+    return rows
+
+
+def _against_arg():
+    return cli.arg(None, metavar="TREE", help="also run the benchmark on the code of this source tree (e.g. a git "
+                   "worktree of an older commit), alternately with this tree's, and print the ratio")
+
+
+def _rounds_arg():
+    return cli.arg(3, type=cli.positive_int, metavar="R", help="with --against: rounds of alternated subprocesses "
+                   "per version (the best of them is kept)")
+
+
+def _check_against(args) -> None:
+    if args.against is not None and not (Path(args.against) / "shield" / "robust.py").is_file():
+        raise ValueError(f"argument --against: {args.against} is not a source tree of this project (no shield/robust.py)")
+
+
 @dataclass
 class CoreArgs:
     """Arguments of ``ca-bench core``: each field is a flag (:mod:`train.cli`)."""
@@ -206,11 +368,16 @@ class CoreArgs:
     seed: int = cli.seed_arg(0, help="first reset seed")
     task: list[str] = cli.list_arg(["goal"], item=str, what="tasks", choices=["goal", "search"], metavar="TASK",
                                    help="comma-separated tasks (EnvConfig.task) to time, side by side")
+    shield: list[str] = cli.shield_arg(["none"], many=True, choices=[law for law in LAWS if law != "two-vehicle"],
+                                       help="comma-separated laws to step through (none: no shield)")
     json: str | None = cli.arg(None, metavar="PATH", help="also write the rows to this JSON file")
+    against: str | None = _against_arg()
+    rounds: int = _rounds_arg()
 
     def validate(self) -> None:
         cli.check_finite(self.seconds, "--seconds", minimum=0.0, min_open=True)
         cli.check_output_file(self.json, "--json")
+        _check_against(self)
 
 
 @dataclass
@@ -225,9 +392,12 @@ class ShieldArgs:
                            help="replay each recorded state this many times, keep the fastest")
     seed: int = cli.seed_arg(0, help="reset seed of the episode")
     json: str | None = cli.arg(None, metavar="PATH", help="also write the rows to this JSON file")
+    against: str | None = _against_arg()
+    rounds: int = _rounds_arg()
 
     def validate(self) -> None:
         cli.check_output_file(self.json, "--json")
+        _check_against(self)
 
 
 @dataclass
@@ -240,9 +410,34 @@ class PettingZooArgs:
     steps: int = cli.arg(2000, type=cli.positive_int, metavar="T", help="timed steps per (N, law)")
     seed: int = cli.seed_arg(0, help="reset seed")
     json: str | None = cli.arg(None, metavar="PATH", help="also write the rows to this JSON file")
+    against: str | None = _against_arg()
+    rounds: int = _rounds_arg()
 
     def validate(self) -> None:
         cli.check_output_file(self.json, "--json")
+        _check_against(self)
+
+
+@dataclass
+class ScaleArgs:
+    """Arguments of ``ca-bench scale``: each field is a flag (:mod:`train.cli`)."""
+
+    n_agents: list[int] = cli.n_agents_arg([200, 1000, 5000, 10000, 100000], help="comma-separated swarm sizes N")
+    batch: int | None = cli.arg(None, type=cli.optional(cli.positive_int), metavar="B",
+                                help="independent scenes per call (a leading batch axis); none: one scene")
+    spacing: float = cli.arg(6.0, type=cli.positive_float, metavar="M", help="grid spacing, m (fixes the density)")
+    speed: float = cli.arg(3.0, type=cli.positive_float, metavar="V", help="largest random speed, m/s")
+    repeats: int = cli.arg(5, type=cli.positive_int, metavar="R", help="timed calls per N, the fastest kept")
+    seed: int = cli.seed_arg(0, help="scene seed")
+    json: str | None = cli.arg(None, metavar="PATH", help="also write the rows to this JSON file")
+    against: str | None = _against_arg()
+    rounds: int = _rounds_arg()
+
+    def validate(self) -> None:
+        cli.check_finite(self.spacing, "--spacing", minimum=0.0, min_open=True)
+        cli.check_finite(self.speed, "--speed", minimum=0.0, min_open=True)
+        cli.check_output_file(self.json, "--json")
+        _check_against(self)
 
 
 @dataclass
@@ -265,6 +460,7 @@ SUBCOMMANDS = {
     "laws": (LawsArgs, "the leaderboard: every shield law on the validation scenarios (docs/leaderboard.md)"),
     "pettingzoo": (PettingZooArgs, "us per step of the PettingZoo env, bare and in ShieldWrapper"),
     "train": (TrainBenchArgs, "agent-steps/s of ca-train (SB3 backend, default arguments)"),
+    "scale": (ScaleArgs, "ms per call of the robust law at fixed density, N up to 100,000"),
 }
 
 
@@ -287,20 +483,68 @@ def main(argv: Sequence[str] | None = None) -> int:
         return cli.exit_code(cli.interrupt_signum(error))
 
 
+def _calls(args) -> list[dict]:
+    """The keyword arguments of the benchmark function's calls for ``args`` (JSON-able, for :func:`run_in_tree`)."""
+    if isinstance(args, CoreArgs):
+        return [dict(n_agents=args.n_agents, batch_sizes=args.batch, seconds=args.seconds, seed=args.seed, task=task,
+                     law=law) for task in args.task for law in args.shield]
+    if isinstance(args, PettingZooArgs):
+        return [dict(n_agents=n, law=None if law == "none" else law, steps=args.steps, seed=args.seed)
+                for n in args.n_agents for law in args.shield]
+    if isinstance(args, ScaleArgs):
+        return [dict(sizes=args.n_agents, seed=args.seed, repeats=args.repeats, batch=args.batch, spacing=args.spacing,
+                     speed=args.speed)]
+    return [dict(law=law, sizes=args.n_agents, steps=args.steps, seed=args.seed, repeats=args.repeats)
+            for law in args.shield]
+
+
+#: Per subcommand: the row's identifying columns, its figure, and whether lower is better.
+_FIGURES = {CoreArgs: (("task", "law", "n_agents", "batch"), "agent_steps_per_s", False),
+            PettingZooArgs: (("n_agents", "law"), "us_per_step", True),
+            ScaleArgs: (("n_agents", "batch"), "law_ms", True),
+            ShieldArgs: (("law", "n_agents"), "median_ms", True)}
+
+
+def cli_name(args) -> str:
+    """The subcommand whose arguments ``args`` are."""
+    return next(name for name, (cls, _) in SUBCOMMANDS.items() if isinstance(args, cls))
+
+
+def _print_side_by_side(args, rows: list[dict]) -> None:
+    keys, figure, lower = _FIGURES[type(args)]
+    print(f"{figure}: this tree against {args.against}, best of {args.rounds} alternated rounds of subprocesses; "
+          f"ratio {'base / this' if lower else 'this / base'} (> 1: this code is faster)")
+    print(" ".join(f"{key:>10}" for key in keys) + f" {'this':>12} {'base':>12} {'ratio':>7}")
+    for row in rows:
+        print(" ".join(f"{str(row[key]):>10}" for key in keys) + f" {row[figure]:>12.4g} {row['base_' + figure]:>12.4g} "
+              f"{row['ratio']:>7.2f}")
+
+
 def _run(args) -> int:
     if isinstance(args, LawsArgs):
         from train.leaderboard import main as leaderboard
 
         return leaderboard(args)
-    if isinstance(args, CoreArgs):
-        rows = [row for task in args.task for row in bench_core(args.n_agents, args.batch, args.seconds, seed=args.seed,
-                                                                    task=task)]
-        print(f"{'task':>7} {'N':>5} {'B':>6} {'agent-steps/s':>15}")
+    if getattr(args, "against", None) is not None:
+        keys, figure, lower = _FIGURES[type(args)]
+        rows = side_by_side(SIDE_BY_SIDE[cli_name(args)], _calls(args), args.against, args.rounds, figure, lower)
+        _print_side_by_side(args, rows)
+    elif isinstance(args, CoreArgs):
+        rows = [row for kwargs in _calls(args) for row in bench_core(**kwargs)]
+        print(f"{'task':>7} {'law':>12} {'N':>5} {'B':>6} {'agent-steps/s':>15}")
         for row in rows:
-            print(f"{row['task']:>7} {row['n_agents']:>5} {row['batch']:>6} {row['agent_steps_per_s']:>15,.0f}")
+            print(f"{row['task']:>7} {row['law']:>12} {row['n_agents']:>5} {row['batch']:>6} "
+                  f"{row['agent_steps_per_s']:>15,.0f}")
+    elif isinstance(args, ScaleArgs):
+        rows = [row for kwargs in _calls(args) for row in bench_scale(**kwargs)]
+        print(f"robust law at fixed density ({args.spacing:g} m grid, speeds up to {args.speed:g} m/s); "
+              f"fastest of {args.repeats} calls")
+        print(f"{'N':>7} {'B':>4} {'law ms':>9} {'Shield ms':>10} {'us/vehicle':>11} {'threatened':>11} {'overriding':>11}")
+        for row in rows:
+            print(f"{row['n_agents']:>7} {row['batch']:>4} {row['law_ms']:>9.3f} {row['shield_ms']:>10.3f} "
+                  f"{row['us_per_vehicle']:>11.3f} {row['threatened']:>11} {row['overriding']:>11}")
     elif isinstance(args, PettingZooArgs):
-        rows = [bench_pettingzoo(n, None if law == "none" else law, args.steps, seed=args.seed)
-                for n in args.n_agents for law in args.shield]
+        rows = [bench_pettingzoo(**kwargs) for kwargs in _calls(args)]
         print(f"{'N':>5} {'law':>12} {'us/step':>10}")
         for row in rows:
             print(f"{row['n_agents']:>5} {row['law']:>12} {row['us_per_step']:>10.1f}")
@@ -312,8 +556,7 @@ def _run(args) -> int:
             print(f"{row['law']:>12} {row['timesteps']:>10} {row['learn_agent_steps_per_s']:>10,.0f} "
                   f"{row['process_agent_steps_per_s']:>10,.0f}")
     else:
-        rows = [row for law in args.shield
-                for row in bench_shield(law, args.n_agents, args.steps, seed=args.seed, repeats=args.repeats)]
+        rows = [row for kwargs in _calls(args) for row in bench_shield(**kwargs)]
         print("ms per step for all N vehicles; replay: fastest of --repeats passes over the recorded states, "
               "in loop: the call made during the episode")
         print(f"{'law':>12} {'N':>5} {'replay median':>14} {'replay mean':>12} {'in-loop median':>15} {'ms/vehicle':>11} "
