@@ -136,8 +136,11 @@ no law can guarantee separation. docs/conditions.md gives the measured figures.
 threatened vehicles kept turning by ``creep_speed`` whose choice may equal the nominal.
 
 **Computation.** O(N log N + P), vectorized over the batch and the pairs; no loop over
-vehicles or pairs. Candidate pairs come from a sweep over positions sorted by strip
-and x (:func:`candidate_pairs`), not from an all-pairs matrix. Points are complex
+vehicles or pairs in numpy. Candidate pairs come from a sweep over positions sorted by strip
+and x (:func:`candidate_pairs`; the sweep itself is a compiled loop,
+:func:`shield.segments.sweep_pairs`), not from an all-pairs matrix, and only the pairs
+whose corridors threaten are measured further, so the cost grows linearly with N at a
+fixed density (``ca-bench scale``). Points are complex
 numbers ``x + iy``, so one numpy call does a vector operation, and the segment distance
 is a compiled ufunc (:func:`shield.segments.segment_distance`). Three bounds make the
 certificate cheap without changing its outcome:
@@ -164,7 +167,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ca_env.dynamics import braking_acceleration, project_to_disk, speed_limited
-from shield.segments import as_complex, segment_distance
+from shield.segments import as_complex, segment_distance, sweep_pairs
 from shield.result import CapsuleRegions, ShieldResult
 
 # Candidate fan around a vehicle's heading: 16 directions at full and at half authority,
@@ -255,21 +258,11 @@ def candidate_pairs(position: np.ndarray, reach: np.ndarray, batch: np.ndarray |
         key += batch * ((float(np.maximum.reduce(strip)) + 2.0) * span)  # an empty strip between rows
     order = key.argsort(kind="stable")
     key = key[order]
-    size = key.size
     reach_x = window + 8.0 * np.finfo(float).eps * float(key[-1])  # rounding in the keys cannot drop a pair
     # Partners of each vehicle: those after it in its own strip, and those in the strip
-    # above, within the window in x.
-    bounds = key.searchsorted(np.concatenate([key + reach_x, key + (span - reach_x), key + (span + reach_x)]))
-    rank = np.arange(size)
-    starts = np.concatenate([rank + 1, bounds[size:2 * size]])
-    counts = np.concatenate([bounds[:size] - starts[:size], bounds[2 * size:] - starts[size:]])
-    total = int(counts.sum())
-    if total == 0:
-        return _EMPTY, _EMPTY
-    k = order[np.concatenate([rank, rank]).repeat(counts)]
-    l = order[(starts - counts.cumsum() + counts).repeat(counts) + np.arange(total)]
-    close = np.abs(position[k] - position[l]) < d_min + reach[k] + reach[l]
-    return k[close], l[close]
+    # above, within the window in x. The sweep is a compiled loop (shield.segments): in
+    # numpy its index arrays and gathers over every candidate cost more than the sort.
+    return sweep_pairs(key, order, position, reach, d_min, reach_x, span)
 
 
 @dataclass(frozen=True)
@@ -523,30 +516,25 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         return finish()
     state = _State(position, velocity, position + velocity * dt,
                    position + velocity * (length / np.maximum(speed, 1e-300)), a_max, rho)
-    middle, end = _step_and_stop(..., proposed, state, dt)
-    # One call measures each pair's corridor gap and, both ways round, the distances from
-    # W_j to vehicle i's coasting chord [p_i, p_i + v_i dt], to that chord's end, and to
-    # the nominal input's stopping segment.
-    src = np.concatenate([k, l])
-    dst = np.concatenate([l, k])
-    firsts = np.concatenate([position, state.coast_end, middle])
-    seconds = np.concatenate([state.corridor_end, state.coast_end, end])
-    targets = np.concatenate([l, dst, dst, dst])
-    distances = segment_distance(
-        firsts[np.concatenate([k, src, src + m, src + 2 * m])],
-        seconds[np.concatenate([k, src + m, src + m, src + 2 * m])],
-        position[targets],
-        state.corridor_end[targets],
-    )
-    pairs = k.size
-    threat = distances[:pairs] < d_min + rho[k] + rho[l] + (0.0 if blur is None else blur[k] + blur[l])
+    # Each pair's corridor gap; then, for the threat pairs only and both ways round, one
+    # call measures the distances from W_j to vehicle i's coasting chord [p_i, p_i + v_i dt],
+    # to that chord's end, and to the nominal input's stopping segment.
+    corridor_gap = segment_distance(position[k], state.corridor_end[k], position[l], state.corridor_end[l])
+    threat = corridor_gap < d_min + rho[k] + rho[l] + (0.0 if blur is None else blur[k] + blur[l])
     if not np.count_nonzero(threat):
         return finish()
-    directed = np.concatenate([threat, threat])
-    src, dst = src[directed], dst[directed]
+    k, l, corridor_gap = k[threat], l[threat], corridor_gap[threat]
+    src = np.concatenate([k, l])
+    dst = np.concatenate([l, k])
     threats = np.bincount(src, minlength=m)
-    regions = CorridorRegions(state, k[threat], l[threat], threats, n, d_min)
-    coast_gap, coast_end_gap, nominal_stop = distances[pairs:].reshape(3, -1)[:, directed]
+    regions = CorridorRegions(state, k, l, threats, n, d_min)
+    middle, end = _step_and_stop(src, proposed[src], state, dt)
+    start, coast_end = position[src], state.coast_end[src]
+    target, target_end = position[dst], state.corridor_end[dst]
+    coast_gap, coast_end_gap, nominal_stop = segment_distance(
+        np.concatenate([start, coast_end, middle]), np.concatenate([coast_end, coast_end, end]),
+        np.concatenate([target, target, target]), np.concatenate([target_end, target_end, target_end]),
+    ).reshape(3, -1)
     during, after = _clearances(src, dst, state, dt, d_min)
     if blur is not None:
         during, after = during + blur[dst], after + blur[dst]
@@ -555,10 +543,9 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     # corridor W contains the stopping segment, so only pairs whose corridors are closer
     # than d_min can be outside S: those alone are measured.
     recovering = None  # (P,) bool over the directed threat pairs, where any pair recovers
-    corridor_gap = distances[:pairs][threat]
     if np.minimum.reduce(corridor_gap) < d_min - _SLACK:
         close = np.flatnonzero(corridor_gap < d_min - _SLACK)
-        tk, tl = k[threat][close], l[threat][close]
+        tk, tl = k[close], l[close]
         stop_end = position + velocity * (stopping_length(speed, a_max, dt) / np.maximum(speed, 1e-300))
         broken = np.zeros(corridor_gap.size, dtype=bool)
         # With uncertain states only a pair outside S for every state its sets allow (the
@@ -568,7 +555,7 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         if broken.any():
             recovering = np.concatenate([broken, broken])
     # Vehicle i overrides where its nominal input fails the certificate against any threat.
-    fails = (nominal_stop < after) | ~_chords_clear(src, dst, middle[src], coast_gap, reach, during, state)
+    fails = (nominal_stop < after) | ~_chords_clear(src, dst, middle, coast_gap, reach, during, state)
     if recovering is not None:
         fails = np.where(recovering, ~_recovers(src, dst, proposed[src], state, dt, recover_speed), fails)
     active = np.bincount(src[fails], minlength=m) > 0
@@ -590,7 +577,9 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     blocked = (coast_gap + reach < during) | (coast_end_gap + reach < after)
     if recovering is not None:
         blocked &= ~recovering
-    brake = braking_acceleration(velocity, a_max, dt)
+    acting = np.flatnonzero(active)  # braking is needed only there
+    brake = np.zeros(m, dtype=complex)
+    brake[acting] = braking_acceleration(velocity[acting], a_max[acting], dt)
     braking = active & (np.bincount(src[blocked], minlength=m) > 0)
     result[braking] = brake[braking]
     free = active & ~braking

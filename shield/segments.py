@@ -1,6 +1,7 @@
-"""Segment-to-segment distance, the robust law's inner loop, as a compiled numpy ufunc.
+"""Segment-to-segment distance, the robust law's inner loop, as a compiled numpy ufunc; and
+the sweep that lists the law's candidate pairs (:func:`sweep_pairs`).
 
-Kept apart from :mod:`shield.geometry` because the kernel is compiled with numba when this
+Kept apart from :mod:`shield.geometry` because the kernels are compiled with numba when this
 module is imported (its machine code cached on disk where numba can write): only the robust
 law (:mod:`shield.robust`) needs it, and importing the paper's laws should not pay for it.
 
@@ -82,3 +83,77 @@ def segment_segment_distance(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1:
         ``(...)`` distances, m.
     """
     return segment_distance(as_complex(a0), as_complex(a1), as_complex(b0), as_complex(b1))
+
+
+def _sweep_pairs_kernel(key, order, position, reach, d_min, reach_x, span):  # pragma: no cover - compiled
+    size = key.size
+    # Where each vehicle's partners end (within reach_x after it, in its strip) and where
+    # they begin and end in the strip above (key + span -+ reach_x). Each query grows with
+    # the rank, so one forward pointer per bound finds what key.searchsorted would.
+    own_end = np.empty(size, dtype=np.int64)
+    above_start = np.empty(size, dtype=np.int64)
+    above_end = np.empty(size, dtype=np.int64)
+    a = b = c = 0
+    for i in range(size):
+        while a < size and key[a] < key[i] + reach_x:
+            a += 1
+        while b < size and key[b] < key[i] + (span - reach_x):
+            b += 1
+        while c < size and key[c] < key[i] + (span + reach_x):
+            c += 1
+        own_end[i], above_start[i], above_end[i] = a, b, c
+    total = 0
+    for i in range(size):
+        total += own_end[i] - (i + 1) + above_end[i] - above_start[i]
+    # In sweep order, so that the loop below reads memory in sequence.
+    x = np.empty(size)
+    y = np.empty(size)
+    r = np.empty(size)
+    for i in range(size):
+        x[i], y[i], r[i] = position[order[i]].real, position[order[i]].imag, reach[order[i]]
+    k = np.empty(total, dtype=np.int64)
+    l = np.empty(total, dtype=np.int64)
+    count = 0
+    for strip_above in range(2):  # all pairs within a strip first, then those with the strip above
+        for i in range(size):
+            first, last = (above_start[i], above_end[i]) if strip_above else (i + 1, own_end[i])
+            for j in range(first, last):
+                dx, dy = x[i] - x[j], y[i] - y[j]
+                limit = d_min + r[i] + r[j]
+                # The test is |p_k - p_l| < limit with |.| the hypotenuse numpy's abs takes
+                # (np.hypot); the squared distance decides all but a band of relative width
+                # 1e-12 around the limit (its rounding errors are below 1e-15), so hypot is
+                # called only there and the outcome is the same.
+                square, bound = dx * dx + dy * dy, limit * limit
+                if square < bound * (1.0 - 1e-12) or (square <= bound * (1.0 + 1e-12) and np.hypot(dx, dy) < limit):
+                    k[count] = order[i]
+                    l[count] = order[j]
+                    count += 1
+    return k[:count], l[:count]
+
+
+try:
+    _sweep_pairs_kernel = numba.njit(cache=True)(_sweep_pairs_kernel)
+except RuntimeError:  # no writable cache location: compile each time
+    _sweep_pairs_kernel = numba.njit(_sweep_pairs_kernel)
+
+
+def sweep_pairs(key, order, position, reach, d_min: float, reach_x: float, span: float):
+    """The close pairs of a sweep over sorted keys (the loop of :func:`shield.robust.candidate_pairs`), compiled.
+
+    Vehicle ``order[i]`` (``key`` sorted, ``key = strip * span + x``) is paired with the
+    vehicles after it whose key is less than ``key[i] + reach_x`` (its own strip), and with
+    those whose key lies in ``[key[i] + span - reach_x, key[i] + span + reach_x)`` (the strip
+    above); a pair is kept where ``|p_k - p_l| < d_min + reach_k + reach_l``. Pairs come out
+    in the order of that description: every vehicle's own-strip pairs by rank, then every
+    vehicle's strip-above pairs.
+
+    Args:
+        key: ``(M,)`` sorted sweep keys; order: ``(M,)`` int64, the vehicle of each key.
+        position: ``(M,)`` complex positions, m; reach: ``(M,)`` m.
+        d_min, reach_x, span: m.
+
+    Returns:
+        ``(k, l)`` int64 index arrays.
+    """
+    return _sweep_pairs_kernel(key, order, position, reach, float(d_min), float(reach_x), float(span))

@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
+
+import numpy as np
+import pytest
 
 from train import bench
 
@@ -22,3 +26,37 @@ def test_train_bench_reports_both_rates_per_law():
     for row in rows:
         assert row["timesteps"] >= 64
         assert row["learn_agent_steps_per_s"] > 0 and row["process_agent_steps_per_s"] > 0
+
+
+def test_scale_bench_reports_the_law_at_fixed_density(capsys):
+    assert bench.main(["scale", "--n-agents", "50,400", "--repeats", "1"]) == 0
+    assert "us/vehicle" in capsys.readouterr().out
+    rows = bench.bench_scale([400], repeats=1)
+    assert rows[0]["n_agents"] == 400 and rows[0]["law_ms"] > 0 and rows[0]["shield_ms"] > 0
+    assert 0 < rows[0]["overriding"] <= rows[0]["threatened"] < 400  # the scene has conflicts, not everywhere
+
+
+def test_fixed_density_scene_keeps_the_density():
+    for n in (100, 10_000):
+        positions, velocities, nominal = bench.fixed_density_scene(n, 3)
+        side = positions.max(axis=0) - positions.min(axis=0)
+        assert positions.shape == (n, 2) and abs(side[0] * side[1] / n - 36.0) < 12.0  # about one vehicle per 6 m x 6 m
+        assert np.all(np.linalg.norm(velocities, axis=-1) <= 3.0) and np.all(np.linalg.norm(nominal, axis=-1) <= 1.7)
+    assert bench.fixed_density_scene(5, 0, batch=3)[0].shape == (3, 5, 2)
+
+
+def test_core_bench_steps_through_the_shield():
+    rows = bench.bench_core(4, [2], seconds=0.05, law="robust")
+    assert rows[0]["law"] == "robust" and rows[0]["agent_steps_per_s"] > 0
+
+
+def test_against_runs_the_same_benchmark_on_another_tree(capsys, tmp_path):
+    here = Path(bench.__file__).resolve().parents[1]
+    assert bench.main(["scale", "--n-agents", "100", "--repeats", "1", "--against", str(here), "--rounds", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "ratio" in out and "base" in out
+    rows = bench.side_by_side("bench_scale", [dict(sizes=[100], repeats=1)], here, rounds=1)
+    assert rows[0]["threatened"] == rows[0]["base_threatened"] and rows[0]["ratio"] > 0
+    with pytest.raises(SystemExit) as error:
+        bench.main(["scale", "--against", str(tmp_path)])
+    assert error.value.code == 2

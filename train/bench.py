@@ -297,15 +297,18 @@ print(json.dumps(rows))
 """
 
 
-def run_in_tree(tree: str | os.PathLike, name: str, calls: Sequence[dict]) -> list[dict]:
-    """Rows of ``bench.<name>(**kwargs)`` for each of ``calls``, run in a subprocess on the code of source tree ``tree``.
+def run_in_tree(tree: str | os.PathLike, name: str, calls: Sequence[dict], module: str | os.PathLike | None = None
+                ) -> list[dict]:
+    """Rows of ``<module>.<name>(**kwargs)`` for each of ``calls``, run in a subprocess on the code of source tree ``tree``.
 
-    The benchmark functions are this file's, so both versions are timed by the same code;
-    ``ca_env``, ``shield``, ``agents`` and ``train`` are imported from ``tree``.
+    The functions are those of the file ``module`` (default: this one), so both versions
+    are timed (or checked) by the same code; ``ca_env``, ``shield``, ``agents`` and ``train``
+    are imported from ``tree``.
     """
     tree = str(Path(tree).resolve())
+    module = str(Path(__file__ if module is None else module).resolve())
     environment = {**os.environ, "PYTHONPATH": tree}
-    done = subprocess.run([sys.executable, "-c", _WORKER, tree, str(Path(__file__).resolve()), name, json.dumps(calls)],
+    done = subprocess.run([sys.executable, "-c", _WORKER, tree, module, name, json.dumps(calls)],
                           capture_output=True, text=True, env=environment, cwd=tree)
     if done.returncode != 0:
         raise RuntimeError(f"benchmark in {tree} failed:\n{done.stderr.strip()}")
