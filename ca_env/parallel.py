@@ -131,6 +131,18 @@ class SwarmEnv(ParallelEnv):
         if not isinstance(actions, dict):
             raise ValueError(f"actions must be a dict {{agent: action}}, got {type(actions).__name__}")
         array = np.zeros((self.config.n_agents, 2))
+        values = list(actions.values())
+        index = self._index
+        # The usual case, checked in one stacked numpy call instead of four per agent: known
+        # agents, real-valued (2,) arrays, every |coordinate| within ACTION_LIMIT (False for
+        # NaN and inf). Anything else goes through the agent-by-agent checks below, which
+        # name the offending agent.
+        if values and all(type(value) is np.ndarray and value.shape == (2,) and value.dtype.kind in "iuf"
+                          for value in values) and all(agent in index for agent in actions):
+            stacked = np.array(values, dtype=float)
+            if (np.abs(stacked) <= ACTION_LIMIT).all():
+                array[[index[agent] for agent in actions]] = stacked
+                return array
         for agent, action in actions.items():
             if agent not in self._index:
                 raise ValueError(f"unknown agent {agent!r} in actions; agents are quad_0 ... quad_{self.config.n_agents - 1}")

@@ -168,6 +168,31 @@ def test_bad_actions_raise_naming_the_agent(env2, action, message):
     assert "quad_1" in str(error.value)
 
 
+@pytest.mark.parametrize("action, message", [
+    (np.array([np.nan, 0.0]), "NaN or inf"), (np.array([0.0, np.inf], dtype=np.float32), "NaN or inf"),
+    (np.array([True, False]), "real numbers"), (np.array([1.0 + 1j, 0.0]), "real numbers"),
+    (np.array([2e6, 0.0]), "refused"), (np.array([1.0, 0.0, 0.0]), "shape"),
+])
+def test_bad_array_actions_raise_naming_the_agent(env2, action, message):
+    # numpy arrays take the stacked fast path of actions_to_array; its refusals still name the agent
+    with pytest.raises(ValueError, match=message) as error:
+        env2.step({"quad_0": np.array([0.0, 0.0]), "quad_1": action})
+    assert "quad_1" in str(error.value)
+
+
+def test_array_and_list_actions_give_the_same_array(env2):
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        values = rng.uniform(-3, 3, (2, 2)).astype(rng.choice([np.float32, np.float64]))
+        order = ["quad_1", "quad_0"] if rng.uniform() < 0.5 else ["quad_0", "quad_1"]
+        fast = env2.actions_to_array({agent: values[int(agent[-1])] for agent in order})
+        slow = env2.actions_to_array({agent: values[int(agent[-1])].tolist() for agent in order})
+        np.testing.assert_array_equal(fast, slow)
+        np.testing.assert_array_equal(fast, values.astype(float))
+    partial = env2.actions_to_array({"quad_1": np.array([0.5, -0.5], dtype=np.float32)})
+    np.testing.assert_array_equal(partial, [[0.0, 0.0], [0.5, -0.5]])
+
+
 def test_unknown_agent_raises(env2):
     with pytest.raises(ValueError, match="quad_7"):
         env2.step({"quad_0": [0.0, 0.0], "quad_1": [0.0, 0.0], "quad_7": [0.0, 0.0]})
