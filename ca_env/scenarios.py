@@ -178,15 +178,29 @@ def _crossing(n, rng, d_min, angle_deg, speed_0, speed_1, offset, distance):
 
 
 def _sample_separated(rng, count, low, high, separation, what):
-    """Dart throwing: ``count`` points in the square ``[low, high]^2``, pairwise >= separation."""
+    """Dart throwing: ``count`` points in the square ``[low, high]^2``, pairwise >= separation.
+
+    A candidate is kept when every point placed so far is at least ``separation`` from it.
+    Placed points are binned in square cells a little wider than ``separation`` (and than
+    1e-8 of the box, so that rounding in ``x / size`` cannot move a point by a whole cell),
+    so only the 3 x 3 cells around a candidate can hold a point closer than that: each test
+    costs O(1), not O(placed), and 100,000 vehicles take seconds. The distances are the
+    ones ``np.linalg.norm`` takes, ``sqrt(dx^2 + dy^2)``, so the points are those of an
+    all-points test.
+    """
     points = np.empty((count, 2))
     placed = 0
+    cells: dict[tuple[int, int], list[int]] = {}
+    size = max(separation, (high - low) * 1e-8) * (1.0 + 1e-6)
     for _ in range(200 * count + 1000):
         if placed == count:
             return points
-        candidate = rng.uniform(low, high, size=2)
-        if placed == 0 or np.min(np.linalg.norm(points[:placed] - candidate, axis=1)) >= separation:
-            points[placed] = candidate
+        x, y = rng.uniform(low, high, size=2)
+        cx, cy = math.floor(x / size), math.floor(y / size)
+        near = (points[j] for dx in (-1, 0, 1) for dy in (-1, 0, 1) for j in cells.get((cx + dx, cy + dy), ()))
+        if all(math.sqrt((px - x) * (px - x) + (py - y) * (py - y)) >= separation for px, py in near):
+            points[placed] = x, y
+            cells.setdefault((cx, cy), []).append(placed)
             placed += 1
     raise ValueError(f"could not place {count} {what} {separation:.2f} m apart in the box; increase scenario_params.spacing")
 

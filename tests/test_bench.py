@@ -60,3 +60,10 @@ def test_against_runs_the_same_benchmark_on_another_tree(capsys, tmp_path):
     with pytest.raises(SystemExit) as error:
         bench.main(["scale", "--against", str(tmp_path)])
     assert error.value.code == 2
+
+
+def test_swarm_bench_flies_the_random_scenario_and_draws_a_still(tmp_path):
+    row = bench.bench_swarm(400, steps=5, seed=1, image=str(tmp_path / "swarm.png"))
+    assert row["n_agents"] == 400 and row["steps"] == 5 and row["law_ms"] > 0
+    assert row["violating_pair_steps"] == 0 and row["min_separation"] >= 2.0  # the robust law from a certified start
+    assert (tmp_path / "swarm.png").stat().st_size > 10_000

@@ -309,3 +309,29 @@ def test_check_start_names_the_vehicle_and_the_problem():
     with pytest.raises(ValueError, match=r"quad_0 and quad_1 start 3 m apart, closer than d_min = 4.0 m"):
         check_start(good, 4.0, source="test")
     check_start(good, 4.0, source="test", parts=("velocities", "goals"))  # positions not checked
+
+
+def test_dart_throwing_keeps_the_points_of_the_all_points_test():
+    from ca_env.scenarios import _sample_separated
+
+    def all_points(rng, count, low, high, separation):  # the test as stated: against every point placed so far
+        points, placed = np.empty((count, 2)), 0
+        for _ in range(200 * count + 1000):
+            if placed == count:
+                return points
+            candidate = rng.uniform(low, high, size=2)
+            if placed == 0 or np.min(np.linalg.norm(points[:placed] - candidate, axis=1)) >= separation:
+                points[placed] = candidate
+                placed += 1
+        return None
+
+    for seed in range(40):
+        rng = np.random.default_rng(seed)
+        count, separation, half = int(rng.integers(1, 80)), float(rng.uniform(0.5, 6)), float(rng.uniform(3, 40))
+        expected = all_points(np.random.default_rng(seed), count, -half, half, separation)
+        if expected is None:
+            with pytest.raises(ValueError, match="could not place"):
+                _sample_separated(np.random.default_rng(seed), count, -half, half, separation, "starts")
+        else:
+            np.testing.assert_array_equal(_sample_separated(np.random.default_rng(seed), count, -half, half, separation,
+                                                            "starts"), expected)

@@ -12,6 +12,7 @@ These are benchmarks that report figures, not tests: nothing here asserts on tim
     ca-bench pettingzoo  # us per PettingZoo step, N = 8, bare and in ShieldWrapper (robust)
     ca-bench train       # agent-steps/s of ca-train (default arguments), unshielded and robust
     ca-bench scale       # ms per call of the robust law at fixed density, N = 1,000 ... 100,000
+    ca-bench swarm --image swarm.png   # the robust law in the loop for 100,000 vehicles of `random`
     ca-bench core --shield none,robust     # the batched core stepped through shielded_step
 
 Side by side with another version of the code: ``--against TREE`` (core, shield,
@@ -275,6 +276,132 @@ def bench_scale(sizes: Sequence[int] = (200, 1000, 5000, 10000, 100000), law: st
     return rows
 
 
+def bench_swarm(n_agents: int = 100_000, steps: int = 40, seed: int = 0, image: str | None = None) -> dict:
+    """The robust law in the loop for a swarm of ``n_agents`` vehicles of the ``random`` scenario.
+
+    :class:`ca_env.core.SwarmCore` keeps every pair's distance (an ``N x N`` array: 80 GB
+    at N = 100,000), so at swarm scale this loop stands in for it with the same parts: the
+    scenario's start (:data:`ca_env.scenarios.SCENARIOS`, drawn from ``seed``; its
+    all-pairs :func:`ca_env.scenarios.check_start` is replaced by the pair sweep below),
+    :class:`agents.GoalSeeker` on the own-state part of the observation (the neighbour
+    slots, which it does not read, stay empty), the core's ``a_max`` projection, the
+    :class:`shield.Shield` with the robust law and :func:`ca_env.dynamics.integrate`.
+    Separation is counted from the actual positions after every step: every pair closer
+    than ``2 d_min`` is found by the law's own sweep (:func:`shield.robust.candidate_pairs`).
+
+    Returns:
+        ``n_agents``, ``steps``, ``law_ms`` (median per step) and ``step_ms`` (median of the
+        whole loop step), ``min_separation`` (m, over every pair and step; ``inf`` if no pair
+        came within ``2 d_min``), ``violating_pair_steps``, ``overriding`` (mean per step) and
+        ``image`` (the path written, or None).
+    """
+    from agents import GoalSeeker
+    from ca_env.dynamics import integrate, project_to_disk
+    from ca_env.observation import GOAL_OFFSET, OBSERVATION_LIMIT, OWN_VELOCITY
+    from ca_env.scenarios import SCENARIOS
+    from shield import Shield
+    from shield.robust import candidate_pairs
+    from shield.segments import as_complex
+
+    config = EnvConfig(scenario="random", n_agents=n_agents, max_steps=max(steps, 1))
+    start = SCENARIOS["random"].sample(n_agents, np.random.default_rng(seed), config.d_min, **config.scenario_params)
+    positions, velocities, goals = start.positions, start.velocities, start.goals
+    a_max = config.a_max_array
+    shield = Shield.for_config("robust", config)
+    policy = GoalSeeker.for_config(config)
+    observation = np.zeros((n_agents, config.observation_size), dtype=np.float32)
+    zeros = np.zeros(n_agents)
+
+    def closest(points: np.ndarray) -> tuple[float, int]:
+        """(smallest pair distance within 2 d_min, or inf; pairs closer than d_min)."""
+        position = as_complex(points)
+        k, l = candidate_pairs(position, zeros, None, 2.0 * config.d_min)
+        gaps = np.abs(position[k] - position[l])
+        return (float(gaps.min()) if gaps.size else np.inf), int(np.count_nonzero(gaps < config.d_min))
+
+    min_separation, violations = closest(positions)
+    law_times, step_times, overriding = [], [], []
+    result = None
+    for _ in range(steps):
+        begin = time.perf_counter()
+        observation[:, GOAL_OFFSET] = (goals - positions) / config.position_scale
+        observation[:, OWN_VELOCITY] = velocities / config.velocity_scale
+        np.clip(observation, -OBSERVATION_LIMIT, OBSERVATION_LIMIT, out=observation)
+        nominal = project_to_disk(policy.act_array(observation) * a_max[:, None], a_max)
+        start_law = time.perf_counter()
+        result = shield(positions, velocities, nominal, a_max)
+        law_times.append(time.perf_counter() - start_law)
+        positions, velocities = integrate(positions, velocities, project_to_disk(result.accelerations, a_max), config.dt)
+        step_times.append(time.perf_counter() - begin)
+        gap, violating = closest(positions)
+        min_separation, violations = min(min_separation, gap), violations + violating
+        overriding.append(int(np.count_nonzero(result.active)))
+    if image is not None:
+        active = np.zeros(n_agents, dtype=bool) if result is None else np.asarray(result.active)
+        swarm_figure(positions, velocities, active, config.d_min, image,
+                     title=f"robust law, {n_agents:,} vehicles of 'random' (seed {seed}) after {steps} steps "
+                           f"of {config.dt:g} s; min separation {min_separation:.2f} m")
+    return {"n_agents": n_agents, "steps": steps, "law_ms": 1e3 * float(np.median(law_times)) if steps else 0.0,
+            "step_ms": 1e3 * float(np.median(step_times)) if steps else 0.0, "min_separation": min_separation,
+            "violating_pair_steps": violations, "overriding": float(np.mean(overriding)) if steps else 0.0,
+            "image": image}
+
+
+def swarm_figure(positions, velocities, active, d_min: float, path, *, title: str = "", inset: float = 120.0) -> None:
+    """A still of a large swarm that stays readable: vehicle density over the whole field, and
+    an inset of ``inset`` m square around the most crowded overriding vehicle, with each
+    vehicle as a ``d_min`` disk, its velocity and, in red, the vehicles the shield overrode.
+
+    Args:
+        positions, velocities: ``(N, 2)`` m, m/s; active: ``(N,)`` bool.
+        d_min: m; path: the PNG to write (atomically).
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.collections import EllipseCollection
+    from matplotlib.colors import LogNorm
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Rectangle
+
+    figure = Figure(figsize=(13, 6.2), dpi=110)
+    FigureCanvasAgg(figure)
+    whole, zoom = figure.subplots(1, 2, gridspec_kw={"width_ratios": [1.15, 1]})
+    counts, xs, ys = np.histogram2d(positions[:, 0], positions[:, 1], bins=200)
+    shown = whole.imshow(np.where(counts > 0, counts, np.nan).T, origin="lower", extent=(xs[0], xs[-1], ys[0], ys[-1]),
+                         cmap="viridis", norm=LogNorm(vmin=1, vmax=max(2.0, counts.max())), aspect="equal")
+    figure.colorbar(shown, ax=whole, fraction=0.046, pad=0.02, label=f"vehicles per {xs[1] - xs[0]:.0f} m cell")
+    if np.count_nonzero(active):
+        whole.scatter(positions[active, 0], positions[active, 1], s=1.5, c="red", lw=0, label="overridden this step")
+        whole.legend(loc="upper right", fontsize=8, markerscale=6)
+        # The inset goes where overriding vehicles are densest.
+        busy, bx, by = np.histogram2d(positions[active, 0], positions[active, 1], bins=max(1, int((xs[-1] - xs[0]) / inset)))
+        i, j = np.unravel_index(np.argmax(busy), busy.shape)
+        centre = np.array([0.5 * (bx[i] + bx[i + 1]), 0.5 * (by[j] + by[j + 1])])
+    else:
+        centre = positions.mean(axis=0)
+    low = centre - 0.5 * inset
+    whole.add_patch(Rectangle(low, inset, inset, fill=False, ec="white", lw=1.2))
+    whole.set_xlabel("x, m")
+    whole.set_ylabel("y, m")
+    whole.set_title(f"{len(positions):,} vehicles: density", fontsize=10)
+    inside = np.all((positions >= low - d_min) & (positions <= low + inset + d_min), axis=1)
+    colours = np.where(active[inside], "tab:red", "tab:blue")
+    zoom.add_collection(EllipseCollection(np.full(inside.sum(), d_min), np.full(inside.sum(), d_min), 0.0, units="xy",
+                                          offsets=positions[inside], offset_transform=zoom.transData, facecolors="none",
+                                          edgecolors=colours, linewidths=0.8))
+    zoom.quiver(positions[inside, 0], positions[inside, 1], velocities[inside, 0], velocities[inside, 1], color=colours,
+                angles="xy", scale_units="xy", scale=0.5, width=0.002)
+    zoom.set_xlim(low[0], low[0] + inset)
+    zoom.set_ylim(low[1], low[1] + inset)
+    zoom.set_aspect("equal")
+    zoom.set_xlabel("x, m")
+    zoom.set_title(f"inset {inset:.0f} m: d_min disks (diameter {d_min:g} m), velocity x 2 s; red: overridden",
+                   fontsize=10)
+    figure.suptitle(title, fontsize=11)
+    figure.tight_layout()
+    with cli.atomic_path(path) as temporary:
+        figure.savefig(temporary)
+
+
 #: The benchmark functions that ``--against`` can run in another source tree, by subcommand.
 SIDE_BY_SIDE = {"core": "bench_core", "shield": "bench_shield", "pettingzoo": "bench_pettingzoo", "scale": "bench_scale"}
 
@@ -457,6 +584,21 @@ class TrainBenchArgs:
         cli.check_output_file(self.json, "--json")
 
 
+@dataclass
+class SwarmArgs:
+    """Arguments of ``ca-bench swarm``: each field is a flag (:mod:`train.cli`)."""
+
+    n_agents: int = cli.n_agents_arg(100_000, many=False, help="swarm size N (one value)")
+    steps: int = cli.arg(40, type=cli.positive_int, metavar="T", help="steps flown")
+    seed: int = cli.seed_arg(0, help="scenario seed")
+    image: str | None = cli.arg(None, metavar="PNG", help="write a still of the last step here")
+    json: str | None = cli.arg(None, metavar="PATH", help="also write the row to this JSON file")
+
+    def validate(self) -> None:
+        cli.check_output_file(self.image, "--image")
+        cli.check_output_file(self.json, "--json")
+
+
 SUBCOMMANDS = {
     "core": (CoreArgs, "agent-steps/s of the batched core"),
     "shield": (ShieldArgs, "ms per step of a shield law on the random scenario"),
@@ -464,6 +606,7 @@ SUBCOMMANDS = {
     "pettingzoo": (PettingZooArgs, "us per step of the PettingZoo env, bare and in ShieldWrapper"),
     "train": (TrainBenchArgs, "agent-steps/s of ca-train (SB3 backend, default arguments)"),
     "scale": (ScaleArgs, "ms per call of the robust law at fixed density, N up to 100,000"),
+    "swarm": (SwarmArgs, "the robust law in the loop for 100,000 vehicles of the random scenario, with a still"),
 }
 
 
@@ -538,6 +681,12 @@ def _run(args) -> int:
         for row in rows:
             print(f"{row['task']:>7} {row['law']:>12} {row['n_agents']:>5} {row['batch']:>6} "
                   f"{row['agent_steps_per_s']:>15,.0f}")
+    elif isinstance(args, SwarmArgs):
+        rows = bench_swarm(args.n_agents, args.steps, args.seed, args.image)
+        print(f"{rows['n_agents']:,} vehicles of 'random', {rows['steps']} steps: law {rows['law_ms']:.1f} ms/step, "
+              f"loop {rows['step_ms']:.1f} ms/step, {rows['overriding']:.1f} overriding per step, min separation "
+              f"{rows['min_separation']:.3f} m, {rows['violating_pair_steps']} violating pair-steps"
+              + (f"; still: {rows['image']}" if rows["image"] else ""))
     elif isinstance(args, ScaleArgs):
         rows = [row for kwargs in _calls(args) for row in bench_scale(**kwargs)]
         print(f"robust law at fixed density ({args.spacing:g} m grid, speeds up to {args.speed:g} m/s); "
