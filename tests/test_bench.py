@@ -32,7 +32,7 @@ def test_scale_bench_reports_the_law_at_fixed_density(capsys):
     assert bench.main(["scale", "--n-agents", "50,400", "--repeats", "1"]) == 0
     assert "us/vehicle" in capsys.readouterr().out
     rows = bench.bench_scale([400], repeats=1)
-    assert rows[0]["n_agents"] == 400 and rows[0]["law_ms"] > 0 and rows[0]["shield_ms"] > 0
+    assert rows[0]["n_agents"] == 400 and min(rows[0]["law_ms"], rows[0]["law_cpu_ms"], rows[0]["shield_ms"]) > 0
     assert 0 < rows[0]["overriding"] <= rows[0]["threatened"] < 400  # the scene has conflicts, not everywhere
 
 

@@ -243,11 +243,13 @@ def bench_scale(sizes: Sequence[int] = (200, 1000, 5000, 10000, 100000), law: st
                 a_max: float = 1.7, **scene) -> list[dict]:
     """Milliseconds per call of ``law`` for all N vehicles of a :func:`fixed_density_scene`.
 
-    Two figures per N, each the fastest of ``repeats`` calls after one warm-up call:
+    Figures per N, each the fastest of ``repeats`` calls after one warm-up call:
     ``law_ms``, the law's function itself, and ``shield_ms``, through :class:`shield.Shield`
-    (the array checks every stepping path pays). Also reports how many vehicles are
-    threatened and overriding, so that runs of different code can be checked to face the
-    same conflicts.
+    (the array checks every stepping path pays), in wall-clock time; and ``law_cpu_ms``,
+    the law's CPU time (``time.process_time``), which a machine shared with other jobs
+    inflates much less than the wall clock (the law runs on one thread). Also reports how
+    many vehicles are threatened and overriding, so that runs of different code can be
+    checked to face the same conflicts.
     """
     from shield import Shield
     from shield.filter import law_function
@@ -262,15 +264,17 @@ def bench_scale(sizes: Sequence[int] = (200, 1000, 5000, 10000, 100000), law: st
         for name, call in (("law", lambda: function(positions, velocities, nominal, d_min=d_min, a_max=bounds, dt=dt)),
                            ("shield", lambda: shield(positions, velocities, nominal, bounds))):
             result = call()
-            best = np.inf
+            best = best_cpu = np.inf
             for _ in range(repeats):
-                start = time.perf_counter()
+                start, start_cpu = time.perf_counter(), time.process_time()
                 call()
+                best_cpu = min(best_cpu, time.process_time() - start_cpu)
                 best = min(best, time.perf_counter() - start)
-            figures[name] = 1e3 * best
+            figures[name], figures[name + "_cpu"] = 1e3 * best, 1e3 * best_cpu
         vehicles = n * (batch or 1)
         rows.append({"law": law, "n_agents": n, "batch": batch or 1, "law_ms": figures["law"],
-                     "shield_ms": figures["shield"], "us_per_vehicle": 1e3 * figures["law"] / vehicles,
+                     "law_cpu_ms": figures["law_cpu"], "shield_ms": figures["shield"],
+                     "us_per_vehicle": 1e3 * figures["law_cpu"] / vehicles,
                      "threatened": int(np.count_nonzero(result.threats)), "overriding": int(np.count_nonzero(result.active)),
                      "repeats": repeats})
     return rows
@@ -647,7 +651,7 @@ def _calls(args) -> list[dict]:
 #: Per subcommand: the row's identifying columns, its figure, and whether lower is better.
 _FIGURES = {CoreArgs: (("task", "law", "n_agents", "batch"), "agent_steps_per_s", False),
             PettingZooArgs: (("n_agents", "law"), "us_per_step", True),
-            ScaleArgs: (("n_agents", "batch"), "law_ms", True),
+            ScaleArgs: (("n_agents", "batch"), "law_cpu_ms", True),
             ShieldArgs: (("law", "n_agents"), "median_ms", True)}
 
 
@@ -691,10 +695,12 @@ def _run(args) -> int:
         rows = [row for kwargs in _calls(args) for row in bench_scale(**kwargs)]
         print(f"robust law at fixed density ({args.spacing:g} m grid, speeds up to {args.speed:g} m/s); "
               f"fastest of {args.repeats} calls")
-        print(f"{'N':>7} {'B':>4} {'law ms':>9} {'Shield ms':>10} {'us/vehicle':>11} {'threatened':>11} {'overriding':>11}")
+        print(f"{'N':>7} {'B':>4} {'law ms':>9} {'law CPU ms':>11} {'Shield ms':>10} {'CPU us/vehicle':>15} "
+              f"{'threatened':>11} {'overriding':>11}")
         for row in rows:
-            print(f"{row['n_agents']:>7} {row['batch']:>4} {row['law_ms']:>9.3f} {row['shield_ms']:>10.3f} "
-                  f"{row['us_per_vehicle']:>11.3f} {row['threatened']:>11} {row['overriding']:>11}")
+            print(f"{row['n_agents']:>7} {row['batch']:>4} {row['law_ms']:>9.3f} {row['law_cpu_ms']:>11.3f} "
+                  f"{row['shield_ms']:>10.3f} {row['us_per_vehicle']:>15.3f} {row['threatened']:>11} "
+                  f"{row['overriding']:>11}")
     elif isinstance(args, PettingZooArgs):
         rows = [bench_pettingzoo(**kwargs) for kwargs in _calls(args)]
         print(f"{'N':>5} {'law':>12} {'us/step':>10}")
