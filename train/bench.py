@@ -162,7 +162,8 @@ def bench_pettingzoo(n_agents: int = 8, law: str | None = None, steps: int = 200
     """Microseconds per ``step`` of the PettingZoo env (``law`` given: inside :class:`shield.ShieldWrapper`).
 
     Random actions, auto-reset; the figure is the median of 5 timed chunks of ``steps / 5``
-    steps (reset calls excluded from the timing).
+    steps (reset calls excluded from the timing), in wall-clock time (``us_per_step``) and
+    in CPU time (``cpu_us_per_step``, which a shared machine inflates less).
     """
     from ca_env import SwarmEnv
     from shield import ShieldWrapper
@@ -175,18 +176,21 @@ def bench_pettingzoo(n_agents: int = 8, law: str | None = None, steps: int = 200
     env.reset(seed=seed)
     agents = list(env.possible_agents)
     chunk = max(1, steps // 5)
-    timings = []
+    timings, cpu_timings = [], []
     for _ in range(5):
         actions = [dict(zip(agents, rng.uniform(-1, 1, size=(len(agents), 2)))) for _ in range(chunk)]
-        elapsed = 0.0
+        elapsed = cpu = 0.0
         for action in actions:
-            start = time.perf_counter()
+            start, start_cpu = time.perf_counter(), time.process_time()
             _, _, terminated, truncated, _ = env.step(action)
+            cpu += time.process_time() - start_cpu
             elapsed += time.perf_counter() - start
             if any(terminated.values()) or any(truncated.values()):
                 env.reset()
         timings.append(elapsed / chunk)
-    return {"n_agents": n_agents, "law": law or "none", "us_per_step": 1e6 * float(np.median(timings))}
+        cpu_timings.append(cpu / chunk)
+    return {"n_agents": n_agents, "law": law or "none", "us_per_step": 1e6 * float(np.median(timings)),
+            "cpu_us_per_step": 1e6 * float(np.median(cpu_timings))}
 
 
 def bench_train(laws: Sequence[str] = ("none", "robust"), timesteps: int = 46_080, seed: int = 0, **overrides) -> list[dict]:
@@ -650,7 +654,7 @@ def _calls(args) -> list[dict]:
 
 #: Per subcommand: the row's identifying columns, its figure, and whether lower is better.
 _FIGURES = {CoreArgs: (("task", "law", "n_agents", "batch"), "agent_steps_per_s", False),
-            PettingZooArgs: (("n_agents", "law"), "us_per_step", True),
+            PettingZooArgs: (("n_agents", "law"), "cpu_us_per_step", True),
             ScaleArgs: (("n_agents", "batch"), "law_cpu_ms", True),
             ShieldArgs: (("law", "n_agents"), "median_ms", True)}
 
@@ -703,9 +707,9 @@ def _run(args) -> int:
                   f"{row['overriding']:>11}")
     elif isinstance(args, PettingZooArgs):
         rows = [bench_pettingzoo(**kwargs) for kwargs in _calls(args)]
-        print(f"{'N':>5} {'law':>12} {'us/step':>10}")
+        print(f"{'N':>5} {'law':>12} {'us/step':>10} {'CPU us/step':>12}")
         for row in rows:
-            print(f"{row['n_agents']:>5} {row['law']:>12} {row['us_per_step']:>10.1f}")
+            print(f"{row['n_agents']:>5} {row['law']:>12} {row['us_per_step']:>10.1f} {row['cpu_us_per_step']:>12.1f}")
     elif isinstance(args, TrainBenchArgs):
         rows = bench_train(args.shield, args.timesteps, seed=args.seed)
         print("agent-steps/s of ca-train; learn: PPO's rollouts and updates; process: the whole train() call")
