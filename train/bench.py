@@ -298,8 +298,9 @@ def bench_swarm(n_agents: int = 100_000, steps: int = 40, seed: int = 0, image: 
     than ``2 d_min`` is found by the law's own sweep (:func:`shield.robust.candidate_pairs`).
 
     Returns:
-        ``n_agents``, ``steps``, ``law_ms`` (median per step) and ``step_ms`` (median of the
-        whole loop step), ``min_separation`` (m, over every pair and step; ``inf`` if no pair
+        ``n_agents``, ``steps``, ``law_ms`` (median per step; ``law_cpu_ms`` in CPU time, and
+        ``law_cpu_ms_last`` that of the last step) and ``step_ms`` (median of the whole loop
+        step), ``min_separation`` (m, over every pair and step; ``inf`` if no pair
         came within ``2 d_min``), ``violating_pair_steps``, ``overriding`` (mean per step) and
         ``image`` (the path written, or None).
     """
@@ -328,7 +329,7 @@ def bench_swarm(n_agents: int = 100_000, steps: int = 40, seed: int = 0, image: 
         return (float(gaps.min()) if gaps.size else np.inf), int(np.count_nonzero(gaps < config.d_min))
 
     min_separation, violations = closest(positions)
-    law_times, step_times, overriding = [], [], []
+    law_times, law_cpu_times, step_times, overriding = [], [], [], []
     result = None
     for _ in range(steps):
         begin = time.perf_counter()
@@ -336,8 +337,9 @@ def bench_swarm(n_agents: int = 100_000, steps: int = 40, seed: int = 0, image: 
         observation[:, OWN_VELOCITY] = velocities / config.velocity_scale
         np.clip(observation, -OBSERVATION_LIMIT, OBSERVATION_LIMIT, out=observation)
         nominal = project_to_disk(policy.act_array(observation) * a_max[:, None], a_max)
-        start_law = time.perf_counter()
+        start_law, start_cpu = time.perf_counter(), time.process_time()
         result = shield(positions, velocities, nominal, a_max)
+        law_cpu_times.append(time.process_time() - start_cpu)
         law_times.append(time.perf_counter() - start_law)
         positions, velocities = integrate(positions, velocities, project_to_disk(result.accelerations, a_max), config.dt)
         step_times.append(time.perf_counter() - begin)
@@ -350,6 +352,8 @@ def bench_swarm(n_agents: int = 100_000, steps: int = 40, seed: int = 0, image: 
                      title=f"robust law, {n_agents:,} vehicles of 'random' (seed {seed}) after {steps} steps "
                            f"of {config.dt:g} s; min separation {min_separation:.2f} m")
     return {"n_agents": n_agents, "steps": steps, "law_ms": 1e3 * float(np.median(law_times)) if steps else 0.0,
+            "law_cpu_ms": 1e3 * float(np.median(law_cpu_times)) if steps else 0.0,
+            "law_cpu_ms_last": 1e3 * law_cpu_times[-1] if steps else 0.0,
             "step_ms": 1e3 * float(np.median(step_times)) if steps else 0.0, "min_separation": min_separation,
             "violating_pair_steps": violations, "overriding": float(np.mean(overriding)) if steps else 0.0,
             "image": image}
@@ -370,10 +374,10 @@ def swarm_figure(positions, velocities, active, d_min: float, path, *, title: st
     from matplotlib.figure import Figure
     from matplotlib.patches import Rectangle
 
-    figure = Figure(figsize=(13, 6.2), dpi=110)
+    figure = Figure(figsize=(13, 6.2), dpi=90)
     FigureCanvasAgg(figure)
     whole, zoom = figure.subplots(1, 2, gridspec_kw={"width_ratios": [1.15, 1]})
-    counts, xs, ys = np.histogram2d(positions[:, 0], positions[:, 1], bins=200)
+    counts, xs, ys = np.histogram2d(positions[:, 0], positions[:, 1], bins=120)
     shown = whole.imshow(np.where(counts > 0, counts, np.nan).T, origin="lower", extent=(xs[0], xs[-1], ys[0], ys[-1]),
                          cmap="viridis", norm=LogNorm(vmin=1, vmax=max(2.0, counts.max())), aspect="equal")
     figure.colorbar(shown, ax=whole, fraction=0.046, pad=0.02, label=f"vehicles per {xs[1] - xs[0]:.0f} m cell")
@@ -691,7 +695,8 @@ def _run(args) -> int:
                   f"{row['agent_steps_per_s']:>15,.0f}")
     elif isinstance(args, SwarmArgs):
         rows = bench_swarm(args.n_agents, args.steps, args.seed, args.image)
-        print(f"{rows['n_agents']:,} vehicles of 'random', {rows['steps']} steps: law {rows['law_ms']:.1f} ms/step, "
+        print(f"{rows['n_agents']:,} vehicles of 'random', {rows['steps']} steps: law {rows['law_ms']:.1f} ms/step "
+              f"({rows['law_cpu_ms']:.1f} ms CPU; last step {rows['law_cpu_ms_last']:.1f}), "
               f"loop {rows['step_ms']:.1f} ms/step, {rows['overriding']:.1f} overriding per step, min separation "
               f"{rows['min_separation']:.3f} m, {rows['violating_pair_steps']} violating pair-steps"
               + (f"; still: {rows['image']}" if rows["image"] else ""))
