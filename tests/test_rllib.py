@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from train import rllib
+from train import evaluate, rllib
 from train.train import TrainArgs, main, resume_args, train
 
 
@@ -88,6 +88,27 @@ def test_shielded_rllib_training_raises_the_return_and_resumes(local_ray, tmp_pa
     # (that the shield does intervene in this env is the next test's).
     assert all(np.isfinite(float(row["intervention_rate"])) for row in rows)
     assert all(float(row["violations_per_1000_agent_steps"]) == 0 for row in rows)
+    # ca-eval reads the run's policy (the shared RLModule, acting deterministically): on the training
+    # scenario it earns more than standing still, through the same rollouts as an SB3 model.
+    summaries = {}
+    for policy in (str(run), "zero"):
+        out = tmp_path / f"eval_{policy == 'zero'}.json"
+        assert evaluate.main(["--policy", policy, "--scenario", "random", "--n-agents", "2", "--max-steps", "60",
+                              "--neighbors-observed", str(args.neighbors_observed), "--penalty-separation",
+                              str(args.penalty_separation), "--episodes", "4", "--shield", "robust", "--json",
+                              str(out), "--no-progress"]) == 0
+        summaries[policy] = json.loads(out.read_text())
+    assert summaries[str(run)]["metrics"]["mean_return"] > summaries["zero"]["metrics"]["mean_return"] + 0.5
+    assert summaries[str(run)]["policy"] == str(run)
+    # A module trained on other observations is refused before any episode runs.
+    assert evaluate.main(["--policy", str(run), "--scenario", "random", "--n-agents", "2", "--neighbors-observed",
+                          str(args.neighbors_observed + 1), "--episodes", "1", "--no-progress"]) == 2
+
+
+def test_eval_of_a_folder_without_an_rllib_checkpoint_exits_2(tmp_path, capsys):
+    with pytest.raises(SystemExit) as error:
+        evaluate.main(["--policy", str(tmp_path)])
+    assert error.value.code == 2 and "RLlib checkpoint" in capsys.readouterr().err
 
 
 def _fly_crossing(penalty: float) -> tuple[int, dict]:
@@ -153,3 +174,18 @@ def test_compare_on_ray_tasks_writes_the_local_schema_and_reuses_trainings(local
     again = compare.train_all(compare.parse_args(argv), out)
     assert {Path(result["run_dir"]).resolve() for result in again.values()} == {m.parent.resolve() for m in models}
     assert [m.stat().st_mtime_ns for m in models] == stamps
+
+
+def test_eval_of_an_rllib_run_without_the_extra_exits_2_naming_it(monkeypatch, tmp_path, capsys):
+    module = tmp_path / rllib.CHECKPOINT_DIR / "learner_group" / "learner" / "rl_module" / rllib.POLICY
+    module.mkdir(parents=True)
+    (module / "module_state.pkl").write_bytes(b"")
+    assert rllib.module_path(tmp_path) == module and rllib.module_path(tmp_path / rllib.CHECKPOINT_DIR) == module
+
+    def missing():
+        raise ModuleNotFoundError(f"no Ray; install the extra: {rllib.RAY_EXTRA}")
+
+    monkeypatch.setattr(rllib, "require_ray", missing)
+    with pytest.raises(SystemExit) as error:
+        evaluate.main(["--policy", str(tmp_path)])
+    assert error.value.code == 2 and "quadswarm-shield[ray]" in capsys.readouterr().err

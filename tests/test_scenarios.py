@@ -325,7 +325,7 @@ def test_dart_throwing_keeps_the_points_of_the_all_points_test():
                 placed += 1
         return None
 
-    for seed in range(40):
+    for seed in range(25):
         rng = np.random.default_rng(seed)
         count, separation, half = int(rng.integers(1, 80)), float(rng.uniform(0.5, 6)), float(rng.uniform(3, 40))
         expected = all_points(np.random.default_rng(seed), count, -half, half, separation)

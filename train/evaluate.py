@@ -18,6 +18,7 @@ Examples::
     ca-eval --scenario antipodal --n-agents 8 --policy goal --seeds 3 --json out.json
     ca-eval --scenario random --n-agents 16 --shield many-vehicle --gif first.gif
     ca-eval --scenario-file my_start.json --policy runs/ppo/model.zip --plot sep.png
+    ca-eval --policy runs/rllib_run --shield robust     # a ca-train --backend rllib run (the [ray] extra)
 
 Episode ``k`` uses reset seed ``seed + k``; the ``random`` policy of episode ``k`` draws
 from its own generator seeded with the same number, so every episode, the GIF's
@@ -62,8 +63,9 @@ _key_value = cli.key_value  # KEY=VALUE of --shield-option
 class EvalArgs:
     """Arguments of ``ca-eval``; each field is a flag, ``config`` expands to one flag per EnvConfig field."""
 
-    policy: str = cli.arg("goal", metavar="goal|random|zero|pursuer|PATH.zip",
-                          help="scripted policy name, or a stable-baselines3 model saved by ca-train")
+    policy: str = cli.arg("goal", metavar="goal|random|zero|pursuer|PATH.zip|RUN",
+                          help="scripted policy name, a stable-baselines3 model saved by ca-train, or the run folder "
+                               "of ca-train --backend rllib (its RLlib checkpoint; needs the [ray] extra)")
     episodes: int = cli.seeds_arg(5, help="number of episodes (one per seed), run side by side in one batch")
     seed: int = cli.seed_arg(0, help="episode k uses reset seed S + k (and policy seed S + k for 'random')")
     shield: str = cli.shield_arg("none")
@@ -201,7 +203,17 @@ def check_setup(args: EvalArgs, reset_options: dict[str, np.ndarray] | None = No
             source = f"argument --scenario-file: scenario file {args.scenario_file!r}" if from_file \
                 else f"argument {start_flag}: {where}"
             raise ValueError(f"{source}: the start has NaN or infinite {name}")
-    if args.policy not in SCRIPTED:
+    if args.policy not in SCRIPTED and Path(args.policy).is_dir():
+        from train import rllib
+
+        if rllib.module_path(args.policy) is None:
+            raise FileNotFoundError(f"argument --policy: {args.policy!r} is a folder without an RLlib checkpoint "
+                                    f"({rllib.CHECKPOINT_DIR}/ of a ca-train --backend rllib run)")
+        try:
+            rllib.require_ray()
+        except ModuleNotFoundError as error:
+            raise ValueError(f"argument --policy: {error}") from None
+    elif args.policy not in SCRIPTED:
         path = Path(args.policy)
         if not args.policy.endswith(".zip") and not path.exists():
             raise ValueError(f"argument --policy: unknown policy {args.policy!r}; use one of {list(SCRIPTED)} "
@@ -270,6 +282,10 @@ def batch_policy(spec: str, config: EnvConfig, seeds: Sequence[int]) -> ArrayPol
     """The policy for a batch of episodes: ``random`` gets one generator per episode, seeded with its seed."""
     if spec == "random":
         return PerEpisodePolicy([make_policy(spec, config, seed=s) for s in seeds])
+    if spec not in SCRIPTED and Path(spec).is_dir():  # a ca-train --backend rllib run
+        from train.rllib import RLlibPolicy
+
+        return RLlibPolicy(spec, config.observation_size)
     return make_policy(spec, config, seed=seeds[0])
 
 

@@ -21,8 +21,9 @@ The run folder holds what an SB3 run's does, where RLlib has it: ``config.json``
 ``"backend": "rllib"``), ``metrics.csv`` (the same columns, one row per RLlib training
 iteration), ``tb/`` (TensorBoard), and instead of ``model.zip`` / ``checkpoint.zip`` the
 RLlib checkpoint folder ``rllib_checkpoint/`` with ``checkpoint.json``, which
-``--resume RUN`` continues. ``ca-eval`` reads SB3 models only; evaluating an RLlib run
-there is not done yet.
+``--resume RUN`` continues. ``ca-eval --policy RUN`` evaluates the run's policy
+(:class:`RLlibPolicy`: the shared RLModule loaded from the checkpoint, acting
+deterministically, through the same rollouts as an SB3 model).
 
 Differences from the SB3 path, which is the reference: RLlib's PPO is configured like SB3's
 (no KL penalty, gradient norm clipped at 0.5, the same networks with tanh), but the initial
@@ -46,6 +47,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.base import ArrayPolicy
 from ca_env.episode import EpisodeTally, check_starts, shielded_step
 from train import cli
 
@@ -183,6 +185,59 @@ def make_env(env_config: dict | None = None):
     """
     env = env_class()(env_config, instance=next(_INSTANCES))
     return env
+
+
+def module_path(path: str | Path) -> Path | None:
+    """The shared RLModule's folder in an RLlib run folder (or in its ``rllib_checkpoint/``), or None if there is none."""
+    path = Path(path)
+    for checkpoint in (path / CHECKPOINT_DIR, path):
+        module = checkpoint / "learner_group" / "learner" / "rl_module" / POLICY
+        if (module / "module_state.pkl").is_file():
+            return module
+    return None
+
+
+class RLlibPolicy(ArrayPolicy):
+    """The shared policy of an RLlib run (``ca-train --backend rllib``), acting deterministically.
+
+    The RLModule is loaded from the run's checkpoint (no Ray cluster needed); an action is
+    the mean of its Gaussian, clipped to the action box as :class:`SwarmMultiAgentEnv`
+    clips what it samples.
+
+    Args:
+        path: the run folder, or its ``rllib_checkpoint/``.
+        observation_size: the env's observation length, checked against the module's.
+
+    Raises:
+        FileNotFoundError: no RLlib checkpoint at ``path``.
+        ValueError: the module was trained on observations of another length.
+        ModuleNotFoundError: Ray is not installed (naming the extra).
+    """
+
+    def __init__(self, path: str | Path, observation_size: int | None = None):
+        module = module_path(path)
+        if module is None:
+            raise FileNotFoundError(f"no RLlib checkpoint in {path} (expected {CHECKPOINT_DIR}/ of a ca-train "
+                                    f"--backend rllib run)")
+        require_ray()
+        import torch
+        from ray.rllib.core.columns import Columns
+        from ray.rllib.core.rl_module.rl_module import RLModule
+
+        self.torch, self.columns = torch, Columns
+        self.module = RLModule.from_checkpoint(str(module.resolve()))
+        self.distribution = self.module.get_inference_action_dist_cls()
+        size = self.module.observation_space.shape[0]
+        if observation_size is not None and size != observation_size:
+            raise ValueError(f"the RLlib policy in {path} takes observations of length {size}, the env gives "
+                             f"{observation_size} (set --neighbors-observed as in its training)")
+
+    def act_array(self, observations: np.ndarray) -> np.ndarray:
+        flat = np.ascontiguousarray(observations.reshape(-1, observations.shape[-1]), dtype=np.float32)
+        with self.torch.no_grad():
+            out = self.module.forward_inference({self.columns.OBS: self.torch.from_numpy(flat)})
+            actions = self.distribution.from_logits(out[self.columns.ACTION_DIST_INPUTS]).to_deterministic().sample()
+        return np.clip(actions.numpy().astype(float), -1.0, 1.0).reshape(observations.shape[:-1] + (2,))
 
 
 def shared_policy(agent_id, episode=None, **kwargs) -> str:
