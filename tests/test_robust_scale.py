@@ -79,6 +79,31 @@ def digests(cases=None, seeds=(0, 1)) -> list[dict]:
     return rows
 
 
+def episode_digests(sizes=(8, 64, 200), steps=150) -> list[dict]:
+    """Digests of whole shielded episodes of `random` (GoalSeeker, 3 copies): the states the law really meets,
+    each step depending on every earlier output."""
+    from agents import GoalSeeker
+    from ca_env import EnvConfig
+    from ca_env.core import SwarmCore
+    from ca_env.episode import shielded_step
+    from shield import Shield
+
+    rows = []
+    for n in sizes:
+        config = EnvConfig(scenario="random", n_agents=n, max_steps=steps)
+        core = SwarmCore(config, batch_size=3)
+        core.reset(seeds=[0, 1, 2])
+        policy, shield = GoalSeeker.for_config(config), Shield.for_config("robust", config)
+        digest, active = hashlib.sha256(), 0
+        for _ in range(steps):
+            transition = shielded_step(core, policy.act_array(core.observe()), shield)
+            active += int(transition.active.sum())
+            for values in (core.positions, core.velocities, transition.applied, transition.threats):
+                digest.update(np.ascontiguousarray(values).tobytes())
+        rows.append({"n": n, "digest": digest.hexdigest(), "active": active})
+    return rows
+
+
 @pytest.mark.skipif(not os.environ.get("QUADSWARM_BASE_TREE"), reason="set QUADSWARM_BASE_TREE to an older checkout")
 def test_robust_law_outputs_are_bit_identical_to_the_base_tree():
     from train.bench import run_in_tree
@@ -89,6 +114,9 @@ def test_robust_law_outputs_are_bit_identical_to_the_base_tree():
     assert sum(row["active"] for row in here) > 1000  # the scenes make the law override
     mismatched = [(a["case"], a["seed"]) for a, b in zip(here, base) if a != b]
     assert not mismatched, f"{len(mismatched)} scenes differ: {mismatched[:10]}"
+    episodes, base_episodes = episode_digests(), run_in_tree(os.environ["QUADSWARM_BASE_TREE"], "episode_digests", [{}],
+                                                             module=__file__)
+    assert episodes == base_episodes and all(row["active"] > 0 for row in episodes)
 
 
 def test_candidate_pairs_equal_brute_force_across_rows_ties_and_duplicates():
