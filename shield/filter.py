@@ -82,6 +82,11 @@ LAW_OPTIONS: dict[str, dict[str, Any]] = {
         "creep_speed": Range(0.0, math.inf, low_open=False, high_open=True, unit="m/s"),
         "recover_speed": Range(0.0, math.inf, low_open=True, high_open=True, unit="m/s"),
         "v_max": Range(0.0, math.inf, low_open=True, high_open=True, none="no speed limit", unit="m/s"),
+        "selection": OneOf(("aim", "least-change")),  # shield.robust.SELECTIONS
+        "aim_weight": Range(0.0, math.inf, low_open=False, high_open=True),
+        "refine": Range(0, 64, low_open=False, high_open=False, integer=True),
+        "horizon": Range(0.0, 1e4, low_open=False, high_open=False, unit="s"),
+        "horizon_margin": Range(0.0, 1e4, low_open=False, high_open=False, unit="m"),
     },
     "cbf": {
         "gamma": Range(0.0, 1e6, low_open=True, high_open=False, unit="1/(m^2 s)"),

@@ -48,6 +48,25 @@ breaks symmetric jams: an exactly equivariant tie-break (the candidate furthest 
 was measured worse on the validation rows (antipodal 64: 69 vehicles deadlocked against
 9; all rows: 349 against 263, still 0 violations), so ties are left to rounding.
 
+**Selection options** (off by default; measured in docs/robust-selection.md). Two options
+change only which certified input a vehicle takes, or what it proposes to the certificate:
+
+* ``selection="least-change"``: a vehicle whose own input fails the certificate (not one kept
+  turning by ``creep_speed``, not a recovering one) takes the certified candidate closest to
+  that input (plus ``aim_weight`` times its distance to the right-of-way aim), over the table
+  above plus offsets of ``a/8``, ``a/4`` and ``a/2`` in 16 directions around the input
+  (projected onto the ``a_max`` disk), then ``refine`` bisection steps on the segment from the
+  input (which fails) towards that candidate, each keeping the end that is certified;
+* ``horizon > 0``: each vehicle's own input is its nominal plus :func:`anticipation_nudges`
+  (early corrections for pairs on a collision course within ``horizon`` at constant
+  velocities), projected onto the ``a_max`` disk and speed-limited. That sum then takes the
+  nominal's place in the rules above: it flies where it passes the certificate (outside every
+  ``A_ij`` any input does), else the vehicle overrides. ``active`` and the correction are
+  still measured against the nominal itself, and ``engaged`` includes the nudged vehicles.
+
+Neither touches the certificate, the braking fallback or recovery's acceptance test, and every
+input either takes is certified (or braking), so the argument below holds for them word for word.
+
 **Why it is safe.** Let ``S`` be "every pair's stopping segments are at least d_min
 apart", the stopping segment of vehicle i being ``[p_i, p_i + v_i/|v_i| l(v_i)]`` with the
 sampled stopping length ``l`` above. :func:`certified_start` is exactly this condition,
@@ -173,6 +192,11 @@ FAN = np.repeat([1.0, 0.5], 16) * np.exp(1j * np.tile(np.arange(16) * np.pi / 8,
 _SLACK = 1e-9  # floating-point slack on every certificate comparison, m
 _COAST, _BRAKE = 1 + FAN.size + 1, 1 + FAN.size + 2  # columns of the candidate table (see robust_law)
 _EMPTY = np.zeros(0, dtype=np.int64)
+#: How an overriding vehicle chooses among certified inputs (robust_law's ``selection``).
+SELECTIONS = ("aim", "least-change")
+# Least-change candidates: offsets from the nominal input of 1/8, 1/4 and 1/2 of a_max in
+# 16 directions, as complex factors on a_max (projected onto the a_max disk).
+NEAR = np.repeat([0.125, 0.25, 0.5], 16) * np.exp(1j * np.tile(np.arange(16) * np.pi / 8, 3))
 _NO_REGIONS = CapsuleRegions.empty()
 
 
@@ -421,6 +445,57 @@ def _repulsion(owner, src, dst, position, size: int) -> np.ndarray:
     return push
 
 
+def anticipation_nudges(position, velocity, a_max, batch, *, d_min, horizon, margin) -> np.ndarray:
+    """Small early corrections for pairs on a collision course (module docstring, "Selection"), m/s^2.
+
+    For each pair within reach in ``horizon`` at constant velocities, with relative position
+    ``p = p_l - p_k`` and velocity ``w = v_l - v_k``: the time of closest approach
+    ``t* = -p.w / |w|^2`` and the miss vector ``m = p + w t*``. If ``0 < t* <= horizon`` and
+    ``|m| < D = d_min + margin``, each vehicle accelerates away from the other along ``m``
+    (k along ``-m``, l along ``+m``) by ``(D - |m|) / t*^2``, so that each alone would add at
+    least half the missing offset ``D - |m|`` by ``t*`` (together twice the minimum: the
+    slack covers a neighbour that reacts less; splitting it exactly was measured worse on
+    the leaderboard rows, docs/robust-selection.md). An exactly head-on pair (``|m|`` below
+    ``1e-9 D``) passes on the right of its approach, so the pair still splits the two ways.
+    The nudges of all a vehicle's pairs add up (not projected here). This is a heuristic,
+    not part of the safety argument: its sum with the nominal is certified like a nominal.
+
+    Args:
+        position, velocity: ``(M,)`` complex flat, m and m/s.
+        a_max: ``(M,)`` m/s^2.
+        batch: ``(M,)`` batch-row index, or None for one row.
+        d_min: m; horizon: s (> 0); margin: m.
+
+    Returns:
+        ``(M,)`` complex accelerations, m/s^2 (0 where no pair is on a collision course).
+    """
+    speed = np.abs(velocity)
+    k, l = candidate_pairs(position, speed * horizon, batch, d_min + margin)
+    nudge = np.zeros(position.size, dtype=complex)
+    if k.size == 0:
+        return nudge
+    p = position[l] - position[k]
+    w = velocity[l] - velocity[k]
+    closing = -(p * np.conj(w)).real
+    w2 = (w * np.conj(w)).real
+    t = closing / np.maximum(w2, 1e-300)
+    miss = p + w * t
+    gap = np.abs(miss)
+    clear = d_min + margin
+    on = (closing > 0) & (t <= horizon) & (gap < clear)
+    if not np.count_nonzero(on):
+        return nudge
+    p, w, t, miss, gap = p[on], w[on], t[on], miss[on], gap[on]
+    k, l = k[on], l[on]
+    # k's approach direction is -w; its right is -w turned clockwise by 90 degrees.
+    right = (-w / np.sqrt(w2[on])) * -1j
+    side = np.where(gap > 1e-9 * clear, miss / np.maximum(gap, 1e-300), -right)
+    push = side * ((clear - gap) / (t * t))  # for l; k takes the opposite
+    np.add.at(nudge, l, push)
+    np.add.at(nudge, k, -push)
+    return nudge
+
+
 def robust_law(
     positions,
     velocities,
@@ -436,6 +511,11 @@ def robust_law(
     creep_speed: float = 0.3,
     recover_speed: float = 0.5,
     v_max: float | None = None,
+    selection: str = "aim",
+    aim_weight: float = 0.0,
+    refine: int = 4,
+    horizon: float = 0.0,
+    horizon_margin: float = 0.5,
 ) -> ShieldResult:
     """The robust law (module docstring) for any N and leading batch shape.
 
@@ -460,18 +540,37 @@ def robust_law(
             invariant builds up to while it recovers (module docstring, "Recovery").
         v_max: the env's speed limit, m/s, or None (module docstring, "Speed limit"): the
             law certifies the inputs as :func:`ca_env.dynamics.speed_limited` makes them.
+        selection: how an overriding vehicle whose nominal input fails the certificate
+            chooses among the certified inputs (module docstring, "Selection"): ``"aim"``
+            (the right-of-way aim above) or ``"least-change"`` (the certified input closest
+            to the nominal, over a richer candidate set). Either only chooses among
+            certified inputs, so safety does not depend on it.
+        aim_weight: under ``"least-change"``, the weight w of the distance to the
+            right-of-way aim in the cost ``|c - nominal| + w |c - aim|`` (0: pure least
+            change; it biases the choice towards the consistent right turn).
+        refine: under ``"least-change"``, bisection steps along the segment from the
+            nominal input to the chosen candidate (each keeps the certified end).
+        horizon: s; > 0 adds to the nominal input the early corrections of
+            :func:`anticipation_nudges` for pairs on a collision course within this time
+            (module docstring, "Selection"); the sum is then certified like a nominal input.
+            0 (default) disables.
+        horizon_margin: m, the miss distance beyond ``d_min`` those corrections aim for.
 
     Returns:
         :class:`ShieldResult` with ``accelerations`` ``(..., N, 2)``, ``active``,
         ``engaged`` and ``threats`` ``(..., N)``, and the corridors as ``regions``.
     """
+    if selection not in SELECTIONS:
+        raise ValueError(f"selection must be one of {SELECTIONS}, got {selection!r}")
     return _robust(positions, velocities, nominal_accelerations, d_min=d_min, a_max=a_max, dt=dt, turn=turn,
                    keep_moving=keep_moving, yield_priority=yield_priority, yield_turn=yield_turn,
-                   creep_speed=creep_speed, recover_speed=recover_speed, v_max=v_max)
+                   creep_speed=creep_speed, recover_speed=recover_speed, v_max=v_max, selection=selection,
+                   aim_weight=aim_weight, refine=refine, horizon=horizon, horizon_margin=horizon_margin)
 
 
 def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, turn, keep_moving, yield_priority,
-            yield_turn, creep_speed, recover_speed, v_max, owners=None, blur=None, rho_speed=None) -> ShieldResult:
+            yield_turn, creep_speed, recover_speed, v_max, selection="aim", aim_weight=0.0, refine=4, horizon=0.0,
+            horizon_margin=0.5, owners=None, blur=None, rho_speed=None) -> ShieldResult:
     """:func:`robust_law`, and its per-receiver form (:func:`robust_view_law`).
 
     Args:
@@ -494,7 +593,17 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     m = position.size
     active = np.zeros(m, dtype=bool)
     threats = np.zeros(m, dtype=np.int64)
-    result = proposed.copy()
+    # `steer` is the input the law certifies as the vehicle's own: the nominal, plus the early
+    # corrections when `horizon` > 0 (these only change what is proposed to the certificate).
+    steer, nudged = proposed, None
+    if horizon > 0 and n >= 2:
+        nudge = anticipation_nudges(position, velocity, a_max, np.arange(m) // n if m > n else None, d_min=d_min,
+                                    horizon=horizon, margin=horizon_margin)
+        nudged = nudge != 0
+        if np.count_nonzero(nudged):
+            steer = np.where(nudged, speed_limited(velocity, project_to_disk(proposed + nudge, a_max), v_max, a_max,
+                                                   dt), proposed)
+    result = steer.copy()
     regions = _NO_REGIONS
 
     def finish() -> ShieldResult:
@@ -502,8 +611,9 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         # `active` is exactly "applied differs from the nominal"; `engaged` is where the
         # switching rule chose the input (it may have chosen the nominal itself).
         overridden = (result != proposed).reshape(shape[:-1])
+        engaged = active if nudged is None else active | nudged
         return ShieldResult(as_vectors(result), overridden, threats.reshape(shape[:-1]), as_vectors(proposed),
-                            regions, engaged=active.reshape(shape[:-1]))
+                            regions, engaged=engaged.reshape(shape[:-1]))
 
     if n < 2:
         return finish()
@@ -523,7 +633,7 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         return finish()
     state = _State(position, velocity, position + velocity * dt,
                    position + velocity * (length / np.maximum(speed, 1e-300)), a_max, rho)
-    middle, end = _step_and_stop(..., proposed, state, dt)
+    middle, end = _step_and_stop(..., steer, state, dt)
     # One call measures each pair's corridor gap and, both ways round, the distances from
     # W_j to vehicle i's coasting chord [p_i, p_i + v_i dt], to that chord's end, and to
     # the nominal input's stopping segment.
@@ -570,8 +680,9 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     # Vehicle i overrides where its nominal input fails the certificate against any threat.
     fails = (nominal_stop < after) | ~_chords_clear(src, dst, middle[src], coast_gap, reach, during, state)
     if recovering is not None:
-        fails = np.where(recovering, ~_recovers(src, dst, proposed[src], state, dt, recover_speed), fails)
+        fails = np.where(recovering, ~_recovers(src, dst, steer[src], state, dt, recover_speed), fails)
     active = np.bincount(src[fails], minlength=m) > 0
+    failing = active.copy() if selection == "least-change" else None  # the nominal itself fails
     if creep_speed > 0:
         # Inside an avoid set and nearly at rest: follow the right-of-way rule even where the
         # nominal would pass, so that a jammed group keeps turning the same way instead of
@@ -607,7 +718,7 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     coast_gap, during, after, reach = np.stack([coast_gap, during, after, reach])[:, mine]
     owner = slot[src]
     a = a_max[vehicles]
-    base = proposed[vehicles]
+    base = steer[vehicles]
     brake = brake[vehicles]
 
     # Right-of-way: an overriding vehicle aims to the right of where it wants to go (its
@@ -644,28 +755,60 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         columns[0] = np.where(rescuing, base, desired)[:, None]
         columns.append(np.where(rescuing & ~none, a * escape, brake)[:, None])
         desired = columns[0][:, 0]
+    least = None
+    if failing is not None:
+        # Least change (module docstring, "Selection"): a vehicle whose own nominal input fails,
+        # that is not kept turning by creep_speed and does not recover, takes the certified
+        # input closest to its nominal; the candidates gain offsets around the nominal.
+        least = failing[vehicles] & ~((threats[vehicles] > 0) & (speed[vehicles] < creep_speed))
+        if rescuing is not None:
+            least &= ~rescuing
+        columns.append(project_to_disk(base[:, None] + a[:, None] * NEAR, a[:, None]))
     candidates = np.concatenate(columns, axis=1)
     # The inputs as the speed limit lets the vehicle fly them (braking is never changed).
     candidates = speed_limited(velocity[vehicles, None], candidates, v_max, a[:, None], dt)
-    n_candidates = candidates.shape[1]
-    middle, end = _step_and_stop(vehicles[:, None], candidates, state, dt)
-    middle, end = middle[owner], end[owner]
-    ok = segment_distance(middle, end, position[dst, None], state.corridor_end[dst, None]) >= after[:, None]
-    ok &= _chords_clear(src, dst, middle, coast_gap, reach, during, state)
-    if rescuing is not None:
-        ok[recovering] = _recovers(src[recovering], dst[recovering], candidates[owner[recovering]], state, dt,
-                                   recover_speed)
-    failures = np.bincount((owner[:, None] * n_candidates + np.arange(n_candidates)).ravel(), weights=(~ok).ravel(),
-                           minlength=vehicles.size * n_candidates)
-    safe = failures.reshape(vehicles.size, n_candidates) == 0
+
+    def certified(inputs: np.ndarray) -> np.ndarray:
+        """``(V, C)`` whether each vehicle's inputs ``(V, C)`` pass the certificate against all its threats."""
+        count = inputs.shape[1]
+        middle, end = _step_and_stop(vehicles[:, None], inputs, state, dt)
+        middle, end = middle[owner], end[owner]
+        ok = segment_distance(middle, end, position[dst, None], state.corridor_end[dst, None]) >= after[:, None]
+        ok &= _chords_clear(src, dst, middle, coast_gap, reach, during, state)
+        if rescuing is not None:
+            ok[recovering] = _recovers(src[recovering], dst[recovering], inputs[owner[recovering]], state, dt,
+                                       recover_speed)
+        failures = np.bincount((owner[:, None] * count + np.arange(count)).ravel(), weights=(~ok).ravel(),
+                               minlength=vehicles.size * count)
+        return failures.reshape(vehicles.size, count) == 0
+
+    safe = certified(candidates)
     cost = np.abs(candidates - desired[:, None])  # at most 2 a
+    if least is not None and least.any():
+        change = np.abs(candidates - base[:, None])
+        if aim_weight:
+            change = change + aim_weight * cost
+        cost = np.where(least[:, None], change, cost)
     if keep_moving:
         cost[:, _COAST:_BRAKE + 1] += 2.0 * a[:, None]  # so any certified moving candidate beats coasting and braking
         if rescuing is not None:
             cost[~rescuing, _BRAKE + 1] += 2.0 * a[~rescuing]  # the repeated braking column
     choice = np.argmin(np.where(safe, cost, np.inf), axis=1)
     chosen = candidates[np.arange(vehicles.size), choice]
-    result[vehicles] = np.where(safe.any(axis=1), chosen, brake)
+    found = safe.any(axis=1)
+    if least is not None and refine > 0 and (least & found).any():
+        # Bisect from the chosen (certified) candidate towards the nominal (which fails): each
+        # step keeps the certified end, so the result is certified and no farther from the nominal.
+        near, far = base, chosen
+        for _ in range(refine):
+            middle = speed_limited(velocity[vehicles], 0.5 * (near + far), v_max, a, dt)
+            ok = certified(middle[:, None])[:, 0]
+            far = np.where(ok, middle, far)
+            near = np.where(ok, near, middle)
+        better = least & found & (np.abs(far - base) + aim_weight * np.abs(far - desired)
+                                  <= np.abs(chosen - base) + aim_weight * np.abs(chosen - desired))
+        chosen = np.where(better, far, chosen)
+    result[vehicles] = np.where(found, chosen, brake)
     return finish()
 
 

@@ -446,10 +446,12 @@ def test_declared_options_are_the_laws_keyword_parameters(law):
 
 def test_declared_choices_are_the_law_modules_constants():
     from shield.many_vehicle import COMBINATIONS
+    from shield.robust import SELECTIONS
     from shield.two_vehicle import ALPHA_MODES
 
     assert LAW_OPTIONS["two-vehicle"]["alpha_mode"].choices == ALPHA_MODES
     assert LAW_OPTIONS["many-vehicle"]["combination"].choices == COMBINATIONS
+    assert LAW_OPTIONS["robust"]["selection"].choices == SELECTIONS
 
 
 STATE = dict(positions=np.array([[0.0, 0.0], [10.0, 0.0], [20.0, 0.0]]), velocities=np.zeros((3, 2)),
@@ -471,7 +473,7 @@ STATE = dict(positions=np.array([[0.0, 0.0], [10.0, 0.0], [20.0, 0.0]]), velocit
         (dict(creep_speed="x"), "shield law 'robust': option creep_speed must be a number in \\[0, inf\\)"),
         (dict(turn=math.nan), "shield law 'robust': option turn must be a finite number"),
         (dict(keep_moving=1), "option keep_moving must be a bool"),
-        (dict(turns=1.0), "unexpected keyword option.*'turns'.*accepted: creep_speed, keep_moving"),
+        (dict(turns=1.0), "unexpected keyword option.*'turns'.*accepted: .*creep_speed, .*keep_moving"),
         (dict(law="many-vehicle", combination="bogus"), "option combination must be one of 'paper', 'centroid', 'largest'"),
         (dict(law="many-vehicle", margin="no"), "shield law 'many-vehicle': option margin must be a bool"),
         (dict(law="two-vehicle", alpha_mode=1), "option alpha_mode must be one of 'single', 'cooperative'"),

@@ -58,6 +58,44 @@ def test_leaderboard_refuses_a_bad_out(tmp_path, capsys):
     assert "--out" in capsys.readouterr().err
 
 
+def test_leaderboard_runs_one_law_with_options(tmp_path):
+    """--shield-option reaches the law in every cell (the cells differ from the defaults') and is reported."""
+    from train.bench import main
+
+    runs = {}
+    for name, extra in (("default", []), ("least", ["--shield-option", "selection=least-change"])):
+        out = tmp_path / name
+        assert main(["laws", "--quick", "--rows", "antipodal8", "--shield", "robust", "--out", str(out), "--jobs", "1",
+                     "--no-progress", *extra]) == 0
+        runs[name] = json.loads((out / "leaderboard.json").read_text())
+    assert runs["least"]["meta"]["settings"]["shield_options"] == {"robust": {"selection": "least-change"}}
+    cells = runs["least"]["rows"]
+    assert all(c["shield_options"] == {"selection": "least-change"} for c in runs["least"]["plan"])
+    assert all("shield_options" not in c for c in runs["default"]["plan"])
+    for key, result in cells.items():
+        assert result["violations"] == 0
+        assert result["mean_correction"] != runs["default"]["rows"][key]["mean_correction"]
+    markdown = (tmp_path / "least" / "leaderboard.md").read_text()
+    assert '--shield robust --shield-option selection="least-change"' in markdown
+    assert "except `robust` with selection = least-change" in markdown
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--shield-option", "selection=least-change"], "exactly one law"),
+    (["--shield", "robust,none", "--shield-option", "selection=least-change"], "exactly one law"),
+    (["--shield", "robust", "--shield-option", "selection=closest"], "selection must be one of"),
+    (["--shield", "robust", "--shield-option", "turns=1"], "turns"),
+])
+def test_leaderboard_refuses_bad_shield_options(tmp_path, capsys, argv, message):
+    from train.bench import main
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(["laws", "--quick", "--out", str(tmp_path), *argv])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert "--shield-option" in err and message in err
+
+
 def test_every_command_offers_the_peer_laws():
     """The registry drives the choices: --shield of ca-eval, ca-train, ca-validate, ca-bench; ca-compare conditions."""
     from train import compare, evaluate, train, validate

@@ -47,10 +47,14 @@ COLUMNS = (
 
 
 def leaderboard_settings(quick: bool, seed: int, seeds: int, jobs: int, rows: Sequence[str] | None = None,
-                         laws: Sequence[str] | None = None) -> dict[str, Any]:
-    """The validation suite's settings, narrowed to dt = 0.05 s and every law."""
+                         laws: Sequence[str] | None = None,
+                         shield_options: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
+    """The validation suite's settings, narrowed to dt = 0.05 s and every law.
+
+    ``shield_options``: per law, options other than its defaults (``--shield-option``).
+    """
     s = validate.settings(quick, seed, jobs)
-    s.update(dts=[DT], laws=list(laws or LAWS), seeds=seeds,
+    s.update(dts=[DT], laws=list(laws or LAWS), seeds=seeds, shield_options=dict(shield_options or {}),
              bench_sizes=[8] if quick else list(BENCH_SIZES), bench_steps=10 if quick else 100,
              bench_repeats=1 if quick else 3)
     if rows:
@@ -58,8 +62,9 @@ def leaderboard_settings(quick: bool, seed: int, seeds: int, jobs: int, rows: Se
     return s
 
 
-def benchmark(laws: Sequence[str], sizes: Sequence[int], steps: int, seed: int, repeats: int) -> dict[str, Any]:
-    """ms per step (all vehicles) of every law at each size, side by side in this run."""
+def benchmark(laws: Sequence[str], sizes: Sequence[int], steps: int, seed: int, repeats: int,
+              shield_options: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
+    """ms per step (all vehicles) of every law (with its ``shield_options``) at each size, side by side in this run."""
     from train.bench import bench_shield
 
     out: dict[str, Any] = {"sizes": list(sizes), "steps": steps, "repeats": repeats,
@@ -67,18 +72,22 @@ def benchmark(laws: Sequence[str], sizes: Sequence[int], steps: int, seed: int, 
     for law in laws:
         sizes_here = [n for n in sizes if LAW_N_AGENTS.get(law, n) == n]
         if sizes_here:
-            out["laws"][law] = bench_shield(law, sizes=sizes_here, steps=steps, seed=seed, repeats=repeats)
+            out["laws"][law] = bench_shield(law, sizes=sizes_here, steps=steps, seed=seed, repeats=repeats,
+                                            **(shield_options or {}).get(law, {}))
     out["load_after"] = list(os.getloadavg())
     return out
 
 
 def run_leaderboard(out: Path, quick: bool = False, seed: int = 0, seeds: int = 1, jobs: int = 2,
                     rows: Sequence[str] | None = None, laws: Sequence[str] | None = None,
-                    progress: bool = True) -> dict[str, Any]:
-    """Run the leaderboard and write ``leaderboard.json``, ``leaderboard.md`` and ``leaderboard.png`` in ``out``."""
+                    progress: bool = True, shield_options: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
+    """Run the leaderboard and write ``leaderboard.json``, ``leaderboard.md`` and ``leaderboard.png`` in ``out``.
+
+    ``shield_options``: per law, options other than its defaults.
+    """
     out.mkdir(parents=True, exist_ok=True)
     json_path = out / "leaderboard.json"
-    s = leaderboard_settings(quick, seed, seeds, jobs, rows, laws)
+    s = leaderboard_settings(quick, seed, seeds, jobs, rows, laws, shield_options)
     started = time.time()
     data: dict[str, Any] = {
         "meta": {"settings": s, "started": time.strftime("%Y-%m-%d %H:%M:%S %Z", time.localtime(started)),
@@ -89,7 +98,8 @@ def run_leaderboard(out: Path, quick: bool = False, seed: int = 0, seeds: int = 
     write = lambda: cli.atomic_write_text(json_path, json.dumps(data, indent=1, default=float))  # noqa: E731
     write()
     # Timing first, alone, so that the worker pool does not load the machine during it.
-    data["bench"] = benchmark(s["laws"], s["bench_sizes"], s["bench_steps"], seed, s["bench_repeats"])
+    data["bench"] = benchmark(s["laws"], s["bench_sizes"], s["bench_steps"], seed, s["bench_repeats"],
+                              s["shield_options"])
     write()
     plan = validate.table_plan(s)
     data["plan"] = plan
@@ -152,6 +162,13 @@ def render_markdown(data: dict[str, Any]) -> str:
     """``leaderboard.md`` from ``leaderboard.json``'s contents."""
     s, meta = data["meta"]["settings"], data["meta"]
     flags = (" --quick" if s["quick"] else "") + f" --seed {s['seed']} --seeds {s['seeds']} --jobs {s['jobs']}"
+    changed = {law: options for law, options in (s.get("shield_options") or {}).items() if options}
+    if changed:
+        flags += " --shield " + ",".join(s["laws"]) + "".join(
+            f" --shield-option {key}={json.dumps(value)}" for options in changed.values() for key, value in options.items())
+    defaults = "Every law runs with its defaults" + ("" if not changed else " except " + "; ".join(
+        f"`{law}` with " + ", ".join(f"{key} = {value}" for key, value in options.items())
+        for law, options in changed.items()))
     lines = [
         "# Leaderboard: every shield law on the validation scenarios", "",
         f"Generated by `ca-bench laws{flags}` (started {meta['started']}, finished "
@@ -164,7 +181,7 @@ def render_markdown(data: dict[str, Any]) -> str:
         f"dt = {DT:g} s, d_min = {s['d_min']:g} m, a_max = {s['a_max']:g} m/s², {s['seeds']} episode(s) per cell "
         f"(seeds {s['seed']}..{s['seed'] + s['seeds'] - 1}), episodes of {s['t_sim']:g} s "
         + ("" if s["quick"] else f"({', '.join(f'{r} {t:g} s' for r, t in validate.ROW_T_SIM.items())}) ")
-        + "with `start_check=\"off\"`. Every law runs with its defaults: `cbf` gamma = 1, D_s = d_min + 0.1 m, "
+        + f"with `start_check=\"off\"`. {defaults}: `cbf` gamma = 1, D_s = d_min + 0.1 m, "
         "16-gon, 10 nearest neighbours (shield/cbf.py); `orca` radius d_min/2 + 0.1 m, 3 s horizon, "
         "15 m neighbour distance, 10 neighbours (shield/orca.py). Metrics as defined in ca_env/episode.py, "
         "counted from the vehicles' actual positions. Counters: `orca_projection_binds` = vehicle-steps where "
@@ -265,16 +282,32 @@ class LawsArgs:
     rows: list[str] | None = cli.list_arg(None, item=str, what="row ids", choices=[r[0] for r in validate.ROWS],
                                           metavar="ROW", help="comma-separated rows to run (default: all)")
     shield: list[str] | None = cli.shield_arg(None, many=True, help="comma-separated laws (default: all)")
+    shield_options: dict[str, Any] = cli.arg(factory=dict, flag="--shield-option", action="append",
+                                             type=cli.key_value, metavar="KEY=VALUE",
+                                             help="option of the one law given with --shield (repeatable); VALUE "
+                                                  "is parsed as JSON when possible")
     progress: bool = cli.progress_arg()
 
     def validate(self) -> None:
         cli.check_output_dir(self.out, "--out")
+        self.shield_options = dict(self.shield_options or [])
+        if self.shield_options:
+            if not self.shield or len(self.shield) != 1:
+                raise ValueError("argument --shield-option: give exactly one law with --shield")
+            from shield import Shield
+
+            try:
+                Shield(self.shield[0], 2.0, DT, self.shield_options)
+            except (ValueError, TypeError) as error:
+                raise ValueError(f"argument --shield-option: {error}") from None
 
 
 def main(args: LawsArgs) -> int:
     """Run ``ca-bench laws`` (called by :func:`train.bench.main`); exit code 0."""
     out = Path(args.out)
-    data = run_leaderboard(out, args.quick, args.seed, args.seeds, args.jobs, args.rows, args.shield, args.progress)
+    options = {args.shield[0]: args.shield_options} if args.shield_options else None
+    data = run_leaderboard(out, args.quick, args.seed, args.seeds, args.jobs, args.rows, args.shield, args.progress,
+                           options)
     for law, t in law_totals(data).items():
         print(f"{law}: {t['violations']} violations in {t['cells_with_violations']} of {t['cells']} cells, mean "
               f"correction {t['mean_correction']:.3f} m/s^2, {t['deadlocked']} deadlocked", file=sys.stdout)

@@ -232,6 +232,8 @@ def table_plan(s: dict[str, Any]) -> list[dict[str, Any]]:
                         "dt": dt, "nominal": nominal, "t_sim": t_sim, "max_steps": int(round(t_sim / dt)),
                         "status": "n/a" if LAW_N_AGENTS.get(law, n) != n else "todo",
                         "conditions": dict(s.get("conditions") or {}), "compensate": bool(s.get("compensate", True)),
+                        **({"shield_options": dict(s["shield_options"][law])}
+                           if (s.get("shield_options") or {}).get(law) else {}),
                     })
     return plan
 
@@ -254,7 +256,8 @@ def run_cell(cell: dict[str, Any], seed: int, count: int = 1) -> dict[str, Any]:
                        start_check="off", **cell.get("conditions", {}))
     start = time.perf_counter()
     seeds = [seed + k for k in range(count)]
-    shield_options = {} if cell["law"] == "none" else {"compensate": cell.get("compensate", True)}
+    shield_options = {} if cell["law"] == "none" else {"compensate": cell.get("compensate", True),
+                                                       **cell.get("shield_options", {})}
     result = rollout(config, make_policy(cell["nominal"], config, seed=seed), seeds, law=cell["law"],
                      shield_options=shield_options)
     m = result.metrics
