@@ -117,3 +117,17 @@ def test_zero_violations_in_symmetric_and_mixed_fleets(variant):
     for policy in (GoalSeeker.for_config(config), Pursuer()):
         metrics = rollout(config, policy, seeds=range(4), law="robust", shield_options=VARIANTS[variant]).metrics
         assert metrics["violations"] == 0 and metrics["min_separation"] >= D_MIN
+
+
+@pytest.mark.parametrize("variant", ["least-change", "horizon"])
+def test_zero_violations_from_received_views(variant):
+    # Each vehicle decides from its own received view (robust_view_law) under the StarMAC
+    # conditions, with the option on: the compensated claim still holds.
+    from ca_env.comms import CONDITION_PRESETS
+
+    config = EnvConfig(scenario="random", n_agents=8, dt=DT, max_steps=int(20 / DT), scenario_params={"spacing": 6.0},
+                       **CONDITION_PRESETS["starmac"])
+    metrics = rollout(config, GoalSeeker.for_config(config), seeds=range(4), law="robust",
+                      shield_options=VARIANTS[variant]).metrics
+    assert metrics["violations"] == 0 and metrics["min_separation"] >= D_MIN
+    assert metrics["intervention_rate"] > 0
