@@ -446,7 +446,7 @@ def _repulsion(owner, src, dst, position, size: int) -> np.ndarray:
 
 
 def anticipation_nudges(position, velocity, a_max, batch, *, d_min, horizon, margin) -> np.ndarray:
-    """Small early corrections for pairs on a collision course (module docstring, "Selection"), m/s^2.
+    """Small early corrections for pairs on a collision course (module docstring, "Selection options"), m/s^2.
 
     For each pair within reach in ``horizon`` at constant velocities, with relative position
     ``p = p_l - p_k`` and velocity ``w = v_l - v_k``: the time of closest approach
@@ -541,7 +541,7 @@ def robust_law(
         v_max: the env's speed limit, m/s, or None (module docstring, "Speed limit"): the
             law certifies the inputs as :func:`ca_env.dynamics.speed_limited` makes them.
         selection: how an overriding vehicle whose nominal input fails the certificate
-            chooses among the certified inputs (module docstring, "Selection"): ``"aim"``
+            chooses among the certified inputs (module docstring, "Selection options"): ``"aim"``
             (the right-of-way aim above) or ``"least-change"`` (the certified input closest
             to the nominal, over a richer candidate set). Either only chooses among
             certified inputs, so safety does not depend on it.
@@ -552,7 +552,7 @@ def robust_law(
             nominal input to the chosen candidate (each keeps the certified end).
         horizon: s; > 0 adds to the nominal input the early corrections of
             :func:`anticipation_nudges` for pairs on a collision course within this time
-            (module docstring, "Selection"); the sum is then certified like a nominal input.
+            (module docstring, "Selection options"); the sum is then certified like a nominal input.
             0 (default) disables.
         horizon_margin: m, the miss distance beyond ``d_min`` those corrections aim for.
 
@@ -757,7 +757,7 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         desired = columns[0][:, 0]
     least = None
     if failing is not None:
-        # Least change (module docstring, "Selection"): a vehicle whose own nominal input fails,
+        # Least change (module docstring, "Selection options"): a vehicle whose own nominal input fails,
         # that is not kept turning by creep_speed and does not recover, takes the certified
         # input closest to its nominal; the candidates gain offsets around the nominal.
         least = failing[vehicles] & ~((threats[vehicles] > 0) & (speed[vehicles] < creep_speed))

@@ -109,7 +109,8 @@ def test_zero_violations_over_many_seeds(variant, nominal):
 @pytest.mark.parametrize("variant", list(VARIANTS))
 def test_zero_violations_in_symmetric_and_mixed_fleets(variant):
     config = EnvConfig(scenario="antipodal", n_agents=16, dt=0.1, max_steps=600)
-    metrics = rollout(config, GoalSeeker.for_config(config), seeds=[0], law="robust", shield_options=VARIANTS[variant]).metrics
+    metrics = rollout(config, GoalSeeker.for_config(config), seeds=[0], law="robust",
+                      shield_options=VARIANTS[variant]).metrics
     assert metrics["violations"] == 0 and metrics["min_separation"] >= D_MIN
     a_max = (0.6, 1.7, 1.0, 2.5, 1.7, 0.8)
     config = EnvConfig(scenario="antipodal", n_agents=6, a_max=a_max, max_steps=1200,

@@ -165,7 +165,8 @@ def render_markdown(data: dict[str, Any]) -> str:
     changed = {law: options for law, options in (s.get("shield_options") or {}).items() if options}
     if changed:
         flags += " --shield " + ",".join(s["laws"]) + "".join(
-            f" --shield-option {key}={json.dumps(value)}" for options in changed.values() for key, value in options.items())
+            f" --shield-option {key}={json.dumps(value)}"
+            for options in changed.values() for key, value in options.items())
     defaults = "Every law runs with its defaults" + ("" if not changed else " except " + "; ".join(
         f"`{law}` with " + ", ".join(f"{key} = {value}" for key, value in options.items())
         for law, options in changed.items()))
