@@ -408,6 +408,10 @@ class EpisodeRecord:
             regions the shield tested in each step (empty lists without a shield).
         steps: ``(B,)`` each copy's own episode length (samples beyond it are not part of it).
         law: the shield's name, or None.
+        search: search task only: ``{copy: {"targets": (T, 2), "particles": [(T, M, 2) per sample],
+            "bearings": [(N, T) per sample], "entropy": [float per sample]}}`` for the copies whose
+            regions are kept: an equally weighted sample of the belief (``SearchBelief.belief_sample``),
+            and each vehicle's latest bearing (rad, NaN before its first); else None.
     """
 
     dt: float
@@ -420,6 +424,7 @@ class EpisodeRecord:
     regions: dict[int, list] = field(default_factory=dict)
     steps: np.ndarray | None = None
     law: str | None = None
+    search: dict[int, dict[str, Any]] | None = None
 
     def pair_distances(self, copy: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """``(times (T+1,), distances (T+1, P))`` of copy ``copy``'s own episode, pairs ``i < j`` row-major."""
@@ -434,11 +439,14 @@ class EpisodeRecorder:
 
     Args:
         core: the batched simulation, already reset.
-        region_copies: copies whose avoid regions are kept (drawing them costs memory).
+        region_copies: copies whose avoid regions (and, on the search task, belief) are kept
+            (drawing them costs memory).
         law: the shield's name, for titles.
+        belief_particles: particles per target kept of each recorded belief (search task).
     """
 
-    def __init__(self, core: SwarmCore, region_copies: Sequence[int] = (0,), law: str | None = None):
+    def __init__(self, core: SwarmCore, region_copies: Sequence[int] = (0,), law: str | None = None,
+                 belief_particles: int = 300):
         self.core = core
         self.law = law
         self.positions = [core.positions.copy()]
@@ -447,6 +455,24 @@ class EpisodeRecorder:
         self.active: list[np.ndarray] = []
         self.threats: list[np.ndarray] = []
         self.regions: dict[int, list] = {int(c): [] for c in region_copies}
+        self.belief_particles = int(belief_particles)
+        self.search: dict[int, dict[str, Any]] | None = None
+        if core.search is not None:
+            self.search = {c: {"targets": core.search.targets[c].copy(), "particles": [], "bearings": [], "entropy": []}
+                           for c in self.regions}
+            self._add_belief()
+
+    def _add_belief(self) -> None:
+        """The recorded copies' belief now (reads the belief only: no random draw, so recording changes nothing)."""
+        belief = self.core.search
+        copies = list(self.search)
+        sample = belief.belief_sample(self.belief_particles, copies)
+        for k, c in enumerate(copies):
+            entry = self.search[c]
+            last = entry["bearings"][-1] if entry["bearings"] else np.full(belief.bearings.shape[1:], np.nan)
+            entry["particles"].append(sample[k])
+            entry["bearings"].append(np.where(np.isnan(belief.bearings[c]), last, belief.bearings[c]))
+            entry["entropy"].append(float(belief.entropy[c]))
 
     def add(self, transition: Transition) -> None:
         self.positions.append(self.core.positions.copy())
@@ -456,6 +482,8 @@ class EpisodeRecorder:
         for copy, steps in self.regions.items():
             empty = ([], np.zeros((0, 2), dtype=np.int64))
             steps.append(empty if transition.regions is None else transition.regions.select(copy))
+        if self.search is not None:
+            self._add_belief()
 
     def record(self, steps: np.ndarray | None = None) -> EpisodeRecord:
         config = self.core.config
@@ -465,4 +493,5 @@ class EpisodeRecorder:
             dt=config.dt, d_min=config.d_min, positions=np.stack(self.positions), velocities=np.stack(self.velocities),
             goals=self.goals, active=stack(self.active, (b, n)).astype(bool), threats=stack(self.threats, (b, n)),
             regions=self.regions, steps=None if steps is None else np.asarray(steps).copy(), law=self.law,
+            search=self.search,
         )

@@ -252,8 +252,14 @@ class SwarmEnv(ParallelEnv):
         if overlay is None and self.last_transition is not None and self.last_transition.regions is not None:
             transition = self.last_transition
             overlay = overlay_of(transition.active[0], transition.regions.select(0))
+        belief = None
+        if self.core.search is not None:  # particles, targets and the bearings of this step (none between sensings)
+            search = self.core.search
+            belief = {"particles": search.belief_sample(300, [0])[0], "targets": search.targets[0],
+                      "bearings": search.bearings[0]}
         frame = self._renderer.draw(
-            self.physical_state(), np.asarray(self._trail[-40:]), overlay=overlay, time=float(self.core.steps[0]) * self.config.dt
+            self.physical_state(), np.asarray(self._trail[-40:]), overlay=overlay, time=float(self.core.steps[0]) * self.config.dt,
+            belief=belief,
         )
         return frame if self.render_mode == "rgb_array" else None
 

@@ -167,7 +167,11 @@ class Renderer:
     * a title with the time, when given, and the number of shielded vehicles;
     * an optional :class:`AvoidSetOverlay`: shielded vehicles get a red dot and a red
       keepout circle, avoid-set regions are shaded translucent red and threat pairs joined
-      by thin red dashed lines.
+      by thin red dashed lines;
+    * on the search task (``config.task == "search"``, :mod:`ca_env.search`), instead of the
+      goals, which mean nothing there: the belief's particles (small blue dots), the true
+      targets (red stars) and each vehicle's latest bearing ray (orange, in its colour's
+      shade), when :meth:`draw` is given a ``belief``; the axes then frame the search region.
 
     The axis limits are fixed for an episode, so frames do not jump: a square around the
     bounding box of the positions and goals of the first state drawn, padded. They are
@@ -194,6 +198,7 @@ class Renderer:
         self.arrow_time = float(arrow_time)
         self.d_min = float(config.d_min)
         self.limits: tuple[float, float, float, float] | None = None
+        self.search = getattr(config, "task", "goal") == "search"
         self._figure = None
         self._n = None
         self._last_trail_length = 0
@@ -218,6 +223,9 @@ class Renderer:
         self.limits = None
 
     def _compute_limits(self, positions: np.ndarray, goals: np.ndarray) -> tuple[float, float, float, float]:
+        if self.search:  # the search region and the vehicles, not the (meaningless) goals
+            r = self.config.search.region
+            goals = np.array([[-r, -r], [r, r]])
         points = np.concatenate([positions, goals])
         points = points[np.all(np.isfinite(points), axis=-1)]
         if points.size == 0:
@@ -278,11 +286,20 @@ class Renderer:
         )
         self._dots = axes.scatter(zeros[:, 0], zeros[:, 1], s=14, c=colors, edgecolors="none", zorder=4.0)
         self._title = axes.set_title("", fontsize=9, pad=4)
+        extra = []
+        if self.search:
+            self._particles = axes.scatter(np.zeros(0), np.zeros(0), s=1.5, color=(0.12, 0.47, 0.71), alpha=0.35,
+                                           edgecolors="none", zorder=0.8)
+            self._rays = LineCollection([], colors=(1.0, 0.5, 0.05, 0.55), linewidths=0.7, zorder=0.9)
+            axes.add_collection(self._rays, autolim=False)
+            self._targets = axes.scatter(np.zeros(0), np.zeros(0), s=90, marker="*", color=_SHIELD_RED,
+                                         edgecolors="black", linewidths=0.4, zorder=3.5)
+            extra = [self._particles, self._rays, self._targets]
         # Blitting: everything that changes between frames is "animated" (skipped by
         # canvas.draw()); the static rest (axes, ticks, grid) is drawn once per episode into
         # a background that each frame restores before drawing the dynamic artists on top.
-        self._dynamic = [self._regions, self._goal_lines, self._trails, self._goals, self._keepout,
-                         self._threats, self._arrows, self._dots, self._title]
+        self._dynamic = extra + [self._regions, self._goal_lines, self._trails, self._goals, self._keepout,
+                                 self._threats, self._arrows, self._dots, self._title]
         for artist in self._dynamic:
             artist.set_animated(True)
         self._background = None
@@ -292,7 +309,8 @@ class Renderer:
 
     # -- drawing --------------------------------------------------------------------------
 
-    def draw(self, state, trail=None, overlay=None, time: float | None = None, title: str | None = None) -> np.ndarray:
+    def draw(self, state, trail=None, overlay=None, time: float | None = None, title: str | None = None,
+             belief=None) -> np.ndarray:
         """Draw one frame.
 
         Args:
@@ -302,6 +320,8 @@ class Renderer:
                 and optionally ``threat_pairs``), or ``None``.
             time: simulation time, s, shown in the title when given.
             title: text replacing the default title prefix (scenario and N).
+            belief: search task only: a mapping with ``particles`` ``(T, M, 2)`` m, ``targets``
+                ``(T, 2)`` m and ``bearings`` ``(N, T)`` rad (NaN: none yet), or ``None``.
 
         Returns:
             ``(size_px, size_px, 3)`` uint8 RGB frame.
@@ -330,8 +350,13 @@ class Renderer:
 
         self._dots.set_offsets(positions)
         self._keepout.set_offsets(positions)
-        self._goals.set_offsets(goals)
-        self._goal_lines.set_segments(np.stack([positions, goals], axis=1))
+        if self.search:
+            self._goals.set_offsets(np.zeros((0, 2)))
+            self._goal_lines.set_segments([])
+            self._draw_belief(positions, belief)
+        else:
+            self._goals.set_offsets(goals)
+            self._goal_lines.set_segments(np.stack([positions, goals], axis=1))
         self._arrows.set_offsets(positions)
         self._arrows.set_UVC(velocities[:, 0], velocities[:, 1])
         self._trails.set_segments(np.swapaxes(trail, 0, 1) if trail_length > 1 else [])
@@ -364,6 +389,22 @@ class Renderer:
             parts.append(f"shielded {shielded}/{n}")
         self._title.set_text("   ".join(parts))
         return self._render()
+
+    def _draw_belief(self, positions: np.ndarray, belief) -> None:
+        """Particles, targets and bearing rays (long enough to cross the region) of the search task."""
+        if belief is None:
+            self._particles.set_offsets(np.zeros((0, 2)))
+            self._targets.set_offsets(np.zeros((0, 2)))
+            self._rays.set_segments([])
+            return
+        self._particles.set_offsets(np.asarray(belief["particles"], dtype=float).reshape(-1, 2))
+        self._targets.set_offsets(np.asarray(belief["targets"], dtype=float).reshape(-1, 2))
+        bearings = np.asarray(belief["bearings"], dtype=float)  # (N, T)
+        length = 3.0 * self.config.search.region
+        ends = positions[:, None] + length * np.stack([np.cos(bearings), np.sin(bearings)], axis=-1)
+        seen = np.isfinite(bearings)
+        starts = np.broadcast_to(positions[:, None], ends.shape)
+        self._rays.set_segments(np.stack([starts[seen], ends[seen]], axis=1))
 
     def _render(self) -> np.ndarray:
         figure = self._figure
@@ -521,7 +562,9 @@ def save_episode_gif(record, config, path, copy: int = 0, max_frames: int = 400,
     This draws the episode that was measured, never a re-run. Frame ``t`` shows sample
     ``t`` with the shield's overrides and the regions it tested in the step that led
     there. The first and last samples are always drawn (within ``max_frames``); the GIF
-    plays in real time, at ``1 / (dt * frame_every)`` frames per second.
+    plays in real time, at ``1 / (dt * frame_every)`` frames per second. On the search task,
+    frames also show the copy's recorded belief (``record.search``): particles, targets and
+    the vehicles' latest bearings.
 
     Args:
         record: the recorded episode(s); ``record.regions`` holds the copy's regions if any.
@@ -545,6 +588,7 @@ def save_episode_gif(record, config, path, copy: int = 0, max_frames: int = 400,
     if samples[-1] != steps:
         samples.append(steps)
     regions = record.regions.get(copy)
+    search = (getattr(record, "search", None) or {}).get(copy)
     a_max = config.a_max_array
     renderer = Renderer(config)
     frames = []
@@ -554,8 +598,12 @@ def save_episode_gif(record, config, path, copy: int = 0, max_frames: int = 400,
             overlay = None
             if t > 0 and record.law is not None:
                 overlay = overlay_of(record.active[t - 1, copy], regions[t - 1] if regions else None, record.law)
+            belief = None
+            if search is not None:
+                belief = {"targets": search["targets"], "particles": search["particles"][t],
+                          "bearings": search["bearings"][t]}
             frames.append(renderer.draw(state, record.positions[max(0, t - 39): t + 1, copy], overlay=overlay,
-                                        time=t * record.dt, title=title))
+                                        time=t * record.dt, title=title, belief=belief))
     finally:
         renderer.close()
     save_gif(frames, path, fps=max(1.0, 1.0 / (record.dt * int(frame_every))))

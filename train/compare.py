@@ -19,22 +19,32 @@ a results folder. Reads top to bottom:
 ``summary.json`` schema::
 
     {
-      "preset": str, "seeds": [int], "timesteps": int, "wall_time_s": float,
+      "preset": str, "task": "goal" | "search", "seeds": [int], "timesteps": int, "wall_time_s": float,
       "env_conditions": {field: value},  (the --env-conditions, {} without)
-      "eval_sets": {name: {"description": str, "episodes": int, "max_steps": int}},
+      "task_params": {name: value},  (search task only: the --task-params)
+      "eval_sets": {name: {"description": str, "episodes": int, "max_steps": int, "dt": float (search only)}},
       "conditions": {
         name: {
-          "train_law": str, "eval_law": str, "intervention_penalty": float,
-          "training": {"agent_steps_per_s": STAT, "runs": [str]},
-          "eval": {eval_set: {metric: STAT}}
+          "train_law": str | null, "eval_law": str, "intervention_penalty": float,
+          "training": {"agent_steps_per_s": STAT, "runs": [str]} | null,  (null: scripted)
+          "eval": {eval_set: {metric: STAT}},
+          search task only:
+          "scripted": str,  (scripted conditions only: the agents.make_policy name)
+          "ci_over": "training seeds" | "episodes",
+          "entropy": {eval_set: {"mean": [float], "ci95": [float] | null}}  (team entropy, nats, at t = k dt)
         }
       }
     }
-    STAT = {"mean": float | null, "ci95": float | null, "values": [float | null]}  (one value per seed)
+    STAT = {"mean": float | null, "ci95": float | null, "values": [float | null]}
+           (one value per training seed; for a scripted condition, one per evaluation episode)
 
 Metrics are those of :func:`ca_env.episode.episode_metrics`: goals_reached, mean_time_to_goal (s),
 mean_return, violations_per_1000_agent_steps, episodes_with_violation, min_separation (m),
-intervention_rate, mean_correction (m/s^2), deadlocked.
+intervention_rate, mean_correction (m/s^2), deadlocked. The search task (``--task search``, issue 12)
+has its own evaluation sets (:data:`SEARCH_EVAL_SETS`) and metrics (:data:`SEARCH_METRICS`: localised,
+time_to_localise (s), localisation_error (m), final_entropy and entropy_decrease (nats), and the
+safety ones; no goal metrics), adds the scripted baselines :data:`SEARCH_BASELINES` (``agents.InfoSeeker``
+without and with the robust shield) and writes ``entropy.png``, the entropy against time per condition.
 """
 
 from __future__ import annotations
@@ -65,10 +75,14 @@ class Condition:
     eval_law: str
     intervention_penalty: float = 0.0
     lagrangian: bool = False  # PPO-Lagrangian against --cost-limit (train/lagrangian.py)
+    scripted: str | None = None  # a scripted policy (agents.make_policy name) instead of a training
+    task: str | None = None  # the only task the condition runs on (None: any)
 
     @property
-    def training_key(self) -> str:
-        """Folder name of the training this condition uses (shared by equal trainings)."""
+    def training_key(self) -> str | None:
+        """Folder name of the training this condition uses (shared by equal trainings; None if scripted)."""
+        if self.scripted is not None:
+            return None
         penalty = f"-penalty{self.intervention_penalty:g}" if self.intervention_penalty else ""
         return f"train-{self.train_law}{penalty}" + ("-lagrangian" if self.lagrangian else "")
 
@@ -86,9 +100,17 @@ CONDITIONS = (
 #: use (the peer filters ``cbf`` and ``orca``), trained and evaluated under that law.
 EXTRA_CONDITIONS = (Condition("lagrangian", "none", "none", lagrangian=True),) + tuple(
     Condition(f"{law}-shielded", law, law) for law in TRAIN_LAWS if law not in {c.train_law for c in CONDITIONS})
+#: Scripted baselines of the search task (issue 12): the paper's information seeker without and with
+#: the robust shield (``agents.InfoSeeker``); they need no training and run by default with ``--task search``.
+SEARCH_BASELINES = (
+    Condition("info-seeker", "none", "none", scripted="info", task="search"),
+    Condition("info-seeker-shielded", "none", "robust", scripted="info", task="search"),
+)
 #: Default limit of the lagrangian condition on the mean episode cost (steps below d_min per agent and episode).
 COST_LIMIT = 1.0
-ALL_CONDITIONS = {c.name: c for c in CONDITIONS + EXTRA_CONDITIONS}
+ALL_CONDITIONS = {c.name: c for c in CONDITIONS + EXTRA_CONDITIONS + SEARCH_BASELINES}
+#: Tasks ``ca-compare`` runs (``EnvConfig.task``).
+TASKS = ("goal", "search")
 
 
 @dataclass(frozen=True)
@@ -102,10 +124,15 @@ class EvalSet:
     params: dict
     description: str
     episodes_scale: float = 1.0  # fraction of the preset's episode count (big swarms run fewer)
+    task: str = "goal"  # EnvConfig.task
 
-    def config(self, neighbors_observed: int, conditions: dict[str, Any] | None = None) -> EnvConfig:
+    def config(self, neighbors_observed: int, conditions: dict[str, Any] | None = None,
+               task_params: dict[str, Any] | None = None) -> EnvConfig:
+        """The set's :class:`EnvConfig`; ``task_params`` (search task only) are the comparison's ``--task-params``."""
+        task = {} if self.task == "goal" else {"task": self.task, "task_params": dict(task_params or {})}
         return EnvConfig(scenario=self.scenario, n_agents=self.n_agents, max_steps=self.max_steps,
-                         neighbors_observed=neighbors_observed, scenario_params=self.params, **(conditions or {}))
+                         neighbors_observed=neighbors_observed, scenario_params=self.params, **task,
+                         **(conditions or {}))
 
 
 EVAL_SETS = (
@@ -120,6 +147,25 @@ METRICS = (
     "goals_reached", "mean_time_to_goal", "mean_return", "violations_per_1000_agent_steps",
     "episodes_with_violation", "min_separation", "intervention_rate", "mean_correction", "deadlocked",
 )
+#: Evaluation sets of the search task (issue 12): the ``ca-search`` study's start (4 vehicles, random
+#: starts, 800 steps) and a crowded one (8 vehicles on jittered antipodal starts, crossing the region's
+#: centre, where the shield has more to do). The policies' observations fix the targets' number, so
+#: every set has the comparison's ``--task-params``.
+SEARCH_EVAL_SETS = (
+    EvalSet("random-4", "random", 4, 800, TRAIN_SCENARIO_PARAMS["random"], "the ca-search study's start (paper Fig. 11: "
+            "4 vehicles)", task="search"),
+    EvalSet("antipodal-8", "antipodal", 8, 800, TRAIN_SCENARIO_PARAMS["antipodal"], "8 vehicles crossing the centre",
+            task="search"),
+)
+#: Metrics of the search task: the goal-only ones (goals_reached, mean_time_to_goal, deadlocked) mean
+#: nothing there and are left out; the search ones are :func:`ca_env.episode.episode_metrics`'s.
+SEARCH_METRICS = (
+    "localised", "time_to_localise", "localisation_error", "final_entropy", "entropy_decrease", "mean_return",
+    "violations_per_1000_agent_steps", "episodes_with_violation", "min_separation", "intervention_rate",
+    "mean_correction",
+)
+TASK_EVAL_SETS = {"goal": EVAL_SETS, "search": SEARCH_EVAL_SETS}
+TASK_METRICS = {"goal": METRICS, "search": SEARCH_METRICS}
 #: Held-out evaluation seeds start here; training seeds are small integers.
 EVAL_SEED_BASE = 10_000
 #: The start on which every condition is drawn and plotted (antipodal N = 8).
@@ -159,6 +205,12 @@ class CompareArgs:
                                               "preset (starmac) or a JSON object of EnvConfig condition fields "
                                               "(ca_env.comms.CONDITION_PRESETS)")
     progress: bool = cli.progress_arg()
+    task: str = cli.arg("goal", choices=list(TASKS), help="EnvConfig.task: goal reaching, or bearings-only target "
+                                                          "search (its own evaluation sets, metrics and the "
+                                                          "InfoSeeker baselines)")
+    task_params: dict[str, Any] = cli.arg(factory=dict, type=cli.json_object, metavar="JSON",
+                                          help="--task search: EnvConfig.task_params (ca_env.search.SEARCH_PARAMS) as a "
+                                               "JSON object, for every training and evaluation")
     ray: str | None = cli.arg(None, metavar="ADDRESS",
                               help="run every training and evaluation as a Ray task instead of the local process "
                                    "pool: ADDRESS of a running cluster (host:port, or 'auto' for the one started "
@@ -166,8 +218,21 @@ class CompareArgs:
                                    "on a filesystem every node sees. Needs the [ray] extra")
 
     def selected(self) -> tuple[Condition, ...]:
-        """The conditions this run compares (``--conditions``, or the default five)."""
-        return CONDITIONS if not self.conditions else tuple(ALL_CONDITIONS[name] for name in dict.fromkeys(self.conditions))
+        """The conditions this run compares (``--conditions``, or the default five, with ``--task search``
+        also the InfoSeeker baselines)."""
+        if not self.conditions:
+            return CONDITIONS + (SEARCH_BASELINES if self.task == "search" else ())
+        return tuple(ALL_CONDITIONS[name] for name in dict.fromkeys(self.conditions))
+
+    def trained(self) -> tuple[Condition, ...]:
+        """The selected conditions that need a training (the scripted baselines do not)."""
+        return tuple(c for c in self.selected() if c.scripted is None)
+
+    def eval_sets(self) -> tuple[EvalSet, ...]:
+        return TASK_EVAL_SETS[self.task]
+
+    def metrics(self) -> tuple[str, ...]:
+        return TASK_METRICS[self.task]
 
     def validate(self) -> None:
         """``ValueError`` naming the flag: a bad override, or an ``--out`` that cannot be a results folder."""
@@ -178,6 +243,18 @@ class CompareArgs:
         if self.preset not in PRESETS:
             raise ValueError(f"argument --preset: must be one of {sorted(PRESETS)}, got {self.preset!r}")
         self.env_fields()
+        if self.task not in TASKS:
+            raise ValueError(f"argument --task: must be one of {list(TASKS)}, got {self.task!r}")
+        if self.task_params and self.task == "goal":
+            raise ValueError("argument --task-params: needs --task search (the goal task has no parameters)")
+        try:
+            self.eval_sets()[0].config(TrainArgs().neighbors_observed, self.env_fields(), self.task_params)
+        except ValueError as error:
+            raise ValueError(f"argument --task-params: {error}") from None
+        wrong = [c.name for c in self.selected() if c.task not in (None, self.task)]
+        if wrong:
+            raise ValueError(f"argument --conditions: {', '.join(wrong)} run only on --task "
+                             f"{ALL_CONDITIONS[wrong[0]].task}, not {self.task}")
         cli.check_output_dir(self.out, "--out")
 
     def env_fields(self) -> dict[str, Any]:
@@ -209,11 +286,13 @@ def parse_args(argv: Sequence[str] | None = None) -> CompareArgs:
 # --- training -------------------------------------------------------------------------------------
 
 def training_args(condition: Condition, seed: int, timesteps: int, out: Path, cost_limit: float = COST_LIMIT,
-                  env_conditions: str | None = None) -> TrainArgs:
+                  env_conditions: str | None = None, task: str = "goal",
+                  task_params: dict[str, Any] | None = None) -> TrainArgs:
     return TrainArgs(
         run_dir=str(out / "runs" / f"{condition.training_key}-seed{seed}"), seed=seed, timesteps=timesteps,
         shield=condition.train_law, intervention_penalty=condition.intervention_penalty, progress=False, force=True,
-        cost_limit=cost_limit if condition.lagrangian else None, env_conditions=env_conditions,
+        cost_limit=cost_limit if condition.lagrangian else None, env_conditions=env_conditions, task=task,
+        task_params=dict(task_params or {}),
     )
 
 
@@ -277,8 +356,9 @@ def check_reuse(args: CompareArgs, out: Path) -> None:
 def all_training_args(args: CompareArgs, out: Path) -> list[TrainArgs]:
     """The TrainArgs of every training of the comparison, in job order."""
     settings = args.settings()
-    unique = {c.training_key: c for c in args.selected()}
-    return [training_args(unique[key], seed, settings["timesteps"], out, args.cost_limit, args.env_conditions)
+    unique = {c.training_key: c for c in args.trained()}
+    return [training_args(unique[key], seed, settings["timesteps"], out, args.cost_limit, args.env_conditions,
+                          args.task, args.task_params)
             for key in unique for seed in settings["seeds"]]
 
 
@@ -407,7 +487,7 @@ def train_all(args: CompareArgs, out: Path) -> dict[tuple[str, int], dict[str, A
     """Train each distinct (law, penalty) once per seed; returns ``{(training_key, seed): result}``."""
     check_reuse(args, out)
     settings = args.settings()
-    unique = {c.training_key: c for c in args.selected()}
+    unique = {c.training_key: c for c in args.trained()}
     jobs = [(key, seed) for key in unique for seed in settings["seeds"]]
     train_args = [(a, args.force) for a in all_training_args(args, out)]
     results = _run_parallel(_train_one, train_args, args.jobs, args.progress, "training", args.ray)
@@ -421,33 +501,61 @@ def train_all(args: CompareArgs, out: Path) -> dict[tuple[str, int], dict[str, A
 
 # --- evaluation -----------------------------------------------------------------------------------
 
+def _episode_value(episode: dict[str, Any], metric: str) -> float | None:
+    """One episode's figure of a summary metric (``episodes_with_violation``: 1 if it had a violation, else 0)."""
+    if metric == "episodes_with_violation":
+        return float(episode["violations"] > 0)
+    value = episode[metric]
+    return None if value is None else float(value)
+
+
 def _evaluate_one(job: tuple) -> dict[str, dict[str, Any]]:
+    """One policy (a model path, or a scripted policy's name) under one law on every evaluation set of the task.
+
+    Returns ``{set name: rollout metrics}``; on the search task each set's metrics also hold
+    ``per_episode`` (``{metric: [one value per episode]}``) and ``entropy_trace`` (``(T + 1, E)`` the
+    team entropy after every step, held at its last value once an episode ended, nats).
+    """
     import torch
 
-    from agents import SB3Policy
-    from train.rollout import rollout
+    from agents import SB3Policy, make_policy
+    from train.rollout import held_entropy, rollout
 
     torch.set_num_threads(1)
-    model_path, eval_law, episodes, max_steps_scale, neighbors, conditions = job
-    policy = SB3Policy(model_path)
+    model_path, eval_law, episodes, max_steps_scale, neighbors, conditions, task, task_params = job
+    eval_sets = TASK_EVAL_SETS[task]
+    scripted = not str(model_path).endswith(".zip")
+    policy = None if scripted else SB3Policy(model_path)
     metrics = {}
-    for k, eval_set in enumerate(EVAL_SETS):
+    for k, eval_set in enumerate(eval_sets):
         count = max(1, int(round(episodes * eval_set.episodes_scale)))
-        config = eval_set.config(neighbors, conditions).replace(max_steps=max(50, int(eval_set.max_steps * max_steps_scale)))
+        config = eval_set.config(neighbors, conditions, task_params).replace(
+            max_steps=max(50, int(eval_set.max_steps * max_steps_scale)))
         seeds = [EVAL_SEED_BASE + 100 * k + e for e in range(count)]
-        metrics[eval_set.name] = rollout(config, policy, seeds, law=eval_law).metrics
+        result = rollout(config, make_policy(model_path, config) if scripted else policy, seeds, law=eval_law)
+        metrics[eval_set.name] = result.metrics
+        if result.entropy is not None:
+            metrics[eval_set.name]["per_episode"] = {m: [_episode_value(e, m) for e in result.episodes]
+                                                     for m in TASK_METRICS[task]}
+            metrics[eval_set.name]["entropy_trace"] = held_entropy(result.entropy, config.max_steps + 1).tolist()
     return metrics
 
 
-def evaluate_all(args: CompareArgs, out: Path, trained: dict) -> dict[tuple[str, int], dict]:
-    """Metrics of every (condition, seed) on every evaluation set."""
+def evaluate_all(args: CompareArgs, out: Path, trained: dict) -> dict[tuple[str, int | None], dict]:
+    """Metrics of every (condition, seed) on every evaluation set; a scripted condition runs once, keyed
+    ``(name, None)`` (it has no training seed)."""
     settings = args.settings()
     jobs, keys = [], []
+    common = (settings["episodes"], settings["max_steps_scale"], TrainArgs().neighbors_observed, args.env_fields(),
+              args.task, dict(args.task_params))
     for condition in args.selected():
+        if condition.scripted is not None:
+            jobs.append((condition.scripted, condition.eval_law, *common))
+            keys.append((condition.name, None))
+            continue
         for seed in settings["seeds"]:
             run = Path(trained[(condition.training_key, seed)]["run_dir"])
-            jobs.append((str(run / "model.zip"), condition.eval_law, settings["episodes"], settings["max_steps_scale"],
-                         TrainArgs().neighbors_observed, args.env_fields()))
+            jobs.append((str(run / "model.zip"), condition.eval_law, *common))
             keys.append((condition.name, seed))
     return dict(zip(keys, _run_parallel(_evaluate_one, jobs, args.jobs, args.progress, "evaluation", args.ray)))
 
@@ -472,29 +580,64 @@ def stat(values: Sequence[float | None]) -> dict[str, Any]:
     return {"mean": mean, "ci95": ci, "values": [None if v is None else float(v) for v in values]}
 
 
+def trace_stat(traces: np.ndarray) -> dict[str, Any]:
+    """Mean and 95 % CI half-width (Student t) at every time of ``(n, T)`` traces, rounded to 1e-4
+    (``ci95`` None for one trace)."""
+    traces = np.asarray(traces, dtype=float)
+    n = traces.shape[0]
+    mean = traces.mean(axis=0)
+    ci = T_95.get(n - 1, 1.96) * traces.std(axis=0, ddof=1) / math.sqrt(n) if n > 1 else None
+    return {"mean": np.round(mean, 4).tolist(), "ci95": None if ci is None else np.round(ci, 4).tolist()}
+
+
 def summarise(args: CompareArgs, trained: dict, evaluated: dict, wall_time: float) -> dict[str, Any]:
+    """The ``summary.json`` object (module docstring). A trained condition's figures are over its training
+    seeds (each seed's value is over that seed's evaluation episodes); a scripted one's, which has no
+    training, are over the evaluation episodes (``"ci_over": "episodes"``)."""
     settings = args.settings()
     seeds = settings["seeds"]
+    eval_sets, metrics = args.eval_sets(), args.metrics()
     summary = {
-        "preset": args.preset, "seeds": seeds, "timesteps": settings["timesteps"], "wall_time_s": wall_time,
-        "env_conditions": args.env_fields(),
+        "preset": args.preset, "task": args.task, "seeds": seeds, "timesteps": settings["timesteps"],
+        "wall_time_s": wall_time, "env_conditions": args.env_fields(),
         "eval_sets": {
             s.name: {"description": s.description, "episodes": max(1, int(round(settings["episodes"] * s.episodes_scale))),
                      "max_steps": max(50, int(s.max_steps * settings["max_steps_scale"]))}
-            for s in EVAL_SETS
+            for s in eval_sets
         },
         "conditions": {},
     }
+    if args.task == "search":
+        summary["task_params"] = dict(args.task_params)
+        dt = eval_sets[0].config(TrainArgs().neighbors_observed, None, args.task_params).dt
+        for entry in summary["eval_sets"].values():
+            entry["dt"] = dt
     for c in args.selected():
+        if c.scripted is not None:
+            result = evaluated[(c.name, None)]
+            entry = {
+                "train_law": None, "eval_law": c.eval_law, "intervention_penalty": 0.0, "scripted": c.scripted,
+                "ci_over": "episodes", "training": None,
+                "eval": {s.name: {m: stat(result[s.name]["per_episode"][m]) for m in metrics} for s in eval_sets},
+            }
+            if args.task == "search":
+                entry["entropy"] = {s.name: trace_stat(np.asarray(result[s.name]["entropy_trace"]).T) for s in eval_sets}
+            summary["conditions"][c.name] = entry
+            continue
         runs = [trained[(c.training_key, seed)] for seed in seeds]
-        summary["conditions"][c.name] = {
+        entry = {
             "train_law": c.train_law, "eval_law": c.eval_law, "intervention_penalty": c.intervention_penalty,
             "training": {"agent_steps_per_s": stat([r["agent_steps_per_s"] for r in runs]), "runs": [r["run_dir"] for r in runs]},
             "eval": {
-                s.name: {m: stat([evaluated[(c.name, seed)][s.name][m] for seed in seeds]) for m in METRICS}
-                for s in EVAL_SETS
+                s.name: {m: stat([evaluated[(c.name, seed)][s.name][m] for seed in seeds]) for m in metrics}
+                for s in eval_sets
             },
         }
+        if args.task == "search":
+            entry["ci_over"] = "training seeds"
+            entry["entropy"] = {s.name: trace_stat([np.mean(evaluated[(c.name, seed)][s.name]["entropy_trace"], axis=1)
+                                                    for seed in seeds]) for s in eval_sets}
+        summary["conditions"][c.name] = entry
     return summary
 
 
@@ -512,27 +655,53 @@ TABLE_METRICS = (
     ("violations_per_1000_agent_steps", "viol./1000", 2), ("episodes_with_violation", "ep. w/ viol.", 2),
     ("min_separation", "min sep. (m)", 2), ("intervention_rate", "interv. rate", 3), ("mean_correction", "corr. (m/s²)", 3),
 )
+#: The search task's table (no goal metrics: they mean nothing there).
+SEARCH_TABLE_METRICS = (
+    ("localised", "localised", 2), ("time_to_localise", "time to localise (s)", 1),
+    ("localisation_error", "final error (m)", 2), ("final_entropy", "final entropy (nats)", 2),
+    ("mean_return", "return", 1), ("violations_per_1000_agent_steps", "viol./1000", 2),
+    ("episodes_with_violation", "ep. w/ viol.", 2), ("min_separation", "min sep. (m)", 2),
+    ("intervention_rate", "interv. rate", 3), ("mean_correction", "corr. (m/s²)", 3),
+)
+
+
+def table_metrics(summary: dict[str, Any]) -> tuple[tuple[str, str, int], ...]:
+    """``(metric, label, digits)`` of the tables and bar charts of the summary's task."""
+    return SEARCH_TABLE_METRICS if summary.get("task", "goal") == "search" else TABLE_METRICS
 
 
 def markdown(summary: dict[str, Any]) -> str:
+    search = summary.get("task", "goal") == "search"
+    columns = table_metrics(summary)
+    scripted = [name for name, c in summary["conditions"].items() if c.get("scripted")]
     lines = [
-        f"# Shield comparison ({summary['preset']} preset)", "",
+        f"# Shield comparison ({summary['preset']} preset)" + (", search task" if search else ""), "",
         f"Seeds {summary['seeds']}, {summary['timesteps']:,} agent-steps of PPO per training, "
-        f"wall time {summary['wall_time_s'] / 60:.1f} min. Cells: mean ± 95% CI over training seeds.", "",
+        f"wall time {summary['wall_time_s'] / 60:.1f} min. Cells: mean ± 95% CI over training seeds"
+        + (f" (for the scripted {', '.join(scripted)}: over the evaluation episodes, the same starts)" if scripted else "")
+        + ".", "",
+        *([f"Bearings-only target search (EnvConfig(task=\"search\"), ca_env/search.py), task parameters "
+           f"{json.dumps(summary.get('task_params', {}))} over the defaults. Goal metrics are not reported (they mean "
+           "nothing here); `localised` is the share of episodes that localised every target, time to localise is over "
+           "those that did, the final error is the belief mean's distance to the target. Entropy against time: "
+           "`entropy.png`.", ""] if search else []),
         *([f"Trained and evaluated under the real-world conditions {summary['env_conditions']} (EnvConfig fields; "
            "each vehicle's shield sees only its received view).", ""] if summary.get("env_conditions") else []),
         "| condition | train law | eval law | penalty | training agent-steps/s |", "|---|---|---|---|---|",
     ]
     for name, c in summary["conditions"].items():
+        if c.get("scripted"):
+            lines.append(f"| {name} | scripted ({c['scripted']}) | {c['eval_law']} | - | - |")
+            continue
         lines.append(f"| {name} | {c['train_law']} | {c['eval_law']} | {c['intervention_penalty']:g} | "
                      f"{_cell(c['training']['agent_steps_per_s'], 0)} |")
     for set_name, info in summary["eval_sets"].items():
         lines += ["", f"## {set_name}: {info['description']} ({info['episodes']} episodes per seed, {info['max_steps']} steps)", "",
-                  "| condition | " + " | ".join(label for _, label, _ in TABLE_METRICS) + " |",
-                  "|---|" + "---|" * len(TABLE_METRICS)]
+                  "| condition | " + " | ".join(label for _, label, _ in columns) + " |",
+                  "|---|" + "---|" * len(columns)]
         for name, c in summary["conditions"].items():
             row = c["eval"][set_name]
-            lines.append(f"| {name} | " + " | ".join(_cell(row[m], d) for m, _, d in TABLE_METRICS) + " |")
+            lines.append(f"| {name} | " + " | ".join(_cell(row[m], d) for m, _, d in columns) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -544,7 +713,7 @@ def plot_bars(summary: dict[str, Any], out: Path) -> list[Path]:
     names = list(summary["conditions"])
     sets = list(summary["eval_sets"])
     width = 0.8 / len(names)
-    for metric, label, _ in TABLE_METRICS:
+    for metric, label, _ in table_metrics(summary):
         figure = Figure(figsize=(9, 3.6), dpi=100)
         axes = figure.subplots()
         for k, name in enumerate(names):
@@ -574,6 +743,8 @@ def plot_learning_curves(summary: dict[str, Any], out: Path) -> Path:
     ax_return, ax_violations = figure.subplots(1, 2)
     seen = set()
     for name, condition in summary["conditions"].items():
+        if condition.get("scripted"):
+            continue  # no training
         key = (condition["train_law"], condition["intervention_penalty"])
         if key in seen:
             continue  # deploy-only shares the unshielded training
@@ -609,25 +780,70 @@ def plot_learning_curves(summary: dict[str, Any], out: Path) -> Path:
     return path
 
 
+def plot_entropy(summary: dict[str, Any], out: Path) -> Path:
+    """Search task: the team belief's entropy against time, one panel per evaluation set, a line per
+    condition (mean, with its 95 % CI band: over training seeds, or over episodes for a scripted one)."""
+    from matplotlib.figure import Figure
+
+    from ca_env.search import SearchParams
+
+    sets = list(summary["eval_sets"])
+    figure = Figure(figsize=(5.2 * len(sets), 4.0), dpi=100)
+    panels = np.atleast_1d(figure.subplots(1, len(sets)))
+    threshold = summary.get("task_params", {}).get("entropy_threshold", SearchParams().entropy_threshold)
+    for axes, set_name in zip(panels, sets):
+        info = summary["eval_sets"][set_name]
+        for name, condition in summary["conditions"].items():
+            trace = condition["entropy"][set_name]
+            mean = np.asarray(trace["mean"])
+            times = np.arange(len(mean)) * info["dt"]
+            (line,) = axes.plot(times, mean, lw=1.2, label=name, linestyle="--" if condition.get("scripted") else "-")
+            if trace["ci95"] is not None:
+                half = np.asarray(trace["ci95"])
+                axes.fill_between(times, mean - half, mean + half, color=line.get_color(), alpha=0.15, linewidth=0)
+        axes.axhline(threshold, color="grey", linestyle=":", lw=1, label="localisation threshold")
+        axes.set(xlabel="time (s)", ylabel="team belief entropy (nats, Gaussian fit)",
+                 title=f"{set_name}: {info['episodes']} episodes per seed")
+        axes.grid(alpha=0.3)
+        axes.legend(fontsize=7)
+    figure.suptitle("Entropy against time (mean, 95% CI band: over training seeds; dashed, scripted: over episodes)",
+                    fontsize=9)
+    figure.tight_layout()
+    path = out / "entropy.png"
+    with cli.atomic_path(path) as temporary:
+        figure.savefig(temporary, format="png")
+    return path
+
+
+def _showcase_policy(condition: dict[str, Any], config: EnvConfig):
+    from agents import SB3Policy, make_policy
+
+    if condition.get("scripted"):
+        return make_policy(condition["scripted"], config)
+    return SB3Policy(Path(condition["training"]["runs"][0]) / "model.zip")
+
+
 def showcase(summary: dict[str, Any], out: Path, progress: bool) -> list[Path]:
-    """Separation-against-time plot and GIF of each condition on one antipodal N = 8 start.
+    """Separation-against-time plot and GIF of each condition on one start: antipodal N = 8 (goal task),
+    or the search task's first evaluation set (its GIF also draws the particles, the bearings and the target).
 
     Both are drawn from the one recorded, measured episode of each condition.
     """
-    from agents import SB3Policy
     from ca_env.rendering import plot_separation, save_episode_gif
     from train.rollout import rollout
 
-    eval_set = EVAL_SETS[0]
-    config = eval_set.config(TrainArgs().neighbors_observed, summary.get("env_conditions"))
+    search = summary.get("task", "goal") == "search"
+    eval_set = SEARCH_EVAL_SETS[0] if search else EVAL_SETS[0]
+    config = eval_set.config(TrainArgs().neighbors_observed, summary.get("env_conditions"), summary.get("task_params"))
+    start = f"{eval_set.scenario} N={eval_set.n_agents}"
     paths = []
     for name, condition in summary["conditions"].items():
-        model = Path(condition["training"]["runs"][0]) / "model.zip"
-        result = rollout(config, SB3Policy(model), [SHOWCASE_SEED], law=condition["eval_law"], record=True)
+        result = rollout(config, _showcase_policy(condition, config), [SHOWCASE_SEED], law=condition["eval_law"],
+                         record=True)
         times, distances = result.record.pair_distances(0)
         path = out / f"separation_{name}.png"
-        plot_separation(times, distances, config.d_min, path,
-                        title=f"{name}: antipodal N=8, seed {SHOWCASE_SEED} (training seed {summary['seeds'][0]})")
+        trained = "scripted" if condition.get("scripted") else f"training seed {summary['seeds'][0]}"
+        plot_separation(times, distances, config.d_min, path, title=f"{name}: {start}, seed {SHOWCASE_SEED} ({trained})")
         paths.append(path)
         gif = out / f"episode_{name}.gif"
         save_episode_gif(result.record, config, gif, max_frames=200, frame_every=3,
@@ -640,6 +856,8 @@ def write_outputs(summary: dict[str, Any], out: Path, progress: bool = True, sta
     """Plots and GIFs first, then ``summary.json`` and ``summary.md`` with the total wall time."""
     plot_bars(summary, out)
     plot_learning_curves(summary, out)
+    if summary.get("task", "goal") == "search":
+        plot_entropy(summary, out)
     showcase(summary, out, progress)
     if start is not None:
         summary["wall_time_s"] = time.perf_counter() - start

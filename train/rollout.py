@@ -116,3 +116,15 @@ def rollout(
     metrics["certified_start"] = None if certified is None else bool(certified.all())
     return RolloutResult(metrics, episodes, recorder.record(tally.steps) if recorder is not None else None,
                          None if entropy is None else np.stack(entropy))
+
+
+def held_entropy(entropy: np.ndarray, length: int | None = None) -> np.ndarray:
+    """``(T + 1, B)`` entropy traces (:attr:`RolloutResult.entropy`) with each copy's NaNs, after its episode
+    ended, set to its last value (the search is over, the belief no longer changes); with ``length``, rows
+    are added, holding the last one, up to ``length`` (a batch that ended early has a shorter trace)."""
+    held = np.array(entropy, dtype=float)
+    for t in range(1, held.shape[0]):
+        held[t] = np.where(np.isnan(held[t]), held[t - 1], held[t])
+    if length is not None and held.shape[0] < length:
+        held = np.concatenate([held, np.repeat(held[-1:], length - held.shape[0], axis=0)])
+    return held

@@ -34,6 +34,7 @@ import numpy as np
 
 from ca_env.config import EnvConfig
 from train import cli
+from train.rollout import held_entropy
 
 #: Per-episode figures summarised (keys of :func:`ca_env.episode.episode_metrics`).
 METRICS = ("time_to_localise", "localised", "final_entropy", "entropy_decrease", "localisation_error", "violations",
@@ -63,14 +64,6 @@ class SearchStudyArgs:
     def config(self) -> EnvConfig:
         return EnvConfig(scenario=self.scenario, n_agents=self.n_agents, max_steps=self.max_steps, task="search",
                          task_params=self.task_params)
-
-
-def held_entropy(entropy: np.ndarray) -> np.ndarray:
-    """``(T + 1, B)`` entropy traces with each copy's NaNs (after its episode ended) set to its last value."""
-    held = entropy.copy()
-    for t in range(1, held.shape[0]):
-        held[t] = np.where(np.isnan(held[t]), held[t - 1], held[t])
-    return held
 
 
 def run_study(args: SearchStudyArgs) -> dict[str, Any]:
