@@ -29,7 +29,8 @@ vehicle's). Adapted here, and said so:
   vehicles' measurements are independent, so the redundancy of two is
   ``I(Z_i; Z_j) = I(X; Z_i) + I(X; Z_j) - I(X; Z_i, Z_j)``, the joint's kernel the product
   of the two 1-D ones. The targets' filters are independent: information sums over targets.
-* A finite ``detection_range`` is not modelled (every particle is taken as measured).
+* The sensor's footprint (a finite ``detection_range``, a ``field_of_view``, a
+  ``detection_probability`` below 1) is not modelled: every particle is taken as measured.
 
 It reads the observation (own position and velocity, neighbour slots) and the belief
 through a public accessor, ``SwarmCore.search.belief_sample`` (:meth:`InfoSeeker.bind`).

@@ -208,7 +208,7 @@ class SwarmCore:
             self.velocities[b] = velocities
             self.goals[b] = custom["goals"][position] if "goals" in custom else state.goals
             if self.search is not None:  # its own generator: the starts are the goal task's
-                self.search.reset(b, None if seeds is None else seeds[position])
+                self.search.reset(b, None if seeds is None else seeds[position], self.positions[b])
         index = np.asarray(indices, dtype=np.int64)
         self.steps[index] = 0
         self.distances[index] = pairwise_distances(self.positions[index])
@@ -319,7 +319,7 @@ class SwarmCore:
                 terminated |= self.reached.all(axis=-1)
         else:  # the search task (ca_env.search): entropy decrease, the same penalties; ends on localisation
             rewards = (
-                config.search.reward_entropy * self.search.sense(self.positions, self.steps)
+                config.search.reward_entropy * self.search.sense(self.positions, self.steps, self.velocities)
                 - config.penalty_separation * cost
                 - config.penalty_effort * effort
             )

@@ -15,8 +15,17 @@ Model (all of it here, once):
   the vehicles' starts are those of the goal task for the same seed.
 * **Sensor**: every ``sensing_period`` steps each vehicle measures the bearing to each
   target, ``z = atan2(dy, dx) + noise``, noise ``N(0, bearing_noise^2)`` rad, wrapped to
-  ``(-pi, pi]``; with a finite ``detection_range`` (m) only targets within it are
-  measured. A missed detection is not used as (negative) information.
+  ``(-pi, pi]``, when the target is in its *footprint* (:func:`in_footprint`): within
+  ``detection_range`` (m; None: any distance) and within ``field_of_view`` (rad, the full
+  angle; None: all around) centred on the vehicle's *heading*, and then only with
+  ``detection_probability``. A planar double integrator has no attitude, so the heading is
+  the direction of its velocity, kept from the last time it moved faster than
+  :data:`HEADING_SPEED` (at reset: towards the region's centre). By default a missed
+  detection is ignored (no measurement, no information); with ``negative_information``
+  it is information too: a particle in the footprint is ``1 - detection_probability``
+  times as likely (:func:`missed_detection_log_likelihood`; with the default probability 1,
+  a target that was not seen is not in the footprint). :class:`agents.InfoSeeker` plans as
+  if every target were measured (it does not model the footprint).
 * **Belief**: one particle filter per target, *shared by the team* (every vehicle's
   bearing updates the same belief, as if all measurements were broadcast; the paper's
   Sec. V-C: "only vehicle states and observations need be communicated"). Particles
@@ -55,7 +64,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from ca_env.config import D_MIN_RANGE, OneOf, Range
+from ca_env.config import D_MIN_RANGE, Flag, OneOf, Range
 from ca_env.observation import BELIEF_SLOT_SIZE
 
 #: Second word of the search generator's seed: ``default_rng([seed, SEARCH_STREAM])``.
@@ -77,7 +86,12 @@ SEARCH_PARAMS: dict[str, Any] = {
     "roughening": Range(0.0, 10.0, low_open=False, high_open=False),
     "reward_entropy": Range(0.0, 1e6, low_open=False, high_open=False),
     "credit": OneOf(("team", "agent")),
+    "field_of_view": Range(0.0, 2.0 * math.pi, low_open=True, high_open=False, none="all around", unit="rad"),
+    "detection_probability": Range(0.0, 1.0, low_open=True, high_open=False),
+    "negative_information": Flag(),
 }
+#: Speed below which a vehicle keeps its last heading (the field of view's centre), m/s.
+HEADING_SPEED = 1e-3
 
 
 @dataclass(frozen=True)
@@ -97,6 +111,9 @@ class SearchParams:
         roughening: scale of the roughening kernel, times the regularised filter's optimal bandwidth (0: none).
         reward_entropy: reward per nat of entropy decrease.
         credit: ``"team"`` (shared reward) or ``"agent"`` (own bearings' decrease).
+        field_of_view: full angle of the sensor's view, centred on the heading, rad (None: all around).
+        detection_probability: chance that a target in the footprint is measured.
+        negative_information: use a missed detection as information (else it is ignored).
     """
 
     n_targets: int = 1
@@ -110,6 +127,14 @@ class SearchParams:
     roughening: float = 1.0
     reward_entropy: float = 1.0
     credit: str = "team"
+    field_of_view: float | None = None
+    detection_probability: float = 1.0
+    negative_information: bool = False
+
+    @property
+    def limited(self) -> bool:
+        """Whether a target can go unmeasured (a finite range, a field of view or missed detections)."""
+        return self.detection_range is not None or self.field_of_view is not None or self.detection_probability < 1.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -138,6 +163,36 @@ def bearing(sensors: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Bearing from ``sensors`` to ``points`` (broadcast, ``(..., 2)`` m), rad in ``(-pi, pi]``."""
     d = np.asarray(points) - np.asarray(sensors)
     return np.arctan2(d[..., 1], d[..., 0])
+
+
+def in_footprint(sensors: np.ndarray, headings: np.ndarray, points: np.ndarray, detection_range: float | None,
+                 field_of_view: float | None) -> np.ndarray:
+    """Whether ``points`` are in the sensors' footprint (module docstring), broadcast.
+
+    Args:
+        sensors: ``(..., 2)`` sensor positions, m.
+        headings: ``(...)`` the sensors' headings, rad.
+        points: ``(..., 2)`` points (targets or particles), m.
+        detection_range: m, or None (no limit).
+        field_of_view: full angle centred on the heading, rad, or None (all around).
+
+    Returns:
+        ``(...)`` bool: within ``detection_range`` and ``|wrap(bearing - heading)| <= field_of_view / 2``.
+    """
+    d = np.asarray(points, dtype=float) - np.asarray(sensors, dtype=float)
+    inside = np.ones(d.shape[:-1], dtype=bool)
+    if detection_range is not None:
+        inside = inside & (np.hypot(d[..., 0], d[..., 1]) <= detection_range)
+    if field_of_view is not None:
+        off = wrap_angle(np.arctan2(d[..., 1], d[..., 0]) - headings)
+        inside = inside & (np.abs(off) <= 0.5 * field_of_view)
+    return inside
+
+
+def missed_detection_log_likelihood(inside: np.ndarray, detection_probability: float) -> np.ndarray:
+    """Log-likelihood of *no* detection of a target hypothesised at points whose footprint flags are
+    ``inside``: ``log(1 - p_d)`` inside (floored at 1e-300 for ``p_d = 1``), 0 outside (never seen there)."""
+    return np.where(inside, math.log(max(1.0 - detection_probability, 1e-300)), 0.0)
 
 
 def _bearing_log_likelihood_kernel(cz, sz, sx, sy, px, py, noise):  # pragma: no cover - compiled
@@ -280,11 +335,15 @@ class SearchBelief:
         self.entropy = np.zeros(b)
         self.localised = np.zeros(b, dtype=bool)
         self.bearings = np.full((b, n_agents, t), np.nan)
+        self.headings = np.zeros((b, n_agents))  # rad, the centre of each field of view
 
-    def reset(self, b: int, seed: int | None) -> None:
-        """New targets and a uniform prior for copy ``b``; a seed re-creates its search generator."""
+    def reset(self, b: int, seed: int | None, positions: np.ndarray | None = None) -> None:
+        """New targets and a uniform prior for copy ``b``; a seed re-creates its search generator.
+        ``positions`` ``(N, 2)`` (the starts) set the headings towards the region's centre (+x at it)."""
         if seed is not None:
             self.rngs[b] = np.random.default_rng([int(seed), SEARCH_STREAM])
+        if positions is not None:
+            self.headings[b] = np.arctan2(-positions[:, 1], -positions[:, 0])
         rng, params = self.rngs[b], self.params
         r = params.region
         self.targets[b] = rng.uniform(-r, r, size=(params.n_targets, 2))
@@ -299,16 +358,18 @@ class SearchBelief:
         self.entropy[index] = self.target_entropy[index].sum(axis=-1)
         self.localised[index] = (self.target_entropy[index] <= self.params.entropy_threshold).all(axis=-1)
 
-    def sense(self, positions: np.ndarray, steps: np.ndarray) -> np.ndarray:
+    def sense(self, positions: np.ndarray, steps: np.ndarray, velocities: np.ndarray | None = None) -> np.ndarray:
         """Measure and update in the copies whose step count is a multiple of ``sensing_period``.
 
         Every copy due draws the same amount from its search generator (noise for each
-        bearing, one resampling offset per target, roughening noise per particle) whether
-        or not it resamples, so that its stream does not depend on the belief.
+        bearing, one resampling offset per target, roughening noise per particle, and with
+        ``detection_probability < 1`` one uniform per bearing, last) whether or not it
+        resamples or detects, so that its stream does not depend on the belief.
 
         Args:
             positions: ``(B, N, 2)`` the vehicles' positions after the step, m.
             steps: ``(B,)`` the copies' step counts after the step.
+            velocities: ``(B, N, 2)`` their velocities, m/s: they turn the headings (None: kept).
 
         Returns:
             ``(B, N)`` the entropy decrease credited to each vehicle, nats (the team's on
@@ -319,22 +380,30 @@ class SearchBelief:
         t, p = params.n_targets, params.n_particles
         credit = np.zeros((b, n))
         self.bearings[:] = np.nan
+        if velocities is not None and params.field_of_view is not None:
+            moving = np.hypot(velocities[..., 0], velocities[..., 1]) > HEADING_SPEED
+            self.headings = np.where(moving, np.arctan2(velocities[..., 1], velocities[..., 0]), self.headings)
         due = np.flatnonzero(steps % params.sensing_period == 0)
         if due.size == 0:
             return credit
         noise = np.empty((due.size, n, t))
         offsets = np.empty((due.size, t))
         jitter = np.empty((due.size, t, p, 2))
+        chance = np.zeros((due.size, n, t))
         for k, c in enumerate(due.tolist()):
             rng = self.rngs[c]
             noise[k] = rng.standard_normal((n, t))
             offsets[k] = rng.uniform(size=t)
             jitter[k] = rng.standard_normal((t, p, 2))
+            if params.detection_probability < 1.0:  # drawn last, so the other draws are those of p_d = 1
+                chance[k] = rng.uniform(size=(n, t))
         sensors = positions[due]  # (D, N, 2)
         targets = self.targets[due]  # (D, T, 2)
         measured = wrap_angle(bearing(sensors[:, :, None, :], targets[:, None, :, :]) + params.bearing_noise * noise)
-        if params.detection_range is not None:
-            seen = np.linalg.norm(targets[:, None] - sensors[:, :, None], axis=-1) <= params.detection_range
+        headings = self.headings[due]  # (D, N)
+        if params.limited:
+            seen = in_footprint(sensors[:, :, None], headings[:, :, None], targets[:, None], params.detection_range,
+                                params.field_of_view) & (chance < params.detection_probability)
         else:
             seen = np.ones(measured.shape, dtype=bool)
         self.bearings[due] = np.where(seen, measured, np.nan)
@@ -342,8 +411,14 @@ class SearchBelief:
         # (D, N, T, P): each vehicle's bearing of each target, for every particle.
         log_likelihood = bearing_log_likelihood(measured[..., None], sensors[:, :, None, None, :], particles[:, None],
                                                 params.bearing_noise)
-        if params.detection_range is not None:  # an unseen target: no measurement, no information
-            log_likelihood = np.where(seen[..., None], log_likelihood, 0.0)
+        if params.limited:
+            if params.negative_information:  # not seen: the target is less likely where it would have been seen
+                missed = missed_detection_log_likelihood(
+                    in_footprint(sensors[:, :, None, None], headings[:, :, None, None], particles[:, None],
+                                 params.detection_range, params.field_of_view), params.detection_probability)
+            else:  # not seen: no measurement, no information
+                missed = 0.0
+            log_likelihood = np.where(seen[..., None], log_likelihood, missed)
         prior_entropy = self.target_entropy[due]
         if params.credit == "agent":
             own = _normalised(_log(prior)[:, None] + log_likelihood)

@@ -93,6 +93,8 @@ VALID_FIELDS = {
         "n_targets": st.integers(1, 16), "bearing_noise": st.floats(1e-3, 0.5), "n_particles": st.integers(16, 4000),
         "sensing_period": st.integers(1, 50), "credit": st.sampled_from(["team", "agent"]),
         "detection_range": st.one_of(st.none(), st.floats(0.1, 1e3)),
+        "field_of_view": st.one_of(st.none(), st.floats(1e-3, 2 * np.pi)), "detection_probability": st.floats(1e-3, 1.0),
+        "negative_information": st.booleans(),
     })),
     "observe_received_view": st.booleans(),
     "non_cooperative": st.one_of(st.integers(0, 2), st.lists(st.booleans(), min_size=8, max_size=8)),
@@ -106,7 +108,8 @@ BAD_FIELDS = {
     "start_check": st.one_of(st.just("ERROR"), anything),
     "task": st.one_of(st.just("Search"), anything),
     "task_params": st.one_of(
-        st.dictionaries(st.sampled_from(["n_targets", "bearing_noise", "n_particles", "credit", "nope"]), anything,
+        st.dictionaries(st.sampled_from(["n_targets", "bearing_noise", "n_particles", "credit", "field_of_view",
+                                         "detection_probability", "negative_information", "nope"]), anything,
                         max_size=2),
         junk,
     ),

@@ -271,6 +271,90 @@ def test_detection_range_leaves_far_targets_unmeasured():
     np.testing.assert_array_equal(output.rewards, 0.0)
 
 
+def test_footprint_and_missed_detection_likelihood_by_hand():
+    from ca_env.search import in_footprint, missed_detection_log_likelihood
+
+    points = np.array([[1.0, 0.9], [1.0, 1.1], [2.0, 0.0], [-1.0, 0.0]])  # 42.0, 47.7, 0 and 180 deg, 1.35 .. 2 m
+    sensor, heading = np.zeros(2), 0.0
+    np.testing.assert_array_equal(in_footprint(sensor, heading, points, None, math.pi / 2), [True, False, True, False])
+    np.testing.assert_array_equal(in_footprint(sensor, heading, points, 1.5, None), [True, True, False, True])
+    np.testing.assert_array_equal(in_footprint(sensor, heading, points, 1.5, math.pi / 2), [True, False, False, False])
+    # heading pi: the view wraps across the cut at +-pi
+    np.testing.assert_array_equal(in_footprint(sensor, math.pi, points, None, math.pi / 2), [False, False, False, True])
+    assert in_footprint(sensor, heading, points, None, None).all()
+    np.testing.assert_allclose(missed_detection_log_likelihood(np.array([True, False]), 0.8), [math.log(0.2), 0.0])
+    assert missed_detection_log_likelihood(np.array([True]), 1.0)[0] == pytest.approx(math.log(1e-300))
+
+
+def _one_sensor(params, target, position=(0.0, 0.0), velocity=(0.0, 0.0)):
+    config = EnvConfig(scenario="random", n_agents=2, max_steps=50, task="search",
+                       task_params={"sensing_period": 1, **params})
+    core = SwarmCore(config)
+    # vehicle 1 far away in a corner, its footprint kept off the target by the options the tests use
+    core.reset(seeds=[0], options={"positions": np.array([position, (-24.0, -24.0)]),
+                                   "velocities": np.array([velocity, (0.0, 0.0)])})
+    core.search.targets[0, 0] = target
+    return core
+
+
+def test_negative_information_downweights_the_footprint_by_hand():
+    """A target 10 m away, range 5 m, p_d = 0.5: not seen; particles within 5 m of either sensor get weight
+    (1 - 0.5) relative to the rest (no resampling: the footprints hold few particles)."""
+    params = {"detection_range": 5.0, "detection_probability": 0.5, "negative_information": True}
+    core = _one_sensor(params, (10.0, 0.0))
+    particles = core.search.particles[0, 0].copy()
+    core.step(np.zeros((1, 2, 2)))
+    assert np.isnan(core.search.bearings).all()
+    sensors = np.array([[0.0, 0.0], [-24.0, -24.0]])
+    inside = (np.linalg.norm(particles[:, None] - sensors, axis=-1) <= 5.0).sum(axis=-1)  # footprints holding it
+    expected = 0.5 ** inside
+    np.testing.assert_allclose(core.search.weights[0, 0], expected / expected.sum(), rtol=1e-12)
+    ignored = _one_sensor({**params, "negative_information": False}, (10.0, 0.0))
+    before = ignored.search.weights.copy()
+    ignored.step(np.zeros((1, 2, 2)))
+    np.testing.assert_array_equal(ignored.search.weights, before)  # a miss ignored: no information
+
+
+def test_field_of_view_follows_the_velocity_and_is_kept_at_rest():
+    params = {"field_of_view": math.pi / 2}
+    ahead = _one_sensor(params, (10.0, 0.0), velocity=(1.0, 0.0))  # heading +x
+    ahead.step(np.zeros((1, 2, 2)))
+    assert np.isfinite(ahead.search.bearings[0, 0, 0])
+    behind = _one_sensor(params, (-10.0, 0.5), velocity=(1.0, 0.0))
+    behind.step(np.zeros((1, 2, 2)))
+    assert np.isnan(behind.search.bearings[0, 0, 0])
+    # at rest from the start: the heading points at the region's centre, from (5, 5) towards -135 deg
+    rest = _one_sensor(params, (0.0, 0.0), position=(5.0, 5.0))
+    assert rest.search.headings[0, 0] == pytest.approx(math.atan2(-5.0, -5.0))
+    rest.step(np.zeros((1, 2, 2)))
+    assert np.isfinite(rest.search.bearings[0, 0, 0])
+    # it turns to +y when moving so, and keeps that heading once stopped below HEADING_SPEED
+    turned = _one_sensor(params, (0.0, 10.0), velocity=(0.0, 1.0))
+    turned.step(np.zeros((1, 2, 2)))
+    turned.velocities[0, 0] = 0.0  # stopped
+    turned.step(np.zeros((1, 2, 2)))
+    assert turned.search.headings[0, 0] == pytest.approx(math.pi / 2)
+
+
+def test_detection_probability_draws_last_and_misses_about_its_share():
+    sure = _one_sensor({}, (3.0, 4.0))
+    maybe = _one_sensor({"detection_probability": 0.5}, (3.0, 4.0))
+    sure.step(np.zeros((1, 2, 2)))
+    maybe.step(np.zeros((1, 2, 2)))
+    seen = np.isfinite(maybe.search.bearings)
+    np.testing.assert_array_equal(maybe.search.bearings[seen], sure.search.bearings[seen])  # the same noise draws
+    config = EnvConfig(scenario="random", n_agents=4, max_steps=400, task="search",
+                       task_params={"sensing_period": 1, "detection_probability": 0.3, "n_particles": 64})
+    core = SwarmCore(config)
+    core.reset(seeds=[2])
+    count = 0
+    for _ in range(100):
+        core.step(np.zeros((1, 4, 2)))
+        count += int(np.isfinite(core.search.bearings).sum())
+    # 400 chances at 0.3: 120 expected, standard deviation 9.2; 5 of them either side
+    assert abs(count - 120) < 46
+
+
 # --- PettingZoo --------------------------------------------------------------------------------
 
 
