@@ -133,7 +133,7 @@ class SwarmCore:
         if config.search is not None:
             from ca_env.search import SearchBelief
 
-            self.search = SearchBelief(config.search, batch_size, n)
+            self.search = SearchBelief(config.search, batch_size, n, config.dt)
         # The broadcast link (ca_env.comms), only when a condition is on: off, every vehicle
         # knows every exact state and nothing below draws a number or costs a step.
         self.comms = Comms(config, batch_size) if config.has_conditions else None

@@ -408,7 +408,7 @@ class EpisodeRecord:
             regions the shield tested in each step (empty lists without a shield).
         steps: ``(B,)`` each copy's own episode length (samples beyond it are not part of it).
         law: the shield's name, or None.
-        search: search task only: ``{copy: {"targets": (T, 2), "particles": [(T, M, 2) per sample],
+        search: search task only: ``{copy: {"targets": [(T, 2) per sample], "particles": [(T, M, 2) per sample],
             "bearings": [(N, T) per sample], "entropy": [float per sample]}}`` for the copies whose
             regions are kept: an equally weighted sample of the belief (``SearchBelief.belief_sample``),
             and each vehicle's latest bearing (rad, NaN before its first); else None.
@@ -458,8 +458,7 @@ class EpisodeRecorder:
         self.belief_particles = int(belief_particles)
         self.search: dict[int, dict[str, Any]] | None = None
         if core.search is not None:
-            self.search = {c: {"targets": core.search.targets[c].copy(), "particles": [], "bearings": [], "entropy": []}
-                           for c in self.regions}
+            self.search = {c: {"targets": [], "particles": [], "bearings": [], "entropy": []} for c in self.regions}
             self._add_belief()
 
     def _add_belief(self) -> None:
@@ -470,6 +469,7 @@ class EpisodeRecorder:
         for k, c in enumerate(copies):
             entry = self.search[c]
             last = entry["bearings"][-1] if entry["bearings"] else np.full(belief.bearings.shape[1:], np.nan)
+            entry["targets"].append(belief.targets[c].copy())  # they move with target_motion
             entry["particles"].append(sample[k])
             entry["bearings"].append(np.where(np.isnan(belief.bearings[c]), last, belief.bearings[c]))
             entry["entropy"].append(float(belief.entropy[c]))

@@ -600,7 +600,7 @@ def save_episode_gif(record, config, path, copy: int = 0, max_frames: int = 400,
                 overlay = overlay_of(record.active[t - 1, copy], regions[t - 1] if regions else None, record.law)
             belief = None
             if search is not None:
-                belief = {"targets": search["targets"], "particles": search["particles"][t],
+                belief = {"targets": search["targets"][t], "particles": search["particles"][t],
                           "bearings": search["bearings"][t]}
             frames.append(renderer.draw(state, record.positions[max(0, t - 39): t + 1, copy], overlay=overlay,
                                         time=t * record.dt, title=title, belief=belief))

@@ -9,10 +9,14 @@ the parameters are :data:`SEARCH_PARAMS` (validated like ``scenario_params``).
 
 Model (all of it here, once):
 
-* **Targets**: ``n_targets`` stationary points, uniform in the square
-  ``[-region, region]^2`` (m), drawn at reset from the copy's *search* generator, a
-  stream separate from the scenario's: ``default_rng([seed, SEARCH_STREAM])``, so that
-  the vehicles' starts are those of the goal task for the same seed.
+* **Targets**: ``n_targets`` points, uniform in the square ``[-region, region]^2`` (m),
+  drawn at reset from the copy's *search* generator, a stream separate from the
+  scenario's: ``default_rng([seed, SEARCH_STREAM])``, so that the vehicles' starts are
+  those of the goal task for the same seed. Stationary by default; with ``target_motion``
+  ``q > 0`` (m/s^0.5) each target takes a random walk, ``x += q sqrt(dt) N(0, I)`` every
+  step, clipped to the region, and the filter predicts with the same walk over the time
+  since its last update (``q sqrt(sensing_period dt)`` per particle, clipped the same way)
+  before each update: the process noise of a bootstrap filter.
 * **Sensor**: every ``sensing_period`` steps each vehicle measures the bearing to each
   target, ``z = atan2(dy, dx) + noise``, noise ``N(0, bearing_noise^2)`` rad, wrapped to
   ``(-pi, pi]``, when the target is in its *footprint* (:func:`in_footprint`): within
@@ -89,6 +93,7 @@ SEARCH_PARAMS: dict[str, Any] = {
     "field_of_view": Range(0.0, 2.0 * math.pi, low_open=True, high_open=False, none="all around", unit="rad"),
     "detection_probability": Range(0.0, 1.0, low_open=True, high_open=False),
     "negative_information": Flag(),
+    "target_motion": Range(0.0, 10.0, low_open=False, high_open=False, unit="m/s^0.5"),
 }
 #: Speed below which a vehicle keeps its last heading (the field of view's centre), m/s.
 HEADING_SPEED = 1e-3
@@ -114,6 +119,7 @@ class SearchParams:
         field_of_view: full angle of the sensor's view, centred on the heading, rad (None: all around).
         detection_probability: chance that a target in the footprint is measured.
         negative_information: use a missed detection as information (else it is ignored).
+        target_motion: the targets' random-walk intensity ``q``, m/s^0.5 (0: stationary).
     """
 
     n_targets: int = 1
@@ -130,6 +136,7 @@ class SearchParams:
     field_of_view: float | None = None
     detection_probability: float = 1.0
     negative_information: bool = False
+    target_motion: float = 0.0
 
     @property
     def limited(self) -> bool:
@@ -319,10 +326,12 @@ class SearchBelief:
         params: the search parameters.
         batch_size: copies B.
         n_agents: vehicles N.
+        dt: control period, s (the moving targets' time step).
     """
 
-    def __init__(self, params: SearchParams, batch_size: int, n_agents: int):
+    def __init__(self, params: SearchParams, batch_size: int, n_agents: int, dt: float = 0.05):
         self.params = params
+        self.dt = float(dt)
         b, t, p = batch_size, params.n_targets, params.n_particles
         self.batch_size, self.n_agents = b, n_agents
         self.rngs = [np.random.default_rng() for _ in range(b)]
@@ -380,6 +389,10 @@ class SearchBelief:
         t, p = params.n_targets, params.n_particles
         credit = np.zeros((b, n))
         self.bearings[:] = np.nan
+        region = params.region
+        if params.target_motion > 0.0:  # every copy's targets walk, every step (drawn before the sensing's draws)
+            steps_noise = np.stack([rng.standard_normal((t, 2)) for rng in self.rngs])
+            self.targets = np.clip(self.targets + params.target_motion * math.sqrt(self.dt) * steps_noise, -region, region)
         if velocities is not None and params.field_of_view is not None:
             moving = np.hypot(velocities[..., 0], velocities[..., 1]) > HEADING_SPEED
             self.headings = np.where(moving, np.arctan2(velocities[..., 1], velocities[..., 0]), self.headings)
@@ -397,6 +410,10 @@ class SearchBelief:
             jitter[k] = rng.standard_normal((t, p, 2))
             if params.detection_probability < 1.0:  # drawn last, so the other draws are those of p_d = 1
                 chance[k] = rng.uniform(size=(n, t))
+        if params.target_motion > 0.0:  # predict: the walk over the sensing period, then update
+            spread = params.target_motion * math.sqrt(params.sensing_period * self.dt)
+            walk = np.stack([self.rngs[c].standard_normal((t, p, 2)) for c in due.tolist()])
+            self.particles[due] = np.clip(self.particles[due] + spread * walk, -region, region)
         sensors = positions[due]  # (D, N, 2)
         targets = self.targets[due]  # (D, T, 2)
         measured = wrap_angle(bearing(sensors[:, :, None, :], targets[:, None, :, :]) + params.bearing_noise * noise)

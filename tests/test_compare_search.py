@@ -113,7 +113,7 @@ def test_recorded_search_episode_keeps_the_belief_and_changes_nothing(tmp_path):
     search = recorded.record.search[0]
     steps = int(recorded.record.steps[0])
     assert len(search["particles"]) == len(search["bearings"]) == recorded.record.positions.shape[0]
-    assert search["particles"][0].shape == (1, 300, 2) and search["targets"].shape == (1, 2)
+    assert search["particles"][0].shape == (1, 300, 2) and search["targets"][0].shape == (1, 2)
     assert np.isnan(search["bearings"][0]).all() and np.isfinite(search["bearings"][2]).all()
     assert np.array_equal(search["bearings"][3], search["bearings"][2])  # held between sensings
     assert search["entropy"][-1] == pytest.approx(recorded.entropy[steps, 0])

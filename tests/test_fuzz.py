@@ -94,7 +94,7 @@ VALID_FIELDS = {
         "sensing_period": st.integers(1, 50), "credit": st.sampled_from(["team", "agent"]),
         "detection_range": st.one_of(st.none(), st.floats(0.1, 1e3)),
         "field_of_view": st.one_of(st.none(), st.floats(1e-3, 2 * np.pi)), "detection_probability": st.floats(1e-3, 1.0),
-        "negative_information": st.booleans(),
+        "negative_information": st.booleans(), "target_motion": st.floats(0.0, 10.0),
     })),
     "observe_received_view": st.booleans(),
     "non_cooperative": st.one_of(st.integers(0, 2), st.lists(st.booleans(), min_size=8, max_size=8)),

@@ -355,6 +355,40 @@ def test_detection_probability_draws_last_and_misses_about_its_share():
     assert abs(count - 120) < 46
 
 
+def test_moving_targets_walk_and_the_filter_predicts_with_the_same_walk():
+    """target_motion q: targets step by q sqrt(dt) N(0, I); before each update the particles by
+    q sqrt(period dt) N(0, I). Nothing is measured here (range 1 mm), so the weights stay uniform and
+    the increments are the walk alone; their variance against q^2 t within 5 standard errors (sqrt(2/n))."""
+    q, period = 2.0, 5
+    config = EnvConfig(scenario="random", n_agents=2, max_steps=100, task="search", task_params={
+        "target_motion": q, "sensing_period": period, "detection_range": 1e-3, "n_targets": 16, "n_particles": 5000})
+    core = SwarmCore(config)
+    core.reset(seeds=[1])
+    targets, particles = [core.search.targets[0].copy()], core.search.particles[0].copy()
+    for step in range(1, 51):
+        core.step(np.zeros((1, 2, 2)))
+        targets.append(core.search.targets[0].copy())
+        if step == period - 1:
+            np.testing.assert_array_equal(core.search.particles[0], particles)  # no update before the period
+            before = core.search.particles[0].copy()
+        if step == period:
+            increments = core.search.particles[0] - before
+    np.testing.assert_array_equal(core.search.weights, 1.0 / 5000)
+    moves = np.diff(np.array(targets), axis=0)  # (50, 16, 2)
+    free = np.abs(np.array(targets)[1:]) < config.search.region  # not clipped at the edge
+    samples = moves[free] / (q * math.sqrt(config.dt))
+    assert abs(samples.var() - 1.0) < 5 * math.sqrt(2 / samples.size) and abs(samples.mean()) < 5 / math.sqrt(samples.size)
+    inner = np.abs(before + increments) < config.search.region
+    walk = increments[inner] / (q * math.sqrt(period * config.dt))
+    assert abs(walk.var() - 1.0) < 5 * math.sqrt(2 / walk.size)
+    still = SwarmCore(config.replace(task_params={"sensing_period": period}))
+    still.reset(seeds=[1])
+    start = still.search.targets.copy()
+    for _ in range(10):
+        still.step(np.zeros((1, 2, 2)))
+    np.testing.assert_array_equal(still.search.targets, start)  # stationary by default
+
+
 # --- PettingZoo --------------------------------------------------------------------------------
 
 
