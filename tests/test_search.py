@@ -518,7 +518,7 @@ def test_search_study_writes_its_outputs(tmp_path):
     code = main(["--seeds", "2", "--max-steps", "40", "--n-agents", "3", "--no-progress", "--out", str(out),
                  "--task-params", '{"n_particles": 200, "bearing_noise": 0.1, "entropy_threshold": 1.0}'])
     assert code == 0
-    assert {p.name for p in out.iterdir()} == {"entropy.png", "snapshots.png", "summary.md", "summary.json"}
+    assert {p.name for p in out.iterdir()} == {"entropy.png", "snapshots.png", "episode.gif", "summary.md", "summary.json"}
     import json
 
     summary = json.loads((out / "summary.json").read_text())

@@ -13,6 +13,9 @@ paired), through :func:`train.rollout.rollout`, and writes to ``--out``:
 * ``snapshots.png``: one episode (the first seed, the last ``--shield`` law) at three
   moments: the particles, the true target, each vehicle's last bearing ray and its path,
   the vehicles the shield overrode in that step ringed.
+* ``episode.gif``: that episode as it was measured (the last law's rollout, first seed), drawn
+  by :func:`ca_env.rendering.save_episode_gif` as ``ca-compare`` draws its episodes: the
+  particles, the bearing rays, the target, and the shield's overrides and avoid regions.
 * ``summary.md`` and ``summary.json``: per law, mean and 95 % CI (Student t over seeds,
   :func:`train.compare.stat`) of time to localise, share localised, final entropy,
   localisation error, violations, minimum separation, intervention rate and mean correction;
@@ -75,10 +78,14 @@ def run_study(args: SearchStudyArgs) -> dict[str, Any]:
     config = args.config()
     seeds = cli.seed_list(args.seed, args.seeds)
     laws, traces = {}, {}
+    record = None
     for law in args.shield:
         started = time.time()
-        result = rollout(config, InfoSeeker(config), seeds, law=law, progress=args.progress)
+        last = law == args.shield[-1]
+        result = rollout(config, InfoSeeker(config), seeds, law=law, progress=args.progress, record=last)
         wall = time.time() - started
+        if last:
+            record = result.record
         episodes = result.episodes
         laws[law] = {
             "metrics": {key: stat([e[key] for e in episodes]) for key in METRICS},
@@ -97,7 +104,7 @@ def run_study(args: SearchStudyArgs) -> dict[str, Any]:
         laws[law]["paired_minus_" + reference] = paired
     summary = {
         "command": "ca-search " + " ".join(_argv(args)), "config": config.to_dict(), "seeds": seeds,
-        "policy": "InfoSeeker (agents/search.py, defaults)", "laws": laws, "_traces": traces,
+        "policy": "InfoSeeker (agents/search.py, defaults)", "laws": laws, "_traces": traces, "_record": record,
     }
     summary["verdict"] = verdict(summary, reference)
     return summary
@@ -185,7 +192,7 @@ def format_markdown(summary: dict[str, Any]) -> str:
         f"max_steps = {summary['config']['max_steps']}, dt = {summary['config']['dt']} s; search parameters "
         f"`{json.dumps(summary['config']['task_params'])}` over the defaults of `ca_env.search.SearchParams`. "
         "Figures: mean +- 95 % CI half-width (Student t over seeds).", "",
-        "![entropy against time](entropy.png)", "", "![one episode](snapshots.png)", "",
+        "![entropy against time](entropy.png)", "", "![one episode](snapshots.png)", "", "The same episode as measured: [episode.gif](episode.gif).", "",
         "| metric | " + " | ".join(f"shield {law}" for law in laws) + " |",
         "|---|" + "---|" * len(laws),
     ]
@@ -278,6 +285,11 @@ def write_outputs(summary: dict[str, Any], out: Path, config: EnvConfig | None =
     plot_entropy(summary, out / "entropy.png")
     if config is not None and law is not None:
         plot_snapshots(config, law, summary["seeds"][0], out / "snapshots.png")
+        if summary.get("_record") is not None:  # the measured episode of the first seed, as ca-compare draws them
+            from ca_env.rendering import save_episode_gif
+
+            save_episode_gif(summary["_record"], config, out / "episode.gif", max_frames=200, frame_every=3,
+                             title=f"InfoSeeker, shield {law}, seed {summary['seeds'][0]}")
     public = {key: value for key, value in summary.items() if not key.startswith("_")}
     cli.atomic_write_text(out / "summary.json", json.dumps(public, indent=2))
     cli.atomic_write_text(out / "summary.md", format_markdown(summary))
