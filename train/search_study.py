@@ -192,7 +192,8 @@ def format_markdown(summary: dict[str, Any]) -> str:
         f"max_steps = {summary['config']['max_steps']}, dt = {summary['config']['dt']} s; search parameters "
         f"`{json.dumps(summary['config']['task_params'])}` over the defaults of `ca_env.search.SearchParams`. "
         "Figures: mean +- 95 % CI half-width (Student t over seeds).", "",
-        "![entropy against time](entropy.png)", "", "![one episode](snapshots.png)", "", "The same episode as measured: [episode.gif](episode.gif).", "",
+        "![entropy against time](entropy.png)", "", "![one episode](snapshots.png)", "",
+        "The same episode as measured: [episode.gif](episode.gif).", "",
         "| metric | " + " | ".join(f"shield {law}" for law in laws) + " |",
         "|---|" + "---|" * len(laws),
     ]
