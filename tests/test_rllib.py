@@ -182,10 +182,8 @@ def test_eval_of_an_rllib_run_without_the_extra_exits_2_naming_it(monkeypatch, t
     (module / "module_state.pkl").write_bytes(b"")
     assert rllib.module_path(tmp_path) == module and rllib.module_path(tmp_path / rllib.CHECKPOINT_DIR) == module
 
-    def missing():
-        raise ModuleNotFoundError(f"no Ray; install the extra: {rllib.RAY_EXTRA}")
-
-    monkeypatch.setattr(rllib, "require_ray", missing)
+    _hide_ray(monkeypatch)
     with pytest.raises(SystemExit) as error:
         evaluate.main(["--policy", str(tmp_path)])
-    assert error.value.code == 2 and "quadswarm-shield[ray]" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert error.value.code == 2 and "quadswarm-shield[ray]" in err and "ca-eval of an RLlib run" in err

@@ -420,7 +420,7 @@ def connect_ray(address: str):
     """
     from train.rllib import require_ray
 
-    ray = require_ray()
+    ray = require_ray("ca-compare --ray")
     if not ray.is_initialized():
         if address == "local":
             ray.init(include_dashboard=False, log_to_driver=False, configure_logging=False)

@@ -210,7 +210,7 @@ def check_setup(args: EvalArgs, reset_options: dict[str, np.ndarray] | None = No
             raise FileNotFoundError(f"argument --policy: {args.policy!r} is a folder without an RLlib checkpoint "
                                     f"({rllib.CHECKPOINT_DIR}/ of a ca-train --backend rllib run)")
         try:
-            rllib.require_ray()
+            rllib.require_ray("ca-eval of an RLlib run")
         except ModuleNotFoundError as error:
             raise ValueError(f"argument --policy: {error}") from None
     elif args.policy not in SCRIPTED:

@@ -63,14 +63,18 @@ _ENV_CLASS = None
 _INSTANCES = itertools.count()
 
 
-def require_ray():
-    """Import and return ``ray`` (with RLlib), or raise ``ModuleNotFoundError`` naming the extra."""
+def require_ray(purpose: str = "ca-train --backend rllib"):
+    """Import and return ``ray`` (with RLlib), or raise ``ModuleNotFoundError`` naming the extra.
+
+    Args:
+        purpose: what needs Ray, for the message (e.g. ``"ca-eval of an RLlib run"``).
+    """
     try:
         import ray
         import ray.rllib  # noqa: F401
     except ImportError as error:
         raise ModuleNotFoundError(
-            f"ca-train --backend rllib needs Ray RLlib, which is not installed ({error}); install the extra: "
+            f"{purpose} needs Ray RLlib, which is not installed ({error}); install the extra: "
             f"{RAY_EXTRA}"
         ) from None
     return ray
