@@ -151,6 +151,43 @@ class OneOf:
         return value
 
 
+@dataclass(frozen=True)
+class PerVehicle:
+    """Accepted values: ``None`` (when ``none`` is set), one value of ``item`` for the whole fleet, or a
+    sequence of them, one per vehicle (the length is checked where the fleet's size is known)."""
+
+    item: Range
+    none: str | None = None
+
+    def describe(self) -> str:
+        text = f"{self.item.describe()}, or a sequence of such numbers (one per vehicle)"
+        return f"None ({self.none}), {text}" if self.none is not None else text
+
+    def accepts(self, value: Any) -> bool:
+        if value is None:
+            return self.none is not None
+        if isinstance(value, np.ndarray) and value.ndim == 0:
+            value = value[()]
+        if self.item.accepts(value):
+            return True
+        if isinstance(value, (str, bytes, Mapping)) or not isinstance(value, (Sequence, np.ndarray)):
+            return False
+        values = list(value)
+        return len(values) > 0 and all(self.item.accepts(x) for x in values)
+
+    def check(self, where: str, value: Any) -> Any:
+        """``value`` as None, a float or a tuple of floats; ``ValueError`` naming ``where`` otherwise."""
+        if not self.accepts(value):
+            raise ValueError(f"{where} must be {self.describe()}, got {value!r}")
+        if value is None:
+            return None
+        if isinstance(value, np.ndarray) and value.ndim == 0:
+            value = value[()]
+        if self.item.accepts(value):
+            return self.item.check(where, value)
+        return tuple(self.item.check(where, x) for x in value)
+
+
 def real_array(where: str, value: Any) -> np.ndarray:
     """``value`` as a float array; ``ValueError`` naming ``where`` unless it holds real numbers.
 
@@ -184,14 +221,14 @@ def within_bound(where: str, array: np.ndarray, limit: float, unit: str = "") ->
 #: Reward weights: bounded so that a reward (weight times a distance or a count) stays finite.
 _WEIGHT = Range(0.0, 1e6, low_open=False, high_open=False)
 #: Every numeric field of :class:`EnvConfig` but ``a_max`` (a number or a sequence, each
-#: value in :data:`A_MAX_RANGE`), with its accepted values.
+#: value in :data:`A_MAX_RANGE`) and ``v_max`` (None, a number or a sequence, each value in
+#: :data:`V_MAX`), with its accepted values.
 FIELD_RANGES: dict[str, Range] = {
     "d_min": Range(D_MIN_RANGE[0], D_MIN_RANGE[1], low_open=True, high_open=False, unit="m"),
     "dt": Range(DT_RANGE[0], DT_RANGE[1], low_open=False, high_open=False, unit="s"),
     "max_steps": Range(1, math.inf, low_open=False, integer=True),
     "neighbors_observed": Range(0, NEIGHBORS_LIMIT, low_open=False, high_open=False, integer=True),
     "sensing_radius": Range(0.0, math.inf, low_open=True, high_open=False, none="no limit, stored as inf", unit="m"),
-    "v_max": Range(0.0, math.inf, low_open=True, high_open=True, none="no speed limit", unit="m/s"),
     "goal_tolerance": Range(0.0, POSITION_LIMIT, low_open=True, high_open=False, unit="m"),
     "position_scale": Range(0.0, math.inf, low_open=True, high_open=True, unit="m"),
     "velocity_scale": Range(0.0, math.inf, low_open=True, high_open=True, unit="m/s"),
@@ -209,6 +246,8 @@ FIELD_RANGES: dict[str, Range] = {
 #: The fields of :data:`FIELD_RANGES` that describe communication and sensing (:mod:`ca_env.comms`).
 CONDITION_FIELDS = ("broadcast_period", "latency", "packet_loss", "position_noise", "velocity_noise")
 _A_MAX = Range(A_MAX_RANGE[0], A_MAX_RANGE[1], low_open=False, high_open=False, unit="m/s^2")
+#: One vehicle's speed limit (``EnvConfig.v_max`` is None, one of these, or one per vehicle).
+V_MAX = Range(0.0, math.inf, low_open=True, high_open=True, unit="m/s")
 _FLAGS = ("terminate_on_collision", "terminate_on_all_goals", "observe_received_view")
 
 
@@ -238,8 +277,10 @@ class EnvConfig:
         max_steps: episode length in steps; the episode is truncated after it.
         neighbors_observed: K, the number of nearest neighbours in each observation.
         sensing_radius: neighbours farther than this (m) are masked out of observations.
-        v_max: optional speed limit, m/s (``None``: no limit, the paper's model), part of the
-            dynamics (:func:`ca_env.dynamics.speed_limited`); a start faster than it is refused at reset.
+        v_max: optional speed limit, m/s (``None``: no limit, the paper's model): a scalar, or
+            one value per vehicle (heterogeneous fleet), part of the dynamics
+            (:func:`ca_env.dynamics.speed_limited`, each vehicle under its own limit); a start
+            faster than its vehicle's limit is refused at reset.
         goal_tolerance: a vehicle has reached its goal once within this distance, m.
         position_scale: observations divide positions by this, m.
         velocity_scale: observations divide velocities by this, m/s.
@@ -291,7 +332,7 @@ class EnvConfig:
     max_steps: int = field(default=800, metadata={"help": "episode length in steps; the episode is truncated after it."})
     neighbors_observed: int = field(default=4, metadata={"help": "K, the number of nearest neighbours in each observation."})
     sensing_radius: float = field(default=math.inf, metadata={"help": "neighbours farther than this (m) are masked out of observations."})
-    v_max: float | None = field(default=None, metadata={"help": "optional speed limit, m/s (None: no limit, the paper's model)."})
+    v_max: float | Sequence[float] | None = field(default=None, metadata={"help": "optional speed limit, m/s: a scalar, or one value per vehicle (heterogeneous fleet); None: no limit, the paper's model."})
     goal_tolerance: float = field(default=0.5, metadata={"help": "a vehicle has reached its goal once within this distance, m."})
     position_scale: float = field(default=10.0, metadata={"help": "observations divide positions by this, m."})
     velocity_scale: float = field(default=3.0, metadata={"help": "observations divide velocities by this, m/s."})
@@ -334,6 +375,7 @@ class EnvConfig:
         for name in _FLAGS:
             object.__setattr__(self, name, Flag().check(f"EnvConfig.{name}", getattr(self, name)))
         object.__setattr__(self, "a_max", self._checked_a_max())
+        object.__setattr__(self, "v_max", self._checked_v_max())
         object.__setattr__(self, "non_cooperative", self._checked_non_cooperative())
         if not any(self.render_mode is mode or (isinstance(self.render_mode, str) and self.render_mode == mode)
                    for mode in RENDER_MODES):
@@ -385,6 +427,13 @@ class EnvConfig:
             raise ValueError(f"EnvConfig.a_max values must each be {_A_MAX.describe()}, got {a!r} for quad_{i}")
         return tuple(float(a) for a in values)
 
+    def _checked_v_max(self) -> float | tuple[float, ...] | None:
+        """``v_max`` as None, a float, or a tuple of ``n_agents`` floats, each in :data:`V_MAX`."""
+        value = PerVehicle(V_MAX, none="no speed limit").check("EnvConfig.v_max", self.v_max)
+        if isinstance(value, tuple) and len(value) != self.n_agents:
+            raise ValueError(f"EnvConfig.v_max has {len(value)} values but n_agents is {self.n_agents}")
+        return value
+
     def _checked_non_cooperative(self) -> int | tuple[bool, ...]:
         """``non_cooperative`` as an int in ``[0, N]`` or a tuple of ``n_agents`` bools."""
         value = self.non_cooperative
@@ -418,6 +467,13 @@ class EnvConfig:
         return np.broadcast_to(np.asarray(self.a_max, dtype=float), (self.n_agents,)).copy()
 
     @property
+    def v_max_array(self) -> np.ndarray | None:
+        """``(N,)`` per-vehicle speed limit, m/s, or None (no limit)."""
+        if self.v_max is None:
+            return None
+        return np.broadcast_to(np.asarray(self.v_max, dtype=float), (self.n_agents,)).copy()
+
+    @property
     def n_targets(self) -> int:
         """Targets in the observation: ``task_params.n_targets`` for task 'search', 0 for 'goal'."""
         return 0 if self._search is None else self._search.n_targets
@@ -447,6 +503,7 @@ class EnvConfig:
         """JSON-friendly dict of every field."""
         values = asdict(self)
         values["a_max"] = list(self.a_max) if isinstance(self.a_max, tuple) else self.a_max
+        values["v_max"] = list(self.v_max) if isinstance(self.v_max, tuple) else self.v_max
         values["sensing_radius"] = None if math.isinf(self.sensing_radius) else self.sensing_radius
         if isinstance(self.non_cooperative, tuple):
             values["non_cooperative"] = list(self.non_cooperative)

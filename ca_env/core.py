@@ -124,6 +124,7 @@ class SwarmCore:
         self.velocities = np.zeros((batch_size, n, 2))
         self.goals = np.zeros((batch_size, n, 2))
         self.a_max = np.broadcast_to(config.a_max_array, (batch_size, n)).copy()
+        self.v_max = config.v_max_array  # (N,) m/s per vehicle, or None (no limit)
         self.steps = np.zeros(batch_size, dtype=np.int64)
         self.reached = np.zeros((batch_size, n), dtype=bool)
         self.goal_distance = np.zeros((batch_size, n))
@@ -196,13 +197,13 @@ class SwarmCore:
                 check_start(state, config.d_min, source=self.scenario.describe_call(config.scenario_params, config.d_min),
                             parts=built)
             velocities = custom["velocities"][position] if "velocities" in custom else state.velocities
-            if config.v_max is not None:
+            if self.v_max is not None:
                 # The dynamics never raise a speed above v_max but cannot lower a start's.
                 speeds = np.linalg.norm(velocities, axis=-1)
-                if (speeds > config.v_max * (1.0 + 1e-9)).any():
-                    i = int(np.argmax(speeds))
+                if (speeds > self.v_max * (1.0 + 1e-9)).any():
+                    i = int(np.argmax(speeds / self.v_max))
                     where = f" of copy {b}" if self.batch_size > 1 else ""
-                    raise ValueError(f"start{where}: quad_{i} starts at {speeds[i]:.4g} m/s, above v_max = {config.v_max} "
+                    raise ValueError(f"start{where}: quad_{i} starts at {speeds[i]:.4g} m/s, above v_max = {self.v_max[i]} "
                                      "m/s; lower the start speeds (scenario_params or reset options) or raise v_max")
             self.positions[b] = custom["positions"][position] if "positions" in custom else state.positions
             self.velocities[b] = velocities
@@ -295,7 +296,7 @@ class SwarmCore:
         """
         config = self.config
         applied = project_to_disk(np.asarray(accelerations, dtype=float), self.a_max)
-        applied = speed_limited(self.velocities, applied, config.v_max, self.a_max, config.dt)
+        applied = speed_limited(self.velocities, applied, self.v_max, self.a_max, config.dt)
         self.positions, self.velocities = integrate(self.positions, self.velocities, applied, config.dt)
         self.steps += 1
         if self.comms is not None:

@@ -12,8 +12,8 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from ca_env.config import (
-    A_MAX_RANGE, D_MIN_RANGE, DT_RANGE, NOMINAL_LIMIT, POSITION_LIMIT, VELOCITY_LIMIT, Flag, OneOf, Range,
-    real_array, within_bound,
+    A_MAX_RANGE, D_MIN_RANGE, DT_RANGE, NOMINAL_LIMIT, POSITION_LIMIT, VELOCITY_LIMIT, V_MAX, Flag, OneOf, PerVehicle,
+    Range, real_array, within_bound,
 )
 from ca_env.dynamics import project_to_disk
 from shield.result import CapsuleRegions, ShieldResult
@@ -81,7 +81,7 @@ LAW_OPTIONS: dict[str, dict[str, Any]] = {
         "yield_turn": _FINITE,
         "creep_speed": Range(0.0, math.inf, low_open=False, high_open=True, unit="m/s"),
         "recover_speed": Range(0.0, math.inf, low_open=True, high_open=True, unit="m/s"),
-        "v_max": Range(0.0, math.inf, low_open=True, high_open=True, none="no speed limit", unit="m/s"),
+        "v_max": PerVehicle(V_MAX, none="no speed limit"),  # one value, or one per vehicle
     },
     "cbf": {
         "gamma": Range(0.0, 1e6, low_open=True, high_open=False, unit="1/(m^2 s)"),
@@ -282,9 +282,12 @@ class Shield:
         object.__setattr__(self, "options", dict(self.options))
         object.__setattr__(self, "_implementation", _checked_law(self.law, self.d_min, self.dt, self.options))
         # Fail now, not at the first step, for a bad law, option, d_min or dt: a dry run on
-        # two vehicles at rest, far apart (every law accepts N = 2).
-        rest = np.array([[0.0, 0.0], [1e3 * self.d_min if math.isfinite(self.d_min) else 0.0, 0.0]])
-        self(rest, np.zeros((2, 2)), np.zeros((2, 2)), np.ones(2))
+        # vehicles at rest, far apart: two (every law accepts N = 2), or as many as a
+        # per-vehicle option (a sequence, e.g. robust's v_max) lists.
+        n = max([len(value) for value in self.options.values() if isinstance(value, (tuple, list))] + [2])
+        spacing = min(1e3 * self.d_min, POSITION_LIMIT / (n - 1)) if math.isfinite(self.d_min) else 0.0
+        rest = np.stack([spacing * np.arange(n), np.zeros(n)], axis=-1)
+        self(rest, np.zeros((n, 2)), np.zeros((n, 2)), np.ones(n))
 
     @classmethod
     def for_config(cls, law: str, config, compensate: bool = True, **options: Any) -> "Shield":

@@ -91,17 +91,34 @@ function makes them (``v_max`` option, which :meth:`shield.Shield.for_config` se
 config), so what it certified is what flies. Braking only reduces the speed, so the limit
 never changes it and the fallback stays feasible. A neighbour's worst case (any
 ``|a| <= a_max`` for one step, then braking) includes every speed-limited motion, so the
-argument below holds unchanged. Each vehicle must know every other vehicle's ``a_max``
-(for its ``rho`` and, below, its set); ``v_max`` is one value for the whole fleet.
+argument below holds unchanged. ``v_max`` may differ between vehicles (one value per
+vehicle, ``EnvConfig.v_max`` as a sequence): each certifies its own inputs under its own limit.
+
+**What each vehicle must know of the others (heterogeneous fleets).** For the argument to
+hold, vehicle i must know
+
+* its own ``a_max`` and ``v_max`` exactly: it certifies its input as the dynamics fly it
+  (:func:`ca_env.dynamics.speed_limited` under its own limit) and brakes with its own authority;
+* every neighbour j's ``a_max`` exactly. It enters both ways: ``rho_j`` (one step of any
+  ``|a_j| <= a_j``) and, with received views, the set radii ``r_p``, ``r_v`` need an upper
+  bound on ``a_j``, while the corridor ``W_j`` (j's braking distance ``v_j^2 / (2 a_j)``)
+  and the blur's Lipschitz constant ``dt + s_j / a_j`` need a lower bound. The law takes one
+  value for both, so it must be j's true bound (an interval would need both ends);
+* of every neighbour j's ``v_max`` only an upper bound, and no limit at all (None) is safe.
+  With exact states j's limit is not used against j (its worst case, any ``|a_j| <= a_j``
+  then braking, contains every speed-limited motion); with received views it caps the top
+  speed ``s_j`` below, and a larger cap only grows ``rho_j`` and ``blur_j``. The law takes
+  one array for its own limit and the neighbours' (``v_max`` option, per vehicle), so the
+  claim (:func:`compensated_claim`) asks for the env's limits, vehicle by vehicle.
 
 **Received views (issue 11).** With the communication and sensing conditions of
 :mod:`ca_env.comms` vehicle i knows vehicle j only through j's last message received:
 ``(p, v)``, of age ``tau``, within ``e_p``, ``e_v`` of j's true state at its stamp. Since then
 j applied some ``|a| <= a_j``, so j's state now lies in the set (:func:`neighbour_sets`)
 ``|p_j - (p + v tau)| <= r_p = e_p + e_v tau + a_j tau^2 / 2``, ``|v_j - v| <= r_v = e_v + a_j tau``
-(its speed at most ``v_max``). Over that set, j's corridor and stopping segment lie within
+(its speed at most its ``v_max``). Over that set, j's corridor and stopping segment lie within
 ``blur_j = r_p + r_v (dt + s_j / a_j)`` (Hausdorff) of those drawn from ``(p + v tau, v)``,
-with ``s_j = min(|v| + r_v, v_max)`` the top speed (:func:`set_blur`: the corridor's far end
+with ``s_j = min(|v| + r_v, v_max_j)`` the top speed (j's own limit) (:func:`set_blur`: the corridor's far end
 ``v dt + v |v| / (2 a)`` is Lipschitz with constant ``dt + |v| / a``), and its ``rho`` is at
 most that of speed ``s_j``. The compensated law (:func:`robust_view_law`) runs the rules
 above on vehicle i's view with j's corridor drawn from the extrapolated state, ``rho_j``
@@ -458,8 +475,10 @@ def robust_law(
             rule even when its nominal input is certified (0 disables).
         recover_speed: m/s (> 0), the away speed that a vehicle of a pair outside the
             invariant builds up to while it recovers (module docstring, "Recovery").
-        v_max: the env's speed limit, m/s, or None (module docstring, "Speed limit"): the
-            law certifies the inputs as :func:`ca_env.dynamics.speed_limited` makes them.
+        v_max: the env's speed limit, m/s, or None (module docstring, "Speed limit"): a
+            scalar, or one value per vehicle (broadcasting to ``(..., N)``); the law certifies
+            each vehicle's inputs as :func:`ca_env.dynamics.speed_limited` makes them under its
+            own limit.
 
     Returns:
         :class:`ShieldResult` with ``accelerations`` ``(..., N, 2)``, ``active``,
@@ -490,6 +509,7 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     position = as_complex(positions.reshape(-1, 2))
     velocity = as_complex(velocities.reshape(-1, 2))
     proposed = as_complex(nominal_accelerations.reshape(-1, 2))
+    v_max = _flat_limit(v_max, shape[:-1])
     proposed = speed_limited(velocity, project_to_disk(proposed, a_max), v_max, a_max, dt)
     m = position.size
     active = np.zeros(m, dtype=bool)
@@ -646,7 +666,8 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         desired = columns[0][:, 0]
     candidates = np.concatenate(columns, axis=1)
     # The inputs as the speed limit lets the vehicle fly them (braking is never changed).
-    candidates = speed_limited(velocity[vehicles, None], candidates, v_max, a[:, None], dt)
+    candidates = speed_limited(velocity[vehicles, None], candidates, v_max if np.ndim(v_max) == 0 else v_max[vehicles, None],
+                               a[:, None], dt)
     n_candidates = candidates.shape[1]
     middle, end = _step_and_stop(vehicles[:, None], candidates, state, dt)
     middle, end = middle[owner], end[owner]
@@ -669,6 +690,18 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     return finish()
 
 
+def _flat_limit(v_max, vehicles):
+    """``v_max`` unchanged when None or a scalar; else flat ``(M,)``, broadcast over the ``vehicles`` shape."""
+    if v_max is None or np.ndim(v_max) == 0:
+        return v_max
+    limit = np.asarray(v_max, dtype=float)
+    try:
+        return np.broadcast_to(limit, vehicles).reshape(-1)
+    except ValueError:
+        raise ValueError(f"robust law: v_max has shape {limit.shape}, expected a scalar or one value per vehicle "
+                         f"(broadcasting to {vehicles})") from None
+
+
 def neighbour_sets(positions, velocities, ages, *, position_noise, velocity_noise, a_max, v_max=None):
     """The set each vehicle's state can be in now, from a message of age ``tau`` (module docstring, "Received views").
 
@@ -682,7 +715,7 @@ def neighbour_sets(positions, velocities, ages, *, position_noise, velocity_nois
         ages: ``(..., N)`` s, the messages' ages ``tau`` (0 for an exact state).
         position_noise, velocity_noise: ``e_p`` m, ``e_v`` m/s.
         a_max: ``(..., N)`` or scalar, the senders' bounds, m/s^2.
-        v_max: m/s or None.
+        v_max: m/s or None (scalar or the senders' ``(..., N)``; not used in the radii).
 
     Returns:
         ``(centres (..., N, 2), velocities (..., N, 2), r_p (..., N), r_v (..., N))``, m and m/s;
@@ -708,7 +741,7 @@ def set_blur(speed, r_p, r_v, a_max, dt, v_max=None):
 
     Args:
         speed: ``(...)`` believed speed, m/s; r_p, r_v: ``(...)`` the set's radii, m, m/s.
-        a_max: ``(...)`` m/s^2; dt: s; v_max: m/s or None.
+        a_max: ``(...)`` m/s^2; dt: s; v_max: m/s or None, scalar or ``(...)`` (each vehicle's own limit).
     """
     top = speed + r_v
     if v_max is not None:
@@ -728,8 +761,10 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
     1. every vehicle runs the law (no ``non_cooperative`` vehicle);
     2. the law compensates (``compensate``) with noise bounds at least the env's
        (``position_noise >= config.position_noise``, ``velocity_noise >= config.velocity_noise``);
-    3. the law certifies inputs under the env's speed limit (``v_max == config.v_max``), or
-       the env has none;
+    3. the law certifies inputs under the env's speed limits (``v_max`` equal to
+       ``config.v_max``, vehicle by vehicle), or the env has none (module docstring, "What each
+       vehicle must know": each vehicle's own limit and every vehicle's ``a_max`` exactly; of
+       the neighbours' limits an upper bound would do, but the law takes one array for both);
     4. every vehicle holds a message from every other (always: the start exchange of
        :mod:`ca_env.comms`), of any finite age. There is no maximum age: loss and latency
        make ``tau`` grow, the sets grow with it, and a vehicle with stale data sees a
@@ -739,7 +774,7 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
         config: an :class:`ca_env.EnvConfig`.
         compensate: whether the law compensates.
         position_noise, velocity_noise: the bounds the law assumes (default: the env's).
-        v_max: the speed limit the law assumes (default: the env's).
+        v_max: the speed limit the law assumes, scalar or per vehicle (default: the env's).
         non_cooperative: the ``(N,)`` mask of vehicles without the law (default: the env's).
     """
     mask = config.non_cooperative_mask if non_cooperative is None else np.asarray(non_cooperative, dtype=bool)
@@ -754,7 +789,8 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
         return (f"the law assumes noise bounds {e_p:g} m, {e_v:g} m/s below the env's "
                 f"{config.position_noise:g} m, {config.velocity_noise:g} m/s")
     limit = config.v_max if v_max is None else v_max
-    if config.v_max is not None and limit != config.v_max:
+    if config.v_max is not None and not np.array_equal(np.broadcast_to(np.asarray(limit, dtype=float), (config.n_agents,)),
+                                                       config.v_max_array):
         return f"the law certifies under v_max = {limit} but the env limits the speed to {config.v_max}"
     return None
 
@@ -789,7 +825,8 @@ def robust_view_law(
         position_noise, velocity_noise: the bounds the law assumes, m and m/s.
         compensate: treat each neighbour through its set (:func:`neighbour_sets`); False takes
             the messages as exact, current states (for comparison; no claim).
-        v_max: the env's speed limit, m/s, or None.
+        v_max: the env's speed limit, m/s, or None: a scalar, or one value per vehicle
+            (broadcasting to ``(B, N)``); each view takes each sender's own limit.
         **options: the other options of :func:`robust_law`.
 
     Returns:
@@ -805,6 +842,13 @@ def robust_view_law(
     nominal = np.zeros((b, n, n, 2))
     nominal[:, diagonal, diagonal] = nominal_accelerations
     owners = np.arange(rows) * n + np.tile(diagonal, b)
+    if v_max is not None and np.ndim(v_max) > 0:  # per vehicle: in every view, each sender's own limit
+        try:
+            limits = np.broadcast_to(np.asarray(v_max, dtype=float), (b, n))
+        except ValueError:
+            raise ValueError(f"robust law: v_max has shape {np.shape(v_max)}, expected a scalar or one value per "
+                             f"vehicle (broadcasting to {(b, n)})") from None
+        v_max = np.broadcast_to(limits[:, None, :], (b, n, n))
     blur = rho_speed = None
     velocities = np.asarray(velocities, dtype=float)
     if compensate:
@@ -817,7 +861,8 @@ def robust_view_law(
         blur, rho_speed = set_blur(np.linalg.norm(velocities, axis=-1), r_p, r_v, senders, dt, v_max)
         blur, rho_speed = blur.reshape(-1), rho_speed.reshape(-1)
     result = _robust(positions.reshape(rows, n, 2), velocities.reshape(rows, n, 2), nominal.reshape(rows, n, 2),
-                     d_min=d_min, a_max=senders.reshape(rows, n), dt=dt, v_max=v_max, owners=owners, blur=blur,
+                     d_min=d_min, a_max=senders.reshape(rows, n), dt=dt,
+                     v_max=v_max if np.ndim(v_max) == 0 else v_max.reshape(rows, n), owners=owners, blur=blur,
                      rho_speed=rho_speed, **options)
     pick = lambda values: values.reshape((rows * n,) + values.shape[2:])[owners].reshape((b, n) + values.shape[2:])  # noqa: E731
     return ShieldResult(pick(result.accelerations), pick(result.active), pick(result.threats), pick(result.nominal),

@@ -372,3 +372,116 @@ def test_a_start_faster_than_v_max_is_refused_at_reset():
     assert np.linalg.norm(core.velocities, axis=-1).max() <= 1.0
     with pytest.raises(ValueError, match="above v_max"):
         core.reset(seeds=[0], options={"velocities": [[2.0, 0.0], [0.0, 0.0]]})
+
+
+# --- mixed per-vehicle v_max (heterogeneous fleets) ----------------------------------------------
+
+
+def test_per_vehicle_v_max_is_validated_and_round_trips():
+    config = EnvConfig(n_agents=3, v_max=[1.0, 2, 3.5])
+    assert config.v_max == (1.0, 2.0, 3.5) and type(config.v_max[1]) is float
+    np.testing.assert_array_equal(config.v_max_array, [1.0, 2.0, 3.5])
+    assert EnvConfig(**config.to_dict()) == config and config.to_dict()["v_max"] == [1.0, 2.0, 3.5]
+    np.testing.assert_array_equal(EnvConfig(n_agents=3, v_max=2.0).v_max_array, [2.0, 2.0, 2.0])
+    assert EnvConfig(n_agents=3).v_max_array is None
+    for bad, message in (([1.0, 2.0], "2 values but n_agents is 3"), ([1.0, 0.0, 1.0], "v_max"),
+                         ([1.0, float("inf"), 1.0], "v_max"), ([1.0, True, 1.0], "v_max"), ("1,2,3", "v_max")):
+        with pytest.raises(ValueError, match=message):
+            EnvConfig(n_agents=3, v_max=bad)
+    from train import evaluate as ev
+
+    assert ev.parse_args(["--n-agents", "3", "--v-max", "1,2,3"]).config.v_max == (1.0, 2.0, 3.0)
+
+
+def test_each_vehicle_flies_under_its_own_limit_by_hand():
+    # Two vehicles far apart at 0.9 m/s along x, both pushing +x at 1.7 m/s^2 for dt = 0.05 s:
+    # unlimited, the end speed would be 0.985. Vehicle 0 (v_max 0.95) is held to it, applying
+    # (0.95 - 0.9) / 0.05 = 1.0 m/s^2; vehicle 1 (v_max 2.0) keeps its 1.7.
+    config = EnvConfig(scenario="random", n_agents=2, v_max=(0.95, 2.0), dt=0.05)
+    core = SwarmCore(config)
+    core.reset(seeds=[0], options={"positions": [[0.0, 0.0], [0.0, 50.0]], "velocities": [[0.9, 0.0], [0.9, 0.0]]})
+    core.step(np.array([[[1.7, 0.0], [1.7, 0.0]]]))
+    np.testing.assert_allclose(core.velocities[0], [[0.95, 0.0], [0.985, 0.0]], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(core.positions[0, :, 0], [0.9 * 0.05 + 0.5 * 1.0 * 0.05**2, 0.9 * 0.05 + 0.5 * 1.7 * 0.05**2],
+                               rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match=r"quad_1 starts at 2.5 m/s, above v_max = 2.0"):
+        core.reset(seeds=[0], options={"velocities": [[0.5, 0.0], [2.5, 0.0]]})
+
+
+def test_set_blur_takes_each_senders_own_limit_by_hand():
+    from shield.robust import set_blur
+
+    # believed speed 1.0, r_p 0.1 m, r_v 0.5 m/s, a 2 m/s^2, dt 0.1 s. Top speed
+    # min(1.0 + 0.5, max(1.0, v_max)): 1.2 under v_max 1.2, 1.5 under 3.0 (and with no limit).
+    speed, r_p, r_v, a = np.ones(2), np.full(2, 0.1), np.full(2, 0.5), np.full(2, 2.0)
+    blur, top = set_blur(speed, r_p, r_v, a, 0.1, np.array([1.2, 3.0]))
+    np.testing.assert_allclose(top, [1.2, 1.5])
+    np.testing.assert_allclose(blur, [0.1 + 0.5 * (0.1 + 1.2 / 2.0), 0.1 + 0.5 * (0.1 + 1.5 / 2.0)])
+    np.testing.assert_allclose(set_blur(speed, r_p, r_v, a, 0.1, None)[0], blur[1])
+
+
+def test_per_vehicle_v_max_in_the_law():
+    rng = np.random.default_rng(3)
+    for _ in range(6):
+        positions = rng.uniform(-5.0, 5.0, (2, 6, 2))
+        velocities = rng.uniform(-1.5, 1.5, (2, 6, 2))
+        nominal = rng.uniform(-3.0, 3.0, (2, 6, 2))
+        a_max = rng.uniform(1.0, 2.5, (2, 6))
+        kwargs = dict(d_min=2.0, a_max=a_max, dt=0.05)
+        # Equal per-vehicle limits are the scalar limit, bit for bit, on both paths.
+        scalar = robust_law(positions, velocities, nominal, v_max=1.2, **kwargs)
+        np.testing.assert_array_equal(robust_law(positions, velocities, nominal, v_max=[1.2] * 6, **kwargs).accelerations,
+                                      scalar.accelerations)
+        view = perfect_view(positions, velocities)
+        view_kwargs = dict(position_noise=0.1, velocity_noise=0.1, **kwargs)
+        ages = np.full(view.ages.shape, 0.1)
+        np.testing.assert_array_equal(
+            robust_view_law(view.positions, view.velocities, ages, nominal, v_max=(1.2,) * 6, **view_kwargs).accelerations,
+            robust_view_law(view.positions, view.velocities, ages, nominal, v_max=1.2, **view_kwargs).accelerations)
+        # On exact states only a vehicle's own limit enters its decision (module docstring,
+        # "What each vehicle must know"): the others' limits do not change vehicle 0's output.
+        limits = np.concatenate([[0.8], rng.uniform(0.5, 3.0, 5)])
+        lifted = np.concatenate([[0.8], np.full(5, 50.0)])
+        first = robust_law(positions, velocities, nominal, v_max=limits, **kwargs).accelerations[:, 0]
+        np.testing.assert_array_equal(first, robust_law(positions, velocities, nominal, v_max=lifted, **kwargs).accelerations[:, 0])
+    with pytest.raises(ValueError, match="v_max"):
+        robust_law(positions, velocities, nominal, v_max=[1.0, 2.0], **kwargs)
+    shield = Shield.for_config("robust", EnvConfig(n_agents=3, v_max=(1.0, 2.0, 3.0)))
+    assert shield.options["v_max"] == (1.0, 2.0, 3.0)
+    with pytest.raises(ValueError, match="v_max"):
+        Shield("robust", 2.0, 0.05, {"v_max": [1.0, -2.0]})
+
+
+def test_compensated_claim_compares_per_vehicle_limits():
+    config = EnvConfig(n_agents=3, v_max=(1.0, 2.0, 3.0), **STARMAC)
+    assert compensated_claim(config) is None
+    assert compensated_claim(config, v_max=(1.0, 2.0, 3.0)) is None
+    assert "v_max" in compensated_claim(config, v_max=(1.0, 2.0, 2.5))
+    assert "v_max" in compensated_claim(config, v_max=2.0)
+    assert compensated_claim(EnvConfig(n_agents=3, v_max=2.0), v_max=(2.0, 2.0, 2.0)) is None
+
+
+@pytest.mark.parametrize("conditions", [{}, STARMAC], ids=["perfect", "starmac"])
+def test_mixed_fleets_keep_their_own_limits_and_stay_safe(conditions):
+    limits = (0.5, 1.0, 1.5, 2.5, 0.8, 1.2, 3.0, 0.6)
+    a_max = (1.0, 1.7, 2.5, 1.7, 1.2, 3.0, 1.7, 2.0)
+    for scenario in ("antipodal", "random"):
+        config = EnvConfig(scenario=scenario, n_agents=8, v_max=limits, a_max=a_max, max_steps=400, **conditions)
+        assert compensated_claim(config) is None
+        core = SwarmCore(config, 3)
+        core.reset(seeds=[0, 1, 2])
+        shield = Shield.for_config("robust", config)
+        policy = make_policy("goal", config, seed=0)
+        observations, violations, closest, overrides = core.observe(), 0, np.inf, 0
+        top = np.zeros(8)
+        for _ in range(config.max_steps):
+            transition = shielded_step(core, policy.act_array(observations), shield)
+            observations = transition.output.observations
+            violations += int(transition.output.violating_pairs.sum())
+            closest = min(closest, float(transition.output.min_separation.min()))
+            overrides += int(transition.active.sum())
+            top = np.maximum(top, np.linalg.norm(core.velocities, axis=-1).max(axis=0))
+        assert violations == 0 and closest >= config.d_min and overrides > 0
+        assert np.all(top <= np.array(limits) * (1 + 1e-9)), (scenario, top)
+        if not conditions:  # with perfect information the fast vehicles do use their higher limits
+            assert top.max() > 1.0

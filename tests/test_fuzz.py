@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 import ca_env
 from ca_env import EnvConfig, SwarmCore
 from ca_env.config import (
-    A_MAX_RANGE, D_MIN_RANGE, DT_RANGE, FIELD_RANGES, NOMINAL_LIMIT, POSITION_LIMIT, VELOCITY_LIMIT, Flag, OneOf, Range,
+    A_MAX_RANGE, D_MIN_RANGE, DT_RANGE, FIELD_RANGES, NOMINAL_LIMIT, POSITION_LIMIT, VELOCITY_LIMIT, Flag, OneOf, PerVehicle, Range,
 )
 from ca_env.dynamics import pairwise_distances
 from ca_env.observation import OBSERVATION_LIMIT
@@ -96,6 +96,8 @@ VALID_FIELDS = {
     })),
     "observe_received_view": st.booleans(),
     "non_cooperative": st.one_of(st.integers(0, 2), st.lists(st.booleans(), min_size=8, max_size=8)),
+    "v_max": st.one_of(in_range(Range(0.0, math.inf, low_open=True, high_open=True, none="no speed limit")),
+                       st.lists(st.floats(1e-3, 1e3), min_size=8, max_size=8)),
 }
 BAD_FIELDS = {
     "scenario_params": st.one_of(
@@ -103,6 +105,7 @@ BAD_FIELDS = {
         junk,
     ),
     "a_max": st.one_of(anything, st.lists(anything, max_size=9), st.tuples(anything, anything)),
+    "v_max": st.one_of(anything, st.lists(anything, max_size=9), st.tuples(anything, anything)),
     "start_check": st.one_of(st.just("ERROR"), anything),
     "task": st.one_of(st.just("Search"), anything),
     "task_params": st.one_of(
@@ -146,7 +149,10 @@ def test_env_config_accepts_only_valid_fields(kwargs):
         assert type(value) is float and math.isfinite(value) and value >= 0, name
     assert type(config.n_agents) is int and config.n_agents >= 1
     assert type(config.max_steps) is int and config.max_steps >= 1
-    assert config.v_max is None or (type(config.v_max) is float and math.isfinite(config.v_max) and config.v_max > 0)
+    assert config.v_max is None or type(config.v_max) in (float, tuple)
+    if config.v_max is not None:
+        limits = config.v_max_array
+        assert limits.shape == (config.n_agents,) and np.all(np.isfinite(limits) & (limits > 0))
     assert config.sensing_radius > 0 and not math.isnan(config.sensing_radius)
     assert np.all((config.a_max_array >= A_MAX_RANGE[0]) & (config.a_max_array <= A_MAX_RANGE[1]))
     assert config.start_check in ("error", "warn", "off")
@@ -325,6 +331,9 @@ def _valid_option_value(spec):
         return st.booleans()
     if isinstance(spec, OneOf):
         return st.sampled_from(spec.choices)
+    if isinstance(spec, PerVehicle):  # one value, or a list of them (of any length: a wrong one is a ValueError)
+        one = _valid_option_value(spec.item)
+        return st.one_of(one, st.lists(one, min_size=1, max_size=7), *([st.none()] if spec.none is not None else []))
     low = max(spec.low, -10.0)
     high = min(spec.high, 10.0)
     return st.floats(low, high, exclude_min=spec.low_open and low == spec.low, exclude_max=spec.high_open and high == spec.high)

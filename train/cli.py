@@ -14,7 +14,7 @@ declares its arguments as a dataclass; every field is a flag, and the field's
     without ``type`` or ``action`` they are inferred from the field's annotation (``int``,
     ``float``, ``bool``: ``--x/--no-x``, ``int | None`` / ``float | None``: ``none`` is accepted,
     ``Mapping``: a JSON object, ``list[int]``: a comma-separated list, ``float | Sequence[float]``:
-    a number or a comma-separated list).
+    a number or a comma-separated list; with ``| None`` also ``none``).
 
 Write fields with :func:`arg`, or with the shared flags below, which are declared only here
 so that they are spelled, parsed and meant the same way in every command:
@@ -410,7 +410,7 @@ def infer_kwargs(f: dataclasses.Field) -> dict[str, Any]:
     is_optional = "None" in words
     if words & {"Sequence", "list", "tuple"}:
         if re.match(r"^\s*(float|int)\s*\|", annotation):
-            return {"type": float_or_list, "metavar": "A|A1,A2,..."}
+            return {"type": optional(float_or_list) if is_optional else float_or_list, "metavar": "A|A1,A2,..."}
         item = int if "int" in words else float if "float" in words else str
         return {"type": comma_list(item), "action": ListAction, "nargs": "+"}
     if words & {"Mapping", "dict"}:
