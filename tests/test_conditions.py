@@ -276,6 +276,22 @@ def test_envelope_quick_writes_the_grid_and_refuses_bad_values(tmp_path, capsys)
     assert exit_info.value.code == 2 and "packet_loss" in capsys.readouterr().err
 
 
+def test_envelope_runs_other_laws_on_each_vehicles_view():
+    from train import envelope
+
+    assert envelope.settings(["robust", "cbf"]) == [("robust", True), ("robust", False), ("cbf", False)]
+    data = envelope.envelope("antipodal", 8, 3.0, [0], [0.1], [0.0, 0.1], [0.5], laws=["robust", "cbf"])
+    assert data["laws"] == ["robust", "cbf"] and len(data["grid"]) == 2 * 3 and len(data["loss"]) == 3
+    cbf = [c for c in data["grid"] + data["loss"] if c["law"] == "cbf"]
+    assert len(cbf) == 2 + 1 and not any(c["compensate"] for c in cbf)
+    # the cbf cells are the rollout of the cbf law under the same conditions (views), not robust's
+    cell = cbf[-1]
+    again = envelope.run_cell("antipodal", 8, 3.0, [0], cell["conditions"], False, "cbf")
+    assert again == cell
+    assert again != envelope.run_cell("antipodal", 8, 3.0, [0], cell["conditions"], False, "robust")
+    assert envelope.heat_maps(data)[:8] == b"\x89PNG\r\n\x1a\n"
+
+
 # --- training and comparison under the conditions ------------------------------------------------
 
 

@@ -1,14 +1,19 @@
 """``ca-envelope``: where the robust law's safety ends under communication and sensing conditions (issue 11).
 
     ca-envelope --out docs/envelope                       # antipodal 8, GoalSeekers, 60 s, seed 0
+    ca-envelope --scenario antipodal --n-agents 32 --laws robust,orca,cbf --out docs/envelope/antipodal32
     ca-envelope --quick --out /tmp/e                      # tiny grid (tests)
 
 Over a grid of latency x position error, and over packet loss, with the other conditions
 at the STARMAC-like preset (:data:`train.validate.CONDITION_PRESETS`), the robust law runs
 compensated and uncompensated on the same seeds (:func:`train.rollout.rollout`): violations
 (pair-steps below d_min from the actual positions), minimum separation, goals reached and
-intervention rate. Writes ``envelope.json`` and heat maps ``latency_position.png`` and
-``packet_loss.png`` (each file atomically).
+intervention rate. ``--laws`` adds other laws of :data:`shield.filter.LAWS` (the peer
+filters ``orca`` and ``cbf``): like every law under the conditions they run on each
+vehicle's received view (:meth:`shield.Shield.filter_view`: one swarm per receiver, its own
+row kept), taking the last messages as exact current states; only ``robust`` compensates,
+so they appear once, as "on view". Writes ``envelope.json`` and heat maps
+``latency_position.png`` and ``packet_loss.png`` (each file atomically).
 """
 
 from __future__ import annotations
@@ -23,30 +28,49 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from shield.filter import LAWS
 from train import cli
 
 METRICS = ("violations", "min_separation", "goals_reached", "intervention_rate")
 
 
 def run_cell(scenario: str, n_agents: int, t_sim: float, seeds: Sequence[int], conditions: dict[str, Any],
-             compensate: bool) -> dict[str, Any]:
-    """One grid point: the robust law under ``conditions``, one episode per seed, its summary metrics."""
+             compensate: bool, law: str = "robust") -> dict[str, Any]:
+    """One grid point: ``law`` under ``conditions``, one episode per seed, its summary metrics."""
     from agents import make_policy
     from ca_env.config import EnvConfig
     from train.rollout import rollout
 
     config = EnvConfig(scenario=scenario, n_agents=n_agents, max_steps=max(1, int(round(t_sim / 0.05))),
                        start_check="off", **conditions)
-    result = rollout(config, make_policy("goal", config, seed=seeds[0]), list(seeds), law="robust",
+    result = rollout(config, make_policy("goal", config, seed=seeds[0]), list(seeds), law=law,
                      shield_options={"compensate": compensate})
     m = result.metrics
     return {**{k: m[k] for k in METRICS}, "certified_start": m["certified_start"], "conditions": conditions,
-            "compensate": compensate}
+            "compensate": compensate, "law": law}
+
+
+def settings(laws: Sequence[str]) -> list[tuple[str, bool]]:
+    """``(law, compensate)`` per row of the figures: robust both ways, every other law once (it never compensates)."""
+    rows = [("robust", True), ("robust", False)] if "robust" in laws else []
+    return rows + [(law, False) for law in laws if law != "robust"]
+
+
+def setting_label(law: str, compensate: bool) -> str:
+    if law == "robust":
+        return "compensated" if compensate else "uncompensated"
+    return f"{law} on view"
+
+
+def _cells(cells: list[dict[str, Any]], law: str, compensate: bool) -> list[dict[str, Any]]:
+    # Files written before --laws have no "law" key: those are robust.
+    return [c for c in cells if c.get("law", "robust") == law and c["compensate"] is compensate]
 
 
 def envelope(scenario: str, n_agents: int, t_sim: float, seeds: Sequence[int], latencies: Sequence[float],
-             position_noises: Sequence[float], packet_losses: Sequence[float], progress: bool = False) -> dict[str, Any]:
-    """Every grid point for both settings of ``compensate`` (module docstring)."""
+             position_noises: Sequence[float], packet_losses: Sequence[float], progress: bool = False,
+             laws: Sequence[str] = ("robust",)) -> dict[str, Any]:
+    """Every grid point for every row of :func:`settings` (module docstring)."""
     from tqdm.auto import tqdm
 
     from train.validate import CONDITION_PRESETS
@@ -54,12 +78,13 @@ def envelope(scenario: str, n_agents: int, t_sim: float, seeds: Sequence[int], l
     base = dict(CONDITION_PRESETS["starmac"])
     grid = [("grid", {**base, "latency": float(l), "position_noise": float(e)}) for l in latencies for e in position_noises]
     loss = [("loss", {**base, "packet_loss": float(p)}) for p in packet_losses]
-    cells = [(kind, conditions, c) for kind, conditions in grid + loss for c in (True, False)]
+    rows = settings(laws)
+    cells = [(kind, conditions, law, c) for kind, conditions in grid + loss for law, c in rows]
     out = {"scenario": scenario, "n_agents": n_agents, "t_sim": t_sim, "seeds": list(seeds), "base": base,
            "latencies": list(latencies), "position_noises": list(position_noises), "packet_losses": list(packet_losses),
-           "grid": [], "loss": []}
-    for kind, conditions, compensate in tqdm(cells, desc="ca-envelope", disable=not progress, file=sys.stderr):
-        out[kind].append(run_cell(scenario, n_agents, t_sim, seeds, conditions, compensate))
+           "laws": list(laws), "grid": [], "loss": []}
+    for kind, conditions, law, compensate in tqdm(cells, desc="ca-envelope", disable=not progress, file=sys.stderr):
+        out[kind].append(run_cell(scenario, n_agents, t_sim, seeds, conditions, compensate, law))
     return out
 
 
@@ -77,13 +102,14 @@ def _figure_png(draw) -> bytes:
 
 
 def heat_maps(data: dict[str, Any]) -> bytes:
-    """PNG: rows compensated / uncompensated, columns the metrics, over latency x position error."""
+    """PNG: a row per law setting (:func:`settings`), columns the metrics, over latency x position error."""
     latencies, errors = data["latencies"], data["position_noises"]
+    rows = settings(data.get("laws", ["robust"]))
 
     def draw(plt):
-        figure, axes = plt.subplots(2, len(METRICS), figsize=(4.0 * len(METRICS), 7.0), squeeze=False)
-        for row, compensate in enumerate((True, False)):
-            cells = [c for c in data["grid"] if c["compensate"] is compensate]
+        figure, axes = plt.subplots(len(rows), len(METRICS), figsize=(4.0 * len(METRICS), 3.5 * len(rows)), squeeze=False)
+        for row, (law, compensate) in enumerate(rows):
+            cells = _cells(data["grid"], law, compensate)
             for col, metric in enumerate(METRICS):
                 values = np.array([c[metric] for c in cells], dtype=float).reshape(len(latencies), len(errors))
                 ax = axes[row, col]
@@ -95,9 +121,9 @@ def heat_maps(data: dict[str, Any]) -> bytes:
                 ax.set_yticks(range(len(latencies)), [f"{l:g}" for l in latencies])
                 ax.set_xlabel("position error bound, m")
                 ax.set_ylabel("latency, s")
-                ax.set_title(f"{metric} ({'compensated' if compensate else 'uncompensated'})", fontsize=9)
+                ax.set_title(f"{law}: {metric} ({setting_label(law, compensate)})", fontsize=9)
                 figure.colorbar(image, ax=ax)
-        figure.suptitle(f"robust law, {data['scenario']} N={data['n_agents']}, {data['t_sim']:g} s, seeds "
+        figure.suptitle(f"{data['scenario']} N={data['n_agents']}, {data['t_sim']:g} s, seeds "
                         f"{data['seeds']}; other conditions {data['base']}", fontsize=9)
         return figure
 
@@ -112,14 +138,15 @@ def loss_plot(data: dict[str, Any]) -> bytes:
         figure, axes = plt.subplots(1, len(METRICS), figsize=(4.0 * len(METRICS), 3.4), squeeze=False)
         for col, metric in enumerate(METRICS):
             ax = axes[0, col]
-            for compensate in (True, False):
-                values = [c[metric] for c in data["loss"] if c["compensate"] is compensate]
-                ax.plot(losses, values, marker="o", label="compensated" if compensate else "uncompensated")
+            for law, compensate in settings(data.get("laws", ["robust"])):
+                values = [c[metric] for c in _cells(data["loss"], law, compensate)]
+                label = setting_label(law, compensate)
+                ax.plot(losses, values, marker="o", label=label if law != "robust" else f"robust {label}")
             ax.set_xlabel("packet loss")
             ax.set_title(metric, fontsize=9)
             ax.legend(fontsize=8)
-        figure.suptitle(f"robust law, {data['scenario']} N={data['n_agents']}, {data['t_sim']:g} s, seeds "
-                        f"{data['seeds']}", fontsize=9)
+        figure.suptitle(f"{data['scenario']} N={data['n_agents']}, {data['t_sim']:g} s, seeds "
+                        f"{data['seeds']}; other conditions {data['base']}", fontsize=9)
         return figure
 
     return _figure_png(draw)
@@ -142,6 +169,9 @@ class EnvelopeArgs:
                                                 help="comma-separated position error bounds of the grid, m")
     packet_losses: list[float] = cli.list_arg([0.0, 0.1, 0.3, 0.5, 0.9], item=float, minimum=0.0, metavar="P",
                                               help="comma-separated packet-loss probabilities")
+    laws: list[str] = cli.list_arg(["robust"], choices=tuple(LAWS), metavar="LAW",
+                                   help="comma-separated laws: robust (compensated and not) and any other of "
+                                        "shield.filter.LAWS, e.g. the peers orca, cbf (on each vehicle's view)")
     progress: bool = cli.progress_arg()
 
     def validate(self) -> None:
@@ -153,6 +183,16 @@ class EnvelopeArgs:
             EnvConfig(scenario=self.scenario, n_agents=self.n_agents)
         except ValueError as error:
             raise ValueError(f"argument --scenario/--n-agents: {error}") from None
+        from shield.filter import LAW_REQUIRES
+
+        for law in self.laws:
+            if law in LAW_REQUIRES:
+                module, extra = LAW_REQUIRES[law]
+                try:
+                    __import__(module)
+                except ImportError:
+                    raise ValueError(f"argument --laws: law {law!r} needs {module}: "
+                                     f'pip install "quadswarm-shield[{extra}]"') from None
         for flag, name, values in (("--latencies", "latency", self.latencies),
                                    ("--position-noises", "position_noise", self.position_noises),
                                    ("--packet-losses", "packet_loss", self.packet_losses)):
@@ -173,7 +213,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     data = envelope(args.scenario, args.n_agents, args.t_sim, cli.seed_list(args.seed, args.seeds), args.latencies,
-                    args.position_noises, args.packet_losses, progress=args.progress)
+                    args.position_noises, args.packet_losses, progress=args.progress, laws=args.laws)
     data["command"] = "ca-envelope " + " ".join(sys.argv[1:] if argv is None else argv)
     cli.atomic_write_text(out / "envelope.json", json.dumps(data, indent=1, default=float))
     cli.atomic_write_bytes(out / "latency_position.png", heat_maps(data))
