@@ -327,6 +327,37 @@ class CorridorRegions:
         return self.capsules().select(copy)
 
 
+@dataclass(frozen=True)
+class ViewRegions:
+    """The regions :func:`robust_view_law` tested, to draw: in copy b, each threatened
+    vehicle i's own corridor (exact) and the corridors of its threats as i believes them
+    (drawn from j's extrapolated message), each widened by ``d_min / 2 + rho + blur``
+    (``blur`` 0 for i's own), so that two capsules of one view overlap exactly when i counts
+    the pair as a threat. A neighbour threatened by several vehicles appears once per view.
+
+    Attributes:
+        rows: the :class:`CorridorRegions` over receiver rows ``(b, i)`` (row ``b N + i``).
+        blur: ``(M,)`` m, or None (no compensation).
+    """
+
+    rows: CorridorRegions
+    blur: np.ndarray | None
+
+    def capsules(self) -> CapsuleRegions:
+        """The corridors as :class:`shield.result.CapsuleRegions`, copy by copy (rows ``b N .. b N + N - 1`` of copy b)."""
+        regions, n = self.rows, self.rows.n
+        owners = np.flatnonzero(regions.threats)
+        as_vectors = lambda values: np.stack([values.real, values.imag], axis=-1)  # noqa: E731
+        radius = 0.5 * regions.d_min + regions.state.rho[owners] + (0.0 if self.blur is None else self.blur[owners])
+        return CapsuleRegions(owners // n // n, as_vectors(regions.state.position[owners]),
+                              as_vectors(regions.state.corridor_end[owners]), radius, regions.k // n // n,
+                              np.stack([regions.k % n, regions.l % n], axis=-1))
+
+    def select(self, copy: int) -> tuple[list[np.ndarray], np.ndarray]:
+        """``(outlines, pairs)`` of copy ``copy`` (see :attr:`shield.ShieldResult.regions`); pairs ``(i, j)``: i's threats."""
+        return self.capsules().select(copy)
+
+
 class _State(NamedTuple):
     """The law's flat per-vehicle arrays, ``(M,)``; points are complex ``x + iy``."""
 
@@ -830,7 +861,8 @@ def robust_view_law(
         **options: the other options of :func:`robust_law`.
 
     Returns:
-        :class:`ShieldResult` over ``(B, N)`` vehicles (no regions).
+        :class:`ShieldResult` over ``(B, N)`` vehicles, with each vehicle's tested regions
+        as it believes them (:class:`ViewRegions`).
     """
     options = {**_VIEW_DEFAULTS, **options}
     positions = np.asarray(positions, dtype=float)
@@ -865,8 +897,9 @@ def robust_view_law(
                      v_max=v_max if np.ndim(v_max) == 0 else v_max.reshape(rows, n), owners=owners, blur=blur,
                      rho_speed=rho_speed, **options)
     pick = lambda values: values.reshape((rows * n,) + values.shape[2:])[owners].reshape((b, n) + values.shape[2:])  # noqa: E731
+    regions = ViewRegions(result.regions, blur) if isinstance(result.regions, CorridorRegions) else _NO_REGIONS
     return ShieldResult(pick(result.accelerations), pick(result.active), pick(result.threats), pick(result.nominal),
-                        _NO_REGIONS, engaged=pick(result.engaged))
+                        regions, engaged=pick(result.engaged))
 
 
 #: The defaults of robust_law's options (taken from its signature, so they are declared once).

@@ -501,3 +501,32 @@ def test_mixed_fleets_keep_their_own_limits_and_stay_safe(conditions):
         assert np.all(top <= np.array(limits) * (1 + 1e-9)), (scenario, top)
         if not conditions:  # with perfect information the fast vehicles do use their higher limits
             assert top.max() > 1.0
+
+
+def test_the_view_law_returns_each_vehicles_regions_as_it_believes_them():
+    rng = np.random.default_rng(1)
+    positions = rng.uniform(-4.0, 4.0, (2, 6, 2))
+    velocities = rng.uniform(-1.5, 1.5, (2, 6, 2))
+    nominal = rng.uniform(-2.0, 2.0, (2, 6, 2))
+    a_max = np.full((2, 6), 1.7)
+    base = robust_law(positions, velocities, nominal, d_min=2.0, a_max=a_max, dt=0.05).regions.capsules()
+    view = perfect_view(positions, velocities)
+    out = robust_view_law(view.positions, view.velocities, view.ages, nominal, d_min=2.0, a_max=a_max, dt=0.05)
+    capsules = out.regions.capsules()
+    assert base.pairs.size and capsules.pairs.size
+    for b in range(2):
+        # on exact views: the same capsules (each listed once per view that holds it) and the same pairs, both ways
+        key = lambda c, mine: np.unique(np.round(np.column_stack([c.start[mine], c.end[mine], c.radius[mine]]), 12), axis=0)  # noqa: E731
+        np.testing.assert_array_equal(key(capsules, capsules.copy == b), key(base, base.copy == b))
+        pairs = {tuple(p) for p in capsules.pairs[capsules.pair_copy == b]}
+        expected = {tuple(p) for p in base.pairs[base.pair_copy == b]}
+        assert pairs == expected | {(j, i) for i, j in expected}
+        outlines, _ = out.regions.select(b)
+        assert len(outlines) == np.count_nonzero(capsules.copy == b)
+    # compensated, aged messages: a neighbour's capsule grows by its blur, the receiver's own does not
+    ages = np.where(np.eye(6, dtype=bool), 0.0, 0.3)[None].repeat(2, axis=0)
+    aged = robust_view_law(view.positions, view.velocities, ages, nominal, d_min=2.0, a_max=a_max, dt=0.05,
+                           position_noise=0.1, velocity_noise=0.1).regions
+    own = aged.capsules().radius[np.flatnonzero(aged.rows.threats) % 6 == (np.flatnonzero(aged.rows.threats) // 6) % 6]
+    others = aged.capsules().radius[np.flatnonzero(aged.rows.threats) % 6 != (np.flatnonzero(aged.rows.threats) // 6) % 6]
+    assert own.size and others.size and others.min() > 1.0 + 0.1 and own.max() < others.max()
