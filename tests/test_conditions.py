@@ -271,6 +271,10 @@ def test_envelope_quick_writes_the_grid_and_refuses_bad_values(tmp_path, capsys)
     assert all(c["violations"] == 0 for c in data["grid"] + data["loss"] if c["compensate"])
     for name in ("latency_position.png", "packet_loss.png"):
         assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    (tmp_path / "packet_loss.png").unlink()
+    assert envelope.main(["--replot", "--out", str(tmp_path)]) == 0  # redrawn from envelope.json
+    assert (tmp_path / "packet_loss.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert envelope.main(["--replot", "--out", str(tmp_path / "none")]) == 2
     with pytest.raises(SystemExit) as exit_info:
         envelope.main(["--packet-losses", "1.5", "--out", str(tmp_path)])
     assert exit_info.value.code == 2 and "packet_loss" in capsys.readouterr().err

@@ -107,7 +107,8 @@ def heat_maps(data: dict[str, Any]) -> bytes:
     rows = settings(data.get("laws", ["robust"]))
 
     def draw(plt):
-        figure, axes = plt.subplots(len(rows), len(METRICS), figsize=(4.0 * len(METRICS), 3.5 * len(rows)), squeeze=False)
+        figure, axes = plt.subplots(len(rows), len(METRICS), figsize=(4.6 * len(METRICS), 3.8 * len(rows)), squeeze=False,
+                                    constrained_layout=True)
         for row, (law, compensate) in enumerate(rows):
             cells = _cells(data["grid"], law, compensate)
             for col, metric in enumerate(METRICS):
@@ -135,7 +136,8 @@ def loss_plot(data: dict[str, Any]) -> bytes:
     losses = data["packet_losses"]
 
     def draw(plt):
-        figure, axes = plt.subplots(1, len(METRICS), figsize=(4.0 * len(METRICS), 3.4), squeeze=False)
+        figure, axes = plt.subplots(1, len(METRICS), figsize=(4.6 * len(METRICS), 3.6), squeeze=False,
+                                    constrained_layout=True)
         for col, metric in enumerate(METRICS):
             ax = axes[0, col]
             for law, compensate in settings(data.get("laws", ["robust"])):
@@ -158,6 +160,7 @@ class EnvelopeArgs:
 
     out: str = cli.out_arg("docs/envelope", help="output folder for envelope.json and the PNG heat maps")
     quick: bool = cli.arg(False, action="store_true", help="a 2 x 2 grid, two loss values, 5 s (for tests)")
+    replot: bool = cli.arg(False, action="store_true", help="redraw the PNGs from --out's envelope.json, running nothing")
     scenario: str = cli.arg("antipodal", help="scenario name (ca_env.SCENARIOS)")
     n_agents: int = cli.arg(8, type=cli.positive_int, metavar="N", help="swarm size")
     seed: int = cli.seed_arg(0)
@@ -211,6 +214,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.quick:
         args.latencies, args.position_noises, args.packet_losses, args.t_sim = [0.0, 0.1], [0.0, 0.1], [0.0, 0.5], 5.0
     out = Path(args.out)
+    if args.replot:
+        try:
+            data = json.loads((out / "envelope.json").read_text())
+        except (OSError, ValueError) as error:
+            print(f"ca-envelope: error: argument --replot: cannot read {out / 'envelope.json'}: {error}", file=sys.stderr)
+            return 2
+        cli.atomic_write_bytes(out / "latency_position.png", heat_maps(data))
+        cli.atomic_write_bytes(out / "packet_loss.png", loss_plot(data))
+        print(f"redrew {out / 'latency_position.png'} and {out / 'packet_loss.png'}")
+        return 0
     out.mkdir(parents=True, exist_ok=True)
     data = envelope(args.scenario, args.n_agents, args.t_sim, cli.seed_list(args.seed, args.seeds), args.latencies,
                     args.position_noises, args.packet_losses, progress=args.progress, laws=args.laws)
