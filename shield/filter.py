@@ -82,6 +82,7 @@ LAW_OPTIONS: dict[str, dict[str, Any]] = {
         "creep_speed": Range(0.0, math.inf, low_open=False, high_open=True, unit="m/s"),
         "recover_speed": Range(0.0, math.inf, low_open=True, high_open=True, unit="m/s"),
         "v_max": PerVehicle(V_MAX, none="no speed limit"),  # one value, or one per vehicle
+        "separate": Flag(),
     },
     "cbf": {
         "gamma": Range(0.0, 1e6, low_open=True, high_open=False, unit="1/(m^2 s)"),

@@ -141,6 +141,31 @@ braked: position error costs liveness (measured in docs/conditions.md). Without
 compensation (``compensate=False``) the law takes messages as exact current states and
 makes no claim.
 
+**Separating from rest (option ``separate``, off by default).** With position error, two
+vehicles can come to rest within ``d_min + blur`` of each other in their views, where no
+input passes the certificate (its clearances are measured from the vehicle's current
+position): they stay braked for ever. With ``separate=True`` a vehicle exactly at rest
+(``v_i = 0``; braking stops exactly) may also take, against a threat j, an input ``a`` that
+moves it straight away from everything j's stopping segment can be: with ``u = a / |a|``,
+``u . (p_i - q) >= blur_j`` for both ends ``q`` of j's believed stopping segment
+(:func:`_separates`; ``blur_j = 0`` for exact states), i.e. j's whole possible stopping
+segment ``Sigma_j`` (within ``blur_j`` of the believed one, :func:`set_blur`) lies behind the
+half-plane through ``p_i`` normal to ``u``. Every point ``x`` of i's motion over the step
+(``p_i + a t^2 / 2``) and of its new stopping segment is ``p_i`` plus a non-negative multiple
+of ``u``, so ``u . (x - q) >= u . (p_i - q)`` for every ``q`` in ``Sigma_j``. Safety, pair by
+pair, for what j does in the same step: (1) j certified against i: j's certificate covers
+any one step of i followed by braking, as before; (2) j brakes: j stays on its stopping
+segment ``Sigma_j``, and the distance from x to ``Sigma_j`` is a convex function of x whose
+gradient at ``p_i`` is ``(p_i - pi) / |p_i - pi|`` for the nearest point ``pi`` of ``Sigma_j``, a
+direction with a non-negative dot product with every such ``x - p_i``; so the distance is at
+least ``dist(p_i, Sigma_j) >= d_min`` (``S`` held) during the step and from the new stopping
+segment; (3) j separates from i too (j at rest): with the true direction
+``u* = (p_i - p_j) / |p_i - p_j|`` (``p_j`` lies in i's region of j and ``p_i`` in j's region of i),
+``|x_i - x_j| >= u* . (x_i - x_j) >= |p_i - p_j| >= d_min`` for all points of both motions and
+both new stopping segments. So ``S`` holds at the next sample in every case, and the
+argument "Why it is safe" carries over (a pair in S never recovers, as before). The rule
+only adds certified inputs for vehicles at rest; the candidate choice is unchanged.
+
 **Non-cooperative vehicles.** A vehicle that does not run the law (``EnvConfig.non_cooperative``)
 breaks the argument's "if both brake" case: a cooperative vehicle that finds no certified
 input brakes, and the other may fly into it. Against a vehicle flying its nominal course
@@ -430,6 +455,25 @@ def _direction(vectors: np.ndarray, threshold):
     return vectors / np.where(short, 1.0, length), short
 
 
+def _separates(src, dst, inputs, state: "_State", dt: float, blur) -> np.ndarray:
+    """Whether vehicle ``src``, at rest, moves straight away from everything ``dst``'s stopping segment can be
+    (module docstring, "Separating from rest"): ``u . (p_src - q) >= blur_dst`` for ``u = a / |a|`` and
+    both ends ``q`` of ``dst``'s (believed) stopping segment. ``inputs``: complex, broadcastable against ``src``."""
+    a = state.a_max[dst]
+    speed = np.abs(state.velocity[dst])
+    far = state.position[dst] + state.velocity[dst] * (stopping_length(speed, a, dt) / np.maximum(speed, 1e-300))
+    magnitude = np.abs(inputs)
+    unit = np.conj(inputs / np.where(magnitude > 0.0, magnitude, 1.0))
+    mine = state.position[src]
+    if np.ndim(inputs) > np.ndim(src):
+        mine, far, near = mine[:, None], far[:, None], state.position[dst][:, None]
+    else:
+        near = state.position[dst]
+    margin = 0.0 if blur is None else (blur[dst][:, None] if np.ndim(inputs) > np.ndim(src) else blur[dst])
+    gap = np.minimum((unit * (mine - near)).real, (unit * (mine - far)).real)
+    return (magnitude > 0.0) & (gap >= margin + _SLACK)
+
+
 def _recovers(src, dst, inputs, state: "_State", dt: float, recover_speed: float) -> np.ndarray:
     """Whether inputs move vehicles ``src`` away from ``dst`` fast enough (the recovery rule).
 
@@ -484,6 +528,7 @@ def robust_law(
     creep_speed: float = 0.3,
     recover_speed: float = 0.5,
     v_max: float | None = None,
+    separate: bool = False,
 ) -> ShieldResult:
     """The robust law (module docstring) for any N and leading batch shape.
 
@@ -510,6 +555,9 @@ def robust_law(
             scalar, or one value per vehicle (broadcasting to ``(..., N)``); the law certifies
             each vehicle's inputs as :func:`ca_env.dynamics.speed_limited` makes them under its
             own limit.
+        separate: a vehicle at rest may also take an input that moves it straight away from
+            everything a threat's stopping segment can be (module docstring, "Separating from
+            rest"); off by default (the law's outputs as before).
 
     Returns:
         :class:`ShieldResult` with ``accelerations`` ``(..., N, 2)``, ``active``,
@@ -517,11 +565,12 @@ def robust_law(
     """
     return _robust(positions, velocities, nominal_accelerations, d_min=d_min, a_max=a_max, dt=dt, turn=turn,
                    keep_moving=keep_moving, yield_priority=yield_priority, yield_turn=yield_turn,
-                   creep_speed=creep_speed, recover_speed=recover_speed, v_max=v_max)
+                   creep_speed=creep_speed, recover_speed=recover_speed, v_max=v_max, separate=separate)
 
 
 def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, turn, keep_moving, yield_priority,
-            yield_turn, creep_speed, recover_speed, v_max, owners=None, blur=None, rho_speed=None) -> ShieldResult:
+            yield_turn, creep_speed, recover_speed, v_max, separate=False, owners=None, blur=None,
+            rho_speed=None) -> ShieldResult:
     """:func:`robust_law`, and its per-receiver form (:func:`robust_view_law`).
 
     Args:
@@ -620,6 +669,10 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
             recovering = np.concatenate([broken, broken])
     # Vehicle i overrides where its nominal input fails the certificate against any threat.
     fails = (nominal_stop < after) | ~_chords_clear(src, dst, middle[src], coast_gap, reach, during, state)
+    at_rest = None
+    if separate:
+        at_rest = velocity == 0.0  # exactly: braking brings a vehicle exactly to rest
+        fails &= ~(at_rest[src] & _separates(src, dst, proposed[src], state, dt, blur))
     if recovering is not None:
         fails = np.where(recovering, ~_recovers(src, dst, proposed[src], state, dt, recover_speed), fails)
     active = np.bincount(src[fails], minlength=m) > 0
@@ -641,6 +694,8 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     blocked = (coast_gap + reach < during) | (coast_end_gap + reach < after)
     if recovering is not None:
         blocked &= ~recovering
+    if at_rest is not None:
+        blocked &= ~at_rest[src]  # a vehicle at rest may still separate
     brake = braking_acceleration(velocity, a_max, dt)
     braking = active & (np.bincount(src[blocked], minlength=m) > 0)
     result[braking] = brake[braking]
@@ -704,6 +759,8 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     middle, end = middle[owner], end[owner]
     ok = segment_distance(middle, end, position[dst, None], state.corridor_end[dst, None]) >= after[:, None]
     ok &= _chords_clear(src, dst, middle, coast_gap, reach, during, state)
+    if at_rest is not None:
+        ok |= at_rest[src][:, None] & _separates(src, dst, candidates[owner], state, dt, blur)
     if rescuing is not None:
         ok[recovering] = _recovers(src[recovering], dst[recovering], candidates[owner[recovering]], state, dt,
                                    recover_speed)

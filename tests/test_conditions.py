@@ -534,3 +534,29 @@ def test_the_view_law_returns_each_vehicles_regions_as_it_believes_them():
     own = aged.capsules().radius[np.flatnonzero(aged.rows.threats) % 6 == (np.flatnonzero(aged.rows.threats) // 6) % 6]
     others = aged.capsules().radius[np.flatnonzero(aged.rows.threats) % 6 != (np.flatnonzero(aged.rows.threats) // 6) % 6]
     assert own.size and others.size and others.min() > 1.0 + 0.1 and own.max() < others.max()
+
+
+def test_separating_from_rest_by_hand_and_safe_over_seeds():
+    # Two vehicles at rest 2.1 m apart in their views (message age 0.1 s, errors 0.1 m and
+    # 0.1 m/s: blur 0.175 m), each wanting to fly away from the other along x. Without the
+    # rule every input fails the certificate and both stay braked. With it the nominal's
+    # right-of-way aim (+x turned 90 degrees clockwise: -y for vehicle 0) fails the
+    # separating test (u . (p_0 - q) = 0 < 0.175), and the closest candidate that passes is the
+    # fan direction 67.5 degrees clockwise of +x at full authority: u . (p_0 - q) = 2.1 cos 67.5 deg = 0.80.
+    positions = np.array([[[0.0, 0.0], [-2.1, 0.0]]])
+    view = perfect_view(positions, np.zeros((1, 2, 2)))
+    ages = np.array([[[0.0, 0.1], [0.1, 0.0]]])
+    kwargs = dict(d_min=2.0, a_max=np.full((1, 2), 1.7), dt=0.05, position_noise=0.1, velocity_noise=0.1)
+    nominal = np.array([[[1.7, 0.0], [-1.7, 0.0]]])
+    stuck = robust_view_law(view.positions, view.velocities, ages, nominal, **kwargs)
+    np.testing.assert_array_equal(stuck.accelerations, 0.0)
+    moving = robust_view_law(view.positions, view.velocities, ages, nominal, separate=True, **kwargs)
+    turn = np.array([np.cos(3 * np.pi / 8), -np.sin(3 * np.pi / 8)]) * 1.7
+    np.testing.assert_allclose(moving.accelerations[0], [turn, -turn], rtol=0, atol=1e-12)
+    # Safety over seeds under STARMAC-like conditions, from certified starts, with Pursuers too.
+    for scenario, nominal_name in (("antipodal", "goal"), ("random", "goal"), ("random", "pursuer")):
+        config = EnvConfig(scenario=scenario, n_agents=8, max_steps=400, **STARMAC)
+        out = rollout(config, make_policy(nominal_name, config, seed=0), [0, 1, 2], law="robust",
+                      shield_options={"separate": True})
+        assert out.metrics["certified_start"] and out.metrics["violations"] == 0, (scenario, nominal_name)
+        assert out.metrics["min_separation"] >= config.d_min
