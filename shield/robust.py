@@ -110,17 +110,34 @@ function makes them (``v_max`` option, which :meth:`shield.Shield.for_config` se
 config), so what it certified is what flies. Braking only reduces the speed, so the limit
 never changes it and the fallback stays feasible. A neighbour's worst case (any
 ``|a| <= a_max`` for one step, then braking) includes every speed-limited motion, so the
-argument below holds unchanged. Each vehicle must know every other vehicle's ``a_max``
-(for its ``rho`` and, below, its set); ``v_max`` is one value for the whole fleet.
+argument below holds unchanged. ``v_max`` may differ between vehicles (one value per
+vehicle, ``EnvConfig.v_max`` as a sequence): each certifies its own inputs under its own limit.
+
+**What each vehicle must know of the others (heterogeneous fleets).** For the argument to
+hold, vehicle i must know
+
+* its own ``a_max`` and ``v_max`` exactly: it certifies its input as the dynamics fly it
+  (:func:`ca_env.dynamics.speed_limited` under its own limit) and brakes with its own authority;
+* every neighbour j's ``a_max`` exactly. It enters both ways: ``rho_j`` (one step of any
+  ``|a_j| <= a_j``) and, with received views, the set radii ``r_p``, ``r_v`` need an upper
+  bound on ``a_j``, while the corridor ``W_j`` (j's braking distance ``v_j^2 / (2 a_j)``)
+  and the blur's Lipschitz constant ``dt + s_j / a_j`` need a lower bound. The law takes one
+  value for both, so it must be j's true bound (an interval would need both ends);
+* of every neighbour j's ``v_max`` only an upper bound, and no limit at all (None) is safe.
+  With exact states j's limit is not used against j (its worst case, any ``|a_j| <= a_j``
+  then braking, contains every speed-limited motion); with received views it caps the top
+  speed ``s_j`` below, and a larger cap only grows ``rho_j`` and ``blur_j``. The law takes
+  one array for its own limit and the neighbours' (``v_max`` option, per vehicle), so the
+  claim (:func:`compensated_claim`) asks for the env's limits, vehicle by vehicle.
 
 **Received views (issue 11).** With the communication and sensing conditions of
 :mod:`ca_env.comms` vehicle i knows vehicle j only through j's last message received:
 ``(p, v)``, of age ``tau``, within ``e_p``, ``e_v`` of j's true state at its stamp. Since then
 j applied some ``|a| <= a_j``, so j's state now lies in the set (:func:`neighbour_sets`)
 ``|p_j - (p + v tau)| <= r_p = e_p + e_v tau + a_j tau^2 / 2``, ``|v_j - v| <= r_v = e_v + a_j tau``
-(its speed at most ``v_max``). Over that set, j's corridor and stopping segment lie within
+(its speed at most its ``v_max``). Over that set, j's corridor and stopping segment lie within
 ``blur_j = r_p + r_v (dt + s_j / a_j)`` (Hausdorff) of those drawn from ``(p + v tau, v)``,
-with ``s_j = min(|v| + r_v, v_max)`` the top speed (:func:`set_blur`: the corridor's far end
+with ``s_j = min(|v| + r_v, v_max_j)`` the top speed (j's own limit) (:func:`set_blur`: the corridor's far end
 ``v dt + v |v| / (2 a)`` is Lipschitz with constant ``dt + |v| / a``), and its ``rho`` is at
 most that of speed ``s_j``. The compensated law (:func:`robust_view_law`) runs the rules
 above on vehicle i's view with j's corridor drawn from the extrapolated state, ``rho_j``
@@ -142,6 +159,31 @@ within ``d_min + blur_i + blur_j`` of each other (in the view) certify no input 
 braked: position error costs liveness (measured in docs/conditions.md). Without
 compensation (``compensate=False``) the law takes messages as exact current states and
 makes no claim.
+
+**Separating from rest (option ``separate``, off by default).** With position error, two
+vehicles can come to rest within ``d_min + blur`` of each other in their views, where no
+input passes the certificate (its clearances are measured from the vehicle's current
+position): they stay braked for ever. With ``separate=True`` a vehicle exactly at rest
+(``v_i = 0``; braking stops exactly) may also take, against a threat j, an input ``a`` that
+moves it straight away from everything j's stopping segment can be: with ``u = a / |a|``,
+``u . (p_i - q) >= blur_j`` for both ends ``q`` of j's believed stopping segment
+(:func:`_separates`; ``blur_j = 0`` for exact states), i.e. j's whole possible stopping
+segment ``Sigma_j`` (within ``blur_j`` of the believed one, :func:`set_blur`) lies behind the
+half-plane through ``p_i`` normal to ``u``. Every point ``x`` of i's motion over the step
+(``p_i + a t^2 / 2``) and of its new stopping segment is ``p_i`` plus a non-negative multiple
+of ``u``, so ``u . (x - q) >= u . (p_i - q)`` for every ``q`` in ``Sigma_j``. Safety, pair by
+pair, for what j does in the same step: (1) j certified against i: j's certificate covers
+any one step of i followed by braking, as before; (2) j brakes: j stays on its stopping
+segment ``Sigma_j``, and the distance from x to ``Sigma_j`` is a convex function of x whose
+gradient at ``p_i`` is ``(p_i - pi) / |p_i - pi|`` for the nearest point ``pi`` of ``Sigma_j``, a
+direction with a non-negative dot product with every such ``x - p_i``; so the distance is at
+least ``dist(p_i, Sigma_j) >= d_min`` (``S`` held) during the step and from the new stopping
+segment; (3) j separates from i too (j at rest): with the true direction
+``u* = (p_i - p_j) / |p_i - p_j|`` (``p_j`` lies in i's region of j and ``p_i`` in j's region of i),
+``|x_i - x_j| >= u* . (x_i - x_j) >= |p_i - p_j| >= d_min`` for all points of both motions and
+both new stopping segments. So ``S`` holds at the next sample in every case, and the
+argument "Why it is safe" carries over (a pair in S never recovers, as before). The rule
+only adds certified inputs for vehicles at rest; the candidate choice is unchanged.
 
 **Non-cooperative vehicles.** A vehicle that does not run the law (``EnvConfig.non_cooperative``)
 breaks the argument's "if both brake" case: a cooperative vehicle that finds no certified
@@ -327,6 +369,37 @@ class CorridorRegions:
         return self.capsules().select(copy)
 
 
+@dataclass(frozen=True)
+class ViewRegions:
+    """The regions :func:`robust_view_law` tested, to draw: in copy b, each threatened
+    vehicle i's own corridor (exact) and the corridors of its threats as i believes them
+    (drawn from j's extrapolated message), each widened by ``d_min / 2 + rho + blur``
+    (``blur`` 0 for i's own), so that two capsules of one view overlap exactly when i counts
+    the pair as a threat. A neighbour threatened by several vehicles appears once per view.
+
+    Attributes:
+        rows: the :class:`CorridorRegions` over receiver rows ``(b, i)`` (row ``b N + i``).
+        blur: ``(M,)`` m, or None (no compensation).
+    """
+
+    rows: CorridorRegions
+    blur: np.ndarray | None
+
+    def capsules(self) -> CapsuleRegions:
+        """The corridors as :class:`shield.result.CapsuleRegions`, copy by copy (rows ``b N .. b N + N - 1`` of copy b)."""
+        regions, n = self.rows, self.rows.n
+        owners = np.flatnonzero(regions.threats)
+        as_vectors = lambda values: np.stack([values.real, values.imag], axis=-1)  # noqa: E731
+        radius = 0.5 * regions.d_min + regions.state.rho[owners] + (0.0 if self.blur is None else self.blur[owners])
+        return CapsuleRegions(owners // n // n, as_vectors(regions.state.position[owners]),
+                              as_vectors(regions.state.corridor_end[owners]), radius, regions.k // n // n,
+                              np.stack([regions.k % n, regions.l % n], axis=-1))
+
+    def select(self, copy: int) -> tuple[list[np.ndarray], np.ndarray]:
+        """``(outlines, pairs)`` of copy ``copy`` (see :attr:`shield.ShieldResult.regions`); pairs ``(i, j)``: i's threats."""
+        return self.capsules().select(copy)
+
+
 class _State(NamedTuple):
     """The law's flat per-vehicle arrays, ``(M,)``; points are complex ``x + iy``."""
 
@@ -397,6 +470,25 @@ def _direction(vectors: np.ndarray, threshold):
     length = np.abs(vectors)
     short = length <= threshold
     return vectors / np.where(short, 1.0, length), short
+
+
+def _separates(src, dst, inputs, state: "_State", dt: float, blur) -> np.ndarray:
+    """Whether vehicle ``src``, at rest, moves straight away from everything ``dst``'s stopping segment can be
+    (module docstring, "Separating from rest"): ``u . (p_src - q) >= blur_dst`` for ``u = a / |a|`` and
+    both ends ``q`` of ``dst``'s (believed) stopping segment. ``inputs``: complex, broadcastable against ``src``."""
+    a = state.a_max[dst]
+    speed = np.abs(state.velocity[dst])
+    far = state.position[dst] + state.velocity[dst] * (stopping_length(speed, a, dt) / np.maximum(speed, 1e-300))
+    magnitude = np.abs(inputs)
+    unit = np.conj(inputs / np.where(magnitude > 0.0, magnitude, 1.0))
+    mine = state.position[src]
+    if np.ndim(inputs) > np.ndim(src):
+        mine, far, near = mine[:, None], far[:, None], state.position[dst][:, None]
+    else:
+        near = state.position[dst]
+    margin = 0.0 if blur is None else (blur[dst][:, None] if np.ndim(inputs) > np.ndim(src) else blur[dst])
+    gap = np.minimum((unit * (mine - near)).real, (unit * (mine - far)).real)
+    return (magnitude > 0.0) & (gap >= margin + _SLACK)
 
 
 def _recovers(src, dst, inputs, state: "_State", dt: float, recover_speed: float) -> np.ndarray:
@@ -509,6 +601,7 @@ def robust_law(
     refine: int = 4,
     horizon: float = 0.0,
     horizon_margin: float = 0.5,
+    separate: bool = False,
 ) -> ShieldResult:
     """The robust law (module docstring) for any N and leading batch shape.
 
@@ -531,8 +624,10 @@ def robust_law(
             rule even when its nominal input is certified (0 disables).
         recover_speed: m/s (> 0), the away speed that a vehicle of a pair outside the
             invariant builds up to while it recovers (module docstring, "Recovery").
-        v_max: the env's speed limit, m/s, or None (module docstring, "Speed limit"): the
-            law certifies the inputs as :func:`ca_env.dynamics.speed_limited` makes them.
+        v_max: the env's speed limit, m/s, or None (module docstring, "Speed limit"): a
+            scalar, or one value per vehicle (broadcasting to ``(..., N)``); the law certifies
+            each vehicle's inputs as :func:`ca_env.dynamics.speed_limited` makes them under its
+            own limit.
         selection: how an overriding vehicle whose nominal input fails the certificate
             chooses among the certified inputs (module docstring, "Selection options"): ``"aim"``
             (the right-of-way aim above) or ``"least-change"`` (the certified input closest
@@ -548,6 +643,9 @@ def robust_law(
             (module docstring, "Selection options"); the sum is then certified like a nominal input.
             0 (default) disables.
         horizon_margin: m, the miss distance beyond ``d_min`` those corrections aim for.
+        separate: a vehicle at rest may also take an input that moves it straight away from
+            everything a threat's stopping segment can be (module docstring, "Separating from
+            rest"); off by default (the law's outputs as before).
 
     Returns:
         :class:`ShieldResult` with ``accelerations`` ``(..., N, 2)``, ``active``,
@@ -558,12 +656,13 @@ def robust_law(
     return _robust(positions, velocities, nominal_accelerations, d_min=d_min, a_max=a_max, dt=dt, turn=turn,
                    keep_moving=keep_moving, yield_priority=yield_priority, yield_turn=yield_turn,
                    creep_speed=creep_speed, recover_speed=recover_speed, v_max=v_max, selection=selection,
-                   aim_weight=aim_weight, refine=refine, horizon=horizon, horizon_margin=horizon_margin)
+                   aim_weight=aim_weight, refine=refine, horizon=horizon, horizon_margin=horizon_margin,
+                   separate=separate)
 
 
 def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, turn, keep_moving, yield_priority,
             yield_turn, creep_speed, recover_speed, v_max, selection="aim", aim_weight=0.0, refine=4, horizon=0.0,
-            horizon_margin=0.5, owners=None, blur=None, rho_speed=None) -> ShieldResult:
+            horizon_margin=0.5, separate=False, owners=None, blur=None, rho_speed=None) -> ShieldResult:
     """:func:`robust_law`, and its per-receiver form (:func:`robust_view_law`).
 
     Args:
@@ -582,6 +681,7 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     position = as_complex(positions.reshape(-1, 2))
     velocity = as_complex(velocities.reshape(-1, 2))
     proposed = as_complex(nominal_accelerations.reshape(-1, 2))
+    v_max = _flat_limit(v_max, shape[:-1])
     proposed = speed_limited(velocity, project_to_disk(proposed, a_max), v_max, a_max, dt)
     m = position.size
     active = np.zeros(m, dtype=bool)
@@ -666,6 +766,10 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
             recovering = np.concatenate([broken, broken])
     # Vehicle i overrides where its nominal input fails the certificate against any threat.
     fails = (nominal_stop < after) | ~_chords_clear(src, dst, middle, coast_gap, reach, during, state)
+    at_rest = None
+    if separate:
+        at_rest = velocity == 0.0  # exactly: braking brings a vehicle exactly to rest
+        fails &= ~(at_rest[src] & _separates(src, dst, steer[src], state, dt, blur))
     if recovering is not None:
         fails = np.where(recovering, ~_recovers(src, dst, steer[src], state, dt, recover_speed), fails)
     active = np.bincount(src[fails], minlength=m) > 0
@@ -688,6 +792,8 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     blocked = (coast_gap + reach < during) | (coast_end_gap + reach < after)
     if recovering is not None:
         blocked &= ~recovering
+    if at_rest is not None:
+        blocked &= ~at_rest[src]  # a vehicle at rest may still separate
     acting = np.flatnonzero(active)  # braking is needed only there
     brake = np.zeros(m, dtype=complex)
     brake[acting] = braking_acceleration(velocity[acting], a_max[acting], dt)
@@ -755,7 +861,9 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         columns.append(project_to_disk(base[:, None] + a[:, None] * NEAR, a[:, None]))
     candidates = np.concatenate(columns, axis=1)
     # The inputs as the speed limit lets the vehicle fly them (braking is never changed).
-    candidates = speed_limited(velocity[vehicles, None], candidates, v_max, a[:, None], dt)
+    own_limit = v_max if np.ndim(v_max) == 0 else v_max[vehicles]  # each vehicle's own speed limit
+    candidates = speed_limited(velocity[vehicles, None], candidates,
+                               own_limit if np.ndim(own_limit) == 0 else own_limit[:, None], a[:, None], dt)
 
     def certified(inputs: np.ndarray) -> np.ndarray:
         """``(V, C)`` whether each vehicle's inputs ``(V, C)`` pass the certificate against all its threats."""
@@ -764,6 +872,8 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         middle, end = middle[owner], end[owner]
         ok = segment_distance(middle, end, position[dst, None], state.corridor_end[dst, None]) >= after[:, None]
         ok &= _chords_clear(src, dst, middle, coast_gap, reach, during, state)
+        if at_rest is not None:
+            ok |= at_rest[src][:, None] & _separates(src, dst, inputs[owner], state, dt, blur)
         if rescuing is not None:
             ok[recovering] = _recovers(src[recovering], dst[recovering], inputs[owner[recovering]], state, dt,
                                        recover_speed)
@@ -790,7 +900,7 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         # step keeps the certified end, so the result is certified and no farther from the nominal.
         near, far = base, chosen
         for _ in range(refine):
-            middle = speed_limited(velocity[vehicles], 0.5 * (near + far), v_max, a, dt)
+            middle = speed_limited(velocity[vehicles], 0.5 * (near + far), own_limit, a, dt)
             ok = certified(middle[:, None])[:, 0]
             far = np.where(ok, middle, far)
             near = np.where(ok, near, middle)
@@ -799,6 +909,18 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         chosen = np.where(better, far, chosen)
     result[vehicles] = np.where(found, chosen, brake)
     return finish()
+
+
+def _flat_limit(v_max, vehicles):
+    """``v_max`` unchanged when None or a scalar; else flat ``(M,)``, broadcast over the ``vehicles`` shape."""
+    if v_max is None or np.ndim(v_max) == 0:
+        return v_max
+    limit = np.asarray(v_max, dtype=float)
+    try:
+        return np.broadcast_to(limit, vehicles).reshape(-1)
+    except ValueError:
+        raise ValueError(f"robust law: v_max has shape {limit.shape}, expected a scalar or one value per vehicle "
+                         f"(broadcasting to {vehicles})") from None
 
 
 def neighbour_sets(positions, velocities, ages, *, position_noise, velocity_noise, a_max, v_max=None):
@@ -814,7 +936,7 @@ def neighbour_sets(positions, velocities, ages, *, position_noise, velocity_nois
         ages: ``(..., N)`` s, the messages' ages ``tau`` (0 for an exact state).
         position_noise, velocity_noise: ``e_p`` m, ``e_v`` m/s.
         a_max: ``(..., N)`` or scalar, the senders' bounds, m/s^2.
-        v_max: m/s or None.
+        v_max: m/s or None (scalar or the senders' ``(..., N)``; not used in the radii).
 
     Returns:
         ``(centres (..., N, 2), velocities (..., N, 2), r_p (..., N), r_v (..., N))``, m and m/s;
@@ -840,7 +962,7 @@ def set_blur(speed, r_p, r_v, a_max, dt, v_max=None):
 
     Args:
         speed: ``(...)`` believed speed, m/s; r_p, r_v: ``(...)`` the set's radii, m, m/s.
-        a_max: ``(...)`` m/s^2; dt: s; v_max: m/s or None.
+        a_max: ``(...)`` m/s^2; dt: s; v_max: m/s or None, scalar or ``(...)`` (each vehicle's own limit).
     """
     top = speed + r_v
     if v_max is not None:
@@ -860,8 +982,10 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
     1. every vehicle runs the law (no ``non_cooperative`` vehicle);
     2. the law compensates (``compensate``) with noise bounds at least the env's
        (``position_noise >= config.position_noise``, ``velocity_noise >= config.velocity_noise``);
-    3. the law certifies inputs under the env's speed limit (``v_max == config.v_max``), or
-       the env has none;
+    3. the law certifies inputs under the env's speed limits (``v_max`` equal to
+       ``config.v_max``, vehicle by vehicle), or the env has none (module docstring, "What each
+       vehicle must know": each vehicle's own limit and every vehicle's ``a_max`` exactly; of
+       the neighbours' limits an upper bound would do, but the law takes one array for both);
     4. every vehicle holds a message from every other (always: the start exchange of
        :mod:`ca_env.comms`), of any finite age. There is no maximum age: loss and latency
        make ``tau`` grow, the sets grow with it, and a vehicle with stale data sees a
@@ -871,7 +995,7 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
         config: an :class:`ca_env.EnvConfig`.
         compensate: whether the law compensates.
         position_noise, velocity_noise: the bounds the law assumes (default: the env's).
-        v_max: the speed limit the law assumes (default: the env's).
+        v_max: the speed limit the law assumes, scalar or per vehicle (default: the env's).
         non_cooperative: the ``(N,)`` mask of vehicles without the law (default: the env's).
     """
     mask = config.non_cooperative_mask if non_cooperative is None else np.asarray(non_cooperative, dtype=bool)
@@ -886,7 +1010,8 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
         return (f"the law assumes noise bounds {e_p:g} m, {e_v:g} m/s below the env's "
                 f"{config.position_noise:g} m, {config.velocity_noise:g} m/s")
     limit = config.v_max if v_max is None else v_max
-    if config.v_max is not None and limit != config.v_max:
+    if config.v_max is not None and not np.array_equal(np.broadcast_to(np.asarray(limit, dtype=float), (config.n_agents,)),
+                                                       config.v_max_array):
         return f"the law certifies under v_max = {limit} but the env limits the speed to {config.v_max}"
     return None
 
@@ -921,11 +1046,13 @@ def robust_view_law(
         position_noise, velocity_noise: the bounds the law assumes, m and m/s.
         compensate: treat each neighbour through its set (:func:`neighbour_sets`); False takes
             the messages as exact, current states (for comparison; no claim).
-        v_max: the env's speed limit, m/s, or None.
+        v_max: the env's speed limit, m/s, or None: a scalar, or one value per vehicle
+            (broadcasting to ``(B, N)``); each view takes each sender's own limit.
         **options: the other options of :func:`robust_law`.
 
     Returns:
-        :class:`ShieldResult` over ``(B, N)`` vehicles (no regions).
+        :class:`ShieldResult` over ``(B, N)`` vehicles, with each vehicle's tested regions
+        as it believes them (:class:`ViewRegions`).
     """
     options = {**_VIEW_DEFAULTS, **options}
     positions = np.asarray(positions, dtype=float)
@@ -937,6 +1064,13 @@ def robust_view_law(
     nominal = np.zeros((b, n, n, 2))
     nominal[:, diagonal, diagonal] = nominal_accelerations
     owners = np.arange(rows) * n + np.tile(diagonal, b)
+    if v_max is not None and np.ndim(v_max) > 0:  # per vehicle: in every view, each sender's own limit
+        try:
+            limits = np.broadcast_to(np.asarray(v_max, dtype=float), (b, n))
+        except ValueError:
+            raise ValueError(f"robust law: v_max has shape {np.shape(v_max)}, expected a scalar or one value per "
+                             f"vehicle (broadcasting to {(b, n)})") from None
+        v_max = np.broadcast_to(limits[:, None, :], (b, n, n))
     blur = rho_speed = None
     velocities = np.asarray(velocities, dtype=float)
     if compensate:
@@ -949,11 +1083,13 @@ def robust_view_law(
         blur, rho_speed = set_blur(np.linalg.norm(velocities, axis=-1), r_p, r_v, senders, dt, v_max)
         blur, rho_speed = blur.reshape(-1), rho_speed.reshape(-1)
     result = _robust(positions.reshape(rows, n, 2), velocities.reshape(rows, n, 2), nominal.reshape(rows, n, 2),
-                     d_min=d_min, a_max=senders.reshape(rows, n), dt=dt, v_max=v_max, owners=owners, blur=blur,
+                     d_min=d_min, a_max=senders.reshape(rows, n), dt=dt,
+                     v_max=v_max if np.ndim(v_max) == 0 else v_max.reshape(rows, n), owners=owners, blur=blur,
                      rho_speed=rho_speed, **options)
     pick = lambda values: values.reshape((rows * n,) + values.shape[2:])[owners].reshape((b, n) + values.shape[2:])  # noqa: E731
+    regions = ViewRegions(result.regions, blur) if isinstance(result.regions, CorridorRegions) else _NO_REGIONS
     return ShieldResult(pick(result.accelerations), pick(result.active), pick(result.threats), pick(result.nominal),
-                        _NO_REGIONS, engaged=pick(result.engaged))
+                        regions, engaged=pick(result.engaged))
 
 
 #: The defaults of robust_law's options (taken from its signature, so they are declared once).

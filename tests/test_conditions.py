@@ -271,9 +271,29 @@ def test_envelope_quick_writes_the_grid_and_refuses_bad_values(tmp_path, capsys)
     assert all(c["violations"] == 0 for c in data["grid"] + data["loss"] if c["compensate"])
     for name in ("latency_position.png", "packet_loss.png"):
         assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    (tmp_path / "packet_loss.png").unlink()
+    assert envelope.main(["--replot", "--out", str(tmp_path)]) == 0  # redrawn from envelope.json
+    assert (tmp_path / "packet_loss.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert envelope.main(["--replot", "--out", str(tmp_path / "none")]) == 2
     with pytest.raises(SystemExit) as exit_info:
         envelope.main(["--packet-losses", "1.5", "--out", str(tmp_path)])
     assert exit_info.value.code == 2 and "packet_loss" in capsys.readouterr().err
+
+
+def test_envelope_runs_other_laws_on_each_vehicles_view():
+    from train import envelope
+
+    assert envelope.settings(["robust", "cbf"]) == [("robust", True), ("robust", False), ("cbf", False)]
+    data = envelope.envelope("antipodal", 8, 3.0, [0], [0.1], [0.0, 0.1], [0.5], laws=["robust", "cbf"])
+    assert data["laws"] == ["robust", "cbf"] and len(data["grid"]) == 2 * 3 and len(data["loss"]) == 3
+    cbf = [c for c in data["grid"] + data["loss"] if c["law"] == "cbf"]
+    assert len(cbf) == 2 + 1 and not any(c["compensate"] for c in cbf)
+    # the cbf cells are the rollout of the cbf law under the same conditions (views), not robust's
+    cell = cbf[-1]
+    again = envelope.run_cell("antipodal", 8, 3.0, [0], cell["conditions"], False, "cbf")
+    assert again == cell
+    assert again != envelope.run_cell("antipodal", 8, 3.0, [0], cell["conditions"], False, "robust")
+    assert envelope.heat_maps(data)[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 # --- training and comparison under the conditions ------------------------------------------------
@@ -372,3 +392,171 @@ def test_a_start_faster_than_v_max_is_refused_at_reset():
     assert np.linalg.norm(core.velocities, axis=-1).max() <= 1.0
     with pytest.raises(ValueError, match="above v_max"):
         core.reset(seeds=[0], options={"velocities": [[2.0, 0.0], [0.0, 0.0]]})
+
+
+# --- mixed per-vehicle v_max (heterogeneous fleets) ----------------------------------------------
+
+
+def test_per_vehicle_v_max_is_validated_and_round_trips():
+    config = EnvConfig(n_agents=3, v_max=[1.0, 2, 3.5])
+    assert config.v_max == (1.0, 2.0, 3.5) and type(config.v_max[1]) is float
+    np.testing.assert_array_equal(config.v_max_array, [1.0, 2.0, 3.5])
+    assert EnvConfig(**config.to_dict()) == config and config.to_dict()["v_max"] == [1.0, 2.0, 3.5]
+    np.testing.assert_array_equal(EnvConfig(n_agents=3, v_max=2.0).v_max_array, [2.0, 2.0, 2.0])
+    assert EnvConfig(n_agents=3).v_max_array is None
+    for bad, message in (([1.0, 2.0], "2 values but n_agents is 3"), ([1.0, 0.0, 1.0], "v_max"),
+                         ([1.0, float("inf"), 1.0], "v_max"), ([1.0, True, 1.0], "v_max"), ("1,2,3", "v_max")):
+        with pytest.raises(ValueError, match=message):
+            EnvConfig(n_agents=3, v_max=bad)
+    from train import evaluate as ev
+
+    assert ev.parse_args(["--n-agents", "3", "--v-max", "1,2,3"]).config.v_max == (1.0, 2.0, 3.0)
+
+
+def test_each_vehicle_flies_under_its_own_limit_by_hand():
+    # Two vehicles far apart at 0.9 m/s along x, both pushing +x at 1.7 m/s^2 for dt = 0.05 s:
+    # unlimited, the end speed would be 0.985. Vehicle 0 (v_max 0.95) is held to it, applying
+    # (0.95 - 0.9) / 0.05 = 1.0 m/s^2; vehicle 1 (v_max 2.0) keeps its 1.7.
+    config = EnvConfig(scenario="random", n_agents=2, v_max=(0.95, 2.0), dt=0.05)
+    core = SwarmCore(config)
+    core.reset(seeds=[0], options={"positions": [[0.0, 0.0], [0.0, 50.0]], "velocities": [[0.9, 0.0], [0.9, 0.0]]})
+    core.step(np.array([[[1.7, 0.0], [1.7, 0.0]]]))
+    np.testing.assert_allclose(core.velocities[0], [[0.95, 0.0], [0.985, 0.0]], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(core.positions[0, :, 0], [0.9 * 0.05 + 0.5 * 1.0 * 0.05**2, 0.9 * 0.05 + 0.5 * 1.7 * 0.05**2],
+                               rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match=r"quad_1 starts at 2.5 m/s, above v_max = 2.0"):
+        core.reset(seeds=[0], options={"velocities": [[0.5, 0.0], [2.5, 0.0]]})
+
+
+def test_set_blur_takes_each_senders_own_limit_by_hand():
+    from shield.robust import set_blur
+
+    # believed speed 1.0, r_p 0.1 m, r_v 0.5 m/s, a 2 m/s^2, dt 0.1 s. Top speed
+    # min(1.0 + 0.5, max(1.0, v_max)): 1.2 under v_max 1.2, 1.5 under 3.0 (and with no limit).
+    speed, r_p, r_v, a = np.ones(2), np.full(2, 0.1), np.full(2, 0.5), np.full(2, 2.0)
+    blur, top = set_blur(speed, r_p, r_v, a, 0.1, np.array([1.2, 3.0]))
+    np.testing.assert_allclose(top, [1.2, 1.5])
+    np.testing.assert_allclose(blur, [0.1 + 0.5 * (0.1 + 1.2 / 2.0), 0.1 + 0.5 * (0.1 + 1.5 / 2.0)])
+    np.testing.assert_allclose(set_blur(speed, r_p, r_v, a, 0.1, None)[0], blur[1])
+
+
+def test_per_vehicle_v_max_in_the_law():
+    rng = np.random.default_rng(3)
+    for _ in range(6):
+        positions = rng.uniform(-5.0, 5.0, (2, 6, 2))
+        velocities = rng.uniform(-1.5, 1.5, (2, 6, 2))
+        nominal = rng.uniform(-3.0, 3.0, (2, 6, 2))
+        a_max = rng.uniform(1.0, 2.5, (2, 6))
+        kwargs = dict(d_min=2.0, a_max=a_max, dt=0.05)
+        # Equal per-vehicle limits are the scalar limit, bit for bit, on both paths.
+        scalar = robust_law(positions, velocities, nominal, v_max=1.2, **kwargs)
+        np.testing.assert_array_equal(robust_law(positions, velocities, nominal, v_max=[1.2] * 6, **kwargs).accelerations,
+                                      scalar.accelerations)
+        view = perfect_view(positions, velocities)
+        view_kwargs = dict(position_noise=0.1, velocity_noise=0.1, **kwargs)
+        ages = np.full(view.ages.shape, 0.1)
+        np.testing.assert_array_equal(
+            robust_view_law(view.positions, view.velocities, ages, nominal, v_max=(1.2,) * 6, **view_kwargs).accelerations,
+            robust_view_law(view.positions, view.velocities, ages, nominal, v_max=1.2, **view_kwargs).accelerations)
+        # On exact states only a vehicle's own limit enters its decision (module docstring,
+        # "What each vehicle must know"): the others' limits do not change vehicle 0's output.
+        limits = np.concatenate([[0.8], rng.uniform(0.5, 3.0, 5)])
+        lifted = np.concatenate([[0.8], np.full(5, 50.0)])
+        first = robust_law(positions, velocities, nominal, v_max=limits, **kwargs).accelerations[:, 0]
+        np.testing.assert_array_equal(first, robust_law(positions, velocities, nominal, v_max=lifted, **kwargs).accelerations[:, 0])
+    with pytest.raises(ValueError, match="v_max"):
+        robust_law(positions, velocities, nominal, v_max=[1.0, 2.0], **kwargs)
+    shield = Shield.for_config("robust", EnvConfig(n_agents=3, v_max=(1.0, 2.0, 3.0)))
+    assert shield.options["v_max"] == (1.0, 2.0, 3.0)
+    with pytest.raises(ValueError, match="v_max"):
+        Shield("robust", 2.0, 0.05, {"v_max": [1.0, -2.0]})
+
+
+def test_compensated_claim_compares_per_vehicle_limits():
+    config = EnvConfig(n_agents=3, v_max=(1.0, 2.0, 3.0), **STARMAC)
+    assert compensated_claim(config) is None
+    assert compensated_claim(config, v_max=(1.0, 2.0, 3.0)) is None
+    assert "v_max" in compensated_claim(config, v_max=(1.0, 2.0, 2.5))
+    assert "v_max" in compensated_claim(config, v_max=2.0)
+    assert compensated_claim(EnvConfig(n_agents=3, v_max=2.0), v_max=(2.0, 2.0, 2.0)) is None
+
+
+@pytest.mark.parametrize("conditions", [{}, STARMAC], ids=["perfect", "starmac"])
+def test_mixed_fleets_keep_their_own_limits_and_stay_safe(conditions):
+    limits = (0.5, 1.0, 1.5, 2.5, 0.8, 1.2, 3.0, 0.6)
+    a_max = (1.0, 1.7, 2.5, 1.7, 1.2, 3.0, 1.7, 2.0)
+    for scenario in ("antipodal", "random"):
+        config = EnvConfig(scenario=scenario, n_agents=8, v_max=limits, a_max=a_max, max_steps=400, **conditions)
+        assert compensated_claim(config) is None
+        core = SwarmCore(config, 3)
+        core.reset(seeds=[0, 1, 2])
+        shield = Shield.for_config("robust", config)
+        policy = make_policy("goal", config, seed=0)
+        observations, violations, closest, overrides = core.observe(), 0, np.inf, 0
+        top = np.zeros(8)
+        for _ in range(config.max_steps):
+            transition = shielded_step(core, policy.act_array(observations), shield)
+            observations = transition.output.observations
+            violations += int(transition.output.violating_pairs.sum())
+            closest = min(closest, float(transition.output.min_separation.min()))
+            overrides += int(transition.active.sum())
+            top = np.maximum(top, np.linalg.norm(core.velocities, axis=-1).max(axis=0))
+        assert violations == 0 and closest >= config.d_min and overrides > 0
+        assert np.all(top <= np.array(limits) * (1 + 1e-9)), (scenario, top)
+        if not conditions:  # with perfect information the fast vehicles do use their higher limits
+            assert top.max() > 1.0
+
+
+def test_the_view_law_returns_each_vehicles_regions_as_it_believes_them():
+    rng = np.random.default_rng(1)
+    positions = rng.uniform(-4.0, 4.0, (2, 6, 2))
+    velocities = rng.uniform(-1.5, 1.5, (2, 6, 2))
+    nominal = rng.uniform(-2.0, 2.0, (2, 6, 2))
+    a_max = np.full((2, 6), 1.7)
+    base = robust_law(positions, velocities, nominal, d_min=2.0, a_max=a_max, dt=0.05).regions.capsules()
+    view = perfect_view(positions, velocities)
+    out = robust_view_law(view.positions, view.velocities, view.ages, nominal, d_min=2.0, a_max=a_max, dt=0.05)
+    capsules = out.regions.capsules()
+    assert base.pairs.size and capsules.pairs.size
+    for b in range(2):
+        # on exact views: the same capsules (each listed once per view that holds it) and the same pairs, both ways
+        key = lambda c, mine: np.unique(np.round(np.column_stack([c.start[mine], c.end[mine], c.radius[mine]]), 12), axis=0)  # noqa: E731
+        np.testing.assert_array_equal(key(capsules, capsules.copy == b), key(base, base.copy == b))
+        pairs = {tuple(p) for p in capsules.pairs[capsules.pair_copy == b]}
+        expected = {tuple(p) for p in base.pairs[base.pair_copy == b]}
+        assert pairs == expected | {(j, i) for i, j in expected}
+        outlines, _ = out.regions.select(b)
+        assert len(outlines) == np.count_nonzero(capsules.copy == b)
+    # compensated, aged messages: a neighbour's capsule grows by its blur, the receiver's own does not
+    ages = np.where(np.eye(6, dtype=bool), 0.0, 0.3)[None].repeat(2, axis=0)
+    aged = robust_view_law(view.positions, view.velocities, ages, nominal, d_min=2.0, a_max=a_max, dt=0.05,
+                           position_noise=0.1, velocity_noise=0.1).regions
+    own = aged.capsules().radius[np.flatnonzero(aged.rows.threats) % 6 == (np.flatnonzero(aged.rows.threats) // 6) % 6]
+    others = aged.capsules().radius[np.flatnonzero(aged.rows.threats) % 6 != (np.flatnonzero(aged.rows.threats) // 6) % 6]
+    assert own.size and others.size and others.min() > 1.0 + 0.1 and own.max() < others.max()
+
+
+def test_separating_from_rest_by_hand_and_safe_over_seeds():
+    # Two vehicles at rest 2.1 m apart in their views (message age 0.1 s, errors 0.1 m and
+    # 0.1 m/s: blur 0.175 m), each wanting to fly away from the other along x. Without the
+    # rule every input fails the certificate and both stay braked. With it the nominal's
+    # right-of-way aim (+x turned 90 degrees clockwise: -y for vehicle 0) fails the
+    # separating test (u . (p_0 - q) = 0 < 0.175), and the closest candidate that passes is the
+    # fan direction 67.5 degrees clockwise of +x at full authority: u . (p_0 - q) = 2.1 cos 67.5 deg = 0.80.
+    positions = np.array([[[0.0, 0.0], [-2.1, 0.0]]])
+    view = perfect_view(positions, np.zeros((1, 2, 2)))
+    ages = np.array([[[0.0, 0.1], [0.1, 0.0]]])
+    kwargs = dict(d_min=2.0, a_max=np.full((1, 2), 1.7), dt=0.05, position_noise=0.1, velocity_noise=0.1)
+    nominal = np.array([[[1.7, 0.0], [-1.7, 0.0]]])
+    stuck = robust_view_law(view.positions, view.velocities, ages, nominal, **kwargs)
+    np.testing.assert_array_equal(stuck.accelerations, 0.0)
+    moving = robust_view_law(view.positions, view.velocities, ages, nominal, separate=True, **kwargs)
+    turn = np.array([np.cos(3 * np.pi / 8), -np.sin(3 * np.pi / 8)]) * 1.7
+    np.testing.assert_allclose(moving.accelerations[0], [turn, -turn], rtol=0, atol=1e-12)
+    # Safety over seeds under STARMAC-like conditions, from certified starts, with Pursuers too.
+    for scenario, nominal_name in (("antipodal", "goal"), ("random", "goal"), ("random", "pursuer")):
+        config = EnvConfig(scenario=scenario, n_agents=8, max_steps=400, **STARMAC)
+        out = rollout(config, make_policy(nominal_name, config, seed=0), [0, 1, 2], law="robust",
+                      shield_options={"separate": True})
+        assert out.metrics["certified_start"] and out.metrics["violations"] == 0, (scenario, nominal_name)
+        assert out.metrics["min_separation"] >= config.d_min

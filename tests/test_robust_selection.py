@@ -132,3 +132,18 @@ def test_zero_violations_from_received_views(variant):
                       shield_options=VARIANTS[variant]).metrics
     assert metrics["violations"] == 0 and metrics["min_separation"] >= D_MIN
     assert metrics["intervention_rate"] > 0
+
+
+def test_every_option_together_on_a_mixed_speed_fleet_from_received_views():
+    # The selection options (this file), `separate` (tests/test_conditions.py) and per-vehicle
+    # v_max, all at once, each vehicle deciding from its own received view: still 0 violations.
+    from ca_env.comms import CONDITION_PRESETS
+
+    options = {"horizon": 5.0, "horizon_margin": 1.0, "selection": "least-change", "separate": True}
+    v_max = (0.8, 2.5, 1.2, 2.0, 0.5, 1.5, 2.5, 1.0)
+    config = EnvConfig(scenario="random", n_agents=8, dt=DT, max_steps=int(20 / DT), scenario_params={"spacing": 6.0},
+                       v_max=v_max, **CONDITION_PRESETS["starmac"])
+    for policy in (GoalSeeker.for_config(config), Pursuer()):
+        metrics = rollout(config, policy, seeds=range(3), law="robust", shield_options=options).metrics
+        assert metrics["violations"] == 0 and metrics["min_separation"] >= D_MIN
+        assert metrics["intervention_rate"] > 0
