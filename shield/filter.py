@@ -88,6 +88,7 @@ LAW_OPTIONS: dict[str, dict[str, Any]] = {
         "refine": Range(0, 64, low_open=False, high_open=False, integer=True),
         "horizon": Range(0.0, 1e4, low_open=False, high_open=False, unit="s"),
         "horizon_margin": Range(0.0, 1e4, low_open=False, high_open=False, unit="m"),
+        "non_cooperative": PerVehicle(Flag(), none="every vehicle runs the law"),  # one bool, or one per vehicle
     },
     "cbf": {
         "gamma": Range(0.0, 1e6, low_open=True, high_open=False, unit="1/(m^2 s)"),
@@ -298,9 +299,13 @@ class Shield:
     @classmethod
     def for_config(cls, law: str, config, compensate: bool = True, **options: Any) -> "Shield":
         """The shield for an :class:`ca_env.EnvConfig`'s ``d_min`` and ``dt``; the ``robust`` law also
-        gets the env's ``v_max`` (unless ``options`` name one), so that it certifies what the vehicles fly."""
+        gets the env's ``v_max`` (unless ``options`` name one), so that it certifies what the vehicles fly,
+        and, with exact states (no communication and sensing conditions), the env's non-cooperative
+        mask as its ``non_cooperative`` option (:mod:`shield.robust`, "Non-cooperative vehicles")."""
         if law == "robust" and config.v_max is not None:
             options = {"v_max": config.v_max, **options}
+        if law == "robust" and not config.has_conditions and config.non_cooperative_mask.any():
+            options = {"non_cooperative": tuple(bool(x) for x in config.non_cooperative_mask), **options}
         return cls(law, config.d_min, config.dt, options, compensate)
 
     def filter_view(self, view, nominal_accelerations, a_max) -> ShieldResult:
@@ -356,4 +361,6 @@ class Shield:
             return None
         module, function = CERTIFIED_STARTS[self.law].split(":")
         condition = getattr(importlib.import_module(module), function)
-        return condition(positions, velocities, d_min=self.d_min, a_max=a_max, dt=self.dt)
+        # robust's non_cooperative option changes its start condition (the invariant against rays).
+        extra = {} if self.options.get("non_cooperative") is None else {"non_cooperative": self.options["non_cooperative"]}
+        return condition(positions, velocities, d_min=self.d_min, a_max=a_max, dt=self.dt, **extra)

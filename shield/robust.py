@@ -187,10 +187,36 @@ only adds certified inputs for vehicles at rest; the candidate choice is unchang
 
 **Non-cooperative vehicles.** A vehicle that does not run the law (``EnvConfig.non_cooperative``)
 breaks the argument's "if both brake" case: a cooperative vehicle that finds no certified
-input brakes, and the other may fly into it. Against a vehicle flying its nominal course
-the certificate still covers one step of anything followed by braking, not a vehicle that
-keeps going, so nothing is guaranteed; against a pursuer with equal or greater authority
-no law can guarantee separation. docs/conditions.md gives the measured figures.
+input brakes, and the other may fly into it. A cooperative vehicle must then take the whole
+avoidance itself (the "single" authority of eqs. (15)-(17), docs/paper-notes.md section 2).
+The option ``non_cooperative`` (a per-vehicle mask; :meth:`shield.Shield.for_config` sets it
+from the env with exact states) does so against a vehicle j on a *known course*: the law replaces j's corridor ``W_j`` by its
+future ray ``R_j = {p_j + v_j t, t >= 0}`` (a point for j at rest: a static obstacle), with
+``rho_j = 0`` and no ``a_j dt^2 / 2`` in the in-step clearance, since j's motion is known.
+The ray is drawn as a segment that reaches farther from ``p_j`` than any point of any
+vehicle's step or stopping segment (the positions' extent plus the largest corridor and
+``rho``), so every distance the law measures to it is the distance to the whole ray. The
+invariant is, pair by pair, ``S`` for two cooperative vehicles and "i's stopping segment is
+at least ``d_min`` from ``R_j``" for a cooperative i and a non-cooperative j
+(:func:`course_gaps`; :func:`certified_start` with the mask). If i applies a certified input,
+j's actual motion over the step lies on ``R_j``, so i's chord (widened by its sag) keeps
+``d_min`` from j at every instant, and i's new stopping segment keeps it from ``R_j``, which
+contains j's new ray. If i brakes, its motion stays on its stopping segment and its new one
+lies inside the old one, while j's new ray lies inside its old one: the distance cannot
+decrease. Pairs of two cooperative vehicles keep the argument above (the mask changes
+nothing for them). So from a start meeting that invariant, no pair with a cooperative
+vehicle comes closer than ``d_min``, provided each non-cooperative vehicle's ray at every
+sample lies inside its previous one. Flying a constant velocity (zero nominal input, what
+:func:`compensated_claim`'s ``coasting`` declares, and what is tested) is the case covered;
+the same argument covers slowing or speeding up along the ray without reversing, untested.
+Not covered: a vehicle that turns or accelerates off its ray (a GoalSeeker starting from rest,
+a Pursuer: no guarantee; against a pursuer with equal or greater authority none may exist),
+pairs of two non-cooperative vehicles (the start condition certifies them only if their
+constant-velocity courses never come within ``d_min``), received views (the ray of an
+uncertain velocity is not within a bounded distance of the believed one: :func:`robust_view_law`
+refuses the option), and the ``separate`` option (refused with it). The ray makes every
+vehicle a candidate partner of a non-cooperative one (``O(N)`` pairs each).
+docs/conditions.md gives the measured figures, pursuers included.
 
 **Outputs.** ``active`` is exactly "the applied input differs from the nominal".
 ``engaged`` marks the vehicles whose input the switching rule chose, including slow
@@ -273,7 +299,7 @@ def stopping_gaps(positions, velocities, *, a_max, dt) -> np.ndarray:
     return gaps
 
 
-def certified_start(positions, velocities, *, d_min, a_max, dt) -> np.ndarray:
+def certified_start(positions, velocities, *, d_min, a_max, dt, non_cooperative=None) -> np.ndarray:
     """The start condition the robust law's safety claim needs, pair by pair.
 
     True where the two vehicles' stopping segments (:func:`stopping_gaps`) are at least
@@ -286,11 +312,58 @@ def certified_start(positions, velocities, *, d_min, a_max, dt) -> np.ndarray:
         d_min: m.
         a_max: scalar or ``(..., N)`` m/s^2.
         dt: control period, s.
+        non_cooperative: the law's option of that name (module docstring, "Non-cooperative vehicles"):
+            with it, :func:`course_gaps` replaces :func:`stopping_gaps`.
 
     Returns:
         ``(..., N, N)`` bool, symmetric, True on the diagonal.
     """
+    if non_cooperative is not None and np.any(non_cooperative):
+        return course_gaps(positions, velocities, non_cooperative, a_max=a_max, dt=dt) >= d_min
     return stopping_gaps(positions, velocities, a_max=a_max, dt=dt) >= d_min
+
+
+def course_gaps(positions, velocities, non_cooperative, *, a_max, dt) -> np.ndarray:
+    """``(..., N, N)`` gaps, m, of the invariant against non-cooperative vehicles on known courses (``inf`` on the diagonal).
+
+    Module docstring, "Non-cooperative vehicles": a cooperative vehicle is its stopping segment
+    (:func:`stopping_gaps`), a non-cooperative one its future ray ``{p + v t, t >= 0}``. A pair of
+    cooperative vehicles gets the distance between their stopping segments, a cooperative and a
+    non-cooperative one the distance from the stopping segment to the ray, and two
+    non-cooperative ones their closest approach at constant velocities, ``min_{t >= 0} |dp + dv t|``.
+
+    Args:
+        positions, velocities: ``(..., N, 2)`` m, m/s.
+        non_cooperative: bool mask broadcasting to ``(..., N)``.
+        a_max: scalar or ``(..., N)`` m/s^2.
+        dt: control period, s.
+    """
+    positions = np.asarray(positions, dtype=float)
+    a_max = np.broadcast_to(np.asarray(a_max, dtype=float), positions.shape[:-1])
+    free = np.broadcast_to(np.asarray(non_cooperative, dtype=bool), positions.shape[:-1])
+    start = as_complex(positions)
+    velocity = as_complex(np.asarray(velocities, dtype=float))
+    speed = np.abs(velocity)
+    unit = velocity / np.where(speed > 0.0, speed, 1.0)
+    stop = stopping_length(speed, a_max, dt)
+    # A ray's far end beyond every point of every stopping segment (and of every relative
+    # start), so that distances to the drawn segment are distances to the ray.
+    extent = float(np.ptp(start.real)) + float(np.ptp(start.imag)) if start.size else 0.0
+    ray = extent + float(np.max(stop, initial=0.0)) + 1.0
+    end = start + unit * np.where(free, ray, stop)
+    gaps = segment_distance(start[..., :, None], end[..., :, None], start[..., None, :], end[..., None, :])
+    relative = start[..., None, :] - start[..., :, None]
+    closing = velocity[..., None, :] - velocity[..., :, None]
+    rate = np.abs(closing)
+    origin = np.zeros_like(relative)
+    # Closest approach of two coasting vehicles: the origin's distance to the relative ray
+    # (its nearest point lies within |dp| of dp, hence within the drawn length `ray`).
+    approach = segment_distance(origin, origin, relative, relative + (closing / np.where(rate > 0.0, rate, 1.0)) * ray)
+    both = free[..., :, None] & free[..., None, :]
+    gaps = np.where(both, approach, gaps)
+    n = positions.shape[-2]
+    gaps[..., np.arange(n), np.arange(n)] = np.inf
+    return gaps
 
 
 def uncertainty_radius(speed: np.ndarray, a_max: np.ndarray, dt: float) -> np.ndarray:
@@ -602,6 +675,7 @@ def robust_law(
     horizon: float = 0.0,
     horizon_margin: float = 0.5,
     separate: bool = False,
+    non_cooperative=None,
 ) -> ShieldResult:
     """The robust law (module docstring) for any N and leading batch shape.
 
@@ -646,6 +720,11 @@ def robust_law(
         separate: a vehicle at rest may also take an input that moves it straight away from
             everything a threat's stopping segment can be (module docstring, "Separating from
             rest"); off by default (the law's outputs as before).
+        non_cooperative: None (default: every vehicle runs the law, outputs as before), or a bool
+            mask broadcasting to ``(..., N)`` of vehicles that do not (module docstring,
+            "Non-cooperative vehicles"): the others treat each of them through its future ray
+            ``{p + v t, t >= 0}`` with no uncertainty, and their own output is their nominal.
+            Exact states only (:func:`robust_view_law` refuses it); not with ``separate``.
 
     Returns:
         :class:`ShieldResult` with ``accelerations`` ``(..., N, 2)``, ``active``,
@@ -657,12 +736,13 @@ def robust_law(
                    keep_moving=keep_moving, yield_priority=yield_priority, yield_turn=yield_turn,
                    creep_speed=creep_speed, recover_speed=recover_speed, v_max=v_max, selection=selection,
                    aim_weight=aim_weight, refine=refine, horizon=horizon, horizon_margin=horizon_margin,
-                   separate=separate)
+                   separate=separate, non_cooperative=non_cooperative)
 
 
 def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, turn, keep_moving, yield_priority,
             yield_turn, creep_speed, recover_speed, v_max, selection="aim", aim_weight=0.0, refine=4, horizon=0.0,
-            horizon_margin=0.5, separate=False, owners=None, blur=None, rho_speed=None) -> ShieldResult:
+            horizon_margin=0.5, separate=False, owners=None, blur=None, rho_speed=None,
+            non_cooperative=None) -> ShieldResult:
     """:func:`robust_law`, and its per-receiver form (:func:`robust_view_law`).
 
     Args:
@@ -672,6 +752,7 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         blur: ``(M,)`` flat, m: how far each vehicle's true corridor and stopping segment
             can lie from those drawn from its (believed) state (0 for exact states).
         rho_speed: ``(M,)`` flat, m/s: the largest speed each vehicle may have, for ``rho``.
+        non_cooperative: :func:`robust_law`'s option (exact states only: not with ``owners``).
     """
     shape = positions.shape
     n = shape[-2]
@@ -683,6 +764,10 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     proposed = as_complex(nominal_accelerations.reshape(-1, 2))
     v_max = _flat_limit(v_max, shape[:-1])
     proposed = speed_limited(velocity, project_to_disk(proposed, a_max), v_max, a_max, dt)
+    free = _flat_mask(non_cooperative, shape[:-1])  # non-cooperative vehicles, or None
+    if free is not None and separate:
+        raise ValueError("robust law: the separate option does not cover non-cooperative vehicles; "
+                         "use one or the other")
     m = position.size
     active = np.zeros(m, dtype=bool)
     threats = np.zeros(m, dtype=np.int64)
@@ -696,6 +781,8 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         if np.count_nonzero(nudged):
             steer = np.where(nudged, speed_limited(velocity, project_to_disk(proposed + nudge, a_max), v_max, a_max,
                                                    dt), proposed)
+        if free is not None:  # a non-cooperative vehicle's output is its nominal
+            steer, nudged = np.where(free, proposed, steer), nudged & ~free
     result = steer.copy()
     regions = _NO_REGIONS
 
@@ -713,8 +800,18 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     speed = np.abs(velocity)
     length = speed * dt + speed * speed / (2.0 * a_max)
     rho = uncertainty_radius(speed if rho_speed is None else rho_speed, a_max, dt)
+    pair_reach = length + rho
+    if free is not None:
+        # Non-cooperative vehicles (module docstring): the corridor is the future ray, drawn as
+        # a segment of length `ray`, rho = 0. The ray's end lies farther from p_j than any point
+        # of any vehicle's step or stopping segment (the positions' extent plus the largest
+        # corridor and rho), so every distance to the segment equals the distance to the ray.
+        ray = (float(np.ptp(position.real)) + float(np.ptp(position.imag)) + 2.0 * float(np.max(pair_reach))
+               + d_min + 1.0)
+        rho = np.where(free, 0.0, rho)
+        pair_reach = np.where(free, ray, pair_reach)
     if owners is None:
-        k, l = candidate_pairs(position, length + rho, np.arange(m) // n if m > n else None, d_min)
+        k, l = candidate_pairs(position, pair_reach, np.arange(m) // n if m > n else None, d_min)
     else:
         # Receiver rows: only the pairs of each row's own vehicle, with every other of its row.
         reach = length + rho + (0.0 if blur is None else blur)
@@ -724,8 +821,10 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         k, l = k[keep], others[keep]
     if k.size == 0:
         return finish()
-    state = _State(position, velocity, position + velocity * dt,
-                   position + velocity * (length / np.maximum(speed, 1e-300)), a_max, rho)
+    corridor_end = position + velocity * (length / np.maximum(speed, 1e-300))
+    if free is not None:
+        corridor_end = np.where(free, position + (velocity / np.where(speed > 0.0, speed, 1.0)) * ray, corridor_end)
+    state = _State(position, velocity, position + velocity * dt, corridor_end, a_max, rho)
     # Each pair's corridor gap; then, for the threat pairs only and both ways round, one
     # call measures the distances from W_j to vehicle i's coasting chord [p_i, p_i + v_i dt],
     # to that chord's end, and to the nominal input's stopping segment.
@@ -748,6 +847,8 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     during, after = _clearances(src, dst, state, dt, d_min)
     if blur is not None:
         during, after = during + blur[dst], after + blur[dst]
+    if free is not None:  # a non-cooperative j stays on its ray: no a_j dt^2 / 2 during the step (rho_j = 0 after)
+        during = np.where(free[dst], (d_min + _SLACK) + state.a_max[src] * (dt * dt / 8.0), during)
     reach = state.a_max[src] * (0.5 * dt * dt)
     # Pairs outside the invariant S recover instead of certifying (module docstring). The
     # corridor W contains the stopping segment, so only pairs whose corridors are closer
@@ -779,6 +880,8 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         # nominal would pass, so that a jammed group keeps turning the same way instead of
         # being pulled back into the jam every other step.
         active |= (threats > 0) & (speed < creep_speed)
+    if free is not None:
+        active &= ~free  # a non-cooperative vehicle flies its nominal
     if owners is not None:
         mine = np.zeros(m, dtype=bool)
         mine[owners] = True
@@ -923,6 +1026,22 @@ def _flat_limit(v_max, vehicles):
                          f"(broadcasting to {vehicles})") from None
 
 
+def _flat_mask(mask, vehicles):
+    """The ``non_cooperative`` option as a flat ``(M,)`` bool mask broadcast over the ``vehicles`` shape, or None
+    when it is None or marks no vehicle (then the law's outputs are exactly those without it)."""
+    if mask is None:
+        return None
+    values = np.asarray(mask)
+    if values.dtype != bool:
+        raise ValueError(f"robust law: non_cooperative must be bools (one per vehicle), got dtype {values.dtype}")
+    try:
+        flat = np.broadcast_to(values, vehicles).reshape(-1)
+    except ValueError:
+        raise ValueError(f"robust law: non_cooperative has shape {values.shape}, expected one bool per vehicle "
+                         f"(broadcasting to {vehicles})") from None
+    return flat if flat.any() else None
+
+
 def neighbour_sets(positions, velocities, ages, *, position_noise, velocity_noise, a_max, v_max=None):
     """The set each vehicle's state can be in now, from a message of age ``tau`` (module docstring, "Received views").
 
@@ -972,14 +1091,23 @@ def set_blur(speed, r_p, r_v, a_max, dt, v_max=None):
 
 def compensated_claim(config, *, compensate: bool = True, position_noise: float | None = None,
                       velocity_noise: float | None = None, v_max: float | None = None,
-                      non_cooperative=None) -> str | None:
+                      non_cooperative=None, treats_non_cooperative: bool = True,
+                      coasting: bool = False) -> str | None:
     """Whether the robust law's safety claim holds under ``config``'s conditions: None if it does, else why not.
 
     The claim (module docstring, "Received views"): from a start where every pair is
     certified (:func:`certified_start`, on the true states), no pair comes closer than
     ``d_min`` at any time, provided
 
-    1. every vehicle runs the law (no ``non_cooperative`` vehicle);
+    1. every vehicle runs the law (no ``non_cooperative`` vehicle), or (module docstring,
+       "Non-cooperative vehicles") the env has no communication and sensing conditions, the law
+       is given the non-cooperative mask (its ``non_cooperative`` option, which
+       :meth:`shield.Shield.for_config` sets; ``treats_non_cooperative``), and the caller
+       declares that every non-cooperative vehicle flies a constant velocity (zero nominal
+       acceleration; ``coasting``). Then the claim covers every pair with a cooperative
+       vehicle, and pairs of two non-cooperative ones are certified only if they never come
+       within ``d_min`` (:func:`course_gaps`, which the start must meet instead of
+       :func:`certified_start`'s default);
     2. the law compensates (``compensate``) with noise bounds at least the env's
        (``position_noise >= config.position_noise``, ``velocity_noise >= config.velocity_noise``);
     3. the law certifies inputs under the env's speed limits (``v_max`` equal to
@@ -997,11 +1125,22 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
         position_noise, velocity_noise: the bounds the law assumes (default: the env's).
         v_max: the speed limit the law assumes, scalar or per vehicle (default: the env's).
         non_cooperative: the ``(N,)`` mask of vehicles without the law (default: the env's).
+        treats_non_cooperative: whether the law is given that mask (its ``non_cooperative`` option).
+        coasting: the caller declares that every non-cooperative vehicle's nominal input is zero
+            (it flies a constant velocity; at rest it is a static obstacle).
     """
     mask = config.non_cooperative_mask if non_cooperative is None else np.asarray(non_cooperative, dtype=bool)
-    if mask.any():
-        return f"{int(mask.sum())} non-cooperative vehicle(s) do not run the law"
     conditions = config.has_conditions
+    if mask.any():
+        count = int(mask.sum())
+        if conditions:
+            return (f"{count} non-cooperative vehicle(s): the guarantee against them needs exact states "
+                    "(no communication and sensing conditions)")
+        if not treats_non_cooperative:
+            return f"{count} non-cooperative vehicle(s) do not run the law, and the law treats them as cooperative"
+        if not coasting:
+            return (f"{count} non-cooperative vehicle(s) are not declared to fly a constant velocity "
+                    "(coasting=True): against another course nothing is guaranteed")
     if conditions and not compensate:
         return "the law does not compensate for the communication and sensing conditions"
     e_p = config.position_noise if position_noise is None else position_noise
@@ -1055,6 +1194,9 @@ def robust_view_law(
         as it believes them (:class:`ViewRegions`).
     """
     options = {**_VIEW_DEFAULTS, **options}
+    if options["non_cooperative"] is not None and np.any(options["non_cooperative"]):
+        raise ValueError("robust law: the non_cooperative option needs exact states; it is not available on "
+                         "received views (communication and sensing conditions)")
     positions = np.asarray(positions, dtype=float)
     b, n = positions.shape[:2]
     a_max = np.broadcast_to(np.asarray(a_max, dtype=float), (b, n))

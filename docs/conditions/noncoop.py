@@ -23,7 +23,9 @@ for scenario, n in ROWS:
                         actions[:, 0] = pursuer.act_array(observations)[:, 0]
                     return actions
 
-            m = rollout(config, Mixed(), range(5), law="robust").metrics
+            # non_cooperative=None: every neighbour treated as cooperative, the law these figures were measured
+            # with (Shield.for_config now passes the mask with exact states: docs/conditions/noncoop_rays.py).
+            m = rollout(config, Mixed(), range(5), law="robust", shield_options={"non_cooperative": None}).metrics
             row = dict(scenario=scenario, n=n, conditions=conditions_name, quad_0=case, violations=m["violations"],
                        episodes_with_violation=m["episodes_with_violation"], min_separation=m["min_separation"],
                        goals_reached=m["goals_reached"], intervention_rate=m["intervention_rate"],

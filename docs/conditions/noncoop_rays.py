@@ -1,0 +1,80 @@
+"""Issue 11: the robust law's non_cooperative option (shield/robust.py, "Non-cooperative vehicles").
+
+The first k vehicles (EnvConfig.non_cooperative=k) fly their nominal unshielded; the others run the robust
+law (GoalSeeker nominals), exact states. Case "coast": the non-cooperative vehicles fly a constant velocity
+(zero nominal) from a start velocity drawn at random (speed 0.5-2 m/s, seeded per row) until the start meets
+the invariant (shield.robust.certified_start with the mask; the claim's condition), or from rest ("rest");
+case "pursuer": quad_0 is a Pursuer (full acceleration at its nearest neighbour; no guarantee), from rest.
+Each case with the option on (Shield.for_config's default) and off (non_cooperative=None: every neighbour
+treated as cooperative). Seeds 0-19, dt 0.05 s, 1200 steps (60 s). Usage: python noncoop_rays.py OUT.json
+"""
+import json
+import sys
+
+import numpy as np
+
+from agents import GoalSeeker, Pursuer
+from ca_env.config import EnvConfig
+from ca_env.core import SwarmCore
+from shield.robust import certified_start
+from train.rollout import rollout
+
+
+class Mixed:
+    """GoalSeeker for the cooperative vehicles; the non-cooperative ones coast (zero input) or pursue."""
+
+    def __init__(self, config, case):
+        self.seeker, self.pursuer, self.case = GoalSeeker.for_config(config), Pursuer(), case
+        self.free = config.non_cooperative_mask
+
+    def act_array(self, observations):
+        actions = self.seeker.act_array(observations)
+        actions[..., self.free, :] = self.pursuer.act_array(observations)[..., self.free, :] if self.case == "pursuer" else 0.0
+        return actions
+
+
+def coasting_starts(config, seeds, rng):
+    """The scenario's positions, the non-cooperative vehicles given random velocities meeting the invariant."""
+    free = config.non_cooperative_mask
+    core = SwarmCore(config, batch_size=len(seeds))
+    core.reset(seeds=seeds)
+    velocities = np.zeros((len(seeds), config.n_agents, 2))
+    for b in range(len(seeds)):
+        for _ in range(1000):
+            angle, speed = rng.uniform(0, 2 * np.pi, free.sum()), rng.uniform(0.5, 2.0, free.sum())
+            v = np.zeros((config.n_agents, 2))
+            v[free] = np.stack([np.cos(angle), np.sin(angle)], -1) * speed[:, None]
+            if certified_start(core.positions[b], v, d_min=config.d_min, a_max=core.a_max[b], dt=config.dt,
+                               non_cooperative=free).all():
+                velocities[b] = v
+                break
+        else:
+            raise SystemExit(f"no certified start found for seed {seeds[b]}")
+    return dict(positions=core.positions.copy(), velocities=velocities)
+
+
+if __name__ == "__main__":
+    ROWS = [("crossing", 2, 1), ("random", 8, 1), ("random", 8, 2), ("antipodal", 8, 1), ("antipodal", 8, 2),
+            ("antipodal", 32, 1), ("antipodal", 32, 2)]
+    seeds = list(range(20))
+    out = []
+    for scenario, n, k in ROWS:
+        config = EnvConfig(scenario=scenario, n_agents=n, dt=0.05, max_steps=1200, start_check="off", non_cooperative=k)
+        for case in ("coast", "rest", "pursuer"):
+            if case == "pursuer" and k > 1:
+                continue
+            reset = coasting_starts(config, seeds, np.random.default_rng(n * 10 + k)) if case == "coast" else None
+            for option in ("on", "off"):
+                r = rollout(config, Mixed(config, case), seeds, law="robust", reset_options=reset,
+                            shield_options={} if option == "on" else {"non_cooperative": None})
+                m = r.metrics
+                row = dict(scenario=scenario, n=n, non_cooperative=k, case=case, option=option,
+                           violations=m["violations"], episodes_with_violation=m["episodes_with_violation"],
+                           min_separation=m["min_separation"], goals_reached=m["goals_reached"],
+                           intervention_rate=m["intervention_rate"], certified_start=m["certified_start"])
+                out.append(row)
+                print(json.dumps(row), flush=True)
+    with open(sys.argv[1] + ".tmp", "w") as f:
+        json.dump(out, f, indent=1)
+    import os
+    os.replace(sys.argv[1] + ".tmp", sys.argv[1])
