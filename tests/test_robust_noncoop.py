@@ -2,10 +2,11 @@
 import numpy as np
 import pytest
 
+import ca_env
 from agents import GoalSeeker
 from ca_env.config import EnvConfig
 from ca_env.core import SwarmCore
-from shield import Shield
+from shield import Shield, ShieldWrapper
 from shield.robust import certified_start, compensated_claim, course_gaps, robust_law, robust_view_law, stopping_length
 from train.rollout import rollout
 
@@ -93,6 +94,8 @@ def test_for_config_passes_the_mask_with_exact_states_only():
     assert "non_cooperative" not in Shield.for_config("robust", EnvConfig(n_agents=4)).options
     assert "non_cooperative" not in Shield.for_config("robust", EnvConfig(n_agents=4, non_cooperative=1, **STARMAC)).options
     assert Shield.for_config("robust", config, non_cooperative=None).options["non_cooperative"] is None
+    wrapped = ShieldWrapper(ca_env.parallel_env(scenario="antipodal", n_agents=4, non_cooperative=1))
+    assert wrapped.shield.options["non_cooperative"] == (True, False, False, False)
 
 
 def test_claim_names_what_it_needs():
