@@ -9,7 +9,10 @@ report (``train/validate.py``) and users can check the laws against an independe
   relative accelerations of magnitude ``alpha``, by a dense angular grid plus refinement;
 * :func:`brute_force_in_avoid_set`: the two-vehicle avoid set by that brute force. By eq. (13)
   the optimal evasion has a constant direction, so this is exact up to the grid resolution
-  (docs/paper-notes.md section 2).
+  (docs/paper-notes.md section 2);
+* :func:`coasting_starts`: starts where the non-cooperative vehicles coast at random
+  velocities and every pair meets the robust law's invariant (the scenes of its
+  non-cooperative claim, for tests and docs/conditions/noncoop_rays.py).
 
 They are slow (hundreds of trajectories per state) and meant for a few thousand states.
 Conventions as in :mod:`shield.two_vehicle`: batch axes in front, planar vectors on the last
@@ -22,7 +25,8 @@ import numpy as np
 
 from shield.geometry import EPS, norm
 
-__all__ = ["brute_force_in_avoid_set", "brute_force_max_min_distance", "min_distance_constant_acceleration"]
+__all__ = ["brute_force_in_avoid_set", "brute_force_max_min_distance", "coasting_starts",
+           "min_distance_constant_acceleration"]
 
 
 def _f(x) -> np.ndarray:
@@ -104,3 +108,43 @@ def brute_force_in_avoid_set(relative_position, relative_velocity, d_min, alpha,
     Shapes: ``(..., 2)`` inputs, ``d_min``/``alpha`` broadcast -> ``(...)`` bool. Validation only.
     """
     return brute_force_max_min_distance(relative_position, relative_velocity, alpha, n_directions) < _f(d_min)
+
+
+def coasting_starts(config, seeds, rng, moving: bool = True) -> dict:
+    """Reset options for a batch: the scenario's positions, the non-cooperative vehicles coasting.
+
+    Each non-cooperative vehicle (``config.non_cooperative_mask``) gets a random velocity
+    (direction uniform, speed uniform on 0.5-2 m/s), redrawn until the start meets
+    :func:`shield.robust.certified_start` with that mask; the others start at rest.
+
+    Args:
+        config: an ``EnvConfig`` with ``non_cooperative`` set.
+        seeds: the reset seeds, one per batch row.
+        rng: ``numpy.random.Generator`` for the velocities.
+        moving: False leaves every vehicle at rest (static non-cooperative obstacles).
+
+    Returns:
+        ``{"positions": (B, N, 2) m, "velocities": (B, N, 2) m/s}``.
+
+    Raises:
+        ValueError: no certified start in 1000 draws for some seed.
+    """
+    from ca_env.core import SwarmCore
+    from shield.robust import certified_start
+
+    free = config.non_cooperative_mask
+    core = SwarmCore(config, batch_size=len(seeds))
+    core.reset(seeds=seeds)
+    velocities = np.zeros((len(seeds), config.n_agents, 2))
+    for b in range(len(seeds) if moving else 0):
+        for _ in range(1000):
+            angle, speed = rng.uniform(0, 2 * np.pi, free.sum()), rng.uniform(0.5, 2.0, free.sum())
+            v = np.zeros((config.n_agents, 2))
+            v[free] = np.stack([np.cos(angle), np.sin(angle)], -1) * speed[:, None]
+            if certified_start(core.positions[b], v, d_min=config.d_min, a_max=core.a_max[b], dt=config.dt,
+                               non_cooperative=free).all():
+                velocities[b] = v
+                break
+        else:
+            raise ValueError(f"no certified coasting start found for seed {seeds[b]} in 1000 draws")
+    return dict(positions=core.positions.copy(), velocities=velocities)

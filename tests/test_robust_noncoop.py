@@ -5,9 +5,9 @@ import pytest
 import ca_env
 from agents import GoalSeeker
 from ca_env.config import EnvConfig
-from ca_env.core import SwarmCore
 from shield import Shield, ShieldWrapper
 from shield.robust import certified_start, compensated_claim, course_gaps, robust_law, robust_view_law, stopping_length
+from shield.testing import coasting_starts
 from train.rollout import rollout
 
 STARMAC = dict(broadcast_period=0.1, latency=0.05, packet_loss=0.1, position_noise=0.1, velocity_noise=0.1)
@@ -119,33 +119,13 @@ class Coasting:
         return actions
 
 
-def _coasting_starts(config, seeds, rng, moving=True):
-    """The scenario's start, the non-cooperative vehicles given random velocities (0.5-2 m/s) meeting the invariant."""
-    free = config.non_cooperative_mask
-    core = SwarmCore(config, batch_size=len(seeds))
-    core.reset(seeds=seeds)
-    velocities = np.zeros((len(seeds), config.n_agents, 2))
-    for b in range(len(seeds) if moving else 0):
-        for _ in range(1000):
-            angle, speed = rng.uniform(0, 2 * np.pi, free.sum()), rng.uniform(0.5, 2.0, free.sum())
-            v = np.zeros((config.n_agents, 2))
-            v[free] = np.stack([np.cos(angle), np.sin(angle)], -1) * speed[:, None]
-            if certified_start(core.positions[b], v, d_min=config.d_min, a_max=core.a_max[b], dt=config.dt,
-                               non_cooperative=free).all():
-                velocities[b] = v
-                break
-        else:
-            raise AssertionError(f"no certified start for seed {seeds[b]}")
-    return dict(positions=core.positions.copy(), velocities=velocities)
-
-
 @pytest.mark.parametrize("scenario, k, moving", [("random", 1, True), ("random", 2, True), ("antipodal", 1, True),
                                                  ("antipodal", 2, True), ("random", 2, False)])
 def test_safe_against_coasting_vehicles_from_certified_starts(scenario, k, moving):
     config = EnvConfig(scenario=scenario, n_agents=8, max_steps=600, start_check="off", non_cooperative=k)
     assert compensated_claim(config, coasting=True) is None
     seeds = list(range(20))
-    reset = _coasting_starts(config, seeds, np.random.default_rng(k), moving)
+    reset = coasting_starts(config, seeds, np.random.default_rng(k), moving)
     safe = rollout(config, Coasting(config), seeds, law="robust", reset_options=reset)
     assert safe.metrics["certified_start"]
     assert safe.metrics["violations"] == 0 and safe.metrics["min_separation"] >= config.d_min
@@ -156,7 +136,7 @@ def test_treating_coasting_vehicles_as_cooperative_is_not_safe():
     for scenario, k in (("random", 1), ("antipodal", 1)):
         config = EnvConfig(scenario=scenario, n_agents=8, max_steps=600, start_check="off", non_cooperative=k)
         seeds = list(range(20))
-        reset = _coasting_starts(config, seeds, np.random.default_rng(k))
+        reset = coasting_starts(config, seeds, np.random.default_rng(k))
         naive = rollout(config, Coasting(config), seeds, law="robust", reset_options=reset,
                         shield_options={"non_cooperative": None})
         violations += naive.metrics["violations"]

@@ -15,8 +15,7 @@ import numpy as np
 
 from agents import GoalSeeker, Pursuer
 from ca_env.config import EnvConfig
-from ca_env.core import SwarmCore
-from shield.robust import certified_start
+from shield.testing import coasting_starts
 from train.rollout import rollout
 
 
@@ -31,26 +30,6 @@ class Mixed:
         actions = self.seeker.act_array(observations)
         actions[..., self.free, :] = self.pursuer.act_array(observations)[..., self.free, :] if self.case == "pursuer" else 0.0
         return actions
-
-
-def coasting_starts(config, seeds, rng):
-    """The scenario's positions, the non-cooperative vehicles given random velocities meeting the invariant."""
-    free = config.non_cooperative_mask
-    core = SwarmCore(config, batch_size=len(seeds))
-    core.reset(seeds=seeds)
-    velocities = np.zeros((len(seeds), config.n_agents, 2))
-    for b in range(len(seeds)):
-        for _ in range(1000):
-            angle, speed = rng.uniform(0, 2 * np.pi, free.sum()), rng.uniform(0.5, 2.0, free.sum())
-            v = np.zeros((config.n_agents, 2))
-            v[free] = np.stack([np.cos(angle), np.sin(angle)], -1) * speed[:, None]
-            if certified_start(core.positions[b], v, d_min=config.d_min, a_max=core.a_max[b], dt=config.dt,
-                               non_cooperative=free).all():
-                velocities[b] = v
-                break
-        else:
-            raise SystemExit(f"no certified start found for seed {seeds[b]}")
-    return dict(positions=core.positions.copy(), velocities=velocities)
 
 
 if __name__ == "__main__":
