@@ -28,6 +28,27 @@ def test_train_bench_reports_both_rates_per_law():
         assert row["learn_agent_steps_per_s"] > 0 and row["process_agent_steps_per_s"] > 0
 
 
+TINY_TRAINING = ["--timesteps", "64", "--set", "scenarios=crossing", "--set", "n_agents=[2]", "--set", "n_envs=1",
+                 "--set", "n_steps=32", "--set", "batch_size=64", "--set", "n_epochs=1", "--set", "max_steps=40"]
+
+
+def test_train_bench_takes_settings_and_runs_against_another_tree(capsys):
+    assert bench.main(["train", "--shield", "none", *TINY_TRAINING]) == 0
+    assert "learn" in capsys.readouterr().out
+    here = Path(bench.__file__).resolve().parents[1]
+    assert bench.main(["train", "--shield", "none", *TINY_TRAINING, "--against", str(here), "--rounds", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "learn_agent_steps_per_s" in out and "ratio" in out
+
+
+@pytest.mark.parametrize("setting, message", [("bogus=1", "'bogus' is not a ca-train argument"),
+                                              ("n_epochs=0", "--n-epochs"), ("run_dir=x", "'run_dir' is not")])
+def test_train_bench_refuses_bad_settings(capsys, setting, message):
+    with pytest.raises(SystemExit) as error:
+        bench.main(["train", "--set", setting])
+    assert error.value.code == 2 and message in capsys.readouterr().err
+
+
 def test_scale_bench_reports_the_law_at_fixed_density(capsys):
     assert bench.main(["scale", "--n-agents", "50,400", "--repeats", "1"]) == 0
     assert "us/vehicle" in capsys.readouterr().out

@@ -11,6 +11,8 @@ These are benchmarks that report figures, not tests: nothing here asserts on tim
                       # compute time at N = 8, 32, 200 (docs/leaderboard.md; train/leaderboard.py)
     ca-bench pettingzoo  # us per PettingZoo step, N = 8, bare and in ShieldWrapper (robust)
     ca-bench train       # agent-steps/s of ca-train (default arguments), unshielded and robust
+    ca-bench train --set n_envs=2 --set n_steps=128 --set batch_size=1152 --set n_epochs=10   # other settings
+    ca-bench train --against ../old-tree --rounds 3   # this code's defaults against an older tree's
     ca-bench scale       # ms per call of the robust law at fixed density, N = 1,000 ... 100,000
     ca-bench swarm --image swarm.png   # the robust law in the loop for 100,000 vehicles of `random`
     ca-bench core --shield none,robust     # the batched core stepped through shielded_step
@@ -30,9 +32,10 @@ import os
 import subprocess
 import sys
 import time
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -415,7 +418,8 @@ def swarm_figure(positions, velocities, active, d_min: float, path, *, title: st
 
 
 #: The benchmark functions that ``--against`` can run in another source tree, by subcommand.
-SIDE_BY_SIDE = {"core": "bench_core", "shield": "bench_shield", "pettingzoo": "bench_pettingzoo", "scale": "bench_scale"}
+SIDE_BY_SIDE = {"core": "bench_core", "shield": "bench_shield", "pettingzoo": "bench_pettingzoo", "scale": "bench_scale",
+                "train": "bench_train"}
 
 _WORKER = """
 import importlib.util, json, sys
@@ -590,10 +594,30 @@ class TrainBenchArgs:
                                        help="comma-separated training laws")
     timesteps: int = cli.arg(46_080, type=cli.positive_int, metavar="INT", help="agent-steps per training")
     seed: int = cli.seed_arg(0, help="training seed")
+    settings: dict[str, Any] = cli.arg(factory=dict, flag="--set", action="append", type=cli.key_value,
+                                       metavar="KEY=VALUE", help="a ca-train argument other than its default, as a "
+                                       "TrainArgs field (repeatable; e.g. --set n_epochs=10); VALUE is parsed as JSON "
+                                       "when possible")
     json: str | None = cli.arg(None, metavar="PATH", help="also write the rows to this JSON file")
+    against: str | None = _against_arg()
+    rounds: int = _rounds_arg()
 
     def validate(self) -> None:
         cli.check_output_file(self.json, "--json")
+        self.settings = dict(self.settings or [])
+        from train.train import TrainArgs
+
+        known = {f.name for f in dataclasses.fields(TrainArgs)} - {"run_dir", "seed", "timesteps", "shield", "progress",
+                                                                   "force", "resume", "backend"}
+        for key in self.settings:
+            if key not in known:
+                raise ValueError(f"argument --set: {key!r} is not a ca-train argument this benchmark can set; one of "
+                                 f"{', '.join(sorted(known))}")
+        try:
+            TrainArgs(run_dir="unused", **self.settings).validate()
+        except (TypeError, ValueError) as error:
+            raise ValueError(f"argument --set: {error}") from None
+        _check_against(self)
 
 
 @dataclass
@@ -616,7 +640,7 @@ SUBCOMMANDS = {
     "shield": (ShieldArgs, "ms per step of a shield law on the random scenario"),
     "laws": (LawsArgs, "the leaderboard: every shield law on the validation scenarios (docs/leaderboard.md)"),
     "pettingzoo": (PettingZooArgs, "us per step of the PettingZoo env, bare and in ShieldWrapper"),
-    "train": (TrainBenchArgs, "agent-steps/s of ca-train (SB3 backend, default arguments)"),
+    "train": (TrainBenchArgs, "agent-steps/s of ca-train (SB3 backend, default arguments or --set ones)"),
     "scale": (ScaleArgs, "ms per call of the robust law at fixed density, N up to 100,000"),
     "swarm": (SwarmArgs, "the robust law in the loop for 100,000 vehicles of the random scenario, with a still"),
 }
@@ -649,6 +673,8 @@ def _calls(args) -> list[dict]:
     if isinstance(args, PettingZooArgs):
         return [dict(n_agents=n, law=None if law == "none" else law, steps=args.steps, seed=args.seed)
                 for n in args.n_agents for law in args.shield]
+    if isinstance(args, TrainBenchArgs):
+        return [dict(laws=[law], timesteps=args.timesteps, seed=args.seed, **args.settings) for law in args.shield]
     if isinstance(args, ScaleArgs):
         return [dict(sizes=args.n_agents, seed=args.seed, repeats=args.repeats, batch=args.batch, spacing=args.spacing,
                      speed=args.speed)]
@@ -660,7 +686,8 @@ def _calls(args) -> list[dict]:
 _FIGURES = {CoreArgs: (("task", "law", "n_agents", "batch"), "agent_steps_per_s", False),
             PettingZooArgs: (("n_agents", "law"), "cpu_us_per_step", True),
             ScaleArgs: (("n_agents", "batch"), "law_cpu_ms", True),
-            ShieldArgs: (("law", "n_agents"), "median_ms", True)}
+            ShieldArgs: (("law", "n_agents"), "median_ms", True),
+            TrainBenchArgs: (("law", "timesteps"), "learn_agent_steps_per_s", False)}
 
 
 def cli_name(args) -> str:
@@ -716,7 +743,7 @@ def _run(args) -> int:
         for row in rows:
             print(f"{row['n_agents']:>5} {row['law']:>12} {row['us_per_step']:>10.1f} {row['cpu_us_per_step']:>12.1f}")
     elif isinstance(args, TrainBenchArgs):
-        rows = bench_train(args.shield, args.timesteps, seed=args.seed)
+        rows = [row for kwargs in _calls(args) for row in bench_train(**kwargs)]
         print("agent-steps/s of ca-train; learn: PPO's rollouts and updates; process: the whole train() call")
         print(f"{'law':>12} {'timesteps':>10} {'learn':>10} {'process':>10}")
         for row in rows:

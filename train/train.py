@@ -93,15 +93,19 @@ class TrainArgs:
                              help="dual-ascent step of the Lagrange multiplier, per unit of episode cost over the limit")
     scenarios: str = arg("random,antipodal", help="comma-separated training mix")
     n_agents: list[int] = cli.n_agents_arg([4, 6, 8], help="comma-separated swarm sizes of the mix")
-    n_envs: int = arg(2, type=cli.positive_int, metavar="INT", help="swarm copies per (scenario, N) entry of the mix")
+    # The PPO shape (issue 13): 8 copies x 6 mix entries = 288 rows per step, 64 steps per rollout (18,432
+    # agent-steps), 8 minibatches x 6 epochs. The earlier 2 copies, 128 steps, minibatch 1152 and 10 epochs spent
+    # half the time in per-step overhead and ran at less than half the agent-steps/s; at 1 M agent-steps both
+    # reached the same goals within their 95% CIs over 3 seeds (README, "Speed").
+    n_envs: int = arg(8, type=cli.positive_int, metavar="INT", help="swarm copies per (scenario, N) entry of the mix")
     max_steps: int = arg(500, type=cli.positive_int, metavar="INT", help="episode length, steps")
     neighbors_observed: int = arg(4, type=cli.non_negative_int, metavar="INT", help="K of the observation")
     penalty_separation: float = arg(0.25, type=cli.non_negative_float, metavar="FLOAT",
                                     help="EnvConfig.penalty_separation used for training (reward per step below d_min)")
     learning_rate: float = arg(5e-4, type=cli.positive_float, metavar="FLOAT", help="PPO learning rate")
-    n_steps: int = arg(128, type=cli.positive_int, metavar="INT", help="PPO rollout length per row")
-    batch_size: int = arg(1152, type=cli.positive_int, metavar="INT", help="PPO minibatch size")
-    n_epochs: int = arg(10, type=cli.positive_int, metavar="INT", help="PPO epochs per rollout")
+    n_steps: int = arg(64, type=cli.positive_int, metavar="INT", help="PPO rollout length per row")
+    batch_size: int = arg(2304, type=cli.positive_int, metavar="INT", help="PPO minibatch size")
+    n_epochs: int = arg(6, type=cli.positive_int, metavar="INT", help="PPO epochs per rollout")
     gamma: float = arg(0.99, type=cli.unit_interval, metavar="FLOAT", help="discount factor, in (0, 1]")
     gae_lambda: float = arg(0.95, type=cli.unit_interval, metavar="FLOAT", help="GAE lambda, in (0, 1]")
     clip_range: float = arg(0.2, type=cli.positive_float, metavar="FLOAT", help="PPO clip range")
@@ -533,7 +537,7 @@ def train(args: TrainArgs) -> dict[str, Any]:
             model = PPO(
                 "MlpPolicy", env, learning_rate=args.learning_rate, n_steps=args.n_steps, batch_size=args.batch_size,
                 n_epochs=args.n_epochs, gamma=args.gamma, gae_lambda=args.gae_lambda, clip_range=args.clip_range,
-                ent_coef=args.ent_coef, policy_kwargs={"net_arch": args.layers(), "log_std_init": args.log_std_init},
+                ent_coef=args.ent_coef, policy_kwargs=policy_kwargs(args),
                 seed=args.seed, device="cpu", tensorboard_log=str(run_dir / "tb"), verbose=0,
             )
         logger = MetricsLogger(run_dir / "metrics.csv", args.timesteps, args.progress)
@@ -590,6 +594,17 @@ def _train_rllib(args: TrainArgs) -> dict[str, Any]:
     else:
         start_run_folder(args, run_dir)
     return rllib.train_rllib(args)
+
+
+def policy_kwargs(args: TrainArgs) -> dict[str, Any]:
+    """SB3 ``policy_kwargs`` of a new PPO model.
+
+    Adam keeps SB3's ``eps=1e-5`` for PPO and runs its multi-tensor (``foreach``) kernels:
+    the same update in fewer, larger calls (about 10% off each gradient step of the default
+    network; ``metrics.csv`` of a default run is bit-identical to the single-tensor loop's).
+    """
+    return {"net_arch": args.layers(), "log_std_init": args.log_std_init,
+            "optimizer_kwargs": {"eps": 1e-5, "foreach": True}}
 
 
 def torch_threads(args: TrainArgs) -> None:
