@@ -1,0 +1,177 @@
+"""The stepping path, bit for bit against another version of the code (issue 13, the PettingZoo step).
+
+``QUADSWARM_BASE_TREE=/path/to/older/checkout pytest tests/test_step_identity.py`` runs whole
+episodes through both versions (the older one in a subprocess, :func:`train.bench.run_in_tree`)
+and compares SHA-256 digests of everything they return: the PettingZoo env's observations,
+rewards, terminations, truncations and infos (every key, value and type, the episode metrics
+of the last step included), the core's state and the episode tally after every step; and the
+same for the batched callers of the path (:func:`train.rollout.rollout` with its alive mask,
+:class:`ca_env.sb3.SwarmVecEnv` with its auto-reset). The cases cover N = 2 / 8 / 32, bare and
+inside :class:`shield.ShieldWrapper` with ``robust`` and ``many-vehicle``, the goal task and the
+search task, numpy-array and list actions and agents missing from the action dict. Without the
+variable the comparison skips; the self-consistency test below always runs.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+
+import numpy as np
+import pytest
+
+#: (task, N, law, seed) of the PettingZoo episodes.
+CASES = [
+    (task, n, law, seed)
+    for task in ("goal", "search")
+    for n in (2, 8, 32)
+    for law in (None, "robust", "many-vehicle")
+    for seed in (0, 1)
+]
+
+
+def _feed(digest, value) -> None:
+    """Hash ``value`` with its type: dicts in key order, sequences, arrays with dtype and shape, scalars by repr."""
+    kind = type(value).__name__
+    digest.update(kind.encode())
+    if isinstance(value, dict):
+        digest.update(str(len(value)).encode())
+        for key, item in value.items():
+            _feed(digest, key)
+            _feed(digest, item)
+    elif isinstance(value, (list, tuple)):
+        digest.update(str(len(value)).encode())
+        for item in value:
+            _feed(digest, item)
+    elif isinstance(value, np.ndarray):
+        digest.update(f"{value.dtype.str}{value.shape}".encode())
+        digest.update(np.ascontiguousarray(value).tobytes())
+    elif isinstance(value, np.generic):
+        digest.update(value.dtype.str.encode() + value.tobytes())
+    elif isinstance(value, float):
+        digest.update(value.hex().encode())
+    else:
+        digest.update(repr(value).encode())
+
+
+def _config(task: str, n: int, max_steps: int, dense: bool = False):
+    """The ``random`` scenario; ``dense``: in a smaller box (closer goals, more overrides), else the default."""
+    from ca_env import EnvConfig
+
+    return EnvConfig(scenario="random", n_agents=n, max_steps=max_steps, task=task,
+                     scenario_params={"spacing": 4.5} if dense else {})
+
+
+def _core_state(core) -> list:
+    return [core.positions, core.velocities, core.goals, core.a_max, core.steps, core.reached, core.goal_distance,
+            core.distances]
+
+
+def _tally_state(tally) -> list:
+    return [tally.steps, tally.returns, tally.violations, tally.min_separation, tally.arrival_step, tally.active_steps,
+            tally.correction_sum, tally.trail, dict(sorted(tally.counters.items()))]
+
+
+def pettingzoo_digests(cases=None, steps: int | None = None) -> list[dict]:
+    """One row per case: the digest of every return value, state and tally of ``steps`` steps (auto-reset);
+    seed 1 flies the dense start."""
+    from agents import GoalSeeker
+    from ca_env import SwarmEnv
+    from shield import ShieldWrapper
+
+    rows = []
+    for task, n, law, seed in CASES if cases is None else cases:
+        config = _config(task, n, max_steps=120 if n < 32 else 60, dense=seed == 1)
+        env = SwarmEnv(config)
+        if law is not None:
+            env = ShieldWrapper(env, law)
+        core = env.unwrapped.core
+        seeker = GoalSeeker.for_config(config)
+        rng = np.random.default_rng(seed)
+        digest = hashlib.sha256()
+        observations, infos = env.reset(seed=seed)
+        _feed(digest, [observations, infos])
+        agents = list(env.possible_agents)
+        counts = {"episodes": 0, "active": 0, "terminated": 0}
+        for t in range((260 if n < 32 else 130) if steps is None else steps):
+            stacked = np.stack([observations[agent] for agent in agents])[None]
+            proposal = seeker.act_array(stacked)[0] + rng.normal(0, 0.4, (n, 2))
+            if t % 7 == 3:  # lists, one agent missing (it coasts), one far outside the box (projected)
+                actions = {agent: proposal[i].tolist() for i, agent in enumerate(agents) if i != t % n}
+                actions[agents[0]] = [3.0, -40.0]
+            else:
+                actions = {agent: proposal[i].astype(np.float32 if t % 2 else np.float64) for i, agent in enumerate(agents)}
+            observations, rewards, terminations, truncations, infos = env.step(actions)
+            _feed(digest, [observations, rewards, terminations, truncations, infos])
+            _feed(digest, _core_state(core) + _tally_state(env.unwrapped._tally) + [env.unwrapped.state()])
+            counts["active"] += sum(bool(info.get("shield", {}).get("active")) for info in infos.values())
+            if any(terminations.values()) or any(truncations.values()):
+                counts["episodes"] += 1
+                counts["terminated"] += any(terminations.values())
+                observations, infos = env.reset()
+                _feed(digest, [observations, infos])
+        rows.append({"case": [task, n, law, seed], "digest": digest.hexdigest(), **counts})
+    return rows
+
+
+def batched_digests() -> list[dict]:
+    """The batched callers: :func:`train.rollout.rollout` (alive mask) and :class:`ca_env.sb3.SwarmVecEnv` (auto-reset)."""
+    from agents import GoalSeeker
+    from ca_env.sb3 import SwarmVecEnv
+    from shield import Shield
+    from train.rollout import rollout
+
+    rows = []
+    for task in ("goal", "search"):
+        for n, law in ((8, "robust"), (8, "none"), (32, "many-vehicle")):
+            config = _config(task, n, max_steps=100, dense=True)
+            result = rollout(config, GoalSeeker.for_config(config), seeds=[0, 1, 2], law=law, record=True)
+            digest = hashlib.sha256()
+            _feed(digest, [result.metrics, result.episodes, result.record.positions, result.record.velocities,
+                           result.record.active, result.record.threats, result.record.steps])
+            venv = SwarmVecEnv(config, n_envs=3, shield=None if law == "none" else Shield.for_config(law, config), seed=4)
+            _feed(digest, venv.reset())
+            rng = np.random.default_rng(n)
+            for _ in range(90):
+                observations, rewards, dones, infos = venv.step(rng.uniform(-1.2, 1.2, (venv.num_envs, 2)))
+                for info in infos:  # SB3's episode record holds the wall-clock time since the start
+                    if "episode" in info:
+                        info["episode"] = {key: value for key, value in info["episode"].items() if key != "t"}
+                _feed(digest, [observations, rewards, dones, infos])
+                _feed(digest, _core_state(venv.core) + _tally_state(venv.tally))
+            rows.append({"case": [task, n, law], "digest": digest.hexdigest(),
+                         "episodes": len(result.episodes), "goals": result.metrics.get("goals_reached")})
+    return rows
+
+
+def test_digests_are_deterministic_and_see_the_outputs():
+    """The digests repeat for the same run and change when any output changes (so the comparison can fail)."""
+    case = [("goal", 8, "robust", 1)]
+    first, again = pettingzoo_digests(case, steps=40), pettingzoo_digests(case, steps=40)
+    assert first == again and first[0]["active"] > 0
+    assert pettingzoo_digests(case, steps=39) != first
+    digest, other = hashlib.sha256(), hashlib.sha256()
+    _feed(digest, {"cost": 0.0, "x": np.zeros(2)})
+    _feed(other, {"cost": -0.0, "x": np.zeros(2)})  # one sign bit
+    assert digest.hexdigest() != other.hexdigest()
+    digest, other = hashlib.sha256(), hashlib.sha256()
+    _feed(digest, {"reached": True})
+    _feed(other, {"reached": np.True_})  # same value, another type
+    assert digest.hexdigest() != other.hexdigest()
+
+
+@pytest.mark.skipif(not os.environ.get("QUADSWARM_BASE_TREE"), reason="set QUADSWARM_BASE_TREE to an older checkout")
+def test_stepping_path_is_bit_identical_to_the_base_tree():
+    from train.bench import run_in_tree
+
+    tree = os.environ["QUADSWARM_BASE_TREE"]
+    here, base = pettingzoo_digests(), run_in_tree(tree, "pettingzoo_digests", [{}], module=__file__)
+    assert len(here) == len(base) == len(CASES)
+    # The cases exercise what they are meant to: overrides, episode ends, terminations (goals reached or localised).
+    assert sum(row["active"] for row in here) > 100 and all(row["episodes"] >= 1 for row in here)
+    assert sum(row["terminated"] for row in here) > 0
+    mismatched = [a["case"] for a, b in zip(here, base) if a != b]
+    assert not mismatched, f"{len(mismatched)} of {len(here)} PettingZoo cases differ: {mismatched}"
+    here, base = batched_digests(), run_in_tree(tree, "batched_digests", [{}], module=__file__)
+    mismatched = [a["case"] for a, b in zip(here, base) if a != b]
+    assert not mismatched, f"{len(mismatched)} of {len(here)} batched cases differ: {mismatched}"
