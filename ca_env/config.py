@@ -202,14 +202,16 @@ def real_array(where: str, value: Any) -> np.ndarray:
     if array.dtype.kind not in "iuf":
         kind = {"b": "bool", "c": "complex"}.get(array.dtype.kind, str(array.dtype))
         raise ValueError(f"{where} must hold real numbers (int or float), got dtype {kind}")
+    if array.dtype == np.float64:
+        return array  # already what the conversion below returns (the same array)
     with np.errstate(over="ignore"):  # float128 beyond float64's range becomes inf: reported by within_bound
         return np.asarray(array, dtype=float)
 
 
 def within_bound(where: str, array: np.ndarray, limit: float, unit: str = "") -> None:
     """``ValueError`` naming ``where`` unless every value of ``array`` is finite and ``|x| <= limit``."""
-    inside = np.abs(array) <= limit  # False for NaN
-    if not inside.all():
+    # The largest magnitude (NaN if any is NaN, then the test is False; 0 for an empty array).
+    if not np.maximum.reduce(np.abs(array), axis=None, initial=0.0) <= limit:
         if not np.isfinite(array).all():
             raise ValueError(f"{where} contains NaN or inf")
         unit = f" {unit}" if unit else ""

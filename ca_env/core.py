@@ -7,6 +7,7 @@ equations themselves live in :mod:`ca_env.dynamics`.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
@@ -15,7 +16,7 @@ import numpy as np
 from ca_env.comms import Comms, ReceivedView, perfect_view
 from ca_env.config import POSITION_LIMIT, VELOCITY_LIMIT, EnvConfig, real_array, within_bound
 from ca_env.dynamics import (
-    integrate, nearest_neighbors, pairwise_distances, project_to_disk, separation_summary, speed_limited,
+    integrate, nearest_neighbors, pairwise_distances, project_to_disk, separation_summary, speed_limited, vector_length,
 )
 from ca_env.observation import (
     GOAL_OFFSET, OBSERVATION_LIMIT, OWN_POSITION, OWN_VELOCITY, SLOT_MASK, SLOT_POSITION,
@@ -139,6 +140,14 @@ class SwarmCore:
         # knows every exact state and nothing below draws a number or costs a step.
         self.comms = Comms(config, batch_size) if config.has_conditions else None
         self.non_cooperative = config.non_cooperative_mask
+        # Derived from the (frozen) config once, not at every step: the observation's length, the
+        # neighbour slots' scales (float32, as the in-place division of the float32 slots rounds them;
+        # the slot layout puts relative position then relative velocity first), the sensing test.
+        self._observation_size = config.observation_size
+        self._n_targets = config.n_targets
+        assert (SLOT_POSITION.start, SLOT_POSITION.stop, SLOT_VELOCITY.start, SLOT_VELOCITY.stop) == (0, 2, 2, 4)
+        self._slot_scale = np.array([config.position_scale] * 2 + [config.velocity_scale] * 2, dtype=np.float32)
+        self._sensing = math.isfinite(config.sensing_radius)
 
     def reset(
         self,
@@ -213,7 +222,7 @@ class SwarmCore:
         index = np.asarray(indices, dtype=np.int64)
         self.steps[index] = 0
         self.distances[index] = pairwise_distances(self.positions[index])
-        self.goal_distance[index] = np.linalg.norm(self.goals[index] - self.positions[index], axis=-1)
+        self.goal_distance[index] = vector_length(self.goals[index] - self.positions[index])
         self.reached[index] = self.goal_distance[index] <= config.goal_tolerance
         if self.comms is not None:
             self.comms.reset(indices, seeds, self.positions, self.velocities)
@@ -249,18 +258,19 @@ class SwarmCore:
         )
         b, n, _ = positions.shape
         k = config.neighbors_observed
-        observation = np.zeros((b, n, config.observation_size), dtype=np.float32)
+        observation = np.zeros((b, n, self._observation_size), dtype=np.float32)
         if self.search is None:
             observation[..., GOAL_OFFSET] = (goals - positions) / config.position_scale
         else:
             observation[..., OWN_POSITION] = positions / config.position_scale
-            belief = belief_slots(observation, config.n_targets)
+            belief = belief_slots(observation, self._n_targets)
             belief[:] = self.search.summary(positions, index)
             belief[..., 0:4] /= config.position_scale
         observation[..., OWN_VELOCITY] = velocities / config.velocity_scale
         k_seen = min(k, n - 1)
         if k_seen > 0:
             rows = np.arange(b)[:, None, None]
+            own = np.concatenate([positions, velocities], axis=-1)  # (B, N, 4): position, velocity
             if config.observe_received_view and self.comms is not None:
                 # Neighbours as each receiver last heard them: [b, i, j] is i's message from j.
                 view = self.received_view()
@@ -271,20 +281,23 @@ class SwarmCore:
                 distances[:, np.arange(n), np.arange(n)] = np.inf
                 neighbors = nearest_neighbors(distances, k_seen)
                 receivers = np.arange(n)[None, :, None]
-                neighbor_p, neighbor_v = seen_p[rows, receivers, neighbors], seen_v[rows, receivers, neighbors]
+                neighbor = np.concatenate([seen_p, seen_v], axis=-1)[rows, receivers, neighbors]
             else:
                 neighbors = nearest_neighbors(distances, k_seen)
-                neighbor_p, neighbor_v = positions[rows, neighbors], velocities[rows, neighbors]
-            slots = neighbor_slots(observation, config.n_targets)[..., :k_seen, :]
-            slots[..., SLOT_POSITION] = neighbor_p - positions[:, :, None, :]
-            slots[..., SLOT_POSITION] /= config.position_scale
-            slots[..., SLOT_VELOCITY] = neighbor_v - velocities[:, :, None, :]
-            slots[..., SLOT_VELOCITY] /= config.velocity_scale
+                neighbor = own[rows, neighbors]
+            # Relative position and velocity in one go: the differences in float64, stored as float32,
+            # then divided by the scales in float32 (each entry the same operations as one at a time).
+            slots = neighbor_slots(observation, self._n_targets)[..., :k_seen, :]
+            relative = slots[..., SLOT_POSITION.start:SLOT_VELOCITY.stop]
+            relative[...] = neighbor - own[:, :, None, :]
+            relative /= self._slot_scale
             slots[..., SLOT_MASK] = 1.0
-            if np.isfinite(config.sensing_radius):
+            if self._sensing:
                 hidden = np.take_along_axis(distances, neighbors, axis=-1) > config.sensing_radius
                 slots[hidden] = 0.0
-        return np.clip(observation, -OBSERVATION_LIMIT, OBSERVATION_LIMIT, out=observation)
+        # np.clip's value, through the two ufuncs it amounts to (np.clip's wrapper costs more than both here).
+        np.maximum(observation, -OBSERVATION_LIMIT, out=observation)
+        return np.minimum(observation, OBSERVATION_LIMIT, out=observation)
 
     def step(self, accelerations: np.ndarray) -> StepOutput:
         """Advance every copy by ``dt`` under ``accelerations`` ``(B, N, 2)`` m/s^2.
@@ -304,10 +317,10 @@ class SwarmCore:
         self.distances = pairwise_distances(self.positions)
         min_separation, cost, violating_pairs = separation_summary(self.distances, config.d_min)
         previous_distance = self.goal_distance
-        self.goal_distance = np.linalg.norm(self.goals - self.positions, axis=-1)
+        self.goal_distance = vector_length(self.goals - self.positions)
         newly_reached = (self.goal_distance <= config.goal_tolerance) & ~self.reached
         self.reached = self.reached | newly_reached
-        effort = np.sum(applied * applied, axis=-1) / self.a_max**2
+        effort = np.add.reduce(applied * applied, axis=-1) / self.a_max**2
         terminated = np.zeros(self.batch_size, dtype=bool)
         if self.search is None:
             rewards = (

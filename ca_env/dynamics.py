@@ -13,6 +13,12 @@ from __future__ import annotations
 import numpy as np
 
 
+def vector_length(vectors: np.ndarray) -> np.ndarray:
+    """Euclidean length over the last axis, ``(..., 2) -> (...)``: ``sqrt(x^2 + y^2)``, as ``numpy.linalg.norm``
+    computes it (the same float operations), without its per-call overhead."""
+    return np.sqrt(np.add.reduce(vectors * vectors, axis=-1))
+
+
 def project_to_disk(vectors: np.ndarray, radius: np.ndarray | float) -> np.ndarray:
     """Project ``vectors`` onto the disk ``|x| <= radius`` (radial scaling).
 
@@ -24,11 +30,13 @@ def project_to_disk(vectors: np.ndarray, radius: np.ndarray | float) -> np.ndarr
     Returns:
         The same shape: unchanged where ``|x| <= radius``, else ``x * radius / |x|``.
     """
-    complex_form = np.iscomplexobj(vectors)
-    length = np.abs(vectors) if complex_form else np.sqrt(np.sum(vectors * vectors, axis=-1))
+    complex_form = vectors.dtype.kind == "c" if isinstance(vectors, np.ndarray) else np.iscomplexobj(vectors)
+    length = np.abs(vectors) if complex_form else vector_length(vectors)
     radius = np.asarray(radius, dtype=float)
     outside = length > radius
-    scale = np.where(outside, radius / np.where(outside, length, 1.0), 1.0)
+    # Inside the disk the scale is exactly 1 (the usual case: skip the divisions); the product
+    # is still formed, so the result's dtype and values are those of the general case.
+    scale = np.where(outside, radius / np.where(outside, length, 1.0), 1.0) if outside.any() else np.ones(outside.shape)
     return vectors * scale if complex_form else vectors * scale[..., None]
 
 
@@ -59,9 +67,10 @@ def pairwise_distances(positions: np.ndarray) -> np.ndarray:
     y = positions[..., 1]
     dx = x[..., None, :] - x[..., :, None]
     dy = y[..., None, :] - y[..., :, None]
-    distances = np.sqrt(dx * dx + dy * dy)
+    distances = np.sqrt(dx * dx + dy * dy, order="C")
     n = positions.shape[-2]
-    distances[..., np.arange(n), np.arange(n)] = np.inf
+    # The diagonal, as a strided view of the C-ordered result: every (n + 1)-th entry of each (N, N) block.
+    distances.reshape(distances.shape[:-2] + (n * n,))[..., :: n + 1] = np.inf
     return distances
 
 
@@ -77,9 +86,10 @@ def separation_summary(distances: np.ndarray, d_min: float):
         neighbour (``inf`` when N = 1), ``(..., N)`` 1.0 where that is below ``d_min``
         else 0.0, and ``(...)`` the number of unordered pairs closer than ``d_min``.
     """
-    min_separation = distances.min(axis=-1) if distances.shape[-1] > 0 else np.zeros(distances.shape[:-1])
+    min_separation = np.minimum.reduce(distances, axis=-1) if distances.shape[-1] > 0 else np.zeros(distances.shape[:-1])
     cost = (min_separation < d_min).astype(float)
-    violating_pairs = np.count_nonzero(distances < d_min, axis=(-2, -1)) // 2
+    # np.count_nonzero(..., axis) is this sum, in intp; called directly for its lower overhead on small swarms.
+    violating_pairs = np.add.reduce(distances < d_min, axis=(-2, -1), dtype=np.intp) // 2
     return min_separation, cost, violating_pairs
 
 
@@ -93,7 +103,7 @@ def nearest_neighbors(distances: np.ndarray, k: int) -> np.ndarray:
     Returns:
         ``(..., N, k)`` int indices. Ties are broken by index (stable sort).
     """
-    return np.argsort(distances, axis=-1, kind="stable")[..., :k]
+    return np.asarray(distances).argsort(axis=-1, kind="stable")[..., :k]
 
 
 def braking_acceleration(velocities: np.ndarray, a_max: np.ndarray | float, dt: float) -> np.ndarray:
@@ -148,8 +158,8 @@ def speed_limited(velocities: np.ndarray, accelerations: np.ndarray, v_max: np.n
     end = velocities + accelerations * dt
     limited = project_to_disk(end, v_max)
     # Only where the end speed exceeds the limit: elsewhere the input is returned bit for bit.
-    complex_form = np.iscomplexobj(end)
-    speed = np.abs(end) if complex_form else np.sqrt(np.sum(end * end, axis=-1))
+    complex_form = end.dtype.kind == "c"
+    speed = np.abs(end) if complex_form else vector_length(end)
     over = speed > np.asarray(v_max, dtype=float) * (1.0 + 1e-9)
     if not np.any(over):
         return accelerations

@@ -89,13 +89,17 @@ class Transition:
 
     def shield_info(self, b: int, i: int) -> dict[str, Any]:
         """The per-agent shield report of copy ``b``, vehicle ``i`` (the ``info["shield"]`` schema)."""
-        return {
-            "active": bool(self.active[b, i]),
-            "proposed": self.proposed[b, i],
-            "applied": self.applied[b, i],
-            "correction": float(self.correction[b, i]),
-            "threats": int(self.threats[b, i]),
-        }
+        return self.shield_infos(b)[i]
+
+    def shield_infos(self, b: int) -> list[dict[str, Any]]:
+        """The per-agent shield reports of copy ``b``, one per vehicle: ``active`` (bool), ``proposed`` and
+        ``applied`` (``(2,)`` views, m/s^2), ``correction`` (float, m/s^2) and ``threats`` (int)."""
+        return [
+            {"active": active, "proposed": proposed, "applied": applied, "correction": correction, "threats": threats}
+            for active, proposed, applied, correction, threats in zip(
+                np.asarray(self.active[b], dtype=bool).tolist(), self.proposed[b], self.applied[b],
+                np.asarray(self.correction[b], dtype=float).tolist(), np.asarray(self.threats[b], dtype=np.int64).tolist())
+        ]
 
 
 def shielded_step(core: SwarmCore, actions: np.ndarray, shield: Callable | None = None) -> Transition:
@@ -128,13 +132,14 @@ def shielded_step(core: SwarmCore, actions: np.ndarray, shield: Callable | None 
     applied, active = result.accelerations, np.asarray(result.active, dtype=bool)
     threats, correction = np.asarray(result.threats), np.asarray(result.correction, dtype=float)
     free = core.non_cooperative
+    nominal = result.nominal
     if free.any():
         # Non-cooperative vehicles fly their nominal input, unshielded.
         applied = np.where(free[:, None], proposed, applied)
         active, threats, correction = active & ~free, np.where(free, 0, threats), np.where(free, 0.0, correction)
+        nominal = np.where(free[:, None], proposed, nominal)
     output = core.step(applied)
-    return Transition(output, result.nominal if not free.any() else np.where(free[:, None], proposed, result.nominal),
-                      applied, active, threats, correction, getattr(result, "regions", None),
+    return Transition(output, nominal, applied, active, threats, correction, getattr(result, "regions", None),
                       getattr(result, "counters", None))
 
 
@@ -312,7 +317,7 @@ class EpisodeTally:
         # Positions of the last `window` + 1 samples of each copy, for the deadlock test.
         self.trail = np.zeros((self.window + 1, b, n, 2))
         self.counters: dict[str, np.ndarray] = {}  # name -> (B,) per-copy sums, made at a law's first count
-        self._everyone = np.ones(b, dtype=bool)  # the default mask of add(): every copy counts
+        self._rows = np.arange(b)  # every copy: the rows add() writes without a mask
         self.search = core.search  # the search task's belief, or None
         if self.search is not None:
             self.localised_step = np.full(b, -1, dtype=np.int64)
@@ -346,29 +351,35 @@ class EpisodeTally:
         """Count one step; ``rewards`` ``(B, N)`` as credited (penalties included), ``alive`` ``(B,)``
         masks copies whose episode already ended (they are not counted)."""
         output = transition.output
-        alive = self._everyone if alive is None else alive
-        live = alive[:, None]
-        self.steps += alive
-        self.returns += live * rewards
-        self.violations += alive * output.violating_pairs
-        self.active_steps += live & transition.active
-        self.correction_sum += live * transition.correction
+        # Each accumulator is updated in place where the copy is alive (the ufuncs' where=); with no
+        # mask every copy counts (where=True, numpy's default: no masking).
+        alive = True if alive is None else np.asarray(alive, dtype=bool)
+        live = alive if alive is True else alive[:, None]
+        np.add(self.steps, 1, out=self.steps, where=alive)
+        np.add(self.returns, rewards, out=self.returns, where=live)
+        np.add(self.violations, output.violating_pairs, out=self.violations, where=alive)
+        np.add(self.active_steps, transition.active, out=self.active_steps, where=live)
+        np.add(self.correction_sum, transition.correction, out=self.correction_sum, where=live)
         for name, values in (transition.counters or {}).items():
             if name not in self.counters:
-                self.counters[name] = np.zeros(len(alive), dtype=np.int64)
-            self.counters[name] += alive * np.asarray(values).reshape(len(alive), -1).sum(axis=-1)
-        self.arrival_step = np.where((self.arrival_step < 0) & output.reached & live, self.steps[:, None],
-                                     self.arrival_step)
-        self.min_separation = np.where(alive, np.minimum(self.min_separation, output.min_separation.min(axis=-1)),
-                                       self.min_separation)
-        rows = np.flatnonzero(alive)
-        self.trail[self.steps[rows] % (self.window + 1), rows] = self.core.positions[rows]
+                self.counters[name] = np.zeros(len(self.steps), dtype=np.int64)
+            np.add(self.counters[name], np.asarray(values).reshape(len(self.steps), -1).sum(axis=-1),
+                   out=self.counters[name], where=alive)
+        arrived = (self.arrival_step < 0) & output.reached
+        np.copyto(self.arrival_step, self.steps[:, None], where=arrived if alive is True else arrived & live)
+        np.minimum(self.min_separation, np.minimum.reduce(output.min_separation, axis=-1), out=self.min_separation,
+                   where=alive)
+        if alive is True:
+            self.trail[self.steps % (self.window + 1), self._rows] = self.core.positions
+        else:
+            rows = np.flatnonzero(alive)
+            self.trail[self.steps[rows] % (self.window + 1), rows] = self.core.positions[rows]
         if self.search is not None:
             search = self.search
-            self.localised_step = np.where((self.localised_step < 0) & search.localised & alive, self.steps,
-                                           self.localised_step)
-            self.final_entropy = np.where(alive, search.entropy, self.final_entropy)
-            self.localisation_error = np.where(alive, search.localisation_error(), self.localisation_error)
+            localised = (self.localised_step < 0) & search.localised
+            np.copyto(self.localised_step, self.steps, where=localised if alive is True else localised & alive)
+            np.copyto(self.final_entropy, search.entropy, where=alive)
+            np.copyto(self.localisation_error, search.localisation_error(), where=alive)
 
     def finish(self, index: np.ndarray) -> tuple[list[dict[str, Any]], dict[str, Any]]:
         """:func:`episode_metrics` of the copies ``index`` (their episodes end now)."""

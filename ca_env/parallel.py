@@ -138,9 +138,11 @@ class SwarmEnv(ParallelEnv):
         # NaN and inf). Anything else goes through the agent-by-agent checks below, which
         # name the offending agent.
         if values and all(type(value) is np.ndarray and value.shape == (2,) and value.dtype.kind in "iuf"
-                          for value in values) and all(agent in index for agent in actions):
+                          for value in values) and index.keys() >= actions.keys():
             stacked = np.array(values, dtype=float)
             if (np.abs(stacked) <= ACTION_LIMIT).all():
+                if len(values) == len(index) and list(actions) == self.possible_agents:
+                    return stacked  # every agent, in order: the stacked rows are the array
                 array[[index[agent] for agent in actions]] = stacked
                 return array
         for agent, action in actions.items():
@@ -170,31 +172,34 @@ class SwarmEnv(ParallelEnv):
         self.last_transition = transition
         self._tally.add(transition, output.rewards)
         self._trail.append(self.core.positions[0].copy())
-        done = bool(output.terminated[0] or output.truncated[0])
-        observations = output.observations[0]
-        agents = self.agents
+        terminated, truncated = bool(output.terminated[0]), bool(output.truncated[0])
+        done = terminated or truncated
+        agents, index = self.agents, self._index
         infos = self._infos(output.cost[0], output.min_separation[0], output.goal_distance[0], output.reached[0],
                             output.accelerations[0])
         episode = self._tally.finish([0])[0][0] if done else None
-        for agent in agents:
-            i = self._index[agent]
-            if episode is not None:
-                infos[agent]["episode"] = {k: v for k, v in episode.items() if not k.startswith("agent_")}
-            if shield is not None:
-                report = transition.shield_info(0, i)
+        reports = transition.shield_infos(0) if shield is not None else None
+        if episode is not None or reports is not None:
+            for agent in agents:
+                i = index[agent]
                 if episode is not None:
-                    steps = episode["steps"]
-                    report["episode"] = {
-                        "active_steps": episode["agent_active_steps"][i], "steps": steps,
-                        "intervention_rate": episode["agent_intervention_rate"][i],
-                        "mean_correction": episode["agent_mean_correction"][i],
-                    }
-                infos[agent]["shield"] = report
+                    infos[agent]["episode"] = {k: v for k, v in episode.items() if not k.startswith("agent_")}
+                if reports is not None:
+                    report = reports[i]
+                    if episode is not None:
+                        steps = episode["steps"]
+                        report["episode"] = {
+                            "active_steps": episode["agent_active_steps"][i], "steps": steps,
+                            "intervention_rate": episode["agent_intervention_rate"][i],
+                            "mean_correction": episode["agent_mean_correction"][i],
+                        }
+                    infos[agent]["shield"] = report
+        observations, rewards = list(output.observations[0]), output.rewards[0].tolist()  # rows; Python floats
         result = (
-            {a: observations[self._index[a]] for a in agents},
-            {a: float(output.rewards[0, self._index[a]]) for a in agents},
-            {a: bool(output.terminated[0]) for a in agents},
-            {a: bool(output.truncated[0]) for a in agents},
+            {a: observations[index[a]] for a in agents},
+            {a: rewards[index[a]] for a in agents},
+            dict.fromkeys(agents, terminated),
+            dict.fromkeys(agents, truncated),
             infos,
         )
         if done:
@@ -202,15 +207,14 @@ class SwarmEnv(ParallelEnv):
         return result
 
     def _infos(self, cost, min_separation, goal_distance, reached, accelerations) -> dict[str, dict[str, Any]]:
+        # Python scalars as float()/bool() give them, taken from each array at once; each acceleration a
+        # row of one fresh copy (not a view of the core's arrays).
         infos = {
-            agent: {
-                "cost": float(cost[i]),
-                "min_separation": float(min_separation[i]),
-                "goal_distance": float(goal_distance[i]),
-                "reached": bool(reached[i]),
-                "acceleration": accelerations[i].copy(),
-            }
-            for agent, i in self._index.items()
+            agent: {"cost": c, "min_separation": m, "goal_distance": g, "reached": r, "acceleration": a}
+            for agent, c, m, g, r, a in zip(
+                self._index, np.asarray(cost, dtype=float).tolist(), np.asarray(min_separation, dtype=float).tolist(),
+                np.asarray(goal_distance, dtype=float).tolist(), np.asarray(reached, dtype=bool).tolist(),
+                np.array(accelerations))
         }
         if self.core.search is not None:
             for agent in infos:

@@ -172,8 +172,9 @@ def _checked_arrays(positions, velocities, nominal_accelerations, a_max):
         except ValueError:
             raise ValueError(f"a_max has shape {a_max.shape}, expected a scalar or shape {vehicles} (one value per "
                              f"vehicle, or any shape broadcasting to it), for positions of shape {positions.shape}") from None
-    inside = (a_max >= A_MAX_RANGE[0]) & (a_max <= A_MAX_RANGE[1])  # False for NaN
-    if not inside.all():
+    # The extremes decide (NaN makes both tests False); the offending value is looked up only on failure.
+    if not (A_MAX_RANGE[0] <= np.minimum.reduce(a_max, axis=None) and np.maximum.reduce(a_max, axis=None) <= A_MAX_RANGE[1]):
+        inside = (a_max >= A_MAX_RANGE[0]) & (a_max <= A_MAX_RANGE[1])  # False for NaN
         raise ValueError(f"a_max must be finite, each {_A_MAX.describe()}, got {float(a_max[~inside].flat[0])!r}")
     return (*arrays, a_max)
 

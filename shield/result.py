@@ -7,6 +7,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ca_env.dynamics import vector_length
+
 
 @dataclass(frozen=True)
 class CapsuleRegions:
@@ -84,4 +86,4 @@ class ShieldResult:
     @property
     def correction(self) -> np.ndarray:
         """``(..., N)`` magnitude of the override ``|applied - proposed|``, m/s^2."""
-        return np.linalg.norm(self.accelerations - self.nominal, axis=-1)
+        return vector_length(self.accelerations - self.nominal)
