@@ -124,7 +124,7 @@ def batched_digests() -> list[dict]:
     rows = []
     for task in ("goal", "search"):
         for n, law in ((8, "robust"), (8, "none"), (32, "many-vehicle")):
-            config = _config(task, n, max_steps=100, dense=True)
+            config = _config(task, n, max_steps=300, dense=True)  # copies end at different steps
             result = rollout(config, GoalSeeker.for_config(config), seeds=[0, 1, 2], law=law, record=True)
             digest = hashlib.sha256()
             _feed(digest, [result.metrics, result.episodes, result.record.positions, result.record.velocities,
