@@ -34,9 +34,12 @@ def project_to_disk(vectors: np.ndarray, radius: np.ndarray | float) -> np.ndarr
     length = np.abs(vectors) if complex_form else vector_length(vectors)
     radius = np.asarray(radius, dtype=float)
     outside = length > radius
-    # Inside the disk the scale is exactly 1 (the usual case: skip the divisions); the product
-    # is still formed, so the result's dtype and values are those of the general case.
-    scale = np.where(outside, radius / np.where(outside, length, 1.0), 1.0) if outside.any() else np.ones(outside.shape)
+    if not complex_form and outside.shape == length.shape and not outside.any():
+        # Every vector inside (the usual case): the scale would be exactly 1, and x * 1.0 is x, so
+        # the result is a float64 (or wider) copy. Complex inputs still take the product below:
+        # (x + iy) * (1 + 0i) can flip the sign of a zero part, and that is their result.
+        return vectors.astype(np.result_type(vectors.dtype, np.float64))
+    scale = np.where(outside, radius / np.where(outside, length, 1.0), 1.0)
     return vectors * scale if complex_form else vectors * scale[..., None]
 
 
