@@ -39,7 +39,8 @@ def project_to_disk(vectors: np.ndarray, radius: np.ndarray | float) -> np.ndarr
         # the result is a float64 (or wider) copy. Complex inputs still take the product below:
         # (x + iy) * (1 + 0i) can flip the sign of a zero part, and that is their result.
         return vectors.astype(np.result_type(vectors.dtype, np.float64))
-    scale = np.where(outside, radius / np.where(outside, length, 1.0), 1.0)
+    scale = np.ones(outside.shape, dtype=np.result_type(radius, length))
+    np.divide(radius, length, out=scale, where=outside)  # radius / |x| outside, 1 inside
     return vectors * scale if complex_form else vectors * scale[..., None]
 
 
