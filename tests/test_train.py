@@ -460,3 +460,16 @@ def test_compare_out_that_is_a_file_exits_2(tmp_path, capsys):
     with pytest.raises(SystemExit) as error:
         compare_module.main(["--out", str(path)])
     assert error.value.code == 2 and "--out" in capsys.readouterr().err
+
+
+def test_compare_fast_ppo_shape_sets_every_training_and_is_not_reused_for_the_default(tmp_path):
+    out = tmp_path / "results"
+    default = compare_module.parse_args(["--out", str(out), "--timesteps", "1000"])
+    fast = compare_module.parse_args(["--out", str(out), "--timesteps", "1000", "--ppo-shape", "fast"])
+    for args in compare_module.all_training_args(fast, out):
+        assert (args.n_envs, args.n_steps, args.batch_size, args.n_epochs) == (8, 64, 2304, 6)
+    for args in compare_module.all_training_args(default, out):
+        assert (args.n_envs, args.n_steps, args.batch_size, args.n_epochs) == (2, 128, 1152, 10)
+    _fake_trainings(default, out)
+    with pytest.raises(ValueError, match="n_envs 2 -> 8"):
+        compare_module.check_reuse(fast, out)

@@ -21,6 +21,7 @@ a results folder. Reads top to bottom:
     {
       "preset": str, "task": "goal" | "search", "seeds": [int], "timesteps": int, "wall_time_s": float,
       "env_conditions": {field: value},  (the --env-conditions, {} without)
+      "ppo_shape": "default" | "fast",  (the --ppo-shape)
       "task_params": {name: value},  (search task only: the --task-params)
       "eval_sets": {name: {"description": str, "episodes": int, "max_steps": int, "dt": float (search only)}},
       "conditions": {
@@ -63,7 +64,7 @@ import numpy as np
 
 from ca_env.config import EnvConfig
 from train import cli
-from train.train import TRAIN_LAWS, TRAIN_SCENARIO_PARAMS, TrainArgs
+from train.train import FAST_SHAPE, TRAIN_LAWS, TRAIN_SCENARIO_PARAMS, TrainArgs
 
 
 @dataclass(frozen=True)
@@ -211,6 +212,10 @@ class CompareArgs:
     task_params: dict[str, Any] = cli.arg(factory=dict, type=cli.json_object, metavar="JSON",
                                           help="--task search: EnvConfig.task_params (ca_env.search.SEARCH_PARAMS) as a "
                                                "JSON object, for every training and evaluation")
+    ppo_shape: str = cli.arg("default", choices=["default", "fast"],
+                             help="PPO's rollout and update shape for every training: default (ca-train's defaults) "
+                                  "or fast (train.train.FAST_SHAPE: 8 copies, 64 steps, minibatch 2304, 6 epochs; "
+                                  "about 2.5x the agent-steps/s, docs/compare-fast)")
     ray: str | None = cli.arg(None, metavar="ADDRESS",
                               help="run every training and evaluation as a Ray task instead of the local process "
                                    "pool: ADDRESS of a running cluster (host:port, or 'auto' for the one started "
@@ -287,12 +292,12 @@ def parse_args(argv: Sequence[str] | None = None) -> CompareArgs:
 
 def training_args(condition: Condition, seed: int, timesteps: int, out: Path, cost_limit: float = COST_LIMIT,
                   env_conditions: str | None = None, task: str = "goal",
-                  task_params: dict[str, Any] | None = None) -> TrainArgs:
+                  task_params: dict[str, Any] | None = None, ppo_shape: str = "default") -> TrainArgs:
     return TrainArgs(
         run_dir=str(out / "runs" / f"{condition.training_key}-seed{seed}"), seed=seed, timesteps=timesteps,
         shield=condition.train_law, intervention_penalty=condition.intervention_penalty, progress=False, force=True,
         cost_limit=cost_limit if condition.lagrangian else None, env_conditions=env_conditions, task=task,
-        task_params=dict(task_params or {}),
+        task_params=dict(task_params or {}), **(FAST_SHAPE if ppo_shape == "fast" else {}),
     )
 
 
@@ -358,7 +363,7 @@ def all_training_args(args: CompareArgs, out: Path) -> list[TrainArgs]:
     settings = args.settings()
     unique = {c.training_key: c for c in args.trained()}
     return [training_args(unique[key], seed, settings["timesteps"], out, args.cost_limit, args.env_conditions,
-                          args.task, args.task_params)
+                          args.task, args.task_params, args.ppo_shape)
             for key in unique for seed in settings["seeds"]]
 
 
@@ -599,7 +604,7 @@ def summarise(args: CompareArgs, trained: dict, evaluated: dict, wall_time: floa
     eval_sets, metrics = args.eval_sets(), args.metrics()
     summary = {
         "preset": args.preset, "task": args.task, "seeds": seeds, "timesteps": settings["timesteps"],
-        "wall_time_s": wall_time, "env_conditions": args.env_fields(),
+        "wall_time_s": wall_time, "env_conditions": args.env_fields(), "ppo_shape": args.ppo_shape,
         "eval_sets": {
             s.name: {"description": s.description, "episodes": max(1, int(round(settings["episodes"] * s.episodes_scale))),
                      "max_steps": max(50, int(s.max_steps * settings["max_steps_scale"]))}
@@ -680,6 +685,8 @@ def markdown(summary: dict[str, Any]) -> str:
         f"wall time {summary['wall_time_s'] / 60:.1f} min. Cells: mean ± 95% CI over training seeds"
         + (f" (for the scripted {', '.join(scripted)}: over the evaluation episodes, the same starts)" if scripted else "")
         + ".", "",
+        *([f"PPO shape `fast` for every training: {json.dumps(FAST_SHAPE)} (train.train.FAST_SHAPE).", ""]
+          if summary.get("ppo_shape") == "fast" else []),
         *([f"Bearings-only target search (EnvConfig(task=\"search\"), ca_env/search.py), task parameters "
            f"{json.dumps(summary.get('task_params', {}))} over the defaults. Goal metrics are not reported (they mean "
            "nothing here); `localised` is the share of episodes that localised every target, time to localise is over "

@@ -53,6 +53,11 @@ from shield.filter import LAW_N_AGENTS, LAWS
 from train import cli
 from train.cli import arg
 
+#: A PPO shape with about 2.5x the agent-steps/s of the defaults on 2 cores (issue 13): 8 copies x 6 mix entries =
+#: 288 rows per step, 64 steps per rollout (18,432 agent-steps), 8 minibatches x 6 epochs. At 1 M agent-steps it
+#: reached more goals on the random sets and fewer on antipodal N = 8 than the defaults (docs/compare-fast).
+FAST_SHAPE = {"n_envs": 8, "n_steps": 64, "batch_size": 2304, "n_epochs": 6}
+
 #: Laws a training mix of several N can use: every registered law that takes any N.
 TRAIN_LAWS = tuple(law for law in LAWS if law not in LAW_N_AGENTS)
 #: Training backends: stable-baselines3 in this process, or Ray RLlib (:mod:`train.rllib`).
@@ -93,19 +98,18 @@ class TrainArgs:
                              help="dual-ascent step of the Lagrange multiplier, per unit of episode cost over the limit")
     scenarios: str = arg("random,antipodal", help="comma-separated training mix")
     n_agents: list[int] = cli.n_agents_arg([4, 6, 8], help="comma-separated swarm sizes of the mix")
-    # The PPO shape (issue 13): 8 copies x 6 mix entries = 288 rows per step, 64 steps per rollout (18,432
-    # agent-steps), 8 minibatches x 6 epochs. The earlier 2 copies, 128 steps, minibatch 1152 and 10 epochs spent
-    # half the time in per-step overhead and ran at less than half the agent-steps/s; at 1 M agent-steps both
-    # reached the same goals within their 95% CIs over 3 seeds (README, "Speed").
-    n_envs: int = arg(8, type=cli.positive_int, metavar="INT", help="swarm copies per (scenario, N) entry of the mix")
+    # The PPO shape. A faster one (n_envs 8, n_steps 64, batch_size 2304, n_epochs 6: FAST_SHAPE) runs about 2.5x
+    # the agent-steps/s but learned fewer goals on antipodal N = 8 in 5 of 6 conditions at 1 M agent-steps, so these
+    # stay the defaults (README, "Speed"; docs/compare-fast).
+    n_envs: int = arg(2, type=cli.positive_int, metavar="INT", help="swarm copies per (scenario, N) entry of the mix")
     max_steps: int = arg(500, type=cli.positive_int, metavar="INT", help="episode length, steps")
     neighbors_observed: int = arg(4, type=cli.non_negative_int, metavar="INT", help="K of the observation")
     penalty_separation: float = arg(0.25, type=cli.non_negative_float, metavar="FLOAT",
                                     help="EnvConfig.penalty_separation used for training (reward per step below d_min)")
     learning_rate: float = arg(5e-4, type=cli.positive_float, metavar="FLOAT", help="PPO learning rate")
-    n_steps: int = arg(64, type=cli.positive_int, metavar="INT", help="PPO rollout length per row")
-    batch_size: int = arg(2304, type=cli.positive_int, metavar="INT", help="PPO minibatch size")
-    n_epochs: int = arg(6, type=cli.positive_int, metavar="INT", help="PPO epochs per rollout")
+    n_steps: int = arg(128, type=cli.positive_int, metavar="INT", help="PPO rollout length per row")
+    batch_size: int = arg(1152, type=cli.positive_int, metavar="INT", help="PPO minibatch size")
+    n_epochs: int = arg(10, type=cli.positive_int, metavar="INT", help="PPO epochs per rollout")
     gamma: float = arg(0.99, type=cli.unit_interval, metavar="FLOAT", help="discount factor, in (0, 1]")
     gae_lambda: float = arg(0.95, type=cli.unit_interval, metavar="FLOAT", help="GAE lambda, in (0, 1]")
     clip_range: float = arg(0.2, type=cli.positive_float, metavar="FLOAT", help="PPO clip range")
