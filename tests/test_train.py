@@ -473,3 +473,5 @@ def test_compare_fast_ppo_shape_sets_every_training_and_is_not_reused_for_the_de
     _fake_trainings(default, out)
     with pytest.raises(ValueError, match="n_envs 2 -> 8"):
         compare_module.check_reuse(fast, out)
+    with pytest.raises(ValueError, match="--ppo-shape"):
+        compare_module.CompareArgs(out=str(tmp_path / "other"), ppo_shape="quick").validate()

@@ -169,6 +169,8 @@ TASK_EVAL_SETS = {"goal": EVAL_SETS, "search": SEARCH_EVAL_SETS}
 TASK_METRICS = {"goal": METRICS, "search": SEARCH_METRICS}
 #: Held-out evaluation seeds start here; training seeds are small integers.
 EVAL_SEED_BASE = 10_000
+#: ``--ppo-shape``: TrainArgs overrides of every training (default: ca-train's own defaults).
+PPO_SHAPES = {"default": {}, "fast": FAST_SHAPE}
 #: The start on which every condition is drawn and plotted (antipodal N = 8; search task: random N = 4).
 SHOWCASE_SEED = 424_242
 
@@ -212,7 +214,7 @@ class CompareArgs:
     task_params: dict[str, Any] = cli.arg(factory=dict, type=cli.json_object, metavar="JSON",
                                           help="--task search: EnvConfig.task_params (ca_env.search.SEARCH_PARAMS) as a "
                                                "JSON object, for every training and evaluation")
-    ppo_shape: str = cli.arg("default", choices=["default", "fast"],
+    ppo_shape: str = cli.arg("default", choices=list(PPO_SHAPES),
                              help="PPO's rollout and update shape for every training: default (ca-train's defaults) "
                                   "or fast (train.train.FAST_SHAPE: 8 copies, 64 steps, minibatch 2304, 6 epochs; "
                                   "about 2.5x the agent-steps/s, docs/compare-fast)")
@@ -250,6 +252,8 @@ class CompareArgs:
         self.env_fields()
         if self.task not in TASKS:
             raise ValueError(f"argument --task: must be one of {list(TASKS)}, got {self.task!r}")
+        if self.ppo_shape not in PPO_SHAPES:
+            raise ValueError(f"argument --ppo-shape: must be one of {list(PPO_SHAPES)}, got {self.ppo_shape!r}")
         if self.task_params and self.task == "goal":
             raise ValueError("argument --task-params: needs --task search (the goal task has no parameters)")
         try:
@@ -297,7 +301,7 @@ def training_args(condition: Condition, seed: int, timesteps: int, out: Path, co
         run_dir=str(out / "runs" / f"{condition.training_key}-seed{seed}"), seed=seed, timesteps=timesteps,
         shield=condition.train_law, intervention_penalty=condition.intervention_penalty, progress=False, force=True,
         cost_limit=cost_limit if condition.lagrangian else None, env_conditions=env_conditions, task=task,
-        task_params=dict(task_params or {}), **(FAST_SHAPE if ppo_shape == "fast" else {}),
+        task_params=dict(task_params or {}), **PPO_SHAPES[ppo_shape],
     )
 
 
