@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from ca_env.dynamics import vector_length
+
 EPS = 1e-12
 
-
-def norm(vectors: np.ndarray) -> np.ndarray:
-    """Euclidean norm over the last axis. ``(..., 2) -> (...)``."""
-    return np.sqrt(np.sum(vectors * vectors, axis=-1))
+#: Euclidean norm over the last axis, ``(..., 2) -> (...)``: the env's one definition
+#: (:func:`ca_env.dynamics.vector_length`), so the shield and the physics measure alike.
+norm = vector_length
 
 
 def safe_normalize(vectors: np.ndarray, fallback: np.ndarray | None = None) -> np.ndarray:
