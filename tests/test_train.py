@@ -475,3 +475,11 @@ def test_compare_fast_ppo_shape_sets_every_training_and_is_not_reused_for_the_de
         compare_module.check_reuse(fast, out)
     with pytest.raises(ValueError, match="--ppo-shape"):
         compare_module.CompareArgs(out=str(tmp_path / "other"), ppo_shape="quick").validate()
+
+
+def test_trained_model_keeps_ppo_adam_settings_with_foreach_kernels(tiny_run):
+    from stable_baselines3 import PPO
+
+    run, _ = tiny_run
+    defaults = PPO.load(run / "model.zip", device="cpu").policy.optimizer.defaults
+    assert defaults["eps"] == 1e-5 and defaults["foreach"] is True  # SB3's PPO eps, kept when kwargs are passed
