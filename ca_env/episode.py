@@ -87,10 +87,6 @@ class Transition:
     regions: Any = None
     counters: Any = None
 
-    def shield_info(self, b: int, i: int) -> dict[str, Any]:
-        """The per-agent shield report of copy ``b``, vehicle ``i`` (the ``info["shield"]`` schema)."""
-        return self.shield_infos(b)[i]
-
     def shield_infos(self, b: int) -> list[dict[str, Any]]:
         """The per-agent shield reports of copy ``b``, one per vehicle: ``active`` (bool), ``proposed`` and
         ``applied`` (``(2,)`` views, m/s^2), ``correction`` (float, m/s^2) and ``threats`` (int)."""

@@ -272,15 +272,11 @@ class SwarmVecEnv(VecEnv):
             time_limit,
         ]
         if self.shielded:
-            columns += [transition.active.reshape(-1).tolist(), list(transition.proposed.reshape(-1, 2)),
-                        list(transition.applied.reshape(-1, 2)), transition.correction.reshape(-1).tolist(),
-                        np.asarray(transition.threats).reshape(-1).tolist()]
+            reports = [report for b in range(self.n_envs) for report in transition.shield_infos(b)]
             infos = [
-                {
-                    "cost": c, "min_separation": m, "goal_distance": g, "reached": r, "TimeLimit.truncated": t,
-                    "shield": {"active": a, "proposed": p, "applied": q, "correction": x, "threats": k},
-                }
-                for c, m, g, r, t, a, p, q, x, k in zip(*columns)
+                {"cost": c, "min_separation": m, "goal_distance": g, "reached": r, "TimeLimit.truncated": t,
+                 "shield": report}
+                for c, m, g, r, t, report in zip(*columns, reports)
             ]
         else:
             infos = [

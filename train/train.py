@@ -98,9 +98,7 @@ class TrainArgs:
                              help="dual-ascent step of the Lagrange multiplier, per unit of episode cost over the limit")
     scenarios: str = arg("random,antipodal", help="comma-separated training mix")
     n_agents: list[int] = cli.n_agents_arg([4, 6, 8], help="comma-separated swarm sizes of the mix")
-    # The PPO shape. A faster one (n_envs 8, n_steps 64, batch_size 2304, n_epochs 6: FAST_SHAPE) runs about 2.5x
-    # the agent-steps/s but learned fewer goals on antipodal N = 8 in 5 of 6 conditions at 1 M agent-steps, so these
-    # stay the defaults (README, "Speed"; docs/compare-fast).
+    # The PPO shape: these defaults learned more goals on antipodal N = 8 than the faster FAST_SHAPE (above).
     n_envs: int = arg(2, type=cli.positive_int, metavar="INT", help="swarm copies per (scenario, N) entry of the mix")
     max_steps: int = arg(500, type=cli.positive_int, metavar="INT", help="episode length, steps")
     neighbors_observed: int = arg(4, type=cli.non_negative_int, metavar="INT", help="K of the observation")
