@@ -18,6 +18,7 @@ from ca_env.config import POSITION_LIMIT, VELOCITY_LIMIT, EnvConfig, real_array,
 from ca_env.dynamics import (
     integrate, nearest_neighbors, pairwise_distances, project_to_disk, separation_summary, speed_limited, vector_length,
 )
+from ca_env.neighbors import DENSE_LIMIT, closest_pair, swarm_separation
 from ca_env.observation import (
     GOAL_OFFSET, OBSERVATION_LIMIT, OWN_POSITION, OWN_VELOCITY, SLOT_MASK, SLOT_POSITION,
     SLOT_VELOCITY, belief_slots, neighbor_slots,
@@ -104,21 +105,38 @@ class SwarmCore:
 
     The state is public and read-only for callers (write it through :meth:`reset`):
     ``positions``, ``velocities``, ``goals`` ``(B, N, 2)``; ``a_max`` ``(B, N)``; ``steps``
-    ``(B,)``; ``reached`` and ``goal_distance`` ``(B, N)``; ``distances`` ``(B, N, N)`` the
-    current pair distances (``inf`` on the diagonal); ``search``, for ``task="search"``, the
-    targets and the team's belief (:class:`ca_env.search.SearchBelief`, its own generators), else None.
+    ``(B,)``; ``reached`` and ``goal_distance`` ``(B, N)``; ``min_separation`` ``(B, N)`` each
+    vehicle's distance to its nearest neighbour (``inf`` for N = 1); ``distances`` ``(B, N, N)`` the
+    current pair distances (``inf`` on the diagonal), kept up to ``dense_limit`` vehicles and None
+    above; ``search``, for ``task="search"``, the targets and the team's belief
+    (:class:`ca_env.search.SearchBelief`, its own generators), else None.
+
+    Above ``dense_limit`` vehicles the core keeps no ``N x N`` array: it finds each vehicle's
+    observed neighbours and the violating pairs with :func:`ca_env.neighbors.swarm_separation`
+    (a k-d tree, O(N log N)), which gives the same values bit for bit; ``neighbors`` and
+    ``neighbor_distances`` ``(B, N, max(K, 1))`` then hold its table (None otherwise). With a
+    communication condition on (``EnvConfig.has_conditions``) the core stays dense at any N:
+    :mod:`ca_env.comms` keeps every receiver's view of every sender, an ``N x N`` table itself.
 
     Args:
         config: the environment configuration.
         batch_size: number of independent copies ``B``.
+        dense_limit: most vehicles for the dense distance matrix (default
+            :data:`ca_env.neighbors.DENSE_LIMIT`; the tests move it to compare the two paths).
+
+    Raises:
+        ValueError: ``batch_size < 1``.
     """
 
-    def __init__(self, config: EnvConfig, batch_size: int = 1):
+    def __init__(self, config: EnvConfig, batch_size: int = 1, dense_limit: int = DENSE_LIMIT):
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
         self.config = config
         self.batch_size = batch_size
         n = config.n_agents
+        # The communication conditions keep every receiver's view of every sender (ca_env.comms), an
+        # N x N table already, and their observations rank the neighbours as received: dense.
+        self.dense = n <= dense_limit or config.has_conditions
         self.scenario = SCENARIOS[config.scenario]
         self.rngs = [np.random.default_rng() for _ in range(batch_size)]
         self.positions = np.zeros((batch_size, n, 2))
@@ -129,7 +147,12 @@ class SwarmCore:
         self.steps = np.zeros(batch_size, dtype=np.int64)
         self.reached = np.zeros((batch_size, n), dtype=bool)
         self.goal_distance = np.zeros((batch_size, n))
-        self.distances = np.full((batch_size, n, n), np.inf)
+        self.distances = np.full((batch_size, n, n), np.inf) if self.dense else None
+        self.min_separation = np.full((batch_size, n), np.inf)
+        k_table = max(min(config.neighbors_observed, n - 1), 1)
+        self.neighbors = None if self.dense else np.zeros((batch_size, n, k_table), dtype=np.int64)
+        self.neighbor_distances = None if self.dense else np.full((batch_size, n, k_table), np.inf)
+        self._violating_pairs = np.zeros(batch_size, dtype=np.intp)  # the sparse table's count, for step()
         #: Task 'search': the targets and the team's belief (:class:`ca_env.search.SearchBelief`); else None.
         self.search = None
         if config.search is not None:
@@ -187,14 +210,14 @@ class SwarmCore:
         n = config.n_agents
         custom = {key: _checked_array(key, options[key], n, len(indices)) for key in RESET_OPTION_KEYS if key in options}
         if "positions" in custom and n > 1:
-            distances = pairwise_distances(custom["positions"])
-            closest = distances.reshape(len(indices), -1).min(axis=-1)
+            pairs = [closest_pair(positions) for positions in custom["positions"]]
+            closest = np.array([gap for gap, _, _ in pairs])
             if closest.min() < config.d_min:
                 c = int(np.argmin(closest))
-                i, j = np.unravel_index(np.argmin(distances[c]), distances[c].shape)
+                gap, i, j = pairs[c]
                 where = f" (copy {indices[c]})" if len(indices) > 1 else ""
                 raise ValueError(
-                    f"reset options['positions']{where}: quad_{i} and quad_{j} are {distances[c, i, j]:.3f} m apart, "
+                    f"reset options['positions']{where}: quad_{i} and quad_{j} are {gap:.3f} m apart, "
                     f"closer than d_min = {config.d_min} m"
                 )
         for position, b in enumerate(indices):
@@ -221,11 +244,30 @@ class SwarmCore:
                 self.search.reset(b, None if seeds is None else seeds[position], self.positions[b])
         index = np.asarray(indices, dtype=np.int64)
         self.steps[index] = 0
-        self.distances[index] = pairwise_distances(self.positions[index])
+        self._measure_pairs(index)
         self.goal_distance[index] = vector_length(self.goals[index] - self.positions[index])
         self.reached[index] = self.goal_distance[index] <= config.goal_tolerance
         if self.comms is not None:
             self.comms.reset(indices, seeds, self.positions, self.velocities)
+
+    def _measure_pairs(self, index: np.ndarray | None = None) -> None:
+        """Update the pair measurements of copies ``index`` (default all) from their positions:
+        ``distances`` (dense) or the neighbour table (sparse), and ``min_separation``."""
+        positions = self.positions if index is None else self.positions[index]
+        where = slice(None) if index is None else index
+        if self.dense:
+            distances = pairwise_distances(positions)
+            if index is None:
+                self.distances = distances
+            else:
+                self.distances[index] = distances
+            self.min_separation[where] = np.minimum.reduce(distances, axis=-1)
+            return
+        table = swarm_separation(positions, self.neighbors.shape[-1], self.config.d_min)
+        self.neighbors[where] = table["neighbors"]
+        self.neighbor_distances[where] = table["neighbor_distances"]
+        self.min_separation[where] = table["min_separation"]
+        self._violating_pairs[where] = table["violating_pairs"]
 
     def received_view(self) -> ReceivedView:
         """What each vehicle knows of the others now (:class:`ca_env.comms.ReceivedView`, ``(B, N, N, ...)``).
@@ -252,9 +294,9 @@ class SwarmCore:
             index: optional copies to observe (``(B',)`` ints); default all.
         """
         config = self.config
-        positions, velocities, goals, distances = (
-            (self.positions, self.velocities, self.goals, self.distances) if index is None
-            else (self.positions[index], self.velocities[index], self.goals[index], self.distances[index])
+        positions, velocities, goals = (
+            (self.positions, self.velocities, self.goals) if index is None
+            else (self.positions[index], self.velocities[index], self.goals[index])
         )
         b, n, _ = positions.shape
         k = config.neighbors_observed
@@ -282,8 +324,13 @@ class SwarmCore:
                 neighbors = nearest_neighbors(distances, k_seen)
                 receivers = np.arange(n)[None, :, None]
                 neighbor = np.concatenate([seen_p, seen_v], axis=-1)[rows, receivers, neighbors]
-            else:
+            elif self.dense:
+                distances = self.distances if index is None else self.distances[index]
                 neighbors = nearest_neighbors(distances, k_seen)
+                neighbor = own[rows, neighbors]
+            else:  # the table of swarm_separation: the same neighbours, nearest first
+                neighbors = (self.neighbors if index is None else self.neighbors[index])[..., :k_seen]
+                distances = (self.neighbor_distances if index is None else self.neighbor_distances[index])[..., :k_seen]
                 neighbor = own[rows, neighbors]
             # Relative position and velocity in one go: the differences in float64, stored as float32,
             # then divided by the scales in float32 (each entry the same operations as one at a time).
@@ -293,7 +340,8 @@ class SwarmCore:
             relative /= self._slot_scale
             slots[..., SLOT_MASK] = 1.0
             if self._sensing:
-                hidden = np.take_along_axis(distances, neighbors, axis=-1) > config.sensing_radius
+                seen = np.take_along_axis(distances, neighbors, axis=-1) if self.dense else distances
+                hidden = seen > config.sensing_radius
                 slots[hidden] = 0.0
         # np.clip's value, through the two ufuncs it amounts to (np.clip's wrapper costs more than both here).
         np.maximum(observation, -OBSERVATION_LIMIT, out=observation)
@@ -314,8 +362,14 @@ class SwarmCore:
         self.steps += 1
         if self.comms is not None:
             self.comms.after_step(self.positions, self.velocities, self.steps)
-        self.distances = pairwise_distances(self.positions)
-        min_separation, cost, violating_pairs = separation_summary(self.distances, config.d_min)
+        if self.dense:
+            self.distances = pairwise_distances(self.positions)
+            min_separation, cost, violating_pairs = separation_summary(self.distances, config.d_min)
+            self.min_separation = min_separation.copy()
+        else:
+            self._measure_pairs()
+            min_separation, violating_pairs = self.min_separation.copy(), self._violating_pairs.copy()
+            cost = (min_separation < config.d_min).astype(float)  # separation_summary's cost, from the table
         previous_distance = self.goal_distance
         self.goal_distance = vector_length(self.goals - self.positions)
         newly_reached = (self.goal_distance <= config.goal_tolerance) & ~self.reached

@@ -161,17 +161,18 @@ def check_starts(core: SwarmCore, shield: Callable | None, index: Sequence[int] 
         ValueError: a start outside the condition with ``start_check="error"``; the message
             names the copy, the pair, their distance and what the condition needs.
     """
-    certify = getattr(shield, "certified_start", None)
+    uncertified = getattr(shield, "uncertified_pairs", None)
     index = np.arange(core.batch_size) if index is None else np.asarray(index, dtype=np.int64)
-    certified = None if certify is None else certify(core.positions[index], core.velocities[index], core.a_max[index])
-    if certified is None:
+    pairs = None if uncertified is None else uncertified(core.positions[index], core.velocities[index], core.a_max[index])
+    if pairs is None:
         return None
-    n = core.config.n_agents
-    ok = np.asarray(certified).reshape(len(index), n * n).all(axis=-1)
+    copy, first, second = (np.asarray(part, dtype=np.int64) for part in pairs)
+    ok = np.ones(len(index), dtype=bool)
+    ok[copy] = False
     mode = getattr(core.config, "start_check", "error")
     if mode != "off" and not ok.all():
-        c = int(np.flatnonzero(~ok)[0])
-        i, j = (int(x) for x in np.argwhere(~np.asarray(certified)[c])[0])
+        # The first pair of the first copy outside the condition (the pairs come sorted).
+        c, i, j = int(copy[0]), int(first[0]), int(second[0])
         b = int(index[c])
         distance = float(np.linalg.norm(core.positions[b, j] - core.positions[b, i]))
         speeds = np.linalg.norm(core.velocities[b, [i, j]], axis=-1)
@@ -329,8 +330,7 @@ class EpisodeTally:
         self.steps[index] = 0
         self.returns[index] = 0.0
         self.violations[index] = 0
-        n = core.config.n_agents
-        self.min_separation[index] = core.distances[index].min(axis=(-2, -1)) if n > 1 else np.inf
+        self.min_separation[index] = np.minimum.reduce(core.min_separation[index], axis=-1)
         self.arrival_step[index] = np.where(core.reached[index], 0, -1)
         self.active_steps[index] = 0
         self.correction_sum[index] = 0.0

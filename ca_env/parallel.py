@@ -118,7 +118,7 @@ class SwarmEnv(ParallelEnv):
         self.last_transition = None
         observations = self.core.observe()[0]
         core = self.core
-        infos = self._infos(np.zeros(self.config.n_agents), core.distances[0].min(axis=-1), core.goal_distance[0],
+        infos = self._infos(np.zeros(self.config.n_agents), core.min_separation[0], core.goal_distance[0],
                             core.reached[0], np.zeros((self.config.n_agents, 2)))
         return {agent: observations[i] for agent, i in self._index.items()}, infos
 

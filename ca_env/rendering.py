@@ -733,7 +733,81 @@ def plot_separation(times, pair_distances, d_min: float, path, title: str | None
     return path
 
 
+def save_swarm_still(positions, velocities, active, d_min: float, path, *, title: str = "", inset: float = 120.0) -> Path:
+    """A still of a large swarm that stays readable: vehicle density over the whole field, and
+    an inset of ``inset`` m square around the most crowded overriding vehicle, with each
+    vehicle as a ``d_min`` disk, its velocity and, in red, the vehicles the shield overrode.
+
+    Drawing ``N`` disks is what a GIF of every vehicle (:func:`save_episode_gif`) would cost per
+    frame, and at swarm scale they would fill the frame: this still is what ``ca-eval --image``
+    and ``ca-bench swarm --image`` draw instead.
+
+    Args:
+        positions, velocities: ``(N, 2)`` m, m/s; active: ``(N,)`` bool.
+        d_min: m; path: the PNG to write (must end in ``.png``; parent folders are created).
+        title: the figure's title; inset: the inset's side, m.
+
+    Returns:
+        The path written.
+    """
+    positions = np.asarray(positions, dtype=float)
+    velocities = np.asarray(velocities, dtype=float)
+    active = np.asarray(active, dtype=bool)
+    if positions.ndim != 2 or positions.shape[-1] != 2 or velocities.shape != positions.shape \
+            or active.shape != positions.shape[:1]:
+        raise ValueError(f"positions and velocities must be (N, 2) and active (N,), got {positions.shape}, "
+                         f"{velocities.shape} and {active.shape}")
+    if not (np.isfinite(d_min) and d_min > 0 and np.isfinite(inset) and inset > 0):
+        raise ValueError(f"d_min and inset must be finite and > 0, got {d_min!r} and {inset!r}")
+    path = _checked_path(path, ".png")
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.collections import EllipseCollection
+    from matplotlib.colors import LogNorm
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Rectangle
+
+    figure = Figure(figsize=(13, 6.2), dpi=90)
+    FigureCanvasAgg(figure)
+    whole, zoom = figure.subplots(1, 2, gridspec_kw={"width_ratios": [1.15, 1]})
+    counts, xs, ys = np.histogram2d(positions[:, 0], positions[:, 1], bins=120)
+    shown = whole.imshow(np.where(counts > 0, counts, np.nan).T, origin="lower", extent=(xs[0], xs[-1], ys[0], ys[-1]),
+                         cmap="viridis", norm=LogNorm(vmin=1, vmax=max(2.0, counts.max())), aspect="equal")
+    figure.colorbar(shown, ax=whole, fraction=0.046, pad=0.02, label=f"vehicles per {xs[1] - xs[0]:.0f} m cell")
+    if np.count_nonzero(active):
+        whole.scatter(positions[active, 0], positions[active, 1], s=1.5, c="red", lw=0, label="overridden this step")
+        whole.legend(loc="upper right", fontsize=8, markerscale=6)
+        # The inset goes where overriding vehicles are densest.
+        busy, bx, by = np.histogram2d(positions[active, 0], positions[active, 1], bins=max(1, int((xs[-1] - xs[0]) / inset)))
+        i, j = np.unravel_index(np.argmax(busy), busy.shape)
+        centre = np.array([0.5 * (bx[i] + bx[i + 1]), 0.5 * (by[j] + by[j + 1])])
+    else:
+        centre = positions.mean(axis=0)
+    low = centre - 0.5 * inset
+    whole.add_patch(Rectangle(low, inset, inset, fill=False, ec="white", lw=1.2))
+    whole.set_xlabel("x, m")
+    whole.set_ylabel("y, m")
+    whole.set_title(f"{len(positions):,} vehicles: density", fontsize=10)
+    inside = np.all((positions >= low - d_min) & (positions <= low + inset + d_min), axis=1)
+    colours = np.where(active[inside], "tab:red", "tab:blue")
+    zoom.add_collection(EllipseCollection(np.full(inside.sum(), d_min), np.full(inside.sum(), d_min), 0.0, units="xy",
+                                          offsets=positions[inside], offset_transform=zoom.transData, facecolors="none",
+                                          edgecolors=colours, linewidths=0.8))
+    zoom.quiver(positions[inside, 0], positions[inside, 1], velocities[inside, 0], velocities[inside, 1], color=colours,
+                angles="xy", scale_units="xy", scale=0.5, width=0.002)
+    zoom.set_xlim(low[0], low[0] + inset)
+    zoom.set_ylim(low[1], low[1] + inset)
+    zoom.set_aspect("equal")
+    zoom.set_xlabel("x, m")
+    zoom.set_title(f"inset {inset:.0f} m: d_min disks (diameter {d_min:g} m), velocity x 2 s; red: overridden",
+                   fontsize=10)
+    figure.suptitle(title, fontsize=11)
+    figure.tight_layout()
+    figure.savefig(path, format="png")
+    return path
+
+
 __all__ = [
     "AvoidSetOverlay", "Renderer", "capsule_polygon", "capsule_polygons", "overlay_of", "pair_indices",
     "pairwise_separation_series", "plot_separation", "record_episode", "save_episode_gif", "save_gif",
+    "save_swarm_still",
 ]

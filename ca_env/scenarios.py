@@ -32,6 +32,7 @@ from typing import Any, Callable, Collection, Mapping
 import numpy as np
 
 from ca_env.config import POSITION_LIMIT, VELOCITY_LIMIT, Range
+from ca_env.neighbors import closest_pair
 
 
 @dataclass(frozen=True)
@@ -145,15 +146,10 @@ def check_start(state: ScenarioState, d_min: float, *, source: str,
     positions = state.positions
     n = positions.shape[0]
     if "positions" in parts and n > 1:
-        difference = positions[:, None, :] - positions[None, :, :]
-        distances = np.sqrt(np.sum(difference * difference, axis=-1))
-        distances[np.arange(n), np.arange(n)] = np.inf
-        i, j = np.unravel_index(np.argmin(distances), distances.shape)
-        if distances[i, j] < d_min:
-            i, j = sorted((int(i), int(j)))
-            raise ValueError(
-                f"{source}: quad_{i} and quad_{j} start {distances[i, j]:.6g} m apart, closer than d_min = {d_min} m"
-            )
+        gap, i, j = closest_pair(positions)
+        if gap < d_min:
+            i, j = sorted((i, j))
+            raise ValueError(f"{source}: quad_{i} and quad_{j} start {gap:.6g} m apart, closer than d_min = {d_min} m")
 
 
 def _unit(angles: np.ndarray) -> np.ndarray:

@@ -16,6 +16,7 @@ from ca_env.config import (
     Range, real_array, within_bound,
 )
 from ca_env.dynamics import project_to_disk
+from shield.geometry import pair_mask
 from shield.result import CapsuleRegions, ShieldResult
 
 
@@ -52,9 +53,10 @@ PEER_LAWS: tuple[str, ...] = ("cbf", "orca")
 LAW_REQUIRES: dict[str, tuple[str, str]] = {"orca": ("pyrvo", "peers")}
 
 #: Laws whose safety claim holds from a certified start: name -> ``"module:function"`` of
-#: the condition, ``f(positions, velocities, *, d_min, a_max, dt) -> (..., N, N) bool``.
+#: the pairs outside the condition, ``f(positions, velocities, *, d_min, a_max, dt) -> (copy, i, j)``
+#: int arrays, ``i < j``, sorted (``copy`` indexes the flattened batch axes).
 CERTIFIED_STARTS: dict[str, str] = {
-    "robust": "shield.robust:certified_start",
+    "robust": "shield.robust:uncertified_pairs",
 }
 
 
@@ -355,9 +357,11 @@ class Shield:
         return _filter(self._implementation, self.law, positions, velocities, nominal_accelerations, a_max, self.d_min,
                        self.dt, self.options)
 
-    def certified_start(self, positions, velocities, a_max) -> np.ndarray | None:
-        """``(..., N, N)`` bool: the law's certified start condition per pair (:data:`CERTIFIED_STARTS`),
-        or None for a law that states none. :func:`ca_env.episode.check_starts` enforces it."""
+    def uncertified_pairs(self, positions, velocities, a_max) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """The pairs outside the law's certified start condition (:data:`CERTIFIED_STARTS`), as
+        ``(copy, i, j)`` int arrays (``i < j``, sorted; ``copy`` indexes the flattened batch axes of
+        ``positions`` ``(..., N, 2)``), or None for a law that states none. :func:`ca_env.episode.check_starts`
+        enforces it; it needs no ``N x N`` array for ``robust`` (swarm scale)."""
         if self.law not in CERTIFIED_STARTS:
             return None
         module, function = CERTIFIED_STARTS[self.law].split(":")
@@ -365,3 +369,12 @@ class Shield:
         # robust's non_cooperative option changes its start condition (the invariant against rays).
         extra = {} if self.options.get("non_cooperative") is None else {"non_cooperative": self.options["non_cooperative"]}
         return condition(positions, velocities, d_min=self.d_min, a_max=a_max, dt=self.dt, **extra)
+
+    def certified_start(self, positions, velocities, a_max) -> np.ndarray | None:
+        """``(..., N, N)`` bool: the law's certified start condition per pair (:meth:`uncertified_pairs`
+        as a matrix), or None for a law that states none."""
+        pairs = self.uncertified_pairs(positions, velocities, a_max)
+        if pairs is None:
+            return None
+        positions = np.asarray(positions)
+        return pair_mask(positions.shape[:-2], positions.shape[-2], pairs)

@@ -63,3 +63,14 @@ def point_segment_distance(points: np.ndarray, start: np.ndarray, end: np.ndarra
     """Distance from ``points`` to segment ``[start, end]``. ``(..., 2) -> (...)``."""
     closest, _ = closest_point_on_segment(points, start, end)
     return norm(points - closest)
+
+
+def pair_mask(batch_shape: tuple[int, ...], n: int, pairs) -> np.ndarray:
+    """``batch_shape + (N, N)`` bool, True except at the unordered ``pairs`` ``(copy, i, j)`` (both
+    ``[i, j]`` and ``[j, i]``; ``copy`` indexes the flattened batch axes): a pair list as a matrix."""
+    mask = np.ones(tuple(batch_shape) + (n, n), dtype=bool)
+    copy, i, j = pairs
+    flat = mask.reshape(-1, n, n)
+    flat[copy, i, j] = False
+    flat[copy, j, i] = False
+    return mask

@@ -254,6 +254,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ca_env.dynamics import braking_acceleration, project_to_disk, speed_limited
+from shield.geometry import pair_mask
 from shield.segments import as_complex, segment_distance, sweep_pairs
 from shield.result import CapsuleRegions, ShieldResult
 
@@ -276,6 +277,16 @@ def stopping_length(speed: np.ndarray, a_max: np.ndarray, dt: float) -> np.ndarr
     return speed * speed / (2.0 * a_max) + np.minimum(a_max * (dt * dt / 8.0), speed * (0.5 * dt))
 
 
+def _stopping_segments(positions, velocities, a_max, dt):
+    """``(start, end)`` complex ``(...,)`` of every vehicle's stopping segment, and the array shapes."""
+    positions = np.asarray(positions, dtype=float)
+    a_max = np.broadcast_to(np.asarray(a_max, dtype=float), positions.shape[:-1])
+    start = as_complex(positions)
+    velocity = as_complex(np.asarray(velocities, dtype=float))
+    speed = np.abs(velocity)
+    return start, start + velocity * (stopping_length(speed, a_max, dt) / np.maximum(speed, 1e-300))
+
+
 def stopping_gaps(positions, velocities, *, a_max, dt) -> np.ndarray:
     """``(..., N, N)`` distances between the vehicles' stopping segments, m (``inf`` on the diagonal).
 
@@ -287,16 +298,52 @@ def stopping_gaps(positions, velocities, *, a_max, dt) -> np.ndarray:
         a_max: scalar or ``(..., N)`` m/s^2.
         dt: control period, s.
     """
-    positions = np.asarray(positions, dtype=float)
-    a_max = np.broadcast_to(np.asarray(a_max, dtype=float), positions.shape[:-1])
-    start = as_complex(positions)
-    velocity = as_complex(np.asarray(velocities, dtype=float))
-    speed = np.abs(velocity)
-    end = start + velocity * (stopping_length(speed, a_max, dt) / np.maximum(speed, 1e-300))
+    start, end = _stopping_segments(positions, velocities, a_max, dt)
     gaps = segment_distance(start[..., :, None], end[..., :, None], start[..., None, :], end[..., None, :])
-    n = positions.shape[-2]
+    n = start.shape[-1]
     gaps[..., np.arange(n), np.arange(n)] = np.inf
     return gaps
+
+
+def uncertified_pairs(positions, velocities, *, d_min, a_max, dt, non_cooperative=None):
+    """The pairs outside the start condition of :func:`certified_start`, found without an ``N x N`` array.
+
+    The pairs whose stopping segments can be closer than ``d_min`` are among those with
+    ``|p_k - p_l| < d_min + l_k + l_l`` (``l`` the segments' lengths), which the law's own sweep
+    finds (:func:`candidate_pairs`); their segment distance is then tested both ways round, as
+    :func:`stopping_gaps` computes entries ``[k, l]`` and ``[l, k]``. With ``non_cooperative``
+    (rays, which have no length bound) the gaps come from :func:`course_gaps`.
+
+    Args:
+        positions, velocities: ``(..., N, 2)`` m, m/s.
+        d_min: m.
+        a_max: scalar or ``(..., N)`` m/s^2.
+        dt: control period, s.
+        non_cooperative: as in :func:`certified_start`.
+
+    Returns:
+        ``(copy, i, j)`` int64 arrays sorted by ``(copy, i, j)``, ``i < j``: ``copy`` indexes the
+        flattened batch axes (``0`` without them).
+    """
+    positions = np.asarray(positions, dtype=float)
+    n = positions.shape[-2]
+    if non_cooperative is not None and np.any(non_cooperative):
+        failing = course_gaps(positions, velocities, non_cooperative, a_max=a_max, dt=dt).reshape(-1, n, n) < d_min
+        copy, i, j = np.nonzero(np.triu(failing | failing.transpose(0, 2, 1), 1))
+        return copy.astype(np.int64), i.astype(np.int64), j.astype(np.int64)
+    start, end = (part.reshape(-1) for part in _stopping_segments(positions, velocities, a_max, dt))
+    length = np.abs(end - start)
+    copies = start.size // n if n else 0
+    # The reach grows by a relative 1e-9 so that rounding in the sweep's test cannot drop a pair.
+    reach = length * (1.0 + 1e-9) + 1e-9
+    k, l = candidate_pairs(start, reach, np.repeat(np.arange(copies), n) if copies > 1 else None, d_min)
+    k, l = np.minimum(k, l), np.maximum(k, l)
+    failing = (segment_distance(start[k], end[k], start[l], end[l]) < d_min) | (
+        segment_distance(start[l], end[l], start[k], end[k]) < d_min)
+    k, l = k[failing], l[failing]
+    order = np.lexsort((l, k))
+    k, l = k[order], l[order]
+    return k // n, k % n, l % n
 
 
 def certified_start(positions, velocities, *, d_min, a_max, dt, non_cooperative=None) -> np.ndarray:
@@ -306,6 +353,8 @@ def certified_start(positions, velocities, *, d_min, a_max, dt, non_cooperative=
     ``d_min`` apart: the invariant ``S`` of the module docstring. From a state where every
     pair is certified, every vehicle running this law, no pair comes closer than ``d_min``
     at any time. Vehicles at rest are certified exactly when they are ``d_min`` apart.
+    The pairs that fail come from :func:`uncertified_pairs` (which at swarm scale is what
+    :func:`ca_env.episode.check_starts` calls, through :meth:`shield.Shield.uncertified_pairs`).
 
     Args:
         positions, velocities: ``(..., N, 2)`` m, m/s.
@@ -318,9 +367,9 @@ def certified_start(positions, velocities, *, d_min, a_max, dt, non_cooperative=
     Returns:
         ``(..., N, N)`` bool, symmetric, True on the diagonal.
     """
-    if non_cooperative is not None and np.any(non_cooperative):
-        return course_gaps(positions, velocities, non_cooperative, a_max=a_max, dt=dt) >= d_min
-    return stopping_gaps(positions, velocities, a_max=a_max, dt=dt) >= d_min
+    positions = np.asarray(positions, dtype=float)
+    return pair_mask(positions.shape[:-2], positions.shape[-2], uncertified_pairs(
+        positions, velocities, d_min=d_min, a_max=a_max, dt=dt, non_cooperative=non_cooperative))
 
 
 def course_gaps(positions, velocities, non_cooperative, *, a_max, dt) -> np.ndarray:

@@ -87,4 +87,5 @@ def test_swarm_bench_flies_the_random_scenario_and_draws_a_still(tmp_path):
     row = bench.bench_swarm(400, steps=5, seed=1, image=str(tmp_path / "swarm.png"))
     assert row["n_agents"] == 400 and row["steps"] == 5 and row["law_ms"] > 0
     assert row["violating_pair_steps"] == 0 and row["min_separation"] >= 2.0  # the robust law from a certified start
+    assert row["certified_start"] is True and row["reset_s"] > 0
     assert (tmp_path / "swarm.png").stat().st_size > 10_000

@@ -83,6 +83,32 @@ def test_gif_and_plot_show_the_first_episode(tmp_path):
         assert image.format == "PNG" and image.size[0] > 100
 
 
+def test_image_is_the_first_episode_as_it_ended_at_swarm_scale(tmp_path):
+    """Above the dense limit (N = 300): the k-d tree core, the robust law, a still of copy 0's last state."""
+    from PIL import Image
+    from train.rollout import rollout
+
+    png = tmp_path / "still.png"
+    argv = ["--scenario", "random", "--n-agents", "300", "--shield", "robust", "--seeds", "2", "--max-steps", "30"]
+    summary = run(argv + ["--image", str(png)])
+    assert summary["outputs"]["image"] == str(png) and summary["metrics"]["violations"] == 0
+    with Image.open(png) as image:
+        assert image.format == "PNG" and image.size[0] > 500
+    args = ev.parse_args(argv + ["--no-progress"])
+    recorded = rollout(args.config, ev.batch_policy("goal", args.config, args.seeds), args.seeds, law="robust",
+                       record=True)
+    last, steps = recorded.final_state, recorded.episodes[0]["steps"]
+    assert last["steps"] == steps
+    np.testing.assert_array_equal(last["positions"], recorded.record.positions[steps, 0])
+    np.testing.assert_array_equal(last["active"], recorded.record.active[steps - 1, 0])
+    assert last["active"].any()  # the shield overrode someone at the last step: red in the still
+
+
+def test_image_needs_a_png_path(tmp_path, capsys):
+    err = exits_with_2(["--scenario", "random", "--n-agents", "4", "--image", str(tmp_path / "still.jpg")], capsys)
+    assert "argument --image: the path must end in .png" in err
+
+
 def test_first_episode_separations_match_the_positions():
     from train.rollout import rollout
 

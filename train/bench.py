@@ -290,131 +290,72 @@ def bench_scale(sizes: Sequence[int] = (200, 1000, 5000, 10000, 100000), law: st
 def bench_swarm(n_agents: int = 100_000, steps: int = 40, seed: int = 0, image: str | None = None) -> dict:
     """The robust law in the loop for a swarm of ``n_agents`` vehicles of the ``random`` scenario.
 
-    :class:`ca_env.core.SwarmCore` keeps every pair's distance (an ``N x N`` array: 80 GB
-    at N = 100,000), so at swarm scale this loop stands in for it with the same parts: the
-    scenario's start (:data:`ca_env.scenarios.SCENARIOS`, drawn from ``seed``; its
-    all-pairs :func:`ca_env.scenarios.check_start` is replaced by the pair sweep below),
-    :class:`agents.GoalSeeker` on the own-state part of the observation (the neighbour
-    slots, which it does not read, stay empty), the core's ``a_max`` projection, the
-    :class:`shield.Shield` with the robust law and :func:`ca_env.dynamics.integrate`.
-    Separation is counted from the actual positions after every step: every pair closer
-    than ``2 d_min`` is found by the law's own sweep (:func:`shield.robust.candidate_pairs`).
+    The env's own path at swarm scale: :class:`ca_env.core.SwarmCore` (above
+    :data:`ca_env.neighbors.DENSE_LIMIT` vehicles its neighbours and violating pairs come from a
+    k-d tree, with no ``N x N`` array), the scenario's start drawn from ``seed`` and checked, the
+    law's certified start condition (:func:`ca_env.episode.check_starts`), :class:`agents.GoalSeeker`
+    on the observations and :func:`ca_env.episode.shielded_step` with the robust
+    :class:`shield.Shield`. Separation is counted by the core from the actual positions after
+    every step (``StepOutput.min_separation`` and ``violating_pairs``).
 
     Returns:
         ``n_agents``, ``steps``, ``law_ms`` (median per step; ``law_cpu_ms`` in CPU time, and
-        ``law_cpu_ms_last`` that of the last step) and ``step_ms`` (median of the whole loop
-        step), ``min_separation`` (m, over every pair and step; ``inf`` if no pair
-        came within ``2 d_min``), ``violating_pair_steps``, ``overriding`` (mean per step) and
-        ``image`` (the path written, or None).
+        ``law_cpu_ms_last`` that of the last step) and ``step_ms`` (median of the whole step:
+        policy, law and core), ``reset_s`` (drawing and checking the start), ``min_separation``
+        (m, over every pair and step, the start included), ``violating_pair_steps``,
+        ``overriding`` (mean per step), ``certified_start`` and ``image`` (the path written, or None).
     """
-    from agents import GoalSeeker
-    from ca_env.dynamics import integrate, project_to_disk
-    from ca_env.observation import GOAL_OFFSET, OBSERVATION_LIMIT, OWN_VELOCITY
-    from ca_env.scenarios import SCENARIOS
+    from ca_env.episode import check_starts, shielded_step
     from shield import Shield
-    from shield.robust import candidate_pairs
-    from shield.segments import as_complex
 
     config = EnvConfig(scenario="random", n_agents=n_agents, max_steps=max(steps, 1))
-    start = SCENARIOS["random"].sample(n_agents, np.random.default_rng(seed), config.d_min, **config.scenario_params)
-    positions, velocities, goals = start.positions, start.velocities, start.goals
-    a_max = config.a_max_array
-    shield = Shield.for_config("robust", config)
-    policy = GoalSeeker.for_config(config)
-    observation = np.zeros((n_agents, config.observation_size), dtype=np.float32)
-    zeros = np.zeros(n_agents)
+    core = SwarmCore(config)
+    begin = time.perf_counter()
+    core.reset(seeds=[seed])
+    reset_s = time.perf_counter() - begin
+    law = Shield.for_config("robust", config)
+    certified = check_starts(core, law)
+    law_times, law_cpu_times = [], []
 
-    def closest(points: np.ndarray) -> tuple[float, int]:
-        """(smallest pair distance within 2 d_min, or inf; pairs closer than d_min)."""
-        position = as_complex(points)
-        k, l = candidate_pairs(position, zeros, None, 2.0 * config.d_min)
-        gaps = np.abs(position[k] - position[l])
-        return (float(gaps.min()) if gaps.size else np.inf), int(np.count_nonzero(gaps < config.d_min))
-
-    min_separation, violations = closest(positions)
-    law_times, law_cpu_times, step_times, overriding = [], [], [], []
-    result = None
-    for _ in range(steps):
-        begin = time.perf_counter()
-        observation[:, GOAL_OFFSET] = (goals - positions) / config.position_scale
-        observation[:, OWN_VELOCITY] = velocities / config.velocity_scale
-        np.clip(observation, -OBSERVATION_LIMIT, OBSERVATION_LIMIT, out=observation)
-        nominal = project_to_disk(policy.act_array(observation) * a_max[:, None], a_max)
+    def timed_law(*arrays):
         start_law, start_cpu = time.perf_counter(), time.process_time()
-        result = shield(positions, velocities, nominal, a_max)
+        result = law(*arrays)
         law_cpu_times.append(time.process_time() - start_cpu)
         law_times.append(time.perf_counter() - start_law)
-        positions, velocities = integrate(positions, velocities, project_to_disk(result.accelerations, a_max), config.dt)
+        return result
+
+    policy = GoalSeeker.for_config(config)
+    observations = core.observe()
+    min_separation, violations = float(core.min_separation.min()), 0
+    step_times, overriding = [], []
+    transition = None
+    for _ in range(steps):
+        begin = time.perf_counter()
+        transition = shielded_step(core, policy.act_array(observations), timed_law)
         step_times.append(time.perf_counter() - begin)
-        gap, violating = closest(positions)
-        min_separation, violations = min(min_separation, gap), violations + violating
-        overriding.append(int(np.count_nonzero(result.active)))
+        output = transition.output
+        observations = output.observations
+        min_separation = min(min_separation, float(output.min_separation.min()))
+        violations += int(output.violating_pairs.sum())
+        overriding.append(int(np.count_nonzero(transition.active)))
+        if output.terminated[0] or output.truncated[0]:
+            break
+    done = len(step_times)
     if image is not None:
-        active = np.zeros(n_agents, dtype=bool) if result is None else np.asarray(result.active)
-        swarm_figure(positions, velocities, active, config.d_min, image,
-                     title=f"robust law, {n_agents:,} vehicles of 'random' (seed {seed}) after {steps} steps "
-                           f"of {config.dt:g} s; min separation {min_separation:.2f} m")
-    return {"n_agents": n_agents, "steps": steps, "law_ms": 1e3 * float(np.median(law_times)) if steps else 0.0,
-            "law_cpu_ms": 1e3 * float(np.median(law_cpu_times)) if steps else 0.0,
-            "law_cpu_ms_last": 1e3 * law_cpu_times[-1] if steps else 0.0,
-            "step_ms": 1e3 * float(np.median(step_times)) if steps else 0.0, "min_separation": min_separation,
-            "violating_pair_steps": violations, "overriding": float(np.mean(overriding)) if steps else 0.0,
-            "image": image}
+        from ca_env.rendering import save_swarm_still
 
-
-def swarm_figure(positions, velocities, active, d_min: float, path, *, title: str = "", inset: float = 120.0) -> None:
-    """A still of a large swarm that stays readable: vehicle density over the whole field, and
-    an inset of ``inset`` m square around the most crowded overriding vehicle, with each
-    vehicle as a ``d_min`` disk, its velocity and, in red, the vehicles the shield overrode.
-
-    Args:
-        positions, velocities: ``(N, 2)`` m, m/s; active: ``(N,)`` bool.
-        d_min: m; path: the PNG to write (atomically).
-    """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.collections import EllipseCollection
-    from matplotlib.colors import LogNorm
-    from matplotlib.figure import Figure
-    from matplotlib.patches import Rectangle
-
-    figure = Figure(figsize=(13, 6.2), dpi=90)
-    FigureCanvasAgg(figure)
-    whole, zoom = figure.subplots(1, 2, gridspec_kw={"width_ratios": [1.15, 1]})
-    counts, xs, ys = np.histogram2d(positions[:, 0], positions[:, 1], bins=120)
-    shown = whole.imshow(np.where(counts > 0, counts, np.nan).T, origin="lower", extent=(xs[0], xs[-1], ys[0], ys[-1]),
-                         cmap="viridis", norm=LogNorm(vmin=1, vmax=max(2.0, counts.max())), aspect="equal")
-    figure.colorbar(shown, ax=whole, fraction=0.046, pad=0.02, label=f"vehicles per {xs[1] - xs[0]:.0f} m cell")
-    if np.count_nonzero(active):
-        whole.scatter(positions[active, 0], positions[active, 1], s=1.5, c="red", lw=0, label="overridden this step")
-        whole.legend(loc="upper right", fontsize=8, markerscale=6)
-        # The inset goes where overriding vehicles are densest.
-        busy, bx, by = np.histogram2d(positions[active, 0], positions[active, 1], bins=max(1, int((xs[-1] - xs[0]) / inset)))
-        i, j = np.unravel_index(np.argmax(busy), busy.shape)
-        centre = np.array([0.5 * (bx[i] + bx[i + 1]), 0.5 * (by[j] + by[j + 1])])
-    else:
-        centre = positions.mean(axis=0)
-    low = centre - 0.5 * inset
-    whole.add_patch(Rectangle(low, inset, inset, fill=False, ec="white", lw=1.2))
-    whole.set_xlabel("x, m")
-    whole.set_ylabel("y, m")
-    whole.set_title(f"{len(positions):,} vehicles: density", fontsize=10)
-    inside = np.all((positions >= low - d_min) & (positions <= low + inset + d_min), axis=1)
-    colours = np.where(active[inside], "tab:red", "tab:blue")
-    zoom.add_collection(EllipseCollection(np.full(inside.sum(), d_min), np.full(inside.sum(), d_min), 0.0, units="xy",
-                                          offsets=positions[inside], offset_transform=zoom.transData, facecolors="none",
-                                          edgecolors=colours, linewidths=0.8))
-    zoom.quiver(positions[inside, 0], positions[inside, 1], velocities[inside, 0], velocities[inside, 1], color=colours,
-                angles="xy", scale_units="xy", scale=0.5, width=0.002)
-    zoom.set_xlim(low[0], low[0] + inset)
-    zoom.set_ylim(low[1], low[1] + inset)
-    zoom.set_aspect("equal")
-    zoom.set_xlabel("x, m")
-    zoom.set_title(f"inset {inset:.0f} m: d_min disks (diameter {d_min:g} m), velocity x 2 s; red: overridden",
-                   fontsize=10)
-    figure.suptitle(title, fontsize=11)
-    figure.tight_layout()
-    with cli.atomic_path(path) as temporary:
-        figure.savefig(temporary)
+        active = np.zeros(n_agents, dtype=bool) if transition is None else transition.active[0]
+        with cli.atomic_path(image) as temporary:
+            save_swarm_still(core.positions[0], core.velocities[0], active, config.d_min, temporary,
+                             title=f"robust law, {n_agents:,} vehicles of 'random' (seed {seed}) after {done} steps "
+                                   f"of {config.dt:g} s; min separation {min_separation:.2f} m")
+    return {"n_agents": n_agents, "steps": done, "law_ms": 1e3 * float(np.median(law_times)) if done else 0.0,
+            "law_cpu_ms": 1e3 * float(np.median(law_cpu_times)) if done else 0.0,
+            "law_cpu_ms_last": 1e3 * law_cpu_times[-1] if done else 0.0,
+            "step_ms": 1e3 * float(np.median(step_times)) if done else 0.0, "reset_s": reset_s,
+            "min_separation": min_separation, "violating_pair_steps": violations,
+            "overriding": float(np.mean(overriding)) if done else 0.0,
+            "certified_start": None if certified is None else bool(certified[0]), "image": image}
 
 
 #: The benchmark functions that ``--against`` can run in another source tree, by subcommand.
@@ -724,7 +665,8 @@ def _run(args) -> int:
         rows = bench_swarm(args.n_agents, args.steps, args.seed, args.image)
         print(f"{rows['n_agents']:,} vehicles of 'random', {rows['steps']} steps: law {rows['law_ms']:.1f} ms/step "
               f"({rows['law_cpu_ms']:.1f} ms CPU; last step {rows['law_cpu_ms_last']:.1f}), "
-              f"loop {rows['step_ms']:.1f} ms/step, {rows['overriding']:.1f} overriding per step, min separation "
+              f"whole step {rows['step_ms']:.1f} ms, start {rows['reset_s']:.1f} s, {rows['overriding']:.1f} "
+              f"overriding per step, certified start {rows['certified_start']}, min separation "
               f"{rows['min_separation']:.3f} m, {rows['violating_pair_steps']} violating pair-steps"
               + (f"; still: {rows['image']}" if rows["image"] else ""))
     elif isinstance(args, ScaleArgs):

@@ -18,6 +18,7 @@ Examples::
     ca-eval --scenario antipodal --n-agents 8 --policy goal --seeds 3 --json out.json
     ca-eval --scenario random --n-agents 16 --shield many-vehicle --gif first.gif
     ca-eval --scenario-file my_start.json --policy runs/ppo/model.zip --plot sep.png
+    ca-eval --scenario random --n-agents 100000 --shield robust --episodes 1 --max-steps 200 --image swarm.png
     ca-eval --policy runs/rllib_run --shield robust     # a ca-train --backend rllib run (the [ray] extra)
 
 Episode ``k`` uses reset seed ``seed + k``; the ``random`` policy of episode ``k`` draws
@@ -46,8 +47,10 @@ from ca_env.scenarios import SCENARIOS
 from shield.filter import Shield, filter_accelerations
 from train import cli
 
-#: Steps per episode above which a progress bar is shown (unless ``--no-progress``).
+#: Steps per episode, or agent-steps in all (a swarm of 100,000 flies 2 M in 20 steps), above which a
+#: progress bar is shown (unless ``--no-progress``).
 PROGRESS_MIN_STEPS = 300
+PROGRESS_MIN_AGENT_STEPS = 2_000_000
 #: The GIF keeps at most this many frames; a longer episode is subsampled.
 GIF_MAX_FRAMES = 400
 #: EnvConfig fields that are not flags of ``ca-eval``.
@@ -78,6 +81,10 @@ class EvalArgs:
     json: str | None = cli.arg(None, metavar="PATH", help="write the JSON summary here")
     gif: str | None = cli.arg(None, metavar="PATH", help="record the first episode as a GIF")
     plot: str | None = cli.arg(None, metavar="PATH", help="plot the first episode's pair separations against time (PNG)")
+    image: str | None = cli.arg(None, metavar="PATH",
+                                help="a still of the first episode's last step (PNG): vehicle density over the field and "
+                                     "an inset of d_min disks, overridden vehicles in red; readable at any N, where a "
+                                     "GIF of 100,000 vehicles is not")
     progress: bool = cli.progress_arg(help="progress bar")
     config: EnvConfig = field(default_factory=EnvConfig)
 
@@ -179,7 +186,8 @@ def check_setup(args: EvalArgs, reset_options: dict[str, np.ndarray] | None = No
         FileNotFoundError: a model path that does not exist.
     """
     config = args.config
-    for flag, path, suffix in (("--json", args.json, None), ("--gif", args.gif, ".gif"), ("--plot", args.plot, ".png")):
+    for flag, path, suffix in (("--json", args.json, None), ("--gif", args.gif, ".gif"), ("--plot", args.plot, ".png"),
+                               ("--image", args.image, ".png")):
         if path is not None and suffix is not None and Path(path).suffix.lower() != suffix:
             raise ValueError(f"argument {flag}: the path must end in {suffix}, got {str(path)!r}")
         cli.check_output_file(path, flag)
@@ -329,7 +337,8 @@ def evaluate(args: EvalArgs) -> dict[str, Any]:
         config, policy, seeds,
         law=args.shield, shield_options=args.shield_options,
         record=bool(args.plot or args.gif),
-        progress=args.progress and config.max_steps > PROGRESS_MIN_STEPS,
+        progress=args.progress and (config.max_steps > PROGRESS_MIN_STEPS
+                                    or config.max_steps * config.n_agents * len(seeds) > PROGRESS_MIN_AGENT_STEPS),
         reset_options=reset_options,
     )
     summary: dict[str, Any] = {
@@ -340,7 +349,7 @@ def evaluate(args: EvalArgs) -> dict[str, Any]:
         "scenario_file": args.scenario_file,
         "metrics": result.metrics,
         "episodes": result.episodes,
-        "outputs": {"json": args.json, "gif": args.gif, "plot": args.plot},
+        "outputs": {"json": args.json, "gif": args.gif, "plot": args.plot, "image": args.image},
     }
     summary = _json_safe(summary)
     if args.json:
@@ -352,6 +361,13 @@ def evaluate(args: EvalArgs) -> dict[str, Any]:
         times, distances = first_episode_separations(result, config)
         with cli.atomic_path(args.plot) as tmp:
             plot_separation(times, distances, config.d_min, str(tmp), title=title)
+    if args.image:
+        from ca_env.rendering import save_swarm_still
+
+        last = result.final_state
+        with cli.atomic_path(args.image) as tmp:
+            save_swarm_still(last["positions"], last["velocities"], last["active"], config.d_min, str(tmp),
+                             title=f"{title}, after {last['steps']} steps of {config.dt:g} s")
     if args.gif:
         from ca_env.rendering import save_episode_gif
 
@@ -407,7 +423,7 @@ def format_table(summary: dict[str, Any]) -> str:
                      f"  {number(e['goals_reached'], 2):>5}  {number(e['mean_return'], 1):>6}")
     if len(summary["episodes"]) > 20:
         lines.append(f"  ... {len(summary['episodes']) - 20} more episodes in the JSON summary")
-    for kind in ("json", "plot", "gif"):
+    for kind in ("json", "plot", "image", "gif"):
         if summary["outputs"].get(kind):
             lines.append(f"  wrote {kind}: {summary['outputs'][kind]}")
     return "\n".join(lines)
@@ -422,7 +438,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             args = parse_args(argv)
             summary = evaluate(args)
     except KeyboardInterrupt as error:
-        paths = (args.json, args.plot, args.gif) if args is not None else ()
+        paths = (args.json, args.plot, args.image, args.gif) if args is not None else ()
         written = [p for p in paths if p and Path(p).exists() and Path(p).stat().st_mtime >= started - 1]
         print("\nca-eval: interrupted" + (f"; already written: {', '.join(written)}" if written else "; nothing written"),
               file=sys.stderr)

@@ -36,12 +36,16 @@ class RolloutResult:
             it), else None.
         entropy: search task only: ``(T + 1, B)`` the team belief's entropy (nats) at the
             start and after every step, NaN once a copy's episode has ended; else None.
+        final_state: the first episode (copy 0) as it ended: ``positions``, ``velocities``
+            ``(N, 2)``, ``active`` ``(N,)`` (the shield's overrides at its last step) and ``steps``;
+            kept at any N, without ``record`` (``ca-eval --image`` draws it).
     """
 
     metrics: dict[str, Any]
     episodes: list[dict[str, Any]] = field(default_factory=list)
     record: EpisodeRecord | None = None
     entropy: np.ndarray | None = None
+    final_state: dict[str, Any] | None = None
 
 
 def rollout(
@@ -97,7 +101,12 @@ def rollout(
         from tqdm.auto import tqdm
 
         steps = tqdm(steps, desc=f"{config.scenario} N={config.n_agents} law={law}", unit="step", leave=False)
-    for _ in steps:
+    def first_episode(active: np.ndarray, steps_flown: int) -> dict[str, Any]:
+        return {"positions": core.positions[0].copy(), "velocities": core.velocities[0].copy(),
+                "active": np.array(active, dtype=bool), "steps": steps_flown}
+
+    final_state = first_episode(np.zeros(config.n_agents, dtype=bool), 0)
+    for step in steps:
         transition = shielded_step(core, policy.act_array(observations), shield)
         output = transition.output
         observations = output.observations
@@ -106,6 +115,8 @@ def rollout(
             recorder.add(transition)
         if entropy is not None:
             entropy.append(np.where(alive, core.search.entropy, np.nan))
+        if alive[0]:
+            final_state = first_episode(transition.active[0], step + 1)
         alive &= ~(output.terminated | output.truncated)
         if not alive.any():
             break
@@ -115,7 +126,7 @@ def rollout(
         episode["certified_start"] = None if certified is None else bool(certified[k])
     metrics["certified_start"] = None if certified is None else bool(certified.all())
     return RolloutResult(metrics, episodes, recorder.record(tally.steps) if recorder is not None else None,
-                         None if entropy is None else np.stack(entropy))
+                         None if entropy is None else np.stack(entropy), final_state)
 
 
 def held_entropy(entropy: np.ndarray, length: int | None = None) -> np.ndarray:
