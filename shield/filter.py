@@ -90,7 +90,6 @@ LAW_OPTIONS: dict[str, dict[str, Any]] = {
         "refine": Range(0, 64, low_open=False, high_open=False, integer=True),
         "horizon": Range(0.0, 1e4, low_open=False, high_open=False, unit="s"),
         "horizon_margin": Range(0.0, 1e4, low_open=False, high_open=False, unit="m"),
-        "planner": OneOf(("none", "orca")),  # shield.robust.PLANNERS
         "non_cooperative": PerVehicle(Flag(), none="every vehicle runs the law"),  # one bool, or one per vehicle
     },
     "cbf": {

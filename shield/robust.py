@@ -266,8 +266,6 @@ _COAST, _BRAKE = 1 + FAN.size + 1, 1 + FAN.size + 2  # columns of the candidate 
 _EMPTY = np.zeros(0, dtype=np.int64)
 #: How an overriding vehicle chooses among certified inputs (robust_law's ``selection``).
 SELECTIONS = ("aim", "least-change")
-#: The ``planner`` option's choices: what each vehicle proposes to the certificate instead of its nominal.
-PLANNERS = ("none", "orca")
 # Least-change candidates: offsets from the nominal input of 1/8, 1/4 and 1/2 of a_max in
 # 16 directions, as complex factors on a_max (projected onto the a_max disk).
 NEAR = np.repeat([0.125, 0.25, 0.5], 16) * np.exp(1j * np.tile(np.arange(16) * np.pi / 8, 3))
@@ -725,7 +723,6 @@ def robust_law(
     refine: int = 4,
     horizon: float = 0.0,
     horizon_margin: float = 0.5,
-    planner: str = "none",
     separate: bool = False,
     non_cooperative=None,
 ) -> ShieldResult:
@@ -769,10 +766,6 @@ def robust_law(
             (module docstring, "Selection options"); the sum is then certified like a nominal input.
             0 (default) disables.
         horizon_margin: m, the miss distance beyond ``d_min`` those corrections aim for.
-        planner: ``"orca"``: each vehicle proposes to the certificate the acceleration of the peer
-            law ``orca`` (:func:`shield.orca.orca_law` at its defaults, on the same states and
-            nominals; extra ``peers``) instead of its nominal (module docstring, "Selection
-            options"); ``"none"`` (default) proposes the nominal. Not with ``horizon``.
         separate: a vehicle at rest may also take an input that moves it straight away from
             everything a threat's stopping segment can be (module docstring, "Separating from
             rest"); off by default (the law's outputs as before).
@@ -788,20 +781,16 @@ def robust_law(
     """
     if selection not in SELECTIONS:
         raise ValueError(f"selection must be one of {SELECTIONS}, got {selection!r}")
-    if planner not in PLANNERS:
-        raise ValueError(f"planner must be one of {PLANNERS}, got {planner!r}")
-    if planner != "none" and horizon > 0:
-        raise ValueError("robust law: planner and horizon both replace the proposed input; use one or the other")
     return _robust(positions, velocities, nominal_accelerations, d_min=d_min, a_max=a_max, dt=dt, turn=turn,
                    keep_moving=keep_moving, yield_priority=yield_priority, yield_turn=yield_turn,
                    creep_speed=creep_speed, recover_speed=recover_speed, v_max=v_max, selection=selection,
                    aim_weight=aim_weight, refine=refine, horizon=horizon, horizon_margin=horizon_margin,
-                   planner=planner, separate=separate, non_cooperative=non_cooperative)
+                   separate=separate, non_cooperative=non_cooperative)
 
 
 def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, turn, keep_moving, yield_priority,
             yield_turn, creep_speed, recover_speed, v_max, selection="aim", aim_weight=0.0, refine=4, horizon=0.0,
-            horizon_margin=0.5, planner="none", separate=False, owners=None, blur=None, rho_speed=None,
+            horizon_margin=0.5, separate=False, owners=None, blur=None, rho_speed=None,
             non_cooperative=None) -> ShieldResult:
     """:func:`robust_law`, and its per-receiver form (:func:`robust_view_law`).
 
@@ -843,17 +832,6 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
                                                    dt), proposed)
         if free is not None:  # a non-cooperative vehicle's output is its nominal
             steer, nudged = np.where(free, proposed, steer), nudged & ~free
-    if planner == "orca" and n >= 2:
-        from shield.orca import orca_law
-
-        planned = orca_law(positions, velocities, nominal_accelerations, d_min=d_min, a_max=a_max.reshape(shape[:-1]),
-                           dt=dt)
-        nudged = np.asarray(planned.active).reshape(-1)
-        if free is not None:
-            nudged = nudged & ~free
-        planned_input = as_complex(np.asarray(planned.accelerations, dtype=float).reshape(-1, 2))
-        steer = np.where(nudged, speed_limited(velocity, project_to_disk(planned_input, a_max), v_max, a_max, dt),
-                         proposed)
     result = steer.copy()
     regions = _NO_REGIONS
 
