@@ -435,10 +435,39 @@ class EpisodeRecord:
 
     def pair_distances(self, copy: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """``(times (T+1,), distances (T+1, P))`` of copy ``copy``'s own episode, pairs ``i < j`` row-major."""
-        length = int(self.steps[copy]) if self.steps is not None else self.positions.shape[0] - 1
-        history = self.positions[: length + 1, copy]
+        history = self._history(copy)
         i, j = np.triu_indices(history.shape[1], k=1)
-        return np.arange(length + 1) * self.dt, pairwise_distances(history)[:, i, j]
+        return np.arange(history.shape[0]) * self.dt, pairwise_distances(history)[:, i, j]
+
+    def close_pair_distances(self, copy: int = 0, within: float | None = None) -> dict[str, Any]:
+        """The separations a plot needs, without an ``N x N`` array per sample (any N >= 2).
+
+        Args:
+            copy: the copy whose own episode is measured.
+            within: m (default ``3 d_min``): the pairs kept are those closer than this at some sample.
+
+        Returns:
+            ``times`` ``(T+1,)`` s; ``pairs`` ``(P, 2)`` ``(i, j)``, ``i < j``, row-major; ``distances``
+            ``(T+1, P)`` m, theirs at every sample; ``minimum`` ``(T+1,)`` m, the closest pair of all at
+            every sample; ``total`` the number of pairs, ``N (N - 1) / 2``.
+        """
+        from ca_env.neighbors import close_pairs, nearest
+
+        history = self._history(copy)
+        n = history.shape[1]
+        within = 3.0 * self.d_min if within is None else float(within)
+        found = [np.stack(close_pairs(sample, within)[:2], axis=-1) for sample in history]
+        pairs = np.unique(np.concatenate(found), axis=0) if found else np.zeros((0, 2), dtype=np.int64)
+        offsets = history[:, pairs[:, 1]] - history[:, pairs[:, 0]]
+        distances = np.sqrt(offsets[..., 0] * offsets[..., 0] + offsets[..., 1] * offsets[..., 1])
+        minimum = np.array([nearest(sample, 1)[1].min() for sample in history])
+        return {"times": np.arange(history.shape[0]) * self.dt, "pairs": pairs.reshape(-1, 2), "distances": distances,
+                "minimum": minimum, "total": n * (n - 1) // 2}
+
+    def _history(self, copy: int) -> np.ndarray:
+        """``(T+1, N, 2)`` positions of copy ``copy``'s own episode."""
+        length = int(self.steps[copy]) if self.steps is not None else self.positions.shape[0] - 1
+        return self.positions[: length + 1, copy]
 
 
 class EpisodeRecorder:

@@ -651,12 +651,15 @@ def pairwise_separation_series(position_history) -> np.ndarray:
 
 
 def plot_separation(times, pair_distances, d_min: float, path, title: str | None = None,
-                    labels: Sequence[str] | None = None, max_pairs: int = 200) -> Path:
+                    labels: Sequence[str] | None = None, max_pairs: int = 200, minimum=None,
+                    total_pairs: int | None = None) -> Path:
     """Separation distance of every pair against time, with a ``d_min`` line (Figs. 7, 9).
 
     With more than ``max_pairs`` pairs only those that ever come within ``3 d_min`` are
     drawn (thin), plus the minimum over *all* pairs at each time as a bold black line; the
-    legend says how many pairs are shown.
+    legend says how many pairs are shown. A swarm too large for every pair's series passes
+    only the close ones (:meth:`ca_env.episode.EpisodeRecord.close_pair_distances`) with
+    ``minimum`` and ``total_pairs``.
 
     Args:
         times: ``(T,)`` s.
@@ -668,6 +671,9 @@ def plot_separation(times, pair_distances, d_min: float, path, title: str | None
         labels: ``P`` pair names for the legend, used when all pairs are drawn and
             ``P <= 12``.
         max_pairs: above this many pairs, draw only the close ones.
+        minimum: ``(T,)`` m, the minimum over all pairs at each time, when ``pair_distances`` holds
+            only some of them (then ``total_pairs`` is required); default: computed from them.
+        total_pairs: the number of pairs of the swarm, when ``pair_distances`` holds only some.
 
     Returns:
         The path written.
@@ -686,8 +692,15 @@ def plot_separation(times, pair_distances, d_min: float, path, title: str | None
         raise ValueError(f"d_min must be finite and > 0, got {d_min!r}")
     if labels is not None and len(labels) != distances.shape[1]:
         raise ValueError(f"got {len(labels)} labels for {distances.shape[1]} pairs")
+    if (minimum is None) != (total_pairs is None):
+        raise ValueError("give minimum and total_pairs together (a subset of the pairs), or neither")
+    if minimum is not None:
+        minimum = np.asarray(minimum, dtype=float).reshape(-1)
+        if minimum.shape != times.shape or total_pairs < distances.shape[1]:
+            raise ValueError(f"minimum has shape {minimum.shape} for {times.shape[0]} times, and total_pairs = "
+                             f"{total_pairs} for {distances.shape[1]} pairs given")
     path = _checked_path(path, ".png")
-    total = distances.shape[1]
+    total = distances.shape[1] if total_pairs is None else int(total_pairs)
 
     figure = Figure(figsize=(7.0, 4.0), dpi=110)
     FigureCanvasAgg(figure)
@@ -695,7 +708,7 @@ def plot_separation(times, pair_distances, d_min: float, path, title: str | None
     finite = np.where(np.isfinite(distances), distances, np.nan)
     few = total <= max_pairs
     if few:
-        shown = np.arange(total)
+        shown = np.arange(distances.shape[1])
     else:
         with np.errstate(invalid="ignore"):
             shown = np.flatnonzero(np.nanmin(np.where(np.isnan(finite), np.inf, finite), axis=0) < 3.0 * d_min)
@@ -707,19 +720,22 @@ def plot_separation(times, pair_distances, d_min: float, path, title: str | None
         segments = [np.stack([times, finite[:, k]], axis=-1) for k in shown]
         lines = LineCollection(segments, colors=colors if colors is not None else "tab:blue",
                                linewidths=1.0 if shown.size <= 12 else 0.6,
-                               alpha=1.0 if shown.size <= 12 else 0.35)
-        what = f"{total} pair{'s' if total != 1 else ''}" if few else f"{shown.size} of {total} pairs (within 3 d_min)"
+                               # thousands of close pairs in a swarm: fainter lines, so their density shows
+                               alpha=1.0 if shown.size <= 12 else max(0.03, 0.35 * min(1.0, (200 / shown.size) ** 0.5)))
+        what = f"{total} pair{'s' if total != 1 else ''}" if few else f"{shown.size:,} of {total:,} pairs (within 3 d_min)"
         lines.set_label(what)
         axes.add_collection(lines)
     if total and not few:
         with np.errstate(invalid="ignore"):
-            envelope = np.nanmin(np.where(np.isnan(finite), np.inf, finite), axis=1)
+            envelope = np.nanmin(np.where(np.isnan(finite), np.inf, finite), axis=1) if minimum is None else minimum
         axes.plot(times, np.where(np.isfinite(envelope), envelope, np.nan), color="black", linewidth=2.0,
-                  label=f"minimum over all {total} pairs")
+                  label=f"minimum over all {total:,} pairs")
     axes.axhline(d_min, color=_SHIELD_RED, linestyle="--", linewidth=1.3, label=f"d_min = {d_min:g} m")
 
     drawn = finite[:, shown] if shown.size else np.zeros((0,))
     top = np.nanmax(drawn) if drawn.size and np.isfinite(np.nanmax(drawn)) else 2.0 * d_min
+    if not few:  # the close pairs' series run far off later; what matters is near d_min
+        top = min(top, 4.0 * d_min)
     axes.set_xlim(times[0] if times.size else 0.0, times[-1] if times.size > 1 else 1.0)
     axes.set_ylim(0.0, 1.05 * max(top, 1.5 * d_min))
     axes.set_xlabel("time (s)")

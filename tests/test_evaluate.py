@@ -104,6 +104,23 @@ def test_image_is_the_first_episode_as_it_ended_at_swarm_scale(tmp_path):
     assert last["active"].any()  # the shield overrode someone at the last step: red in the still
 
 
+def test_plot_at_swarm_scale_draws_the_close_pairs(tmp_path):
+    from PIL import Image
+
+    png = tmp_path / "sep.png"
+    summary = run(["--scenario", "random", "--n-agents", "300", "--max-steps", "20", "--seeds", "1",
+                   "--scenario-params", '{"spacing": 4.0}', "--plot", str(png)])
+    assert summary["metrics"]["violations"] > 0  # unshielded in a denser box
+    with Image.open(png) as image:
+        assert image.format == "PNG" and image.size[0] > 100
+
+
+def test_gif_of_a_swarm_too_large_to_read_is_refused_before_the_run(tmp_path, capsys):
+    err = exits_with_2(["--scenario", "random", "--n-agents", "1001", "--gif", str(tmp_path / "e.gif")], capsys)
+    assert "argument --gif: a GIF of 1001 vehicles is not readable (at most 1000); use --image" in err
+    assert not (tmp_path / "e.gif").exists()
+
+
 def test_image_needs_a_png_path(tmp_path, capsys):
     err = exits_with_2(["--scenario", "random", "--n-agents", "4", "--image", str(tmp_path / "still.jpg")], capsys)
     assert "argument --image: the path must end in .png" in err

@@ -219,3 +219,34 @@ def test_check_starts_names_the_first_uncertified_pair_at_swarm_scale():
         core.reset(indices=[1], options={"positions": np.where(keep[:, None], positions, positions + 1e3),
                                          "velocities": velocities})
         check_starts(core, shield, [1])
+
+
+def test_close_pair_distances_are_the_dense_series_of_the_close_pairs():
+    from train.rollout import rollout
+    from agents import GoalSeeker
+
+    config = EnvConfig(scenario="random", n_agents=12, max_steps=80, scenario_params={"spacing": 4.0})
+    result = rollout(config, GoalSeeker.for_config(config), [0, 1], record=True)
+    times, dense = result.record.pair_distances(1)
+    series = result.record.close_pair_distances(1)
+    np.testing.assert_array_equal(series["times"], times)
+    np.testing.assert_array_equal(series["minimum"], dense.min(axis=1))
+    i, j = np.triu_indices(12, k=1)
+    close = np.flatnonzero((dense < 6.0).any(axis=0))
+    np.testing.assert_array_equal(series["pairs"], np.stack([i[close], j[close]], axis=-1))
+    np.testing.assert_array_equal(series["distances"], dense[:, close])
+    assert series["total"] == 66 and 0 < close.size < 66
+    assert series["minimum"].min() < 2.0  # unshielded in a small box: the plot has violations to show
+
+
+def test_plot_separation_of_a_subset_needs_the_minimum_and_the_total(tmp_path):
+    from ca_env.rendering import plot_separation
+
+    times = np.arange(5) * 0.1
+    distances = np.full((5, 2), 3.0)
+    path = plot_separation(times, distances, 2.0, tmp_path / "s.png", minimum=np.full(5, 2.5), total_pairs=4950)
+    assert path.stat().st_size > 1000
+    with pytest.raises(ValueError, match="together"):
+        plot_separation(times, distances, 2.0, tmp_path / "s.png", minimum=np.full(5, 2.5))
+    with pytest.raises(ValueError, match="total_pairs = 1 for 2 pairs"):
+        plot_separation(times, distances, 2.0, tmp_path / "s.png", minimum=np.full(5, 2.5), total_pairs=1)

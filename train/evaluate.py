@@ -43,6 +43,7 @@ import numpy as np
 from agents import SCRIPTED, ArrayPolicy, make_policy
 from ca_env.config import EnvConfig
 from ca_env.core import RESET_OPTION_KEYS, SwarmCore
+from ca_env.neighbors import DENSE_LIMIT
 from ca_env.scenarios import SCENARIOS
 from shield.filter import Shield, filter_accelerations
 from train import cli
@@ -53,6 +54,9 @@ PROGRESS_MIN_STEPS = 300
 PROGRESS_MIN_AGENT_STEPS = 2_000_000
 #: The GIF keeps at most this many frames; a longer episode is subsampled.
 GIF_MAX_FRAMES = 400
+#: Most vehicles for ``--gif``: at 1,000 a frame is already a mesh of goal lines and markers (and a
+#: frame of 100,000 would take seconds); ``--image`` draws a still that stays readable at any N.
+GIF_MAX_AGENTS = 1000
 #: EnvConfig fields that are not flags of ``ca-eval``.
 SKIPPED_CONFIG_FIELDS = ("render_mode",)
 #: Keys of a ``--scenario-file``; ``velocities`` may be left out (vehicles start at rest).
@@ -191,6 +195,9 @@ def check_setup(args: EvalArgs, reset_options: dict[str, np.ndarray] | None = No
         if path is not None and suffix is not None and Path(path).suffix.lower() != suffix:
             raise ValueError(f"argument {flag}: the path must end in {suffix}, got {str(path)!r}")
         cli.check_output_file(path, flag)
+    if args.gif is not None and config.n_agents > GIF_MAX_AGENTS:
+        raise ValueError(f"argument --gif: a GIF of {config.n_agents} vehicles is not readable (at most "
+                         f"{GIF_MAX_AGENTS}); use --image PATH.png, a still of the density and an inset")
     if reset_options is not None and reset_options["positions"].shape[0] != config.n_agents:
         raise ValueError(f"argument --n-agents: {config.n_agents} does not match the "
                          f"{reset_options['positions'].shape[0]} vehicles of scenario file {args.scenario_file!r}")
@@ -336,7 +343,7 @@ def evaluate(args: EvalArgs) -> dict[str, Any]:
     result = rollout(
         config, policy, seeds,
         law=args.shield, shield_options=args.shield_options,
-        record=bool(args.plot or args.gif),
+        record=bool(args.plot or args.gif), record_regions=bool(args.gif),
         progress=args.progress and (config.max_steps > PROGRESS_MIN_STEPS
                                     or config.max_steps * config.n_agents * len(seeds) > PROGRESS_MIN_AGENT_STEPS),
         reset_options=reset_options,
@@ -358,9 +365,14 @@ def evaluate(args: EvalArgs) -> dict[str, Any]:
     if args.plot:
         from ca_env.rendering import plot_separation
 
-        times, distances = first_episode_separations(result, config)
         with cli.atomic_path(args.plot) as tmp:
-            plot_separation(times, distances, config.d_min, str(tmp), title=title)
+            if config.n_agents <= DENSE_LIMIT:
+                times, distances = first_episode_separations(result, config)
+                plot_separation(times, distances, config.d_min, str(tmp), title=title)
+            else:  # every pair's series would be N^2 / 2 columns: the close pairs and the minimum over all
+                series = result.record.close_pair_distances(0)
+                plot_separation(series["times"], series["distances"], config.d_min, str(tmp), title=title,
+                                minimum=series["minimum"], total_pairs=series["total"])
     if args.image:
         from ca_env.rendering import save_swarm_still
 

@@ -57,6 +57,7 @@ def rollout(
     shield_options: dict[str, Any] | None = None,
     intervention_penalty: float = 0.0,
     record: bool = False,
+    record_regions: bool = True,
     progress: bool = False,
     deadlock_window: float = DEADLOCK_WINDOW,
     deadlock_distance: float = DEADLOCK_DISTANCE,
@@ -73,6 +74,8 @@ def rollout(
         shield_options: options of the law.
         intervention_penalty: subtracted from the reward per m/s^2 of correction.
         record: keep the episodes (states, shield activity, and copy 0's avoid regions).
+        record_regions: with ``record``, keep copy 0's avoid regions too (a GIF draws them; a
+            separation plot does not, and at swarm scale they are thousands of outlines per step).
         progress: show a progress bar over steps.
         deadlock_window, deadlock_distance: the deadlock test (s, m).
         reset_options: custom ``positions``/``velocities``/``goals``, ``(N, 2)`` for every
@@ -92,7 +95,7 @@ def rollout(
     if callable(bind):  # a policy that plans on the simulation's public state (agents.InfoSeeker's belief)
         bind(core)
     tally = EpisodeTally(core, deadlock_window, deadlock_distance)
-    recorder = EpisodeRecorder(core, law=law) if record else None
+    recorder = EpisodeRecorder(core, region_copies=(0,) if record_regions else (), law=law) if record else None
     observations = core.observe()
     alive = np.ones(len(seeds), dtype=bool)
     entropy = None if core.search is None else [core.search.entropy.copy()]
