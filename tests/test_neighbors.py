@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from ca_env import EnvConfig
 from ca_env.core import SwarmCore
@@ -250,3 +252,23 @@ def test_plot_separation_of_a_subset_needs_the_minimum_and_the_total(tmp_path):
         plot_separation(times, distances, 2.0, tmp_path / "s.png", minimum=np.full(5, 2.5))
     with pytest.raises(ValueError, match="total_pairs = 1 for 2 pairs"):
         plot_separation(times, distances, 2.0, tmp_path / "s.png", minimum=np.full(5, 2.5), total_pairs=1)
+
+
+# --- fuzzing: small integer lattices make exact ties and coincident vehicles common -----------------
+
+_points = st.lists(st.tuples(st.integers(-6, 6), st.integers(-6, 6)), min_size=2, max_size=60).map(
+    lambda xy: np.array(xy, dtype=float) * 0.75)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(positions=_points, k=st.integers(1, 8), radius=st.sampled_from([0.75, 1.5, 2.0, 3.0]))
+def test_fuzz_tree_search_equals_the_dense_matrix(positions, k, radius):
+    n = len(positions)
+    k = min(k, n - 1)
+    distances = pairwise_distances(positions)
+    index, distance = nearest(positions, k)
+    np.testing.assert_array_equal(index, nearest_neighbors(distances, k))
+    np.testing.assert_array_equal(distance, np.take_along_axis(distances, index, axis=-1))
+    i, j = np.nonzero(np.triu(distances < radius))
+    found = close_pairs(positions, radius)
+    np.testing.assert_array_equal(np.stack(found[:2]), np.stack([i, j]))
