@@ -91,3 +91,10 @@ def test_load_variant_from_a_quick_run(tmp_path):
         two.write_text(json.dumps({**data, "meta": {**data["meta"], "settings": {**data["meta"]["settings"],
                                                                                   "laws": ["cbf", "robust"]}}}))
         load_variant("x", two)
+
+
+def test_heading_level():
+    v = Variant("a", _run("cbf", {}, [("line6", 6, "goal", _result(0, 2.9, 0.0, 600, 0, 1.0))]), "cbf")
+    md = render_sweep([v], level=3)
+    assert md.startswith("### Runs") and "\n### Totals over the 1 cells" in md and "\n#### The law's counters" in md
+    assert "\n## " not in md

@@ -130,8 +130,10 @@ def _counters(counters: dict[str, int]) -> str:
     return ", ".join(f"{k} {v}" for k, v in counters.items()) or "—"
 
 
-def render_sweep(variants: Sequence[Variant]) -> str:
+def render_sweep(variants: Sequence[Variant], level: int = 2) -> str:
     """Markdown of a sweep: runs, totals per variant and every cell (tables only; the caller adds the prose).
+
+    ``level``: the markdown depth of the sections' headings (2: ``##``), so that several sweeps fit in one page.
 
     Raises:
         ValueError: no variants, a variant without a finished cell, or two labels alike.
@@ -143,13 +145,14 @@ def render_sweep(variants: Sequence[Variant]) -> str:
         raise ValueError(f"render_sweep: labels repeat: {labels}")
     totals = [variant_totals(v) for v in variants]
     cells = [_cells(v) for v in variants]
-    lines = ["## Runs", ""]
+    h2, h3 = "#" * level, "#" * (level + 1)
+    lines = [f"{h2} Runs", ""]
     for v in variants:
         meta = v.data["meta"]
         runtime = f", {meta['runtime_s'] / 60:.1f} min" if meta.get("runtime_s") else ", NOT FINISHED"
         lines.append(f"* {v.label}: `{command(v)}` (`{v.law}` cells; started {meta['started']}{runtime})")
     n_cells = sorted({t["cells"] for t in totals})
-    lines += ["", f"## Totals over the {' / '.join(map(str, n_cells))} cells", "",
+    lines += ["", f"{h2} Totals over the {' / '.join(map(str, n_cells))} cells", "",
               "| variant | violations | cells with violations | worst min sep. (m) | mean of mean corr. (m/s²) "
               "| mean impulse (m/s) | deadlocked | GoalSeeker goals (mean) | counters |",
               "|---|---|---|---|---|---|---|---|---|"]
@@ -166,13 +169,13 @@ def render_sweep(variants: Sequence[Variant]) -> str:
     rule = "|---|---|" + "---|" * len(variants)
 
     def table(title: str, entry) -> list[str]:
-        out = ["", f"### {title}", "", head, rule]
+        out = ["", f"{h3} {title}", "", head, rule]
         for row, nominal in keys:
             entries = [entry(*c[(row, nominal)]) if (row, nominal) in c else "not run" for c in cells]
             out.append(f"| {row} | {validate.NOMINAL_NAMES.get(nominal, nominal)} | " + " | ".join(entries) + " |")
         return out
 
-    lines += ["", "## Every cell"]
+    lines += ["", f"{h2} Every cell"]
     lines += table("Violations (violating pair-steps) / minimum separation (m)",
                    lambda c, r: f"{r['violations']} / {r['min_separation']:.3f}")
     lines += table("Mean correction (m/s²) / impulse (m/s) / deadlocked / goals reached",
