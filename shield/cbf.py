@@ -100,7 +100,7 @@ def barrier_constraint(dp: np.ndarray, dv: np.ndarray, a_pair, d_s: float, gamma
         dp, dv: ``(..., 2)`` ``p_i - p_j``, ``v_i - v_j``.
         a_pair: ``(...)`` m/s^2; the barrier's ``alpha_i + alpha_j = 2 a_pair``.
         d_s: m.
-        gamma: 1/(m^2 s).
+        gamma: s/m^2 (h is in m/s and dh/dt in m/s^2).
 
     Returns:
         ``(b, h)``, each ``(...)``: ``b`` in m^2/s^2 (``-inf`` for a pair closing inside
@@ -220,7 +220,7 @@ def cbf_law(
         d_min: minimum separation, m.
         a_max: ``(..., N)`` m/s^2.
         dt: control period, s (the law is continuous-time; only the braking fallback uses it).
-        gamma: the class-K coefficient of ``dh/dt >= -gamma h^3``, 1/(m^2 s).
+        gamma: the class-K coefficient of ``dh/dt >= -gamma h^3``, s/m^2.
         margin: ``D_s = d_min + margin``, m.
         sides: sides of the polygon inscribed in the acceleration disk.
         max_neighbors: constraints of this many nearest neighbours per vehicle.

@@ -93,7 +93,7 @@ LAW_OPTIONS: dict[str, dict[str, Any]] = {
         "non_cooperative": PerVehicle(Flag(), none="every vehicle runs the law"),  # one bool, or one per vehicle
     },
     "cbf": {
-        "gamma": Range(0.0, 1e6, low_open=True, high_open=False, unit="1/(m^2 s)"),
+        "gamma": Range(0.0, 1e6, low_open=True, high_open=False, unit="s/m^2"),
         "margin": Range(0.0, 1e6, low_open=False, high_open=False, unit="m"),
         "sides": Range(3, 1024, low_open=False, high_open=False, integer=True),
         "max_neighbors": Range(1, 1000, low_open=False, high_open=False, integer=True),
