@@ -451,16 +451,18 @@ class EpisodeRecord:
             ``(T+1, P)`` m, theirs at every sample; ``minimum`` ``(T+1,)`` m, the closest pair of all at
             every sample; ``total`` the number of pairs, ``N (N - 1) / 2``.
         """
-        from ca_env.neighbors import close_pairs, nearest
+        from ca_env.neighbors import close_pairs, distances_between, nearest, tree_of
 
         history = self._history(copy)
         n = history.shape[1]
         within = 3.0 * self.d_min if within is None else float(within)
-        found = [np.stack(close_pairs(sample, within)[:2], axis=-1) for sample in history]
-        pairs = np.unique(np.concatenate(found), axis=0) if found else np.zeros((0, 2), dtype=np.int64)
-        offsets = history[:, pairs[:, 1]] - history[:, pairs[:, 0]]
-        distances = np.sqrt(offsets[..., 0] * offsets[..., 0] + offsets[..., 1] * offsets[..., 1])
-        minimum = np.array([nearest(sample, 1)[1].min() for sample in history])
+        found, minimum = [], np.zeros(history.shape[0])
+        for t, sample in enumerate(history):  # one tree per sample, for both searches
+            tree = tree_of(sample)
+            found.append(np.stack(close_pairs(sample, within, tree)[:2], axis=-1))
+            minimum[t] = nearest(sample, 1, tree)[1].min()
+        pairs = np.unique(np.concatenate(found), axis=0)
+        distances = distances_between(history, pairs[:, 0], pairs[:, 1])
         return {"times": np.arange(history.shape[0]) * self.dt, "pairs": pairs.reshape(-1, 2), "distances": distances,
                 "minimum": minimum, "total": n * (n - 1) // 2}
 

@@ -28,15 +28,17 @@ DENSE_LIMIT = 64
 _SLACK = 1e-9
 
 
-def _distances(positions: np.ndarray, rows: np.ndarray, columns: np.ndarray) -> np.ndarray:
-    """``|p_j - p_i|`` for ``i = rows``, ``j = columns`` (any matching shapes), as
-    :func:`ca_env.dynamics.pairwise_distances` computes entry ``[i, j]``."""
-    dx = positions[columns, 0] - positions[rows, 0]
-    dy = positions[columns, 1] - positions[rows, 1]
+def distances_between(positions: np.ndarray, rows: np.ndarray, columns: np.ndarray) -> np.ndarray:
+    """``|p_j - p_i|`` for ``i = rows``, ``j = columns`` (int arrays of matching shapes), as
+    :func:`ca_env.dynamics.pairwise_distances` computes entry ``[i, j]``; ``positions`` ``(..., N, 2)``,
+    the leading axes kept in front."""
+    dx = positions[..., columns, 0] - positions[..., rows, 0]
+    dy = positions[..., columns, 1] - positions[..., rows, 1]
     return np.sqrt(dx * dx + dy * dy)
 
 
-def _tree(positions: np.ndarray):
+def tree_of(positions: np.ndarray):
+    """A ``scipy.spatial.cKDTree`` of ``(N, 2)`` positions, to share between :func:`nearest` and :func:`close_pairs`."""
     from scipy.spatial import cKDTree
 
     return cKDTree(positions)
@@ -58,7 +60,7 @@ def nearest(positions: np.ndarray, k: int, tree=None) -> tuple[np.ndarray, np.nd
     n = positions.shape[0]
     if not 1 <= k <= n - 1:
         raise ValueError(f"nearest needs 1 <= k <= N - 1, got k = {k} for N = {n}")
-    tree = _tree(positions) if tree is None else tree
+    tree = tree_of(positions) if tree is None else tree
     index = np.zeros((n, k), dtype=np.int64)
     distance = np.zeros((n, k))
     rows = np.arange(n)
@@ -68,7 +70,7 @@ def nearest(positions: np.ndarray, k: int, tree=None) -> tuple[np.ndarray, np.nd
     while rows.size:
         tree_distance, candidate = tree.query(positions[rows], k=width)
         candidate = candidate.astype(np.int64).reshape(rows.size, width)
-        exact = _distances(positions, rows[:, None], candidate)
+        exact = distances_between(positions, rows[:, None], candidate)
         exact[candidate == rows[:, None]] = np.inf
         order = np.lexsort((candidate, exact), axis=-1)[:, :k]
         index[rows] = np.take_along_axis(candidate, order, axis=-1)
@@ -96,10 +98,10 @@ def close_pairs(positions: np.ndarray, radius: float, tree=None) -> tuple[np.nda
         ``(i, j, distance)``: ``(P,)`` int64 with ``i < j``, and ``(P,)`` m, each ``< radius``,
         sorted by ``(i, j)``.
     """
-    tree = _tree(positions) if tree is None else tree
+    tree = tree_of(positions) if tree is None else tree
     pairs = tree.query_pairs(radius * (1.0 + _SLACK), output_type="ndarray").astype(np.int64).reshape(-1, 2)
     pairs.sort(axis=-1)
-    distance = _distances(positions, pairs[:, 0], pairs[:, 1])
+    distance = distances_between(positions, pairs[:, 0], pairs[:, 1])
     keep = distance < radius
     pairs, distance = pairs[keep], distance[keep]
     order = np.lexsort((pairs[:, 1], pairs[:, 0]))
@@ -124,7 +126,7 @@ def swarm_separation(positions: np.ndarray, k: int, d_min: float) -> dict[str, n
     neighbor_distances = np.zeros((b, n, k))
     violating = np.zeros(b, dtype=np.intp)
     for c in range(b):  # one tree per copy: copies never interact
-        tree = _tree(positions[c])
+        tree = tree_of(positions[c])
         neighbors[c], neighbor_distances[c] = nearest(positions[c], k, tree)
         violating[c] = close_pairs(positions[c], d_min, tree)[0].size
     return {"neighbors": neighbors, "neighbor_distances": neighbor_distances,

@@ -278,7 +278,7 @@ def stopping_length(speed: np.ndarray, a_max: np.ndarray, dt: float) -> np.ndarr
 
 
 def _stopping_segments(positions, velocities, a_max, dt):
-    """``(start, end)`` complex ``(...,)`` of every vehicle's stopping segment, and the array shapes."""
+    """``(start, end)``, complex ``(..., N)``: the ends of every vehicle's stopping segment."""
     positions = np.asarray(positions, dtype=float)
     a_max = np.broadcast_to(np.asarray(a_max, dtype=float), positions.shape[:-1])
     start = as_complex(positions)

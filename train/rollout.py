@@ -104,11 +104,7 @@ def rollout(
         from tqdm.auto import tqdm
 
         steps = tqdm(steps, desc=f"{config.scenario} N={config.n_agents} law={law}", unit="step", leave=False)
-    def first_episode(active: np.ndarray, steps_flown: int) -> dict[str, Any]:
-        return {"positions": core.positions[0].copy(), "velocities": core.velocities[0].copy(),
-                "active": np.array(active, dtype=bool), "steps": steps_flown}
-
-    final_state = first_episode(np.zeros(config.n_agents, dtype=bool), 0)
+    final_state = None
     for step in steps:
         transition = shielded_step(core, policy.act_array(observations), shield)
         output = transition.output
@@ -118,8 +114,10 @@ def rollout(
             recorder.add(transition)
         if entropy is not None:
             entropy.append(np.where(alive, core.search.entropy, np.nan))
-        if alive[0]:
-            final_state = first_episode(transition.active[0], step + 1)
+        # Copy 0's episode ends here (at the latest at max_steps >= 1, truncated): keep its state.
+        if alive[0] and (output.terminated[0] or output.truncated[0]):
+            final_state = {"positions": core.positions[0].copy(), "velocities": core.velocities[0].copy(),
+                           "active": np.array(transition.active[0], dtype=bool), "steps": step + 1}
         alive &= ~(output.terminated | output.truncated)
         if not alive.any():
             break
