@@ -255,7 +255,8 @@ import numpy as np
 
 from ca_env.dynamics import braking_acceleration, project_to_disk, speed_limited
 from shield.geometry import pair_mask
-from shield.segments import as_complex, segment_distance, sweep_pairs
+from shield import robust_compiled
+from shield.segments import as_complex, segment_distance
 from shield.result import CapsuleRegions, ShieldResult
 
 # Candidate fan around a vehicle's heading: 16 directions at full and at half authority,
@@ -266,6 +267,8 @@ _COAST, _BRAKE = 1 + FAN.size + 1, 1 + FAN.size + 2  # columns of the candidate 
 _EMPTY = np.zeros(0, dtype=np.int64)
 #: How an overriding vehicle chooses among certified inputs (robust_law's ``selection``).
 SELECTIONS = ("aim", "least-change")
+#: Which implementation runs the law (robust_law's ``engine``).
+ENGINES = ("numpy", "compiled")
 # Least-change candidates: offsets from the nominal input of 1/8, 1/4 and 1/2 of a_max in
 # 16 directions, as complex factors on a_max (projected onto the a_max disk).
 NEAR = np.repeat([0.125, 0.25, 0.5], 16) * np.exp(1j * np.tile(np.arange(16) * np.pi / 8, 3))
@@ -437,20 +440,9 @@ def candidate_pairs(position: np.ndarray, reach: np.ndarray, batch: np.ndarray |
     Returns:
         ``(k, l)`` index arrays, each unordered pair once.
     """
-    window = (d_min + 2.0 * float(np.maximum.reduce(reach))) * (1.0 + 1e-9)
-    x = position.real - np.minimum.reduce(position.real)
-    strip = np.floor((position.imag - np.minimum.reduce(position.imag)) * (1.0 / window))
-    span = float(np.maximum.reduce(x)) + 2.0 * window + 1.0
-    key = strip * span + x
-    if batch is not None:
-        key += batch * ((float(np.maximum.reduce(strip)) + 2.0) * span)  # an empty strip between rows
-    order = key.argsort(kind="stable")
-    key = key[order]
-    reach_x = window + 8.0 * np.finfo(float).eps * float(key[-1])  # rounding in the keys cannot drop a pair
-    # Partners of each vehicle: those after it in its own strip, and those in the strip
-    # above, within the window in x. The sweep is a compiled loop (shield.segments): in
-    # numpy its index arrays and gathers over every candidate cost more than the sort.
-    return sweep_pairs(key, order, position, reach, d_min, reach_x, span)
+    # The sort keys and the sweep are one compiled loop (shield.robust_compiled): in numpy
+    # the sweep's index arrays and gathers over every candidate cost more than the sort.
+    return robust_compiled.candidate_pairs(position, reach, batch, d_min)
 
 
 @dataclass(frozen=True)
@@ -725,6 +717,7 @@ def robust_law(
     horizon_margin: float = 0.5,
     separate: bool = False,
     non_cooperative=None,
+    engine: str = "numpy",
 ) -> ShieldResult:
     """The robust law (module docstring) for any N and leading batch shape.
 
@@ -774,6 +767,12 @@ def robust_law(
             "Non-cooperative vehicles"): the others treat each of them through its future ray
             ``{p + v t, t >= 0}`` with no uncertainty, and their own output is their nominal.
             Exact states only (:func:`robust_view_law` refuses it); not with ``separate``.
+        engine: ``"numpy"`` (default, the reference) or ``"compiled"``: the same law as one
+            compiled loop (:mod:`shield.robust_compiled`), several times faster, for
+            ``selection="aim"`` without ``yield_priority``, ``separate`` or non-cooperative
+            vehicles (others raise ``ValueError``). The two choose the same inputs up to
+            rounding, which can resolve a tie between two equally good candidates the other
+            way (that module's docstring), so episodes under the two can part.
 
     Returns:
         :class:`ShieldResult` with ``accelerations`` ``(..., N, 2)``, ``active``,
@@ -781,17 +780,26 @@ def robust_law(
     """
     if selection not in SELECTIONS:
         raise ValueError(f"selection must be one of {SELECTIONS}, got {selection!r}")
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
+    if engine == "compiled":
+        uncovered = [name for name, value, default in (
+            ("selection", selection, "aim"), ("yield_priority", yield_priority, False), ("separate", separate, False))
+            if value != default] + (["non_cooperative"] if non_cooperative is not None and np.any(non_cooperative) else [])
+        if uncovered:
+            raise ValueError(f"robust law: engine='compiled' does not cover {', '.join(uncovered)}; "
+                             f"use engine='numpy' (the default) for them")
     return _robust(positions, velocities, nominal_accelerations, d_min=d_min, a_max=a_max, dt=dt, turn=turn,
                    keep_moving=keep_moving, yield_priority=yield_priority, yield_turn=yield_turn,
                    creep_speed=creep_speed, recover_speed=recover_speed, v_max=v_max, selection=selection,
                    aim_weight=aim_weight, refine=refine, horizon=horizon, horizon_margin=horizon_margin,
-                   separate=separate, non_cooperative=non_cooperative)
+                   separate=separate, non_cooperative=non_cooperative, engine=engine)
 
 
 def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, turn, keep_moving, yield_priority,
             yield_turn, creep_speed, recover_speed, v_max, selection="aim", aim_weight=0.0, refine=4, horizon=0.0,
             horizon_margin=0.5, separate=False, owners=None, blur=None, rho_speed=None,
-            non_cooperative=None) -> ShieldResult:
+            non_cooperative=None, engine="numpy") -> ShieldResult:
     """:func:`robust_law`, and its per-receiver form (:func:`robust_view_law`).
 
     Args:
@@ -845,6 +853,16 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
                             regions, engaged=engaged.reshape(shape[:-1]))
 
     if n < 2:
+        return finish()
+    if engine == "compiled" and owners is None and blur is None and rho_speed is None:
+        # The same steps as below, as one compiled loop (shield.robust_compiled; robust_law and
+        # robust_view_law refuse the options it does not cover).
+        result, active, threats, k, l, coast_end, corridor_end, rho = robust_compiled.robust_default(
+            position, velocity, steer, a_max, v_max, n, d_min=d_min, dt=dt, turn=turn, keep_moving=keep_moving,
+            creep_speed=creep_speed, recover_speed=recover_speed)
+        if k.size:
+            regions = CorridorRegions(_State(position, velocity, coast_end, corridor_end, a_max, rho), k, l, threats,
+                                      n, d_min)
         return finish()
     speed = np.abs(velocity)
     length = speed * dt + speed * speed / (2.0 * a_max)
@@ -1243,6 +1261,9 @@ def robust_view_law(
         as it believes them (:class:`ViewRegions`).
     """
     options = {**_VIEW_DEFAULTS, **options}
+    if options["engine"] != "numpy":
+        raise ValueError(f"robust law: engine={options['engine']!r} needs exact states; received views "
+                         f"(communication and sensing conditions) run on engine='numpy'")
     if options["non_cooperative"] is not None and np.any(options["non_cooperative"]):
         raise ValueError("robust law: the non_cooperative option needs exact states; it is not available on "
                          "received views (communication and sensing conditions)")

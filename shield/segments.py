@@ -20,7 +20,7 @@ def as_complex(vectors: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(vectors, dtype=float).view(np.complex128)[..., 0]
 
 
-def _segment_distance_kernel(a, b, c, e):  # pragma: no cover - compiled; exercised through segment_distance
+def _segment_distance(a, b, c, e):  # pragma: no cover - compiled; exercised through segment_distance
     ux, uy = b.real - a.real, b.imag - a.imag
     wx, wy = e.real - c.real, e.imag - c.imag
     cx, cy = c.real - a.real, c.imag - a.imag  # c - a
@@ -41,16 +41,19 @@ def _segment_distance_kernel(a, b, c, e):  # pragma: no cover - compiled; exerci
     return np.sqrt(min(best, (bx - t * wx) ** 2 + (by - t * wy) ** 2))
 
 
-def _compile(kernel):
-    """The kernel as a numpy ufunc, its machine code cached on disk where numba can write."""
-    signature = ["float64(complex128, complex128, complex128, complex128)"]
+def _compile(compiler, kernel):
+    """``compiler(kernel)`` (a numba decorator), its machine code cached on disk where numba can write."""
     try:
-        return numba.vectorize(signature, cache=True)(kernel)
+        return compiler(cache=True)(kernel)
     except RuntimeError:  # no writable cache location (read-only install and home): compile each time
-        return numba.vectorize(signature)(kernel)
+        return compiler()(kernel)
 
 
-_segment_distance_kernel = _compile(_segment_distance_kernel)
+#: The segment distance of four complex scalars, compiled, for other compiled loops
+#: (:mod:`shield.robust_compiled`); :func:`segment_distance` is the same kernel as a ufunc.
+scalar_segment_distance = _compile(numba.njit, _segment_distance)
+_segment_distance_kernel = _compile(
+    lambda **kw: numba.vectorize(["float64(complex128, complex128, complex128, complex128)"], **kw), _segment_distance)
 
 
 def segment_distance(a, b, c, e):
@@ -132,10 +135,8 @@ def _sweep_pairs_kernel(key, order, position, reach, d_min, reach_x, span):  # p
     return k[:count], l[:count]
 
 
-try:
-    _sweep_pairs_kernel = numba.njit(cache=True)(_sweep_pairs_kernel)
-except RuntimeError:  # no writable cache location: compile each time
-    _sweep_pairs_kernel = numba.njit(_sweep_pairs_kernel)
+#: The sweep, compiled, for other compiled loops; :func:`sweep_pairs` calls it from Python.
+sweep_pairs_kernel = _compile(numba.njit, _sweep_pairs_kernel)
 
 
 def sweep_pairs(key, order, position, reach, d_min: float, reach_x: float, span: float):
@@ -156,4 +157,4 @@ def sweep_pairs(key, order, position, reach, d_min: float, reach_x: float, span:
     Returns:
         ``(k, l)`` int64 index arrays.
     """
-    return _sweep_pairs_kernel(key, order, position, reach, float(d_min), float(reach_x), float(span))
+    return sweep_pairs_kernel(key, order, position, reach, float(d_min), float(reach_x), float(span))

@@ -14,6 +14,8 @@ from shield.robust import candidate_pairs, certified_start, stopping_gaps, stopp
 from train.rollout import rollout
 
 D_MIN, A_MAX, DT = 2.0, 1.7, 0.05
+#: The robust law's two implementations (shield.robust.ENGINES): each safety test runs both.
+ENGINES = ["numpy", "compiled"]
 
 
 def test_stopping_length_bounds_sampled_braking():
@@ -70,22 +72,24 @@ def test_head_on_pair_is_overridden_and_far_pair_is_not():
     np.testing.assert_allclose(far.accelerations, np.ones((2, 2)))
 
 
+@pytest.mark.parametrize("engine", ENGINES)
 @pytest.mark.parametrize("dt", [0.01, 0.05, 0.1])
 @pytest.mark.parametrize("nominal", ["goal", "pursuer", "random"])
-def test_zero_violations_over_many_seeds(dt, nominal):
+def test_zero_violations_over_many_seeds(dt, nominal, engine):
     config = EnvConfig(scenario="random", n_agents=12, dt=dt, max_steps=int(25 / dt), scenario_params={"spacing": 6.0})
     policy = {"goal": GoalSeeker.for_config(config), "pursuer": Pursuer(), "random": RandomPolicy(0)}[nominal]
-    metrics = rollout(config, policy, seeds=range(16), law="robust").metrics
+    metrics = rollout(config, policy, seeds=range(16), law="robust", shield_options={"engine": engine}).metrics
     assert metrics["violations"] == 0
     assert metrics["min_separation"] >= D_MIN
     assert metrics["intervention_rate"] > 0  # the scenes are dense enough to need the shield
 
 
-def test_zero_violations_with_heterogeneous_fleet():
+@pytest.mark.parametrize("engine", ENGINES)
+def test_zero_violations_with_heterogeneous_fleet(engine):
     a_max = (0.6, 1.7, 1.0, 2.5, 1.7, 0.8)
     config = EnvConfig(scenario="antipodal", n_agents=6, a_max=a_max, max_steps=1200, scenario_params={"jitter": 0.3, "angle_offset": None})
     for policy in (GoalSeeker.for_config(config), Pursuer()):
-        metrics = rollout(config, policy, seeds=range(8), law="robust").metrics
+        metrics = rollout(config, policy, seeds=range(8), law="robust", shield_options={"engine": engine}).metrics
         assert metrics["violations"] == 0 and metrics["min_separation"] >= D_MIN
 
 
@@ -151,13 +155,15 @@ def _dense_states(policy_name, n=30, steps=120, seed=0):
         core.step(filter_accelerations(core.positions, core.velocities, nominal, d_min=D_MIN, a_max=core.a_max, dt=DT).accelerations)
 
 
+@pytest.mark.parametrize("engine", ENGINES)
 @pytest.mark.parametrize("policy_name", ["goal", "pursuer"])
-def test_fast_path_equals_the_all_pairs_statement(policy_name):
+def test_fast_path_equals_the_all_pairs_statement(policy_name, engine):
     # The law's shortcuts (strip sweep, chord bounds, braking when a pair rules out every
-    # input) must not change its decisions: threats, who overrides, and the input chosen.
+    # input; the compiled engine's cost-ordered search) must not change its decisions:
+    # threats, who overrides, and the input chosen.
     checked = overriding = braking = 0
     for positions, velocities, nominal, a_max in _dense_states(policy_name):
-        result = filter_accelerations(positions, velocities, nominal, d_min=D_MIN, a_max=a_max, dt=DT)
+        result = filter_accelerations(positions, velocities, nominal, d_min=D_MIN, a_max=a_max, dt=DT, engine=engine)
         threat, nominal_ok = _all_pairs_certificate(positions, velocities, result.nominal[:, None], a_max, DT)
         np.testing.assert_array_equal(result.threats, threat.sum(axis=1))
         speed = np.linalg.norm(velocities, axis=-1)
@@ -242,7 +248,15 @@ def scenes(draw, min_n=2, max_n=6):
     return positions, velocities, nominal
 
 
-LAWS = ["robust", "many-vehicle"]
+#: Law cases of the property tests: a law and its options.
+LAW_CASES = {"robust": ("robust", {}), "robust-compiled": ("robust", {"engine": "compiled"}),
+             "many-vehicle": ("many-vehicle", {})}
+LAWS = list(LAW_CASES)
+
+
+def _filter(case, positions, velocities, nominal, **kwargs):
+    law, options = LAW_CASES[case]
+    return filter_accelerations(positions, velocities, nominal, d_min=D_MIN, a_max=A_MAX, dt=DT, law=law, **options, **kwargs)
 
 
 @pytest.mark.parametrize("law", LAWS)
@@ -250,7 +264,7 @@ LAWS = ["robust", "many-vehicle"]
 @given(scene=scenes())
 def test_output_is_finite_and_bounded(law, scene):
     positions, velocities, nominal = scene  # coincident positions and zero velocities included
-    result = filter_accelerations(positions, velocities, nominal, d_min=D_MIN, a_max=A_MAX, dt=DT, law=law)
+    result = _filter(law, positions, velocities, nominal)
     assert np.all(np.isfinite(result.accelerations))
     assert np.all(np.linalg.norm(result.accelerations, axis=-1) <= A_MAX + 1e-12)
     assert result.active.shape == result.threats.shape == positions.shape[:1]
@@ -264,7 +278,7 @@ def test_symmetric_head_on_and_coincident_give_no_nan(law):
         (np.zeros((3, 2)), np.array([[1.0, 0], [-1.0, 0], [0, 0]])),  # coincident, moving
     ]
     for positions, velocities in cases:
-        result = filter_accelerations(positions, velocities, -velocities, d_min=D_MIN, a_max=A_MAX, dt=DT, law=law)
+        result = _filter(law, positions, velocities, -velocities)
         assert np.all(np.isfinite(result.accelerations))
 
 
@@ -274,7 +288,7 @@ def test_symmetric_head_on_and_coincident_give_no_nan(law):
 def test_far_apart_vehicles_are_untouched(law, scene):
     positions, velocities, nominal = scene
     spread = positions + 1000.0 * np.arange(len(positions))[:, None]
-    result = filter_accelerations(spread, velocities, nominal, d_min=D_MIN, a_max=A_MAX, dt=DT, law=law)
+    result = _filter(law, spread, velocities, nominal)
     assert not result.active.any()
     np.testing.assert_array_equal(result.accelerations, result.nominal)
 
@@ -290,8 +304,8 @@ def test_relabelling_permutes_output(law, scene, data):
     positions, velocities, nominal = scene
     assume(_distinct(positions))  # coincident vehicles have no label-free tie-break
     perm = np.array(data.draw(st.permutations(range(len(positions)))))
-    base = filter_accelerations(positions, velocities, nominal, d_min=D_MIN, a_max=A_MAX, dt=DT, law=law)
-    permuted = filter_accelerations(positions[perm], velocities[perm], nominal[perm], d_min=D_MIN, a_max=A_MAX, dt=DT, law=law)
+    base = _filter(law, positions, velocities, nominal)
+    permuted = _filter(law, positions[perm], velocities[perm], nominal[perm])
     np.testing.assert_allclose(permuted.accelerations, base.accelerations[perm], atol=1e-9)
     np.testing.assert_array_equal(permuted.active, base.active[perm])
     np.testing.assert_array_equal(permuted.threats, base.threats[perm])
@@ -304,18 +318,16 @@ def test_relabelling_permutes_output(law, scene, data):
 def test_rotating_and_translating_the_scene_transforms_the_output(law, scene, quarter_turns, shift, jitter_seed):
     positions, velocities, nominal = scene
     assume(_distinct(positions))
-    if law == "robust":
+    if law.startswith("robust"):
         # The robust law leaves exact ties between equally good candidates to rounding (its
         # module docstring says why), and grid scenes at rest meet its certificates with
         # equality: test it on generic scenes, every state and nominal moved off the grid.
         rng = np.random.default_rng(jitter_seed)
         positions, velocities, nominal = (x + rng.uniform(-1e-3, 1e-3, x.shape) for x in (positions, velocities, nominal))
     rotation = np.linalg.matrix_power(np.array([[0.0, -1.0], [1.0, 0.0]]), quarter_turns)
-    base = filter_accelerations(positions, velocities, nominal, d_min=D_MIN, a_max=A_MAX, dt=DT, law=law)
-    moved = filter_accelerations(
-        positions @ rotation.T + np.array(shift, dtype=float), velocities @ rotation.T, nominal @ rotation.T,
-        d_min=D_MIN, a_max=A_MAX, dt=DT, law=law,
-    )
+    base = _filter(law, positions, velocities, nominal)
+    moved = _filter(law, positions @ rotation.T + np.array(shift, dtype=float), velocities @ rotation.T,
+                    nominal @ rotation.T)
     np.testing.assert_allclose(moved.accelerations, base.accelerations @ rotation.T, atol=1e-9)
     np.testing.assert_array_equal(moved.active, base.active)
 
@@ -349,12 +361,12 @@ def test_certified_start_is_the_laws_stopping_segment_condition():
     assert batch.shape == (2, 2, 2) and not batch[0, 0, 1] and batch[1, 0, 1]
 
 
-def _fly(positions, velocities, nominal, steps, dt=DT, a_max=A_MAX, law="robust"):
-    """Pair distances (T + 1, N, N) of an episode under ``law`` with nominal(p, v) -> accelerations."""
+def _fly(positions, velocities, nominal, steps, dt=DT, a_max=A_MAX, law="robust", **options):
+    """Pair distances (T + 1, N, N) of an episode under ``law`` (and its ``options``) with nominal(p, v) -> accelerations."""
     p, v = np.array(positions, dtype=float), np.array(velocities, dtype=float)
     history = [pairwise_distances(p)]
     for _ in range(steps):
-        result = filter_accelerations(p, v, nominal(p, v), d_min=D_MIN, a_max=a_max, dt=dt, law=law)
+        result = filter_accelerations(p, v, nominal(p, v), d_min=D_MIN, a_max=a_max, dt=dt, law=law, **options)
         p, v = integrate(p, v, result.accelerations, dt)
         history.append(pairwise_distances(p))
     return np.stack(history)
@@ -363,10 +375,12 @@ def _fly(positions, velocities, nominal, steps, dt=DT, a_max=A_MAX, law="robust"
 # ---------------------------------------------------------------------------- recovery inside d_min
 
 
+@pytest.mark.parametrize("engine", ENGINES)
 @pytest.mark.parametrize("nominal", ["away", "zero", "toward"])
-def test_a_pair_at_rest_inside_d_min_separates(nominal):
+def test_a_pair_at_rest_inside_d_min_separates(nominal, engine):
     push = {"away": [[-A_MAX, 0.0], [A_MAX, 0.0]], "zero": [[0.0, 0.0], [0.0, 0.0]], "toward": [[A_MAX, 0.0], [-A_MAX, 0.0]]}
-    history = _fly([[0.0, 0.0], [1.5, 0.0]], np.zeros((2, 2)), lambda p, v: np.array(push[nominal]), steps=200)
+    history = _fly([[0.0, 0.0], [1.5, 0.0]], np.zeros((2, 2)), lambda p, v: np.array(push[nominal]), steps=200,
+                   engine=engine)
     distance = history[:, 0, 1]
     assert np.all(np.diff(distance[: np.argmax(distance >= D_MIN) + 1]) >= -1e-12)  # never closer while recovering
     recovered = int(np.argmax(distance >= D_MIN))
@@ -374,13 +388,14 @@ def test_a_pair_at_rest_inside_d_min_separates(nominal):
     assert distance[recovered:].min() >= D_MIN
 
 
+@pytest.mark.parametrize("engine", ENGINES)
 @pytest.mark.parametrize("nominal", ["zero", "to the centre"])
-def test_a_cluster_started_inside_d_min_recovers_and_then_keeps_d_min(nominal):
+def test_a_cluster_started_inside_d_min_recovers_and_then_keeps_d_min(nominal, engine):
     rng = np.random.default_rng(0)
     start = rng.uniform(-3.0, 3.0, size=(10, 2))
     push = {"zero": lambda p, v: np.zeros_like(p),
             "to the centre": lambda p, v: -A_MAX * p / np.maximum(np.linalg.norm(p, axis=-1, keepdims=True), 1e-9)}
-    history = _fly(start, np.zeros((10, 2)), push[nominal], steps=400)
+    history = _fly(start, np.zeros((10, 2)), push[nominal], steps=400, engine=engine)
     i, j = np.triu_indices(10, k=1)
     series = history[:, i, j]
     inside = series[0] < D_MIN

@@ -114,6 +114,9 @@ def test_shielded_training_logs_the_shield(tmp_path):
         (["--shield", "two-vehicle"], "invalid choice"),
         (["--intervention-penalty", "-1", "--shield", "robust"], "--intervention-penalty"),
         (["--intervention-penalty", "0.5"], "needs a shield"),
+        (["--shield-option", "engine=compiled"], "needs a shield"),
+        (["--shield", "robust", "--shield-option", "engine=fast"], "--shield-option"),
+        (["--shield", "robust", "--shield-option", "engine=compiled", "--env-conditions", "starmac"], "needs exact states"),
         (["--scenarios", "nowhere"], "unknown scenario"),
         (["--n-agents", "4,x"], "--n-agents"),
         (["--net-arch", "64,-1"], "--net-arch"),
@@ -125,6 +128,16 @@ def test_bad_flags_exit_with_code_2(argv, message, capsys):
         parse_args(argv)
     assert exit_info.value.code == 2
     assert message in capsys.readouterr().err
+
+
+def test_shield_options_reach_every_training_env():
+    from train.train import make_vec_env
+
+    args = parse_args(["--shield", "robust", "--shield-option", "engine=compiled", "--n-agents", "4"])
+    assert args.shield_options == {"engine": "compiled"}
+    env = make_vec_env(args)
+    assert all(part.shield.options["engine"] == "compiled" for part in env.envs)
+    env.close()
 
 
 def test_n_agents_is_a_list_and_old_run_folders_still_parse():

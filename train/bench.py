@@ -43,7 +43,7 @@ from agents import GoalSeeker
 from ca_env.config import EnvConfig
 from ca_env.core import SwarmCore
 from shield import LAWS
-from shield.filter import filter_accelerations
+from shield.filter import LAW_OPTIONS, filter_accelerations
 from train import cli
 from train.leaderboard import LawsArgs
 
@@ -154,15 +154,18 @@ def bench_shield(
                 break
         replay_ms, in_loop_ms = 1e3 * np.asarray(replay), 1e3 * np.asarray(in_loop)
         rows.append({
-            "law": law, "n_agents": n, "median_ms": float(np.median(replay_ms)), "mean_ms": float(replay_ms.mean()),
+            "law": law, "engine": options.get("engine", "numpy") if law == "robust" else "-", "n_agents": n,
+            "median_ms": float(np.median(replay_ms)), "mean_ms": float(replay_ms.mean()),
             "per_vehicle_ms": float(np.median(replay_ms) / n), "in_loop_median_ms": float(np.median(in_loop_ms)),
             "in_loop_mean_ms": float(in_loop_ms.mean()), "mean_active": float(np.mean(active)), "repeats": repeats,
         })
     return rows
 
 
-def bench_pettingzoo(n_agents: int = 8, law: str | None = None, steps: int = 2000, seed: int = 0) -> dict:
-    """Microseconds per ``step`` of the PettingZoo env (``law`` given: inside :class:`shield.ShieldWrapper`).
+def bench_pettingzoo(n_agents: int = 8, law: str | None = None, steps: int = 2000, seed: int = 0,
+                     engine: str | None = None) -> dict:
+    """Microseconds per ``step`` of the PettingZoo env (``law`` given: inside :class:`shield.ShieldWrapper`;
+    ``engine``: the robust law's, None for its default).
 
     Random actions, auto-reset; the figure is the median of 5 timed chunks of ``steps / 5``
     steps (reset calls excluded from the timing), in wall-clock time (``us_per_step``) and
@@ -174,7 +177,7 @@ def bench_pettingzoo(n_agents: int = 8, law: str | None = None, steps: int = 200
     config = EnvConfig(scenario="random", n_agents=n_agents, max_steps=400)
     env = SwarmEnv(config)
     if law is not None:
-        env = ShieldWrapper(env, law)
+        env = ShieldWrapper(env, law, **_engine_option(engine))
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
     agents = list(env.possible_agents)
@@ -192,8 +195,8 @@ def bench_pettingzoo(n_agents: int = 8, law: str | None = None, steps: int = 200
                 env.reset()
         timings.append(elapsed / chunk)
         cpu_timings.append(cpu / chunk)
-    return {"n_agents": n_agents, "law": law or "none", "us_per_step": 1e6 * float(np.median(timings)),
-            "cpu_us_per_step": 1e6 * float(np.median(cpu_timings))}
+    return {"n_agents": n_agents, "law": law or "none", "engine": engine or "numpy",
+            "us_per_step": 1e6 * float(np.median(timings)), "cpu_us_per_step": 1e6 * float(np.median(cpu_timings))}
 
 
 def bench_train(laws: Sequence[str] = ("none", "robust"), timesteps: int = 46_080, seed: int = 0, **overrides) -> list[dict]:
@@ -247,8 +250,9 @@ def fixed_density_scene(n_agents: int, seed: int = 0, *, batch: int | None = Non
 
 def bench_scale(sizes: Sequence[int] = (200, 1000, 5000, 10000, 100000), law: str = "robust", seed: int = 0,
                 repeats: int = 5, batch: int | None = None, dt: float = 0.05, d_min: float = 2.0,
-                a_max: float = 1.7, **scene) -> list[dict]:
-    """Milliseconds per call of ``law`` for all N vehicles of a :func:`fixed_density_scene`.
+                a_max: float = 1.7, engine: str | None = None, **scene) -> list[dict]:
+    """Milliseconds per call of ``law`` (``engine``: the robust law's, None for its default) for all N
+    vehicles of a :func:`fixed_density_scene`.
 
     Figures per N, each the fastest of ``repeats`` calls after one warm-up call:
     ``law_ms``, the law's function itself, and ``shield_ms``, through :class:`shield.Shield`
@@ -262,13 +266,15 @@ def bench_scale(sizes: Sequence[int] = (200, 1000, 5000, 10000, 100000), law: st
     from shield.filter import law_function
 
     function = law_function(law)
-    shield = Shield(law, d_min, dt)
+    options = _engine_option(engine)
+    shield = Shield(law, d_min, dt, options)
     rows = []
     for n in sizes:
         positions, velocities, nominal = fixed_density_scene(n, seed, batch=batch, a_max=a_max, **scene)
         bounds = np.full(positions.shape[:-1], a_max)
         figures = {}
-        for name, call in (("law", lambda: function(positions, velocities, nominal, d_min=d_min, a_max=bounds, dt=dt)),
+        for name, call in (("law", lambda: function(positions, velocities, nominal, d_min=d_min, a_max=bounds, dt=dt,
+                                                    **options)),
                            ("shield", lambda: shield(positions, velocities, nominal, bounds))):
             result = call()
             best = best_cpu = np.inf
@@ -279,7 +285,7 @@ def bench_scale(sizes: Sequence[int] = (200, 1000, 5000, 10000, 100000), law: st
                 best = min(best, time.perf_counter() - start)
             figures[name], figures[name + "_cpu"] = 1e3 * best, 1e3 * best_cpu
         vehicles = n * (batch or 1)
-        rows.append({"law": law, "n_agents": n, "batch": batch or 1, "law_ms": figures["law"],
+        rows.append({"law": law, "engine": engine or "numpy", "n_agents": n, "batch": batch or 1, "law_ms": figures["law"],
                      "law_cpu_ms": figures["law_cpu"], "shield_ms": figures["shield"],
                      "us_per_vehicle": 1e3 * figures["law_cpu"] / vehicles,
                      "threatened": int(np.count_nonzero(result.threats)), "overriding": int(np.count_nonzero(result.active)),
@@ -287,8 +293,10 @@ def bench_scale(sizes: Sequence[int] = (200, 1000, 5000, 10000, 100000), law: st
     return rows
 
 
-def bench_swarm(n_agents: int = 100_000, steps: int = 40, seed: int = 0, image: str | None = None) -> dict:
-    """The robust law in the loop for a swarm of ``n_agents`` vehicles of the ``random`` scenario.
+def bench_swarm(n_agents: int = 100_000, steps: int = 40, seed: int = 0, image: str | None = None,
+                engine: str | None = None) -> dict:
+    """The robust law (``engine``: its engine, None for the default) in the loop for a swarm of ``n_agents``
+    vehicles of the ``random`` scenario.
 
     The env's own path at swarm scale: :class:`ca_env.core.SwarmCore` (above
     :data:`ca_env.neighbors.DENSE_LIMIT` vehicles its neighbours and violating pairs come from a
@@ -313,7 +321,7 @@ def bench_swarm(n_agents: int = 100_000, steps: int = 40, seed: int = 0, image: 
     begin = time.perf_counter()
     core.reset(seeds=[seed])
     reset_s = time.perf_counter() - begin
-    law = Shield.for_config("robust", config)
+    law = Shield.for_config("robust", config, **_engine_option(engine))
     certified = check_starts(core, law)
     law_times, law_cpu_times = [], []
 
@@ -349,13 +357,19 @@ def bench_swarm(n_agents: int = 100_000, steps: int = 40, seed: int = 0, image: 
             save_swarm_still(core.positions[0], core.velocities[0], active, config.d_min, temporary,
                              title=f"robust law, {n_agents:,} vehicles of 'random' (seed {seed}) after {done} steps "
                                    f"of {config.dt:g} s; min separation {min_separation:.2f} m")
-    return {"n_agents": n_agents, "steps": done, "law_ms": 1e3 * float(np.median(law_times)) if done else 0.0,
+    return {"n_agents": n_agents, "engine": engine or "numpy", "steps": done,
+            "law_ms": 1e3 * float(np.median(law_times)) if done else 0.0,
             "law_cpu_ms": 1e3 * float(np.median(law_cpu_times)) if done else 0.0,
             "law_cpu_ms_last": 1e3 * law_cpu_times[-1] if done else 0.0,
             "step_ms": 1e3 * float(np.median(step_times)) if done else 0.0, "reset_s": reset_s,
             "min_separation": min_separation, "violating_pair_steps": violations,
             "overriding": float(np.mean(overriding)) if done else 0.0,
             "certified_start": None if certified is None else bool(certified[0]), "image": image}
+
+
+def _engine_option(engine: str | None) -> dict[str, str]:
+    """The robust law's ``engine`` option, or none (its default, and what older trees understand)."""
+    return {} if engine is None else {"engine": engine}
 
 
 #: The benchmark functions that ``--against`` can run in another source tree, by subcommand.
@@ -404,16 +418,19 @@ def side_by_side(name: str, calls: Sequence[dict], against: str | os.PathLike, r
     """This tree's code against ``against``'s, alternately in ``rounds`` rounds of subprocesses (:func:`run_in_tree`).
 
     The order within a round alternates (this, base; base, this; ...), so that a slow
-    spell of the shared machine falls on both. Each row keeps the best ``figure`` over the
+    spell of the shared machine falls on both. The base runs the calls without their
+    ``engine`` (the robust law's engine, which older trees do not have). Each row keeps the best ``figure`` over the
     rounds for each version, as ``<figure>`` (this code) and ``base_<figure>``, and their
     ratio ``base / this`` (> 1: this code is faster) for times, ``this / base`` for rates.
     """
     here = Path(__file__).resolve().parents[1]
+    # The base tree runs its own default: an older tree has no `engine` option (the robust law's).
+    base_calls = [{key: value for key, value in kwargs.items() if key != "engine"} for kwargs in calls]
     best: dict[str, list[dict]] = {}
     for round_ in range(rounds):
         for version, tree in ((("this", here), ("base", against)) if round_ % 2 == 0 else
                               (("base", against), ("this", here))):
-            rows = run_in_tree(tree, name, calls)
+            rows = run_in_tree(tree, name, calls if version == "this" else base_calls)
             if version not in best:
                 best[version] = rows
                 continue
@@ -437,6 +454,18 @@ def _against_arg():
 def _rounds_arg():
     return cli.arg(3, type=cli.positive_int, metavar="R", help="with --against: rounds of alternated subprocesses "
                    "per version (the best of them is kept)")
+
+
+def _engine_arg(many: bool = True):
+    # shield.robust.ENGINES, without importing the law; ("numpy",) where an older tree (--against's
+    # worker runs this file on it) has no engine option.
+    spec = LAW_OPTIONS["robust"].get("engine")
+    choices = ("numpy",) if spec is None else spec.choices
+    if many:
+        return cli.list_arg(["numpy"], item=str, what="engines", choices=choices, metavar="ENGINE",
+                            help=f"comma-separated engines of the robust law to time, side by side; engines: "
+                                 f"{', '.join(choices)}")
+    return cli.arg("numpy", choices=choices, help="the robust law's engine")
 
 
 def _check_against(args) -> None:
@@ -478,6 +507,7 @@ class ShieldArgs:
     repeats: int = cli.arg(5, type=cli.positive_int, metavar="R",
                            help="replay each recorded state this many times, keep the fastest")
     seed: int = cli.seed_arg(0, help="reset seed of the episode")
+    engine: list[str] = _engine_arg()
     json: str | None = cli.arg(None, metavar="PATH", help="also write the rows to this JSON file")
     against: str | None = _against_arg()
     rounds: int = _rounds_arg()
@@ -495,6 +525,7 @@ class PettingZooArgs:
     shield: list[str] = cli.shield_arg(["none", "robust"], many=True, choices=list(LAWS),
                                        help="comma-separated laws (none: the bare env; others: in ShieldWrapper)")
     steps: int = cli.arg(2000, type=cli.positive_int, metavar="T", help="timed steps per (N, law)")
+    engine: list[str] = _engine_arg()
     seed: int = cli.seed_arg(0, help="reset seed")
     json: str | None = cli.arg(None, metavar="PATH", help="also write the rows to this JSON file")
     against: str | None = _against_arg()
@@ -515,6 +546,7 @@ class ScaleArgs:
     spacing: float = cli.arg(6.0, type=cli.positive_float, metavar="M", help="grid spacing, m (fixes the density)")
     speed: float = cli.arg(3.0, type=cli.positive_float, metavar="V", help="largest random speed, m/s")
     repeats: int = cli.arg(5, type=cli.positive_int, metavar="R", help="timed calls per N, the fastest kept")
+    engine: list[str] = _engine_arg()
     seed: int = cli.seed_arg(0, help="scene seed")
     json: str | None = cli.arg(None, metavar="PATH", help="also write the rows to this JSON file")
     against: str | None = _against_arg()
@@ -555,7 +587,8 @@ class TrainBenchArgs:
                 raise ValueError(f"argument --set: {key!r} is not a ca-train argument this benchmark can set; one of "
                                  f"{', '.join(sorted(known))}")
         try:
-            TrainArgs(run_dir="unused", **self.settings).validate()
+            for law in self.shield:  # with each law timed (shield_options needs one)
+                TrainArgs(run_dir="unused", shield=law, **self.settings).validate()
         except (TypeError, ValueError) as error:
             raise ValueError(f"argument --set: {error}") from None
         _check_against(self)
@@ -569,6 +602,7 @@ class SwarmArgs:
     steps: int = cli.arg(40, type=cli.positive_int, metavar="T", help="steps flown")
     seed: int = cli.seed_arg(0, help="scenario seed")
     image: str | None = cli.arg(None, metavar="PNG", help="write a still of the last step here")
+    engine: str = _engine_arg(many=False)
     json: str | None = cli.arg(None, metavar="PATH", help="also write the row to this JSON file")
 
     def validate(self) -> None:
@@ -612,22 +646,30 @@ def _calls(args) -> list[dict]:
         return [dict(n_agents=args.n_agents, batch_sizes=args.batch, seconds=args.seconds, seed=args.seed, task=task,
                      law=law) for task in args.task for law in args.shield]
     if isinstance(args, PettingZooArgs):
-        return [dict(n_agents=n, law=None if law == "none" else law, steps=args.steps, seed=args.seed)
-                for n in args.n_agents for law in args.shield]
+        return [dict(n_agents=n, law=None if law == "none" else law, steps=args.steps, seed=args.seed, **engine)
+                for n in args.n_agents for law in args.shield for engine in _engines(args, law)]
     if isinstance(args, TrainBenchArgs):
         return [dict(laws=[law], timesteps=args.timesteps, seed=args.seed, **args.settings) for law in args.shield]
     if isinstance(args, ScaleArgs):
         return [dict(sizes=args.n_agents, seed=args.seed, repeats=args.repeats, batch=args.batch, spacing=args.spacing,
-                     speed=args.speed)]
-    return [dict(law=law, sizes=args.n_agents, steps=args.steps, seed=args.seed, repeats=args.repeats)
-            for law in args.shield]
+                     speed=args.speed, **engine) for engine in _engines(args, "robust")]
+    return [dict(law=law, sizes=args.n_agents, steps=args.steps, seed=args.seed, repeats=args.repeats, **engine)
+            for law in args.shield for engine in _engines(args, law)]
+
+
+def _engines(args, law: str) -> list[dict[str, str]]:
+    """The ``engine`` keyword of each call for ``law``: one per ``--engine`` for the robust law (none for numpy,
+    its default, so that older trees run the same calls), a single call without it for every other law."""
+    if law != "robust":
+        return [{}]
+    return [{} if engine == "numpy" else {"engine": engine} for engine in args.engine]
 
 
 #: Per subcommand: the row's identifying columns, its figure, and whether lower is better.
 _FIGURES = {CoreArgs: (("task", "law", "n_agents", "batch"), "agent_steps_per_s", False),
-            PettingZooArgs: (("n_agents", "law"), "cpu_us_per_step", True),
-            ScaleArgs: (("n_agents", "batch"), "law_cpu_ms", True),
-            ShieldArgs: (("law", "n_agents"), "median_ms", True),
+            PettingZooArgs: (("n_agents", "law", "engine"), "cpu_us_per_step", True),
+            ScaleArgs: (("engine", "n_agents", "batch"), "law_cpu_ms", True),
+            ShieldArgs: (("law", "engine", "n_agents"), "median_ms", True),
             TrainBenchArgs: (("law", "timesteps"), "learn_agent_steps_per_s", False)}
 
 
@@ -662,8 +704,10 @@ def _run(args) -> int:
             print(f"{row['task']:>7} {row['law']:>12} {row['n_agents']:>5} {row['batch']:>6} "
                   f"{row['agent_steps_per_s']:>15,.0f}")
     elif isinstance(args, SwarmArgs):
-        rows = bench_swarm(args.n_agents, args.steps, args.seed, args.image)
-        print(f"{rows['n_agents']:,} vehicles of 'random', {rows['steps']} steps: law {rows['law_ms']:.1f} ms/step "
+        rows = bench_swarm(args.n_agents, args.steps, args.seed, args.image, **_engine_option(
+            None if args.engine == "numpy" else args.engine))
+        print(f"{rows['n_agents']:,} vehicles of 'random', {rows['steps']} steps, {rows['engine']} engine: "
+              f"law {rows['law_ms']:.1f} ms/step "
               f"({rows['law_cpu_ms']:.1f} ms CPU; last step {rows['law_cpu_ms_last']:.1f}), "
               f"whole step {rows['step_ms']:.1f} ms, start {rows['reset_s']:.1f} s, {rows['overriding']:.1f} "
               f"overriding per step, certified start {rows['certified_start']}, min separation "
@@ -673,17 +717,19 @@ def _run(args) -> int:
         rows = [row for kwargs in _calls(args) for row in bench_scale(**kwargs)]
         print(f"robust law at fixed density ({args.spacing:g} m grid, speeds up to {args.speed:g} m/s); "
               f"fastest of {args.repeats} calls")
-        print(f"{'N':>7} {'B':>4} {'law ms':>9} {'law CPU ms':>11} {'Shield ms':>10} {'CPU us/vehicle':>15} "
+        print(f"{'engine':>9} {'N':>7} {'B':>4} {'law ms':>9} {'law CPU ms':>11} {'Shield ms':>10} {'CPU us/vehicle':>15} "
               f"{'threatened':>11} {'overriding':>11}")
         for row in rows:
-            print(f"{row['n_agents']:>7} {row['batch']:>4} {row['law_ms']:>9.3f} {row['law_cpu_ms']:>11.3f} "
+            print(f"{row['engine']:>9} {row['n_agents']:>7} {row['batch']:>4} {row['law_ms']:>9.3f} {row['law_cpu_ms']:>11.3f} "
                   f"{row['shield_ms']:>10.3f} {row['us_per_vehicle']:>15.3f} {row['threatened']:>11} "
                   f"{row['overriding']:>11}")
     elif isinstance(args, PettingZooArgs):
         rows = [bench_pettingzoo(**kwargs) for kwargs in _calls(args)]
-        print(f"{'N':>5} {'law':>12} {'us/step':>10} {'CPU us/step':>12}")
+        print(f"{'N':>5} {'law':>12} {'engine':>9} {'us/step':>10} {'CPU us/step':>12}")
         for row in rows:
-            print(f"{row['n_agents']:>5} {row['law']:>12} {row['us_per_step']:>10.1f} {row['cpu_us_per_step']:>12.1f}")
+            engine = row["engine"] if row["law"] == "robust" else "-"
+            print(f"{row['n_agents']:>5} {row['law']:>12} {engine:>9} {row['us_per_step']:>10.1f} "
+                  f"{row['cpu_us_per_step']:>12.1f}")
     elif isinstance(args, TrainBenchArgs):
         rows = [row for kwargs in _calls(args) for row in bench_train(**kwargs)]
         print("agent-steps/s of ca-train; learn: PPO's rollouts and updates; process: the whole train() call")
@@ -695,10 +741,10 @@ def _run(args) -> int:
         rows = [row for kwargs in _calls(args) for row in bench_shield(**kwargs)]
         print("ms per step for all N vehicles; replay: fastest of --repeats passes over the recorded states, "
               "in loop: the call made during the episode")
-        print(f"{'law':>12} {'N':>5} {'replay median':>14} {'replay mean':>12} {'in-loop median':>15} {'ms/vehicle':>11} "
-              f"{'overriding':>10}")
+        print(f"{'law':>12} {'engine':>9} {'N':>5} {'replay median':>14} {'replay mean':>12} {'in-loop median':>15} "
+              f"{'ms/vehicle':>11} {'overriding':>10}")
         for row in rows:
-            print(f"{row['law']:>12} {row['n_agents']:>5} {row['median_ms']:>14.3f} {row['mean_ms']:>12.3f} "
+            print(f"{row['law']:>12} {row['engine']:>9} {row['n_agents']:>5} {row['median_ms']:>14.3f} {row['mean_ms']:>12.3f} "
                   f"{row['in_loop_median_ms']:>15.3f} {row['per_vehicle_ms']:>11.4f} {row['mean_active']:>10.1f}")
     if args.json:
         cli.atomic_write_text(args.json, json.dumps(rows, indent=2))

@@ -116,7 +116,8 @@ def env_class():
             args = TrainArgs(**{**env_config["args"], "progress": False})
             self.configs = args.env_configs()
             law = args.shield
-            self.shields = [None if law == "none" else Shield.for_config(law, config) for config in self.configs]
+            self.shields = [None if law == "none" else Shield.for_config(law, config, **args.shield_options)
+                            for config in self.configs]
             self.penalty = float(args.intervention_penalty)
             self.cores = [SwarmCore(config, batch_size=1) for config in self.configs]
             self._entry = (int(env_config.get("offset", 0)) + 7 * worker + instance - 1) % len(self.configs)

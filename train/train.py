@@ -88,6 +88,10 @@ class TrainArgs:
     timesteps: int = arg(300_000, type=cli.positive_int, metavar="INT",
                          help="agent-steps of training (with --resume: extend the run to this many)")
     shield: str = cli.shield_arg("none", choices=TRAIN_LAWS, help="shield law applied during training")
+    shield_options: dict[str, Any] = arg(factory=dict, flag="--shield-option", action="append", type=cli.key_value,
+                                         metavar="KEY=VALUE", help="option of the shield law (repeatable; e.g. "
+                                         "engine=compiled, the robust law's compiled engine); VALUE is parsed as JSON "
+                                         "when possible")
     intervention_penalty: float = arg(0.0, type=cli.non_negative_float, metavar="LAMBDA",
                                       help="LAMBDA: reward -= LAMBDA * |applied - proposed| (m/s^2)")
     cost_limit: float | None = arg(None, type=cli.optional(cli.non_negative_float), metavar="C",
@@ -170,6 +174,17 @@ class TrainArgs:
         self.mix()
         self.layers()
         self.env_fields()
+        self.shield_options = dict(self.shield_options or {})  # argparse's append gives (key, value) pairs
+        if self.shield_options:
+            if self.shield == "none":
+                raise ValueError("argument --shield-option: needs a shield (--shield robust or many-vehicle)")
+            from shield import Shield
+
+            for config in self.env_configs():
+                try:
+                    Shield.for_config(self.shield, config, **self.shield_options)
+                except (ValueError, TypeError) as error:
+                    raise ValueError(f"argument --shield-option: {error}") from None
 
     def mix(self) -> list[tuple[str, int]]:
         """The ``(scenario, N)`` entries of the training mix."""
@@ -236,7 +251,8 @@ def make_vec_env(args: TrainArgs, seed_offset: int = 0):
     from shield import Shield
 
     envs = [
-        SwarmVecEnv(config, args.n_envs, shield=None if args.shield == "none" else Shield.for_config(args.shield, config),
+        SwarmVecEnv(config, args.n_envs,
+                    shield=None if args.shield == "none" else Shield.for_config(args.shield, config, **args.shield_options),
                     intervention_penalty=args.intervention_penalty, seed=args.seed * 100_000 + 1000 * k + seed_offset)
         for k, config in enumerate(args.env_configs())
     ]

@@ -1,0 +1,355 @@
+"""The robust law (:mod:`shield.robust`) as one compiled loop: ``robust_law(..., engine="compiled")``.
+
+It covers exact states with ``selection="aim"`` and no ``yield_priority``, ``separate`` or
+non-cooperative vehicle (``horizon``'s early corrections, computed before the certificate,
+and ``v_max`` are covered). Its steps, their order and every comparison are those of
+:func:`shield.robust._robust`, whose numpy form stays the default and the reference;
+``tests/test_robust_compiled.py`` holds the two together. What changes is the cost: numpy
+spends about a hundred calls of a few microseconds each on every law call, whatever N is,
+and at N = 200 those calls, not the arithmetic, were most of the time (``ca-bench shield``).
+
+Where the two differ, neither in the certificate nor in the rule:
+
+* a vehicle's candidates are tried in the order of their cost (ties by column, as
+  ``argmin`` breaks them) and the first certified one is taken, so most vehicles test a
+  few candidates, not all; and a candidate's test stops at its first failing pair;
+* the floating-point operations are numba's scalar ones. numpy's vectorized loops (AVX-512
+  on the machine this was written on) round complex products and moduli differently from
+  its scalar loops, so even the numpy form rounds differently at different array lengths.
+  The forms agree to rounding, but the candidate fan is symmetric about the right-of-way aim,
+  so two mirrored candidates often cost the same up to rounding, and rounding then decides
+  which one a vehicle takes (the law's documented tie-break, :mod:`shield.robust`). The two
+  forms can take the other one of such a pair, and from there episodes part: on the
+  leaderboard's 20 cells (docs/robust-selection.md, "The compiled engine") the totals stay
+  close and both keep 0 violations, but single rows differ.
+
+Points are complex ``x + iy``, as in :mod:`shield.robust`; every array is flat ``(M,)`` over
+``B`` batch rows of ``n`` vehicles (row ``i // n``).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from shield.segments import scalar_segment_distance, sweep_pairs_kernel
+
+_SLACK = 1e-9  # shield.robust._SLACK: the certificate's floating-point slack, m
+# The candidate fan (shield.robust.FAN): 16 directions at full and at half authority.
+_FAN = np.repeat([1.0, 0.5], 16) * np.exp(1j * np.tile(np.arange(16) * np.pi / 8, 2))
+
+
+def _jit(function):
+    """``numba.njit`` with the machine code cached on disk where numba can write."""
+    try:
+        return numba.njit(cache=True)(function)
+    except RuntimeError:  # no writable cache location: compile each time
+        return numba.njit(function)
+
+
+def _candidate_pairs(position, reach, batch, d_min):  # pragma: no cover - compiled
+    # shield.robust.candidate_pairs (its docstring): strips one window high, sorted by
+    # (strip, x), then the sweep. `batch` is empty for a single row.
+    size = position.size
+    if size == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    low_x, low_y, high = position[0].real, position[0].imag, reach[0]
+    for i in range(1, size):
+        low_x, low_y, high = min(low_x, position[i].real), min(low_y, position[i].imag), max(high, reach[i])
+    window = (d_min + 2.0 * high) * (1.0 + 1e-9)
+    x = np.empty(size)
+    strip = np.empty(size)
+    for i in range(size):
+        x[i] = position[i].real - low_x
+        strip[i] = np.floor((position[i].imag - low_y) * (1.0 / window))
+    span = x.max() + 2.0 * window + 1.0
+    key = strip * span + x
+    if batch.size:
+        row_span = (strip.max() + 2.0) * span  # an empty strip between rows
+        for i in range(size):
+            key[i] += batch[i] * row_span
+    order = np.argsort(key, kind="mergesort")  # stable
+    key = key[order]
+    reach_x = window + 8.0 * np.finfo(np.float64).eps * key[-1]  # rounding in the keys cannot drop a pair
+    return sweep_pairs_kernel(key, order, position, reach, d_min, reach_x, span)
+
+
+_candidate_pairs = _jit(_candidate_pairs)
+
+
+def candidate_pairs(position: np.ndarray, reach: np.ndarray, batch: np.ndarray | None, d_min: float):
+    """:func:`shield.robust.candidate_pairs`, compiled (that function calls this)."""
+    batch = np.zeros(0, dtype=np.int64) if batch is None else np.ascontiguousarray(batch, dtype=np.int64)
+    return _candidate_pairs(np.ascontiguousarray(position, dtype=np.complex128),
+                            np.ascontiguousarray(reach, dtype=float), batch, float(d_min))
+
+
+def _stopping_length(speed, a_max, dt):  # pragma: no cover - compiled
+    # shield.robust.stopping_length
+    return speed * speed / (2.0 * a_max) + min(a_max * (dt * dt / 8.0), speed * (0.5 * dt))
+
+
+def _to_disk(vector, radius):  # pragma: no cover - compiled
+    # ca_env.dynamics.project_to_disk on one complex number
+    length = abs(vector)
+    return vector * (radius / length) if length > radius else vector
+
+
+def _limited(velocity, acceleration, v_max, a_max, dt):  # pragma: no cover - compiled
+    # ca_env.dynamics.speed_limited on one vehicle (v_max < 0: no limit)
+    if v_max < 0.0:
+        return acceleration
+    end = velocity + acceleration * dt
+    if abs(end) > v_max * (1.0 + 1e-9):
+        return _to_disk((_to_disk(end, v_max) - velocity) / dt, a_max)
+    return acceleration
+
+
+def _direction(vector, threshold):  # pragma: no cover - compiled
+    # shield.robust._direction: the unit vector, and whether |vector| <= threshold (then unscaled)
+    length = abs(vector)
+    if length <= threshold:
+        return vector, True
+    return vector / length, False
+
+
+def _recovers(away_from, velocity, a_max, inputs, src_first, dt, recover_speed):  # pragma: no cover - compiled
+    # shield.robust._recovers for one directed pair and one input; away_from = p_src - p_dst
+    length = abs(away_from)
+    if length > 1e-12:
+        u = away_from / max(length, 1e-300)
+    else:
+        u = complex(-1.0 if src_first else 1.0, 0.0)  # coincident: opposite directions by index
+    w = (velocity * u.conjugate()).real
+    gain = a_max * dt
+    if w < -_SLACK:
+        need = w + gain * (1.0 - 1e-9)
+    elif w < recover_speed:
+        need = min(w + 0.5 * gain, recover_speed)
+    else:
+        need = recover_speed
+    return w + dt * (inputs * u.conjugate()).real >= need - _SLACK
+
+
+for _name in ("_stopping_length", "_to_disk", "_limited", "_direction", "_recovers"):
+    globals()[_name] = _jit(globals()[_name])
+
+
+def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_moving, creep_speed,
+         recover_speed, fan):  # pragma: no cover - compiled
+    m = position.size
+    result = steer.copy()
+    active = np.zeros(m, dtype=np.bool_)
+    threats = np.zeros(m, dtype=np.int64)
+    speed = np.abs(velocity)
+    length = speed * dt + speed * speed / (2.0 * a_max)
+    rho = speed * dt + a_max * (1.625 * dt * dt)
+    corridor_end = position + velocity * (length / np.maximum(speed, 1e-300))
+    coast_end = position + velocity * dt
+    empty = np.zeros(0, dtype=np.int64)
+    if n < 2:
+        return result, active, threats, empty, empty, coast_end, corridor_end, rho
+    batch = np.arange(m) // n if m > n else empty
+    k_all, l_all = _candidate_pairs(position, length + rho, batch, d_min)
+
+    # Threat pairs: corridors closer than d_min + rho_k + rho_l.
+    tk = np.empty(k_all.size, dtype=np.int64)
+    tl = np.empty(k_all.size, dtype=np.int64)
+    gap = np.empty(k_all.size)
+    count = 0
+    for p in range(k_all.size):
+        i, j = k_all[p], l_all[p]
+        g = scalar_segment_distance(position[i], corridor_end[i], position[j], corridor_end[j])
+        if g < d_min + rho[i] + rho[j]:
+            tk[count], tl[count], gap[count] = i, j, g
+            count += 1
+    tk, tl, gap = tk[:count], tl[:count], gap[:count]
+    if count == 0:
+        return result, active, threats, tk, tl, coast_end, corridor_end, rho
+
+    # Directed pairs (both ways round): src[p] acts, dst[p] is its threat.
+    pairs = 2 * count
+    src = np.concatenate((tk, tl))
+    dst = np.concatenate((tl, tk))
+    for p in range(pairs):
+        threats[src[p]] += 1
+    coast_gap = np.empty(pairs)
+    coast_end_gap = np.empty(pairs)
+    during = np.empty(pairs)
+    after = np.empty(pairs)
+    reach = np.empty(pairs)
+    for p in range(pairs):
+        i, j = src[p], dst[p]
+        coast_gap[p] = scalar_segment_distance(position[i], coast_end[i], position[j], corridor_end[j])
+        coast_end_gap[p] = scalar_segment_distance(coast_end[i], coast_end[i], position[j], corridor_end[j])
+        during[p] = (d_min + _SLACK) + a_max[j] * (0.5 * dt * dt) + a_max[i] * (dt * dt / 8.0)
+        after[p] = (d_min + _SLACK) + rho[j]
+        reach[p] = a_max[i] * (0.5 * dt * dt)
+
+    # Pairs outside the invariant S recover (shield.robust's "Recovery").
+    recovering = np.zeros(pairs, dtype=np.bool_)
+    for p in range(count):
+        if gap[p] < d_min - _SLACK:
+            i, j = tk[p], tl[p]
+            stop_i = position[i] + velocity[i] * (_stopping_length(speed[i], a_max[i], dt) / max(speed[i], 1e-300))
+            stop_j = position[j] + velocity[j] * (_stopping_length(speed[j], a_max[j], dt) / max(speed[j], 1e-300))
+            if scalar_segment_distance(position[i], stop_i, position[j], stop_j) < d_min - _SLACK:
+                recovering[p] = recovering[p + count] = True
+
+    def certified(p, middle, end, inputs):
+        """Whether input `inputs` of vehicle src[p] (step end `middle`, stop `end`) passes pair p."""
+        i, j = src[p], dst[p]
+        if recovering[p]:
+            return _recovers(position[i] - position[j], velocity[i], a_max[i], inputs, i < j, dt, recover_speed)
+        if scalar_segment_distance(middle, end, position[j], corridor_end[j]) < after[p]:
+            return False
+        if coast_gap[p] - reach[p] >= during[p]:
+            return True  # every input's chord clears (shield.robust._chords_clear)
+        if coast_gap[p] + reach[p] < during[p]:
+            return False
+        return scalar_segment_distance(position[i], middle, position[j], corridor_end[j]) >= during[p]
+
+    def step_and_stop(i, inputs):
+        """shield.robust._step_and_stop for vehicle i."""
+        middle = coast_end[i] + (0.5 * dt * dt) * inputs
+        new_velocity = velocity[i] + dt * inputs
+        new_speed = abs(new_velocity)
+        return middle, middle + new_velocity * (_stopping_length(new_speed, a_max[i], dt) / max(new_speed, 1e-300))
+
+    # Each vehicle's directed pairs, in pair order (a stable counting sort by src).
+    first = np.zeros(m + 1, dtype=np.int64)
+    for p in range(pairs):
+        first[src[p] + 1] += 1
+    for i in range(m):
+        first[i + 1] += first[i]
+    fill = first[:-1].copy()
+    mine = np.empty(pairs, dtype=np.int64)
+    for p in range(pairs):
+        mine[fill[src[p]]] = p
+        fill[src[p]] += 1
+
+    # Vehicle i overrides where its own input fails the certificate against any threat.
+    any_active = False
+    for i in range(m):
+        if first[i] == first[i + 1]:
+            continue
+        middle, end = step_and_stop(i, steer[i])
+        for q in range(first[i], first[i + 1]):
+            if not certified(mine[q], middle, end, steer[i]):
+                active[i] = True
+                break
+        if creep_speed > 0.0 and speed[i] < creep_speed:
+            active[i] = True  # inside an avoid set and nearly at rest: keep turning
+        any_active |= active[i]
+    if not any_active:
+        return result, active, threats, tk, tl, coast_end, corridor_end, rho
+
+    columns = fan.size + 5  # desired, fan, half the input, coasting, braking, escape
+    candidates = np.empty(columns, dtype=np.complex128)
+    cost = np.empty(columns)
+    order = np.empty(columns, dtype=np.int64)
+    for i in range(m):
+        if not active[i]:
+            continue
+        a = a_max[i]
+        brake = -_to_disk(velocity[i] / dt, a)
+        # A pair whose coasting chord, or that chord's end, fails by more than any input can
+        # move it rules out every input: brake without trying candidates.
+        blocked = False
+        rescuing = False
+        for q in range(first[i], first[i + 1]):
+            p = mine[q]
+            if recovering[p]:
+                rescuing = True
+            elif coast_gap[p] + reach[p] < during[p] or coast_end_gap[p] + reach[p] < after[p]:
+                blocked = True
+        if blocked:
+            result[i] = brake
+            continue
+        base = steer[i]
+        heading, missing = _direction(base, 1e-6 * a)
+        if missing:
+            along, still = _direction(velocity[i], 1e-9)
+            if still:
+                push = 0j
+                for q in range(first[i], first[i + 1]):
+                    away = position[i] - position[dst[mine[q]]]
+                    push += away / max((away * away.conjugate()).real, 1e-24)
+                away_dir, surrounded = _direction(push, 1e-12)
+                heading = complex(1.0, 0.0) if surrounded else away_dir
+            else:
+                heading = along
+        desired = a * heading * rotation
+        used = columns - 1
+        if rescuing:
+            # Aim at the nominal input; also escape at full authority from the recovering neighbours.
+            desired = base
+            push = 0j
+            for q in range(first[i], first[i + 1]):
+                if recovering[mine[q]]:
+                    away = position[i] - position[dst[mine[q]]]
+                    push += away / max((away * away.conjugate()).real, 1e-24)
+            escape, none = _direction(push, 1e-300)
+            candidates[columns - 1] = brake if none else a * escape
+            used = columns
+        candidates[0] = desired
+        for c in range(fan.size):
+            candidates[1 + c] = a * heading * fan[c]
+        candidates[1 + fan.size] = 0.5 * base
+        candidates[2 + fan.size] = 0j
+        candidates[3 + fan.size] = brake
+        for c in range(used):
+            candidates[c] = _limited(velocity[i], candidates[c], v_max[i], a, dt)
+            cost[c] = abs(candidates[c] - desired)
+        if keep_moving:  # any certified moving candidate beats coasting and braking
+            cost[2 + fan.size] += 2.0 * a
+            cost[3 + fan.size] += 2.0 * a
+        # Candidates by cost, ties by column (as argmin breaks them): a stable insertion sort.
+        for column in range(used):
+            c = column
+            while c > 0 and cost[order[c - 1]] > cost[column]:
+                order[c] = order[c - 1]
+                c -= 1
+            order[c] = column
+        result[i] = brake
+        for rank in range(used):
+            c = order[rank]
+            middle, end = step_and_stop(i, candidates[c])
+            ok = True
+            for q in range(first[i], first[i + 1]):
+                if not certified(mine[q], middle, end, candidates[c]):
+                    ok = False
+                    break
+            if ok:
+                result[i] = candidates[c]
+                break
+    return result, active, threats, tk, tl, coast_end, corridor_end, rho
+
+
+_law = _jit(_law)
+
+
+def robust_default(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, dt: float, turn: float,
+                   keep_moving: bool, creep_speed: float, recover_speed: float):
+    """The robust law's certificate and right-of-way choice for flat complex arrays, compiled.
+
+    Args:
+        position, velocity: ``(M,)`` complex, m and m/s, ``M = B n``.
+        steer: ``(M,)`` complex, the inputs the law certifies as each vehicle's own (the
+            nominal, projected and speed-limited, plus any early corrections), m/s^2.
+        a_max: ``(M,)`` m/s^2.
+        v_max: None, a scalar or ``(M,)`` m/s.
+        n: vehicles per batch row.
+        d_min: m; dt: s; turn: rad; keep_moving, creep_speed (m/s), recover_speed (m/s): as in
+            :func:`shield.robust.robust_law`.
+
+    Returns:
+        ``(result, active, threats, k, l, coast_end, corridor_end, rho)``: the applied inputs
+        ``(M,)`` complex; where the rule chose the input ``(M,)`` bool; threats per vehicle
+        ``(M,)`` int64; the threat pairs ``(T,)``; and the law's per-vehicle arrays for its regions.
+    """
+    limit = np.full(position.size, -1.0) if v_max is None else np.broadcast_to(
+        np.asarray(v_max, dtype=float), position.shape).astype(float)
+    return _law(position, velocity, np.ascontiguousarray(steer), np.ascontiguousarray(a_max, dtype=float), limit, int(n),
+                float(d_min), float(dt), complex(np.exp(-1j * turn)), bool(keep_moving), float(creep_speed),
+                float(recover_speed), _FAN)
