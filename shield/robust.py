@@ -242,6 +242,10 @@ certificate cheap without changing its outcome:
   input, so that vehicle brakes without trying the candidates (the rule would pick
   braking anyway);
 * only vehicles that override try the candidates, and only against their own threats.
+
+``engine="compiled"`` runs these same steps as one compiled loop (:mod:`shield.robust_compiled`;
+opt-in, for the options it covers): numpy's per-call overhead, not the arithmetic, is most of
+a call below some thousand vehicles. The numpy form here is the default and the reference.
 """
 
 from __future__ import annotations

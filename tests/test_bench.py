@@ -89,3 +89,24 @@ def test_swarm_bench_flies_the_random_scenario_and_draws_a_still(tmp_path):
     assert row["violating_pair_steps"] == 0 and row["min_separation"] >= 2.0  # the robust law from a certified start
     assert row["certified_start"] is True and row["reset_s"] > 0
     assert (tmp_path / "swarm.png").stat().st_size > 10_000
+
+
+def test_engines_are_timed_side_by_side_and_the_base_runs_without_them(capsys, tmp_path):
+    out = tmp_path / "rows.json"
+    assert bench.main(["shield", "--shield", "robust,many-vehicle", "--engine", "numpy,compiled", "--n-agents", "8",
+                       "--steps", "5", "--repeats", "1", "--json", str(out)]) == 0
+    import json
+
+    rows = json.loads(out.read_text())
+    assert [(row["law"], row["engine"]) for row in rows] == [("robust", "numpy"), ("robust", "compiled"),
+                                                           ("many-vehicle", "-")]
+    rows = bench.bench_scale([300], repeats=1, engine="compiled")
+    assert rows[0]["engine"] == "compiled" and rows[0]["overriding"] > 0
+    # --against: this tree runs the compiled engine, the base its default (an older tree has no engine option)
+    here = Path(bench.__file__).resolve().parents[1]
+    rows = bench.side_by_side("bench_scale", [dict(sizes=[100], repeats=1, engine="compiled")], here, rounds=1)
+    assert rows[0]["engine"] == "compiled" and rows[0]["base_engine"] == "numpy"
+    assert rows[0]["threatened"] == rows[0]["base_threatened"]
+    with pytest.raises(SystemExit) as error:
+        bench.main(["scale", "--engine", "fast"])
+    assert error.value.code == 2 and "engine" in capsys.readouterr().err
