@@ -863,7 +863,7 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         # robust_view_law refuse the options it does not cover).
         result, active, threats, k, l, coast_end, corridor_end, rho = robust_compiled.robust_default(
             position, velocity, steer, a_max, v_max, n, d_min=d_min, dt=dt, turn=turn, keep_moving=keep_moving,
-            creep_speed=creep_speed, recover_speed=recover_speed)
+            creep_speed=creep_speed, recover_speed=recover_speed, fan=FAN, slack=_SLACK)
         if k.size:
             regions = CorridorRegions(_State(position, velocity, coast_end, corridor_end, a_max, rho), k, l, threats,
                                       n, d_min)

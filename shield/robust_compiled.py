@@ -34,11 +34,6 @@ import numpy as np
 
 from shield.segments import scalar_segment_distance, sweep_pairs_kernel
 
-_SLACK = 1e-9  # shield.robust._SLACK: the certificate's floating-point slack, m
-# The candidate fan (shield.robust.FAN): 16 directions at full and at half authority.
-_FAN = np.repeat([1.0, 0.5], 16) * np.exp(1j * np.tile(np.arange(16) * np.pi / 8, 2))
-
-
 def _jit(function):
     """``numba.njit`` with the machine code cached on disk where numba can write."""
     try:
@@ -113,7 +108,7 @@ def _direction(vector, threshold):  # pragma: no cover - compiled
     return vector / length, False
 
 
-def _recovers(away_from, velocity, a_max, inputs, src_first, dt, recover_speed):  # pragma: no cover - compiled
+def _recovers(away_from, velocity, a_max, inputs, src_first, dt, recover_speed, slack):  # pragma: no cover - compiled
     # shield.robust._recovers for one directed pair and one input; away_from = p_src - p_dst
     length = abs(away_from)
     if length > 1e-12:
@@ -122,13 +117,13 @@ def _recovers(away_from, velocity, a_max, inputs, src_first, dt, recover_speed):
         u = complex(-1.0 if src_first else 1.0, 0.0)  # coincident: opposite directions by index
     w = (velocity * u.conjugate()).real
     gain = a_max * dt
-    if w < -_SLACK:
+    if w < -slack:
         need = w + gain * (1.0 - 1e-9)
     elif w < recover_speed:
         need = min(w + 0.5 * gain, recover_speed)
     else:
         need = recover_speed
-    return w + dt * (inputs * u.conjugate()).real >= need - _SLACK
+    return w + dt * (inputs * u.conjugate()).real >= need - slack
 
 
 for _name in ("_stopping_length", "_to_disk", "_limited", "_direction", "_recovers"):
@@ -136,7 +131,7 @@ for _name in ("_stopping_length", "_to_disk", "_limited", "_direction", "_recove
 
 
 def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_moving, creep_speed,
-         recover_speed, fan):  # pragma: no cover - compiled
+         recover_speed, fan, slack):  # pragma: no cover - compiled
     m = position.size
     result = steer.copy()
     active = np.zeros(m, dtype=np.bool_)
@@ -182,25 +177,25 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
         i, j = src[p], dst[p]
         coast_gap[p] = scalar_segment_distance(position[i], coast_end[i], position[j], corridor_end[j])
         coast_end_gap[p] = scalar_segment_distance(coast_end[i], coast_end[i], position[j], corridor_end[j])
-        during[p] = (d_min + _SLACK) + a_max[j] * (0.5 * dt * dt) + a_max[i] * (dt * dt / 8.0)
-        after[p] = (d_min + _SLACK) + rho[j]
+        during[p] = (d_min + slack) + a_max[j] * (0.5 * dt * dt) + a_max[i] * (dt * dt / 8.0)
+        after[p] = (d_min + slack) + rho[j]
         reach[p] = a_max[i] * (0.5 * dt * dt)
 
     # Pairs outside the invariant S recover (shield.robust's "Recovery").
     recovering = np.zeros(pairs, dtype=np.bool_)
     for p in range(count):
-        if gap[p] < d_min - _SLACK:
+        if gap[p] < d_min - slack:
             i, j = tk[p], tl[p]
             stop_i = position[i] + velocity[i] * (_stopping_length(speed[i], a_max[i], dt) / max(speed[i], 1e-300))
             stop_j = position[j] + velocity[j] * (_stopping_length(speed[j], a_max[j], dt) / max(speed[j], 1e-300))
-            if scalar_segment_distance(position[i], stop_i, position[j], stop_j) < d_min - _SLACK:
+            if scalar_segment_distance(position[i], stop_i, position[j], stop_j) < d_min - slack:
                 recovering[p] = recovering[p + count] = True
 
     def certified(p, middle, end, inputs):
         """Whether input `inputs` of vehicle src[p] (step end `middle`, stop `end`) passes pair p."""
         i, j = src[p], dst[p]
         if recovering[p]:
-            return _recovers(position[i] - position[j], velocity[i], a_max[i], inputs, i < j, dt, recover_speed)
+            return _recovers(position[i] - position[j], velocity[i], a_max[i], inputs, i < j, dt, recover_speed, slack)
         if scalar_segment_distance(middle, end, position[j], corridor_end[j]) < after[p]:
             return False
         if coast_gap[p] - reach[p] >= during[p]:
@@ -330,7 +325,7 @@ _law = _jit(_law)
 
 
 def robust_default(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, dt: float, turn: float,
-                   keep_moving: bool, creep_speed: float, recover_speed: float):
+                   keep_moving: bool, creep_speed: float, recover_speed: float, fan: np.ndarray, slack: float):
     """The robust law's certificate and right-of-way choice for flat complex arrays, compiled.
 
     Args:
@@ -342,6 +337,8 @@ def robust_default(position, velocity, steer, a_max, v_max, n: int, *, d_min: fl
         n: vehicles per batch row.
         d_min: m; dt: s; turn: rad; keep_moving, creep_speed (m/s), recover_speed (m/s): as in
             :func:`shield.robust.robust_law`.
+        fan: ``(F,)`` complex, the candidate directions on the unit heading (``shield.robust.FAN``).
+        slack: m, the certificate's floating-point slack (``shield.robust._SLACK``).
 
     Returns:
         ``(result, active, threats, k, l, coast_end, corridor_end, rho)``: the applied inputs
@@ -352,4 +349,4 @@ def robust_default(position, velocity, steer, a_max, v_max, n: int, *, d_min: fl
         np.asarray(v_max, dtype=float), position.shape).astype(float)
     return _law(position, velocity, np.ascontiguousarray(steer), np.ascontiguousarray(a_max, dtype=float), limit, int(n),
                 float(d_min), float(dt), complex(np.exp(-1j * turn)), bool(keep_moving), float(creep_speed),
-                float(recover_speed), _FAN)
+                float(recover_speed), np.ascontiguousarray(fan, dtype=np.complex128), float(slack))
