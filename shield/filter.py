@@ -85,7 +85,7 @@ LAW_OPTIONS: dict[str, dict[str, Any]] = {
         "recover_speed": Range(0.0, math.inf, low_open=True, high_open=True, unit="m/s"),
         "v_max": PerVehicle(V_MAX, none="no speed limit"),  # one value, or one per vehicle
         "separate": Flag(),
-        "selection": OneOf(("aim", "least-change", "least-right")),  # shield.robust.SELECTIONS
+        "selection": OneOf(("aim", "least-change")),  # shield.robust.SELECTIONS
         "aim_weight": Range(0.0, math.inf, low_open=False, high_open=True),
         "refine": Range(0, 64, low_open=False, high_open=False, integer=True),
         "horizon": Range(0.0, 1e4, low_open=False, high_open=False, unit="s"),

@@ -270,7 +270,7 @@ _SLACK = 1e-9  # floating-point slack on every certificate comparison, m
 _COAST, _BRAKE = 1 + FAN.size + 1, 1 + FAN.size + 2  # columns of the candidate table (see robust_law)
 _EMPTY = np.zeros(0, dtype=np.int64)
 #: How an overriding vehicle chooses among certified inputs (robust_law's ``selection``).
-SELECTIONS = ("aim", "least-change", "least-right")
+SELECTIONS = ("aim", "least-change")
 #: Which implementation runs the law (robust_law's ``engine``).
 ENGINES = ("numpy", "compiled")
 # Least-change candidates: offsets from the nominal input of 1/8, 1/4 and 1/2 of a_max in
@@ -1066,17 +1066,6 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         cost[:, _COAST:_BRAKE + 1] += 2.0 * a[:, None]  # so any certified moving candidate beats coasting and braking
         if rescuing is not None:
             cost[~rescuing, _BRAKE + 1] += 2.0 * a[~rescuing]  # the repeated braking column
-    if selection == "least-right":
-        # Experimental: the full-authority fan direction turned least to the right of the heading
-        # (clockwise angle 0..pi), where one is certified and the vehicle does not recover.
-        clockwise = (16 - np.arange(16)) % 16 * (np.pi / 8)
-        right = np.full(candidates.shape[1], np.inf)
-        right[1:17] = np.where(clockwise <= np.pi + 1e-12, clockwise, np.inf)
-        turned = np.where(safe, right[None, :], np.inf)
-        usable = np.isfinite(turned).any(axis=1)
-        if rescuing is not None:
-            usable &= ~rescuing
-        cost = np.where(usable[:, None], turned, cost)
     choice = np.argmin(np.where(safe, cost, np.inf), axis=1)
     chosen = candidates[np.arange(vehicles.size), choice]
     found = safe.any(axis=1)
