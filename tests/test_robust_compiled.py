@@ -16,28 +16,51 @@ from agents import GoalSeeker
 from ca_env import EnvConfig
 from ca_env.core import SwarmCore
 from shield import filter_accelerations
-from shield.robust import robust_law
+from ca_env.dynamics import project_to_disk, speed_limited
+from shield.robust import anticipation_nudges, robust_law
+from shield.segments import as_complex
 from train.rollout import rollout
 
 
-def _aims(nominal, a_max, turn):
+def _aims(own, a_max, turn):
     """``(V, 2, 2)``: the two inputs a vehicle may aim at, the right-of-way aim and its own input (when recovering)."""
-    length = np.linalg.norm(nominal, axis=-1, keepdims=True)
-    heading = nominal / np.where(length > 0, length, 1.0)
+    length = np.linalg.norm(own, axis=-1, keepdims=True)
+    heading = own / np.where(length > 0, length, 1.0)
     c, s = np.cos(-turn), np.sin(-turn)
     aim = a_max[:, None] * np.stack([heading[:, 0] * c - heading[:, 1] * s, heading[:, 0] * s + heading[:, 1] * c], -1)
-    return np.stack([aim, nominal], axis=1)
+    return np.stack([aim, own], axis=1)
 
 
-def _assert_same_decisions(numpy_result, compiled_result, a_max, turn):
-    """Equal threats and engaged vehicles; equal inputs except equal-cost ties. Returns the number of ties."""
+def _own_inputs(result, positions, velocities, a_max, options):
+    """``(..., N, 2)``: what the law certifies as each vehicle's own input: the nominal, plus with ``horizon`` the
+    early corrections (:func:`shield.robust.anticipation_nudges`), projected and speed-limited as the law does."""
+    if not options.get("horizon"):
+        return result.nominal
+    shape = positions.shape
+    n, m = shape[-2], int(np.prod(shape[:-1]))
+    position, velocity = as_complex(positions.reshape(-1, 2)), as_complex(velocities.reshape(-1, 2))
+    a = np.broadcast_to(a_max, shape[:-1]).reshape(-1)
+    proposed = as_complex(result.nominal.reshape(-1, 2))
+    nudge = anticipation_nudges(position, velocity, a, np.arange(m) // n if m > n else None, d_min=options["d_min"],
+                                horizon=options["horizon"], margin=options.get("horizon_margin", 0.5))
+    v_max = options.get("v_max")
+    v_max = v_max if v_max is None or np.ndim(v_max) == 0 else np.broadcast_to(v_max, shape[:-1]).reshape(-1)
+    own = np.where(nudge != 0, speed_limited(velocity, project_to_disk(proposed + nudge, a), v_max, a, options["dt"]),
+                   proposed)
+    return np.stack([own.real, own.imag], axis=-1).reshape(shape)
+
+
+def _assert_same_decisions(numpy_result, compiled_result, a_max, turn, own=None):
+    """Equal threats and engaged vehicles; equal inputs except equal-cost ties (costs from each vehicle's aim, or from
+    its ``own`` input ``(..., N, 2)`` when it recovers; default: the nominal). Returns the number of ties."""
     np.testing.assert_array_equal(compiled_result.threats, numpy_result.threats)
     np.testing.assert_array_equal(compiled_result.engaged, numpy_result.engaged)
     np.testing.assert_array_equal(compiled_result.active, np.any(compiled_result.accelerations != compiled_result.nominal, -1))
     np.testing.assert_array_equal(compiled_result.nominal, numpy_result.nominal)
     differ = np.any(np.abs(compiled_result.accelerations - numpy_result.accelerations) > 1e-9, axis=-1)
     if differ.any():
-        aims = _aims(numpy_result.nominal[differ], np.broadcast_to(a_max, differ.shape)[differ], turn)
+        own = numpy_result.nominal if own is None else own
+        aims = _aims(own[differ], np.broadcast_to(a_max, differ.shape)[differ], turn)
         cost = lambda result: np.linalg.norm(result.accelerations[differ][:, None] - aims, axis=-1)  # noqa: E731
         tie = np.any(np.abs(cost(numpy_result) - cost(compiled_result)) <= 1e-9, axis=1)
         assert tie.all(), (numpy_result.accelerations[differ][~tie], compiled_result.accelerations[differ][~tie])
@@ -50,7 +73,7 @@ def test_fuzzed_states_get_the_same_decisions():
     # early corrections, batch rows, and every option the compiled engine covers.
     rng = np.random.default_rng(0)
     engaged = vehicles = ties = 0
-    for trial in range(400):
+    for trial in range(1000):
         n, rows = int(rng.integers(2, 40)), int(rng.integers(1, 4))
         box = rng.uniform(2.0, 30.0)
         positions = rng.uniform(0.0, box, size=(rows, n, 2))
@@ -67,7 +90,8 @@ def test_fuzzed_states_get_the_same_decisions():
             options["horizon"] = 3.0
         reference = robust_law(positions, velocities, nominal, **options)
         compiled = robust_law(positions, velocities, nominal, **options, engine="compiled")
-        ties += _assert_same_decisions(reference, compiled, a_max, options["turn"])
+        own = _own_inputs(reference, positions, velocities, a_max, options)
+        ties += _assert_same_decisions(reference, compiled, a_max, options["turn"], own)
         engaged += int(reference.engaged.sum())
         vehicles += reference.engaged.size
     assert engaged > 0.4 * vehicles  # the states keep the certificate busy
