@@ -736,9 +736,10 @@ def robust_law(
             that a vehicle boxed in at rest backs out instead of waiting for ever.
         yield_priority: a vehicle whose threats include a lower-indexed vehicle gives
             way, aiming away from those vehicles (rotated clockwise by ``yield_turn``)
-            instead of at its nominal direction. A fixed priority order dissolves more
-            of the ring-shaped jams in which every vehicle blocks its neighbours, but
-            makes the output depend on the labels, so it is off by default.
+            instead of at its nominal direction. A fixed priority order breaks exact
+            symmetries but makes the output depend on the labels; on the leaderboard's
+            rows it deadlocked more vehicles than the default (165 against 84, the rings
+            included: docs/robust-selection.md), so it is off by default.
         yield_turn: clockwise rotation of the give-way direction, rad.
         creep_speed: m/s; a threatened vehicle slower than this follows the right-of-way
             rule even when its nominal input is certified (0 disables).
