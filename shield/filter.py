@@ -306,10 +306,6 @@ class Shield:
         gets the env's ``v_max`` (unless ``options`` name one), so that it certifies what the vehicles fly,
         and, with exact states (no communication and sensing conditions), the env's non-cooperative
         mask as its ``non_cooperative`` option (:mod:`shield.robust`, "Non-cooperative vehicles")."""
-        if law == "robust" and config.has_conditions and options.get("engine", "numpy") != "numpy":
-            # Checked here, before any step: with conditions every call goes to robust_view_law.
-            raise ValueError(f"robust law: engine={options['engine']!r} needs exact states; received views "
-                             f"(communication and sensing conditions) run on engine='numpy'")
         if law == "robust" and config.v_max is not None:
             options = {"v_max": config.v_max, **options}
         if law == "robust" and not config.has_conditions and config.non_cooperative_mask.any():

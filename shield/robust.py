@@ -775,7 +775,8 @@ def robust_law(
         engine: ``"numpy"`` (default, the reference) or ``"compiled"``: the same law as one
             compiled loop (:mod:`shield.robust_compiled`), several times faster, for
             ``selection="aim"`` without ``yield_priority``, ``separate`` or non-cooperative
-            vehicles (others raise ``ValueError``). The two choose the same inputs up to
+            vehicles (others raise ``ValueError``), on exact states or received views
+            (:func:`robust_view_law`). The two choose the same inputs up to
             rounding, which can resolve a tie between two equally good candidates the other
             way (that module's docstring), so episodes under the two can part.
 
@@ -785,15 +786,6 @@ def robust_law(
     """
     if selection not in SELECTIONS:
         raise ValueError(f"selection must be one of {SELECTIONS}, got {selection!r}")
-    if engine not in ENGINES:
-        raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
-    if engine == "compiled":
-        uncovered = [name for name, value, default in (
-            ("selection", selection, "aim"), ("yield_priority", yield_priority, False), ("separate", separate, False))
-            if value != default] + (["non_cooperative"] if non_cooperative is not None and np.any(non_cooperative) else [])
-        if uncovered:
-            raise ValueError(f"robust law: engine='compiled' does not cover {', '.join(uncovered)}; "
-                             f"use engine='numpy' (the default) for them")
     return _robust(positions, velocities, nominal_accelerations, d_min=d_min, a_max=a_max, dt=dt, turn=turn,
                    keep_moving=keep_moving, yield_priority=yield_priority, yield_turn=yield_turn,
                    creep_speed=creep_speed, recover_speed=recover_speed, v_max=v_max, selection=selection,
@@ -816,6 +808,15 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         rho_speed: ``(M,)`` flat, m/s: the largest speed each vehicle may have, for ``rho``.
         non_cooperative: :func:`robust_law`'s option (exact states only: not with ``owners``).
     """
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
+    if engine == "compiled":
+        uncovered = [name for name, value, default in (
+            ("selection", selection, "aim"), ("yield_priority", yield_priority, False), ("separate", separate, False))
+            if value != default] + (["non_cooperative"] if non_cooperative is not None and np.any(non_cooperative) else [])
+        if uncovered:
+            raise ValueError(f"robust law: engine='compiled' does not cover {', '.join(uncovered)}; "
+                             f"use engine='numpy' (the default) for them")
     shape = positions.shape
     n = shape[-2]
     a_max = np.asarray(a_max, dtype=float)
@@ -859,12 +860,12 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
 
     if n < 2:
         return finish()
-    if engine == "compiled" and owners is None and blur is None and rho_speed is None:
-        # The same steps as below, as one compiled loop (shield.robust_compiled; robust_law and
-        # robust_view_law refuse the options it does not cover).
+    if engine == "compiled":
+        # The same steps as below, as one compiled loop (shield.robust_compiled).
         result, active, threats, k, l, coast_end, corridor_end, rho = robust_compiled.robust_default(
             position, velocity, steer, a_max, v_max, n, d_min=d_min, dt=dt, turn=turn, keep_moving=keep_moving,
-            creep_speed=creep_speed, recover_speed=recover_speed, fan=FAN, slack=_SLACK)
+            creep_speed=creep_speed, recover_speed=recover_speed, fan=FAN, slack=_SLACK, owners=owners, blur=blur,
+            rho_speed=rho_speed)
         if k.size:
             regions = CorridorRegions(_State(position, velocity, coast_end, corridor_end, a_max, rho), k, l, threats,
                                       n, d_min)
@@ -1266,9 +1267,6 @@ def robust_view_law(
         as it believes them (:class:`ViewRegions`).
     """
     options = {**_VIEW_DEFAULTS, **options}
-    if options["engine"] != "numpy":
-        raise ValueError(f"robust law: engine={options['engine']!r} needs exact states; received views "
-                         f"(communication and sensing conditions) run on engine='numpy'")
     if options["non_cooperative"] is not None and np.any(options["non_cooperative"]):
         raise ValueError("robust law: the non_cooperative option needs exact states; it is not available on "
                          "received views (communication and sensing conditions)")

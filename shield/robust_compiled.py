@@ -1,8 +1,9 @@
 """The robust law (:mod:`shield.robust`) as one compiled loop: ``robust_law(..., engine="compiled")``.
 
-It covers exact states with ``selection="aim"`` and no ``yield_priority``, ``separate`` or
-non-cooperative vehicle (``horizon``'s early corrections, computed before the certificate,
-and ``v_max`` are covered). Its steps, their order and every comparison are those of
+It covers ``selection="aim"`` with no ``yield_priority``, ``separate`` or non-cooperative
+vehicle, on exact states and on the receiver rows of :func:`shield.robust.robust_view_law`
+(received views, with their blur); ``horizon``'s early corrections, computed before the
+certificate, and ``v_max`` are covered. Its steps, their order and every comparison are those of
 :func:`shield.robust._robust`, whose numpy form stays the default and the reference;
 ``tests/test_robust_compiled.py`` holds the two together. What changes is the cost: numpy
 spends about a hundred calls of a few microseconds each on every law call, whatever N is,
@@ -131,23 +132,39 @@ for _name in ("_stopping_length", "_to_disk", "_limited", "_direction", "_recove
 
 
 def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_moving, creep_speed,
-         recover_speed, fan, slack):  # pragma: no cover - compiled
+         recover_speed, fan, slack, owners, blur, rho_speed):  # pragma: no cover - compiled
+    # owners, blur, rho_speed: empty arrays for exact states; else shield.robust._robust's
+    # receiver rows (only each row's own vehicle decides, against its believed neighbours).
     m = position.size
     result = steer.copy()
     active = np.zeros(m, dtype=np.bool_)
     threats = np.zeros(m, dtype=np.int64)
     speed = np.abs(velocity)
     length = speed * dt + speed * speed / (2.0 * a_max)
-    rho = speed * dt + a_max * (1.625 * dt * dt)
+    rho = (speed if rho_speed.size == 0 else rho_speed) * dt + a_max * (1.625 * dt * dt)
     corridor_end = position + velocity * (length / np.maximum(speed, 1e-300))
     coast_end = position + velocity * dt
     empty = np.zeros(0, dtype=np.int64)
     if n < 2:
         return result, active, threats, empty, empty, coast_end, corridor_end, rho
-    batch = np.arange(m) // n if m > n else empty
-    k_all, l_all = _candidate_pairs(position, length + rho, batch, d_min)
+    blurred = blur.size > 0
+    if owners.size == 0:
+        batch = np.arange(m) // n if m > n else empty
+        k_all, l_all = _candidate_pairs(position, length + rho, batch, d_min)
+    else:  # each row's own vehicle with every other of its row, within reach
+        reach = length + rho + blur if blurred else length + rho
+        k_all = np.empty(owners.size * (n - 1), dtype=np.int64)
+        l_all = np.empty(owners.size * (n - 1), dtype=np.int64)
+        found = 0
+        for r in range(owners.size):
+            o = owners[r]
+            for j in range(o - o % n, o - o % n + n):
+                if j != o and abs(position[j] - position[o]) < d_min + reach[j] + reach[o]:
+                    k_all[found], l_all[found] = o, j
+                    found += 1
+        k_all, l_all = k_all[:found], l_all[:found]
 
-    # Threat pairs: corridors closer than d_min + rho_k + rho_l.
+    # Threat pairs: corridors closer than d_min + rho_k + rho_l (+ blur_k + blur_l).
     tk = np.empty(k_all.size, dtype=np.int64)
     tl = np.empty(k_all.size, dtype=np.int64)
     gap = np.empty(k_all.size)
@@ -155,7 +172,7 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
     for p in range(k_all.size):
         i, j = k_all[p], l_all[p]
         g = scalar_segment_distance(position[i], corridor_end[i], position[j], corridor_end[j])
-        if g < d_min + rho[i] + rho[j]:
+        if g < d_min + rho[i] + rho[j] + (blur[i] + blur[j] if blurred else 0.0):
             tk[count], tl[count], gap[count] = i, j, g
             count += 1
     tk, tl, gap = tk[:count], tl[:count], gap[:count]
@@ -179,6 +196,9 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
         coast_end_gap[p] = scalar_segment_distance(coast_end[i], coast_end[i], position[j], corridor_end[j])
         during[p] = (d_min + slack) + a_max[j] * (0.5 * dt * dt) + a_max[i] * (dt * dt / 8.0)
         after[p] = (d_min + slack) + rho[j]
+        if blurred:  # how far j's true corridor can lie from the believed one
+            during[p] += blur[j]
+            after[p] += blur[j]
         reach[p] = a_max[i] * (0.5 * dt * dt)
 
     # Pairs outside the invariant S recover (shield.robust's "Recovery").
@@ -188,7 +208,9 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
             i, j = tk[p], tl[p]
             stop_i = position[i] + velocity[i] * (_stopping_length(speed[i], a_max[i], dt) / max(speed[i], 1e-300))
             stop_j = position[j] + velocity[j] * (_stopping_length(speed[j], a_max[j], dt) / max(speed[j], 1e-300))
-            if scalar_segment_distance(position[i], stop_i, position[j], stop_j) < d_min - slack:
+            # With uncertain states only a pair outside S for every state its sets allow recovers.
+            sure = d_min - slack - (blur[i] + blur[j] if blurred else 0.0)
+            if scalar_segment_distance(position[i], stop_i, position[j], stop_j) < sure:
                 recovering[p] = recovering[p + count] = True
 
     def certified(p, middle, end, inputs):
@@ -223,10 +245,15 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
         mine[fill[src[p]]] = p
         fill[src[p]] += 1
 
-    # Vehicle i overrides where its own input fails the certificate against any threat.
+    # Vehicle i overrides where its own input fails the certificate against any threat. In
+    # receiver rows only the row's own vehicle decides: the others are beliefs.
+    deciding = np.ones(m, dtype=np.bool_)
+    if owners.size:
+        deciding[:] = False
+        deciding[owners] = True
     any_active = False
     for i in range(m):
-        if first[i] == first[i + 1]:
+        if first[i] == first[i + 1] or not deciding[i]:
             continue
         middle, end = step_and_stop(i, steer[i])
         for q in range(first[i], first[i + 1]):
@@ -325,7 +352,8 @@ _law = _jit(_law)
 
 
 def robust_default(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, dt: float, turn: float,
-                   keep_moving: bool, creep_speed: float, recover_speed: float, fan: np.ndarray, slack: float):
+                   keep_moving: bool, creep_speed: float, recover_speed: float, fan: np.ndarray, slack: float,
+                   owners=None, blur=None, rho_speed=None):
     """The robust law's certificate and right-of-way choice for flat complex arrays, compiled.
 
     Args:
@@ -339,6 +367,10 @@ def robust_default(position, velocity, steer, a_max, v_max, n: int, *, d_min: fl
             :func:`shield.robust.robust_law`.
         fan: ``(F,)`` complex, the candidate directions on the unit heading (``shield.robust.FAN``).
         slack: m, the certificate's floating-point slack (``shield.robust._SLACK``).
+        owners, blur, rho_speed: :func:`shield.robust._robust`'s receiver rows (``(R,)`` flat
+            indices, one per row: only that vehicle decides), how far each vehicle's true
+            corridor can lie from the believed one (``(M,)`` m) and the speed bounding its
+            rho (``(M,)`` m/s); None for exact states.
 
     Returns:
         ``(result, active, threats, k, l, coast_end, corridor_end, rho)``: the applied inputs
@@ -349,4 +381,10 @@ def robust_default(position, velocity, steer, a_max, v_max, n: int, *, d_min: fl
         np.asarray(v_max, dtype=float), position.shape).astype(float)
     return _law(position, velocity, np.ascontiguousarray(steer), np.ascontiguousarray(a_max, dtype=float), limit, int(n),
                 float(d_min), float(dt), complex(np.exp(-1j * turn)), bool(keep_moving), float(creep_speed),
-                float(recover_speed), np.ascontiguousarray(fan, dtype=np.complex128), float(slack))
+                float(recover_speed), np.ascontiguousarray(fan, dtype=np.complex128), float(slack),
+                _flat(owners, np.int64), _flat(blur, float), _flat(rho_speed, float))
+
+
+def _flat(values, dtype) -> np.ndarray:
+    """``values`` as a contiguous 1-D array of ``dtype``; empty for None (what the loop reads as "not given")."""
+    return np.zeros(0, dtype=dtype) if values is None else np.ascontiguousarray(values, dtype=dtype).reshape(-1)

@@ -168,12 +168,19 @@ def test_the_view_law_on_perfect_views_is_the_robust_law():
         a_max = np.full((2, 7), 1.7)
         base = robust_law(positions, velocities, nominal, d_min=2.0, a_max=a_max, dt=0.05)
         view = perfect_view(positions, velocities)
+        compiled = robust_law(positions, velocities, nominal, d_min=2.0, a_max=a_max, dt=0.05, engine="compiled")
         for compensate in (True, False):
             out = robust_view_law(view.positions, view.velocities, view.ages, nominal, d_min=2.0, a_max=a_max, dt=0.05,
                                   compensate=compensate)
             np.testing.assert_array_equal(out.accelerations, base.accelerations)
             np.testing.assert_array_equal(out.active, base.active)
             np.testing.assert_array_equal(out.threats, base.threats)
+            # the compiled engine on the views, against itself on the exact states
+            out = robust_view_law(view.positions, view.velocities, view.ages, nominal, d_min=2.0, a_max=a_max, dt=0.05,
+                                  compensate=compensate, engine="compiled")
+            np.testing.assert_allclose(out.accelerations, compiled.accelerations, atol=1e-12)
+            np.testing.assert_array_equal(out.active, compiled.active)
+            np.testing.assert_array_equal(out.threats, compiled.threats)
 
 
 def test_other_laws_run_on_views_row_by_row():
@@ -199,16 +206,17 @@ def test_compensated_claim_names_what_breaks_it():
     assert "v_max" in compensated_claim(EnvConfig(v_max=2.0), v_max=3.0)
 
 
+@pytest.mark.parametrize("engine", ["numpy", "compiled"])
 @pytest.mark.parametrize("scenario", ["antipodal", "random"])
-def test_compensated_robust_is_safe_under_starmac_conditions_and_uncompensated_is_not(scenario):
+def test_compensated_robust_is_safe_under_starmac_conditions_and_uncompensated_is_not(scenario, engine):
     config = EnvConfig(scenario=scenario, n_agents=8, max_steps=500, **STARMAC)
     assert compensated_claim(config) is None
     seeds = [0, 1, 2]
     policy = make_policy("goal", config, seed=0)
-    safe = rollout(config, policy, seeds, law="robust")
+    safe = rollout(config, policy, seeds, law="robust", shield_options={"engine": engine})
     assert safe.metrics["certified_start"] and safe.metrics["violations"] == 0
     assert safe.metrics["min_separation"] >= config.d_min
-    naive = rollout(config, policy, seeds, law="robust", shield_options={"compensate": False})
+    naive = rollout(config, policy, seeds, law="robust", shield_options={"compensate": False, "engine": engine})
     assert naive.metrics["violations"] > 0
 
 

@@ -6,7 +6,8 @@ symmetric about its aim, and rounding picks one of a mirrored pair: the module d
 Such a difference is accepted only when the two inputs are equally far from the vehicle's
 aim, so any other difference in what is certified or chosen fails. The safety tests of
 tests/test_robust.py (zero violations over many seeds, recovery, the all-pairs statement of
-the certificate, symmetry properties) run under both engines.
+the certificate, symmetry properties) and the starmac safety test of tests/test_conditions.py
+run under both engines.
 """
 
 import numpy as np
@@ -160,18 +161,30 @@ def test_options_the_compiled_engine_does_not_cover_are_refused(option, value):
     filter_accelerations(*state, d_min=2.0, a_max=1.7, dt=0.05, **{option: value})  # the numpy engine covers it
 
 
-def test_received_views_refuse_the_compiled_engine():
-    from ca_env.comms import perfect_view
+@pytest.mark.parametrize("compensate", [True, False])
+def test_received_views_get_the_same_decisions(compensate):
+    # Under the starmac conditions (10 Hz broadcasts, 50 ms latency, 10% loss, noise) each
+    # vehicle decides on its received view, with its neighbours blurred by what the message
+    # allows (compensate) or taken as exact: robust_view_law's receiver rows, both engines.
+    from ca_env.comms import CONDITION_PRESETS
     from shield import Shield
 
-    config = EnvConfig(scenario="random", n_agents=8, latency=0.1)
-    with pytest.raises(ValueError, match="needs exact states"):
-        Shield.for_config("robust", config, engine="compiled")  # before any step
-    with pytest.raises(ValueError, match="needs exact states"):  # the law itself, called directly
-        positions = np.stack([6.0 * np.arange(8), np.zeros(8)], axis=-1)[None]
-        view = perfect_view(positions, np.zeros_like(positions))
-        Shield("robust", config.d_min, config.dt, {"engine": "compiled"}).filter_view(view, np.zeros((1, 8, 2)),
-                                                                                      np.full((1, 8), 1.7))
+    config = EnvConfig(scenario="random", n_agents=16, max_steps=150, **CONDITION_PRESETS["starmac"])
+    core = SwarmCore(config, batch_size=2)
+    core.reset(seeds=[3, 4])
+    policy = GoalSeeker.for_config(config)
+    shields = [Shield.for_config("robust", config, compensate=compensate, engine=engine) for engine in ("numpy", "compiled")]
+    engaged = 0
+    for _ in range(config.max_steps):
+        nominal = core.commanded_accelerations(policy.act_array(core.observe()))
+        view = core.received_view()
+        reference, compiled = (shield.filter_view(view, nominal, core.a_max) for shield in shields)
+        _assert_same_decisions(reference, compiled, core.a_max, np.pi / 2)
+        engaged += int(reference.engaged.sum())
+        core.step(reference.accelerations)
+    assert engaged > 50
+    metrics = rollout(config, policy, seeds=[0, 1], law="robust", shield_options={"engine": "compiled"}).metrics
+    assert metrics["violations"] == 0 and metrics["intervention_rate"] > 0
 
 
 def test_an_unknown_engine_is_refused():

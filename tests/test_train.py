@@ -116,7 +116,6 @@ def test_shielded_training_logs_the_shield(tmp_path):
         (["--intervention-penalty", "0.5"], "needs a shield"),
         (["--shield-option", "engine=compiled"], "needs a shield"),
         (["--shield", "robust", "--shield-option", "engine=fast"], "--shield-option"),
-        (["--shield", "robust", "--shield-option", "engine=compiled", "--env-conditions", "starmac"], "needs exact states"),
         (["--scenarios", "nowhere"], "unknown scenario"),
         (["--n-agents", "4,x"], "--n-agents"),
         (["--net-arch", "64,-1"], "--net-arch"),
