@@ -225,7 +225,7 @@ threatened vehicles kept turning by ``creep_speed`` whose choice may equal the n
 **Computation.** O(N log N + P), vectorized over the batch and the pairs; no loop over
 vehicles or pairs in numpy. Candidate pairs come from a sweep over positions sorted by strip
 and x (:func:`candidate_pairs`; the sweep itself is a compiled loop,
-:func:`shield.segments.sweep_pairs`), not from an all-pairs matrix, and only the pairs
+:data:`shield.segments.sweep_pairs_kernel`), not from an all-pairs matrix, and only the pairs
 whose corridors threaten are measured further, so the cost grows linearly with N at a
 fixed density (``ca-bench scale``). Points are complex
 numbers ``x + iy``, so one numpy call does a vector operation, and the segment distance
@@ -862,7 +862,7 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         return finish()
     if engine == "compiled":
         # The same steps as below, as one compiled loop (shield.robust_compiled).
-        result, active, threats, k, l, coast_end, corridor_end, rho = robust_compiled.robust_default(
+        result, active, threats, k, l, coast_end, corridor_end, rho = robust_compiled.compiled_law(
             position, velocity, steer, a_max, v_max, n, d_min=d_min, dt=dt, turn=turn, keep_moving=keep_moving,
             creep_speed=creep_speed, recover_speed=recover_speed, fan=FAN, slack=_SLACK, owners=owners, blur=blur,
             rho_speed=rho_speed)

@@ -152,14 +152,14 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
         batch = np.arange(m) // n if m > n else empty
         k_all, l_all = _candidate_pairs(position, length + rho, batch, d_min)
     else:  # each row's own vehicle with every other of its row, within reach
-        reach = length + rho + blur if blurred else length + rho
+        pair_reach = length + rho + blur if blurred else length + rho
         k_all = np.empty(owners.size * (n - 1), dtype=np.int64)
         l_all = np.empty(owners.size * (n - 1), dtype=np.int64)
         found = 0
         for r in range(owners.size):
             o = owners[r]
             for j in range(o - o % n, o - o % n + n):
-                if j != o and abs(position[j] - position[o]) < d_min + reach[j] + reach[o]:
+                if j != o and abs(position[j] - position[o]) < d_min + pair_reach[j] + pair_reach[o]:
                     k_all[found], l_all[found] = o, j
                     found += 1
         k_all, l_all = k_all[:found], l_all[:found]
@@ -183,8 +183,6 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
     pairs = 2 * count
     src = np.concatenate((tk, tl))
     dst = np.concatenate((tl, tk))
-    for p in range(pairs):
-        threats[src[p]] += 1
     coast_gap = np.empty(pairs)
     coast_end_gap = np.empty(pairs)
     during = np.empty(pairs)
@@ -233,10 +231,12 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
         new_speed = abs(new_velocity)
         return middle, middle + new_velocity * (_stopping_length(new_speed, a_max[i], dt) / max(new_speed, 1e-300))
 
-    # Each vehicle's directed pairs, in pair order (a stable counting sort by src).
+    # Each vehicle's directed pairs, in pair order (a stable counting sort by src); their
+    # number is the vehicle's threats.
     first = np.zeros(m + 1, dtype=np.int64)
     for p in range(pairs):
         first[src[p] + 1] += 1
+    threats[:] = first[1:]
     for i in range(m):
         first[i + 1] += first[i]
     fill = first[:-1].copy()
@@ -351,9 +351,9 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
 _law = _jit(_law)
 
 
-def robust_default(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, dt: float, turn: float,
-                   keep_moving: bool, creep_speed: float, recover_speed: float, fan: np.ndarray, slack: float,
-                   owners=None, blur=None, rho_speed=None):
+def compiled_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, dt: float, turn: float,
+                 keep_moving: bool, creep_speed: float, recover_speed: float, fan: np.ndarray, slack: float,
+                 owners=None, blur=None, rho_speed=None):
     """The robust law's certificate and right-of-way choice for flat complex arrays, compiled.
 
     Args:

@@ -1,5 +1,5 @@
 """Segment-to-segment distance, the robust law's inner loop, as a compiled numpy ufunc; and
-the sweep that lists the law's candidate pairs (:func:`sweep_pairs`).
+the sweep that lists the law's candidate pairs (:data:`sweep_pairs_kernel`).
 
 Kept apart from :mod:`shield.geometry` because the kernels are compiled with numba when this
 module is imported (its machine code cached on disk where numba can write): only the robust
@@ -89,6 +89,24 @@ def segment_segment_distance(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1:
 
 
 def _sweep_pairs_kernel(key, order, position, reach, d_min, reach_x, span):  # pragma: no cover - compiled
+    """The close pairs of a sweep over sorted keys (the loop of :func:`shield.robust.candidate_pairs`).
+
+    Compiled as :data:`sweep_pairs_kernel`, which the compiled candidate search of
+    :mod:`shield.robust_compiled` calls. Vehicle ``order[i]`` (``key`` sorted,
+    ``key = strip * span + x``) is paired with the vehicles after it whose key is less than
+    ``key[i] + reach_x`` (its own strip), and with those whose key lies in
+    ``[key[i] + span - reach_x, key[i] + span + reach_x)`` (the strip above); a pair is kept
+    where ``|p_k - p_l| < d_min + reach_k + reach_l``. Pairs come out in the order of that
+    description: every vehicle's own-strip pairs by rank, then every vehicle's strip-above pairs.
+
+    Args:
+        key: ``(M,)`` sorted sweep keys; order: ``(M,)`` int64, the vehicle of each key.
+        position: ``(M,)`` complex positions, m; reach: ``(M,)`` m.
+        d_min, reach_x, span: m (floats).
+
+    Returns:
+        ``(k, l)`` int64 index arrays.
+    """
     size = key.size
     # Where each vehicle's partners end (within reach_x after it, in its strip) and where
     # they begin and end in the strip above (key + span -+ reach_x). Each query grows with
@@ -135,26 +153,4 @@ def _sweep_pairs_kernel(key, order, position, reach, d_min, reach_x, span):  # p
     return k[:count], l[:count]
 
 
-#: The sweep, compiled, for other compiled loops; :func:`sweep_pairs` calls it from Python.
 sweep_pairs_kernel = _compile(numba.njit, _sweep_pairs_kernel)
-
-
-def sweep_pairs(key, order, position, reach, d_min: float, reach_x: float, span: float):
-    """The close pairs of a sweep over sorted keys (the loop of :func:`shield.robust.candidate_pairs`), compiled.
-
-    Vehicle ``order[i]`` (``key`` sorted, ``key = strip * span + x``) is paired with the
-    vehicles after it whose key is less than ``key[i] + reach_x`` (its own strip), and with
-    those whose key lies in ``[key[i] + span - reach_x, key[i] + span + reach_x)`` (the strip
-    above); a pair is kept where ``|p_k - p_l| < d_min + reach_k + reach_l``. Pairs come out
-    in the order of that description: every vehicle's own-strip pairs by rank, then every
-    vehicle's strip-above pairs.
-
-    Args:
-        key: ``(M,)`` sorted sweep keys; order: ``(M,)`` int64, the vehicle of each key.
-        position: ``(M,)`` complex positions, m; reach: ``(M,)`` m.
-        d_min, reach_x, span: m.
-
-    Returns:
-        ``(k, l)`` int64 index arrays.
-    """
-    return sweep_pairs_kernel(key, order, position, reach, float(d_min), float(reach_x), float(span))
