@@ -225,7 +225,7 @@ threatened vehicles kept turning by ``creep_speed`` whose choice may equal the n
 **Computation.** O(N log N + P), vectorized over the batch and the pairs; no loop over
 vehicles or pairs in numpy. Candidate pairs come from a sweep over positions sorted by strip
 and x (:func:`candidate_pairs`; the sweep itself is a compiled loop,
-:data:`shield.segments.sweep_pairs_kernel`), not from an all-pairs matrix, and only the pairs
+:func:`shield.robust_compiled.sweep_pairs_kernel`), not from an all-pairs matrix, and only the pairs
 whose corridors threaten are measured further, so the cost grows linearly with N at a
 fixed density (``ca-bench scale``). Points are complex
 numbers ``x + iy``, so one numpy call does a vector operation, and the segment distance

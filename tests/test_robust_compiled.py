@@ -191,3 +191,62 @@ def test_an_unknown_engine_is_refused():
     state = (np.zeros((2, 2)) + [[0.0], [5.0]], np.zeros((2, 2)), np.zeros((2, 2)))
     with pytest.raises(ValueError, match="engine"):
         filter_accelerations(*state, d_min=2.0, a_max=1.7, dt=0.05, engine="fast")
+
+
+def test_every_numba_kernel_of_the_shield_is_in_one_file():
+    """numba's disk cache rebuilds a kernel only when its own source file changes (shield/robust_compiled.py's
+    docstring): a compiled loop calling a kernel of another file would keep the old one after an edit."""
+    import numba
+
+    import shield.robust as robust
+    import shield.robust_compiled as compiled
+    import shield.segments as segments
+
+    kernels = {f"{module.__name__}.{name}": value.py_func.__code__.co_filename
+               for module in (compiled, segments, robust) for name, value in vars(module).items()
+               if isinstance(value, numba.core.dispatcher.Dispatcher)}
+    assert {"shield.robust_compiled._law", "shield.robust_compiled.scalar_segment_distance",
+            "shield.robust_compiled.sweep_pairs_kernel"} <= set(kernels)
+    assert set(kernels.values()) == {compiled.__file__}, kernels
+
+
+_CACHE_PROBE = """
+import json
+import numpy as np
+from shield.robust import robust_law
+rng = np.random.default_rng(0)
+p, v, a = rng.uniform(0, 20, (30, 2)), rng.uniform(-2, 2, (30, 2)), rng.uniform(-1, 1, (30, 2))
+print(json.dumps([int(robust_law(p, v, a, d_min=2.0, a_max=np.full(30, 1.7), dt=0.05, engine=engine).threats.sum())
+       for engine in ("numpy", "compiled")]))
+"""
+
+
+@pytest.mark.slow
+def test_an_edited_kernel_is_recompiled_not_loaded_stale(tmp_path):
+    """Edit the segment distance in a copy of the package after its kernels were cached: both engines run the edit."""
+    import json
+    import pathlib
+    import shutil
+    import subprocess
+    import sys
+
+    root = pathlib.Path(__file__).resolve().parents[1]
+    for package in ("ca_env", "shield"):
+        shutil.copytree(root / package, tmp_path / package, ignore=shutil.ignore_patterns("__pycache__"))
+    (tmp_path / "probe.py").write_text(_CACHE_PROBE)
+
+    def threats():
+        done = subprocess.run([sys.executable, "probe.py"], cwd=tmp_path, capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0, done.stderr
+        return json.loads(done.stdout.strip().splitlines()[-1])
+
+    before = threats()  # compiles and caches every kernel in the copy's __pycache__
+    assert before[0] == before[1] > 0
+    assert threats() == before  # loaded from the cache
+    kernel = tmp_path / "shield" / "robust_compiled.py"
+    source = kernel.read_text()
+    last = "    return np.sqrt(min(best, (bx - t * wx) ** 2 + (by - t * wy) ** 2))\n"
+    assert source.count(last) == 1
+    kernel.write_text(source.replace(last, last.rstrip("\n") + " + 100.0\n"))  # every segment 100 m farther
+    after = threats()
+    assert after[0] == after[1] < before[0]
