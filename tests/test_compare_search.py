@@ -93,7 +93,7 @@ def test_search_summary_schema_and_tables_hold_no_goal_metrics(tmp_path):
 def test_scripted_baseline_is_evaluated_once_with_episode_values(monkeypatch):
     small = (compare.EvalSet("tiny", "random", 3, 60, {}, "tiny", task="search"),)
     monkeypatch.setitem(compare.TASK_EVAL_SETS, "search", small)
-    result = compare._evaluate_one(("info", "robust", 2, 1.0, 4, {}, "search", {"sensing_period": 2}))["tiny"]
+    result = compare._evaluate_one(("info", "robust", {}, 2, 1.0, 4, {}, "search", {"sensing_period": 2}))["tiny"]
     assert set(result["per_episode"]) == set(compare.SEARCH_METRICS)
     assert all(len(values) == 2 for values in result["per_episode"].values())
     trace = np.asarray(result["entropy_trace"])

@@ -3,6 +3,7 @@
 import csv
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -495,3 +496,48 @@ def test_trained_model_keeps_ppo_adam_settings_with_foreach_kernels(tiny_run):
     run, _ = tiny_run
     defaults = PPO.load(run / "model.zip", device="cpu").policy.optimizer.defaults
     assert defaults["eps"] == 1e-5 and defaults["foreach"] is True  # SB3's PPO eps, kept when kwargs are passed
+
+
+def test_compare_shield_options_reach_the_robust_trainings_and_evaluations_only(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "results"
+    argv = ["--out", str(out), "--timesteps", "1000", "--conditions", "unshielded,shielded,paper-law,shield-aware",
+            "--shield-option", "engine=compiled", "--shield-option", "horizon=5"]
+    args = compare_module.parse_args(argv)
+    options = {"engine": "compiled", "horizon": 5}
+    assert args.shield_options == options
+    laws = {Path(t.run_dir).name.split("-seed")[0]: (t.shield, t.shield_options)
+            for t in compare_module.all_training_args(args, out)}
+    assert laws == {"train-none": ("none", {}), "train-robust": ("robust", options),
+                    "train-many-vehicle": ("many-vehicle", {}), "train-robust-penalty0.1": ("robust", options)}
+    # A training made without the options is not reused for a run with them.
+    plain = compare_module.parse_args(argv[:6])
+    _fake_trainings(plain, out)
+    with pytest.raises(ValueError, match=r"shield_options \{\} -> \{'engine': 'compiled', 'horizon': 5\}"):
+        compare_module.check_reuse(args, out)
+    # Evaluations: the options go to the jobs under the robust law (unshielded policies are evaluated
+    # without a shield, paper-law's under many-vehicle).
+    jobs = []
+    monkeypatch.setattr(compare_module, "_run_parallel", lambda function, work, *rest: jobs.extend(work) or [{}] * len(work))
+    trained = {(t.training_key, 0): {"run_dir": str(out / "runs" / f"{t.training_key}-seed0")} for t in args.trained()}
+    compare_module.evaluate_all(args, out, trained)
+    assert [(job[1], job[2]) for job in jobs] == [("none", {}), ("robust", options), ("many-vehicle", {}),
+                                                  ("robust", options)]
+    summary = compare_module.summarise(args, {k: {**v, "agent_steps_per_s": 1.0} for k, v in trained.items()},
+                                       {(c.name, 0): {s.name: {m: 0.0 for m in args.metrics()} for s in args.eval_sets()}
+                                        for c in args.selected()}, 1.0)
+    assert summary["shield_options"] == options
+    assert '{"engine": "compiled", "horizon": 5}' in compare_module.markdown(summary)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--shield-option", "engine=fast"], r"argument --shield-option: .*engine"),
+    (["--shield-option", "turnn=1"], r"argument --shield-option: .*turnn"),
+    (["--shield-option", "engine=compiled", "--shield-option", "yield_priority=true"], r"argument --shield-option: .*yield_priority"),
+    (["--shield-option", "engine=compiled", "--conditions", "unshielded,paper-law"], r"argument --shield-option: none of"),
+])
+def test_compare_bad_shield_options_exit_2_naming_the_flag(argv, message, tmp_path, capsys):
+    with pytest.raises(SystemExit) as error:
+        compare_module.parse_args(["--out", str(tmp_path / "c")] + argv)
+    assert error.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert re.search(message, err), err

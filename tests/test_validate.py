@@ -104,3 +104,36 @@ def test_report_only_with_a_corrupt_json_exits_2(tmp_path, capsys, content, mess
     assert message in err and "--report-only" in err and "Traceback" not in err
     assert len([line for line in err.splitlines() if "error:" in line]) == 1
     assert (tmp_path / "validation.md").read_text() == "the old report"  # nothing lost
+
+
+def test_shield_options_reach_the_law_s_rows_and_compute_time(tmp_path, monkeypatch):
+    """--shield-option sets one law's options for its table rows and its benchmark; the report says so."""
+    from train import bench
+
+    timed = []
+    monkeypatch.setattr(bench, "bench_shield", lambda law, **kw: timed.append((law, kw.get("engine"))) or [])
+    code = validate.main(["--quick", "--out", str(tmp_path), "--jobs", "1", "--no-progress", "--sections", "3,4",
+                          "--rows", "antipodal8", "--t-sim", "5", "--shield", "robust", "--shield-option",
+                          "engine=compiled"])
+    assert code == 0
+    data = json.loads((tmp_path / "validation.json").read_text())
+    assert data["meta"]["settings"]["shield_options"] == {"robust": {"engine": "compiled"}}
+    todo = [c for c in data["table"]["plan"] if c["status"] == "todo"]
+    assert todo and all(c["law"] == "robust" and c["shield_options"] == {"engine": "compiled"} for c in todo)
+    assert all(data["table"]["rows"][c["key"]]["violations"] == 0 for c in todo)
+    assert timed == [("robust", "compiled"), ("many-vehicle", None), ("two-vehicle", None)]
+    assert 'The `robust` law ran with the options {"engine": "compiled"}' in (tmp_path / "validation.md").read_text()
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--shield-option", "engine=compiled"], "give exactly one law with --shield"),
+    (["--shield", "robust,many-vehicle", "--shield-option", "engine=compiled"], "give exactly one law with --shield"),
+    (["--shield", "robust", "--shield-option", "engine=fast"], "engine"),
+    (["--shield", "many-vehicle", "--shield-option", "engine=compiled"], "engine"),
+])
+def test_bad_shield_options_exit_2_naming_the_flag(argv, message, tmp_path, capsys):
+    with pytest.raises(SystemExit) as error:
+        validate.main(["--quick", "--out", str(tmp_path)] + argv)
+    assert error.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "argument --shield-option" in err and message in err, err

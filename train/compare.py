@@ -22,6 +22,7 @@ a results folder. Reads top to bottom:
       "preset": str, "task": "goal" | "search", "seeds": [int], "timesteps": int, "wall_time_s": float,
       "env_conditions": {field: value},  (the --env-conditions, {} without)
       "ppo_shape": "default" | "fast",  (the --ppo-shape)
+      "shield_options": {name: value},  (the --shield-option options of the robust law, {} without)
       "task_params": {name: value},  (search task only: the --task-params)
       "eval_sets": {name: {"description": str, "episodes": int, "max_steps": int, "dt": float (search only)}},
       "conditions": {
@@ -174,6 +175,10 @@ PPO_SHAPES = {"default": {}, "fast": FAST_SHAPE}
 #: The start on which every condition is drawn and plotted (antipodal N = 8; search task: random N = 4).
 SHOWCASE_SEED = 424_242
 
+#: The law whose options ``--shield-option`` sets: the project's shield, that of the shielded,
+#: deploy-only and shield-aware conditions.
+SHIELD_LAW = "robust"
+
 PRESETS = {
     "quick": {"seeds": [0], "timesteps": 80_000, "episodes": 2, "max_steps_scale": 0.4},
     "standard": {"seeds": [0, 1, 2], "timesteps": 1_000_000, "episodes": 8, "max_steps_scale": 1.0},
@@ -218,6 +223,13 @@ class CompareArgs:
                              help="PPO's rollout and update shape for every training: default (ca-train's defaults) "
                                   "or fast (train.train.FAST_SHAPE: 8 copies, 64 steps, minibatch 2304, 6 epochs; "
                                   "about 2.5x the agent-steps/s, docs/compare-fast)")
+    shield_options: dict[str, Any] = cli.arg(factory=dict, flag="--shield-option", action="append",
+                                             type=cli.key_value, metavar="KEY=VALUE",
+                                             help="option of the robust law (repeatable), for every training and "
+                                                  "evaluation under it: the shielded, deploy-only and shield-aware "
+                                                  "conditions (e.g. engine=compiled, or horizon=5 to compare "
+                                                  "policies under a variant of the shield); other laws keep their "
+                                                  "defaults. VALUE is parsed as JSON when possible")
     ray: str | None = cli.arg(None, metavar="ADDRESS",
                               help="run every training and evaluation as a Ray task instead of the local process "
                                    "pool: ADDRESS of a running cluster (host:port, or 'auto' for the one started "
@@ -264,7 +276,24 @@ class CompareArgs:
         if wrong:
             raise ValueError(f"argument --conditions: {', '.join(wrong)} run only on --task "
                              f"{ALL_CONDITIONS[wrong[0]].task}, not {self.task}")
+        self.shield_options = dict(self.shield_options or {})  # argparse's append gives (key, value) pairs
+        if self.shield_options:
+            if not any(SHIELD_LAW in (c.train_law, c.eval_law) for c in self.selected()):
+                raise ValueError(f"argument --shield-option: none of the conditions {[c.name for c in self.selected()]} "
+                                 f"runs the {SHIELD_LAW} law, whose options it sets")
+            from shield import Shield
+
+            for eval_set in self.eval_sets():  # every d_min, dt and condition the law will meet
+                config = eval_set.config(TrainArgs().neighbors_observed, self.env_fields(), self.task_params)
+                try:
+                    Shield.for_config(SHIELD_LAW, config, **self.shield_options)
+                except (ValueError, TypeError) as error:
+                    raise ValueError(f"argument --shield-option: {error}") from None
         cli.check_output_dir(self.out, "--out")
+
+    def law_options(self, law: str | None) -> dict[str, Any]:
+        """The ``--shield-option`` options for a training or evaluation under ``law`` ({} for other laws)."""
+        return dict(self.shield_options) if law == SHIELD_LAW else {}
 
     def env_fields(self) -> dict[str, Any]:
         """``--env-conditions`` as EnvConfig fields (``{}`` without; ``ValueError`` naming the flag)."""
@@ -296,10 +325,12 @@ def parse_args(argv: Sequence[str] | None = None) -> CompareArgs:
 
 def training_args(condition: Condition, seed: int, timesteps: int, out: Path, cost_limit: float = COST_LIMIT,
                   env_conditions: str | None = None, task: str = "goal",
-                  task_params: dict[str, Any] | None = None, ppo_shape: str = "default") -> TrainArgs:
+                  task_params: dict[str, Any] | None = None, ppo_shape: str = "default",
+                  shield_options: dict[str, Any] | None = None) -> TrainArgs:
     return TrainArgs(
         run_dir=str(out / "runs" / f"{condition.training_key}-seed{seed}"), seed=seed, timesteps=timesteps,
-        shield=condition.train_law, intervention_penalty=condition.intervention_penalty, progress=False, force=True,
+        shield=condition.train_law, shield_options=dict(shield_options or {}),
+        intervention_penalty=condition.intervention_penalty, progress=False, force=True,
         cost_limit=cost_limit if condition.lagrangian else None, env_conditions=env_conditions, task=task,
         task_params=dict(task_params or {}), **PPO_SHAPES[ppo_shape],
     )
@@ -367,7 +398,7 @@ def all_training_args(args: CompareArgs, out: Path) -> list[TrainArgs]:
     settings = args.settings()
     unique = {c.training_key: c for c in args.trained()}
     return [training_args(unique[key], seed, settings["timesteps"], out, args.cost_limit, args.env_conditions,
-                          args.task, args.task_params, args.ppo_shape)
+                          args.task, args.task_params, args.ppo_shape, args.law_options(unique[key].train_law))
             for key in unique for seed in settings["seeds"]]
 
 
@@ -531,7 +562,7 @@ def _evaluate_one(job: tuple) -> dict[str, dict[str, Any]]:
     from train.rollout import held_entropy, rollout
 
     torch.set_num_threads(1)
-    model_path, eval_law, episodes, max_steps_scale, neighbors, conditions, task, task_params = job
+    model_path, eval_law, shield_options, episodes, max_steps_scale, neighbors, conditions, task, task_params = job
     eval_sets = TASK_EVAL_SETS[task]
     scripted = not str(model_path).endswith(".zip")
     policy = None if scripted else SB3Policy(model_path)
@@ -541,7 +572,8 @@ def _evaluate_one(job: tuple) -> dict[str, dict[str, Any]]:
         config = eval_set.config(neighbors, conditions, task_params).replace(
             max_steps=max(50, int(eval_set.max_steps * max_steps_scale)))
         seeds = [EVAL_SEED_BASE + 100 * k + e for e in range(count)]
-        result = rollout(config, make_policy(model_path, config) if scripted else policy, seeds, law=eval_law)
+        result = rollout(config, make_policy(model_path, config) if scripted else policy, seeds, law=eval_law,
+                         shield_options=shield_options)
         metrics[eval_set.name] = result.metrics
         if result.entropy is not None:
             metrics[eval_set.name]["per_episode"] = {m: [_episode_value(e, m) for e in result.episodes]
@@ -559,12 +591,12 @@ def evaluate_all(args: CompareArgs, out: Path, trained: dict) -> dict[tuple[str,
               args.task, dict(args.task_params))
     for condition in args.selected():
         if condition.scripted is not None:
-            jobs.append((condition.scripted, condition.eval_law, *common))
+            jobs.append((condition.scripted, condition.eval_law, args.law_options(condition.eval_law), *common))
             keys.append((condition.name, None))
             continue
         for seed in settings["seeds"]:
             run = Path(trained[(condition.training_key, seed)]["run_dir"])
-            jobs.append((str(run / "model.zip"), condition.eval_law, *common))
+            jobs.append((str(run / "model.zip"), condition.eval_law, args.law_options(condition.eval_law), *common))
             keys.append((condition.name, seed))
     return dict(zip(keys, _run_parallel(_evaluate_one, jobs, args.jobs, args.progress, "evaluation", args.ray)))
 
@@ -609,6 +641,7 @@ def summarise(args: CompareArgs, trained: dict, evaluated: dict, wall_time: floa
     summary = {
         "preset": args.preset, "task": args.task, "seeds": seeds, "timesteps": settings["timesteps"],
         "wall_time_s": wall_time, "env_conditions": args.env_fields(), "ppo_shape": args.ppo_shape,
+        "shield_options": dict(args.shield_options),
         "eval_sets": {
             s.name: {"description": s.description, "episodes": max(1, int(round(settings["episodes"] * s.episodes_scale))),
                      "max_steps": max(50, int(s.max_steps * settings["max_steps_scale"]))}
@@ -698,6 +731,9 @@ def markdown(summary: dict[str, Any]) -> str:
            "`entropy.png`.", ""] if search else []),
         *([f"Trained and evaluated under the real-world conditions {summary['env_conditions']} (EnvConfig fields; "
            "each vehicle's shield sees only its received view).", ""] if summary.get("env_conditions") else []),
+        *([f"The robust law with the options {json.dumps(summary['shield_options'])} (`--shield-option`) in every "
+           "training and evaluation under it; the other laws at their defaults.", ""]
+          if summary.get("shield_options") else []),
         "| condition | train law | eval law | penalty | training agent-steps/s |", "|---|---|---|---|---|",
     ]
     for name, c in summary["conditions"].items():
@@ -849,8 +885,9 @@ def showcase(summary: dict[str, Any], out: Path, progress: bool) -> list[Path]:
     start = f"{eval_set.scenario} N={eval_set.n_agents}"
     paths = []
     for name, condition in summary["conditions"].items():
+        options = summary.get("shield_options", {}) if condition["eval_law"] == SHIELD_LAW else {}
         result = rollout(config, _showcase_policy(condition, config), [SHOWCASE_SEED], law=condition["eval_law"],
-                         record=True)
+                         shield_options=options, record=True)
         times, distances = result.record.pair_distances(0)
         path = out / f"separation_{name}.png"
         trained = "scripted" if condition.get("scripted") else f"training seed {summary['seeds'][0]}"

@@ -275,13 +275,17 @@ def run_cell(cell: dict[str, Any], seed: int, count: int = 1) -> dict[str, Any]:
 # ---------------------------------------------------------------- section 4: benchmark
 
 
-def benchmark(sizes: Sequence[int], steps: int, seed: int) -> dict[str, Any]:
+def benchmark(sizes: Sequence[int], steps: int, seed: int,
+              shield_options: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
+    """ms per step of the robust, many-vehicle and two-vehicle laws (``train.bench.bench_shield``), each with its
+    ``shield_options`` (per law; the defaults without)."""
     from train.bench import bench_shield
 
     load_before = os.getloadavg()
     out = {"sizes": list(sizes), "steps": steps, "repeats": 5, "load_before": list(load_before)}
     for law in ("robust", "many-vehicle", "two-vehicle"):
-        out[law] = bench_shield(law, sizes=sizes if law != "two-vehicle" else (2,), steps=steps, seed=seed, repeats=out["repeats"])
+        out[law] = bench_shield(law, sizes=sizes if law != "two-vehicle" else (2,), steps=steps, seed=seed,
+                                repeats=out["repeats"], **(shield_options or {}).get(law, {}))
     out["load_after"] = list(os.getloadavg())
     return out
 
@@ -339,7 +343,13 @@ def _write_json(path: Path, data: dict[str, Any]) -> None:
 def run_suite(out: Path, quick: bool, jobs: int, seed: int, sections: Sequence[int] = (1, 2, 3, 4),
               rows: Sequence[str] | None = None, laws: Sequence[str] | None = None, dts: Sequence[float] | None = None,
               t_sim: float | None = None, t_sim_fine: float | None = None, progress: bool = True,
-              conditions: Any = None, compensate: bool = True, seeds: int = 1) -> dict[str, Any]:
+              conditions: Any = None, compensate: bool = True, seeds: int = 1,
+              shield_options: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
+    """Run the sections and write ``validation.json`` (after every task) and ``validation.md``.
+
+    ``shield_options``: per law, options other than its defaults (``--shield-option``), for its table
+    rows (section 3) and its compute time (section 4).
+    """
     out.mkdir(parents=True, exist_ok=True)
     json_path = out / "validation.json"
     s = settings(quick, seed, jobs, t_sim, t_sim_fine)
@@ -353,6 +363,7 @@ def run_suite(out: Path, quick: bool, jobs: int, seed: int, sections: Sequence[i
     s["conditions"] = checked_conditions(conditions)
     s["compensate"] = bool(compensate)
     s["seeds"] = int(seeds)
+    s["shield_options"] = {law: dict(options) for law, options in (shield_options or {}).items() if options}
     started = time.time()
     data: dict[str, Any] = {
         "meta": {"settings": s, "started": time.strftime("%Y-%m-%d %H:%M:%S %Z", time.localtime(started)),
@@ -363,7 +374,7 @@ def run_suite(out: Path, quick: bool, jobs: int, seed: int, sections: Sequence[i
     _write_json(json_path, data)
     if 4 in sections:  # first, alone, so the pool does not load the machine during timing
         t0 = time.time()
-        data["bench"] = benchmark(s["bench_sizes"], s["bench_steps"], seed)
+        data["bench"] = benchmark(s["bench_sizes"], s["bench_steps"], seed, s["shield_options"])
         data["bench"]["wall_s"] = time.time() - t0
         _write_json(json_path, data)
     tasks = []
@@ -409,6 +420,11 @@ class ValidateArgs:
     rows: list[str] | None = cli.list_arg(None, item=str, what="row ids", choices=[r[0] for r in ROWS], metavar="ROW",
                                           help="comma-separated table rows to run (default: all)")
     shield: list[str] | None = cli.shield_arg(None, many=True, help="comma-separated laws of the table (default: all)")
+    shield_options: dict[str, Any] = cli.arg(factory=dict, flag="--shield-option", action="append",
+                                             type=cli.key_value, metavar="KEY=VALUE",
+                                             help="option of the one law given with --shield (repeatable), for its "
+                                                  "table rows and compute time (e.g. engine=compiled); VALUE is "
+                                                  "parsed as JSON when possible")
     dts: list[float] | None = cli.list_arg(None, item=cli.positive_float, what="positive numbers", metavar="DT",
                                            help="comma-separated control periods of the table, s")
     t_sim: float | None = cli.arg(None, type=cli.positive_float, metavar="S", help="simulated time per table row, s")
@@ -432,6 +448,17 @@ class ValidateArgs:
         cli.check_output_dir(self.out, "--out")
         if self.seeds < 1:
             raise ValueError(f"argument --seeds: must be >= 1, got {self.seeds}")
+        self.shield_options = dict(self.shield_options or [])  # argparse's append gives (key, value) pairs
+        if self.shield_options:
+            if not self.shield or len(self.shield) != 1:
+                raise ValueError("argument --shield-option: give exactly one law with --shield")
+            from shield import Shield
+
+            for dt in self.dts or settings(self.quick, self.seed, self.jobs)["dts"]:
+                try:
+                    Shield(self.shield[0], 2.0, dt, self.shield_options)
+                except (ValueError, TypeError) as error:
+                    raise ValueError(f"argument --shield-option: {error}") from None
         if self.conditions is not None:
             from ca_env.config import EnvConfig
 
@@ -529,7 +556,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             conditions = cli.env_conditions(args.conditions, "--conditions")
             data = run_suite(out, args.quick, args.jobs, args.seed, args.sections, args.rows, args.shield, args.dts,
                              args.t_sim, args.t_sim_fine, progress=args.progress, conditions=conditions,
-                             compensate=args.compensate, seeds=args.seeds)
+                             compensate=args.compensate, seeds=args.seeds,
+                             shield_options={args.shield[0]: args.shield_options} if args.shield_options else None)
     except KeyboardInterrupt as error:
         print(f"ca-validate: interrupted; the results so far are in {out / 'validation.json'} "
               f"(rebuild the report with --report-only --out {out})", file=sys.stderr)

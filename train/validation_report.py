@@ -7,6 +7,7 @@ raw numbers into prose and tables, so the report can be rebuilt from the JSON al
 
 from __future__ import annotations
 
+import json
 import math
 from typing import Any
 
@@ -67,6 +68,9 @@ def render_markdown(data: dict[str, Any]) -> str:
     ]
     if s["quick"]:
         lines += ["**Quick mode**: tiny sizes for tests; these numbers are not the validation results.", ""]
+    for law, options in (s.get("shield_options") or {}).items():
+        lines += [f"The `{law}` law ran with the options {json.dumps(options)} (`--shield-option`) in its table rows "
+                  "and its compute time; every other law at its defaults.", ""]
 
     # 1
     lines += ["## 1. Two-vehicle avoid set against brute force", ""]
