@@ -40,6 +40,14 @@ from ca_env.config import CONDITION_FIELDS
 #: The spawn key of the communication stream of a reset seed (the scenario uses the seed itself).
 COMMS_STREAM = (11,)
 
+#: Bytes per receiver-sender pair at the peak of a step of a core with these conditions on: the
+#: held messages and their stamps (40), the dense distances (8) and a step's deliveries and view.
+#: Measured as the peak resident memory of ``ca-eval --scenario random --shield none --seeds 1
+#: --max-steps 20`` with the starmac conditions at N = 2,000 and 3,000 (0.65 and 1.16 GB: 103 bytes
+#: per added pair); :class:`ca_env.core.SwarmCore` refuses a swarm whose tables cannot fit
+#: (:func:`ca_env.config.check_pair_memory`).
+LINK_BYTES_PER_PAIR = 100
+
 
 @dataclass(frozen=True)
 class ReceivedView:

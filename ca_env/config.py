@@ -10,8 +10,10 @@ the check and its error message come from the same place.
 
 from __future__ import annotations
 
+import functools
 import math
 import numbers
+import os
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any, Mapping, Sequence
 
@@ -206,6 +208,39 @@ def real_array(where: str, value: Any) -> np.ndarray:
         return array  # already what the conversion below returns (the same array)
     with np.errstate(over="ignore"):  # float128 beyond float64's range becomes inf: reported by within_bound
         return np.asarray(array, dtype=float)
+
+
+@functools.lru_cache(maxsize=1)
+def physical_memory() -> int | None:
+    """This machine's physical memory, bytes, or None where the operating system does not say."""
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
+def check_pair_memory(pairs: int, bytes_per_pair: float, what: str, remedy: str) -> None:
+    """``ValueError`` before any allocation when tables over ``pairs`` vehicle pairs cannot fit in memory.
+
+    Some parts keep or build a table over every pair of vehicles (``N x N`` per swarm): the
+    communication conditions, the received views the robust law reads, the paper's
+    many-vehicle law. Their memory grows as ``N^2``, and a swarm too large for it would be
+    killed by the operating system partway through, with nothing said; this check refuses
+    it first, comparing the estimate with the machine's physical memory (nothing is refused
+    where that is unknown).
+
+    Args:
+        pairs: ordered vehicle pairs in the tables, over the whole batch (``B N^2``).
+        bytes_per_pair: the peak memory a step takes per pair, as measured for that part.
+        what: the tables, for the message (e.g. "the N x N tables of the communication conditions for ...").
+        remedy: what to do instead, for the message.
+    """
+    memory = physical_memory()
+    need = float(pairs) * bytes_per_pair
+    if memory is not None and need > memory:
+        size = lambda count: f"{count / 2**30:,.1f} GiB" if count >= 2**30 else f"{count:,.0f} bytes"  # noqa: E731
+        raise ValueError(f"{what} would take about {size(need)} at the peak of a step ({pairs:,} vehicle pairs x "
+                         f"{bytes_per_pair:g} bytes), more than this machine's {size(memory)} of memory; {remedy}")
 
 
 def within_bound(where: str, array: np.ndarray, limit: float, unit: str = "") -> None:

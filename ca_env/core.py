@@ -13,8 +13,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from ca_env.comms import Comms, ReceivedView, perfect_view
-from ca_env.config import POSITION_LIMIT, VELOCITY_LIMIT, EnvConfig, real_array, within_bound
+from ca_env.comms import LINK_BYTES_PER_PAIR, Comms, ReceivedView, perfect_view
+from ca_env.config import POSITION_LIMIT, VELOCITY_LIMIT, EnvConfig, check_pair_memory, real_array, within_bound
 from ca_env.dynamics import (
     integrate, nearest_neighbors, pairwise_distances, project_to_disk, separation_summary, speed_limited, vector_length,
 )
@@ -97,6 +97,18 @@ def _checked_array(name: str, value: Any, n_agents: int, copies: int) -> np.ndar
     return array
 
 
+def check_link_memory(config: EnvConfig, batch_size: int) -> None:
+    """``ValueError`` when the ``N x N`` tables that communication and sensing conditions keep
+    (:mod:`ca_env.comms`) for ``batch_size`` copies cannot fit in this machine's memory
+    (:func:`ca_env.config.check_pair_memory`); nothing to check without conditions."""
+    if config.has_conditions:
+        n = config.n_agents
+        check_pair_memory(batch_size * n * n, LINK_BYTES_PER_PAIR,
+                          f"the N x N tables of the communication and sensing conditions (ca_env.comms) for "
+                          f"{batch_size} cop{'y' if batch_size == 1 else 'ies'} of N = {n:,} vehicles",
+                          "use fewer vehicles or copies, or no communication conditions")
+
+
 class SwarmCore:
     """``B`` copies of the swarm, stepped together.
 
@@ -125,7 +137,8 @@ class SwarmCore:
             :data:`ca_env.neighbors.DENSE_LIMIT`; the tests move it to compare the two paths).
 
     Raises:
-        ValueError: ``batch_size < 1``.
+        ValueError: ``batch_size < 1``, or communication conditions whose ``N x N`` tables cannot fit
+            in memory (:func:`check_link_memory`).
     """
 
     def __init__(self, config: EnvConfig, batch_size: int = 1, dense_limit: int = DENSE_LIMIT):
@@ -137,6 +150,7 @@ class SwarmCore:
         # The communication conditions keep every receiver's view of every sender (ca_env.comms), an
         # N x N table already, and their observations rank the neighbours as received: dense.
         self.dense = n <= dense_limit or config.has_conditions
+        check_link_memory(config, batch_size)  # before any N x N array is allocated
         self.scenario = SCENARIOS[config.scenario]
         self.rngs = [np.random.default_rng() for _ in range(batch_size)]
         self.positions = np.zeros((batch_size, n, 2))

@@ -334,8 +334,9 @@ class Shield:
             raise ValueError(f"view positions/velocities have shapes {positions.shape}/{velocities.shape}, expected "
                              f"{(b, n, n, 2)} for nominal accelerations of shape {nominal.shape}")
         if self.law == "robust":
-            from shield.robust import robust_view_law
+            from shield.robust import check_view_memory, robust_view_law
 
+            check_view_memory(b, n)  # before the checks below copy the views
             _checked_arrays(positions.reshape(b * n, n, 2), velocities.reshape(b * n, n, 2),
                             np.broadcast_to(nominal[:, None], (b, n, n, 2)).reshape(b * n, n, 2),
                             np.broadcast_to(np.asarray(a_max, dtype=float)[:, None], (b, n, n)).reshape(b * n, n))

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ca_env.config import Flag
+from ca_env.config import Flag, check_pair_memory
 from ca_env.dynamics import pairwise_displacements, project_to_disk
 from shield.geometry import EPS, closest_point_on_segment, norm, safe_normalize
 from shield.margin import sampled_data_margin
@@ -106,6 +106,12 @@ def penetration(relative_position: np.ndarray, start: np.ndarray, end: np.ndarra
     return depth, normal, (s > 0.0) & (s < 1.0)
 
 
+#: Bytes per vehicle pair at the peak of a step of this law (it forms every pair, as the paper does):
+#: the peak resident memory of ``ca-eval --scenario random --shield many-vehicle --seeds 1 --max-steps 10``
+#: was 1.04 GB at N = 2,000 and 2.19 GB at 3,000, 231 bytes per added pair.
+PAIR_BYTES = 230
+
+
 def many_vehicle_law(positions, velocities, nominal_accelerations, *, d_min, a_max, dt,
                      combination="paper", margin=True) -> ShieldResult:
     """Decentralized many-vehicle shield, Sec. IV, eqs. (19)-(20).
@@ -155,6 +161,10 @@ def many_vehicle_law(positions, velocities, nominal_accelerations, *, d_min, a_m
     positions = np.asarray(positions, dtype=float)
     velocities = np.asarray(velocities, dtype=float)
     n = positions.shape[-2]
+    swarms = int(np.prod(positions.shape[:-2], dtype=np.int64))
+    check_pair_memory(swarms * n * n, PAIR_BYTES,
+                      f"the many-vehicle law's N x N pair arrays for {swarms} swarm{'' if swarms == 1 else 's'} of "
+                      f"N = {n:,} vehicles", "use fewer vehicles, or the robust law (no N x N array)")
     a_max = np.broadcast_to(np.asarray(a_max, dtype=float), positions.shape[:-1])
     if np.any(a_max <= 0.0):
         raise ValueError("a_max must be positive")

@@ -257,6 +257,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ca_env.config import check_pair_memory
 from ca_env.dynamics import braking_acceleration, project_to_disk, speed_limited
 from shield.geometry import pair_mask
 from shield import robust_compiled
@@ -1228,6 +1229,22 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
     return None
 
 
+#: Bytes per receiver-sender pair at the peak of a shielded step on received views (the link's tables
+#: included): the peak resident memory of ``ca-eval --scenario random --shield robust --seeds 1
+#: --max-steps 20`` with the starmac conditions was 1.93 GB at N = 2,000 and 3.87 GB at 3,000, 386 bytes
+#: per added pair (against 103 without the shield: ca_env.comms.LINK_BYTES_PER_PAIR).
+VIEW_BYTES_PER_PAIR = 390
+
+
+def check_view_memory(copies: int, n: int) -> None:
+    """``ValueError`` before the work when the law's ``(B, N, N)`` received views of ``copies`` swarms of ``n``
+    vehicles cannot fit in this machine's memory (:func:`ca_env.config.check_pair_memory`)."""
+    check_pair_memory(copies * n * n, VIEW_BYTES_PER_PAIR,
+                      f"the robust law's N x N received views (communication and sensing conditions) for {copies} "
+                      f"cop{'y' if copies == 1 else 'ies'} of N = {n:,} vehicles",
+                      "use fewer vehicles or copies, or no communication conditions")
+
+
 def robust_view_law(
     positions,
     velocities,
@@ -1272,6 +1289,7 @@ def robust_view_law(
                          "received views (communication and sensing conditions)")
     positions = np.asarray(positions, dtype=float)
     b, n = positions.shape[:2]
+    check_view_memory(b, n)
     a_max = np.broadcast_to(np.asarray(a_max, dtype=float), (b, n))
     senders = np.broadcast_to(a_max[:, None, :], (b, n, n))
     rows = b * n

@@ -568,3 +568,66 @@ def test_separating_from_rest_by_hand_and_safe_over_seeds():
                       shield_options={"separate": True})
         assert out.metrics["certified_start"] and out.metrics["violations"] == 0, (scenario, nominal_name)
         assert out.metrics["min_separation"] >= config.d_min
+
+
+# --- N x N tables that cannot fit in memory are refused before they are allocated ----------------
+
+def test_check_pair_memory_compares_the_estimate_with_the_machine(monkeypatch):
+    from ca_env import config as config_module
+
+    monkeypatch.setattr(config_module, "physical_memory", lambda: 1000)
+    config_module.check_pair_memory(10, 100.0, "ten pairs", "fine")  # exactly the memory: accepted
+    with pytest.raises(ValueError, match=r"^eleven pairs would take about 1,100 bytes at the peak of a step \(11 vehicle "
+                                         r"pairs x 100 bytes\), more than this machine's 1,000 bytes of memory; do less$"):
+        config_module.check_pair_memory(11, 100.0, "eleven pairs", "do less")
+    monkeypatch.setattr(config_module, "physical_memory", lambda: None)  # unknown: nothing refused
+    config_module.check_pair_memory(10**12, 1e6, "many", "-")
+    monkeypatch.undo()
+    assert config_module.physical_memory() > 2**30  # this machine reports its memory
+
+
+def test_swarms_whose_n_by_n_tables_cannot_fit_are_refused_before_allocating(monkeypatch, capsys):
+    from ca_env import config as config_module
+    from shield import Shield
+    from shield.many_vehicle import PAIR_BYTES, many_vehicle_law
+    from shield.robust import VIEW_BYTES_PER_PAIR, robust_view_law
+    from ca_env.comms import LINK_BYTES_PER_PAIR
+    from train import evaluate
+
+    memory = 3 * 100 * 100 * LINK_BYTES_PER_PAIR  # three copies of 100 vehicles' link tables fit, four do not
+    monkeypatch.setattr(config_module, "physical_memory", lambda: memory)
+    starmac = EnvConfig(scenario="random", n_agents=100, broadcast_period=0.1, latency=0.05)
+    SwarmCore(starmac, batch_size=3)
+    with pytest.raises(ValueError, match=r"N x N tables of the communication and sensing conditions .* for 4 copies "
+                                         r"of N = 100 vehicles would take about"):
+        SwarmCore(starmac, batch_size=4)
+    SwarmCore(starmac.replace(broadcast_period=0.0, latency=0.0), batch_size=4)  # no conditions: no N x N table
+    # The robust law's received views and the many-vehicle law's pair arrays take more per pair.
+    assert VIEW_BYTES_PER_PAIR > LINK_BYTES_PER_PAIR and PAIR_BYTES > LINK_BYTES_PER_PAIR
+    core = SwarmCore(starmac, batch_size=1)
+    core.reset(seeds=[0])
+    view = core.received_view()
+    shield = Shield.for_config("robust", starmac)
+    monkeypatch.setattr(config_module, "physical_memory", lambda: 100 * 100 * VIEW_BYTES_PER_PAIR)
+    shield.filter_view(view, np.zeros((1, 100, 2)), core.a_max)  # 100 x 100 x 390 bytes fit
+    monkeypatch.setattr(config_module, "physical_memory", lambda: 100 * 100 * VIEW_BYTES_PER_PAIR - 1)
+    for call in (lambda: shield.filter_view(view, np.zeros((1, 100, 2)), core.a_max),
+                 lambda: robust_view_law(view.positions, view.velocities, view.ages, np.zeros((1, 100, 2)), d_min=2.0,
+                                         a_max=core.a_max, dt=0.05)):
+        with pytest.raises(ValueError, match=r"robust law's N x N received views .* for 1 copy of N = 100 vehicles"):
+            call()
+    positions = core.positions[0]
+    monkeypatch.setattr(config_module, "physical_memory", lambda: 100 * 100 * PAIR_BYTES - 1)
+    with pytest.raises(ValueError, match=r"many-vehicle law's N x N pair arrays for 1 swarm of N = 100 vehicles"):
+        many_vehicle_law(positions, np.zeros_like(positions), np.zeros_like(positions), d_min=2.0, a_max=1.7, dt=0.05)
+    # ca-eval: exit 2 and one line naming the flag, before any episode runs.
+    monkeypatch.setattr(config_module, "physical_memory", lambda: memory)
+    argv = ["--scenario", "random", "--n-agents", "100", "--broadcast-period", "0.1", "--max-steps", "5", "--no-progress"]
+    with pytest.raises(SystemExit) as error:
+        evaluate.main(argv + ["--seeds", "4", "--shield", "none"])
+    assert error.value.code == 2
+    message = capsys.readouterr().err.strip().splitlines()[-1]
+    assert message.startswith("ca-eval: error: argument --n-agents: the N x N tables") and "4 episodes, --seeds" in message
+    with pytest.raises(SystemExit) as error:
+        evaluate.main(argv + ["--seeds", "1", "--shield", "robust"])
+    assert error.value.code == 2 and "robust law's N x N received views" in capsys.readouterr().err

@@ -42,7 +42,7 @@ import numpy as np
 
 from agents import SCRIPTED, ArrayPolicy, make_policy
 from ca_env.config import EnvConfig
-from ca_env.core import RESET_OPTION_KEYS, SwarmCore
+from ca_env.core import RESET_OPTION_KEYS, SwarmCore, check_link_memory
 from ca_env.neighbors import DENSE_LIMIT
 from ca_env.scenarios import SCENARIOS
 from shield.filter import Shield, filter_accelerations
@@ -204,6 +204,17 @@ def check_setup(args: EvalArgs, reset_options: dict[str, np.ndarray] | None = No
     from_file = reset_options is not None
     where = f"scenario {config.scenario!r} with scenario_params {config.scenario_params}"
     start_flag = "--scenario-params" if config.scenario_params else "--scenario"
+    # Every episode runs side by side in one batch: N x N tables (communication conditions, the robust law's
+    # received views) must fit for all of them, checked before any is allocated.
+    try:
+        check_link_memory(config, args.episodes)
+        if config.has_conditions and args.shield == "robust":
+            from shield.robust import check_view_memory
+
+            check_view_memory(args.episodes, config.n_agents)
+    except ValueError as error:
+        raise ValueError(f"argument --n-agents: {error} (ca-eval runs its {args.episodes} episodes, --seeds, side by "
+                         "side as copies)") from None
     core = SwarmCore(config, batch_size=1)
     try:
         core.reset(seeds=[args.seed], options=reset_options)
