@@ -219,7 +219,7 @@ def physical_memory() -> int | None:
         return None
 
 
-def check_pair_memory(pairs: int, bytes_per_pair: float, what: str, remedy: str) -> None:
+def check_pair_memory(pairs: int, bytes_per_pair: float, what: str, remedy: str, **fields: Any) -> None:
     """``ValueError`` before any allocation when tables over ``pairs`` vehicle pairs cannot fit in memory.
 
     Some parts keep or build a table over every pair of vehicles (``N x N`` per swarm): the
@@ -232,14 +232,15 @@ def check_pair_memory(pairs: int, bytes_per_pair: float, what: str, remedy: str)
     Args:
         pairs: ordered vehicle pairs in the tables, over the whole batch (``B N^2``).
         bytes_per_pair: the peak memory a step takes per pair, as measured for that part.
-        what: the tables, for the message (e.g. "the N x N tables of the communication conditions for ...").
+        what: the tables, for the message: a ``str.format`` template of ``fields``, formatted only when the
+            check fails (it runs at every step of some laws).
         remedy: what to do instead, for the message.
     """
     memory = physical_memory()
     need = float(pairs) * bytes_per_pair
     if memory is not None and need > memory:
         size = lambda count: f"{count / 2**30:,.1f} GiB" if count >= 2**30 else f"{count:,.0f} bytes"  # noqa: E731
-        raise ValueError(f"{what} would take about {size(need)} at the peak of a step ({pairs:,} vehicle pairs x "
+        raise ValueError(f"{what.format(**fields)} would take about {size(need)} at the peak of a step ({pairs:,} vehicle pairs x "
                          f"{bytes_per_pair:g} bytes), more than this machine's {size(memory)} of memory; {remedy}")
 
 

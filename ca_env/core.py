@@ -104,9 +104,9 @@ def check_link_memory(config: EnvConfig, batch_size: int) -> None:
     if config.has_conditions:
         n = config.n_agents
         check_pair_memory(batch_size * n * n, LINK_BYTES_PER_PAIR,
-                          f"the N x N tables of the communication and sensing conditions (ca_env.comms) for "
-                          f"{batch_size} cop{'y' if batch_size == 1 else 'ies'} of N = {n:,} vehicles",
-                          "use fewer vehicles or copies, or no communication conditions")
+                          "the N x N tables of the communication and sensing conditions (ca_env.comms) for {copies} "
+                          "of N = {n:,} vehicles", "use fewer vehicles or copies, or no communication conditions",
+                          copies=f"{batch_size} cop{'y' if batch_size == 1 else 'ies'}", n=n)
 
 
 class SwarmCore:

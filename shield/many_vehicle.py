@@ -162,9 +162,9 @@ def many_vehicle_law(positions, velocities, nominal_accelerations, *, d_min, a_m
     velocities = np.asarray(velocities, dtype=float)
     n = positions.shape[-2]
     swarms = int(np.prod(positions.shape[:-2], dtype=np.int64))
-    check_pair_memory(swarms * n * n, PAIR_BYTES,
-                      f"the many-vehicle law's N x N pair arrays for {swarms} swarm{'' if swarms == 1 else 's'} of "
-                      f"N = {n:,} vehicles", "use fewer vehicles, or the robust law (no N x N array)")
+    check_pair_memory(swarms * n * n, PAIR_BYTES, "the many-vehicle law's N x N pair arrays for {swarms} swarm{plural} "
+                      "of N = {n:,} vehicles", "use fewer vehicles, or the robust law (no N x N array)",
+                      swarms=swarms, plural="" if swarms == 1 else "s", n=n)
     a_max = np.broadcast_to(np.asarray(a_max, dtype=float), positions.shape[:-1])
     if np.any(a_max <= 0.0):
         raise ValueError("a_max must be positive")

@@ -1240,9 +1240,9 @@ def check_view_memory(copies: int, n: int) -> None:
     """``ValueError`` before the work when the law's ``(B, N, N)`` received views of ``copies`` swarms of ``n``
     vehicles cannot fit in this machine's memory (:func:`ca_env.config.check_pair_memory`)."""
     check_pair_memory(copies * n * n, VIEW_BYTES_PER_PAIR,
-                      f"the robust law's N x N received views (communication and sensing conditions) for {copies} "
-                      f"cop{'y' if copies == 1 else 'ies'} of N = {n:,} vehicles",
-                      "use fewer vehicles or copies, or no communication conditions")
+                      "the robust law's N x N received views (communication and sensing conditions) for {copies} "
+                      "cop{plural} of N = {n:,} vehicles", "use fewer vehicles or copies, or no communication conditions",
+                      copies=copies, plural="y" if copies == 1 else "ies", n=n)
 
 
 def robust_view_law(

@@ -579,7 +579,7 @@ def test_check_pair_memory_compares_the_estimate_with_the_machine(monkeypatch):
     config_module.check_pair_memory(10, 100.0, "ten pairs", "fine")  # exactly the memory: accepted
     with pytest.raises(ValueError, match=r"^eleven pairs would take about 1,100 bytes at the peak of a step \(11 vehicle "
                                          r"pairs x 100 bytes\), more than this machine's 1,000 bytes of memory; do less$"):
-        config_module.check_pair_memory(11, 100.0, "eleven pairs", "do less")
+        config_module.check_pair_memory(11, 100.0, "{count} pairs", "do less", count="eleven")
     monkeypatch.setattr(config_module, "physical_memory", lambda: None)  # unknown: nothing refused
     config_module.check_pair_memory(10**12, 1e6, "many", "-")
     monkeypatch.undo()
