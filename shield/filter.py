@@ -92,6 +92,7 @@ LAW_OPTIONS: dict[str, dict[str, Any]] = {
         "horizon_margin": Range(0.0, 1e4, low_open=False, high_open=False, unit="m"),
         "non_cooperative": PerVehicle(Flag(), none="every vehicle runs the law"),  # one bool, or one per vehicle
         "engine": OneOf(("numpy", "compiled")),  # shield.robust.ENGINES
+        "certificate": OneOf(("stopping", "timed")),  # shield.robust.CERTIFICATES
     },
     "cbf": {
         "gamma": Range(0.0, 1e6, low_open=True, high_open=False, unit="s/m^2"),

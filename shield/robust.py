@@ -81,6 +81,15 @@ velocities plus the vehicle's own nominal input (no joint optimisation), and ass
 every vehicle runs the law. It says nothing about reaching goals: deadlock is
 possible, and the right-of-way rule is a heuristic that resolves the symmetric cases.
 
+**A time-aware certificate (option ``certificate="timed"``, an experiment).** ``S`` keeps
+where two vehicles could stop apart whenever they would get there, so it overrides vehicles
+that would cross each other's path seconds apart. :mod:`shield.timed` certifies instead the
+weaker invariant "if both brake from now on, they stay ``d_min`` apart at every time", with
+its own certificate (against a tube around each neighbour's braking after any one input) and
+safety argument; ``S`` implies it, so the certified start is the same. It covers exact states
+with the same right-of-way rule, ``creep_speed`` included (measured in
+docs/robust-selection.md).
+
 **Recovery.** A pair outside ``S`` (a start outside it, a fault, a vehicle that did not
 run the shield) can certify no input, and braking alone would leave two vehicles at rest
 inside ``d_min`` there for ever. Such a pair *recovers* instead: each of the two accepts
@@ -274,6 +283,9 @@ _EMPTY = np.zeros(0, dtype=np.int64)
 SELECTIONS = ("aim", "least-change")
 #: Which implementation runs the law (robust_law's ``engine``).
 ENGINES = ("numpy", "compiled")
+#: The certificates of ``robust_law(certificate=...)``: the stopping corridors (default) and the
+#: time-aware experiment of :mod:`shield.timed`.
+CERTIFICATES = ("stopping", "timed")
 # Least-change candidates: offsets from the nominal input of 1/8, 1/4 and 1/2 of a_max in
 # 16 directions, as complex factors on a_max (projected onto the a_max disk).
 NEAR = np.repeat([0.125, 0.25, 0.5], 16) * np.exp(1j * np.tile(np.arange(16) * np.pi / 8, 3))
@@ -723,6 +735,7 @@ def robust_law(
     separate: bool = False,
     non_cooperative=None,
     engine: str = "numpy",
+    certificate: str = "stopping",
 ) -> ShieldResult:
     """The robust law (module docstring) for any N and leading batch shape.
 
@@ -780,6 +793,11 @@ def robust_law(
             (:func:`robust_view_law`). The two choose the same inputs up to
             rounding, which can resolve a tie between two equally good candidates the other
             way (that module's docstring), so episodes under the two can part.
+        certificate: ``"stopping"`` (default: the stopping corridors above) or ``"timed"``, an
+            experiment: the weaker, time-aware invariant "if both brake from now on, they stay
+            d_min apart" with its own certificate and safety argument (:mod:`shield.timed`), for exact
+            states with the options ``turn``, ``keep_moving``, ``creep_speed``, ``v_max`` and ``horizon``
+            (others raise ``ValueError``; ``recover_speed`` plays no part).
 
     Returns:
         :class:`ShieldResult` with ``accelerations`` ``(..., N, 2)``, ``active``,
@@ -791,13 +809,13 @@ def robust_law(
                    keep_moving=keep_moving, yield_priority=yield_priority, yield_turn=yield_turn,
                    creep_speed=creep_speed, recover_speed=recover_speed, v_max=v_max, selection=selection,
                    aim_weight=aim_weight, refine=refine, horizon=horizon, horizon_margin=horizon_margin,
-                   separate=separate, non_cooperative=non_cooperative, engine=engine)
+                   separate=separate, non_cooperative=non_cooperative, engine=engine, certificate=certificate)
 
 
 def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, turn, keep_moving, yield_priority,
             yield_turn, creep_speed, recover_speed, v_max, selection="aim", aim_weight=0.0, refine=4, horizon=0.0,
             horizon_margin=0.5, separate=False, owners=None, blur=None, rho_speed=None,
-            non_cooperative=None, engine="numpy") -> ShieldResult:
+            non_cooperative=None, engine="numpy", certificate="stopping") -> ShieldResult:
     """:func:`robust_law`, and its per-receiver form (:func:`robust_view_law`).
 
     Args:
@@ -811,6 +829,17 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     """
     if engine not in ENGINES:
         raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
+    if certificate not in CERTIFICATES:
+        raise ValueError(f"certificate must be one of {CERTIFICATES}, got {certificate!r}")
+    if certificate == "timed":
+        uncovered = [name for name, value, default in (
+            ("selection", selection, "aim"), ("yield_priority", yield_priority, False), ("separate", separate, False),
+            ("engine", engine, "numpy")) if value != default] + (
+            ["non_cooperative"] if non_cooperative is not None and np.any(non_cooperative) else []) + (
+            ["received views"] if owners is not None else [])
+        if uncovered:
+            raise ValueError(f"robust law: certificate='timed' does not cover {', '.join(uncovered)}; "
+                             f"use certificate='stopping' (the default) for them")
     if engine == "compiled":
         uncovered = [name for name, value, default in (
             ("selection", selection, "aim"), ("yield_priority", yield_priority, False), ("separate", separate, False))
@@ -860,6 +889,12 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
                             regions, engaged=engaged.reshape(shape[:-1]))
 
     if n < 2:
+        return finish()
+    if certificate == "timed":
+        from shield.timed import timed_law
+
+        result, active, threats = timed_law(position, velocity, steer, a_max, v_max, n, d_min=d_min, dt=dt, turn=turn,
+                                            keep_moving=keep_moving, creep_speed=creep_speed, fan=FAN, slack=_SLACK)
         return finish()
     if engine == "compiled":
         # The same steps as below, as one compiled loop (shield.robust_compiled).

@@ -458,13 +458,14 @@ def test_declared_options_are_the_laws_keyword_parameters(law):
 
 def test_declared_choices_are_the_law_modules_constants():
     from shield.many_vehicle import COMBINATIONS
-    from shield.robust import ENGINES, SELECTIONS
+    from shield.robust import CERTIFICATES, ENGINES, SELECTIONS
     from shield.two_vehicle import ALPHA_MODES
 
     assert LAW_OPTIONS["two-vehicle"]["alpha_mode"].choices == ALPHA_MODES
     assert LAW_OPTIONS["many-vehicle"]["combination"].choices == COMBINATIONS
     assert LAW_OPTIONS["robust"]["selection"].choices == SELECTIONS
     assert LAW_OPTIONS["robust"]["engine"].choices == ENGINES
+    assert LAW_OPTIONS["robust"]["certificate"].choices == CERTIFICATES
 
 
 STATE = dict(positions=np.array([[0.0, 0.0], [10.0, 0.0], [20.0, 0.0]]), velocities=np.zeros((3, 2)),

@@ -1,0 +1,229 @@
+"""The robust law with a time-aware certificate: ``robust_law(..., certificate="timed")`` (an experiment).
+
+The default certificate (:mod:`shield.robust`) keeps every pair's *stopping segments*
+``d_min`` apart: where two vehicles could each stop is kept apart as sets, whenever they
+would get there. Two vehicles crossing each other's path a few seconds apart break it,
+so the law overrides traffic that would pass safely (docs/robust-selection.md: its overrides
+average about 2 m/s^2 of correction). This certificate keeps the weaker invariant
+
+    T: if both vehicles of a pair brake from now on, they stay at least ``d_min`` apart at every time,
+
+with braking the sampled braking of :func:`ca_env.dynamics.braking_acceleration`. Stopping
+segments ``d_min`` apart imply T, so the robust law's certified start
+(:func:`shield.robust.certified_start`) is a start in T.
+
+**Certificate.** Vehicle i's input ``c`` passes against j when, for every input
+``|u_j| <= a_j`` that j may apply during the step:
+
+* during the step the pair stays ``d_min`` apart: the relative chord from
+  ``p_j - p_i`` to ``(p_j + v_j dt) - (p_i + v_i dt + c dt^2 / 2)`` keeps
+  ``d_min + a_j dt^2 / 2 + |c| dt^2 / 8`` from the origin (``u_j`` moves j by at most
+  ``a_j dt^2 / 2``; the relative parabola sags ``|c| dt^2 / 8`` from its chord);
+* from the state after the step, T holds: i's braking from its exact new state against j's
+  braking from its state after *coasting*, widened by how far j's braking can lie from that
+  reference for any ``u_j``. At time t after the step that is at most
+  ``r_j(t) = a_j dt^2 / 2 + 3 a_j dt min(t, T_j)``, ``T_j = (|v_j| + a_j dt) / a_j + dt``: the
+  start moves by ``a_j dt^2 / 2`` and the velocity by ``|e| <= a_j dt``; the braking path
+  ``w/|w| s(|w|, t)`` moves by at most ``|e| ds/d|w| + |w/|w| - v/|v|| s(|w|, t)``, with
+  ``ds/d|w| <= min(t, T_j)`` and ``|w/|w| - v/|v|| <= 2 |e| / (|w| + |v|)`` (Dunkl-Williams)
+  and ``s(|w|, t) <= |w| min(t, T_j)``. T is checked on the braking steps: over each, both
+  vehicles move along fixed lines with decelerations at most ``a``, so the relative curve
+  keeps within ``(a_i + a_j) dt^2 / 8`` of its chord, and the chord must keep
+  ``d_min + (a_i + a_j) dt^2 / 8 + r_j(end of the step)`` from the origin. Past
+  :data:`MAX_BRAKING_STEPS` steps (slow braking: a small dt or a_max) what is left of each braking
+  lies on the rest of its line (the stopping length bounds the sampled travel), and the two
+  rests must keep ``d_min + r_j(T_j)`` apart.
+
+**Safety.** T holds at every sample, by induction over the four cases of a pair: both
+inputs certified (each certified against every input of the other, the other's actual one
+among them); one certified and the other braking (braking is an input of the disk); both
+braking (the pair follows the joint braking from the previous sample, along which T held:
+the sampled braking depends on the current state only). In each case the step itself keeps
+``d_min`` (certified, or part of the joint braking). So from a start in T, a vehicle that
+takes a certified input or brakes never comes within ``d_min`` of another vehicle that does
+the same. The bounds are in exact arithmetic; comparisons take the robust law's ``1e-9`` m
+slack, as its certificate does.
+
+**Rule.** A vehicle whose own input passes against every neighbour within reach keeps it;
+otherwise it takes the certified candidate of the robust law's table closest to its
+right-of-way aim (its nominal direction turned ``turn`` clockwise, at full authority; with
+``keep_moving``, coasting and braking last), and brakes when none is certified. A vehicle
+slower than ``creep_speed`` inside one of the robust law's avoid sets follows that rule even
+where its own input passes, as under the default certificate. Only exact states are covered
+(no received views, recovery or non-cooperative vehicles); ``recover_speed`` plays no part.
+
+Points are complex ``x + iy``; arrays are flat ``(M,)`` over ``B`` batch rows of ``n`` vehicles.
+"""
+
+from __future__ import annotations
+
+import cmath
+
+import numpy as np
+
+from ca_env.dynamics import braking_acceleration, speed_limited
+from shield.robust import stopping_length
+from shield.robust_compiled import candidate_pairs
+from shield.segments import segment_distance
+
+
+def braking_travel(speed: np.ndarray, a_max: np.ndarray, dt: float, steps: int) -> np.ndarray:
+    """``(..., steps + 1)``: the distance covered after ``k = 0 .. steps`` steps of the sampled braking, m.
+
+    The speed after ``k`` steps is ``max(speed - k a dt, 0)`` and each step covers the mean of
+    its end speeds times ``dt`` (the deceleration is constant over a step).
+    """
+    k = np.arange(steps + 1)
+    sigma = np.maximum(speed[..., None] - k * (a_max[..., None] * dt), 0.0)
+    travel = np.zeros(sigma.shape)
+    np.cumsum((sigma[..., :-1] + sigma[..., 1:]) * (0.5 * dt), axis=-1, out=travel[..., 1:])
+    return travel
+
+
+def tube_radius(t, speed, a_max, dt: float):
+    """``r(t) = a dt^2 / 2 + 3 a dt min(t, T)``, ``T = (|v| + a dt) / a + dt``: how far a vehicle's braking after any
+    one input can lie from its braking after coasting, ``t`` s after that step, m (module docstring)."""
+    horizon = (speed + a_max * dt) / a_max + dt
+    return a_max * (0.5 * dt * dt) + 3.0 * a_max * dt * np.minimum(t, horizon)
+
+
+def _unit(vectors: np.ndarray) -> np.ndarray:
+    length = np.abs(vectors)
+    return np.where(length > 0.0, vectors / np.where(length > 0.0, length, 1.0), 0.0)
+
+
+def timed_certified(src, dst, inputs, position, velocity, a_max, dt: float, d_min: float, slack: float,
+                    steps: int) -> np.ndarray:
+    """``(Q, C)`` bool: whether input ``inputs[q, c]`` of vehicle ``src[q]`` passes the certificate against ``dst[q]``.
+
+    Args:
+        src, dst: ``(Q,)`` flat indices of the directed pairs.
+        inputs: ``(Q, C)`` complex, m/s^2 (already on the disk and speed-limited).
+        position, velocity, a_max: the flat ``(M,)`` state.
+        steps: braking steps to check one by one (:func:`braking_steps`); what is left of both brakings after
+            them is checked whole, as the distance between the rest of each one's line.
+    """
+    a_i, a_j = a_max[src][:, None], a_max[dst][:, None]
+    p_i, v_i = position[src][:, None], velocity[src][:, None]
+    p_j, v_j = position[dst][:, None], velocity[dst][:, None]
+    start_i = p_i + v_i * dt + inputs * (0.5 * dt * dt)  # (Q, C)
+    w_i = v_i + inputs * dt
+    start_j = p_j + v_j * dt  # (Q, 1): j coasting, the reference
+    during = segment_distance(0j, 0j, p_j - p_i, start_j - start_i) >= (
+        d_min + slack + a_j * (0.5 * dt * dt) + np.abs(inputs) * (dt * dt / 8.0))
+    travel_i = braking_travel(np.abs(w_i), np.broadcast_to(a_i, w_i.shape), dt, steps)  # (Q, C, K + 1)
+    travel_j = braking_travel(np.abs(v_j), a_j, dt, steps)  # (Q, 1, K + 1)
+    relative = (start_j[..., None] + _unit(v_j)[..., None] * travel_j) - (start_i[..., None] + _unit(w_i)[..., None] * travel_i)
+    t = np.arange(1, steps + 1) * dt  # end of each braking step, s after the certified step
+    need = d_min + slack + (a_i + a_j) * (dt * dt / 8.0) + tube_radius(t, np.abs(v_j), a_j, dt)  # (Q, K)
+    after = segment_distance(0j, 0j, relative[..., :-1], relative[..., 1:]) >= need[:, None, :]
+    # What is left of both brakings after the steps checked (nothing, unless they were capped): i's rest of
+    # its line, against j's rest widened by its whole tube. The stopping length bounds the sampled travel.
+    end_i = start_i + _unit(w_i) * stopping_length(np.abs(w_i), a_i, dt)
+    end_j = start_j + _unit(v_j) * stopping_length(np.abs(v_j), a_j, dt)
+    rest = segment_distance(start_i + _unit(w_i) * travel_i[..., -1], end_i,
+                            start_j + _unit(v_j) * travel_j[..., -1], end_j) >= (
+        d_min + slack + tube_radius(np.inf, np.abs(v_j), a_j, dt))
+    return during & after.all(axis=-1) & rest
+
+
+def reach(speed: np.ndarray, a_max: np.ndarray, dt: float) -> np.ndarray:
+    """How far a vehicle can get from its position over one step of any input and the braking after it,
+    plus its tube ``r(T)``, m. Every relative position of a pair under any inputs lies in the disk of radius
+    ``reach_i + reach_j`` (less the tubes) around ``p_j - p_i``, and so does every chord between two of them: a
+    pair farther apart than ``d_min + reach_i + reach_j`` passes the certificate with any inputs."""
+    fast = speed + a_max * dt
+    stopping = fast * fast / (2.0 * a_max) + np.minimum(a_max * (dt * dt / 8.0), fast * (0.5 * dt))
+    # The step and the braking after it; the whole tube; its own share of the curvature term and the slack.
+    return (speed * dt + a_max * (0.5 * dt * dt) + stopping + tube_radius(np.inf, speed, a_max, dt)
+            + a_max * (dt * dt / 8.0) + 1e-6)
+
+
+#: The most braking steps measured one by one; beyond them the rest of each braking is checked as a whole
+#: (its segment, time-agnostic), which bounds the work where braking takes many steps (a small dt, or a
+#: small a_max: 128 steps cover braking from 10.9 m/s at a_max = 1.7 m/s^2 and dt = 0.05 s; at 64, the
+#: fastest pursuers of the leaderboard's rows were cut short, with a little more correction there).
+MAX_BRAKING_STEPS = 128
+
+
+def braking_steps(speeds: np.ndarray, a_max: np.ndarray, dt: float) -> int:
+    """Braking steps to measure: until every vehicle of ``speeds`` (m/s; their bounds ``a_max``) has stopped, at
+    most :data:`MAX_BRAKING_STEPS`."""
+    if speeds.size == 0:
+        return 1
+    return int(min(np.max(np.ceil(speeds / (a_max * dt))) + 2, MAX_BRAKING_STEPS))
+
+
+def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, dt: float, turn: float,
+              keep_moving: bool, creep_speed: float, fan: np.ndarray, slack: float):
+    """The rule of the module docstring on flat complex arrays.
+
+    Args:
+        position, velocity: ``(M,)`` complex, m and m/s, ``M = B n``.
+        steer: ``(M,)`` complex, each vehicle's own input (projected and speed-limited), m/s^2.
+        a_max: ``(M,)`` m/s^2; v_max: None, a scalar or ``(M,)`` m/s.
+        n: vehicles per batch row; d_min: m; dt: s; turn: rad; keep_moving: as in the robust law.
+        fan: the candidate directions (``shield.robust.FAN``); slack: m.
+
+    Returns:
+        ``(result, active, threats)``: the applied inputs ``(M,)`` complex, where they differ from
+        ``steer`` ``(M,)`` bool, and the neighbours against which ``steer`` fails ``(M,)`` int.
+    """
+    m = position.size
+    result = steer.copy()
+    threats = np.zeros(m, dtype=np.int64)
+    speed = np.abs(velocity)
+    k, l = candidate_pairs(position, reach(speed, a_max, dt), np.arange(m) // n if m > n else None, d_min)
+    if k.size == 0:
+        return result, np.zeros(m, dtype=bool), threats
+    src, dst = np.concatenate([k, l]), np.concatenate([l, k])
+    steps = braking_steps(speed[src] + a_max[src] * dt, a_max[src], dt)
+    fails = ~timed_certified(src, dst, steer[src][:, None], position, velocity, a_max, dt, d_min, slack, steps)[:, 0]
+    threats = np.bincount(src[fails], minlength=m)
+    active = threats > 0
+    if creep_speed > 0:
+        # The robust law's creep rule, on its own avoid sets (shield.robust): a vehicle nearly at rest inside one
+        # follows the right-of-way rule even where its own input passes, so that a jam keeps turning.
+        length = speed * dt + speed * speed / (2.0 * a_max)
+        rho = speed * dt + a_max * (1.625 * dt * dt)
+        end = position + velocity * (length / np.maximum(speed, 1e-300))
+        inside = segment_distance(position[src], end[src], position[dst], end[dst]) < d_min + rho[src] + rho[dst]
+        active |= (np.bincount(src[inside], minlength=m) > 0) & (speed < creep_speed)
+    if not active.any():
+        return result, active, threats
+    vehicles = np.flatnonzero(active)
+    slot = np.full(m, -1)
+    slot[vehicles] = np.arange(vehicles.size)
+    mine = active[src]
+    src, dst = src[mine], dst[mine]
+    owner = slot[src]
+    a = a_max[vehicles]
+    base = steer[vehicles]
+    brake = braking_acceleration(velocity[vehicles], a, dt)
+    length = np.abs(base)
+    heading = np.where(length > 1e-6 * a, base / np.where(length > 0.0, length, 1.0), 0.0)
+    missing = length <= 1e-6 * a
+    if missing.any():  # no nominal direction: the velocity's, else away from the threats, else +x
+        along = _unit(velocity[vehicles])
+        push = np.zeros(vehicles.size, dtype=complex)
+        away = position[src] - position[dst]
+        np.add.at(push, owner, away / np.maximum((away * away.conjugate()).real, 1e-24))
+        fallback = np.where(along != 0, along, np.where(np.abs(push) > 1e-12, _unit(push), 1.0))
+        heading = np.where(missing, fallback, heading)
+    desired = a * heading * cmath.exp(-1j * turn)
+    candidates = np.concatenate([desired[:, None], (a * heading)[:, None] * fan, 0.5 * base[:, None],
+                                 np.zeros((vehicles.size, 1)), brake[:, None]], axis=1)
+    limit = v_max if v_max is None or np.ndim(v_max) == 0 else v_max[vehicles][:, None]
+    candidates = speed_limited(velocity[vehicles, None], candidates, limit, a[:, None], dt)
+    ok = timed_certified(src, dst, candidates[owner], position, velocity, a_max, dt, d_min, slack, steps)
+    count = candidates.shape[1]
+    failures = np.bincount((owner[:, None] * count + np.arange(count)).ravel(), weights=(~ok).ravel(),
+                           minlength=vehicles.size * count).reshape(vehicles.size, count)
+    cost = np.abs(candidates - desired[:, None])
+    if keep_moving:  # any certified moving candidate beats coasting and braking
+        cost[:, -2:] += 2.0 * a[:, None]
+    safe = failures == 0
+    choice = np.argmin(np.where(safe, cost, np.inf), axis=1)
+    chosen = candidates[np.arange(vehicles.size), choice]
+    result[vehicles] = np.where(safe.any(axis=1), chosen, brake)
+    return result, result != steer, threats

@@ -1,0 +1,178 @@
+"""The robust law's time-aware certificate (shield/timed.py, ``certificate="timed"``).
+
+Each bound of its safety argument is checked against simulation: the braking travel, the tube
+around a neighbour's braking after an unknown step, and the certificate itself against
+neighbours that take the worst inputs of a fine grid; then whole episodes over many seeds.
+"""
+
+import numpy as np
+import pytest
+
+from agents import GoalSeeker, Pursuer, RandomPolicy
+from ca_env import EnvConfig
+from ca_env.dynamics import braking_acceleration, integrate
+from shield import filter_accelerations
+from shield.robust import _SLACK
+from shield.timed import MAX_BRAKING_STEPS, braking_steps, braking_travel, reach, timed_certified, tube_radius
+from train.rollout import rollout
+
+D_MIN, A, DT = 2.0, 1.7, 0.05
+
+
+def _brake(position, velocity, a_max, dt, steps, substeps=1):
+    """Positions ``(steps * substeps + 1, ...)`` of the sampled braking, simulated (substeps: points inside each step)."""
+    out = [position]
+    for _ in range(steps):
+        a = braking_acceleration(velocity, a_max, dt)
+        for s in range(1, substeps + 1):
+            out.append(position + velocity * (s * dt / substeps) + a * (0.5 * (s * dt / substeps) ** 2))
+        position, velocity = position + velocity * dt + a * (0.5 * dt * dt), velocity + a * dt
+    return np.array(out)
+
+
+def test_braking_travel_is_the_simulated_braking():
+    rng = np.random.default_rng(0)
+    speeds = np.concatenate([[0.0, A * DT, 0.5 * A * DT, 3.0], rng.uniform(0, 6, 40)])
+    steps = int(np.ceil(speeds.max() / (A * DT))) + 2
+    travel = braking_travel(speeds, np.full(speeds.size, A), DT, steps)
+    for speed, row in zip(speeds, travel):
+        simulated = _brake(np.zeros(1, dtype=complex), np.array([speed + 0j]), A, DT, steps)[:, 0].real
+        np.testing.assert_allclose(row, simulated, atol=1e-12)
+        assert row[-1] == pytest.approx(row[-2], abs=1e-15)  # stopped within the steps counted
+
+
+def test_a_neighbours_braking_after_any_step_stays_in_its_tube():
+    """shield.timed.tube_radius bounds how far j's braking after any one input lies from its braking after coasting,
+    at every time (sampled inside the steps too), here on 400 random states x 24 inputs. Its growing part is about
+    three times the largest growth seen (the bound's direction term is loose), not more."""
+    rng = np.random.default_rng(1)
+    growth_seen = 0.0
+    for _ in range(400):
+        speed = rng.choice([0.0, 0.02, rng.uniform(0, 0.2), rng.uniform(0, 6)])
+        v = speed * np.exp(1j * rng.uniform(0, 2 * np.pi))
+        a_max = rng.uniform(0.5, 3.0)
+        angles = np.linspace(0, 2 * np.pi, 24, endpoint=False)
+        inputs = a_max * rng.uniform(0.0, 1.0, 24) ** 0.1 * np.exp(1j * angles)
+        steps = braking_steps(np.array([speed + a_max * DT]), np.array([a_max]), DT) + 1
+        reference = _brake(np.array([v * DT]), np.array([v]), a_max, DT, steps, substeps=5)[:, 0]
+        after = _brake(v * DT + inputs * (0.5 * DT * DT), v + inputs * DT, a_max, DT, steps, substeps=5)
+        t = np.arange(reference.size) * (DT / 5)
+        tube = tube_radius(t, speed, a_max, DT)
+        gap = np.abs(after - reference[:, None])
+        assert np.all(gap <= tube[:, None] + 1e-12)
+        start = a_max * 0.5 * DT * DT  # the tube at t = 0: the start's shift
+        late = t >= 2 * DT
+        if late.any():
+            growth_seen = max(growth_seen, float(np.max((gap[late] - start) / (tube[late, None] - start))))
+    assert 0.3 < growth_seen <= 1.0
+
+
+def _closest_over_inputs(i_state, j_state, c, inputs, dt, steps, substeps=8):
+    """Closest distance of a pair over the step (i applies c, j each of ``inputs``) and the joint braking after it."""
+    (p_i, v_i), (p_j, v_j) = i_state, j_state
+    tau = np.linspace(0, dt, substeps + 1)[:, None]
+    during = np.abs((p_j + v_j * tau + inputs * tau ** 2 / 2) - (p_i + v_i * tau + c * tau ** 2 / 2)).min()
+    b_i = _brake(np.array([p_i + v_i * dt + c * dt * dt / 2]), np.array([v_i + c * dt]), A, dt, steps, substeps)
+    b_j = _brake(p_j + v_j * dt + inputs * dt * dt / 2, v_j + inputs * dt, A, dt, steps, substeps)
+    return min(during, np.abs(b_j - b_i).min())
+
+
+@pytest.mark.parametrize("dt", [0.05, 0.005])  # at 0.005 braking takes more than MAX_BRAKING_STEPS: the rest is checked whole
+def test_a_certified_input_keeps_d_min_against_every_input_of_the_neighbour(dt):
+    """The claim of the certificate, pair by pair: an input it passes keeps d_min over the step and the joint
+    braking after it, whatever the neighbour applies (32 directions at full authority, half, and none)."""
+    rng = np.random.default_rng(2)
+    checked, closest = 0, np.inf
+    grid = np.concatenate([A * np.exp(1j * np.linspace(0, 2 * np.pi, 32, endpoint=False)),
+                           0.5 * A * np.exp(1j * np.linspace(0, 2 * np.pi, 8, endpoint=False)), [0j]])
+    capped = False
+    for _ in range(600 if dt == 0.05 else 150):
+        p_j = rng.uniform(2.2, 9.0) * np.exp(1j * rng.uniform(0, 2 * np.pi))
+        v_i, v_j = (rng.uniform(0, 4) * np.exp(1j * rng.uniform(0, 2 * np.pi)) for _ in range(2))
+        c = rng.uniform(0, 1) * A * np.exp(1j * rng.uniform(0, 2 * np.pi))
+        position, velocity = np.array([0j, p_j]), np.array([v_i, v_j])
+        steps = braking_steps(np.abs(velocity) + A * dt, np.full(2, A), dt)
+        capped |= steps == MAX_BRAKING_STEPS
+        ok = timed_certified(np.array([0]), np.array([1]), np.array([[c]]), position, velocity, np.full(2, A), dt,
+                             D_MIN, _SLACK, steps)[0, 0]
+        if not ok:
+            continue
+        checked += 1
+        full = int(np.ceil(np.abs(velocity).max() / (A * dt))) + 3  # simulated to the end of both brakings
+        closest = min(closest, _closest_over_inputs((0j, v_i), (p_j, v_j), c, grid, dt, full, 4 if dt < 0.05 else 8))
+    assert checked > 50
+    assert closest >= D_MIN
+    assert capped == (dt == 0.005)
+
+
+def test_far_pairs_pass_with_any_inputs():
+    """Pairs farther apart than d_min plus both reaches are never listed: they pass whatever the inputs."""
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        speeds = rng.uniform(0, 6, 2)
+        velocity = speeds * np.exp(1j * rng.uniform(0, 2 * np.pi, 2))
+        gap = D_MIN + reach(speeds, np.full(2, A), DT).sum() + 1e-9
+        position = np.array([0j, gap * np.exp(1j * rng.uniform(0, 2 * np.pi))])
+        inputs = A * np.exp(1j * np.linspace(0, 2 * np.pi, 16, endpoint=False))[None]
+        steps = braking_steps(speeds + A * DT, np.full(2, A), DT)
+        assert timed_certified(np.array([0, 1]), np.array([1, 0]), np.repeat(inputs, 2, 0), position, velocity,
+                               np.full(2, A), DT, D_MIN, _SLACK, steps).all()
+
+
+def test_a_pair_crossing_apart_in_time_is_left_alone_where_the_stopping_certificate_overrides():
+    """Two vehicles crossing each other's path about 1.5 s apart: their stopping segments cross (the default
+    certificate overrides both), but braking now would keep them apart, and T lets both fly their nominal."""
+    positions = np.array([[-0.7, 0.0], [0.0, -5.8]])  # i crosses x = 0 in 0.2 s, j would reach y = 0 in 1.5 s
+    velocities = np.array([[3.8, 0.0], [0.0, 3.9]])
+    nominal = np.zeros((2, 2))
+    stopping = filter_accelerations(positions, velocities, nominal, d_min=D_MIN, a_max=A, dt=DT)
+    timed = filter_accelerations(positions, velocities, nominal, d_min=D_MIN, a_max=A, dt=DT, certificate="timed")
+    assert stopping.active.all()
+    assert not timed.active.any() and (timed.threats == 0).all()
+    head_on = filter_accelerations(np.array([[-4.0, 0.0], [4.0, 0.0]]), np.array([[3.0, 0.0], [-3.0, 0.0]]), nominal,
+                                   d_min=D_MIN, a_max=A, dt=DT, certificate="timed")
+    assert head_on.active.all()  # braking together would not keep them apart: both override
+
+
+@pytest.mark.parametrize("dt", [0.02, 0.05, 0.1])
+@pytest.mark.parametrize("nominal", ["goal", "pursuer", "random"])
+def test_zero_violations_over_many_seeds(dt, nominal):
+    config = EnvConfig(scenario="random", n_agents=12, dt=dt, max_steps=int(25 / dt), scenario_params={"spacing": 6.0})
+    policy = {"goal": GoalSeeker.for_config(config), "pursuer": Pursuer(), "random": RandomPolicy(0)}[nominal]
+    seeds = range(8 if dt < 0.05 else 16)  # the fine period's episodes are 2.5 times as long
+    metrics = rollout(config, policy, seeds=seeds, law="robust", shield_options={"certificate": "timed"}).metrics
+    assert metrics["violations"] == 0 and metrics["min_separation"] >= D_MIN
+    assert metrics["intervention_rate"] > 0
+
+
+@pytest.mark.parametrize("scenario, n, options", [
+    ("antipodal", 16, {}), ("antipodal", 32, {}), ("rings", None, {}), ("converging_ring", 24, {}),
+    ("random", 64, {"v_max": 2.0}), ("antipodal", 8, {"horizon": 5.0}),
+])
+def test_zero_violations_on_the_symmetric_scenes(scenario, n, options):
+    config = EnvConfig(scenario=scenario, max_steps=600, **({} if n is None else {"n_agents": n}),
+                       **({"v_max": options["v_max"]} if "v_max" in options else {}))
+    for policy in (GoalSeeker.for_config(config), Pursuer()):
+        metrics = rollout(config, policy, seeds=range(1 if scenario == "rings" else 2), law="robust",
+                          shield_options={"certificate": "timed", **options}).metrics
+        assert metrics["violations"] == 0 and metrics["min_separation"] >= D_MIN
+
+
+@pytest.mark.parametrize("option, value", [("engine", "compiled"), ("selection", "least-change"),
+                                           ("yield_priority", True), ("separate", True)])
+def test_options_the_timed_certificate_does_not_cover_are_refused(option, value):
+    state = np.array([[0.0, 0.0], [5.0, 0.0]])
+    with pytest.raises(ValueError, match=f"certificate='timed' does not cover {option}"):
+        filter_accelerations(state, np.zeros((2, 2)), np.zeros((2, 2)), d_min=D_MIN, a_max=A, dt=DT,
+                             certificate="timed", **{option: value})
+    with pytest.raises(ValueError, match="certificate"):
+        filter_accelerations(state, np.zeros((2, 2)), np.zeros((2, 2)), d_min=D_MIN, a_max=A, dt=DT, certificate="time")
+
+
+def test_received_views_are_refused():
+    from shield import Shield
+
+    config = EnvConfig(scenario="random", n_agents=6, broadcast_period=0.1)
+    with pytest.raises(ValueError, match="does not cover received views"):
+        rollout(config, GoalSeeker.for_config(config), [0], law="robust", shield_options={"certificate": "timed"})
+    assert Shield.for_config("robust", config, certificate="timed").options["certificate"] == "timed"
