@@ -176,3 +176,14 @@ def test_received_views_are_refused():
     with pytest.raises(ValueError, match="does not cover received views"):
         rollout(config, GoalSeeker.for_config(config), [0], law="robust", shield_options={"certificate": "timed"})
     assert Shield.for_config("robust", config, certificate="timed").options["certificate"] == "timed"
+
+
+def test_zero_violations_with_a_heterogeneous_fleet():
+    """Each pair's tube and sag take each vehicle's own bound."""
+    a_max = (0.6, 1.7, 1.0, 2.5, 1.7, 0.8)
+    config = EnvConfig(scenario="antipodal", n_agents=6, a_max=a_max, max_steps=1200,
+                       scenario_params={"jitter": 0.3, "angle_offset": None})
+    for policy in (GoalSeeker.for_config(config), Pursuer()):
+        metrics = rollout(config, policy, seeds=range(8), law="robust", shield_options={"certificate": "timed"}).metrics
+        assert metrics["violations"] == 0 and metrics["min_separation"] >= D_MIN
+        assert metrics["intervention_rate"] > 0
