@@ -62,7 +62,7 @@ import cmath
 import numpy as np
 
 from ca_env.dynamics import braking_acceleration, speed_limited
-from shield.robust import stopping_length
+from shield.robust import _direction, _repulsion, stopping_length, uncertainty_radius
 from shield.robust_compiled import candidate_pairs
 from shield.segments import segment_distance
 
@@ -88,8 +88,8 @@ def tube_radius(t, speed, a_max, dt: float):
 
 
 def _unit(vectors: np.ndarray) -> np.ndarray:
-    length = np.abs(vectors)
-    return np.where(length > 0.0, vectors / np.where(length > 0.0, length, 1.0), 0.0)
+    """Unit complex vectors, 0 for 0 (:func:`shield.robust._direction` with no threshold)."""
+    return _direction(vectors, 0.0)[0]
 
 
 def timed_certified(src, dst, inputs, position, velocity, a_max, dt: float, d_min: float, slack: float,
@@ -111,19 +111,19 @@ def timed_certified(src, dst, inputs, position, velocity, a_max, dt: float, d_mi
     start_j = p_j + v_j * dt  # (Q, 1): j coasting, the reference
     during = segment_distance(0j, 0j, p_j - p_i, start_j - start_i) >= (
         d_min + slack + a_j * (0.5 * dt * dt) + np.abs(inputs) * (dt * dt / 8.0))
-    travel_i = braking_travel(np.abs(w_i), np.broadcast_to(a_i, w_i.shape), dt, steps)  # (Q, C, K + 1)
-    travel_j = braking_travel(np.abs(v_j), a_j, dt, steps)  # (Q, 1, K + 1)
-    relative = (start_j[..., None] + _unit(v_j)[..., None] * travel_j) - (start_i[..., None] + _unit(w_i)[..., None] * travel_i)
+    speed_i, speed_j = np.abs(w_i), np.abs(v_j)
+    line_i, line_j = _unit(w_i), _unit(v_j)  # each braking's direction
+    travel_i = braking_travel(speed_i, np.broadcast_to(a_i, w_i.shape), dt, steps)  # (Q, C, K + 1)
+    travel_j = braking_travel(speed_j, a_j, dt, steps)  # (Q, 1, K + 1)
+    relative = (start_j[..., None] + line_j[..., None] * travel_j) - (start_i[..., None] + line_i[..., None] * travel_i)
     t = np.arange(1, steps + 1) * dt  # end of each braking step, s after the certified step
-    need = d_min + slack + (a_i + a_j) * (dt * dt / 8.0) + tube_radius(t, np.abs(v_j), a_j, dt)  # (Q, K)
+    need = d_min + slack + (a_i + a_j) * (dt * dt / 8.0) + tube_radius(t, speed_j, a_j, dt)  # (Q, K)
     after = segment_distance(0j, 0j, relative[..., :-1], relative[..., 1:]) >= need[:, None, :]
     # What is left of both brakings after the steps checked (nothing, unless they were capped): i's rest of
     # its line, against j's rest widened by its whole tube. The stopping length bounds the sampled travel.
-    end_i = start_i + _unit(w_i) * stopping_length(np.abs(w_i), a_i, dt)
-    end_j = start_j + _unit(v_j) * stopping_length(np.abs(v_j), a_j, dt)
-    rest = segment_distance(start_i + _unit(w_i) * travel_i[..., -1], end_i,
-                            start_j + _unit(v_j) * travel_j[..., -1], end_j) >= (
-        d_min + slack + tube_radius(np.inf, np.abs(v_j), a_j, dt))
+    rest = segment_distance(start_i + line_i * travel_i[..., -1], start_i + line_i * stopping_length(speed_i, a_i, dt),
+                            start_j + line_j * travel_j[..., -1], start_j + line_j * stopping_length(speed_j, a_j, dt)) >= (
+        d_min + slack + tube_radius(np.inf, speed_j, a_j, dt))
     return during & after.all(axis=-1) & rest
 
 
@@ -132,8 +132,7 @@ def reach(speed: np.ndarray, a_max: np.ndarray, dt: float) -> np.ndarray:
     plus its tube ``r(T)``, m. Every relative position of a pair under any inputs lies in the disk of radius
     ``reach_i + reach_j`` (less the tubes) around ``p_j - p_i``, and so does every chord between two of them: a
     pair farther apart than ``d_min + reach_i + reach_j`` passes the certificate with any inputs."""
-    fast = speed + a_max * dt
-    stopping = fast * fast / (2.0 * a_max) + np.minimum(a_max * (dt * dt / 8.0), fast * (0.5 * dt))
+    stopping = stopping_length(speed + a_max * dt, a_max, dt)
     # The step and the braking after it; the whole tube; its own share of the curvature term and the slack.
     return (speed * dt + a_max * (0.5 * dt * dt) + stopping + tube_radius(np.inf, speed, a_max, dt)
             + a_max * (dt * dt / 8.0) + 1e-6)
@@ -184,8 +183,8 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
     if creep_speed > 0:
         # The robust law's creep rule, on its own avoid sets (shield.robust): a vehicle nearly at rest inside one
         # follows the right-of-way rule even where its own input passes, so that a jam keeps turning.
-        length = speed * dt + speed * speed / (2.0 * a_max)
-        rho = speed * dt + a_max * (1.625 * dt * dt)
+        length = speed * dt + speed * speed / (2.0 * a_max)  # the corridor's, as in shield.robust._robust
+        rho = uncertainty_radius(speed, a_max, dt)
         end = position + velocity * (length / np.maximum(speed, 1e-300))
         inside = segment_distance(position[src], end[src], position[dst], end[dst]) < d_min + rho[src] + rho[dst]
         active |= (np.bincount(src[inside], minlength=m) > 0) & (speed < creep_speed)
@@ -200,16 +199,12 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
     a = a_max[vehicles]
     base = steer[vehicles]
     brake = braking_acceleration(velocity[vehicles], a, dt)
-    length = np.abs(base)
-    heading = np.where(length > 1e-6 * a, base / np.where(length > 0.0, length, 1.0), 0.0)
-    missing = length <= 1e-6 * a
-    if missing.any():  # no nominal direction: the velocity's, else away from the threats, else +x
-        along = _unit(velocity[vehicles])
-        push = np.zeros(vehicles.size, dtype=complex)
-        away = position[src] - position[dst]
-        np.add.at(push, owner, away / np.maximum((away * away.conjugate()).real, 1e-24))
-        fallback = np.where(along != 0, along, np.where(np.abs(push) > 1e-12, _unit(push), 1.0))
-        heading = np.where(missing, fallback, heading)
+    # The robust law's heading: the nominal direction, else the velocity's, else away from the threats, else +x.
+    heading, missing = _direction(base, 1e-6 * a)
+    if np.count_nonzero(missing):
+        along_velocity, still = _direction(velocity[vehicles], 1e-9)
+        away_from_threats, surrounded = _direction(_repulsion(owner, src, dst, position, vehicles.size), 1e-12)
+        heading = np.where(missing, np.where(still, np.where(surrounded, 1.0, away_from_threats), along_velocity), heading)
     desired = a * heading * cmath.exp(-1j * turn)
     candidates = np.concatenate([desired[:, None], (a * heading)[:, None] * fan, 0.5 * base[:, None],
                                  np.zeros((vehicles.size, 1)), brake[:, None]], axis=1)

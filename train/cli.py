@@ -205,6 +205,24 @@ def _has_nan(value: Any) -> bool:
     return False
 
 
+def one_law_options(shield: Sequence[str] | None, options: Any, dts: Sequence[float]) -> dict[str, Any]:
+    """``--shield-option`` of a command that runs several laws: the options as a dict (argparse's append gives
+    ``(key, value)`` pairs), for the one law given with ``--shield``, checked against that law at every control
+    period ``dts`` (``d_min`` 2 m). ``ValueError`` naming ``--shield-option`` otherwise."""
+    options = dict(options or [])
+    if options:
+        if not shield or len(shield) != 1:
+            raise ValueError("argument --shield-option: give exactly one law with --shield")
+        from shield import Shield
+
+        for dt in dts:
+            try:
+                Shield(shield[0], 2.0, dt, options)
+            except (ValueError, TypeError) as error:
+                raise ValueError(f"argument --shield-option: {error}") from None
+    return options
+
+
 def key_value(text: str) -> tuple[str, Any]:
     """``KEY=VALUE``, VALUE parsed as JSON when possible; dashes in KEY become underscores.
 

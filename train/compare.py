@@ -179,6 +179,11 @@ SHOWCASE_SEED = 424_242
 #: deploy-only and shield-aware conditions.
 SHIELD_LAW = "robust"
 
+def law_options(shield_options: dict[str, Any] | None, law: str | None) -> dict[str, Any]:
+    """``--shield-option``'s options (of :data:`SHIELD_LAW`) for a run under ``law``: them, or {} for other laws."""
+    return dict(shield_options or {}) if law == SHIELD_LAW else {}
+
+
 PRESETS = {
     "quick": {"seeds": [0], "timesteps": 80_000, "episodes": 2, "max_steps_scale": 0.4},
     "standard": {"seeds": [0, 1, 2], "timesteps": 1_000_000, "episodes": 8, "max_steps_scale": 1.0},
@@ -292,8 +297,8 @@ class CompareArgs:
         cli.check_output_dir(self.out, "--out")
 
     def law_options(self, law: str | None) -> dict[str, Any]:
-        """The ``--shield-option`` options for a training or evaluation under ``law`` ({} for other laws)."""
-        return dict(self.shield_options) if law == SHIELD_LAW else {}
+        """The ``--shield-option`` options for a training or evaluation under ``law`` (:func:`law_options`)."""
+        return law_options(self.shield_options, law)
 
     def env_fields(self) -> dict[str, Any]:
         """``--env-conditions`` as EnvConfig fields (``{}`` without; ``ValueError`` naming the flag)."""
@@ -885,9 +890,8 @@ def showcase(summary: dict[str, Any], out: Path, progress: bool) -> list[Path]:
     start = f"{eval_set.scenario} N={eval_set.n_agents}"
     paths = []
     for name, condition in summary["conditions"].items():
-        options = summary.get("shield_options", {}) if condition["eval_law"] == SHIELD_LAW else {}
         result = rollout(config, _showcase_policy(condition, config), [SHOWCASE_SEED], law=condition["eval_law"],
-                         shield_options=options, record=True)
+                         shield_options=law_options(summary.get("shield_options"), condition["eval_law"]), record=True)
         times, distances = result.record.pair_distances(0)
         path = out / f"separation_{name}.png"
         trained = "scripted" if condition.get("scripted") else f"training seed {summary['seeds'][0]}"

@@ -291,16 +291,7 @@ class LawsArgs:
 
     def validate(self) -> None:
         cli.check_output_dir(self.out, "--out")
-        self.shield_options = dict(self.shield_options or [])
-        if self.shield_options:
-            if not self.shield or len(self.shield) != 1:
-                raise ValueError("argument --shield-option: give exactly one law with --shield")
-            from shield import Shield
-
-            try:
-                Shield(self.shield[0], 2.0, DT, self.shield_options)
-            except (ValueError, TypeError) as error:
-                raise ValueError(f"argument --shield-option: {error}") from None
+        self.shield_options = cli.one_law_options(self.shield, self.shield_options, [DT])
 
 
 def main(args: LawsArgs) -> int:

@@ -448,17 +448,8 @@ class ValidateArgs:
         cli.check_output_dir(self.out, "--out")
         if self.seeds < 1:
             raise ValueError(f"argument --seeds: must be >= 1, got {self.seeds}")
-        self.shield_options = dict(self.shield_options or [])  # argparse's append gives (key, value) pairs
-        if self.shield_options:
-            if not self.shield or len(self.shield) != 1:
-                raise ValueError("argument --shield-option: give exactly one law with --shield")
-            from shield import Shield
-
-            for dt in self.dts or settings(self.quick, self.seed, self.jobs)["dts"]:
-                try:
-                    Shield(self.shield[0], 2.0, dt, self.shield_options)
-                except (ValueError, TypeError) as error:
-                    raise ValueError(f"argument --shield-option: {error}") from None
+        self.shield_options = cli.one_law_options(self.shield, self.shield_options,
+                                                  self.dts or settings(self.quick, self.seed, self.jobs)["dts"])
         if self.conditions is not None:
             from ca_env.config import EnvConfig
 
