@@ -790,14 +790,15 @@ def robust_law(
             compiled loop (:mod:`shield.robust_compiled`), several times faster, for
             ``selection="aim"`` without ``yield_priority``, ``separate`` or non-cooperative
             vehicles (others raise ``ValueError``), on exact states or received views
-            (:func:`robust_view_law`). The two choose the same inputs up to
+            (:func:`robust_view_law`), and under ``certificate="timed"`` (:mod:`shield.timed`,
+            "Engines"). The two choose the same inputs up to
             rounding, which can resolve a tie between two equally good candidates the other
             way (that module's docstring), so episodes under the two can part.
         certificate: ``"stopping"`` (default: the stopping corridors above) or ``"timed"``, an
             experiment: the weaker, time-aware invariant "if both brake from now on, they stay
             d_min apart" with its own certificate and safety argument (:mod:`shield.timed`), for exact
-            states with the options ``turn``, ``keep_moving``, ``creep_speed``, ``v_max`` and ``horizon``
-            (others raise ``ValueError``; ``recover_speed`` plays no part).
+            states with the options ``turn``, ``keep_moving``, ``creep_speed``, ``v_max``, ``horizon`` and
+            ``engine`` (others raise ``ValueError``; ``recover_speed`` plays no part).
 
     Returns:
         :class:`ShieldResult` with ``accelerations`` ``(..., N, 2)``, ``active``,
@@ -833,8 +834,8 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         raise ValueError(f"certificate must be one of {CERTIFICATES}, got {certificate!r}")
     if certificate == "timed":
         uncovered = [name for name, value, default in (
-            ("selection", selection, "aim"), ("yield_priority", yield_priority, False), ("separate", separate, False),
-            ("engine", engine, "numpy")) if value != default] + (
+            ("selection", selection, "aim"), ("yield_priority", yield_priority, False), ("separate", separate, False))
+            if value != default] + (
             ["non_cooperative"] if non_cooperative is not None and np.any(non_cooperative) else []) + (
             ["received views"] if owners is not None else [])
         if uncovered:
@@ -894,7 +895,8 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         from shield.timed import timed_law
 
         result, active, threats = timed_law(position, velocity, steer, a_max, v_max, n, d_min=d_min, dt=dt, turn=turn,
-                                            keep_moving=keep_moving, creep_speed=creep_speed, fan=FAN, slack=_SLACK)
+                                            keep_moving=keep_moving, creep_speed=creep_speed, fan=FAN, slack=_SLACK,
+                                            engine=engine)
         return finish()
     if engine == "compiled":
         # The same steps as below, as one compiled loop (shield.robust_compiled).

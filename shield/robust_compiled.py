@@ -24,6 +24,9 @@ Where the two differ, neither in the certificate nor in the rule:
   leaderboard's 20 cells (docs/robust-selection.md, "The compiled engine") the totals stay
   close and both keep 0 violations, but single rows differ.
 
+The time-aware certificate (:mod:`shield.timed`) has its own compiled form here too,
+:func:`timed_certified` and :func:`timed_choice` (that module's docstring, "Engines").
+
 Points are complex ``x + iy``, as in :mod:`shield.robust`; every array is flat ``(M,)`` over
 ``B`` batch rows of ``n`` vehicles (row ``i // n``).
 
@@ -228,6 +231,127 @@ def _recovers(away_from, velocity, a_max, inputs, src_first, dt, recover_speed, 
 
 for _name in ("_stopping_length", "_to_disk", "_limited", "_direction", "_recovers"):
     globals()[_name] = _jit(globals()[_name])
+
+
+def _tube(t, speed, a_max, dt):  # pragma: no cover - compiled
+    # shield.timed.tube_radius
+    horizon = (speed + a_max * dt) / a_max + dt
+    return a_max * (0.5 * dt * dt) + 3.0 * a_max * dt * min(t, horizon)
+
+
+_tube = _jit(_tube)
+
+
+def _timed_pass(p_i, v_i, a_i, p_j, v_j, a_j, u, dt, d_min, slack, steps):  # pragma: no cover - compiled
+    # shield.timed.timed_certified for one directed pair and one input, stopping at its first failing check.
+    # The sums and products are numpy's, in its order, so that only rounding can part the two.
+    start_i = p_i + v_i * dt + u * (0.5 * dt * dt)
+    start_j = p_j + v_j * dt  # j coasting, the reference
+    if scalar_segment_distance(0j, 0j, p_j - p_i, start_j - start_i) < (
+            d_min + slack + a_j * (0.5 * dt * dt) + abs(u) * (dt * dt / 8.0)):
+        return False
+    w_i = v_i + u * dt
+    speed_i, speed_j = abs(w_i), abs(v_j)
+    line_i, line_j = _direction(w_i, 0.0)[0], _direction(v_j, 0.0)[0]
+    step_i, step_j = a_i * dt, a_j * dt
+    travel_i = travel_j = 0.0
+    sigma_i, sigma_j = speed_i, speed_j
+    previous = start_j - start_i
+    # Every later relative position (the braking steps' ends and the rests) lies within the two brakings'
+    # remaining lengths of the current one, the stopping length bounding the sampled travel: once that disk
+    # keeps the largest of the later clearances, the rest passes.
+    stop_i, stop_j = _stopping_length(speed_i, a_i, dt), _stopping_length(speed_j, a_j, dt)
+    clear = d_min + slack + (a_i + a_j) * (dt * dt / 8.0) + _tube(np.inf, speed_j, a_j, dt)
+    if abs(previous) - stop_i - stop_j >= clear:
+        return True
+    for k in range(1, steps + 1):
+        next_i, next_j = max(speed_i - k * step_i, 0.0), max(speed_j - k * step_j, 0.0)
+        travel_i += (sigma_i + next_i) * (0.5 * dt)
+        travel_j += (sigma_j + next_j) * (0.5 * dt)
+        sigma_i, sigma_j = next_i, next_j
+        relative = (start_j + line_j * travel_j) - (start_i + line_i * travel_i)
+        if scalar_segment_distance(0j, 0j, previous, relative) < (
+                d_min + slack + (a_i + a_j) * (dt * dt / 8.0) + _tube(k * dt, speed_j, a_j, dt)):
+            return False
+        if abs(relative) - max(stop_i - travel_i, 0.0) - max(stop_j - travel_j, 0.0) >= clear:
+            return True
+        previous = relative
+    return scalar_segment_distance(
+        start_i + line_i * travel_i, start_i + line_i * _stopping_length(speed_i, a_i, dt),
+        start_j + line_j * travel_j, start_j + line_j * _stopping_length(speed_j, a_j, dt)) >= (
+        d_min + slack + _tube(np.inf, speed_j, a_j, dt))
+
+
+_timed_pass = _jit(_timed_pass)
+
+
+def _timed_certified(src, dst, inputs, position, velocity, a_max, dt, d_min, slack, steps):  # pragma: no cover
+    ok = np.zeros(inputs.shape, dtype=np.bool_)
+    for q in range(src.size):
+        i, j = src[q], dst[q]
+        for c in range(inputs.shape[1]):
+            ok[q, c] = _timed_pass(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j], inputs[q, c],
+                                   dt, d_min, slack, steps)
+    return ok
+
+
+_timed_certified = _jit(_timed_certified)
+
+
+def _timed_choose(vehicles, candidates, cost, first, dst, position, velocity, a_max, dt, d_min, slack,
+                  steps):  # pragma: no cover - compiled
+    # For each vehicle vehicles[v], its candidates in the order of their cost (ties by column, as argmin breaks
+    # them), the first that passes against every neighbour dst[first[v]:first[v + 1]]; -1 where none does.
+    choice = np.full(vehicles.size, -1, dtype=np.int64)
+    for v in range(vehicles.size):
+        i = vehicles[v]
+        for c in np.argsort(cost[v], kind="mergesort"):
+            if not np.isfinite(cost[v, c]):
+                break
+            passed = True
+            for q in range(first[v], first[v + 1]):
+                j = dst[q]
+                if not _timed_pass(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j],
+                                   candidates[v, c], dt, d_min, slack, steps):
+                    passed = False
+                    break
+            if passed:
+                choice[v] = c
+                break
+    return choice
+
+
+_timed_choose = _jit(_timed_choose)
+
+
+def timed_certified(src, dst, inputs, position, velocity, a_max, dt: float, d_min: float, slack: float,
+                    steps: int) -> np.ndarray:
+    """:func:`shield.timed.timed_certified`, compiled: the same ``(Q, C)`` result up to rounding."""
+    return _timed_certified(np.ascontiguousarray(src, dtype=np.int64), np.ascontiguousarray(dst, dtype=np.int64),
+                            np.ascontiguousarray(inputs, dtype=np.complex128),
+                            np.ascontiguousarray(position, dtype=np.complex128),
+                            np.ascontiguousarray(velocity, dtype=np.complex128),
+                            np.ascontiguousarray(a_max, dtype=float), float(dt), float(d_min), float(slack), int(steps))
+
+
+def timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, a_max, dt: float, d_min: float,
+                 slack: float, steps: int) -> np.ndarray:
+    """``(V,)`` the column of each vehicle's cheapest candidate that passes :func:`shield.timed.timed_certified`
+    against all its neighbours, -1 where none does; what ``argmin`` over the certified candidates of ``cost``
+    gives, compiled, each candidate tried in the order of its cost and each test stopping at its first failure.
+
+    Args:
+        vehicles: ``(V,)`` flat indices; candidates, cost: ``(V, C)`` complex m/s^2 and float (inf: never taken).
+        owner, dst: ``(Q,)`` each directed pair's row in ``vehicles`` and its neighbour's flat index.
+    """
+    order = np.argsort(owner, kind="stable")
+    first = np.searchsorted(owner[order], np.arange(vehicles.size + 1))
+    return _timed_choose(np.ascontiguousarray(vehicles, dtype=np.int64),
+                         np.ascontiguousarray(candidates, dtype=np.complex128), np.ascontiguousarray(cost, dtype=float),
+                         first.astype(np.int64), np.ascontiguousarray(dst[order], dtype=np.int64),
+                         np.ascontiguousarray(position, dtype=np.complex128),
+                         np.ascontiguousarray(velocity, dtype=np.complex128),
+                         np.ascontiguousarray(a_max, dtype=float), float(dt), float(d_min), float(slack), int(steps))
 
 
 def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_moving, creep_speed,

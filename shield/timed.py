@@ -52,6 +52,15 @@ slower than ``creep_speed`` inside one of the robust law's avoid sets follows th
 where its own input passes, as under the default certificate. Only exact states are covered
 (no received views, recovery or non-cooperative vehicles); ``recover_speed`` plays no part.
 
+**Engines.** ``engine="compiled"`` runs the certificate as numba loops
+(:func:`shield.robust_compiled.timed_certified` and :func:`~shield.robust_compiled.timed_choice`): each
+test stops at its first failing check, or passes early once the disk that the two brakings' remaining
+lengths leave around the current relative position keeps the largest clearance still to check (every
+later relative position lies in it, the stopping length bounding the sampled travel), and an overriding
+vehicle tries its candidates in the order of their cost, taking the first certified one, as ``argmin``
+over all of them does. The candidates and their costs are the numpy ones, so the two engines take the
+same inputs up to the rounding of a comparison (tests/test_timed.py checks them equal).
+
 Points are complex ``x + iy``; arrays are flat ``(M,)`` over ``B`` batch rows of ``n`` vehicles.
 """
 
@@ -63,7 +72,8 @@ import numpy as np
 
 from ca_env.dynamics import braking_acceleration, speed_limited
 from shield.robust import _direction, _repulsion, stopping_length, uncertainty_radius
-from shield.robust_compiled import candidate_pairs
+from shield.robust_compiled import candidate_pairs, timed_choice
+from shield.robust_compiled import timed_certified as compiled_timed_certified
 from shield.segments import segment_distance
 
 
@@ -154,7 +164,7 @@ def braking_steps(speeds: np.ndarray, a_max: np.ndarray, dt: float) -> int:
 
 
 def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, dt: float, turn: float,
-              keep_moving: bool, creep_speed: float, fan: np.ndarray, slack: float):
+              keep_moving: bool, creep_speed: float, fan: np.ndarray, slack: float, engine: str = "numpy"):
     """The rule of the module docstring on flat complex arrays.
 
     Args:
@@ -163,6 +173,7 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         a_max: ``(M,)`` m/s^2; v_max: None, a scalar or ``(M,)`` m/s.
         n: vehicles per batch row; d_min: m; dt: s; turn: rad; keep_moving: as in the robust law.
         fan: the candidate directions (``shield.robust.FAN``); slack: m.
+        engine: ``"numpy"`` or ``"compiled"``: the certificate's form (module docstring, "Engines").
 
     Returns:
         ``(result, active, threats)``: the applied inputs ``(M,)`` complex, where they differ from
@@ -177,7 +188,8 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         return result, np.zeros(m, dtype=bool), threats
     src, dst = np.concatenate([k, l]), np.concatenate([l, k])
     steps = braking_steps(speed[src] + a_max[src] * dt, a_max[src], dt)
-    fails = ~timed_certified(src, dst, steer[src][:, None], position, velocity, a_max, dt, d_min, slack, steps)[:, 0]
+    certified = timed_certified if engine == "numpy" else compiled_timed_certified
+    fails = ~certified(src, dst, steer[src][:, None], position, velocity, a_max, dt, d_min, slack, steps)[:, 0]
     threats = np.bincount(src[fails], minlength=m)
     active = threats > 0
     if creep_speed > 0:
@@ -210,15 +222,19 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
                                  np.zeros((vehicles.size, 1)), brake[:, None]], axis=1)
     limit = v_max if v_max is None or np.ndim(v_max) == 0 else v_max[vehicles][:, None]
     candidates = speed_limited(velocity[vehicles, None], candidates, limit, a[:, None], dt)
-    ok = timed_certified(src, dst, candidates[owner], position, velocity, a_max, dt, d_min, slack, steps)
-    count = candidates.shape[1]
-    failures = np.bincount((owner[:, None] * count + np.arange(count)).ravel(), weights=(~ok).ravel(),
-                           minlength=vehicles.size * count).reshape(vehicles.size, count)
     cost = np.abs(candidates - desired[:, None])
     if keep_moving:  # any certified moving candidate beats coasting and braking
         cost[:, -2:] += 2.0 * a[:, None]
-    safe = failures == 0
-    choice = np.argmin(np.where(safe, cost, np.inf), axis=1)
+    if engine == "compiled":
+        choice = timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, a_max, dt, d_min, slack, steps)
+        found = choice >= 0
+    else:
+        ok = timed_certified(src, dst, candidates[owner], position, velocity, a_max, dt, d_min, slack, steps)
+        count = candidates.shape[1]
+        failures = np.bincount((owner[:, None] * count + np.arange(count)).ravel(), weights=(~ok).ravel(),
+                               minlength=vehicles.size * count).reshape(vehicles.size, count)
+        safe = failures == 0
+        choice, found = np.argmin(np.where(safe, cost, np.inf), axis=1), safe.any(axis=1)
     chosen = candidates[np.arange(vehicles.size), choice]
-    result[vehicles] = np.where(safe.any(axis=1), chosen, brake)
+    result[vehicles] = np.where(found, chosen, brake)
     return result, result != steer, threats

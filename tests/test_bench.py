@@ -110,3 +110,22 @@ def test_engines_are_timed_side_by_side_and_the_base_runs_without_them(capsys, t
     with pytest.raises(SystemExit) as error:
         bench.main(["scale", "--engine", "fast"])
     assert error.value.code == 2 and "engine" in capsys.readouterr().err
+
+
+def test_a_laws_options_are_timed_with_each_engine(capsys, tmp_path):
+    out = tmp_path / "rows.json"
+    assert bench.main(["shield", "--shield", "robust", "--engine", "numpy,compiled", "--shield-option",
+                       "certificate=timed", "--n-agents", "8", "--steps", "5", "--repeats", "1", "--json", str(out)]) == 0
+    import json
+
+    rows = json.loads(out.read_text())
+    assert [(row["engine"], row["options"]) for row in rows] == [("numpy", {"certificate": "timed"}),
+                                                               ("compiled", {"certificate": "timed"})]
+    assert "certificate='timed'" in capsys.readouterr().out
+    for argv, message in ((["--shield", "robust,cbf", "--shield-option", "certificate=timed"], "exactly one law"),
+                          (["--shield-option", "certificate=timd"], "certificate"),
+                          (["--shield-option", "engine=compiled"], "--engine")):
+        with pytest.raises(SystemExit) as error:
+            bench.main(["shield", *argv])
+        err = capsys.readouterr().err
+        assert error.value.code == 2 and message in err and "--shield-option" in err

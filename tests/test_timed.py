@@ -12,6 +12,7 @@ from agents import GoalSeeker, Pursuer, RandomPolicy
 from ca_env import EnvConfig
 from ca_env.dynamics import braking_acceleration, integrate
 from shield import filter_accelerations
+from shield import robust_compiled
 from shield.robust import _SLACK
 from shield.timed import MAX_BRAKING_STEPS, braking_steps, braking_travel, reach, timed_certified, tube_radius
 from train.rollout import rollout
@@ -77,10 +78,13 @@ def _closest_over_inputs(i_state, j_state, c, inputs, dt, steps, substeps=8):
     return min(during, np.abs(b_j - b_i).min())
 
 
+@pytest.mark.parametrize("certified", [timed_certified, robust_compiled.timed_certified], ids=["numpy", "compiled"])
 @pytest.mark.parametrize("dt", [0.05, 0.005])  # at 0.005 braking takes more than MAX_BRAKING_STEPS: the rest is checked whole
-def test_a_certified_input_keeps_d_min_against_every_input_of_the_neighbour(dt):
+def test_a_certified_input_keeps_d_min_against_every_input_of_the_neighbour(dt, certified):
     """The claim of the certificate, pair by pair: an input it passes keeps d_min over the step and the joint
-    braking after it, whatever the neighbour applies (32 directions at full authority, half, and none)."""
+    braking after it, whatever the neighbour applies (32 directions at full authority, half, and none). The
+    compiled form is checked on its own too: it also passes a pair early, once the brakings' remaining lengths
+    cannot bring it within the clearances still to check."""
     rng = np.random.default_rng(2)
     checked, closest = 0, np.inf
     grid = np.concatenate([A * np.exp(1j * np.linspace(0, 2 * np.pi, 32, endpoint=False)),
@@ -93,8 +97,8 @@ def test_a_certified_input_keeps_d_min_against_every_input_of_the_neighbour(dt):
         position, velocity = np.array([0j, p_j]), np.array([v_i, v_j])
         steps = braking_steps(np.abs(velocity) + A * dt, np.full(2, A), dt)
         capped |= steps == MAX_BRAKING_STEPS
-        ok = timed_certified(np.array([0]), np.array([1]), np.array([[c]]), position, velocity, np.full(2, A), dt,
-                             D_MIN, _SLACK, steps)[0, 0]
+        ok = certified(np.array([0]), np.array([1]), np.array([[c]]), position, velocity, np.full(2, A), dt,
+                       D_MIN, _SLACK, steps)[0, 0]
         if not ok:
             continue
         checked += 1
@@ -103,6 +107,50 @@ def test_a_certified_input_keeps_d_min_against_every_input_of_the_neighbour(dt):
     assert checked > 50
     assert closest >= D_MIN
     assert capped == (dt == 0.005)
+
+
+@pytest.mark.parametrize("dt", [0.1, 0.05, 0.005])
+def test_the_compiled_certificate_decides_as_the_numpy_one(dt):
+    """``engine="compiled"``'s form of the certificate gives numpy's answer on every pair and input: close pairs,
+    vehicles at rest, a fleet of different bounds, capped brakings at dt = 0.005."""
+    rng = np.random.default_rng(7)
+    checked = passed = 0
+    for _ in range(60):
+        m = 12
+        position = rng.uniform(-5, 5, m) + 1j * rng.uniform(-5, 5, m)
+        velocity = rng.uniform(0, 4, m) * np.exp(1j * rng.uniform(0, 2 * np.pi, m)) * (rng.uniform(size=m) > 0.15)
+        a_max = rng.choice([0.6, 1.7, 2.5], m)
+        src = rng.integers(0, m, 40)
+        dst = (src + rng.integers(1, m, 40)) % m
+        inputs = a_max[src][:, None] * rng.uniform(0, 1, (40, 9)) * np.exp(1j * rng.uniform(0, 2 * np.pi, (40, 9)))
+        steps = braking_steps(np.abs(velocity[src]) + a_max[src] * dt, a_max[src], dt)
+        expected = timed_certified(src, dst, inputs, position, velocity, a_max, dt, D_MIN, _SLACK, steps)
+        np.testing.assert_array_equal(
+            robust_compiled.timed_certified(src, dst, inputs, position, velocity, a_max, dt, D_MIN, _SLACK, steps),
+            expected)
+        checked, passed = checked + expected.size, passed + expected.sum()
+    assert 0.2 < passed / checked < 0.9  # both answers occur often
+
+
+def test_the_compiled_engine_takes_the_numpy_engines_inputs():
+    """The whole law under both engines: the same applied inputs, overrides and threats on crowded states (the
+    compiled one tries each vehicle's candidates in the order of their cost and stops at the first certified one,
+    which is what numpy's argmin over all of them picks)."""
+    rng = np.random.default_rng(8)
+    overridden = 0
+    for n, dt in ((6, 0.05), (40, 0.05), (40, 0.1), (200, 0.05)):
+        for _ in range(4):
+            side = 3.0 * np.sqrt(n)
+            positions = rng.uniform(0, side, (3, n, 2))
+            velocities = rng.uniform(-3, 3, (3, n, 2))
+            nominal = rng.uniform(-2, 2, (3, n, 2))
+            results = [filter_accelerations(positions, velocities, nominal, d_min=D_MIN, a_max=A, dt=dt,
+                                            certificate="timed", engine=engine) for engine in ("numpy", "compiled")]
+            np.testing.assert_array_equal(results[1].accelerations, results[0].accelerations)
+            np.testing.assert_array_equal(results[1].active, results[0].active)
+            np.testing.assert_array_equal(results[1].threats, results[0].threats)
+            overridden += results[0].active.sum()
+    assert overridden > 100
 
 
 def test_far_pairs_pass_with_any_inputs():
@@ -134,13 +182,15 @@ def test_a_pair_crossing_apart_in_time_is_left_alone_where_the_stopping_certific
     assert head_on.active.all()  # braking together would not keep them apart: both override
 
 
+@pytest.mark.parametrize("engine", ["numpy", "compiled"])
 @pytest.mark.parametrize("dt", [0.02, 0.05, 0.1])
 @pytest.mark.parametrize("nominal", ["goal", "pursuer", "random"])
-def test_zero_violations_over_many_seeds(dt, nominal):
+def test_zero_violations_over_many_seeds(dt, nominal, engine):
     config = EnvConfig(scenario="random", n_agents=12, dt=dt, max_steps=int(25 / dt), scenario_params={"spacing": 6.0})
     policy = {"goal": GoalSeeker.for_config(config), "pursuer": Pursuer(), "random": RandomPolicy(0)}[nominal]
     seeds = range(8 if dt < 0.05 else 16)  # the fine period's episodes are 2.5 times as long
-    metrics = rollout(config, policy, seeds=seeds, law="robust", shield_options={"certificate": "timed"}).metrics
+    metrics = rollout(config, policy, seeds=seeds, law="robust",
+                      shield_options={"certificate": "timed", "engine": engine}).metrics
     assert metrics["violations"] == 0 and metrics["min_separation"] >= D_MIN
     assert metrics["intervention_rate"] > 0
 
@@ -148,6 +198,7 @@ def test_zero_violations_over_many_seeds(dt, nominal):
 @pytest.mark.parametrize("scenario, n, options", [
     ("antipodal", 16, {}), ("antipodal", 32, {}), ("rings", None, {}), ("converging_ring", 24, {}),
     ("random", 64, {"v_max": 2.0}), ("antipodal", 8, {"horizon": 5.0}),
+    ("antipodal", 32, {"engine": "compiled"}), ("random", 64, {"v_max": 2.0, "engine": "compiled"}),
 ])
 def test_zero_violations_on_the_symmetric_scenes(scenario, n, options):
     config = EnvConfig(scenario=scenario, max_steps=600, **({} if n is None else {"n_agents": n}),
@@ -158,8 +209,7 @@ def test_zero_violations_on_the_symmetric_scenes(scenario, n, options):
         assert metrics["violations"] == 0 and metrics["min_separation"] >= D_MIN
 
 
-@pytest.mark.parametrize("option, value", [("engine", "compiled"), ("selection", "least-change"),
-                                           ("yield_priority", True), ("separate", True)])
+@pytest.mark.parametrize("option, value", [("selection", "least-change"), ("yield_priority", True), ("separate", True)])
 def test_options_the_timed_certificate_does_not_cover_are_refused(option, value):
     state = np.array([[0.0, 0.0], [5.0, 0.0]])
     with pytest.raises(ValueError, match=f"certificate='timed' does not cover {option}"):

@@ -158,6 +158,7 @@ def bench_shield(
             "median_ms": float(np.median(replay_ms)), "mean_ms": float(replay_ms.mean()),
             "per_vehicle_ms": float(np.median(replay_ms) / n), "in_loop_median_ms": float(np.median(in_loop_ms)),
             "in_loop_mean_ms": float(in_loop_ms.mean()), "mean_active": float(np.mean(active)), "repeats": repeats,
+            "options": {key: value for key, value in options.items() if key != "engine"},
         })
     return rows
 
@@ -508,12 +509,19 @@ class ShieldArgs:
                            help="replay each recorded state this many times, keep the fastest")
     seed: int = cli.seed_arg(0, help="reset seed of the episode")
     engine: list[str] = _engine_arg()
+    shield_options: dict[str, Any] = cli.arg(factory=dict, flag="--shield-option", action="append",
+                                             type=cli.key_value, metavar="KEY=VALUE",
+                                             help="option of the one law given with --shield (repeatable; e.g. "
+                                                  "certificate=timed); VALUE is parsed as JSON when possible")
     json: str | None = cli.arg(None, metavar="PATH", help="also write the rows to this JSON file")
     against: str | None = _against_arg()
     rounds: int = _rounds_arg()
 
     def validate(self) -> None:
         cli.check_output_file(self.json, "--json")
+        self.shield_options = cli.one_law_options(self.shield, self.shield_options, [0.05])
+        if "engine" in self.shield_options:
+            raise ValueError("argument --shield-option: give the robust law's engines with --engine")
         _check_against(self)
 
 
@@ -653,8 +661,8 @@ def _calls(args) -> list[dict]:
     if isinstance(args, ScaleArgs):
         return [dict(sizes=args.n_agents, seed=args.seed, repeats=args.repeats, batch=args.batch, spacing=args.spacing,
                      speed=args.speed, **engine) for engine in _engines(args, "robust")]
-    return [dict(law=law, sizes=args.n_agents, steps=args.steps, seed=args.seed, repeats=args.repeats, **engine)
-            for law in args.shield for engine in _engines(args, law)]
+    return [dict(law=law, sizes=args.n_agents, steps=args.steps, seed=args.seed, repeats=args.repeats,
+                 **args.shield_options, **engine) for law in args.shield for engine in _engines(args, law)]
 
 
 def _engines(args, law: str) -> list[dict[str, str]]:
@@ -740,7 +748,8 @@ def _run(args) -> int:
     else:
         rows = [row for kwargs in _calls(args) for row in bench_shield(**kwargs)]
         print("ms per step for all N vehicles; replay: fastest of --repeats passes over the recorded states, "
-              "in loop: the call made during the episode")
+              "in loop: the call made during the episode"
+              + "".join(f"; {key}={value!r}" for key, value in args.shield_options.items()))
         print(f"{'law':>12} {'engine':>9} {'N':>5} {'replay median':>14} {'replay mean':>12} {'in-loop median':>15} "
               f"{'ms/vehicle':>11} {'overriding':>10}")
         for row in rows:
