@@ -87,7 +87,7 @@ that would cross each other's path seconds apart. :mod:`shield.timed` certifies 
 weaker invariant "if both brake from now on, they stay ``d_min`` apart at every time", with
 its own certificate (against a tube around each neighbour's braking after any one input) and
 safety argument; ``S`` implies it, so the certified start is the same. It covers exact states
-with the same right-of-way rule, ``creep_speed`` included (measured in
+and received views with the same right-of-way rule, ``creep_speed`` included (measured in
 docs/robust-selection.md).
 
 **Recovery.** A pair outside ``S`` (a start outside it, a fault, a vehicle that did not
@@ -797,8 +797,9 @@ def robust_law(
         certificate: ``"stopping"`` (default: the stopping corridors above) or ``"timed"``, an
             experiment: the weaker, time-aware invariant "if both brake from now on, they stay
             d_min apart" with its own certificate and safety argument (:mod:`shield.timed`), for exact
-            states with the options ``turn``, ``keep_moving``, ``creep_speed``, ``v_max``, ``horizon`` and
-            ``engine`` (others raise ``ValueError``; ``recover_speed`` plays no part).
+            states and received views (:func:`robust_view_law`) with the options ``turn``, ``keep_moving``,
+            ``creep_speed``, ``v_max``, ``horizon`` and ``engine`` (others raise ``ValueError``;
+            ``recover_speed`` plays no part).
 
     Returns:
         :class:`ShieldResult` with ``accelerations`` ``(..., N, 2)``, ``active``,
@@ -815,7 +816,7 @@ def robust_law(
 
 def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, turn, keep_moving, yield_priority,
             yield_turn, creep_speed, recover_speed, v_max, selection="aim", aim_weight=0.0, refine=4, horizon=0.0,
-            horizon_margin=0.5, separate=False, owners=None, blur=None, rho_speed=None,
+            horizon_margin=0.5, separate=False, owners=None, blur=None, rho_speed=None, radii=None,
             non_cooperative=None, engine="numpy", certificate="stopping") -> ShieldResult:
     """:func:`robust_law`, and its per-receiver form (:func:`robust_view_law`).
 
@@ -826,6 +827,8 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         blur: ``(M,)`` flat, m: how far each vehicle's true corridor and stopping segment
             can lie from those drawn from its (believed) state (0 for exact states).
         rho_speed: ``(M,)`` flat, m/s: the largest speed each vehicle may have, for ``rho``.
+        radii: ``(r_p, r_v)``, each ``(M,)`` flat (m, m/s): the sets of :func:`neighbour_sets` around each
+            believed state, which ``certificate="timed"`` widens by itself (:mod:`shield.timed`); None for exact states.
         non_cooperative: :func:`robust_law`'s option (exact states only: not with ``owners``).
     """
     if engine not in ENGINES:
@@ -836,8 +839,7 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         uncovered = [name for name, value, default in (
             ("selection", selection, "aim"), ("yield_priority", yield_priority, False), ("separate", separate, False))
             if value != default] + (
-            ["non_cooperative"] if non_cooperative is not None and np.any(non_cooperative) else []) + (
-            ["received views"] if owners is not None else [])
+            ["non_cooperative"] if non_cooperative is not None and np.any(non_cooperative) else [])
         if uncovered:
             raise ValueError(f"robust law: certificate='timed' does not cover {', '.join(uncovered)}; "
                              f"use certificate='stopping' (the default) for them")
@@ -896,7 +898,8 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
 
         result, active, threats = timed_law(position, velocity, steer, a_max, v_max, n, d_min=d_min, dt=dt, turn=turn,
                                             keep_moving=keep_moving, creep_speed=creep_speed, fan=FAN, slack=_SLACK,
-                                            engine=engine)
+                                            engine=engine, owners=owners, **({} if radii is None else dict(
+                                                r_p=radii[0], r_v=radii[1])))
         return finish()
     if engine == "compiled":
         # The same steps as below, as one compiled loop (shield.robust_compiled).
@@ -1341,7 +1344,7 @@ def robust_view_law(
             raise ValueError(f"robust law: v_max has shape {np.shape(v_max)}, expected a scalar or one value per "
                              f"vehicle (broadcasting to {(b, n)})") from None
         v_max = np.broadcast_to(limits[:, None, :], (b, n, n))
-    blur = rho_speed = None
+    blur = rho_speed = radii = None
     velocities = np.asarray(velocities, dtype=float)
     if compensate:
         positions, velocities, r_p, r_v = neighbour_sets(positions, velocities, ages, position_noise=position_noise,
@@ -1352,10 +1355,11 @@ def robust_view_law(
         r_v[:, diagonal, diagonal] = 0.0
         blur, rho_speed = set_blur(np.linalg.norm(velocities, axis=-1), r_p, r_v, senders, dt, v_max)
         blur, rho_speed = blur.reshape(-1), rho_speed.reshape(-1)
+        radii = r_p.reshape(-1), r_v.reshape(-1)  # the timed certificate's own widening (shield.timed)
     result = _robust(positions.reshape(rows, n, 2), velocities.reshape(rows, n, 2), nominal.reshape(rows, n, 2),
                      d_min=d_min, a_max=senders.reshape(rows, n), dt=dt,
                      v_max=v_max if np.ndim(v_max) == 0 else v_max.reshape(rows, n), owners=owners, blur=blur,
-                     rho_speed=rho_speed, **options)
+                     rho_speed=rho_speed, radii=radii, **options)
     pick = lambda values: values.reshape((rows * n,) + values.shape[2:])[owners].reshape((b, n) + values.shape[2:])  # noqa: E731
     regions = ViewRegions(result.regions, blur) if isinstance(result.regions, CorridorRegions) else _NO_REGIONS
     return ShieldResult(pick(result.accelerations), pick(result.active), pick(result.threats), pick(result.nominal),

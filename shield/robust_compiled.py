@@ -233,22 +233,23 @@ for _name in ("_stopping_length", "_to_disk", "_limited", "_direction", "_recove
     globals()[_name] = _jit(globals()[_name])
 
 
-def _tube(t, speed, a_max, dt):  # pragma: no cover - compiled
+def _tube(t, speed, a_max, dt, r_p, r_v):  # pragma: no cover - compiled
     # shield.timed.tube_radius
-    horizon = (speed + a_max * dt) / a_max + dt
-    return a_max * (0.5 * dt * dt) + 3.0 * a_max * dt * min(t, horizon)
+    horizon = (speed + r_v + a_max * dt) / a_max + dt
+    reach_t = min(t, horizon)
+    return a_max * (0.5 * dt * dt) + 3.0 * a_max * dt * reach_t + (r_p + r_v * dt + 3.0 * r_v * reach_t)
 
 
 _tube = _jit(_tube)
 
 
-def _timed_pass(p_i, v_i, a_i, p_j, v_j, a_j, u, dt, d_min, slack, steps):  # pragma: no cover - compiled
+def _timed_pass(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, slack, steps):  # pragma: no cover - compiled
     # shield.timed.timed_certified for one directed pair and one input, stopping at its first failing check.
     # The sums and products are numpy's, in its order, so that only rounding can part the two.
     start_i = p_i + v_i * dt + u * (0.5 * dt * dt)
     start_j = p_j + v_j * dt  # j coasting, the reference
     if scalar_segment_distance(0j, 0j, p_j - p_i, start_j - start_i) < (
-            d_min + slack + a_j * (0.5 * dt * dt) + abs(u) * (dt * dt / 8.0)):
+            d_min + slack + a_j * (0.5 * dt * dt) + abs(u) * (dt * dt / 8.0) + (rp_j + rv_j * dt)):
         return False
     w_i = v_i + u * dt
     speed_i, speed_j = abs(w_i), abs(v_j)
@@ -261,7 +262,7 @@ def _timed_pass(p_i, v_i, a_i, p_j, v_j, a_j, u, dt, d_min, slack, steps):  # pr
     # remaining lengths of the current one, the stopping length bounding the sampled travel: once that disk
     # keeps the largest of the later clearances, the rest passes.
     stop_i, stop_j = _stopping_length(speed_i, a_i, dt), _stopping_length(speed_j, a_j, dt)
-    clear = d_min + slack + (a_i + a_j) * (dt * dt / 8.0) + _tube(np.inf, speed_j, a_j, dt)
+    clear = d_min + slack + (a_i + a_j) * (dt * dt / 8.0) + _tube(np.inf, speed_j, a_j, dt, rp_j, rv_j)
     if abs(previous) - stop_i - stop_j >= clear:
         return True
     for k in range(1, steps + 1):
@@ -271,7 +272,7 @@ def _timed_pass(p_i, v_i, a_i, p_j, v_j, a_j, u, dt, d_min, slack, steps):  # pr
         sigma_i, sigma_j = next_i, next_j
         relative = (start_j + line_j * travel_j) - (start_i + line_i * travel_i)
         if scalar_segment_distance(0j, 0j, previous, relative) < (
-                d_min + slack + (a_i + a_j) * (dt * dt / 8.0) + _tube(k * dt, speed_j, a_j, dt)):
+                d_min + slack + (a_i + a_j) * (dt * dt / 8.0) + _tube(k * dt, speed_j, a_j, dt, rp_j, rv_j)):
             return False
         if abs(relative) - max(stop_i - travel_i, 0.0) - max(stop_j - travel_j, 0.0) >= clear:
             return True
@@ -279,26 +280,26 @@ def _timed_pass(p_i, v_i, a_i, p_j, v_j, a_j, u, dt, d_min, slack, steps):  # pr
     return scalar_segment_distance(
         start_i + line_i * travel_i, start_i + line_i * _stopping_length(speed_i, a_i, dt),
         start_j + line_j * travel_j, start_j + line_j * _stopping_length(speed_j, a_j, dt)) >= (
-        d_min + slack + _tube(np.inf, speed_j, a_j, dt))
+        d_min + slack + _tube(np.inf, speed_j, a_j, dt, rp_j, rv_j))
 
 
 _timed_pass = _jit(_timed_pass)
 
 
-def _timed_certified(src, dst, inputs, position, velocity, a_max, dt, d_min, slack, steps):  # pragma: no cover
+def _timed_certified(src, dst, inputs, position, velocity, a_max, r_p, r_v, dt, d_min, slack, steps):  # pragma: no cover
     ok = np.zeros(inputs.shape, dtype=np.bool_)
     for q in range(src.size):
         i, j = src[q], dst[q]
         for c in range(inputs.shape[1]):
-            ok[q, c] = _timed_pass(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j], inputs[q, c],
-                                   dt, d_min, slack, steps)
+            ok[q, c] = _timed_pass(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j], r_p[j],
+                                   r_v[j], inputs[q, c], dt, d_min, slack, steps)
     return ok
 
 
 _timed_certified = _jit(_timed_certified)
 
 
-def _timed_choose(vehicles, candidates, cost, first, dst, position, velocity, a_max, dt, d_min, slack,
+def _timed_choose(vehicles, candidates, cost, first, dst, position, velocity, a_max, r_p, r_v, dt, d_min, slack,
                   steps):  # pragma: no cover - compiled
     # For each vehicle vehicles[v], its candidates in the order of their cost (ties by column, as argmin breaks
     # them), the first that passes against every neighbour dst[first[v]:first[v + 1]]; -1 where none does.
@@ -311,8 +312,8 @@ def _timed_choose(vehicles, candidates, cost, first, dst, position, velocity, a_
             passed = True
             for q in range(first[v], first[v + 1]):
                 j = dst[q]
-                if not _timed_pass(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j],
-                                   candidates[v, c], dt, d_min, slack, steps):
+                if not _timed_pass(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j], r_p[j],
+                                   r_v[j], candidates[v, c], dt, d_min, slack, steps):
                     passed = False
                     break
             if passed:
@@ -325,17 +326,25 @@ _timed_choose = _jit(_timed_choose)
 
 
 def timed_certified(src, dst, inputs, position, velocity, a_max, dt: float, d_min: float, slack: float,
-                    steps: int) -> np.ndarray:
+                    steps: int, r_p=None, r_v=None) -> np.ndarray:
     """:func:`shield.timed.timed_certified`, compiled: the same ``(Q, C)`` result up to rounding."""
     return _timed_certified(np.ascontiguousarray(src, dtype=np.int64), np.ascontiguousarray(dst, dtype=np.int64),
                             np.ascontiguousarray(inputs, dtype=np.complex128),
                             np.ascontiguousarray(position, dtype=np.complex128),
                             np.ascontiguousarray(velocity, dtype=np.complex128),
-                            np.ascontiguousarray(a_max, dtype=float), float(dt), float(d_min), float(slack), int(steps))
+                            np.ascontiguousarray(a_max, dtype=float), *_radii(r_p, r_v, position.size), float(dt),
+                            float(d_min), float(slack), int(steps))
+
+
+def _radii(r_p, r_v, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """The believed states' radii ``(M,)`` (m, m/s) as the loops take them: zeros for exact states (None)."""
+    if r_p is None:
+        return np.zeros(m), np.zeros(m)
+    return np.ascontiguousarray(r_p, dtype=float), np.ascontiguousarray(r_v, dtype=float)
 
 
 def timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, a_max, dt: float, d_min: float,
-                 slack: float, steps: int) -> np.ndarray:
+                 slack: float, steps: int, r_p=None, r_v=None) -> np.ndarray:
     """``(V,)`` the column of each vehicle's cheapest candidate that passes :func:`shield.timed.timed_certified`
     against all its neighbours, -1 where none does; what ``argmin`` over the certified candidates of ``cost``
     gives, compiled, each candidate tried in the order of its cost and each test stopping at its first failure.
@@ -343,6 +352,7 @@ def timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, a_m
     Args:
         vehicles: ``(V,)`` flat indices; candidates, cost: ``(V, C)`` complex m/s^2 and float (inf: never taken).
         owner, dst: ``(Q,)`` each directed pair's row in ``vehicles`` and its neighbour's flat index.
+        r_p, r_v: as in :func:`shield.timed.timed_certified`.
     """
     order = np.argsort(owner, kind="stable")
     first = np.searchsorted(owner[order], np.arange(vehicles.size + 1))
@@ -351,7 +361,8 @@ def timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, a_m
                          first.astype(np.int64), np.ascontiguousarray(dst[order], dtype=np.int64),
                          np.ascontiguousarray(position, dtype=np.complex128),
                          np.ascontiguousarray(velocity, dtype=np.complex128),
-                         np.ascontiguousarray(a_max, dtype=float), float(dt), float(d_min), float(slack), int(steps))
+                         np.ascontiguousarray(a_max, dtype=float), *_radii(r_p, r_v, position.size), float(dt),
+                         float(d_min), float(slack), int(steps))
 
 
 def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_moving, creep_speed,

@@ -49,8 +49,25 @@ otherwise it takes the certified candidate of the robust law's table closest to 
 right-of-way aim (its nominal direction turned ``turn`` clockwise, at full authority; with
 ``keep_moving``, coasting and braking last), and brakes when none is certified. A vehicle
 slower than ``creep_speed`` inside one of the robust law's avoid sets follows that rule even
-where its own input passes, as under the default certificate. Only exact states are covered
-(no received views, recovery or non-cooperative vehicles); ``recover_speed`` plays no part.
+where its own input passes, as under the default certificate. Recovery and non-cooperative vehicles
+are not covered; ``recover_speed`` plays no part.
+
+**Received views** (:func:`shield.robust.robust_view_law`: the communication and sensing conditions
+of :mod:`ca_env.comms`). Vehicle i knows its own state exactly and j's only as a believed state
+``(p, v)``: j's true one lies within ``r_p`` of ``p`` and ``r_v`` of ``v``
+(:func:`shield.robust.neighbour_sets`). Against that belief the certificate takes j's reference
+from the believed coasting ``p + v dt`` and widens by what the true state can change: over the
+step j's true motion lies within ``r_p + r_v dt + a_j dt^2 / 2`` of ``p + v t``, so the in-step
+clearance grows by ``r_p + r_v dt``; after it, j's true start lies within
+``r_p + r_v dt + a_j dt^2 / 2`` of the reference and its velocity within ``|e| <= a_j dt + r_v``,
+so the braking bound above gives the tube
+``r_j(t) = a_j dt^2 / 2 + 3 a_j dt min(t, T_j) + r_p + r_v dt + 3 r_v min(t, T_j)`` with
+``T_j = (|v| + r_v + a_j dt) / a_j + dt`` (:func:`tube_radius`). Then i's certified input keeps
+``d_min`` against every true state of j's set and every input of j, the true one among them, so
+the induction above carries over: T is a property of the true states, and joint braking follows the
+true states from where T held. As under the default certificate the claim needs every vehicle to run
+the compensated law with the env's bounds (:func:`shield.robust.compensated_claim`); only the
+receiver of each view decides in it.
 
 **Engines.** ``engine="compiled"`` runs the certificate as numba loops
 (:func:`shield.robust_compiled.timed_certified` and :func:`~shield.robust_compiled.timed_choice`): each
@@ -90,11 +107,14 @@ def braking_travel(speed: np.ndarray, a_max: np.ndarray, dt: float, steps: int) 
     return travel
 
 
-def tube_radius(t, speed, a_max, dt: float):
+def tube_radius(t, speed, a_max, dt: float, r_p=0.0, r_v=0.0):
     """``r(t) = a dt^2 / 2 + 3 a dt min(t, T)``, ``T = (|v| + a dt) / a + dt``: how far a vehicle's braking after any
-    one input can lie from its braking after coasting, ``t`` s after that step, m (module docstring)."""
-    horizon = (speed + a_max * dt) / a_max + dt
-    return a_max * (0.5 * dt * dt) + 3.0 * a_max * dt * np.minimum(t, horizon)
+    one input can lie from its braking after coasting, ``t`` s after that step, m (module docstring). With a
+    believed state, true within ``r_p`` m and ``r_v`` m/s (received views), from the believed one's coasting:
+    ``+ r_p + r_v dt + 3 r_v min(t, T)``, ``T = (|v| + r_v + a dt) / a + dt`` (module docstring, "Received views")."""
+    horizon = (speed + r_v + a_max * dt) / a_max + dt
+    reach_t = np.minimum(t, horizon)
+    return a_max * (0.5 * dt * dt) + 3.0 * a_max * dt * reach_t + (r_p + r_v * dt + 3.0 * r_v * reach_t)
 
 
 def _unit(vectors: np.ndarray) -> np.ndarray:
@@ -103,7 +123,7 @@ def _unit(vectors: np.ndarray) -> np.ndarray:
 
 
 def timed_certified(src, dst, inputs, position, velocity, a_max, dt: float, d_min: float, slack: float,
-                    steps: int) -> np.ndarray:
+                    steps: int, r_p=None, r_v=None) -> np.ndarray:
     """``(Q, C)`` bool: whether input ``inputs[q, c]`` of vehicle ``src[q]`` passes the certificate against ``dst[q]``.
 
     Args:
@@ -112,39 +132,44 @@ def timed_certified(src, dst, inputs, position, velocity, a_max, dt: float, d_mi
         position, velocity, a_max: the flat ``(M,)`` state.
         steps: braking steps to check one by one (:func:`braking_steps`); what is left of both brakings after
             them is checked whole, as the distance between the rest of each one's line.
+        r_p, r_v: ``(M,)`` m and m/s, how far each vehicle's true position and velocity can lie from the given
+            ones (received views: ``dst``'s, ``src``'s own being exact), or None (exact states).
     """
     a_i, a_j = a_max[src][:, None], a_max[dst][:, None]
+    rp_j, rv_j = (0.0, 0.0) if r_p is None else (r_p[dst][:, None], r_v[dst][:, None])
     p_i, v_i = position[src][:, None], velocity[src][:, None]
     p_j, v_j = position[dst][:, None], velocity[dst][:, None]
     start_i = p_i + v_i * dt + inputs * (0.5 * dt * dt)  # (Q, C)
     w_i = v_i + inputs * dt
     start_j = p_j + v_j * dt  # (Q, 1): j coasting, the reference
     during = segment_distance(0j, 0j, p_j - p_i, start_j - start_i) >= (
-        d_min + slack + a_j * (0.5 * dt * dt) + np.abs(inputs) * (dt * dt / 8.0))
+        d_min + slack + a_j * (0.5 * dt * dt) + np.abs(inputs) * (dt * dt / 8.0) + (rp_j + rv_j * dt))
     speed_i, speed_j = np.abs(w_i), np.abs(v_j)
     line_i, line_j = _unit(w_i), _unit(v_j)  # each braking's direction
     travel_i = braking_travel(speed_i, np.broadcast_to(a_i, w_i.shape), dt, steps)  # (Q, C, K + 1)
     travel_j = braking_travel(speed_j, a_j, dt, steps)  # (Q, 1, K + 1)
     relative = (start_j[..., None] + line_j[..., None] * travel_j) - (start_i[..., None] + line_i[..., None] * travel_i)
     t = np.arange(1, steps + 1) * dt  # end of each braking step, s after the certified step
-    need = d_min + slack + (a_i + a_j) * (dt * dt / 8.0) + tube_radius(t, speed_j, a_j, dt)  # (Q, K)
+    need = d_min + slack + (a_i + a_j) * (dt * dt / 8.0) + tube_radius(t, speed_j, a_j, dt, rp_j, rv_j)  # (Q, K)
     after = segment_distance(0j, 0j, relative[..., :-1], relative[..., 1:]) >= need[:, None, :]
     # What is left of both brakings after the steps checked (nothing, unless they were capped): i's rest of
     # its line, against j's rest widened by its whole tube. The stopping length bounds the sampled travel.
     rest = segment_distance(start_i + line_i * travel_i[..., -1], start_i + line_i * stopping_length(speed_i, a_i, dt),
                             start_j + line_j * travel_j[..., -1], start_j + line_j * stopping_length(speed_j, a_j, dt)) >= (
-        d_min + slack + tube_radius(np.inf, speed_j, a_j, dt))
+        d_min + slack + tube_radius(np.inf, speed_j, a_j, dt, rp_j, rv_j))
     return during & after.all(axis=-1) & rest
 
 
-def reach(speed: np.ndarray, a_max: np.ndarray, dt: float) -> np.ndarray:
+def reach(speed: np.ndarray, a_max: np.ndarray, dt: float, r_p=0.0, r_v=0.0) -> np.ndarray:
     """How far a vehicle can get from its position over one step of any input and the braking after it,
     plus its tube ``r(T)``, m. Every relative position of a pair under any inputs lies in the disk of radius
     ``reach_i + reach_j`` (less the tubes) around ``p_j - p_i``, and so does every chord between two of them: a
-    pair farther apart than ``d_min + reach_i + reach_j`` passes the certificate with any inputs."""
+    pair farther apart than ``d_min + reach_i + reach_j`` passes the certificate with any inputs. ``r_p``, ``r_v``:
+    a believed state's radii (:func:`tube_radius`), in the tube; the believed coasting and braking it is drawn
+    around are shorter than the exact vehicle's step and braking taken here."""
     stopping = stopping_length(speed + a_max * dt, a_max, dt)
     # The step and the braking after it; the whole tube; its own share of the curvature term and the slack.
-    return (speed * dt + a_max * (0.5 * dt * dt) + stopping + tube_radius(np.inf, speed, a_max, dt)
+    return (speed * dt + a_max * (0.5 * dt * dt) + stopping + tube_radius(np.inf, speed, a_max, dt, r_p, r_v)
             + a_max * (dt * dt / 8.0) + 1e-6)
 
 
@@ -164,7 +189,8 @@ def braking_steps(speeds: np.ndarray, a_max: np.ndarray, dt: float) -> int:
 
 
 def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, dt: float, turn: float,
-              keep_moving: bool, creep_speed: float, fan: np.ndarray, slack: float, engine: str = "numpy"):
+              keep_moving: bool, creep_speed: float, fan: np.ndarray, slack: float, engine: str = "numpy",
+              owners=None, r_p=None, r_v=None):
     """The rule of the module docstring on flat complex arrays.
 
     Args:
@@ -174,6 +200,10 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         n: vehicles per batch row; d_min: m; dt: s; turn: rad; keep_moving: as in the robust law.
         fan: the candidate directions (``shield.robust.FAN``); slack: m.
         engine: ``"numpy"`` or ``"compiled"``: the certificate's form (module docstring, "Engines").
+        owners: received views: ``(R,)`` flat indices, the one vehicle of each receiver row that decides (the
+            others are its beliefs); None for exact states.
+        r_p, r_v: received views: ``(M,)`` m and m/s, how far each believed state can be from the true one (0 for
+            the owners' own); None for exact states or uncompensated views.
 
     Returns:
         ``(result, active, threats)``: the applied inputs ``(M,)`` complex, where they differ from
@@ -183,13 +213,19 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
     result = steer.copy()
     threats = np.zeros(m, dtype=np.int64)
     speed = np.abs(velocity)
-    k, l = candidate_pairs(position, reach(speed, a_max, dt), np.arange(m) // n if m > n else None, d_min)
-    if k.size == 0:
-        return result, np.zeros(m, dtype=bool), threats
+    radii = (0.0, 0.0) if r_p is None else (r_p, r_v)
+    k, l = candidate_pairs(position, reach(speed, a_max, dt, *radii), np.arange(m) // n if m > n else None, d_min)
     src, dst = np.concatenate([k, l]), np.concatenate([l, k])
+    if owners is not None:  # only the receiver decides in its row; the others are beliefs
+        deciding = np.zeros(m, dtype=bool)
+        deciding[owners] = True
+        src, dst = src[deciding[src]], dst[deciding[src]]
+    if src.size == 0:
+        return result, np.zeros(m, dtype=bool), threats
     steps = braking_steps(speed[src] + a_max[src] * dt, a_max[src], dt)
     certified = timed_certified if engine == "numpy" else compiled_timed_certified
-    fails = ~certified(src, dst, steer[src][:, None], position, velocity, a_max, dt, d_min, slack, steps)[:, 0]
+    fails = ~certified(src, dst, steer[src][:, None], position, velocity, a_max, dt, d_min, slack, steps, r_p,
+                       r_v)[:, 0]
     threats = np.bincount(src[fails], minlength=m)
     active = threats > 0
     if creep_speed > 0:
@@ -226,10 +262,11 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
     if keep_moving:  # any certified moving candidate beats coasting and braking
         cost[:, -2:] += 2.0 * a[:, None]
     if engine == "compiled":
-        choice = timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, a_max, dt, d_min, slack, steps)
+        choice = timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, a_max, dt, d_min, slack, steps,
+                              r_p, r_v)
         found = choice >= 0
     else:
-        ok = timed_certified(src, dst, candidates[owner], position, velocity, a_max, dt, d_min, slack, steps)
+        ok = timed_certified(src, dst, candidates[owner], position, velocity, a_max, dt, d_min, slack, steps, r_p, r_v)
         count = candidates.shape[1]
         failures = np.bincount((owner[:, None] * count + np.arange(count)).ravel(), weights=(~ok).ravel(),
                                minlength=vehicles.size * count).reshape(vehicles.size, count)

@@ -109,6 +109,35 @@ def test_a_certified_input_keeps_d_min_against_every_input_of_the_neighbour(dt, 
     assert capped == (dt == 0.005)
 
 
+@pytest.mark.parametrize("certified", [timed_certified, robust_compiled.timed_certified], ids=["numpy", "compiled"])
+def test_a_certified_input_keeps_d_min_against_every_state_and_input_of_an_uncertain_neighbour(certified):
+    """Received views: j is known only within r_p of a believed position and r_v of a believed velocity. An input
+    certified against that belief keeps d_min over the step and the joint braking after it for true states of j on
+    the edge of its set (8 position and 8 velocity errors, each at full radius) and the inputs of the grid."""
+    rng = np.random.default_rng(5)
+    grid = np.concatenate([A * np.exp(1j * np.linspace(0, 2 * np.pi, 16, endpoint=False)), [0j]])
+    errors = np.exp(1j * np.linspace(0, 2 * np.pi, 8, endpoint=False))
+    checked, closest = 0, np.inf
+    for _ in range(400):
+        p_j = rng.uniform(2.2, 9.0) * np.exp(1j * rng.uniform(0, 2 * np.pi))
+        v_i, v_j = (rng.uniform(0, 4) * np.exp(1j * rng.uniform(0, 2 * np.pi)) for _ in range(2))
+        c = rng.uniform(0, 1) * A * np.exp(1j * rng.uniform(0, 2 * np.pi))
+        r_p, r_v = rng.uniform(0, 0.3), rng.uniform(0, 0.5)
+        position, velocity = np.array([0j, p_j]), np.array([v_i, v_j])
+        steps = braking_steps(np.abs(velocity) + A * DT, np.full(2, A), DT)
+        ok = certified(np.array([0]), np.array([1]), np.array([[c]]), position, velocity, np.full(2, A), DT, D_MIN,
+                       _SLACK, steps, np.array([0.0, r_p]), np.array([0.0, r_v]))[0, 0]
+        if not ok:
+            continue
+        checked += 1
+        full = int(np.ceil((np.abs(velocity).max() + r_v) / (A * DT))) + 3
+        for e_p in r_p * errors[rng.permutation(8)[:3]]:
+            for e_v in r_v * errors:
+                closest = min(closest, _closest_over_inputs((0j, v_i), (p_j + e_p, v_j + e_v), c, grid, DT, full, 4))
+    assert checked > 50
+    assert closest >= D_MIN
+
+
 @pytest.mark.parametrize("dt", [0.1, 0.05, 0.005])
 def test_the_compiled_certificate_decides_as_the_numpy_one(dt):
     """``engine="compiled"``'s form of the certificate gives numpy's answer on every pair and input: close pairs,
@@ -219,13 +248,22 @@ def test_options_the_timed_certificate_does_not_cover_are_refused(option, value)
         filter_accelerations(state, np.zeros((2, 2)), np.zeros((2, 2)), d_min=D_MIN, a_max=A, dt=DT, certificate="time")
 
 
-def test_received_views_are_refused():
-    from shield import Shield
-
-    config = EnvConfig(scenario="random", n_agents=6, broadcast_period=0.1)
-    with pytest.raises(ValueError, match="does not cover received views"):
-        rollout(config, GoalSeeker.for_config(config), [0], law="robust", shield_options={"certificate": "timed"})
-    assert Shield.for_config("robust", config, certificate="timed").options["certificate"] == "timed"
+@pytest.mark.parametrize("conditions", [
+    {"broadcast_period": 0.1}, {"latency": 0.1, "packet_loss": 0.2}, {"position_noise": 0.1, "velocity_noise": 0.1},
+    {"broadcast_period": 0.2, "latency": 0.05, "packet_loss": 0.1, "position_noise": 0.05, "velocity_noise": 0.05},
+], ids=["broadcast", "latency-loss", "noise", "all"])
+def test_zero_violations_on_received_views(conditions):
+    """Each vehicle decides from its own received view (ca_env.comms), the law compensating for the conditions'
+    bounds; both engines, which also take the same inputs here."""
+    config = EnvConfig(scenario="random", n_agents=12, max_steps=500, scenario_params={"spacing": 6.0}, **conditions)
+    for policy in (GoalSeeker.for_config(config), Pursuer()):
+        runs = [rollout(config, policy, seeds=range(6), law="robust",
+                        shield_options={"certificate": "timed", "engine": engine}).metrics
+                for engine in ("numpy", "compiled")]
+        for metrics in runs:
+            assert metrics["violations"] == 0 and metrics["min_separation"] >= D_MIN
+            assert metrics["intervention_rate"] > 0
+        assert runs[1]["mean_correction"] == runs[0]["mean_correction"]
 
 
 def test_zero_violations_with_a_heterogeneous_fleet():
