@@ -898,8 +898,7 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
 
         result, active, threats = timed_law(position, velocity, steer, a_max, v_max, n, d_min=d_min, dt=dt, turn=turn,
                                             keep_moving=keep_moving, creep_speed=creep_speed, fan=FAN, slack=_SLACK,
-                                            engine=engine, owners=owners, **({} if radii is None else dict(
-                                                r_p=radii[0], r_v=radii[1])))
+                                            engine=engine, owners=owners, radii=radii)
         return finish()
     if engine == "compiled":
         # The same steps as below, as one compiled loop (shield.robust_compiled).

@@ -190,7 +190,7 @@ def braking_steps(speeds: np.ndarray, a_max: np.ndarray, dt: float) -> int:
 
 def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, dt: float, turn: float,
               keep_moving: bool, creep_speed: float, fan: np.ndarray, slack: float, engine: str = "numpy",
-              owners=None, r_p=None, r_v=None):
+              owners=None, radii=None):
     """The rule of the module docstring on flat complex arrays.
 
     Args:
@@ -202,8 +202,8 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         engine: ``"numpy"`` or ``"compiled"``: the certificate's form (module docstring, "Engines").
         owners: received views: ``(R,)`` flat indices, the one vehicle of each receiver row that decides (the
             others are its beliefs); None for exact states.
-        r_p, r_v: received views: ``(M,)`` m and m/s, how far each believed state can be from the true one (0 for
-            the owners' own); None for exact states or uncompensated views.
+        radii: received views: ``(r_p, r_v)``, each ``(M,)`` m and m/s, how far each believed state can be from the
+            true one (0 for the owners' own); None for exact states or uncompensated views.
 
     Returns:
         ``(result, active, threats)``: the applied inputs ``(M,)`` complex, where they differ from
@@ -213,8 +213,9 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
     result = steer.copy()
     threats = np.zeros(m, dtype=np.int64)
     speed = np.abs(velocity)
-    radii = (0.0, 0.0) if r_p is None else (r_p, r_v)
-    k, l = candidate_pairs(position, reach(speed, a_max, dt, *radii), np.arange(m) // n if m > n else None, d_min)
+    r_p, r_v = (None, None) if radii is None else radii
+    reaches = reach(speed, a_max, dt) if radii is None else reach(speed, a_max, dt, r_p, r_v)
+    k, l = candidate_pairs(position, reaches, np.arange(m) // n if m > n else None, d_min)
     src, dst = np.concatenate([k, l]), np.concatenate([l, k])
     if owners is not None:  # only the receiver decides in its row; the others are beliefs
         deciding = np.zeros(m, dtype=bool)
