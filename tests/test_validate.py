@@ -43,6 +43,29 @@ def test_quick_suite_writes_report_and_json(tmp_path):
     assert (tmp_path / "validation.md").read_text() == report
 
 
+def test_the_report_names_the_command_that_made_it():
+    """validation.md's first line is the command, with every flag that differs from its default: parsed back, it
+    gives the run's own settings."""
+    import shlex
+
+    from train import cli
+    from train.validation_report import command_line
+
+    s = validate.settings(False, 3, 2, t_sim=30.0)
+    s.update(sections=[3], rows=["random8", "line6"], laws=["robust"], dts=[0.05, 0.01], seeds=2, compensate=False,
+             shield_options={"robust": {"certificate": "timed", "turn": 1.2}},
+             conditions={"latency": 0.1, "packet_loss": 0.2})
+    line = command_line(s)
+    argv = shlex.split(line)
+    assert argv[0] == "ca-validate"
+    args = cli.parse_into(validate.build_parser(), validate.ValidateArgs, argv[1:])
+    assert (args.seed, args.jobs, args.sections, args.rows, args.shield, args.dts, args.t_sim, args.seeds,
+            args.compensate) == (3, 2, [3], ["random8", "line6"], ["robust"], [0.05, 0.01], 30.0, 2, False)
+    assert args.shield_options == {"certificate": "timed", "turn": 1.2}
+    assert cli.env_conditions(args.conditions, "--conditions") == {"latency": 0.1, "packet_loss": 0.2}
+    assert command_line(validate.settings(True, 0, 1)) == "ca-validate --quick --seed 0 --jobs 1"
+
+
 def test_report_marks_robust_failures_and_goal_target():
     s = validate.settings(True, 0, 1)
     s["rows"], s["dts"], s["nominals"], s["laws"] = ["crossing2"], [0.05], ["goal"], ["robust"]
