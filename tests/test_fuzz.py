@@ -418,9 +418,12 @@ def test_filter_accelerations_is_valid_or_raises_value_error(law, data):
     assert np.asarray(result.active).shape == accelerations.shape[:-1]
 
 
-@pytest.mark.parametrize("law", ["two-vehicle", "many-vehicle", "robust"])
+@pytest.mark.parametrize("law, options", [
+    ("two-vehicle", {}), ("many-vehicle", {}), ("robust", {}), ("robust", {"engine": "compiled"}),
+    ("robust", {"certificate": "timed"}), ("robust", {"certificate": "timed", "engine": "compiled"}),
+], ids=["two-vehicle", "many-vehicle", "robust", "robust-compiled", "robust-timed", "robust-timed-compiled"])
 @pytest.mark.parametrize("corner", range(8))
-def test_every_law_at_the_corners_of_the_bounds(law, corner):
+def test_every_law_at_the_corners_of_the_bounds(law, options, corner):
     """The magnitude bounds are what keeps the arithmetic finite: try their extremes."""
     rng = np.random.default_rng(corner)
     n = 2 if law == "two-vehicle" else 4
@@ -433,7 +436,8 @@ def test_every_law_at_the_corners_of_the_bounds(law, corner):
     for d_min in (D_MIN_RANGE[1], 1e-9, 2.0):
         with warnings.catch_warnings():
             warnings.simplefilter("error", RuntimeWarning)
-            result = filter_accelerations(positions, velocities, nominal, d_min=d_min, a_max=a_max, dt=dt, law=law)
+            result = filter_accelerations(positions, velocities, nominal, d_min=d_min, a_max=a_max, dt=dt, law=law,
+                                          **options)
         assert np.isfinite(result.accelerations).all()
         assert np.all(np.linalg.norm(result.accelerations, axis=-1) <= a_max * (1 + 1e-9))
 
