@@ -661,6 +661,18 @@ def _repulsion(owner, src, dst, position, size: int) -> np.ndarray:
     return push
 
 
+def right_of_way_heading(base, a, velocity, vehicles, owner, src, dst, position) -> np.ndarray:
+    """``(V,)`` unit complex: where each overriding vehicle ``vehicles[v]`` wants to go, the heading its right-of-way
+    aim turns from: its input ``base`` (m/s^2; counted as none below ``1e-6 a``), else its velocity (at rest below
+    1e-9 m/s), else away from its threats (the directed pairs ``src -> dst``, ``owner`` their row), else +x."""
+    heading, missing = _direction(base, 1e-6 * a)
+    if np.count_nonzero(missing):
+        along_velocity, still = _direction(velocity[vehicles], 1e-9)
+        away_from_threats, surrounded = _direction(_repulsion(owner, src, dst, position, vehicles.size), 1e-12)
+        heading = np.where(missing, np.where(still, np.where(surrounded, 1.0, away_from_threats), along_velocity), heading)
+    return heading
+
+
 def anticipation_nudges(position, velocity, a_max, batch, *, d_min, horizon, margin) -> np.ndarray:
     """Small early corrections for pairs on a collision course (module docstring, "Selection options"), m/s^2.
 
@@ -1037,11 +1049,7 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     # at full authority. Every vehicle turning the same way makes symmetric encounters
     # circulate instead of stall, and the rule commutes with rotations and relabelling
     # (up to ties between equally good candidates: see the module docstring).
-    heading, missing = _direction(base, 1e-6 * a)
-    if np.count_nonzero(missing):
-        along_velocity, still = _direction(velocity[vehicles], 1e-9)
-        away_from_threats, surrounded = _direction(_repulsion(owner, src, dst, position, vehicles.size), 1e-12)
-        heading = np.where(missing, np.where(still, np.where(surrounded, 1.0, away_from_threats), along_velocity), heading)
+    heading = right_of_way_heading(base, a, velocity, vehicles, owner, src, dst, position)
     desired = a * heading * cmath.exp(-1j * turn)
     if yield_priority:
         # A vehicle with a threatening neighbour of lower index gives way, aiming away from

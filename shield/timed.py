@@ -88,7 +88,7 @@ import cmath
 import numpy as np
 
 from ca_env.dynamics import braking_acceleration, speed_limited
-from shield.robust import _direction, _repulsion, stopping_length, uncertainty_radius
+from shield.robust import _direction, right_of_way_heading, stopping_length, uncertainty_radius
 from shield.robust_compiled import candidate_pairs, timed_choice
 from shield.robust_compiled import timed_certified as compiled_timed_certified
 from shield.segments import segment_distance
@@ -248,12 +248,7 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
     a = a_max[vehicles]
     base = steer[vehicles]
     brake = braking_acceleration(velocity[vehicles], a, dt)
-    # The robust law's heading: the nominal direction, else the velocity's, else away from the threats, else +x.
-    heading, missing = _direction(base, 1e-6 * a)
-    if np.count_nonzero(missing):
-        along_velocity, still = _direction(velocity[vehicles], 1e-9)
-        away_from_threats, surrounded = _direction(_repulsion(owner, src, dst, position, vehicles.size), 1e-12)
-        heading = np.where(missing, np.where(still, np.where(surrounded, 1.0, away_from_threats), along_velocity), heading)
+    heading = right_of_way_heading(base, a, velocity, vehicles, owner, src, dst, position)
     desired = a * heading * cmath.exp(-1j * turn)
     candidates = np.concatenate([desired[:, None], (a * heading)[:, None] * fan, 0.5 * base[:, None],
                                  np.zeros((vehicles.size, 1)), brake[:, None]], axis=1)
