@@ -1,7 +1,24 @@
 site_name: quadswarm-shield
+site_description: A PettingZoo env of acceleration-limited vehicles and a decentralized collision-avoidance shield
 docs_dir: docs
+strict: true
+
 theme:
   name: material
+  features:
+    - navigation.sections
+    - navigation.top
+    - content.code.copy
+
+markdown_extensions:
+  - admonition
+  - attr_list
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.superfences
+  - pymdownx.highlight
+
 plugins:
   - search
   - mkdocstrings:
@@ -16,9 +33,50 @@ plugins:
             show_submodules: true
             show_source: false
             show_root_heading: true
+            heading_level: 2
+
+# Raw outputs kept beside the results pages: served as files, not built as pages.
+exclude_docs: |
+  *.py
+  *.jsonl
+
+validation:
+  nav:
+    omitted_files: warn
+    not_found: warn
+  links:
+    not_found: warn
+    anchors: warn
+
 nav:
-  - API:
-    - api/ca_env.md
-    - api/shield.md
-    - api/agents.md
-    - api/train.md
+  - Home: index.md
+  - Guide:
+      - Installation: installation.md
+      - The environment: environment.md
+      - Shield laws: shield-laws.md
+      - Link conditions: link-conditions.md
+      - Training: training.md
+      - Commands: commands.md
+      - Benchmarks and speed: benchmarks.md
+  - API reference:
+      - ca_env: api/ca_env.md
+      - shield: api/shield.md
+      - agents: api/agents.md
+      - train: api/train.md
+  - Results:
+      - Index: results.md
+      - Shield validation: validation.md
+      - Leaderboard: leaderboard.md
+      - Link conditions (measured): conditions.md
+      - Safety envelope: envelope/index.md
+      - The robust law's options (log): robust-selection.md
+      - The cbf sweep: cbf-sweep.md
+      - Comparison, standard: compare/summary.md
+      - Comparison, fast PPO shape: compare-fast/summary.md
+      - Comparison, STARMAC-like link: compare-starmac/summary.md
+      - Comparison, STARMAC-like link, view observations: compare-starmac-view/summary.md
+      - Comparison, search task: compare-search/summary.md
+      - Search study: search/summary.md
+      - Swarm scale: swarm/index.md
+      - Paper notes: paper-notes.md
+  - Changelog: changelog.md
