@@ -87,15 +87,127 @@ class Transition:
     regions: Any = None
     counters: Any = None
 
-    def shield_infos(self, b: int) -> list[dict[str, Any]]:
-        """The per-agent shield reports of copy ``b``, one per vehicle: ``active`` (bool), ``proposed`` and
-        ``applied`` (``(2,)`` views, m/s^2), ``correction`` (float, m/s^2) and ``threats`` (int)."""
-        return [
-            {"active": active, "proposed": proposed, "applied": applied, "correction": correction, "threats": threats}
-            for active, proposed, applied, correction, threats in zip(
-                np.asarray(self.active[b], dtype=bool).tolist(), self.proposed[b], self.applied[b],
-                np.asarray(self.correction[b], dtype=float).tolist(), np.asarray(self.threats[b], dtype=np.int64).tolist())
-        ]
+    def shield_columns(self, b: int | None = None) -> dict[str, np.ndarray]:
+        """The shield's per-agent info fields (:data:`SHIELD_INFO_KEYS`) of copy ``b`` as columns, ``(N, ...)``
+        each, or of every copy, rows copy-major (``(B * N, ...)``), when ``b`` is None."""
+        pick = (lambda a: np.asarray(a).reshape(-1, *np.shape(a)[2:])) if b is None else (lambda a: np.asarray(a)[b])
+        return {"shield_active": pick(self.active).astype(bool, copy=False), "shield_proposed": pick(self.proposed),
+                "shield_applied": pick(self.applied), "shield_correction": pick(self.correction).astype(float, copy=False),
+                "shield_threats": pick(self.threats).astype(np.int64, copy=False)}
+
+
+# ---------------------------------------------------------------------------- per-agent infos
+# The one schema of per-agent infos (docs/infos.md), used by the PettingZoo env and
+# shield.ShieldWrapper, the SB3 adapter (ca_env.sb3) and the RLlib adapter (train.rllib).
+# Every value is a Python number or a fixed-shape numpy array, present at every step and at
+# reset, so that clients which turn infos into tensors (TorchRL's PettingZooWrapper,
+# BenchMARL) can carry them.
+
+#: Per-agent keys at every step and at reset: ``cost`` (float, 1.0 closer than ``d_min`` to another
+#: vehicle), ``min_separation`` (float, m), ``goal_distance`` (float, m), ``reached`` (bool) and
+#: ``acceleration`` (``(2,)`` float, applied, m/s^2; zeros at reset).
+BASE_INFO_KEYS = ("cost", "min_separation", "goal_distance", "reached", "acceleration")
+
+#: Per-agent keys at every step and at reset whenever a shield filters the env: ``shield_active``
+#: (bool, the shield overrode the proposal), ``shield_proposed`` and ``shield_applied`` (``(2,)``
+#: float, m/s^2), ``shield_correction`` (float, ``|applied - proposed|``, m/s^2) and
+#: ``shield_threats`` (int, neighbours whose avoid set the vehicle is in). At reset: False, zeros, 0.
+SHIELD_INFO_KEYS = ("shield_active", "shield_proposed", "shield_applied", "shield_correction", "shield_threats")
+
+#: Per-agent keys of the search task (``EnvConfig(task="search")``), the team belief, the same for
+#: every agent: ``search_entropy`` (float, nats), ``search_target_entropy`` ``(T,)``, ``search_mean``
+#: ``(T, 2)`` m, ``search_cov`` ``(T, 2, 2)`` m^2, ``search_localised`` (bool),
+#: ``search_localisation_error`` (float, m) and ``search_bearings`` ``(N, T)`` rad (NaN before a
+#: vehicle's first bearing).
+SEARCH_INFO_KEYS = ("search_entropy", "search_target_entropy", "search_mean", "search_cov", "search_localised",
+                    "search_localisation_error", "search_bearings")
+
+#: The nested per-agent keys of earlier versions, each refused (``KeyError``) with where its content went.
+RETIRED_INFO_KEYS = {
+    "shield": "info['shield'] (a nested dict) was replaced by flat keys: " + ", ".join(SHIELD_INFO_KEYS)
+              + "; ca_env.episode.nested_shield_info(info) rebuilds the old dict (docs/infos.md)",
+    "search": "info['search'] (a nested dict) was replaced by flat keys: " + ", ".join(SEARCH_INFO_KEYS)
+              + " (docs/infos.md)",
+    "episode": "info['episode'] (the episode's metrics, a nested dict on the last step) moved to the env: "
+               "env.unwrapped.last_episode after the episode's last step (docs/infos.md)",
+}
+
+
+class AgentInfo(dict):
+    """One agent's info: a plain ``dict``, except that a key of :attr:`retired` (the nested form of
+    earlier versions) raises ``KeyError`` naming its replacement, through ``[]`` and ``get`` alike,
+    instead of reading as missing."""
+
+    #: ``{key: message}``: the retired keys (default :data:`RETIRED_INFO_KEYS`).
+    retired: dict[str, str] = RETIRED_INFO_KEYS
+
+    def __missing__(self, key):
+        raise KeyError(self.retired.get(key, key)) if isinstance(key, str) else KeyError(key)
+
+    def get(self, key, default=None):
+        if isinstance(key, str) and key in self.retired and not dict.__contains__(self, key):
+            raise KeyError(self.retired[key])
+        return dict.get(self, key, default)
+
+    def copy(self) -> "AgentInfo":
+        return type(self)(self)
+
+
+def base_columns(cost: np.ndarray, min_separation: np.ndarray, goal_distance: np.ndarray, reached: np.ndarray,
+                 acceleration: np.ndarray) -> dict[str, np.ndarray]:
+    """The :data:`BASE_INFO_KEYS` columns: ``(R,)`` each and ``acceleration`` ``(R, 2)`` m/s^2, one row per agent."""
+    return {"cost": np.asarray(cost, dtype=float), "min_separation": np.asarray(min_separation, dtype=float),
+            "goal_distance": np.asarray(goal_distance, dtype=float), "reached": np.asarray(reached, dtype=bool),
+            "acceleration": np.asarray(acceleration, dtype=float)}
+
+
+def reset_shield_columns(rows: int) -> dict[str, np.ndarray]:
+    """The :data:`SHIELD_INFO_KEYS` columns at reset, for ``rows`` agents: no override, zero accelerations."""
+    return {"shield_active": np.zeros(rows, dtype=bool), "shield_proposed": np.zeros((rows, 2)),
+            "shield_applied": np.zeros((rows, 2)), "shield_correction": np.zeros(rows),
+            "shield_threats": np.zeros(rows, dtype=np.int64)}
+
+
+def search_fields(report: dict[str, Any]) -> dict[str, Any]:
+    """The :data:`SEARCH_INFO_KEYS` values from a belief report (:meth:`ca_env.search.SearchBelief.info`)."""
+    return {f"search_{key}": report[key] for key in
+            ("entropy", "target_entropy", "mean", "cov", "localised", "localisation_error", "bearings")}
+
+
+def info_rows(columns: dict[str, np.ndarray], shared: dict[str, Any] | None = None,
+              row_type: type = AgentInfo) -> list[dict[str, Any]]:
+    """Per-agent info dicts from columns: one ``row_type`` per row, in the schema (module comment above).
+
+    Args:
+        columns: ``{key: (R, ...) array}``. A ``(R,)`` column gives each row a Python scalar
+            (``bool``, ``int`` or ``float`` by its dtype); a wider one gives each row its own
+            ``(...)`` array (rows of one fresh copy, never a view of the caller's arrays).
+        shared: ``{key: value}`` given to every row (arrays copied per row).
+        row_type: the dict type of each row (:class:`AgentInfo` or a subclass).
+
+    Returns:
+        ``R`` dicts with the keys of ``columns`` then ``shared``.
+    """
+    keys = list(columns)
+    values = [np.asarray(column).tolist() if np.ndim(column) == 1 else list(np.array(column)) for column in columns.values()]
+    rows = [row_type(zip(keys, row)) for row in zip(*values)]
+    if shared:
+        for row in rows:
+            row.update({key: np.array(value) if isinstance(value, np.ndarray) else value for key, value in shared.items()})
+    return rows
+
+
+def nested_shield_info(info: dict[str, Any]) -> dict[str, Any]:
+    """The nested ``info["shield"]`` of earlier versions (``active``, ``proposed``, ``applied``,
+    ``correction``, ``threats``) from one agent's flat info (:data:`SHIELD_INFO_KEYS`).
+
+    Raises:
+        KeyError: ``info`` has no shield fields (no shield filtered the step).
+    """
+    missing = [key for key in SHIELD_INFO_KEYS if key not in info]
+    if missing:
+        raise KeyError(f"info has no shield fields ({', '.join(missing)} missing): no shield filtered this step")
+    return {key.removeprefix("shield_"): info[key] for key in SHIELD_INFO_KEYS}
 
 
 def shielded_step(core: SwarmCore, actions: np.ndarray, shield: Callable | None = None) -> Transition:

@@ -11,7 +11,7 @@ from pettingzoo import ParallelEnv
 
 from ca_env.config import EnvConfig, real_array
 from ca_env.core import PhysicalState, SwarmCore
-from ca_env.episode import EpisodeTally, Transition, shielded_step
+from ca_env.episode import EpisodeTally, Transition, base_columns, info_rows, search_fields, shielded_step
 from ca_env.observation import observation_bounds
 
 
@@ -61,26 +61,35 @@ class SwarmEnv(ParallelEnv):
     + reward_goal * [goal first reached] - penalty_separation * cost
     - penalty_effort * (|a| / a_max)^2``.
 
-    **Infos** per agent: ``cost`` (1.0 when closer than ``d_min`` to any other vehicle,
-    the Safety-Gymnasium convention), ``min_separation`` (m), ``goal_distance`` (m),
-    ``reached`` (bool) and ``acceleration`` (applied, m/s^2). On the last step of an
-    episode, ``episode``: that episode's metrics (:func:`ca_env.episode.episode_metrics`).
-    When a shield filters the step (:meth:`step` with ``shield``, as
-    :class:`shield.ShieldWrapper` does) also ``shield``: ``active``, ``proposed``,
-    ``applied``, ``correction`` and ``threats``, plus on the last step ``episode`` with the
-    agent's ``active_steps``, ``steps``, ``intervention_rate`` and ``mean_correction``.
+    **Infos** per agent, flat (docs/infos.md; every value a number or a fixed-shape array,
+    the same keys at reset and at every step, so TorchRL's ``PettingZooWrapper`` carries
+    them): ``cost`` (1.0 when closer than ``d_min`` to any other vehicle, the
+    Safety-Gymnasium convention), ``min_separation`` (m), ``goal_distance`` (m), ``reached``
+    (bool) and ``acceleration`` (``(2,)`` applied, m/s^2). When a shield filters the step
+    (:meth:`step` with ``shield``, as :class:`shield.ShieldWrapper` does) also
+    :data:`ca_env.episode.SHIELD_INFO_KEYS`: ``shield_active`` (bool), ``shield_proposed``
+    and ``shield_applied`` (``(2,)`` m/s^2), ``shield_correction`` (m/s^2) and
+    ``shield_threats`` (int). The episode's metrics (:func:`ca_env.episode.episode_metrics`,
+    per-agent ``agent_*`` lists included) are :attr:`last_episode` after its last step. The
+    nested ``info["shield"]``, ``info["episode"]`` and ``info["search"]`` of earlier
+    versions raise ``KeyError`` naming their replacement (:class:`ca_env.episode.AgentInfo`).
 
     **Search task** (``config.task == "search"``, :mod:`ca_env.search`): the reward is the
     entropy decrease of the team's belief minus the same penalties, the episode terminates
     once every target is localised, the observation ends with belief slots, and every
-    agent's info has ``search``: ``entropy``, ``target_entropy``, ``mean``, ``cov``,
-    ``localised``, ``localisation_error`` and ``bearings``; :meth:`belief` adds the particles.
+    agent's info has :data:`ca_env.episode.SEARCH_INFO_KEYS` (``search_entropy``,
+    ``search_target_entropy``, ``search_mean``, ``search_cov``, ``search_localised``,
+    ``search_localisation_error``, ``search_bearings``); :meth:`belief` adds the particles.
 
     **State** ``state()`` ``(6 N,)`` float32: positions, velocities and goals of every
     vehicle, one row of six per vehicle; ``state_space`` bounds it.
 
     Args:
         config: an :class:`EnvConfig`; keyword ``overrides`` replace its fields.
+
+    Attributes:
+        last_episode: the metrics of the episode that ended at the last :meth:`step`
+            (:func:`ca_env.episode.episode_metrics`, one episode's dict), None while one runs.
     """
 
     metadata = {"name": "quadswarm_v0", "render_modes": ["rgb_array", "human"], "is_parallelizable": True}
@@ -97,6 +106,7 @@ class SwarmEnv(ParallelEnv):
         self._overlay = None
         self._tally: EpisodeTally | None = None
         self.last_transition: Transition | None = None
+        self.last_episode: dict[str, Any] | None = None
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.config.dt))}
         limit = np.finfo(np.float32).max
         self.state_space = spaces.Box(-limit, limit, shape=(6 * self.config.n_agents,), dtype=np.float32)
@@ -116,6 +126,7 @@ class SwarmEnv(ParallelEnv):
         self._overlay = None
         self._tally = EpisodeTally(self.core)
         self.last_transition = None
+        self.last_episode = None
         observations = self.core.observe()[0]
         core = self.core
         infos = self._infos(np.zeros(self.config.n_agents), core.min_separation[0], core.goal_distance[0],
@@ -176,24 +187,9 @@ class SwarmEnv(ParallelEnv):
         done = terminated or truncated
         agents, index = self.agents, self._index
         infos = self._infos(output.cost[0], output.min_separation[0], output.goal_distance[0], output.reached[0],
-                            output.accelerations[0])
-        episode = self._tally.finish([0])[0][0] if done else None
-        reports = transition.shield_infos(0) if shield is not None else None
-        if episode is not None or reports is not None:
-            for agent in agents:
-                i = index[agent]
-                if episode is not None:
-                    infos[agent]["episode"] = {k: v for k, v in episode.items() if not k.startswith("agent_")}
-                if reports is not None:
-                    report = reports[i]
-                    if episode is not None:
-                        steps = episode["steps"]
-                        report["episode"] = {
-                            "active_steps": episode["agent_active_steps"][i], "steps": steps,
-                            "intervention_rate": episode["agent_intervention_rate"][i],
-                            "mean_correction": episode["agent_mean_correction"][i],
-                        }
-                    infos[agent]["shield"] = report
+                            output.accelerations[0], transition.shield_columns(0) if shield is not None else None)
+        if done:
+            self.last_episode = self._tally.finish([0])[0][0]
         observations, rewards = list(output.observations[0]), output.rewards[0].tolist()  # rows; Python floats
         result = (
             {a: observations[index[a]] for a in agents},
@@ -206,20 +202,14 @@ class SwarmEnv(ParallelEnv):
             self.agents = []
         return result
 
-    def _infos(self, cost, min_separation, goal_distance, reached, accelerations) -> dict[str, dict[str, Any]]:
-        # Python scalars as float()/bool() give them, taken from each array at once; each acceleration a
-        # row of one fresh copy (not a view of the core's arrays).
-        infos = {
-            agent: {"cost": c, "min_separation": m, "goal_distance": g, "reached": r, "acceleration": a}
-            for agent, c, m, g, r, a in zip(
-                self._index, np.asarray(cost, dtype=float).tolist(), np.asarray(min_separation, dtype=float).tolist(),
-                np.asarray(goal_distance, dtype=float).tolist(), np.asarray(reached, dtype=bool).tolist(),
-                np.array(accelerations))
-        }
-        if self.core.search is not None:
-            for agent in infos:
-                infos[agent]["search"] = self.core.search.info(0)
-        return infos
+    def _infos(self, cost, min_separation, goal_distance, reached, accelerations,
+               shield_columns=None) -> dict[str, dict[str, Any]]:
+        # The one schema (ca_env.episode.info_rows): Python scalars and fresh (2,) rows, one dict per agent.
+        columns = base_columns(cost, min_separation, goal_distance, reached, accelerations)
+        if shield_columns is not None:
+            columns.update(shield_columns)
+        shared = None if self.core.search is None else search_fields(self.core.search.info(0))
+        return dict(zip(self._index, info_rows(columns, shared)))
 
     def belief(self, particles: bool = True) -> dict[str, Any] | None:
         """The search task's belief (:meth:`ca_env.search.SearchBelief.info`), with particles and

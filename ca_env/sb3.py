@@ -14,10 +14,13 @@ The contract is that of SB3's ``DummyVecEnv`` wrapped in a ``Monitor``:
 * ``infos[r]["TimeLimit.truncated"] = truncated and not terminated`` on every step.
 * At episode end ``infos[r]["episode"] = {"r": return, "l": length, "t": elapsed}`` as
   SB3's ``Monitor`` writes it, so SB3 algorithms log ``ep_rew_mean``/``ep_len_mean``.
-* Every row carries ``cost``, ``min_separation``, ``goal_distance`` and ``reached``
-  (see :class:`ca_env.SwarmEnv`), and when a shield is used ``shield``: the same dict as
-  the PettingZoo wrapper's ``infos[agent]["shield"]`` (``active``, ``proposed``,
-  ``applied``, ``correction``, ``threats``).
+* Every row carries the per-agent infos of :class:`ca_env.SwarmEnv`, in the one flat
+  schema (docs/infos.md, :func:`ca_env.episode.info_rows`): ``cost``, ``min_separation``,
+  ``goal_distance``, ``reached`` and ``acceleration``, and when a shield is used the
+  shield's fields ``shield_active`` (bool), ``shield_proposed`` and ``shield_applied``
+  (``(2,)``, m/s^2), ``shield_correction`` (m/s^2) and ``shield_threats`` (int), as the
+  PettingZoo wrapper's. The nested ``info["shield"]`` of earlier versions raises
+  ``KeyError`` naming them (:class:`RowInfo`).
 * At episode end the first row of the copy (``b * N``) carries ``episode_stats``:
   swarm-level metrics of that episode, from :func:`ca_env.episode.episode_metrics`, and
   ``certified_start`` (whether its start met the shield law's certified start condition,
@@ -43,7 +46,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 from ca_env.config import EnvConfig, real_array
 from ca_env.core import SwarmCore
 from ca_env.parallel import ACTION_LIMIT, action_space_for, observation_space_for
-from ca_env.episode import EpisodeTally, check_starts, shielded_step
+from ca_env.episode import RETIRED_INFO_KEYS, AgentInfo, EpisodeTally, base_columns, check_starts, info_rows, shielded_step
 
 #: Number of finished episodes kept in :attr:`SwarmVecEnv.episode_stats_buffer`.
 STATS_WINDOW = 100
@@ -61,6 +64,13 @@ EPISODE_STATS_KEYS = (
     "mean_correction",
     "deadlocked",
 )
+
+
+class RowInfo(AgentInfo):
+    """One row's info: an :class:`ca_env.episode.AgentInfo` whose ``episode`` key is SB3's ``Monitor``
+    record (so only ``info["shield"]`` is refused)."""
+
+    retired = {key: message for key, message in RETIRED_INFO_KEYS.items() if key == "shield"}
 
 
 def _mean_stats(episodes) -> dict[str, float]:
@@ -263,26 +273,14 @@ class SwarmVecEnv(VecEnv):
 
         observations = output.observations
         done_copies = output.terminated | output.truncated
-        time_limit = np.repeat(output.truncated & ~output.terminated, n).tolist()
-        columns = [
-            output.cost.reshape(-1).tolist(),
-            output.min_separation.reshape(-1).tolist(),
-            output.goal_distance.reshape(-1).tolist(),
-            output.reached.reshape(-1).tolist(),
-            time_limit,
-        ]
+        time_limit = np.repeat(output.truncated & ~output.terminated, n)
+        columns = base_columns(output.cost.reshape(-1), output.min_separation.reshape(-1),
+                               output.goal_distance.reshape(-1), output.reached.reshape(-1),
+                               output.accelerations.reshape(-1, 2))
+        columns["TimeLimit.truncated"] = time_limit
         if self.shielded:
-            reports = [report for b in range(self.n_envs) for report in transition.shield_infos(b)]
-            infos = [
-                {"cost": c, "min_separation": m, "goal_distance": g, "reached": r, "TimeLimit.truncated": t,
-                 "shield": report}
-                for c, m, g, r, t, report in zip(*columns, reports)
-            ]
-        else:
-            infos = [
-                {"cost": c, "min_separation": m, "goal_distance": g, "reached": r, "TimeLimit.truncated": t}
-                for c, m, g, r, t in zip(*columns)
-            ]
+            columns.update(transition.shield_columns())
+        infos = info_rows(columns, row_type=RowInfo)
 
         if done_copies.any():
             finished = np.flatnonzero(done_copies)

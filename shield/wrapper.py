@@ -6,7 +6,7 @@ from typing import Any
 
 from pettingzoo.utils import BaseParallelWrapper
 
-from ca_env.episode import check_starts
+from ca_env.episode import check_starts, info_rows, reset_shield_columns
 
 from shield.filter import Shield
 
@@ -16,14 +16,21 @@ class ShieldWrapper(BaseParallelWrapper):
 
     The step goes through :func:`ca_env.episode.shielded_step`, the path that the SB3
     adapter and the evaluation rollouts take too, so a wrapped env flies exactly the
-    trajectory of the batched path for the same seed and law. Each step adds
-    ``infos[agent]["shield"]`` with ``active`` (bool), ``proposed`` and ``applied``
-    accelerations (m/s^2, ``(2,)``), ``correction`` (``|applied - proposed|``, m/s^2) and
-    ``threats`` (int); on the last step of an episode it also holds ``episode``: the
-    agent's ``active_steps``, ``steps``, ``intervention_rate`` and ``mean_correction``.
+    trajectory of the batched path for the same seed and law. Every agent's info holds,
+    at reset and at every step, the flat shield fields (docs/infos.md,
+    :data:`ca_env.episode.SHIELD_INFO_KEYS`): ``shield_active`` (bool), ``shield_proposed``
+    and ``shield_applied`` (``(2,)`` accelerations, m/s^2), ``shield_correction``
+    (``|applied - proposed|``, m/s^2) and ``shield_threats`` (int); at reset False, zeros
+    and 0. They are numbers and fixed-shape arrays, so TorchRL's ``PettingZooWrapper``,
+    RLlib's ``ParallelPettingZooEnv`` and PettingZoo's tests all take the wrapped env; the
+    nested ``info["shield"]`` of earlier versions raises ``KeyError`` naming them
+    (:func:`ca_env.episode.nested_shield_info` rebuilds it). The per-agent episode figures
+    (``agent_active_steps``, ``agent_intervention_rate``, ``agent_mean_correction``) are in
+    ``last_episode`` after the last step (:attr:`ca_env.SwarmEnv.last_episode`).
     ``reset`` checks the start against the law's certified start condition as
-    ``EnvConfig.start_check`` says (:func:`ca_env.episode.check_starts`) and reports it in
-    every agent's reset info as ``certified_start`` (None for laws that state none).
+    ``EnvConfig.start_check`` says (:func:`ca_env.episode.check_starts`) and every info of
+    the episode, reset included, holds it as ``certified_start`` (bool); for a law that
+    states no condition the key is absent.
     Frames drawn by ``render()`` show the vehicles the shield overrode and the avoid
     regions the law tested (for ``robust``, the stopping corridors).
 
@@ -47,13 +54,20 @@ class ShieldWrapper(BaseParallelWrapper):
             raise ValueError("ShieldWrapper must wrap a ca_env SwarmEnv directly; put other wrappers outside it")
         self.law = law
         self.shield = Shield.for_config(law, env.config, compensate=compensate, **options)
+        self._certified: dict[str, bool] = {}
 
     def reset(self, seed: int | None = None, options: dict | None = None):
         observations, infos = self.env.reset(seed=seed, options=options)
         certified = check_starts(self.env.core, self.shield)
-        for info in infos.values():
-            info["certified_start"] = None if certified is None else bool(certified[0])
+        self._certified = {} if certified is None else {"certified_start": bool(certified[0])}
+        for info, shield_info in zip(infos.values(), info_rows(reset_shield_columns(len(infos)))):
+            info.update(shield_info)
+            info.update(self._certified)
         return observations, infos
 
     def step(self, actions: dict[str, Any]):
-        return self.env.step(actions, shield=self.shield)
+        result = self.env.step(actions, shield=self.shield)
+        if self._certified:
+            for info in result[4].values():
+                info.update(self._certified)
+        return result

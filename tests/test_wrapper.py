@@ -11,6 +11,7 @@ from pettingzoo.test import parallel_api_test, state_test
 import ca_env
 from agents import GoalSeeker, Pursuer
 from ca_env import EnvConfig
+from ca_env.episode import SHIELD_INFO_KEYS, nested_shield_info
 from ca_env.sb3 import SwarmVecEnv
 from shield import Shield, ShieldWrapper
 from train.rollout import rollout
@@ -50,25 +51,27 @@ def test_shield_infos(law, scenario, n):
         steps += 1
         for agent, info in infos.items():
             i = env.unwrapped.possible_agents.index(agent)
-            report = info["shield"]
-            assert SHIELD_KEYS <= set(report)
-            assert isinstance(report["active"], bool) and isinstance(report["threats"], int)
-            assert report["proposed"].shape == report["applied"].shape == (2,)
-            assert np.linalg.norm(report["applied"]) <= a_max[i] * (1 + 1e-9)
-            assert report["correction"] == pytest.approx(np.linalg.norm(report["applied"] - report["proposed"]))
-            np.testing.assert_allclose(info["acceleration"], report["applied"], atol=1e-12)
-            if not report["active"]:
-                np.testing.assert_array_equal(report["applied"], report["proposed"])
-            active_steps[i] += report["active"]
-            overridden |= report["active"]
+            assert set(SHIELD_INFO_KEYS) <= set(info)
+            assert isinstance(info["shield_active"], bool) and isinstance(info["shield_threats"], int)
+            assert info["shield_proposed"].shape == info["shield_applied"].shape == (2,)
+            assert np.linalg.norm(info["shield_applied"]) <= a_max[i] * (1 + 1e-9)
+            assert info["shield_correction"] == pytest.approx(
+                np.linalg.norm(info["shield_applied"] - info["shield_proposed"]))
+            np.testing.assert_allclose(info["acceleration"], info["shield_applied"], atol=1e-12)
+            if not info["shield_active"]:
+                np.testing.assert_array_equal(info["shield_applied"], info["shield_proposed"])
+            active_steps[i] += info["shield_active"]
+            overridden |= info["shield_active"]
     assert overridden
-    for agent, info in infos.items():
-        i = env.unwrapped.possible_agents.index(agent)
-        episode = info["shield"]["episode"]
-        assert episode["steps"] == steps and episode["active_steps"] == active_steps[i]
-        assert episode["intervention_rate"] == pytest.approx(active_steps[i] / steps)
-        assert info["episode"]["steps"] == steps
-        assert info["episode"]["intervention_rate"] == pytest.approx(active_steps.sum() / (steps * n))
+    episode = env.unwrapped.last_episode  # the metrics left the infos (docs/infos.md)
+    assert episode["steps"] == steps and episode["agent_active_steps"] == active_steps.tolist()
+    np.testing.assert_allclose(episode["agent_intervention_rate"], active_steps / steps)
+    assert episode["intervention_rate"] == pytest.approx(active_steps.sum() / (steps * n))
+    for info in infos.values():  # the nested form is refused, naming the new keys
+        with pytest.raises(KeyError, match="shield_active.*nested_shield_info"):
+            info["shield"]
+        with pytest.raises(KeyError, match="last_episode"):
+            info.get("episode")
 
 
 @pytest.mark.parametrize("law", ["robust", "many-vehicle"])
@@ -86,7 +89,7 @@ def test_wrapper_flies_exactly_the_batched_trajectory(law):
         actions = policy.act_array(np.stack([observations[a] for a in agents]))
         observations, _, _, _, infos = env.step({a: actions[k] for k, a in enumerate(agents)})
         positions.append(env.unwrapped.physical_state().positions)
-        active.append([infos[a]["shield"]["active"] for a in agents])
+        active.append([infos[a]["shield_active"] for a in agents])
     steps = batched.episodes[0]["steps"]
     assert len(positions) == steps + 1
     np.testing.assert_array_equal(np.stack(positions), batched.record.positions[: steps + 1, 0])
@@ -102,12 +105,13 @@ def test_vecenv_shield_info_has_the_wrapper_schema():
     env = ShieldWrapper(ca_env.parallel_env(config), "robust")
     env.reset(seed=0)
     _, _, _, _, infos = env.step({a: np.zeros(2, dtype=np.float32) for a in env.agents})
-    wrapper_report = infos["quad_0"]["shield"]
+    wrapper_info = infos["quad_0"]
     for row in rows:
-        assert set(row["shield"]) == set(wrapper_report) == SHIELD_KEYS
-        for key in SHIELD_KEYS:
-            assert type(row["shield"][key]) is type(wrapper_report[key]) or (
-                isinstance(row["shield"][key], np.ndarray) and isinstance(wrapper_report[key], np.ndarray))
+        assert set(row) >= set(wrapper_info) - {"certified_start"}
+        for key in wrapper_info.keys() - {"certified_start"}:
+            assert type(row[key]) is type(wrapper_info[key])
+            assert np.shape(row[key]) == np.shape(wrapper_info[key])
+        assert nested_shield_info(row).keys() == nested_shield_info(wrapper_info).keys() == SHIELD_KEYS
 
 
 def test_render_shows_the_robust_corridors():

@@ -14,8 +14,8 @@ vectorises envs itself, ``num_envs_per_env_runner``). Every step goes through
 episode metrics come from :class:`ca_env.episode.EpisodeTally`. Each env cycles through the
 ``(scenario, N)`` entries of the training mix, one entry per episode. We use our own
 ``MultiAgentEnv`` rather than RLlib's ``ParallelPettingZooEnv`` over
-:class:`shield.ShieldWrapper` because the wrapper has no intervention penalty and its
-per-agent info dicts (arrays copied per agent) cost more than the step itself.
+:class:`shield.ShieldWrapper` because the wrapper has no intervention penalty and one env
+config, not the mix; the per-agent infos are the same flat schema (docs/infos.md).
 
 The run folder holds what an SB3 run's does, where RLlib has it: ``config.json`` (with
 ``"backend": "rllib"``), ``metrics.csv`` (the same columns, one row per RLlib training
@@ -48,7 +48,7 @@ from typing import Any
 import numpy as np
 
 from agents.base import ArrayPolicy
-from ca_env.episode import EpisodeTally, check_starts, shielded_step
+from ca_env.episode import EpisodeTally, base_columns, check_starts, info_rows, reset_shield_columns, shielded_step
 from train import cli
 
 #: The name under which :func:`make_env` is registered with Ray's env registry.
@@ -105,8 +105,12 @@ def env_class():
 
         Observations are the per-agent float32 vectors of :class:`ca_env.SwarmEnv`; actions
         ``Box(-1, 1, (2,))``, clipped to that box (RLlib's Gaussian samples are not). Each
-        agent's info holds ``cost`` and, with a shield, ``shield_active``; on the last step
-        ``quad_0``'s info holds ``episode_stats`` (:data:`ca_env.sb3.EPISODE_STATS_KEYS`).
+        agent's info, at reset and at every step, is that of :class:`ca_env.SwarmEnv` in the one
+        flat schema (docs/infos.md, :func:`ca_env.episode.info_rows`): ``cost``,
+        ``min_separation``, ``goal_distance``, ``reached``, ``acceleration`` and, with a
+        shield, ``shield_active``, ``shield_proposed``, ``shield_applied``,
+        ``shield_correction``, ``shield_threats``; on the last step ``quad_0``'s info also
+        holds ``episode_stats`` (:data:`ca_env.sb3.EPISODE_STATS_KEYS`, for :func:`log_episode`).
         """
 
         def __init__(self, env_config: dict | None = None, instance: int = 0):
@@ -142,7 +146,13 @@ def env_class():
             n = self.core.config.n_agents
             self.agents = self.possible_agents[:n]
             observations = self.core.observe()[0]
-            return {a: observations[i] for i, a in enumerate(self.agents)}, {a: {} for a in self.agents}
+            core = self.core
+            columns = base_columns(np.zeros(n), core.min_separation[0], core.goal_distance[0], core.reached[0],
+                                   np.zeros((n, 2)))
+            if self.shield is not None:
+                columns.update(reset_shield_columns(n))
+            return ({a: observations[i] for i, a in enumerate(self.agents)},
+                    dict(zip(self.agents, info_rows(columns))))
 
         def step(self, action_dict: dict):
             n = len(self.agents)
@@ -158,9 +168,11 @@ def env_class():
             self.tally.add(transition, rewards)
             terminated, truncated = bool(output.terminated[0]), bool(output.truncated[0])
             observations = output.observations[0]
-            cost = output.cost[0].tolist()
-            active = transition.active[0].tolist()
-            infos = {a: {"cost": cost[i], "shield_active": active[i]} for i, a in enumerate(self.agents)}
+            columns = base_columns(output.cost[0], output.min_separation[0], output.goal_distance[0],
+                                   output.reached[0], output.accelerations[0])
+            if self.shield is not None:
+                columns.update(transition.shield_columns(0))
+            infos = dict(zip(self.agents, info_rows(columns)))
             if terminated or truncated:
                 from ca_env.sb3 import EPISODE_STATS_KEYS
 

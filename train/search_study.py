@@ -238,7 +238,7 @@ def plot_snapshots(config: EnvConfig, law: str, seed: int, path: Path, fractions
     shield = None if law == "none" else Shield.for_config(law, config)
     seeker = InfoSeeker(config).bind(env)
     observations, infos = env.reset(seed=seed)
-    frames = [(0, env.physical_state().positions, env.belief(), infos["quad_0"]["search"]["bearings"], None)]
+    frames = [(0, env.physical_state().positions, env.belief(), infos["quad_0"]["search_bearings"], None)]
     bearings = np.full_like(frames[0][3], np.nan)
     paths = [env.physical_state().positions]
     step = 0
@@ -246,9 +246,9 @@ def plot_snapshots(config: EnvConfig, law: str, seed: int, path: Path, fractions
         observations, _, _, _, infos = env.step(seeker.act(observations), shield=shield)
         step += 1
         paths.append(env.physical_state().positions)
-        measured = infos["quad_0"]["search"]["bearings"]
+        measured = infos["quad_0"]["search_bearings"]
         bearings = np.where(np.isnan(measured), bearings, measured)
-        active = None if shield is None else np.array([infos[a]["shield"]["active"] for a in config.agent_ids])
+        active = None if shield is None else np.array([infos[a]["shield_active"] for a in config.agent_ids])
         frames.append((step, paths[-1], env.belief(), bearings.copy(), active))
     paths = np.asarray(paths)
     chosen = [frames[min(len(frames) - 1, int(round(f * (len(frames) - 1))))] for f in fractions]
