@@ -301,7 +301,7 @@ def test_env_step_actions_are_valid_or_raise_value_error(law, actions):
         acceleration = infos[agent]["acceleration"]
         assert finite(acceleration) and np.linalg.norm(acceleration) <= a_max[i] * (1 + 1e-12)
         if law is not None:
-            assert finite(infos[agent]["shield"]["applied"]) and finite(infos[agent]["shield"]["proposed"])
+            assert finite(infos[agent]["shield_applied"]) and finite(infos[agent]["shield_proposed"])
 
 
 @pytest.mark.parametrize("action", [[10**400, 0], np.zeros(2, dtype=complex) + 1j, [True, False]],

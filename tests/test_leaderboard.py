@@ -125,7 +125,7 @@ def test_shield_wrapper_and_sb3_adapter_take_the_peer_laws(law):
     env = ShieldWrapper(SwarmEnv(EnvConfig(scenario="antipodal", n_agents=4, max_steps=20)), law=law)
     env.reset(seed=0)
     _, _, _, _, infos = env.step({agent: np.zeros(2) for agent in env.agents})
-    assert set(infos["quad_0"]["shield"]) >= {"active", "threats", "correction"}
+    assert set(infos["quad_0"]) >= {"shield_active", "shield_threats", "shield_correction"}
     config = EnvConfig(scenario="antipodal", n_agents=4, max_steps=20)
     vec = SwarmVecEnv(config, n_envs=2, shield=Shield.for_config(law, config))
     vec.reset()

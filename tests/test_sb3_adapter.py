@@ -15,11 +15,12 @@ from stable_baselines3.common.vec_env import VecEnv
 
 import ca_env
 from ca_env import EnvConfig, SwarmCore
+from ca_env.episode import SHIELD_INFO_KEYS
 from ca_env.sb3 import EPISODE_STATS_KEYS, SwarmVecEnv
 from shield import Shield
 from shield.result import ShieldResult
 
-ROW_KEYS = {"cost", "min_separation", "goal_distance", "reached", "TimeLimit.truncated"}
+ROW_KEYS = {"cost", "min_separation", "goal_distance", "reached", "acceleration", "TimeLimit.truncated"}
 
 
 def small_config(**changes):
@@ -367,9 +368,9 @@ def test_render_shows_the_shield_of_copy_0():
     toward_goal = observations[:, 0:2] / np.linalg.norm(observations[:, 0:2], axis=-1, keepdims=True)
     for _ in range(100):
         _, _, _, infos = env.step(toward_goal.astype(np.float32))
-        if any(info["shield"]["active"] for info in infos):
+        if any(info["shield_active"] for info in infos):
             break
-    assert any(info["shield"]["active"] for info in infos)
+    assert any(info["shield_active"] for info in infos)
     frame = env.render()
     red = lambda f: np.count_nonzero((f[..., 0] > 180) & (f[..., 1] < 80) & (f[..., 2] < 80))  # noqa: E731
     assert red(frame) > red(plain)
@@ -393,7 +394,9 @@ def test_law_none_flies_like_no_shield():
     env = SwarmVecEnv(config, n_envs=2, seed=1, shield=passthrough)
     env.reset()
     _, _, _, infos = env.step(np.zeros((8, 2), dtype=np.float32))
-    assert all(set(info) == ROW_KEYS | {"shield"} and not info["shield"]["active"] for info in infos)
+    assert all(set(info) == ROW_KEYS | set(SHIELD_INFO_KEYS) and not info["shield_active"] for info in infos)
+    with pytest.raises(KeyError, match="shield_active"):  # the nested form of earlier versions is refused
+        infos[0]["shield"]
 
 
 def test_intervention_penalty_subtracts_correction():
@@ -425,9 +428,10 @@ def test_intervention_penalty_subtracts_correction():
         applied[:, 0] = 0.0
         expected = reference.step(applied)
         np.testing.assert_allclose(rewards, (expected.rewards - penalty * correction).ravel(), rtol=1e-5, atol=1e-6)
-        assert [info["shield"]["active"] for info in infos] == [True, False, False] * 2
-        np.testing.assert_allclose([info["shield"]["correction"] for info in infos], correction.ravel(), atol=1e-12)
-        np.testing.assert_allclose(np.stack([info["shield"]["applied"] for info in infos]), applied.reshape(-1, 2))
+        assert [info["shield_active"] for info in infos] == [True, False, False] * 2
+        np.testing.assert_allclose([info["shield_correction"] for info in infos], correction.ravel(), atol=1e-12)
+        np.testing.assert_allclose(np.stack([info["shield_applied"] for info in infos]), applied.reshape(-1, 2))
+        np.testing.assert_allclose(np.stack([info["acceleration"] for info in infos]), applied.reshape(-1, 2))
         corrections.append(correction)
     assert dones.all()
     call = calls[0]

@@ -404,9 +404,14 @@ def test_parallel_api_on_the_search_task(scenario, n):
 def test_infos_expose_the_belief_and_the_accessor_the_particles():
     env = ca_env.parallel_env(scenario="random", n_agents=4, task="search", task_params=dict(n_particles=300))
     _, infos = env.reset(seed=0)
-    report = infos["quad_0"]["search"]
-    assert set(report) == {"entropy", "target_entropy", "mean", "cov", "localised", "localisation_error", "bearings"}
-    assert report["mean"].shape == (1, 2) and report["cov"].shape == (1, 2, 2)
+    info = infos["quad_0"]
+    assert {key for key in info if key.startswith("search_")} == {
+        "search_entropy", "search_target_entropy", "search_mean", "search_cov", "search_localised",
+        "search_localisation_error", "search_bearings"}
+    assert info["search_mean"].shape == (1, 2) and info["search_cov"].shape == (1, 2, 2)
+    assert info["search_bearings"].shape == (4, 1) and isinstance(info["search_localised"], bool)
+    with pytest.raises(KeyError, match="search_entropy"):  # the nested form of earlier versions is refused
+        info["search"]
     belief = env.belief()
     assert belief["particles"].shape == (1, 300, 2) and belief["weights"].sum() == pytest.approx(1.0)
     assert ca_env.parallel_env(scenario="random", n_agents=4).belief() is None

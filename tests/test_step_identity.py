@@ -104,7 +104,8 @@ def pettingzoo_digests(cases=None, steps: int | None = None) -> list[dict]:
             observations, rewards, terminations, truncations, infos = env.step(actions)
             _feed(digest, [observations, rewards, terminations, truncations, infos])
             _feed(digest, _core_state(core) + _tally_state(env.unwrapped._tally) + [env.unwrapped.state()])
-            counts["active"] += sum(bool(info.get("shield", {}).get("active")) for info in infos.values())
+            counts["active"] += sum(bool(info["shield_active"] if "shield_active" in info else  # older trees: nested
+                                         info.get("shield", {}).get("active")) for info in infos.values())
             if any(terminations.values()) or any(truncations.values()):
                 counts["episodes"] += 1
                 counts["terminated"] += any(terminations.values())
