@@ -4,7 +4,11 @@ Every caller that moves vehicles goes through :func:`shielded_step`: the Petting
 (with or without :class:`shield.ShieldWrapper`), the SB3 adapter, evaluation rollouts,
 the validation Monte Carlo and the recorded episodes that GIFs and plots are drawn from.
 :class:`EpisodeTally` accumulates every episode metric for all of them, and
-:func:`episode_metrics` is the one place where those metrics are defined.
+:func:`episode_metrics` is the one place where those metrics are defined. The per-agent
+infos every client gets (the PettingZoo env, the SB3 and RLlib adapters) are defined here
+too, once: flat keys whose values are numbers or fixed-shape arrays (:data:`BASE_INFO_KEYS`,
+:data:`SHIELD_INFO_KEYS`, :data:`SEARCH_INFO_KEYS`, built by :func:`info_rows`;
+docs/infos.md).
 
 A *shield* is any callable ``shield(positions, velocities, nominal, a_max) -> result``
 on ``(B, N, 2)`` arrays (``a_max`` ``(B, N)``) whose result has ``accelerations``,
@@ -188,8 +192,10 @@ def info_rows(columns: dict[str, np.ndarray], shared: dict[str, Any] | None = No
     Returns:
         ``R`` dicts with the keys of ``columns`` then ``shared``.
     """
-    keys = list(columns)
-    values = [np.asarray(column).tolist() if np.ndim(column) == 1 else list(np.array(column)) for column in columns.values()]
+    keys, values = list(columns), []
+    for column in columns.values():
+        column = np.asarray(column)
+        values.append(column.tolist() if column.ndim == 1 else list(column.copy()))
     rows = [row_type(zip(keys, row)) for row in zip(*values)]
     if shared:
         for row in rows:

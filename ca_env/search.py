@@ -485,9 +485,10 @@ class SearchBelief:
         return out
 
     def info(self, b: int, particles: bool = False) -> dict[str, Any]:
-        """Copy ``b``'s belief for ``infos["search"]``: ``entropy`` (team, nats), ``target_entropy``
-        ``(T,)``, ``mean`` ``(T, 2)``, ``cov`` ``(T, 2, 2)``, ``localised``, ``localisation_error`` (m),
-        ``bearings`` ``(N, T)``; with ``particles`` also ``particles`` ``(T, P, 2)`` and ``weights``."""
+        """Copy ``b``'s belief (the ``search_*`` infos, :func:`ca_env.episode.search_fields`): ``entropy``
+        (team, nats), ``target_entropy`` ``(T,)``, ``mean`` ``(T, 2)``, ``cov`` ``(T, 2, 2)``, ``localised``,
+        ``localisation_error`` (m), ``bearings`` ``(N, T)``; with ``particles`` also ``particles``
+        ``(T, P, 2)`` and ``weights``."""
         report = {
             "entropy": float(self.entropy[b]), "target_entropy": self.target_entropy[b].copy(),
             "mean": self.mean[b].copy(), "cov": self.cov[b].copy(), "localised": bool(self.localised[b]),

@@ -117,7 +117,10 @@ def _fly_crossing(penalty: float) -> tuple[int, dict]:
     args = TrainArgs(run_dir="unused", backend="rllib", scenarios="crossing", n_agents=[2], max_steps=200,
                      shield="robust", intervention_penalty=penalty)
     env = rllib.make_env({"args": dataclasses.asdict(args)})
-    observations, _ = env.reset(seed=3)
+    observations, infos = env.reset(seed=3)
+    from ca_env.episode import BASE_INFO_KEYS, SHIELD_INFO_KEYS
+
+    assert all(set(info) == set(BASE_INFO_KEYS + SHIELD_INFO_KEYS) for info in infos.values())  # the flat schema
     active, stats = 0, None
     for _ in range(200):
         actions = {a: o[:2] / max(np.linalg.norm(o[:2]), 1e-9) for a, o in observations.items()}  # toward the goal
