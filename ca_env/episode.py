@@ -121,8 +121,8 @@ SHIELD_INFO_KEYS = ("shield_active", "shield_proposed", "shield_applied", "shiel
 #: Per-agent keys of the search task (``EnvConfig(task="search")``), the team belief, the same for
 #: every agent: ``search_entropy`` (float, nats), ``search_target_entropy`` ``(T,)``, ``search_mean``
 #: ``(T, 2)`` m, ``search_cov`` ``(T, 2, 2)`` m^2, ``search_localised`` (bool),
-#: ``search_localisation_error`` (float, m) and ``search_bearings`` ``(N, T)`` rad (NaN before a
-#: vehicle's first bearing).
+#: ``search_localisation_error`` (float, m) and ``search_bearings`` ``(N, T)`` rad (each vehicle's
+#: bearing to each target this step, NaN where it took none).
 SEARCH_INFO_KEYS = ("search_entropy", "search_target_entropy", "search_mean", "search_cov", "search_localised",
                     "search_localisation_error", "search_bearings")
 
