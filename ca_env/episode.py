@@ -137,10 +137,16 @@ RETIRED_INFO_KEYS = {
 }
 
 
+#: Retired keys that ``get`` still answers with its default: RL libraries probe every info for an
+#: ``episode`` record (SB3's ``info.get("episode")``, through SuperSuit's vector envs for one), and
+#: that probe must not fail. ``info["episode"]`` is refused all the same.
+PROBED_INFO_KEYS = frozenset({"episode"})
+
+
 class AgentInfo(dict):
     """One agent's info: a plain ``dict``, except that a key of :attr:`retired` (the nested form of
-    earlier versions) raises ``KeyError`` naming its replacement, through ``[]`` and ``get`` alike,
-    instead of reading as missing."""
+    earlier versions) raises ``KeyError`` naming its replacement, through ``[]`` and ``get`` alike
+    (``get`` of :data:`PROBED_INFO_KEYS` excepted), instead of reading as missing."""
 
     #: ``{key: message}``: the retired keys (default :data:`RETIRED_INFO_KEYS`).
     retired: dict[str, str] = RETIRED_INFO_KEYS
@@ -149,7 +155,8 @@ class AgentInfo(dict):
         raise KeyError(self.retired.get(key, key)) if isinstance(key, str) else KeyError(key)
 
     def get(self, key, default=None):
-        if isinstance(key, str) and key in self.retired and not dict.__contains__(self, key):
+        if isinstance(key, str) and key in self.retired and key not in PROBED_INFO_KEYS and \
+                not dict.__contains__(self, key):
             raise KeyError(self.retired[key])
         return dict.get(self, key, default)
 

@@ -8,6 +8,8 @@ client carries them. Optional clients are skipped where they are not installed.
 
 from __future__ import annotations
 
+import copy
+import pickle
 import warnings
 
 import numpy as np
@@ -16,7 +18,7 @@ import pytest
 import ca_env
 from ca_env import EnvConfig
 from ca_env.comms import CONDITION_PRESETS
-from ca_env.episode import BASE_INFO_KEYS, SEARCH_INFO_KEYS, SHIELD_INFO_KEYS
+from ca_env.episode import BASE_INFO_KEYS, SEARCH_INFO_KEYS, SHIELD_INFO_KEYS, AgentInfo, nested_shield_info
 from shield import LAWS, Shield, ShieldWrapper
 
 pytestmark = pytest.mark.filterwarnings("ignore:PettingZoo in TorchRL is tested:UserWarning")
@@ -160,3 +162,43 @@ def test_sb3_vec_check_nan(law, fields):
     assert dones == 2 * venv.num_envs
     with pytest.raises(ValueError, match="found nan in actions"):  # the check is live: VecCheckNan's own message
         venv.step(np.full((venv.num_envs, 2), np.nan, dtype=np.float32))
+
+
+def test_the_nested_form_is_refused_through_copies_and_pickles():
+    env = make_env("robust", {})
+    env.reset(seed=0)
+    _, _, _, _, infos = env.step({agent: np.full(2, 0.5, dtype=np.float32) for agent in env.agents})
+    info = infos["quad_0"]
+    for same in (info, info.copy(), copy.deepcopy(info), pickle.loads(pickle.dumps(info))):
+        assert type(same) is AgentInfo and same.keys() == info.keys()
+        with pytest.raises(KeyError, match=", ".join(SHIELD_INFO_KEYS)):
+            same["shield"]
+        with pytest.raises(KeyError, match="nested_shield_info"):
+            same.get("shield")
+        with pytest.raises(KeyError, match="search_bearings"):
+            same["search"]
+        with pytest.raises(KeyError, match="last_episode"):
+            same["episode"]
+        assert same.get("episode") is None and same.get("nothing", 3) == 3
+    nested = nested_shield_info(info)
+    assert set(nested) == {"active", "proposed", "applied", "correction", "threats"}
+    assert nested["correction"] == info["shield_correction"] and nested["applied"] is info["shield_applied"]
+    with pytest.raises(KeyError, match="no shield filtered"):
+        nested_shield_info(make_env(None, {}).reset(seed=0)[1]["quad_0"])
+
+
+def test_sb3_rows_keep_the_monitor_record_and_refuse_the_nested_shield():
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from ca_env.sb3 import SwarmVecEnv
+
+    config = config_of({})
+    venv = VecMonitor(SwarmVecEnv(config, n_envs=1, shield=Shield.for_config("robust", config), seed=0))
+    venv.reset()
+    for _ in range(MAX_STEPS):
+        _, _, dones, infos = venv.step(np.zeros((venv.num_envs, 2), dtype=np.float32))
+    assert dones.all()
+    for info in infos:  # VecMonitor copies each row's info and writes its own episode record
+        assert set(info["episode"]) >= {"r", "l", "t"} and info["episode"]["l"] == MAX_STEPS
+        with pytest.raises(KeyError, match="shield_active"):
+            info["shield"]

@@ -71,7 +71,8 @@ def test_shield_infos(law, scenario, n):
         with pytest.raises(KeyError, match="shield_active.*nested_shield_info"):
             info["shield"]
         with pytest.raises(KeyError, match="last_episode"):
-            info.get("episode")
+            info["episode"]
+        assert info.get("episode") is None  # libraries probe for an episode record: that must not fail
 
 
 @pytest.mark.parametrize("law", ["robust", "many-vehicle"])
