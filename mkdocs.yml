@@ -53,6 +53,7 @@ nav:
   - Guide:
       - Installation: installation.md
       - The environment: environment.md
+      - Per-agent infos: infos.md
       - Shield laws: shield-laws.md
       - Link conditions: link-conditions.md
       - Training: training.md
