@@ -382,7 +382,7 @@ class EnvConfig:
     terminate_on_all_goals: bool = field(default=True, metadata={"help": "end the episode once every vehicle has reached its goal."})
     scenario_params: Mapping[str, Any] = field(default_factory=dict, metadata={"help": "keyword parameters of the scenario builder."})
     render_mode: str | None = field(default=None, metadata={"help": 'None, "rgb_array" or "human".'})
-    start_check: str = field(default="error", metadata={"help": "what a shielded run does when a start breaks the shield law's certified start condition: raise, warn, or nothing; with warn or off the run's outputs say the safety claim does not apply."})
+    start_check: str = field(default="error", metadata={"help": "what a shielded run does when a start breaks the shield law's certified start condition: error (raise), warn, or off (nothing); with warn or off the run's outputs say the safety claim does not apply."})
     # --- task (issue 12): what the vehicles are for; "goal" is the behaviour before it.
     task: str = field(default="goal", metadata={"help": 'the task: "goal" (reach goals) or "search" (bearings-only target search, ca_env/search.py).'})
     task_params: Mapping[str, Any] = field(default_factory=dict, metadata={"help": "parameters of the task (search: ca_env.search.SEARCH_PARAMS); empty for goal."})

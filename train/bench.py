@@ -14,6 +14,7 @@ These are benchmarks that report figures, not tests: nothing here asserts on tim
     ca-bench train --set n_envs=2 --set n_steps=128 --set batch_size=1152 --set n_epochs=10   # other settings
     ca-bench train --against ../old-tree --rounds 3   # this code's defaults against an older tree's
     ca-bench scale       # ms per call of the robust law at fixed density, N = 1,000 ... 100,000
+    ca-bench scale --shield-option 'engine=["numpy", "compiled"]'   # both engines of the robust law
     ca-bench swarm --image swarm.png   # the robust law in the loop for 100,000 vehicles of `random`
     ca-bench core --shield none,robust     # the batched core stepped through shielded_step
 
@@ -457,16 +458,39 @@ def _rounds_arg():
                    "per version (the best of them is kept)")
 
 
-def _engine_arg(many: bool = True):
+def _engine_choices() -> tuple[str, ...]:
     # shield.robust.ENGINES, without importing the law; ("numpy",) where an older tree (--against's
     # worker runs this file on it) has no engine option.
     spec = LAW_OPTIONS["robust"].get("engine")
-    choices = ("numpy",) if spec is None else spec.choices
-    if many:
-        return cli.list_arg(["numpy"], item=str, what="engines", choices=choices, metavar="ENGINE",
-                            help=f"comma-separated engines of the robust law to time, side by side; engines: "
-                                 f"{', '.join(choices)}")
-    return cli.arg("numpy", choices=choices, help="the robust law's engine")
+    return ("numpy",) if spec is None else tuple(spec.choices)
+
+
+def _shield_option_arg(what: str):
+    return cli.arg(factory=dict, flag="--shield-option", action="append", type=cli.key_value, metavar="KEY=VALUE",
+                   help=f"{what} (repeatable); engine=ENGINE, or a JSON list such as engine='[\"numpy\", \"compiled\"]' "
+                        f"to time several side by side, is the robust law's engine (engines: "
+                        f"{', '.join(_engine_choices())}); VALUE is parsed as JSON when possible")
+
+
+def take_engines(options: Any, *, many: bool = True) -> tuple[list[str], dict[str, Any]]:
+    """The robust law's engines out of ``--shield-option`` (``engine=E`` or a JSON list of engines; numpy without),
+    and the other options. ``ValueError`` naming ``--shield-option`` for an unknown engine, or a list where one
+    engine is timed."""
+    options = dict(options or [])
+    engines = options.pop("engine", "numpy")
+    engines = engines if isinstance(engines, list) else [engines]
+    choices = _engine_choices()
+    if not engines or any(engine not in choices for engine in engines):
+        raise ValueError(f"argument --shield-option: engine must be one of {', '.join(choices)}"
+                         f"{' or a JSON list of them' if many else ''}, got {engines!r}")
+    if not many and len(engines) != 1:
+        raise ValueError(f"argument --shield-option: this benchmark times one engine, got {engines!r}")
+    return list(dict.fromkeys(engines)), options
+
+
+def _engine_only(options: dict[str, Any]) -> None:
+    if options:
+        raise ValueError(f"argument --shield-option: only engine= is an option here, got {', '.join(options)}")
 
 
 def _check_against(args) -> None:
@@ -508,20 +532,17 @@ class ShieldArgs:
     repeats: int = cli.arg(5, type=cli.positive_int, metavar="R",
                            help="replay each recorded state this many times, keep the fastest")
     seed: int = cli.seed_arg(0, help="reset seed of the episode")
-    engine: list[str] = _engine_arg()
-    shield_options: dict[str, Any] = cli.arg(factory=dict, flag="--shield-option", action="append",
-                                             type=cli.key_value, metavar="KEY=VALUE",
-                                             help="option of the one law given with --shield (repeatable; e.g. "
-                                                  "certificate=timed); VALUE is parsed as JSON when possible")
+    shield_options: dict[str, Any] = _shield_option_arg("option of the one law given with --shield (e.g. "
+                                                        "certificate=timed)")
     json: str | None = cli.arg(None, metavar="PATH", help="also write the rows to this JSON file")
     against: str | None = _against_arg()
     rounds: int = _rounds_arg()
+    engine: list[str] = dataclasses.field(default_factory=lambda: ["numpy"])  # from --shield-option engine=
 
     def validate(self) -> None:
         cli.check_output_file(self.json, "--json")
-        self.shield_options = cli.one_law_options(self.shield, self.shield_options, [0.05])
-        if "engine" in self.shield_options:
-            raise ValueError("argument --shield-option: give the robust law's engines with --engine")
+        self.engine, options = take_engines(self.shield_options)
+        self.shield_options = cli.one_law_options(self.shield, options, [0.05])
         _check_against(self)
 
 
@@ -533,14 +554,17 @@ class PettingZooArgs:
     shield: list[str] = cli.shield_arg(["none", "robust"], many=True, choices=list(LAWS),
                                        help="comma-separated laws (none: the bare env; others: in ShieldWrapper)")
     steps: int = cli.arg(2000, type=cli.positive_int, metavar="T", help="timed steps per (N, law)")
-    engine: list[str] = _engine_arg()
+    shield_options: dict[str, Any] = _shield_option_arg("the robust law's option")
     seed: int = cli.seed_arg(0, help="reset seed")
     json: str | None = cli.arg(None, metavar="PATH", help="also write the rows to this JSON file")
     against: str | None = _against_arg()
     rounds: int = _rounds_arg()
+    engine: list[str] = dataclasses.field(default_factory=lambda: ["numpy"])  # from --shield-option engine=
 
     def validate(self) -> None:
         cli.check_output_file(self.json, "--json")
+        self.engine, options = take_engines(self.shield_options)
+        _engine_only(options)
         _check_against(self)
 
 
@@ -554,16 +578,19 @@ class ScaleArgs:
     spacing: float = cli.arg(6.0, type=cli.positive_float, metavar="M", help="grid spacing, m (fixes the density)")
     speed: float = cli.arg(3.0, type=cli.positive_float, metavar="V", help="largest random speed, m/s")
     repeats: int = cli.arg(5, type=cli.positive_int, metavar="R", help="timed calls per N, the fastest kept")
-    engine: list[str] = _engine_arg()
+    shield_options: dict[str, Any] = _shield_option_arg("the robust law's option")
     seed: int = cli.seed_arg(0, help="scene seed")
     json: str | None = cli.arg(None, metavar="PATH", help="also write the rows to this JSON file")
     against: str | None = _against_arg()
     rounds: int = _rounds_arg()
+    engine: list[str] = dataclasses.field(default_factory=lambda: ["numpy"])  # from --shield-option engine=
 
     def validate(self) -> None:
         cli.check_finite(self.spacing, "--spacing", minimum=0.0, min_open=True)
         cli.check_finite(self.speed, "--speed", minimum=0.0, min_open=True)
         cli.check_output_file(self.json, "--json")
+        self.engine, options = take_engines(self.shield_options)
+        _engine_only(options)
         _check_against(self)
 
 
@@ -610,12 +637,16 @@ class SwarmArgs:
     steps: int = cli.arg(40, type=cli.positive_int, metavar="T", help="steps flown")
     seed: int = cli.seed_arg(0, help="scenario seed")
     image: str | None = cli.arg(None, metavar="PNG", help="write a still of the last step here")
-    engine: str = _engine_arg(many=False)
+    shield_options: dict[str, Any] = _shield_option_arg("the robust law's option")
     json: str | None = cli.arg(None, metavar="PATH", help="also write the row to this JSON file")
+    engine: str = "numpy"  # from --shield-option engine=
 
     def validate(self) -> None:
         cli.check_output_file(self.image, "--image")
         cli.check_output_file(self.json, "--json")
+        engines, options = take_engines(self.shield_options, many=False)
+        _engine_only(options)
+        self.engine = engines[0]
 
 
 SUBCOMMANDS = {
@@ -666,8 +697,9 @@ def _calls(args) -> list[dict]:
 
 
 def _engines(args, law: str) -> list[dict[str, str]]:
-    """The ``engine`` keyword of each call for ``law``: one per ``--engine`` for the robust law (none for numpy,
-    its default, so that older trees run the same calls), a single call without it for every other law."""
+    """The ``engine`` keyword of each call for ``law``: one per engine of ``--shield-option engine=`` for the robust
+    law (none for numpy, its default, so that older trees run the same calls), a single call without it for every
+    other law."""
     if law != "robust":
         return [{}]
     return [{} if engine == "numpy" else {"engine": engine} for engine in args.engine]

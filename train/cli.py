@@ -30,11 +30,17 @@ so that they are spelled, parsed and meant the same way in every command:
 ``--jobs``         worker processes (:func:`jobs_arg`)
 ``--out``          output folder (or run folder) of the command (:func:`out_arg`)
 ``--progress``     ``--progress/--no-progress``: progress bars (:func:`progress_arg`)
+
+``--conditions``   the communication and sensing link, a preset or a JSON object of EnvConfig
+                   condition fields (:func:`conditions_arg`)
+``--episodes``     a count of evaluation episodes (:func:`episodes_arg`)
+``--preset``       a named set of sizes, ``quick`` for a smoke run (:func:`preset_arg`)
 =================  ============================================================================
 
 A list flag takes comma-separated values (``--n-agents 4,6``); space-separated tokens are
 also accepted (``--n-agents 4 6``), which keeps the old ``nargs="+"`` spellings working.
-Flags that were renamed keep their old spelling as a hidden alias (:data:`RENAMED_FLAGS`).
+A flag that was renamed is retired, not aliased: its old spelling exits with code 2 and one
+line naming the replacement (:data:`RETIRED_FLAGS`, the one table of renames).
 
 :func:`build_parser` makes the parser of one dataclass, or of subcommands (a mapping from
 subcommand name to ``(dataclass, help)``); :func:`parse_into` parses ``argv`` into an
@@ -61,13 +67,21 @@ from typing import Any, Callable, Mapping, Sequence
 
 from shield import LAWS
 
-#: Old spelling -> new flag, per command (a subcommand is "prog sub"). The old spellings
-#: still parse (hidden aliases); the README's "Command line" section lists them.
-RENAMED_FLAGS: dict[str, dict[str, str]] = {
-    "ca-eval": {"--episodes": "--seeds"},
-    "ca-train": {"--run-dir": "--out"},
-    "ca-validate": {"--laws": "--shield"},
-    "ca-bench shield": {"--law": "--shield", "--sizes": "--n-agents"},
+#: Retired spellings, per command (a subcommand is "prog sub"): old flag -> what to write instead. An old
+#: spelling is no alias: giving it exits with code 2 and one line naming its replacement (:class:`RetiredFlag`);
+#: the generated CLI reference (train.cli_reference, docs/cli.md) lists them. The one table of renames.
+RETIRED_FLAGS: dict[str, dict[str, str]] = {
+    "ca-eval": {"--seeds": "--episodes COUNT (with --seed S, episode k has seed S + k)"},
+    "ca-train": {"--run-dir": "--out", "--env-conditions": "--conditions"},
+    "ca-compare": {"--env-conditions": "--conditions"},
+    "ca-validate": {"--laws": "--shield", "--quick": "--preset quick"},
+    "ca-envelope": {"--laws": "--shield", "--quick": "--preset quick"},
+    "ca-bench laws": {"--quick": "--preset quick"},
+    "ca-bench shield": {"--law": "--shield", "--sizes": "--n-agents",
+                        "--engine": "--shield-option engine=ENGINE (a JSON list for several)"},
+    "ca-bench pettingzoo": {"--engine": "--shield-option engine=ENGINE (a JSON list for several)"},
+    "ca-bench scale": {"--engine": "--shield-option engine=ENGINE (a JSON list for several)"},
+    "ca-bench swarm": {"--engine": "--shield-option engine=ENGINE"},
 }
 #: BooleanOptionalAction appends "(default: ...)" to its help itself before Python 3.11.
 _BOOLEAN_HELP_LACKS_DEFAULT = sys.version_info >= (3, 11)
@@ -314,6 +328,23 @@ class ListAction(argparse.Action):
             setattr(namespace, self.dest, flat)
 
 
+class RetiredFlag(argparse.Action):
+    """A retired spelling: using it exits with code 2 and one line naming its replacement (no usage text)."""
+
+    def __init__(self, option_strings, dest, replacement: str = "", **kwargs):
+        self.replacement = replacement
+        super().__init__(option_strings, dest, nargs="*", default=argparse.SUPPRESS, help=argparse.SUPPRESS, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        parser.exit(2, f"{parser.prog}: error: argument {option_string} was retired; use {self.replacement}\n")
+
+
+def add_retired(parser: argparse.ArgumentParser, command: str) -> None:
+    """The retired spellings of ``command`` (:data:`RETIRED_FLAGS`) as :class:`RetiredFlag` flags of ``parser``."""
+    for old, new in RETIRED_FLAGS.get(command, {}).items():
+        parser.add_argument(old, dest=f"retired:{old}", action=RetiredFlag, replacement=new)
+
+
 # --- fields -------------------------------------------------------------------------------------
 
 def arg(default: Any = MISSING, *, factory: Any = MISSING, help: str, flag: str | None = None, **argparse_kwargs: Any):
@@ -397,6 +428,25 @@ def progress_arg(default: bool = True, *, help: str | None = None):
     return arg(default, flag="--progress", action=argparse.BooleanOptionalAction, help=help or "progress bars")
 
 
+def conditions_arg(*, help: str | None = None):
+    """``--conditions``: the communication and sensing link, ``PRESET|JSON`` (:func:`env_conditions` parses it)."""
+    return arg(None, flag="--conditions", metavar="PRESET|JSON",
+               help=(help or "the communication and sensing link") + ": a preset (starmac: 10 Hz broadcasts, 50 ms "
+               "latency, 10 percent loss, 0.1 m and 0.1 m/s errors) or a JSON object of EnvConfig condition fields "
+               "(broadcast_period, latency, packet_loss, position_noise, velocity_noise, non_cooperative, v_max, "
+               "observe_received_view); unset: the ideal link")
+
+
+def episodes_arg(default: int | None, *, help: str | None = None):
+    """``--episodes``: a count of evaluation episodes (an integer >= 1; ``None``: the command's own choice)."""
+    return arg(default, flag="--episodes", type=positive_int, metavar="COUNT", help=help or "evaluation episodes")
+
+
+def preset_arg(default: str, choices: Sequence[str], *, help: str):
+    """``--preset``: a named set of sizes, one of ``choices`` (``quick``: a smoke run)."""
+    return arg(default, flag="--preset", choices=list(choices), help=help)
+
+
 # --- the parser ---------------------------------------------------------------------------------
 
 def flag_name(name: str) -> str:
@@ -416,9 +466,14 @@ def field_default(f: dataclasses.Field) -> Any:
     return f.default_factory() if f.default_factory is not MISSING else f.default
 
 
-def _plain(text: str) -> str:
-    """Drop reST markup: ``x`` -> x, :data:`x` -> x."""
-    return re.sub(r":\w+:`([^`]*)`", r"\1", text).replace("``", "")
+def _plain(text: str | None) -> str | None:
+    """Plain text for a help screen: reST markup dropped (``x`` -> x, :data:`x` -> x) and so are the
+    tracker's issue numbers ("(issue 11)"), which mean nothing to a user."""
+    if text is None:
+        return None
+    text = re.sub(r":\w+:`([^`]*)`", r"\1", text).replace("``", "")
+    text = re.sub(r"\s*\((?:see )?issues? \d+(?:, \d+)*\)", "", text)
+    return re.sub(r",? issue \d+\b", "", text)
 
 
 def infer_kwargs(f: dataclasses.Field) -> dict[str, Any]:
@@ -447,13 +502,12 @@ def _format_default(value: Any) -> str:
     return str(value)
 
 
-def add_fields(parser, cls: type, *, command: str | None = None, prefix: str = "", skip: Sequence[str] = (),
+def add_fields(parser, cls: type, *, prefix: str = "", skip: Sequence[str] = (),
                overrides: Mapping[str, Any] | None = None, suppress_defaults: bool = False,
                default_label: str = "default") -> None:
     """Add one flag per field of dataclass ``cls`` to ``parser`` (a parser or an argument group).
 
     Args:
-        command: the command's name, for its hidden old spellings in :data:`RENAMED_FLAGS`.
         prefix: prepended to each destination (``"config."``: the namespace keeps them apart).
         skip: fields that are not flags.
         overrides: ``{field: Field or metadata dict}`` replacing a field's parsing metadata (the
@@ -462,7 +516,6 @@ def add_fields(parser, cls: type, *, command: str | None = None, prefix: str = "
             own default).
         default_label: the help text shows ``(<default_label>: <default>)``.
     """
-    renamed = {new: old for old, new in RENAMED_FLAGS.get(command or "", {}).items()}
     for f in dataclasses.fields(cls):
         if f.name in skip:
             continue
@@ -476,6 +529,8 @@ def add_fields(parser, cls: type, *, command: str | None = None, prefix: str = "
         kwargs = dict(meta.get("argparse") or {})
         if "type" not in kwargs and "action" not in kwargs:
             kwargs = {**infer_kwargs(f), **kwargs}  # explicit keywords (metavar, choices) win
+        if kwargs.get("type") is str and "choices" not in kwargs:
+            kwargs.setdefault("metavar", "TEXT")  # not argparse's dest, which names a namespace key ("CONFIG.X")
         flag = meta.get("flag") or flag_name(f.name)
         default = field_default(f)
         help_text = _plain(meta.get("help") or f.name)
@@ -492,8 +547,6 @@ def add_fields(parser, cls: type, *, command: str | None = None, prefix: str = "
         dest = prefix + f.name
         parser.add_argument(flag, dest=dest, default=argparse.SUPPRESS if suppress_defaults else default,
                             help=help_text.replace("%", "%%"), **kwargs)
-        if flag in renamed:
-            parser.add_argument(renamed[flag], dest=dest, default=argparse.SUPPRESS, help=argparse.SUPPRESS, **kwargs)
 
 
 def _not_flags(cls: type) -> list[str]:
@@ -501,11 +554,12 @@ def _not_flags(cls: type) -> list[str]:
     return [f.name for f in dataclasses.fields(cls) if "help" not in f.metadata]
 
 
-def _renamed_epilog(command: str) -> str | None:
-    renamed = RENAMED_FLAGS.get(command)
-    if not renamed:
+def retired_epilog(command: str) -> str | None:
+    """The help's last line: the retired spellings of ``command`` and their replacements (None without)."""
+    retired = RETIRED_FLAGS.get(command)
+    if not retired:
         return None
-    return "renamed flags (the old spelling still works): " + ", ".join(f"{old} -> {new}" for old, new in renamed.items())
+    return "retired flags (exit 2): " + "; ".join(f"{old}, now {new}" for old, new in retired.items())
 
 
 def build_parser(spec: type | Mapping[str, tuple[type, str]], *, prog: str, description: str | None = None,
@@ -516,17 +570,20 @@ def build_parser(spec: type | Mapping[str, tuple[type, str]], *, prog: str, desc
     subparser is kept in ``parser.subcommand_parsers`` (its ``error`` names the subcommand).
     """
     if not isinstance(spec, Mapping):
-        parser = argparse.ArgumentParser(prog=prog, description=description, formatter_class=formatter_class,
-                                         epilog=_renamed_epilog(prog))
-        add_fields(parser, spec, command=prog, skip=_not_flags(spec))
+        parser = argparse.ArgumentParser(prog=prog, description=_plain(description), formatter_class=formatter_class,
+                                         epilog=retired_epilog(prog))
+        add_fields(parser, spec, skip=_not_flags(spec))
+        add_retired(parser, prog)
         return parser
-    parser = argparse.ArgumentParser(prog=prog, description=description, formatter_class=formatter_class)
+    parser = argparse.ArgumentParser(prog=prog, description=_plain(description), formatter_class=formatter_class)
     sub = parser.add_subparsers(dest=COMMAND_DEST, required=True, metavar="{" + ",".join(spec) + "}")
     parser.subcommand_parsers = {}
     for name, (cls, help_text) in spec.items():
         command = f"{prog} {name}"
-        child = sub.add_parser(name, help=help_text, description=help_text, epilog=_renamed_epilog(command))
-        add_fields(child, cls, command=command, skip=_not_flags(cls))
+        child = sub.add_parser(name, help=_plain(help_text), description=_plain(help_text),
+                               epilog=retired_epilog(command))
+        add_fields(child, cls, skip=_not_flags(cls))
+        add_retired(child, command)
         parser.subcommand_parsers[name] = child
     return parser
 

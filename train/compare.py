@@ -20,7 +20,7 @@ a results folder. Reads top to bottom:
 
     {
       "preset": str, "task": "goal" | "search", "seeds": [int], "timesteps": int, "wall_time_s": float,
-      "env_conditions": {field: value},  (the --env-conditions, {} without)
+      "env_conditions": {field: value},  (the --conditions link, {} without)
       "ppo_shape": "default" | "fast",  (the --ppo-shape)
       "shield_options": {name: value},  (the --shield-option options of the robust law, {} without)
       "task_params": {name: value},  (search task only: the --task-params)
@@ -54,6 +54,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import signal
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -98,7 +99,7 @@ CONDITIONS = (
     Condition("shield-aware", "robust", "robust", SHIELD_AWARE_PENALTY),
     Condition("paper-law", "many-vehicle", "many-vehicle"),
 )
-#: Further conditions, run when named in ``--conditions``: one per other law a training can
+#: Further arms, run when named in ``--arms``: one per other law a training can
 #: use (the peer filters ``cbf`` and ``orca``), trained and evaluated under that law.
 EXTRA_CONDITIONS = (Condition("lagrangian", "none", "none", lagrangian=True),) + tuple(
     Condition(f"{law}-shielded", law, law) for law in TRAIN_LAWS if law not in {c.train_law for c in CONDITIONS})
@@ -195,28 +196,26 @@ class CompareArgs:
     """Arguments of ``ca-compare``: each field is a flag (:mod:`train.cli`)."""
 
     out: str = cli.out_arg("results/compare", help="results folder")
-    preset: str = cli.arg("quick", choices=sorted(PRESETS),
-                          help="quick: a smoke run of a few minutes; standard: 3 seeds, long enough to compare")
+    preset: str = cli.preset_arg("quick", sorted(PRESETS),
+                                 help="quick: a smoke run of a few minutes; standard: 3 seeds, long enough to compare")
     seed: int = cli.seed_arg(0, help="first training seed")
     seeds: int | None = cli.seeds_arg(None, help="override the preset's number of training seeds "
                                                  "(seed, seed + 1, ...)")
     timesteps: int | None = cli.arg(None, type=cli.positive_int, metavar="INT",
                                     help="override the preset's agent-steps per training")
-    episodes: int | None = cli.arg(None, type=cli.positive_int, metavar="INT",
-                                   help="override the preset's evaluation episodes per set")
+    episodes: int | None = cli.episodes_arg(None, help="override the preset's evaluation episodes per set")
     jobs: int = cli.jobs_arg(2, help="parallel processes")
     force: bool = cli.arg(False, help="retrain every condition, even where --out holds trainings (made with other "
                                       "arguments, or finished)")
     cost_limit: float = cli.arg(COST_LIMIT, type=cli.non_negative_float, metavar="C",
                                 help="the lagrangian condition's limit on the mean episode cost (steps below d_min per "
                                      "agent and episode)")
-    conditions: list[str] | None = cli.list_arg(None, item=str, what="condition names", choices=list(ALL_CONDITIONS),
-                                                metavar="NAME", help="comma-separated conditions to run (default: "
-                                                + ", ".join(c.name for c in CONDITIONS) + ")")
-    env_conditions: str | None = cli.arg(None, metavar="PRESET|JSON",
-                                         help="train and evaluate every condition under real-world conditions: a "
-                                              "preset (starmac) or a JSON object of EnvConfig condition fields "
-                                              "(ca_env.comms.CONDITION_PRESETS)")
+    arms: list[str] | None = cli.list_arg(None, item=str, what="arm names", choices=list(ALL_CONDITIONS),
+                                          metavar="ARM", flag="--arms",
+                                          help="comma-separated experiment arms to run (default: "
+                                          + ", ".join(c.name for c in CONDITIONS) + ")")
+    env_conditions: str | None = cli.conditions_arg(help="the communication and sensing link of every training "
+                                                         "and evaluation")
     progress: bool = cli.progress_arg()
     task: str = cli.arg("goal", choices=list(TASKS), help="EnvConfig.task: goal reaching, or bearings-only target "
                                                           "search (its own evaluation sets, metrics and the "
@@ -242,11 +241,11 @@ class CompareArgs:
                                    "on a filesystem every node sees. Needs the [ray] extra")
 
     def selected(self) -> tuple[Condition, ...]:
-        """The conditions this run compares (``--conditions``, or the default five, with ``--task search``
+        """The arms this run compares (``--arms``, or the default five, with ``--task search``
         also the InfoSeeker baselines)."""
-        if not self.conditions:
+        if not self.arms:
             return CONDITIONS + (SEARCH_BASELINES if self.task == "search" else ())
-        return tuple(ALL_CONDITIONS[name] for name in dict.fromkeys(self.conditions))
+        return tuple(ALL_CONDITIONS[name] for name in dict.fromkeys(self.arms))
 
     def trained(self) -> tuple[Condition, ...]:
         """The selected conditions that need a training (the scripted baselines do not)."""
@@ -266,7 +265,11 @@ class CompareArgs:
                 raise ValueError(f"argument {cli.field_flag(CompareArgs, name)}: must be an integer >= 1, got {value!r}")
         if self.preset not in PRESETS:
             raise ValueError(f"argument --preset: must be one of {sorted(PRESETS)}, got {self.preset!r}")
-        self.env_fields()
+        link = self.env_fields()
+        try:  # the link's values against EnvConfig's ranges, before --task-params is tried with them
+            EnvConfig(**link)
+        except ValueError as error:
+            raise ValueError(f"argument --conditions: {error}") from None
         if self.task not in TASKS:
             raise ValueError(f"argument --task: must be one of {list(TASKS)}, got {self.task!r}")
         if self.ppo_shape not in PPO_SHAPES:
@@ -279,7 +282,7 @@ class CompareArgs:
             raise ValueError(f"argument --task-params: {error}") from None
         wrong = [c.name for c in self.selected() if c.task not in (None, self.task)]
         if wrong:
-            raise ValueError(f"argument --conditions: {', '.join(wrong)} run only on --task "
+            raise ValueError(f"argument --arms: {', '.join(wrong)} run only on --task "
                              f"{ALL_CONDITIONS[wrong[0]].task}, not {self.task}")
         self.shield_options = dict(self.shield_options or {})  # argparse's append gives (key, value) pairs
         if self.shield_options:
@@ -301,8 +304,16 @@ class CompareArgs:
         return law_options(self.shield_options, law)
 
     def env_fields(self) -> dict[str, Any]:
-        """``--env-conditions`` as EnvConfig fields (``{}`` without; ``ValueError`` naming the flag)."""
-        return cli.env_conditions(self.env_conditions, "--env-conditions")
+        """``--conditions`` as EnvConfig fields (``{}`` without; ``ValueError`` naming the flag, and saying so where
+        the value names experiment arms, ``--arms`` since the rename)."""
+        try:
+            return cli.env_conditions(self.env_conditions, "--conditions")
+        except ValueError as error:
+            names = [part.strip() for part in (self.env_conditions or "").split(",")]
+            if names and all(name in ALL_CONDITIONS for name in names):
+                raise ValueError(f"argument --conditions: {self.env_conditions!r} names experiment arms, which "
+                                 "--arms takes; --conditions is the communication and sensing link") from None
+            raise error
 
     def settings(self) -> dict[str, Any]:
         """The preset with overrides applied."""
@@ -328,6 +339,13 @@ def parse_args(argv: Sequence[str] | None = None) -> CompareArgs:
 
 # --- training -------------------------------------------------------------------------------------
 
+#: TrainArgs of every training of the comparison that differ from ca-train's defaults (the EnvConfig defaults,
+#: 800 steps and a penalty of 1.0 per step below d_min): the values docs/compare's trainings were made with, so
+#: that they reproduce and finished trainings are reused. 500 steps is also the length of the two training-like
+#: evaluation sets (EVAL_SETS).
+TRAINING_ENV = {"max_steps": 500, "penalty_separation": 0.25}
+
+
 def training_args(condition: Condition, seed: int, timesteps: int, out: Path, cost_limit: float = COST_LIMIT,
                   env_conditions: str | None = None, task: str = "goal",
                   task_params: dict[str, Any] | None = None, ppo_shape: str = "default",
@@ -337,7 +355,7 @@ def training_args(condition: Condition, seed: int, timesteps: int, out: Path, co
         shield=condition.train_law, shield_options=dict(shield_options or {}),
         intervention_penalty=condition.intervention_penalty, progress=False, force=True,
         cost_limit=cost_limit if condition.lagrangian else None, env_conditions=env_conditions, task=task,
-        task_params=dict(task_params or {}), **PPO_SHAPES[ppo_shape],
+        task_params=dict(task_params or {}), **TRAINING_ENV, **PPO_SHAPES[ppo_shape],
     )
 
 
@@ -780,7 +798,8 @@ def plot_bars(summary: dict[str, Any], out: Path) -> list[Path]:
         axes.grid(axis="y", alpha=0.3)
         figure.tight_layout()
         path = out / f"bar_{metric}.png"
-        figure.savefig(path)
+        with cli.atomic_path(path) as temporary:
+            figure.savefig(temporary, format="png")
         paths.append(path)
     return paths
 
@@ -828,7 +847,8 @@ def plot_learning_curves(summary: dict[str, Any], out: Path) -> Path:
         ax_return.legend(fontsize=7)
     figure.tight_layout()
     path = out / "learning_curves.png"
-    figure.savefig(path)
+    with cli.atomic_path(path) as temporary:
+        figure.savefig(temporary, format="png")
     return path
 
 
@@ -895,11 +915,14 @@ def showcase(summary: dict[str, Any], out: Path, progress: bool) -> list[Path]:
         times, distances = result.record.pair_distances(0)
         path = out / f"separation_{name}.png"
         trained = "scripted" if condition.get("scripted") else f"training seed {summary['seeds'][0]}"
-        plot_separation(times, distances, config.d_min, path, title=f"{name}: {start}, seed {SHOWCASE_SEED} ({trained})")
+        with cli.atomic_path(path) as temporary:  # an interrupt leaves the old file or none, never half of one
+            plot_separation(times, distances, config.d_min, temporary,
+                            title=f"{name}: {start}, seed {SHOWCASE_SEED} ({trained})")
         paths.append(path)
         gif = out / f"episode_{name}.gif"
-        save_episode_gif(result.record, config, gif, max_frames=200, frame_every=3,
-                         title=f"{name} ({condition['eval_law']})")
+        with cli.atomic_path(gif) as temporary:
+            save_episode_gif(result.record, config, temporary, max_frames=200, frame_every=3,
+                             title=f"{name} ({condition['eval_law']})")
         paths.append(gif)
     return paths
 
@@ -921,30 +944,41 @@ def write_outputs(summary: dict[str, Any], out: Path, progress: bool = True, sta
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Console script ``ca-compare``. Exit codes: 0 done, 2 bad arguments or an ``--out`` holding other
-    trainings, 130 interrupted by SIGINT (Ctrl-C), 143 by SIGTERM; interrupted trainings keep a checkpoint."""
+    trainings, 130 interrupted by SIGINT (Ctrl-C), 143 by SIGTERM, in any phase (training, evaluation, figures):
+    one line on stderr, no traceback; interrupted trainings keep a checkpoint, and every file written is whole
+    (each is written to a temporary file and renamed)."""
     parser = build_parser()
-    args = cli.parse_into(parser, CompareArgs, argv)
-    if args.ray is not None:  # Ray workers need not share this process's working directory
-        args = replace(args, out=str(Path(args.out).resolve()))
-    out = Path(args.out)
-    try:
-        check_reuse(args, out)
-        if args.ray is not None:
-            connect_ray(args.ray)
-        out.mkdir(parents=True, exist_ok=True)
-    except (ValueError, OSError, ImportError) as error:  # ConnectionError is an OSError
-        parser.error(str(error))
-    start = time.perf_counter()
-    try:
-        with cli.SignalGuard("ca-compare"):
+    guard = cli.SignalGuard("ca-compare")
+    phase, out = "setup", None
+    with guard:
+        try:
+            args = cli.parse_into(parser, CompareArgs, argv)
+            if args.ray is not None:  # Ray workers need not share this process's working directory
+                args = replace(args, out=str(Path(args.out).resolve()))
+            out = Path(args.out)
+            try:
+                check_reuse(args, out)
+                if args.ray is not None:
+                    connect_ray(args.ray)
+                out.mkdir(parents=True, exist_ok=True)
+            except (ValueError, OSError, ImportError) as error:  # ConnectionError is an OSError
+                parser.error(str(error))
+            start = time.perf_counter()
+            phase = "training"
             trained = train_all(args, out)
+            phase = "evaluation"
             evaluated = evaluate_all(args, out, trained)
-    except KeyboardInterrupt as error:
-        print(f"ca-compare: interrupted; finished trainings are kept under {out / 'runs'} and are reused "
-              "when the same command runs again", file=sys.stderr)
-        return cli.exit_code(cli.interrupt_signum(error))
-    summary = summarise(args, trained, evaluated, time.perf_counter() - start)
-    table = write_outputs(summary, out, args.progress, start)
+            phase = "figures"
+            summary = summarise(args, trained, evaluated, time.perf_counter() - start)
+            table = write_outputs(summary, out, args.progress, start)
+        except KeyboardInterrupt as error:
+            guard.stop()  # a second signal while this line is written is ignored, not a traceback
+            signum = cli.interrupt_signum(error)
+            kept = (f"; finished trainings are kept under {out / 'runs'} and are reused when the same command runs "
+                    "again" if out is not None and phase != "setup" else "")
+            print(f"ca-compare: interrupted by {signal.Signals(signum).name} during {phase}{kept}", file=sys.stderr,
+                  flush=True)
+            return cli.exit_code(signum)
     print(table)
     print(f"ca-compare: results in {out} ({summary['wall_time_s'] / 60:.1f} min)")
     return 0

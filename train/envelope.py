@@ -1,14 +1,14 @@
-"""``ca-envelope``: where the robust law's safety ends under communication and sensing conditions (issue 11).
+"""``ca-envelope``: where the robust law's safety ends under communication and sensing conditions.
 
     ca-envelope --out docs/envelope                       # antipodal 8, GoalSeekers, 60 s, seed 0
-    ca-envelope --scenario antipodal --n-agents 32 --laws robust,orca,cbf --out docs/envelope/antipodal32
-    ca-envelope --quick --out /tmp/e                      # tiny grid (tests)
+    ca-envelope --scenario antipodal --n-agents 32 --shield robust,orca,cbf --out docs/envelope/antipodal32
+    ca-envelope --preset quick --out /tmp/e               # tiny grid (tests)
 
 Over a grid of latency x position error, and over packet loss, with the other conditions
 at the STARMAC-like preset (:data:`train.validate.CONDITION_PRESETS`), the robust law runs
 compensated and uncompensated on the same seeds (:func:`train.rollout.rollout`): violations
 (pair-steps below d_min from the actual positions), minimum separation, goals reached and
-intervention rate. ``--laws`` adds other laws of :data:`shield.filter.LAWS` (the peer
+intervention rate. ``--shield`` adds other laws of :data:`shield.filter.LAWS` (the peer
 filters ``orca`` and ``cbf``): like every law under the conditions they run on each
 vehicle's received view (:meth:`shield.Shield.filter_view`: one swarm per receiver, its own
 row kept), taking the last messages as exact current states; only ``robust`` compensates,
@@ -154,12 +154,17 @@ def loss_plot(data: dict[str, Any]) -> bytes:
     return _figure_png(draw)
 
 
+#: ``--preset``: the grid of the flags, or a tiny one (tests).
+PRESETS = ("standard", "quick")
+
+
 @dataclass
 class EnvelopeArgs:
     """Arguments of ``ca-envelope``: each field is a flag (:mod:`train.cli`)."""
 
-    out: str = cli.out_arg("docs/envelope", help="output folder for envelope.json and the PNG heat maps")
-    quick: bool = cli.arg(False, action="store_true", help="a 2 x 2 grid, two loss values, 5 s (for tests)")
+    out: str = cli.out_arg("results/envelope", help="output folder for envelope.json and the PNG heat maps")
+    preset: str = cli.preset_arg("standard", PRESETS, help="standard: the grid of the flags below; quick: a 2 x 2 "
+                                                          "grid, two loss values, 5 s (for tests)")
     replot: bool = cli.arg(False, action="store_true", help="redraw the PNGs from --out's envelope.json, running nothing")
     scenario: str = cli.arg("antipodal", help="scenario name (ca_env.SCENARIOS)")
     n_agents: int = cli.arg(8, type=cli.positive_int, metavar="N", help="swarm size")
@@ -172,9 +177,9 @@ class EnvelopeArgs:
                                                 help="comma-separated position error bounds of the grid, m")
     packet_losses: list[float] = cli.list_arg([0.0, 0.1, 0.3, 0.5, 0.9], item=float, minimum=0.0, metavar="P",
                                               help="comma-separated packet-loss probabilities")
-    laws: list[str] = cli.list_arg(["robust"], choices=tuple(LAWS), metavar="LAW",
-                                   help="comma-separated laws: robust (compensated and not) and any other of "
-                                        "shield.filter.LAWS, e.g. the peers orca, cbf (on each vehicle's view)")
+    laws: list[str] = cli.shield_arg(["robust"], many=True, choices=tuple(LAWS),
+                                     help="comma-separated laws: robust (compensated and not) and any other, e.g. "
+                                          "the peers orca, cbf (on each vehicle's view)")
     progress: bool = cli.progress_arg()
 
     def validate(self) -> None:
@@ -182,6 +187,8 @@ class EnvelopeArgs:
         from ca_env.config import EnvConfig
 
         cli.check_output_dir(self.out, "--out")
+        if self.preset not in PRESETS:
+            raise ValueError(f"argument --preset: must be one of {list(PRESETS)}, got {self.preset!r}")
         try:
             EnvConfig(scenario=self.scenario, n_agents=self.n_agents)
         except ValueError as error:
@@ -194,7 +201,7 @@ class EnvelopeArgs:
                 try:
                     __import__(module)
                 except ImportError:
-                    raise ValueError(f"argument --laws: law {law!r} needs {module}: "
+                    raise ValueError(f"argument --shield: law {law!r} needs {module}: "
                                      f'pip install "quadswarm-shield[{extra}]"') from None
         for flag, name, values in (("--latencies", "latency", self.latencies),
                                    ("--position-noises", "position_noise", self.position_noises),
@@ -206,12 +213,17 @@ class EnvelopeArgs:
                     raise ValueError(f"argument {flag}: {error}") from None
 
 
+def build_parser() -> argparse.ArgumentParser:
+    """The command line, generated from :class:`EnvelopeArgs` by :mod:`train.cli`."""
+    return cli.build_parser(EnvelopeArgs, prog="ca-envelope", description=__doc__,
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Console script ``ca-envelope``. Exit codes: 0 done, 2 bad arguments."""
-    parser = cli.build_parser(EnvelopeArgs, prog="ca-envelope", description=__doc__,
-                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = build_parser()
     args = cli.parse_into(parser, EnvelopeArgs, argv)
-    if args.quick:
+    if args.preset == "quick":
         args.latencies, args.position_noises, args.packet_losses, args.t_sim = [0.0, 0.1], [0.0, 0.1], [0.0, 0.5], 5.0
     out = Path(args.out)
     if args.replot:

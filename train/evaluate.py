@@ -15,11 +15,16 @@ reads top to bottom:
 
 Examples::
 
-    ca-eval --scenario antipodal --n-agents 8 --policy goal --seeds 3 --json out.json
+    ca-eval --scenario antipodal --n-agents 8 --policy goal --episodes 3 --json out.json
     ca-eval --scenario random --n-agents 16 --shield many-vehicle --gif first.gif
     ca-eval --scenario-file my_start.json --policy runs/ppo/model.zip --plot sep.png
     ca-eval --scenario random --n-agents 100000 --shield robust --episodes 1 --max-steps 200 --image swarm.png
-    ca-eval --policy runs/rllib_run --shield robust     # a ca-train --backend rllib run (the [ray] extra)
+    ca-eval --policy runs/rllib_run     # a ca-train --backend rllib run (the [ray] extra)
+    ca-eval --policy runs/ppo/model.zip --shield none --conditions '{}'   # not under its training's shield and link
+
+A trained model (``--policy RUN/model.zip`` or an RLlib run folder) is evaluated under the shield,
+its options and the link (``--conditions``) its run folder's ``config.json`` records, unless
+``--shield``, ``--shield-option`` or ``--conditions`` is given; one line on stdout says so.
 
 Episode ``k`` uses reset seed ``seed + k``; the ``random`` policy of episode ``k`` draws
 from its own generator seeded with the same number, so every episode, the GIF's
@@ -41,7 +46,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from agents import SCRIPTED, ArrayPolicy, make_policy
-from ca_env.config import EnvConfig
+from ca_env.config import START_CHECKS, TASKS, EnvConfig
 from ca_env.core import RESET_OPTION_KEYS, SwarmCore, check_link_memory
 from ca_env.neighbors import DENSE_LIMIT
 from ca_env.scenarios import SCENARIOS
@@ -73,12 +78,19 @@ class EvalArgs:
     policy: str = cli.arg("goal", metavar="goal|random|zero|pursuer|PATH.zip|RUN",
                           help="scripted policy name, a stable-baselines3 model saved by ca-train, or the run folder "
                                "of ca-train --backend rllib (its RLlib checkpoint; needs the [ray] extra)")
-    episodes: int = cli.seeds_arg(5, help="number of episodes (one per seed), run side by side in one batch")
+    episodes: int = cli.episodes_arg(5, help="number of episodes, run side by side in one batch (episode k has reset "
+                                             "seed S + k, S from --seed)")
     seed: int = cli.seed_arg(0, help="episode k uses reset seed S + k (and policy seed S + k for 'random')")
-    shield: str = cli.shield_arg("none")
+    shield: str = cli.shield_arg("none", help="shield law between the policy and the vehicles (a trained model: the "
+                                             "law of its training when not given)")
     shield_options: dict[str, Any] = cli.arg(factory=dict, flag="--shield-option", action="append", type=cli.key_value,
                                              metavar="KEY=VALUE",
-                                             help="option of the shield law (repeatable); VALUE is parsed as JSON when possible")
+                                             help="option of the shield law (repeatable); VALUE is parsed as JSON when "
+                                                  "possible (a trained model: its training's options when neither "
+                                                  "--shield nor --shield-option is given)")
+    conditions: str | None = cli.conditions_arg(help="the communication and sensing link (a trained model: the link "
+                                                     "of its training when not given); the EnvConfig flags below "
+                                                     "(--latency, ...) override single fields")
     scenario_file: str | None = cli.arg(None, metavar="PATH",
                                         help='JSON starting state {"positions": [[x, y], ...], "goals": [...], '
                                              '"velocities": [...] (optional, default at rest)}; N is inferred')
@@ -91,10 +103,12 @@ class EvalArgs:
                                      "GIF of 100,000 vehicles is not")
     progress: bool = cli.progress_arg(help="progress bar")
     config: EnvConfig = field(default_factory=EnvConfig)
+    #: What was taken from a trained model's run folder (one line for stdout), or None: not a flag.
+    setup_note: str | None = field(default=None, repr=False)
 
     @property
     def seeds(self) -> list[int]:
-        """Reset seeds of the episodes: ``seed, seed + 1, ...`` (``--seed S --seeds COUNT``)."""
+        """Reset seeds of the episodes: ``seed, seed + 1, ...`` (``--seed S --episodes COUNT``)."""
         return cli.seed_list(self.seed, self.episodes)
 
 
@@ -118,6 +132,8 @@ def build_parser() -> argparse.ArgumentParser:
     cli.add_fields(group, EnvConfig, prefix="config.", skip=SKIPPED_CONFIG_FIELDS, suppress_defaults=True,
                    default_label="EnvConfig default", overrides={
                        "scenario": {"argparse": {"choices": sorted(SCENARIOS)}},
+                       "start_check": {"argparse": {"choices": list(START_CHECKS)}},
+                       "task": {"argparse": {"choices": list(TASKS)}},
                        "n_agents": cli.n_agents_arg(None, many=False),  # the shared --n-agents, one value here
                    })
     return parser
@@ -174,6 +190,67 @@ def load_scenario_file(path: str | Path) -> dict[str, np.ndarray]:
     return {key: arrays[key] for key in RESET_OPTION_KEYS}
 
 
+# --- a trained model's own setup ---------------------------------------------------------------------
+
+def training_setup(policy: str) -> dict[str, Any] | None:
+    """The shield and link a trained model was trained with, from its run folder's ``config.json``.
+
+    Args:
+        policy: ``--policy``: a scripted name (None), an SB3 ``model.zip`` (its folder's config.json) or an
+            RLlib run folder.
+
+    Returns:
+        ``{"path", "shield", "shield_options", "conditions"}`` (``conditions`` the ``--conditions`` text of
+        the training, or None for the ideal link), or None where no ca-train ``config.json`` lies beside
+        the model (a model from elsewhere).
+
+    Raises:
+        ValueError: naming ``--policy``, a ``config.json`` that cannot be read as ca-train's.
+    """
+    if policy in SCRIPTED:
+        return None
+    where = Path(policy)
+    path = (where if where.is_dir() else where.parent) / "config.json"
+    if not path.is_file():
+        return None
+    try:
+        saved = json.loads(path.read_text(encoding="utf-8"))["args"]
+        law = saved.get("shield", "none")
+        options = dict(saved.get("shield_options") or {})
+        conditions = saved.get("env_conditions")
+        if not isinstance(law, str) or not (conditions is None or isinstance(conditions, str)):
+            raise TypeError("shield or env_conditions of the wrong type")
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as error:
+        raise ValueError(f"argument --policy: {str(path)!r} is not a ca-train config.json ({error})") from None
+    return {"path": str(path), "shield": law, "shield_options": options, "conditions": conditions}
+
+
+def apply_training_setup(namespace: dict[str, Any], given: set[str]) -> str | None:
+    """Evaluate a trained model under its training's shield and link where the command line does not say.
+
+    ``namespace`` (parsed flags) is changed in place: ``shield`` unless ``--shield`` was given, its
+    ``shield_options`` unless ``--shield`` or ``--shield-option`` was, ``conditions`` unless ``--conditions``
+    was. Returns the line that says what was taken, or None (a scripted policy, or nothing taken).
+    """
+    setup = training_setup(namespace["policy"])
+    if setup is None:
+        return None
+    taken = []
+    if "shield" not in given:
+        namespace["shield"] = setup["shield"]
+        if "shield_options" not in given:
+            namespace["shield_options"] = dict(setup["shield_options"])
+        options = namespace["shield_options"]
+        taken.append(f"shield {setup['shield']}" + (f" {json.dumps(options)}" if options else ""))
+    if "conditions" not in given:
+        namespace["conditions"] = setup["conditions"]
+        taken.append(f"link {setup['conditions'] or 'ideal'}")
+    if not taken:
+        return None
+    return (f"evaluating under the {' and '.join(taken)} of its training ({setup['path']}); "
+            "--shield and --conditions choose others")
+
+
 # --- parsing and checking -----------------------------------------------------------------------
 
 def _config_error_flag(message: str) -> str:
@@ -213,8 +290,8 @@ def check_setup(args: EvalArgs, reset_options: dict[str, np.ndarray] | None = No
 
             check_view_memory(args.episodes, config.n_agents)
     except ValueError as error:
-        raise ValueError(f"argument --n-agents: {error} (ca-eval runs its {args.episodes} episodes, --seeds, side by "
-                         "side as copies)") from None
+        raise ValueError(f"argument --n-agents: {error} (ca-eval runs its {args.episodes} episodes, --episodes, side "
+                         "by side as copies)") from None
     core = SwarmCore(config, batch_size=1)
     try:
         core.reset(seeds=[args.seed], options=reset_options)
@@ -269,6 +346,12 @@ def parse_args(argv: Sequence[str] | None = None) -> EvalArgs:
     namespace = vars(parser.parse_args(argv))
     overrides = {key.split(".", 1)[1]: namespace.pop(key) for key in list(namespace) if key.startswith("config.")}
     namespace["shield_options"] = dict(namespace["shield_options"] or [])
+    try:
+        namespace["setup_note"] = apply_training_setup(namespace, cli.given_dests(parser, argv))
+        link = cli.env_conditions(namespace["conditions"], "--conditions")
+    except ValueError as error:
+        parser.error(str(error))
+    overrides = {**link, **overrides}  # a single field's flag (--latency, ...) wins over --conditions
     reset_options = None
     if namespace["scenario_file"] is not None:
         try:
@@ -469,6 +552,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, FileNotFoundError) as error:
         print(f"ca-eval: error: {error}", file=sys.stderr)
         return 2
+    if args.setup_note:
+        print(f"ca-eval: {args.setup_note}")
     print(format_table(summary))
     return 0
 

@@ -1,7 +1,7 @@
 """``ca-bench laws``: every shield law on the validation scenarios, one leaderboard.
 
-    ca-bench laws --out docs            # docs/leaderboard.md, leaderboard.json, leaderboard.png
-    ca-bench laws --quick --out /tmp/l  # tiny sizes (tests)
+    ca-bench laws --out docs                   # docs/leaderboard.md, leaderboard.json, leaderboard.png
+    ca-bench laws --preset quick --out /tmp/l  # tiny sizes (tests)
 
 Runs every law of :data:`shield.LAWS` (``none``, ``two-vehicle`` where N = 2,
 ``many-vehicle``, ``robust`` and the peer filters ``cbf`` and ``orca``) on the rows of the
@@ -161,7 +161,7 @@ def law_totals(data: dict[str, Any]) -> dict[str, dict[str, Any]]:
 def render_markdown(data: dict[str, Any]) -> str:
     """``leaderboard.md`` from ``leaderboard.json``'s contents."""
     s, meta = data["meta"]["settings"], data["meta"]
-    flags = (" --quick" if s["quick"] else "") + f" --seed {s['seed']} --seeds {s['seeds']} --jobs {s['jobs']}"
+    flags = (" --preset quick" if s["quick"] else "") + f" --seed {s['seed']} --seeds {s['seeds']} --jobs {s['jobs']}"
     changed = {law: options for law, options in (s.get("shield_options") or {}).items() if options}
     if changed:
         flags += " --shield " + ",".join(s["laws"]) + "".join(
@@ -275,8 +275,10 @@ def plot(data: dict[str, Any], path: Path) -> None:
 class LawsArgs:
     """Arguments of ``ca-bench laws``: each field is a flag (:mod:`train.cli`)."""
 
-    out: str = cli.out_arg("docs", help="output folder for leaderboard.md, leaderboard.json and leaderboard.png")
-    quick: bool = cli.arg(False, action="store_true", help="tiny sizes (for tests)")
+    out: str = cli.out_arg("results/leaderboard", help="output folder for leaderboard.md, leaderboard.json and "
+                                                       "leaderboard.png")
+    preset: str = cli.preset_arg("standard", validate.PRESETS, help="standard: the sizes of docs/leaderboard.md; "
+                                                                    "quick: tiny sizes (for tests)")
     seed: int = cli.seed_arg(0, help="first seed of every cell")
     seeds: int = cli.seeds_arg(1, help="episodes per cell: seeds seed, seed + 1, ...")
     jobs: int = cli.jobs_arg(2, help="worker processes over cells")
@@ -289,8 +291,15 @@ class LawsArgs:
                                                   "is parsed as JSON when possible")
     progress: bool = cli.progress_arg()
 
+    @property
+    def quick(self) -> bool:
+        """``--preset quick``: tiny sizes."""
+        return self.preset == "quick"
+
     def validate(self) -> None:
         cli.check_output_dir(self.out, "--out")
+        if self.preset not in validate.PRESETS:
+            raise ValueError(f"argument --preset: must be one of {list(validate.PRESETS)}, got {self.preset!r}")
         self.shield_options = cli.one_law_options(self.shield, self.shield_options, [DT])
 
 

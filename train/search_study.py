@@ -57,7 +57,7 @@ class SearchStudyArgs:
     max_steps: int = cli.arg(800, type=cli.positive_int, metavar="T", help="episode length limit, steps")
     task_params: dict[str, Any] = cli.arg(factory=dict, type=cli.json_object, metavar="JSON",
                                           help="search parameters (ca_env.search.SEARCH_PARAMS) as a JSON object")
-    out: str = cli.out_arg("docs/search", help="output folder (entropy.png, summary.md, summary.json)")
+    out: str = cli.out_arg("results/search", help="output folder (entropy.png, summary.md, summary.json)")
     progress: bool = cli.progress_arg(help="progress bars")
 
     def validate(self) -> None:
@@ -289,8 +289,9 @@ def write_outputs(summary: dict[str, Any], out: Path, config: EnvConfig | None =
         if summary.get("_record") is not None:  # the measured episode of the first seed, as ca-compare draws them
             from ca_env.rendering import save_episode_gif
 
-            save_episode_gif(summary["_record"], config, out / "episode.gif", max_frames=200, frame_every=3,
-                             title=f"InfoSeeker, shield {law}, seed {summary['seeds'][0]}")
+            with cli.atomic_path(out / "episode.gif") as temporary:
+                save_episode_gif(summary["_record"], config, temporary, max_frames=200, frame_every=3,
+                                 title=f"InfoSeeker, shield {law}, seed {summary['seeds'][0]}")
     public = {key: value for key, value in summary.items() if not key.startswith("_")}
     cli.atomic_write_text(out / "summary.json", json.dumps(public, indent=2))
     cli.atomic_write_text(out / "summary.md", format_markdown(summary))

@@ -106,7 +106,7 @@ def variant_totals(variant: Variant) -> dict[str, Any]:
 def command(variant: Variant) -> str:
     """The ``ca-bench laws`` command line that wrote the variant's run (from its recorded settings)."""
     s = variant.data["meta"]["settings"]
-    parts = ["ca-bench laws"] + (["--quick"] if s.get("quick") else [])
+    parts = ["ca-bench laws"] + (["--preset quick"] if s.get("quick") else [])
     if list(s["laws"]) != list(LAWS):
         parts.append("--shield " + ",".join(s["laws"]))
     if s.get("seed", 0) != 0:

@@ -104,9 +104,11 @@ class TrainArgs:
     n_agents: list[int] = cli.n_agents_arg([4, 6, 8], help="comma-separated swarm sizes of the mix")
     # The PPO shape: these defaults learned more goals on antipodal N = 8 than the faster FAST_SHAPE (above).
     n_envs: int = arg(2, type=cli.positive_int, metavar="INT", help="swarm copies per (scenario, N) entry of the mix")
-    max_steps: int = arg(500, type=cli.positive_int, metavar="INT", help="episode length, steps")
-    neighbors_observed: int = arg(4, type=cli.non_negative_int, metavar="INT", help="K of the observation")
-    penalty_separation: float = arg(0.25, type=cli.non_negative_float, metavar="FLOAT",
+    max_steps: int = arg(EnvConfig.max_steps, type=cli.positive_int, metavar="INT",
+                         help="EnvConfig.max_steps of the training episodes, steps")
+    neighbors_observed: int = arg(EnvConfig.neighbors_observed, type=cli.non_negative_int, metavar="INT",
+                                  help="EnvConfig.neighbors_observed: K of the observation")
+    penalty_separation: float = arg(EnvConfig.penalty_separation, type=cli.non_negative_float, metavar="FLOAT",
                                     help="EnvConfig.penalty_separation used for training (reward per step below d_min)")
     learning_rate: float = arg(5e-4, type=cli.positive_float, metavar="FLOAT", help="PPO learning rate")
     n_steps: int = arg(128, type=cli.positive_int, metavar="INT", help="PPO rollout length per row")
@@ -127,7 +129,7 @@ class TrainArgs:
                                                        "(add --timesteps N to extend it to N agent-steps)")
     force: bool = arg(False, help="start over in a run folder that already holds a run (its files are deleted)")
     progress: bool = cli.progress_arg()
-    # --- task (issue 12): the search task trains on the same mix of starts
+    # --- task: the search task trains on the same mix of starts
     task: str = arg("goal", choices=["goal", "search"], help="EnvConfig.task: goal reaching, or bearings-only target search")
     task_params: dict[str, Any] = arg(factory=dict, type=cli.json_object, metavar="JSON",
                                       help="EnvConfig.task_params (search: ca_env.search.SEARCH_PARAMS) as a JSON object")
@@ -135,11 +137,8 @@ class TrainArgs:
                                                     "multi-agent PPO (train.rllib; needs the [ray] extra)")
     num_env_runners: int = arg(0, type=cli.non_negative_int, metavar="INT",
                                help="--backend rllib: Ray env-runner processes that sample (0: the driver samples)")
-    # --- real-world conditions (issue 11): what each vehicle's shield receives of the others
-    env_conditions: str | None = arg(None, metavar="PRESET|JSON",
-                                     help="train under real-world conditions: a preset (starmac: 10 Hz broadcasts, "
-                                          "50 ms latency, 10%% loss, 0.1 m and 0.1 m/s errors) or a JSON object of "
-                                          "EnvConfig condition fields (ca_env.comms.CONDITION_PRESETS)")
+    # --- the link: what each vehicle's shield receives of the others (the field keeps its name: config.json)
+    env_conditions: str | None = cli.conditions_arg(help="the communication and sensing link of training")
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the flag for a bad value (the command line and the Python API)."""
@@ -196,8 +195,8 @@ class TrainArgs:
         return [(s, n) for s in names for n in sizes]
 
     def env_fields(self) -> dict[str, Any]:
-        """``--env-conditions`` as EnvConfig fields (``{}`` without; ``ValueError`` naming the flag)."""
-        return cli.env_conditions(self.env_conditions, "--env-conditions")
+        """``--conditions`` as EnvConfig fields (``{}`` without; ``ValueError`` naming the flag)."""
+        return cli.env_conditions(self.env_conditions, "--conditions")
 
     def layers(self) -> list[int]:
         return _int_list(self.net_arch, "--net-arch", minimum=1)

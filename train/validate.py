@@ -1,8 +1,8 @@
 """``ca-validate``: regenerate the shield validation suite with one command.
 
-    ca-validate --out docs            # full suite -> docs/validation.md + docs/validation.json
-    ca-validate --quick --out /tmp/v  # tiny sizes (tests)
-    ca-validate --report-only         # rebuild validation.md from validation.json
+    ca-validate --out docs                   # the standard suite -> docs/validation.md + docs/validation.json
+    ca-validate --preset quick --out /tmp/v  # tiny sizes (tests)
+    ca-validate --report-only                # rebuild results/validation/validation.md from its validation.json
 
 Sections:
 
@@ -66,6 +66,10 @@ BENCH_SIZES = (2, 8, 32, 64, 100, 200, 1000)
 
 
 from ca_env.comms import CONDITION_PRESETS, checked_conditions  # noqa: E402,F401  (re-exported)
+
+
+#: ``--preset``: the standard sizes (docs/validation.md) or tiny ones (tests).
+PRESETS = ("standard", "quick")
 
 
 def settings(quick: bool, seed: int, jobs: int, t_sim: float | None = None, t_sim_fine: float | None = None) -> dict[str, Any]:
@@ -410,8 +414,9 @@ def run_suite(out: Path, quick: bool, jobs: int, seed: int, sections: Sequence[i
 class ValidateArgs:
     """Arguments of ``ca-validate``: each field is a flag (:mod:`train.cli`)."""
 
-    out: str = cli.out_arg("docs", help="output folder for validation.md and validation.json")
-    quick: bool = cli.arg(False, action="store_true", help="tiny sizes (for tests)")
+    out: str = cli.out_arg("results/validation", help="output folder for validation.md and validation.json")
+    preset: str = cli.preset_arg("standard", PRESETS, help="standard: the sizes of docs/validation.md; quick: tiny "
+                                                          "sizes (for tests)")
     jobs: int = cli.jobs_arg(2, help="worker processes over rows")
     seed: int = cli.seed_arg(0, help="seed of every section")
     report_only: bool = cli.arg(False, action="store_true", help="rebuild validation.md from validation.json")
@@ -430,13 +435,16 @@ class ValidateArgs:
     t_sim: float | None = cli.arg(None, type=cli.positive_float, metavar="S", help="simulated time per table row, s")
     t_sim_fine: float | None = cli.arg(None, type=cli.positive_float, metavar="S",
                                        help="simulated time of dt < 0.05 rows, s")
-    conditions: str | None = cli.arg(None, metavar="PRESET|JSON",
-                                     help="communication and sensing conditions of every table row: a preset "
-                                          "(starmac) or a JSON object of EnvConfig condition fields")
+    conditions: str | None = cli.conditions_arg(help="the communication and sensing link of every table row")
     compensate: bool = cli.arg(True, action=argparse.BooleanOptionalAction,
                                help="the robust law compensates for the conditions (--no-compensate: for comparison)")
-    seeds: int = cli.arg(1, type=int, metavar="K", help="seeds per table row: seed, seed + 1, ...")
+    seeds: int = cli.seeds_arg(1, help="seeds per table row: seed, seed + 1, ...")
     progress: bool = cli.progress_arg()
+
+    @property
+    def quick(self) -> bool:
+        """``--preset quick``: tiny sizes."""
+        return self.preset == "quick"
 
     def validate(self) -> None:
         """``ValueError`` naming the flag: a bad time or period, a table row shorter than one step, a bad --out."""
@@ -446,6 +454,8 @@ class ValidateArgs:
         for dt in self.dts or ():
             cli.check_finite(dt, "--dts", minimum=0.0, min_open=True)
         cli.check_output_dir(self.out, "--out")
+        if self.preset not in PRESETS:
+            raise ValueError(f"argument --preset: must be one of {list(PRESETS)}, got {self.preset!r}")
         if self.seeds < 1:
             raise ValueError(f"argument --seeds: must be >= 1, got {self.seeds}")
         self.shield_options = cli.one_law_options(self.shield, self.shield_options,

@@ -56,7 +56,7 @@ def law_summaries(data: dict[str, Any]) -> dict[str, dict[str, Any]]:
 def command_line(s: dict[str, Any]) -> str:
     """The ``ca-validate`` command that ran with settings ``s``: the flags that differ from their defaults."""
     default = settings(s["quick"], s["seed"], s["jobs"])
-    flags = ["ca-validate"] + (["--quick"] if s["quick"] else []) + [f"--seed {s['seed']}", f"--jobs {s['jobs']}"]
+    flags = ["ca-validate"] + (["--preset quick"] if s["quick"] else []) + [f"--seed {s['seed']}", f"--jobs {s['jobs']}"]
     if s.get("sections", [1, 2, 3, 4]) != [1, 2, 3, 4]:
         flags.append("--sections " + ",".join(str(k) for k in s["sections"]))
     for key, flag in (("rows", "--rows"), ("laws", "--shield"), ("dts", "--dts")):
