@@ -57,7 +57,7 @@ def test_seed_is_the_first_seed_everywhere(command, capsys):
 
 
 def test_seeds_is_a_count_from_seed():
-    assert ev.parse_args(["--seed", "3", "--seeds", "2"]).seeds == [3, 4]
+    assert ev.parse_args(["--seed", "3", "--episodes", "2"]).seeds == [3, 4]  # ca-eval: one seed per episode
     assert compare.parse_args(["--seed", "3", "--seeds", "2"]).settings()["seeds"] == [3, 4]
     assert ev.parse_args([]).seeds == [0, 1, 2, 3, 4]
     assert compare.parse_args([]).settings()["seeds"] == [0]  # the quick preset
@@ -65,10 +65,11 @@ def test_seeds_is_a_count_from_seed():
     assert cli.seed_list(3, 2) == [3, 4]
 
 
-@pytest.mark.parametrize("command", ["ca-eval", "ca-compare"])
-def test_bad_seed_counts_exit_2(command, capsys):
+@pytest.mark.parametrize("command, flag", [("ca-eval", "--episodes"), ("ca-compare", "--seeds"),
+                                           ("ca-compare", "--episodes")])
+def test_bad_seed_counts_exit_2(command, flag, capsys):
     for value in ("0", "-2", "two"):
-        assert "--seeds" in exits_2(PARSE[command], ["--seeds", value], capsys)
+        assert flag in exits_2(PARSE[command], [flag, value], capsys)
 
 
 @pytest.mark.parametrize("command, default", [("ca-train", [4, 6, 8]), ("ca-bench shield", [2, 8, 32, 64, 100, 200, 1000])])
@@ -119,7 +120,6 @@ def test_jobs_and_out(command, capsys):
 
 def test_out_is_the_run_folder_of_ca_train():
     assert tr.parse_args(["--out", "runs/a"]).run_dir == "runs/a"
-    assert tr.parse_args(["--run-dir", "runs/b"]).run_dir == "runs/b"  # old spelling
     assert tr.parse_args([]).run_dir == "runs/ppo"
 
 
@@ -144,26 +144,23 @@ def test_every_help_works(argv, capsys):
     assert out.startswith("usage: " + " ".join(a for a in argv[:-1]))
 
 
-def test_old_spellings_still_work():
-    assert ev.parse_args(["--episodes", "2", "--seed", "3"]).seeds == [3, 4]
-    assert tr.parse_args(["--run-dir", "x"]).run_dir == "x"
-    assert _validate_args(["--laws", "robust", "none"]).shield == ["robust", "none"]
-    args = PARSE["ca-bench shield"](["--law", "many-vehicle", "--sizes", "2", "8"])
-    assert (args.shield, args.n_agents) == (["many-vehicle"], [2, 8])
+def test_space_separated_lists_still_work():
     # the old nargs="+" lists still take space-separated values
     args = _validate_args(["--sections", "1", "3", "--rows", "crossing2", "line6", "--dts", "0.05", "0.1"])
     assert (args.sections, args.rows, args.dts) == ([1, 3], ["crossing2", "line6"], [0.05, 0.1])
     assert PARSE["ca-bench core"](["--batch", "1", "64"]).batch == [1, 64]
 
 
-@pytest.mark.parametrize("command", list(cli.RENAMED_FLAGS))
-def test_renamed_flags_are_hidden_and_listed(command, capsys):
-    parser = bench.build_parser().subcommand_parsers["shield"] if command == "ca-bench shield" else \
-        {"ca-eval": ev.build_parser, "ca-train": tr.build_parser, "ca-validate": validate.build_parser}[command]()
+@pytest.mark.parametrize("command", list(cli.RETIRED_FLAGS))
+def test_retired_flags_are_hidden_and_listed(command):
+    from train.cli_reference import parsers
+
+    parser = parsers()[command]
     usage = parser.format_usage()
-    for old, new in cli.RENAMED_FLAGS[command].items():
-        assert old + " " not in usage and new in usage
-        assert f"{old} -> {new}" in parser.format_help().replace("\n", " ")
+    for old, new in cli.RETIRED_FLAGS[command].items():
+        assert f"[{old} " not in usage and f"[{old}]" not in usage
+        assert new.split()[0] in usage  # the replacement is a live flag
+        assert f"{old}, now {new}" in " ".join(parser.format_help().split())
 
 
 @pytest.mark.parametrize(
@@ -179,11 +176,11 @@ def test_renamed_flags_are_hidden_and_listed(command, capsys):
         ("ca-validate", ["--sections", "5"], "--sections"),
         ("ca-validate", ["--rows", "nowhere"], "--rows"),
         ("ca-validate", ["--dts", "x"], "--dts"),
-        ("ca-validate", ["--laws", "magic"], "--laws"),
+        ("ca-validate", ["--shield", "magic"], "--shield"),
         ("ca-bench core", ["--seconds", "0"], "--seconds"),
         ("ca-bench core", ["--batch", "0"], "--batch"),
         ("ca-bench shield", ["--steps", "0"], "--steps"),
-        ("ca-bench shield", ["--sizes", "0"], "--sizes"),
+        ("ca-bench shield", ["--n-agents", "0"], "--n-agents"),
     ],
 )
 def test_bad_values_exit_2_naming_the_flag(command, argv, flag, capsys):
@@ -289,8 +286,8 @@ def test_every_float_flag_of_ca_eval_rejects_nan(capsys):
         ("ca-validate", ["--dts", "0.05,inf"], "--dts"),
         ("ca-validate", ["--t-sim", "0"], "--t-sim"),
         ("ca-validate", ["--t-sim-fine", "-1"], "--t-sim-fine"),
-        ("ca-validate", ["--quick", "--dts", "50"], "--dts"),  # longer than a row: zero steps
-        ("ca-validate", ["--quick", "--dts", "0.5", "--t-sim", "0.1"], "--t-sim"),
+        ("ca-validate", ["--preset", "quick", "--dts", "50"], "--dts"),  # longer than a row: zero steps
+        ("ca-validate", ["--preset", "quick", "--dts", "0.5", "--t-sim", "0.1"], "--t-sim"),
         ("ca-bench core", ["--seconds", "nan"], "--seconds"),
         ("ca-train", ["--learning-rate", "inf"], "--learning-rate"),
         ("ca-train", ["--ent-coef", "nan"], "--ent-coef"),

@@ -272,6 +272,18 @@ def env_conditions(text: str | None, flag: str) -> dict[str, Any]:
         raise ValueError(f"argument {flag}: {error}") from None
 
 
+def check_conditions(fields: Mapping[str, Any], flag: str) -> None:
+    """``ValueError`` naming ``flag`` unless the condition ``fields`` are in EnvConfig's ranges (on its default
+    scenario; ``non_cooperative``, a count or a mask of N, is checked against the N of each run that uses it)."""
+    from ca_env.config import EnvConfig
+
+    link = {key: value for key, value in fields.items() if key != "non_cooperative"}
+    try:
+        EnvConfig(**link)
+    except (ValueError, TypeError) as error:
+        raise ValueError(f"argument {flag}: {error}") from None
+
+
 def json_object(text: str) -> dict[str, Any]:
     """A JSON object, strict: ``NaN``/``Infinity`` and numbers too large for a float are errors."""
     try:

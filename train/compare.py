@@ -265,11 +265,7 @@ class CompareArgs:
                 raise ValueError(f"argument {cli.field_flag(CompareArgs, name)}: must be an integer >= 1, got {value!r}")
         if self.preset not in PRESETS:
             raise ValueError(f"argument --preset: must be one of {sorted(PRESETS)}, got {self.preset!r}")
-        link = self.env_fields()
-        try:  # the link's values against EnvConfig's ranges, before --task-params is tried with them
-            EnvConfig(**link)
-        except ValueError as error:
-            raise ValueError(f"argument --conditions: {error}") from None
+        cli.check_conditions(self.env_fields(), "--conditions")  # before --task-params is tried with them
         if self.task not in TASKS:
             raise ValueError(f"argument --task: must be one of {list(TASKS)}, got {self.task!r}")
         if self.ppo_shape not in PPO_SHAPES:

@@ -349,6 +349,7 @@ def parse_args(argv: Sequence[str] | None = None) -> EvalArgs:
     try:
         namespace["setup_note"] = apply_training_setup(namespace, cli.given_dests(parser, argv))
         link = cli.env_conditions(namespace["conditions"], "--conditions")
+        cli.check_conditions(link, "--conditions")
     except ValueError as error:
         parser.error(str(error))
     overrides = {**link, **overrides}  # a single field's flag (--latency, ...) wins over --conditions

@@ -54,7 +54,8 @@ class SearchStudyArgs:
     seed: int = cli.seed_arg(0)
     n_agents: int = cli.n_agents_arg(4, many=False, help="vehicles N (the paper's Fig. 11 has 4)")
     scenario: str = cli.arg("random", metavar="NAME", help="starts of the vehicles (a name of ca_env.SCENARIOS)")
-    max_steps: int = cli.arg(800, type=cli.positive_int, metavar="T", help="episode length limit, steps")
+    max_steps: int = cli.arg(EnvConfig.max_steps, type=cli.positive_int, metavar="T",
+                             help="EnvConfig.max_steps: episode length limit, steps")
     task_params: dict[str, Any] = cli.arg(factory=dict, type=cli.json_object, metavar="JSON",
                                           help="search parameters (ca_env.search.SEARCH_PARAMS) as a JSON object")
     out: str = cli.out_arg("results/search", help="output folder (entropy.png, summary.md, summary.json)")

@@ -195,8 +195,11 @@ class TrainArgs:
         return [(s, n) for s in names for n in sizes]
 
     def env_fields(self) -> dict[str, Any]:
-        """``--conditions`` as EnvConfig fields (``{}`` without; ``ValueError`` naming the flag)."""
-        return cli.env_conditions(self.env_conditions, "--conditions")
+        """``--conditions`` as EnvConfig fields (``{}`` without; ``ValueError`` naming the flag, its values checked
+        against EnvConfig's ranges)."""
+        fields = cli.env_conditions(self.env_conditions, "--conditions")
+        cli.check_conditions(fields, "--conditions")
+        return fields
 
     def layers(self) -> list[int]:
         return _int_list(self.net_arch, "--net-arch", minimum=1)
