@@ -93,7 +93,8 @@ def test_swarm_bench_flies_the_random_scenario_and_draws_a_still(tmp_path):
 
 def test_engines_are_timed_side_by_side_and_the_base_runs_without_them(capsys, tmp_path):
     out = tmp_path / "rows.json"
-    assert bench.main(["shield", "--shield", "robust,many-vehicle", "--engine", "numpy,compiled", "--n-agents", "8",
+    assert bench.main(["shield", "--shield", "robust,many-vehicle", "--shield-option", 'engine=["numpy", "compiled"]',
+                       "--n-agents", "8",
                        "--steps", "5", "--repeats", "1", "--json", str(out)]) == 0
     import json
 
@@ -108,14 +109,14 @@ def test_engines_are_timed_side_by_side_and_the_base_runs_without_them(capsys, t
     assert rows[0]["engine"] == "compiled" and rows[0]["base_engine"] == "numpy"
     assert rows[0]["threatened"] == rows[0]["base_threatened"]
     with pytest.raises(SystemExit) as error:
-        bench.main(["scale", "--engine", "fast"])
+        bench.main(["scale", "--shield-option", "engine=fast"])
     assert error.value.code == 2 and "engine" in capsys.readouterr().err
 
 
 def test_a_laws_options_are_timed_with_each_engine(capsys, tmp_path):
     out = tmp_path / "rows.json"
-    assert bench.main(["shield", "--shield", "robust", "--engine", "numpy,compiled", "--shield-option",
-                       "certificate=timed", "--n-agents", "8", "--steps", "5", "--repeats", "1", "--json", str(out)]) == 0
+    assert bench.main(["shield", "--shield", "robust", "--shield-option", 'engine=["numpy", "compiled"]',
+                       "--shield-option", "certificate=timed", "--n-agents", "8", "--steps", "5", "--repeats", "1", "--json", str(out)]) == 0
     import json
 
     rows = json.loads(out.read_text())
@@ -124,7 +125,7 @@ def test_a_laws_options_are_timed_with_each_engine(capsys, tmp_path):
     assert "certificate='timed'" in capsys.readouterr().out
     for argv, message in ((["--shield", "robust,cbf", "--shield-option", "certificate=timed"], "exactly one law"),
                           (["--shield-option", "certificate=timd"], "certificate"),
-                          (["--shield-option", "engine=compiled"], "--engine")):
+                          (["--shield-option", "engine=fast"], "engine must be one of")):
         with pytest.raises(SystemExit) as error:
             bench.main(["shield", *argv])
         err = capsys.readouterr().err

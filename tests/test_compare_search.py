@@ -34,7 +34,7 @@ def test_search_task_selects_its_sets_metrics_and_the_scripted_baselines(tmp_pat
     (["--task", "search", "--task-params", '{"n_targets": 0}'], "--task-params"),
     (["--task", "search", "--task-params", '{"bogus": 1}'], "--task-params"),
     (["--task-params", '{"n_targets": 2}'], "--task-params"),  # goal task takes none
-    (["--conditions", "info-seeker"], "--conditions"),  # a search baseline on the goal task
+    (["--arms", "info-seeker"], "--arms"),  # a search baseline on the goal task
     (["--task", "chess"], "--task"),
 ])
 def test_bad_search_flags_exit_2_naming_the_flag(argv, match, tmp_path, capsys):
@@ -62,7 +62,7 @@ def _fake_metrics(value, trace):
 
 def test_search_summary_schema_and_tables_hold_no_goal_metrics(tmp_path):
     args = compare.parse_args(["--task", "search", "--out", str(tmp_path / "c"), "--seeds", "2",
-                               "--conditions", "unshielded,info-seeker-shielded"])
+                               "--arms", "unshielded,info-seeker-shielded"])
     trained = {("train-none", s): {"agent_steps_per_s": 100.0 + s, "run_dir": f"r{s}"} for s in (0, 1)}
     trace = [[8.0, 8.0], [4.0, 2.0], [1.0, 0.0]]  # (T + 1 = 3, E = 2)
     evaluated = {("unshielded", 0): _fake_metrics(1.0, trace), ("unshielded", 1): _fake_metrics(3.0, trace),
@@ -150,7 +150,7 @@ def test_ca_compare_search_quick_run_writes_the_documented_outputs(tmp_path, mon
     monkeypatch.setitem(compare.TASK_EVAL_SETS, "search", small)
     out = tmp_path / "results"
     code = compare.main(["--task", "search", "--out", str(out), "--timesteps", "600", "--episodes", "2", "--jobs", "1",
-                         "--conditions", "deploy-only,info-seeker,info-seeker-shielded", "--no-progress"])
+                         "--arms", "deploy-only,info-seeker,info-seeker-shielded", "--no-progress"])
     assert code == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["task"] == "search" and set(summary["conditions"]) == {"deploy-only", "info-seeker",

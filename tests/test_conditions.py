@@ -273,7 +273,7 @@ def test_envelope_quick_writes_the_grid_and_refuses_bad_values(tmp_path, capsys)
 
     from train import envelope
 
-    assert envelope.main(["--quick", "--no-progress", "--out", str(tmp_path)]) == 0
+    assert envelope.main(["--preset", "quick", "--no-progress", "--out", str(tmp_path)]) == 0
     data = json.loads((tmp_path / "envelope.json").read_text())
     assert len(data["grid"]) == 2 * 2 * 2 and len(data["loss"]) == 2 * 2
     assert all(c["violations"] == 0 for c in data["grid"] + data["loss"] if c["compensate"])
@@ -310,20 +310,20 @@ def test_envelope_runs_other_laws_on_each_vehicles_view():
 def test_ca_train_env_conditions_reach_every_training_config_and_bad_ones_exit_2(capsys):
     from train.train import TrainArgs, parse_args
 
-    args = parse_args(["--env-conditions", "starmac", "--out", "runs/never-made"])
+    args = parse_args(["--conditions", "starmac", "--out", "runs/never-made"])
     assert all(config.broadcast_period == 0.1 and config.packet_loss == 0.1 and config.position_noise == 0.1
                for config in args.env_configs())
-    custom = parse_args(["--env-conditions", '{"latency": 0.1, "non_cooperative": 1}', "--out", "runs/never-made"])
+    custom = parse_args(["--conditions", '{"latency": 0.1, "non_cooperative": 1}', "--out", "runs/never-made"])
     assert {(c.latency, c.non_cooperative) for c in custom.env_configs()} == {(0.1, 1)}
     assert TrainArgs().env_configs() == TrainArgs(env_conditions=None).env_configs()  # default: no conditions
     assert not any(config.has_conditions for config in TrainArgs().env_configs())
     for bad, why in (("mars", "unknown conditions preset"), ('{"latency": -1}', "latency"),
                      ('{"dt": 0.1}', "unknown field"), ("{not json", "JSON")):
         with pytest.raises(SystemExit) as exit_info:
-            parse_args(["--env-conditions", bad, "--out", "runs/never-made"])
+            parse_args(["--conditions", bad, "--out", "runs/never-made"])
         assert exit_info.value.code == 2
         err = capsys.readouterr().err
-        assert "--env-conditions" in err and why in err, err
+        assert "--conditions" in err and why in err, err
 
 
 def test_a_vec_env_of_a_conditioned_training_gives_the_shield_received_views():
@@ -344,7 +344,7 @@ def test_a_vec_env_of_a_conditioned_training_gives_the_shield_received_views():
 def test_ca_compare_env_conditions_reach_trainings_and_evaluations(tmp_path):
     from train import compare as compare_module
 
-    args = compare_module.parse_args(["--out", str(tmp_path / "c"), "--env-conditions", "starmac"])
+    args = compare_module.parse_args(["--out", str(tmp_path / "c"), "--conditions", "starmac"])
     trainings = compare_module.all_training_args(args, tmp_path / "c")
     assert trainings and all(t.env_conditions == "starmac" for t in trainings)
     assert compare_module.EVAL_SETS[0].config(4, args.env_fields()).latency == 0.05
@@ -624,10 +624,10 @@ def test_swarms_whose_n_by_n_tables_cannot_fit_are_refused_before_allocating(mon
     monkeypatch.setattr(config_module, "physical_memory", lambda: memory)
     argv = ["--scenario", "random", "--n-agents", "100", "--broadcast-period", "0.1", "--max-steps", "5", "--no-progress"]
     with pytest.raises(SystemExit) as error:
-        evaluate.main(argv + ["--seeds", "4", "--shield", "none"])
+        evaluate.main(argv + ["--episodes", "4", "--shield", "none"])
     assert error.value.code == 2
     message = capsys.readouterr().err.strip().splitlines()[-1]
-    assert message.startswith("ca-eval: error: argument --n-agents: the N x N tables") and "4 episodes, --seeds" in message
+    assert message.startswith("ca-eval: error: argument --n-agents: the N x N tables") and "4 episodes, --episodes" in message
     with pytest.raises(SystemExit) as error:
-        evaluate.main(argv + ["--seeds", "1", "--shield", "robust"])
+        evaluate.main(argv + ["--episodes", "1", "--shield", "robust"])
     assert error.value.code == 2 and "robust law's N x N received views" in capsys.readouterr().err

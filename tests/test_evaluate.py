@@ -34,7 +34,7 @@ def exits_with_2(argv, capsys):
 def test_goal_seeker_antipodal_baseline(tmp_path):
     """All goals reached, many separation violations: what the shield has to fix."""
     path = tmp_path / "out" / "summary.json"
-    summary = run(["--scenario", "antipodal", "--n-agents", "8", "--policy", "goal", "--seeds", "3",
+    summary = run(["--scenario", "antipodal", "--n-agents", "8", "--policy", "goal", "--episodes", "3",
                    "--json", str(path)])
     written = json.loads(path.read_text())
     assert written == summary
@@ -55,13 +55,13 @@ def test_goal_seeker_antipodal_baseline(tmp_path):
 
 
 def test_seeds_follow_the_seed_flag():
-    summary = run(["--scenario", "random", "--n-agents", "3", "--seeds", "2", "--seed", "40", "--max-steps", "20"])
+    summary = run(["--scenario", "random", "--n-agents", "3", "--episodes", "2", "--seed", "40", "--max-steps", "20"])
     assert summary["seeds"] == [40, 41]
     assert summary["metrics"]["agent_steps"] == 2 * 3 * 20
 
 
 def test_shielded_run_reports_interventions():
-    summary = run(["--scenario", "crossing", "--shield", "two-vehicle", "--seeds", "1"])
+    summary = run(["--scenario", "crossing", "--shield", "two-vehicle", "--episodes", "1"])
     metrics = summary["metrics"]
     assert summary["shield"]["law"] == "two-vehicle"
     assert metrics["intervention_rate"] > 0 and metrics["mean_correction"] > 0
@@ -71,7 +71,7 @@ def test_gif_and_plot_show_the_first_episode(tmp_path):
     from PIL import Image
 
     gif, png, out = tmp_path / "first.gif", tmp_path / "sep.png", tmp_path / "s.json"
-    summary = run(["--scenario", "antipodal", "--n-agents", "4", "--max-steps", "40", "--seeds", "2",
+    summary = run(["--scenario", "antipodal", "--n-agents", "4", "--max-steps", "40", "--episodes", "2",
                    "--policy", "random", "--seed", "3", "--gif", str(gif), "--plot", str(png), "--json", str(out)])
     steps = summary["episodes"][0]["steps"]
     assert json.loads(out.read_text())["episodes"] == summary["episodes"]
@@ -89,7 +89,7 @@ def test_image_is_the_first_episode_as_it_ended_at_swarm_scale(tmp_path):
     from train.rollout import rollout
 
     png = tmp_path / "still.png"
-    argv = ["--scenario", "random", "--n-agents", "300", "--shield", "robust", "--seeds", "2", "--max-steps", "30"]
+    argv = ["--scenario", "random", "--n-agents", "300", "--shield", "robust", "--episodes", "2", "--max-steps", "30"]
     summary = run(argv + ["--image", str(png)])
     assert summary["outputs"]["image"] == str(png) and summary["metrics"]["violations"] == 0
     with Image.open(png) as image:
@@ -108,7 +108,7 @@ def test_plot_at_swarm_scale_draws_the_close_pairs(tmp_path):
     from PIL import Image
 
     png = tmp_path / "sep.png"
-    summary = run(["--scenario", "random", "--n-agents", "300", "--max-steps", "20", "--seeds", "1",
+    summary = run(["--scenario", "random", "--n-agents", "300", "--max-steps", "20", "--episodes", "1",
                    "--scenario-params", '{"spacing": 4.0}', "--plot", str(png)])
     assert summary["metrics"]["violations"] > 0  # unshielded in a denser box
     with Image.open(png) as image:
@@ -129,7 +129,7 @@ def test_image_needs_a_png_path(tmp_path, capsys):
 def test_first_episode_separations_match_the_positions():
     from train.rollout import rollout
 
-    args = ev.parse_args(["--scenario", "antipodal", "--n-agents", "4", "--seeds", "2", "--no-progress"])
+    args = ev.parse_args(["--scenario", "antipodal", "--n-agents", "4", "--episodes", "2", "--no-progress"])
     result = rollout(args.config, ev.batch_policy("goal", args.config, args.seeds), args.seeds, record=True)
     times, distances = ev.first_episode_separations(result, args.config)
     steps = result.episodes[0]["steps"]
@@ -143,8 +143,8 @@ def test_first_episode_separations_match_the_positions():
 def test_random_episodes_each_have_their_own_stream():
     """Episode k of the batch is the episode a lone run with seed k gives."""
     common = ["--scenario", "random", "--n-agents", "3", "--policy", "random", "--max-steps", "50"]
-    batch = run(common + ["--seeds", "3", "--seed", "0"])
-    alone = run(common + ["--seeds", "1", "--seed", "2"])
+    batch = run(common + ["--episodes", "3", "--seed", "0"])
+    alone = run(common + ["--episodes", "1", "--seed", "2"])
     assert batch["episodes"][2] == alone["episodes"][0]
     assert batch["episodes"][0] != batch["episodes"][1]
 
@@ -167,12 +167,12 @@ def test_scenario_file_sets_the_start_and_n(tmp_path):
     args = ev.parse_args(["--scenario-file", str(path), "--no-progress"])
     assert args.config.n_agents == 3
     # zero policy: nobody moves, so the minimum separation is the file's 6 m and no goal is reached
-    summary = run(["--scenario-file", str(path), "--policy", "zero", "--max-steps", "30", "--seeds", "2"])
+    summary = run(["--scenario-file", str(path), "--policy", "zero", "--max-steps", "30", "--episodes", "2"])
     assert summary["metrics"]["min_separation"] == 6.0
     assert summary["metrics"]["goals_reached"] == 0.0
     assert summary["scenario_file"] == str(path)
     # the goal seeker gets there
-    assert run(["--scenario-file", str(path), "--seeds", "1"])["metrics"]["goals_reached"] == 1.0
+    assert run(["--scenario-file", str(path), "--episodes", "1"])["metrics"]["goals_reached"] == 1.0
 
 
 def test_scenario_file_with_velocities_and_gif(tmp_path):
@@ -257,7 +257,7 @@ def test_config_flags_are_parsed():
 
 
 def test_eval_flags_are_parsed():
-    args = ev.parse_args(["--policy", "random", "--seeds", "4", "--seed", "7", "--shield", "many-vehicle",
+    args = ev.parse_args(["--policy", "random", "--episodes", "4", "--seed", "7", "--shield", "many-vehicle",
                           "--no-progress", "--json", "a.json"])
     assert (args.policy, args.episodes, args.seed, args.shield, args.progress, args.json) == (
         "random", 4, 7, "many-vehicle", False, "a.json")
@@ -294,7 +294,7 @@ def test_shield_option_values(text, expected):
         (["--scenario-params", "[1, 2]"], "--scenario-params"),
         (["--scenario-params", "{bad"], "--scenario-params"),
         (["--scenario", "antipodal", "--scenario-params", '{"radius": 1}'], "too small"),
-        (["--seeds", "0"], "--seeds"),
+        (["--episodes", "0"], "--episodes"),
         (["--seed", "-1"], "--seed"),
         (["--n-agents", "4,6"], "--n-agents"),
         (["--policy", "greedy"], "--policy"),
@@ -318,7 +318,7 @@ def test_bad_flags_exit_2_naming_the_problem(argv, flag, capsys):
 
 
 def test_main_prints_a_table(capsys, tmp_path):
-    code = ev.main(["--scenario", "crossing", "--seeds", "2", "--no-progress", "--json", str(tmp_path / "s.json")])
+    code = ev.main(["--scenario", "crossing", "--episodes", "2", "--no-progress", "--json", str(tmp_path / "s.json")])
     assert code == 0
     out = capsys.readouterr().out
     assert "violations" in out and "goals reached" in out and "crossing" in out
@@ -336,7 +336,7 @@ def test_main_ctrl_c_exits_130(monkeypatch, capsys):
 
 def test_summary_is_strict_json_even_with_one_vehicle(tmp_path):
     path = tmp_path / "one.json"
-    summary = run(["--scenario", "random", "--n-agents", "1", "--seeds", "1", "--json", str(path)])
+    summary = run(["--scenario", "random", "--n-agents", "1", "--episodes", "1", "--json", str(path)])
     assert summary["metrics"]["min_separation"] is None  # inf has no JSON form
     json.loads(path.read_text(), parse_constant=lambda name: pytest.fail(f"non-strict JSON constant {name}"))
 
@@ -345,7 +345,7 @@ def test_module_runs_as_a_script(tmp_path):
     path = tmp_path / "s.json"
     env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
     done = subprocess.run(
-        [sys.executable, "-m", "train.evaluate", "--scenario", "crossing", "--seeds", "1", "--no-progress",
+        [sys.executable, "-m", "train.evaluate", "--scenario", "crossing", "--episodes", "1", "--no-progress",
          "--json", str(path)],
         cwd=ROOT, env=env, capture_output=True, text=True, timeout=120,
     )
@@ -370,7 +370,7 @@ def test_bad_output_paths_exit_2_before_the_rollout(flag, value, tmp_path, monke
     import train.rollout
 
     monkeypatch.setattr(train.rollout, "rollout", no_rollout)
-    argv = ["--scenario", "crossing", "--seeds", "1", "--no-progress", flag, value.format(tmp=tmp_path, file=tmp_path / "file")]
+    argv = ["--scenario", "crossing", "--episodes", "1", "--no-progress", flag, value.format(tmp=tmp_path, file=tmp_path / "file")]
     with pytest.raises(SystemExit) as error:
         ev.main(argv)
     assert error.value.code == 2
@@ -380,14 +380,14 @@ def test_bad_output_paths_exit_2_before_the_rollout(flag, value, tmp_path, monke
 
 def test_outputs_go_into_new_folders(tmp_path):
     out = tmp_path / "a" / "b"
-    run(["--scenario", "crossing", "--seeds", "1", "--max-steps", "20", "--json", str(out / "s.json"),
+    run(["--scenario", "crossing", "--episodes", "1", "--max-steps", "20", "--json", str(out / "s.json"),
          "--plot", str(out / "p.png"), "--gif", str(out / "e.gif")])
     assert sorted(p.name for p in out.iterdir()) == ["e.gif", "p.png", "s.json"]  # no temporary files left
 
 
 def test_a_non_finite_start_is_blamed_on_scenario_params(monkeypatch):
     """A scenario parameter that gives NaN positions is reported as --scenario-params, not as a shield problem."""
-    args = ev.parse_args(["--scenario", "antipodal", "--seeds", "1", "--no-progress"])
+    args = ev.parse_args(["--scenario", "antipodal", "--episodes", "1", "--no-progress"])
     original = ev.SwarmCore.reset
 
     def nan_reset(self, *a, **k):

@@ -61,7 +61,7 @@ def test_lagrangian_training_logs_lambda_and_episode_cost(tmp_path):
 def test_compare_offers_the_lagrangian_condition():
     from train import compare
 
-    args = compare.parse_args(["--conditions", "unshielded,lagrangian", "--cost-limit", "2.5"])
+    args = compare.parse_args(["--arms", "unshielded,lagrangian", "--cost-limit", "2.5"])
     trainings = compare.all_training_args(args, compare.Path("/tmp/x"))
     assert [t.cost_limit for t in trainings] == [None, 2.5]
     assert compare.ALL_CONDITIONS["lagrangian"].training_key == "train-none-lagrangian"

@@ -16,7 +16,7 @@ def test_leaderboard_quick(tmp_path):
     from train.bench import main
 
     laws = [law for law in LAWS if law != "orca" or HAVE_PYRVO]
-    code = main(["laws", "--quick", "--rows", "crossing2,line6", "--shield", ",".join(laws), "--out",
+    code = main(["laws", "--preset", "quick", "--rows", "crossing2,line6", "--shield", ",".join(laws), "--out",
                  str(tmp_path), "--jobs", "1", "--no-progress"])
     assert code == 0
     data = json.loads((tmp_path / "leaderboard.json").read_text())
@@ -53,7 +53,7 @@ def test_leaderboard_refuses_a_bad_out(tmp_path, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("x")
     with pytest.raises(SystemExit) as exit_info:
-        main(["laws", "--quick", "--out", str(blocker / "sub")])
+        main(["laws", "--preset", "quick", "--out", str(blocker / "sub")])
     assert exit_info.value.code == 2
     assert "--out" in capsys.readouterr().err
 
@@ -65,7 +65,7 @@ def test_leaderboard_runs_one_law_with_options(tmp_path):
     runs = {}
     for name, extra in (("default", []), ("least", ["--shield-option", "selection=least-change"])):
         out = tmp_path / name
-        assert main(["laws", "--quick", "--rows", "antipodal8", "--shield", "robust", "--out", str(out), "--jobs", "1",
+        assert main(["laws", "--preset", "quick", "--rows", "antipodal8", "--shield", "robust", "--out", str(out), "--jobs", "1",
                      "--no-progress", *extra]) == 0
         runs[name] = json.loads((out / "leaderboard.json").read_text())
     assert runs["least"]["meta"]["settings"]["shield_options"] == {"robust": {"selection": "least-change"}}
@@ -90,7 +90,7 @@ def test_leaderboard_refuses_bad_shield_options(tmp_path, capsys, argv, message)
     from train.bench import main
 
     with pytest.raises(SystemExit) as exit_info:
-        main(["laws", "--quick", "--out", str(tmp_path), *argv])
+        main(["laws", "--preset", "quick", "--out", str(tmp_path), *argv])
     assert exit_info.value.code == 2
     err = capsys.readouterr().err
     assert "--shield-option" in err and message in err
@@ -109,7 +109,7 @@ def test_every_command_offers_the_peer_laws():
         assert validate.build_parser().parse_args(["--shield", law]).shield == [law]
         assert build_parser().parse_args(["shield", "--shield", law]).shield == [law]
         assert evaluate.build_parser().parse_args(["--shield", law]).shield == law
-    args = compare.parse_args(["--conditions", "unshielded,orca-shielded"])
+    args = compare.parse_args(["--arms", "unshielded,orca-shielded"])
     assert [c.name for c in args.selected()] == ["unshielded", "orca-shielded"]
     assert compare.parse_args([]).selected() == compare.CONDITIONS  # the default comparison is unchanged
 

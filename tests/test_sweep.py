@@ -75,7 +75,7 @@ def test_load_variant_from_a_quick_run(tmp_path):
     from train.bench import main
 
     out = tmp_path / "g"
-    assert main(["laws", "--quick", "--rows", "crossing2", "--shield", "cbf", "--shield-option", "gamma=0.3",
+    assert main(["laws", "--preset", "quick", "--rows", "crossing2", "--shield", "cbf", "--shield-option", "gamma=0.3",
                  "--jobs", "1", "--no-progress", "--out", str(out)]) == 0
     v = load_variant("gamma = 0.3", out)
     assert v.law == "cbf"

@@ -93,7 +93,7 @@ def test_trained_model_evaluates_through_ca_eval(tiny_run, tmp_path):
     model = tiny_run[0] / "model.zip"
     out = tmp_path / "eval.json"
     code = evaluate.main(["--policy", str(model), "--scenario", "antipodal", "--n-agents", "3", "--max-steps", "30",
-                          "--seeds", "2", "--shield", "robust", "--json", str(out), "--no-progress"])
+                          "--episodes", "2", "--shield", "robust", "--json", str(out), "--no-progress"])
     assert code == 0
     summary = json.loads(out.read_text())
     assert summary["metrics"]["episodes"] == 2 and summary["metrics"]["violations"] == 0
@@ -142,7 +142,10 @@ def test_shield_options_reach_every_training_env():
 
 def test_n_agents_is_a_list_and_old_run_folders_still_parse():
     assert parse_args(["--n-agents", "4,6"]).n_agents == [4, 6]
-    assert parse_args(["--out", "x"]).run_dir == parse_args(["--run-dir", "x"]).run_dir == "x"
+    assert parse_args(["--out", "x"]).run_dir == "x"
+    with pytest.raises(SystemExit) as error:  # the retired spelling names its replacement
+        parse_args(["--run-dir", "x"])
+    assert error.value.code == 2
     # config.json of runs made before the shared --n-agents flag stored the sizes as text
     assert TrainArgs(n_agents="4,6").mix() == TrainArgs(n_agents=[4, 6]).mix()
 
@@ -182,7 +185,7 @@ def test_ca_train_subprocess_writes_a_run_folder(tmp_path):
     assert (run / "model.zip").is_file() and any((run / "tb").rglob("events.*"))
     assert _metrics(run)
     evaluated = _run("train.evaluate", "--policy", str(run / "model.zip"), "--scenario", "antipodal", "--n-agents", "5",
-                     "--seeds", "1", "--max-steps", "30", "--shield", "robust", "--json", str(tmp_path / "e.json"),
+                     "--episodes", "1", "--max-steps", "30", "--shield", "robust", "--json", str(tmp_path / "e.json"),
                      "--no-progress", cwd=Path(__file__).parents[1])
     assert evaluated.returncode == 0, evaluated.stderr
     assert json.loads((tmp_path / "e.json").read_text())["metrics"]["violations"] == 0
@@ -500,7 +503,7 @@ def test_trained_model_keeps_ppo_adam_settings_with_foreach_kernels(tiny_run):
 
 def test_compare_shield_options_reach_the_robust_trainings_and_evaluations_only(tmp_path, monkeypatch, capsys):
     out = tmp_path / "results"
-    argv = ["--out", str(out), "--timesteps", "1000", "--conditions", "unshielded,shielded,paper-law,shield-aware",
+    argv = ["--out", str(out), "--timesteps", "1000", "--arms", "unshielded,shielded,paper-law,shield-aware",
             "--shield-option", "engine=compiled", "--shield-option", "horizon=5"]
     args = compare_module.parse_args(argv)
     options = {"engine": "compiled", "horizon": 5}
@@ -533,7 +536,7 @@ def test_compare_shield_options_reach_the_robust_trainings_and_evaluations_only(
     (["--shield-option", "engine=fast"], r"argument --shield-option: .*engine"),
     (["--shield-option", "turnn=1"], r"argument --shield-option: .*turnn"),
     (["--shield-option", "engine=compiled", "--shield-option", "yield_priority=true"], r"argument --shield-option: .*yield_priority"),
-    (["--shield-option", "engine=compiled", "--conditions", "unshielded,paper-law"], r"argument --shield-option: none of"),
+    (["--shield-option", "engine=compiled", "--arms", "unshielded,paper-law"], r"argument --shield-option: none of"),
 ])
 def test_compare_bad_shield_options_exit_2_naming_the_flag(argv, message, tmp_path, capsys):
     with pytest.raises(SystemExit) as error:

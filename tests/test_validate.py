@@ -14,7 +14,7 @@ ROW_KEYS = {"violations", "min_separation", "intervention_rate", "mean_correctio
 
 
 def test_quick_suite_writes_report_and_json(tmp_path):
-    code = validate.main(["--quick", "--out", str(tmp_path), "--jobs", "1", "--no-progress",
+    code = validate.main(["--preset", "quick", "--out", str(tmp_path), "--jobs", "1", "--no-progress",
                           "--sections", "1,2,3", "--rows", "crossing2,antipodal8", "--t-sim", "5"])
     assert code == 0
     report = (tmp_path / "validation.md").read_text()
@@ -63,7 +63,7 @@ def test_the_report_names_the_command_that_made_it():
             args.compensate) == (3, 2, [3], ["random8", "line6"], ["robust"], [0.05, 0.01], 30.0, 2, False)
     assert args.shield_options == {"certificate": "timed", "turn": 1.2}
     assert cli.env_conditions(args.conditions, "--conditions") == {"latency": 0.1, "packet_loss": 0.2}
-    assert command_line(validate.settings(True, 0, 1)) == "ca-validate --quick --seed 0 --jobs 1"
+    assert command_line(validate.settings(True, 0, 1)) == "ca-validate --preset quick --seed 0 --jobs 1"
 
 
 def test_report_marks_robust_failures_and_goal_target():
@@ -82,7 +82,7 @@ def test_report_marks_robust_failures_and_goal_target():
 
 @pytest.mark.slow
 def test_quick_suite_all_rows_two_jobs(tmp_path):
-    assert validate.main(["--quick", "--out", str(tmp_path), "--jobs", "2", "--no-progress"]) == 0
+    assert validate.main(["--preset", "quick", "--out", str(tmp_path), "--jobs", "2", "--no-progress"]) == 0
     data = json.loads((tmp_path / "validation.json").read_text())
     assert data["bench"]["robust"]
 
@@ -107,7 +107,7 @@ def test_a_robust_fail_or_an_error_row_exits_1(tmp_path, monkeypatch, capsys):
     assert validate.failures(_data_with({"status": "error", "error": "ValueError: x"}))
     monkeypatch.setattr(validate, "run_suite", lambda *a, **k: {**_data_with(FAILED_ROW), "meta": {
         **_data_with(FAILED_ROW)["meta"], "runtime_s": 1.0}})
-    assert validate.main(["--quick", "--out", str(tmp_path), "--no-progress"]) == 1
+    assert validate.main(["--preset", "quick", "--out", str(tmp_path), "--no-progress"]) == 1
     err = capsys.readouterr().err
     assert "FAIL" in err and "exit code 1" in err
     (tmp_path / "validation.json").write_text(json.dumps(_data_with(FAILED_ROW)))
@@ -135,7 +135,7 @@ def test_shield_options_reach_the_law_s_rows_and_compute_time(tmp_path, monkeypa
 
     timed = []
     monkeypatch.setattr(bench, "bench_shield", lambda law, **kw: timed.append((law, kw.get("engine"))) or [])
-    code = validate.main(["--quick", "--out", str(tmp_path), "--jobs", "1", "--no-progress", "--sections", "3,4",
+    code = validate.main(["--preset", "quick", "--out", str(tmp_path), "--jobs", "1", "--no-progress", "--sections", "3,4",
                           "--rows", "antipodal8", "--t-sim", "5", "--shield", "robust", "--shield-option",
                           "engine=compiled"])
     assert code == 0
@@ -156,7 +156,7 @@ def test_shield_options_reach_the_law_s_rows_and_compute_time(tmp_path, monkeypa
 ])
 def test_bad_shield_options_exit_2_naming_the_flag(argv, message, tmp_path, capsys):
     with pytest.raises(SystemExit) as error:
-        validate.main(["--quick", "--out", str(tmp_path)] + argv)
+        validate.main(["--preset", "quick", "--out", str(tmp_path)] + argv)
     assert error.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()[-1]
     assert "argument --shield-option" in err and message in err, err

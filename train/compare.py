@@ -971,7 +971,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             guard.stop()  # a second signal while this line is written is ignored, not a traceback
             signum = cli.interrupt_signum(error)
             kept = (f"; finished trainings are kept under {out / 'runs'} and are reused when the same command runs "
-                    "again" if out is not None and phase != "setup" else "")
+                    "again" if out is not None and (out / "runs").is_dir() else "")
             print(f"ca-compare: interrupted by {signal.Signals(signum).name} during {phase}{kept}", file=sys.stderr,
                   flush=True)
             return cli.exit_code(signum)
