@@ -57,7 +57,7 @@ def _flag(action: argparse.Action) -> str:
 
 def _help(action: argparse.Action) -> str:
     text = (action.help or "") % {"default": action.default, "prog": ""} if action.help else ""
-    if action.choices is not None and not isinstance(action.choices, dict):
+    if action.choices is not None and action.metavar is not None and not isinstance(action.choices, dict):
         listed = ", ".join(str(c) for c in action.choices)
         if listed not in text:
             text += f" (one of: {listed})"
