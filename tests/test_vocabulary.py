@@ -61,14 +61,14 @@ def exits_2(parse, argv, capsys) -> str:
 def _link(command, args):
     if command == "ca-eval":
         return {key: args.config.to_dict()[key] for key in ("latency", "packet_loss")}
-    if command == "ca-validate":
+    if command in ("ca-validate", "ca-search", "ca-bench laws"):
         fields = cli.env_conditions(args.conditions, "--conditions")
     else:
         fields = args.env_fields()
     return {key: fields.get(key) for key in ("latency", "packet_loss")}
 
 
-@pytest.mark.parametrize("command", ["ca-eval", "ca-train", "ca-compare", "ca-validate"])
+@pytest.mark.parametrize("command", ["ca-eval", "ca-train", "ca-compare", "ca-validate", "ca-search", "ca-bench laws"])
 def test_conditions_is_the_link_in_every_command(command, capsys, tmp_path):
     parse = PARSE[command]
     extra = ["--out", str(tmp_path / "out")] if command != "ca-eval" else []
@@ -77,6 +77,13 @@ def test_conditions_is_the_link_in_every_command(command, capsys, tmp_path):
     for bad in ('{"latency": -1}', "nowhere", '{"speed": 1}'):
         line = exits_2(parse, ["--conditions", bad, *extra], capsys)
         assert "argument --conditions" in line, line
+
+
+def test_conditions_reach_the_cells_and_episodes(tmp_path):
+    s = leaderboard.leaderboard_settings(True, 0, 1, 1, conditions={"latency": 0.1})
+    assert {cell["conditions"]["latency"] for cell in validate.table_plan(s)} == {0.1}
+    args = PARSE["ca-search"](["--conditions", "starmac", "--out", str(tmp_path)])
+    assert args.config().latency == 0.05
 
 
 def test_compare_arms_and_conditions_are_two_flags(capsys, tmp_path):

@@ -48,13 +48,16 @@ COLUMNS = (
 
 def leaderboard_settings(quick: bool, seed: int, seeds: int, jobs: int, rows: Sequence[str] | None = None,
                          laws: Sequence[str] | None = None,
-                         shield_options: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
+                         shield_options: dict[str, dict[str, Any]] | None = None,
+                         conditions: dict[str, Any] | None = None) -> dict[str, Any]:
     """The validation suite's settings, narrowed to dt = 0.05 s and every law.
 
-    ``shield_options``: per law, options other than its defaults (``--shield-option``).
+    ``shield_options``: per law, options other than its defaults (``--shield-option``); ``conditions``: the
+    link of every cell (``--conditions``, EnvConfig fields; none: the ideal link).
     """
     s = validate.settings(quick, seed, jobs)
     s.update(dts=[DT], laws=list(laws or LAWS), seeds=seeds, shield_options=dict(shield_options or {}),
+             conditions=dict(conditions or {}),
              bench_sizes=[8] if quick else list(BENCH_SIZES), bench_steps=10 if quick else 100,
              bench_repeats=1 if quick else 3)
     if rows:
@@ -80,14 +83,15 @@ def benchmark(laws: Sequence[str], sizes: Sequence[int], steps: int, seed: int, 
 
 def run_leaderboard(out: Path, quick: bool = False, seed: int = 0, seeds: int = 1, jobs: int = 2,
                     rows: Sequence[str] | None = None, laws: Sequence[str] | None = None,
-                    progress: bool = True, shield_options: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
+                    progress: bool = True, shield_options: dict[str, dict[str, Any]] | None = None,
+                    conditions: dict[str, Any] | None = None) -> dict[str, Any]:
     """Run the leaderboard and write ``leaderboard.json``, ``leaderboard.md`` and ``leaderboard.png`` in ``out``.
 
-    ``shield_options``: per law, options other than its defaults.
+    ``shield_options``: per law, options other than its defaults; ``conditions``: the link of every cell.
     """
     out.mkdir(parents=True, exist_ok=True)
     json_path = out / "leaderboard.json"
-    s = leaderboard_settings(quick, seed, seeds, jobs, rows, laws, shield_options)
+    s = leaderboard_settings(quick, seed, seeds, jobs, rows, laws, shield_options, conditions)
     started = time.time()
     data: dict[str, Any] = {
         "meta": {"settings": s, "started": time.strftime("%Y-%m-%d %H:%M:%S %Z", time.localtime(started)),
@@ -162,6 +166,8 @@ def render_markdown(data: dict[str, Any]) -> str:
     """``leaderboard.md`` from ``leaderboard.json``'s contents."""
     s, meta = data["meta"]["settings"], data["meta"]
     flags = (" --preset quick" if s["quick"] else "") + f" --seed {s['seed']} --seeds {s['seeds']} --jobs {s['jobs']}"
+    if s.get("conditions"):
+        flags += f" --conditions '{json.dumps(s['conditions'])}'"
     changed = {law: options for law, options in (s.get("shield_options") or {}).items() if options}
     if changed:
         flags += " --shield " + ",".join(s["laws"]) + "".join(
@@ -289,6 +295,8 @@ class LawsArgs:
                                              type=cli.key_value, metavar="KEY=VALUE",
                                              help="option of the one law given with --shield (repeatable); VALUE "
                                                   "is parsed as JSON when possible")
+    conditions: str | None = cli.conditions_arg(help="the communication and sensing link of every cell (the "
+                                                     "compute times are measured without it)")
     progress: bool = cli.progress_arg()
 
     @property
@@ -301,6 +309,7 @@ class LawsArgs:
         if self.preset not in validate.PRESETS:
             raise ValueError(f"argument --preset: must be one of {list(validate.PRESETS)}, got {self.preset!r}")
         self.shield_options = cli.one_law_options(self.shield, self.shield_options, [DT])
+        cli.check_conditions(cli.env_conditions(self.conditions, "--conditions"), "--conditions")
 
 
 def main(args: LawsArgs) -> int:
@@ -308,7 +317,7 @@ def main(args: LawsArgs) -> int:
     out = Path(args.out)
     options = {args.shield[0]: args.shield_options} if args.shield_options else None
     data = run_leaderboard(out, args.quick, args.seed, args.seeds, args.jobs, args.rows, args.shield, args.progress,
-                           options)
+                           options, cli.env_conditions(args.conditions, "--conditions"))
     for law, t in law_totals(data).items():
         print(f"{law}: {t['violations']} violations in {t['cells_with_violations']} of {t['cells']} cells, mean "
               f"correction {t['mean_correction']:.3f} m/s^2, {t['deadlocked']} deadlocked", file=sys.stdout)

@@ -58,16 +58,18 @@ class SearchStudyArgs:
                              help="EnvConfig.max_steps: episode length limit, steps")
     task_params: dict[str, Any] = cli.arg(factory=dict, type=cli.json_object, metavar="JSON",
                                           help="search parameters (ca_env.search.SEARCH_PARAMS) as a JSON object")
+    conditions: str | None = cli.conditions_arg(help="the communication and sensing link of every episode")
     out: str = cli.out_arg("results/search", help="output folder (entropy.png, summary.md, summary.json)")
     progress: bool = cli.progress_arg(help="progress bars")
 
     def validate(self) -> None:
         cli.check_output_dir(self.out, "--out")
+        cli.check_conditions(cli.env_conditions(self.conditions, "--conditions"), "--conditions")
         self.config()  # a bad --task-params, --scenario or --n-agents: ValueError naming the field
 
     def config(self) -> EnvConfig:
         return EnvConfig(scenario=self.scenario, n_agents=self.n_agents, max_steps=self.max_steps, task="search",
-                         task_params=self.task_params)
+                         task_params=self.task_params, **cli.env_conditions(self.conditions, "--conditions"))
 
 
 def run_study(args: SearchStudyArgs) -> dict[str, Any]:
@@ -138,6 +140,8 @@ def _argv(args: SearchStudyArgs) -> list[str]:
              f"--n-agents {args.n_agents}", f"--scenario {args.scenario}", f"--max-steps {args.max_steps}"]
     if args.task_params:
         words.append(f"--task-params '{json.dumps(args.task_params)}'")
+    if args.conditions is not None:
+        words.append(f"--conditions '{args.conditions}'")
     return words + [f"--out {args.out}"]
 
 
