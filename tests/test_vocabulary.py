@@ -368,3 +368,18 @@ def test_compare_sigterm_leaves_whole_files(tmp_path):
                 image.load()
         if path.suffix == ".json":
             json.loads(path.read_text())
+
+
+def test_compare_stops_at_the_first_interrupted_training_with_one_job(monkeypatch, tmp_path, capsys):
+    """With --jobs 1 a training catches the signal itself (it saves a checkpoint and returns): the next training
+    must not start."""
+    started = []
+
+    def train_one(job):
+        started.append(job[0].run_dir)
+        return {"run_dir": job[0].run_dir, "interrupted": True, "signal": "SIGTERM", "timesteps": 1}
+
+    monkeypatch.setattr(compare, "_train_one", train_one)
+    code = compare.main(["--arms", "unshielded,shielded", "--jobs", "1", "--out", str(tmp_path / "c"), "--no-progress"])
+    assert code == 143 and len(started) == 1
+    assert "interrupted by SIGTERM during training" in capsys.readouterr().err

@@ -450,6 +450,9 @@ def _run_parallel(function, jobs: list, workers: int, progress: bool, desc: str,
             for k, job in enumerate(jobs):
                 results[k] = function(job)
                 bar.update()
+                if isinstance(results[k], dict) and results[k].get("interrupted"):
+                    # A training here caught the signal itself (and saved a checkpoint): stop, not the next job.
+                    raise cli.Interrupted(signal.Signals[results[k].get("signal") or "SIGINT"])
         else:
             with ProcessPoolExecutor(max_workers=workers, initializer=_worker_signals) as pool:
                 futures = {pool.submit(function, job): k for k, job in enumerate(jobs)}
