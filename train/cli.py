@@ -1,7 +1,7 @@
 """One command-line mechanism for every console script: argparse parsers generated from dataclasses.
 
-Each console script (``ca-eval``, ``ca-train``, ``ca-compare``, ``ca-validate``, ``ca-bench``)
-declares its arguments as a dataclass; every field is a flag, and the field's
+Each console script (``ca-eval``, ``ca-train``, ``ca-compare``, ``ca-validate``, ``ca-bench``,
+``ca-envelope``, ``ca-search``; :mod:`train.cli_reference` lists them in ``docs/cli.md``) declares its arguments as a dataclass; every field is a flag, and the field's
 ``dataclasses.field(metadata=...)`` carries its help text and how to parse it:
 
 ``help``
@@ -23,17 +23,18 @@ so that they are spelled, parsed and meant the same way in every command:
 ``--shield``       the shield law, a name of :data:`shield.LAWS` (:func:`shield_arg`); a
                    comma-separated list where a command runs several laws
 ``--seed``         the first seed (:func:`seed_arg`)
-``--seeds``        a count of seeds: the seeds are ``seed, seed + 1, ...`` (:func:`seeds_arg`)
+``--seeds``        the seeds, as a count from ``--seed``: ``seed, seed + 1, ...`` (:func:`seeds_arg`):
+                   training seeds, or the seeds of every cell of a grid
 ``--n-agents``     swarm size(s) N: a comma-separated list where several make sense; where a
                    command takes one N, the same parser and more than one value is an error
                    (:func:`n_agents_arg`)
 ``--jobs``         worker processes (:func:`jobs_arg`)
 ``--out``          output folder (or run folder) of the command (:func:`out_arg`)
 ``--progress``     ``--progress/--no-progress``: progress bars (:func:`progress_arg`)
-
 ``--conditions``   the communication and sensing link, a preset or a JSON object of EnvConfig
                    condition fields (:func:`conditions_arg`)
-``--episodes``     a count of evaluation episodes (:func:`episodes_arg`)
+``--episodes``     a count of evaluation episodes (:func:`episodes_arg`); in ``ca-eval``, episode k
+                   has reset seed ``seed + k``
 ``--preset``       a named set of sizes, ``quick`` for a smoke run (:func:`preset_arg`)
 =================  ============================================================================
 
