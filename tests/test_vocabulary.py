@@ -342,32 +342,31 @@ def test_compare_interrupted_in_any_phase_ends_in_one_line(phase, target, signum
 
 
 def test_compare_sigterm_leaves_whole_files(tmp_path):
-    """A real SIGTERM to a running comparison (the scripted search baselines: no training): exit 143, one line,
-    and every file in --out whole (PNG and GIF open; no temporary file left)."""
+    """A real SIGTERM to a running comparison (one scripted search baseline: no training), sent once its first
+    separation plot is written, while its GIF is being drawn: exit 143, one line, and every file in --out whole
+    (PNG and GIF open; no temporary file left)."""
     from PIL import Image
 
     out = tmp_path / "c"
     process = subprocess.Popen(
-        [sys.executable, "-m", "train.compare", "--task", "search", "--arms", "info-seeker,info-seeker-shielded",
-         "--episodes", "1", "--jobs", "1", "--no-progress", "--out", str(out)],
+        [sys.executable, "-m", "train.compare", "--task", "search", "--arms", "info-seeker", "--episodes", "1",
+         "--jobs", "1", "--no-progress", "--out", str(out)],
         cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)}, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 25
-    while time.monotonic() < deadline and not out.is_dir():  # past imports and parsing: the work has begun
-        time.sleep(0.1)
-    time.sleep(2.0)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and process.poll() is None and not list(out.glob("separation_*.png")):
+        time.sleep(0.05)
     process.send_signal(signal.SIGTERM)
     stdout, stderr = process.communicate(timeout=60)
     assert process.returncode == 143, (process.returncode, stderr[-2000:])
     assert "Traceback" not in stderr
     lines = stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("ca-compare: interrupted by SIGTERM during "), lines
+    assert lines == ["ca-compare: interrupted by SIGTERM during figures"], lines
+    assert not (out / "summary.json").exists()  # written last, after every figure
     for path in out.rglob("*"):
         assert not path.name.startswith("."), f"temporary file left: {path}"
         if path.suffix in (".png", ".gif"):
             with Image.open(path) as image:
                 image.load()
-        if path.suffix == ".json":
-            json.loads(path.read_text())
 
 
 def test_compare_stops_at_the_first_interrupted_training_with_one_job(monkeypatch, tmp_path, capsys):
