@@ -167,7 +167,7 @@ class EnvelopeArgs:
                                                           "grid, two loss values, 5 s (for tests)")
     replot: bool = cli.arg(False, action="store_true", help="redraw the PNGs from --out's envelope.json, running nothing")
     scenario: str = cli.arg("antipodal", help="scenario name (ca_env.SCENARIOS)")
-    n_agents: int = cli.arg(8, type=cli.positive_int, metavar="N", help="swarm size")
+    n_agents: int = cli.n_agents_arg(8, many=False, help="swarm size N (one value)")
     seed: int = cli.seed_arg(0)
     seeds: int = cli.seeds_arg(1)
     t_sim: float = cli.arg(60.0, type=cli.positive_float, metavar="S", help="simulated time per episode, s (dt 0.05)")
