@@ -54,19 +54,22 @@ class SearchStudyArgs:
     seed: int = cli.seed_arg(0)
     n_agents: int = cli.n_agents_arg(4, many=False, help="vehicles N (the paper's Fig. 11 has 4)")
     scenario: str = cli.arg("random", metavar="NAME", help="starts of the vehicles (a name of ca_env.SCENARIOS)")
-    max_steps: int = cli.arg(800, type=cli.positive_int, metavar="T", help="episode length limit, steps")
+    max_steps: int = cli.arg(EnvConfig.max_steps, type=cli.positive_int, metavar="T",
+                             help="EnvConfig.max_steps: episode length limit, steps")
     task_params: dict[str, Any] = cli.arg(factory=dict, type=cli.json_object, metavar="JSON",
                                           help="search parameters (ca_env.search.SEARCH_PARAMS) as a JSON object")
-    out: str = cli.out_arg("docs/search", help="output folder (entropy.png, summary.md, summary.json)")
+    conditions: str | None = cli.conditions_arg(help="the communication and sensing link of every episode")
+    out: str = cli.out_arg("results/search", help="output folder (entropy.png, summary.md, summary.json)")
     progress: bool = cli.progress_arg(help="progress bars")
 
     def validate(self) -> None:
         cli.check_output_dir(self.out, "--out")
+        cli.check_conditions(cli.env_conditions(self.conditions, "--conditions"), "--conditions")
         self.config()  # a bad --task-params, --scenario or --n-agents: ValueError naming the field
 
     def config(self) -> EnvConfig:
         return EnvConfig(scenario=self.scenario, n_agents=self.n_agents, max_steps=self.max_steps, task="search",
-                         task_params=self.task_params)
+                         task_params=self.task_params, **cli.env_conditions(self.conditions, "--conditions"))
 
 
 def run_study(args: SearchStudyArgs) -> dict[str, Any]:
@@ -137,6 +140,8 @@ def _argv(args: SearchStudyArgs) -> list[str]:
              f"--n-agents {args.n_agents}", f"--scenario {args.scenario}", f"--max-steps {args.max_steps}"]
     if args.task_params:
         words.append(f"--task-params '{json.dumps(args.task_params)}'")
+    if args.conditions is not None:
+        words.append(f"--conditions '{args.conditions}'")
     return words + [f"--out {args.out}"]
 
 
@@ -289,8 +294,9 @@ def write_outputs(summary: dict[str, Any], out: Path, config: EnvConfig | None =
         if summary.get("_record") is not None:  # the measured episode of the first seed, as ca-compare draws them
             from ca_env.rendering import save_episode_gif
 
-            save_episode_gif(summary["_record"], config, out / "episode.gif", max_frames=200, frame_every=3,
-                             title=f"InfoSeeker, shield {law}, seed {summary['seeds'][0]}")
+            with cli.atomic_path(out / "episode.gif") as temporary:
+                save_episode_gif(summary["_record"], config, temporary, max_frames=200, frame_every=3,
+                                 title=f"InfoSeeker, shield {law}, seed {summary['seeds'][0]}")
     public = {key: value for key, value in summary.items() if not key.startswith("_")}
     cli.atomic_write_text(out / "summary.json", json.dumps(public, indent=2))
     cli.atomic_write_text(out / "summary.md", format_markdown(summary))
