@@ -58,6 +58,7 @@ nav:
       - Link conditions: link-conditions.md
       - Training: training.md
       - Commands: commands.md
+      - CLI reference: cli.md
       - Benchmarks and speed: benchmarks.md
   - API reference:
       - ca_env: api/ca_env.md
