@@ -1,9 +1,7 @@
-"""Functional entry point: the law registry, one call that filters a batch, and the shield object."""
+"""Functional entry point: one call that filters a batch, and the shield object (the laws: :mod:`shield.registry`)."""
 
 from __future__ import annotations
 
-import functools
-import importlib
 import inspect
 import math
 from dataclasses import dataclass, field
@@ -12,11 +10,15 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from ca_env.config import (
-    A_MAX_RANGE, D_MIN_RANGE, DT_RANGE, NOMINAL_LIMIT, POSITION_LIMIT, VELOCITY_LIMIT, V_MAX, Flag, OneOf, PerVehicle,
-    Range, real_array, within_bound,
+    A_MAX_RANGE, D_MIN_RANGE, DT_RANGE, NOMINAL_LIMIT, POSITION_LIMIT, VELOCITY_LIMIT, Flag, Range, real_array,
+    within_bound,
 )
 from ca_env.dynamics import project_to_disk
 from shield.geometry import pair_mask
+from shield.registry import (  # noqa: F401 -- the registries' read-only views, here as before
+    CERTIFIED_STARTS, LAW_N_AGENTS, LAW_OPTIONS, LAW_REQUIRES, LAWS, PEER_LAWS, LawSpec, is_builtin, law_function,
+    law_spec,
+)
 from shield.result import CapsuleRegions, ShieldResult
 
 
@@ -30,128 +32,31 @@ def passthrough(positions, velocities, nominal_accelerations, *, d_min, a_max, d
     return ShieldResult(nominal, np.zeros(shape, dtype=bool), np.zeros(shape, dtype=np.int64), nominal, _NO_REGIONS)
 
 
-#: The one registry of shield laws: name -> ``"module:function"`` (imported on first use,
-#: so that ``import shield`` loads no law it does not run).
-LAWS: dict[str, str] = {
-    "none": "shield.filter:passthrough",
-    "two-vehicle": "shield.two_vehicle:two_vehicle_law",
-    "many-vehicle": "shield.many_vehicle:many_vehicle_law",
-    "robust": "shield.robust:robust_law",
-    "cbf": "shield.cbf:cbf_law",
-    "orca": "shield.orca:orca_law",
-}
-
-#: Laws defined for one swarm size only: name -> N (the others take any N >= 1).
-LAW_N_AGENTS: dict[str, int] = {"two-vehicle": 2}
-
-#: Published methods of others, implemented as laws to compare ours against (the leaderboard,
-#: docs/leaderboard.md); the validation suite runs the project's own laws unless asked.
-PEER_LAWS: tuple[str, ...] = ("cbf", "orca")
-
-#: Laws that need an optional library: name -> (module, extra). The law imports it when it
-#: runs and names the extra in its ``ImportError`` (``pip install "quadswarm-shield[peers]"``).
-LAW_REQUIRES: dict[str, tuple[str, str]] = {"orca": ("pyrvo", "peers")}
-
-#: Laws whose safety claim holds from a certified start: name -> ``"module:function"`` of
-#: the pairs outside the condition, ``f(positions, velocities, *, d_min, a_max, dt) -> (copy, i, j)``
-#: int arrays, ``i < j``, sorted (``copy`` indexes the flattened batch axes).
-CERTIFIED_STARTS: dict[str, str] = {
-    "robust": "shield.robust:uncertified_pairs",
-}
-
-
-_FINITE = Range()
-#: Every law's options with their accepted values (:class:`ca_env.config.Range`, ``Flag``,
-#: ``OneOf``), checked by :func:`filter_accelerations` before the law runs. Declared here,
-#: not in the law modules, so that ``import shield`` imports no law; tests check that the
-#: names match each law's keyword parameters and the choices its module's constants.
-LAW_OPTIONS: dict[str, dict[str, Any]] = {
-    "none": {},
-    "two-vehicle": {
-        "alpha_mode": OneOf(("single", "cooperative")),  # shield.two_vehicle.ALPHA_MODES
-        "margin": Flag(),
-        "paper_angle": Flag(),
-    },
-    "many-vehicle": {
-        "combination": OneOf(("paper", "centroid", "largest")),  # shield.many_vehicle.COMBINATIONS
-        "margin": Flag(),
-    },
-    "robust": {
-        "turn": _FINITE,
-        "keep_moving": Flag(),
-        "yield_priority": Flag(),
-        "yield_turn": _FINITE,
-        "creep_speed": Range(0.0, math.inf, low_open=False, high_open=True, unit="m/s"),
-        "recover_speed": Range(0.0, math.inf, low_open=True, high_open=True, unit="m/s"),
-        "v_max": PerVehicle(V_MAX, none="no speed limit"),  # one value, or one per vehicle
-        "separate": Flag(),
-        "selection": OneOf(("aim", "least-change")),  # shield.robust.SELECTIONS
-        "aim_weight": Range(0.0, math.inf, low_open=False, high_open=True),
-        "refine": Range(0, 64, low_open=False, high_open=False, integer=True),
-        "horizon": Range(0.0, 1e4, low_open=False, high_open=False, unit="s"),
-        "horizon_margin": Range(0.0, 1e4, low_open=False, high_open=False, unit="m"),
-        "non_cooperative": PerVehicle(Flag(), none="every vehicle runs the law"),  # one bool, or one per vehicle
-        "engine": OneOf(("numpy", "compiled")),  # shield.robust.ENGINES
-        "certificate": OneOf(("stopping", "timed")),  # shield.robust.CERTIFICATES
-    },
-    "cbf": {
-        "gamma": Range(0.0, 1e6, low_open=True, high_open=False, unit="s/m^2"),
-        "margin": Range(0.0, 1e6, low_open=False, high_open=False, unit="m"),
-        "sides": Range(3, 1024, low_open=False, high_open=False, integer=True),
-        "max_neighbors": Range(1, 1000, low_open=False, high_open=False, integer=True),
-        "solver": OneOf(("exact", "osqp")),  # shield.cbf.SOLVERS
-    },
-    "orca": {
-        "margin": Range(0.0, 1e6, low_open=False, high_open=False, unit="m"),
-        "time_horizon": Range(0.0, 1e4, low_open=True, high_open=False, unit="s"),
-        "neighbor_dist": Range(0.0, 1e9, low_open=False, high_open=False, unit="m"),
-        "max_neighbors": Range(0, 1000, low_open=False, high_open=False, integer=True),
-    },
-}
 _D_MIN = Range(D_MIN_RANGE[0], D_MIN_RANGE[1], low_open=True, high_open=False, unit="m")
 _DT = Range(DT_RANGE[0], DT_RANGE[1], low_open=False, high_open=False, unit="s")
 _A_MAX = Range(A_MAX_RANGE[0], A_MAX_RANGE[1], low_open=False, high_open=False, unit="m/s^2")
 _ARRAY_INPUTS = (("positions", POSITION_LIMIT, "m"), ("velocities", VELOCITY_LIMIT, "m/s"),
                  ("nominal_accelerations", NOMINAL_LIMIT, "m/s^2"))
-_STATE_ARGUMENTS = ("positions", "velocities", "nominal_accelerations", "d_min", "a_max", "dt")
 
 
-def law_function(name: str) -> Callable[..., ShieldResult]:
-    """The function of law ``name`` from :data:`LAWS`.
-
-    Raises:
-        ValueError: unknown law.
-    """
-    if not isinstance(name, str) or name not in LAWS:
-        raise ValueError(f"unknown shield law {name!r}; choose one of {list(LAWS)}")
-    module, function = LAWS[name].split(":")
-    return getattr(importlib.import_module(module), function)
-
-
-@functools.lru_cache(maxsize=None)
-def _keyword_options(name: str) -> frozenset[str]:
-    """The option names law ``name``'s function takes (its parameters beyond the state)."""
-    parameters = inspect.signature(law_function(name)).parameters
-    return frozenset(p for p in parameters if p not in _STATE_ARGUMENTS)
-
-
-def _check_options(law: str, options: Mapping[str, Any]) -> None:
+def _check_options(law: str, spec: LawSpec, options: Mapping[str, Any]) -> None:
     """``ValueError`` naming the law and option for an unknown option or a bad value.
 
-    Options declared in :data:`LAW_OPTIONS` are checked against their spec; an option the
-    law's function takes but the table does not declare yet passes unchecked (a test keeps
-    the two in step).
+    Options declared in the law's :class:`LawSpec` are checked against their check; an option
+    the law's function takes but the spec does not declare passes unchecked (a test keeps the
+    built-in specs and functions in step).
     """
-    spec = LAW_OPTIONS.get(law, {})
-    accepted = sorted(set(spec) | _keyword_options(law))
-    unknown = sorted((name for name in options if name not in accepted), key=repr)
-    if unknown:
+    names, any_option = spec.accepted_options
+    accepted = sorted(names)
+    unknown = sorted((name for name in options if name not in names), key=repr)
+    if unknown and not any_option:
         if not accepted:
             raise ValueError(f"law {law!r} takes no options, got {unknown}")
         raise ValueError(f"shield law {law!r}: unexpected keyword option(s) {unknown}; accepted: {', '.join(accepted)}")
     for name, value in options.items():
-        if name in spec:
-            spec[name].check(f"shield law {law!r}: option {name}", value)
+        check = spec.options.get(name)
+        if check is not None:
+            check.check(f"shield law {law!r}: option {name}", value)
 
 
 def _checked_arrays(positions, velocities, nominal_accelerations, a_max):
@@ -204,11 +109,12 @@ def filter_accelerations(
         a_max: scalar or ``(..., N)`` acceleration bound, m/s^2.
         dt: control period, s.
         law: a name of :data:`LAWS`: ``"none"``, ``"two-vehicle"`` (N = 2 only),
-            ``"many-vehicle"``, ``"robust"``, or the peer filters ``"cbf"`` (safety barrier
+            ``"many-vehicle"``, ``"robust"``, the peer filters ``"cbf"`` (safety barrier
             certificates, :mod:`shield.cbf`) and ``"orca"`` (RVO2, :mod:`shield.orca`,
-            extra ``peers``).
+            extra ``peers``), or a name given to :func:`shield.register_law`; or a user's law as
+            ``"module:function"`` (a :class:`shield.LawSpec` or a law function, :mod:`shield.registry`).
         **options: passed to the law (e.g. ``alpha_mode`` or ``combination``); the accepted
-            ones and their values are :data:`LAW_OPTIONS`.
+            ones and their values are the law's ``LawSpec.options`` (:data:`LAW_OPTIONS`).
 
     Every input is checked here, once, before the law runs. The arrays must hold real
     numbers (ints or floats; bools and complex numbers are refused), have the shapes above
@@ -218,7 +124,8 @@ def filter_accelerations(
     ``0 < d_min <= 1e6`` m (real numbers, not bools). Every law's arithmetic is a low-degree
     polynomial or ratio of these (``v^2 / a``, ``a dt^2``, ``v / dt``, ``|p| / window``), so
     within the bounds nothing comes near float overflow; beyond them a law could overflow
-    (``|v| ~ 1e154`` squares to inf) and return NaN or fail deep inside numpy.
+    (``|v| ~ 1e154`` squares to inf) and return NaN or fail deep inside numpy. A user's law's
+    output is checked too: a :class:`ShieldResult` of the right shapes, finite, within ``a_max``.
 
     Returns:
         A :class:`ShieldResult`; its accelerations are finite and within ``a_max``.
@@ -226,32 +133,59 @@ def filter_accelerations(
     Raises:
         ValueError: unknown law or option, a bad option value (naming the law and option),
             non-numeric, bool or complex arrays, mismatched shapes, N = 0, a non-finite or
-            out-of-bounds value, or a bad ``d_min``/``dt``.
+            out-of-bounds value, a bad ``d_min``/``dt``, or a user's law that returned a bad result.
     """
-    implementation = _checked_law(law, d_min, dt, options)
-    return _filter(implementation, law, positions, velocities, nominal_accelerations, a_max, d_min, dt, options)
+    spec, implementation = _checked_law(law, d_min, dt, options)
+    return _filter(implementation, law, spec, positions, velocities, nominal_accelerations, a_max, d_min, dt, options)
 
 
-def _checked_law(law: str, d_min, dt, options: Mapping[str, Any]) -> Callable[..., ShieldResult]:
-    """The law's function, once its options, ``d_min`` and ``dt`` are checked (``ValueError`` otherwise)."""
-    implementation = law_function(law)
-    if law == "none" and options:
-        raise ValueError(f"law 'none' takes no options, got {sorted(options)}")
-    _check_options(law, options)
+def _checked_law(law: str, d_min, dt, options: Mapping[str, Any]) -> tuple[LawSpec, Callable[..., ShieldResult]]:
+    """The law's spec and function, once its options, ``d_min`` and ``dt`` are checked (``ValueError`` otherwise)."""
+    spec = law_spec(law)
+    implementation = spec.law_function
+    _check_options(law, spec, options)
     _D_MIN.check("d_min", d_min)
     _DT.check("dt", dt)
-    return implementation
+    return spec, implementation
 
 
-def _filter(implementation, law, positions, velocities, nominal_accelerations, a_max, d_min, dt, options) -> ShieldResult:
+#: Slack on a user's law's ``|a| <= a_max`` (relative): rounding of a projection onto the disk.
+_A_MAX_SLACK = 1e-9
+
+
+def _checked_result(law: str, result: Any, shape: tuple[int, ...], a_max: np.ndarray) -> ShieldResult:
+    """A user's law's result, or ``ValueError`` naming the law: never a NaN or an out-of-bounds input passed on."""
+    if not isinstance(result, ShieldResult):
+        raise ValueError(f"shield law {law!r} returned {type(result).__name__}, not a ShieldResult "
+                         f"(ShieldResult.from_accelerations builds one)")
+    for name, expected in (("accelerations", shape), ("nominal", shape), ("active", shape[:-1]),
+                           ("threats", shape[:-1])):
+        value = np.shape(getattr(result, name))
+        if value != expected:
+            raise ValueError(f"shield law {law!r} returned {name} of shape {value}, expected {expected}")
+    accelerations = np.asarray(result.accelerations)
+    if accelerations.dtype.kind not in "fiu" or not np.all(np.isfinite(accelerations)):
+        raise ValueError(f"shield law {law!r} returned non-finite or non-numeric accelerations")
+    if np.any(np.hypot(accelerations[..., 0], accelerations[..., 1]) > a_max * (1.0 + _A_MAX_SLACK)):
+        raise ValueError(f"shield law {law!r} returned accelerations beyond a_max")
+    return result
+
+
+def _filter(implementation, law, spec, positions, velocities, nominal_accelerations, a_max, d_min, dt,
+            options) -> ShieldResult:
     """Check the arrays, then run the (already checked) law."""
     positions, velocities, nominal_accelerations, a_max = _checked_arrays(positions, velocities, nominal_accelerations, a_max)
+    builtin = is_builtin(law)
+    if not builtin and spec.n_agents is not None and positions.shape[-2] != spec.n_agents:
+        raise ValueError(f"shield law {law!r} is defined for N = {spec.n_agents} only, got positions of shape "
+                         f"{positions.shape} (N = {positions.shape[-2]})")
     try:
-        return implementation(positions, velocities, nominal_accelerations, d_min=d_min, a_max=a_max, dt=dt, **options)
+        result = implementation(positions, velocities, nominal_accelerations, d_min=d_min, a_max=a_max, dt=dt, **options)
     except TypeError as error:
         if "unexpected keyword" in str(error):
             raise ValueError(f"shield law {law!r}: {error}") from None
         raise
+    return result if builtin else _checked_result(law, result, positions.shape, a_max)
 
 
 @dataclass(frozen=True)
@@ -268,14 +202,15 @@ class Shield:
     law sees only its received view (:class:`ca_env.comms.ReceivedView`).
 
     Args:
-        law: a name of :data:`LAWS`.
+        law: a name of :data:`LAWS` (built in, or given to :func:`shield.register_law`), or a
+            user's law as ``"module:function"`` (:mod:`shield.registry`).
         d_min: minimum separation, m.
         dt: control period, s.
         options: keyword options of the law.
-        compensate: in :meth:`filter_view`, whether the ``robust`` law treats each
-            neighbour through the set its message allows (:func:`shield.robust.robust_view_law`);
-            False takes messages as exact current states (for comparison). Other laws never
-            compensate.
+        compensate: in :meth:`filter_view`, whether a law with a view law (``LawSpec.view_law``:
+            ``robust``) treats each neighbour through the set its message allows
+            (:func:`shield.robust.robust_view_law`); False takes messages as exact current states
+            (for comparison). Other laws never compensate.
 
     Raises:
         ValueError: unknown law or option, or bad ``d_min``/``dt`` (checked at construction).
@@ -292,25 +227,27 @@ class Shield:
         if not isinstance(self.options, Mapping):
             raise ValueError(f"shield options must be a dict, got {type(self.options).__name__}")
         object.__setattr__(self, "options", dict(self.options))
-        object.__setattr__(self, "_implementation", _checked_law(self.law, self.d_min, self.dt, self.options))
+        spec, implementation = _checked_law(self.law, self.d_min, self.dt, self.options)
+        object.__setattr__(self, "spec", spec)
+        object.__setattr__(self, "_implementation", implementation)
         # Fail now, not at the first step, for a bad law, option, d_min or dt: a dry run on
-        # vehicles at rest, far apart: two (every law accepts N = 2), or as many as a
-        # per-vehicle option (a sequence, e.g. robust's v_max) lists.
-        n = max([len(value) for value in self.options.values() if isinstance(value, (tuple, list))] + [2])
-        spacing = min(1e3 * self.d_min, POSITION_LIMIT / (n - 1)) if math.isfinite(self.d_min) else 0.0
+        # vehicles at rest, far apart: the law's one N, else two (every law accepts N = 2), or
+        # as many as a per-vehicle option (a sequence, e.g. robust's v_max) lists.
+        n = spec.n_agents or max([len(value) for value in self.options.values() if isinstance(value, (tuple, list))] + [2])
+        spacing = min(1e3 * self.d_min, POSITION_LIMIT / max(n - 1, 1)) if math.isfinite(self.d_min) else 0.0
         rest = np.stack([spacing * np.arange(n), np.zeros(n)], axis=-1)
         self(rest, np.zeros((n, 2)), np.zeros((n, 2)), np.ones(n))
 
     @classmethod
     def for_config(cls, law: str, config, compensate: bool = True, **options: Any) -> "Shield":
-        """The shield for an :class:`ca_env.EnvConfig`'s ``d_min`` and ``dt``; the ``robust`` law also
-        gets the env's ``v_max`` (unless ``options`` name one), so that it certifies what the vehicles fly,
-        and, with exact states (no communication and sensing conditions), the env's non-cooperative
-        mask as its ``non_cooperative`` option (:mod:`shield.robust`, "Non-cooperative vehicles")."""
-        if law == "robust" and config.v_max is not None:
-            options = {"v_max": config.v_max, **options}
-        if law == "robust" and not config.has_conditions and config.non_cooperative_mask.any():
-            options = {"non_cooperative": tuple(bool(x) for x in config.non_cooperative_mask), **options}
+        """The shield for an :class:`ca_env.EnvConfig`'s ``d_min`` and ``dt``, with the options the law's
+        ``LawSpec.bind`` takes from the config (``options`` named here take precedence): the ``robust``
+        law gets the env's ``v_max``, so that it certifies what the vehicles fly, and, with exact states
+        (no communication and sensing conditions), the env's non-cooperative mask as its
+        ``non_cooperative`` option (:mod:`shield.robust`, "Non-cooperative vehicles")."""
+        spec = law_spec(law)
+        if spec.bind is not None:
+            options = dict(spec.bind(config, dict(options)))
         return cls(law, config.d_min, config.dt, options, compensate)
 
     def filter_view(self, view, nominal_accelerations, a_max) -> ShieldResult:
@@ -323,9 +260,9 @@ class Shield:
 
         Returns:
             A :class:`ShieldResult` over ``(B, N)``: vehicle i's output is the law's output for
-            vehicle i on i's view. ``robust`` forms only each receiver's own pairs
-            (:func:`shield.robust.robust_view_law`); the other laws run on the views as a
-            batch of ``B N`` swarms and keep each receiver's own row.
+            vehicle i on i's view. A law with a view law (``LawSpec.view_law``; ``robust``:
+            :func:`shield.robust.robust_view_law`) runs it, forming only each receiver's own pairs;
+            the other laws run on the views as a batch of ``B N`` swarms and keep each receiver's own row.
         """
         positions = real_array("view positions", view.positions)
         velocities = real_array("view velocities", view.velocities)
@@ -334,16 +271,17 @@ class Shield:
         if positions.shape != (b, n, n, 2) or velocities.shape != positions.shape:
             raise ValueError(f"view positions/velocities have shapes {positions.shape}/{velocities.shape}, expected "
                              f"{(b, n, n, 2)} for nominal accelerations of shape {nominal.shape}")
-        if self.law == "robust":
-            from shield.robust import check_view_memory, robust_view_law
-
-            check_view_memory(b, n)  # before the checks below copy the views
+        view_law = self.spec.resolved("view_law")
+        if view_law is not None:
+            view_check = self.spec.resolved("view_check")
+            if view_check is not None:
+                view_check(b, n)  # before the checks below copy the views
             _checked_arrays(positions.reshape(b * n, n, 2), velocities.reshape(b * n, n, 2),
                             np.broadcast_to(nominal[:, None], (b, n, n, 2)).reshape(b * n, n, 2),
                             np.broadcast_to(np.asarray(a_max, dtype=float)[:, None], (b, n, n)).reshape(b * n, n))
-            return robust_view_law(positions, velocities, view.ages, nominal, d_min=self.d_min, a_max=a_max,
-                                   dt=self.dt, position_noise=view.position_noise,
-                                   velocity_noise=view.velocity_noise, compensate=self.compensate, **self.options)
+            return view_law(positions, velocities, view.ages, nominal, d_min=self.d_min, a_max=a_max,
+                            dt=self.dt, position_noise=view.position_noise,
+                            velocity_noise=view.velocity_noise, compensate=self.compensate, **self.options)
         a = np.broadcast_to(np.asarray(a_max, dtype=float), (b, n))
         rows = self(positions.reshape(b * n, n, 2), velocities.reshape(b * n, n, 2),
                     np.broadcast_to(nominal[:, None], (b, n, n, 2)).reshape(b * n, n, 2),
@@ -357,20 +295,23 @@ class Shield:
                             _NO_REGIONS, engaged=engaged, counters=counters)
 
     def __call__(self, positions, velocities, nominal_accelerations, a_max) -> ShieldResult:
-        return _filter(self._implementation, self.law, positions, velocities, nominal_accelerations, a_max, self.d_min,
-                       self.dt, self.options)
+        return _filter(self._implementation, self.law, self.spec, positions, velocities, nominal_accelerations, a_max,
+                       self.d_min, self.dt, self.options)
 
     def uncertified_pairs(self, positions, velocities, a_max) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-        """The pairs outside the law's certified start condition (:data:`CERTIFIED_STARTS`), as
+        """The pairs outside the law's certified start condition (``LawSpec.certified_start``), as
         ``(copy, i, j)`` int arrays (``i < j``, sorted; ``copy`` indexes the flattened batch axes of
         ``positions`` ``(..., N, 2)``), or None for a law that states none. :func:`ca_env.episode.check_starts`
         enforces it; it needs no ``N x N`` array for ``robust`` (swarm scale)."""
-        if self.law not in CERTIFIED_STARTS:
+        condition = self.spec.resolved("certified_start")
+        if condition is None:
             return None
-        module, function = CERTIFIED_STARTS[self.law].split(":")
-        condition = getattr(importlib.import_module(module), function)
-        # robust's non_cooperative option changes its start condition (the invariant against rays).
-        extra = {} if self.options.get("non_cooperative") is None else {"non_cooperative": self.options["non_cooperative"]}
+        # The condition takes those of the shield's options it names (robust's non_cooperative option
+        # changes its start condition: the invariant against rays); an unset (None) one is left out.
+        parameters = inspect.signature(condition).parameters
+        extra = {name: value for name, value in self.options.items()
+                 if name in parameters and name not in ("positions", "velocities", "d_min", "a_max", "dt")
+                 and value is not None}
         return condition(positions, velocities, d_min=self.d_min, a_max=a_max, dt=self.dt, **extra)
 
     def certified_start(self, positions, velocities, a_max) -> np.ndarray | None:

@@ -7,7 +7,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ca_env.dynamics import vector_length
+from ca_env.dynamics import project_to_disk, vector_length
 
 
 @dataclass(frozen=True)
@@ -87,3 +87,27 @@ class ShieldResult:
     def correction(self) -> np.ndarray:
         """``(..., N)`` magnitude of the override ``|applied - proposed|``, m/s^2."""
         return vector_length(self.accelerations - self.nominal)
+
+    @classmethod
+    def from_accelerations(cls, accelerations, nominal_accelerations, a_max, *, threats=None,
+                           counters: Mapping[str, np.ndarray] | None = None) -> "ShieldResult":
+        """The result of a law that chose ``accelerations``: the helper for a user's law.
+
+        Both arrays are projected onto ``|a| <= a_max``; ``active`` is where the applied
+        acceleration differs from the projected nominal one.
+
+        Args:
+            accelerations: ``(..., N, 2)`` the law's accelerations, m/s^2.
+            nominal_accelerations: ``(..., N, 2)`` the nominal ones the law was given, m/s^2.
+            a_max: scalar or ``(..., N)`` m/s^2.
+            threats: ``(..., N)`` int, or None: 1 where active, else 0.
+            counters: the law's own failure counters, ``{name: (..., N) int}``, or None.
+        """
+        nominal = project_to_disk(np.asarray(nominal_accelerations, dtype=float), a_max)
+        applied = project_to_disk(np.asarray(accelerations, dtype=float), a_max)
+        if applied.shape != nominal.shape:
+            raise ValueError(f"accelerations has shape {applied.shape}, expected {nominal.shape} like "
+                             f"nominal_accelerations")
+        active = np.any(applied != nominal, axis=-1)
+        threats = active.astype(np.int64) if threats is None else np.asarray(threats, dtype=np.int64)
+        return cls(applied, active, threats, nominal, CapsuleRegions.empty(), counters=counters)
