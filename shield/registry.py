@@ -420,8 +420,21 @@ def law_function(name: str) -> Callable[..., Any]:
 
 
 def claims_safety(law: str) -> bool:
-    """Whether ``law`` states a certified start condition, i.e. claims safety from it (0 violations)."""
-    return law_spec(law).certified_start is not None
+    """Whether ``law`` states a certified start condition, i.e. claims safety from it (0 violations);
+    False for a law that does not resolve (a user's law named in an older results file)."""
+    try:
+        return law_spec(law).certified_start is not None
+    except ValueError:
+        return False
+
+
+def law_n_agents(law: str) -> int | None:
+    """The one swarm size ``law`` is defined for (``LawSpec.n_agents``), or None for any N.
+
+    Raises:
+        ValueError: unknown law.
+    """
+    return law_spec(law).n_agents
 
 
 # --- read-only views of the specs (the tables of earlier versions) -----------------------------

@@ -97,6 +97,21 @@ def bench_core(n_agents: int = 8, batch_sizes: Sequence[int] = (1, 64, 1024), se
     return rows
 
 
+def _law_spec_fields(law: str | None) -> tuple[int | None, Any]:
+    """``(n_agents, options)`` of ``law``'s spec (None: no law): from ``shield.registry``, or from the tables of
+    an older tree (``--against`` runs this file on it), which had no registry."""
+    if law is None:
+        return None, {}
+    try:
+        from shield.registry import law_spec
+    except ImportError:  # an older tree
+        from shield.filter import LAW_N_AGENTS
+
+        return LAW_N_AGENTS.get(law), LAW_OPTIONS.get(law, {})
+    spec = law_spec(law)
+    return spec.n_agents, spec.options
+
+
 def bench_shield(
     law: str = "robust",
     sizes: Sequence[int] = (2, 8, 32, 64, 100, 200, 1000),
@@ -122,7 +137,7 @@ def bench_shield(
     """
     rows = []
     for n in sizes:
-        if law == "two-vehicle" and n != 2:
+        if (_law_spec_fields(law)[0] or n) != n:  # a law for one N only (two-vehicle)
             continue
         config = EnvConfig(scenario="random", n_agents=n, max_steps=steps)
         core = SwarmCore(config, batch_size=1)
@@ -154,7 +169,7 @@ def bench_shield(
                 break
         replay_ms, in_loop_ms = 1e3 * np.asarray(replay), 1e3 * np.asarray(in_loop)
         rows.append({
-            "law": law, "engine": options.get("engine", "numpy") if law == "robust" else "-", "n_agents": n,
+            "law": law, "engine": options.get("engine", "numpy") if "engine" in _law_spec_fields(law)[1] else "-", "n_agents": n,
             "median_ms": float(np.median(replay_ms)), "mean_ms": float(replay_ms.mean()),
             "per_vehicle_ms": float(np.median(replay_ms) / n), "in_loop_median_ms": float(np.median(in_loop_ms)),
             "in_loop_mean_ms": float(in_loop_ms.mean()), "mean_active": float(np.mean(active)), "repeats": repeats,
@@ -668,7 +683,7 @@ def _calls(args) -> list[dict]:
 def _engines(args, law: str) -> list[dict[str, str]]:
     """The ``engine`` keyword of each call for ``law``: one per ``--engine`` for the robust law (none for numpy,
     its default, so that older trees run the same calls), a single call without it for every other law."""
-    if law != "robust":
+    if "engine" not in _law_spec_fields(law)[1]:  # the robust law's option
         return [{}]
     return [{} if engine == "numpy" else {"engine": engine} for engine in args.engine]
 
@@ -735,7 +750,7 @@ def _run(args) -> int:
         rows = [bench_pettingzoo(**kwargs) for kwargs in _calls(args)]
         print(f"{'N':>5} {'law':>12} {'engine':>9} {'us/step':>10} {'CPU us/step':>12}")
         for row in rows:
-            engine = row["engine"] if row["law"] == "robust" else "-"
+            engine = row["engine"] if "engine" in _law_spec_fields(row["law"])[1] else "-"
             print(f"{row['n_agents']:>5} {row['law']:>12} {engine:>9} {row['us_per_step']:>10.1f} "
                   f"{row['cpu_us_per_step']:>12.1f}")
     elif isinstance(args, TrainBenchArgs):

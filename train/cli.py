@@ -20,8 +20,9 @@ Write fields with :func:`arg`, or with the shared flags below, which are declare
 so that they are spelled, parsed and meant the same way in every command:
 
 =================  ============================================================================
-``--shield``       the shield law, a name of :data:`shield.LAWS` (:func:`shield_arg`); a
-                   comma-separated list where a command runs several laws
+``--shield``       the shield law, a name of :data:`shield.LAWS` or a user's law as
+                   ``module:function`` (:func:`shield_arg`); a comma-separated list where a
+                   command runs several laws
 ``--seed``         the first seed (:func:`seed_arg`)
 ``--seeds``        a count of seeds: the seeds are ``seed, seed + 1, ...`` (:func:`seeds_arg`)
 ``--n-agents``     swarm size(s) N: a comma-separated list where several make sense; where a
@@ -340,16 +341,59 @@ def list_arg(default: Sequence[Any] | None, *, item: Callable[[str], Any] = str,
     return arg(factory=lambda: list(values), help=help, flag=flag, **kwargs)
 
 
+def law_name(choices: Sequence[str] | None = None) -> Callable[[str], str]:
+    """A parser of one shield law: a built-in name among ``choices`` (default: every law of
+    :data:`shield.LAWS`), a law :func:`shield.register_law` registered in this process, or a user's law
+    as ``module:function`` (a ``shield.LawSpec`` or a law function; the module imported now), so that
+    a bad one fails at parse time (exit 2, one line naming the flag)."""
+    offered = None if choices is None else tuple(choices)
+
+    def parser(text: str) -> str:
+        from shield.registry import LAWS as laws, is_builtin, law_spec
+
+        names = offered if offered is not None else tuple(law for law in laws if is_builtin(law))
+        if is_builtin(text) or (":" not in text and text not in laws):
+            if text in names:
+                return text
+            raise argparse.ArgumentTypeError(f"invalid choice: {text!r} (choose from {', '.join(names)}, a law "
+                                             f"registered with shield.register_law, or module:function)")
+        try:
+            law_spec(text)
+        except ValueError as error:
+            raise argparse.ArgumentTypeError(" ".join(str(error).split())) from None
+        return text
+
+    parser.__name__ = "shield law"
+    return parser
+
+
+def law_list(choices: Sequence[str] | None = None) -> Callable[[str], list[str]]:
+    """A parser of comma-separated shield laws, each as :func:`law_name` parses one."""
+    split, one = comma_list(str, what="law names"), law_name(choices)
+
+    def parser(text: str) -> list[str]:
+        return [one(law) for law in split(text)]
+
+    parser.__name__ = "law names"
+    return parser
+
+
 def shield_arg(default: str | Sequence[str] | None = "none", *, many: bool = False, choices: Sequence[str] = LAWS,
                help: str | None = None):
-    """``--shield``: the shield law (one of ``choices``, from :data:`shield.LAWS`); with ``many``,
+    """``--shield``: the shield law (:func:`law_name`: one of the built-in ``choices``, from
+    :data:`shield.LAWS`, a law registered in this process, or ``module:function``); with ``many``,
     a comma-separated list of laws (a list; ``default`` a list, or ``None``: all)."""
     choices = tuple(choices)
+    also = "or a user's law as module:function (docs/user-laws.md)"
     if many:
-        return list_arg(default, item=str, what="law names", choices=choices, metavar="LAW", flag="--shield",
-                        help=f"{help or 'comma-separated shield laws'}; laws: {', '.join(choices)}")
-    return arg(default, flag="--shield", choices=choices,
-               help=help or "shield law between the policy and the vehicles")
+        kwargs = dict(flag="--shield", type=law_list(choices), action=ListAction, nargs="+", metavar="LAW",
+                      help=f"{help or 'comma-separated shield laws'}; laws: {', '.join(choices)}, {also}")
+        if default is None:
+            return arg(None, **kwargs)
+        values = list(default)
+        return arg(factory=lambda: list(values), **kwargs)
+    return arg(default, flag="--shield", type=law_name(choices), metavar="LAW",
+               help=f"{help or 'shield law between the policy and the vehicles'}; laws: {', '.join(choices)}, {also}")
 
 
 def seed_arg(default: int = 0, *, help: str | None = None):

@@ -50,14 +50,25 @@ def run_cell(scenario: str, n_agents: int, t_sim: float, seeds: Sequence[int], c
             "compensate": compensate, "law": law}
 
 
+def compensates(law: str) -> bool:
+    """Whether ``law`` has a law on received views that compensates (``LawSpec.view_law``: robust)."""
+    from shield.registry import law_spec
+
+    try:
+        return law_spec(law).view_law is not None
+    except ValueError:  # a user's law of an older file that no longer imports: drawn as it ran, once
+        return False
+
+
 def settings(laws: Sequence[str]) -> list[tuple[str, bool]]:
-    """``(law, compensate)`` per row of the figures: robust both ways, every other law once (it never compensates)."""
-    rows = [("robust", True), ("robust", False)] if "robust" in laws else []
-    return rows + [(law, False) for law in laws if law != "robust"]
+    """``(law, compensate)`` per row of the figures: a law that compensates (robust) both ways, first, every
+    other law once (it never compensates)."""
+    both = [law for law in laws if compensates(law)]
+    return [(law, c) for law in both for c in (True, False)] + [(law, False) for law in laws if law not in both]
 
 
 def setting_label(law: str, compensate: bool) -> str:
-    if law == "robust":
+    if compensates(law):
         return "compensated" if compensate else "uncompensated"
     return f"{law} on view"
 
@@ -143,7 +154,7 @@ def loss_plot(data: dict[str, Any]) -> bytes:
             for law, compensate in settings(data.get("laws", ["robust"])):
                 values = [c[metric] for c in _cells(data["loss"], law, compensate)]
                 label = setting_label(law, compensate)
-                ax.plot(losses, values, marker="o", label=label if law != "robust" else f"robust {label}")
+                ax.plot(losses, values, marker="o", label=f"{law} {label}" if compensates(law) else label)
             ax.set_xlabel("packet loss")
             ax.set_title(metric, fontsize=9)
             ax.legend(fontsize=8)
@@ -172,9 +183,11 @@ class EnvelopeArgs:
                                                 help="comma-separated position error bounds of the grid, m")
     packet_losses: list[float] = cli.list_arg([0.0, 0.1, 0.3, 0.5, 0.9], item=float, minimum=0.0, metavar="P",
                                               help="comma-separated packet-loss probabilities")
-    laws: list[str] = cli.list_arg(["robust"], choices=tuple(LAWS), metavar="LAW",
-                                   help="comma-separated laws: robust (compensated and not) and any other of "
-                                        "shield.filter.LAWS, e.g. the peers orca, cbf (on each vehicle's view)")
+    laws: list[str] = cli.arg(factory=lambda: ["robust"], type=cli.law_list(tuple(LAWS)), action=cli.ListAction,
+                              nargs="+", metavar="LAW",
+                              help="comma-separated laws: robust (compensated and not) and any other of "
+                                   "shield.filter.LAWS, e.g. the peers orca, cbf (on each vehicle's view), or a "
+                                   "user's law as module:function")
     progress: bool = cli.progress_arg()
 
     def validate(self) -> None:

@@ -206,12 +206,18 @@ def check_setup(args: EvalArgs, reset_options: dict[str, np.ndarray] | None = No
     start_flag = "--scenario-params" if config.scenario_params else "--scenario"
     # Every episode runs side by side in one batch: N x N tables (communication conditions, the robust law's
     # received views) must fit for all of them, checked before any is allocated.
+    view_check = None
+    if config.has_conditions:  # the law's memory bound on its received views (robust's), if it has one
+        from shield.registry import law_spec
+
+        try:
+            view_check = law_spec(args.shield).resolved("view_check")
+        except ValueError as error:
+            raise ValueError(f"argument --shield: {error}") from None
     try:
         check_link_memory(config, args.episodes)
-        if config.has_conditions and args.shield == "robust":
-            from shield.robust import check_view_memory
-
-            check_view_memory(args.episodes, config.n_agents)
+        if view_check is not None:
+            view_check(args.episodes, config.n_agents)
     except ValueError as error:
         raise ValueError(f"argument --n-agents: {error} (ca-eval runs its {args.episodes} episodes, --seeds, side by "
                          "side as copies)") from None

@@ -32,7 +32,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from shield import LAWS
-from shield.filter import LAW_N_AGENTS
+from shield.registry import law_n_agents
 from train import cli
 from train import validate
 
@@ -70,7 +70,7 @@ def benchmark(laws: Sequence[str], sizes: Sequence[int], steps: int, seed: int, 
     out: dict[str, Any] = {"sizes": list(sizes), "steps": steps, "repeats": repeats,
                            "load_before": list(os.getloadavg()), "laws": {}}
     for law in laws:
-        sizes_here = [n for n in sizes if LAW_N_AGENTS.get(law, n) == n]
+        sizes_here = [n for n in sizes if (law_n_agents(law) or n) == n]
         if sizes_here:
             out["laws"][law] = bench_shield(law, sizes=sizes_here, steps=steps, seed=seed, repeats=repeats,
                                             **(shield_options or {}).get(law, {}))
@@ -225,7 +225,7 @@ def render_markdown(data: dict[str, Any]) -> str:
                 result = data["rows"].get(cell["key"])
                 lead = f"| {cell['law']} |"
                 if cell["status"] == "n/a":
-                    lines.append(f"{lead} n/a (N = {LAW_N_AGENTS.get(cell['law'])} only) |" + " |" * (len(COLUMNS) + 1))
+                    lines.append(f"{lead} n/a (N = {law_n_agents(cell['law'])} only) |" + " |" * (len(COLUMNS) + 1))
                 elif result is None:
                     lines.append(f"{lead} not run |" + " |" * (len(COLUMNS) + 1))
                 elif result.get("status") == "error":

@@ -60,6 +60,16 @@ FAST_SHAPE = {"n_envs": 8, "n_steps": 64, "batch_size": 2304, "n_epochs": 6}
 
 #: Laws a training mix of several N can use: every registered law that takes any N.
 TRAIN_LAWS = tuple(law for law in LAWS if law not in LAW_N_AGENTS)
+def _user_law_for_any_n(law: str) -> bool:
+    """Whether ``law`` is a user's law (registered, or ``module:function``) defined for any N."""
+    from shield.registry import is_builtin, law_spec
+
+    try:
+        return not is_builtin(law) and law_spec(law).n_agents is None
+    except ValueError:
+        return False
+
+
 #: Training backends: stable-baselines3 in this process, or Ray RLlib (:mod:`train.rllib`).
 BACKENDS = ("sb3", "rllib")
 #: Randomised starts of the training distribution (and of its held-out evaluation).
@@ -155,8 +165,9 @@ class TrainArgs:
             value = getattr(self, name)
             if not (isinstance(value, int) and not isinstance(value, bool) and value >= 0):
                 raise ValueError(f"argument {cli.field_flag(TrainArgs, name)}: must be an integer >= 0, got {value!r}")
-        if self.shield not in TRAIN_LAWS:
-            raise ValueError(f"argument --shield: must be one of {list(TRAIN_LAWS)}, got {self.shield!r}")
+        if self.shield not in TRAIN_LAWS and not _user_law_for_any_n(self.shield):
+            raise ValueError(f"argument --shield: must be one of {list(TRAIN_LAWS)} or a user's law for any N "
+                             f"(module:function, or registered with shield.register_law), got {self.shield!r}")
         for name, minimum, min_open, maximum in (
             ("intervention_penalty", 0.0, False, None), ("penalty_separation", 0.0, False, None),
             ("learning_rate", 0.0, True, None), ("clip_range", 0.0, True, None), ("ent_coef", 0.0, False, None),

@@ -32,7 +32,8 @@ from typing import Any, Sequence
 import numpy as np
 
 from shield import LAWS
-from shield.filter import LAW_N_AGENTS, PEER_LAWS
+from shield.filter import PEER_LAWS
+from shield.registry import claims_safety, law_n_agents
 from train import cli
 
 NOMINALS = ("goal", "pursuer")
@@ -230,7 +231,7 @@ def table_plan(s: dict[str, Any]) -> list[dict[str, Any]]:
                     plan.append({
                         "key": row_key(law, row, dt, nominal), "law": law, "row": row, "scenario": scenario, "n_agents": n,
                         "dt": dt, "nominal": nominal, "t_sim": t_sim, "max_steps": int(round(t_sim / dt)),
-                        "status": "n/a" if LAW_N_AGENTS.get(law, n) != n else "todo",
+                        "status": "n/a" if (law_n_agents(law) or n) != n else "todo",
                         "conditions": dict(s.get("conditions") or {}), "compensate": bool(s.get("compensate", True)),
                         **({"shield_options": dict(s["shield_options"][law])}
                            if (s.get("shield_options") or {}).get(law) else {}),
@@ -501,7 +502,7 @@ def failures(data: dict[str, Any]) -> list[str]:
     for key, r in rows.items():  # every seed's row (keys "law|row|dt|nominal" and, past the first seed, "|s<seed>")
         if r.get("status") == "error":
             out.append(f"table {key}: error: {r['error']}")
-        elif key.split("|")[0] == "robust" and r.get("violations", 0) > 0:
+        elif claims_safety(key.split("|")[0]) and r.get("violations", 0) > 0:
             out.append(f"table {key}: FAIL ({r['violations']} violations)")
     return out
 

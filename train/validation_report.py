@@ -11,6 +11,7 @@ import json
 import math
 from typing import Any
 
+from shield.registry import claims_safety
 from train.validate import AVOID_CASES, GOAL_TARGET, GOAL_TARGET_SCENARIOS, NOMINAL_NAMES, PAPER_TABLE_I, settings
 
 
@@ -234,7 +235,7 @@ def render_markdown(data: dict[str, Any]) -> str:
                 if c["t_sim"] != s["t_sim"]:
                     notes.append(f"T_sim {c['t_sim']:g} s")
                 viol = str(r["violations"])
-                if law == "robust" and r["violations"] > 0:
+                if claims_safety(law) and r["violations"] > 0:
                     viol = f"**FAIL {r['violations']}**"
                     notes.append("**FAIL**")
                 if (law == "robust" and c["nominal"] == "goal" and c["scenario"] in GOAL_TARGET_SCENARIOS
