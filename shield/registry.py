@@ -337,15 +337,28 @@ _REFERENCES: dict[str, LawSpec] = {}  # "module:function" -> its spec, resolved 
 # --- the plug-in API --------------------------------------------------------------------------
 
 def _as_spec(value: Any, what: str) -> LawSpec:
+    """``value`` (a :class:`LawSpec`, a law function, or a ``"module:function"`` naming either) as a spec whose
+    function is imported, or ``ValueError`` starting with ``what``."""
+    if isinstance(value, str):
+        target = resolve_reference(value, what)
+        if not isinstance(target, LawSpec) and not callable(target):
+            raise ValueError(f"{what}: {value!r} is a {type(target).__name__}, not a LawSpec or a law function: "
+                             f"it must be callable")
+        return _as_spec(target, what)
     if isinstance(value, LawSpec):
         spec = value
-    elif isinstance(value, str):
-        spec = _as_spec(resolve_reference(value, what), what)
     elif callable(value):
-        spec = default_spec(value)
+        try:
+            spec = default_spec(value)
+        except ValueError as error:
+            raise ValueError(f"{what}: {error}") from None
     else:
-        raise ValueError(f"{what} must be a LawSpec, a law function or a 'module:function' string, got {value!r}")
-    spec.law_function  # noqa: B018 -- import it now: a bad reference fails here, not at the first step
+        raise ValueError(f"{what} must be a LawSpec, a law function or a 'module:function' string, got {value!r} "
+                         f"(it must be callable)")
+    try:
+        spec.law_function  # noqa: B018 -- import it now: a bad reference fails here, not at the first step
+    except ValueError as error:
+        raise ValueError(f"{what}: {error}") from None
     return spec
 
 
@@ -405,7 +418,7 @@ def law_spec(law: str) -> LawSpec:
         if ":" in law:
             spec = _REFERENCES.get(law)
             if spec is None:
-                spec = _REFERENCES[law] = _as_spec(resolve_reference(law), f"shield law {law!r}")
+                spec = _REFERENCES[law] = _as_spec(law, "shield law")
             return spec
     raise ValueError(f"unknown shield law {law!r}; choose one of {list(_SPECS)} or give 'module:function'")
 
