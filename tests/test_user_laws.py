@@ -260,3 +260,57 @@ def test_the_leaderboard_runs_a_user_law(by, tmp_path, request):
     assert all(r["intervention_rate"] > 0 and r["certified_start"] is None for r in mine.values())
     assert [row["n_agents"] for row in data["bench"]["laws"][law]] == [8]
     assert f"| {law} |" in (tmp_path / "leaderboard.md").read_text()
+
+
+def test_a_user_law_steps_the_sb3_adapter():
+    from ca_env.sb3 import SwarmVecEnv
+
+    config = EnvConfig(scenario="antipodal", n_agents=4, max_steps=60)
+    vec = SwarmVecEnv(config, n_envs=2, seed=0, shield=Shield.for_config("brake_law:BRAKE", config, radius=20.0))
+    vec.reset()  # the neighbours start 14.1 m apart, within the radius
+    active = 0
+    for _ in range(10):
+        inwards = -vec.core.positions.reshape(8, 2)  # towards the circle's centre: the vehicles meet there
+        _, _, _, infos = vec.step((inwards / np.linalg.norm(inwards, axis=-1, keepdims=True)).astype(np.float32))
+        active += sum(bool(info["shield"]["active"]) for info in infos)
+        assert all(np.linalg.norm(info["shield"]["applied"]) <= config.a_max * (1 + 1e-9) for info in infos)
+    assert active > 0
+
+
+# --- the built-in specs: one source, the old tables derived from it -------------------------------
+
+def test_the_built_in_specs_and_the_tables_derived_from_them():
+    from shield.registry import BUILTIN_LAWS, law_spec
+
+    assert BUILTIN_LAWS == ("none", "two-vehicle", "many-vehicle", "robust", "cbf", "orca") == tuple(LAWS)
+    assert dict(LAW_N_AGENTS) == {"two-vehicle": 2}
+    assert tuple(PEER_LAWS) == ("cbf", "orca")
+    from shield.filter import LAW_REQUIRES
+
+    assert dict(LAW_REQUIRES) == {"orca": ("pyrvo", "peers")}
+    assert dict(CERTIFIED_STARTS) == {"robust": "shield.robust:uncertified_pairs"}
+    assert LAW_OPTIONS["none"] == {} and set(LAW_OPTIONS) == set(LAWS)
+    robust = law_spec("robust")
+    from shield import robust as robust_module
+
+    assert robust.law_function is robust_module.robust_law
+    assert robust.resolved("view_law") is robust_module.robust_view_law
+    assert robust.resolved("certified_start") is robust_module.uncertified_pairs
+    assert robust.resolved("view_check") is robust_module.check_view_memory
+    assert all(law_spec(law).view_law is None and law_spec(law).bind is None for law in LAWS if law != "robust")
+    # robust binds to an EnvConfig: its v_max and, with exact states, its non-cooperative mask; named options win.
+    config = EnvConfig(n_agents=3, v_max=4.0, non_cooperative=(True, False, False))
+    assert Shield.for_config("robust", config).options == {"v_max": 4.0, "non_cooperative": (True, False, False)}
+    assert Shield.for_config("robust", config, v_max=3.0).options["v_max"] == 3.0
+    assert Shield.for_config("many-vehicle", config).options == {}
+
+
+def test_import_shield_imports_no_law_and_a_spec_string_imports_only_its_module():
+    code = ("import sys, shield; before = {m for m in sys.modules if m.startswith('shield.')}; "
+            "shield.law_spec('robust'); shield.law_spec('brake_law:BRAKE'); "
+            "print(sorted(before)); print('numba' in sys.modules, 'brake_law' in sys.modules)")
+    environment = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(EXAMPLE)])}
+    lines = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=environment,
+                           cwd=ROOT).stdout.splitlines()
+    assert lines[0] == str(sorted(["shield.filter", "shield.geometry", "shield.registry", "shield.result"]))
+    assert lines[1] == "False True"  # a spec is read without importing its law; a user's spec imports its module
