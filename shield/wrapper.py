@@ -29,7 +29,7 @@ class ShieldWrapper(BaseParallelWrapper):
 
     Args:
         env: a :class:`ca_env.SwarmEnv` (wrap it directly; put other wrappers outside).
-        law: a name from :data:`shield.LAWS`.
+        law: a name from :data:`shield.LAWS`, or a user's law as ``"module:function"`` (:mod:`shield.registry`).
         compensate: when the env declares communication and sensing conditions
             (``EnvConfig.has_conditions``), each vehicle's shield sees only its received view
             (:meth:`ca_env.SwarmEnv.received_view`) and ``robust`` compensates for the age and
