@@ -356,7 +356,8 @@ def _as_spec(value: Any, what: str) -> LawSpec:
         raise ValueError(f"{what} must be a LawSpec, a law function or a 'module:function' string, got {value!r} "
                          f"(it must be callable)")
     try:
-        spec.law_function  # noqa: B018 -- import it now: a bad reference fails here, not at the first step
+        # Import it now, and check that it takes the law's arguments: a bad one fails here, not at the first step.
+        default_spec(spec.law_function)
     except ValueError as error:
         raise ValueError(f"{what}: {error}") from None
     return spec

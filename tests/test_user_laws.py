@@ -105,6 +105,7 @@ def test_a_user_laws_output_is_checked():
     ("brake_law:nothing_here", "has no attribute 'nothing_here'"),
     ("brake_law:NOT_A_LAW", "must be callable"),
     ("brake_law:not_a_signature", "must take"),
+    ("brake_law:BAD_SPEC", "must take"),
     ("brake_law:", "expected 'module:function'"),
     ("magic", "unknown shield law 'magic'"),
 ])

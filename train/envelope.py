@@ -199,11 +199,15 @@ class EnvelopeArgs:
             EnvConfig(scenario=self.scenario, n_agents=self.n_agents)
         except ValueError as error:
             raise ValueError(f"argument --scenario/--n-agents: {error}") from None
-        from shield.filter import LAW_REQUIRES
+        from shield.registry import law_spec
 
         for law in self.laws:
-            if law in LAW_REQUIRES:
-                module, extra = LAW_REQUIRES[law]
+            try:
+                requires = law_spec(law).requires
+            except ValueError as error:
+                raise ValueError(f"argument --laws: {error}") from None
+            if requires is not None:
+                module, extra = requires
                 try:
                     __import__(module)
                 except ImportError:

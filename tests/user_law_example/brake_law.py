@@ -27,6 +27,9 @@ def brake_law(positions, velocities, nominal_accelerations, *, d_min, a_max, dt,
 #: The same law with its option checked: radius in (0, 100] m.
 BRAKE = LawSpec(brake_law, options={"radius": Range(0.0, 100.0, low_open=True, high_open=False, unit="m")})
 
+#: A spec whose function lacks the law's arguments (for the error tests).
+BAD_SPEC = LawSpec("brake_law:not_a_signature")
+
 #: Not a law (for the error tests).
 NOT_A_LAW = 3
 
