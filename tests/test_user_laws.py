@@ -315,3 +315,17 @@ def test_import_shield_imports_no_law_and_a_spec_string_imports_only_its_module(
                            cwd=ROOT).stdout.splitlines()
     assert lines[0] == str(sorted(["shield.filter", "shield.geometry", "shield.registry", "shield.result"]))
     assert lines[1] == "False True"  # a spec is read without importing its law; a user's spec imports its module
+
+
+def test_ca_envelope_runs_a_user_law_on_each_vehicles_view(tmp_path):
+    from train import envelope
+
+    assert envelope.main(["--quick", "--n-agents", "4", "--laws", "brake_law:BRAKE", "--out", str(tmp_path),
+                          "--no-progress"]) == 0
+    data = json.loads((tmp_path / "envelope.json").read_text())
+    cells = data["grid"] + data["loss"]
+    # No view law: run once on each vehicle's received view, uncompensated, and it acts.
+    assert cells and all(c["law"] == "brake_law:BRAKE" and c["compensate"] is False for c in cells)
+    assert all(c["intervention_rate"] > 0 for c in cells)
+    assert envelope.settings(["robust", "brake_law:BRAKE"]) == [("robust", True), ("robust", False),
+                                                               ("brake_law:BRAKE", False)]
