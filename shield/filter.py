@@ -79,17 +79,10 @@ LAW_OPTIONS: dict[str, dict[str, Any]] = {
     "robust": {
         "turn": _FINITE,
         "keep_moving": Flag(),
-        "yield_priority": Flag(),
-        "yield_turn": _FINITE,
         "creep_speed": Range(0.0, math.inf, low_open=False, high_open=True, unit="m/s"),
         "recover_speed": Range(0.0, math.inf, low_open=True, high_open=True, unit="m/s"),
         "v_max": PerVehicle(V_MAX, none="no speed limit"),  # one value, or one per vehicle
         "separate": Flag(),
-        "selection": OneOf(("aim", "least-change")),  # shield.robust.SELECTIONS
-        "aim_weight": Range(0.0, math.inf, low_open=False, high_open=True),
-        "refine": Range(0, 64, low_open=False, high_open=False, integer=True),
-        "horizon": Range(0.0, 1e4, low_open=False, high_open=False, unit="s"),
-        "horizon_margin": Range(0.0, 1e4, low_open=False, high_open=False, unit="m"),
         "non_cooperative": PerVehicle(Flag(), none="every vehicle runs the law"),  # one bool, or one per vehicle
         "engine": OneOf(("numpy", "compiled")),  # shield.robust.ENGINES
         "certificate": OneOf(("stopping", "timed")),  # shield.robust.CERTIFICATES
@@ -146,6 +139,10 @@ def _check_options(law: str, options: Mapping[str, Any]) -> None:
     accepted = sorted(set(spec) | _keyword_options(law))
     unknown = sorted((name for name in options if name not in accepted), key=repr)
     if unknown:
+        removed = getattr(law_function(law), "removed_options", {})  # options a law has dropped, by name
+        for name in unknown:
+            if name in removed:
+                raise ValueError(f"shield law {law!r}: option {name} was removed ({removed[name]})")
         if not accepted:
             raise ValueError(f"law {law!r} takes no options, got {unknown}")
         raise ValueError(f"shield law {law!r}: unexpected keyword option(s) {unknown}; accepted: {', '.join(accepted)}")

@@ -48,24 +48,11 @@ breaks symmetric jams: an exactly equivariant tie-break (the candidate furthest 
 was measured worse on the validation rows (antipodal 64: 69 vehicles deadlocked against
 9; all rows: 349 against 263, still 0 violations), so ties are left to rounding.
 
-**Selection options** (off by default; measured in docs/robust-selection.md). Two options
-change only which certified input a vehicle takes, or what it proposes to the certificate:
-
-* ``selection="least-change"``: a vehicle whose own input fails the certificate (not one kept
-  turning by ``creep_speed``, not a recovering one) takes the certified candidate closest to
-  that input (plus ``aim_weight`` times its distance to the right-of-way aim), over the table
-  above plus offsets of ``a/8``, ``a/4`` and ``a/2`` in 16 directions around the input
-  (projected onto the ``a_max`` disk), then ``refine`` bisection steps on the segment from the
-  input (which fails) towards that candidate, each keeping the end that is certified;
-* ``horizon > 0``: each vehicle's own input is its nominal plus :func:`anticipation_nudges`
-  (early corrections for pairs on a collision course within ``horizon`` at constant
-  velocities), projected onto the ``a_max`` disk and speed-limited. That sum then takes the
-  nominal's place in the rules above: it flies where it passes the certificate (outside every
-  ``A_ij`` any input does), else the vehicle overrides. ``active`` and the correction are
-  still measured against the nominal itself, and ``engaged`` includes the nudged vehicles.
-
-Neither touches the certificate, the braking fallback or recovery's acceptance test, and every
-input either takes is certified (or braking), so the argument below holds for them word for word.
+**Removed options.** ``selection="least-change"`` with ``aim_weight`` and ``refine``, ``yield_priority``
+with ``yield_turn``, and ``horizon`` with ``horizon_margin`` chose among certified inputs, or changed what was
+proposed to the certificate, and measured worse than the default on the leaderboard's rows
+(docs/robust-selection.md keeps their figures). They were removed from the code on 2026-12-23; passing one
+raises ``ValueError`` (:data:`REMOVED_OPTIONS`).
 
 **Why it is safe.** Let ``S`` be "every pair's stopping segments are at least d_min
 apart", the stopping segment of vehicle i being ``[p_i, p_i + v_i/|v_i| l(v_i)]`` with the
@@ -108,6 +95,14 @@ recovering vehicle takes the accepted candidate closest to its nominal input (le
 change), with a full-authority escape away from its recovering neighbours among the
 candidates. Recovery needs the pair to start at rest or separating: a pair already closing
 inside ``d_min`` may lose more distance before it turns.
+
+Recovery and the certificate meet at one threshold, :func:`certified_gap` (``d_min`` plus the 1e-9 m
+floating-point slack that every certificate comparison carries): a pair whose stopping segments are closer
+than that recovers, so no pair is left between the two (at rest ``2 - 1e-12`` m apart for ``d_min = 2`` it
+would certify no input and brake for ever). The one exception is a pair still in ``S`` (gap at least
+``d_min``) with a vehicle closing on the other (``w < 0``): braking keeps ``S`` for it ("Why it is safe"),
+while recovery is argued only for pairs at rest or separating, so it keeps certifying or braking. A pair in
+``S`` that is at rest or separating may recover; the argument above (the distance never decreases) covers it.
 
 With per-vehicle ``a_max`` each vehicle brakes with its own authority and bounds the
 other's uncertainty with the other's authority; nothing is assumed equal.
@@ -152,7 +147,8 @@ most that of speed ``s_j``. The compensated law (:func:`robust_view_law`) runs t
 above on vehicle i's view with j's corridor drawn from the extrapolated state, ``rho_j``
 taken at ``s_j``, and every clearance against j (the avoid set, both certificate
 clearances) grown by ``blur_j``; i's own state is exact. A pair recovers only when it is
-outside ``S`` for every state the sets allow (gap ``< d_min - blur_i - blur_j`` in the view),
+outside ``S`` for every state the sets allow (gap ``< d_min - blur_i - blur_j`` in the view;
+with no blur on the pair, the exact states' threshold of "Recovery"),
 so a pair in ``S`` never recovers. The argument "Why it is safe" then carries over word for
 word: i's input is certified against every state of j's set, the true state among them,
 so "the certificate covers whatever the other does" still holds, and braking pairs do not
@@ -260,13 +256,16 @@ a call below some thousand vehicles. The numpy form here is the default and the 
 from __future__ import annotations
 
 import cmath
+import functools
 import inspect
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
-from ca_env.config import check_pair_memory
+from ca_env.config import (
+    A_MAX_RANGE, D_MIN_RANGE, DT_RANGE, NOMINAL_LIMIT, POSITION_LIMIT, VELOCITY_LIMIT, EnvConfig, Flag, Range, check_pair_memory, real_array, within_bound,
+)
 from ca_env.dynamics import braking_acceleration, project_to_disk, speed_limited
 from shield.geometry import pair_mask
 from shield import robust_compiled
@@ -279,16 +278,22 @@ FAN = np.repeat([1.0, 0.5], 16) * np.exp(1j * np.tile(np.arange(16) * np.pi / 8,
 _SLACK = 1e-9  # floating-point slack on every certificate comparison, m
 _COAST, _BRAKE = 1 + FAN.size + 1, 1 + FAN.size + 2  # columns of the candidate table (see robust_law)
 _EMPTY = np.zeros(0, dtype=np.int64)
-#: How an overriding vehicle chooses among certified inputs (robust_law's ``selection``).
-SELECTIONS = ("aim", "least-change")
 #: Which implementation runs the law (robust_law's ``engine``).
 ENGINES = ("numpy", "compiled")
 #: The certificates of ``robust_law(certificate=...)``: the stopping corridors (default) and the
 #: time-aware experiment of :mod:`shield.timed`.
 CERTIFICATES = ("stopping", "timed")
-# Least-change candidates: offsets from the nominal input of 1/8, 1/4 and 1/2 of a_max in
-# 16 directions, as complex factors on a_max (projected onto the a_max disk).
-NEAR = np.repeat([0.125, 0.25, 0.5], 16) * np.exp(1j * np.tile(np.arange(16) * np.pi / 8, 3))
+#: Options of robust_law that measured worse than the default and were removed from the code on 2026-12-23:
+#: name -> what it did. Passing one raises ``ValueError`` (:func:`check_removed_options`).
+REMOVED_OPTIONS = {name: f"{what}; removed on 2026-12-23: it measured worse than the default (its figures are in "
+                          "docs/robust-selection.md)" for name, what in (
+    ("selection", "selection='least-change', the certified input closest to the nominal"),
+    ("aim_weight", "least change's weight on the right-of-way aim"),
+    ("refine", "least change's bisection steps"),
+    ("yield_priority", "the give-way priority by index"),
+    ("yield_turn", "the give-way priority's turn"),
+    ("horizon", "the early corrections for pairs on a collision course"),
+    ("horizon_margin", "the early corrections' miss distance"))}
 _NO_REGIONS = CapsuleRegions.empty()
 
 
@@ -344,8 +349,14 @@ def uncertified_pairs(positions, velocities, *, d_min, a_max, dt, non_cooperativ
     Returns:
         ``(copy, i, j)`` int64 arrays sorted by ``(copy, i, j)``, ``i < j``: ``copy`` indexes the
         flattened batch axes (``0`` without them).
+
+    Raises:
+        ValueError: naming the argument, for arrays of the wrong shape (``a_max`` and ``non_cooperative``: a scalar
+            or one value per vehicle), NaN or infinite values, positions beyond :data:`POSITION_RANGE` (where the
+            claim does not hold), or ``d_min``, ``a_max``, ``dt`` outside the model's ranges.
     """
-    positions = np.asarray(positions, dtype=float)
+    positions, velocities, a_max = _checked_states("uncertified_pairs", positions, velocities, d_min, a_max, dt,
+                                                   non_cooperative)
     n = positions.shape[-2]
     if non_cooperative is not None and np.any(non_cooperative):
         failing = course_gaps(positions, velocities, non_cooperative, a_max=a_max, dt=dt).reshape(-1, n, n) < d_min
@@ -386,10 +397,37 @@ def certified_start(positions, velocities, *, d_min, a_max, dt, non_cooperative=
 
     Returns:
         ``(..., N, N)`` bool, symmetric, True on the diagonal.
+
+    Raises:
+        ValueError: as :func:`uncertified_pairs`.
     """
-    positions = np.asarray(positions, dtype=float)
+    positions = _checked_states("certified_start", positions, velocities, d_min, a_max, dt, non_cooperative)[0]
     return pair_mask(positions.shape[:-2], positions.shape[-2], uncertified_pairs(
         positions, velocities, d_min=d_min, a_max=a_max, dt=dt, non_cooperative=non_cooperative))
+
+
+def _checked_states(where: str, positions, velocities, d_min, a_max, dt, non_cooperative):
+    """``(positions, velocities, a_max)`` as float arrays (``a_max`` a scalar or ``(..., N)``) for the start
+    condition's functions, or ``ValueError`` naming the argument (:func:`uncertified_pairs`, "Raises")."""
+    positions = real_array(f"{where}: positions", positions)
+    velocities = real_array(f"{where}: velocities", velocities)
+    if positions.ndim < 2 or positions.shape[-1] != 2:
+        raise ValueError(f"{where}: positions must have shape (..., N, 2), got {positions.shape}")
+    if velocities.shape != positions.shape:
+        raise ValueError(f"{where}: velocities has shape {velocities.shape}, expected {positions.shape} like positions")
+    check_positions(positions)
+    within_bound(f"{where}: velocities", velocities, VELOCITY_LIMIT, "m/s")
+    Range(D_MIN_RANGE[0], D_MIN_RANGE[1], low_open=True, high_open=False, unit="m").check(f"{where}: d_min", d_min)
+    Range(DT_RANGE[0], DT_RANGE[1], low_open=False, high_open=False, unit="s").check(f"{where}: dt", dt)
+    vehicles = positions.shape[:-1]
+    a_max = real_array(f"{where}: a_max", a_max)
+    if a_max.ndim and vehicles[-1]:
+        a_max = _per_vehicle("a_max", a_max, vehicles).reshape(vehicles)
+    if a_max.size and not (A_MAX_RANGE[0] <= np.min(a_max) and np.max(a_max) <= A_MAX_RANGE[1]):
+        raise ValueError(f"{where}: a_max must be finite, each in [{A_MAX_RANGE[0]:g}, {A_MAX_RANGE[1]:g}] m/s^2")
+    if vehicles[-1]:
+        _flat_mask(non_cooperative, vehicles)
+    return positions, velocities, a_max
 
 
 def course_gaps(positions, velocities, non_cooperative, *, a_max, dt) -> np.ndarray:
@@ -565,8 +603,15 @@ def _clearances(src, dst, state: _State, dt: float, d_min: float):
     parabola's sag ``a_i dt^2 / 8`` from the chord; from the next sample on, j may stray
     by ``rho_j``. Both carry the floating-point slack.
     """
-    during = (d_min + _SLACK) + state.a_max[dst] * (0.5 * dt * dt) + state.a_max[src] * (dt * dt / 8.0)
-    return during, (d_min + _SLACK) + state.rho[dst]
+    during = certified_gap(d_min) + state.a_max[dst] * (0.5 * dt * dt) + state.a_max[src] * (dt * dt / 8.0)
+    return during, certified_gap(d_min) + state.rho[dst]
+
+
+def certified_gap(d_min):
+    """``d_min`` plus the floating-point slack (``1e-9`` m): the distance every certificate comparison needs, and the
+    one threshold of recovery: a pair whose stopping segments are closer than this recovers (module docstring,
+    "Recovery"), unless it may still be in ``S`` while closing, where braking keeps ``S``."""
+    return d_min + _SLACK
 
 
 def _chords_clear(src, dst, middle, coast_gap, reach, during, state: _State) -> np.ndarray:
@@ -673,57 +718,48 @@ def right_of_way_heading(base, a, velocity, vehicles, owner, src, dst, position)
     return heading
 
 
-def anticipation_nudges(position, velocity, a_max, batch, *, d_min, horizon, margin) -> np.ndarray:
-    """Small early corrections for pairs on a collision course (module docstring, "Selection options"), m/s^2.
-
-    For each pair within reach in ``horizon`` at constant velocities, with relative position
-    ``p = p_l - p_k`` and velocity ``w = v_l - v_k``: the time of closest approach
-    ``t* = -p.w / |w|^2`` and the miss vector ``m = p + w t*``. If ``0 < t* <= horizon`` and
-    ``|m| < D = d_min + margin``, each vehicle accelerates away from the other along ``m``
-    (k along ``-m``, l along ``+m``) by ``(D - |m|) / t*^2``, so that each alone would add at
-    least half the missing offset ``D - |m|`` by ``t*`` (together twice the minimum: the
-    slack covers a neighbour that reacts less; splitting it exactly was measured worse on
-    the leaderboard rows, docs/robust-selection.md). An exactly head-on pair (``|m|`` below
-    ``1e-9 D``) passes on the right of its approach, so the pair still splits the two ways.
-    The nudges of all a vehicle's pairs add up (not projected here). This is a heuristic,
-    not part of the safety argument: its sum with the nominal is certified like a nominal.
-
-    Args:
-        position, velocity: ``(M,)`` complex flat, m and m/s.
-        a_max: ``(M,)`` m/s^2.
-        batch: ``(M,)`` batch-row index, or None for one row.
-        d_min: m; horizon: s (> 0); margin: m.
-
-    Returns:
-        ``(M,)`` complex accelerations, m/s^2 (0 where no pair is on a collision course).
-    """
-    speed = np.abs(velocity)
-    k, l = candidate_pairs(position, speed * horizon, batch, d_min + margin)
-    nudge = np.zeros(position.size, dtype=complex)
-    if k.size == 0:
-        return nudge
-    p = position[l] - position[k]
-    w = velocity[l] - velocity[k]
-    closing = -(p * np.conj(w)).real
-    w2 = (w * np.conj(w)).real
-    t = closing / np.maximum(w2, 1e-300)
-    miss = p + w * t
-    gap = np.abs(miss)
-    clear = d_min + margin
-    on = (closing > 0) & (t <= horizon) & (gap < clear)
-    if not np.count_nonzero(on):
-        return nudge
-    p, w, t, miss, gap = p[on], w[on], t[on], miss[on], gap[on]
-    k, l = k[on], l[on]
-    # k's approach direction is -w; its right is -w turned clockwise by 90 degrees.
-    right = (-w / np.sqrt(w2[on])) * -1j
-    side = np.where(gap > 1e-9 * clear, miss / np.maximum(gap, 1e-300), -right)
-    push = side * ((clear - gap) / (t * t))  # for l; k takes the opposite
-    np.add.at(nudge, l, push)
-    np.add.at(nudge, k, -push)
-    return nudge
+def check_removed_options(options) -> None:
+    """``ValueError`` naming the first option of ``options`` (names) that was removed (:data:`REMOVED_OPTIONS`)."""
+    for name in options:
+        if name in REMOVED_OPTIONS:
+            raise ValueError(f"robust law: option {name} was removed ({REMOVED_OPTIONS[name]})")
 
 
+def _refusing_removed(law):
+    """``law`` that first refuses the options of :data:`REMOVED_OPTIONS` by name (its signature is ``law``'s, and
+    its ``removed_options`` attribute lets :func:`shield.filter_accelerations` say so before the call)."""
+    @functools.wraps(law)
+    def checked(*args, **options):
+        check_removed_options(options)
+        return law(*args, **options)
+
+    checked.removed_options = REMOVED_OPTIONS
+    return checked
+
+
+#: The largest magnitude of a position coordinate, m, for which the law's floating-point slack (1e-9 m, on every
+#: certificate comparison) covers the rounding of the law's own arithmetic and of the env's integration of the
+#: positions: one ulp at 1e5 m is 1.5e-11 m, 68 of them to the slack. At the model's bound of 1e9 m
+#: (:data:`ca_env.config.POSITION_LIMIT`) one ulp is 1.2e-7 m, and pairs ratcheted inside d_min by rounding (the
+#: certified start accepted). The law, its start condition and :func:`compensated_claim` hold within it; the law's
+#: entry points refuse positions beyond it (the law is translation-invariant: move the scene nearer the origin).
+POSITION_RANGE = 1e5
+
+
+def check_positions(positions, where: str = "positions") -> None:
+    """``ValueError`` naming ``where`` unless every coordinate of ``positions`` is finite and within
+    :data:`POSITION_RANGE` of the origin."""
+    values = np.asarray(positions, dtype=float)
+    worst = np.maximum.reduce(np.abs(values), axis=None, initial=0.0)  # NaN if any is NaN
+    if not worst <= POSITION_RANGE:
+        if not np.isfinite(values).all():
+            raise ValueError(f"robust law: {where} contains NaN or inf")
+        raise ValueError(f"robust law: {where} has a coordinate of magnitude {worst:.6g} m, beyond the {POSITION_RANGE:g} m "
+                         "within which the law's 1e-9 m slack covers floating-point rounding (shield.robust.POSITION_RANGE); "
+                         "translate the scene nearer the origin")
+
+
+@_refusing_removed
 def robust_law(
     positions,
     velocities,
@@ -734,16 +770,9 @@ def robust_law(
     dt,
     turn: float = np.pi / 2,
     keep_moving: bool = True,
-    yield_priority: bool = False,
-    yield_turn: float = 0.0,
     creep_speed: float = 0.3,
     recover_speed: float = 0.5,
     v_max: float | None = None,
-    selection: str = "aim",
-    aim_weight: float = 0.0,
-    refine: int = 4,
-    horizon: float = 0.0,
-    horizon_margin: float = 0.5,
     separate: bool = False,
     non_cooperative=None,
     engine: str = "numpy",
@@ -760,13 +789,6 @@ def robust_law(
             overriding vehicle aims for; 0 aims at the nominal itself (to study deadlock).
         keep_moving: prefer any certified moving candidate to coasting or braking, so
             that a vehicle boxed in at rest backs out instead of waiting for ever.
-        yield_priority: a vehicle whose threats include a lower-indexed vehicle gives
-            way, aiming away from those vehicles (rotated clockwise by ``yield_turn``)
-            instead of at its nominal direction. A fixed priority order breaks exact
-            symmetries but makes the output depend on the labels; on the leaderboard's
-            rows it deadlocked more vehicles than the default (165 against 84, the rings
-            included: docs/robust-selection.md), so it is off by default.
-        yield_turn: clockwise rotation of the give-way direction, rad.
         creep_speed: m/s; a threatened vehicle slower than this follows the right-of-way
             rule even when its nominal input is certified (0 disables).
         recover_speed: m/s (> 0), the away speed that a vehicle of a pair outside the
@@ -775,21 +797,6 @@ def robust_law(
             scalar, or one value per vehicle (broadcasting to ``(..., N)``); the law certifies
             each vehicle's inputs as :func:`ca_env.dynamics.speed_limited` makes them under its
             own limit.
-        selection: how an overriding vehicle whose nominal input fails the certificate
-            chooses among the certified inputs (module docstring, "Selection options"): ``"aim"``
-            (the right-of-way aim above) or ``"least-change"`` (the certified input closest
-            to the nominal, over a richer candidate set). Either only chooses among
-            certified inputs, so safety does not depend on it.
-        aim_weight: under ``"least-change"``, the weight w of the distance to the
-            right-of-way aim in the cost ``|c - nominal| + w |c - aim|`` (0: pure least
-            change; it biases the choice towards the consistent right turn).
-        refine: under ``"least-change"``, bisection steps along the segment from the
-            nominal input to the chosen candidate (each keeps the certified end).
-        horizon: s; > 0 adds to the nominal input the early corrections of
-            :func:`anticipation_nudges` for pairs on a collision course within this time
-            (module docstring, "Selection options"); the sum is then certified like a nominal input.
-            0 (default) disables.
-        horizon_margin: m, the miss distance beyond ``d_min`` those corrections aim for.
         separate: a vehicle at rest may also take an input that moves it straight away from
             everything a threat's stopping segment can be (module docstring, "Separating from
             rest"); off by default (the law's outputs as before).
@@ -800,8 +807,7 @@ def robust_law(
             Exact states only (:func:`robust_view_law` refuses it); not with ``separate``.
         engine: ``"numpy"`` (default, the reference) or ``"compiled"``: the same law as one
             compiled loop (:mod:`shield.robust_compiled`), several times faster, for
-            ``selection="aim"`` without ``yield_priority``, ``separate`` or non-cooperative
-            vehicles (others raise ``ValueError``), on exact states or received views
+            every option but ``separate`` and non-cooperative vehicles (those raise ``ValueError``), on exact states or received views
             (:func:`robust_view_law`), and under ``certificate="timed"`` (:mod:`shield.timed`,
             "Engines"). The two choose the same inputs up to
             rounding, which can resolve a tie between two equally good candidates the other
@@ -810,25 +816,22 @@ def robust_law(
             experiment: the weaker, time-aware invariant "if both brake from now on, they stay
             d_min apart" with its own certificate and safety argument (:mod:`shield.timed`), for exact
             states and received views (:func:`robust_view_law`) with the options ``turn``, ``keep_moving``,
-            ``creep_speed``, ``v_max``, ``horizon`` and ``engine`` (others raise ``ValueError``;
+            ``creep_speed``, ``v_max`` and ``engine`` (others raise ``ValueError``;
             ``recover_speed`` plays no part).
+
+    The options of :data:`REMOVED_OPTIONS` raise ``ValueError`` saying they were removed.
 
     Returns:
         :class:`ShieldResult` with ``accelerations`` ``(..., N, 2)``, ``active``,
         ``engaged`` and ``threats`` ``(..., N)``, and the corridors as ``regions``.
     """
-    if selection not in SELECTIONS:
-        raise ValueError(f"selection must be one of {SELECTIONS}, got {selection!r}")
     return _robust(positions, velocities, nominal_accelerations, d_min=d_min, a_max=a_max, dt=dt, turn=turn,
-                   keep_moving=keep_moving, yield_priority=yield_priority, yield_turn=yield_turn,
-                   creep_speed=creep_speed, recover_speed=recover_speed, v_max=v_max, selection=selection,
-                   aim_weight=aim_weight, refine=refine, horizon=horizon, horizon_margin=horizon_margin,
+                   keep_moving=keep_moving, creep_speed=creep_speed, recover_speed=recover_speed, v_max=v_max,
                    separate=separate, non_cooperative=non_cooperative, engine=engine, certificate=certificate)
 
 
-def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, turn, keep_moving, yield_priority,
-            yield_turn, creep_speed, recover_speed, v_max, selection="aim", aim_weight=0.0, refine=4, horizon=0.0,
-            horizon_margin=0.5, separate=False, owners=None, blur=None, rho_speed=None, radii=None,
+def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, turn, keep_moving, creep_speed,
+            recover_speed, v_max, separate=False, owners=None, blur=None, rho_speed=None, radii=None,
             non_cooperative=None, engine="numpy", certificate="stopping") -> ShieldResult:
     """:func:`robust_law`, and its per-receiver form (:func:`robust_view_law`).
 
@@ -847,22 +850,17 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
     if certificate not in CERTIFICATES:
         raise ValueError(f"certificate must be one of {CERTIFICATES}, got {certificate!r}")
-    if certificate == "timed":
-        uncovered = [name for name, value, default in (
-            ("selection", selection, "aim"), ("yield_priority", yield_priority, False), ("separate", separate, False))
-            if value != default] + (
-            ["non_cooperative"] if non_cooperative is not None and np.any(non_cooperative) else [])
-        if uncovered:
-            raise ValueError(f"robust law: certificate='timed' does not cover {', '.join(uncovered)}; "
-                             f"use certificate='stopping' (the default) for them")
-    if engine == "compiled":
-        uncovered = [name for name, value, default in (
-            ("selection", selection, "aim"), ("yield_priority", yield_priority, False), ("separate", separate, False))
-            if value != default] + (["non_cooperative"] if non_cooperative is not None and np.any(non_cooperative) else [])
-        if uncovered:
-            raise ValueError(f"robust law: engine='compiled' does not cover {', '.join(uncovered)}; "
-                             f"use engine='numpy' (the default) for them")
     shape = positions.shape
+    check_positions(positions)
+    v_max = _flat_limit(v_max, shape[:-1])
+    free = _flat_mask(non_cooperative, shape[:-1])  # non-cooperative vehicles, or None
+    uncovered = (["separate"] if separate else []) + (["non_cooperative"] if free is not None else [])
+    if certificate == "timed" and uncovered:
+        raise ValueError(f"robust law: certificate='timed' does not cover {', '.join(uncovered)}; "
+                         f"use certificate='stopping' (the default) for them")
+    if engine == "compiled" and uncovered:
+        raise ValueError(f"robust law: engine='compiled' does not cover {', '.join(uncovered)}; "
+                         f"use engine='numpy' (the default) for them")
     n = shape[-2]
     a_max = np.asarray(a_max, dtype=float)
     a_max = (a_max if a_max.shape == shape[:-1] else np.broadcast_to(a_max, shape[:-1])).reshape(-1)
@@ -870,27 +868,14 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     position = as_complex(positions.reshape(-1, 2))
     velocity = as_complex(velocities.reshape(-1, 2))
     proposed = as_complex(nominal_accelerations.reshape(-1, 2))
-    v_max = _flat_limit(v_max, shape[:-1])
     proposed = speed_limited(velocity, project_to_disk(proposed, a_max), v_max, a_max, dt)
-    free = _flat_mask(non_cooperative, shape[:-1])  # non-cooperative vehicles, or None
     if free is not None and separate:
         raise ValueError("robust law: the separate option does not cover non-cooperative vehicles; "
                          "use one or the other")
     m = position.size
     active = np.zeros(m, dtype=bool)
     threats = np.zeros(m, dtype=np.int64)
-    # `steer` is the input the law certifies as the vehicle's own: the nominal, plus the early
-    # corrections when `horizon` > 0 (these only change what is proposed to the certificate).
-    steer, nudged = proposed, None
-    if horizon > 0 and n >= 2:
-        nudge = anticipation_nudges(position, velocity, a_max, np.arange(m) // n if m > n else None, d_min=d_min,
-                                    horizon=horizon, margin=horizon_margin)
-        nudged = nudge != 0
-        if np.count_nonzero(nudged):
-            steer = np.where(nudged, speed_limited(velocity, project_to_disk(proposed + nudge, a_max), v_max, a_max,
-                                                   dt), proposed)
-        if free is not None:  # a non-cooperative vehicle's output is its nominal
-            steer, nudged = np.where(free, proposed, steer), nudged & ~free
+    steer = proposed  # the input the law certifies as the vehicle's own: its nominal, projected and limited
     result = steer.copy()
     regions = _NO_REGIONS
 
@@ -899,9 +884,8 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         # `active` is exactly "applied differs from the nominal"; `engaged` is where the
         # switching rule chose the input (it may have chosen the nominal itself).
         overridden = (result != proposed).reshape(shape[:-1])
-        engaged = active if nudged is None else active | nudged
         return ShieldResult(as_vectors(result), overridden, threats.reshape(shape[:-1]), as_vectors(proposed),
-                            regions, engaged=engaged.reshape(shape[:-1]))
+                            regions, engaged=active.reshape(shape[:-1]))
 
     if n < 2:
         return finish()
@@ -979,15 +963,24 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     # corridor W contains the stopping segment, so only pairs whose corridors are closer
     # than d_min can be outside S: those alone are measured.
     recovering = None  # (P,) bool over the directed threat pairs, where any pair recovers
-    if np.minimum.reduce(corridor_gap) < d_min - _SLACK:
-        close = np.flatnonzero(corridor_gap < d_min - _SLACK)
+    threshold = certified_gap(d_min)  # the certificate's, so that no pair is left between the two
+    if np.minimum.reduce(corridor_gap) < threshold:
+        close = np.flatnonzero(corridor_gap < threshold)
         tk, tl = k[close], l[close]
         stop_end = position + velocity * (stopping_length(speed, a_max, dt) / np.maximum(speed, 1e-300))
         broken = np.zeros(corridor_gap.size, dtype=bool)
-        # With uncertain states only a pair outside S for every state its sets allow (the
-        # true one among them) recovers: a pair in S keeps certifying.
-        sure = d_min - _SLACK - (0.0 if blur is None else blur[tk] + blur[tl])
-        broken[close] = segment_distance(position[tk], stop_end[tk], position[tl], stop_end[tl]) < sure
+        # With uncertain states only a pair below the threshold for every state its sets allow (the
+        # true one among them) recovers.
+        spread = 0.0 if blur is None else blur[tk] + blur[tl]
+        gap = segment_distance(position[tk], stop_end[tk], position[tl], stop_end[tl]) + spread
+        # A pair that may still be in S (gap >= d_min) keeps certifying, or braking, which keeps S, unless it is
+        # exactly known (no blur) and neither vehicle closes on the other: then recovery cannot bring it closer.
+        kept = gap >= d_min
+        if kept.any():
+            u, _ = _direction(position[tk] - position[tl], 0.0)
+            closing = ((velocity[tk] * np.conj(u)).real < -_SLACK) | ((velocity[tl] * np.conj(u)).real > _SLACK)
+            kept &= closing | (spread > 0.0)
+        broken[close] = (gap < threshold) & ~kept
         if broken.any():
             recovering = np.concatenate([broken, broken])
     # Vehicle i overrides where its nominal input fails the certificate against any threat.
@@ -999,7 +992,6 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     if recovering is not None:
         fails = np.where(recovering, ~_recovers(src, dst, steer[src], state, dt, recover_speed), fails)
     active = np.bincount(src[fails], minlength=m) > 0
-    failing = active.copy() if selection == "least-change" else None  # the nominal itself fails
     if creep_speed > 0:
         # Inside an avoid set and nearly at rest: follow the right-of-way rule even where the
         # nominal would pass, so that a jammed group keeps turning the same way instead of
@@ -1051,12 +1043,6 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     # (up to ties between equally good candidates: see the module docstring).
     heading = right_of_way_heading(base, a, velocity, vehicles, owner, src, dst, position)
     desired = a * heading * cmath.exp(-1j * turn)
-    if yield_priority:
-        # A vehicle with a threatening neighbour of lower index gives way, aiming away from
-        # those neighbours. This breaks exact symmetries, but not relabelling invariance.
-        higher = dst < src
-        give_way, none = _direction(_repulsion(owner[higher], src[higher], dst[higher], position, vehicles.size), 1e-300)
-        desired = np.where(none, desired, a * give_way * cmath.exp(-1j * yield_turn))
 
     # Candidates (V, C): the desired input; 16 directions around the heading at full and
     # half authority; half the nominal; coasting; braking. The vehicle takes the certified
@@ -1074,15 +1060,6 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         columns[0] = np.where(rescuing, base, desired)[:, None]
         columns.append(np.where(rescuing & ~none, a * escape, brake)[:, None])
         desired = columns[0][:, 0]
-    least = None
-    if failing is not None:
-        # Least change (module docstring, "Selection options"): a vehicle whose own nominal input fails,
-        # that is not kept turning by creep_speed and does not recover, takes the certified
-        # input closest to its nominal; the candidates gain offsets around the nominal.
-        least = failing[vehicles] & ~((threats[vehicles] > 0) & (speed[vehicles] < creep_speed))
-        if rescuing is not None:
-            least &= ~rescuing
-        columns.append(project_to_disk(base[:, None] + a[:, None] * NEAR, a[:, None]))
     candidates = np.concatenate(columns, axis=1)
     # The inputs as the speed limit lets the vehicle fly them (braking is never changed).
     own_limit = v_max if np.ndim(v_max) == 0 else v_max[vehicles]  # each vehicle's own speed limit
@@ -1107,11 +1084,6 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
 
     safe = certified(candidates)
     cost = np.abs(candidates - desired[:, None])  # at most 2 a
-    if least is not None and least.any():
-        change = np.abs(candidates - base[:, None])
-        if aim_weight:
-            change = change + aim_weight * cost
-        cost = np.where(least[:, None], change, cost)
     if keep_moving:
         cost[:, _COAST:_BRAKE + 1] += 2.0 * a[:, None]  # so any certified moving candidate beats coasting and braking
         if rescuing is not None:
@@ -1119,47 +1091,51 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     choice = np.argmin(np.where(safe, cost, np.inf), axis=1)
     chosen = candidates[np.arange(vehicles.size), choice]
     found = safe.any(axis=1)
-    if least is not None and refine > 0 and (least & found).any():
-        # Bisect from the chosen (certified) candidate towards the nominal (which fails): each
-        # step keeps the certified end, so the result is certified and no farther from the nominal.
-        near, far = base, chosen
-        for _ in range(refine):
-            middle = speed_limited(velocity[vehicles], 0.5 * (near + far), own_limit, a, dt)
-            ok = certified(middle[:, None])[:, 0]
-            far = np.where(ok, middle, far)
-            near = np.where(ok, near, middle)
-        better = least & found & (np.abs(far - base) + aim_weight * np.abs(far - desired)
-                                  <= np.abs(chosen - base) + aim_weight * np.abs(chosen - desired))
-        chosen = np.where(better, far, chosen)
     result[vehicles] = np.where(found, chosen, brake)
     return finish()
 
 
-def _flat_limit(v_max, vehicles):
-    """``v_max`` unchanged when None or a scalar; else flat ``(M,)``, broadcast over the ``vehicles`` shape."""
-    if v_max is None or np.ndim(v_max) == 0:
-        return v_max
-    limit = np.asarray(v_max, dtype=float)
+def _per_vehicle(name: str, values: np.ndarray, vehicles: tuple) -> np.ndarray:
+    """``values`` broadcast to the ``vehicles`` shape ``(..., N)``, flat; ``ValueError`` naming ``name`` unless it has
+    one value per vehicle: its last axis N, its other axes broadcasting (a length-1 sequence for N > 1 is refused,
+    not broadcast to every vehicle)."""
+    if values.ndim > len(vehicles) or values.shape[-1] != vehicles[-1]:
+        raise ValueError(f"robust law: {name} has shape {values.shape}, expected a scalar or one value per vehicle "
+                         f"(shape (..., {vehicles[-1]}) broadcasting to {vehicles})")
     try:
-        return np.broadcast_to(limit, vehicles).reshape(-1)
+        return np.broadcast_to(values, vehicles).reshape(-1)
     except ValueError:
-        raise ValueError(f"robust law: v_max has shape {limit.shape}, expected a scalar or one value per vehicle "
+        raise ValueError(f"robust law: {name} has shape {values.shape}, expected a scalar or one value per vehicle "
                          f"(broadcasting to {vehicles})") from None
 
 
+def _flat_limit(v_max, vehicles):
+    """``v_max`` as None, a float, or flat ``(M,)`` over the ``vehicles`` shape; ``ValueError`` naming ``v_max`` for
+    a value that is not a finite positive speed or a wrong shape (:func:`_per_vehicle`)."""
+    if v_max is None:
+        return None
+    try:
+        limit = np.asarray(v_max, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"robust law: v_max must be None, a speed or one speed per vehicle (m/s), got {v_max!r}") from None
+    if not (np.isfinite(limit).all() and (limit > 0.0).all()):
+        raise ValueError(f"robust law: v_max must be finite and > 0 m/s (each vehicle's), got {v_max!r}")
+    if limit.ndim == 0:
+        return float(limit)
+    return _per_vehicle("v_max", limit, vehicles)
+
+
 def _flat_mask(mask, vehicles):
-    """The ``non_cooperative`` option as a flat ``(M,)`` bool mask broadcast over the ``vehicles`` shape, or None
-    when it is None or marks no vehicle (then the law's outputs are exactly those without it)."""
+    """The ``non_cooperative`` option as a flat ``(M,)`` bool mask over the ``vehicles`` shape, or None when it is
+    None or marks no vehicle (then the law's outputs are exactly those without it). One bool marks every vehicle
+    (the option's documented form); a sequence needs one bool per vehicle (:func:`_per_vehicle`)."""
     if mask is None:
         return None
     values = np.asarray(mask)
     if values.dtype != bool:
         raise ValueError(f"robust law: non_cooperative must be bools (one per vehicle), got dtype {values.dtype}")
-    try:
-        flat = np.broadcast_to(values, vehicles).reshape(-1)
-    except ValueError:
-        raise ValueError(f"robust law: non_cooperative has shape {values.shape}, expected one bool per vehicle "
-                         f"(broadcasting to {vehicles})") from None
+    flat = np.broadcast_to(values, vehicles).reshape(-1) if values.ndim == 0 else _per_vehicle(
+        "non_cooperative", values, vehicles)
     return flat if flat.any() else None
 
 
@@ -1238,7 +1214,11 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
     4. every vehicle holds a message from every other (always: the start exchange of
        :mod:`ca_env.comms`), of any finite age. There is no maximum age: loss and latency
        make ``tau`` grow, the sets grow with it, and a vehicle with stale data sees a
-       larger threat, certifies less and brakes more (safety is kept, progress is not).
+       larger threat, certifies less and brakes more (safety is kept, progress is not);
+    5. every position stays within :data:`POSITION_RANGE` (1e5 m) of the origin, where the law's 1e-9 m slack
+       covers floating-point rounding. The config does not bound the positions, so this is not checked here: the
+       law and :func:`certified_start` refuse positions beyond it (``ValueError``), so an episode that leaves the
+       range stops with that error instead of flying on uncertified.
 
     Args:
         config: an :class:`ca_env.EnvConfig`.
@@ -1249,7 +1229,30 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
         treats_non_cooperative: whether the law is given that mask (its ``non_cooperative`` option).
         coasting: the caller declares that every non-cooperative vehicle's nominal input is zero
             (it flies a constant velocity; at rest it is a static obstacle).
+
+    Raises:
+        ValueError: naming the argument: ``config`` not an :class:`ca_env.EnvConfig`, a noise bound that is not a
+            finite number >= 0, a ``v_max`` that is not None, a speed > 0 or one per vehicle, a ``non_cooperative``
+            mask that is not one bool per vehicle, or a flag that is not a bool.
     """
+    if not isinstance(config, EnvConfig):
+        raise ValueError(f"compensated_claim: config must be an ca_env.EnvConfig, got {type(config).__name__}")
+    for name, value in (("compensate", compensate), ("treats_non_cooperative", treats_non_cooperative),
+                        ("coasting", coasting)):
+        Flag().check(f"compensated_claim: {name}", value)
+    Range(0.0, POSITION_LIMIT, low_open=False, high_open=False, none="the env's", unit="m").check(
+        "compensated_claim: position_noise", position_noise)
+    Range(0.0, VELOCITY_LIMIT, low_open=False, high_open=False, none="the env's", unit="m/s").check(
+        "compensated_claim: velocity_noise", velocity_noise)
+    try:
+        law_limit = _flat_limit(v_max, (config.n_agents,))
+    except ValueError as error:
+        raise ValueError(f"compensated_claim: {error}") from None
+    if non_cooperative is not None:
+        values = np.asarray(non_cooperative)
+        if values.dtype != bool or values.shape != (config.n_agents,):
+            raise ValueError(f"compensated_claim: non_cooperative must be one bool per vehicle, shape "
+                             f"({config.n_agents},), got {non_cooperative!r}")
     mask = config.non_cooperative_mask if non_cooperative is None else np.asarray(non_cooperative, dtype=bool)
     conditions = config.has_conditions
     if mask.any():
@@ -1270,8 +1273,8 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
         return (f"the law assumes noise bounds {e_p:g} m, {e_v:g} m/s below the env's "
                 f"{config.position_noise:g} m, {config.velocity_noise:g} m/s")
     limit = config.v_max if v_max is None else v_max
-    if config.v_max is not None and not np.array_equal(np.broadcast_to(np.asarray(limit, dtype=float), (config.n_agents,)),
-                                                       config.v_max_array):
+    if config.v_max is not None and not np.array_equal(
+            config.v_max_array if law_limit is None else np.broadcast_to(law_limit, (config.n_agents,)), config.v_max_array):
         return f"the law certifies under v_max = {limit} but the env limits the speed to {config.v_max}"
     return None
 
@@ -1329,15 +1332,22 @@ def robust_view_law(
     Returns:
         :class:`ShieldResult` over ``(B, N)`` vehicles, with each vehicle's tested regions
         as it believes them (:class:`ViewRegions`).
+
+    Raises:
+        ValueError: naming the argument, for views, ages, nominal accelerations, ``a_max`` or ``v_max`` of the
+            wrong shape (one value per vehicle, not one broadcast to all), NaN or infinite values, negative ages
+            or noise bounds, positions beyond :data:`POSITION_RANGE`, or a removed option; no nominal input is
+            passed through on such input.
     """
+    check_removed_options(options)
     options = {**_VIEW_DEFAULTS, **options}
     if options["non_cooperative"] is not None and np.any(options["non_cooperative"]):
         raise ValueError("robust law: the non_cooperative option needs exact states; it is not available on "
                          "received views (communication and sensing conditions)")
-    positions = np.asarray(positions, dtype=float)
+    positions, velocities, ages, nominal_accelerations, a_max, v_max = _checked_views(
+        positions, velocities, ages, nominal_accelerations, a_max, v_max, position_noise, velocity_noise, compensate)
     b, n = positions.shape[:2]
     check_view_memory(b, n)
-    a_max = np.broadcast_to(np.asarray(a_max, dtype=float), (b, n))
     senders = np.broadcast_to(a_max[:, None, :], (b, n, n))
     rows = b * n
     diagonal = np.arange(n)
@@ -1345,14 +1355,8 @@ def robust_view_law(
     nominal[:, diagonal, diagonal] = nominal_accelerations
     owners = np.arange(rows) * n + np.tile(diagonal, b)
     if v_max is not None and np.ndim(v_max) > 0:  # per vehicle: in every view, each sender's own limit
-        try:
-            limits = np.broadcast_to(np.asarray(v_max, dtype=float), (b, n))
-        except ValueError:
-            raise ValueError(f"robust law: v_max has shape {np.shape(v_max)}, expected a scalar or one value per "
-                             f"vehicle (broadcasting to {(b, n)})") from None
-        v_max = np.broadcast_to(limits[:, None, :], (b, n, n))
+        v_max = np.broadcast_to(v_max.reshape(b, n)[:, None, :], (b, n, n))
     blur = rho_speed = radii = None
-    velocities = np.asarray(velocities, dtype=float)
     if compensate:
         positions, velocities, r_p, r_v = neighbour_sets(positions, velocities, ages, position_noise=position_noise,
                                                          velocity_noise=velocity_noise, a_max=senders, v_max=v_max)
@@ -1371,6 +1375,42 @@ def robust_view_law(
     regions = ViewRegions(result.regions, blur) if isinstance(result.regions, CorridorRegions) else _NO_REGIONS
     return ShieldResult(pick(result.accelerations), pick(result.active), pick(result.threats), pick(result.nominal),
                         regions, engaged=pick(result.engaged))
+
+
+def _checked_views(positions, velocities, ages, nominal_accelerations, a_max, v_max, position_noise, velocity_noise,
+                   compensate):
+    """:func:`robust_view_law`'s arguments as float arrays (``a_max`` ``(B, N)``; ``v_max`` None, a float or flat
+    ``(B N,)``), or ``ValueError`` naming the argument (that function's "Raises")."""
+    arrays = {}
+    for name, value in (("positions", positions), ("velocities", velocities), ("ages", ages),
+                        ("nominal_accelerations", nominal_accelerations), ("a_max", a_max)):
+        arrays[name] = real_array(f"robust_view_law: {name}", value)
+    positions = arrays["positions"]
+    if positions.ndim != 4 or positions.shape[1] != positions.shape[2] or positions.shape[3] != 2:
+        raise ValueError(f"robust_view_law: positions must have shape (B, N, N, 2), got {positions.shape}")
+    b, n = positions.shape[:2]
+    for name, shape in (("velocities", (b, n, n, 2)), ("ages", (b, n, n)), ("nominal_accelerations", (b, n, 2))):
+        if arrays[name].shape != shape:
+            raise ValueError(f"robust_view_law: {name} has shape {arrays[name].shape}, expected {shape} for positions "
+                             f"of shape {positions.shape}")
+    check_positions(positions)
+    within_bound("robust_view_law: velocities", arrays["velocities"], VELOCITY_LIMIT, "m/s")
+    within_bound("robust_view_law: nominal_accelerations", arrays["nominal_accelerations"], NOMINAL_LIMIT, "m/s^2")
+    ages = arrays["ages"]
+    if not (np.isfinite(ages).all() and (ages >= 0.0).all()):
+        raise ValueError("robust_view_law: ages must be finite and >= 0 s (a message's age), got "
+                         f"{float(ages[~(np.isfinite(ages) & (ages >= 0.0))].flat[0])!r}")
+    a_max = arrays["a_max"]
+    a_max = a_max if a_max.ndim == 0 else _per_vehicle("a_max", a_max, (b, n)).reshape(b, n)
+    if not (A_MAX_RANGE[0] <= np.min(a_max) and np.max(a_max) <= A_MAX_RANGE[1]):
+        raise ValueError(f"robust_view_law: a_max must be finite, each in [{A_MAX_RANGE[0]:g}, {A_MAX_RANGE[1]:g}] m/s^2")
+    Range(0.0, POSITION_LIMIT, low_open=False, high_open=False, unit="m").check(
+        "robust_view_law: position_noise", position_noise)
+    Range(0.0, VELOCITY_LIMIT, low_open=False, high_open=False, unit="m/s").check(
+        "robust_view_law: velocity_noise", velocity_noise)
+    Flag().check("robust_view_law: compensate", compensate)
+    return (positions, arrays["velocities"], ages, arrays["nominal_accelerations"],
+            np.broadcast_to(a_max, (b, n)), _flat_limit(v_max, (b, n)))
 
 
 #: The defaults of robust_law's options (taken from its signature, so they are declared once).

@@ -1,9 +1,8 @@
 """The robust law (:mod:`shield.robust`) as one compiled loop: ``robust_law(..., engine="compiled")``.
 
-It covers ``selection="aim"`` with no ``yield_priority``, ``separate`` or non-cooperative
-vehicle, on exact states and on the receiver rows of :func:`shield.robust.robust_view_law`
-(received views, with their blur); ``horizon``'s early corrections, computed before the
-certificate, and ``v_max`` are covered. Its steps, their order and every comparison are those of
+It covers every option of the law but ``separate`` and non-cooperative vehicles, on exact states
+and on the receiver rows of :func:`shield.robust.robust_view_law` (received views, with their
+blur), ``v_max`` included. Its steps, their order and every comparison are those of
 :func:`shield.robust._robust`, whose numpy form stays the default and the reference;
 ``tests/test_robust_compiled.py`` holds the two together. What changes is the cost: numpy
 spends about a hundred calls of a few microseconds each on every law call, whatever N is,
@@ -433,17 +432,26 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
             after[p] += blur[j]
         reach[p] = a_max[i] * (0.5 * dt * dt)
 
-    # Pairs outside the invariant S recover (shield.robust's "Recovery").
+    # Pairs below the certificate's threshold recover (shield.robust's "Recovery", shield.robust.certified_gap).
     recovering = np.zeros(pairs, dtype=np.bool_)
+    threshold = d_min + slack
     for p in range(count):
-        if gap[p] < d_min - slack:
+        if gap[p] < threshold:
             i, j = tk[p], tl[p]
             stop_i = position[i] + velocity[i] * (_stopping_length(speed[i], a_max[i], dt) / max(speed[i], 1e-300))
             stop_j = position[j] + velocity[j] * (_stopping_length(speed[j], a_max[j], dt) / max(speed[j], 1e-300))
-            # With uncertain states only a pair outside S for every state its sets allow recovers.
-            sure = d_min - slack - (blur[i] + blur[j] if blurred else 0.0)
-            if scalar_segment_distance(position[i], stop_i, position[j], stop_j) < sure:
-                recovering[p] = recovering[p + count] = True
+            # With uncertain states only a pair below the threshold for every state its sets allow recovers.
+            spread = blur[i] + blur[j] if blurred else 0.0
+            stop_gap = scalar_segment_distance(position[i], stop_i, position[j], stop_j) + spread
+            if stop_gap >= threshold:
+                continue
+            if stop_gap >= d_min:  # may still be in S: recover only if exact and neither vehicle closes
+                if spread > 0.0:
+                    continue
+                u, _ = _direction(position[i] - position[j], 0.0)
+                if (velocity[i] * u.conjugate()).real < -slack or (velocity[j] * u.conjugate()).real > slack:
+                    continue
+            recovering[p] = recovering[p + count] = True
 
     def certified(p, middle, end, inputs):
         """Whether input `inputs` of vehicle src[p] (step end `middle`, stop `end`) passes pair p."""
