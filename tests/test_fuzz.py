@@ -462,12 +462,11 @@ def test_declared_options_are_the_laws_keyword_parameters(law):
 
 def test_declared_choices_are_the_law_modules_constants():
     from shield.many_vehicle import COMBINATIONS
-    from shield.robust import CERTIFICATES, ENGINES, SELECTIONS
+    from shield.robust import CERTIFICATES, ENGINES
     from shield.two_vehicle import ALPHA_MODES
 
     assert LAW_OPTIONS["two-vehicle"]["alpha_mode"].choices == ALPHA_MODES
     assert LAW_OPTIONS["many-vehicle"]["combination"].choices == COMBINATIONS
-    assert LAW_OPTIONS["robust"]["selection"].choices == SELECTIONS
     assert LAW_OPTIONS["robust"]["engine"].choices == ENGINES
     assert LAW_OPTIONS["robust"]["certificate"].choices == CERTIFICATES
 

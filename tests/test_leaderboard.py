@@ -63,27 +63,28 @@ def test_leaderboard_runs_one_law_with_options(tmp_path):
     from train.bench import main
 
     runs = {}
-    for name, extra in (("default", []), ("least", ["--shield-option", "selection=least-change"])):
+    for name, extra in (("default", []), ("turn", ["--shield-option", "turn=1.9635"])):
         out = tmp_path / name
         assert main(["laws", "--quick", "--rows", "antipodal8", "--shield", "robust", "--out", str(out), "--jobs", "1",
                      "--no-progress", *extra]) == 0
         runs[name] = json.loads((out / "leaderboard.json").read_text())
-    assert runs["least"]["meta"]["settings"]["shield_options"] == {"robust": {"selection": "least-change"}}
-    cells = runs["least"]["rows"]
-    assert all(c["shield_options"] == {"selection": "least-change"} for c in runs["least"]["plan"])
+    assert runs["turn"]["meta"]["settings"]["shield_options"] == {"robust": {"turn": 1.9635}}
+    cells = runs["turn"]["rows"]
+    assert all(c["shield_options"] == {"turn": 1.9635} for c in runs["turn"]["plan"])
     assert all("shield_options" not in c for c in runs["default"]["plan"])
     for key, result in cells.items():
         assert result["violations"] == 0
         assert result["mean_correction"] != runs["default"]["rows"][key]["mean_correction"]
-    markdown = (tmp_path / "least" / "leaderboard.md").read_text()
-    assert '--shield robust --shield-option selection="least-change"' in markdown
-    assert "except `robust` with selection = least-change" in markdown
+    markdown = (tmp_path / "turn" / "leaderboard.md").read_text()
+    assert '--shield robust --shield-option turn=1.9635' in markdown
+    assert "except `robust` with turn = 1.9635" in markdown
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["--shield-option", "selection=least-change"], "exactly one law"),
-    (["--shield", "robust,none", "--shield-option", "selection=least-change"], "exactly one law"),
-    (["--shield", "robust", "--shield-option", "selection=closest"], "selection must be one of"),
+    (["--shield-option", "turn=1.9635"], "exactly one law"),
+    (["--shield", "robust,none", "--shield-option", "turn=1.9635"], "exactly one law"),
+    (["--shield", "robust", "--shield-option", "certificate=time"], "certificate must be one of"),
+    (["--shield", "robust", "--shield-option", "selection=least-change"], "selection was removed"),
     (["--shield", "robust", "--shield-option", "turns=1"], "turns"),
 ])
 def test_leaderboard_refuses_bad_shield_options(tmp_path, capsys, argv, message):

@@ -17,9 +17,7 @@ from agents import GoalSeeker
 from ca_env import EnvConfig
 from ca_env.core import SwarmCore
 from shield import filter_accelerations
-from ca_env.dynamics import project_to_disk, speed_limited
-from shield.robust import anticipation_nudges, robust_law
-from shield.segments import as_complex
+from shield.robust import robust_law
 from train.rollout import rollout
 
 
@@ -30,25 +28,6 @@ def _aims(own, a_max, turn):
     c, s = np.cos(-turn), np.sin(-turn)
     aim = a_max[:, None] * np.stack([heading[:, 0] * c - heading[:, 1] * s, heading[:, 0] * s + heading[:, 1] * c], -1)
     return np.stack([aim, own], axis=1)
-
-
-def _own_inputs(result, positions, velocities, a_max, options):
-    """``(..., N, 2)``: what the law certifies as each vehicle's own input: the nominal, plus with ``horizon`` the
-    early corrections (:func:`shield.robust.anticipation_nudges`), projected and speed-limited as the law does."""
-    if not options.get("horizon"):
-        return result.nominal
-    shape = positions.shape
-    n, m = shape[-2], int(np.prod(shape[:-1]))
-    position, velocity = as_complex(positions.reshape(-1, 2)), as_complex(velocities.reshape(-1, 2))
-    a = np.broadcast_to(a_max, shape[:-1]).reshape(-1)
-    proposed = as_complex(result.nominal.reshape(-1, 2))
-    nudge = anticipation_nudges(position, velocity, a, np.arange(m) // n if m > n else None, d_min=options["d_min"],
-                                horizon=options["horizon"], margin=options.get("horizon_margin", 0.5))
-    v_max = options.get("v_max")
-    v_max = v_max if v_max is None or np.ndim(v_max) == 0 else np.broadcast_to(v_max, shape[:-1]).reshape(-1)
-    own = np.where(nudge != 0, speed_limited(velocity, project_to_disk(proposed + nudge, a), v_max, a, options["dt"]),
-                   proposed)
-    return np.stack([own.real, own.imag], axis=-1).reshape(shape)
 
 
 def _assert_same_decisions(numpy_result, compiled_result, a_max, turn, own=None):
@@ -71,7 +50,7 @@ def _assert_same_decisions(numpy_result, compiled_result, a_max, turn, own=None)
 def test_fuzzed_states_get_the_same_decisions():
     # Random states from sparse to packed inside d_min (so pairs outside the invariant
     # recover), at rest or moving, with and without nominal inputs, mixed a_max, speed limits,
-    # early corrections, batch rows, and every option the compiled engine covers.
+    # batch rows, and every option the compiled engine covers.
     rng = np.random.default_rng(0)
     engaged = vehicles = ties = 0
     for trial in range(1000):
@@ -87,12 +66,9 @@ def test_fuzzed_states_get_the_same_decisions():
                        recover_speed=float(rng.uniform(0.1, 1.0)))
         if trial % 3 == 0:
             options["v_max"] = float(rng.uniform(1.0, 5.0)) if trial % 2 else rng.uniform(1.0, 5.0, size=(rows, n))
-        if trial % 11 == 0:
-            options["horizon"] = 3.0
         reference = robust_law(positions, velocities, nominal, **options)
         compiled = robust_law(positions, velocities, nominal, **options, engine="compiled")
-        own = _own_inputs(reference, positions, velocities, a_max, options)
-        ties += _assert_same_decisions(reference, compiled, a_max, options["turn"], own)
+        ties += _assert_same_decisions(reference, compiled, a_max, options["turn"])
         engaged += int(reference.engaged.sum())
         vehicles += reference.engaged.size
     assert engaged > 0.4 * vehicles  # the states keep the certificate busy
@@ -152,8 +128,7 @@ def test_compiled_episodes_are_deterministic_and_safe():
     assert runs[0]["intervention_rate"] > 0
 
 
-@pytest.mark.parametrize("option, value", [("selection", "least-change"), ("yield_priority", True), ("separate", True),
-                                            ("non_cooperative", np.array([True, False, False]))])
+@pytest.mark.parametrize("option, value", [("separate", True), ("non_cooperative", np.array([True, False, False]))])
 def test_options_the_compiled_engine_does_not_cover_are_refused(option, value):
     state = (np.array([[0.0, 0.0], [5.0, 0.0], [10.0, 0.0]]), np.zeros((3, 2)), np.zeros((3, 2)))
     with pytest.raises(ValueError, match=f"engine='compiled' does not cover {option}"):

@@ -41,7 +41,7 @@ CASES = [
     for mixed in (False, True)
     for rest in ((False, True) if spacing < 2.5 else (False,))
     for dt in (0.01, 0.05, 0.1)
-    for options in ({}, {"v_max": 2.5}, {"turn": 0.0, "creep_speed": 0.0}, {"yield_priority": True},
+    for options in ({}, {"v_max": 2.5}, {"turn": 0.0, "creep_speed": 0.0}, {"separate": True},
                     {"keep_moving": False})
 ]
 

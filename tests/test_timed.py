@@ -226,7 +226,7 @@ def test_zero_violations_over_many_seeds(dt, nominal, engine):
 
 @pytest.mark.parametrize("scenario, n, options", [
     ("antipodal", 16, {}), ("antipodal", 32, {}), ("rings", None, {}), ("converging_ring", 24, {}),
-    ("random", 64, {"v_max": 2.0}), ("antipodal", 8, {"horizon": 5.0}),
+    ("random", 64, {"v_max": 2.0}), ("antipodal", 8, {"keep_moving": False}),
     ("antipodal", 32, {"engine": "compiled"}), ("random", 64, {"v_max": 2.0, "engine": "compiled"}),
 ])
 def test_zero_violations_on_the_symmetric_scenes(scenario, n, options):
@@ -238,7 +238,7 @@ def test_zero_violations_on_the_symmetric_scenes(scenario, n, options):
         assert metrics["violations"] == 0 and metrics["min_separation"] >= D_MIN
 
 
-@pytest.mark.parametrize("option, value", [("selection", "least-change"), ("yield_priority", True), ("separate", True)])
+@pytest.mark.parametrize("option, value", [("separate", True), ("non_cooperative", np.array([True, False]))])
 def test_options_the_timed_certificate_does_not_cover_are_refused(option, value):
     state = np.array([[0.0, 0.0], [5.0, 0.0]])
     with pytest.raises(ValueError, match=f"certificate='timed' does not cover {option}"):

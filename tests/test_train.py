@@ -501,9 +501,9 @@ def test_trained_model_keeps_ppo_adam_settings_with_foreach_kernels(tiny_run):
 def test_compare_shield_options_reach_the_robust_trainings_and_evaluations_only(tmp_path, monkeypatch, capsys):
     out = tmp_path / "results"
     argv = ["--out", str(out), "--timesteps", "1000", "--conditions", "unshielded,shielded,paper-law,shield-aware",
-            "--shield-option", "engine=compiled", "--shield-option", "horizon=5"]
+            "--shield-option", "engine=compiled", "--shield-option", "creep_speed=0.2"]
     args = compare_module.parse_args(argv)
-    options = {"engine": "compiled", "horizon": 5}
+    options = {"engine": "compiled", "creep_speed": 0.2}
     assert args.shield_options == options
     laws = {Path(t.run_dir).name.split("-seed")[0]: (t.shield, t.shield_options)
             for t in compare_module.all_training_args(args, out)}
@@ -512,7 +512,7 @@ def test_compare_shield_options_reach_the_robust_trainings_and_evaluations_only(
     # A training made without the options is not reused for a run with them.
     plain = compare_module.parse_args(argv[:6])
     _fake_trainings(plain, out)
-    with pytest.raises(ValueError, match=r"shield_options \{\} -> \{'engine': 'compiled', 'horizon': 5\}"):
+    with pytest.raises(ValueError, match=r"shield_options \{\} -> \{'engine': 'compiled', 'creep_speed': 0.2\}"):
         compare_module.check_reuse(args, out)
     # Evaluations: the options go to the jobs under the robust law (unshielded policies are evaluated
     # without a shield, paper-law's under many-vehicle).
@@ -526,13 +526,14 @@ def test_compare_shield_options_reach_the_robust_trainings_and_evaluations_only(
                                        {(c.name, 0): {s.name: {m: 0.0 for m in args.metrics()} for s in args.eval_sets()}
                                         for c in args.selected()}, 1.0)
     assert summary["shield_options"] == options
-    assert '{"engine": "compiled", "horizon": 5}' in compare_module.markdown(summary)
+    assert '{"engine": "compiled", "creep_speed": 0.2}' in compare_module.markdown(summary)
 
 
 @pytest.mark.parametrize("argv, message", [
     (["--shield-option", "engine=fast"], r"argument --shield-option: .*engine"),
     (["--shield-option", "turnn=1"], r"argument --shield-option: .*turnn"),
-    (["--shield-option", "engine=compiled", "--shield-option", "yield_priority=true"], r"argument --shield-option: .*yield_priority"),
+    (["--shield-option", "engine=compiled", "--shield-option", "separate=true"], r"argument --shield-option: .*separate"),
+    (["--shield-option", "horizon=5"], r"argument --shield-option: .*horizon was removed"),
     (["--shield-option", "engine=compiled", "--conditions", "unshielded,paper-law"], r"argument --shield-option: none of"),
 ])
 def test_compare_bad_shield_options_exit_2_naming_the_flag(argv, message, tmp_path, capsys):

@@ -232,8 +232,8 @@ class CompareArgs:
                                              type=cli.key_value, metavar="KEY=VALUE",
                                              help="option of the robust law (repeatable), for every training and "
                                                   "evaluation under it: the shielded, deploy-only and shield-aware "
-                                                  "conditions (e.g. engine=compiled, or horizon=5 to compare "
-                                                  "policies under a variant of the shield); other laws keep their "
+                                                  "conditions (e.g. engine=compiled, or certificate=timed to "
+                                                  "compare policies under a variant of the shield); other laws keep their "
                                                   "defaults. VALUE is parsed as JSON when possible")
     ray: str | None = cli.arg(None, metavar="ADDRESS",
                               help="run every training and evaluation as a Ray task instead of the local process "
