@@ -16,7 +16,7 @@ models that link for a batch of ``B`` swarms of ``N`` vehicles, vectorized over
 * **Latency.** A message reaches its receivers ``ceil(latency / dt)`` samples after it
   was sent (the first sample at or after ``send time + latency``).
 * **Loss.** Each receiver misses each message with probability ``packet_loss``,
-  independently.
+  independently (below 1: :class:`ca_env.EnvConfig` refuses 1, where no message would ever arrive).
 * **Start.** At reset every vehicle holds one message from every other: the start state
   with its noise, age 0 (the vehicles exchanged states before the episode).
 

@@ -277,7 +277,7 @@ FIELD_RANGES: dict[str, Range] = {
     # Real-world conditions (ca_env.comms): all 0 by default, perfect information.
     "broadcast_period": Range(0.0, DT_RANGE[1], low_open=False, high_open=False, unit="s"),
     "latency": Range(0.0, DT_RANGE[1], low_open=False, high_open=False, unit="s"),
-    "packet_loss": Range(0.0, 1.0, low_open=False, high_open=False),
+    "packet_loss": Range(0.0, 1.0, low_open=False, high_open=True),  # 1: no message would ever arrive
     "position_noise": Range(0.0, POSITION_LIMIT, low_open=False, high_open=False, unit="m"),
     "velocity_noise": Range(0.0, VELOCITY_LIMIT, low_open=False, high_open=False, unit="m/s"),
 }
@@ -346,7 +346,7 @@ class EnvConfig:
             a per-vehicle phase drawn at reset (0: at every step). :mod:`ca_env.comms`.
         latency: a message is delivered this long after it was sent, s.
         packet_loss: probability that one receiver misses one message (independent per
-            message and receiver).
+            message and receiver), in ``[0, 1)``: at 1 no message would ever arrive after the start.
         position_noise, velocity_noise: bounds on the error of a broadcast state, m and
             m/s; the error is drawn uniformly in the disk of that radius, once per message.
         non_cooperative: vehicles that fly their nominal input without any shield: a count
@@ -389,7 +389,7 @@ class EnvConfig:
     # --- real-world conditions (issue 11; ca_env.comms): all off by default ---
     broadcast_period: float = field(default=0.0, metadata={"help": "state broadcast period, s, with a per-vehicle phase (0: every step)."})
     latency: float = field(default=0.0, metadata={"help": "delay between sending and delivering a message, s."})
-    packet_loss: float = field(default=0.0, metadata={"help": "probability that one receiver misses one message."})
+    packet_loss: float = field(default=0.0, metadata={"help": "probability that one receiver misses one message, in [0, 1) (at 1 none would ever arrive)."})
     position_noise: float = field(default=0.0, metadata={"help": "bound on the position error of a broadcast state, m (uniform in the disk)."})
     velocity_noise: float = field(default=0.0, metadata={"help": "bound on the velocity error of a broadcast state, m/s (uniform in the disk)."})
     non_cooperative: int | tuple[bool, ...] = field(default=0, metadata={"help": "vehicles flying their nominal input without a shield: a count k (the first k) or a comma-separated mask of N 0/1 values.", "argparse": {"type": parse_non_cooperative, "metavar": "K|M1,M2,..."}})

@@ -85,12 +85,13 @@ def test_messages_carry_bounded_noise_of_the_stamped_state():
     np.testing.assert_array_equal(errors_p[:, np.arange(5), np.arange(5)], 0.0)  # own state exact
 
 
-def test_total_loss_leaves_the_start_message_and_the_link_is_reproducible():
-    config = EnvConfig(n_agents=4, packet_loss=1.0)
+def test_lost_messages_leave_the_start_message_and_the_link_is_reproducible():
+    config = EnvConfig(n_agents=4, packet_loss=0.999)
     core, history, views = _run(config, 12)
     off = ~np.eye(4, dtype=bool)
-    np.testing.assert_allclose(views[-1].ages[0][off], 12 * config.dt)
-    np.testing.assert_array_equal(views[-1].positions[0][off], np.broadcast_to(history[0][0][0][None], (4, 4, 2))[off])
+    held = off & np.isclose(views[-1].ages[0], 12 * config.dt)  # no message since the start exchange
+    assert held.sum() >= 6
+    np.testing.assert_array_equal(views[-1].positions[0][held], np.broadcast_to(history[0][0][0][None], (4, 4, 2))[held])
     config = EnvConfig(n_agents=4, **STARMAC)
     a, b = _run(config, 15, seed=3)[2], _run(config, 15, seed=3)[2]
     c = _run(config, 15, seed=4)[2]
@@ -631,3 +632,24 @@ def test_swarms_whose_n_by_n_tables_cannot_fit_are_refused_before_allocating(mon
     with pytest.raises(SystemExit) as error:
         evaluate.main(argv + ["--seeds", "1", "--shield", "robust"])
     assert error.value.code == 2 and "robust law's N x N received views" in capsys.readouterr().err
+
+
+def test_ca_eval_reports_whether_the_claim_holds_under_the_link(capsys):
+    # The "safety claim" line is shield.robust.compensated_claim under the link and the law's options, not only the
+    # certified start: a link with latency, loss and noise holds it, as does a coasting
+    # non-cooperative vehicle on exact states; a non-cooperative vehicle on received views, or one
+    # that does not coast, does not.
+    from train.evaluate import main
+
+    def claim(*extra):
+        assert main(["--scenario", "antipodal", "--n-agents", "4", "--max-steps", "5", "--shield", "robust",
+                     "--no-progress", *extra]) == 0
+        lines = [line for line in capsys.readouterr().out.splitlines() if "safety claim" in line]
+        assert len(lines) == 1
+        return lines[0]
+
+    assert "holds" in claim("--latency", "0.05", "--packet-loss", "0.1", "--position-noise", "0.1")
+    assert "holds" in claim("--non-cooperative", "1", "--policy", "zero")
+    assert "constant velocity" in claim("--non-cooperative", "1", "--policy", "goal")
+    assert "exact states" in claim("--non-cooperative", "1", "--policy", "zero", "--latency", "0.05")
+    assert "constant velocity" in claim("--shield-option", "non_cooperative=[true, false, false, false]")

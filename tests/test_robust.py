@@ -421,3 +421,187 @@ def test_recovery_leaves_certified_episodes_untouched():
         certified = certified_start(record.positions[t], record.velocities[t], d_min=D_MIN, a_max=A_MAX, dt=DT)
         assert certified.all()
 
+
+
+# ---------------------------------------------------------------------------- fail closed (issue 22's red team)
+# Where the claim's condition seemed to hold and safety did not: each case is refused (ValueError naming the
+# argument, never a nominal passed through) or safe.
+
+
+def _views(positions, velocities):
+    """``(1, N, N, 2)`` exact received views of one copy: every vehicle holds every state."""
+    positions, velocities = np.asarray(positions, float), np.asarray(velocities, float)
+    n = len(positions)
+    return (np.broadcast_to(positions[None, None], (1, n, n, 2)).copy(),
+            np.broadcast_to(velocities[None, None], (1, n, n, 2)).copy())
+
+
+PUSHING = ([[0.0, 0.0], [3.0, 0.0]], [[1.0, 0.0], [-1.0, 0.0]], [[[A_MAX, 0.0], [-A_MAX, 0.0]]])
+
+
+@pytest.mark.parametrize("change, name", [
+    ({"position_noise": float("nan")}, "position_noise"), ({"velocity_noise": float("nan")}, "velocity_noise"),
+    ({"position_noise": -0.1}, "position_noise"), ({"velocity_noise": -0.1}, "velocity_noise"),
+    ({"ages": np.full((1, 2, 2), np.nan)}, "ages"), ({"ages": np.full((1, 2, 2), -0.1)}, "ages"),
+    ({"ages": np.zeros((1, 2))}, "ages"), ({"ages": np.zeros((1, 2, 3))}, "ages"),
+    ({"v_max": [2.0]}, "v_max"), ({"v_max": [2.0, 2.0, 2.0]}, "v_max"), ({"v_max": float("nan")}, "v_max"),
+    ({"v_max": -1.0}, "v_max"), ({"a_max": [A_MAX]}, "a_max"), ({"a_max": [A_MAX] * 3}, "a_max"),
+    ({"nominal_accelerations": np.zeros((1, 3, 2))}, "nominal_accelerations"),
+    ({"velocities": np.full((1, 2, 2, 2), np.inf)}, "velocities"), ({"positions": np.full((1, 2, 2, 2), np.nan)}, "positions"),
+])
+def test_the_view_law_refuses_bad_input_by_name(change, name):
+    positions, velocities = _views(*PUSHING[:2])
+    arguments = dict(positions=positions, velocities=velocities, ages=np.zeros((1, 2, 2)),
+                     nominal_accelerations=np.array(PUSHING[2]), d_min=D_MIN, a_max=A_MAX, dt=DT,
+                     position_noise=0.1, velocity_noise=0.1)
+    from shield.robust import robust_view_law
+
+    robust_view_law(**arguments)  # the good input runs
+    arguments.update(change)
+    with pytest.raises(ValueError, match=name):
+        robust_view_law(**arguments)
+
+
+def test_the_claim_checks_its_own_inputs():
+    from shield.robust import compensated_claim
+
+    config = EnvConfig(n_agents=8, position_noise=0.1)
+    assert compensated_claim(config) is None
+    for arguments, name in (({"position_noise": float("nan")}, "position_noise"), ({"position_noise": -1.0}, "position_noise"),
+                            ({"velocity_noise": float("nan")}, "velocity_noise"), ({"v_max": [2.0]}, "v_max"),
+                            ({"v_max": float("nan")}, "v_max"), ({"non_cooperative": [True]}, "non_cooperative"),
+                            ({"coasting": "yes"}, "coasting")):
+        with pytest.raises(ValueError, match=name):
+            compensated_claim(config, **arguments)
+    with pytest.raises(ValueError, match="config"):
+        compensated_claim("x")
+
+
+@pytest.mark.parametrize("option, value", [("non_cooperative", [True]), ("non_cooperative", [True, False]),
+                                           ("v_max", [2.0]), ("v_max", [2.0] * 9)])
+def test_a_per_vehicle_option_of_the_wrong_length_is_refused_not_broadcast(option, value):
+    from shield import Shield
+
+    positions = np.stack([5.0 * np.arange(8), np.zeros(8)], axis=-1)
+    with pytest.raises(ValueError, match=option):
+        filter_accelerations(positions, np.zeros((8, 2)), np.zeros((8, 2)), d_min=D_MIN, a_max=A_MAX, dt=DT,
+                             **{option: value})
+    if len(value) == 1:
+        with pytest.raises(ValueError, match=option):  # refused when the shield is built, not at its first step
+            Shield("robust", D_MIN, DT, {option: value})
+
+
+def test_the_documented_one_bool_mask_still_marks_every_vehicle():
+    positions = np.stack([2.5 * np.arange(4), np.zeros(4)], axis=-1)
+    nominal = np.tile([[A_MAX, 0.0]], (4, 1))
+    result = filter_accelerations(positions, np.zeros((4, 2)), nominal, d_min=D_MIN, a_max=A_MAX, dt=DT,
+                                  non_cooperative=True)
+    np.testing.assert_array_equal(result.accelerations, nominal)  # nobody runs the law: what was asked
+
+
+def test_ca_eval_refuses_a_one_element_mask_for_eight_vehicles(capsys):
+    from train.evaluate import main
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--scenario", "antipodal", "--n-agents", "8", "--max-steps", "5", "--shield", "robust",
+              "--shield-option", "non_cooperative=[true]"])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert "non_cooperative" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("offset", [1e6, 9.99e8])
+def test_positions_beyond_the_range_the_slack_covers_are_refused(offset):
+    from shield.robust import POSITION_RANGE, robust_view_law, uncertified_pairs
+
+    assert offset > POSITION_RANGE
+    positions, velocities, nominal = (np.array(x, float) for x in PUSHING)
+    far = positions + offset
+    state = dict(d_min=D_MIN, a_max=A_MAX, dt=DT)
+    for options in ({}, {"engine": "compiled"}, {"certificate": "timed"}):
+        with pytest.raises(ValueError, match="positions .*beyond"):
+            filter_accelerations(far, velocities, nominal[0], **state, **options)
+    with pytest.raises(ValueError, match="positions .*beyond"):
+        certified_start(far, velocities, **state)
+    with pytest.raises(ValueError, match="positions .*beyond"):
+        uncertified_pairs(far, velocities, **state)
+    with pytest.raises(ValueError, match="positions .*beyond"):
+        robust_view_law(*_views(far, velocities), np.zeros((1, 2, 2)), nominal, **state)
+    # An env start out there: refused where the start is checked, before any step.
+    config = EnvConfig(scenario="antipodal", n_agents=2, max_steps=5)
+    with pytest.raises(ValueError, match="positions .*beyond"):
+        rollout(config, GoalSeeker.for_config(config), [0], law="robust",
+                reset_options={"positions": far, "velocities": velocities, "goals": far[::-1]})
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+@pytest.mark.parametrize("certificate", ["stopping", "timed"])
+def test_a_pursuit_scene_at_the_edge_of_the_range_is_as_safe_as_at_the_origin(engine, certificate):
+    # Eight vehicles each pushing at full authority towards its nearest neighbour, from a certified grid, with the
+    # scene translated to the edge of shield.robust.POSITION_RANGE: no pair ever closer than d_min.
+    from shield.robust import POSITION_RANGE
+
+    offset = POSITION_RANGE - 20.0
+    p = 4.0 * np.stack([np.arange(8) % 4, np.arange(8) // 4], axis=-1).astype(float) + offset
+    v = np.zeros_like(p)
+    assert certified_start(p, v, d_min=D_MIN, a_max=A_MAX, dt=DT).all()
+    closest, overrides = np.inf, 0
+    for _ in range(300):
+        distances = pairwise_distances(p)
+        np.fill_diagonal(distances, np.inf)
+        toward = p[np.argmin(distances, axis=1)] - p
+        nominal = A_MAX * toward / np.linalg.norm(toward, axis=-1, keepdims=True)
+        result = filter_accelerations(p, v, nominal, d_min=D_MIN, a_max=A_MAX, dt=DT, engine=engine,
+                                      certificate=certificate)
+        overrides += int(result.active.sum())
+        p, v = integrate(p, v, result.accelerations, DT)
+        distances = pairwise_distances(p)
+        np.fill_diagonal(distances, np.inf)
+        closest = min(closest, distances.min())
+    assert overrides > 100 and D_MIN <= closest < 2.1  # the pursuit pressed the pairs to the boundary, no further
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+@pytest.mark.parametrize("gap", [2.0 - 1e-12, 2.0 - 1e-9, 2.0, 2.0 + 0.5e-9])
+def test_a_pair_at_rest_between_the_recovery_and_certificate_thresholds_moves_apart(gap, engine):
+    # Recovery and the certificate meet at one threshold (shield.robust.certified_gap): a pair at rest closer than
+    # d_min + 1e-9 certifies no input, so it recovers instead of braking for ever, and never gets closer.
+    from shield.robust import certified_gap
+
+    assert certified_gap(D_MIN) == D_MIN + 1e-9
+    history = _fly([[0.0, 0.0], [gap, 0.0]], np.zeros((2, 2)), lambda p, v: np.zeros_like(p), steps=40, engine=engine)
+    distance = history[:, 0, 1]
+    assert np.all(np.diff(distance) >= 0.0)
+    assert distance[-1] > certified_gap(D_MIN) + 1e-3  # it moved apart (then held, certified), it did not stay
+
+
+def test_start_condition_functions_refuse_bad_input_by_name():
+    from shield.robust import uncertified_pairs
+
+    positions, velocities = np.array([[0.0, 0.0], [5.0, 0.0]]), np.zeros((2, 2))
+    state = dict(d_min=D_MIN, a_max=A_MAX, dt=DT)
+    for function in (uncertified_pairs, certified_start):
+        for arguments, name in (((np.array([[np.nan, 0.0], [5.0, 0.0]]), velocities), "positions"),
+                                ((positions, np.array([[np.inf, 0.0], [0.0, 0.0]])), "velocities"),
+                                ((np.zeros(3), np.zeros(3)), "positions"), ((positions, np.zeros((3, 2))), "velocities")):
+            with pytest.raises(ValueError, match=name):
+                function(*arguments, **state)
+        for change, name in (({"a_max": 0.0}, "a_max"), ({"d_min": -1.0}, "d_min"), ({"a_max": [A_MAX] * 3}, "a_max"),
+                             ({"a_max": [A_MAX]}, "a_max"), ({"dt": float("nan")}, "dt"),
+                             ({"non_cooperative": [True]}, "non_cooperative")):
+            with pytest.raises(ValueError, match=name):
+                function(positions, velocities, **{**state, **change})
+        assert function(positions, velocities, **state) is not None
+
+
+def test_total_packet_loss_is_refused_in_the_link_config(capsys):
+    from train.evaluate import main
+
+    with pytest.raises(ValueError, match="packet_loss"):
+        EnvConfig(packet_loss=1.0)
+    assert EnvConfig(packet_loss=0.999).packet_loss == 0.999
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--scenario", "antipodal", "--n-agents", "4", "--max-steps", "5", "--packet-loss", "1"])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert "packet" in err and "Traceback" not in err

@@ -335,6 +335,24 @@ def first_episode_separations(result, config: EnvConfig) -> tuple[np.ndarray, np
     return result.record.pair_distances(0)
 
 
+def safety_claim(args: EvalArgs) -> str | None:
+    """Why the robust law's safety claim does not hold under ``args``' link and options
+    (:func:`shield.robust.compensated_claim`), or None where it holds or the law states none. The law is given the
+    env's non-cooperative mask unless ``--shield-option non_cooperative`` names one (:meth:`Shield.for_config`); a
+    vehicle either marks flies its nominal input, and only the ``zero`` policy makes them coast."""
+    if args.shield != "robust":
+        return None
+    from shield.robust import compensated_claim
+
+    config, options = args.config, args.shield_options
+    env_mask = config.non_cooperative_mask
+    given = options.get("non_cooperative", tuple(env_mask) if not config.has_conditions else None)
+    law_mask = np.zeros(config.n_agents, dtype=bool) if given is None else np.broadcast_to(
+        np.asarray(given, dtype=bool), (config.n_agents,))
+    return compensated_claim(config, v_max=options.get("v_max"), non_cooperative=env_mask | law_mask,
+                             treats_non_cooperative=bool(np.all(law_mask[env_mask])), coasting=args.policy == "zero")
+
+
 def evaluate(args: EvalArgs) -> dict[str, Any]:
     """Run ``args.episodes`` episodes in one batch and write the requested outputs.
 
@@ -342,7 +360,8 @@ def evaluate(args: EvalArgs) -> dict[str, Any]:
     leaves it behind. The plot and the GIF are drawn from the first episode as it was
     measured (the rollout's record), never from a re-run. Returns the summary: ``config``,
     ``policy``, ``shield`` (``law``, ``options``), ``seeds``, ``scenario_file``, ``metrics``
-    (from :func:`train.rollout.rollout`), ``episodes`` (one dict per seed) and ``outputs``.
+    (from :func:`train.rollout.rollout`), ``safety_claim`` (:func:`safety_claim`), ``episodes`` (one dict
+    per seed) and ``outputs``.
     """
     from train.rollout import rollout
 
@@ -366,6 +385,7 @@ def evaluate(args: EvalArgs) -> dict[str, Any]:
         "seeds": seeds,
         "scenario_file": args.scenario_file,
         "metrics": result.metrics,
+        "safety_claim": safety_claim(args),  # None: the claim's conditions hold (or the law states none)
         "episodes": result.episodes,
         "outputs": {"json": args.json, "gif": args.gif, "plot": args.plot, "image": args.image},
     }
@@ -438,8 +458,13 @@ def format_table(summary: dict[str, Any]) -> str:
     lines.append(f"  deadlocked vehicles                  {metrics['deadlocked']}")
     certified = metrics.get("certified_start")
     if certified is not None:
-        lines.append("  certified start (safety claim)       " + ("yes" if certified else
-                     "NO: some start breaks the law's certified start condition; the safety claim does not apply"))
+        reason = summary.get("safety_claim")  # the claim's conditions under the link (shield.robust.compensated_claim)
+        lines.append("  certified start                      " + ("yes" if certified else
+                     "NO: some start breaks the law's certified start condition"))
+        lines.append("  safety claim                         " + (
+            "holds (certified start, and its conditions hold under this link)" if certified and reason is None else
+            "does not apply: " + "; ".join(([] if certified else ["the start is not certified"])
+                                          + ([] if reason is None else [reason]))))
     lines.append("  seed   steps  violations  min_sep  goals  return")
     for e in summary["episodes"][:20]:
         lines.append(f"  {e['seed']:<6} {e['steps']:>5}  {e['violations']:>10}  {number(e['min_separation'], 2):>7}"
