@@ -58,7 +58,9 @@ raises ``ValueError`` (:data:`REMOVED_OPTIONS`).
 apart", the stopping segment of vehicle i being ``[p_i, p_i + v_i/|v_i| l(v_i)]`` with the
 sampled stopping length ``l`` above. :func:`certified_start` is exactly this condition,
 pair by pair; it is what a start must meet for the claim below to hold (vehicles at rest
-at least ``d_min`` apart meet it). Each step, every vehicle either applies an input certified against every
+at least ``d_min`` apart meet it), with every position within :data:`POSITION_RANGE` (1e5 m) of the
+origin at every step, where the 1e-9 m slack covers floating-point rounding (the law and
+:func:`certified_start` refuse positions beyond it). Each step, every vehicle either applies an input certified against every
 neighbour's worst case, or brakes. For a pair: if either vehicle is certified, the
 certificate covers whatever the other does; if both brake, their new stopping segments
 lie inside the old ones. So ``S`` holds at every sample and the separation holds in
@@ -781,7 +783,8 @@ def robust_law(
     """The robust law (module docstring) for any N and leading batch shape.
 
     Args:
-        positions, velocities, nominal_accelerations: ``(..., N, 2)`` m, m/s, m/s^2.
+        positions, velocities, nominal_accelerations: ``(..., N, 2)`` m, m/s, m/s^2; positions within
+            :data:`POSITION_RANGE` of the origin (beyond it ``ValueError``: the slack no longer covers rounding).
         d_min: m.
         a_max: ``(..., N)`` m/s^2.
         dt: control period, s.
@@ -794,14 +797,16 @@ def robust_law(
         recover_speed: m/s (> 0), the away speed that a vehicle of a pair outside the
             invariant builds up to while it recovers (module docstring, "Recovery").
         v_max: the env's speed limit, m/s, or None (module docstring, "Speed limit"): a
-            scalar, or one value per vehicle (broadcasting to ``(..., N)``); the law certifies
+            scalar, or one value per vehicle (last axis N, broadcasting to ``(..., N)``: a sequence of another
+            length, one value for N > 1 included, is refused, not broadcast); the law certifies
             each vehicle's inputs as :func:`ca_env.dynamics.speed_limited` makes them under its
             own limit.
         separate: a vehicle at rest may also take an input that moves it straight away from
             everything a threat's stopping segment can be (module docstring, "Separating from
             rest"); off by default (the law's outputs as before).
         non_cooperative: None (default: every vehicle runs the law, outputs as before), or a bool
-            mask broadcasting to ``(..., N)`` of vehicles that do not (module docstring,
+            mask of vehicles that do not, one bool per vehicle (last axis N, broadcasting to ``(..., N)``; one
+            bool marks every vehicle, a sequence of another length is refused) (module docstring,
             "Non-cooperative vehicles"): the others treat each of them through its future ray
             ``{p + v t, t >= 0}`` with no uncertainty, and their own output is their nominal.
             Exact states only (:func:`robust_view_law` refuses it); not with ``separate``.
