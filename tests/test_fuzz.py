@@ -433,6 +433,14 @@ def test_every_law_at_the_corners_of_the_bounds(law, options, corner):
     positions = np.clip(rng.uniform(-1, 1, (n, 2)) * scale_p, -POSITION_LIMIT, POSITION_LIMIT)
     velocities = np.sign(rng.uniform(-1, 1, (n, 2))) * VELOCITY_LIMIT
     nominal = np.sign(rng.uniform(-1, 1, (n, 2))) * NOMINAL_LIMIT
+    if law == "robust" and scale_p == POSITION_LIMIT:
+        # The robust law holds its claim only where its slack covers rounding (shield.robust.POSITION_RANGE):
+        # beyond, it refuses the positions by name; its corner is that range.
+        from shield.robust import POSITION_RANGE
+
+        with pytest.raises(ValueError, match="positions .*POSITION_RANGE"):
+            filter_accelerations(positions, velocities, nominal, d_min=2.0, a_max=a_max, dt=dt, law=law, **options)
+        positions = positions * (POSITION_RANGE / POSITION_LIMIT)
     for d_min in (D_MIN_RANGE[1], 1e-9, 2.0):
         with warnings.catch_warnings():
             warnings.simplefilter("error", RuntimeWarning)
