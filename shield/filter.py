@@ -50,6 +50,10 @@ def _check_options(law: str, spec: LawSpec, options: Mapping[str, Any]) -> None:
     accepted = sorted(names)
     unknown = sorted((name for name in options if name not in names), key=repr)
     if unknown and not any_option:
+        removed = getattr(spec.law_function, "removed_options", {})  # options a law has dropped, by name
+        for name in unknown:
+            if name in removed:
+                raise ValueError(f"shield law {law!r}: option {name} was removed ({removed[name]})")
         if not accepted:
             raise ValueError(f"law {law!r} takes no options, got {unknown}")
         raise ValueError(f"shield law {law!r}: unexpected keyword option(s) {unknown}; accepted: {', '.join(accepted)}")

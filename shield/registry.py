@@ -284,17 +284,10 @@ _BUILTIN: dict[str, LawSpec] = {
         options={
             "turn": _FINITE,
             "keep_moving": Flag(),
-            "yield_priority": Flag(),
-            "yield_turn": _FINITE,
             "creep_speed": Range(0.0, math.inf, low_open=False, high_open=True, unit="m/s"),
             "recover_speed": Range(0.0, math.inf, low_open=True, high_open=True, unit="m/s"),
             "v_max": PerVehicle(V_MAX, none="no speed limit"),  # one value, or one per vehicle
             "separate": Flag(),
-            "selection": OneOf(("aim", "least-change")),  # shield.robust.SELECTIONS
-            "aim_weight": Range(0.0, math.inf, low_open=False, high_open=True),
-            "refine": Range(0, 64, low_open=False, high_open=False, integer=True),
-            "horizon": Range(0.0, 1e4, low_open=False, high_open=False, unit="s"),
-            "horizon_margin": Range(0.0, 1e4, low_open=False, high_open=False, unit="m"),
             "non_cooperative": PerVehicle(Flag(), none="every vehicle runs the law"),  # one bool, or one per vehicle
             "engine": OneOf(("numpy", "compiled")),  # shield.robust.ENGINES
             "certificate": OneOf(("stopping", "timed")),  # shield.robust.CERTIFICATES
