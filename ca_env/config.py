@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import functools
 import math
-import numbers
 import os
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any, Mapping, Sequence
@@ -25,132 +24,11 @@ RENDER_MODES = (None, "rgb_array", "human")
 START_CHECKS = ("error", "warn", "off")
 TASKS = ("goal", "search")  #: EnvConfig.task values (issue 12)
 
-# Magnitude bounds. Every law's arithmetic is a low-degree polynomial or ratio of these
-# quantities (v^2 / a, a dt^2, v / dt, |p| / window in the robust law's sweep keys), so
-# within them no intermediate value comes near float overflow (1.8e308: the largest are
-# the sweep keys, below 1e40 per batch row); outside them a law can overflow (|v| ~ 1e154
-# squares to inf) and return NaN or raise from deep inside numpy. The bounds are far
-# beyond any quadrotor: a d_min of 1000 km or a speed of 1000 km/s is a unit error.
-POSITION_LIMIT = 1e9  #: m, each coordinate of a position or goal
-VELOCITY_LIMIT = 1e6  #: m/s, each coordinate of a velocity
-NOMINAL_LIMIT = 1e9  #: m/s^2, each coordinate of a nominal acceleration (projected onto a_max before use)
-A_MAX_RANGE = (1e-6, 1e6)  #: m/s^2, closed interval for every a_max
-N_AGENTS_LIMIT = 1_000_000  #: the most vehicles one env copy may hold (its arrays are sized by N)
-NEIGHBORS_LIMIT = 1_000  #: the most neighbours one observation may list (its length is 4 + 5 K)
-DT_RANGE = (1e-6, 1e3)  #: s, closed interval for the control period
-D_MIN_RANGE = (0.0, 1e6)  #: m, d_min in (0, 1e6]
-
-
-def is_real(value: Any) -> bool:
-    """Whether ``value`` is a real number: a Python or numpy int or float, not a bool (nor complex, str, None)."""
-    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
-
-
-def is_integer(value: Any) -> bool:
-    """Whether ``value`` is a Python or numpy integer, not a bool."""
-    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
-
-
-def _number(x: float) -> str:
-    if math.isinf(x):
-        return "inf" if x > 0 else "-inf"
-    return f"{x:g}".replace("e+0", "e").replace("e+", "e").replace("e-0", "e-")
-
-
-@dataclass(frozen=True)
-class Range:
-    """Accepted values: real numbers (or integers) in an interval, optionally also ``None``.
-
-    Attributes:
-        low, high: the interval's ends (either may be infinite).
-        low_open, high_open: whether that end is excluded; a closed infinite end accepts
-            ``inf`` itself (``sensing_radius``). NaN is never accepted.
-        integer: accept integers only (Python or numpy, not bool).
-        none: when set, ``None`` is also accepted and this text says what it means.
-        unit: shown after the interval in messages.
-    """
-
-    low: float = -math.inf
-    high: float = math.inf
-    low_open: bool = True
-    high_open: bool = True
-    integer: bool = False
-    none: str | None = None
-    unit: str = ""
-
-    def describe(self) -> str:
-        """The accepted values, in words, for error messages and docs."""
-        if self.integer:
-            if self.high == math.inf:
-                text = f"an integer >= {_number(self.low)}" if self.low > -math.inf else "an integer"
-            else:
-                text = f"an integer in [{_number(self.low)}, {_number(self.high)}]"
-        else:
-            left = "(" if self.low_open else "["
-            right = ")" if self.high_open else "]"
-            finite = self.low_open and self.high_open and self.low == -math.inf and self.high == math.inf
-            text = "a finite number" if finite else f"a number in {left}{_number(self.low)}, {_number(self.high)}{right}"
-        if self.unit:
-            text += f" {self.unit}"
-        return f"None ({self.none}) or {text}" if self.none is not None else text
-
-    def accepts(self, value: Any) -> bool:
-        if value is None:
-            return self.none is not None
-        if not (is_integer(value) if self.integer else is_real(value)):
-            return False
-        if self.integer:
-            x = int(value)  # compared exactly, however large
-        else:
-            try:
-                x = float(value)
-            except (OverflowError, ValueError):  # an int beyond float's range
-                return False
-            if math.isnan(x):
-                return False
-        above = x > self.low if self.low_open else x >= self.low
-        below = x < self.high if self.high_open else x <= self.high
-        return above and below
-
-    def check(self, where: str, value: Any) -> Any:
-        """``value`` as ``int``/``float`` (or None); ``ValueError`` naming ``where`` and the range otherwise."""
-        if not self.accepts(value):
-            raise ValueError(f"{where} must be {self.describe()}, got {value!r}")
-        return None if value is None else int(value) if self.integer else float(value)
-
-
-@dataclass(frozen=True)
-class Flag:
-    """Accepted values: ``True`` or ``False`` (numpy's bool too), nothing else."""
-
-    def describe(self) -> str:
-        return "a bool (True or False)"
-
-    def accepts(self, value: Any) -> bool:
-        return isinstance(value, (bool, np.bool_))
-
-    def check(self, where: str, value: Any) -> bool:
-        if not self.accepts(value):
-            raise ValueError(f"{where} must be {self.describe()}, got {value!r}")
-        return bool(value)
-
-
-@dataclass(frozen=True)
-class OneOf:
-    """Accepted values: one of ``choices`` (compared with ``==``, by type too)."""
-
-    choices: tuple
-
-    def describe(self) -> str:
-        return "one of " + ", ".join(repr(c) for c in self.choices)
-
-    def accepts(self, value: Any) -> bool:
-        return any(type(value) is type(c) and value == c for c in self.choices)
-
-    def check(self, where: str, value: Any) -> Any:
-        if not self.accepts(value):
-            raise ValueError(f"{where} must be {self.describe()}, got {value!r}")
-        return value
+# The magnitude bounds and the accepted-value classes live in ca_env.checks (re-exported here).
+from ca_env.checks import (  # noqa: F401
+    A_MAX_RANGE, D_MIN_RANGE, DT_RANGE, N_AGENTS_LIMIT, NEIGHBORS_LIMIT, NOMINAL_LIMIT, POSITION_LIMIT, VELOCITY_LIMIT,
+    Flag, OneOf, Range, format_number, is_integer, is_real,
+)
 
 
 @dataclass(frozen=True)
@@ -252,8 +130,8 @@ def within_bound(where: str, array: np.ndarray, limit: float, unit: str = "") ->
             raise ValueError(f"{where} contains NaN or inf")
         unit = f" {unit}" if unit else ""
         worst = float(np.abs(array).max())
-        raise ValueError(f"{where} has a coordinate of magnitude {_number(worst)}{unit}, beyond the model's bound of "
-                         f"{_number(limit)}{unit} (ca_env.config explains the bounds)")
+        raise ValueError(f"{where} has a coordinate of magnitude {format_number(worst)}{unit}, beyond the model's bound of "
+                         f"{format_number(limit)}{unit} (ca_env.config explains the bounds)")
 
 
 #: Reward weights: bounded so that a reward (weight times a distance or a count) stays finite.
@@ -396,7 +274,7 @@ class EnvConfig:
     observe_received_view: bool = field(default=False, metadata={"help": "observations list the neighbours as each vehicle received them (ca_env.comms) instead of their exact states."})
 
     def __post_init__(self) -> None:
-        from ca_env.scenarios import SCENARIOS  # local: scenarios import this module
+        from ca_env.scenarios import SCENARIOS  # local: loaded when first needed
 
         if not isinstance(self.scenario, str) or self.scenario not in SCENARIOS:
             raise ValueError(f"EnvConfig.scenario: unknown scenario {self.scenario!r}; choose one of {sorted(SCENARIOS)}")
@@ -427,7 +305,7 @@ class EnvConfig:
 
     def _check_task(self) -> None:
         """Validate ``task`` and ``task_params``; the search parameters are kept as :attr:`search`."""
-        from ca_env.search import SearchParams  # local: search imports this module
+        from ca_env.search import SearchParams  # local: loaded when first needed
 
         OneOf(TASKS).check("EnvConfig.task", self.task)
         if not isinstance(self.task_params, Mapping):

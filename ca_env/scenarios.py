@@ -31,7 +31,7 @@ from typing import Any, Callable, Collection, Mapping
 
 import numpy as np
 
-from ca_env.config import POSITION_LIMIT, VELOCITY_LIMIT, Range
+from ca_env.checks import POSITION_LIMIT, VELOCITY_LIMIT, Range
 from ca_env.neighbors import closest_pair
 
 

@@ -68,7 +68,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from ca_env.config import D_MIN_RANGE, Flag, OneOf, Range
+from ca_env.checks import D_MIN_RANGE, Flag, OneOf, Range
 from ca_env.observation import BELIEF_SLOT_SIZE
 
 #: Second word of the search generator's seed: ``default_rng([seed, SEARCH_STREAM])``.

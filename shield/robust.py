@@ -270,6 +270,7 @@ from ca_env.config import check_pair_memory
 from ca_env.dynamics import braking_acceleration, project_to_disk, speed_limited
 from shield.geometry import pair_mask
 from shield import robust_compiled
+from shield.braking import direction, repulsion, right_of_way_heading, stopping_length, uncertainty_radius
 from shield.segments import as_complex, segment_distance
 from shield.result import CapsuleRegions, ShieldResult
 
@@ -290,11 +291,6 @@ CERTIFICATES = ("stopping", "timed")
 # 16 directions, as complex factors on a_max (projected onto the a_max disk).
 NEAR = np.repeat([0.125, 0.25, 0.5], 16) * np.exp(1j * np.tile(np.arange(16) * np.pi / 8, 3))
 _NO_REGIONS = CapsuleRegions.empty()
-
-
-def stopping_length(speed: np.ndarray, a_max: np.ndarray, dt: float) -> np.ndarray:
-    """Length of the sampled braking path from ``speed``, m (see the module docstring)."""
-    return speed * speed / (2.0 * a_max) + np.minimum(a_max * (dt * dt / 8.0), speed * (0.5 * dt))
 
 
 def _stopping_segments(positions, velocities, a_max, dt):
@@ -433,11 +429,6 @@ def course_gaps(positions, velocities, non_cooperative, *, a_max, dt) -> np.ndar
     n = positions.shape[-2]
     gaps[..., np.arange(n), np.arange(n)] = np.inf
     return gaps
-
-
-def uncertainty_radius(speed: np.ndarray, a_max: np.ndarray, dt: float) -> np.ndarray:
-    """``rho``: how far one unknown step then braking can stray from the corridor, m."""
-    return speed * dt + a_max * (1.625 * dt * dt)
 
 
 def candidate_pairs(position: np.ndarray, reach: np.ndarray, batch: np.ndarray | None, d_min: float):
@@ -596,13 +587,6 @@ def _chords_clear(src, dst, middle, coast_gap, reach, during, state: _State) -> 
     return clear
 
 
-def _direction(vectors: np.ndarray, threshold):
-    """Unit complex ``vectors``, and where ``|vectors| <= threshold`` (those are left unscaled)."""
-    length = np.abs(vectors)
-    short = length <= threshold
-    return vectors / np.where(short, 1.0, length), short
-
-
 def _separates(src, dst, inputs, state: "_State", dt: float, blur) -> np.ndarray:
     """Whether vehicle ``src``, at rest, moves straight away from everything ``dst``'s stopping segment can be
     (module docstring, "Separating from rest"): ``u . (p_src - q) >= blur_dst`` for ``u = a / |a|`` and
@@ -651,26 +635,6 @@ def _recovers(src, dst, inputs, state: "_State", dt: float, recover_speed: float
     if inputs.ndim == 2:
         u, w, need = u[:, None], w[:, None], need[:, None]
     return w + dt * (inputs * np.conj(u)).real >= need - _SLACK
-
-
-def _repulsion(owner, src, dst, position, size: int) -> np.ndarray:
-    """Per owner, the sum over its pairs of ``(p_src - p_dst) / |p_src - p_dst|^2``."""
-    away = position[src] - position[dst]
-    push = np.zeros(size, dtype=complex)
-    np.add.at(push, owner, away / np.maximum((away * np.conj(away)).real, 1e-24))
-    return push
-
-
-def right_of_way_heading(base, a, velocity, vehicles, owner, src, dst, position) -> np.ndarray:
-    """``(V,)`` unit complex: where each overriding vehicle ``vehicles[v]`` wants to go, the heading its right-of-way
-    aim turns from: its input ``base`` (m/s^2; counted as none below ``1e-6 a``), else its velocity (at rest below
-    1e-9 m/s), else away from its threats (the directed pairs ``src -> dst``, ``owner`` their row), else +x."""
-    heading, missing = _direction(base, 1e-6 * a)
-    if np.count_nonzero(missing):
-        along_velocity, still = _direction(velocity[vehicles], 1e-9)
-        away_from_threats, surrounded = _direction(_repulsion(owner, src, dst, position, vehicles.size), 1e-12)
-        heading = np.where(missing, np.where(still, np.where(surrounded, 1.0, away_from_threats), along_velocity), heading)
-    return heading
 
 
 def anticipation_nudges(position, velocity, a_max, batch, *, d_min, horizon, margin) -> np.ndarray:
@@ -1055,7 +1019,7 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         # A vehicle with a threatening neighbour of lower index gives way, aiming away from
         # those neighbours. This breaks exact symmetries, but not relabelling invariance.
         higher = dst < src
-        give_way, none = _direction(_repulsion(owner[higher], src[higher], dst[higher], position, vehicles.size), 1e-300)
+        give_way, none = direction(repulsion(owner[higher], src[higher], dst[higher], position, vehicles.size), 1e-300)
         desired = np.where(none, desired, a * give_way * cmath.exp(-1j * yield_turn))
 
     # Candidates (V, C): the desired input; 16 directions around the heading at full and
@@ -1069,7 +1033,7 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         # at full authority away from its recovering neighbours; for the others that last
         # column repeats braking, which the choice below never prefers to the real one.
         rescuing = np.bincount(owner[recovering], minlength=vehicles.size) > 0
-        escape, none = _direction(_repulsion(owner[recovering], src[recovering], dst[recovering], position,
+        escape, none = direction(repulsion(owner[recovering], src[recovering], dst[recovering], position,
                                              vehicles.size), 1e-300)
         columns[0] = np.where(rescuing, base, desired)[:, None]
         columns.append(np.where(rescuing & ~none, a * escape, brake)[:, None])

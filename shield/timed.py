@@ -88,7 +88,7 @@ import cmath
 import numpy as np
 
 from ca_env.dynamics import braking_acceleration, speed_limited
-from shield.robust import _direction, right_of_way_heading, stopping_length, uncertainty_radius
+from shield.braking import direction, right_of_way_heading, stopping_length, uncertainty_radius
 from shield.robust_compiled import candidate_pairs, timed_choice
 from shield.robust_compiled import timed_certified as compiled_timed_certified
 from shield.segments import segment_distance
@@ -118,8 +118,8 @@ def tube_radius(t, speed, a_max, dt: float, r_p=0.0, r_v=0.0):
 
 
 def _unit(vectors: np.ndarray) -> np.ndarray:
-    """Unit complex vectors, 0 for 0 (:func:`shield.robust._direction` with no threshold)."""
-    return _direction(vectors, 0.0)[0]
+    """Unit complex vectors, 0 for 0 (:func:`shield.braking.direction` with no threshold)."""
+    return direction(vectors, 0.0)[0]
 
 
 def timed_certified(src, dst, inputs, position, velocity, a_max, dt: float, d_min: float, slack: float,

@@ -112,11 +112,9 @@ def test_eval_of_a_folder_without_an_rllib_checkpoint_exits_2(tmp_path, capsys):
 
 
 def _fly_crossing(penalty: float) -> tuple[int, dict]:
-    import dataclasses
-
     args = TrainArgs(run_dir="unused", backend="rllib", scenarios="crossing", n_agents=[2], max_steps=200,
                      shield="robust", intervention_penalty=penalty)
-    env = rllib.make_env({"args": dataclasses.asdict(args)})
+    env = rllib.make_env(rllib.env_settings(args))
     observations, _ = env.reset(seed=3)
     active, stats = 0, None
     for _ in range(200):

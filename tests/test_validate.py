@@ -131,10 +131,10 @@ def test_report_only_with_a_corrupt_json_exits_2(tmp_path, capsys, content, mess
 
 def test_shield_options_reach_the_law_s_rows_and_compute_time(tmp_path, monkeypatch):
     """--shield-option sets one law's options for its table rows and its benchmark; the report says so."""
-    from train import bench
+    from train import shield_timing
 
     timed = []
-    monkeypatch.setattr(bench, "bench_shield", lambda law, **kw: timed.append((law, kw.get("engine"))) or [])
+    monkeypatch.setattr(shield_timing, "bench_shield", lambda law, **kw: timed.append((law, kw.get("engine"))) or [])
     code = validate.main(["--quick", "--out", str(tmp_path), "--jobs", "1", "--no-progress", "--sections", "3,4",
                           "--rows", "antipodal8", "--t-sim", "5", "--shield", "robust", "--shield-option",
                           "engine=compiled"])

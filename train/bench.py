@@ -43,9 +43,10 @@ from agents import GoalSeeker
 from ca_env.config import EnvConfig
 from ca_env.core import SwarmCore
 from shield import LAWS
-from shield.filter import LAW_OPTIONS, filter_accelerations
+from shield.filter import LAW_OPTIONS
 from train import cli
 from train.leaderboard import LawsArgs
+from train.shield_timing import bench_shield
 
 
 def bench_core(n_agents: int = 8, batch_sizes: Sequence[int] = (1, 64, 1024), seconds: float = 2.0, seed: int = 0,
@@ -94,72 +95,6 @@ def bench_core(n_agents: int = 8, batch_sizes: Sequence[int] = (1, 64, 1024), se
             rates.append(chunk * batch * n_agents / (time.perf_counter() - start))
         rows.append({"task": task, "law": law, "n_agents": n_agents, "batch": batch,
                      "agent_steps_per_s": float(np.median(rates))})
-    return rows
-
-
-def bench_shield(
-    law: str = "robust",
-    sizes: Sequence[int] = (2, 8, 32, 64, 100, 200, 1000),
-    steps: int = 200,
-    seed: int = 0,
-    repeats: int = 5,
-    **options,
-) -> list[dict]:
-    """Milliseconds per step for one call of ``law`` on all N vehicles of ``random``.
-
-    The states are those of a GoalSeeker episode under the same law, so the timing
-    covers the conflicts the law really meets, not an idle scene. Each step is timed
-    twice over:
-
-    * ``in_loop_*``: the one call made while the episode runs, between environment steps;
-    * ``median_ms`` / ``mean_ms``: the recorded states replayed afterwards in ``repeats``
-      passes, each state's figure the fastest of its calls (one pass where calls take
-      over 5 ms, since noise is then small beside them), so that the figure measures the
-      law rather than whatever else the machine was doing. Calls are back to back, so
-      caches are warmer than in the loop.
-
-    Also reports the mean number of overriding vehicles.
-    """
-    rows = []
-    for n in sizes:
-        if law == "two-vehicle" and n != 2:
-            continue
-        config = EnvConfig(scenario="random", n_agents=n, max_steps=steps)
-        core = SwarmCore(config, batch_size=1)
-        core.reset(seeds=[seed])
-        policy = GoalSeeker.for_config(config)
-
-        def call(positions, velocities, nominal):
-            return filter_accelerations(positions, velocities, nominal, d_min=config.d_min, a_max=core.a_max, dt=config.dt,
-                                        law=law, **options)
-
-        in_loop, active, states = [], [], []
-        for _ in range(steps):
-            nominal = core.commanded_accelerations(policy.act_array(core.observe()))
-            states.append((core.positions.copy(), core.velocities.copy(), nominal))
-            start = time.perf_counter()
-            result = call(core.positions, core.velocities, nominal)
-            in_loop.append(time.perf_counter() - start)
-            active.append(int(result.active.sum()))
-            core.step(result.accelerations)
-        # Passes over all states rather than repeats of one state, so that a slow spell of
-        # the machine costs one pass, not every repeat of the states it falls on.
-        replay = np.full(len(states), np.inf)
-        for _ in range(repeats):
-            for i, state in enumerate(states):
-                start = time.perf_counter()
-                call(*state)
-                replay[i] = min(replay[i], time.perf_counter() - start)
-            if np.median(replay) > 5e-3:
-                break
-        replay_ms, in_loop_ms = 1e3 * np.asarray(replay), 1e3 * np.asarray(in_loop)
-        rows.append({
-            "law": law, "engine": options.get("engine", "numpy") if law == "robust" else "-", "n_agents": n,
-            "median_ms": float(np.median(replay_ms)), "mean_ms": float(replay_ms.mean()),
-            "per_vehicle_ms": float(np.median(replay_ms) / n), "in_loop_median_ms": float(np.median(in_loop_ms)),
-            "in_loop_mean_ms": float(in_loop_ms.mean()), "mean_active": float(np.mean(active)), "repeats": repeats,
-            "options": {key: value for key, value in options.items() if key != "engine"},
-        })
     return rows
 
 

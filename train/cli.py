@@ -693,6 +693,11 @@ def interrupt_signum(error: BaseException) -> int:
     return getattr(error, "signum", int(signal.SIGINT))
 
 
+def signal_name(signum: int) -> str:
+    """The signal's name, e.g. ``"SIGTERM"`` for 15."""
+    return signal.Signals(signum).name
+
+
 class SignalGuard:
     """SIGINT and SIGTERM as a ``KeyboardInterrupt`` (:class:`Interrupted`), but never during a save.
 

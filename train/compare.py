@@ -347,12 +347,12 @@ NOT_TRAINING_ARGS = ("run_dir", "progress", "force", "resume", "checkpoint_every
 
 def _comparable(args: dict[str, Any]) -> dict[str, Any]:
     """TrainArgs as a dict of the fields that change the training, normalised as config.json stores them."""
-    from train.train import _int_list
+    from train.train import int_list
 
     out = {k: v for k, v in json.loads(json.dumps(args)).items() if k not in NOT_TRAINING_ARGS}
     if "n_agents" in out:
         try:
-            out["n_agents"] = _int_list(out["n_agents"], "--n-agents", minimum=0)
+            out["n_agents"] = int_list(out["n_agents"], "--n-agents", minimum=0)
         except (ValueError, TypeError):
             pass
     return out

@@ -65,7 +65,7 @@ def leaderboard_settings(quick: bool, seed: int, seeds: int, jobs: int, rows: Se
 def benchmark(laws: Sequence[str], sizes: Sequence[int], steps: int, seed: int, repeats: int,
               shield_options: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
     """ms per step (all vehicles) of every law (with its ``shield_options``) at each size, side by side in this run."""
-    from train.bench import bench_shield
+    from train.shield_timing import bench_shield
 
     out: dict[str, Any] = {"sizes": list(sizes), "steps": steps, "repeats": repeats,
                            "load_before": list(os.getloadavg()), "laws": {}}
@@ -103,7 +103,7 @@ def run_leaderboard(out: Path, quick: bool = False, seed: int = 0, seeds: int = 
     write()
     plan = validate.table_plan(s)
     data["plan"] = plan
-    cells = sorted((c for c in plan if c["status"] == "todo"), key=validate._cost, reverse=True)
+    cells = sorted((c for c in plan if c["status"] == "todo"), key=validate.cell_cost, reverse=True)
     tasks = [("cell", c["key"], (c, seed, seeds)) for c in cells]
     for _, key, result in validate.run_tasks(tasks, jobs, progress, "ca-bench laws"):
         data["rows"][key] = result

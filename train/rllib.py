@@ -50,6 +50,7 @@ import numpy as np
 from agents.base import ArrayPolicy
 from ca_env.episode import EpisodeTally, check_starts, shielded_step
 from train import cli
+from train.metrics_csv import METRIC_COLUMNS, truncate_metrics
 
 #: The name under which :func:`make_env` is registered with Ray's env registry.
 ENV_NAME = "quadswarm-shield"
@@ -91,13 +92,12 @@ def env_class():
     from ca_env.core import SwarmCore
     from ca_env.parallel import action_space_for, observation_space_for
     from shield import Shield
-    from train.train import TrainArgs
 
     class SwarmMultiAgentEnv(MultiAgentEnv):
         """One swarm as an RLlib ``MultiAgentEnv``; agents ``quad_0 ... quad_{N-1}`` of the episode's mix entry.
 
         Args:
-            env_config: ``{"args": TrainArgs as a dict, "offset": int}`` (an ``EnvContext``
+            env_config: :func:`env_settings` of the run, with ``"offset": int`` (an ``EnvContext``
                 adds ``worker_index``).
             instance: the env's number among those made in this process (:func:`make_env`).
                 The env's first episode uses mix entry ``(offset + 7 * worker_index +
@@ -113,15 +113,14 @@ def env_class():
             super().__init__()
             worker = int(getattr(env_config, "worker_index", 0))
             env_config = dict(env_config or {})
-            args = TrainArgs(**{**env_config["args"], "progress": False})
-            self.configs = args.env_configs()
-            law = args.shield
-            self.shields = [None if law == "none" else Shield.for_config(law, config, **args.shield_options)
+            self.configs = list(env_config["configs"])
+            law = env_config["shield"]
+            self.shields = [None if law == "none" else Shield.for_config(law, config, **env_config["shield_options"])
                             for config in self.configs]
-            self.penalty = float(args.intervention_penalty)
+            self.penalty = float(env_config["intervention_penalty"])
             self.cores = [SwarmCore(config, batch_size=1) for config in self.configs]
             self._entry = (int(env_config.get("offset", 0)) + 7 * worker + instance - 1) % len(self.configs)
-            self._rng = np.random.default_rng([int(args.seed), worker, instance])
+            self._rng = np.random.default_rng([int(env_config["seed"]), worker, instance])
             n_max = max(config.n_agents for config in self.configs)
             self.possible_agents = [f"quad_{i}" for i in range(n_max)]
             self.agents = []
@@ -179,6 +178,14 @@ def env_class():
 
     _ENV_CLASS = SwarmMultiAgentEnv
     return _ENV_CLASS
+
+
+def env_settings(args) -> dict[str, Any]:
+    """What each :class:`SwarmMultiAgentEnv` needs of a :class:`train.train.TrainArgs`, as its ``env_config``:
+    the mix's :class:`ca_env.EnvConfig` list, the shield law and its options, the intervention penalty and the
+    seed (computed here, in the driver, so that the env runners need not rebuild the arguments)."""
+    return {"configs": args.env_configs(), "shield": args.shield, "shield_options": dict(args.shield_options),
+            "intervention_penalty": float(args.intervention_penalty), "seed": int(args.seed)}
 
 
 def make_env(env_config: dict | None = None):
@@ -271,8 +278,6 @@ def on_episode_end(*, episode, metrics_logger=None, **kwargs) -> None:
 def algorithm_config(args) -> Any:
     """The RLlib ``PPOConfig`` of a :class:`train.train.TrainArgs` (``args.backend == "rllib"``)."""
     require_ray()
-    import dataclasses
-
     from ray.rllib.algorithms.ppo import PPOConfig
     from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
     from ray.tune.registry import register_env
@@ -280,10 +285,9 @@ def algorithm_config(args) -> Any:
     register_env(ENV_NAME, make_env)
     copies = len(args.mix()) * args.n_envs  # swarm copies, as on the SB3 path
     envs_per_runner = max(1, copies // max(1, args.num_env_runners))
-    env_args = {k: v for k, v in dataclasses.asdict(args).items() if k not in ("resume", "force")}
     return (
         PPOConfig()
-        .environment(ENV_NAME, env_config={"args": env_args, "offset": 0}, disable_env_checking=True)
+        .environment(ENV_NAME, env_config={**env_settings(args), "offset": 0}, disable_env_checking=True)
         .multi_agent(policies={POLICY}, policy_mapping_fn=shared_policy)
         .env_runners(num_env_runners=args.num_env_runners, num_envs_per_env_runner=envs_per_runner,
                      rollout_fragment_length="auto")
@@ -308,8 +312,6 @@ def _agent_steps(result: dict) -> int:
 
 
 def _metric_row(result: dict, timesteps: int, elapsed: float, steps0: int) -> dict[str, Any]:
-    from train.train import METRIC_COLUMNS
-
     logged = result.get("env_runners", {}).get("quadswarm", {})
     row: dict[str, Any] = {key: float("nan") for key in METRIC_COLUMNS}
     row.update(timesteps=timesteps, wall_time_s=round(elapsed, 3),
@@ -363,8 +365,6 @@ def train_rllib(args) -> dict[str, Any]:
     from ray.rllib.algorithms.algorithm import Algorithm
     from torch.utils.tensorboard import SummaryWriter
 
-    from train.train import METRIC_COLUMNS, _truncate_metrics
-
     run_dir = Path(args.run_dir)
     started_ray = False
     if not ray.is_initialized():
@@ -376,7 +376,7 @@ def train_rllib(args) -> dict[str, Any]:
         with guard:
             if args.resume is not None:
                 trained = saved_timesteps(run_dir)
-                _truncate_metrics(run_dir / "metrics.csv", trained)
+                truncate_metrics(run_dir / "metrics.csv", trained)
                 algorithm_config(args)  # registers the env in this process
                 algo = Algorithm.from_checkpoint(str((run_dir / CHECKPOINT_DIR).resolve()))
             else:
@@ -420,8 +420,6 @@ def train_rllib(args) -> dict[str, Any]:
             algo.stop()
         if started_ray:
             ray.shutdown()
-    from train.train import signal_name
-
     return {"run_dir": str(run_dir), "timesteps": int(timesteps), "interrupted": signum is not None,
-            "signal": None if signum is None else signal_name(signum), "agent_steps_per_s": rate}
+            "signal": None if signum is None else cli.signal_name(signum), "agent_steps_per_s": rate}
 

@@ -31,9 +31,7 @@ from __future__ import annotations
 import argparse
 import csv
 import dataclasses
-import io
 import json
-import math
 import platform
 import shutil
 import signal
@@ -51,7 +49,8 @@ from ca_env.config import EnvConfig
 from ca_env.scenarios import SCENARIOS
 from shield.filter import LAW_N_AGENTS, LAWS
 from train import cli
-from train.cli import arg
+from train.cli import arg, signal_name
+from train.metrics_csv import METRIC_COLUMNS, truncate_metrics  # METRIC_COLUMNS also re-exported
 
 #: A PPO shape with about 2.5x the agent-steps/s of the defaults on 2 cores (issue 13): 8 copies x 6 mix entries =
 #: 288 rows per step, 64 steps per rollout (18,432 agent-steps), 8 minibatches x 6 epochs. At 1 M agent-steps it
@@ -72,10 +71,6 @@ RUN_FILES = ("model.zip", "checkpoint.zip", "metrics.csv", "checkpoint.json", "c
 RUN_MARKERS = RUN_FILES[:3] + ("rllib_checkpoint",)
 #: Flags that may go with ``--resume`` (the others come from the run's config.json).
 RESUME_FLAGS = ("resume", "run_dir", "timesteps", "checkpoint_every", "torch_threads", "progress")
-METRIC_COLUMNS = (
-    "timesteps", "wall_time_s", "agent_steps_per_s", "episodes", "ep_return_mean", "goals_reached",
-    "violations_per_1000_agent_steps", "episodes_with_violation", "min_separation", "intervention_rate", "mean_correction",
-)
 
 
 @dataclass
@@ -192,7 +187,7 @@ class TrainArgs:
         unknown = [s for s in names if s not in SCENARIOS]
         if not names or unknown:
             raise ValueError(f"--scenarios: unknown scenario(s) {unknown}; choose from {sorted(SCENARIOS)}")
-        sizes = _int_list(self.n_agents, "--n-agents", minimum=2)
+        sizes = int_list(self.n_agents, "--n-agents", minimum=2)
         return [(s, n) for s in names for n in sizes]
 
     def env_fields(self) -> dict[str, Any]:
@@ -200,7 +195,7 @@ class TrainArgs:
         return cli.env_conditions(self.env_conditions, "--env-conditions")
 
     def layers(self) -> list[int]:
-        return _int_list(self.net_arch, "--net-arch", minimum=1)
+        return int_list(self.net_arch, "--net-arch", minimum=1)
 
     def env_configs(self) -> list[EnvConfig]:
         """One :class:`EnvConfig` per entry of the mix (raises ``ValueError`` naming the field)."""
@@ -214,7 +209,7 @@ class TrainArgs:
         ]
 
 
-def _int_list(values: str | Sequence[int], flag: str, minimum: int) -> list[int]:
+def int_list(values: str | Sequence[int], flag: str, minimum: int) -> list[int]:
     """Integers, each ``>= minimum``: a list, or comma-separated text (as in older run folders'
     ``config.json``); ``ValueError`` naming ``flag`` otherwise."""
     text = values if isinstance(values, str) else ",".join(str(v) for v in values)
@@ -463,32 +458,6 @@ def save_checkpoint(model, run_dir: Path, target: int) -> None:
     cli.atomic_write_text(run_dir / "checkpoint.json", json.dumps({"timesteps": int(model.num_timesteps), "target": target}))
 
 
-def _truncate_metrics(path: Path, timesteps: int) -> None:
-    """Drop the rows of ``metrics.csv`` logged after the checkpoint a run resumes from (a run killed
-    after a periodic checkpoint logged rollouts that the resumed run trains again)."""
-    if not path.is_file():
-        return
-    with path.open(newline="") as handle:
-        reader = csv.DictReader(handle)
-        rows = list(reader)
-        columns = reader.fieldnames or METRIC_COLUMNS
-    keep = [row for row in rows if _row_steps(row) <= timesteps]
-    if len(keep) == len(rows):
-        return
-    text = io.StringIO()
-    writer = csv.DictWriter(text, fieldnames=columns)
-    writer.writeheader()
-    writer.writerows(keep)
-    cli.atomic_write_text(path, text.getvalue())
-
-
-def _row_steps(row: dict) -> float:
-    try:
-        return float(row.get("timesteps") or "nan")
-    except ValueError:
-        return math.nan
-
-
 def _periodic_checkpoint(every: int, save):
     """SB3 callback: ``save(model)`` at the start of a rollout once ``every`` agent-steps have passed since the
     last save (every rollout before it has then been trained on)."""
@@ -541,7 +510,7 @@ def train(args: TrainArgs) -> dict[str, Any]:
         if source.name == "model.zip" and args.timesteps <= trained:
             raise ValueError(f"argument --timesteps: {run_dir} already finished {trained} agent-steps; pass "
                              f"--timesteps N with N > {trained} to extend it")
-        _truncate_metrics(run_dir / "metrics.csv", trained)
+        truncate_metrics(run_dir / "metrics.csv", trained)
         _record_target(run_dir, args)
     else:
         start_run_folder(args, run_dir)
@@ -629,10 +598,6 @@ def torch_threads(args: TrainArgs) -> None:
     import torch
 
     torch.set_num_threads(args.torch_threads)
-
-
-def signal_name(signum: int) -> str:
-    return signal.Signals(signum).name
 
 
 def _record_target(run_dir: Path, args: TrainArgs) -> None:

@@ -31,58 +31,16 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from shield import LAWS
-from shield.filter import LAW_N_AGENTS, PEER_LAWS
+from shield.filter import LAW_N_AGENTS
 from train import cli
 
-NOMINALS = ("goal", "pursuer")
-NOMINAL_NAMES = {"goal": "GoalSeeker", "pursuer": "Pursuer"}
-#: (row id, scenario, N); ROW_T_SIM gives rows that need a longer episode than T_sim.
-ROWS = (
-    ("crossing2", "crossing", 2),
-    ("random8", "random", 8),
-    ("antipodal8", "antipodal", 8),
-    ("antipodal32", "antipodal", 32),
-    ("antipodal64", "antipodal", 64),
-    ("antipodal128", "antipodal", 128),
-    ("random200", "random", 200),
-    ("rings48", "rings", 48),
-    ("converging_ring64", "converging_ring", 64),
-    ("line6", "line", 6),
+# The suite's rows, targets and settings live in train.validation_settings (re-exported here).
+from train.validation_settings import (  # noqa: F401
+    AVOID_CASES, BENCH_SIZES, DTS, GOAL_TARGET, GOAL_TARGET_SCENARIOS, NOMINAL_NAMES, NOMINALS, PAPER_TABLE_I,
+    QUICK_ROWS, ROW_T_SIM, ROWS, settings,
 )
-QUICK_ROWS = ("crossing2", "random8", "antipodal8", "line6")
-#: 128 vehicles on a 61 m circle need about 45 s unobstructed and far longer through the
-#: crowd in the middle, so that row gets twice the common episode length.
-ROW_T_SIM = {"antipodal128": 240.0}
-DTS = (0.01, 0.05, 0.1)
-GOAL_TARGET = 0.95
-GOAL_TARGET_SCENARIOS = ("crossing", "random", "antipodal")
-AVOID_CASES = ((2.0, 1.7), (2.0, 3.4), (1.0, 1.7), (3.0, 0.8))
-PAPER_TABLE_I = {  # ms per vehicle, Matlab, one core of a 2.16 GHz Core Duo (docs/paper-notes.md section 7)
-    "two-vehicle": {2: 0.23},
-    "many-vehicle": {2: 0.16, 8: 0.41, 32: 1.6, 64: 3.6, 100: 4.6, 200: 9.2},
-}
-BENCH_SIZES = (2, 8, 32, 64, 100, 200, 1000)
-
 
 from ca_env.comms import CONDITION_PRESETS, checked_conditions  # noqa: E402,F401  (re-exported)
-
-
-def settings(quick: bool, seed: int, jobs: int, t_sim: float | None = None, t_sim_fine: float | None = None) -> dict[str, Any]:
-    """Every size the suite uses, for ``quick`` or full mode."""
-    if quick:
-        s = dict(avoid_states=100, mc_encounters=200, mc_time=20.0, rows=list(QUICK_ROWS), dts=[0.05],
-                 t_sim=10.0, t_sim_fine=10.0, bench_sizes=[2, 8, 32], bench_steps=20)
-    else:
-        s = dict(avoid_states=2000, mc_encounters=10000, mc_time=40.0, rows=[r[0] for r in ROWS], dts=list(DTS),
-                 t_sim=120.0, t_sim_fine=120.0, bench_sizes=list(BENCH_SIZES), bench_steps=100)
-    if t_sim is not None:
-        s["t_sim"] = float(t_sim)
-    if t_sim_fine is not None:
-        s["t_sim_fine"] = float(t_sim_fine)
-    s.update(quick=quick, seed=seed, jobs=jobs, laws=[law for law in LAWS if law not in PEER_LAWS], nominals=list(NOMINALS),
-             mc_dt=0.05, d_min=2.0, a_max=1.7, conditions={}, compensate=True)
-    return s
 
 
 # ---------------------------------------------------------------- section 1: avoid set
@@ -238,7 +196,8 @@ def table_plan(s: dict[str, Any]) -> list[dict[str, Any]]:
     return plan
 
 
-def _cost(cell: dict[str, Any]) -> float:
+def cell_cost(cell: dict[str, Any]) -> float:
+    """A cell's expected run time, in arbitrary units: the pool starts the longest cells first."""
     n = cell["n_agents"]
     per_step = {"none": 0.3 + 0.012 * n, "two-vehicle": 1.0, "robust": 0.5 + 0.02 * n}.get(cell["law"], 0.3 + 5e-4 * n * n)
     return cell["max_steps"] * per_step
@@ -279,7 +238,7 @@ def benchmark(sizes: Sequence[int], steps: int, seed: int,
               shield_options: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
     """ms per step of the robust, many-vehicle and two-vehicle laws (``train.bench.bench_shield``), each with its
     ``shield_options`` (per law; the defaults without)."""
-    from train.bench import bench_shield
+    from train.shield_timing import bench_shield
 
     load_before = os.getloadavg()
     out = {"sizes": list(sizes), "steps": steps, "repeats": 5, "load_before": list(load_before)}
@@ -387,7 +346,7 @@ def run_suite(out: Path, quick: bool, jobs: int, seed: int, sections: Sequence[i
     if 3 in sections:
         plan = table_plan(s)
         data["table"]["plan"] = plan
-        cells = sorted((c for c in plan if c["status"] == "todo"), key=_cost, reverse=True)
+        cells = sorted((c for c in plan if c["status"] == "todo"), key=cell_cost, reverse=True)
         # With --seeds K each cell runs seeds seed .. seed + K - 1, each its own row (key "|s<seed>").
         tasks += [("cell", c["key"] if k == 0 else f"{c['key']}|s{seed + k}", (c, seed + k))
                   for c in cells for k in range(s["seeds"])]

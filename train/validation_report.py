@@ -11,7 +11,7 @@ import json
 import math
 from typing import Any
 
-from train.validate import AVOID_CASES, GOAL_TARGET, GOAL_TARGET_SCENARIOS, NOMINAL_NAMES, PAPER_TABLE_I, settings
+from train.validation_settings import AVOID_CASES, GOAL_TARGET, GOAL_TARGET_SCENARIOS, NOMINAL_NAMES, PAPER_TABLE_I, settings
 
 
 def _incomplete_row(lead: str, result: dict | None, blanks: int, not_run: str = "not run") -> str | None:

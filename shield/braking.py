@@ -1,0 +1,47 @@
+"""The sampled braking and the headings both certificates of the robust law share
+(:mod:`shield.robust`, stopping; :mod:`shield.timed`, timed).
+
+Kept apart from :mod:`shield.robust` so that :mod:`shield.timed`, which that law calls for
+``certificate="timed"``, uses them without importing it back.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def stopping_length(speed: np.ndarray, a_max: np.ndarray, dt: float) -> np.ndarray:
+    """Length of the sampled braking path from ``speed``, m (see :mod:`shield.robust`'s docstring)."""
+    return speed * speed / (2.0 * a_max) + np.minimum(a_max * (dt * dt / 8.0), speed * (0.5 * dt))
+
+
+def uncertainty_radius(speed: np.ndarray, a_max: np.ndarray, dt: float) -> np.ndarray:
+    """``rho``: how far one unknown step then braking can stray from the corridor, m."""
+    return speed * dt + a_max * (1.625 * dt * dt)
+
+
+def direction(vectors: np.ndarray, threshold):
+    """Unit complex ``vectors``, and where ``|vectors| <= threshold`` (those are left unscaled)."""
+    length = np.abs(vectors)
+    short = length <= threshold
+    return vectors / np.where(short, 1.0, length), short
+
+
+def repulsion(owner, src, dst, position, size: int) -> np.ndarray:
+    """Per owner, the sum over its pairs of ``(p_src - p_dst) / |p_src - p_dst|^2``."""
+    away = position[src] - position[dst]
+    push = np.zeros(size, dtype=complex)
+    np.add.at(push, owner, away / np.maximum((away * np.conj(away)).real, 1e-24))
+    return push
+
+
+def right_of_way_heading(base, a, velocity, vehicles, owner, src, dst, position) -> np.ndarray:
+    """``(V,)`` unit complex: where each overriding vehicle ``vehicles[v]`` wants to go, the heading its right-of-way
+    aim turns from: its input ``base`` (m/s^2; counted as none below ``1e-6 a``), else its velocity (at rest below
+    1e-9 m/s), else away from its threats (the directed pairs ``src -> dst``, ``owner`` their row), else +x."""
+    heading, missing = direction(base, 1e-6 * a)
+    if np.count_nonzero(missing):
+        along_velocity, still = direction(velocity[vehicles], 1e-9)
+        away_from_threats, surrounded = direction(repulsion(owner, src, dst, position, vehicles.size), 1e-12)
+        heading = np.where(missing, np.where(still, np.where(surrounded, 1.0, away_from_threats), along_velocity), heading)
+    return heading

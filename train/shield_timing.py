@@ -1,0 +1,85 @@
+"""Compute time of a shield law in the loop of an episode: :func:`bench_shield`.
+
+``ca-bench shield`` reports it (:mod:`train.bench`, which re-exports it); the validation
+suite's section 4 (:mod:`train.validate`) and the leaderboard (:mod:`train.leaderboard`)
+time the laws with it. Kept apart from :mod:`train.bench`, whose ``laws`` subcommand runs
+the leaderboard, so that those modules use it without importing the command back.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Sequence
+
+import numpy as np
+
+from agents import GoalSeeker
+from ca_env.config import EnvConfig
+from ca_env.core import SwarmCore
+from shield.filter import filter_accelerations
+
+
+def bench_shield(
+    law: str = "robust",
+    sizes: Sequence[int] = (2, 8, 32, 64, 100, 200, 1000),
+    steps: int = 200,
+    seed: int = 0,
+    repeats: int = 5,
+    **options,
+) -> list[dict]:
+    """Milliseconds per step for one call of ``law`` on all N vehicles of ``random``.
+
+    The states are those of a GoalSeeker episode under the same law, so the timing
+    covers the conflicts the law really meets, not an idle scene. Each step is timed
+    twice over:
+
+    * ``in_loop_*``: the one call made while the episode runs, between environment steps;
+    * ``median_ms`` / ``mean_ms``: the recorded states replayed afterwards in ``repeats``
+      passes, each state's figure the fastest of its calls (one pass where calls take
+      over 5 ms, since noise is then small beside them), so that the figure measures the
+      law rather than whatever else the machine was doing. Calls are back to back, so
+      caches are warmer than in the loop.
+
+    Also reports the mean number of overriding vehicles.
+    """
+    rows = []
+    for n in sizes:
+        if law == "two-vehicle" and n != 2:
+            continue
+        config = EnvConfig(scenario="random", n_agents=n, max_steps=steps)
+        core = SwarmCore(config, batch_size=1)
+        core.reset(seeds=[seed])
+        policy = GoalSeeker.for_config(config)
+
+        def call(positions, velocities, nominal):
+            return filter_accelerations(positions, velocities, nominal, d_min=config.d_min, a_max=core.a_max, dt=config.dt,
+                                        law=law, **options)
+
+        in_loop, active, states = [], [], []
+        for _ in range(steps):
+            nominal = core.commanded_accelerations(policy.act_array(core.observe()))
+            states.append((core.positions.copy(), core.velocities.copy(), nominal))
+            start = time.perf_counter()
+            result = call(core.positions, core.velocities, nominal)
+            in_loop.append(time.perf_counter() - start)
+            active.append(int(result.active.sum()))
+            core.step(result.accelerations)
+        # Passes over all states rather than repeats of one state, so that a slow spell of
+        # the machine costs one pass, not every repeat of the states it falls on.
+        replay = np.full(len(states), np.inf)
+        for _ in range(repeats):
+            for i, state in enumerate(states):
+                start = time.perf_counter()
+                call(*state)
+                replay[i] = min(replay[i], time.perf_counter() - start)
+            if np.median(replay) > 5e-3:
+                break
+        replay_ms, in_loop_ms = 1e3 * np.asarray(replay), 1e3 * np.asarray(in_loop)
+        rows.append({
+            "law": law, "engine": options.get("engine", "numpy") if law == "robust" else "-", "n_agents": n,
+            "median_ms": float(np.median(replay_ms)), "mean_ms": float(replay_ms.mean()),
+            "per_vehicle_ms": float(np.median(replay_ms) / n), "in_loop_median_ms": float(np.median(in_loop_ms)),
+            "in_loop_mean_ms": float(in_loop_ms.mean()), "mean_active": float(np.mean(active)), "repeats": repeats,
+            "options": {key: value for key, value in options.items() if key != "engine"},
+        })
+    return rows
