@@ -1,19 +1,16 @@
-"""The robust law at scale: its pair finding against brute force, and (on request) its outputs
-bit for bit against another version of the code.
+"""The robust law at scale: its pair finding against brute force, and its outputs bit for bit
+against committed golden digests.
 
-``QUADSWARM_BASE_TREE=/path/to/older/checkout pytest tests/test_robust_scale.py`` runs the
-scenes below through both versions (the older one in a subprocess, :func:`train.bench.run_in_tree`)
-and compares SHA-256 digests of every output array. Without the variable that test skips;
-the others always run.
+The scenes below and whole shielded episodes are digested (SHA-256 of every output array) and
+compared with ``tests/golden/episodes.json`` (:mod:`tests.golden`; ``PYTHONPATH=. python -m
+tests.golden --update`` regenerates it after a change meant to alter the law's outputs).
 """
 
 from __future__ import annotations
 
 import hashlib
-import os
 
 import numpy as np
-import pytest
 
 from shield.robust import candidate_pairs, robust_law, robust_view_law
 
@@ -104,19 +101,17 @@ def episode_digests(sizes=(8, 64, 200), steps=150) -> list[dict]:
     return rows
 
 
-@pytest.mark.skipif(not os.environ.get("QUADSWARM_BASE_TREE"), reason="set QUADSWARM_BASE_TREE to an older checkout")
-def test_robust_law_outputs_are_bit_identical_to_the_base_tree():
-    from train.bench import run_in_tree
+def test_robust_law_outputs_equal_the_golden_digests():
+    """Every scene of CASES and the whole shielded episodes, bit for bit as committed in tests/golden/episodes.json."""
+    from tests import golden
 
-    base = run_in_tree(os.environ["QUADSWARM_BASE_TREE"], "digests", [{}], module=__file__)
     here = digests()
-    assert len(here) == len(base) == 2 * len(CASES)
+    assert len(here) == 2 * len(CASES)
     assert sum(row["active"] for row in here) > 1000  # the scenes make the law override
-    mismatched = [(a["case"], a["seed"]) for a, b in zip(here, base) if a != b]
-    assert not mismatched, f"{len(mismatched)} scenes differ: {mismatched[:10]}"
-    episodes, base_episodes = episode_digests(), run_in_tree(os.environ["QUADSWARM_BASE_TREE"], "episode_digests", [{}],
-                                                             module=__file__)
-    assert episodes == base_episodes and all(row["active"] > 0 for row in episodes)
+    assert golden.mismatch("robust_scenes", here) is None, golden.mismatch("robust_scenes", here)
+    episodes = episode_digests()
+    assert all(row["active"] > 0 for row in episodes)
+    assert golden.mismatch("robust_episodes", episodes) is None, golden.mismatch("robust_episodes", episodes)
 
 
 def test_candidate_pairs_equal_brute_force_across_rows_ties_and_duplicates():

@@ -1,24 +1,23 @@
-"""The stepping path, bit for bit against another version of the code (issue 13, the PettingZoo step).
+"""The stepping path, bit for bit against committed golden digests (issue 13, the PettingZoo step).
 
-``QUADSWARM_BASE_TREE=/path/to/older/checkout pytest tests/test_step_identity.py`` runs whole
-episodes through both versions (the older one in a subprocess, :func:`train.bench.run_in_tree`)
-and compares SHA-256 digests of everything they return: the PettingZoo env's observations,
-rewards, terminations, truncations and infos (every key, value and type, the episode metrics
+Whole episodes are digested (SHA-256) and compared with ``tests/golden/episodes.json``
+(:mod:`tests.golden`; ``PYTHONPATH=. python -m tests.golden --update`` regenerates it after a
+change meant to alter trajectories). The digests cover everything the path returns: the
+PettingZoo env's observations, rewards, terminations, truncations and infos (every key, value
+and type, the episode metrics
 of the last step included), the core's state and the episode tally after every step; and the
 same for the batched callers of the path (:func:`train.rollout.rollout` with its alive mask,
 :class:`ca_env.sb3.SwarmVecEnv` with its auto-reset). The cases cover N = 2 / 8 / 32, bare and
 inside :class:`shield.ShieldWrapper` with ``robust`` and ``many-vehicle``, the goal task and the
-search task, numpy-array and list actions and agents missing from the action dict. Without the
-variable the comparison skips; the self-consistency test below always runs.
+search task, numpy-array and list actions and agents missing from the action dict; and
+:data:`tests.golden.EPISODES`: the other scenarios, laws, engines, certificates and conditions.
 """
 
 from __future__ import annotations
 
 import hashlib
-import os
 
 import numpy as np
-import pytest
 
 #: (task, N, law, seed) of the PettingZoo episodes.
 CASES = [
@@ -30,19 +29,19 @@ CASES = [
 ]
 
 
-def _feed(digest, value) -> None:
+def feed(digest, value) -> None:
     """Hash ``value`` with its type: dicts in key order, sequences, arrays with dtype and shape, scalars by repr."""
     kind = type(value).__name__
     digest.update(kind.encode())
     if isinstance(value, dict):
         digest.update(str(len(value)).encode())
         for key, item in value.items():
-            _feed(digest, key)
-            _feed(digest, item)
+            feed(digest, key)
+            feed(digest, item)
     elif isinstance(value, (list, tuple)):
         digest.update(str(len(value)).encode())
         for item in value:
-            _feed(digest, item)
+            feed(digest, item)
     elif isinstance(value, np.ndarray):
         digest.update(f"{value.dtype.str}{value.shape}".encode())
         digest.update(np.ascontiguousarray(value).tobytes())
@@ -90,7 +89,7 @@ def pettingzoo_digests(cases=None, steps: int | None = None) -> list[dict]:
         rng = np.random.default_rng(seed)
         digest = hashlib.sha256()
         observations, infos = env.reset(seed=seed)
-        _feed(digest, [observations, infos])
+        feed(digest, [observations, infos])
         agents = list(env.possible_agents)
         counts = {"episodes": 0, "active": 0, "terminated": 0}
         for t in range((260 if n < 32 else 130) if steps is None else steps):
@@ -102,14 +101,14 @@ def pettingzoo_digests(cases=None, steps: int | None = None) -> list[dict]:
             else:
                 actions = {agent: proposal[i].astype(np.float32 if t % 2 else np.float64) for i, agent in enumerate(agents)}
             observations, rewards, terminations, truncations, infos = env.step(actions)
-            _feed(digest, [observations, rewards, terminations, truncations, infos])
-            _feed(digest, _core_state(core) + _tally_state(env.unwrapped._tally) + [env.unwrapped.state()])
+            feed(digest, [observations, rewards, terminations, truncations, infos])
+            feed(digest, _core_state(core) + _tally_state(env.unwrapped._tally) + [env.unwrapped.state()])
             counts["active"] += sum(bool(info.get("shield", {}).get("active")) for info in infos.values())
             if any(terminations.values()) or any(truncations.values()):
                 counts["episodes"] += 1
                 counts["terminated"] += any(terminations.values())
                 observations, infos = env.reset()
-                _feed(digest, [observations, infos])
+                feed(digest, [observations, infos])
         rows.append({"case": [task, n, law, seed], "digest": digest.hexdigest(), **counts})
     return rows
 
@@ -127,18 +126,18 @@ def batched_digests() -> list[dict]:
             config = _config(task, n, max_steps=300, dense=True)  # copies end at different steps
             result = rollout(config, GoalSeeker.for_config(config), seeds=[0, 1, 2], law=law, record=True)
             digest = hashlib.sha256()
-            _feed(digest, [result.metrics, result.episodes, result.record.positions, result.record.velocities,
+            feed(digest, [result.metrics, result.episodes, result.record.positions, result.record.velocities,
                            result.record.active, result.record.threats, result.record.steps])
             venv = SwarmVecEnv(config, n_envs=3, shield=None if law == "none" else Shield.for_config(law, config), seed=4)
-            _feed(digest, venv.reset())
+            feed(digest, venv.reset())
             rng = np.random.default_rng(n)
             for _ in range(90):
                 observations, rewards, dones, infos = venv.step(rng.uniform(-1.2, 1.2, (venv.num_envs, 2)))
                 for info in infos:  # SB3's episode record holds the wall-clock time since the start
                     if "episode" in info:
                         info["episode"] = {key: value for key, value in info["episode"].items() if key != "t"}
-                _feed(digest, [observations, rewards, dones, infos])
-                _feed(digest, _core_state(venv.core) + _tally_state(venv.tally))
+                feed(digest, [observations, rewards, dones, infos])
+                feed(digest, _core_state(venv.core) + _tally_state(venv.tally))
             rows.append({"case": [task, n, law], "digest": digest.hexdigest(),
                          "episodes": len(result.episodes), "goals": result.metrics.get("goals_reached")})
     return rows
@@ -151,27 +150,45 @@ def test_digests_are_deterministic_and_see_the_outputs():
     assert first == again and first[0]["active"] > 0
     assert pettingzoo_digests(case, steps=39) != first
     digest, other = hashlib.sha256(), hashlib.sha256()
-    _feed(digest, {"cost": 0.0, "x": np.zeros(2)})
-    _feed(other, {"cost": -0.0, "x": np.zeros(2)})  # one sign bit
+    feed(digest, {"cost": 0.0, "x": np.zeros(2)})
+    feed(other, {"cost": -0.0, "x": np.zeros(2)})  # one sign bit
     assert digest.hexdigest() != other.hexdigest()
     digest, other = hashlib.sha256(), hashlib.sha256()
-    _feed(digest, {"reached": True})
-    _feed(other, {"reached": np.True_})  # same value, another type
+    feed(digest, {"reached": True})
+    feed(other, {"reached": np.True_})  # same value, another type
     assert digest.hexdigest() != other.hexdigest()
 
 
-@pytest.mark.skipif(not os.environ.get("QUADSWARM_BASE_TREE"), reason="set QUADSWARM_BASE_TREE to an older checkout")
-def test_stepping_path_is_bit_identical_to_the_base_tree():
-    from train.bench import run_in_tree
+def test_stepping_path_equals_the_golden_digests():
+    """Every PettingZoo and batched case, bit for bit as committed in tests/golden/episodes.json."""
+    from tests import golden
 
-    tree = os.environ["QUADSWARM_BASE_TREE"]
-    here, base = pettingzoo_digests(), run_in_tree(tree, "pettingzoo_digests", [{}], module=__file__)
-    assert len(here) == len(base) == len(CASES)
+    here = pettingzoo_digests()
+    assert len(here) == len(CASES)
     # The cases exercise what they are meant to: overrides, episode ends, terminations (goals reached or localised).
     assert sum(row["active"] for row in here) > 100 and all(row["episodes"] >= 1 for row in here)
     assert sum(row["terminated"] for row in here) > 0
-    mismatched = [a["case"] for a, b in zip(here, base) if a != b]
-    assert not mismatched, f"{len(mismatched)} of {len(here)} PettingZoo cases differ: {mismatched}"
-    here, base = batched_digests(), run_in_tree(tree, "batched_digests", [{}], module=__file__)
-    mismatched = [a["case"] for a, b in zip(here, base) if a != b]
-    assert not mismatched, f"{len(mismatched)} of {len(here)} batched cases differ: {mismatched}"
+    assert golden.mismatch("pettingzoo", here) is None, golden.mismatch("pettingzoo", here)
+    here = batched_digests()
+    assert golden.mismatch("batched", here) is None, golden.mismatch("batched", here)
+
+
+def test_whole_episodes_equal_the_golden_digests():
+    """One episode per scenario, law, engine, certificate and condition of tests/golden.py's EPISODES."""
+    from tests import golden
+
+    here = golden.episode_digests()
+    assert len(here) == len(golden.EPISODES) and all(row["steps"] > 100 for row in here)
+    assert sum(row["active"] > 0 for row in here) >= len(here) - 3  # the shields act (not under "none", "line")
+    assert golden.mismatch("episodes", here) is None, golden.mismatch("episodes", here)
+
+
+def test_a_changed_digest_is_reported_with_the_command_that_regenerates_it():
+    from tests import golden
+
+    rows = golden.expected("episodes")
+    assert golden.mismatch("episodes", rows) is None
+    changed = [dict(rows[0], digest="0" * 64)] + rows[1:]
+    message = golden.mismatch("episodes", changed)
+    assert message is not None and "1 of" in message and golden.COMMAND in message
+    assert "rows, the golden file has" in golden.mismatch("episodes", rows[1:])
