@@ -155,7 +155,7 @@ def test_compare_on_ray_tasks_writes_the_local_schema_and_reuses_trainings(local
     from train.compare import CONDITIONS, EVAL_SETS, METRICS
 
     out = tmp_path / "results"
-    argv = ["--out", str(out), "--timesteps", "600", "--episodes", "1", "--ray", "auto", "--no-progress"]
+    argv = ["--out", str(out), "--preset", "tiny", "--timesteps", "600", "--ray", "auto", "--no-progress"]
     assert compare.main(argv) == 0
     summary = json.loads((out / "summary.json").read_text())
     assert {"preset", "seeds", "timesteps", "wall_time_s", "eval_sets", "conditions"} <= set(summary)

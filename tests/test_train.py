@@ -191,14 +191,14 @@ def test_ca_train_subprocess_writes_a_run_folder(tmp_path):
 @pytest.mark.slow
 def test_ca_compare_subprocess_writes_results_with_the_documented_schema(tmp_path):
     out = tmp_path / "results"
-    done = _run("train.compare", "--out", str(out), "--timesteps", "1200", "--episodes", "1", "--jobs", "2",
-                "--no-progress", cwd=Path(__file__).parents[1])
+    done = _run("train.compare", "--out", str(out), "--preset", "tiny", "--jobs", "2", "--no-progress",
+                cwd=Path(__file__).parents[1])
     assert done.returncode == 0, done.stderr
     summary = json.loads((out / "summary.json").read_text())
     from train.compare import CONDITIONS, EVAL_SETS, METRICS
 
     assert {"preset", "seeds", "timesteps", "wall_time_s", "env_conditions", "eval_sets", "conditions"} <= set(summary)
-    assert summary["env_conditions"] == {}
+    assert summary["preset"] == "tiny" and summary["timesteps"] == 1200 and summary["env_conditions"] == {}
     assert set(summary["conditions"]) == {c.name for c in CONDITIONS}
     for condition in summary["conditions"].values():
         assert {"train_law", "eval_law", "intervention_penalty", "training", "eval"} <= set(condition)

@@ -187,6 +187,8 @@ def law_options(shield_options: dict[str, Any] | None, law: str | None) -> dict[
 PRESETS = {
     "quick": {"seeds": [0], "timesteps": 80_000, "episodes": 2, "max_steps_scale": 0.4},
     "standard": {"seeds": [0, 1, 2], "timesteps": 1_000_000, "episodes": 8, "max_steps_scale": 1.0},
+    # Every output written in about a minute (the tests' run); its showcase episodes are shortened too.
+    "tiny": {"seeds": [0], "timesteps": 1200, "episodes": 1, "max_steps_scale": 0.1, "showcase_scale": 0.1},
 }
 
 
@@ -196,7 +198,8 @@ class CompareArgs:
 
     out: str = cli.out_arg("results/compare", help="results folder")
     preset: str = cli.arg("quick", choices=sorted(PRESETS),
-                          help="quick: a smoke run of a few minutes; standard: 3 seeds, long enough to compare")
+                          help="quick: a smoke run of a few minutes; standard: 3 seeds, long enough to compare; "
+                               "tiny: every output in about a minute, the figures meaningless")
     seed: int = cli.seed_arg(0, help="first training seed")
     seeds: int | None = cli.seeds_arg(None, help="override the preset's number of training seeds "
                                                  "(seed, seed + 1, ...)")
@@ -887,6 +890,9 @@ def showcase(summary: dict[str, Any], out: Path, progress: bool) -> list[Path]:
     search = summary.get("task", "goal") == "search"
     eval_set = SEARCH_EVAL_SETS[0] if search else EVAL_SETS[0]
     config = eval_set.config(TrainArgs().neighbors_observed, summary.get("env_conditions"), summary.get("task_params"))
+    scale = PRESETS.get(summary.get("preset"), {}).get("showcase_scale", 1.0)
+    if scale != 1.0:
+        config = config.replace(max_steps=max(50, int(config.max_steps * scale)))
     start = f"{eval_set.scenario} N={eval_set.n_agents}"
     paths = []
     for name, condition in summary["conditions"].items():
