@@ -204,7 +204,7 @@ def _limited(velocity, acceleration, v_max, a_max, dt):  # pragma: no cover - co
 
 
 def _direction(vector, threshold):  # pragma: no cover - compiled
-    # shield.robust._direction: the unit vector, and whether |vector| <= threshold (then unscaled)
+    # shield.braking.direction: the unit vector, and whether |vector| <= threshold (then unscaled)
     length = abs(vector)
     if length <= threshold:
         return vector, True
