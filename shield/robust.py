@@ -271,6 +271,7 @@ from ca_env.config import (
 from ca_env.dynamics import braking_acceleration, project_to_disk, speed_limited
 from shield.geometry import pair_mask
 from shield import robust_compiled
+from shield.braking import direction, repulsion, right_of_way_heading, stopping_length, uncertainty_radius
 from shield.segments import as_complex, segment_distance
 from shield.result import CapsuleRegions, ShieldResult
 
@@ -297,11 +298,6 @@ REMOVED_OPTIONS = {name: f"{what}; removed on 2026-12-23: it measured worse than
     ("horizon", "the early corrections for pairs on a collision course"),
     ("horizon_margin", "the early corrections' miss distance"))}
 _NO_REGIONS = CapsuleRegions.empty()
-
-
-def stopping_length(speed: np.ndarray, a_max: np.ndarray, dt: float) -> np.ndarray:
-    """Length of the sampled braking path from ``speed``, m (see the module docstring)."""
-    return speed * speed / (2.0 * a_max) + np.minimum(a_max * (dt * dt / 8.0), speed * (0.5 * dt))
 
 
 def _stopping_segments(positions, velocities, a_max, dt):
@@ -475,11 +471,6 @@ def course_gaps(positions, velocities, non_cooperative, *, a_max, dt) -> np.ndar
     return gaps
 
 
-def uncertainty_radius(speed: np.ndarray, a_max: np.ndarray, dt: float) -> np.ndarray:
-    """``rho``: how far one unknown step then braking can stray from the corridor, m."""
-    return speed * dt + a_max * (1.625 * dt * dt)
-
-
 def candidate_pairs(position: np.ndarray, reach: np.ndarray, batch: np.ndarray | None, d_min: float):
     """Pairs ``(k, l)``, ``k != l`` in the same batch row, with ``|p_k - p_l| < d_min + reach_k + reach_l``.
 
@@ -643,13 +634,6 @@ def _chords_clear(src, dst, middle, coast_gap, reach, during, state: _State) -> 
     return clear
 
 
-def _direction(vectors: np.ndarray, threshold):
-    """Unit complex ``vectors``, and where ``|vectors| <= threshold`` (those are left unscaled)."""
-    length = np.abs(vectors)
-    short = length <= threshold
-    return vectors / np.where(short, 1.0, length), short
-
-
 def _separates(src, dst, inputs, state: "_State", dt: float, blur) -> np.ndarray:
     """Whether vehicle ``src``, at rest, moves straight away from everything ``dst``'s stopping segment can be
     (module docstring, "Separating from rest"): ``u . (p_src - q) >= blur_dst`` for ``u = a / |a|`` and
@@ -698,26 +682,6 @@ def _recovers(src, dst, inputs, state: "_State", dt: float, recover_speed: float
     if inputs.ndim == 2:
         u, w, need = u[:, None], w[:, None], need[:, None]
     return w + dt * (inputs * np.conj(u)).real >= need - _SLACK
-
-
-def _repulsion(owner, src, dst, position, size: int) -> np.ndarray:
-    """Per owner, the sum over its pairs of ``(p_src - p_dst) / |p_src - p_dst|^2``."""
-    away = position[src] - position[dst]
-    push = np.zeros(size, dtype=complex)
-    np.add.at(push, owner, away / np.maximum((away * np.conj(away)).real, 1e-24))
-    return push
-
-
-def right_of_way_heading(base, a, velocity, vehicles, owner, src, dst, position) -> np.ndarray:
-    """``(V,)`` unit complex: where each overriding vehicle ``vehicles[v]`` wants to go, the heading its right-of-way
-    aim turns from: its input ``base`` (m/s^2; counted as none below ``1e-6 a``), else its velocity (at rest below
-    1e-9 m/s), else away from its threats (the directed pairs ``src -> dst``, ``owner`` their row), else +x."""
-    heading, missing = _direction(base, 1e-6 * a)
-    if np.count_nonzero(missing):
-        along_velocity, still = _direction(velocity[vehicles], 1e-9)
-        away_from_threats, surrounded = _direction(_repulsion(owner, src, dst, position, vehicles.size), 1e-12)
-        heading = np.where(missing, np.where(still, np.where(surrounded, 1.0, away_from_threats), along_velocity), heading)
-    return heading
 
 
 def check_removed_options(options) -> None:
@@ -982,7 +946,7 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         # exactly known (no blur) and neither vehicle closes on the other: then recovery cannot bring it closer.
         kept = gap >= d_min
         if kept.any():
-            u, _ = _direction(position[tk] - position[tl], 0.0)
+            u, _ = direction(position[tk] - position[tl], 0.0)
             closing = ((velocity[tk] * np.conj(u)).real < -_SLACK) | ((velocity[tl] * np.conj(u)).real > _SLACK)
             kept &= closing | (spread > 0.0)
         broken[close] = (gap < threshold) & ~kept
@@ -1060,7 +1024,7 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         # at full authority away from its recovering neighbours; for the others that last
         # column repeats braking, which the choice below never prefers to the real one.
         rescuing = np.bincount(owner[recovering], minlength=vehicles.size) > 0
-        escape, none = _direction(_repulsion(owner[recovering], src[recovering], dst[recovering], position,
+        escape, none = direction(repulsion(owner[recovering], src[recovering], dst[recovering], position,
                                              vehicles.size), 1e-300)
         columns[0] = np.where(rescuing, base, desired)[:, None]
         columns.append(np.where(rescuing & ~none, a * escape, brake)[:, None])

@@ -112,11 +112,9 @@ def test_eval_of_a_folder_without_an_rllib_checkpoint_exits_2(tmp_path, capsys):
 
 
 def _fly_crossing(penalty: float) -> tuple[int, dict]:
-    import dataclasses
-
     args = TrainArgs(run_dir="unused", backend="rllib", scenarios="crossing", n_agents=[2], max_steps=200,
                      shield="robust", intervention_penalty=penalty)
-    env = rllib.make_env({"args": dataclasses.asdict(args)})
+    env = rllib.make_env(rllib.env_settings(args))
     observations, infos = env.reset(seed=3)
     from ca_env.episode import BASE_INFO_KEYS, SHIELD_INFO_KEYS
 
@@ -160,7 +158,7 @@ def test_compare_on_ray_tasks_writes_the_local_schema_and_reuses_trainings(local
     from train.compare import CONDITIONS, EVAL_SETS, METRICS
 
     out = tmp_path / "results"
-    argv = ["--out", str(out), "--timesteps", "600", "--episodes", "1", "--ray", "auto", "--no-progress"]
+    argv = ["--out", str(out), "--preset", "tiny", "--timesteps", "600", "--ray", "auto", "--no-progress"]
     assert compare.main(argv) == 0
     summary = json.loads((out / "summary.json").read_text())
     assert {"preset", "seeds", "timesteps", "wall_time_s", "eval_sets", "conditions"} <= set(summary)

@@ -152,8 +152,8 @@ def test_swarm_engine_is_one_shield_option(capsys):
 
 
 def test_bench_shield_keeps_other_options_beside_the_engine():
-    args = PARSE["ca-bench shield"](["--shield-option", "engine=compiled", "--shield-option", "horizon=5"])
-    assert (args.engine, args.shield_options) == (["compiled"], {"horizon": 5})
+    args = PARSE["ca-bench shield"](["--shield-option", "engine=compiled", "--shield-option", "creep_speed=0.2"])
+    assert (args.engine, args.shield_options) == (["compiled"], {"creep_speed": 0.2})
 
 
 def test_no_command_has_an_engine_flag():
