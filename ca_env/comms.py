@@ -197,12 +197,30 @@ class Comms:
         return ReceivedView(p, v, ages, self.config.position_noise, self.config.velocity_noise)
 
 
-#: ``--conditions starmac``: the STARMAC testbed's link (paper Sec. VI: 10 Hz broadcasts) with
-#: a latency, loss and GPS-like errors (issue 11).
+#: The named links of ``--conditions PRESET`` (issue 24), name -> EnvConfig condition fields:
+#:
+#: * ``starmac``: the STARMAC testbed's link (paper Sec. VI: 10 Hz broadcasts) with a latency,
+#:   loss and GPS-like errors (issue 11): 10 Hz, 50 ms, 10 % loss, 0.1 m, 0.1 m/s.
+#: * ``crazyswarm``: motion-capture-grade sensing as Crazyswarm flies it (J. A. Preiss et al.,
+#:   "Crazyswarm: A large nano-quadcopter swarm", ICRA 2017, measured 26 ms latency for 49
+#:   vehicles): 100 Hz, 26 ms, 1 % loss, 0.02 m, 0.05 m/s.
 CONDITION_PRESETS = {
     "starmac": {"broadcast_period": 0.1, "latency": 0.05, "packet_loss": 0.1, "position_noise": 0.1,
                 "velocity_noise": 0.1},
+    "crazyswarm": {"broadcast_period": 0.01, "latency": 0.026, "packet_loss": 0.01, "position_noise": 0.02,
+                   "velocity_noise": 0.05},
 }
+
+
+def describe_preset(name: str) -> str:
+    """One line of words for preset ``name`` of :data:`CONDITION_PRESETS` (help texts), e.g.
+    ``"10 Hz broadcasts, 50 ms latency, 10 percent loss, 0.1 m and 0.1 m/s errors"``."""
+    fields = CONDITION_PRESETS[name]
+    period = fields.get("broadcast_period", 0.0)
+    rate = f"{1.0 / period:g} Hz broadcasts" if period > 0 else "broadcasts at every step"
+    return (f"{rate}, {1000.0 * fields.get('latency', 0.0):g} ms latency, "
+            f"{100.0 * fields.get('packet_loss', 0.0):g} percent loss, {fields.get('position_noise', 0.0):g} m and "
+            f"{fields.get('velocity_noise', 0.0):g} m/s errors")
 
 
 def checked_conditions(conditions: Any) -> dict[str, Any]:

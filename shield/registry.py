@@ -319,6 +319,19 @@ _BUILTIN: dict[str, LawSpec] = {
         requires=("pyrvo", "peers"),
         peer=True,
     ),
+    "bvc": LawSpec(
+        "shield.bvc:bvc_law",
+        options={
+            "horizon": Range(0.0, 1e4, low_open=True, high_open=False, unit="s"),
+            "margin": Range(0.0, 1e6, low_open=False, high_open=False, unit="m"),
+            "sidestep": Range(0.0, 1e3, low_open=False, high_open=False, unit="vehicle radii"),
+            "max_speed": Range(0.0, math.inf, low_open=True, high_open=False, unit="m/s"),
+            "position_error": Range(0.0, 1e6, low_open=False, high_open=False, unit="m"),
+            "max_neighbors": Range(1, 1000, low_open=False, high_open=False, integer=True),
+        },
+        view_law="shield.bvc:bvc_view_law",
+        peer=True,
+    ),
 }
 #: The built-in laws' names, in order.
 BUILTIN_LAWS: tuple[str, ...] = tuple(_BUILTIN)
@@ -492,7 +505,7 @@ class _PeerNames(Sequence):
 
 
 #: Every law, name -> :class:`LawSpec`: the built-in ones (``none``, ``two-vehicle``, ``many-vehicle``,
-#: ``robust``, the peers ``cbf`` and ``orca``), then any :func:`register_law` added (a live, read-only view).
+#: ``robust``, the peers ``cbf``, ``orca`` and ``bvc``), then any :func:`register_law` added (a live, read-only view).
 LAWS: Mapping[str, LawSpec] = MappingProxyType(_SPECS)
 #: Laws defined for one swarm size only: name -> N (the others take any N >= 1). From ``LawSpec.n_agents``.
 LAW_N_AGENTS: Mapping[str, int] = _SpecView(lambda spec: spec.n_agents, "name -> the one N the law is defined for")

@@ -1,4 +1,4 @@
-"""The peer filters ``orca`` (RVO2) and ``cbf`` (safety barrier certificates), their extra and counters."""
+"""The peer filters ``orca`` (RVO2), ``cbf`` (safety barrier certificates) and ``bvc`` (buffered Voronoi cells), their extra and counters."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from shield.filter import LAW_OPTIONS
 
 D_MIN, A_MAX, DT = 2.0, 1.7, 0.05
 HAVE_PYRVO = importlib.util.find_spec("pyrvo") is not None
-PEERS = ["cbf", pytest.param("orca", marks=pytest.mark.skipif(not HAVE_PYRVO, reason="pyrvo (extra peers) missing"))]
+PEERS = ["cbf", "bvc", pytest.param("orca", marks=pytest.mark.skipif(not HAVE_PYRVO, reason="pyrvo (extra peers) missing"))]
 
 
 def _head_on(gap: float = 6.0):

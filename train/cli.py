@@ -67,6 +67,7 @@ from pathlib import Path
 from dataclasses import MISSING
 from typing import Any, Callable, Mapping, Sequence
 
+from ca_env.comms import CONDITION_PRESETS, describe_preset
 from shield import LAWS
 
 #: Retired spellings, per command (a subcommand is "prog sub"): old flag -> what to write instead. An old
@@ -488,8 +489,9 @@ def progress_arg(default: bool = True, *, help: str | None = None):
 def conditions_arg(*, help: str | None = None):
     """``--conditions``: the communication and sensing link, ``PRESET|JSON`` (:func:`env_conditions` parses it)."""
     return arg(None, flag="--conditions", metavar="PRESET|JSON",
-               help=(help or "the communication and sensing link") + ": a preset (starmac: 10 Hz broadcasts, 50 ms "
-               "latency, 10 percent loss, 0.1 m and 0.1 m/s errors) or a JSON object of EnvConfig condition fields "
+               help=(help or "the communication and sensing link") + ": a preset ("
+               + "; ".join(f"{name}: {describe_preset(name)}" for name in CONDITION_PRESETS)
+               + ") or a JSON object of EnvConfig condition fields "
                "(broadcast_period, latency, packet_loss, position_noise, velocity_noise, non_cooperative, v_max, "
                "observe_received_view); unset: the ideal link")
 

@@ -1,0 +1,333 @@
+"""Peer law ``bvc``: buffered Voronoi cells, as the Crazyflie firmware flies them.
+
+After D. Zhou, Z. Wang, S. Bandyopadhyay, M. Schwager, "Fast, on-line collision avoidance for
+dynamic vehicles using buffered Voronoi cells", IEEE Robotics and Automation Letters 2(2),
+2017 (the method), and its on-board implementation in the Crazyflie firmware
+(``bitcraze/crazyflie-firmware``, ``src/modules/src/collision_avoidance.c``, J. A. Preiss,
+2020: the behaviour followed where the two differ). The firmware and the paper are read, not
+copied; the formulas below are restated for our planar model.
+
+**The cell** (paper Sec. III, firmware "Part 1"). Vehicle i's Voronoi cell is cut by the
+bisector of each neighbour pair; the *buffered* cell pulls each face towards i by a buffer
+``r``. In i's frame (``x`` relative to ``p_i``), for neighbour j at distance ``d`` along the unit
+vector ``u``, the face is the half-plane
+
+    u . x <= d / 2 - r,        r = d_min / 2 + margin + e_ij
+
+(:func:`buffered_cells`): the vehicle's radius ``d_min / 2`` (the firmware's ellipsoid radius,
+here a disc, since two vehicles are ``d_min`` apart when their discs touch), a margin, and the
+bound ``e_ij`` on the error of i's knowledge of j's position (0 on exact states; on received
+views the link's ``position_noise``, plus, when compensating, how far j can have moved since
+its message: see :func:`bvc_view_law`). Two vehicles each inside its own buffered cell are at
+least ``2 r >= d_min`` apart. Like the firmware, each vehicle builds its cell from the
+neighbours' positions only; we keep its ``max_neighbors`` nearest (the firmware keeps every
+peer it hears; a far one's face never binds).
+
+**The projection** (firmware, velocity mode; the paper's single-integrator law moves towards
+the point of the cell nearest the goal). The vehicle's desired velocity is the one its nominal
+acceleration reaches within the step, ``v_pref = v + a_nom dt``; its *pseudo-goal* is
+``g = horizon v_pref`` (where it would be after ``horizon`` seconds, firmware ``horizonSecs``,
+default 1 s). ``g`` is moved to the nearest point of the cell (an exact small QP,
+:func:`shield.cbf.solve_small_qp`), and the commanded velocity is ``g / horizon``: flying it for
+the horizon keeps the vehicle in its cell. If the vehicle is already outside its cell (someone
+left theirs), the firmware forgets the goal and heads for the nearest point of the cell: the
+commanded velocity is that point over the horizon (the firmware takes it as a velocity, with its
+1 s horizon the same number), clamped to ``max_speed``. If the projection fails the vehicle
+is commanded to stay still (firmware).
+
+**The sidestep** (the firmware's rule against deadlock, the paper's right-hand rule, Sec. IV-C).
+Let ``w`` be the distance from the vehicle to the cell's boundary along the ray towards ``g``
+(the firmware's ``rayScale |g|``, computed whether or not ``g`` is inside, as the firmware's
+velocity mode does). If ``w <= sidestep r0`` (``r0 = d_min / 2``, firmware
+``sidestepThreshold``: 0.25 m at a 0.3 m radius, so the default ``sidestep = 0.25 / 0.3``),
+``g`` is first moved to its right by ``(1 - w / (sidestep r0))^2 * (g_y, -g_x)`` (the firmware's
+``goal x z``, as long as ``g``), then projected: two vehicles head-on both step to their right
+instead of stopping.
+
+Adaptations to our model (acceleration-controlled planar double integrators, ``|a| <= a_max``
+in the l2 norm, a sampled loop of period ``dt``), each ours, not the firmware's:
+
+* **Velocity tracking.** The firmware hands its velocity setpoint to the flight controller;
+  ours are acceleration-controlled, so the setpoint is tracked in one step,
+  ``a = (v_cmd - v) / dt`` projected onto ``|a| <= a_max``
+  (:func:`ca_env.dynamics.project_to_disk`). Where the pseudo-goal was neither moved nor
+  sidestepped, the nominal acceleration is kept bit for bit (so ``active`` is not set by
+  rounding).
+* **One-step cell constraint.** A vehicle inside its cell must also end the step inside it:
+  ``u . (v dt + a dt^2 / 2) <= d / 2 - r`` for every face, linear in ``a``. Where the tracking
+  acceleration breaks it, the acceleration is the nearest one that meets it within the
+  16-gon inscribed in the acceleration disk (:func:`shield.cbf.polygon`, the same exact QP).
+  So on exact states, at every sample, each vehicle is inside the cell built at the sample
+  before, and every pair stays ``>= d_min + 2 margin`` apart, as long as that QP is feasible.
+  It is a one-step condition, not a stopping one: a vehicle closing fast on a face may find it
+  infeasible; it then brakes (:func:`ca_env.dynamics.braking_acceleration`), counted as
+  ``bvc_infeasible``, and then the claim does not hold. The velocity command itself slows the
+  approach to a face (its normal component is at most the face's distance over the horizon),
+  which is what keeps the constraint feasible in practice; the tests measure it.
+* **Margin** (default 0.01 m): absorbs the QP's feasibility tolerance and rounding, so that a
+  pair at the edge of both cells is not counted closer than ``d_min``.
+* **Speed box.** The firmware bounds the cell by ``horizon maxSpeed`` per axis (its speed limit
+  and flight area); ``max_speed`` (default ``inf``: none; our vehicles' speed limit is the env's
+  ``v_max``) adds those four faces. There is no flight-area box.
+
+Counters: ``bvc_outside`` (the vehicle began the step outside its cell), ``bvc_sidestep`` (the
+sidestep moved its pseudo-goal) and ``bvc_infeasible`` (it braked). ``threats`` is the number of
+faces its pseudo-goal ``horizon v_pref`` lies beyond; ``active`` is exactly "the applied
+acceleration differs from the projected nominal".
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ca_env.dynamics import braking_acceleration, nearest_neighbors, pairwise_distances, project_to_disk
+from shield.cbf import polygon, solve_small_qp
+from shield.geometry import norm, safe_normalize
+from shield.result import CapsuleRegions, ShieldResult
+
+#: The firmware's sidestep threshold over its vehicle radius (0.25 m at 0.3 m).
+FIRMWARE_SIDESTEP = 0.25 / 0.3
+_SIDES = 16  # sides of the polygon inscribed in the acceleration disk (the one-step QP)
+_NO_REGIONS = CapsuleRegions.empty()
+_TOL = 1e-9
+
+
+def buffered_cells(own_positions, other_positions, buffer):
+    """The faces ``u . x <= b`` of each vehicle's buffered Voronoi cell, ``x`` relative to the vehicle (m).
+
+    Args:
+        own_positions: ``(M, 2)`` m, each vehicle's position.
+        other_positions: ``(M, K, 2)`` m, its neighbours' positions (as it knows them).
+        buffer: ``(M, K)`` or scalar, the buffer ``r`` of each face, m.
+
+    Returns:
+        ``(normals (M, K, 2), bounds (M, K))``: unit vectors towards the neighbours and
+        ``d / 2 - r``. A neighbour at the vehicle's own position gets the normal +x.
+    """
+    offset = other_positions - own_positions[:, None, :]
+    return safe_normalize(offset), 0.5 * norm(offset) - buffer
+
+
+def _ray_distance(normals, bounds, direction):
+    """Distance from the vehicle (``x = 0``, inside the cell) to the boundary along ``direction`` ``(M, 2)``
+    (``inf`` where the ray never leaves), m: the firmware's ``rayScale |g|``."""
+    along = np.einsum("mkc,mc->mk", normals, direction)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        scale = np.where(along > 0.0, np.maximum(bounds, 0.0) / np.where(along > 0.0, along, 1.0), np.inf)
+    length = norm(direction)
+    nearest = scale.min(axis=-1, initial=np.inf)
+    return np.where(length > 0.0, np.where(np.isfinite(nearest), nearest, 1.0) * length, 0.0) + np.where(
+        np.isfinite(nearest) | (length == 0.0), 0.0, np.inf)
+
+
+def cell_velocities(normals, bounds, preferred, *, horizon: float, sidestep_distance: float, max_speed: float):
+    """The firmware's velocity command from the cell (module docstring: the projection and the sidestep).
+
+    Args:
+        normals, bounds: ``(M, K, 2)``, ``(M, K)`` the cell (:func:`buffered_cells`).
+        preferred: ``(M, 2)`` the desired velocities, m/s.
+        horizon: s. sidestep_distance: the sidestep threshold, m (0: never). max_speed: m/s (``inf``: none).
+
+    Returns:
+        ``(velocity (M, 2), moved (M,), inside (M,), sidestepped (M,))``: the commanded velocity
+        (m/s), whether the pseudo-goal was changed (moved or sidestepped, or the vehicle was
+        outside), whether the vehicle was in its cell, whether the sidestep acted.
+    """
+    m = preferred.shape[0]
+    G, h = normals, bounds
+    if np.isfinite(max_speed):
+        box = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+        G = np.concatenate([G, np.broadcast_to(box, (m, 4, 2))], axis=1)
+        h = np.concatenate([h, np.full((m, 4), horizon * max_speed)], axis=1)
+    inside = np.all(h >= -_TOL, axis=-1)
+    goal = horizon * preferred
+    wall = _ray_distance(normals, bounds, goal)
+    sidestepped = inside & (wall <= sidestep_distance) & (norm(goal) > 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        amount = np.where(sidestepped, (1.0 - wall / np.where(sidestepped, sidestep_distance, 1.0)) ** 2, 0.0)
+    goal = goal + amount[:, None] * np.stack([goal[:, 1], -goal[:, 0]], axis=-1)
+    start = np.where(inside[:, None], goal, 0.0)  # outside: the point of the cell nearest the vehicle
+    with np.errstate(over="ignore", invalid="ignore"):
+        target, found = solve_small_qp(G, h, start)
+    velocity = np.where(found[:, None], target, 0.0) / horizon
+    velocity = np.where(inside[:, None], velocity, project_to_disk(velocity, max_speed))
+    moved = ~inside | sidestepped | ~found | np.any(target != start, axis=-1)
+    return velocity, moved, inside, sidestepped
+
+
+def _bvc_rows(own_p, own_v, nominal, a_max, others, buffer, *, dt, horizon, sidestep_distance, max_speed):
+    """The law on ``M`` vehicles, each with its own ``K`` neighbours ``(M, K, 2)`` and buffers ``(M, K)``."""
+    normals, bounds = buffered_cells(own_p, others, buffer)
+    preferred = own_v + nominal * dt
+    threats = np.sum(np.einsum("mkc,mc->mk", normals, horizon * preferred) > bounds, axis=-1)
+    velocity, moved, inside, sidestepped = cell_velocities(normals, bounds, preferred, horizon=horizon,
+                                                           sidestep_distance=sidestep_distance, max_speed=max_speed)
+    with np.errstate(over="ignore", invalid="ignore"):
+        track = project_to_disk((velocity - own_v) / dt, a_max)
+    track = np.where(moved[:, None], track, nominal)
+    # One-step constraint u . (v dt + a dt^2 / 2) <= b as u . a <= 2 (b - u . v dt) / dt^2.
+    limit = 2.0 * (bounds - np.einsum("mkc,mc->mk", normals, own_v) * dt) / (dt * dt)
+    breaks = inside & np.any(np.einsum("mkc,mc->mk", normals, track) > limit + _TOL * (1.0 + np.abs(limit)), axis=-1)
+    applied = track.copy()
+    infeasible = np.zeros(own_p.shape[0], dtype=bool)
+    rows = np.flatnonzero(breaks)
+    if rows.size:
+        edge_normals, edge_bounds = polygon(a_max[rows], _SIDES)
+        G = np.concatenate([normals[rows], np.broadcast_to(edge_normals, (rows.size, _SIDES, 2))], axis=1)
+        h = np.concatenate([limit[rows], edge_bounds], axis=1)
+        with np.errstate(over="ignore", invalid="ignore"):
+            x, found = solve_small_qp(G, h, track[rows])
+        brake = braking_acceleration(own_v[rows], a_max[rows], dt)
+        applied[rows] = np.where(found[:, None], project_to_disk(x, a_max[rows]), brake)
+        infeasible[rows] = ~found
+    applied = np.where(np.isfinite(applied).all(axis=-1)[:, None], applied, braking_acceleration(own_v, a_max, dt))
+    return applied, threats, {"bvc_outside": ~inside, "bvc_sidestep": sidestepped, "bvc_infeasible": infeasible}
+
+
+def _check(d_min, dt, horizon, margin, sidestep, max_speed, position_error, max_neighbors):
+    for name, value, low in (("d_min", d_min, 0.0), ("dt", dt, 0.0), ("horizon", horizon, 0.0)):
+        if not (np.isfinite(value) and value > low):
+            raise ValueError(f"shield law 'bvc': {name} must be a finite number > 0, got {value!r}")
+    for name, value in (("margin", margin), ("sidestep", sidestep), ("position_error", position_error)):
+        if not (np.isfinite(value) and value >= 0.0):
+            raise ValueError(f"shield law 'bvc': {name} must be a finite number >= 0, got {value!r}")
+    if not (max_speed > 0.0):
+        raise ValueError(f"shield law 'bvc': max_speed must be > 0 (inf: none), got {max_speed!r}")
+    if int(max_neighbors) != max_neighbors or max_neighbors < 1:
+        raise ValueError(f"shield law 'bvc': max_neighbors must be an integer >= 1, got {max_neighbors!r}")
+
+
+def _result(applied, threats, counters, nominal, shape):
+    vehicles = shape[:-1]
+    applied = applied.reshape(shape)
+    nominal = nominal.reshape(shape)
+    active = np.any(applied != nominal, axis=-1)
+    return ShieldResult(applied, active, threats.reshape(vehicles), nominal, _NO_REGIONS,
+                        counters={name: c.reshape(vehicles).astype(np.int64) for name, c in counters.items()})
+
+
+def bvc_law(
+    positions,
+    velocities,
+    nominal_accelerations,
+    *,
+    d_min,
+    a_max,
+    dt,
+    horizon: float = 1.0,
+    margin: float = 0.01,
+    sidestep: float = FIRMWARE_SIDESTEP,
+    max_speed: float = np.inf,
+    position_error: float = 0.0,
+    max_neighbors: int = 10,
+) -> ShieldResult:
+    """Buffered Voronoi cells (module docstring) on exact states, for any N and leading batch shape.
+
+    Args:
+        positions, velocities, nominal_accelerations: ``(..., N, 2)`` m, m/s, m/s^2.
+        d_min: minimum separation, m (the vehicle radius is ``d_min / 2``).
+        a_max: ``(..., N)`` or scalar acceleration bound, m/s^2.
+        dt: control period, s.
+        horizon: the firmware's planning horizon, s.
+        margin: added to every buffer, m.
+        sidestep: the sidestep threshold in vehicle radii (0: no sidestep).
+        max_speed: the firmware's speed box, m/s (``inf``: none).
+        position_error: a bound on the error of the neighbours' positions, added to every buffer, m.
+        max_neighbors: faces of this many nearest neighbours per vehicle.
+
+    Returns:
+        :class:`ShieldResult` with counters ``bvc_outside``, ``bvc_sidestep``, ``bvc_infeasible``
+        (``(..., N)`` int, 1 where it happened this step).
+
+    Raises:
+        ValueError: an option out of range (naming it).
+    """
+    _check(d_min, dt, horizon, margin, sidestep, max_speed, position_error, max_neighbors)
+    positions = np.asarray(positions, dtype=float)
+    shape = positions.shape
+    n = shape[-2]
+    p = positions.reshape(-1, n, 2)
+    v = np.asarray(velocities, dtype=float).reshape(-1, n, 2)
+    a = np.broadcast_to(np.asarray(a_max, dtype=float), shape[:-1]).reshape(-1, n)
+    nominal = project_to_disk(np.asarray(nominal_accelerations, dtype=float).reshape(-1, n, 2), a)
+    k = min(int(max_neighbors), n - 1)
+    if k == 0:  # alone: no cell faces, nothing to avoid
+        p_others = np.zeros(p.shape[:2] + (0, 2))
+    else:
+        neighbors = nearest_neighbors(pairwise_distances(p), k)  # (B, N, k)
+        p_others = np.take_along_axis(p[:, None, :, :], neighbors[..., None], axis=-2)
+    buffer = 0.5 * d_min + margin + position_error
+    applied, threats, counters = _bvc_rows(
+        p.reshape(-1, 2), v.reshape(-1, 2), nominal.reshape(-1, 2), a.reshape(-1), p_others.reshape(p.shape[0] * n, k, 2),
+        buffer, dt=dt, horizon=horizon, sidestep_distance=sidestep * 0.5 * d_min, max_speed=max_speed)
+    return _result(applied, threats, counters, nominal, shape)
+
+
+def bvc_view_law(
+    positions,
+    velocities,
+    ages,
+    nominal_accelerations,
+    *,
+    d_min,
+    a_max,
+    dt,
+    position_noise: float = 0.0,
+    velocity_noise: float = 0.0,
+    compensate: bool = True,
+    horizon: float = 1.0,
+    margin: float = 0.01,
+    sidestep: float = FIRMWARE_SIDESTEP,
+    max_speed: float = np.inf,
+    position_error: float = 0.0,
+    max_neighbors: int = 10,
+) -> ShieldResult:
+    """The law where each vehicle decides from its own received view (``LawSpec.view_law``).
+
+    Row ``(b, i)`` builds vehicle i's cell from what it holds of the others, its own state exact.
+    Each face's buffer covers the error of that neighbour's position: the link's bound
+    ``position_noise`` always (the firmware's cell is built from the positions it hears, so the
+    error is part of the buffer) and, when ``compensate``, the distance the neighbour can have
+    moved since its message was sampled, ``(|v_j| + velocity_noise) age + a_max_j age^2 / 2``
+    (``v_j`` as received). With ``compensate=False`` only ``position_noise`` is added (for
+    comparison; the messages are taken as current).
+
+    Args:
+        positions, velocities: ``(B, N, N, 2)`` m, m/s, ``[b, i, j]`` what i holds of j.
+        ages: ``(B, N, N)`` s.
+        nominal_accelerations: ``(B, N, 2)`` m/s^2.
+        d_min, a_max ``(B, N)``, dt, and the options: as :func:`bvc_law`.
+        position_noise, velocity_noise: the link's error bounds, m and m/s.
+        compensate: add the neighbours' possible motion since their messages to the buffers.
+
+    Returns:
+        :class:`ShieldResult` over ``(B, N)``.
+    """
+    _check(d_min, dt, horizon, margin, sidestep, max_speed, position_error, max_neighbors)
+    positions = np.asarray(positions, dtype=float)
+    b, n = positions.shape[:2]
+    diagonal = np.arange(n)
+    own_p = positions[:, diagonal, diagonal]  # (B, N, 2)
+    own_v = np.asarray(velocities, dtype=float)[:, diagonal, diagonal]
+    a = np.broadcast_to(np.asarray(a_max, dtype=float), (b, n))
+    nominal = project_to_disk(np.asarray(nominal_accelerations, dtype=float), a)
+    error = np.full((b, n, n), 0.5 * d_min + margin + position_error + position_noise)
+    if compensate:
+        age = np.asarray(ages, dtype=float)
+        speed = norm(np.asarray(velocities, dtype=float)) + velocity_noise
+        error = error + speed * age + 0.5 * a[:, None, :] * age * age
+    k = min(int(max_neighbors), n - 1)
+    if k == 0:
+        p_others = np.zeros((b, n, 0, 2))
+        buffer = np.zeros((b, n, 0))
+    else:
+        distances = norm(positions - own_p[:, :, None, :])
+        distances[:, diagonal, diagonal] = np.inf
+        neighbors = nearest_neighbors(distances, k)  # (B, N, k), from each receiver's own view
+        p_others = np.take_along_axis(positions, neighbors[..., None], axis=-2)
+        buffer = np.take_along_axis(error, neighbors, axis=-1)
+    applied, threats, counters = _bvc_rows(
+        own_p.reshape(-1, 2), own_v.reshape(-1, 2), nominal.reshape(-1, 2), a.reshape(-1),
+        p_others.reshape(b * n, k, 2), buffer.reshape(b * n, k), dt=dt, horizon=horizon,
+        sidestep_distance=sidestep * 0.5 * d_min, max_speed=max_speed)
+    return _result(applied, threats, counters, nominal, (b, n, 2))
