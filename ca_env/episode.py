@@ -36,6 +36,15 @@ Metric definitions (all counted from the vehicles' actual sampled positions):
 * ``deadlocked``: vehicles that did not reach their goal and whose position moved less
   than ``deadlock_distance`` over the last ``deadlock_window`` seconds of the episode
   (only counted in episodes at least that long): stuck, not merely slow.
+* ``timely_goals``: share of vehicles that reached their goal within twice their unshielded
+  time (:data:`TIMELY_FACTOR`), a liveness measure beside ``deadlocked`` (issue 24): slow,
+  not only stuck. The unshielded time of a vehicle is its reference time to goal
+  (:func:`reference_time_to_goal`): the least time in which it could cover the straight line
+  from its start to within ``goal_tolerance`` of its goal, from rest, with ``|a| <= a_max`` and
+  its speed limit ``v_max`` (the bang-bang profile), so no second, unshielded episode is needed.
+  It is a lower bound on any controller's time from rest, so the measure is strict: a vehicle
+  that starts at its goal counts as timely; one whose unshielded nominal is itself slower than
+  twice the bound counts as late shielded or not (compare with the unshielded row).
 
 Search task only (``EnvConfig(task="search")``, :mod:`ca_env.search`; goals and deadlocks
 mean nothing there):
@@ -64,6 +73,34 @@ from ca_env.dynamics import pairwise_distances
 #: Default deadlock test (see the module docstring): window, s, and distance, m.
 DEADLOCK_WINDOW = 10.0
 DEADLOCK_DISTANCE = 1.0
+#: ``timely_goals`` (module docstring): a vehicle is timely if it arrives within this many times its reference time.
+TIMELY_FACTOR = 2.0
+
+
+def reference_time_to_goal(distance, a_max, v_max=None) -> np.ndarray:
+    """The least time to cover ``distance`` from rest and stop-free (bang-bang: full acceleration, then
+    cruise at ``v_max``), the unshielded reference of ``timely_goals`` (module docstring).
+
+    ``2 sqrt(d / a_max)`` when the vehicle never reaches ``v_max`` within the distance's first half
+    (``d <= v_max^2 / a_max``), else ``d / v_max + v_max / a_max``: accelerate to ``v_max`` over
+    ``v_max^2 / (2 a_max)``, cruise, and decelerate over the same (the nominal need not stop at the
+    goal, but the profile is symmetric so that the time is that of a rest-to-rest move along the line).
+
+    Args:
+        distance: ``(...)`` m, >= 0.
+        a_max: ``(...)`` m/s^2, > 0.
+        v_max: ``(...)`` m/s, > 0, or None (no speed limit).
+
+    Returns:
+        ``(...)`` s.
+    """
+    distance = np.maximum(np.asarray(distance, dtype=float), 0.0)
+    a_max = np.asarray(a_max, dtype=float)
+    unlimited = 2.0 * np.sqrt(distance / a_max)
+    if v_max is None:
+        return unlimited
+    v_max = np.asarray(v_max, dtype=float)
+    return np.where(distance <= v_max * v_max / a_max, unlimited, distance / v_max + v_max / a_max)
 
 
 @dataclass(frozen=True)
@@ -318,6 +355,7 @@ def episode_metrics(
     *, steps: np.ndarray, returns: np.ndarray, violations: np.ndarray, min_separation: np.ndarray,
     arrival_step: np.ndarray, active_steps: np.ndarray, correction_sum: np.ndarray, deadlocked: np.ndarray,
     dt: float, search: dict[str, np.ndarray] | None = None, counters: dict[str, np.ndarray] | None = None,
+    reference_time: np.ndarray | None = None,
 ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """Every episode metric (module docstring), per episode and over all of them.
 
@@ -336,12 +374,14 @@ def episode_metrics(
             (m), each ``(E,)``.
         counters: ``{name: (E,) int}`` the shield law's failure counters summed per episode,
             or None (then no ``counters`` key is written).
+        reference_time: ``(E, N)`` each vehicle's unshielded reference time to goal, s
+            (:func:`reference_time_to_goal`), or None (then ``timely_goals`` is None).
 
     Returns:
         ``(episodes, summary)``: one dict per episode (``steps``, ``violations``,
         ``violations_per_1000_agent_steps``, ``min_separation``, ``goals_reached``,
         ``mean_time_to_goal``, ``mean_return``, ``intervention_rate``, ``mean_correction``,
-        ``deadlocked``, and per agent ``agent_active_steps``, ``agent_intervention_rate``,
+        ``deadlocked``, ``timely_goals``, and per agent ``agent_active_steps``, ``agent_intervention_rate``,
         ``agent_mean_correction``), and the summary over all episodes (the same figures,
         plus ``episodes``, ``n_agents``, ``agent_steps`` and ``episodes_with_violation``).
     """
@@ -351,6 +391,8 @@ def episode_metrics(
     episode_agent_steps = np.maximum(agent_steps.sum(axis=-1), 1.0)
     times = arrival_step * dt
     per_agent_steps = np.maximum(steps, 1)[:, None]
+    # Timely: arrived, and within TIMELY_FACTOR times the reference (module docstring, timely_goals).
+    timely = None if reference_time is None else reached & (times <= TIMELY_FACTOR * np.asarray(reference_time) + 1e-9)
     episodes = [
         {
             "steps": int(steps[k]),
@@ -363,6 +405,7 @@ def episode_metrics(
             "intervention_rate": float(active_steps[k].sum() / episode_agent_steps[k]),
             "mean_correction": float(correction_sum[k].sum() / episode_agent_steps[k]),
             "deadlocked": int(deadlocked[k].sum()),
+            "timely_goals": None if timely is None else float(timely[k].mean()),
             "agent_active_steps": active_steps[k].astype(int).tolist(),
             "agent_intervention_rate": (active_steps[k] / per_agent_steps[k]).tolist(),
             "agent_mean_correction": (correction_sum[k] / per_agent_steps[k]).tolist(),
@@ -387,6 +430,7 @@ def episode_metrics(
         "intervention_rate": float(active_steps.sum() / total_agent_steps),
         "mean_correction": float(correction_sum.sum() / total_agent_steps),
         "deadlocked": int(deadlocked.sum()),
+        "timely_goals": None if timely is None else float(timely.mean()),
     }
     if search is not None:
         localised = search["localised_step"] >= 0
@@ -438,6 +482,7 @@ class EpisodeTally:
         self.correction_sum = np.zeros((b, n))
         # Positions of the last `window` + 1 samples of each copy, for the deadlock test.
         self.trail = np.zeros((self.window + 1, b, n, 2))
+        self.reference_time = np.zeros((b, n))  # s, each vehicle's unshielded reference time (timely_goals)
         self.counters: dict[str, np.ndarray] = {}  # name -> (B,) per-copy sums, made at a law's first count
         self._rows = np.arange(b)  # every copy: the rows add() writes without a mask
         self.search = core.search  # the search task's belief, or None
@@ -462,6 +507,10 @@ class EpisodeTally:
         for values in self.counters.values():
             values[index] = 0
         self.trail[0, index] = core.positions[index]
+        config = core.config
+        self.reference_time[index] = reference_time_to_goal(
+            np.linalg.norm(core.goals[index] - core.positions[index], axis=-1) - config.goal_tolerance,
+            core.a_max[index], core.v_max)
         if self.search is not None:
             self.localised_step[index] = np.where(self.search.localised[index], 0, -1)
             self.initial_entropy[index] = self.search.entropy[index]
@@ -521,6 +570,7 @@ class EpisodeTally:
                 "final_entropy": self.final_entropy[index], "localisation_error": self.localisation_error[index],
             },
             counters={name: values[index] for name, values in self.counters.items()} or None,
+            reference_time=self.reference_time[index],
         )
 
 

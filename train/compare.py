@@ -149,6 +149,7 @@ EVAL_SETS = (
 METRICS = (
     "goals_reached", "mean_time_to_goal", "mean_return", "violations_per_1000_agent_steps",
     "episodes_with_violation", "min_separation", "intervention_rate", "mean_correction", "deadlocked",
+    "timely_goals",
 )
 #: Evaluation sets of the search task (issue 12): the ``ca-search`` study's start (4 vehicles, random
 #: starts, 800 steps) and a crowded one (8 vehicles on jittered antipodal starts, crossing the region's
@@ -160,7 +161,7 @@ SEARCH_EVAL_SETS = (
     EvalSet("antipodal-8", "antipodal", 8, 800, TRAIN_SCENARIO_PARAMS["antipodal"], "8 vehicles crossing the centre",
             task="search"),
 )
-#: Metrics of the search task: the goal-only ones (goals_reached, mean_time_to_goal, deadlocked) mean
+#: Metrics of the search task: the goal-only ones (goals_reached, mean_time_to_goal, deadlocked, timely_goals) mean
 #: nothing there and are left out; the search ones are :func:`ca_env.episode.episode_metrics`'s.
 SEARCH_METRICS = (
     "localised", "time_to_localise", "localisation_error", "final_entropy", "entropy_decrease", "mean_return",

@@ -546,6 +546,8 @@ def format_table(summary: dict[str, Any]) -> str:
             f"  mean correction (m/s^2)              {number(metrics['mean_correction'])}",
         ]
     lines.append(f"  deadlocked vehicles                  {metrics['deadlocked']}")
+    if metrics.get("timely_goals") is not None:
+        lines.append(f"  timely goals (within 2x unshielded)  {number(metrics['timely_goals'])}")
     certified = metrics.get("certified_start")
     if certified is not None:
         reason = summary.get("safety_claim")  # the claim's conditions under the link (shield.robust.compensated_claim)
