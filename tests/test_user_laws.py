@@ -143,10 +143,10 @@ def test_register_law_refuses_bad_names_and_clashes(brake):
 def test_the_registry_views_follow_the_specs(brake):
     assert list(LAWS)[-1] == brake and LAWS[brake].options["radius"].accepts(1.0)
     assert brake in LAW_OPTIONS and brake not in LAW_N_AGENTS and brake not in CERTIFIED_STARTS
-    assert brake not in PEER_LAWS and PEER_LAWS == ("cbf", "orca")
+    assert brake not in PEER_LAWS and PEER_LAWS == ("cbf", "orca", "bvc")
     register_law("brake-peer", LawSpec("brake_law:brake_law", peer=True, n_agents=2))
     try:
-        assert PEER_LAWS == ("cbf", "orca", "brake-peer") and LAW_N_AGENTS["brake-peer"] == 2
+        assert PEER_LAWS == ("cbf", "orca", "bvc", "brake-peer") and LAW_N_AGENTS["brake-peer"] == 2
         with pytest.raises(ValueError, match="N = 2 only"):
             filter_accelerations(np.zeros((3, 2)) + np.arange(3)[:, None] * 10, np.zeros((3, 2)), np.zeros((3, 2)),
                                  d_min=2.0, a_max=1.0, dt=0.1, law="brake-peer")
@@ -283,9 +283,9 @@ def test_a_user_law_steps_the_sb3_adapter():
 def test_the_built_in_specs_and_the_tables_derived_from_them():
     from shield.registry import BUILTIN_LAWS, law_spec
 
-    assert BUILTIN_LAWS == ("none", "two-vehicle", "many-vehicle", "robust", "cbf", "orca") == tuple(LAWS)
+    assert BUILTIN_LAWS == ("none", "two-vehicle", "many-vehicle", "robust", "cbf", "orca", "bvc") == tuple(LAWS)
     assert dict(LAW_N_AGENTS) == {"two-vehicle": 2}
-    assert tuple(PEER_LAWS) == ("cbf", "orca")
+    assert tuple(PEER_LAWS) == ("cbf", "orca", "bvc")
     from shield.filter import LAW_REQUIRES
 
     assert dict(LAW_REQUIRES) == {"orca": ("pyrvo", "peers")}
@@ -298,7 +298,11 @@ def test_the_built_in_specs_and_the_tables_derived_from_them():
     assert robust.resolved("view_law") is robust_module.robust_view_law
     assert robust.resolved("certified_start") is robust_module.uncertified_pairs
     assert robust.resolved("view_check") is robust_module.check_view_memory
-    assert all(law_spec(law).view_law is None and law_spec(law).bind is None for law in LAWS if law != "robust")
+    assert all(law_spec(law).view_law is None and law_spec(law).bind is None for law in LAWS
+               if law not in ("robust", "bvc"))
+    from shield import bvc as bvc_module
+
+    assert law_spec("bvc").resolved("view_law") is bvc_module.bvc_view_law and law_spec("bvc").bind is None
     # robust binds to an EnvConfig: its v_max and, with exact states, its non-cooperative mask; named options win.
     config = EnvConfig(n_agents=3, v_max=4.0, non_cooperative=(True, False, False))
     assert Shield.for_config("robust", config).options == {"v_max": 4.0, "non_cooperative": (True, False, False)}
