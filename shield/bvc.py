@@ -54,16 +54,21 @@ in the l2 norm, a sampled loop of period ``dt``), each ours, not the firmware's:
   sidestepped, the nominal acceleration is kept bit for bit (so ``active`` is not set by
   rounding).
 * **One-step cell constraint.** A vehicle inside its cell must also end the step inside it:
-  ``u . (v dt + a dt^2 / 2) <= d / 2 - r`` for every face, linear in ``a``. Where the tracking
-  acceleration breaks it, the acceleration is the nearest one that meets it within the
-  16-gon inscribed in the acceleration disk (:func:`shield.cbf.polygon`, the same exact QP).
-  So on exact states, at every sample, each vehicle is inside the cell built at the sample
-  before, and every pair stays ``>= d_min + 2 margin`` apart, as long as that QP is feasible.
-  It is a one-step condition, not a stopping one: a vehicle closing fast on a face may find it
-  infeasible; it then brakes (:func:`ca_env.dynamics.braking_acceleration`), counted as
-  ``bvc_infeasible``, and then the claim does not hold. The velocity command itself slows the
-  approach to a face (its normal component is at most the face's distance over the horizon),
-  which is what keeps the constraint feasible in practice; the tests measure it.
+  ``u . (v dt + a dt^2 / 2) <= b`` (``b = d / 2 - r``) for every face, linear in ``a``.
+* **Stopping constraint.** The firmware's vehicles are slow (``maxSpeed`` 0.5 m/s over a 1 s
+  horizon) and velocity-controlled; ours may arrive at several m/s with a bounded deceleration.
+  So the closing speed on each face after the step must still let the vehicle stop before it:
+  ``u . (v + a dt) <= sqrt(2 a_max b')``, with ``b' = b - u . v dt - a_max dt^2 - max(u . v, 0) dt / 2``
+  (the face's distance after the step, less the extra distance of braking in a sampled loop),
+  linear in ``a``. (The paper's double-integrator version keeps a predicted trajectory inside
+  the cell; this is that with a braking tail.) Where the tracking acceleration breaks either
+  constraint, the acceleration is the nearest one that meets both within the 16-gon inscribed
+  in the acceleration disk (:func:`shield.cbf.polygon`, the same exact QP). So on exact states,
+  at every sample, each vehicle is inside the cell built at the sample before, and every pair
+  stays ``>= d_min + 2 margin`` apart, as long as that QP is feasible. Where it is not (a vehicle
+  too fast for its face, or one whose face came at it faster than it could brake), the vehicle
+  brakes (:func:`ca_env.dynamics.braking_acceleration`), counted as ``bvc_infeasible``, and the
+  claim does not hold; the law states no certified start, and the tests measure it.
 * **Margin** (default 0.01 m): absorbs the QP's feasibility tolerance and rounding, so that a
   pair at the edge of both cells is not counted closer than ``d_min``.
 * **Speed box.** The firmware bounds the cell by ``horizon maxSpeed`` per axis (its speed limit
@@ -166,7 +171,12 @@ def _bvc_rows(own_p, own_v, nominal, a_max, others, buffer, *, dt, horizon, side
         track = project_to_disk((velocity - own_v) / dt, a_max)
     track = np.where(moved[:, None], track, nominal)
     # One-step constraint u . (v dt + a dt^2 / 2) <= b as u . a <= 2 (b - u . v dt) / dt^2.
-    limit = 2.0 * (bounds - np.einsum("mkc,mc->mk", normals, own_v) * dt) / (dt * dt)
+    closing = np.einsum("mkc,mc->mk", normals, own_v)
+    limit = 2.0 * (bounds - closing * dt) / (dt * dt)
+    # Stopping constraint (module docstring): the closing speed after the step, u . (v + a dt), at most
+    # sqrt(2 a_max b'), b' the face's distance after the step less the sampled braking's extra distance.
+    room = bounds - closing * dt - a_max[:, None] * dt * dt - 0.5 * np.maximum(closing, 0.0) * dt
+    limit = np.minimum(limit, (np.sqrt(2.0 * a_max[:, None] * np.maximum(room, 0.0)) - closing) / dt)
     breaks = inside & np.any(np.einsum("mkc,mc->mk", normals, track) > limit + _TOL * (1.0 + np.abs(limit)), axis=-1)
     applied = track.copy()
     infeasible = np.zeros(own_p.shape[0], dtype=bool)

@@ -131,6 +131,20 @@ def test_one_step_constraint_keeps_each_vehicle_in_its_cell():
     assert checked > 200
 
 
+def test_stopping_constraint_by_hand():
+    # A neighbour 8.62 m ahead: face at b = 4.31 - 1.01 = 3.3 m. Closing at 3.2 m/s with nominal +1 m/s^2, the
+    # pseudo-goal 3.25 m is inside the cell (nominal kept by the projection), but the stopping bound
+    # u . (v + a dt) <= sqrt(2 a_max b'), b' = 3.3 - 0.16 - a_max dt^2 - 0.08, caps a at (sqrt(2 a_max b') - 3.2) / dt.
+    positions, velocities = np.array([[0.0, 0.0], [8.62, 0.0]]), np.array([[3.2, 0.0], [0.0, 0.0]])
+    nominal = np.array([[1.0, 0.0], [0.0, 0.0]])
+    result = bvc_law(positions, velocities, nominal, d_min=D_MIN, a_max=A_MAX, dt=DT, sidestep=0.0)
+    room = 3.3 - 3.2 * DT - A_MAX * DT * DT - 0.5 * 3.2 * DT
+    bound = (math.sqrt(2 * A_MAX * room) - 3.2) / DT
+    assert 0.0 < bound < 1.0
+    np.testing.assert_allclose(result.accelerations[0], [bound, 0.0], atol=1e-9)
+    assert result.active[0] and not result.counters["bvc_infeasible"].any()
+
+
 # --- received views -----------------------------------------------------------------------------
 
 def test_view_law_on_a_perfect_view_is_the_law():
@@ -207,6 +221,15 @@ def test_antipodal_8_through_the_wrapper():
     metrics = env.unwrapped.last_episode
     assert cost == 0.0 and metrics["violations"] == 0 and closest >= D_MIN
     assert metrics["goals_reached"] == 1.0
+
+
+def test_crossing_pursuers_stay_apart():
+    """Two vehicles crossing at 90 degrees, each accelerating at the other (Pursuer) to about 4 m/s: the
+    stopping constraint keeps them apart (without it, measured: 13 violations, min 0.09 m). Measured: min 2.06 m."""
+    config = EnvConfig(scenario="crossing", n_agents=2, dt=DT, max_steps=600, start_check="off")
+    result = rollout(config, make_policy("pursuer", config, seed=0), [0], law="bvc")
+    assert result.metrics["violations"] == 0 and result.metrics["min_separation"] >= D_MIN
+    assert result.metrics["intervention_rate"] > 0
 
 
 def test_antipodal_8_exact_symmetry_is_safe():

@@ -36,8 +36,9 @@ def test_leaderboard_quick(tmp_path):
         law = plan[key]["law"]
         if law == "robust":
             assert r["violations"] == 0
-        if law in ("cbf", "orca"):
-            assert set(r["counters"]) == ({"cbf_infeasible"} if law == "cbf" else {"orca_projection_binds", "orca_fallbacks"})
+        if law in ("cbf", "orca", "bvc"):
+            assert set(r["counters"]) == {"cbf": {"cbf_infeasible"}, "orca": {"orca_projection_binds", "orca_fallbacks"},
+                                          "bvc": {"bvc_outside", "bvc_sidestep", "bvc_infeasible"}}[law]
         else:
             assert "counters" not in r
     # Compute times of every law at the quick size, measured in the same run.
@@ -102,7 +103,7 @@ def test_every_command_offers_the_peer_laws():
     from train import compare, evaluate, train, validate
     from train.bench import build_parser
 
-    for law in ("cbf", "orca"):
+    for law in ("cbf", "orca", "bvc"):
         assert law in train.TRAIN_LAWS
         assert f"{law}-shielded" in compare.ALL_CONDITIONS
         condition = compare.ALL_CONDITIONS[f"{law}-shielded"]
@@ -115,7 +116,8 @@ def test_every_command_offers_the_peer_laws():
     assert compare.parse_args([]).selected() == compare.CONDITIONS  # the default comparison is unchanged
 
 
-@pytest.mark.parametrize("law", ["cbf", pytest.param("orca", marks=pytest.mark.skipif(not HAVE_PYRVO, reason="pyrvo"))])
+@pytest.mark.parametrize("law", ["cbf", "bvc",
+                                 pytest.param("orca", marks=pytest.mark.skipif(not HAVE_PYRVO, reason="pyrvo"))])
 def test_shield_wrapper_and_sb3_adapter_take_the_peer_laws(law):
     import numpy as np
 
