@@ -52,6 +52,8 @@ mean nothing there):
 
 from __future__ import annotations
 
+import math
+import numbers
 import warnings
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
@@ -658,3 +660,239 @@ class EpisodeRecorder:
             regions=self.regions, steps=None if steps is None else np.asarray(steps).copy(), law=self.law,
             search=self.search,
         )
+
+
+# ---------------------------------------------------------------------------- the episode driver
+
+
+def checked_penalty(value: Any, name: str = "intervention_penalty") -> float:
+    """``value`` as a float, or ``ValueError`` naming ``name`` unless it is a finite real number >= 0."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value) or value < 0:
+        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class EpisodeStep:
+    """What one :meth:`EpisodeRunner.step` did to ``B`` swarms of ``N`` vehicles.
+
+    Attributes:
+        transition: the :class:`Transition` of :func:`shielded_step`.
+        observations: ``(B, N, D)`` float32, the next observations; with auto-reset, a finished
+            copy's rows are the first observations of its next episode.
+        rewards: ``(B, N)`` the rewards as credited: the core's minus the intervention penalty
+            (``penalty * |applied - proposed|``, only when a shield filtered the step).
+        terminated, truncated: ``(B,)`` bool, as the core returned them.
+        counted: ``(B,)`` bool, the copies whose episode this step was part of (all of them with
+            auto-reset; without it, those that had not ended before this step).
+        finished: ``(F,)`` int, the counted copies whose episode ended at this step.
+        shielded: whether a shield filtered the step.
+        episodes: auto-reset only: the ``F`` finished episodes' metrics (:func:`episode_metrics`),
+            else None (:meth:`EpisodeRunner.finish` gives them, at any later time).
+        returns: auto-reset only: ``(F, N)`` the finished episodes' per-agent returns.
+        terminal_observations: auto-reset only: ``(F, N, D)`` their last observations.
+        certified: auto-reset only: ``(F,)`` object, whether their starts were certified
+            (:func:`check_starts`; None for a law that states no condition).
+    """
+
+    transition: Transition
+    observations: np.ndarray
+    rewards: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    counted: np.ndarray
+    finished: np.ndarray
+    shielded: bool
+    episodes: list[dict[str, Any]] | None = None
+    returns: np.ndarray | None = None
+    terminal_observations: np.ndarray | None = None
+    certified: np.ndarray | None = None
+
+    @property
+    def done(self) -> np.ndarray:
+        """``(B,)`` bool, ``terminated | truncated``."""
+        return self.terminated | self.truncated
+
+    def info_columns(self, b: int | None = None, extra: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+        """The per-agent info columns of this step (:data:`BASE_INFO_KEYS`, then ``extra``, then
+        :data:`SHIELD_INFO_KEYS` when shielded) of copy ``b`` (``(N, ...)`` each) or of every copy,
+        rows copy-major (``(B * N, ...)``), when ``b`` is None; :func:`info_rows` makes the dicts."""
+        output = self.transition.output
+        pick = (lambda a: np.asarray(a).reshape(-1, *np.shape(a)[2:])) if b is None else (lambda a: np.asarray(a)[b])
+        columns = base_columns(pick(output.cost), pick(output.min_separation), pick(output.goal_distance),
+                               pick(output.reached), pick(output.accelerations))
+        if extra:
+            columns.update(extra)
+        if self.shielded:
+            columns.update(self.transition.shield_columns(b))
+        return columns
+
+
+class EpisodeRunner:
+    """The one episode driver: reset with the certified-start check, :func:`shielded_step`, the
+    intervention penalty, the :class:`EpisodeTally`, auto-reset and recording, for ``B`` swarms.
+
+    The PettingZoo env (:class:`ca_env.SwarmEnv`, bare or in :class:`shield.ShieldWrapper`), the
+    SB3 adapter (:class:`ca_env.sb3.SwarmVecEnv`), the RLlib env (:mod:`train.rllib`) and the
+    evaluation rollouts (:func:`train.rollout.rollout`) all drive their episodes through it; each
+    adds only its own API's layout (dicts, rows, infos).
+
+    Without ``auto_reset`` a copy whose episode ended keeps stepping (its vehicles fly on) but is
+    counted no more; :meth:`finish` gives the metrics. With ``auto_reset`` finished copies are
+    reset within the step (SB3's contract) and their metrics come with the step.
+
+    Args:
+        core: the batched simulation (stepped and reset in place).
+        shield: a shield callable (module docstring) or None; settable between steps.
+        intervention_penalty: reward penalty per m/s^2 of shield correction, finite >= 0.
+        auto_reset: reset finished copies within :meth:`step`.
+        record: keep an :class:`EpisodeRecorder` of the episodes begun by each :meth:`reset` of
+            every copy (not with ``auto_reset``); :meth:`record` returns it.
+        record_regions: with ``record``, the copies whose avoid regions (and search belief) are kept.
+        law: the shield's name, for the record's titles.
+        deadlock_window, deadlock_distance: the deadlock test (s, m).
+
+    Raises:
+        ValueError: a bad ``intervention_penalty``, a shield that is not callable, or ``record``
+            with ``auto_reset``.
+    """
+
+    def __init__(self, core: SwarmCore, shield: Callable | None = None, intervention_penalty: float = 0.0, *,
+                 auto_reset: bool = False, record: bool = False, record_regions: Sequence[int] = (0,),
+                 law: str | None = None, deadlock_window: float = DEADLOCK_WINDOW,
+                 deadlock_distance: float = DEADLOCK_DISTANCE):
+        if record and auto_reset:
+            raise ValueError("record=True needs auto_reset=False: a record holds one batch of episodes")
+        self.core = core
+        self.shield = shield
+        self.intervention_penalty = intervention_penalty
+        self.auto_reset = bool(auto_reset)
+        self.recording = bool(record)
+        self.record_regions = tuple(int(c) for c in record_regions)
+        self.law = law
+        self.deadlock_window, self.deadlock_distance = deadlock_window, deadlock_distance
+        self.tally = EpisodeTally(core, deadlock_window, deadlock_distance)
+        self.recorder: EpisodeRecorder | None = None
+        #: ``(B,)`` object: per copy, whether its episode's start met the law's certified start condition
+        #: (:func:`check_starts`), None for a law that states none (or before the first reset).
+        self.certified = np.full(core.batch_size, None, dtype=object)
+        #: ``(B,)`` bool: the copies whose episode is still running (without auto-reset).
+        self.alive = np.ones(core.batch_size, dtype=bool)
+
+    @property
+    def shield(self) -> Callable | None:
+        """The shield callable that filters every step, or None."""
+        return self._shield
+
+    @shield.setter
+    def shield(self, value: Callable | None) -> None:
+        if value is not None and not callable(value):
+            raise ValueError(f"shield must be a shield callable or None, got {value!r}; "
+                             "build one with shield.Shield.for_config(law, config)")
+        self._shield = value
+
+    @property
+    def intervention_penalty(self) -> float:
+        """Reward penalty per m/s^2 of shield correction (settable; validated)."""
+        return self._penalty
+
+    @intervention_penalty.setter
+    def intervention_penalty(self, value: float) -> None:
+        self._penalty = checked_penalty(value)
+
+    def reset(self, seeds: Sequence[int | None] | None = None, options: dict[str, Any] | None = None,
+              indices: Sequence[int] | None = None) -> np.ndarray:
+        """Reset copies ``indices`` (default all) of the core and :meth:`begin` their episodes.
+
+        Args:
+            seeds, options: as :meth:`ca_env.core.SwarmCore.reset` takes them.
+            indices: the copies to reset, or None for every copy.
+
+        Returns:
+            ``(B, N, D)`` observations of every copy (``indices`` None), else ``(len(indices), N, D)``.
+
+        Raises:
+            ValueError: a start outside the law's certified condition with ``start_check="error"``.
+        """
+        if indices is None:
+            self.core.reset(seeds=seeds, options=options)
+        else:
+            self.core.reset(indices=list(indices), seeds=seeds, options=options)
+        return self.begin(indices)
+
+    def begin(self, indices: Sequence[int] | None = None) -> np.ndarray:
+        """Begin episodes in copies ``indices`` (default all) from the core's current (just reset)
+        state: the certified-start check, the tally (a fresh one for every copy), the recorder.
+
+        Returns:
+            The observations of those copies, as :meth:`reset`.
+        """
+        core = self.core
+        if indices is None:
+            self.certified[:] = check_starts(core, self.shield)
+            self.tally = EpisodeTally(core, self.deadlock_window, self.deadlock_distance)
+            self.alive[:] = True
+            if self.recording:
+                self.recorder = EpisodeRecorder(core, region_copies=self.record_regions, law=self.law)
+            return core.observe()
+        index = np.asarray(indices, dtype=np.int64)
+        self.certified[index] = check_starts(core, self.shield, index)
+        self.tally.start(index)
+        self.alive[index] = True
+        return core.observe(index)
+
+    def step(self, actions: np.ndarray) -> EpisodeStep:
+        """Advance every copy by one step of ``(B, N, 2)`` normalised ``actions`` through the shield.
+
+        Returns:
+            The :class:`EpisodeStep`.
+        """
+        shield = self.shield
+        transition = shielded_step(self.core, actions, shield)
+        output = transition.output
+        rewards = output.rewards
+        if shield is not None and self._penalty:  # the intervention penalty, applied here only
+            rewards = rewards - self._penalty * transition.correction
+        done = output.terminated | output.truncated
+        if self.auto_reset:
+            counted = np.ones(len(done), dtype=bool)
+            self.tally.add(transition, rewards)
+        else:
+            counted = self.alive.copy()
+            self.tally.add(transition, rewards, None if counted.all() else counted)
+            self.alive &= ~done
+        if self.recorder is not None:
+            self.recorder.add(transition)
+        finished = np.flatnonzero(counted & done)
+        observations = output.observations
+        if not self.auto_reset or not len(finished):
+            return EpisodeStep(transition, observations, rewards, output.terminated, output.truncated, counted,
+                               finished, shield is not None)
+        returns = self.tally.returns[finished].copy()
+        episodes, _ = self.tally.finish(finished)
+        terminal = observations[finished].copy()
+        certified = self.certified[finished].copy()
+        self.core.reset(indices=finished.tolist())
+        observations[finished] = self.begin(finished)
+        return EpisodeStep(transition, observations, rewards, output.terminated, output.truncated, counted, finished,
+                           shield is not None, episodes, returns, terminal, certified)
+
+    def finish(self, indices: Sequence[int] | None = None) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+        """:func:`episode_metrics` of the episodes of copies ``indices`` (default all) so far."""
+        index = np.arange(self.core.batch_size) if indices is None else np.asarray(indices, dtype=np.int64)
+        return self.tally.finish(index)
+
+    def record(self) -> EpisodeRecord:
+        """The :class:`EpisodeRecord` of the episodes since the last :meth:`reset` of every copy.
+
+        Raises:
+            RuntimeError: the runner does not record, or no reset of every copy happened yet.
+        """
+        if self.recorder is None:
+            raise RuntimeError("this EpisodeRunner keeps no record (record=False) or was never reset")
+        return self.recorder.record(self.tally.steps)
+
+    def reset_columns(self, b: int) -> dict[str, np.ndarray]:
+        """The :data:`BASE_INFO_KEYS` columns of copy ``b`` at reset: no cost, zero accelerations."""
+        core, n = self.core, self.core.config.n_agents
+        return base_columns(np.zeros(n), core.min_separation[b], core.goal_distance[b], core.reached[b], np.zeros((n, 2)))

@@ -11,7 +11,7 @@ from pettingzoo import ParallelEnv
 
 from ca_env.config import EnvConfig, real_array
 from ca_env.core import PhysicalState, SwarmCore
-from ca_env.episode import EpisodeTally, Transition, base_columns, info_rows, search_fields, shielded_step
+from ca_env.episode import EpisodeRunner, EpisodeTally, Transition, info_rows, search_fields
 from ca_env.observation import observation_bounds
 
 
@@ -100,16 +100,38 @@ class SwarmEnv(ParallelEnv):
         self.possible_agents = self.config.agent_ids
         self.agents: list[str] = []
         self.core = SwarmCore(self.config, batch_size=1)
+        self._runner = EpisodeRunner(self.core)  # the one episode driver (ca_env.episode)
         self._index = {agent: i for i, agent in enumerate(self.possible_agents)}
         self._trail: list[np.ndarray] = []
         self._renderer = None
         self._overlay = None
-        self._tally: EpisodeTally | None = None
         self.last_transition: Transition | None = None
         self.last_episode: dict[str, Any] | None = None
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.config.dt))}
         limit = np.finfo(np.float32).max
         self.state_space = spaces.Box(-limit, limit, shape=(6 * self.config.n_agents,), dtype=np.float32)
+
+    @property
+    def shield(self):
+        """The shield callable that filters every step (:mod:`ca_env.episode`), or None (the default).
+        :class:`shield.ShieldWrapper` sets it; settable between episodes."""
+        return self._runner.shield
+
+    @shield.setter
+    def shield(self, value) -> None:
+        self._runner.shield = value
+
+    @property
+    def certified_start(self) -> bool | None:
+        """Whether the episode's start met the shield law's certified start condition
+        (:func:`ca_env.episode.check_starts`, run at :meth:`reset` as ``EnvConfig.start_check`` says);
+        None without a shield, for a law that states none, or before the first reset."""
+        flag = self._runner.certified[0]
+        return None if flag is None else bool(flag)
+
+    @property
+    def _tally(self) -> EpisodeTally:
+        return self._runner.tally
 
     @functools.lru_cache(maxsize=None)
     def observation_space(self, agent: str) -> spaces.Box:
@@ -120,17 +142,13 @@ class SwarmEnv(ParallelEnv):
         return action_space_for(self.config)
 
     def reset(self, seed: int | None = None, options: dict | None = None):
-        self.core.reset(seeds=[seed], options=options)
+        observations = self._runner.reset(seeds=[seed], options=options)[0]
         self.agents = list(self.possible_agents)
         self._trail = [self.core.positions[0].copy()]
         self._overlay = None
-        self._tally = EpisodeTally(self.core)
         self.last_transition = None
         self.last_episode = None
-        observations = self.core.observe()[0]
-        core = self.core
-        infos = self._infos(np.zeros(self.config.n_agents), core.min_separation[0], core.goal_distance[0],
-                            core.reached[0], np.zeros((self.config.n_agents, 2)))
+        infos = self._infos(self._runner.reset_columns(0))
         return {agent: observations[i] for agent, i in self._index.items()}, infos
 
     def actions_to_array(self, actions: dict[str, Any]) -> np.ndarray:
@@ -171,26 +189,36 @@ class SwarmEnv(ParallelEnv):
         return array
 
     def step(self, actions: dict[str, Any], shield=None):
-        """One step; ``shield`` (a shield callable, :mod:`ca_env.episode`) filters the actions.
+        """One step through :class:`ca_env.episode.EpisodeRunner`, the driver every caller shares,
+        filtered by :attr:`shield` (set by :class:`shield.ShieldWrapper`).
 
-        Both cases go through :func:`ca_env.episode.shielded_step`, the path every batched
-        caller uses.
+        Args:
+            actions: ``{agent: (2,) action}``.
+            shield: the earlier form: a shield callable for this step only, instead of :attr:`shield`.
         """
         if not self.agents:
             raise RuntimeError("step() called on a finished episode; call reset() first")
-        transition = shielded_step(self.core, self.actions_to_array(actions)[None], shield)
+        array = self.actions_to_array(actions)[None]
+        runner = self._runner
+        if shield is None or shield is runner.shield:
+            step = runner.step(array)
+        else:
+            kept, runner.shield = runner.shield, shield
+            try:
+                step = runner.step(array)
+            finally:
+                runner.shield = kept
+        transition = step.transition
         output = transition.output
         self.last_transition = transition
-        self._tally.add(transition, output.rewards)
         self._trail.append(self.core.positions[0].copy())
         terminated, truncated = bool(output.terminated[0]), bool(output.truncated[0])
         done = terminated or truncated
         agents, index = self.agents, self._index
-        infos = self._infos(output.cost[0], output.min_separation[0], output.goal_distance[0], output.reached[0],
-                            output.accelerations[0], transition.shield_columns(0) if shield is not None else None)
+        infos = self._infos(step.info_columns(0))
         if done:
-            self.last_episode = self._tally.finish([0])[0][0]
-        observations, rewards = list(output.observations[0]), output.rewards[0].tolist()  # rows; Python floats
+            self.last_episode = runner.finish([0])[0][0]
+        observations, rewards = list(output.observations[0]), step.rewards[0].tolist()  # rows; Python floats
         result = (
             {a: observations[index[a]] for a in agents},
             {a: rewards[index[a]] for a in agents},
@@ -202,12 +230,8 @@ class SwarmEnv(ParallelEnv):
             self.agents = []
         return result
 
-    def _infos(self, cost, min_separation, goal_distance, reached, accelerations,
-               shield_columns=None) -> dict[str, dict[str, Any]]:
+    def _infos(self, columns: dict[str, np.ndarray]) -> dict[str, dict[str, Any]]:
         # The one schema (ca_env.episode.info_rows): Python scalars and fresh (2,) rows, one dict per agent.
-        columns = base_columns(cost, min_separation, goal_distance, reached, accelerations)
-        if shield_columns is not None:
-            columns.update(shield_columns)
         shared = None if self.core.search is None else search_fields(self.core.search.info(0))
         return dict(zip(self._index, info_rows(columns, shared)))
 

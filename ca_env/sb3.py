@@ -33,7 +33,6 @@ through :func:`ca_env.episode.shielded_step`, the path all callers share.
 
 from __future__ import annotations
 
-import math
 import numbers
 import time
 import warnings
@@ -46,7 +45,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 from ca_env.config import EnvConfig, real_array
 from ca_env.core import SwarmCore
 from ca_env.parallel import ACTION_LIMIT, action_space_for, observation_space_for
-from ca_env.episode import RETIRED_INFO_KEYS, AgentInfo, EpisodeTally, base_columns, check_starts, info_rows, shielded_step
+from ca_env.episode import RETIRED_INFO_KEYS, AgentInfo, EpisodeRunner, EpisodeTally, checked_penalty, info_rows
 
 #: Number of finished episodes kept in :attr:`SwarmVecEnv.episode_stats_buffer`.
 STATS_WINDOW = 100
@@ -137,12 +136,10 @@ class SwarmVecEnv(VecEnv):
         self.config = config
         self.n_envs = int(n_envs)
         self.n_agents = config.n_agents
-        self.shield = shield
-        self.intervention_penalty = intervention_penalty  # validated by the property
         self.render_mode = config.render_mode
         self.core = SwarmCore(config, batch_size=self.n_envs)
-        self.tally = EpisodeTally(self.core)
-        self._certified = np.zeros(self.n_envs, dtype=object)
+        # The one episode driver (ca_env.episode): start check, shield, penalty, tally, same-step auto-reset.
+        self.runner = EpisodeRunner(self.core, shield, checked_penalty(intervention_penalty), auto_reset=True)
         self.episode_stats_buffer: deque[dict[str, float]] = deque(maxlen=STATS_WINDOW)
 
         super().__init__(self.n_envs * self.n_agents, observation_space_for(config), action_space_for(config))
@@ -160,19 +157,22 @@ class SwarmVecEnv(VecEnv):
 
     @property
     def intervention_penalty(self) -> float:
-        """Reward penalty per m/s^2 of shield correction (settable; validated)."""
-        return self._intervention_penalty
+        """Reward penalty per m/s^2 of shield correction (settable; validated), applied by the runner."""
+        return self.runner.intervention_penalty
 
     @intervention_penalty.setter
     def intervention_penalty(self, value: float) -> None:
-        if (
-            isinstance(value, bool)
-            or not isinstance(value, numbers.Real)
-            or not math.isfinite(value)
-            or value < 0
-        ):
-            raise ValueError(f"intervention_penalty must be a finite number >= 0, got {value!r}")
-        self._intervention_penalty = float(value)
+        self.runner.intervention_penalty = value
+
+    @property
+    def shield(self) -> Callable | None:
+        """The shield callable (read-only: build a new adapter for another)."""
+        return self.runner.shield
+
+    @property
+    def tally(self) -> EpisodeTally:
+        """The runner's :class:`ca_env.episode.EpisodeTally` of the running episodes."""
+        return self.runner.tally
 
     @property
     def shielded(self) -> bool:
@@ -217,12 +217,11 @@ class SwarmVecEnv(VecEnv):
         if any(options):
             for b in range(self.n_envs):
                 self.core.reset(indices=[b], seeds=[seeds[b]], options=options[b] or None)
+            observations = self.runner.begin()
         else:
-            self.core.reset(seeds=seeds)
+            observations = self.runner.reset(seeds=seeds)
         self._reset_seeds()
         self._reset_options()
-        self._certified[:] = check_starts(self.core, self.shield)
-        self.tally.start(np.arange(self.n_envs))
         self.reset_infos = [{} for _ in range(self.num_envs)]
         self._actions = None
         self._started = True
@@ -230,7 +229,7 @@ class SwarmVecEnv(VecEnv):
         self._last_transition = None
         if self.render_mode is not None:
             self._trail.append(self.core.positions[0].copy())
-        return self.core.observe().reshape(self.num_envs, -1)
+        return observations.reshape(self.num_envs, -1)
 
     def step_async(self, actions: np.ndarray) -> None:
         """Validate and store ``(num_envs, 2)`` normalised actions for :meth:`step_wait`.
@@ -263,63 +262,43 @@ class SwarmVecEnv(VecEnv):
         if self._actions is None:
             raise RuntimeError("step_wait() called without a pending step_async()")
         actions, self._actions = self._actions, None
-        core, n = self.core, self.n_agents
-        transition = shielded_step(core, actions, self.shield)
-        output = transition.output
-        rewards = output.rewards
-        if self.shielded and self._intervention_penalty:
-            rewards = rewards - self._intervention_penalty * transition.correction
-        self.tally.add(transition, rewards)
-
-        observations = output.observations
-        done_copies = output.terminated | output.truncated
-        time_limit = np.repeat(output.truncated & ~output.terminated, n)
-        columns = base_columns(output.cost.reshape(-1), output.min_separation.reshape(-1),
-                               output.goal_distance.reshape(-1), output.reached.reshape(-1),
-                               output.accelerations.reshape(-1, 2))
-        columns["TimeLimit.truncated"] = time_limit
-        if self.shielded:
-            columns.update(transition.shield_columns())
-        infos = info_rows(columns, row_type=RowInfo)
-
-        if done_copies.any():
-            finished = np.flatnonzero(done_copies)
-            self._finish_episodes(finished, observations, infos)
-            core.reset(indices=finished.tolist())
-            self._certified[finished] = check_starts(core, self.shield, finished)
-            observations[finished] = core.observe(finished)
-            self.tally.start(finished)
-            for b in finished.tolist():
+        n = self.n_agents
+        step = self.runner.step(actions)  # finished copies are reset within it
+        done_copies = step.done
+        time_limit = np.repeat(step.truncated & ~step.terminated, n)
+        infos = info_rows(step.info_columns(extra={"TimeLimit.truncated": time_limit}), row_type=RowInfo)
+        if len(step.finished):
+            self._finish_episodes(step, infos)
+            for b in step.finished.tolist():
                 for row in range(b * n, (b + 1) * n):
                     self.reset_infos[row] = {}
 
         if self.render_mode is not None:
-            self._last_transition = None if done_copies[0] else transition
+            self._last_transition = None if done_copies[0] else step.transition
             if done_copies[0]:
                 self._trail.clear()
-            self._trail.append(core.positions[0].copy())
+            self._trail.append(self.core.positions[0].copy())
         return (
-            observations.reshape(self.num_envs, -1),
-            rewards.astype(np.float32).reshape(-1),
+            step.observations.reshape(self.num_envs, -1),
+            step.rewards.astype(np.float32).reshape(-1),
             np.repeat(done_copies, n),
             infos,
         )
 
-    def _finish_episodes(self, finished: np.ndarray, observations: np.ndarray, infos: list) -> None:
-        """Write ``terminal_observation``, ``episode`` and ``episode_stats`` for the copies ``finished``."""
+    def _finish_episodes(self, step, infos: list) -> None:
+        """Write ``terminal_observation``, ``episode`` and ``episode_stats`` for the copies that finished in ``step``."""
         n = self.n_agents
-        terminal = observations[finished].copy()
-        rounded_returns = np.round(self.tally.returns[finished], 6).tolist()
-        episodes, _ = self.tally.finish(finished)
+        rounded_returns = np.round(step.returns, 6).tolist()
         elapsed = round(time.time() - self._t_start, 6)
-        for k, b in enumerate(finished.tolist()):
-            length = episodes[k]["steps"]
+        for k, b in enumerate(step.finished.tolist()):
+            episode = step.episodes[k]
+            length = episode["steps"]
             for i in range(n):
                 info = infos[b * n + i]
-                info["terminal_observation"] = terminal[k, i]
+                info["terminal_observation"] = step.terminal_observations[k, i]
                 info["episode"] = {"r": rounded_returns[k][i], "l": length, "t": elapsed}
-            stats = {key: episodes[k][key] for key in EPISODE_STATS_KEYS}
-            stats["certified_start"] = None if self._certified[b] is None else bool(self._certified[b])
+            stats = {key: episode[key] for key in EPISODE_STATS_KEYS}
+            stats["certified_start"] = None if step.certified[k] is None else bool(step.certified[k])
             infos[b * n]["episode_stats"] = stats
             self.episode_stats_buffer.append(stats)
 

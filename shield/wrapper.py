@@ -6,7 +6,7 @@ from typing import Any
 
 from pettingzoo.utils import BaseParallelWrapper
 
-from ca_env.episode import check_starts, info_rows, reset_shield_columns
+from ca_env.episode import info_rows, reset_shield_columns
 
 from shield.filter import Shield
 
@@ -14,8 +14,9 @@ from shield.filter import Shield
 class ShieldWrapper(BaseParallelWrapper):
     """Filter every agent's action through a shield law.
 
-    The step goes through :func:`ca_env.episode.shielded_step`, the path that the SB3
-    adapter and the evaluation rollouts take too, so a wrapped env flies exactly the
+    The wrapper makes the shield the env's :attr:`ca_env.SwarmEnv.shield`, so the step goes
+    through :class:`ca_env.episode.EpisodeRunner`, the driver that the SB3 adapter and the
+    evaluation rollouts use too, so a wrapped env flies exactly the
     trajectory of the batched path for the same seed and law. Every agent's info holds,
     at reset and at every step, the flat shield fields (docs/infos.md,
     :data:`ca_env.episode.SHIELD_INFO_KEYS`): ``shield_active`` (bool), ``shield_proposed``
@@ -54,19 +55,20 @@ class ShieldWrapper(BaseParallelWrapper):
             raise ValueError("ShieldWrapper must wrap a ca_env SwarmEnv directly; put other wrappers outside it")
         self.law = law
         self.shield = Shield.for_config(law, env.config, compensate=compensate, **options)
+        env.shield = self.shield  # a component of the env: its episode driver filters every step with it
         self._certified: dict[str, bool] = {}
 
     def reset(self, seed: int | None = None, options: dict | None = None):
-        observations, infos = self.env.reset(seed=seed, options=options)
-        certified = check_starts(self.env.core, self.shield)
-        self._certified = {} if certified is None else {"certified_start": bool(certified[0])}
+        observations, infos = self.env.reset(seed=seed, options=options)  # checks the start (EnvConfig.start_check)
+        certified = self.env.certified_start
+        self._certified = {} if certified is None else {"certified_start": certified}
         for info, shield_info in zip(infos.values(), info_rows(reset_shield_columns(len(infos)))):
             info.update(shield_info)
             info.update(self._certified)
         return observations, infos
 
     def step(self, actions: dict[str, Any]):
-        result = self.env.step(actions, shield=self.shield)
+        result = self.env.step(actions)
         if self._certified:
             for info in result[4].values():
                 info.update(self._certified)

@@ -8,10 +8,10 @@ stack (RLModule, Learner, EnvRunner), every agent mapped to the module ``shared`
 
 The environment is :class:`SwarmMultiAgentEnv` (built by :func:`make_env`), an RLlib
 ``MultiAgentEnv`` over our :class:`ca_env.core.SwarmCore` with one swarm per env (RLlib
-vectorises envs itself, ``num_envs_per_env_runner``). Every step goes through
-:func:`ca_env.episode.shielded_step`, the intervention penalty is applied as in
-:class:`ca_env.sb3.SwarmVecEnv` (``reward -= LAMBDA * |applied - proposed|``), and the
-episode metrics come from :class:`ca_env.episode.EpisodeTally`. Each env cycles through the
+vectorises envs itself, ``num_envs_per_env_runner``). Every episode is driven by
+:class:`ca_env.episode.EpisodeRunner`, as in :class:`ca_env.sb3.SwarmVecEnv`: the start check,
+the shield, the intervention penalty (``reward -= LAMBDA * |applied - proposed|``) and the
+episode metrics of :class:`ca_env.episode.EpisodeTally`. Each env cycles through the
 ``(scenario, N)`` entries of the training mix, one entry per episode. We use our own
 ``MultiAgentEnv`` rather than RLlib's ``ParallelPettingZooEnv`` over
 :class:`shield.ShieldWrapper` because the wrapper has no intervention penalty and one env
@@ -48,7 +48,7 @@ from typing import Any
 import numpy as np
 
 from agents.base import ArrayPolicy
-from ca_env.episode import EpisodeTally, base_columns, check_starts, info_rows, reset_shield_columns, shielded_step
+from ca_env.episode import EpisodeRunner, info_rows, reset_shield_columns
 from train import cli
 from train.metrics_csv import METRIC_COLUMNS, truncate_metrics
 
@@ -123,6 +123,8 @@ def env_class():
                             for config in self.configs]
             self.penalty = float(env_config["intervention_penalty"])
             self.cores = [SwarmCore(config, batch_size=1) for config in self.configs]
+            # One episode driver per mix entry (ca_env.episode): start check, shield, penalty, tally.
+            self.runners = [EpisodeRunner(core, shield, self.penalty) for core, shield in zip(self.cores, self.shields)]
             self._entry = (int(env_config.get("offset", 0)) + 7 * worker + instance - 1) % len(self.configs)
             self._rng = np.random.default_rng([int(env_config["seed"]), worker, instance])
             n_max = max(config.n_agents for config in self.configs)
@@ -138,16 +140,14 @@ def env_class():
                 self._rng = np.random.default_rng(seed)
             self._entry = (self._entry + 1) % len(self.configs)
             self.core, self.shield = self.cores[self._entry], self.shields[self._entry]
-            self.core.reset(seeds=[int(self._rng.integers(2**31))])
-            certified = check_starts(self.core, self.shield)
-            self.certified = None if certified is None else bool(certified[0])
-            self.tally = EpisodeTally(self.core)
+            self.runner = self.runners[self._entry]
+            observations = self.runner.reset(seeds=[int(self._rng.integers(2**31))])[0]
+            certified = self.runner.certified[0]
+            self.certified = None if certified is None else bool(certified)
+            self.tally = self.runner.tally
             n = self.core.config.n_agents
             self.agents = self.possible_agents[:n]
-            observations = self.core.observe()[0]
-            core = self.core
-            columns = base_columns(np.zeros(n), core.min_separation[0], core.goal_distance[0], core.reached[0],
-                                   np.zeros((n, 2)))
+            columns = self.runner.reset_columns(0)
             if self.shield is not None:
                 columns.update(reset_shield_columns(n))
             return ({a: observations[i] for i, a in enumerate(self.agents)},
@@ -159,27 +159,19 @@ def env_class():
             for i, agent in enumerate(self.agents):
                 actions[0, i] = action_dict[agent]
             np.clip(actions, -1.0, 1.0, out=actions)
-            transition = shielded_step(self.core, actions, self.shield)
-            output = transition.output
-            rewards = output.rewards
-            if self.shield is not None and self.penalty:
-                rewards = rewards - self.penalty * transition.correction
-            self.tally.add(transition, rewards)
+            step = self.runner.step(actions)  # the penalty is applied there, once
+            output = step.transition.output
             terminated, truncated = bool(output.terminated[0]), bool(output.truncated[0])
             observations = output.observations[0]
-            columns = base_columns(output.cost[0], output.min_separation[0], output.goal_distance[0],
-                                   output.reached[0], output.accelerations[0])
-            if self.shield is not None:
-                columns.update(transition.shield_columns(0))
-            infos = dict(zip(self.agents, info_rows(columns)))
+            infos = dict(zip(self.agents, info_rows(step.info_columns(0))))
             if terminated or truncated:
                 from ca_env.sb3 import EPISODE_STATS_KEYS
 
-                episode = self.tally.finish(np.arange(1))[0][0]
+                episode = self.runner.finish([0])[0][0]
                 stats = {key: episode[key] for key in EPISODE_STATS_KEYS}
                 stats["certified_start"] = self.certified
                 infos["quad_0"]["episode_stats"] = stats
-            reward_list = rewards[0].tolist()
+            reward_list = step.rewards[0].tolist()
             return (
                 {a: observations[i] for i, a in enumerate(self.agents)},
                 {a: reward_list[i] for i, a in enumerate(self.agents)},

@@ -1,7 +1,7 @@
 """Batched evaluation rollouts: one episode per seed, side by side, measured and optionally recorded.
 
 Episodes for all seeds run in one :class:`ca_env.SwarmCore` (one copy per seed) through
-:func:`ca_env.episode.shielded_step`, with the policy and the shield applied to the whole
+:class:`ca_env.episode.EpisodeRunner` (the one episode driver), with the policy and the shield applied to the whole
 batch at once. A copy that finishes keeps stepping but is masked out of every metric.
 The metrics are those of :func:`ca_env.episode.episode_metrics` (definitions in
 :mod:`ca_env.episode`).
@@ -16,9 +16,7 @@ import numpy as np
 
 from ca_env.config import EnvConfig
 from ca_env.core import SwarmCore
-from ca_env.episode import (
-    DEADLOCK_DISTANCE, DEADLOCK_WINDOW, EpisodeRecord, EpisodeRecorder, EpisodeTally, check_starts, shielded_step,
-)
+from ca_env.episode import DEADLOCK_DISTANCE, DEADLOCK_WINDOW, EpisodeRecord, EpisodeRunner
 from shield import Shield
 
 
@@ -89,15 +87,14 @@ def rollout(
         raise ValueError("rollout needs at least one seed")
     shield = Shield.for_config(law, config, **dict(shield_options or {}))
     core = SwarmCore(config, batch_size=len(seeds))
-    core.reset(seeds=seeds, options=reset_options)
-    certified = check_starts(core, shield)
+    runner = EpisodeRunner(core, shield, intervention_penalty, record=record,
+                           record_regions=(0,) if record_regions else (), law=law,
+                           deadlock_window=deadlock_window, deadlock_distance=deadlock_distance)
+    observations = runner.reset(seeds=seeds, options=reset_options)  # the certified-start check included
+    certified = runner.certified.copy()
     bind = getattr(policy, "bind", None)
     if callable(bind):  # a policy that plans on the simulation's public state (agents.InfoSeeker's belief)
         bind(core)
-    tally = EpisodeTally(core, deadlock_window, deadlock_distance)
-    recorder = EpisodeRecorder(core, region_copies=(0,) if record_regions else (), law=law) if record else None
-    observations = core.observe()
-    alive = np.ones(len(seeds), dtype=bool)
     entropy = None if core.search is None else [core.search.entropy.copy()]
     steps = range(config.max_steps)
     if progress:
@@ -106,27 +103,23 @@ def rollout(
         steps = tqdm(steps, desc=f"{config.scenario} N={config.n_agents} law={law}", unit="step", leave=False)
     final_state = None
     for step in steps:
-        transition = shielded_step(core, policy.act_array(observations), shield)
-        output = transition.output
-        observations = output.observations
-        tally.add(transition, output.rewards - intervention_penalty * transition.correction, alive)
-        if recorder is not None:
-            recorder.add(transition)
+        # A copy that finished keeps stepping but is no longer counted (runner.alive).
+        result = runner.step(policy.act_array(observations))
+        observations = result.observations
         if entropy is not None:
-            entropy.append(np.where(alive, core.search.entropy, np.nan))
+            entropy.append(np.where(result.counted, core.search.entropy, np.nan))
         # Copy 0's episode ends here (at the latest at max_steps >= 1, truncated): keep its state.
-        if alive[0] and (output.terminated[0] or output.truncated[0]):
+        if len(result.finished) and result.finished[0] == 0:
             final_state = {"positions": core.positions[0].copy(), "velocities": core.velocities[0].copy(),
-                           "active": np.array(transition.active[0], dtype=bool), "steps": step + 1}
-        alive &= ~(output.terminated | output.truncated)
-        if not alive.any():
+                           "active": np.array(result.transition.active[0], dtype=bool), "steps": step + 1}
+        if not runner.alive.any():
             break
-    episodes, metrics = tally.finish(np.arange(len(seeds)))
+    episodes, metrics = runner.finish()
     for k, (seed, episode) in enumerate(zip(seeds, episodes)):
         episode["seed"] = seed
-        episode["certified_start"] = None if certified is None else bool(certified[k])
-    metrics["certified_start"] = None if certified is None else bool(certified.all())
-    return RolloutResult(metrics, episodes, recorder.record(tally.steps) if recorder is not None else None,
+        episode["certified_start"] = None if certified[k] is None else bool(certified[k])
+    metrics["certified_start"] = None if certified[0] is None else bool(all(certified))
+    return RolloutResult(metrics, episodes, runner.record() if record else None,
                          None if entropy is None else np.stack(entropy), final_state)
 
 

@@ -228,41 +228,43 @@ def format_markdown(summary: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def plot_snapshots(config: EnvConfig, law: str, seed: int, path: Path, fractions=(0.0, 0.3, 1.0)) -> None:
-    """Particles, target, bearings and paths of one episode (seed ``seed``, shield ``law``) at the
-    given fractions of its length, stepped through the PettingZoo env (the one stepping path)."""
+def plot_snapshots(record, config: EnvConfig, law: str, seed: int, path: Path, fractions=(0.0, 0.3, 1.0)) -> None:
+    """Particles, target, bearings and paths of one measured episode at the given fractions of its length.
+
+    Drawn from the record that the rollout kept (:class:`ca_env.episode.EpisodeRecord`, copy 0, whose
+    belief it recorded), so the picture is the episode that was measured, not a re-run.
+
+    Args:
+        record: the rollout's record (``rollout(..., record=True)``); copy 0 is drawn.
+        config: the search task's configuration (its region bounds the axes).
+        law, seed: the shield law and the seed of that episode, for the title.
+        path: the PNG to write (atomically).
+        fractions: moments to draw, as fractions of the episode's length.
+
+    Raises:
+        ValueError: the record holds no search belief of copy 0.
+    """
+    if not record.search or 0 not in record.search:
+        raise ValueError("record: plot_snapshots needs a search-task record that kept copy 0's belief "
+                         "(rollout(..., record=True, record_regions=True))")
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from agents import InfoSeeker
-    from ca_env.parallel import SwarmEnv
-    from shield import Shield
 
-    env = SwarmEnv(config)
-    shield = None if law == "none" else Shield.for_config(law, config)
-    seeker = InfoSeeker(config).bind(env)
-    observations, infos = env.reset(seed=seed)
-    frames = [(0, env.physical_state().positions, env.belief(), infos["quad_0"]["search_bearings"], None)]
-    bearings = np.full_like(frames[0][3], np.nan)
-    paths = [env.physical_state().positions]
-    step = 0
-    while env.agents:
-        observations, _, _, _, infos = env.step(seeker.act(observations), shield=shield)
-        step += 1
-        paths.append(env.physical_state().positions)
-        measured = infos["quad_0"]["search_bearings"]
-        bearings = np.where(np.isnan(measured), bearings, measured)
-        active = None if shield is None else np.array([infos[a]["shield_active"] for a in config.agent_ids])
-        frames.append((step, paths[-1], env.belief(), bearings.copy(), active))
-    paths = np.asarray(paths)
+    belief = record.search[0]
+    length = int(record.steps[0]) if record.steps is not None else record.positions.shape[0] - 1
+    paths = record.positions[: length + 1, 0]
+    frames = [(k, paths[k], {"particles": belief["particles"][k], "entropy": belief["entropy"][k]},
+               belief["bearings"][k], None if law == "none" or k == 0 else np.asarray(record.active[k - 1, 0], dtype=bool),
+               belief["targets"][k]) for k in range(length + 1)]
     chosen = [frames[min(len(frames) - 1, int(round(f * (len(frames) - 1))))] for f in fractions]
     region = config.search.region
     figure, axes = plt.subplots(1, len(chosen), figsize=(4.2 * len(chosen), 4.4))
-    for ax, (k, positions, belief, rays, active) in zip(np.atleast_1d(axes), chosen):
-        particles = belief["particles"]
+    for ax, (k, positions, belief, rays, active, target) in zip(np.atleast_1d(axes), chosen):
+        particles = belief["particles"]  # an equally weighted sample of the belief (EpisodeRecorder)
         for t in range(particles.shape[0]):
-            ax.scatter(particles[t, ::4, 0], particles[t, ::4, 1], s=2, alpha=0.3, color="tab:blue")
+            ax.scatter(particles[t, :, 0], particles[t, :, 1], s=2, alpha=0.3, color="tab:blue")
         ax.plot(paths[: k + 1, :, 0], paths[: k + 1, :, 1], color="grey", linewidth=0.8)
         ax.scatter(positions[:, 0], positions[:, 1], s=30, color="black", zorder=3)
         if active is not None and active.any():
@@ -272,7 +274,6 @@ def plot_snapshots(config: EnvConfig, law: str, seed: int, path: Path, fractions
                 if np.isfinite(rays[i, t]):
                     end = positions[i] + 3 * region * np.array([np.cos(rays[i, t]), np.sin(rays[i, t])])
                     ax.plot([positions[i, 0], end[0]], [positions[i, 1], end[1]], color="tab:orange", linewidth=0.6)
-        target = env.core.search.targets[0]
         ax.scatter(target[:, 0], target[:, 1], marker="*", s=150, color="tab:red", zorder=5)
         ax.set_xlim(-region, region)
         ax.set_ylim(-region, region)
@@ -289,14 +290,14 @@ def plot_snapshots(config: EnvConfig, law: str, seed: int, path: Path, fractions
 def write_outputs(summary: dict[str, Any], out: Path, config: EnvConfig | None = None, law: str | None = None) -> None:
     out.mkdir(parents=True, exist_ok=True)
     plot_entropy(summary, out / "entropy.png")
-    if config is not None and law is not None:
-        plot_snapshots(config, law, summary["seeds"][0], out / "snapshots.png")
-        if summary.get("_record") is not None:  # the measured episode of the first seed, as ca-compare draws them
-            from ca_env.rendering import save_episode_gif
+    if config is not None and law is not None and summary.get("_record") is not None:
+        # The measured episode of the first seed (the last law's rollout), as ca-compare draws them.
+        plot_snapshots(summary["_record"], config, law, summary["seeds"][0], out / "snapshots.png")
+        from ca_env.rendering import save_episode_gif
 
-            with cli.atomic_path(out / "episode.gif") as temporary:
-                save_episode_gif(summary["_record"], config, temporary, max_frames=200, frame_every=3,
-                                 title=f"InfoSeeker, shield {law}, seed {summary['seeds'][0]}")
+        with cli.atomic_path(out / "episode.gif") as temporary:
+            save_episode_gif(summary["_record"], config, temporary, max_frames=200, frame_every=3,
+                             title=f"InfoSeeker, shield {law}, seed {summary['seeds'][0]}")
     public = {key: value for key, value in summary.items() if not key.startswith("_")}
     cli.atomic_write_text(out / "summary.json", json.dumps(public, indent=2))
     cli.atomic_write_text(out / "summary.md", format_markdown(summary))
