@@ -3,6 +3,9 @@
 Every caller that moves vehicles goes through :func:`shielded_step`: the PettingZoo env
 (with or without :class:`shield.ShieldWrapper`), the SB3 adapter, evaluation rollouts,
 the validation Monte Carlo and the recorded episodes that GIFs and plots are drawn from.
+:class:`EpisodeRunner` is the one episode driver around it (reset with the certified-start
+check, the step, the intervention penalty, the tally, auto-reset and recording): the
+PettingZoo env, the SB3 ``VecEnv``, the RLlib env and :func:`train.rollout.rollout` use it.
 :class:`EpisodeTally` accumulates every episode metric for all of them, and
 :func:`episode_metrics` is the one place where those metrics are defined. The per-agent
 infos every client gets (the PettingZoo env, the SB3 and RLlib adapters) are defined here

@@ -66,7 +66,7 @@ class SwarmEnv(ParallelEnv):
     them): ``cost`` (1.0 when closer than ``d_min`` to any other vehicle, the
     Safety-Gymnasium convention), ``min_separation`` (m), ``goal_distance`` (m), ``reached``
     (bool) and ``acceleration`` (``(2,)`` applied, m/s^2). When a shield filters the step
-    (:meth:`step` with ``shield``, as :class:`shield.ShieldWrapper` does) also
+    (:attr:`shield` set, as :class:`shield.ShieldWrapper` does) also
     :data:`ca_env.episode.SHIELD_INFO_KEYS`: ``shield_active`` (bool), ``shield_proposed``
     and ``shield_applied`` (``(2,)`` m/s^2), ``shield_correction`` (m/s^2) and
     ``shield_threats`` (int). The episode's metrics (:func:`ca_env.episode.episode_metrics`,
@@ -80,6 +80,11 @@ class SwarmEnv(ParallelEnv):
     agent's info has :data:`ca_env.episode.SEARCH_INFO_KEYS` (``search_entropy``,
     ``search_target_entropy``, ``search_mean``, ``search_cov``, ``search_localised``,
     ``search_localisation_error``, ``search_bearings``); :meth:`belief` adds the particles.
+
+    **Shield**: :attr:`shield` (None by default; :class:`shield.ShieldWrapper` sets it) filters every
+    step, so :meth:`step` keeps Gymnasium's signature; episodes are driven by
+    :class:`ca_env.episode.EpisodeRunner`, as in every other adapter, which checks each start
+    against the law's certified start condition (:attr:`certified_start`).
 
     **State** ``state()`` ``(6 N,)`` float32: positions, velocities and goals of every
     vehicle, one row of six per vehicle; ``state_space`` bounds it.
