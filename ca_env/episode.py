@@ -781,6 +781,10 @@ class EpisodeRunner:
         self.certified = np.full(core.batch_size, None, dtype=object)
         #: ``(B,)`` bool: the copies whose episode is still running (without auto-reset).
         self.alive = np.ones(core.batch_size, dtype=bool)
+        self._everyone = np.ones(core.batch_size, dtype=bool)  # EpisodeStep.counted when every copy counts
+        self._everyone.flags.writeable = False
+        self._nobody = np.zeros(0, dtype=np.int64)  # EpisodeStep.finished when no copy finished
+        self._nobody.flags.writeable = False
 
     @property
     def shield(self) -> Callable | None:
@@ -857,16 +861,18 @@ class EpisodeRunner:
         if shield is not None and self._penalty:  # the intervention penalty, applied here only
             rewards = rewards - self._penalty * transition.correction
         done = output.terminated | output.truncated
-        if self.auto_reset:
-            counted = np.ones(len(done), dtype=bool)
+        if self.auto_reset or self.alive.all():  # every copy counts (no mask: the tally's fast path)
+            counted = self._everyone
             self.tally.add(transition, rewards)
+            finished = np.flatnonzero(done) if done.any() else self._nobody
         else:
             counted = self.alive.copy()
-            self.tally.add(transition, rewards, None if counted.all() else counted)
-            self.alive &= ~done
+            self.tally.add(transition, rewards, counted)
+            finished = np.flatnonzero(counted & done)
+        if not self.auto_reset and len(finished):
+            self.alive[finished] = False
         if self.recorder is not None:
             self.recorder.add(transition)
-        finished = np.flatnonzero(counted & done)
         observations = output.observations
         if not self.auto_reset or not len(finished):
             return EpisodeStep(transition, observations, rewards, output.terminated, output.truncated, counted,
