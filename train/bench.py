@@ -48,6 +48,7 @@ from shield.filter import LAW_OPTIONS
 from train import cli
 from train.leaderboard import LawsArgs
 from train.shield_timing import bench_shield, law_spec_fields
+from train.provenance import provenance
 
 
 def bench_core(n_agents: int = 8, batch_sizes: Sequence[int] = (1, 64, 1024), seconds: float = 2.0, seed: int = 0,
@@ -606,7 +607,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = cli.parse_into(build_parser(), SUBCOMMANDS, argv)
     try:
         with cli.SignalGuard("ca-bench"):
-            return _run(args)
+            return _run(args, provenance(argv, prog="ca-bench"))
     except KeyboardInterrupt as error:
         kept = f"; the results so far are in {Path(args.out) / 'leaderboard.json'}" if isinstance(args, LawsArgs) else \
             "; nothing written"
@@ -663,11 +664,13 @@ def _print_side_by_side(args, rows: list[dict]) -> None:
               f"{row['ratio']:>7.2f}")
 
 
-def _run(args) -> int:
+def _run(args, made_by: dict[str, Any]) -> int:
+    """Run the subcommand of ``args``; ``made_by``: the command's :func:`train.provenance.provenance`, stored in
+    every JSON written (the swarm row's key ``provenance``; in each row of a list of rows, which stays a list)."""
     if isinstance(args, LawsArgs):
         from train.leaderboard import main as leaderboard
 
-        return leaderboard(args)
+        return leaderboard(args, made_by)
     if getattr(args, "against", None) is not None:
         keys, figure, lower = _FIGURES[type(args)]
         rows = side_by_side(SIDE_BY_SIDE[cli_name(args)], _calls(args), args.against, args.rounds, figure, lower)
@@ -723,6 +726,8 @@ def _run(args) -> int:
             print(f"{row['law']:>12} {row['engine']:>9} {row['n_agents']:>5} {row['median_ms']:>14.3f} {row['mean_ms']:>12.3f} "
                   f"{row['in_loop_median_ms']:>15.3f} {row['per_vehicle_ms']:>11.4f} {row['mean_active']:>10.1f}")
     if args.json:
+        rows = {**rows, "provenance": made_by} if isinstance(rows, dict) else [{**row, "provenance": made_by}
+                                                                                for row in rows]
         cli.atomic_write_text(args.json, json.dumps(rows, indent=2))
     return 0
 

@@ -35,7 +35,9 @@ a results folder. Reads top to bottom:
           "ci_over": "training seeds" | "episodes",
           "entropy": {eval_set: {"mean": [float], "ci95": [float] | null}}  (team entropy, nats, at t = k dt)
         }
-      }
+      },
+      "provenance": {"command": str, "commit": str, "date": str, "machine": {...}, "versions": {...}}
+                    (train.provenance.provenance: what made the file; summary.md starts with it)
     }
     STAT = {"mean": float | null, "ci95": float | null, "values": [float | null]}
            (one value per training seed; for a scripted condition, one per evaluation episode)
@@ -66,6 +68,7 @@ import numpy as np
 
 from ca_env.config import EnvConfig
 from train import cli
+from train.provenance import markdown_header, provenance as made_by
 from train.train import FAST_SHAPE, TRAIN_LAWS, TRAIN_SCENARIO_PARAMS, TrainArgs
 
 
@@ -743,6 +746,7 @@ def markdown(summary: dict[str, Any]) -> str:
     scripted = [name for name, c in summary["conditions"].items() if c.get("scripted")]
     lines = [
         f"# Shield comparison ({summary['preset']} preset)" + (", search task" if search else ""), "",
+        markdown_header(summary.get("provenance")), "",
         f"Seeds {summary['seeds']}, {summary['timesteps']:,} agent-steps of PPO per training, "
         f"wall time {summary['wall_time_s'] / 60:.1f} min. Cells: mean ± 95% CI over training seeds"
         + (f" (for the scripted {', '.join(scripted)}: over the evaluation episodes, the same starts)" if scripted else "")
@@ -975,6 +979,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             evaluated = evaluate_all(args, out, trained)
             phase = "figures"
             summary = summarise(args, trained, evaluated, time.perf_counter() - start)
+            summary["provenance"] = made_by(argv, prog="ca-compare")
             table = write_outputs(summary, out, args.progress, start)
         except KeyboardInterrupt as error:
             guard.stop()  # a second signal while this line is written is ignored, not a traceback

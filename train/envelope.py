@@ -30,6 +30,7 @@ import numpy as np
 
 from shield.filter import LAWS
 from train import cli
+from train.provenance import provenance
 
 METRICS = ("violations", "min_separation", "goals_reached", "intervention_rate")
 
@@ -255,6 +256,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     data = envelope(args.scenario, args.n_agents, args.t_sim, cli.seed_list(args.seed, args.seeds), args.latencies,
                     args.position_noises, args.packet_losses, progress=args.progress, laws=args.laws)
     data["command"] = "ca-envelope " + " ".join(sys.argv[1:] if argv is None else argv)
+    data["provenance"] = provenance(argv, prog="ca-envelope")
     cli.atomic_write_text(out / "envelope.json", json.dumps(data, indent=1, default=float))
     cli.atomic_write_bytes(out / "latency_position.png", heat_maps(data))
     cli.atomic_write_bytes(out / "packet_loss.png", loss_plot(data))

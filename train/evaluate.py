@@ -52,6 +52,7 @@ from ca_env.neighbors import DENSE_LIMIT
 from ca_env.scenarios import SCENARIOS
 from shield.filter import Shield, filter_accelerations
 from train import cli
+from train.provenance import provenance as made_by
 
 #: Steps per episode, or agent-steps in all (a swarm of 100,000 flies 2 M in 20 steps), above which a
 #: progress bar is shown (unless ``--no-progress``).
@@ -443,7 +444,7 @@ def safety_claim(args: EvalArgs) -> str | None:
                              treats_non_cooperative=bool(np.all(law_mask[env_mask])), coasting=args.policy == "zero")
 
 
-def evaluate(args: EvalArgs) -> dict[str, Any]:
+def evaluate(args: EvalArgs, provenance: dict[str, Any] | None = None) -> dict[str, Any]:
     """Run ``args.episodes`` episodes in one batch and write the requested outputs.
 
     The JSON summary is written first, so a GIF or plot that fails or is interrupted
@@ -451,7 +452,8 @@ def evaluate(args: EvalArgs) -> dict[str, Any]:
     measured (the rollout's record), never from a re-run. Returns the summary: ``config``,
     ``policy``, ``shield`` (``law``, ``options``), ``seeds``, ``scenario_file``, ``metrics``
     (from :func:`train.rollout.rollout`), ``safety_claim`` (:func:`safety_claim`), ``episodes`` (one dict
-    per seed) and ``outputs``.
+    per seed), ``outputs`` and ``provenance`` (the command that made it, :func:`train.provenance.provenance`;
+    default: this process's command line).
     """
     from train.rollout import rollout
 
@@ -478,6 +480,7 @@ def evaluate(args: EvalArgs) -> dict[str, Any]:
         "safety_claim": safety_claim(args),  # None: the claim's conditions hold (or the law states none)
         "episodes": result.episodes,
         "outputs": {"json": args.json, "gif": args.gif, "plot": args.plot, "image": args.image},
+        "provenance": provenance or made_by(),
     }
     summary = _json_safe(summary)
     if args.json:
@@ -574,7 +577,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         with cli.SignalGuard("ca-eval"):
             args = parse_args(argv)
-            summary = evaluate(args)
+            summary = evaluate(args, made_by(argv, prog="ca-eval"))
     except KeyboardInterrupt as error:
         paths = (args.json, args.plot, args.image, args.gif) if args is not None else ()
         written = [p for p in paths if p and Path(p).exists() and Path(p).stat().st_mtime >= started - 1]

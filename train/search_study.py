@@ -37,6 +37,7 @@ import numpy as np
 
 from ca_env.config import EnvConfig
 from train import cli
+from train.provenance import markdown_header, provenance as made_by
 from train.rollout import held_entropy
 
 #: Per-episode figures summarised (keys of :func:`ca_env.episode.episode_metrics`).
@@ -191,7 +192,7 @@ def format_markdown(summary: dict[str, Any]) -> str:
     reference = next(iter(laws))
     lines = [
         "# Search task: InfoSeeker with and without the shield (paper Sec. V-C, Fig. 11)", "",
-        f"Command: `{summary['command']}`", "",
+        markdown_header(summary.get("provenance"), command=summary["command"]), "",
         f"Seeds {summary['seeds'][0]}..{summary['seeds'][-1]} ({len(summary['seeds'])} episodes per law, the same seeds "
         f"for every law); scenario `{summary['config']['scenario']}`, N = {summary['config']['n_agents']}, "
         f"max_steps = {summary['config']['max_steps']}, dt = {summary['config']['dt']} s; search parameters "
@@ -312,6 +313,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         with cli.SignalGuard("ca-search"):
             summary = run_study(args)
+            summary["provenance"] = made_by(argv, prog="ca-search")
             write_outputs(summary, Path(args.out), args.config(), args.shield[-1])
     except KeyboardInterrupt as error:
         print("ca-search: interrupted; nothing written", file=sys.stderr)

@@ -24,6 +24,7 @@ import numpy as np
 from shield import LAWS
 from train import validate
 from train.leaderboard import DT, law_totals
+from train.provenance import runs_header, short_commit
 
 
 @dataclass(frozen=True)
@@ -131,7 +132,8 @@ def _counters(counters: dict[str, int]) -> str:
 
 
 def render_sweep(variants: Sequence[Variant], level: int = 2) -> str:
-    """Markdown of a sweep: runs, totals per variant and every cell (tables only; the caller adds the prose).
+    """Markdown of a sweep: the runs' provenance, runs, totals per variant and every cell (tables only; the caller
+    adds the prose). The first line names the commits, dates and machines recorded in the runs' JSONs.
 
     ``level``: the markdown depth of the sections' headings (2: ``##``), so that several sweeps fit in one page.
 
@@ -146,11 +148,13 @@ def render_sweep(variants: Sequence[Variant], level: int = 2) -> str:
     totals = [variant_totals(v) for v in variants]
     cells = [_cells(v) for v in variants]
     h2, h3 = "#" * level, "#" * (level + 1)
-    lines = [f"{h2} Runs", ""]
+    lines = [runs_header([v.data.get("provenance") for v in variants], "`ca-bench laws` runs"), "", f"{h2} Runs", ""]
     for v in variants:
         meta = v.data["meta"]
         runtime = f", {meta['runtime_s'] / 60:.1f} min" if meta.get("runtime_s") else ", NOT FINISHED"
-        lines.append(f"* {v.label}: `{command(v)}` (`{v.law}` cells; started {meta['started']}{runtime})")
+        made = v.data.get("provenance")
+        at = f" at commit {short_commit(str(made.get('commit', 'unknown')))}" if made else ""
+        lines.append(f"* {v.label}: `{command(v)}` (`{v.law}` cells{at}; started {meta['started']}{runtime})")
     n_cells = sorted({t["cells"] for t in totals})
     lines += ["", f"{h2} Totals over the {' / '.join(map(str, n_cells))} cells", "",
               "| variant | violations | cells with violations | worst min sep. (m) | mean of mean corr. (m/s²) "

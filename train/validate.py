@@ -33,6 +33,7 @@ import numpy as np
 
 from shield.registry import claims_safety, law_n_agents
 from train import cli
+from train.provenance import provenance as made_by
 
 # The suite's rows, targets and settings live in train.validation_settings (re-exported here).
 from train.validation_settings import (  # noqa: F401
@@ -308,12 +309,15 @@ def run_suite(out: Path, quick: bool, jobs: int, seed: int, sections: Sequence[i
               rows: Sequence[str] | None = None, laws: Sequence[str] | None = None, dts: Sequence[float] | None = None,
               t_sim: float | None = None, t_sim_fine: float | None = None, progress: bool = True,
               conditions: Any = None, compensate: bool = True, seeds: int = 1,
-              shield_options: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
+              shield_options: dict[str, dict[str, Any]] | None = None,
+              provenance: dict[str, Any] | None = None) -> dict[str, Any]:
     """Run the sections and write ``validation.json`` (after every task) and ``validation.md``.
 
     ``shield_options``: per law, options other than its defaults (``--shield-option``), for its table
-    rows (section 3) and its compute time (section 4).
+    rows (section 3) and its compute time (section 4). ``provenance``: the record of the command that runs
+    the suite (:func:`train.provenance.provenance`; default: this process's command line).
     """
+
     out.mkdir(parents=True, exist_ok=True)
     json_path = out / "validation.json"
     s = settings(quick, seed, jobs, t_sim, t_sim_fine)
@@ -334,6 +338,7 @@ def run_suite(out: Path, quick: bool, jobs: int, seed: int, sections: Sequence[i
                  "python": platform.python_version(), "numpy": np.__version__, "machine": platform.machine(),
                  "cpu_count": os.cpu_count(), "load_at_start": list(os.getloadavg()), "finished": None},
         "avoid_set": {}, "monte_carlo": {}, "table": {"plan": [], "rows": {}}, "bench": None,
+        "provenance": provenance or made_by(),
     }
     _write_json(json_path, data)
     if 4 in sections:  # first, alone, so the pool does not load the machine during timing
@@ -518,7 +523,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             data = run_suite(out, args.quick, args.jobs, args.seed, args.sections, args.rows, args.shield, args.dts,
                              args.t_sim, args.t_sim_fine, progress=args.progress, conditions=conditions,
                              compensate=args.compensate, seeds=args.seeds,
-                             shield_options={args.shield[0]: args.shield_options} if args.shield_options else None)
+                             shield_options={args.shield[0]: args.shield_options} if args.shield_options else None,
+                             provenance=made_by(argv, prog="ca-validate"))
     except KeyboardInterrupt as error:
         print(f"ca-validate: interrupted; the results so far are in {out / 'validation.json'} "
               f"(rebuild the report with --report-only --out {out})", file=sys.stderr)
