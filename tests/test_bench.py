@@ -84,7 +84,14 @@ def test_against_runs_the_same_benchmark_on_another_tree(capsys, tmp_path):
 
 
 def test_swarm_bench_flies_the_random_scenario_and_draws_a_still(tmp_path):
-    row = bench.bench_swarm(400, steps=5, seed=1, image=str(tmp_path / "swarm.png"))
+    argv = ["swarm", "--n-agents", "400", "--steps", "5", "--seed", "1", "--image", str(tmp_path / "swarm.png"),
+            "--json", str(tmp_path / "swarm.json")]
+    assert bench.main(argv) == 0
+    import json
+
+    row = json.loads((tmp_path / "swarm.json").read_text())
+    # the row's keys as before, plus what made it
+    assert row["provenance"]["command"] == "ca-bench " + " ".join(argv) and row["provenance"]["commit"]
     assert row["n_agents"] == 400 and row["steps"] == 5 and row["law_ms"] > 0
     assert row["violating_pair_steps"] == 0 and row["min_separation"] >= 2.0  # the robust law from a certified start
     assert row["certified_start"] is True and row["reset_s"] > 0
@@ -101,6 +108,9 @@ def test_engines_are_timed_side_by_side_and_the_base_runs_without_them(capsys, t
     rows = json.loads(out.read_text())
     assert [(row["law"], row["engine"]) for row in rows] == [("robust", "numpy"), ("robust", "compiled"),
                                                            ("many-vehicle", "-")]
+    # a list of rows stays a list; each row names the command and commit that made it
+    assert all(row["provenance"]["command"].startswith("ca-bench shield --shield robust,many-vehicle --shield-option")
+               and row["provenance"]["commit"] for row in rows)
     rows = bench.bench_scale([300], repeats=1, engine="compiled")
     assert rows[0]["engine"] == "compiled" and rows[0]["overriding"] > 0
     # --against: this tree runs the compiled engine, the base its default (an older tree has no engine option)

@@ -85,6 +85,11 @@ def test_search_summary_schema_and_tables_hold_no_goal_metrics(tmp_path):
     assert scripted["entropy"]["random-4"]["mean"] == [8.0, 3.0, 0.5]  # over the two episodes
     table = compare.markdown(summary)
     assert "search task" in table and "time to localise" in table and "scripted (info)" in table
+    assert "provenance" not in summary and "commit, date and machine not recorded" in table.splitlines()[2]
+    summary["provenance"] = {"command": "ca-compare --task search", "commit": "b" * 40, "date": "2026-12-23T15:50:00+00:00",
+                             "machine": {"platform": "Linux x86_64", "cores": 2, "gpu": "none"}, "versions": {}}
+    head = compare.markdown(summary).splitlines()[:8]
+    assert head[2].startswith("Made by `ca-compare --task search` at commit bbbbbbb (2026-12-23 15:50 UTC)"), head
     assert "goals" not in table and "time to goal" not in table
     compare.plot_entropy(summary, tmp_path)
     assert (tmp_path / "entropy.png").stat().st_size > 0

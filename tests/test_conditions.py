@@ -278,6 +278,8 @@ def test_envelope_quick_writes_the_grid_and_refuses_bad_values(tmp_path, capsys)
     data = json.loads((tmp_path / "envelope.json").read_text())
     assert len(data["grid"]) == 2 * 2 * 2 and len(data["loss"]) == 2 * 2
     assert all(c["violations"] == 0 for c in data["grid"] + data["loss"] if c["compensate"])
+    assert data["provenance"]["command"] == f"ca-envelope --preset quick --no-progress --out {tmp_path}"
+    assert data["provenance"]["commit"] and data["command"].startswith("ca-envelope --preset quick")  # the old key kept
     for name in ("latency_position.png", "packet_loss.png"):
         assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     (tmp_path / "packet_loss.png").unlink()

@@ -530,6 +530,13 @@ def test_search_study_writes_its_outputs(tmp_path):
     assert set(summary["laws"]) == {"none", "robust"}
     assert summary["laws"]["robust"]["violations_total"] == 0
     assert "robust" in summary["verdict"]
+    # what made it: in the JSON (the old "command" key kept) and in the page's first lines, once
+    made = summary["provenance"]
+    assert made["command"].startswith("ca-search --seeds 2 --max-steps 40") and made["commit"]
+    assert summary["command"].startswith("ca-search --shield none,robust --seeds 2")
+    page = (out / "summary.md").read_text().splitlines()
+    assert any(f"`{made['command']}` at commit {made['commit'][:7]}" in line for line in page[:8]), page[:8]
+    assert not any(line.startswith("Command:") for line in page)
 
 
 def test_search_study_refuses_bad_parameters(capsys):

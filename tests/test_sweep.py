@@ -6,6 +6,7 @@ import json
 
 import pytest
 
+from train.provenance import short_commit
 from train.sweep import Variant, cell_impulse, command, load_variant, render_sweep, variant_totals
 
 
@@ -86,6 +87,12 @@ def test_load_variant_from_a_quick_run(tmp_path):
     assert f"--shield-option gamma=0.3 --out {out}" in command(v)
     md = render_sweep([v])
     assert md.count("| crossing2 |") == 3 * 2  # three tables, both nominals
+    # the run's provenance, recorded in its JSON, heads the page and its line in the runs
+    made = data["provenance"]
+    assert made["command"].startswith("ca-bench laws --preset quick --rows crossing2 --shield cbf") and made["commit"]
+    head = md.splitlines()[:8]
+    assert head[0].startswith(f"Made by the 1 `ca-bench laws` runs listed below at commit {short_commit(made['commit'])} (")
+    assert any(f"(`cbf` cells at commit {short_commit(made['commit'])}; started" in line for line in head), head
     with pytest.raises(ValueError, match="name one"):
         two = tmp_path / "two.json"
         two.write_text(json.dumps({**data, "meta": {**data["meta"], "settings": {**data["meta"]["settings"],
@@ -96,5 +103,6 @@ def test_load_variant_from_a_quick_run(tmp_path):
 def test_heading_level():
     v = Variant("a", _run("cbf", {}, [("line6", 6, "goal", _result(0, 2.9, 0.0, 600, 0, 1.0))]), "cbf")
     md = render_sweep([v], level=3)
-    assert md.startswith("### Runs") and "\n### Totals over the 1 cells" in md and "\n#### The law's counters" in md
+    assert md.startswith("Made by the 1 `ca-bench laws` runs listed below; commit, date and machine not recorded.\n\n"
+                         "### Runs") and "\n### Totals over the 1 cells" in md and "\n#### The law's counters" in md
     assert "\n## " not in md

@@ -213,6 +213,10 @@ def test_ca_compare_subprocess_writes_results_with_the_documented_schema(tmp_pat
         for metrics in summary["conditions"][name]["eval"].values():
             assert metrics["violations_per_1000_agent_steps"]["mean"] == 0.0
     assert (out / "summary.md").read_text().startswith("# Shield comparison")
+    made = summary["provenance"]  # what made it, named in the page's first lines
+    assert made["command"] == f"ca-compare --out {out} --preset tiny --jobs 2 --no-progress" and made["commit"]
+    assert any(f"`{made['command']}` at commit {made['commit'][:7]}" in line
+               for line in (out / "summary.md").read_text().splitlines()[:8])
     assert (out / "learning_curves.png").is_file() and (out / "bar_goals_reached.png").is_file()
     assert len(list(out.glob("episode_*.gif"))) == len(CONDITIONS) == len(list(out.glob("separation_*.png")))
     assert "Shield comparison" in done.stdout
