@@ -323,10 +323,13 @@ def test_main_prints_a_table(capsys, tmp_path):
     out = capsys.readouterr().out
     assert "violations" in out and "goals reached" in out and "crossing" in out
     assert "intervention" not in out  # shield lines only when shielded
+    made = json.loads((tmp_path / "s.json").read_text())["provenance"]  # what made the JSON
+    assert made["command"] == f"ca-eval --scenario crossing --episodes 2 --no-progress --json {tmp_path / 's.json'}"
+    assert made["commit"] and made["versions"]["numpy"]
 
 
 def test_main_ctrl_c_exits_130(monkeypatch, capsys):
-    def interrupted(args):
+    def interrupted(args, *more):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(ev, "evaluate", interrupted)
