@@ -85,7 +85,7 @@ def test_search_summary_schema_and_tables_hold_no_goal_metrics(tmp_path):
     assert scripted["entropy"]["random-4"]["mean"] == [8.0, 3.0, 0.5]  # over the two episodes
     table = compare.markdown(summary)
     assert "search task" in table and "time to localise" in table and "scripted (info)" in table
-    assert "provenance" not in summary and "commit, date and machine not recorded" in table.splitlines()[2]
+    assert "provenance" not in summary and table.splitlines()[2].startswith("Command, commit, date and machine not recorded")
     summary["provenance"] = {"command": "ca-compare --task search", "commit": "b" * 40, "date": "2026-12-23T15:50:00+00:00",
                              "machine": {"platform": "Linux x86_64", "cores": 2, "gpu": "none"}, "versions": {}}
     head = compare.markdown(summary).splitlines()[:8]

@@ -87,6 +87,7 @@ def test_the_header_names_command_commit_date_and_machine():
     assert short_commit("unknown") == "unknown"
     old = markdown_header(None, command="ca-validate --seed 0 --jobs 2")
     assert old.startswith("Made by `ca-validate --seed 0 --jobs 2`") and "not recorded" in old
+    assert markdown_header({}).startswith("Command, commit, date and machine not recorded")
 
 
 def test_the_header_of_several_runs_lists_their_commits_and_dates():

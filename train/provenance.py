@@ -173,11 +173,13 @@ def markdown_header(prov: Mapping[str, Any] | None, command: str | None = None) 
 
     Returns:
         ``Made by `CMD` at commit abc1234 (2026-12-23 15:50 UTC) on Linux x86_64, 2 cores, 24 GiB, no GPU.``
-        and a second line with the CPU and the versions; without ``prov``, one line saying what is unknown.
+        and a second line with the CPU and the versions; without ``prov``, one line saying what is not recorded.
     """
     if not prov:
-        return (f"Made by `{command or UNKNOWN}`; commit, date and machine not recorded (a results file written "
-                "before provenance was).")
+        if command is None:
+            return "Command, commit, date and machine not recorded (a results file written before provenance was)."
+        return (f"Made by `{command}`; commit, date and machine not recorded (a results file written before "
+                "provenance was).")
     m = prov.get("machine") or {}
     v = prov.get("versions") or {}
     listed = ", ".join(f"{name} {version}" for name, version in v.items())
