@@ -57,7 +57,7 @@ def source_commit(root: str | os.PathLike | None = None) -> str:
     if not head:
         return UNKNOWN
     status = _git(root, "status", "--porcelain", "--untracked-files=no")
-    return head + ("+dirty" if status is None or status else "")
+    return head + ("+dirty" if status is None or status else "")  # a status that cannot be read: not clean
 
 
 def _cpu_model() -> str:
@@ -131,8 +131,8 @@ def command_line(argv: Sequence[str] | None = None, prog: str | None = None) -> 
 
     Args:
         argv: the arguments after the program (default: ``sys.argv[1:]``).
-        prog: the console script's name, subcommand included if it is part of argv's grammar, e.g. ``ca-bench``
-            (default: the file name of ``sys.argv[0]``).
+        prog: the console script's name, e.g. ``ca-bench`` (a subcommand such as ``laws`` stays in ``argv``);
+            default: the file name of ``sys.argv[0]``.
     """
     argv = list(sys.argv[1:] if argv is None else argv)
     prog = prog or (Path(sys.argv[0]).name if sys.argv and sys.argv[0] else "python")
