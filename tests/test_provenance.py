@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import datetime
+from datetime import timedelta, timezone
 import json
 import shutil
 import subprocess
@@ -33,8 +34,9 @@ def test_a_record_has_every_field_and_is_json(tmp_path):
     assert record["command"] == "ca-bench laws --preset quick"
     assert record["commit"] == "unknown"  # tmp_path is no git checkout
     moment = datetime.datetime.fromisoformat(record["date"])
-    assert moment.utcoffset() == datetime.timedelta(0)
-    assert abs((datetime.datetime.now(datetime.timezone.utc) - moment).total_seconds()) < 3600
+    assert moment.utcoffset() == timedelta(0)
+    utc_now = datetime.datetime.now(timezone.utc)
+    assert abs(utc_now - moment) < timedelta(hours=1)  # the record's date is the run's, not a stale one
     assert {"platform", "cpu", "cores", "memory_gib", "gpu"} <= set(record["machine"])
     assert {"python", "numpy", "numba", "torch", "stable-baselines3", "pettingzoo", "gymnasium",
             "quadswarm-shield"} <= set(record["versions"])
