@@ -21,7 +21,7 @@ a results folder. Reads top to bottom:
     {
       "preset": str, "task": "goal" | "search", "seeds": [int], "timesteps": int, "wall_time_s": float,
       "env_conditions": {field: value},  (the --conditions link, {} without)
-      "ppo_shape": "default" | "fast",  (the --ppo-shape)
+      "ppo_shape": "default" | "fast",  (the --ppo-shape, or the preset's)
       "shield_options": {name: value},  (the --shield-option options of the robust law, {} without)
       "task_params": {name: value},  (search task only: the --task-params)
       "eval_sets": {name: {"description": str, "episodes": int, "max_steps": int, "dt": float (search only)}},
@@ -189,8 +189,16 @@ def law_options(shield_options: dict[str, Any] | None, law: str | None) -> dict[
     return dict(shield_options or {}) if law == SHIELD_LAW else {}
 
 
+#: Presets: training seeds, agent-steps per training, evaluation episodes per set and the evaluation episodes' length
+#: (a fraction of each set's max_steps); optional keys: ``arms`` (the default arms when ``--arms`` is not given; all
+#: five without) and ``ppo_shape`` (the default ``--ppo-shape``; ``default`` without).
 PRESETS = {
-    "quick": {"seeds": [0], "timesteps": 80_000, "episodes": 2, "max_steps_scale": 0.4},
+    # The main job (issue 25): two arms that visibly learn in about three minutes on 2 cores. The fast PPO shape
+    # trains 2.5x the agent-steps/s of the defaults, and 800k of them reached 0.89 of the goals shielded on held-out
+    # random-8 starts; the evaluation episodes keep their full length (at 0.4 of it, 200 steps of 0.05 s, a policy
+    # that needs 13 s to its goal reached 0.30 of them).
+    "quick": {"seeds": [0], "timesteps": 800_000, "episodes": 2, "max_steps_scale": 1.0,
+              "arms": ("unshielded", "shielded"), "ppo_shape": "fast"},
     "standard": {"seeds": [0, 1, 2], "timesteps": 1_000_000, "episodes": 8, "max_steps_scale": 1.0},
     # Every output written in about a minute (the tests' run); its showcase episodes are shortened too.
     "tiny": {"seeds": [0], "timesteps": 1200, "episodes": 1, "max_steps_scale": 0.1, "showcase_scale": 0.1},
@@ -203,7 +211,8 @@ class CompareArgs:
 
     out: str = cli.out_arg("results/compare", help="results folder")
     preset: str = cli.preset_arg("quick", sorted(PRESETS),
-                                 help="quick: a smoke run of a few minutes; standard: 3 seeds, long enough to compare; "
+                                 help="quick: the main job, unshielded and shielded arms that learn in about three "
+                                      "minutes on 2 cores; standard: every arm, 3 seeds, long enough to compare; "
                                       "tiny: every output in about a minute, the figures meaningless")
     seed: int = cli.seed_arg(0, help="first training seed")
     seeds: int | None = cli.seeds_arg(None, help="override the preset's number of training seeds "
@@ -230,10 +239,11 @@ class CompareArgs:
     task_params: dict[str, Any] = cli.arg(factory=dict, type=cli.json_object, metavar="JSON",
                                           help="--task search: EnvConfig.task_params (ca_env.search.SEARCH_PARAMS) as a "
                                                "JSON object, for every training and evaluation")
-    ppo_shape: str = cli.arg("default", choices=list(PPO_SHAPES),
-                             help="PPO's rollout and update shape for every training: default (ca-train's defaults) "
-                                  "or fast (train.train.FAST_SHAPE: 8 copies, 64 steps, minibatch 2304, 6 epochs; "
-                                  "about 2.5x the agent-steps/s, docs/compare-fast)")
+    ppo_shape: str | None = cli.arg(None, choices=list(PPO_SHAPES),
+                                    help="PPO's rollout and update shape for every training: default (ca-train's "
+                                         "defaults) or fast (train.train.FAST_SHAPE: 8 copies, 64 steps, minibatch "
+                                         "2304, 6 epochs; about 2.5x the agent-steps/s, docs/compare-fast); not given: "
+                                         "the preset's (quick: fast; standard and tiny: default)")
     shield_options: dict[str, Any] = cli.arg(factory=dict, flag="--shield-option", action="append",
                                              type=cli.key_value, metavar="KEY=VALUE",
                                              help="option of the robust law (repeatable), for every training and "
@@ -248,10 +258,12 @@ class CompareArgs:
                                    "on a filesystem every node sees. Needs the [ray] extra")
 
     def selected(self) -> tuple[Condition, ...]:
-        """The arms this run compares (``--arms``, or the default five, with ``--task search``
-        also the InfoSeeker baselines)."""
+        """The arms this run compares (``--arms``, or the preset's: the default five unless the preset names
+        its own; with ``--task search`` also the InfoSeeker baselines)."""
         if not self.arms:
-            return CONDITIONS + (SEARCH_BASELINES if self.task == "search" else ())
+            names = PRESETS.get(self.preset, {}).get("arms")
+            arms = CONDITIONS if names is None else tuple(ALL_CONDITIONS[name] for name in names)
+            return arms + (SEARCH_BASELINES if self.task == "search" else ())
         return tuple(ALL_CONDITIONS[name] for name in dict.fromkeys(self.arms))
 
     def trained(self) -> tuple[Condition, ...]:
@@ -275,7 +287,7 @@ class CompareArgs:
         cli.check_conditions(self.env_fields(), "--conditions")  # before --task-params is tried with them
         if self.task not in TASKS:
             raise ValueError(f"argument --task: must be one of {list(TASKS)}, got {self.task!r}")
-        if self.ppo_shape not in PPO_SHAPES:
+        if self.ppo_shape is not None and self.ppo_shape not in PPO_SHAPES:
             raise ValueError(f"argument --ppo-shape: must be one of {list(PPO_SHAPES)}, got {self.ppo_shape!r}")
         if self.task_params and self.task == "goal":
             raise ValueError("argument --task-params: needs --task search (the goal task has no parameters)")
@@ -327,7 +339,14 @@ class CompareArgs:
             settings["timesteps"] = self.timesteps
         if self.episodes is not None:
             settings["episodes"] = self.episodes
+        settings["ppo_shape"] = self.shape()
         return settings
+
+    def shape(self) -> str:
+        """The PPO shape of every training: ``--ppo-shape``, or the preset's (:data:`PPO_SHAPES` key)."""
+        if self.ppo_shape is not None:
+            return self.ppo_shape
+        return PRESETS.get(self.preset, {}).get("ppo_shape", "default")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -424,7 +443,7 @@ def all_training_args(args: CompareArgs, out: Path) -> list[TrainArgs]:
     settings = args.settings()
     unique = {c.training_key: c for c in args.trained()}
     return [training_args(unique[key], seed, settings["timesteps"], out, args.cost_limit, args.env_conditions,
-                          args.task, args.task_params, args.ppo_shape, args.law_options(unique[key].train_law))
+                          args.task, args.task_params, args.shape(), args.law_options(unique[key].train_law))
             for key in unique for seed in settings["seeds"]]
 
 
@@ -669,7 +688,7 @@ def summarise(args: CompareArgs, trained: dict, evaluated: dict, wall_time: floa
     eval_sets, metrics = args.eval_sets(), args.metrics()
     summary = {
         "preset": args.preset, "task": args.task, "seeds": seeds, "timesteps": settings["timesteps"],
-        "wall_time_s": wall_time, "env_conditions": args.env_fields(), "ppo_shape": args.ppo_shape,
+        "wall_time_s": wall_time, "env_conditions": args.env_fields(), "ppo_shape": args.shape(),
         "shield_options": dict(args.shield_options),
         "eval_sets": {
             s.name: {"description": s.description, "episodes": max(1, int(round(settings["episodes"] * s.episodes_scale))),
