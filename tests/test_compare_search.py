@@ -15,7 +15,7 @@ GOAL_ONLY = ("goals_reached", "mean_time_to_goal", "deadlocked")
 
 
 def test_search_task_selects_its_sets_metrics_and_the_scripted_baselines(tmp_path):
-    args = compare.parse_args(["--task", "search", "--out", str(tmp_path / "c")])
+    args = compare.parse_args(["--task", "search", "--preset", "standard", "--out", str(tmp_path / "c")])
     args.validate()
     names = [c.name for c in args.selected()]
     assert names == [c.name for c in compare.CONDITIONS] + ["info-seeker", "info-seeker-shielded"]
@@ -25,8 +25,10 @@ def test_search_task_selects_its_sets_metrics_and_the_scripted_baselines(tmp_pat
     assert trainings and all(t.task == "search" and t.task_params == {} for t in trainings)
     config = compare.SEARCH_EVAL_SETS[0].config(4, None, {"n_targets": 2})
     assert config.task == "search" and config.search.n_targets == 2 and config.n_agents == 4
-    goal = compare.parse_args(["--out", str(tmp_path / "g")])  # the goal task: as before
+    goal = compare.parse_args(["--preset", "standard", "--out", str(tmp_path / "g")])  # the goal task: as before
     assert goal.selected() == compare.CONDITIONS and goal.eval_sets() == compare.EVAL_SETS
+    quick = compare.parse_args(["--task", "search", "--out", str(tmp_path / "q")])  # the quick preset's two arms
+    assert [c.name for c in quick.selected()] == ["unshielded", "shielded", "info-seeker", "info-seeker-shielded"]
     assert all(t.task == "goal" for t in compare.all_training_args(goal, tmp_path / "g"))
 
 

@@ -484,8 +484,12 @@ def test_compare_out_that_is_a_file_exits_2(tmp_path, capsys):
 
 def test_compare_fast_ppo_shape_sets_every_training_and_is_not_reused_for_the_default(tmp_path):
     out = tmp_path / "results"
-    default = compare_module.parse_args(["--out", str(out), "--timesteps", "1000"])
+    default = compare_module.parse_args(["--out", str(out), "--timesteps", "1000", "--ppo-shape", "default"])
     fast = compare_module.parse_args(["--out", str(out), "--timesteps", "1000", "--ppo-shape", "fast"])
+    quick = compare_module.parse_args(["--out", str(out), "--timesteps", "1000"])  # the quick preset's shape: fast
+    standard = compare_module.parse_args(["--out", str(out), "--timesteps", "1000", "--preset", "standard"])
+    assert (quick.shape(), standard.shape()) == ("fast", "default")
+    assert compare_module.all_training_args(quick, out) == compare_module.all_training_args(fast, out)
     for args in compare_module.all_training_args(fast, out):
         assert (args.n_envs, args.n_steps, args.batch_size, args.n_epochs) == (8, 64, 2304, 6)
     for args in compare_module.all_training_args(default, out):
