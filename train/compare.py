@@ -846,7 +846,8 @@ def plot_learning_curves(summary: dict[str, Any], out: Path) -> Path:
         if key in seen:
             continue  # deploy-only shares the unshielded training
         seen.add(key)
-        label = name if name != "unshielded" else "unshielded / deploy-only"
+        shares = name == "unshielded" and "deploy-only" in summary["conditions"]  # the quick preset has no deploy-only
+        label = "unshielded / deploy-only" if shares else name
         color = None
         for k, run in enumerate(condition["training"]["runs"]):
             path = Path(run) / "metrics.csv"
