@@ -386,6 +386,43 @@ def test_signal_guard_defers_and_restores(monkeypatch):
     assert cli.exit_code(signal.SIGINT) == 130
 
 
+def test_a_signal_whose_exception_python_dropped_still_stops_the_next_write(tmp_path, monkeypatch):
+    """A SIGTERM whose handler runs inside a weakref callback: Python drops the Interrupted ("Exception
+    ignored in ..."), so the guard raises it again at the next atomic write, which writes nothing."""
+    import gc
+    import signal
+    import sys
+    import weakref
+
+    dropped = []
+    monkeypatch.setattr(sys, "unraisablehook", lambda unraisable: dropped.append(unraisable.exc_type))
+    before = sys.unraisablehook
+
+    class Thing:
+        pass
+
+    with cli.SignalGuard("test") as guard:
+        thing = Thing()
+        keep = weakref.ref(thing, lambda _: guard._handler(signal.SIGTERM, None))  # noqa: F841  (the callback)
+        del thing
+        gc.collect()
+        assert dropped == []  # dropped by Python and not printed: the guard raises it at the next write, below
+        with pytest.raises(cli.Interrupted) as caught:
+            cli.atomic_write_text(tmp_path / "summary.json", "{}")
+        assert caught.value.signum == signal.SIGTERM
+        with pytest.raises(cli.Interrupted):
+            with cli.atomic_path(tmp_path / "figure.png"):
+                pass
+        guard.stop()  # what is done after an interrupt is saved: writes go through again
+        cli.atomic_write_text(tmp_path / "kept.txt", "saved")
+    assert not (tmp_path / "summary.json").exists() and not (tmp_path / "figure.png").exists()
+    assert (tmp_path / "kept.txt").read_text() == "saved" and list(tmp_path.iterdir()) == [tmp_path / "kept.txt"]
+    cli.atomic_write_text(tmp_path / "after.txt", "x")  # outside every guard: nothing pending
+    assert sys.unraisablehook is before  # the guard's hook is gone with it
+    sys.unraisablehook(type("U", (), {"exc_type": ValueError, "exc_value": ValueError("x")})())
+    assert dropped == [ValueError]  # other dropped exceptions still reach the previous hook
+
+
 def test_given_dests_sees_only_the_flags_on_the_command_line():
     parser = tr.build_parser()
     assert cli.given_dests(parser, ["--timesteps", "5", "--no-progress"]) == {"timesteps", "progress"}

@@ -164,7 +164,8 @@ def test_ca_compare_search_quick_run_writes_the_documented_outputs(tmp_path, mon
                                                                          "info-seeker-shielded"}
     for name, condition in summary["conditions"].items():
         assert set(condition["eval"]["tiny-4"]) == set(compare.SEARCH_METRICS)
-        assert len(condition["entropy"]["tiny-4"]["mean"]) == summary["eval_sets"]["tiny-4"]["max_steps"] + 1 == 51
+        # The quick preset evaluates full-length episodes: the set's 60 steps, plus the start.
+        assert len(condition["entropy"]["tiny-4"]["mean"]) == summary["eval_sets"]["tiny-4"]["max_steps"] + 1 == 61
     for name in ("deploy-only", "info-seeker-shielded"):
         assert summary["conditions"][name]["eval"]["tiny-4"]["violations_per_1000_agent_steps"]["mean"] == 0.0
     for path in ("entropy.png", "summary.md", "episode_info-seeker-shielded.gif", "bar_localised.png",

@@ -123,7 +123,8 @@ def test_every_command_offers_the_peer_laws():
         assert evaluate.build_parser().parse_args(["--shield", law]).shield == law
     args = compare.parse_args(["--arms", "unshielded,orca-shielded"])
     assert [c.name for c in args.selected()] == ["unshielded", "orca-shielded"]
-    assert compare.parse_args([]).selected() == compare.CONDITIONS  # the default comparison is unchanged
+    assert compare.parse_args(["--preset", "standard"]).selected() == compare.CONDITIONS  # the standard comparison
+    assert [c.name for c in compare.parse_args([]).selected()] == list(compare.PRESETS["quick"]["arms"])
 
 
 @pytest.mark.parametrize("law", ["cbf", "bvc",

@@ -755,6 +755,7 @@ def atomic_open(path: str | os.PathLike):
     The temporary file lies in the same folder (so ``os.replace`` is atomic) and is
     removed if the block raises (an interrupt included): ``path`` then keeps its old contents.
     """
+    check_interrupted()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
@@ -775,6 +776,7 @@ def atomic_open(path: str | os.PathLike):
 def atomic_path(path: str | os.PathLike):
     """A temporary path beside ``path``, with the same suffix, for a writer that takes a file name
     (matplotlib, PIL); it replaces ``path`` only if the block finishes, and is removed otherwise."""
+    check_interrupted()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
@@ -814,6 +816,16 @@ def signal_name(signum: int) -> str:
     return signal.Signals(signum).name
 
 
+#: The guards inside whose ``with`` block the program is, innermost last (:func:`check_interrupted`).
+_ACTIVE_GUARDS: list["SignalGuard"] = []
+
+
+def check_interrupted() -> None:
+    """:meth:`SignalGuard.check` of every active guard: ``Interrupted`` if a signal was raised and its exception lost."""
+    for guard in reversed(_ACTIVE_GUARDS):
+        guard.check()
+
+
 class SignalGuard:
     """SIGINT and SIGTERM as a ``KeyboardInterrupt`` (:class:`Interrupted`), but never during a save.
 
@@ -829,11 +841,14 @@ class SignalGuard:
         self.received: list[int] = []
         self._mode = "raise"  # "raise" | "defer" | "ignore"
         self._pending: int | None = None
+        self._raised: int | None = None  # the signal raised as Interrupted, in case Python dropped it (check)
+        self._unraisable_hook = None
         self._previous: dict[int, Any] = {}
 
     def _handler(self, signum, frame):
         self.received.append(int(signum))
         if self._mode == "raise":
+            self._raised = int(signum)
             raise Interrupted(signum)
         if self._mode == "defer":
             if self._pending is None:
@@ -846,12 +861,36 @@ class SignalGuard:
     def __enter__(self) -> "SignalGuard":
         if threading.current_thread() is threading.main_thread():
             self._previous = {s: signal.signal(s, self._handler) for s in (signal.SIGINT, signal.SIGTERM)}
+        _ACTIVE_GUARDS.append(self)
+        # An Interrupted that Python drops (a finalizer, a weakref callback) is raised again by check();
+        # it is not printed as "Exception ignored ... Traceback".
+        self._unraisable_hook = sys.unraisablehook
+        sys.unraisablehook = self._unraisable
         return self
+
+    def _unraisable(self, unraisable) -> None:
+        if not (isinstance(unraisable.exc_value, Interrupted) and unraisable.exc_value.signum == self._raised):
+            self._unraisable_hook(unraisable)
 
     def __exit__(self, *exc) -> None:
         for s, old in self._previous.items():
             signal.signal(s, old)
         self._previous = {}
+        if self in _ACTIVE_GUARDS:
+            _ACTIVE_GUARDS.remove(self)
+        if getattr(self, "_unraisable_hook", None) is not None:
+            sys.unraisablehook, self._unraisable_hook = self._unraisable_hook, None
+
+    def check(self) -> None:
+        """Raise :class:`Interrupted` again for a signal whose exception was lost.
+
+        A signal's handler runs wherever the main thread is, and Python drops an exception
+        raised inside a finalizer or a weakref callback ("Exception ignored in ..."): the work
+        would then run on as if no signal had come. Every atomic write calls this first
+        (:func:`check_interrupted`), so no file is written after such a signal.
+        """
+        if self._mode == "raise" and self._raised is not None:
+            raise Interrupted(self._raised)
 
     def stop(self) -> None:
         """From now on signals are ignored (the interrupted work is being saved)."""

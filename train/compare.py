@@ -1002,6 +1002,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             summary = summarise(args, trained, evaluated, time.perf_counter() - start)
             summary["provenance"] = made_by(argv, prog="ca-compare")
             table = write_outputs(summary, out, args.progress, start)
+            guard.check()  # a signal whose exception Python dropped (SignalGuard.check) still ends the run
         except KeyboardInterrupt as error:
             guard.stop()  # a second signal while this line is written is ignored, not a traceback
             signum = cli.interrupt_signum(error)
