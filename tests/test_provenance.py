@@ -7,6 +7,7 @@ from datetime import timedelta, timezone
 import json
 import shutil
 import subprocess
+import sys
 
 import pytest
 
@@ -54,7 +55,33 @@ def test_a_tree_that_is_no_git_checkout_gives_unknown(tmp_path, monkeypatch):
     assert source_commit(tmp_path) == "unknown"
     assert source_commit(tmp_path / "missing") == "unknown"
     monkeypatch.setattr(prov_module.shutil, "which", lambda name: None)  # no git at all
-    assert source_commit() == "unknown"
+    assert source_commit(tmp_path) == "unknown"
+
+
+def test_an_installed_copy_names_the_commit_it_was_built_from(tmp_path):
+    """``pip install .`` copies the package out of git; setup.py's build records the commit in train/BUILD_COMMIT."""
+    (tmp_path / "train").mkdir()
+    record = tmp_path / "train" / "BUILD_COMMIT"
+    for text, expected in ((HASH + "\n", HASH), (HASH + "+dirty\n", HASH + "+dirty"), ("garbage\n", "unknown"),
+                           (HASH + "+clean", "unknown"), (HASH[:7], "unknown")):
+        record.write_text(text, encoding="utf-8")
+        assert source_commit(tmp_path) == expected
+    record.write_bytes(b"\xff\xfe")
+    assert source_commit(tmp_path) == "unknown"
+
+
+@pytest.mark.skipif(shutil.which("git") is None, reason="needs git")
+def test_a_wheel_built_from_a_checkout_records_its_commit(tmp_path):
+    """setup.py's build_py writes the checkout's HEAD into the built package."""
+    root = prov_module.SOURCE_ROOT
+    build = tmp_path / "lib"
+    done = subprocess.run([sys.executable, "setup.py", "-q", "build_py", "--build-lib", str(build)], cwd=root,
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip()
+    recorded = (build / "train" / "BUILD_COMMIT").read_text(encoding="utf-8").strip()
+    assert recorded.partition("+")[0] == head
+    assert source_commit(build) == recorded
 
 
 @pytest.mark.skipif(shutil.which("git") is None, reason="needs git")

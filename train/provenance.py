@@ -47,17 +47,35 @@ def _git(root: Path, *args: str) -> str | None:
 
 def source_commit(root: str | os.PathLike | None = None) -> str:
     """The commit of the source tree ``root`` (default: this package's), ``+dirty`` appended when a tracked
-    file differs from it; ``"unknown"`` when git is absent or ``root`` is not the top of a git checkout (an
-    installed copy inside some other repository is not that repository's commit)."""
+    file differs from it. An installed copy (``root`` not the top of a git checkout: an installed copy inside
+    some other repository is not that repository's commit) gives the commit it was built from
+    (:func:`built_commit`), else ``"unknown"``."""
     root = Path(SOURCE_ROOT if root is None else root).resolve()
     top = _git(root, "rev-parse", "--show-toplevel")
     if not top or Path(top).resolve() != root:
-        return UNKNOWN
+        return built_commit(root)
     head = _git(root, "rev-parse", "HEAD")
     if not head:
         return UNKNOWN
     status = _git(root, "status", "--porcelain", "--untracked-files=no")
     return head + ("+dirty" if status is None or status else "")  # a status that cannot be read: not clean
+
+
+#: The file that ``setup.py`` writes into a built package: the commit it was built from.
+BUILD_COMMIT = Path("train") / "BUILD_COMMIT"
+
+
+def built_commit(root: str | os.PathLike | None = None) -> str:
+    """The commit recorded in ``root/train/BUILD_COMMIT`` when the package was built (``pip install .``
+    from a git checkout; ``setup.py``), or ``"unknown"`` when there is no such record."""
+    record = Path(SOURCE_ROOT if root is None else root) / BUILD_COMMIT
+    try:
+        text = record.read_text(encoding="utf-8").strip()
+    except (OSError, UnicodeDecodeError):
+        return UNKNOWN
+    head = text.partition("+")[0]
+    ok = len(head) == 40 and all(c in "0123456789abcdef" for c in head) and text in (head, head + "+dirty")
+    return text if ok else UNKNOWN
 
 
 def _cpu_model() -> str:
