@@ -297,6 +297,11 @@ class SwarmCore:
         """Copies of copy ``b``'s positions, velocities, goals ``(N, 2)`` and ``a_max`` ``(N,)``."""
         return PhysicalState(self.positions[b].copy(), self.velocities[b].copy(), self.goals[b].copy(), self.a_max[b].copy())
 
+    def global_state(self) -> np.ndarray:
+        """``(B, 6 N)`` float32 global state: positions, velocities and goals of every vehicle, six per vehicle."""
+        return np.concatenate([self.positions, self.velocities, self.goals], axis=-1).reshape(
+            self.batch_size, -1).astype(np.float32)
+
     def commanded_accelerations(self, actions: np.ndarray) -> np.ndarray:
         """Map normalised actions ``(B, N, 2)`` to accelerations ``a_max * action`` on the disk, m/s^2."""
         return project_to_disk(actions * self.a_max[..., None], self.a_max)

@@ -300,8 +300,7 @@ class SwarmEnv(ParallelEnv):
 
     def state(self) -> np.ndarray:
         """Global state ``(N * 6,)``: positions, velocities and goals of every vehicle."""
-        s = self.physical_state()
-        return np.concatenate([s.positions, s.velocities, s.goals], axis=-1).ravel().astype(np.float32)
+        return self.core.global_state()[0]
 
     def close(self) -> None:
         if self._renderer is not None:
