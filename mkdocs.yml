@@ -58,6 +58,7 @@ nav:
       - Your own law: user-laws.md
       - Link conditions: link-conditions.md
       - Training: training.md
+      - TorchRL: torchrl.md
       - Commands: commands.md
       - CLI reference: cli.md
       - Benchmarks and speed: benchmarks.md
