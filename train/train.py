@@ -69,15 +69,18 @@ def _user_law_for_any_n(law: str) -> bool:
         return False
 
 
-#: Training backends: stable-baselines3 in this process, or Ray RLlib (:mod:`train.rllib`).
-BACKENDS = ("sb3", "rllib")
+#: Training backends: stable-baselines3 in this process, Ray RLlib (:mod:`train.rllib`), or TorchRL (:mod:`train.mappo`).
+BACKENDS = ("sb3", "rllib", "torchrl")
+#: Algorithms: PPO with one shared policy (sb3, rllib), or MAPPO with a centralised critic (torchrl).
+ALGOS = ("ppo", "mappo")
 #: Randomised starts of the training distribution (and of its held-out evaluation).
 TRAIN_SCENARIO_PARAMS = {
     "random": {},
     "antipodal": {"jitter": 0.5, "angle_offset": None},
 }
 #: Files of a run folder; any of the first three means the folder already holds a run.
-RUN_FILES = ("model.zip", "checkpoint.zip", "metrics.csv", "checkpoint.json", "config.json", "train_result.json")
+RUN_FILES = ("model.zip", "checkpoint.zip", "metrics.csv", "checkpoint.json", "config.json", "train_result.json",
+             "model.pt")
 RUN_MARKERS = RUN_FILES[:3] + ("rllib_checkpoint",)
 #: Flags that may go with ``--resume`` (the others come from the run's config.json).
 RESUME_FLAGS = ("resume", "run_dir", "timesteps", "checkpoint_every", "torch_threads", "progress")
@@ -139,7 +142,11 @@ class TrainArgs:
     task_params: dict[str, Any] = arg(factory=dict, type=cli.json_object, metavar="JSON",
                                       help="EnvConfig.task_params (search: ca_env.search.SEARCH_PARAMS) as a JSON object")
     backend: str = arg("sb3", choices=BACKENDS, help="sb3: stable-baselines3 PPO in this process; rllib: Ray RLlib "
-                                                    "multi-agent PPO (train.rllib; needs the [ray] extra)")
+                                                    "multi-agent PPO (train.rllib; needs the [ray] extra); torchrl: "
+                                                    "MAPPO on the native TorchRL env (train.mappo; the [torchrl] extra)")
+    algo: str = arg("ppo", choices=ALGOS, help="ppo: one policy shared by every vehicle, its own value; mappo: the same "
+                                              "shared actor with a centralised critic over the whole swarm (needs "
+                                              "--backend torchrl)")
     num_env_runners: int = arg(0, type=cli.non_negative_int, metavar="INT",
                                help="--backend rllib: Ray env-runner processes that sample (0: the driver samples)")
     # --- the link: what each vehicle's shield receives of the others (the field keeps its name: config.json)
@@ -155,6 +162,12 @@ class TrainArgs:
             raise ValueError(f"argument --backend: must be one of {list(BACKENDS)}, got {self.backend!r}")
         if self.num_env_runners and self.backend != "rllib":
             raise ValueError("argument --num-env-runners: needs --backend rllib")
+        if self.algo not in ALGOS or (self.algo == "mappo") != (self.backend == "torchrl"):
+            raise ValueError(f"argument --algo: must be one of {list(ALGOS)}, mappo with --backend torchrl and ppo with "
+                             f"sb3 or rllib; got --algo {self.algo!r} with --backend {self.backend!r}")
+        for name, off in (("cost_limit", None), ("checkpoint_every", 0), ("resume", None)):
+            if self.backend == "torchrl" and getattr(self, name) != off:
+                raise ValueError(f"argument {cli.field_flag(TrainArgs, name)}: not with --backend torchrl yet")
         for name in ("neighbors_observed", "checkpoint_every", "seed", "num_env_runners"):
             value = getattr(self, name)
             if not (isinstance(value, int) and not isinstance(value, bool) and value >= 0):
@@ -509,6 +522,11 @@ def train(args: TrainArgs) -> dict[str, Any]:
     _check(args)
     if args.backend == "rllib":
         return _train_rllib(args)
+    if args.backend == "torchrl":
+        from train.mappo import train_mappo
+
+        start_run_folder(args, Path(args.run_dir))
+        return train_mappo(args)
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import CallbackList
@@ -725,7 +743,7 @@ def main(argv: Sequence[str] | None = None) -> int:
               f"Continue with: ca-train --resume {result['run_dir']}", file=sys.stderr)
         return cli.exit_code(signal.Signals[result["signal"]])
     print(f"ca-train: {result['timesteps']} timesteps at {result['agent_steps_per_s']:,.0f} agent-steps/s; "
-          f"model: {Path(result['run_dir']) / 'model.zip'}")
+          f"model: {Path(result['run_dir']) / ('model.pt' if args.backend == 'torchrl' else 'model.zip')}")
     return 0
 
 
