@@ -27,6 +27,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import pickle
 import time
 from pathlib import Path
 from typing import Any, Sequence
@@ -154,29 +155,30 @@ def save_model(path: Path, actor: GaussianActor, critic: DeepSetsCritic, obs_dim
                     "actor": actor.state_dict(), "critic": critic.state_dict()}, handle)
 
 
-def load_policy(path: str | Path) -> MappoPolicy:
-    """The :class:`MappoPolicy` of a run's ``model.pt``.
-
-    Raises:
-        ValueError: ``path`` is not a MAPPO ``model.pt``.
-    """
+def read_model(path: str | Path) -> dict[str, Any]:
+    """The contents of a run's ``model.pt`` (:func:`save_model`), or ``ValueError`` naming ``path``."""
     try:
         saved = torch.load(Path(path), map_location="cpu", weights_only=True)
-        actor = GaussianActor(saved["obs_dim"], saved["layers"], 0.0)
-        actor.load_state_dict(saved["actor"])
-    except (OSError, KeyError, TypeError, RuntimeError, ValueError) as error:
+        if not isinstance(saved, dict) or saved.get("algo") != "mappo":
+            raise TypeError("no 'algo': 'mappo' entry")
+        return saved
+    except (OSError, EOFError, KeyError, TypeError, RuntimeError, ValueError, pickle.UnpicklingError) as error:
         raise ValueError(f"path: {path} is not a MAPPO model.pt ({error})") from None
+
+
+def load_policy(path: str | Path) -> MappoPolicy:
+    """The :class:`MappoPolicy` of a run's ``model.pt`` (``ValueError`` naming ``path`` for anything else)."""
+    saved = read_model(path)
+    actor = GaussianActor(saved["obs_dim"], saved["layers"], 0.0)
+    actor.load_state_dict(saved["actor"])
     return MappoPolicy(actor.eval())
 
 
 def load_critic(path: str | Path) -> DeepSetsCritic:
     """The :class:`DeepSetsCritic` of a run's ``model.pt`` (``ValueError`` as :func:`load_policy`)."""
-    try:
-        saved = torch.load(Path(path), map_location="cpu", weights_only=True)
-        critic = DeepSetsCritic(saved["obs_dim"], saved["layers"])
-        critic.load_state_dict(saved["critic"])
-    except (OSError, KeyError, TypeError, RuntimeError, ValueError) as error:
-        raise ValueError(f"path: {path} is not a MAPPO model.pt ({error})") from None
+    saved = read_model(path)
+    critic = DeepSetsCritic(saved["obs_dim"], saved["layers"])
+    critic.load_state_dict(saved["critic"])
     return critic.eval()
 
 

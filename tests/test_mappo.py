@@ -1,0 +1,109 @@
+"""MAPPO on the native TorchRL env (:mod:`train.mappo`): the networks' structure, the command line, and learning."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+pytest.importorskip("torchrl")
+
+from ca_env import EnvConfig  # noqa: E402
+from train import mappo  # noqa: E402
+from train.rollout import rollout  # noqa: E402
+from train.train import TrainArgs, main, train  # noqa: E402
+
+pytestmark = pytest.mark.filterwarnings("ignore::UserWarning", "ignore::DeprecationWarning")
+
+D = EnvConfig().observation_size
+
+
+def test_the_critic_is_centralised_permutation_equivariant_and_takes_any_n():
+    torch.manual_seed(0)
+    critic = mappo.DeepSetsCritic(D, [32, 32])
+    observations = torch.randn(3, 8, D)
+    values = critic(observations)
+    assert values.shape == (3, 8, 1)
+    order = torch.randperm(8)
+    torch.testing.assert_close(critic(observations[:, order]), values[:, order])
+    # Centralised: vehicle 0's value changes when only another vehicle's observation changes.
+    changed = observations.clone()
+    changed[:, 5] += 1.0
+    assert not torch.allclose(critic(changed)[:, 0], values[:, 0])
+    assert critic(torch.randn(2, 64, D)).shape == (2, 64, 1)  # trained at N = 8, evaluated at N = 64
+
+
+def test_the_actor_is_decentralised_and_shared():
+    torch.manual_seed(0)
+    actor = mappo.GaussianActor(D, [32], -0.5)
+    observations = torch.randn(2, 6, D)
+    loc, scale = actor(observations)
+    assert loc.shape == scale.shape == (2, 6, 2)
+    changed = observations.clone()
+    changed[:, 5] += 1.0
+    torch.testing.assert_close(actor(changed)[0][:, :5], loc[:, :5])  # the others' actions do not move
+    torch.testing.assert_close(actor(observations[:, :1])[0], loc[:, :1])  # one network for every vehicle
+    torch.testing.assert_close(scale, torch.full_like(scale, float(np.exp(-0.5))))
+
+
+def tiny_args(tmp_path, **fields) -> TrainArgs:
+    base = dict(run_dir=str(tmp_path / "run"), backend="torchrl", algo="mappo", scenarios="random", n_agents=[4],
+                max_steps=100, n_envs=32, n_steps=32, n_epochs=4, batch_size=1024, learning_rate=1e-3,
+                penalty_separation=0.0, progress=False)
+    return TrainArgs(**{**base, **fields})
+
+
+def test_one_iteration_writes_the_run_folder(tmp_path):
+    args = tiny_args(tmp_path, timesteps=1, n_envs=2, n_steps=8, max_steps=5, shield="robust", n_agents=[2, 3])
+    result = train(args)
+    assert result["timesteps"] == 8 * 2 * (2 + 3) and not result["interrupted"]
+    run = tmp_path / "run"
+    assert {"config.json", "metrics.csv", "model.pt"} <= {path.name for path in run.iterdir()}
+    rows = list(csv.DictReader((run / "metrics.csv").open()))
+    assert len(rows) == 1 and rows[0]["timesteps"] == "80" and float(rows[0]["episodes"]) == 2 * 2
+    assert 0.0 <= float(rows[0]["step_intervention_rate"]) <= 1.0
+    policy = mappo.load_policy(run / "model.pt")
+    assert policy.act_array(np.zeros((1, 5, D), dtype=np.float32)).shape == (1, 5, 2)
+    assert mappo.load_critic(run / "model.pt")(torch.zeros(1, 7, D)).shape == (1, 7, 1)
+
+
+def test_load_policy_refuses_what_is_not_a_model(tmp_path):
+    bad = tmp_path / "model.pt"
+    bad.write_text("not a model")
+    with pytest.raises(ValueError, match="path"):
+        mappo.load_policy(bad)
+
+
+@pytest.mark.parametrize("flags, flag", [
+    (["--algo", "mappo"], "--algo"),
+    (["--backend", "torchrl"], "--algo"),
+    (["--backend", "torchrl", "--algo", "mappo", "--cost-limit", "1"], "--cost-limit"),
+    (["--backend", "torchrl", "--algo", "mappo", "--checkpoint-every", "100"], "--checkpoint-every"),
+    (["--algo", "sac"], "--algo"),
+])
+def test_bad_flags_exit_2_naming_the_flag(tmp_path, capsys, flags, flag):
+    with pytest.raises(SystemExit) as stop:
+        main(["--out", str(tmp_path / "run"), *flags])
+    assert stop.value.code == 2
+    assert flag in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.slow
+def test_mappo_learns_on_a_tiny_run(tmp_path, capsys):
+    # About 40k agent-steps on random N = 4 (penalty_separation 0, so the return measures progress to the goals).
+    args = tiny_args(tmp_path, timesteps=40_000)
+    assert main(["--out", args.run_dir, "--backend", "torchrl", "--algo", "mappo", "--scenarios", "random",
+                 "--n-agents", "4", "--max-steps", "100", "--n-envs", "32", "--n-steps", "32", "--n-epochs", "4",
+                 "--batch-size", "1024", "--learning-rate", "1e-3", "--penalty-separation", "0", "--timesteps",
+                 "40000", "--no-progress"]) == 0
+    assert "model.pt" in capsys.readouterr().out
+    config, seeds = args.env_configs()[0], list(range(10_000, 10_016))
+    torch.manual_seed(args.seed)  # train_mappo seeds torch, then builds the actor first: its initial weights
+    untrained = mappo.MappoPolicy(mappo.GaussianActor(config.observation_size, args.layers(), args.log_std_init))
+    trained = mappo.load_policy(tmp_path / "run" / "model.pt")
+    before = rollout(config, untrained, seeds).metrics["mean_return"]
+    after = rollout(config, trained, seeds).metrics["mean_return"]
+    assert after > before + 3.0, (before, after)  # measured: 0.71 before, 7.95 after
