@@ -53,6 +53,18 @@ def test_check_env_specs(law, batch):
     assert env.full_action_spec["agents", "action"].shape == (batch, N, 2)
 
 
+def test_check_env_specs_under_the_starmac_link():
+    from ca_env.comms import CONDITION_PRESETS
+
+    env = make("robust", 2, config(**CONDITION_PRESETS["starmac"]))
+    assert env.core.comms is not None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        check_env_specs(env, seed=0)
+        rollout = env.rollout(2 * MAX_STEPS, break_when_any_done=False)
+    assert rollout["next", "agents", "info", "shield_active"].any()
+
+
 def test_check_env_specs_with_orca():
     pytest.importorskip("pyrvo")
     with warnings.catch_warnings():

@@ -29,6 +29,7 @@ import io
 import math
 import pickle
 import time
+import warnings
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -247,7 +248,7 @@ def train_mappo(args) -> dict[str, Any]:
                 batches, episodes = [], []
                 with torch.no_grad():
                     for k, env in enumerate(envs):
-                        seen = len(env.episodes)
+                        env.episodes.clear()  # this iteration's episodes only
                         steps = []
                         for _ in range(args.n_steps):
                             states[k] = actor(states[k])
@@ -257,7 +258,7 @@ def train_mappo(args) -> dict[str, Any]:
                         loss.value_estimator(batch, params=loss.critic_network_params,
                                              target_params=loss.target_critic_network_params)
                         batches.append(batch)
-                        episodes += list(env.episodes)[seen:] if len(env.episodes) > seen else []
+                        episodes += list(env.episodes)
                         timesteps += batch.numel() * env.n_agents
                 # Learn: n_epochs over minibatches of (copy, step) samples of one swarm each.
                 for _ in range(args.n_epochs):
@@ -266,7 +267,11 @@ def train_mappo(args) -> dict[str, Any]:
                         n_agents = flat[GROUP].batch_size[-1]
                         count = max(1, round(flat.numel() * n_agents / args.batch_size))
                         for index in torch.randperm(flat.numel(), generator=generator).chunk(count):
-                            terms = loss(flat[index])
+                            with warnings.catch_warnings():
+                                # Normalising over samples and agents together is meant (one shared actor, as SB3
+                                # normalises over every row); TorchRL warns about it at every call.
+                                warnings.filterwarnings("ignore", message="You requested advantage normalization")
+                                terms = loss(flat[index])
                             total = terms["loss_objective"] + terms["loss_critic"] + terms.get(
                                 "loss_entropy", torch.zeros(()))
                             optimizer.zero_grad()
