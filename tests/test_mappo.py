@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 
 import numpy as np
 import pytest
@@ -61,6 +62,8 @@ def test_one_iteration_writes_the_run_folder(tmp_path):
     assert result["timesteps"] == 8 * 2 * (2 + 3) and not result["interrupted"]
     run = tmp_path / "run"
     assert {"config.json", "metrics.csv", "model.pt"} <= {path.name for path in run.iterdir()}
+    metadata = json.loads((run / "config.json").read_text())
+    assert metadata["args"]["algo"] == "mappo" and "torchrl" in metadata["versions"]
     rows = list(csv.DictReader((run / "metrics.csv").open()))
     assert len(rows) == 1 and rows[0]["timesteps"] == "80" and float(rows[0]["episodes"]) == 2 * 2
     assert 0.0 <= float(rows[0]["step_intervention_rate"]) <= 1.0

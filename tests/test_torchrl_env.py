@@ -19,6 +19,8 @@ from ca_env.torchrl import SwarmTorchRLEnv  # noqa: E402
 from shield import Shield, ShieldWrapper  # noqa: E402
 from torchrl.envs.utils import check_env_specs  # noqa: E402
 
+pytestmark = pytest.mark.filterwarnings("ignore:Creating .*WeightUpdater:DeprecationWarning")  # TorchRL's own
+
 MAX_STEPS = 6  # every rollout below crosses episode ends
 N = 4
 
@@ -227,3 +229,23 @@ def test_an_intervention_penalty_lowers_the_reward_by_the_correction():
     assert correction.max() > 0
     torch.testing.assert_close(a["next", "agents", "reward"].squeeze(-1) - b["next", "agents", "reward"].squeeze(-1),
                                0.5 * correction, atol=1e-5, rtol=0)
+
+
+def test_torchrl_collector_and_transforms_take_the_env():
+    from torchrl.collectors import Collector
+    from torchrl.envs import RewardSum, TransformedEnv
+
+    env = TransformedEnv(make(None, 3, random_config()),
+                         RewardSum(in_keys=[("agents", "reward")], out_keys=[("agents", "episode_reward")]))
+    collector = Collector(env, None, frames_per_batch=3 * (MAX_STEPS + 2), total_frames=6 * (MAX_STEPS + 2))
+    try:
+        batches = list(collector)
+    finally:
+        collector.shutdown()
+    assert [tuple(batch.shape) for batch in batches] == [(3, MAX_STEPS + 2)] * 2
+    batch = batches[0]
+    reward = batch["next", "agents", "reward"]
+    total = batch["next", "agents", "episode_reward"]
+    # The running sum restarts after the episode end at step MAX_STEPS - 1.
+    torch.testing.assert_close(total[:, MAX_STEPS - 1], reward[:, :MAX_STEPS].sum(1), atol=1e-5, rtol=0)
+    torch.testing.assert_close(total[:, MAX_STEPS], reward[:, MAX_STEPS], atol=1e-6, rtol=0)

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import importlib.metadata
 import dataclasses
 import json
 import platform
@@ -300,6 +301,7 @@ def run_metadata(args: TrainArgs) -> dict[str, Any]:
             "stable_baselines3": stable_baselines3.__version__, "gymnasium": gymnasium.__version__,
             "pettingzoo": pettingzoo.__version__,
             **({"ray": _ray_version()} if args.backend == "rllib" else {}),
+            **({"torchrl": importlib.metadata.version("torchrl")} if args.backend == "torchrl" else {}),
         },
         "git_commit": commit,
     }
