@@ -22,7 +22,25 @@ models that link for a batch of ``B`` swarms of ``N`` vehicles, vectorized over
 
 Each receiver keeps the last delivered message from each sender; the message's *age* is
 the time since the state it carries was sampled, which the receiver knows from the stamp.
-A vehicle's own state is exact. All randomness (phases, noise, loss) comes from one
+A vehicle's own state is exact.
+
+* **Set filter (``EnvConfig.view_filter``, off by default).** Each message puts the sender's
+  state now in a set (:func:`message_sets`): position within ``r_p = e_p + e_v tau + a tau^2 / 2``
+  of ``p + v tau``, velocity within ``r_v = e_v + a tau`` of ``v`` (``a`` the sender's ``a_max``).
+  Errors are drawn afresh for every message, so the centre of that set jumps by up to ``2 e_p``
+  from one message to the next, although the vehicle barely moved. With the filter on, every
+  receiver keeps, for every sender, one position disk and one velocity disk that hold the
+  sender's true state: at each sample it propagates the previous ones over the step
+  (:func:`propagate_sets`: any ``|a| <= a_max``) and replaces each by the smallest disk that
+  holds its intersection with the set of the message held (:func:`intersect_disks`). Every
+  set intersected holds the true state, so the result does (the filter is exact set
+  membership, no statistics), and it lies inside the propagated previous set: what a
+  receiver believes at the next sample is within what a one-step worst case of the sender
+  from its present belief allows, as with exact states. The view then carries the disks'
+  centres at age 0 and their radii per pair (:class:`ReceivedView`'s ``position_noise``,
+  ``velocity_noise`` as ``(B, N, N)`` arrays).
+
+All randomness (phases, noise, loss) comes from one
 generator per copy, seeded from the reset seed on a stream separate from the scenario's,
 so turning these conditions on does not change the starts.
 """
@@ -58,8 +76,10 @@ class ReceivedView:
             received from j (the state at its stamp, not extrapolated); ``[b, i, i]`` exact.
         velocities: ``(B, N, N, 2)`` m/s, likewise.
         ages: ``(B, N, N)`` s, time since the state of that message was sampled (0 on the diagonal).
-        position_noise: m, bound on a message's position error.
-        velocity_noise: m/s, bound on a message's velocity error.
+        position_noise: m, bound on a message's position error; with the set filter
+            (``EnvConfig.view_filter``) a ``(B, N, N)`` array, the radius of each receiver's
+            position disk of each sender around ``positions`` (then the state now, age 0).
+        velocity_noise: m/s, likewise for the velocity.
     """
 
     positions: np.ndarray
@@ -70,8 +90,9 @@ class ReceivedView:
 
     def receiver(self, b: int, i: int) -> "ReceivedView":
         """The view of vehicle ``i`` of copy ``b`` alone: arrays ``(N, 2)`` and ``(N,)``."""
-        return ReceivedView(self.positions[b, i], self.velocities[b, i], self.ages[b, i], self.position_noise,
-                            self.velocity_noise)
+        pick = lambda bound: bound if np.ndim(bound) == 0 else bound[b, i]  # noqa: E731
+        return ReceivedView(self.positions[b, i], self.velocities[b, i], self.ages[b, i], pick(self.position_noise),
+                            pick(self.velocity_noise))
 
 
 def perfect_view(positions: np.ndarray, velocities: np.ndarray) -> ReceivedView:
@@ -91,6 +112,77 @@ def uniform_disk(rng: np.random.Generator, radius: float, shape: tuple[int, ...]
     r = radius * np.sqrt(u[..., 0])
     angle = 2.0 * np.pi * u[..., 1]
     return np.stack([r * np.cos(angle), r * np.sin(angle)], axis=-1)
+
+
+def message_sets(positions, velocities, ages, *, position_noise, velocity_noise, a_max):
+    """The sets a message of age ``tau`` puts the sender's state in now (module docstring).
+
+    A message states ``(p, v)`` within ``e_p``, ``e_v`` of the true state at its stamp; since then the
+    sender applied some ``|a| <= a_max``, so now its position lies within
+    ``r_p = e_p + e_v tau + a_max tau^2 / 2`` of ``p + v tau`` and its velocity within ``r_v = e_v + a_max tau`` of ``v``.
+
+    Args:
+        positions, velocities: ``(..., 2)`` the messages, m, m/s.
+        ages: ``(...)`` s.
+        position_noise, velocity_noise: ``e_p`` m, ``e_v`` m/s (scalars or broadcasting to ``ages``).
+        a_max: the senders' bounds, m/s^2 (scalar or broadcasting to ``ages``).
+
+    Returns:
+        ``(centres (..., 2), velocities (..., 2), r_p (...), r_v (...))``.
+    """
+    ages = np.asarray(ages, dtype=float)
+    a_max = np.broadcast_to(np.asarray(a_max, dtype=float), ages.shape)
+    centres = np.asarray(positions, dtype=float) + np.asarray(velocities, dtype=float) * ages[..., None]
+    r_p = position_noise + velocity_noise * ages + 0.5 * a_max * ages * ages
+    r_v = velocity_noise + a_max * ages
+    return centres, np.asarray(velocities, dtype=float), r_p, r_v
+
+
+def propagate_sets(centres, r_p, velocities, r_v, a_max, dt):
+    """Position and velocity disks one step ``dt`` later, for any acceleration ``|a| <= a_max`` during it.
+
+    ``p' = p + v dt + e`` with ``|e| <= a_max dt^2 / 2`` and ``|v - w| <= r_v``, so ``|p' - (c + w dt)| <=
+    r_p + r_v dt + a_max dt^2 / 2``; ``|v' - w| <= r_v + a_max dt``.
+
+    Args:
+        centres, velocities: ``(..., 2)`` m, m/s; r_p, r_v: ``(...)`` m, m/s; a_max: m/s^2 broadcasting to ``r_p``; dt: s.
+
+    Returns:
+        ``(centres, r_p, velocities, r_v)`` after the step.
+    """
+    return centres + velocities * dt, r_p + r_v * dt + 0.5 * a_max * dt * dt, velocities, r_v + a_max * dt
+
+
+def intersect_disks(c1, r1, c2, r2):
+    """The smallest disk that holds the intersection of disks ``(c1, r1)`` and ``(c2, r2)``.
+
+    With ``d = |c2 - c1|``: one disk inside the other gives the inner one; otherwise the lens's chord lies at
+    ``x = (d^2 + r1^2 - r2^2) / (2 d)`` from ``c1``, with half-length ``h = sqrt(r1^2 - x^2)``. When the chord's
+    foot lies between the centres (``0 < x < d``) both caps are minor (height at most ``h``), so the disk of
+    radius ``h`` about the chord's midpoint holds the lens; otherwise the lens holds a diameter of the disk on
+    the far side of its chord, which is then the smallest. Disks that do not meet (which sets holding one true
+    state cannot do, bar rounding) give the second disk (the newer information).
+
+    Args:
+        c1, c2: ``(..., 2)``; r1, r2: ``(...)`` >= 0.
+
+    Returns:
+        ``(centre (..., 2), radius (...))``.
+    """
+    offset = c2 - c1
+    d = np.sqrt(np.add.reduce(offset * offset, axis=-1))
+    safe = np.where(d > 0.0, d, 1.0)
+    x = (d * d + r1 * r1 - r2 * r2) / (2.0 * safe)
+    h = np.sqrt(np.maximum(r1 * r1 - x * x, 0.0))
+    lens_centre = c1 + offset * (x / safe)[..., None]
+    inner_first = d + r1 <= r2  # disk 1 inside disk 2
+    inner_second = d + r2 <= r1
+    apart = d >= r1 + r2
+    radius = np.where(x <= 0.0, r1, np.where(x >= d, r2, h))
+    centre = np.where((x <= 0.0)[..., None], c1, np.where((x >= d)[..., None], c2, lens_centre))
+    radius = np.where(inner_first, r1, np.where(inner_second | apart, r2, radius))
+    centre = np.where(inner_first[..., None], c1, np.where((inner_second | apart)[..., None], c2, centre))
+    return centre, radius
 
 
 def broadcasts(steps: np.ndarray, phase: np.ndarray, period: float, dt: float) -> np.ndarray:
@@ -131,6 +223,14 @@ class Comms:
         self.positions = np.zeros((batch_size, n, n, 2))
         self.velocities = np.zeros((batch_size, n, n, 2))
         self.stamps = np.zeros((batch_size, n, n), dtype=np.int64)
+        # The set filter's disks (module docstring), [b, i, j]: receiver i's sets of sender j now.
+        self.filtered = bool(getattr(config, "view_filter", False))
+        if self.filtered:
+            self.a_max = np.broadcast_to(config.a_max_array, (n,))[None, None, :]
+            self.set_centres = np.zeros((batch_size, n, n, 2))
+            self.set_velocities = np.zeros((batch_size, n, n, 2))
+            self.set_r_p = np.zeros((batch_size, n, n))
+            self.set_r_v = np.zeros((batch_size, n, n))
 
     def _noisy(self, rng: np.random.Generator, positions: np.ndarray, velocities: np.ndarray):
         """One copy's broadcast states ``(N, 2)`` with their errors."""
@@ -158,6 +258,11 @@ class Comms:
             self.velocities[b] = v[None]
             self.stamps[b] = 0
             self.sent[:, b] = False
+            if self.filtered:  # the start message's sets (age 0)
+                self.set_centres[b] = p[None]
+                self.set_velocities[b] = v[None]
+                self.set_r_p[b] = config.position_noise
+                self.set_r_v[b] = config.velocity_noise
 
     def after_step(self, positions: np.ndarray, velocities: np.ndarray, steps: np.ndarray) -> None:
         """Broadcast and deliver at the new sample ``steps`` ``(B,)`` of the states ``(B, N, 2)``."""
@@ -183,11 +288,34 @@ class Comms:
         self.positions[where] = self.sent_positions[due[where[0]], where[0], sender]
         self.velocities[where] = self.sent_velocities[due[where[0]], where[0], sender]
         self.stamps[where] = (steps - self.delay)[where[0]]
+        if self.filtered:
+            self._filter(steps)
+
+    def _filter(self, steps: np.ndarray) -> None:
+        """One sample of the set filter (module docstring): propagate every disk over the step, then intersect
+        it with the set of the message held now."""
+        config = self.config
+        centres, r_p, velocities, r_v = propagate_sets(self.set_centres, self.set_r_p, self.set_velocities,
+                                                       self.set_r_v, self.a_max, config.dt)
+        ages = (steps[:, None, None] - self.stamps) * config.dt
+        m_centres, m_velocities, m_r_p, m_r_v = message_sets(
+            self.positions, self.velocities, ages, position_noise=config.position_noise,
+            velocity_noise=config.velocity_noise, a_max=self.a_max)
+        self.set_centres, self.set_r_p = intersect_disks(centres, r_p, m_centres, m_r_p)
+        self.set_velocities, self.set_r_v = intersect_disks(velocities, r_v, m_velocities, m_r_v)
 
     def view(self, positions: np.ndarray, velocities: np.ndarray, steps: np.ndarray) -> ReceivedView:
         """The :class:`ReceivedView` now: the held messages, their ages, and each vehicle's exact own state."""
         n = positions.shape[1]
         diagonal = np.arange(n)
+        if self.filtered:  # the filter's disks now (age 0), their radii per pair; own state exact
+            p, v = self.set_centres.copy(), self.set_velocities.copy()
+            r_p, r_v = self.set_r_p.copy(), self.set_r_v.copy()
+            p[:, diagonal, diagonal] = positions
+            v[:, diagonal, diagonal] = velocities
+            r_p[:, diagonal, diagonal] = 0.0
+            r_v[:, diagonal, diagonal] = 0.0
+            return ReceivedView(p, v, np.zeros(r_p.shape), r_p, r_v)
         p = self.positions.copy()
         v = self.velocities.copy()
         p[:, diagonal, diagonal] = positions
@@ -229,7 +357,7 @@ def checked_conditions(conditions: Any) -> dict[str, Any]:
     Raises:
         ValueError: an unknown preset or a key that is not a condition field (``broadcast_period``,
             ``latency``, ``packet_loss``, ``position_noise``, ``velocity_noise``, ``non_cooperative``,
-            ``v_max``, ``observe_received_view``).
+            ``v_max``, ``observe_received_view``, ``view_filter``).
     """
     if conditions is None:
         return {}
@@ -238,7 +366,7 @@ def checked_conditions(conditions: Any) -> dict[str, Any]:
             raise ValueError(f"unknown conditions preset {conditions!r}; choose one of {sorted(CONDITION_PRESETS)} "
                              "or give a JSON object of EnvConfig condition fields")
         return dict(CONDITION_PRESETS[conditions])
-    allowed = set(CONDITION_FIELDS) | {"non_cooperative", "v_max", "observe_received_view"}
+    allowed = set(CONDITION_FIELDS) | {"non_cooperative", "v_max", "observe_received_view", "view_filter"}
     unknown = sorted(set(conditions) - allowed)
     if unknown:
         raise ValueError(f"conditions: unknown field(s) {unknown}; accepted: {sorted(allowed)}")

@@ -164,7 +164,7 @@ CONDITION_FIELDS = ("broadcast_period", "latency", "packet_loss", "position_nois
 _A_MAX = Range(A_MAX_RANGE[0], A_MAX_RANGE[1], low_open=False, high_open=False, unit="m/s^2")
 #: One vehicle's speed limit (``EnvConfig.v_max`` is None, one of these, or one per vehicle).
 V_MAX = Range(0.0, math.inf, low_open=True, high_open=True, unit="m/s")
-_FLAGS = ("terminate_on_collision", "terminate_on_all_goals", "observe_received_view")
+_FLAGS = ("terminate_on_collision", "terminate_on_all_goals", "observe_received_view", "view_filter")
 
 
 def parse_non_cooperative(text: str) -> int | tuple[bool, ...]:
@@ -233,6 +233,9 @@ class EnvConfig:
             them (the last message's position and velocity, not extrapolated; the age is not
             observed), so that a policy learns under the conditions its shield works under.
             False: exact states (the default; with no condition on the two are the same).
+        view_filter: each receiver holds, for each sender, the smallest disks around the
+            intersection of the sets its messages allow, propagated over time (ca_env.comms,
+            "Set filter"), instead of the last message's set alone; off by default.
 
     Every field is checked at construction (``ValueError`` naming the field and the
     accepted values): numbers must be real numbers (not bools) in their range, the
@@ -272,6 +275,7 @@ class EnvConfig:
     velocity_noise: float = field(default=0.0, metadata={"help": "bound on the velocity error of a broadcast state, m/s (uniform in the disk)."})
     non_cooperative: int | tuple[bool, ...] = field(default=0, metadata={"help": "vehicles flying their nominal input without a shield: a count k (the first k) or a comma-separated mask of N 0/1 values.", "argparse": {"type": parse_non_cooperative, "metavar": "K|M1,M2,..."}})
     observe_received_view: bool = field(default=False, metadata={"help": "observations list the neighbours as each vehicle received them (ca_env.comms) instead of their exact states."})
+    view_filter: bool = field(default=False, metadata={"help": "each receiver keeps, per sender, the intersection of the sets its messages allow, propagated over time (ca_env.comms, set filter), instead of the last message's set alone."})
 
     def __post_init__(self) -> None:
         from ca_env.scenarios import SCENARIOS  # local: loaded when first needed

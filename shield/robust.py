@@ -268,6 +268,7 @@ import numpy as np
 from ca_env.config import (
     A_MAX_RANGE, D_MIN_RANGE, DT_RANGE, NOMINAL_LIMIT, POSITION_LIMIT, VELOCITY_LIMIT, EnvConfig, Flag, Range, check_pair_memory, real_array, within_bound,
 )
+from ca_env.comms import message_sets
 from ca_env.dynamics import braking_acceleration, project_to_disk, speed_limited
 from shield.geometry import pair_mask
 from shield import robust_compiled
@@ -1127,12 +1128,9 @@ def neighbour_sets(positions, velocities, ages, *, position_noise, velocity_nois
         ``(centres (..., N, 2), velocities (..., N, 2), r_p (..., N), r_v (..., N))``, m and m/s;
         exact states (age 0 with no noise) get radii 0.
     """
-    ages = np.asarray(ages, dtype=float)
-    a_max = np.broadcast_to(np.asarray(a_max, dtype=float), ages.shape)
-    centres = np.asarray(positions, dtype=float) + np.asarray(velocities, dtype=float) * ages[..., None]
-    r_p = position_noise + velocity_noise * ages + 0.5 * a_max * ages * ages
-    r_v = velocity_noise + a_max * ages
-    return centres, np.asarray(velocities, dtype=float), r_p, r_v
+    # The formula lives with the link's model (ca_env.comms), which the set filter uses too.
+    return message_sets(positions, velocities, ages, position_noise=position_noise, velocity_noise=velocity_noise,
+                        a_max=a_max)
 
 
 def set_blur(speed, r_p, r_v, a_max, dt, v_max=None):
@@ -1373,10 +1371,18 @@ def _checked_views(positions, velocities, ages, nominal_accelerations, a_max, v_
     a_max = a_max if a_max.ndim == 0 else _per_vehicle("a_max", a_max, (b, n)).reshape(b, n)
     if not (A_MAX_RANGE[0] <= np.min(a_max) and np.max(a_max) <= A_MAX_RANGE[1]):
         raise ValueError(f"robust_view_law: a_max must be finite, each in [{A_MAX_RANGE[0]:g}, {A_MAX_RANGE[1]:g}] m/s^2")
-    Range(0.0, POSITION_LIMIT, low_open=False, high_open=False, unit="m").check(
-        "robust_view_law: position_noise", position_noise)
-    Range(0.0, VELOCITY_LIMIT, low_open=False, high_open=False, unit="m/s").check(
-        "robust_view_law: velocity_noise", velocity_noise)
+    for name, value, limit, unit in (("position_noise", position_noise, POSITION_LIMIT, "m"),
+                                     ("velocity_noise", velocity_noise, VELOCITY_LIMIT, "m/s")):
+        if np.ndim(value) == 0:
+            Range(0.0, limit, low_open=False, high_open=False, unit=unit).check(f"robust_view_law: {name}", value)
+            continue
+        # Per pair: the set filter's radii (ca_env.comms, "Set filter"), one per receiver and sender.
+        bounds = real_array(f"robust_view_law: {name}", value)
+        if bounds.shape != (b, n, n):
+            raise ValueError(f"robust_view_law: {name} has shape {bounds.shape}, expected a scalar or {(b, n, n)} "
+                             "(one radius per receiver and sender)")
+        if not (np.isfinite(bounds).all() and (bounds >= 0.0).all() and (bounds <= limit).all()):
+            raise ValueError(f"robust_view_law: {name} must be finite, each in [0, {limit:g}] {unit}")
     Flag().check("robust_view_law: compensate", compensate)
     return (positions, arrays["velocities"], ages, arrays["nominal_accelerations"],
             np.broadcast_to(a_max, (b, n)), _flat_limit(v_max, (b, n)))
