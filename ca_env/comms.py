@@ -38,7 +38,23 @@ A vehicle's own state is exact.
   receiver believes at the next sample is within what a one-step worst case of the sender
   from its present belief allows, as with exact states. The view then carries the disks'
   centres at age 0 and their radii per pair (:class:`ReceivedView`'s ``position_noise``,
-  ``velocity_noise`` as ``(B, N, N)`` arrays).
+  ``velocity_noise`` as ``(B, N, N)`` arrays). With intent on as well, a step whose input the
+  receiver holds (the message stamped at the step's start, with its input) is propagated with
+  that input (the disks move with it and grow by the velocity disk alone), so that the velocity
+  disk no longer grows by ``a_max dt`` per step and successive messages shrink both disks.
+
+* **Intent (``EnvConfig.message_intent``, off by default).** A vehicle decides its input at a
+  sample and then broadcasts; with this option the message also carries that input ``u``, the
+  one the sender applies over the control period from the message's stamp (it keeps to it by
+  construction: the simulation attaches the input the core applied). A message delivered no
+  earlier than one period after its stamp (latency > 0) then tells the sender's state one period
+  later up to the errors alone: the receiver advances it (:func:`advance_by_intent`,
+  ``p + v dt + u dt^2 / 2``, ``v + u dt``, position error ``e_p + e_v dt``, velocity error ``e_v``)
+  and counts the age from there, so that only the rest of the age carries ``a_max``: the set's
+  radii lose ``a_max dt`` (velocity) and ``a_max (tau^2 - (tau - dt)^2) / 2`` (position) against
+  :func:`message_sets` of the bare message. A message delivered at its stamp (no latency) is
+  used before its input is known and stays bare. Inputs beyond the first period are not
+  announced (a commitment over several periods would bind the sender's law: not modelled).
 
 All randomness (phases, noise, loss) comes from one
 generator per copy, seeded from the reset seed on a stream separate from the scenario's,
@@ -138,6 +154,16 @@ def message_sets(positions, velocities, ages, *, position_noise, velocity_noise,
     return centres, np.asarray(velocities, dtype=float), r_p, r_v
 
 
+def advance_by_intent(positions, velocities, intents, dt):
+    """A message's state one control period after its stamp under the input it announced (module docstring,
+    "Intent"): ``(p + v dt + u dt^2 / 2, v + u dt)``; the state's errors grow to ``e_p + e_v dt`` and ``e_v``.
+
+    Args:
+        positions, velocities, intents: ``(..., 2)`` m, m/s, m/s^2; dt: s.
+    """
+    return positions + velocities * dt + intents * (0.5 * dt * dt), velocities + intents * dt
+
+
 def propagate_sets(centres, r_p, velocities, r_v, a_max, dt):
     """Position and velocity disks one step ``dt`` later, for any acceleration ``|a| <= a_max`` during it.
 
@@ -223,6 +249,13 @@ class Comms:
         self.positions = np.zeros((batch_size, n, n, 2))
         self.velocities = np.zeros((batch_size, n, n, 2))
         self.stamps = np.zeros((batch_size, n, n), dtype=np.int64)
+        # Intent (module docstring): the input each message announces, and whether it is known.
+        self.intent = bool(getattr(config, "message_intent", False))
+        if self.intent:
+            self.sent_intents = np.zeros((slots, batch_size, n, 2))
+            self.sent_known = np.zeros((slots, batch_size, n), dtype=bool)
+            self.intents = np.zeros((batch_size, n, n, 2))
+            self.known = np.zeros((batch_size, n, n), dtype=bool)
         # The set filter's disks (module docstring), [b, i, j]: receiver i's sets of sender j now.
         self.filtered = bool(getattr(config, "view_filter", False))
         if self.filtered:
@@ -258,17 +291,31 @@ class Comms:
             self.velocities[b] = v[None]
             self.stamps[b] = 0
             self.sent[:, b] = False
+            if self.intent:  # the start exchange announced no input
+                self.sent_known[:, b] = False
+                self.known[b] = False
             if self.filtered:  # the start message's sets (age 0)
                 self.set_centres[b] = p[None]
                 self.set_velocities[b] = v[None]
                 self.set_r_p[b] = config.position_noise
                 self.set_r_v[b] = config.velocity_noise
 
-    def after_step(self, positions: np.ndarray, velocities: np.ndarray, steps: np.ndarray) -> None:
-        """Broadcast and deliver at the new sample ``steps`` ``(B,)`` of the states ``(B, N, 2)``."""
+    def after_step(self, positions: np.ndarray, velocities: np.ndarray, steps: np.ndarray,
+                   applied: np.ndarray | None = None) -> None:
+        """Broadcast and deliver at the new sample ``steps`` ``(B,)`` of the states ``(B, N, 2)``.
+
+        Args:
+            applied: ``(B, N, 2)`` m/s^2, the inputs applied over the step just flown: with intent (module
+                docstring) the messages sent at the previous sample announce them (None: none announced).
+        """
         config = self.config
         b, n, _ = positions.shape
         rows = np.arange(b)
+        if self.intent:
+            previous = (steps - 1) % (self.delay + 1)
+            if applied is not None:
+                self.sent_intents[previous, rows] = applied
+            self.sent_known[previous, rows] = applied is not None
         sending = broadcasts(steps, self.phase, config.broadcast_period, config.dt)
         noisy = [self._noisy(rng, positions[k], velocities[k]) for k, rng in enumerate(self.rngs)]
         slot = steps % (self.delay + 1)
@@ -288,6 +335,9 @@ class Comms:
         self.positions[where] = self.sent_positions[due[where[0]], where[0], sender]
         self.velocities[where] = self.sent_velocities[due[where[0]], where[0], sender]
         self.stamps[where] = (steps - self.delay)[where[0]]
+        if self.intent:
+            self.intents[where] = self.sent_intents[due[where[0]], where[0], sender]
+            self.known[where] = self.sent_known[due[where[0]], where[0], sender]
         if self.filtered:
             self._filter(steps)
 
@@ -295,14 +345,42 @@ class Comms:
         """One sample of the set filter (module docstring): propagate every disk over the step, then intersect
         it with the set of the message held now."""
         config = self.config
+        dt = config.dt
         centres, r_p, velocities, r_v = propagate_sets(self.set_centres, self.set_r_p, self.set_velocities,
-                                                       self.set_r_v, self.a_max, config.dt)
-        ages = (steps[:, None, None] - self.stamps) * config.dt
-        m_centres, m_velocities, m_r_p, m_r_v = message_sets(
-            self.positions, self.velocities, ages, position_noise=config.position_noise,
-            velocity_noise=config.velocity_noise, a_max=self.a_max)
+                                                       self.set_r_v, self.a_max, dt)
+        if self.intent:
+            # The step just flown is known where the message stamped at its start is held with its input: the
+            # disks move with that input and grow by the velocity disk alone (no a_max).
+            known = self.known & (self.stamps == (steps - 1)[:, None, None])
+            if known.any():
+                ahead, ahead_v = advance_by_intent(self.set_centres, self.set_velocities, self.intents, dt)
+                centres = np.where(known[..., None], ahead, centres)
+                velocities = np.where(known[..., None], ahead_v, velocities)
+                r_p = np.where(known, self.set_r_p + self.set_r_v * dt, r_p)
+                r_v = np.where(known, self.set_r_v, r_v)
+        ages = (steps[:, None, None] - self.stamps) * dt
+        held_p, held_v, held_ages, errors = self._messages(ages)
+        m_centres, m_velocities, m_r_p, m_r_v = message_sets(held_p, held_v, held_ages, a_max=self.a_max, **errors)
         self.set_centres, self.set_r_p = intersect_disks(centres, r_p, m_centres, m_r_p)
         self.set_velocities, self.set_r_v = intersect_disks(velocities, r_v, m_velocities, m_r_v)
+
+    def _messages(self, ages: np.ndarray):
+        """The held messages as :func:`message_sets` takes them: ``(positions, velocities, ages)`` and the errors
+        as keywords; with intent, a message whose input is known advanced one period (module docstring)."""
+        config = self.config
+        p, v = self.positions, self.velocities
+        e_p, e_v = config.position_noise, config.velocity_noise
+        if not self.intent or not self.known.any():
+            return p, v, ages, {"position_noise": e_p, "velocity_noise": e_v}
+        dt = config.dt
+        # Known only for messages delivered at least one period after their stamp (ages >= dt).
+        known = self.known & (ages >= dt - 1e-12)
+        ahead_p, ahead_v = advance_by_intent(p, v, self.intents, dt)
+        p = np.where(known[..., None], ahead_p, p)
+        v = np.where(known[..., None], ahead_v, v)
+        ages = np.where(known, np.maximum(ages - dt, 0.0), ages)
+        return p, v, ages, {"position_noise": np.where(known, e_p + e_v * dt, e_p),
+                            "velocity_noise": np.full(ages.shape, float(e_v))}
 
     def view(self, positions: np.ndarray, velocities: np.ndarray, steps: np.ndarray) -> ReceivedView:
         """The :class:`ReceivedView` now: the held messages, their ages, and each vehicle's exact own state."""
@@ -316,13 +394,13 @@ class Comms:
             r_p[:, diagonal, diagonal] = 0.0
             r_v[:, diagonal, diagonal] = 0.0
             return ReceivedView(p, v, np.zeros(r_p.shape), r_p, r_v)
-        p = self.positions.copy()
-        v = self.velocities.copy()
+        ages = (steps[:, None, None] - self.stamps) * self.config.dt
+        p, v, ages, errors = self._messages(ages)
+        p, v, ages = p.copy(), v.copy(), np.array(ages, dtype=float)
         p[:, diagonal, diagonal] = positions
         v[:, diagonal, diagonal] = velocities
-        ages = (steps[:, None, None] - self.stamps) * self.config.dt
         ages[:, diagonal, diagonal] = 0.0
-        return ReceivedView(p, v, ages, self.config.position_noise, self.config.velocity_noise)
+        return ReceivedView(p, v, ages, errors["position_noise"], errors["velocity_noise"])
 
 
 #: The named links of ``--conditions PRESET`` (issue 24), name -> EnvConfig condition fields:

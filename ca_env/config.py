@@ -164,7 +164,7 @@ CONDITION_FIELDS = ("broadcast_period", "latency", "packet_loss", "position_nois
 _A_MAX = Range(A_MAX_RANGE[0], A_MAX_RANGE[1], low_open=False, high_open=False, unit="m/s^2")
 #: One vehicle's speed limit (``EnvConfig.v_max`` is None, one of these, or one per vehicle).
 V_MAX = Range(0.0, math.inf, low_open=True, high_open=True, unit="m/s")
-_FLAGS = ("terminate_on_collision", "terminate_on_all_goals", "observe_received_view", "view_filter")
+_FLAGS = ("terminate_on_collision", "terminate_on_all_goals", "observe_received_view", "view_filter", "message_intent")
 
 
 def parse_non_cooperative(text: str) -> int | tuple[bool, ...]:
@@ -236,6 +236,8 @@ class EnvConfig:
         view_filter: each receiver holds, for each sender, the smallest disks around the
             intersection of the sets its messages allow, propagated over time (ca_env.comms,
             "Set filter"), instead of the last message's set alone; off by default.
+        message_intent: each message also carries the input its sender applies over the control
+            period that starts at its stamp (ca_env.comms, "Intent"); off by default.
 
     Every field is checked at construction (``ValueError`` naming the field and the
     accepted values): numbers must be real numbers (not bools) in their range, the
@@ -276,6 +278,7 @@ class EnvConfig:
     non_cooperative: int | tuple[bool, ...] = field(default=0, metadata={"help": "vehicles flying their nominal input without a shield: a count k (the first k) or a comma-separated mask of N 0/1 values.", "argparse": {"type": parse_non_cooperative, "metavar": "K|M1,M2,..."}})
     observe_received_view: bool = field(default=False, metadata={"help": "observations list the neighbours as each vehicle received them (ca_env.comms) instead of their exact states."})
     view_filter: bool = field(default=False, metadata={"help": "each receiver keeps, per sender, the intersection of the sets its messages allow, propagated over time (ca_env.comms, set filter), instead of the last message's set alone."})
+    message_intent: bool = field(default=False, metadata={"help": "each message also carries the input its sender applies over the control period that starts at its stamp (ca_env.comms, intent); receivers take it instead of any input over that period."})
 
     def __post_init__(self) -> None:
         from ca_env.scenarios import SCENARIOS  # local: loaded when first needed

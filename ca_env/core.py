@@ -375,7 +375,7 @@ class SwarmCore:
         self.positions, self.velocities = integrate(self.positions, self.velocities, applied, config.dt)
         self.steps += 1
         if self.comms is not None:
-            self.comms.after_step(self.positions, self.velocities, self.steps)
+            self.comms.after_step(self.positions, self.velocities, self.steps, applied)
         if self.dense:
             self.distances = pairwise_distances(self.positions)
             min_separation, cost, violating_pairs = separation_summary(self.distances, config.d_min)
