@@ -186,7 +186,8 @@ def intersect_disks(c1, r1, c2, r2):
     ``x = (d^2 + r1^2 - r2^2) / (2 d)`` from ``c1``, with half-length ``h = sqrt(r1^2 - x^2)``. When the chord's
     foot lies between the centres (``0 < x < d``) both caps are minor (height at most ``h``), so the disk of
     radius ``h`` about the chord's midpoint holds the lens; otherwise the lens holds a diameter of the disk on
-    the far side of its chord, which is then the smallest. Disks that do not meet (which sets holding one true
+    the far side of its chord, which is then the smallest. The lens's radius carries an allowance for rounding
+    (about ``1e-8`` of the radii). Disks that do not meet (which sets holding one true
     state cannot do, bar rounding) give the second disk (the newer information).
 
     Args:
@@ -199,8 +200,13 @@ def intersect_disks(c1, r1, c2, r2):
     d = np.sqrt(np.add.reduce(offset * offset, axis=-1))
     safe = np.where(d > 0.0, d, 1.0)
     x = (d * d + r1 * r1 - r2 * r2) / (2.0 * safe)
-    h = np.sqrt(np.maximum(r1 * r1 - x * x, 0.0))
+    # (r1 - x)(r1 + x) is r1^2 - x^2 with less cancellation; the square root still turns a rounding error e of
+    # it into up to sqrt(e) ~ 1e-8 r1, so the lens's radius carries that allowance (and one for the centre's
+    # rounding): a set collapsed onto its true state by repeated intersections must still hold it.
+    h = np.sqrt(np.maximum((r1 - x) * (r1 + x), 0.0))
     lens_centre = c1 + offset * (x / safe)[..., None]
+    scale = np.sqrt(np.add.reduce(c1 * c1, axis=-1))
+    h = h + 1e-8 * (r1 + r2 + d) + 1e-12 * (1.0 + scale)
     inner_first = d + r1 <= r2  # disk 1 inside disk 2
     inner_second = d + r2 <= r1
     apart = d >= r1 + r2
@@ -322,6 +328,8 @@ class Comms:
         self.sent_positions[slot, rows] = np.stack([p for p, _ in noisy])
         self.sent_velocities[slot, rows] = np.stack([v for _, v in noisy])
         self.sent[slot, rows] = sending
+        if self.intent:  # announced once the input is applied (the next call's `applied`)
+            self.sent_known[slot, rows] = False
         # The messages sent `delay` samples ago arrive now (those of the start are already held).
         due = (steps - self.delay) % (self.delay + 1)
         arriving = self.sent[due, rows] & (steps - self.delay >= 1)[:, None]  # (B, N) by sender

@@ -167,6 +167,24 @@ braked: position error costs liveness (measured in docs/conditions.md). Without
 compensation (``compensate=False``) the law takes messages as exact current states and
 makes no claim.
 
+**Why position error parks the swarm, and the link options that keep it moving (issue 24).** Measured
+(docs/liveness.md): antipodal-8 with 2 cm of position error alone parks every vehicle, but with the same
+law assuming 2 cm while the errors are zero, or are one fixed draw per vehicle for the whole episode, every
+vehicle reaches its goal. So neither the disk's blur nor the recovery threshold parks the swarm by itself:
+the errors drawn afresh for every message do. The believed position of a neighbour jumps by up to
+``2 e_p`` from one message to the next, so a pair certified at one sample can look ``2 e_p`` closer at the
+next one, inside the band where every input fails the in-step clearance (measured from the vehicle's
+current position) and recovery is not allowed (the pair may still be in ``S``): vehicles brake at random,
+the right-of-way roundabout never forms, and the ring of vehicles around the centre freezes about
+``d_min + 2 e_p`` apart. A latency of one step adds ``a_max dt`` to every velocity radius, the same
+freeze. Two options of the link (:mod:`ca_env.comms`) shrink the sets the law is handed, while every set
+still holds the true state, so that the argument above carries over unchanged (condition 6 of
+:func:`compensated_claim`): ``EnvConfig.message_intent`` (each message announces the input of the period
+from its stamp, so a message one step old costs no ``a_max``) and ``EnvConfig.view_filter`` (each receiver
+intersects its message sets over time, so the belief no longer jumps). The law takes the filter's per-pair
+radii as its noise bounds (:func:`robust_view_law`). Neither changes the law: the default shield stays the
+same switching filter, on smaller sets.
+
 **Separating from rest (option ``separate``, off by default).** With position error, two
 vehicles can come to rest within ``d_min + blur`` of each other in their views, where no
 input passes the certificate (its clearances are measured from the vehicle's current
@@ -1156,7 +1174,7 @@ def set_blur(speed, r_p, r_v, a_max, dt, v_max=None):
 def compensated_claim(config, *, compensate: bool = True, position_noise: float | None = None,
                       velocity_noise: float | None = None, v_max: float | None = None,
                       non_cooperative=None, treats_non_cooperative: bool = True,
-                      coasting: bool = False) -> str | None:
+                      coasting: bool = False, intent_kept: bool = True) -> str | None:
     """Whether the robust law's safety claim holds under ``config``'s conditions: None if it does, else why not.
 
     The claim (module docstring, "Received views"): from a start where every pair is
@@ -1185,7 +1203,16 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
     5. every position stays within :data:`POSITION_RANGE` (1e5 m) of the origin, where the law's 1e-9 m slack
        covers floating-point rounding. The config does not bound the positions, so this is not checked here: the
        law and :func:`certified_start` refuse positions beyond it (``ValueError``), so an episode that leaves the
-       range stops with that error instead of flying on uncertified.
+       range stops with that error instead of flying on uncertified;
+    6. every set the law is handed holds the sender's true state (module docstring, "Received views"). The
+       bare messages' sets do under 2. to 4. The link's options keep it so, on two conditions:
+       with ``EnvConfig.message_intent`` every sender applies, over the control period from a message's stamp,
+       the input that message announces (``intent_kept``: the simulated link attaches the input the core applied,
+       so it holds there; on hardware the sender must fly what it broadcast); with ``EnvConfig.view_filter`` the
+       link's filter propagates with every sender's true ``a_max`` and the env's noise bounds (it takes them from
+       the config, so it holds there), each disk it keeps is then a smallest disk around an intersection of
+       sets that each hold the true state (:func:`ca_env.comms.intersect_disks`), and the law takes the view's
+       per-pair radii as its noise bounds (:func:`robust_view_law`, :meth:`shield.Shield.filter_view`).
 
     Args:
         config: an :class:`ca_env.EnvConfig`.
@@ -1196,6 +1223,8 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
         treats_non_cooperative: whether the law is given that mask (its ``non_cooperative`` option).
         coasting: the caller declares that every non-cooperative vehicle's nominal input is zero
             (it flies a constant velocity; at rest it is a static obstacle).
+        intent_kept: the caller declares that, with ``EnvConfig.message_intent``, every sender applies the input
+            its message announces over the control period from its stamp (condition 6; the simulation does).
 
     Raises:
         ValueError: naming the argument: ``config`` not an :class:`ca_env.EnvConfig`, a noise bound that is not a
@@ -1205,7 +1234,7 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
     if not isinstance(config, EnvConfig):
         raise ValueError(f"compensated_claim: config must be an ca_env.EnvConfig, got {type(config).__name__}")
     for name, value in (("compensate", compensate), ("treats_non_cooperative", treats_non_cooperative),
-                        ("coasting", coasting)):
+                        ("coasting", coasting), ("intent_kept", intent_kept)):
         Flag().check(f"compensated_claim: {name}", value)
     Range(0.0, POSITION_LIMIT, low_open=False, high_open=False, none="the env's", unit="m").check(
         "compensated_claim: position_noise", position_noise)
@@ -1239,6 +1268,10 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
     if conditions and (e_p < config.position_noise or e_v < config.velocity_noise):
         return (f"the law assumes noise bounds {e_p:g} m, {e_v:g} m/s below the env's "
                 f"{config.position_noise:g} m, {config.velocity_noise:g} m/s")
+    if conditions and config.message_intent and not intent_kept:
+        return ("the messages announce their senders' inputs (EnvConfig.message_intent) but the senders are not "
+                "declared to apply them (intent_kept=False): the sets built on the announced inputs need not hold "
+                "the true states")
     limit = config.v_max if v_max is None else v_max
     if config.v_max is not None and not np.array_equal(
             config.v_max_array if law_limit is None else np.broadcast_to(law_limit, (config.n_agents,)), config.v_max_array):
@@ -1289,7 +1322,8 @@ def robust_view_law(
         ages: ``(B, N, N)`` s.
         nominal_accelerations: ``(B, N, 2)`` m/s^2.
         d_min: m; a_max: ``(B, N)`` m/s^2 (each vehicle knows the others' bounds); dt: s.
-        position_noise, velocity_noise: the bounds the law assumes, m and m/s.
+        position_noise, velocity_noise: the bounds the law assumes, m and m/s: scalars, or ``(B, N, N)`` one per
+            receiver and sender (the set filter's radii, :mod:`ca_env.comms`, with the views' ages 0).
         compensate: treat each neighbour through its set (:func:`neighbour_sets`); False takes
             the messages as exact, current states (for comparison; no claim).
         v_max: the env's speed limit, m/s, or None: a scalar, or one value per vehicle

@@ -2,8 +2,9 @@
 
 Runs the issue's table: GoalSeeker nominal under the compensated ``robust`` law on antipodal-8, antipodal-32,
 random-8 (seeds 0, 1, 2) and random-64, with perfect information and under the ``starmac`` and ``crazyswarm``
-presets (:data:`ca_env.comms.CONDITION_PRESETS`), each link with the last message's sets alone (the default) and
-with the set filter (``EnvConfig.view_filter``, :mod:`ca_env.comms`). Violations are counted from the actual
+presets (:data:`ca_env.comms.CONDITION_PRESETS`), each link with the last message's sets alone (the default), with
+the set filter (``EnvConfig.view_filter``), with intent in the messages (``EnvConfig.message_intent``) and with
+both (:mod:`ca_env.comms`). Violations are counted from the actual
 positions (:func:`ca_env.episode.episode_metrics`). Writes ``results/liveness/liveness.json`` (with provenance);
 ``--page PATH`` also renders the markdown page there (docs/liveness.md is made so).
 
@@ -33,8 +34,13 @@ ROWS = (("antipodal-8", "antipodal", 8, 500, (0,)), ("antipodal-32", "antipodal"
 LINKS = (("perfect information", {}),
          ("starmac", dict(CONDITION_PRESETS["starmac"])),
          ("starmac + set filter", {**CONDITION_PRESETS["starmac"], "view_filter": True}),
+         ("starmac + intent", {**CONDITION_PRESETS["starmac"], "message_intent": True}),
+         ("starmac + intent + set filter", {**CONDITION_PRESETS["starmac"], "message_intent": True, "view_filter": True}),
          ("crazyswarm", dict(CONDITION_PRESETS["crazyswarm"])),
-         ("crazyswarm + set filter", {**CONDITION_PRESETS["crazyswarm"], "view_filter": True}))
+         ("crazyswarm + set filter", {**CONDITION_PRESETS["crazyswarm"], "view_filter": True}),
+         ("crazyswarm + intent", {**CONDITION_PRESETS["crazyswarm"], "message_intent": True}),
+         ("crazyswarm + intent + set filter", {**CONDITION_PRESETS["crazyswarm"], "message_intent": True,
+                                               "view_filter": True}))
 
 
 def measure(rows=ROWS, links=LINKS, options: dict[str, Any] | None = None, log=print) -> list[dict[str, Any]]:
