@@ -14,12 +14,16 @@ positions (:func:`ca_env.episode.episode_metrics`). Writes ``results/liveness/li
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 import time
 from pathlib import Path
 from typing import Any, Sequence
 
+import numpy as np
+
+import ca_env.comms as comms
 from agents import make_policy
 from ca_env.comms import CONDITION_PRESETS
 from ca_env.config import EnvConfig
@@ -27,9 +31,10 @@ from train.cli import atomic_write_text
 from train.provenance import markdown_header, provenance
 from train.rollout import rollout
 
-#: The issue's rows: (label, scenario, N, episode steps, seeds).
-ROWS = (("antipodal-8", "antipodal", 8, 500, (0,)), ("antipodal-32", "antipodal", 32, 1000, (0,)),
-        ("random-8", "random", 8, 500, (0, 1, 2)), ("random-64", "random", 64, 1600, (0,)))
+#: The issue's rows: (label, scenario, N, episode steps, seeds): 50 s for 8 vehicles, 80 s for 32 and 64 (with
+#: perfect information antipodal-32 needs more than 50 s: 0.88 of the goals at 1,000 steps, 1.00 at 1,600).
+ROWS = (("antipodal-8", "antipodal", 8, 1000, (0,)), ("antipodal-32", "antipodal", 32, 1600, (0,)),
+        ("random-8", "random", 8, 1000, (0, 1, 2)), ("random-64", "random", 64, 1600, (0,)))
 #: The links: (label, condition fields).
 LINKS = (("perfect information", {}),
          ("starmac", dict(CONDITION_PRESETS["starmac"])),
@@ -68,6 +73,61 @@ def measure(rows=ROWS, links=LINKS, options: dict[str, Any] | None = None, log=p
     return records
 
 
+#: The mechanism rows (antipodal-8, 500 steps, seed 0, 2 cm of position error alone): label -> (condition fields,
+#: how the link draws the errors): "fresh" as the link does (a new draw per message), "zero" (no error, while
+#: the law still assumes 2 cm), "fixed" (one draw per vehicle for the whole episode).
+MECHANISM = (("errors drawn afresh per message (the link)", {"position_noise": 0.02}, "fresh"),
+             ("no errors, the law assuming 2 cm", {"position_noise": 0.02}, "zero"),
+             ("one fixed error per vehicle", {"position_noise": 0.02}, "fixed"),
+             ("fresh errors, set filter", {"position_noise": 0.02, "view_filter": True}, "fresh"),
+             ("latency 0.026 s alone", {"latency": 0.026}, "fresh"),
+             ("2 cm and 0.026 s, set filter", {"position_noise": 0.02, "latency": 0.026, "view_filter": True}, "fresh"),
+             ("2 cm and 0.026 s, intent and set filter",
+              {"position_noise": 0.02, "latency": 0.026, "view_filter": True, "message_intent": True}, "fresh"))
+
+
+@contextlib.contextmanager
+def drawn_errors(how: str):
+    """Within the block the link draws its message errors as ``how`` says (:data:`MECHANISM`); a diagnostic only:
+    it replaces :func:`ca_env.comms.uniform_disk` and puts it back."""
+    original = comms.uniform_disk
+    if how == "zero":
+        comms.uniform_disk = lambda rng, radius, shape: np.zeros(shape + (2,))
+    elif how == "fixed":
+        cache: dict = {}
+
+        def fixed(rng, radius, shape):
+            if (radius, shape) not in cache:
+                cache[(radius, shape)] = original(np.random.default_rng(5), radius, shape)
+            return cache[(radius, shape)]
+        comms.uniform_disk = fixed
+    try:
+        yield
+    finally:
+        comms.uniform_disk = original
+
+
+def mechanism(log=print) -> list[dict[str, Any]]:
+    """The rows of :data:`MECHANISM`: goals reached, violations, minimum separation."""
+    records = []
+    for label, fields, how in MECHANISM:
+        config = EnvConfig(scenario="antipodal", n_agents=8, max_steps=500, **fields)
+        with drawn_errors(how):
+            episode = rollout(config, make_policy("goal", config, seed=0), [0], law="robust").episodes[0]
+        records.append({"case": label, "goals_reached": episode["goals_reached"], "violations": episode["violations"],
+                        "min_separation": episode["min_separation"]})
+        log(f"{label:45s} goals {episode['goals_reached']:.2f} violations {episode['violations']}")
+    return records
+
+
+def render_mechanism(records) -> str:
+    """The markdown table of :func:`mechanism`'s records."""
+    lines = ["| antipodal-8, one condition | goals | violations | min separation, m |", "|---|---|---|---|"]
+    lines += [f"| {r['case']} | {r['goals_reached']:.2f} | {r['violations']} | {r['min_separation']:.3f} |"
+              for r in records]
+    return "\n".join(lines) + "\n"
+
+
 def render(payload: dict[str, Any]) -> str:
     """The markdown table of ``payload`` (:func:`main`'s JSON): goals reached per link and row, the share of the
     perfect-information goals in brackets, violations and minimum separation below."""
@@ -100,6 +160,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--page", default=None, help="also write the markdown table to this path (default: none)")
     parser.add_argument("--rows", default=None, help="comma-separated rows to run (default: all)")
     parser.add_argument("--links", default=None, help="comma-separated links to run, by label (default: all)")
+    parser.add_argument("--mechanism", action="store_true", help="run the mechanism rows (antipodal-8, 2 cm alone) "
+                        "instead of the table")
     args = parser.parse_args(argv)
     rows, links = ROWS, LINKS
     if args.rows:
@@ -117,12 +179,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 2
         links = tuple(l for l in LINKS if l[0] in wanted)
     prov = provenance(argv, prog="python -m train.liveness")
-    payload = {"provenance": prov, "records": measure(rows, links)}
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out / "liveness.json", json.dumps(payload, indent=1) + "\n")
+    if args.mechanism:
+        payload = {"provenance": prov, "mechanism": mechanism()}
+        atomic_write_text(out / "mechanism.json", json.dumps(payload, indent=1) + "\n")
+        text = render_mechanism(payload["mechanism"])
+    else:
+        payload = {"provenance": prov, "records": measure(rows, links)}
+        atomic_write_text(out / "liveness.json", json.dumps(payload, indent=1) + "\n")
+        text = render(payload)
     if args.page:
-        atomic_write_text(args.page, f"# Liveness on a real link: the table\n\n{markdown_header(prov)}\n\n{render(payload)}")
+        atomic_write_text(args.page, f"{markdown_header(prov)}\n\n{text}")
     return 0
 
 
