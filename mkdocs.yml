@@ -71,6 +71,7 @@ nav:
       - Shield validation: validation.md
       - Leaderboard: leaderboard.md
       - Link conditions (measured): conditions.md
+      - Liveness on a real link: liveness.md
       - Safety envelope: envelope/index.md
       - The robust law's options (log): robust-selection.md
       - The cbf sweep: cbf-sweep.md
