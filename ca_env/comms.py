@@ -89,9 +89,12 @@ class ReceivedView:
 
     Attributes:
         positions: ``(B, N, N, 2)`` m, ``[b, i, j]`` the position in the last message vehicle i
-            received from j (the state at its stamp, not extrapolated); ``[b, i, i]`` exact.
+            received from j (the state at its stamp, not extrapolated; with intent, one period after its
+            stamp where its input is known; with the set filter, the centre of i's disk of j now);
+            ``[b, i, i]`` exact.
         velocities: ``(B, N, N, 2)`` m/s, likewise.
-        ages: ``(B, N, N)`` s, time since the state of that message was sampled (0 on the diagonal).
+        ages: ``(B, N, N)`` s, time since the state of that message was sampled (0 on the diagonal; with intent
+            counted from one period after the stamp where the input is known; 0 with the set filter).
         position_noise: m, bound on a message's position error; with the set filter
             (``EnvConfig.view_filter``) a ``(B, N, N)`` array, the radius of each receiver's
             position disk of each sender around ``positions`` (then the state now, age 0).
