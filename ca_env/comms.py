@@ -259,14 +259,14 @@ class Comms:
         self.velocities = np.zeros((batch_size, n, n, 2))
         self.stamps = np.zeros((batch_size, n, n), dtype=np.int64)
         # Intent (module docstring): the input each message announces, and whether it is known.
-        self.intent = bool(getattr(config, "message_intent", False))
+        self.intent = config.message_intent
         if self.intent:
             self.sent_intents = np.zeros((slots, batch_size, n, 2))
             self.sent_known = np.zeros((slots, batch_size, n), dtype=bool)
             self.intents = np.zeros((batch_size, n, n, 2))
             self.known = np.zeros((batch_size, n, n), dtype=bool)
         # The set filter's disks (module docstring), [b, i, j]: receiver i's sets of sender j now.
-        self.filtered = bool(getattr(config, "view_filter", False))
+        self.filtered = config.view_filter
         if self.filtered:
             self.a_max = np.broadcast_to(config.a_max_array, (n,))[None, None, :]
             self.set_centres = np.zeros((batch_size, n, n, 2))

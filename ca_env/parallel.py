@@ -262,8 +262,9 @@ class SwarmEnv(ParallelEnv):
         """
         view = self.core.received_view()
         if agent is None:
-            return type(view)(view.positions[0], view.velocities[0], view.ages[0], view.position_noise,
-                              view.velocity_noise)
+            first = lambda bound: bound if np.ndim(bound) == 0 else bound[0]  # noqa: E731  (per-pair radii: ca_env.comms)
+            return type(view)(view.positions[0], view.velocities[0], view.ages[0], first(view.position_noise),
+                              first(view.velocity_noise))
         if agent not in self._index:
             raise ValueError(f"unknown agent {agent!r}; agents are {self.possible_agents[0]} ... {self.possible_agents[-1]}")
         return view.receiver(0, self._index[agent])

@@ -1138,7 +1138,8 @@ def neighbour_sets(positions, velocities, ages, *, position_noise, velocity_nois
     Args:
         positions, velocities: ``(..., N, 2)`` the messages, m, m/s.
         ages: ``(..., N)`` s, the messages' ages ``tau`` (0 for an exact state).
-        position_noise, velocity_noise: ``e_p`` m, ``e_v`` m/s.
+        position_noise, velocity_noise: ``e_p`` m, ``e_v`` m/s: scalars, or arrays broadcasting to ``ages`` (per
+            pair: the set filter's radii, or intent's errors, :mod:`ca_env.comms`).
         a_max: ``(..., N)`` or scalar, the senders' bounds, m/s^2.
         v_max: m/s or None (scalar or the senders' ``(..., N)``; not used in the radii).
 
@@ -1337,7 +1338,7 @@ def robust_view_law(
     Raises:
         ValueError: naming the argument, for views, ages, nominal accelerations, ``a_max`` or ``v_max`` of the
             wrong shape (one value per vehicle, not one broadcast to all), NaN or infinite values, negative ages
-            or noise bounds, positions beyond :data:`POSITION_RANGE`, or a removed option; no nominal input is
+            or noise bounds, per-pair noise bounds not of shape ``(B, N, N)``, positions beyond :data:`POSITION_RANGE`, or a removed option; no nominal input is
             passed through on such input.
     """
     check_removed_options(options)

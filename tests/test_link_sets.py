@@ -156,3 +156,17 @@ def test_crazyswarm_with_intent_and_filter_keeps_antipodal_8_moving_and_safe():
     assert live.metrics["certified_start"] and live.metrics["violations"] == 0
     assert live.metrics["min_separation"] >= config.d_min
     assert live.metrics["goals_reached"] == 1.0
+
+
+def test_the_parallel_envs_views_carry_the_filters_radii_per_receiver():
+    import ca_env
+
+    env = ca_env.parallel_env(scenario="random", n_agents=4, max_steps=20, view_filter=True,
+                              **CONDITION_PRESETS["crazyswarm"])
+    env.reset(seed=0)
+    env.step({agent: np.zeros(2) for agent in env.agents})
+    everyone, mine = env.received_view(), env.received_view("quad_1")
+    assert everyone.positions.shape == (4, 4, 2) and np.shape(everyone.position_noise) == (4, 4)
+    assert np.shape(mine.position_noise) == (4,) and mine.position_noise[1] == 0.0  # own state exact
+    np.testing.assert_array_equal(mine.position_noise, everyone.position_noise[1])
+    assert np.all(everyone.ages == 0.0)
