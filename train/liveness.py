@@ -1,0 +1,198 @@
+"""Liveness on a real link (issue 24, item 1): shielded GoalSeeker with and without the link's set filter.
+
+Runs the issue's table: GoalSeeker nominal under the compensated ``robust`` law on antipodal-8, antipodal-32,
+random-8 (seeds 0, 1, 2) and random-64, with perfect information and under the ``starmac`` and ``crazyswarm``
+presets (:data:`ca_env.comms.CONDITION_PRESETS`), each link with the last message's sets alone (the default), with
+the set filter (``EnvConfig.view_filter``), with intent in the messages (``EnvConfig.message_intent``) and with
+both (:mod:`ca_env.comms`). Violations are counted from the actual
+positions (:func:`ca_env.episode.episode_metrics`). Writes ``results/liveness/liveness.json`` (with provenance);
+``--page PATH`` also renders the markdown page there (docs/liveness.md is made so).
+
+    python -m train.liveness --out results/liveness --page docs/liveness.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+import ca_env.comms as comms
+from agents import make_policy
+from ca_env.comms import CONDITION_PRESETS
+from ca_env.config import EnvConfig
+from train.cli import atomic_write_text
+from train.provenance import markdown_header, provenance
+from train.rollout import rollout
+
+#: The issue's rows: (label, scenario, N, episode steps, seeds): 50 s for 8 vehicles, 80 s for 32 and 64 (with
+#: perfect information antipodal-32 needs more than 50 s: 0.88 of the goals at 1,000 steps, 1.00 at 1,600).
+ROWS = (("antipodal-8", "antipodal", 8, 1000, (0,)), ("antipodal-32", "antipodal", 32, 1600, (0,)),
+        ("random-8", "random", 8, 1000, (0, 1, 2)), ("random-64", "random", 64, 1600, (0,)))
+#: The links: (label, condition fields).
+LINKS = (("perfect information", {}),
+         ("starmac", dict(CONDITION_PRESETS["starmac"])),
+         ("starmac + set filter", {**CONDITION_PRESETS["starmac"], "view_filter": True}),
+         ("starmac + intent", {**CONDITION_PRESETS["starmac"], "message_intent": True}),
+         ("starmac + intent + set filter", {**CONDITION_PRESETS["starmac"], "message_intent": True, "view_filter": True}),
+         ("crazyswarm", dict(CONDITION_PRESETS["crazyswarm"])),
+         ("crazyswarm + set filter", {**CONDITION_PRESETS["crazyswarm"], "view_filter": True}),
+         ("crazyswarm + intent", {**CONDITION_PRESETS["crazyswarm"], "message_intent": True}),
+         ("crazyswarm + intent + set filter", {**CONDITION_PRESETS["crazyswarm"], "message_intent": True,
+                                               "view_filter": True}))
+
+
+def measure(rows=ROWS, links=LINKS, options: dict[str, Any] | None = None, log=print) -> list[dict[str, Any]]:
+    """One record per (link, row, seed): goals reached, violations, minimum separation, steps.
+
+    Args:
+        rows, links: as :data:`ROWS`, :data:`LINKS`.
+        options: the robust law's options (default none).
+        log: called with one line per row measured.
+    """
+    records = []
+    for link, fields in links:
+        for label, scenario, n, steps, seeds in rows:
+            config = EnvConfig(scenario=scenario, n_agents=n, max_steps=steps, **fields)
+            start = time.perf_counter()
+            result = rollout(config, make_policy("goal", config, seed=0), list(seeds), law="robust",
+                             shield_options=dict(options or {}))
+            for seed, episode in zip(seeds, result.episodes):
+                records.append({"link": link, "row": label, "seed": seed, "goals_reached": episode["goals_reached"],
+                                "violations": episode["violations"], "min_separation": episode["min_separation"],
+                                "steps": episode["steps"]})
+            log(f"{link:26s} {label:13s} goals {[r['goals_reached'] for r in records[-len(seeds):]]} "
+                f"violations {sum(r['violations'] for r in records[-len(seeds):])} "
+                f"({time.perf_counter() - start:.0f} s)")
+    return records
+
+
+#: The mechanism rows (antipodal-8, 500 steps, seed 0, 2 cm of position error alone): label -> (condition fields,
+#: how the link draws the errors): "fresh" as the link does (a new draw per message), "zero" (no error, while
+#: the law still assumes 2 cm), "fixed" (one draw per vehicle for the whole episode).
+MECHANISM = (("errors drawn afresh per message (the link)", {"position_noise": 0.02}, "fresh"),
+             ("no errors, the law assuming 2 cm", {"position_noise": 0.02}, "zero"),
+             ("one fixed error per vehicle", {"position_noise": 0.02}, "fixed"),
+             ("fresh errors, set filter", {"position_noise": 0.02, "view_filter": True}, "fresh"),
+             ("latency 0.026 s alone", {"latency": 0.026}, "fresh"),
+             ("2 cm and 0.026 s, set filter", {"position_noise": 0.02, "latency": 0.026, "view_filter": True}, "fresh"),
+             ("2 cm and 0.026 s, intent and set filter",
+              {"position_noise": 0.02, "latency": 0.026, "view_filter": True, "message_intent": True}, "fresh"))
+
+
+@contextlib.contextmanager
+def drawn_errors(how: str):
+    """Within the block the link draws its message errors as ``how`` says (:data:`MECHANISM`); a diagnostic only:
+    it replaces :func:`ca_env.comms.uniform_disk` and puts it back."""
+    original = comms.uniform_disk
+    if how == "zero":
+        comms.uniform_disk = lambda rng, radius, shape: np.zeros(shape + (2,))
+    elif how == "fixed":
+        cache: dict = {}
+
+        def fixed(rng, radius, shape):
+            if (radius, shape) not in cache:
+                cache[(radius, shape)] = original(np.random.default_rng(5), radius, shape)
+            return cache[(radius, shape)]
+        comms.uniform_disk = fixed
+    try:
+        yield
+    finally:
+        comms.uniform_disk = original
+
+
+def mechanism(log=print) -> list[dict[str, Any]]:
+    """The rows of :data:`MECHANISM`: goals reached, violations, minimum separation."""
+    records = []
+    for label, fields, how in MECHANISM:
+        config = EnvConfig(scenario="antipodal", n_agents=8, max_steps=500, **fields)
+        with drawn_errors(how):
+            episode = rollout(config, make_policy("goal", config, seed=0), [0], law="robust").episodes[0]
+        records.append({"case": label, "goals_reached": episode["goals_reached"], "violations": episode["violations"],
+                        "min_separation": episode["min_separation"]})
+        log(f"{label:45s} goals {episode['goals_reached']:.2f} violations {episode['violations']}")
+    return records
+
+
+def render_mechanism(records) -> str:
+    """The markdown table of :func:`mechanism`'s records."""
+    lines = ["| antipodal-8, one condition | goals | violations | min separation, m |", "|---|---|---|---|"]
+    lines += [f"| {r['case']} | {r['goals_reached']:.2f} | {r['violations']} | {r['min_separation']:.3f} |"
+              for r in records]
+    return "\n".join(lines) + "\n"
+
+
+def render(payload: dict[str, Any]) -> str:
+    """The markdown table of ``payload`` (:func:`main`'s JSON): goals reached per link and row, the share of the
+    perfect-information goals in brackets, violations and minimum separation below."""
+    records = payload["records"]
+    links = list(dict.fromkeys(r["link"] for r in records))
+    rows = list(dict.fromkeys(r["row"] for r in records))
+    perfect = {(r["row"], r["seed"]): r["goals_reached"] for r in records if r["link"] == "perfect information"}
+    lines = ["| link | " + " | ".join(rows) + " | violations | min separation, m |",
+             "|---|" + "---|" * (len(rows) + 2)]
+    for link in links:
+        mine = [r for r in records if r["link"] == link]
+        cells = []
+        for row in rows:
+            entries = [r for r in mine if r["row"] == row]
+            text = " / ".join(f"{r['goals_reached']:.2f}" for r in entries)
+            share = [r["goals_reached"] / perfect[(row, r["seed"])] for r in entries
+                     if perfect.get((row, r["seed"]))]
+            if link != "perfect information" and share:
+                text += f" ({min(share):.2f})"
+            cells.append(text)
+        violations = sum(r["violations"] for r in mine)
+        separation = min(r["min_separation"] for r in mine)
+        lines.append(f"| {link} | " + " | ".join(cells) + f" | {violations} | {separation:.3f} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m train.liveness", description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default="results/liveness", help="folder for liveness.json (default: results/liveness)")
+    parser.add_argument("--page", default=None, help="also write the markdown table to this path (default: none)")
+    parser.add_argument("--rows", default=None, help="comma-separated rows to run (default: all)")
+    parser.add_argument("--links", default=None, help="comma-separated links to run, by label (default: all)")
+    parser.add_argument("--mechanism", action="store_true", help="run the mechanism rows (antipodal-8, 2 cm alone) "
+                        "instead of the table")
+    args = parser.parse_args(argv)
+    rows, links = ROWS, LINKS
+    if args.rows:
+        wanted = args.rows.split(",")
+        unknown = sorted(set(wanted) - {r[0] for r in ROWS})
+        if unknown:
+            print(f"python -m train.liveness: error: unknown rows {unknown}", file=sys.stderr)
+            return 2
+        rows = tuple(r for r in ROWS if r[0] in wanted)
+    if args.links:
+        wanted = args.links.split(",")
+        unknown = sorted(set(wanted) - {l[0] for l in LINKS})
+        if unknown:
+            print(f"python -m train.liveness: error: unknown links {unknown}", file=sys.stderr)
+            return 2
+        links = tuple(l for l in LINKS if l[0] in wanted)
+    prov = provenance(argv, prog="python -m train.liveness")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    if args.mechanism:
+        payload = {"provenance": prov, "mechanism": mechanism()}
+        atomic_write_text(out / "mechanism.json", json.dumps(payload, indent=1) + "\n")
+        text = render_mechanism(payload["mechanism"])
+    else:
+        payload = {"provenance": prov, "records": measure(rows, links)}
+        atomic_write_text(out / "liveness.json", json.dumps(payload, indent=1) + "\n")
+        text = render(payload)
+    if args.page:
+        atomic_write_text(args.page, f"{markdown_header(prov)}\n\n{text}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
