@@ -55,7 +55,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import signal
 import sys
 import time
@@ -69,6 +68,7 @@ import numpy as np
 from ca_env.config import EnvConfig
 from train import cli
 from train.provenance import markdown_header, provenance as made_by
+from train.statistics import stat, trace_stat
 from train.train import FAST_SHAPE, TRAIN_LAWS, TRAIN_SCENARIO_PARAMS, TrainArgs
 
 
@@ -650,34 +650,6 @@ def evaluate_all(args: CompareArgs, out: Path, trained: dict) -> dict[tuple[str,
 
 
 # --- aggregation ----------------------------------------------------------------------------------
-
-#: Two-sided 95 % Student t quantiles by degrees of freedom (to 30; beyond, the normal's 1.96, at most 4 % short).
-T_95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262, 10: 2.228,
-        11: 2.201, 12: 2.179, 13: 2.160, 14: 2.145, 15: 2.131, 16: 2.120, 17: 2.110, 18: 2.101, 19: 2.093,
-        20: 2.086, 21: 2.080, 22: 2.074, 23: 2.069, 24: 2.064, 25: 2.060, 26: 2.056, 27: 2.052, 28: 2.048,
-        29: 2.045, 30: 2.042}
-
-
-def stat(values: Sequence[float | None]) -> dict[str, Any]:
-    """Mean and 95% CI half-width (Student t over seeds) of the non-missing values."""
-    present = [float(v) for v in values if v is not None and math.isfinite(float(v))]
-    if not present:
-        return {"mean": None, "ci95": None, "values": list(values)}
-    mean = float(np.mean(present))
-    n = len(present)
-    ci = float(T_95.get(n - 1, 1.96) * np.std(present, ddof=1) / math.sqrt(n)) if n > 1 else None
-    return {"mean": mean, "ci95": ci, "values": [None if v is None else float(v) for v in values]}
-
-
-def trace_stat(traces: np.ndarray) -> dict[str, Any]:
-    """Mean and 95 % CI half-width (Student t) at every time of ``(n, T)`` traces, rounded to 1e-4
-    (``ci95`` None for one trace)."""
-    traces = np.asarray(traces, dtype=float)
-    n = traces.shape[0]
-    mean = traces.mean(axis=0)
-    ci = T_95.get(n - 1, 1.96) * traces.std(axis=0, ddof=1) / math.sqrt(n) if n > 1 else None
-    return {"mean": np.round(mean, 4).tolist(), "ci95": None if ci is None else np.round(ci, 4).tolist()}
-
 
 def summarise(args: CompareArgs, trained: dict, evaluated: dict, wall_time: float) -> dict[str, Any]:
     """The ``summary.json`` object (module docstring). A trained condition's figures are over its training

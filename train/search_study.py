@@ -17,7 +17,7 @@ paired), through :func:`train.rollout.rollout`, and writes to ``--out``:
   by :func:`ca_env.rendering.save_episode_gif` as ``ca-compare`` draws its episodes: the
   particles, the bearing rays, the target, and the shield's overrides and avoid regions.
 * ``summary.md`` and ``summary.json``: per law, mean and 95 % CI (Student t over seeds,
-  :func:`train.compare.stat`) of time to localise, share localised, final entropy,
+  :func:`train.statistics.stat`) of time to localise, share localised, final entropy,
   localisation error, violations, minimum separation, intervention rate and mean correction;
   the paired per-seed differences against the first law; and the verdict under the rule
   stated in the summary.
@@ -26,7 +26,6 @@ paired), through :func:`train.rollout.rollout`, and writes to ``--out``:
 from __future__ import annotations
 
 import json
-import math
 import sys
 import time
 from dataclasses import dataclass
@@ -39,6 +38,7 @@ from ca_env.config import EnvConfig
 from train import cli
 from train.provenance import markdown_header, provenance as made_by
 from train.rollout import held_entropy
+from train.statistics import ci95_half_width, stat
 
 #: Per-episode figures summarised (keys of :func:`ca_env.episode.episode_metrics`).
 METRICS = ("time_to_localise", "localised", "final_entropy", "entropy_decrease", "localisation_error", "violations",
@@ -76,7 +76,6 @@ class SearchStudyArgs:
 def run_study(args: SearchStudyArgs) -> dict[str, Any]:
     """Every law's rollout; returns the JSON summary (module docstring) with the traces under ``_traces``."""
     from agents import InfoSeeker
-    from train.compare import stat
     from train.rollout import rollout
 
     config = args.config()
@@ -152,15 +151,14 @@ def plot_entropy(summary: dict[str, Any], path: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from train.compare import T_95
 
     dt = summary["config"]["dt"]
     figure, axes = plt.subplots(figsize=(7, 4.2))
     for law, trace in summary["_traces"].items():
-        n = trace.shape[1]
         times = np.arange(trace.shape[0]) * dt
         mean = trace.mean(axis=1)
-        half = T_95.get(n - 1, 1.96) * trace.std(axis=1, ddof=1) / math.sqrt(n) if n > 1 else np.zeros_like(mean)
+        half = ci95_half_width(trace, axis=1)
+        half = np.zeros_like(mean) if half is None else half
         axes.plot(times, mean, label=f"InfoSeeker, shield {law}")
         axes.fill_between(times, mean - half, mean + half, alpha=0.25)
     threshold = summary["config"]["task_params"].get("entropy_threshold")
