@@ -528,7 +528,7 @@ def test_compare_shield_options_reach_the_robust_trainings_and_evaluations_only(
     # Evaluations: the options go to the jobs under the robust law (unshielded policies are evaluated
     # without a shield, paper-law's under many-vehicle).
     jobs = []
-    monkeypatch.setattr(compare_module, "_run_parallel", lambda function, work, *rest: jobs.extend(work) or [{}] * len(work))
+    monkeypatch.setattr(compare_module, "run_jobs", lambda function, work, *rest, **kw: jobs.extend(work) or [{}] * len(work))
     trained = {(t.training_key, 0): {"run_dir": str(out / "runs" / f"{t.training_key}-seed0")} for t in args.trained()}
     compare_module.evaluate_all(args, out, trained)
     assert [(job[1], job[2]) for job in jobs] == [("none", {}), ("robust", options), ("many-vehicle", {}),

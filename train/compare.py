@@ -11,9 +11,10 @@ a results folder. Reads top to bottom:
    (every :class:`train.train.TrainArgs` field but :data:`NOT_TRAINING_ARGS`): otherwise
    :func:`check_reuse` refuses before any work, and ``--force`` retrains;
 3. :func:`evaluate_all` evaluates every (condition, seed) on every evaluation set (trainings and
-   evaluations run in a local process pool, ``--jobs``, or with ``--ray ADDRESS`` as Ray tasks on a
-   cluster, with the same outputs and the same reuse of finished work);
-4. :func:`summarise` aggregates over seeds (mean and 95% confidence interval, Student t),
+   evaluations run through :func:`train.executor.run_jobs`: a local process pool, ``--jobs``, or with
+   ``--ray ADDRESS`` as Ray tasks on a cluster, with the same outputs and the same reuse of finished work);
+4. :func:`summarise` aggregates over seeds (mean and 95% confidence interval, Student t:
+   :mod:`train.statistics`),
    and :func:`write_outputs` writes ``summary.json``, ``summary.md`` and the plots.
 
 ``summary.json`` schema::
@@ -58,7 +59,6 @@ import json
 import signal
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any, Sequence
@@ -67,6 +67,7 @@ import numpy as np
 
 from ca_env.config import EnvConfig
 from train import cli
+from train.executor import connect_ray, run_jobs
 from train.provenance import markdown_header, provenance as made_by
 from train.statistics import stat, trace_stat
 from train.train import FAST_SHAPE, TRAIN_LAWS, TRAIN_SCENARIO_PARAMS, TrainArgs
@@ -464,111 +465,11 @@ def _train_one(job: tuple[TrainArgs, bool]) -> dict[str, Any]:
     return result
 
 
-def _run_parallel(function, jobs: list, workers: int, progress: bool, desc: str, ray_address: str | None = None) -> list:
-    from tqdm.auto import tqdm
-
-    results: list = [None] * len(jobs)
-    bar = tqdm(total=len(jobs), desc=desc, disable=not progress)
-    try:
-        if ray_address is not None:
-            results = _run_ray(function, jobs, ray_address, bar)
-        elif workers == 1:
-            for k, job in enumerate(jobs):
-                results[k] = function(job)
-                bar.update()
-                if isinstance(results[k], dict) and results[k].get("interrupted"):
-                    # A training here caught the signal itself (and saved a checkpoint): stop, not the next job.
-                    raise cli.Interrupted(signal.Signals[results[k].get("signal") or "SIGINT"])
-        else:
-            with ProcessPoolExecutor(max_workers=workers, initializer=_worker_signals) as pool:
-                futures = {pool.submit(function, job): k for k, job in enumerate(jobs)}
-                from concurrent.futures import as_completed
-
-                try:
-                    for future in as_completed(futures):
-                        results[futures[future]] = future.result()
-                        bar.update()
-                except KeyboardInterrupt:
-                    for future in futures:
-                        future.cancel()
-                    _stop_workers(pool)
-                    raise
-    finally:
-        bar.close()
-    return results
-
-
-def connect_ray(address: str):
-    """``ray``, initialised: joined to the cluster at ``address`` (``auto``: the running one) or, for
-    ``local``, a Ray instance started here; a session already initialised in this process is used as it is.
-
-    Raises:
-        ModuleNotFoundError: Ray is not installed (the message names the extra).
-        ConnectionError: no cluster at ``address``.
-    """
-    from train.rllib import require_ray
-
-    ray = require_ray("ca-compare --ray")
-    if not ray.is_initialized():
-        if address == "local":
-            ray.init(include_dashboard=False, log_to_driver=False, configure_logging=False)
-        else:
-            ray.init(address=address, log_to_driver=False, configure_logging=False)
-    return ray
-
-
-def _run_ray(function, jobs: list, address: str, bar) -> list:
-    """``function(job)`` for every job as a Ray task (one CPU each), results in job order. An interrupt
-    cancels the tasks (a training task saves its checkpoint, as it does on Ctrl-C) and is raised again."""
-    ray = connect_ray(address)
-    task = ray.remote(num_cpus=1, max_retries=0)(function)
-    refs = [task.remote(job) for job in jobs]
-    where = {ref: k for k, ref in enumerate(refs)}
-    results: list = [None] * len(jobs)
-    pending = list(refs)
-    try:
-        while pending:
-            done, pending = ray.wait(pending, num_returns=1)
-            for ref in done:
-                results[where[ref]] = ray.get(ref)
-                bar.update()
-    except KeyboardInterrupt:
-        for ref in pending:
-            ray.cancel(ref)
-        raise
-    return results
-
-
-def _worker_signals() -> None:
-    """Workers leave Ctrl-C to the parent, which sends them SIGTERM (a training then saves its checkpoint,
-    as :func:`train.train.train` handles both signals itself; anything else stops)."""
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-
-
-def _stop_workers(pool: ProcessPoolExecutor) -> None:
-    """After an interrupt: cancel the queued jobs and SIGTERM the workers until all have stopped (a
-    worker saving a checkpoint ignores the signal until its save is done; a job already handed to a
-    worker is stopped the same way, not run to the end)."""
-    import os
-    import signal
-
-    for s in (signal.SIGINT, signal.SIGTERM):  # we are stopping already; the caller restores its handlers
-        signal.signal(s, signal.SIG_IGN)
-    processes = list((getattr(pool, "_processes", None) or {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
-    while True:
-        alive = [process for process in processes if process.is_alive()]
-        if not alive:
-            return
-        for process in alive:
-            try:
-                os.kill(process.pid, signal.SIGTERM)
-            except OSError:
-                pass
-        time.sleep(0.5)
+def training_interrupted(result: dict[str, Any]) -> int | None:
+    """The signal number a training's result says it was stopped by (it saved a checkpoint), else None."""
+    if not result.get("interrupted"):
+        return None
+    return int(signal.Signals[result.get("signal") or "SIGINT"])
 
 
 def train_all(args: CompareArgs, out: Path) -> dict[tuple[str, int], dict[str, Any]]:
@@ -578,12 +479,8 @@ def train_all(args: CompareArgs, out: Path) -> dict[tuple[str, int], dict[str, A
     unique = {c.training_key: c for c in args.trained()}
     jobs = [(key, seed) for key in unique for seed in settings["seeds"]]
     train_args = [(a, args.force) for a in all_training_args(args, out)]
-    results = _run_parallel(_train_one, train_args, args.jobs, args.progress, "training", args.ray)
-    for result in results:
-        if result["interrupted"]:
-            import signal
-
-            raise cli.Interrupted(signal.Signals[result.get("signal") or "SIGINT"])
+    results = run_jobs(_train_one, train_args, args.jobs, args.progress, "training", args.ray,
+                       interrupted=training_interrupted)
     return dict(zip(jobs, results))
 
 
@@ -646,7 +543,7 @@ def evaluate_all(args: CompareArgs, out: Path, trained: dict) -> dict[tuple[str,
             run = Path(trained[(condition.training_key, seed)]["run_dir"])
             jobs.append((str(run / "model.zip"), condition.eval_law, args.law_options(condition.eval_law), *common))
             keys.append((condition.name, seed))
-    return dict(zip(keys, _run_parallel(_evaluate_one, jobs, args.jobs, args.progress, "evaluation", args.ray)))
+    return dict(zip(keys, run_jobs(_evaluate_one, jobs, args.jobs, args.progress, "evaluation", args.ray)))
 
 
 # --- aggregation ----------------------------------------------------------------------------------

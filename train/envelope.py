@@ -51,6 +51,11 @@ def run_cell(scenario: str, n_agents: int, t_sim: float, seeds: Sequence[int], c
             "compensate": compensate, "law": law}
 
 
+def run_job(job: tuple) -> dict[str, Any]:
+    """One grid point as a job of :func:`train.executor.run_jobs`: ``job`` holds :func:`run_cell`'s arguments."""
+    return run_cell(*job)
+
+
 def compensates(law: str) -> bool:
     """Whether ``law`` has a law on received views that compensates (``LawSpec.view_law``: robust)."""
     from shield.registry import law_spec
@@ -81,10 +86,10 @@ def _cells(cells: list[dict[str, Any]], law: str, compensate: bool) -> list[dict
 
 def envelope(scenario: str, n_agents: int, t_sim: float, seeds: Sequence[int], latencies: Sequence[float],
              position_noises: Sequence[float], packet_losses: Sequence[float], progress: bool = False,
-             laws: Sequence[str] = ("robust",)) -> dict[str, Any]:
-    """Every grid point for every row of :func:`settings` (module docstring)."""
-    from tqdm.auto import tqdm
-
+             laws: Sequence[str] = ("robust",), jobs: int = 1) -> dict[str, Any]:
+    """Every grid point for every row of :func:`settings` (module docstring), in ``jobs`` worker processes
+    (:func:`train.executor.run_jobs`; the figures do not depend on it)."""
+    from train.executor import run_jobs
     from train.validate import CONDITION_PRESETS
 
     base = dict(CONDITION_PRESETS["starmac"])
@@ -95,8 +100,10 @@ def envelope(scenario: str, n_agents: int, t_sim: float, seeds: Sequence[int], l
     out = {"scenario": scenario, "n_agents": n_agents, "t_sim": t_sim, "seeds": list(seeds), "base": base,
            "latencies": list(latencies), "position_noises": list(position_noises), "packet_losses": list(packet_losses),
            "laws": list(laws), "grid": [], "loss": []}
-    for kind, conditions, law, compensate in tqdm(cells, desc="ca-envelope", disable=not progress, file=sys.stderr):
-        out[kind].append(run_cell(scenario, n_agents, t_sim, seeds, conditions, compensate, law))
+    work = [(scenario, n_agents, t_sim, list(seeds), conditions, compensate, law) for _, conditions, law, compensate in cells]
+    results = run_jobs(run_job, work, jobs, progress, "ca-envelope")
+    for (kind, *_), result in zip(cells, results):
+        out[kind].append(result)
     return out
 
 
@@ -192,6 +199,7 @@ class EnvelopeArgs:
     laws: list[str] = cli.shield_arg(["robust"], many=True, choices=tuple(LAWS),
                                      help="comma-separated laws: robust (compensated and not) and any other, e.g. "
                                           "the peers orca, cbf (on each vehicle's view)")
+    jobs: int = cli.jobs_arg(2, help="worker processes over grid points")
     progress: bool = cli.progress_arg()
 
     def validate(self) -> None:
@@ -236,7 +244,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Console script ``ca-envelope``. Exit codes: 0 done, 2 bad arguments."""
+    """Console script ``ca-envelope``. Exit codes: 0 done, 2 bad arguments, 130 interrupted (SIGINT), 143 SIGTERM
+    (one line on stderr; the files are written at the end, each atomically, so an interrupted run writes none)."""
     parser = build_parser()
     args = cli.parse_into(parser, EnvelopeArgs, argv)
     if args.preset == "quick":
@@ -253,13 +262,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"redrew {out / 'latency_position.png'} and {out / 'packet_loss.png'}")
         return 0
     out.mkdir(parents=True, exist_ok=True)
-    data = envelope(args.scenario, args.n_agents, args.t_sim, cli.seed_list(args.seed, args.seeds), args.latencies,
-                    args.position_noises, args.packet_losses, progress=args.progress, laws=args.laws)
-    data["command"] = "ca-envelope " + " ".join(sys.argv[1:] if argv is None else argv)
-    data["provenance"] = provenance(argv, prog="ca-envelope")
-    cli.atomic_write_text(out / "envelope.json", json.dumps(data, indent=1, default=float))
-    cli.atomic_write_bytes(out / "latency_position.png", heat_maps(data))
-    cli.atomic_write_bytes(out / "packet_loss.png", loss_plot(data))
+    try:
+        with cli.SignalGuard("ca-envelope"):
+            data = envelope(args.scenario, args.n_agents, args.t_sim, cli.seed_list(args.seed, args.seeds),
+                            args.latencies, args.position_noises, args.packet_losses, progress=args.progress,
+                            laws=args.laws, jobs=args.jobs)
+            data["command"] = "ca-envelope " + " ".join(sys.argv[1:] if argv is None else argv)
+            data["provenance"] = provenance(argv, prog="ca-envelope")
+            cli.atomic_write_text(out / "envelope.json", json.dumps(data, indent=1, default=float))
+            cli.atomic_write_bytes(out / "latency_position.png", heat_maps(data))
+            cli.atomic_write_bytes(out / "packet_loss.png", loss_plot(data))
+    except KeyboardInterrupt as error:
+        signum = cli.interrupt_signum(error)
+        print(f"ca-envelope: interrupted by {cli.signal_name(signum)}; the files written so far are whole",
+              file=sys.stderr, flush=True)
+        return cli.exit_code(signum)
     print(f"wrote {out / 'envelope.json'}, {out / 'latency_position.png'} and {out / 'packet_loss.png'}")
     return 0
 

@@ -35,6 +35,7 @@ from shield import LAWS
 from shield.registry import law_n_agents
 from train import cli
 from train import validate
+from train.executor import run_jobs
 from train.provenance import markdown_header, provenance as made_by
 
 #: Swarm sizes of the compute-time columns.
@@ -112,9 +113,14 @@ def run_leaderboard(out: Path, quick: bool = False, seed: int = 0, seeds: int = 
     data["plan"] = plan
     cells = sorted((c for c in plan if c["status"] == "todo"), key=validate.cell_cost, reverse=True)
     tasks = [("cell", c["key"], (c, seed, seeds)) for c in cells]
-    for _, key, result in validate.run_tasks(tasks, jobs, progress, "ca-bench laws"):
+
+    def save(_index: int, done: tuple) -> None:
+        _, key, result = done
         data["rows"][key] = result
         write()
+
+    run_jobs(validate.run_task, tasks, jobs, progress, "ca-bench laws", labels=[task[1] for task in tasks],
+             on_result=save)
     data["meta"]["finished"] = time.strftime("%Y-%m-%d %H:%M:%S %Z")
     data["meta"]["runtime_s"] = time.time() - started
     data["meta"]["load_at_end"] = list(os.getloadavg())

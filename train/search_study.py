@@ -61,6 +61,7 @@ class SearchStudyArgs:
                                           help="search parameters (ca_env.search.SEARCH_PARAMS) as a JSON object")
     conditions: str | None = cli.conditions_arg(help="the communication and sensing link of every episode")
     out: str = cli.out_arg("results/search", help="output folder (entropy.png, summary.md, summary.json)")
+    jobs: int = cli.jobs_arg(1, help="worker processes over laws")
     progress: bool = cli.progress_arg(help="progress bars")
 
     def validate(self) -> None:
@@ -73,20 +74,31 @@ class SearchStudyArgs:
                          task_params=self.task_params, **cli.env_conditions(self.conditions, "--conditions"))
 
 
-def run_study(args: SearchStudyArgs) -> dict[str, Any]:
-    """Every law's rollout; returns the JSON summary (module docstring) with the traces under ``_traces``."""
+def run_law(job: tuple) -> tuple[Any, float]:
+    """One law's rollout as a job of :func:`train.executor.run_jobs`: ``(config, seeds, law, progress, record)``
+    -> ``(train.rollout.RolloutResult, wall time in s)``."""
     from agents import InfoSeeker
     from train.rollout import rollout
+
+    config, seeds, law, progress, record = job
+    started = time.time()
+    result = rollout(config, InfoSeeker(config), seeds, law=law, progress=progress, record=record)
+    return result, time.time() - started
+
+
+def run_study(args: SearchStudyArgs) -> dict[str, Any]:
+    """Every law's rollout; returns the JSON summary (module docstring) with the traces under ``_traces``."""
+    from train.executor import run_jobs
 
     config = args.config()
     seeds = cli.seed_list(args.seed, args.seeds)
     laws, traces = {}, {}
     record = None
-    for law in args.shield:
-        started = time.time()
+    # One job per law; the last law's rollout is recorded (the pictures). Bars per rollout only when serial.
+    jobs = [(config, seeds, law, args.progress and args.jobs == 1, law == args.shield[-1]) for law in args.shield]
+    for law, (result, wall) in zip(args.shield, run_jobs(run_law, jobs, args.jobs, args.progress and args.jobs > 1,
+                                                          "ca-search")):
         last = law == args.shield[-1]
-        result = rollout(config, InfoSeeker(config), seeds, law=law, progress=args.progress, record=last)
-        wall = time.time() - started
         if last:
             record = result.record
         episodes = result.episodes

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing
 import os
 import platform
 import sys
@@ -33,6 +32,7 @@ import numpy as np
 
 from shield.registry import claims_safety, law_n_agents
 from train import cli
+from train.executor import run_jobs
 from train.provenance import provenance as made_by
 
 # The suite's rows, targets and settings live in train.validation_settings (re-exported here).
@@ -258,7 +258,9 @@ def benchmark(sizes: Sequence[int], steps: int, seed: int,
 # ---------------------------------------------------------------- driver
 
 
-def _task(task: tuple) -> tuple:
+def run_task(task: tuple) -> tuple:
+    """One job of the suite (:func:`train.executor.run_jobs`): ``("avoid" | "mc" | "cell", key, payload)`` ->
+    ``(kind, key, result)``; a task that raised gives a result with ``status`` "error" (the suite goes on)."""
     kind, key, payload = task
     try:
         if kind == "avoid":
@@ -268,37 +270,6 @@ def _task(task: tuple) -> tuple:
         return kind, key, run_cell(*payload)
     except Exception as error:  # keep the suite going; the report shows the failure
         return kind, key, {"status": "error", "error": f"{type(error).__name__}: {error}"}
-
-
-def _worker_signals() -> None:
-    """Workers leave Ctrl-C to the parent (which terminates the pool) and die on SIGTERM."""
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-
-
-def run_tasks(tasks: Sequence[tuple], jobs: int, progress: bool, desc: str):
-    """Run ``("avoid" | "mc" | "cell", key, payload)`` tasks, in ``jobs`` worker processes, with a
-    progress bar; yields ``(kind, key, result)`` as each finishes (a task that raised gives a
-    result with ``status`` "error")."""
-    from tqdm.auto import tqdm
-
-    bar = tqdm(total=len(tasks), desc=desc, unit="row", disable=not progress, file=sys.stderr)
-    try:
-        if jobs > 1 and len(tasks) > 1:
-            with multiprocessing.get_context("fork").Pool(jobs, initializer=_worker_signals) as pool:
-                for kind, key, result in pool.imap_unordered(_task, tasks):
-                    bar.set_postfix_str(key, refresh=False)
-                    bar.update()
-                    yield kind, key, result
-        else:
-            for task in tasks:
-                kind, key, result = _task(task)
-                bar.update()
-                yield kind, key, result
-    finally:
-        bar.close()
 
 
 def _write_json(path: Path, data: dict[str, Any]) -> None:
@@ -362,9 +333,13 @@ def run_suite(out: Path, quick: bool, jobs: int, seed: int, sections: Sequence[i
                   for c in cells for k in range(s["seeds"])]
     # MC and avoid-set tasks go first: their cost is in between the largest and smallest cells
     target = {"avoid": data["avoid_set"], "mc": data["monte_carlo"], "cell": data["table"]["rows"]}
-    for kind, key, result in run_tasks(tasks, jobs, progress, "ca-validate"):
+
+    def save(_index: int, done: tuple) -> None:
+        kind, key, result = done
         target[kind][key] = result
         _write_json(json_path, data)
+
+    run_jobs(run_task, tasks, jobs, progress, "ca-validate", labels=[task[1] for task in tasks], on_result=save)
     data["meta"]["finished"] = time.strftime("%Y-%m-%d %H:%M:%S %Z")
     data["meta"]["runtime_s"] = time.time() - started
     data["meta"]["load_at_end"] = list(os.getloadavg())
