@@ -56,18 +56,18 @@ def test_seed_is_the_first_seed_everywhere(command, capsys):
     assert "--seed" in exits_2(PARSE[command], ["--seed", "x"], capsys)
 
 
-def test_seeds_is_a_count_from_seed():
+def test_seeds_lists_seeds_and_seed_counts_the_defaults_from():
     assert ev.parse_args(["--seed", "3", "--episodes", "2"]).seeds == [3, 4]  # ca-eval: one seed per episode
-    assert compare.parse_args(["--seed", "3", "--seeds", "2"]).settings()["seeds"] == [3, 4]
+    assert compare.parse_args(["--seed", "3", "--seeds", "3-4"]).settings()["seeds"] == [3, 4]
+    assert compare.parse_args(["--seeds", "2"]).settings()["seeds"] == [2]  # one seed, no count
     assert ev.parse_args([]).seeds == [0, 1, 2, 3, 4]
     assert compare.parse_args([]).settings()["seeds"] == [0]  # the quick preset
     assert compare.parse_args(["--preset", "standard", "--seed", "5"]).settings()["seeds"] == [5, 6, 7]
     assert cli.seed_list(3, 2) == [3, 4]
 
 
-@pytest.mark.parametrize("command, flag", [("ca-eval", "--episodes"), ("ca-compare", "--seeds"),
-                                           ("ca-compare", "--episodes")])
-def test_bad_seed_counts_exit_2(command, flag, capsys):
+@pytest.mark.parametrize("command, flag", [("ca-eval", "--episodes"), ("ca-compare", "--episodes")])
+def test_bad_episode_counts_exit_2(command, flag, capsys):
     for value in ("0", "-2", "two"):
         assert flag in exits_2(PARSE[command], [flag, value], capsys)
 

@@ -63,7 +63,7 @@ def _fake_metrics(value, trace):
 
 
 def test_search_summary_schema_and_tables_hold_no_goal_metrics(tmp_path):
-    args = compare.parse_args(["--task", "search", "--out", str(tmp_path / "c"), "--seeds", "2",
+    args = compare.parse_args(["--task", "search", "--out", str(tmp_path / "c"), "--seeds", "0,1",
                                "--arms", "unshielded,info-seeker-shielded"])
     trained = {("train-none", s): {"agent_steps_per_s": 100.0 + s, "run_dir": f"r{s}"} for s in (0, 1)}
     trace = [[8.0, 8.0], [4.0, 2.0], [1.0, 0.0]]  # (T + 1 = 3, E = 2)

@@ -520,7 +520,7 @@ def test_search_study_writes_its_outputs(tmp_path):
     from train.search_study import main
 
     out = tmp_path / "study"
-    code = main(["--seeds", "2", "--max-steps", "40", "--n-agents", "3", "--no-progress", "--out", str(out),
+    code = main(["--seeds", "0-1", "--max-steps", "40", "--n-agents", "3", "--no-progress", "--out", str(out),
                  "--task-params", '{"n_particles": 200, "bearing_noise": 0.1, "entropy_threshold": 1.0}'])
     assert code == 0
     assert {p.name for p in out.iterdir()} == {"entropy.png", "snapshots.png", "episode.gif", "summary.md", "summary.json"}
@@ -532,8 +532,9 @@ def test_search_study_writes_its_outputs(tmp_path):
     assert "robust" in summary["verdict"]
     # what made it: in the JSON (the old "command" key kept) and in the page's first lines, once
     made = summary["provenance"]
-    assert made["command"].startswith("ca-search --seeds 2 --max-steps 40") and made["commit"]
-    assert summary["command"].startswith("ca-search --shield none,robust --seeds 2")
+    assert made["command"].startswith("ca-search --seeds 0-1 --max-steps 40") and made["commit"]
+    assert summary["command"].startswith("ca-search --shield none,robust --seeds 0,1 --seed 0")
+    assert summary["seeds"] == [0, 1]
     page = (out / "summary.md").read_text().splitlines()
     assert any(f"`{made['command']}` at commit {made['commit'][:7]}" in line for line in page[:8]), page[:8]
     assert not any(line.startswith("Command:") for line in page)
@@ -543,7 +544,7 @@ def test_search_study_refuses_bad_parameters(capsys):
     from train.search_study import main
 
     with pytest.raises(SystemExit) as exit_info:
-        main(["--task-params", '{"n_targets": 0}', "--seeds", "1"])
+        main(["--task-params", '{"n_targets": 0}', "--seeds", "0"])
     assert exit_info.value.code == 2
     assert "n_targets" in capsys.readouterr().err
 

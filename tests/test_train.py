@@ -153,7 +153,7 @@ def test_n_agents_is_a_list_and_old_run_folders_still_parse():
 def test_compare_bad_flags_exit_with_code_2(capsys):
     from train.compare import parse_args as compare_args
 
-    for argv in (["--preset", "huge"], ["--seeds", "0"], ["--jobs", "0"]):
+    for argv in (["--preset", "huge"], ["--seeds", "-1"], ["--seeds", "0,0"], ["--jobs", "0"]):
         with pytest.raises(SystemExit) as exit_info:
             compare_args(argv)
         assert exit_info.value.code == 2

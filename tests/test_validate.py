@@ -67,8 +67,10 @@ def _assert_parses_back(line: str, s: dict) -> None:
     argv = shlex.split(line)
     assert argv[0] == "ca-validate"
     args = cli.parse_into(validate.build_parser(), validate.ValidateArgs, argv[1:])
-    assert (args.quick, args.seed, args.jobs, args.sections, args.seeds, args.compensate) == (
-        s["quick"], s["seed"], s["jobs"], s["sections"], s["seeds"], s["compensate"])
+    from train.seeds import recorded_seeds
+
+    assert (args.quick, args.seed, args.jobs, args.sections, args.seeds or [args.seed], args.compensate) == (
+        s["quick"], s["seed"], s["jobs"], s["sections"], recorded_seeds(s), s["compensate"])
     assert (args.rows or validate.settings(args.quick, 0, 1)["rows"]) == s["rows"]
     assert (args.t_sim if args.t_sim is not None else validate.settings(args.quick, 0, 1)["t_sim"]) == s["t_sim"]
 
@@ -83,7 +85,7 @@ def test_the_report_names_the_command_that_made_it():
     from train.validation_report import command_line
 
     s = validate.settings(False, 3, 2, t_sim=30.0)
-    s.update(sections=[3], rows=["random8", "line6"], laws=["robust"], dts=[0.05, 0.01], seeds=2, compensate=False,
+    s.update(sections=[3], rows=["random8", "line6"], laws=["robust"], dts=[0.05, 0.01], seeds=[3, 4], compensate=False,
              shield_options={"robust": {"certificate": "timed", "turn": 1.2}},
              conditions={"latency": 0.1, "packet_loss": 0.2})
     line = command_line(s)
@@ -91,7 +93,7 @@ def test_the_report_names_the_command_that_made_it():
     assert argv[0] == "ca-validate"
     args = cli.parse_into(validate.build_parser(), validate.ValidateArgs, argv[1:])
     assert (args.seed, args.jobs, args.sections, args.rows, args.shield, args.dts, args.t_sim, args.seeds,
-            args.compensate) == (3, 2, [3], ["random8", "line6"], ["robust"], [0.05, 0.01], 30.0, 2, False)
+            args.compensate) == (3, 2, [3], ["random8", "line6"], ["robust"], [0.05, 0.01], 30.0, [3, 4], False)
     assert args.shield_options == {"certificate": "timed", "turn": 1.2}
     assert cli.env_conditions(args.conditions, "--conditions") == {"latency": 0.1, "packet_loss": 0.2}
     assert command_line(validate.settings(True, 0, 1)) == "ca-validate --preset quick --seed 0 --jobs 1"

@@ -80,7 +80,7 @@ def test_conditions_is_the_link_in_every_command(command, capsys, tmp_path):
 
 
 def test_conditions_reach_the_cells_and_episodes(tmp_path):
-    s = leaderboard.leaderboard_settings(True, 0, 1, 1, conditions={"latency": 0.1})
+    s = leaderboard.leaderboard_settings(True, 0, [0], 1, conditions={"latency": 0.1})
     assert {cell["conditions"]["latency"] for cell in validate.table_plan(s)} == {0.1}
     args = PARSE["ca-search"](["--conditions", "starmac", "--out", str(tmp_path)])
     assert args.config().latency == 0.05
@@ -112,7 +112,7 @@ def test_episodes_counts_evaluation_episodes(capsys):
     args = ev.parse_args(["--episodes", "3", "--seed", "7"])
     assert (args.episodes, args.seeds) == (3, [7, 8, 9])
     assert compare.parse_args(["--episodes", "3"]).settings()["episodes"] == 3
-    assert compare.parse_args(["--seeds", "2", "--seed", "4"]).settings()["seeds"] == [4, 5]
+    assert compare.parse_args(["--seeds", "4,5"]).settings()["seeds"] == [4, 5]
     line = exits_2(ev.parse_args, ["--seeds", "3"], capsys)  # ca-eval's old count of episodes
     assert "--episodes" in line
 
@@ -382,3 +382,64 @@ def test_compare_stops_at_the_first_interrupted_training_with_one_job(monkeypatc
     code = compare.main(["--arms", "unshielded,shielded", "--jobs", "1", "--out", str(tmp_path / "c"), "--no-progress"])
     assert code == 143 and len(started) == 1
     assert "interrupted by SIGTERM during training" in capsys.readouterr().err
+
+
+# --- --seeds lists seeds in every grid command ----------------------------------------------------
+
+SEED_COMMANDS = ("ca-compare", "ca-validate", "ca-envelope", "ca-search", "ca-bench laws")
+
+
+@pytest.mark.parametrize("command", SEED_COMMANDS)
+def test_seeds_is_a_list_or_a_range_in_every_command(command, capsys, tmp_path):
+    parse = PARSE[command]
+    assert parse(["--seeds", "0,1,2", "--out", str(tmp_path)]).seeds == [0, 1, 2]
+    assert parse(["--seeds", "3-6", "--out", str(tmp_path)]).seeds == [3, 4, 5, 6]
+    assert parse(["--seeds", "1-2,7", "--out", str(tmp_path)]).seeds == [1, 2, 7]
+    assert parse(["--seeds", "4", "--out", str(tmp_path)]).seeds == [4]  # one seed: there is no count form
+    assert parse(["--out", str(tmp_path)]).seeds is None  # the command's default, from --seed
+    for bad in ("3-1", "1,1", "x", "-1", "0,,1", "1.5"):
+        line = exits_2(parse, ["--seeds", bad, "--out", str(tmp_path)], capsys)
+        assert "argument --seeds" in line, line
+
+
+PROVENANCE_KEYS = {"command", "commit", "date", "machine", "versions"}
+
+
+def _cli(argv, cwd):
+    done = subprocess.run([sys.executable, "-m", *argv, "--no-progress"], cwd=cwd, capture_output=True, text=True,
+                          timeout=600, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "Traceback" not in done.stderr
+    return done
+
+
+def _has_provenance(data, command):
+    made = data["provenance"]
+    assert PROVENANCE_KEYS <= set(made) and made["command"].startswith(command), made
+    assert {"numpy", "quadswarm-shield"} <= set(made["versions"]) and made["machine"]["cores"] >= 1
+
+
+def test_the_grid_commands_run_the_listed_seeds_and_record_provenance(tmp_path):
+    """From the command line: ``--seeds 2,3`` is the seeds of every cell, and every results JSON says what made it."""
+    _cli(["train.validate", "--preset", "quick", "--sections", "3", "--rows", "crossing2", "--shield", "none",
+          "--t-sim", "2", "--seeds", "2,3", "--jobs", "2", "--out", str(tmp_path / "v")], ROOT)
+    data = json.loads((tmp_path / "v" / "validation.json").read_text())
+    _has_provenance(data, "ca-validate --preset quick")
+    assert data["meta"]["settings"]["seeds"] == [2, 3]
+    rows = data["table"]["rows"]
+    assert sorted(r["seed"] for r in rows.values()) == [2, 2, 3, 3]  # both nominals, one row per seed
+    assert sum(key.endswith("|s3") for key in rows) == 2
+
+    _cli(["train.bench", "laws", "--preset", "quick", "--rows", "crossing2", "--shield", "none", "--seeds", "2-3",
+          "--jobs", "1", "--out", str(tmp_path / "l")], ROOT)
+    data = json.loads((tmp_path / "l" / "leaderboard.json").read_text())
+    _has_provenance(data, "ca-bench laws --preset quick")
+    assert data["meta"]["settings"]["seeds"] == [2, 3]
+    assert all(r["seeds"] == [2, 3] and r["seed"] == 2 for r in data["rows"].values())  # one batch per cell
+    assert "(seeds 2..3)" in (tmp_path / "l" / "leaderboard.md").read_text()
+
+    _cli(["train.envelope", "--t-sim", "2", "--latencies", "0", "--position-noises", "0", "--packet-losses", "0",
+          "--seeds", "1,4", "--out", str(tmp_path / "e")], ROOT)
+    data = json.loads((tmp_path / "e" / "envelope.json").read_text())
+    _has_provenance(data, "ca-envelope --t-sim 2")
+    assert data["seeds"] == [1, 4]

@@ -24,8 +24,8 @@ so that they are spelled, parsed and meant the same way in every command:
                    ``module:function`` (:func:`shield_arg`); a comma-separated list where a
                    command runs several laws
 ``--seed``         the first seed (:func:`seed_arg`)
-``--seeds``        the seeds, as a count from ``--seed``: ``seed, seed + 1, ...`` (:func:`seeds_arg`):
-                   training seeds, or the seeds of every cell of a grid
+``--seeds``        a list of seeds, ``0,1,2`` or ``0-4`` (:func:`seeds_arg`): training seeds, or the
+                   seeds of every cell of a grid; unset, the command's own from ``--seed``
 ``--n-agents``     swarm size(s) N: a comma-separated list where several make sense; where a
                    command takes one N, the same parser and more than one value is an error
                    (:func:`n_agents_arg`)
@@ -446,15 +446,28 @@ def seed_arg(default: int = 0, *, help: str | None = None):
     return arg(default, flag="--seed", type=non_negative_int, metavar="S", help=help or "first seed")
 
 
-def seeds_arg(default: int | None, *, help: str | None = None):
-    """``--seeds``: a count of seeds; the seeds are ``seed, seed + 1, ...`` (an integer >= 1)."""
-    return arg(default, flag="--seeds", type=positive_int, metavar="COUNT",
-               help=help or "number of seeds: seed, seed + 1, ...")
+def seed_list_type(text: str) -> list[int]:
+    """``--seeds``' parser: :func:`train.seeds.parse_seeds` (``0,1,2``, ``0-4``), argparse's error on bad text."""
+    from train.seeds import parse_seeds
+
+    try:
+        return parse_seeds(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+
+
+def seeds_arg(*, help: str):
+    """``--seeds``: a list of seeds, ``0,1,2`` or ``0-4`` or both (``1-3,7``); unset (None): the command's own,
+    named in ``help``, counted from ``--seed``."""
+    return arg(None, flag="--seeds", type=seed_list_type, metavar="LIST",
+               help=help + "; LIST is comma-separated seeds and ranges, e.g. 0,1,2 or 0-4")
 
 
 def seed_list(seed: int, count: int) -> list[int]:
-    """The seeds ``--seed S --seeds COUNT`` mean: ``[S, S + 1, ..., S + COUNT - 1]``."""
-    return [seed + k for k in range(count)]
+    """``[S, S + 1, ..., S + COUNT - 1]`` (:func:`train.seeds.seed_range`): a command's default seeds."""
+    from train.seeds import seed_range
+
+    return seed_range(seed, count)
 
 
 def n_agents_arg(default: int | Sequence[int] | None, *, many: bool = True, help: str | None = None):

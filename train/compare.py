@@ -69,6 +69,7 @@ from ca_env.config import EnvConfig
 from train import cli
 from train.executor import connect_ray, run_jobs
 from train.provenance import markdown_header, provenance as made_by
+from train.seeds import checked_seeds
 from train.statistics import stat, trace_stat
 from train.train import FAST_SHAPE, TRAIN_LAWS, TRAIN_SCENARIO_PARAMS, TrainArgs
 
@@ -216,8 +217,8 @@ class CompareArgs:
                                       "minutes on 2 cores; standard: every arm, 3 seeds, long enough to compare; "
                                       "tiny: every output in about a minute, the figures meaningless")
     seed: int = cli.seed_arg(0, help="first training seed")
-    seeds: int | None = cli.seeds_arg(None, help="override the preset's number of training seeds "
-                                                 "(seed, seed + 1, ...)")
+    seeds: list[int] | None = cli.seeds_arg(help="the training seeds (default: as many as the preset has, from --seed: "
+                                                 "seed, seed + 1, ...)")
     timesteps: int | None = cli.arg(None, type=cli.positive_int, metavar="INT",
                                     help="override the preset's agent-steps per training")
     episodes: int | None = cli.episodes_arg(None, help="override the preset's evaluation episodes per set")
@@ -279,7 +280,9 @@ class CompareArgs:
 
     def validate(self) -> None:
         """``ValueError`` naming the flag: a bad override, or an ``--out`` that cannot be a results folder."""
-        for name in ("timesteps", "episodes", "seeds"):
+        if self.seeds is not None:
+            checked_seeds(self.seeds, "argument --seeds")
+        for name in ("timesteps", "episodes"):
             value = getattr(self, name)
             if value is not None and not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
                 raise ValueError(f"argument {cli.field_flag(CompareArgs, name)}: must be an integer >= 1, got {value!r}")
@@ -334,8 +337,8 @@ class CompareArgs:
     def settings(self) -> dict[str, Any]:
         """The preset with overrides applied."""
         settings = dict(PRESETS[self.preset])
-        count = self.seeds if self.seeds is not None else len(settings["seeds"])
-        settings["seeds"] = cli.seed_list(self.seed, count)
+        settings["seeds"] = (list(self.seeds) if self.seeds is not None
+                             else cli.seed_list(self.seed, len(settings["seeds"])))
         if self.timesteps is not None:
             settings["timesteps"] = self.timesteps
         if self.episodes is not None:

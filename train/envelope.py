@@ -90,7 +90,10 @@ def envelope(scenario: str, n_agents: int, t_sim: float, seeds: Sequence[int], l
     """Every grid point for every row of :func:`settings` (module docstring), in ``jobs`` worker processes
     (:func:`train.executor.run_jobs`; the figures do not depend on it)."""
     from train.executor import run_jobs
+    from train.seeds import checked_seeds
     from train.validate import CONDITION_PRESETS
+
+    seeds = checked_seeds(seeds)
 
     base = dict(CONDITION_PRESETS["starmac"])
     grid = [("grid", {**base, "latency": float(l), "position_noise": float(e)}) for l in latencies for e in position_noises]
@@ -188,7 +191,7 @@ class EnvelopeArgs:
     scenario: str = cli.arg("antipodal", help="scenario name (ca_env.SCENARIOS)")
     n_agents: int = cli.n_agents_arg(8, many=False, help="swarm size N (one value)")
     seed: int = cli.seed_arg(0)
-    seeds: int = cli.seeds_arg(1)
+    seeds: list[int] | None = cli.seeds_arg(help="the episodes of every grid point, one per seed (default: --seed)")
     t_sim: float = cli.arg(60.0, type=cli.positive_float, metavar="S", help="simulated time per episode, s (dt 0.05)")
     latencies: list[float] = cli.list_arg([0.0, 0.05, 0.1, 0.2], item=float, minimum=0.0, metavar="S",
                                           help="comma-separated latencies of the grid, s")
@@ -264,7 +267,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     try:
         with cli.SignalGuard("ca-envelope"):
-            data = envelope(args.scenario, args.n_agents, args.t_sim, cli.seed_list(args.seed, args.seeds),
+            data = envelope(args.scenario, args.n_agents, args.t_sim, args.seeds or [args.seed],
                             args.latencies, args.position_noises, args.packet_losses, progress=args.progress,
                             laws=args.laws, jobs=args.jobs)
             data["command"] = "ca-envelope " + " ".join(sys.argv[1:] if argv is None else argv)

@@ -37,6 +37,7 @@ from train import cli
 from train import validate
 from train.executor import run_jobs
 from train.provenance import markdown_header, provenance as made_by
+from train.seeds import checked_seeds, recorded_seeds, seeds_text
 
 #: Swarm sizes of the compute-time columns.
 BENCH_SIZES = (8, 32, 200)
@@ -48,17 +49,20 @@ COLUMNS = (
 )
 
 
-def leaderboard_settings(quick: bool, seed: int, seeds: int, jobs: int, rows: Sequence[str] | None = None,
+def leaderboard_settings(quick: bool, seed: int, seeds: Sequence[int] | None, jobs: int,
+                         rows: Sequence[str] | None = None,
                          laws: Sequence[str] | None = None,
                          shield_options: dict[str, dict[str, Any]] | None = None,
                          conditions: dict[str, Any] | None = None) -> dict[str, Any]:
     """The validation suite's settings, narrowed to dt = 0.05 s and every law.
 
-    ``shield_options``: per law, options other than its defaults (``--shield-option``); ``conditions``: the
-    link of every cell (``--conditions``, EnvConfig fields; none: the ideal link).
+    ``seeds``: the episodes of every cell, one per seed (None: ``[seed]``); ``shield_options``: per law, options
+    other than its defaults (``--shield-option``); ``conditions``: the link of every cell (``--conditions``,
+    EnvConfig fields; none: the ideal link).
     """
     s = validate.settings(quick, seed, jobs)
-    s.update(dts=[DT], laws=list(laws or LAWS), seeds=seeds, shield_options=dict(shield_options or {}),
+    s.update(dts=[DT], laws=list(laws or LAWS), seeds=[seed] if seeds is None else checked_seeds(seeds),
+             shield_options=dict(shield_options or {}),
              conditions=dict(conditions or {}),
              bench_sizes=[8] if quick else list(BENCH_SIZES), bench_steps=10 if quick else 100,
              bench_repeats=1 if quick else 3)
@@ -83,7 +87,7 @@ def benchmark(laws: Sequence[str], sizes: Sequence[int], steps: int, seed: int, 
     return out
 
 
-def run_leaderboard(out: Path, quick: bool = False, seed: int = 0, seeds: int = 1, jobs: int = 2,
+def run_leaderboard(out: Path, quick: bool = False, seed: int = 0, seeds: Sequence[int] | None = None, jobs: int = 2,
                     rows: Sequence[str] | None = None, laws: Sequence[str] | None = None,
                     progress: bool = True, shield_options: dict[str, dict[str, Any]] | None = None,
                     conditions: dict[str, Any] | None = None,
@@ -112,7 +116,7 @@ def run_leaderboard(out: Path, quick: bool = False, seed: int = 0, seeds: int = 
     plan = validate.table_plan(s)
     data["plan"] = plan
     cells = sorted((c for c in plan if c["status"] == "todo"), key=validate.cell_cost, reverse=True)
-    tasks = [("cell", c["key"], (c, seed, seeds)) for c in cells]
+    tasks = [("cell", c["key"], (c, s["seeds"])) for c in cells]
 
     def save(_index: int, done: tuple) -> None:
         _, key, result = done
@@ -171,10 +175,19 @@ def law_totals(data: dict[str, Any]) -> dict[str, dict[str, Any]]:
     return totals
 
 
+def _seeds_span(seeds: Sequence[int]) -> str:
+    """``0..4`` for consecutive seeds (as the pages have always said), else their ``--seeds`` text."""
+    if list(seeds) == list(range(seeds[0], seeds[0] + len(seeds))):
+        return f"{seeds[0]}..{seeds[-1]}"
+    return seeds_text(seeds)
+
+
 def render_markdown(data: dict[str, Any]) -> str:
     """``leaderboard.md`` from ``leaderboard.json``'s contents."""
     s, meta = data["meta"]["settings"], data["meta"]
-    flags = (" --preset quick" if s["quick"] else "") + f" --seed {s['seed']} --seeds {s['seeds']} --jobs {s['jobs']}"
+    seeds = recorded_seeds(s)
+    flags = ((" --preset quick" if s["quick"] else "") + f" --seed {s['seed']}"
+             + (f" --seeds {seeds_text(seeds)}" if seeds != [s["seed"]] else "") + f" --jobs {s['jobs']}")
     if s.get("conditions"):
         flags += f" --conditions '{json.dumps(s['conditions'])}'"
     changed = {law: options for law, options in (s.get("shield_options") or {}).items() if options}
@@ -195,8 +208,8 @@ def render_markdown(data: dict[str, Any]) -> str:
         f"{meta['cpu_count']} CPU cores, load average at start {meta['load_at_start'][0]:.2f}"
         + (f", at end {meta['load_at_end'][0]:.2f}" if meta.get("load_at_end") else "")
         + " (the machine was shared with other work: compare times only within this run).", "",
-        f"dt = {DT:g} s, d_min = {s['d_min']:g} m, a_max = {s['a_max']:g} m/s², {s['seeds']} episode(s) per cell "
-        f"(seeds {s['seed']}..{s['seed'] + s['seeds'] - 1}), episodes of {s['t_sim']:g} s "
+        f"dt = {DT:g} s, d_min = {s['d_min']:g} m, a_max = {s['a_max']:g} m/s², {len(seeds)} episode(s) per cell "
+        f"(seeds {_seeds_span(seeds)}), episodes of {s['t_sim']:g} s "
         + ("" if s["quick"] else f"({', '.join(f'{r} {t:g} s' for r, t in validate.ROW_T_SIM.items())}) ")
         + f"with `start_check=\"off\"`. {defaults}: `cbf` gamma = 1, D_s = d_min + 0.1 m, "
         "16-gon, 10 nearest neighbours (shield/cbf.py); `orca` radius d_min/2 + 0.1 m, 3 s horizon, "
@@ -296,7 +309,7 @@ class LawsArgs:
     preset: str = cli.preset_arg("standard", validate.PRESETS, help="standard: the sizes of docs/leaderboard.md; "
                                                                     "quick: tiny sizes (for tests)")
     seed: int = cli.seed_arg(0, help="first seed of every cell")
-    seeds: int = cli.seeds_arg(1, help="episodes per cell: seeds seed, seed + 1, ...")
+    seeds: list[int] | None = cli.seeds_arg(help="the episodes of every cell, one per seed (default: --seed)")
     jobs: int = cli.jobs_arg(2, help="worker processes over cells")
     rows: list[str] | None = cli.list_arg(None, item=str, what="row ids", choices=[r[0] for r in validate.ROWS],
                                           metavar="ROW", help="comma-separated rows to run (default: all)")

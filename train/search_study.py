@@ -38,11 +38,16 @@ from ca_env.config import EnvConfig
 from train import cli
 from train.provenance import markdown_header, provenance as made_by
 from train.rollout import held_entropy
+from train.seeds import seeds_text
 from train.statistics import ci95_half_width, stat
 
 #: Per-episode figures summarised (keys of :func:`ca_env.episode.episode_metrics`).
 METRICS = ("time_to_localise", "localised", "final_entropy", "entropy_decrease", "localisation_error", "violations",
            "min_separation", "intervention_rate", "mean_correction", "steps")
+
+
+#: Episodes per law without ``--seeds``: seeds ``seed, seed + 1, ...``.
+DEFAULT_EPISODES = 20
 
 
 @dataclass
@@ -51,7 +56,8 @@ class SearchStudyArgs:
 
     shield: list[str] = cli.shield_arg(["none", "robust"], many=True,
                                        help="comma-separated shield laws; the first is the reference of the paired differences")
-    seeds: int = cli.seeds_arg(20, help="episodes per law, seeds seed, seed + 1, ... (the same for every law)")
+    seeds: list[int] | None = cli.seeds_arg(help="the episodes of every law, one per seed, the same for every law "
+                                                 f"(default: {DEFAULT_EPISODES} from --seed: seed, seed + 1, ...)")
     seed: int = cli.seed_arg(0)
     n_agents: int = cli.n_agents_arg(4, many=False, help="vehicles N (the paper's Fig. 11 has 4)")
     scenario: str = cli.arg("random", metavar="NAME", help="starts of the vehicles (a name of ca_env.SCENARIOS)")
@@ -68,6 +74,10 @@ class SearchStudyArgs:
         cli.check_output_dir(self.out, "--out")
         cli.check_conditions(cli.env_conditions(self.conditions, "--conditions"), "--conditions")
         self.config()  # a bad --task-params, --scenario or --n-agents: ValueError naming the field
+
+    def seed_list(self) -> list[int]:
+        """``--seeds``, or :data:`DEFAULT_EPISODES` seeds from ``--seed``."""
+        return list(self.seeds) if self.seeds is not None else cli.seed_list(self.seed, DEFAULT_EPISODES)
 
     def config(self) -> EnvConfig:
         return EnvConfig(scenario=self.scenario, n_agents=self.n_agents, max_steps=self.max_steps, task="search",
@@ -91,7 +101,7 @@ def run_study(args: SearchStudyArgs) -> dict[str, Any]:
     from train.executor import run_jobs
 
     config = args.config()
-    seeds = cli.seed_list(args.seed, args.seeds)
+    seeds = args.seed_list()
     laws, traces = {}, {}
     record = None
     # One job per law; the last law's rollout is recorded (the pictures). Bars per rollout only when serial.
@@ -148,7 +158,7 @@ def verdict(summary: dict[str, Any], reference: str) -> dict[str, str]:
 
 
 def _argv(args: SearchStudyArgs) -> list[str]:
-    words = [f"--shield {','.join(args.shield)}", f"--seeds {args.seeds}", f"--seed {args.seed}",
+    words = [f"--shield {','.join(args.shield)}", f"--seeds {seeds_text(args.seed_list())}", f"--seed {args.seed}",
              f"--n-agents {args.n_agents}", f"--scenario {args.scenario}", f"--max-steps {args.max_steps}"]
     if args.task_params:
         words.append(f"--task-params '{json.dumps(args.task_params)}'")

@@ -25,6 +25,7 @@ from shield import LAWS
 from train import validate
 from train.leaderboard import DT, law_totals
 from train.provenance import runs_header, short_commit
+from train.seeds import recorded_seeds, seeds_text
 
 
 @dataclass(frozen=True)
@@ -112,8 +113,9 @@ def command(variant: Variant) -> str:
         parts.append("--shield " + ",".join(s["laws"]))
     if s.get("seed", 0) != 0:
         parts.append(f"--seed {s['seed']}")
-    if s.get("seeds", 1) != 1:
-        parts.append(f"--seeds {s['seeds']}")
+    seeds = recorded_seeds(s)
+    if seeds != [s.get("seed", 0)]:
+        parts.append(f"--seeds {seeds_text(seeds)}")
     parts.append(f"--jobs {s['jobs']}")
     if s.get("rows") and list(s["rows"]) != [r[0] for r in validate.ROWS]:
         parts.append("--rows " + ",".join(s["rows"]))

@@ -33,6 +33,7 @@ import numpy as np
 from shield.registry import claims_safety, law_n_agents
 from train import cli
 from train.executor import run_jobs
+from train.seeds import checked_seeds
 from train.provenance import provenance as made_by
 
 # The suite's rows, targets and settings live in train.validation_settings (re-exported here).
@@ -209,8 +210,9 @@ def cell_cost(cell: dict[str, Any]) -> float:
     return cell["max_steps"] * per_step
 
 
-def run_cell(cell: dict[str, Any], seed: int, count: int = 1) -> dict[str, Any]:
-    """One table cell: ``count`` episodes (seeds ``seed, seed + 1, ...``) of its law, row, dt and nominal."""
+def run_cell(cell: dict[str, Any], seeds: Sequence[int]) -> dict[str, Any]:
+    """One table cell: one episode per seed of ``seeds``, side by side, of its law, row, dt and nominal (the nominal
+    controllers seeded with the first)."""
     from agents import make_policy
     from ca_env.config import EnvConfig
     from train.rollout import rollout
@@ -220,7 +222,8 @@ def run_cell(cell: dict[str, Any], seed: int, count: int = 1) -> dict[str, Any]:
     config = EnvConfig(scenario=cell["scenario"], n_agents=cell["n_agents"], dt=cell["dt"], max_steps=cell["max_steps"],
                        start_check="off", **cell.get("conditions", {}))
     start = time.perf_counter()
-    seeds = [seed + k for k in range(count)]
+    seeds = checked_seeds(seeds)
+    seed = seeds[0]
     shield_options = {} if cell["law"] == "none" else {"compensate": cell.get("compensate", True),
                                                        **cell.get("shield_options", {})}
     result = rollout(config, make_policy(cell["nominal"], config, seed=seed), seeds, law=cell["law"],
@@ -231,7 +234,7 @@ def run_cell(cell: dict[str, Any], seed: int, count: int = 1) -> dict[str, Any]:
     out = {k: m[k] for k in keys}
     if "counters" in m:  # the law's own failure counters (peer laws)
         out["counters"] = m["counters"]
-    if count > 1:
+    if len(seeds) > 1:
         out["seeds"] = seeds
     out.update(steps=result.episodes[0]["steps"], wall_s=time.perf_counter() - start, seed=seed, status="done")
     return out
@@ -279,10 +282,13 @@ def _write_json(path: Path, data: dict[str, Any]) -> None:
 def run_suite(out: Path, quick: bool, jobs: int, seed: int, sections: Sequence[int] = (1, 2, 3, 4),
               rows: Sequence[str] | None = None, laws: Sequence[str] | None = None, dts: Sequence[float] | None = None,
               t_sim: float | None = None, t_sim_fine: float | None = None, progress: bool = True,
-              conditions: Any = None, compensate: bool = True, seeds: int = 1,
+              conditions: Any = None, compensate: bool = True, seeds: Sequence[int] | None = None,
               shield_options: dict[str, dict[str, Any]] | None = None,
               provenance: dict[str, Any] | None = None) -> dict[str, Any]:
     """Run the sections and write ``validation.json`` (after every task) and ``validation.md``.
+
+    ``seeds``: the seeds of every table row, each its own row (default: ``[seed]``; ``seed`` seeds the other
+    sections).
 
     ``shield_options``: per law, options other than its defaults (``--shield-option``), for its table
     rows (section 3) and its compute time (section 4). ``provenance``: the record of the command that runs
@@ -301,7 +307,7 @@ def run_suite(out: Path, quick: bool, jobs: int, seed: int, sections: Sequence[i
     s["sections"] = list(sections)
     s["conditions"] = checked_conditions(conditions)
     s["compensate"] = bool(compensate)
-    s["seeds"] = int(seeds)
+    s["seeds"] = [seed] if seeds is None else checked_seeds(seeds)
     s["shield_options"] = {law: dict(options) for law, options in (shield_options or {}).items() if options}
     started = time.time()
     data: dict[str, Any] = {
@@ -328,9 +334,9 @@ def run_suite(out: Path, quick: bool, jobs: int, seed: int, sections: Sequence[i
         plan = table_plan(s)
         data["table"]["plan"] = plan
         cells = sorted((c for c in plan if c["status"] == "todo"), key=cell_cost, reverse=True)
-        # With --seeds K each cell runs seeds seed .. seed + K - 1, each its own row (key "|s<seed>").
-        tasks += [("cell", c["key"] if k == 0 else f"{c['key']}|s{seed + k}", (c, seed + k))
-                  for c in cells for k in range(s["seeds"])]
+        # Each seed of --seeds is its own row: the first keyed as the cell, the others "<key>|s<seed>".
+        tasks += [("cell", c["key"] if k == 0 else f"{c['key']}|s{cell_seed}", (c, [cell_seed]))
+                  for c in cells for k, cell_seed in enumerate(s["seeds"])]
     # MC and avoid-set tasks go first: their cost is in between the largest and smallest cells
     target = {"avoid": data["avoid_set"], "mc": data["monte_carlo"], "cell": data["table"]["rows"]}
 
@@ -378,7 +384,7 @@ class ValidateArgs:
     conditions: str | None = cli.conditions_arg(help="the communication and sensing link of every table row")
     compensate: bool = cli.arg(True, action=argparse.BooleanOptionalAction,
                                help="the robust law compensates for the conditions (--no-compensate: for comparison)")
-    seeds: int = cli.seeds_arg(1, help="seeds per table row: seed, seed + 1, ...")
+    seeds: list[int] | None = cli.seeds_arg(help="seeds of the table, one row per seed (default: --seed)")
     progress: bool = cli.progress_arg()
 
     @property
@@ -396,8 +402,8 @@ class ValidateArgs:
         cli.check_output_dir(self.out, "--out")
         if self.preset not in PRESETS:
             raise ValueError(f"argument --preset: must be one of {list(PRESETS)}, got {self.preset!r}")
-        if self.seeds < 1:
-            raise ValueError(f"argument --seeds: must be >= 1, got {self.seeds}")
+        if self.seeds is not None and not self.seeds:
+            raise ValueError("argument --seeds: at least one seed")
         self.shield_options = cli.one_law_options(self.shield, self.shield_options,
                                                   self.dts or settings(self.quick, self.seed, self.jobs)["dts"])
         if self.conditions is not None:

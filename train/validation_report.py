@@ -13,6 +13,7 @@ from typing import Any
 
 from shield.registry import claims_safety
 from train.provenance import markdown_header
+from train.seeds import recorded_seeds, seeds_text
 from train.validation_settings import AVOID_CASES, GOAL_TARGET, GOAL_TARGET_SCENARIOS, NOMINAL_NAMES, PAPER_TABLE_I, settings
 
 
@@ -73,8 +74,9 @@ def command_line(s: dict[str, Any]) -> str:
         flags.append(f"--conditions '{json.dumps(s['conditions'])}'")
     if not s.get("compensate", True):
         flags.append("--no-compensate")
-    if s.get("seeds", 1) != 1:
-        flags.append(f"--seeds {s['seeds']}")
+    seeds = recorded_seeds(s)
+    if seeds != [s["seed"]]:
+        flags.append(f"--seeds {seeds_text(seeds)}")
     return " ".join(flags)
 
 
@@ -170,7 +172,9 @@ def render_markdown(data: dict[str, Any]) -> str:
     if plan:
         fine = s["t_sim_fine"] != s["t_sim"] and any(d < 0.05 for d in s["dts"])
         lines += [
-            f"One episode per row, reset seed {s['seed']}. Fixed simulated time T_sim = {s['t_sim']:g} s per row"
+            (f"One episode per row, reset seed {s['seed']}." if recorded_seeds(s) == [s["seed"]] else
+             f"One episode per row, one row per reset seed of {seeds_text(recorded_seeds(s))}.")
+            + f" Fixed simulated time T_sim = {s['t_sim']:g} s per row"
             + (f", **except dt = 0.01 rows, cut to T_sim = {s['t_sim_fine']:g} s** to fit the compute budget "
                "(from timings of the first rollouts, the full 120 s table was estimated at ~26 min with 2 jobs on this loaded "
                "2-core machine, beyond the session's time limit; the suite as run took the runtime above). The shorter episode "
