@@ -861,7 +861,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             try:
                 check_reuse(args, out)
                 if args.ray is not None:
-                    connect_ray(args.ray)
+                    connect_ray(args.ray, "ca-compare --ray")
                 out.mkdir(parents=True, exist_ok=True)
             except (ValueError, OSError, ImportError) as error:  # ConnectionError is an OSError
                 parser.error(str(error))

@@ -43,9 +43,10 @@ def worker_signals() -> None:
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
-def connect_ray(address: str):
+def connect_ray(address: str, purpose: str = "--ray"):
     """``ray``, initialised: joined to the cluster at ``address`` (``auto``: the running one) or, for
     ``local``, a Ray instance started here; a session already initialised in this process is used as it is.
+    ``purpose`` (e.g. ``"ca-compare --ray"``) names what needs Ray in the message when it is not installed.
 
     Raises:
         ModuleNotFoundError: Ray is not installed (the message names the extra).
@@ -53,7 +54,7 @@ def connect_ray(address: str):
     """
     from train.rllib import require_ray
 
-    ray = require_ray("--ray")
+    ray = require_ray(purpose)
     if not ray.is_initialized():
         if address == "local":
             ray.init(include_dashboard=False, log_to_driver=False, configure_logging=False)
