@@ -114,7 +114,8 @@ def _gone(pid: int) -> bool:
 
 
 @pytest.mark.parametrize("workers", [1, 2])
-@pytest.mark.parametrize("signum, group", [(signal.SIGINT, False), (signal.SIGTERM, False), (signal.SIGINT, True)])
+@pytest.mark.parametrize("signum, group", [(signal.SIGINT, False), (signal.SIGTERM, False), (signal.SIGINT, True),
+                                           (signal.SIGTERM, True)])
 def test_a_signal_ends_the_run_in_one_line_and_stops_every_worker(signum, group, workers, tmp_path):
     process = subprocess.Popen([sys.executable, "-c", SCRIPT, str(tmp_path), str(workers)], cwd=ROOT,
                                env={**os.environ, "PYTHONPATH": str(ROOT)}, stderr=subprocess.PIPE, text=True,
