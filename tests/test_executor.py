@@ -213,3 +213,21 @@ def test_ca_bench_laws_interrupted_keeps_a_whole_leaderboard_json(tmp_path):
     assert "ca-bench: interrupted" in stderr
     data = json.loads(path.read_text())
     assert data["rows"] and data["meta"]["finished"] is None and set(data["provenance"]) >= {"command", "commit"}
+
+
+@pytest.mark.slow
+def test_ca_compare_sigterm_during_pooled_training_keeps_a_checkpoint_per_training(tmp_path):
+    """SIGTERM to ca-compare while two trainings run in the pool: the executor sends SIGTERM on to the workers,
+    each training saves its checkpoint and stops; the parent ends in one line, exit 143."""
+    out = tmp_path / "c"
+
+    def both_logging():
+        logs = list(out.glob("runs/*/metrics.csv"))
+        return len(logs) == 2 and all(len(log.read_text().splitlines()) >= 2 for log in logs)
+
+    stderr = _run_until(["train.compare", "--preset", "tiny", "--timesteps", "10000000", "--arms",
+                         "unshielded,shielded", "--jobs", "2"], both_logging, signal.SIGTERM, out)
+    assert "interrupted by SIGTERM during training" in stderr
+    runs = sorted(out.glob("runs/*"))
+    assert len(runs) == 2 and all((run / "checkpoint.zip").is_file() and not (run / "model.zip").exists()
+                                  for run in runs), [sorted(p.name for p in run.iterdir()) for run in runs]
