@@ -13,6 +13,7 @@ import textwrap
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from train import cli, executor
@@ -231,3 +232,22 @@ def test_ca_compare_sigterm_during_pooled_training_keeps_a_checkpoint_per_traini
     runs = sorted(out.glob("runs/*"))
     assert len(runs) == 2 and all((run / "checkpoint.zip").is_file() and not (run / "model.zip").exists()
                                   for run in runs), [sorted(p.name for p in run.iterdir()) for run in runs]
+
+
+def test_search_study_is_identical_serial_and_in_a_pool(tmp_path):
+    from train import search_study
+
+    def study(jobs):
+        args = cli.parse_into(search_study.build_parser(), search_study.SearchStudyArgs,
+                              ["--seeds", "0-1", "--max-steps", "30", "--n-agents", "3", "--jobs", str(jobs),
+                               "--no-progress", "--task-params", '{"n_particles": 200}', "--out", str(tmp_path)])
+        summary = search_study.run_study(args)
+        for entry in summary["laws"].values():
+            entry.pop("wall_time_s")
+        return summary
+
+    serial, pooled = study(1), study(2)
+    assert serial["laws"] == pooled["laws"] and serial["seeds"] == [0, 1]
+    for law in serial["_traces"]:
+        np.testing.assert_array_equal(serial["_traces"][law], pooled["_traces"][law])
+    assert pooled["_record"] is not None  # the last law's recorded episode came back from its worker
