@@ -153,7 +153,7 @@ def test_n_agents_is_a_list_and_old_run_folders_still_parse():
 def test_compare_bad_flags_exit_with_code_2(capsys):
     from train.compare import parse_args as compare_args
 
-    for argv in (["--preset", "huge"], ["--seeds", "0"], ["--jobs", "0"]):
+    for argv in (["--preset", "huge"], ["--seeds", "-1"], ["--seeds", "0,0"], ["--jobs", "0"]):
         with pytest.raises(SystemExit) as exit_info:
             compare_args(argv)
         assert exit_info.value.code == 2
@@ -528,7 +528,7 @@ def test_compare_shield_options_reach_the_robust_trainings_and_evaluations_only(
     # Evaluations: the options go to the jobs under the robust law (unshielded policies are evaluated
     # without a shield, paper-law's under many-vehicle).
     jobs = []
-    monkeypatch.setattr(compare_module, "_run_parallel", lambda function, work, *rest: jobs.extend(work) or [{}] * len(work))
+    monkeypatch.setattr(compare_module, "run_jobs", lambda function, work, *rest, **kw: jobs.extend(work) or [{}] * len(work))
     trained = {(t.training_key, 0): {"run_dir": str(out / "runs" / f"{t.training_key}-seed0")} for t in args.trained()}
     compare_module.evaluate_all(args, out, trained)
     assert [(job[1], job[2]) for job in jobs] == [("none", {}), ("robust", options), ("many-vehicle", {}),

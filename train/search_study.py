@@ -17,7 +17,7 @@ paired), through :func:`train.rollout.rollout`, and writes to ``--out``:
   by :func:`ca_env.rendering.save_episode_gif` as ``ca-compare`` draws its episodes: the
   particles, the bearing rays, the target, and the shield's overrides and avoid regions.
 * ``summary.md`` and ``summary.json``: per law, mean and 95 % CI (Student t over seeds,
-  :func:`train.compare.stat`) of time to localise, share localised, final entropy,
+  :func:`train.statistics.stat`) of time to localise, share localised, final entropy,
   localisation error, violations, minimum separation, intervention rate and mean correction;
   the paired per-seed differences against the first law; and the verdict under the rule
   stated in the summary.
@@ -26,7 +26,6 @@ paired), through :func:`train.rollout.rollout`, and writes to ``--out``:
 from __future__ import annotations
 
 import json
-import math
 import sys
 import time
 from dataclasses import dataclass
@@ -39,10 +38,16 @@ from ca_env.config import EnvConfig
 from train import cli
 from train.provenance import markdown_header, provenance as made_by
 from train.rollout import held_entropy
+from train.seeds import seeds_text
+from train.statistics import ci95_half_width, stat
 
 #: Per-episode figures summarised (keys of :func:`ca_env.episode.episode_metrics`).
 METRICS = ("time_to_localise", "localised", "final_entropy", "entropy_decrease", "localisation_error", "violations",
            "min_separation", "intervention_rate", "mean_correction", "steps")
+
+
+#: Episodes per law without ``--seeds``: seeds ``seed, seed + 1, ...``.
+DEFAULT_EPISODES = 20
 
 
 @dataclass
@@ -51,7 +56,8 @@ class SearchStudyArgs:
 
     shield: list[str] = cli.shield_arg(["none", "robust"], many=True,
                                        help="comma-separated shield laws; the first is the reference of the paired differences")
-    seeds: int = cli.seeds_arg(20, help="episodes per law, seeds seed, seed + 1, ... (the same for every law)")
+    seeds: list[int] | None = cli.seeds_arg(help="the episodes of every law, one per seed, the same for every law "
+                                                 f"(default: {DEFAULT_EPISODES} from --seed: seed, seed + 1, ...)")
     seed: int = cli.seed_arg(0)
     n_agents: int = cli.n_agents_arg(4, many=False, help="vehicles N (the paper's Fig. 11 has 4)")
     scenario: str = cli.arg("random", metavar="NAME", help="starts of the vehicles (a name of ca_env.SCENARIOS)")
@@ -61,6 +67,7 @@ class SearchStudyArgs:
                                           help="search parameters (ca_env.search.SEARCH_PARAMS) as a JSON object")
     conditions: str | None = cli.conditions_arg(help="the communication and sensing link of every episode")
     out: str = cli.out_arg("results/search", help="output folder (entropy.png, summary.md, summary.json)")
+    jobs: int = cli.jobs_arg(1, help="worker processes over laws")
     progress: bool = cli.progress_arg(help="progress bars")
 
     def validate(self) -> None:
@@ -68,26 +75,40 @@ class SearchStudyArgs:
         cli.check_conditions(cli.env_conditions(self.conditions, "--conditions"), "--conditions")
         self.config()  # a bad --task-params, --scenario or --n-agents: ValueError naming the field
 
+    def seed_list(self) -> list[int]:
+        """``--seeds``, or :data:`DEFAULT_EPISODES` seeds from ``--seed``."""
+        return list(self.seeds) if self.seeds is not None else cli.seed_list(self.seed, DEFAULT_EPISODES)
+
     def config(self) -> EnvConfig:
         return EnvConfig(scenario=self.scenario, n_agents=self.n_agents, max_steps=self.max_steps, task="search",
                          task_params=self.task_params, **cli.env_conditions(self.conditions, "--conditions"))
 
 
-def run_study(args: SearchStudyArgs) -> dict[str, Any]:
-    """Every law's rollout; returns the JSON summary (module docstring) with the traces under ``_traces``."""
+def run_law(job: tuple) -> tuple[Any, float]:
+    """One law's rollout as a job of :func:`train.executor.run_jobs`: ``(config, seeds, law, progress, record)``
+    -> ``(train.rollout.RolloutResult, wall time in s)``."""
     from agents import InfoSeeker
-    from train.compare import stat
     from train.rollout import rollout
 
+    config, seeds, law, progress, record = job
+    started = time.time()
+    result = rollout(config, InfoSeeker(config), seeds, law=law, progress=progress, record=record)
+    return result, time.time() - started
+
+
+def run_study(args: SearchStudyArgs) -> dict[str, Any]:
+    """Every law's rollout; returns the JSON summary (module docstring) with the traces under ``_traces``."""
+    from train.executor import run_jobs
+
     config = args.config()
-    seeds = cli.seed_list(args.seed, args.seeds)
+    seeds = args.seed_list()
     laws, traces = {}, {}
     record = None
-    for law in args.shield:
-        started = time.time()
+    # One job per law; the last law's rollout is recorded (the pictures). Bars per rollout only when serial.
+    jobs = [(config, seeds, law, args.progress and args.jobs == 1, law == args.shield[-1]) for law in args.shield]
+    for law, (result, wall) in zip(args.shield, run_jobs(run_law, jobs, args.jobs, args.progress and args.jobs > 1,
+                                                          "ca-search")):
         last = law == args.shield[-1]
-        result = rollout(config, InfoSeeker(config), seeds, law=law, progress=args.progress, record=last)
-        wall = time.time() - started
         if last:
             record = result.record
         episodes = result.episodes
@@ -137,7 +158,7 @@ def verdict(summary: dict[str, Any], reference: str) -> dict[str, str]:
 
 
 def _argv(args: SearchStudyArgs) -> list[str]:
-    words = [f"--shield {','.join(args.shield)}", f"--seeds {args.seeds}", f"--seed {args.seed}",
+    words = [f"--shield {','.join(args.shield)}", f"--seeds {seeds_text(args.seed_list())}", f"--seed {args.seed}",
              f"--n-agents {args.n_agents}", f"--scenario {args.scenario}", f"--max-steps {args.max_steps}"]
     if args.task_params:
         words.append(f"--task-params '{json.dumps(args.task_params)}'")
@@ -152,15 +173,14 @@ def plot_entropy(summary: dict[str, Any], path: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from train.compare import T_95
 
     dt = summary["config"]["dt"]
     figure, axes = plt.subplots(figsize=(7, 4.2))
     for law, trace in summary["_traces"].items():
-        n = trace.shape[1]
         times = np.arange(trace.shape[0]) * dt
         mean = trace.mean(axis=1)
-        half = T_95.get(n - 1, 1.96) * trace.std(axis=1, ddof=1) / math.sqrt(n) if n > 1 else np.zeros_like(mean)
+        half = ci95_half_width(trace, axis=1)
+        half = np.zeros_like(mean) if half is None else half
         axes.plot(times, mean, label=f"InfoSeeker, shield {law}")
         axes.fill_between(times, mean - half, mean + half, alpha=0.25)
     threshold = summary["config"]["task_params"].get("entropy_threshold")
