@@ -1,4 +1,5 @@
-"""PPO-Lagrangian (train/lagrangian.py): the dual ascent, the shaped reward, the logs, the compare condition."""
+"""PPO-Lagrangian (train/lagrangian.py): the PID multiplier, the combined advantages, the cost critic,
+the logs, ca-train's --algo and the compare arm."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ import csv
 import numpy as np
 import pytest
 
-from train.lagrangian import dual_ascent, lagrangian_callback, last_multiplier
+from train.lagrangian import PIDLagrangian, combine_advantages, dual_ascent
 
 
 def test_dual_ascent_by_hand():
@@ -16,53 +17,137 @@ def test_dual_ascent_by_hand():
     assert dual_ascent(0.0, 1.0, 1.0, 0.1) == 0.0
 
 
-def test_the_reward_is_shaped_in_place_and_episode_costs_are_summed():
-    class Logger:
-        extra: dict = {}
-
-    logger = Logger()
-    callback = lagrangian_callback(cost_limit=1.0, lr=0.5, metrics_logger=logger, initial=2.0)
-    callback.multiplier, callback.episode_cost, callback.finished = 2.0, np.zeros(3), []
-    rewards = np.array([1.0, 1.0, 1.0])
-    infos = [{"cost": 1.0}, {"cost": 0.0}, {"cost": 1.0}]
-    callback.locals = {"rewards": rewards, "infos": infos, "dones": np.array([False, False, True])}
-    callback._on_step()
-    np.testing.assert_array_equal(rewards, [-1.0, 1.0, -1.0])  # r - lambda c, in the array SB3 stores
-    callback.locals = {"rewards": np.zeros(3), "infos": infos, "dones": np.array([True, True, False])}
-    callback._on_step()
-    assert sorted(callback.finished) == [0.0, 1.0, 2.0]  # episode costs of rows 2, then 0 and 1
-    callback._on_rollout_end()
-    assert callback.multiplier == pytest.approx(2.0 + 0.5 * (1.0 - 1.0))
-    assert logger.extra == {"lagrange_lambda": pytest.approx(2.0), "episode_cost": pytest.approx(1.0)}
+def test_pid_without_p_and_d_is_dual_ascent():
+    pid = PIDLagrangian(kp=0.0, ki=0.1, kd=0.0)
+    expected = 0.0
+    for cost in (3.0, 5.0, 0.0, 0.0, 0.0, 2.0):
+        expected = dual_ascent(expected, cost, 1.0, 0.1)
+        assert pid.update(cost, 1.0) == pytest.approx(expected)
 
 
-@pytest.mark.slow
-def test_lagrangian_training_logs_lambda_and_episode_cost(tmp_path):
-    from train.train import TrainArgs, train
+def test_pid_proportional_term_answers_at_once_and_falls_back():
+    pid = PIDLagrangian(kp=1.0, ki=0.0, kd=0.0, alpha_p=0.0)
+    assert pid.update(11.0, 1.0) == pytest.approx(10.0)  # kp * (cost - limit), no smoothing
+    assert pid.update(1.0, 1.0) == 0.0  # back to 0 as soon as the cost meets the limit (no integral)
+    smoothed = PIDLagrangian(kp=1.0, ki=0.0, kd=0.0, alpha_p=0.5)
+    assert smoothed.update(11.0, 1.0) == pytest.approx(5.0)  # EMA: 0.5 * 0 + 0.5 * 10
 
-    run = tmp_path / "run"
-    args = TrainArgs(run_dir=str(run), seed=0, timesteps=3000, n_steps=32, batch_size=192, n_epochs=1, n_agents=[6],
-                     n_envs=1, max_steps=30, progress=False, cost_limit=0.0, lagrange_lr=0.5,
-                     scenarios="antipodal")
+
+def test_pid_derivative_term_resists_a_rising_cost_and_lambda_is_bounded():
+    pid = PIDLagrangian(kp=0.0, ki=0.0, kd=1.0, alpha_d=0.0, d_delay=1)
+    assert pid.update(2.0, 5.0) == pytest.approx(2.0)  # cost rose from 0 to 2 (below the limit: only D acts)
+    assert pid.update(2.0, 5.0) == 0.0  # flat cost: no derivative
+    assert pid.update(1.0, 5.0) == 0.0  # a falling cost does not lower lambda below 0
+    capped = PIDLagrangian(kp=0.0, ki=10.0, kd=0.0, max_multiplier=3.0)
+    assert capped.update(100.0, 0.0) == 3.0
+
+
+@pytest.mark.parametrize("kwargs", [{"kp": -1.0}, {"ki": float("nan")}, {"kd": float("inf")}, {"d_delay": 0},
+                                    {"alpha_p": 1.0}, {"max_multiplier": 0.0}, {"initial": -0.1}])
+def test_pid_refuses_bad_settings(kwargs):
+    with pytest.raises(ValueError, match=next(iter(kwargs))):
+        PIDLagrangian(**kwargs)
+
+
+def test_pid_refuses_a_non_finite_cost():
+    with pytest.raises(ValueError, match="finite"):
+        PIDLagrangian().update(float("nan"), 1.0)
+
+
+def test_combined_advantages_by_hand():
+    reward = np.array([1.0, 3.0])  # standardised: [-1, 1]
+    cost = np.array([4.0, 2.0])  # standardised: [1, -1]
+    np.testing.assert_allclose(combine_advantages(reward, cost, 0.0), [-1.0, 1.0], atol=1e-6)
+    np.testing.assert_allclose(combine_advantages(reward, cost, 1.0), [-1.0, 1.0], atol=1e-6)  # (-1-1)/2, (1+1)/2
+    np.testing.assert_allclose(combine_advantages(reward, -cost, 3.0), [0.5, -0.5], atol=1e-6)  # (-1+3)/4
+    np.testing.assert_allclose(combine_advantages(reward, 10 * cost, 3.0), [-1.0, 1.0], atol=1e-6)  # scale-free
+    np.testing.assert_allclose(combine_advantages(reward, cost, 1e6), [-1.0, 1.0], atol=1e-5)  # -> minus A_c
+    np.testing.assert_allclose(combine_advantages(reward, np.zeros(2), 5.0), [-1 / 6, 1 / 6], atol=1e-6)  # no cost
+
+
+def _small_args(tmp_path, **overrides):
+    from train.train import TrainArgs
+
+    fields = dict(run_dir=str(tmp_path / "run"), seed=0, timesteps=1024, n_steps=32, batch_size=128, n_epochs=2,
+                  n_agents=[4], n_envs=2, max_steps=40, progress=False, scenarios="antipodal", algo="ppo-lagrangian")
+    fields.update(overrides)
+    return TrainArgs(**fields)
+
+
+def test_cost_critic_is_separate_and_its_update_moves_only_it(tmp_path):
+    import torch
+
+    from train.train import make_vec_env, new_model
+
+    args = _small_args(tmp_path, timesteps=256)
+    model = new_model(args, make_vec_env(args), tmp_path)
+    policy = model.policy
+    cost_ids = {id(p) for p in policy.cost_net.parameters()}
+    value_ids = {id(p) for p in list(policy.value_net.parameters()) + list(policy.mlp_extractor.value_net.parameters())}
+    assert cost_ids and not cost_ids & value_ids
+    model.learn(total_timesteps=256)
+    others = {name: p.detach().clone() for name, p in policy.named_parameters() if not name.startswith("cost_net")}
+    costs = {name: p.detach().clone() for name, p in policy.named_parameters() if name.startswith("cost_net")}
+    loss = model.train_cost_critic()
+    assert np.isfinite(loss)
+    for name, p in policy.named_parameters():
+        if name.startswith("cost_net"):
+            continue
+        assert torch.equal(p, others[name]), name
+    assert any(not torch.equal(p, costs[name]) for name, p in policy.named_parameters() if name.startswith("cost_net"))
+
+
+def test_ppo_lagrangian_run_logs_and_saves_its_multiplier(tmp_path):
+    from stable_baselines3 import PPO
+
+    from agents import SB3Policy
+    from train.lagrangian import COLUMNS, LagrangianPPO
+    from train.train import train
+
+    # limit 0 and only the integral gain: lambda never falls, and rises once a cost is seen
+    args = _small_args(tmp_path, cost_limit=0.0, lagrange_lr=0.5, lagrange_kp=0.0, lagrange_kd=0.0, max_steps=30,
+                       n_agents=[6])
     train(args)
-    with (run / "metrics.csv").open() as handle:
+    with (tmp_path / "run" / "metrics.csv").open() as handle:
         rows = list(csv.DictReader(handle))
+    assert set(COLUMNS) <= set(rows[0])
     lambdas = [float(row["lagrange_lambda"]) for row in rows]
-    costs = [float(row["episode_cost"]) for row in rows]
-    assert all(value >= 0 for value in lambdas)
-    assert lambdas == sorted(lambdas)  # with limit 0 the multiplier never falls
-    finite = [c for c in costs if np.isfinite(c)]
-    assert finite and (lambdas[-1] > 0) == (sum(finite) > 0)
-    assert last_multiplier(run / "metrics.csv") == lambdas[-1]
-    events = list((run / "tb").rglob("events.out.tfevents.*"))
-    assert events and b"safety/lagrange_lambda" in events[0].read_bytes()
+    estimates = [float(row["cost_estimate"]) for row in rows]
+    assert lambdas == sorted(lambdas) and min(lambdas) >= 0
+    assert (lambdas[-1] > 0) == (sum(estimates) > 0)
+    assert lambdas[-1] == pytest.approx(0.5 * sum(estimates))  # dual ascent with step 0.5 against limit 0
+    model_path = tmp_path / "run" / "model.zip"
+    loaded = LagrangianPPO.load(str(model_path), device="cpu")
+    assert loaded.multiplier.multiplier == pytest.approx(lambdas[-1])  # a resumed run goes on from it
+    assert hasattr(PPO.load(str(model_path), device="cpu").policy, "cost_net")  # ca-eval loads it as PPO
+    actions = SB3Policy(model_path).act_array(np.zeros((3, loaded.observation_space.shape[0]), dtype=np.float32))
+    assert actions.shape == (3, 2) and np.all(np.isfinite(actions))
 
 
-def test_compare_offers_the_lagrangian_condition():
+def test_algo_flag_checks(tmp_path):
+    from train.train import parse_args
+
+    assert parse_args(["--out", str(tmp_path / "a")]).algo == "ppo"
+    with pytest.raises(SystemExit) as error:
+        parse_args(["--out", str(tmp_path / "b"), "--cost-limit", "2"])  # a limit without the Lagrangian
+    assert error.value.code == 2
+    with pytest.raises(SystemExit):
+        parse_args(["--out", str(tmp_path / "c"), "--algo", "mappo"])
+    with pytest.raises(ValueError, match="--lagrange-kp"):
+        _small_args(tmp_path, lagrange_kp=-1.0).validate()
+    with pytest.raises(ValueError, match="--algo"):
+        _small_args(tmp_path, backend="rllib").validate()
+
+
+def test_compare_offers_the_lagrangian_arm():
     from train import compare
+    from train.train import COST_LIMIT
 
-    args = compare.parse_args(["--arms", "unshielded,lagrangian", "--cost-limit", "2.5"])
+    args = compare.parse_args(["--arms", "unshielded,ppo-lagrangian", "--cost-limit", "2.5"])
     trainings = compare.all_training_args(args, compare.Path("/tmp/x"))
-    assert [t.cost_limit for t in trainings] == [None, 2.5]
-    assert compare.ALL_CONDITIONS["lagrangian"].training_key == "train-none-lagrangian"
-    assert all(t.cost_limit is None for t in compare.all_training_args(compare.parse_args([]), compare.Path("/tmp/x")))
+    assert [(t.algo, t.cost_limit) for t in trainings] == [("ppo", None), ("ppo-lagrangian", 2.5)]
+    assert compare.ALL_CONDITIONS["ppo-lagrangian"].training_key == "train-none-lagrangian"
+    assert compare.ALL_CONDITIONS["lagrangian"].training_key == "train-none-lagrangian"  # the former name
+    assert compare.COST_LIMIT == COST_LIMIT
+    assert all(t.cost_limit is None and t.algo == "ppo"
+               for t in compare.all_training_args(compare.parse_args([]), compare.Path("/tmp/x")))

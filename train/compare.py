@@ -69,7 +69,7 @@ import numpy as np
 from ca_env.config import EnvConfig
 from train import cli
 from train.provenance import markdown_header, provenance as made_by
-from train.train import FAST_SHAPE, TRAIN_LAWS, TRAIN_SCENARIO_PARAMS, TrainArgs
+from train.train import COST_LIMIT as TRAIN_COST_LIMIT, FAST_SHAPE, TRAIN_LAWS, TRAIN_SCENARIO_PARAMS, TrainArgs
 
 
 @dataclass(frozen=True)
@@ -104,7 +104,8 @@ CONDITIONS = (
 )
 #: Further arms, run when named in ``--arms``: one per other law a training can
 #: use (the peer filters ``cbf`` and ``orca``), trained and evaluated under that law.
-EXTRA_CONDITIONS = (Condition("lagrangian", "none", "none", lagrangian=True),) + tuple(
+EXTRA_CONDITIONS = (Condition("ppo-lagrangian", "none", "none", lagrangian=True),
+                    Condition("lagrangian", "none", "none", lagrangian=True)) + tuple(  # lagrangian: the former name
     Condition(f"{law}-shielded", law, law) for law in TRAIN_LAWS if law not in {c.train_law for c in CONDITIONS})
 #: Scripted baselines of the search task (issue 12): the paper's information seeker without and with
 #: the robust shield (``agents.InfoSeeker``); they need no training and run by default with ``--task search``.
@@ -113,7 +114,7 @@ SEARCH_BASELINES = (
     Condition("info-seeker-shielded", "none", "robust", scripted="info", task="search"),
 )
 #: Default limit of the lagrangian condition on the mean episode cost (steps below d_min per agent and episode).
-COST_LIMIT = 1.0
+COST_LIMIT = TRAIN_COST_LIMIT  # ca-train's default (docs/lagrangian.md)
 ALL_CONDITIONS = {c.name: c for c in CONDITIONS + EXTRA_CONDITIONS + SEARCH_BASELINES}
 #: Tasks ``ca-compare`` runs (``EnvConfig.task``).
 TASKS = ("goal", "search")
@@ -376,6 +377,7 @@ def training_args(condition: Condition, seed: int, timesteps: int, out: Path, co
         run_dir=str(out / "runs" / f"{condition.training_key}-seed{seed}"), seed=seed, timesteps=timesteps,
         shield=condition.train_law, shield_options=dict(shield_options or {}),
         intervention_penalty=condition.intervention_penalty, progress=False, force=True,
+        algo="ppo-lagrangian" if condition.lagrangian else "ppo",
         cost_limit=cost_limit if condition.lagrangian else None, env_conditions=env_conditions, task=task,
         task_params=dict(task_params or {}), **TRAINING_ENV, **PPO_SHAPES[ppo_shape],
     )

@@ -1,36 +1,46 @@
-"""PPO-Lagrangian: the standard constrained-RL baseline, as an SB3 callback.
+"""PPO-Lagrangian with a PID multiplier and a separate cost critic (``ca-train --algo ppo-lagrangian``).
 
-The constrained problem ``max E[return]`` s.t. ``E[episode cost] <= limit`` is solved
-through its Lagrangian ``max_pi min_{lambda >= 0} E[return] - lambda (E[episode cost] -
-limit)``, as in OmniSafe's PPOLag and the Lagrangian MAPPO-L of Gu et al. 2021
-("Multi-Agent Constrained Policy Optimisation"): the policy is trained by PPO on the
-shaped reward ``r - lambda c`` (no separate cost value head: the cost enters the one
-reward, so the value function learns ``V_r - lambda V_c`` for the current lambda), and
-after every rollout lambda takes one step of projected dual ascent,
+The constrained problem ``max E[return]`` s.t. ``J_c = E[episode cost] <= limit`` is solved through
+its Lagrangian, in the form of OmniSafe's PPOLag / CPPOPID and SafePO's MAPPO-L:
 
-    lambda <- max(0, lambda + lr * (mean episode cost - limit)).
+* a **cost critic** ``V_c`` of its own (:class:`agents.cost_policy.CostActorCriticPolicy`) learns the
+  discounted cost; the cost advantage ``A_c`` comes from GAE on it, as ``A_r`` on the reward critic
+  (SB3's :meth:`RolloutBuffer.compute_returns_and_advantage`, run on a second buffer);
+* the policy is trained by PPO's clipped loss on ``(A_r - lambda A_c) / (1 + lambda)``, with ``A_r`` and
+  ``A_c`` standardised over the rollout (:func:`combine_advantages`), so the surrogate keeps its scale
+  whatever lambda is (SB3's per-minibatch normalisation is off: it would undo the weighting);
+* lambda follows the **PID Lagrangian** of Stooke, Achiam and Abbeel (ICML 2020; :class:`PIDLagrangian`),
+  which with ``kp = kd = 0`` is plain projected dual ascent with step ``ki`` (:func:`dual_ascent`).
 
-The cost ``c`` is the env's per-agent ``info["cost"]`` (1 in a step where the vehicle's
-nearest neighbour is closer than d_min, :class:`ca_env.SwarmEnv`); an agent's *episode
-cost* is its summed cost over the episode, and the mean is over the (agent) episodes that
-ended in the rollout (lambda is left alone in a rollout where none ended). The reward
-is shaped where SB3 stores it (the ``rewards`` array of ``collect_rollouts``, modified in
-place before it goes into the rollout buffer); the returns that ``metrics.csv`` reports
-stay the env's own. Lambda and the episode cost go to ``metrics.csv``
-(``lagrange_lambda``, ``episode_cost``) and TensorBoard (``safety/lagrange_lambda``,
-``safety/episode_cost``). A resumed run starts from the last lambda in ``metrics.csv``.
+The cost ``c`` is the env's per-agent ``info["cost"]`` (1 in a step where the vehicle's nearest
+neighbour is closer than d_min, :class:`ca_env.SwarmEnv`). The rewards that SB3 stores are the env's
+own, not shaped. Lambda is updated after every rollout on ``J_c``'s estimate from that rollout: its
+mean cost per agent-step times the episode length (``episode_steps``), the episode cost at the
+rollout's cost rate. Every row contributes every step, so lambda moves at every rollout; the episodes
+of one training copy all start and end together (fixed length), so most rollouts end none, and the
+mean cost of the episodes that ended is only logged (``episode_cost``).
+
+Logged per rollout to ``metrics.csv`` (:data:`COLUMNS`) and TensorBoard (``safety/...``): lambda, the
+estimate, the episode cost of the episodes that ended, and the cost critic's loss (of the update after
+the previous rollout: the row is written before this rollout's update). The PID state is
+an attribute of the model, saved in ``model.zip`` / ``checkpoint.zip``, so a resumed run goes on
+with it.
 """
 
 from __future__ import annotations
 
-import csv
-import math
-from pathlib import Path
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+import torch as th
+from stable_baselines3 import PPO
+from stable_baselines3.common.buffers import RolloutBuffer
+from stable_baselines3.common.utils import obs_as_tensor
+from torch.nn import functional
 
-#: metrics.csv columns added by a Lagrangian run.
-COLUMNS = ("lagrange_lambda", "episode_cost")
+#: metrics.csv columns added by a PPO-Lagrangian run.
+COLUMNS = ("lagrange_lambda", "cost_estimate", "episode_cost", "cost_value_loss")
 
 
 def dual_ascent(multiplier: float, mean_cost: float, limit: float, lr: float) -> float:
@@ -38,60 +48,269 @@ def dual_ascent(multiplier: float, mean_cost: float, limit: float, lr: float) ->
     return max(0.0, multiplier + lr * (mean_cost - limit))
 
 
-def last_multiplier(metrics_csv: Path) -> float:
-    """The last ``lagrange_lambda`` logged in ``metrics_csv`` (0 when there is none)."""
-    try:
-        with Path(metrics_csv).open(newline="") as handle:
-            values = [row.get("lagrange_lambda") for row in csv.DictReader(handle)]
-    except OSError:
-        return 0.0
-    for value in reversed(values):
-        try:
-            number = float(value)
-        except (TypeError, ValueError):
-            continue
-        if math.isfinite(number):
-            return number
-    return 0.0
+@dataclass
+class PIDLagrangian:
+    """The PID Lagrange multiplier of Stooke, Achiam and Abbeel (ICML 2020, Algorithm 2).
+
+    With ``delta = J_c - limit`` at update ``k``::
+
+        I      <- max(0, I + ki * delta)                       (dual ascent, :func:`dual_ascent`)
+        P       = EMA_alpha_p(delta)
+        D       = max(0, EMA_alpha_d(J_c) - EMA_alpha_d(J_c) d_delay updates ago)
+        lambda  = clip(kp * P + I + kd * D, 0, max_multiplier)
+
+    The integral term raises lambda for as long as the cost is over the limit; the proportional
+    term answers at once and falls back when the cost does (no overshoot by accumulated integral);
+    the derivative term resists a rising cost. Units: lambda is reward per unit of cost; gains per
+    unit of episode cost over the limit.
+
+    Attributes:
+        kp, ki, kd: the gains (>= 0, finite).
+        d_delay: updates between the two smoothed costs of the derivative term (>= 1).
+        alpha_p, alpha_d: EMA factors of the proportional error and of the cost, in [0, 1).
+        max_multiplier: upper bound on lambda (> 0).
+        initial: lambda (and the integral) at the start (>= 0).
+    """
+
+    kp: float = 0.0
+    ki: float = 0.01
+    kd: float = 0.0
+    d_delay: int = 10
+    alpha_p: float = 0.95
+    alpha_d: float = 0.95
+    max_multiplier: float = 100.0
+    initial: float = 0.0
+    integral: float = field(default=0.0, init=False)
+    smoothed_error: float = field(default=0.0, init=False)
+    smoothed_cost: float = field(default=0.0, init=False)
+    history: list[float] = field(default_factory=list, init=False)
+    multiplier: float = field(default=0.0, init=False)
+
+    def __post_init__(self) -> None:
+        for name in ("kp", "ki", "kd", "initial"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0:
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        if isinstance(self.d_delay, bool) or not isinstance(self.d_delay, int) or self.d_delay < 1:
+            raise ValueError(f"d_delay must be an integer >= 1, got {self.d_delay!r}")
+        for name in ("alpha_p", "alpha_d"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and 0.0 <= value < 1.0):
+                raise ValueError(f"{name} must be in [0, 1), got {value!r}")
+        if not (isinstance(self.max_multiplier, (int, float)) and np.isfinite(self.max_multiplier)
+                and self.max_multiplier > 0):
+            raise ValueError(f"max_multiplier must be a finite number > 0, got {self.max_multiplier!r}")
+        self.integral = float(self.initial)
+        self.multiplier = min(float(self.initial), float(self.max_multiplier))
+        self.history = [0.0]
+
+    def update(self, cost: float, limit: float) -> float:
+        """One update on the measured ``cost`` (an estimate of ``J_c``) against ``limit``; returns lambda.
+
+        Raises:
+            ValueError: a cost or limit that is not finite (lambda would become NaN).
+        """
+        if not (np.isfinite(cost) and np.isfinite(limit)):
+            raise ValueError(f"cost and limit must be finite, got cost={cost!r}, limit={limit!r}")
+        delta = float(cost) - float(limit)
+        self.integral = dual_ascent(self.integral, float(cost), float(limit), self.ki)
+        self.smoothed_error = self.alpha_p * self.smoothed_error + (1.0 - self.alpha_p) * delta
+        self.smoothed_cost = self.alpha_d * self.smoothed_cost + (1.0 - self.alpha_d) * float(cost)
+        derivative = max(0.0, self.smoothed_cost - self.history[0])
+        output = self.kp * self.smoothed_error + self.integral + self.kd * derivative
+        self.multiplier = float(min(max(0.0, output), self.max_multiplier))
+        self.history = (self.history + [self.smoothed_cost])[-self.d_delay:]
+        return self.multiplier
 
 
-def lagrangian_callback(cost_limit: float, lr: float, metrics_logger, initial: float = 0.0):
-    """The SB3 callback of PPO-Lagrangian (module docstring).
+def combine_advantages(reward_advantages: np.ndarray, cost_advantages: np.ndarray, multiplier: float) -> np.ndarray:
+    """``(A_r - lambda A_c) / (1 + lambda)`` with both advantages standardised over the rollout.
+
+    OmniSafe only centres ``A_c``; standardising it too makes lambda unitless (lambda = 1 weighs the
+    cost and the reward advantages alike, whatever the cost's scale), so the multiplier's step means
+    the same at any cost rate. An all-equal advantage (no cost in the rollout) standardises to 0.
 
     Args:
-        cost_limit: the limit on the mean episode cost (steps below d_min per agent and episode).
-        lr: the dual-ascent step size (lambda per unit of cost excess).
-        metrics_logger: the run's :class:`train.train.MetricsLogger`; its ``extra`` row
-            values receive lambda and the episode cost at every rollout end (put this
-            callback before the logger's).
-        initial: lambda at the start.
+        reward_advantages, cost_advantages: same-shape arrays (any shape), from the two critics' GAE.
+        multiplier: lambda >= 0.
     """
+    reward = (reward_advantages - reward_advantages.mean()) / (reward_advantages.std() + 1e-8)
+    cost = (cost_advantages - cost_advantages.mean()) / (cost_advantages.std() + 1e-8)
+    return (reward - multiplier * cost) / (1.0 + multiplier)
+
+
+class _CostTap:
+    """Stands between SB3's ``collect_rollouts`` and the run's callback: records each step's cost and the
+    terminal observations of truncated episodes (for the cost critic's bootstrap), and runs the
+    model's post-rollout step before the callback's ``on_rollout_end`` (which logs its results)."""
+
+    def __init__(self, model, inner):
+        self.model = model
+        self.inner = inner
+        self.locals: dict[str, Any] = {}
+
+    def on_rollout_start(self) -> None:
+        self.model.rollout_started()
+        self.inner.on_rollout_start()
+
+    def update_locals(self, locals_: dict[str, Any]) -> None:
+        self.locals = locals_
+        self.inner.update_locals(locals_)
+
+    def on_step(self) -> bool:
+        self.model.record_step(self.locals["infos"], self.locals["dones"])
+        return self.inner.on_step()
+
+    def on_rollout_end(self) -> None:
+        self.model.rollout_finished()
+        self.inner.on_rollout_end()
+
+
+class LagrangianPPO(PPO):
+    """SB3 PPO with a cost critic and a PID Lagrange multiplier (module docstring).
+
+    Args:
+        policy: :class:`agents.cost_policy.CostActorCriticPolicy` (a policy with ``predict_costs``).
+        env: the training VecEnv; each row's ``info["cost"]`` is the cost.
+        cost_limit: the limit on ``J_c``, steps below d_min per agent and episode (>= 0).
+        multiplier: the :class:`PIDLagrangian` (a new one with its defaults when None).
+        episode_steps: the training episodes' length, steps (``J_c``'s estimate is the cost rate
+            times this).
+        **kwargs: PPO's; ``normalize_advantage`` is forced off (:func:`combine_advantages`).
+    """
+
+    def __init__(self, policy, env, cost_limit: float = 0.0, multiplier: PIDLagrangian | None = None,
+                 episode_steps: int = 1, **kwargs):
+        if not (np.isfinite(cost_limit) and cost_limit >= 0):
+            raise ValueError(f"cost_limit must be a finite number >= 0, got {cost_limit!r}")
+        if isinstance(episode_steps, bool) or not isinstance(episode_steps, int) or episode_steps < 1:
+            raise ValueError(f"episode_steps must be an integer >= 1, got {episode_steps!r}")
+        self.cost_limit = float(cost_limit)
+        self.multiplier = multiplier if multiplier is not None else PIDLagrangian()
+        self.episode_steps = episode_steps
+        self.lagrangian_stats: dict[str, float] = {}
+        kwargs["normalize_advantage"] = False
+        super().__init__(policy, env, **kwargs)
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        if not hasattr(self.policy, "predict_costs"):
+            raise ValueError("LagrangianPPO needs a policy with a cost critic "
+                             "(agents.cost_policy.CostActorCriticPolicy)")
+        self.cost_buffer = RolloutBuffer(self.n_steps, self.observation_space, self.action_space,
+                                         device=self.device, gamma=self.gamma, gae_lambda=self.gae_lambda,
+                                         n_envs=self.n_envs)
+        self.step_costs = np.zeros((self.n_steps, self.n_envs), dtype=np.float32)
+        self.running_cost = np.zeros(self.n_envs)
+
+    def _excluded_save_params(self) -> list[str]:
+        return super()._excluded_save_params() + ["cost_buffer", "step_costs", "running_cost", "lagrangian_stats"]
+
+    # --- the rollout ------------------------------------------------------------------------
+
+    def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps: int) -> bool:
+        return super().collect_rollouts(env, _CostTap(self, callback), rollout_buffer, n_rollout_steps)
+
+    def rollout_started(self) -> None:
+        """Before a rollout's first step: clear the per-rollout records."""
+        self.step_index = 0
+        self.step_costs[:] = 0.0
+        self.truncated: list[tuple[int, int, np.ndarray]] = []
+        self.finished_costs: list[float] = []
+        if not hasattr(self, "running_cost") or self.running_cost.shape != (self.n_envs,):
+            self.running_cost = np.zeros(self.n_envs)
+
+    def record_step(self, infos, dones) -> None:
+        """After ``env.step``: the rows' costs, the episode costs that ended, the truncations."""
+        cost = np.fromiter((float(info.get("cost", 0.0)) for info in infos), dtype=float, count=len(infos))
+        if not np.all(np.isfinite(cost)):
+            raise ValueError("info['cost'] must be finite")
+        self.step_costs[self.step_index] = cost
+        self.running_cost += cost
+        done = np.asarray(dones, dtype=bool)
+        for row in np.flatnonzero(done):
+            self.finished_costs.append(float(self.running_cost[row]))
+            info = infos[row]
+            if info.get("terminal_observation") is not None and info.get("TimeLimit.truncated", False):
+                self.truncated.append((self.step_index, int(row), info["terminal_observation"]))
+        self.running_cost[done] = 0.0
+        self.step_index += 1
+
+    def cost_values(self, observations: np.ndarray) -> th.Tensor:
+        """``V_c`` of ``(..., D)`` observations, flattened to ``(M,)``."""
+        flat = observations.reshape(-1, observations.shape[-1])
+        with th.no_grad():
+            return self.policy.predict_costs(obs_as_tensor(flat, self.device))
+
+    def rollout_finished(self) -> None:
+        """After the last step: cost GAE, the multiplier's update, the combined advantages."""
+        buffer, costs = self.rollout_buffer, self.step_costs.astype(np.float32).copy()
+        if self.truncated:  # bootstrap a time-limit truncation with V_c, as SB3 does with V_r
+            terminal = np.stack([obs for _, _, obs in self.truncated])
+            values = self.cost_values(terminal).cpu().numpy()
+            for (step, row, _), value in zip(self.truncated, values):
+                costs[step, row] += self.gamma * value
+        cost_buffer = self.cost_buffer
+        cost_buffer.rewards[:] = costs
+        cost_buffer.values[:] = self.cost_values(buffer.observations).cpu().numpy().reshape(costs.shape)
+        cost_buffer.episode_starts[:] = buffer.episode_starts
+        cost_buffer.compute_returns_and_advantage(last_values=self.cost_values(self._last_obs),
+                                                  dones=np.asarray(self._last_episode_starts))
+        estimate = float(self.step_costs.mean()) * self.episode_steps
+        multiplier = self.multiplier.update(estimate, self.cost_limit)
+        buffer.advantages[:] = combine_advantages(buffer.advantages, cost_buffer.advantages, multiplier)
+        episode_cost = float(np.mean(self.finished_costs)) if self.finished_costs else float("nan")
+        self.lagrangian_stats = {"lagrange_lambda": multiplier, "cost_estimate": estimate,
+                                 "episode_cost": episode_cost,
+                                 "cost_value_loss": self.lagrangian_stats.get("cost_value_loss", float("nan"))}
+        for key, value in self.lagrangian_stats.items():
+            self.logger.record(f"safety/{key}", value)
+
+    # --- the update -------------------------------------------------------------------------
+
+    def train(self) -> None:
+        """PPO's update of the actor and reward critic, then the cost critic's regression on its returns."""
+        super().train()
+        self.train_cost_critic()
+
+    def train_cost_critic(self) -> float:
+        """``n_epochs`` passes of minibatch regression of ``V_c`` on the rollout's cost returns; returns the mean
+        loss. Only the cost critic's parameters receive gradients, so only they move."""
+        observations = self.rollout_buffer.observations.reshape(-1, self.rollout_buffer.observations.shape[-1])
+        targets = self.cost_buffer.returns.reshape(-1)
+        size = len(targets)
+        losses = []
+        for _ in range(self.n_epochs):
+            order = np.random.permutation(size)
+            for start in range(0, size, self.batch_size):
+                index = order[start:start + self.batch_size]
+                prediction = self.policy.predict_costs(obs_as_tensor(observations[index], self.device))
+                loss = functional.mse_loss(prediction, th.as_tensor(targets[index], device=self.device))
+                self.policy.optimizer.zero_grad(set_to_none=True)  # None grads: Adam leaves the rest alone
+                loss.backward()
+                th.nn.utils.clip_grad_norm_(self.policy.cost_parameters(), self.max_grad_norm)
+                self.policy.optimizer.step()
+                losses.append(float(loss.item()))
+        self.lagrangian_stats["cost_value_loss"] = float(np.mean(losses))
+        self.logger.record("safety/cost_value_loss", self.lagrangian_stats["cost_value_loss"])
+        return self.lagrangian_stats["cost_value_loss"]
+
+
+def pid_from_args(args) -> PIDLagrangian:
+    """The :class:`PIDLagrangian` of a :class:`train.train.TrainArgs` (its ``lagrange_*`` fields)."""
+    return PIDLagrangian(kp=args.lagrange_kp, ki=args.lagrange_lr, kd=args.lagrange_kd)
+
+
+def stats_callback(metrics_logger):
+    """SB3 callback: at each rollout end, hand the :class:`LagrangianPPO` model's ``lagrangian_stats``
+    to the run's :class:`train.train.MetricsLogger` (put it before the logger's callback)."""
     from stable_baselines3.common.callbacks import BaseCallback
 
-    class Lagrangian(BaseCallback):
-        def _on_training_start(self) -> None:
-            self.multiplier = float(initial)
-            self.episode_cost = np.zeros(self.training_env.num_envs)
-            self.finished: list[float] = []
-            metrics_logger.extra = {"lagrange_lambda": self.multiplier, "episode_cost": float("nan")}
-
+    class Stats(BaseCallback):
         def _on_step(self) -> bool:
-            infos = self.locals["infos"]
-            cost = np.array([float(info.get("cost", 0.0)) for info in infos])
-            rewards = self.locals["rewards"]
-            rewards -= self.multiplier * cost  # in place: this array goes into the rollout buffer
-            self.episode_cost += cost
-            done = np.asarray(self.locals["dones"], dtype=bool)
-            if done.any():
-                self.finished.extend(self.episode_cost[done].tolist())
-                self.episode_cost[done] = 0.0
             return True
 
         def _on_rollout_end(self) -> None:
-            mean = float(np.mean(self.finished)) if self.finished else float("nan")
-            if self.finished:
-                self.multiplier = dual_ascent(self.multiplier, mean, cost_limit, lr)
-            metrics_logger.extra = {"lagrange_lambda": self.multiplier, "episode_cost": mean}
-            self.finished = []
+            metrics_logger.extra = dict(self.model.lagrangian_stats)
 
-    return Lagrangian()
+    return Stats()

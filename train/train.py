@@ -71,6 +71,15 @@ def _user_law_for_any_n(law: str) -> bool:
 
 #: Training backends: stable-baselines3 in this process, or Ray RLlib (:mod:`train.rllib`).
 BACKENDS = ("sb3", "rllib")
+#: Algorithms (``--algo``), named as ca-compare's arms.
+ALGOS = ("ppo", "ppo-lagrangian")
+#: PPO-Lagrangian's defaults (``--cost-limit``, ``--lagrange-lr``, ``--lagrange-kp``, ``--lagrange-kd``), chosen
+#: by the sweep of docs/lagrangian.md: the limit on the mean episode cost (steps below d_min per agent and
+#: episode) and the PID gains of the multiplier (train.lagrangian.PIDLagrangian).
+COST_LIMIT = 5.0
+LAGRANGE_KI = 0.003
+LAGRANGE_KP = 0.01
+LAGRANGE_KD = 0.01
 #: Randomised starts of the training distribution (and of its held-out evaluation).
 TRAIN_SCENARIO_PARAMS = {
     "random": {},
@@ -99,12 +108,21 @@ class TrainArgs:
                                          "when possible")
     intervention_penalty: float = arg(0.0, type=cli.non_negative_float, metavar="LAMBDA",
                                       help="LAMBDA: reward -= LAMBDA * |applied - proposed| (m/s^2)")
+    algo: str = arg("ppo", choices=ALGOS, help="ppo: PPO on the env's reward; ppo-lagrangian: PPO-Lagrangian "
+                                               "(train/lagrangian.py: a cost critic, a PID Lagrange multiplier, "
+                                               "advantages (A_r - lambda A_c) / (1 + lambda)), the ca-compare arm "
+                                               "of the same name")
     cost_limit: float | None = arg(None, type=cli.optional(cli.non_negative_float), metavar="C",
-                                   help="PPO-Lagrangian (train/lagrangian.py): reward -= lambda * cost, lambda by dual "
-                                        "ascent so that the mean episode cost (steps below d_min per agent) meets C; "
-                                        "none: off")
-    lagrange_lr: float = arg(0.05, type=cli.positive_float, metavar="LR",
-                             help="dual-ascent step of the Lagrange multiplier, per unit of episode cost over the limit")
+                                   help="--algo ppo-lagrangian: the limit on the mean episode cost (steps below d_min "
+                                        f"per agent and episode); none: {COST_LIMIT:g}")
+    lagrange_lr: float = arg(LAGRANGE_KI, type=cli.non_negative_float, metavar="KI",
+                             help="--algo ppo-lagrangian: the multiplier's step, the PID's integral gain (lambda per "
+                                  "unit of episode cost over the limit, per rollout)")
+    lagrange_kp: float = arg(LAGRANGE_KP, type=cli.non_negative_float, metavar="KP",
+                             help="--algo ppo-lagrangian: the PID's proportional gain (0 with --lagrange-kd 0: plain "
+                                  "dual ascent)")
+    lagrange_kd: float = arg(LAGRANGE_KD, type=cli.non_negative_float, metavar="KD",
+                             help="--algo ppo-lagrangian: the PID's derivative gain")
     scenarios: str = arg("random,antipodal", help="comma-separated training mix")
     n_agents: list[int] = cli.n_agents_arg([4, 6, 8], help="comma-separated swarm sizes of the mix")
     # The PPO shape: these defaults learned more goals on antipodal N = 8 than the faster FAST_SHAPE (above).
@@ -166,12 +184,18 @@ class TrainArgs:
             ("intervention_penalty", 0.0, False, None), ("penalty_separation", 0.0, False, None),
             ("learning_rate", 0.0, True, None), ("clip_range", 0.0, True, None), ("ent_coef", 0.0, False, None),
             ("gamma", 0.0, True, 1.0), ("gae_lambda", 0.0, True, 1.0), ("log_std_init", None, False, None),
-            ("lagrange_lr", 0.0, True, None),
+            ("lagrange_lr", 0.0, False, None), ("lagrange_kp", 0.0, False, None), ("lagrange_kd", 0.0, False, None),
         ):
             cli.check_finite(getattr(self, name), cli.field_flag(TrainArgs, name), minimum=minimum, min_open=min_open,
                              maximum=maximum)
+        if self.algo not in ALGOS:
+            raise ValueError(f"argument --algo: must be one of {list(ALGOS)}, got {self.algo!r}")
         if self.cost_limit is not None:
             cli.check_finite(self.cost_limit, "--cost-limit", minimum=0.0)
+            if self.algo != "ppo-lagrangian":
+                raise ValueError("argument --cost-limit: needs --algo ppo-lagrangian (the Lagrangian's limit)")
+        if self.algo == "ppo-lagrangian" and self.backend != "sb3":
+            raise ValueError("argument --algo: ppo-lagrangian runs on --backend sb3 only")
         if self.intervention_penalty > 0 and self.shield == "none":
             raise ValueError("argument --intervention-penalty: needs a shield (--shield robust or many-vehicle)")
         if self.resume is None:
@@ -206,6 +230,10 @@ class TrainArgs:
         fields = cli.env_conditions(self.env_conditions, "--conditions")
         cli.check_conditions(fields, "--conditions")
         return fields
+
+    def effective_cost_limit(self) -> float:
+        """``--cost-limit``, or :data:`COST_LIMIT` when it is not given."""
+        return COST_LIMIT if self.cost_limit is None else float(self.cost_limit)
 
     def layers(self) -> list[int]:
         return int_list(self.net_arch, "--net-arch", minimum=1)
@@ -452,15 +480,41 @@ def resume_source(run_dir: Path) -> Path:
     raise FileNotFoundError(f"no checkpoint to resume in {run_dir} (expected {run_dir / 'checkpoint.zip'})")
 
 
-def load_checkpoint(run_dir: Path, env, path: Path | None = None):
-    """The PPO model of an interrupted run (or ``path``), with ``num_timesteps`` as saved."""
+def algorithm_class(algo: str):
+    """The SB3 algorithm class of ``--algo``: PPO, or :class:`train.lagrangian.LagrangianPPO`."""
+    if algo == "ppo-lagrangian":
+        from train.lagrangian import LagrangianPPO
+
+        return LagrangianPPO
     from stable_baselines3 import PPO
 
+    return PPO
+
+
+def new_model(args: TrainArgs, env, run_dir: Path):
+    """A new SB3 model of ``args.algo`` on ``env``, logging TensorBoard under ``run_dir / "tb"``."""
+    common = dict(learning_rate=args.learning_rate, n_steps=args.n_steps, batch_size=args.batch_size,
+                  n_epochs=args.n_epochs, gamma=args.gamma, gae_lambda=args.gae_lambda, clip_range=args.clip_range,
+                  ent_coef=args.ent_coef, policy_kwargs=policy_kwargs(args), seed=args.seed, device="cpu",
+                  tensorboard_log=str(run_dir / "tb"), verbose=0)
+    if args.algo == "ppo-lagrangian":
+        from agents.cost_policy import CostActorCriticPolicy
+        from train.lagrangian import LagrangianPPO, pid_from_args
+
+        return LagrangianPPO(CostActorCriticPolicy, env, cost_limit=args.effective_cost_limit(),
+                             multiplier=pid_from_args(args), episode_steps=args.max_steps, **common)
+    from stable_baselines3 import PPO
+
+    return PPO("MlpPolicy", env, **common)
+
+
+def load_checkpoint(run_dir: Path, env, path: Path | None = None, algo: str = "ppo"):
+    """The model (of ``algo``) of an interrupted run (or ``path``), with ``num_timesteps`` as saved."""
     checkpoint = path if path is not None else run_dir / "checkpoint.zip"
     if not checkpoint.is_file():
         raise FileNotFoundError(f"no checkpoint to resume in {run_dir} (expected {checkpoint})")
     try:
-        return PPO.load(str(checkpoint), env=env, device="cpu")
+        return algorithm_class(algo).load(str(checkpoint), env=env, device="cpu")
     except Exception as error:  # a truncated or foreign zip raises many types
         raise ValueError(f"checkpoint {checkpoint} is corrupt or not a PPO model: {error}") from error
 
@@ -531,23 +585,17 @@ def train(args: TrainArgs) -> dict[str, Any]:
     with guard:
         env = make_vec_env(args, seed_offset=0)
         if resuming:
-            model = load_checkpoint(run_dir, env, source)
+            model = load_checkpoint(run_dir, env, source, args.algo)
             env.seed(args.seed * 100_000 + 7)  # a resumed run starts fresh episodes
         else:
-            model = PPO(
-                "MlpPolicy", env, learning_rate=args.learning_rate, n_steps=args.n_steps, batch_size=args.batch_size,
-                n_epochs=args.n_epochs, gamma=args.gamma, gae_lambda=args.gae_lambda, clip_range=args.clip_range,
-                ent_coef=args.ent_coef, policy_kwargs=policy_kwargs(args),
-                seed=args.seed, device="cpu", tensorboard_log=str(run_dir / "tb"), verbose=0,
-            )
+            model = new_model(args, env, run_dir)
         logger = MetricsLogger(run_dir / "metrics.csv", args.timesteps, args.progress)
         callbacks = [logger.callback]
-        if args.cost_limit is not None:  # PPO-Lagrangian; before the logger, which logs its lambda
+        if args.algo == "ppo-lagrangian":  # before the logger, which logs its lambda
             from train import lagrangian
 
             logger.extra_columns = lagrangian.COLUMNS
-            initial = lagrangian.last_multiplier(run_dir / "metrics.csv") if resuming else 0.0
-            callbacks.insert(0, lagrangian.lagrangian_callback(args.cost_limit, args.lagrange_lr, logger, initial))
+            callbacks.insert(0, lagrangian.stats_callback(logger))
         if args.checkpoint_every:
             def periodic(model_):
                 with guard.deferring():
