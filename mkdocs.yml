@@ -58,6 +58,7 @@ nav:
       - Your own law: user-laws.md
       - Link conditions: link-conditions.md
       - Training: training.md
+      - PPO-Lagrangian: lagrangian.md
       - Commands: commands.md
       - CLI reference: cli.md
       - Benchmarks and speed: benchmarks.md
@@ -74,6 +75,7 @@ nav:
       - Safety envelope: envelope/index.md
       - The robust law's options (log): robust-selection.md
       - The cbf sweep: cbf-sweep.md
+      - PPO-Lagrangian runs: lagrangian/report.md
       - Comparison, standard: compare/summary.md
       - Comparison, fast PPO shape: compare-fast/summary.md
       - Comparison, STARMAC-like link: compare-starmac/summary.md

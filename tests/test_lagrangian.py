@@ -151,3 +151,61 @@ def test_compare_offers_the_lagrangian_arm():
     assert compare.COST_LIMIT == COST_LIMIT
     assert all(t.cost_limit is None and t.algo == "ppo"
                for t in compare.all_training_args(compare.parse_args([]), compare.Path("/tmp/x")))
+
+
+
+def test_lagrangian_report_writes_figures_and_table(tmp_path):
+    import json
+
+    from train import lagrangian_report
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.json").write_text(json.dumps({"args": {"algo": "ppo-lagrangian", "cost_limit": 2.0,
+                                                          "lagrange_lr": 0.001, "lagrange_kp": 0.01,
+                                                          "lagrange_kd": 0.0}}))
+    (run / "metrics.csv").write_text("timesteps,ep_return_mean,lagrange_lambda,episode_cost\n"
+                                     "100,1.0,0.5,3.0\n200,,0.75,\n")
+    (run / "eval.json").write_text(json.dumps({"seeds": [7, 8], "metrics": {"goals_reached": 0.25,
+                                                                            "violations_per_1000_agent_steps": 4.0}}))
+    out = tmp_path / "out"
+    assert lagrangian_report.main(["--run", f"a={run}", "--eval", "eval.json", "--out", str(out)]) == 0
+    for name in ("lambda.png", "episode_cost.png", "reward_scale.png", "report.json", "report.md"):
+        assert (out / name).stat().st_size > 0, name
+    record = json.loads((out / "report.json").read_text())["runs"][0]
+    assert record["last_lambda"] == 0.75 and record["cost_limit"] == 2.0 and record["trained"] == 200
+    assert "| a | 2 | 0.001 | 0.01 | 0 | 200 | 0.75 | eval.json (7..8) | 0.250 | 4.00 |" in (out / "report.md").read_text()
+    with pytest.raises(SystemExit) as error:
+        lagrangian_report.main(["--run", "no-equals-sign", "--out", str(out)])
+    assert error.value.code == 2
+
+
+#: Agent-steps of the slow learning test, and its margin on the goals of 4 held-out random-8 starts over the untrained
+#: policy (0.00 there: it barely moves). The 1M-step runs of docs/lagrangian.md set the scale: about 0.2 of the goals
+#: in training at 300k with the default ki 0.001.
+LEARN_TIMESTEPS = 300_000
+LEARN_MARGIN = 0.1
+
+
+@pytest.mark.slow
+def test_ppo_lagrangian_learns_goals_and_return_on_held_out_starts(tmp_path):
+    from agents import SB3Policy
+    from ca_env.config import EnvConfig
+    from train.rollout import rollout
+    from train.train import make_vec_env, new_model, train
+
+    args = _small_args(tmp_path, timesteps=LEARN_TIMESTEPS, scenarios="random", n_agents=[8], max_steps=500,
+                       penalty_separation=0.25, n_envs=16, n_steps=64, batch_size=2048, n_epochs=6)
+    untrained = new_model(args, make_vec_env(args), tmp_path)  # the same seed's network, never updated
+    untrained.save(tmp_path / "untrained.zip")
+    config = EnvConfig(scenario="random", n_agents=8, max_steps=500)
+    seeds = [1000 + e for e in range(4)]
+    before = rollout(config, SB3Policy(tmp_path / "untrained.zip"), seeds, law="none").metrics
+    result = train(args)
+    assert not result["interrupted"]
+    after = rollout(config, SB3Policy(tmp_path / "run" / "model.zip"), seeds, law="none").metrics
+    assert after["goals_reached"] >= before["goals_reached"] + LEARN_MARGIN, (before, after)
+    assert after["mean_return"] > before["mean_return"], (before, after)
+    with (tmp_path / "run" / "metrics.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert float(rows[-1]["lagrange_lambda"]) > 0  # the training cost was over the limit: the multiplier acted

@@ -118,7 +118,8 @@ def figures(runs: list[tuple[str, Path]], out: Path) -> list[Path]:
                 axes.axhline(limit, color=line.get_color(), linestyle="--", linewidth=0.8)
         axes.set_xlabel("agent-steps")
         axes.set_ylabel(ylabel)
-        axes.legend(fontsize=8)
+        if axes.get_legend_handles_labels()[0]:
+            axes.legend(fontsize=8)
         axes.grid(alpha=0.3)
         if key == "episode_cost":
             axes.set_title("dashed: each run's cost limit", fontsize=9)
@@ -144,7 +145,8 @@ def figures(runs: list[tuple[str, Path]], out: Path) -> list[Path]:
                       color=line.get_color(), label=f"{label}: lambda x episode cost (its reward's cost term)")
     axes.set_xlabel("agent-steps")
     axes.set_ylabel("per agent and episode")
-    axes.legend(fontsize=8)
+    if axes.get_legend_handles_labels()[0]:
+        axes.legend(fontsize=8)
     axes.grid(alpha=0.3)
     figure.tight_layout()
     path = out / "reward_scale.png"

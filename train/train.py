@@ -77,7 +77,7 @@ ALGOS = ("ppo", "ppo-lagrangian")
 #: by the sweep of docs/lagrangian.md: the limit on the mean episode cost (steps below d_min per agent and
 #: episode) and the PID gains of the multiplier (train.lagrangian.PIDLagrangian).
 COST_LIMIT = 5.0
-LAGRANGE_KI = 0.003
+LAGRANGE_KI = 0.001
 LAGRANGE_KP = 0.01
 LAGRANGE_KD = 0.01
 #: Randomised starts of the training distribution (and of its held-out evaluation).
