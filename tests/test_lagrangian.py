@@ -198,7 +198,8 @@ def test_ppo_lagrangian_learns_goals_and_return_on_held_out_starts(tmp_path):
                        penalty_separation=0.25, n_envs=16, n_steps=64, batch_size=2048, n_epochs=6)
     untrained = new_model(args, make_vec_env(args), tmp_path)  # the same seed's network, never updated
     untrained.save(tmp_path / "untrained.zip")
-    config = EnvConfig(scenario="random", n_agents=8, max_steps=500)
+    # The training's reward (penalty 0.25 per step below d_min): the return the policy was trained for.
+    config = EnvConfig(scenario="random", n_agents=8, max_steps=500, penalty_separation=0.25)
     seeds = [1000 + e for e in range(4)]
     before = rollout(config, SB3Policy(tmp_path / "untrained.zip"), seeds, law="none").metrics
     result = train(args)
@@ -206,6 +207,8 @@ def test_ppo_lagrangian_learns_goals_and_return_on_held_out_starts(tmp_path):
     after = rollout(config, SB3Policy(tmp_path / "run" / "model.zip"), seeds, law="none").metrics
     assert after["goals_reached"] >= before["goals_reached"] + LEARN_MARGIN, (before, after)
     assert after["mean_return"] > before["mean_return"], (before, after)
+    print("untrained", {k: before[k] for k in ("goals_reached", "mean_return", "violations_per_1000_agent_steps")},
+          "trained", {k: after[k] for k in ("goals_reached", "mean_return", "violations_per_1000_agent_steps")})
     with (tmp_path / "run" / "metrics.csv").open() as handle:
         rows = list(csv.DictReader(handle))
     assert float(rows[-1]["lagrange_lambda"]) > 0  # the training cost was over the limit: the multiplier acted
