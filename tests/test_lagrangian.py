@@ -180,6 +180,31 @@ def test_lagrangian_report_writes_figures_and_table(tmp_path):
     assert error.value.code == 2
 
 
+
+def test_compare_reuses_a_ppo_training_saved_before_the_lagrangian_gains(tmp_path):
+    import json
+    from dataclasses import asdict
+
+    from train import compare
+
+    args = compare.training_args(compare.ALL_CONDITIONS["unshielded"], 0, 1000, tmp_path)
+    run = compare.Path(args.run_dir)
+    run.mkdir(parents=True)
+    saved = {k: v for k, v in asdict(args).items() if k not in ("algo", "lagrange_kp", "lagrange_kd")}
+    saved["lagrange_lr"] = 0.05  # the old default, recorded by every earlier training
+    (run / "config.json").write_text(json.dumps({"args": saved}))
+    (run / "model.zip").write_bytes(b"")
+    assert compare.training_differences(args) == []
+    lagrangian = compare.training_args(compare.ALL_CONDITIONS["ppo-lagrangian"], 0, 1000, tmp_path)
+    lagrangian_run = compare.Path(lagrangian.run_dir)
+    lagrangian_run.mkdir(parents=True)
+    old = {**{k: v for k, v in asdict(lagrangian).items() if k not in ("algo", "lagrange_kp", "lagrange_kd")},
+           "lagrange_lr": 0.05}  # the reward-shaping Lagrangian: not reused
+    (lagrangian_run / "config.json").write_text(json.dumps({"args": old}))
+    (lagrangian_run / "model.zip").write_bytes(b"")
+    assert any(entry.startswith("algo") for entry in compare.training_differences(lagrangian))
+
+
 #: Agent-steps of the slow learning test, and its margin on the goals of 4 held-out random-8 starts over the untrained
 #: policy (0.00 there: it barely moves). The 1M-step runs of docs/lagrangian.md set the scale: about 0.2 of the goals
 #: in training at 300k with the default ki 0.001.

@@ -392,6 +392,9 @@ def _comparable(args: dict[str, Any]) -> dict[str, Any]:
     from train.train import int_list
 
     out = {k: v for k, v in json.loads(json.dumps(args)).items() if k not in NOT_TRAINING_ARGS}
+    if out.get("algo", "ppo") != "ppo-lagrangian":  # the multiplier's gains change no training without it
+        for key in ("lagrange_lr", "lagrange_kp", "lagrange_kd"):
+            out.pop(key, None)
     if "n_agents" in out:
         try:
             out["n_agents"] = int_list(out["n_agents"], "--n-agents", minimum=0)
