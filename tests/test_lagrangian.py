@@ -206,8 +206,9 @@ def test_compare_reuses_a_ppo_training_saved_before_the_lagrangian_gains(tmp_pat
 
 
 #: Agent-steps of the slow learning test, and its margin on the goals of 4 held-out random-8 starts over the untrained
-#: policy (0.00 there: it barely moves). The 1M-step runs of docs/lagrangian.md set the scale: about 0.2 of the goals
-#: in training at 300k with the default ki 0.001.
+#: policy. Measured (seed 0, 2026-12-23, 1:46 min on the loaded 2-core machine): 0.31 of the goals against 0.00, return
+#: 9.2 against -1.9 under the training's reward; violations 21.0 against 1.6 per 1000 agent-steps (the untrained
+#: policy barely moves, so a cost below its cost is not asked: docs/lagrangian.md compares the cost with PPO's).
 LEARN_TIMESTEPS = 300_000
 LEARN_MARGIN = 0.1
 
@@ -232,8 +233,6 @@ def test_ppo_lagrangian_learns_goals_and_return_on_held_out_starts(tmp_path):
     after = rollout(config, SB3Policy(tmp_path / "run" / "model.zip"), seeds, law="none").metrics
     assert after["goals_reached"] >= before["goals_reached"] + LEARN_MARGIN, (before, after)
     assert after["mean_return"] > before["mean_return"], (before, after)
-    print("untrained", {k: before[k] for k in ("goals_reached", "mean_return", "violations_per_1000_agent_steps")},
-          "trained", {k: after[k] for k in ("goals_reached", "mean_return", "violations_per_1000_agent_steps")})
     with (tmp_path / "run" / "metrics.csv").open() as handle:
         rows = list(csv.DictReader(handle))
     assert float(rows[-1]["lagrange_lambda"]) > 0  # the training cost was over the limit: the multiplier acted
