@@ -106,12 +106,12 @@ def figures(runs: list[tuple[str, Path]], out: Path) -> list[Path]:
 
     data = [(label, read_metrics(folder), cost_limit(run_args(folder))) for label, folder in runs]
     paths = []
-    for name, key, ylabel in (("lambda.png", "lagrange_lambda", "lambda (reward per unit of cost)"),
+    for name, key, ylabel in (("lambda.png", "lagrange_lambda", "lambda"),
                               ("episode_cost.png", "episode_cost", "episode cost (steps below d_min per agent)")):
         figure, axes = plt.subplots(figsize=(7, 4))
         for index, (label, rows, limit) in enumerate(data):
             xs, ys = _series(rows, key)
-            if key == "episode_cost" and not xs:  # a run without a Lagrangian: its violations give no cost column
+            if not xs:  # a run without a Lagrangian has neither column
                 continue
             line, = axes.plot(xs, ys, marker="." if key == "episode_cost" else None, label=label)
             if key == "episode_cost" and limit is not None:
