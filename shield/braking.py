@@ -2,36 +2,37 @@
 (:mod:`shield.robust`, stopping; :mod:`shield.timed`, timed).
 
 Kept apart from :mod:`shield.robust` so that :mod:`shield.timed`, which that law calls for
-``certificate="timed"``, uses them without importing it back.
+``certificate="timed"``, uses them without importing it back. Each formula is one of the robust law's scalar
+primitives (:mod:`shield.robust_compiled`), called through its ufunc (:data:`shield.segments.PRIMITIVE`), so that
+the numpy and the compiled engines round alike.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from shield.segments import PRIMITIVE
+
 
 def stopping_length(speed: np.ndarray, a_max: np.ndarray, dt: float) -> np.ndarray:
     """Length of the sampled braking path from ``speed``, m (see :mod:`shield.robust`'s docstring)."""
-    return speed * speed / (2.0 * a_max) + np.minimum(a_max * (dt * dt / 8.0), speed * (0.5 * dt))
+    return PRIMITIVE["stopping_length"](speed, a_max, dt)
 
 
 def uncertainty_radius(speed: np.ndarray, a_max: np.ndarray, dt: float) -> np.ndarray:
     """``rho``: how far one unknown step then braking can stray from the corridor, m."""
-    return speed * dt + a_max * (1.625 * dt * dt)
+    return PRIMITIVE["rho"](speed, a_max, dt)
 
 
 def direction(vectors: np.ndarray, threshold):
     """Unit complex ``vectors``, and where ``|vectors| <= threshold`` (those are left unscaled)."""
-    length = np.abs(vectors)
-    short = length <= threshold
-    return vectors / np.where(short, 1.0, length), short
+    return PRIMITIVE["unit"](vectors, threshold), PRIMITIVE["modulus"](vectors) <= threshold
 
 
 def repulsion(owner, src, dst, position, size: int) -> np.ndarray:
     """Per owner, the sum over its pairs of ``(p_src - p_dst) / |p_src - p_dst|^2``."""
-    away = position[src] - position[dst]
     push = np.zeros(size, dtype=complex)
-    np.add.at(push, owner, away / np.maximum((away * np.conj(away)).real, 1e-24))
+    np.add.at(push, owner, PRIMITIVE["push"](position[src] - position[dst]))  # in pair order, as the compiled loop
     return push
 
 

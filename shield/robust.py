@@ -257,7 +257,6 @@ a call below some thousand vehicles. The numpy form here is the default and the 
 
 from __future__ import annotations
 
-import cmath
 import functools
 import inspect
 from dataclasses import dataclass
@@ -268,11 +267,11 @@ import numpy as np
 from ca_env.config import (
     A_MAX_RANGE, D_MIN_RANGE, DT_RANGE, NOMINAL_LIMIT, POSITION_LIMIT, VELOCITY_LIMIT, EnvConfig, Flag, Range, check_pair_memory, real_array, within_bound,
 )
-from ca_env.dynamics import braking_acceleration, project_to_disk, speed_limited
+from ca_env.dynamics import project_to_disk, speed_limited
 from shield.geometry import pair_mask
 from shield import robust_compiled
 from shield.braking import direction, repulsion, right_of_way_heading, stopping_length, uncertainty_radius
-from shield.segments import as_complex, segment_distance
+from shield.segments import PRIMITIVE, as_complex, segment_distance
 from shield.result import CapsuleRegions, ShieldResult
 
 # Candidate fan around a vehicle's heading: 16 directions at full and at half authority,
@@ -583,10 +582,8 @@ def _step_and_stop(src, inputs: np.ndarray, state: _State, dt: float):
     Returns:
         ``(middle, end)``: the position after the step and the end of its stopping segment, m.
     """
-    middle = state.coast_end[src] + (0.5 * dt * dt) * inputs
-    new_velocity = state.velocity[src] + dt * inputs
-    speed = np.abs(new_velocity)
-    return middle, middle + new_velocity * (stopping_length(speed, state.a_max[src], dt) / np.maximum(speed, 1e-300))
+    middle = PRIMITIVE["step_end"](state.coast_end[src], inputs, dt)
+    return middle, PRIMITIVE["step_stop"](middle, state.velocity[src], inputs, state.a_max[src], dt)
 
 
 def _clearances(src, dst, state: _State, dt: float, d_min: float):
@@ -596,7 +593,7 @@ def _clearances(src, dst, state: _State, dt: float, d_min: float):
     parabola's sag ``a_i dt^2 / 8`` from the chord; from the next sample on, j may stray
     by ``rho_j``. Both carry the floating-point slack.
     """
-    during = certified_gap(d_min) + state.a_max[dst] * (0.5 * dt * dt) + state.a_max[src] * (dt * dt / 8.0)
+    during = PRIMITIVE["during"](certified_gap(d_min), state.a_max[dst], state.a_max[src], dt)
     return during, certified_gap(d_min) + state.rho[dst]
 
 
@@ -669,19 +666,12 @@ def _recovers(src, dst, inputs, state: "_State", dt: float, recover_speed: float
     Returns:
         Bool of ``inputs``' shape.
     """
-    away = state.position[src] - state.position[dst]
-    length = np.abs(away)
-    u = np.where(length > 1e-12, away / np.maximum(length, 1e-300), np.where(src < dst, -1.0, 1.0))
-    w = (state.velocity[src] * np.conj(u)).real
-    gain = state.a_max[src] * dt
     # Separating (or at rest): build up to recover_speed, by at least half authority per
     # step. Closing: nothing short of full authority along u (already too close: every
-    # bit of separation counts).
-    need = np.where(w < -_SLACK, w + gain * (1.0 - 1e-9),
-                    np.where(w < recover_speed, np.minimum(w + 0.5 * gain, recover_speed), recover_speed))
-    if inputs.ndim == 2:
-        u, w, need = u[:, None], w[:, None], need[:, None]
-    return w + dt * (inputs * np.conj(u)).real >= need - _SLACK
+    # bit of separation counts). The rule is robust_compiled.recovers_kernel's, as a ufunc.
+    columns = (slice(None),) + (None,) * (inputs.ndim - 1)
+    return PRIMITIVE["recovers"]((state.position[src] - state.position[dst])[columns], state.velocity[src][columns],
+                                 state.a_max[src][columns], inputs, (src < dst)[columns], dt, recover_speed, _SLACK)
 
 
 def check_removed_options(options) -> None:
@@ -875,8 +865,9 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
             regions = CorridorRegions(_State(position, velocity, coast_end, corridor_end, a_max, rho), k, l, threats,
                                       n, d_min)
         return finish()
-    speed = np.abs(velocity)
-    length = speed * dt + speed * speed / (2.0 * a_max)
+    # Every number from here on comes from robust_compiled's primitives (PRIMITIVE), as in the compiled loop.
+    speed = PRIMITIVE["modulus"](velocity)
+    length = PRIMITIVE["corridor_length"](speed, a_max, dt)
     rho = uncertainty_radius(speed if rho_speed is None else rho_speed, a_max, dt)
     pair_reach = length + rho
     if free is not None:
@@ -895,14 +886,14 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         reach = length + rho + (0.0 if blur is None else blur)
         others = (owners - owners % n)[:, None] + np.arange(n)[None, :]
         k = np.broadcast_to(owners[:, None], others.shape)
-        keep = (others != k) & (np.abs(position[others] - position[k]) < d_min + reach[others] + reach[k])
+        keep = (others != k) & (PRIMITIVE["modulus"](position[others] - position[k]) < d_min + reach[others] + reach[k])
         k, l = k[keep], others[keep]
     if k.size == 0:
         return finish()
-    corridor_end = position + velocity * (length / np.maximum(speed, 1e-300))
+    corridor_end = PRIMITIVE["segment_end"](position, velocity, length)
     if free is not None:
         corridor_end = np.where(free, position + (velocity / np.where(speed > 0.0, speed, 1.0)) * ray, corridor_end)
-    state = _State(position, velocity, position + velocity * dt, corridor_end, a_max, rho)
+    state = _State(position, velocity, PRIMITIVE["coast_end"](position, velocity, dt), corridor_end, a_max, rho)
     # Each pair's corridor gap; then, for the threat pairs only and both ways round, one
     # call measures the distances from W_j to vehicle i's coasting chord [p_i, p_i + v_i dt],
     # to that chord's end, and to the nominal input's stopping segment.
@@ -936,7 +927,7 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     if np.minimum.reduce(corridor_gap) < threshold:
         close = np.flatnonzero(corridor_gap < threshold)
         tk, tl = k[close], l[close]
-        stop_end = position + velocity * (stopping_length(speed, a_max, dt) / np.maximum(speed, 1e-300))
+        stop_end = PRIMITIVE["segment_end"](position, velocity, stopping_length(speed, a_max, dt))
         broken = np.zeros(corridor_gap.size, dtype=bool)
         # With uncertain states only a pair below the threshold for every state its sets allow (the
         # true one among them) recovers.
@@ -947,7 +938,7 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         kept = gap >= d_min
         if kept.any():
             u, _ = direction(position[tk] - position[tl], 0.0)
-            closing = ((velocity[tk] * np.conj(u)).real < -_SLACK) | ((velocity[tl] * np.conj(u)).real > _SLACK)
+            closing = (PRIMITIVE["along"](velocity[tk], u) < -_SLACK) | (PRIMITIVE["along"](velocity[tl], u) > _SLACK)
             kept &= closing | (spread > 0.0)
         broken[close] = (gap < threshold) & ~kept
         if broken.any():
@@ -985,7 +976,7 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         blocked &= ~at_rest[src]  # a vehicle at rest may still separate
     acting = np.flatnonzero(active)  # braking is needed only there
     brake = np.zeros(m, dtype=complex)
-    brake[acting] = braking_acceleration(velocity[acting], a_max[acting], dt)
+    brake[acting] = PRIMITIVE["brake"](velocity[acting], a_max[acting], dt)
     braking = active & (np.bincount(src[blocked], minlength=m) > 0)
     result[braking] = brake[braking]
     free = active & ~braking
@@ -1011,13 +1002,13 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     # circulate instead of stall, and the rule commutes with rotations and relabelling
     # (up to ties between equally good candidates: see the module docstring).
     heading = right_of_way_heading(base, a, velocity, vehicles, owner, src, dst, position)
-    desired = a * heading * cmath.exp(-1j * turn)
+    desired = PRIMITIVE["scaled"](a, heading, robust_compiled.right_of_way_turn(turn))
 
     # Candidates (V, C): the desired input; 16 directions around the heading at full and
     # half authority; half the nominal; coasting; braking. The vehicle takes the certified
     # candidate closest to the desired input, else brakes.
-    columns = [desired[:, None], (a * heading)[:, None] * FAN, 0.5 * base[:, None], np.zeros((vehicles.size, 1)),
-               brake[:, None]]
+    columns = [desired[:, None], PRIMITIVE["scaled"](a[:, None], heading[:, None], FAN),
+               PRIMITIVE["scaled"](0.5, base, 1.0 + 0j)[:, None], np.zeros((vehicles.size, 1), dtype=complex), brake[:, None]]
     rescuing = None
     if recovering is not None and recovering.any():
         # A recovering vehicle aims at its nominal input (least change) and may also escape
@@ -1027,13 +1018,13 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         escape, none = direction(repulsion(owner[recovering], src[recovering], dst[recovering], position,
                                              vehicles.size), 1e-300)
         columns[0] = np.where(rescuing, base, desired)[:, None]
-        columns.append(np.where(rescuing & ~none, a * escape, brake)[:, None])
+        columns.append(np.where(rescuing & ~none, PRIMITIVE["scaled"](a, escape, 1.0 + 0j), brake)[:, None])
         desired = columns[0][:, 0]
     candidates = np.concatenate(columns, axis=1)
     # The inputs as the speed limit lets the vehicle fly them (braking is never changed).
-    own_limit = v_max if np.ndim(v_max) == 0 else v_max[vehicles]  # each vehicle's own speed limit
-    candidates = speed_limited(velocity[vehicles, None], candidates,
-                               own_limit if np.ndim(own_limit) == 0 else own_limit[:, None], a[:, None], dt)
+    # Each vehicle's own speed limit (-1: none, as the compiled loop takes it).
+    own_limit = -1.0 if v_max is None else (v_max if np.ndim(v_max) == 0 else v_max[vehicles][:, None])
+    candidates = PRIMITIVE["limited"](velocity[vehicles, None], candidates, own_limit, a[:, None], dt)
 
     def certified(inputs: np.ndarray) -> np.ndarray:
         """``(V, C)`` whether each vehicle's inputs ``(V, C)`` pass the certificate against all its threats."""
@@ -1052,16 +1043,36 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         return failures.reshape(vehicles.size, count) == 0
 
     safe = certified(candidates)
-    cost = np.abs(candidates - desired[:, None])  # at most 2 a
+    cost = PRIMITIVE["cost"](candidates, desired[:, None])  # at most 2 a
     if keep_moving:
         cost[:, _COAST:_BRAKE + 1] += 2.0 * a[:, None]  # so any certified moving candidate beats coasting and braking
         if rescuing is not None:
             cost[~rescuing, _BRAKE + 1] += 2.0 * a[~rescuing]  # the repeated braking column
-    choice = np.argmin(np.where(safe, cost, np.inf), axis=1)
+    choice, found = _tie_break(np.where(safe, cost, np.inf), a, vehicles % n)
     chosen = candidates[np.arange(vehicles.size), choice]
-    found = safe.any(axis=1)
     result[vehicles] = np.where(found, chosen, brake)
     return finish()
+
+
+def _tie_break(cost: np.ndarray, a: np.ndarray, index: np.ndarray):
+    """The rule's choice among certified candidates (module docstring, "Ties"), as the compiled loop makes it.
+
+    Args:
+        cost: ``(V, C)`` m/s^2, ``inf`` where a candidate is not certified.
+        a: ``(V,)`` each vehicle's a_max, m/s^2.
+        index: ``(V,)`` each vehicle's index in its row.
+
+    Returns:
+        ``(choice, found)``: ``(V,)`` int64 columns and ``(V,)`` bool, whether any candidate is certified. The
+        certified candidates within ``TIE a`` of the cheapest (``robust_compiled.tied_kernel``) are tied; of those
+        an even vehicle takes the lowest column and an odd one the highest (``robust_compiled.preferred_kernel``).
+    """
+    best = np.min(cost, axis=1)
+    found = np.isfinite(best)
+    tied = np.isfinite(cost) & PRIMITIVE["tied"](cost, best[:, None], a[:, None])
+    lowest = np.argmax(tied, axis=1)
+    highest = cost.shape[1] - 1 - np.argmax(tied[:, ::-1], axis=1)
+    return np.where(index % 2 == 0, lowest, highest), found
 
 
 def _per_vehicle(name: str, values: np.ndarray, vehicles: tuple) -> np.ndarray:

@@ -181,25 +181,168 @@ def candidate_pairs(position: np.ndarray, reach: np.ndarray, batch: np.ndarray |
                             np.ascontiguousarray(reach, dtype=float), batch, float(d_min))
 
 
-def _stopping_length(speed, a_max, dt):  # pragma: no cover - compiled
-    # shield.robust.stopping_length
+# ---------------------------------------------------------------- the robust law's scalar primitives
+#
+# Every formula of the stopping certificate, once, as a scalar function of numbers. The compiled
+# loop (_law) calls them compiled; shield.segments builds numpy ufuncs from the same functions, which
+# the numpy form (shield.robust._robust) calls: the two engines then perform the same floating-point
+# operations in the same order, and round alike (the module docstring, "One source"). Points are
+# complex x + iy. Under NUMBA_DISABLE_JIT=1 both engines run these as plain Python.
+
+
+def stopping_length_kernel(speed, a_max, dt):  # pragma: no cover - compiled
+    """Length of the sampled braking path from ``speed`` (m/s), m: :func:`shield.braking.stopping_length`."""
     return speed * speed / (2.0 * a_max) + min(a_max * (dt * dt / 8.0), speed * (0.5 * dt))
 
 
-def _to_disk(vector, radius):  # pragma: no cover - compiled
-    # ca_env.dynamics.project_to_disk on one complex number
+def corridor_length_kernel(speed, a_max, dt):  # pragma: no cover - compiled
+    """Length of the corridor ``W``, m: one step coasting, then the continuous stopping distance."""
+    return speed * dt + speed * speed / (2.0 * a_max)
+
+
+def rho_kernel(speed, a_max, dt):  # pragma: no cover - compiled
+    """``rho``, m: how far one unknown step then braking strays from the corridor
+    (:func:`shield.braking.uncertainty_radius`)."""
+    return speed * dt + a_max * (1.625 * dt * dt)
+
+
+def during_kernel(gap, a_dst, a_src, dt):  # pragma: no cover - compiled
+    """The certificate's in-step clearance, m: ``gap`` (``d_min`` plus the slack) widened by the neighbour's
+    ``a_dst dt^2 / 2`` and the parabola's sag ``a_src dt^2 / 8``."""
+    return gap + a_dst * (0.5 * dt * dt) + a_src * (dt * dt / 8.0)
+
+
+def modulus_kernel(vector):  # pragma: no cover - compiled
+    """``|vector|`` of a complex number."""
+    return abs(vector)
+
+
+def segment_end_kernel(start, velocity, length):  # pragma: no cover - compiled
+    """The point ``length`` (m) from ``start`` along ``velocity`` (``start`` itself at rest)."""
+    return start + velocity * (length / max(abs(velocity), 1e-300))
+
+
+def coast_end_kernel(position, velocity, dt):  # pragma: no cover - compiled
+    """Where a step without input ends, m."""
+    return position + velocity * dt
+
+
+def step_end_kernel(coast_end, inputs, dt):  # pragma: no cover - compiled
+    """Where input ``inputs`` (m/s^2) ends the step that coasting ends at ``coast_end``, m."""
+    return coast_end + (0.5 * dt * dt) * inputs
+
+
+def step_stop_kernel(middle, velocity, inputs, a_max, dt):  # pragma: no cover - compiled
+    """The end of the stopping segment from the step end ``middle`` after input ``inputs``, m."""
+    new_velocity = velocity + dt * inputs
+    return segment_end_kernel(middle, new_velocity, stopping_length_kernel(abs(new_velocity), a_max, dt))
+
+
+def to_disk_kernel(vector, radius):  # pragma: no cover - compiled
+    """:func:`ca_env.dynamics.project_to_disk` on one complex number."""
     length = abs(vector)
     return vector * (radius / length) if length > radius else vector
 
 
-def _limited(velocity, acceleration, v_max, a_max, dt):  # pragma: no cover - compiled
-    # ca_env.dynamics.speed_limited on one vehicle (v_max < 0: no limit)
+def limited_kernel(velocity, acceleration, v_max, a_max, dt):  # pragma: no cover - compiled
+    """:func:`ca_env.dynamics.speed_limited` on one vehicle (``v_max < 0``: no limit)."""
     if v_max < 0.0:
         return acceleration
     end = velocity + acceleration * dt
     if abs(end) > v_max * (1.0 + 1e-9):
-        return _to_disk((_to_disk(end, v_max) - velocity) / dt, a_max)
+        return to_disk_kernel((to_disk_kernel(end, v_max) - velocity) / dt, a_max)
     return acceleration
+
+
+def brake_kernel(velocity, a_max, dt):  # pragma: no cover - compiled
+    """:func:`ca_env.dynamics.braking_acceleration` on one vehicle, m/s^2."""
+    return -to_disk_kernel(velocity / dt, a_max)
+
+
+def unit_kernel(vector, threshold):  # pragma: no cover - compiled
+    """``vector / |vector|``, or ``vector`` itself where ``|vector| <= threshold`` (:func:`shield.braking.direction`)."""
+    length = abs(vector)
+    return vector if length <= threshold else vector / length
+
+
+def along_kernel(vector, unit):  # pragma: no cover - compiled
+    """The component of ``vector`` along ``unit`` (``Re(vector conj(unit))``)."""
+    return (vector * unit.conjugate()).real
+
+
+def push_kernel(away):  # pragma: no cover - compiled
+    """One neighbour's term of the repulsion ``away / |away|^2`` (:func:`shield.braking.repulsion`)."""
+    return away / max((away * away.conjugate()).real, 1e-24)
+
+
+def scaled_kernel(factor, heading, turn):  # pragma: no cover - compiled
+    """``factor heading turn``: a candidate of authority ``factor`` (m/s^2) on the unit ``heading``, turned by the
+    unit complex ``turn``."""
+    return factor * heading * turn
+
+
+def cost_kernel(candidate, desired):  # pragma: no cover - compiled
+    """A candidate's cost, ``|candidate - desired|``, m/s^2."""
+    return abs(candidate - desired)
+
+
+def recovers_kernel(away_from, velocity, a_max, inputs, src_first, dt, recover_speed, slack):  # pragma: no cover
+    """Whether ``inputs`` (m/s^2) recovers one directed pair (:func:`shield.robust._recovers`'s rule);
+    ``away_from = p_src - p_dst``, ``src_first``: ``src < dst`` (coincident vehicles part by index)."""
+    length = abs(away_from)
+    if length > 1e-12:
+        u = away_from / max(length, 1e-300)
+    else:
+        u = complex(-1.0 if src_first else 1.0, 0.0)  # coincident: opposite directions by index
+    w = along_kernel(velocity, u)
+    gain = a_max * dt
+    if w < -slack:
+        need = w + gain * (1.0 - 1e-9)
+    elif w < recover_speed:
+        need = min(w + 0.5 * gain, recover_speed)
+    else:
+        need = recover_speed
+    return w + dt * along_kernel(inputs, u) >= need - slack
+
+
+def tied_kernel(cost, best, a_max):  # pragma: no cover - compiled
+    """Whether a certified candidate of cost ``cost`` ties with the cheapest certified one (``best``), m/s^2: within
+    :data:`TIE` ``a_max`` of it (the law's tie-break, module docstring)."""
+    return cost <= best + TIE * a_max
+
+
+def preferred_kernel(column, other, vehicle):  # pragma: no cover - compiled
+    """Whether, of two tied candidate columns, ``column`` is preferred to ``other`` by vehicle ``vehicle`` (its index
+    in its row): even vehicles prefer the lower column, odd ones the higher (module docstring, "Ties")."""
+    return column < other if vehicle % 2 == 0 else column > other
+
+
+#: Relative tolerance of the tie-break: certified candidates whose costs lie within ``TIE a_max`` of the cheapest
+#: are tied (rounding in the cost is some 1e-16 a_max).
+TIE = 1e-9
+
+#: The primitives, by name, that shield.segments exposes as numpy ufuncs, with their numba signatures.
+PRIMITIVES = {
+    "stopping_length_kernel": "float64(float64, float64, float64)",
+    "corridor_length_kernel": "float64(float64, float64, float64)",
+    "rho_kernel": "float64(float64, float64, float64)",
+    "during_kernel": "float64(float64, float64, float64, float64)",
+    "modulus_kernel": "float64(complex128)",
+    "segment_end_kernel": "complex128(complex128, complex128, float64)",
+    "coast_end_kernel": "complex128(complex128, complex128, float64)",
+    "step_end_kernel": "complex128(complex128, complex128, float64)",
+    "step_stop_kernel": "complex128(complex128, complex128, complex128, float64, float64)",
+    "to_disk_kernel": "complex128(complex128, float64)",
+    "limited_kernel": "complex128(complex128, complex128, float64, float64, float64)",
+    "brake_kernel": "complex128(complex128, float64, float64)",
+    "unit_kernel": "complex128(complex128, float64)",
+    "along_kernel": "float64(complex128, complex128)",
+    "push_kernel": "complex128(complex128)",
+    "scaled_kernel": "complex128(float64, complex128, complex128)",
+    "cost_kernel": "float64(complex128, complex128)",
+    "recovers_kernel": "boolean(complex128, complex128, float64, complex128, boolean, float64, float64, float64)",
+    "tied_kernel": "boolean(float64, float64, float64)",
+}
 
 
 def _direction(vector, threshold):  # pragma: no cover - compiled
@@ -210,26 +353,18 @@ def _direction(vector, threshold):  # pragma: no cover - compiled
     return vector / length, False
 
 
-def _recovers(away_from, velocity, a_max, inputs, src_first, dt, recover_speed, slack):  # pragma: no cover - compiled
-    # shield.robust._recovers for one directed pair and one input; away_from = p_src - p_dst
-    length = abs(away_from)
-    if length > 1e-12:
-        u = away_from / max(length, 1e-300)
-    else:
-        u = complex(-1.0 if src_first else 1.0, 0.0)  # coincident: opposite directions by index
-    w = (velocity * u.conjugate()).real
-    gain = a_max * dt
-    if w < -slack:
-        need = w + gain * (1.0 - 1e-9)
-    elif w < recover_speed:
-        need = min(w + 0.5 * gain, recover_speed)
-    else:
-        need = recover_speed
-    return w + dt * (inputs * u.conjugate()).real >= need - slack
-
-
-for _name in ("_stopping_length", "_to_disk", "_limited", "_direction", "_recovers"):
+# Compiled, for the loops below (the order matters: a kernel is compiled after those it calls).
+for _name in ("stopping_length_kernel", "corridor_length_kernel", "rho_kernel", "during_kernel", "modulus_kernel",
+              "segment_end_kernel", "coast_end_kernel", "step_end_kernel", "step_stop_kernel", "to_disk_kernel",
+              "limited_kernel", "brake_kernel", "unit_kernel", "along_kernel", "push_kernel", "scaled_kernel",
+              "cost_kernel", "recovers_kernel", "tied_kernel", "preferred_kernel", "_direction"):
     globals()[_name] = _jit(globals()[_name])
+_stopping_length = stopping_length_kernel  # the timed kernels' name for it
+
+
+def right_of_way_turn(turn: float) -> complex:
+    """The unit complex factor that turns a heading clockwise by ``turn`` rad (both engines take it from here)."""
+    return complex(np.exp(-1j * float(turn)))
 
 
 def _tube(t, speed, a_max, dt, r_p, r_v):  # pragma: no cover - compiled
@@ -368,15 +503,22 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
          recover_speed, fan, slack, owners, blur, rho_speed):  # pragma: no cover - compiled
     # owners, blur, rho_speed: empty arrays for exact states; else shield.robust._robust's
     # receiver rows (only each row's own vehicle decides, against its believed neighbours).
+    # Every number below comes from the primitives above, as in shield.robust._robust.
     m = position.size
     result = steer.copy()
     active = np.zeros(m, dtype=np.bool_)
     threats = np.zeros(m, dtype=np.int64)
-    speed = np.abs(velocity)
-    length = speed * dt + speed * speed / (2.0 * a_max)
-    rho = (speed if rho_speed.size == 0 else rho_speed) * dt + a_max * (1.625 * dt * dt)
-    corridor_end = position + velocity * (length / np.maximum(speed, 1e-300))
-    coast_end = position + velocity * dt
+    speed = np.empty(m)
+    length = np.empty(m)
+    rho = np.empty(m)
+    corridor_end = np.empty(m, dtype=np.complex128)
+    coast_end = np.empty(m, dtype=np.complex128)
+    for i in range(m):
+        speed[i] = modulus_kernel(velocity[i])
+        length[i] = corridor_length_kernel(speed[i], a_max[i], dt)
+        rho[i] = rho_kernel(speed[i] if rho_speed.size == 0 else rho_speed[i], a_max[i], dt)
+        corridor_end[i] = segment_end_kernel(position[i], velocity[i], length[i])
+        coast_end[i] = coast_end_kernel(position[i], velocity[i], dt)
     empty = np.zeros(0, dtype=np.int64)
     if n < 2:
         return result, active, threats, empty, empty, coast_end, corridor_end, rho
@@ -392,7 +534,7 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
         for r in range(owners.size):
             o = owners[r]
             for j in range(o - o % n, o - o % n + n):
-                if j != o and abs(position[j] - position[o]) < d_min + pair_reach[j] + pair_reach[o]:
+                if j != o and modulus_kernel(position[j] - position[o]) < d_min + pair_reach[j] + pair_reach[o]:
                     k_all[found], l_all[found] = o, j
                     found += 1
         k_all, l_all = k_all[:found], l_all[:found]
@@ -421,12 +563,13 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
     during = np.empty(pairs)
     after = np.empty(pairs)
     reach = np.empty(pairs)
+    threshold = d_min + slack  # shield.robust.certified_gap
     for p in range(pairs):
         i, j = src[p], dst[p]
         coast_gap[p] = scalar_segment_distance(position[i], coast_end[i], position[j], corridor_end[j])
         coast_end_gap[p] = scalar_segment_distance(coast_end[i], coast_end[i], position[j], corridor_end[j])
-        during[p] = (d_min + slack) + a_max[j] * (0.5 * dt * dt) + a_max[i] * (dt * dt / 8.0)
-        after[p] = (d_min + slack) + rho[j]
+        during[p] = during_kernel(threshold, a_max[j], a_max[i], dt)
+        after[p] = threshold + rho[j]
         if blurred:  # how far j's true corridor can lie from the believed one
             during[p] += blur[j]
             after[p] += blur[j]
@@ -434,12 +577,11 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
 
     # Pairs below the certificate's threshold recover (shield.robust's "Recovery", shield.robust.certified_gap).
     recovering = np.zeros(pairs, dtype=np.bool_)
-    threshold = d_min + slack
     for p in range(count):
         if gap[p] < threshold:
             i, j = tk[p], tl[p]
-            stop_i = position[i] + velocity[i] * (_stopping_length(speed[i], a_max[i], dt) / max(speed[i], 1e-300))
-            stop_j = position[j] + velocity[j] * (_stopping_length(speed[j], a_max[j], dt) / max(speed[j], 1e-300))
+            stop_i = segment_end_kernel(position[i], velocity[i], stopping_length_kernel(speed[i], a_max[i], dt))
+            stop_j = segment_end_kernel(position[j], velocity[j], stopping_length_kernel(speed[j], a_max[j], dt))
             # With uncertain states only a pair below the threshold for every state its sets allow recovers.
             spread = blur[i] + blur[j] if blurred else 0.0
             stop_gap = scalar_segment_distance(position[i], stop_i, position[j], stop_j) + spread
@@ -448,8 +590,8 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
             if stop_gap >= d_min:  # may still be in S: recover only if exact and neither vehicle closes
                 if spread > 0.0:
                     continue
-                u, _ = _direction(position[i] - position[j], 0.0)
-                if (velocity[i] * u.conjugate()).real < -slack or (velocity[j] * u.conjugate()).real > slack:
+                u = unit_kernel(position[i] - position[j], 0.0)
+                if along_kernel(velocity[i], u) < -slack or along_kernel(velocity[j], u) > slack:
                     continue
             recovering[p] = recovering[p + count] = True
 
@@ -457,7 +599,8 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
         """Whether input `inputs` of vehicle src[p] (step end `middle`, stop `end`) passes pair p."""
         i, j = src[p], dst[p]
         if recovering[p]:
-            return _recovers(position[i] - position[j], velocity[i], a_max[i], inputs, i < j, dt, recover_speed, slack)
+            return recovers_kernel(position[i] - position[j], velocity[i], a_max[i], inputs, i < j, dt, recover_speed,
+                                   slack)
         if scalar_segment_distance(middle, end, position[j], corridor_end[j]) < after[p]:
             return False
         if coast_gap[p] - reach[p] >= during[p]:
@@ -465,13 +608,6 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
         if coast_gap[p] + reach[p] < during[p]:
             return False
         return scalar_segment_distance(position[i], middle, position[j], corridor_end[j]) >= during[p]
-
-    def step_and_stop(i, inputs):
-        """shield.robust._step_and_stop for vehicle i."""
-        middle = coast_end[i] + (0.5 * dt * dt) * inputs
-        new_velocity = velocity[i] + dt * inputs
-        new_speed = abs(new_velocity)
-        return middle, middle + new_velocity * (_stopping_length(new_speed, a_max[i], dt) / max(new_speed, 1e-300))
 
     # Each vehicle's directed pairs, in pair order (a stable counting sort by src); their
     # number is the vehicle's threats.
@@ -487,6 +623,15 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
         mine[fill[src[p]]] = p
         fill[src[p]] += 1
 
+    def passes(i, inputs):
+        """Whether vehicle i's input `inputs` passes against every threat (shield.robust._step_and_stop, then each pair)."""
+        middle = step_end_kernel(coast_end[i], inputs, dt)
+        end = step_stop_kernel(middle, velocity[i], inputs, a_max[i], dt)
+        for q in range(first[i], first[i + 1]):
+            if not certified(mine[q], middle, end, inputs):
+                return False
+        return True
+
     # Vehicle i overrides where its own input fails the certificate against any threat. In
     # receiver rows only the row's own vehicle decides: the others are beliefs.
     deciding = np.ones(m, dtype=np.bool_)
@@ -497,11 +642,7 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
     for i in range(m):
         if first[i] == first[i + 1] or not deciding[i]:
             continue
-        middle, end = step_and_stop(i, steer[i])
-        for q in range(first[i], first[i + 1]):
-            if not certified(mine[q], middle, end, steer[i]):
-                active[i] = True
-                break
+        active[i] = not passes(i, steer[i])
         if creep_speed > 0.0 and speed[i] < creep_speed:
             active[i] = True  # inside an avoid set and nearly at rest: keep turning
         any_active |= active[i]
@@ -516,7 +657,7 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
         if not active[i]:
             continue
         a = a_max[i]
-        brake = -_to_disk(velocity[i] / dt, a)
+        brake = brake_kernel(velocity[i], a, dt)
         # A pair whose coasting chord, or that chord's end, fails by more than any input can
         # move it rules out every input: brake without trying candidates.
         blocked = False
@@ -531,19 +672,16 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
             result[i] = brake
             continue
         base = steer[i]
-        heading, missing = _direction(base, 1e-6 * a)
-        if missing:
-            along, still = _direction(velocity[i], 1e-9)
-            if still:
+        heading = unit_kernel(base, 1e-6 * a)
+        if modulus_kernel(base) <= 1e-6 * a:  # no input: along the velocity, else away from the threats, else +x
+            if modulus_kernel(velocity[i]) <= 1e-9:
                 push = 0j
                 for q in range(first[i], first[i + 1]):
-                    away = position[i] - position[dst[mine[q]]]
-                    push += away / max((away * away.conjugate()).real, 1e-24)
-                away_dir, surrounded = _direction(push, 1e-12)
-                heading = complex(1.0, 0.0) if surrounded else away_dir
+                    push += push_kernel(position[i] - position[dst[mine[q]]])
+                heading = complex(1.0, 0.0) if modulus_kernel(push) <= 1e-12 else unit_kernel(push, 1e-12)
             else:
-                heading = along
-        desired = a * heading * rotation
+                heading = unit_kernel(velocity[i], 1e-9)
+        desired = scaled_kernel(a, heading, rotation)
         used = columns - 1
         if rescuing:
             # Aim at the nominal input; also escape at full authority from the recovering neighbours.
@@ -551,42 +689,41 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
             push = 0j
             for q in range(first[i], first[i + 1]):
                 if recovering[mine[q]]:
-                    away = position[i] - position[dst[mine[q]]]
-                    push += away / max((away * away.conjugate()).real, 1e-24)
-            escape, none = _direction(push, 1e-300)
-            candidates[columns - 1] = brake if none else a * escape
+                    push += push_kernel(position[i] - position[dst[mine[q]]])
+            none = modulus_kernel(push) <= 1e-300
+            candidates[columns - 1] = brake if none else scaled_kernel(a, unit_kernel(push, 1e-300), 1.0 + 0j)
             used = columns
         candidates[0] = desired
         for c in range(fan.size):
-            candidates[1 + c] = a * heading * fan[c]
-        candidates[1 + fan.size] = 0.5 * base
+            candidates[1 + c] = scaled_kernel(a, heading, fan[c])
+        candidates[1 + fan.size] = scaled_kernel(0.5, base, 1.0 + 0j)
         candidates[2 + fan.size] = 0j
         candidates[3 + fan.size] = brake
         for c in range(used):
-            candidates[c] = _limited(velocity[i], candidates[c], v_max[i], a, dt)
-            cost[c] = abs(candidates[c] - desired)
+            candidates[c] = limited_kernel(velocity[i], candidates[c], v_max[i], a, dt)
+            cost[c] = cost_kernel(candidates[c], desired)
         if keep_moving:  # any certified moving candidate beats coasting and braking
             cost[2 + fan.size] += 2.0 * a
             cost[3 + fan.size] += 2.0 * a
-        # Candidates by cost, ties by column (as argmin breaks them): a stable insertion sort.
+        # Candidates by cost, ties by column: a stable insertion sort. The cheapest certified one is
+        # found first; the certified ones tied with it (tied_kernel) then compete by preferred_kernel.
         for column in range(used):
             c = column
             while c > 0 and cost[order[c - 1]] > cost[column]:
                 order[c] = order[c - 1]
                 c -= 1
             order[c] = column
-        result[i] = brake
+        chosen = -1
+        best = 0.0
         for rank in range(used):
             c = order[rank]
-            middle, end = step_and_stop(i, candidates[c])
-            ok = True
-            for q in range(first[i], first[i + 1]):
-                if not certified(mine[q], middle, end, candidates[c]):
-                    ok = False
-                    break
-            if ok:
-                result[i] = candidates[c]
+            if chosen >= 0 and not tied_kernel(cost[c], best, a):
                 break
+            if (chosen < 0 or preferred_kernel(c, chosen, i % n)) and passes(i, candidates[c]):
+                if chosen < 0:
+                    best = cost[c]
+                chosen = c
+        result[i] = brake if chosen < 0 else candidates[chosen]
     return result, active, threats, tk, tl, coast_end, corridor_end, rho
 
 
@@ -622,7 +759,7 @@ def compiled_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: floa
     limit = np.full(position.size, -1.0) if v_max is None else np.broadcast_to(
         np.asarray(v_max, dtype=float), position.shape).astype(float)
     return _law(position, velocity, np.ascontiguousarray(steer), np.ascontiguousarray(a_max, dtype=float), limit, int(n),
-                float(d_min), float(dt), complex(np.exp(-1j * turn)), bool(keep_moving), float(creep_speed),
+                float(d_min), float(dt), right_of_way_turn(turn), bool(keep_moving), float(creep_speed),
                 float(recover_speed), np.ascontiguousarray(fan, dtype=np.complex128), float(slack),
                 _flat(owners, np.int64), _flat(blur, float), _flat(rho_speed, float))
 

@@ -24,18 +24,29 @@ def as_complex(vectors: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(vectors, dtype=float).view(np.complex128)[..., 0]
 
 
-def _compile_ufunc(kernel):
-    """``kernel`` as a float64 ufunc of four complex128 arguments (numba), its machine code cached on disk
-    where numba can write."""
-    vectorize = numba.vectorize(["float64(complex128, complex128, complex128, complex128)"], cache=True)
+def _compile_ufunc(kernel, signature="float64(complex128, complex128, complex128, complex128)"):
+    """``kernel`` (a scalar function of :mod:`shield.robust_compiled`, or its compiled form) as a numpy ufunc of the
+    numba ``signature``, its machine code cached on disk where numba can write. Under ``NUMBA_DISABLE_JIT=1`` it is
+    ``numpy.vectorize`` of the plain Python function: the readable reference, the same source as the loops."""
+    function = getattr(kernel, "py_func", kernel)
+    if numba.config.DISABLE_JIT:
+        result = signature.split("(", 1)[0]
+        return np.vectorize(function, otypes=[{"float64": np.float64, "complex128": np.complex128,
+                                                "boolean": np.bool_}[result]])
     try:
-        return vectorize(kernel)
+        return numba.vectorize([signature], cache=True)(function)
     except RuntimeError:  # no writable cache location (read-only install and home): compile each time
-        return numba.vectorize(["float64(complex128, complex128, complex128, complex128)"])(kernel)
+        return numba.vectorize([signature])(function)
 
 
 #: The segment distance as a ufunc; its scalar kernel is :mod:`shield.robust_compiled`'s (module docstring).
 _segment_distance_kernel = _compile_ufunc(robust_compiled.segment_distance_kernel)
+
+#: The robust law's scalar primitives (:data:`shield.robust_compiled.PRIMITIVES`) as ufuncs, by the kernel's name
+#: less ``_kernel``: ``PRIMITIVE["stopping_length"](speed, a_max, dt)`` and so on. The numpy engine computes every
+#: formula with them, so that it rounds exactly as the compiled loop does (:mod:`shield.robust_compiled`).
+PRIMITIVE = {name[: -len("_kernel")]: _compile_ufunc(getattr(robust_compiled, name), signature)
+             for name, signature in robust_compiled.PRIMITIVES.items()}
 
 
 def segment_distance(a, b, c, e):
