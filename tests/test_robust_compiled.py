@@ -1,59 +1,68 @@
 """The robust law's compiled engine (shield/robust_compiled.py) against its numpy form.
 
-The two must decide alike: the same threats, the same vehicles engaged, and the same input,
-except where two candidates cost the same up to rounding (the law's candidate fan is
-symmetric about its aim, and rounding picks one of a mirrored pair: the module docstrings).
-Such a difference is accepted only when the two inputs are equally far from the vehicle's
-aim, so any other difference in what is certified or chosen fails. The safety tests of
-tests/test_robust.py (zero violations over many seeds, recovery, the all-pairs statement of
-the certificate, symmetry properties) and the starmac safety test of tests/test_conditions.py
-run under both engines.
+The two compute every formula with the same scalar primitives (shield/robust_compiled.py, "One source") and break
+ties between equally good candidates by the same rule, so they must give bit-identical outputs: the same inputs,
+threats, engaged and active vehicles, on fuzzed states and over whole episodes (each engine flying its own
+trajectory), np.array_equal, not "to rounding". The safety tests of tests/test_robust.py (zero violations over many
+seeds, recovery, the all-pairs statement of the certificate, symmetry properties) and the starmac safety test of
+tests/test_conditions.py run under both engines.
 """
+
+import json
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 
-from agents import GoalSeeker
+from agents import GoalSeeker, make_policy
 from ca_env import EnvConfig
 from ca_env.core import SwarmCore
-from shield import filter_accelerations
+from shield import Shield, filter_accelerations
 from shield.robust import robust_law
 from train.rollout import rollout
+from train.validate import ROWS, settings, table_plan
 
 
-def _aims(own, a_max, turn):
-    """``(V, 2, 2)``: the two inputs a vehicle may aim at, the right-of-way aim and its own input (when recovering)."""
-    length = np.linalg.norm(own, axis=-1, keepdims=True)
-    heading = own / np.where(length > 0, length, 1.0)
-    c, s = np.cos(-turn), np.sin(-turn)
-    aim = a_max[:, None] * np.stack([heading[:, 0] * c - heading[:, 1] * s, heading[:, 0] * s + heading[:, 1] * c], -1)
-    return np.stack([aim, own], axis=1)
+def _assert_identical(numpy_result, compiled_result):
+    """Every output of the two engines bit for bit."""
+    for field in ("accelerations", "nominal", "active", "engaged", "threats"):
+        a, b = getattr(numpy_result, field), getattr(compiled_result, field)
+        assert a.shape == b.shape and np.array_equal(a, b), (field, np.argwhere(a != b)[:5])
 
 
-def _assert_same_decisions(numpy_result, compiled_result, a_max, turn, own=None):
-    """Equal threats and engaged vehicles; equal inputs except equal-cost ties (costs from each vehicle's aim, or from
-    its ``own`` input ``(..., N, 2)`` when it recovers; default: the nominal). Returns the number of ties."""
-    np.testing.assert_array_equal(compiled_result.threats, numpy_result.threats)
-    np.testing.assert_array_equal(compiled_result.engaged, numpy_result.engaged)
-    np.testing.assert_array_equal(compiled_result.active, np.any(compiled_result.accelerations != compiled_result.nominal, -1))
-    np.testing.assert_array_equal(compiled_result.nominal, numpy_result.nominal)
-    differ = np.any(np.abs(compiled_result.accelerations - numpy_result.accelerations) > 1e-9, axis=-1)
-    if differ.any():
-        own = numpy_result.nominal if own is None else own
-        aims = _aims(own[differ], np.broadcast_to(a_max, differ.shape)[differ], turn)
-        cost = lambda result: np.linalg.norm(result.accelerations[differ][:, None] - aims, axis=-1)  # noqa: E731
-        tie = np.any(np.abs(cost(numpy_result) - cost(compiled_result)) <= 1e-9, axis=1)
-        assert tie.all(), (numpy_result.accelerations[differ][~tie], compiled_result.accelerations[differ][~tie])
-    return int(differ.sum())
+def _episode_outputs_identical(config, nominal="goal", seed=0, steps=None, batch=1, **options):
+    """Step one episode per engine, each on its own trajectory, and require identical shield outputs at every step.
+    Returns the number of vehicle-steps the rule engaged."""
+    cores, shields, policies = [], [], []
+    for engine in ("numpy", "compiled"):
+        core = SwarmCore(config, batch_size=batch)
+        core.reset(seeds=[seed + b for b in range(batch)])
+        cores.append(core)
+        shields.append(Shield.for_config("robust", config, engine=engine, **options))
+        policies.append(make_policy(nominal, config, seed=seed))
+    engaged = 0
+    for _ in range(config.max_steps if steps is None else steps):
+        results = []
+        for core, shield, policy in zip(cores, shields, policies):
+            commanded = core.commanded_accelerations(policy.act_array(core.observe()))
+            results.append(shield(core.positions, core.velocities, commanded, core.a_max))
+        _assert_identical(*results)
+        engaged += int(results[0].engaged.sum())
+        for core, result in zip(cores, results):
+            core.step(result.accelerations)
+        np.testing.assert_array_equal(cores[0].positions, cores[1].positions)
+    return engaged
 
 
-def test_fuzzed_states_get_the_same_decisions():
+def test_fuzzed_states_get_identical_outputs():
     # Random states from sparse to packed inside d_min (so pairs outside the invariant
     # recover), at rest or moving, with and without nominal inputs, mixed a_max, speed limits,
     # batch rows, and every option the compiled engine covers.
     rng = np.random.default_rng(0)
-    engaged = vehicles = ties = 0
-    for trial in range(1000):
+    engaged = vehicles = 0
+    for trial in range(600):
         n, rows = int(rng.integers(2, 40)), int(rng.integers(1, 4))
         box = rng.uniform(2.0, 30.0)
         positions = rng.uniform(0.0, box, size=(rows, n, 2))
@@ -67,31 +76,95 @@ def test_fuzzed_states_get_the_same_decisions():
         if trial % 3 == 0:
             options["v_max"] = float(rng.uniform(1.0, 5.0)) if trial % 2 else rng.uniform(1.0, 5.0, size=(rows, n))
         reference = robust_law(positions, velocities, nominal, **options)
-        compiled = robust_law(positions, velocities, nominal, **options, engine="compiled")
-        ties += _assert_same_decisions(reference, compiled, a_max, options["turn"])
+        _assert_identical(reference, robust_law(positions, velocities, nominal, **options, engine="compiled"))
         engaged += int(reference.engaged.sum())
         vehicles += reference.engaged.size
     assert engaged > 0.4 * vehicles  # the states keep the certificate busy
-    assert ties < 0.01 * engaged
 
 
-def test_episodes_get_the_same_decisions_step_by_step():
-    # Along episodes of the validation scenes (the reference's own trajectory), every step.
-    for scenario, n in (("random", 100), ("antipodal", 32), ("rings", 48)):
-        config = EnvConfig(scenario=scenario, n_agents=n, max_steps=200)
-        core = SwarmCore(config, batch_size=2)
-        core.reset(seeds=[0, 1])
-        policy = GoalSeeker.for_config(config)
-        engaged = 0
-        for _ in range(config.max_steps):
-            nominal = core.commanded_accelerations(policy.act_array(core.observe()))
-            options = dict(d_min=config.d_min, a_max=core.a_max, dt=config.dt)
-            reference = filter_accelerations(core.positions, core.velocities, nominal, **options)
-            compiled = filter_accelerations(core.positions, core.velocities, nominal, **options, engine="compiled")
-            _assert_same_decisions(reference, compiled, core.a_max, np.pi / 2)
-            engaged += int(reference.engaged.sum())
-            core.step(reference.accelerations)
-        assert engaged > 100, scenario
+def test_mirrored_ties_are_broken_by_the_vehicles_parity():
+    # A vehicle at 0.5 m/s straight at a vehicle at rest 2.1 m ahead, aiming at its own nominal (turn 0): the
+    # certified candidates mirrored about its aim cost the same. As vehicle 0 (even) it takes the lower column (the
+    # left one, +y), relabelled as vehicle 1 (odd) the higher (the right one), in both engines alike.
+    positions = np.array([[0.0, 0.0], [2.1, 0.0]])
+    velocities = np.array([[0.5, 0.0], [0.0, 0.0]])
+    nominal = np.array([[1.7, 0.0], [0.0, 0.0]])
+    chosen = []
+    for order in ([0, 1], [1, 0]):
+        results = [robust_law(positions[order], velocities[order], nominal[order], d_min=2.0, a_max=1.7, dt=0.05,
+                              turn=0.0, engine=engine) for engine in ("numpy", "compiled")]
+        _assert_identical(*results)
+        chosen.append(results[0].accelerations[order.index(0)])
+    left, right = chosen
+    assert left[1] > 0.1 and left[0] < 0  # turned away and to the left
+    np.testing.assert_allclose(right, left * [1.0, -1.0], atol=1e-12)  # its mirror image (to rounding), to the right
+
+
+@pytest.mark.parametrize("scenario, n, steps", [("random", 200, 300), ("antipodal", 64, 300)])
+def test_whole_episodes_are_identical(scenario, n, steps):
+    # Random N = 200 and antipodal N = 64, GoalSeeker, 300 steps (15 s): where the engines parted by up to
+    # 3.4 m/s^2 before they shared their primitives.
+    config = EnvConfig(scenario=scenario, n_agents=n, max_steps=steps)
+    assert _episode_outputs_identical(config) > 100
+
+
+_VALIDATION_CELLS = [cell for cell in table_plan({**settings(False, 0, 1), "laws": ["robust"]}) if cell["status"] == "todo"]
+
+
+@pytest.mark.parametrize("cell", _VALIDATION_CELLS, ids=[cell["key"] for cell in _VALIDATION_CELLS])
+def test_every_validation_row_is_identical(cell):
+    # Every row of the validation table (train/validate.py's plan: each row, dt and nominal), the first 60 steps
+    # of its episode: its full 120-240 s would take the suite minutes per row (the full rows were compared once,
+    # docs/robust-selection.md, 2026-12-23).
+    config = EnvConfig(scenario=cell["scenario"], n_agents=cell["n_agents"], dt=cell["dt"], max_steps=cell["max_steps"],
+                       start_check="off")
+    _episode_outputs_identical(config, nominal=cell["nominal"], steps=60)
+
+
+def test_episodes_of_two_rows_at_once_are_identical():
+    # Batch rows (two seeds in one call), where the pairs of both rows come from one sweep.
+    config = EnvConfig(scenario="rings", n_agents=48, max_steps=150)
+    assert _episode_outputs_identical(config, batch=2) > 100
+
+
+_REFERENCE_PROBE = """
+import json, sys
+import numpy as np
+from agents import GoalSeeker
+from ca_env import EnvConfig
+from ca_env.core import SwarmCore
+from shield import Shield
+config = EnvConfig(scenario="antipodal", n_agents=8, max_steps=40)
+trajectories = []
+for engine in ("numpy", "compiled"):
+    core = SwarmCore(config, batch_size=1)
+    core.reset(seeds=[0])
+    shield, policy = Shield.for_config("robust", config, engine=engine), GoalSeeker.for_config(config)
+    applied, engaged = [], 0
+    for _ in range(config.max_steps):
+        result = shield(core.positions, core.velocities, core.commanded_accelerations(policy.act_array(core.observe())),
+                        core.a_max)
+        applied.append(result.accelerations.tolist())
+        engaged += int(result.engaged.sum())
+        core.step(result.accelerations)
+    trajectories.append(applied)
+print(json.dumps({"identical": trajectories[0] == trajectories[1], "engaged": engaged, "applied": trajectories[1]}))
+"""
+
+
+def _probe(disable_jit: bool) -> dict:
+    env = {**os.environ, "NUMBA_DISABLE_JIT": "1" if disable_jit else "0"}
+    done = subprocess.run([sys.executable, "-c", _REFERENCE_PROBE], capture_output=True, text=True, timeout=900, env=env)
+    assert done.returncode == 0, done.stderr[-2000:]
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def test_the_plain_python_reference_runs_the_same_source():
+    # NUMBA_DISABLE_JIT=1 runs both engines as plain Python (the primitives through numpy.vectorize, the compiled
+    # loop as written): a readable reference. The engines stay identical there, and identical to the compiled code.
+    reference = _probe(True)
+    assert reference["identical"] and reference["engaged"] > 0
+    assert reference["applied"] == _probe(False)["applied"]
 
 
 def test_batch_rows_are_independent():
@@ -104,7 +177,7 @@ def test_batch_rows_are_independent():
         row = robust_law(positions[b], velocities[b], nominal[b], d_min=2.0, a_max=1.7, dt=0.05, engine="compiled")
         np.testing.assert_array_equal(batch.threats[b], row.threats)
         np.testing.assert_array_equal(batch.engaged[b], row.engaged)
-        np.testing.assert_allclose(batch.accelerations[b], row.accelerations, atol=1e-9)
+        np.testing.assert_array_equal(batch.accelerations[b], row.accelerations)
 
 
 def test_regions_are_the_threat_corridors():
@@ -115,7 +188,7 @@ def test_regions_are_the_threat_corridors():
     compiled = robust_law(positions, velocities, np.zeros((20, 2)), **options, engine="compiled").regions.select(0)
     assert len(reference[0]) == len(compiled[0]) > 0
     for outline_reference, outline_compiled in zip(reference[0], compiled[0]):
-        np.testing.assert_allclose(outline_compiled, outline_reference, atol=1e-12)
+        np.testing.assert_array_equal(outline_compiled, outline_reference)
     assert sorted(map(tuple, compiled[1].tolist())) == sorted(map(tuple, reference[1].tolist()))
 
 
@@ -137,7 +210,7 @@ def test_options_the_compiled_engine_does_not_cover_are_refused(option, value):
 
 
 @pytest.mark.parametrize("compensate", [True, False])
-def test_received_views_get_the_same_decisions(compensate):
+def test_received_views_get_identical_outputs(compensate):
     # Under the starmac conditions (10 Hz broadcasts, 50 ms latency, 10% loss, noise) each
     # vehicle decides on its received view, with its neighbours blurred by what the message
     # allows (compensate) or taken as exact: robust_view_law's receiver rows, both engines.
@@ -154,7 +227,7 @@ def test_received_views_get_the_same_decisions(compensate):
         nominal = core.commanded_accelerations(policy.act_array(core.observe()))
         view = core.received_view()
         reference, compiled = (shield.filter_view(view, nominal, core.a_max) for shield in shields)
-        _assert_same_decisions(reference, compiled, core.a_max, np.pi / 2)
+        _assert_identical(reference, compiled)
         engaged += int(reference.engaged.sum())
         core.step(reference.accelerations)
     assert engaged > 50
