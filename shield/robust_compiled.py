@@ -190,6 +190,12 @@ def candidate_pairs(position: np.ndarray, reach: np.ndarray, batch: np.ndarray |
 # complex x + iy. Under NUMBA_DISABLE_JIT=1 both engines run these as plain Python.
 
 
+def divided_kernel(vector, divisor):  # pragma: no cover - compiled
+    """``vector / divisor`` for a real ``divisor``, part by part (numba's complex division rounds otherwise than
+    numpy's and Python's, and the plain-Python reference must round as the compiled code)."""
+    return complex(vector.real / divisor, vector.imag / divisor)
+
+
 def stopping_length_kernel(speed, a_max, dt):  # pragma: no cover - compiled
     """Length of the sampled braking path from ``speed`` (m/s), m: :func:`shield.braking.stopping_length`."""
     return speed * speed / (2.0 * a_max) + min(a_max * (dt * dt / 8.0), speed * (0.5 * dt))
@@ -250,19 +256,19 @@ def limited_kernel(velocity, acceleration, v_max, a_max, dt):  # pragma: no cove
         return acceleration
     end = velocity + acceleration * dt
     if abs(end) > v_max * (1.0 + 1e-9):
-        return to_disk_kernel((to_disk_kernel(end, v_max) - velocity) / dt, a_max)
+        return to_disk_kernel(divided_kernel(to_disk_kernel(end, v_max) - velocity, dt), a_max)
     return acceleration
 
 
 def brake_kernel(velocity, a_max, dt):  # pragma: no cover - compiled
     """:func:`ca_env.dynamics.braking_acceleration` on one vehicle, m/s^2."""
-    return -to_disk_kernel(velocity / dt, a_max)
+    return -to_disk_kernel(divided_kernel(velocity, dt), a_max)
 
 
 def unit_kernel(vector, threshold):  # pragma: no cover - compiled
     """``vector / |vector|``, or ``vector`` itself where ``|vector| <= threshold`` (:func:`shield.braking.direction`)."""
     length = abs(vector)
-    return vector if length <= threshold else vector / length
+    return vector if length <= threshold else divided_kernel(vector, length)
 
 
 def along_kernel(vector, unit):  # pragma: no cover - compiled
@@ -272,7 +278,7 @@ def along_kernel(vector, unit):  # pragma: no cover - compiled
 
 def push_kernel(away):  # pragma: no cover - compiled
     """One neighbour's term of the repulsion ``away / |away|^2`` (:func:`shield.braking.repulsion`)."""
-    return away / max((away * away.conjugate()).real, 1e-24)
+    return divided_kernel(away, max((away * away.conjugate()).real, 1e-24))
 
 
 def scaled_kernel(factor, heading, turn):  # pragma: no cover - compiled
@@ -291,7 +297,7 @@ def recovers_kernel(away_from, velocity, a_max, inputs, src_first, dt, recover_s
     ``away_from = p_src - p_dst``, ``src_first``: ``src < dst`` (coincident vehicles part by index)."""
     length = abs(away_from)
     if length > 1e-12:
-        u = away_from / max(length, 1e-300)
+        u = divided_kernel(away_from, max(length, 1e-300))
     else:
         u = complex(-1.0 if src_first else 1.0, 0.0)  # coincident: opposite directions by index
     w = along_kernel(velocity, u)
@@ -323,6 +329,7 @@ TIE = 1e-9
 
 #: The primitives, by name, that shield.segments exposes as numpy ufuncs, with their numba signatures.
 PRIMITIVES = {
+    "divided_kernel": "complex128(complex128, float64)",
     "stopping_length_kernel": "float64(float64, float64, float64)",
     "corridor_length_kernel": "float64(float64, float64, float64)",
     "rho_kernel": "float64(float64, float64, float64)",
@@ -354,7 +361,7 @@ def _direction(vector, threshold):  # pragma: no cover - compiled
 
 
 # Compiled, for the loops below (the order matters: a kernel is compiled after those it calls).
-for _name in ("stopping_length_kernel", "corridor_length_kernel", "rho_kernel", "during_kernel", "modulus_kernel",
+for _name in ("divided_kernel", "stopping_length_kernel", "corridor_length_kernel", "rho_kernel", "during_kernel", "modulus_kernel",
               "segment_end_kernel", "coast_end_kernel", "step_end_kernel", "step_stop_kernel", "to_disk_kernel",
               "limited_kernel", "brake_kernel", "unit_kernel", "along_kernel", "push_kernel", "scaled_kernel",
               "cost_kernel", "recovers_kernel", "tied_kernel", "preferred_kernel", "_direction"):

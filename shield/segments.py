@@ -30,9 +30,13 @@ def _compile_ufunc(kernel, signature="float64(complex128, complex128, complex128
     ``numpy.vectorize`` of the plain Python function: the readable reference, the same source as the loops."""
     function = getattr(kernel, "py_func", kernel)
     if numba.config.DISABLE_JIT:
-        result = signature.split("(", 1)[0]
-        return np.vectorize(function, otypes=[{"float64": np.float64, "complex128": np.complex128,
-                                                "boolean": np.bool_}[result]])
+        # numpy.vectorize hands the function Python numbers; the loops, run as Python, index numpy scalars, whose
+        # arithmetic rounds otherwise: so the arguments become numpy scalars of the signature's types here too.
+        types = {"float64": np.float64, "complex128": np.complex128, "boolean": np.bool_}
+        result, arguments = signature.rstrip(")").split("(")
+        casts = [types[name.strip()] for name in arguments.split(",")]
+        return np.vectorize(lambda *values: function(*(cast(value) for cast, value in zip(casts, values))),
+                            otypes=[types[result]])
     try:
         return numba.vectorize([signature], cache=True)(function)
     except RuntimeError:  # no writable cache location (read-only install and home): compile each time

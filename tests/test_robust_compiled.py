@@ -134,7 +134,7 @@ from agents import GoalSeeker
 from ca_env import EnvConfig
 from ca_env.core import SwarmCore
 from shield import Shield
-config = EnvConfig(scenario="antipodal", n_agents=8, max_steps=40)
+config = EnvConfig(scenario="random", n_agents=16, max_steps=60)
 trajectories = []
 for engine in ("numpy", "compiled"):
     core = SwarmCore(config, batch_size=1)
