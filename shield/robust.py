@@ -41,12 +41,18 @@ than ``creep_speed`` follows this rule even when its nominal input would pass, s
 jammed group keeps turning instead of being pulled back into the jam every other step.
 With no certified candidate the vehicle brakes. The rule only chooses among certified
 inputs, so it cannot affect safety; it commutes with rotations, translations and
-relabelling of the vehicles (tested), except at exact ties between equally good
-candidates (two directions mirrored about the aim, or every direction for a recovering
-vehicle with no nominal input), where rounding in the heading picks one. That rounding
-breaks symmetric jams: an exactly equivariant tie-break (the candidate furthest right)
-was measured worse on the validation rows (antipodal 64: 69 vehicles deadlocked against
-9; all rows: 349 against 263, still 0 violations), so ties are left to rounding.
+relabelling of the vehicles (tested), except at ties between equally good candidates
+(two directions mirrored about the aim, or every direction for a recovering vehicle with
+no nominal input).
+
+**Ties.** Certified candidates whose cost lies within ``1e-9 a_max`` of the cheapest are tied
+(:data:`shield.robust_compiled.TIE`); of those a vehicle of even index in its row takes the lowest
+candidate column, one of odd index the highest (:func:`_tie_break`), in both engines alike. Mirrored
+candidates then go opposite ways for neighbouring indices, which breaks symmetric jams. Until
+2026-12-23 rounding in the heading picked one of a tie, which broke them too but differed between the
+engines; an exactly equivariant tie-break (the candidate furthest right) had measured worse on the
+validation rows (antipodal 64: 69 vehicles deadlocked against 9; all rows: 349 against 263, still 0
+violations). The parity rule measured no worse than rounding (docs/robust-selection.md, 2026-12-23).
 
 **Removed options.** ``selection="least-change"`` with ``aim_weight`` and ``refine``, ``yield_priority``
 with ``yield_turn``, and ``horizon`` with ``horizon_margin`` chose among certified inputs, or changed what was
@@ -252,7 +258,9 @@ certificate cheap without changing its outcome:
 
 ``engine="compiled"`` runs these same steps as one compiled loop (:mod:`shield.robust_compiled`;
 opt-in, for the options it covers): numpy's per-call overhead, not the arithmetic, is most of
-a call below some thousand vehicles. The numpy form here is the default and the reference.
+a call below some thousand vehicles. The numpy form here is the default. Every formula here is a
+scalar primitive of that module, called through its ufunc (:data:`shield.segments.PRIMITIVE`), so the
+two engines round alike and give bit-identical outputs.
 """
 
 from __future__ import annotations
@@ -768,9 +776,9 @@ def robust_law(
             compiled loop (:mod:`shield.robust_compiled`), several times faster, for
             every option but ``separate`` and non-cooperative vehicles (those raise ``ValueError``), on exact states or received views
             (:func:`robust_view_law`), and under ``certificate="timed"`` (:mod:`shield.timed`,
-            "Engines"). The two choose the same inputs up to
-            rounding, which can resolve a tie between two equally good candidates the other
-            way (that module's docstring), so episodes under the two can part.
+            "Engines"). With the stopping certificate the two give bit-identical outputs (one set
+            of scalar primitives, one tie-break: :mod:`shield.robust_compiled`, "One source");
+            under ``certificate="timed"`` they agree up to rounding.
         certificate: ``"stopping"`` (default: the stopping corridors above) or ``"timed"``, an
             experiment: the weaker, time-aware invariant "if both brake from now on, they stay
             d_min apart" with its own certificate and safety argument (:mod:`shield.timed`), for exact

@@ -3,25 +3,40 @@
 It covers every option of the law but ``separate`` and non-cooperative vehicles, on exact states
 and on the receiver rows of :func:`shield.robust.robust_view_law` (received views, with their
 blur), ``v_max`` included. Its steps, their order and every comparison are those of
-:func:`shield.robust._robust`, whose numpy form stays the default and the reference;
-``tests/test_robust_compiled.py`` holds the two together. What changes is the cost: numpy
-spends about a hundred calls of a few microseconds each on every law call, whatever N is,
-and at N = 200 those calls, not the arithmetic, were most of the time (``ca-bench shield``).
+:func:`shield.robust._robust`, the numpy form (the default); ``tests/test_robust_compiled.py``
+holds the two together. What changes is the cost: numpy spends about a hundred calls of a few
+microseconds each on every law call, whatever N is, and at N = 200 those calls, not the
+arithmetic, were most of the time (``ca-bench shield``).
 
-Where the two differ, neither in the certificate nor in the rule:
+**One source (2026-12-23).** The two engines give bit-identical outputs (``np.array_equal``: inputs, threats,
+engaged and active vehicles), over whole episodes. Two things make them so:
 
-* a vehicle's candidates are tried in the order of their cost (ties by column, as
-  ``argmin`` breaks them) and the first certified one is taken, so most vehicles test a
-  few candidates, not all; and a candidate's test stops at its first failing pair;
-* the floating-point operations are numba's scalar ones. numpy's vectorized loops (AVX-512
-  on the machine this was written on) round complex products and moduli differently from
-  its scalar loops, so even the numpy form rounds differently at different array lengths.
-  The forms agree to rounding, but the candidate fan is symmetric about the right-of-way aim,
-  so two mirrored candidates often cost the same up to rounding, and rounding then decides
-  which one a vehicle takes (the law's documented tie-break, :mod:`shield.robust`). The two
-  forms can take the other one of such a pair, and from there episodes part: on the
-  leaderboard's 20 cells (docs/robust-selection.md, "The compiled engine") the totals stay
-  close and both keep 0 violations, but single rows differ.
+* every formula of the stopping certificate is one scalar primitive below (``*_kernel``: the stopping and
+  corridor lengths, rho, the in-step clearance, the segment ends, the step's end and stop, the disk projection,
+  the speed limit, braking, the unit direction, the component along it, the repulsion, the candidates and
+  their cost, the recovery rule; the segment distance above). The loop calls them compiled, and
+  :data:`shield.segments.PRIMITIVE` exposes them to numpy as ufuncs compiled from the same functions
+  (:data:`PRIMITIVES`), so both engines perform the same floating-point operations in the same order. Before,
+  numpy's vectorized loops (AVX-512 here) rounded complex products, moduli and quotients otherwise than
+  numba's scalar code, and on random N = 200 (GoalSeeker, 300 steps) applied inputs parted by up to 3.4 m/s^2;
+* a tie-break that rounding does not decide. The candidate fan is symmetric about the right-of-way aim, so two
+  mirrored candidates cost the same up to rounding, and rounding used to pick one. Now the certified
+  candidates whose cost lies within :data:`TIE` ``a_max`` (1e-9) of the cheapest are tied
+  (:func:`tied_kernel`), and of those a vehicle of even index in its row takes the lowest column, one of odd
+  index the highest (:func:`preferred_kernel`): mirrored candidates go opposite ways for neighbouring indices,
+  which breaks symmetric jams as rounding did (measured in docs/robust-selection.md, 2026-12-23: no more
+  deadlocked vehicles than before, 0 violations).
+
+Real-valued sums and products round alike in numpy's vector loops and numba's scalar code (IEEE, no fused
+multiply-add without fastmath), so the comparisons between primitives' results may stay numpy expressions.
+Under ``NUMBA_DISABLE_JIT=1`` every kernel and the loop run as the plain Python written here, the ufuncs as
+``numpy.vectorize`` of the same functions on numpy scalars: a readable reference that gives the compiled
+code's bits (tested on a small scene). Complex division by a real is written part by part
+(:func:`divided_kernel`) because numba's complex division rounds otherwise than numpy's.
+
+Where the two still differ, in cost only: a vehicle's candidates are tried in the order of their cost (ties by
+column) until the first certified one and those tied with it are known, not all of them; and a candidate's test
+stops at its first failing pair.
 
 The time-aware certificate (:mod:`shield.timed`) has its own compiled form here too,
 :func:`timed_certified` and :func:`timed_choice` (that module's docstring, "Engines").
@@ -247,7 +262,9 @@ def step_stop_kernel(middle, velocity, inputs, a_max, dt):  # pragma: no cover -
 def to_disk_kernel(vector, radius):  # pragma: no cover - compiled
     """:func:`ca_env.dynamics.project_to_disk` on one complex number."""
     length = abs(vector)
-    return vector * (radius / length) if length > radius else vector
+    # The divisor is bounded below (it is only used where length > radius >= 0): LLVM evaluates the division
+    # ahead of the branch, and 0 / 0 would raise numpy's "invalid value" flag in the ufunc for nothing.
+    return vector * (radius / max(length, 1e-300)) if length > radius else vector
 
 
 def limited_kernel(velocity, acceleration, v_max, a_max, dt):  # pragma: no cover - compiled
@@ -268,7 +285,7 @@ def brake_kernel(velocity, a_max, dt):  # pragma: no cover - compiled
 def unit_kernel(vector, threshold):  # pragma: no cover - compiled
     """``vector / |vector|``, or ``vector`` itself where ``|vector| <= threshold`` (:func:`shield.braking.direction`)."""
     length = abs(vector)
-    return vector if length <= threshold else divided_kernel(vector, length)
+    return vector if length <= threshold else divided_kernel(vector, max(length, 1e-300))  # as in to_disk_kernel
 
 
 def along_kernel(vector, unit):  # pragma: no cover - compiled
