@@ -22,7 +22,7 @@ from ca_env.core import SwarmCore
 from shield import Shield, filter_accelerations
 from shield.robust import robust_law
 from train.rollout import rollout
-from train.validate import ROWS, settings, table_plan
+from train.validate import settings, table_plan
 
 
 def _assert_identical(numpy_result, compiled_result):
