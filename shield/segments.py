@@ -7,6 +7,10 @@ scalar kernel lives in :mod:`shield.robust_compiled` with every other numba kern
 shield, because numba's disk cache notices only a change to a kernel's own source file
 (that module's docstring).
 
+The robust law's other scalar primitives (:data:`shield.robust_compiled.PRIMITIVES`) are ufuncs here too,
+:data:`PRIMITIVE`, compiled from the same functions as the compiled loop calls: the numpy form computes every
+formula with them, so both engines round alike (:mod:`shield.robust_compiled`, "One source").
+
 Points here are complex numbers ``x + iy``; :func:`as_complex` views ``(..., 2)`` arrays that
 way without a copy.
 """
