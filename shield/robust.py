@@ -52,7 +52,8 @@ candidates then go opposite ways for neighbouring indices, which breaks symmetri
 2026-12-23 rounding in the heading picked one of a tie, which broke them too but differed between the
 engines; an exactly equivariant tie-break (the candidate furthest right) had measured worse on the
 validation rows (antipodal 64: 69 vehicles deadlocked against 9; all rows: 349 against 263, still 0
-violations). The parity rule measured no worse than rounding (docs/robust-selection.md, 2026-12-23).
+violations). The parity rule deadlocked 143 vehicles where rounding deadlocked 170 over 50 cells of the
+leaderboard and the validation rows, 0 violations (docs/robust-selection.md, 2026-12-23).
 
 **Removed options.** ``selection="least-change"`` with ``aim_weight`` and ``refine``, ``yield_priority``
 with ``yield_turn``, and ``horizon`` with ``horizon_margin`` chose among certified inputs, or changed what was

@@ -24,8 +24,8 @@ engaged and active vehicles), over whole episodes. Two things make them so:
   candidates whose cost lies within :data:`TIE` ``a_max`` (1e-9) of the cheapest are tied
   (:func:`tied_kernel`), and of those a vehicle of even index in its row takes the lowest column, one of odd
   index the highest (:func:`preferred_kernel`): mirrored candidates go opposite ways for neighbouring indices,
-  which breaks symmetric jams as rounding did (measured in docs/robust-selection.md, 2026-12-23: no more
-  deadlocked vehicles than before, 0 violations).
+  which breaks symmetric jams as rounding did (docs/robust-selection.md, 2026-12-23: over 50 cells of the
+  leaderboard and the validation rows 143 vehicles deadlocked against 170 before, 0 violations).
 
 Real-valued sums and products round alike in numpy's vector loops and numba's scalar code (IEEE, no fused
 multiply-add without fastmath), so the comparisons between primitives' results may stay numpy expressions.
