@@ -45,3 +45,35 @@ def right_of_way_heading(base, a, velocity, vehicles, owner, src, dst, position)
         away_from_threats, surrounded = direction(repulsion(owner, src, dst, position, vehicles.size), 1e-12)
         heading = np.where(missing, np.where(still, np.where(surrounded, 1.0, away_from_threats), along_velocity), heading)
     return heading
+
+
+def recovery_accepts(away, velocity, a_max, inputs, first, dt: float, recover_speed: float, slack: float) -> np.ndarray:
+    """Whether ``inputs`` move a vehicle away from a neighbour fast enough: the recovery rule of both certificates
+    (:mod:`shield.robust`, "Recovery"; :mod:`shield.timed`, "Recovery").
+
+    With ``u`` the unit vector from the neighbour to the vehicle and ``w = v . u`` its away speed, the away speed
+    after the step must reach ``min(w + a dt / 2, recover_speed)``, or stay at least ``recover_speed`` once there; a
+    vehicle still closing (``w < -slack``) must push away along ``u`` at full authority. Coincident vehicles
+    (``|away| <= 1e-12`` m) take ``u = -1`` where ``first`` and ``+1`` otherwise, so the two of a pair part.
+
+    Args:
+        away: ``(P,)`` complex ``p_vehicle - p_neighbour``, m; velocity: ``(P,)`` complex, m/s; a_max: ``(P,)`` m/s^2.
+        inputs: ``(P,)`` or ``(P, C)`` complex, m/s^2.
+        first: ``(P,)`` bool, the vehicle's index below the neighbour's.
+        dt: s; recover_speed: m/s; slack: m/s, the comparisons' floating-point slack.
+
+    Returns:
+        Bool of ``inputs``' shape.
+    """
+    length = np.abs(away)
+    u = np.where(length > 1e-12, away / np.maximum(length, 1e-300), np.where(first, -1.0, 1.0))
+    w = (velocity * np.conj(u)).real
+    gain = a_max * dt
+    # Separating (or at rest): build up to recover_speed, by at least half authority per
+    # step. Closing: nothing short of full authority along u (already too close: every
+    # bit of separation counts).
+    need = np.where(w < -slack, w + gain * (1.0 - 1e-9),
+                    np.where(w < recover_speed, np.minimum(w + 0.5 * gain, recover_speed), recover_speed))
+    if np.ndim(inputs) == 2:
+        u, w, need = u[:, None], w[:, None], need[:, None]
+    return w + dt * (inputs * np.conj(u)).real >= need - slack

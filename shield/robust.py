@@ -271,7 +271,8 @@ from ca_env.config import (
 from ca_env.dynamics import braking_acceleration, project_to_disk, speed_limited
 from shield.geometry import pair_mask
 from shield import robust_compiled
-from shield.braking import direction, repulsion, right_of_way_heading, stopping_length, uncertainty_radius
+from shield.braking import (direction, recovery_accepts, repulsion, right_of_way_heading, stopping_length,
+                            uncertainty_radius)
 from shield.segments import as_complex, segment_distance
 from shield.result import CapsuleRegions, ShieldResult
 
@@ -669,19 +670,8 @@ def _recovers(src, dst, inputs, state: "_State", dt: float, recover_speed: float
     Returns:
         Bool of ``inputs``' shape.
     """
-    away = state.position[src] - state.position[dst]
-    length = np.abs(away)
-    u = np.where(length > 1e-12, away / np.maximum(length, 1e-300), np.where(src < dst, -1.0, 1.0))
-    w = (state.velocity[src] * np.conj(u)).real
-    gain = state.a_max[src] * dt
-    # Separating (or at rest): build up to recover_speed, by at least half authority per
-    # step. Closing: nothing short of full authority along u (already too close: every
-    # bit of separation counts).
-    need = np.where(w < -_SLACK, w + gain * (1.0 - 1e-9),
-                    np.where(w < recover_speed, np.minimum(w + 0.5 * gain, recover_speed), recover_speed))
-    if inputs.ndim == 2:
-        u, w, need = u[:, None], w[:, None], need[:, None]
-    return w + dt * (inputs * np.conj(u)).real >= need - _SLACK
+    return recovery_accepts(state.position[src] - state.position[dst], state.velocity[src], state.a_max[src], inputs,
+                            src < dst, dt, recover_speed, _SLACK)
 
 
 def check_removed_options(options) -> None:
@@ -785,8 +775,8 @@ def robust_law(
             experiment: the weaker, time-aware invariant "if both brake from now on, they stay
             d_min apart" with its own certificate and safety argument (:mod:`shield.timed`), for exact
             states and received views (:func:`robust_view_law`) with the options ``turn``, ``keep_moving``,
-            ``creep_speed``, ``v_max`` and ``engine`` (others raise ``ValueError``;
-            ``recover_speed`` plays no part).
+            ``creep_speed``, ``recover_speed``, ``v_max`` and ``engine`` (others raise ``ValueError``); it
+            recovers as this one does, at the same threshold (:mod:`shield.timed`, "Recovery").
 
     The options of :data:`REMOVED_OPTIONS` raise ``ValueError`` saying they were removed.
 
@@ -863,7 +853,7 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
 
         result, active, threats = timed_law(position, velocity, steer, a_max, v_max, n, d_min=d_min, dt=dt, turn=turn,
                                             keep_moving=keep_moving, creep_speed=creep_speed, fan=FAN, slack=_SLACK,
-                                            engine=engine, owners=owners, radii=radii)
+                                            engine=engine, owners=owners, radii=radii, recover_speed=recover_speed)
         return finish()
     if engine == "compiled":
         # The same steps as below, as one compiled loop (shield.robust_compiled).

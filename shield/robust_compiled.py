@@ -298,10 +298,11 @@ def _timed_certified(src, dst, inputs, position, velocity, a_max, r_p, r_v, dt, 
 _timed_certified = _jit(_timed_certified)
 
 
-def _timed_choose(vehicles, candidates, cost, first, dst, position, velocity, a_max, r_p, r_v, dt, d_min, slack,
-                  steps):  # pragma: no cover - compiled
+def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, position, velocity, a_max, r_p, r_v, dt,
+                  d_min, slack, steps):  # pragma: no cover - compiled
     # For each vehicle vehicles[v], its candidates in the order of their cost (ties by column, as argmin breaks
-    # them), the first that passes against every neighbour dst[first[v]:first[v + 1]]; -1 where none does.
+    # them), the first that passes against every neighbour dst[first[v]:first[v + 1]]; -1 where none does. A pair
+    # with rows[q] >= 0 recovers: its answers are accepted[rows[q]] (shield.timed, "Recovery").
     choice = np.full(vehicles.size, -1, dtype=np.int64)
     for v in range(vehicles.size):
         i = vehicles[v]
@@ -311,8 +312,12 @@ def _timed_choose(vehicles, candidates, cost, first, dst, position, velocity, a_
             passed = True
             for q in range(first[v], first[v + 1]):
                 j = dst[q]
-                if not _timed_pass(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j], r_p[j],
-                                   r_v[j], candidates[v, c], dt, d_min, slack, steps):
+                if rows[q] >= 0:
+                    ok = accepted[rows[q], c]
+                else:
+                    ok = _timed_pass(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j], r_p[j],
+                                     r_v[j], candidates[v, c], dt, d_min, slack, steps)
+                if not ok:
                     passed = False
                     break
             if passed:
@@ -343,7 +348,7 @@ def _radii(r_p, r_v, m: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, a_max, dt: float, d_min: float,
-                 slack: float, steps: int, r_p=None, r_v=None) -> np.ndarray:
+                 slack: float, steps: int, r_p=None, r_v=None, rows=None, accepted=None) -> np.ndarray:
     """``(V,)`` the column of each vehicle's cheapest candidate that passes :func:`shield.timed.timed_certified`
     against all its neighbours, -1 where none does; what ``argmin`` over the certified candidates of ``cost``
     gives, compiled, each candidate tried in the order of its cost and each test stopping at its first failure.
@@ -352,13 +357,22 @@ def timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, a_m
         vehicles: ``(V,)`` flat indices; candidates, cost: ``(V, C)`` complex m/s^2 and float (inf: never taken).
         owner, dst: ``(Q,)`` each directed pair's row in ``vehicles`` and its neighbour's flat index.
         r_p, r_v: as in :func:`shield.timed.timed_certified`.
+        rows, accepted: the recovering pairs ``(R,)`` (indices into the ``Q`` pairs) and whether each of their
+            owner's candidates passes recovery ``(R, C)`` bool (:func:`shield.braking.recovery_accepts`); those
+            pairs take that answer instead of the certificate's. None: no pair recovers.
     """
     order = np.argsort(owner, kind="stable")
     first = np.searchsorted(owner[order], np.arange(vehicles.size + 1))
+    row_of = np.full(owner.size, -1, dtype=np.int64)
+    if rows is not None:
+        row_of[rows] = np.arange(rows.size)
+        accepted = np.ascontiguousarray(accepted, dtype=np.bool_)
+    else:
+        accepted = np.zeros((0, candidates.shape[1]), dtype=np.bool_)
     return _timed_choose(np.ascontiguousarray(vehicles, dtype=np.int64),
                          np.ascontiguousarray(candidates, dtype=np.complex128), np.ascontiguousarray(cost, dtype=float),
-                         first.astype(np.int64), np.ascontiguousarray(dst[order], dtype=np.int64),
-                         np.ascontiguousarray(position, dtype=np.complex128),
+                         first.astype(np.int64), np.ascontiguousarray(dst[order], dtype=np.int64), row_of[order],
+                         accepted, np.ascontiguousarray(position, dtype=np.complex128),
                          np.ascontiguousarray(velocity, dtype=np.complex128),
                          np.ascontiguousarray(a_max, dtype=float), *_radii(r_p, r_v, position.size), float(dt),
                          float(d_min), float(slack), int(steps))

@@ -88,7 +88,8 @@ import cmath
 import numpy as np
 
 from ca_env.dynamics import braking_acceleration, speed_limited
-from shield.braking import direction, right_of_way_heading, stopping_length, uncertainty_radius
+from shield.braking import (direction, recovery_accepts, repulsion, right_of_way_heading, stopping_length,
+                            uncertainty_radius)
 from shield.robust_compiled import candidate_pairs, timed_choice
 from shield.robust_compiled import timed_certified as compiled_timed_certified
 from shield.segments import segment_distance
@@ -188,9 +189,35 @@ def braking_steps(speeds: np.ndarray, a_max: np.ndarray, dt: float) -> int:
     return int(min(np.max(np.ceil(speeds / (a_max * dt))) + 2, MAX_BRAKING_STEPS))
 
 
+def recovering_pairs(src, dst, position, velocity, d_min: float, slack: float, r_p=None):
+    """``(Q,)`` bool: which directed pairs ``src -> dst`` recover instead of certifying (module docstring, "Recovery").
+
+    A pair recovers when its distance (plus ``r_p`` of both ends with received views) is below ``d_min + slack``,
+    the certificate's own threshold (:func:`shield.robust.certified_gap`), except a pair at least ``d_min`` apart
+    that may still hold T: one whose vehicles close on each other (either's velocity along the line between them
+    below ``-slack``), or any with uncertain states (``r_p > 0``). Symmetric: ``dst -> src`` recovers with it.
+
+    Args:
+        src, dst: ``(Q,)`` flat indices; position, velocity: ``(M,)`` complex, m and m/s.
+        d_min: m; slack: m (and m/s for the closing test); r_p: None or ``(M,)`` m.
+    """
+    away = position[src] - position[dst]
+    gap = np.abs(away)
+    spread = 0.0 if r_p is None else r_p[src] + r_p[dst]
+    if r_p is not None:
+        gap = gap + spread
+    recover = gap < d_min + slack
+    kept = recover & (gap >= d_min)
+    if kept.any():
+        u = _unit(away)
+        closing = ((velocity[src] * np.conj(u)).real < -slack) | ((velocity[dst] * np.conj(u)).real > slack)
+        kept &= closing | (np.asarray(spread) > 0.0)
+    return recover & ~kept
+
+
 def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, dt: float, turn: float,
               keep_moving: bool, creep_speed: float, fan: np.ndarray, slack: float, engine: str = "numpy",
-              owners=None, radii=None):
+              owners=None, radii=None, recover_speed: float = 0.5):
     """The rule of the module docstring on flat complex arrays.
 
     Args:
@@ -204,6 +231,7 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
             others are its beliefs); None for exact states.
         radii: received views: ``(r_p, r_v)``, each ``(M,)`` m and m/s, how far each believed state can be from the
             true one (0 for the owners' own); None for exact states or uncompensated views.
+        recover_speed: m/s, the away speed a recovering vehicle builds up to (module docstring, "Recovery").
 
     Returns:
         ``(result, active, threats)``: the applied inputs ``(M,)`` complex, where they differ from
@@ -223,10 +251,24 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         src, dst = src[deciding[src]], dst[deciding[src]]
     if src.size == 0:
         return result, np.zeros(m, dtype=bool), threats
+    recovering = recovering_pairs(src, dst, position, velocity, d_min, slack, r_p)
+    if not recovering.any():
+        recovering = None
+
+    def accepts(pairs, inputs):
+        """Whether ``inputs`` (``(P,)`` or ``(P, C)``) of the recovering directed pairs ``pairs`` pass recovery."""
+        i, j = src[pairs], dst[pairs]
+        return recovery_accepts(position[i] - position[j], velocity[i], a_max[i], inputs, i < j, dt, recover_speed,
+                                slack)
+
     steps = braking_steps(speed[src] + a_max[src] * dt, a_max[src], dt)
     certified = timed_certified if engine == "numpy" else compiled_timed_certified
-    fails = ~certified(src, dst, steer[src][:, None], position, velocity, a_max, dt, d_min, slack, steps, r_p,
+    passes = certified(src, dst, steer[src][:, None], position, velocity, a_max, dt, d_min, slack, steps, r_p,
                        r_v)[:, 0]
+    if recovering is not None:
+        rows = np.flatnonzero(recovering)
+        passes[rows] = accepts(rows, steer[src[rows]])
+    fails = ~passes
     threats = np.bincount(src[fails], minlength=m)
     active = threats > 0
     if creep_speed > 0:
@@ -250,19 +292,40 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
     brake = braking_acceleration(velocity[vehicles], a, dt)
     heading = right_of_way_heading(base, a, velocity, vehicles, owner, src, dst, position)
     desired = a * heading * cmath.exp(-1j * turn)
-    candidates = np.concatenate([desired[:, None], (a * heading)[:, None] * fan, 0.5 * base[:, None],
-                                 np.zeros((vehicles.size, 1)), brake[:, None]], axis=1)
+    columns = [desired[:, None], (a * heading)[:, None] * fan, 0.5 * base[:, None], np.zeros((vehicles.size, 1)),
+               brake[:, None]]
+    rescuing = None
+    if recovering is not None:
+        recovering = recovering[mine]
+    if recovering is not None and recovering.any():
+        # As under the stopping certificate: a recovering vehicle aims at its own input (least change) and may also
+        # escape at full authority away from its recovering neighbours (eq. (13): away from the closest approach,
+        # here the current positions); for the others that last column repeats braking.
+        rescuing = np.bincount(owner[recovering], minlength=vehicles.size) > 0
+        escape, none = direction(repulsion(owner[recovering], src[recovering], dst[recovering], position,
+                                           vehicles.size), 1e-300)
+        columns[0] = np.where(rescuing, base, desired)[:, None]
+        columns.append(np.where(rescuing & ~none, a * escape, brake)[:, None])
+        desired = columns[0][:, 0]
+    candidates = np.concatenate(columns, axis=1)
     limit = v_max if v_max is None or np.ndim(v_max) == 0 else v_max[vehicles][:, None]
     candidates = speed_limited(velocity[vehicles, None], candidates, limit, a[:, None], dt)
     cost = np.abs(candidates - desired[:, None])
+    brake_column = 3 + fan.size  # desired, fan, half the input, coasting, braking(, escape)
     if keep_moving:  # any certified moving candidate beats coasting and braking
-        cost[:, -2:] += 2.0 * a[:, None]
+        cost[:, brake_column - 1:brake_column + 1] += 2.0 * a[:, None]
+        if rescuing is not None:
+            cost[~rescuing, brake_column + 1] += 2.0 * a[~rescuing]  # the repeated braking column
+    rows = None if rescuing is None else np.flatnonzero(recovering)
+    accepted = None if rows is None else accepts(rows, candidates[owner[rows]])
     if engine == "compiled":
         choice = timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, a_max, dt, d_min, slack, steps,
-                              r_p, r_v)
+                              r_p, r_v, rows, accepted)
         found = choice >= 0
     else:
         ok = timed_certified(src, dst, candidates[owner], position, velocity, a_max, dt, d_min, slack, steps, r_p, r_v)
+        if rows is not None:
+            ok[rows] = accepted
         count = candidates.shape[1]
         failures = np.bincount((owner[:, None] * count + np.arange(count)).ravel(), weights=(~ok).ravel(),
                                minlength=vehicles.size * count).reshape(vehicles.size, count)

@@ -16,6 +16,8 @@ from train.rollout import rollout
 D_MIN, A_MAX, DT = 2.0, 1.7, 0.05
 #: The robust law's two implementations (shield.robust.ENGINES): each safety test runs both.
 ENGINES = ["numpy", "compiled"]
+#: The robust law's two certificates (shield.robust.CERTIFICATES): the recovery tests run both.
+CERTIFICATES = ["stopping", "timed"]
 
 
 def test_stopping_length_bounds_sampled_braking():
@@ -375,12 +377,13 @@ def _fly(positions, velocities, nominal, steps, dt=DT, a_max=A_MAX, law="robust"
 # ---------------------------------------------------------------------------- recovery inside d_min
 
 
+@pytest.mark.parametrize("certificate", CERTIFICATES)
 @pytest.mark.parametrize("engine", ENGINES)
 @pytest.mark.parametrize("nominal", ["away", "zero", "toward"])
-def test_a_pair_at_rest_inside_d_min_separates(nominal, engine):
+def test_a_pair_at_rest_inside_d_min_separates(nominal, engine, certificate):
     push = {"away": [[-A_MAX, 0.0], [A_MAX, 0.0]], "zero": [[0.0, 0.0], [0.0, 0.0]], "toward": [[A_MAX, 0.0], [-A_MAX, 0.0]]}
     history = _fly([[0.0, 0.0], [1.5, 0.0]], np.zeros((2, 2)), lambda p, v: np.array(push[nominal]), steps=200,
-                   engine=engine)
+                   engine=engine, certificate=certificate)
     distance = history[:, 0, 1]
     assert np.all(np.diff(distance[: np.argmax(distance >= D_MIN) + 1]) >= -1e-12)  # never closer while recovering
     recovered = int(np.argmax(distance >= D_MIN))
@@ -388,14 +391,15 @@ def test_a_pair_at_rest_inside_d_min_separates(nominal, engine):
     assert distance[recovered:].min() >= D_MIN
 
 
+@pytest.mark.parametrize("certificate", CERTIFICATES)
 @pytest.mark.parametrize("engine", ENGINES)
 @pytest.mark.parametrize("nominal", ["zero", "to the centre"])
-def test_a_cluster_started_inside_d_min_recovers_and_then_keeps_d_min(nominal, engine):
+def test_a_cluster_started_inside_d_min_recovers_and_then_keeps_d_min(nominal, engine, certificate):
     rng = np.random.default_rng(0)
     start = rng.uniform(-3.0, 3.0, size=(10, 2))
     push = {"zero": lambda p, v: np.zeros_like(p),
             "to the centre": lambda p, v: -A_MAX * p / np.maximum(np.linalg.norm(p, axis=-1, keepdims=True), 1e-9)}
-    history = _fly(start, np.zeros((10, 2)), push[nominal], steps=400, engine=engine)
+    history = _fly(start, np.zeros((10, 2)), push[nominal], steps=400, engine=engine, certificate=certificate)
     i, j = np.triu_indices(10, k=1)
     series = history[:, i, j]
     inside = series[0] < D_MIN
@@ -561,15 +565,17 @@ def test_a_pursuit_scene_at_the_edge_of_the_range_is_as_safe_as_at_the_origin(en
     assert overrides > 100 and D_MIN <= closest < 2.1  # the pursuit pressed the pairs to the boundary, no further
 
 
+@pytest.mark.parametrize("certificate", CERTIFICATES)
 @pytest.mark.parametrize("engine", ENGINES)
 @pytest.mark.parametrize("gap", [2.0 - 1e-12, 2.0 - 1e-9, 2.0, 2.0 + 0.5e-9])
-def test_a_pair_at_rest_between_the_recovery_and_certificate_thresholds_moves_apart(gap, engine):
+def test_a_pair_at_rest_between_the_recovery_and_certificate_thresholds_moves_apart(gap, engine, certificate):
     # Recovery and the certificate meet at one threshold (shield.robust.certified_gap): a pair at rest closer than
     # d_min + 1e-9 certifies no input, so it recovers instead of braking for ever, and never gets closer.
     from shield.robust import certified_gap
 
     assert certified_gap(D_MIN) == D_MIN + 1e-9
-    history = _fly([[0.0, 0.0], [gap, 0.0]], np.zeros((2, 2)), lambda p, v: np.zeros_like(p), steps=40, engine=engine)
+    history = _fly([[0.0, 0.0], [gap, 0.0]], np.zeros((2, 2)), lambda p, v: np.zeros_like(p), steps=40, engine=engine,
+                   certificate=certificate)
     distance = history[:, 0, 1]
     assert np.all(np.diff(distance) >= 0.0)
     assert distance[-1] > certified_gap(D_MIN) + 1e-3  # it moved apart (then held, certified), it did not stay
