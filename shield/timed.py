@@ -49,8 +49,40 @@ otherwise it takes the certified candidate of the robust law's table closest to 
 right-of-way aim (its nominal direction turned ``turn`` clockwise, at full authority; with
 ``keep_moving``, coasting and braking last), and brakes when none is certified. A vehicle
 slower than ``creep_speed`` inside one of the robust law's avoid sets follows that rule even
-where its own input passes, as under the default certificate. Recovery and non-cooperative vehicles
-are not covered; ``recover_speed`` plays no part.
+where its own input passes, as under the default certificate. Non-cooperative vehicles are not covered.
+
+**Recovery** (as under the default certificate, :mod:`shield.robust`, "Recovery"). A pair outside T (a start
+inside ``d_min``, a fault) certifies no input, and braking would leave two vehicles at rest inside ``d_min``
+there for ever. Such a pair *recovers* (:func:`recovering_pairs`): it is closer than ``d_min + slack``, the
+certificate's own threshold (:func:`shield.robust.certified_gap`; every certificate comparison carries the slack,
+so no pair is left between the two), and it is not a pair at least ``d_min`` apart that may still hold T while
+its vehicles close. Each of its two vehicles then accepts against the other only the inputs of the recovery
+rule (:func:`shield.braking.recovery_accepts`): with ``u`` the unit vector from the other to itself at the start
+of the step and ``w = v . u`` its away speed, the speed along ``u`` after the step must reach
+``min(w + a dt / 2, recover_speed)`` (or stay at least ``recover_speed``); a vehicle still closing must push
+along ``u`` at full authority, the optimal evasion of eq. (13) (accelerate away from the point of closest
+approach, here the current one). Against its other neighbours it still needs the certificate, and it brakes
+where no candidate passes; its candidates are the rule's plus a full-authority escape away from its recovering
+neighbours, and it aims at its own input (least change).
+
+*Why it never gets closer, and then holds.* (1) Both vehicles at rest or separating (``w >= 0`` along their
+``u``, which is the pair's line, opposite for the two): within the step each one's velocity along ``u`` is linear
+in time (the input is constant over the step, :func:`ca_env.dynamics.integrate`) and non-negative at both ends,
+braking included (it scales the velocity by a factor in ``[0, 1]``), so each one's position along ``u`` does not
+decrease, and the distance, at least the gap along ``u``, which equals the distance at the start of the step, does
+not decrease during the step. At the next sample the pair is still at rest or separating, so by induction the
+distance never decreases while it recovers; the away speed grows by at least ``a dt / 2`` a step up to
+``recover_speed``, so the distance reaches ``d_min + slack`` in bounded time. (2) There the pair holds T: both
+separating, joint braking keeps each position along ``u`` non-decreasing for all later times (same argument), so
+the pair stays at least its current distance apart, at least ``d_min``. From there it no longer recovers: the
+certificate, or braking, keeps T by the induction of "Safety"; a pair in T that comes within ``d_min + slack``
+without closing recovers again under (1), which never brings it closer, and one that closes keeps certifying or
+braking, which keeps T. (3) The other pairs of a
+recovering vehicle: its input is certified against each of them, or it brakes, so "Safety" covers them as before.
+(4) A pair already closing inside ``d_min`` pushes apart at full authority, but may lose more distance before it
+turns: recovery, as under the default certificate, is argued only for pairs at rest or separating. With received
+views a pair recovers only when it is closer than the threshold for every state the sets allow (its distance plus
+both position radii), and only without uncertainty (radii 0) may it recover from ``d_min`` to ``d_min + slack``.
 
 **Received views** (:func:`shield.robust.robust_view_law`: the communication and sensing conditions
 of :mod:`ca_env.comms`). Vehicle i knows its own state exactly and j's only as a believed state

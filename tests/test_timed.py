@@ -10,11 +10,12 @@ import pytest
 
 from agents import GoalSeeker, Pursuer, RandomPolicy
 from ca_env import EnvConfig
-from ca_env.dynamics import braking_acceleration, integrate
+from ca_env.dynamics import braking_acceleration, integrate, pairwise_distances
 from shield import filter_accelerations
 from shield import robust_compiled
 from shield.robust import _SLACK
-from shield.timed import MAX_BRAKING_STEPS, braking_steps, braking_travel, reach, timed_certified, tube_radius
+from shield.timed import (MAX_BRAKING_STEPS, braking_steps, braking_travel, reach, recovering_pairs, timed_certified,
+                          tube_radius)
 from train.rollout import rollout
 
 D_MIN, A, DT = 2.0, 1.7, 0.05
@@ -275,3 +276,73 @@ def test_zero_violations_with_a_heterogeneous_fleet():
         metrics = rollout(config, policy, seeds=range(8), law="robust", shield_options={"certificate": "timed"}).metrics
         assert metrics["violations"] == 0 and metrics["min_separation"] >= D_MIN
         assert metrics["intervention_rate"] > 0
+
+
+# ---------------------------------------------------------------------------- recovery inside d_min
+# (tests/test_robust.py runs the recovery tests of the stopping certificate under both certificates too)
+
+
+def _fly_timed(positions, nominal, steps, engine):
+    """Pair distances ``(T + 1, N, N)`` and the applied inputs ``(T, N, 2)`` of vehicles started at rest."""
+    p, v = np.array(positions, dtype=float), np.zeros((len(positions), 2))
+    history, applied = [pairwise_distances(p)], []
+    for _ in range(steps):
+        result = filter_accelerations(p, v, nominal(p), d_min=D_MIN, a_max=A, dt=DT, certificate="timed", engine=engine)
+        applied.append(result.accelerations)
+        p, v = integrate(p, v, result.accelerations, DT)
+        history.append(pairwise_distances(p))
+    return np.stack(history), np.stack(applied)
+
+
+def test_which_pairs_recover():
+    """Below d_min + slack (the certificate's threshold) a pair recovers, except one at least d_min apart whose
+    vehicles close, or whose states are uncertain; both directions of a pair agree."""
+    src, dst = np.array([0, 1]), np.array([1, 0])
+
+    def recovers(gap, v0=0.0, v1=0.0, r_p=None):
+        position, velocity = np.array([0j, gap + 0j]), np.array([v0 + 0j, v1 + 0j])
+        out = recovering_pairs(src, dst, position, velocity, D_MIN, _SLACK, r_p)
+        assert out[0] == out[1]
+        return bool(out[0])
+
+    assert recovers(1.5) and recovers(1.5, v0=1.0) and recovers(1.5, v0=-1.0)  # inside d_min: at rest, closing, apart
+    assert recovers(D_MIN - 1e-12) and recovers(D_MIN) and recovers(D_MIN + 0.5e-9)
+    assert not recovers(D_MIN + 2e-9) and not recovers(3.0)
+    assert not recovers(D_MIN + 0.5e-9, v0=0.1) and not recovers(D_MIN + 0.5e-9, v1=-0.1)  # closing, may hold T
+    assert recovers(D_MIN + 0.5e-9, v0=-0.1, v1=0.1)  # separating
+    assert not recovers(1.9, r_p=np.array([0.0, 0.2]))  # some state of the set is d_min apart
+    assert recovers(1.7, r_p=np.array([0.0, 0.2])) and not recovers(D_MIN - 0.5e-9, r_p=np.array([0.0, 1e-9]))
+
+
+@pytest.mark.parametrize("nominal", ["zero", "toward"])
+def test_a_pair_at_rest_inside_d_min_separates_and_holds(nominal):
+    """1.5 m apart at rest (it stayed there for 40 s before recovery): both engines move it apart without it ever
+    getting closer, to d_min within 1 s, and it stays there; the two engines fly the same inputs."""
+    push = {"zero": lambda p: np.zeros_like(p), "toward": lambda p: np.array([[A, 0.0], [-A, 0.0]])}[nominal]
+    runs = [_fly_timed([[0.0, 0.0], [1.5, 0.0]], push, 200, engine) for engine in ("numpy", "compiled")]
+    np.testing.assert_array_equal(runs[1][1], runs[0][1])
+    distance = runs[0][0][:, 0, 1]
+    recovered = int(np.argmax(distance >= D_MIN))
+    assert distance[recovered] >= D_MIN and 0 < recovered <= 20
+    assert np.all(np.diff(distance[: recovered + 1]) >= 0.0)  # never closer while recovering
+    assert distance[recovered:].min() >= D_MIN
+
+
+def test_a_cluster_of_ten_inside_d_min_ends_with_no_pair_inside():
+    """Ten vehicles at rest, pairs inside d_min (29 of them stayed there before recovery), pushed to the centre: no
+    recovering pair gets closer, every pair reaches d_min and then keeps it, and both engines fly the same inputs."""
+    rng = np.random.default_rng(0)
+    start = rng.uniform(-3.0, 3.0, size=(10, 2))
+    to_centre = lambda p: -A * p / np.maximum(np.linalg.norm(p, axis=-1, keepdims=True), 1e-9)  # noqa: E731
+    runs = [_fly_timed(start, to_centre, 300, engine) for engine in ("numpy", "compiled")]
+    np.testing.assert_array_equal(runs[1][1], runs[0][1])
+    i, j = np.triu_indices(10, k=1)
+    series = runs[0][0][:, i, j]
+    inside = series[0] < D_MIN
+    assert inside.sum() >= 5
+    assert (series[-1] < D_MIN).sum() == 0
+    recovered = max(int(np.argmax(series[:, k] >= D_MIN)) for k in np.flatnonzero(inside))
+    assert series[recovered:].min() >= D_MIN and series[:, ~inside].min() >= D_MIN
+    for k in np.flatnonzero(inside):  # while a pair is inside d_min it never gets closer
+        below = series[: int(np.argmax(series[:, k] >= D_MIN)) + 1, k]
+        assert np.all(np.diff(below) >= -1e-12)
