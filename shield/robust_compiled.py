@@ -242,8 +242,9 @@ def _tube(t, speed, a_max, dt, r_p, r_v):  # pragma: no cover - compiled
 _tube = _jit(_tube)
 
 
-def _timed_pass(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, slack, steps):  # pragma: no cover - compiled
-    # shield.timed.timed_certified for one directed pair and one input, stopping at its first failing check.
+def _timed_pass(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, slack, steps, probe):  # pragma: no cover
+    # shield.timed.timed_certified for one directed pair and one input, stopping at its first failing check; with
+    # probe > 0 the chord of braking step `probe` is checked first (where coasting came closest to failing).
     # The sums and products are numpy's, in its order, so that only rounding can part the two.
     start_i = p_i + v_i * dt + u * (0.5 * dt * dt)
     start_j = p_j + v_j * dt  # j coasting, the reference
@@ -264,17 +265,43 @@ def _timed_pass(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, slack, s
     clear = d_min + slack + (a_i + a_j) * (dt * dt / 8.0) + _tube(np.inf, speed_j, a_j, dt, rp_j, rv_j)
     if abs(previous) - stop_i - stop_j >= clear:
         return True
+    if 0 < probe <= steps:  # the same sums as the loop below, so the same chord
+        for k in range(1, probe + 1):
+            next_i, next_j = max(speed_i - k * step_i, 0.0), max(speed_j - k * step_j, 0.0)
+            if k == probe:
+                before = (start_j + line_j * travel_j) - (start_i + line_i * travel_i)
+            travel_i += (sigma_i + next_i) * (0.5 * dt)
+            travel_j += (sigma_j + next_j) * (0.5 * dt)
+            sigma_i, sigma_j = next_i, next_j
+        relative = (start_j + line_j * travel_j) - (start_i + line_i * travel_i)
+        if scalar_segment_distance(0j, 0j, before, relative) < (
+                d_min + slack + (a_i + a_j) * (dt * dt / 8.0) + _tube(probe * dt, speed_j, a_j, dt, rp_j, rv_j)):
+            return False
+        travel_i = travel_j = 0.0
+        sigma_i, sigma_j = speed_i, speed_j
+    skip = 0  # steps ahead whose chords are known to pass
     for k in range(1, steps + 1):
         next_i, next_j = max(speed_i - k * step_i, 0.0), max(speed_j - k * step_j, 0.0)
         travel_i += (sigma_i + next_i) * (0.5 * dt)
         travel_j += (sigma_j + next_j) * (0.5 * dt)
         sigma_i, sigma_j = next_i, next_j
+        if skip > 1:  # neither this step's chord nor its end is needed
+            skip -= 1
+            continue
         relative = (start_j + line_j * travel_j) - (start_i + line_i * travel_i)
-        if scalar_segment_distance(0j, 0j, previous, relative) < (
+        if skip == 1:  # the last known step: its chord passes, its end starts the next chord
+            skip = 0
+        elif scalar_segment_distance(0j, 0j, previous, relative) < (
                 d_min + slack + (a_i + a_j) * (dt * dt / 8.0) + _tube(k * dt, speed_j, a_j, dt, rp_j, rv_j)):
             return False
-        if abs(relative) - max(stop_i - travel_i, 0.0) - max(stop_j - travel_j, 0.0) >= clear:
+        distance = abs(relative)
+        if distance - max(stop_i - travel_i, 0.0) - max(stop_j - travel_j, 0.0) >= clear:
             return True
+        # The ends of the next s steps lie within (sigma_i + sigma_j) s dt of this one (the speeds only fall), so
+        # their chords keep `clear`, the largest clearance still to check, where that disk does: skip their tests.
+        ahead = min((distance - clear) / max((sigma_i + sigma_j) * dt, 1e-300), steps + 1.0)
+        if ahead >= 2.0:
+            skip = int(ahead)
         previous = relative
     return scalar_segment_distance(
         start_i + line_i * travel_i, start_i + line_i * _stopping_length(speed_i, a_i, dt),
@@ -285,13 +312,55 @@ def _timed_pass(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, slack, s
 _timed_pass = _jit(_timed_pass)
 
 
+def _timed_blocked(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps):  # pragma: no cover - compiled
+    # Whether every input |u| <= a_i of vehicle i fails _timed_pass against j, told from i's coasting alone: any
+    # input's step ends within a_i dt^2 / 2 of coasting, and its braking after the step within i's own tube
+    # r_i(t) (shield.timed.tube_radius, whose bound holds for any vehicle) of the braking after coasting, so each
+    # of its chords lies within those of coasting's (Hausdorff), and a coasting chord that misses its clearance by
+    # more fails for every input. False when unsure (and past the steps measured). Also returns the step whose
+    # chord comes closest to failing for coasting (0: the step itself), where a candidate most likely fails.
+    start_i = p_i + v_i * dt
+    start_j = p_j + v_j * dt
+    if scalar_segment_distance(0j, 0j, p_j - p_i, start_j - start_i) + a_i * (0.5 * dt * dt) < (
+            d_min + slack + a_j * (0.5 * dt * dt) + (rp_j + rv_j * dt)):
+        return True, 0
+    speed_i, speed_j = abs(v_i), abs(v_j)
+    line_i, line_j = _direction(v_i, 0.0)[0], _direction(v_j, 0.0)[0]
+    stop_i, stop_j = _stopping_length(speed_i, a_i, dt), _stopping_length(speed_j, a_j, dt)
+    # Past this distance from every later relative position of coasting's braking, no chord can fail by enough.
+    clear = d_min + slack + (a_i + a_j) * (dt * dt / 8.0) + _tube(np.inf, speed_j, a_j, dt, rp_j, rv_j)
+    previous = start_j - start_i
+    travel_i = travel_j = 0.0
+    sigma_i, sigma_j = speed_i, speed_j
+    worst, worst_margin = 0, np.inf
+    for k in range(1, steps + 1):
+        next_i, next_j = max(speed_i - k * a_i * dt, 0.0), max(speed_j - k * a_j * dt, 0.0)
+        travel_i += (sigma_i + next_i) * (0.5 * dt)
+        travel_j += (sigma_j + next_j) * (0.5 * dt)
+        sigma_i, sigma_j = next_i, next_j
+        relative = (start_j + line_j * travel_j) - (start_i + line_i * travel_i)
+        margin = scalar_segment_distance(0j, 0j, previous, relative) - (
+            d_min + slack + (a_i + a_j) * (dt * dt / 8.0) + _tube(k * dt, speed_j, a_j, dt, rp_j, rv_j))
+        if margin + _tube(k * dt, speed_i, a_i, dt, 0.0, 0.0) < 0.0:
+            return True, k
+        if margin < worst_margin:
+            worst, worst_margin = k, margin
+        if abs(relative) - max(stop_i - travel_i, 0.0) - max(stop_j - travel_j, 0.0) >= clear:
+            return False, worst
+        previous = relative
+    return False, worst
+
+
+_timed_blocked = _jit(_timed_blocked)
+
+
 def _timed_certified(src, dst, inputs, position, velocity, a_max, r_p, r_v, dt, d_min, slack, steps):  # pragma: no cover
     ok = np.zeros(inputs.shape, dtype=np.bool_)
     for q in range(src.size):
         i, j = src[q], dst[q]
         for c in range(inputs.shape[1]):
             ok[q, c] = _timed_pass(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j], r_p[j],
-                                   r_v[j], inputs[q, c], dt, d_min, slack, steps)
+                                   r_v[j], inputs[q, c], dt, d_min, slack, steps, 0)
     return ok
 
 
@@ -304,21 +373,34 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, positi
     # them), the first that passes against every neighbour dst[first[v]:first[v + 1]]; -1 where none does. A pair
     # with rows[q] >= 0 recovers: its answers are accepted[rows[q]] (shield.timed, "Recovery").
     choice = np.full(vehicles.size, -1, dtype=np.int64)
+    probes = np.zeros(dst.size, dtype=np.int64)
     for v in range(vehicles.size):
         i = vehicles[v]
+        blocked = False  # a certified pair that no input passes: none of the candidates is tried
+        for q in range(first[v], first[v + 1]):
+            j = dst[q]
+            if rows[q] < 0:
+                blocked, probes[q] = _timed_blocked(position[i], velocity[i], a_max[i], position[j], velocity[j],
+                                                    a_max[j], r_p[j], r_v[j], dt, d_min, slack, steps)
+                if blocked:
+                    break
+        if blocked:
+            continue
+        failed = first[v]  # the neighbour that failed the last candidate is tried first (the answer is the same)
         for c in np.argsort(cost[v], kind="mergesort"):
             if not np.isfinite(cost[v, c]):
                 break
             passed = True
-            for q in range(first[v], first[v + 1]):
+            for rank in range(first[v], first[v + 1]):
+                q = failed if rank == first[v] else (first[v] if rank == failed else rank)
                 j = dst[q]
                 if rows[q] >= 0:
                     ok = accepted[rows[q], c]
                 else:
                     ok = _timed_pass(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j], r_p[j],
-                                     r_v[j], candidates[v, c], dt, d_min, slack, steps)
+                                     r_v[j], candidates[v, c], dt, d_min, slack, steps, probes[q])
                 if not ok:
-                    passed = False
+                    passed, failed = False, q
                     break
             if passed:
                 choice[v] = c
