@@ -140,3 +140,25 @@ def test_a_laws_options_are_timed_with_each_engine(capsys, tmp_path):
             bench.main(["shield", *argv])
         err = capsys.readouterr().err
         assert error.value.code == 2 and message in err and "--shield-option" in err
+
+
+def test_both_certificates_are_timed_side_by_side_in_one_run(capsys, tmp_path):
+    """certificate='[...]' is an axis, as engine is: every (engine, certificate) of the robust law in one run, each
+    row naming its certificate; a bad entry of the list is refused by name."""
+    import json
+
+    out = tmp_path / "rows.json"
+    assert bench.main(["shield", "--shield", "robust", "--shield-option", 'engine=["numpy", "compiled"]',
+                       "--shield-option", 'certificate=["stopping", "timed"]', "--n-agents", "8", "--steps", "5",
+                       "--repeats", "1", "--json", str(out)]) == 0
+    rows = json.loads(out.read_text())
+    assert [(row["engine"], row["certificate"]) for row in rows] == [
+        ("numpy", "stopping"), ("numpy", "timed"), ("compiled", "stopping"), ("compiled", "timed")]
+    assert [row["options"] for row in rows] == [{"certificate": "stopping"}, {"certificate": "timed"}] * 2
+    printed = capsys.readouterr().out
+    assert "certificate" in printed and printed.count(" timed ") == 2
+    for certificates, message in (('certificate=["stopping", "timd"]', "certificate"), ("certificate=[]", "non-empty")):
+        with pytest.raises(SystemExit) as error:
+            bench.main(["shield", "--shield-option", certificates])
+        err = capsys.readouterr().err
+        assert error.value.code == 2 and message in err and "--shield-option" in err

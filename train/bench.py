@@ -7,6 +7,8 @@ These are benchmarks that report figures, not tests: nothing here asserts on tim
     ca-bench shield   # ms per step of a law for all N vehicles of the `random` scenario
                       # (replayed states, fastest of --repeats calls; and in the loop)
     ca-bench shield --shield robust,many-vehicle --n-agents 8,32
+    ca-bench shield --n-agents 8,32,200 --shield-option 'engine=["numpy", "compiled"]' \
+        --shield-option 'certificate=["stopping", "timed"]'   # both certificates, both engines, one run
     ca-bench laws     # the leaderboard: every law on the validation scenarios, and its
                       # compute time at N = 8, 32, 200 (docs/leaderboard.md; train/leaderboard.py)
     ca-bench pettingzoo  # us per PettingZoo step, N = 8, bare and in ShieldWrapper (robust)
@@ -469,16 +471,26 @@ class ShieldArgs:
                            help="replay each recorded state this many times, keep the fastest")
     seed: int = cli.seed_arg(0, help="reset seed of the episode")
     shield_options: dict[str, Any] = _shield_option_arg("option of the one law given with --shield (e.g. "
-                                                        "certificate=timed)")
+                                                        "certificate=timed; certificate='[\"stopping\", \"timed\"]' "
+                                                        "times both certificates side by side)")
     json: str | None = cli.arg(None, metavar="PATH", help="also write the rows to this JSON file")
     against: str | None = _against_arg()
     rounds: int = _rounds_arg()
     engine: list[str] = dataclasses.field(default_factory=lambda: ["numpy"])  # from --shield-option engine=
+    #: from --shield-option certificate='["stopping", "timed"]' (a JSON list: each timed in the same run); [{}]: one
+    certificate: list[dict[str, str]] = dataclasses.field(default_factory=lambda: [{}])
 
     def validate(self) -> None:
         cli.check_output_file(self.json, "--json")
         self.engine, options = take_engines(self.shield_options)
+        certificates = options.pop("certificate") if isinstance(options.get("certificate"), list) else None
         self.shield_options = cli.one_law_options(self.shield, options, [0.05])
+        if certificates is not None:
+            if not certificates:
+                raise ValueError("argument --shield-option: certificate must be a certificate or a non-empty JSON "
+                                 "list of them")
+            self.certificate = [cli.one_law_options(self.shield, [("certificate", c)], [0.05])
+                                for c in dict.fromkeys(certificates)]
         _check_against(self)
 
 
@@ -629,7 +641,8 @@ def _calls(args) -> list[dict]:
         return [dict(sizes=args.n_agents, seed=args.seed, repeats=args.repeats, batch=args.batch, spacing=args.spacing,
                      speed=args.speed, **engine) for engine in _engines(args, "robust")]
     return [dict(law=law, sizes=args.n_agents, steps=args.steps, seed=args.seed, repeats=args.repeats,
-                 **args.shield_options, **engine) for law in args.shield for engine in _engines(args, law)]
+                 **args.shield_options, **certificate, **engine) for law in args.shield for engine in _engines(args, law)
+            for certificate in args.certificate]
 
 
 def _engines(args, law: str) -> list[dict[str, str]]:
@@ -645,7 +658,7 @@ def _engines(args, law: str) -> list[dict[str, str]]:
 _FIGURES = {CoreArgs: (("task", "law", "n_agents", "batch"), "agent_steps_per_s", False),
             PettingZooArgs: (("n_agents", "law", "engine"), "cpu_us_per_step", True),
             ScaleArgs: (("engine", "n_agents", "batch"), "law_cpu_ms", True),
-            ShieldArgs: (("law", "engine", "n_agents"), "median_ms", True),
+            ShieldArgs: (("law", "engine", "certificate", "n_agents"), "median_ms", True),
             TrainBenchArgs: (("law", "timesteps"), "learn_agent_steps_per_s", False)}
 
 
@@ -720,10 +733,11 @@ def _run(args, made_by: dict[str, Any]) -> int:
         print("ms per step for all N vehicles; replay: fastest of --repeats passes over the recorded states, "
               "in loop: the call made during the episode"
               + "".join(f"; {key}={value!r}" for key, value in args.shield_options.items()))
-        print(f"{'law':>12} {'engine':>9} {'N':>5} {'replay median':>14} {'replay mean':>12} {'in-loop median':>15} "
-              f"{'ms/vehicle':>11} {'overriding':>10}")
+        print(f"{'law':>12} {'engine':>9} {'certificate':>11} {'N':>5} {'replay median':>14} {'replay mean':>12} "
+              f"{'in-loop median':>15} {'ms/vehicle':>11} {'overriding':>10}")
         for row in rows:
-            print(f"{row['law']:>12} {row['engine']:>9} {row['n_agents']:>5} {row['median_ms']:>14.3f} {row['mean_ms']:>12.3f} "
+            print(f"{row['law']:>12} {row['engine']:>9} {row.get('certificate', '-'):>11} {row['n_agents']:>5} "
+                  f"{row['median_ms']:>14.3f} {row['mean_ms']:>12.3f} "
                   f"{row['in_loop_median_ms']:>15.3f} {row['per_vehicle_ms']:>11.4f} {row['mean_active']:>10.1f}")
     if args.json:
         rows = {**rows, "provenance": made_by} if isinstance(rows, dict) else [{**row, "provenance": made_by}

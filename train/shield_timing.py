@@ -91,7 +91,9 @@ def bench_shield(
                 break
         replay_ms, in_loop_ms = 1e3 * np.asarray(replay), 1e3 * np.asarray(in_loop)
         rows.append({
-            "law": law, "engine": options.get("engine", "numpy") if "engine" in law_spec_fields(law)[1] else "-", "n_agents": n,
+            "law": law, "engine": options.get("engine", "numpy") if "engine" in law_spec_fields(law)[1] else "-",
+            "certificate": options.get("certificate", "stopping") if "certificate" in law_spec_fields(law)[1] else "-",
+            "n_agents": n,
             "median_ms": float(np.median(replay_ms)), "mean_ms": float(replay_ms.mean()),
             "per_vehicle_ms": float(np.median(replay_ms) / n), "in_loop_median_ms": float(np.median(in_loop_ms)),
             "in_loop_mean_ms": float(in_loop_ms.mean()), "mean_active": float(np.mean(active)), "repeats": repeats,
