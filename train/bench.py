@@ -734,11 +734,12 @@ def _run(args, made_by: dict[str, Any]) -> int:
               "in loop: the call made during the episode"
               + "".join(f"; {key}={value!r}" for key, value in args.shield_options.items()))
         print(f"{'law':>12} {'engine':>9} {'certificate':>11} {'N':>5} {'replay median':>14} {'replay mean':>12} "
-              f"{'in-loop median':>15} {'ms/vehicle':>11} {'overriding':>10}")
+              f"{'CPU median':>11} {'CPU mean':>9} {'in-loop median':>15} {'ms/vehicle':>11} {'overriding':>10}")
         for row in rows:
             print(f"{row['law']:>12} {row['engine']:>9} {row.get('certificate', '-'):>11} {row['n_agents']:>5} "
-                  f"{row['median_ms']:>14.3f} {row['mean_ms']:>12.3f} "
-                  f"{row['in_loop_median_ms']:>15.3f} {row['per_vehicle_ms']:>11.4f} {row['mean_active']:>10.1f}")
+                  f"{row['median_ms']:>14.3f} {row['mean_ms']:>12.3f} {row['cpu_median_ms']:>11.3f} "
+                  f"{row['cpu_mean_ms']:>9.3f} {row['in_loop_median_ms']:>15.3f} {row['per_vehicle_ms']:>11.4f} "
+                  f"{row['mean_active']:>10.1f}")
     if args.json:
         rows = {**rows, "provenance": made_by} if isinstance(rows, dict) else [{**row, "provenance": made_by}
                                                                                 for row in rows]

@@ -55,6 +55,8 @@ def bench_shield(
       law rather than whatever else the machine was doing. Calls are back to back, so
       caches are warmer than in the loop.
 
+    ``cpu_median_ms`` / ``cpu_mean_ms``: the same replay in this thread's CPU time (:func:`time.thread_time`),
+    the fastest of the passes per state, which time spent waiting for a core on a loaded machine does not count.
     Also reports the mean number of overriding vehicles.
     """
     rows = []
@@ -82,11 +84,13 @@ def bench_shield(
         # Passes over all states rather than repeats of one state, so that a slow spell of
         # the machine costs one pass, not every repeat of the states it falls on.
         replay = np.full(len(states), np.inf)
+        cpu = np.full(len(states), np.inf)
         for _ in range(repeats):
             for i, state in enumerate(states):
-                start = time.perf_counter()
+                start, start_cpu = time.perf_counter(), time.thread_time()
                 call(*state)
                 replay[i] = min(replay[i], time.perf_counter() - start)
+                cpu[i] = min(cpu[i], time.thread_time() - start_cpu)
             if np.median(replay) > 5e-3:
                 break
         replay_ms, in_loop_ms = 1e3 * np.asarray(replay), 1e3 * np.asarray(in_loop)
@@ -95,6 +99,7 @@ def bench_shield(
             "certificate": options.get("certificate", "stopping") if "certificate" in law_spec_fields(law)[1] else "-",
             "n_agents": n,
             "median_ms": float(np.median(replay_ms)), "mean_ms": float(replay_ms.mean()),
+            "cpu_median_ms": float(1e3 * np.median(cpu)), "cpu_mean_ms": float(1e3 * cpu.mean()),
             "per_vehicle_ms": float(np.median(replay_ms) / n), "in_loop_median_ms": float(np.median(in_loop_ms)),
             "in_loop_mean_ms": float(in_loop_ms.mean()), "mean_active": float(np.mean(active)), "repeats": repeats,
             "options": {key: value for key, value in options.items() if key != "engine"},
