@@ -105,9 +105,14 @@ receiver of each view decides in it.
 (:func:`shield.robust_compiled.timed_certified` and :func:`~shield.robust_compiled.timed_choice`): each
 test stops at its first failing check, or passes early once the disk that the two brakings' remaining
 lengths leave around the current relative position keeps the largest clearance still to check (every
-later relative position lies in it, the stopping length bounding the sampled travel), and an overriding
-vehicle tries its candidates in the order of their cost, taking the first certified one, as ``argmin``
-over all of them does. The candidates and their costs are the numpy ones, so the two engines take the
+later relative position lies in it, the stopping length bounding the sampled travel), and skips the chords of the
+braking steps that lie in the disk, around the last relative position, that their travel can reach and that keeps the
+largest clearance. An overriding vehicle tries its candidates in the order of their cost, taking the first certified
+one, as ``argmin`` over all of them does; it tries none against a pair that no input can pass (told from its
+coasting: any input's step ends within ``a_i dt^2 / 2`` of coasting's and its braking within its own tube
+:func:`tube_radius` of coasting's braking, so a coasting chord that misses its clearance by more fails for every
+input), tests each candidate first at the braking step where coasting came closest to failing, and tries first the
+neighbour that failed the last candidate. These change the order of the checks, not their answer. The candidates and their costs are the numpy ones, so the two engines take the
 same inputs up to the rounding of a comparison (tests/test_timed.py checks them equal).
 
 Points are complex ``x + iy``; arrays are flat ``(M,)`` over ``B`` batch rows of ``n`` vehicles.
