@@ -112,7 +112,9 @@ one, as ``argmin`` over all of them does; it tries none against a pair that no i
 coasting: any input's step ends within ``a_i dt^2 / 2`` of coasting's and its braking within its own tube
 :func:`tube_radius` of coasting's braking, so a coasting chord that misses its clearance by more fails for every
 input), tests each candidate first at the braking step where coasting came closest to failing, and tries first the
-neighbour that failed the last candidate. These change the order of the checks, not their answer. The candidates and their costs are the numpy ones, so the two engines take the
+neighbour that failed the last candidate. These change which checks run and in what order, not their answer
+in exact arithmetic (the bounds they rest on hold with margins far above rounding; the applied inputs stayed
+bit-identical over 100 recorded states of ``random``, N = 200, and in tests/test_timed.py). The candidates and their costs are the numpy ones, so the two engines take the
 same inputs up to the rounding of a comparison (tests/test_timed.py checks them equal).
 
 Points are complex ``x + iy``; arrays are flat ``(M,)`` over ``B`` batch rows of ``n`` vehicles.
