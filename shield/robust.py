@@ -298,7 +298,8 @@ from ca_env.comms import message_sets
 from ca_env.dynamics import project_to_disk, speed_limited
 from shield.geometry import pair_mask
 from shield import robust_compiled
-from shield.braking import direction, repulsion, right_of_way_heading, stopping_length, uncertainty_radius
+from shield.braking import (direction, recovery_accepts, repulsion, right_of_way_heading, stopping_length,
+                            uncertainty_radius)
 from shield.segments import PRIMITIVE, as_complex, segment_distance
 from shield.result import CapsuleRegions, ShieldResult
 
@@ -694,12 +695,8 @@ def _recovers(src, dst, inputs, state: "_State", dt: float, recover_speed: float
     Returns:
         Bool of ``inputs``' shape.
     """
-    # Separating (or at rest): build up to recover_speed, by at least half authority per
-    # step. Closing: nothing short of full authority along u (already too close: every
-    # bit of separation counts). The rule is robust_compiled.recovers_kernel's, as a ufunc.
-    columns = (slice(None),) + (None,) * (inputs.ndim - 1)
-    return PRIMITIVE["recovers"]((state.position[src] - state.position[dst])[columns], state.velocity[src][columns],
-                                 state.a_max[src][columns], inputs, (src < dst)[columns], dt, recover_speed, _SLACK)
+    return recovery_accepts(state.position[src] - state.position[dst], state.velocity[src], state.a_max[src], inputs,
+                            src < dst, dt, recover_speed, _SLACK)
 
 
 def check_removed_options(options) -> None:
@@ -803,8 +800,8 @@ def robust_law(
             experiment: the weaker, time-aware invariant "if both brake from now on, they stay
             d_min apart" with its own certificate and safety argument (:mod:`shield.timed`), for exact
             states and received views (:func:`robust_view_law`) with the options ``turn``, ``keep_moving``,
-            ``creep_speed``, ``v_max`` and ``engine`` (others raise ``ValueError``;
-            ``recover_speed`` plays no part).
+            ``creep_speed``, ``recover_speed``, ``v_max`` and ``engine`` (others raise ``ValueError``); it
+            recovers as this one does, at the same threshold (:mod:`shield.timed`, "Recovery").
 
     The options of :data:`REMOVED_OPTIONS` raise ``ValueError`` saying they were removed.
 
@@ -881,7 +878,7 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
 
         result, active, threats = timed_law(position, velocity, steer, a_max, v_max, n, d_min=d_min, dt=dt, turn=turn,
                                             keep_moving=keep_moving, creep_speed=creep_speed, fan=FAN, slack=_SLACK,
-                                            engine=engine, owners=owners, radii=radii)
+                                            engine=engine, owners=owners, radii=radii, recover_speed=recover_speed)
         return finish()
     if engine == "compiled":
         # The same steps as below, as one compiled loop (shield.robust_compiled).

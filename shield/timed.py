@@ -49,8 +49,40 @@ otherwise it takes the certified candidate of the robust law's table closest to 
 right-of-way aim (its nominal direction turned ``turn`` clockwise, at full authority; with
 ``keep_moving``, coasting and braking last), and brakes when none is certified. A vehicle
 slower than ``creep_speed`` inside one of the robust law's avoid sets follows that rule even
-where its own input passes, as under the default certificate. Recovery and non-cooperative vehicles
-are not covered; ``recover_speed`` plays no part.
+where its own input passes, as under the default certificate. Non-cooperative vehicles are not covered.
+
+**Recovery** (as under the default certificate, :mod:`shield.robust`, "Recovery"). A pair outside T (a start
+inside ``d_min``, a fault) certifies no input, and braking would leave two vehicles at rest inside ``d_min``
+there for ever. Such a pair *recovers* (:func:`recovering_pairs`): it is closer than ``d_min + slack``, the
+certificate's own threshold (:func:`shield.robust.certified_gap`; every certificate comparison carries the slack,
+so no pair is left between the two), and it is not a pair at least ``d_min`` apart that may still hold T while
+its vehicles close. Each of its two vehicles then accepts against the other only the inputs of the recovery
+rule (:func:`shield.braking.recovery_accepts`): with ``u`` the unit vector from the other to itself at the start
+of the step and ``w = v . u`` its away speed, the speed along ``u`` after the step must reach
+``min(w + a dt / 2, recover_speed)`` (or stay at least ``recover_speed``); a vehicle still closing must push
+along ``u`` at full authority, the optimal evasion of eq. (13) (accelerate away from the point of closest
+approach, here the current one). Against its other neighbours it still needs the certificate, and it brakes
+where no candidate passes; its candidates are the rule's plus a full-authority escape away from its recovering
+neighbours, and it aims at its own input (least change).
+
+*Why it never gets closer, and then holds.* (1) Both vehicles at rest or separating (``w >= 0`` along their
+``u``, which is the pair's line, opposite for the two): within the step each one's velocity along ``u`` is linear
+in time (the input is constant over the step, :func:`ca_env.dynamics.integrate`) and non-negative at both ends,
+braking included (it scales the velocity by a factor in ``[0, 1]``), so each one's position along ``u`` does not
+decrease, and the distance, at least the gap along ``u``, which equals the distance at the start of the step, does
+not decrease during the step. At the next sample the pair is still at rest or separating, so by induction the
+distance never decreases while it recovers; the away speed grows by at least ``a dt / 2`` a step up to
+``recover_speed``, so the distance reaches ``d_min + slack`` in bounded time. (2) There the pair holds T: both
+separating, joint braking keeps each position along ``u`` non-decreasing for all later times (same argument), so
+the pair stays at least its current distance apart, at least ``d_min``. From there it no longer recovers: the
+certificate, or braking, keeps T by the induction of "Safety"; a pair in T that comes within ``d_min + slack``
+without closing recovers again under (1), which never brings it closer, and one that closes keeps certifying or
+braking, which keeps T. (3) The other pairs of a
+recovering vehicle: its input is certified against each of them, or it brakes, so "Safety" covers them as before.
+(4) A pair already closing inside ``d_min`` pushes apart at full authority, but may lose more distance before it
+turns: recovery, as under the default certificate, is argued only for pairs at rest or separating. With received
+views a pair recovers only when it is closer than the threshold for every state the sets allow (its distance plus
+both position radii), and only without uncertainty (radii 0) may it recover from ``d_min`` to ``d_min + slack``.
 
 **Received views** (:func:`shield.robust.robust_view_law`: the communication and sensing conditions
 of :mod:`ca_env.comms`). Vehicle i knows its own state exactly and j's only as a believed state
@@ -73,9 +105,16 @@ receiver of each view decides in it.
 (:func:`shield.robust_compiled.timed_certified` and :func:`~shield.robust_compiled.timed_choice`): each
 test stops at its first failing check, or passes early once the disk that the two brakings' remaining
 lengths leave around the current relative position keeps the largest clearance still to check (every
-later relative position lies in it, the stopping length bounding the sampled travel), and an overriding
-vehicle tries its candidates in the order of their cost, taking the first certified one, as ``argmin``
-over all of them does. The candidates and their costs are the numpy ones, so the two engines take the
+later relative position lies in it, the stopping length bounding the sampled travel), and skips the chords of the
+braking steps that lie in the disk, around the last relative position, that their travel can reach and that keeps the
+largest clearance. An overriding vehicle tries its candidates in the order of their cost, taking the first certified
+one, as ``argmin`` over all of them does; it tries none against a pair that no input can pass (told from its
+coasting: any input's step ends within ``a_i dt^2 / 2`` of coasting's and its braking within its own tube
+:func:`tube_radius` of coasting's braking, so a coasting chord that misses its clearance by more fails for every
+input), tests each candidate first at the braking step where coasting came closest to failing, and tries first the
+neighbour that failed the last candidate. These change which checks run and in what order, not their answer
+in exact arithmetic (the bounds they rest on hold with margins far above rounding; the applied inputs stayed
+bit-identical over 100 recorded states of ``random``, N = 200, and in tests/test_timed.py). The candidates and their costs are the numpy ones, so the two engines take the
 same inputs up to the rounding of a comparison (tests/test_timed.py checks them equal).
 
 Points are complex ``x + iy``; arrays are flat ``(M,)`` over ``B`` batch rows of ``n`` vehicles.
@@ -88,7 +127,8 @@ import cmath
 import numpy as np
 
 from ca_env.dynamics import braking_acceleration, speed_limited
-from shield.braking import direction, right_of_way_heading, stopping_length, uncertainty_radius
+from shield.braking import (direction, recovery_accepts, repulsion, right_of_way_heading, stopping_length,
+                            uncertainty_radius)
 from shield.robust_compiled import candidate_pairs, timed_choice
 from shield.robust_compiled import timed_certified as compiled_timed_certified
 from shield.segments import segment_distance
@@ -188,9 +228,35 @@ def braking_steps(speeds: np.ndarray, a_max: np.ndarray, dt: float) -> int:
     return int(min(np.max(np.ceil(speeds / (a_max * dt))) + 2, MAX_BRAKING_STEPS))
 
 
+def recovering_pairs(src, dst, position, velocity, d_min: float, slack: float, r_p=None):
+    """``(Q,)`` bool: which directed pairs ``src -> dst`` recover instead of certifying (module docstring, "Recovery").
+
+    A pair recovers when its distance (plus ``r_p`` of both ends with received views) is below ``d_min + slack``,
+    the certificate's own threshold (:func:`shield.robust.certified_gap`), except a pair at least ``d_min`` apart
+    that may still hold T: one whose vehicles close on each other (either's velocity along the line between them
+    below ``-slack``), or any with uncertain states (``r_p > 0``). Symmetric: ``dst -> src`` recovers with it.
+
+    Args:
+        src, dst: ``(Q,)`` flat indices; position, velocity: ``(M,)`` complex, m and m/s.
+        d_min: m; slack: m (and m/s for the closing test); r_p: None or ``(M,)`` m.
+    """
+    away = position[src] - position[dst]
+    gap = np.abs(away)
+    spread = 0.0 if r_p is None else r_p[src] + r_p[dst]
+    if r_p is not None:
+        gap = gap + spread
+    recover = gap < d_min + slack
+    kept = recover & (gap >= d_min)
+    if kept.any():
+        u = _unit(away)
+        closing = ((velocity[src] * np.conj(u)).real < -slack) | ((velocity[dst] * np.conj(u)).real > slack)
+        kept &= closing | (np.asarray(spread) > 0.0)
+    return recover & ~kept
+
+
 def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, dt: float, turn: float,
               keep_moving: bool, creep_speed: float, fan: np.ndarray, slack: float, engine: str = "numpy",
-              owners=None, radii=None):
+              owners=None, radii=None, recover_speed: float = 0.5):
     """The rule of the module docstring on flat complex arrays.
 
     Args:
@@ -204,6 +270,7 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
             others are its beliefs); None for exact states.
         radii: received views: ``(r_p, r_v)``, each ``(M,)`` m and m/s, how far each believed state can be from the
             true one (0 for the owners' own); None for exact states or uncompensated views.
+        recover_speed: m/s, the away speed a recovering vehicle builds up to (module docstring, "Recovery").
 
     Returns:
         ``(result, active, threats)``: the applied inputs ``(M,)`` complex, where they differ from
@@ -223,10 +290,24 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         src, dst = src[deciding[src]], dst[deciding[src]]
     if src.size == 0:
         return result, np.zeros(m, dtype=bool), threats
+    recovering = recovering_pairs(src, dst, position, velocity, d_min, slack, r_p)
+    if not recovering.any():
+        recovering = None
+
+    def accepts(pairs, inputs):
+        """Whether ``inputs`` (``(P,)`` or ``(P, C)``) of the recovering directed pairs ``pairs`` pass recovery."""
+        i, j = src[pairs], dst[pairs]
+        return recovery_accepts(position[i] - position[j], velocity[i], a_max[i], inputs, i < j, dt, recover_speed,
+                                slack)
+
     steps = braking_steps(speed[src] + a_max[src] * dt, a_max[src], dt)
     certified = timed_certified if engine == "numpy" else compiled_timed_certified
-    fails = ~certified(src, dst, steer[src][:, None], position, velocity, a_max, dt, d_min, slack, steps, r_p,
+    passes = certified(src, dst, steer[src][:, None], position, velocity, a_max, dt, d_min, slack, steps, r_p,
                        r_v)[:, 0]
+    if recovering is not None:
+        rows = np.flatnonzero(recovering)
+        passes[rows] = accepts(rows, steer[src[rows]])
+    fails = ~passes
     threats = np.bincount(src[fails], minlength=m)
     active = threats > 0
     if creep_speed > 0:
@@ -250,19 +331,40 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
     brake = braking_acceleration(velocity[vehicles], a, dt)
     heading = right_of_way_heading(base, a, velocity, vehicles, owner, src, dst, position)
     desired = a * heading * cmath.exp(-1j * turn)
-    candidates = np.concatenate([desired[:, None], (a * heading)[:, None] * fan, 0.5 * base[:, None],
-                                 np.zeros((vehicles.size, 1)), brake[:, None]], axis=1)
+    columns = [desired[:, None], (a * heading)[:, None] * fan, 0.5 * base[:, None], np.zeros((vehicles.size, 1)),
+               brake[:, None]]
+    rescuing = None
+    if recovering is not None:
+        recovering = recovering[mine]
+    if recovering is not None and recovering.any():
+        # As under the stopping certificate: a recovering vehicle aims at its own input (least change) and may also
+        # escape at full authority away from its recovering neighbours (eq. (13): away from the closest approach,
+        # here the current positions); for the others that last column repeats braking.
+        rescuing = np.bincount(owner[recovering], minlength=vehicles.size) > 0
+        escape, none = direction(repulsion(owner[recovering], src[recovering], dst[recovering], position,
+                                           vehicles.size), 1e-300)
+        columns[0] = np.where(rescuing, base, desired)[:, None]
+        columns.append(np.where(rescuing & ~none, a * escape, brake)[:, None])
+        desired = columns[0][:, 0]
+    candidates = np.concatenate(columns, axis=1)
     limit = v_max if v_max is None or np.ndim(v_max) == 0 else v_max[vehicles][:, None]
     candidates = speed_limited(velocity[vehicles, None], candidates, limit, a[:, None], dt)
     cost = np.abs(candidates - desired[:, None])
+    brake_column = 3 + fan.size  # desired, fan, half the input, coasting, braking(, escape)
     if keep_moving:  # any certified moving candidate beats coasting and braking
-        cost[:, -2:] += 2.0 * a[:, None]
+        cost[:, brake_column - 1:brake_column + 1] += 2.0 * a[:, None]
+        if rescuing is not None:
+            cost[~rescuing, brake_column + 1] += 2.0 * a[~rescuing]  # the repeated braking column
+    rows = None if rescuing is None else np.flatnonzero(recovering)
+    accepted = None if rows is None else accepts(rows, candidates[owner[rows]])
     if engine == "compiled":
         choice = timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, a_max, dt, d_min, slack, steps,
-                              r_p, r_v)
+                              r_p, r_v, rows, accepted)
         found = choice >= 0
     else:
         ok = timed_certified(src, dst, candidates[owner], position, velocity, a_max, dt, d_min, slack, steps, r_p, r_v)
+        if rows is not None:
+            ok[rows] = accepted
         count = candidates.shape[1]
         failures = np.bincount((owner[:, None] * count + np.arange(count)).ravel(), weights=(~ok).ravel(),
                                minlength=vehicles.size * count).reshape(vehicles.size, count)
