@@ -68,14 +68,37 @@ def test_a_neighbours_braking_after_any_step_stays_in_its_tube():
     assert 0.3 < growth_seen <= 1.0
 
 
-def _closest_over_inputs(i_state, j_state, c, inputs, dt, steps, substeps=8):
-    """Closest distance of a pair over the step (i applies c, j each of ``inputs``) and the joint braking after it."""
-    (p_i, v_i), (p_j, v_j) = i_state, j_state
-    tau = np.linspace(0, dt, substeps + 1)[:, None]
-    during = np.abs((p_j + v_j * tau + inputs * tau ** 2 / 2) - (p_i + v_i * tau + c * tau ** 2 / 2)).min()
-    b_i = _brake(np.array([p_i + v_i * dt + c * dt * dt / 2]), np.array([v_i + c * dt]), A, dt, steps, substeps)
-    b_j = _brake(p_j + v_j * dt + inputs * dt * dt / 2, v_j + inputs * dt, A, dt, steps, substeps)
-    return min(during, np.abs(b_j - b_i).min())
+def _closest_over_inputs(pairs, inputs, dt, substeps, chunk=16):
+    """Closest distance of each pair over the step (i applies its c, j each of ``inputs``) and the joint braking
+    after it, simulated to that pair's own end; ``chunk`` pairs per array operation.
+
+    Args:
+        pairs: ``(v_i, p_j, v_j, c, steps)`` per pair, i starting at the origin: complex scalars (m, m/s, m/s^2),
+            except that ``p_j`` and ``v_j`` may be complex arrays of one shape (true states of j, each simulated
+            alone), and ``steps``, the braking steps to simulate (int).
+        inputs: ``(K,)`` complex, j's inputs over the step, m/s^2.
+        dt: step, s.
+        substeps: points sampled inside each step.
+
+    Returns:
+        ``(len(pairs),)``: each pair's closest distance over its states, inputs and time, m. Each point is the one
+        the pair simulated alone reaches (the same operations, elementwise); points past its ``steps`` are left out.
+    """
+    closest = []
+    for first in range(0, len(pairs), chunk):
+        v_i, p_j, v_j, c, steps = zip(*pairs[first:first + chunk])
+        v_i, c = (np.array(x)[:, None, None] for x in (v_i, c))  # (M, 1, 1)
+        shape = np.broadcast_shapes(*(np.shape(x) for x in p_j + v_j))
+        p_j, v_j = (np.array([np.broadcast_to(y, shape).ravel() for y in x])[..., None] for x in (p_j, v_j))  # (M, S, 1)
+        steps = np.array(steps)
+        tau = np.linspace(0, dt, substeps + 1)[:, None, None, None]
+        during = np.abs((p_j + v_j * tau + inputs * tau ** 2 / 2) - (0j + v_i * tau + c * tau ** 2 / 2)).min(axis=(0, 2, 3))
+        b_i = _brake(0j + v_i * dt + c * dt * dt / 2, v_i + c * dt, A, dt, steps.max(), substeps)  # (T, M, 1, 1)
+        b_j = _brake(p_j + v_j * dt + inputs * dt * dt / 2, v_j + inputs * dt, A, dt, steps.max(), substeps)  # (T, M, S, K)
+        gap = np.abs(b_j - b_i).min(axis=(2, 3))  # (T, M)
+        gap[np.arange(gap.shape[0])[:, None] > steps * substeps] = np.inf
+        closest.append(np.minimum(during, gap.min(axis=0)))
+    return np.concatenate(closest)
 
 
 @pytest.mark.parametrize("certified", [timed_certified, robust_compiled.timed_certified], ids=["numpy", "compiled"])
@@ -86,10 +109,10 @@ def test_a_certified_input_keeps_d_min_against_every_input_of_the_neighbour(dt, 
     compiled form is checked on its own too: it also passes a pair early, once the brakings' remaining lengths
     cannot bring it within the clearances still to check."""
     rng = np.random.default_rng(2)
-    checked, closest = 0, np.inf
+    checked = 0
     grid = np.concatenate([A * np.exp(1j * np.linspace(0, 2 * np.pi, 32, endpoint=False)),
                            0.5 * A * np.exp(1j * np.linspace(0, 2 * np.pi, 8, endpoint=False)), [0j]])
-    capped = False
+    capped, pairs = False, []
     for _ in range(600 if dt == 0.05 else 150):
         p_j = rng.uniform(2.2, 9.0) * np.exp(1j * rng.uniform(0, 2 * np.pi))
         v_i, v_j = (rng.uniform(0, 4) * np.exp(1j * rng.uniform(0, 2 * np.pi)) for _ in range(2))
@@ -103,8 +126,9 @@ def test_a_certified_input_keeps_d_min_against_every_input_of_the_neighbour(dt, 
             continue
         checked += 1
         full = int(np.ceil(np.abs(velocity).max() / (A * dt))) + 3  # simulated to the end of both brakings
-        closest = min(closest, _closest_over_inputs((0j, v_i), (p_j, v_j), c, grid, dt, full, 4 if dt < 0.05 else 8))
+        pairs.append((v_i, p_j, v_j, c, full))
     assert checked > 50
+    closest = _closest_over_inputs(pairs, grid, dt, 4 if dt < 0.05 else 8).min()
     assert closest >= D_MIN
     assert capped == (dt == 0.005)
 
@@ -117,7 +141,7 @@ def test_a_certified_input_keeps_d_min_against_every_state_and_input_of_an_uncer
     rng = np.random.default_rng(5)
     grid = np.concatenate([A * np.exp(1j * np.linspace(0, 2 * np.pi, 16, endpoint=False)), [0j]])
     errors = np.exp(1j * np.linspace(0, 2 * np.pi, 8, endpoint=False))
-    checked, closest = 0, np.inf
+    checked, pairs = 0, []
     for _ in range(400):
         p_j = rng.uniform(2.2, 9.0) * np.exp(1j * rng.uniform(0, 2 * np.pi))
         v_i, v_j = (rng.uniform(0, 4) * np.exp(1j * rng.uniform(0, 2 * np.pi)) for _ in range(2))
@@ -131,10 +155,10 @@ def test_a_certified_input_keeps_d_min_against_every_state_and_input_of_an_uncer
             continue
         checked += 1
         full = int(np.ceil((np.abs(velocity).max() + r_v) / (A * DT))) + 3
-        for e_p in r_p * errors[rng.permutation(8)[:3]]:
-            for e_v in r_v * errors:
-                closest = min(closest, _closest_over_inputs((0j, v_i), (p_j + e_p, v_j + e_v), c, grid, DT, full, 4))
+        e_p, e_v = np.meshgrid(r_p * errors[rng.permutation(8)[:3]], r_v * errors, indexing="ij")  # (3, 8) true states
+        pairs.append((v_i, p_j + e_p, v_j + e_v, c, full))
     assert checked > 50
+    closest = _closest_over_inputs(pairs, grid, DT, 4).min()
     assert closest >= D_MIN
 
 
