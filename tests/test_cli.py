@@ -367,6 +367,30 @@ def test_atomic_writes_replace_whole_files(tmp_path):
     assert path.read_text() == "two" and [p.name for p in path.parent.iterdir()] == ["f.txt"]
 
 
+def test_atomic_files_have_open_modes_and_a_stranded_temporary_is_removed_at_exit(tmp_path):
+    """A signal can land after a temporary file exists and before the block that would remove it: the process
+    removes its own stranded temporaries at exit (a subprocess stranding one on purpose), never its parent's."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    path = tmp_path / "m.txt"
+    cli.atomic_write_text(path, "x")
+    assert path.stat().st_mode & 0o777 == 0o666 & ~cli._UMASK
+    code = ("import os, sys; from pathlib import Path; from train import cli\n"
+            "fd, name = cli._temporary(Path(sys.argv[1]), '.stranded.', '.gif'); os.close(fd)\n"
+            "pid = os.fork()\n"
+            "if pid == 0:\n    cli._remove_pending(); os._exit(0 if os.path.exists(name) else 1)\n"
+            "_, status = os.waitpid(pid, 0); assert status == 0, 'a child removed its parent temporary'\n"
+            "assert os.path.exists(name); print(name)\n")
+    done = subprocess.run([sys.executable, "-c", code, str(tmp_path)], capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "PYTHONPATH": str(Path(cli.__file__).resolve().parents[1])})
+    assert done.returncode == 0, done.stderr
+    assert Path(done.stdout.strip()).name.startswith(".stranded.")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.txt"]
+
+
 def test_signal_guard_defers_and_restores(monkeypatch):
     import os
     import signal

@@ -53,6 +53,7 @@ instance and runs its ``validate()`` (a ``ValueError`` there exits through
 from __future__ import annotations
 
 import argparse
+import atexit
 import dataclasses
 import contextlib
 import json
@@ -61,7 +62,6 @@ import os
 import re
 import signal
 import sys
-import tempfile
 import threading
 from pathlib import Path
 from dataclasses import MISSING
@@ -760,6 +760,51 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
 _UMASK = os.umask(0o022)
 os.umask(_UMASK)
 
+#: Temporary files of :func:`atomic_open` and :func:`atomic_path` not yet replaced or removed, with the process
+#: that made them. A signal can land between a temporary file's creation and the ``try`` that would remove it (or
+#: inside a library that swallows it), so at exit this process removes whatever of its own is left here.
+_PENDING: dict[str, int] = {}
+
+
+def _remove_pending() -> None:
+    for name, pid in list(_PENDING.items()):
+        if pid == os.getpid():  # a forked child inherits the table but must not touch its parent's files
+            with contextlib.suppress(OSError):
+                os.unlink(name)
+            _PENDING.pop(name, None)
+
+
+atexit.register(_remove_pending)
+
+
+def _temporary(folder: Path, prefix: str, suffix: str) -> tuple[int, str]:
+    """A new file ``folder/prefix<random>suffix`` opened for writing (its fd and name), registered in
+    :data:`_PENDING` before it exists, with the mode ``open()`` would give it."""
+    for _ in range(100):
+        name = str(folder / f"{prefix}{os.urandom(6).hex()}{suffix}")
+        _PENDING[name] = os.getpid()
+        try:
+            return os.open(name, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o666), name  # the umask applies
+        except FileExistsError:
+            _PENDING.pop(name, None)
+        except BaseException:
+            _PENDING.pop(name, None)
+            raise
+    raise FileExistsError(f"no free temporary name in {folder}")
+
+
+def _done(tmp: str, path: Path | None) -> None:
+    """Replace ``path`` by ``tmp`` (or, with ``path`` None, remove ``tmp``) and forget ``tmp``."""
+    try:
+        if path is None:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+        else:
+            os.replace(tmp, path)
+    finally:
+        if path is None or not os.path.exists(tmp):
+            _PENDING.pop(tmp, None)
+
 
 @contextlib.contextmanager
 def atomic_open(path: str | os.PathLike):
@@ -767,40 +812,38 @@ def atomic_open(path: str | os.PathLike):
 
     The temporary file lies in the same folder (so ``os.replace`` is atomic) and is
     removed if the block raises (an interrupt included): ``path`` then keeps its old contents.
+    One that a signal strands anyway is removed when the process exits.
     """
     check_interrupted()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, tmp = _temporary(path.parent, f".{path.name}.", ".tmp")
     try:
-        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the file the mode open() would
         with os.fdopen(fd, "wb") as handle:
             yield handle
             handle.flush()
             os.fsync(handle.fileno())
-        os.replace(tmp, path)
+        _done(tmp, path)
     except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
+        _done(tmp, None)
         raise
 
 
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike):
     """A temporary path beside ``path``, with the same suffix, for a writer that takes a file name
-    (matplotlib, PIL); it replaces ``path`` only if the block finishes, and is removed otherwise."""
+    (matplotlib, PIL); it replaces ``path`` only if the block finishes, and is removed otherwise
+    (or, stranded by a signal, when the process exits)."""
     check_interrupted()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
-    os.close(fd)
+    fd, tmp = _temporary(path.parent, f".{path.stem}.", path.suffix)
     try:
-        os.chmod(tmp, 0o666 & ~_UMASK)
+        os.close(fd)
         yield Path(tmp)
-        os.replace(tmp, path)
+        _done(tmp, path)
     except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
+        _done(tmp, None)
         raise
 
 
