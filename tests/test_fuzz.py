@@ -97,6 +97,8 @@ VALID_FIELDS = {
         "negative_information": st.booleans(), "target_motion": st.floats(0.0, 10.0),
     })),
     "observe_received_view": st.booleans(),
+    "view_filter": st.booleans(),
+    "message_intent": st.booleans(),
     "non_cooperative": st.one_of(st.integers(0, 2), st.lists(st.booleans(), min_size=8, max_size=8)),
     "v_max": st.one_of(in_range(Range(0.0, math.inf, low_open=True, high_open=True, none="no speed limit")),
                        st.lists(st.floats(1e-3, 1e3), min_size=8, max_size=8)),
@@ -144,7 +146,8 @@ def test_env_config_accepts_only_valid_fields(kwargs):
     for name, accepted in (("d_min", Range(*D_MIN_RANGE, low_open=True, high_open=False)),
                            ("dt", Range(*DT_RANGE, low_open=False, high_open=False))):
         assert accepted.accepts(getattr(config, name)), name
-    for name in ("terminate_on_collision", "terminate_on_all_goals", "observe_received_view"):
+    for name in ("terminate_on_collision", "terminate_on_all_goals", "observe_received_view", "view_filter",
+                 "message_intent"):
         assert type(getattr(config, name)) is bool
     for name in ("goal_tolerance", "position_scale", "velocity_scale", "reward_progress", "reward_goal",
                  "penalty_separation", "penalty_effort"):
