@@ -183,22 +183,6 @@ def test_ca_envelope_interrupted_writes_nothing_and_says_so_in_one_line(tmp_path
     assert not (out / "envelope.json").exists()
 
 
-@pytest.mark.slow
-def test_ray_tasks_give_the_same_results_in_job_order():
-    pytest.importorskip("ray")
-    import ray
-
-    from train.statistics import t_quantile_95  # a function Ray's workers can import (not this test module)
-
-    try:
-        jobs = [1, 2, 31, 4]
-        assert executor.run_jobs(t_quantile_95, jobs, ray_address="local") == executor.run_jobs(t_quantile_95, jobs)
-        with pytest.raises(ValueError, match="dof"):
-            executor.run_jobs(t_quantile_95, [1, 0], ray_address="local")
-    finally:
-        ray.shutdown()
-
-
 def test_ca_bench_laws_interrupted_keeps_a_whole_leaderboard_json(tmp_path):
     out = tmp_path / "l"
     path = out / "leaderboard.json"

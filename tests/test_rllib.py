@@ -188,3 +188,18 @@ def test_eval_of_an_rllib_run_without_the_extra_exits_2_naming_it(monkeypatch, t
         evaluate.main(["--policy", str(tmp_path)])
     err = capsys.readouterr().err
     assert error.value.code == 2 and "quadswarm-shield[ray]" in err and "ca-eval of an RLlib run" in err
+
+
+@pytest.mark.slow
+def test_ray_tasks_give_the_same_results_in_job_order(local_ray):
+    """train.executor on Ray gives the serial results in job order, and a job's ValueError reaches the caller.
+    Here, beside the other Ray tests, on their one local instance: a second Ray instance started in another
+    test worker under the suite's address-space ceiling crashed that worker (CI, 1 run in 4)."""
+    from train import executor
+    from train.statistics import t_quantile_95  # a function Ray's workers can import (not this test module)
+
+    jobs = [1, 2, 31, 4]
+    assert executor.run_jobs(t_quantile_95, jobs, ray_address="local") == executor.run_jobs(t_quantile_95, jobs)
+    with pytest.raises(ValueError, match="dof"):
+        executor.run_jobs(t_quantile_95, [1, 0], ray_address="local")
+
