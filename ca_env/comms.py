@@ -446,7 +446,7 @@ def checked_conditions(conditions: Any) -> dict[str, Any]:
     Raises:
         ValueError: an unknown preset or a key that is not a condition field (``broadcast_period``,
             ``latency``, ``packet_loss``, ``position_noise``, ``velocity_noise``, ``non_cooperative``,
-            ``v_max``, ``observe_received_view``, ``view_filter``).
+            ``v_max``, ``observe_received_view``, ``view_filter``, ``message_intent``).
     """
     if conditions is None:
         return {}
@@ -455,7 +455,8 @@ def checked_conditions(conditions: Any) -> dict[str, Any]:
             raise ValueError(f"unknown conditions preset {conditions!r}; choose one of {sorted(CONDITION_PRESETS)} "
                              "or give a JSON object of EnvConfig condition fields")
         return dict(CONDITION_PRESETS[conditions])
-    allowed = set(CONDITION_FIELDS) | {"non_cooperative", "v_max", "observe_received_view", "view_filter"}
+    allowed = set(CONDITION_FIELDS) | {"non_cooperative", "v_max", "observe_received_view", "view_filter",
+                                       "message_intent"}
     unknown = sorted(set(conditions) - allowed)
     if unknown:
         raise ValueError(f"conditions: unknown field(s) {unknown}; accepted: {sorted(allowed)}")

@@ -170,3 +170,14 @@ def test_the_parallel_envs_views_carry_the_filters_radii_per_receiver():
     assert np.shape(mine.position_noise) == (4,) and mine.position_noise[1] == 0.0  # own state exact
     np.testing.assert_array_equal(mine.position_noise, everyone.position_noise[1])
     assert np.all(everyone.ages == 0.0)
+
+
+def test_conditions_json_takes_both_link_options():
+    """``--conditions`` JSON takes ``message_intent`` beside ``view_filter`` (docs/liveness.md says it does)."""
+    from ca_env.comms import parse_conditions
+
+    fields = parse_conditions('{"broadcast_period": 0.1, "message_intent": true, "view_filter": true}')
+    assert fields == {"broadcast_period": 0.1, "message_intent": True, "view_filter": True}
+    assert EnvConfig(**fields).message_intent and EnvConfig(**fields).view_filter
+    with pytest.raises(ValueError, match="intentions"):
+        parse_conditions('{"intentions": true}')
