@@ -288,6 +288,7 @@ _BUILTIN: dict[str, LawSpec] = {
             "recover_speed": Range(0.0, math.inf, low_open=True, high_open=True, unit="m/s"),
             "v_max": PerVehicle(V_MAX, none="no speed limit"),  # one value, or one per vehicle
             "separate": Flag(),
+            "separate_moving": Flag(),
             "non_cooperative": PerVehicle(Flag(), none="every vehicle runs the law"),  # one bool, or one per vehicle
             "engine": OneOf(("numpy", "compiled")),  # shield.robust.ENGINES
             "certificate": OneOf(("stopping", "timed")),  # shield.robust.CERTIFICATES

@@ -301,6 +301,7 @@ from shield import robust_compiled
 from shield.braking import (direction, recovery_accepts, repulsion, right_of_way_heading, stopping_length,
                             uncertainty_radius)
 from shield.segments import PRIMITIVE, as_complex, segment_distance
+from shield.separation import cone_separates
 from shield.result import CapsuleRegions, ShieldResult
 
 # Candidate fan around a vehicle's heading: 16 directions at full and at half authority,
@@ -660,13 +661,28 @@ def _chords_clear(src, dst, middle, coast_gap, reach, during, state: _State) -> 
     return clear
 
 
+def _stop_far_end(dst, state: "_State", dt: float):
+    """The far end of vehicles ``dst``'s (believed) stopping segments, complex m."""
+    a = state.a_max[dst]
+    speed = np.abs(state.velocity[dst])
+    return state.position[dst] + state.velocity[dst] * (stopping_length(speed, a, dt) / np.maximum(speed, 1e-300))
+
+
+def _cone_separates(src, dst, inputs, state: "_State", dt: float, blur) -> np.ndarray:
+    """Whether vehicle ``src``'s motion cone under ``inputs`` points away from everything ``dst``'s stopping segment
+    can be (option ``separate_moving``, :func:`shield.separation.cone_separates`); shapes as :func:`_separates`."""
+    wide = np.ndim(inputs) > np.ndim(src)
+    lift = (lambda values: values[:, None]) if wide else (lambda values: values)  # noqa: E731
+    margin = 0.0 if blur is None else lift(blur[dst])
+    return cone_separates(lift(state.position[src]), lift(state.velocity[src]), inputs, dt, lift(state.position[dst]),
+                          lift(_stop_far_end(dst, state, dt)), margin, _SLACK)
+
+
 def _separates(src, dst, inputs, state: "_State", dt: float, blur) -> np.ndarray:
     """Whether vehicle ``src``, at rest, moves straight away from everything ``dst``'s stopping segment can be
     (module docstring, "Separating from rest"): ``u . (p_src - q) >= blur_dst`` for ``u = a / |a|`` and
     both ends ``q`` of ``dst``'s (believed) stopping segment. ``inputs``: complex, broadcastable against ``src``."""
-    a = state.a_max[dst]
-    speed = np.abs(state.velocity[dst])
-    far = state.position[dst] + state.velocity[dst] * (stopping_length(speed, a, dt) / np.maximum(speed, 1e-300))
+    far = _stop_far_end(dst, state, dt)
     magnitude = np.abs(inputs)
     unit = np.conj(inputs / np.where(magnitude > 0.0, magnitude, 1.0))
     mine = state.position[src]
@@ -755,6 +771,7 @@ def robust_law(
     recover_speed: float = 0.5,
     v_max: float | None = None,
     separate: bool = False,
+    separate_moving: bool = False,
     non_cooperative=None,
     engine: str = "numpy",
     certificate: str = "stopping",
@@ -783,6 +800,10 @@ def robust_law(
         separate: a vehicle at rest may also take an input that moves it straight away from
             everything a threat's stopping segment can be (module docstring, "Separating from
             rest"); off by default (the law's outputs as before).
+        separate_moving: any vehicle, moving or not, may also take an input whose whole motion over the step and
+            new stopping segment point away from everything a threat's stopping segment can be
+            (:mod:`shield.separation`, which gives the argument; issue 24); off by default. Numpy engine and
+            stopping certificate only, not with non-cooperative vehicles.
         non_cooperative: None (default: every vehicle runs the law, outputs as before), or a bool
             mask of vehicles that do not, one bool per vehicle (last axis N, broadcasting to ``(..., N)``; one
             bool marks every vehicle, a sequence of another length is refused) (module docstring,
@@ -811,11 +832,12 @@ def robust_law(
     """
     return _robust(positions, velocities, nominal_accelerations, d_min=d_min, a_max=a_max, dt=dt, turn=turn,
                    keep_moving=keep_moving, creep_speed=creep_speed, recover_speed=recover_speed, v_max=v_max,
-                   separate=separate, non_cooperative=non_cooperative, engine=engine, certificate=certificate)
+                   separate=separate, separate_moving=separate_moving, non_cooperative=non_cooperative, engine=engine,
+                   certificate=certificate)
 
 
 def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, turn, keep_moving, creep_speed,
-            recover_speed, v_max, separate=False, owners=None, blur=None, rho_speed=None, radii=None,
+            recover_speed, v_max, separate=False, separate_moving=False, owners=None, blur=None, rho_speed=None, radii=None,
             non_cooperative=None, engine="numpy", certificate="stopping") -> ShieldResult:
     """:func:`robust_law`, and its per-receiver form (:func:`robust_view_law`).
 
@@ -838,7 +860,8 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     check_positions(positions)
     v_max = _flat_limit(v_max, shape[:-1])
     free = _flat_mask(non_cooperative, shape[:-1])  # non-cooperative vehicles, or None
-    uncovered = (["separate"] if separate else []) + (["non_cooperative"] if free is not None else [])
+    uncovered = ((["separate"] if separate else []) + (["separate_moving"] if separate_moving else [])
+                 + (["non_cooperative"] if free is not None else []))
     if certificate == "timed" and uncovered:
         raise ValueError(f"robust law: certificate='timed' does not cover {', '.join(uncovered)}; "
                          f"use certificate='stopping' (the default) for them")
@@ -853,7 +876,7 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     velocity = as_complex(velocities.reshape(-1, 2))
     proposed = as_complex(nominal_accelerations.reshape(-1, 2))
     proposed = speed_limited(velocity, project_to_disk(proposed, a_max), v_max, a_max, dt)
-    if free is not None and separate:
+    if free is not None and (separate or separate_moving):
         raise ValueError("robust law: the separate option does not cover non-cooperative vehicles; "
                          "use one or the other")
     m = position.size
@@ -971,9 +994,11 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     # Vehicle i overrides where its nominal input fails the certificate against any threat.
     fails = (nominal_stop < after) | ~_chords_clear(src, dst, middle, coast_gap, reach, during, state)
     at_rest = None
-    if separate:
-        at_rest = velocity == 0.0  # exactly: braking brings a vehicle exactly to rest
-        fails &= ~(at_rest[src] & _separates(src, dst, steer[src], state, dt, blur))
+    separates = _cone_separates if separate_moving else _separates
+    if separate or separate_moving:
+        # Exactly at rest (braking brings a vehicle exactly to rest); with separate_moving every vehicle may separate.
+        at_rest = np.ones(m, dtype=bool) if separate_moving else velocity == 0.0
+        fails &= ~(at_rest[src] & separates(src, dst, steer[src], state, dt, blur))
     if recovering is not None:
         fails = np.where(recovering, ~_recovers(src, dst, steer[src], state, dt, recover_speed), fails)
     active = np.bincount(src[fails], minlength=m) > 0
@@ -1059,7 +1084,7 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         ok = segment_distance(middle, end, position[dst, None], state.corridor_end[dst, None]) >= after[:, None]
         ok &= _chords_clear(src, dst, middle, coast_gap, reach, during, state)
         if at_rest is not None:
-            ok |= at_rest[src][:, None] & _separates(src, dst, inputs[owner], state, dt, blur)
+            ok |= at_rest[src][:, None] & separates(src, dst, inputs[owner], state, dt, blur)
         if rescuing is not None:
             ok[recovering] = _recovers(src[recovering], dst[recovering], inputs[owner[recovering]], state, dt,
                                        recover_speed)
