@@ -35,7 +35,7 @@ from train.rollout import rollout
 #: perfect information antipodal-32 needs more than 50 s: 0.88 of the goals at 1,000 steps, 1.00 at 1,600).
 ROWS = (("antipodal-8", "antipodal", 8, 1000, (0,)), ("antipodal-32", "antipodal", 32, 1600, (0,)),
         ("random-8", "random", 8, 1000, (0, 1, 2)), ("random-64", "random", 64, 1600, (0,)))
-#: The links: (label, condition fields).
+#: The links: (label, condition fields[, the robust law's options]).
 LINKS = (("perfect information", {}),
          ("starmac", dict(CONDITION_PRESETS["starmac"])),
          ("starmac + set filter", {**CONDITION_PRESETS["starmac"], "view_filter": True}),
@@ -45,7 +45,15 @@ LINKS = (("perfect information", {}),
          ("crazyswarm + set filter", {**CONDITION_PRESETS["crazyswarm"], "view_filter": True}),
          ("crazyswarm + intent", {**CONDITION_PRESETS["crazyswarm"], "message_intent": True}),
          ("crazyswarm + intent + set filter", {**CONDITION_PRESETS["crazyswarm"], "message_intent": True,
-                                               "view_filter": True}))
+                                               "view_filter": True}),
+         # The robust law's option separate_moving (shield.separation) on the link with both options, and bare.
+         ("starmac + separating", dict(CONDITION_PRESETS["starmac"]), {"separate_moving": True}),
+         ("starmac + intent + set filter + separating",
+          {**CONDITION_PRESETS["starmac"], "message_intent": True, "view_filter": True}, {"separate_moving": True}),
+         ("crazyswarm + separating", dict(CONDITION_PRESETS["crazyswarm"]), {"separate_moving": True}),
+         ("crazyswarm + intent + set filter + separating",
+          {**CONDITION_PRESETS["crazyswarm"], "message_intent": True, "view_filter": True}, {"separate_moving": True}),
+         ("perfect information + separating", {}, {"separate_moving": True}))
 
 
 def measure(rows=ROWS, links=LINKS, options: dict[str, Any] | None = None, log=print) -> list[dict[str, Any]]:
@@ -53,16 +61,16 @@ def measure(rows=ROWS, links=LINKS, options: dict[str, Any] | None = None, log=p
 
     Args:
         rows, links: as :data:`ROWS`, :data:`LINKS`.
-        options: the robust law's options (default none).
+        options: the robust law's options for every link (default none); a link's own options take precedence.
         log: called with one line per row measured.
     """
     records = []
-    for link, fields in links:
+    for link, fields, *law_options in links:
         for label, scenario, n, steps, seeds in rows:
             config = EnvConfig(scenario=scenario, n_agents=n, max_steps=steps, **fields)
             start = time.perf_counter()
             result = rollout(config, make_policy("goal", config, seed=0), list(seeds), law="robust",
-                             shield_options=dict(options or {}))
+                             shield_options={**dict(options or {}), **(law_options[0] if law_options else {})})
             for seed, episode in zip(seeds, result.episodes):
                 records.append({"link": link, "row": label, "seed": seed, "goals_reached": episode["goals_reached"],
                                 "violations": episode["violations"], "min_separation": episode["min_separation"],
