@@ -1217,7 +1217,7 @@ def set_blur(speed, r_p, r_v, a_max, dt, v_max=None):
 def compensated_claim(config, *, compensate: bool = True, position_noise: float | None = None,
                       velocity_noise: float | None = None, v_max: float | None = None,
                       non_cooperative=None, treats_non_cooperative: bool = True,
-                      coasting: bool = False, intent_kept: bool = True) -> str | None:
+                      coasting: bool = False, intent_kept: bool = True, separate_moving: bool = False) -> str | None:
     """Whether the robust law's safety claim holds under ``config``'s conditions: None if it does, else why not.
 
     The claim (module docstring, "Received views"): from a start where every pair is
@@ -1255,7 +1255,12 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
        link's filter propagates with every sender's true ``a_max`` and the env's noise bounds (it takes them from
        the config, so it holds there), each disk it keeps is then a smallest disk around an intersection of
        sets that each hold the true state (:func:`ca_env.comms.intersect_disks`), and the law takes the view's
-       per-pair radii as its noise bounds (:func:`robust_view_law`, :meth:`shield.Shield.filter_view`).
+       per-pair radii as its noise bounds (:func:`robust_view_law`, :meth:`shield.Shield.filter_view`);
+    7. with the law's option ``separate_moving`` (``separate_moving``; :mod:`shield.separation`), every vehicle
+       flies a constant input over each step (the env's zero-order hold; the speed limit as in 3.), so that its
+       motion and new stopping segment lie in the cone of ``v`` and ``v + a dt`` that the rule tests, and every
+       vehicle runs the law (the option is refused with non-cooperative vehicles). Its argument needs nothing
+       of the link beyond 6.: the same sets, the same ``blur``.
 
     Args:
         config: an :class:`ca_env.EnvConfig`.
@@ -1268,6 +1273,7 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
             (it flies a constant velocity; at rest it is a static obstacle).
         intent_kept: the caller declares that, with ``EnvConfig.message_intent``, every sender applies the input
             its message announces over the control period from its stamp (condition 6; the simulation does).
+        separate_moving: whether the law runs with its ``separate_moving`` option (condition 7).
 
     Raises:
         ValueError: naming the argument: ``config`` not an :class:`ca_env.EnvConfig`, a noise bound that is not a
@@ -1277,7 +1283,7 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
     if not isinstance(config, EnvConfig):
         raise ValueError(f"compensated_claim: config must be an ca_env.EnvConfig, got {type(config).__name__}")
     for name, value in (("compensate", compensate), ("treats_non_cooperative", treats_non_cooperative),
-                        ("coasting", coasting), ("intent_kept", intent_kept)):
+                        ("coasting", coasting), ("intent_kept", intent_kept), ("separate_moving", separate_moving)):
         Flag().check(f"compensated_claim: {name}", value)
     Range(0.0, POSITION_LIMIT, low_open=False, high_open=False, none="the env's", unit="m").check(
         "compensated_claim: position_noise", position_noise)
@@ -1296,6 +1302,9 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
     conditions = config.has_conditions
     if mask.any():
         count = int(mask.sum())
+        if separate_moving:
+            return (f"{count} non-cooperative vehicle(s): the separate_moving option's argument (shield.separation) "
+                    "needs every vehicle to run the law")
         if conditions:
             return (f"{count} non-cooperative vehicle(s): the guarantee against them needs exact states "
                     "(no communication and sensing conditions)")
