@@ -140,3 +140,17 @@ def test_starmac_with_both_link_options_and_the_rule_brings_antipodal_8_home_saf
     assert live.metrics["certified_start"] and live.metrics["violations"] == 0
     assert live.metrics["min_separation"] >= config.d_min
     assert live.metrics["goals_reached"] == 1.0
+
+
+def test_the_liveness_script_diagnoses_and_renders_a_short_episode(tmp_path):
+    """train.liveness --diagnose's measurement on 60 steps: counts that add up, 0 violations; the CLI refuses an
+    unknown link with exit 2."""
+    from train import liveness
+
+    record = liveness.diagnose({"separate_moving": True}, steps=60, tail=20)
+    assert record["violations"] == 0 and record["steps"] == 60
+    assert 0 <= record["braked"] <= record["overriding"] and record["measured"] == 8 * 20
+    assert 0.0 <= record["at_rest"] + record["creeping"] <= 1.0 and len(record["mean_speed"]) == 1
+    text = liveness.render_diagnosis([{"law": "x", **record}])
+    assert text.count("\n") == 13 and "| goals reached | 0.00 |" in text
+    assert liveness.main(["--out", str(tmp_path), "--links", "no such link"]) == 2

@@ -136,6 +136,126 @@ def render_mechanism(records) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: The diagnosed episodes (``--diagnose``): antipodal-8, 1,000 steps, reset seed 0, the STARMAC-like link with intent
+#: and the set filter: label -> the robust law's options.
+DIAGNOSED = (("default law", {}), ("separate_moving", {"separate_moving": True}))
+
+
+def diagnose(options: dict[str, Any], steps: int = 1000, tail: int = 200) -> dict[str, Any]:
+    """What parks the swarm: one antipodal-8 episode on the STARMAC-like link with intent and the set filter,
+    every step's views and outputs kept (issue 24, "find what parks the swarm").
+
+    Args:
+        options: the robust law's options.
+        steps: episode steps; tail: the last steps over which the end state is measured.
+
+    Returns:
+        Goals, violations, minimum separation; the overriding vehicle-steps and those that braked; over the last
+        ``tail`` steps: the shares of vehicle-steps at rest and creeping (below 0.05 m/s), the nearest
+        neighbour's blur (median, largest), the true and believed nearest distances, and how often the believed
+        one lies inside ``d_min + blur_j + a_max dt^2 / 2``, where no chord can start; the final pairs closer than
+        2.3 m; the mean speed per 100 steps; stopping lengths at the velocity radius and at 1 m/s.
+    """
+    from ca_env.core import SwarmCore
+    from ca_env.dynamics import braking_acceleration
+    from ca_env.episode import EpisodeRunner
+    from shield import Shield
+    from shield.braking import stopping_length
+    from shield.robust import set_blur
+
+    config = EnvConfig(scenario="antipodal", n_agents=8, max_steps=steps, **CONDITION_PRESETS["starmac"],
+                       message_intent=True, view_filter=True)
+    kept = []
+
+    class Recording(Shield):
+        """The shield, keeping every view it was handed and its output."""
+
+        def filter_view(self, view, nominal_accelerations, a_max):
+            result = super().filter_view(view, nominal_accelerations, a_max)
+            kept.append((view, result))
+            return result
+
+    shield = Recording.for_config("robust", config, **options)
+    core = SwarmCore(config, batch_size=1)
+    runner = EpisodeRunner(core, shield)
+    observations = runner.reset(seeds=[0])
+    policy = make_policy("goal", config, seed=0)
+    states = []
+    for _ in range(steps):
+        states.append((core.positions[0].copy(), core.velocities[0].copy()))
+        observations = runner.step(policy.act_array(observations)).observations
+        if not runner.alive.any():
+            break
+    _, metrics = runner.finish()
+    n, d_min, a, dt = config.n_agents, config.d_min, config.a_max, config.dt
+    overriding = braked = 0
+    blur_seen, true_gap, believed_gap, inside = [], [], [], 0
+    speeds = []
+    for t, ((p, v), (view, result)) in enumerate(zip(states, kept)):
+        speed = np.linalg.norm(v, axis=1)
+        speeds.append(speed)
+        applied, active = result.accelerations[0], np.asarray(result.active[0], dtype=bool)
+        brake = braking_acceleration(v, a, dt)
+        braking = np.all(np.abs(applied - brake) <= 1e-12, axis=1)
+        overriding += int(active.sum())
+        braked += int((active & braking).sum())
+        if t < len(kept) - tail:
+            continue
+        r_p, r_v = np.asarray(view.position_noise)[0], np.asarray(view.velocity_noise)[0]
+        believed_p, believed_v = view.positions[0], view.velocities[0]
+        blur, _ = set_blur(np.linalg.norm(believed_v, axis=-1), r_p, r_v, a, dt)
+        for i in range(n):
+            distance = np.linalg.norm(p - p[i], axis=1)
+            distance[i] = np.inf
+            j = int(np.argmin(distance))
+            seen = float(np.linalg.norm(believed_p[i, j] - p[i]))
+            blur_seen.append(float(blur[i, j]))
+            true_gap.append(float(distance[j]))
+            believed_gap.append(seen)
+            inside += seen < d_min + blur[i, j] + 0.5 * a * dt * dt
+    speeds = np.array(speeds)
+    last = speeds[-tail:]
+    end = states[-1][0]
+    distances = np.linalg.norm(end[:, None] - end[None], axis=-1)
+    return {"goals_reached": metrics["goals_reached"], "violations": metrics["violations"],
+            "min_separation": metrics["min_separation"], "steps": len(kept), "overriding": overriding,
+            "braked": braked, "at_rest": float((last < 1e-9).mean()),
+            "creeping": float(((last >= 1e-9) & (last < 0.05)).mean()), "blur_median": float(np.median(blur_seen)),
+            "blur_max": float(np.max(blur_seen)), "true_gap": [float(np.min(true_gap)), float(np.median(true_gap))],
+            "believed_gap": [float(np.min(believed_gap)), float(np.median(believed_gap))],
+            "inside": int(inside), "measured": len(true_gap),
+            "close_pairs": [[i, j, float(distances[i, j])] for i in range(n) for j in range(i + 1, n)
+                            if distances[i, j] < 2.3],
+            "mean_speed": [float(speeds[k:k + 100].mean()) for k in range(0, len(speeds), 100)],
+            "stopping_length": {"velocity_radius": float(stopping_length(np.array(0.185), np.array(a), dt)),
+                                "one_m_s": float(stopping_length(np.array(1.0), np.array(a), dt))}}
+
+
+def render_diagnosis(records) -> str:
+    """The markdown table of :func:`diagnose`'s records (one column per law)."""
+    labels = [r["law"] for r in records]
+    rows = [("goals reached", lambda r: f"{r['goals_reached']:.2f}"),
+            ("violations; min separation, m", lambda r: f"{r['violations']}; {r['min_separation']:.3f}"),
+            ("steps run", lambda r: str(r["steps"])),
+            ("overriding vehicle-steps; of them braking", lambda r: f"{r['overriding']}; {r['braked']}"),
+            ("last 200 steps: vehicle-steps at rest; creeping (< 0.05 m/s)",
+             lambda r: f"{r['at_rest']:.3f}; {r['creeping']:.3f}"),
+            ("last 200 steps: nearest neighbour's blur, median; largest, m",
+             lambda r: f"{r['blur_median']:.3f}; {r['blur_max']:.3f}"),
+            ("last 200 steps: nearest distance true, min; median, m",
+             lambda r: f"{r['true_gap'][0]:.3f}; {r['true_gap'][1]:.3f}"),
+            ("last 200 steps: nearest distance believed, min; median, m",
+             lambda r: f"{r['believed_gap'][0]:.3f}; {r['believed_gap'][1]:.3f}"),
+            ("last 200 steps: believed nearest inside d_min + blur + a dt^2/2",
+             lambda r: f"{r['inside']} of {r['measured']}"),
+            ("pairs closer than 2.3 m at the end", lambda r: str(len(r["close_pairs"]))),
+            ("mean speed per 100 steps, m/s", lambda r: " ".join(f"{x:.3f}" for x in r["mean_speed"]))]
+    lines = ["| antipodal-8, starmac + intent + set filter | " + " | ".join(labels) + " |",
+             "|---|" + "---|" * len(labels)]
+    lines += [f"| {name} | " + " | ".join(cell(r) for r in records) + " |" for name, cell in rows]
+    return "\n".join(lines) + "\n"
+
+
 def render(payload: dict[str, Any]) -> str:
     """The markdown table of ``payload`` (:func:`main`'s JSON): goals reached per link and row, the share of the
     perfect-information goals in brackets, violations and minimum separation below."""
@@ -170,6 +290,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--links", default=None, help="comma-separated links to run, by label (default: all)")
     parser.add_argument("--mechanism", action="store_true", help="run the mechanism rows (antipodal-8, 2 cm alone) "
                         "instead of the table")
+    parser.add_argument("--diagnose", action="store_true", help="instrument antipodal-8 on the starmac link with intent "
+                        "and the set filter, default law and separate_moving, instead of the table")
     args = parser.parse_args(argv)
     rows, links = ROWS, LINKS
     if args.rows:
@@ -189,7 +311,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     prov = provenance(argv, prog="python -m train.liveness")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    if args.mechanism:
+    if args.diagnose:
+        payload = {"provenance": prov, "diagnosis": [{"law": label, **diagnose(options)} for label, options in DIAGNOSED]}
+        atomic_write_text(out / "diagnosis.json", json.dumps(payload, indent=1) + "\n")
+        text = render_diagnosis(payload["diagnosis"])
+    elif args.mechanism:
         payload = {"provenance": prov, "mechanism": mechanism()}
         atomic_write_text(out / "mechanism.json", json.dumps(payload, indent=1) + "\n")
         text = render_mechanism(payload["mechanism"])
