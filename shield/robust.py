@@ -215,7 +215,10 @@ segment; (3) j separates from i too (j at rest): with the true direction
 ``|x_i - x_j| >= u* . (x_i - x_j) >= |p_i - p_j| >= d_min`` for all points of both motions and
 both new stopping segments. So ``S`` holds at the next sample in every case, and the
 argument "Why it is safe" carries over (a pair in S never recovers, as before). The rule
-only adds certified inputs for vehicles at rest; the candidate choice is unchanged.
+only adds certified inputs for vehicles at rest; the candidate choice is unchanged. The option
+``separate_moving`` (issue 24, off by default) widens the rule to moving vehicles: the cone of the
+velocities before and after the step must point away (:mod:`shield.separation` gives its argument);
+on received views it keeps the swarm moving (docs/liveness.md).
 
 **Non-cooperative vehicles.** A vehicle that does not run the law (``EnvConfig.non_cooperative``)
 breaks the argument's "if both brake" case: a cooperative vehicle that finds no certified
@@ -837,8 +840,8 @@ def robust_law(
 
 
 def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, turn, keep_moving, creep_speed,
-            recover_speed, v_max, separate=False, separate_moving=False, owners=None, blur=None, rho_speed=None, radii=None,
-            non_cooperative=None, engine="numpy", certificate="stopping") -> ShieldResult:
+            recover_speed, v_max, separate=False, separate_moving=False, owners=None, blur=None, rho_speed=None,
+            radii=None, non_cooperative=None, engine="numpy", certificate="stopping") -> ShieldResult:
     """:func:`robust_law`, and its per-receiver form (:func:`robust_view_law`).
 
     Args:
@@ -877,8 +880,8 @@ def _robust(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     proposed = as_complex(nominal_accelerations.reshape(-1, 2))
     proposed = speed_limited(velocity, project_to_disk(proposed, a_max), v_max, a_max, dt)
     if free is not None and (separate or separate_moving):
-        raise ValueError("robust law: the separate option does not cover non-cooperative vehicles; "
-                         "use one or the other")
+        raise ValueError(f"robust law: the {'separate_moving' if separate_moving else 'separate'} option does not "
+                         "cover non-cooperative vehicles; use one or the other")
     m = position.size
     active = np.zeros(m, dtype=bool)
     threats = np.zeros(m, dtype=np.int64)

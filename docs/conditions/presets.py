@@ -1,0 +1,56 @@
+"""The table of docs/conditions.md, "The validation rows under the presets" (issue 24), from the ca-validate JSONs
+beside this file: presets_perfect.json (the default law, perfect information), presets_starmac.json and
+presets_crazyswarm.json (separate_moving, intent and the set filter on each preset). Prints markdown:
+
+    python docs/conditions/presets.py
+"""
+import json
+import os
+
+ROWS = ["crossing2", "random8", "antipodal8", "antipodal32", "antipodal64", "antipodal128", "random200", "rings48",
+        "converging_ring64", "line6"]
+NAMES = ("perfect", "starmac", "crazyswarm")
+
+
+def load(name):
+    """The rows of presets_NAME.json, or {} where it is missing."""
+    path = os.path.join(os.path.dirname(os.path.abspath(__file__)), f"presets_{name}.json")
+    if not os.path.exists(path):
+        return {}
+    with open(path) as handle:
+        return json.load(handle)["table"]["rows"]
+
+
+def main():
+    data = {name: load(name) for name in NAMES}
+    print("| row | nominal | goals: perfect / starmac / crazyswarm | share of perfect goals (s / c) | violations (p / s / c) "
+          "| min separation, m (p / s / c) | mean correction, m/s^2 (p / s / c) | deadlocked (p / s / c) |")
+    print("|---|---|---|---|---|---|---|---|")
+    totals = {name: [0, 0, 0.0] for name in NAMES}  # cells, violations, goals
+    for row in ROWS:
+        for nominal in ("goal", "pursuer"):
+            key = f"robust|{row}|0.05|{nominal}"
+            cells = [data[name].get(key) for name in NAMES]
+            done = [c is not None and c.get("status") == "done" for c in cells]
+            show = lambda field, fmt: " / ".join(format(c[field], fmt) if ok else "-" for c, ok in zip(cells, done))  # noqa: E731
+            share = []
+            for c, ok in zip(cells[1:], done[1:]):
+                if not (ok and done[0]):
+                    share.append("-")
+                elif cells[0]["goals_reached"] > 0:
+                    share.append(f"{c['goals_reached'] / cells[0]['goals_reached']:.2f}")
+                else:
+                    share.append("(none)")
+            for name, c, ok in zip(NAMES, cells, done):
+                if ok:
+                    totals[name][0] += 1
+                    totals[name][1] += c["violations"]
+            print(f"| {row} | {nominal} | {show('goals_reached', '.2f')} | {' / '.join(share)} | {show('violations', 'd')} "
+                  f"| {show('min_separation', '.3f')} | {show('mean_correction', '.3f')} | {show('deadlocked', 'd')} |")
+    print()
+    for name in NAMES:
+        print(f"- {name}: {totals[name][0]} cells done, {totals[name][1]} violations")
+
+
+if __name__ == "__main__":
+    main()
