@@ -55,6 +55,7 @@ nav:
       - The environment: environment.md
       - Per-agent infos: infos.md
       - Shield laws: shield-laws.md
+      - The robust law: robust-law.md
       - Your own law: user-laws.md
       - Link conditions: link-conditions.md
       - Training: training.md

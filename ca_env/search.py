@@ -215,7 +215,7 @@ _COMPILED: dict[str, Any] = {}
 
 def _compiled_kernel():
     """The kernel as a numpy ufunc (numba), compiled on first use and its machine code cached on disk
-    where numba can write (as :mod:`shield.segments` does): numpy would spend a dozen temporaries of
+    where numba can write (as :mod:`shield.robust.primitives` does): numpy would spend a dozen temporaries of
     ``(B, N, T, P)`` on each evaluation, the filter's whole cost. Lazily, so that building an
     :class:`ca_env.EnvConfig` (which validates :class:`SearchParams`) does not load numba."""
     if "likelihood" not in _COMPILED:

@@ -1,7 +1,7 @@
 """Small vectorized planar geometry helpers shared by the shield laws (plain numpy).
 
 All functions broadcast over leading axes. Vectors live on the last axis (size 2). The
-compiled segment-to-segment distance of the robust law lives in :mod:`shield.segments`,
+compiled segment-to-segment distance of the robust law lives in :mod:`shield.robust.primitives`,
 so that importing the paper's laws does not load numba.
 """
 

@@ -4,7 +4,7 @@ its package (no import circles), no private name crosses a module, and imports s
 The import graph is read with :mod:`ast` from the source, so it holds every import that can run: module-level
 ones and function-local ones alike (a function-local import makes a circle too, at the time it runs). Only
 imports under ``if TYPE_CHECKING:`` are left out, since they never run. Importing a submodule
-(``from shield import robust_compiled``, ``import shield.robust``) is an edge to that submodule, not to the
+(``from shield.robust import compiled``, ``import shield.robust.law``) is an edge to that submodule, not to the
 package's ``__init__`` that Python runs first anyway; ``from shield import Shield`` (a name the ``__init__``
 defines or re-exports) is an edge to the ``__init__``.
 """

@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 from agents import GoalSeeker, Pursuer, RandomPolicy
 from ca_env import EnvConfig
 from shield import filter_accelerations
-from shield.segments import segment_distance, segment_segment_distance
+from shield.robust.primitives import segment_distance, segment_segment_distance
 from ca_env.dynamics import integrate, pairwise_distances
 from shield.robust import candidate_pairs, certified_start, stopping_gaps, stopping_length, uncertainty_radius
 from train.rollout import rollout
@@ -201,7 +201,7 @@ def test_fast_path_equals_the_all_pairs_statement(policy_name, engine):
 def test_chord_bound_decides_like_the_exact_distance():
     # _chords_clear decides most pairs from the coasting chord; it must agree with the exact
     # distance for every input, including pairs right at the threshold.
-    from shield.robust import _chords_clear, _State
+    from shield.robust.stopping import State as _State, _chords_clear
 
     rng = np.random.default_rng(3)
     m, c = 400, 8

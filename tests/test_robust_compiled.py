@@ -1,6 +1,6 @@
-"""The robust law's compiled engine (shield/robust_compiled.py) against its numpy form.
+"""The robust law's compiled engine (shield/robust/compiled.py) against its numpy form.
 
-The two compute every formula with the same scalar primitives (shield/robust_compiled.py, "One source") and break
+The two compute every formula with the same scalar primitives (shield/robust/compiled.py, "One source") and break
 ties between equally good candidates by the same rule, so they must give bit-identical outputs: the same inputs,
 threats, engaged and active vehicles, on fuzzed states and over whole episodes (each engine flying its own
 trajectory), np.array_equal, not "to rounding". The safety tests of tests/test_robust.py (zero violations over many
@@ -242,19 +242,23 @@ def test_an_unknown_engine_is_refused():
 
 
 def test_every_numba_kernel_of_the_shield_is_in_one_file():
-    """numba's disk cache rebuilds a kernel only when its own source file changes (shield/robust_compiled.py's
+    """numba's disk cache rebuilds a kernel only when its own source file changes (shield/robust/compiled.py's
     docstring): a compiled loop calling a kernel of another file would keep the old one after an edit."""
     import numba
 
-    import shield.robust as robust
-    import shield.robust_compiled as compiled
-    import shield.segments as segments
+    import importlib
+    import pkgutil
 
+    import shield.robust as robust
+    import shield.robust.compiled as compiled
+
+    modules = [robust] + [importlib.import_module(f"shield.robust.{info.name}") for info in pkgutil.iter_modules(robust.__path__)]
+    assert len(modules) > 8
     kernels = {f"{module.__name__}.{name}": value.py_func.__code__.co_filename
-               for module in (compiled, segments, robust) for name, value in vars(module).items()
+               for module in modules for name, value in vars(module).items()
                if isinstance(value, numba.core.dispatcher.Dispatcher)}
-    assert {"shield.robust_compiled._law", "shield.robust_compiled.scalar_segment_distance",
-            "shield.robust_compiled.sweep_pairs_kernel"} <= set(kernels)
+    assert {"shield.robust.compiled._law", "shield.robust.compiled.scalar_segment_distance",
+            "shield.robust.compiled.sweep_pairs_kernel"} <= set(kernels)
     assert set(kernels.values()) == {compiled.__file__}, kernels
 
 
@@ -291,7 +295,7 @@ def test_an_edited_kernel_is_recompiled_not_loaded_stale(tmp_path):
     before = threats()  # compiles and caches every kernel in the copy's __pycache__
     assert before[0] == before[1] > 0
     assert threats() == before  # loaded from the cache
-    kernel = tmp_path / "shield" / "robust_compiled.py"
+    kernel = tmp_path / "shield" / "robust" / "compiled.py"
     source = kernel.read_text()
     last = "    return np.sqrt(min(best, (bx - t * wx) ** 2 + (by - t * wy) ** 2))\n"
     assert source.count(last) == 1

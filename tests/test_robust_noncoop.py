@@ -1,4 +1,4 @@
-"""The robust law against non-cooperative vehicles on known courses (shield/robust.py, "Non-cooperative vehicles")."""
+"""The robust law against non-cooperative vehicles on known courses (docs/robust-law.md, "Non-cooperative vehicles")."""
 import numpy as np
 import pytest
 

@@ -1,4 +1,4 @@
-"""The robust law's removed selection options (shield/robust.py, "Removed options"; their figures are in
+"""The robust law's removed selection options (shield/robust/options.py, REMOVED_OPTIONS; their figures are in
 docs/robust-selection.md): each is refused by name at every entry point, and the options that remain work
 together from received views."""
 

@@ -1,4 +1,4 @@
-"""The robust law's time-aware certificate (shield/timed.py, ``certificate="timed"``).
+"""The robust law's time-aware certificate (shield/robust/timed.py, ``certificate="timed"``).
 
 Each bound of its safety argument is checked against simulation: the braking travel, the tube
 around a neighbour's braking after an unknown step, and the certificate itself against
@@ -12,9 +12,9 @@ from agents import GoalSeeker, Pursuer, RandomPolicy
 from ca_env import EnvConfig
 from ca_env.dynamics import braking_acceleration, integrate, pairwise_distances
 from shield import filter_accelerations
-from shield import robust_compiled
-from shield.robust import _SLACK
-from shield.timed import (MAX_BRAKING_STEPS, braking_steps, braking_travel, reach, recovering_pairs, timed_certified,
+from shield.robust import compiled as robust_compiled
+from shield.robust import SLACK as _SLACK
+from shield.robust.timed import (MAX_BRAKING_STEPS, braking_steps, braking_travel, reach, recovering_pairs, timed_certified,
                           tube_radius)
 from train.rollout import rollout
 
@@ -44,7 +44,7 @@ def test_braking_travel_is_the_simulated_braking():
 
 
 def test_a_neighbours_braking_after_any_step_stays_in_its_tube():
-    """shield.timed.tube_radius bounds how far j's braking after any one input lies from its braking after coasting,
+    """shield.robust.timed.tube_radius bounds how far j's braking after any one input lies from its braking after coasting,
     at every time (sampled inside the steps too), here on 400 random states x 24 inputs. Its growing part is about
     three times the largest growth seen (the bound's direction term is loose), not more."""
     rng = np.random.default_rng(1)

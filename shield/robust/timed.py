@@ -1,6 +1,6 @@
 """The robust law with a time-aware certificate: ``robust_law(..., certificate="timed")`` (an experiment).
 
-The default certificate (:mod:`shield.robust`) keeps every pair's *stopping segments*
+The default certificate (:mod:`shield.robust.stopping`, docs/robust-law.md) keeps every pair's *stopping segments*
 ``d_min`` apart: where two vehicles could each stop is kept apart as sets, whenever they
 would get there. Two vehicles crossing each other's path a few seconds apart break it,
 so the law overrides traffic that would pass safely (docs/robust-selection.md: its overrides
@@ -51,13 +51,13 @@ right-of-way aim (its nominal direction turned ``turn`` clockwise, at full autho
 slower than ``creep_speed`` inside one of the robust law's avoid sets follows that rule even
 where its own input passes, as under the default certificate. Non-cooperative vehicles are not covered.
 
-**Recovery** (as under the default certificate, :mod:`shield.robust`, "Recovery"). A pair outside T (a start
+**Recovery** (as under the default certificate, docs/robust-law.md, "Recovery"). A pair outside T (a start
 inside ``d_min``, a fault) certifies no input, and braking would leave two vehicles at rest inside ``d_min``
 there for ever. Such a pair *recovers* (:func:`recovering_pairs`): it is closer than ``d_min + slack``, the
-certificate's own threshold (:func:`shield.robust.certified_gap`; every certificate comparison carries the slack,
+certificate's own threshold (:func:`shield.robust.stopping.certified_gap`; every certificate comparison carries the slack,
 so no pair is left between the two), and it is not a pair at least ``d_min`` apart that may still hold T while
 its vehicles close. Each of its two vehicles then accepts against the other only the inputs of the recovery
-rule (:func:`shield.braking.recovery_accepts`): with ``u`` the unit vector from the other to itself at the start
+rule (:func:`shield.robust.primitives.recovery_accepts`): with ``u`` the unit vector from the other to itself at the start
 of the step and ``w = v . u`` its away speed, the speed along ``u`` after the step must reach
 ``min(w + a dt / 2, recover_speed)`` (or stay at least ``recover_speed``); a vehicle still closing must push
 along ``u`` at full authority, the optimal evasion of eq. (13) (accelerate away from the point of closest
@@ -102,7 +102,7 @@ the compensated law with the env's bounds (:func:`shield.robust.compensated_clai
 receiver of each view decides in it.
 
 **Engines.** ``engine="compiled"`` runs the certificate as numba loops
-(:func:`shield.robust_compiled.timed_certified` and :func:`~shield.robust_compiled.timed_choice`): each
+(:func:`shield.robust.compiled.timed_certified` and :func:`~shield.robust.compiled.timed_choice`): each
 test stops at its first failing check, or passes early once the disk that the two brakings' remaining
 lengths leave around the current relative position keeps the largest clearance still to check (every
 later relative position lies in it, the stopping length bounding the sampled travel), and skips the chords of the
@@ -127,11 +127,12 @@ import cmath
 import numpy as np
 
 from ca_env.dynamics import braking_acceleration, speed_limited
-from shield.braking import (direction, recovery_accepts, repulsion, right_of_way_heading, stopping_length,
-                            uncertainty_radius)
-from shield.robust_compiled import candidate_pairs, timed_choice
-from shield.robust_compiled import timed_certified as compiled_timed_certified
-from shield.segments import segment_distance
+from shield.robust.compiled import candidate_pairs, timed_choice
+from shield.robust.compiled import timed_certified as compiled_timed_certified
+from shield.robust.options import FAN, SLACK, Decision, RobustOptions
+from shield.robust.primitives import (direction, recovery_accepts, repulsion, right_of_way_heading, segment_distance,
+                                      stopping_length, uncertainty_radius)
+from shield.robust.regions import NO_REGIONS
 
 
 def braking_travel(speed: np.ndarray, a_max: np.ndarray, dt: float, steps: int) -> np.ndarray:
@@ -158,7 +159,7 @@ def tube_radius(t, speed, a_max, dt: float, r_p=0.0, r_v=0.0):
 
 
 def _unit(vectors: np.ndarray) -> np.ndarray:
-    """Unit complex vectors, 0 for 0 (:func:`shield.braking.direction` with no threshold)."""
+    """Unit complex vectors, 0 for 0 (:func:`shield.robust.primitives.direction` with no threshold)."""
     return direction(vectors, 0.0)[0]
 
 
@@ -232,7 +233,7 @@ def recovering_pairs(src, dst, position, velocity, d_min: float, slack: float, r
     """``(Q,)`` bool: which directed pairs ``src -> dst`` recover instead of certifying (module docstring, "Recovery").
 
     A pair recovers when its distance (plus ``r_p`` of both ends with received views) is below ``d_min + slack``,
-    the certificate's own threshold (:func:`shield.robust.certified_gap`), except a pair at least ``d_min`` apart
+    the certificate's own threshold (:func:`shield.robust.stopping.certified_gap`), except a pair at least ``d_min`` apart
     that may still hold T: one whose vehicles close on each other (either's velocity along the line between them
     below ``-slack``), or any with uncertain states (``r_p > 0``). Symmetric: ``dst -> src`` recovers with it.
 
@@ -264,7 +265,7 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         steer: ``(M,)`` complex, each vehicle's own input (projected and speed-limited), m/s^2.
         a_max: ``(M,)`` m/s^2; v_max: None, a scalar or ``(M,)`` m/s.
         n: vehicles per batch row; d_min: m; dt: s; turn: rad; keep_moving: as in the robust law.
-        fan: the candidate directions (``shield.robust.FAN``); slack: m.
+        fan: the candidate directions (``shield.robust.options.FAN``); slack: m.
         engine: ``"numpy"`` or ``"compiled"``: the certificate's form (module docstring, "Engines").
         owners: received views: ``(R,)`` flat indices, the one vehicle of each receiver row that decides (the
             others are its beliefs); None for exact states.
@@ -311,9 +312,9 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
     threats = np.bincount(src[fails], minlength=m)
     active = threats > 0
     if creep_speed > 0:
-        # The robust law's creep rule, on its own avoid sets (shield.robust): a vehicle nearly at rest inside one
+        # The robust law's creep rule, on its own avoid sets (docs/robust-law.md): a vehicle nearly at rest inside one
         # follows the right-of-way rule even where its own input passes, so that a jam keeps turning.
-        length = speed * dt + speed * speed / (2.0 * a_max)  # the corridor's, as in shield.robust._robust
+        length = speed * dt + speed * speed / (2.0 * a_max)  # the corridor's, as in shield.robust.stopping
         rho = uncertainty_radius(speed, a_max, dt)
         end = position + velocity * (length / np.maximum(speed, 1e-300))
         inside = segment_distance(position[src], end[src], position[dst], end[dst]) < d_min + rho[src] + rho[dst]
@@ -373,3 +374,22 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
     chosen = candidates[np.arange(vehicles.size), choice]
     result[vehicles] = np.where(found, chosen, brake)
     return result, result != steer, threats
+
+
+class TimedCertificate:
+    """The time-aware certificate (module docstring): :class:`shield.robust.options.Certificate` by
+    :func:`timed_law`, in either engine."""
+
+    name = "timed"
+
+    def decide(self, position, velocity, steer, a_max, v_max, n: int, *, d_min: float, dt: float,
+               options: RobustOptions, free=None, owners=None, blur=None, rho_speed=None, radii=None) -> Decision:
+        """The rule of the module docstring on the flat state (:class:`shield.robust.options.Certificate`); ``free``
+        must be None (not covered: :data:`shield.robust.options.UNCOVERED`), and the sets' ``radii`` replace the
+        corridors' ``blur`` and ``rho_speed``."""
+        result, active, threats = timed_law(position, velocity, steer, a_max, v_max, n, d_min=d_min, dt=dt,
+                                            turn=options.turn, keep_moving=options.keep_moving,
+                                            creep_speed=options.creep_speed, fan=FAN, slack=SLACK,
+                                            engine=options.engine, owners=owners, radii=radii,
+                                            recover_speed=options.recover_speed)
+        return Decision(result, active, threats, NO_REGIONS)

@@ -1,9 +1,9 @@
-"""The robust law (:mod:`shield.robust`) as one compiled loop: ``robust_law(..., engine="compiled")``.
+"""The robust law's compiled engine, ``robust_law(..., engine="compiled")``, and every numba kernel of the shield.
 
 It covers every option of the law but ``separate`` and non-cooperative vehicles, on exact states
 and on the receiver rows of :func:`shield.robust.robust_view_law` (received views, with their
 blur), ``v_max`` included. Its steps, their order and every comparison are those of
-:func:`shield.robust._robust`, the numpy form (the default); ``tests/test_robust_compiled.py``
+:class:`shield.robust.stopping.StoppingCertificate`, the numpy form (the default); ``tests/test_robust_compiled.py``
 holds the two together. What changes is the cost: numpy spends about a hundred calls of a few
 microseconds each on every law call, whatever N is, and at N = 200 those calls, not the
 arithmetic, were most of the time (``ca-bench shield``).
@@ -15,7 +15,7 @@ engaged and active vehicles), over whole episodes. Two things make them so:
   corridor lengths, rho, the in-step clearance, the segment ends, the step's end and stop, the disk projection,
   the speed limit, braking, the unit direction, the component along it, the repulsion, the candidates and
   their cost, the recovery rule; the segment distance above). The loop calls them compiled, and
-  :data:`shield.segments.PRIMITIVE` exposes them to numpy as ufuncs compiled from the same functions
+  :data:`shield.robust.primitives.PRIMITIVE` exposes them to numpy as ufuncs compiled from the same functions
   (:data:`PRIMITIVES`), so both engines perform the same floating-point operations in the same order. Before,
   numpy's vectorized loops (AVX-512 here) rounded complex products, moduli and quotients otherwise than
   numba's scalar code, and on random N = 200 (GoalSeeker, 300 steps) applied inputs parted by up to 3.4 m/s^2;
@@ -38,17 +38,18 @@ Where the two still differ, in cost only: a vehicle's candidates are tried in th
 column) until the first certified one and those tied with it are known, not all of them; and a candidate's test
 stops at its first failing pair.
 
-The time-aware certificate (:mod:`shield.timed`) has its own compiled form here too,
+The time-aware certificate (:mod:`shield.robust.timed`) has its own compiled form here too,
 :func:`timed_certified` and :func:`timed_choice` (that module's docstring, "Engines").
 
-Points are complex ``x + iy``, as in :mod:`shield.robust`; every array is flat ``(M,)`` over
+Points are complex ``x + iy``, as in :mod:`shield.robust.stopping`; every array is flat ``(M,)`` over
 ``B`` batch rows of ``n`` vehicles (row ``i // n``).
 
 Every numba kernel of the shield is in this one file, the segment distance of
-:func:`shield.segments.segment_distance` and the candidate pairs' sweep among them: numba's
+:func:`shield.robust.primitives.segment_distance` and the candidate pairs' sweep among them: numba's
 disk cache rebuilds a kernel when the kernel's own source file changes, not when a kernel it
 calls changes in another file, so a cached loop here would otherwise go on running an edited
-kernel's old code (``tests/test_robust_compiled.py`` edits a copy of the package to check).
+kernel's old code (``tests/test_robust_compiled.py`` edits a copy of the package to check). That is why the
+scalar primitives are defined here and only exposed to numpy by :mod:`shield.robust.primitives`.
 """
 
 from __future__ import annotations
@@ -66,7 +67,7 @@ def _jit(function):
 
 
 def segment_distance_kernel(a, b, c, e):  # pragma: no cover - compiled
-    # The distance between segments [a, b] and [c, e], complex scalars: shield.segments.segment_distance,
+    # The distance between segments [a, b] and [c, e], complex scalars: shield.robust.primitives.segment_distance,
     # whose ufunc is this function compiled.
     ux, uy = b.real - a.real, b.imag - a.imag
     wx, wy = e.real - c.real, e.imag - c.imag
@@ -93,7 +94,7 @@ scalar_segment_distance = _jit(segment_distance_kernel)
 
 
 def sweep_pairs_kernel(key, order, position, reach, d_min, reach_x, span):  # pragma: no cover - compiled
-    """The close pairs of a sweep over sorted keys (the loop of :func:`shield.robust.candidate_pairs`).
+    """The close pairs of a sweep over sorted keys (the loop of :func:`shield.robust.stopping.candidate_pairs`).
 
     Called by the compiled candidate search, :func:`_candidate_pairs`. Vehicle ``order[i]`` (``key`` sorted,
     ``key = strip * span + x``) is paired with the vehicles after it whose key is less than
@@ -160,7 +161,7 @@ sweep_pairs_kernel = _jit(sweep_pairs_kernel)
 
 
 def _candidate_pairs(position, reach, batch, d_min):  # pragma: no cover - compiled
-    # shield.robust.candidate_pairs (its docstring): strips one window high, sorted by
+    # shield.robust.stopping.candidate_pairs (its docstring): strips one window high, sorted by
     # (strip, x), then the sweep. `batch` is empty for a single row.
     size = position.size
     if size == 0:
@@ -190,7 +191,7 @@ _candidate_pairs = _jit(_candidate_pairs)
 
 
 def candidate_pairs(position: np.ndarray, reach: np.ndarray, batch: np.ndarray | None, d_min: float):
-    """:func:`shield.robust.candidate_pairs`, compiled (that function calls this)."""
+    """:func:`shield.robust.stopping.candidate_pairs`, compiled (that function calls this)."""
     batch = np.zeros(0, dtype=np.int64) if batch is None else np.ascontiguousarray(batch, dtype=np.int64)
     return _candidate_pairs(np.ascontiguousarray(position, dtype=np.complex128),
                             np.ascontiguousarray(reach, dtype=float), batch, float(d_min))
@@ -199,8 +200,8 @@ def candidate_pairs(position: np.ndarray, reach: np.ndarray, batch: np.ndarray |
 # ---------------------------------------------------------------- the robust law's scalar primitives
 #
 # Every formula of the stopping certificate, once, as a scalar function of numbers. The compiled
-# loop (_law) calls them compiled; shield.segments builds numpy ufuncs from the same functions, which
-# the numpy form (shield.robust._robust) calls: the two engines then perform the same floating-point
+# loop (_law) calls them compiled; shield.robust.primitives builds numpy ufuncs from the same functions, which
+# the numpy form (shield.robust.stopping) calls: the two engines then perform the same floating-point
 # operations in the same order, and round alike (the module docstring, "One source"). Points are
 # complex x + iy. Under NUMBA_DISABLE_JIT=1 both engines run these as plain Python.
 
@@ -212,7 +213,7 @@ def divided_kernel(vector, divisor):  # pragma: no cover - compiled
 
 
 def stopping_length_kernel(speed, a_max, dt):  # pragma: no cover - compiled
-    """Length of the sampled braking path from ``speed`` (m/s), m: :func:`shield.braking.stopping_length`."""
+    """Length of the sampled braking path from ``speed`` (m/s), m: :func:`shield.robust.primitives.stopping_length`."""
     return speed * speed / (2.0 * a_max) + min(a_max * (dt * dt / 8.0), speed * (0.5 * dt))
 
 
@@ -223,7 +224,7 @@ def corridor_length_kernel(speed, a_max, dt):  # pragma: no cover - compiled
 
 def rho_kernel(speed, a_max, dt):  # pragma: no cover - compiled
     """``rho``, m: how far one unknown step then braking strays from the corridor
-    (:func:`shield.braking.uncertainty_radius`)."""
+    (:func:`shield.robust.primitives.uncertainty_radius`)."""
     return speed * dt + a_max * (1.625 * dt * dt)
 
 
@@ -283,7 +284,7 @@ def brake_kernel(velocity, a_max, dt):  # pragma: no cover - compiled
 
 
 def unit_kernel(vector, threshold):  # pragma: no cover - compiled
-    """``vector / |vector|``, or ``vector`` itself where ``|vector| <= threshold`` (:func:`shield.braking.direction`)."""
+    """``vector / |vector|``, or ``vector`` itself where ``|vector| <= threshold`` (:func:`shield.robust.primitives.direction`)."""
     length = abs(vector)
     return vector if length <= threshold else divided_kernel(vector, max(length, 1e-300))  # as in to_disk_kernel
 
@@ -294,7 +295,7 @@ def along_kernel(vector, unit):  # pragma: no cover - compiled
 
 
 def push_kernel(away):  # pragma: no cover - compiled
-    """One neighbour's term of the repulsion ``away / |away|^2`` (:func:`shield.braking.repulsion`)."""
+    """One neighbour's term of the repulsion ``away / |away|^2`` (:func:`shield.robust.primitives.repulsion`)."""
     return divided_kernel(away, max((away * away.conjugate()).real, 1e-24))
 
 
@@ -310,7 +311,7 @@ def cost_kernel(candidate, desired):  # pragma: no cover - compiled
 
 
 def recovers_kernel(away_from, velocity, a_max, inputs, src_first, dt, recover_speed, slack):  # pragma: no cover
-    """Whether ``inputs`` (m/s^2) recovers one directed pair (:func:`shield.robust._recovers`'s rule);
+    """Whether ``inputs`` (m/s^2) recovers one directed pair (the recovery rule, :func:`shield.robust.primitives.recovery_accepts`);
     ``away_from = p_src - p_dst``, ``src_first``: ``src < dst`` (coincident vehicles part by index)."""
     length = abs(away_from)
     if length > 1e-12:
@@ -344,7 +345,7 @@ def preferred_kernel(column, other, vehicle):  # pragma: no cover - compiled
 #: are tied (rounding in the cost is some 1e-16 a_max).
 TIE = 1e-9
 
-#: The primitives, by name, that shield.segments exposes as numpy ufuncs, with their numba signatures.
+#: The primitives, by name, that shield.robust.primitives exposes as numpy ufuncs, with their numba signatures.
 PRIMITIVES = {
     "divided_kernel": "complex128(complex128, float64)",
     "stopping_length_kernel": "float64(float64, float64, float64)",
@@ -370,7 +371,7 @@ PRIMITIVES = {
 
 
 def _direction(vector, threshold):  # pragma: no cover - compiled
-    # shield.braking.direction: the unit vector, and whether |vector| <= threshold (then unscaled)
+    # shield.robust.primitives.direction: the unit vector, and whether |vector| <= threshold (then unscaled)
     length = abs(vector)
     if length <= threshold:
         return vector, True
@@ -392,7 +393,7 @@ def right_of_way_turn(turn: float) -> complex:
 
 
 def _tube(t, speed, a_max, dt, r_p, r_v):  # pragma: no cover - compiled
-    # shield.timed.tube_radius
+    # shield.robust.timed.tube_radius
     horizon = (speed + r_v + a_max * dt) / a_max + dt
     reach_t = min(t, horizon)
     return a_max * (0.5 * dt * dt) + 3.0 * a_max * dt * reach_t + (r_p + r_v * dt + 3.0 * r_v * reach_t)
@@ -402,7 +403,7 @@ _tube = _jit(_tube)
 
 
 def _timed_pass(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, slack, steps, probe):  # pragma: no cover
-    # shield.timed.timed_certified for one directed pair and one input, stopping at its first failing check; with
+    # shield.robust.timed.timed_certified for one directed pair and one input, stopping at its first failing check; with
     # probe > 0 the chord of braking step `probe` is checked first (where coasting came closest to failing).
     # The sums and products are numpy's, in its order, so that only rounding can part the two.
     start_i = p_i + v_i * dt + u * (0.5 * dt * dt)
@@ -474,7 +475,7 @@ _timed_pass = _jit(_timed_pass)
 def _timed_blocked(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps):  # pragma: no cover - compiled
     # Whether every input |u| <= a_i of vehicle i fails _timed_pass against j, told from i's coasting alone: any
     # input's step ends within a_i dt^2 / 2 of coasting, and its braking after the step within i's own tube
-    # r_i(t) (shield.timed.tube_radius, whose bound holds for any vehicle) of the braking after coasting, so each
+    # r_i(t) (shield.robust.timed.tube_radius, whose bound holds for any vehicle) of the braking after coasting, so each
     # of its chords lies within those of coasting's (Hausdorff), and a coasting chord that misses its clearance by
     # more fails for every input. False when unsure (and past the steps measured). Also returns the step whose
     # chord comes closest to failing for coasting (0: the step itself), where a candidate most likely fails.
@@ -530,7 +531,7 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, positi
                   d_min, slack, steps):  # pragma: no cover - compiled
     # For each vehicle vehicles[v], its candidates in the order of their cost (ties by column, as argmin breaks
     # them), the first that passes against every neighbour dst[first[v]:first[v + 1]]; -1 where none does. A pair
-    # with rows[q] >= 0 recovers: its answers are accepted[rows[q]] (shield.timed, "Recovery").
+    # with rows[q] >= 0 recovers: its answers are accepted[rows[q]] (shield.robust.timed, "Recovery").
     choice = np.full(vehicles.size, -1, dtype=np.int64)
     probes = np.zeros(dst.size, dtype=np.int64)
     for v in range(vehicles.size):
@@ -572,7 +573,7 @@ _timed_choose = _jit(_timed_choose)
 
 def timed_certified(src, dst, inputs, position, velocity, a_max, dt: float, d_min: float, slack: float,
                     steps: int, r_p=None, r_v=None) -> np.ndarray:
-    """:func:`shield.timed.timed_certified`, compiled: the same ``(Q, C)`` result up to rounding."""
+    """:func:`shield.robust.timed.timed_certified`, compiled: the same ``(Q, C)`` result up to rounding."""
     return _timed_certified(np.ascontiguousarray(src, dtype=np.int64), np.ascontiguousarray(dst, dtype=np.int64),
                             np.ascontiguousarray(inputs, dtype=np.complex128),
                             np.ascontiguousarray(position, dtype=np.complex128),
@@ -590,16 +591,16 @@ def _radii(r_p, r_v, m: int) -> tuple[np.ndarray, np.ndarray]:
 
 def timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, a_max, dt: float, d_min: float,
                  slack: float, steps: int, r_p=None, r_v=None, rows=None, accepted=None) -> np.ndarray:
-    """``(V,)`` the column of each vehicle's cheapest candidate that passes :func:`shield.timed.timed_certified`
+    """``(V,)`` the column of each vehicle's cheapest candidate that passes :func:`shield.robust.timed.timed_certified`
     against all its neighbours, -1 where none does; what ``argmin`` over the certified candidates of ``cost``
     gives, compiled, each candidate tried in the order of its cost and each test stopping at its first failure.
 
     Args:
         vehicles: ``(V,)`` flat indices; candidates, cost: ``(V, C)`` complex m/s^2 and float (inf: never taken).
         owner, dst: ``(Q,)`` each directed pair's row in ``vehicles`` and its neighbour's flat index.
-        r_p, r_v: as in :func:`shield.timed.timed_certified`.
+        r_p, r_v: as in :func:`shield.robust.timed.timed_certified`.
         rows, accepted: the recovering pairs ``(R,)`` (indices into the ``Q`` pairs) and whether each of their
-            owner's candidates passes recovery ``(R, C)`` bool (:func:`shield.braking.recovery_accepts`); those
+            owner's candidates passes recovery ``(R, C)`` bool (:func:`shield.robust.primitives.recovery_accepts`); those
             pairs take that answer instead of the certificate's. None: no pair recovers.
     """
     order = np.argsort(owner, kind="stable")
@@ -621,9 +622,9 @@ def timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, a_m
 
 def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_moving, creep_speed,
          recover_speed, fan, slack, owners, blur, rho_speed):  # pragma: no cover - compiled
-    # owners, blur, rho_speed: empty arrays for exact states; else shield.robust._robust's
+    # owners, blur, rho_speed: empty arrays for exact states; else shield.robust.law.run_law's
     # receiver rows (only each row's own vehicle decides, against its believed neighbours).
-    # Every number below comes from the primitives above, as in shield.robust._robust.
+    # Every number below comes from the primitives above, as in shield.robust.stopping.
     m = position.size
     result = steer.copy()
     active = np.zeros(m, dtype=np.bool_)
@@ -683,7 +684,7 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
     during = np.empty(pairs)
     after = np.empty(pairs)
     reach = np.empty(pairs)
-    threshold = d_min + slack  # shield.robust.certified_gap
+    threshold = d_min + slack  # shield.robust.stopping.certified_gap
     for p in range(pairs):
         i, j = src[p], dst[p]
         coast_gap[p] = scalar_segment_distance(position[i], coast_end[i], position[j], corridor_end[j])
@@ -695,7 +696,7 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
             after[p] += blur[j]
         reach[p] = a_max[i] * (0.5 * dt * dt)
 
-    # Pairs below the certificate's threshold recover (shield.robust's "Recovery", shield.robust.certified_gap).
+    # Pairs below the certificate's threshold recover (docs/robust-law.md, "Recovery"; shield.robust.stopping.certified_gap).
     recovering = np.zeros(pairs, dtype=np.bool_)
     for p in range(count):
         if gap[p] < threshold:
@@ -724,7 +725,7 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
         if scalar_segment_distance(middle, end, position[j], corridor_end[j]) < after[p]:
             return False
         if coast_gap[p] - reach[p] >= during[p]:
-            return True  # every input's chord clears (shield.robust._chords_clear)
+            return True  # every input's chord clears (shield.robust.stopping._chords_clear)
         if coast_gap[p] + reach[p] < during[p]:
             return False
         return scalar_segment_distance(position[i], middle, position[j], corridor_end[j]) >= during[p]
@@ -744,7 +745,7 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
         fill[src[p]] += 1
 
     def passes(i, inputs):
-        """Whether vehicle i's input `inputs` passes against every threat (shield.robust._step_and_stop, then each pair)."""
+        """Whether vehicle i's input `inputs` passes against every threat (shield.robust.stopping._step_and_stop, then each pair)."""
         middle = step_end_kernel(coast_end[i], inputs, dt)
         end = step_stop_kernel(middle, velocity[i], inputs, a_max[i], dt)
         for q in range(first[i], first[i + 1]):
@@ -864,9 +865,9 @@ def compiled_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: floa
         n: vehicles per batch row.
         d_min: m; dt: s; turn: rad; keep_moving, creep_speed (m/s), recover_speed (m/s): as in
             :func:`shield.robust.robust_law`.
-        fan: ``(F,)`` complex, the candidate directions on the unit heading (``shield.robust.FAN``).
-        slack: m, the certificate's floating-point slack (``shield.robust._SLACK``).
-        owners, blur, rho_speed: :func:`shield.robust._robust`'s receiver rows (``(R,)`` flat
+        fan: ``(F,)`` complex, the candidate directions on the unit heading (``shield.robust.options.FAN``).
+        slack: m, the certificate's floating-point slack (``shield.robust.options.SLACK``).
+        owners, blur, rho_speed: :func:`shield.robust.law.run_law`'s receiver rows (``(R,)`` flat
             indices, one per row: only that vehicle decides), how far each vehicle's true
             corridor can lie from the believed one (``(M,)`` m) and the speed bounding its
             rho (``(M,)`` m/s); None for exact states.

@@ -1,0 +1,143 @@
+"""The robust law's entry point on exact states, :func:`robust_law`, and the per-receiver form
+:func:`run_law` that :func:`shield.robust.robust_view_law` calls: the options checked, the nominal input
+projected and speed-limited, then one certificate (:data:`CERTIFICATE`) decides (docs/robust-law.md).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ca_env.dynamics import project_to_disk, speed_limited
+from shield.result import ShieldResult
+from shield.robust.options import Certificate, RobustOptions, check_positions, flat_limit, flat_mask, refusing_removed
+from shield.robust.primitives import as_complex
+from shield.robust.regions import NO_REGIONS
+from shield.robust.stopping import StoppingCertificate
+from shield.robust.timed import TimedCertificate
+
+#: The certificates by name (:data:`shield.robust.options.CERTIFICATES`), each a
+#: :class:`shield.robust.options.Certificate`.
+CERTIFICATE: dict[str, Certificate] = {certificate.name: certificate
+                                        for certificate in (StoppingCertificate(), TimedCertificate())}
+
+
+@refusing_removed
+def robust_law(
+    positions,
+    velocities,
+    nominal_accelerations,
+    *,
+    d_min,
+    a_max,
+    dt,
+    turn: float = np.pi / 2,
+    keep_moving: bool = True,
+    creep_speed: float = 0.3,
+    recover_speed: float = 0.5,
+    v_max: float | None = None,
+    separate: bool = False,
+    non_cooperative=None,
+    engine: str = "numpy",
+    certificate: str = "stopping",
+) -> ShieldResult:
+    """The robust law (docs/robust-law.md) for any N and leading batch shape.
+
+    Args:
+        positions, velocities, nominal_accelerations: ``(..., N, 2)`` m, m/s, m/s^2; positions within
+            :data:`shield.robust.options.POSITION_RANGE` of the origin (beyond it ``ValueError``: the slack no longer covers rounding).
+        d_min: m.
+        a_max: ``(..., N)`` m/s^2.
+        dt: control period, s.
+        turn: clockwise angle (rad) between the nominal direction and the input an
+            overriding vehicle aims for; 0 aims at the nominal itself (to study deadlock).
+        keep_moving: prefer any certified moving candidate to coasting or braking, so
+            that a vehicle boxed in at rest backs out instead of waiting for ever.
+        creep_speed: m/s; a threatened vehicle slower than this follows the right-of-way
+            rule even when its nominal input is certified (0 disables).
+        recover_speed: m/s (> 0), the away speed that a vehicle of a pair outside the
+            invariant builds up to while it recovers (docs/robust-law.md, "Recovery").
+        v_max: the env's speed limit, m/s, or None (docs/robust-law.md, "Speed limit"): a
+            scalar, or one value per vehicle (last axis N, broadcasting to ``(..., N)``: a sequence of another
+            length, one value for N > 1 included, is refused, not broadcast); the law certifies
+            each vehicle's inputs as :func:`ca_env.dynamics.speed_limited` makes them under its
+            own limit.
+        separate: a vehicle at rest may also take an input that moves it straight away from
+            everything a threat's stopping segment can be (docs/robust-law.md, "Separating from
+            rest"); off by default (the law's outputs as before).
+        non_cooperative: None (default: every vehicle runs the law, outputs as before), or a bool
+            mask of vehicles that do not, one bool per vehicle (last axis N, broadcasting to ``(..., N)``; one
+            bool marks every vehicle, a sequence of another length is refused) (docs/robust-law.md,
+            "Non-cooperative vehicles"): the others treat each of them through its future ray
+            ``{p + v t, t >= 0}`` with no uncertainty, and their own output is their nominal.
+            Exact states only (:func:`shield.robust.robust_view_law` refuses it); not with ``separate``.
+        engine: ``"numpy"`` (default, the reference) or ``"compiled"``: the same law as one
+            compiled loop (:mod:`shield.robust.compiled`), several times faster, for
+            every option but ``separate`` and non-cooperative vehicles (those raise ``ValueError``), on exact states or received views
+            (:func:`shield.robust.robust_view_law`), and under ``certificate="timed"`` (:mod:`shield.robust.timed`,
+            "Engines"). With the stopping certificate the two give bit-identical outputs (one set
+            of scalar primitives, one tie-break: :mod:`shield.robust.compiled`, "One source");
+            under ``certificate="timed"`` they agree up to rounding.
+        certificate: ``"stopping"`` (default: the stopping corridors above) or ``"timed"``, an
+            experiment: the weaker, time-aware invariant "if both brake from now on, they stay
+            d_min apart" with its own certificate and safety argument (:mod:`shield.robust.timed`), for exact
+            states and received views (:func:`shield.robust.robust_view_law`) with the options ``turn``, ``keep_moving``,
+            ``creep_speed``, ``recover_speed``, ``v_max`` and ``engine`` (others raise ``ValueError``); it
+            recovers as this one does, at the same threshold (:mod:`shield.robust.timed`, "Recovery").
+
+    The options of :data:`shield.robust.options.REMOVED_OPTIONS` raise ``ValueError`` saying they were removed.
+
+    Returns:
+        :class:`ShieldResult` with ``accelerations`` ``(..., N, 2)``, ``active``,
+        ``engaged`` and ``threats`` ``(..., N)``, and the corridors as ``regions``.
+    """
+    return run_law(positions, velocities, nominal_accelerations, d_min=d_min, a_max=a_max, dt=dt, turn=turn,
+                   keep_moving=keep_moving, creep_speed=creep_speed, recover_speed=recover_speed, v_max=v_max,
+                   separate=separate, non_cooperative=non_cooperative, engine=engine, certificate=certificate)
+
+
+
+def run_law(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, turn, keep_moving, creep_speed,
+            recover_speed, v_max, separate=False, owners=None, blur=None, rho_speed=None, radii=None,
+            non_cooperative=None, engine="numpy", certificate="stopping") -> ShieldResult:
+    """:func:`robust_law`, and its per-receiver form (:func:`shield.robust.robust_view_law`).
+
+    Args:
+        owners: ``(R,)`` flat indices, one per batch row: only that vehicle's output is
+            wanted in its row (the row is its receiver's view), so only pairs with it are
+            formed; None: every vehicle of every row.
+        blur: ``(M,)`` flat, m: how far each vehicle's true corridor and stopping segment
+            can lie from those drawn from its (believed) state (0 for exact states).
+        rho_speed: ``(M,)`` flat, m/s: the largest speed each vehicle may have, for ``rho``.
+        radii: ``(r_p, r_v)``, each ``(M,)`` flat (m, m/s): the sets of :func:`shield.robust.neighbour_sets` around
+            each believed state, which ``certificate="timed"`` widens by itself (:mod:`shield.robust.timed`); None for exact states.
+        non_cooperative: :func:`robust_law`'s option (exact states only: not with ``owners``).
+    """
+    options = RobustOptions(turn=turn, keep_moving=keep_moving, creep_speed=creep_speed, recover_speed=recover_speed,
+                            separate=separate, engine=engine, certificate=certificate)
+    shape = positions.shape
+    check_positions(positions)
+    v_max = flat_limit(v_max, shape[:-1])
+    free = flat_mask(non_cooperative, shape[:-1])  # non-cooperative vehicles, or None
+    options.check_coverage(free is not None)
+    n = shape[-2]
+    a_max = np.asarray(a_max, dtype=float)
+    a_max = (a_max if a_max.shape == shape[:-1] else np.broadcast_to(a_max, shape[:-1])).reshape(-1)
+    # Points are complex x + iy: one numpy call per vector operation.
+    position = as_complex(positions.reshape(-1, 2))
+    velocity = as_complex(velocities.reshape(-1, 2))
+    proposed = as_complex(nominal_accelerations.reshape(-1, 2))
+    proposed = speed_limited(velocity, project_to_disk(proposed, a_max), v_max, a_max, dt)
+    steer = proposed  # the input the law certifies as the vehicle's own: its nominal, projected and limited
+    if n < 2:  # no pairs: every input passes
+        result, regions = steer.copy(), NO_REGIONS
+        active, threats = np.zeros(steer.size, dtype=bool), np.zeros(steer.size, dtype=np.int64)
+    else:
+        result, active, threats, regions = CERTIFICATE[certificate].decide(
+            position, velocity, steer, a_max, v_max, n, d_min=d_min, dt=dt, options=options, free=free,
+            owners=owners, blur=blur, rho_speed=rho_speed, radii=radii)
+    as_vectors = lambda values: values.view(float).reshape(shape)  # noqa: E731
+    # `active` is exactly "applied differs from the nominal"; `engaged` is where the
+    # switching rule chose the input (it may have chosen the nominal itself).
+    overridden = (result != proposed).reshape(shape[:-1])
+    return ShieldResult(as_vectors(result), overridden, threats.reshape(shape[:-1]), as_vectors(proposed),
+                        regions, engaged=active.reshape(shape[:-1]))

@@ -1,0 +1,151 @@
+"""The robust law's scalar primitives as numpy ufuncs, and the array helpers both certificates build from them.
+
+Every formula of the law is one numba scalar function of :mod:`shield.robust.compiled` (its docstring, "One
+source"), which the compiled loops call; :data:`PRIMITIVE` exposes the same functions to numpy as ufuncs, so the
+numpy engine computes every formula with them and both engines round alike. The segment distance
+(:func:`segment_distance`), the robust law's inner loop, is one of them. Its kernel lives with every other numba
+kernel of the shield in :mod:`shield.robust.compiled`, because numba's disk cache notices only a change to a
+kernel's own source file (that module's docstring). The ufuncs are compiled when this module is imported (their
+machine code cached on disk where numba can write): only the robust law needs them, and importing the paper's
+laws does not pay for it.
+
+The sampled braking and the headings that both certificates share (:mod:`shield.robust.stopping`,
+:mod:`shield.robust.timed`) are here too, so that neither certificate imports the other.
+
+Points here are complex numbers ``x + iy``; :func:`as_complex` views ``(..., 2)`` arrays that
+way without a copy.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from shield.robust import compiled
+
+
+def as_complex(vectors: np.ndarray) -> np.ndarray:
+    """View ``(..., 2)`` planar vectors as ``(...)`` complex numbers ``x + iy`` (no copy if contiguous)."""
+    return np.ascontiguousarray(vectors, dtype=float).view(np.complex128)[..., 0]
+
+
+def _compile_ufunc(kernel, signature="float64(complex128, complex128, complex128, complex128)"):
+    """``kernel`` (a scalar function of :mod:`shield.robust.compiled`, or its compiled form) as a numpy ufunc of the
+    numba ``signature``, its machine code cached on disk where numba can write. Under ``NUMBA_DISABLE_JIT=1`` it is
+    ``numpy.vectorize`` of the plain Python function: the readable reference, the same source as the loops."""
+    function = getattr(kernel, "py_func", kernel)
+    if numba.config.DISABLE_JIT:
+        # numpy.vectorize hands the function Python numbers; the loops, run as Python, index numpy scalars, whose
+        # arithmetic rounds otherwise: so the arguments become numpy scalars of the signature's types here too.
+        types = {"float64": np.float64, "complex128": np.complex128, "boolean": np.bool_}
+        result, arguments = signature.rstrip(")").split("(")
+        casts = [types[name.strip()] for name in arguments.split(",")]
+        return np.vectorize(lambda *values: function(*(cast(value) for cast, value in zip(casts, values))),
+                            otypes=[types[result]])
+    try:
+        return numba.vectorize([signature], cache=True)(function)
+    except RuntimeError:  # no writable cache location (read-only install and home): compile each time
+        return numba.vectorize([signature])(function)
+
+
+#: The segment distance as a ufunc; its scalar kernel is :mod:`shield.robust.compiled`'s (module docstring).
+_segment_distance_kernel = _compile_ufunc(compiled.segment_distance_kernel)
+
+#: The robust law's scalar primitives (:data:`shield.robust.compiled.PRIMITIVES`) as ufuncs, by the kernel's name
+#: less ``_kernel``: ``PRIMITIVE["stopping_length"](speed, a_max, dt)`` and so on. The numpy engine computes every
+#: formula with them, so that it rounds exactly as the compiled loop does (:mod:`shield.robust.compiled`).
+PRIMITIVE = {name[: -len("_kernel")]: _compile_ufunc(getattr(compiled, name), signature)
+             for name, signature in compiled.PRIMITIVES.items()}
+
+
+def segment_distance(a, b, c, e):
+    """Minimum distance between segments ``[a, b]`` and ``[c, e]`` in the plane.
+
+    Zero when they properly cross, otherwise the smallest of the four endpoint-to-segment
+    distances (exact in 2-D). Degenerate (zero-length) segments are points. Points are
+    complex numbers ``x + iy``, and the arguments broadcast like a numpy ufunc's: this is
+    a compiled ufunc (numba), because it is the robust law's inner loop and numpy would
+    spend some fifty calls, and as many temporaries, on each evaluation.
+
+    Args:
+        a, b, c, e: complex arrays or scalars, broadcastable.
+
+    Returns:
+        Real distances, m, of the broadcast shape.
+    """
+    return _segment_distance_kernel(a, b, c, e)
+
+
+def segment_segment_distance(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray) -> np.ndarray:
+    """Minimum distance between segments ``[a0, a1]`` and ``[b0, b1]`` in the plane.
+
+    :func:`segment_distance` on ``(..., 2)`` vectors.
+
+    Args:
+        a0, a1, b0, b1: ``(..., 2)``, broadcastable.
+
+    Returns:
+        ``(...)`` distances, m.
+    """
+    return segment_distance(as_complex(a0), as_complex(a1), as_complex(b0), as_complex(b1))
+
+
+def stopping_length(speed: np.ndarray, a_max: np.ndarray, dt: float) -> np.ndarray:
+    """Length of the sampled braking path from ``speed``, m (docs/robust-law.md, "Stopping corridor")."""
+    return PRIMITIVE["stopping_length"](speed, a_max, dt)
+
+
+def uncertainty_radius(speed: np.ndarray, a_max: np.ndarray, dt: float) -> np.ndarray:
+    """``rho``: how far one unknown step then braking can stray from the corridor, m."""
+    return PRIMITIVE["rho"](speed, a_max, dt)
+
+
+def direction(vectors: np.ndarray, threshold):
+    """Unit complex ``vectors``, and where ``|vectors| <= threshold`` (those are left unscaled)."""
+    return PRIMITIVE["unit"](vectors, threshold), PRIMITIVE["modulus"](vectors) <= threshold
+
+
+def repulsion(owner, src, dst, position, size: int) -> np.ndarray:
+    """Per owner, the sum over its pairs of ``(p_src - p_dst) / |p_src - p_dst|^2``."""
+    push = np.zeros(size, dtype=complex)
+    np.add.at(push, owner, PRIMITIVE["push"](position[src] - position[dst]))  # in pair order, as the compiled loop
+    return push
+
+
+def right_of_way_heading(base, a, velocity, vehicles, owner, src, dst, position) -> np.ndarray:
+    """``(V,)`` unit complex: where each overriding vehicle ``vehicles[v]`` wants to go, the heading its right-of-way
+    aim turns from: its input ``base`` (m/s^2; counted as none below ``1e-6 a``), else its velocity (at rest below
+    1e-9 m/s), else away from its threats (the directed pairs ``src -> dst``, ``owner`` their row), else +x."""
+    heading, missing = direction(base, 1e-6 * a)
+    if np.count_nonzero(missing):
+        along_velocity, still = direction(velocity[vehicles], 1e-9)
+        away_from_threats, surrounded = direction(repulsion(owner, src, dst, position, vehicles.size), 1e-12)
+        heading = np.where(missing, np.where(still, np.where(surrounded, 1.0, away_from_threats), along_velocity), heading)
+    return heading
+
+
+def recovery_accepts(away, velocity, a_max, inputs, first, dt: float, recover_speed: float, slack: float) -> np.ndarray:
+    """Whether ``inputs`` move a vehicle away from a neighbour fast enough: the recovery rule of both certificates
+    (docs/robust-law.md, "Recovery"; :mod:`shield.robust.timed`, "Recovery").
+
+    With ``u`` the unit vector from the neighbour to the vehicle and ``w = v . u`` its away speed, the away speed
+    after the step must reach ``min(w + a dt / 2, recover_speed)``, or stay at least ``recover_speed`` once there; a
+    vehicle still closing (``w < -slack``) must push away along ``u`` at full authority. Coincident vehicles
+    (``|away| <= 1e-12`` m) take ``u = -1`` where ``first`` and ``+1`` otherwise, so the two of a pair part.
+
+    Args:
+        away: ``(P,)`` complex ``p_vehicle - p_neighbour``, m; velocity: ``(P,)`` complex, m/s; a_max: ``(P,)`` m/s^2.
+        inputs: ``(P,)`` or ``(P, C)`` complex, m/s^2.
+        first: ``(P,)`` bool, the vehicle's index below the neighbour's.
+        dt: s; recover_speed: m/s; slack: m/s, the comparisons' floating-point slack.
+
+    Returns:
+        Bool of ``inputs``' shape.
+    """
+    # Separating (or at rest): build up to recover_speed, by at least half authority per
+    # step. Closing: nothing short of full authority along u (already too close: every
+    # bit of separation counts). The rule is compiled.recovers_kernel's, as a ufunc, so that
+    # both engines round it alike.
+    columns = (slice(None),) + (None,) * (np.ndim(inputs) - 1)
+    return PRIMITIVE["recovers"](np.asarray(away)[columns], np.asarray(velocity)[columns], np.asarray(a_max)[columns],
+                                 inputs, np.asarray(first)[columns], dt, recover_speed, slack)
