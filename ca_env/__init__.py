@@ -13,6 +13,7 @@ from typing import Any
 from ca_env.config import EnvConfig
 from ca_env.core import PhysicalState, StepOutput, SwarmCore
 from ca_env.scenarios import SCENARIOS, Scenario, ScenarioState
+from ca_env.task import TASK_TYPES, GoalTask, SearchTask, Task, register_task
 
 #: Names served lazily from the module that defines them (PettingZoo is imported there).
 _LAZY = {"SwarmEnv": "ca_env.parallel", "make_config": "ca_env.parallel"}
@@ -39,6 +40,6 @@ def __getattr__(name: str) -> Any:
 
 
 __all__ = [
-    "EnvConfig", "PhysicalState", "SCENARIOS", "Scenario", "ScenarioState", "StepOutput",
-    "SwarmCore", "SwarmEnv", "env", "make_config", "parallel_env",
+    "EnvConfig", "GoalTask", "PhysicalState", "SCENARIOS", "Scenario", "ScenarioState", "SearchTask", "StepOutput",
+    "SwarmCore", "SwarmEnv", "TASK_TYPES", "Task", "env", "make_config", "parallel_env", "register_task",
 ]

@@ -19,10 +19,11 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from ca_env.observation import observation_size
+from ca_env.task import task_type_of
 
 RENDER_MODES = (None, "rgb_array", "human")
 START_CHECKS = ("error", "warn", "off")
-TASKS = ("goal", "search")  #: EnvConfig.task values (issue 12)
+TASKS = ("goal", "search")  #: the built-in EnvConfig.task values (issue 12); ca_env.task.TASK_TYPES holds every registered one
 
 # The magnitude bounds and the accepted-value classes live in ca_env.checks (re-exported here).
 from ca_env.checks import (  # noqa: F401
@@ -215,11 +216,13 @@ class EnvConfig:
         task: ``"goal"`` (reach goals; the default and the behaviour before tasks existed)
             or ``"search"`` (bearings-only target search with a particle-filter belief,
             :mod:`ca_env.search`; observations gain a belief block, rewards are entropy
-            decrease, episodes end on localisation).
-        task_params: the task's parameters, validated like ``scenario_params``: for
-            ``"search"`` any of :data:`ca_env.search.SEARCH_PARAMS` (defaults in
-            :class:`ca_env.search.SearchParams`, kept as :attr:`search`); must be empty for
-            ``"goal"``.
+            decrease, episodes end on localisation), or any task registered with
+            :func:`ca_env.task.register_task`; :attr:`task_type` is its class (:mod:`ca_env.task`).
+        task_params: the task's parameters, validated like ``scenario_params`` by the task
+            (:meth:`ca_env.task.Task.check_params`; the parameter object is kept as
+            :attr:`task_parameters`): for ``"search"`` any of :data:`ca_env.search.SEARCH_PARAMS`
+            (defaults in :class:`ca_env.search.SearchParams`, also :attr:`search`); must be empty
+            for ``"goal"``.
         broadcast_period: each vehicle broadcasts its state every this many seconds, from
             a per-vehicle phase drawn at reset (0: at every step). :mod:`ca_env.comms`.
         latency: a message is delivered this long after it was sent, s.
@@ -311,26 +314,32 @@ class EnvConfig:
         self._check_task()
 
     def _check_task(self) -> None:
-        """Validate ``task`` and ``task_params``; the search parameters are kept as :attr:`search`."""
-        from ca_env.search import SearchParams  # local: loaded when first needed
-
-        OneOf(TASKS).check("EnvConfig.task", self.task)
+        """Validate ``task`` and ``task_params`` (by the task type, :meth:`ca_env.task.Task.check_params`);
+        the parameter object is kept as :attr:`task_parameters`."""
+        task_type = task_type_of(self.task)
         if not isinstance(self.task_params, Mapping):
             raise ValueError(f"EnvConfig.task_params must be a dict, got {type(self.task_params).__name__}")
-        if self.task == "goal" and self.task_params:
-            raise ValueError(f"EnvConfig.task_params {sorted(self.task_params, key=repr)} given, but task 'goal' has "
-                             "no parameters (task='search' has: ca_env.search.SEARCH_PARAMS)")
-        search = SearchParams.from_params(self.task_params) if self.task == "search" else None
-        if search is not None:  # keep the values as checked (ints as int, floats as float)
-            object.__setattr__(self, "task_params", {name: getattr(search, name) for name in self.task_params})
-        else:
-            object.__setattr__(self, "task_params", dict(self.task_params))
-        object.__setattr__(self, "_search", search)
+        checked, parameters = task_type.check_params(dict(self.task_params))
+        object.__setattr__(self, "task_params", dict(checked))
+        object.__setattr__(self, "_task_parameters", parameters)
+
+    @property
+    def task_type(self) -> type:
+        """The task's class (:data:`ca_env.task.TASK_TYPES`); each :class:`ca_env.SwarmCore` builds one instance."""
+        return task_type_of(self.task)
+
+    @property
+    def task_parameters(self) -> Any:
+        """The task's checked parameters (:meth:`ca_env.task.Task.check_params`): a
+        :class:`ca_env.search.SearchParams` for task 'search', None for 'goal'."""
+        return self._task_parameters
 
     @property
     def search(self):
-        """The search task's :class:`ca_env.search.SearchParams` (defaults filled in), or None for task 'goal'."""
-        return self._search
+        """The search task's :class:`ca_env.search.SearchParams` (defaults filled in), or None for another task."""
+        from ca_env.search import SearchParams  # local: loaded when first needed
+
+        return self._task_parameters if isinstance(self._task_parameters, SearchParams) else None
 
     def _checked_a_max(self) -> float | tuple[float, ...]:
         """``a_max`` as a float or a tuple of ``n_agents`` floats, each in :data:`A_MAX_RANGE`."""
@@ -398,13 +407,15 @@ class EnvConfig:
 
     @property
     def n_targets(self) -> int:
-        """Targets in the observation: ``task_params.n_targets`` for task 'search', 0 for 'goal'."""
-        return 0 if self._search is None else self._search.n_targets
+        """Targets in the observation: ``task_params.n_targets`` for task 'search', 0 for another task."""
+        search = self.search
+        return 0 if search is None else search.n_targets
 
     @property
     def observation_size(self) -> int:
-        """Length of one agent's observation vector: ``4 + 5 K (+ 6 T)`` (:mod:`ca_env.observation`)."""
-        return observation_size(self.neighbors_observed, self.n_targets)
+        """Length of one agent's observation vector: ``4 + 5 K`` (:mod:`ca_env.observation`) plus the task's
+        entries (:meth:`ca_env.task.Task.observation_extra`; the search task's ``6 T``)."""
+        return observation_size(self.neighbors_observed) + self.task_type.observation_extra(self)
 
     @property
     def agent_ids(self) -> list[str]:

@@ -20,8 +20,8 @@ from ca_env.dynamics import (
 )
 from ca_env.neighbors import DENSE_LIMIT, closest_pair, swarm_separation
 from ca_env.observation import (
-    GOAL_OFFSET, OBSERVATION_LIMIT, OWN_POSITION, OWN_VELOCITY, SLOT_MASK, SLOT_POSITION,
-    SLOT_VELOCITY, belief_slots, neighbor_slots,
+    OBSERVATION_LIMIT, OWN_VELOCITY, SLOT_MASK, SLOT_POSITION,
+    SLOT_VELOCITY, neighbor_slots, observation_size,
 )
 from ca_env.scenarios import SCENARIOS, check_start
 
@@ -120,8 +120,10 @@ class SwarmCore:
     ``(B,)``; ``reached`` and ``goal_distance`` ``(B, N)``; ``min_separation`` ``(B, N)`` each
     vehicle's distance to its nearest neighbour (``inf`` for N = 1); ``distances`` ``(B, N, N)`` the
     current pair distances (``inf`` on the diagonal), kept up to ``dense_limit`` vehicles and None
-    above; ``search``, for ``task="search"``, the targets and the team's belief
-    (:class:`ca_env.search.SearchBelief`, its own generators), else None.
+    above; ``task`` the task's instance (:mod:`ca_env.task`, ``config.task_type(config, B)``), whose
+    hooks add its state, observation entries, reward and termination; ``search``, for
+    ``task="search"``, the targets and the team's belief (``task.belief``,
+    :class:`ca_env.search.SearchBelief`, its own generators), else None.
 
     Above ``dense_limit`` vehicles the core keeps no ``N x N`` array: it finds each vehicle's
     observed neighbours and the violating pairs with :func:`ca_env.neighbors.swarm_separation`
@@ -167,12 +169,8 @@ class SwarmCore:
         self.neighbors = None if self.dense else np.zeros((batch_size, n, k_table), dtype=np.int64)
         self.neighbor_distances = None if self.dense else np.full((batch_size, n, k_table), np.inf)
         self._violating_pairs = np.zeros(batch_size, dtype=np.intp)  # the sparse table's count, for step()
-        #: Task 'search': the targets and the team's belief (:class:`ca_env.search.SearchBelief`); else None.
-        self.search = None
-        if config.search is not None:
-            from ca_env.search import SearchBelief
-
-            self.search = SearchBelief(config.search, batch_size, n, config.dt)
+        #: The task (ca_env.task): its state, observation entries, reward and termination, through its hooks.
+        self.task = config.task_type(config, batch_size)
         # The broadcast link (ca_env.comms), only when a condition is on: off, every vehicle
         # knows every exact state and nothing below draws a number or costs a step.
         self.comms = Comms(config, batch_size) if config.has_conditions else None
@@ -181,7 +179,7 @@ class SwarmCore:
         # neighbour slots' scales (float32, as the in-place division of the float32 slots rounds them;
         # the slot layout puts relative position then relative velocity first), the sensing test.
         self._observation_size = config.observation_size
-        self._n_targets = config.n_targets
+        self._base_size = observation_size(config.neighbors_observed)  # entries before the task's own
         assert (SLOT_POSITION.start, SLOT_POSITION.stop, SLOT_VELOCITY.start, SLOT_VELOCITY.stop) == (0, 2, 2, 4)
         self._slot_scale = np.array([config.position_scale] * 2 + [config.velocity_scale] * 2, dtype=np.float32)
         self._sensing = math.isfinite(config.sensing_radius)
@@ -254,8 +252,7 @@ class SwarmCore:
             self.positions[b] = custom["positions"][position] if "positions" in custom else state.positions
             self.velocities[b] = velocities
             self.goals[b] = custom["goals"][position] if "goals" in custom else state.goals
-            if self.search is not None:  # its own generator: the starts are the goal task's
-                self.search.reset(b, None if seeds is None else seeds[position], self.positions[b])
+            self.task.reset(self, b, None if seeds is None else seeds[position])
         index = np.asarray(indices, dtype=np.int64)
         self.steps[index] = 0
         self._measure_pairs(index)
@@ -263,6 +260,11 @@ class SwarmCore:
         self.reached[index] = self.goal_distance[index] <= config.goal_tolerance
         if self.comms is not None:
             self.comms.reset(indices, seeds, self.positions, self.velocities)
+
+    @property
+    def search(self):
+        """The search task's belief (:attr:`ca_env.task.SearchTask.belief`), or None on another task."""
+        return getattr(self.task, "belief", None)
 
     def _measure_pairs(self, index: np.ndarray | None = None) -> None:
         """Update the pair measurements of copies ``index`` (default all) from their positions:
@@ -307,7 +309,8 @@ class SwarmCore:
         return project_to_disk(actions * self.a_max[..., None], self.a_max)
 
     def observe(self, index: np.ndarray | None = None) -> np.ndarray:
-        """``(B, N, 4 + 5 K (+ 6 T))`` float32 observations of the current state (layout: :mod:`ca_env.observation`).
+        """``(B, N, 4 + 5 K (+ the task's entries, 6 T on the search task))`` float32 observations of the current
+        state (layout: :mod:`ca_env.observation`; the task writes entries 0:2 and its own, :mod:`ca_env.task`).
 
         Args:
             index: optional copies to observe (``(B',)`` ints); default all.
@@ -320,13 +323,7 @@ class SwarmCore:
         b, n, _ = positions.shape
         k = config.neighbors_observed
         observation = np.zeros((b, n, self._observation_size), dtype=np.float32)
-        if self.search is None:
-            observation[..., GOAL_OFFSET] = (goals - positions) / config.position_scale
-        else:
-            observation[..., OWN_POSITION] = positions / config.position_scale
-            belief = belief_slots(observation, self._n_targets)
-            belief[:] = self.search.summary(positions, index)
-            belief[..., 0:4] /= config.position_scale
+        self.task.observe(self, observation, positions, goals, index)  # entries 0:2 and the task's own
         observation[..., OWN_VELOCITY] = velocities / config.velocity_scale
         k_seen = min(k, n - 1)
         if k_seen > 0:
@@ -353,7 +350,7 @@ class SwarmCore:
                 neighbor = own[rows, neighbors]
             # Relative position and velocity in one go: the differences in float64, stored as float32,
             # then divided by the scales in float32 (each entry the same operations as one at a time).
-            slots = neighbor_slots(observation, self._n_targets)[..., :k_seen, :]
+            slots = neighbor_slots(observation[..., :self._base_size])[..., :k_seen, :]
             relative = slots[..., SLOT_POSITION.start:SLOT_VELOCITY.stop]
             relative[...] = neighbor - own[:, :, None, :]
             relative /= self._slot_scale
@@ -395,22 +392,15 @@ class SwarmCore:
         self.reached = self.reached | newly_reached
         effort = np.add.reduce(applied * applied, axis=-1) / self.a_max**2
         terminated = np.zeros(self.batch_size, dtype=bool)
-        if self.search is None:
-            rewards = (
-                config.reward_progress * (previous_distance - self.goal_distance)
-                + config.reward_goal * newly_reached
-                - config.penalty_separation * cost
-                - config.penalty_effort * effort
-            )
-            if config.terminate_on_all_goals:
-                terminated |= self.reached.all(axis=-1)
-        else:  # the search task (ca_env.search): entropy decrease, the same penalties; ends on localisation
-            rewards = (
-                config.search.reward_entropy * self.search.sense(self.positions, self.steps, self.velocities)
-                - config.penalty_separation * cost
-                - config.penalty_effort * effort
-            )
-            terminated |= self.search.localised
+        # The task's term (ca_env.task), then the penalties every task shares.
+        rewards = (
+            self.task.reward(self, previous_distance, newly_reached)
+            - config.penalty_separation * cost
+            - config.penalty_effort * effort
+        )
+        done = self.task.terminated(self)
+        if done is not None:
+            terminated |= done
         if config.terminate_on_collision:
             terminated |= violating_pairs > 0
         truncated = self.steps >= config.max_steps

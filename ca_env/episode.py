@@ -49,8 +49,9 @@ Metric definitions (all counted from the vehicles' actual sampled positions):
   that starts at its goal counts as timely; one whose unshielded nominal is itself slower than
   twice the bound counts as late shielded or not (compare with the unshielded row).
 
-Search task only (``EnvConfig(task="search")``, :mod:`ca_env.search`; goals and deadlocks
-mean nothing there):
+A task adds its own metrics through its tally (:meth:`ca_env.task.Task.tally`). The search task's
+(``EnvConfig(task="search")``, :class:`ca_env.task.SearchTally`; goals and deadlocks mean nothing
+there):
 
 * ``localised``: share of episodes in which every target was localised (entropy at or below
   the threshold) at some step.
@@ -74,6 +75,7 @@ import numpy as np
 
 from ca_env.core import StepOutput, SwarmCore
 from ca_env.dynamics import pairwise_distances
+from ca_env.search import SEARCH_INFO_KEYS, search_fields  # noqa: F401  (re-exported: the info schema's keys)
 
 #: Default deadlock test (see the module docstring): window, s, and distance, m.
 DEADLOCK_WINDOW = 10.0
@@ -160,13 +162,8 @@ BASE_INFO_KEYS = ("cost", "min_separation", "goal_distance", "reached", "acceler
 #: ``shield_threats`` (int, neighbours whose avoid set the vehicle is in). At reset: False, zeros, 0.
 SHIELD_INFO_KEYS = ("shield_active", "shield_proposed", "shield_applied", "shield_correction", "shield_threats")
 
-#: Per-agent keys of the search task (``EnvConfig(task="search")``), the team belief, the same for
-#: every agent: ``search_entropy`` (float, nats), ``search_target_entropy`` ``(T,)``, ``search_mean``
-#: ``(T, 2)`` m, ``search_cov`` ``(T, 2, 2)`` m^2, ``search_localised`` (bool),
-#: ``search_localisation_error`` (float, m) and ``search_bearings`` ``(N, T)`` rad (each vehicle's
-#: bearing to each target this step, NaN where it took none).
-SEARCH_INFO_KEYS = ("search_entropy", "search_target_entropy", "search_mean", "search_cov", "search_localised",
-                    "search_localisation_error", "search_bearings")
+# SEARCH_INFO_KEYS: the search task's per-agent keys (ca_env.search, imported above), which every agent
+# of a search-task env has (ca_env.task.SearchTask.infos).
 
 #: The nested per-agent keys of earlier versions, each refused (``KeyError``) with where its content went.
 RETIRED_INFO_KEYS = {
@@ -219,12 +216,6 @@ def reset_shield_columns(rows: int) -> dict[str, np.ndarray]:
     return {"shield_active": np.zeros(rows, dtype=bool), "shield_proposed": np.zeros((rows, 2)),
             "shield_applied": np.zeros((rows, 2)), "shield_correction": np.zeros(rows),
             "shield_threats": np.zeros(rows, dtype=np.int64)}
-
-
-def search_fields(report: dict[str, Any]) -> dict[str, Any]:
-    """The :data:`SEARCH_INFO_KEYS` values from a belief report (:meth:`ca_env.search.SearchBelief.info`)."""
-    return {f"search_{key}": report[key] for key in
-            ("entropy", "target_entropy", "mean", "cov", "localised", "localisation_error", "bearings")}
 
 
 def info_rows(columns: dict[str, np.ndarray], shared: dict[str, Any] | None = None,
@@ -359,8 +350,8 @@ def check_starts(core: SwarmCore, shield: Callable | None, index: Sequence[int] 
 def episode_metrics(
     *, steps: np.ndarray, returns: np.ndarray, violations: np.ndarray, min_separation: np.ndarray,
     arrival_step: np.ndarray, active_steps: np.ndarray, correction_sum: np.ndarray, deadlocked: np.ndarray,
-    dt: float, search: dict[str, np.ndarray] | None = None, counters: dict[str, np.ndarray] | None = None,
-    reference_time: np.ndarray | None = None,
+    dt: float, task: tuple[list[dict[str, Any]], dict[str, Any]] | None = None,
+    counters: dict[str, np.ndarray] | None = None, reference_time: np.ndarray | None = None,
 ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """Every episode metric (module docstring), per episode and over all of them.
 
@@ -374,9 +365,8 @@ def episode_metrics(
         correction_sum: ``(E, N)`` summed correction, m/s^2.
         deadlocked: ``(E, N)`` bool.
         dt: control period, s.
-        search: search task only: ``localised_step`` ``(E,)`` (first step localised, -1 if
-            never), ``initial_entropy``, ``final_entropy`` (nats) and ``localisation_error``
-            (m), each ``(E,)``.
+        task: the task's own metrics (:meth:`ca_env.task.TaskTally.finish`): one dict per
+            episode, added to that episode's, and one added to the summary; or None.
         counters: ``{name: (E,) int}`` the shield law's failure counters summed per episode,
             or None (then no ``counters`` key is written).
         reference_time: ``(E, N)`` each vehicle's unshielded reference time to goal, s
@@ -437,23 +427,11 @@ def episode_metrics(
         "deadlocked": int(deadlocked.sum()),
         "timely_goals": None if timely is None else float(timely.mean()),
     }
-    if search is not None:
-        localised = search["localised_step"] >= 0
-        time_to_localise = search["localised_step"] * dt
-        decrease = search["initial_entropy"] - search["final_entropy"]
-        for k, episode in enumerate(episodes):
-            episode.update({
-                "localised": bool(localised[k]),
-                "time_to_localise": float(time_to_localise[k]) if localised[k] else None,
-                "final_entropy": float(search["final_entropy"][k]), "entropy_decrease": float(decrease[k]),
-                "localisation_error": float(search["localisation_error"][k]),
-            })
-        summary.update({
-            "localised": float(localised.mean()),
-            "time_to_localise": float(time_to_localise[localised].mean()) if localised.any() else None,
-            "final_entropy": float(search["final_entropy"].mean()), "entropy_decrease": float(decrease.mean()),
-            "localisation_error": float(search["localisation_error"].mean()),
-        })
+    if task is not None:
+        task_episodes, task_summary = task
+        for episode, extra in zip(episodes, task_episodes):
+            episode.update(extra)
+        summary.update(task_summary)
     if counters:
         summary["counters"] = {name: int(np.sum(values)) for name, values in counters.items()}
     return episodes, summary
@@ -490,12 +468,7 @@ class EpisodeTally:
         self.reference_time = np.zeros((b, n))  # s, each vehicle's unshielded reference time (timely_goals)
         self.counters: dict[str, np.ndarray] = {}  # name -> (B,) per-copy sums, made at a law's first count
         self._rows = np.arange(b)  # every copy: the rows add() writes without a mask
-        self.search = core.search  # the search task's belief, or None
-        if self.search is not None:
-            self.localised_step = np.full(b, -1, dtype=np.int64)
-            self.initial_entropy = np.zeros(b)
-            self.final_entropy = np.zeros(b)
-            self.localisation_error = np.zeros(b)
+        self.task = core.task.tally(core)  # the task's own metrics (ca_env.task.TaskTally), or None
         self.start(np.arange(b))
 
     def start(self, index: np.ndarray) -> None:
@@ -516,11 +489,8 @@ class EpisodeTally:
         self.reference_time[index] = reference_time_to_goal(
             np.linalg.norm(core.goals[index] - core.positions[index], axis=-1) - config.goal_tolerance,
             core.a_max[index], core.v_max)
-        if self.search is not None:
-            self.localised_step[index] = np.where(self.search.localised[index], 0, -1)
-            self.initial_entropy[index] = self.search.entropy[index]
-            self.final_entropy[index] = self.search.entropy[index]
-            self.localisation_error[index] = self.search.localisation_error()[index]
+        if self.task is not None:
+            self.task.start(index)
 
     def add(self, transition: Transition, rewards: np.ndarray, alive: np.ndarray | None = None) -> None:
         """Count one step; ``rewards`` ``(B, N)`` as credited (penalties included), ``alive`` ``(B,)``
@@ -549,12 +519,8 @@ class EpisodeTally:
         else:
             rows = np.flatnonzero(alive)
             self.trail[self.steps[rows] % (self.window + 1), rows] = self.core.positions[rows]
-        if self.search is not None:
-            search = self.search
-            localised = (self.localised_step < 0) & search.localised
-            np.copyto(self.localised_step, self.steps, where=localised if alive is True else localised & alive)
-            np.copyto(self.final_entropy, search.entropy, where=alive)
-            np.copyto(self.localisation_error, search.localisation_error(), where=alive)
+        if self.task is not None:
+            self.task.add(self.steps, alive)
 
     def finish(self, index: np.ndarray) -> tuple[list[dict[str, Any]], dict[str, Any]]:
         """:func:`episode_metrics` of the copies ``index`` (their episodes end now)."""
@@ -570,10 +536,7 @@ class EpisodeTally:
             steps=steps, returns=self.returns[index], violations=self.violations[index],
             min_separation=self.min_separation[index], arrival_step=self.arrival_step[index],
             active_steps=self.active_steps[index], correction_sum=self.correction_sum[index], deadlocked=deadlocked,
-            dt=self.dt, search=None if self.search is None else {
-                "localised_step": self.localised_step[index], "initial_entropy": self.initial_entropy[index],
-                "final_entropy": self.final_entropy[index], "localisation_error": self.localisation_error[index],
-            },
+            dt=self.dt, task=None if self.task is None else self.task.finish(index, self.dt),
             counters={name: values[index] for name, values in self.counters.items()} or None,
             reference_time=self.reference_time[index],
         )
@@ -595,10 +558,12 @@ class EpisodeRecord:
             regions the shield tested in each step (empty lists without a shield).
         steps: ``(B,)`` each copy's own episode length (samples beyond it are not part of it).
         law: the shield's name, or None.
-        search: search task only: ``{copy: {"targets": [(T, 2) per sample], "particles": [(T, M, 2) per sample],
-            "bearings": [(N, T) per sample], "entropy": [float per sample]}}`` for the copies whose
-            regions are kept: an equally weighted sample of the belief (``SearchBelief.belief_sample``),
-            and each vehicle's latest bearing (rad, NaN before its first); else None.
+        task: what the task's recorder kept (:meth:`ca_env.task.Task.recorder`), ``{copy: {name:
+            [value per sample]}}`` for the copies whose regions are kept, or None (a task that records
+            nothing). The search task's (:class:`ca_env.task.SearchRecorder`): ``{copy: {"targets":
+            [(T, 2) per sample], "particles": [(T, M, 2) per sample], "bearings": [(N, T) per sample],
+            "entropy": [float per sample]}}``, an equally weighted sample of the belief
+            (``SearchBelief.belief_sample``) and each vehicle's latest bearing (rad, NaN before its first).
     """
 
     dt: float
@@ -611,7 +576,12 @@ class EpisodeRecord:
     regions: dict[int, list] = field(default_factory=dict)
     steps: np.ndarray | None = None
     law: str | None = None
-    search: dict[int, dict[str, Any]] | None = None
+    task: dict[int, dict[str, Any]] | None = None
+
+    @property
+    def search(self) -> dict[int, dict[str, Any]] | None:
+        """The task's recorded frames (:attr:`task`), by the name of the search task's belief record."""
+        return self.task
 
     def pair_distances(self, copy: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """``(times (T+1,), distances (T+1, P))`` of copy ``copy``'s own episode, pairs ``i < j`` row-major."""
@@ -657,10 +627,11 @@ class EpisodeRecorder:
 
     Args:
         core: the batched simulation, already reset.
-        region_copies: copies whose avoid regions (and, on the search task, belief) are kept
-            (drawing them costs memory).
+        region_copies: copies whose avoid regions (and the task's frames, :meth:`ca_env.task.Task.recorder`)
+            are kept (drawing them costs memory).
         law: the shield's name, for titles.
-        belief_particles: particles per target kept of each recorded belief (search task).
+        belief_particles: points kept of each recorded sample of a distribution (the search task's
+            particles per target).
     """
 
     def __init__(self, core: SwarmCore, region_copies: Sequence[int] = (0,), law: str | None = None,
@@ -674,23 +645,7 @@ class EpisodeRecorder:
         self.threats: list[np.ndarray] = []
         self.regions: dict[int, list] = {int(c): [] for c in region_copies}
         self.belief_particles = int(belief_particles)
-        self.search: dict[int, dict[str, Any]] | None = None
-        if core.search is not None:
-            self.search = {c: {"targets": [], "particles": [], "bearings": [], "entropy": []} for c in self.regions}
-            self._add_belief()
-
-    def _add_belief(self) -> None:
-        """The recorded copies' belief now (reads the belief only: no random draw, so recording changes nothing)."""
-        belief = self.core.search
-        copies = list(self.search)
-        sample = belief.belief_sample(self.belief_particles, copies)
-        for k, c in enumerate(copies):
-            entry = self.search[c]
-            last = entry["bearings"][-1] if entry["bearings"] else np.full(belief.bearings.shape[1:], np.nan)
-            entry["targets"].append(belief.targets[c].copy())  # they move with target_motion
-            entry["particles"].append(sample[k])
-            entry["bearings"].append(np.where(np.isnan(belief.bearings[c]), last, belief.bearings[c]))
-            entry["entropy"].append(float(belief.entropy[c]))
+        self.task = core.task.recorder(core, list(self.regions), self.belief_particles)  # ca_env.task.TaskRecorder or None
 
     def add(self, transition: Transition) -> None:
         self.positions.append(self.core.positions.copy())
@@ -700,8 +655,8 @@ class EpisodeRecorder:
         for copy, steps in self.regions.items():
             empty = ([], np.zeros((0, 2), dtype=np.int64))
             steps.append(empty if transition.regions is None else transition.regions.select(copy))
-        if self.search is not None:
-            self._add_belief()
+        if self.task is not None:
+            self.task.add()
 
     def record(self, steps: np.ndarray | None = None) -> EpisodeRecord:
         config = self.core.config
@@ -711,7 +666,7 @@ class EpisodeRecorder:
             dt=config.dt, d_min=config.d_min, positions=np.stack(self.positions), velocities=np.stack(self.velocities),
             goals=self.goals, active=stack(self.active, (b, n)).astype(bool), threats=stack(self.threats, (b, n)),
             regions=self.regions, steps=None if steps is None else np.asarray(steps).copy(), law=self.law,
-            search=self.search,
+            task=None if self.task is None else self.task.frames,
         )
 
 
@@ -801,7 +756,7 @@ class EpisodeRunner:
         auto_reset: reset finished copies within :meth:`step`.
         record: keep an :class:`EpisodeRecorder` of the episodes begun by each :meth:`reset` of
             every copy (not with ``auto_reset``); :meth:`record` returns it.
-        record_regions: with ``record``, the copies whose avoid regions (and search belief) are kept.
+        record_regions: with ``record``, the copies whose avoid regions (and task frames) are kept.
         law: the shield's name, for the record's titles.
         deadlock_window, deadlock_distance: the deadlock test (s, m).
 

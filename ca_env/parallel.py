@@ -11,8 +11,7 @@ from pettingzoo import ParallelEnv
 
 from ca_env.config import EnvConfig, real_array
 from ca_env.core import PhysicalState, SwarmCore
-from ca_env.episode import EpisodeRunner, EpisodeTally, Transition, info_rows, search_fields
-from ca_env.observation import observation_bounds
+from ca_env.episode import EpisodeRunner, EpisodeTally, Transition, info_rows
 
 
 def make_config(config: EnvConfig | None = None, **overrides: Any) -> EnvConfig:
@@ -24,8 +23,9 @@ def make_config(config: EnvConfig | None = None, **overrides: Any) -> EnvConfig:
 
 
 def observation_space_for(config: EnvConfig) -> spaces.Box:
-    """One agent's observation space (layout: :mod:`ca_env.observation`), shared by every adapter."""
-    low, high = observation_bounds(config.neighbors_observed, config.n_targets)
+    """One agent's observation space (layout: :mod:`ca_env.observation`, then the task's entries:
+    :meth:`ca_env.task.Task.observation_bounds`), shared by every adapter."""
+    low, high = config.task_type.observation_bounds(config)
     return spaces.Box(low, high, dtype=np.float32)
 
 
@@ -80,6 +80,7 @@ class SwarmEnv(ParallelEnv):
     agent's info has :data:`ca_env.episode.SEARCH_INFO_KEYS` (``search_entropy``,
     ``search_target_entropy``, ``search_mean``, ``search_cov``, ``search_localised``,
     ``search_localisation_error``, ``search_bearings``); :meth:`belief` adds the particles.
+    Every task, built in or a user's own (:mod:`ca_env.task`), comes in through the same hooks.
 
     **Shield**: :attr:`shield` (None by default; :class:`shield.ShieldWrapper` sets it) filters every
     step, so :meth:`step` keeps Gymnasium's signature; episodes are driven by
@@ -237,7 +238,7 @@ class SwarmEnv(ParallelEnv):
 
     def _infos(self, columns: dict[str, np.ndarray]) -> dict[str, dict[str, Any]]:
         # The one schema (ca_env.episode.info_rows): Python scalars and fresh (2,) rows, one dict per agent.
-        shared = None if self.core.search is None else search_fields(self.core.search.info(0))
+        shared = self.core.task.infos(0)  # the task's keys, the same for every agent (ca_env.task.Task.infos)
         return dict(zip(self._index, info_rows(columns, shared)))
 
     def belief(self, particles: bool = True) -> dict[str, Any] | None:
@@ -288,11 +289,7 @@ class SwarmEnv(ParallelEnv):
         if overlay is None and self.last_transition is not None and self.last_transition.regions is not None:
             transition = self.last_transition
             overlay = overlay_of(transition.active[0], transition.regions.select(0))
-        belief = None
-        if self.core.search is not None:  # particles, targets and the bearings of this step (none between sensings)
-            search = self.core.search
-            belief = {"particles": search.belief_sample(300, [0])[0], "targets": search.targets[0],
-                      "bearings": search.bearings[0]}
+        belief = self.core.task.frame(0)  # what the task's painter draws (ca_env.task.Task.frame)
         frame = self._renderer.draw(
             self.physical_state(), np.asarray(self._trail[-40:]), overlay=overlay, time=float(self.core.steps[0]) * self.config.dt,
             belief=belief,

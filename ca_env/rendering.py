@@ -29,6 +29,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from ca_env.task import task_type_of
+
 #: Vehicle colours: matplotlib's tab10 without red, pink or grey, which are kept for the
 #: shield (red = shielded) and for goal lines.
 _PALETTE = np.array(
@@ -168,10 +170,11 @@ class Renderer:
     * an optional :class:`AvoidSetOverlay`: shielded vehicles get a red dot and a red
       keepout circle, avoid-set regions are shaded translucent red and threat pairs joined
       by thin red dashed lines;
-    * on the search task (``config.task == "search"``, :mod:`ca_env.search`), instead of the
-      goals, which mean nothing there: the belief's particles (small blue dots), the true
-      targets (red stars) and each vehicle's latest bearing ray (orange, in its colour's
-      shade), when :meth:`draw` is given a ``belief``; the axes then frame the search region.
+    * whatever the task draws (its :class:`ca_env.task.TaskPainter`, from ``config.task_type``), from
+      the ``belief`` :meth:`draw` is given (the task's frame, :meth:`ca_env.task.Task.frame`). The
+      search task's, instead of the goals, which mean nothing there: the belief's particles (small
+      blue dots), the true targets (red stars) and each vehicle's latest bearing ray (orange); the
+      axes then frame the search region.
 
     The axis limits are fixed for an episode, so frames do not jump: a square around the
     bounding box of the positions and goals of the first state drawn, padded. They are
@@ -198,7 +201,7 @@ class Renderer:
         self.arrow_time = float(arrow_time)
         self.d_min = float(config.d_min)
         self.limits: tuple[float, float, float, float] | None = None
-        self.search = getattr(config, "task", "goal") == "search"
+        self.painter = task_type_of(getattr(config, "task", "goal")).painter(config)  # the task's picture
         self._figure = None
         self._n = None
         self._last_trail_length = 0
@@ -223,10 +226,7 @@ class Renderer:
         self.limits = None
 
     def _compute_limits(self, positions: np.ndarray, goals: np.ndarray) -> tuple[float, float, float, float]:
-        if self.search:  # the search region and the vehicles, not the (meaningless) goals
-            r = self.config.search.region
-            goals = np.array([[-r, -r], [r, r]])
-        points = np.concatenate([positions, goals])
+        points = self.painter.view_points(positions, goals)  # the task's (the search region, not its goals)
         points = points[np.all(np.isfinite(points), axis=-1)]
         if points.size == 0:
             points = np.zeros((1, 2))
@@ -286,15 +286,7 @@ class Renderer:
         )
         self._dots = axes.scatter(zeros[:, 0], zeros[:, 1], s=14, c=colors, edgecolors="none", zorder=4.0)
         self._title = axes.set_title("", fontsize=9, pad=4)
-        extra = []
-        if self.search:
-            self._particles = axes.scatter(np.zeros(0), np.zeros(0), s=1.5, color=(0.12, 0.47, 0.71), alpha=0.35,
-                                           edgecolors="none", zorder=0.8)
-            self._rays = LineCollection([], colors=(1.0, 0.5, 0.05, 0.55), linewidths=0.7, zorder=0.9)
-            axes.add_collection(self._rays, autolim=False)
-            self._targets = axes.scatter(np.zeros(0), np.zeros(0), s=90, marker="*", color=_SHIELD_RED,
-                                         edgecolors="black", linewidths=0.4, zorder=3.5)
-            extra = [self._particles, self._rays, self._targets]
+        extra = self.painter.build(axes)
         # Blitting: everything that changes between frames is "animated" (skipped by
         # canvas.draw()); the static rest (axes, ticks, grid) is drawn once per episode into
         # a background that each frame restores before drawing the dynamic artists on top.
@@ -320,8 +312,9 @@ class Renderer:
                 and optionally ``threat_pairs``), or ``None``.
             time: simulation time, s, shown in the title when given.
             title: text replacing the default title prefix (scenario and N).
-            belief: search task only: a mapping with ``particles`` ``(T, M, 2)`` m, ``targets``
-                ``(T, 2)`` m and ``bearings`` ``(N, T)`` rad (NaN: none yet), or ``None``.
+            belief: what the task's painter draws (:meth:`ca_env.task.Task.frame`), or ``None``. The
+                search task's: a mapping with ``particles`` ``(T, M, 2)`` m, ``targets`` ``(T, 2)`` m
+                and ``bearings`` ``(N, T)`` rad (NaN: none yet).
 
         Returns:
             ``(size_px, size_px, 3)`` uint8 RGB frame.
@@ -350,13 +343,13 @@ class Renderer:
 
         self._dots.set_offsets(positions)
         self._keepout.set_offsets(positions)
-        if self.search:
-            self._goals.set_offsets(np.zeros((0, 2)))
-            self._goal_lines.set_segments([])
-            self._draw_belief(positions, belief)
-        else:
+        if self.painter.shows_goals:
             self._goals.set_offsets(goals)
             self._goal_lines.set_segments(np.stack([positions, goals], axis=1))
+        else:
+            self._goals.set_offsets(np.zeros((0, 2)))
+            self._goal_lines.set_segments([])
+        self.painter.draw(positions, belief)
         self._arrows.set_offsets(positions)
         self._arrows.set_UVC(velocities[:, 0], velocities[:, 1])
         self._trails.set_segments(np.swapaxes(trail, 0, 1) if trail_length > 1 else [])
@@ -389,22 +382,6 @@ class Renderer:
             parts.append(f"shielded {shielded}/{n}")
         self._title.set_text("   ".join(parts))
         return self._render()
-
-    def _draw_belief(self, positions: np.ndarray, belief) -> None:
-        """Particles, targets and bearing rays (long enough to cross the region) of the search task."""
-        if belief is None:
-            self._particles.set_offsets(np.zeros((0, 2)))
-            self._targets.set_offsets(np.zeros((0, 2)))
-            self._rays.set_segments([])
-            return
-        self._particles.set_offsets(np.asarray(belief["particles"], dtype=float).reshape(-1, 2))
-        self._targets.set_offsets(np.asarray(belief["targets"], dtype=float).reshape(-1, 2))
-        bearings = np.asarray(belief["bearings"], dtype=float)  # (N, T)
-        length = 3.0 * self.config.search.region
-        ends = positions[:, None] + length * np.stack([np.cos(bearings), np.sin(bearings)], axis=-1)
-        seen = np.isfinite(bearings)
-        starts = np.broadcast_to(positions[:, None], ends.shape)
-        self._rays.set_segments(np.stack([starts[seen], ends[seen]], axis=1))
 
     def _render(self) -> np.ndarray:
         figure = self._figure
@@ -562,9 +539,9 @@ def save_episode_gif(record, config, path, copy: int = 0, max_frames: int = 400,
     This draws the episode that was measured, never a re-run. Frame ``t`` shows sample
     ``t`` with the shield's overrides and the regions it tested in the step that led
     there. The first and last samples are always drawn (within ``max_frames``); the GIF
-    plays in real time, at ``1 / (dt * frame_every)`` frames per second. On the search task,
-    frames also show the copy's recorded belief (``record.search``): particles, targets and
-    the vehicles' latest bearings.
+    plays in real time, at ``1 / (dt * frame_every)`` frames per second. Frames also show what
+    the task recorded of the copy (``record.task``, drawn by the task's painter; the search task's
+    belief: particles, targets and the vehicles' latest bearings).
 
     Args:
         record: the recorded episode(s); ``record.regions`` holds the copy's regions if any.
@@ -588,7 +565,7 @@ def save_episode_gif(record, config, path, copy: int = 0, max_frames: int = 400,
     if samples[-1] != steps:
         samples.append(steps)
     regions = record.regions.get(copy)
-    search = (getattr(record, "search", None) or {}).get(copy)
+    recorded = (getattr(record, "task", None) or {}).get(copy)  # the task's frames, {name: [per sample]}
     a_max = config.a_max_array
     renderer = Renderer(config)
     frames = []
@@ -598,10 +575,7 @@ def save_episode_gif(record, config, path, copy: int = 0, max_frames: int = 400,
             overlay = None
             if t > 0 and record.law is not None:
                 overlay = overlay_of(record.active[t - 1, copy], regions[t - 1] if regions else None, record.law)
-            belief = None
-            if search is not None:
-                belief = {"targets": search["targets"][t], "particles": search["particles"][t],
-                          "bearings": search["bearings"][t]}
+            belief = None if recorded is None else {name: values[t] for name, values in recorded.items()}
             frames.append(renderer.draw(state, record.positions[max(0, t - 39): t + 1, copy], overlay=overlay,
                                         time=t * record.dt, title=title, belief=belief))
     finally:

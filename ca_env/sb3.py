@@ -325,7 +325,8 @@ class SwarmVecEnv(VecEnv):
         if last is not None and last.regions is not None:  # what the shield did in copy 0's last step
             overlay = overlay_of(last.active[0], last.regions.select(0))
         frame = self._renderer.draw(
-            self.core.physical_state(0), trail, overlay=overlay, time=float(self.core.steps[0]) * self.config.dt
+            self.core.physical_state(0), trail, overlay=overlay, time=float(self.core.steps[0]) * self.config.dt,
+            belief=self.core.task.frame(0),  # what the task draws (ca_env.task.Task.frame)
         )
         return frame if self.render_mode == "rgb_array" else None
 

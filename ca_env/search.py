@@ -98,6 +98,20 @@ SEARCH_PARAMS: dict[str, Any] = {
 #: Speed below which a vehicle keeps its last heading (the field of view's centre), m/s.
 HEADING_SPEED = 1e-3
 
+#: Per-agent info keys of the search task (:meth:`ca_env.task.SearchTask.infos`), the team belief, the same
+#: for every agent: ``search_entropy`` (float, nats), ``search_target_entropy`` ``(T,)``, ``search_mean``
+#: ``(T, 2)`` m, ``search_cov`` ``(T, 2, 2)`` m^2, ``search_localised`` (bool),
+#: ``search_localisation_error`` (float, m) and ``search_bearings`` ``(N, T)`` rad (each vehicle's
+#: bearing to each target this step, NaN where it took none).
+SEARCH_INFO_KEYS = ("search_entropy", "search_target_entropy", "search_mean", "search_cov", "search_localised",
+                    "search_localisation_error", "search_bearings")
+
+
+def search_fields(report: dict[str, Any]) -> dict[str, Any]:
+    """The :data:`SEARCH_INFO_KEYS` values from a belief report (:meth:`SearchBelief.info`)."""
+    return {f"search_{key}": report[key] for key in
+            ("entropy", "target_entropy", "mean", "cov", "localised", "localisation_error", "bearings")}
+
 
 @dataclass(frozen=True)
 class SearchParams:
@@ -485,7 +499,7 @@ class SearchBelief:
         return out
 
     def info(self, b: int, particles: bool = False) -> dict[str, Any]:
-        """Copy ``b``'s belief (the ``search_*`` infos, :func:`ca_env.episode.search_fields`): ``entropy``
+        """Copy ``b``'s belief (the ``search_*`` infos, :func:`search_fields`): ``entropy``
         (team, nats), ``target_entropy`` ``(T,)``, ``mean`` ``(T, 2)``, ``cov`` ``(T, 2, 2)``, ``localised``,
         ``localisation_error`` (m), ``bearings`` ``(N, T)``; with ``particles`` also ``particles``
         ``(T, P, 2)`` and ``weights``."""

@@ -57,7 +57,6 @@ except ImportError as error:  # pragma: no cover - the torchrl extra is missing
 from ca_env.config import EnvConfig
 from ca_env.core import SwarmCore
 from ca_env.episode import EpisodeRunner, base_columns, checked_penalty, reset_shield_columns
-from ca_env.observation import observation_bounds
 from ca_env.parallel import ACTION_LIMIT
 
 #: The group that holds every vehicle.
@@ -155,7 +154,7 @@ class SwarmTorchRLEnv(EnvBase):
     def _make_specs(self) -> None:
         b, n = self.batch_size[0], self.n_agents
         group = torch.Size([b, n])
-        low, high = observation_bounds(self.config.neighbors_observed, self.config.n_targets)
+        low, high = self.config.task_type.observation_bounds(self.config)
         d = len(low)
         dtypes = {**INFO_DTYPES, **(SHIELD_INFO_DTYPES if self.shield is not None else {})}
         info = Composite(

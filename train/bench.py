@@ -84,9 +84,9 @@ def bench_core(n_agents: int = 8, batch_sizes: Sequence[int] = (1, 64, 1024), se
                 if done.size:
                     core.reset(indices=done)
 
-        # Chunks are whole sensing periods: the search task's filter runs every `period` steps,
-        # and a chunk that skipped it would time the cheap steps only.
-        period = config.search.sensing_period if config.search is not None else 1
+        # Chunks are whole update periods of the task (the search task's filter runs every sensing
+        # period), and a chunk that skipped the update would time the cheap steps only.
+        period = core.task.update_period
         warmup = period * max(1, -(-5 // period))
         start = time.perf_counter()
         run(warmup)

@@ -32,8 +32,9 @@ class RolloutResult:
             ``certified_start``.
         record: the recorded episodes when ``record=True`` (GIFs and plots are drawn from
             it), else None.
-        entropy: search task only: ``(T + 1, B)`` the team belief's entropy (nats) at the
-            start and after every step, NaN once a copy's episode has ended; else None.
+        entropy: the task's trace (:meth:`ca_env.task.Task.trace`; the search task's team belief
+            entropy, nats), ``(T + 1, B)``, at the start and after every step, NaN once a copy's
+            episode has ended; None for a task that traces nothing (the goal task).
         final_state: the first episode (copy 0) as it ended: ``positions``, ``velocities``
             ``(N, 2)``, ``active`` ``(N,)`` (the shield's overrides at its last step) and ``steps``;
             kept at any N, without ``record`` (``ca-eval --image`` draws it).
@@ -95,7 +96,8 @@ def rollout(
     bind = getattr(policy, "bind", None)
     if callable(bind):  # a policy that plans on the simulation's public state (agents.InfoSeeker's belief)
         bind(core)
-    entropy = None if core.search is None else [core.search.entropy.copy()]
+    trace = core.task.trace()  # the task's per-copy number (the search task's entropy), or None
+    entropy = None if trace is None else [trace.copy()]
     steps = range(config.max_steps)
     if progress:
         from tqdm.auto import tqdm
@@ -107,7 +109,7 @@ def rollout(
         result = runner.step(policy.act_array(observations))
         observations = result.observations
         if entropy is not None:
-            entropy.append(np.where(result.counted, core.search.entropy, np.nan))
+            entropy.append(np.where(result.counted, core.task.trace(), np.nan))
         # Copy 0's episode ends here (at the latest at max_steps >= 1, truncated): keep its state.
         if len(result.finished) and result.finished[0] == 0:
             final_state = {"positions": core.positions[0].copy(), "velocities": core.velocities[0].copy(),
