@@ -160,8 +160,7 @@ def diagnose(options: dict[str, Any], steps: int = 1000, tail: int = 200) -> dic
     from ca_env.dynamics import braking_acceleration
     from ca_env.episode import EpisodeRunner
     from shield import Shield
-    from shield.braking import stopping_length
-    from shield.robust import set_blur
+    from shield.robust import set_blur, stopping_length
 
     config = EnvConfig(scenario="antipodal", n_agents=8, max_steps=steps, **CONDITION_PRESETS["starmac"],
                        message_intent=True, view_filter=True)
