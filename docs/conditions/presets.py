@@ -1,9 +1,11 @@
 """The table of docs/conditions.md, "The validation rows under the presets" (issue 24), from the ca-validate JSONs
 beside this file: presets_perfect.json (the default law, perfect information), presets_starmac.json and
-presets_crazyswarm.json (separate_moving, intent and the set filter on each preset). Prints markdown:
+presets_crazyswarm.json (separate_moving, intent and the set filter on each preset; a run over part of the rows
+as presets_NAME_PART.json). Prints markdown:
 
     python docs/conditions/presets.py
 """
+import glob
 import json
 import os
 
@@ -13,12 +15,16 @@ NAMES = ("perfect", "starmac", "crazyswarm")
 
 
 def load(name):
-    """The rows of presets_NAME.json, or {} where it is missing."""
-    path = os.path.join(os.path.dirname(os.path.abspath(__file__)), f"presets_{name}.json")
-    if not os.path.exists(path):
-        return {}
-    with open(path) as handle:
-        return json.load(handle)["table"]["rows"]
+    """The rows of presets_NAME.json and presets_NAME_*.json (one run, or several over parts of the rows) merged,
+    or {} where there are none."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    rows = {}
+    for path in sorted(glob.glob(os.path.join(here, f"presets_{name}.json")) +
+                       glob.glob(os.path.join(here, f"presets_{name}_*.json"))):
+        with open(path) as handle:
+            rows.update({key: row for key, row in json.load(handle)["table"]["rows"].items()
+                         if row.get("status") == "done"})
+    return rows
 
 
 def main():
