@@ -244,7 +244,8 @@ class SwarmEnv(ParallelEnv):
     def belief(self, particles: bool = True) -> dict[str, Any] | None:
         """The search task's belief (:meth:`ca_env.search.SearchBelief.info`), with particles and
         weights by default; None for the goal task."""
-        return None if self.core.search is None else self.core.search.info(0, particles=particles)
+        belief = getattr(self.core.task, "belief", None)  # a task that holds a belief (ca_env.task.SearchTask)
+        return None if belief is None else belief.info(0, particles=particles)
 
     def physical_state(self) -> PhysicalState:
         """Current ``positions``, ``velocities``, ``goals`` ``(N, 2)`` and ``a_max`` ``(N,)``.

@@ -3,7 +3,9 @@ outside the package, plugged in through the same hooks and run through SwarmEnv.
 
 from __future__ import annotations
 
+import ast
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -197,3 +199,32 @@ def test_a_users_task_draws_with_the_default_painter_and_runs_batched(beacon):
     assert result.entropy is None and result.record.task is None
     assert len(result.episodes) == 2 and all(math.isfinite(e["beacon_distance"]) for e in result.episodes)
     assert result.metrics["beacon_distance"] == pytest.approx(np.mean([e["beacon_distance"] for e in result.episodes]))
+
+
+#: The modules that drive episodes: they call the task's hooks and never ask which task it is.
+DRIVERS = ("ca_env/core.py", "ca_env/episode.py", "ca_env/parallel.py", "ca_env/rendering.py", "ca_env/sb3.py",
+           "ca_env/torchrl.py", "train/rollout.py", "train/bench.py")
+
+
+def _mode_checks(path: Path) -> list[str]:
+    """Comparisons with a task's name, and ``x.search is (not) None`` tests, in ``path``'s code."""
+    found = []
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if not isinstance(node, ast.Compare):
+            continue
+        operands = [node.left, *node.comparators]
+        named = any(isinstance(o, ast.Constant) and o.value in TASK_TYPES for o in operands)
+        flag = any(isinstance(o, ast.Attribute) and o.attr == "search" for o in operands) and any(
+            isinstance(o, ast.Constant) and o.value is None for o in operands)
+        if named or flag:
+            found.append(f"{path.name}:{node.lineno}: {ast.unparse(node)}")
+    return found
+
+
+def test_the_episode_drivers_hold_no_task_mode_flag(tmp_path):
+    flagged = tmp_path / "flagged.py"
+    flagged.write_text("if core.search is None:\n    pass\nsearch = config.task == 'search'\nok = task.name == x\n")
+    assert len(_mode_checks(flagged)) == 2  # the check sees both kinds of flag, and not a comparison of names
+    root = Path(__file__).resolve().parents[1]
+    found = [line for name in DRIVERS for line in _mode_checks(root / name)]
+    assert found == [], found
