@@ -117,7 +117,9 @@ def _ray_distance(normals, bounds, direction):
     """Distance from the vehicle (``x = 0``, inside the cell) to the boundary along ``direction`` ``(M, 2)``
     (``inf`` where the ray never leaves), m: the firmware's ``rayScale |g|``."""
     along = np.einsum("mkc,mc->mk", normals, direction)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    # A subnormal direction's projection overflows the quotient to inf: that face is then never reached
+    # along it, which is what inf stands for here.
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         scale = np.where(along > 0.0, np.maximum(bounds, 0.0) / np.where(along > 0.0, along, 1.0), np.inf)
     length = norm(direction)
     nearest = scale.min(axis=-1, initial=np.inf)
