@@ -121,7 +121,8 @@ SCRIPTED = ("goal", "random", "zero", "pursuer", "info")
 
 
 def make_policy(spec: str, config: EnvConfig, seed: int | None = None) -> ArrayPolicy:
-    """A policy by name (``goal``, ``random``, ``zero``, ``pursuer``, ``info``) or a path to an SB3 model.
+    """A policy by name (``goal``, ``random``, ``zero``, ``pursuer``, ``info``), a path to an SB3 model (``.zip``)
+    or to a MAPPO model (``.pt``, :mod:`agents.mappo_policy`).
 
     ``info`` is :class:`InfoSeeker` (search task only); it reads the belief of the simulation it is
     bound to (:meth:`InfoSeeker.bind`; :func:`train.rollout.rollout` binds it).
@@ -136,6 +137,14 @@ def make_policy(spec: str, config: EnvConfig, seed: int | None = None) -> ArrayP
         return ZeroPolicy()
     if spec == "pursuer":
         return Pursuer()
+    if spec.endswith(".pt"):  # a MAPPO run's model.pt (ca-train --backend torchrl)
+        from agents.mappo_policy import load_policy
+
+        policy = load_policy(spec)
+        if policy.obs_dim != config.observation_size:
+            raise ValueError(f"model {spec} expects observations of size {policy.obs_dim}, but this config gives "
+                             f"{config.observation_size} (neighbors_observed={config.neighbors_observed})")
+        return policy
     if spec.endswith(".zip") or Path(spec).exists():
         policy = SB3Policy(spec)
         expected = (config.observation_size,)
@@ -145,7 +154,8 @@ def make_policy(spec: str, config: EnvConfig, seed: int | None = None) -> ArrayP
                 f"but this config gives {expected} (neighbors_observed={config.neighbors_observed})"
             )
         return policy
-    raise ValueError(f"unknown policy {spec!r}: use one of {list(SCRIPTED)} or a path to a saved SB3 model (.zip)")
+    raise ValueError(f"unknown policy {spec!r}: use one of {list(SCRIPTED)} or a path to a saved model (SB3 .zip, "
+                     "MAPPO .pt)")
 
 
 __all__ = ["ArrayPolicy", "GoalSeeker", "InfoSeeker", "Policy", "Pursuer", "RandomPolicy", "SB3Policy", "ZeroPolicy",

@@ -110,3 +110,86 @@ def test_mappo_learns_on_a_tiny_run(tmp_path, capsys):
     before = rollout(config, untrained, seeds).metrics["mean_return"]
     after = rollout(config, trained, seeds).metrics["mean_return"]
     assert after > before + 3.0, (before, after)  # measured: 0.71 before, 7.95 after
+
+
+def rows_of(run) -> list[dict]:
+    return list(csv.DictReader((run / "metrics.csv").open()))
+
+
+def test_mappo_lagrangian_writes_its_cost_critic_and_multiplier(tmp_path):
+    args = tiny_args(tmp_path, algo="mappo-lagrangian", timesteps=1, n_envs=2, n_steps=8, max_steps=5,
+                     n_agents=[3], cost_limit=0.0, lagrange_kp=0.0, lagrange_kd=0.0, lagrange_lr=0.5)
+    result = train(args)
+    assert result["timesteps"] == 8 * 2 * 3
+    run = tmp_path / "run"
+    saved = torch.load(run / "model.pt", weights_only=True)
+    assert saved["algo"] == "mappo-lagrangian" and {"actor", "critic", "cost_critic", "optimizer"} <= set(saved)
+    assert saved["multiplier"]["ki"] == 0.5
+    (row,) = rows_of(run)
+    assert {"lagrange_lambda", "cost_estimate", "cost_value_loss"} <= set(row)
+    # The estimate is the rollout's cost rate times the episode length, and lambda one dual-ascent step on it.
+    assert float(row["cost_estimate"]) == pytest.approx(float(row["cost_rate"]) * 5)
+    assert float(row["lagrange_lambda"]) == pytest.approx(0.5 * float(row["cost_estimate"]))
+    assert np.isfinite(float(row["cost_value_loss"]))
+    assert mappo.load_policy(run / "model.pt").act_array(np.zeros((1, 3, D), dtype=np.float32)).shape == (1, 3, 2)
+
+
+def test_lagrangian_advantages_weigh_the_cost_by_lambda():
+    from tensordict import TensorDict
+
+    reward = torch.tensor([[1.0, 3.0]]).reshape(1, 2, 1, 1)
+    cost = torch.tensor([[4.0, 2.0]]).reshape(1, 2, 1, 1)
+    batch = TensorDict({"advantage": reward.clone(), ("agents", "cost_advantage"): cost}, batch_size=[1, 2])
+    mappo.lagrangian_advantages([batch], 3.0)
+    # standardised: reward [-1, 1], cost [1, -1]; (A_r - 3 A_c) / 4 = [-1, 1]
+    torch.testing.assert_close(batch["advantage"].reshape(-1), torch.tensor([-1.0, 1.0]))
+    batch = TensorDict({"advantage": reward.clone(), ("agents", "cost_advantage"): -cost}, batch_size=[1, 2])
+    mappo.lagrangian_advantages([batch], 3.0)
+    torch.testing.assert_close(batch["advantage"].reshape(-1), torch.tensor([0.5, -0.5]))
+
+
+@pytest.mark.parametrize("algo", ["mappo", "mappo-lagrangian"])
+def test_resume_extends_a_torchrl_run(tmp_path, algo):
+    args = tiny_args(tmp_path, algo=algo, timesteps=1, n_envs=2, n_steps=8, max_steps=5, n_agents=[3])
+    train(args)
+    run = tmp_path / "run"
+    before = torch.load(run / "model.pt", weights_only=True)
+    assert main(["--resume", str(run), "--timesteps", "60", "--no-progress"]) == 0
+    after = torch.load(run / "model.pt", weights_only=True)
+    assert before["timesteps"] == 48 and after["timesteps"] == 96
+    assert [row["timesteps"] for row in rows_of(run)] == ["48", "96"]
+    assert json.loads((run / "config.json").read_text())["args"]["timesteps"] == 60
+    assert not torch.equal(before["actor"]["net.0.weight"], after["actor"]["net.0.weight"])  # it trained on
+    if algo == "mappo-lagrangian":
+        assert len(after["multiplier"]["history"]) == 1 + 2  # its start and two updates: it went on from its state
+
+
+def test_resume_of_a_finished_torchrl_run_needs_more_timesteps(tmp_path, capsys):
+    train(tiny_args(tmp_path, timesteps=1, n_envs=2, n_steps=8, max_steps=5, n_agents=[3]))
+    with pytest.raises(SystemExit) as stop:
+        main(["--resume", str(tmp_path / "run"), "--no-progress"])
+    assert stop.value.code == 2 and "--timesteps" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_mappo_lagrangian_learns_and_lambda_follows_the_cost(tmp_path):
+    # The slow MAPPO test's run with MAPPO-L on top: plain dual ascent (kp = kd = 0) so that every row's lambda can
+    # be checked against the cost estimate it was updated on.
+    from train.lagrangian import dual_ascent
+
+    args = tiny_args(tmp_path, algo="mappo-lagrangian", timesteps=40_000, cost_limit=0.5, lagrange_lr=0.05,
+                     lagrange_kp=0.0, lagrange_kd=0.0)
+    train(args)
+    rows = rows_of(tmp_path / "run")
+    multiplier = 0.0
+    for row in rows:
+        multiplier = dual_ascent(multiplier, float(row["cost_estimate"]), 0.5, 0.05)
+        assert float(row["lagrange_lambda"]) == pytest.approx(multiplier, abs=1e-9)
+    lambdas = [float(row["lagrange_lambda"]) for row in rows]
+    assert max(lambdas) > 0.0  # the cost went over the limit and lambda rose with it
+    config, seeds = args.env_configs()[0], list(range(10_000, 10_016))
+    torch.manual_seed(args.seed)
+    untrained = mappo.MappoPolicy(mappo.GaussianActor(config.observation_size, args.layers(), args.log_std_init))
+    before = rollout(config, untrained, seeds).metrics["mean_return"]
+    after = rollout(config, mappo.load_policy(tmp_path / "run" / "model.pt"), seeds).metrics["mean_return"]
+    assert after > before + 3.0, (before, after, lambdas[-1])

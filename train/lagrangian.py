@@ -43,6 +43,14 @@ from torch.nn import functional
 COLUMNS = ("lagrange_lambda", "cost_estimate", "episode_cost", "cost_value_loss")
 
 
+def episode_cost_estimate(cost_rate: float, episode_steps: int) -> float:
+    """``J_c``'s estimate from a rollout: its mean cost per agent-step times the episode length, steps.
+
+    Every row of the rollout counts every step, so the estimate exists in rollouts where no episode ended.
+    """
+    return float(cost_rate) * int(episode_steps)
+
+
 def dual_ascent(multiplier: float, mean_cost: float, limit: float, lr: float) -> float:
     """One projected dual-ascent step: ``max(0, lambda + lr * (mean_cost - limit))``."""
     return max(0.0, multiplier + lr * (mean_cost - limit))
@@ -256,7 +264,7 @@ class LagrangianPPO(PPO):
         cost_buffer.episode_starts[:] = buffer.episode_starts
         cost_buffer.compute_returns_and_advantage(last_values=self.cost_values(self._last_obs),
                                                   dones=np.asarray(self._last_episode_starts))
-        estimate = float(self.step_costs.mean()) * self.episode_steps
+        estimate = episode_cost_estimate(float(self.step_costs.mean()), self.episode_steps)
         multiplier = self.multiplier.update(estimate, self.cost_limit)
         buffer.advantages[:] = combine_advantages(buffer.advantages, cost_buffer.advantages, multiplier)
         episode_cost = float(np.mean(self.finished_costs)) if self.finished_costs else float("nan")

@@ -1,4 +1,4 @@
-"""MAPPO on the native TorchRL env: ``ca-train --backend torchrl --algo mappo``.
+"""MAPPO and MAPPO-L on the native TorchRL env: ``ca-train --backend torchrl --algo {mappo, mappo-lagrangian}``.
 
 Reads top to bottom, like cleanrl. The pieces:
 
@@ -14,12 +14,20 @@ Reads top to bottom, like cleanrl. The pieces:
 * **Loss**: TorchRL's ``ClipPPOLoss`` with its GAE value estimator on the group's own reward and done keys;
   the project's own modules for the networks (TorchRL's ``MultiAgentMLP`` with ``centralised=True`` concatenates
   the agents, which fixes N).
+* **MAPPO-L** (``--algo mappo-lagrangian``; Gu et al. 2021, SafePO's form): a centralised **cost critic** of the
+  same DeepSets form learns the discounted cost (the env's per-vehicle ``("agents", "cost")``), TorchRL's GAE on
+  it gives ``A_c``, and the actor's PPO loss uses ``(A_r - lambda A_c) / (1 + lambda)``
+  (:func:`train.lagrangian.combine_advantages`, both standardised over the iteration's rollout; TorchRL's
+  per-minibatch normalisation off). Lambda is :class:`train.lagrangian.PIDLagrangian`, updated once per
+  iteration on :func:`train.lagrangian.episode_cost_estimate` of the rollout, exactly as ``ppo-lagrangian``.
 
-A run folder holds ``model.pt`` (actor and critic weights and their shapes; :func:`load_policy` makes an
-:class:`agents.ArrayPolicy` of it for :func:`train.rollout.rollout`), ``config.json`` and ``metrics.csv`` (one row
-per iteration, the columns of :data:`train.metrics_csv.METRIC_COLUMNS` from the episodes that ended in it, plus
-``step_return_mean``, ``cost_rate`` and ``step_intervention_rate`` per agent-step of the rollout). Ctrl-C or
-SIGTERM saves ``model.pt`` as it stands and returns ``interrupted=True``; there is no resume yet.
+A run folder holds ``model.pt`` (the networks' weights and shapes, the optimiser, the multiplier and the agent-steps
+trained; :func:`load_policy` makes an :class:`agents.ArrayPolicy` of it for :func:`train.rollout.rollout` and
+``ca-eval``), ``config.json`` and ``metrics.csv`` (one row per iteration, the columns of
+:data:`train.metrics_csv.METRIC_COLUMNS` from the episodes that ended in it, plus ``step_return_mean``,
+``cost_rate`` and ``step_intervention_rate`` per agent-step of the rollout, and for MAPPO-L
+:data:`LAGRANGIAN_COLUMNS`). Ctrl-C or SIGTERM saves ``model.pt`` as it stands and returns ``interrupted=True``;
+``ca-train --resume RUN`` goes on from it (fresh episodes, as an SB3 run resumes).
 """
 
 from __future__ import annotations
@@ -27,7 +35,6 @@ from __future__ import annotations
 import csv
 import io
 import math
-import pickle
 import time
 import warnings
 from pathlib import Path
@@ -37,7 +44,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from agents.base import ArrayPolicy
+from agents.mappo_policy import GaussianActor, MappoPolicy, load_policy, mlp, read_model
 from train import cli
 from train.metrics_csv import METRIC_COLUMNS
 
@@ -48,37 +55,15 @@ EPISODE_COLUMNS = {"ep_return_mean": "mean_return", "goals_reached": "goals_reac
                    "violations_per_1000_agent_steps": "violations_per_1000_agent_steps",
                    "min_separation": "min_separation", "intervention_rate": "intervention_rate",
                    "mean_correction": "mean_correction"}
+#: Extra columns of a MAPPO-L run's ``metrics.csv``: lambda after the iteration's update, the estimate of the episode
+#: cost it was updated on (steps below d_min per vehicle and episode), and the cost critic's mean loss.
+LAGRANGIAN_COLUMNS = ("lagrange_lambda", "cost_estimate", "cost_value_loss")
 GROUP = "agents"
+__all__ = ["DeepSetsCritic", "GaussianActor", "MappoPolicy", "load_critic", "load_policy", "mlp", "read_model",
+           "save_model", "train_mappo"]
 
 
 # --- 1. the networks ---------------------------------------------------------------------------------------------
-
-def mlp(inputs: int, layers: Sequence[int], outputs: int) -> nn.Sequential:
-    """A tanh MLP ``inputs -> layers... -> outputs`` on the last dimension (SB3's default activation)."""
-    modules, width = [], inputs
-    for size in layers:
-        modules += [nn.Linear(width, size), nn.Tanh()]
-        width = size
-    modules.append(nn.Linear(width, outputs))
-    return nn.Sequential(*modules)
-
-
-class GaussianActor(nn.Module):
-    """The shared, decentralised actor: ``(..., N, D)`` observations -> ``loc``, ``scale`` ``(..., N, 2)``.
-
-    Args:
-        obs_dim: ``D``. layers: hidden sizes. log_std_init: initial log standard deviation.
-    """
-
-    def __init__(self, obs_dim: int, layers: Sequence[int], log_std_init: float):
-        super().__init__()
-        self.net = mlp(obs_dim, layers, 2)
-        self.log_std = nn.Parameter(torch.full((2,), float(log_std_init)))
-
-    def forward(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        loc = self.net(observation)
-        return loc, self.log_std.exp().expand_as(loc)
-
 
 class DeepSetsCritic(nn.Module):
     """The centralised critic: ``(..., N, D)`` observations -> ``(..., N, 1)`` values, for any N.
@@ -117,10 +102,25 @@ def make_modules(actor_net: GaussianActor, critic_net: DeepSetsCritic):
     return actor, critic
 
 
+def make_cost_estimator(cost_net: DeepSetsCritic, gamma: float, lmbda: float):
+    """MAPPO-L's cost critic (``ValueOperator`` writing ``("agents", "cost_value")``) and TorchRL's GAE on the cost,
+    which writes ``("agents", "cost_advantage")`` and ``("agents", "cost_value_target")`` ``(B, T, N, 1)``."""
+    from torchrl.modules import ValueOperator
+    from torchrl.objectives.value import GAE
+
+    cost_critic = ValueOperator(cost_net, in_keys=[(GROUP, "observation")], out_keys=[(GROUP, "cost_value")])
+    estimator = GAE(gamma=gamma, lmbda=lmbda, value_network=cost_critic)
+    estimator.set_keys(reward=(GROUP, "cost"), done=(GROUP, "done"), terminated=(GROUP, "terminated"),
+                       value=(GROUP, "cost_value"), advantage=(GROUP, "cost_advantage"),
+                       value_target=(GROUP, "cost_value_target"))
+    return cost_critic, estimator
+
+
 # --- 2. the envs of the training mix ------------------------------------------------------------------------------
 
-def make_envs(args) -> list:
-    """One :class:`ca_env.torchrl.SwarmTorchRLEnv` of ``args.n_envs`` copies per mix entry, seeded per entry."""
+def make_envs(args, seed_offset: int = 0) -> list:
+    """One :class:`ca_env.torchrl.SwarmTorchRLEnv` of ``args.n_envs`` copies per mix entry, seeded per entry
+    (``seed_offset``: a resumed run's fresh episodes)."""
     from ca_env.torchrl import SwarmTorchRLEnv
     from shield import Shield
 
@@ -129,50 +129,31 @@ def make_envs(args) -> list:
         shield = None if args.shield == "none" else Shield.for_config(args.shield, config, **args.shield_options)
         env = SwarmTorchRLEnv(config, batch_size=[args.n_envs], shield=shield,
                               intervention_penalty=args.intervention_penalty)
-        env.set_seed(args.seed * 100_000 + 1000 * k)
+        env.set_seed(args.seed * 100_000 + 1000 * k + seed_offset)
         envs.append(env)
     return envs
 
 
 # --- 3. the policy for evaluation ---------------------------------------------------------------------------------
 
-class MappoPolicy(ArrayPolicy):
-    """The trained actor's mean action, for :func:`train.rollout.rollout` (``act_array`` on ``(B, N, D)``)."""
-
-    def __init__(self, actor: GaussianActor):
-        self.actor = actor
-
-    def act_array(self, observations: np.ndarray) -> np.ndarray:
-        with torch.no_grad():
-            loc, _ = self.actor(torch.as_tensor(np.asarray(observations, dtype=np.float32)))
-        return loc.numpy().astype(float)
-
-
-def save_model(path: Path, actor: GaussianActor, critic: DeepSetsCritic, obs_dim: int, layers: Sequence[int],
-               timesteps: int) -> None:
-    """``model.pt``: both networks' weights and the shapes that rebuild them (written atomically)."""
+def save_model(path: Path, nets: dict[str, nn.Module], algo: str, obs_dim: int, layers: Sequence[int],
+               timesteps: int, optimizer: torch.optim.Optimizer | None = None, multiplier=None) -> None:
+    """``model.pt``: the networks' weights (``nets``: ``actor``, ``critic`` and for MAPPO-L ``cost_critic``), the
+    shapes that rebuild them, the agent-steps trained, and what ``--resume`` needs (the optimiser's state, the PID
+    multiplier's fields); written atomically."""
+    state = {"algo": algo, "obs_dim": obs_dim, "layers": list(layers), "timesteps": int(timesteps),
+             **{name: net.state_dict() for name, net in nets.items()}}
+    if optimizer is not None:
+        state["optimizer"] = optimizer.state_dict()
+    if multiplier is not None:
+        state["multiplier"] = {key: value for key, value in vars(multiplier).items()}
     with cli.atomic_open(path) as handle:
-        torch.save({"algo": "mappo", "obs_dim": obs_dim, "layers": list(layers), "timesteps": int(timesteps),
-                    "actor": actor.state_dict(), "critic": critic.state_dict()}, handle)
+        torch.save(state, handle)
 
 
-def read_model(path: str | Path) -> dict[str, Any]:
-    """The contents of a run's ``model.pt`` (:func:`save_model`), or ``ValueError`` naming ``path``."""
-    try:
-        saved = torch.load(Path(path), map_location="cpu", weights_only=True)
-        if not isinstance(saved, dict) or saved.get("algo") != "mappo":
-            raise TypeError("no 'algo': 'mappo' entry")
-        return saved
-    except (OSError, EOFError, KeyError, TypeError, RuntimeError, ValueError, pickle.UnpicklingError) as error:
-        raise ValueError(f"path: {path} is not a MAPPO model.pt ({error})") from None
-
-
-def load_policy(path: str | Path) -> MappoPolicy:
-    """The :class:`MappoPolicy` of a run's ``model.pt`` (``ValueError`` naming ``path`` for anything else)."""
-    saved = read_model(path)
-    actor = GaussianActor(saved["obs_dim"], saved["layers"], 0.0)
-    actor.load_state_dict(saved["actor"])
-    return MappoPolicy(actor.eval())
+def saved_timesteps(path: str | Path) -> int:
+    """The agent-steps a ``model.pt`` was trained for (``ValueError`` naming ``path`` for anything else)."""
+    return int(read_model(path)["timesteps"])
 
 
 def load_critic(path: str | Path) -> DeepSetsCritic:
@@ -203,43 +184,104 @@ def metric_row(batches: list, episodes: list[dict[str, Any]], timesteps: int, el
     return row
 
 
-def write_metrics(path: Path, rows: list[dict[str, Any]]) -> None:
-    """The whole ``metrics.csv``, rewritten atomically after each iteration (a few hundred rows at most)."""
+def write_metrics(path: Path, rows: list[dict[str, Any]], extra: Sequence[str] = ()) -> None:
+    """The whole ``metrics.csv``, rewritten atomically after each iteration (a few hundred rows at most);
+    ``extra``: further columns (:data:`LAGRANGIAN_COLUMNS`)."""
     text = io.StringIO()
-    writer = csv.DictWriter(text, fieldnames=METRIC_COLUMNS + STEP_COLUMNS)
+    writer = csv.DictWriter(text, fieldnames=METRIC_COLUMNS + STEP_COLUMNS + tuple(extra))
     writer.writeheader()
     writer.writerows(rows)
     cli.atomic_write_text(path, text.getvalue())
 
 
+def read_metrics(path: Path, timesteps: int) -> list[dict[str, Any]]:
+    """The rows of an earlier ``metrics.csv`` up to ``timesteps`` agent-steps (a resumed run appends to them)."""
+    if not path.is_file():
+        return []
+    with path.open(newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    return [row for row in rows if float(row.get("timesteps") or 0) <= timesteps]
+
+
+def lagrangian_advantages(batches: list, multiplier: float) -> None:
+    """Replace each batch's ``"advantage"`` by :func:`train.lagrangian.combine_advantages` of it and the cost
+    advantage, both standardised over every batch of the iteration (the whole rollout, as ppo-lagrangian)."""
+    from train.lagrangian import combine_advantages
+
+    reward = [batch["advantage"] for batch in batches]
+    cost = [batch[GROUP, "cost_advantage"] for batch in batches]
+    combined = combine_advantages(torch.cat([a.reshape(-1) for a in reward]).numpy().astype(np.float64),
+                                  torch.cat([a.reshape(-1) for a in cost]).numpy().astype(np.float64), multiplier)
+    offset = 0
+    for batch, advantage in zip(batches, reward):
+        size = advantage.numel()
+        batch["advantage"] = torch.as_tensor(combined[offset:offset + size], dtype=advantage.dtype).reshape(
+            advantage.shape)
+        offset += size
+
+
 def train_mappo(args) -> dict[str, Any]:
-    """Train MAPPO as ``args`` (:class:`train.train.TrainArgs`) say; returns what :func:`train.train.train` returns.
+    """Train MAPPO or MAPPO-L as ``args`` (:class:`train.train.TrainArgs`) say; returns what
+    :func:`train.train.train` returns.
 
     ``args.timesteps`` counts agent-steps; each iteration collects ``args.n_steps`` steps of every copy of every
     mix entry, then runs ``args.n_epochs`` epochs of minibatches of about ``args.batch_size`` agent-steps (each
-    minibatch from one mix entry: the critic pools over one swarm).
+    minibatch from one mix entry: the critic pools over one swarm). With ``args.resume`` the run goes on from its
+    ``model.pt`` (weights, optimiser, multiplier, agent-steps) on fresh episodes.
     """
     from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
+    from train.lagrangian import episode_cost_estimate, pid_from_args
+
+    lagrangian = args.algo == "mappo-lagrangian"
     torch.manual_seed(args.seed)
     torch.set_num_threads(args.torch_threads)
     run_dir = Path(args.run_dir)
-    envs = make_envs(args)
+    saved = read_model(run_dir / "model.pt") if args.resume is not None else None
+    if saved is not None and saved["algo"] != args.algo:
+        raise ValueError(f"argument --resume: {run_dir / 'model.pt'} is a {saved['algo']} model, not {args.algo}")
+    envs = make_envs(args, seed_offset=0 if saved is None else 7)
     obs_dim, layers = envs[0].config.observation_size, args.layers()
     actor_net, critic_net = GaussianActor(obs_dim, layers, args.log_std_init), DeepSetsCritic(obs_dim, layers)
+    nets: dict[str, nn.Module] = {"actor": actor_net, "critic": critic_net}
+    if lagrangian:
+        nets["cost_critic"] = DeepSetsCritic(obs_dim, layers)
     actor, critic = make_modules(actor_net, critic_net)
     loss = ClipPPOLoss(actor_network=actor, critic_network=critic, clip_epsilon=args.clip_range,
                        entropy_coeff=args.ent_coef, critic_coeff=0.5, loss_critic_type="l2",
-                       normalize_advantage=True)
+                       normalize_advantage=not lagrangian)  # MAPPO-L: combine_advantages standardises
     loss.set_keys(reward=(GROUP, "reward"), action=(GROUP, "action"), sample_log_prob=(GROUP, "action_log_prob"),
                   value=(GROUP, "state_value"), done=(GROUP, "done"), terminated=(GROUP, "terminated"))
     loss.make_value_estimator(ValueEstimators.GAE, gamma=args.gamma, lmbda=args.gae_lambda)
-    optimizer = torch.optim.Adam(loss.parameters(), lr=args.learning_rate, eps=1e-5)
-    generator = torch.Generator().manual_seed(args.seed)
+    parameters = list(loss.parameters())
+    cost_parameters = list(nets["cost_critic"].parameters()) if lagrangian else []
+    optimizer = torch.optim.Adam(parameters + cost_parameters, lr=args.learning_rate, eps=1e-5)
+    if lagrangian:
+        cost_critic, cost_estimator = make_cost_estimator(nets["cost_critic"], args.gamma, args.gae_lambda)
+        multiplier = pid_from_args(args)
+        limit = args.effective_cost_limit()
+    else:
+        multiplier = None
+    timesteps = 0
+    if saved is not None:
+        try:
+            for name, net in nets.items():
+                net.load_state_dict(saved[name])
+            if "optimizer" in saved:
+                optimizer.load_state_dict(saved["optimizer"])
+            if multiplier is not None and "multiplier" in saved:
+                for key, value in saved["multiplier"].items():
+                    setattr(multiplier, key, value)
+        except (KeyError, RuntimeError, ValueError) as error:
+            raise ValueError(f"argument --resume: {run_dir / 'model.pt'} does not match this run's arguments "
+                             f"({error})") from None
+        timesteps = int(saved["timesteps"])
+    generator = torch.Generator().manual_seed(args.seed + timesteps)
+    extra = LAGRANGIAN_COLUMNS if lagrangian else ()
 
     states = [env.reset() for env in envs]
-    rows: list[dict[str, Any]] = []
-    timesteps, start, signum = 0, time.perf_counter(), None
+    rows: list[dict[str, Any]] = read_metrics(run_dir / "metrics.csv", timesteps) if saved is not None else []
+    steps0, start, signum = timesteps, time.perf_counter(), None
     guard = cli.SignalGuard("ca-train")
     with guard:
         try:
@@ -257,43 +299,65 @@ def train_mappo(args) -> dict[str, Any]:
                         batch = torch.stack(steps, dim=1)  # (B, T, N, ...)
                         loss.value_estimator(batch, params=loss.critic_network_params,
                                              target_params=loss.target_critic_network_params)
+                        if lagrangian:
+                            cost_estimator(batch)
                         batches.append(batch)
                         episodes += list(env.episodes)
                         timesteps += batch.numel() * env.n_agents
+                stats: dict[str, float] = {}
+                if lagrangian:
+                    steps_seen = sum(batch["next", GROUP, "cost"].numel() for batch in batches)
+                    cost_rate = sum(float(batch["next", GROUP, "cost"].sum()) for batch in batches) / steps_seen
+                    estimate = episode_cost_estimate(cost_rate, args.max_steps)
+                    stats = {"lagrange_lambda": multiplier.update(estimate, limit), "cost_estimate": estimate}
+                    lagrangian_advantages(batches, stats["lagrange_lambda"])
                 # Learn: n_epochs over minibatches of (copy, step) samples of one swarm each.
+                cost_losses = []
                 for _ in range(args.n_epochs):
                     for batch in batches:
                         flat = batch.reshape(-1)
                         n_agents = flat[GROUP].batch_size[-1]
                         count = max(1, round(flat.numel() * n_agents / args.batch_size))
                         for index in torch.randperm(flat.numel(), generator=generator).chunk(count):
+                            sample = flat[index]
                             with warnings.catch_warnings():
                                 # Normalising over samples and agents together is meant (one shared actor, as SB3
                                 # normalises over every row); TorchRL warns about it at every call.
                                 warnings.filterwarnings("ignore", message="You requested advantage normalization")
-                                terms = loss(flat[index])
+                                terms = loss(sample)
                             total = terms["loss_objective"] + terms["loss_critic"] + terms.get(
                                 "loss_entropy", torch.zeros(()))
+                            if lagrangian:  # the cost critic's own regression, weighted as the reward critic's
+                                predicted = cost_critic(sample.select((GROUP, "observation")).clone())
+                                cost_loss = 0.5 * (predicted[GROUP, "cost_value"]
+                                                   - sample[GROUP, "cost_value_target"]).pow(2).mean()
+                                total = total + cost_loss
+                                cost_losses.append(float(cost_loss.detach()))
                             optimizer.zero_grad()
                             total.backward()
-                            nn.utils.clip_grad_norm_(loss.parameters(), 0.5)
+                            nn.utils.clip_grad_norm_(parameters, 0.5)
+                            if cost_parameters:
+                                nn.utils.clip_grad_norm_(cost_parameters, 0.5)
                             optimizer.step()
+                if lagrangian:
+                    stats["cost_value_loss"] = float(np.mean(cost_losses)) if cost_losses else math.nan
                 elapsed = time.perf_counter() - start
-                rows.append(metric_row(batches, episodes, timesteps, elapsed, timesteps / max(elapsed, 1e-9)))
-                write_metrics(run_dir / "metrics.csv", rows)
+                rows.append({**metric_row(batches, episodes, timesteps, elapsed,
+                                          (timesteps - steps0) / max(elapsed, 1e-9)), **stats})
+                write_metrics(run_dir / "metrics.csv", rows, extra)
                 if args.progress:
                     row = rows[-1]
-                    print(f"ca-train (mappo): {timesteps} agent-steps, step return {row['step_return_mean']:.3f}, "
-                          f"goals {row['goals_reached']:.2f} over {row['episodes']} episodes", flush=True)
+                    print(f"ca-train ({args.algo}): {timesteps} agent-steps, step return "
+                          f"{row['step_return_mean']:.3f}, goals {row['goals_reached']:.2f} over {row['episodes']} "
+                          "episodes" + (f", lambda {row['lagrange_lambda']:.3f}" if lagrangian else ""), flush=True)
         except KeyboardInterrupt as error:
             guard.stop()
             signum = cli.interrupt_signum(error)
         guard.stop()
-        save_model(run_dir / "model.pt", actor_net, critic_net, obs_dim, layers, timesteps)
+        save_model(run_dir / "model.pt", nets, args.algo, obs_dim, layers, timesteps, optimizer, multiplier)
     for env in envs:
         env.close()
     elapsed = time.perf_counter() - start
     return {"run_dir": str(run_dir), "timesteps": int(timesteps), "interrupted": signum is not None,
             "signal": None if signum is None else cli.signal_name(signum),
-            "agent_steps_per_s": timesteps / max(elapsed, 1e-9)}
-
+            "agent_steps_per_s": (timesteps - steps0) / max(elapsed, 1e-9)}

@@ -73,8 +73,12 @@ def _user_law_for_any_n(law: str) -> bool:
 #: Training backends: stable-baselines3 in this process, Ray RLlib (:mod:`train.rllib`), or TorchRL (:mod:`train.mappo`).
 BACKENDS = ("sb3", "rllib", "torchrl")
 #: Algorithms (``--algo``), named as ca-compare's arms: PPO with one shared policy (sb3, rllib), PPO-Lagrangian
-#: with a cost critic (sb3, :mod:`train.lagrangian`), or MAPPO with a centralised critic (torchrl, :mod:`train.mappo`).
-ALGOS = ("ppo", "ppo-lagrangian", "mappo")
+#: with a cost critic (sb3, :mod:`train.lagrangian`), MAPPO with a centralised critic, or MAPPO-L with a centralised
+#: cost critic and the same PID multiplier (torchrl, :mod:`train.mappo`).
+ALGOS = ("ppo", "ppo-lagrangian", "mappo", "mappo-lagrangian")
+#: The algorithms of each backend, and those with a cost limit and a Lagrange multiplier.
+BACKEND_ALGOS = {"sb3": ("ppo", "ppo-lagrangian"), "rllib": ("ppo",), "torchrl": ("mappo", "mappo-lagrangian")}
+LAGRANGIAN_ALGOS = ("ppo-lagrangian", "mappo-lagrangian")
 #: PPO-Lagrangian's defaults (``--cost-limit``, ``--lagrange-lr``, ``--lagrange-kp``, ``--lagrange-kd``), chosen
 #: by the sweep of docs/lagrangian.md: the limit on the mean episode cost (steps below d_min per agent and
 #: episode) and the PID gains of the multiplier (train.lagrangian.PIDLagrangian).
@@ -116,18 +120,20 @@ class TrainArgs:
                                                "PID Lagrange multiplier, advantages (A_r - lambda A_c) / (1 + lambda); "
                                                "--backend sb3), the ca-compare arm of the same name; mappo: the same "
                                                "shared actor with a centralised critic over the whole swarm (needs "
+                                               "--backend torchrl); mappo-lagrangian: MAPPO-L, mappo with a "
+                                               "centralised cost critic and ppo-lagrangian's PID multiplier (needs "
                                                "--backend torchrl)")
     cost_limit: float | None = arg(None, type=cli.optional(cli.non_negative_float), metavar="C",
-                                   help="--algo ppo-lagrangian: the limit on the mean episode cost (steps below d_min "
+                                   help="--algo ppo-lagrangian or mappo-lagrangian: the limit on the mean episode cost (steps below d_min "
                                         f"per agent and episode); none: {COST_LIMIT:g}")
     lagrange_lr: float = arg(LAGRANGE_KI, type=cli.non_negative_float, metavar="KI",
-                             help="--algo ppo-lagrangian: the multiplier's step, the PID's integral gain (lambda per "
+                             help="--algo *-lagrangian: the multiplier's step, the PID's integral gain (lambda per "
                                   "unit of episode cost over the limit, per rollout)")
     lagrange_kp: float = arg(LAGRANGE_KP, type=cli.non_negative_float, metavar="KP",
-                             help="--algo ppo-lagrangian: the PID's proportional gain (0 with --lagrange-kd 0: plain "
+                             help="--algo *-lagrangian: the PID's proportional gain (0 with --lagrange-kd 0: plain "
                                   "dual ascent)")
     lagrange_kd: float = arg(LAGRANGE_KD, type=cli.non_negative_float, metavar="KD",
-                             help="--algo ppo-lagrangian: the PID's derivative gain")
+                             help="--algo *-lagrangian: the PID's derivative gain")
     scenarios: str = arg("random,antipodal", help="comma-separated training mix")
     n_agents: list[int] = cli.n_agents_arg([4, 6, 8], help="comma-separated swarm sizes of the mix")
     # The PPO shape: these defaults learned more goals on antipodal N = 8 than the faster FAST_SHAPE (above).
@@ -181,13 +187,12 @@ class TrainArgs:
             raise ValueError("argument --num-env-runners: needs --backend rllib")
         if self.algo not in ALGOS:
             raise ValueError(f"argument --algo: must be one of {list(ALGOS)}, got {self.algo!r}")
-        if ((self.algo == "mappo") != (self.backend == "torchrl")
-                or (self.algo == "ppo-lagrangian" and self.backend != "sb3")):
-            raise ValueError(f"argument --algo: mappo runs on --backend torchrl, ppo-lagrangian on sb3 and ppo on sb3 "
-                             f"or rllib; got --algo {self.algo!r} with --backend {self.backend!r}")
-        for name, off in (("cost_limit", None), ("checkpoint_every", 0), ("resume", None)):
-            if self.backend == "torchrl" and getattr(self, name) != off:
-                raise ValueError(f"argument {cli.field_flag(TrainArgs, name)}: not with --backend torchrl yet")
+        if self.algo not in BACKEND_ALGOS[self.backend]:
+            raise ValueError(f"argument --algo: mappo and mappo-lagrangian run on --backend torchrl, ppo-lagrangian on "
+                             f"sb3 and ppo on sb3 or rllib; got --algo {self.algo!r} with --backend {self.backend!r}")
+        if self.backend == "torchrl" and self.checkpoint_every != 0:
+            raise ValueError("argument --checkpoint-every: not with --backend torchrl yet (Ctrl-C or SIGTERM saves "
+                             "model.pt, which --resume continues)")
         for name in ("neighbors_observed", "checkpoint_every", "seed", "num_env_runners"):
             value = getattr(self, name)
             if not (isinstance(value, int) and not isinstance(value, bool) and value >= 0):
@@ -205,8 +210,9 @@ class TrainArgs:
                              maximum=maximum)
         if self.cost_limit is not None:
             cli.check_finite(self.cost_limit, "--cost-limit", minimum=0.0)
-            if self.algo != "ppo-lagrangian":
-                raise ValueError("argument --cost-limit: needs --algo ppo-lagrangian (the Lagrangian's limit)")
+            if self.algo not in LAGRANGIAN_ALGOS:
+                raise ValueError("argument --cost-limit: needs --algo ppo-lagrangian or mappo-lagrangian (the "
+                                 "Lagrangian's limit)")
         if self.intervention_penalty > 0 and self.shield == "none":
             raise ValueError("argument --intervention-penalty: needs a shield (--shield robust or many-vehicle)")
         if self.resume is None:
@@ -438,8 +444,12 @@ def saved_timesteps(path: Path) -> int:
     """The ``num_timesteps`` stored in a model zip saved by SB3 (read without loading the networks).
 
     Raises:
-        ValueError: not a readable SB3 model zip.
+        ValueError: not a readable SB3 model zip (or MAPPO ``model.pt``).
     """
+    if Path(path).suffix == ".pt":
+        from train.mappo import saved_timesteps as mappo_timesteps
+
+        return mappo_timesteps(path)
     try:
         with zipfile.ZipFile(path) as archive:
             data = json.loads(archive.read("data"))
@@ -485,8 +495,9 @@ def start_run_folder(args: TrainArgs, run_dir: Path) -> None:
 
 
 def resume_source(run_dir: Path) -> Path:
-    """The model a resumed run starts from: its checkpoint, else its finished model (to extend it)."""
-    for name in ("checkpoint.zip", "model.zip"):
+    """The model a resumed run starts from: its checkpoint, else its finished model (to extend it; a torchrl run's
+    ``model.pt`` is both)."""
+    for name in ("checkpoint.zip", "model.zip", "model.pt"):
         if (run_dir / name).is_file():
             return run_dir / name
     raise FileNotFoundError(f"no checkpoint to resume in {run_dir} (expected {run_dir / 'checkpoint.zip'})")
@@ -578,7 +589,15 @@ def train(args: TrainArgs) -> dict[str, Any]:
     if args.backend == "torchrl":
         from train.mappo import train_mappo
 
-        start_run_folder(args, Path(args.run_dir))
+        run_dir = Path(args.run_dir)
+        if args.resume is None:
+            start_run_folder(args, run_dir)
+        else:
+            trained = saved_timesteps(resume_source(run_dir))
+            if args.timesteps <= trained:
+                raise ValueError(f"argument --timesteps: {run_dir} already trained {trained} agent-steps; pass "
+                                 f"--timesteps N with N > {trained} to extend it")
+            _record_target(run_dir, args)
         return train_mappo(args)
     import torch
     from stable_baselines3 import PPO
@@ -741,7 +760,7 @@ def resume_args(run_dir: str, progress: bool = True, timesteps: int | None = Non
     if timesteps is None:
         if args.backend == "rllib":
             return args
-        if source.name == "model.zip":
+        if source.name == "model.zip" or (source.name == "model.pt" and trained >= args.timesteps):
             raise FileNotFoundError(f"argument --resume: {run_dir} has no checkpoint: the run finished at {trained} "
                                     f"agent-steps; add --timesteps N with N > {trained} to extend it")
         return args

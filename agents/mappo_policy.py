@@ -1,0 +1,90 @@
+"""The actor of a MAPPO run (``ca-train --backend torchrl``) as an :class:`agents.ArrayPolicy`.
+
+:func:`load_policy` reads a run's ``model.pt`` (written by :func:`train.mappo.save_model`) and gives the
+trained actor's mean action, so that ``ca-eval --policy RUN/model.pt``, ``ca-compare`` and
+:func:`train.rollout.rollout` evaluate a MAPPO model as they evaluate an SB3 ``model.zip``
+(:func:`agents.make_policy` takes either). The actor's network lives here, not in :mod:`train.mappo`,
+because ``agents`` may not import ``train``.
+
+Imported only by name (``agents.mappo_policy``) so that ``import agents`` does not import torch.
+"""
+
+from __future__ import annotations
+
+import pickle
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+import torch
+from torch import nn
+
+from agents.base import ArrayPolicy
+
+#: The ``algo`` entries a ``model.pt`` may hold (ca-train's ``--algo`` of the torchrl backend).
+MODEL_ALGOS = ("mappo", "mappo-lagrangian")
+
+
+def mlp(inputs: int, layers: Sequence[int], outputs: int) -> nn.Sequential:
+    """A tanh MLP ``inputs -> layers... -> outputs`` on the last dimension (SB3's default activation)."""
+    modules, width = [], inputs
+    for size in layers:
+        modules += [nn.Linear(width, size), nn.Tanh()]
+        width = size
+    modules.append(nn.Linear(width, outputs))
+    return nn.Sequential(*modules)
+
+
+class GaussianActor(nn.Module):
+    """The shared, decentralised actor: ``(..., N, D)`` observations -> ``loc``, ``scale`` ``(..., N, 2)``.
+
+    Args:
+        obs_dim: ``D``. layers: hidden sizes. log_std_init: initial log standard deviation.
+    """
+
+    def __init__(self, obs_dim: int, layers: Sequence[int], log_std_init: float):
+        super().__init__()
+        self.net = mlp(obs_dim, layers, 2)
+        self.log_std = nn.Parameter(torch.full((2,), float(log_std_init)))
+
+    def forward(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        loc = self.net(observation)
+        return loc, self.log_std.exp().expand_as(loc)
+
+
+class MappoPolicy(ArrayPolicy):
+    """The trained actor's mean action (``act_array`` on ``(..., D)`` observations -> ``(..., 2)``)."""
+
+    def __init__(self, actor: GaussianActor, obs_dim: int | None = None):
+        self.actor = actor
+        self.obs_dim = obs_dim
+
+    def act_array(self, observations: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            loc, _ = self.actor(torch.as_tensor(np.asarray(observations, dtype=np.float32)))
+        return loc.numpy().astype(float)
+
+
+def read_model(path: str | Path) -> dict[str, Any]:
+    """The contents of a run's ``model.pt``, or ``ValueError`` naming ``path`` (``FileNotFoundError`` if absent)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no model file at {path}")
+    try:
+        saved = torch.load(path, map_location="cpu", weights_only=True)
+        if not isinstance(saved, dict) or saved.get("algo") not in MODEL_ALGOS:
+            raise TypeError(f"no 'algo' entry among {list(MODEL_ALGOS)}")
+        return saved
+    except (OSError, EOFError, KeyError, TypeError, RuntimeError, ValueError, pickle.UnpicklingError) as error:
+        raise ValueError(f"path: {path} is not a MAPPO model.pt ({error})") from None
+
+
+def load_policy(path: str | Path) -> MappoPolicy:
+    """The :class:`MappoPolicy` of a run's ``model.pt`` (``ValueError`` naming ``path`` for anything else)."""
+    saved = read_model(path)
+    actor = GaussianActor(saved["obs_dim"], saved["layers"], 0.0)
+    try:
+        actor.load_state_dict(saved["actor"])
+    except (KeyError, RuntimeError) as error:
+        raise ValueError(f"path: {path} holds no actor of its recorded shape ({error})") from None
+    return MappoPolicy(actor.eval(), int(saved["obs_dim"]))
