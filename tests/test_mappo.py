@@ -193,3 +193,49 @@ def test_mappo_lagrangian_learns_and_lambda_follows_the_cost(tmp_path):
     before = rollout(config, untrained, seeds).metrics["mean_return"]
     after = rollout(config, mappo.load_policy(tmp_path / "run" / "model.pt"), seeds).metrics["mean_return"]
     assert after > before + 3.0, (before, after, lambdas[-1])
+
+
+def test_compare_has_the_mappo_arms_on_the_torchrl_backend():
+    from train import compare
+
+    args = compare.parse_args(["--arms", "unshielded,mappo,mappo-shielded,mappo-lagrangian", "--cost-limit", "2.5",
+                               "--preset", "standard"])
+    trainings = compare.all_training_args(args, compare.Path("/tmp/x"))
+    assert [(t.algo, t.backend, t.shield, t.cost_limit) for t in trainings[::3]] == [
+        ("ppo", "sb3", "none", None), ("mappo", "torchrl", "none", None), ("mappo", "torchrl", "robust", None),
+        ("mappo-lagrangian", "torchrl", "none", 2.5)]
+    names = [compare.Path(t.run_dir).name for t in trainings[::3]]
+    assert len(set(names)) == 4  # no arm shares another's training
+    assert all(t.n_envs == compare.MAPPO_SHAPE["n_envs"] for t in trainings[3:])
+    for t in trainings:
+        t.validate()
+
+
+def test_a_mappo_model_goes_through_compare_evaluation_and_ca_eval(tmp_path, capsys):
+    from train import compare
+    from train.evaluate import main as evaluate_main
+
+    args = tiny_args(tmp_path, timesteps=1, n_envs=2, n_steps=8, max_steps=5, n_agents=[3], shield="robust")
+    train(args)
+    model = tmp_path / "run" / "model.pt"
+    assert compare.model_path(tmp_path / "run") == model
+    # compare's evaluation of a mappo-shielded arm whose training is this run (the tiny preset's episodes)
+    compare_args = compare.parse_args(["--arms", "mappo-shielded", "--preset", "tiny", "--jobs", "1",
+                                       "--out", str(tmp_path / "compare"), "--no-progress"])
+    trained = {("train-robust-mappo", 0): {"run_dir": str(tmp_path / "run"), "agent_steps_per_s": 1.0}}
+    evaluated = compare.evaluate_all(compare_args, tmp_path / "compare", trained)
+    metrics = evaluated[("mappo-shielded", 0)]
+    assert set(metrics) == {s.name for s in compare.EVAL_SETS}
+    assert all(0.0 <= metrics[s]["goals_reached"] <= 1.0 for s in metrics)
+    summary = compare.summarise(compare_args, trained, evaluated, 1.0)
+    assert "mappo-shielded" in compare.markdown(summary)
+    out = tmp_path / "eval.json"
+    assert evaluate_main(["--policy", str(model), "--scenario", "random", "--n-agents", "4", "--episodes", "2",
+                          "--max-steps", "20", "--json", str(out), "--no-progress"]) == 0
+    assert "shield robust" in capsys.readouterr().out  # its training's shield, as for an SB3 model
+    summary = json.loads(out.read_text())
+    assert summary["shield"]["law"] == "robust" and summary["policy"] == str(model)
+    with pytest.raises(SystemExit) as stop:  # an observation the model was not made for
+        evaluate_main(["--policy", str(model), "--shield", "none", "--neighbors-observed", "2", "--episodes", "1",
+                       "--no-progress"])
+    assert stop.value.code == 2 and "argument --policy" in capsys.readouterr().err

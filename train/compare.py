@@ -71,7 +71,8 @@ from train.executor import connect_ray, run_jobs
 from train.provenance import markdown_header, provenance as made_by
 from train.seeds import checked_seeds
 from train.statistics import stat, trace_stat
-from train.train import COST_LIMIT as TRAIN_COST_LIMIT, FAST_SHAPE, TRAIN_LAWS, TRAIN_SCENARIO_PARAMS, TrainArgs
+from train.train import (BACKEND_ALGOS, COST_LIMIT as TRAIN_COST_LIMIT, FAST_SHAPE, LAGRANGIAN_ALGOS, TRAIN_LAWS,
+                         TRAIN_SCENARIO_PARAMS, TrainArgs)
 
 
 @dataclass(frozen=True)
@@ -85,6 +86,12 @@ class Condition:
     lagrangian: bool = False  # PPO-Lagrangian against --cost-limit (train/lagrangian.py)
     scripted: str | None = None  # a scripted policy (agents.make_policy name) instead of a training
     task: str | None = None  # the only task the condition runs on (None: any)
+    algo: str = "ppo"  # ca-train's --algo of its training (ppo-lagrangian where ``lagrangian``)
+
+    @property
+    def training_algo(self) -> str:
+        """ca-train's ``--algo`` of the condition's training (:data:`train.train.ALGOS`)."""
+        return "ppo-lagrangian" if self.lagrangian else self.algo
 
     @property
     def training_key(self) -> str | None:
@@ -92,7 +99,8 @@ class Condition:
         if self.scripted is not None:
             return None
         penalty = f"-penalty{self.intervention_penalty:g}" if self.intervention_penalty else ""
-        return f"train-{self.train_law}{penalty}" + ("-lagrangian" if self.lagrangian else "")
+        algo = "" if self.algo == "ppo" else f"-{self.algo}"
+        return f"train-{self.train_law}{penalty}" + ("-lagrangian" if self.lagrangian else "") + algo
 
 
 #: Intervention penalty of the shield-aware condition, per m/s^2 of correction.
@@ -106,8 +114,14 @@ CONDITIONS = (
 )
 #: Further arms, run when named in ``--arms``: one per other law a training can
 #: use (the peer filters ``cbf`` and ``orca``), trained and evaluated under that law.
+#: The MAPPO arms (ca-train --backend torchrl, train/mappo.py): MAPPO unshielded and under the robust shield, and
+#: MAPPO-L (a centralised cost critic and ppo-lagrangian's PID multiplier, against --cost-limit).
+MAPPO_CONDITIONS = (Condition("mappo", "none", "none", algo="mappo"),
+                    Condition("mappo-shielded", "robust", "robust", algo="mappo"),
+                    Condition("mappo-lagrangian", "none", "none", algo="mappo-lagrangian"))
 EXTRA_CONDITIONS = (Condition("ppo-lagrangian", "none", "none", lagrangian=True),
-                    Condition("lagrangian", "none", "none", lagrangian=True)) + tuple(  # lagrangian: the former name
+                    Condition("lagrangian", "none", "none", lagrangian=True)) + MAPPO_CONDITIONS + tuple(
+    # lagrangian: the former name of ppo-lagrangian
     Condition(f"{law}-shielded", law, law) for law in TRAIN_LAWS if law not in {c.train_law for c in CONDITIONS})
 #: Scripted baselines of the search task (issue 12): the paper's information seeker without and with
 #: the robust shield (``agents.InfoSeeker``); they need no training and run by default with ``--task search``.
@@ -178,8 +192,12 @@ TASK_EVAL_SETS = {"goal": EVAL_SETS, "search": SEARCH_EVAL_SETS}
 TASK_METRICS = {"goal": METRICS, "search": SEARCH_METRICS}
 #: Held-out evaluation seeds start here; training seeds are small integers.
 EVAL_SEED_BASE = 10_000
-#: ``--ppo-shape``: TrainArgs overrides of every training (default: ca-train's own defaults).
+#: ``--ppo-shape``: TrainArgs overrides of every SB3 training (default: ca-train's own defaults).
 PPO_SHAPES = {"default": {}, "fast": FAST_SHAPE}
+#: The shape of every MAPPO arm's training, whatever ``--ppo-shape`` says: docs/torchrl.md's example (many copies:
+#: each TorchRL env step has a fixed overhead), 32 copies x 32 steps per mix entry, minibatches of about 1024
+#: agent-steps, 4 epochs, learning rate 1e-3. It learns (tests/test_mappo.py); it is not tuned.
+MAPPO_SHAPE = {"n_envs": 32, "n_steps": 32, "batch_size": 1024, "n_epochs": 4, "learning_rate": 1e-3}
 #: The start on which every condition is drawn and plotted (antipodal N = 8; search task: random N = 4).
 SHOWCASE_SEED = 424_242
 
@@ -377,14 +395,24 @@ def training_args(condition: Condition, seed: int, timesteps: int, out: Path, co
                   env_conditions: str | None = None, task: str = "goal",
                   task_params: dict[str, Any] | None = None, ppo_shape: str = "default",
                   shield_options: dict[str, Any] | None = None) -> TrainArgs:
+    """The :class:`train.train.TrainArgs` of one condition's training with one seed (a MAPPO arm: the torchrl
+    backend and :data:`MAPPO_SHAPE`; the others: SB3 and ``ppo_shape``)."""
+    algo = condition.training_algo
+    backend = next(name for name, algos in BACKEND_ALGOS.items() if algo in algos)
+    shape = MAPPO_SHAPE if backend == "torchrl" else PPO_SHAPES[ppo_shape]
     return TrainArgs(
         run_dir=str(out / "runs" / f"{condition.training_key}-seed{seed}"), seed=seed, timesteps=timesteps,
         shield=condition.train_law, shield_options=dict(shield_options or {}),
-        intervention_penalty=condition.intervention_penalty, progress=False, force=True,
-        algo="ppo-lagrangian" if condition.lagrangian else "ppo",
-        cost_limit=cost_limit if condition.lagrangian else None, env_conditions=env_conditions, task=task,
-        task_params=dict(task_params or {}), **TRAINING_ENV, **PPO_SHAPES[ppo_shape],
+        intervention_penalty=condition.intervention_penalty, progress=False, force=True, algo=algo, backend=backend,
+        cost_limit=cost_limit if algo in LAGRANGIAN_ALGOS else None, env_conditions=env_conditions, task=task,
+        task_params=dict(task_params or {}), **TRAINING_ENV, **shape,
     )
+
+
+def model_path(run_dir: str | Path) -> Path:
+    """The trained model of a run folder: ``model.pt`` (torchrl backend) where it lies there, else ``model.zip``."""
+    run = Path(run_dir)
+    return run / "model.pt" if (run / "model.pt").is_file() else run / "model.zip"
 
 
 #: TrainArgs fields that do not change what a training learns: a saved training is reused whatever they are.
@@ -396,7 +424,7 @@ def _comparable(args: dict[str, Any]) -> dict[str, Any]:
     from train.train import int_list
 
     out = {k: v for k, v in json.loads(json.dumps(args)).items() if k not in NOT_TRAINING_ARGS}
-    if out.get("algo", "ppo") != "ppo-lagrangian":  # the multiplier's gains change no training without it
+    if out.get("algo", "ppo") not in LAGRANGIAN_ALGOS:  # the multiplier's gains change no training without it
         for key in ("lagrange_lr", "lagrange_kp", "lagrange_kd"):
             out.pop(key, None)
     if "n_agents" in out:
@@ -460,7 +488,7 @@ def _train_one(job: tuple[TrainArgs, bool]) -> dict[str, Any]:
     from train.train import train
 
     args, force = job if isinstance(job, tuple) else (job, False)
-    done = Path(args.run_dir) / "model.zip"
+    done = Path(args.run_dir) / ("model.pt" if args.backend == "torchrl" else "model.zip")
     info = Path(args.run_dir) / "train_result.json"
     same = training_differences(args) == []
     if not force and same and done.is_file() and info.is_file():
@@ -512,13 +540,14 @@ def _evaluate_one(job: tuple) -> dict[str, dict[str, Any]]:
     import torch
 
     from agents import SB3Policy, make_policy
+    from agents.mappo_policy import load_policy
     from train.rollout import held_entropy, rollout
 
     torch.set_num_threads(1)
     model_path, eval_law, shield_options, episodes, max_steps_scale, neighbors, conditions, task, task_params = job
     eval_sets = TASK_EVAL_SETS[task]
-    scripted = not str(model_path).endswith(".zip")
-    policy = None if scripted else SB3Policy(model_path)
+    scripted = not str(model_path).endswith((".zip", ".pt"))
+    policy = None if scripted else load_policy(model_path) if str(model_path).endswith(".pt") else SB3Policy(model_path)
     metrics = {}
     for k, eval_set in enumerate(eval_sets):
         count = max(1, int(round(episodes * eval_set.episodes_scale)))
@@ -549,7 +578,7 @@ def evaluate_all(args: CompareArgs, out: Path, trained: dict) -> dict[tuple[str,
             continue
         for seed in settings["seeds"]:
             run = Path(trained[(condition.training_key, seed)]["run_dir"])
-            jobs.append((str(run / "model.zip"), condition.eval_law, args.law_options(condition.eval_law), *common))
+            jobs.append((str(model_path(run)), condition.eval_law, args.law_options(condition.eval_law), *common))
             keys.append((condition.name, seed))
     return dict(zip(keys, run_jobs(_evaluate_one, jobs, args.jobs, args.progress, "evaluation", args.ray)))
 
@@ -719,7 +748,7 @@ def plot_learning_curves(summary: dict[str, Any], out: Path) -> Path:
     for name, condition in summary["conditions"].items():
         if condition.get("scripted"):
             continue  # no training
-        key = (condition["train_law"], condition["intervention_penalty"])
+        key = tuple(condition["training"]["runs"])
         if key in seen:
             continue  # deploy-only shares the unshielded training
         seen.add(key)
@@ -792,11 +821,11 @@ def plot_entropy(summary: dict[str, Any], out: Path) -> Path:
 
 
 def _showcase_policy(condition: dict[str, Any], config: EnvConfig):
-    from agents import SB3Policy, make_policy
+    from agents import make_policy
 
     if condition.get("scripted"):
         return make_policy(condition["scripted"], config)
-    return SB3Policy(Path(condition["training"]["runs"][0]) / "model.zip")
+    return make_policy(str(model_path(condition["training"]["runs"][0])), config)
 
 
 def showcase(summary: dict[str, Any], out: Path, progress: bool) -> list[Path]:

@@ -20,9 +20,10 @@ Examples::
     ca-eval --scenario-file my_start.json --policy runs/ppo/model.zip --plot sep.png
     ca-eval --scenario random --n-agents 100000 --shield robust --episodes 1 --max-steps 200 --image swarm.png
     ca-eval --policy runs/rllib_run     # a ca-train --backend rllib run (the [ray] extra)
+    ca-eval --policy runs/mappo/model.pt --scenario random --n-agents 8   # a ca-train --backend torchrl run
     ca-eval --policy runs/ppo/model.zip --shield none --conditions '{}'   # not under its training's shield and link
 
-A trained model (``--policy RUN/model.zip`` or an RLlib run folder) is evaluated under the shield,
+A trained model (``--policy RUN/model.zip``, ``RUN/model.pt`` or an RLlib run folder) is evaluated under the shield,
 its options and the link (``--conditions``) its run folder's ``config.json`` records, unless
 ``--shield``, ``--shield-option`` or ``--conditions`` is given; one line on stdout says so.
 
@@ -76,9 +77,10 @@ _key_value = cli.key_value  # KEY=VALUE of --shield-option
 class EvalArgs:
     """Arguments of ``ca-eval``; each field is a flag, ``config`` expands to one flag per EnvConfig field."""
 
-    policy: str = cli.arg("goal", metavar="goal|random|zero|pursuer|PATH.zip|RUN",
-                          help="scripted policy name, a stable-baselines3 model saved by ca-train, or the run folder "
-                               "of ca-train --backend rllib (its RLlib checkpoint; needs the [ray] extra)")
+    policy: str = cli.arg("goal", metavar="goal|random|zero|pursuer|PATH.zip|PATH.pt|RUN",
+                          help="scripted policy name, a stable-baselines3 model saved by ca-train (model.zip), a MAPPO "
+                               "model of ca-train --backend torchrl (model.pt), or the run folder of ca-train "
+                               "--backend rllib (its RLlib checkpoint; needs the [ray] extra)")
     episodes: int = cli.episodes_arg(5, help="number of episodes, run side by side in one batch (episode k has reset "
                                              "seed S + k, S from --seed)")
     seed: int = cli.seed_arg(0, help="episode k uses reset seed S + k (and policy seed S + k for 'random')")
@@ -325,11 +327,16 @@ def check_setup(args: EvalArgs, reset_options: dict[str, np.ndarray] | None = No
             raise ValueError(f"argument --policy: {error}") from None
     elif args.policy not in SCRIPTED:
         path = Path(args.policy)
-        if not args.policy.endswith(".zip") and not path.exists():
+        if not args.policy.endswith((".zip", ".pt")) and not path.exists():
             raise ValueError(f"argument --policy: unknown policy {args.policy!r}; use one of {list(SCRIPTED)} "
-                             "or a path to a saved SB3 model (.zip)")
+                             "or a path to a saved model (SB3 .zip, MAPPO .pt)")
         if not path.is_file():
             raise FileNotFoundError(f"argument --policy: no model file at {args.policy!r}")
+        if args.policy.endswith(".pt"):  # a MAPPO model: readable, and made for this observation
+            try:
+                make_policy(args.policy, config)
+            except ValueError as error:
+                raise ValueError(f"argument --policy: {error}") from None
     # The law alone first (blamed on --shield), then with its options (blamed on --shield-option):
     # the shield object every step uses, and one call on the real start.
     for flag, options in (("--shield", {}), ("--shield-option", args.shield_options)):
