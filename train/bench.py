@@ -15,6 +15,7 @@ These are benchmarks that report figures, not tests: nothing here asserts on tim
     ca-bench train       # agent-steps/s of ca-train (default arguments), unshielded and robust
     ca-bench train --set n_envs=2 --set n_steps=128 --set batch_size=1152 --set n_epochs=10   # other settings
     ca-bench train --against ../old-tree --rounds 3   # this code's defaults against an older tree's
+    ca-bench train --to-solve --budget 1000000   # time to solve random-8, shielded, per algorithm, side by side
     ca-bench scale       # ms per call of the robust law at fixed density, N = 1,000 ... 100,000
     ca-bench scale --shield-option 'engine=["numpy", "compiled"]'   # both engines of the robust law
     ca-bench swarm --image swarm.png   # the robust law in the loop for 100,000 vehicles of `random`
@@ -161,6 +162,104 @@ def bench_train(laws: Sequence[str] = ("none", "robust"), timesteps: int = 46_08
             elapsed = time.perf_counter() - start
             rows.append({"law": law, "timesteps": result["timesteps"], "learn_agent_steps_per_s": result["agent_steps_per_s"],
                          "process_agent_steps_per_s": result["timesteps"] / elapsed})
+    return rows
+
+
+#: ``ca-bench train --to-solve``: the arms timed by default (``ca-compare``'s names: PPO, PPO-Lagrangian, MAPPO and
+#: MAPPO-L, unshielded and under the robust shield), the held-out set, and the criterion: the policy under the robust
+#: shield reaches :data:`SOLVE_FRACTION` of the goals GoalSeeker reaches under it, with no violation.
+SOLVE_ARMS = ("unshielded", "shielded", "ppo-lagrangian", "mappo", "mappo-shielded", "mappo-lagrangian")
+SOLVE_SET = "random-8"
+SOLVE_LAW = "robust"
+SOLVE_FRACTION = 0.95
+
+
+def solve_check(policy, config: EnvConfig, seeds: Sequence[int], reference_goals: float) -> dict[str, Any]:
+    """One check of the criterion: ``policy`` under the robust shield on ``seeds`` against GoalSeeker's goals.
+
+    Returns ``{"goals", "violations", "solved"}``: the fraction of vehicles that reached their goal, the violating
+    pair-steps (closer than d_min) over every episode, and whether goals >= SOLVE_FRACTION * reference_goals with no
+    violation.
+    """
+    from train.rollout import rollout
+
+    result = rollout(config, policy, seeds, law=SOLVE_LAW)
+    goals = float(result.metrics["goals_reached"])
+    violations = int(sum(episode["violations"] for episode in result.episodes))
+    return {"goals": goals, "violations": violations,
+            "solved": bool(goals >= SOLVE_FRACTION * reference_goals and violations == 0)}
+
+
+def bench_to_solve(arms: Sequence[str] = SOLVE_ARMS, budget: int = 1_000_000, eval_every: int = 100_000,
+                   seed: int = 0, episodes: int = 16, eval_max_steps: int | None = None, ppo_shape: str = "fast",
+                   folder: str | None = None, progress: bool = False, **overrides) -> list[dict[str, Any]]:
+    """Time to solve: wall time and agent-steps of training until each arm's policy is solved (:func:`solve_check`).
+
+    Each arm trains as ``ca-compare`` trains it (:func:`train.compare.training_args`: its algorithm, law, mix and
+    shape; SB3 arms with ``ppo_shape``, MAPPO arms with :data:`train.compare.MAPPO_SHAPE`; ``overrides``: further
+    TrainArgs fields for every arm) in chunks of ``eval_every`` agent-steps, each chunk a ``--resume`` of the run
+    to the next multiple (a training stops at the end of the rollout that reaches it). After each chunk its model is
+    checked on ``episodes`` held-out starts of ``ca-compare``'s random-8 set. The arms run one after another.
+
+    Returns one row per arm: ``arm``, ``algo``, ``train_law``, ``solved``, ``agent_steps`` and ``wall_time_s`` (the
+    training's, at the first solved check; None if never), ``budget``, ``trained`` (agent-steps at the end),
+    ``train_wall_time_s`` (every train() call: building the envs and saving the model included; the checks not),
+    ``reference_goals`` (GoalSeeker's, shielded, on the same starts), ``checks`` (each: agent-steps, training wall
+    time, goals, violations, solved) and ``report`` ("solved at ..." or "not solved at B").
+    """
+    import dataclasses as dc
+    import tempfile
+
+    from agents import make_policy
+    from train import compare
+    from train.train import train
+
+    eval_set = next(s for s in compare.EVAL_SETS if s.name == SOLVE_SET)
+    index = compare.EVAL_SETS.index(eval_set)
+    config = eval_set.config(EnvConfig.neighbors_observed)
+    if eval_max_steps is not None:
+        config = config.replace(max_steps=eval_max_steps)
+    seeds = [compare.EVAL_SEED_BASE + 100 * index + e for e in range(episodes)]  # ca-compare's held-out starts
+    reference = solve_check(GoalSeeker.for_config(config), config, seeds, 0.0)["goals"]
+    rows = []
+    with tempfile.TemporaryDirectory() as scratch:
+        where = Path(folder) if folder is not None else Path(scratch)
+        for name in arms:
+            condition = compare.ALL_CONDITIONS[name]
+            args = dc.replace(compare.training_args(condition, seed, min(eval_every, budget), where,
+                                                    ppo_shape=ppo_shape), **overrides)
+            checks, wall, solved_at = [], 0.0, None
+            while True:
+                start = time.perf_counter()
+                result = train(args)
+                wall += time.perf_counter() - start
+                if result["interrupted"]:
+                    raise KeyboardInterrupt(result["signal"])
+                trained = int(result["timesteps"])
+                check = solve_check(make_policy(str(compare.model_path(args.run_dir)), config), config, seeds,
+                                    reference)
+                checks.append({"agent_steps": trained, "train_wall_time_s": round(wall, 2), **check})
+                if progress:
+                    print(f"ca-bench train --to-solve: {name} at {trained} agent-steps ({wall:.0f} s): goals "
+                          f"{check['goals']:.3f} of GoalSeeker's {reference:.3f}, {check['violations']} violations",
+                          flush=True)
+                if check["solved"]:
+                    solved_at = checks[-1]
+                    break
+                if trained >= budget:
+                    break
+                args = dc.replace(args, resume=args.run_dir, force=False,
+                                  timesteps=min(budget, (trained // eval_every + 1) * eval_every))
+            rows.append({
+                "arm": name, "algo": args.algo, "train_law": args.shield, "solved": solved_at is not None,
+                "agent_steps": None if solved_at is None else solved_at["agent_steps"],
+                "wall_time_s": None if solved_at is None else solved_at["train_wall_time_s"], "budget": budget,
+                "trained": trained, "train_wall_time_s": round(wall, 2), "reference_goals": reference,
+                "eval_set": SOLVE_SET, "eval_law": SOLVE_LAW, "episodes": episodes, "eval_max_steps": config.max_steps,
+                "checks": checks,
+                "report": (f"solved at {solved_at['agent_steps']} agent-steps, {solved_at['train_wall_time_s']:.0f} s"
+                           if solved_at is not None else f"not solved at {budget}"),
+            })
     return rows
 
 
@@ -557,10 +656,42 @@ class TrainBenchArgs:
     json: str | None = cli.arg(None, metavar="PATH", help="also write the rows to this JSON file")
     against: str | None = _against_arg()
     rounds: int = _rounds_arg()
+    to_solve: bool = cli.arg(False, help="time to solve instead of throughput: train each --arms arm in chunks of "
+                                         "--eval-every agent-steps until its policy, under the robust shield, reaches "
+                                         f"{SOLVE_FRACTION:g} of GoalSeeker's goals on held-out {SOLVE_SET} starts "
+                                         "with 0 violations, or --budget runs out; --shield and --timesteps do not "
+                                         "apply")
+    arms: list[str] = cli.list_arg(SOLVE_ARMS, item=str, what="arm names", metavar="ARM", flag="--arms",
+                                   help="--to-solve: comma-separated ca-compare arms, each trained as ca-compare "
+                                        "trains it")
+    budget: int = cli.arg(1_000_000, type=cli.positive_int, metavar="AGENT_STEPS",
+                          help="--to-solve: agent-steps after which an arm is reported not solved")
+    eval_every: int = cli.arg(100_000, type=cli.positive_int, metavar="AGENT_STEPS",
+                              help="--to-solve: agent-steps of training between two checks")
+    episodes: int = cli.episodes_arg(16, help="--to-solve: held-out starts of each check")
+    eval_max_steps: int | None = cli.arg(None, type=cli.positive_int, metavar="STEPS",
+                                         help=f"--to-solve: length of the check's episodes (default: the {SOLVE_SET} "
+                                              "set's, 500)")
+    ppo_shape: str = cli.arg("fast", choices=["default", "fast"],
+                             help="--to-solve: the SB3 arms' PPO shape (as ca-compare --ppo-shape; the MAPPO arms "
+                                  "train with train.compare.MAPPO_SHAPE)")
+    progress: bool = cli.progress_arg(False, help="--to-solve: one line per check")
 
     def validate(self) -> None:
         cli.check_output_file(self.json, "--json")
         self.settings = dict(self.settings or [])
+        if self.to_solve:
+            from train import compare
+
+            unknown = [arm for arm in self.arms if arm not in compare.ALL_CONDITIONS
+                       or compare.ALL_CONDITIONS[arm].scripted is not None]
+            if unknown or not self.arms:
+                raise ValueError(f"argument --arms: unknown or untrained arm(s) {unknown}; choose from "
+                                 f"{[n for n, c in compare.ALL_CONDITIONS.items() if c.scripted is None]}")
+            if self.against is not None:
+                raise ValueError("argument --against: not with --to-solve (it times one tree)")
+            if self.eval_every > self.budget:
+                raise ValueError(f"argument --eval-every: {self.eval_every} is more than --budget {self.budget}")
         from train.train import TrainArgs
 
         known = {f.name for f in dataclasses.fields(TrainArgs)} - {"run_dir", "seed", "timesteps", "shield", "progress",
@@ -570,8 +701,16 @@ class TrainBenchArgs:
                 raise ValueError(f"argument --set: {key!r} is not a ca-train argument this benchmark can set; one of "
                                  f"{', '.join(sorted(known))}")
         try:
-            for law in self.shield:  # with each law timed (shield_options needs one)
-                TrainArgs(run_dir="unused", shield=law, **self.settings).validate()
+            if self.to_solve:  # every arm's training as it will run
+                from train import compare
+
+                for arm in self.arms:
+                    dataclasses.replace(compare.training_args(compare.ALL_CONDITIONS[arm], self.seed, self.eval_every,
+                                                              Path("unused"), ppo_shape=self.ppo_shape),
+                                        **self.settings).validate()
+            else:
+                for law in self.shield:  # with each law timed (shield_options needs one)
+                    TrainArgs(run_dir="unused", shield=law, **self.settings).validate()
         except (TypeError, ValueError) as error:
             raise ValueError(f"argument --set: {error}") from None
         _check_against(self)
@@ -602,7 +741,8 @@ SUBCOMMANDS = {
     "shield": (ShieldArgs, "ms per step of a shield law on the random scenario"),
     "laws": (LawsArgs, "the leaderboard: every shield law on the validation scenarios (docs/leaderboard.md)"),
     "pettingzoo": (PettingZooArgs, "us per step of the PettingZoo env, bare and in ShieldWrapper"),
-    "train": (TrainBenchArgs, "agent-steps/s of ca-train (SB3 backend, default arguments or --set ones)"),
+    "train": (TrainBenchArgs, "agent-steps/s of ca-train (SB3 backend, default arguments or --set ones), or with "
+                              "--to-solve the time to solve random-8 per algorithm"),
     "scale": (ScaleArgs, "ms per call of the robust law at fixed density, N up to 100,000"),
     "swarm": (SwarmArgs, "the robust law in the loop for 100,000 vehicles of the random scenario, with a still"),
 }
@@ -721,6 +861,20 @@ def _run(args, made_by: dict[str, Any]) -> int:
             engine = row["engine"] if "engine" in law_spec_fields(row["law"])[1] else "-"
             print(f"{row['n_agents']:>5} {row['law']:>12} {engine:>9} {row['us_per_step']:>10.1f} "
                   f"{row['cpu_us_per_step']:>12.1f}")
+    elif isinstance(args, TrainBenchArgs) and args.to_solve:
+        rows = bench_to_solve(args.arms, args.budget, args.eval_every, args.seed, args.episodes, args.eval_max_steps,
+                              args.ppo_shape, progress=args.progress, **args.settings)
+        first = rows[0]
+        print(f"time to solve: under the {SOLVE_LAW} shield, {SOLVE_FRACTION:g} of GoalSeeker's goals "
+              f"({first['reference_goals']:.3f}) on {first['episodes']} held-out {SOLVE_SET} starts "
+              f"({first['eval_max_steps']} steps) with 0 violations; wall time: training only, checks left out")
+        print(f"{'arm':>18} {'algo':>17} {'law':>7} {'agent-steps':>12} {'wall s':>8} {'goals':>6} {'viol.':>6}  report")
+        for row in rows:
+            last = row["checks"][-1]
+            steps = "-" if row["agent_steps"] is None else f"{row['agent_steps']:,}"
+            wall = "-" if row["wall_time_s"] is None else f"{row['wall_time_s']:.0f}"
+            print(f"{row['arm']:>18} {row['algo']:>17} {row['train_law']:>7} {steps:>12} {wall:>8} "
+                  f"{last['goals']:>6.3f} {last['violations']:>6}  {row['report']}")
     elif isinstance(args, TrainBenchArgs):
         rows = [row for kwargs in _calls(args) for row in bench_train(**kwargs)]
         print("agent-steps/s of ca-train; learn: PPO's rollouts and updates; process: the whole train() call")
