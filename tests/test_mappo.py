@@ -228,7 +228,11 @@ def test_a_mappo_model_goes_through_compare_evaluation_and_ca_eval(tmp_path, cap
     assert set(metrics) == {s.name for s in compare.EVAL_SETS}
     assert all(0.0 <= metrics[s]["goals_reached"] <= 1.0 for s in metrics)
     summary = compare.summarise(compare_args, trained, evaluated, 1.0)
-    assert "mappo-shielded" in compare.markdown(summary)
+    (tmp_path / "compare").mkdir()
+    table = compare.write_outputs(summary, tmp_path / "compare", progress=False)  # plots, showcase, summary files
+    assert "mappo-shielded" in table
+    assert {"learning_curves.png", "episode_mappo-shielded.gif", "summary.json"} <= {
+        path.name for path in (tmp_path / "compare").iterdir()}
     out = tmp_path / "eval.json"
     assert evaluate_main(["--policy", str(model), "--scenario", "random", "--n-agents", "4", "--episodes", "2",
                           "--max-steps", "20", "--json", str(out), "--no-progress"]) == 0
