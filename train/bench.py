@@ -85,9 +85,9 @@ def bench_core(n_agents: int = 8, batch_sizes: Sequence[int] = (1, 64, 1024), se
                 if done.size:
                     core.reset(indices=done)
 
-        # Chunks are whole sensing periods: the search task's filter runs every `period` steps,
-        # and a chunk that skipped it would time the cheap steps only.
-        period = config.search.sensing_period if config.search is not None else 1
+        # Chunks are whole update periods of the task (the search task's filter runs every sensing
+        # period), and a chunk that skipped the update would time the cheap steps only.
+        period = core.task.update_period
         warmup = period * max(1, -(-5 // period))
         start = time.perf_counter()
         run(warmup)
@@ -531,8 +531,11 @@ def _engine_only(options: dict[str, Any]) -> None:
 
 
 def _check_against(args) -> None:
-    if args.against is not None and not (Path(args.against) / "shield" / "robust.py").is_file():
-        raise ValueError(f"argument --against: {args.against} is not a source tree of this project (no shield/robust.py)")
+    # The robust law is shield/robust.py in older trees, the package shield/robust/ since issue 22.
+    if args.against is not None and not any((Path(args.against) / "shield" / law).is_file()
+                                            for law in ("robust.py", "robust/__init__.py")):
+        raise ValueError(f"argument --against: {args.against} is not a source tree of this project (no shield/robust.py "
+                         "or shield/robust/)")
 
 
 @dataclass
