@@ -332,6 +332,7 @@ def test_compare_interrupted_in_any_phase_ends_in_one_line(phase, target, signum
         monkeypatch.setattr(compare, "summarise", lambda *a: {"conditions": {}, "task": "goal"})
         monkeypatch.setattr(compare, "plot_bars", lambda *a: [])
         monkeypatch.setattr(compare, "plot_learning_curves", lambda *a: None)
+        monkeypatch.setattr(compare, "plot_return_cost", lambda *a: None)
     monkeypatch.setattr(compare, target, interrupted)
     code = compare.main(["--arms", "unshielded", "--out", str(tmp_path / "c"), "--no-progress"])
     assert code == 128 + signum

@@ -15,7 +15,8 @@ a results folder. Reads top to bottom:
    ``--ray ADDRESS`` as Ray tasks on a cluster, with the same outputs and the same reuse of finished work);
 4. :func:`summarise` aggregates over seeds (mean and 95% confidence interval, Student t:
    :mod:`train.statistics`),
-   and :func:`write_outputs` writes ``summary.json``, ``summary.md`` and the plots.
+   and :func:`write_outputs` writes ``summary.json``, ``summary.md`` and the plots (among them
+   ``return_cost.png``, :func:`return_cost_figure`: each arm's mean return against its mean cost).
 
 ``summary.json`` schema::
 
@@ -677,6 +678,8 @@ def markdown(summary: dict[str, Any]) -> str:
         f"wall time {summary['wall_time_s'] / 60:.1f} min. Cells: mean ± 95% CI over training seeds"
         + (f" (for the scripted {', '.join(scripted)}: over the evaluation episodes, the same starts)" if scripted else "")
         + ".", "",
+        "Return against cost per arm and evaluation set (mean episode return against violations per 1000 "
+        "agent-steps, 95% CIs as in the tables): `return_cost.png`.", "",
         *([f"PPO shape `fast` for every training: {json.dumps(FAST_SHAPE)} (train.train.FAST_SHAPE).", ""]
           if summary.get("ppo_shape") == "fast" else []),
         *([f"Bearings-only target search (EnvConfig(task=\"search\"), ca_env/search.py), task parameters "
@@ -785,6 +788,81 @@ def plot_learning_curves(summary: dict[str, Any], out: Path) -> Path:
     return path
 
 
+#: The return-against-cost figure's axes: the metrics ca-compare already evaluated (cost: violations counted from
+#: the actual positions, per 1000 agent-steps; return: mean episode return per agent).
+RETURN_COST_METRICS = ("violations_per_1000_agent_steps", "mean_return")
+#: One marker per arm, the same in every panel (cycled past eight arms, the colour still differs).
+RETURN_COST_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
+
+
+def return_cost_figure(summary: dict[str, Any]):
+    """The return-against-cost figure of a ``summary.json`` object: one panel per evaluation set, one marker
+    per arm at (mean cost, mean return), with 95 % CI bars where the summary has them (over training seeds; for
+    a scripted arm, hollow, over its evaluation episodes; none for a single seed).
+
+    Args:
+        summary: a :func:`summarise` object; every condition's ``eval`` holds :data:`RETURN_COST_METRICS`.
+
+    Returns:
+        A matplotlib ``Figure``; each panel's ``containers`` hold one errorbar container per arm plotted,
+        labelled with the arm's name (an arm whose mean is missing on a set is left out of that panel).
+
+    Raises:
+        ValueError: the summary has no condition or no evaluation set, or lacks a metric.
+    """
+    from matplotlib.figure import Figure
+
+    names, sets = list(summary.get("conditions", {})), list(summary.get("eval_sets", {}))
+    if not names or not sets:
+        raise ValueError("summary: the return-against-cost figure needs at least one condition and one evaluation set")
+    cost_metric, return_metric = RETURN_COST_METRICS
+    columns = min(3, len(sets))
+    rows = -(-len(sets) // columns)
+    figure = Figure(figsize=(4.2 * columns, 3.6 * rows + 0.8), dpi=100)
+    panels = np.atleast_1d(figure.subplots(rows, columns, squeeze=False)).ravel()
+    colors = [f"C{k % 10}" for k in range(len(names))]
+    for axes, set_name in zip(panels, sets):
+        for k, name in enumerate(names):
+            condition = summary["conditions"][name]
+            row = condition["eval"][set_name]
+            missing = [m for m in RETURN_COST_METRICS if m not in row]
+            if missing:
+                raise ValueError(f"summary: condition {name!r} on {set_name!r} has no {missing[0]}")
+            cost, value = row[cost_metric], row[return_metric]
+            if cost["mean"] is None or value["mean"] is None:
+                continue
+            scripted = bool(condition.get("scripted"))
+            axes.errorbar(cost["mean"], value["mean"], xerr=cost["ci95"], yerr=value["ci95"],
+                          marker=RETURN_COST_MARKERS[k % len(RETURN_COST_MARKERS)], markersize=7, color=colors[k],
+                          markerfacecolor="none" if scripted else colors[k], linestyle="none", capsize=3,
+                          label=name)
+        axes.set(xlabel="violations / 1000 agent-steps (cost)", ylabel="mean episode return (per agent)",
+                 title=set_name)
+        axes.grid(alpha=0.3)
+    for axes in panels[len(sets):]:
+        axes.set_visible(False)
+    handles, labels = [], []
+    for axes in panels[:len(sets)]:  # one legend entry per arm, from whichever panel plotted it
+        for handle, label in zip(*axes.get_legend_handles_labels()):
+            if label not in labels:
+                handles.append(handle)
+                labels.append(label)
+    figure.legend(handles, labels, loc="lower center", ncol=min(len(labels), 6), fontsize=8, frameon=False)
+    figure.suptitle("Return against cost per arm (mean ± 95% CI over training seeds; hollow, scripted: over episodes)",
+                    fontsize=9)
+    figure.tight_layout(rect=(0, 0.6 / (3.6 * rows + 0.8), 1, 0.96))  # room for the legend below, the title above
+    return figure
+
+
+def plot_return_cost(summary: dict[str, Any], out: Path) -> Path:
+    """Write :func:`return_cost_figure` to ``out / "return_cost.png"`` (atomically) and return its path."""
+    figure = return_cost_figure(summary)
+    path = out / "return_cost.png"
+    with cli.atomic_path(path) as temporary:
+        figure.savefig(temporary, format="png")
+    return path
+
+
 def plot_entropy(summary: dict[str, Any], out: Path) -> Path:
     """Search task: the team belief's entropy against time, one panel per evaluation set, a line per
     condition (mean, with its 95 % CI band: over training seeds, or over episodes for a scripted one)."""
@@ -867,6 +945,7 @@ def write_outputs(summary: dict[str, Any], out: Path, progress: bool = True, sta
     """Plots and GIFs first, then ``summary.json`` and ``summary.md`` with the total wall time."""
     plot_bars(summary, out)
     plot_learning_curves(summary, out)
+    plot_return_cost(summary, out)
     if summary.get("task", "goal") == "search":
         plot_entropy(summary, out)
     showcase(summary, out, progress)
