@@ -169,7 +169,7 @@ def test_ca_compare_search_quick_run_writes_the_documented_outputs(tmp_path, mon
     for name in ("deploy-only", "info-seeker-shielded"):
         assert summary["conditions"][name]["eval"]["tiny-4"]["violations_per_1000_agent_steps"]["mean"] == 0.0
     for path in ("entropy.png", "summary.md", "episode_info-seeker-shielded.gif", "bar_localised.png",
-                 "learning_curves.png"):
+                 "learning_curves.png", "return_cost.png"):
         assert (out / path).is_file(), path
     assert not list(out.glob("bar_goals_reached.png"))
     assert "search task" in capsys.readouterr().out
