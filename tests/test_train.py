@@ -202,6 +202,7 @@ def test_ca_compare_subprocess_writes_results_with_the_documented_schema(tmp_pat
 
     assert {"preset", "seeds", "timesteps", "wall_time_s", "env_conditions", "eval_sets", "conditions"} <= set(summary)
     assert summary["preset"] == "tiny" and summary["timesteps"] == 1200 and summary["env_conditions"] == {}
+    assert summary["ppo_shape"] == "tiny" and {s["max_steps"] for s in summary["eval_sets"].values()} == {50, 64}
     assert set(summary["conditions"]) == {c.name for c in CONDITIONS}
     for condition in summary["conditions"].values():
         assert {"train_law", "eval_law", "intervention_penalty", "training", "eval"} <= set(condition)
@@ -494,6 +495,9 @@ def test_compare_fast_ppo_shape_sets_every_training_and_is_not_reused_for_the_de
         assert (args.n_envs, args.n_steps, args.batch_size, args.n_epochs) == (8, 64, 2304, 6)
     for args in compare_module.all_training_args(default, out):
         assert (args.n_envs, args.n_steps, args.batch_size, args.n_epochs) == (2, 128, 1152, 10)
+    tiny = compare_module.parse_args(["--out", str(out), "--preset", "tiny"])  # the tiny preset's shape: tiny
+    assert [(a.n_envs, a.n_steps, a.batch_size, a.n_epochs) for a in compare_module.all_training_args(tiny, out)] == \
+        [(1, 16, 576, 1)] * len({c.training_key for c in compare_module.CONDITIONS})
     _fake_trainings(default, out)
     with pytest.raises(ValueError, match="n_envs 2 -> 8"):
         compare_module.check_reuse(fast, out)

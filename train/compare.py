@@ -22,7 +22,7 @@ a results folder. Reads top to bottom:
     {
       "preset": str, "task": "goal" | "search", "seeds": [int], "timesteps": int, "wall_time_s": float,
       "env_conditions": {field: value},  (the --conditions link, {} without)
-      "ppo_shape": "default" | "fast",  (the --ppo-shape, or the preset's)
+      "ppo_shape": "default" | "fast" | "tiny",  (the --ppo-shape, or the preset's)
       "shield_options": {name: value},  (the --shield-option options of the robust law, {} without)
       "task_params": {name: value},  (search task only: the --task-params)
       "eval_sets": {name: {"description": str, "episodes": int, "max_steps": int, "dt": float (search only)}},
@@ -178,8 +178,11 @@ TASK_EVAL_SETS = {"goal": EVAL_SETS, "search": SEARCH_EVAL_SETS}
 TASK_METRICS = {"goal": METRICS, "search": SEARCH_METRICS}
 #: Held-out evaluation seeds start here; training seeds are small integers.
 EVAL_SEED_BASE = 10_000
+#: The smallest PPO shape: one copy per (scenario, N) entry, 16-step rollouts (576 agent-steps on the default mix),
+#: one epoch of one minibatch per update. It learns nothing; it writes every output of a run in seconds.
+TINY_SHAPE = {"n_envs": 1, "n_steps": 16, "batch_size": 576, "n_epochs": 1}
 #: ``--ppo-shape``: TrainArgs overrides of every training (default: ca-train's own defaults).
-PPO_SHAPES = {"default": {}, "fast": FAST_SHAPE}
+PPO_SHAPES = {"default": {}, "fast": FAST_SHAPE, "tiny": TINY_SHAPE}
 #: The start on which every condition is drawn and plotted (antipodal N = 8; search task: random N = 4).
 SHOWCASE_SEED = 424_242
 
@@ -194,7 +197,9 @@ def law_options(shield_options: dict[str, Any] | None, law: str | None) -> dict[
 
 #: Presets: training seeds, agent-steps per training, evaluation episodes per set and the evaluation episodes' length
 #: (a fraction of each set's max_steps); optional keys: ``arms`` (the default arms when ``--arms`` is not given; all
-#: five without) and ``ppo_shape`` (the default ``--ppo-shape``; ``default`` without).
+#: five without), ``ppo_shape`` (the default ``--ppo-shape``; ``default`` without), ``showcase_scale`` (the showcase
+#: episode's length, a fraction of antipodal-8's; 1 without) and ``showcase_frames`` (most frames of each GIF; 200
+#: without).
 PRESETS = {
     # The main job (issue 25): two arms that visibly learn in about three minutes on 2 cores. The fast PPO shape
     # trains 2.5x the agent-steps/s of the defaults, and 800k of them reached 0.89 of the goals shielded on held-out
@@ -203,8 +208,10 @@ PRESETS = {
     "quick": {"seeds": [0], "timesteps": 800_000, "episodes": 2, "max_steps_scale": 1.0,
               "arms": ("unshielded", "shielded"), "ppo_shape": "fast"},
     "standard": {"seeds": [0, 1, 2], "timesteps": 1_000_000, "episodes": 8, "max_steps_scale": 1.0},
-    # Every output written in about a minute (the tests' run); its showcase episodes are shortened too.
-    "tiny": {"seeds": [0], "timesteps": 1200, "episodes": 1, "max_steps_scale": 0.1, "showcase_scale": 0.1},
+    # Every output written in well under a minute (the tests' run): the tiny PPO shape, evaluation and showcase
+    # episodes of 50 steps (the shortest an episode is cut to; 64 on random-64) and GIFs of 6 frames.
+    "tiny": {"seeds": [0], "timesteps": 1200, "episodes": 1, "max_steps_scale": 0.04, "showcase_scale": 0.04,
+             "showcase_frames": 6, "ppo_shape": "tiny"},
 }
 
 
@@ -216,7 +223,7 @@ class CompareArgs:
     preset: str = cli.preset_arg("quick", sorted(PRESETS),
                                  help="quick: the main job, unshielded and shielded arms that learn in about three "
                                       "minutes on 2 cores; standard: every arm, 3 seeds, long enough to compare; "
-                                      "tiny: every output in about a minute, the figures meaningless")
+                                      "tiny: every output in well under a minute, the figures meaningless")
     seed: int = cli.seed_arg(0, help="first training seed")
     seeds: list[int] | None = cli.seeds_arg(help="the training seeds (default: as many as the preset has, from --seed: "
                                                  "seed, seed + 1, ...)")
@@ -244,9 +251,10 @@ class CompareArgs:
                                                "JSON object, for every training and evaluation")
     ppo_shape: str | None = cli.arg(None, choices=list(PPO_SHAPES),
                                     help="PPO's rollout and update shape for every training: default (ca-train's "
-                                         "defaults) or fast (train.train.FAST_SHAPE: 8 copies, 64 steps, minibatch "
-                                         "2304, 6 epochs; about 2.5x the agent-steps/s, docs/compare-fast); not given: "
-                                         "the preset's (quick: fast; standard and tiny: default)")
+                                         "defaults), fast (train.train.FAST_SHAPE: 8 copies, 64 steps, minibatch "
+                                         "2304, 6 epochs; about 2.5x the agent-steps/s, docs/compare-fast) or tiny "
+                                         "(1 copy, 16 steps, 1 epoch: every output in seconds, nothing learned); not "
+                                         "given: the preset's (quick: fast; standard: default; tiny: tiny)")
     shield_options: dict[str, Any] = cli.arg(factory=dict, flag="--shield-option", action="append",
                                              type=cli.key_value, metavar="KEY=VALUE",
                                              help="option of the robust law (repeatable), for every training and "
@@ -480,6 +488,23 @@ def training_interrupted(result: dict[str, Any]) -> int | None:
     return int(signal.Signals[result.get("signal") or "SIGINT"])
 
 
+def preload(args: CompareArgs) -> None:
+    """Import here what every training, evaluation and figure imports: torch, Stable-Baselines3 and the laws of
+    the selected arms (the robust law's compiled kernels with it). The pool's workers are forked from this
+    process, so they start with these instead of importing them again in each phase (some 10 s a process on a
+    busy 2-core machine, more than a tiny preset's whole training). torch keeps to one thread here, as in each
+    evaluation: the policies' networks are small, and more threads only contend with the workers."""
+    import stable_baselines3  # noqa: F401  (imports torch)
+    import torch
+
+    from shield.registry import law_function
+
+    for law in dict.fromkeys(law for c in args.selected() for law in (c.train_law, c.eval_law)):
+        law_function(law)
+    torch.optim.Adam([torch.nn.Parameter(torch.zeros(1))])  # the first optimizer imports torch's compiler stack
+    torch.set_num_threads(1)
+
+
 def train_all(args: CompareArgs, out: Path) -> dict[tuple[str, int], dict[str, Any]]:
     """Train each distinct (law, penalty) once per seed; returns ``{(training_key, seed): result}``."""
     check_reuse(args, out)
@@ -650,6 +675,8 @@ def markdown(summary: dict[str, Any]) -> str:
         + ".", "",
         *([f"PPO shape `fast` for every training: {json.dumps(FAST_SHAPE)} (train.train.FAST_SHAPE).", ""]
           if summary.get("ppo_shape") == "fast" else []),
+        *([f"PPO shape `tiny` for every training: {json.dumps(TINY_SHAPE)} (train.compare.TINY_SHAPE; it learns "
+           "nothing).", ""] if summary.get("ppo_shape") == "tiny" else []),
         *([f"Bearings-only target search (EnvConfig(task=\"search\"), ca_env/search.py), task parameters "
            f"{json.dumps(summary.get('task_params', {}))} over the defaults. Goal metrics are not reported (they mean "
            "nothing here); `localised` is the share of episodes that localised every target, time to localise is over "
@@ -811,7 +838,8 @@ def showcase(summary: dict[str, Any], out: Path, progress: bool) -> list[Path]:
     search = summary.get("task", "goal") == "search"
     eval_set = SEARCH_EVAL_SETS[0] if search else EVAL_SETS[0]
     config = eval_set.config(TrainArgs().neighbors_observed, summary.get("env_conditions"), summary.get("task_params"))
-    scale = PRESETS.get(summary.get("preset"), {}).get("showcase_scale", 1.0)
+    preset = PRESETS.get(summary.get("preset"), {})
+    scale, frames = preset.get("showcase_scale", 1.0), preset.get("showcase_frames", 200)
     if scale != 1.0:
         config = config.replace(max_steps=max(50, int(config.max_steps * scale)))
     start = f"{eval_set.scenario} N={eval_set.n_agents}"
@@ -828,7 +856,7 @@ def showcase(summary: dict[str, Any], out: Path, progress: bool) -> list[Path]:
         paths.append(path)
         gif = out / f"episode_{name}.gif"
         with cli.atomic_path(gif) as temporary:
-            save_episode_gif(result.record, config, temporary, max_frames=200, frame_every=3,
+            save_episode_gif(result.record, config, temporary, max_frames=frames, frame_every=3,
                              title=f"{name} ({condition['eval_law']})")
         paths.append(gif)
     return paths
@@ -871,6 +899,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             except (ValueError, OSError, ImportError) as error:  # ConnectionError is an OSError
                 parser.error(str(error))
             start = time.perf_counter()
+            preload(args)
             phase = "training"
             trained = train_all(args, out)
             phase = "evaluation"
