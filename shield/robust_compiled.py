@@ -65,6 +65,11 @@ def _jit(function):
         return numba.njit(function)
 
 
+#: The helper every kernel here is built with, by a public name: tests/test_robust_compiled.py builds a kernel of
+#: its own with it, edits that kernel's source and checks the disk cache rebuilds it.
+cached_jit = _jit
+
+
 def segment_distance_kernel(a, b, c, e):  # pragma: no cover - compiled
     # The distance between segments [a, b] and [c, e], complex scalars: shield.segments.segment_distance,
     # whose ufunc is this function compiled.

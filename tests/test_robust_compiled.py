@@ -10,9 +10,11 @@ tests/test_conditions.py run under both engines.
 
 import json
 import os
+import pathlib
 import subprocess
 import sys
 
+import numba
 import numpy as np
 import pytest
 
@@ -258,43 +260,61 @@ def test_every_numba_kernel_of_the_shield_is_in_one_file():
     assert set(kernels.values()) == {compiled.__file__}, kernels
 
 
+#: A module of one cached kernel and one cached loop calling it, both built as the shield's kernels are
+#: (shield.robust_compiled.cached_jit), in one file as the shield's are.
+_CACHED_KERNELS = """
+import numpy as np
+
+from shield.robust_compiled import cached_jit
+
+
+def offset_kernel(x):
+    return x + 1.0
+
+
+offset = cached_jit(offset_kernel)
+
+
+def total_kernel(values):
+    total = 0.0
+    for value in values:
+        total += offset(value)
+    return total
+
+
+total = cached_jit(total_kernel)
+"""
 _CACHE_PROBE = """
 import json
 import numpy as np
-from shield.robust import robust_law
-rng = np.random.default_rng(0)
-p, v, a = rng.uniform(0, 20, (30, 2)), rng.uniform(-2, 2, (30, 2)), rng.uniform(-1, 1, (30, 2))
-print(json.dumps([int(robust_law(p, v, a, d_min=2.0, a_max=np.full(30, 1.7), dt=0.05, engine=engine).threats.sum())
-       for engine in ("numpy", "compiled")]))
+import kernels
+value = kernels.total(np.arange(3.0))
+stats = kernels.total.stats
+print(json.dumps({"value": value, "hits": sum(stats.cache_hits.values()), "misses": sum(stats.cache_misses.values())}))
 """
 
 
-@pytest.mark.slow
 def test_an_edited_kernel_is_recompiled_not_loaded_stale(tmp_path):
-    """Edit the segment distance in a copy of the package after its kernels were cached: both engines run the edit."""
-    import json
-    import pathlib
-    import shutil
-    import subprocess
-    import sys
+    """A module of cached kernels built with the shield's helper: its second run loads the loop from numba's disk
+    cache, and after an edit of the kernel's source the loop is compiled again and runs the edit."""
+    import shield.robust_compiled as compiled
 
-    root = pathlib.Path(__file__).resolve().parents[1]
-    for package in ("ca_env", "shield"):
-        shutil.copytree(root / package, tmp_path / package, ignore=shutil.ignore_patterns("__pycache__"))
+    (tmp_path / "kernels.py").write_text(_CACHED_KERNELS)
     (tmp_path / "probe.py").write_text(_CACHE_PROBE)
+    root = pathlib.Path(__file__).resolve().parents[1]
 
-    def threats():
-        done = subprocess.run([sys.executable, "probe.py"], cwd=tmp_path, capture_output=True, text=True, timeout=600)
-        assert done.returncode == 0, done.stderr
+    def run() -> dict:
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), str(root)]), "NUMBA_DISABLE_JIT": "0"}
+        done = subprocess.run([sys.executable, "probe.py"], cwd=tmp_path, capture_output=True, text=True, timeout=300,
+                              env=env)
+        assert done.returncode == 0, done.stderr[-2000:]
         return json.loads(done.stdout.strip().splitlines()[-1])
 
-    before = threats()  # compiles and caches every kernel in the copy's __pycache__
-    assert before[0] == before[1] > 0
-    assert threats() == before  # loaded from the cache
-    kernel = tmp_path / "shield" / "robust_compiled.py"
-    source = kernel.read_text()
-    last = "    return np.sqrt(min(best, (bx - t * wx) ** 2 + (by - t * wy) ** 2))\n"
-    assert source.count(last) == 1
-    kernel.write_text(source.replace(last, last.rstrip("\n") + " + 100.0\n"))  # every segment 100 m farther
-    after = threats()
-    assert after[0] == after[1] < before[0]
+    assert run() == {"value": 6.0, "hits": 0, "misses": 1}  # compiled, and cached
+    assert run() == {"value": 6.0, "hits": 1, "misses": 0}  # loaded from the cache
+    kernel = tmp_path / "kernels.py"
+    kernel.write_text(kernel.read_text().replace("return x + 1.0", "return x + 100.0"))
+    assert run() == {"value": 303.0, "hits": 0, "misses": 1}  # the edit, compiled again
+    # The shield's own kernels have the same disk cache (where numba can write, as here): built with the helper.
+    kernels = [value for value in vars(compiled).values() if isinstance(value, numba.core.dispatcher.Dispatcher)]
+    assert len(kernels) > 10 and all(kernel.stats.cache_path is not None for kernel in kernels)
