@@ -6,9 +6,11 @@ law (GoalSeeker nominals), exact states. Case "coast": the non-cooperative vehic
 the invariant (shield.robust.certified_start with the mask; the claim's condition), or from rest ("rest");
 case "pursuer": quad_0 is a Pursuer (full acceleration at its nearest neighbour; no guarantee), from rest.
 Each case with the option on (Shield.for_config's default) and off (non_cooperative=None: every neighbour
-treated as cooperative). Seeds 0-19, dt 0.05 s, 1200 steps (60 s). Usage: python noncoop_rays.py OUT.json
+treated as cooperative). Seeds 0-19, dt 0.05 s, 1200 steps (60 s).
+
+Usage: python docs/conditions/noncoop_rays.py [--out PATH] [--jobs J] (train.docs_scripts: one JSON line per cell,
+and the rows with their provenance in --out).
 """
-import json
 import sys
 
 import numpy as np
@@ -16,6 +18,7 @@ import numpy as np
 from agents import GoalSeeker, Pursuer
 from ca_env.config import EnvConfig
 from shield.testing import coasting_starts
+from train.docs_scripts import run_script
 from train.rollout import rollout
 
 
@@ -32,28 +35,28 @@ class Mixed:
         return actions
 
 
+ROWS = [("crossing", 2, 1), ("random", 8, 1), ("random", 8, 2), ("antipodal", 8, 1), ("antipodal", 8, 2),
+        ("antipodal", 32, 1), ("antipodal", 32, 2)]
+CELLS = [dict(scenario=scenario, n=n, non_cooperative=k, case=case, option=option, seeds=list(range(20)),
+              max_steps=1200)
+         for scenario, n, k in ROWS for case in ("coast", "rest", "pursuer") if not (case == "pursuer" and k > 1)
+         for option in ("on", "off")]
+
+
+def run_cell(cell: dict) -> dict:
+    """One row: ``cell``'s scenario, N, k non-cooperative vehicles, case and option, over its seeds."""
+    scenario, n, k, case, seeds = cell["scenario"], cell["n"], cell["non_cooperative"], cell["case"], cell["seeds"]
+    config = EnvConfig(scenario=scenario, n_agents=n, dt=0.05, max_steps=cell["max_steps"], start_check="off",
+                       non_cooperative=k)
+    reset = coasting_starts(config, seeds, np.random.default_rng(n * 10 + k)) if case == "coast" else None
+    r = rollout(config, Mixed(config, case), seeds, law="robust", reset_options=reset,
+                shield_options={} if cell["option"] == "on" else {"non_cooperative": None})
+    m = r.metrics
+    return dict(scenario=scenario, n=n, non_cooperative=k, case=case, option=cell["option"],
+                violations=m["violations"], episodes_with_violation=m["episodes_with_violation"],
+                min_separation=m["min_separation"], goals_reached=m["goals_reached"],
+                intervention_rate=m["intervention_rate"], certified_start=m["certified_start"])
+
+
 if __name__ == "__main__":
-    ROWS = [("crossing", 2, 1), ("random", 8, 1), ("random", 8, 2), ("antipodal", 8, 1), ("antipodal", 8, 2),
-            ("antipodal", 32, 1), ("antipodal", 32, 2)]
-    seeds = list(range(20))
-    out = []
-    for scenario, n, k in ROWS:
-        config = EnvConfig(scenario=scenario, n_agents=n, dt=0.05, max_steps=1200, start_check="off", non_cooperative=k)
-        for case in ("coast", "rest", "pursuer"):
-            if case == "pursuer" and k > 1:
-                continue
-            reset = coasting_starts(config, seeds, np.random.default_rng(n * 10 + k)) if case == "coast" else None
-            for option in ("on", "off"):
-                r = rollout(config, Mixed(config, case), seeds, law="robust", reset_options=reset,
-                            shield_options={} if option == "on" else {"non_cooperative": None})
-                m = r.metrics
-                row = dict(scenario=scenario, n=n, non_cooperative=k, case=case, option=option,
-                           violations=m["violations"], episodes_with_violation=m["episodes_with_violation"],
-                           min_separation=m["min_separation"], goals_reached=m["goals_reached"],
-                           intervention_rate=m["intervention_rate"], certified_start=m["certified_start"])
-                out.append(row)
-                print(json.dumps(row), flush=True)
-    with open(sys.argv[1] + ".tmp", "w") as f:
-        json.dump(out, f, indent=1)
-    import os
-    os.replace(sys.argv[1] + ".tmp", sys.argv[1])
+    sys.exit(run_script(__file__, run_cell, lambda args: CELLS, description=__doc__))

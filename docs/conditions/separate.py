@@ -1,20 +1,60 @@
 """Issue 11: the robust option separate against the default. STARMAC-like conditions, compensated, one batch of seeds.
-Usage: python docs/conditions/separate.py SCENARIO:N:NOMINAL[,...] STEPS SEEDS   (prints one JSON line per run)
-Rows of docs/conditions.md: antipodal:8:goal,random:8:goal,crossing:2:goal 1200 0,1,2 and
-antipodal:32:goal,rings:48:goal,random:8:pursuer,antipodal:8:pursuer,converging_ring:64:goal 2400 0,1,2"""
-import json, sys, time
+
+Usage: python docs/conditions/separate.py [--rows SCENARIO:N:NOMINAL,...] [--steps STEPS] [--seeds LIST] [--out PATH]
+[--jobs J] (train.docs_scripts: one JSON line per cell, and the rows with their provenance in --out). Rows of
+docs/conditions.md: --rows antipodal:8:goal,random:8:goal,crossing:2:goal --steps 1200 --seeds 0,1,2 and
+--rows antipodal:32:goal,rings:48:goal,random:8:pursuer,antipodal:8:pursuer,converging_ring:64:goal --steps 2400
+--seeds 0,1,2"""
+import sys
+import time
+from dataclasses import dataclass
+
 from agents import make_policy
+from ca_env.comms import CONDITION_PRESETS
 from ca_env.config import EnvConfig
+from train import cli
+from train.docs_scripts import ScriptArgs, run_script
 from train.rollout import rollout
-STARMAC = dict(broadcast_period=0.1, latency=0.05, packet_loss=0.1, position_noise=0.1, velocity_noise=0.1)
-rows = [(s, int(n), nom) for s, n, nom in (r.split(":") for r in sys.argv[1].split(","))]
-steps = int(sys.argv[2]); seeds = [int(x) for x in sys.argv[3].split(",")]
-for scenario, n, nominal in rows:
-    config = EnvConfig(scenario=scenario, n_agents=n, max_steps=steps, **STARMAC)
-    for sep in (False, True):
-        t = time.time()
-        r = rollout(config, make_policy(nominal, config, seed=0), seeds, law="robust", shield_options={"separate": sep})
-        m = r.metrics
-        print(json.dumps(dict(scenario=scenario, n=n, nominal=nominal, separate=sep, seeds=seeds, steps=steps,
-              violations=m["violations"], min_separation=round(m["min_separation"], 4), goals=m["goals_reached"],
-              intervention=round(m["intervention_rate"], 3), certified=m["certified_start"], s=round(time.time()-t, 1))), flush=True)
+
+
+@dataclass
+class SeparateArgs(ScriptArgs):
+    """The flags of this script beside ScriptArgs'."""
+
+    rows: list[str] = cli.list_arg(["antipodal:8:goal", "random:8:goal", "crossing:2:goal"], item=str,
+                                   what="SCENARIO:N:NOMINAL rows", metavar="ROWS", flag="--rows",
+                                   help="comma-separated rows, each SCENARIO:N:NOMINAL")
+    steps: int = cli.arg(1200, type=cli.positive_int, metavar="STEPS", help="EnvConfig.max_steps of every episode")
+    seeds: list[int] = cli.arg(factory=lambda: [0, 1, 2], type=cli.seed_list_type, metavar="LIST",
+                               help="the seeds, one batch per row")
+
+
+def cells(args: SeparateArgs) -> list[dict]:
+    """Each row of ``--rows`` with separate off, then on; ``ValueError`` naming ``--rows`` for a malformed row."""
+    out = []
+    for row in args.rows:
+        parts = row.split(":")
+        if len(parts) != 3 or not parts[1].isdigit() or int(parts[1]) < 2:
+            raise ValueError(f"argument --rows: expected SCENARIO:N:NOMINAL with N >= 2, got {row!r}")
+        EnvConfig(scenario=parts[0], n_agents=int(parts[1]))  # an unknown scenario: ValueError naming it
+        out += [dict(scenario=parts[0], n=int(parts[1]), nominal=parts[2], separate=separate, seeds=list(args.seeds),
+                     steps=args.steps) for separate in (False, True)]
+    return out
+
+
+def run_cell(cell: dict) -> dict:
+    """One row: ``cell``'s scenario, N and nominal under the STARMAC conditions, separate as the cell says."""
+    config = EnvConfig(scenario=cell["scenario"], n_agents=cell["n"], max_steps=cell["steps"],
+                       **CONDITION_PRESETS["starmac"])
+    start = time.time()
+    m = rollout(config, make_policy(cell["nominal"], config, seed=0), cell["seeds"], law="robust",
+                shield_options={"separate": cell["separate"]}).metrics
+    return dict(scenario=cell["scenario"], n=cell["n"], nominal=cell["nominal"], separate=cell["separate"],
+                seeds=cell["seeds"], steps=cell["steps"], violations=m["violations"],
+                min_separation=round(m["min_separation"], 4), goals=m["goals_reached"],
+                intervention=round(m["intervention_rate"], 3), certified=m["certified_start"],
+                s=round(time.time() - start, 1))
+
+
+if __name__ == "__main__":
+    sys.exit(run_script(__file__, run_cell, cells, description=__doc__, spec=SeparateArgs))

@@ -1,13 +1,22 @@
-"""Markdown tables of docs/conditions.md from the ca-validate JSONs beside this file (python docs/conditions/summarize.py)."""
+"""Markdown tables of docs/conditions.md from the ca-validate JSONs beside this file (python docs/conditions/summarize.py).
+The first line names the runs that made them (train.provenance.runs_header of their recorded provenance)."""
 import json, os
+from train.provenance import runs_header
 ROWS = ["crossing2", "random8", "antipodal8", "antipodal32", "antipodal64", "antipodal128", "random200", "rings48",
         "converging_ring64", "line6"]
+records = []
 def load(name):
     path = os.path.join(os.path.dirname(os.path.abspath(__file__)), f"{name}.json")
-    return json.load(open(path))["table"]["rows"] if os.path.exists(path) else {}
+    if not os.path.exists(path):
+        return {}
+    with open(path) as handle:
+        data = json.load(handle)
+    records.append(data.get("provenance"))
+    return data["table"]["rows"]
 runs = {"perfect": ["perfect_all", "perfect_s1", "perfect_s2"], "comp": ["comp_all", "comp_s1", "comp_s2"],
         "naive": ["naive_all", "naive_s1", "naive_s2"]}
 data = {k: [load(n) for n in v] for k, v in runs.items()}
+print(runs_header(records, "`ca-validate` runs (docs/conditions/*_all.json, *_s1.json, *_s2.json)") + "\n")
 def cell(kind, row, nominal, seed_index):
     rows = data[kind][seed_index]
     key = f"robust|{row}|0.05|{nominal}"

@@ -1,14 +1,19 @@
 """Print the envelope tables of docs/conditions.md from the envelope.json files under docs/envelope/.
 
+Each table's heading is followed by the provenance its envelope.json recorded (train.provenance.markdown_header).
+
 Usage: python docs/envelope/summarize.py [docs/envelope]"""
 import json
 import sys
 from pathlib import Path
 
+from train.provenance import markdown_header
+
 root = Path(sys.argv[1] if len(sys.argv) > 1 else "docs/envelope")
 for path in sorted(root.glob("**/envelope.json")):
     data = json.loads(path.read_text())
     print(f"\n### {data['scenario']} N={data['n_agents']}, {data['t_sim']:g} s, seeds {data['seeds']} ({path.parent})\n")
+    print(markdown_header(data.get("provenance")) + "\n")
     print("| law | cells | cells with violations | violations (min-max) | min separation, m | goals (min-max) | intervention (min-max) | certified starts |")
     print("|---|---|---|---|---|---|---|---|")
     settings = sorted({(c.get("law", "robust"), c["compensate"]) for c in data["grid"] + data["loss"]},
