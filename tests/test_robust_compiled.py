@@ -1,6 +1,6 @@
-"""The robust law's compiled engine (shield/robust_compiled.py) against its numpy form.
+"""The robust law's compiled engine (shield/robust/compiled.py) against its numpy form.
 
-The two compute every formula with the same scalar primitives (shield/robust_compiled.py, "One source") and break
+The two compute every formula with the same scalar primitives (shield/robust/compiled.py, "One source") and break
 ties between equally good candidates by the same rule, so they must give bit-identical outputs: the same inputs,
 threats, engaged and active vehicles, on fuzzed states and over whole episodes (each engine flying its own
 trajectory), np.array_equal, not "to rounding". The safety tests of tests/test_robust.py (zero violations over many
@@ -244,28 +244,32 @@ def test_an_unknown_engine_is_refused():
 
 
 def test_every_numba_kernel_of_the_shield_is_in_one_file():
-    """numba's disk cache rebuilds a kernel only when its own source file changes (shield/robust_compiled.py's
+    """numba's disk cache rebuilds a kernel only when its own source file changes (shield/robust/compiled.py's
     docstring): a compiled loop calling a kernel of another file would keep the old one after an edit."""
     import numba
 
-    import shield.robust as robust
-    import shield.robust_compiled as compiled
-    import shield.segments as segments
+    import importlib
+    import pkgutil
 
+    import shield.robust as robust
+    import shield.robust.compiled as compiled
+
+    modules = [robust] + [importlib.import_module(f"shield.robust.{info.name}") for info in pkgutil.iter_modules(robust.__path__)]
+    assert len(modules) > 8
     kernels = {f"{module.__name__}.{name}": value.py_func.__code__.co_filename
-               for module in (compiled, segments, robust) for name, value in vars(module).items()
+               for module in modules for name, value in vars(module).items()
                if isinstance(value, numba.core.dispatcher.Dispatcher)}
-    assert {"shield.robust_compiled._law", "shield.robust_compiled.scalar_segment_distance",
-            "shield.robust_compiled.sweep_pairs_kernel"} <= set(kernels)
+    assert {"shield.robust.compiled._law", "shield.robust.compiled.scalar_segment_distance",
+            "shield.robust.compiled.sweep_pairs_kernel"} <= set(kernels)
     assert set(kernels.values()) == {compiled.__file__}, kernels
 
 
 #: A module of one cached kernel and one cached loop calling it, both built as the shield's kernels are
-#: (shield.robust_compiled.cached_jit), in one file as the shield's are.
+#: (shield.robust.compiled.cached_jit), in one file as the shield's are.
 _CACHED_KERNELS = """
 import numpy as np
 
-from shield.robust_compiled import cached_jit
+from shield.robust.compiled import cached_jit
 
 
 def offset_kernel(x):
@@ -297,7 +301,7 @@ print(json.dumps({"value": value, "hits": sum(stats.cache_hits.values()), "misse
 def test_an_edited_kernel_is_recompiled_not_loaded_stale(tmp_path):
     """A module of cached kernels built with the shield's helper: its second run loads the loop from numba's disk
     cache, and after an edit of the kernel's source the loop is compiled again and runs the edit."""
-    import shield.robust_compiled as compiled
+    import shield.robust.compiled as compiled
 
     (tmp_path / "kernels.py").write_text(_CACHED_KERNELS)
     (tmp_path / "probe.py").write_text(_CACHE_PROBE)
