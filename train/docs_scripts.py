@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from train import cli
-from train.executor import run_jobs
+from train.executor import check_workers, run_jobs
 from train.provenance import SOURCE_ROOT, provenance
 
 
@@ -38,8 +38,7 @@ class ScriptArgs:
     def validate(self) -> None:
         """``ValueError`` naming the flag: ``--jobs`` below 1, or an ``--out`` no file can be written at (None: the
         script's default, checked by :func:`run_script`)."""
-        if isinstance(self.jobs, bool) or not isinstance(self.jobs, int) or self.jobs < 1:
-            raise ValueError(f"argument --jobs: must be an integer >= 1, got {self.jobs!r}")
+        check_workers(self.jobs, "--jobs")
         cli.check_output_file(self.out, "--out")
 
 
