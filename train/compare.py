@@ -500,7 +500,10 @@ def preload(args: CompareArgs) -> None:
     from shield.registry import law_function
 
     for law in dict.fromkeys(law for c in args.selected() for law in (c.train_law, c.eval_law)):
-        law_function(law)
+        try:
+            law_function(law)
+        except ImportError:  # a peer law's missing extra: the job that runs it says so, as without the preload
+            pass
     torch.optim.Adam([torch.nn.Parameter(torch.zeros(1))])  # the first optimizer imports torch's compiler stack
     torch.set_num_threads(1)
 
