@@ -10,7 +10,6 @@ tests/test_conditions.py run under both engines.
 
 import json
 import os
-import pathlib
 import subprocess
 import sys
 
@@ -267,9 +266,15 @@ def test_every_numba_kernel_of_the_shield_is_in_one_file():
 #: A module of one cached kernel and one cached loop calling it, both built as the shield's kernels are
 #: (shield.robust.compiled.cached_jit), in one file as the shield's are.
 _CACHED_KERNELS = """
-import numpy as np
+import importlib.util
+import os
 
-from shield.robust.compiled import cached_jit
+# The helper from shield/robust/compiled.py by its path: importing it through the package would load every
+# primitive's ufunc first (seconds a run).
+spec = importlib.util.spec_from_file_location("shield_kernels", os.environ["SHIELD_KERNELS"])
+shield_kernels = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(shield_kernels)
+cached_jit = shield_kernels.cached_jit
 
 
 def offset_kernel(x):
@@ -305,10 +310,9 @@ def test_an_edited_kernel_is_recompiled_not_loaded_stale(tmp_path):
 
     (tmp_path / "kernels.py").write_text(_CACHED_KERNELS)
     (tmp_path / "probe.py").write_text(_CACHE_PROBE)
-    root = pathlib.Path(__file__).resolve().parents[1]
 
     def run() -> dict:
-        env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), str(root)]), "NUMBA_DISABLE_JIT": "0"}
+        env = {**os.environ, "PYTHONPATH": str(tmp_path), "SHIELD_KERNELS": compiled.__file__, "NUMBA_DISABLE_JIT": "0"}
         done = subprocess.run([sys.executable, "probe.py"], cwd=tmp_path, capture_output=True, text=True, timeout=300,
                               env=env)
         assert done.returncode == 0, done.stderr[-2000:]
