@@ -15,14 +15,15 @@ a results folder. Reads top to bottom:
    ``--ray ADDRESS`` as Ray tasks on a cluster, with the same outputs and the same reuse of finished work);
 4. :func:`summarise` aggregates over seeds (mean and 95% confidence interval, Student t:
    :mod:`train.statistics`),
-   and :func:`write_outputs` writes ``summary.json``, ``summary.md`` and the plots.
+   and :func:`write_outputs` writes ``summary.json``, ``summary.md`` and the plots (among them
+   ``return_cost.png``, :func:`return_cost_figure`: each arm's mean return against its mean cost).
 
 ``summary.json`` schema::
 
     {
       "preset": str, "task": "goal" | "search", "seeds": [int], "timesteps": int, "wall_time_s": float,
       "env_conditions": {field: value},  (the --conditions link, {} without)
-      "ppo_shape": "default" | "fast",  (the --ppo-shape, or the preset's)
+      "ppo_shape": "default" | "fast" | "tiny",  (the --ppo-shape, or the preset's)
       "shield_options": {name: value},  (the --shield-option options of the robust law, {} without)
       "task_params": {name: value},  (search task only: the --task-params)
       "eval_sets": {name: {"description": str, "episodes": int, "max_steps": int, "dt": float (search only)}},
@@ -71,7 +72,8 @@ from train.executor import connect_ray, run_jobs
 from train.provenance import markdown_header, provenance as made_by
 from train.seeds import checked_seeds
 from train.statistics import stat, trace_stat
-from train.train import COST_LIMIT as TRAIN_COST_LIMIT, FAST_SHAPE, TRAIN_LAWS, TRAIN_SCENARIO_PARAMS, TrainArgs
+from train.train import (BACKEND_ALGOS, COST_LIMIT as TRAIN_COST_LIMIT, FAST_SHAPE, LAGRANGIAN_ALGOS, TRAIN_LAWS,
+                         TRAIN_SCENARIO_PARAMS, TrainArgs)
 
 
 @dataclass(frozen=True)
@@ -85,6 +87,12 @@ class Condition:
     lagrangian: bool = False  # PPO-Lagrangian against --cost-limit (train/lagrangian.py)
     scripted: str | None = None  # a scripted policy (agents.make_policy name) instead of a training
     task: str | None = None  # the only task the condition runs on (None: any)
+    algo: str = "ppo"  # ca-train's --algo of its training (ppo-lagrangian where ``lagrangian``)
+
+    @property
+    def training_algo(self) -> str:
+        """ca-train's ``--algo`` of the condition's training (:data:`train.train.ALGOS`)."""
+        return "ppo-lagrangian" if self.lagrangian else self.algo
 
     @property
     def training_key(self) -> str | None:
@@ -92,7 +100,8 @@ class Condition:
         if self.scripted is not None:
             return None
         penalty = f"-penalty{self.intervention_penalty:g}" if self.intervention_penalty else ""
-        return f"train-{self.train_law}{penalty}" + ("-lagrangian" if self.lagrangian else "")
+        algo = "" if self.algo == "ppo" else f"-{self.algo}"
+        return f"train-{self.train_law}{penalty}" + ("-lagrangian" if self.lagrangian else "") + algo
 
 
 #: Intervention penalty of the shield-aware condition, per m/s^2 of correction.
@@ -106,8 +115,14 @@ CONDITIONS = (
 )
 #: Further arms, run when named in ``--arms``: one per other law a training can
 #: use (the peer filters ``cbf`` and ``orca``), trained and evaluated under that law.
+#: The MAPPO arms (ca-train --backend torchrl, train/mappo.py): MAPPO unshielded and under the robust shield, and
+#: MAPPO-L (a centralised cost critic and ppo-lagrangian's PID multiplier, against --cost-limit).
+MAPPO_CONDITIONS = (Condition("mappo", "none", "none", algo="mappo"),
+                    Condition("mappo-shielded", "robust", "robust", algo="mappo"),
+                    Condition("mappo-lagrangian", "none", "none", algo="mappo-lagrangian"))
 EXTRA_CONDITIONS = (Condition("ppo-lagrangian", "none", "none", lagrangian=True),
-                    Condition("lagrangian", "none", "none", lagrangian=True)) + tuple(  # lagrangian: the former name
+                    Condition("lagrangian", "none", "none", lagrangian=True)) + MAPPO_CONDITIONS + tuple(
+    # lagrangian: the former name of ppo-lagrangian
     Condition(f"{law}-shielded", law, law) for law in TRAIN_LAWS if law not in {c.train_law for c in CONDITIONS})
 #: Scripted baselines of the search task (issue 12): the paper's information seeker without and with
 #: the robust shield (``agents.InfoSeeker``); they need no training and run by default with ``--task search``.
@@ -178,8 +193,15 @@ TASK_EVAL_SETS = {"goal": EVAL_SETS, "search": SEARCH_EVAL_SETS}
 TASK_METRICS = {"goal": METRICS, "search": SEARCH_METRICS}
 #: Held-out evaluation seeds start here; training seeds are small integers.
 EVAL_SEED_BASE = 10_000
-#: ``--ppo-shape``: TrainArgs overrides of every training (default: ca-train's own defaults).
-PPO_SHAPES = {"default": {}, "fast": FAST_SHAPE}
+#: The smallest PPO shape: one copy per (scenario, N) entry, 16-step rollouts (576 agent-steps on the default mix),
+#: one epoch of one minibatch per update. It learns nothing; it writes every output of a run in seconds.
+TINY_SHAPE = {"n_envs": 1, "n_steps": 16, "batch_size": 576, "n_epochs": 1}
+#: ``--ppo-shape``: TrainArgs overrides of every SB3 training (default: ca-train's own defaults).
+PPO_SHAPES = {"default": {}, "fast": FAST_SHAPE, "tiny": TINY_SHAPE}
+#: The shape of every MAPPO arm's training, whatever ``--ppo-shape`` says: docs/torchrl.md's example (many copies:
+#: each TorchRL env step has a fixed overhead), 32 copies x 32 steps per mix entry, minibatches of about 1024
+#: agent-steps, 4 epochs, learning rate 1e-3. It learns (tests/test_mappo.py); it is not tuned.
+MAPPO_SHAPE = {"n_envs": 32, "n_steps": 32, "batch_size": 1024, "n_epochs": 4, "learning_rate": 1e-3}
 #: The start on which every condition is drawn and plotted (antipodal N = 8; search task: random N = 4).
 SHOWCASE_SEED = 424_242
 
@@ -194,7 +216,9 @@ def law_options(shield_options: dict[str, Any] | None, law: str | None) -> dict[
 
 #: Presets: training seeds, agent-steps per training, evaluation episodes per set and the evaluation episodes' length
 #: (a fraction of each set's max_steps); optional keys: ``arms`` (the default arms when ``--arms`` is not given; all
-#: five without) and ``ppo_shape`` (the default ``--ppo-shape``; ``default`` without).
+#: five without), ``ppo_shape`` (the default ``--ppo-shape``; ``default`` without), ``showcase_scale`` (the showcase
+#: episode's length, a fraction of antipodal-8's; 1 without) and ``showcase_frames`` (most frames of each GIF; 200
+#: without).
 PRESETS = {
     # The main job (issue 25): two arms that visibly learn in about three minutes on 2 cores. The fast PPO shape
     # trains 2.5x the agent-steps/s of the defaults, and 800k of them reached 0.89 of the goals shielded on held-out
@@ -203,8 +227,10 @@ PRESETS = {
     "quick": {"seeds": [0], "timesteps": 800_000, "episodes": 2, "max_steps_scale": 1.0,
               "arms": ("unshielded", "shielded"), "ppo_shape": "fast"},
     "standard": {"seeds": [0, 1, 2], "timesteps": 1_000_000, "episodes": 8, "max_steps_scale": 1.0},
-    # Every output written in about a minute (the tests' run); its showcase episodes are shortened too.
-    "tiny": {"seeds": [0], "timesteps": 1200, "episodes": 1, "max_steps_scale": 0.1, "showcase_scale": 0.1},
+    # Every output written in well under a minute (the tests' run): the tiny PPO shape, evaluation and showcase
+    # episodes of 50 steps (the shortest an episode is cut to; 64 on random-64) and GIFs of 6 frames.
+    "tiny": {"seeds": [0], "timesteps": 1200, "episodes": 1, "max_steps_scale": 0.04, "showcase_scale": 0.04,
+             "showcase_frames": 6, "ppo_shape": "tiny"},
 }
 
 
@@ -216,7 +242,7 @@ class CompareArgs:
     preset: str = cli.preset_arg("quick", sorted(PRESETS),
                                  help="quick: the main job, unshielded and shielded arms that learn in about three "
                                       "minutes on 2 cores; standard: every arm, 3 seeds, long enough to compare; "
-                                      "tiny: every output in about a minute, the figures meaningless")
+                                      "tiny: every output in well under a minute, the figures meaningless")
     seed: int = cli.seed_arg(0, help="first training seed")
     seeds: list[int] | None = cli.seeds_arg(help="the training seeds (default: as many as the preset has, from --seed: "
                                                  "seed, seed + 1, ...)")
@@ -244,9 +270,10 @@ class CompareArgs:
                                                "JSON object, for every training and evaluation")
     ppo_shape: str | None = cli.arg(None, choices=list(PPO_SHAPES),
                                     help="PPO's rollout and update shape for every training: default (ca-train's "
-                                         "defaults) or fast (train.train.FAST_SHAPE: 8 copies, 64 steps, minibatch "
-                                         "2304, 6 epochs; about 2.5x the agent-steps/s, docs/compare-fast); not given: "
-                                         "the preset's (quick: fast; standard and tiny: default)")
+                                         "defaults), fast (train.train.FAST_SHAPE: 8 copies, 64 steps, minibatch "
+                                         "2304, 6 epochs; about 2.5x the agent-steps/s, docs/compare-fast) or tiny "
+                                         "(1 copy, 16 steps, 1 epoch: every output in seconds, nothing learned); not "
+                                         "given: the preset's (quick: fast; standard: default; tiny: tiny)")
     shield_options: dict[str, Any] = cli.arg(factory=dict, flag="--shield-option", action="append",
                                              type=cli.key_value, metavar="KEY=VALUE",
                                              help="option of the robust law (repeatable), for every training and "
@@ -377,14 +404,24 @@ def training_args(condition: Condition, seed: int, timesteps: int, out: Path, co
                   env_conditions: str | None = None, task: str = "goal",
                   task_params: dict[str, Any] | None = None, ppo_shape: str = "default",
                   shield_options: dict[str, Any] | None = None) -> TrainArgs:
+    """The :class:`train.train.TrainArgs` of one condition's training with one seed (a MAPPO arm: the torchrl
+    backend and :data:`MAPPO_SHAPE`; the others: SB3 and ``ppo_shape``)."""
+    algo = condition.training_algo
+    backend = next(name for name, algos in BACKEND_ALGOS.items() if algo in algos)
+    shape = MAPPO_SHAPE if backend == "torchrl" else PPO_SHAPES[ppo_shape]
     return TrainArgs(
         run_dir=str(out / "runs" / f"{condition.training_key}-seed{seed}"), seed=seed, timesteps=timesteps,
         shield=condition.train_law, shield_options=dict(shield_options or {}),
-        intervention_penalty=condition.intervention_penalty, progress=False, force=True,
-        algo="ppo-lagrangian" if condition.lagrangian else "ppo",
-        cost_limit=cost_limit if condition.lagrangian else None, env_conditions=env_conditions, task=task,
-        task_params=dict(task_params or {}), **TRAINING_ENV, **PPO_SHAPES[ppo_shape],
+        intervention_penalty=condition.intervention_penalty, progress=False, force=True, algo=algo, backend=backend,
+        cost_limit=cost_limit if algo in LAGRANGIAN_ALGOS else None, env_conditions=env_conditions, task=task,
+        task_params=dict(task_params or {}), **TRAINING_ENV, **shape,
     )
+
+
+def model_path(run_dir: str | Path) -> Path:
+    """The trained model of a run folder: ``model.pt`` (torchrl backend) where it lies there, else ``model.zip``."""
+    run = Path(run_dir)
+    return run / "model.pt" if (run / "model.pt").is_file() else run / "model.zip"
 
 
 #: TrainArgs fields that do not change what a training learns: a saved training is reused whatever they are.
@@ -396,7 +433,7 @@ def _comparable(args: dict[str, Any]) -> dict[str, Any]:
     from train.train import int_list
 
     out = {k: v for k, v in json.loads(json.dumps(args)).items() if k not in NOT_TRAINING_ARGS}
-    if out.get("algo", "ppo") != "ppo-lagrangian":  # the multiplier's gains change no training without it
+    if out.get("algo", "ppo") not in LAGRANGIAN_ALGOS:  # the multiplier's gains change no training without it
         for key in ("lagrange_lr", "lagrange_kp", "lagrange_kd"):
             out.pop(key, None)
     if "n_agents" in out:
@@ -460,7 +497,7 @@ def _train_one(job: tuple[TrainArgs, bool]) -> dict[str, Any]:
     from train.train import train
 
     args, force = job if isinstance(job, tuple) else (job, False)
-    done = Path(args.run_dir) / "model.zip"
+    done = Path(args.run_dir) / ("model.pt" if args.backend == "torchrl" else "model.zip")
     info = Path(args.run_dir) / "train_result.json"
     same = training_differences(args) == []
     if not force and same and done.is_file() and info.is_file():
@@ -478,6 +515,26 @@ def training_interrupted(result: dict[str, Any]) -> int | None:
     if not result.get("interrupted"):
         return None
     return int(signal.Signals[result.get("signal") or "SIGINT"])
+
+
+def preload(args: CompareArgs) -> None:
+    """Import here what every training, evaluation and figure imports: torch, Stable-Baselines3 and the laws of
+    the selected arms (the robust law's compiled kernels with it). The pool's workers are forked from this
+    process, so they start with these instead of importing them again in each phase (some 10 s a process on a
+    busy 2-core machine, more than a tiny preset's whole training). torch keeps to one thread here, as in each
+    evaluation: the policies' networks are small, and more threads only contend with the workers."""
+    import stable_baselines3  # noqa: F401  (imports torch)
+    import torch
+
+    from shield.registry import law_function
+
+    for law in dict.fromkeys(law for c in args.selected() for law in (c.train_law, c.eval_law)):
+        try:
+            law_function(law)
+        except ImportError:  # a peer law's missing extra: the job that runs it says so, as without the preload
+            pass
+    torch.optim.Adam([torch.nn.Parameter(torch.zeros(1))])  # the first optimizer imports torch's compiler stack
+    torch.set_num_threads(1)
 
 
 def train_all(args: CompareArgs, out: Path) -> dict[tuple[str, int], dict[str, Any]]:
@@ -512,13 +569,14 @@ def _evaluate_one(job: tuple) -> dict[str, dict[str, Any]]:
     import torch
 
     from agents import SB3Policy, make_policy
+    from agents.mappo_policy import load_policy
     from train.rollout import held_entropy, rollout
 
     torch.set_num_threads(1)
     model_path, eval_law, shield_options, episodes, max_steps_scale, neighbors, conditions, task, task_params = job
     eval_sets = TASK_EVAL_SETS[task]
-    scripted = not str(model_path).endswith(".zip")
-    policy = None if scripted else SB3Policy(model_path)
+    scripted = not str(model_path).endswith((".zip", ".pt"))
+    policy = None if scripted else load_policy(model_path) if str(model_path).endswith(".pt") else SB3Policy(model_path)
     metrics = {}
     for k, eval_set in enumerate(eval_sets):
         count = max(1, int(round(episodes * eval_set.episodes_scale)))
@@ -549,7 +607,7 @@ def evaluate_all(args: CompareArgs, out: Path, trained: dict) -> dict[tuple[str,
             continue
         for seed in settings["seeds"]:
             run = Path(trained[(condition.training_key, seed)]["run_dir"])
-            jobs.append((str(run / "model.zip"), condition.eval_law, args.law_options(condition.eval_law), *common))
+            jobs.append((str(model_path(run)), condition.eval_law, args.law_options(condition.eval_law), *common))
             keys.append((condition.name, seed))
     return dict(zip(keys, run_jobs(_evaluate_one, jobs, args.jobs, args.progress, "evaluation", args.ray)))
 
@@ -648,8 +706,12 @@ def markdown(summary: dict[str, Any]) -> str:
         f"wall time {summary['wall_time_s'] / 60:.1f} min. Cells: mean ± 95% CI over training seeds"
         + (f" (for the scripted {', '.join(scripted)}: over the evaluation episodes, the same starts)" if scripted else "")
         + ".", "",
+        "Return against cost per arm and evaluation set (mean episode return against violations per 1000 "
+        "agent-steps, 95% CIs as in the tables): `return_cost.png`.", "",
         *([f"PPO shape `fast` for every training: {json.dumps(FAST_SHAPE)} (train.train.FAST_SHAPE).", ""]
           if summary.get("ppo_shape") == "fast" else []),
+        *([f"PPO shape `tiny` for every training: {json.dumps(TINY_SHAPE)} (train.compare.TINY_SHAPE; it learns "
+           "nothing).", ""] if summary.get("ppo_shape") == "tiny" else []),
         *([f"Bearings-only target search (EnvConfig(task=\"search\"), ca_env/search.py), task parameters "
            f"{json.dumps(summary.get('task_params', {}))} over the defaults. Goal metrics are not reported (they mean "
            "nothing here); `localised` is the share of episodes that localised every target, time to localise is over "
@@ -719,7 +781,7 @@ def plot_learning_curves(summary: dict[str, Any], out: Path) -> Path:
     for name, condition in summary["conditions"].items():
         if condition.get("scripted"):
             continue  # no training
-        key = (condition["train_law"], condition["intervention_penalty"])
+        key = tuple(condition["training"]["runs"])
         if key in seen:
             continue  # deploy-only shares the unshielded training
         seen.add(key)
@@ -751,6 +813,81 @@ def plot_learning_curves(summary: dict[str, Any], out: Path) -> Path:
         ax_return.legend(fontsize=7)
     figure.tight_layout()
     path = out / "learning_curves.png"
+    with cli.atomic_path(path) as temporary:
+        figure.savefig(temporary, format="png")
+    return path
+
+
+#: The return-against-cost figure's axes: the metrics ca-compare already evaluated (cost: violations counted from
+#: the actual positions, per 1000 agent-steps; return: mean episode return per agent).
+RETURN_COST_METRICS = ("violations_per_1000_agent_steps", "mean_return")
+#: One marker per arm, the same in every panel (cycled past eight arms, the colour still differs).
+RETURN_COST_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
+
+
+def return_cost_figure(summary: dict[str, Any]):
+    """The return-against-cost figure of a ``summary.json`` object: one panel per evaluation set, one marker
+    per arm at (mean cost, mean return), with 95 % CI bars where the summary has them (over training seeds; for
+    a scripted arm, hollow, over its evaluation episodes; none for a single seed).
+
+    Args:
+        summary: a :func:`summarise` object; every condition's ``eval`` holds :data:`RETURN_COST_METRICS`.
+
+    Returns:
+        A matplotlib ``Figure``; each panel's ``containers`` hold one errorbar container per arm plotted,
+        labelled with the arm's name (an arm whose mean is missing on a set is left out of that panel).
+
+    Raises:
+        ValueError: the summary has no condition or no evaluation set, or lacks a metric.
+    """
+    from matplotlib.figure import Figure
+
+    names, sets = list(summary.get("conditions", {})), list(summary.get("eval_sets", {}))
+    if not names or not sets:
+        raise ValueError("summary: the return-against-cost figure needs at least one condition and one evaluation set")
+    cost_metric, return_metric = RETURN_COST_METRICS
+    columns = min(3, len(sets))
+    rows = -(-len(sets) // columns)
+    figure = Figure(figsize=(4.2 * columns, 3.6 * rows + 0.8), dpi=100)
+    panels = np.atleast_1d(figure.subplots(rows, columns, squeeze=False)).ravel()
+    colors = [f"C{k % 10}" for k in range(len(names))]
+    for axes, set_name in zip(panels, sets):
+        for k, name in enumerate(names):
+            condition = summary["conditions"][name]
+            row = condition["eval"][set_name]
+            missing = [m for m in RETURN_COST_METRICS if m not in row]
+            if missing:
+                raise ValueError(f"summary: condition {name!r} on {set_name!r} has no {missing[0]}")
+            cost, value = row[cost_metric], row[return_metric]
+            if cost["mean"] is None or value["mean"] is None:
+                continue
+            scripted = bool(condition.get("scripted"))
+            axes.errorbar(cost["mean"], value["mean"], xerr=cost["ci95"], yerr=value["ci95"],
+                          marker=RETURN_COST_MARKERS[k % len(RETURN_COST_MARKERS)], markersize=7, color=colors[k],
+                          markerfacecolor="none" if scripted else colors[k], linestyle="none", capsize=3,
+                          label=name)
+        axes.set(xlabel="violations / 1000 agent-steps (cost)", ylabel="mean episode return (per agent)",
+                 title=set_name)
+        axes.grid(alpha=0.3)
+    for axes in panels[len(sets):]:
+        axes.set_visible(False)
+    handles, labels = [], []
+    for axes in panels[:len(sets)]:  # one legend entry per arm, from whichever panel plotted it
+        for handle, label in zip(*axes.get_legend_handles_labels()):
+            if label not in labels:
+                handles.append(handle)
+                labels.append(label)
+    figure.legend(handles, labels, loc="lower center", ncol=min(len(labels), 6), fontsize=8, frameon=False)
+    figure.suptitle("Return against cost per arm (mean ± 95% CI over training seeds; hollow, scripted: over episodes)",
+                    fontsize=9)
+    figure.tight_layout(rect=(0, 0.6 / (3.6 * rows + 0.8), 1, 0.96))  # room for the legend below, the title above
+    return figure
+
+
+def plot_return_cost(summary: dict[str, Any], out: Path) -> Path:
+    """Write :func:`return_cost_figure` to ``out / "return_cost.png"`` (atomically) and return its path."""
+    figure = return_cost_figure(summary)
+    path = out / "return_cost.png"
     with cli.atomic_path(path) as temporary:
         figure.savefig(temporary, format="png")
     return path
@@ -792,11 +929,11 @@ def plot_entropy(summary: dict[str, Any], out: Path) -> Path:
 
 
 def _showcase_policy(condition: dict[str, Any], config: EnvConfig):
-    from agents import SB3Policy, make_policy
+    from agents import make_policy
 
     if condition.get("scripted"):
         return make_policy(condition["scripted"], config)
-    return SB3Policy(Path(condition["training"]["runs"][0]) / "model.zip")
+    return make_policy(str(model_path(condition["training"]["runs"][0])), config)
 
 
 def showcase(summary: dict[str, Any], out: Path, progress: bool) -> list[Path]:
@@ -811,7 +948,8 @@ def showcase(summary: dict[str, Any], out: Path, progress: bool) -> list[Path]:
     search = summary.get("task", "goal") == "search"
     eval_set = SEARCH_EVAL_SETS[0] if search else EVAL_SETS[0]
     config = eval_set.config(TrainArgs().neighbors_observed, summary.get("env_conditions"), summary.get("task_params"))
-    scale = PRESETS.get(summary.get("preset"), {}).get("showcase_scale", 1.0)
+    preset = PRESETS.get(summary.get("preset"), {})
+    scale, frames = preset.get("showcase_scale", 1.0), preset.get("showcase_frames", 200)
     if scale != 1.0:
         config = config.replace(max_steps=max(50, int(config.max_steps * scale)))
     start = f"{eval_set.scenario} N={eval_set.n_agents}"
@@ -828,7 +966,7 @@ def showcase(summary: dict[str, Any], out: Path, progress: bool) -> list[Path]:
         paths.append(path)
         gif = out / f"episode_{name}.gif"
         with cli.atomic_path(gif) as temporary:
-            save_episode_gif(result.record, config, temporary, max_frames=200, frame_every=3,
+            save_episode_gif(result.record, config, temporary, max_frames=frames, frame_every=3,
                              title=f"{name} ({condition['eval_law']})")
         paths.append(gif)
     return paths
@@ -838,6 +976,7 @@ def write_outputs(summary: dict[str, Any], out: Path, progress: bool = True, sta
     """Plots and GIFs first, then ``summary.json`` and ``summary.md`` with the total wall time."""
     plot_bars(summary, out)
     plot_learning_curves(summary, out)
+    plot_return_cost(summary, out)
     if summary.get("task", "goal") == "search":
         plot_entropy(summary, out)
     showcase(summary, out, progress)
@@ -871,6 +1010,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             except (ValueError, OSError, ImportError) as error:  # ConnectionError is an OSError
                 parser.error(str(error))
             start = time.perf_counter()
+            preload(args)
             phase = "training"
             trained = train_all(args, out)
             phase = "evaluation"
