@@ -121,6 +121,29 @@ def test_every_validation_row_is_identical(cell):
     _episode_outputs_identical(config, nominal=cell["nominal"], steps=60)
 
 
+@pytest.mark.parametrize("scenario, n, steps", [("random", 200, 300), ("antipodal", 64, 300)])
+def test_whole_episodes_are_identical_under_the_timed_certificate(scenario, n, steps):
+    # The timed certificate's test of an input is one scalar primitive in both engines (shield/robust/timed.py,
+    # "One source"): before, its numpy form was vectorized over the braking steps and agreed only to rounding.
+    config = EnvConfig(scenario=scenario, n_agents=n, max_steps=steps)
+    assert _episode_outputs_identical(config, certificate="timed") > 100
+
+
+#: A few cells of the validation table under the timed certificate: rings, a small dt with pursuers, a converging
+#: ring at the largest dt, dense random traffic with pursuers.
+_TIMED_CELLS = [cell for cell in _VALIDATION_CELLS if (cell["scenario"], cell["n_agents"], cell["dt"], cell["nominal"]) in {
+    ("rings", 48, 0.05, "goal"), ("antipodal", 32, 0.01, "pursuer"), ("converging_ring", 64, 0.1, "goal"),
+    ("random", 200, 0.05, "pursuer")}]
+
+
+@pytest.mark.parametrize("cell", _TIMED_CELLS, ids=[cell["key"] for cell in _TIMED_CELLS])
+def test_validation_rows_are_identical_under_the_timed_certificate(cell):
+    assert len(_TIMED_CELLS) == 4  # the plan still has these rows
+    config = EnvConfig(scenario=cell["scenario"], n_agents=cell["n_agents"], dt=cell["dt"], max_steps=cell["max_steps"],
+                       start_check="off")
+    _episode_outputs_identical(config, nominal=cell["nominal"], steps=60, certificate="timed")
+
+
 def test_episodes_of_two_rows_at_once_are_identical():
     # Batch rows (two seeds in one call), where the pairs of both rows come from one sweep.
     config = EnvConfig(scenario="rings", n_agents=48, max_steps=150)

@@ -367,6 +367,13 @@ PRIMITIVES = {
     "cost_kernel": "float64(complex128, complex128)",
     "recovers_kernel": "boolean(complex128, complex128, float64, complex128, boolean, float64, float64, float64)",
     "tied_kernel": "boolean(float64, float64, float64)",
+    # The timed certificate's (shield.robust.timed): its tube, its test of one input against one neighbour, and
+    # the probe that tells from coasting alone where every input fails.
+    "tube_kernel": "float64(float64, float64, float64, float64, float64, float64)",
+    "timed_pass_kernel": "boolean(complex128, complex128, float64, complex128, complex128, float64, float64, float64, "
+                         "complex128, float64, float64, float64, int64, int64)",
+    "timed_probe_kernel": "int64(complex128, complex128, float64, complex128, complex128, float64, float64, float64, "
+                          "float64, float64, float64, int64)",
 }
 
 
@@ -392,17 +399,17 @@ def right_of_way_turn(turn: float) -> complex:
     return complex(np.exp(-1j * float(turn)))
 
 
-def _tube(t, speed, a_max, dt, r_p, r_v):  # pragma: no cover - compiled
-    # shield.robust.timed.tube_radius
+def tube_kernel(t, speed, a_max, dt, r_p, r_v):  # pragma: no cover - compiled
+    """The timed certificate's tube radius ``r(t)``, m (:func:`shield.robust.timed.tube_radius`)."""
     horizon = (speed + r_v + a_max * dt) / a_max + dt
     reach_t = min(t, horizon)
     return a_max * (0.5 * dt * dt) + 3.0 * a_max * dt * reach_t + (r_p + r_v * dt + 3.0 * r_v * reach_t)
 
 
-_tube = _jit(_tube)
+tube_kernel = _jit(tube_kernel)
 
 
-def _timed_pass(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, slack, steps, probe):  # pragma: no cover
+def timed_pass_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, slack, steps, probe):  # pragma: no cover
     # shield.robust.timed.timed_certified for one directed pair and one input, stopping at its first failing check; with
     # probe > 0 the chord of braking step `probe` is checked first (where coasting came closest to failing).
     # The sums and products are numpy's, in its order, so that only rounding can part the two.
@@ -422,7 +429,7 @@ def _timed_pass(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, slack, s
     # remaining lengths of the current one, the stopping length bounding the sampled travel: once that disk
     # keeps the largest of the later clearances, the rest passes.
     stop_i, stop_j = _stopping_length(speed_i, a_i, dt), _stopping_length(speed_j, a_j, dt)
-    clear = d_min + slack + (a_i + a_j) * (dt * dt / 8.0) + _tube(np.inf, speed_j, a_j, dt, rp_j, rv_j)
+    clear = d_min + slack + (a_i + a_j) * (dt * dt / 8.0) + tube_kernel(np.inf, speed_j, a_j, dt, rp_j, rv_j)
     if abs(previous) - stop_i - stop_j >= clear:
         return True
     if 0 < probe <= steps:  # the same sums as the loop below, so the same chord
@@ -435,7 +442,7 @@ def _timed_pass(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, slack, s
             sigma_i, sigma_j = next_i, next_j
         relative = (start_j + line_j * travel_j) - (start_i + line_i * travel_i)
         if scalar_segment_distance(0j, 0j, before, relative) < (
-                d_min + slack + (a_i + a_j) * (dt * dt / 8.0) + _tube(probe * dt, speed_j, a_j, dt, rp_j, rv_j)):
+                d_min + slack + (a_i + a_j) * (dt * dt / 8.0) + tube_kernel(probe * dt, speed_j, a_j, dt, rp_j, rv_j)):
             return False
         travel_i = travel_j = 0.0
         sigma_i, sigma_j = speed_i, speed_j
@@ -452,7 +459,7 @@ def _timed_pass(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, slack, s
         if skip == 1:  # the last known step: its chord passes, its end starts the next chord
             skip = 0
         elif scalar_segment_distance(0j, 0j, previous, relative) < (
-                d_min + slack + (a_i + a_j) * (dt * dt / 8.0) + _tube(k * dt, speed_j, a_j, dt, rp_j, rv_j)):
+                d_min + slack + (a_i + a_j) * (dt * dt / 8.0) + tube_kernel(k * dt, speed_j, a_j, dt, rp_j, rv_j)):
             return False
         distance = abs(relative)
         if distance - max(stop_i - travel_i, 0.0) - max(stop_j - travel_j, 0.0) >= clear:
@@ -466,29 +473,30 @@ def _timed_pass(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, slack, s
     return scalar_segment_distance(
         start_i + line_i * travel_i, start_i + line_i * _stopping_length(speed_i, a_i, dt),
         start_j + line_j * travel_j, start_j + line_j * _stopping_length(speed_j, a_j, dt)) >= (
-        d_min + slack + _tube(np.inf, speed_j, a_j, dt, rp_j, rv_j))
+        d_min + slack + tube_kernel(np.inf, speed_j, a_j, dt, rp_j, rv_j))
 
 
-_timed_pass = _jit(_timed_pass)
+timed_pass_kernel = _jit(timed_pass_kernel)
 
 
-def _timed_blocked(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps):  # pragma: no cover - compiled
-    # Whether every input |u| <= a_i of vehicle i fails _timed_pass against j, told from i's coasting alone: any
+def timed_probe_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps):  # pragma: no cover
+    # -1 where every input |u| <= a_i of vehicle i fails timed_pass_kernel against j, told from i's coasting alone: any
     # input's step ends within a_i dt^2 / 2 of coasting, and its braking after the step within i's own tube
     # r_i(t) (shield.robust.timed.tube_radius, whose bound holds for any vehicle) of the braking after coasting, so each
     # of its chords lies within those of coasting's (Hausdorff), and a coasting chord that misses its clearance by
-    # more fails for every input. False when unsure (and past the steps measured). Also returns the step whose
-    # chord comes closest to failing for coasting (0: the step itself), where a candidate most likely fails.
+    # more fails for every input. Where unsure (and past the steps measured) it returns instead the step whose
+    # chord comes closest to failing for coasting (0: the step itself), where a candidate most likely fails: the
+    # probe of timed_pass_kernel.
     start_i = p_i + v_i * dt
     start_j = p_j + v_j * dt
     if scalar_segment_distance(0j, 0j, p_j - p_i, start_j - start_i) + a_i * (0.5 * dt * dt) < (
             d_min + slack + a_j * (0.5 * dt * dt) + (rp_j + rv_j * dt)):
-        return True, 0
+        return -1
     speed_i, speed_j = abs(v_i), abs(v_j)
     line_i, line_j = _direction(v_i, 0.0)[0], _direction(v_j, 0.0)[0]
     stop_i, stop_j = _stopping_length(speed_i, a_i, dt), _stopping_length(speed_j, a_j, dt)
     # Past this distance from every later relative position of coasting's braking, no chord can fail by enough.
-    clear = d_min + slack + (a_i + a_j) * (dt * dt / 8.0) + _tube(np.inf, speed_j, a_j, dt, rp_j, rv_j)
+    clear = d_min + slack + (a_i + a_j) * (dt * dt / 8.0) + tube_kernel(np.inf, speed_j, a_j, dt, rp_j, rv_j)
     previous = start_j - start_i
     travel_i = travel_j = 0.0
     sigma_i, sigma_j = speed_i, speed_j
@@ -500,18 +508,18 @@ def _timed_blocked(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, s
         sigma_i, sigma_j = next_i, next_j
         relative = (start_j + line_j * travel_j) - (start_i + line_i * travel_i)
         margin = scalar_segment_distance(0j, 0j, previous, relative) - (
-            d_min + slack + (a_i + a_j) * (dt * dt / 8.0) + _tube(k * dt, speed_j, a_j, dt, rp_j, rv_j))
-        if margin + _tube(k * dt, speed_i, a_i, dt, 0.0, 0.0) < 0.0:
-            return True, k
+            d_min + slack + (a_i + a_j) * (dt * dt / 8.0) + tube_kernel(k * dt, speed_j, a_j, dt, rp_j, rv_j))
+        if margin + tube_kernel(k * dt, speed_i, a_i, dt, 0.0, 0.0) < 0.0:
+            return -1
         if margin < worst_margin:
             worst, worst_margin = k, margin
         if abs(relative) - max(stop_i - travel_i, 0.0) - max(stop_j - travel_j, 0.0) >= clear:
-            return False, worst
+            return worst
         previous = relative
-    return False, worst
+    return worst
 
 
-_timed_blocked = _jit(_timed_blocked)
+timed_probe_kernel = _jit(timed_probe_kernel)
 
 
 def _timed_certified(src, dst, inputs, position, velocity, a_max, r_p, r_v, dt, d_min, slack, steps):  # pragma: no cover
@@ -519,7 +527,7 @@ def _timed_certified(src, dst, inputs, position, velocity, a_max, r_p, r_v, dt, 
     for q in range(src.size):
         i, j = src[q], dst[q]
         for c in range(inputs.shape[1]):
-            ok[q, c] = _timed_pass(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j], r_p[j],
+            ok[q, c] = timed_pass_kernel(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j], r_p[j],
                                    r_v[j], inputs[q, c], dt, d_min, slack, steps, 0)
     return ok
 
@@ -540,8 +548,9 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, positi
         for q in range(first[v], first[v + 1]):
             j = dst[q]
             if rows[q] < 0:
-                blocked, probes[q] = _timed_blocked(position[i], velocity[i], a_max[i], position[j], velocity[j],
-                                                    a_max[j], r_p[j], r_v[j], dt, d_min, slack, steps)
+                probes[q] = timed_probe_kernel(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j],
+                                               r_p[j], r_v[j], dt, d_min, slack, steps)
+                blocked = probes[q] < 0
                 if blocked:
                     break
         if blocked:
@@ -557,7 +566,7 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, positi
                 if rows[q] >= 0:
                     ok = accepted[rows[q], c]
                 else:
-                    ok = _timed_pass(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j], r_p[j],
+                    ok = timed_pass_kernel(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j], r_p[j],
                                      r_v[j], candidates[v, c], dt, d_min, slack, steps, probes[q])
                 if not ok:
                     passed, failed = False, q

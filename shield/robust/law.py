@@ -74,9 +74,9 @@ def robust_law(
             compiled loop (:mod:`shield.robust.compiled`), several times faster, for
             every option but ``separate`` and non-cooperative vehicles (those raise ``ValueError``), on exact states or received views
             (:func:`shield.robust.robust_view_law`), and under ``certificate="timed"`` (:mod:`shield.robust.timed`,
-            "Engines"). With the stopping certificate the two give bit-identical outputs (one set
-            of scalar primitives, one tie-break: :mod:`shield.robust.compiled`, "One source");
-            under ``certificate="timed"`` they agree up to rounding.
+            "Engines"). The two give bit-identical outputs under either certificate (one set of scalar
+            primitives, one tie-break: :mod:`shield.robust.compiled`, "One source"; :mod:`shield.robust.timed`,
+            "One source").
         certificate: ``"stopping"`` (default: the stopping corridors above) or ``"timed"``, an
             experiment: the weaker, time-aware invariant "if both brake from now on, they stay
             d_min apart" with its own certificate and safety argument (:mod:`shield.robust.timed`), for exact

@@ -37,7 +37,7 @@ def _compile_ufunc(kernel, signature="float64(complex128, complex128, complex128
     if numba.config.DISABLE_JIT:
         # numpy.vectorize hands the function Python numbers; the loops, run as Python, index numpy scalars, whose
         # arithmetic rounds otherwise: so the arguments become numpy scalars of the signature's types here too.
-        types = {"float64": np.float64, "complex128": np.complex128, "boolean": np.bool_}
+        types = {"float64": np.float64, "complex128": np.complex128, "boolean": np.bool_, "int64": np.int64}
         result, arguments = signature.rstrip(")").split("(")
         casts = [types[name.strip()] for name in arguments.split(",")]
         return np.vectorize(lambda *values: function(*(cast(value) for cast, value in zip(casts, values))),

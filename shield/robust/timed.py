@@ -114,8 +114,17 @@ coasting: any input's step ends within ``a_i dt^2 / 2`` of coasting's and its br
 input), tests each candidate first at the braking step where coasting came closest to failing, and tries first the
 neighbour that failed the last candidate. These change which checks run and in what order, not their answer
 in exact arithmetic (the bounds they rest on hold with margins far above rounding; the applied inputs stayed
-bit-identical over 100 recorded states of ``random``, N = 200, and in tests/test_timed.py). The candidates and their costs are the numpy ones, so the two engines take the
-same inputs up to the rounding of a comparison (tests/test_timed.py checks them equal).
+bit-identical over 100 recorded states of ``random``, N = 200, and in tests/test_timed.py).
+
+**One source.** The test of one input against one neighbour (:func:`shield.robust.compiled.timed_pass_kernel`),
+the coasting pre-test and probe (:func:`~shield.robust.compiled.timed_probe_kernel`) and the tube
+(:func:`~shield.robust.compiled.tube_kernel`) are scalar primitives, which the compiled loops call and the numpy
+engine calls as ufuncs of the same functions (:data:`shield.robust.primitives.PRIMITIVE`): :func:`timed_certified`
+and :func:`timed_probes`. The numpy engine answers every candidate with them, a pair that the pre-test rules out
+failing all of them, and takes ``argmin`` of the certified costs; the compiled one tries the candidates in the order
+of their cost and stops at the first certified one. The candidates and their costs are computed once, in numpy,
+for both. So the two engines give bit-identical outputs (tests/test_robust_compiled.py: whole episodes), and
+``NUMBA_DISABLE_JIT=1`` runs the same source as plain Python.
 
 Points are complex ``x + iy``; arrays are flat ``(M,)`` over ``B`` batch rows of ``n`` vehicles.
 """
@@ -130,8 +139,8 @@ from ca_env.dynamics import braking_acceleration, speed_limited
 from shield.robust.compiled import candidate_pairs, timed_choice
 from shield.robust.compiled import timed_certified as compiled_timed_certified
 from shield.robust.options import FAN, SLACK, Decision, RobustOptions
-from shield.robust.primitives import (direction, recovery_accepts, repulsion, right_of_way_heading, segment_distance,
-                                      stopping_length, uncertainty_radius)
+from shield.robust.primitives import (PRIMITIVE, direction, recovery_accepts, repulsion, right_of_way_heading,
+                                      segment_distance, stopping_length, uncertainty_radius)
 from shield.robust.regions import NO_REGIONS
 
 
@@ -153,9 +162,7 @@ def tube_radius(t, speed, a_max, dt: float, r_p=0.0, r_v=0.0):
     one input can lie from its braking after coasting, ``t`` s after that step, m (module docstring). With a
     believed state, true within ``r_p`` m and ``r_v`` m/s (received views), from the believed one's coasting:
     ``+ r_p + r_v dt + 3 r_v min(t, T)``, ``T = (|v| + r_v + a dt) / a + dt`` (module docstring, "Received views")."""
-    horizon = (speed + r_v + a_max * dt) / a_max + dt
-    reach_t = np.minimum(t, horizon)
-    return a_max * (0.5 * dt * dt) + 3.0 * a_max * dt * reach_t + (r_p + r_v * dt + 3.0 * r_v * reach_t)
+    return PRIMITIVE["tube"](t, speed, a_max, dt, r_p, r_v)
 
 
 def _unit(vectors: np.ndarray) -> np.ndarray:
@@ -164,8 +171,12 @@ def _unit(vectors: np.ndarray) -> np.ndarray:
 
 
 def timed_certified(src, dst, inputs, position, velocity, a_max, dt: float, d_min: float, slack: float,
-                    steps: int, r_p=None, r_v=None) -> np.ndarray:
+                    steps: int, r_p=None, r_v=None, probe=0) -> np.ndarray:
     """``(Q, C)`` bool: whether input ``inputs[q, c]`` of vehicle ``src[q]`` passes the certificate against ``dst[q]``.
+
+    The test of one input against one neighbour is one scalar primitive
+    (:func:`shield.robust.compiled.timed_pass_kernel`, as the ufunc ``PRIMITIVE["timed_pass"]``), which the compiled
+    loops call too: both engines compute the same numbers and stop at the same check (module docstring, "Engines").
 
     Args:
         src, dst: ``(Q,)`` flat indices of the directed pairs.
@@ -175,30 +186,24 @@ def timed_certified(src, dst, inputs, position, velocity, a_max, dt: float, d_mi
             them is checked whole, as the distance between the rest of each one's line.
         r_p, r_v: ``(M,)`` m and m/s, how far each vehicle's true position and velocity can lie from the given
             ones (received views: ``dst``'s, ``src``'s own being exact), or None (exact states).
+        probe: ``(Q, 1)`` int or 0: a braking step whose chord is checked first (:func:`timed_probes`); it changes
+            which check fails first, not the answer.
     """
-    a_i, a_j = a_max[src][:, None], a_max[dst][:, None]
     rp_j, rv_j = (0.0, 0.0) if r_p is None else (r_p[dst][:, None], r_v[dst][:, None])
-    p_i, v_i = position[src][:, None], velocity[src][:, None]
-    p_j, v_j = position[dst][:, None], velocity[dst][:, None]
-    start_i = p_i + v_i * dt + inputs * (0.5 * dt * dt)  # (Q, C)
-    w_i = v_i + inputs * dt
-    start_j = p_j + v_j * dt  # (Q, 1): j coasting, the reference
-    during = segment_distance(0j, 0j, p_j - p_i, start_j - start_i) >= (
-        d_min + slack + a_j * (0.5 * dt * dt) + np.abs(inputs) * (dt * dt / 8.0) + (rp_j + rv_j * dt))
-    speed_i, speed_j = np.abs(w_i), np.abs(v_j)
-    line_i, line_j = _unit(w_i), _unit(v_j)  # each braking's direction
-    travel_i = braking_travel(speed_i, np.broadcast_to(a_i, w_i.shape), dt, steps)  # (Q, C, K + 1)
-    travel_j = braking_travel(speed_j, a_j, dt, steps)  # (Q, 1, K + 1)
-    relative = (start_j[..., None] + line_j[..., None] * travel_j) - (start_i[..., None] + line_i[..., None] * travel_i)
-    t = np.arange(1, steps + 1) * dt  # end of each braking step, s after the certified step
-    need = d_min + slack + (a_i + a_j) * (dt * dt / 8.0) + tube_radius(t, speed_j, a_j, dt, rp_j, rv_j)  # (Q, K)
-    after = segment_distance(0j, 0j, relative[..., :-1], relative[..., 1:]) >= need[:, None, :]
-    # What is left of both brakings after the steps checked (nothing, unless they were capped): i's rest of
-    # its line, against j's rest widened by its whole tube. The stopping length bounds the sampled travel.
-    rest = segment_distance(start_i + line_i * travel_i[..., -1], start_i + line_i * stopping_length(speed_i, a_i, dt),
-                            start_j + line_j * travel_j[..., -1], start_j + line_j * stopping_length(speed_j, a_j, dt)) >= (
-        d_min + slack + tube_radius(np.inf, speed_j, a_j, dt, rp_j, rv_j))
-    return during & after.all(axis=-1) & rest
+    return PRIMITIVE["timed_pass"](position[src][:, None], velocity[src][:, None], a_max[src][:, None],
+                                   position[dst][:, None], velocity[dst][:, None], a_max[dst][:, None], rp_j, rv_j,
+                                   inputs, dt, d_min, slack, steps, probe)
+
+
+def timed_probes(src, dst, position, velocity, a_max, dt: float, d_min: float, slack: float, steps: int, r_p=None,
+                 r_v=None) -> np.ndarray:
+    """``(Q,)`` int64: per directed pair, -1 where coasting shows that no input of ``src`` can pass against ``dst``
+    (module docstring, "Engines"), else the braking step where coasting came closest to failing (the ``probe`` of
+    :func:`timed_certified`). The scalar primitive :func:`shield.robust.compiled.timed_probe_kernel`, as the
+    compiled loop calls it."""
+    rp_j, rv_j = (0.0, 0.0) if r_p is None else (r_p[dst], r_v[dst])
+    return PRIMITIVE["timed_probe"](position[src], velocity[src], a_max[src], position[dst], velocity[dst], a_max[dst],
+                                    rp_j, rv_j, dt, d_min, slack, steps)
 
 
 def reach(speed: np.ndarray, a_max: np.ndarray, dt: float, r_p=0.0, r_v=0.0) -> np.ndarray:
@@ -302,7 +307,7 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
                                 slack)
 
     steps = braking_steps(speed[src] + a_max[src] * dt, a_max[src], dt)
-    certified = timed_certified if engine == "numpy" else compiled_timed_certified
+    certified = timed_certified if engine == "numpy" else compiled_timed_certified  # the same primitive
     passes = certified(src, dst, steer[src][:, None], position, velocity, a_max, dt, d_min, slack, steps, r_p,
                        r_v)[:, 0]
     if recovering is not None:
@@ -363,7 +368,11 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
                               r_p, r_v, rows, accepted)
         found = choice >= 0
     else:
-        ok = timed_certified(src, dst, candidates[owner], position, velocity, a_max, dt, d_min, slack, steps, r_p, r_v)
+        # What the compiled loop answers, for every candidate: a pair that coasting shows no input can pass fails
+        # them all, the others are tested from the braking step where coasting came closest to failing.
+        probe = timed_probes(src, dst, position, velocity, a_max, dt, d_min, slack, steps, r_p, r_v)
+        ok = timed_certified(src, dst, candidates[owner], position, velocity, a_max, dt, d_min, slack, steps, r_p, r_v,
+                             np.maximum(probe, 0)[:, None]) & (probe >= 0)[:, None]
         if rows is not None:
             ok[rows] = accepted
         count = candidates.shape[1]
