@@ -98,7 +98,7 @@ def test_swarm_bench_flies_the_random_scenario_and_draws_a_still(tmp_path):
     assert (tmp_path / "swarm.png").stat().st_size > 10_000
 
 
-def test_engines_are_timed_side_by_side_and_the_base_runs_without_them(capsys, tmp_path):
+def test_engines_are_timed_side_by_side_and_the_base_runs_those_it_has(capsys, tmp_path, monkeypatch):
     out = tmp_path / "rows.json"
     assert bench.main(["shield", "--shield", "robust,many-vehicle", "--shield-option", 'engine=["numpy", "compiled"]',
                        "--n-agents", "8",
@@ -113,11 +113,19 @@ def test_engines_are_timed_side_by_side_and_the_base_runs_without_them(capsys, t
                and row["provenance"]["commit"] for row in rows)
     rows = bench.bench_scale([300], repeats=1, engine="compiled")
     assert rows[0]["engine"] == "compiled" and rows[0]["overriding"] > 0
-    # --against: this tree runs the compiled engine, the base its default (an older tree has no engine option)
+    # --against: the base tree runs the engine asked for where it has it (here it is this tree), and its default
+    # where it has no such engine (an older tree has no engine option: its choices are then ("numpy",))
     here = Path(bench.__file__).resolve().parents[1]
-    rows = bench.side_by_side("bench_scale", [dict(sizes=[100], repeats=1, engine="compiled")], here, rounds=1)
-    assert rows[0]["engine"] == "compiled" and rows[0]["base_engine"] == "numpy"
-    assert rows[0]["threatened"] == rows[0]["base_threatened"]
+    rows = bench.side_by_side("bench_scale", [dict(sizes=[100], repeats=1), dict(sizes=[100], repeats=1,
+                                                                                  engine="compiled")], here, rounds=1)
+    assert [(row["engine"], row["base_engine"]) for row in rows] == [("numpy", "numpy"), ("compiled", "compiled")]
+    assert rows[1]["threatened"] == rows[1]["base_threatened"]
+    assert bench.engine_choices() == {"engines": ["numpy", "compiled"]}
+    monkeypatch.setattr(bench, "run_in_tree", lambda tree, name, calls: (
+        [{"engines": ["numpy"]}] if name == "engine_choices"
+        else [{"engine": call.get("engine", "numpy"), "law_ms": 1.0} for call in calls]))
+    rows = bench.side_by_side("bench_scale", [dict(sizes=[100], engine="compiled")], here, rounds=1)
+    assert (rows[0]["engine"], rows[0]["base_engine"]) == ("compiled", "numpy")
     with pytest.raises(SystemExit) as error:
         bench.main(["scale", "--shield-option", "engine=fast"])
     assert error.value.code == 2 and "engine" in capsys.readouterr().err

@@ -358,14 +358,19 @@ def side_by_side(name: str, calls: Sequence[dict], against: str | os.PathLike, r
     """This tree's code against ``against``'s, alternately in ``rounds`` rounds of subprocesses (:func:`run_in_tree`).
 
     The order within a round alternates (this, base; base, this; ...), so that a slow
-    spell of the shared machine falls on both. The base runs the calls without their
-    ``engine`` (the robust law's engine, which older trees do not have). Each row keeps the best ``figure`` over the
+    spell of the shared machine falls on both. The base runs each call with its ``engine`` (the robust law's) where
+    the base tree has that engine (:func:`engine_choices`, asked of it), else without it (its default: an older tree
+    has no engine option; the row's ``base_engine`` says which ran). Each row keeps the best ``figure`` over the
     rounds for each version, as ``<figure>`` (this code) and ``base_<figure>``, and their
     ratio ``base / this`` (> 1: this code is faster) for times, ``this / base`` for rates.
     """
     here = Path(__file__).resolve().parents[1]
-    # The base tree runs its own default: an older tree has no `engine` option (the robust law's).
-    base_calls = [{key: value for key, value in kwargs.items() if key != "engine"} for kwargs in calls]
+    # The base tree runs the engines it has; an older tree has no `engine` option (the robust law's) and runs its
+    # default instead.
+    base_engines = set(run_in_tree(against, "engine_choices", [{}])[0]["engines"]) if any(
+        "engine" in kwargs for kwargs in calls) else set()
+    base_calls = [{key: value for key, value in kwargs.items() if key != "engine" or value in base_engines}
+                  for kwargs in calls]
     best: dict[str, list[dict]] = {}
     for round_ in range(rounds):
         for version, tree in ((("this", here), ("base", against)) if round_ % 2 == 0 else
@@ -401,6 +406,12 @@ def _engine_choices() -> tuple[str, ...]:
     # worker runs this file on it) has no engine option.
     spec = LAW_OPTIONS["robust"].get("engine")
     return ("numpy",) if spec is None else tuple(spec.choices)
+
+
+def engine_choices() -> dict[str, list[str]]:
+    """``{"engines": [...]}``: the robust law's engines in the tree this file runs on (:func:`side_by_side` asks the
+    base tree through :func:`run_in_tree`)."""
+    return {"engines": list(_engine_choices())}
 
 
 def _shield_option_arg(what: str):
