@@ -149,3 +149,47 @@ def recovery_accepts(away, velocity, a_max, inputs, first, dt: float, recover_sp
     columns = (slice(None),) + (None,) * (np.ndim(inputs) - 1)
     return PRIMITIVE["recovers"](np.asarray(away)[columns], np.asarray(velocity)[columns], np.asarray(a_max)[columns],
                                  inputs, np.asarray(first)[columns], dt, recover_speed, slack)
+
+
+def candidate_table(base, heading, desired, brake, a, velocity, limit, dt: float, fan, keep_moving: bool,
+                    rescue=None):
+    """The right-of-way rule's candidate inputs of overriding vehicles and their costs, one table for both
+    certificates (docs/robust-law.md, "Switching law"; :mod:`shield.robust.timed`, "Rule").
+
+    Columns: the ``desired`` input (the right-of-way aim); ``a`` times each factor of ``fan`` on ``heading``; half
+    the vehicle's own input ``base``; coasting; braking (``brake``); with ``rescue``, one more: a full-authority
+    escape for a recovering vehicle (braking again for the others). Each input is taken as the speed limit lets
+    the vehicle fly it, and costs ``|input - aim|``, the aim being ``desired``, or ``base`` for a recovering vehicle
+    (least change); with ``keep_moving`` coasting and braking (and the repeated braking) cost ``2 a`` more, so any
+    certified moving candidate beats them.
+
+    Args:
+        base, heading, desired, brake: ``(V,)`` complex: the own input (m/s^2), the unit heading, the aim and the
+            braking input (m/s^2).
+        a: ``(V,)`` m/s^2; velocity: ``(V,)`` complex, m/s; dt: s.
+        limit: each vehicle's speed limit as ``limited_kernel`` takes it: -1.0 (none), a float, or ``(V, 1)`` m/s.
+        fan: ``(F,)`` complex factors on the heading (``shield.robust.options.FAN``).
+        rescue: None, or ``(rescuing, escape, none)``: ``(V,)`` bool, the recovering vehicles; ``(V,)`` complex, the
+            unit direction away from their recovering neighbours; ``(V,)`` bool, where there is none.
+
+    Returns:
+        ``(candidates, cost)``, each ``(V, C)``, ``C = F + 4`` (``F + 5`` with ``rescue``).
+    """
+    columns = [desired[:, None], PRIMITIVE["scaled"](a[:, None], heading[:, None], fan),
+               PRIMITIVE["scaled"](0.5, base, 1.0 + 0j)[:, None], np.zeros((base.size, 1), dtype=complex),
+               brake[:, None]]
+    aim = desired
+    if rescue is not None:
+        rescuing, escape, none = rescue
+        columns[0] = np.where(rescuing, base, desired)[:, None]
+        columns.append(np.where(rescuing & ~none, PRIMITIVE["scaled"](a, escape, 1.0 + 0j), brake)[:, None])
+        aim = columns[0][:, 0]
+    # The inputs as the speed limit lets the vehicle fly them (braking is never changed).
+    candidates = PRIMITIVE["limited"](velocity[:, None], np.concatenate(columns, axis=1), limit, a[:, None], dt)
+    cost = PRIMITIVE["cost"](candidates, aim[:, None])  # at most 2 a
+    if keep_moving:
+        coast = 2 + fan.size  # the coasting column; braking follows it
+        cost[:, coast:coast + 2] += 2.0 * a[:, None]
+        if rescue is not None:
+            cost[~rescuing, coast + 2] += 2.0 * a[~rescuing]  # the repeated braking column
+    return candidates, cost

@@ -18,11 +18,9 @@ from shield.geometry import pair_mask
 from shield.robust import compiled
 from shield.robust.options import (FAN, SLACK, Decision, RobustOptions, check_positions, flat_mask,
                                    per_vehicle)
-from shield.robust.primitives import (PRIMITIVE, as_complex, direction, recovery_accepts, repulsion,
+from shield.robust.primitives import (PRIMITIVE, as_complex, candidate_table, direction, recovery_accepts, repulsion,
                                       right_of_way_heading, segment_distance, stopping_length, uncertainty_radius)
 from shield.robust.regions import NO_REGIONS, CorridorRegions
-
-_COAST, _BRAKE = 1 + FAN.size + 1, 1 + FAN.size + 2  # columns of the candidate table (StoppingCertificate.decide)
 
 
 def _stopping_segments(positions, velocities, a_max, dt):
@@ -516,11 +514,9 @@ class StoppingCertificate:
         desired = PRIMITIVE["scaled"](a, heading, compiled.right_of_way_turn(turn))
 
         # Candidates (V, C): the desired input; 16 directions around the heading at full and
-        # half authority; half the nominal; coasting; braking. The vehicle takes the certified
-        # candidate closest to the desired input, else brakes.
-        columns = [desired[:, None], PRIMITIVE["scaled"](a[:, None], heading[:, None], FAN),
-                   PRIMITIVE["scaled"](0.5, base, 1.0 + 0j)[:, None], np.zeros((vehicles.size, 1), dtype=complex), brake[:, None]]
-        rescuing = None
+        # half authority; half the nominal; coasting; braking (candidate_table). The vehicle takes the
+        # certified candidate closest to the desired input, else brakes.
+        rescuing = rescue = None
         if recovering is not None and recovering.any():
             # A recovering vehicle aims at its nominal input (least change) and may also escape
             # at full authority away from its recovering neighbours; for the others that last
@@ -528,14 +524,11 @@ class StoppingCertificate:
             rescuing = np.bincount(owner[recovering], minlength=vehicles.size) > 0
             escape, none = direction(repulsion(owner[recovering], src[recovering], dst[recovering], position,
                                                  vehicles.size), 1e-300)
-            columns[0] = np.where(rescuing, base, desired)[:, None]
-            columns.append(np.where(rescuing & ~none, PRIMITIVE["scaled"](a, escape, 1.0 + 0j), brake)[:, None])
-            desired = columns[0][:, 0]
-        candidates = np.concatenate(columns, axis=1)
-        # The inputs as the speed limit lets the vehicle fly them (braking is never changed).
+            rescue = rescuing, escape, none
         # Each vehicle's own speed limit (-1: none, as the compiled loop takes it).
         own_limit = -1.0 if v_max is None else (v_max if np.ndim(v_max) == 0 else v_max[vehicles][:, None])
-        candidates = PRIMITIVE["limited"](velocity[vehicles, None], candidates, own_limit, a[:, None], dt)
+        candidates, cost = candidate_table(base, heading, desired, brake, a, velocity[vehicles], own_limit, dt, FAN,
+                                           keep_moving, rescue)
 
         def certified(inputs: np.ndarray) -> np.ndarray:
             """``(V, C)`` whether each vehicle's inputs ``(V, C)`` pass the certificate against all its threats."""
@@ -554,11 +547,6 @@ class StoppingCertificate:
             return failures.reshape(vehicles.size, count) == 0
 
         safe = certified(candidates)
-        cost = PRIMITIVE["cost"](candidates, desired[:, None])  # at most 2 a
-        if keep_moving:
-            cost[:, _COAST:_BRAKE + 1] += 2.0 * a[:, None]  # so any certified moving candidate beats coasting and braking
-            if rescuing is not None:
-                cost[~rescuing, _BRAKE + 1] += 2.0 * a[~rescuing]  # the repeated braking column
         choice, found = _tie_break(np.where(safe, cost, np.inf), a, vehicles % n)
         chosen = candidates[np.arange(vehicles.size), choice]
         result[vehicles] = np.where(found, chosen, brake)

@@ -131,16 +131,13 @@ Points are complex ``x + iy``; arrays are flat ``(M,)`` over ``B`` batch rows of
 
 from __future__ import annotations
 
-import cmath
-
 import numpy as np
 
-from ca_env.dynamics import braking_acceleration, speed_limited
-from shield.robust.compiled import candidate_pairs, timed_choice
+from shield.robust.compiled import candidate_pairs, right_of_way_turn, timed_choice
 from shield.robust.compiled import timed_certified as compiled_timed_certified
 from shield.robust.options import FAN, SLACK, Decision, RobustOptions
-from shield.robust.primitives import (PRIMITIVE, direction, recovery_accepts, repulsion, right_of_way_heading,
-                                      segment_distance, stopping_length, uncertainty_radius)
+from shield.robust.primitives import (PRIMITIVE, candidate_table, direction, recovery_accepts, repulsion,
+                                      right_of_way_heading, segment_distance, stopping_length, uncertainty_radius)
 from shield.robust.regions import NO_REGIONS
 
 
@@ -247,7 +244,7 @@ def recovering_pairs(src, dst, position, velocity, d_min: float, slack: float, r
         d_min: m; slack: m (and m/s for the closing test); r_p: None or ``(M,)`` m.
     """
     away = position[src] - position[dst]
-    gap = np.abs(away)
+    gap = PRIMITIVE["modulus"](away)
     spread = 0.0 if r_p is None else r_p[src] + r_p[dst]
     if r_p is not None:
         gap = gap + spread
@@ -255,7 +252,7 @@ def recovering_pairs(src, dst, position, velocity, d_min: float, slack: float, r
     kept = recover & (gap >= d_min)
     if kept.any():
         u = _unit(away)
-        closing = ((velocity[src] * np.conj(u)).real < -slack) | ((velocity[dst] * np.conj(u)).real > slack)
+        closing = (PRIMITIVE["along"](velocity[src], u) < -slack) | (PRIMITIVE["along"](velocity[dst], u) > slack)
         kept &= closing | (np.asarray(spread) > 0.0)
     return recover & ~kept
 
@@ -285,7 +282,7 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
     m = position.size
     result = steer.copy()
     threats = np.zeros(m, dtype=np.int64)
-    speed = np.abs(velocity)
+    speed = PRIMITIVE["modulus"](velocity)
     r_p, r_v = (None, None) if radii is None else radii
     reaches = reach(speed, a_max, dt) if radii is None else reach(speed, a_max, dt, r_p, r_v)
     k, l = candidate_pairs(position, reaches, np.arange(m) // n if m > n else None, d_min)
@@ -319,9 +316,9 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
     if creep_speed > 0:
         # The robust law's creep rule, on its own avoid sets (docs/robust-law.md): a vehicle nearly at rest inside one
         # follows the right-of-way rule even where its own input passes, so that a jam keeps turning.
-        length = speed * dt + speed * speed / (2.0 * a_max)  # the corridor's, as in shield.robust.stopping
+        length = PRIMITIVE["corridor_length"](speed, a_max, dt)  # the corridor's, as in shield.robust.stopping
         rho = uncertainty_radius(speed, a_max, dt)
-        end = position + velocity * (length / np.maximum(speed, 1e-300))
+        end = PRIMITIVE["segment_end"](position, velocity, length)
         inside = segment_distance(position[src], end[src], position[dst], end[dst]) < d_min + rho[src] + rho[dst]
         active |= (np.bincount(src[inside], minlength=m) > 0) & (speed < creep_speed)
     if not active.any():
@@ -334,12 +331,10 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
     owner = slot[src]
     a = a_max[vehicles]
     base = steer[vehicles]
-    brake = braking_acceleration(velocity[vehicles], a, dt)
+    brake = PRIMITIVE["brake"](velocity[vehicles], a, dt)
     heading = right_of_way_heading(base, a, velocity, vehicles, owner, src, dst, position)
-    desired = a * heading * cmath.exp(-1j * turn)
-    columns = [desired[:, None], (a * heading)[:, None] * fan, 0.5 * base[:, None], np.zeros((vehicles.size, 1)),
-               brake[:, None]]
-    rescuing = None
+    desired = PRIMITIVE["scaled"](a, heading, right_of_way_turn(turn))
+    rescuing = rescue = None
     if recovering is not None:
         recovering = recovering[mine]
     if recovering is not None and recovering.any():
@@ -349,18 +344,12 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         rescuing = np.bincount(owner[recovering], minlength=vehicles.size) > 0
         escape, none = direction(repulsion(owner[recovering], src[recovering], dst[recovering], position,
                                            vehicles.size), 1e-300)
-        columns[0] = np.where(rescuing, base, desired)[:, None]
-        columns.append(np.where(rescuing & ~none, a * escape, brake)[:, None])
-        desired = columns[0][:, 0]
-    candidates = np.concatenate(columns, axis=1)
-    limit = v_max if v_max is None or np.ndim(v_max) == 0 else v_max[vehicles][:, None]
-    candidates = speed_limited(velocity[vehicles, None], candidates, limit, a[:, None], dt)
-    cost = np.abs(candidates - desired[:, None])
-    brake_column = 3 + fan.size  # desired, fan, half the input, coasting, braking(, escape)
-    if keep_moving:  # any certified moving candidate beats coasting and braking
-        cost[:, brake_column - 1:brake_column + 1] += 2.0 * a[:, None]
-        if rescuing is not None:
-            cost[~rescuing, brake_column + 1] += 2.0 * a[~rescuing]  # the repeated braking column
+        rescue = rescuing, escape, none
+    # The robust law's candidate table (shield.robust.primitives.candidate_table), each vehicle's own speed limit
+    # as the compiled loops take it (-1: none).
+    limit = -1.0 if v_max is None else (v_max if np.ndim(v_max) == 0 else v_max[vehicles][:, None])
+    candidates, cost = candidate_table(base, heading, desired, brake, a, velocity[vehicles], limit, dt, fan,
+                                       keep_moving, rescue)
     rows = None if rescuing is None else np.flatnonzero(recovering)
     accepted = None if rows is None else accepts(rows, candidates[owner[rows]])
     if engine == "compiled":
