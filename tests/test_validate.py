@@ -205,3 +205,35 @@ def test_bad_shield_options_exit_2_naming_the_flag(argv, message, tmp_path, caps
     assert error.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()[-1]
     assert "argument --shield-option" in err and message in err, err
+
+
+def test_report_only_merges_a_rerun_of_part_of_the_table(tmp_path):
+    """--report-only --merge: the rerun's rows replace the base's, the report names both runs, and runs whose
+    settings differ are refused (exit 2 naming --merge)."""
+    base, rerun = tmp_path / "base", tmp_path / "rerun"
+    common = ["--preset", "quick", "--jobs", "1", "--no-progress", "--sections", "3", "--rows", "crossing2",
+              "--t-sim", "2"]
+    assert validate.main(common + ["--out", str(base)]) == 0
+    assert validate.main(common + ["--out", str(rerun), "--shield", "robust"]) == 0
+    data = json.loads((rerun / "validation.json").read_text())
+    key = next(k for k in data["table"]["rows"] if k.startswith("robust|"))
+    data["table"]["rows"][key]["deadlocked"] = 12345  # a value no quick row has, to see that it was taken
+    (rerun / "validation.json").write_text(json.dumps(data))
+    before = json.loads((base / "validation.json").read_text())
+    assert validate.main(["--report-only", "--merge", str(rerun / "validation.json"), "--out", str(base)]) == 0
+    merged = json.loads((base / "validation.json").read_text())
+    assert merged["table"]["rows"][key]["deadlocked"] == 12345
+    others = [k for k in before["table"]["rows"] if not k.startswith("robust|")]
+    assert others and all(merged["table"]["rows"][k] == before["table"]["rows"][k] for k in others)
+    assert merged["provenance"] == before["provenance"]
+    (rerun_record,) = merged["reruns"]
+    assert rerun_record["laws"] == ["robust"] and rerun_record["provenance"]["command"].startswith("ca-validate")
+    report = (base / "validation.md").read_text()
+    assert "were rerun by `ca-validate" in report and "12345" in report
+    data["meta"]["settings"]["t_sim"] = 3.0
+    (rerun / "validation.json").write_text(json.dumps(data))
+    with pytest.raises(SystemExit) as exit_info:
+        validate.main(["--report-only", "--merge", str(rerun / "validation.json"), "--out", str(base)])
+    assert exit_info.value.code == 2
+    with pytest.raises(SystemExit):
+        validate.main(["--merge", str(rerun / "validation.json"), "--out", str(base)])

@@ -356,6 +356,18 @@ def run_suite(out: Path, quick: bool, jobs: int, seed: int, sections: Sequence[i
     return data
 
 
+def _merged(data: dict[str, Any], path: Path, parser) -> dict[str, Any]:
+    """``data`` with the table rows of the validation.json at ``path`` merged in; bad input exits 2 naming --merge."""
+    from train.validation_report import merge_rerun
+
+    try:
+        return merge_rerun(data, json.loads(path.read_text(encoding="utf-8")))
+    except (ValueError, UnicodeDecodeError) as error:  # JSONDecodeError is a ValueError
+        parser.error(f"argument --merge: {path}: {error}")
+    except (KeyError, TypeError, AttributeError) as error:
+        parser.error(f"argument --merge: {path} is not a validation.json of ca-validate ({type(error).__name__}: {error})")
+
+
 @dataclass
 class ValidateArgs:
     """Arguments of ``ca-validate``: each field is a flag (:mod:`train.cli`)."""
@@ -366,6 +378,10 @@ class ValidateArgs:
     jobs: int = cli.jobs_arg(2, help="worker processes over rows")
     seed: int = cli.seed_arg(0, help="seed of every section")
     report_only: bool = cli.arg(False, action="store_true", help="rebuild validation.md from validation.json")
+    merge: str | None = cli.arg(None, metavar="PATH",
+                                help="with --report-only: first replace the table rows of OUT/validation.json by "
+                                     "those of PATH, the validation.json of a run of part of the table with the "
+                                     "same settings (the report names both runs)")
     sections: list[int] = cli.list_arg([1, 2, 3, 4], item=int, what="section numbers", choices=(1, 2, 3, 4),
                                        metavar="K", help="comma-separated sections to run")
     rows: list[str] | None = cli.list_arg(None, item=str, what="row ids", choices=[r[0] for r in ROWS], metavar="ROW",
@@ -414,6 +430,11 @@ class ValidateArgs:
                 EnvConfig(**fields)
             except (ValueError, TypeError) as error:
                 raise ValueError(f"argument --conditions: {error}") from None
+        if self.merge is not None:
+            if not self.report_only:
+                raise ValueError("argument --merge: only with --report-only")
+            if not Path(self.merge).is_file():
+                raise ValueError(f"argument --merge: no file {self.merge}")
         if self.report_only or 3 not in self.sections:
             return
         from ca_env.config import EnvConfig
@@ -489,12 +510,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error(f"argument --report-only: no {path} to rebuild the report from")
         try:
             data = json.loads(path.read_text(encoding="utf-8"))
+            if args.merge is not None:
+                data = _merged(data, Path(args.merge), parser)
             report = render_markdown(data)
         except (ValueError, UnicodeDecodeError) as error:  # JSONDecodeError is a ValueError
             parser.error(f"argument --report-only: {path} is not valid JSON ({error})")
         except (KeyError, TypeError, AttributeError, IndexError) as error:
             parser.error(f"argument --report-only: {path} is not a validation.json of ca-validate "
                          f"({type(error).__name__}: {error})")
+        if args.merge is not None:
+            cli.atomic_write_text(out / "validation.json", json.dumps(data, indent=1, default=float))
         cli.atomic_write_text(out / "validation.md", report)
         print(f"wrote {out / 'validation.md'}")
         return _report_failures(data)

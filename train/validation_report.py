@@ -56,6 +56,52 @@ def law_summaries(data: dict[str, Any]) -> dict[str, dict[str, Any]]:
     return out
 
 
+#: Settings that must agree between a validation.json and a rerun merged into it (the rows would not compare).
+MERGE_KEYS = ("rows", "dts", "t_sim", "t_sim_fine", "nominals", "d_min", "a_max", "conditions", "compensate",
+              "quick", "seed")
+
+
+def merge_rerun(base: dict[str, Any], rerun: dict[str, Any]) -> dict[str, Any]:
+    """``base`` with its scenario-table rows replaced by those of ``rerun`` (a ca-validate run of part of the table).
+
+    The rerun's provenance is kept under ``base["reruns"]`` with the laws it covers, so the report names both
+    runs. Raises ``ValueError`` when the two runs' settings differ (``MERGE_KEYS``), when the rerun has no table
+    rows, or when it has a row the base table does not plan.
+    """
+    settings_rerun = rerun["meta"]["settings"]
+    # a base written before a setting was recorded ran at that setting's default
+    settings_base = {**settings(base["meta"]["settings"]["quick"], 0, 1), **base["meta"]["settings"]}
+    differ = [key for key in MERGE_KEYS if key in settings_rerun and settings_rerun[key] != settings_base.get(key)
+              and not (key == "rows" and set(settings_rerun[key]) <= set(settings_base.get(key, ())))]
+    if differ:
+        raise ValueError(f"the rerun's settings differ from the base run's in {differ}")
+    rows = {key: row for key, row in rerun.get("table", {}).get("rows", {}).items() if row.get("status") == "done"}
+    if not rows:
+        raise ValueError("the rerun has no finished table rows")
+    planned = {cell["key"] for cell in base["table"]["plan"]}
+    unknown = sorted(set(rows) - planned)
+    if unknown:
+        raise ValueError(f"the rerun has rows the base table does not plan: {unknown[:3]}")
+    merged = json.loads(json.dumps(base))
+    merged["table"]["rows"].update(rows)
+    laws = sorted({key.split("|")[0] for key in rows})
+    merged.setdefault("reruns", []).append({"provenance": rerun.get("provenance"), "laws": laws, "rows": len(rows)})
+    return merged
+
+
+def rerun_lines(data: dict[str, Any]) -> list[str]:
+    """The report's sentences naming each rerun merged into the table (``merge_rerun``)."""
+    lines = []
+    for rerun in data.get("reruns", ()):
+        made = rerun.get("provenance") or {}
+        lines += [f"Section 3's {rerun['rows']} rows of {', '.join(f'`{law}`' for law in rerun['laws'])} were rerun "
+                  f"by `{made.get('command', 'an unrecorded command')}` at commit {str(made.get('commit'))[:7]} "
+                  f"({str(made.get('date', ''))[:10]}) on {made.get('machine', {}).get('cores', '?')} CPU cores and "
+                  "replace the rows of the run above (`ca-validate --report-only --merge`); every other figure is "
+                  "the run above's.", ""]
+    return lines
+
+
 def command_line(s: dict[str, Any]) -> str:
     """The ``ca-validate`` command that ran with settings ``s``: the flags that differ from their defaults."""
     default = settings(s["quick"], s["seed"], s["jobs"])
@@ -92,7 +138,7 @@ def render_markdown(data: dict[str, Any]) -> str:
         f"load average at start {meta['load_at_start'][0]:.2f}" + (f", at end {meta['load_at_end'][0]:.2f}" if meta.get("load_at_end") else "") + ".",
         "Rebuild this file from the JSON with `ca-validate --report-only --out <dir>`.",
         "",
-    ]
+    ] + rerun_lines(data)
     if s["quick"]:
         lines += ["**Quick mode**: tiny sizes for tests; these numbers are not the validation results.", ""]
     for law, options in (s.get("shield_options") or {}).items():
