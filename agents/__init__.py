@@ -1,9 +1,10 @@
 """Scripted policies with one protocol: ``act(observations) -> actions``.
 
 Every policy maps a dict ``{agent: observation}`` to a dict ``{agent: action}`` of
-actions in the env's action space ``Box(-1, 1, (2,))`` (normalised accelerations).
-The work is done by ``act_array`` on stacked ``(..., D)`` observations, so the same
-policy drives the PettingZoo env and the batched core.
+actions in the env's action space ``Box(-1, 1, (2,))`` (normalised accelerations;
+``(3,)`` in space, ``EnvConfig(dim=3)``: the scripted policies take ``dim``, and
+:func:`make_policy` passes the config's). The work is done by ``act_array`` on stacked
+``(..., D)`` observations, so the same policy drives the PettingZoo env and the batched core.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import numpy as np
 
 from ca_env.config import EnvConfig
 from ca_env.dynamics import project_to_disk
-from ca_env.observation import GOAL_OFFSET, OWN_SIZE, OWN_VELOCITY, SLOT_MASK, SLOT_POSITION, SLOT_SIZE
+from ca_env.observation import layout
 from agents.base import ArrayPolicy
 from agents.search import InfoSeeker
 
@@ -25,20 +26,28 @@ class Policy(Protocol):
 
 
 class ZeroPolicy(ArrayPolicy):
-    """Zero acceleration: every vehicle coasts."""
+    """Zero acceleration: every vehicle coasts (``dim``: D, the vehicles' dimension)."""
+
+    def __init__(self, dim: int = 2):
+        self.dim = layout(dim).dim
 
     def act_array(self, observations: np.ndarray) -> np.ndarray:
-        return np.zeros(observations.shape[:-1] + (2,))
+        return np.zeros(observations.shape[:-1] + (self.dim,))
 
 
 class RandomPolicy(ArrayPolicy):
-    """Uniform random actions in the unit disk, from its own seeded generator."""
+    """Uniform random actions in the unit disk (ball, ``dim = 3``), from its own seeded generator."""
 
-    def __init__(self, seed: int | None = None):
+    def __init__(self, seed: int | None = None, dim: int = 2):
         self.rng = np.random.default_rng(seed)
+        self.dim = layout(dim).dim
 
     def act_array(self, observations: np.ndarray) -> np.ndarray:
         shape = observations.shape[:-1]
+        if self.dim == 3:
+            from ca_env.comms import uniform_ball
+
+            return uniform_ball(self.rng, 1.0, shape, 3)
         radius = np.sqrt(self.rng.uniform(size=shape))
         angle = self.rng.uniform(0.0, 2.0 * np.pi, size=shape)
         return np.stack([radius * np.cos(angle), radius * np.sin(angle)], axis=-1)
@@ -58,9 +67,12 @@ class GoalSeeker(ArrayPolicy):
         gain: 1/s, set-point speed per metre of goal offset.
         damping: 1/s, velocity-error gain.
         cruise_speed: m/s.
+        dim: D, the vehicles' dimension (the observation layout, :func:`ca_env.observation.layout`).
     """
 
-    def __init__(self, position_scale=10.0, velocity_scale=3.0, a_max=1.7, gain=0.5, damping=1.2, cruise_speed=3.0):
+    def __init__(self, position_scale=10.0, velocity_scale=3.0, a_max=1.7, gain=0.5, damping=1.2, cruise_speed=3.0,
+                 dim=2):
+        self.layout = layout(dim)
         self.position_scale = position_scale
         self.velocity_scale = velocity_scale
         self.a_max = np.asarray(a_max, dtype=float)
@@ -71,24 +83,28 @@ class GoalSeeker(ArrayPolicy):
     @classmethod
     def for_config(cls, config: EnvConfig, **kwargs) -> "GoalSeeker":
         a_max = config.a_max if isinstance(config.a_max, float) else np.asarray(config.a_max)[:, None]
-        return cls(config.position_scale, config.velocity_scale, a_max, **kwargs)
+        return cls(config.position_scale, config.velocity_scale, a_max, **{"dim": config.dim, **kwargs})
 
     def act_array(self, observations: np.ndarray) -> np.ndarray:
-        offset = observations[..., GOAL_OFFSET] * self.position_scale
-        velocity = observations[..., OWN_VELOCITY] * self.velocity_scale
+        offset = observations[..., self.layout.goal_offset] * self.position_scale
+        velocity = observations[..., self.layout.own_velocity] * self.velocity_scale
         set_point = project_to_disk(self.gain * offset, self.cruise_speed)
         acceleration = self.damping * (set_point - velocity)
         return project_to_disk(acceleration / self.a_max, 1.0)
 
 
 class Pursuer(ArrayPolicy):
-    """Full acceleration at the nearest observed neighbour: the paper's malicious pilots."""
+    """Full acceleration at the nearest observed neighbour: the paper's malicious pilots (``dim``: D)."""
+
+    def __init__(self, dim: int = 2):
+        self.layout = layout(dim)
 
     def act_array(self, observations: np.ndarray) -> np.ndarray:
-        if observations.shape[-1] < OWN_SIZE + SLOT_SIZE:
-            return np.zeros(observations.shape[:-1] + (2,))
-        nearest = observations[..., OWN_SIZE: OWN_SIZE + SLOT_SIZE]  # slot 0, whatever follows the slots
-        toward = nearest[..., SLOT_POSITION] * nearest[..., SLOT_MASK, None]
+        shape = self.layout
+        if observations.shape[-1] < shape.own_size + shape.slot_size:
+            return np.zeros(observations.shape[:-1] + (shape.dim,))
+        nearest = observations[..., shape.own_size: shape.own_size + shape.slot_size]  # slot 0, whatever follows
+        toward = nearest[..., shape.slot_position] * nearest[..., shape.slot_mask, None]
         length = np.linalg.norm(toward, axis=-1, keepdims=True)
         return np.where(length > 1e-12, toward / np.maximum(length, 1e-12), 0.0)
 
@@ -114,7 +130,7 @@ class SB3Policy(ArrayPolicy):
     def act_array(self, observations: np.ndarray) -> np.ndarray:
         flat = observations.reshape(-1, observations.shape[-1]).astype(np.float32)
         actions, _ = self.model.predict(flat, deterministic=True)
-        return project_to_disk(np.asarray(actions, dtype=float), 1.0).reshape(observations.shape[:-1] + (2,))
+        return project_to_disk(np.asarray(actions, dtype=float), 1.0).reshape(observations.shape[:-1] + (-1,))
 
 
 SCRIPTED = ("goal", "random", "zero", "pursuer", "info")
@@ -131,11 +147,11 @@ def make_policy(spec: str, config: EnvConfig, seed: int | None = None) -> ArrayP
     if spec == "goal":
         return GoalSeeker.for_config(config)
     if spec == "random":
-        return RandomPolicy(seed)
+        return RandomPolicy(seed, config.dim)
     if spec == "zero":
-        return ZeroPolicy()
+        return ZeroPolicy(config.dim)
     if spec == "pursuer":
-        return Pursuer()
+        return Pursuer(config.dim)
     if spec.endswith(".zip") or Path(spec).exists():
         policy = SB3Policy(spec)
         expected = (config.observation_size,)

@@ -10,7 +10,8 @@ models that link for a batch of ``B`` swarms of ``N`` vehicles, vectorized over
   sample at or after its broadcast time, stamped with that sample's time. ``P = 0`` (or
   ``P <= dt``): at every sample.
 * **Noise.** The broadcast position and velocity carry errors drawn uniformly in the
-  disks of radius ``position_noise`` (m) and ``velocity_noise`` (m/s), once per message
+  disks (balls, with ``EnvConfig.dim = 3``: every vector here is ``(..., D)``, and every disk
+  below a D-ball) of radius ``position_noise`` (m) and ``velocity_noise`` (m/s), once per message
   (every receiver of one message gets the same error): bounded, so that a guarantee can
   be stated (:mod:`shield.robust`).
 * **Latency.** A message reaches its receivers ``ceil(latency / dt)`` samples after it
@@ -120,9 +121,9 @@ def perfect_view(positions: np.ndarray, velocities: np.ndarray) -> ReceivedView:
     Args:
         positions, velocities: ``(B, N, 2)`` m, m/s.
     """
-    b, n, _ = positions.shape
-    return ReceivedView(np.broadcast_to(positions[:, None], (b, n, n, 2)),
-                        np.broadcast_to(velocities[:, None], (b, n, n, 2)), np.zeros((b, n, n)), 0.0, 0.0)
+    b, n, dim = positions.shape
+    return ReceivedView(np.broadcast_to(positions[:, None], (b, n, n, dim)),
+                        np.broadcast_to(velocities[:, None], (b, n, n, dim)), np.zeros((b, n, n)), 0.0, 0.0)
 
 
 def uniform_disk(rng: np.random.Generator, radius: float, shape: tuple[int, ...]) -> np.ndarray:
@@ -131,6 +132,19 @@ def uniform_disk(rng: np.random.Generator, radius: float, shape: tuple[int, ...]
     r = radius * np.sqrt(u[..., 0])
     angle = 2.0 * np.pi * u[..., 1]
     return np.stack([r * np.cos(angle), r * np.sin(angle)], axis=-1)
+
+
+def uniform_ball(rng: np.random.Generator, radius: float, shape: tuple[int, ...], dim: int = 2) -> np.ndarray:
+    """``shape + (dim,)`` points uniform in the ``dim``-ball of ``radius``: :func:`uniform_disk` in the plane; in
+    space ``r = R u^(1/3)``, ``z = 1 - 2 u'`` and an azimuth ``2 pi u''`` (uniform on the sphere, then in volume)."""
+    if dim == 2:
+        return uniform_disk(rng, radius, shape)
+    u = rng.random(shape + (3,))
+    r = radius * np.cbrt(u[..., 0])
+    z = 1.0 - 2.0 * u[..., 1]
+    rho = np.sqrt(np.maximum(1.0 - z * z, 0.0))
+    angle = 2.0 * np.pi * u[..., 2]
+    return np.stack([r * rho * np.cos(angle), r * rho * np.sin(angle), r * z], axis=-1)
 
 
 def message_sets(positions, velocities, ages, *, position_noise, velocity_noise, a_max):
@@ -247,38 +261,39 @@ class Comms:
 
     def __init__(self, config, batch_size: int):
         n = config.n_agents
+        dim = self.dim = config.dim  # D: every state vector below is (..., D)
         self.config = config
         self.delay = int(math.ceil(config.latency / config.dt - 1e-9)) if config.latency > 0 else 0
         self.rngs = [np.random.default_rng() for _ in range(batch_size)]
         self.phase = np.zeros((batch_size, n))
         slots = self.delay + 1  # messages in flight, by the sample they were sent at
-        self.sent_positions = np.zeros((slots, batch_size, n, 2))
-        self.sent_velocities = np.zeros((slots, batch_size, n, 2))
+        self.sent_positions = np.zeros((slots, batch_size, n, dim))
+        self.sent_velocities = np.zeros((slots, batch_size, n, dim))
         self.sent = np.zeros((slots, batch_size, n), dtype=bool)
-        self.positions = np.zeros((batch_size, n, n, 2))
-        self.velocities = np.zeros((batch_size, n, n, 2))
+        self.positions = np.zeros((batch_size, n, n, dim))
+        self.velocities = np.zeros((batch_size, n, n, dim))
         self.stamps = np.zeros((batch_size, n, n), dtype=np.int64)
         # Intent (module docstring): the input each message announces, and whether it is known.
         self.intent = config.message_intent
         if self.intent:
-            self.sent_intents = np.zeros((slots, batch_size, n, 2))
+            self.sent_intents = np.zeros((slots, batch_size, n, dim))
             self.sent_known = np.zeros((slots, batch_size, n), dtype=bool)
-            self.intents = np.zeros((batch_size, n, n, 2))
+            self.intents = np.zeros((batch_size, n, n, dim))
             self.known = np.zeros((batch_size, n, n), dtype=bool)
         # The set filter's disks (module docstring), [b, i, j]: receiver i's sets of sender j now.
         self.filtered = config.view_filter
         if self.filtered:
             self.a_max = np.broadcast_to(config.a_max_array, (n,))[None, None, :]
-            self.set_centres = np.zeros((batch_size, n, n, 2))
-            self.set_velocities = np.zeros((batch_size, n, n, 2))
+            self.set_centres = np.zeros((batch_size, n, n, dim))
+            self.set_velocities = np.zeros((batch_size, n, n, dim))
             self.set_r_p = np.zeros((batch_size, n, n))
             self.set_r_v = np.zeros((batch_size, n, n))
 
     def _noisy(self, rng: np.random.Generator, positions: np.ndarray, velocities: np.ndarray):
-        """One copy's broadcast states ``(N, 2)`` with their errors."""
+        """One copy's broadcast states ``(N, D)`` with their errors (uniform in the D-ball)."""
         n = positions.shape[0]
-        return (positions + uniform_disk(rng, self.config.position_noise, (n,)),
-                velocities + uniform_disk(rng, self.config.velocity_noise, (n,)))
+        return (positions + uniform_ball(rng, self.config.position_noise, (n,), self.dim),
+                velocities + uniform_ball(rng, self.config.velocity_noise, (n,), self.dim))
 
     def reset(self, indices, seeds, positions: np.ndarray, velocities: np.ndarray) -> None:
         """New episodes in copies ``indices`` (``seeds`` as :meth:`SwarmCore.reset` got them), from their starts.

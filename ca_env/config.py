@@ -23,6 +23,7 @@ from ca_env.observation import observation_size
 RENDER_MODES = (None, "rgb_array", "human")
 START_CHECKS = ("error", "warn", "off")
 TASKS = ("goal", "search")  #: EnvConfig.task values (issue 12)
+DIMS = (2, 3)  #: EnvConfig.dim values (issue 26): the plane, or space
 
 # The magnitude bounds and the accepted-value classes live in ca_env.checks (re-exported here).
 from ca_env.checks import (  # noqa: F401
@@ -238,6 +239,12 @@ class EnvConfig:
             "Set filter"), instead of the last message's set alone; off by default.
         message_intent: each message also carries the input its sender applies over the control
             period that starts at its stamp (ca_env.comms, "Intent"); off by default.
+        dim: D, the dimension the vehicles fly in: 2 (the plane, the paper's model; the default) or
+            3 (space, issue 26). Every per-vehicle vector is ``(..., N, D)``; the acceleration bound is
+            the l2 ball in D dimensions; at 3 the last axis is the altitude z.
+        v_max_z: optional separate bound on the vertical speed ``|v_z|``, m/s (``None``: none), for
+            ``dim = 3`` only: the horizontal speed is then bounded by ``v_max`` and the vertical one by
+            this (:func:`ca_env.dynamics.speed_limited`).
 
     Every field is checked at construction (``ValueError`` naming the field and the
     accepted values): numbers must be real numbers (not bools) in their range, the
@@ -279,6 +286,9 @@ class EnvConfig:
     observe_received_view: bool = field(default=False, metadata={"help": "observations list the neighbours as each vehicle received them (ca_env.comms) instead of their exact states."})
     view_filter: bool = field(default=False, metadata={"help": "each receiver keeps, per sender, the intersection of the sets its messages allow, propagated over time (ca_env.comms, set filter), instead of the last message's set alone."})
     message_intent: bool = field(default=False, metadata={"help": "each message also carries the input its sender applies over the control period that starts at its stamp (ca_env.comms, intent); receivers take it instead of any input over that period."})
+    # --- three dimensions (issue 26) ---
+    dim: int = field(default=2, metadata={"help": "D, the dimension the vehicles fly in: 2 (the plane, the paper's model) or 3 (space; the last axis is the altitude z).", "argparse": {"type": int, "choices": DIMS, "metavar": "D"}})
+    v_max_z: float | None = field(default=None, metadata={"help": "optional bound on the vertical speed |v_z|, m/s, for dim 3 only (v_max then bounds the horizontal speed); None: no separate vertical bound."})
 
     def __post_init__(self) -> None:
         from ca_env.scenarios import SCENARIOS  # local: loaded when first needed
@@ -297,6 +307,7 @@ class EnvConfig:
             object.__setattr__(self, name, accepted.check(f"EnvConfig.{name}", getattr(self, name)))
         for name in _FLAGS:
             object.__setattr__(self, name, Flag().check(f"EnvConfig.{name}", getattr(self, name)))
+        self._check_dim()
         object.__setattr__(self, "a_max", self._checked_a_max())
         object.__setattr__(self, "v_max", self._checked_v_max())
         object.__setattr__(self, "non_cooperative", self._checked_non_cooperative())
@@ -307,8 +318,21 @@ class EnvConfig:
         if not isinstance(self.scenario_params, Mapping):
             raise ValueError(f"EnvConfig.scenario_params must be a dict, got {type(self.scenario_params).__name__}")
         object.__setattr__(self, "scenario_params", dict(self.scenario_params))
-        scenario.check(self.n_agents, self.scenario_params)
+        scenario.check(self.n_agents, self.scenario_params, dim=self.dim)
         self._check_task()
+        if self.dim != 2 and self.task != "goal":
+            raise ValueError(f"EnvConfig.task {self.task!r} is planar (dim 2); with dim = {self.dim} only task 'goal' is "
+                             "supported")
+
+    def _check_dim(self) -> None:
+        """Validate ``dim`` (2 or 3) and ``v_max_z`` (None, or a speed in :data:`V_MAX` with ``dim = 3``)."""
+        if not is_integer(self.dim) or int(self.dim) not in DIMS:
+            raise ValueError(f"EnvConfig.dim must be 2 or 3 (the plane or space), got {self.dim!r}")
+        object.__setattr__(self, "dim", int(self.dim))
+        if self.v_max_z is not None:
+            object.__setattr__(self, "v_max_z", V_MAX.check("EnvConfig.v_max_z", self.v_max_z))
+            if self.dim != 3:
+                raise ValueError(f"EnvConfig.v_max_z bounds the vertical speed and needs dim = 3, got dim = {self.dim}")
 
     def _check_task(self) -> None:
         """Validate ``task`` and ``task_params``; the search parameters are kept as :attr:`search`."""
@@ -403,8 +427,9 @@ class EnvConfig:
 
     @property
     def observation_size(self) -> int:
-        """Length of one agent's observation vector: ``4 + 5 K (+ 6 T)`` (:mod:`ca_env.observation`)."""
-        return observation_size(self.neighbors_observed, self.n_targets)
+        """Length of one agent's observation vector: ``2 D + (2 D + 1) K (+ 6 T)`` (:mod:`ca_env.observation`;
+        ``4 + 5 K`` in the plane)."""
+        return observation_size(self.neighbors_observed, self.n_targets, self.dim)
 
     @property
     def agent_ids(self) -> list[str]:

@@ -16,12 +16,13 @@ import numpy as np
 from ca_env.comms import LINK_BYTES_PER_PAIR, Comms, ReceivedView, perfect_view
 from ca_env.config import POSITION_LIMIT, VELOCITY_LIMIT, EnvConfig, check_pair_memory, real_array, within_bound
 from ca_env.dynamics import (
-    integrate, nearest_neighbors, pairwise_distances, project_to_disk, separation_summary, speed_limited, vector_length,
+    integrate, nearest_neighbors, over_speed, pairwise_distances, project_to_disk, separation_summary, speed_limited,
+    vector_length,
 )
 from ca_env.neighbors import DENSE_LIMIT, closest_pair, swarm_separation
 from ca_env.observation import (
-    GOAL_OFFSET, OBSERVATION_LIMIT, OWN_POSITION, OWN_VELOCITY, SLOT_MASK, SLOT_POSITION,
-    SLOT_VELOCITY, belief_slots, neighbor_slots,
+    OBSERVATION_LIMIT, OWN_POSITION, SLOT_POSITION,
+    SLOT_VELOCITY, belief_slots, layout, neighbor_slots,
 )
 from ca_env.scenarios import SCENARIOS, check_start
 
@@ -35,9 +36,9 @@ class PhysicalState:
     """Physical state of one swarm, as the shield reads it.
 
     Attributes:
-        positions: ``(N, 2)`` m.
-        velocities: ``(N, 2)`` m/s.
-        goals: ``(N, 2)`` m.
+        positions: ``(N, D)`` m (D = ``EnvConfig.dim``, 2 or 3).
+        velocities: ``(N, D)`` m/s.
+        goals: ``(N, D)`` m.
         a_max: ``(N,)`` m/s^2.
     """
 
@@ -61,7 +62,7 @@ class StepOutput:
         goal_distance: ``(B, N)`` m.
         reached: ``(B, N)`` bool, goal reached at some step of this episode.
         violating_pairs: ``(B,)`` int, unordered pairs closer than ``d_min``.
-        accelerations: ``(B, N, 2)`` accelerations actually applied, m/s^2.
+        accelerations: ``(B, N, D)`` accelerations actually applied, m/s^2.
     """
 
     observations: np.ndarray
@@ -76,22 +77,22 @@ class StepOutput:
     accelerations: np.ndarray
 
 
-def _checked_array(name: str, value: Any, n_agents: int, copies: int) -> np.ndarray:
-    """A reset option as ``(copies, N, 2)``: one ``(N, 2)`` start for every copy, or one per copy.
+def _checked_array(name: str, value: Any, n_agents: int, copies: int, dim: int = 2) -> np.ndarray:
+    """A reset option as ``(copies, N, D)``: one ``(N, D)`` start for every copy, or one per copy.
 
     Real numbers only (not bools or complex), finite and within the model's bounds
     (:data:`ca_env.config.POSITION_LIMIT` for positions and goals, ``VELOCITY_LIMIT`` for
     velocities).
     """
-    expected = f"({n_agents}, 2)" + (f" or ({copies}, {n_agents}, 2)" if copies > 1 else "")
+    expected = f"({n_agents}, {dim})" + (f" or ({copies}, {n_agents}, {dim})" if copies > 1 else "")
     where = f"reset options[{name!r}]"
     try:
         array = real_array(where, value)
     except ValueError as error:
         raise ValueError(f"{error}; expected a numeric array of shape {expected}") from None
-    if array.shape == (n_agents, 2):
-        array = np.broadcast_to(array, (copies, n_agents, 2))
-    elif array.shape != (copies, n_agents, 2):
+    if array.shape == (n_agents, dim):
+        array = np.broadcast_to(array, (copies, n_agents, dim))
+    elif array.shape != (copies, n_agents, dim):
         raise ValueError(f"{where} has shape {array.shape}, expected {expected}")
     within_bound(where, array, *_OPTION_LIMITS[name])
     return array
@@ -116,7 +117,7 @@ class SwarmCore:
     from the seeds given to :meth:`reset`, so a copy's episodes are reproducible.
 
     The state is public and read-only for callers (write it through :meth:`reset`):
-    ``positions``, ``velocities``, ``goals`` ``(B, N, 2)``; ``a_max`` ``(B, N)``; ``steps``
+    ``positions``, ``velocities``, ``goals`` ``(B, N, D)`` (D = ``config.dim``); ``a_max`` ``(B, N)``; ``steps``
     ``(B,)``; ``reached`` and ``goal_distance`` ``(B, N)``; ``min_separation`` ``(B, N)`` each
     vehicle's distance to its nearest neighbour (``inf`` for N = 1); ``distances`` ``(B, N, N)`` the
     current pair distances (``inf`` on the diagonal), kept up to ``dense_limit`` vehicles and None
@@ -153,11 +154,13 @@ class SwarmCore:
         check_link_memory(config, batch_size)  # before any N x N array is allocated
         self.scenario = SCENARIOS[config.scenario]
         self.rngs = [np.random.default_rng() for _ in range(batch_size)]
-        self.positions = np.zeros((batch_size, n, 2))
-        self.velocities = np.zeros((batch_size, n, 2))
-        self.goals = np.zeros((batch_size, n, 2))
+        self.dim = dim = config.dim
+        self.positions = np.zeros((batch_size, n, dim))
+        self.velocities = np.zeros((batch_size, n, dim))
+        self.goals = np.zeros((batch_size, n, dim))
         self.a_max = np.broadcast_to(config.a_max_array, (batch_size, n)).copy()
         self.v_max = config.v_max_array  # (N,) m/s per vehicle, or None (no limit)
+        self.v_max_z = config.v_max_z  # m/s, the vertical bound in space, or None
         self.steps = np.zeros(batch_size, dtype=np.int64)
         self.reached = np.zeros((batch_size, n), dtype=bool)
         self.goal_distance = np.zeros((batch_size, n))
@@ -182,8 +185,10 @@ class SwarmCore:
         # the slot layout puts relative position then relative velocity first), the sensing test.
         self._observation_size = config.observation_size
         self._n_targets = config.n_targets
+        self._layout = layout(dim)
         assert (SLOT_POSITION.start, SLOT_POSITION.stop, SLOT_VELOCITY.start, SLOT_VELOCITY.stop) == (0, 2, 2, 4)
-        self._slot_scale = np.array([config.position_scale] * 2 + [config.velocity_scale] * 2, dtype=np.float32)
+        assert (self._layout.slot_position.start, self._layout.slot_velocity.stop) == (0, 2 * dim)
+        self._slot_scale = np.array([config.position_scale] * dim + [config.velocity_scale] * dim, dtype=np.float32)
         self._sensing = math.isfinite(config.sensing_radius)
 
     def reset(
@@ -199,7 +204,7 @@ class SwarmCore:
             seeds: one seed per index; a seed re-creates that copy's generator, ``None``
                 keeps drawing from the current one.
             options: optional ``positions``, ``velocities`` and ``goals`` that replace the
-                scenario's: ``(N, 2)`` for every reset copy, or ``(len(indices), N, 2)``
+                scenario's: ``(N, D)`` for every reset copy, or ``(len(indices), N, D)``
                 with one start per copy. Validated for shape, finiteness and separation.
                 Other keys are ignored, except near-misses of these names, which raise.
                 The scenario's start is checked too (:func:`ca_env.scenarios.check_start`) for
@@ -222,7 +227,8 @@ class SwarmCore:
                     raise ValueError(f"unknown reset option {key!r}; did you mean {valid!r}?")
         config = self.config
         n = config.n_agents
-        custom = {key: _checked_array(key, options[key], n, len(indices)) for key in RESET_OPTION_KEYS if key in options}
+        custom = {key: _checked_array(key, options[key], n, len(indices), self.dim)
+                  for key in RESET_OPTION_KEYS if key in options}
         if "positions" in custom and n > 1:
             pairs = [closest_pair(positions) for positions in custom["positions"]]
             closest = np.array([gap for gap, _, _ in pairs])
@@ -237,15 +243,20 @@ class SwarmCore:
         for position, b in enumerate(indices):
             if seeds is not None and seeds[position] is not None:
                 self.rngs[b] = np.random.default_rng(seeds[position])
-            state = self.scenario.sample(n, self.rngs[b], config.d_min, **config.scenario_params)
+            state = self.scenario.sample(n, self.rngs[b], config.d_min, dim=self.dim, **config.scenario_params)
             built = [key for key in RESET_OPTION_KEYS if key not in custom]
             if built:
                 check_start(state, config.d_min, source=self.scenario.describe_call(config.scenario_params, config.d_min),
                             parts=built)
             velocities = custom["velocities"][position] if "velocities" in custom else state.velocities
+            if self.v_max_z is not None and over_speed(velocities, None, self.v_max_z).any():
+                i = int(np.argmax(np.abs(velocities[:, 2])))
+                where = f" of copy {b}" if self.batch_size > 1 else ""
+                raise ValueError(f"start{where}: quad_{i} starts at a vertical speed of {abs(velocities[i, 2]):.4g} m/s, "
+                                 f"above v_max_z = {self.v_max_z} m/s; lower the start speeds or raise v_max_z")
             if self.v_max is not None:
                 # The dynamics never raise a speed above v_max but cannot lower a start's.
-                speeds = np.linalg.norm(velocities, axis=-1)
+                speeds = np.linalg.norm(velocities if self.v_max_z is None else velocities[:, :2], axis=-1)
                 if (speeds > self.v_max * (1.0 + 1e-9)).any():
                     i = int(np.argmax(speeds / self.v_max))
                     where = f" of copy {b}" if self.batch_size > 1 else ""
@@ -294,20 +305,22 @@ class SwarmCore:
         return self.comms.view(self.positions, self.velocities, self.steps)
 
     def physical_state(self, b: int = 0) -> PhysicalState:
-        """Copies of copy ``b``'s positions, velocities, goals ``(N, 2)`` and ``a_max`` ``(N,)``."""
+        """Copies of copy ``b``'s positions, velocities, goals ``(N, D)`` and ``a_max`` ``(N,)``."""
         return PhysicalState(self.positions[b].copy(), self.velocities[b].copy(), self.goals[b].copy(), self.a_max[b].copy())
 
     def global_state(self) -> np.ndarray:
-        """``(B, 6 N)`` float32 global state: positions, velocities and goals of every vehicle, six per vehicle."""
+        """``(B, 3 D N)`` float32 global state: positions, velocities and goals of every vehicle, ``3 D`` per vehicle
+        (six in the plane)."""
         return np.concatenate([self.positions, self.velocities, self.goals], axis=-1).reshape(
             self.batch_size, -1).astype(np.float32)
 
     def commanded_accelerations(self, actions: np.ndarray) -> np.ndarray:
-        """Map normalised actions ``(B, N, 2)`` to accelerations ``a_max * action`` on the disk, m/s^2."""
+        """Map normalised actions ``(B, N, D)`` to accelerations ``a_max * action`` on the disk (ball), m/s^2."""
         return project_to_disk(actions * self.a_max[..., None], self.a_max)
 
     def observe(self, index: np.ndarray | None = None) -> np.ndarray:
-        """``(B, N, 4 + 5 K (+ 6 T))`` float32 observations of the current state (layout: :mod:`ca_env.observation`).
+        """``(B, N, 2 D + (2 D + 1) K (+ 6 T))`` float32 observations of the current state (layout:
+        :mod:`ca_env.observation`).
 
         Args:
             index: optional copies to observe (``(B',)`` ints); default all.
@@ -320,18 +333,19 @@ class SwarmCore:
         b, n, _ = positions.shape
         k = config.neighbors_observed
         observation = np.zeros((b, n, self._observation_size), dtype=np.float32)
+        shape = self._layout
         if self.search is None:
-            observation[..., GOAL_OFFSET] = (goals - positions) / config.position_scale
+            observation[..., shape.goal_offset] = (goals - positions) / config.position_scale
         else:
             observation[..., OWN_POSITION] = positions / config.position_scale
             belief = belief_slots(observation, self._n_targets)
             belief[:] = self.search.summary(positions, index)
             belief[..., 0:4] /= config.position_scale
-        observation[..., OWN_VELOCITY] = velocities / config.velocity_scale
+        observation[..., shape.own_velocity] = velocities / config.velocity_scale
         k_seen = min(k, n - 1)
         if k_seen > 0:
             rows = np.arange(b)[:, None, None]
-            own = np.concatenate([positions, velocities], axis=-1)  # (B, N, 4): position, velocity
+            own = np.concatenate([positions, velocities], axis=-1)  # (B, N, 2 D): position, velocity
             if config.observe_received_view and self.comms is not None:
                 # Neighbours as each receiver last heard them: [b, i, j] is i's message from j.
                 view = self.received_view()
@@ -353,11 +367,11 @@ class SwarmCore:
                 neighbor = own[rows, neighbors]
             # Relative position and velocity in one go: the differences in float64, stored as float32,
             # then divided by the scales in float32 (each entry the same operations as one at a time).
-            slots = neighbor_slots(observation, self._n_targets)[..., :k_seen, :]
-            relative = slots[..., SLOT_POSITION.start:SLOT_VELOCITY.stop]
+            slots = neighbor_slots(observation, self._n_targets, shape.dim)[..., :k_seen, :]
+            relative = slots[..., shape.slot_position.start:shape.slot_velocity.stop]
             relative[...] = neighbor - own[:, :, None, :]
             relative /= self._slot_scale
-            slots[..., SLOT_MASK] = 1.0
+            slots[..., shape.slot_mask] = 1.0
             if self._sensing:
                 seen = np.take_along_axis(distances, neighbors, axis=-1) if self.dense else distances
                 hidden = seen > config.sensing_radius
@@ -367,16 +381,16 @@ class SwarmCore:
         return np.minimum(observation, OBSERVATION_LIMIT, out=observation)
 
     def step(self, accelerations: np.ndarray) -> StepOutput:
-        """Advance every copy by ``dt`` under ``accelerations`` ``(B, N, 2)`` m/s^2.
+        """Advance every copy by ``dt`` under ``accelerations`` ``(B, N, D)`` m/s^2.
 
-        Accelerations are projected onto ``|a| <= a_max`` first, then limited by ``v_max``
+        Accelerations are projected onto ``|a| <= a_max`` first, then limited by ``v_max`` (and ``v_max_z``)
         (:func:`ca_env.dynamics.speed_limited`: the speed stays within it during the whole
         step, and the step is integrated exactly). Copies are not reset here; callers reset
         finished copies with :meth:`reset`.
         """
         config = self.config
         applied = project_to_disk(np.asarray(accelerations, dtype=float), self.a_max)
-        applied = speed_limited(self.velocities, applied, self.v_max, self.a_max, config.dt)
+        applied = speed_limited(self.velocities, applied, self.v_max, self.a_max, config.dt, self.v_max_z)
         self.positions, self.velocities = integrate(self.positions, self.velocities, applied, config.dt)
         self.steps += 1
         if self.comms is not None:

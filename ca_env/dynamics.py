@@ -1,11 +1,12 @@
 """The physics: every equation of the vehicle model lives here, once.
 
-Vehicles are undamped planar double integrators (paper eq. (2)): the state of vehicle i
-is position ``p_i`` and velocity ``v_i``; the control is an acceleration with
-``|a_i| <= a_max_i`` (an l2 bound, not a per-axis box). All functions are pure and
-vectorized with batch axes in front: ``(..., N, 2)`` per-vehicle vectors, ``(..., N)``
-per-vehicle scalars and ``(..., N, N)`` pairwise quantities, where entry ``[..., i, j]``
-describes vehicle j as seen from vehicle i (relative quantities are ``x_j - x_i``).
+Vehicles are undamped double integrators (paper eq. (2)), planar by default and in space with
+``EnvConfig(dim=3)``: the state of vehicle i is position ``p_i`` and velocity ``v_i``; the
+control is an acceleration with ``|a_i| <= a_max_i`` (an l2 bound, the disk in the plane and
+the ball in space, not a per-axis box). All functions are pure and vectorized with batch axes
+in front: ``(..., N, D)`` per-vehicle vectors (D = 2 or 3, the last axis the altitude z at 3),
+``(..., N)`` per-vehicle scalars and ``(..., N, N)`` pairwise quantities, where entry
+``[..., i, j]`` describes vehicle j as seen from vehicle i (relative quantities are ``x_j - x_i``).
 """
 
 from __future__ import annotations
@@ -66,12 +67,20 @@ def pairwise_displacements(vectors: np.ndarray) -> np.ndarray:
 
 
 def pairwise_distances(positions: np.ndarray) -> np.ndarray:
-    """``(..., N, 2) -> (..., N, N)`` centre distances, m, with ``inf`` on the diagonal."""
+    """``(..., N, D) -> (..., N, N)`` centre distances, m, with ``inf`` on the diagonal.
+
+    ``sqrt(dx^2 + dy^2 (+ dz^2))``, summed in that order (the planar values are those of the 2-D model).
+    """
     x = positions[..., 0]
     y = positions[..., 1]
     dx = x[..., None, :] - x[..., :, None]
     dy = y[..., None, :] - y[..., :, None]
-    distances = np.sqrt(dx * dx + dy * dy, order="C")
+    squared = dx * dx + dy * dy
+    for axis in range(2, positions.shape[-1]):  # the altitude in space (EnvConfig.dim = 3)
+        z = positions[..., axis]
+        dz = z[..., None, :] - z[..., :, None]
+        squared += dz * dz
+    distances = np.sqrt(squared, order="C")
     n = positions.shape[-2]
     # The diagonal, as a strided view of the C-ordered result: every (n + 1)-th entry of each (N, N) block.
     distances.reshape(distances.shape[:-2] + (n * n,))[..., :: n + 1] = np.inf
@@ -127,8 +136,37 @@ def braking_acceleration(velocities: np.ndarray, a_max: np.ndarray | float, dt: 
     return -project_to_disk(velocities / dt, a_max)
 
 
+def project_to_speed_set(velocities: np.ndarray, v_max: np.ndarray | float | None,
+                         v_max_z: np.ndarray | float | None) -> np.ndarray:
+    """Project ``(..., D)`` velocities onto the speed set: the ball ``|v| <= v_max`` without ``v_max_z``;
+    with it (D = 3), the cylinder ``|v_xy| <= v_max`` (no bound where ``v_max`` is None) and ``|v_z| <= v_max_z``,
+    a product of convex sets, so the projection is the two projections apart."""
+    if v_max_z is None:
+        return project_to_disk(velocities, v_max)
+    out = np.array(velocities, dtype=float)
+    if v_max is not None:
+        out[..., :2] = project_to_disk(out[..., :2], v_max)
+    out[..., 2] = np.clip(out[..., 2], -np.asarray(v_max_z, dtype=float), np.asarray(v_max_z, dtype=float))
+    return out
+
+
+def over_speed(velocities: np.ndarray, v_max: np.ndarray | float | None, v_max_z: np.ndarray | float | None = None,
+               tolerance: float = 1e-9) -> np.ndarray:
+    """``(...)`` bool: where ``(..., D)`` velocities leave the speed set of :func:`project_to_speed_set` by more
+    than a relative ``tolerance``."""
+    complex_form = velocities.dtype.kind == "c"
+    over = np.zeros(velocities.shape if complex_form else velocities.shape[:-1], dtype=bool)
+    if v_max is not None:
+        horizontal = velocities if complex_form or v_max_z is None else velocities[..., :2]
+        speed = np.abs(horizontal) if complex_form else vector_length(horizontal)
+        over |= speed > np.asarray(v_max, dtype=float) * (1.0 + tolerance)
+    if v_max_z is not None:
+        over |= np.abs(velocities[..., 2]) > np.asarray(v_max_z, dtype=float) * (1.0 + tolerance)
+    return over
+
+
 def speed_limited(velocities: np.ndarray, accelerations: np.ndarray, v_max: np.ndarray | float | None,
-                  a_max: np.ndarray | float, dt: float) -> np.ndarray:
+                  a_max: np.ndarray | float, dt: float, v_max_z: np.ndarray | float | None = None) -> np.ndarray:
     """The acceleration actually applied under the speed limit ``v_max``: part of eq. (2)'s dynamics.
 
     For an acceleration ``a`` held over the step the speed along it is ``|v + a t|``, a
@@ -147,16 +185,28 @@ def speed_limited(velocities: np.ndarray, accelerations: np.ndarray, v_max: np.n
     relative ``1e-9`` of ``v_max``, what the projection's rounding leaves, counts as within
     it), so a shield that certifies ``speed_limited`` inputs certifies what the vehicle flies.
 
+    In space (D = 3) with a vertical bound ``v_max_z`` the disk becomes the cylinder of
+    :func:`project_to_speed_set` (``|v_xy| <= v_max``, ``|v_z| <= v_max_z``): convex, so the
+    argument above holds word for word.
+
     Args:
-        velocities: ``(..., N, 2)`` m/s (or ``(..., N)`` complex).
+        velocities: ``(..., N, D)`` m/s (or ``(..., N)`` complex, planar).
         accelerations: same shape, m/s^2, already within ``a_max``.
-        v_max: scalar or ``(..., N)`` m/s, or None (no limit: ``accelerations`` unchanged).
+        v_max: scalar or ``(..., N)`` m/s, or None (no limit: ``accelerations`` unchanged without ``v_max_z``).
         a_max: scalar or ``(..., N)`` m/s^2.
         dt: step, s.
+        v_max_z: scalar or ``(..., N)`` m/s, the vertical bound (D = 3 only), or None.
 
     Returns:
         The applied accelerations, same shape.
     """
+    if v_max_z is not None:
+        end = velocities + accelerations * dt
+        over = over_speed(end, v_max, v_max_z)
+        if not np.any(over):
+            return accelerations
+        changed = project_to_disk((project_to_speed_set(end, v_max, v_max_z) - velocities) / dt, a_max)
+        return np.where(over[..., None], changed, accelerations)
     if v_max is None:
         return accelerations
     end = velocities + accelerations * dt

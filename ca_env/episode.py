@@ -208,16 +208,17 @@ class AgentInfo(dict):
 
 def base_columns(cost: np.ndarray, min_separation: np.ndarray, goal_distance: np.ndarray, reached: np.ndarray,
                  acceleration: np.ndarray) -> dict[str, np.ndarray]:
-    """The :data:`BASE_INFO_KEYS` columns: ``(R,)`` each and ``acceleration`` ``(R, 2)`` m/s^2, one row per agent."""
+    """The :data:`BASE_INFO_KEYS` columns: ``(R,)`` each and ``acceleration`` ``(R, D)`` m/s^2, one row per agent."""
     return {"cost": np.asarray(cost, dtype=float), "min_separation": np.asarray(min_separation, dtype=float),
             "goal_distance": np.asarray(goal_distance, dtype=float), "reached": np.asarray(reached, dtype=bool),
             "acceleration": np.asarray(acceleration, dtype=float)}
 
 
-def reset_shield_columns(rows: int) -> dict[str, np.ndarray]:
-    """The :data:`SHIELD_INFO_KEYS` columns at reset, for ``rows`` agents: no override, zero accelerations."""
-    return {"shield_active": np.zeros(rows, dtype=bool), "shield_proposed": np.zeros((rows, 2)),
-            "shield_applied": np.zeros((rows, 2)), "shield_correction": np.zeros(rows),
+def reset_shield_columns(rows: int, dim: int = 2) -> dict[str, np.ndarray]:
+    """The :data:`SHIELD_INFO_KEYS` columns at reset, for ``rows`` agents in ``dim`` dimensions: no override, zero
+    accelerations."""
+    return {"shield_active": np.zeros(rows, dtype=bool), "shield_proposed": np.zeros((rows, dim)),
+            "shield_applied": np.zeros((rows, dim)), "shield_correction": np.zeros(rows),
             "shield_threats": np.zeros(rows, dtype=np.int64)}
 
 
@@ -486,7 +487,7 @@ class EpisodeTally:
         self.active_steps = np.zeros((b, n), dtype=np.int64)
         self.correction_sum = np.zeros((b, n))
         # Positions of the last `window` + 1 samples of each copy, for the deadlock test.
-        self.trail = np.zeros((self.window + 1, b, n, 2))
+        self.trail = np.zeros((self.window + 1, b, n, core.config.dim))
         self.reference_time = np.zeros((b, n))  # s, each vehicle's unshielded reference time (timely_goals)
         self.counters: dict[str, np.ndarray] = {}  # name -> (B,) per-copy sums, made at a law's first count
         self._rows = np.arange(b)  # every copy: the rows add() writes without a mask
@@ -954,4 +955,5 @@ class EpisodeRunner:
     def reset_columns(self, b: int) -> dict[str, np.ndarray]:
         """The :data:`BASE_INFO_KEYS` columns of copy ``b`` at reset: no cost, zero accelerations."""
         core, n = self.core, self.core.config.n_agents
-        return base_columns(np.zeros(n), core.min_separation[b], core.goal_distance[b], core.reached[b], np.zeros((n, 2)))
+        return base_columns(np.zeros(n), core.min_separation[b], core.goal_distance[b], core.reached[b],
+                            np.zeros((n, core.config.dim)))

@@ -31,10 +31,14 @@ _SLACK = 1e-9
 def distances_between(positions: np.ndarray, rows: np.ndarray, columns: np.ndarray) -> np.ndarray:
     """``|p_j - p_i|`` for ``i = rows``, ``j = columns`` (int arrays of matching shapes), as
     :func:`ca_env.dynamics.pairwise_distances` computes entry ``[i, j]``; ``positions`` ``(..., N, 2)``,
-    the leading axes kept in front."""
+    the leading axes kept in front (``(..., N, 3)`` in space)."""
     dx = positions[..., columns, 0] - positions[..., rows, 0]
     dy = positions[..., columns, 1] - positions[..., rows, 1]
-    return np.sqrt(dx * dx + dy * dy)
+    squared = dx * dx + dy * dy
+    for axis in range(2, positions.shape[-1]):  # the altitude in space, added in pairwise_distances' order
+        dz = positions[..., columns, axis] - positions[..., rows, axis]
+        squared = squared + dz * dz
+    return np.sqrt(squared)
 
 
 def tree_of(positions: np.ndarray):

@@ -26,9 +26,17 @@ length is ``4 + 5 K + 6 T``, still independent of N. Belief slot t, from index
 | 2:4 | standard deviations of the belief along x and y | / P |
 | 4 | correlation coefficient of the belief | - (in [-1, 1]) |
 | 5 | 1.0 once target t is localised (entropy <= threshold) | - |
+
+**Three dimensions** (``EnvConfig(dim=3)``, issue 26): every vector block has D = 3 entries
+(x, y, z) instead of 2, so one observation has ``2 D + (2 D + 1) K`` entries: the goal offset at
+0:3, the own velocity at 3:6, and neighbour slots of 7 (relative position 0:3, relative velocity
+3:6, mask 6). :func:`layout` gives the slices for either dimension; the module constants are
+the planar ones. The search task is planar.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -56,15 +64,47 @@ BELIEF_CORRELATION = 4
 BELIEF_LOCALISED = 5
 
 
-def observation_size(neighbors: int, targets: int = 0) -> int:
-    """Length of one agent's observation with ``neighbors`` slots and ``targets`` belief slots: ``4 + 5 K + 6 T``."""
-    return OWN_SIZE + SLOT_SIZE * neighbors + BELIEF_SLOT_SIZE * targets
+@dataclass(frozen=True)
+class Layout:
+    """The observation's slices for vehicles in ``dim`` dimensions (the module constants are ``layout(2)``'s).
+
+    Attributes:
+        dim: D, 2 or 3.
+        goal_offset, own_velocity: slices of the own block (``own_size = 2 D`` entries).
+        slot_size: entries per neighbour slot, ``2 D + 1``.
+        slot_position, slot_velocity: slices within a slot; slot_mask: the mask's index within a slot.
+    """
+
+    dim: int
+    goal_offset: slice
+    own_velocity: slice
+    own_size: int
+    slot_size: int
+    slot_position: slice
+    slot_velocity: slice
+    slot_mask: int
 
 
-def neighbor_slots(observations: np.ndarray, targets: int = 0) -> np.ndarray:
-    """``(..., 4 + 5 K + 6 T) -> (..., K, 5)`` view of the neighbour slots (nearest first)."""
-    slots = observations[..., OWN_SIZE: observations.shape[-1] - BELIEF_SLOT_SIZE * targets]
-    return slots.reshape(slots.shape[:-1] + (-1, SLOT_SIZE))
+def layout(dim: int = 2) -> Layout:
+    """The :class:`Layout` of ``dim``-dimensional vehicles; ``ValueError`` naming ``dim`` unless 2 or 3."""
+    if dim not in (2, 3) or isinstance(dim, bool):
+        raise ValueError(f"dim must be 2 or 3, got {dim!r}")
+    return Layout(dim, slice(0, dim), slice(dim, 2 * dim), 2 * dim, 2 * dim + 1, slice(0, dim), slice(dim, 2 * dim),
+                  2 * dim)
+
+
+def observation_size(neighbors: int, targets: int = 0, dim: int = 2) -> int:
+    """Length of one agent's observation with ``neighbors`` slots and ``targets`` belief slots in ``dim``
+    dimensions: ``2 D + (2 D + 1) K + 6 T`` (``4 + 5 K + 6 T`` in the plane)."""
+    shape = layout(dim)
+    return shape.own_size + shape.slot_size * neighbors + BELIEF_SLOT_SIZE * targets
+
+
+def neighbor_slots(observations: np.ndarray, targets: int = 0, dim: int = 2) -> np.ndarray:
+    """``(..., 2 D + (2 D + 1) K + 6 T) -> (..., K, 2 D + 1)`` view of the neighbour slots (nearest first)."""
+    shape = layout(dim)
+    slots = observations[..., shape.own_size: observations.shape[-1] - BELIEF_SLOT_SIZE * targets]
+    return slots.reshape(slots.shape[:-1] + (-1, shape.slot_size))
 
 
 def belief_slots(observations: np.ndarray, targets: int) -> np.ndarray:
@@ -73,13 +113,14 @@ def belief_slots(observations: np.ndarray, targets: int) -> np.ndarray:
     return slots.reshape(slots.shape[:-1] + (targets, BELIEF_SLOT_SIZE))
 
 
-def observation_bounds(neighbors: int, targets: int = 0) -> tuple[np.ndarray, np.ndarray]:
+def observation_bounds(neighbors: int, targets: int = 0, dim: int = 2) -> tuple[np.ndarray, np.ndarray]:
     """``(low, high)`` float32 bounds of one observation: ``+-OBSERVATION_LIMIT``, masks and flags in [0, 1],
     correlations in [-1, 1]."""
-    high = np.full(observation_size(neighbors, targets), OBSERVATION_LIMIT, dtype=np.float32)
+    high = np.full(observation_size(neighbors, targets, dim), OBSERVATION_LIMIT, dtype=np.float32)
     low = -high
-    neighbor_slots(low, targets)[..., SLOT_MASK] = 0.0
-    neighbor_slots(high, targets)[..., SLOT_MASK] = 1.0
+    mask = layout(dim).slot_mask
+    neighbor_slots(low, targets, dim)[..., mask] = 0.0
+    neighbor_slots(high, targets, dim)[..., mask] = 1.0
     if targets:
         belief_slots(low, targets)[..., BELIEF_STD] = 0.0
         belief_slots(low, targets)[..., BELIEF_CORRELATION] = -1.0

@@ -25,13 +25,14 @@ def make_config(config: EnvConfig | None = None, **overrides: Any) -> EnvConfig:
 
 def observation_space_for(config: EnvConfig) -> spaces.Box:
     """One agent's observation space (layout: :mod:`ca_env.observation`), shared by every adapter."""
-    low, high = observation_bounds(config.neighbors_observed, config.n_targets)
+    low, high = observation_bounds(config.neighbors_observed, config.n_targets, config.dim)
     return spaces.Box(low, high, dtype=np.float32)
 
 
 def action_space_for(config: EnvConfig | None = None) -> spaces.Box:
-    """One agent's action space: ``Box(-1, 1, (2,), float32)``, normalised acceleration."""
-    return spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+    """One agent's action space: ``Box(-1, 1, (D,), float32)``, normalised acceleration (D = ``config.dim``, 2
+    without a config)."""
+    return spaces.Box(-1.0, 1.0, shape=(2 if config is None else config.dim,), dtype=np.float32)
 
 
 #: Largest accepted |action| coordinate: past 1 an action is projected onto the unit disk, and
@@ -40,20 +41,20 @@ ACTION_LIMIT = 1e6
 
 
 class SwarmEnv(ParallelEnv):
-    """N planar quadrotors (undamped double integrators, paper eq. (2)) going to goals.
+    """N quadrotors (undamped double integrators, paper eq. (2)), planar or in space (``dim = 3``), going to goals.
 
     Agents are ``quad_0 ... quad_{N-1}``; the set is fixed for the episode. Separation
     violations are counted and penalised but never remove an agent. The episode ends
     for all agents together: terminated once every goal has been reached (or at the first
     violation if ``terminate_on_collision``), truncated after ``max_steps``.
 
-    **Action** ``Box(-1, 1, (2,))``: the commanded acceleration is ``a_max_i * action``,
-    projected onto the disk ``|a| <= a_max_i``. Actions inside the box but outside the
+    **Action** ``Box(-1, 1, (D,))`` (D = ``config.dim``, 2 or 3): the commanded acceleration is
+    ``a_max_i * action``, projected onto the disk (ball) ``|a| <= a_max_i``. Actions inside the box but outside the
     unit disk, and actions outside the box, are projected radially (not clipped per
     axis). NaN/inf, a wrong shape or an unknown agent raise ``ValueError``. An agent
     missing from the action dict coasts (zero acceleration) for that step.
 
-    **Observation** ``Box((4 + 5K,), float32)``, independent of N: own goal offset and
+    **Observation** ``Box((4 + 5K,), float32)`` (``2 D + (2 D + 1) K`` in D dimensions), independent of N: own goal offset and
     velocity, then the K nearest neighbours' relative positions and velocities with a
     validity mask; the layout table is in :mod:`ca_env.observation`.
 
@@ -86,8 +87,8 @@ class SwarmEnv(ParallelEnv):
     :class:`ca_env.episode.EpisodeRunner`, as in every other adapter, which checks each start
     against the law's certified start condition (:attr:`certified_start`).
 
-    **State** ``state()`` ``(6 N,)`` float32: positions, velocities and goals of every
-    vehicle, one row of six per vehicle; ``state_space`` bounds it.
+    **State** ``state()`` ``(6 N,)`` float32 (``3 D N`` in D dimensions): positions, velocities and goals of
+    every vehicle, one row of ``3 D`` per vehicle; ``state_space`` bounds it.
 
     Args:
         config: an :class:`EnvConfig`; keyword ``overrides`` replace its fields.
@@ -114,7 +115,7 @@ class SwarmEnv(ParallelEnv):
         self.last_episode: dict[str, Any] | None = None
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.config.dt))}
         limit = np.finfo(np.float32).max
-        self.state_space = spaces.Box(-limit, limit, shape=(6 * self.config.n_agents,), dtype=np.float32)
+        self.state_space = spaces.Box(-limit, limit, shape=(3 * self.config.dim * self.config.n_agents,), dtype=np.float32)
 
     @property
     def shield(self):
@@ -157,21 +158,22 @@ class SwarmEnv(ParallelEnv):
         return {agent: observations[i] for agent, i in self._index.items()}, infos
 
     def actions_to_array(self, actions: dict[str, Any]) -> np.ndarray:
-        """Validate an action dict and stack it into ``(N, 2)`` normalised actions.
+        """Validate an action dict and stack it into ``(N, D)`` normalised actions.
 
         Raises:
             ValueError: unknown agent, wrong shape, or a non-finite value (names the agent).
         """
         if not isinstance(actions, dict):
             raise ValueError(f"actions must be a dict {{agent: action}}, got {type(actions).__name__}")
-        array = np.zeros((self.config.n_agents, 2))
+        dim = self.config.dim
+        array = np.zeros((self.config.n_agents, dim))
         values = list(actions.values())
         index = self._index
         # The usual case, checked in one stacked numpy call instead of four per agent: known
-        # agents, real-valued (2,) arrays, every |coordinate| within ACTION_LIMIT (False for
+        # agents, real-valued (D,) arrays, every |coordinate| within ACTION_LIMIT (False for
         # NaN and inf). Anything else goes through the agent-by-agent checks below, which
         # name the offending agent.
-        if values and all(type(value) is np.ndarray and value.shape == (2,) and value.dtype.kind in "iuf"
+        if values and all(type(value) is np.ndarray and value.shape == (dim,) and value.dtype.kind in "iuf"
                           for value in values) and index.keys() >= actions.keys():
             stacked = np.array(values, dtype=float)
             if (np.abs(stacked) <= ACTION_LIMIT).all():
@@ -183,8 +185,8 @@ class SwarmEnv(ParallelEnv):
             if agent not in self._index:
                 raise ValueError(f"unknown agent {agent!r} in actions; agents are quad_0 ... quad_{self.config.n_agents - 1}")
             value = real_array(f"action for agent {agent!r}", action)
-            if value.shape != (2,):
-                raise ValueError(f"action for agent {agent!r} has shape {value.shape}, expected (2,)")
+            if value.shape != (dim,):
+                raise ValueError(f"action for agent {agent!r} has shape {value.shape}, expected ({dim},)")
             if not np.all(np.isfinite(value)):
                 raise ValueError(f"action for agent {agent!r} contains NaN or inf: {value}")
             if np.abs(value).max() > ACTION_LIMIT:
@@ -198,7 +200,7 @@ class SwarmEnv(ParallelEnv):
         filtered by :attr:`shield` (set by :class:`shield.ShieldWrapper`).
 
         Args:
-            actions: ``{agent: (2,) action}``.
+            actions: ``{agent: (D,) action}``.
             shield: the earlier form: a shield callable for this step only, instead of :attr:`shield`.
         """
         if not self.agents:

@@ -96,7 +96,7 @@ class SwarmVecEnv(VecEnv):
             (as :meth:`seed` does).
 
     Observation space: the per-agent ``Box`` of :class:`ca_env.SwarmEnv`; action space
-    ``Box(-1, 1, (2,))``. Observations and rewards are float32, dones bool.
+    ``Box(-1, 1, (D,))`` (D = ``config.dim``). Observations and rewards are float32, dones bool.
 
     The metrics of the last :data:`STATS_WINDOW` episodes are kept in
     :attr:`episode_stats_buffer`; :meth:`mean_episode_stats` averages them for a logger.
@@ -232,7 +232,7 @@ class SwarmVecEnv(VecEnv):
         return observations.reshape(self.num_envs, -1)
 
     def step_async(self, actions: np.ndarray) -> None:
-        """Validate and store ``(num_envs, 2)`` normalised actions for :meth:`step_wait`.
+        """Validate and store ``(num_envs, D)`` normalised actions for :meth:`step_wait` (D = ``config.dim``).
 
         Raises:
             RuntimeError: :meth:`reset` was never called.
@@ -243,9 +243,10 @@ class SwarmVecEnv(VecEnv):
         array = np.array(real_array("actions", actions))
         if np.isfinite(array).all() and array.size and np.abs(array).max() > ACTION_LIMIT:
             raise ValueError(f"actions beyond +-{ACTION_LIMIT:g} are refused (past 1 they are projected onto the unit disk)")
-        if array.shape != (self.num_envs, 2):
+        dim = self.config.dim
+        if array.shape != (self.num_envs, dim):
             raise ValueError(
-                f"actions have shape {array.shape}, expected ({self.num_envs}, 2): "
+                f"actions have shape {array.shape}, expected ({self.num_envs}, {dim}): "
                 f"one row per (copy, agent), {self.n_envs} copies x {self.n_agents} agents"
             )
         finite = np.isfinite(array).all(axis=-1)
@@ -256,7 +257,7 @@ class SwarmVecEnv(VecEnv):
                 f"action row {row} (copy {row // self.n_agents}, agent quad_{row % self.n_agents}) contains NaN or inf: "
                 f"{array[row]}" + (f" ({len(bad)} bad rows in all)" if len(bad) > 1 else "")
             )
-        self._actions = array.reshape(self.n_envs, self.n_agents, 2)
+        self._actions = array.reshape(self.n_envs, self.n_agents, dim)
 
     def step_wait(self) -> VecEnvStepReturn:
         if self._actions is None:
@@ -434,7 +435,7 @@ class MixedSwarmVecEnv(VecEnv):
     def step_async(self, actions: np.ndarray) -> None:
         actions = np.asarray(actions)
         if actions.shape[:1] != (self.num_envs,):
-            raise ValueError(f"actions must have shape ({self.num_envs}, 2), got {actions.shape}")
+            raise ValueError(f"actions must have shape ({self.num_envs}, {self.action_space.shape[0]}), got {actions.shape}")
         for env, part in zip(self.envs, self._split(actions)):
             env.step_async(part)
 

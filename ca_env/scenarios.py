@@ -16,6 +16,18 @@ passed through ``EnvConfig.scenario_params``; unknown names are rejected.
 In ``rings`` and ``converging_ring`` every goal is the centre: the goals are neither
 distinct nor all reachable, as in the paper, so "goals reached" is not a target there.
 
+**In space** (``EnvConfig(dim=3)``, issue 26) the same names build 3-D starts, ``(N, 3)``
+arrays with z the altitude (``Scenario.build_3d``), and accept a few more parameters
+(``Scenario.params_3d``, refused in the plane):
+
+| name | what it is in 3-D |
+|---|---|
+| ``antipodal`` | vehicles at rest on a sphere (a Fibonacci lattice, near-uniform), each going to the opposite point |
+| ``random`` | starts and goals in a box of side ``spacing * N^(1/3)`` (``height`` m tall if given); ``ground=True`` puts the box on the ground plane z >= 0 |
+| ``crossing`` | vehicle 1 crosses vehicle 0's level path climbing at ``climb_deg``, ``altitude`` m above it at the crossing |
+| ``rings`` | the rings stacked ``layer_gap`` m apart in altitude, each converging on the origin |
+| ``converging_ring``, ``line`` | the planar scene in the plane z = 0 |
+
 Every parameter has a declared type and range (``Scenario.params``, a
 :class:`ca_env.config.Range` each), checked by :meth:`Scenario.check` when the
 :class:`ca_env.EnvConfig` is built. What depends on ``d_min``, N or the seed is checked on
@@ -31,13 +43,13 @@ from typing import Any, Callable, Collection, Mapping
 
 import numpy as np
 
-from ca_env.checks import POSITION_LIMIT, VELOCITY_LIMIT, Range
+from ca_env.checks import POSITION_LIMIT, VELOCITY_LIMIT, Flag, Range
 from ca_env.neighbors import closest_pair
 
 
 @dataclass(frozen=True)
 class ScenarioState:
-    """Initial conditions: ``positions``, ``velocities`` and ``goals``, each ``(N, 2)`` (m, m/s, m)."""
+    """Initial conditions: ``positions``, ``velocities`` and ``goals``, each ``(N, D)`` (m, m/s, m)."""
 
     positions: np.ndarray
     velocities: np.ndarray
@@ -58,6 +70,9 @@ class Scenario:
         distinct_goals: whether every vehicle has its own reachable goal.
         params: every parameter's accepted values, a :class:`ca_env.config.Range` each
             (the same names as ``defaults``).
+        build_3d: ``build_3d(n_agents, rng, d_min, **params) -> ScenarioState`` of ``(N, 3)`` arrays, the
+            scene in space (``EnvConfig.dim = 3``), or None: the scene is planar and refuses dim 3.
+        defaults_3d, params_3d: the parameters only the 3-D builder takes, with defaults and accepted values.
     """
 
     name: str
@@ -68,45 +83,64 @@ class Scenario:
     n_agents_rule: Callable[[int, Mapping[str, Any]], str | None] = lambda n, p: None
     distinct_goals: bool = True
     params: Mapping[str, Range] = field(default_factory=dict)
+    build_3d: Callable[..., ScenarioState] | None = None
+    defaults_3d: Mapping[str, Any] = field(default_factory=dict)
+    params_3d: Mapping[str, Range] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if set(self.params) != set(self.defaults):
-            raise ValueError(f"scenario {self.name!r}: params declares {sorted(self.params)}, defaults {sorted(self.defaults)}")
-        for name, value in self.defaults.items():
-            self.params[name].check(f"scenario {self.name!r}: default of {name}", value)
+        for params, defaults in ((self.params, self.defaults), (self.params_3d, self.defaults_3d)):
+            if set(params) != set(defaults):
+                raise ValueError(f"scenario {self.name!r}: params declares {sorted(params)}, defaults {sorted(defaults)}")
+            for name, value in defaults.items():
+                params[name].check(f"scenario {self.name!r}: default of {name}", value)
 
-    def check(self, n_agents: int, params: Mapping[str, Any]) -> None:
+    @property
+    def dims(self) -> tuple[int, ...]:
+        """The dimensions the scene is built in: ``(2,)``, or ``(2, 3)`` with a 3-D builder."""
+        return (2,) if self.build_3d is None else (2, 3)
+
+    def check(self, n_agents: int, params: Mapping[str, Any], dim: int = 2) -> None:
         """Raise ``ValueError`` for a bad ``n_agents``, an unknown parameter name, or a
         parameter value outside its declared range (the message names
-        ``scenario_params.<name>`` and the accepted values)."""
-        unknown = set(params) - set(self.defaults)
+        ``scenario_params.<name>`` and the accepted values), or a ``dim`` the scene is not built in."""
+        if dim not in self.dims:
+            spatial = sorted(name for name, scenario in SCENARIOS.items() if dim in scenario.dims)
+            raise ValueError(f"scenario {self.name!r} is planar (dim 2), got dim = {dim}; scenes in 3-D: {spatial}")
+        defaults = self.defaults if dim == 2 else {**self.defaults, **self.defaults_3d}
+        unknown = set(params) - set(defaults)
         if unknown:
+            only_3d = sorted(set(unknown) & set(self.defaults_3d), key=repr)
+            note = f" ({only_3d} only with dim = 3)" if only_3d else ""
             raise ValueError(
-                f"scenario_params: unknown parameter(s) {sorted(unknown, key=repr)} for scenario {self.name!r}; "
-                f"accepted: {sorted(self.defaults)}"
+                f"scenario_params: unknown parameter(s) {sorted(unknown, key=repr)} for scenario {self.name!r}{note}; "
+                f"accepted: {sorted(defaults)}"
             )
+        accepted = {**self.params, **self.params_3d}
         for name, value in params.items():
-            self.params[name].check(f"scenario_params.{name} (scenario {self.name!r})", value)
-        problem = self.n_agents_rule(n_agents, {**self.defaults, **params})
+            accepted[name].check(f"scenario_params.{name} (scenario {self.name!r})", value)
+        problem = self.n_agents_rule(n_agents, {**defaults, **params})
         if problem:
             raise ValueError(f"EnvConfig.n_agents: {problem} for scenario {self.name!r}")
 
-    def sample(self, n_agents: int, rng: np.random.Generator, d_min: float, **params: Any) -> ScenarioState:
-        """The start the builder draws, parameters checked, before :func:`check_start`
+    def sample(self, n_agents: int, rng: np.random.Generator, d_min: float, dim: int = 2,
+               **params: Any) -> ScenarioState:
+        """The start the builder draws in ``dim`` dimensions, parameters checked, before :func:`check_start`
         (for callers that replace part of it and check the rest themselves)."""
-        self.check(n_agents, params)
-        merged = {**self.defaults, **params}
+        self.check(n_agents, params, dim)
+        merged = {**self.defaults, **params} if dim == 2 else {**self.defaults, **self.defaults_3d, **params}
+        build = self.build if dim == 2 else self.build_3d
         with np.errstate(all="ignore"):  # an overflow is reported by check_start, by name
             try:
-                state = self.build(n_agents, rng, d_min, **merged)
+                state = build(n_agents, rng, d_min, **merged)
             except ValueError as error:
                 raise ValueError(f"{self.describe_call(params, d_min)}: {error}") from None
-            arrays = (np.asarray(a, dtype=float).reshape(n_agents, 2) for a in (state.positions, state.velocities, state.goals))
+            arrays = (np.asarray(a, dtype=float).reshape(n_agents, dim) for a in (state.positions, state.velocities, state.goals))
             return ScenarioState(*arrays)
 
-    def __call__(self, n_agents: int, rng: np.random.Generator, d_min: float, **params: Any) -> ScenarioState:
-        """Build a start and check it (:func:`check_start`); ``ValueError`` if it is not valid."""
-        state = self.sample(n_agents, rng, d_min, **params)
+    def __call__(self, n_agents: int, rng: np.random.Generator, d_min: float, dim: int = 2,
+                 **params: Any) -> ScenarioState:
+        """Build a start in ``dim`` dimensions and check it (:func:`check_start`); ``ValueError`` if it is not valid."""
+        state = self.sample(n_agents, rng, d_min, dim, **params)
         check_start(state, d_min, source=self.describe_call(params, d_min))
         return state
 
@@ -128,7 +162,7 @@ def check_start(state: ScenarioState, d_min: float, *, source: str,
     of ``parts``, every pair of vehicles at least ``d_min`` apart.
 
     Args:
-        state: the start, ``(N, 2)`` arrays.
+        state: the start, ``(N, D)`` arrays.
         d_min: m.
         source: what built it, for the message (e.g. :meth:`Scenario.describe_call`).
         parts: the arrays to check.
@@ -267,8 +301,130 @@ def _line(n, rng, d_min, spacing, lead_speed, speed_step, goal_distance):
     return ScenarioState(positions, velocities, goals)
 
 
+# --- the scenes in space (EnvConfig.dim = 3, issue 26) -------------------------------------------------
+
+
+def _unit_sphere(rng: np.random.Generator, count: int) -> np.ndarray:
+    """``(count, 3)`` directions uniform on the unit sphere (``z = 1 - 2u``, azimuth ``2 pi u'``)."""
+    u = rng.random((count, 2))
+    z = 1.0 - 2.0 * u[:, 0]
+    rho = np.sqrt(np.maximum(1.0 - z * z, 0.0))
+    azimuth = 2.0 * math.pi * u[:, 1]
+    return np.stack([rho * np.cos(azimuth), rho * np.sin(azimuth), z], axis=-1)
+
+
+def fibonacci_sphere(count: int) -> np.ndarray:
+    """``(count, 3)`` near-uniform points on the unit sphere: the Fibonacci (golden-angle) lattice,
+    ``z_i = 1 - (2 i + 1) / count`` and azimuth ``i`` golden angles."""
+    i = np.arange(count)
+    z = 1.0 - (2.0 * i + 1.0) / count
+    rho = np.sqrt(np.maximum(1.0 - z * z, 0.0))
+    azimuth = i * math.pi * (3.0 - math.sqrt(5.0))
+    return np.stack([rho * np.cos(azimuth), rho * np.sin(azimuth), z], axis=-1)
+
+
+def _sample_separated_box(rng, count, low, high, separation, what):
+    """Dart throwing in the box ``[low, high]`` (``(3,)`` corners): ``count`` points pairwise >= separation,
+    binned in cubic cells a little wider than ``separation`` (the 3-D form of :func:`_sample_separated`)."""
+    low, high = np.asarray(low, dtype=float), np.asarray(high, dtype=float)
+    points = np.empty((count, 3))
+    placed = 0
+    cells: dict[tuple[int, int, int], list[int]] = {}
+    size = max(separation, float(np.max(high - low)) * 1e-8) * (1.0 + 1e-6)
+    steps = (-1, 0, 1)
+    for _ in range(200 * count + 1000):
+        if placed == count:
+            return points
+        point = rng.uniform(low, high)
+        cell = tuple(math.floor(c / size) for c in point)
+        near = [j for dx in steps for dy in steps for dz in steps
+                for j in cells.get((cell[0] + dx, cell[1] + dy, cell[2] + dz), ())]
+        if not near or float(np.min(np.sqrt(np.sum((points[near] - point) ** 2, axis=-1)))) >= separation:
+            points[placed] = point
+            cells.setdefault(cell, []).append(placed)
+            placed += 1
+    raise ValueError(f"could not place {count} {what} {separation:.2f} m apart in the box; increase scenario_params.spacing")
+
+
+def _random_3d(n, rng, d_min, spacing, separation_factor, initial_speed, height, ground):
+    """Starts and goals uniform in a box of side ``spacing * N^(1/3)`` (``height`` m tall if given), each set
+    pairwise at least ``separation_factor * d_min`` apart; ``ground`` puts the box's floor on z = 0 (every start
+    and goal at z >= 0). Initial velocities of ``initial_speed`` in uniformly random directions."""
+    if not separation_factor >= 1.0:
+        raise ValueError(f"scenario_params.separation_factor must be >= 1, got {separation_factor}")
+    half = 0.5 * spacing * n ** (1.0 / 3.0)
+    tall = 2.0 * half if height is None else float(height)
+    floor = 0.0 if ground else -0.5 * tall
+    low, high = (-half, -half, floor), (half, half, floor + tall)
+    separation = separation_factor * d_min
+    positions = _sample_separated_box(rng, n, low, high, separation, "starts")
+    goals = _sample_separated_box(rng, n, low, high, separation, "goals")
+    return ScenarioState(positions, initial_speed * _unit_sphere(rng, n), goals)
+
+
+def _sphere_radius(n, d_min, spacing_factor):
+    """A sphere on which a Fibonacci lattice of ``n`` points has an area of ``(spacing_factor d_min)^2`` per point
+    (at least 10 m)."""
+    return max(10.0, spacing_factor * d_min * math.sqrt(n / (4.0 * math.pi)))
+
+
+def _antipodal_3d(n, rng, d_min, radius, spacing_factor, jitter, angle_offset):
+    """N vehicles at rest on a sphere (a Fibonacci lattice, rotated by ``angle_offset`` about z, a random rotation
+    for None), each going to the diametrically opposite point: every path passes through the centre.
+    ``radius=None`` gives each vehicle ``(spacing_factor d_min)^2`` of the sphere (at least 10 m); ``jitter`` (m)
+    perturbs the starts."""
+    radius = _sphere_radius(n, d_min, spacing_factor) if radius is None else float(radius)
+    offset = rng.uniform(0.0, 2.0 * math.pi) if angle_offset is None else float(angle_offset)
+    c, s = math.cos(offset), math.sin(offset)
+    points = fibonacci_sphere(n) @ np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+    positions = radius * points
+    if jitter > 0:
+        positions = positions + rng.uniform(-jitter, jitter, size=(n, 3))
+    if n > 1:
+        gap = closest_pair(radius * points)[0]
+        if gap - 2.0 * math.sqrt(3.0) * jitter < d_min:
+            raise ValueError(f"radius {radius:.4g} m is too small for {n} vehicles {d_min} m apart")
+    return ScenarioState(positions, np.zeros((n, 3)), -radius * points)
+
+
+def _crossing_3d(n, rng, d_min, angle_deg, speed_0, speed_1, offset, distance, climb_deg, altitude):
+    """The planar crossing in space: vehicle 0 flies level along +x through the origin; vehicle 1 along a line at
+    ``angle_deg`` to it in plan view, climbing at ``climb_deg``, shifted sideways by ``offset`` and up by
+    ``altitude`` at the crossing. Both reach the crossing point at the same time."""
+    plane = _crossing(n, rng, d_min, angle_deg, speed_0, speed_1, offset, distance)
+    climb = math.tan(math.radians(climb_deg))
+    # Vehicle 1 covers its lead (distance * speed_1 / speed_0) horizontally, rising climb * that.
+    lead_1 = distance * speed_1 / speed_0
+    z_start = np.array([0.0, altitude - climb * lead_1])
+    z_goal = np.array([0.0, altitude + climb * lead_1])
+    z_speed = np.array([0.0, climb * speed_1])
+    return ScenarioState(np.column_stack([plane.positions, z_start]), np.column_stack([plane.velocities, z_speed]),
+                         np.column_stack([plane.goals, z_goal]))
+
+
+def _rings_3d(n, rng, d_min, rings, radius_inner, ring_gap, time_to_center, layer_gap):
+    """The rings of :func:`_rings` stacked in altitude ``layer_gap`` m apart (centred on z = 0), each vehicle
+    flying straight at the origin in ``time_to_center`` s; every goal is the origin."""
+    plane = _rings(n, rng, d_min, rings, radius_inner, ring_gap, time_to_center)
+    ring = np.repeat(np.arange(rings), n // rings)
+    z = layer_gap * (ring - 0.5 * (rings - 1))
+    positions = np.column_stack([plane.positions, z])
+    return ScenarioState(positions, -positions / time_to_center, np.zeros((n, 3)))
+
+
+def _in_plane(build):
+    """The planar scene ``build`` as a 3-D one in the plane z = 0."""
+    def lifted(n, rng, d_min, **params):
+        state = build(n, rng, d_min, **params)
+        return ScenarioState(*(np.column_stack([np.asarray(a, dtype=float).reshape(n, 2), np.zeros(n)])
+                               for a in (state.positions, state.velocities, state.goals)))
+    lifted.__doc__ = f"{build.__name__} in the plane z = 0."
+    return lifted
+
+
 _LENGTH = 1e6  # m: the largest length parameter (starts must also stay within POSITION_LIMIT)
 _SPEED = 1e3  # m/s: the largest speed parameter
+_FLAG = Flag()  # a bool parameter
 
 
 def _length(low: float = 0.0, *, low_open: bool = True, none: str | None = None) -> Range:
@@ -292,6 +448,9 @@ SCENARIOS: dict[str, Scenario] = {
                 speed_0=_speed(low_open=True), speed_1=_speed(low_open=True),
                 offset=_length(-_LENGTH, low_open=False), distance=_length(),
             ),
+            build_3d=_crossing_3d, defaults_3d=dict(climb_deg=20.0, altitude=0.0),
+            params_3d=dict(climb_deg=Range(-80.0, 80.0, low_open=False, high_open=False, unit="deg"),
+                           altitude=_length(-_LENGTH, low_open=False)),
         ),
         Scenario(
             "random", _random, 8, dict(spacing=11.5, separation_factor=1.5, initial_speed=0.0),
@@ -301,6 +460,8 @@ SCENARIOS: dict[str, Scenario] = {
                 spacing=_length(), separation_factor=Range(1.0, 1e3, low_open=False, high_open=False),
                 initial_speed=_speed(),
             ),
+            build_3d=_random_3d, defaults_3d=dict(height=None, ground=False),
+            params_3d=dict(height=_length(none="a cube"), ground=_FLAG),
         ),
         Scenario(
             "antipodal", _antipodal, 8, dict(radius=None, spacing_factor=3.0, jitter=0.0, angle_offset=0.0),
@@ -312,6 +473,7 @@ SCENARIOS: dict[str, Scenario] = {
                 jitter=_length(low_open=False),
                 angle_offset=Range(-1e6, 1e6, low_open=False, high_open=False, none="a random rotation", unit="rad"),
             ),
+            build_3d=_antipodal_3d,
         ),
         Scenario(
             "rings", _rings, 48, dict(rings=3, radius_inner=20.0, ring_gap=10.0, time_to_center=10.0),
@@ -323,6 +485,7 @@ SCENARIOS: dict[str, Scenario] = {
                 radius_inner=_length(), ring_gap=_length(low_open=False),
                 time_to_center=Range(1e-3, 1e6, low_open=False, high_open=False, unit="s"),
             ),
+            build_3d=_rings_3d, defaults_3d=dict(layer_gap=10.0), params_3d=dict(layer_gap=_length(low_open=False)),
         ),
         Scenario(
             "converging_ring", _converging_ring, 64, dict(radius=None, speed=2.0),
@@ -330,6 +493,7 @@ SCENARIOS: dict[str, Scenario] = {
             lambda n, p: None if n >= 2 else f"needs at least 2 vehicles, got {n}",
             distinct_goals=False,
             params=dict(radius=_length(none="arc spacing 2 d_min, at least 10 m"), speed=_speed()),
+            build_3d=_in_plane(_converging_ring),
         ),
         Scenario(
             "line", _line, 6, dict(spacing=12.0, lead_speed=1.0, speed_step=0.5, goal_distance=60.0),
@@ -339,6 +503,7 @@ SCENARIOS: dict[str, Scenario] = {
                 spacing=_length(), lead_speed=_speed(-_SPEED), speed_step=_speed(-_SPEED),
                 goal_distance=_length(-_LENGTH, low_open=False),
             ),
+            build_3d=_in_plane(_line),
         ),
     )
 }

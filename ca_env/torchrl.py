@@ -8,16 +8,16 @@ intervention penalty and the episode tally). Nothing is looped per copy or per a
 The tensordict layout (shapes with the batch ``B`` first; ``N`` vehicles, ``D`` observation entries):
 
 * ``("agents", "observation")`` ``(B, N, D)`` float32 (layout: :mod:`ca_env.observation`).
-* ``("agents", "action")`` ``(B, N, 2)`` float32, normalised acceleration (``a_max * action``, projected onto
-  the disk ``|a| <= a_max``).
+* ``("agents", "action")`` ``(B, N, 2)`` float32 (``(B, N, 3)`` with ``EnvConfig.dim = 3``), normalised
+  acceleration (``a_max * action``, projected onto the disk, or ball, ``|a| <= a_max``).
 * ``("agents", "reward")`` ``(B, N, 1)`` float32: the core's reward minus the intervention penalty.
 * ``("agents", "cost")`` ``(B, N, 1)`` float32: 1.0 where the vehicle is closer than ``d_min`` to another.
 * ``("agents", "done" | "terminated" | "truncated")`` ``(B, N, 1)`` bool, and the same at the root
   ``(B, 1)``: an episode ends for every vehicle of a copy together.
-* ``"state"`` ``(B, 6 N)`` float32: positions, velocities and goals of every vehicle, one row of six per
-  vehicle (:meth:`ca_env.core.SwarmCore.global_state`, as ``SwarmEnv.state()``).
+* ``"state"`` ``(B, 6 N)`` float32 (``(B, 9 N)`` in 3-D): positions, velocities and goals of every vehicle, one
+  row of six (nine) per vehicle (:meth:`ca_env.core.SwarmCore.global_state`, as ``SwarmEnv.state()``).
 * ``("agents", "info", key)``: the per-agent infos of docs/infos.md as flat tensors, ``(B, N)`` for a scalar
-  and ``(B, N, 2)`` for a vector: ``min_separation``, ``goal_distance``, ``reached`` and ``acceleration``
+  and ``(B, N, 2)`` (``(B, N, 3)`` in 3-D) for a vector: ``min_separation``, ``goal_distance``, ``reached`` and ``acceleration``
   (:data:`ca_env.episode.BASE_INFO_KEYS` less ``cost``, which is ``("agents", "cost")``), and with a shield
   :data:`ca_env.episode.SHIELD_INFO_KEYS` (``shield_active`` bool, ``shield_proposed`` and ``shield_applied``
   m/s^2, ``shield_correction`` m/s^2, ``shield_threats`` int64).
@@ -155,11 +155,12 @@ class SwarmTorchRLEnv(EnvBase):
     def _make_specs(self) -> None:
         b, n = self.batch_size[0], self.n_agents
         group = torch.Size([b, n])
-        low, high = observation_bounds(self.config.neighbors_observed, self.config.n_targets)
+        low, high = observation_bounds(self.config.neighbors_observed, self.config.n_targets, self.config.dim)
         d = len(low)
+        dim = self.config.dim
         dtypes = {**INFO_DTYPES, **(SHIELD_INFO_DTYPES if self.shield is not None else {})}
         info = Composite(
-            {key: Unbounded(shape=group + ((2,) if key in VECTOR_INFO_KEYS else ()), dtype=dtype, device=self.device)
+            {key: Unbounded(shape=group + ((dim,) if key in VECTOR_INFO_KEYS else ()), dtype=dtype, device=self.device)
              for key, dtype in dtypes.items()},
             shape=group, device=self.device)
         self.full_observation_spec = Composite(
@@ -173,11 +174,11 @@ class SwarmTorchRLEnv(EnvBase):
                         "info": info,
                     },
                     shape=group, device=self.device),
-                "state": Unbounded(shape=(b, 6 * n), dtype=torch.float32, device=self.device),
+                "state": Unbounded(shape=(b, 3 * dim * n), dtype=torch.float32, device=self.device),
             },
             shape=(b,), device=self.device)
         self.full_action_spec = Composite(
-            {GROUP: Composite({"action": Bounded(low=-1.0, high=1.0, shape=group + (2,), dtype=torch.float32,
+            {GROUP: Composite({"action": Bounded(low=-1.0, high=1.0, shape=group + (dim,), dtype=torch.float32,
                                                  device=self.device)}, shape=group, device=self.device)},
             shape=(b,), device=self.device)
         self.full_reward_spec = Composite(
@@ -240,10 +241,10 @@ class SwarmTorchRLEnv(EnvBase):
         core = self.core
         n = self.n_agents
         columns = base_columns(np.zeros((b, n)), core.min_separation, core.goal_distance, core.reached,
-                               np.zeros((b, n, 2)))
+                               np.zeros((b, n, self.config.dim)))
         if self.shield is not None:
             columns.update({key: value.reshape(b, n, *value.shape[1:])
-                            for key, value in reset_shield_columns(b * n).items()})
+                            for key, value in reset_shield_columns(b * n, self.config.dim).items()})
         false = np.zeros(b, dtype=bool)
         return self._tensordict(core.observe(), None, columns, false, false)
 
@@ -260,15 +261,15 @@ class SwarmTorchRLEnv(EnvBase):
     # ------------------------------------------------------------------ helpers
 
     def _checked_actions(self, action: Any) -> np.ndarray:
-        """``(B, N, 2)`` float64 actions from the ``("agents", "action")`` entry, or ``ValueError`` naming it."""
-        b, n = self.batch_size[0], self.n_agents
+        """``(B, N, D)`` float64 actions from the ``("agents", "action")`` entry, or ``ValueError`` naming it."""
+        b, n, dim = self.batch_size[0], self.n_agents, self.config.dim
         if action is None:
             raise ValueError("the tensordict has no ('agents', 'action') entry")
         if not isinstance(action, torch.Tensor) or not (action.is_floating_point() or action.dtype in
                                                          (torch.int32, torch.int64)):
             raise ValueError(f"('agents', 'action') must be a real tensor, got {getattr(action, 'dtype', type(action))}")
-        if tuple(action.shape) != (b, n, 2):
-            raise ValueError(f"('agents', 'action') has shape {tuple(action.shape)}, expected ({b}, {n}, 2)")
+        if tuple(action.shape) != (b, n, dim):
+            raise ValueError(f"('agents', 'action') has shape {tuple(action.shape)}, expected ({b}, {n}, {dim})")
         array = action.detach().cpu().numpy().astype(float)
         finite = np.isfinite(array).all(axis=-1)
         if not finite.all():

@@ -79,6 +79,13 @@ Counters: ``bvc_outside`` (the vehicle began the step outside its cell), ``bvc_s
 sidestep moved its pseudo-goal) and ``bvc_infeasible`` (it braked). ``threats`` is the number of
 faces its pseudo-goal ``horizon v_pref`` lies beyond; ``active`` is exactly "the applied
 acceleration differs from the projected nominal".
+
+**In space** (``EnvConfig(dim=3)``, issue 26) the cell is the same, cut by planes; the speed box has
+six faces; the sidestep moves ``g`` by the firmware's own 3-D direction ``g x z = (g_y, -g_x, 0)``
+(to its right in plan view, as long as ``g``'s horizontal part); the cell projection is the exact
+3-D QP and the one-step QP keeps the real ball ``|a| <= a_max`` (:func:`shield.cbf.solve_qp_3d`)
+instead of the 16-gon. The firmware's cell is an ellipsoid's (its vehicle radius is larger
+vertically); here it is a ball of radius ``d_min / 2``.
 """
 
 from __future__ import annotations
@@ -86,7 +93,7 @@ from __future__ import annotations
 import numpy as np
 
 from ca_env.dynamics import braking_acceleration, nearest_neighbors, pairwise_distances, project_to_disk
-from shield.cbf import polygon, solve_small_qp
+from shield.cbf import polygon, solve_qp_3d, solve_small_qp
 from shield.geometry import norm, safe_normalize
 from shield.result import CapsuleRegions, ShieldResult
 
@@ -138,22 +145,24 @@ def cell_velocities(normals, bounds, preferred, *, horizon: float, sidestep_dist
         (m/s), whether the pseudo-goal was changed (moved or sidestepped, or the vehicle was
         outside), whether the vehicle was in its cell, whether the sidestep acted.
     """
-    m = preferred.shape[0]
+    m, dim = preferred.shape
     G, h = normals, bounds
     if np.isfinite(max_speed):
-        box = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
-        G = np.concatenate([G, np.broadcast_to(box, (m, 4, 2))], axis=1)
-        h = np.concatenate([h, np.full((m, 4), horizon * max_speed)], axis=1)
+        box = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]]) if dim == 2 else np.concatenate(
+            [np.eye(3), -np.eye(3)])
+        G = np.concatenate([G, np.broadcast_to(box, (m, 2 * dim, dim))], axis=1)
+        h = np.concatenate([h, np.full((m, 2 * dim), horizon * max_speed)], axis=1)
     inside = np.all(h >= -_TOL, axis=-1)
     goal = horizon * preferred
     wall = _ray_distance(normals, bounds, goal)
     sidestepped = inside & (wall <= sidestep_distance) & (norm(goal) > 0.0)
     with np.errstate(divide="ignore", invalid="ignore"):
         amount = np.where(sidestepped, (1.0 - wall / np.where(sidestepped, sidestep_distance, 1.0)) ** 2, 0.0)
-    goal = goal + amount[:, None] * np.stack([goal[:, 1], -goal[:, 0]], axis=-1)
+    right = [goal[:, 1], -goal[:, 0]] + ([np.zeros(m)] if dim == 3 else [])  # g x z in space
+    goal = goal + amount[:, None] * np.stack(right, axis=-1)
     start = np.where(inside[:, None], goal, 0.0)  # outside: the point of the cell nearest the vehicle
     with np.errstate(over="ignore", invalid="ignore"):
-        target, found = solve_small_qp(G, h, start)
+        target, found = solve_small_qp(G, h, start) if dim == 2 else solve_qp_3d(G, h, start)
     velocity = np.where(found[:, None], target, 0.0) / horizon
     velocity = np.where(inside[:, None], velocity, project_to_disk(velocity, max_speed))
     moved = ~inside | sidestepped | ~found | np.any(target != start, axis=-1)
@@ -181,12 +190,16 @@ def _bvc_rows(own_p, own_v, nominal, a_max, others, buffer, *, dt, horizon, side
     applied = track.copy()
     infeasible = np.zeros(own_p.shape[0], dtype=bool)
     rows = np.flatnonzero(breaks)
-    if rows.size:
+    if rows.size and own_p.shape[-1] == 3:  # the real ball (module docstring, "In space")
+        with np.errstate(over="ignore", invalid="ignore"):
+            x, found = solve_qp_3d(normals[rows], limit[rows], track[rows], a_max[rows])
+    elif rows.size:
         edge_normals, edge_bounds = polygon(a_max[rows], _SIDES)
         G = np.concatenate([normals[rows], np.broadcast_to(edge_normals, (rows.size, _SIDES, 2))], axis=1)
         h = np.concatenate([limit[rows], edge_bounds], axis=1)
         with np.errstate(over="ignore", invalid="ignore"):
             x, found = solve_small_qp(G, h, track[rows])
+    if rows.size:
         brake = braking_acceleration(own_v[rows], a_max[rows], dt)
         applied[rows] = np.where(found[:, None], project_to_disk(x, a_max[rows]), brake)
         infeasible[rows] = ~found
@@ -234,7 +247,7 @@ def bvc_law(
     """Buffered Voronoi cells (module docstring) on exact states, for any N and leading batch shape.
 
     Args:
-        positions, velocities, nominal_accelerations: ``(..., N, 2)`` m, m/s, m/s^2.
+        positions, velocities, nominal_accelerations: ``(..., N, D)`` m, m/s, m/s^2 (D = 2, or 3 in space).
         d_min: minimum separation, m (the vehicle radius is ``d_min / 2``).
         a_max: ``(..., N)`` or scalar acceleration bound, m/s^2.
         dt: control period, s.
@@ -255,20 +268,21 @@ def bvc_law(
     _check(d_min, dt, horizon, margin, sidestep, max_speed, position_error, max_neighbors)
     positions = np.asarray(positions, dtype=float)
     shape = positions.shape
-    n = shape[-2]
-    p = positions.reshape(-1, n, 2)
-    v = np.asarray(velocities, dtype=float).reshape(-1, n, 2)
+    n, dim = shape[-2], shape[-1]
+    p = positions.reshape(-1, n, dim)
+    v = np.asarray(velocities, dtype=float).reshape(-1, n, dim)
     a = np.broadcast_to(np.asarray(a_max, dtype=float), shape[:-1]).reshape(-1, n)
-    nominal = project_to_disk(np.asarray(nominal_accelerations, dtype=float).reshape(-1, n, 2), a)
+    nominal = project_to_disk(np.asarray(nominal_accelerations, dtype=float).reshape(-1, n, dim), a)
     k = min(int(max_neighbors), n - 1)
     if k == 0:  # alone: no cell faces, nothing to avoid
-        p_others = np.zeros(p.shape[:2] + (0, 2))
+        p_others = np.zeros(p.shape[:2] + (0, dim))
     else:
         neighbors = nearest_neighbors(pairwise_distances(p), k)  # (B, N, k)
         p_others = np.take_along_axis(p[:, None, :, :], neighbors[..., None], axis=-2)
     buffer = 0.5 * d_min + margin + position_error
     applied, threats, counters = _bvc_rows(
-        p.reshape(-1, 2), v.reshape(-1, 2), nominal.reshape(-1, 2), a.reshape(-1), p_others.reshape(p.shape[0] * n, k, 2),
+        p.reshape(-1, dim), v.reshape(-1, dim), nominal.reshape(-1, dim), a.reshape(-1),
+        p_others.reshape(p.shape[0] * n, k, dim),
         buffer, dt=dt, horizon=horizon, sidestep_distance=sidestep * 0.5 * d_min, max_speed=max_speed)
     return _result(applied, threats, counters, nominal, shape)
 
@@ -303,7 +317,7 @@ def bvc_view_law(
     comparison; the messages are taken as current).
 
     Args:
-        positions, velocities: ``(B, N, N, 2)`` m, m/s, ``[b, i, j]`` what i holds of j.
+        positions, velocities: ``(B, N, N, D)`` m, m/s, ``[b, i, j]`` what i holds of j.
         ages: ``(B, N, N)`` s.
         nominal_accelerations: ``(B, N, 2)`` m/s^2.
         d_min, a_max ``(B, N)``, dt, and the options: as :func:`bvc_law`.
@@ -315,9 +329,9 @@ def bvc_view_law(
     """
     _check(d_min, dt, horizon, margin, sidestep, max_speed, position_error, max_neighbors)
     positions = np.asarray(positions, dtype=float)
-    b, n = positions.shape[:2]
+    b, n, dim = positions.shape[0], positions.shape[1], positions.shape[-1]
     diagonal = np.arange(n)
-    own_p = positions[:, diagonal, diagonal]  # (B, N, 2)
+    own_p = positions[:, diagonal, diagonal]  # (B, N, D)
     own_v = np.asarray(velocities, dtype=float)[:, diagonal, diagonal]
     a = np.broadcast_to(np.asarray(a_max, dtype=float), (b, n))
     nominal = project_to_disk(np.asarray(nominal_accelerations, dtype=float), a)
@@ -328,7 +342,7 @@ def bvc_view_law(
         error = error + speed * age + 0.5 * a[:, None, :] * age * age
     k = min(int(max_neighbors), n - 1)
     if k == 0:
-        p_others = np.zeros((b, n, 0, 2))
+        p_others = np.zeros((b, n, 0, dim))
         buffer = np.zeros((b, n, 0))
     else:
         distances = norm(positions - own_p[:, :, None, :])
@@ -337,7 +351,7 @@ def bvc_view_law(
         p_others = np.take_along_axis(positions, neighbors[..., None], axis=-2)
         buffer = np.take_along_axis(error, neighbors, axis=-1)
     applied, threats, counters = _bvc_rows(
-        own_p.reshape(-1, 2), own_v.reshape(-1, 2), nominal.reshape(-1, 2), a.reshape(-1),
-        p_others.reshape(b * n, k, 2), buffer.reshape(b * n, k), dt=dt, horizon=horizon,
+        own_p.reshape(-1, dim), own_v.reshape(-1, dim), nominal.reshape(-1, dim), a.reshape(-1),
+        p_others.reshape(b * n, k, dim), buffer.reshape(b * n, k), dt=dt, horizon=horizon,
         sidestep_distance=sidestep * 0.5 * d_min, max_speed=max_speed)
-    return _result(applied, threats, counters, nominal, (b, n, 2))
+    return _result(applied, threats, counters, nominal, (b, n, dim))

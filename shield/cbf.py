@@ -63,9 +63,19 @@ minimiser of a distance over a polygon is the point itself, its projection onto 
 constraint line, or a vertex of two, so the nearest feasible one of those candidates
 is the optimum (:func:`solve_small_qp`; the tests check it against OSQP).
 ``solver="osqp"`` solves each vehicle's QP with OSQP (extra ``peers``).
+
+**In space** (``EnvConfig(dim=3)``, issue 26). The barrier and its certificate are
+dimension-free (norms and dot products), so they are unchanged. The QP keeps the real ball
+``|a_i| <= a_max_i`` instead of an inscribed polyhedron (``sides`` is then unused): its
+minimiser is ``x0``, its projection onto one plane, one line (two planes) or a vertex (three),
+or the nearest point of the ball on the sphere within one of those sets of at most two planes,
+and :func:`solve_qp_3d` takes the nearest feasible candidate, exactly as in the plane.
+``solver="osqp"`` is planar (OSQP has no ball constraint) and refuses dim 3.
 """
 
 from __future__ import annotations
+
+from itertools import combinations
 
 import numpy as np
 
@@ -82,7 +92,7 @@ def barrier(dp: np.ndarray, dv: np.ndarray, a_pair, d_s: float) -> np.ndarray:
     """The pairwise safety barrier ``h = sqrt(4 a (d - D_s)) + dp . dv / d`` (module docstring).
 
     Args:
-        dp, dv: ``(..., 2)`` relative position ``p_i - p_j`` (m) and velocity (m/s).
+        dp, dv: ``(..., D)`` relative position ``p_i - p_j`` (m) and velocity (m/s).
         a_pair: ``(...)`` the pair's braking authority ``a`` (each vehicle's), m/s^2.
         d_s: safety distance ``D_s``, m.
 
@@ -97,7 +107,7 @@ def barrier_constraint(dp: np.ndarray, dv: np.ndarray, a_pair, d_s: float, gamma
     """The certificate ``dh/dt >= -gamma h^3`` as ``-dp . (a_i - a_j) <= b`` (module docstring).
 
     Args:
-        dp, dv: ``(..., 2)`` ``p_i - p_j``, ``v_i - v_j``.
+        dp, dv: ``(..., D)`` ``p_i - p_j``, ``v_i - v_j``.
         a_pair: ``(...)`` m/s^2; the barrier's ``alpha_i + alpha_j = 2 a_pair``.
         d_s: m.
         gamma: s/m^2 (h is in m/s and dh/dt in m/s^2).
@@ -172,6 +182,92 @@ def solve_small_qp(G: np.ndarray, h: np.ndarray, x0: np.ndarray, tol: float = 1e
     return np.where(found[..., None], x, x0), found
 
 
+def _on_sphere(centre: np.ndarray, point: np.ndarray, radius: np.ndarray, valid: np.ndarray):
+    """The point of the sphere ``|x| = radius`` nearest ``point`` within an affine set whose point nearest the
+    origin is ``centre`` (``point`` the projection of the target onto that set): ``centre + (point - centre)
+    sqrt(radius^2 - |centre|^2) / |point - centre|``, and where that is defined."""
+    offset = point - centre
+    length = np.sqrt(np.sum(offset * offset, axis=-1))
+    room = radius * radius - np.sum(centre * centre, axis=-1)
+    ok = valid & (room >= 0.0) & (length > _TINY)
+    scale = np.where(ok, np.sqrt(np.maximum(room, 0.0)) / np.where(ok, length, 1.0), 0.0)
+    return centre + offset * scale[..., None], ok
+
+
+def solve_qp_3d(G: np.ndarray, h: np.ndarray, x0: np.ndarray, radius: np.ndarray | None = None, tol: float = 1e-9):
+    """Exactly solve ``min |x - x0|^2`` s.t. ``G x <= h`` (and ``|x| <= radius``) in space, for a batch.
+
+    The minimiser of a convex QP is the projection of ``x0`` onto the set where its active constraints hold
+    with equality: ``x0`` itself, its projection onto one plane, onto the line of two, the vertex of three,
+    and with the ball the nearest point of the sphere within none, one or two planes (:func:`_on_sphere`).
+    That point is feasible, so the feasible candidate nearest ``x0`` is the optimum (the 3-D form of
+    :func:`solve_small_qp`).
+
+    Args:
+        G: ``(..., M, 3)`` constraint normals (any length; zero rows allowed).
+        h: ``(..., M)`` bounds (``inf`` rows are inactive, ``-inf`` unsatisfiable).
+        x0: ``(..., 3)``.
+        radius: ``(...)`` the ball's radius, or None (no ball).
+        tol: feasibility slack, relative to ``1 + |h|`` (and ``radius``).
+
+    Returns:
+        ``(x (..., 3), feasible (...) bool)``; ``x`` is ``x0`` where infeasible.
+    """
+    m = G.shape[-2]
+    finite_h = np.where(np.isfinite(h), h, 0.0)
+    norm2 = np.sum(G * G, axis=-1)
+    usable = (norm2 > 0.0) & np.isfinite(h)
+    safe2 = np.where(usable, norm2, 1.0)
+    residual = np.sum(G * x0[..., None, :], axis=-1) - finite_h
+    single = x0[..., None, :] - (np.where(usable, residual / safe2, 0.0))[..., None] * G  # (..., M, 3)
+    foot = (np.where(usable, finite_h / safe2, 0.0))[..., None] * G  # the plane's point nearest the origin
+    i, j = np.triu_indices(m, k=1)
+    gi, gj = G[..., i, :], G[..., j, :]
+    gii, gjj, gij = norm2[..., i], norm2[..., j], np.sum(gi * gj, axis=-1)
+    det2 = gii * gjj - gij * gij
+    ok2 = usable[..., i] & usable[..., j] & (det2 > 1e-12 * gii * gjj)
+    safe_det2 = np.where(ok2, det2, 1.0)
+
+    def on_line(ri, rj):  # x0 - G_S^T (G_S G_S^T)^-1 r for the residuals r of the pair
+        li, lj = (gjj * ri - gij * rj) / safe_det2, (gii * rj - gij * ri) / safe_det2
+        return -(li[..., None] * gi + lj[..., None] * gj)
+
+    hi, hj = finite_h[..., i], finite_h[..., j]
+    pair = x0[..., None, :] + on_line(residual[..., i], residual[..., j])
+    pair_foot = on_line(-hi, -hj)
+    a, b, c = np.array(list(combinations(range(m), 3)), dtype=np.intp).reshape(-1, 3).T  # every a < b < c
+    ga, gb, gc = G[..., a, :], G[..., b, :], G[..., c, :]
+    bc, ca, ab = np.cross(gb, gc), np.cross(gc, ga), np.cross(ga, gb)
+    det3 = np.sum(ga * bc, axis=-1)
+    ok3 = (usable[..., a] & usable[..., b] & usable[..., c]
+           & (np.abs(det3) > 1e-12 * np.sqrt(norm2[..., a] * norm2[..., b] * norm2[..., c])))
+    safe_det3 = np.where(ok3, det3, 1.0)
+    vertex = (finite_h[..., a, None] * bc + finite_h[..., b, None] * ca + finite_h[..., c, None] * ab) / safe_det3[..., None]
+    candidates = [x0[..., None, :], single, pair, vertex]
+    valid = [np.ones(x0.shape[:-1] + (1,), dtype=bool), usable, ok2, ok3]
+    if radius is not None:
+        r = np.asarray(radius, dtype=float)
+        origin = np.zeros_like(x0)[..., None, :]
+        for centre, point, ok, rr in ((origin, x0[..., None, :], np.ones(x0.shape[:-1] + (1,), dtype=bool), r[..., None]),
+                                      (foot, single, usable, r[..., None]), (pair_foot, pair, ok2, r[..., None])):
+            on, fine = _on_sphere(centre, point, rr, ok)
+            candidates.append(on)
+            valid.append(fine)
+    candidates = np.concatenate(candidates, axis=-2)
+    valid = np.concatenate(valid, axis=-1)
+    slack = tol * (1.0 + np.abs(finite_h))
+    values = np.einsum("...mk,...ck->...cm", G, candidates)
+    feasible = valid & np.all(values <= (h + slack)[..., None, :], axis=-1)
+    if radius is not None:
+        lengths = np.sqrt(np.sum(candidates * candidates, axis=-1))
+        feasible &= lengths <= np.asarray(radius, dtype=float)[..., None] * (1.0 + tol) + tol
+    distance = np.where(feasible, np.sum((candidates - x0[..., None, :]) ** 2, axis=-1), np.inf)
+    best = np.argmin(distance, axis=-1)
+    x = np.take_along_axis(candidates, best[..., None, None], axis=-2)[..., 0, :]
+    found = np.isfinite(np.take_along_axis(distance, best[..., None], axis=-1)[..., 0])
+    return np.where(found[..., None], x, x0), found
+
+
 def _solve_osqp(G: np.ndarray, h: np.ndarray, x0: np.ndarray):
     """:func:`solve_small_qp` through OSQP, one problem per row of the batch (``(K, M, 2)`` etc.)."""
     try:
@@ -216,13 +312,13 @@ def cbf_law(
     """Decentralized safety barrier certificates (module docstring) for any N and batch shape.
 
     Args:
-        positions, velocities, nominal_accelerations: ``(..., N, 2)`` m, m/s, m/s^2.
+        positions, velocities, nominal_accelerations: ``(..., N, D)`` m, m/s, m/s^2 (D = 2, or 3 in space).
         d_min: minimum separation, m.
         a_max: ``(..., N)`` m/s^2.
         dt: control period, s (the law is continuous-time; only the braking fallback uses it).
         gamma: the class-K coefficient of ``dh/dt >= -gamma h^3``, s/m^2.
         margin: ``D_s = d_min + margin``, m.
-        sides: sides of the polygon inscribed in the acceleration disk.
+        sides: sides of the polygon inscribed in the acceleration disk (the plane only).
         max_neighbors: constraints of this many nearest neighbours per vehicle.
         solver: ``"exact"`` or ``"osqp"``.
 
@@ -236,6 +332,10 @@ def cbf_law(
     if solver not in SOLVERS:
         raise ValueError(f"shield law 'cbf': solver must be one of {SOLVERS}, got {solver!r}")
     shape = positions.shape
+    dim = shape[-1]
+    if dim == 3 and solver == "osqp":
+        raise ValueError("shield law 'cbf': solver 'osqp' is planar (dim 2; OSQP has no ball constraint), got dim = 3; "
+                         "use solver 'exact'")
     n = shape[-2]
     vehicles = shape[:-1]
     a_max = np.broadcast_to(np.asarray(a_max, dtype=float), vehicles)
@@ -261,7 +361,17 @@ def cbf_law(
         violated = np.sum(normals * nominal[..., None, :], axis=-1) > bounds
         threats = violated.sum(axis=-1)
         rows = np.flatnonzero(violated.any(axis=-1).reshape(-1))
-        if rows.size:
+        if rows.size and dim == 3:  # the real ball, exactly (module docstring, "In space")
+            x0 = nominal.reshape(-1, 3)[rows]
+            a_rows = a_max.reshape(-1)[rows]
+            with np.errstate(over="ignore", invalid="ignore"):
+                x, found = solve_qp_3d(normals.reshape(-1, k, 3)[rows], bounds.reshape(-1, k)[rows], x0, a_rows)
+            flat = applied.reshape(-1, 3)
+            brake = braking_acceleration(velocities.reshape(-1, 3)[rows], a_rows, dt)
+            flat[rows] = np.where(found[:, None], project_to_disk(x, a_rows), brake)
+            applied = flat.reshape(shape)
+            infeasible.reshape(-1)[rows] = ~found
+        elif rows.size:
             sides = int(sides)
             edge_normals, edge_bounds = polygon(a_max.reshape(-1)[rows], sides)
             G = np.concatenate([normals.reshape(-1, k, 2)[rows], np.broadcast_to(edge_normals, (rows.size, sides, 2))],

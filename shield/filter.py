@@ -16,8 +16,8 @@ from ca_env.config import (
 from ca_env.dynamics import project_to_disk
 from shield.geometry import pair_mask
 from shield.registry import (  # noqa: F401 -- the registries' read-only views, here as before
-    CERTIFIED_STARTS, LAW_N_AGENTS, LAW_OPTIONS, LAW_REQUIRES, LAWS, PEER_LAWS, LawSpec, is_builtin, law_function,
-    law_spec,
+    CERTIFIED_STARTS, LAW_N_AGENTS, LAW_OPTIONS, LAW_REQUIRES, LAWS, PEER_LAWS, LawSpec, check_law_dim, is_builtin,
+    law_function, law_spec,
 )
 from shield.result import CapsuleRegions, ShieldResult
 
@@ -67,8 +67,8 @@ def _checked_arrays(positions, velocities, nominal_accelerations, a_max):
     """The array inputs of :func:`filter_accelerations` as float arrays, or ``ValueError`` naming the input."""
     arrays = [real_array(name, value) for (name, _, _), value in zip(_ARRAY_INPUTS, (positions, velocities, nominal_accelerations))]
     positions = arrays[0]
-    if positions.ndim < 2 or positions.shape[-1] != 2:
-        raise ValueError(f"positions must have shape (..., N, 2), got {positions.shape}")
+    if positions.ndim < 2 or positions.shape[-1] not in (2, 3):
+        raise ValueError(f"positions must have shape (..., N, 2) or, in space, (..., N, 3), got {positions.shape}")
     if positions.size == 0:
         raise ValueError(f"positions has shape {positions.shape}: need at least one vehicle in at least one copy "
                          f"(N >= 1, every batch axis >= 1)")
@@ -106,9 +106,9 @@ def filter_accelerations(
     """Replace nominal accelerations by collision-avoiding ones where a law requires it.
 
     Args:
-        positions: ``(..., N, 2)`` m.
-        velocities: ``(..., N, 2)`` m/s.
-        nominal_accelerations: ``(..., N, 2)`` m/s^2 proposed by the policy.
+        positions: ``(..., N, D)`` m: D = 2 (the plane), or 3 (space) for a law whose ``LawSpec.dims`` has 3.
+        velocities: ``(..., N, D)`` m/s.
+        nominal_accelerations: ``(..., N, D)`` m/s^2 proposed by the policy.
         d_min: minimum separation, m.
         a_max: scalar or ``(..., N)`` acceleration bound, m/s^2.
         dt: control period, s.
@@ -170,7 +170,7 @@ def _checked_result(law: str, result: Any, shape: tuple[int, ...], a_max: np.nda
     accelerations = np.asarray(result.accelerations)
     if accelerations.dtype.kind not in "fiu" or not np.all(np.isfinite(accelerations)):
         raise ValueError(f"shield law {law!r} returned non-finite or non-numeric accelerations")
-    if np.any(np.hypot(accelerations[..., 0], accelerations[..., 1]) > a_max * (1.0 + _A_MAX_SLACK)):
+    if np.any(np.sqrt(np.sum(accelerations * accelerations, axis=-1)) > a_max * (1.0 + _A_MAX_SLACK)):
         raise ValueError(f"shield law {law!r} returned accelerations beyond a_max")
     return result
 
@@ -179,6 +179,7 @@ def _filter(implementation, law, spec, positions, velocities, nominal_accelerati
             options) -> ShieldResult:
     """Check the arrays, then run the (already checked) law."""
     positions, velocities, nominal_accelerations, a_max = _checked_arrays(positions, velocities, nominal_accelerations, a_max)
+    check_law_dim(law, positions.shape[-1], spec)
     builtin = is_builtin(law)
     if not builtin and spec.n_agents is not None and positions.shape[-2] != spec.n_agents:
         raise ValueError(f"shield law {law!r} is defined for N = {spec.n_agents} only, got positions of shape "
@@ -215,9 +216,12 @@ class Shield:
             ``robust``) treats each neighbour through the set its message allows
             (:func:`shield.robust.robust_view_law`); False takes messages as exact current states
             (for comparison). Other laws never compensate.
+        dim: D, the dimension of the vehicles it filters (``EnvConfig.dim``): 2, or 3 for a law whose
+            ``LawSpec.dims`` has 3.
 
     Raises:
-        ValueError: unknown law or option, or bad ``d_min``/``dt`` (checked at construction).
+        ValueError: unknown law or option, bad ``d_min``/``dt``, or a law not defined in ``dim`` dimensions
+            (checked at construction).
     """
 
     law: str
@@ -225,6 +229,7 @@ class Shield:
     dt: float
     options: Mapping[str, Any] = field(default_factory=dict)
     compensate: bool = True
+    dim: int = 2
 
     def __post_init__(self) -> None:
         Flag().check("Shield.compensate", self.compensate)
@@ -232,6 +237,9 @@ class Shield:
             raise ValueError(f"shield options must be a dict, got {type(self.options).__name__}")
         object.__setattr__(self, "options", dict(self.options))
         spec, implementation = _checked_law(self.law, self.d_min, self.dt, self.options)
+        if self.dim not in (2, 3) or isinstance(self.dim, bool):
+            raise ValueError(f"Shield.dim must be 2 or 3, got {self.dim!r}")
+        check_law_dim(self.law, self.dim, spec)
         object.__setattr__(self, "spec", spec)
         object.__setattr__(self, "_implementation", implementation)
         # Fail now, not at the first step, for a bad law, option, d_min or dt: a dry run on
@@ -239,27 +247,29 @@ class Shield:
         # as many as a per-vehicle option (a sequence, e.g. robust's v_max) lists.
         n = spec.n_agents or max([len(value) for value in self.options.values() if isinstance(value, (tuple, list))] + [2])
         spacing = min(1e3 * self.d_min, POSITION_LIMIT / max(n - 1, 1)) if math.isfinite(self.d_min) else 0.0
-        rest = np.stack([spacing * np.arange(n), np.zeros(n)], axis=-1)
-        self(rest, np.zeros((n, 2)), np.zeros((n, 2)), np.ones(n))
+        rest = np.stack([spacing * np.arange(n)] + [np.zeros(n)] * (self.dim - 1), axis=-1)
+        self(rest, np.zeros((n, self.dim)), np.zeros((n, self.dim)), np.ones(n))
 
     @classmethod
     def for_config(cls, law: str, config, compensate: bool = True, **options: Any) -> "Shield":
-        """The shield for an :class:`ca_env.EnvConfig`'s ``d_min`` and ``dt``, with the options the law's
+        """The shield for an :class:`ca_env.EnvConfig`'s ``d_min``, ``dt`` and ``dim``, with the options the law's
         ``LawSpec.bind`` takes from the config (``options`` named here take precedence): the ``robust``
         law gets the env's ``v_max``, so that it certifies what the vehicles fly, and, with exact states
         (no communication and sensing conditions), the env's non-cooperative mask as its
         ``non_cooperative`` option (:mod:`shield.robust`, "Non-cooperative vehicles")."""
         spec = law_spec(law)
+        dim = getattr(config, "dim", 2)
+        check_law_dim(law, dim, spec)  # before bind: a planar law's options may not fit a 3-D config
         if spec.bind is not None:
             options = dict(spec.bind(config, dict(options)))
-        return cls(law, config.d_min, config.dt, options, compensate)
+        return cls(law, config.d_min, config.dt, options, compensate, dim)
 
     def filter_view(self, view, nominal_accelerations, a_max) -> ShieldResult:
         """Filter a batch where each vehicle knows only its received view.
 
         Args:
             view: a :class:`ca_env.comms.ReceivedView` over ``(B, N, N)`` receivers x senders.
-            nominal_accelerations: ``(B, N, 2)`` m/s^2.
+            nominal_accelerations: ``(B, N, D)`` m/s^2.
             a_max: ``(B, N)`` m/s^2 (every vehicle knows every bound).
 
         Returns:
@@ -272,23 +282,25 @@ class Shield:
         velocities = real_array("view velocities", view.velocities)
         nominal = real_array("nominal_accelerations", nominal_accelerations)
         b, n = nominal.shape[:2]
-        if positions.shape != (b, n, n, 2) or velocities.shape != positions.shape:
+        d = nominal.shape[-1] if nominal.ndim == 3 else 2
+        if positions.shape != (b, n, n, d) or velocities.shape != positions.shape:
             raise ValueError(f"view positions/velocities have shapes {positions.shape}/{velocities.shape}, expected "
-                             f"{(b, n, n, 2)} for nominal accelerations of shape {nominal.shape}")
+                             f"{(b, n, n, d)} for nominal accelerations of shape {nominal.shape}")
+        check_law_dim(self.law, d, self.spec)
         view_law = self.spec.resolved("view_law")
         if view_law is not None:
             view_check = self.spec.resolved("view_check")
             if view_check is not None:
                 view_check(b, n)  # before the checks below copy the views
-            _checked_arrays(positions.reshape(b * n, n, 2), velocities.reshape(b * n, n, 2),
-                            np.broadcast_to(nominal[:, None], (b, n, n, 2)).reshape(b * n, n, 2),
+            _checked_arrays(positions.reshape(b * n, n, d), velocities.reshape(b * n, n, d),
+                            np.broadcast_to(nominal[:, None], (b, n, n, d)).reshape(b * n, n, d),
                             np.broadcast_to(np.asarray(a_max, dtype=float)[:, None], (b, n, n)).reshape(b * n, n))
             return view_law(positions, velocities, view.ages, nominal, d_min=self.d_min, a_max=a_max,
                             dt=self.dt, position_noise=view.position_noise,
                             velocity_noise=view.velocity_noise, compensate=self.compensate, **self.options)
         a = np.broadcast_to(np.asarray(a_max, dtype=float), (b, n))
-        rows = self(positions.reshape(b * n, n, 2), velocities.reshape(b * n, n, 2),
-                    np.broadcast_to(nominal[:, None], (b, n, n, 2)).reshape(b * n, n, 2),
+        rows = self(positions.reshape(b * n, n, d), velocities.reshape(b * n, n, d),
+                    np.broadcast_to(nominal[:, None], (b, n, n, d)).reshape(b * n, n, d),
                     np.broadcast_to(a[:, None], (b, n, n)).reshape(b * n, n))
         owners = np.arange(b * n) * n + np.tile(np.arange(n), b)
         pick = lambda values: np.asarray(values).reshape((b * n * n,) + np.shape(values)[2:])[owners].reshape(  # noqa: E731

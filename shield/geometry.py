@@ -22,13 +22,13 @@ def safe_normalize(vectors: np.ndarray, fallback: np.ndarray | None = None) -> n
     """Unit vectors along ``vectors``; where the norm is ~0, ``fallback`` (default +x).
 
     Args:
-        vectors: ``(..., 2)``.
-        fallback: ``(..., 2)`` unit vectors broadcastable to ``vectors``, used where
+        vectors: ``(..., D)`` (D = 2, or 3 in space).
+        fallback: ``(..., D)`` unit vectors broadcastable to ``vectors``, used where
             ``|vectors| < 1e-12``. Never produces NaN.
     """
     length = norm(vectors)[..., None]
     if fallback is None:
-        fallback = np.array([1.0, 0.0])
+        fallback = np.eye(vectors.shape[-1])[0]
     small = length < EPS
     return np.where(small, fallback, vectors / np.where(small, 1.0, length))
 

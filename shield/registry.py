@@ -108,6 +108,9 @@ class LawSpec:
         bind: ``f(config, options) -> options``: the options the law takes from an
             :class:`ca_env.EnvConfig` (:meth:`shield.Shield.for_config`), options the caller names
             taking precedence; None: nothing.
+        dims: the dimensions D the law is defined for (``EnvConfig.dim``, the last axis of its arrays): ``(2,)``
+            (planar, the default: a law says it works in space by declaring ``(2, 3)``) or ``(2, 3)``; any other D
+            is refused before the law runs (:func:`check_law_dim`), with one line naming the law and dim.
 
     Raises:
         ValueError: a field of the wrong kind (naming it).
@@ -122,6 +125,7 @@ class LawSpec:
     view_check: str | Callable[..., Any] | None = None
     peer: bool = False
     bind: Callable[[Any, dict], dict] | None = None
+    dims: tuple[int, ...] = (2,)
 
     def __post_init__(self) -> None:
         if self.function is None:
@@ -148,6 +152,8 @@ class LawSpec:
             raise ValueError(f"LawSpec.bind must be None or a callable f(config, options) -> options, got {self.bind!r}")
         if self.view_check is not None and self.view_law is None:
             raise ValueError("LawSpec.view_check needs a view_law")
+        if not (isinstance(self.dims, tuple) and self.dims and all(type(d) is int and d in (2, 3) for d in self.dims)):
+            raise ValueError(f"LawSpec.dims must be a non-empty tuple of 2 and/or 3, got {self.dims!r}")
 
     def __reduce__(self):
         # A mapping proxy does not pickle: rebuild from the fields (specs travel to worker processes).
@@ -262,7 +268,7 @@ def _bind_robust(config, options: dict) -> dict:
 
 
 _BUILTIN: dict[str, LawSpec] = {
-    "none": LawSpec("shield.filter:passthrough"),
+    "none": LawSpec("shield.filter:passthrough", dims=(2, 3)),
     "two-vehicle": LawSpec(
         "shield.two_vehicle:two_vehicle_law",
         options={
@@ -307,6 +313,7 @@ _BUILTIN: dict[str, LawSpec] = {
             "solver": OneOf(("exact", "osqp")),  # shield.cbf.SOLVERS
         },
         peer=True,
+        dims=(2, 3),
     ),
     "orca": LawSpec(
         "shield.orca:orca_law",
@@ -331,6 +338,7 @@ _BUILTIN: dict[str, LawSpec] = {
         },
         view_law="shield.bvc:bvc_view_law",
         peer=True,
+        dims=(2, 3),
     ),
 }
 #: The built-in laws' names, in order.
@@ -439,6 +447,20 @@ def law_function(name: str) -> Callable[..., Any]:
     return law_spec(name).law_function
 
 
+def check_law_dim(law: str, dim: int, spec: LawSpec | None = None) -> None:
+    """``ValueError`` naming ``law`` and ``dim`` unless the law is defined for vehicles in ``dim`` dimensions
+    (``LawSpec.dims``): one line, before the law's arithmetic meets arrays of a shape it does not take.
+
+    Raises:
+        ValueError: unknown law, or a ``dim`` outside the law's dims.
+    """
+    spec = law_spec(law) if spec is None else spec
+    if dim not in spec.dims:
+        kind = "planar (dim 2)" if spec.dims == (2,) else f"defined for dim {' and '.join(map(str, spec.dims))}"
+        others = [name for name, other in _SPECS.items() if dim in other.dims]
+        raise ValueError(f"law {law!r} is {kind}, got dim = {dim}; the laws for dim {dim}: {', '.join(others)}")
+
+
 def claims_safety(law: str) -> bool:
     """Whether ``law`` states a certified start condition, i.e. claims safety from it (0 violations);
     False for a law that does not resolve (a user's law named in an older results file)."""
@@ -515,5 +537,7 @@ PEER_LAWS: Sequence[str] = _PeerNames()
 LAW_REQUIRES: Mapping[str, tuple[str, str]] = _SpecView(lambda spec: spec.requires, "name -> (module, extra)")
 #: Laws whose safety claim holds from a certified start: name -> its condition (``LawSpec.certified_start``).
 CERTIFIED_STARTS: Mapping[str, Any] = _SpecView(lambda spec: spec.certified_start, "name -> certified start")
+#: The dimensions each law is defined for: name -> ``(2,)`` or ``(2, 3)``. From ``LawSpec.dims``.
+LAW_DIMS: Mapping[str, tuple[int, ...]] = _SpecView(lambda spec: spec.dims, "name -> the dims D the law takes")
 #: Every law's options with their accepted values. From ``LawSpec.options``.
 LAW_OPTIONS: Mapping[str, Mapping[str, Any]] = _SpecView(lambda spec: spec.options, "name -> {option: check}")

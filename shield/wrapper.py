@@ -62,7 +62,7 @@ class ShieldWrapper(BaseParallelWrapper):
         observations, infos = self.env.reset(seed=seed, options=options)  # checks the start (EnvConfig.start_check)
         certified = self.env.certified_start
         self._certified = {} if certified is None else {"certified_start": certified}
-        for info, shield_info in zip(infos.values(), info_rows(reset_shield_columns(len(infos)))):
+        for info, shield_info in zip(infos.values(), info_rows(reset_shield_columns(len(infos), self.env.config.dim))):
             info.update(shield_info)
             info.update(self._certified)
         return observations, infos

@@ -99,6 +99,9 @@ VALID_FIELDS = {
     "observe_received_view": st.booleans(),
     "view_filter": st.booleans(),
     "message_intent": st.booleans(),
+    "dim": st.sampled_from([2, 3]),
+    # Valid with dim 3 only (a ValueError with dim 2, which has no vertical axis).
+    "v_max_z": st.one_of(st.none(), st.floats(1e-3, 1e3)),
     "non_cooperative": st.one_of(st.integers(0, 2), st.lists(st.booleans(), min_size=8, max_size=8)),
     "v_max": st.one_of(in_range(Range(0.0, math.inf, low_open=True, high_open=True, none="no speed limit")),
                        st.lists(st.floats(1e-3, 1e3), min_size=8, max_size=8)),
@@ -111,6 +114,7 @@ BAD_FIELDS = {
     "a_max": st.one_of(anything, st.lists(anything, max_size=9), st.tuples(anything, anything)),
     "v_max": st.one_of(anything, st.lists(anything, max_size=9), st.tuples(anything, anything)),
     "start_check": st.one_of(st.just("ERROR"), anything),
+    "dim": st.one_of(st.sampled_from([0, 1, 4, 2.0, True, "3"]), anything),
     "task": st.one_of(st.just("Search"), anything),
     "task_params": st.one_of(
         st.dictionaries(st.sampled_from(["n_targets", "bearing_noise", "n_particles", "credit", "field_of_view",
@@ -168,6 +172,8 @@ def test_env_config_accepts_only_valid_fields(kwargs):
     assert config.packet_loss <= 1
     mask = config.non_cooperative_mask
     assert mask.shape == (config.n_agents,) and mask.dtype == bool
+    assert type(config.dim) is int and config.dim in (2, 3)
+    assert config.v_max_z is None or (type(config.v_max_z) is float and config.v_max_z > 0 and config.dim == 3)
     assert EnvConfig(**config.to_dict()) == config
 
 
@@ -178,11 +184,14 @@ def test_env_config_accepts_only_valid_fields(kwargs):
 def scenario_configs(draw):
     name = draw(st.sampled_from(sorted(ca_env.SCENARIOS)))
     scenario = ca_env.SCENARIOS[name]
-    names = draw(st.lists(st.sampled_from(sorted(scenario.defaults)), unique=True, max_size=3))
-    params = {name: draw(mostly(in_range(scenario.params[name]), anything, odds=2)) for name in names}
+    dim = draw(st.sampled_from([2, 3]))
+    accepted = {**scenario.params, **(scenario.params_3d if dim == 3 else {})}
+    names = draw(st.lists(st.sampled_from(sorted(accepted)), unique=True, max_size=3))
+    params = {name: draw(mostly(in_range(accepted[name]) if hasattr(accepted[name], "low") else st.booleans(),
+                                anything, odds=2)) for name in names}
     n = draw(st.one_of(st.none(), st.integers(1, 12)))
     d_min = draw(st.sampled_from([0.5, 2.0, 20.0]))
-    return dict(scenario=name, n_agents=n, d_min=d_min, scenario_params=params)
+    return dict(scenario=name, n_agents=n, d_min=d_min, scenario_params=params, dim=dim)
 
 
 @SETTINGS

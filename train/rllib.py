@@ -104,7 +104,7 @@ def env_class():
                 instance) % len(mix)``, then it moves to the next entry at every reset.
 
         Observations are the per-agent float32 vectors of :class:`ca_env.SwarmEnv`; actions
-        ``Box(-1, 1, (2,))``, clipped to that box (RLlib's Gaussian samples are not). Each
+        ``Box(-1, 1, (D,))`` (D = ``EnvConfig.dim``), clipped to that box (RLlib's Gaussian samples are not). Each
         agent's info, at reset and at every step, is that of :class:`ca_env.SwarmEnv` in the one
         flat schema (docs/infos.md, :func:`ca_env.episode.info_rows`): ``cost``,
         ``min_separation``, ``goal_distance``, ``reached``, ``acceleration`` and, with a
@@ -149,13 +149,13 @@ def env_class():
             self.agents = self.possible_agents[:n]
             columns = self.runner.reset_columns(0)
             if self.shield is not None:
-                columns.update(reset_shield_columns(n))
+                columns.update(reset_shield_columns(n, self.core.config.dim))
             return ({a: observations[i] for i, a in enumerate(self.agents)},
                     dict(zip(self.agents, info_rows(columns))))
 
         def step(self, action_dict: dict):
             n = len(self.agents)
-            actions = np.zeros((1, n, 2))
+            actions = np.zeros((1, n, self.core.config.dim))
             for i, agent in enumerate(self.agents):
                 actions[0, i] = action_dict[agent]
             np.clip(actions, -1.0, 1.0, out=actions)
@@ -253,7 +253,7 @@ class RLlibPolicy(ArrayPolicy):
         with self.torch.no_grad():
             out = self.module.forward_inference({self.columns.OBS: self.torch.from_numpy(flat)})
             actions = self.distribution.from_logits(out[self.columns.ACTION_DIST_INPUTS]).to_deterministic().sample()
-        return np.clip(actions.numpy().astype(float), -1.0, 1.0).reshape(observations.shape[:-1] + (2,))
+        return np.clip(actions.numpy().astype(float), -1.0, 1.0).reshape(observations.shape[:-1] + (-1,))
 
 
 def shared_policy(agent_id, episode=None, **kwargs) -> str:

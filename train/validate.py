@@ -144,7 +144,7 @@ def monte_carlo(alpha_mode: str, encounters: int, sim_time: float, dt: float, d_
     kind = rng.integers(0, 3, b)  # 0: both GoalSeeker, 1: both Pursuer, 2: one of each
     pursuing = np.stack([kind == 1, kind >= 1], axis=-1)  # (b, 2)
     start_separation = np.linalg.norm(positions[:, 1] - positions[:, 0], axis=-1)
-    seeker, pursuer = GoalSeeker.for_config(config), Pursuer()
+    seeker, pursuer = GoalSeeker.for_config(config), Pursuer(config.dim)
 
     class Controllers:  # each encounter's own pair of nominal controllers
         def act_array(self, observations):
