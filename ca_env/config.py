@@ -245,6 +245,13 @@ class EnvConfig:
         v_max_z: optional separate bound on the vertical speed ``|v_z|``, m/s (``None``: none), for
             ``dim = 3`` only: the horizontal speed is then bounded by ``v_max`` and the vertical one by
             this (:func:`ca_env.dynamics.speed_limited`).
+        d_min_z: optional vertical separation, m (``None``: the ball of radius ``d_min``), for ``dim = 3``
+            only: the separation required is then the ellipsoid of horizontal radius ``d_min`` and vertical
+            radius ``d_min_z`` (downwash: Crazyswarm's tall ellipsoid), and every separation the env
+            measures (``min_separation``, ``cost``, violations, the neighbour ranking of observations and
+            ``sensing_radius``) is in its metric ``sqrt(dx^2 + dy^2 + (dz d_min / d_min_z)^2)``
+            (:func:`ca_env.dynamics.separation_coordinates`), a distance that is below ``d_min`` exactly
+            inside the ellipsoid.
 
     Every field is checked at construction (``ValueError`` naming the field and the
     accepted values): numbers must be real numbers (not bools) in their range, the
@@ -289,6 +296,7 @@ class EnvConfig:
     # --- three dimensions (issue 26) ---
     dim: int = field(default=2, metadata={"help": "D, the dimension the vehicles fly in: 2 (the plane, the paper's model) or 3 (space; the last axis is the altitude z).", "argparse": {"type": int, "choices": DIMS, "metavar": "D"}})
     v_max_z: float | None = field(default=None, metadata={"help": "optional bound on the vertical speed |v_z|, m/s, for dim 3 only (v_max then bounds the horizontal speed); None: no separate vertical bound."})
+    d_min_z: float | None = field(default=None, metadata={"help": "optional vertical separation, m, for dim 3 only: the separation is then the ellipsoid of horizontal radius d_min and vertical radius d_min_z, and every separation measured is in its metric sqrt(dx^2 + dy^2 + (dz d_min / d_min_z)^2); None: the ball of radius d_min."})
 
     def __post_init__(self) -> None:
         from ca_env.scenarios import SCENARIOS  # local: loaded when first needed
@@ -320,12 +328,16 @@ class EnvConfig:
         object.__setattr__(self, "scenario_params", dict(self.scenario_params))
         scenario.check(self.n_agents, self.scenario_params, dim=self.dim)
         self._check_task()
+        if self.dim != 2 and self.render_mode == "human":
+            raise ValueError("EnvConfig.render_mode 'human' is planar (dim 2); with dim = 3 use 'rgb_array' (top and side "
+                             "views side by side)")
         if self.dim != 2 and self.task != "goal":
             raise ValueError(f"EnvConfig.task {self.task!r} is planar (dim 2); with dim = {self.dim} only task 'goal' is "
                              "supported")
 
     def _check_dim(self) -> None:
-        """Validate ``dim`` (2 or 3) and ``v_max_z`` (None, or a speed in :data:`V_MAX` with ``dim = 3``)."""
+        """Validate ``dim`` (2 or 3), ``v_max_z`` (None, or a speed in :data:`V_MAX` with ``dim = 3``) and ``d_min_z``
+        (None, or a separation in ``d_min``'s range with ``dim = 3``)."""
         if not is_integer(self.dim) or int(self.dim) not in DIMS:
             raise ValueError(f"EnvConfig.dim must be 2 or 3 (the plane or space), got {self.dim!r}")
         object.__setattr__(self, "dim", int(self.dim))
@@ -333,6 +345,10 @@ class EnvConfig:
             object.__setattr__(self, "v_max_z", V_MAX.check("EnvConfig.v_max_z", self.v_max_z))
             if self.dim != 3:
                 raise ValueError(f"EnvConfig.v_max_z bounds the vertical speed and needs dim = 3, got dim = {self.dim}")
+        if self.d_min_z is not None:
+            object.__setattr__(self, "d_min_z", FIELD_RANGES["d_min"].check("EnvConfig.d_min_z", self.d_min_z))
+            if self.dim != 3:
+                raise ValueError(f"EnvConfig.d_min_z is a vertical separation and needs dim = 3, got dim = {self.dim}")
 
     def _check_task(self) -> None:
         """Validate ``task`` and ``task_params``; the search parameters are kept as :attr:`search`."""
@@ -419,6 +435,12 @@ class EnvConfig:
         if self.v_max is None:
             return None
         return np.broadcast_to(np.asarray(self.v_max, dtype=float), (self.n_agents,)).copy()
+
+    @property
+    def separation_radius(self) -> float:
+        """The radius of the smallest ball that holds the separation set, m: ``max(d_min, d_min_z)`` (``d_min``
+        without ``d_min_z``); a law that keeps this apart keeps the ellipsoid."""
+        return self.d_min if self.d_min_z is None else max(self.d_min, self.d_min_z)
 
     @property
     def n_targets(self) -> int:

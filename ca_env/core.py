@@ -16,8 +16,8 @@ import numpy as np
 from ca_env.comms import LINK_BYTES_PER_PAIR, Comms, ReceivedView, perfect_view
 from ca_env.config import POSITION_LIMIT, VELOCITY_LIMIT, EnvConfig, check_pair_memory, real_array, within_bound
 from ca_env.dynamics import (
-    integrate, nearest_neighbors, over_speed, pairwise_distances, project_to_disk, separation_summary, speed_limited,
-    vector_length,
+    integrate, nearest_neighbors, over_speed, pairwise_distances, project_to_disk, separation_coordinates,
+    separation_summary, speed_limited, vector_length,
 )
 from ca_env.neighbors import DENSE_LIMIT, closest_pair, swarm_separation
 from ca_env.observation import (
@@ -230,7 +230,7 @@ class SwarmCore:
         custom = {key: _checked_array(key, options[key], n, len(indices), self.dim)
                   for key in RESET_OPTION_KEYS if key in options}
         if "positions" in custom and n > 1:
-            pairs = [closest_pair(positions) for positions in custom["positions"]]
+            pairs = [closest_pair(self._separated(positions)) for positions in custom["positions"]]
             closest = np.array([gap for gap, _, _ in pairs])
             if closest.min() < config.d_min:
                 c = int(np.argmin(closest))
@@ -239,6 +239,7 @@ class SwarmCore:
                 raise ValueError(
                     f"reset options['positions']{where}: quad_{i} and quad_{j} are {gap:.3f} m apart, "
                     f"closer than d_min = {config.d_min} m"
+                    + ("" if config.d_min_z is None else f" in the separation ellipsoid's metric (d_min_z = {config.d_min_z} m)")
                 )
         for position, b in enumerate(indices):
             if seeds is not None and seeds[position] is not None:
@@ -248,6 +249,12 @@ class SwarmCore:
             if built:
                 check_start(state, config.d_min, source=self.scenario.describe_call(config.scenario_params, config.d_min),
                             parts=built)
+                if config.d_min_z is not None and "positions" in built and n > 1:  # the ellipsoid too
+                    gap, i, j = closest_pair(self._separated(state.positions))
+                    if gap < config.d_min:
+                        raise ValueError(f"{self.scenario.describe_call(config.scenario_params, config.d_min)}: quad_{min(i, j)} "
+                                         f"and quad_{max(i, j)} start within the separation ellipsoid (d_min = {config.d_min} m, "
+                                         f"d_min_z = {config.d_min_z} m)")
             velocities = custom["velocities"][position] if "velocities" in custom else state.velocities
             if self.v_max_z is not None and over_speed(velocities, None, self.v_max_z).any():
                 i = int(np.argmax(np.abs(velocities[:, 2])))
@@ -275,10 +282,15 @@ class SwarmCore:
         if self.comms is not None:
             self.comms.reset(indices, seeds, self.positions, self.velocities)
 
+    def _separated(self, positions: np.ndarray) -> np.ndarray:
+        """``positions`` in the separation metric's coordinates (:func:`ca_env.dynamics.separation_coordinates`:
+        themselves without ``EnvConfig.d_min_z``)."""
+        return separation_coordinates(positions, self.config.d_min, self.config.d_min_z)
+
     def _measure_pairs(self, index: np.ndarray | None = None) -> None:
         """Update the pair measurements of copies ``index`` (default all) from their positions:
         ``distances`` (dense) or the neighbour table (sparse), and ``min_separation``."""
-        positions = self.positions if index is None else self.positions[index]
+        positions = self._separated(self.positions if index is None else self.positions[index])
         where = slice(None) if index is None else index
         if self.dense:
             distances = pairwise_distances(positions)
@@ -351,7 +363,7 @@ class SwarmCore:
                 view = self.received_view()
                 seen_p, seen_v = (view.positions, view.velocities) if index is None else (
                     view.positions[index], view.velocities[index])
-                offsets = seen_p - positions[:, :, None, :]
+                offsets = self._separated(seen_p - positions[:, :, None, :])  # in the separation metric
                 distances = np.sqrt(np.sum(offsets * offsets, axis=-1))
                 distances[:, np.arange(n), np.arange(n)] = np.inf
                 neighbors = nearest_neighbors(distances, k_seen)
@@ -396,7 +408,7 @@ class SwarmCore:
         if self.comms is not None:
             self.comms.after_step(self.positions, self.velocities, self.steps, applied)
         if self.dense:
-            self.distances = pairwise_distances(self.positions)
+            self.distances = pairwise_distances(self._separated(self.positions))
             min_separation, cost, violating_pairs = separation_summary(self.distances, config.d_min)
             self.min_separation = min_separation.copy()
         else:

@@ -87,6 +87,28 @@ def pairwise_distances(positions: np.ndarray) -> np.ndarray:
     return distances
 
 
+def separation_coordinates(positions: np.ndarray, d_min: float, d_min_z: float | None = None) -> np.ndarray:
+    """Positions in the coordinates where the separation set is the ball of radius ``d_min``.
+
+    With a vertical separation ``d_min_z`` (``EnvConfig.d_min_z``, D = 3) the separation set is the
+    ellipsoid ``(dx^2 + dy^2) / d_min^2 + dz^2 / d_min_z^2 < 1``; scaling z by ``d_min / d_min_z`` maps it
+    onto that ball, so distances between the returned positions (:func:`pairwise_distances`) are the
+    ellipsoid's metric, below ``d_min`` exactly inside it.
+
+    Args:
+        positions: ``(..., N, D)`` m.
+        d_min, d_min_z: m (``d_min_z`` None: ``positions`` itself is returned, the ball's metric).
+
+    Returns:
+        ``(..., N, D)`` m.
+    """
+    if d_min_z is None:
+        return positions
+    scaled = np.array(positions, dtype=float)
+    scaled[..., 2] *= d_min / d_min_z
+    return scaled
+
+
 def separation_summary(distances: np.ndarray, d_min: float):
     """Safety signals from pairwise distances (paper eq. (1)).
 

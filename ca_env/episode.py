@@ -23,10 +23,14 @@ shield is passed in.
 
 Metric definitions (all counted from the vehicles' actual sampled positions):
 
-* ``violations``: pair-steps with centre distance < ``d_min`` (unordered pairs).
+* ``violations``: pair-steps with centre distance < ``d_min`` (unordered pairs); with a
+  separation ellipsoid (``EnvConfig.d_min_z``, 3-D), pair-steps with one vehicle inside the
+  other's ellipsoid of radii ``d_min`` (horizontal) and ``d_min_z`` (vertical).
 * ``violations_per_1000_agent_steps``: ``1000 * violations / agent_steps``.
 * ``episodes_with_violation``: share of episodes with at least one violation.
-* ``min_separation``: smallest pair distance seen at any step (m), start included.
+* ``min_separation``: smallest pair distance seen at any step (m), start included (with
+  ``d_min_z``: in the ellipsoid's metric ``sqrt(dx^2 + dy^2 + (dz d_min / d_min_z)^2)``,
+  :func:`ca_env.dynamics.separation_coordinates`).
 * ``goals_reached``: share of vehicles that came within ``goal_tolerance`` of their goal.
 * ``mean_time_to_goal``: mean first-arrival time over the vehicles that arrived (s).
 * ``mean_return``: per-agent episode return (shaped reward minus any intervention

@@ -173,6 +173,12 @@ class Renderer:
       targets (red stars) and each vehicle's latest bearing ray (orange, in its colour's
       shade), when :meth:`draw` is given a ``belief``; the axes then frame the search region.
 
+    **In space** (``config.dim == 3``) a frame is two views side by side, each ``size_px``
+    square: the top view (x, y) and the side view (x, z), each drawn as above from the
+    projection of the state onto its plane (the side view's keepout is an ellipse of height
+    ``d_min_z`` when the config has one). Avoid-set regions are planar and are not drawn;
+    ``human`` mode is planar (:class:`ca_env.EnvConfig` refuses it with ``dim = 3``).
+
     The axis limits are fixed for an episode, so frames do not jump: a square around the
     bounding box of the positions and goals of the first state drawn, padded. They are
     recomputed when a new episode is detected (a trail of length 1, or shorter than the
@@ -186,11 +192,26 @@ class Renderer:
         size_px: frame width and height in pixels.
         dpi: figure resolution (sets the size of text and markers relative to the frame).
         arrow_time: velocity arrows show the displacement over this many seconds.
+        plane: the two coordinates one view draws, ``(0, 1)`` (x, y) or ``(0, 2)`` (x, z) of a 3-D state;
+            None (the default): the whole state, two views in space.
     """
 
-    def __init__(self, config, human: bool = False, size_px: int = 480, dpi: int = 100, arrow_time: float = 1.0):
+    def __init__(self, config, human: bool = False, size_px: int = 480, dpi: int = 100, arrow_time: float = 1.0,
+                 plane: tuple[int, int] | None = None):
         if int(size_px) < 64:
             raise ValueError(f"size_px must be >= 64, got {size_px!r}")
+        dim = getattr(config, "dim", 2)
+        if dim == 3 and human:
+            raise ValueError("render_mode 'human' is planar (dim 2); with dim = 3 use 'rgb_array'")
+        self.plane = plane
+        # Space: a top and a side view, each a planar renderer of the projected state (class docstring).
+        self._views = None if dim == 2 or plane is not None else [
+            Renderer(config, False, size_px, dpi, arrow_time, plane=(0, 1)),
+            Renderer(config, False, size_px, dpi, arrow_time, plane=(0, 2))]
+        names = ("x (m)", "y (m)", "z (m)")
+        self._labels = (names[0], names[1]) if plane is None else (names[plane[0]], names[plane[1]])
+        d_min_z = getattr(config, "d_min_z", None)
+        self._keepout_height = float(d_min_z) if plane == (0, 2) and d_min_z is not None else float(config.d_min)
         self.config = config
         self.human = bool(human)
         self.size_px = int(size_px)
@@ -221,6 +242,8 @@ class Renderer:
     def reset_limits(self) -> None:
         """Recompute the axis limits from the next state drawn."""
         self.limits = None
+        for view in self._views or ():
+            view.reset_limits()
 
     def _compute_limits(self, positions: np.ndarray, goals: np.ndarray) -> tuple[float, float, float, float]:
         if self.search:  # the search region and the vehicles, not the (meaningless) goals
@@ -256,8 +279,8 @@ class Renderer:
             FigureCanvasAgg(figure)
         axes = figure.add_axes((0.12, 0.09, 0.84, 0.84))
         axes.set_aspect("equal", adjustable="box")
-        axes.set_xlabel("x (m)", fontsize=8, labelpad=1)
-        axes.set_ylabel("y (m)", fontsize=8, labelpad=1)
+        axes.set_xlabel(self._labels[0], fontsize=8, labelpad=1)
+        axes.set_ylabel(self._labels[1], fontsize=8, labelpad=1)
         axes.tick_params(labelsize=7, pad=1)
         axes.grid(True, linewidth=0.3, alpha=0.4)
 
@@ -272,7 +295,7 @@ class Renderer:
         self._goal_lines = LineCollection([], colors=(0.4, 0.4, 0.4, 0.25), linewidths=0.7, zorder=1.2)
         self._trails = LineCollection([], colors=colors, linewidths=1.1, alpha=0.55, zorder=1.5)
         self._keepout = EllipseCollection(
-            np.full(n, self.d_min), np.full(n, self.d_min), np.zeros(n), units="xy",
+            np.full(n, self.d_min), np.full(n, self._keepout_height), np.zeros(n), units="xy",
             offsets=zeros, offset_transform=axes.transData,
             facecolors=self._face, edgecolors=self._edge, linewidths=0.8, zorder=2.0,
         )
@@ -324,8 +347,10 @@ class Renderer:
                 ``(T, 2)`` m and ``bearings`` ``(N, T)`` rad (NaN: none yet), or ``None``.
 
         Returns:
-            ``(size_px, size_px, 3)`` uint8 RGB frame.
+            ``(size_px, size_px, 3)`` uint8 RGB frame; ``(size_px, 2 size_px, 3)`` in space (two views).
         """
+        if self._views is not None:
+            return self._draw_views(state, trail, overlay, time, title)
         positions = np.asarray(state.positions, dtype=float)
         velocities = np.asarray(state.velocities, dtype=float)
         goals = np.asarray(state.goals, dtype=float)
@@ -390,6 +415,30 @@ class Renderer:
         self._title.set_text("   ".join(parts))
         return self._render()
 
+    def _draw_views(self, state, trail, overlay, time, title) -> np.ndarray:
+        """A 3-D state as its top and side views side by side (class docstring)."""
+        from types import SimpleNamespace
+
+        arrays = {name: np.asarray(getattr(state, name), dtype=float) for name in ("positions", "velocities", "goals")}
+        n = arrays["positions"].shape[0]
+        for name, array in arrays.items():
+            if array.shape != (n, 3):
+                raise ValueError(f"state.{name} has shape {array.shape}, expected ({n}, 3)")
+        trail = None if trail is None else np.asarray(trail, dtype=float)
+        if trail is not None and (trail.ndim != 3 or trail.shape[1:] != (n, 3)):
+            raise ValueError(f"trail has shape {trail.shape}, expected (T, {n}, 3)")
+        flat = None if overlay is None else SimpleNamespace(  # planar avoid-set regions mean nothing here
+            active=getattr(overlay, "active", np.zeros(n, dtype=bool)), regions=[],
+            threat_pairs=getattr(overlay, "threat_pairs", np.zeros((0, 2), dtype=np.int64)))
+        frames = []
+        for view, name in zip(self._views, ("top", "side")):
+            axes = list(view.plane)
+            projected = SimpleNamespace(**{key: value[:, axes] for key, value in arrays.items()})
+            label = title if title is not None else f"{self.config.scenario}, N = {n}"
+            frames.append(view.draw(projected, None if trail is None else trail[..., axes], flat, time,
+                                    f"{label}, {name}"))
+        return np.concatenate(frames, axis=1)
+
     def _draw_belief(self, positions: np.ndarray, belief) -> None:
         """Particles, targets and bearing rays (long enough to cross the region) of the search task."""
         if belief is None:
@@ -432,6 +481,8 @@ class Renderer:
 
     def close(self) -> None:
         """Release the figure (closes the window in human mode)."""
+        for view in self._views or ():
+            view.close()
         self._close_figure()
         self.limits = None
         self._last_trail_length = 0
@@ -635,7 +686,7 @@ def pairwise_separation_series(position_history) -> np.ndarray:
     """Centre distances of every pair over time.
 
     Args:
-        position_history: ``(T, N, 2)`` positions, m.
+        position_history: ``(T, N, D)`` positions, m (D = 2, or 3 in space).
 
     Returns:
         ``(T, P)`` distances, m, for the pairs ``i < j`` of :func:`pair_indices`
@@ -644,8 +695,8 @@ def pairwise_separation_series(position_history) -> np.ndarray:
     from ca_env.dynamics import pairwise_distances
 
     history = np.asarray(position_history, dtype=float)
-    if history.ndim != 3 or history.shape[-1] != 2:
-        raise ValueError(f"position_history must have shape (T, N, 2), got {history.shape}")
+    if history.ndim != 3 or history.shape[-1] not in (2, 3):
+        raise ValueError(f"position_history must have shape (T, N, 2) or (T, N, 3), got {history.shape}")
     i, j = np.triu_indices(history.shape[1], k=1)
     return pairwise_distances(history)[:, i, j]
 

@@ -262,7 +262,10 @@ class Shield:
         check_law_dim(law, dim, spec)  # before bind: a planar law's options may not fit a 3-D config
         if spec.bind is not None:
             options = dict(spec.bind(config, dict(options)))
-        return cls(law, config.d_min, config.dt, options, compensate, dim)
+        # With a separation ellipsoid (EnvConfig.d_min_z) the law keeps the ball that holds it, radius
+        # max(d_min, d_min_z): conservative, and what every law that keeps a ball apart can honour.
+        d_min = getattr(config, "separation_radius", config.d_min)
+        return cls(law, d_min, config.dt, options, compensate, dim)
 
     def filter_view(self, view, nominal_accelerations, a_max) -> ShieldResult:
         """Filter a batch where each vehicle knows only its received view.

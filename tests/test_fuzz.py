@@ -102,6 +102,7 @@ VALID_FIELDS = {
     "dim": st.sampled_from([2, 3]),
     # Valid with dim 3 only (a ValueError with dim 2, which has no vertical axis).
     "v_max_z": st.one_of(st.none(), st.floats(1e-3, 1e3)),
+    "d_min_z": st.one_of(st.none(), st.floats(0.1, 10.0)),  # dim 3 only, like v_max_z
     "non_cooperative": st.one_of(st.integers(0, 2), st.lists(st.booleans(), min_size=8, max_size=8)),
     "v_max": st.one_of(in_range(Range(0.0, math.inf, low_open=True, high_open=True, none="no speed limit")),
                        st.lists(st.floats(1e-3, 1e3), min_size=8, max_size=8)),
@@ -174,6 +175,8 @@ def test_env_config_accepts_only_valid_fields(kwargs):
     assert mask.shape == (config.n_agents,) and mask.dtype == bool
     assert type(config.dim) is int and config.dim in (2, 3)
     assert config.v_max_z is None or (type(config.v_max_z) is float and config.v_max_z > 0 and config.dim == 3)
+    assert config.d_min_z is None or (type(config.d_min_z) is float and config.d_min_z > 0 and config.dim == 3)
+    assert config.separation_radius >= config.d_min
     assert EnvConfig(**config.to_dict()) == config
 
 

@@ -293,3 +293,186 @@ def test_dim_two_scenes_are_unchanged():
         b = SCENARIOS[name](n, np.random.default_rng(5), 2.0, dim=2)
         np.testing.assert_array_equal(a.positions, b.positions)
         assert a.positions.shape == (n, 2)
+
+
+# --- the laws in 3-D ---------------------------------------------------------------------------------
+
+
+def _fly(law, config, steps, seed=0, **options):
+    """Fly ``config`` under ``law`` with the goal seeker; ``(violations, min separation, goals reached)`` from the
+    actual positions (the core's separation metric)."""
+    from agents import GoalSeeker
+    from shield.filter import Shield
+
+    core = SwarmCore(config)
+    core.reset(seeds=[seed])
+    shield = Shield.for_config(law, config, **options)
+    policy = GoalSeeker.for_config(config)
+    violations, closest = 0, np.inf
+    for _ in range(steps):
+        nominal = core.commanded_accelerations(policy.act_array(core.observe()))
+        result = shield(core.positions, core.velocities, nominal, core.a_max)
+        assert np.all(np.linalg.norm(result.accelerations, axis=-1) <= core.a_max * (1 + 1e-9))
+        output = core.step(result.accelerations)
+        violations += int(output.violating_pairs.sum())
+        closest = min(closest, float(output.min_separation.min()))
+    return violations, closest, float(core.reached.mean())
+
+
+@pytest.mark.parametrize("law", ["robust", "two-vehicle", "many-vehicle", "orca"])
+def test_planar_laws_refuse_space_in_one_line(law):
+    from shield.filter import Shield, filter_accelerations
+
+    with pytest.raises(ValueError, match=rf"law '{law}' is planar \(dim 2\), got dim = 3"):
+        Shield.for_config(law, config3(n_agents=2, scenario="crossing"))
+    with pytest.raises(ValueError, match=rf"law '{law}' is planar \(dim 2\), got dim = 3"):
+        filter_accelerations(np.array([[0.0, 0, 0], [50, 0, 0]]), np.zeros((2, 3)), np.zeros((2, 3)), d_min=2.0,
+                             a_max=1.7, dt=0.05, law=law)
+
+
+def test_ca_eval_refuses_a_planar_law_in_space_with_exit_2(capsys):
+    from train import evaluate
+
+    with pytest.raises(SystemExit) as exit_info:
+        evaluate.parse_args(["--dim", "3", "--shield", "robust"])
+    assert exit_info.value.code == 2
+    error = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "law 'robust' is planar (dim 2)" in error and "Traceback" not in capsys.readouterr().err
+
+
+def test_law_dims_are_declared():
+    from shield.registry import LAW_DIMS, LawSpec
+
+    assert LAW_DIMS["cbf"] == LAW_DIMS["bvc"] == LAW_DIMS["none"] == (2, 3)
+    assert LAW_DIMS["robust"] == LAW_DIMS["orca"] == LAW_DIMS["two-vehicle"] == LAW_DIMS["many-vehicle"] == (2,)
+    for bad in ((), (4,), [2, 3], (2.0,), "3"):
+        with pytest.raises(ValueError, match="LawSpec.dims"):
+            LawSpec("shield.filter:passthrough", dims=bad)
+
+
+def test_user_law_is_planar_unless_it_says_so():
+    from shield.filter import filter_accelerations
+    from shield.registry import LawSpec, register_law, unregister_law
+
+    register_law("test-3d-planar", LawSpec("shield.filter:passthrough"))
+    register_law("test-3d-space", LawSpec("shield.filter:passthrough", dims=(2, 3)))
+    try:
+        state = (np.array([[0.0, 0, 0], [50, 0, 0]]), np.zeros((2, 3)), np.ones((2, 3)))
+        with pytest.raises(ValueError, match="planar"):
+            filter_accelerations(*state, d_min=2.0, a_max=1.7, dt=0.05, law="test-3d-planar")
+        result = filter_accelerations(*state, d_min=2.0, a_max=1.7, dt=0.05, law="test-3d-space")
+        np.testing.assert_allclose(np.linalg.norm(result.accelerations, axis=-1), 1.7)
+    finally:
+        unregister_law("test-3d-planar")
+        unregister_law("test-3d-space")
+
+
+def test_qp_3d_is_exact_against_sampling():
+    from shield.cbf import solve_qp_3d
+
+    rng = np.random.default_rng(0)
+    samples = rng.normal(size=(100000, 3))
+    samples *= (np.cbrt(rng.random(100000)) / np.linalg.norm(samples, axis=1))[:, None]
+    for _ in range(60):
+        m = int(rng.integers(1, 6))
+        G, h, x0 = rng.normal(size=(1, m, 3)), rng.normal(size=(1, m)) + 0.3, rng.normal(size=(1, 3)) * 2
+        for radius in (np.array([1.5]), None):
+            x, found = solve_qp_3d(G, h, x0, radius)
+            points = samples * 1.5 if radius is not None else samples * 6.0
+            feasible = np.all(points @ G[0].T <= h[0], axis=1)
+            if not found[0]:
+                assert not feasible.any()
+                continue
+            assert np.all(G[0] @ x[0] <= h[0] + 1e-8)
+            assert radius is None or np.linalg.norm(x[0]) <= 1.5 * (1 + 1e-8)
+            best = np.sum((x[0] - x0[0]) ** 2)
+            if feasible.any():
+                assert best <= np.sum((points[feasible] - x0[0]) ** 2, axis=1).min() + 1e-9
+
+
+def test_bvc_in_space_keeps_separation_on_the_sphere():
+    violations, closest, reached = _fly("bvc", config3(scenario="antipodal", n_agents=8, dt=0.1), 300)
+    assert violations == 0 and closest >= 2.0 and reached == 1.0
+
+
+def test_cbf_in_space_runs_and_stays_within_the_ball():
+    violations, closest, _ = _fly("cbf", config3(scenario="random", n_agents=6, dt=0.1), 100)
+    assert np.isfinite(closest)
+    with pytest.raises(ValueError, match="solver 'osqp' is planar"):
+        from shield.filter import Shield
+
+        Shield.for_config("cbf", config3(), solver="osqp")
+
+
+def test_bvc_view_law_in_space_under_link_conditions():
+    from shield.filter import Shield
+
+    config = config3(n_agents=4, position_noise=0.1, latency=0.05)
+    core = SwarmCore(config)
+    core.reset(seeds=[0])
+    shield = Shield.for_config("bvc", config)
+    result = shield.filter_view(core.received_view(), np.ones((1, 4, 3)), core.a_max)
+    assert result.accelerations.shape == (1, 4, 3)
+    assert np.all(np.linalg.norm(result.accelerations, axis=-1) <= 1.7 * (1 + 1e-9))
+
+
+# --- separation as an ellipsoid -----------------------------------------------------------------------
+
+
+def test_ellipsoid_counts_violations_from_actual_positions():
+    config = config3(n_agents=2, d_min_z=4.0, max_steps=5, terminate_on_all_goals=False)
+    core = SwarmCore(config)
+    # 3 m apart vertically: outside the ball of 2 m, inside the 4 m tall ellipsoid.
+    with pytest.raises(ValueError, match="ellipsoid"):
+        core.reset(options={"positions": np.array([[0.0, 0, 0], [0, 0, 3]])})
+    core.reset(options={"positions": np.array([[0.0, 0, 0], [0, 0, 5]]), "velocities": np.array([[0, 0, 0], [0, 0, -1.0]]),
+                        "goals": np.zeros((2, 3))})
+    np.testing.assert_allclose(core.min_separation, 2.5)  # 5 m * d_min / d_min_z
+    counts = [int(core.step(np.zeros((1, 2, 3))).violating_pairs[0]) for _ in range(45)]
+    # Vertical gap 5 - 0.05 t m: inside the ellipsoid (< 4 m) from step 21 on, while the ball's 2 m is far off.
+    assert counts[:20] == [0] * 20 and all(c == 1 for c in counts[21:]) and core.positions[0, 1, 2] > 2.5
+    # Horizontal separation is the plain distance.
+    core.reset(options={"positions": np.array([[0.0, 0, 0], [2.5, 0, 0]])})
+    np.testing.assert_allclose(core.min_separation, 2.5)
+
+
+def test_ellipsoid_needs_space():
+    with pytest.raises(ValueError, match="d_min_z.*dim = 3"):
+        EnvConfig(d_min_z=3.0)
+    assert config3(d_min_z=3.0).separation_radius == 3.0 and config3(d_min_z=1.0).separation_radius == 2.0
+
+
+def test_laws_honour_the_ellipsoid_through_its_ball():
+    from shield.filter import Shield
+
+    config = config3(scenario="antipodal", n_agents=8, dt=0.1, d_min_z=3.0)
+    assert Shield.for_config("bvc", config).d_min == 3.0
+    violations, closest, _ = _fly("bvc", config, 300)
+    assert violations == 0 and closest >= 2.0
+
+
+# --- pictures ------------------------------------------------------------------------------------------
+
+
+def test_gif_in_space_has_top_and_side_views(tmp_path):
+    from ca_env.episode import EpisodeRunner
+    from ca_env.rendering import Renderer, save_episode_gif
+
+    config = config3(n_agents=4, max_steps=10, d_min_z=3.0)
+    core = SwarmCore(config)
+    runner = EpisodeRunner(core, record=True)
+    runner.reset(seeds=[0])
+    for _ in range(10):
+        runner.step(np.ones((1, 4, 3)))
+    out = save_episode_gif(runner.record(), config, tmp_path / "space.gif", frame_every=3)
+    assert out["frames"] >= 2 and (tmp_path / "space.gif").stat().st_size > 0
+    renderer = Renderer(config, size_px=96)
+    frame = renderer.draw(core.physical_state(0))
+    assert frame.shape == (96, 192, 3)
+    # The two halves differ: the top view shows y, the side view z.
+    assert not np.array_equal(frame[:, :96], frame[:, 96:])
+    with pytest.raises(ValueError, match=r"expected \(4, 3\)"):
+        renderer.draw(SwarmCore(config3(n_agents=4, dim=2)).physical_state(0))
+    renderer.close()
+    with pytest.raises(ValueError, match="human"):
+        config3(render_mode="human")
