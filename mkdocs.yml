@@ -57,6 +57,7 @@ nav:
       - Shield laws: shield-laws.md
       - Your own law: user-laws.md
       - Link conditions: link-conditions.md
+      - Three dimensions: three-d.md
       - Training: training.md
       - TorchRL: torchrl.md
       - PPO-Lagrangian: lagrangian.md

@@ -181,9 +181,9 @@ def over_speed(velocities: np.ndarray, v_max: np.ndarray | float | None, v_max_z
     if v_max is not None:
         horizontal = velocities if complex_form or v_max_z is None else velocities[..., :2]
         speed = np.abs(horizontal) if complex_form else vector_length(horizontal)
-        over |= speed > np.asarray(v_max, dtype=float) * (1.0 + tolerance)
+        over = over | (speed > np.asarray(v_max, dtype=float) * (1.0 + tolerance))
     if v_max_z is not None:
-        over |= np.abs(velocities[..., 2]) > np.asarray(v_max_z, dtype=float) * (1.0 + tolerance)
+        over = over | (np.abs(velocities[..., 2]) > np.asarray(v_max_z, dtype=float) * (1.0 + tolerance))
     return over
 
 
@@ -235,8 +235,7 @@ def speed_limited(velocities: np.ndarray, accelerations: np.ndarray, v_max: np.n
     limited = project_to_disk(end, v_max)
     # Only where the end speed exceeds the limit: elsewhere the input is returned bit for bit.
     complex_form = end.dtype.kind == "c"
-    speed = np.abs(end) if complex_form else vector_length(end)
-    over = speed > np.asarray(v_max, dtype=float) * (1.0 + 1e-9)
+    over = over_speed(end, v_max)
     if not np.any(over):
         return accelerations
     changed = project_to_disk((limited - velocities) / dt, a_max)

@@ -810,7 +810,8 @@ def save_swarm_still(positions, velocities, active, d_min: float, path, *, title
     and ``ca-bench swarm --image`` draw instead.
 
     Args:
-        positions, velocities: ``(N, 2)`` m, m/s; active: ``(N,)`` bool.
+        positions, velocities: ``(N, 2)`` m, m/s (``(N, 3)`` in space: the still is then the top view, x and y,
+            and the title says so); active: ``(N,)`` bool.
         d_min: m; path: the PNG to write (must end in ``.png``; parent folders are created).
         title: the figure's title; inset: the inset's side, m.
 
@@ -820,10 +821,13 @@ def save_swarm_still(positions, velocities, active, d_min: float, path, *, title
     positions = np.asarray(positions, dtype=float)
     velocities = np.asarray(velocities, dtype=float)
     active = np.asarray(active, dtype=bool)
-    if positions.ndim != 2 or positions.shape[-1] != 2 or velocities.shape != positions.shape \
+    if positions.ndim != 2 or positions.shape[-1] not in (2, 3) or velocities.shape != positions.shape \
             or active.shape != positions.shape[:1]:
-        raise ValueError(f"positions and velocities must be (N, 2) and active (N,), got {positions.shape}, "
+        raise ValueError(f"positions and velocities must be (N, 2) or (N, 3) and active (N,), got {positions.shape}, "
                          f"{velocities.shape} and {active.shape}")
+    if positions.shape[-1] == 3:  # space: the top view
+        positions, velocities = positions[:, :2], velocities[:, :2]
+        title = f"{title} (top view)" if title else "top view"
     if not (np.isfinite(d_min) and d_min > 0 and np.isfinite(inset) and inset > 0):
         raise ValueError(f"d_min and inset must be finite and > 0, got {d_min!r} and {inset!r}")
     path = _checked_path(path, ".png")

@@ -476,3 +476,15 @@ def test_gif_in_space_has_top_and_side_views(tmp_path):
     renderer.close()
     with pytest.raises(ValueError, match="human"):
         config3(render_mode="human")
+
+
+def test_swarm_still_in_space_is_the_top_view(tmp_path):
+    from ca_env.rendering import save_swarm_still
+
+    state = SCENARIOS["random"](300, np.random.default_rng(0), 2.0, dim=3)
+    active = np.zeros(300, dtype=bool)
+    active[:5] = True
+    path = save_swarm_still(state.positions, state.velocities + 0.5, active, 2.0, tmp_path / "still.png", title="x")
+    assert path.stat().st_size > 0
+    with pytest.raises(ValueError, match=r"\(N, 2\) or \(N, 3\)"):
+        save_swarm_still(np.zeros((3, 4)), np.zeros((3, 4)), np.zeros(3, dtype=bool), 2.0, tmp_path / "bad.png")
