@@ -85,7 +85,9 @@ six faces; the sidestep moves ``g`` by the firmware's own 3-D direction ``g x z 
 (to its right in plan view, as long as ``g``'s horizontal part); the cell projection is the exact
 3-D QP and the one-step QP keeps the real ball ``|a| <= a_max`` (:func:`shield.cbf.solve_qp_3d`)
 instead of the 16-gon. The firmware's cell is an ellipsoid's (its vehicle radius is larger
-vertically); here it is a ball of radius ``d_min / 2``.
+vertically); here it is a ball of radius ``d_min / 2``. With ``ground`` (the altitude of a ground
+plane, m; ours, not the firmware's) every cell also has the face ``z >= ground + margin``, a static
+boundary that the one-step and stopping constraints keep like any other face (:func:`ground_faces`).
 """
 
 from __future__ import annotations
@@ -169,9 +171,28 @@ def cell_velocities(normals, bounds, preferred, *, horizon: float, sidestep_dist
     return velocity, moved, inside, sidestepped
 
 
-def _bvc_rows(own_p, own_v, nominal, a_max, others, buffer, *, dt, horizon, sidestep_distance, max_speed):
-    """The law on ``M`` vehicles, each with its own ``K`` neighbours ``(M, K, 2)`` and buffers ``(M, K)``."""
+def ground_faces(own_positions, ground: float, margin: float):
+    """The face ``z >= ground + margin`` of each vehicle's cell in its frame: normal ``(0, 0, -1)``, bound
+    ``z - ground - margin`` (negative below it: the vehicle is then outside its cell).
+
+    Args:
+        own_positions: ``(M, 3)`` m; ground, margin: m.
+
+    Returns:
+        ``(normals (M, 1, 3), bounds (M, 1))``.
+    """
+    m = own_positions.shape[0]
+    normals = np.broadcast_to(np.array([0.0, 0.0, -1.0]), (m, 1, 3))
+    return normals, (own_positions[:, 2] - ground - margin)[:, None]
+
+
+def _bvc_rows(own_p, own_v, nominal, a_max, others, buffer, *, dt, horizon, sidestep_distance, max_speed,
+              faces=None):
+    """The law on ``M`` vehicles, each with its own ``K`` neighbours ``(M, K, D)`` and buffers ``(M, K)``, and
+    optional static ``faces`` ``(normals (M, F, D), bounds (M, F))`` (the ground)."""
     normals, bounds = buffered_cells(own_p, others, buffer)
+    if faces is not None:
+        normals, bounds = np.concatenate([normals, faces[0]], axis=1), np.concatenate([bounds, faces[1]], axis=1)
     preferred = own_v + nominal * dt
     threats = np.sum(np.einsum("mkc,mc->mk", normals, horizon * preferred) > bounds, axis=-1)
     velocity, moved, inside, sidestepped = cell_velocities(normals, bounds, preferred, horizon=horizon,
@@ -205,6 +226,16 @@ def _bvc_rows(own_p, own_v, nominal, a_max, others, buffer, *, dt, horizon, side
         infeasible[rows] = ~found
     applied = np.where(np.isfinite(applied).all(axis=-1)[:, None], applied, braking_acceleration(own_v, a_max, dt))
     return applied, threats, {"bvc_outside": ~inside, "bvc_sidestep": sidestepped, "bvc_infeasible": infeasible}
+
+
+def _check_ground(ground, dim):
+    """``ValueError`` unless ``ground`` is None, or a finite altitude with ``dim = 3``."""
+    if ground is None:
+        return
+    if not np.isfinite(ground):
+        raise ValueError(f"shield law 'bvc': ground must be a finite altitude, m (None: no ground), got {ground!r}")
+    if dim != 3:
+        raise ValueError(f"shield law 'bvc': ground is a plane z = ground and needs dim = 3, got dim = {dim}")
 
 
 def _check(d_min, dt, horizon, margin, sidestep, max_speed, position_error, max_neighbors):
@@ -243,6 +274,7 @@ def bvc_law(
     max_speed: float = np.inf,
     position_error: float = 0.0,
     max_neighbors: int = 10,
+    ground: float | None = None,
 ) -> ShieldResult:
     """Buffered Voronoi cells (module docstring) on exact states, for any N and leading batch shape.
 
@@ -257,6 +289,7 @@ def bvc_law(
         max_speed: the firmware's speed box, m/s (``inf``: none).
         position_error: a bound on the error of the neighbours' positions, added to every buffer, m.
         max_neighbors: faces of this many nearest neighbours per vehicle.
+        ground: the altitude of a ground plane to stay above, m (3-D only; None: none).
 
     Returns:
         :class:`ShieldResult` with counters ``bvc_outside``, ``bvc_sidestep``, ``bvc_infeasible``
@@ -267,6 +300,7 @@ def bvc_law(
     """
     _check(d_min, dt, horizon, margin, sidestep, max_speed, position_error, max_neighbors)
     positions = np.asarray(positions, dtype=float)
+    _check_ground(ground, positions.shape[-1])
     shape = positions.shape
     n, dim = shape[-2], shape[-1]
     p = positions.reshape(-1, n, dim)
@@ -283,7 +317,8 @@ def bvc_law(
     applied, threats, counters = _bvc_rows(
         p.reshape(-1, dim), v.reshape(-1, dim), nominal.reshape(-1, dim), a.reshape(-1),
         p_others.reshape(p.shape[0] * n, k, dim),
-        buffer, dt=dt, horizon=horizon, sidestep_distance=sidestep * 0.5 * d_min, max_speed=max_speed)
+        buffer, dt=dt, horizon=horizon, sidestep_distance=sidestep * 0.5 * d_min, max_speed=max_speed,
+        faces=None if ground is None else ground_faces(p.reshape(-1, dim), ground, margin))
     return _result(applied, threats, counters, nominal, shape)
 
 
@@ -305,6 +340,7 @@ def bvc_view_law(
     max_speed: float = np.inf,
     position_error: float = 0.0,
     max_neighbors: int = 10,
+    ground: float | None = None,
 ) -> ShieldResult:
     """The law where each vehicle decides from its own received view (``LawSpec.view_law``).
 
@@ -329,6 +365,7 @@ def bvc_view_law(
     """
     _check(d_min, dt, horizon, margin, sidestep, max_speed, position_error, max_neighbors)
     positions = np.asarray(positions, dtype=float)
+    _check_ground(ground, positions.shape[-1])
     b, n, dim = positions.shape[0], positions.shape[1], positions.shape[-1]
     diagonal = np.arange(n)
     own_p = positions[:, diagonal, diagonal]  # (B, N, D)
@@ -353,5 +390,6 @@ def bvc_view_law(
     applied, threats, counters = _bvc_rows(
         own_p.reshape(-1, dim), own_v.reshape(-1, dim), nominal.reshape(-1, dim), a.reshape(-1),
         p_others.reshape(b * n, k, dim), buffer.reshape(b * n, k), dt=dt, horizon=horizon,
-        sidestep_distance=sidestep * 0.5 * d_min, max_speed=max_speed)
+        sidestep_distance=sidestep * 0.5 * d_min, max_speed=max_speed,
+        faces=None if ground is None else ground_faces(own_p.reshape(-1, dim), ground, margin))
     return _result(applied, threats, counters, nominal, (b, n, dim))

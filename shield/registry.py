@@ -267,6 +267,14 @@ def _bind_robust(config, options: dict) -> dict:
     return options
 
 
+def _bind_bvc(config, options: dict) -> dict:
+    """A 3-D scene on the ground (``scenario_params`` ``ground=True``, :mod:`ca_env.scenarios`) gives ``bvc`` its
+    ground plane z = 0 as the ``ground`` option; options the caller names take precedence."""
+    if getattr(config, "dim", 2) == 3 and config.scenario_params.get("ground"):
+        options = {"ground": 0.0, **options}
+    return options
+
+
 _BUILTIN: dict[str, LawSpec] = {
     "none": LawSpec("shield.filter:passthrough", dims=(2, 3)),
     "two-vehicle": LawSpec(
@@ -335,10 +343,12 @@ _BUILTIN: dict[str, LawSpec] = {
             "max_speed": Range(0.0, math.inf, low_open=True, high_open=False, unit="m/s"),
             "position_error": Range(0.0, 1e6, low_open=False, high_open=False, unit="m"),
             "max_neighbors": Range(1, 1000, low_open=False, high_open=False, integer=True),
+            "ground": Range(-1e9, 1e9, low_open=False, high_open=False, none="no ground plane", unit="m"),
         },
         view_law="shield.bvc:bvc_view_law",
         peer=True,
         dims=(2, 3),
+        bind=_bind_bvc,
     ),
 }
 #: The built-in laws' names, in order.

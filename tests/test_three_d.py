@@ -488,3 +488,27 @@ def test_swarm_still_in_space_is_the_top_view(tmp_path):
     assert path.stat().st_size > 0
     with pytest.raises(ValueError, match=r"\(N, 2\) or \(N, 3\)"):
         save_swarm_still(np.zeros((3, 4)), np.zeros((3, 4)), np.zeros(3, dtype=bool), 2.0, tmp_path / "bad.png")
+
+
+def test_bvc_keeps_the_ground_plane():
+    from shield.filter import Shield
+
+    config = config3(scenario="random", n_agents=3, dt=0.05, scenario_params={"ground": True}, max_steps=400)
+    shield = Shield.for_config("bvc", config)
+    assert shield.options["ground"] == 0.0
+    core = SwarmCore(config)
+    core.reset(seeds=[0], options={"velocities": np.tile([0.0, 0.0, -2.0], (3, 1))})
+    lowest = np.inf
+    for _ in range(200):  # every vehicle dives at full authority
+        result = shield(core.positions, core.velocities, np.tile([0.0, 0.0, -1.7], (1, 3, 1)), core.a_max)
+        core.step(result.accelerations)
+        lowest = min(lowest, float(core.positions[..., 2].min()))
+    assert lowest >= 0.0 and np.abs(core.velocities[..., 2]).max() < 0.1
+    unshielded = SwarmCore(config)
+    unshielded.reset(seeds=[0], options={"velocities": np.tile([0.0, 0.0, -2.0], (3, 1))})
+    unshielded.step(np.zeros((1, 3, 3)))
+    for _ in range(40):
+        unshielded.step(np.tile([0.0, 0.0, -1.7], (1, 3, 1)))
+    assert unshielded.positions[..., 2].min() < 0.0  # the dive reaches the ground without the plane
+    with pytest.raises(ValueError, match="ground.*dim = 3"):
+        Shield("bvc", 2.0, 0.05, {"ground": 0.0})

@@ -302,7 +302,9 @@ def test_the_built_in_specs_and_the_tables_derived_from_them():
                if law not in ("robust", "bvc"))
     from shield import bvc as bvc_module
 
-    assert law_spec("bvc").resolved("view_law") is bvc_module.bvc_view_law and law_spec("bvc").bind is None
+    assert law_spec("bvc").resolved("view_law") is bvc_module.bvc_view_law
+    # bvc binds only a 3-D scene's ground plane (issue 26): nothing from any planar config.
+    assert law_spec("bvc").bind(EnvConfig(n_agents=3, v_max=4.0), {}) == {}
     # robust binds to an EnvConfig: its v_max and, with exact states, its non-cooperative mask; named options win.
     config = EnvConfig(n_agents=3, v_max=4.0, non_cooperative=(True, False, False))
     assert Shield.for_config("robust", config).options == {"v_max": 4.0, "non_cooperative": (True, False, False)}
