@@ -48,7 +48,7 @@ Every numba kernel of the shield is in this one file, the segment distance of
 :func:`shield.robust.primitives.segment_distance` and the candidate pairs' sweep among them: numba's
 disk cache rebuilds a kernel when the kernel's own source file changes, not when a kernel it
 calls changes in another file, so a cached loop here would otherwise go on running an edited
-kernel's old code (``tests/test_robust_compiled.py`` edits a copy of the package to check). That is why the
+kernel's old code (``tests/test_robust_compiled.py`` checks numba's rebuild on a kernel of its own). That is why the
 scalar primitives are defined here and only exposed to numpy by :mod:`shield.robust.primitives`.
 """
 
@@ -64,6 +64,11 @@ def _jit(function):
         return numba.njit(cache=True)(function)
     except RuntimeError:  # no writable cache location: compile each time
         return numba.njit(function)
+
+
+#: The helper every kernel here is built with, by a public name: tests/test_robust_compiled.py builds a kernel of
+#: its own with it, edits that kernel's source and checks the disk cache rebuilds it.
+cached_jit = _jit
 
 
 def segment_distance_kernel(a, b, c, e):  # pragma: no cover - compiled
