@@ -58,6 +58,7 @@ nav:
       - The robust law: robust-law.md
       - Your own law: user-laws.md
       - Link conditions: link-conditions.md
+      - Three dimensions: three-d.md
       - Training: training.md
       - TorchRL: torchrl.md
       - PPO-Lagrangian: lagrangian.md

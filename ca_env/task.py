@@ -38,7 +38,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Mapping, Sequence
 import numpy as np
 
 from ca_env.observation import (
-    BELIEF_SLOT_SIZE, GOAL_OFFSET, OWN_POSITION, belief_slots, observation_bounds, observation_size,
+    BELIEF_SLOT_SIZE, GOAL_OFFSET, OWN_POSITION, belief_slots, layout, observation_bounds, observation_size,
 )
 
 if TYPE_CHECKING:  # annotations only: ca_env.config and ca_env.core import this module
@@ -157,7 +157,7 @@ class Task:
     def observation_bounds(cls, config: "EnvConfig") -> tuple[np.ndarray, np.ndarray]:
         """``(low, high)`` float32 bounds of one agent's whole observation: the layout of
         :mod:`ca_env.observation`, then :meth:`extra_bounds`."""
-        low, high = observation_bounds(config.neighbors_observed)
+        low, high = observation_bounds(config.neighbors_observed, 0, getattr(config, "dim", 2))
         extra_low, extra_high = cls.extra_bounds(config)
         return np.concatenate([low, extra_low]), np.concatenate([high, extra_high])
 
@@ -183,7 +183,8 @@ class Task:
             positions, goals: ``(B', N, 2)`` m, of the copies observed.
             index: the copies observed (``(B',)`` int), or None for every copy.
         """
-        observation[..., GOAL_OFFSET] = (goals - positions) / core.config.position_scale
+        offset = GOAL_OFFSET if positions.shape[-1] == 2 else layout(positions.shape[-1]).goal_offset  # 0:D in space
+        observation[..., offset] = (goals - positions) / core.config.position_scale
 
     def reward(self, core: "SwarmCore", previous_distance: np.ndarray, newly_reached: np.ndarray) -> np.ndarray:
         """``(B, N)`` the task's reward for the step just taken (the core subtracts the separation and effort
