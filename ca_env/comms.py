@@ -455,6 +455,11 @@ def describe_preset(name: str) -> str:
             f"{fields.get('velocity_noise', 0.0):g} m/s errors")
 
 
+#: Every key a conditions dict (``--conditions`` JSON) may hold: the link fields and the vehicle-side ones.
+CONDITION_KEYS = tuple(CONDITION_FIELDS) + ("non_cooperative", "v_max", "observe_received_view", "view_filter",
+                                            "message_intent")
+
+
 def checked_conditions(conditions: Any) -> dict[str, Any]:
     """``conditions`` (a preset name of :data:`CONDITION_PRESETS` or a dict of EnvConfig condition fields) as a dict.
 
@@ -470,8 +475,7 @@ def checked_conditions(conditions: Any) -> dict[str, Any]:
             raise ValueError(f"unknown conditions preset {conditions!r}; choose one of {sorted(CONDITION_PRESETS)} "
                              "or give a JSON object of EnvConfig condition fields")
         return dict(CONDITION_PRESETS[conditions])
-    allowed = set(CONDITION_FIELDS) | {"non_cooperative", "v_max", "observe_received_view", "view_filter",
-                                       "message_intent"}
+    allowed = set(CONDITION_KEYS)
     unknown = sorted(set(conditions) - allowed)
     if unknown:
         raise ValueError(f"conditions: unknown field(s) {unknown}; accepted: {sorted(allowed)}")

@@ -67,7 +67,7 @@ from pathlib import Path
 from dataclasses import MISSING
 from typing import Any, Callable, Mapping, Sequence
 
-from ca_env.comms import CONDITION_PRESETS, describe_preset
+from ca_env.comms import CONDITION_KEYS, CONDITION_PRESETS, describe_preset
 from shield import LAWS
 
 #: Retired spellings, per command (a subcommand is "prog sub"): old flag -> what to write instead. An old
@@ -504,9 +504,8 @@ def conditions_arg(*, help: str | None = None):
     return arg(None, flag="--conditions", metavar="PRESET|JSON",
                help=(help or "the communication and sensing link") + ": a preset ("
                + "; ".join(f"{name}: {describe_preset(name)}" for name in CONDITION_PRESETS)
-               + ") or a JSON object of EnvConfig condition fields "
-               "(broadcast_period, latency, packet_loss, position_noise, velocity_noise, non_cooperative, v_max, "
-               "observe_received_view); unset: the ideal link")
+               + ") or a JSON object of EnvConfig condition fields (" + ", ".join(CONDITION_KEYS)
+               + "); unset: the ideal link")
 
 
 def episodes_arg(default: int | None, *, help: str | None = None):
