@@ -37,6 +37,8 @@ so that they are spelled, parsed and meant the same way in every command:
 ``--episodes``     a count of evaluation episodes (:func:`episodes_arg`); in ``ca-eval``, episode k
                    has reset seed ``seed + k``
 ``--preset``       a named set of sizes, ``quick`` for a smoke run (:func:`preset_arg`)
+``--dim``          the dimension D of the vehicles (``EnvConfig.dim``: 2 or 3), parsed as ``ca-eval``'s
+                   EnvConfig flag; a comma-separated list where a command runs both (:func:`dim_arg`)
 =================  ============================================================================
 
 A list flag takes comma-separated values (``--n-agents 4,6``); space-separated tokens are
@@ -517,6 +519,19 @@ def episodes_arg(default: int | None, *, help: str | None = None):
 def preset_arg(default: str, choices: Sequence[str], *, help: str):
     """``--preset``: a named set of sizes, one of ``choices`` (``quick``: a smoke run)."""
     return arg(default, flag="--preset", choices=list(choices), help=help)
+
+
+def dim_arg(*, many: bool = False, help: str | None = None):
+    """``--dim``: ``EnvConfig.dim`` (2 or 3), with that field's parsing and help text (the flag ``ca-eval``
+    generates from it); ``many``: a comma-separated list of dimensions (default ``[2]``)."""
+    from ca_env.config import DIMS, EnvConfig
+
+    field = EnvConfig.__dataclass_fields__["dim"]
+    text = help or field.metadata["help"]
+    if many:
+        return list_arg([field.default], item=int, what="dimensions", choices=DIMS, metavar="D", flag="--dim",
+                        help=text)
+    return arg(field.default, flag="--dim", help=text, **field.metadata["argparse"])
 
 
 # --- the parser ---------------------------------------------------------------------------------

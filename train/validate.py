@@ -30,7 +30,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from shield.registry import claims_safety, law_n_agents
+from shield.registry import check_law_dim, claims_safety, law_n_agents, law_spec
 from train import cli
 from train.executor import run_jobs
 from train.seeds import checked_seeds
@@ -180,11 +180,19 @@ def row_key(law: str, row: str, dt: float, nominal: str) -> str:
     return f"{law}|{row}|{dt:g}|{nominal}"
 
 
+def law_takes_dim(law: str, dim: int) -> bool:
+    """Whether ``law`` is defined for vehicles in ``dim`` dimensions (``LawSpec.dims``)."""
+    return dim in law_spec(law).dims
+
+
 def table_plan(s: dict[str, Any]) -> list[dict[str, Any]]:
-    """Every (law, row, dt, nominal) cell, with ``status`` "n/a" where the law does not apply."""
+    """Every (law, row, dt, nominal) cell, with ``status`` "n/a" where the law does not apply: ``na`` says why,
+    "n_agents" (a law for one N) or "dim" (a planar law in a ``dim = 3`` table)."""
     plan = []
     rows = {r[0]: r for r in ROWS}
+    dim = int(s.get("dim", 2))
     for law in s["laws"]:
+        planar = not law_takes_dim(law, dim)
         for row in s["rows"]:
             _, scenario, n = rows[row]
             for dt in s["dts"]:
@@ -192,10 +200,12 @@ def table_plan(s: dict[str, Any]) -> list[dict[str, Any]]:
                 if not s.get("quick"):
                     t_sim = max(t_sim, ROW_T_SIM.get(row, 0.0))
                 for nominal in s["nominals"]:
+                    na = "dim" if planar else "n_agents" if (law_n_agents(law) or n) != n else None
                     plan.append({
                         "key": row_key(law, row, dt, nominal), "law": law, "row": row, "scenario": scenario, "n_agents": n,
                         "dt": dt, "nominal": nominal, "t_sim": t_sim, "max_steps": int(round(t_sim / dt)),
-                        "status": "n/a" if (law_n_agents(law) or n) != n else "todo",
+                        "status": "n/a" if na else "todo", **({"na": na} if na else {}),
+                        **({"dim": dim} if dim != 2 else {}),
                         "conditions": dict(s.get("conditions") or {}), "compensate": bool(s.get("compensate", True)),
                         **({"shield_options": dict(s["shield_options"][law])}
                            if (s.get("shield_options") or {}).get(law) else {}),
@@ -220,7 +230,7 @@ def run_cell(cell: dict[str, Any], seeds: Sequence[int]) -> dict[str, Any]:
     # start_check "off": every start is run and its certified flag reported in the row.
     # The conditions (communication, sensing, non-cooperative vehicles) of the whole run, if any.
     config = EnvConfig(scenario=cell["scenario"], n_agents=cell["n_agents"], dt=cell["dt"], max_steps=cell["max_steps"],
-                       start_check="off", **cell.get("conditions", {}))
+                       start_check="off", dim=cell.get("dim", 2), **cell.get("conditions", {}))
     start = time.perf_counter()
     seeds = checked_seeds(seeds)
     seed = seeds[0]
@@ -284,8 +294,11 @@ def run_suite(out: Path, quick: bool, jobs: int, seed: int, sections: Sequence[i
               t_sim: float | None = None, t_sim_fine: float | None = None, progress: bool = True,
               conditions: Any = None, compensate: bool = True, seeds: Sequence[int] | None = None,
               shield_options: dict[str, dict[str, Any]] | None = None,
-              provenance: dict[str, Any] | None = None) -> dict[str, Any]:
+              provenance: dict[str, Any] | None = None, dim: int = 2) -> dict[str, Any]:
     """Run the sections and write ``validation.json`` (after every task) and ``validation.md``.
+
+    ``dim``: the vehicles' dimension D of the table (section 3; ``EnvConfig.dim``); at 3 a planar law's cells are
+    n/a, and sections 1, 2 and 4 (planar laws by construction) are refused.
 
     ``seeds``: the seeds of every table row, each its own row (default: ``[seed]``; ``seed`` seeds the other
     sections).
@@ -295,9 +308,11 @@ def run_suite(out: Path, quick: bool, jobs: int, seed: int, sections: Sequence[i
     the suite (:func:`train.provenance.provenance`; default: this process's command line).
     """
 
+    if dim != 2 and set(sections) - {3}:
+        raise ValueError(f"dim = {dim} applies to section 3 only; sections 1, 2 and 4 check planar laws")
     out.mkdir(parents=True, exist_ok=True)
     json_path = out / "validation.json"
-    s = settings(quick, seed, jobs, t_sim, t_sim_fine)
+    s = settings(quick, seed, jobs, t_sim, t_sim_fine, dim)
     if rows:
         s["rows"] = list(rows)
     if laws:
@@ -401,6 +416,8 @@ class ValidateArgs:
     compensate: bool = cli.arg(True, action=argparse.BooleanOptionalAction,
                                help="the robust law compensates for the conditions (--no-compensate: for comparison)")
     seeds: list[int] | None = cli.seeds_arg(help="seeds of the table, one row per seed (default: --seed)")
+    dim: int = cli.dim_arg(help="D, the dimension the table's vehicles fly in (EnvConfig.dim): 2 (the plane) or 3 "
+                                "(space; section 3 only, so give --sections 3; a planar law's rows are n/a)")
     progress: bool = cli.progress_arg()
 
     @property
@@ -409,7 +426,8 @@ class ValidateArgs:
         return self.preset == "quick"
 
     def validate(self) -> None:
-        """``ValueError`` naming the flag: a bad time or period, a table row shorter than one step, a bad --out."""
+        """``ValueError`` naming the flag: a bad time or period, a table row shorter than one step, a bad --out,
+        ``--dim 3`` with a section other than 3 or with a planar law named in ``--shield``."""
         for name in ("t_sim", "t_sim_fine"):
             if getattr(self, name) is not None:
                 cli.check_finite(getattr(self, name), cli.field_flag(ValidateArgs, name), minimum=0.0, min_open=True)
@@ -435,11 +453,20 @@ class ValidateArgs:
                 raise ValueError("argument --merge: only with --report-only")
             if not Path(self.merge).is_file():
                 raise ValueError(f"argument --merge: no file {self.merge}")
+        if self.dim != 2 and not self.report_only:
+            if set(self.sections) - {3}:
+                raise ValueError(f"argument --dim: dim {self.dim} applies to section 3 (the table) only; sections 1, "
+                                 "2 and 4 check planar laws: give --sections 3")
+            for law in self.shield or ():
+                try:
+                    check_law_dim(law, self.dim)
+                except ValueError as error:
+                    raise ValueError(f"argument --shield: {error}") from None
         if self.report_only or 3 not in self.sections:
             return
         from ca_env.config import EnvConfig
 
-        s = settings(self.quick, self.seed, self.jobs, self.t_sim, self.t_sim_fine)
+        s = settings(self.quick, self.seed, self.jobs, self.t_sim, self.t_sim_fine, self.dim)
         if self.dts:
             s["dts"] = list(self.dts)
         for cell in table_plan({**s, "rows": s["rows"][:1], "laws": ["none"], "nominals": s["nominals"][:1]}):
@@ -449,7 +476,8 @@ class ValidateArgs:
             if cell["max_steps"] < 1:
                 raise ValueError(f"argument {flag}: {cell['t_sim']:g} s is shorter than one step of dt = {cell['dt']:g} s")
             try:
-                EnvConfig(scenario=cell["scenario"], n_agents=cell["n_agents"], dt=cell["dt"], max_steps=cell["max_steps"])
+                EnvConfig(scenario=cell["scenario"], n_agents=cell["n_agents"], dt=cell["dt"], max_steps=cell["max_steps"],
+                          dim=self.dim)
             except ValueError as error:
                 raise ValueError(f"argument --dts: dt = {cell['dt']:g} s: {error}") from None
 
@@ -530,7 +558,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                              args.t_sim, args.t_sim_fine, progress=args.progress, conditions=conditions,
                              compensate=args.compensate, seeds=args.seeds,
                              shield_options={args.shield[0]: args.shield_options} if args.shield_options else None,
-                             provenance=made_by(argv, prog="ca-validate"))
+                             provenance=made_by(argv, prog="ca-validate"), dim=args.dim)
     except KeyboardInterrupt as error:
         print(f"ca-validate: interrupted; the results so far are in {out / 'validation.json'} "
               f"(rebuild the report with --report-only --out {out})", file=sys.stderr)

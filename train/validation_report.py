@@ -58,7 +58,7 @@ def law_summaries(data: dict[str, Any]) -> dict[str, dict[str, Any]]:
 
 #: Settings that must agree between a validation.json and a rerun merged into it (the rows would not compare).
 MERGE_KEYS = ("rows", "dts", "t_sim", "t_sim_fine", "nominals", "d_min", "a_max", "conditions", "compensate",
-              "quick", "seed")
+              "quick", "seed", "dim")
 
 
 def merge_rerun(base: dict[str, Any], rerun: dict[str, Any]) -> dict[str, Any]:
@@ -118,6 +118,8 @@ def command_line(s: dict[str, Any]) -> str:
             flags.append(f"{flag} {s[key]:g}")
     if s.get("conditions"):
         flags.append(f"--conditions '{json.dumps(s['conditions'])}'")
+    if s.get("dim", 2) != 2:
+        flags.append(f"--dim {s['dim']}")
     if not s.get("compensate", True):
         flags.append("--no-compensate")
     seeds = recorded_seeds(s)
@@ -141,6 +143,9 @@ def render_markdown(data: dict[str, Any]) -> str:
     ] + rerun_lines(data)
     if s["quick"]:
         lines += ["**Quick mode**: tiny sizes for tests; these numbers are not the validation results.", ""]
+    if s.get("dim", 2) != 2:
+        lines += [f"**dim = {s['dim']}**: the table's vehicles fly in {s['dim']} dimensions (`EnvConfig(dim="
+                  f"{s['dim']})`, docs/three-d.md); a planar law's rows are n/a.", ""]
     for law, options in (s.get("shield_options") or {}).items():
         lines += [f"The `{law}` law ran with the options {json.dumps(options)} (`--shield-option`) in its table rows "
                   "and its compute time; every other law at its defaults.", ""]
@@ -274,7 +279,9 @@ def render_markdown(data: dict[str, Any]) -> str:
                 if c["status"] == "n/a":
                     if c["row"] not in shown_na:
                         shown_na.add(c["row"])
-                        lines.append(base + " all | both | n/a — law defined for N=2 only | | | | | | | | |")
+                        why = ("n/a: planar law" if c.get("na") == "dim"
+                               else "n/a — law defined for N=2 only")
+                        lines.append(base + f" all | both | {why} | | | | | | | | |")
                     continue
                 r = rows.get(c["key"])
                 lead = base + f" {c['dt']:g} | {NOMINAL_NAMES[c['nominal']]} |"

@@ -42,8 +42,10 @@ PAPER_TABLE_I = {  # ms per vehicle, Matlab, one core of a 2.16 GHz Core Duo (do
 BENCH_SIZES = (2, 8, 32, 64, 100, 200, 1000)
 
 
-def settings(quick: bool, seed: int, jobs: int, t_sim: float | None = None, t_sim_fine: float | None = None) -> dict[str, Any]:
-    """Every size the suite uses, for ``quick`` or full mode."""
+def settings(quick: bool, seed: int, jobs: int, t_sim: float | None = None, t_sim_fine: float | None = None,
+             dim: int = 2) -> dict[str, Any]:
+    """Every size the suite uses, for ``quick`` or full mode; ``dim``: the vehicles' dimension D of the table's
+    rows (``EnvConfig.dim``, 2 or 3)."""
     if quick:
         s = dict(avoid_states=100, mc_encounters=200, mc_time=20.0, rows=list(QUICK_ROWS), dts=[0.05],
                  t_sim=10.0, t_sim_fine=10.0, bench_sizes=[2, 8, 32], bench_steps=20)
@@ -55,5 +57,5 @@ def settings(quick: bool, seed: int, jobs: int, t_sim: float | None = None, t_si
     if t_sim_fine is not None:
         s["t_sim_fine"] = float(t_sim_fine)
     s.update(quick=quick, seed=seed, jobs=jobs, laws=[law for law in LAWS if law not in PEER_LAWS], nominals=list(NOMINALS),
-             mc_dt=0.05, d_min=2.0, a_max=1.7, conditions={}, compensate=True)
+             mc_dt=0.05, d_min=2.0, a_max=1.7, conditions={}, compensate=True, dim=int(dim))
     return s
