@@ -48,6 +48,7 @@ from ca_env.config import EnvConfig
 from ca_env.core import SwarmCore
 from shield import LAWS
 from shield.filter import LAW_OPTIONS
+from shield.registry import check_law_dim
 from train import cli
 from train.leaderboard import LawsArgs
 from train.shield_timing import bench_shield, law_spec_fields
@@ -576,9 +577,13 @@ class CoreArgs:
 class ShieldArgs:
     """Arguments of ``ca-bench shield``: each field is a flag (:mod:`train.cli`)."""
 
-    shield: list[str] = cli.shield_arg(["robust"], many=True, choices=[law for law in LAWS if law != "none"],
-                                       help="comma-separated shield laws to time")
+    shield: list[str] = cli.shield_arg(["robust"], many=True, choices=list(LAWS),
+                                       help="comma-separated shield laws to time (none: the pass-through, the "
+                                            "floor of a call)")
     n_agents: list[int] = cli.n_agents_arg([2, 8, 32, 64, 100, 200, 1000], help="comma-separated swarm sizes N")
+    dim: list[int] = cli.dim_arg(many=True, help="comma-separated dimensions D the vehicles fly in (EnvConfig.dim: "
+                                                 "2, the plane, 3, space), each timed in the same run; every law of "
+                                                 "--shield must be defined for each")
     steps: int = cli.arg(200, type=cli.positive_int, metavar="T", help="steps of the recorded episode")
     repeats: int = cli.arg(5, type=cli.positive_int, metavar="R",
                            help="replay each recorded state this many times, keep the fastest")
@@ -595,6 +600,12 @@ class ShieldArgs:
 
     def validate(self) -> None:
         cli.check_output_file(self.json, "--json")
+        for dim in self.dim:
+            for law in self.shield:
+                try:
+                    check_law_dim(law, dim)
+                except ValueError as error:
+                    raise ValueError(f"argument --dim: {error}") from None
         self.engine, options = take_engines(self.shield_options)
         certificates = options.pop("certificate") if isinstance(options.get("certificate"), list) else None
         self.shield_options = cli.one_law_options(self.shield, options, [0.05])
@@ -794,8 +805,10 @@ def _calls(args) -> list[dict]:
     if isinstance(args, ScaleArgs):
         return [dict(sizes=args.n_agents, seed=args.seed, repeats=args.repeats, batch=args.batch, spacing=args.spacing,
                      speed=args.speed, **engine) for engine in _engines(args, "robust")]
+    # dim only where it is not 2, so that an older tree (--against) runs the same planar calls
     return [dict(law=law, sizes=args.n_agents, steps=args.steps, seed=args.seed, repeats=args.repeats,
-                 **args.shield_options, **certificate, **engine) for law in args.shield for engine in _engines(args, law)
+                 **({"dim": dim} if dim != 2 else {}), **args.shield_options, **certificate, **engine)
+            for dim in args.dim for law in args.shield for engine in _engines(args, law)
             for certificate in args.certificate]
 
 
@@ -901,10 +914,11 @@ def _run(args, made_by: dict[str, Any]) -> int:
         print("ms per step for all N vehicles; replay: fastest of --repeats passes over the recorded states, "
               "in loop: the call made during the episode"
               + "".join(f"; {key}={value!r}" for key, value in args.shield_options.items()))
-        print(f"{'law':>12} {'engine':>9} {'certificate':>11} {'N':>5} {'replay median':>14} {'replay mean':>12} "
+        print(f"{'law':>12} {'engine':>9} {'certificate':>11} {'D':>2} {'N':>5} {'replay median':>14} {'replay mean':>12} "
               f"{'CPU median':>11} {'CPU mean':>9} {'in-loop median':>15} {'ms/vehicle':>11} {'overriding':>10}")
         for row in rows:
-            print(f"{row['law']:>12} {row['engine']:>9} {row.get('certificate', '-'):>11} {row['n_agents']:>5} "
+            print(f"{row['law']:>12} {row['engine']:>9} {row.get('certificate', '-'):>11} {row.get('dim', 2):>2} "
+                  f"{row['n_agents']:>5} "
                   f"{row['median_ms']:>14.3f} {row['mean_ms']:>12.3f} {row['cpu_median_ms']:>11.3f} "
                   f"{row['cpu_mean_ms']:>9.3f} {row['in_loop_median_ms']:>15.3f} {row['per_vehicle_ms']:>11.4f} "
                   f"{row['mean_active']:>10.1f}")

@@ -32,7 +32,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from shield import LAWS
-from shield.registry import law_n_agents
+from shield.registry import check_law_dim, law_n_agents
 from train import cli
 from train import validate
 from train.executor import run_jobs
@@ -53,14 +53,15 @@ def leaderboard_settings(quick: bool, seed: int, seeds: Sequence[int] | None, jo
                          rows: Sequence[str] | None = None,
                          laws: Sequence[str] | None = None,
                          shield_options: dict[str, dict[str, Any]] | None = None,
-                         conditions: dict[str, Any] | None = None) -> dict[str, Any]:
-    """The validation suite's settings, narrowed to dt = 0.05 s and every law.
+                         conditions: dict[str, Any] | None = None, dim: int = 2) -> dict[str, Any]:
+    """The validation suite's settings, narrowed to dt = 0.05 s and every law; ``dim``: the vehicles' dimension D
+    (``EnvConfig.dim``; at 3 a planar law's cells are n/a and it is not timed).
 
     ``seeds``: the episodes of every cell, one per seed (None: ``[seed]``); ``shield_options``: per law, options
     other than its defaults (``--shield-option``); ``conditions``: the link of every cell (``--conditions``,
     EnvConfig fields; none: the ideal link).
     """
-    s = validate.settings(quick, seed, jobs)
+    s = validate.settings(quick, seed, jobs, dim=dim)
     s.update(dts=[DT], laws=list(laws or LAWS), seeds=[seed] if seeds is None else checked_seeds(seeds),
              shield_options=dict(shield_options or {}),
              conditions=dict(conditions or {}),
@@ -72,16 +73,20 @@ def leaderboard_settings(quick: bool, seed: int, seeds: Sequence[int] | None, jo
 
 
 def benchmark(laws: Sequence[str], sizes: Sequence[int], steps: int, seed: int, repeats: int,
-              shield_options: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
-    """ms per step (all vehicles) of every law (with its ``shield_options``) at each size, side by side in this run."""
+              shield_options: dict[str, dict[str, Any]] | None = None, dim: int = 2) -> dict[str, Any]:
+    """ms per step (all vehicles) of every law (with its ``shield_options``) at each size, side by side in this run,
+    with vehicles in ``dim`` dimensions (a law not defined for ``dim`` is left out)."""
     from train.shield_timing import bench_shield
 
     out: dict[str, Any] = {"sizes": list(sizes), "steps": steps, "repeats": repeats,
                            "load_before": list(os.getloadavg()), "laws": {}}
+    if dim != 2:
+        out["dim"] = dim
     for law in laws:
         sizes_here = [n for n in sizes if (law_n_agents(law) or n) == n]
-        if sizes_here:
+        if sizes_here and validate.law_takes_dim(law, dim):
             out["laws"][law] = bench_shield(law, sizes=sizes_here, steps=steps, seed=seed, repeats=repeats,
+                                            **({"dim": dim} if dim != 2 else {}),
                                             **(shield_options or {}).get(law, {}))
     out["load_after"] = list(os.getloadavg())
     return out
@@ -91,15 +96,16 @@ def run_leaderboard(out: Path, quick: bool = False, seed: int = 0, seeds: Sequen
                     rows: Sequence[str] | None = None, laws: Sequence[str] | None = None,
                     progress: bool = True, shield_options: dict[str, dict[str, Any]] | None = None,
                     conditions: dict[str, Any] | None = None,
-                    provenance: dict[str, Any] | None = None) -> dict[str, Any]:
+                    provenance: dict[str, Any] | None = None, dim: int = 2) -> dict[str, Any]:
     """Run the leaderboard and write ``leaderboard.json``, ``leaderboard.md`` and ``leaderboard.png`` in ``out``.
 
     ``shield_options``: per law, options other than its defaults; ``conditions``: the link of every cell;
+    ``dim``: the vehicles' dimension D (2 or 3; at 3 a planar law's cells are "n/a: planar law");
     ``provenance``: the record of the command (:func:`train.provenance.provenance`; default: this process's).
     """
     out.mkdir(parents=True, exist_ok=True)
     json_path = out / "leaderboard.json"
-    s = leaderboard_settings(quick, seed, seeds, jobs, rows, laws, shield_options, conditions)
+    s = leaderboard_settings(quick, seed, seeds, jobs, rows, laws, shield_options, conditions, dim)
     started = time.time()
     data: dict[str, Any] = {
         "meta": {"settings": s, "started": time.strftime("%Y-%m-%d %H:%M:%S %Z", time.localtime(started)),
@@ -111,7 +117,7 @@ def run_leaderboard(out: Path, quick: bool = False, seed: int = 0, seeds: Sequen
     write()
     # Timing first, alone, so that the worker pool does not load the machine during it.
     data["bench"] = benchmark(s["laws"], s["bench_sizes"], s["bench_steps"], seed, s["bench_repeats"],
-                              s["shield_options"])
+                              s["shield_options"], dim)
     write()
     plan = validate.table_plan(s)
     data["plan"] = plan
@@ -190,6 +196,9 @@ def render_markdown(data: dict[str, Any]) -> str:
              + (f" --seeds {seeds_text(seeds)}" if seeds != [s["seed"]] else "") + f" --jobs {s['jobs']}")
     if s.get("conditions"):
         flags += f" --conditions '{json.dumps(s['conditions'])}'"
+    dim = s.get("dim", 2)
+    if dim != 2:
+        flags += f" --dim {dim}"
     changed = {law: options for law, options in (s.get("shield_options") or {}).items() if options}
     if changed:
         flags += " --shield " + ",".join(s["laws"]) + "".join(
@@ -217,6 +226,8 @@ def render_markdown(data: dict[str, Any]) -> str:
         "counted from the vehicles' actual positions. Counters: `orca_projection_binds` = vehicle-steps where "
         "ORCA's velocity change needed more than a_max (its guarantee ends there); `orca_fallbacks` = non-finite "
         "ORCA output (braked); `cbf_infeasible` = vehicle-steps whose barrier QP was infeasible (braked).", "",
+        *([f"**dim = {dim}**: the vehicles fly in {dim} dimensions (`EnvConfig(dim={dim})`, docs/three-d.md); "
+           "a planar law's cells are n/a and it is not timed.", ""] if dim != 2 else []),
         "## Per law, over all cells", "",
         "| law | cells | violations | cells with violations | worst min sep. (m) | mean of mean corr. (m/s²) "
         "| deadlocked | counters |", "|---|---|---|---|---|---|---|---|",
@@ -253,7 +264,9 @@ def render_markdown(data: dict[str, Any]) -> str:
             for cell in cells:
                 result = data["rows"].get(cell["key"])
                 lead = f"| {cell['law']} |"
-                if cell["status"] == "n/a":
+                if cell["status"] == "n/a" and cell.get("na") == "dim":
+                    lines.append(f"{lead} n/a: planar law |" + " |" * (len(COLUMNS) + 1))
+                elif cell["status"] == "n/a":
                     lines.append(f"{lead} n/a (N = {law_n_agents(cell['law'])} only) |" + " |" * (len(COLUMNS) + 1))
                 elif result is None:
                     lines.append(f"{lead} not run |" + " |" * (len(COLUMNS) + 1))
@@ -320,6 +333,8 @@ class LawsArgs:
                                                   "is parsed as JSON when possible")
     conditions: str | None = cli.conditions_arg(help="the communication and sensing link of every cell (the "
                                                      "compute times are measured without it)")
+    dim: int = cli.dim_arg(help="D, the dimension the vehicles fly in (EnvConfig.dim): 2 (the plane) or 3 (space; a "
+                                "planar law's cells are n/a and it is not timed)")
     progress: bool = cli.progress_arg()
 
     @property
@@ -333,6 +348,11 @@ class LawsArgs:
             raise ValueError(f"argument --preset: must be one of {list(validate.PRESETS)}, got {self.preset!r}")
         self.shield_options = cli.one_law_options(self.shield, self.shield_options, [DT])
         cli.check_conditions(cli.env_conditions(self.conditions, "--conditions"), "--conditions")
+        for law in self.shield or ():  # a planar law named at dim 3: exit 2 (unnamed, its cells are n/a)
+            try:
+                check_law_dim(law, self.dim)
+            except ValueError as error:
+                raise ValueError(f"argument --shield: {error}") from None
 
 
 def main(args: LawsArgs, provenance: dict[str, Any] | None = None) -> int:
@@ -341,7 +361,7 @@ def main(args: LawsArgs, provenance: dict[str, Any] | None = None) -> int:
     out = Path(args.out)
     options = {args.shield[0]: args.shield_options} if args.shield_options else None
     data = run_leaderboard(out, args.quick, args.seed, args.seeds, args.jobs, args.rows, args.shield, args.progress,
-                           options, cli.env_conditions(args.conditions, "--conditions"), provenance)
+                           options, cli.env_conditions(args.conditions, "--conditions"), provenance, args.dim)
     for law, t in law_totals(data).items():
         print(f"{law}: {t['violations']} violations in {t['cells_with_violations']} of {t['cells']} cells, mean "
               f"correction {t['mean_correction']:.3f} m/s^2, {t['deadlocked']} deadlocked", file=sys.stdout)

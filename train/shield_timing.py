@@ -40,9 +40,11 @@ def bench_shield(
     steps: int = 200,
     seed: int = 0,
     repeats: int = 5,
+    dim: int = 2,
     **options,
 ) -> list[dict]:
-    """Milliseconds per step for one call of ``law`` on all N vehicles of ``random``.
+    """Milliseconds per step for one call of ``law`` on all N vehicles of ``random``, in ``dim`` dimensions
+    (``EnvConfig.dim``: 2, the plane, or 3, space; the rows of a 3-D run say ``"dim": 3``).
 
     The states are those of a GoalSeeker episode under the same law, so the timing
     covers the conflicts the law really meets, not an idle scene. Each step is timed
@@ -63,7 +65,7 @@ def bench_shield(
     for n in sizes:
         if (law_spec_fields(law)[0] or n) != n:  # a law for one N only (two-vehicle)
             continue
-        config = EnvConfig(scenario="random", n_agents=n, max_steps=steps)
+        config = EnvConfig(scenario="random", n_agents=n, max_steps=steps, dim=dim)
         core = SwarmCore(config, batch_size=1)
         core.reset(seeds=[seed])
         policy = GoalSeeker.for_config(config)
@@ -97,7 +99,7 @@ def bench_shield(
         rows.append({
             "law": law, "engine": options.get("engine", "numpy") if "engine" in law_spec_fields(law)[1] else "-",
             "certificate": options.get("certificate", "stopping") if "certificate" in law_spec_fields(law)[1] else "-",
-            "n_agents": n,
+            "n_agents": n, **({"dim": dim} if dim != 2 else {}),
             "median_ms": float(np.median(replay_ms)), "mean_ms": float(replay_ms.mean()),
             "cpu_median_ms": float(1e3 * np.median(cpu)), "cpu_mean_ms": float(1e3 * cpu.mean()),
             "per_vehicle_ms": float(np.median(replay_ms) / n), "in_loop_median_ms": float(np.median(in_loop_ms)),
