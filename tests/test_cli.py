@@ -105,7 +105,8 @@ def test_shield_is_the_law_everywhere(capsys):
     for command in ("ca-eval", "ca-train", "ca-validate", "ca-bench shield"):
         assert "--shield" in exits_2(PARSE[command], ["--shield", "magic"], capsys)
     assert "--shield" in exits_2(tr.parse_args, ["--shield", "two-vehicle"], capsys)  # TRAIN_LAWS only
-    assert "--shield" in exits_2(PARSE["ca-bench shield"], ["--shield", "none"], capsys)
+    # none is timed too (the floor of a call, beside the laws in 3-D: docs/three-d.md)
+    assert PARSE["ca-bench shield"](["--shield", "none,cbf"]).shield == ["none", "cbf"]
     assert set(tr.TRAIN_LAWS) <= set(LAWS)
 
 
