@@ -2,6 +2,7 @@
 
     ca-bench laws --out docs                   # docs/leaderboard.md, leaderboard.json, leaderboard.png
     ca-bench laws --preset quick --out /tmp/l  # tiny sizes (tests)
+    ca-bench laws --dim 3 --out /tmp/l3        # in 3-D: a planar law's cells are "n/a: planar law"
 
 Runs every law of :data:`shield.LAWS` (``none``, ``two-vehicle`` where N = 2,
 ``many-vehicle``, ``robust`` and the peer filters ``cbf`` and ``orca``) on the rows of the

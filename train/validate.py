@@ -3,6 +3,7 @@
     ca-validate --out docs                   # the standard suite -> docs/validation.md + docs/validation.json
     ca-validate --preset quick --out /tmp/v  # tiny sizes (tests)
     ca-validate --report-only                # rebuild results/validation/validation.md from its validation.json
+    ca-validate --dim 3 --sections 3 --shield none,cbf,bvc   # the table in 3-D (a planar law's rows: n/a)
 
 Sections:
 
