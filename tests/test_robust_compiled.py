@@ -158,12 +158,14 @@ from agents import GoalSeeker
 from ca_env import EnvConfig
 from ca_env.core import SwarmCore
 from shield import Shield
-config = EnvConfig(scenario="random", n_agents=16, max_steps=60)
+certificate, steps = sys.argv[1], int(sys.argv[2])
+config = EnvConfig(scenario="random", n_agents=16, max_steps=steps)
 trajectories = []
 for engine in ("numpy", "compiled"):
     core = SwarmCore(config, batch_size=1)
     core.reset(seeds=[0])
-    shield, policy = Shield.for_config("robust", config, engine=engine), GoalSeeker.for_config(config)
+    shield = Shield.for_config("robust", config, engine=engine, certificate=certificate)
+    policy = GoalSeeker.for_config(config)
     applied, engaged = [], 0
     for _ in range(config.max_steps):
         result = shield(core.positions, core.velocities, core.commanded_accelerations(policy.act_array(core.observe())),
@@ -176,19 +178,24 @@ print(json.dumps({"identical": trajectories[0] == trajectories[1], "engaged": en
 """
 
 
-def _probe(disable_jit: bool) -> dict:
+def _probe(disable_jit: bool, certificate: str, steps: int) -> dict:
     env = {**os.environ, "NUMBA_DISABLE_JIT": "1" if disable_jit else "0"}
-    done = subprocess.run([sys.executable, "-c", _REFERENCE_PROBE], capture_output=True, text=True, timeout=900, env=env)
+    done = subprocess.run([sys.executable, "-c", _REFERENCE_PROBE, certificate, str(steps)], capture_output=True,
+                          text=True, timeout=900, env=env)
     assert done.returncode == 0, done.stderr[-2000:]
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
-def test_the_plain_python_reference_runs_the_same_source():
+# The timed certificate's case is short (plain Python runs its kernels through numpy.vectorize, slowly): on random
+# N = 16 its rule first engages at step 21, so 30 steps give it a few engaged steps.
+@pytest.mark.parametrize(("certificate", "steps"), [("stopping", 60), ("timed", 30)], ids=["stopping", "timed"])
+def test_the_plain_python_reference_runs_the_same_source(certificate, steps):
     # NUMBA_DISABLE_JIT=1 runs both engines as plain Python (the primitives through numpy.vectorize, the compiled
     # loop as written): a readable reference. The engines stay identical there, and identical to the compiled code.
-    reference = _probe(True)
+    reference = _probe(True, certificate, steps)
     assert reference["identical"] and reference["engaged"] > 0
-    assert reference["applied"] == _probe(False)["applied"]
+    assert len(reference["applied"]) == steps
+    assert reference["applied"] == _probe(False, certificate, steps)["applied"]
 
 
 def test_batch_rows_are_independent():
