@@ -13,7 +13,7 @@ models that link for a batch of ``B`` swarms of ``N`` vehicles, vectorized over
   disks (balls, with ``EnvConfig.dim = 3``: every vector here is ``(..., D)``, and every disk
   below a D-ball) of radius ``position_noise`` (m) and ``velocity_noise`` (m/s), once per message
   (every receiver of one message gets the same error): bounded, so that a guarantee can
-  be stated (:mod:`shield.robust`).
+  be stated (docs/robust-law.md, "Received views").
 * **Latency.** A message reaches its receivers ``ceil(latency / dt)`` samples after it
   was sent (the first sample at or after ``send time + latency``).
 * **Loss.** Each receiver misses each message with probability ``packet_loss``,

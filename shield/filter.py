@@ -256,7 +256,7 @@ class Shield:
         ``LawSpec.bind`` takes from the config (``options`` named here take precedence): the ``robust``
         law gets the env's ``v_max``, so that it certifies what the vehicles fly, and, with exact states
         (no communication and sensing conditions), the env's non-cooperative mask as its
-        ``non_cooperative`` option (:mod:`shield.robust`, "Non-cooperative vehicles")."""
+        ``non_cooperative`` option (docs/robust-law.md, "Non-cooperative vehicles")."""
         spec = law_spec(law)
         dim = getattr(config, "dim", 2)
         check_law_dim(law, dim, spec)  # before bind: a planar law's options may not fit a 3-D config

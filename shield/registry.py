@@ -259,7 +259,7 @@ def default_spec(function: Callable[..., Any]) -> LawSpec:
 def _bind_robust(config, options: dict) -> dict:
     """The robust law certifies what the vehicles fly: the env's ``v_max``, and with exact states (no
     communication and sensing conditions) the env's non-cooperative mask as ``non_cooperative``
-    (:mod:`shield.robust`, "Non-cooperative vehicles"); options the caller names take precedence."""
+    (docs/robust-law.md, "Non-cooperative vehicles"); options the caller names take precedence."""
     if config.v_max is not None:
         options = {"v_max": config.v_max, **options}
     if not config.has_conditions and config.non_cooperative_mask.any():

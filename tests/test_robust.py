@@ -322,7 +322,7 @@ def test_rotating_and_translating_the_scene_transforms_the_output(law, scene, qu
     assume(_distinct(positions))
     if law.startswith("robust"):
         # The robust law breaks ties between equally good candidates by the vehicles' index parity
-        # (its module docstring, "Ties"), and grid scenes at rest meet its certificates with
+        # (docs/robust-law.md, "Ties"), and grid scenes at rest meet its certificates with
         # equality: test it on generic scenes, every state and nominal moved off the grid.
         rng = np.random.default_rng(jitter_seed)
         positions, velocities, nominal = (x + rng.uniform(-1e-3, 1e-3, x.shape) for x in (positions, velocities, nominal))

@@ -542,11 +542,11 @@ def _engine_only(options: dict[str, Any]) -> None:
 
 
 def _check_against(args) -> None:
-    # The robust law is shield/robust.py in older trees, the package shield/robust/ since issue 22.
+    # The robust law is one module, robust.py, in the shield/ of older trees, the package shield/robust/ since issue 22.
     if args.against is not None and not any((Path(args.against) / "shield" / law).is_file()
                                             for law in ("robust.py", "robust/__init__.py")):
-        raise ValueError(f"argument --against: {args.against} is not a source tree of this project (no shield/robust.py "
-                         "or shield/robust/)")
+        raise ValueError(f"argument --against: {args.against} is not a source tree of this project (no robust law in "
+                         "its shield/)")
 
 
 @dataclass

@@ -1,4 +1,4 @@
-"""Issue 11: the robust law's non_cooperative option (shield/robust/, "Non-cooperative vehicles").
+"""Issue 11: the robust law's non_cooperative option (docs/robust-law.md, "Non-cooperative vehicles").
 
 The first k vehicles (EnvConfig.non_cooperative=k) fly their nominal unshielded; the others run the robust
 law (GoalSeeker nominals), exact states. Case "coast": the non-cooperative vehicles fly a constant velocity

@@ -154,7 +154,7 @@ def _checked_states(where: str, positions, velocities, d_min, a_max, dt, non_coo
 def course_gaps(positions, velocities, non_cooperative, *, a_max, dt) -> np.ndarray:
     """``(..., N, N)`` gaps, m, of the invariant against non-cooperative vehicles on known courses (``inf`` on the diagonal).
 
-    Module docstring, "Non-cooperative vehicles": a cooperative vehicle is its stopping segment
+    docs/robust-law.md, "Non-cooperative vehicles": a cooperative vehicle is its stopping segment
     (:func:`stopping_gaps`), a non-cooperative one its future ray ``{p + v t, t >= 0}``. A pair of
     cooperative vehicles gets the distance between their stopping segments, a cooperative and a
     non-cooperative one the distance from the stopping segment to the ray, and two
