@@ -43,6 +43,22 @@ def test_braking_travel_is_the_simulated_braking():
         assert row[-1] == pytest.approx(row[-2], abs=1e-15)  # stopped within the steps counted
 
 
+def test_braking_travel_is_the_compiled_kernels_sums():
+    # One formula: braking_travel adds the braking primitives in the order of timed_pass_kernel's loop, bit for bit.
+    rng = np.random.default_rng(3)
+    speeds, a_max = np.concatenate([[0.0, 3.0], rng.uniform(0, 6, 20)]), rng.uniform(0.5, 3.0, 22)
+    steps = 60
+    travel = braking_travel(speeds, a_max, DT, steps)
+    for speed, a, row in zip(speeds, a_max, travel):
+        total, sigma = 0.0, float(speed)
+        for k in range(1, steps + 1):
+            after = robust_compiled.braking_speed_kernel(float(speed), float(a) * DT, k)
+            total += robust_compiled.braking_advance_kernel(sigma, after, DT)
+            sigma = after
+            assert row[k] == total, (speed, a, k)
+        assert row[0] == 0.0 and row[-1] > 0.0 or speed == 0.0
+
+
 def test_a_neighbours_braking_after_any_step_stays_in_its_tube():
     """shield.robust.timed.tube_radius bounds how far j's braking after any one input lies from its braking after coasting,
     at every time (sampled inside the steps too), here on 400 random states x 24 inputs. Its growing part is about

@@ -265,6 +265,18 @@ def step_stop_kernel(middle, velocity, inputs, a_max, dt):  # pragma: no cover -
     return segment_end_kernel(middle, new_velocity, stopping_length_kernel(abs(new_velocity), a_max, dt))
 
 
+def braking_speed_kernel(speed, step, k):  # pragma: no cover - compiled
+    """The speed after ``k`` steps of the sampled braking from ``speed``, m/s: ``max(speed - k step, 0)``, where
+    ``step = a_max dt`` is the speed shed per step, m/s."""
+    return max(speed - k * step, 0.0)
+
+
+def braking_advance_kernel(speed, next_speed, dt):  # pragma: no cover - compiled
+    """The distance one step of the sampled braking covers from ``speed`` to ``next_speed`` (m/s), m: the mean of
+    its end speeds times ``dt`` (the deceleration is constant over the step)."""
+    return (speed + next_speed) * (0.5 * dt)
+
+
 def to_disk_kernel(vector, radius):  # pragma: no cover - compiled
     """:func:`ca_env.dynamics.project_to_disk` on one complex number."""
     length = abs(vector)
@@ -342,7 +354,7 @@ def tied_kernel(cost, best, a_max):  # pragma: no cover - compiled
 
 def preferred_kernel(column, other, vehicle):  # pragma: no cover - compiled
     """Whether, of two tied candidate columns, ``column`` is preferred to ``other`` by vehicle ``vehicle`` (its index
-    in its row): even vehicles prefer the lower column, odd ones the higher (module docstring, "Ties")."""
+    in its row): even vehicles prefer the lower column, odd ones the higher (docs/robust-law.md, "Ties")."""
     return column < other if vehicle % 2 == 0 else column > other
 
 
@@ -365,6 +377,8 @@ PRIMITIVES = {
     "to_disk_kernel": "complex128(complex128, float64)",
     "limited_kernel": "complex128(complex128, complex128, float64, float64, float64)",
     "brake_kernel": "complex128(complex128, float64, float64)",
+    "braking_speed_kernel": "float64(float64, float64, int64)",
+    "braking_advance_kernel": "float64(float64, float64, float64)",
     "unit_kernel": "complex128(complex128, float64)",
     "along_kernel": "float64(complex128, complex128)",
     "push_kernel": "complex128(complex128)",
@@ -393,8 +407,8 @@ def _direction(vector, threshold):  # pragma: no cover - compiled
 # Compiled, for the loops below (the order matters: a kernel is compiled after those it calls).
 for _name in ("divided_kernel", "stopping_length_kernel", "corridor_length_kernel", "rho_kernel", "during_kernel", "modulus_kernel",
               "segment_end_kernel", "coast_end_kernel", "step_end_kernel", "step_stop_kernel", "to_disk_kernel",
-              "limited_kernel", "brake_kernel", "unit_kernel", "along_kernel", "push_kernel", "scaled_kernel",
-              "cost_kernel", "recovers_kernel", "tied_kernel", "preferred_kernel", "_direction"):
+              "limited_kernel", "brake_kernel", "braking_speed_kernel", "braking_advance_kernel", "unit_kernel",
+              "along_kernel", "push_kernel", "scaled_kernel", "cost_kernel", "recovers_kernel", "tied_kernel", "preferred_kernel", "_direction"):
     globals()[_name] = _jit(globals()[_name])
 _stopping_length = stopping_length_kernel  # the timed kernels' name for it
 
@@ -439,11 +453,11 @@ def timed_pass_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, sl
         return True
     if 0 < probe <= steps:  # the same sums as the loop below, so the same chord
         for k in range(1, probe + 1):
-            next_i, next_j = max(speed_i - k * step_i, 0.0), max(speed_j - k * step_j, 0.0)
+            next_i, next_j = braking_speed_kernel(speed_i, step_i, k), braking_speed_kernel(speed_j, step_j, k)
             if k == probe:
                 before = (start_j + line_j * travel_j) - (start_i + line_i * travel_i)
-            travel_i += (sigma_i + next_i) * (0.5 * dt)
-            travel_j += (sigma_j + next_j) * (0.5 * dt)
+            travel_i += braking_advance_kernel(sigma_i, next_i, dt)
+            travel_j += braking_advance_kernel(sigma_j, next_j, dt)
             sigma_i, sigma_j = next_i, next_j
         relative = (start_j + line_j * travel_j) - (start_i + line_i * travel_i)
         if scalar_segment_distance(0j, 0j, before, relative) < (
@@ -453,9 +467,9 @@ def timed_pass_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, sl
         sigma_i, sigma_j = speed_i, speed_j
     skip = 0  # steps ahead whose chords are known to pass
     for k in range(1, steps + 1):
-        next_i, next_j = max(speed_i - k * step_i, 0.0), max(speed_j - k * step_j, 0.0)
-        travel_i += (sigma_i + next_i) * (0.5 * dt)
-        travel_j += (sigma_j + next_j) * (0.5 * dt)
+        next_i, next_j = braking_speed_kernel(speed_i, step_i, k), braking_speed_kernel(speed_j, step_j, k)
+        travel_i += braking_advance_kernel(sigma_i, next_i, dt)
+        travel_j += braking_advance_kernel(sigma_j, next_j, dt)
         sigma_i, sigma_j = next_i, next_j
         if skip > 1:  # neither this step's chord nor its end is needed
             skip -= 1
@@ -507,9 +521,9 @@ def timed_probe_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slac
     sigma_i, sigma_j = speed_i, speed_j
     worst, worst_margin = 0, np.inf
     for k in range(1, steps + 1):
-        next_i, next_j = max(speed_i - k * a_i * dt, 0.0), max(speed_j - k * a_j * dt, 0.0)
-        travel_i += (sigma_i + next_i) * (0.5 * dt)
-        travel_j += (sigma_j + next_j) * (0.5 * dt)
+        next_i, next_j = braking_speed_kernel(speed_i, a_i * dt, k), braking_speed_kernel(speed_j, a_j * dt, k)
+        travel_i += braking_advance_kernel(sigma_i, next_i, dt)
+        travel_j += braking_advance_kernel(sigma_j, next_j, dt)
         sigma_i, sigma_j = next_i, next_j
         relative = (start_j + line_j * travel_j) - (start_i + line_i * travel_i)
         margin = scalar_segment_distance(0j, 0j, previous, relative) - (

@@ -144,13 +144,18 @@ from shield.robust.regions import NO_REGIONS
 def braking_travel(speed: np.ndarray, a_max: np.ndarray, dt: float, steps: int) -> np.ndarray:
     """``(..., steps + 1)``: the distance covered after ``k = 0 .. steps`` steps of the sampled braking, m.
 
-    The speed after ``k`` steps is ``max(speed - k a dt, 0)`` and each step covers the mean of
-    its end speeds times ``dt`` (the deceleration is constant over a step).
+    The speed after ``k`` steps is ``max(speed - k a dt, 0)`` and each step covers the mean of its end speeds times
+    ``dt`` (the deceleration is constant over a step): the primitives ``PRIMITIVE["braking_speed"]`` and
+    ``PRIMITIVE["braking_advance"]`` that :func:`shield.robust.compiled.timed_pass_kernel` sums, in its order, so
+    the same bits.
+
+    Args:
+        speed, a_max: ``(...)`` m/s and m/s^2; dt: s; steps: braking steps to count.
     """
     k = np.arange(steps + 1)
-    sigma = np.maximum(speed[..., None] - k * (a_max[..., None] * dt), 0.0)
+    sigma = PRIMITIVE["braking_speed"](speed[..., None], a_max[..., None] * dt, k)
     travel = np.zeros(sigma.shape)
-    np.cumsum((sigma[..., :-1] + sigma[..., 1:]) * (0.5 * dt), axis=-1, out=travel[..., 1:])
+    np.cumsum(PRIMITIVE["braking_advance"](sigma[..., :-1], sigma[..., 1:], dt), axis=-1, out=travel[..., 1:])
     return travel
 
 
