@@ -36,6 +36,8 @@ def test_leaderboard_quick(tmp_path):
         law = plan[key]["law"]
         if law == "robust":
             assert r["violations"] == 0
+        # The liveness metric in every cell: a share, never above the goals (a timely vehicle reached its goal).
+        assert 0.0 <= r["timely_goals"] <= r["goals_reached"], (key, r)
         if law in ("cbf", "orca", "bvc"):
             assert set(r["counters"]) == {"cbf": {"cbf_infeasible"}, "orca": {"orca_projection_binds", "orca_fallbacks"},
                                           "bvc": {"bvc_outside", "bvc_sidestep", "bvc_infeasible"}}[law]
@@ -46,6 +48,12 @@ def test_leaderboard_quick(tmp_path):
     for law in laws:
         assert f"| {law} |" in markdown
     assert "cbf_infeasible" in markdown
+    # The per-law totals in the JSON, with the mean of the cells' timely goals, and as a column on the page.
+    for law, total in data["totals"].items():
+        done = [r["timely_goals"] for key, r in rows.items() if plan[key]["law"] == law]
+        assert total["timely_goals"] == pytest.approx(sum(done) / len(done))
+        assert f"| {total['deadlocked']} | {total['timely_goals']:.3f} |" in markdown
+    assert "| deadlocked | mean timely goals | counters |" in markdown and "| timely goals |" in markdown
     # provenance: the command as given and the commit, in the JSON and in the page's first lines
     made = data["provenance"]
     assert made["command"] == (f"ca-bench laws --preset quick --rows crossing2,line6 --shield {','.join(laws)} --out "

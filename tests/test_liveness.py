@@ -76,3 +76,29 @@ def test_unshielded_is_timely_and_shielded_at_most_its_goals():
     shielded = rollout(config, policy, [0, 1, 2], law="bvc").metrics
     assert shielded["timely_goals"] <= shielded["goals_reached"]
     assert shielded["timely_goals"] < 1.0  # measured 0.79: the cells slow some vehicles past twice the bound
+
+
+def test_compare_tables_show_timely_goals_and_na_for_older_summaries():
+    import copy
+    import json
+    from pathlib import Path
+
+    from train import compare
+
+    recorded = json.loads((Path(__file__).parents[1] / "docs" / "compare" / "summary.json").read_text())
+    old = compare.markdown(recorded)  # recorded before the metric: its column says n/a, the page still renders
+    header = next(line for line in old.splitlines() if line.startswith("| condition | goals |"))
+    assert header.split(" | ")[2] == "timely goals"
+    first_arm = next(iter(recorded["conditions"]))
+
+    def table_row(page: str) -> str:  # the first arm's row of the first evaluation set's table
+        lines = page.splitlines()
+        start = next(k for k, line in enumerate(lines) if line.startswith("| condition | goals |"))
+        return next(line for line in lines[start:] if line.startswith(f"| {first_arm} | "))
+
+    assert table_row(old).split(" | ")[2] == "n/a"
+    new = copy.deepcopy(recorded)
+    for condition in new["conditions"].values():
+        for entry in condition["eval"].values():
+            entry["timely_goals"] = {"mean": 0.625, "ci95": 0.05}
+    assert table_row(compare.markdown(new)).split(" | ")[2] == "0.62 ± 0.05"

@@ -668,6 +668,10 @@ def summarise(args: CompareArgs, trained: dict, evaluated: dict, wall_time: floa
 
 # --- outputs --------------------------------------------------------------------------------------
 
+#: A metric a recorded summary lacks (one from before the metric): shown as n/a.
+_MISSING = {"mean": None, "ci95": None}
+
+
 def _cell(entry: dict[str, Any], digits: int = 2) -> str:
     if entry["mean"] is None:
         return "n/a"
@@ -676,7 +680,8 @@ def _cell(entry: dict[str, Any], digits: int = 2) -> str:
 
 
 TABLE_METRICS = (
-    ("goals_reached", "goals", 2), ("mean_time_to_goal", "time to goal (s)", 1), ("mean_return", "return", 1),
+    ("goals_reached", "goals", 2), ("timely_goals", "timely goals", 2), ("mean_time_to_goal", "time to goal (s)", 1),
+    ("mean_return", "return", 1),
     ("violations_per_1000_agent_steps", "viol./1000", 2), ("episodes_with_violation", "ep. w/ viol.", 2),
     ("min_separation", "min sep. (m)", 2), ("intervention_rate", "interv. rate", 3), ("mean_correction", "corr. (m/s²)", 3),
 )
@@ -736,7 +741,8 @@ def markdown(summary: dict[str, Any]) -> str:
                   "|---|" + "---|" * len(columns)]
         for name, c in summary["conditions"].items():
             row = c["eval"][set_name]
-            lines.append(f"| {name} | " + " | ".join(_cell(row[m], d) for m, _, d in columns) + " |")
+            # .get: a summary recorded before a metric (timely_goals) shows n/a there.
+            lines.append(f"| {name} | " + " | ".join(_cell(row.get(m, _MISSING), d) for m, _, d in columns) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -752,7 +758,7 @@ def plot_bars(summary: dict[str, Any], out: Path) -> list[Path]:
         figure = Figure(figsize=(9, 3.6), dpi=100)
         axes = figure.subplots()
         for k, name in enumerate(names):
-            entries = [summary["conditions"][name]["eval"][s][metric] for s in sets]
+            entries = [summary["conditions"][name]["eval"][s].get(metric, _MISSING) for s in sets]
             means = [e["mean"] if e["mean"] is not None else np.nan for e in entries]
             errors = [e["ci95"] if e["ci95"] is not None else 0.0 for e in entries]
             axes.bar(np.arange(len(sets)) + (k - (len(names) - 1) / 2) * width, means, width, yerr=errors, capsize=2, label=name)

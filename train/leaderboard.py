@@ -15,8 +15,8 @@ each law's own failure counters (ORCA projections that bind, infeasible barrier 
 come from :attr:`shield.ShieldResult.counters`.
 
 ``leaderboard.json`` is rewritten as every cell finishes (an interrupted run keeps what
-it did); ``leaderboard.md`` and the plot are written at the end. All three are written
-atomically.
+it did); at the end it gets ``totals`` (:func:`law_totals`), and ``leaderboard.md`` and the
+plot are written. All three are written atomically.
 """
 
 from __future__ import annotations
@@ -47,6 +47,7 @@ COLUMNS = (
     ("violations", "violations", 0), ("min_separation", "min sep. (m)", 3), ("goals_reached", "goals", 3),
     ("mean_time_to_goal", "time to goal (s)", 1), ("intervention_rate", "intervention", 3),
     ("mean_correction", "mean corr. (m/s²)", 3), ("deadlocked", "deadlocked", 0),
+    ("timely_goals", "timely goals", 3),
 )
 
 
@@ -135,6 +136,7 @@ def run_leaderboard(out: Path, quick: bool = False, seed: int = 0, seeds: Sequen
     data["meta"]["finished"] = time.strftime("%Y-%m-%d %H:%M:%S %Z")
     data["meta"]["runtime_s"] = time.time() - started
     data["meta"]["load_at_end"] = list(os.getloadavg())
+    data["totals"] = law_totals(data)  # the page's per-law table, in the JSON too
     write()
     cli.atomic_write_text(out / "leaderboard.md", render_markdown(data))
     plot(data, out / "leaderboard.png")
@@ -161,7 +163,8 @@ def _counters(result: dict[str, Any]) -> str:
 
 def law_totals(data: dict[str, Any]) -> dict[str, dict[str, Any]]:
     """Per law, over its finished cells: cells, violations, cells with violations, worst separation,
-    mean of the cells' mean corrections, deadlocked vehicles, summed counters."""
+    mean of the cells' mean corrections, deadlocked vehicles, mean of the cells' timely goals (None where no cell
+    recorded it: results from before the metric), summed counters."""
     totals = {}
     for law in data["meta"]["settings"]["laws"]:
         done = [data["rows"][c["key"]] for c in data["plan"]
@@ -172,12 +175,14 @@ def law_totals(data: dict[str, Any]) -> dict[str, dict[str, Any]]:
         for r in done:
             for name, count in (r.get("counters") or {}).items():
                 counters[name] = counters.get(name, 0) + count
+        timely = [r["timely_goals"] for r in done if r.get("timely_goals") is not None]
         totals[law] = {
             "cells": len(done), "violations": sum(r["violations"] for r in done),
             "cells_with_violations": sum(r["violations"] > 0 for r in done),
             "worst_min_separation": min(r["min_separation"] for r in done),
             "mean_correction": float(np.mean([r["mean_correction"] for r in done])),
-            "deadlocked": sum(r["deadlocked"] for r in done), "counters": counters,
+            "deadlocked": sum(r["deadlocked"] for r in done),
+            "timely_goals": float(np.mean(timely)) if timely else None, "counters": counters,
         }
     return totals
 
@@ -226,17 +231,20 @@ def render_markdown(data: dict[str, Any]) -> str:
         "15 m neighbour distance, 10 neighbours (shield/orca.py). Metrics as defined in ca_env/episode.py, "
         "counted from the vehicles' actual positions. Counters: `orca_projection_binds` = vehicle-steps where "
         "ORCA's velocity change needed more than a_max (its guarantee ends there); `orca_fallbacks` = non-finite "
-        "ORCA output (braked); `cbf_infeasible` = vehicle-steps whose barrier QP was infeasible (braked).", "",
+        "ORCA output (braked); `cbf_infeasible` = vehicle-steps whose barrier QP was infeasible (braked). Timely goals: "
+        "the share of vehicles that reach their goal within twice their unshielded time (ca_env/episode.py; — in "
+        "results recorded before the metric).", "",
         *([f"**dim = {dim}**: the vehicles fly in {dim} dimensions (`EnvConfig(dim={dim})`, docs/three-d.md); "
            "a planar law's cells are n/a and it is not timed.", ""] if dim != 2 else []),
         "## Per law, over all cells", "",
         "| law | cells | violations | cells with violations | worst min sep. (m) | mean of mean corr. (m/s²) "
-        "| deadlocked | counters |", "|---|---|---|---|---|---|---|---|",
+        "| deadlocked | mean timely goals | counters |", "|---|---|---|---|---|---|---|---|---|",
     ]
     for law, t in law_totals(data).items():
         counters = ", ".join(f"{k} {v}" for k, v in t["counters"].items()) or "—"
         lines.append(f"| {law} | {t['cells']} | {t['violations']} | {t['cells_with_violations']} | "
-                     f"{t['worst_min_separation']:.3f} | {t['mean_correction']:.3f} | {t['deadlocked']} | {counters} |")
+                     f"{t['worst_min_separation']:.3f} | {t['mean_correction']:.3f} | {t['deadlocked']} | "
+                     f"{_fmt(t['timely_goals'], 3)} | {counters} |")
     bench = data.get("bench") or {}
     if bench.get("laws"):
         sizes = bench["sizes"]
@@ -274,7 +282,7 @@ def render_markdown(data: dict[str, Any]) -> str:
                 elif result.get("status") == "error":
                     lines.append(f"{lead} error: {result['error']} |" + " |" * (len(COLUMNS) + 1))
                 else:
-                    values = " | ".join(_fmt(result[key], digits) for key, _, digits in COLUMNS)
+                    values = " | ".join(_fmt(result.get(key), digits) for key, _, digits in COLUMNS)
                     certified = result.get("certified_start")
                     lines.append(f"{lead} {values} | {_counters(result)} | "
                                  f"{'—' if certified is None else 'yes' if certified else 'no'} |")

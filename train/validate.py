@@ -241,7 +241,7 @@ def run_cell(cell: dict[str, Any], seeds: Sequence[int]) -> dict[str, Any]:
                      shield_options=shield_options)
     m = result.metrics
     keys = ("violations", "min_separation", "intervention_rate", "mean_correction", "goals_reached", "deadlocked",
-            "mean_time_to_goal", "agent_steps", "certified_start")
+            "mean_time_to_goal", "agent_steps", "certified_start", "timely_goals")
     out = {k: m[k] for k in keys}
     if "counters" in m:  # the law's own failure counters (peer laws)
         out["counters"] = m["counters"]
