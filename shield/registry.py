@@ -352,6 +352,17 @@ _BUILTIN: dict[str, LawSpec] = {
         bind=_bind_bvc,
     ),
 }
+# The robust law with its separate_moving option always on, under its own name (shield/separating.py): its own
+# leaderboard and envelope rows, the robust law's options less the two it fixes, its certified start and bind.
+_BUILTIN["robust-separating"] = LawSpec(
+    "shield.separating:robust_separating_law",
+    options={name: check for name, check in _BUILTIN["robust"].options.items()
+             if name not in ("separate", "separate_moving")},  # shield.separating.FIXED_OPTIONS
+    certified_start="shield.robust:uncertified_pairs",
+    view_law="shield.separating:robust_separating_view_law",
+    view_check="shield.robust:check_view_memory",
+    bind=_bind_robust,
+)
 #: The built-in laws' names, in order.
 BUILTIN_LAWS: tuple[str, ...] = tuple(_BUILTIN)
 
@@ -538,7 +549,8 @@ class _PeerNames(Sequence):
 
 
 #: Every law, name -> :class:`LawSpec`: the built-in ones (``none``, ``two-vehicle``, ``many-vehicle``,
-#: ``robust``, the peers ``cbf``, ``orca`` and ``bvc``), then any :func:`register_law` added (a live, read-only view).
+#: ``robust``, the peers ``cbf``, ``orca`` and ``bvc``, ``robust-separating``), then any :func:`register_law` added
+#: (a live, read-only view).
 LAWS: Mapping[str, LawSpec] = MappingProxyType(_SPECS)
 #: Laws defined for one swarm size only: name -> N (the others take any N >= 1). From ``LawSpec.n_agents``.
 LAW_N_AGENTS: Mapping[str, int] = _SpecView(lambda spec: spec.n_agents, "name -> the one N the law is defined for")

@@ -87,7 +87,7 @@ def test_leaderboard_in_three_d(tmp_path, final_shapes):
     ran = {c["law"] for c in data["plan"] if c["status"] == "todo"}
     assert ran == {"none", "cbf", "bvc"}
     assert {c["law"] for c in data["plan"] if c.get("na") == "dim"} == {"two-vehicle", "many-vehicle", "robust",
-                                                                        "orca"}
+                                                                        "orca", "robust-separating"}
     assert all(data["rows"][c["key"]]["status"] == "done" for c in data["plan"] if c["status"] == "todo")
     assert set(data["bench"]["laws"]) == {"none", "cbf", "bvc"} and data["bench"]["dim"] == 3
     assert all(row["dim"] == 3 for rows in data["bench"]["laws"].values() for row in rows)

@@ -283,13 +283,15 @@ def test_a_user_law_steps_the_sb3_adapter():
 def test_the_built_in_specs_and_the_tables_derived_from_them():
     from shield.registry import BUILTIN_LAWS, law_spec
 
-    assert BUILTIN_LAWS == ("none", "two-vehicle", "many-vehicle", "robust", "cbf", "orca", "bvc") == tuple(LAWS)
+    assert BUILTIN_LAWS == ("none", "two-vehicle", "many-vehicle", "robust", "cbf", "orca", "bvc",
+                            "robust-separating") == tuple(LAWS)
     assert dict(LAW_N_AGENTS) == {"two-vehicle": 2}
     assert tuple(PEER_LAWS) == ("cbf", "orca", "bvc")
     from shield.filter import LAW_REQUIRES
 
     assert dict(LAW_REQUIRES) == {"orca": ("pyrvo", "peers")}
-    assert dict(CERTIFIED_STARTS) == {"robust": "shield.robust:uncertified_pairs"}
+    assert dict(CERTIFIED_STARTS) == {"robust": "shield.robust:uncertified_pairs",
+                                      "robust-separating": "shield.robust:uncertified_pairs"}
     assert LAW_OPTIONS["none"] == {} and set(LAW_OPTIONS) == set(LAWS)
     robust = law_spec("robust")
     from shield import robust as robust_module
@@ -299,7 +301,7 @@ def test_the_built_in_specs_and_the_tables_derived_from_them():
     assert robust.resolved("certified_start") is robust_module.uncertified_pairs
     assert robust.resolved("view_check") is robust_module.check_view_memory
     assert all(law_spec(law).view_law is None and law_spec(law).bind is None for law in LAWS
-               if law not in ("robust", "bvc"))
+               if law not in ("robust", "bvc", "robust-separating"))
     from shield import bvc as bvc_module
 
     assert law_spec("bvc").resolved("view_law") is bvc_module.bvc_view_law

@@ -435,20 +435,25 @@ def first_episode_separations(result, config: EnvConfig) -> tuple[np.ndarray, np
 
 def safety_claim(args: EvalArgs) -> str | None:
     """Why the robust law's safety claim does not hold under ``args``' link and options
-    (:func:`shield.robust.compensated_claim`), or None where it holds or the law states none. The law is given the
+    (:func:`shield.robust.compensated_claim`, with its condition 7 for the option ``separate_moving`` and the law
+    ``robust-separating``: :func:`shield.separating.separating_claim`), or None where it holds or the law states none. The law is given the
     env's non-cooperative mask unless ``--shield-option non_cooperative`` names one (:meth:`Shield.for_config`); a
     vehicle either marks flies its nominal input, and only the ``zero`` policy makes them coast."""
-    if args.shield != "robust":
+    if args.shield not in ("robust", "robust-separating"):  # the laws whose claim compensated_claim states
         return None
     from shield.robust import compensated_claim
+    from shield.separating import NAME as SEPARATING, separating_claim
 
     config, options = args.config, args.shield_options
     env_mask = config.non_cooperative_mask
     given = options.get("non_cooperative", tuple(env_mask) if not config.has_conditions else None)
     law_mask = np.zeros(config.n_agents, dtype=bool) if given is None else np.broadcast_to(
         np.asarray(given, dtype=bool), (config.n_agents,))
-    return compensated_claim(config, v_max=options.get("v_max"), non_cooperative=env_mask | law_mask,
-                             treats_non_cooperative=bool(np.all(law_mask[env_mask])), coasting=args.policy == "zero")
+    conditions = dict(v_max=options.get("v_max"), non_cooperative=env_mask | law_mask,
+                      treats_non_cooperative=bool(np.all(law_mask[env_mask])), coasting=args.policy == "zero")
+    if args.shield == SEPARATING:  # its claim names condition 7 (shield.separating)
+        return separating_claim(config, **conditions)
+    return compensated_claim(config, separate_moving=bool(options.get("separate_moving", False)), **conditions)
 
 
 def evaluate(args: EvalArgs, provenance: dict[str, Any] | None = None) -> dict[str, Any]:
