@@ -7,12 +7,13 @@
 Over a grid of latency x position error, and over packet loss, with the other conditions
 at the STARMAC-like preset (:data:`train.validate.CONDITION_PRESETS`), the robust law runs
 compensated and uncompensated on the same seeds (:func:`train.rollout.rollout`): violations
-(pair-steps below d_min from the actual positions), minimum separation, goals reached and
-intervention rate. ``--shield`` adds other laws of :data:`shield.filter.LAWS` (the peer
-filters ``orca`` and ``cbf``): like every law under the conditions they run on each
-vehicle's received view (:meth:`shield.Shield.filter_view`: one swarm per receiver, its own
-row kept), taking the last messages as exact current states; only ``robust`` compensates,
-so they appear once, as "on view". Writes ``envelope.json`` and heat maps
+(pair-steps below d_min from the actual positions), minimum separation, goals reached, timely
+goals (within twice the unshielded time, :mod:`ca_env.episode`) and intervention rate.
+``--shield`` adds other laws of :data:`shield.filter.LAWS`: ``robust-separating`` (it
+compensates too, and runs compensated only) and the peer filters ``bvc``, ``orca`` and ``cbf``,
+which like every law without a view law run on each vehicle's received view
+(:meth:`shield.Shield.filter_view`: one swarm per receiver, its own row kept), taking the last
+messages as exact current states; they appear once, as "on view". Writes ``envelope.json`` and heat maps
 ``latency_position.png`` and ``packet_loss.png`` (each file atomically).
 """
 
@@ -32,7 +33,10 @@ from shield.filter import LAWS
 from train import cli
 from train.provenance import provenance
 
-METRICS = ("violations", "min_separation", "goals_reached", "intervention_rate")
+METRICS = ("violations", "min_separation", "goals_reached", "timely_goals", "intervention_rate")
+#: The law that runs both compensated and uncompensated (the comparison the envelope was made for); any other law with
+#: a view law (``robust-separating``) runs compensated only, and every law without one once, on each view.
+BOTH_WAYS = "robust"
 
 
 def run_cell(scenario: str, n_agents: int, t_sim: float, seeds: Sequence[int], conditions: dict[str, Any],
@@ -47,7 +51,7 @@ def run_cell(scenario: str, n_agents: int, t_sim: float, seeds: Sequence[int], c
     result = rollout(config, make_policy("goal", config, seed=seeds[0]), list(seeds), law=law,
                      shield_options={"compensate": compensate})
     m = result.metrics
-    return {**{k: m[k] for k in METRICS}, "certified_start": m["certified_start"], "conditions": conditions,
+    return {**{k: m.get(k) for k in METRICS}, "certified_start": m["certified_start"], "conditions": conditions,
             "compensate": compensate, "law": law}
 
 
@@ -67,10 +71,12 @@ def compensates(law: str) -> bool:
 
 
 def settings(laws: Sequence[str]) -> list[tuple[str, bool]]:
-    """``(law, compensate)`` per row of the figures: a law that compensates (robust) both ways, first, every
-    other law once (it never compensates)."""
+    """``(law, compensate)`` per row of the figures: the laws that compensate first, :data:`BOTH_WAYS` (robust)
+    compensated and uncompensated, any other (robust-separating) compensated only; then every other law once (it
+    never compensates)."""
     both = [law for law in laws if compensates(law)]
-    return [(law, c) for law in both for c in (True, False)] + [(law, False) for law in laws if law not in both]
+    return ([(law, c) for law in both for c in ((True, False) if law == BOTH_WAYS else (True,))]
+            + [(law, False) for law in laws if law not in both])
 
 
 def setting_label(law: str, compensate: bool) -> str:
@@ -110,6 +116,12 @@ def envelope(scenario: str, n_agents: int, t_sim: float, seeds: Sequence[int], l
     return out
 
 
+def _value(cell: dict[str, Any], metric: str) -> float:
+    """A cell's metric as a float, NaN where the cell has none (recorded before the metric, or undefined)."""
+    value = cell.get(metric)
+    return np.nan if value is None else float(value)
+
+
 def _figure_png(draw) -> bytes:
     import matplotlib
 
@@ -134,12 +146,13 @@ def heat_maps(data: dict[str, Any]) -> bytes:
         for row, (law, compensate) in enumerate(rows):
             cells = _cells(data["grid"], law, compensate)
             for col, metric in enumerate(METRICS):
-                values = np.array([c[metric] for c in cells], dtype=float).reshape(len(latencies), len(errors))
+                # .get: a file recorded before a metric (timely_goals) draws it blank (NaN).
+                values = np.array([_value(c, metric) for c in cells], dtype=float).reshape(len(latencies), len(errors))
                 ax = axes[row, col]
                 image = ax.imshow(values, origin="lower", aspect="auto", cmap="viridis")
                 for (i, j), v in np.ndenumerate(values):
-                    ax.text(j, i, f"{v:.0f}" if metric == "violations" else f"{v:.2f}", ha="center", va="center",
-                            color="w", fontsize=8)
+                    ax.text(j, i, "—" if not np.isfinite(v) else f"{v:.0f}" if metric == "violations" else f"{v:.2f}",
+                            ha="center", va="center", color="w", fontsize=8)
                 ax.set_xticks(range(len(errors)), [f"{e:g}" for e in errors])
                 ax.set_yticks(range(len(latencies)), [f"{l:g}" for l in latencies])
                 ax.set_xlabel("position error bound, m")
@@ -163,7 +176,7 @@ def loss_plot(data: dict[str, Any]) -> bytes:
         for col, metric in enumerate(METRICS):
             ax = axes[0, col]
             for law, compensate in settings(data.get("laws", ["robust"])):
-                values = [c[metric] for c in _cells(data["loss"], law, compensate)]
+                values = [_value(c, metric) for c in _cells(data["loss"], law, compensate)]
                 label = setting_label(law, compensate)
                 ax.plot(losses, values, marker="o", label=f"{law} {label}" if compensates(law) else label)
             ax.set_xlabel("packet loss")
@@ -200,8 +213,9 @@ class EnvelopeArgs:
     packet_losses: list[float] = cli.list_arg([0.0, 0.1, 0.3, 0.5, 0.9], item=float, minimum=0.0, metavar="P",
                                               help="comma-separated packet-loss probabilities")
     laws: list[str] = cli.shield_arg(["robust"], many=True, choices=tuple(LAWS),
-                                     help="comma-separated laws: robust (compensated and not) and any other, e.g. "
-                                          "the peers orca, cbf (on each vehicle's view)")
+                                     help="comma-separated laws: robust (compensated and not), robust-separating "
+                                          "(compensated) and any other, e.g. the peers bvc, orca, cbf (on each "
+                                          "vehicle's view)")
     jobs: int = cli.jobs_arg(2, help="worker processes over grid points")
     progress: bool = cli.progress_arg()
 
