@@ -260,6 +260,11 @@ def _bind_robust(config, options: dict) -> dict:
     """The robust law certifies what the vehicles fly: the env's ``v_max``, and with exact states (no
     communication and sensing conditions) the env's non-cooperative mask as ``non_cooperative``
     (docs/robust-law.md, "Non-cooperative vehicles"); options the caller names take precedence."""
+    if getattr(config, "v_max_z", None) is not None:
+        # The law certifies its inputs under the ball |v| <= v_max (shield.robust.compiled.limited_d_kernel), not the
+        # env's cylinder: what it certified would not be what flies.
+        raise ValueError("law 'robust' does not cover a vertical speed limit (EnvConfig.v_max_z); "
+                         "use v_max alone (the ball |v| <= v_max) with the robust law")
     if config.v_max is not None:
         options = {"v_max": config.v_max, **options}
     if not config.has_conditions and config.non_cooperative_mask.any():
@@ -311,6 +316,7 @@ _BUILTIN: dict[str, LawSpec] = {
         view_law="shield.robust:robust_view_law",
         view_check="shield.robust:check_view_memory",
         bind=_bind_robust,
+        dims=(2, 3),
     ),
     "cbf": LawSpec(
         "shield.cbf:cbf_law",

@@ -319,7 +319,7 @@ def _fly(law, config, steps, seed=0, **options):
     return violations, closest, float(core.reached.mean())
 
 
-@pytest.mark.parametrize("law", ["robust", "two-vehicle", "many-vehicle", "orca"])
+@pytest.mark.parametrize("law", ["two-vehicle", "many-vehicle", "orca"])
 def test_planar_laws_refuse_space_in_one_line(law):
     from shield.filter import Shield, filter_accelerations
 
@@ -334,17 +334,17 @@ def test_ca_eval_refuses_a_planar_law_in_space_with_exit_2(capsys):
     from train import evaluate
 
     with pytest.raises(SystemExit) as exit_info:
-        evaluate.parse_args(["--dim", "3", "--shield", "robust"])
+        evaluate.parse_args(["--dim", "3", "--shield", "many-vehicle"])
     assert exit_info.value.code == 2
     error = capsys.readouterr().err.strip().splitlines()[-1]
-    assert "law 'robust' is planar (dim 2)" in error and "Traceback" not in capsys.readouterr().err
+    assert "law 'many-vehicle' is planar (dim 2)" in error and "Traceback" not in capsys.readouterr().err
 
 
 def test_law_dims_are_declared():
     from shield.registry import LAW_DIMS, LawSpec
 
-    assert LAW_DIMS["cbf"] == LAW_DIMS["bvc"] == LAW_DIMS["none"] == (2, 3)
-    assert LAW_DIMS["robust"] == LAW_DIMS["orca"] == LAW_DIMS["two-vehicle"] == LAW_DIMS["many-vehicle"] == (2,)
+    assert LAW_DIMS["cbf"] == LAW_DIMS["bvc"] == LAW_DIMS["none"] == LAW_DIMS["robust"] == (2, 3)
+    assert LAW_DIMS["orca"] == LAW_DIMS["two-vehicle"] == LAW_DIMS["many-vehicle"] == (2,)
     for bad in ((), (4,), [2, 3], (2.0,), "3"):
         with pytest.raises(ValueError, match="LawSpec.dims"):
             LawSpec("shield.filter:passthrough", dims=bad)

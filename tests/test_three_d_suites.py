@@ -38,14 +38,14 @@ def test_validate_table_in_three_d(tmp_path, final_shapes):
     assert data["meta"]["settings"]["dim"] == 3
     plan = data["table"]["plan"]
     ran = [c for c in plan if c["status"] == "todo"]
-    assert {c["law"] for c in ran} == {"none"}  # the suite's other laws are planar
+    assert {c["law"] for c in ran} == {"none", "robust"}  # the suite's other laws are planar
     assert all(c["dim"] == 3 for c in plan)
-    assert {c["law"] for c in plan if c.get("na") == "dim"} == {"two-vehicle", "many-vehicle", "robust"}
+    assert {c["law"] for c in plan if c.get("na") == "dim"} == {"two-vehicle", "many-vehicle"}
     assert set(data["table"]["rows"]) == {c["key"] for c in ran}
     assert final_shapes and all(shape == (3, (2, 3)) for shape in final_shapes)
     report = (tmp_path / "validation.md").read_text()
     assert "--dim 3" in report and "**dim = 3**" in report
-    assert report.count("n/a: planar law") == 3
+    assert report.count("n/a: planar law") == 2
 
 
 def test_validate_at_dim_two_records_the_plane(tmp_path, final_shapes):
@@ -61,7 +61,7 @@ def test_validate_at_dim_two_records_the_plane(tmp_path, final_shapes):
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["--dim", "3", "--sections", "3", "--shield", "none,robust"], "argument --shield: law 'robust' is planar"),
+    (["--dim", "3", "--sections", "3", "--shield", "none,many-vehicle"], "argument --shield: law 'many-vehicle' is planar"),
     (["--dim", "3"], "argument --dim: dim 3 applies to section 3"),
     (["--dim", "4", "--sections", "3"], "argument --dim: invalid choice"),
 ])
@@ -85,25 +85,24 @@ def test_leaderboard_in_three_d(tmp_path, final_shapes):
     data = json.loads((tmp_path / "leaderboard.json").read_text())
     assert data["meta"]["settings"]["dim"] == 3
     ran = {c["law"] for c in data["plan"] if c["status"] == "todo"}
-    assert ran == {"none", "cbf", "bvc"}
-    assert {c["law"] for c in data["plan"] if c.get("na") == "dim"} == {"two-vehicle", "many-vehicle", "robust",
-                                                                        "orca"}
+    assert ran == {"none", "robust", "cbf", "bvc"}
+    assert {c["law"] for c in data["plan"] if c.get("na") == "dim"} == {"two-vehicle", "many-vehicle", "orca"}
     assert all(data["rows"][c["key"]]["status"] == "done" for c in data["plan"] if c["status"] == "todo")
-    assert set(data["bench"]["laws"]) == {"none", "cbf", "bvc"} and data["bench"]["dim"] == 3
+    assert set(data["bench"]["laws"]) == {"none", "robust", "cbf", "bvc"} and data["bench"]["dim"] == 3
     assert all(row["dim"] == 3 for rows in data["bench"]["laws"].values() for row in rows)
     assert final_shapes and all(shape == (3, (2, 3)) for shape in final_shapes)
     markdown = (tmp_path / "leaderboard.md").read_text()
     assert "--dim 3" in markdown and "**dim = 3**" in markdown
-    assert markdown.count("| robust | n/a: planar law |") == 2  # one per nominal
+    assert markdown.count("| many-vehicle | n/a: planar law |") == 2  # one per nominal
 
 
 def test_leaderboard_refuses_a_named_planar_law(tmp_path, capsys):
     from train.bench import main
 
     with pytest.raises(SystemExit) as exit_info:
-        main(["laws", "--preset", "quick", "--dim", "3", "--shield", "cbf,robust", "--out", str(tmp_path)])
+        main(["laws", "--preset", "quick", "--dim", "3", "--shield", "cbf,many-vehicle", "--out", str(tmp_path)])
     assert exit_info.value.code == 2
-    assert "argument --shield: law 'robust' is planar" in capsys.readouterr().err
+    assert "argument --shield: law 'many-vehicle' is planar" in capsys.readouterr().err
     assert not (tmp_path / "leaderboard.json").exists()
 
 
@@ -117,6 +116,6 @@ def test_bench_shield_times_both_dims_in_one_run(tmp_path, capsys):
     assert [(row["law"], row.get("dim", 2)) for row in rows] == [("none", 2), ("cbf", 2), ("none", 3), ("cbf", 3)]
     assert all(row["median_ms"] > 0 for row in rows)
     with pytest.raises(SystemExit) as exit_info:
-        main(["shield", "--shield", "bvc,robust", "--dim", "3"])
+        main(["shield", "--shield", "bvc,many-vehicle", "--dim", "3"])
     assert exit_info.value.code == 2
-    assert "argument --dim: law 'robust' is planar" in capsys.readouterr().err
+    assert "argument --dim: law 'many-vehicle' is planar" in capsys.readouterr().err

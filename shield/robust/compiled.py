@@ -916,3 +916,566 @@ def compiled_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: floa
 def _flat(values, dtype) -> np.ndarray:
     """``values`` as a contiguous 1-D array of ``dtype``; empty for None (what the loop reads as "not given")."""
     return np.zeros(0, dtype=dtype) if values is None else np.ascontiguousarray(values, dtype=dtype).reshape(-1)
+
+
+# ---------------------------------------------------------------- the primitives in D dimensions
+#
+# The robust law in D = 2 or 3 dimensions on real ``(M, D)`` arrays (docs/robust-law.md, "In D dimensions"). Each
+# vector formula of the planar primitives above once more, over a float64 vector of length D (a loop over the last
+# axis), for the compiled loop _law_d and, through numpy generalized ufuncs built from the same functions
+# (shield.robust.primitives.SPACE), for the numpy engine: the two engines round alike in space as in the plane.
+# Vector-valued kernels write into their last argument (``out``, length D; it may be one of the inputs), so that
+# the generalized ufunc is the kernel itself and the loop allocates nothing. The speed-only formulas
+# (stopping_length_kernel, rho_kernel, ...) are dimension-free and shared. The planar, complex path is kept as it
+# is, bit for bit (its golden digests); these kernels serve dim 3.
+
+
+def norm_d_kernel(vector):  # pragma: no cover - compiled
+    """``|vector|`` of a real vector: hypot over the components in order (at D = 2, numba's ``abs`` of a complex)."""
+    length = np.hypot(vector[0], vector[1])
+    for k in range(2, vector.size):
+        length = np.hypot(length, vector[k])
+    return length
+
+
+def dot_d_kernel(a, b):  # pragma: no cover - compiled
+    """``a . b``, the sum in component order: the component of ``a`` along a unit ``b``."""
+    total = a[0] * b[0]
+    for k in range(1, a.size):
+        total += a[k] * b[k]
+    return total
+
+
+def point_segment_square_d_kernel(p, a, b):  # pragma: no cover - compiled
+    """The squared distance from point ``p`` to segment ``[a, b]`` (a point where ``a = b``), m^2."""
+    along = 0.0
+    square = 0.0
+    for k in range(p.size):
+        along += (p[k] - a[k]) * (b[k] - a[k])
+        square += (b[k] - a[k]) * (b[k] - a[k])
+    t = min(max(along / max(square, 1e-300), 0.0), 1.0)
+    best = 0.0
+    for k in range(p.size):
+        best += (p[k] - a[k] - t * (b[k] - a[k])) ** 2
+    return best
+
+
+def segment_distance_d_kernel(a, b, c, e):  # pragma: no cover - compiled
+    """The distance between segments ``[a, b]`` and ``[c, e]`` in D dimensions, m.
+
+    The squared distance between ``a + s (b - a)`` and ``c + t (e - c)`` is a convex quadratic on the square
+    ``[0, 1]^2``: its minimum lies on the square's boundary (an endpoint's distance to the other segment: four of
+    them) or at its stationary point inside the square (segments skew in space, or crossing). The result is the
+    smallest of those five; every one is the distance of a pair of points of the two segments, so rounding aside
+    it is exact and never above the true distance's candidates (parallel segments, where the stationary point is
+    not unique, take their minimum on the boundary)."""
+    best = min(min(point_segment_square_d_kernel(a, c, e), point_segment_square_d_kernel(b, c, e)),
+               min(point_segment_square_d_kernel(c, a, b), point_segment_square_d_kernel(e, a, b)))
+    uu = uw = ww = ur = wr = 0.0
+    for k in range(a.size):
+        u, w, r = b[k] - a[k], e[k] - c[k], a[k] - c[k]
+        uu += u * u
+        uw += u * w
+        ww += w * w
+        ur += u * r
+        wr += w * r
+    denominator = uu * ww - uw * uw
+    if denominator > 0.0:
+        s = (uw * wr - ww * ur) / denominator
+        t = (uu * wr - uw * ur) / denominator
+        if 0.0 < s < 1.0 and 0.0 < t < 1.0:
+            square = 0.0
+            for k in range(a.size):
+                square += ((a[k] + s * (b[k] - a[k])) - (c[k] + t * (e[k] - c[k]))) ** 2
+            best = min(best, square)
+    return np.sqrt(best)
+
+
+def segment_end_d_kernel(start, velocity, length, out):  # pragma: no cover - compiled
+    """:func:`segment_end_kernel` in D dimensions, into ``out``."""
+    scale = length / max(norm_d_kernel(velocity), 1e-300)
+    for k in range(start.size):
+        out[k] = start[k] + velocity[k] * scale
+
+
+def coast_end_d_kernel(position, velocity, dt, out):  # pragma: no cover - compiled
+    """:func:`coast_end_kernel` in D dimensions, into ``out``."""
+    for k in range(position.size):
+        out[k] = position[k] + velocity[k] * dt
+
+
+def step_end_d_kernel(coast_end, inputs, dt, out):  # pragma: no cover - compiled
+    """:func:`step_end_kernel` in D dimensions, into ``out``."""
+    for k in range(coast_end.size):
+        out[k] = coast_end[k] + (0.5 * dt * dt) * inputs[k]
+
+
+def step_stop_d_kernel(middle, velocity, inputs, a_max, dt, out):  # pragma: no cover - compiled
+    """:func:`step_stop_kernel` in D dimensions, into ``out``."""
+    new_velocity = np.empty(middle.size)
+    for k in range(middle.size):
+        new_velocity[k] = velocity[k] + dt * inputs[k]
+    segment_end_d_kernel(middle, new_velocity, stopping_length_kernel(norm_d_kernel(new_velocity), a_max, dt), out)
+
+
+def to_disk_d_kernel(vector, radius, out):  # pragma: no cover - compiled
+    """:func:`to_disk_kernel` (the projection onto the ball ``|x| <= radius``) in D dimensions, into ``out``."""
+    length = norm_d_kernel(vector)
+    scale = radius / max(length, 1e-300)
+    for k in range(vector.size):
+        out[k] = vector[k] * scale if length > radius else vector[k]
+
+
+def limited_d_kernel(velocity, acceleration, v_max, a_max, dt, out):  # pragma: no cover - compiled
+    """:func:`limited_kernel` (:func:`ca_env.dynamics.speed_limited` under the ball ``|v| <= v_max``; ``v_max < 0``:
+    no limit) in D dimensions, into ``out``."""
+    size = velocity.size
+    end = np.empty(size)
+    for k in range(size):
+        end[k] = velocity[k] + acceleration[k] * dt
+    if v_max < 0.0 or not norm_d_kernel(end) > v_max * (1.0 + 1e-9):
+        for k in range(size):
+            out[k] = acceleration[k]
+        return
+    to_disk_d_kernel(end, v_max, end)
+    for k in range(size):
+        end[k] = (end[k] - velocity[k]) / dt
+    to_disk_d_kernel(end, a_max, out)
+
+
+def brake_d_kernel(velocity, a_max, dt, out):  # pragma: no cover - compiled
+    """:func:`brake_kernel` in D dimensions, into ``out``."""
+    rate = np.empty(velocity.size)
+    for k in range(velocity.size):
+        rate[k] = velocity[k] / dt
+    to_disk_d_kernel(rate, a_max, rate)
+    for k in range(velocity.size):
+        out[k] = -rate[k]
+
+
+def unit_d_kernel(vector, threshold, out):  # pragma: no cover - compiled
+    """:func:`unit_kernel` in D dimensions, into ``out``."""
+    length = norm_d_kernel(vector)
+    divisor = max(length, 1e-300)
+    for k in range(vector.size):
+        out[k] = vector[k] if length <= threshold else vector[k] / divisor
+
+
+def push_d_kernel(away, out):  # pragma: no cover - compiled
+    """:func:`push_kernel` in D dimensions, into ``out``."""
+    square = max(dot_d_kernel(away, away), 1e-24)
+    for k in range(away.size):
+        out[k] = away[k] / square
+
+
+def scaled_d_kernel(factor, vector, out):  # pragma: no cover - compiled
+    """``factor vector`` (a candidate of authority ``factor`` on a unit direction, or half an input), into ``out``."""
+    for k in range(vector.size):
+        out[k] = factor * vector[k]
+
+
+def turned_d_kernel(factor, heading, coefficients, out):  # pragma: no cover - compiled
+    """``factor (c_1 h + c_2 r + c_3 q)`` for the unit ``heading`` h and ``coefficients`` c: a direction given in
+    the heading's frame (docs/robust-law.md, "In D dimensions"), into ``out``.
+
+    The frame is ``h``; ``r``, the heading turned right about the vertical (``h x z`` normalised, the planar
+    rule's clockwise perpendicular; where ``h`` is vertical within ``1e-9``, ``+x`` for ``h`` up and ``-x`` for ``h``
+    down, so that ``r`` stays odd in ``h`` and a head-on vertical pair turns apart as a planar one does); and
+    ``q = r x h``, up from the heading. At D = 2 only ``c_1, c_2`` are read and ``r = (h_y, -h_x)``."""
+    r0, r1 = heading[1], -heading[0]
+    across = np.hypot(r0, r1)
+    if across > 1e-9:
+        r0, r1 = r0 / across, r1 / across
+    else:
+        r0, r1 = (1.0 if heading[heading.size - 1] >= 0.0 else -1.0), 0.0
+    out[0] = factor * (coefficients[0] * heading[0] + coefficients[1] * r0)
+    out[1] = factor * (coefficients[0] * heading[1] + coefficients[1] * r1)
+    if heading.size > 2:
+        # q = r x h with r = (r0, r1, 0)
+        q0, q1, q2 = r1 * heading[2], -r0 * heading[2], r0 * heading[1] - r1 * heading[0]
+        out[0] += factor * (coefficients[2] * q0)
+        out[1] += factor * (coefficients[2] * q1)
+        out[2] = factor * (coefficients[0] * heading[2] + coefficients[2] * q2)
+
+
+def cost_d_kernel(candidate, desired):  # pragma: no cover - compiled
+    """:func:`cost_kernel` in D dimensions, m/s^2."""
+    difference = np.empty(candidate.size)
+    for k in range(candidate.size):
+        difference[k] = candidate[k] - desired[k]
+    return norm_d_kernel(difference)
+
+
+def recovers_d_kernel(away_from, velocity, a_max, inputs, src_first, dt, recover_speed, slack):  # pragma: no cover
+    """:func:`recovers_kernel` in D dimensions (coincident vehicles part along ``-+x`` by index)."""
+    length = norm_d_kernel(away_from)
+    u = np.zeros(away_from.size)
+    if length > 1e-12:
+        for k in range(away_from.size):
+            u[k] = away_from[k] / max(length, 1e-300)
+    else:
+        u[0] = -1.0 if src_first else 1.0
+    w = dot_d_kernel(velocity, u)
+    gain = a_max * dt
+    if w < -slack:
+        need = w + gain * (1.0 - 1e-9)
+    elif w < recover_speed:
+        need = min(w + 0.5 * gain, recover_speed)
+    else:
+        need = recover_speed
+    return w + dt * dot_d_kernel(inputs, u) >= need - slack
+
+
+for _name in ("norm_d_kernel", "dot_d_kernel", "point_segment_square_d_kernel", "segment_distance_d_kernel",
+              "segment_end_d_kernel", "coast_end_d_kernel", "step_end_d_kernel", "step_stop_d_kernel",
+              "to_disk_d_kernel", "limited_d_kernel", "brake_d_kernel", "unit_d_kernel", "push_d_kernel",
+              "scaled_d_kernel", "turned_d_kernel", "cost_d_kernel", "recovers_d_kernel"):
+    globals()[_name] = _jit(globals()[_name])
+
+
+def gu_norm_d(vector, out):  # pragma: no cover - compiled
+    out[0] = norm_d_kernel(vector)
+
+
+def gu_dot_d(a, b, out):  # pragma: no cover - compiled
+    out[0] = dot_d_kernel(a, b)
+
+
+def gu_segment_distance_d(a, b, c, e, out):  # pragma: no cover - compiled
+    out[0] = segment_distance_d_kernel(a, b, c, e)
+
+
+def gu_cost_d(candidate, desired, out):  # pragma: no cover - compiled
+    out[0] = cost_d_kernel(candidate, desired)
+
+
+def gu_recovers_d(away_from, velocity, a_max, inputs, src_first, dt, recover_speed, slack, out):  # pragma: no cover
+    out[0] = recovers_d_kernel(away_from, velocity, a_max, inputs, src_first, dt, recover_speed, slack)
+
+
+#: The D-dimensional primitives that shield.robust.primitives.SPACE exposes to numpy as generalized ufuncs: name ->
+#: (the function: a vector kernel itself, or its gu_ wrapper for a scalar result; the numba signature; the layout).
+_V = "float64[:]"
+PRIMITIVES_D = {
+    "modulus": ("gu_norm_d", f"void({_V}, {_V})", "(d)->()"),
+    "along": ("gu_dot_d", f"void({_V}, {_V}, {_V})", "(d),(d)->()"),
+    "segment_distance": ("gu_segment_distance_d", f"void({_V}, {_V}, {_V}, {_V}, {_V})", "(d),(d),(d),(d)->()"),
+    "cost": ("gu_cost_d", f"void({_V}, {_V}, {_V})", "(d),(d)->()"),
+    "recovers": ("gu_recovers_d", f"void({_V}, {_V}, float64, {_V}, boolean, float64, float64, float64, boolean[:])",
+                 "(d),(d),(),(d),(),(),(),()->()"),
+    "segment_end": ("segment_end_d_kernel", f"void({_V}, {_V}, float64, {_V})", "(d),(d),()->(d)"),
+    "coast_end": ("coast_end_d_kernel", f"void({_V}, {_V}, float64, {_V})", "(d),(d),()->(d)"),
+    "step_end": ("step_end_d_kernel", f"void({_V}, {_V}, float64, {_V})", "(d),(d),()->(d)"),
+    "step_stop": ("step_stop_d_kernel", f"void({_V}, {_V}, {_V}, float64, float64, {_V})", "(d),(d),(d),(),()->(d)"),
+    "limited": ("limited_d_kernel", f"void({_V}, {_V}, float64, float64, float64, {_V})", "(d),(d),(),(),()->(d)"),
+    "brake": ("brake_d_kernel", f"void({_V}, float64, float64, {_V})", "(d),(),()->(d)"),
+    "unit": ("unit_d_kernel", f"void({_V}, float64, {_V})", "(d),()->(d)"),
+    "push": ("push_d_kernel", f"void({_V}, {_V})", "(d)->(d)"),
+    "scaled": ("scaled_d_kernel", f"void(float64, {_V}, {_V})", "(),(d)->(d)"),
+    "turned": ("turned_d_kernel", f"void(float64, {_V}, {_V}, {_V})", "(),(d),(c)->(d)"),
+}
+
+
+def _candidate_pairs_d(position, reach, batch, d_min):  # pragma: no cover - compiled
+    # shield.robust.stopping.candidate_pairs in D dimensions: the planar sweep on the horizontal projection (a pair
+    # within reach in space is within reach in the plane: hypot over x, y is at most hypot over x, y, z), then the
+    # test in space.
+    flat = np.empty(position.shape[0], dtype=np.complex128)
+    for i in range(position.shape[0]):
+        flat[i] = complex(position[i, 0], position[i, 1])
+    k, l = _candidate_pairs(flat, reach, batch, d_min)
+    keep = np.empty(k.size, dtype=np.bool_)
+    difference = np.empty(position.shape[1])
+    for p in range(k.size):
+        for c in range(position.shape[1]):
+            difference[c] = position[k[p], c] - position[l[p], c]
+        keep[p] = norm_d_kernel(difference) < d_min + reach[k[p]] + reach[l[p]]
+    return k[keep], l[keep]
+
+
+_candidate_pairs_d = _jit(_candidate_pairs_d)
+
+
+def candidate_pairs_d(position: np.ndarray, reach: np.ndarray, batch: np.ndarray | None, d_min: float):
+    """:func:`shield.robust.stopping.candidate_pairs` for ``(M, D)`` real positions, compiled."""
+    batch = np.zeros(0, dtype=np.int64) if batch is None else np.ascontiguousarray(batch, dtype=np.int64)
+    return _candidate_pairs_d(np.ascontiguousarray(position, dtype=float), np.ascontiguousarray(reach, dtype=float),
+                              batch, float(d_min))
+
+
+def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_moving, creep_speed,
+           recover_speed, fan, slack, owners, blur, rho_speed):  # pragma: no cover - compiled
+    # _law in D dimensions: the same steps, comparisons and order on (M, D) real arrays, every number from the
+    # D-dimensional primitives above (as shield.robust.stopping computes it with their generalized ufuncs). `aim` is
+    # the right-of-way aim's coefficients in the heading's frame (turned_d_kernel), `fan` the (F, 3) candidates'.
+    m, d = position.shape
+    result = steer.copy()
+    active = np.zeros(m, dtype=np.bool_)
+    threats = np.zeros(m, dtype=np.int64)
+    speed = np.empty(m)
+    length = np.empty(m)
+    rho = np.empty(m)
+    corridor_end = np.empty((m, d))
+    coast_end = np.empty((m, d))
+    for i in range(m):
+        speed[i] = norm_d_kernel(velocity[i])
+        length[i] = corridor_length_kernel(speed[i], a_max[i], dt)
+        rho[i] = rho_kernel(speed[i] if rho_speed.size == 0 else rho_speed[i], a_max[i], dt)
+        segment_end_d_kernel(position[i], velocity[i], length[i], corridor_end[i])
+        coast_end_d_kernel(position[i], velocity[i], dt, coast_end[i])
+    empty = np.zeros(0, dtype=np.int64)
+    if n < 2:
+        return result, active, threats, empty, empty
+    blurred = blur.size > 0
+    difference = np.empty(d)
+    if owners.size == 0:
+        batch = np.arange(m) // n if m > n else empty
+        k_all, l_all = _candidate_pairs_d(position, length + rho, batch, d_min)
+    else:  # each row's own vehicle with every other of its row, within reach
+        pair_reach = length + rho + blur if blurred else length + rho
+        k_all = np.empty(owners.size * (n - 1), dtype=np.int64)
+        l_all = np.empty(owners.size * (n - 1), dtype=np.int64)
+        found = 0
+        for r in range(owners.size):
+            o = owners[r]
+            for j in range(o - o % n, o - o % n + n):
+                if j == o:
+                    continue
+                for c in range(d):
+                    difference[c] = position[j, c] - position[o, c]
+                if norm_d_kernel(difference) < d_min + pair_reach[j] + pair_reach[o]:
+                    k_all[found], l_all[found] = o, j
+                    found += 1
+        k_all, l_all = k_all[:found], l_all[:found]
+
+    # Threat pairs: corridors closer than d_min + rho_k + rho_l (+ blur_k + blur_l).
+    tk = np.empty(k_all.size, dtype=np.int64)
+    tl = np.empty(k_all.size, dtype=np.int64)
+    gap = np.empty(k_all.size)
+    count = 0
+    for p in range(k_all.size):
+        i, j = k_all[p], l_all[p]
+        g = segment_distance_d_kernel(position[i], corridor_end[i], position[j], corridor_end[j])
+        if g < d_min + rho[i] + rho[j] + (blur[i] + blur[j] if blurred else 0.0):
+            tk[count], tl[count], gap[count] = i, j, g
+            count += 1
+    tk, tl, gap = tk[:count], tl[:count], gap[:count]
+    if count == 0:
+        return result, active, threats, tk, tl
+
+    pairs = 2 * count
+    src = np.concatenate((tk, tl))
+    dst = np.concatenate((tl, tk))
+    coast_gap = np.empty(pairs)
+    coast_end_gap = np.empty(pairs)
+    during = np.empty(pairs)
+    after = np.empty(pairs)
+    reach = np.empty(pairs)
+    threshold = d_min + slack  # shield.robust.stopping.certified_gap
+    for p in range(pairs):
+        i, j = src[p], dst[p]
+        coast_gap[p] = segment_distance_d_kernel(position[i], coast_end[i], position[j], corridor_end[j])
+        coast_end_gap[p] = segment_distance_d_kernel(coast_end[i], coast_end[i], position[j], corridor_end[j])
+        during[p] = during_kernel(threshold, a_max[j], a_max[i], dt)
+        after[p] = threshold + rho[j]
+        if blurred:
+            during[p] += blur[j]
+            after[p] += blur[j]
+        reach[p] = a_max[i] * (0.5 * dt * dt)
+
+    recovering = np.zeros(pairs, dtype=np.bool_)
+    stop_i = np.empty(d)
+    stop_j = np.empty(d)
+    u = np.empty(d)
+    for p in range(count):
+        if gap[p] < threshold:
+            i, j = tk[p], tl[p]
+            segment_end_d_kernel(position[i], velocity[i], stopping_length_kernel(speed[i], a_max[i], dt), stop_i)
+            segment_end_d_kernel(position[j], velocity[j], stopping_length_kernel(speed[j], a_max[j], dt), stop_j)
+            spread = blur[i] + blur[j] if blurred else 0.0
+            stop_gap = segment_distance_d_kernel(position[i], stop_i, position[j], stop_j) + spread
+            if stop_gap >= threshold:
+                continue
+            if stop_gap >= d_min:
+                if spread > 0.0:
+                    continue
+                for c in range(d):
+                    difference[c] = position[i, c] - position[j, c]
+                unit_d_kernel(difference, 0.0, u)
+                if dot_d_kernel(velocity[i], u) < -slack or dot_d_kernel(velocity[j], u) > slack:
+                    continue
+            recovering[p] = recovering[p + count] = True
+
+    first = np.zeros(m + 1, dtype=np.int64)
+    for p in range(pairs):
+        first[src[p] + 1] += 1
+    threats[:] = first[1:]
+    for i in range(m):
+        first[i + 1] += first[i]
+    fill = first[:-1].copy()
+    mine = np.empty(pairs, dtype=np.int64)
+    for p in range(pairs):
+        mine[fill[src[p]]] = p
+        fill[src[p]] += 1
+
+    middle = np.empty(d)
+    end = np.empty(d)
+    away = np.empty(d)
+
+    def passes(i, inputs):
+        """Whether vehicle i's input `inputs` passes against every threat (_law's `passes` and `certified`)."""
+        step_end_d_kernel(coast_end[i], inputs, dt, middle)
+        step_stop_d_kernel(middle, velocity[i], inputs, a_max[i], dt, end)
+        for q in range(first[i], first[i + 1]):
+            p = mine[q]
+            j = dst[p]
+            if recovering[p]:
+                for c in range(d):
+                    away[c] = position[i, c] - position[j, c]
+                if not recovers_d_kernel(away, velocity[i], a_max[i], inputs, i < j, dt, recover_speed, slack):
+                    return False
+                continue
+            if segment_distance_d_kernel(middle, end, position[j], corridor_end[j]) < after[p]:
+                return False
+            if coast_gap[p] - reach[p] >= during[p]:
+                continue
+            if coast_gap[p] + reach[p] < during[p]:
+                return False
+            if segment_distance_d_kernel(position[i], middle, position[j], corridor_end[j]) < during[p]:
+                return False
+        return True
+
+    deciding = np.ones(m, dtype=np.bool_)
+    if owners.size:
+        deciding[:] = False
+        deciding[owners] = True
+    any_active = False
+    for i in range(m):
+        if first[i] == first[i + 1] or not deciding[i]:
+            continue
+        active[i] = not passes(i, steer[i])
+        if creep_speed > 0.0 and speed[i] < creep_speed:
+            active[i] = True
+        any_active |= active[i]
+    if not any_active:
+        return result, active, threats, tk, tl
+
+    columns = fan.shape[0] + 5  # desired, fan, half the input, coasting, braking, escape
+    candidates = np.empty((columns, d))
+    cost = np.empty(columns)
+    order = np.empty(columns, dtype=np.int64)
+    brake = np.empty(d)
+    heading = np.empty(d)
+    desired = np.empty(d)
+    push = np.empty(d)
+    term = np.empty(d)
+    for i in range(m):
+        if not active[i]:
+            continue
+        a = a_max[i]
+        brake_d_kernel(velocity[i], a, dt, brake)
+        blocked = False
+        rescuing = False
+        for q in range(first[i], first[i + 1]):
+            p = mine[q]
+            if recovering[p]:
+                rescuing = True
+            elif coast_gap[p] + reach[p] < during[p] or coast_end_gap[p] + reach[p] < after[p]:
+                blocked = True
+        if blocked:
+            result[i] = brake
+            continue
+        base = steer[i]
+        unit_d_kernel(base, 1e-6 * a, heading)
+        if norm_d_kernel(base) <= 1e-6 * a:  # no input: along the velocity, else away from the threats, else +x
+            if norm_d_kernel(velocity[i]) <= 1e-9:
+                push[:] = 0.0
+                for q in range(first[i], first[i + 1]):
+                    for c in range(d):
+                        away[c] = position[i, c] - position[dst[mine[q]], c]
+                    push_d_kernel(away, term)
+                    for c in range(d):
+                        push[c] += term[c]
+                if norm_d_kernel(push) <= 1e-12:
+                    heading[:] = 0.0
+                    heading[0] = 1.0
+                else:
+                    unit_d_kernel(push, 1e-12, heading)
+            else:
+                unit_d_kernel(velocity[i], 1e-9, heading)
+        turned_d_kernel(a, heading, aim, desired)
+        used = columns - 1
+        if rescuing:
+            desired[:] = base
+            push[:] = 0.0
+            for q in range(first[i], first[i + 1]):
+                if recovering[mine[q]]:
+                    for c in range(d):
+                        away[c] = position[i, c] - position[dst[mine[q]], c]
+                    push_d_kernel(away, term)
+                    for c in range(d):
+                        push[c] += term[c]
+            if norm_d_kernel(push) <= 1e-300:
+                candidates[columns - 1] = brake
+            else:
+                unit_d_kernel(push, 1e-300, term)
+                scaled_d_kernel(a, term, candidates[columns - 1])
+            used = columns
+        candidates[0] = desired
+        for c in range(fan.shape[0]):
+            turned_d_kernel(a, heading, fan[c], candidates[1 + c])
+        scaled_d_kernel(0.5, base, candidates[1 + fan.shape[0]])
+        candidates[2 + fan.shape[0]] = 0.0
+        candidates[3 + fan.shape[0]] = brake
+        for c in range(used):
+            limited_d_kernel(velocity[i], candidates[c], v_max[i], a, dt, term)
+            candidates[c] = term
+            cost[c] = cost_d_kernel(candidates[c], desired)
+        if keep_moving:
+            cost[2 + fan.shape[0]] += 2.0 * a
+            cost[3 + fan.shape[0]] += 2.0 * a
+        for column in range(used):
+            c = column
+            while c > 0 and cost[order[c - 1]] > cost[column]:
+                order[c] = order[c - 1]
+                c -= 1
+            order[c] = column
+        chosen = -1
+        best = 0.0
+        for rank in range(used):
+            c = order[rank]
+            if chosen >= 0 and not tied_kernel(cost[c], best, a):
+                break
+            if (chosen < 0 or preferred_kernel(c, chosen, i % n)) and passes(i, candidates[c]):
+                if chosen < 0:
+                    best = cost[c]
+                chosen = c
+        result[i] = brake if chosen < 0 else candidates[chosen]
+    return result, active, threats, tk, tl
+
+
+_law_d = _jit(_law_d)
+
+
+def compiled_law_d(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, dt: float, aim: np.ndarray,
+                   keep_moving: bool, creep_speed: float, recover_speed: float, fan: np.ndarray, slack: float,
+                   owners=None, blur=None, rho_speed=None):
+    """:func:`compiled_law` for ``(M, D)`` real arrays (docs/robust-law.md, "In D dimensions").
+
+    Args:
+        position, velocity, steer: ``(M, D)`` m, m/s, m/s^2.
+        aim: ``(3,)`` the right-of-way aim's coefficients in the heading's frame
+            (:func:`shield.robust.options.aim_coefficients`); fan: ``(F, 3)`` the candidates'
+            (``shield.robust.options.FAN_SPACE``).
+        The others as :func:`compiled_law`.
+
+    Returns:
+        ``(result (M, D), active, threats, k, l)``.
+    """
+    limit = np.full(position.shape[0], -1.0) if v_max is None else np.broadcast_to(
+        np.asarray(v_max, dtype=float), position.shape[:1]).astype(float)
+    return _law_d(np.ascontiguousarray(position, dtype=float), np.ascontiguousarray(velocity, dtype=float),
+                  np.ascontiguousarray(steer, dtype=float), np.ascontiguousarray(a_max, dtype=float), limit, int(n),
+                  float(d_min), float(dt), np.ascontiguousarray(aim, dtype=float), bool(keep_moving),
+                  float(creep_speed), float(recover_speed), np.ascontiguousarray(fan, dtype=float), float(slack),
+                  _flat(owners, np.int64), _flat(blur, float), _flat(rho_speed, float))

@@ -44,7 +44,9 @@ def robust_law(
     """The robust law (docs/robust-law.md) for any N and leading batch shape.
 
     Args:
-        positions, velocities, nominal_accelerations: ``(..., N, 2)`` m, m/s, m/s^2; positions within
+        positions, velocities, nominal_accelerations: ``(..., N, D)`` m, m/s, m/s^2, D = 2 (the plane) or 3
+            (space: docs/robust-law.md, "In D dimensions"; the stopping certificate, without ``separate``,
+            ``separate_moving`` and non-cooperative vehicles, which refuse dim 3 in one line); positions within
             :data:`shield.robust.options.POSITION_RANGE` of the origin (beyond it ``ValueError``: the slack no longer covers rounding).
         d_min: m.
         a_max: ``(..., N)`` m/s^2.
@@ -92,7 +94,7 @@ def robust_law(
     The options of :data:`shield.robust.options.REMOVED_OPTIONS` raise ``ValueError`` saying they were removed.
 
     Returns:
-        :class:`ShieldResult` with ``accelerations`` ``(..., N, 2)``, ``active``,
+        :class:`ShieldResult` with ``accelerations`` ``(..., N, D)``, ``active``,
         ``engaged`` and ``threats`` ``(..., N)``, and the corridors as ``regions``.
     """
     return run_law(positions, velocities, nominal_accelerations, d_min=d_min, a_max=a_max, dt=dt, turn=turn,
@@ -121,22 +123,32 @@ def run_law(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     options = RobustOptions(turn=turn, keep_moving=keep_moving, creep_speed=creep_speed, recover_speed=recover_speed,
                             separate=separate, separate_moving=separate_moving, engine=engine, certificate=certificate)
     shape = positions.shape
+    dim = shape[-1] if positions.ndim >= 2 else 0
+    if dim not in (2, 3) or velocities.shape != shape or nominal_accelerations.shape != shape:
+        raise ValueError(f"robust law: positions, velocities and nominal_accelerations must have one shape (..., N, D) "
+                         f"with D = 2 or 3, got {shape}, {np.shape(velocities)}, {np.shape(nominal_accelerations)}")
     check_positions(positions)
     v_max = flat_limit(v_max, shape[:-1])
     free = flat_mask(non_cooperative, shape[:-1])  # non-cooperative vehicles, or None
+    options.check_dim(dim, free is not None)
     options.check_coverage(free is not None)
     n = shape[-2]
     a_max = np.asarray(a_max, dtype=float)
     a_max = (a_max if a_max.shape == shape[:-1] else np.broadcast_to(a_max, shape[:-1])).reshape(-1)
-    # Points are complex x + iy: one numpy call per vector operation.
-    position = as_complex(positions.reshape(-1, 2))
-    velocity = as_complex(velocities.reshape(-1, 2))
-    proposed = as_complex(nominal_accelerations.reshape(-1, 2))
+    # In the plane points are complex x + iy: one numpy call per vector operation. In space they are real (M, 3)
+    # vectors (shield.robust.primitives.SPACE).
+    if dim == 2:
+        position = as_complex(positions.reshape(-1, 2))
+        velocity = as_complex(velocities.reshape(-1, 2))
+        proposed = as_complex(nominal_accelerations.reshape(-1, 2))
+    else:
+        position, velocity, proposed = (np.ascontiguousarray(values, dtype=float).reshape(-1, dim)
+                                        for values in (positions, velocities, nominal_accelerations))
     proposed = speed_limited(velocity, project_to_disk(proposed, a_max), v_max, a_max, dt)
     steer = proposed  # the input the law certifies as the vehicle's own: its nominal, projected and limited
     if n < 2:  # no pairs: every input passes
         result, regions = steer.copy(), NO_REGIONS
-        active, threats = np.zeros(steer.size, dtype=bool), np.zeros(steer.size, dtype=np.int64)
+        active, threats = np.zeros(position.shape[0], dtype=bool), np.zeros(position.shape[0], dtype=np.int64)
     else:
         result, active, threats, regions = CERTIFICATE[certificate].decide(
             position, velocity, steer, a_max, v_max, n, d_min=d_min, dt=dt, options=options, free=free,
@@ -144,6 +156,6 @@ def run_law(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     as_vectors = lambda values: values.view(float).reshape(shape)  # noqa: E731
     # `active` is exactly "applied differs from the nominal"; `engaged` is where the
     # switching rule chose the input (it may have chosen the nominal itself).
-    overridden = (result != proposed).reshape(shape[:-1])
+    overridden = ((result != proposed) if dim == 2 else (result != proposed).any(axis=-1)).reshape(shape[:-1])
     return ShieldResult(as_vectors(result), overridden, threats.reshape(shape[:-1]), as_vectors(proposed),
                         regions, engaged=active.reshape(shape[:-1]))

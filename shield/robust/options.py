@@ -18,6 +18,17 @@ import numpy as np
 # Candidate fan around a vehicle's heading: 16 directions at full and at half authority,
 # as complex factors on the unit heading.
 FAN = np.repeat([1.0, 0.5], 16) * np.exp(1j * np.tile(np.arange(16) * np.pi / 8, 2))
+#: The candidate fan in space (dim 3; docs/robust-law.md, "In D dimensions"): ``(68, 3)`` directions times authority,
+#: as coefficients on the heading's frame (heading, right, up: :func:`shield.robust.compiled.turned_d_kernel`). The
+#: planar fan lifted (its 32 entries in the horizontal plane of the frame, in its order), then at full and at half
+#: authority two rings of 8 directions 45 degrees above and below it and the two poles (straight up and down along
+#: the frame): 34 directions. A fixed, deterministic set that holds every planar candidate (so a vehicle in space
+#: keeps every manoeuvre of the plane), the climbs and descents that separate vertically, and leaves no direction
+#: farther than about 26 degrees from one of them (tests/test_robust_three_d.py measures it).
+FAN_SPACE = np.concatenate([np.stack([FAN.real, -FAN.imag, np.zeros(FAN.size)], axis=-1)] + [
+    authority * np.array([[np.cos(elevation) * np.cos(k * np.pi / 4), -np.cos(elevation) * np.sin(k * np.pi / 4),
+                           np.sin(elevation)] for elevation in (np.pi / 4, -np.pi / 4) for k in range(8)]
+                         + [[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]]) for authority in (1.0, 0.5)])
 #: Floating-point slack on every certificate comparison, m (docs/robust-law.md, "Why it is safe").
 SLACK = 1e-9
 #: Which implementation runs the law (robust_law's ``engine``).
@@ -84,6 +95,31 @@ class RobustOptions:
             name = "separate_moving" if self.separate_moving else "separate"
             raise ValueError(f"robust law: the {name} option does not cover non-cooperative vehicles; "
                              "use one or the other")
+
+
+    def check_dim(self, dim: int, non_cooperative: bool) -> None:
+        """``ValueError`` in one line where an option does not cover vehicles in ``dim`` dimensions
+        (:data:`PLANAR_ONLY`): in space (dim 3) the timed certificate and the options ``separate``,
+        ``separate_moving`` and non-cooperative vehicles (``non_cooperative``: some vehicle is marked) are planar."""
+        if dim == 2:
+            return
+        asked = [name for name, on in (("certificate='timed'", self.certificate == "timed"),
+                                       ("separate", self.separate), ("separate_moving", self.separate_moving),
+                                       ("non_cooperative", non_cooperative)) if on]
+        if asked:
+            raise ValueError(f"robust law: {', '.join(asked)} {'is' if len(asked) == 1 else 'are'} planar (dim 2), "
+                             f"got dim = {dim}; in dim {dim} the law runs the stopping certificate without them")
+
+
+#: What the law covers only in the plane (dim 2): :meth:`RobustOptions.check_dim` refuses these at dim 3.
+PLANAR_ONLY = ("certificate='timed'", "separate", "separate_moving", "non_cooperative")
+
+
+def aim_coefficients(rotation: complex) -> np.ndarray:
+    """The right-of-way aim in the heading's frame (:data:`FAN_SPACE`'s coefficients) for the planar turn factor
+    ``rotation`` (:func:`shield.robust.compiled.right_of_way_turn`): ``exp(-i turn)`` is ``cos(turn)`` along the
+    heading and ``sin(turn)`` to its right."""
+    return np.array([rotation.real, -rotation.imag, 0.0])
 
 
 class Decision(NamedTuple):

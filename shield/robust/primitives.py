@@ -58,6 +58,79 @@ PRIMITIVE = {name[: -len("_kernel")]: _compile_ufunc(getattr(compiled, name), si
              for name, signature in compiled.PRIMITIVES.items()}
 
 
+def _compile_gufunc(function_name: str, signature: str, layout: str):
+    """The D-dimensional primitive :data:`shield.robust.compiled.PRIMITIVES_D` names as a numpy generalized ufunc of
+    ``layout``, built from the function the compiled loop calls (its machine code cached on disk where numba can
+    write); ``numpy.vectorize`` of the plain Python function under ``NUMBA_DISABLE_JIT=1``."""
+    kernel = getattr(compiled, function_name)
+    function = getattr(kernel, "py_func", kernel)
+    if numba.config.DISABLE_JIT:
+        inputs, output = layout.split("->")
+        if output == "()":  # a gu_ wrapper: call the kernel it wraps, which returns the value
+            inner = getattr(compiled, function_name[len("gu_"):] + "_kernel")
+            return np.vectorize(getattr(inner, "py_func", inner), signature=layout)
+
+        def vector(*arguments):
+            out = np.empty(arguments[0].shape[-1] if np.ndim(arguments[0]) else arguments[1].shape[-1])
+            function(*arguments, out)
+            return out
+        return np.vectorize(vector, signature=layout)
+    try:
+        return numba.guvectorize([signature], layout, cache=True)(function)
+    except RuntimeError:  # no writable cache location: compile each time
+        return numba.guvectorize([signature], layout)(function)
+
+
+class Points:
+    """How the law stores points in ``dim`` dimensions, and its vector primitives there.
+
+    In the plane (:data:`PLANE`) a point is a complex number ``x + iy`` and the primitives are the ufuncs of
+    :data:`PRIMITIVE`, exactly as before dim 3 existed (the planar golden digests); in space (:data:`SPACE`) a point is
+    a real ``(..., 3)`` vector and the primitives are generalized ufuncs of :data:`shield.robust.compiled.PRIMITIVES_D`,
+    compiled on first use (the planar law never pays for them). ``points[name]`` is the primitive ``name``.
+
+    Attributes:
+        dim: 2 or 3; core: the trailing axes of one point (0 or 1).
+    """
+
+    def __init__(self, dim: int):
+        self.dim = dim
+        self.core = 0 if dim == 2 else 1
+        self._built = {}
+
+    def __getitem__(self, name: str):
+        if self.dim == 2:
+            return _segment_distance_kernel if name == "segment_distance" else PRIMITIVE[name]
+        if name not in self._built:
+            self._built[name] = _compile_gufunc(*compiled.PRIMITIVES_D[name])
+        return self._built[name]
+
+    def zeros(self, size: int) -> np.ndarray:
+        """``size`` zero vectors."""
+        return np.zeros(size, dtype=complex) if self.dim == 2 else np.zeros((size, self.dim))
+
+    def where(self, mask, a, b):
+        """``np.where`` over points: ``mask`` over the points' leading axes."""
+        return np.where(mask, a, b) if self.dim == 2 else np.where(np.asarray(mask)[..., None], a, b)
+
+    def unit_x(self):
+        """The unit vector ``+x``."""
+        return 1.0 if self.dim == 2 else np.eye(self.dim)[0]
+
+    def leading(self, points) -> int:
+        """The number of leading (non-point) axes of ``points``."""
+        return np.ndim(points) - self.core
+
+
+#: The plane's points (complex) and space's (real ``(..., 3)``).
+PLANE, SPACE = Points(2), Points(3)
+
+
+def points_of(position: np.ndarray) -> Points:
+    """:data:`PLANE` for complex flat positions ``(M,)``, :data:`SPACE` for real ``(M, 3)``."""
+    return PLANE if position.dtype.kind == "c" else SPACE
+
+
 def segment_distance(a, b, c, e):
     """Minimum distance between segments ``[a, b]`` and ``[c, e]`` in the plane.
 
@@ -100,31 +173,36 @@ def uncertainty_radius(speed: np.ndarray, a_max: np.ndarray, dt: float) -> np.nd
     return PRIMITIVE["rho"](speed, a_max, dt)
 
 
-def direction(vectors: np.ndarray, threshold):
-    """Unit complex ``vectors``, and where ``|vectors| <= threshold`` (those are left unscaled)."""
-    return PRIMITIVE["unit"](vectors, threshold), PRIMITIVE["modulus"](vectors) <= threshold
+def direction(vectors: np.ndarray, threshold, points: Points = PLANE):
+    """Unit ``vectors`` (points of ``points``), and where ``|vectors| <= threshold`` (those are left unscaled)."""
+    return points["unit"](vectors, threshold), points["modulus"](vectors) <= threshold
 
 
-def repulsion(owner, src, dst, position, size: int) -> np.ndarray:
+def repulsion(owner, src, dst, position, size: int, points: Points = PLANE) -> np.ndarray:
     """Per owner, the sum over its pairs of ``(p_src - p_dst) / |p_src - p_dst|^2``."""
-    push = np.zeros(size, dtype=complex)
-    np.add.at(push, owner, PRIMITIVE["push"](position[src] - position[dst]))  # in pair order, as the compiled loop
+    push = points.zeros(size)
+    np.add.at(push, owner, points["push"](position[src] - position[dst]))  # in pair order, as the compiled loop
     return push
 
 
-def right_of_way_heading(base, a, velocity, vehicles, owner, src, dst, position) -> np.ndarray:
-    """``(V,)`` unit complex: where each overriding vehicle ``vehicles[v]`` wants to go, the heading its right-of-way
-    aim turns from: its input ``base`` (m/s^2; counted as none below ``1e-6 a``), else its velocity (at rest below
-    1e-9 m/s), else away from its threats (the directed pairs ``src -> dst``, ``owner`` their row), else +x."""
-    heading, missing = direction(base, 1e-6 * a)
+def right_of_way_heading(base, a, velocity, vehicles, owner, src, dst, position, points: Points = PLANE) -> np.ndarray:
+    """``(V,)`` unit vectors (points of ``points``): where each overriding vehicle ``vehicles[v]`` wants to go, the
+    heading its right-of-way aim turns from: its input ``base`` (m/s^2; counted as none below ``1e-6 a``), else its
+    velocity (at rest below 1e-9 m/s), else away from its threats (the directed pairs ``src -> dst``, ``owner`` their
+    row), else +x."""
+    heading, missing = direction(base, 1e-6 * a, points)
     if np.count_nonzero(missing):
-        along_velocity, still = direction(velocity[vehicles], 1e-9)
-        away_from_threats, surrounded = direction(repulsion(owner, src, dst, position, vehicles.size), 1e-12)
-        heading = np.where(missing, np.where(still, np.where(surrounded, 1.0, away_from_threats), along_velocity), heading)
+        along_velocity, still = direction(velocity[vehicles], 1e-9, points)
+        away_from_threats, surrounded = direction(repulsion(owner, src, dst, position, vehicles.size, points), 1e-12,
+                                                  points)
+        where = points.where
+        heading = where(missing, where(still, where(surrounded, points.unit_x(), away_from_threats), along_velocity),
+                        heading)
     return heading
 
 
-def recovery_accepts(away, velocity, a_max, inputs, first, dt: float, recover_speed: float, slack: float) -> np.ndarray:
+def recovery_accepts(away, velocity, a_max, inputs, first, dt: float, recover_speed: float, slack: float,
+                     points: Points = PLANE) -> np.ndarray:
     """Whether ``inputs`` move a vehicle away from a neighbour fast enough: the recovery rule of both certificates
     (docs/robust-law.md, "Recovery"; :mod:`shield.robust.timed`, "Recovery").
 
@@ -146,13 +224,13 @@ def recovery_accepts(away, velocity, a_max, inputs, first, dt: float, recover_sp
     # step. Closing: nothing short of full authority along u (already too close: every
     # bit of separation counts). The rule is compiled.recovers_kernel's, as a ufunc, so that
     # both engines round it alike.
-    columns = (slice(None),) + (None,) * (np.ndim(inputs) - 1)
-    return PRIMITIVE["recovers"](np.asarray(away)[columns], np.asarray(velocity)[columns], np.asarray(a_max)[columns],
-                                 inputs, np.asarray(first)[columns], dt, recover_speed, slack)
+    columns = (slice(None),) + (None,) * (points.leading(inputs) - 1)
+    return points["recovers"](np.asarray(away)[columns], np.asarray(velocity)[columns], np.asarray(a_max)[columns],
+                              inputs, np.asarray(first)[columns], dt, recover_speed, slack)
 
 
 def candidate_table(base, heading, desired, brake, a, velocity, limit, dt: float, fan, keep_moving: bool,
-                    rescue=None):
+                    rescue=None, points: Points = PLANE):
     """The right-of-way rule's candidate inputs of overriding vehicles and their costs, one table for both
     certificates (docs/robust-law.md, "Switching law"; :mod:`shield.robust.timed`, "Rule").
 
@@ -168,27 +246,34 @@ def candidate_table(base, heading, desired, brake, a, velocity, limit, dt: float
             braking input (m/s^2).
         a: ``(V,)`` m/s^2; velocity: ``(V,)`` complex, m/s; dt: s.
         limit: each vehicle's speed limit as ``limited_kernel`` takes it: -1.0 (none), a float, or ``(V, 1)`` m/s.
-        fan: ``(F,)`` complex factors on the heading (``shield.robust.options.FAN``).
+        fan: ``(F,)`` complex factors on the heading (``shield.robust.options.FAN``); in space ``(F, 3)`` coefficients
+            on the heading's frame (``shield.robust.options.FAN_SPACE``).
         rescue: None, or ``(rescuing, escape, none)``: ``(V,)`` bool, the recovering vehicles; ``(V,)`` complex, the
             unit direction away from their recovering neighbours; ``(V,)`` bool, where there is none.
 
     Returns:
         ``(candidates, cost)``, each ``(V, C)``, ``C = F + 4`` (``F + 5`` with ``rescue``).
     """
-    columns = [desired[:, None], PRIMITIVE["scaled"](a[:, None], heading[:, None], fan),
-               PRIMITIVE["scaled"](0.5, base, 1.0 + 0j)[:, None], np.zeros((base.size, 1), dtype=complex),
-               brake[:, None]]
+    if points.dim == 2:
+        columns = [desired[:, None], PRIMITIVE["scaled"](a[:, None], heading[:, None], fan),
+                   PRIMITIVE["scaled"](0.5, base, 1.0 + 0j)[:, None], np.zeros((base.size, 1), dtype=complex),
+                   brake[:, None]]
+        scaled = lambda factor, vectors: PRIMITIVE["scaled"](factor, vectors, 1.0 + 0j)  # noqa: E731
+    else:
+        columns = [desired[:, None], points["turned"](a[:, None], heading[:, None], fan),
+                   points["scaled"](0.5, base)[:, None], np.zeros((base.shape[0], 1, points.dim)), brake[:, None]]
+        scaled = points["scaled"]
     aim = desired
     if rescue is not None:
         rescuing, escape, none = rescue
-        columns[0] = np.where(rescuing, base, desired)[:, None]
-        columns.append(np.where(rescuing & ~none, PRIMITIVE["scaled"](a, escape, 1.0 + 0j), brake)[:, None])
+        columns[0] = points.where(rescuing, base, desired)[:, None]
+        columns.append(points.where(rescuing & ~none, scaled(a, escape), brake)[:, None])
         aim = columns[0][:, 0]
     # The inputs as the speed limit lets the vehicle fly them (braking is never changed).
-    candidates = PRIMITIVE["limited"](velocity[:, None], np.concatenate(columns, axis=1), limit, a[:, None], dt)
-    cost = PRIMITIVE["cost"](candidates, aim[:, None])  # at most 2 a
+    candidates = points["limited"](velocity[:, None], np.concatenate(columns, axis=1), limit, a[:, None], dt)
+    cost = points["cost"](candidates, aim[:, None])  # at most 2 a
     if keep_moving:
-        coast = 2 + fan.size  # the coasting column; braking follows it
+        coast = 2 + fan.shape[0]  # the coasting column; braking follows it
         cost[:, coast:coast + 2] += 2.0 * a[:, None]
         if rescue is not None:
             cost[~rescuing, coast + 2] += 2.0 * a[~rescuing]  # the repeated braking column

@@ -16,18 +16,24 @@ import numpy as np
 from ca_env.config import A_MAX_RANGE, D_MIN_RANGE, DT_RANGE, VELOCITY_LIMIT, Range, real_array, within_bound
 from shield.geometry import pair_mask
 from shield.robust import compiled
-from shield.robust.options import (FAN, SLACK, Decision, RobustOptions, check_positions, flat_mask,
-                                   per_vehicle)
-from shield.robust.primitives import (PRIMITIVE, as_complex, candidate_table, direction, recovery_accepts, repulsion,
-                                      right_of_way_heading, segment_distance, stopping_length, uncertainty_radius)
+from shield.robust.options import (FAN, FAN_SPACE, SLACK, Decision, RobustOptions, aim_coefficients, check_positions,
+                                   flat_mask, per_vehicle)
+from shield.robust.primitives import (PLANE, PRIMITIVE, SPACE, Points, as_complex, candidate_table, direction, points_of,
+                                      recovery_accepts, repulsion, right_of_way_heading, segment_distance,
+                                      stopping_length, uncertainty_radius)
 from shield.robust.regions import NO_REGIONS, CorridorRegions
 from shield.separation import cone_separates
 
 
 def _stopping_segments(positions, velocities, a_max, dt):
-    """``(start, end)``, complex ``(..., N)``: the ends of every vehicle's stopping segment."""
+    """``(start, end)``: the ends of every vehicle's stopping segment, complex ``(..., N)`` in the plane, real
+    ``(..., N, 3)`` in space."""
     positions = np.asarray(positions, dtype=float)
     a_max = np.broadcast_to(np.asarray(a_max, dtype=float), positions.shape[:-1])
+    if positions.shape[-1] == 3:
+        velocity = np.asarray(velocities, dtype=float)
+        length = stopping_length(SPACE["modulus"](velocity), a_max, dt)
+        return positions, SPACE["segment_end"](positions, velocity, length)
     start = as_complex(positions)
     velocity = as_complex(np.asarray(velocities, dtype=float))
     speed = np.abs(velocity)
@@ -41,13 +47,16 @@ def stopping_gaps(positions, velocities, *, a_max, dt) -> np.ndarray:
     :func:`stopping_length`: where sampled braking at full authority can take it.
 
     Args:
-        positions, velocities: ``(..., N, 2)`` m, m/s.
+        positions, velocities: ``(..., N, D)`` m, m/s, D = 2 or 3.
         a_max: scalar or ``(..., N)`` m/s^2.
         dt: control period, s.
     """
     start, end = _stopping_segments(positions, velocities, a_max, dt)
-    gaps = segment_distance(start[..., :, None], end[..., :, None], start[..., None, :], end[..., None, :])
-    n = start.shape[-1]
+    points = points_of(start)
+    core = (slice(None),) * points.core
+    rows, columns = (Ellipsis, slice(None), None) + core, (Ellipsis, None, slice(None)) + core
+    gaps = points["segment_distance"](start[rows], end[rows], start[columns], end[columns])
+    n = gaps.shape[-1]
     gaps[..., np.arange(n), np.arange(n)] = np.inf
     return gaps
 
@@ -62,7 +71,7 @@ def uncertified_pairs(positions, velocities, *, d_min, a_max, dt, non_cooperativ
     (rays, which have no length bound) the gaps come from :func:`course_gaps`.
 
     Args:
-        positions, velocities: ``(..., N, 2)`` m, m/s.
+        positions, velocities: ``(..., N, D)`` m, m/s, D = 2 or 3 (in space without ``non_cooperative``).
         d_min: m.
         a_max: scalar or ``(..., N)`` m/s^2.
         dt: control period, s.
@@ -84,9 +93,13 @@ def uncertified_pairs(positions, velocities, *, d_min, a_max, dt, non_cooperativ
         failing = course_gaps(positions, velocities, non_cooperative, a_max=a_max, dt=dt).reshape(-1, n, n) < d_min
         copy, i, j = np.nonzero(np.triu(failing | failing.transpose(0, 2, 1), 1))
         return copy.astype(np.int64), i.astype(np.int64), j.astype(np.int64)
-    start, end = (part.reshape(-1) for part in _stopping_segments(positions, velocities, a_max, dt))
-    length = np.abs(end - start)
-    copies = start.size // n if n else 0
+    dim = positions.shape[-1]
+    start, end = (part.reshape((-1,) if dim == 2 else (-1, dim))
+                  for part in _stopping_segments(positions, velocities, a_max, dt))
+    points = points_of(start)
+    segment_distance = points["segment_distance"]
+    length = np.abs(end - start) if dim == 2 else points["modulus"](end - start)
+    copies = start.shape[0] // n if n else 0
     # The reach grows by a relative 1e-9 so that rounding in the sweep's test cannot drop a pair.
     reach = length * (1.0 + 1e-9) + 1e-9
     k, l = candidate_pairs(start, reach, np.repeat(np.arange(copies), n) if copies > 1 else None, d_min)
@@ -110,7 +123,7 @@ def certified_start(positions, velocities, *, d_min, a_max, dt, non_cooperative=
     :func:`ca_env.episode.check_starts` calls, through :meth:`shield.Shield.uncertified_pairs`).
 
     Args:
-        positions, velocities: ``(..., N, 2)`` m, m/s.
+        positions, velocities: ``(..., N, D)`` m, m/s, D = 2 or 3 (in space without ``non_cooperative``).
         d_min: m.
         a_max: scalar or ``(..., N)`` m/s^2.
         dt: control period, s.
@@ -133,8 +146,10 @@ def _checked_states(where: str, positions, velocities, d_min, a_max, dt, non_coo
     condition's functions, or ``ValueError`` naming the argument (:func:`uncertified_pairs`, "Raises")."""
     positions = real_array(f"{where}: positions", positions)
     velocities = real_array(f"{where}: velocities", velocities)
-    if positions.ndim < 2 or positions.shape[-1] != 2:
-        raise ValueError(f"{where}: positions must have shape (..., N, 2), got {positions.shape}")
+    if positions.ndim < 2 or positions.shape[-1] not in (2, 3):
+        raise ValueError(f"{where}: positions must have shape (..., N, D) with D = 2 or 3, got {positions.shape}")
+    if positions.shape[-1] == 3 and non_cooperative is not None and np.any(non_cooperative):
+        raise ValueError(f"{where}: non_cooperative is planar (dim 2), got dim = 3 (the courses' gaps are planar)")
     if velocities.shape != positions.shape:
         raise ValueError(f"{where}: velocities has shape {velocities.shape}, expected {positions.shape} like positions")
     check_positions(positions)
@@ -204,7 +219,7 @@ def candidate_pairs(position: np.ndarray, reach: np.ndarray, batch: np.ndarray |
     number of nearby pairs, not with N^2.
 
     Args:
-        position: ``(M,)`` complex flat positions ``x + iy``, m.
+        position: ``(M,)`` complex flat positions ``x + iy``, or ``(M, D)`` real ones, m.
         reach: ``(M,)`` interaction reaches, m.
         batch: ``(M,)`` batch-row index of each vehicle, or None for a single row.
         d_min: m.
@@ -214,6 +229,8 @@ def candidate_pairs(position: np.ndarray, reach: np.ndarray, batch: np.ndarray |
     """
     # The sort keys and the sweep are one compiled loop (shield.robust.compiled): in numpy
     # the sweep's index arrays and gathers over every candidate cost more than the sort.
+    if position.dtype.kind != "c":  # (M, D) real positions in space: the sweep on the plane, then the test in space
+        return compiled.candidate_pairs_d(position, reach, batch, d_min)
     return compiled.candidate_pairs(position, reach, batch, d_min)
 
 
@@ -228,7 +245,7 @@ class State(NamedTuple):
     rho: np.ndarray  # m
 
 
-def _step_and_stop(src, inputs: np.ndarray, state: State, dt: float):
+def _step_and_stop(src, inputs: np.ndarray, state: State, dt: float, points: Points = PLANE):
     """Where inputs take vehicles ``src`` over one step, and where braking then stops them.
 
     Args:
@@ -238,8 +255,8 @@ def _step_and_stop(src, inputs: np.ndarray, state: State, dt: float):
     Returns:
         ``(middle, end)``: the position after the step and the end of its stopping segment, m.
     """
-    middle = PRIMITIVE["step_end"](state.coast_end[src], inputs, dt)
-    return middle, PRIMITIVE["step_stop"](middle, state.velocity[src], inputs, state.a_max[src], dt)
+    middle = points["step_end"](state.coast_end[src], inputs, dt)
+    return middle, points["step_stop"](middle, state.velocity[src], inputs, state.a_max[src], dt)
 
 
 def _clearances(src, dst, state: State, dt: float, d_min: float):
@@ -260,7 +277,7 @@ def certified_gap(d_min):
     return d_min + SLACK
 
 
-def _chords_clear(src, dst, middle, coast_gap, reach, during, state: State) -> np.ndarray:
+def _chords_clear(src, dst, middle, coast_gap, reach, during, state: State, points: Points = PLANE) -> np.ndarray:
     """Whether step chords ``[p_src, middle]`` clear ``W_dst`` by ``during``.
 
     Every input's step ends within ``reach = a dt^2 / 2`` of the coasting end, so its
@@ -277,13 +294,14 @@ def _chords_clear(src, dst, middle, coast_gap, reach, during, state: State) -> n
     """
     clear = coast_gap - reach >= during
     unsure = np.flatnonzero(~clear & (coast_gap + reach >= during))
-    if middle.ndim == 2:
+    leading = points.leading(middle)
+    if leading == 2:
         clear = clear[:, None]
     if unsure.size:
-        clear = np.broadcast_to(clear, middle.shape).copy()
-        index = (unsure,) + (None,) * (middle.ndim - 1)
-        clear[unsure] = segment_distance(state.position[src[index]], middle[unsure], state.position[dst[index]],
-                                         state.corridor_end[dst[index]]) >= during[index]
+        clear = np.broadcast_to(clear, middle.shape[:leading]).copy()
+        index = (unsure,) + (None,) * (leading - 1)
+        clear[unsure] = points["segment_distance"](state.position[src[index]], middle[unsure], state.position[dst[index]],
+                                                   state.corridor_end[dst[index]]) >= during[index]
     return clear
 
 
@@ -321,7 +339,7 @@ def _separates(src, dst, inputs, state: "State", dt: float, blur) -> np.ndarray:
     return (magnitude > 0.0) & (gap >= margin + SLACK)
 
 
-def _recovers(src, dst, inputs, state: "State", dt: float, recover_speed: float) -> np.ndarray:
+def _recovers(src, dst, inputs, state: "State", dt: float, recover_speed: float, points: Points = PLANE) -> np.ndarray:
     """Whether inputs move vehicles ``src`` away from ``dst`` fast enough (the recovery rule).
 
     The away speed ``w = v . u`` (``u``: unit vector from ``dst`` to ``src``) must reach
@@ -338,7 +356,7 @@ def _recovers(src, dst, inputs, state: "State", dt: float, recover_speed: float)
         Bool of ``inputs``' shape.
     """
     return recovery_accepts(state.position[src] - state.position[dst], state.velocity[src], state.a_max[src], inputs,
-                            src < dst, dt, recover_speed, SLACK)
+                            src < dst, dt, recover_speed, SLACK, points)
 
 
 
@@ -375,11 +393,21 @@ class StoppingCertificate:
         ``radii`` is not used (the corridors' ``blur`` and ``rho_speed`` carry the sets)."""
         turn, keep_moving, creep_speed = options.turn, options.keep_moving, options.creep_speed
         recover_speed, separate, separate_moving = options.recover_speed, options.separate, options.separate_moving
-        m = position.size
+        m = position.shape[0]
         active = np.zeros(m, dtype=bool)
         threats = np.zeros(m, dtype=np.int64)
         result = steer.copy()
         regions = NO_REGIONS
+        points = points_of(position)  # complex in the plane, real (M, 3) in space
+        if options.engine == "compiled" and points.dim == 3:
+            # The same steps as below in space, as one compiled loop (shield.robust.compiled._law_d); the corridors
+            # are not drawn in space (docs/three-d.md).
+            result, active, threats, _, _ = compiled.compiled_law_d(
+                position, velocity, steer, a_max, v_max, n, d_min=d_min, dt=dt,
+                aim=aim_coefficients(compiled.right_of_way_turn(turn)), keep_moving=keep_moving,
+                creep_speed=creep_speed, recover_speed=recover_speed, fan=FAN_SPACE, slack=SLACK, owners=owners,
+                blur=blur, rho_speed=rho_speed)
+            return Decision(result, active, threats, regions)
         if options.engine == "compiled":
             # The same steps as below, as one compiled loop (shield.robust.compiled).
             result, active, threats, k, l, coast_end, corridor_end, rho = compiled.compiled_law(
@@ -391,7 +419,7 @@ class StoppingCertificate:
                                           n, d_min)
             return Decision(result, active, threats, regions)
         # Every number from here on comes from the law's primitives (PRIMITIVE), as in the compiled loop.
-        speed = PRIMITIVE["modulus"](velocity)
+        speed = points["modulus"](velocity)
         length = PRIMITIVE["corridor_length"](speed, a_max, dt)
         rho = uncertainty_radius(speed if rho_speed is None else rho_speed, a_max, dt)
         pair_reach = length + rho
@@ -411,17 +439,18 @@ class StoppingCertificate:
             reach = length + rho + (0.0 if blur is None else blur)
             others = (owners - owners % n)[:, None] + np.arange(n)[None, :]
             k = np.broadcast_to(owners[:, None], others.shape)
-            keep = (others != k) & (PRIMITIVE["modulus"](position[others] - position[k]) < d_min + reach[others] + reach[k])
+            keep = (others != k) & (points["modulus"](position[others] - position[k]) < d_min + reach[others] + reach[k])
             k, l = k[keep], others[keep]
         if k.size == 0:
             return Decision(result, active, threats, regions)
-        corridor_end = PRIMITIVE["segment_end"](position, velocity, length)
+        corridor_end = points["segment_end"](position, velocity, length)
         if free is not None:
             corridor_end = np.where(free, position + (velocity / np.where(speed > 0.0, speed, 1.0)) * ray, corridor_end)
-        state = State(position, velocity, PRIMITIVE["coast_end"](position, velocity, dt), corridor_end, a_max, rho)
+        state = State(position, velocity, points["coast_end"](position, velocity, dt), corridor_end, a_max, rho)
         # Each pair's corridor gap; then, for the threat pairs only and both ways round, one
         # call measures the distances from W_j to vehicle i's coasting chord [p_i, p_i + v_i dt],
         # to that chord's end, and to the nominal input's stopping segment.
+        segment_distance = points["segment_distance"]
         corridor_gap = segment_distance(position[k], state.corridor_end[k], position[l], state.corridor_end[l])
         threat = corridor_gap < d_min + rho[k] + rho[l] + (0.0 if blur is None else blur[k] + blur[l])
         if not np.count_nonzero(threat):
@@ -430,8 +459,9 @@ class StoppingCertificate:
         src = np.concatenate([k, l])
         dst = np.concatenate([l, k])
         threats = np.bincount(src, minlength=m)
-        regions = CorridorRegions(state, k, l, threats, n, d_min)
-        middle, end = _step_and_stop(src, steer[src], state, dt)
+        if points.dim == 2:  # the corridors are not drawn in space (docs/three-d.md)
+            regions = CorridorRegions(state, k, l, threats, n, d_min)
+        middle, end = _step_and_stop(src, steer[src], state, dt, points)
         start, coast_end = position[src], state.coast_end[src]
         target, target_end = position[dst], state.corridor_end[dst]
         coast_gap, coast_end_gap, nominal_stop = segment_distance(
@@ -452,7 +482,7 @@ class StoppingCertificate:
         if np.minimum.reduce(corridor_gap) < threshold:
             close = np.flatnonzero(corridor_gap < threshold)
             tk, tl = k[close], l[close]
-            stop_end = PRIMITIVE["segment_end"](position, velocity, stopping_length(speed, a_max, dt))
+            stop_end = points["segment_end"](position, velocity, stopping_length(speed, a_max, dt))
             broken = np.zeros(corridor_gap.size, dtype=bool)
             # With uncertain states only a pair below the threshold for every state its sets allow (the
             # true one among them) recovers.
@@ -462,14 +492,14 @@ class StoppingCertificate:
             # exactly known (no blur) and neither vehicle closes on the other: then recovery cannot bring it closer.
             kept = gap >= d_min
             if kept.any():
-                u, _ = direction(position[tk] - position[tl], 0.0)
-                closing = (PRIMITIVE["along"](velocity[tk], u) < -SLACK) | (PRIMITIVE["along"](velocity[tl], u) > SLACK)
+                u, _ = direction(position[tk] - position[tl], 0.0, points)
+                closing = (points["along"](velocity[tk], u) < -SLACK) | (points["along"](velocity[tl], u) > SLACK)
                 kept &= closing | (spread > 0.0)
             broken[close] = (gap < threshold) & ~kept
             if broken.any():
                 recovering = np.concatenate([broken, broken])
         # Vehicle i overrides where its nominal input fails the certificate against any threat.
-        fails = (nominal_stop < after) | ~_chords_clear(src, dst, middle, coast_gap, reach, during, state)
+        fails = (nominal_stop < after) | ~_chords_clear(src, dst, middle, coast_gap, reach, during, state, points)
         at_rest = None
         separates = _cone_separates if separate_moving else _separates
         if separate or separate_moving:
@@ -478,7 +508,7 @@ class StoppingCertificate:
             at_rest = np.ones(m, dtype=bool) if separate_moving else velocity == 0.0
             fails &= ~(at_rest[src] & separates(src, dst, steer[src], state, dt, blur))
         if recovering is not None:
-            fails = np.where(recovering, ~_recovers(src, dst, steer[src], state, dt, recover_speed), fails)
+            fails = np.where(recovering, ~_recovers(src, dst, steer[src], state, dt, recover_speed, points), fails)
         active = np.bincount(src[fails], minlength=m) > 0
         if creep_speed > 0:
             # Inside an avoid set and nearly at rest: follow the right-of-way rule even where the
@@ -503,8 +533,8 @@ class StoppingCertificate:
         if at_rest is not None:
             blocked &= ~at_rest[src]  # a vehicle at rest may still separate
         acting = np.flatnonzero(active)  # braking is needed only there
-        brake = np.zeros(m, dtype=complex)
-        brake[acting] = PRIMITIVE["brake"](velocity[acting], a_max[acting], dt)
+        brake = points.zeros(m)
+        brake[acting] = points["brake"](velocity[acting], a_max[acting], dt)
         braking = active & (np.bincount(src[blocked], minlength=m) > 0)
         result[braking] = brake[braking]
         free = active & ~braking
@@ -529,8 +559,11 @@ class StoppingCertificate:
         # at full authority. Every vehicle turning the same way makes symmetric encounters
         # circulate instead of stall, and the rule commutes with rotations and relabelling
         # (up to ties between equally good candidates: see docs/robust-law.md, "Ties").
-        heading = right_of_way_heading(base, a, velocity, vehicles, owner, src, dst, position)
-        desired = PRIMITIVE["scaled"](a, heading, compiled.right_of_way_turn(turn))
+        heading = right_of_way_heading(base, a, velocity, vehicles, owner, src, dst, position, points)
+        if points.dim == 2:
+            desired = PRIMITIVE["scaled"](a, heading, compiled.right_of_way_turn(turn))
+        else:  # the aim in the heading's frame (docs/robust-law.md, "In D dimensions")
+            desired = points["turned"](a, heading, aim_coefficients(compiled.right_of_way_turn(turn)))
 
         # Candidates (V, C): the desired input; 16 directions around the heading at full and
         # half authority; half the nominal; coasting; braking (candidate_table). The vehicle takes the
@@ -542,25 +575,25 @@ class StoppingCertificate:
             # column repeats braking, which the choice below never prefers to the real one.
             rescuing = np.bincount(owner[recovering], minlength=vehicles.size) > 0
             escape, none = direction(repulsion(owner[recovering], src[recovering], dst[recovering], position,
-                                                 vehicles.size), 1e-300)
+                                                 vehicles.size, points), 1e-300, points)
             rescue = rescuing, escape, none
         # Each vehicle's own speed limit (-1: none, as the compiled loop takes it).
         own_limit = -1.0 if v_max is None else (v_max if np.ndim(v_max) == 0 else v_max[vehicles][:, None])
-        candidates, cost = candidate_table(base, heading, desired, brake, a, velocity[vehicles], own_limit, dt, FAN,
-                                           keep_moving, rescue)
+        candidates, cost = candidate_table(base, heading, desired, brake, a, velocity[vehicles], own_limit, dt,
+                                           FAN if points.dim == 2 else FAN_SPACE, keep_moving, rescue, points)
 
         def certified(inputs: np.ndarray) -> np.ndarray:
             """``(V, C)`` whether each vehicle's inputs ``(V, C)`` pass the certificate against all its threats."""
             count = inputs.shape[1]
-            middle, end = _step_and_stop(vehicles[:, None], inputs, state, dt)
+            middle, end = _step_and_stop(vehicles[:, None], inputs, state, dt, points)
             middle, end = middle[owner], end[owner]
             ok = segment_distance(middle, end, position[dst, None], state.corridor_end[dst, None]) >= after[:, None]
-            ok &= _chords_clear(src, dst, middle, coast_gap, reach, during, state)
+            ok &= _chords_clear(src, dst, middle, coast_gap, reach, during, state, points)
             if at_rest is not None:
                 ok |= at_rest[src][:, None] & separates(src, dst, inputs[owner], state, dt, blur)
             if rescuing is not None:
                 ok[recovering] = _recovers(src[recovering], dst[recovering], inputs[owner[recovering]], state, dt,
-                                           recover_speed)
+                                           recover_speed, points)
             failures = np.bincount((owner[:, None] * count + np.arange(count)).ravel(), weights=(~ok).ravel(),
                                    minlength=vehicles.size * count)
             return failures.reshape(vehicles.size, count) == 0
@@ -568,6 +601,6 @@ class StoppingCertificate:
         safe = certified(candidates)
         choice, found = _tie_break(np.where(safe, cost, np.inf), a, vehicles % n)
         chosen = candidates[np.arange(vehicles.size), choice]
-        result[vehicles] = np.where(found, chosen, brake)
+        result[vehicles] = points.where(found, chosen, brake)
         return Decision(result, active, threats, regions)
 

@@ -7,6 +7,7 @@ safety claim holds (:func:`compensated_claim`) and the views' memory check (:fun
 from __future__ import annotations
 
 import inspect
+import math
 
 import numpy as np
 
@@ -67,7 +68,8 @@ def set_blur(speed, r_p, r_v, a_max, dt, v_max=None):
 def compensated_claim(config, *, compensate: bool = True, position_noise: float | None = None,
                       velocity_noise: float | None = None, v_max: float | None = None,
                       non_cooperative=None, treats_non_cooperative: bool = True,
-                      coasting: bool = False, intent_kept: bool = True, separate_moving: bool = False) -> str | None:
+                      coasting: bool = False, intent_kept: bool = True, separate_moving: bool = False,
+                      d_min: float | None = None) -> str | None:
     """Whether the robust law's safety claim holds under ``config``'s conditions: None if it does, else why not.
 
     The claim (docs/robust-law.md, "Received views"): from a start where every pair is
@@ -110,7 +112,13 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
        flies a constant input over each step (the env's zero-order hold; the speed limit as in 3.), so that its
        motion and new stopping segment lie in the cone of ``v`` and ``v + a dt`` that the rule tests, and every
        vehicle runs the law (the option is refused with non-cooperative vehicles). Its argument needs nothing
-       of the link beyond 6.: the same sets, the same ``blur``.
+       of the link beyond 6.: the same sets, the same ``blur``;
+    8. in space (``config.dim = 3``; docs/robust-law.md, "In D dimensions") the law keeps at least the ball that
+       holds the env's separation set apart (``d_min >= config.separation_radius``: with ``d_min_z`` the ellipsoid
+       is honoured through its enclosing ball of radius ``max(d_min, d_min_z)``, which
+       :meth:`shield.Shield.for_config` gives the law; not through the ellipsoid itself), the env has no vertical
+       speed limit (``v_max_z``: the law certifies under the ball ``|v| <= v_max``), and the option
+       ``separate_moving`` is off (planar). The claim then covers the ellipsoid: no pair comes inside it.
 
     Args:
         config: an :class:`ca_env.EnvConfig`.
@@ -124,6 +132,8 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
         intent_kept: the caller declares that, with ``EnvConfig.message_intent``, every sender applies the input
             its message announces over the control period from its stamp (condition 6; the simulation does).
         separate_moving: whether the law runs with its ``separate_moving`` option (condition 7).
+        d_min: the separation the law keeps, m (default: ``config.separation_radius``, what
+            :meth:`shield.Shield.for_config` gives it; condition 8).
 
     Raises:
         ValueError: naming the argument: ``config`` not an :class:`ca_env.EnvConfig`, a noise bound that is not a
@@ -148,10 +158,26 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
         if values.dtype != bool or values.shape != (config.n_agents,):
             raise ValueError(f"compensated_claim: non_cooperative must be one bool per vehicle, shape "
                              f"({config.n_agents},), got {non_cooperative!r}")
+    Range(0.0, math.inf, low_open=True, high_open=True, none="the config's separation radius", unit="m").check(
+        "compensated_claim: d_min", d_min)
+    kept = config.separation_radius if d_min is None else float(d_min)
+    if kept < config.separation_radius:
+        shape = (f"the ball of radius {config.separation_radius:g} m that holds the env's separation ellipsoid "
+                 f"(d_min {config.d_min:g} m, d_min_z {config.d_min_z:g} m)" if config.d_min_z is not None
+                 else f"the env's d_min {config.d_min:g} m")
+        return f"the law keeps d_min = {kept:g} m apart, less than {shape}"
+    if config.dim == 3 and config.v_max_z is not None:
+        return (f"the env limits the vertical speed (v_max_z = {config.v_max_z:g} m/s) but the law certifies its inputs "
+                "under the ball |v| <= v_max only")
+    if config.dim == 3 and separate_moving:
+        return "the separate_moving option is planar (dim 2); the law refuses it in space"
     mask = config.non_cooperative_mask if non_cooperative is None else np.asarray(non_cooperative, dtype=bool)
     conditions = config.has_conditions
     if mask.any():
         count = int(mask.sum())
+        if config.dim == 3:
+            return (f"{count} non-cooperative vehicle(s): the law's treatment of them is planar (dim 2) and it "
+                    "refuses them in space")
         if separate_moving:
             return (f"{count} non-cooperative vehicle(s): the separate_moving option's argument (shield.separation) "
                     "needs every vehicle to run the law")
@@ -220,9 +246,10 @@ def robust_view_law(
     for the views themselves, no loop over vehicles or pairs).
 
     Args:
-        positions, velocities: ``(B, N, N, 2)`` m, m/s, ``[b, i, j]`` what i holds of j.
+        positions, velocities: ``(B, N, N, D)`` m, m/s, ``[b, i, j]`` what i holds of j; D = 2 or 3 (in space the
+            sets are balls and their blur is the same: docs/robust-law.md, "In D dimensions").
         ages: ``(B, N, N)`` s.
-        nominal_accelerations: ``(B, N, 2)`` m/s^2.
+        nominal_accelerations: ``(B, N, D)`` m/s^2.
         d_min: m; a_max: ``(B, N)`` m/s^2 (each vehicle knows the others' bounds); dt: s.
         position_noise, velocity_noise: the bounds the law assumes, m and m/s: scalars, or ``(B, N, N)`` one per
             receiver and sender (the set filter's radii, :mod:`ca_env.comms`, with the views' ages 0).
@@ -254,7 +281,8 @@ def robust_view_law(
     senders = np.broadcast_to(a_max[:, None, :], (b, n, n))
     rows = b * n
     diagonal = np.arange(n)
-    nominal = np.zeros((b, n, n, 2))
+    dim = positions.shape[-1]
+    nominal = np.zeros((b, n, n, dim))
     nominal[:, diagonal, diagonal] = nominal_accelerations
     owners = np.arange(rows) * n + np.tile(diagonal, b)
     if v_max is not None and np.ndim(v_max) > 0:  # per vehicle: in every view, each sender's own limit
@@ -270,7 +298,7 @@ def robust_view_law(
         blur, rho_speed = set_blur(np.linalg.norm(velocities, axis=-1), r_p, r_v, senders, dt, v_max)
         blur, rho_speed = blur.reshape(-1), rho_speed.reshape(-1)
         radii = r_p.reshape(-1), r_v.reshape(-1)  # the timed certificate's own widening (shield.robust.timed)
-    result = run_law(positions.reshape(rows, n, 2), velocities.reshape(rows, n, 2), nominal.reshape(rows, n, 2),
+    result = run_law(positions.reshape(rows, n, dim), velocities.reshape(rows, n, dim), nominal.reshape(rows, n, dim),
                      d_min=d_min, a_max=senders.reshape(rows, n), dt=dt,
                      v_max=v_max if np.ndim(v_max) == 0 else v_max.reshape(rows, n), owners=owners, blur=blur,
                      rho_speed=rho_speed, radii=radii, **options)
@@ -289,10 +317,10 @@ def _checked_views(positions, velocities, ages, nominal_accelerations, a_max, v_
                         ("nominal_accelerations", nominal_accelerations), ("a_max", a_max)):
         arrays[name] = real_array(f"robust_view_law: {name}", value)
     positions = arrays["positions"]
-    if positions.ndim != 4 or positions.shape[1] != positions.shape[2] or positions.shape[3] != 2:
-        raise ValueError(f"robust_view_law: positions must have shape (B, N, N, 2), got {positions.shape}")
-    b, n = positions.shape[:2]
-    for name, shape in (("velocities", (b, n, n, 2)), ("ages", (b, n, n)), ("nominal_accelerations", (b, n, 2))):
+    if positions.ndim != 4 or positions.shape[1] != positions.shape[2] or positions.shape[3] not in (2, 3):
+        raise ValueError(f"robust_view_law: positions must have shape (B, N, N, D) with D = 2 or 3, got {positions.shape}")
+    b, n, _, dim = positions.shape
+    for name, shape in (("velocities", (b, n, n, dim)), ("ages", (b, n, n)), ("nominal_accelerations", (b, n, dim))):
         if arrays[name].shape != shape:
             raise ValueError(f"robust_view_law: {name} has shape {arrays[name].shape}, expected {shape} for positions "
                              f"of shape {positions.shape}")
