@@ -227,3 +227,17 @@ def test_random_bad_3d_values_never_pass_a_nominal_through():
         target[rng.integers(4), rng.integers(3)] = rng.choice([np.nan, np.inf, -np.inf])
         with pytest.raises(ValueError):
             Shield("robust", D_MIN, DT, dim=3)(positions, velocities, nominal, np.full(4, A_MAX))
+
+
+def test_the_claim_says_how_the_ellipsoid_is_honoured():
+    from shield.robust import compensated_claim
+
+    tall = EnvConfig(n_agents=4, dim=3, d_min_z=3.0)
+    assert compensated_claim(tall) is None  # the law given the enclosing ball (Shield.for_config's d_min)
+    assert Shield.for_config("robust", tall).d_min == 3.0 == tall.separation_radius
+    reason = compensated_claim(tall, d_min=2.0)
+    assert "ellipsoid" in reason and "3 m" in reason
+    assert "v_max_z" in compensated_claim(EnvConfig(n_agents=4, dim=3, v_max=3.0, v_max_z=1.0))
+    assert "planar" in compensated_claim(EnvConfig(n_agents=4, dim=3), separate_moving=True)
+    with pytest.raises(ValueError, match="compensated_claim: d_min"):
+        compensated_claim(tall, d_min=-1.0)
