@@ -1,6 +1,8 @@
 """Real-world conditions (issue 11): the broadcast link, the speed limit in the dynamics, received views,
 the compensated robust law and non-cooperative vehicles."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -305,6 +307,28 @@ def test_envelope_runs_other_laws_on_each_vehicles_view():
     assert again == cell
     assert again != envelope.run_cell("antipodal", 8, 3.0, [0], cell["conditions"], False, "robust")
     assert envelope.heat_maps(data)[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_envelope_runs_the_separating_law_compensated_beside_robust_and_replots_old_files(tmp_path):
+    import json
+
+    from train import envelope
+
+    assert envelope.settings(["robust", "robust-separating", "bvc"]) == [
+        ("robust", True), ("robust", False), ("robust-separating", True), ("bvc", True)]
+    assert envelope.setting_label("robust-separating", True) == "compensated"
+    data = envelope.envelope("antipodal", 4, 2.0, [0], [0.1], [0.1], [0.5], laws=["robust-separating"])
+    cells = data["grid"] + data["loss"]
+    assert len(cells) == 2 and all(c["law"] == "robust-separating" and c["compensate"] for c in cells)
+    assert all(c["violations"] == 0 and 0.0 <= c["timely_goals"] <= c["goals_reached"] for c in cells)
+    # A file recorded before timely_goals (docs/envelope/envelope.json) still redraws, that column blank.
+    old = json.loads((Path(__file__).parents[1] / "docs" / "envelope" / "envelope.json").read_text())
+    assert "timely_goals" not in old["grid"][0]
+    out = tmp_path / "old"
+    out.mkdir()
+    (out / "envelope.json").write_text(json.dumps(old))
+    assert envelope.main(["--replot", "--out", str(out)]) == 0
+    assert (out / "latency_position.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 # --- training and comparison under the conditions ------------------------------------------------

@@ -9,9 +9,9 @@ at the STARMAC-like preset (:data:`train.validate.CONDITION_PRESETS`), the robus
 compensated and uncompensated on the same seeds (:func:`train.rollout.rollout`): violations
 (pair-steps below d_min from the actual positions), minimum separation, goals reached, timely
 goals (within twice the unshielded time, :mod:`ca_env.episode`) and intervention rate.
-``--shield`` adds other laws of :data:`shield.filter.LAWS`: ``robust-separating`` (it
-compensates too, and runs compensated only) and the peer filters ``bvc``, ``orca`` and ``cbf``,
-which like every law without a view law run on each vehicle's received view
+``--shield`` adds other laws of :data:`shield.filter.LAWS`: ``robust-separating`` and the peer
+``bvc`` (both have a view law that compensates, and run compensated only), and the peer filters
+``orca`` and ``cbf``, which like every law without a view law run on each vehicle's received view
 (:meth:`shield.Shield.filter_view`: one swarm per receiver, its own row kept), taking the last
 messages as exact current states; they appear once, as "on view". Writes ``envelope.json`` and heat maps
 ``latency_position.png`` and ``packet_loss.png`` (each file atomically).
@@ -35,7 +35,8 @@ from train.provenance import provenance
 
 METRICS = ("violations", "min_separation", "goals_reached", "timely_goals", "intervention_rate")
 #: The law that runs both compensated and uncompensated (the comparison the envelope was made for); any other law with
-#: a view law (``robust-separating``) runs compensated only, and every law without one once, on each view.
+#: a view law (``robust-separating``; ``bvc``, whose buffers then grow with each message's age) runs compensated only,
+#: and every law without one once, on each view.
 BOTH_WAYS = "robust"
 
 
@@ -72,8 +73,8 @@ def compensates(law: str) -> bool:
 
 def settings(laws: Sequence[str]) -> list[tuple[str, bool]]:
     """``(law, compensate)`` per row of the figures: the laws that compensate first, :data:`BOTH_WAYS` (robust)
-    compensated and uncompensated, any other (robust-separating) compensated only; then every other law once (it
-    never compensates)."""
+    compensated and uncompensated, any other (robust-separating, bvc) compensated only; then every other law once
+    (it never compensates)."""
     both = [law for law in laws if compensates(law)]
     return ([(law, c) for law in both for c in ((True, False) if law == BOTH_WAYS else (True,))]
             + [(law, False) for law in laws if law not in both])

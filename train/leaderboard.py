@@ -26,6 +26,7 @@ import os
 import platform
 import sys
 import time
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
@@ -94,16 +95,44 @@ def benchmark(laws: Sequence[str], sizes: Sequence[int], steps: int, seed: int, 
     return out
 
 
+#: Steps of a cell's cost probe (``--cell-budget``), after one warm-up step.
+PROBE_STEPS = 5
+
+
+def probe_cell(cell: dict[str, Any], seeds: Sequence[int], steps: int = PROBE_STEPS) -> dict[str, Any]:
+    """The cell's cost: its episodes run for one step (warm-up: imports, compilation) and then for ``1 + steps``
+    steps (:func:`train.validate.run_cell`); seconds per step of the difference, and the projected run time of
+    the whole cell (``max_steps`` steps). The first steps are measured: the cost grows as vehicles crowd, so the
+    projection is a lower bound for scenes that start apart (antipodal)."""
+    short = validate.run_cell({**cell, "max_steps": 1}, seeds)
+    longer = validate.run_cell({**cell, "max_steps": 1 + steps}, seeds)
+    measured = max(longer["steps"] - short["steps"], 1)
+    per_step = max(longer["wall_s"] - short["wall_s"], 0.0) / measured
+    return {"s_per_step": per_step, "probe_steps": measured, "projected_s": per_step * cell["max_steps"]}
+
+
+def _probe_task(task: tuple) -> tuple:
+    """One probe as a job of :func:`train.executor.run_jobs`: ``(key, cell, seeds)`` -> ``(key, probe)``."""
+    key, cell, seeds = task
+    try:
+        return key, probe_cell(cell, seeds)
+    except Exception as error:  # the cell itself will report it when run
+        return key, {"status": "error", "error": f"{type(error).__name__}: {error}"}
+
+
 def run_leaderboard(out: Path, quick: bool = False, seed: int = 0, seeds: Sequence[int] | None = None, jobs: int = 2,
                     rows: Sequence[str] | None = None, laws: Sequence[str] | None = None,
                     progress: bool = True, shield_options: dict[str, dict[str, Any]] | None = None,
                     conditions: dict[str, Any] | None = None,
-                    provenance: dict[str, Any] | None = None, dim: int = 2) -> dict[str, Any]:
+                    provenance: dict[str, Any] | None = None, dim: int = 2,
+                    cell_budget: float | None = None) -> dict[str, Any]:
     """Run the leaderboard and write ``leaderboard.json``, ``leaderboard.md`` and ``leaderboard.png`` in ``out``.
 
     ``shield_options``: per law, options other than its defaults; ``conditions``: the link of every cell;
     ``dim``: the vehicles' dimension D (2 or 3; at 3 a planar law's cells are "n/a: planar law");
-    ``provenance``: the record of the command (:func:`train.provenance.provenance`; default: this process's).
+    ``provenance``: the record of the command (:func:`train.provenance.provenance`; default: this process's);
+    ``cell_budget``: s; every cell is first probed (:func:`probe_cell`) and one whose projected run time exceeds
+    it is not run: the JSON's ``not_run`` and the page say so with the measured cost (None: run every cell).
     """
     out.mkdir(parents=True, exist_ok=True)
     json_path = out / "leaderboard.json"
@@ -124,6 +153,17 @@ def run_leaderboard(out: Path, quick: bool = False, seed: int = 0, seeds: Sequen
     plan = validate.table_plan(s)
     data["plan"] = plan
     cells = sorted((c for c in plan if c["status"] == "todo"), key=validate.cell_cost, reverse=True)
+    if cell_budget is not None:
+        s["cell_budget"] = cell_budget
+        data["not_run"] = {}
+        probes = run_jobs(_probe_task, [(c["key"], c, s["seeds"]) for c in cells], jobs, progress,
+                          "ca-bench laws: probing", labels=[c["key"] for c in cells])
+        data["probes"] = dict(probes)  # every cell's measured cost (a run stopped early cites them)
+        for key, probe in probes:
+            if probe.get("projected_s", 0.0) > cell_budget:
+                data["not_run"][key] = probe
+        cells = [c for c in cells if c["key"] not in data["not_run"]]
+        write()
     tasks = [("cell", c["key"], (c, s["seeds"])) for c in cells]
 
     def save(_index: int, done: tuple) -> None:
@@ -152,6 +192,10 @@ def _fmt(value: Any, digits: int) -> str:
     if isinstance(value, float) and not np.isfinite(value):
         return str(value)
     return f"{value:.{digits}f}" if digits else f"{int(value)}"
+
+
+def _duration(seconds: float) -> str:
+    return f"{seconds:.0f} s" if seconds < 600 else f"{seconds / 60:.0f} min"
 
 
 def _counters(result: dict[str, Any]) -> str:
@@ -202,6 +246,8 @@ def render_markdown(data: dict[str, Any]) -> str:
              + (f" --seeds {seeds_text(seeds)}" if seeds != [s["seed"]] else "") + f" --jobs {s['jobs']}")
     if s.get("conditions"):
         flags += f" --conditions '{json.dumps(s['conditions'])}'"
+    if s.get("cell_budget") is not None:
+        flags += f" --cell-budget {s['cell_budget']:g}"
     dim = s.get("dim", 2)
     if dim != 2:
         flags += f" --dim {dim}"
@@ -259,6 +305,14 @@ def render_markdown(data: dict[str, Any]) -> str:
             cells = [f"{by_n[n]['median_ms']:.3f} ({by_n[n]['in_loop_median_ms']:.3f})" if n in by_n else "n/a"
                      for n in sizes]
             lines.append(f"| {law} | " + " | ".join(cells) + " |")
+    not_run = data.get("not_run") or {}
+    if not_run:
+        lines += ["", f"**{len(not_run)} cell(s) not run**: `--cell-budget {s.get('cell_budget'):g}` s. Each cell was "
+                  f"first probed ({PROBE_STEPS} steps after one warm-up step, train/leaderboard.py `probe_cell`), and a "
+                  "cell whose projected run time exceeded the budget was left out; its row below gives the measured "
+                  "cost. The first steps are measured, so for scenes that start apart the projection is a lower "
+                  "bound. Per law: " + ", ".join(f"{law} {count}" for law, count in Counter(
+                      c["law"] for c in data["plan"] if c["key"] in not_run).items()) + "."]
     lines += ["", "## Every cell", ""]
     header = "| law | " + " | ".join(label for _, label, _ in COLUMNS) + " | counters | certified start |"
     for row in s["rows"]:
@@ -277,6 +331,12 @@ def render_markdown(data: dict[str, Any]) -> str:
                     lines.append(f"{lead} n/a: planar law |" + " |" * (len(COLUMNS) + 1))
                 elif cell["status"] == "n/a":
                     lines.append(f"{lead} n/a (N = {law_n_agents(cell['law'])} only) |" + " |" * (len(COLUMNS) + 1))
+                elif result is None and "s_per_step" in (data.get("probes") or {}).get(cell["key"], {}):
+                    probe = data["probes"][cell["key"]]
+                    why = "" if cell["key"] in (data.get("not_run") or {}) else "the run stopped before it; "
+                    lines.append(f"{lead} not run ({why}cost: measured {probe['s_per_step']:.3g} s per step over its "
+                                 f"first {probe['probe_steps']} steps, {_duration(probe['projected_s'])} projected for "
+                                 f"{cell['max_steps']} steps) |" + " |" * (len(COLUMNS) + 1))
                 elif result is None:
                     lines.append(f"{lead} not run |" + " |" * (len(COLUMNS) + 1))
                 elif result.get("status") == "error":
@@ -344,6 +404,10 @@ class LawsArgs:
                                                      "compute times are measured without it)")
     dim: int = cli.dim_arg(help="D, the dimension the vehicles fly in (EnvConfig.dim): 2 (the plane) or 3 (space; a "
                                 "planar law's cells are n/a and it is not timed)")
+    cell_budget: float | None = cli.arg(None, type=cli.positive_float, metavar="S",
+                                        help="seconds: probe every cell for a few steps first and leave out each cell "
+                                             "whose projected run time exceeds S; the page lists it as not run, with "
+                                             "its measured cost per step (default: run every cell)")
     progress: bool = cli.progress_arg()
 
     @property
@@ -370,7 +434,8 @@ def main(args: LawsArgs, provenance: dict[str, Any] | None = None) -> int:
     out = Path(args.out)
     options = {args.shield[0]: args.shield_options} if args.shield_options else None
     data = run_leaderboard(out, args.quick, args.seed, args.seeds, args.jobs, args.rows, args.shield, args.progress,
-                           options, cli.env_conditions(args.conditions, "--conditions"), provenance, args.dim)
+                           options, cli.env_conditions(args.conditions, "--conditions"), provenance, args.dim,
+                           args.cell_budget)
     for law, t in law_totals(data).items():
         print(f"{law}: {t['violations']} violations in {t['cells_with_violations']} of {t['cells']} cells, mean "
               f"correction {t['mean_correction']:.3f} m/s^2, {t['deadlocked']} deadlocked", file=sys.stdout)
