@@ -321,8 +321,8 @@ def test_envelope_runs_the_separating_law_compensated_beside_robust_and_replots_
     cells = data["grid"] + data["loss"]
     assert len(cells) == 2 and all(c["law"] == "robust-separating" and c["compensate"] for c in cells)
     assert all(c["violations"] == 0 and 0.0 <= c["timely_goals"] <= c["goals_reached"] for c in cells)
-    # A file recorded before timely_goals (docs/envelope/envelope.json) still redraws, that column blank.
-    old = json.loads((Path(__file__).parents[1] / "docs" / "envelope" / "envelope.json").read_text())
+    # A file recorded before timely_goals (docs/envelope/antipodal32/envelope.json) still redraws, that column blank.
+    old = json.loads((Path(__file__).parents[1] / "docs" / "envelope" / "antipodal32" / "envelope.json").read_text())
     assert "timely_goals" not in old["grid"][0]
     out = tmp_path / "old"
     out.mkdir()
