@@ -25,6 +25,8 @@ a results folder. Reads top to bottom:
       "env_conditions": {field: value},  (the --conditions link, {} without)
       "ppo_shape": "default" | "fast" | "tiny",  (the --ppo-shape, or the preset's)
       "shield_options": {name: value},  (the --shield-option options of the robust law, {} without)
+      "dim": 2 | 3,  (the --dim: EnvConfig.dim of every training and evaluation; absent from older files: 2)
+      "arms_left_out": {arm: str},  (the preset's arms --dim leaves out, each with why: {} at dim 2 or with --arms)
       "task_params": {name: value},  (search task only: the --task-params)
       "eval_sets": {name: {"description": str, "episodes": int, "max_steps": int, "dt": float (search only)}},
       "conditions": {
@@ -46,7 +48,9 @@ a results folder. Reads top to bottom:
 
 Metrics are those of :func:`ca_env.episode.episode_metrics`: goals_reached, mean_time_to_goal (s),
 mean_return, violations_per_1000_agent_steps, episodes_with_violation, min_separation (m),
-intervention_rate, mean_correction (m/s^2), deadlocked. The search task (``--task search``, issue 12)
+intervention_rate, mean_correction (m/s^2), deadlocked. With ``--dim 3`` every training and evaluation flies in
+space (:data:`EVAL_SETS_3D`, the same names built in 3-D); an arm named in ``--arms`` whose law, task or backend is
+planar exits 2 before any training, and the preset's own such arms are left out (``arms_left_out``). The search task (``--task search``, issue 12)
 has its own evaluation sets (:data:`SEARCH_EVAL_SETS`) and metrics (:data:`SEARCH_METRICS`: localised,
 time_to_localise (s), localisation_error (m), final_entropy and entropy_decrease (nats), and the
 safety ones; no goal metrics), adds the scripted baselines :data:`SEARCH_BASELINES` (``agents.InfoSeeker``
@@ -66,7 +70,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ca_env.config import EnvConfig
+from ca_env.config import DIMS, EnvConfig
 from train import cli
 from train.executor import connect_ray, run_jobs
 from train.provenance import markdown_header, provenance as made_by
@@ -151,12 +155,13 @@ class EvalSet:
     task: str = "goal"  # EnvConfig.task
 
     def config(self, neighbors_observed: int, conditions: dict[str, Any] | None = None,
-               task_params: dict[str, Any] | None = None) -> EnvConfig:
-        """The set's :class:`EnvConfig`; ``task_params`` (search task only) are the comparison's ``--task-params``."""
+               task_params: dict[str, Any] | None = None, dim: int = 2) -> EnvConfig:
+        """The set's :class:`EnvConfig`; ``task_params`` (search task only) are the comparison's ``--task-params``,
+        ``dim`` its ``--dim`` (``EnvConfig.dim``; left out of the config at 2, as before the flag)."""
         task = {} if self.task == "goal" else {"task": self.task, "task_params": dict(task_params or {})}
         return EnvConfig(scenario=self.scenario, n_agents=self.n_agents, max_steps=self.max_steps,
                          neighbors_observed=neighbors_observed, scenario_params=self.params, **task,
-                         **(conditions or {}))
+                         **({"dim": dim} if dim != 2 else {}), **(conditions or {}))
 
 
 EVAL_SETS = (
@@ -166,6 +171,22 @@ EVAL_SETS = (
     EvalSet("random-64", "random", 64, 1600, {}, "larger swarm than trained", 0.5),
     EvalSet("rings", "rings", 48, 1200, {}, "paper Fig. 8 (one goal for all)", 0.25),
     EvalSet("converging_ring", "converging_ring", 64, 1200, {}, "paper Fig. 10 (one goal for all)", 0.25),
+)
+#: The goal task's evaluation sets in space (``--dim 3``): the same names, sizes and lengths, each scene built in 3-D
+#: by ``ca_env.scenarios``: antipodal on a sphere (every path through its centre), random in a box of side
+#: ``spacing N^(1/3)``, the rings stacked in altitude, the converging ring in the plane z = 0 (the vertical is free).
+EVAL_SETS_3D = (
+    EvalSet("antipodal-8", "antipodal", 8, 500, TRAIN_SCENARIO_PARAMS["antipodal"],
+            "held-out starts of the training distribution (on a sphere)"),
+    EvalSet("random-8", "random", 8, 500, TRAIN_SCENARIO_PARAMS["random"],
+            "held-out starts of the training distribution (in a box)"),
+    EvalSet("antipodal-32", "antipodal", 32, 1200, TRAIN_SCENARIO_PARAMS["antipodal"],
+            "larger swarm than trained (on a sphere)", 0.5),
+    EvalSet("random-64", "random", 64, 1600, {}, "larger swarm than trained (in a box)", 0.5),
+    EvalSet("rings", "rings", 48, 1200, {}, "paper Fig. 8's rings stacked 10 m apart in altitude (one goal for all)",
+            0.25),
+    EvalSet("converging_ring", "converging_ring", 64, 1200, {},
+            "paper Fig. 10 in the plane z = 0 (one goal for all; the vertical is free)", 0.25),
 )
 METRICS = (
     "goals_reached", "mean_time_to_goal", "mean_return", "violations_per_1000_agent_steps",
@@ -190,6 +211,14 @@ SEARCH_METRICS = (
     "mean_correction",
 )
 TASK_EVAL_SETS = {"goal": EVAL_SETS, "search": SEARCH_EVAL_SETS}
+
+
+def eval_sets_for(task: str, dim: int = 2) -> tuple[EvalSet, ...]:
+    """The evaluation sets of ``task`` with vehicles in ``dim`` dimensions (:data:`EVAL_SETS_3D` for the goal task
+    in 3-D; the search task is planar)."""
+    return EVAL_SETS_3D if dim == 3 and task == "goal" else TASK_EVAL_SETS[task]
+
+
 TASK_METRICS = {"goal": METRICS, "search": SEARCH_METRICS}
 #: Held-out evaluation seeds start here; training seeds are small integers.
 EVAL_SEED_BASE = 10_000
@@ -281,6 +310,7 @@ class CompareArgs:
                                                   "conditions (e.g. engine=compiled, or certificate=timed to "
                                                   "compare policies under a variant of the shield); other laws keep their "
                                                   "defaults. VALUE is parsed as JSON when possible")
+    dim: int = cli.dim_arg()  # EnvConfig.dim of every training and evaluation (issue 26)
     ray: str | None = cli.arg(None, metavar="ADDRESS",
                               help="run every training and evaluation as a Ray task instead of the local process "
                                    "pool: ADDRESS of a running cluster (host:port, or 'auto' for the one started "
@@ -289,19 +319,32 @@ class CompareArgs:
 
     def selected(self) -> tuple[Condition, ...]:
         """The arms this run compares (``--arms``, or the preset's: the default five unless the preset names
-        its own; with ``--task search`` also the InfoSeeker baselines)."""
+        its own; with ``--task search`` also the InfoSeeker baselines; at ``--dim 3`` the preset's arms whose
+        laws and training run in 3-D, :meth:`left_out`)."""
         if not self.arms:
-            names = PRESETS.get(self.preset, {}).get("arms")
-            arms = CONDITIONS if names is None else tuple(ALL_CONDITIONS[name] for name in names)
-            return arms + (SEARCH_BASELINES if self.task == "search" else ())
+            return tuple(c for c in self.preset_arms() if arm_dim_error(c, self.dim) is None)
         return tuple(ALL_CONDITIONS[name] for name in dict.fromkeys(self.arms))
+
+    def preset_arms(self) -> tuple[Condition, ...]:
+        """The preset's arms in every dimension (the default five unless it names its own, with ``--task search``
+        also the InfoSeeker baselines)."""
+        names = PRESETS.get(self.preset, {}).get("arms")
+        arms = CONDITIONS if names is None else tuple(ALL_CONDITIONS[name] for name in names)
+        return arms + (SEARCH_BASELINES if self.task == "search" else ())
+
+    def left_out(self) -> dict[str, str]:
+        """The preset's arms that ``--dim`` leaves out when ``--arms`` is not given: ``{arm: why}`` (``{}`` at 2)."""
+        if self.arms:
+            return {}
+        return {c.name: error for c in self.preset_arms() if (error := arm_dim_error(c, self.dim)) is not None}
 
     def trained(self) -> tuple[Condition, ...]:
         """The selected conditions that need a training (the scripted baselines do not)."""
         return tuple(c for c in self.selected() if c.scripted is None)
 
     def eval_sets(self) -> tuple[EvalSet, ...]:
-        return TASK_EVAL_SETS[self.task]
+        """The evaluation sets of ``--task`` at ``--dim`` (:func:`eval_sets_for`)."""
+        return eval_sets_for(self.task, self.dim)
 
     def metrics(self) -> tuple[str, ...]:
         return TASK_METRICS[self.task]
@@ -323,8 +366,20 @@ class CompareArgs:
             raise ValueError(f"argument --ppo-shape: must be one of {list(PPO_SHAPES)}, got {self.ppo_shape!r}")
         if self.task_params and self.task == "goal":
             raise ValueError("argument --task-params: needs --task search (the goal task has no parameters)")
+        if self.dim not in DIMS:
+            raise ValueError(f"argument --dim: must be one of {list(DIMS)}, got {self.dim!r}")
+        if self.dim != 2 and self.task != "goal":
+            raise ValueError(f"argument --dim: the {self.task} task is planar (dim 2); with --dim {self.dim} only "
+                             "--task goal")
+        for condition in self.selected():  # a named arm that cannot run in --dim: before any training
+            error = arm_dim_error(condition, self.dim)
+            if error is not None:
+                raise ValueError(f"argument --arms: arm {condition.name!r}: {error}")
+        if not self.selected():
+            raise ValueError(f"argument --dim: none of the {self.preset} preset's arms runs at --dim {self.dim} "
+                             f"({'; '.join(f'{k}: {v}' for k, v in self.left_out().items())}); name arms with --arms")
         try:
-            self.eval_sets()[0].config(TrainArgs().neighbors_observed, self.env_fields(), self.task_params)
+            self.eval_sets()[0].config(TrainArgs().neighbors_observed, self.env_fields(), self.task_params, self.dim)
         except ValueError as error:
             raise ValueError(f"argument --task-params: {error}") from None
         wrong = [c.name for c in self.selected() if c.task not in (None, self.task)]
@@ -339,7 +394,7 @@ class CompareArgs:
             from shield import Shield
 
             for eval_set in self.eval_sets():  # every d_min, dt and condition the law will meet
-                config = eval_set.config(TrainArgs().neighbors_observed, self.env_fields(), self.task_params)
+                config = eval_set.config(TrainArgs().neighbors_observed, self.env_fields(), self.task_params, self.dim)
                 try:
                     Shield.for_config(SHIELD_LAW, config, **self.shield_options)
                 except (ValueError, TypeError) as error:
@@ -381,6 +436,27 @@ class CompareArgs:
         return PRESETS.get(self.preset, {}).get("ppo_shape", "default")
 
 
+def arm_dim_error(condition: Condition, dim: int) -> str | None:
+    """Why ``condition`` cannot run with vehicles in ``dim`` dimensions (one line naming the planar law, task or
+    backend), or None where it can."""
+    from shield.registry import check_law_dim
+    from train.train import DIM_BACKENDS
+
+    if dim == 2:
+        return None
+    for law in dict.fromkeys((condition.train_law, condition.eval_law)):
+        try:
+            check_law_dim(law, dim)
+        except ValueError as error:
+            return str(error)
+    if condition.task not in (None, "goal"):
+        return f"the {condition.task} task is planar (dim 2)"
+    backend = next((name for name, algos in BACKEND_ALGOS.items() if condition.training_algo in algos), None)
+    if condition.scripted is None and backend not in DIM_BACKENDS:
+        return f"it trains on --backend {backend} ({condition.training_algo}), which is planar (dim 2)"
+    return None
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command line, generated from :class:`CompareArgs` by :mod:`train.cli`."""
     return cli.build_parser(CompareArgs, prog="ca-compare", description=__doc__.split("\n\n")[0])
@@ -403,7 +479,7 @@ TRAINING_ENV = {"max_steps": 500, "penalty_separation": 0.25}
 def training_args(condition: Condition, seed: int, timesteps: int, out: Path, cost_limit: float = COST_LIMIT,
                   env_conditions: str | None = None, task: str = "goal",
                   task_params: dict[str, Any] | None = None, ppo_shape: str = "default",
-                  shield_options: dict[str, Any] | None = None) -> TrainArgs:
+                  shield_options: dict[str, Any] | None = None, dim: int = 2) -> TrainArgs:
     """The :class:`train.train.TrainArgs` of one condition's training with one seed (a MAPPO arm: the torchrl
     backend and :data:`MAPPO_SHAPE`; the others: SB3 and ``ppo_shape``)."""
     algo = condition.training_algo
@@ -414,7 +490,7 @@ def training_args(condition: Condition, seed: int, timesteps: int, out: Path, co
         shield=condition.train_law, shield_options=dict(shield_options or {}),
         intervention_penalty=condition.intervention_penalty, progress=False, force=True, algo=algo, backend=backend,
         cost_limit=cost_limit if algo in LAGRANGIAN_ALGOS else None, env_conditions=env_conditions, task=task,
-        task_params=dict(task_params or {}), **TRAINING_ENV, **shape,
+        task_params=dict(task_params or {}), dim=dim, **TRAINING_ENV, **shape,
     )
 
 
@@ -489,7 +565,8 @@ def all_training_args(args: CompareArgs, out: Path) -> list[TrainArgs]:
     settings = args.settings()
     unique = {c.training_key: c for c in args.trained()}
     return [training_args(unique[key], seed, settings["timesteps"], out, args.cost_limit, args.env_conditions,
-                          args.task, args.task_params, args.shape(), args.law_options(unique[key].train_law))
+                          args.task, args.task_params, args.shape(), args.law_options(unique[key].train_law),
+                          args.dim)
             for key in unique for seed in settings["seeds"]]
 
 
@@ -573,14 +650,15 @@ def _evaluate_one(job: tuple) -> dict[str, dict[str, Any]]:
     from train.rollout import held_entropy, rollout
 
     torch.set_num_threads(1)
-    model_path, eval_law, shield_options, episodes, max_steps_scale, neighbors, conditions, task, task_params = job
-    eval_sets = TASK_EVAL_SETS[task]
+    model_path, eval_law, shield_options, episodes, max_steps_scale, neighbors, conditions, task, task_params = job[:9]
+    dim = job[9] if len(job) > 9 else 2  # --dim (a job of nine entries: the plane)
+    eval_sets = eval_sets_for(task, dim)
     scripted = not str(model_path).endswith((".zip", ".pt"))
     policy = None if scripted else load_policy(model_path) if str(model_path).endswith(".pt") else SB3Policy(model_path)
     metrics = {}
     for k, eval_set in enumerate(eval_sets):
         count = max(1, int(round(episodes * eval_set.episodes_scale)))
-        config = eval_set.config(neighbors, conditions, task_params).replace(
+        config = eval_set.config(neighbors, conditions, task_params, dim).replace(
             max_steps=max(50, int(eval_set.max_steps * max_steps_scale)))
         seeds = [EVAL_SEED_BASE + 100 * k + e for e in range(count)]
         result = rollout(config, make_policy(model_path, config) if scripted else policy, seeds, law=eval_law,
@@ -599,7 +677,7 @@ def evaluate_all(args: CompareArgs, out: Path, trained: dict) -> dict[tuple[str,
     settings = args.settings()
     jobs, keys = [], []
     common = (settings["episodes"], settings["max_steps_scale"], TrainArgs().neighbors_observed, args.env_fields(),
-              args.task, dict(args.task_params))
+              args.task, dict(args.task_params), args.dim)
     for condition in args.selected():
         if condition.scripted is not None:
             jobs.append((condition.scripted, condition.eval_law, args.law_options(condition.eval_law), *common))
@@ -624,7 +702,7 @@ def summarise(args: CompareArgs, trained: dict, evaluated: dict, wall_time: floa
     summary = {
         "preset": args.preset, "task": args.task, "seeds": seeds, "timesteps": settings["timesteps"],
         "wall_time_s": wall_time, "env_conditions": args.env_fields(), "ppo_shape": args.shape(),
-        "shield_options": dict(args.shield_options),
+        "shield_options": dict(args.shield_options), "dim": args.dim, "arms_left_out": args.left_out(),
         "eval_sets": {
             s.name: {"description": s.description, "episodes": max(1, int(round(settings["episodes"] * s.episodes_scale))),
                      "max_steps": max(50, int(s.max_steps * settings["max_steps_scale"]))}
@@ -700,7 +778,8 @@ def markdown(summary: dict[str, Any]) -> str:
     columns = table_metrics(summary)
     scripted = [name for name, c in summary["conditions"].items() if c.get("scripted")]
     lines = [
-        f"# Shield comparison ({summary['preset']} preset)" + (", search task" if search else ""), "",
+        f"# Shield comparison ({summary['preset']} preset)" + (", search task" if search else "")
+        + (f", in {summary['dim']}-D" if summary.get("dim", 2) != 2 else ""), "",
         markdown_header(summary.get("provenance")), "",
         f"Seeds {summary['seeds']}, {summary['timesteps']:,} agent-steps of PPO per training, "
         f"wall time {summary['wall_time_s'] / 60:.1f} min. Cells: mean ± 95% CI over training seeds"
@@ -719,6 +798,12 @@ def markdown(summary: dict[str, Any]) -> str:
            "`entropy.png`.", ""] if search else []),
         *([f"Trained and evaluated under the real-world conditions {summary['env_conditions']} (EnvConfig fields; "
            "each vehicle's shield sees only its received view).", ""] if summary.get("env_conditions") else []),
+        *([f"Vehicles in {summary['dim']} dimensions (`--dim {summary['dim']}`, `EnvConfig(dim={summary['dim']})`, "
+           "docs/three-d.md): antipodal starts on a sphere, random ones in a box, the rings stacked in altitude, the "
+           "converging ring in the plane z = 0; accelerations in the l2 ball.", ""] if summary.get("dim", 2) != 2 else []),
+        *([f"Arms of the preset left out at `--dim {summary.get('dim', 2)}`: "
+           + "; ".join(f"{name} ({why})" for name, why in summary["arms_left_out"].items()) + ".", ""]
+          if summary.get("arms_left_out") else []),
         *([f"The robust law with the options {json.dumps(summary['shield_options'])} (`--shield-option`) in every "
            "training and evaluation under it; the other laws at their defaults.", ""]
           if summary.get("shield_options") else []),
@@ -946,8 +1031,9 @@ def showcase(summary: dict[str, Any], out: Path, progress: bool) -> list[Path]:
     from train.rollout import rollout
 
     search = summary.get("task", "goal") == "search"
-    eval_set = SEARCH_EVAL_SETS[0] if search else EVAL_SETS[0]
-    config = eval_set.config(TrainArgs().neighbors_observed, summary.get("env_conditions"), summary.get("task_params"))
+    eval_set = SEARCH_EVAL_SETS[0] if search else eval_sets_for("goal", summary.get("dim", 2))[0]
+    config = eval_set.config(TrainArgs().neighbors_observed, summary.get("env_conditions"), summary.get("task_params"),
+                             summary.get("dim", 2))
     preset = PRESETS.get(summary.get("preset"), {})
     scale, frames = preset.get("showcase_scale", 1.0), preset.get("showcase_frames", 200)
     if scale != 1.0:

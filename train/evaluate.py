@@ -47,7 +47,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from agents import SCRIPTED, ArrayPolicy, make_policy
-from ca_env.config import START_CHECKS, TASKS, EnvConfig
+from ca_env.config import DIMS, START_CHECKS, TASKS, EnvConfig
 from ca_env.core import RESET_OPTION_KEYS, SwarmCore, check_link_memory
 from ca_env.neighbors import DENSE_LIMIT
 from ca_env.scenarios import SCENARIOS
@@ -203,9 +203,9 @@ def training_setup(policy: str) -> dict[str, Any] | None:
             RLlib run folder.
 
     Returns:
-        ``{"path", "shield", "shield_options", "conditions"}`` (``conditions`` the ``--conditions`` text of
-        the training, or None for the ideal link), or None where no ca-train ``config.json`` lies beside
-        the model (a model from elsewhere).
+        ``{"path", "shield", "shield_options", "conditions", "dim"}`` (``conditions`` the ``--conditions`` text of
+        the training, or None for the ideal link; ``dim`` its ``--dim``, 2 for a run made before the flag), or None
+        where no ca-train ``config.json`` lies beside the model (a model from elsewhere).
 
     Raises:
         ValueError: naming ``--policy``, a ``config.json`` that cannot be read as ca-train's.
@@ -221,19 +221,24 @@ def training_setup(policy: str) -> dict[str, Any] | None:
         law = saved.get("shield", "none")
         options = dict(saved.get("shield_options") or {})
         conditions = saved.get("env_conditions")
+        dim = saved.get("dim", 2)
         if not isinstance(law, str) or not (conditions is None or isinstance(conditions, str)):
             raise TypeError("shield or env_conditions of the wrong type")
+        if not (isinstance(dim, int) and not isinstance(dim, bool) and dim in DIMS):
+            raise TypeError(f"dim must be one of {list(DIMS)}, got {dim!r}")
     except (OSError, ValueError, KeyError, TypeError, AttributeError) as error:
         raise ValueError(f"argument --policy: {str(path)!r} is not a ca-train config.json ({error})") from None
-    return {"path": str(path), "shield": law, "shield_options": options, "conditions": conditions}
+    return {"path": str(path), "shield": law, "shield_options": options, "conditions": conditions, "dim": dim}
 
 
-def apply_training_setup(namespace: dict[str, Any], given: set[str]) -> str | None:
-    """Evaluate a trained model under its training's shield and link where the command line does not say.
+def apply_training_setup(namespace: dict[str, Any], given: set[str],
+                         overrides: dict[str, Any] | None = None) -> str | None:
+    """Evaluate a trained model under its training's shield, link and dimension where the command line does not say.
 
     ``namespace`` (parsed flags) is changed in place: ``shield`` unless ``--shield`` was given, its
     ``shield_options`` unless ``--shield`` or ``--shield-option`` was, ``conditions`` unless ``--conditions``
-    was. Returns the line that says what was taken, or None (a scripted policy, or nothing taken).
+    was; ``overrides`` (the EnvConfig flags given) gets the training's ``dim`` unless ``--dim`` was. Returns the
+    line that says what was taken, or None (a scripted policy, or nothing taken).
     """
     setup = training_setup(namespace["policy"])
     if setup is None:
@@ -248,6 +253,10 @@ def apply_training_setup(namespace: dict[str, Any], given: set[str]) -> str | No
     if "conditions" not in given:
         namespace["conditions"] = setup["conditions"]
         taken.append(f"link {setup['conditions'] or 'ideal'}")
+    if overrides is not None and "dim" not in overrides:
+        overrides["dim"] = setup["dim"]
+        if setup["dim"] != 2:  # a planar run's line stays as it was
+            taken.append(f"dim {setup['dim']}")
     if not taken:
         return None
     return (f"evaluating under the {' and '.join(taken)} of its training ({setup['path']}); "
@@ -361,7 +370,7 @@ def parse_args(argv: Sequence[str] | None = None) -> EvalArgs:
     overrides = {key.split(".", 1)[1]: namespace.pop(key) for key in list(namespace) if key.startswith("config.")}
     namespace["shield_options"] = dict(namespace["shield_options"] or [])
     try:
-        namespace["setup_note"] = apply_training_setup(namespace, cli.given_dests(parser, argv))
+        namespace["setup_note"] = apply_training_setup(namespace, cli.given_dests(parser, argv), overrides)
         link = cli.env_conditions(namespace["conditions"], "--conditions")
         cli.check_conditions(link, "--conditions")
     except ValueError as error:

@@ -72,6 +72,8 @@ def _user_law_for_any_n(law: str) -> bool:
 
 #: Training backends: stable-baselines3 in this process, Ray RLlib (:mod:`train.rllib`), or TorchRL (:mod:`train.mappo`).
 BACKENDS = ("sb3", "rllib", "torchrl")
+#: The backends that train in 3-D (``--dim 3``): the MAPPO actor of torchrl emits planar actions.
+DIM_BACKENDS = ("sb3", "rllib")
 #: Algorithms (``--algo``), named as ca-compare's arms: PPO with one shared policy (sb3, rllib), PPO-Lagrangian
 #: with a cost critic (sb3, :mod:`train.lagrangian`), MAPPO with a centralised critic, or MAPPO-L with a centralised
 #: cost critic and the same PID multiplier (torchrl, :mod:`train.mappo`).
@@ -167,6 +169,7 @@ class TrainArgs:
     task: str = arg("goal", choices=["goal", "search"], help="EnvConfig.task: goal reaching, or bearings-only target search")
     task_params: dict[str, Any] = arg(factory=dict, type=cli.json_object, metavar="JSON",
                                       help="EnvConfig.task_params (search: ca_env.search.SEARCH_PARAMS) as a JSON object")
+    dim: int = cli.dim_arg()  # EnvConfig.dim of every training config (issue 26)
     backend: str = arg("sb3", choices=BACKENDS, help="sb3: stable-baselines3 PPO in this process; rllib: Ray RLlib "
                                                     "multi-agent PPO (train.rllib; needs the [ray] extra); torchrl: "
                                                     "MAPPO on the native TorchRL env (train.mappo; the [torchrl] extra)")
@@ -200,6 +203,7 @@ class TrainArgs:
         if self.shield not in TRAIN_LAWS and not _user_law_for_any_n(self.shield):
             raise ValueError(f"argument --shield: must be one of {list(TRAIN_LAWS)} or a user's law for any N "
                              f"(module:function, or registered with shield.register_law), got {self.shield!r}")
+        check_dim(self.dim, self.shield, self.task, self.backend)
         for name, minimum, min_open, maximum in (
             ("intervention_penalty", 0.0, False, None), ("penalty_separation", 0.0, False, None),
             ("learning_rate", 0.0, True, None), ("clip_range", 0.0, True, None), ("ent_coef", 0.0, False, None),
@@ -261,10 +265,30 @@ class TrainArgs:
             EnvConfig(
                 scenario=s, n_agents=n, max_steps=self.max_steps, neighbors_observed=self.neighbors_observed,
                 penalty_separation=self.penalty_separation, scenario_params=TRAIN_SCENARIO_PARAMS.get(s, {}),
-                task=self.task, task_params=self.task_params, **self.env_fields(),
+                task=self.task, task_params=self.task_params, dim=self.dim, **self.env_fields(),
             )
             for s, n in self.mix()
         ]
+
+
+def check_dim(dim: int, law: str, task: str = "goal", backend: str = "sb3") -> None:
+    """``ValueError`` naming the flag unless a training of ``law`` on ``task`` and ``backend`` runs in ``dim``
+    dimensions (2 or 3, ``EnvConfig.dim``): before any environment is built, one line naming the law or what else
+    is planar."""
+    from ca_env.config import DIMS
+    from shield.registry import check_law_dim
+
+    if not (isinstance(dim, int) and not isinstance(dim, bool) and dim in DIMS):
+        raise ValueError(f"argument --dim: must be one of {list(DIMS)}, got {dim!r}")
+    try:
+        check_law_dim(law, dim)
+    except ValueError as error:
+        raise ValueError(f"argument --shield: {error}") from None
+    if dim != 2 and task != "goal":
+        raise ValueError(f"argument --dim: the {task} task is planar (dim 2); with --dim {dim} only --task goal")
+    if dim != 2 and backend not in DIM_BACKENDS:
+        raise ValueError(f"argument --dim: --backend {backend} is planar (dim 2); with --dim {dim}: "
+                         f"{', '.join(DIM_BACKENDS)}")
 
 
 def int_list(values: str | Sequence[int], flag: str, minimum: int) -> list[int]:
