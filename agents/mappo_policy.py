@@ -36,16 +36,17 @@ def mlp(inputs: int, layers: Sequence[int], outputs: int) -> nn.Sequential:
 
 
 class GaussianActor(nn.Module):
-    """The shared, decentralised actor: ``(..., N, D)`` observations -> ``loc``, ``scale`` ``(..., N, 2)``.
+    """The shared, decentralised actor: ``(..., N, D)`` observations -> ``loc``, ``scale`` ``(..., N, A)``.
 
     Args:
         obs_dim: ``D``. layers: hidden sizes. log_std_init: initial log standard deviation.
+        action_dim: ``A``, the vehicles' dimension (``EnvConfig.dim``: 2, or 3 in space).
     """
 
-    def __init__(self, obs_dim: int, layers: Sequence[int], log_std_init: float):
+    def __init__(self, obs_dim: int, layers: Sequence[int], log_std_init: float, action_dim: int = 2):
         super().__init__()
-        self.net = mlp(obs_dim, layers, 2)
-        self.log_std = nn.Parameter(torch.full((2,), float(log_std_init)))
+        self.net = mlp(obs_dim, layers, action_dim)
+        self.log_std = nn.Parameter(torch.full((action_dim,), float(log_std_init)))
 
     def forward(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         loc = self.net(observation)
@@ -53,7 +54,8 @@ class GaussianActor(nn.Module):
 
 
 class MappoPolicy(ArrayPolicy):
-    """The trained actor's mean action (``act_array`` on ``(..., D)`` observations -> ``(..., 2)``)."""
+    """The trained actor's mean action (``act_array`` on ``(..., D)`` observations -> ``(..., A)``, A its
+    ``action_dim``)."""
 
     def __init__(self, actor: GaussianActor, obs_dim: int | None = None):
         self.actor = actor
@@ -82,8 +84,8 @@ def read_model(path: str | Path) -> dict[str, Any]:
 def load_policy(path: str | Path) -> MappoPolicy:
     """The :class:`MappoPolicy` of a run's ``model.pt`` (``ValueError`` naming ``path`` for anything else)."""
     saved = read_model(path)
-    actor = GaussianActor(saved["obs_dim"], saved["layers"], 0.0)
-    try:
+    try:  # the action dimension is the length of the saved log_std (2 in the plane, 3 in space)
+        actor = GaussianActor(saved["obs_dim"], saved["layers"], 0.0, int(saved["actor"]["log_std"].shape[0]))
         actor.load_state_dict(saved["actor"])
     except (KeyError, RuntimeError) as error:
         raise ValueError(f"path: {path} holds no actor of its recorded shape ({error})") from None

@@ -191,35 +191,48 @@ def test_ca_train_subprocess_writes_a_run_folder(tmp_path):
     assert json.loads((tmp_path / "e.json").read_text())["metrics"]["violations"] == 0
 
 
+def check_compare_outputs(out, command, arms, eval_sets, shielded=("shielded", "deploy-only", "shield-aware")):
+    """What every ca-compare run writes under ``out``: summary.json in the documented schema for ``arms`` on
+    ``eval_sets`` (0 violations for the ``shielded`` arms among them), summary.md headed by the provenance of
+    ``command``, the plots, and one GIF and separation plot per arm. Returns the summary."""
+    from train.compare import METRICS
+
+    summary = json.loads((out / "summary.json").read_text())
+    assert {"preset", "seeds", "timesteps", "wall_time_s", "env_conditions", "eval_sets", "conditions"} <= set(summary)
+    assert summary["preset"] == "tiny" and summary["timesteps"] == 1200 and summary["env_conditions"] == {}
+    scale = compare_module.PRESETS["tiny"]["max_steps_scale"]  # 50 steps (64 on random-64)
+    assert summary["ppo_shape"] == "tiny"
+    assert {s["max_steps"] for s in summary["eval_sets"].values()} == {max(50, int(s.max_steps * scale)) for s in eval_sets}
+    assert set(summary["conditions"]) == set(arms)
+    for condition in summary["conditions"].values():
+        assert {"train_law", "eval_law", "intervention_penalty", "training", "eval"} <= set(condition)
+        assert set(condition["eval"]) == {s.name for s in eval_sets}
+        for metrics in condition["eval"].values():
+            assert set(metrics) == set(METRICS)
+            assert all({"mean", "ci95", "values"} <= set(entry) for entry in metrics.values())
+    for name in set(shielded) & set(arms):
+        for metrics in summary["conditions"][name]["eval"].values():
+            assert metrics["violations_per_1000_agent_steps"]["mean"] == 0.0
+    assert (out / "summary.md").read_text().startswith("# Shield comparison")
+    made = summary["provenance"]  # what made it, named in the page's first lines
+    assert made["command"] == command and made["commit"]
+    assert any(f"`{made['command']}` at commit {made['commit'][:7]}" in line
+               for line in (out / "summary.md").read_text().splitlines()[:8])
+    assert (out / "learning_curves.png").is_file() and (out / "bar_goals_reached.png").is_file()
+    assert len(list(out.glob("episode_*.gif"))) == len(arms) == len(list(out.glob("separation_*.png")))
+    return summary
+
+
 @pytest.mark.slow
 def test_ca_compare_subprocess_writes_results_with_the_documented_schema(tmp_path):
     out = tmp_path / "results"
     done = _run("train.compare", "--out", str(out), "--preset", "tiny", "--jobs", "2", "--no-progress",
                 cwd=Path(__file__).parents[1])
     assert done.returncode == 0, done.stderr
-    summary = json.loads((out / "summary.json").read_text())
-    from train.compare import CONDITIONS, EVAL_SETS, METRICS
+    from train.compare import CONDITIONS, EVAL_SETS
 
-    assert {"preset", "seeds", "timesteps", "wall_time_s", "env_conditions", "eval_sets", "conditions"} <= set(summary)
-    assert summary["preset"] == "tiny" and summary["timesteps"] == 1200 and summary["env_conditions"] == {}
-    assert summary["ppo_shape"] == "tiny" and {s["max_steps"] for s in summary["eval_sets"].values()} == {50, 64}
-    assert set(summary["conditions"]) == {c.name for c in CONDITIONS}
-    for condition in summary["conditions"].values():
-        assert {"train_law", "eval_law", "intervention_penalty", "training", "eval"} <= set(condition)
-        assert set(condition["eval"]) == {s.name for s in EVAL_SETS}
-        for metrics in condition["eval"].values():
-            assert set(metrics) == set(METRICS)
-            assert all({"mean", "ci95", "values"} <= set(entry) for entry in metrics.values())
-    for name in ("shielded", "deploy-only", "shield-aware"):
-        for metrics in summary["conditions"][name]["eval"].values():
-            assert metrics["violations_per_1000_agent_steps"]["mean"] == 0.0
-    assert (out / "summary.md").read_text().startswith("# Shield comparison")
-    made = summary["provenance"]  # what made it, named in the page's first lines
-    assert made["command"] == f"ca-compare --out {out} --preset tiny --jobs 2 --no-progress" and made["commit"]
-    assert any(f"`{made['command']}` at commit {made['commit'][:7]}" in line
-               for line in (out / "summary.md").read_text().splitlines()[:8])
-    assert (out / "learning_curves.png").is_file() and (out / "bar_goals_reached.png").is_file()
-    assert len(list(out.glob("episode_*.gif"))) == len(CONDITIONS) == len(list(out.glob("separation_*.png")))
+    check_compare_outputs(out, f"ca-compare --out {out} --preset tiny --jobs 2 --no-progress",
+                          [c.name for c in CONDITIONS], EVAL_SETS)
     assert "Shield comparison" in done.stdout
 
 

@@ -5,8 +5,9 @@ Reads top to bottom, like cleanrl. The pieces:
 * **Env**: one :class:`ca_env.torchrl.SwarmTorchRLEnv` of ``--n-envs`` copies per ``(scenario, N)`` entry of the
   training mix, shielded or not, the shield inside the env's one episode path.
 * **Actor**, decentralised and shared: one MLP maps each vehicle's own observation ``(..., N, D)`` to the mean of
-  a Gaussian over its normalised acceleration ``(..., N, 2)``, with a learned, state-independent log standard
-  deviation (as SB3's ``MlpPolicy``). Every vehicle runs the same weights on its own observation.
+  a Gaussian over its normalised acceleration ``(..., N, dim)`` (``EnvConfig.dim``: 2, or 3 with ``--dim 3``), with
+  a learned, state-independent log standard deviation (as SB3's ``MlpPolicy``). Every vehicle runs the same weights
+  on its own observation.
 * **Critic**, centralised and independent of N (:class:`DeepSetsCritic`): vehicle i's value reads its own
   observation and a permutation-invariant summary of every vehicle's observation (the mean over the swarm of an
   MLP embedding, DeepSets), so it sees the whole swarm (the others' goals and neighbours included) and a critic
@@ -242,7 +243,8 @@ def train_mappo(args) -> dict[str, Any]:
         raise ValueError(f"argument --resume: {run_dir / 'model.pt'} is a {saved['algo']} model, not {args.algo}")
     envs = make_envs(args, seed_offset=0 if saved is None else 7)
     obs_dim, layers = envs[0].config.observation_size, args.layers()
-    actor_net, critic_net = GaussianActor(obs_dim, layers, args.log_std_init), DeepSetsCritic(obs_dim, layers)
+    actor_net = GaussianActor(obs_dim, layers, args.log_std_init, envs[0].config.dim)  # actions (..., N, dim)
+    critic_net = DeepSetsCritic(obs_dim, layers)
     nets: dict[str, nn.Module] = {"actor": actor_net, "critic": critic_net}
     if lagrangian:
         nets["cost_critic"] = DeepSetsCritic(obs_dim, layers)
