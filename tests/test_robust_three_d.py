@@ -241,3 +241,89 @@ def test_the_claim_says_how_the_ellipsoid_is_honoured():
     assert "planar" in compensated_claim(EnvConfig(n_agents=4, dim=3), separate_moving=True)
     with pytest.raises(ValueError, match="compensated_claim: d_min"):
         compensated_claim(tall, d_min=-1.0)
+
+
+_REFERENCE_PROBE = """
+import json
+from agents import GoalSeeker
+from ca_env import EnvConfig
+from ca_env.core import SwarmCore
+from shield import Shield
+config = EnvConfig(scenario="antipodal", n_agents=8, max_steps=100, dim=3)
+trajectories, engaged = [], 0
+for engine in ("numpy", "compiled"):
+    core = SwarmCore(config, batch_size=1)
+    core.reset(seeds=[0])
+    shield = Shield.for_config("robust", config, engine=engine)
+    policy = GoalSeeker.for_config(config)
+    applied = []
+    for _ in range(config.max_steps):
+        result = shield(core.positions, core.velocities, core.commanded_accelerations(policy.act_array(core.observe())),
+                        core.a_max)
+        applied.append(result.accelerations.tolist())
+        engaged += int(result.engaged.sum())
+        core.step(result.accelerations)
+    trajectories.append(applied)
+print(json.dumps({"identical": trajectories[0] == trajectories[1], "engaged": engaged, "applied": trajectories[1]}))
+"""
+
+
+def test_the_plain_python_reference_in_space_runs_the_same_source():
+    # NUMBA_DISABLE_JIT=1: the D-dimensional kernels as plain Python (the generalized ufuncs through
+    # numpy.vectorize, the loop _law_d as written). Both engines agree there, and with the compiled code, bit for bit.
+    import json
+    import os
+    import subprocess
+    import sys
+
+    runs = []
+    for disable in ("1", "0"):
+        done = subprocess.run([sys.executable, "-c", _REFERENCE_PROBE], capture_output=True, text=True, timeout=1200,
+                              env={**os.environ, "NUMBA_DISABLE_JIT": disable})
+        assert done.returncode == 0, done.stderr[-2000:]
+        runs.append(json.loads(done.stdout.strip().splitlines()[-1]))
+    assert runs[0]["identical"] and runs[1]["identical"] and runs[0]["engaged"] > 0
+    assert runs[0]["applied"] == runs[1]["applied"]
+
+
+def test_at_dim_two_the_space_primitives_give_the_planar_bits():
+    # The D-dimensional kernels run on 2-vectors perform the planar (complex) kernels' operations in their order:
+    # the same bits, but for the heading frame's rotation (one formula in the frame, not a complex product).
+    from shield.robust import compiled
+    from shield.robust.options import FAN, aim_coefficients
+    from shield.robust.primitives import PRIMITIVE, as_complex, segment_distance
+
+    rng = np.random.default_rng(0)
+    n = 2000
+    p, v, a, b, e = (rng.normal(0, 4, (n, 2)) for _ in range(5))
+    v[:100] = 0.0
+    b[100:200] = p[100:200]
+    length, a_max, dt = rng.uniform(0, 10, n), rng.uniform(0.5, 3, n), 0.05
+    c = as_complex
+    planar = lambda z: np.stack([z.real, z.imag], axis=-1)  # noqa: E731
+    first = rng.random(n) < 0.5
+    pairs = [
+        (SPACE["modulus"](v), PRIMITIVE["modulus"](c(v))),
+        (SPACE["along"](a, v), PRIMITIVE["along"](c(a), c(v))),
+        (SPACE["cost"](a, v), PRIMITIVE["cost"](c(a), c(v))),
+        (SPACE["segment_end"](p, v, length), planar(PRIMITIVE["segment_end"](c(p), c(v), length))),
+        (SPACE["coast_end"](p, v, dt), planar(PRIMITIVE["coast_end"](c(p), c(v), dt))),
+        (SPACE["step_end"](p, a, dt), planar(PRIMITIVE["step_end"](c(p), c(a), dt))),
+        (SPACE["step_stop"](p, v, a, a_max, dt), planar(PRIMITIVE["step_stop"](c(p), c(v), c(a), a_max, dt))),
+        (SPACE["brake"](v, a_max, dt), planar(PRIMITIVE["brake"](c(v), a_max, dt))),
+        (SPACE["unit"](v, 1e-9), planar(PRIMITIVE["unit"](c(v), 1e-9))),
+        (SPACE["push"](p), planar(PRIMITIVE["push"](c(p)))),
+        (SPACE["limited"](v, a, 2.0, a_max, dt), planar(PRIMITIVE["limited"](c(v), c(a), 2.0, a_max, dt))),
+        (SPACE["recovers"](p, v, a_max, a, first, dt, 0.5, SLACK),
+         PRIMITIVE["recovers"](c(p), c(v), a_max, c(a), first, dt, 0.5, SLACK)),
+        (SPACE["segment_distance"](p, b, e, a), segment_distance(c(p), c(b), c(e), c(a))),
+    ]
+    for index, (space, plane) in enumerate(pairs):
+        assert space.shape == plane.shape and np.array_equal(space, plane), index
+    heading = planar(PRIMITIVE["unit"](c(v[100:]), 0.0))
+    rotation = compiled.right_of_way_turn(np.pi / 2)
+    np.testing.assert_allclose(SPACE["turned"](a_max[100:], heading, aim_coefficients(rotation)),
+                               planar(PRIMITIVE["scaled"](a_max[100:], c(heading), rotation)), rtol=0, atol=4e-15)
+    np.testing.assert_allclose(SPACE["turned"](a_max[100:, None], heading[:, None], FAN_SPACE[:32]),
+                               planar(PRIMITIVE["scaled"](a_max[100:, None], c(heading)[:, None], FAN)), rtol=0,
+                               atol=4e-15)

@@ -968,9 +968,17 @@ def segment_distance_d_kernel(a, b, c, e):  # pragma: no cover - compiled
     them) or at its stationary point inside the square (segments skew in space, or crossing). The result is the
     smallest of those five; every one is the distance of a pair of points of the two segments, so rounding aside
     it is exact and never above the true distance's candidates (parallel segments, where the stationary point is
-    not unique, take their minimum on the boundary)."""
-    best = min(min(point_segment_square_d_kernel(a, c, e), point_segment_square_d_kernel(b, c, e)),
-               min(point_segment_square_d_kernel(c, a, b), point_segment_square_d_kernel(e, a, b)))
+    not unique, take their minimum on the boundary). At D = 2 an interior minimum is a proper crossing, and the
+    planar kernel's crossing test replaces the stationary point: the same operations as
+    :func:`segment_distance_kernel`, so the same bits."""
+    best = min(min(point_segment_square_d_kernel(c, a, b), point_segment_square_d_kernel(e, a, b)),
+               min(point_segment_square_d_kernel(a, c, e), point_segment_square_d_kernel(b, c, e)))
+    if a.size == 2:
+        ux, uy, wx, wy = b[0] - a[0], b[1] - a[1], e[0] - c[0], e[1] - c[1]
+        cx, cy, ex, ey, bx, by = c[0] - a[0], c[1] - a[1], e[0] - a[0], e[1] - a[1], b[0] - c[0], b[1] - c[1]
+        if (ux * cy - uy * cx) * (ux * ey - uy * ex) < 0.0 and (wx * cy - wy * cx) * (wx * by - wy * bx) > 0.0:
+            return 0.0
+        return np.sqrt(best)
     uu = uw = ww = ur = wr = 0.0
     for k in range(a.size):
         u, w, r = b[k] - a[k], e[k] - c[k], a[k] - c[k]
