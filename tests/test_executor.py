@@ -72,8 +72,8 @@ def test_validation_cells_are_identical_serial_and_in_a_pool():
 
     s = validate.settings(True, 0, 2, t_sim=2.0)
     s.update(rows=["crossing2", "line6"], laws=["none", "robust"])
-    cells = [c for c in validate.table_plan(s) if c["status"] == "todo"]
-    tasks = [("cell", c["key"], (c, [0, 1])) for c in cells]
+    s["seeds"] = [0, 1]
+    tasks = validate.cell_tasks(validate.table_grid(s), per_seed=False)
     serial = executor.run_jobs(validate.run_task, tasks, workers=1)
     pooled = executor.run_jobs(validate.run_task, tasks, workers=2)
 

@@ -36,7 +36,7 @@ from shield import LAWS
 from shield.registry import check_law_dim, law_n_agents
 from train import cli
 from train import validate
-from train.executor import run_jobs
+from train.grid import run_grid
 from train.provenance import markdown_header, provenance as made_by
 from train.seeds import checked_seeds, recorded_seeds, seeds_text
 
@@ -120,17 +120,16 @@ def run_leaderboard(out: Path, quick: bool = False, seed: int = 0, seeds: Sequen
     data["bench"] = benchmark(s["laws"], s["bench_sizes"], s["bench_steps"], seed, s["bench_repeats"],
                               s["shield_options"], dim)
     write()
-    plan = validate.table_plan(s)
-    data["plan"] = plan
-    cells = sorted((c for c in plan if c["status"] == "todo"), key=validate.cell_cost, reverse=True)
-    tasks = [("cell", c["key"], (c, s["seeds"])) for c in cells]
+    grid = validate.table_grid(s)
+    data["plan"] = [validate.plan_entry(cell) for cell in grid]
+    tasks = validate.cell_tasks(grid, per_seed=False)  # every seed of a cell in its one batch
 
     def save(_index: int, done: tuple) -> None:
         _, key, result = done
         data["rows"][key] = result
         write()
 
-    run_jobs(validate.run_task, tasks, jobs, progress, "ca-bench laws", labels=[task[1] for task in tasks],
+    run_grid(tasks, validate.run_task, jobs, progress, "ca-bench laws", labels=[task[1] for task in tasks],
              on_result=save)
     data["meta"]["finished"] = time.strftime("%Y-%m-%d %H:%M:%S %Z")
     data["meta"]["runtime_s"] = time.time() - started

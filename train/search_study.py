@@ -36,6 +36,7 @@ import numpy as np
 
 from ca_env.config import EnvConfig
 from train import cli
+from train.grid import Cell, Grid, rollout_cell, run_grid
 from train.provenance import markdown_header, provenance as made_by
 from train.rollout import held_entropy
 from train.seeds import seeds_text
@@ -79,34 +80,39 @@ class SearchStudyArgs:
         """``--seeds``, or :data:`DEFAULT_EPISODES` seeds from ``--seed``."""
         return list(self.seeds) if self.seeds is not None else cli.seed_list(self.seed, DEFAULT_EPISODES)
 
+    def grid(self) -> Grid:
+        """The study's cells (:mod:`train.grid`): one per law of ``--shield``, InfoSeeker on the search task, the
+        same seeds for every law."""
+        base = Cell(scenario=self.scenario, n_agents=self.n_agents, nominal="info", max_steps=self.max_steps,
+                    seeds=tuple(self.seed_list()), start_check=None,
+                    conditions=cli.env_conditions(self.conditions, "--conditions"),
+                    env={"task": "search", "task_params": self.task_params})
+        return Grid.product(base, law=self.shield)
+
     def config(self) -> EnvConfig:
-        return EnvConfig(scenario=self.scenario, n_agents=self.n_agents, max_steps=self.max_steps, task="search",
-                         task_params=self.task_params, **cli.env_conditions(self.conditions, "--conditions"))
+        """The search task's configuration, the same for every law."""
+        return self.grid()[0].config()
 
 
 def run_law(job: tuple) -> tuple[Any, float]:
-    """One law's rollout as a job of :func:`train.executor.run_jobs`: ``(config, seeds, law, progress, record)``
+    """One law's rollout as a job of :func:`train.grid.run_grid`: ``(cell, progress, record)``
     -> ``(train.rollout.RolloutResult, wall time in s)``."""
-    from agents import InfoSeeker
-    from train.rollout import rollout
-
-    config, seeds, law, progress, record = job
+    cell, progress, record = job
     started = time.time()
-    result = rollout(config, InfoSeeker(config), seeds, law=law, progress=progress, record=record)
+    result = rollout_cell(cell, progress=progress, record=record)
     return result, time.time() - started
 
 
 def run_study(args: SearchStudyArgs) -> dict[str, Any]:
     """Every law's rollout; returns the JSON summary (module docstring) with the traces under ``_traces``."""
-    from train.executor import run_jobs
-
-    config = args.config()
-    seeds = args.seed_list()
+    grid = args.grid()
+    config = grid[0].config()
+    seeds = list(grid[0].seeds)
     laws, traces = {}, {}
     record = None
     # One job per law; the last law's rollout is recorded (the pictures). Bars per rollout only when serial.
-    jobs = [(config, seeds, law, args.progress and args.jobs == 1, law == args.shield[-1]) for law in args.shield]
-    for law, (result, wall) in zip(args.shield, run_jobs(run_law, jobs, args.jobs, args.progress and args.jobs > 1,
+    jobs = [(cell, args.progress and args.jobs == 1, cell.law == args.shield[-1]) for cell in grid]
+    for law, (result, wall) in zip(args.shield, run_grid(jobs, run_law, args.jobs, args.progress and args.jobs > 1,
                                                           "ca-search")):
         last = law == args.shield[-1]
         if last:

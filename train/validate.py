@@ -31,9 +31,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from shield.registry import check_law_dim, claims_safety, law_n_agents, law_spec
+from shield.registry import check_law_dim, claims_safety
 from train import cli
-from train.executor import run_jobs
+from train.grid import Cell, Grid, law_takes_dim, rollout_cell, run_grid, steps_for  # noqa: F401  (law_takes_dim re-exported)
 from train.seeds import checked_seeds
 from train.provenance import provenance as made_by
 
@@ -177,78 +177,95 @@ def monte_carlo(alpha_mode: str, encounters: int, sim_time: float, dt: float, d_
 # ---------------------------------------------------------------- section 3: scenario table
 
 
-def row_key(law: str, row: str, dt: float, nominal: str) -> str:
-    return f"{law}|{row}|{dt:g}|{nominal}"
+#: The fields and tags of a table cell's key in validation.json: ``law|row|dt|nominal``.
+TABLE_KEY = ("law", "row", "dt", "nominal")
 
 
-def law_takes_dim(law: str, dim: int) -> bool:
-    """Whether ``law`` is defined for vehicles in ``dim`` dimensions (``LawSpec.dims``)."""
-    return dim in law_spec(law).dims
+def cell_t_sim(s: dict[str, Any], row: str, dt: float) -> float:
+    """The simulated time of table row ``row`` at control period ``dt`` under settings ``s``, s: ``t_sim_fine``
+    below dt = 0.05 s, else ``t_sim``; in full mode at least the row's :data:`ROW_T_SIM`."""
+    t_sim = s["t_sim_fine"] if dt < 0.05 - 1e-12 else s["t_sim"]
+    if not s.get("quick"):
+        t_sim = max(t_sim, ROW_T_SIM.get(row, 0.0))
+    return t_sim
+
+
+def table_grid(s: dict[str, Any]) -> Grid:
+    """Every (law, row, dt, nominal) cell of the table (:class:`train.grid.Grid`), tagged with its ``row`` id and
+    ``t_sim`` (s), its seeds ``s["seeds"]`` (default ``[s["seed"]]``) in one batch."""
+    rows = {r[0]: r for r in ROWS}
+
+    def finish(c: dict[str, Any]) -> dict[str, Any]:
+        t_sim = cell_t_sim(s, c["row"], c["dt"])
+        return {**c, "t_sim": t_sim, "max_steps": steps_for(t_sim, c["dt"]),
+                "law_options": dict((s.get("shield_options") or {}).get(c["law"]) or {})}
+
+    base = Cell(dim=int(s.get("dim", 2)), conditions=dict(s.get("conditions") or {}),
+                compensate=bool(s.get("compensate", True)), seeds=tuple(s.get("seeds") or [s["seed"]]))
+    return Grid.product(base, finish, law=s["laws"],
+                        row=[{"row": r, "scenario": rows[r][1], "n_agents": rows[r][2]} for r in s["rows"]],
+                        dt=s["dts"], nominal=s["nominals"])
+
+
+def plan_entry(cell: Cell) -> dict[str, Any]:
+    """A table cell as validation.json's plan records it, with ``status`` "n/a" where the law does not apply:
+    ``na`` says why, "n_agents" (a law for one N) or "dim" (a planar law in a ``dim = 3`` table)."""
+    na = cell.not_applicable()
+    return {
+        "key": cell.key(TABLE_KEY), "law": cell.law, "row": cell.tags["row"], "scenario": cell.scenario,
+        "n_agents": cell.n_agents, "dt": cell.dt, "nominal": cell.nominal, "t_sim": cell.tags["t_sim"],
+        "max_steps": cell.max_steps, "status": "n/a" if na else "todo", **({"na": na} if na else {}),
+        **({"dim": cell.dim} if cell.dim != 2 else {}),
+        "conditions": dict(cell.conditions), "compensate": cell.compensate,
+        **({"shield_options": dict(cell.law_options)} if cell.law_options else {}),
+    }
 
 
 def table_plan(s: dict[str, Any]) -> list[dict[str, Any]]:
-    """Every (law, row, dt, nominal) cell, with ``status`` "n/a" where the law does not apply: ``na`` says why,
-    "n_agents" (a law for one N) or "dim" (a planar law in a ``dim = 3`` table)."""
-    plan = []
-    rows = {r[0]: r for r in ROWS}
-    dim = int(s.get("dim", 2))
-    for law in s["laws"]:
-        planar = not law_takes_dim(law, dim)
-        for row in s["rows"]:
-            _, scenario, n = rows[row]
-            for dt in s["dts"]:
-                t_sim = s["t_sim_fine"] if dt < 0.05 - 1e-12 else s["t_sim"]
-                if not s.get("quick"):
-                    t_sim = max(t_sim, ROW_T_SIM.get(row, 0.0))
-                for nominal in s["nominals"]:
-                    na = "dim" if planar else "n_agents" if (law_n_agents(law) or n) != n else None
-                    plan.append({
-                        "key": row_key(law, row, dt, nominal), "law": law, "row": row, "scenario": scenario, "n_agents": n,
-                        "dt": dt, "nominal": nominal, "t_sim": t_sim, "max_steps": int(round(t_sim / dt)),
-                        "status": "n/a" if na else "todo", **({"na": na} if na else {}),
-                        **({"dim": dim} if dim != 2 else {}),
-                        "conditions": dict(s.get("conditions") or {}), "compensate": bool(s.get("compensate", True)),
-                        **({"shield_options": dict(s["shield_options"][law])}
-                           if (s.get("shield_options") or {}).get(law) else {}),
-                    })
-    return plan
+    """Every (law, row, dt, nominal) cell of :func:`table_grid` as validation.json's plan records it
+    (:func:`plan_entry`)."""
+    return [plan_entry(cell) for cell in table_grid(s)]
 
 
-def cell_cost(cell: dict[str, Any]) -> float:
+def cell_cost(cell: Cell) -> float:
     """A cell's expected run time, in arbitrary units: the pool starts the longest cells first."""
-    n = cell["n_agents"]
-    per_step = {"none": 0.3 + 0.012 * n, "two-vehicle": 1.0, "robust": 0.5 + 0.02 * n}.get(cell["law"], 0.3 + 5e-4 * n * n)
-    return cell["max_steps"] * per_step
+    n = cell.n_agents
+    per_step = {"none": 0.3 + 0.012 * n, "two-vehicle": 1.0, "robust": 0.5 + 0.02 * n}.get(cell.law, 0.3 + 5e-4 * n * n)
+    return cell.max_steps * per_step
 
 
-def run_cell(cell: dict[str, Any], seeds: Sequence[int]) -> dict[str, Any]:
-    """One table cell: one episode per seed of ``seeds``, side by side, of its law, row, dt and nominal (the nominal
-    controllers seeded with the first)."""
-    from agents import make_policy
-    from ca_env.config import EnvConfig
-    from train.rollout import rollout
-
-    # start_check "off": every start is run and its certified flag reported in the row.
-    # The conditions (communication, sensing, non-cooperative vehicles) of the whole run, if any.
-    config = EnvConfig(scenario=cell["scenario"], n_agents=cell["n_agents"], dt=cell["dt"], max_steps=cell["max_steps"],
-                       start_check="off", dim=cell.get("dim", 2), **cell.get("conditions", {}))
+def run_cell(cell: Cell) -> dict[str, Any]:
+    """One table cell: one episode per seed of ``cell.seeds``, side by side, of its law, row, dt and nominal (the
+    nominal controllers seeded with the first); its row of validation.json (and of the leaderboard)."""
+    # start_check "off" (the cell's): every start is run and its certified flag reported in the row.
     start = time.perf_counter()
-    seeds = checked_seeds(seeds)
-    seed = seeds[0]
-    shield_options = {} if cell["law"] == "none" else {"compensate": cell.get("compensate", True),
-                                                       **cell.get("shield_options", {})}
-    result = rollout(config, make_policy(cell["nominal"], config, seed=seed), seeds, law=cell["law"],
-                     shield_options=shield_options)
+    result = rollout_cell(cell)
     m = result.metrics
     keys = ("violations", "min_separation", "intervention_rate", "mean_correction", "goals_reached", "deadlocked",
             "mean_time_to_goal", "agent_steps", "certified_start")
     out = {k: m[k] for k in keys}
     if "counters" in m:  # the law's own failure counters (peer laws)
         out["counters"] = m["counters"]
-    if len(seeds) > 1:
-        out["seeds"] = seeds
-    out.update(steps=result.episodes[0]["steps"], wall_s=time.perf_counter() - start, seed=seed, status="done")
+    if len(cell.seeds) > 1:
+        out["seeds"] = list(cell.seeds)
+    out.update(steps=result.episodes[0]["steps"], wall_s=time.perf_counter() - start, seed=cell.seeds[0],
+               status="done")
     return out
+
+
+def cell_tasks(grid: Grid, per_seed: bool) -> list[tuple]:
+    """The jobs of :func:`run_task` for the cells of ``grid`` that apply, the longest first (:func:`cell_cost`):
+    ``("cell", key, cell)``; ``per_seed``: each seed its own row, the first keyed as the cell, the others
+    ``"<key>|s<seed>"``."""
+    tasks = []
+    for cell in sorted((c for c in grid if c.not_applicable() is None), key=cell_cost, reverse=True):
+        key = cell.key(TABLE_KEY)
+        if not per_seed:
+            tasks.append(("cell", key, cell))
+            continue
+        for k, one in enumerate(Grid((cell,)).split_seeds()):
+            tasks.append(("cell", key if k == 0 else f"{key}|s{one.seeds[0]}", one))
+    return tasks
 
 
 # ---------------------------------------------------------------- section 4: benchmark
@@ -281,7 +298,7 @@ def run_task(task: tuple) -> tuple:
             return kind, key, avoid_set_case(*payload)
         if kind == "mc":
             return kind, key, monte_carlo(*payload)
-        return kind, key, run_cell(*payload)
+        return kind, key, run_cell(payload)
     except Exception as error:  # keep the suite going; the report shows the failure
         return kind, key, {"status": "error", "error": f"{type(error).__name__}: {error}"}
 
@@ -347,12 +364,10 @@ def run_suite(out: Path, quick: bool, jobs: int, seed: int, sections: Sequence[i
         tasks += [("mc", mode, (mode, s["mc_encounters"], s["mc_time"], s["mc_dt"], s["d_min"], s["a_max"], seed))
                   for mode in ("single", "cooperative")]
     if 3 in sections:
-        plan = table_plan(s)
-        data["table"]["plan"] = plan
-        cells = sorted((c for c in plan if c["status"] == "todo"), key=cell_cost, reverse=True)
+        grid = table_grid(s)
+        data["table"]["plan"] = [plan_entry(cell) for cell in grid]
         # Each seed of --seeds is its own row: the first keyed as the cell, the others "<key>|s<seed>".
-        tasks += [("cell", c["key"] if k == 0 else f"{c['key']}|s{cell_seed}", (c, [cell_seed]))
-                  for c in cells for k, cell_seed in enumerate(s["seeds"])]
+        tasks += cell_tasks(grid, per_seed=True)
     # MC and avoid-set tasks go first: their cost is in between the largest and smallest cells
     target = {"avoid": data["avoid_set"], "mc": data["monte_carlo"], "cell": data["table"]["rows"]}
 
@@ -361,7 +376,7 @@ def run_suite(out: Path, quick: bool, jobs: int, seed: int, sections: Sequence[i
         target[kind][key] = result
         _write_json(json_path, data)
 
-    run_jobs(run_task, tasks, jobs, progress, "ca-validate", labels=[task[1] for task in tasks], on_result=save)
+    run_grid(tasks, run_task, jobs, progress, "ca-validate", labels=[task[1] for task in tasks], on_result=save)
     data["meta"]["finished"] = time.strftime("%Y-%m-%d %H:%M:%S %Z")
     data["meta"]["runtime_s"] = time.time() - started
     data["meta"]["load_at_end"] = list(os.getloadavg())
@@ -465,22 +480,21 @@ class ValidateArgs:
                     raise ValueError(f"argument --shield: {error}") from None
         if self.report_only or 3 not in self.sections:
             return
-        from ca_env.config import EnvConfig
-
         s = settings(self.quick, self.seed, self.jobs, self.t_sim, self.t_sim_fine, self.dim)
         if self.dts:
             s["dts"] = list(self.dts)
-        for cell in table_plan({**s, "rows": s["rows"][:1], "laws": ["none"], "nominals": s["nominals"][:1]}):
-            flag = "--t-sim-fine" if cell["dt"] < 0.05 - 1e-12 else "--t-sim"
+        row = s["rows"][0]
+        for dt in s["dts"]:
+            flag = "--t-sim-fine" if dt < 0.05 - 1e-12 else "--t-sim"
             if self.dts and getattr(self, flag[2:].replace("-", "_")) is None:
                 flag = "--dts"
-            if cell["max_steps"] < 1:
-                raise ValueError(f"argument {flag}: {cell['t_sim']:g} s is shorter than one step of dt = {cell['dt']:g} s")
+            t_sim = cell_t_sim(s, row, dt)
+            if steps_for(t_sim, dt) < 1:
+                raise ValueError(f"argument {flag}: {t_sim:g} s is shorter than one step of dt = {dt:g} s")
             try:
-                EnvConfig(scenario=cell["scenario"], n_agents=cell["n_agents"], dt=cell["dt"], max_steps=cell["max_steps"],
-                          dim=self.dim)
+                table_grid({**s, "rows": [row], "laws": ["none"], "nominals": s["nominals"][:1], "dts": [dt]})
             except ValueError as error:
-                raise ValueError(f"argument --dts: dt = {cell['dt']:g} s: {error}") from None
+                raise ValueError(f"argument --dts: dt = {dt:g} s: {error}") from None
 
 
 def build_parser() -> argparse.ArgumentParser:
