@@ -62,22 +62,30 @@ def test_a_signal_ends_a_script_in_one_line_writing_nothing(tmp_path, capsys):
 
 
 def test_the_docs_scripts_keep_their_cells_and_rows():
-    # The cells in the order of the committed rows (made by the scripts' loops before), and a script's row on a
-    # short cell.
+    # The cells (train.grid.Cell) in the order of the committed rows (made by the scripts' loops before), and a
+    # script's row on a short cell. Row fields -> the cell's field or tag.
+    names = {"n": "n_agents", "conditions": "link", "non_cooperative": None}
     keys = {"vmax": ("scenario", "n", "conditions"), "vmax_mixed": ("scenario", "n", "conditions"),
             "noncoop": ("scenario", "n", "conditions", "quad_0"),
             "noncoop_rays": ("scenario", "n", "non_cooperative", "case", "option")}
+
+    def value(cell, field):
+        return cell.env[field] if names.get(field, field) is None else cell.value(names.get(field, field))
+
     for name, fields in keys.items():
         module = _script(f"docs/conditions/{name}.py")
         committed = read_rows(ROOT / "docs" / "conditions" / f"{name}.json")
-        assert [tuple(c[f] for f in fields) for c in module.CELLS] == [tuple(r[f] for f in fields) for r in committed]
+        assert [tuple(value(c, f) for f in fields) for c in module.CELLS] == \
+            [tuple(r[f] for f in fields) for r in committed]
     vmax = _script("docs/conditions/vmax.py")
-    assert [(c["scenario"], c["n"], c["conditions"]) for c in vmax.CELLS[:3]] == \
-        [("crossing", 2, "perfect"), ("crossing", 2, "starmac"), ("random", 8, "perfect")]
-    row = vmax.run_cell({**vmax.CELLS[3], "seeds": [0], "max_steps": 5})
+    assert [(c.scenario, c.n_agents, c.tags["link"], c.conditions) for c in vmax.CELLS[:3]] == \
+        [("crossing", 2, "perfect", {}), ("crossing", 2, "starmac", vmax.CONDITIONS["starmac"]),
+         ("random", 8, "perfect", {})]
+    row = vmax.run_cell(vmax.CELLS[3].but(seeds=(0,), max_steps=5))
     assert (row["scenario"], row["conditions"], row["violations"]) == ("random", "starmac", 0) and row["max_speed"] > 0
     rays = _script("docs/conditions/noncoop_rays.py")
-    assert [(c["case"], c["option"]) for c in rays.CELLS[:6]] == \
-        [("coast", "on"), ("coast", "off"), ("rest", "on"), ("rest", "off"), ("pursuer", "on"), ("pursuer", "off")]
+    assert [(c.tags["case"], c.tags["option"], c.law_options) for c in rays.CELLS[:6]] == \
+        [("coast", "on", {}), ("coast", "off", {"non_cooperative": None}), ("rest", "on", {}),
+         ("rest", "off", {"non_cooperative": None}), ("pursuer", "on", {}), ("pursuer", "off", {"non_cooperative": None})]
     separate = _script("docs/conditions/separate.py")
-    assert [c["separate"] for c in separate.cells(separate.SeparateArgs())] == [False, True] * 3
+    assert [c.law_options["separate"] for c in separate.cells(separate.SeparateArgs())] == [False, True] * 3

@@ -1,10 +1,13 @@
 """The experiment scripts under ``docs/`` (``docs/conditions/vmax.py`` and the others): one command line, their
-cells on the one executor (:func:`train.executor.run_jobs`), a results JSON with provenance.
+cells (a :class:`train.grid.Grid`) run by :func:`train.grid.run_grid` on the one executor, a results JSON with
+provenance.
 
-A script names its cells and the function that runs one (a module-level function of one cell, returning a
-JSON-able row), and hands both to :func:`run_script`:
+A script builds its cells (:meth:`train.grid.Grid.product`) and names the function that runs one (a
+module-level function of one :class:`train.grid.Cell`, returning a JSON-able row), and hands both to
+:func:`run_script`:
 
-    def run_cell(cell: dict) -> dict: ...
+    CELLS = Grid.product(Cell(law="robust", max_steps=2400), scenario=["crossing", "random"])
+    def run_cell(cell: Cell) -> dict: ...
     if __name__ == "__main__":
         sys.exit(run_script(__file__, run_cell, lambda args: CELLS, description=__doc__))
 
@@ -23,7 +26,8 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from train import cli
-from train.executor import check_workers, run_jobs
+from train.executor import check_workers
+from train.grid import run_grid
 from train.provenance import SOURCE_ROOT, provenance
 
 
@@ -64,7 +68,8 @@ def run_script(script: str, run_cell: Callable[[Any], Any], cells: Callable[[Any
         script: the script's path (its ``__file__``): ``--out`` defaults to ``results/docs/NAME.json`` (NAME its
             file name less ``.py``), and the provenance names it from the repository root.
         run_cell: a module-level function of one cell, returning a JSON-able row (it runs in a worker).
-        cells: of the parsed arguments (a ``spec`` instance), the cells, in the order the rows are written;
+        cells: of the parsed arguments (a ``spec`` instance), the cells (a :class:`train.grid.Grid`, or any
+            sequence of jobs of ``run_cell``), in the order the rows are written;
             a ``ValueError`` it raises (naming the flag) is a bad argument.
         argv: the arguments (default: ``sys.argv[1:]``).
         description: the ``--help`` text (the script's docstring; its first paragraph).
@@ -92,7 +97,7 @@ def run_script(script: str, run_cell: Callable[[Any], Any], cells: Callable[[Any
                 jobs = list(cells(args))
             except ValueError as error:
                 parser.error(str(error))
-            rows = run_jobs(run_cell, jobs, args.jobs, args.progress, name,
+            rows = run_grid(jobs, run_cell, args.jobs, args.progress, name,
                             on_result=lambda k, row: print(json.dumps(row), flush=True))
             cli.atomic_write_text(args.out, json.dumps(results(rows, args, argv, prog), indent=1))
             guard.check()

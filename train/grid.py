@@ -257,7 +257,8 @@ def steps_for(t_sim: float, dt: float) -> int:
     return int(round(t_sim / dt))
 
 
-def rollout_cell(cell: Cell, policy: Any = None, record: bool = False, progress: bool = False):
+def rollout_cell(cell: Cell, policy: Any = None, record: bool = False, progress: bool = False,
+                 reset_options: dict[str, Any] | None = None):
     """The cell's episodes, one per seed in one batch (:func:`train.rollout.rollout`): a
     :class:`train.rollout.RolloutResult`.
 
@@ -266,6 +267,7 @@ def rollout_cell(cell: Cell, policy: Any = None, record: bool = False, progress:
         policy: the nominal controller (default: ``make_policy(cell.nominal, config, seed=cell.seeds[0])``).
         record: keep the episodes (``RolloutResult.record``).
         progress: a progress bar over steps.
+        reset_options: custom starts (:func:`train.rollout.rollout`).
     """
     from agents import make_policy
     from train.rollout import rollout
@@ -274,7 +276,7 @@ def rollout_cell(cell: Cell, policy: Any = None, record: bool = False, progress:
     if policy is None:
         policy = make_policy(cell.nominal, config, seed=cell.seeds[0])
     return rollout(config, policy, list(cell.seeds), law=cell.law, shield_options=cell.shield_options(),
-                   record=record, progress=progress)
+                   record=record, progress=progress, reset_options=reset_options)
 
 
 def run_grid(cells: Grid | Sequence[Any], measure: Callable[[Any], Any], workers: int = 1, progress: bool = False,

@@ -8,14 +8,18 @@ import sys
 
 from agents import GoalSeeker, Pursuer
 from ca_env.comms import CONDITION_PRESETS
-from ca_env.config import EnvConfig
 from train.docs_scripts import run_script
-from train.rollout import rollout
+from train.grid import Cell, Grid, rollout_cell
 
 CONDITIONS = {"perfect": {}, "starmac": CONDITION_PRESETS["starmac"]}
 ROWS = [("crossing", 2), ("random", 8), ("antipodal", 8), ("antipodal", 32)]
-CELLS = [dict(scenario=scenario, n=n, conditions=name, quad_0=case, seeds=list(range(5)), max_steps=2400)
-         for scenario, n in ROWS for name in CONDITIONS for case in ("goal", "pursuer")]
+# non_cooperative=None (the law's option): every neighbour treated as cooperative, the law these figures were
+# measured with (Shield.for_config now passes the mask with exact states: docs/conditions/noncoop_rays.py).
+CELLS = Grid.product(Cell(law="robust", seeds=tuple(range(5)), max_steps=2400, env={"non_cooperative": 1},
+                          law_options={"non_cooperative": None}),
+                     row=[{"scenario": scenario, "n_agents": n} for scenario, n in ROWS],
+                     link=[{"link": name, "conditions": conditions} for name, conditions in CONDITIONS.items()],
+                     quad_0=["goal", "pursuer"])
 
 
 class Mixed:
@@ -31,15 +35,10 @@ class Mixed:
         return actions
 
 
-def run_cell(cell: dict) -> dict:
+def run_cell(cell: Cell) -> dict:
     """One row: ``cell``'s scenario, N, conditions and quad_0, over its seeds."""
-    config = EnvConfig(scenario=cell["scenario"], n_agents=cell["n"], dt=0.05, max_steps=cell["max_steps"],
-                       start_check="off", non_cooperative=1, **CONDITIONS[cell["conditions"]])
-    # non_cooperative=None: every neighbour treated as cooperative, the law these figures were measured
-    # with (Shield.for_config now passes the mask with exact states: docs/conditions/noncoop_rays.py).
-    m = rollout(config, Mixed(config, cell["quad_0"]), cell["seeds"], law="robust",
-                shield_options={"non_cooperative": None}).metrics
-    return dict(scenario=cell["scenario"], n=cell["n"], conditions=cell["conditions"], quad_0=cell["quad_0"],
+    m = rollout_cell(cell, policy=Mixed(cell.config(), cell.tags["quad_0"])).metrics
+    return dict(scenario=cell.scenario, n=cell.n_agents, conditions=cell.tags["link"], quad_0=cell.tags["quad_0"],
                 violations=m["violations"], episodes_with_violation=m["episodes_with_violation"],
                 min_separation=m["min_separation"], goals_reached=m["goals_reached"],
                 intervention_rate=m["intervention_rate"], certified_start=m["certified_start"])

@@ -16,10 +16,9 @@ import sys
 import numpy as np
 
 from agents import GoalSeeker, Pursuer
-from ca_env.config import EnvConfig
 from shield.testing import coasting_starts
 from train.docs_scripts import run_script
-from train.rollout import rollout
+from train.grid import Cell, Grid, rollout_cell
 
 
 class Mixed:
@@ -37,22 +36,22 @@ class Mixed:
 
 ROWS = [("crossing", 2, 1), ("random", 8, 1), ("random", 8, 2), ("antipodal", 8, 1), ("antipodal", 8, 2),
         ("antipodal", 32, 1), ("antipodal", 32, 2)]
-CELLS = [dict(scenario=scenario, n=n, non_cooperative=k, case=case, option=option, seeds=list(range(20)),
-              max_steps=1200)
-         for scenario, n, k in ROWS for case in ("coast", "rest", "pursuer") if not (case == "pursuer" and k > 1)
-         for option in ("on", "off")]
+#: option "on": the law's default (the mask passed); "off": every neighbour treated as cooperative.
+OPTIONS = [{"option": "on"}, {"option": "off", "law_options": {"non_cooperative": None}}]
+CELLS = Grid(tuple(cell for cell in Grid.product(
+    Cell(law="robust", seeds=tuple(range(20)), max_steps=1200),
+    row=[{"scenario": scenario, "n_agents": n, "env": {"non_cooperative": k}} for scenario, n, k in ROWS],
+    case=["coast", "rest", "pursuer"], option=OPTIONS)
+    if not (cell.tags["case"] == "pursuer" and cell.env["non_cooperative"] > 1)))
 
 
-def run_cell(cell: dict) -> dict:
+def run_cell(cell: Cell) -> dict:
     """One row: ``cell``'s scenario, N, k non-cooperative vehicles, case and option, over its seeds."""
-    scenario, n, k, case, seeds = cell["scenario"], cell["n"], cell["non_cooperative"], cell["case"], cell["seeds"]
-    config = EnvConfig(scenario=scenario, n_agents=n, dt=0.05, max_steps=cell["max_steps"], start_check="off",
-                       non_cooperative=k)
-    reset = coasting_starts(config, seeds, np.random.default_rng(n * 10 + k)) if case == "coast" else None
-    r = rollout(config, Mixed(config, case), seeds, law="robust", reset_options=reset,
-                shield_options={} if cell["option"] == "on" else {"non_cooperative": None})
-    m = r.metrics
-    return dict(scenario=scenario, n=n, non_cooperative=k, case=case, option=cell["option"],
+    scenario, n, k, case = cell.scenario, cell.n_agents, cell.env["non_cooperative"], cell.tags["case"]
+    config = cell.config()
+    reset = coasting_starts(config, list(cell.seeds), np.random.default_rng(n * 10 + k)) if case == "coast" else None
+    m = rollout_cell(cell, policy=Mixed(config, case), reset_options=reset).metrics
+    return dict(scenario=scenario, n=n, non_cooperative=k, case=case, option=cell.tags["option"],
                 violations=m["violations"], episodes_with_violation=m["episodes_with_violation"],
                 min_separation=m["min_separation"], goals_reached=m["goals_reached"],
                 intervention_rate=m["intervention_rate"], certified_start=m["certified_start"])

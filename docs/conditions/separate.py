@@ -11,10 +11,9 @@ from dataclasses import dataclass
 
 from agents import make_policy
 from ca_env.comms import CONDITION_PRESETS
-from ca_env.config import EnvConfig
 from train import cli
 from train.docs_scripts import ScriptArgs, run_script
-from train.rollout import rollout
+from train.grid import Cell, Grid, rollout_cell
 
 
 @dataclass
@@ -29,28 +28,26 @@ class SeparateArgs(ScriptArgs):
                                help="the seeds, one batch per row")
 
 
-def cells(args: SeparateArgs) -> list[dict]:
+def cells(args: SeparateArgs) -> Grid:
     """Each row of ``--rows`` with separate off, then on; ``ValueError`` naming ``--rows`` for a malformed row."""
-    out = []
+    rows = []
     for row in args.rows:
         parts = row.split(":")
         if len(parts) != 3 or not parts[1].isdigit() or int(parts[1]) < 2:
             raise ValueError(f"argument --rows: expected SCENARIO:N:NOMINAL with N >= 2, got {row!r}")
-        EnvConfig(scenario=parts[0], n_agents=int(parts[1]))  # an unknown scenario: ValueError naming it
-        out += [dict(scenario=parts[0], n=int(parts[1]), nominal=parts[2], separate=separate, seeds=list(args.seeds),
-                     steps=args.steps) for separate in (False, True)]
-    return out
+        rows.append({"scenario": parts[0], "n_agents": int(parts[1]), "nominal": parts[2]})
+    # start_check None: EnvConfig's default, as these rows were measured.
+    base = Cell(law="robust", max_steps=args.steps, seeds=tuple(args.seeds), start_check=None,
+                conditions=CONDITION_PRESETS["starmac"])
+    return Grid.product(base, row=rows, separate=[{"separate": s, "law_options": {"separate": s}} for s in (False, True)])
 
 
-def run_cell(cell: dict) -> dict:
+def run_cell(cell: Cell) -> dict:
     """One row: ``cell``'s scenario, N and nominal under the STARMAC conditions, separate as the cell says."""
-    config = EnvConfig(scenario=cell["scenario"], n_agents=cell["n"], max_steps=cell["steps"],
-                       **CONDITION_PRESETS["starmac"])
     start = time.time()
-    m = rollout(config, make_policy(cell["nominal"], config, seed=0), cell["seeds"], law="robust",
-                shield_options={"separate": cell["separate"]}).metrics
-    return dict(scenario=cell["scenario"], n=cell["n"], nominal=cell["nominal"], separate=cell["separate"],
-                seeds=cell["seeds"], steps=cell["steps"], violations=m["violations"],
+    m = rollout_cell(cell, policy=make_policy(cell.nominal, cell.config(), seed=0)).metrics
+    return dict(scenario=cell.scenario, n=cell.n_agents, nominal=cell.nominal, separate=cell.tags["separate"],
+                seeds=list(cell.seeds), steps=cell.max_steps, violations=m["violations"],
                 min_separation=round(m["min_separation"], 4), goals=m["goals_reached"],
                 intervention=round(m["intervention_rate"], 3), certified=m["certified_start"],
                 s=round(time.time() - start, 1))

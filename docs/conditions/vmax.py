@@ -9,26 +9,28 @@ import numpy as np
 
 from agents import make_policy
 from ca_env.comms import CONDITION_PRESETS
-from ca_env.config import EnvConfig
 from ca_env.core import SwarmCore
 from ca_env.episode import check_starts, shielded_step
 from shield import Shield
 from train.docs_scripts import run_script
+from train.grid import Cell, Grid
 
 CONDITIONS = {"perfect": {}, "starmac": CONDITION_PRESETS["starmac"]}
-CELLS = [dict(scenario=scenario, n=n, conditions=name, seeds=list(range(5)), max_steps=2400)
-         for scenario, n in [("crossing", 2), ("random", 8), ("antipodal", 8), ("antipodal", 32)]
-         for name in CONDITIONS]
+#: The link axis: each named set of conditions (its name the row's "conditions").
+LINKS = [{"link": name, "conditions": conditions} for name, conditions in CONDITIONS.items()]
+CELLS = Grid.product(Cell(law="robust", seeds=tuple(range(5)), max_steps=2400, env={"v_max": 1.0}),
+                     row=[{"scenario": scenario, "n_agents": n}
+                          for scenario, n in [("crossing", 2), ("random", 8), ("antipodal", 8), ("antipodal", 32)]],
+                     link=LINKS)
 
 
-def run_cell(cell: dict) -> dict:
+def run_cell(cell: Cell) -> dict:
     """One row: ``cell``'s scenario, N and conditions, its seeds in one batch, until every episode ended."""
-    seeds = cell["seeds"]
-    config = EnvConfig(scenario=cell["scenario"], n_agents=cell["n"], v_max=1.0, max_steps=cell["max_steps"],
-                       start_check="off", **CONDITIONS[cell["conditions"]])
+    seeds = list(cell.seeds)
+    config = cell.config()
     core = SwarmCore(config, len(seeds))
     core.reset(seeds=seeds)
-    shield = Shield.for_config("robust", config)
+    shield = Shield.for_config(cell.law, config, **cell.shield_options())
     certified = bool(check_starts(core, shield).all())
     policy = make_policy("goal", config, seed=0)
     obs = core.observe()
@@ -42,7 +44,7 @@ def run_cell(cell: dict) -> dict:
         alive &= ~(t.output.terminated | t.output.truncated)
         if not alive.any():
             break
-    return dict(scenario=cell["scenario"], n=cell["n"], conditions=cell["conditions"], v_max=1.0, max_speed=top,
+    return dict(scenario=cell.scenario, n=cell.n_agents, conditions=cell.tags["link"], v_max=1.0, max_speed=top,
                 violations=violations, min_separation=min_sep, goals=float(core.reached.mean()),
                 certified_start=certified)
 
