@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import datetime
+from pathlib import Path
 from datetime import timedelta, timezone
 import json
 import shutil
@@ -136,3 +137,19 @@ def test_this_checkout_has_a_commit():
         pytest.skip("not run from a git checkout")
     commit = provenance([], prog="x")["commit"]
     assert len(commit.partition("+")[0]) == 40
+
+
+def test_every_results_page_names_its_commit_date_and_machine_at_its_top():
+    # docs/results.md lists the results pages; each opens (first 15 lines) with the commit, the date and the machine
+    # that made it.
+    import re
+
+    docs = Path(__file__).resolve().parents[1] / "docs"
+    pages = [re.search(r"\]\(([^)]+)\)", line).group(1) for line in (docs / "results.md").read_text().splitlines()
+             if line.startswith("| [")]
+    assert len(pages) >= 10
+    for page in pages:
+        head = "\n".join((docs / page).read_text().splitlines()[:15])
+        assert re.search(r"\b(commit|at) [0-9a-f]{7,40}\b", head), page
+        assert re.search(r"20\d\d-\d\d-\d\d", head), page
+        assert re.search(r"machine|\bcores?\b|CPU", head), page
