@@ -19,6 +19,7 @@ part of a grid) and are never passed to the run.
 from __future__ import annotations
 
 import math
+from collections import Counter
 from dataclasses import dataclass, field, fields, replace
 from itertools import product as cartesian
 from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
@@ -236,11 +237,9 @@ class Grid:
         """Every cell's :meth:`Cell.key`, in order; ``ValueError`` if two cells share one (a key must name one
         cell for JSON and merging)."""
         keys = [cell.key(names) for cell in self.cells]
-        seen: set[str] = set()
-        for key in keys:
-            if key in seen:
-                raise ValueError(f"Grid.keys: two cells share the key {key!r} (of {list(names)})")
-            seen.add(key)
+        shared = [key for key, count in Counter(keys).items() if count > 1]
+        if shared:
+            raise ValueError(f"Grid.keys: two cells share the key {shared[0]!r} (of {list(names)})")
         return keys
 
     def where(self, **values: Any) -> "Grid":
