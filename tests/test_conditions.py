@@ -301,9 +301,12 @@ def test_envelope_runs_other_laws_on_each_vehicles_view():
     assert len(cbf) == 2 + 1 and not any(c["compensate"] for c in cbf)
     # the cbf cells are the rollout of the cbf law under the same conditions (views), not robust's
     cell = cbf[-1]
-    again = envelope.run_cell("antipodal", 8, 3.0, [0], cell["conditions"], False, "cbf")
-    assert again == cell
-    assert again != envelope.run_cell("antipodal", 8, 3.0, [0], cell["conditions"], False, "robust")
+    grid = envelope.envelope_grid("antipodal", 8, 3.0, [0], [0.1], [0.0, 0.1], [0.5], laws=["robust", "cbf"])
+    assert [(c.tags["part"], c.law, c.compensate) for c in grid][-3:] == \
+        [("loss", "robust", True), ("loss", "robust", False), ("loss", "cbf", False)]
+    again = envelope.run_cell(grid[-1])
+    assert again == cell and grid[-1].max_steps == 60 and grid[-1].conditions == cell["conditions"]
+    assert again != envelope.run_cell(grid[-1].but(law="robust"))
     assert envelope.heat_maps(data)[:8] == b"\x89PNG\r\n\x1a\n"
 
 

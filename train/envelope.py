@@ -31,7 +31,9 @@ import numpy as np
 
 from shield.filter import LAWS
 from train import cli
+from train.grid import Cell, Grid, rollout_cell, run_grid, steps_for
 from train.provenance import provenance
+from train.seeds import checked_seeds
 
 METRICS = ("violations", "min_separation", "goals_reached", "timely_goals", "intervention_rate")
 #: The law that runs both compensated and uncompensated (the comparison the envelope was made for); any other law with
@@ -39,25 +41,16 @@ METRICS = ("violations", "min_separation", "goals_reached", "timely_goals", "int
 BOTH_WAYS = "robust"
 
 
-def run_cell(scenario: str, n_agents: int, t_sim: float, seeds: Sequence[int], conditions: dict[str, Any],
-             compensate: bool, law: str = "robust") -> dict[str, Any]:
-    """One grid point: ``law`` under ``conditions``, one episode per seed, its summary metrics."""
-    from agents import make_policy
-    from ca_env.config import EnvConfig
-    from train.rollout import rollout
-
-    config = EnvConfig(scenario=scenario, n_agents=n_agents, max_steps=max(1, int(round(t_sim / 0.05))),
-                       start_check="off", **conditions)
-    result = rollout(config, make_policy("goal", config, seed=seeds[0]), list(seeds), law=law,
-                     shield_options={"compensate": compensate})
-    m = result.metrics
-    return {**{k: m.get(k) for k in METRICS}, "certified_start": m["certified_start"], "conditions": conditions,
-            "compensate": compensate, "law": law}
+#: The control period of every episode, s (EnvConfig's default).
+DT = 0.05
 
 
-def run_job(job: tuple) -> dict[str, Any]:
-    """One grid point as a job of :func:`train.executor.run_jobs`: ``job`` holds :func:`run_cell`'s arguments."""
-    return run_cell(*job)
+def run_cell(cell: Cell) -> dict[str, Any]:
+    """One grid point (a :class:`train.grid.Cell` of :func:`envelope_grid`): its law under its conditions, one
+    episode per seed, its summary metrics."""
+    m = rollout_cell(cell).metrics
+    return {**{k: m.get(k) for k in METRICS}, "certified_start": m["certified_start"],
+            "conditions": dict(cell.conditions), "compensate": cell.compensate, "law": cell.law}
 
 
 def compensates(law: str) -> bool:
@@ -90,29 +83,39 @@ def _cells(cells: list[dict[str, Any]], law: str, compensate: bool) -> list[dict
     return [c for c in cells if c.get("law", "robust") == law and c["compensate"] is compensate]
 
 
+def envelope_grid(scenario: str, n_agents: int, t_sim: float, seeds: Sequence[int], latencies: Sequence[float],
+                  position_noises: Sequence[float], packet_losses: Sequence[float],
+                  laws: Sequence[str] = ("robust",)) -> Grid:
+    """The envelope's cells (:mod:`train.grid`): latency x position error (tag ``part`` "grid"), then packet loss
+    ("loss"), each point under every row of :func:`settings`, with the other conditions at the STARMAC-like preset;
+    GoalSeekers, ``t_sim`` s at dt = 0.05 s, one episode per seed."""
+    from train.validate import CONDITION_PRESETS
+
+    base = dict(CONDITION_PRESETS["starmac"])
+    cell = Cell(scenario=scenario, n_agents=n_agents, dt=DT, max_steps=max(1, steps_for(t_sim, DT)),
+                seeds=tuple(checked_seeds(seeds)), nominal="goal")
+    rows = [{"law": law, "compensate": c} for law, c in settings(laws)]
+    grid = [{"conditions": {**base, "latency": float(l), "position_noise": float(e)}}
+            for l in latencies for e in position_noises]
+    loss = [{"conditions": {**base, "packet_loss": float(p)}} for p in packet_losses]
+    return (Grid.product(cell, part=["grid"], point=grid, setting=rows)
+            + Grid.product(cell, part=["loss"], point=loss, setting=rows))
+
+
 def envelope(scenario: str, n_agents: int, t_sim: float, seeds: Sequence[int], latencies: Sequence[float],
              position_noises: Sequence[float], packet_losses: Sequence[float], progress: bool = False,
              laws: Sequence[str] = ("robust",), jobs: int = 1) -> dict[str, Any]:
-    """Every grid point for every row of :func:`settings` (module docstring), in ``jobs`` worker processes
-    (:func:`train.executor.run_jobs`; the figures do not depend on it)."""
-    from train.executor import run_jobs
-    from train.seeds import checked_seeds
+    """Every cell of :func:`envelope_grid` (module docstring), in ``jobs`` worker processes
+    (:func:`train.grid.run_grid`; the figures do not depend on it)."""
     from train.validate import CONDITION_PRESETS
 
-    seeds = checked_seeds(seeds)
-
-    base = dict(CONDITION_PRESETS["starmac"])
-    grid = [("grid", {**base, "latency": float(l), "position_noise": float(e)}) for l in latencies for e in position_noises]
-    loss = [("loss", {**base, "packet_loss": float(p)}) for p in packet_losses]
-    rows = settings(laws)
-    cells = [(kind, conditions, law, c) for kind, conditions in grid + loss for law, c in rows]
-    out = {"scenario": scenario, "n_agents": n_agents, "t_sim": t_sim, "seeds": list(seeds), "base": base,
-           "latencies": list(latencies), "position_noises": list(position_noises), "packet_losses": list(packet_losses),
+    grid = envelope_grid(scenario, n_agents, t_sim, seeds, latencies, position_noises, packet_losses, laws)
+    out = {"scenario": scenario, "n_agents": n_agents, "t_sim": t_sim, "seeds": list(grid[0].seeds),
+           "base": dict(CONDITION_PRESETS["starmac"]), "latencies": list(latencies),
+           "position_noises": list(position_noises), "packet_losses": list(packet_losses),
            "laws": list(laws), "grid": [], "loss": []}
-    work = [(scenario, n_agents, t_sim, list(seeds), conditions, compensate, law) for _, conditions, law, compensate in cells]
-    results = run_jobs(run_job, work, jobs, progress, "ca-envelope")
-    for (kind, *_), result in zip(cells, results):
-        out[kind].append(result)
+    for cell, row in zip(grid, run_grid(grid, run_cell, jobs, progress, "ca-envelope")):
+        out[cell.tags["part"]].append(row)
     return out
 
 
