@@ -8,7 +8,8 @@ Runs every law of :data:`shield.LAWS` (``none``, ``two-vehicle`` where N = 2,
 ``many-vehicle``, ``robust`` and the peer filters ``cbf`` and ``orca``) on the rows of the
 validation suite (:data:`train.validate.ROWS`: the paper's scenarios, antipodal
 8/32/64/128, random 200) at dt = 0.05 s under the GoalSeeker and all-Pursuer nominals,
-through the validation suite's own cells (:func:`train.validate.run_cell`, hence
+through the validation suite's own cells (:func:`train.validate.table_grid`, a
+:class:`train.grid.Grid`, run by :func:`train.validate.run_cell`, hence
 :func:`train.rollout.rollout`), and times every law at N = 8, 32 and 200 in the same run
 (:func:`train.bench.bench_shield`). Metrics are those of :mod:`ca_env.episode`;
 each law's own failure counters (ORCA projections that bind, infeasible barrier QPs)
@@ -36,7 +37,7 @@ from shield import LAWS
 from shield.registry import check_law_dim, law_n_agents
 from train import cli
 from train import validate
-from train.grid import run_grid
+from train.grid import law_takes_dim, run_grid
 from train.provenance import markdown_header, provenance as made_by
 from train.seeds import checked_seeds, recorded_seeds, seeds_text
 
@@ -86,7 +87,7 @@ def benchmark(laws: Sequence[str], sizes: Sequence[int], steps: int, seed: int, 
         out["dim"] = dim
     for law in laws:
         sizes_here = [n for n in sizes if (law_n_agents(law) or n) == n]
-        if sizes_here and validate.law_takes_dim(law, dim):
+        if sizes_here and law_takes_dim(law, dim):
             out["laws"][law] = bench_shield(law, sizes=sizes_here, steps=steps, seed=seed, repeats=repeats,
                                             **({"dim": dim} if dim != 2 else {}),
                                             **(shield_options or {}).get(law, {}))

@@ -33,7 +33,7 @@ import numpy as np
 
 from shield.registry import check_law_dim, claims_safety
 from train import cli
-from train.grid import Cell, Grid, law_takes_dim, rollout_cell, run_grid, steps_for  # noqa: F401  (law_takes_dim re-exported)
+from train.grid import Cell, Grid, rollout_cell, run_grid, steps_for
 from train.seeds import checked_seeds
 from train.provenance import provenance as made_by
 
