@@ -153,3 +153,22 @@ def test_shield_wrapper_and_sb3_adapter_take_the_peer_laws(law):
     vec.reset()
     vec.step_async(np.zeros((8, 2)))
     vec.step_wait()
+
+
+def test_cell_budget_probes_the_grid_cells_and_leaves_out_those_over_it(tmp_path, monkeypatch):
+    from train import leaderboard, validate
+
+    s = leaderboard.leaderboard_settings(True, 0, [0, 1], 1, rows=["crossing2"], laws=["none", "robust"])
+    cell = validate.table_grid(s)[2]  # robust, crossing2, GoalSeeker: a train.grid.Cell
+    probe = leaderboard.probe_cell(cell)
+    assert probe["probe_steps"] == leaderboard.PROBE_STEPS
+    assert probe["projected_s"] == pytest.approx(probe["s_per_step"] * cell.max_steps)
+    # A probe that projects more than the budget for the robust cells: those are not run, the others are.
+    monkeypatch.setattr(leaderboard, "probe_cell", lambda c: {"projected_s": 100.0 if c.law == "robust" else 0.0})
+    data = leaderboard.run_leaderboard(tmp_path, quick=True, seeds=[0, 1], jobs=1, rows=["crossing2"],
+                                       laws=["none", "robust"], progress=False, cell_budget=50.0)
+    robust = {c["key"] for c in data["plan"] if c["law"] == "robust"}
+    assert set(data["not_run"]) == robust and set(data["probes"]) == {c["key"] for c in data["plan"]}
+    assert set(data["rows"]) == {c["key"] for c in data["plan"]} - robust
+    assert all(r["seeds"] == [0, 1] for r in data["rows"].values())  # each cell's seeds in its one batch
+    assert "cell(s) not run" in (tmp_path / "leaderboard.md").read_text()
