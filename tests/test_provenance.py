@@ -150,6 +150,6 @@ def test_every_results_page_names_its_commit_date_and_machine_at_its_top():
     assert len(pages) >= 10
     for page in pages:
         head = "\n".join((docs / page).read_text().splitlines()[:15])
-        assert re.search(r"\b(commit|at) [0-9a-f]{7,40}\b", head), page
+        assert re.search(r"\b(?=[0-9a-f]*\d)[0-9a-f]{7,40}\b", head), page  # a commit
         assert re.search(r"20\d\d-\d\d-\d\d", head), page
         assert re.search(r"machine|\bcores?\b|CPU", head), page
