@@ -260,6 +260,11 @@ def _bind_robust(config, options: dict) -> dict:
     """The robust law certifies what the vehicles fly: the env's ``v_max``, and with exact states (no
     communication and sensing conditions) the env's non-cooperative mask as ``non_cooperative``
     (docs/robust-law.md, "Non-cooperative vehicles"); options the caller names take precedence."""
+    if getattr(config, "v_max_z", None) is not None:
+        # The law certifies its inputs under the ball |v| <= v_max (shield.robust.compiled.limited_d_kernel), not the
+        # env's cylinder: what it certified would not be what flies.
+        raise ValueError("law 'robust' does not cover a vertical speed limit (EnvConfig.v_max_z); "
+                         "use v_max alone (the ball |v| <= v_max) with the robust law")
     if config.v_max is not None:
         options = {"v_max": config.v_max, **options}
     if not config.has_conditions and config.non_cooperative_mask.any():
@@ -311,6 +316,7 @@ _BUILTIN: dict[str, LawSpec] = {
         view_law="shield.robust:robust_view_law",
         view_check="shield.robust:check_view_memory",
         bind=_bind_robust,
+        dims=(2, 3),
     ),
     "cbf": LawSpec(
         "shield.cbf:cbf_law",
@@ -352,6 +358,17 @@ _BUILTIN: dict[str, LawSpec] = {
         bind=_bind_bvc,
     ),
 }
+# The robust law with its separate_moving option always on, under its own name (shield/separating.py): its own
+# leaderboard and envelope rows, the robust law's options less the two it fixes, its certified start and bind.
+_BUILTIN["robust-separating"] = LawSpec(
+    "shield.separating:robust_separating_law",
+    options={name: check for name, check in _BUILTIN["robust"].options.items()
+             if name not in ("separate", "separate_moving")},  # shield.separating.FIXED_OPTIONS
+    certified_start="shield.robust:uncertified_pairs",
+    view_law="shield.separating:robust_separating_view_law",
+    view_check="shield.robust:check_view_memory",
+    bind=_bind_robust,
+)
 #: The built-in laws' names, in order.
 BUILTIN_LAWS: tuple[str, ...] = tuple(_BUILTIN)
 
@@ -538,7 +555,8 @@ class _PeerNames(Sequence):
 
 
 #: Every law, name -> :class:`LawSpec`: the built-in ones (``none``, ``two-vehicle``, ``many-vehicle``,
-#: ``robust``, the peers ``cbf``, ``orca`` and ``bvc``), then any :func:`register_law` added (a live, read-only view).
+#: ``robust``, the peers ``cbf``, ``orca`` and ``bvc``, ``robust-separating``), then any :func:`register_law` added
+#: (a live, read-only view).
 LAWS: Mapping[str, LawSpec] = MappingProxyType(_SPECS)
 #: Laws defined for one swarm size only: name -> N (the others take any N >= 1). From ``LawSpec.n_agents``.
 LAW_N_AGENTS: Mapping[str, int] = _SpecView(lambda spec: spec.n_agents, "name -> the one N the law is defined for")
