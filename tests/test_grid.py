@@ -48,7 +48,8 @@ def test_shield_options_and_where_a_law_does_not_apply():
         {"compensate": False, "engine": "compiled"}
     assert Cell(law="two-vehicle", n_agents=8).not_applicable() == "n_agents"
     assert Cell(law="two-vehicle", scenario="crossing", n_agents=2).not_applicable() is None
-    assert Cell(law="robust", dim=3).not_applicable() == "dim"
+    assert Cell(law="orca", dim=3).not_applicable() == "dim"
+    assert Cell(law="robust", dim=3).not_applicable() is None  # the 3-D stopping certificate (issue 26)
     assert Cell(law="cbf", dim=3).not_applicable() is None
 
 
