@@ -8,7 +8,8 @@ Runs every law of :data:`shield.LAWS` (``none``, ``two-vehicle`` where N = 2,
 ``many-vehicle``, ``robust`` and the peer filters ``cbf`` and ``orca``) on the rows of the
 validation suite (:data:`train.validate.ROWS`: the paper's scenarios, antipodal
 8/32/64/128, random 200) at dt = 0.05 s under the GoalSeeker and all-Pursuer nominals,
-through the validation suite's own cells (:func:`train.validate.run_cell`, hence
+through the validation suite's own cells (:func:`train.validate.table_grid`, a
+:class:`train.grid.Grid`, run by :func:`train.validate.run_cell`, hence
 :func:`train.rollout.rollout`), and times every law at N = 8, 32 and 200 in the same run
 (:func:`train.bench.bench_shield`). Metrics are those of :mod:`ca_env.episode`;
 each law's own failure counters (ORCA projections that bind, infeasible barrier QPs)
@@ -37,7 +38,7 @@ from shield import LAWS
 from shield.registry import check_law_dim, law_n_agents
 from train import cli
 from train import validate
-from train.executor import run_jobs
+from train.grid import Cell, law_takes_dim, run_grid
 from train.provenance import markdown_header, provenance as made_by
 from train.seeds import checked_seeds, recorded_seeds, seeds_text
 
@@ -87,7 +88,7 @@ def benchmark(laws: Sequence[str], sizes: Sequence[int], steps: int, seed: int, 
         out["dim"] = dim
     for law in laws:
         sizes_here = [n for n in sizes if (law_n_agents(law) or n) == n]
-        if sizes_here and validate.law_takes_dim(law, dim):
+        if sizes_here and law_takes_dim(law, dim):
             out["laws"][law] = bench_shield(law, sizes=sizes_here, steps=steps, seed=seed, repeats=repeats,
                                             **({"dim": dim} if dim != 2 else {}),
                                             **(shield_options or {}).get(law, {}))
@@ -99,23 +100,23 @@ def benchmark(laws: Sequence[str], sizes: Sequence[int], steps: int, seed: int, 
 PROBE_STEPS = 5
 
 
-def probe_cell(cell: dict[str, Any], seeds: Sequence[int], steps: int = PROBE_STEPS) -> dict[str, Any]:
+def probe_cell(cell: Cell, steps: int = PROBE_STEPS) -> dict[str, Any]:
     """The cell's cost: its episodes run for one step (warm-up: imports, compilation) and then for ``1 + steps``
     steps (:func:`train.validate.run_cell`); seconds per step of the difference, and the projected run time of
     the whole cell (``max_steps`` steps). The first steps are measured: the cost grows as vehicles crowd, so the
     projection is a lower bound for scenes that start apart (antipodal)."""
-    short = validate.run_cell({**cell, "max_steps": 1}, seeds)
-    longer = validate.run_cell({**cell, "max_steps": 1 + steps}, seeds)
+    short = validate.run_cell(cell.but(max_steps=1))
+    longer = validate.run_cell(cell.but(max_steps=1 + steps))
     measured = max(longer["steps"] - short["steps"], 1)
     per_step = max(longer["wall_s"] - short["wall_s"], 0.0) / measured
-    return {"s_per_step": per_step, "probe_steps": measured, "projected_s": per_step * cell["max_steps"]}
+    return {"s_per_step": per_step, "probe_steps": measured, "projected_s": per_step * cell.max_steps}
 
 
 def _probe_task(task: tuple) -> tuple:
-    """One probe as a job of :func:`train.executor.run_jobs`: ``(key, cell, seeds)`` -> ``(key, probe)``."""
-    key, cell, seeds = task
+    """One probe as a job of :func:`train.grid.run_grid`: ``(key, cell)`` -> ``(key, probe)``."""
+    key, cell = task
     try:
-        return key, probe_cell(cell, seeds)
+        return key, probe_cell(cell)
     except Exception as error:  # the cell itself will report it when run
         return key, {"status": "error", "error": f"{type(error).__name__}: {error}"}
 
@@ -150,28 +151,27 @@ def run_leaderboard(out: Path, quick: bool = False, seed: int = 0, seeds: Sequen
     data["bench"] = benchmark(s["laws"], s["bench_sizes"], s["bench_steps"], seed, s["bench_repeats"],
                               s["shield_options"], dim)
     write()
-    plan = validate.table_plan(s)
-    data["plan"] = plan
-    cells = sorted((c for c in plan if c["status"] == "todo"), key=validate.cell_cost, reverse=True)
+    grid = validate.table_grid(s)
+    data["plan"] = [validate.plan_entry(cell) for cell in grid]
+    tasks = validate.cell_tasks(grid, per_seed=False)  # every seed of a cell in its one batch, the longest first
     if cell_budget is not None:
         s["cell_budget"] = cell_budget
         data["not_run"] = {}
-        probes = run_jobs(_probe_task, [(c["key"], c, s["seeds"]) for c in cells], jobs, progress,
-                          "ca-bench laws: probing", labels=[c["key"] for c in cells])
+        probes = run_grid([(key, cell) for _, key, cell in tasks], _probe_task, jobs, progress,
+                          "ca-bench laws: probing", labels=[key for _, key, _ in tasks])
         data["probes"] = dict(probes)  # every cell's measured cost (a run stopped early cites them)
         for key, probe in probes:
             if probe.get("projected_s", 0.0) > cell_budget:
                 data["not_run"][key] = probe
-        cells = [c for c in cells if c["key"] not in data["not_run"]]
+        tasks = [task for task in tasks if task[1] not in data["not_run"]]
         write()
-    tasks = [("cell", c["key"], (c, s["seeds"])) for c in cells]
 
     def save(_index: int, done: tuple) -> None:
         _, key, result = done
         data["rows"][key] = result
         write()
 
-    run_jobs(validate.run_task, tasks, jobs, progress, "ca-bench laws", labels=[task[1] for task in tasks],
+    run_grid(tasks, validate.run_task, jobs, progress, "ca-bench laws", labels=[task[1] for task in tasks],
              on_result=save)
     data["meta"]["finished"] = time.strftime("%Y-%m-%d %H:%M:%S %Z")
     data["meta"]["runtime_s"] = time.time() - started
