@@ -84,6 +84,7 @@ nav:
       - Comparison, fast PPO shape: compare-fast/summary.md
       - Comparison, STARMAC-like link: compare-starmac/summary.md
       - Comparison, STARMAC-like link, view observations: compare-starmac-view/summary.md
+      - Comparison in 3-D: compare-3d/summary.md
       - Comparison, search task: compare-search/summary.md
       - Search study: search/summary.md
       - Swarm scale: swarm/index.md
