@@ -153,3 +153,41 @@ def test_shield_wrapper_and_sb3_adapter_take_the_peer_laws(law):
     vec.reset()
     vec.step_async(np.zeros((8, 2)))
     vec.step_wait()
+
+
+def test_leaderboard_cell_budget_leaves_out_dear_cells_with_their_measured_cost(tmp_path, monkeypatch):
+    """--cell-budget: every cell is probed; a cell whose projected time exceeds the budget is not run, and the page
+    and the JSON give its measured cost. The probe is replaced by fixed costs, so the choice does not hang on time."""
+    from train import leaderboard
+    from train.bench import main
+
+    def probe(cell, seeds, steps=leaderboard.PROBE_STEPS):
+        per_step = 1.0 if cell["nominal"] == "pursuer" else 1e-6  # the pursuer cells are "dear"
+        return {"s_per_step": per_step, "probe_steps": steps, "projected_s": per_step * cell["max_steps"]}
+
+    monkeypatch.setattr(leaderboard, "probe_cell", probe)
+    code = main(["laws", "--preset", "quick", "--rows", "crossing2", "--shield", "robust-separating", "--out",
+                 str(tmp_path), "--jobs", "1", "--no-progress", "--cell-budget", "5"])
+    assert code == 0
+    data = json.loads((tmp_path / "leaderboard.json").read_text())
+    keys = {c["nominal"]: c["key"] for c in data["plan"]}
+    assert set(data["not_run"]) == {keys["pursuer"]} and set(data["probes"]) == set(keys.values())
+    assert data["rows"][keys["goal"]]["status"] == "done" and keys["pursuer"] not in data["rows"]
+    assert data["rows"][keys["goal"]]["violations"] == 0
+    markdown = (tmp_path / "leaderboard.md").read_text()
+    assert "--cell-budget 5" in markdown and "**1 cell(s) not run**" in markdown
+    assert "| robust-separating | not run (cost: measured 1 s per step over its first 5 steps" in markdown
+    # A bad budget is refused in one line (exit 2).
+    with pytest.raises(SystemExit) as exit_info:
+        main(["laws", "--preset", "quick", "--out", str(tmp_path / "bad"), "--cell-budget", "-1"])
+    assert exit_info.value.code == 2
+
+
+def test_probe_cell_measures_seconds_per_step():
+    from train import leaderboard, validate
+
+    s = leaderboard.leaderboard_settings(True, 0, None, 1, rows=["crossing2"], laws=["none"])
+    cell = next(c for c in validate.table_plan(s) if c["nominal"] == "goal")
+    probe = leaderboard.probe_cell(cell, [0], steps=3)
+    assert probe["probe_steps"] == 3 and probe["s_per_step"] >= 0.0
+    assert probe["projected_s"] == pytest.approx(probe["s_per_step"] * cell["max_steps"])
