@@ -161,9 +161,9 @@ def test_leaderboard_cell_budget_leaves_out_dear_cells_with_their_measured_cost(
     from train import leaderboard
     from train.bench import main
 
-    def probe(cell, seeds, steps=leaderboard.PROBE_STEPS):
-        per_step = 1.0 if cell["nominal"] == "pursuer" else 1e-6  # the pursuer cells are "dear"
-        return {"s_per_step": per_step, "probe_steps": steps, "projected_s": per_step * cell["max_steps"]}
+    def probe(cell, steps=leaderboard.PROBE_STEPS):
+        per_step = 1.0 if cell.nominal == "pursuer" else 1e-6  # the pursuer cells are "dear"
+        return {"s_per_step": per_step, "probe_steps": steps, "projected_s": per_step * cell.max_steps}
 
     monkeypatch.setattr(leaderboard, "probe_cell", probe)
     code = main(["laws", "--preset", "quick", "--rows", "crossing2", "--shield", "robust-separating", "--out",
@@ -183,11 +183,20 @@ def test_leaderboard_cell_budget_leaves_out_dear_cells_with_their_measured_cost(
     assert exit_info.value.code == 2
 
 
-def test_probe_cell_measures_seconds_per_step():
+def test_cell_budget_probes_the_grid_cells_and_leaves_out_those_over_it(tmp_path, monkeypatch):
     from train import leaderboard, validate
 
-    s = leaderboard.leaderboard_settings(True, 0, None, 1, rows=["crossing2"], laws=["none"])
-    cell = next(c for c in validate.table_plan(s) if c["nominal"] == "goal")
-    probe = leaderboard.probe_cell(cell, [0], steps=3)
-    assert probe["probe_steps"] == 3 and probe["s_per_step"] >= 0.0
-    assert probe["projected_s"] == pytest.approx(probe["s_per_step"] * cell["max_steps"])
+    s = leaderboard.leaderboard_settings(True, 0, [0, 1], 1, rows=["crossing2"], laws=["none", "robust"])
+    cell = validate.table_grid(s)[2]  # robust, crossing2, GoalSeeker: a train.grid.Cell
+    probe = leaderboard.probe_cell(cell)
+    assert probe["probe_steps"] == leaderboard.PROBE_STEPS
+    assert probe["projected_s"] == pytest.approx(probe["s_per_step"] * cell.max_steps)
+    # A probe that projects more than the budget for the robust cells: those are not run, the others are.
+    monkeypatch.setattr(leaderboard, "probe_cell", lambda c: {"projected_s": 100.0 if c.law == "robust" else 0.0})
+    data = leaderboard.run_leaderboard(tmp_path, quick=True, seeds=[0, 1], jobs=1, rows=["crossing2"],
+                                       laws=["none", "robust"], progress=False, cell_budget=50.0)
+    robust = {c["key"] for c in data["plan"] if c["law"] == "robust"}
+    assert set(data["not_run"]) == robust and set(data["probes"]) == {c["key"] for c in data["plan"]}
+    assert set(data["rows"]) == {c["key"] for c in data["plan"]} - robust
+    assert all(r["seeds"] == [0, 1] for r in data["rows"].values())  # each cell's seeds in its one batch
+    assert "cell(s) not run" in (tmp_path / "leaderboard.md").read_text()
