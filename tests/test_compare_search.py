@@ -97,10 +97,25 @@ def test_search_summary_schema_and_tables_hold_no_goal_metrics(tmp_path):
     assert (tmp_path / "entropy.png").stat().st_size > 0
 
 
+@pytest.mark.parametrize("task, dim", [("goal", 2), ("goal", 3), ("search", 2)])
+def test_an_evaluation_cell_runs_its_sets_config(task, dim):
+    conditions, params = {"latency": 0.05}, ({"sensing_period": 2} if task == "search" else {})
+    for k, s in enumerate(compare.eval_sets_for(task, dim)):
+        cell = compare.evaluation_cell(s, k, "runs/x/model.zip", "robust", {"engine": "compiled"}, 4, 0.5, 6,
+                                       conditions, params, dim, arm="shielded", seed=1)
+        assert cell.config() == s.config(6, conditions, params, dim).replace(max_steps=max(50, int(s.max_steps * 0.5)))
+        assert cell.seeds == tuple(compare.EVAL_SEED_BASE + 100 * k + e
+                                   for e in range(max(1, int(round(4 * s.episodes_scale)))))
+        assert (cell.nominal, cell.shield_options(), cell.tags) == (
+            "runs/x/model.zip", {"engine": "compiled"}, {"eval_set": s.name, "arm": "shielded", "seed": 1})
+
+
 def test_scripted_baseline_is_evaluated_once_with_episode_values(monkeypatch):
     small = (compare.EvalSet("tiny", "random", 3, 60, {}, "tiny", task="search"),)
     monkeypatch.setitem(compare.TASK_EVAL_SETS, "search", small)
-    result = compare._evaluate_one(("info", "robust", {}, 2, 1.0, 4, {}, "search", {"sensing_period": 2}))["tiny"]
+    cell = compare.evaluation_cell(small[0], 0, "info", "robust", {}, 2, 1.0, 4, {}, {"sensing_period": 2})
+    assert cell.config() == small[0].config(4, {}, {"sensing_period": 2})  # the set's config, run by the grid
+    result = compare.evaluate_cell(cell)
     assert set(result["per_episode"]) == set(compare.SEARCH_METRICS)
     assert all(len(values) == 2 for values in result["per_episode"].values())
     trace = np.asarray(result["entropy_trace"])

@@ -20,6 +20,7 @@ ROOT = Path(__file__).resolve().parents[1]
     ({"seeds": ()}, "Cell.seeds"), ({"seeds": (1, 1)}, "Cell.seeds"), ({"seeds": (-1,)}, "Cell.seeds"),
     ({"dim": 4}, "Cell.dim"), ({"law": "nope"}, "Cell.law"), ({"compensate": 1}, "Cell.compensate"),
     ({"conditions": [("latency", 0.1)]}, "Cell.conditions"), ({"scenario": ""}, "Cell.scenario"),
+    ({"nominal": "no-such-policy"}, "Cell.nominal"), ({"nominal": "runs/model.pkl"}, "Cell.nominal"),
 ])
 def test_a_bad_cell_is_refused_naming_its_field(changes, field):
     with pytest.raises(ValueError, match=field.replace(".", r"\.")):
@@ -39,6 +40,14 @@ def test_a_cell_checks_its_episode_configuration_once():
     assert cell.seeds == (3, 4) and cell.value("row") == "crossing2" and cell.value("dt") == 0.1
     with pytest.raises(KeyError):
         cell.value("nothing")
+
+
+def test_a_cells_policy_is_a_scripted_name_or_a_model_path():
+    assert [Cell(nominal=p).nominal for p in ("goal", "info", "runs/a/model.zip", "runs/b/model.pt")] == \
+        ["goal", "info", "runs/a/model.zip", "runs/b/model.pt"]
+    assert Cell(nominal="goal").but(nominal="runs/a/model.zip").nominal == "runs/a/model.zip"
+    with pytest.raises(ValueError, match=r"Cell\.nominal: one of .*'pursuer'.* or a model's path"):
+        Cell().but(nominal="model")
 
 
 def test_shield_options_and_where_a_law_does_not_apply():

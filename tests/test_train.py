@@ -544,12 +544,13 @@ def test_compare_shield_options_reach_the_robust_trainings_and_evaluations_only(
         compare_module.check_reuse(args, out)
     # Evaluations: the options go to the jobs under the robust law (unshielded policies are evaluated
     # without a shield, paper-law's under many-vehicle).
-    jobs = []
-    monkeypatch.setattr(compare_module, "run_jobs", lambda function, work, *rest, **kw: jobs.extend(work) or [{}] * len(work))
+    cells = []
+    monkeypatch.setattr(compare_module, "run_grid", lambda grid, measure, *rest, **kw: cells.extend(grid) or [{}] * len(grid))
     trained = {(t.training_key, 0): {"run_dir": str(out / "runs" / f"{t.training_key}-seed0")} for t in args.trained()}
     compare_module.evaluate_all(args, out, trained)
-    assert [(job[1], job[2]) for job in jobs] == [("none", {}), ("robust", options), ("many-vehicle", {}),
-                                                  ("robust", options)]
+    assert [(c.law, c.shield_options()) for c in cells if c.tags["eval_set"] == "antipodal-8"] == [
+        ("none", {}), ("robust", options), ("many-vehicle", {}), ("robust", options)]
+    assert len(cells) == 4 * len(args.eval_sets())
     summary = compare_module.summarise(args, {k: {**v, "agent_steps_per_s": 1.0} for k, v in trained.items()},
                                        {(c.name, 0): {s.name: {m: 0.0 for m in args.metrics()} for s in args.eval_sets()}
                                         for c in args.selected()}, 1.0)

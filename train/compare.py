@@ -10,7 +10,8 @@ a results folder. Reads top to bottom:
    training is reused (or resumed) only when its ``config.json`` holds the same arguments
    (every :class:`train.train.TrainArgs` field but :data:`NOT_TRAINING_ARGS`): otherwise
    :func:`check_reuse` refuses before any work, and ``--force`` retrains;
-3. :func:`evaluate_all` evaluates every (condition, seed) on every evaluation set (trainings and
+3. :func:`evaluate_all` evaluates every (condition, seed) on every evaluation set, one
+   :class:`train.grid.Cell` each (:func:`evaluation_grid`) run by :func:`train.grid.run_grid` (trainings and
    evaluations run through :func:`train.executor.run_jobs`: a local process pool, ``--jobs``, or with
    ``--ray ADDRESS`` as Ray tasks on a cluster, with the same outputs and the same reuse of finished work);
 4. :func:`summarise` aggregates over seeds (mean and 95% confidence interval, Student t:
@@ -73,6 +74,7 @@ import numpy as np
 from ca_env.config import DIMS, EnvConfig
 from train import cli
 from train.executor import connect_ray, run_jobs
+from train.grid import Cell, Grid, rollout_cell, run_grid
 from train.provenance import markdown_header, provenance as made_by
 from train.seeds import checked_seeds
 from train.statistics import stat, trace_stat
@@ -636,58 +638,82 @@ def _episode_value(episode: dict[str, Any], metric: str) -> float | None:
     return None if value is None else float(value)
 
 
-def _evaluate_one(job: tuple) -> dict[str, dict[str, Any]]:
-    """One policy (a model path, or a scripted policy's name) under one law on every evaluation set of the task.
+def evaluation_cell(eval_set: EvalSet, index: int, policy: str, law: str, shield_options: dict[str, Any],
+                    episodes: int, max_steps_scale: float, neighbors: int, conditions: dict[str, Any] | None = None,
+                    task_params: dict[str, Any] | None = None, dim: int = 2, **tags: Any) -> Cell:
+    """The :class:`train.grid.Cell` of one policy under one law on one evaluation set (the ``index``-th of its task).
 
-    Returns ``{set name: rollout metrics}``; on the search task each set's metrics also hold
-    ``per_episode`` (``{metric: [one value per episode]}``) and ``entropy_trace`` (``(T + 1, E)`` the
-    team entropy after every step, held at its last value once an episode ended, nats).
+    Args:
+        eval_set: the set (its scenario, N, params and length).
+        index: its place among its task's sets: its seeds are ``EVAL_SEED_BASE + 100 index + e``.
+        policy: a trained model's path (``.zip``, ``.pt``) or a scripted policy's name (the cell's ``nominal``).
+        law, shield_options: the evaluation's law and its options.
+        episodes: the preset's episodes per set (scaled by the set's ``episodes_scale``, at least 1).
+        max_steps_scale: the fraction of the set's length the episodes run (at least 50 steps).
+        neighbors, conditions, task_params, dim: the sets' observation size, link, search parameters and D.
+        **tags: labels of the cell (arm, training seed, set name).
     """
+    count = max(1, int(round(episodes * eval_set.episodes_scale)))
+    config = eval_set.config(neighbors, conditions, task_params, dim)
+    task = {} if eval_set.task == "goal" else {"task": eval_set.task, "task_params": dict(task_params or {})}
+    return Cell(law=law, scenario=eval_set.scenario, n_agents=eval_set.n_agents, nominal=policy, dt=config.dt,
+                max_steps=max(50, int(eval_set.max_steps * max_steps_scale)),
+                seeds=tuple(EVAL_SEED_BASE + 100 * index + e for e in range(count)), dim=dim,
+                conditions=dict(conditions or {}), law_options=dict(shield_options), start_check=None,
+                env={"neighbors_observed": neighbors, "scenario_params": dict(eval_set.params), **task},
+                tags={"eval_set": eval_set.name, **tags})
+
+
+def evaluate_cell(cell: Cell) -> dict[str, Any]:
+    """One evaluation cell's rollout metrics (a worker's job of :func:`evaluate_all`); on the search task also
+    ``per_episode`` (``{metric: [one value per episode]}``) and ``entropy_trace`` (``(T + 1, E)`` the team entropy
+    after every step, held at its last value once an episode ended, nats)."""
     import torch
 
-    from agents import SB3Policy, make_policy
-    from agents.mappo_policy import load_policy
-    from train.rollout import held_entropy, rollout
+    from train.rollout import held_entropy
 
     torch.set_num_threads(1)
-    model_path, eval_law, shield_options, episodes, max_steps_scale, neighbors, conditions, task, task_params = job[:9]
-    dim = job[9] if len(job) > 9 else 2  # --dim (a job of nine entries: the plane)
-    eval_sets = eval_sets_for(task, dim)
-    scripted = not str(model_path).endswith((".zip", ".pt"))
-    policy = None if scripted else load_policy(model_path) if str(model_path).endswith(".pt") else SB3Policy(model_path)
-    metrics = {}
-    for k, eval_set in enumerate(eval_sets):
-        count = max(1, int(round(episodes * eval_set.episodes_scale)))
-        config = eval_set.config(neighbors, conditions, task_params, dim).replace(
-            max_steps=max(50, int(eval_set.max_steps * max_steps_scale)))
-        seeds = [EVAL_SEED_BASE + 100 * k + e for e in range(count)]
-        result = rollout(config, make_policy(model_path, config) if scripted else policy, seeds, law=eval_law,
-                         shield_options=shield_options)
-        metrics[eval_set.name] = result.metrics
-        if result.entropy is not None:
-            metrics[eval_set.name]["per_episode"] = {m: [_episode_value(e, m) for e in result.episodes]
-                                                     for m in TASK_METRICS[task]}
-            metrics[eval_set.name]["entropy_trace"] = held_entropy(result.entropy, config.max_steps + 1).tolist()
+    result = rollout_cell(cell)
+    metrics = result.metrics
+    if result.entropy is not None:
+        task = cell.config().task
+        metrics["per_episode"] = {m: [_episode_value(e, m) for e in result.episodes] for m in TASK_METRICS[task]}
+        metrics["entropy_trace"] = held_entropy(result.entropy, cell.max_steps + 1).tolist()
     return metrics
 
 
-def evaluate_all(args: CompareArgs, out: Path, trained: dict) -> dict[tuple[str, int | None], dict]:
-    """Metrics of every (condition, seed) on every evaluation set; a scripted condition runs once, keyed
-    ``(name, None)`` (it has no training seed)."""
+def evaluation_grid(args: CompareArgs, trained: dict) -> Grid:
+    """Every evaluation of the comparison as a grid: each (arm, training seed) x evaluation set, tagged ``arm``,
+    ``seed`` (None for a scripted arm, which runs once) and ``eval_set``; the policy is the trained model's path
+    or the scripted policy's name."""
     settings = args.settings()
-    jobs, keys = [], []
-    common = (settings["episodes"], settings["max_steps_scale"], TrainArgs().neighbors_observed, args.env_fields(),
-              args.task, dict(args.task_params), args.dim)
+    common = dict(episodes=settings["episodes"], max_steps_scale=settings["max_steps_scale"],
+                  neighbors=TrainArgs().neighbors_observed, conditions=args.env_fields(),
+                  task_params=dict(args.task_params), dim=args.dim)
+    cells = []
     for condition in args.selected():
-        if condition.scripted is not None:
-            jobs.append((condition.scripted, condition.eval_law, args.law_options(condition.eval_law), *common))
-            keys.append((condition.name, None))
-            continue
-        for seed in settings["seeds"]:
-            run = Path(trained[(condition.training_key, seed)]["run_dir"])
-            jobs.append((str(model_path(run)), condition.eval_law, args.law_options(condition.eval_law), *common))
-            keys.append((condition.name, seed))
-    return dict(zip(keys, run_jobs(_evaluate_one, jobs, args.jobs, args.progress, "evaluation", args.ray)))
+        policies = [(None, condition.scripted)] if condition.scripted is not None else [
+            (seed, str(model_path(Path(trained[(condition.training_key, seed)]["run_dir"]))))
+            for seed in settings["seeds"]]
+        for seed, policy in policies:
+            cells += [evaluation_cell(eval_set, k, policy, condition.eval_law, args.law_options(condition.eval_law),
+                                      arm=condition.name, seed=seed, **common)
+                      for k, eval_set in enumerate(args.eval_sets())]
+    return Grid(tuple(cells))
+
+
+def evaluate_all(args: CompareArgs, out: Path, trained: dict) -> dict[tuple[str, int | None], dict]:
+    """Metrics of every (condition, seed) on every evaluation set, ``{(arm, seed): {set name: metrics}}``, run as
+    :func:`evaluation_grid`'s cells by :func:`train.grid.run_grid` (the largest first); a scripted condition runs
+    once, keyed ``(name, None)`` (it has no training seed)."""
+    grid = evaluation_grid(args, trained)
+    rows = run_grid(grid, evaluate_cell, args.jobs, args.progress, "evaluation",
+                    labels=[f"{c.tags['arm']} {c.tags['eval_set']}" for c in grid],
+                    cost=lambda c: c.n_agents ** 2 * c.max_steps * len(c.seeds), ray_address=args.ray)
+    evaluated: dict[tuple[str, int | None], dict] = {}
+    for cell, row in zip(grid, rows):
+        evaluated.setdefault((cell.tags["arm"], cell.tags["seed"]), {})[cell.tags["eval_set"]] = row
+    return evaluated
 
 
 # --- aggregation ----------------------------------------------------------------------------------

@@ -55,8 +55,9 @@ class Cell:
         law: shield law (a name of :data:`shield.LAWS` or ``"module:NAME"``).
         scenario: a name of :data:`ca_env.SCENARIOS`.
         n_agents: vehicles N.
-        nominal: the nominal controller (:func:`agents.make_policy`'s spec: ``goal``, ``pursuer``, ``info``, ...),
-            seeded with the first seed.
+        nominal: the nominal controller, the policy the shield filters: :func:`agents.make_policy`'s spec, a
+            scripted policy's name (``goal``, ``pursuer``, ``info``, ...; seeded with the first seed) or a trained
+            model's path (SB3 ``.zip``, MAPPO ``.pt``; ``ca-compare``'s evaluation).
         dt: control period, s.
         max_steps: episode length, steps.
         seeds: one episode per seed, all in one batch.
@@ -85,11 +86,15 @@ class Cell:
     tags: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        from agents import SCRIPTED
         from shield.registry import law_spec
 
         for name in ("law", "scenario", "nominal"):
             if not isinstance(getattr(self, name), str) or not getattr(self, name):
                 raise ValueError(f"Cell.{name}: a non-empty string, got {getattr(self, name)!r}")
+        if self.nominal not in SCRIPTED and not self.nominal.endswith((".zip", ".pt")):
+            raise ValueError(f"Cell.nominal: one of {list(SCRIPTED)} or a model's path (.zip, .pt), "
+                             f"got {self.nominal!r}")
         if isinstance(self.n_agents, bool) or not isinstance(self.n_agents, int) or self.n_agents < 1:
             raise ValueError(f"Cell.n_agents: an integer >= 1, got {self.n_agents!r}")
         if isinstance(self.dt, bool) or not isinstance(self.dt, (int, float)) or not math.isfinite(self.dt) \
