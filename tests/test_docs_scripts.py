@@ -89,3 +89,23 @@ def test_the_docs_scripts_keep_their_cells_and_rows():
          ("rest", "off", {"non_cooperative": None}), ("pursuer", "on", {}), ("pursuer", "off", {"non_cooperative": None})]
     separate = _script("docs/conditions/separate.py")
     assert [c.law_options["separate"] for c in separate.cells(separate.SeparateArgs())] == [False, True] * 3
+
+
+def test_the_vmax_scripts_cells_all_start_within_their_limit():
+    # Each cell's configuration builds and its starts pass reset's checks (no start above v_max): built and reset,
+    # not run. Crossing starts at the limit (its default 3 m/s is refused).
+    from ca_env.core import SwarmCore
+
+    vmax = _script("docs/conditions/vmax.py")
+    for cell in vmax.CELLS:
+        config = cell.config()
+        assert config.v_max == vmax.V_MAX
+        core = SwarmCore(config, len(cell.seeds))
+        core.reset(seeds=list(cell.seeds))
+        assert (abs(core.velocities).max() > 0) == (cell.scenario == "crossing")
+    crossing = vmax.CELLS.where(scenario="crossing")
+    assert len(crossing) == 2 and all(c.env["scenario_params"] == {"speed_0": 1.0, "speed_1": 1.0} for c in crossing)
+    with pytest.raises(ValueError, match="above v_max"):
+        SwarmCore(crossing[0].but(env={"v_max": 1.0}).config(), 1).reset(seeds=[0])
+    assert list(vmax.cells(vmax.VmaxArgs(scenarios=["crossing"]))) == list(crossing)
+    assert vmax.cells(vmax.VmaxArgs()) is vmax.CELLS
