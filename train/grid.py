@@ -1,8 +1,9 @@
 """The one grid definition of every experiment of ``train/``: a :class:`Cell` per episode batch, a :class:`Grid`
 as a product (or a union of products) of axes, and :func:`run_grid` that runs one on :mod:`train.executor`.
 
-``ca-validate``'s table, ``ca-bench laws`` (the leaderboard), ``ca-envelope``, ``ca-search`` and the scripts
-under ``docs/`` build their cells here; their renderers stay in their own modules:
+``ca-validate``'s table, ``ca-bench laws`` (the leaderboard), ``ca-envelope``, ``ca-search``, ``ca-compare``'s
+evaluation (a trained model's path as the nominal) and the scripts under ``docs/`` build their cells here; their
+renderers stay in their own modules:
 
     grid = Grid.product(Cell(max_steps=200), law=["none", "robust"],
                         row=[{"row": "crossing2", "scenario": "crossing", "n_agents": 2},
