@@ -1,8 +1,9 @@
 """The one grid definition of every experiment of ``train/``: a :class:`Cell` per episode batch, a :class:`Grid`
 as a product (or a union of products) of axes, and :func:`run_grid` that runs one on :mod:`train.executor`.
 
-``ca-validate``'s table, ``ca-bench laws`` (the leaderboard), ``ca-envelope``, ``ca-search`` and the scripts
-under ``docs/`` build their cells here; their renderers stay in their own modules:
+``ca-validate``'s table, ``ca-bench laws`` (the leaderboard), ``ca-envelope``, ``ca-search``, ``ca-compare``'s
+evaluation (a trained model's path as the nominal) and the scripts under ``docs/`` build their cells here; their
+renderers stay in their own modules:
 
     grid = Grid.product(Cell(max_steps=200), law=["none", "robust"],
                         row=[{"row": "crossing2", "scenario": "crossing", "n_agents": 2},
@@ -55,8 +56,9 @@ class Cell:
         law: shield law (a name of :data:`shield.LAWS` or ``"module:NAME"``).
         scenario: a name of :data:`ca_env.SCENARIOS`.
         n_agents: vehicles N.
-        nominal: the nominal controller (:func:`agents.make_policy`'s spec: ``goal``, ``pursuer``, ``info``, ...),
-            seeded with the first seed.
+        nominal: the nominal controller, the policy the shield filters: :func:`agents.make_policy`'s spec, a
+            scripted policy's name (``goal``, ``pursuer``, ``info``, ...; seeded with the first seed) or a trained
+            model's path (SB3 ``.zip``, MAPPO ``.pt``; ``ca-compare``'s evaluation).
         dt: control period, s.
         max_steps: episode length, steps.
         seeds: one episode per seed, all in one batch.
@@ -85,11 +87,15 @@ class Cell:
     tags: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        from agents import SCRIPTED
         from shield.registry import law_spec
 
         for name in ("law", "scenario", "nominal"):
             if not isinstance(getattr(self, name), str) or not getattr(self, name):
                 raise ValueError(f"Cell.{name}: a non-empty string, got {getattr(self, name)!r}")
+        if self.nominal not in SCRIPTED and not self.nominal.endswith((".zip", ".pt")):
+            raise ValueError(f"Cell.nominal: one of {list(SCRIPTED)} or a model's path (.zip, .pt), "
+                             f"got {self.nominal!r}")
         if isinstance(self.n_agents, bool) or not isinstance(self.n_agents, int) or self.n_agents < 1:
             raise ValueError(f"Cell.n_agents: an integer >= 1, got {self.n_agents!r}")
         if isinstance(self.dt, bool) or not isinstance(self.dt, (int, float)) or not math.isfinite(self.dt) \
