@@ -155,6 +155,34 @@ def test_shield_wrapper_and_sb3_adapter_take_the_peer_laws(law):
     vec.step_wait()
 
 
+def test_leaderboard_cell_budget_leaves_out_dear_cells_with_their_measured_cost(tmp_path, monkeypatch):
+    """--cell-budget: every cell is probed; a cell whose projected time exceeds the budget is not run, and the page
+    and the JSON give its measured cost. The probe is replaced by fixed costs, so the choice does not hang on time."""
+    from train import leaderboard
+    from train.bench import main
+
+    def probe(cell, steps=leaderboard.PROBE_STEPS):
+        per_step = 1.0 if cell.nominal == "pursuer" else 1e-6  # the pursuer cells are "dear"
+        return {"s_per_step": per_step, "probe_steps": steps, "projected_s": per_step * cell.max_steps}
+
+    monkeypatch.setattr(leaderboard, "probe_cell", probe)
+    code = main(["laws", "--preset", "quick", "--rows", "crossing2", "--shield", "robust-separating", "--out",
+                 str(tmp_path), "--jobs", "1", "--no-progress", "--cell-budget", "5"])
+    assert code == 0
+    data = json.loads((tmp_path / "leaderboard.json").read_text())
+    keys = {c["nominal"]: c["key"] for c in data["plan"]}
+    assert set(data["not_run"]) == {keys["pursuer"]} and set(data["probes"]) == set(keys.values())
+    assert data["rows"][keys["goal"]]["status"] == "done" and keys["pursuer"] not in data["rows"]
+    assert data["rows"][keys["goal"]]["violations"] == 0
+    markdown = (tmp_path / "leaderboard.md").read_text()
+    assert "--cell-budget 5" in markdown and "**1 cell(s) not run**" in markdown
+    assert "| robust-separating | not run (cost: measured 1 s per step over its first 5 steps" in markdown
+    # A bad budget is refused in one line (exit 2).
+    with pytest.raises(SystemExit) as exit_info:
+        main(["laws", "--preset", "quick", "--out", str(tmp_path / "bad"), "--cell-budget", "-1"])
+    assert exit_info.value.code == 2
+
+
 def test_cell_budget_probes_the_grid_cells_and_leaves_out_those_over_it(tmp_path, monkeypatch):
     from train import leaderboard, validate
 
