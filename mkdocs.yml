@@ -74,6 +74,8 @@ nav:
       - Index: results.md
       - Shield validation: validation.md
       - Leaderboard: leaderboard.md
+      - Leaderboard, STARMAC-like link: leaderboard-starmac.md
+      - Leaderboard, Crazyswarm-like link: leaderboard-crazyswarm.md
       - Link conditions (measured): conditions.md
       - Liveness on a real link: liveness.md
       - Safety envelope: envelope/index.md

@@ -1,9 +1,10 @@
 """docs/leaderboard-NAME.md from a ``ca-bench laws --conditions NAME`` run's leaderboard.json (issue 24):
 
-    python docs/leaderboard_presets.py starmac results/leaderboard-starmac [results/leaderboard-starmac-full]
+    python docs/leaderboard_presets.py starmac results/leaderboard-starmac [EARLIER_RUN_FOLDER ...]
 
-copies the JSON and the plot to docs/leaderboard-starmac/ and writes the page; with a third folder (an earlier run
-of every row, stopped for time), adds its cells of the rows the run left out: results, or measured costs.
+copies the JSON and the plot to docs/leaderboard-starmac/ and writes the page; with earlier runs (each probed with
+--cell-budget and stopped for time; a later one replaces an earlier one's cells on its rows), adds their cells of
+the rows the run left out: results, or measured costs (their JSONs copied to docs/leaderboard-starmac/earlier-K/).
 
 The page is :func:`train.leaderboard.render_markdown` of the run (its provenance, every cell, cells left out by
 ``--cell-budget`` with their measured cost), its raw-numbers line pointing at the copied files, followed by the
@@ -83,27 +84,36 @@ def minutes(seconds: float) -> str:
     return f"{seconds:.0f} s" if seconds < 600 else f"{seconds / 60:.0f} min"
 
 
-def other_rows(data: dict, full: dict, full_folder: Path) -> list[str]:
-    """Markdown lines: the cells of ``full`` (an earlier run of every row, probed with ``--cell-budget`` and stopped
-    for time) on rows that ``data`` did not run: its result where it finished, else its measured cost."""
+def other_rows(data: dict, earlier: list[tuple[str, dict]]) -> list[str]:
+    """Markdown lines: the cells of ``earlier`` runs (``(label, data)``, each probed with ``--cell-budget`` and
+    stopped for time; a later one's cells replace an earlier one's on the rows it ran) on rows that ``data`` did
+    not run: the result where a run finished the cell, else the cost its probe measured."""
     ran = set(data["meta"]["settings"]["rows"])
-    cells = [c for c in full["plan"] if c["row"] not in ran and c["status"] == "todo"]
+    cells, source = {}, {}
+    for label, run in earlier:
+        for c in run["plan"]:
+            if c["row"] in run["meta"]["settings"]["rows"] and c["row"] not in ran and c["status"] == "todo":
+                cells[c["key"]], source[c["key"]] = c, (label, run)
     if not cells:
         return []
-    budget = full["meta"]["settings"].get("cell_budget")
-    made = full["provenance"]
     lines = ["## The other rows: not run for time", "",
-             f"An earlier run of every row (`{made['command']}` at commit {made['commit'][:7]}, {made['date'][:16]} "
-             "UTC, on the same machine) probed every cell "
-             f"(`--cell-budget {budget:g}`) and was stopped for time after "
-             f"{sum(r.get('status') == 'done' for r in full['rows'].values())} cells, the largest first; this run "
-             "then ran the rows above. Its JSON: "
-             f"`{full_folder.name}/leaderboard.json`. Per cell of the other rows: the result where it finished, else "
-             "the cost its probe measured over its first steps (the cost grows as the vehicles crowd, so for "
-             "scenes that start apart it is a lower bound).", "",
-             "| row | nominal | law | result or cost |", "|---|---|---|---|"]
-    for c in sorted(cells, key=lambda c: (full["meta"]["settings"]["rows"].index(c["row"]), c["nominal"])):
-        result, probe = full["rows"].get(c["key"]), (full.get("probes") or {}).get(c["key"], {})
+             "Earlier runs on the same machine probed every cell of their rows and were stopped for time; this run "
+             "then ran the rows above. Per cell of the other rows: the result where a run finished it, else the cost "
+             "its probe measured over its first steps (the cost grows as the vehicles crowd, so for scenes that "
+             "start apart it is a lower bound), and whether it was over that run's budget or stopped before it.", ""]
+    for label, run in earlier:
+        made = run["provenance"]
+        lines.append(f"* {label}: `{made['command']}` at commit {made['commit'][:7]} ({made['date'][:16]} UTC), "
+                     f"--cell-budget {run['meta']['settings'].get('cell_budget'):g} s, stopped after "
+                     f"{sum(r.get('status') == 'done' for r in run['rows'].values())} finished cells (the largest "
+                     f"first); JSON `{label}`.")
+    lines += ["", "| row | nominal | law | run | result or cost |", "|---|---|---|---|---|"]
+    order = data["meta"]["settings"]["laws"]
+    rows_order = earlier[0][1]["meta"]["settings"]["rows"]
+    for key in sorted(cells, key=lambda k: (rows_order.index(cells[k]["row"]), cells[k]["nominal"],
+                                            order.index(cells[k]["law"]) if cells[k]["law"] in order else 99)):
+        c, (label, run) = cells[key], source[key]
+        result, probe = run["rows"].get(key), (run.get("probes") or {}).get(key, {})
         if result is not None and result.get("status") == "done":
             text = (f"{result['violations']} violations, min sep. {result['min_separation']:.3f} m, goals "
                     f"{result['goals_reached']:.3f}, timely {result['timely_goals']:.3f}, mean corr. "
@@ -111,17 +121,16 @@ def other_rows(data: dict, full: dict, full_folder: Path) -> list[str]:
         elif "s_per_step" in probe:
             text = (f"not run (cost: measured {probe['s_per_step']:.3g} s per step over its first {probe['probe_steps']} "
                     f"steps, {minutes(probe['projected_s'])} projected for {c['max_steps']} steps"
-                    + (", over the budget" if c["key"] in (full.get("not_run") or {}) else ", stopped before it")
-                    + ")")
+                    + (", over the budget" if key in (run.get("not_run") or {}) else ", stopped before it") + ")")
         else:
             text = "not run"
-        lines.append(f"| {c['row']} (N = {c['n_agents']}) | {c['nominal']} | {c['law']} | {text} |")
+        lines.append(f"| {c['row']} (N = {c['n_agents']}) | {c['nominal']} | {c['law']} | {label} | {text} |")
     return lines + [""]
 
 
 def main(argv: list[str]) -> int:
-    if len(argv) not in (2, 3):
-        print("usage: python docs/leaderboard_presets.py NAME RUN_FOLDER [FULL_RUN_FOLDER]", file=sys.stderr)
+    if len(argv) < 2:
+        print("usage: python docs/leaderboard_presets.py NAME RUN_FOLDER [EARLIER_RUN_FOLDER ...]", file=sys.stderr)
         return 2
     name, run = argv[0], Path(argv[1])
     docs = Path(__file__).resolve().parent
@@ -138,14 +147,15 @@ def main(argv: list[str]) -> int:
         f"the run's folder `{run}`).")
     title, rest = page.split("\n", 1)
     page = (f"{title} (`--conditions {name}`)\n{rest.rstrip()}\n\n" + "\n".join(invasiveness(data)))
-    if len(argv) == 3:
-        full_run = Path(argv[2])
-        full_folder = docs / f"leaderboard-{name}" / "all-rows"
-        full_folder.mkdir(exist_ok=True)
-        with cli.atomic_path(full_folder / "leaderboard.json") as tmp:
-            shutil.copyfile(full_run / "leaderboard.json", tmp)
-        full = json.loads((full_run / "leaderboard.json").read_text())
-        page += "\n" + "\n".join(other_rows(data, full, Path(f"leaderboard-{name}/all-rows")))
+    earlier = []
+    for k, earlier_run in enumerate(map(Path, argv[2:])):
+        label = f"leaderboard-{name}/earlier-{k + 1}/leaderboard.json"
+        (docs / label).parent.mkdir(exist_ok=True)
+        with cli.atomic_path(docs / label) as tmp:
+            shutil.copyfile(earlier_run / "leaderboard.json", tmp)
+        earlier.append((label, json.loads((earlier_run / "leaderboard.json").read_text())))
+    if earlier:
+        page += "\n" + "\n".join(other_rows(data, earlier))
     cli.atomic_write_text(docs / f"leaderboard-{name}.md", page)
     print(f"wrote {docs / f'leaderboard-{name}.md'} and {folder}/")
     return 0
