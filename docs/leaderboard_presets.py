@@ -97,16 +97,18 @@ def other_rows(data: dict, earlier: list[tuple[str, dict]]) -> list[str]:
     if not cells:
         return []
     lines = ["## The other rows: not run for time", "",
-             "Earlier runs on the same machine probed every cell of their rows and were stopped for time; this run "
-             "then ran the rows above. Per cell of the other rows: the result where a run finished it, else the cost "
+             "Other runs on the same machine, each with --cell-budget, ran the other rows: the first two were stopped "
+             "for time (the largest cells first), the third ran part of the rows for four laws. Per cell of the other rows: the result where a run finished it, else the cost "
              "its probe measured over its first steps (the cost grows as the vehicles crowd, so for scenes that "
              "start apart it is a lower bound), and whether it was over that run's budget or stopped before it.", ""]
     for label, run in earlier:
         made = run["provenance"]
-        lines.append(f"* {label}: `{made['command']}` at commit {made['commit'][:7]} ({made['date'][:16]} UTC), "
-                     f"--cell-budget {run['meta']['settings'].get('cell_budget'):g} s, stopped after "
-                     f"{sum(r.get('status') == 'done' for r in run['rows'].values())} finished cells (the largest "
-                     f"first); JSON `{label}`.")
+        commit = made["commit"][:7] + ("+dirty" if made["commit"].endswith("+dirty") else "")
+        done = sum(r.get("status") == "done" for r in run["rows"].values())
+        ending = (f"finished ({done} cells run)" if run["meta"].get("finished")
+                  else f"stopped after {done} finished cells (the largest first)")
+        lines.append(f"* {label}: `{made['command']}` at commit {commit} ({made['date'][:16]} UTC), "
+                     f"--cell-budget {run['meta']['settings'].get('cell_budget'):g} s, {ending}; JSON `{label}`.")
     lines += ["", "| row | nominal | law | run | result or cost |", "|---|---|---|---|---|"]
     order = data["meta"]["settings"]["laws"]
     rows_order = earlier[0][1]["meta"]["settings"]["rows"]
