@@ -202,7 +202,8 @@ def check_compare_outputs(out, command, arms, eval_sets, shielded=("shielded", "
     assert summary["preset"] == "tiny" and summary["timesteps"] == 1200 and summary["env_conditions"] == {}
     scale = compare_module.PRESETS["tiny"]["max_steps_scale"]  # 50 steps (64 on random-64)
     assert summary["ppo_shape"] == "tiny"
-    assert {s["max_steps"] for s in summary["eval_sets"].values()} == {max(50, int(s.max_steps * scale)) for s in eval_sets}
+    lengths = {max(50, int(s.max_steps * scale)) for s in eval_sets}
+    assert {s["max_steps"] for s in summary["eval_sets"].values()} == lengths
     assert set(summary["conditions"]) == set(arms)
     for condition in summary["conditions"].values():
         assert {"train_law", "eval_law", "intervention_penalty", "training", "eval"} <= set(condition)

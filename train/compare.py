@@ -50,7 +50,8 @@ Metrics are those of :func:`ca_env.episode.episode_metrics`: goals_reached, mean
 mean_return, violations_per_1000_agent_steps, episodes_with_violation, min_separation (m),
 intervention_rate, mean_correction (m/s^2), deadlocked. With ``--dim 3`` every training and evaluation flies in
 space (:data:`EVAL_SETS_3D`, the same names built in 3-D); an arm named in ``--arms`` whose law, task or backend is
-planar exits 2 before any training, and the preset's own such arms are left out (``arms_left_out``). The search task (``--task search``, issue 12)
+planar exits 2 before any training, and the preset's own such arms are left out (``arms_left_out``). The search
+task (``--task search``, issue 12)
 has its own evaluation sets (:data:`SEARCH_EVAL_SETS`) and metrics (:data:`SEARCH_METRICS`: localised,
 time_to_localise (s), localisation_error (m), final_entropy and entropy_decrease (nats), and the
 safety ones; no goal metrics), adds the scripted baselines :data:`SEARCH_BASELINES` (``agents.InfoSeeker``
@@ -805,7 +806,8 @@ def markdown(summary: dict[str, Any]) -> str:
            "each vehicle's shield sees only its received view).", ""] if summary.get("env_conditions") else []),
         *([f"Vehicles in {summary['dim']} dimensions (`--dim {summary['dim']}`, `EnvConfig(dim={summary['dim']})`, "
            "docs/three-d.md): antipodal starts on a sphere, random ones in a box, the rings stacked in altitude, the "
-           "converging ring in the plane z = 0; accelerations in the l2 ball.", ""] if summary.get("dim", 2) != 2 else []),
+           "converging ring in the plane z = 0; accelerations in the l2 ball.", ""]
+          if summary.get("dim", 2) != 2 else []),
         *([f"Arms of the preset left out at `--dim {summary.get('dim', 2)}`: "
            + "; ".join(f"{name} ({why})" for name, why in summary["arms_left_out"].items()) + ".", ""]
           if summary.get("arms_left_out") else []),
