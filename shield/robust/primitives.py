@@ -229,6 +229,28 @@ def recovery_accepts(away, velocity, a_max, inputs, first, dt: float, recover_sp
                               inputs, np.asarray(first)[columns], dt, recover_speed, slack)
 
 
+def rescue_column(recovering, owner, src, dst, position, size: int, points: Points = PLANE):
+    """The rescue of :func:`candidate_table` for both certificates: a recovering vehicle aims at its own input (least
+    change) and may also escape at full authority away from its recovering neighbours (eq. (13): away from the
+    closest approach, here the current positions); for the others that last column repeats braking.
+
+    Args:
+        recovering: None, or ``(P,)`` bool over the directed pairs ``src -> dst`` (flat indices), which recover.
+        owner: ``(P,)`` each pair's row among the ``size`` overriding vehicles; position: points of ``points``, m.
+
+    Returns:
+        None where no pair recovers, else ``(rescuing, escape, none)`` as :func:`candidate_table` takes it:
+        ``(V,)`` bool, the recovering vehicles; ``(V,)`` unit directions away from their recovering neighbours;
+        ``(V,)`` bool, where there is none.
+    """
+    if recovering is None or not recovering.any():
+        return None
+    rescuing = np.bincount(owner[recovering], minlength=size) > 0
+    escape, none = direction(repulsion(owner[recovering], src[recovering], dst[recovering], position, size, points),
+                             1e-300, points)
+    return rescuing, escape, none
+
+
 def candidate_table(base, heading, desired, brake, a, velocity, limit, dt: float, fan, keep_moving: bool,
                     rescue=None, points: Points = PLANE):
     """The right-of-way rule's candidate inputs of overriding vehicles and their costs, one table for both

@@ -19,7 +19,7 @@ from shield.robust import compiled
 from shield.robust.options import (FAN, FAN_SPACE, SLACK, Decision, RobustOptions, aim_coefficients, check_positions,
                                    flat_mask, per_vehicle)
 from shield.robust.primitives import (PLANE, PRIMITIVE, SPACE, Points, as_complex, candidate_table, direction, points_of,
-                                      recovery_accepts, repulsion, right_of_way_heading, segment_distance,
+                                      recovery_accepts, rescue_column, right_of_way_heading, segment_distance,
                                       stopping_length, uncertainty_radius)
 from shield.robust.regions import NO_REGIONS, CorridorRegions
 from shield.separation import cone_separates
@@ -568,15 +568,10 @@ class StoppingCertificate:
         # Candidates (V, C): the desired input; 16 directions around the heading at full and
         # half authority; half the nominal; coasting; braking (candidate_table). The vehicle takes the
         # certified candidate closest to the desired input, else brakes.
-        rescuing = rescue = None
-        if recovering is not None and recovering.any():
-            # A recovering vehicle aims at its nominal input (least change) and may also escape
-            # at full authority away from its recovering neighbours; for the others that last
-            # column repeats braking, which the choice below never prefers to the real one.
-            rescuing = np.bincount(owner[recovering], minlength=vehicles.size) > 0
-            escape, none = direction(repulsion(owner[recovering], src[recovering], dst[recovering], position,
-                                                 vehicles.size, points), 1e-300, points)
-            rescue = rescuing, escape, none
+        # A recovering vehicle may also escape (rescue_column); for the others that last column repeats braking,
+        # which the choice below never prefers to the real one.
+        rescue = rescue_column(recovering, owner, src, dst, position, vehicles.size, points)
+        rescuing = None if rescue is None else rescue[0]
         # Each vehicle's own speed limit (-1: none, as the compiled loop takes it).
         own_limit = -1.0 if v_max is None else (v_max if np.ndim(v_max) == 0 else v_max[vehicles][:, None])
         candidates, cost = candidate_table(base, heading, desired, brake, a, velocity[vehicles], own_limit, dt,

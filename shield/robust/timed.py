@@ -136,7 +136,7 @@ import numpy as np
 from shield.robust.compiled import candidate_pairs, right_of_way_turn, timed_choice
 from shield.robust.compiled import timed_certified as compiled_timed_certified
 from shield.robust.options import FAN, SLACK, Decision, RobustOptions
-from shield.robust.primitives import (PRIMITIVE, candidate_table, direction, recovery_accepts, repulsion,
+from shield.robust.primitives import (PRIMITIVE, candidate_table, direction, recovery_accepts, rescue_column,
                                       right_of_way_heading, segment_distance, stopping_length, uncertainty_radius)
 from shield.robust.regions import NO_REGIONS
 
@@ -339,17 +339,11 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
     brake = PRIMITIVE["brake"](velocity[vehicles], a, dt)
     heading = right_of_way_heading(base, a, velocity, vehicles, owner, src, dst, position)
     desired = PRIMITIVE["scaled"](a, heading, right_of_way_turn(turn))
-    rescuing = rescue = None
     if recovering is not None:
         recovering = recovering[mine]
-    if recovering is not None and recovering.any():
-        # As under the stopping certificate: a recovering vehicle aims at its own input (least change) and may also
-        # escape at full authority away from its recovering neighbours (eq. (13): away from the closest approach,
-        # here the current positions); for the others that last column repeats braking.
-        rescuing = np.bincount(owner[recovering], minlength=vehicles.size) > 0
-        escape, none = direction(repulsion(owner[recovering], src[recovering], dst[recovering], position,
-                                           vehicles.size), 1e-300)
-        rescue = rescuing, escape, none
+    # As under the stopping certificate (shield.robust.primitives.rescue_column).
+    rescue = rescue_column(recovering, owner, src, dst, position, vehicles.size)
+    rescuing = None if rescue is None else rescue[0]
     # The robust law's candidate table (shield.robust.primitives.candidate_table), each vehicle's own speed limit
     # as the compiled loops take it (-1: none).
     limit = -1.0 if v_max is None else (v_max if np.ndim(v_max) == 0 else v_max[vehicles][:, None])
