@@ -151,51 +151,17 @@ def test_episodes_of_two_rows_at_once_are_identical():
     assert _episode_outputs_identical(config, batch=2) > 100
 
 
-_REFERENCE_PROBE = """
-import json, sys
-import numpy as np
-from agents import GoalSeeker
-from ca_env import EnvConfig
-from ca_env.core import SwarmCore
-from shield import Shield
-certificate, steps = sys.argv[1], int(sys.argv[2])
-config = EnvConfig(scenario="random", n_agents=16, max_steps=steps)
-trajectories = []
-for engine in ("numpy", "compiled"):
-    core = SwarmCore(config, batch_size=1)
-    core.reset(seeds=[0])
-    shield = Shield.for_config("robust", config, engine=engine, certificate=certificate)
-    policy = GoalSeeker.for_config(config)
-    applied, engaged = [], 0
-    for _ in range(config.max_steps):
-        result = shield(core.positions, core.velocities, core.commanded_accelerations(policy.act_array(core.observe())),
-                        core.a_max)
-        applied.append(result.accelerations.tolist())
-        engaged += int(result.engaged.sum())
-        core.step(result.accelerations)
-    trajectories.append(applied)
-print(json.dumps({"identical": trajectories[0] == trajectories[1], "engaged": engaged, "applied": trajectories[1]}))
-"""
-
-
-def _probe(disable_jit: bool, certificate: str, steps: int) -> dict:
-    env = {**os.environ, "NUMBA_DISABLE_JIT": "1" if disable_jit else "0"}
-    done = subprocess.run([sys.executable, "-c", _REFERENCE_PROBE, certificate, str(steps)], capture_output=True,
-                          text=True, timeout=900, env=env)
-    assert done.returncode == 0, done.stderr[-2000:]
-    return json.loads(done.stdout.strip().splitlines()[-1])
-
-
 # The timed certificate's case is short (plain Python runs its kernels through numpy.vectorize, slowly): on random
 # N = 16 its rule first engages at step 21, so 30 steps give it a few engaged steps.
 @pytest.mark.parametrize(("certificate", "steps"), [("stopping", 60), ("timed", 30)], ids=["stopping", "timed"])
-def test_the_plain_python_reference_runs_the_same_source(certificate, steps):
+def test_the_plain_python_reference_runs_the_same_source(certificate, steps, engine_runs):
     # NUMBA_DISABLE_JIT=1 runs both engines as plain Python (the primitives through numpy.vectorize, the compiled
     # loop as written): a readable reference. The engines stay identical there, and identical to the compiled code.
-    reference = _probe(True, certificate, steps)
+    config = {"scenario": "random", "n_agents": 16, "max_steps": steps}
+    reference = engine_runs(config, True, {"certificate": certificate}, timeout=900)
     assert reference["identical"] and reference["engaged"] > 0
     assert len(reference["applied"]) == steps
-    assert reference["applied"] == _probe(False, certificate, steps)["applied"]
+    assert reference["applied"] == engine_runs(config, False, {"certificate": certificate}, timeout=900)["applied"]
 
 
 def test_batch_rows_are_independent():

@@ -243,45 +243,11 @@ def test_the_claim_says_how_the_ellipsoid_is_honoured():
         compensated_claim(tall, d_min=-1.0)
 
 
-_REFERENCE_PROBE = """
-import json
-from agents import GoalSeeker
-from ca_env import EnvConfig
-from ca_env.core import SwarmCore
-from shield import Shield
-config = EnvConfig(scenario="antipodal", n_agents=8, max_steps=100, dim=3)
-trajectories, engaged = [], 0
-for engine in ("numpy", "compiled"):
-    core = SwarmCore(config, batch_size=1)
-    core.reset(seeds=[0])
-    shield = Shield.for_config("robust", config, engine=engine)
-    policy = GoalSeeker.for_config(config)
-    applied = []
-    for _ in range(config.max_steps):
-        result = shield(core.positions, core.velocities, core.commanded_accelerations(policy.act_array(core.observe())),
-                        core.a_max)
-        applied.append(result.accelerations.tolist())
-        engaged += int(result.engaged.sum())
-        core.step(result.accelerations)
-    trajectories.append(applied)
-print(json.dumps({"identical": trajectories[0] == trajectories[1], "engaged": engaged, "applied": trajectories[1]}))
-"""
-
-
-def test_the_plain_python_reference_in_space_runs_the_same_source():
+def test_the_plain_python_reference_in_space_runs_the_same_source(engine_runs):
     # NUMBA_DISABLE_JIT=1: the D-dimensional kernels as plain Python (the generalized ufuncs through
     # numpy.vectorize, the loop _law_d as written). Both engines agree there, and with the compiled code, bit for bit.
-    import json
-    import os
-    import subprocess
-    import sys
-
-    runs = []
-    for disable in ("1", "0"):
-        done = subprocess.run([sys.executable, "-c", _REFERENCE_PROBE], capture_output=True, text=True, timeout=1200,
-                              env={**os.environ, "NUMBA_DISABLE_JIT": disable})
-        assert done.returncode == 0, done.stderr[-2000:]
-        runs.append(json.loads(done.stdout.strip().splitlines()[-1]))
+    config = {"scenario": "antipodal", "n_agents": 8, "max_steps": 100, "dim": 3}
+    runs = [engine_runs(config, disable) for disable in (True, False)]
     assert runs[0]["identical"] and runs[1]["identical"] and runs[0]["engaged"] > 0
     assert runs[0]["applied"] == runs[1]["applied"]
 
