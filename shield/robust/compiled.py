@@ -54,8 +54,11 @@ scalar primitives are defined here and only exposed to numpy by :mod:`shield.rob
 
 from __future__ import annotations
 
+import inspect
+
 import numba
 import numpy as np
+from numba.extending import overload
 
 
 def _jit(function):
@@ -335,7 +338,13 @@ def recovers_kernel(away_from, velocity, a_max, inputs, src_first, dt, recover_s
         u = divided_kernel(away_from, max(length, 1e-300))
     else:
         u = complex(-1.0 if src_first else 1.0, 0.0)  # coincident: opposite directions by index
-    w = along_kernel(velocity, u)
+    return recovery_kernel(along_kernel(velocity, u), along_kernel(inputs, u), a_max, dt, recover_speed, slack)
+
+
+def recovery_kernel(w, pushed, a_max, dt, recover_speed, slack):  # pragma: no cover - compiled
+    """The recovery rule given the away speed ``w = v . u`` (m/s) and the input's component ``pushed`` along ``u``
+    (m/s^2), in any dimension: whether the away speed after the step reaches what the rule asks
+    (:func:`shield.robust.primitives.recovery_accepts`)."""
     gain = a_max * dt
     if w < -slack:
         need = w + gain * (1.0 - 1e-9)
@@ -343,7 +352,7 @@ def recovers_kernel(away_from, velocity, a_max, inputs, src_first, dt, recover_s
         need = min(w + 0.5 * gain, recover_speed)
     else:
         need = recover_speed
-    return w + dt * along_kernel(inputs, u) >= need - slack
+    return w + dt * pushed >= need - slack
 
 
 def tied_kernel(cost, best, a_max):  # pragma: no cover - compiled
@@ -408,7 +417,7 @@ def _direction(vector, threshold):  # pragma: no cover - compiled
 for _name in ("divided_kernel", "stopping_length_kernel", "corridor_length_kernel", "rho_kernel", "during_kernel", "modulus_kernel",
               "segment_end_kernel", "coast_end_kernel", "step_end_kernel", "step_stop_kernel", "to_disk_kernel",
               "limited_kernel", "brake_kernel", "braking_speed_kernel", "braking_advance_kernel", "unit_kernel",
-              "along_kernel", "push_kernel", "scaled_kernel", "cost_kernel", "recovers_kernel", "tied_kernel", "preferred_kernel", "_direction"):
+              "along_kernel", "push_kernel", "scaled_kernel", "cost_kernel", "recovery_kernel", "recovers_kernel", "tied_kernel", "preferred_kernel", "_direction"):
     globals()[_name] = _jit(globals()[_name])
 _stopping_length = stopping_length_kernel  # the timed kernels' name for it
 
@@ -648,63 +657,71 @@ def timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, a_m
                          float(d_min), float(slack), int(steps))
 
 
-def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_moving, creep_speed,
-         recover_speed, fan, slack, owners, blur, rho_speed):  # pragma: no cover - compiled
-    # owners, blur, rho_speed: empty arrays for exact states; else shield.robust.law.run_law's
-    # receiver rows (only each row's own vehicle decides, against its believed neighbours).
-    # Every number below comes from the primitives above, as in shield.robust.stopping.
-    m = position.size
-    result = steer.copy()
-    active = np.zeros(m, dtype=np.bool_)
-    threats = np.zeros(m, dtype=np.int64)
+# ---------------------------------------------------------------- the loops' dimension-free steps
+#
+# _law (the plane: complex scalars) and _law_d (D dimensions: rows of real (M, D) arrays) take the same steps in the
+# same order. Each step that does not depend on how a point is stored is written once here and called by both loops,
+# calling the loop's own small functions through dispatchers that pick the plane's or space's by the points' type
+# (_by_points; numba picks at compile time, plain Python under NUMBA_DISABLE_JIT=1 at each call): the planar loop
+# performs the operations it did before, in their order, so its bits (the dim-2 golden digests) are unchanged. What
+# stays separate, and why, is listed in _law_d ("Kept separate"): the vector arithmetic (one small function per loop
+# below, and each loop's candidate table) and the loops' innermost code (the test of one input, the choice).
+
+
+def _motion(position, velocity, a_max, rho_speed, dt, corridor_end, coast_end):  # pragma: no cover - compiled
+    # Each vehicle's speed, corridor length and rho, and (into corridor_end, coast_end) its corridor's and coasting's ends.
+    m = velocity.shape[0]
     speed = np.empty(m)
     length = np.empty(m)
     rho = np.empty(m)
-    corridor_end = np.empty(m, dtype=np.complex128)
-    coast_end = np.empty(m, dtype=np.complex128)
     for i in range(m):
-        speed[i] = modulus_kernel(velocity[i])
+        speed[i] = _modulus(velocity[i])
         length[i] = corridor_length_kernel(speed[i], a_max[i], dt)
         rho[i] = rho_kernel(speed[i] if rho_speed.size == 0 else rho_speed[i], a_max[i], dt)
-        corridor_end[i] = segment_end_kernel(position[i], velocity[i], length[i])
-        coast_end[i] = coast_end_kernel(position[i], velocity[i], dt)
-    empty = np.zeros(0, dtype=np.int64)
-    if n < 2:
-        return result, active, threats, empty, empty, coast_end, corridor_end, rho
-    blurred = blur.size > 0
-    if owners.size == 0:
-        batch = np.arange(m) // n if m > n else empty
-        k_all, l_all = _candidate_pairs(position, length + rho, batch, d_min)
-    else:  # each row's own vehicle with every other of its row, within reach
-        pair_reach = length + rho + blur if blurred else length + rho
-        k_all = np.empty(owners.size * (n - 1), dtype=np.int64)
-        l_all = np.empty(owners.size * (n - 1), dtype=np.int64)
-        found = 0
-        for r in range(owners.size):
-            o = owners[r]
-            for j in range(o - o % n, o - o % n + n):
-                if j != o and modulus_kernel(position[j] - position[o]) < d_min + pair_reach[j] + pair_reach[o]:
-                    k_all[found], l_all[found] = o, j
-                    found += 1
-        k_all, l_all = k_all[:found], l_all[:found]
+        _ends(i, position, velocity, length[i], dt, corridor_end, coast_end)
+    return speed, length, rho
 
+
+def _reach_pairs(position, reach, blur, owners, n, d_min, work):  # pragma: no cover - compiled
+    # The candidate pairs (k, l) within reach (`reach` = length + rho): over all rows by the sweep; with receiver
+    # rows, each row's own vehicle with every other of its row.
+    m = reach.size
+    if owners.size == 0:
+        batch = np.arange(m) // n if m > n else np.zeros(0, dtype=np.int64)
+        return _search(position, reach, batch, d_min)
+    pair_reach = reach + blur if blur.size > 0 else reach
+    k_all = np.empty(owners.size * (n - 1), dtype=np.int64)
+    l_all = np.empty(owners.size * (n - 1), dtype=np.int64)
+    found = 0
+    for r in range(owners.size):
+        o = owners[r]
+        for j in range(o - o % n, o - o % n + n):
+            if j != o and _apart(position, j, o, work) < d_min + pair_reach[j] + pair_reach[o]:
+                k_all[found], l_all[found] = o, j
+                found += 1
+    return k_all[:found], l_all[:found]
+
+
+def _threat_pairs(k_all, l_all, position, corridor_end, rho, blur, d_min):  # pragma: no cover - compiled
     # Threat pairs: corridors closer than d_min + rho_k + rho_l (+ blur_k + blur_l).
+    blurred = blur.size > 0
     tk = np.empty(k_all.size, dtype=np.int64)
     tl = np.empty(k_all.size, dtype=np.int64)
     gap = np.empty(k_all.size)
     count = 0
     for p in range(k_all.size):
         i, j = k_all[p], l_all[p]
-        g = scalar_segment_distance(position[i], corridor_end[i], position[j], corridor_end[j])
+        g = _distance(position[i], corridor_end[i], position[j], corridor_end[j])
         if g < d_min + rho[i] + rho[j] + (blur[i] + blur[j] if blurred else 0.0):
             tk[count], tl[count], gap[count] = i, j, g
             count += 1
-    tk, tl, gap = tk[:count], tl[:count], gap[:count]
-    if count == 0:
-        return result, active, threats, tk, tl, coast_end, corridor_end, rho
+    return tk[:count], tl[:count], gap[:count]
 
-    # Directed pairs (both ways round): src[p] acts, dst[p] is its threat.
-    pairs = 2 * count
+
+def _directed_pairs(tk, tl, position, coast_end, corridor_end, a_max, rho, blur, d_min, slack, dt):  # pragma: no cover
+    # Directed pairs (both ways round): src[p] acts, dst[p] is its threat; the coasting chord's gap and its end's to
+    # the threat's corridor, and the clearances the certificate asks of them.
+    pairs = 2 * tk.size
     src = np.concatenate((tk, tl))
     dst = np.concatenate((tl, tk))
     coast_gap = np.empty(pairs)
@@ -715,35 +732,138 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
     threshold = d_min + slack  # shield.robust.stopping.certified_gap
     for p in range(pairs):
         i, j = src[p], dst[p]
-        coast_gap[p] = scalar_segment_distance(position[i], coast_end[i], position[j], corridor_end[j])
-        coast_end_gap[p] = scalar_segment_distance(coast_end[i], coast_end[i], position[j], corridor_end[j])
+        coast_gap[p] = _distance(position[i], coast_end[i], position[j], corridor_end[j])
+        coast_end_gap[p] = _distance(coast_end[i], coast_end[i], position[j], corridor_end[j])
         during[p] = during_kernel(threshold, a_max[j], a_max[i], dt)
         after[p] = threshold + rho[j]
-        if blurred:  # how far j's true corridor can lie from the believed one
+        if blur.size > 0:  # how far j's true corridor can lie from the believed one
             during[p] += blur[j]
             after[p] += blur[j]
         reach[p] = a_max[i] * (0.5 * dt * dt)
+    return src, dst, coast_gap, coast_end_gap, during, after, reach
 
-    # Pairs below the certificate's threshold recover (docs/robust-law.md, "Recovery"; shield.robust.stopping.certified_gap).
-    recovering = np.zeros(pairs, dtype=np.bool_)
+
+def _recovering(tk, tl, gap, position, velocity, speed, a_max, blur, d_min, slack, dt, work):  # pragma: no cover
+    # Pairs below the certificate's threshold recover (docs/robust-law.md, "Recovery"; shield.robust.stopping's
+    # certified_gap).
+    count = tk.size
+    recovering = np.zeros(2 * count, dtype=np.bool_)
+    threshold = d_min + slack
     for p in range(count):
         if gap[p] < threshold:
             i, j = tk[p], tl[p]
-            stop_i = segment_end_kernel(position[i], velocity[i], stopping_length_kernel(speed[i], a_max[i], dt))
-            stop_j = segment_end_kernel(position[j], velocity[j], stopping_length_kernel(speed[j], a_max[j], dt))
             # With uncertain states only a pair below the threshold for every state its sets allow recovers.
-            spread = blur[i] + blur[j] if blurred else 0.0
-            stop_gap = scalar_segment_distance(position[i], stop_i, position[j], stop_j) + spread
-            if stop_gap >= threshold:
+            spread = blur[i] + blur[j] if blur.size > 0 else 0.0
+            gap_stop = _stop_gap(i, j, position, velocity, speed, a_max, dt, work) + spread
+            if gap_stop >= threshold:
                 continue
-            if stop_gap >= d_min:  # may still be in S: recover only if exact and neither vehicle closes
+            if gap_stop >= d_min:  # may still be in S: recover only if exact and neither vehicle closes
                 if spread > 0.0:
                     continue
-                u = unit_kernel(position[i] - position[j], 0.0)
-                if along_kernel(velocity[i], u) < -slack or along_kernel(velocity[j], u) > slack:
+                if _closing(i, j, position, velocity, slack, work):
                     continue
             recovering[p] = recovering[p + count] = True
+    return recovering
 
+
+def _by_vehicle(src, m):  # pragma: no cover - compiled
+    # Each vehicle's directed pairs, in pair order (a stable counting sort by src): vehicle i's are
+    # mine[first[i]:first[i + 1]], and their number is its threats.
+    first = np.zeros(m + 1, dtype=np.int64)
+    for p in range(src.size):
+        first[src[p] + 1] += 1
+    threats = first[1:].copy()
+    for i in range(m):
+        first[i + 1] += first[i]
+    fill = first[:-1].copy()
+    mine = np.empty(src.size, dtype=np.int64)
+    for p in range(src.size):
+        mine[fill[src[p]]] = p
+        fill[src[p]] += 1
+    return first, mine, threats
+
+
+def _blocked(i, first, mine, recovering, coast_gap, coast_end_gap, reach, during, after):  # pragma: no cover
+    # (blocked, rescuing) for vehicle i: a pair whose coasting chord, or that chord's end, fails by more than any
+    # input can move it rules out every input (brake without trying candidates); a recovering pair rescues.
+    blocked = False
+    rescuing = False
+    for q in range(first[i], first[i + 1]):
+        p = mine[q]
+        if recovering[p]:
+            rescuing = True
+        elif coast_gap[p] + reach[p] < during[p] or coast_end_gap[p] + reach[p] < after[p]:
+            blocked = True
+    return blocked, rescuing
+
+
+def _ranked(cost, used, coast, keep_moving, a, order):  # pragma: no cover - compiled
+    # order[:used]: the candidates by cost, ties by column (a stable insertion sort), after keep_moving's surcharge on
+    # coasting and braking (columns coast, coast + 1: any certified moving candidate beats them).
+    if keep_moving:
+        cost[coast] += 2.0 * a
+        cost[coast + 1] += 2.0 * a
+    for column in range(used):
+        c = column
+        while c > 0 and cost[order[c - 1]] > cost[column]:
+            order[c] = order[c - 1]
+            c -= 1
+        order[c] = column
+
+
+for _name in ("_motion", "_reach_pairs", "_threat_pairs", "_directed_pairs", "_recovering", "_by_vehicle", "_blocked",
+              "_ranked"):
+    globals()[_name] = _jit(globals()[_name])
+
+
+# The plane's own steps: complex scalars, the planar kernels above (compiled where _by_points calls them, inlined).
+
+
+def _ends_plane(i, position, velocity, length, dt, corridor_end, coast_end):  # pragma: no cover - compiled
+    corridor_end[i] = segment_end_kernel(position[i], velocity[i], length)
+    coast_end[i] = coast_end_kernel(position[i], velocity[i], dt)
+
+
+def _apart_plane(position, j, o, work):  # pragma: no cover - compiled
+    return modulus_kernel(position[j] - position[o])
+
+
+def _stop_gap_plane(i, j, position, velocity, speed, a_max, dt, work):  # pragma: no cover - compiled
+    stop_i = segment_end_kernel(position[i], velocity[i], stopping_length_kernel(speed[i], a_max[i], dt))
+    stop_j = segment_end_kernel(position[j], velocity[j], stopping_length_kernel(speed[j], a_max[j], dt))
+    return scalar_segment_distance(position[i], stop_i, position[j], stop_j)
+
+
+def _closing_plane(i, j, position, velocity, slack, work):  # pragma: no cover - compiled
+    u = unit_kernel(position[i] - position[j], 0.0)
+    return along_kernel(velocity[i], u) < -slack or along_kernel(velocity[j], u) > slack
+
+
+def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_moving, creep_speed,
+         recover_speed, fan, slack, owners, blur, rho_speed):  # pragma: no cover - compiled
+    # owners, blur, rho_speed: empty arrays for exact states; else shield.robust.law.run_law's
+    # receiver rows (only each row's own vehicle decides, against its believed neighbours).
+    # Every number below comes from the primitives above, as in shield.robust.stopping; the steps are the
+    # dimension-free ones above with the plane's kernels.
+    m = position.size
+    result = steer.copy()
+    active = np.zeros(m, dtype=np.bool_)
+    threats = np.zeros(m, dtype=np.int64)
+    corridor_end = np.empty(m, dtype=np.complex128)
+    coast_end = np.empty(m, dtype=np.complex128)
+    speed, length, rho = _motion(position, velocity, a_max, rho_speed, dt, corridor_end, coast_end)
+    if n < 2:
+        empty = np.zeros(0, dtype=np.int64)
+        return result, active, threats, empty, empty, coast_end, corridor_end, rho
+    no_scratch = np.zeros(0, dtype=np.complex128)  # the plane needs no scratch vectors
+    k_all, l_all = _reach_pairs(position, length + rho, blur, owners, n, d_min, no_scratch)
+    tk, tl, gap = _threat_pairs(k_all, l_all, position, corridor_end, rho, blur, d_min)
+    if tk.size == 0:
+        return result, active, threats, tk, tl, coast_end, corridor_end, rho
+    src, dst, coast_gap, coast_end_gap, during, after, reach = _directed_pairs(
+        tk, tl, position, coast_end, corridor_end, a_max, rho, blur, d_min, slack, dt)
+    recovering = _recovering(tk, tl, gap, position, velocity, speed, a_max, blur, d_min, slack, dt, no_scratch)
+    first, mine, threats = _by_vehicle(src, m)
     def certified(p, middle, end, inputs):
         """Whether input `inputs` of vehicle src[p] (step end `middle`, stop `end`) passes pair p."""
         i, j = src[p], dst[p]
@@ -757,20 +877,6 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
         if coast_gap[p] + reach[p] < during[p]:
             return False
         return scalar_segment_distance(position[i], middle, position[j], corridor_end[j]) >= during[p]
-
-    # Each vehicle's directed pairs, in pair order (a stable counting sort by src); their
-    # number is the vehicle's threats.
-    first = np.zeros(m + 1, dtype=np.int64)
-    for p in range(pairs):
-        first[src[p] + 1] += 1
-    threats[:] = first[1:]
-    for i in range(m):
-        first[i + 1] += first[i]
-    fill = first[:-1].copy()
-    mine = np.empty(pairs, dtype=np.int64)
-    for p in range(pairs):
-        mine[fill[src[p]]] = p
-        fill[src[p]] += 1
 
     def passes(i, inputs):
         """Whether vehicle i's input `inputs` passes against every threat (shield.robust.stopping._step_and_stop, then each pair)."""
@@ -807,16 +913,7 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
             continue
         a = a_max[i]
         brake = brake_kernel(velocity[i], a, dt)
-        # A pair whose coasting chord, or that chord's end, fails by more than any input can
-        # move it rules out every input: brake without trying candidates.
-        blocked = False
-        rescuing = False
-        for q in range(first[i], first[i + 1]):
-            p = mine[q]
-            if recovering[p]:
-                rescuing = True
-            elif coast_gap[p] + reach[p] < during[p] or coast_end_gap[p] + reach[p] < after[p]:
-                blocked = True
+        blocked, rescuing = _blocked(i, first, mine, recovering, coast_gap, coast_end_gap, reach, during, after)
         if blocked:
             result[i] = brake
             continue
@@ -851,17 +948,9 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
         for c in range(used):
             candidates[c] = limited_kernel(velocity[i], candidates[c], v_max[i], a, dt)
             cost[c] = cost_kernel(candidates[c], desired)
-        if keep_moving:  # any certified moving candidate beats coasting and braking
-            cost[2 + fan.size] += 2.0 * a
-            cost[3 + fan.size] += 2.0 * a
-        # Candidates by cost, ties by column: a stable insertion sort. The cheapest certified one is
-        # found first; the certified ones tied with it (tied_kernel) then compete by preferred_kernel.
-        for column in range(used):
-            c = column
-            while c > 0 and cost[order[c - 1]] > cost[column]:
-                order[c] = order[c - 1]
-                c -= 1
-            order[c] = column
+        # Candidates by cost, ties by column. The cheapest certified one is found first; the certified
+        # ones tied with it (tied_kernel) then compete by preferred_kernel.
+        _ranked(cost, used, 2 + fan.size, keep_moving, a, order)
         chosen = -1
         best = 0.0
         for rank in range(used):
@@ -926,8 +1015,10 @@ def _flat(values, dtype) -> np.ndarray:
 # (shield.robust.primitives.SPACE), for the numpy engine: the two engines round alike in space as in the plane.
 # Vector-valued kernels write into their last argument (``out``, length D; it may be one of the inputs), so that
 # the generalized ufunc is the kernel itself and the loop allocates nothing. The speed-only formulas
-# (stopping_length_kernel, rho_kernel, ...) are dimension-free and shared. The planar, complex path is kept as it
-# is, bit for bit (its golden digests); these kernels serve dim 3.
+# (stopping_length_kernel, rho_kernel, recovery_kernel, ...) are dimension-free and shared, as are the loops' steps
+# ("the loops' dimension-free steps" above). The planar, complex kernels are kept as they are, bit for bit (the dim-2
+# golden digests); these kernels serve dim 3 (at D = 2 they give the planar bits but for the heading frame's rotation,
+# tests/test_robust_three_d.py).
 
 
 def norm_d_kernel(vector):  # pragma: no cover - compiled
@@ -1123,15 +1214,7 @@ def recovers_d_kernel(away_from, velocity, a_max, inputs, src_first, dt, recover
             u[k] = away_from[k] / max(length, 1e-300)
     else:
         u[0] = -1.0 if src_first else 1.0
-    w = dot_d_kernel(velocity, u)
-    gain = a_max * dt
-    if w < -slack:
-        need = w + gain * (1.0 - 1e-9)
-    elif w < recover_speed:
-        need = min(w + 0.5 * gain, recover_speed)
-    else:
-        need = recover_speed
-    return w + dt * dot_d_kernel(inputs, u) >= need - slack
+    return recovery_kernel(dot_d_kernel(velocity, u), dot_d_kernel(inputs, u), a_max, dt, recover_speed, slack)
 
 
 for _name in ("norm_d_kernel", "dot_d_kernel", "point_segment_square_d_kernel", "segment_distance_d_kernel",
@@ -1211,121 +1294,106 @@ def candidate_pairs_d(position: np.ndarray, reach: np.ndarray, batch: np.ndarray
                               batch, float(d_min))
 
 
+# Space's own steps: rows of (M, D) real arrays, the D-dimensional kernels above (writing into scratch vectors;
+# compiled where _by_points calls them, inlined).
+
+
+def _ends_d(i, position, velocity, length, dt, corridor_end, coast_end):  # pragma: no cover - compiled
+    segment_end_d_kernel(position[i], velocity[i], length, corridor_end[i])
+    coast_end_d_kernel(position[i], velocity[i], dt, coast_end[i])
+
+
+def _apart_d(position, j, o, work):  # pragma: no cover - compiled
+    for c in range(position.shape[1]):
+        work[0, c] = position[j, c] - position[o, c]
+    return norm_d_kernel(work[0])
+
+
+def _stop_gap_d(i, j, position, velocity, speed, a_max, dt, work):  # pragma: no cover - compiled
+    segment_end_d_kernel(position[i], velocity[i], stopping_length_kernel(speed[i], a_max[i], dt), work[0])
+    segment_end_d_kernel(position[j], velocity[j], stopping_length_kernel(speed[j], a_max[j], dt), work[1])
+    return segment_distance_d_kernel(position[i], work[0], position[j], work[1])
+
+
+def _closing_d(i, j, position, velocity, slack, work):  # pragma: no cover - compiled
+    for c in range(position.shape[1]):
+        work[0, c] = position[i, c] - position[j, c]
+    unit_d_kernel(work[0], 0.0, work[1])
+    return dot_d_kernel(velocity[i], work[1]) < -slack or dot_d_kernel(velocity[j], work[1]) > slack
+
+
+def _by_points(plane, space, where: int, inline: bool = False):
+    """One name for a step's planar function ``plane`` and its D-dimensional twin ``space`` (compiled, with the same
+    parameters): the returned function calls ``plane`` where its argument number ``where`` holds complex points (a
+    complex scalar or array) and ``space`` otherwise. Compiled loops pick one at compile time
+    (numba's ``overload``, nothing left at run time; ``inline``: the function's body is inlined into the caller);
+    plain Python (NUMBA_DISABLE_JIT=1) picks at each call."""
+    plane_py, space_py = getattr(plane, "py_func", plane), getattr(space, "py_func", space)
+
+    def by_points(*args):
+        return (plane if np.iscomplexobj(args[where]) else space)(*args)
+
+    def typed(*args):
+        kind = args[where]
+        return plane_py if isinstance(getattr(kind, "dtype", kind), numba.types.Complex) else space_py
+
+    typed.__signature__ = inspect.signature(plane_py)  # numba checks the implementations' parameters against it
+    # Not cached on their own (the loops that call them are, with them inside): an overload's compiled form has no
+    # Python entry point, and cached under the name of a kernel's dispatcher (whose function it compiles again) it
+    # would replace that dispatcher's cached form, which Python then calls (a segmentation fault).
+    overload(by_points, inline="always" if inline else "never")(typed)
+    return by_points
+
+
+# The steps' small functions by one name each (_by_points), for the dimension-free steps above.
+_modulus = _by_points(modulus_kernel, norm_d_kernel, 0)
+_distance = _by_points(scalar_segment_distance, segment_distance_d_kernel, 0)
+_search = _by_points(_candidate_pairs, _candidate_pairs_d, 0)
+_ends = _by_points(_ends_plane, _ends_d, 1, inline=True)
+_apart = _by_points(_apart_plane, _apart_d, 0, inline=True)
+_stop_gap = _by_points(_stop_gap_plane, _stop_gap_d, 2, inline=True)
+_closing = _by_points(_closing_plane, _closing_d, 2, inline=True)
+
+
 def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_moving, creep_speed,
            recover_speed, fan, slack, owners, blur, rho_speed):  # pragma: no cover - compiled
     # _law in D dimensions: the same steps, comparisons and order on (M, D) real arrays, every number from the
     # D-dimensional primitives above (as shield.robust.stopping computes it with their generalized ufuncs). `aim` is
     # the right-of-way aim's coefficients in the heading's frame (turned_d_kernel), `fan` the (F, 3) candidates'.
+    #
+    # Kept separate from _law (what is not one source with it, and why):
+    # * the vector arithmetic: the small per-loop functions (_ends_*, _apart_*, _stop_gap_*, _closing_*) and the
+    #   candidate table below (heading, aim, fan, escape, speed limit, cost). The planar loop computes them with the
+    #   complex kernels, which return their results; this one with the D-dimensional kernels, which write into
+    #   scratch vectors. Run at D = 2 those give the planar bits but for the rotation: the planar aim and fan are
+    #   complex products (scaled_kernel: factor heading turn), the D-dimensional ones a formula in the heading's
+    #   frame (turned_d_kernel), which rounds otherwise (tests/test_robust_three_d.py,
+    #   test_at_dim_two_the_space_primitives_give_the_planar_bits). Running the planar loop through this one would
+    #   change the dim-2 bits, so the two tables stay two.
+    # * the certificate's test of one input (`passes` below, `certified` and `passes` in _law), the override loop and
+    #   the choice among the ranked candidates: the loops' innermost code. Written once as compiled functions shared
+    #   by both loops (numba's inline="always", the kernels picked by _by_points) they gave the same bits, but the
+    #   planar loop took 1.6 to 2 times as long on a random N = 200 scene (minimum of 30 calls, 1.8 ms against 0.9 ms,
+    #   2026-12-24, on a shared 2-core machine); as closures in each loop they cost what they did.
     m, d = position.shape
     result = steer.copy()
     active = np.zeros(m, dtype=np.bool_)
     threats = np.zeros(m, dtype=np.int64)
-    speed = np.empty(m)
-    length = np.empty(m)
-    rho = np.empty(m)
     corridor_end = np.empty((m, d))
     coast_end = np.empty((m, d))
-    for i in range(m):
-        speed[i] = norm_d_kernel(velocity[i])
-        length[i] = corridor_length_kernel(speed[i], a_max[i], dt)
-        rho[i] = rho_kernel(speed[i] if rho_speed.size == 0 else rho_speed[i], a_max[i], dt)
-        segment_end_d_kernel(position[i], velocity[i], length[i], corridor_end[i])
-        coast_end_d_kernel(position[i], velocity[i], dt, coast_end[i])
-    empty = np.zeros(0, dtype=np.int64)
+    speed, length, rho = _motion(position, velocity, a_max, rho_speed, dt, corridor_end, coast_end)
     if n < 2:
+        empty = np.zeros(0, dtype=np.int64)
         return result, active, threats, empty, empty
-    blurred = blur.size > 0
-    difference = np.empty(d)
-    if owners.size == 0:
-        batch = np.arange(m) // n if m > n else empty
-        k_all, l_all = _candidate_pairs_d(position, length + rho, batch, d_min)
-    else:  # each row's own vehicle with every other of its row, within reach
-        pair_reach = length + rho + blur if blurred else length + rho
-        k_all = np.empty(owners.size * (n - 1), dtype=np.int64)
-        l_all = np.empty(owners.size * (n - 1), dtype=np.int64)
-        found = 0
-        for r in range(owners.size):
-            o = owners[r]
-            for j in range(o - o % n, o - o % n + n):
-                if j == o:
-                    continue
-                for c in range(d):
-                    difference[c] = position[j, c] - position[o, c]
-                if norm_d_kernel(difference) < d_min + pair_reach[j] + pair_reach[o]:
-                    k_all[found], l_all[found] = o, j
-                    found += 1
-        k_all, l_all = k_all[:found], l_all[:found]
-
-    # Threat pairs: corridors closer than d_min + rho_k + rho_l (+ blur_k + blur_l).
-    tk = np.empty(k_all.size, dtype=np.int64)
-    tl = np.empty(k_all.size, dtype=np.int64)
-    gap = np.empty(k_all.size)
-    count = 0
-    for p in range(k_all.size):
-        i, j = k_all[p], l_all[p]
-        g = segment_distance_d_kernel(position[i], corridor_end[i], position[j], corridor_end[j])
-        if g < d_min + rho[i] + rho[j] + (blur[i] + blur[j] if blurred else 0.0):
-            tk[count], tl[count], gap[count] = i, j, g
-            count += 1
-    tk, tl, gap = tk[:count], tl[:count], gap[:count]
-    if count == 0:
+    work = np.empty((2, d))  # scratch vectors of the steps above
+    k_all, l_all = _reach_pairs(position, length + rho, blur, owners, n, d_min, work)
+    tk, tl, gap = _threat_pairs(k_all, l_all, position, corridor_end, rho, blur, d_min)
+    if tk.size == 0:
         return result, active, threats, tk, tl
-
-    pairs = 2 * count
-    src = np.concatenate((tk, tl))
-    dst = np.concatenate((tl, tk))
-    coast_gap = np.empty(pairs)
-    coast_end_gap = np.empty(pairs)
-    during = np.empty(pairs)
-    after = np.empty(pairs)
-    reach = np.empty(pairs)
-    threshold = d_min + slack  # shield.robust.stopping.certified_gap
-    for p in range(pairs):
-        i, j = src[p], dst[p]
-        coast_gap[p] = segment_distance_d_kernel(position[i], coast_end[i], position[j], corridor_end[j])
-        coast_end_gap[p] = segment_distance_d_kernel(coast_end[i], coast_end[i], position[j], corridor_end[j])
-        during[p] = during_kernel(threshold, a_max[j], a_max[i], dt)
-        after[p] = threshold + rho[j]
-        if blurred:
-            during[p] += blur[j]
-            after[p] += blur[j]
-        reach[p] = a_max[i] * (0.5 * dt * dt)
-
-    recovering = np.zeros(pairs, dtype=np.bool_)
-    stop_i = np.empty(d)
-    stop_j = np.empty(d)
-    u = np.empty(d)
-    for p in range(count):
-        if gap[p] < threshold:
-            i, j = tk[p], tl[p]
-            segment_end_d_kernel(position[i], velocity[i], stopping_length_kernel(speed[i], a_max[i], dt), stop_i)
-            segment_end_d_kernel(position[j], velocity[j], stopping_length_kernel(speed[j], a_max[j], dt), stop_j)
-            spread = blur[i] + blur[j] if blurred else 0.0
-            stop_gap = segment_distance_d_kernel(position[i], stop_i, position[j], stop_j) + spread
-            if stop_gap >= threshold:
-                continue
-            if stop_gap >= d_min:
-                if spread > 0.0:
-                    continue
-                for c in range(d):
-                    difference[c] = position[i, c] - position[j, c]
-                unit_d_kernel(difference, 0.0, u)
-                if dot_d_kernel(velocity[i], u) < -slack or dot_d_kernel(velocity[j], u) > slack:
-                    continue
-            recovering[p] = recovering[p + count] = True
-
-    first = np.zeros(m + 1, dtype=np.int64)
-    for p in range(pairs):
-        first[src[p] + 1] += 1
-    threats[:] = first[1:]
-    for i in range(m):
-        first[i + 1] += first[i]
-    fill = first[:-1].copy()
-    mine = np.empty(pairs, dtype=np.int64)
-    for p in range(pairs):
-        mine[fill[src[p]]] = p
-        fill[src[p]] += 1
-
+    src, dst, coast_gap, coast_end_gap, during, after, reach = _directed_pairs(
+        tk, tl, position, coast_end, corridor_end, a_max, rho, blur, d_min, slack, dt)
+    recovering = _recovering(tk, tl, gap, position, velocity, speed, a_max, blur, d_min, slack, dt, work)
+    first, mine, threats = _by_vehicle(src, m)
     middle = np.empty(d)
     end = np.empty(d)
     away = np.empty(d)
@@ -1382,14 +1450,7 @@ def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_movi
             continue
         a = a_max[i]
         brake_d_kernel(velocity[i], a, dt, brake)
-        blocked = False
-        rescuing = False
-        for q in range(first[i], first[i + 1]):
-            p = mine[q]
-            if recovering[p]:
-                rescuing = True
-            elif coast_gap[p] + reach[p] < during[p] or coast_end_gap[p] + reach[p] < after[p]:
-                blocked = True
+        blocked, rescuing = _blocked(i, first, mine, recovering, coast_gap, coast_end_gap, reach, during, after)
         if blocked:
             result[i] = brake
             continue
@@ -1439,15 +1500,7 @@ def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_movi
             limited_d_kernel(velocity[i], candidates[c], v_max[i], a, dt, term)
             candidates[c] = term
             cost[c] = cost_d_kernel(candidates[c], desired)
-        if keep_moving:
-            cost[2 + fan.shape[0]] += 2.0 * a
-            cost[3 + fan.shape[0]] += 2.0 * a
-        for column in range(used):
-            c = column
-            while c > 0 and cost[order[c - 1]] > cost[column]:
-                order[c] = order[c - 1]
-                c -= 1
-            order[c] = column
+        _ranked(cost, used, 2 + fan.shape[0], keep_moving, a, order)
         chosen = -1
         best = 0.0
         for rank in range(used):
