@@ -155,21 +155,27 @@ def test_compare_ray_without_the_extra_exits_2_naming_it(monkeypatch, tmp_path, 
 @pytest.mark.slow
 def test_compare_on_ray_tasks_writes_the_local_schema_and_reuses_trainings(local_ray, tmp_path, capsys):
     from train import compare
-    from train.compare import CONDITIONS, EVAL_SETS, METRICS
+    from train.compare import ALL_CONDITIONS, EVAL_SETS, METRICS
 
+    # Two arms that share one training (deploy-only evaluates the unshielded policy under the shield): the schema,
+    # a shielded and an unshielded evaluation and the reuse are what this test checks, at a quarter of the
+    # default five arms' time on Ray.
+    arms = ("unshielded", "deploy-only")
+    conditions = tuple(ALL_CONDITIONS[name] for name in arms)
     out = tmp_path / "results"
-    argv = ["--out", str(out), "--preset", "tiny", "--timesteps", "600", "--ray", "auto", "--no-progress"]
+    argv = ["--out", str(out), "--preset", "tiny", "--timesteps", "600", "--arms", ",".join(arms), "--ray", "auto",
+            "--no-progress"]
     assert compare.main(argv) == 0
     summary = json.loads((out / "summary.json").read_text())
     assert {"preset", "seeds", "timesteps", "wall_time_s", "eval_sets", "conditions"} <= set(summary)
-    assert set(summary["conditions"]) == {c.name for c in CONDITIONS}
+    assert set(summary["conditions"]) == set(arms)
     for condition in summary["conditions"].values():
         assert {"train_law", "eval_law", "intervention_penalty", "training", "eval"} <= set(condition)
         assert set(condition["eval"]) == {s.name for s in EVAL_SETS}
         for metrics in condition["eval"].values():
             assert set(metrics) == set(METRICS)
     models = sorted(out.glob("runs/*/model.zip"))
-    assert len(models) == len({c.training_key for c in CONDITIONS})
+    assert len(models) == len({c.training_key for c in conditions}) == 1
     stamps = [m.stat().st_mtime_ns for m in models]
     # Training again on Ray reuses the finished trainings (their results come back, nothing is retrained).
     again = compare.train_all(compare.parse_args(argv), out)
