@@ -259,7 +259,8 @@ def default_spec(function: Callable[..., Any]) -> LawSpec:
 def _bind_robust(config, options: dict) -> dict:
     """The robust law certifies what the vehicles fly: the env's ``v_max``, and with exact states (no
     communication and sensing conditions) the env's non-cooperative mask as ``non_cooperative``
-    (docs/robust-law.md, "Non-cooperative vehicles"); options the caller names take precedence."""
+    (docs/robust-law.md, "Non-cooperative vehicles"), and a 3-D scene on the ground its plane z = 0 as ``ground``
+    (docs/robust-law.md, "The ground plane"); options the caller names take precedence."""
     if getattr(config, "v_max_z", None) is not None:
         # The law certifies its inputs under the ball |v| <= v_max (shield.robust.compiled.limited_d_kernel), not the
         # env's cylinder: what it certified would not be what flies.
@@ -269,7 +270,7 @@ def _bind_robust(config, options: dict) -> dict:
         options = {"v_max": config.v_max, **options}
     if not config.has_conditions and config.non_cooperative_mask.any():
         options = {"non_cooperative": tuple(bool(x) for x in config.non_cooperative_mask), **options}
-    return options
+    return _bind_bvc(config, options)  # a 3-D scene on the ground: its plane z = 0, as bvc gets it
 
 
 def _bind_bvc(config, options: dict) -> dict:
@@ -311,6 +312,7 @@ _BUILTIN: dict[str, LawSpec] = {
             "non_cooperative": PerVehicle(Flag(), none="every vehicle runs the law"),  # one bool, or one per vehicle
             "engine": OneOf(("numpy", "compiled")),  # shield.robust.ENGINES
             "certificate": OneOf(("stopping", "timed")),  # shield.robust.CERTIFICATES
+            "ground": Range(-1e5, 1e5, low_open=False, high_open=False, none="no ground plane", unit="m"),
         },
         certified_start="shield.robust:uncertified_pairs",
         view_law="shield.robust:robust_view_law",

@@ -346,6 +346,31 @@ def recovers_kernel(away_from, velocity, a_max, inputs, src_first, dt, recover_s
     return w + dt * along_kernel(inputs, u) >= need - slack
 
 
+def ground_clear_kernel(z, v_z, u_z, middle_z, end_z, dt, floor):  # pragma: no cover - compiled
+    """Whether one step from altitude ``z`` (m) at vertical speed ``v_z`` (m/s) under the input's vertical part ``u_z``
+    (m/s^2), and the stopping segment after it, stay at or above ``floor`` (m; the ground plus the slack): the ground
+    certificate (docs/robust-law.md, "In D dimensions", "The ground plane").
+
+    ``middle_z`` and ``end_z`` are the altitudes of the step's end and of its stopping segment's far end
+    (:func:`step_end_d_kernel`, :func:`step_stop_d_kernel`): the stopping segment is straight, so its lowest point is
+    one of those two ends. The step's parabola ``z + v_z t + u_z t^2 / 2`` is lowest at an end of the step, or, where
+    it turns upward within the step (``u_z > 0``, ``0 < -v_z / u_z < dt``), at its vertex ``z - v_z^2 / (2 u_z)``."""
+    low = min(z, min(middle_z, end_z))
+    if u_z > 0.0 and v_z < 0.0 and -v_z < u_z * dt:
+        low = min(low, z - v_z * v_z / (2.0 * u_z))
+    return low >= floor
+
+
+def ground_recovering_kernel(z, stop_z, v_z, ground, slack):  # pragma: no cover - compiled
+    """Whether a vehicle at altitude ``z`` (m) whose stopping segment ends at altitude ``stop_z``, at vertical speed
+    ``v_z`` (m/s), recovers from the ground plane at ``ground`` (m) instead of certifying: its stopping segment's
+    lowest point ``min(z, stop_z)`` is below ``ground + slack`` (the certificate's threshold), unless it is still at or
+    above the ground and closing on it (``v_z < -slack``), where braking keeps it above (docs/robust-law.md, "The
+    ground plane"; the pair rule's exception, ``shield.robust.stopping.certified_gap``)."""
+    low = min(z, stop_z)
+    return low < ground + slack and not (low >= ground and v_z < -slack)
+
+
 def tied_kernel(cost, best, a_max):  # pragma: no cover - compiled
     """Whether a certified candidate of cost ``cost`` ties with the cheapest certified one (``best``), m/s^2: within
     :data:`TIE` ``a_max`` of it (the law's tie-break, module docstring)."""
@@ -386,6 +411,8 @@ PRIMITIVES = {
     "cost_kernel": "float64(complex128, complex128)",
     "recovers_kernel": "boolean(complex128, complex128, float64, complex128, boolean, float64, float64, float64)",
     "tied_kernel": "boolean(float64, float64, float64)",
+    "ground_clear_kernel": "boolean(float64, float64, float64, float64, float64, float64, float64)",
+    "ground_recovering_kernel": "boolean(float64, float64, float64, float64, float64)",
     # The timed certificate's (shield.robust.timed): its tube, its test of one input against one neighbour, and
     # the probe that tells from coasting alone where every input fails.
     "tube_kernel": "float64(float64, float64, float64, float64, float64, float64)",
@@ -408,7 +435,8 @@ def _direction(vector, threshold):  # pragma: no cover - compiled
 for _name in ("divided_kernel", "stopping_length_kernel", "corridor_length_kernel", "rho_kernel", "during_kernel", "modulus_kernel",
               "segment_end_kernel", "coast_end_kernel", "step_end_kernel", "step_stop_kernel", "to_disk_kernel",
               "limited_kernel", "brake_kernel", "braking_speed_kernel", "braking_advance_kernel", "unit_kernel",
-              "along_kernel", "push_kernel", "scaled_kernel", "cost_kernel", "recovers_kernel", "tied_kernel", "preferred_kernel", "_direction"):
+              "along_kernel", "push_kernel", "scaled_kernel", "cost_kernel", "recovers_kernel", "ground_clear_kernel", "ground_recovering_kernel", "tied_kernel", "preferred_kernel",
+              "_direction"):
     globals()[_name] = _jit(globals()[_name])
 _stopping_length = stopping_length_kernel  # the timed kernels' name for it
 
@@ -1212,10 +1240,12 @@ def candidate_pairs_d(position: np.ndarray, reach: np.ndarray, batch: np.ndarray
 
 
 def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_moving, creep_speed,
-           recover_speed, fan, slack, owners, blur, rho_speed):  # pragma: no cover - compiled
+           recover_speed, fan, slack, owners, blur, rho_speed, grounded, ground):  # pragma: no cover - compiled
     # _law in D dimensions: the same steps, comparisons and order on (M, D) real arrays, every number from the
     # D-dimensional primitives above (as shield.robust.stopping computes it with their generalized ufuncs). `aim` is
     # the right-of-way aim's coefficients in the heading's frame (turned_d_kernel), `fan` the (F, 3) candidates'.
+    # With `grounded`, every vehicle also keeps the ground plane z >= `ground` (ground_clear_kernel; recovery:
+    # ground_recovering_kernel), and the candidates end with the climb a (0, 0, 1).
     m, d = position.shape
     result = steer.copy()
     active = np.zeros(m, dtype=np.bool_)
@@ -1232,7 +1262,7 @@ def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_movi
         segment_end_d_kernel(position[i], velocity[i], length[i], corridor_end[i])
         coast_end_d_kernel(position[i], velocity[i], dt, coast_end[i])
     empty = np.zeros(0, dtype=np.int64)
-    if n < 2:
+    if n < 2 and not grounded:
         return result, active, threats, empty, empty
     blurred = blur.size > 0
     difference = np.empty(d)
@@ -1268,7 +1298,7 @@ def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_movi
             tk[count], tl[count], gap[count] = i, j, g
             count += 1
     tk, tl, gap = tk[:count], tl[:count], gap[:count]
-    if count == 0:
+    if count == 0 and not grounded:
         return result, active, threats, tk, tl
 
     pairs = 2 * count
@@ -1313,6 +1343,15 @@ def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_movi
                 if dot_d_kernel(velocity[i], u) < -slack or dot_d_kernel(velocity[j], u) > slack:
                     continue
             recovering[p] = recovering[p + count] = True
+    # The ground (docs/robust-law.md, "The ground plane"): the vehicles whose stopping segment dips below it recover.
+    up = np.zeros(d)
+    up[d - 1] = 1.0
+    grounding = np.zeros(m, dtype=np.bool_)
+    if grounded:
+        for i in range(m):
+            segment_end_d_kernel(position[i], velocity[i], stopping_length_kernel(speed[i], a_max[i], dt), stop_i)
+            grounding[i] = ground_recovering_kernel(position[i, d - 1], stop_i[d - 1], velocity[i, d - 1], ground,
+                                                    slack)
 
     first = np.zeros(m + 1, dtype=np.int64)
     for p in range(pairs):
@@ -1334,6 +1373,13 @@ def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_movi
         """Whether vehicle i's input `inputs` passes against every threat (_law's `passes` and `certified`)."""
         step_end_d_kernel(coast_end[i], inputs, dt, middle)
         step_stop_d_kernel(middle, velocity[i], inputs, a_max[i], dt, end)
+        if grounded:
+            if grounding[i]:
+                if not recovers_d_kernel(up, velocity[i], a_max[i], inputs, True, dt, recover_speed, slack):
+                    return False
+            elif not ground_clear_kernel(position[i, d - 1], velocity[i, d - 1], inputs[d - 1], middle[d - 1],
+                                         end[d - 1], dt, ground + slack):
+                return False
         for q in range(first[i], first[i + 1]):
             p = mine[q]
             j = dst[p]
@@ -1359,16 +1405,17 @@ def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_movi
         deciding[owners] = True
     any_active = False
     for i in range(m):
-        if first[i] == first[i + 1] or not deciding[i]:
+        if not deciding[i] or (first[i] == first[i + 1] and not grounded):
             continue
         active[i] = not passes(i, steer[i])
-        if creep_speed > 0.0 and speed[i] < creep_speed:
+        if creep_speed > 0.0 and speed[i] < creep_speed and first[i] < first[i + 1]:
             active[i] = True
         any_active |= active[i]
     if not any_active:
         return result, active, threats, tk, tl
 
-    columns = fan.shape[0] + 5  # desired, fan, half the input, coasting, braking, escape
+    escape = fan.shape[0] + 4  # desired, fan, half the input, coasting, braking, escape, (with the ground) climb
+    columns = escape + 2 if grounded else escape + 1
     candidates = np.empty((columns, d))
     cost = np.empty(columns)
     order = np.empty(columns, dtype=np.int64)
@@ -1412,7 +1459,6 @@ def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_movi
             else:
                 unit_d_kernel(velocity[i], 1e-9, heading)
         turned_d_kernel(a, heading, aim, desired)
-        used = columns - 1
         if rescuing:
             desired[:] = base
             push[:] = 0.0
@@ -1424,30 +1470,37 @@ def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_movi
                     for c in range(d):
                         push[c] += term[c]
             if norm_d_kernel(push) <= 1e-300:
-                candidates[columns - 1] = brake
+                candidates[escape] = brake
             else:
                 unit_d_kernel(push, 1e-300, term)
-                scaled_d_kernel(a, term, candidates[columns - 1])
-            used = columns
+                scaled_d_kernel(a, term, candidates[escape])
+        if grounded:
+            scaled_d_kernel(a, up, candidates[escape + 1])
         candidates[0] = desired
         for c in range(fan.shape[0]):
             turned_d_kernel(a, heading, fan[c], candidates[1 + c])
         scaled_d_kernel(0.5, base, candidates[1 + fan.shape[0]])
         candidates[2 + fan.shape[0]] = 0.0
         candidates[3 + fan.shape[0]] = brake
-        for c in range(used):
+        for c in range(columns):
+            if c == escape and not rescuing:
+                continue
             limited_d_kernel(velocity[i], candidates[c], v_max[i], a, dt, term)
             candidates[c] = term
             cost[c] = cost_d_kernel(candidates[c], desired)
         if keep_moving:
             cost[2 + fan.shape[0]] += 2.0 * a
             cost[3 + fan.shape[0]] += 2.0 * a
-        for column in range(used):
-            c = column
+        used = 0  # the columns in the order of their cost (ties by column)
+        for column in range(columns):
+            if column == escape and not rescuing:
+                continue
+            c = used
             while c > 0 and cost[order[c - 1]] > cost[column]:
                 order[c] = order[c - 1]
                 c -= 1
             order[c] = column
+            used += 1
         chosen = -1
         best = 0.0
         for rank in range(used):
@@ -1467,7 +1520,7 @@ _law_d = _jit(_law_d)
 
 def compiled_law_d(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, dt: float, aim: np.ndarray,
                    keep_moving: bool, creep_speed: float, recover_speed: float, fan: np.ndarray, slack: float,
-                   owners=None, blur=None, rho_speed=None):
+                   owners=None, blur=None, rho_speed=None, ground=None):
     """:func:`compiled_law` for ``(M, D)`` real arrays (docs/robust-law.md, "In D dimensions").
 
     Args:
@@ -1475,6 +1528,8 @@ def compiled_law_d(position, velocity, steer, a_max, v_max, n: int, *, d_min: fl
         aim: ``(3,)`` the right-of-way aim's coefficients in the heading's frame
             (:func:`shield.robust.options.aim_coefficients`); fan: ``(F, 3)`` the candidates'
             (``shield.robust.options.FAN_SPACE``).
+        ground: the altitude of the ground plane every vehicle keeps, m, or None (docs/robust-law.md, "The ground
+            plane").
         The others as :func:`compiled_law`.
 
     Returns:
@@ -1486,4 +1541,5 @@ def compiled_law_d(position, velocity, steer, a_max, v_max, n: int, *, d_min: fl
                   np.ascontiguousarray(steer, dtype=float), np.ascontiguousarray(a_max, dtype=float), limit, int(n),
                   float(d_min), float(dt), np.ascontiguousarray(aim, dtype=float), bool(keep_moving),
                   float(creep_speed), float(recover_speed), np.ascontiguousarray(fan, dtype=float), float(slack),
-                  _flat(owners, np.int64), _flat(blur, float), _flat(rho_speed, float))
+                  _flat(owners, np.int64), _flat(blur, float), _flat(rho_speed, float), ground is not None,
+                  0.0 if ground is None else float(ground))

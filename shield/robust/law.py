@@ -40,6 +40,7 @@ def robust_law(
     non_cooperative=None,
     engine: str = "numpy",
     certificate: str = "stopping",
+    ground: float | None = None,
 ) -> ShieldResult:
     """The robust law (docs/robust-law.md) for any N and leading batch shape.
 
@@ -90,6 +91,12 @@ def robust_law(
             states and received views (:func:`shield.robust.robust_view_law`) with the options ``turn``, ``keep_moving``,
             ``creep_speed``, ``recover_speed``, ``v_max`` and ``engine`` (others raise ``ValueError``); it
             recovers as this one does, at the same threshold (:mod:`shield.robust.timed`, "Recovery").
+        ground: None (default: no ground), or the altitude of a ground plane, m (dim 3 only; the plane refuses it):
+            every vehicle's centre stays at ``z >= ground`` (docs/robust-law.md, "The ground plane"). An input is
+            certified only if the vehicle's step and its stopping segment after it stay at or above the plane; a
+            vehicle whose stopping segment dips below it recovers upward (moving down: straight up at full
+            authority). From a start where every stopping segment is at or above it (:func:`shield.robust.below_ground`
+            finds none) no vehicle goes below it at any time. Both engines, exact states and received views.
 
     The options of :data:`shield.robust.options.REMOVED_OPTIONS` raise ``ValueError`` saying they were removed.
 
@@ -100,13 +107,13 @@ def robust_law(
     return run_law(positions, velocities, nominal_accelerations, d_min=d_min, a_max=a_max, dt=dt, turn=turn,
                    keep_moving=keep_moving, creep_speed=creep_speed, recover_speed=recover_speed, v_max=v_max,
                    separate=separate, separate_moving=separate_moving, non_cooperative=non_cooperative, engine=engine,
-                   certificate=certificate)
+                   certificate=certificate, ground=ground)
 
 
 
 def run_law(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, turn, keep_moving, creep_speed,
             recover_speed, v_max, separate=False, separate_moving=False, owners=None, blur=None, rho_speed=None, radii=None,
-            non_cooperative=None, engine="numpy", certificate="stopping") -> ShieldResult:
+            non_cooperative=None, engine="numpy", certificate="stopping", ground=None) -> ShieldResult:
     """:func:`robust_law`, and its per-receiver form (:func:`shield.robust.robust_view_law`).
 
     Args:
@@ -119,9 +126,11 @@ def run_law(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         radii: ``(r_p, r_v)``, each ``(M,)`` flat (m, m/s): the sets of :func:`shield.robust.neighbour_sets` around
             each believed state, which ``certificate="timed"`` widens by itself (:mod:`shield.robust.timed`); None for exact states.
         non_cooperative: :func:`robust_law`'s option (exact states only: not with ``owners``).
+        ground: :func:`robust_law`'s option; each receiver row's own vehicle keeps it (its own state is exact).
     """
     options = RobustOptions(turn=turn, keep_moving=keep_moving, creep_speed=creep_speed, recover_speed=recover_speed,
-                            separate=separate, separate_moving=separate_moving, engine=engine, certificate=certificate)
+                            separate=separate, separate_moving=separate_moving, engine=engine, certificate=certificate,
+                            ground=ground)
     shape = positions.shape
     dim = shape[-1] if positions.ndim >= 2 else 0
     if dim not in (2, 3) or velocities.shape != shape or nominal_accelerations.shape != shape:
@@ -146,7 +155,7 @@ def run_law(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
                                         for values in (positions, velocities, nominal_accelerations))
     proposed = speed_limited(velocity, project_to_disk(proposed, a_max), v_max, a_max, dt)
     steer = proposed  # the input the law certifies as the vehicle's own: its nominal, projected and limited
-    if n < 2:  # no pairs: every input passes
+    if n < 2 and (options.ground is None or n == 0):  # no pairs and no ground: every input passes
         result, regions = steer.copy(), NO_REGIONS
         active, threats = np.zeros(position.shape[0], dtype=bool), np.zeros(position.shape[0], dtype=np.int64)
     else:

@@ -64,6 +64,8 @@ class RobustOptions:
         turn: rad; keep_moving: bool; creep_speed, recover_speed: m/s; separate: bool.
         engine: one of :data:`ENGINES`; certificate: one of :data:`CERTIFICATES`.
         separate_moving: bool (:mod:`shield.separation`; off by default).
+        ground: the altitude of the ground plane every vehicle keeps, m, or None (none; docs/robust-law.md, "The
+            ground plane"): a finite number within :data:`POSITION_RANGE` of 0, in space only (:meth:`check_dim`).
     """
 
     turn: float
@@ -74,12 +76,22 @@ class RobustOptions:
     engine: str
     certificate: str
     separate_moving: bool = False
+    ground: float | None = None
 
     def __post_init__(self):
         if self.engine not in ENGINES:
             raise ValueError(f"engine must be one of {ENGINES}, got {self.engine!r}")
         if self.certificate not in CERTIFICATES:
             raise ValueError(f"certificate must be one of {CERTIFICATES}, got {self.certificate!r}")
+        if self.ground is not None:
+            if isinstance(self.ground, (bool, np.bool_)) or not isinstance(self.ground, (int, float, np.integer,
+                                                                                         np.floating)):
+                raise ValueError(f"robust law: ground must be None (no ground plane) or an altitude, m, got "
+                                 f"{self.ground!r}")
+            if not abs(float(self.ground)) <= POSITION_RANGE:  # NaN included
+                raise ValueError(f"robust law: ground must be a finite altitude within {POSITION_RANGE:g} m of 0 "
+                                 f"(shield.robust.POSITION_RANGE), got {self.ground!r}")
+            object.__setattr__(self, "ground", float(self.ground))
 
     def check_coverage(self, non_cooperative: bool) -> None:
         """``ValueError`` where the certificate or the engine does not cover ``separate`` or (``non_cooperative``:
@@ -100,8 +112,11 @@ class RobustOptions:
     def check_dim(self, dim: int, non_cooperative: bool) -> None:
         """``ValueError`` in one line where an option does not cover vehicles in ``dim`` dimensions
         (:data:`PLANAR_ONLY`): in space (dim 3) the timed certificate and the options ``separate``,
-        ``separate_moving`` and non-cooperative vehicles (``non_cooperative``: some vehicle is marked) are planar."""
+        ``separate_moving`` and non-cooperative vehicles (``non_cooperative``: some vehicle is marked) are planar;
+        in the plane (dim 2) ``ground``, a plane ``z = ground``, has no altitude to keep."""
         if dim == 2:
+            if self.ground is not None:
+                raise ValueError(f"robust law: ground is a plane z = ground and needs dim = 3, got dim = {dim}")
             return
         asked = [name for name, on in (("certificate='timed'", self.certificate == "timed"),
                                        ("separate", self.separate), ("separate_moving", self.separate_moving),

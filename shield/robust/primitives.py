@@ -230,13 +230,15 @@ def recovery_accepts(away, velocity, a_max, inputs, first, dt: float, recover_sp
 
 
 def candidate_table(base, heading, desired, brake, a, velocity, limit, dt: float, fan, keep_moving: bool,
-                    rescue=None, points: Points = PLANE):
+                    rescue=None, points: Points = PLANE, climb: bool = False):
     """The right-of-way rule's candidate inputs of overriding vehicles and their costs, one table for both
     certificates (docs/robust-law.md, "Switching law"; :mod:`shield.robust.timed`, "Rule").
 
     Columns: the ``desired`` input (the right-of-way aim); ``a`` times each factor of ``fan`` on ``heading``; half
     the vehicle's own input ``base``; coasting; braking (``brake``); with ``rescue``, one more: a full-authority
-    escape for a recovering vehicle (braking again for the others). Each input is taken as the speed limit lets
+    escape for a recovering vehicle (braking again for the others); with ``climb`` (in space, with a ground plane), one
+    more: straight up at full authority, ``a (0, 0, 1)``, which a vehicle falling toward the ground recovers with
+    (docs/robust-law.md, "The ground plane"). Each input is taken as the speed limit lets
     the vehicle fly it, and costs ``|input - aim|``, the aim being ``desired``, or ``base`` for a recovering vehicle
     (least change); with ``keep_moving`` coasting and braking (and the repeated braking) cost ``2 a`` more, so any
     certified moving candidate beats them.
@@ -252,7 +254,7 @@ def candidate_table(base, heading, desired, brake, a, velocity, limit, dt: float
             unit direction away from their recovering neighbours; ``(V,)`` bool, where there is none.
 
     Returns:
-        ``(candidates, cost)``, each ``(V, C)``, ``C = F + 4`` (``F + 5`` with ``rescue``).
+        ``(candidates, cost)``, each ``(V, C)``, ``C = F + 4`` (one more with ``rescue``, one more with ``climb``).
     """
     if points.dim == 2:
         columns = [desired[:, None], PRIMITIVE["scaled"](a[:, None], heading[:, None], fan),
@@ -269,6 +271,9 @@ def candidate_table(base, heading, desired, brake, a, velocity, limit, dt: float
         columns[0] = points.where(rescuing, base, desired)[:, None]
         columns.append(points.where(rescuing & ~none, scaled(a, escape), brake)[:, None])
         aim = columns[0][:, 0]
+    if climb:
+        up = np.broadcast_to(np.eye(points.dim)[points.dim - 1], (base.shape[0], points.dim))
+        columns.append(points["scaled"](a, up)[:, None])
     # The inputs as the speed limit lets the vehicle fly them (braking is never changed).
     candidates = points["limited"](velocity[:, None], np.concatenate(columns, axis=1), limit, a[:, None], dt)
     cost = points["cost"](candidates, aim[:, None])  # at most 2 a

@@ -360,6 +360,34 @@ def _recovers(src, dst, inputs, state: "State", dt: float, recover_speed: float,
 
 
 
+def _keeps_ground(src, inputs, middle, end, state: State, dt: float, ground: float, grounding, recover_speed: float):
+    """Whether inputs keep vehicles ``src`` above the ground plane ``z = ground`` (docs/robust-law.md, "The ground
+    plane"): the ground certificate (:func:`shield.robust.compiled.ground_clear_kernel`: the step and the stopping
+    segment after it at or above ``ground`` plus the slack), or, for the vehicles that recover from the ground
+    (``grounding``), the recovery rule along ``+z`` (:func:`shield.robust.primitives.recovery_accepts`).
+
+    Args:
+        src: indices into the flat arrays, broadcastable against ``inputs``' leading axes (``(M,)`` or ``(V, 1)``).
+        inputs, middle, end: ``(..., 3)`` the inputs (m/s^2), their step ends and stopping segments' ends (m)
+            (:func:`_step_and_stop`).
+        grounding: bool, broadcastable like ``src``.
+
+    Returns:
+        Bool of ``inputs``' leading shape.
+    """
+    clear = PRIMITIVE["ground_clear"](state.position[src, 2], state.velocity[src, 2], inputs[..., 2], middle[..., 2],
+                                      end[..., 2], dt, ground + SLACK)
+    rows = np.flatnonzero(np.reshape(grounding, -1))  # each row is one vehicle, all of it recovering or not
+    if rows.size:
+        own = np.reshape(src, -1)[rows]
+        # The recovery rule of a pair (docs/robust-law.md, "Recovery") with the ground below: u = +z.
+        up = np.broadcast_to(np.array([0.0, 0.0, 1.0]), (rows.size, 3))
+        clear = clear.copy()
+        clear[rows] = recovery_accepts(up, state.velocity[own], state.a_max[own], inputs[rows],
+                                       np.ones(rows.size, dtype=bool), dt, recover_speed, SLACK, SPACE)
+    return clear
+
+
 def _tie_break(cost: np.ndarray, a: np.ndarray, index: np.ndarray):
     """The rule's choice among certified candidates (docs/robust-law.md, "Ties"), as the compiled loop makes it.
 
@@ -393,6 +421,7 @@ class StoppingCertificate:
         ``radii`` is not used (the corridors' ``blur`` and ``rho_speed`` carry the sets)."""
         turn, keep_moving, creep_speed = options.turn, options.keep_moving, options.creep_speed
         recover_speed, separate, separate_moving = options.recover_speed, options.separate, options.separate_moving
+        ground = options.ground  # None, or the plane z = ground every vehicle keeps (dim 3; docs/robust-law.md)
         m = position.shape[0]
         active = np.zeros(m, dtype=bool)
         threats = np.zeros(m, dtype=np.int64)
@@ -406,7 +435,7 @@ class StoppingCertificate:
                 position, velocity, steer, a_max, v_max, n, d_min=d_min, dt=dt,
                 aim=aim_coefficients(compiled.right_of_way_turn(turn)), keep_moving=keep_moving,
                 creep_speed=creep_speed, recover_speed=recover_speed, fan=FAN_SPACE, slack=SLACK, owners=owners,
-                blur=blur, rho_speed=rho_speed)
+                blur=blur, rho_speed=rho_speed, ground=ground)
             return Decision(result, active, threats, regions)
         if options.engine == "compiled":
             # The same steps as below, as one compiled loop (shield.robust.compiled).
@@ -441,7 +470,7 @@ class StoppingCertificate:
             k = np.broadcast_to(owners[:, None], others.shape)
             keep = (others != k) & (points["modulus"](position[others] - position[k]) < d_min + reach[others] + reach[k])
             k, l = k[keep], others[keep]
-        if k.size == 0:
+        if k.size == 0 and ground is None:
             return Decision(result, active, threats, regions)
         corridor_end = points["segment_end"](position, velocity, length)
         if free is not None:
@@ -453,7 +482,7 @@ class StoppingCertificate:
         segment_distance = points["segment_distance"]
         corridor_gap = segment_distance(position[k], state.corridor_end[k], position[l], state.corridor_end[l])
         threat = corridor_gap < d_min + rho[k] + rho[l] + (0.0 if blur is None else blur[k] + blur[l])
-        if not np.count_nonzero(threat):
+        if not np.count_nonzero(threat) and ground is None:
             return Decision(result, active, threats, regions)
         k, l, corridor_gap = k[threat], l[threat], corridor_gap[threat]
         src = np.concatenate([k, l])
@@ -479,7 +508,7 @@ class StoppingCertificate:
         # than d_min can be outside S: those alone are measured.
         recovering = None  # (P,) bool over the directed threat pairs, where any pair recovers
         threshold = certified_gap(d_min)  # the certificate's, so that no pair is left between the two
-        if np.minimum.reduce(corridor_gap) < threshold:
+        if corridor_gap.size and np.minimum.reduce(corridor_gap) < threshold:
             close = np.flatnonzero(corridor_gap < threshold)
             tk, tl = k[close], l[close]
             stop_end = points["segment_end"](position, velocity, stopping_length(speed, a_max, dt))
@@ -510,6 +539,14 @@ class StoppingCertificate:
         if recovering is not None:
             fails = np.where(recovering, ~_recovers(src, dst, steer[src], state, dt, recover_speed, points), fails)
         active = np.bincount(src[fails], minlength=m) > 0
+        grounding = None  # (M,) bool, the vehicles that recover from the ground, with a ground
+        if ground is not None:
+            # Every vehicle keeps the ground, threatened or not (docs/robust-law.md, "The ground plane").
+            stop_end = points["segment_end"](position, velocity, stopping_length(speed, a_max, dt))
+            grounding = PRIMITIVE["ground_recovering"](position[:, 2], stop_end[:, 2], velocity[:, 2], ground, SLACK)
+            everyone = np.arange(m)
+            middle, end = _step_and_stop(everyone, steer, state, dt, points)
+            active |= ~_keeps_ground(everyone, steer, middle, end, state, dt, ground, grounding, recover_speed)
         if creep_speed > 0:
             # Inside an avoid set and nearly at rest: follow the right-of-way rule even where the
             # nominal would pass, so that a jammed group keeps turning the same way instead of
@@ -580,12 +617,15 @@ class StoppingCertificate:
         # Each vehicle's own speed limit (-1: none, as the compiled loop takes it).
         own_limit = -1.0 if v_max is None else (v_max if np.ndim(v_max) == 0 else v_max[vehicles][:, None])
         candidates, cost = candidate_table(base, heading, desired, brake, a, velocity[vehicles], own_limit, dt,
-                                           FAN if points.dim == 2 else FAN_SPACE, keep_moving, rescue, points)
+                                           FAN if points.dim == 2 else FAN_SPACE, keep_moving, rescue, points,
+                                           climb=ground is not None)
 
         def certified(inputs: np.ndarray) -> np.ndarray:
             """``(V, C)`` whether each vehicle's inputs ``(V, C)`` pass the certificate against all its threats."""
             count = inputs.shape[1]
             middle, end = _step_and_stop(vehicles[:, None], inputs, state, dt, points)
+            grounded = None if ground is None else _keeps_ground(vehicles[:, None], inputs, middle, end, state, dt,
+                                                                 ground, grounding[vehicles][:, None], recover_speed)
             middle, end = middle[owner], end[owner]
             ok = segment_distance(middle, end, position[dst, None], state.corridor_end[dst, None]) >= after[:, None]
             ok &= _chords_clear(src, dst, middle, coast_gap, reach, during, state, points)
@@ -596,7 +636,8 @@ class StoppingCertificate:
                                            recover_speed, points)
             failures = np.bincount((owner[:, None] * count + np.arange(count)).ravel(), weights=(~ok).ravel(),
                                    minlength=vehicles.size * count)
-            return failures.reshape(vehicles.size, count) == 0
+            passed = failures.reshape(vehicles.size, count) == 0
+            return passed if grounded is None else passed & grounded
 
         safe = certified(candidates)
         choice, found = _tie_break(np.where(safe, cost, np.inf), a, vehicles % n)
