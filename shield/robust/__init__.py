@@ -21,13 +21,13 @@ from shield.robust.options import (CERTIFICATES, ENGINES, FAN, POSITION_RANGE, R
                                    RobustOptions, check_positions, check_removed_options)
 from shield.robust.primitives import stopping_length, uncertainty_radius
 from shield.robust.regions import CorridorRegions, ViewRegions
-from shield.robust.stopping import (candidate_pairs, certified_gap, certified_start, course_gaps, stopping_gaps,
-                                    uncertified_pairs)
+from shield.robust.stopping import (below_ground, candidate_pairs, certified_gap, certified_start, course_gaps,
+                                    stopping_gaps, uncertified_pairs)
 from shield.robust.view import (VIEW_BYTES_PER_PAIR, check_view_memory, compensated_claim, neighbour_sets,
                                 robust_view_law, set_blur)
 
 __all__ = ["CERTIFICATES", "ENGINES", "FAN", "POSITION_RANGE", "REMOVED_OPTIONS", "SLACK", "VIEW_BYTES_PER_PAIR",
-           "CorridorRegions", "RobustOptions", "ViewRegions", "candidate_pairs", "certified_gap", "certified_start",
-           "check_positions", "check_removed_options", "check_view_memory", "compensated_claim", "course_gaps",
-           "neighbour_sets", "robust_law", "robust_view_law", "set_blur", "stopping_gaps", "stopping_length",
+           "CorridorRegions", "RobustOptions", "ViewRegions", "below_ground", "candidate_pairs", "certified_gap",
+           "certified_start", "check_positions", "check_removed_options", "check_view_memory", "compensated_claim",
+           "course_gaps", "neighbour_sets", "robust_law", "robust_view_law", "set_blur", "stopping_gaps", "stopping_length",
            "uncertainty_radius", "uncertified_pairs"]

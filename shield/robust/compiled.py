@@ -1476,6 +1476,8 @@ def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_movi
                 scaled_d_kernel(a, term, candidates[escape])
         if grounded:
             scaled_d_kernel(a, up, candidates[escape + 1])
+            if grounding[i]:  # recovering from the ground: least change, as a recovering pair
+                desired[:] = base
         candidates[0] = desired
         for c in range(fan.shape[0]):
             turned_d_kernel(a, heading, fan[c], candidates[1 + c])

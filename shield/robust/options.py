@@ -83,15 +83,7 @@ class RobustOptions:
             raise ValueError(f"engine must be one of {ENGINES}, got {self.engine!r}")
         if self.certificate not in CERTIFICATES:
             raise ValueError(f"certificate must be one of {CERTIFICATES}, got {self.certificate!r}")
-        if self.ground is not None:
-            if isinstance(self.ground, (bool, np.bool_)) or not isinstance(self.ground, (int, float, np.integer,
-                                                                                         np.floating)):
-                raise ValueError(f"robust law: ground must be None (no ground plane) or an altitude, m, got "
-                                 f"{self.ground!r}")
-            if not abs(float(self.ground)) <= POSITION_RANGE:  # NaN included
-                raise ValueError(f"robust law: ground must be a finite altitude within {POSITION_RANGE:g} m of 0 "
-                                 f"(shield.robust.POSITION_RANGE), got {self.ground!r}")
-            object.__setattr__(self, "ground", float(self.ground))
+        object.__setattr__(self, "ground", checked_ground(self.ground))
 
     def check_coverage(self, non_cooperative: bool) -> None:
         """``ValueError`` where the certificate or the engine does not cover ``separate`` or (``non_cooperative``:
@@ -204,6 +196,20 @@ def check_positions(positions, where: str = "positions") -> None:
         raise ValueError(f"robust law: {where} has a coordinate of magnitude {worst:.6g} m, beyond the {POSITION_RANGE:g} m "
                          "within which the law's 1e-9 m slack covers floating-point rounding (shield.robust.POSITION_RANGE); "
                          "translate the scene nearer the origin")
+
+
+def checked_ground(ground, where: str = "robust law"):
+    """The ``ground`` option (docs/robust-law.md, "The ground plane") as None or a float altitude, m; ``ValueError``
+    naming ``where``'s ``ground`` unless it is None or a finite number within :data:`POSITION_RANGE` of 0 (where the
+    law's slack covers rounding)."""
+    if ground is None:
+        return None
+    if isinstance(ground, (bool, np.bool_)) or not isinstance(ground, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{where}: ground must be None (no ground plane) or an altitude, m, got {ground!r}")
+    if not abs(float(ground)) <= POSITION_RANGE:  # NaN included
+        raise ValueError(f"{where}: ground must be a finite altitude within {POSITION_RANGE:g} m of 0 "
+                         f"(shield.robust.POSITION_RANGE), got {ground!r}")
+    return float(ground)
 
 
 def per_vehicle(name: str, values: np.ndarray, vehicles: tuple) -> np.ndarray:

@@ -230,7 +230,7 @@ def recovery_accepts(away, velocity, a_max, inputs, first, dt: float, recover_sp
 
 
 def candidate_table(base, heading, desired, brake, a, velocity, limit, dt: float, fan, keep_moving: bool,
-                    rescue=None, points: Points = PLANE, climb: bool = False):
+                    rescue=None, points: Points = PLANE, climb: bool = False, least_change=None):
     """The right-of-way rule's candidate inputs of overriding vehicles and their costs, one table for both
     certificates (docs/robust-law.md, "Switching law"; :mod:`shield.robust.timed`, "Rule").
 
@@ -238,7 +238,8 @@ def candidate_table(base, heading, desired, brake, a, velocity, limit, dt: float
     the vehicle's own input ``base``; coasting; braking (``brake``); with ``rescue``, one more: a full-authority
     escape for a recovering vehicle (braking again for the others); with ``climb`` (in space, with a ground plane), one
     more: straight up at full authority, ``a (0, 0, 1)``, which a vehicle falling toward the ground recovers with
-    (docs/robust-law.md, "The ground plane"). Each input is taken as the speed limit lets
+    (docs/robust-law.md, "The ground plane"), and the vehicles of ``least_change`` (``(V,)`` bool: those that recover
+    from the ground) aim at ``base``, as recovering ones do. Each input is taken as the speed limit lets
     the vehicle fly it, and costs ``|input - aim|``, the aim being ``desired``, or ``base`` for a recovering vehicle
     (least change); with ``keep_moving`` coasting and braking (and the repeated braking) cost ``2 a`` more, so any
     certified moving candidate beats them.
@@ -268,8 +269,11 @@ def candidate_table(base, heading, desired, brake, a, velocity, limit, dt: float
     aim = desired
     if rescue is not None:
         rescuing, escape, none = rescue
-        columns[0] = points.where(rescuing, base, desired)[:, None]
+        columns[0] = points.where(rescuing if least_change is None else rescuing | least_change, base, desired)[:, None]
         columns.append(points.where(rescuing & ~none, scaled(a, escape), brake)[:, None])
+        aim = columns[0][:, 0]
+    elif least_change is not None:
+        columns[0] = points.where(least_change, base, desired)[:, None]
         aim = columns[0][:, 0]
     if climb:
         up = np.broadcast_to(np.eye(points.dim)[points.dim - 1], (base.shape[0], points.dim))

@@ -17,7 +17,7 @@ from ca_env.config import A_MAX_RANGE, D_MIN_RANGE, DT_RANGE, VELOCITY_LIMIT, Ra
 from shield.geometry import pair_mask
 from shield.robust import compiled
 from shield.robust.options import (FAN, FAN_SPACE, SLACK, Decision, RobustOptions, aim_coefficients, check_positions,
-                                   flat_mask, per_vehicle)
+                                   checked_ground, flat_mask, per_vehicle)
 from shield.robust.primitives import (PLANE, PRIMITIVE, SPACE, Points, as_complex, candidate_table, direction, points_of,
                                       recovery_accepts, repulsion, right_of_way_heading, segment_distance,
                                       stopping_length, uncertainty_radius)
@@ -139,6 +139,38 @@ def certified_start(positions, velocities, *, d_min, a_max, dt, non_cooperative=
     positions = _checked_states("certified_start", positions, velocities, d_min, a_max, dt, non_cooperative)[0]
     return pair_mask(positions.shape[:-2], positions.shape[-2], uncertified_pairs(
         positions, velocities, d_min=d_min, a_max=a_max, dt=dt, non_cooperative=non_cooperative))
+
+
+def below_ground(positions, velocities, *, ground, a_max, dt) -> np.ndarray:
+    """The vehicles outside the ground's start condition: those whose stopping segment dips below the plane
+    ``z = ground`` (its lowest point, an end, below ``ground``; docs/robust-law.md, "The ground plane").
+
+    From a start where no vehicle is below ground (and every pair is certified, :func:`certified_start`), every
+    vehicle running the law with the option ``ground``, no vehicle's centre goes below the plane at any time.
+    Vehicles at rest meet it exactly when they are at or above the plane.
+
+    Args:
+        positions, velocities: ``(..., N, 3)`` m, m/s.
+        ground: the plane's altitude, m (finite, within :data:`shield.robust.POSITION_RANGE` of 0).
+        a_max: scalar or ``(..., N)`` m/s^2.
+        dt: control period, s.
+
+    Returns:
+        ``(..., N)`` bool, True where the vehicle is outside the condition.
+
+    Raises:
+        ValueError: naming the argument, as :func:`uncertified_pairs`, for positions that are not 3-D, or for a
+            ``ground`` that is not a finite altitude within the range.
+    """
+    positions, velocities, a_max = _checked_states("below_ground", positions, velocities, 1.0, a_max, dt, None)
+    if positions.shape[-1] != 3:
+        raise ValueError(f"below_ground: positions must have shape (..., N, 3) (the plane z = ground is in space), "
+                         f"got {positions.shape}")
+    if ground is None:
+        raise ValueError("below_ground: ground must be an altitude, m, got None")
+    ground = checked_ground(ground, "below_ground")
+    start, end = _stopping_segments(positions, velocities, a_max, dt)
+    return np.minimum(start[..., 2], end[..., 2]) < ground
 
 
 def _checked_states(where: str, positions, velocities, d_min, a_max, dt, non_cooperative):
@@ -618,7 +650,8 @@ class StoppingCertificate:
         own_limit = -1.0 if v_max is None else (v_max if np.ndim(v_max) == 0 else v_max[vehicles][:, None])
         candidates, cost = candidate_table(base, heading, desired, brake, a, velocity[vehicles], own_limit, dt,
                                            FAN if points.dim == 2 else FAN_SPACE, keep_moving, rescue, points,
-                                           climb=ground is not None)
+                                           climb=ground is not None,
+                                           least_change=None if grounding is None else grounding[vehicles])
 
         def certified(inputs: np.ndarray) -> np.ndarray:
             """``(V, C)`` whether each vehicle's inputs ``(V, C)`` pass the certificate against all its threats."""

@@ -16,7 +16,7 @@ from ca_env.config import (A_MAX_RANGE, NOMINAL_LIMIT, POSITION_LIMIT, VELOCITY_
                            check_pair_memory, real_array, within_bound)
 from shield.result import ShieldResult
 from shield.robust.law import robust_law, run_law
-from shield.robust.options import check_positions, check_removed_options, flat_limit, per_vehicle
+from shield.robust.options import check_positions, checked_ground, check_removed_options, flat_limit, per_vehicle
 from shield.robust.regions import NO_REGIONS, CorridorRegions, ViewRegions
 
 
@@ -69,7 +69,7 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
                       velocity_noise: float | None = None, v_max: float | None = None,
                       non_cooperative=None, treats_non_cooperative: bool = True,
                       coasting: bool = False, intent_kept: bool = True, separate_moving: bool = False,
-                      d_min: float | None = None) -> str | None:
+                      d_min: float | None = None, ground: float | str | None = "scene") -> str | None:
     """Whether the robust law's safety claim holds under ``config``'s conditions: None if it does, else why not.
 
     The claim (docs/robust-law.md, "Received views"): from a start where every pair is
@@ -119,6 +119,13 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
        :meth:`shield.Shield.for_config` gives the law; not through the ellipsoid itself), the env has no vertical
        speed limit (``v_max_z``: the law certifies under the ball ``|v| <= v_max``), and the option
        ``separate_moving`` is off (planar). The claim then covers the ellipsoid: no pair comes inside it.
+    9. on a scene on the ground (``config.dim = 3`` with ``scenario_params`` ``ground=True``, the plane z = 0;
+       docs/robust-law.md, "The ground plane") the law keeps a ground plane at or above z = 0 (``ground >= 0``: the
+       law's option ``ground``, which :meth:`shield.Shield.for_config` sets to 0), and no vehicle starts below it
+       (:func:`shield.robust.below_ground`, on the true states: its stopping segment at or above the plane; vehicles at
+       rest on or above it meet it). The claim then covers the ground too: no vehicle's centre goes below z = 0 at
+       any time. The vehicle's own state is exact on received views (:mod:`ca_env.comms`), so no noise bound widens
+       it. Off the ground the option adds a constraint and takes none away: the pair claim holds with it.
 
     Args:
         config: an :class:`ca_env.EnvConfig`.
@@ -134,11 +141,14 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
         separate_moving: whether the law runs with its ``separate_moving`` option (condition 7).
         d_min: the separation the law keeps, m (default: ``config.separation_radius``, what
             :meth:`shield.Shield.for_config` gives it; condition 8).
+        ground: the altitude of the ground plane the law keeps, m, or None (none); ``"scene"`` (default): what
+            :meth:`shield.Shield.for_config` gives it, 0 on a scene on the ground and none otherwise (condition 9).
 
     Raises:
         ValueError: naming the argument: ``config`` not an :class:`ca_env.EnvConfig`, a noise bound that is not a
             finite number >= 0, a ``v_max`` that is not None, a speed > 0 or one per vehicle, a ``non_cooperative``
-            mask that is not one bool per vehicle, or a flag that is not a bool.
+            mask that is not one bool per vehicle, a flag that is not a bool, or a ``ground`` that is not
+            ``"scene"``, None or a finite altitude within :data:`shield.robust.POSITION_RANGE` of 0.
     """
     if not isinstance(config, EnvConfig):
         raise ValueError(f"compensated_claim: config must be an ca_env.EnvConfig, got {type(config).__name__}")
@@ -160,6 +170,13 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
                              f"({config.n_agents},), got {non_cooperative!r}")
     Range(0.0, math.inf, low_open=True, high_open=True, none="the config's separation radius", unit="m").check(
         "compensated_claim: d_min", d_min)
+    on_ground = config.dim == 3 and bool(config.scenario_params.get("ground"))
+    if isinstance(ground, str):
+        if ground != "scene":
+            raise ValueError(f"compensated_claim: ground must be 'scene', None or an altitude, m, got {ground!r}")
+        ground = 0.0 if on_ground else None
+    elif ground is not None:
+        ground = checked_ground(ground, "compensated_claim")
     kept = config.separation_radius if d_min is None else float(d_min)
     if kept < config.separation_radius:
         shape = (f"the ball of radius {config.separation_radius:g} m that holds the env's separation ellipsoid "
@@ -171,6 +188,11 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
                 "under the ball |v| <= v_max only")
     if config.dim == 3 and separate_moving:
         return "the separate_moving option is planar (dim 2); the law refuses it in space"
+    if on_ground and (ground is None or ground < 0.0):
+        kept_plane = "keeps no ground plane" if ground is None else f"keeps the plane z = {ground:g} m, below it"
+        return f"the scene is on the ground plane z = 0 (scenario_params ground=True) but the law {kept_plane}"
+    if ground is not None and config.dim != 3:
+        return f"the law's ground plane z = {ground:g} m needs dim 3; the law refuses it in the plane"
     mask = config.non_cooperative_mask if non_cooperative is None else np.asarray(non_cooperative, dtype=bool)
     conditions = config.has_conditions
     if mask.any():
