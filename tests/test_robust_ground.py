@@ -40,9 +40,9 @@ class Diver:
         return action / np.linalg.norm(action, axis=-1, keepdims=True)
 
 
-def _ground_config(n, steps, **fields):
-    return EnvConfig(scenario="random", n_agents=n, dt=DT, dim=3, scenario_params={"ground": True}, max_steps=steps,
-                     start_check="off", **fields)
+def _ground_config(n, steps, scenario_params=None):
+    return EnvConfig(scenario="random", n_agents=n, dt=DT, dim=3, scenario_params=scenario_params or {"ground": True},
+                     max_steps=steps, start_check="off")
 
 
 def _fly(config, seeds, policy, law="robust", steps=None, **options):
@@ -145,15 +145,17 @@ def test_a_vehicle_at_rest_on_the_ground_lifts_off():
 
 @pytest.mark.parametrize("nominal", ["goal", "diver"])
 def test_the_ground_is_never_crossed_over_many_seeds(nominal):
-    # 16 seeds of the ground scene, random 10 in a box on the plane z = 0, 15 s each; counted from the actual
-    # positions. The diver, unshielded, flies into the ground within the same time.
-    config = _ground_config(10, 300)
+    # 16 seeds of the ground scene, random 30 in a box 1 m tall on the plane z = 0 (its floor 1 m up), 20 s each;
+    # counted from the actual positions at every sample. Without the ground the same law, evading its neighbours,
+    # takes GoalSeekers below the plane; the diver flies into it unshielded.
+    config = _ground_config(30, 400, scenario_params={"ground": True, "height": 1.0})
     policy = GoalSeeker.for_config(config) if nominal == "goal" else Diver()
     lowest, closest, outputs = _fly(config, range(16), policy, engine="compiled")
     assert lowest >= 0.0 and closest >= D_MIN
-    assert any(result.active.any() for result in outputs)
-    if nominal == "diver":
-        assert _fly(config, range(16), policy, law="none")[0] < 0.0
+    assert sum(int(result.active.sum()) for result in outputs) > 100
+    unguarded = _fly(config, range(16), policy, engine="compiled", ground=None) if nominal == "goal" else _fly(
+        config, range(16), policy, law="none")
+    assert unguarded[0] < 0.0
 
 
 def test_the_engines_are_identical_on_the_ground():
