@@ -23,7 +23,7 @@ arrays with z the altitude (``Scenario.build_3d``), and accept a few more parame
 | name | what it is in 3-D |
 |---|---|
 | ``antipodal`` | vehicles at rest on a sphere (a Fibonacci lattice, near-uniform), each going to the opposite point |
-| ``random`` | starts and goals in a box of side ``spacing * N^(1/3)`` (``height`` m tall if given); ``ground=True`` puts the box on the ground plane z = 0 (floor at ``d_min / 2``), which ``bvc`` keeps |
+| ``random`` | starts and goals in a box of side ``spacing * N^(1/3)`` (``height`` m tall if given); ``ground=True`` puts the box on the ground plane z = 0 (floor at ``d_min / 2``), which ``bvc`` and ``robust`` keep |
 | ``crossing`` | vehicle 1 crosses vehicle 0's level path climbing at ``climb_deg``, ``altitude`` m above it at the crossing |
 | ``rings`` | the rings stacked ``layer_gap`` m apart in altitude, each converging on the origin |
 | ``converging_ring``, ``line`` | the planar scene in the plane z = 0 |
@@ -349,8 +349,8 @@ def _sample_separated_box(rng, count, low, high, separation, what):
 def _random_3d(n, rng, d_min, spacing, separation_factor, initial_speed, height, ground):
     """Starts and goals uniform in a box of side ``spacing * N^(1/3)`` (``height`` m tall if given), each set
     pairwise at least ``separation_factor * d_min`` apart; ``ground`` puts the box on the ground plane z = 0, its
-    floor a vehicle radius ``d_min / 2`` above it (every start and goal at z >= d_min / 2; ``bvc`` then keeps the
-    plane, its ``ground`` option). Initial velocities of ``initial_speed`` in uniformly random directions."""
+    floor a vehicle radius ``d_min / 2`` above it (every start and goal at z >= d_min / 2; ``bvc`` and ``robust``
+    then keep the plane, their ``ground`` option). Initial velocities of ``initial_speed`` in uniformly random directions."""
     if not separation_factor >= 1.0:
         raise ValueError(f"scenario_params.separation_factor must be >= 1, got {separation_factor}")
     half = 0.5 * spacing * n ** (1.0 / 3.0)

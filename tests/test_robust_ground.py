@@ -3,12 +3,14 @@ ground is never crossed on the ground scene, counted from the actual positions, 
 and one that dives; both engines bit for bit; recovery of a vehicle moving down at speed; the start condition and
 the claim's condition; bad input fails closed."""
 
+import importlib.util
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from agents import GoalSeeker, Pursuer
+from agents import GoalSeeker
 from ca_env import EnvConfig, SwarmCore
 from ca_env.dynamics import integrate
 from shield import Shield
@@ -28,16 +30,17 @@ def _both(positions, velocities, nominal, **options):
     return results[0]
 
 
-class Diver:
-    """A Pursuer that also pushes down: full authority toward its nearest neighbour plus twice that downward,
-    normalised (action units); the nominal that would fly a swarm into the ground."""
+def _ground_script():
+    """docs/ground/ground.py, the measurement of docs/three-d.md, as a module."""
+    path = Path(__file__).resolve().parents[1] / "docs" / "ground" / "ground.py"
+    spec = importlib.util.spec_from_file_location("ground_script", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
-    def __init__(self):
-        self.pursuer = Pursuer(dim=3)
 
-    def act_array(self, observations):
-        action = self.pursuer.act_array(observations) + np.array([0.0, 0.0, -2.0])
-        return action / np.linalg.norm(action, axis=-1, keepdims=True)
+GROUND = _ground_script()
+Diver = GROUND.Diver  # a Pursuer pushed down: the nominal that would fly a swarm into the ground
 
 
 def _ground_config(n, steps, scenario_params=None):
@@ -232,3 +235,17 @@ def test_the_ground_needs_space():
         below_ground(np.zeros((2, 2)), np.zeros((2, 2)), ground=0.0, a_max=A_MAX, dt=DT)
     with pytest.raises(ValueError, match="below_ground: ground must be an altitude"):
         below_ground(np.zeros((2, 3)), np.zeros((2, 3)), ground=None, a_max=A_MAX, dt=DT)
+
+
+def test_the_ground_script_counts_from_the_actual_positions():
+    cells = GROUND.cells(GROUND.GroundArgs())
+    assert [(c.law, c.dt, c.tags["case"], c.nominal, c.max_steps) for c in cells[:3]] == [
+        ("robust", 0.01, "goal", "goal", 12000), ("robust", 0.01, "pursuer", "pursuer", 12000),
+        ("robust", 0.01, "diver", "pursuer", 12000)]
+    assert len(cells) == 18 and all(c.env["scenario_params"] == {"ground": True} and c.dim == 3 for c in cells)
+    short = cells[-1].but(n_agents=20, max_steps=60, dt=0.05)  # bvc under the diver
+    assert (short.law, short.tags["case"]) == ("bvc", "diver")
+    unshielded = GROUND.run_cell(short.but(law="none", law_options={}))
+    assert unshielded["ground_violations"] > 0 and unshielded["lowest"] < 0.0
+    robust = GROUND.run_cell(short.but(law="robust", law_options={"engine": "compiled"}))
+    assert robust["ground_violations"] == 0 and robust["lowest"] >= 0.0 and robust["violations"] == 0

@@ -92,11 +92,17 @@ def robust_law(
             ``creep_speed``, ``recover_speed``, ``v_max`` and ``engine`` (others raise ``ValueError``); it
             recovers as this one does, at the same threshold (:mod:`shield.robust.timed`, "Recovery").
         ground: None (default: no ground), or the altitude of a ground plane, m (dim 3 only; the plane refuses it):
-            every vehicle's centre stays at ``z >= ground`` (docs/robust-law.md, "The ground plane"). An input is
-            certified only if the vehicle's step and its stopping segment after it stay at or above the plane; a
-            vehicle whose stopping segment dips below it recovers upward (moving down: straight up at full
-            authority). From a start where every stopping segment is at or above it (:func:`shield.robust.below_ground`
-            finds none) no vehicle goes below it at any time. Both engines, exact states and received views.
+            every vehicle's centre stays at ``z >= ground`` (docs/robust-law.md, "In D dimensions", "The ground
+            plane"). An input is certified only if the vehicle's step and its stopping segment after it stay at or
+            above the plane (:func:`shield.robust.compiled.ground_clear_kernel`), threatened or not; else the vehicle
+            takes a candidate that passes, or brakes. Safety, by induction as for pairs: if a vehicle's stopping
+            segment is above the plane, a certified input keeps its step and its new segment above it, and braking
+            keeps it on that segment, whose sub-segment is the new one. So braking is always a safe fallback. From a
+            start where every stopping segment is at or above the plane (:func:`shield.robust.below_ground` finds
+            none) no vehicle's centre goes below it at any time, and the pair claim holds as before
+            (:func:`shield.robust.compensated_claim`, condition 9). A vehicle whose stopping segment dips below the
+            plane recovers upward: while it falls, straight up at full authority. Both engines, exact states and
+            received views (own state exact: no noise margin).
 
     The options of :data:`shield.robust.options.REMOVED_OPTIONS` raise ``ValueError`` saying they were removed.
 
