@@ -249,3 +249,13 @@ def test_the_ground_script_counts_from_the_actual_positions():
     assert unshielded["ground_violations"] > 0 and unshielded["lowest"] < 0.0
     robust = GROUND.run_cell(short.but(law="robust", law_options={"engine": "compiled"}))
     assert robust["ground_violations"] == 0 and robust["lowest"] >= 0.0 and robust["violations"] == 0
+
+
+def test_ca_eval_claim_of_the_robust_law_takes_its_ground():
+    """ca-eval's safety claim passes the robust law's ground option on to condition 9."""
+    from train.evaluate import EvalArgs, safety_claim
+
+    args = EvalArgs(shield="robust", shield_options={"ground": -1.0}, config=_ground_config(8, 10))
+    assert "below it" in safety_claim(args)
+    args.shield_options = {}
+    assert safety_claim(args) is None  # Shield.for_config's plane z = 0

@@ -459,7 +459,8 @@ def safety_claim(args: EvalArgs) -> str | None:
     law_mask = np.zeros(config.n_agents, dtype=bool) if given is None else np.broadcast_to(
         np.asarray(given, dtype=bool), (config.n_agents,))
     conditions = dict(v_max=options.get("v_max"), non_cooperative=env_mask | law_mask,
-                      treats_non_cooperative=bool(np.all(law_mask[env_mask])), coasting=args.policy == "zero")
+                      treats_non_cooperative=bool(np.all(law_mask[env_mask])), coasting=args.policy == "zero",
+                      ground=options.get("ground", "scene"))  # the plane the law keeps (condition 9)
     if args.shield == SEPARATING:  # its claim names condition 7 (shield.separating)
         return separating_claim(config, **conditions)
     return compensated_claim(config, separate_moving=bool(options.get("separate_moving", False)), **conditions)
