@@ -479,6 +479,23 @@ def test_compare_reuses_only_trainings_of_the_same_configuration(tmp_path, capsy
         compare_module.check_reuse(compare_module.parse_args(["--out", str(out), "--preset", "standard"]), out)
 
 
+def test_compare_reuses_a_results_folder_from_where_it_lies_after_a_copy(tmp_path):
+    """A results folder copied elsewhere is reused from the copy: the saved train_result.json names the old folder,
+    which the evaluation must not read (it may be gone)."""
+    old = tmp_path / "old"
+    args = compare_module.parse_args(["--out", str(old), "--timesteps", "1000"])
+    _fake_trainings(args, old)
+    new = tmp_path / "new"
+    shutil.copytree(old, new)
+    shutil.rmtree(old)
+    moved = compare_module.parse_args(["--out", str(new), "--timesteps", "1000"])
+    for train_args in compare_module.all_training_args(moved, new):
+        result = compare_module._train_one((train_args, False))
+        assert result["timesteps"] == 1  # reused, not trained
+        assert Path(result["run_dir"]) == Path(train_args.run_dir) and Path(result["run_dir"]).parent.parent == new
+        assert compare_module.model_path(result["run_dir"]).is_file()
+
+
 def test_compare_ignores_arguments_that_do_not_change_the_training(tmp_path):
     out = tmp_path / "results"
     args = compare_module.parse_args(["--out", str(out), "--timesteps", "1000"])

@@ -581,7 +581,9 @@ def _train_one(job: tuple[TrainArgs, bool]) -> dict[str, Any]:
     info = Path(args.run_dir) / "train_result.json"
     same = training_differences(args) == []
     if not force and same and done.is_file() and info.is_file():
-        return json.loads(info.read_text())  # finished earlier with the same arguments: reuse
+        # Finished earlier with the same arguments: reuse. The folder is where it lies now (a results folder moved or
+        # copied elsewhere is reused from there), whatever run_dir the saved result names.
+        return {**json.loads(info.read_text()), "run_dir": args.run_dir}
     if not force and same and (Path(args.run_dir) / "checkpoint.zip").is_file():
         args = replace(args, resume=args.run_dir, force=False)
     result = train(args)
