@@ -83,7 +83,8 @@ nav:
       - The cbf sweep: cbf-sweep.md
       - PPO-Lagrangian runs: lagrangian/report.md
       - Comparison, standard: compare/summary.md
-      - Comparison, standard, rerun 2026-12-24: compare-rerun/summary.md
+      - Comparison, standard, 2026-12-16: compare-2026-12-16/summary.md
+      - "Reproducibility: what reproduces": reproducibility.md
       - Comparison, fast PPO shape: compare-fast/summary.md
       - Comparison, STARMAC-like link: compare-starmac/summary.md
       - Comparison, STARMAC-like link, view observations: compare-starmac-view/summary.md

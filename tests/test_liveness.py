@@ -85,7 +85,7 @@ def test_compare_tables_show_timely_goals_and_na_for_older_summaries():
 
     from train import compare
 
-    recorded = json.loads((Path(__file__).parents[1] / "docs" / "compare" / "summary.json").read_text())
+    recorded = json.loads((Path(__file__).parents[1] / "docs" / "compare-2026-12-16" / "summary.json").read_text())
     old = compare.markdown(recorded)  # recorded before the metric: its column says n/a, the page still renders
     header = next(line for line in old.splitlines() if line.startswith("| condition | goals |"))
     assert header.split(" | ")[2] == "timely goals"
