@@ -59,10 +59,12 @@ def test_braking_travel_is_the_compiled_kernels_sums():
         assert row[0] == 0.0 and row[-1] > 0.0 or speed == 0.0
 
 
-def test_a_neighbours_braking_after_any_step_stays_in_its_tube():
+@pytest.mark.parametrize("dt", [0.1, DT])
+def test_a_neighbours_braking_after_any_step_stays_in_its_tube(dt):
     """shield.robust.timed.tube_radius bounds how far j's braking after any one input lies from its braking after coasting,
-    at every time (sampled inside the steps too), here on 400 random states x 24 inputs. Its growing part is about
-    three times the largest growth seen (the bound's direction term is loose), not more."""
+    at every time (sampled inside the steps too), here on 400 random states x 24 inputs. The bound is tight: the
+    largest growth seen beyond the start's shift reaches 0.9 of its growing part (the 3 a dt min(t, T) of the bound
+    before 2026-12-24 was three times that)."""
     rng = np.random.default_rng(1)
     growth_seen = 0.0
     for _ in range(400):
@@ -71,18 +73,18 @@ def test_a_neighbours_braking_after_any_step_stays_in_its_tube():
         a_max = rng.uniform(0.5, 3.0)
         angles = np.linspace(0, 2 * np.pi, 24, endpoint=False)
         inputs = a_max * rng.uniform(0.0, 1.0, 24) ** 0.1 * np.exp(1j * angles)
-        steps = braking_steps(np.array([speed + a_max * DT]), np.array([a_max]), DT) + 1
-        reference = _brake(np.array([v * DT]), np.array([v]), a_max, DT, steps, substeps=5)[:, 0]
-        after = _brake(v * DT + inputs * (0.5 * DT * DT), v + inputs * DT, a_max, DT, steps, substeps=5)
-        t = np.arange(reference.size) * (DT / 5)
-        tube = tube_radius(t, speed, a_max, DT)
+        steps = braking_steps(np.array([speed + a_max * dt]), np.array([a_max]), dt) + 1
+        reference = _brake(np.array([v * dt]), np.array([v]), a_max, dt, steps, substeps=5)[:, 0]
+        after = _brake(v * dt + inputs * (0.5 * dt * dt), v + inputs * dt, a_max, dt, steps, substeps=5)
+        t = np.arange(reference.size) * (dt / 5)
+        tube = tube_radius(t, speed, a_max, dt)
         gap = np.abs(after - reference[:, None])
         assert np.all(gap <= tube[:, None] + 1e-12)
-        start = a_max * 0.5 * DT * DT  # the tube at t = 0: the start's shift
-        late = t >= 2 * DT
+        start = a_max * 0.5 * dt * dt  # the tube at t = 0: the start's shift
+        late = t >= 2 * dt
         if late.any():
             growth_seen = max(growth_seen, float(np.max((gap[late] - start) / (tube[late, None] - start))))
-    assert 0.3 < growth_seen <= 1.0
+    assert 0.9 < growth_seen <= 1.0
 
 
 def _closest_over_inputs(pairs, inputs, dt, substeps, chunk=16):
@@ -119,7 +121,7 @@ def _closest_over_inputs(pairs, inputs, dt, substeps, chunk=16):
 
 
 @pytest.mark.parametrize("certified", [timed_certified, robust_compiled.timed_certified], ids=["numpy", "compiled"])
-@pytest.mark.parametrize("dt", [0.05, 0.005])  # at 0.005 braking takes more than MAX_BRAKING_STEPS: the rest is checked whole
+@pytest.mark.parametrize("dt", [0.1, 0.05, 0.005])  # at 0.005 braking takes more than MAX_BRAKING_STEPS: the rest is checked whole
 def test_a_certified_input_keeps_d_min_against_every_input_of_the_neighbour(dt, certified):
     """The claim of the certificate, pair by pair: an input it passes keeps d_min over the step and the joint
     braking after it, whatever the neighbour applies (32 directions at full authority, half, and none). The
@@ -130,7 +132,7 @@ def test_a_certified_input_keeps_d_min_against_every_input_of_the_neighbour(dt, 
     grid = np.concatenate([A * np.exp(1j * np.linspace(0, 2 * np.pi, 32, endpoint=False)),
                            0.5 * A * np.exp(1j * np.linspace(0, 2 * np.pi, 8, endpoint=False)), [0j]])
     capped, pairs = False, []
-    for _ in range(600 if dt == 0.05 else 150):
+    for _ in range(150 if dt < 0.05 else 600):
         p_j = rng.uniform(2.2, 9.0) * np.exp(1j * rng.uniform(0, 2 * np.pi))
         v_i, v_j = (rng.uniform(0, 4) * np.exp(1j * rng.uniform(0, 2 * np.pi)) for _ in range(2))
         c = rng.uniform(0, 1) * A * np.exp(1j * rng.uniform(0, 2 * np.pi))
@@ -177,6 +179,32 @@ def test_a_certified_input_keeps_d_min_against_every_state_and_input_of_an_uncer
     assert checked > 50
     closest = _closest_over_inputs(pairs, grid, DT, 4).min()
     assert closest >= D_MIN
+
+
+@pytest.mark.parametrize("certified", [timed_certified, robust_compiled.timed_certified], ids=["numpy", "compiled"])
+def test_at_dt_0_1_slow_pairs_just_beyond_d_min_move_and_keep_it(certified):
+    """The band where the validation rows jammed at dt = 0.1 (docs/robust-selection.md, "The timed certificate at
+    dt 0.1"): vehicles at most 0.3 m/s, 2.0 to 2.2 m apart. Every input certified there keeps d_min over the step
+    and the joint braking after it against every input of the neighbour (simulated), and inputs are certified
+    down to within 3 cm of d_min (2.014 m here; under the tube of before, 3 a dt min(t, T), none below 2.078 m)."""
+    dt = 0.1
+    rng = np.random.default_rng(11)
+    grid = np.concatenate([A * np.exp(1j * np.linspace(0, 2 * np.pi, 32, endpoint=False)),
+                           0.5 * A * np.exp(1j * np.linspace(0, 2 * np.pi, 8, endpoint=False)), [0j]])
+    pairs, nearest = [], np.inf
+    for _ in range(1500):
+        gap = rng.uniform(2.0, 2.2)
+        p_j = gap * np.exp(1j * rng.uniform(0, 2 * np.pi))
+        v_i, v_j = (rng.choice([0.0, rng.uniform(0, 0.3)]) * np.exp(1j * rng.uniform(0, 2 * np.pi)) for _ in range(2))
+        c = A * rng.uniform(0.5, 1.0) ** 0.2 * np.exp(1j * rng.uniform(0, 2 * np.pi))
+        position, velocity = np.array([0j, p_j]), np.array([v_i, v_j])
+        steps = braking_steps(np.abs(velocity) + A * dt, np.full(2, A), dt)
+        if certified(np.array([0]), np.array([1]), np.array([[c]]), position, velocity, np.full(2, A), dt, D_MIN,
+                     _SLACK, steps)[0, 0]:
+            nearest = min(nearest, gap)
+            pairs.append((v_i, p_j, v_j, c, int(np.ceil(np.abs(velocity).max() / (A * dt))) + 3))
+    assert len(pairs) > 100 and nearest < D_MIN + 0.03
+    assert _closest_over_inputs(pairs, grid, dt, 8).min() >= D_MIN
 
 
 @pytest.mark.parametrize("dt", [0.1, 0.05, 0.005])
@@ -247,9 +275,11 @@ def test_a_pair_crossing_apart_in_time_is_left_alone_where_the_stopping_certific
     timed = filter_accelerations(positions, velocities, nominal, d_min=D_MIN, a_max=A, dt=DT, certificate="timed")
     assert stopping.active.all()
     assert not timed.active.any() and (timed.threats == 0).all()
-    head_on = filter_accelerations(np.array([[-4.0, 0.0], [4.0, 0.0]]), np.array([[3.0, 0.0], [-3.0, 0.0]]), nominal,
+    # Head-on, 7 m apart closing at 6 m/s: braking together after a step of coasting leaves about 1.4 m, so both
+    # override (8 m apart it leaves 2.4 m, and since the tube's bound of 2026-12-24 both coast on).
+    head_on = filter_accelerations(np.array([[-3.5, 0.0], [3.5, 0.0]]), np.array([[3.0, 0.0], [-3.0, 0.0]]), nominal,
                                    d_min=D_MIN, a_max=A, dt=DT, certificate="timed")
-    assert head_on.active.all()  # braking together would not keep them apart: both override
+    assert head_on.active.all()
 
 
 @pytest.mark.parametrize("engine", ["numpy", "compiled"])
@@ -322,14 +352,14 @@ def test_zero_violations_with_a_heterogeneous_fleet():
 # (tests/test_robust.py runs the recovery tests of the stopping certificate under both certificates too)
 
 
-def _fly_timed(positions, nominal, steps, engine):
+def _fly_timed(positions, nominal, steps, engine, dt=DT):
     """Pair distances ``(T + 1, N, N)`` and the applied inputs ``(T, N, 2)`` of vehicles started at rest."""
     p, v = np.array(positions, dtype=float), np.zeros((len(positions), 2))
     history, applied = [pairwise_distances(p)], []
     for _ in range(steps):
-        result = filter_accelerations(p, v, nominal(p), d_min=D_MIN, a_max=A, dt=DT, certificate="timed", engine=engine)
+        result = filter_accelerations(p, v, nominal(p), d_min=D_MIN, a_max=A, dt=dt, certificate="timed", engine=engine)
         applied.append(result.accelerations)
-        p, v = integrate(p, v, result.accelerations, DT)
+        p, v = integrate(p, v, result.accelerations, dt)
         history.append(pairwise_distances(p))
     return np.stack(history), np.stack(applied)
 
@@ -354,16 +384,19 @@ def test_which_pairs_recover():
     assert recovers(1.7, r_p=np.array([0.0, 0.2])) and not recovers(D_MIN - 0.5e-9, r_p=np.array([0.0, 1e-9]))
 
 
+@pytest.mark.parametrize("dt", [DT, 0.1])
 @pytest.mark.parametrize("nominal", ["zero", "toward"])
-def test_a_pair_at_rest_inside_d_min_separates_and_holds(nominal):
+def test_a_pair_at_rest_inside_d_min_separates_and_holds(nominal, dt):
     """1.5 m apart at rest (it stayed there for 40 s before recovery): both engines move it apart without it ever
-    getting closer, to d_min within 1 s, and it stays there; the two engines fly the same inputs."""
+    getting closer, to d_min within 1 s, and it stays there (10 s); the two engines fly the same inputs. At dt = 0.1
+    too, where the tube is widest."""
     push = {"zero": lambda p: np.zeros_like(p), "toward": lambda p: np.array([[A, 0.0], [-A, 0.0]])}[nominal]
-    runs = [_fly_timed([[0.0, 0.0], [1.5, 0.0]], push, 200, engine) for engine in ("numpy", "compiled")]
+    runs = [_fly_timed([[0.0, 0.0], [1.5, 0.0]], push, int(round(10.0 / dt)), engine, dt)
+            for engine in ("numpy", "compiled")]
     np.testing.assert_array_equal(runs[1][1], runs[0][1])
     distance = runs[0][0][:, 0, 1]
     recovered = int(np.argmax(distance >= D_MIN))
-    assert distance[recovered] >= D_MIN and 0 < recovered <= 20
+    assert distance[recovered] >= D_MIN and 0 < recovered * dt <= 1.0 + 1e-9
     assert np.all(np.diff(distance[: recovered + 1]) >= 0.0)  # never closer while recovering
     assert distance[recovered:].min() >= D_MIN
 

@@ -422,7 +422,7 @@ def tube_kernel(t, speed, a_max, dt, r_p, r_v):  # pragma: no cover - compiled
     """The timed certificate's tube radius ``r(t)``, m (:func:`shield.robust.timed.tube_radius`)."""
     horizon = (speed + r_v + a_max * dt) / a_max + dt
     reach_t = min(t, horizon)
-    return a_max * (0.5 * dt * dt) + 3.0 * a_max * dt * reach_t + (r_p + r_v * dt + 3.0 * r_v * reach_t)
+    return a_max * (0.5 * dt * dt) + a_max * dt * reach_t + (r_p + r_v * dt + r_v * reach_t)
 
 
 tube_kernel = _jit(tube_kernel)

@@ -22,11 +22,21 @@ segments ``d_min`` apart imply T, so the robust law's certified start
 * from the state after the step, T holds: i's braking from its exact new state against j's
   braking from its state after *coasting*, widened by how far j's braking can lie from that
   reference for any ``u_j``. At time t after the step that is at most
-  ``r_j(t) = a_j dt^2 / 2 + 3 a_j dt min(t, T_j)``, ``T_j = (|v_j| + a_j dt) / a_j + dt``: the
-  start moves by ``a_j dt^2 / 2`` and the velocity by ``|e| <= a_j dt``; the braking path
-  ``w/|w| s(|w|, t)`` moves by at most ``|e| ds/d|w| + |w/|w| - v/|v|| s(|w|, t)``, with
-  ``ds/d|w| <= min(t, T_j)`` and ``|w/|w| - v/|v|| <= 2 |e| / (|w| + |v|)`` (Dunkl-Williams)
-  and ``s(|w|, t) <= |w| min(t, T_j)``. T is checked on the braking steps: over each, both
+  ``r_j(t) = a_j dt^2 / 2 + a_j dt min(t, T_j)``, ``T_j = (|v_j| + a_j dt) / a_j + dt`` (:func:`tube_radius`): the
+  start moves by ``|u_j| dt^2 / 2 <= a_j dt^2 / 2`` and the velocity by ``|e| = |u_j| dt <= a_j dt``, and the
+  braking path ``F_t(w) = w/|w| s(|w|, t)`` from velocity ``w`` is Lipschitz in ``w`` with constant
+  ``min(t, T_j)`` over the velocities ``|w| <= |v_j| + a_j dt`` (*the tube's bound*, 2026-12-24). Proof:
+  ``s(sigma, t)``, the sampled braking's travel from speed ``sigma`` after time ``t``, is a sum over its steps of
+  convex non-decreasing functions of ``sigma`` (each step's speeds are ``max(sigma - k a dt, 0)``, and within a
+  step the travel ``x tau - min(a, x / dt) tau^2 / 2`` is convex in its start speed ``x``), so it is convex with
+  ``s(0, t) = 0``; its slope is at most the time spent moving, ``min(t, sigma / a + dt) <= min(t, T_j)``. The
+  Jacobian of ``F_t`` is symmetric with eigenvalues ``s / sigma`` (across the line) and ``ds/dsigma`` (along it),
+  and ``0 <= s / sigma <= ds/dsigma`` by convexity, so its norm is ``ds/dsigma <= min(t, T_j)``; along the segment
+  from ``v_j`` to ``w`` (split at 0, where ``F_t`` is continuous) ``|F_t(w) - F_t(v_j)| <= min(t, T_j) |e|``.
+  (Until 2026-12-24 the direction's change was bounded apart, by Dunkl-Williams, ``|w/|w| - v/|v|| <= 2 |e| /
+  (|w| + |v|)``, which gave ``3 a_j dt min(t, T_j)``: three times the growth simulation shows, and at dt = 0.1 a
+  band of ``0.11`` m beyond ``d_min`` around a vehicle at rest in which no moving neighbour passed, where the
+  validation rows jammed: docs/robust-selection.md, "The timed certificate at dt 0.1".) T is checked on the braking steps: over each, both
   vehicles move along fixed lines with decelerations at most ``a``, so the relative curve
   keeps within ``(a_i + a_j) dt^2 / 8`` of its chord, and the chord must keep
   ``d_min + (a_i + a_j) dt^2 / 8 + r_j(end of the step)`` from the origin. Past
@@ -93,8 +103,9 @@ step j's true motion lies within ``r_p + r_v dt + a_j dt^2 / 2`` of ``p + v t``,
 clearance grows by ``r_p + r_v dt``; after it, j's true start lies within
 ``r_p + r_v dt + a_j dt^2 / 2`` of the reference and its velocity within ``|e| <= a_j dt + r_v``,
 so the braking bound above gives the tube
-``r_j(t) = a_j dt^2 / 2 + 3 a_j dt min(t, T_j) + r_p + r_v dt + 3 r_v min(t, T_j)`` with
-``T_j = (|v| + r_v + a_j dt) / a_j + dt`` (:func:`tube_radius`). Then i's certified input keeps
+``r_j(t) = a_j dt^2 / 2 + a_j dt min(t, T_j) + r_p + r_v dt + r_v min(t, T_j)`` with
+``T_j = (|v| + r_v + a_j dt) / a_j + dt`` (:func:`tube_radius`; the tube's bound on the segment from the believed
+velocity to the true one after the step, ``|e| <= a_j dt + r_v``, every speed on it at most ``|v| + r_v + a_j dt``). Then i's certified input keeps
 ``d_min`` against every true state of j's set and every input of j, the true one among them, so
 the induction above carries over: T is a property of the true states, and joint braking follows the
 true states from where T held. As under the default certificate the claim needs every vehicle to run
@@ -160,10 +171,16 @@ def braking_travel(speed: np.ndarray, a_max: np.ndarray, dt: float, steps: int) 
 
 
 def tube_radius(t, speed, a_max, dt: float, r_p=0.0, r_v=0.0):
-    """``r(t) = a dt^2 / 2 + 3 a dt min(t, T)``, ``T = (|v| + a dt) / a + dt``: how far a vehicle's braking after any
-    one input can lie from its braking after coasting, ``t`` s after that step, m (module docstring). With a
-    believed state, true within ``r_p`` m and ``r_v`` m/s (received views), from the believed one's coasting:
-    ``+ r_p + r_v dt + 3 r_v min(t, T)``, ``T = (|v| + r_v + a dt) / a + dt`` (module docstring, "Received views")."""
+    """``r(t) = a dt^2 / 2 + a dt min(t, T)``, ``T = (|v| + a dt) / a + dt``: how far a vehicle's braking after any
+    one input can lie from its braking after coasting, ``t`` s after that step, m (module docstring, "Certificate":
+    the braking path is ``min(t, T)``-Lipschitz in the velocity). With a believed state, true within ``r_p`` m and
+    ``r_v`` m/s (received views), from the believed one's coasting: ``+ r_p + r_v dt + r_v min(t, T)``,
+    ``T = (|v| + r_v + a dt) / a + dt`` (module docstring, "Received views").
+
+    Args:
+        t: s after the step (``inf``: the whole braking); speed: ``|v|``, m/s; a_max: m/s^2; dt: s;
+        r_p, r_v: m and m/s, the believed state's radii (0: exact).
+    """
     return PRIMITIVE["tube"](t, speed, a_max, dt, r_p, r_v)
 
 
