@@ -83,17 +83,19 @@ def test_fuzzed_states_get_identical_outputs():
     assert engaged > 0.4 * vehicles  # the states keep the certificate busy
 
 
-def test_mirrored_ties_are_broken_by_the_vehicles_parity():
+@pytest.mark.parametrize("certificate", ["stopping", "timed"])
+def test_mirrored_ties_are_broken_by_the_vehicles_parity(certificate):
     # A vehicle at 0.5 m/s straight at a vehicle at rest 2.1 m ahead, aiming at its own nominal (turn 0): the
     # certified candidates mirrored about its aim cost the same. As vehicle 0 (even) it takes the lower column (the
-    # left one, +y), relabelled as vehicle 1 (odd) the higher (the right one), in both engines alike.
+    # left one, +y), relabelled as vehicle 1 (odd) the higher (the right one), in both engines alike, under either
+    # certificate (the timed one's since 2026-12-24: shield.robust.primitives.tie_break).
     positions = np.array([[0.0, 0.0], [2.1, 0.0]])
     velocities = np.array([[0.5, 0.0], [0.0, 0.0]])
     nominal = np.array([[1.7, 0.0], [0.0, 0.0]])
     chosen = []
     for order in ([0, 1], [1, 0]):
         results = [robust_law(positions[order], velocities[order], nominal[order], d_min=2.0, a_max=1.7, dt=0.05,
-                              turn=0.0, engine=engine) for engine in ("numpy", "compiled")]
+                              turn=0.0, engine=engine, certificate=certificate) for engine in ("numpy", "compiled")]
         _assert_identical(*results)
         chosen.append(results[0].accelerations[order.index(0)])
     left, right = chosen

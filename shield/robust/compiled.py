@@ -555,10 +555,12 @@ _timed_certified = _jit(_timed_certified)
 
 
 def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, position, velocity, a_max, r_p, r_v, dt,
-                  d_min, slack, steps):  # pragma: no cover - compiled
-    # For each vehicle vehicles[v], its candidates in the order of their cost (ties by column, as argmin breaks
-    # them), the first that passes against every neighbour dst[first[v]:first[v + 1]]; -1 where none does. A pair
-    # with rows[q] >= 0 recovers: its answers are accepted[rows[q]] (shield.robust.timed, "Recovery").
+                  d_min, slack, steps, n):  # pragma: no cover - compiled
+    # For each vehicle vehicles[v], its candidates in the order of their cost (ties by column), the first that passes
+    # against every neighbour dst[first[v]:first[v + 1]], then of the candidates tied with it (tied_kernel) the one
+    # preferred_kernel prefers that passes too: the tie-break of the stopping certificate's loop (docs/robust-law.md,
+    # "Ties"); -1 where none passes. A pair with rows[q] >= 0 recovers: its answers are accepted[rows[q]]
+    # (shield.robust.timed, "Recovery").
     choice = np.full(vehicles.size, -1, dtype=np.int64)
     probes = np.zeros(dst.size, dtype=np.int64)
     for v in range(vehicles.size):
@@ -575,9 +577,12 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, positi
         if blocked:
             continue
         failed = first[v]  # the neighbour that failed the last candidate is tried first (the answer is the same)
+        chosen, best = -1, 0.0
         for c in np.argsort(cost[v], kind="mergesort"):
-            if not np.isfinite(cost[v, c]):
+            if not np.isfinite(cost[v, c]) or (chosen >= 0 and not tied_kernel(cost[v, c], best, a_max[i])):
                 break
+            if chosen >= 0 and not preferred_kernel(c, chosen, i % n):
+                continue
             passed = True
             for rank in range(first[v], first[v + 1]):
                 q = failed if rank == first[v] else (first[v] if rank == failed else rank)
@@ -591,8 +596,10 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, positi
                     passed, failed = False, q
                     break
             if passed:
-                choice[v] = c
-                break
+                if chosen < 0:
+                    best = cost[v, c]
+                chosen = c
+        choice[v] = chosen
     return choice
 
 
@@ -618,10 +625,11 @@ def _radii(r_p, r_v, m: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, a_max, dt: float, d_min: float,
-                 slack: float, steps: int, r_p=None, r_v=None, rows=None, accepted=None) -> np.ndarray:
-    """``(V,)`` the column of each vehicle's cheapest candidate that passes :func:`shield.robust.timed.timed_certified`
-    against all its neighbours, -1 where none does; what ``argmin`` over the certified candidates of ``cost``
-    gives, compiled, each candidate tried in the order of its cost and each test stopping at its first failure.
+                 slack: float, steps: int, r_p=None, r_v=None, rows=None, accepted=None, *, n: int) -> np.ndarray:
+    """``(V,)`` the column of each vehicle's candidate that passes :func:`shield.robust.timed.timed_certified` against
+    all its neighbours and that the law's tie-break picks among the cheapest, -1 where none passes; what
+    :func:`shield.robust.primitives.tie_break` over the certified candidates of ``cost`` gives, compiled, each
+    candidate tried in the order of its cost and each test stopping at its first failure.
 
     Args:
         vehicles: ``(V,)`` flat indices; candidates, cost: ``(V, C)`` complex m/s^2 and float (inf: never taken).
@@ -630,6 +638,7 @@ def timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, a_m
         rows, accepted: the recovering pairs ``(R,)`` (indices into the ``Q`` pairs) and whether each of their
             owner's candidates passes recovery ``(R, C)`` bool (:func:`shield.robust.primitives.recovery_accepts`); those
             pairs take that answer instead of the certificate's. None: no pair recovers.
+        n: vehicles per batch row (a vehicle's index in its row, ``vehicles % n``, breaks ties).
     """
     order = np.argsort(owner, kind="stable")
     first = np.searchsorted(owner[order], np.arange(vehicles.size + 1))
@@ -645,7 +654,7 @@ def timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, a_m
                          accepted, np.ascontiguousarray(position, dtype=np.complex128),
                          np.ascontiguousarray(velocity, dtype=np.complex128),
                          np.ascontiguousarray(a_max, dtype=float), *_radii(r_p, r_v, position.size), float(dt),
-                         float(d_min), float(slack), int(steps))
+                         float(d_min), float(slack), int(steps), int(n))
 
 
 def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_moving, creep_speed,

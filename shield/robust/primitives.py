@@ -278,3 +278,25 @@ def candidate_table(base, heading, desired, brake, a, velocity, limit, dt: float
         if rescue is not None:
             cost[~rescuing, coast + 2] += 2.0 * a[~rescuing]  # the repeated braking column
     return candidates, cost
+
+
+def tie_break(cost: np.ndarray, a: np.ndarray, index: np.ndarray):
+    """The right-of-way rule's choice among certified candidates (docs/robust-law.md, "Ties"), as the compiled loops
+    make it, under both certificates.
+
+    Args:
+        cost: ``(V, C)`` m/s^2, ``inf`` where a candidate is not certified.
+        a: ``(V,)`` each vehicle's a_max, m/s^2.
+        index: ``(V,)`` each vehicle's index in its row.
+
+    Returns:
+        ``(choice, found)``: ``(V,)`` int64 columns and ``(V,)`` bool, whether any candidate is certified. The
+        certified candidates within ``TIE a`` of the cheapest (``shield.robust.compiled.tied_kernel``) are tied; of those
+        an even vehicle takes the lowest column and an odd one the highest (``shield.robust.compiled.preferred_kernel``).
+    """
+    best = np.min(cost, axis=1)
+    found = np.isfinite(best)
+    tied = np.isfinite(cost) & PRIMITIVE["tied"](cost, best[:, None], a[:, None])
+    lowest = np.argmax(tied, axis=1)
+    highest = cost.shape[1] - 1 - np.argmax(tied[:, ::-1], axis=1)
+    return np.where(index % 2 == 0, lowest, highest), found

@@ -20,7 +20,7 @@ from shield.robust.options import (FAN, FAN_SPACE, SLACK, Decision, RobustOption
                                    flat_mask, per_vehicle)
 from shield.robust.primitives import (PLANE, PRIMITIVE, SPACE, Points, as_complex, candidate_table, direction, points_of,
                                       recovery_accepts, repulsion, right_of_way_heading, segment_distance,
-                                      stopping_length, uncertainty_radius)
+                                      stopping_length, tie_break, uncertainty_radius)
 from shield.robust.regions import NO_REGIONS, CorridorRegions
 from shield.separation import cone_separates
 
@@ -360,27 +360,6 @@ def _recovers(src, dst, inputs, state: "State", dt: float, recover_speed: float,
 
 
 
-def _tie_break(cost: np.ndarray, a: np.ndarray, index: np.ndarray):
-    """The rule's choice among certified candidates (docs/robust-law.md, "Ties"), as the compiled loop makes it.
-
-    Args:
-        cost: ``(V, C)`` m/s^2, ``inf`` where a candidate is not certified.
-        a: ``(V,)`` each vehicle's a_max, m/s^2.
-        index: ``(V,)`` each vehicle's index in its row.
-
-    Returns:
-        ``(choice, found)``: ``(V,)`` int64 columns and ``(V,)`` bool, whether any candidate is certified. The
-        certified candidates within ``TIE a`` of the cheapest (``shield.robust.compiled.tied_kernel``) are tied; of those
-        an even vehicle takes the lowest column and an odd one the highest (``shield.robust.compiled.preferred_kernel``).
-    """
-    best = np.min(cost, axis=1)
-    found = np.isfinite(best)
-    tied = np.isfinite(cost) & PRIMITIVE["tied"](cost, best[:, None], a[:, None])
-    lowest = np.argmax(tied, axis=1)
-    highest = cost.shape[1] - 1 - np.argmax(tied[:, ::-1], axis=1)
-    return np.where(index % 2 == 0, lowest, highest), found
-
-
 class StoppingCertificate:
     """The stopping-corridor certificate (docs/robust-law.md), the default: :class:`shield.robust.options.Certificate`
     with the numpy engine below and the compiled loop (:func:`shield.robust.compiled.compiled_law`)."""
@@ -599,7 +578,7 @@ class StoppingCertificate:
             return failures.reshape(vehicles.size, count) == 0
 
         safe = certified(candidates)
-        choice, found = _tie_break(np.where(safe, cost, np.inf), a, vehicles % n)
+        choice, found = tie_break(np.where(safe, cost, np.inf), a, vehicles % n)
         chosen = candidates[np.arange(vehicles.size), choice]
         result[vehicles] = points.where(found, chosen, brake)
         return Decision(result, active, threats, regions)

@@ -57,7 +57,10 @@ slack, as its certificate does.
 **Rule.** A vehicle whose own input passes against every neighbour within reach keeps it;
 otherwise it takes the certified candidate of the robust law's table closest to its
 right-of-way aim (its nominal direction turned ``turn`` clockwise, at full authority; with
-``keep_moving``, coasting and braking last), and brakes when none is certified. A vehicle
+``keep_moving``, coasting and braking last), and brakes when none is certified. Ties between certified candidates
+are broken as under the default certificate (docs/robust-law.md, "Ties"; :func:`shield.robust.primitives.tie_break`,
+since 2026-12-24: before, every vehicle took the lowest tied column). The rule only chooses among certified inputs
+and braking, so it does not enter the argument below. A vehicle
 slower than ``creep_speed`` inside one of the robust law's avoid sets follows that rule even
 where its own input passes, as under the default certificate. Non-cooperative vehicles are not covered.
 
@@ -119,7 +122,8 @@ lengths leave around the current relative position keeps the largest clearance s
 later relative position lies in it, the stopping length bounding the sampled travel), and skips the chords of the
 braking steps that lie in the disk, around the last relative position, that their travel can reach and that keeps the
 largest clearance. An overriding vehicle tries its candidates in the order of their cost, taking the first certified
-one, as ``argmin`` over all of them does; it tries none against a pair that no input can pass (told from its
+one and then, of those tied with it, the one the tie-break prefers, as :func:`shield.robust.primitives.tie_break` over
+all of them does; it tries none against a pair that no input can pass (told from its
 coasting: any input's step ends within ``a_i dt^2 / 2`` of coasting's and its braking within its own tube
 :func:`tube_radius` of coasting's braking, so a coasting chord that misses its clearance by more fails for every
 input), tests each candidate first at the braking step where coasting came closest to failing, and tries first the
@@ -132,8 +136,8 @@ the coasting pre-test and probe (:func:`~shield.robust.compiled.timed_probe_kern
 (:func:`~shield.robust.compiled.tube_kernel`) are scalar primitives, which the compiled loops call and the numpy
 engine calls as ufuncs of the same functions (:data:`shield.robust.primitives.PRIMITIVE`): :func:`timed_certified`
 and :func:`timed_probes`. The numpy engine answers every candidate with them, a pair that the pre-test rules out
-failing all of them, and takes ``argmin`` of the certified costs; the compiled one tries the candidates in the order
-of their cost and stops at the first certified one. The candidates and their costs are computed once, in numpy,
+failing all of them, and takes :func:`shield.robust.primitives.tie_break` of the certified costs; the compiled one
+tries the candidates in the order of their cost until the first certified one and those tied with it are known. The candidates and their costs are computed once, in numpy,
 for both. So the two engines give bit-identical outputs (tests/test_robust_compiled.py: whole episodes), and
 ``NUMBA_DISABLE_JIT=1`` runs the same source as plain Python.
 
@@ -148,7 +152,8 @@ from shield.robust.compiled import candidate_pairs, right_of_way_turn, timed_cho
 from shield.robust.compiled import timed_certified as compiled_timed_certified
 from shield.robust.options import FAN, SLACK, Decision, RobustOptions
 from shield.robust.primitives import (PRIMITIVE, candidate_table, direction, recovery_accepts, repulsion,
-                                      right_of_way_heading, segment_distance, stopping_length, uncertainty_radius)
+                                      right_of_way_heading, segment_distance, stopping_length, tie_break,
+                                      uncertainty_radius)
 from shield.robust.regions import NO_REGIONS
 
 
@@ -376,7 +381,7 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
     accepted = None if rows is None else accepts(rows, candidates[owner[rows]])
     if engine == "compiled":
         choice = timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, a_max, dt, d_min, slack, steps,
-                              r_p, r_v, rows, accepted)
+                              r_p, r_v, rows, accepted, n=n)
         found = choice >= 0
     else:
         # What the compiled loop answers, for every candidate: a pair that coasting shows no input can pass fails
@@ -390,7 +395,7 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         failures = np.bincount((owner[:, None] * count + np.arange(count)).ravel(), weights=(~ok).ravel(),
                                minlength=vehicles.size * count).reshape(vehicles.size, count)
         safe = failures == 0
-        choice, found = np.argmin(np.where(safe, cost, np.inf), axis=1), safe.any(axis=1)
+        choice, found = tie_break(np.where(safe, cost, np.inf), a, vehicles % n)
     chosen = candidates[np.arange(vehicles.size), choice]
     result[vehicles] = np.where(found, chosen, brake)
     return result, result != steer, threats
