@@ -36,7 +36,10 @@ segments ``d_min`` apart imply T, so the robust law's certified start
   (Until 2026-12-24 the direction's change was bounded apart, by Dunkl-Williams, ``|w/|w| - v/|v|| <= 2 |e| /
   (|w| + |v|)``, which gave ``3 a_j dt min(t, T_j)``: three times the growth simulation shows, and at dt = 0.1 a
   band of ``0.11`` m beyond ``d_min`` around a vehicle at rest in which no moving neighbour passed, where the
-  validation rows jammed: docs/robust-selection.md, "The timed certificate at dt 0.1".) T is checked on the braking steps: over each, both
+  validation rows jammed: docs/robust-selection.md, "The timed certificate at dt 0.1".) The induction of
+  "Safety" below (the stopping certificate's is docs/robust-law.md, "Why it is safe") uses the tube only through
+  this bound, a one-step, sampled-data bound of the kind the paper's Section III margin lacks (docs/paper-notes.md,
+  section 4), so it holds as before. T is checked on the braking steps: over each, both
   vehicles move along fixed lines with decelerations at most ``a``, so the relative curve
   keeps within ``(a_i + a_j) dt^2 / 8`` of its chord, and the chord must keep
   ``d_min + (a_i + a_j) dt^2 / 8 + r_j(end of the step)`` from the origin. Past
@@ -108,7 +111,8 @@ clearance grows by ``r_p + r_v dt``; after it, j's true start lies within
 so the braking bound above gives the tube
 ``r_j(t) = a_j dt^2 / 2 + a_j dt min(t, T_j) + r_p + r_v dt + r_v min(t, T_j)`` with
 ``T_j = (|v| + r_v + a_j dt) / a_j + dt`` (:func:`tube_radius`; the tube's bound on the segment from the believed
-velocity to the true one after the step, ``|e| <= a_j dt + r_v``, every speed on it at most ``|v| + r_v + a_j dt``). Then i's certified input keeps
+velocity to the true one after the step, ``|e| <= a_j dt + r_v``, every speed on it at most ``|v| + r_v + a_j dt``).
+Then i's certified input keeps
 ``d_min`` against every true state of j's set and every input of j, the true one among them, so
 the induction above carries over: T is a property of the true states, and joint braking follows the
 true states from where T held. As under the default certificate the claim needs every vehicle to run
@@ -137,7 +141,8 @@ the coasting pre-test and probe (:func:`~shield.robust.compiled.timed_probe_kern
 engine calls as ufuncs of the same functions (:data:`shield.robust.primitives.PRIMITIVE`): :func:`timed_certified`
 and :func:`timed_probes`. The numpy engine answers every candidate with them, a pair that the pre-test rules out
 failing all of them, and takes :func:`shield.robust.primitives.tie_break` of the certified costs; the compiled one
-tries the candidates in the order of their cost until the first certified one and those tied with it are known. The candidates and their costs are computed once, in numpy,
+tries the candidates in the order of their cost until the first certified one and those tied with it are known.
+The candidates and their costs are computed once, in numpy,
 for both. So the two engines give bit-identical outputs (tests/test_robust_compiled.py: whole episodes), and
 ``NUMBA_DISABLE_JIT=1`` runs the same source as plain Python.
 
