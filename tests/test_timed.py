@@ -182,7 +182,7 @@ def test_a_certified_input_keeps_d_min_against_every_state_and_input_of_an_uncer
 
 
 @pytest.mark.parametrize("certified", [timed_certified, robust_compiled.timed_certified], ids=["numpy", "compiled"])
-def test_at_dt_0_1_slow_pairs_just_beyond_d_min_move_and_keep_it(certified):
+def test_at_dt_0_1_pairs_at_low_speed_just_beyond_d_min_move_and_keep_it(certified):
     """The band where the validation rows jammed at dt = 0.1 (docs/robust-selection.md, "The timed certificate at
     dt 0.1"): vehicles at most 0.3 m/s, 2.0 to 2.2 m apart. Every input certified there keeps d_min over the step
     and the joint braking after it against every input of the neighbour (simulated), and inputs are certified
