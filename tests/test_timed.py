@@ -232,8 +232,8 @@ def test_the_compiled_certificate_decides_as_the_numpy_one(dt):
 
 def test_the_compiled_engine_takes_the_numpy_engines_inputs():
     """The whole law under both engines: the same applied inputs, overrides and threats on crowded states (the
-    compiled one tries each vehicle's candidates in the order of their cost and stops at the first certified one,
-    which is what numpy's argmin over all of them picks)."""
+    compiled one tries each vehicle's candidates in the order of their cost until the first certified one and those
+    tied with it are known, which gives what numpy's tie_break over all of them picks)."""
     rng = np.random.default_rng(8)
     overridden = 0
     for n, dt in ((6, 0.05), (40, 0.05), (40, 0.1), (200, 0.05)):
