@@ -20,7 +20,7 @@ from shield.robust.options import (FAN, FAN_SPACE, SLACK, Decision, RobustOption
                                    checked_ground, flat_mask, per_vehicle)
 from shield.robust.primitives import (PLANE, PRIMITIVE, SPACE, Points, as_complex, candidate_table, direction, points_of,
                                       recovery_accepts, repulsion, right_of_way_heading, segment_distance,
-                                      stopping_length, uncertainty_radius)
+                                      stopping_length, tie_break, uncertainty_radius)
 from shield.robust.regions import NO_REGIONS, CorridorRegions
 from shield.separation import cone_separates
 
@@ -391,7 +391,6 @@ def _recovers(src, dst, inputs, state: "State", dt: float, recover_speed: float,
                             src < dst, dt, recover_speed, SLACK, points)
 
 
-
 def _keeps_ground(src, inputs, middle, end, state: State, dt: float, ground: float, grounding, recover_speed: float):
     """Whether inputs keep vehicles ``src`` above the ground plane ``z = ground`` (docs/robust-law.md, "The ground
     plane"): the ground certificate (:func:`shield.robust.compiled.ground_clear_kernel`: the step and the stopping
@@ -418,27 +417,6 @@ def _keeps_ground(src, inputs, middle, end, state: State, dt: float, ground: flo
         clear[rows] = recovery_accepts(up, state.velocity[own], state.a_max[own], inputs[rows],
                                        np.ones(rows.size, dtype=bool), dt, recover_speed, SLACK, SPACE)
     return clear
-
-
-def _tie_break(cost: np.ndarray, a: np.ndarray, index: np.ndarray):
-    """The rule's choice among certified candidates (docs/robust-law.md, "Ties"), as the compiled loop makes it.
-
-    Args:
-        cost: ``(V, C)`` m/s^2, ``inf`` where a candidate is not certified.
-        a: ``(V,)`` each vehicle's a_max, m/s^2.
-        index: ``(V,)`` each vehicle's index in its row.
-
-    Returns:
-        ``(choice, found)``: ``(V,)`` int64 columns and ``(V,)`` bool, whether any candidate is certified. The
-        certified candidates within ``TIE a`` of the cheapest (``shield.robust.compiled.tied_kernel``) are tied; of those
-        an even vehicle takes the lowest column and an odd one the highest (``shield.robust.compiled.preferred_kernel``).
-    """
-    best = np.min(cost, axis=1)
-    found = np.isfinite(best)
-    tied = np.isfinite(cost) & PRIMITIVE["tied"](cost, best[:, None], a[:, None])
-    lowest = np.argmax(tied, axis=1)
-    highest = cost.shape[1] - 1 - np.argmax(tied[:, ::-1], axis=1)
-    return np.where(index % 2 == 0, lowest, highest), found
 
 
 class StoppingCertificate:
@@ -673,7 +651,7 @@ class StoppingCertificate:
             return passed if grounded is None else passed & grounded
 
         safe = certified(candidates)
-        choice, found = _tie_break(np.where(safe, cost, np.inf), a, vehicles % n)
+        choice, found = tie_break(np.where(safe, cost, np.inf), a, vehicles % n)
         chosen = candidates[np.arange(vehicles.size), choice]
         result[vehicles] = points.where(found, chosen, brake)
         return Decision(result, active, threats, regions)
