@@ -355,6 +355,31 @@ def recovery_kernel(w, pushed, a_max, dt, recover_speed, slack):  # pragma: no c
     return w + dt * pushed >= need - slack
 
 
+def ground_clear_kernel(z, v_z, u_z, middle_z, end_z, dt, floor):  # pragma: no cover - compiled
+    """Whether one step from altitude ``z`` (m) at vertical speed ``v_z`` (m/s) under the input's vertical part ``u_z``
+    (m/s^2), and the stopping segment after it, stay at or above ``floor`` (m; the ground plus the slack): the ground
+    certificate (docs/robust-law.md, "In D dimensions", "The ground plane").
+
+    ``middle_z`` and ``end_z`` are the altitudes of the step's end and of its stopping segment's far end
+    (:func:`step_end_d_kernel`, :func:`step_stop_d_kernel`): the stopping segment is straight, so its lowest point is
+    one of those two ends. The step's parabola ``z + v_z t + u_z t^2 / 2`` is lowest at an end of the step, or, where
+    it turns upward within the step (``u_z > 0``, ``0 < -v_z / u_z < dt``), at its vertex ``z - v_z^2 / (2 u_z)``."""
+    low = min(z, min(middle_z, end_z))
+    if u_z > 0.0 and v_z < 0.0 and -v_z < u_z * dt:
+        low = min(low, z - v_z * v_z / (2.0 * u_z))
+    return low >= floor
+
+
+def ground_recovering_kernel(z, stop_z, v_z, ground, slack):  # pragma: no cover - compiled
+    """Whether a vehicle at altitude ``z`` (m) whose stopping segment ends at altitude ``stop_z``, at vertical speed
+    ``v_z`` (m/s), recovers from the ground plane at ``ground`` (m) instead of certifying: its stopping segment's
+    lowest point ``min(z, stop_z)`` is below ``ground + slack`` (the certificate's threshold), unless it is still at or
+    above the ground and closing on it (``v_z < -slack``), where braking keeps it above (docs/robust-law.md, "The
+    ground plane"; the pair rule's exception, ``shield.robust.stopping.certified_gap``)."""
+    low = min(z, stop_z)
+    return low < ground + slack and not (low >= ground and v_z < -slack)
+
+
 def tied_kernel(cost, best, a_max):  # pragma: no cover - compiled
     """Whether a certified candidate of cost ``cost`` ties with the cheapest certified one (``best``), m/s^2: within
     :data:`TIE` ``a_max`` of it (the law's tie-break, module docstring)."""
@@ -395,6 +420,8 @@ PRIMITIVES = {
     "cost_kernel": "float64(complex128, complex128)",
     "recovers_kernel": "boolean(complex128, complex128, float64, complex128, boolean, float64, float64, float64)",
     "tied_kernel": "boolean(float64, float64, float64)",
+    "ground_clear_kernel": "boolean(float64, float64, float64, float64, float64, float64, float64)",
+    "ground_recovering_kernel": "boolean(float64, float64, float64, float64, float64)",
     # The timed certificate's (shield.robust.timed): its tube, its test of one input against one neighbour, and
     # the probe that tells from coasting alone where every input fails.
     "tube_kernel": "float64(float64, float64, float64, float64, float64, float64)",
@@ -417,7 +444,8 @@ def _direction(vector, threshold):  # pragma: no cover - compiled
 for _name in ("divided_kernel", "stopping_length_kernel", "corridor_length_kernel", "rho_kernel", "during_kernel", "modulus_kernel",
               "segment_end_kernel", "coast_end_kernel", "step_end_kernel", "step_stop_kernel", "to_disk_kernel",
               "limited_kernel", "brake_kernel", "braking_speed_kernel", "braking_advance_kernel", "unit_kernel",
-              "along_kernel", "push_kernel", "scaled_kernel", "cost_kernel", "recovery_kernel", "recovers_kernel", "tied_kernel", "preferred_kernel", "_direction"):
+              "along_kernel", "push_kernel", "scaled_kernel", "cost_kernel", "recovery_kernel", "recovers_kernel",
+              "ground_clear_kernel", "ground_recovering_kernel", "tied_kernel", "preferred_kernel", "_direction"):
     globals()[_name] = _jit(globals()[_name])
 _stopping_length = stopping_length_kernel  # the timed kernels' name for it
 
@@ -431,7 +459,7 @@ def tube_kernel(t, speed, a_max, dt, r_p, r_v):  # pragma: no cover - compiled
     """The timed certificate's tube radius ``r(t)``, m (:func:`shield.robust.timed.tube_radius`)."""
     horizon = (speed + r_v + a_max * dt) / a_max + dt
     reach_t = min(t, horizon)
-    return a_max * (0.5 * dt * dt) + 3.0 * a_max * dt * reach_t + (r_p + r_v * dt + 3.0 * r_v * reach_t)
+    return a_max * (0.5 * dt * dt) + a_max * dt * reach_t + (r_p + r_v * dt + r_v * reach_t)
 
 
 tube_kernel = _jit(tube_kernel)
@@ -564,10 +592,12 @@ _timed_certified = _jit(_timed_certified)
 
 
 def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, position, velocity, a_max, r_p, r_v, dt,
-                  d_min, slack, steps):  # pragma: no cover - compiled
-    # For each vehicle vehicles[v], its candidates in the order of their cost (ties by column, as argmin breaks
-    # them), the first that passes against every neighbour dst[first[v]:first[v + 1]]; -1 where none does. A pair
-    # with rows[q] >= 0 recovers: its answers are accepted[rows[q]] (shield.robust.timed, "Recovery").
+                  d_min, slack, steps, n):  # pragma: no cover - compiled
+    # For each vehicle vehicles[v], its candidates in the order of their cost (ties by column), the first that passes
+    # against every neighbour dst[first[v]:first[v + 1]], then of the candidates tied with it (tied_kernel) the one
+    # preferred_kernel prefers that passes too: the tie-break of the stopping certificate's loop (docs/robust-law.md,
+    # "Ties"); -1 where none passes. A pair with rows[q] >= 0 recovers: its answers are accepted[rows[q]]
+    # (shield.robust.timed, "Recovery").
     choice = np.full(vehicles.size, -1, dtype=np.int64)
     probes = np.zeros(dst.size, dtype=np.int64)
     for v in range(vehicles.size):
@@ -584,9 +614,12 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, positi
         if blocked:
             continue
         failed = first[v]  # the neighbour that failed the last candidate is tried first (the answer is the same)
+        chosen, best = -1, 0.0
         for c in np.argsort(cost[v], kind="mergesort"):
-            if not np.isfinite(cost[v, c]):
+            if not np.isfinite(cost[v, c]) or (chosen >= 0 and not tied_kernel(cost[v, c], best, a_max[i])):
                 break
+            if chosen >= 0 and not preferred_kernel(c, chosen, i % n):
+                continue
             passed = True
             for rank in range(first[v], first[v + 1]):
                 q = failed if rank == first[v] else (first[v] if rank == failed else rank)
@@ -600,8 +633,10 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, positi
                     passed, failed = False, q
                     break
             if passed:
-                choice[v] = c
-                break
+                if chosen < 0:
+                    best = cost[v, c]
+                chosen = c
+        choice[v] = chosen
     return choice
 
 
@@ -627,10 +662,11 @@ def _radii(r_p, r_v, m: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, a_max, dt: float, d_min: float,
-                 slack: float, steps: int, r_p=None, r_v=None, rows=None, accepted=None) -> np.ndarray:
-    """``(V,)`` the column of each vehicle's cheapest candidate that passes :func:`shield.robust.timed.timed_certified`
-    against all its neighbours, -1 where none does; what ``argmin`` over the certified candidates of ``cost``
-    gives, compiled, each candidate tried in the order of its cost and each test stopping at its first failure.
+                 slack: float, steps: int, r_p=None, r_v=None, rows=None, accepted=None, *, n: int) -> np.ndarray:
+    """``(V,)`` the column of each vehicle's candidate that passes :func:`shield.robust.timed.timed_certified` against
+    all its neighbours and that the law's tie-break picks among the cheapest, -1 where none passes; what
+    :func:`shield.robust.primitives.tie_break` over the certified candidates of ``cost`` gives, compiled, each
+    candidate tried in the order of its cost and each test stopping at its first failure.
 
     Args:
         vehicles: ``(V,)`` flat indices; candidates, cost: ``(V, C)`` complex m/s^2 and float (inf: never taken).
@@ -639,6 +675,7 @@ def timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, a_m
         rows, accepted: the recovering pairs ``(R,)`` (indices into the ``Q`` pairs) and whether each of their
             owner's candidates passes recovery ``(R, C)`` bool (:func:`shield.robust.primitives.recovery_accepts`); those
             pairs take that answer instead of the certificate's. None: no pair recovers.
+        n: vehicles per batch row (a vehicle's index in its row, ``vehicles % n``, breaks ties).
     """
     order = np.argsort(owner, kind="stable")
     first = np.searchsorted(owner[order], np.arange(vehicles.size + 1))
@@ -654,7 +691,7 @@ def timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, a_m
                          accepted, np.ascontiguousarray(position, dtype=np.complex128),
                          np.ascontiguousarray(velocity, dtype=np.complex128),
                          np.ascontiguousarray(a_max, dtype=float), *_radii(r_p, r_v, position.size), float(dt),
-                         float(d_min), float(slack), int(steps))
+                         float(d_min), float(slack), int(steps), int(n))
 
 
 # ---------------------------------------------------------------- the loops' dimension-free steps
@@ -797,18 +834,24 @@ def _blocked(i, first, mine, recovering, coast_gap, coast_end_gap, reach, during
     return blocked, rescuing
 
 
-def _ranked(cost, used, coast, keep_moving, a, order):  # pragma: no cover - compiled
-    # order[:used]: the candidates by cost, ties by column (a stable insertion sort), after keep_moving's surcharge on
-    # coasting and braking (columns coast, coast + 1: any certified moving candidate beats them).
+def _ranked(cost, columns, skip, coast, keep_moving, a, order):  # pragma: no cover - compiled
+    # order[:used]: the candidates of columns 0 .. columns - 1 but `skip` (-1: none; an escape column not filled) by
+    # cost, ties by column (a stable insertion sort), after keep_moving's surcharge on coasting and braking (columns
+    # coast, coast + 1: any certified moving candidate beats them). Returns used.
     if keep_moving:
         cost[coast] += 2.0 * a
         cost[coast + 1] += 2.0 * a
-    for column in range(used):
-        c = column
+    used = 0
+    for column in range(columns):
+        if column == skip:
+            continue
+        c = used
         while c > 0 and cost[order[c - 1]] > cost[column]:
             order[c] = order[c - 1]
             c -= 1
         order[c] = column
+        used += 1
+    return used
 
 
 for _name in ("_motion", "_reach_pairs", "_threat_pairs", "_directed_pairs", "_recovering", "_by_vehicle", "_blocked",
@@ -950,7 +993,7 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
             cost[c] = cost_kernel(candidates[c], desired)
         # Candidates by cost, ties by column. The cheapest certified one is found first; the certified
         # ones tied with it (tied_kernel) then compete by preferred_kernel.
-        _ranked(cost, used, 2 + fan.size, keep_moving, a, order)
+        _ranked(cost, used, -1, 2 + fan.size, keep_moving, a, order)
         chosen = -1
         best = 0.0
         for rank in range(used):
@@ -1356,10 +1399,12 @@ _closing = _by_points(_closing_plane, _closing_d, 2, inline=True)
 
 
 def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_moving, creep_speed,
-           recover_speed, fan, slack, owners, blur, rho_speed):  # pragma: no cover - compiled
+           recover_speed, fan, slack, owners, blur, rho_speed, grounded, ground):  # pragma: no cover - compiled
     # _law in D dimensions: the same steps, comparisons and order on (M, D) real arrays, every number from the
     # D-dimensional primitives above (as shield.robust.stopping computes it with their generalized ufuncs). `aim` is
     # the right-of-way aim's coefficients in the heading's frame (turned_d_kernel), `fan` the (F, 3) candidates'.
+    # With `grounded`, every vehicle also keeps the ground plane z >= `ground` (ground_clear_kernel; recovery:
+    # ground_recovering_kernel), and the candidates end with the climb a (0, 0, 1).
     #
     # Kept separate from _law (what is not one source with it, and why):
     # * the vector arithmetic: the small per-loop functions (_ends_*, _apart_*, _stop_gap_*, _closing_*) and the
@@ -1375,6 +1420,10 @@ def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_movi
     #   by both loops (numba's inline="always", the kernels picked by _by_points) they gave the same bits, but the
     #   planar loop took 1.6 to 2 times as long on a random N = 200 scene (minimum of 30 calls, 1.8 ms against 0.9 ms,
     #   2026-12-24, on a shared 2-core machine); as closures in each loop they cost what they did.
+    # * the ground plane (h-ground): space's alone, so in this loop only, where and as _law_d had it before the steps
+    #   were shared: the vehicles that recover from the ground (after the pairs' recovery), their test in `passes`,
+    #   the override loop's condition, and the climb column after the escape. The shared ranking (_ranked) skips the
+    #   escape column where it is not filled (the planar loop's is its last, skipped as before).
     m, d = position.shape
     result = steer.copy()
     active = np.zeros(m, dtype=np.bool_)
@@ -1382,17 +1431,26 @@ def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_movi
     corridor_end = np.empty((m, d))
     coast_end = np.empty((m, d))
     speed, length, rho = _motion(position, velocity, a_max, rho_speed, dt, corridor_end, coast_end)
-    if n < 2:
+    if n < 2 and not grounded:
         empty = np.zeros(0, dtype=np.int64)
         return result, active, threats, empty, empty
     work = np.empty((2, d))  # scratch vectors of the steps above
     k_all, l_all = _reach_pairs(position, length + rho, blur, owners, n, d_min, work)
     tk, tl, gap = _threat_pairs(k_all, l_all, position, corridor_end, rho, blur, d_min)
-    if tk.size == 0:
+    if tk.size == 0 and not grounded:
         return result, active, threats, tk, tl
     src, dst, coast_gap, coast_end_gap, during, after, reach = _directed_pairs(
         tk, tl, position, coast_end, corridor_end, a_max, rho, blur, d_min, slack, dt)
     recovering = _recovering(tk, tl, gap, position, velocity, speed, a_max, blur, d_min, slack, dt, work)
+    # The ground (docs/robust-law.md, "The ground plane"): the vehicles whose stopping segment dips below it recover.
+    up = np.zeros(d)
+    up[d - 1] = 1.0
+    grounding = np.zeros(m, dtype=np.bool_)
+    if grounded:
+        for i in range(m):
+            segment_end_d_kernel(position[i], velocity[i], stopping_length_kernel(speed[i], a_max[i], dt), work[0])
+            grounding[i] = ground_recovering_kernel(position[i, d - 1], work[0, d - 1], velocity[i, d - 1], ground,
+                                                    slack)
     first, mine, threats = _by_vehicle(src, m)
     middle = np.empty(d)
     end = np.empty(d)
@@ -1402,6 +1460,13 @@ def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_movi
         """Whether vehicle i's input `inputs` passes against every threat (_law's `passes` and `certified`)."""
         step_end_d_kernel(coast_end[i], inputs, dt, middle)
         step_stop_d_kernel(middle, velocity[i], inputs, a_max[i], dt, end)
+        if grounded:
+            if grounding[i]:
+                if not recovers_d_kernel(up, velocity[i], a_max[i], inputs, True, dt, recover_speed, slack):
+                    return False
+            elif not ground_clear_kernel(position[i, d - 1], velocity[i, d - 1], inputs[d - 1], middle[d - 1],
+                                         end[d - 1], dt, ground + slack):
+                return False
         for q in range(first[i], first[i + 1]):
             p = mine[q]
             j = dst[p]
@@ -1427,16 +1492,17 @@ def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_movi
         deciding[owners] = True
     any_active = False
     for i in range(m):
-        if first[i] == first[i + 1] or not deciding[i]:
+        if not deciding[i] or (first[i] == first[i + 1] and not grounded):
             continue
         active[i] = not passes(i, steer[i])
-        if creep_speed > 0.0 and speed[i] < creep_speed:
+        if creep_speed > 0.0 and speed[i] < creep_speed and first[i] < first[i + 1]:
             active[i] = True
         any_active |= active[i]
     if not any_active:
         return result, active, threats, tk, tl
 
-    columns = fan.shape[0] + 5  # desired, fan, half the input, coasting, braking, escape
+    escape = fan.shape[0] + 4  # desired, fan, half the input, coasting, braking, escape, (with the ground) climb
+    columns = escape + 2 if grounded else escape + 1
     candidates = np.empty((columns, d))
     cost = np.empty(columns)
     order = np.empty(columns, dtype=np.int64)
@@ -1473,7 +1539,6 @@ def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_movi
             else:
                 unit_d_kernel(velocity[i], 1e-9, heading)
         turned_d_kernel(a, heading, aim, desired)
-        used = columns - 1
         if rescuing:
             desired[:] = base
             push[:] = 0.0
@@ -1485,22 +1550,27 @@ def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_movi
                     for c in range(d):
                         push[c] += term[c]
             if norm_d_kernel(push) <= 1e-300:
-                candidates[columns - 1] = brake
+                candidates[escape] = brake
             else:
                 unit_d_kernel(push, 1e-300, term)
-                scaled_d_kernel(a, term, candidates[columns - 1])
-            used = columns
+                scaled_d_kernel(a, term, candidates[escape])
+        if grounded:
+            scaled_d_kernel(a, up, candidates[escape + 1])
+            if grounding[i]:  # recovering from the ground: least change, as a recovering pair
+                desired[:] = base
         candidates[0] = desired
         for c in range(fan.shape[0]):
             turned_d_kernel(a, heading, fan[c], candidates[1 + c])
         scaled_d_kernel(0.5, base, candidates[1 + fan.shape[0]])
         candidates[2 + fan.shape[0]] = 0.0
         candidates[3 + fan.shape[0]] = brake
-        for c in range(used):
+        for c in range(columns):
+            if c == escape and not rescuing:
+                continue
             limited_d_kernel(velocity[i], candidates[c], v_max[i], a, dt, term)
             candidates[c] = term
             cost[c] = cost_d_kernel(candidates[c], desired)
-        _ranked(cost, used, 2 + fan.shape[0], keep_moving, a, order)
+        used = _ranked(cost, columns, -1 if rescuing else escape, 2 + fan.shape[0], keep_moving, a, order)
         chosen = -1
         best = 0.0
         for rank in range(used):
@@ -1520,7 +1590,7 @@ _law_d = _jit(_law_d)
 
 def compiled_law_d(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, dt: float, aim: np.ndarray,
                    keep_moving: bool, creep_speed: float, recover_speed: float, fan: np.ndarray, slack: float,
-                   owners=None, blur=None, rho_speed=None):
+                   owners=None, blur=None, rho_speed=None, ground=None):
     """:func:`compiled_law` for ``(M, D)`` real arrays (docs/robust-law.md, "In D dimensions").
 
     Args:
@@ -1528,6 +1598,8 @@ def compiled_law_d(position, velocity, steer, a_max, v_max, n: int, *, d_min: fl
         aim: ``(3,)`` the right-of-way aim's coefficients in the heading's frame
             (:func:`shield.robust.options.aim_coefficients`); fan: ``(F, 3)`` the candidates'
             (``shield.robust.options.FAN_SPACE``).
+        ground: the altitude of the ground plane every vehicle keeps, m, or None (docs/robust-law.md, "The ground
+            plane").
         The others as :func:`compiled_law`.
 
     Returns:
@@ -1539,4 +1611,5 @@ def compiled_law_d(position, velocity, steer, a_max, v_max, n: int, *, d_min: fl
                   np.ascontiguousarray(steer, dtype=float), np.ascontiguousarray(a_max, dtype=float), limit, int(n),
                   float(d_min), float(dt), np.ascontiguousarray(aim, dtype=float), bool(keep_moving),
                   float(creep_speed), float(recover_speed), np.ascontiguousarray(fan, dtype=float), float(slack),
-                  _flat(owners, np.int64), _flat(blur, float), _flat(rho_speed, float))
+                  _flat(owners, np.int64), _flat(blur, float), _flat(rho_speed, float), ground is not None,
+                  0.0 if ground is None else float(ground))

@@ -252,13 +252,16 @@ def rescue_column(recovering, owner, src, dst, position, size: int, points: Poin
 
 
 def candidate_table(base, heading, desired, brake, a, velocity, limit, dt: float, fan, keep_moving: bool,
-                    rescue=None, points: Points = PLANE):
+                    rescue=None, points: Points = PLANE, climb: bool = False, least_change=None):
     """The right-of-way rule's candidate inputs of overriding vehicles and their costs, one table for both
     certificates (docs/robust-law.md, "Switching law"; :mod:`shield.robust.timed`, "Rule").
 
     Columns: the ``desired`` input (the right-of-way aim); ``a`` times each factor of ``fan`` on ``heading``; half
     the vehicle's own input ``base``; coasting; braking (``brake``); with ``rescue``, one more: a full-authority
-    escape for a recovering vehicle (braking again for the others). Each input is taken as the speed limit lets
+    escape for a recovering vehicle (braking again for the others); with ``climb`` (in space, with a ground plane), one
+    more: straight up at full authority, ``a (0, 0, 1)``, which a vehicle falling toward the ground recovers with
+    (docs/robust-law.md, "The ground plane"), and the vehicles of ``least_change`` (``(V,)`` bool: those that recover
+    from the ground) aim at ``base``, as recovering ones do. Each input is taken as the speed limit lets
     the vehicle fly it, and costs ``|input - aim|``, the aim being ``desired``, or ``base`` for a recovering vehicle
     (least change); with ``keep_moving`` coasting and braking (and the repeated braking) cost ``2 a`` more, so any
     certified moving candidate beats them.
@@ -274,7 +277,7 @@ def candidate_table(base, heading, desired, brake, a, velocity, limit, dt: float
             unit direction away from their recovering neighbours; ``(V,)`` bool, where there is none.
 
     Returns:
-        ``(candidates, cost)``, each ``(V, C)``, ``C = F + 4`` (``F + 5`` with ``rescue``).
+        ``(candidates, cost)``, each ``(V, C)``, ``C = F + 4`` (one more with ``rescue``, one more with ``climb``).
     """
     if points.dim == 2:
         columns = [desired[:, None], PRIMITIVE["scaled"](a[:, None], heading[:, None], fan),
@@ -288,9 +291,15 @@ def candidate_table(base, heading, desired, brake, a, velocity, limit, dt: float
     aim = desired
     if rescue is not None:
         rescuing, escape, none = rescue
-        columns[0] = points.where(rescuing, base, desired)[:, None]
+        columns[0] = points.where(rescuing if least_change is None else rescuing | least_change, base, desired)[:, None]
         columns.append(points.where(rescuing & ~none, scaled(a, escape), brake)[:, None])
         aim = columns[0][:, 0]
+    elif least_change is not None:
+        columns[0] = points.where(least_change, base, desired)[:, None]
+        aim = columns[0][:, 0]
+    if climb:
+        up = np.broadcast_to(np.eye(points.dim)[points.dim - 1], (base.shape[0], points.dim))
+        columns.append(points["scaled"](a, up)[:, None])
     # The inputs as the speed limit lets the vehicle fly them (braking is never changed).
     candidates = points["limited"](velocity[:, None], np.concatenate(columns, axis=1), limit, a[:, None], dt)
     cost = points["cost"](candidates, aim[:, None])  # at most 2 a
@@ -300,3 +309,25 @@ def candidate_table(base, heading, desired, brake, a, velocity, limit, dt: float
         if rescue is not None:
             cost[~rescuing, coast + 2] += 2.0 * a[~rescuing]  # the repeated braking column
     return candidates, cost
+
+
+def tie_break(cost: np.ndarray, a: np.ndarray, index: np.ndarray):
+    """The right-of-way rule's choice among certified candidates (docs/robust-law.md, "Ties"), as the compiled loops
+    make it, under both certificates.
+
+    Args:
+        cost: ``(V, C)`` m/s^2, ``inf`` where a candidate is not certified.
+        a: ``(V,)`` each vehicle's a_max, m/s^2.
+        index: ``(V,)`` each vehicle's index in its row.
+
+    Returns:
+        ``(choice, found)``: ``(V,)`` int64 columns and ``(V,)`` bool, whether any candidate is certified. The
+        certified candidates within ``TIE a`` of the cheapest (``shield.robust.compiled.tied_kernel``) are tied; of those
+        an even vehicle takes the lowest column and an odd one the highest (``shield.robust.compiled.preferred_kernel``).
+    """
+    best = np.min(cost, axis=1)
+    found = np.isfinite(best)
+    tied = np.isfinite(cost) & PRIMITIVE["tied"](cost, best[:, None], a[:, None])
+    lowest = np.argmax(tied, axis=1)
+    highest = cost.shape[1] - 1 - np.argmax(tied[:, ::-1], axis=1)
+    return np.where(index % 2 == 0, lowest, highest), found

@@ -17,10 +17,10 @@ from ca_env.config import A_MAX_RANGE, D_MIN_RANGE, DT_RANGE, VELOCITY_LIMIT, Ra
 from shield.geometry import pair_mask
 from shield.robust import compiled
 from shield.robust.options import (FAN, FAN_SPACE, SLACK, Decision, RobustOptions, aim_coefficients, check_positions,
-                                   flat_mask, per_vehicle)
+                                   checked_ground, flat_mask, per_vehicle)
 from shield.robust.primitives import (PLANE, PRIMITIVE, SPACE, Points, as_complex, candidate_table, direction, points_of,
                                       recovery_accepts, rescue_column, right_of_way_heading, segment_distance,
-                                      stopping_length, uncertainty_radius)
+                                      stopping_length, tie_break, uncertainty_radius)
 from shield.robust.regions import NO_REGIONS, CorridorRegions
 from shield.separation import cone_separates
 
@@ -139,6 +139,38 @@ def certified_start(positions, velocities, *, d_min, a_max, dt, non_cooperative=
     positions = _checked_states("certified_start", positions, velocities, d_min, a_max, dt, non_cooperative)[0]
     return pair_mask(positions.shape[:-2], positions.shape[-2], uncertified_pairs(
         positions, velocities, d_min=d_min, a_max=a_max, dt=dt, non_cooperative=non_cooperative))
+
+
+def below_ground(positions, velocities, *, ground, a_max, dt) -> np.ndarray:
+    """The vehicles outside the ground's start condition: those whose stopping segment dips below the plane
+    ``z = ground`` (its lowest point, an end, below ``ground``; docs/robust-law.md, "The ground plane").
+
+    From a start where no vehicle is below ground (and every pair is certified, :func:`certified_start`), every
+    vehicle running the law with the option ``ground``, no vehicle's centre goes below the plane at any time.
+    Vehicles at rest meet it exactly when they are at or above the plane.
+
+    Args:
+        positions, velocities: ``(..., N, 3)`` m, m/s.
+        ground: the plane's altitude, m (finite, within :data:`shield.robust.POSITION_RANGE` of 0).
+        a_max: scalar or ``(..., N)`` m/s^2.
+        dt: control period, s.
+
+    Returns:
+        ``(..., N)`` bool, True where the vehicle is outside the condition.
+
+    Raises:
+        ValueError: naming the argument, as :func:`uncertified_pairs`, for positions that are not 3-D, or for a
+            ``ground`` that is not a finite altitude within the range.
+    """
+    positions, velocities, a_max = _checked_states("below_ground", positions, velocities, 1.0, a_max, dt, None)
+    if positions.shape[-1] != 3:
+        raise ValueError(f"below_ground: positions must have shape (..., N, 3) (the plane z = ground is in space), "
+                         f"got {positions.shape}")
+    if ground is None:
+        raise ValueError("below_ground: ground must be an altitude, m, got None")
+    ground = checked_ground(ground, "below_ground")
+    start, end = _stopping_segments(positions, velocities, a_max, dt)
+    return np.minimum(start[..., 2], end[..., 2]) < ground
 
 
 def _checked_states(where: str, positions, velocities, d_min, a_max, dt, non_cooperative):
@@ -359,26 +391,32 @@ def _recovers(src, dst, inputs, state: "State", dt: float, recover_speed: float,
                             src < dst, dt, recover_speed, SLACK, points)
 
 
-
-def _tie_break(cost: np.ndarray, a: np.ndarray, index: np.ndarray):
-    """The rule's choice among certified candidates (docs/robust-law.md, "Ties"), as the compiled loop makes it.
+def _keeps_ground(src, inputs, middle, end, state: State, dt: float, ground: float, grounding, recover_speed: float):
+    """Whether inputs keep vehicles ``src`` above the ground plane ``z = ground`` (docs/robust-law.md, "The ground
+    plane"): the ground certificate (:func:`shield.robust.compiled.ground_clear_kernel`: the step and the stopping
+    segment after it at or above ``ground`` plus the slack), or, for the vehicles that recover from the ground
+    (``grounding``), the recovery rule along ``+z`` (:func:`shield.robust.primitives.recovery_accepts`).
 
     Args:
-        cost: ``(V, C)`` m/s^2, ``inf`` where a candidate is not certified.
-        a: ``(V,)`` each vehicle's a_max, m/s^2.
-        index: ``(V,)`` each vehicle's index in its row.
+        src: indices into the flat arrays, broadcastable against ``inputs``' leading axes (``(M,)`` or ``(V, 1)``).
+        inputs, middle, end: ``(..., 3)`` the inputs (m/s^2), their step ends and stopping segments' ends (m)
+            (:func:`_step_and_stop`).
+        grounding: bool, broadcastable like ``src``.
 
     Returns:
-        ``(choice, found)``: ``(V,)`` int64 columns and ``(V,)`` bool, whether any candidate is certified. The
-        certified candidates within ``TIE a`` of the cheapest (``shield.robust.compiled.tied_kernel``) are tied; of those
-        an even vehicle takes the lowest column and an odd one the highest (``shield.robust.compiled.preferred_kernel``).
+        Bool of ``inputs``' leading shape.
     """
-    best = np.min(cost, axis=1)
-    found = np.isfinite(best)
-    tied = np.isfinite(cost) & PRIMITIVE["tied"](cost, best[:, None], a[:, None])
-    lowest = np.argmax(tied, axis=1)
-    highest = cost.shape[1] - 1 - np.argmax(tied[:, ::-1], axis=1)
-    return np.where(index % 2 == 0, lowest, highest), found
+    clear = PRIMITIVE["ground_clear"](state.position[src, 2], state.velocity[src, 2], inputs[..., 2], middle[..., 2],
+                                      end[..., 2], dt, ground + SLACK)
+    rows = np.flatnonzero(np.reshape(grounding, -1))  # each row is one vehicle, all of it recovering or not
+    if rows.size:
+        own = np.reshape(src, -1)[rows]
+        # The recovery rule of a pair (docs/robust-law.md, "Recovery") with the ground below: u = +z.
+        up = np.broadcast_to(np.array([0.0, 0.0, 1.0]), (rows.size, 3))
+        clear = clear.copy()
+        clear[rows] = recovery_accepts(up, state.velocity[own], state.a_max[own], inputs[rows],
+                                       np.ones(rows.size, dtype=bool), dt, recover_speed, SLACK, SPACE)
+    return clear
 
 
 class StoppingCertificate:
@@ -393,6 +431,7 @@ class StoppingCertificate:
         ``radii`` is not used (the corridors' ``blur`` and ``rho_speed`` carry the sets)."""
         turn, keep_moving, creep_speed = options.turn, options.keep_moving, options.creep_speed
         recover_speed, separate, separate_moving = options.recover_speed, options.separate, options.separate_moving
+        ground = options.ground  # None, or the plane z = ground every vehicle keeps (dim 3; docs/robust-law.md)
         m = position.shape[0]
         active = np.zeros(m, dtype=bool)
         threats = np.zeros(m, dtype=np.int64)
@@ -406,7 +445,7 @@ class StoppingCertificate:
                 position, velocity, steer, a_max, v_max, n, d_min=d_min, dt=dt,
                 aim=aim_coefficients(compiled.right_of_way_turn(turn)), keep_moving=keep_moving,
                 creep_speed=creep_speed, recover_speed=recover_speed, fan=FAN_SPACE, slack=SLACK, owners=owners,
-                blur=blur, rho_speed=rho_speed)
+                blur=blur, rho_speed=rho_speed, ground=ground)
             return Decision(result, active, threats, regions)
         if options.engine == "compiled":
             # The same steps as below, as one compiled loop (shield.robust.compiled).
@@ -441,7 +480,7 @@ class StoppingCertificate:
             k = np.broadcast_to(owners[:, None], others.shape)
             keep = (others != k) & (points["modulus"](position[others] - position[k]) < d_min + reach[others] + reach[k])
             k, l = k[keep], others[keep]
-        if k.size == 0:
+        if k.size == 0 and ground is None:
             return Decision(result, active, threats, regions)
         corridor_end = points["segment_end"](position, velocity, length)
         if free is not None:
@@ -453,7 +492,7 @@ class StoppingCertificate:
         segment_distance = points["segment_distance"]
         corridor_gap = segment_distance(position[k], state.corridor_end[k], position[l], state.corridor_end[l])
         threat = corridor_gap < d_min + rho[k] + rho[l] + (0.0 if blur is None else blur[k] + blur[l])
-        if not np.count_nonzero(threat):
+        if not np.count_nonzero(threat) and ground is None:
             return Decision(result, active, threats, regions)
         k, l, corridor_gap = k[threat], l[threat], corridor_gap[threat]
         src = np.concatenate([k, l])
@@ -479,7 +518,7 @@ class StoppingCertificate:
         # than d_min can be outside S: those alone are measured.
         recovering = None  # (P,) bool over the directed threat pairs, where any pair recovers
         threshold = certified_gap(d_min)  # the certificate's, so that no pair is left between the two
-        if np.minimum.reduce(corridor_gap) < threshold:
+        if corridor_gap.size and np.minimum.reduce(corridor_gap) < threshold:
             close = np.flatnonzero(corridor_gap < threshold)
             tk, tl = k[close], l[close]
             stop_end = points["segment_end"](position, velocity, stopping_length(speed, a_max, dt))
@@ -510,6 +549,14 @@ class StoppingCertificate:
         if recovering is not None:
             fails = np.where(recovering, ~_recovers(src, dst, steer[src], state, dt, recover_speed, points), fails)
         active = np.bincount(src[fails], minlength=m) > 0
+        grounding = None  # (M,) bool, the vehicles that recover from the ground, with a ground
+        if ground is not None:
+            # Every vehicle keeps the ground, threatened or not (docs/robust-law.md, "The ground plane").
+            stop_end = points["segment_end"](position, velocity, stopping_length(speed, a_max, dt))
+            grounding = PRIMITIVE["ground_recovering"](position[:, 2], stop_end[:, 2], velocity[:, 2], ground, SLACK)
+            everyone = np.arange(m)
+            middle, end = _step_and_stop(everyone, steer, state, dt, points)
+            active |= ~_keeps_ground(everyone, steer, middle, end, state, dt, ground, grounding, recover_speed)
         if creep_speed > 0:
             # Inside an avoid set and nearly at rest: follow the right-of-way rule even where the
             # nominal would pass, so that a jammed group keeps turning the same way instead of
@@ -575,12 +622,16 @@ class StoppingCertificate:
         # Each vehicle's own speed limit (-1: none, as the compiled loop takes it).
         own_limit = -1.0 if v_max is None else (v_max if np.ndim(v_max) == 0 else v_max[vehicles][:, None])
         candidates, cost = candidate_table(base, heading, desired, brake, a, velocity[vehicles], own_limit, dt,
-                                           FAN if points.dim == 2 else FAN_SPACE, keep_moving, rescue, points)
+                                           FAN if points.dim == 2 else FAN_SPACE, keep_moving, rescue, points,
+                                           climb=ground is not None,
+                                           least_change=None if grounding is None else grounding[vehicles])
 
         def certified(inputs: np.ndarray) -> np.ndarray:
             """``(V, C)`` whether each vehicle's inputs ``(V, C)`` pass the certificate against all its threats."""
             count = inputs.shape[1]
             middle, end = _step_and_stop(vehicles[:, None], inputs, state, dt, points)
+            grounded = None if ground is None else _keeps_ground(vehicles[:, None], inputs, middle, end, state, dt,
+                                                                 ground, grounding[vehicles][:, None], recover_speed)
             middle, end = middle[owner], end[owner]
             ok = segment_distance(middle, end, position[dst, None], state.corridor_end[dst, None]) >= after[:, None]
             ok &= _chords_clear(src, dst, middle, coast_gap, reach, during, state, points)
@@ -591,10 +642,11 @@ class StoppingCertificate:
                                            recover_speed, points)
             failures = np.bincount((owner[:, None] * count + np.arange(count)).ravel(), weights=(~ok).ravel(),
                                    minlength=vehicles.size * count)
-            return failures.reshape(vehicles.size, count) == 0
+            passed = failures.reshape(vehicles.size, count) == 0
+            return passed if grounded is None else passed & grounded
 
         safe = certified(candidates)
-        choice, found = _tie_break(np.where(safe, cost, np.inf), a, vehicles % n)
+        choice, found = tie_break(np.where(safe, cost, np.inf), a, vehicles % n)
         chosen = candidates[np.arange(vehicles.size), choice]
         result[vehicles] = points.where(found, chosen, brake)
         return Decision(result, active, threats, regions)
