@@ -12,7 +12,9 @@ report (``train/validate.py``) and users can check the laws against an independe
   (docs/paper-notes.md section 2);
 * :func:`coasting_starts`: starts where the non-cooperative vehicles coast at random
   velocities and every pair meets the robust law's invariant (the scenes of its
-  non-cooperative claim, for tests and docs/conditions/noncoop_rays.py).
+  non-cooperative claim, for tests and docs/conditions/noncoop_rays.py);
+* :func:`robust_on_both_engines`: the robust law under its numpy and compiled engines, which must
+  agree bit for bit.
 
 They are slow (hundreds of trajectories per state) and meant for a few thousand states.
 Conventions as in :mod:`shield.two_vehicle`: batch axes in front, planar vectors on the last
@@ -24,9 +26,10 @@ from __future__ import annotations
 import numpy as np
 
 from shield.geometry import EPS, norm
+from shield.robust import robust_law
 
 __all__ = ["brute_force_in_avoid_set", "brute_force_max_min_distance", "coasting_starts",
-           "min_distance_constant_acceleration"]
+           "min_distance_constant_acceleration", "robust_on_both_engines"]
 
 
 def _f(x) -> np.ndarray:
@@ -148,3 +151,23 @@ def coasting_starts(config, seeds, rng, moving: bool = True) -> dict:
         else:
             raise ValueError(f"no certified coasting start found for seed {seeds[b]} in 1000 draws")
     return dict(positions=core.positions.copy(), velocities=velocities)
+
+
+def robust_on_both_engines(positions, velocities, nominal, **options):
+    """:func:`shield.robust.robust_law` under ``engine="numpy"`` and ``engine="compiled"``; the numpy result.
+
+    Args:
+        positions, velocities, nominal: ``(..., N, D)`` m, m/s, m/s^2.
+        **options: the law's keywords (``d_min``, ``a_max``, ``dt`` and its options), the same for both engines.
+
+    Raises:
+        AssertionError: naming the first field (accelerations, nominal, active, engaged, threats) whose shape or
+            bits differ between the engines.
+    """
+    results = [robust_law(np.asarray(positions, float), np.asarray(velocities, float), np.asarray(nominal, float),
+                          engine=engine, **options) for engine in ("numpy", "compiled")]
+    for field in ("accelerations", "nominal", "active", "engaged", "threats"):
+        a, b = getattr(results[0], field), getattr(results[1], field)
+        if a.shape != b.shape or not np.array_equal(a, b):
+            raise AssertionError(f"the engines differ in {field}")
+    return results[0]

@@ -16,6 +16,7 @@ from ca_env import EnvConfig, SwarmCore
 from ca_env.dynamics import integrate
 from shield import Shield
 from shield.robust import below_ground, compensated_claim, robust_law, robust_view_law, stopping_length
+from shield.testing import robust_on_both_engines
 
 D_MIN, A_MAX, DT = 2.0, 1.7, 0.05
 UP = np.array([0.0, 0.0, A_MAX])
@@ -23,12 +24,7 @@ UP = np.array([0.0, 0.0, A_MAX])
 
 def _both(positions, velocities, nominal, **options):
     """The law under both engines, which must agree bit for bit; the numpy engine's result."""
-    results = [robust_law(np.asarray(positions, float), np.asarray(velocities, float), np.asarray(nominal, float),
-                          d_min=D_MIN, a_max=A_MAX, dt=DT, engine=engine, **options) for engine in ("numpy", "compiled")]
-    for field in ("accelerations", "nominal", "active", "engaged", "threats"):
-        a, b = getattr(results[0], field), getattr(results[1], field)
-        assert a.shape == b.shape and np.array_equal(a, b), field
-    return results[0]
+    return robust_on_both_engines(positions, velocities, nominal, d_min=D_MIN, a_max=A_MAX, dt=DT, **options)
 
 
 def _ground_script():

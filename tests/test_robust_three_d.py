@@ -10,18 +10,14 @@ from shield import Shield
 from shield.robust import certified_start, robust_law, robust_view_law, stopping_gaps, stopping_length
 from shield.robust.options import FAN_SPACE, SLACK
 from shield.robust.primitives import SPACE
+from shield.testing import robust_on_both_engines
 
 D_MIN, A_MAX, DT = 2.0, 1.7, 0.05
 
 
 def _both(positions, velocities, nominal, **options):
     """The law under both engines, which must agree bit for bit; the numpy engine's result."""
-    results = [robust_law(np.asarray(positions, float), np.asarray(velocities, float), np.asarray(nominal, float),
-                          d_min=D_MIN, a_max=A_MAX, dt=DT, engine=engine, **options) for engine in ("numpy", "compiled")]
-    for field in ("accelerations", "nominal", "active", "engaged", "threats"):
-        a, b = getattr(results[0], field), getattr(results[1], field)
-        assert a.shape == b.shape and np.array_equal(a, b), field
-    return results[0]
+    return robust_on_both_engines(positions, velocities, nominal, d_min=D_MIN, a_max=A_MAX, dt=DT, **options)
 
 
 # --- hand values ---------------------------------------------------------------------------------

@@ -60,8 +60,8 @@ PRIMITIVE = {name[: -len("_kernel")]: _compile_ufunc(getattr(compiled, name), si
 
 def _compile_gufunc(function_name: str, signature: str, layout: str):
     """The D-dimensional primitive :data:`shield.robust.compiled.PRIMITIVES_D` names as a numpy generalized ufunc of
-    ``layout``, built from the function the compiled loop calls (its machine code cached on disk where numba can
-    write); ``numpy.vectorize`` of the plain Python function under ``NUMBA_DISABLE_JIT=1``."""
+    ``layout``, built from the function the compiled loop calls (compiled in each process, not cached on disk);
+    ``numpy.vectorize`` of the plain Python function under ``NUMBA_DISABLE_JIT=1``."""
     kernel = getattr(compiled, function_name)
     function = getattr(kernel, "py_func", kernel)
     if numba.config.DISABLE_JIT:
@@ -75,10 +75,9 @@ def _compile_gufunc(function_name: str, signature: str, layout: str):
             function(*arguments, out)
             return out
         return np.vectorize(vector, signature=layout)
-    try:
-        return numba.guvectorize([signature], layout, cache=True)(function)
-    except RuntimeError:  # no writable cache location: compile each time
-        return numba.guvectorize([signature], layout)(function)
+    # Not cached on disk: two processes that built these from a cold cache at once (the test suite's two workers)
+    # crashed (a segmentation fault in the first 3-D call, 2026-12-24); each process compiles them (about 20, small).
+    return numba.guvectorize([signature], layout)(function)
 
 
 class Points:
