@@ -72,11 +72,14 @@ def test_core_bench_steps_through_the_shield():
 
 
 def test_against_runs_the_same_benchmark_on_another_tree(capsys, tmp_path):
+    import json
+
     here = Path(bench.__file__).resolve().parents[1]
-    assert bench.main(["scale", "--n-agents", "100", "--repeats", "1", "--against", str(here), "--rounds", "1"]) == 0
+    assert bench.main(["scale", "--n-agents", "100", "--repeats", "1", "--against", str(here), "--rounds", "1",
+                       "--json", str(tmp_path / "rows.json")]) == 0
     out = capsys.readouterr().out
     assert "ratio" in out and "base" in out
-    rows = bench.side_by_side("bench_scale", [dict(sizes=[100], repeats=1)], here, rounds=1)
+    rows = json.loads((tmp_path / "rows.json").read_text())
     assert rows[0]["threatened"] == rows[0]["base_threatened"] and rows[0]["ratio"] > 0
     with pytest.raises(SystemExit) as error:
         bench.main(["scale", "--against", str(tmp_path)])

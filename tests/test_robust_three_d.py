@@ -81,10 +81,14 @@ def test_the_segment_distance_in_space_against_brute_force():
     b[:50] = a[:50]  # points
     e[50:100] = c[50:100] + 2.0 * (b[50:100] - a[50:100])  # parallel
     got = SPACE["segment_distance"](a, b, c, e)
+    # Brute force: 401 points along the first segment, each one's exact distance to the second (its projection
+    # clipped to the segment), the least of them.
     s = np.linspace(0.0, 1.0, 401)
     one = a[:, None, :] + s[None, :, None] * (b - a)[:, None, :]
-    two = c[:, None, :] + s[None, :, None] * (e - c)[:, None, :]
-    brute = np.linalg.norm(one[:, :, None, :] - two[:, None, :, :], axis=-1).min(axis=(1, 2))
+    axis = (e - c)[:, None, :]
+    length2 = np.maximum(np.sum(axis * axis, axis=-1, keepdims=True), 1e-300)
+    t = np.clip(np.sum((one - c[:, None, :]) * axis, axis=-1, keepdims=True) / length2, 0.0, 1.0)
+    brute = np.linalg.norm(one - (c[:, None, :] + t * axis), axis=-1).min(axis=1)
     assert np.all(got <= brute + 1e-12)  # a distance of two of the segments' points: never above the sampled one
     assert np.all(got >= brute - 0.05)  # and close to it (the grid's resolution)
     # Crossing in space: zero (rounding aside); the planar kernel's value where z = 0.

@@ -282,9 +282,11 @@ def test_a_pair_crossing_apart_in_time_is_left_alone_where_the_stopping_certific
     assert head_on.active.all()
 
 
-@pytest.mark.parametrize("engine", ["numpy", "compiled"])
-@pytest.mark.parametrize("dt", [0.02, 0.05, 0.1])
-@pytest.mark.parametrize("nominal", ["goal", "pursuer", "random"])
+# Every period and nominal on the compiled engine; the numpy engine, which flies the same inputs (the identity tests
+# below and tests/test_robust_compiled.py), at the coarse period only.
+@pytest.mark.parametrize("nominal, dt, engine", [(nominal, dt, "compiled") for nominal in ("goal", "pursuer", "random")
+                                                 for dt in (0.02, 0.05, 0.1)]
+                         + [(nominal, 0.1, "numpy") for nominal in ("goal", "pursuer", "random")])
 def test_zero_violations_over_many_seeds(dt, nominal, engine):
     config = EnvConfig(scenario="random", n_agents=12, dt=dt, max_steps=int(25 / dt), scenario_params={"spacing": 6.0})
     policy = {"goal": GoalSeeker.for_config(config), "pursuer": Pursuer(), "random": RandomPolicy(0)}[nominal]
@@ -296,8 +298,8 @@ def test_zero_violations_over_many_seeds(dt, nominal, engine):
 
 
 @pytest.mark.parametrize("scenario, n, options", [
-    ("antipodal", 16, {}), ("antipodal", 32, {}), ("rings", None, {}), ("converging_ring", 24, {}),
-    ("random", 64, {"v_max": 2.0}), ("antipodal", 8, {"keep_moving": False}),
+    ("antipodal", 16, {}), ("rings", None, {}), ("converging_ring", 24, {}), ("antipodal", 8, {"keep_moving": False}),
+    # the larger scenes on the compiled engine, which flies the numpy engine's inputs
     ("antipodal", 32, {"engine": "compiled"}), ("random", 64, {"v_max": 2.0, "engine": "compiled"}),
 ])
 def test_zero_violations_on_the_symmetric_scenes(scenario, n, options):
@@ -325,16 +327,17 @@ def test_options_the_timed_certificate_does_not_cover_are_refused(option, value)
 ], ids=["broadcast", "latency-loss", "noise", "all"])
 def test_zero_violations_on_received_views(conditions):
     """Each vehicle decides from its own received view (ca_env.comms), the law compensating for the conditions'
-    bounds; both engines, which also take the same inputs here."""
+    bounds: six seeds on the compiled engine; on the first two, the numpy engine gives the same metrics."""
     config = EnvConfig(scenario="random", n_agents=12, max_steps=500, scenario_params={"spacing": 6.0}, **conditions)
     for policy in (GoalSeeker.for_config(config), Pursuer()):
-        runs = [rollout(config, policy, seeds=range(6), law="robust",
-                        shield_options={"certificate": "timed", "engine": engine}).metrics
-                for engine in ("numpy", "compiled")]
-        for metrics in runs:
-            assert metrics["violations"] == 0 and metrics["min_separation"] >= D_MIN
-            assert metrics["intervention_rate"] > 0
-        assert runs[1]["mean_correction"] == runs[0]["mean_correction"]
+        def run(engine, seeds):
+            return rollout(config, policy, seeds=seeds, law="robust",
+                           shield_options={"certificate": "timed", "engine": engine}).metrics
+
+        metrics = run("compiled", range(6))
+        assert metrics["violations"] == 0 and metrics["min_separation"] >= D_MIN
+        assert metrics["intervention_rate"] > 0
+        assert run("numpy", range(2)) == run("compiled", range(2))
 
 
 def test_zero_violations_with_a_heterogeneous_fleet():
