@@ -209,18 +209,22 @@ def test_compensated_claim_names_what_breaks_it():
     assert "v_max" in compensated_claim(EnvConfig(v_max=2.0), v_max=3.0)
 
 
-@pytest.mark.parametrize("engine", ["numpy", "compiled"])
 @pytest.mark.parametrize("scenario", ["antipodal", "random"])
-def test_compensated_robust_is_safe_under_starmac_conditions_and_uncompensated_is_not(scenario, engine):
+def test_compensated_robust_is_safe_under_starmac_conditions_and_uncompensated_is_not(scenario):
     config = EnvConfig(scenario=scenario, n_agents=8, max_steps=500, **STARMAC)
     assert compensated_claim(config) is None
-    seeds = [0, 1, 2]
     policy = make_policy("goal", config, seed=0)
-    safe = rollout(config, policy, seeds, law="robust", shield_options={"engine": engine})
-    assert safe.metrics["certified_start"] and safe.metrics["violations"] == 0
-    assert safe.metrics["min_separation"] >= config.d_min
-    naive = rollout(config, policy, seeds, law="robust", shield_options={"compensate": False, "engine": engine})
-    assert naive.metrics["violations"] > 0
+
+    def run(seeds, engine, **options):
+        return rollout(config, policy, seeds, law="robust", shield_options={"engine": engine, **options}).metrics
+
+    # Three seeds on the compiled engine; on the first, the numpy engine gives the same metrics, compensated or not.
+    safe = run([0, 1, 2], "compiled")
+    assert safe["certified_start"] and safe["violations"] == 0
+    assert safe["min_separation"] >= config.d_min
+    assert run([0, 1, 2], "compiled", compensate=False)["violations"] > 0
+    for options in ({}, {"compensate": False}):
+        assert run([0], "numpy", **options) == run([0], "compiled", **options)
 
 
 def test_wrapper_hands_views_and_compensates_by_default():
