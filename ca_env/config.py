@@ -429,6 +429,12 @@ class EnvConfig:
         return np.arange(self.n_agents) < self.non_cooperative
 
     @property
+    def ground_plane(self) -> float | None:
+        """The height of the ground plane, m, of a 3-D scene on the ground (``scenario_params`` ``ground=True``,
+        :mod:`ca_env.scenarios`: the plane z = 0); None for every other scene."""
+        return 0.0 if self.dim == 3 and self.scenario_params.get("ground") else None
+
+    @property
     def has_conditions(self) -> bool:
         """Whether any communication or sensing condition is on (:mod:`ca_env.comms`); off: perfect information."""
         return any(getattr(self, name) > 0 for name in CONDITION_FIELDS)

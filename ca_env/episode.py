@@ -27,6 +27,9 @@ Metric definitions (all counted from the vehicles' actual sampled positions):
   separation ellipsoid (``EnvConfig.d_min_z``, 3-D), pair-steps with one vehicle inside the
   other's ellipsoid of radii ``d_min`` (horizontal) and ``d_min_z`` (vertical).
 * ``violations_per_1000_agent_steps``: ``1000 * violations / agent_steps``.
+* ``ground_violations`` and ``min_altitude`` (only in a 3-D scene on the ground,
+  :attr:`ca_env.config.EnvConfig.ground_plane`): vehicle-samples with a centre below the
+  plane, start included, and the lowest centre's height above it (m).
 * ``episodes_with_violation``: share of episodes with at least one violation.
 * ``min_separation``: smallest pair distance seen at any step (m), start included (with
   ``d_min_z``: in the ellipsoid's metric ``sqrt(dx^2 + dy^2 + (dz d_min / d_min_z)^2)``,
@@ -357,6 +360,7 @@ def episode_metrics(
     arrival_step: np.ndarray, active_steps: np.ndarray, correction_sum: np.ndarray, deadlocked: np.ndarray,
     dt: float, task: tuple[list[dict[str, Any]], dict[str, Any]] | None = None,
     counters: dict[str, np.ndarray] | None = None, reference_time: np.ndarray | None = None,
+    ground: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """Every episode metric (module docstring), per episode and over all of them.
 
@@ -376,6 +380,8 @@ def episode_metrics(
             or None (then no ``counters`` key is written).
         reference_time: ``(E, N)`` each vehicle's unshielded reference time to goal, s
             (:func:`reference_time_to_goal`), or None (then ``timely_goals`` is None).
+        ground: ``((E,) int, (E,) m)`` the vehicle-samples below the ground plane and the lowest centre's
+            height above it, or None (no ground: no ``ground_violations`` or ``min_altitude`` key).
 
     Returns:
         ``(episodes, summary)``: one dict per episode (``steps``, ``violations``,
@@ -432,6 +438,11 @@ def episode_metrics(
         "deadlocked": int(deadlocked.sum()),
         "timely_goals": None if timely is None else float(timely.mean()),
     }
+    if ground is not None:
+        below, lowest = ground
+        for k, episode in enumerate(episodes):
+            episode.update(ground_violations=int(below[k]), min_altitude=float(lowest[k]))
+        summary.update(ground_violations=int(np.sum(below)), min_altitude=float(np.min(lowest)))
     if task is not None:
         task_episodes, task_summary = task
         for episode, extra in zip(episodes, task_episodes):
@@ -474,6 +485,10 @@ class EpisodeTally:
         self.counters: dict[str, np.ndarray] = {}  # name -> (B,) per-copy sums, made at a law's first count
         self._rows = np.arange(b)  # every copy: the rows add() writes without a mask
         self.task = core.task.tally(core)  # the task's own metrics (ca_env.task.TaskTally), or None
+        # A scene on the ground: vehicle-samples below the plane and the lowest centre (EnvConfig.ground_plane).
+        self.ground = core.config.ground_plane
+        self.below_ground = np.zeros(b, dtype=np.int64)
+        self.min_altitude = np.full(b, np.inf)
         self.start(np.arange(b))
 
     def start(self, index: np.ndarray) -> None:
@@ -490,6 +505,10 @@ class EpisodeTally:
         for values in self.counters.values():
             values[index] = 0
         self.trail[0, index] = core.positions[index]
+        if self.ground is not None:
+            altitude = core.positions[index, :, 2] - self.ground  # (len(index), N), m
+            self.below_ground[index] = (altitude < 0.0).sum(axis=-1)
+            self.min_altitude[index] = altitude.min(axis=-1)
         config = core.config
         self.reference_time[index] = reference_time_to_goal(
             np.linalg.norm(core.goals[index] - core.positions[index], axis=-1) - config.goal_tolerance,
@@ -524,6 +543,10 @@ class EpisodeTally:
         else:
             rows = np.flatnonzero(alive)
             self.trail[self.steps[rows] % (self.window + 1), rows] = self.core.positions[rows]
+        if self.ground is not None:
+            altitude = self.core.positions[..., 2] - self.ground  # (B, N), m
+            np.add(self.below_ground, (altitude < 0.0).sum(axis=-1), out=self.below_ground, where=alive)
+            np.minimum(self.min_altitude, altitude.min(axis=-1), out=self.min_altitude, where=alive)
         if self.task is not None:
             self.task.add(self.steps, alive)
 
@@ -544,6 +567,7 @@ class EpisodeTally:
             dt=self.dt, task=None if self.task is None else self.task.finish(index, self.dt),
             counters={name: values[index] for name, values in self.counters.items()} or None,
             reference_time=self.reference_time[index],
+            ground=None if self.ground is None else (self.below_ground[index], self.min_altitude[index]),
         )
 
 

@@ -276,8 +276,8 @@ def _bind_robust(config, options: dict) -> dict:
 def _bind_bvc(config, options: dict) -> dict:
     """A 3-D scene on the ground (``scenario_params`` ``ground=True``, :mod:`ca_env.scenarios`) gives ``bvc`` its
     ground plane z = 0 as the ``ground`` option; options the caller names take precedence."""
-    if getattr(config, "dim", 2) == 3 and config.scenario_params.get("ground"):
-        options = {"ground": 0.0, **options}
+    if config.ground_plane is not None:
+        options = {"ground": config.ground_plane, **options}
     return options
 
 

@@ -561,6 +561,9 @@ def format_table(summary: dict[str, Any]) -> str:
         f"  violations / 1000 agent-steps        {number(metrics['violations_per_1000_agent_steps'])}",
         f"  episodes with a violation            {number(metrics['episodes_with_violation'])}",
         f"  min separation (m)                   {number(metrics['min_separation'])}",
+        *([f"  below the ground (vehicle-samples)   {metrics['ground_violations']}",
+           f"  lowest centre above the ground (m)   {number(metrics['min_altitude'])}"]
+          if "ground_violations" in metrics else []),
         f"  goals reached                        {number(metrics['goals_reached'])}",
         f"  mean time to goal (s)                {number(metrics['mean_time_to_goal'], 2)}",
         f"  mean episode return                  {number(metrics['mean_return'], 2)}",

@@ -246,6 +246,8 @@ def run_cell(cell: Cell) -> dict[str, Any]:
     out = {k: m[k] for k in keys}
     if "counters" in m:  # the law's own failure counters (peer laws)
         out["counters"] = m["counters"]
+    if "ground_violations" in m:  # a scene on the ground (EnvConfig.ground_plane)
+        out.update(ground_violations=m["ground_violations"], min_altitude=m["min_altitude"])
     if len(cell.seeds) > 1:
         out["seeds"] = list(cell.seeds)
     out.update(steps=result.episodes[0]["steps"], wall_s=time.perf_counter() - start, seed=cell.seeds[0],
