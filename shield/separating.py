@@ -17,8 +17,9 @@ motion-cone test, whose safety argument is :mod:`shield.separation`, "Why it is 
 
 Its claim (:func:`separating_claim`) is :func:`shield.robust.compensated_claim` with its condition 7 (every
 vehicle flies a constant input over each step, and every vehicle runs the law); it fails closed where the
-option's argument is not covered: the compiled engine and the timed certificate refuse it
-(:data:`shield.robust.options.UNCOVERED`), as do non-cooperative vehicles, each with one ``ValueError`` line.
+option's argument is not covered: the timed certificate refuses it (:data:`shield.robust.options.UNCOVERED`), as do
+non-cooperative vehicles, each with one ``ValueError`` line. Both engines run it, with bit-identical outputs
+(``engine="compiled"``: :func:`shield.robust.compiled.cone_separates_kernel`, the one source of the rule).
 Options: those of the robust law but ``separate`` (the cone rule at rest is that rule) and ``separate_moving``
 (always on).
 """
@@ -52,7 +53,7 @@ def robust_separating_law(positions, velocities, nominal_accelerations, *, d_min
 
     Raises:
         ValueError: an option this law fixes or does not take (naming it), or any error of the robust law
-            (the compiled engine and the timed certificate are refused with ``separate_moving``).
+            (the timed certificate is refused with ``separate_moving``).
     """
     _refuse_fixed(NAME, options)
     unknown = sorted(set(options) - set(_OPTION_NAMES))

@@ -45,10 +45,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from shield.robust.primitives import PRIMITIVE
+
 
 def cone_separates(position, velocity, inputs, dt: float, near, far, blur, slack: float) -> np.ndarray:
     """Whether the motion cone of vehicles under ``inputs`` points away from a threat's stopping segment
-    (module docstring, "The test"), complex points ``x + iy``.
+    (module docstring, "The test"), complex points ``x + iy``: the law's primitive
+    :func:`shield.robust.compiled.cone_separates_kernel` as a ufunc, which both engines call.
 
     Args:
         position, velocity: the vehicle's exact state, m, m/s, broadcastable against ``inputs``.
@@ -62,12 +65,4 @@ def cone_separates(position, velocity, inputs, dt: float, near, far, blur, slack
         Bool of the broadcast shape: every nonzero generator ``g`` of ``{v, v + a dt}`` has
         ``g . (p - q) >= |g| (blur + slack)`` for both ends ``q``, and one generator at least is nonzero.
     """
-    ok = np.ones(np.broadcast(position, velocity, inputs, near, far, blur).shape, dtype=bool)
-    moving = np.zeros(ok.shape, dtype=bool)
-    for generator in (np.broadcast_to(velocity, ok.shape), velocity + inputs * dt):
-        size = np.abs(generator)
-        # Re(conj(g) z) is the dot product of g and z as vectors.
-        gap = np.minimum((np.conj(generator) * (position - near)).real, (np.conj(generator) * (position - far)).real)
-        ok &= (size == 0.0) | (gap >= size * (blur + slack))
-        moving |= size > 0.0
-    return ok & moving
+    return PRIMITIVE["cone_separates"](position, velocity, inputs, dt, near, far, blur, slack)

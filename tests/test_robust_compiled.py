@@ -200,7 +200,7 @@ def test_compiled_episodes_are_deterministic_and_safe():
     assert runs[0]["intervention_rate"] > 0
 
 
-@pytest.mark.parametrize("option, value", [("separate", True), ("non_cooperative", np.array([True, False, False]))])
+@pytest.mark.parametrize("option, value", [("non_cooperative", np.array([True, False, False]))])
 def test_options_the_compiled_engine_does_not_cover_are_refused(option, value):
     state = (np.array([[0.0, 0.0], [5.0, 0.0], [10.0, 0.0]]), np.zeros((3, 2)), np.zeros((3, 2)))
     with pytest.raises(ValueError, match=f"engine='compiled' does not cover {option}"):

@@ -1,8 +1,9 @@
 """The robust law's compiled engine, ``robust_law(..., engine="compiled")``, and every numba kernel of the shield.
 
-It covers every option of the law but ``separate`` and non-cooperative vehicles, on exact states
+It covers every option of the law but non-cooperative vehicles, on exact states
 and on the receiver rows of :func:`shield.robust.robust_view_law` (received views, with their
-blur), ``v_max`` included. Its steps, their order and every comparison are those of
+blur), ``v_max``, ``separate`` and ``separate_moving`` included (the separating rules: :func:`separates_kernel`,
+:func:`cone_separates_kernel`, planar). Its steps, their order and every comparison are those of
 :class:`shield.robust.stopping.StoppingCertificate`, the numpy form (the default); ``tests/test_robust_compiled.py``
 holds the two together. What changes is the cost: numpy spends about a hundred calls of a few
 microseconds each on every law call, whatever N is, and at N = 200 those calls, not the
@@ -14,7 +15,7 @@ engaged and active vehicles), over whole episodes. Two things make them so:
 * every formula of the stopping certificate is one scalar primitive below (``*_kernel``: the stopping and
   corridor lengths, rho, the in-step clearance, the segment ends, the step's end and stop, the disk projection,
   the speed limit, braking, the unit direction, the component along it, the repulsion, the candidates and
-  their cost, the recovery rule; the segment distance above). The loop calls them compiled, and
+  their cost, the recovery rule, the separating rules; the segment distance above). The loop calls them compiled, and
   :data:`shield.robust.primitives.PRIMITIVE` exposes them to numpy as ufuncs compiled from the same functions
   (:data:`PRIMITIVES`), so both engines perform the same floating-point operations in the same order. Before,
   numpy's vectorized loops (AVX-512 here) rounded complex products, moduli and quotients otherwise than
@@ -450,6 +451,53 @@ for _name in ("divided_kernel", "stopping_length_kernel", "corridor_length_kerne
 _stopping_length = stopping_length_kernel  # the timed kernels' name for it
 
 
+# The robust law's separating rules (options ``separate`` and ``separate_moving``), planar, under the stopping
+# certificate: one scalar primitive each, which the planar loop (_law) calls compiled and the numpy engine
+# (shield.robust.stopping) and shield.separation.cone_separates call as ufuncs (PRIMITIVES below).
+
+
+def separates_kernel(position, inputs, near, far, blur, slack):  # pragma: no cover - compiled
+    """Whether a vehicle at rest at ``position`` under ``inputs`` (m/s^2) moves straight away from everything a
+    threat's stopping segment can be (option ``separate``; docs/robust-law.md, "Separating from rest"):
+    ``u . (p - q) >= blur + slack`` for ``u = inputs / |inputs|`` and both ends ``q`` (``near``, ``far``, m) of the
+    threat's believed stopping segment, which lies within ``blur`` (m; 0 for exact states) of its true one."""
+    magnitude = abs(inputs)
+    if not magnitude > 0.0:
+        return False
+    unit = divided_kernel(inputs, magnitude)
+    return min(along_kernel(position - near, unit), along_kernel(position - far, unit)) >= blur + slack
+
+
+def cone_separates_kernel(position, velocity, inputs, dt, near, far, blur, slack):  # pragma: no cover - compiled
+    """The motion-cone test of one vehicle against one threat (option ``separate_moving``;
+    :func:`shield.separation.cone_separates`, whose module docstring gives the argument): every nonzero generator
+    ``g`` of ``{v, v + a dt}`` has ``g . (p - q) >= |g| (blur + slack)`` for both ends ``q`` (``near``, ``far``, m)
+    of the threat's believed stopping segment, and one generator at least is nonzero. ``position`` (m),
+    ``velocity`` (m/s): the vehicle's exact state; ``inputs``: its input as it flies it (speed limit applied),
+    m/s^2."""
+    margin = blur + slack
+    size = abs(velocity)
+    # `not >=`: a NaN fails the test (fail closed)
+    if size > 0.0 and not min(along_kernel(position - near, velocity),
+                              along_kernel(position - far, velocity)) >= size * margin:
+        return False
+    generator = velocity + inputs * dt
+    after = abs(generator)
+    if after > 0.0 and not min(along_kernel(position - near, generator),
+                               along_kernel(position - far, generator)) >= after * margin:
+        return False
+    return size > 0.0 or after > 0.0
+
+
+for _name in ("separates_kernel", "cone_separates_kernel"):
+    globals()[_name] = _jit(globals()[_name])
+PRIMITIVES.update({
+    "separates_kernel": "boolean(complex128, complex128, complex128, complex128, float64, float64)",
+    "cone_separates_kernel": "boolean(complex128, complex128, complex128, float64, complex128, complex128, float64, "
+                             "float64)",
+})
+
+
 def right_of_way_turn(turn: float) -> complex:
     """The unit complex factor that turns a heading clockwise by ``turn`` rad (both engines take it from here)."""
     return complex(np.exp(-1j * float(turn)))
@@ -883,9 +931,10 @@ def _closing_plane(i, j, position, velocity, slack, work):  # pragma: no cover -
 
 
 def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_moving, creep_speed,
-         recover_speed, fan, slack, owners, blur, rho_speed):  # pragma: no cover - compiled
+         recover_speed, fan, slack, owners, blur, rho_speed, separate, separate_moving):  # pragma: no cover - compiled
     # owners, blur, rho_speed: empty arrays for exact states; else shield.robust.law.run_law's
     # receiver rows (only each row's own vehicle decides, against its believed neighbours).
+    # separate, separate_moving: the options (separates_kernel at rest, cone_separates_kernel for every vehicle).
     # Every number below comes from the primitives above, as in shield.robust.stopping; the steps are the
     # dimension-free ones above with the plane's kernels.
     m = position.size
@@ -907,12 +956,32 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
         tk, tl, position, coast_end, corridor_end, a_max, rho, blur, d_min, slack, dt)
     recovering = _recovering(tk, tl, gap, position, velocity, speed, a_max, blur, d_min, slack, dt, no_scratch)
     first, mine, threats = _by_vehicle(src, m)
+    # With separate (at rest: velocity exactly 0) or separate_moving (every vehicle), a vehicle may also take an
+    # input that separates it from a threat's believed stopping segment [p_j, stop_end_j] (shield.separation).
+    separating = separate or separate_moving
+    at_rest = np.zeros(m, dtype=np.bool_)
+    stop_end = np.empty(m if separating else 0, dtype=np.complex128)
+    if separating:
+        for i in range(m):
+            at_rest[i] = separate_moving or velocity[i] == 0.0
+            stop_end[i] = segment_end_kernel(position[i], velocity[i], stopping_length_kernel(speed[i], a_max[i], dt))
+    blurred = blur.size > 0
+
+    def separates(i, j, inputs):
+        """Whether vehicle i (at rest, or any with separate_moving) separates from threat j under `inputs`."""
+        margin = blur[j] if blurred else 0.0
+        if separate_moving:
+            return cone_separates_kernel(position[i], velocity[i], inputs, dt, position[j], stop_end[j], margin, slack)
+        return separates_kernel(position[i], inputs, position[j], stop_end[j], margin, slack)
+
     def certified(p, middle, end, inputs):
         """Whether input `inputs` of vehicle src[p] (step end `middle`, stop `end`) passes pair p."""
         i, j = src[p], dst[p]
         if recovering[p]:
             return recovers_kernel(position[i] - position[j], velocity[i], a_max[i], inputs, i < j, dt, recover_speed,
                                    slack)
+        if at_rest[i] and separates(i, j, inputs):
+            return True
         if scalar_segment_distance(middle, end, position[j], corridor_end[j]) < after[p]:
             return False
         if coast_gap[p] - reach[p] >= during[p]:
@@ -957,7 +1026,7 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
         a = a_max[i]
         brake = brake_kernel(velocity[i], a, dt)
         blocked, rescuing = _blocked(i, first, mine, recovering, coast_gap, coast_end_gap, reach, during, after)
-        if blocked:
+        if blocked and not at_rest[i]:  # a vehicle that may separate may still do so
             result[i] = brake
             continue
         base = steer[i]
@@ -1013,7 +1082,7 @@ _law = _jit(_law)
 
 def compiled_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, dt: float, turn: float,
                  keep_moving: bool, creep_speed: float, recover_speed: float, fan: np.ndarray, slack: float,
-                 owners=None, blur=None, rho_speed=None):
+                 owners=None, blur=None, rho_speed=None, separate: bool = False, separate_moving: bool = False):
     """The robust law's certificate and right-of-way choice for flat complex arrays, compiled.
 
     Args:
@@ -1031,6 +1100,8 @@ def compiled_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: floa
             indices, one per row: only that vehicle decides), how far each vehicle's true
             corridor can lie from the believed one (``(M,)`` m) and the speed bounding its
             rho (``(M,)`` m/s); None for exact states.
+        separate, separate_moving: the law's options of those names (:func:`separates_kernel`,
+            :func:`cone_separates_kernel`; :mod:`shield.separation`).
 
     Returns:
         ``(result, active, threats, k, l, coast_end, corridor_end, rho)``: the applied inputs
@@ -1042,7 +1113,8 @@ def compiled_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: floa
     return _law(position, velocity, np.ascontiguousarray(steer), np.ascontiguousarray(a_max, dtype=float), limit, int(n),
                 float(d_min), float(dt), right_of_way_turn(turn), bool(keep_moving), float(creep_speed),
                 float(recover_speed), np.ascontiguousarray(fan, dtype=np.complex128), float(slack),
-                _flat(owners, np.int64), _flat(blur, float), _flat(rho_speed, float))
+                _flat(owners, np.int64), _flat(blur, float), _flat(rho_speed, float), bool(separate),
+                bool(separate_moving))
 
 
 def _flat(values, dtype) -> np.ndarray:

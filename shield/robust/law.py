@@ -70,7 +70,7 @@ def robust_law(
             rest"); off by default (the law's outputs as before).
         separate_moving: any vehicle, moving or not, may also take an input whose whole motion over the step and
             new stopping segment point away from everything a threat's stopping segment can be
-            (:mod:`shield.separation`, which gives the argument; issue 24); off by default. Numpy engine and
+            (:mod:`shield.separation`, which gives the argument; issue 24); off by default. Both engines (bit-identical),
             stopping certificate only, not with non-cooperative vehicles.
         non_cooperative: None (default: every vehicle runs the law, outputs as before), or a bool
             mask of vehicles that do not, one bool per vehicle (last axis N, broadcasting to ``(..., N)``; one
@@ -80,7 +80,7 @@ def robust_law(
             Exact states only (:func:`shield.robust.robust_view_law` refuses it); not with ``separate``.
         engine: ``"numpy"`` (default, the reference) or ``"compiled"``: the same law as one
             compiled loop (:mod:`shield.robust.compiled`), several times faster, for
-            every option but ``separate`` and non-cooperative vehicles (those raise ``ValueError``), on exact states or received views
+            every option but non-cooperative vehicles (those raise ``ValueError``), on exact states or received views
             (:func:`shield.robust.robust_view_law`), and under ``certificate="timed"`` (:mod:`shield.robust.timed`,
             "Engines"). The two give bit-identical outputs under either certificate (one set of scalar
             primitives, one tie-break: :mod:`shield.robust.compiled`, "One source"; :mod:`shield.robust.timed`,

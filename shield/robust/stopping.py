@@ -22,7 +22,6 @@ from shield.robust.primitives import (PLANE, PRIMITIVE, SPACE, Points, as_comple
                                       recovery_accepts, rescue_column, right_of_way_heading, segment_distance,
                                       stopping_length, tie_break, uncertainty_radius)
 from shield.robust.regions import NO_REGIONS, CorridorRegions
-from shield.separation import cone_separates
 
 
 def _stopping_segments(positions, velocities, a_max, dt):
@@ -337,38 +336,34 @@ def _chords_clear(src, dst, middle, coast_gap, reach, during, state: State, poin
     return clear
 
 
-def _stop_far_end(dst, state: "State", dt: float):
-    """The far end of vehicles ``dst``'s (believed) stopping segments, complex m."""
-    a = state.a_max[dst]
-    speed = np.abs(state.velocity[dst])
-    return state.position[dst] + state.velocity[dst] * (stopping_length(speed, a, dt) / np.maximum(speed, 1e-300))
+def _stop_far_end(dst, state: "State", dt: float, points: Points = PLANE):
+    """The far end of vehicles ``dst``'s (believed) stopping segments, m (the primitives the compiled loop calls)."""
+    velocity = state.velocity[dst]
+    return points["segment_end"](state.position[dst], velocity,
+                                 stopping_length(points["modulus"](velocity), state.a_max[dst], dt))
 
 
 def _cone_separates(src, dst, inputs, state: "State", dt: float, blur) -> np.ndarray:
     """Whether vehicle ``src``'s motion cone under ``inputs`` points away from everything ``dst``'s stopping segment
-    can be (option ``separate_moving``, :func:`shield.separation.cone_separates`); shapes as :func:`_separates`."""
+    can be (option ``separate_moving``, :func:`shield.separation.cone_separates`; the primitive
+    :func:`shield.robust.compiled.cone_separates_kernel`); shapes as :func:`_separates`."""
     wide = np.ndim(inputs) > np.ndim(src)
     lift = (lambda values: values[:, None]) if wide else (lambda values: values)  # noqa: E731
     margin = 0.0 if blur is None else lift(blur[dst])
-    return cone_separates(lift(state.position[src]), lift(state.velocity[src]), inputs, dt, lift(state.position[dst]),
-                          lift(_stop_far_end(dst, state, dt)), margin, SLACK)
+    return PRIMITIVE["cone_separates"](lift(state.position[src]), lift(state.velocity[src]), inputs, dt,
+                                       lift(state.position[dst]), lift(_stop_far_end(dst, state, dt)), margin, SLACK)
 
 
 def _separates(src, dst, inputs, state: "State", dt: float, blur) -> np.ndarray:
     """Whether vehicle ``src``, at rest, moves straight away from everything ``dst``'s stopping segment can be
-    (docs/robust-law.md, "Separating from rest"): ``u . (p_src - q) >= blur_dst`` for ``u = a / |a|`` and
-    both ends ``q`` of ``dst``'s (believed) stopping segment. ``inputs``: complex, broadcastable against ``src``."""
-    far = _stop_far_end(dst, state, dt)
-    magnitude = np.abs(inputs)
-    unit = np.conj(inputs / np.where(magnitude > 0.0, magnitude, 1.0))
-    mine = state.position[src]
-    if np.ndim(inputs) > np.ndim(src):
-        mine, far, near = mine[:, None], far[:, None], state.position[dst][:, None]
-    else:
-        near = state.position[dst]
-    margin = 0.0 if blur is None else (blur[dst][:, None] if np.ndim(inputs) > np.ndim(src) else blur[dst])
-    gap = np.minimum((unit * (mine - near)).real, (unit * (mine - far)).real)
-    return (magnitude > 0.0) & (gap >= margin + SLACK)
+    (docs/robust-law.md, "Separating from rest"; the primitive :func:`shield.robust.compiled.separates_kernel`):
+    ``u . (p_src - q) >= blur_dst`` plus the slack for ``u = a / |a|`` and both ends ``q`` of ``dst``'s (believed)
+    stopping segment. ``inputs``: complex, broadcastable against ``src``."""
+    wide = np.ndim(inputs) > np.ndim(src)
+    lift = (lambda values: values[:, None]) if wide else (lambda values: values)  # noqa: E731
+    margin = 0.0 if blur is None else lift(blur[dst])
+    return PRIMITIVE["separates"](lift(state.position[src]), inputs, lift(state.position[dst]),
+                                  lift(_stop_far_end(dst, state, dt)), margin, SLACK)
 
 
 def _recovers(src, dst, inputs, state: "State", dt: float, recover_speed: float, points: Points = PLANE) -> np.ndarray:
@@ -452,7 +447,7 @@ class StoppingCertificate:
             result, active, threats, k, l, coast_end, corridor_end, rho = compiled.compiled_law(
                 position, velocity, steer, a_max, v_max, n, d_min=d_min, dt=dt, turn=turn, keep_moving=keep_moving,
                 creep_speed=creep_speed, recover_speed=recover_speed, fan=FAN, slack=SLACK, owners=owners, blur=blur,
-                rho_speed=rho_speed)
+                rho_speed=rho_speed, separate=separate, separate_moving=separate_moving)
             if k.size:
                 regions = CorridorRegions(State(position, velocity, coast_end, corridor_end, a_max, rho), k, l, threats,
                                           n, d_min)
