@@ -200,14 +200,6 @@ def test_compiled_episodes_are_deterministic_and_safe():
     assert runs[0]["intervention_rate"] > 0
 
 
-@pytest.mark.parametrize("option, value", [("non_cooperative", np.array([True, False, False]))])
-def test_options_the_compiled_engine_does_not_cover_are_refused(option, value):
-    state = (np.array([[0.0, 0.0], [5.0, 0.0], [10.0, 0.0]]), np.zeros((3, 2)), np.zeros((3, 2)))
-    with pytest.raises(ValueError, match=f"engine='compiled' does not cover {option}"):
-        filter_accelerations(*state, d_min=2.0, a_max=1.7, dt=0.05, engine="compiled", **{option: value})
-    filter_accelerations(*state, d_min=2.0, a_max=1.7, dt=0.05, **{option: value})  # the numpy engine covers it
-
-
 @pytest.mark.parametrize("compensate", [True, False])
 def test_received_views_get_identical_outputs(compensate):
     # Under the starmac conditions (10 Hz broadcasts, 50 ms latency, 10% loss, noise) each

@@ -161,10 +161,84 @@ def test_exact_state_episode_with_separate_is_identical():
     np.testing.assert_array_equal(cores[0].positions, cores[1].positions)
 
 
-def test_the_compiled_engine_refuses_only_non_cooperative_vehicles():
+def test_fuzzed_states_with_non_cooperative_vehicles_get_identical_outputs():
+    # Non-cooperative vehicles (their corridors the rays of ray_end_kernel, rho 0): random masks per row or one
+    # mask for every row, at rest (static obstacles) or moving, with the law's other options.
+    rng = np.random.default_rng(5)
+    engaged = 0
+    for trial in range(150):
+        n, rows = int(rng.integers(2, 30)), int(rng.integers(1, 3))
+        positions = rng.uniform(0.0, rng.uniform(2.0, 20.0), size=(rows, n, 2))
+        velocities = rng.normal(0.0, rng.uniform(0.0, 3.0), size=(rows, n, 2)) * (trial % 3 != 0)
+        nominal = rng.normal(0.0, 2.0, size=(rows, n, 2))
+        mask = rng.random((rows, n)) < rng.uniform(0.05, 0.5)
+        options = dict(d_min=D_MIN, a_max=rng.uniform(0.5, 3.0, size=(rows, n)), dt=float(rng.choice([0.02, 0.05, 0.1])),
+                       turn=float(rng.uniform(0, np.pi)), keep_moving=bool(rng.integers(2)),
+                       creep_speed=float(rng.choice([0.0, 0.3])), non_cooperative=mask[0] if trial % 4 == 0 else mask)
+        if trial % 3 == 0:
+            options["v_max"] = float(rng.uniform(1.0, 5.0))
+        reference = robust_law(positions, velocities, nominal, **options)
+        _assert_identical(reference, robust_law(positions, velocities, nominal, **options, engine="compiled"))
+        assert not reference.engaged[np.broadcast_to(options["non_cooperative"], reference.engaged.shape)].any()
+        engaged += int(reference.engaged.sum())
+    assert engaged > 500
+
+
+class _Coasting:
+    """GoalSeeker for the cooperative vehicles; the non-cooperative ones fly a constant velocity (zero input)."""
+
+    def __init__(self, config):
+        self.seeker, self.free = make_policy("goal", config, seed=0), config.non_cooperative_mask
+
+    def act_array(self, observations):
+        actions = self.seeker.act_array(observations)
+        actions[..., self.free, :] = 0.0
+        return actions
+
+
+@pytest.mark.parametrize("scenario, n, k, steps", [("random", 8, 2, 400), ("antipodal", 8, 1, 400),
+                                                   ("random", 32, 2, 300)])
+def test_episodes_with_coasting_vehicles_are_identical_and_safe(scenario, n, k, steps):
+    # Exact states, k non-cooperative vehicles coasting from certified starts (shield.testing.coasting_starts, the
+    # case the claim covers), 4 seeds as batch rows: identical outputs and trajectories, 0 violations at the samples.
+    from shield.testing import coasting_starts
+
+    config = EnvConfig(scenario=scenario, n_agents=n, max_steps=1000, start_check="off", non_cooperative=k)
+    seeds = [0, 1, 2, 3]
+    reset = coasting_starts(config, seeds, np.random.default_rng(k))
+    cores, shields = [], []
+    for engine in ("numpy", "compiled"):
+        core = SwarmCore(config, batch_size=len(seeds))
+        core.reset(seeds=seeds, options=reset)
+        cores.append(core)
+        shields.append(Shield.for_config("robust", config, engine=engine))
+    assert shields[1].options["non_cooperative"] is not None
+    policy = _Coasting(config)
+    engaged, closest = 0, np.inf
+    off_diagonal = ~np.eye(n, dtype=bool)
+    for _ in range(steps):
+        results = [shield(core.positions, core.velocities,
+                          core.commanded_accelerations(policy.act_array(core.observe())), core.a_max)
+                   for core, shield in zip(cores, shields)]
+        _assert_identical(*results)
+        engaged += int(results[0].engaged.sum())
+        for core, result in zip(cores, results):
+            core.step(result.accelerations)
+        np.testing.assert_array_equal(cores[0].positions, cores[1].positions)
+        gaps = np.linalg.norm(cores[0].positions[:, :, None] - cores[0].positions[:, None], axis=-1)
+        closest = min(closest, float(gaps[:, off_diagonal].min()))
+    assert engaged > 20
+    assert closest >= config.d_min
+
+
+def test_the_compiled_engine_covers_every_option():
     state = (np.array([[0.0, 0.0], [5.0, 0.0], [10.0, 0.0]]), np.zeros((3, 2)), np.zeros((3, 2)))
-    for option in OPTIONS:
-        filter_accelerations(*state, d_min=D_MIN, a_max=A, dt=DT, engine="compiled", **option)
-    with pytest.raises(ValueError, match="engine='compiled' does not cover non_cooperative"):
-        filter_accelerations(*state, d_min=D_MIN, a_max=A, dt=DT, engine="compiled",
-                             non_cooperative=np.array([True, False, False]))
+    for option in OPTIONS + [{"non_cooperative": np.array([True, False, False])}]:
+        results = [filter_accelerations(*state, d_min=D_MIN, a_max=A, dt=DT, engine=engine, **option)
+                   for engine in ("numpy", "compiled")]
+        _assert_identical(*results)
+    # What stays refused is refused on both engines alike: separating with non-cooperative vehicles.
+    for engine in ("numpy", "compiled"):
+        with pytest.raises(ValueError, match="does not cover non-cooperative"):
+            filter_accelerations(*state, d_min=D_MIN, a_max=A, dt=DT, engine=engine, separate_moving=True,
+                                 non_cooperative=np.array([True, False, False]))

@@ -1,9 +1,10 @@
 """The robust law's compiled engine, ``robust_law(..., engine="compiled")``, and every numba kernel of the shield.
 
-It covers every option of the law but non-cooperative vehicles, on exact states
-and on the receiver rows of :func:`shield.robust.robust_view_law` (received views, with their
-blur), ``v_max``, ``separate`` and ``separate_moving`` included (the separating rules: :func:`separates_kernel`,
-:func:`cone_separates_kernel`, planar). Its steps, their order and every comparison are those of
+It covers every option of the law, on exact states and on the receiver rows of
+:func:`shield.robust.robust_view_law` (received views, with their blur), ``v_max``, ``separate``,
+``separate_moving`` and non-cooperative vehicles included (the separating rules: :func:`separates_kernel`,
+:func:`cone_separates_kernel`; the rays of non-cooperative vehicles: :func:`ray_end_kernel`, :func:`ray_length`;
+planar, since 2026-12-24). Its steps, their order and every comparison are those of
 :class:`shield.robust.stopping.StoppingCertificate`, the numpy form (the default); ``tests/test_robust_compiled.py``
 holds the two together. What changes is the cost: numpy spends about a hundred calls of a few
 microseconds each on every law call, whatever N is, and at N = 200 those calls, not the
@@ -15,7 +16,8 @@ engaged and active vehicles), over whole episodes. Two things make them so:
 * every formula of the stopping certificate is one scalar primitive below (``*_kernel``: the stopping and
   corridor lengths, rho, the in-step clearance, the segment ends, the step's end and stop, the disk projection,
   the speed limit, braking, the unit direction, the component along it, the repulsion, the candidates and
-  their cost, the recovery rule, the separating rules; the segment distance above). The loop calls them compiled, and
+  their cost, the recovery rule, the separating rules, the rays of non-cooperative vehicles; the segment distance
+  above). The loop calls them compiled, and
   :data:`shield.robust.primitives.PRIMITIVE` exposes them to numpy as ufuncs compiled from the same functions
   (:data:`PRIMITIVES`), so both engines perform the same floating-point operations in the same order. Before,
   numpy's vectorized loops (AVX-512 here) rounded complex products, moduli and quotients otherwise than
@@ -489,9 +491,40 @@ def cone_separates_kernel(position, velocity, inputs, dt, near, far, blur, slack
     return size > 0.0 or after > 0.0
 
 
-for _name in ("separates_kernel", "cone_separates_kernel"):
+# Non-cooperative vehicles (option ``non_cooperative``; docs/robust-law.md, "Non-cooperative vehicles"), planar, under
+# the stopping certificate: the corridor of a vehicle that does not run the law is its future ray, drawn as a segment
+# of length ray_length(...) (ray_end_kernel), with rho = 0 and no a_j dt^2 / 2 in the in-step clearance
+# (during_kernel with a_dst = 0).
+
+
+def ray_end_kernel(position, velocity, length):  # pragma: no cover - compiled
+    """The far end of a non-cooperative vehicle's drawn ray: ``length`` (m) from ``position`` along ``velocity``,
+    ``position`` itself at rest (a static obstacle)."""
+    speed = abs(velocity)
+    if speed > 0.0:
+        return position + divided_kernel(velocity, speed) * length
+    return position
+
+
+def ray_length(position, reach, d_min):  # pragma: no cover - compiled
+    """The length, m, of the segment that stands for a non-cooperative vehicle's ray: the extent of the flat
+    ``(M,)`` complex positions (x range plus y range) plus twice the largest ``reach`` (``(M,)`` corridor plus rho,
+    m) plus ``d_min`` plus 1 m, so that its end lies farther from the vehicle than any point of any vehicle's step or
+    stopping segment, and every distance to the segment is the distance to the ray."""
+    low_x = high_x = position[0].real
+    low_y = high_y = position[0].imag
+    widest = reach[0]
+    for i in range(1, position.size):
+        low_x, high_x = min(low_x, position[i].real), max(high_x, position[i].real)
+        low_y, high_y = min(low_y, position[i].imag), max(high_y, position[i].imag)
+        widest = max(widest, reach[i])
+    return (high_x - low_x) + (high_y - low_y) + 2.0 * widest + d_min + 1.0
+
+
+for _name in ("separates_kernel", "cone_separates_kernel", "ray_end_kernel", "ray_length"):
     globals()[_name] = _jit(globals()[_name])
 PRIMITIVES.update({
+    "ray_end_kernel": "complex128(complex128, complex128, float64)",
     "separates_kernel": "boolean(complex128, complex128, complex128, complex128, float64, float64)",
     "cone_separates_kernel": "boolean(complex128, complex128, complex128, float64, complex128, complex128, float64, "
                              "float64)",
@@ -931,10 +964,12 @@ def _closing_plane(i, j, position, velocity, slack, work):  # pragma: no cover -
 
 
 def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_moving, creep_speed,
-         recover_speed, fan, slack, owners, blur, rho_speed, separate, separate_moving):  # pragma: no cover - compiled
+         recover_speed, fan, slack, owners, blur, rho_speed, separate, separate_moving, free):  # pragma: no cover
     # owners, blur, rho_speed: empty arrays for exact states; else shield.robust.law.run_law's
     # receiver rows (only each row's own vehicle decides, against its believed neighbours).
     # separate, separate_moving: the options (separates_kernel at rest, cone_separates_kernel for every vehicle).
+    # free: the non-cooperative mask (empty: none): their corridors are their rays (ray_end_kernel), rho 0, their
+    # in-step clearance without a_j dt^2 / 2, and their output is their nominal.
     # Every number below comes from the primitives above, as in shield.robust.stopping; the steps are the
     # dimension-free ones above with the plane's kernels.
     m = position.size
@@ -948,12 +983,24 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
         empty = np.zeros(0, dtype=np.int64)
         return result, active, threats, empty, empty, coast_end, corridor_end, rho
     no_scratch = np.zeros(0, dtype=np.complex128)  # the plane needs no scratch vectors
-    k_all, l_all = _reach_pairs(position, length + rho, blur, owners, n, d_min, no_scratch)
+    pair_reach = length + rho
+    if free.size:
+        ray = ray_length(position, pair_reach, d_min)
+        for i in range(m):
+            if free[i]:
+                rho[i] = 0.0
+                pair_reach[i] = ray
+                corridor_end[i] = ray_end_kernel(position[i], velocity[i], ray)
+    k_all, l_all = _reach_pairs(position, pair_reach, blur, owners, n, d_min, no_scratch)
     tk, tl, gap = _threat_pairs(k_all, l_all, position, corridor_end, rho, blur, d_min)
     if tk.size == 0:
         return result, active, threats, tk, tl, coast_end, corridor_end, rho
     src, dst, coast_gap, coast_end_gap, during, after, reach = _directed_pairs(
         tk, tl, position, coast_end, corridor_end, a_max, rho, blur, d_min, slack, dt)
+    if free.size:
+        for p in range(src.size):
+            if free[dst[p]]:  # a non-cooperative j stays on its ray: no a_j dt^2 / 2 during the step
+                during[p] = during_kernel(d_min + slack, 0.0, a_max[src[p]], dt)
     recovering = _recovering(tk, tl, gap, position, velocity, speed, a_max, blur, d_min, slack, dt, no_scratch)
     first, mine, threats = _by_vehicle(src, m)
     # With separate (at rest: velocity exactly 0) or separate_moving (every vehicle), a vehicle may also take an
@@ -1005,6 +1052,8 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
     if owners.size:
         deciding[:] = False
         deciding[owners] = True
+    if free.size:
+        deciding &= ~free  # a non-cooperative vehicle flies its nominal
     any_active = False
     for i in range(m):
         if first[i] == first[i + 1] or not deciding[i]:
@@ -1082,7 +1131,8 @@ _law = _jit(_law)
 
 def compiled_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, dt: float, turn: float,
                  keep_moving: bool, creep_speed: float, recover_speed: float, fan: np.ndarray, slack: float,
-                 owners=None, blur=None, rho_speed=None, separate: bool = False, separate_moving: bool = False):
+                 owners=None, blur=None, rho_speed=None, separate: bool = False, separate_moving: bool = False,
+                 free=None):
     """The robust law's certificate and right-of-way choice for flat complex arrays, compiled.
 
     Args:
@@ -1102,6 +1152,8 @@ def compiled_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: floa
             rho (``(M,)`` m/s); None for exact states.
         separate, separate_moving: the law's options of those names (:func:`separates_kernel`,
             :func:`cone_separates_kernel`; :mod:`shield.separation`).
+        free: the non-cooperative mask ``(M,)`` bool, or None (docs/robust-law.md, "Non-cooperative vehicles";
+            exact states only: not with ``owners``).
 
     Returns:
         ``(result, active, threats, k, l, coast_end, corridor_end, rho)``: the applied inputs
@@ -1114,7 +1166,7 @@ def compiled_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: floa
                 float(d_min), float(dt), right_of_way_turn(turn), bool(keep_moving), float(creep_speed),
                 float(recover_speed), np.ascontiguousarray(fan, dtype=np.complex128), float(slack),
                 _flat(owners, np.int64), _flat(blur, float), _flat(rho_speed, float), bool(separate),
-                bool(separate_moving))
+                bool(separate_moving), _flat(free, np.bool_))
 
 
 def _flat(values, dtype) -> np.ndarray:

@@ -80,7 +80,7 @@ def robust_law(
             Exact states only (:func:`shield.robust.robust_view_law` refuses it); not with ``separate``.
         engine: ``"numpy"`` (default, the reference) or ``"compiled"``: the same law as one
             compiled loop (:mod:`shield.robust.compiled`), several times faster, for
-            every option but non-cooperative vehicles (those raise ``ValueError``), on exact states or received views
+            every option (``separate``, ``separate_moving`` and non-cooperative vehicles included), on exact states or received views
             (:func:`shield.robust.robust_view_law`), and under ``certificate="timed"`` (:mod:`shield.robust.timed`,
             "Engines"). The two give bit-identical outputs under either certificate (one set of scalar
             primitives, one tie-break: :mod:`shield.robust.compiled`, "One source"; :mod:`shield.robust.timed`,

@@ -447,7 +447,7 @@ class StoppingCertificate:
             result, active, threats, k, l, coast_end, corridor_end, rho = compiled.compiled_law(
                 position, velocity, steer, a_max, v_max, n, d_min=d_min, dt=dt, turn=turn, keep_moving=keep_moving,
                 creep_speed=creep_speed, recover_speed=recover_speed, fan=FAN, slack=SLACK, owners=owners, blur=blur,
-                rho_speed=rho_speed, separate=separate, separate_moving=separate_moving)
+                rho_speed=rho_speed, separate=separate, separate_moving=separate_moving, free=free)
             if k.size:
                 regions = CorridorRegions(State(position, velocity, coast_end, corridor_end, a_max, rho), k, l, threats,
                                           n, d_min)
@@ -462,8 +462,7 @@ class StoppingCertificate:
             # a segment of length `ray`, rho = 0. The ray's end lies farther from p_j than any point
             # of any vehicle's step or stopping segment (the positions' extent plus the largest
             # corridor and rho), so every distance to the segment equals the distance to the ray.
-            ray = (float(np.ptp(position.real)) + float(np.ptp(position.imag)) + 2.0 * float(np.max(pair_reach))
-                   + d_min + 1.0)
+            ray = compiled.ray_length(position, pair_reach, float(d_min))
             rho = np.where(free, 0.0, rho)
             pair_reach = np.where(free, ray, pair_reach)
         if owners is None:
@@ -479,7 +478,7 @@ class StoppingCertificate:
             return Decision(result, active, threats, regions)
         corridor_end = points["segment_end"](position, velocity, length)
         if free is not None:
-            corridor_end = np.where(free, position + (velocity / np.where(speed > 0.0, speed, 1.0)) * ray, corridor_end)
+            corridor_end = np.where(free, PRIMITIVE["ray_end"](position, velocity, ray), corridor_end)
         state = State(position, velocity, points["coast_end"](position, velocity, dt), corridor_end, a_max, rho)
         # Each pair's corridor gap; then, for the threat pairs only and both ways round, one
         # call measures the distances from W_j to vehicle i's coasting chord [p_i, p_i + v_i dt],
@@ -506,7 +505,7 @@ class StoppingCertificate:
         if blur is not None:
             during, after = during + blur[dst], after + blur[dst]
         if free is not None:  # a non-cooperative j stays on its ray: no a_j dt^2 / 2 during the step (rho_j = 0 after)
-            during = np.where(free[dst], (d_min + SLACK) + state.a_max[src] * (dt * dt / 8.0), during)
+            during = np.where(free[dst], PRIMITIVE["during"](certified_gap(d_min), 0.0, state.a_max[src], dt), during)
         reach = state.a_max[src] * (0.5 * dt * dt)
         # Pairs outside the invariant S recover instead of certifying (docs/robust-law.md). The
         # corridor W contains the stopping segment, so only pairs whose corridors are closer
