@@ -246,7 +246,10 @@ class Shield:
         # vehicles at rest, far apart: the law's one N, else two (every law accepts N = 2), or
         # as many as a per-vehicle option (a sequence, e.g. robust's v_max) lists.
         n = spec.n_agents or max([len(value) for value in self.options.values() if isinstance(value, (tuple, list))] + [2])
-        spacing = min(1e3 * self.d_min, POSITION_LIMIT / max(n - 1, 1)) if math.isfinite(self.d_min) else 0.0
+        # Within 1e4 m of the origin, inside every law's position range (the robust law's is 1e5 m: a mask of 64
+        # vehicles 2 km apart was refused there).
+        spacing = (min(1e3 * self.d_min, POSITION_LIMIT / max(n - 1, 1), 1e4 / max(n - 1, 1))
+                   if math.isfinite(self.d_min) else 0.0)
         rest = np.stack([spacing * np.arange(n)] + [np.zeros(n)] * (self.dim - 1), axis=-1)
         self(rest, np.zeros((n, self.dim)), np.zeros((n, self.dim)), np.ones(n))
 

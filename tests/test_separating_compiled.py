@@ -242,3 +242,12 @@ def test_the_compiled_engine_covers_every_option():
         with pytest.raises(ValueError, match="does not cover non-cooperative"):
             filter_accelerations(*state, d_min=D_MIN, a_max=A, dt=DT, engine=engine, separate_moving=True,
                                  non_cooperative=np.array([True, False, False]))
+
+
+def test_a_shield_for_a_large_swarm_with_non_cooperative_vehicles_builds():
+    # Shield's dry run at construction spaced one vehicle per mask entry 1e3 d_min apart: at N = 64 that was
+    # 126 km, beyond the robust law's position range, and the shield was refused (both engines).
+    config = EnvConfig(scenario="random", n_agents=64, non_cooperative=2)
+    for engine in ("numpy", "compiled"):
+        shield = Shield.for_config("robust", config, engine=engine)
+        assert sum(shield.options["non_cooperative"]) == 2
