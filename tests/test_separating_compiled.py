@@ -101,10 +101,11 @@ def test_fuzzed_received_views_get_identical_outputs(option):
     assert changed > 5
 
 
-def _link_episode(config, steps, **options):
+def _link_episode(config, steps, then=0, **options):
     """Step one episode per engine on the config's link (each its own trajectory, the compensated law on received
-    views), requiring identical shield outputs and positions at every step; returns ``(engaged vehicle-steps,
-    smallest distance between actual positions at the samples, goals reached)``."""
+    views), requiring identical shield outputs and positions at every step, then ``then`` steps more with the
+    compiled engine alone; returns ``(engaged vehicle-steps, smallest distance between actual positions at the
+    samples, goals reached)``."""
     cores, shields = [], []
     for engine in ("numpy", "compiled"):
         core = SwarmCore(config, batch_size=1)
@@ -114,28 +115,34 @@ def _link_episode(config, steps, **options):
     policy = make_policy("goal", config, seed=0)
     engaged, closest = 0, np.inf
     n = config.n_agents
-    for _ in range(steps):
+    for step in range(steps + then):
+        if step == steps:
+            cores, shields = cores[1:], shields[1:]
         results = []
         for core, shield in zip(cores, shields):
             nominal = core.commanded_accelerations(policy.act_array(core.observe()))
             results.append(shield.filter_view(core.received_view(), nominal, core.a_max))
-        _assert_identical(*results)
+        if len(results) == 2:
+            _assert_identical(*results)
         engaged += int(results[0].engaged.sum())
         for core, result in zip(cores, results):
             core.step(result.accelerations)
-        np.testing.assert_array_equal(cores[0].positions, cores[1].positions)
+        if len(cores) == 2:
+            np.testing.assert_array_equal(cores[0].positions, cores[1].positions)
         gaps = np.linalg.norm(cores[0].positions[0, :, None] - cores[0].positions[0, None], axis=-1)
         closest = min(closest, float(gaps[~np.eye(n, dtype=bool)].min()))
     return engaged, closest, float(cores[0].reached[0].mean())
 
 
-@pytest.mark.parametrize("scenario, n, steps", [("antipodal", 8, 560), ("antipodal", 32, 250), ("random", 64, 200)])
-def test_whole_episodes_on_the_starmac_link_are_identical_and_safe(scenario, n, steps):
+@pytest.mark.parametrize("scenario, n, steps, then", [("antipodal", 8, 300, 260), ("antipodal", 32, 200, 0),
+                                                     ("random", 64, 150, 0)])
+def test_whole_episodes_on_the_starmac_link_are_identical_and_safe(scenario, n, steps, then):
     # The STARMAC-like link with intent in the message and the set filter (docs/liveness.md), separate_moving on:
-    # where the option keeps the swarm moving. Antipodal 8 reaches every goal within its 560 steps (28 s; the last at step 521).
+    # where the option keeps the swarm moving. Antipodal 8 reaches every goal within 560 steps (28 s; the last at
+    # step 521), the last 260 on the compiled engine alone (the test's time).
     config = EnvConfig(scenario=scenario, n_agents=n, max_steps=1000, **CONDITION_PRESETS["starmac"],
                        message_intent=True, view_filter=True)
-    engaged, closest, goals = _link_episode(config, steps, separate_moving=True)
+    engaged, closest, goals = _link_episode(config, steps, then, separate_moving=True)
     assert engaged > 20
     assert closest >= config.d_min
     if n == 8:

@@ -4,7 +4,11 @@ presets_crazyswarm.json (separate_moving, intent and the set filter on each pres
 as presets_NAME_PART.json). Prints markdown:
 
     python docs/conditions/presets.py
+
+With ``--law robust-separating`` the same table for the named law on the bare presets (no intent, no set filter),
+from separating_starmac*.json and separating_crazyswarm*.json, against the same perfect-information reference.
 """
+import argparse
 import glob
 import json
 import os
@@ -14,28 +18,34 @@ ROWS = ["crossing2", "random8", "antipodal8", "antipodal32", "antipodal64", "ant
 NAMES = ("perfect", "starmac", "crazyswarm")
 
 
-def load(name):
-    """The rows of presets_NAME.json and presets_NAME_*.json (one run, or several over parts of the rows) merged,
-    or {} where there are none."""
+def load(name, prefix="presets"):
+    """The rows of PREFIX_NAME.json and PREFIX_NAME_*.json (one run, or several over parts of the rows) merged, by
+    ``row|dt|nominal`` (the law's name dropped), or {} where there are none."""
     here = os.path.dirname(os.path.abspath(__file__))
     rows = {}
-    for path in sorted(glob.glob(os.path.join(here, f"presets_{name}.json")) +
-                       glob.glob(os.path.join(here, f"presets_{name}_*.json"))):
+    for path in sorted(glob.glob(os.path.join(here, f"{prefix}_{name}.json")) +
+                       glob.glob(os.path.join(here, f"{prefix}_{name}_*.json"))):
         with open(path) as handle:
-            rows.update({key: row for key, row in json.load(handle)["table"]["rows"].items()
+            rows.update({key.split("|", 1)[1]: row for key, row in json.load(handle)["table"]["rows"].items()
                          if row.get("status") == "done"})
     return rows
 
 
-def main():
-    data = {name: load(name) for name in NAMES}
+def main(argv=None):
+    parser = argparse.ArgumentParser(description="The table of docs/conditions.md, The validation rows under the presets.")
+    parser.add_argument("--law", choices=("robust", "robust-separating"), default="robust",
+                        help="robust: separate_moving with intent and the set filter (presets_*.json); "
+                             "robust-separating: the named law on the bare presets (separating_*.json)")
+    args = parser.parse_args(argv)
+    prefix = "presets" if args.law == "robust" else "separating"
+    data = {name: load(name, "presets" if name == "perfect" else prefix) for name in NAMES}
     print("| row | nominal | goals: perfect / starmac / crazyswarm | share of perfect goals (s / c) | violations (p / s / c) "
           "| min separation, m (p / s / c) | mean correction, m/s^2 (p / s / c) | deadlocked (p / s / c) |")
     print("|---|---|---|---|---|---|---|---|")
     totals = {name: [0, 0, 0.0] for name in NAMES}  # cells, violations, goals
     for row in ROWS:
         for nominal in ("goal", "pursuer"):
-            key = f"robust|{row}|0.05|{nominal}"
+            key = f"{row}|0.05|{nominal}"
             cells = [data[name].get(key) for name in NAMES]
             done = [c is not None and c.get("status") == "done" for c in cells]
             show = lambda field, fmt: " / ".join(format(c[field], fmt) if ok else "-" for c, ok in zip(cells, done))  # noqa: E731
