@@ -25,18 +25,37 @@ from agents.base import ArrayPolicy
 MODEL_ALGOS = ("mappo", "mappo-lagrangian")
 
 
-def mlp(inputs: int, layers: Sequence[int], outputs: int) -> nn.Sequential:
-    """A tanh MLP ``inputs -> layers... -> outputs`` on the last dimension (SB3's default activation)."""
+#: The orthogonal gain of every hidden layer (SB3's ``ActorCriticPolicy`` init, ``ortho_init=True``).
+HIDDEN_GAIN = 2 ** 0.5
+#: The orthogonal gain of the actor's output layer (SB3's ``action_net``): initial mean actions near 0.
+ACTOR_OUTPUT_GAIN = 0.01
+
+
+def mlp(inputs: int, layers: Sequence[int], outputs: int, output_gain: float | None = None) -> nn.Sequential:
+    """A tanh MLP ``inputs -> layers... -> outputs`` on the last dimension (SB3's default activation).
+
+    With ``output_gain`` the weights are initialised as SB3 initialises its policies: orthogonal, gain
+    :data:`HIDDEN_GAIN` on the hidden layers and ``output_gain`` on the last, biases 0. Without it, PyTorch's
+    default init; with that init the MAPPO actor's initial mean actions are a random function of the
+    observation and it learned several times slower than SB3 PPO at equal agent-steps (docs/torchrl.md).
+    """
     modules, width = [], inputs
     for size in layers:
         modules += [nn.Linear(width, size), nn.Tanh()]
         width = size
     modules.append(nn.Linear(width, outputs))
+    if output_gain is not None:
+        for module in modules:
+            if isinstance(module, nn.Linear):
+                nn.init.orthogonal_(module.weight, gain=output_gain if module is modules[-1] else HIDDEN_GAIN)
+                nn.init.zeros_(module.bias)
     return nn.Sequential(*modules)
 
 
 class GaussianActor(nn.Module):
     """The shared, decentralised actor: ``(..., N, D)`` observations -> ``loc``, ``scale`` ``(..., N, A)``.
+
+    Initialised as SB3's policy (:func:`mlp` with :data:`ACTOR_OUTPUT_GAIN`): every initial mean action is near 0.
 
     Args:
         obs_dim: ``D``. layers: hidden sizes. log_std_init: initial log standard deviation.
@@ -45,7 +64,7 @@ class GaussianActor(nn.Module):
 
     def __init__(self, obs_dim: int, layers: Sequence[int], log_std_init: float, action_dim: int = 2):
         super().__init__()
-        self.net = mlp(obs_dim, layers, action_dim)
+        self.net = mlp(obs_dim, layers, action_dim, output_gain=ACTOR_OUTPUT_GAIN)
         self.log_std = nn.Parameter(torch.full((action_dim,), float(log_std_init)))
 
     def forward(self, observation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

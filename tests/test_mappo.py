@@ -49,6 +49,23 @@ def test_the_actor_is_decentralised_and_shared():
     torch.testing.assert_close(scale, torch.full_like(scale, float(np.exp(-0.5))))
 
 
+def test_the_networks_start_as_sb3s_policy():
+    # SB3's orthogonal init: without it (PyTorch's default) MAPPO learned several times slower (docs/torchrl.md).
+    from agents.mappo_policy import ACTOR_OUTPUT_GAIN, HIDDEN_GAIN
+
+    torch.manual_seed(0)
+    actor, critic = mappo.GaussianActor(D, [64, 64], -0.5), mappo.DeepSetsCritic(D, [64, 64])
+    first, hidden, output = actor.net[0].weight, actor.net[2].weight, actor.net[-1].weight  # (64, D), (64, 64), (2, 64)
+    torch.testing.assert_close(first.T @ first, HIDDEN_GAIN ** 2 * torch.eye(D), atol=1e-4, rtol=0)  # D < 64
+    torch.testing.assert_close(hidden @ hidden.T, HIDDEN_GAIN ** 2 * torch.eye(64), atol=1e-4, rtol=0)
+    torch.testing.assert_close(output @ output.T, ACTOR_OUTPUT_GAIN ** 2 * torch.eye(2), atol=1e-6, rtol=0)
+    value = critic.rho[-1].weight  # (1, 64): gain 1
+    assert float(value.norm()) == pytest.approx(1.0, abs=1e-5)
+    assert all(float(layer.bias.abs().max()) == 0.0 for layer in [*actor.net, *critic.rho] if hasattr(layer, "bias"))
+    loc, _ = actor(10.0 * torch.randn(256, 8, D))  # observations of metres and m/s: the mean actions stay near 0
+    assert float(loc.abs().max()) < 0.1
+
+
 def tiny_args(tmp_path, **fields) -> TrainArgs:
     base = dict(run_dir=str(tmp_path / "run"), backend="torchrl", algo="mappo", scenarios="random", n_agents=[4],
                 max_steps=100, n_envs=32, n_steps=32, n_epochs=4, batch_size=1024, learning_rate=1e-3,

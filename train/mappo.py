@@ -45,7 +45,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from agents.mappo_policy import GaussianActor, MappoPolicy, load_policy, mlp, read_model
+from agents.mappo_policy import HIDDEN_GAIN, GaussianActor, MappoPolicy, load_policy, mlp, read_model
 from train import cli
 from train.metrics_csv import METRIC_COLUMNS
 
@@ -72,6 +72,8 @@ class DeepSetsCritic(nn.Module):
     ``value_i = rho([o_i, mean_j phi(o_j)])``: vehicle i's own observation and the swarm's mean embedding, which
     does not depend on the order of the vehicles or their number.
 
+    Initialised orthogonally as SB3's value network (:func:`agents.mappo_policy.mlp` with an output gain).
+
     Args:
         obs_dim: ``D``. layers: hidden sizes of ``rho``; ``phi`` embeds into ``layers[0]``.
     """
@@ -79,8 +81,9 @@ class DeepSetsCritic(nn.Module):
     def __init__(self, obs_dim: int, layers: Sequence[int]):
         super().__init__()
         width = layers[0]
-        self.phi = nn.Sequential(mlp(obs_dim, layers[:1], width), nn.Tanh())
-        self.rho = mlp(obs_dim + width, layers, 1)
+        # SB3's orthogonal init (its value head's gain is 1); phi's output feeds a tanh, as a hidden layer does.
+        self.phi = nn.Sequential(mlp(obs_dim, layers[:1], width, output_gain=HIDDEN_GAIN), nn.Tanh())
+        self.rho = mlp(obs_dim + width, layers, 1, output_gain=1.0)
 
     def forward(self, observation: torch.Tensor) -> torch.Tensor:
         pooled = self.phi(observation).mean(dim=-2, keepdim=True).expand(*observation.shape[:-1], -1)
