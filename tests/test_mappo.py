@@ -66,6 +66,21 @@ def test_the_networks_start_as_sb3s_policy():
     assert float(loc.abs().max()) < 0.1
 
 
+def test_an_epoch_takes_every_sample_once_in_minibatches_of_one_entry_in_a_random_order():
+    from tensordict import TensorDict
+
+    batches = [TensorDict({"agents": TensorDict({"observation": torch.full((4, 8, n, 1), float(k))}, [4, 8, n]),
+                           "sample": torch.arange(32).reshape(4, 8)}, batch_size=[4, 8])
+               for k, n in enumerate((2, 4, 8))]  # three mix entries of N = 2, 4, 8: 32 samples each
+    minibatches = mappo.epoch_minibatches(batches, 64, torch.Generator().manual_seed(0))
+    entries = [int(flat[index][("agents", "observation")][0, 0, 0]) for flat, index in minibatches]
+    assert sorted(entries) == [0] + [1] * 2 + [2] * 4  # about 64 agent-steps each: 32 * N / 64 minibatches
+    assert entries != sorted(entries)  # the entries take turns, not one after another
+    for k in range(3):
+        taken = torch.cat([flat[index]["sample"] for (flat, index), e in zip(minibatches, entries) if e == k])
+        assert sorted(taken.tolist()) == list(range(32))  # every sample of the entry once
+
+
 def tiny_args(tmp_path, **fields) -> TrainArgs:
     base = dict(run_dir=str(tmp_path / "run"), backend="torchrl", algo="mappo", scenarios="random", n_agents=[4],
                 max_steps=100, n_envs=32, n_steps=32, n_epochs=4, batch_size=1024, learning_rate=1e-3,
@@ -126,7 +141,7 @@ def test_mappo_learns_on_a_tiny_run(tmp_path, capsys):
     trained = mappo.load_policy(tmp_path / "run" / "model.pt")
     before = rollout(config, untrained, seeds).metrics["mean_return"]
     after = rollout(config, trained, seeds).metrics["mean_return"]
-    assert after > before + 3.0, (before, after)  # measured: 0.71 before, 7.95 after
+    assert after > before + 3.0, (before, after)  # measured: 0.04 before, 7.95 after (SB3's init)
 
 
 def rows_of(run) -> list[dict]:

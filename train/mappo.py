@@ -224,6 +224,23 @@ def lagrangian_advantages(batches: list, multiplier: float) -> None:
         offset += size
 
 
+def epoch_minibatches(batches: list, batch_size: int, generator: torch.Generator) -> list:
+    """One epoch's minibatches: ``(flat, index)`` pairs, ``flat`` one mix entry's ``(B * T)`` rollout and ``index``
+    about ``batch_size / N`` of its samples, each sample once per epoch; the minibatches of every entry in one random
+    order.
+
+    Each minibatch stays within one entry (the critic pools over one swarm), but the entries take turns at random,
+    as SB3's minibatches mix every row: run entry by entry, every epoch ended on the same entry's updates.
+    """
+    pairs = []
+    for batch in batches:
+        flat = batch.reshape(-1)
+        n_agents = flat[GROUP].batch_size[-1]
+        count = max(1, round(flat.numel() * n_agents / batch_size))
+        pairs += [(flat, index) for index in torch.randperm(flat.numel(), generator=generator).chunk(count)]
+    return [pairs[k] for k in torch.randperm(len(pairs), generator=generator).tolist()]
+
+
 def train_mappo(args) -> dict[str, Any]:
     """Train MAPPO or MAPPO-L as ``args`` (:class:`train.train.TrainArgs`) say; returns what
     :func:`train.train.train` returns.
@@ -319,31 +336,27 @@ def train_mappo(args) -> dict[str, Any]:
                 # Learn: n_epochs over minibatches of (copy, step) samples of one swarm each.
                 cost_losses = []
                 for _ in range(args.n_epochs):
-                    for batch in batches:
-                        flat = batch.reshape(-1)
-                        n_agents = flat[GROUP].batch_size[-1]
-                        count = max(1, round(flat.numel() * n_agents / args.batch_size))
-                        for index in torch.randperm(flat.numel(), generator=generator).chunk(count):
-                            sample = flat[index]
-                            with warnings.catch_warnings():
-                                # Normalising over samples and agents together is meant (one shared actor, as SB3
-                                # normalises over every row); TorchRL warns about it at every call.
-                                warnings.filterwarnings("ignore", message="You requested advantage normalization")
-                                terms = loss(sample)
-                            total = terms["loss_objective"] + terms["loss_critic"] + terms.get(
-                                "loss_entropy", torch.zeros(()))
-                            if lagrangian:  # the cost critic's own regression, weighted as the reward critic's
-                                predicted = cost_critic(sample.select((GROUP, "observation")).clone())
-                                cost_loss = 0.5 * (predicted[GROUP, "cost_value"]
-                                                   - sample[GROUP, "cost_value_target"]).pow(2).mean()
-                                total = total + cost_loss
-                                cost_losses.append(float(cost_loss.detach()))
-                            optimizer.zero_grad()
-                            total.backward()
-                            nn.utils.clip_grad_norm_(parameters, 0.5)
-                            if cost_parameters:
-                                nn.utils.clip_grad_norm_(cost_parameters, 0.5)
-                            optimizer.step()
+                    for flat, index in epoch_minibatches(batches, args.batch_size, generator):
+                        sample = flat[index]
+                        with warnings.catch_warnings():
+                            # Normalising over samples and agents together is meant (one shared actor, as SB3
+                            # normalises over every row); TorchRL warns about it at every call.
+                            warnings.filterwarnings("ignore", message="You requested advantage normalization")
+                            terms = loss(sample)
+                        total = terms["loss_objective"] + terms["loss_critic"] + terms.get(
+                            "loss_entropy", torch.zeros(()))
+                        if lagrangian:  # the cost critic's own regression, weighted as the reward critic's
+                            predicted = cost_critic(sample.select((GROUP, "observation")).clone())
+                            cost_loss = 0.5 * (predicted[GROUP, "cost_value"]
+                                               - sample[GROUP, "cost_value_target"]).pow(2).mean()
+                            total = total + cost_loss
+                            cost_losses.append(float(cost_loss.detach()))
+                        optimizer.zero_grad()
+                        total.backward()
+                        nn.utils.clip_grad_norm_(parameters, 0.5)
+                        if cost_parameters:
+                            nn.utils.clip_grad_norm_(cost_parameters, 0.5)
+                        optimizer.step()
                 if lagrangian:
                     stats["cost_value_loss"] = float(np.mean(cost_losses)) if cost_losses else math.nan
                 elapsed = time.perf_counter() - start
