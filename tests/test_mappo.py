@@ -141,7 +141,7 @@ def test_mappo_learns_on_a_tiny_run(tmp_path, capsys):
     trained = mappo.load_policy(tmp_path / "run" / "model.pt")
     before = rollout(config, untrained, seeds).metrics["mean_return"]
     after = rollout(config, trained, seeds).metrics["mean_return"]
-    assert after > before + 3.0, (before, after)  # measured: 0.04 before, 7.95 after (SB3's init)
+    assert after > before + 3.0, (before, after)  # measured: 0.04 before, 7.69 after (12591af)
 
 
 def rows_of(run) -> list[dict]:
