@@ -7,7 +7,8 @@ Reads top to bottom, like cleanrl. The pieces:
 * **Actor**, decentralised and shared: one MLP maps each vehicle's own observation ``(..., N, D)`` to the mean of
   a Gaussian over its normalised acceleration ``(..., N, dim)`` (``EnvConfig.dim``: 2, or 3 with ``--dim 3``), with
   a learned, state-independent log standard deviation (as SB3's ``MlpPolicy``). Every vehicle runs the same weights
-  on its own observation.
+  on its own observation. Both networks start as SB3's (orthogonal, :func:`agents.mappo_policy.mlp`'s
+  ``output_gain``): with PyTorch's default init MAPPO learned several times slower than SB3 PPO (docs/torchrl.md).
 * **Critic**, centralised and independent of N (:class:`DeepSetsCritic`): vehicle i's value reads its own
   observation and a permutation-invariant summary of every vehicle's observation (the mean over the swarm of an
   MLP embedding, DeepSets), so it sees the whole swarm (the others' goals and neighbours included) and a critic
@@ -247,7 +248,8 @@ def train_mappo(args) -> dict[str, Any]:
 
     ``args.timesteps`` counts agent-steps; each iteration collects ``args.n_steps`` steps of every copy of every
     mix entry, then runs ``args.n_epochs`` epochs of minibatches of about ``args.batch_size`` agent-steps (each
-    minibatch from one mix entry: the critic pools over one swarm). With ``args.resume`` the run goes on from its
+    minibatch from one mix entry: the critic pools over one swarm; the entries in a random order,
+    :func:`epoch_minibatches`). With ``args.resume`` the run goes on from its
     ``model.pt`` (weights, optimiser, multiplier, agent-steps) on fresh episodes.
     """
     from torchrl.objectives import ClipPPOLoss, ValueEstimators
