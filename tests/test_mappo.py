@@ -49,6 +49,38 @@ def test_the_actor_is_decentralised_and_shared():
     torch.testing.assert_close(scale, torch.full_like(scale, float(np.exp(-0.5))))
 
 
+def test_the_networks_start_as_sb3s_policy():
+    # SB3's orthogonal init: without it (PyTorch's default) MAPPO learned several times slower (docs/torchrl.md).
+    from agents.mappo_policy import ACTOR_OUTPUT_GAIN, HIDDEN_GAIN
+
+    torch.manual_seed(0)
+    actor, critic = mappo.GaussianActor(D, [64, 64], -0.5), mappo.DeepSetsCritic(D, [64, 64])
+    first, hidden, output = actor.net[0].weight, actor.net[2].weight, actor.net[-1].weight  # (64, D), (64, 64), (2, 64)
+    torch.testing.assert_close(first.T @ first, HIDDEN_GAIN ** 2 * torch.eye(D), atol=1e-4, rtol=0)  # D < 64
+    torch.testing.assert_close(hidden @ hidden.T, HIDDEN_GAIN ** 2 * torch.eye(64), atol=1e-4, rtol=0)
+    torch.testing.assert_close(output @ output.T, ACTOR_OUTPUT_GAIN ** 2 * torch.eye(2), atol=1e-6, rtol=0)
+    value = critic.rho[-1].weight  # (1, 64): gain 1
+    assert float(value.norm()) == pytest.approx(1.0, abs=1e-5)
+    assert all(float(layer.bias.abs().max()) == 0.0 for layer in [*actor.net, *critic.rho] if hasattr(layer, "bias"))
+    loc, _ = actor(10.0 * torch.randn(256, 8, D))  # observations of metres and m/s: the mean actions stay near 0
+    assert float(loc.abs().max()) < 0.1
+
+
+def test_an_epoch_takes_every_sample_once_in_minibatches_of_one_entry_in_a_random_order():
+    from tensordict import TensorDict
+
+    batches = [TensorDict({"agents": TensorDict({"observation": torch.full((4, 8, n, 1), float(k))}, [4, 8, n]),
+                           "sample": torch.arange(32).reshape(4, 8)}, batch_size=[4, 8])
+               for k, n in enumerate((2, 4, 8))]  # three mix entries of N = 2, 4, 8: 32 samples each
+    minibatches = mappo.epoch_minibatches(batches, 64, torch.Generator().manual_seed(0))
+    entries = [int(flat[index][("agents", "observation")][0, 0, 0]) for flat, index in minibatches]
+    assert sorted(entries) == [0] + [1] * 2 + [2] * 4  # about 64 agent-steps each: 32 * N / 64 minibatches
+    assert entries != sorted(entries)  # the entries take turns, not one after another
+    for k in range(3):
+        taken = torch.cat([flat[index]["sample"] for (flat, index), e in zip(minibatches, entries) if e == k])
+        assert sorted(taken.tolist()) == list(range(32))  # every sample of the entry once
+
+
 def tiny_args(tmp_path, **fields) -> TrainArgs:
     base = dict(run_dir=str(tmp_path / "run"), backend="torchrl", algo="mappo", scenarios="random", n_agents=[4],
                 max_steps=100, n_envs=32, n_steps=32, n_epochs=4, batch_size=1024, learning_rate=1e-3,
@@ -109,7 +141,7 @@ def test_mappo_learns_on_a_tiny_run(tmp_path, capsys):
     trained = mappo.load_policy(tmp_path / "run" / "model.pt")
     before = rollout(config, untrained, seeds).metrics["mean_return"]
     after = rollout(config, trained, seeds).metrics["mean_return"]
-    assert after > before + 3.0, (before, after)  # measured: 0.71 before, 7.95 after
+    assert after > before + 3.0, (before, after)  # measured: 0.04 before, 7.69 after (12591af)
 
 
 def rows_of(run) -> list[dict]:

@@ -7,7 +7,8 @@ Reads top to bottom, like cleanrl. The pieces:
 * **Actor**, decentralised and shared: one MLP maps each vehicle's own observation ``(..., N, D)`` to the mean of
   a Gaussian over its normalised acceleration ``(..., N, dim)`` (``EnvConfig.dim``: 2, or 3 with ``--dim 3``), with
   a learned, state-independent log standard deviation (as SB3's ``MlpPolicy``). Every vehicle runs the same weights
-  on its own observation.
+  on its own observation. Both networks start as SB3's (orthogonal, :func:`agents.mappo_policy.mlp`'s
+  ``output_gain``): with PyTorch's default init MAPPO learned several times slower than SB3 PPO (docs/torchrl.md).
 * **Critic**, centralised and independent of N (:class:`DeepSetsCritic`): vehicle i's value reads its own
   observation and a permutation-invariant summary of every vehicle's observation (the mean over the swarm of an
   MLP embedding, DeepSets), so it sees the whole swarm (the others' goals and neighbours included) and a critic
@@ -45,7 +46,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from agents.mappo_policy import GaussianActor, MappoPolicy, load_policy, mlp, read_model
+from agents.mappo_policy import HIDDEN_GAIN, GaussianActor, MappoPolicy, load_policy, mlp, read_model
 from train import cli
 from train.metrics_csv import METRIC_COLUMNS
 
@@ -72,6 +73,8 @@ class DeepSetsCritic(nn.Module):
     ``value_i = rho([o_i, mean_j phi(o_j)])``: vehicle i's own observation and the swarm's mean embedding, which
     does not depend on the order of the vehicles or their number.
 
+    Initialised orthogonally as SB3's value network (:func:`agents.mappo_policy.mlp` with an output gain).
+
     Args:
         obs_dim: ``D``. layers: hidden sizes of ``rho``; ``phi`` embeds into ``layers[0]``.
     """
@@ -79,8 +82,9 @@ class DeepSetsCritic(nn.Module):
     def __init__(self, obs_dim: int, layers: Sequence[int]):
         super().__init__()
         width = layers[0]
-        self.phi = nn.Sequential(mlp(obs_dim, layers[:1], width), nn.Tanh())
-        self.rho = mlp(obs_dim + width, layers, 1)
+        # SB3's orthogonal init (its value head's gain is 1); phi's output feeds a tanh, as a hidden layer does.
+        self.phi = nn.Sequential(mlp(obs_dim, layers[:1], width, output_gain=HIDDEN_GAIN), nn.Tanh())
+        self.rho = mlp(obs_dim + width, layers, 1, output_gain=1.0)
 
     def forward(self, observation: torch.Tensor) -> torch.Tensor:
         pooled = self.phi(observation).mean(dim=-2, keepdim=True).expand(*observation.shape[:-1], -1)
@@ -221,13 +225,31 @@ def lagrangian_advantages(batches: list, multiplier: float) -> None:
         offset += size
 
 
+def epoch_minibatches(batches: list, batch_size: int, generator: torch.Generator) -> list:
+    """One epoch's minibatches: ``(flat, index)`` pairs, ``flat`` one mix entry's ``(B * T)`` rollout and ``index``
+    about ``batch_size / N`` of its samples, each sample once per epoch; the minibatches of every entry in one random
+    order.
+
+    Each minibatch stays within one entry (the critic pools over one swarm), but the entries take turns at random,
+    as SB3's minibatches mix every row: run entry by entry, every epoch ended on the same entry's updates.
+    """
+    pairs = []
+    for batch in batches:
+        flat = batch.reshape(-1)
+        n_agents = flat[GROUP].batch_size[-1]
+        count = max(1, round(flat.numel() * n_agents / batch_size))
+        pairs += [(flat, index) for index in torch.randperm(flat.numel(), generator=generator).chunk(count)]
+    return [pairs[k] for k in torch.randperm(len(pairs), generator=generator).tolist()]
+
+
 def train_mappo(args) -> dict[str, Any]:
     """Train MAPPO or MAPPO-L as ``args`` (:class:`train.train.TrainArgs`) say; returns what
     :func:`train.train.train` returns.
 
     ``args.timesteps`` counts agent-steps; each iteration collects ``args.n_steps`` steps of every copy of every
     mix entry, then runs ``args.n_epochs`` epochs of minibatches of about ``args.batch_size`` agent-steps (each
-    minibatch from one mix entry: the critic pools over one swarm). With ``args.resume`` the run goes on from its
+    minibatch from one mix entry: the critic pools over one swarm; the entries in a random order,
+    :func:`epoch_minibatches`). With ``args.resume`` the run goes on from its
     ``model.pt`` (weights, optimiser, multiplier, agent-steps) on fresh episodes.
     """
     from torchrl.objectives import ClipPPOLoss, ValueEstimators
@@ -316,31 +338,27 @@ def train_mappo(args) -> dict[str, Any]:
                 # Learn: n_epochs over minibatches of (copy, step) samples of one swarm each.
                 cost_losses = []
                 for _ in range(args.n_epochs):
-                    for batch in batches:
-                        flat = batch.reshape(-1)
-                        n_agents = flat[GROUP].batch_size[-1]
-                        count = max(1, round(flat.numel() * n_agents / args.batch_size))
-                        for index in torch.randperm(flat.numel(), generator=generator).chunk(count):
-                            sample = flat[index]
-                            with warnings.catch_warnings():
-                                # Normalising over samples and agents together is meant (one shared actor, as SB3
-                                # normalises over every row); TorchRL warns about it at every call.
-                                warnings.filterwarnings("ignore", message="You requested advantage normalization")
-                                terms = loss(sample)
-                            total = terms["loss_objective"] + terms["loss_critic"] + terms.get(
-                                "loss_entropy", torch.zeros(()))
-                            if lagrangian:  # the cost critic's own regression, weighted as the reward critic's
-                                predicted = cost_critic(sample.select((GROUP, "observation")).clone())
-                                cost_loss = 0.5 * (predicted[GROUP, "cost_value"]
-                                                   - sample[GROUP, "cost_value_target"]).pow(2).mean()
-                                total = total + cost_loss
-                                cost_losses.append(float(cost_loss.detach()))
-                            optimizer.zero_grad()
-                            total.backward()
-                            nn.utils.clip_grad_norm_(parameters, 0.5)
-                            if cost_parameters:
-                                nn.utils.clip_grad_norm_(cost_parameters, 0.5)
-                            optimizer.step()
+                    for flat, index in epoch_minibatches(batches, args.batch_size, generator):
+                        sample = flat[index]
+                        with warnings.catch_warnings():
+                            # Normalising over samples and agents together is meant (one shared actor, as SB3
+                            # normalises over every row); TorchRL warns about it at every call.
+                            warnings.filterwarnings("ignore", message="You requested advantage normalization")
+                            terms = loss(sample)
+                        total = terms["loss_objective"] + terms["loss_critic"] + terms.get(
+                            "loss_entropy", torch.zeros(()))
+                        if lagrangian:  # the cost critic's own regression, weighted as the reward critic's
+                            predicted = cost_critic(sample.select((GROUP, "observation")).clone())
+                            cost_loss = 0.5 * (predicted[GROUP, "cost_value"]
+                                               - sample[GROUP, "cost_value_target"]).pow(2).mean()
+                            total = total + cost_loss
+                            cost_losses.append(float(cost_loss.detach()))
+                        optimizer.zero_grad()
+                        total.backward()
+                        nn.utils.clip_grad_norm_(parameters, 0.5)
+                        if cost_parameters:
+                            nn.utils.clip_grad_norm_(cost_parameters, 0.5)
+                        optimizer.step()
                 if lagrangian:
                     stats["cost_value_loss"] = float(np.mean(cost_losses)) if cost_losses else math.nan
                 elapsed = time.perf_counter() - start
