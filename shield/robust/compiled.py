@@ -465,14 +465,31 @@ def tube_kernel(t, speed, a_max, dt, r_p, r_v):  # pragma: no cover - compiled
 tube_kernel = _jit(tube_kernel)
 
 
+def timed_during_kernel(gap, a_j, sag, dt, rp_j, rv_j):  # pragma: no cover - compiled
+    """The timed certificate's in-step clearance, m (:mod:`shield.robust.timed`, "Certificate"): ``gap`` (``d_min``
+    plus the slack) widened by how far j's input moves it (``a_j dt^2 / 2``), the relative parabola's sag
+    (``sag dt^2 / 8``, ``sag`` the input's magnitude, m/s^2) and a believed state's radii (``rp_j + rv_j dt``)."""
+    return gap + a_j * (0.5 * dt * dt) + sag * (dt * dt / 8.0) + (rp_j + rv_j * dt)
+
+
+def timed_braking_clearance_kernel(gap, a_i, a_j, dt, tube):  # pragma: no cover - compiled
+    """The timed certificate's clearance of one braking step's chord, m: ``gap`` widened by the relative curve's
+    sag ``(a_i + a_j) dt^2 / 8`` and j's tube at the step's end, ``tube`` (:func:`tube_kernel`)."""
+    return gap + (a_i + a_j) * (dt * dt / 8.0) + tube
+
+
+timed_during_kernel = _jit(timed_during_kernel)
+timed_braking_clearance_kernel = _jit(timed_braking_clearance_kernel)
+
+
 def timed_pass_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, slack, steps, probe):  # pragma: no cover
     # shield.robust.timed.timed_certified for one directed pair and one input, stopping at its first failing check; with
     # probe > 0 the chord of braking step `probe` is checked first (where coasting came closest to failing).
     # The sums and products are numpy's, in its order, so that only rounding can part the two.
     start_i = p_i + v_i * dt + u * (0.5 * dt * dt)
     start_j = p_j + v_j * dt  # j coasting, the reference
-    if scalar_segment_distance(0j, 0j, p_j - p_i, start_j - start_i) < (
-            d_min + slack + a_j * (0.5 * dt * dt) + abs(u) * (dt * dt / 8.0) + (rp_j + rv_j * dt)):
+    if scalar_segment_distance(0j, 0j, p_j - p_i, start_j - start_i) < timed_during_kernel(
+            d_min + slack, a_j, abs(u), dt, rp_j, rv_j):
         return False
     w_i = v_i + u * dt
     speed_i, speed_j = abs(w_i), abs(v_j)
@@ -485,7 +502,7 @@ def timed_pass_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, sl
     # remaining lengths of the current one, the stopping length bounding the sampled travel: once that disk
     # keeps the largest of the later clearances, the rest passes.
     stop_i, stop_j = _stopping_length(speed_i, a_i, dt), _stopping_length(speed_j, a_j, dt)
-    clear = d_min + slack + (a_i + a_j) * (dt * dt / 8.0) + tube_kernel(np.inf, speed_j, a_j, dt, rp_j, rv_j)
+    clear = timed_braking_clearance_kernel(d_min + slack, a_i, a_j, dt, tube_kernel(np.inf, speed_j, a_j, dt, rp_j, rv_j))
     if abs(previous) - stop_i - stop_j >= clear:
         return True
     if 0 < probe <= steps:  # the same sums as the loop below, so the same chord
@@ -497,8 +514,8 @@ def timed_pass_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, sl
             travel_j += braking_advance_kernel(sigma_j, next_j, dt)
             sigma_i, sigma_j = next_i, next_j
         relative = (start_j + line_j * travel_j) - (start_i + line_i * travel_i)
-        if scalar_segment_distance(0j, 0j, before, relative) < (
-                d_min + slack + (a_i + a_j) * (dt * dt / 8.0) + tube_kernel(probe * dt, speed_j, a_j, dt, rp_j, rv_j)):
+        if scalar_segment_distance(0j, 0j, before, relative) < timed_braking_clearance_kernel(
+                d_min + slack, a_i, a_j, dt, tube_kernel(probe * dt, speed_j, a_j, dt, rp_j, rv_j)):
             return False
         travel_i = travel_j = 0.0
         sigma_i, sigma_j = speed_i, speed_j
@@ -514,8 +531,8 @@ def timed_pass_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, sl
         relative = (start_j + line_j * travel_j) - (start_i + line_i * travel_i)
         if skip == 1:  # the last known step: its chord passes, its end starts the next chord
             skip = 0
-        elif scalar_segment_distance(0j, 0j, previous, relative) < (
-                d_min + slack + (a_i + a_j) * (dt * dt / 8.0) + tube_kernel(k * dt, speed_j, a_j, dt, rp_j, rv_j)):
+        elif scalar_segment_distance(0j, 0j, previous, relative) < timed_braking_clearance_kernel(
+                d_min + slack, a_i, a_j, dt, tube_kernel(k * dt, speed_j, a_j, dt, rp_j, rv_j)):
             return False
         distance = abs(relative)
         if distance - max(stop_i - travel_i, 0.0) - max(stop_j - travel_j, 0.0) >= clear:
@@ -545,14 +562,14 @@ def timed_probe_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slac
     # probe of timed_pass_kernel.
     start_i = p_i + v_i * dt
     start_j = p_j + v_j * dt
-    if scalar_segment_distance(0j, 0j, p_j - p_i, start_j - start_i) + a_i * (0.5 * dt * dt) < (
-            d_min + slack + a_j * (0.5 * dt * dt) + (rp_j + rv_j * dt)):
+    if scalar_segment_distance(0j, 0j, p_j - p_i, start_j - start_i) + a_i * (0.5 * dt * dt) < timed_during_kernel(
+            d_min + slack, a_j, 0.0, dt, rp_j, rv_j):
         return -1
     speed_i, speed_j = abs(v_i), abs(v_j)
     line_i, line_j = _direction(v_i, 0.0)[0], _direction(v_j, 0.0)[0]
     stop_i, stop_j = _stopping_length(speed_i, a_i, dt), _stopping_length(speed_j, a_j, dt)
     # Past this distance from every later relative position of coasting's braking, no chord can fail by enough.
-    clear = d_min + slack + (a_i + a_j) * (dt * dt / 8.0) + tube_kernel(np.inf, speed_j, a_j, dt, rp_j, rv_j)
+    clear = timed_braking_clearance_kernel(d_min + slack, a_i, a_j, dt, tube_kernel(np.inf, speed_j, a_j, dt, rp_j, rv_j))
     previous = start_j - start_i
     travel_i = travel_j = 0.0
     sigma_i, sigma_j = speed_i, speed_j
@@ -563,8 +580,8 @@ def timed_probe_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slac
         travel_j += braking_advance_kernel(sigma_j, next_j, dt)
         sigma_i, sigma_j = next_i, next_j
         relative = (start_j + line_j * travel_j) - (start_i + line_i * travel_i)
-        margin = scalar_segment_distance(0j, 0j, previous, relative) - (
-            d_min + slack + (a_i + a_j) * (dt * dt / 8.0) + tube_kernel(k * dt, speed_j, a_j, dt, rp_j, rv_j))
+        margin = scalar_segment_distance(0j, 0j, previous, relative) - timed_braking_clearance_kernel(
+            d_min + slack, a_i, a_j, dt, tube_kernel(k * dt, speed_j, a_j, dt, rp_j, rv_j))
         if margin + tube_kernel(k * dt, speed_i, a_i, dt, 0.0, 0.0) < 0.0:
             return -1
         if margin < worst_margin:
@@ -579,11 +596,13 @@ timed_probe_kernel = _jit(timed_probe_kernel)
 
 
 def _timed_certified(src, dst, inputs, position, velocity, a_max, r_p, r_v, dt, d_min, slack, steps):  # pragma: no cover
-    ok = np.zeros(inputs.shape, dtype=np.bool_)
+    # In the plane (complex points) and in space (rows of (M, D) arrays): _timed_pass, defined with the dispatchers
+    # below (numba resolves it when this is compiled, at its first call), picks timed_pass_kernel or its D twin.
+    ok = np.zeros((inputs.shape[0], inputs.shape[1]), dtype=np.bool_)
     for q in range(src.size):
         i, j = src[q], dst[q]
         for c in range(inputs.shape[1]):
-            ok[q, c] = timed_pass_kernel(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j], r_p[j],
+            ok[q, c] = _timed_pass(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j], r_p[j],
                                    r_v[j], inputs[q, c], dt, d_min, slack, steps, 0)
     return ok
 
@@ -597,7 +616,8 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, positi
     # against every neighbour dst[first[v]:first[v + 1]], then of the candidates tied with it (tied_kernel) the one
     # preferred_kernel prefers that passes too: the tie-break of the stopping certificate's loop (docs/robust-law.md,
     # "Ties"); -1 where none passes. A pair with rows[q] >= 0 recovers: its answers are accepted[rows[q]]
-    # (shield.robust.timed, "Recovery").
+    # (shield.robust.timed, "Recovery"). Points complex (the plane) or rows of (M, D) arrays (space), as in
+    # _timed_certified.
     choice = np.full(vehicles.size, -1, dtype=np.int64)
     probes = np.zeros(dst.size, dtype=np.int64)
     for v in range(vehicles.size):
@@ -606,8 +626,8 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, positi
         for q in range(first[v], first[v + 1]):
             j = dst[q]
             if rows[q] < 0:
-                probes[q] = timed_probe_kernel(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j],
-                                               r_p[j], r_v[j], dt, d_min, slack, steps)
+                probes[q] = _timed_probe(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j],
+                                         r_p[j], r_v[j], dt, d_min, slack, steps)
                 blocked = probes[q] < 0
                 if blocked:
                     break
@@ -627,7 +647,7 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, positi
                 if rows[q] >= 0:
                     ok = accepted[rows[q], c]
                 else:
-                    ok = timed_pass_kernel(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j], r_p[j],
+                    ok = _timed_pass(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j], r_p[j],
                                      r_v[j], candidates[v, c], dt, d_min, slack, steps, probes[q])
                 if not ok:
                     passed, failed = False, q
@@ -645,13 +665,17 @@ _timed_choose = _jit(_timed_choose)
 
 def timed_certified(src, dst, inputs, position, velocity, a_max, dt: float, d_min: float, slack: float,
                     steps: int, r_p=None, r_v=None) -> np.ndarray:
-    """:func:`shield.robust.timed.timed_certified`, compiled: the same ``(Q, C)`` result up to rounding."""
+    """:func:`shield.robust.timed.timed_certified`, compiled: the same ``(Q, C)`` result, bit for bit (one scalar
+    primitive). Points complex ``(M,)`` (inputs ``(Q, C)``) or real ``(M, D)`` (inputs ``(Q, C, D)``)."""
     return _timed_certified(np.ascontiguousarray(src, dtype=np.int64), np.ascontiguousarray(dst, dtype=np.int64),
-                            np.ascontiguousarray(inputs, dtype=np.complex128),
-                            np.ascontiguousarray(position, dtype=np.complex128),
-                            np.ascontiguousarray(velocity, dtype=np.complex128),
-                            np.ascontiguousarray(a_max, dtype=float), *_radii(r_p, r_v, position.size), float(dt),
+                            _as_points(inputs), _as_points(position), _as_points(velocity),
+                            np.ascontiguousarray(a_max, dtype=float), *_radii(r_p, r_v, position.shape[0]), float(dt),
                             float(d_min), float(slack), int(steps))
+
+
+def _as_points(values: np.ndarray) -> np.ndarray:
+    """Points as the timed loops take them: contiguous complex (the plane) or contiguous float (space)."""
+    return np.ascontiguousarray(values, dtype=np.complex128 if np.iscomplexobj(values) else float)
 
 
 def _radii(r_p, r_v, m: int) -> tuple[np.ndarray, np.ndarray]:
@@ -669,7 +693,8 @@ def timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, a_m
     candidate tried in the order of its cost and each test stopping at its first failure.
 
     Args:
-        vehicles: ``(V,)`` flat indices; candidates, cost: ``(V, C)`` complex m/s^2 and float (inf: never taken).
+        vehicles: ``(V,)`` flat indices; candidates, cost: ``(V, C)`` complex m/s^2 (in space ``(V, C, D)`` real) and
+            float (inf: never taken).
         owner, dst: ``(Q,)`` each directed pair's row in ``vehicles`` and its neighbour's flat index.
         r_p, r_v: as in :func:`shield.robust.timed.timed_certified`.
         rows, accepted: the recovering pairs ``(R,)`` (indices into the ``Q`` pairs) and whether each of their
@@ -685,13 +710,12 @@ def timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, a_m
         accepted = np.ascontiguousarray(accepted, dtype=np.bool_)
     else:
         accepted = np.zeros((0, candidates.shape[1]), dtype=np.bool_)
-    return _timed_choose(np.ascontiguousarray(vehicles, dtype=np.int64),
-                         np.ascontiguousarray(candidates, dtype=np.complex128), np.ascontiguousarray(cost, dtype=float),
-                         first.astype(np.int64), np.ascontiguousarray(dst[order], dtype=np.int64), row_of[order],
-                         accepted, np.ascontiguousarray(position, dtype=np.complex128),
-                         np.ascontiguousarray(velocity, dtype=np.complex128),
-                         np.ascontiguousarray(a_max, dtype=float), *_radii(r_p, r_v, position.size), float(dt),
-                         float(d_min), float(slack), int(steps), int(n))
+    return _timed_choose(np.ascontiguousarray(vehicles, dtype=np.int64), _as_points(candidates),
+                         np.ascontiguousarray(cost, dtype=float), first.astype(np.int64),
+                         np.ascontiguousarray(dst[order], dtype=np.int64), row_of[order], accepted,
+                         _as_points(position), _as_points(velocity), np.ascontiguousarray(a_max, dtype=float),
+                         *_radii(r_p, r_v, position.shape[0]), float(dt), float(d_min), float(slack), int(steps),
+                         int(n))
 
 
 # ---------------------------------------------------------------- the loops' dimension-free steps
@@ -1267,6 +1291,146 @@ for _name in ("norm_d_kernel", "dot_d_kernel", "point_segment_square_d_kernel", 
     globals()[_name] = _jit(globals()[_name])
 
 
+def braked_d_kernel(start_i, line_i, travel_i, start_j, line_j, travel_j, out):  # pragma: no cover - compiled
+    """The relative position ``(start_j + line_j travel_j) - (start_i + line_i travel_i)`` of two vehicles braking
+    along their lines (unit ``line``, ``travel`` m along it), into ``out``: the timed kernels' braking step, the
+    complex expression of :func:`timed_pass_kernel` in D dimensions."""
+    for k in range(start_i.size):
+        out[k] = (start_j[k] + line_j[k] * travel_j) - (start_i[k] + line_i[k] * travel_i)
+
+
+def timed_pass_d_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, slack, steps, probe):  # pragma: no cover
+    """:func:`timed_pass_kernel` in D dimensions (docs/robust-law.md, "In D dimensions"; :mod:`shield.robust.timed`):
+    the same checks in the same order on real vectors, every bound from the same scalar kernels (the tube, the
+    clearances, the braking's speeds and advances, the stopping length), every vector formula a D-dimensional
+    primitive (the step's end, the segment distance, the norm, the unit direction)."""
+    d = p_i.size
+    work = np.zeros((8, d))  # scratch vectors (row 6, the origin, stays 0 until the last check)
+    start_i, start_j, line_i, line_j = work[0], work[1], work[2], work[3]
+    previous, relative, origin, before = work[4], work[5], work[6], work[7]
+    coast_end_d_kernel(p_i, v_i, dt, start_i)
+    step_end_d_kernel(start_i, u, dt, start_i)
+    coast_end_d_kernel(p_j, v_j, dt, start_j)  # j coasting, the reference
+    for c in range(d):
+        previous[c] = p_j[c] - p_i[c]
+        relative[c] = start_j[c] - start_i[c]
+    gap = d_min + slack
+    if segment_distance_d_kernel(origin, origin, previous, relative) < timed_during_kernel(
+            gap, a_j, norm_d_kernel(u), dt, rp_j, rv_j):
+        return False
+    for c in range(d):
+        previous[c] = v_i[c] + u[c] * dt  # i's velocity after the step (line_i is its unit vector)
+    speed_i, speed_j = norm_d_kernel(previous), norm_d_kernel(v_j)
+    unit_d_kernel(previous, 0.0, line_i)
+    unit_d_kernel(v_j, 0.0, line_j)
+    step_i, step_j = a_i * dt, a_j * dt
+    travel_i = travel_j = 0.0
+    sigma_i, sigma_j = speed_i, speed_j
+    for c in range(d):
+        previous[c] = relative[c]
+    # The early pass and the skipped chords of timed_pass_kernel: balls around the current relative position.
+    stop_i, stop_j = stopping_length_kernel(speed_i, a_i, dt), stopping_length_kernel(speed_j, a_j, dt)
+    clear = timed_braking_clearance_kernel(gap, a_i, a_j, dt, tube_kernel(np.inf, speed_j, a_j, dt, rp_j, rv_j))
+    if norm_d_kernel(previous) - stop_i - stop_j >= clear:
+        return True
+    if 0 < probe <= steps:  # the chord of braking step `probe` first (the same sums as the loop below)
+        for k in range(1, probe + 1):
+            next_i, next_j = braking_speed_kernel(speed_i, step_i, k), braking_speed_kernel(speed_j, step_j, k)
+            if k == probe:
+                braked_d_kernel(start_i, line_i, travel_i, start_j, line_j, travel_j, before)
+            travel_i += braking_advance_kernel(sigma_i, next_i, dt)
+            travel_j += braking_advance_kernel(sigma_j, next_j, dt)
+            sigma_i, sigma_j = next_i, next_j
+        braked_d_kernel(start_i, line_i, travel_i, start_j, line_j, travel_j, relative)
+        if segment_distance_d_kernel(origin, origin, before, relative) < timed_braking_clearance_kernel(
+                gap, a_i, a_j, dt, tube_kernel(probe * dt, speed_j, a_j, dt, rp_j, rv_j)):
+            return False
+        travel_i = travel_j = 0.0
+        sigma_i, sigma_j = speed_i, speed_j
+    skip = 0  # steps ahead whose chords are known to pass
+    for k in range(1, steps + 1):
+        next_i, next_j = braking_speed_kernel(speed_i, step_i, k), braking_speed_kernel(speed_j, step_j, k)
+        travel_i += braking_advance_kernel(sigma_i, next_i, dt)
+        travel_j += braking_advance_kernel(sigma_j, next_j, dt)
+        sigma_i, sigma_j = next_i, next_j
+        if skip > 1:  # neither this step's chord nor its end is needed
+            skip -= 1
+            continue
+        braked_d_kernel(start_i, line_i, travel_i, start_j, line_j, travel_j, relative)
+        if skip == 1:  # the last known step: its chord passes, its end starts the next chord
+            skip = 0
+        elif segment_distance_d_kernel(origin, origin, previous, relative) < timed_braking_clearance_kernel(
+                gap, a_i, a_j, dt, tube_kernel(k * dt, speed_j, a_j, dt, rp_j, rv_j)):
+            return False
+        distance = norm_d_kernel(relative)
+        if distance - max(stop_i - travel_i, 0.0) - max(stop_j - travel_j, 0.0) >= clear:
+            return True
+        ahead = min((distance - clear) / max((sigma_i + sigma_j) * dt, 1e-300), steps + 1.0)
+        if ahead >= 2.0:
+            skip = int(ahead)
+        for c in range(d):
+            previous[c] = relative[c]
+    # What is left of both brakings, each on the rest of its line (rows 4 to 7 are free now).
+    rest_i, end_i, rest_j, end_j = work[4], work[5], work[6], work[7]
+    for c in range(d):
+        rest_i[c] = start_i[c] + line_i[c] * travel_i
+        end_i[c] = start_i[c] + line_i[c] * stop_i
+        rest_j[c] = start_j[c] + line_j[c] * travel_j
+        end_j[c] = start_j[c] + line_j[c] * stop_j
+    return segment_distance_d_kernel(rest_i, end_i, rest_j, end_j) >= gap + tube_kernel(np.inf, speed_j, a_j, dt, rp_j,
+                                                                                         rv_j)
+
+
+def timed_probe_d_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps):  # pragma: no cover
+    """:func:`timed_probe_kernel` in D dimensions, as :func:`timed_pass_d_kernel` is :func:`timed_pass_kernel`: the
+    Hausdorff bounds it rests on (any input's step end within ``a_i dt^2 / 2`` of coasting's, its braking within
+    i's own tube) are of the Euclidean norm, in any D."""
+    d = p_i.size
+    work = np.zeros((7, d))  # scratch vectors (row 6 stays 0, the origin)
+    start_i, start_j, line_i, line_j = work[0], work[1], work[2], work[3]
+    previous, relative, origin = work[4], work[5], work[6]
+    coast_end_d_kernel(p_i, v_i, dt, start_i)
+    coast_end_d_kernel(p_j, v_j, dt, start_j)
+    for c in range(d):
+        previous[c] = p_j[c] - p_i[c]
+        relative[c] = start_j[c] - start_i[c]
+    gap = d_min + slack
+    if segment_distance_d_kernel(origin, origin, previous, relative) + a_i * (0.5 * dt * dt) < timed_during_kernel(
+            gap, a_j, 0.0, dt, rp_j, rv_j):
+        return -1
+    speed_i, speed_j = norm_d_kernel(v_i), norm_d_kernel(v_j)
+    unit_d_kernel(v_i, 0.0, line_i)
+    unit_d_kernel(v_j, 0.0, line_j)
+    stop_i, stop_j = stopping_length_kernel(speed_i, a_i, dt), stopping_length_kernel(speed_j, a_j, dt)
+    clear = timed_braking_clearance_kernel(gap, a_i, a_j, dt, tube_kernel(np.inf, speed_j, a_j, dt, rp_j, rv_j))
+    for c in range(d):
+        previous[c] = relative[c]
+    travel_i = travel_j = 0.0
+    sigma_i, sigma_j = speed_i, speed_j
+    worst, worst_margin = 0, np.inf
+    for k in range(1, steps + 1):
+        next_i, next_j = braking_speed_kernel(speed_i, a_i * dt, k), braking_speed_kernel(speed_j, a_j * dt, k)
+        travel_i += braking_advance_kernel(sigma_i, next_i, dt)
+        travel_j += braking_advance_kernel(sigma_j, next_j, dt)
+        sigma_i, sigma_j = next_i, next_j
+        braked_d_kernel(start_i, line_i, travel_i, start_j, line_j, travel_j, relative)
+        margin = segment_distance_d_kernel(origin, origin, previous, relative) - timed_braking_clearance_kernel(
+            gap, a_i, a_j, dt, tube_kernel(k * dt, speed_j, a_j, dt, rp_j, rv_j))
+        if margin + tube_kernel(k * dt, speed_i, a_i, dt, 0.0, 0.0) < 0.0:
+            return -1
+        if margin < worst_margin:
+            worst, worst_margin = k, margin
+        if norm_d_kernel(relative) - max(stop_i - travel_i, 0.0) - max(stop_j - travel_j, 0.0) >= clear:
+            return worst
+        for c in range(d):
+            previous[c] = relative[c]
+    return worst
+
+
+for _name in ("braked_d_kernel", "timed_pass_d_kernel", "timed_probe_d_kernel"):
+    globals()[_name] = _jit(globals()[_name])
+
+
 def gu_norm_d(vector, out):  # pragma: no cover - compiled
     out[0] = norm_d_kernel(vector)
 
@@ -1285,6 +1449,14 @@ def gu_cost_d(candidate, desired, out):  # pragma: no cover - compiled
 
 def gu_recovers_d(away_from, velocity, a_max, inputs, src_first, dt, recover_speed, slack, out):  # pragma: no cover
     out[0] = recovers_d_kernel(away_from, velocity, a_max, inputs, src_first, dt, recover_speed, slack)
+
+
+def gu_timed_pass_d(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, slack, steps, probe, out):  # pragma: no cover
+    out[0] = timed_pass_d_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, slack, steps, probe)
+
+
+def gu_timed_probe_d(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps, out):  # pragma: no cover
+    out[0] = timed_probe_d_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps)
 
 
 #: The D-dimensional primitives that shield.robust.primitives.SPACE exposes to numpy as generalized ufuncs: name ->
@@ -1307,6 +1479,12 @@ PRIMITIVES_D = {
     "push": ("push_d_kernel", f"void({_V}, {_V})", "(d)->(d)"),
     "scaled": ("scaled_d_kernel", f"void(float64, {_V}, {_V})", "(),(d)->(d)"),
     "turned": ("turned_d_kernel", f"void(float64, {_V}, {_V}, {_V})", "(),(d),(c)->(d)"),
+    # The timed certificate's test of one input against one neighbour, and its probe (shield.robust.timed).
+    "timed_pass": ("gu_timed_pass_d", f"void({_V}, {_V}, float64, {_V}, {_V}, float64, float64, float64, {_V}, "
+                   "float64, float64, float64, int64, int64, boolean[:])",
+                   "(d),(d),(),(d),(d),(),(),(),(d),(),(),(),(),()->()"),
+    "timed_probe": ("gu_timed_probe_d", f"void({_V}, {_V}, float64, {_V}, {_V}, float64, float64, float64, float64, "
+                    "float64, float64, int64, int64[:])", "(d),(d),(),(d),(d),(),(),(),(),(),(),()->()"),
 }
 
 
@@ -1396,6 +1574,9 @@ _ends = _by_points(_ends_plane, _ends_d, 1, inline=True)
 _apart = _by_points(_apart_plane, _apart_d, 0, inline=True)
 _stop_gap = _by_points(_stop_gap_plane, _stop_gap_d, 2, inline=True)
 _closing = _by_points(_closing_plane, _closing_d, 2, inline=True)
+# The timed certificate's test and probe (_timed_certified and _timed_choose call these, in the plane and in space).
+_timed_pass = _by_points(timed_pass_kernel, timed_pass_d_kernel, 0)
+_timed_probe = _by_points(timed_probe_kernel, timed_probe_d_kernel, 0)
 
 
 def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_moving, creep_speed,

@@ -154,10 +154,11 @@ from __future__ import annotations
 import numpy as np
 
 from shield.robust.compiled import candidate_pairs, right_of_way_turn, timed_choice
+from shield.robust.compiled import candidate_pairs_d
 from shield.robust.compiled import timed_certified as compiled_timed_certified
-from shield.robust.options import FAN, SLACK, Decision, RobustOptions
-from shield.robust.primitives import (PRIMITIVE, candidate_table, direction, recovery_accepts, rescue_column,
-                                      right_of_way_heading, segment_distance, stopping_length, tie_break,
+from shield.robust.options import FAN, FAN_SPACE, SLACK, Decision, RobustOptions, aim_coefficients
+from shield.robust.primitives import (PLANE, PRIMITIVE, candidate_table, direction, points_of, recovery_accepts,
+                                      rescue_column, right_of_way_heading, stopping_length, tie_break,
                                       uncertainty_radius)
 from shield.robust.regions import NO_REGIONS
 
@@ -194,9 +195,9 @@ def tube_radius(t, speed, a_max, dt: float, r_p=0.0, r_v=0.0):
     return PRIMITIVE["tube"](t, speed, a_max, dt, r_p, r_v)
 
 
-def _unit(vectors: np.ndarray) -> np.ndarray:
-    """Unit complex vectors, 0 for 0 (:func:`shield.robust.primitives.direction` with no threshold)."""
-    return direction(vectors, 0.0)[0]
+def _unit(vectors: np.ndarray, points=PLANE) -> np.ndarray:
+    """Unit vectors (points of ``points``), 0 for 0 (:func:`shield.robust.primitives.direction` with no threshold)."""
+    return direction(vectors, 0.0, points)[0]
 
 
 def timed_certified(src, dst, inputs, position, velocity, a_max, dt: float, d_min: float, slack: float,
@@ -209,8 +210,9 @@ def timed_certified(src, dst, inputs, position, velocity, a_max, dt: float, d_mi
 
     Args:
         src, dst: ``(Q,)`` flat indices of the directed pairs.
-        inputs: ``(Q, C)`` complex, m/s^2 (already on the disk and speed-limited).
-        position, velocity, a_max: the flat ``(M,)`` state.
+        inputs: ``(Q, C)`` complex, m/s^2 (already on the disk and speed-limited); in space ``(Q, C, D)`` real.
+        position, velocity, a_max: the flat state: ``(M,)`` complex in the plane, ``(M, D)`` real in space (then the
+            primitive is :func:`shield.robust.compiled.timed_pass_d_kernel`, as a generalized ufunc).
         steps: braking steps to check one by one (:func:`braking_steps`); what is left of both brakings after
             them is checked whole, as the distance between the rest of each one's line.
         r_p, r_v: ``(M,)`` m and m/s, how far each vehicle's true position and velocity can lie from the given
@@ -219,9 +221,9 @@ def timed_certified(src, dst, inputs, position, velocity, a_max, dt: float, d_mi
             which check fails first, not the answer.
     """
     rp_j, rv_j = (0.0, 0.0) if r_p is None else (r_p[dst][:, None], r_v[dst][:, None])
-    return PRIMITIVE["timed_pass"](position[src][:, None], velocity[src][:, None], a_max[src][:, None],
-                                   position[dst][:, None], velocity[dst][:, None], a_max[dst][:, None], rp_j, rv_j,
-                                   inputs, dt, d_min, slack, steps, probe)
+    return points_of(position)["timed_pass"](position[src][:, None], velocity[src][:, None], a_max[src][:, None],
+                                             position[dst][:, None], velocity[dst][:, None], a_max[dst][:, None], rp_j,
+                                             rv_j, inputs, dt, d_min, slack, steps, probe)
 
 
 def timed_probes(src, dst, position, velocity, a_max, dt: float, d_min: float, slack: float, steps: int, r_p=None,
@@ -229,10 +231,10 @@ def timed_probes(src, dst, position, velocity, a_max, dt: float, d_min: float, s
     """``(Q,)`` int64: per directed pair, -1 where coasting shows that no input of ``src`` can pass against ``dst``
     (module docstring, "Engines"), else the braking step where coasting came closest to failing (the ``probe`` of
     :func:`timed_certified`). The scalar primitive :func:`shield.robust.compiled.timed_probe_kernel`, as the
-    compiled loop calls it."""
+    compiled loop calls it (in space its D twin, :func:`~shield.robust.compiled.timed_probe_d_kernel`)."""
     rp_j, rv_j = (0.0, 0.0) if r_p is None else (r_p[dst], r_v[dst])
-    return PRIMITIVE["timed_probe"](position[src], velocity[src], a_max[src], position[dst], velocity[dst], a_max[dst],
-                                    rp_j, rv_j, dt, d_min, slack, steps)
+    return points_of(position)["timed_probe"](position[src], velocity[src], a_max[src], position[dst], velocity[dst],
+                                              a_max[dst], rp_j, rv_j, dt, d_min, slack, steps)
 
 
 def reach(speed: np.ndarray, a_max: np.ndarray, dt: float, r_p=0.0, r_v=0.0) -> np.ndarray:
@@ -272,19 +274,20 @@ def recovering_pairs(src, dst, position, velocity, d_min: float, slack: float, r
     below ``-slack``), or any with uncertain states (``r_p > 0``). Symmetric: ``dst -> src`` recovers with it.
 
     Args:
-        src, dst: ``(Q,)`` flat indices; position, velocity: ``(M,)`` complex, m and m/s.
+        src, dst: ``(Q,)`` flat indices; position, velocity: ``(M,)`` complex, or ``(M, D)`` real, m and m/s.
         d_min: m; slack: m (and m/s for the closing test); r_p: None or ``(M,)`` m.
     """
+    points = points_of(position)
     away = position[src] - position[dst]
-    gap = PRIMITIVE["modulus"](away)
+    gap = points["modulus"](away)
     spread = 0.0 if r_p is None else r_p[src] + r_p[dst]
     if r_p is not None:
         gap = gap + spread
     recover = gap < d_min + slack
     kept = recover & (gap >= d_min)
     if kept.any():
-        u = _unit(away)
-        closing = (PRIMITIVE["along"](velocity[src], u) < -slack) | (PRIMITIVE["along"](velocity[dst], u) > slack)
+        u = _unit(away, points)
+        closing = (points["along"](velocity[src], u) < -slack) | (points["along"](velocity[dst], u) > slack)
         kept &= closing | (np.asarray(spread) > 0.0)
     return recover & ~kept
 
@@ -292,14 +295,14 @@ def recovering_pairs(src, dst, position, velocity, d_min: float, slack: float, r
 def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, dt: float, turn: float,
               keep_moving: bool, creep_speed: float, fan: np.ndarray, slack: float, engine: str = "numpy",
               owners=None, radii=None, recover_speed: float = 0.5):
-    """The rule of the module docstring on flat complex arrays.
+    """The rule of the module docstring on flat arrays: complex points in the plane, real ``(M, D)`` ones in space.
 
     Args:
-        position, velocity: ``(M,)`` complex, m and m/s, ``M = B n``.
-        steer: ``(M,)`` complex, each vehicle's own input (projected and speed-limited), m/s^2.
+        position, velocity: ``(M,)`` complex, m and m/s, ``M = B n``; in space ``(M, D)`` real.
+        steer: each vehicle's own input (projected and speed-limited), m/s^2, shaped as ``velocity``.
         a_max: ``(M,)`` m/s^2; v_max: None, a scalar or ``(M,)`` m/s.
         n: vehicles per batch row; d_min: m; dt: s; turn: rad; keep_moving: as in the robust law.
-        fan: the candidate directions (``shield.robust.options.FAN``); slack: m.
+        fan: the candidate directions (``shield.robust.options.FAN``; in space ``FAN_SPACE``); slack: m.
         engine: ``"numpy"`` or ``"compiled"``: the certificate's form (module docstring, "Engines").
         owners: received views: ``(R,)`` flat indices, the one vehicle of each receiver row that decides (the
             others are its beliefs); None for exact states.
@@ -308,16 +311,18 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         recover_speed: m/s, the away speed a recovering vehicle builds up to (module docstring, "Recovery").
 
     Returns:
-        ``(result, active, threats)``: the applied inputs ``(M,)`` complex, where they differ from
+        ``(result, active, threats)``: the applied inputs (shaped as ``steer``), where they differ from
         ``steer`` ``(M,)`` bool, and the neighbours against which ``steer`` fails ``(M,)`` int.
     """
-    m = position.size
+    points = points_of(position)  # the plane's complex primitives, or space's generalized ufuncs
+    m = position.shape[0]
     result = steer.copy()
     threats = np.zeros(m, dtype=np.int64)
-    speed = PRIMITIVE["modulus"](velocity)
+    speed = points["modulus"](velocity)
     r_p, r_v = (None, None) if radii is None else radii
     reaches = reach(speed, a_max, dt) if radii is None else reach(speed, a_max, dt, r_p, r_v)
-    k, l = candidate_pairs(position, reaches, np.arange(m) // n if m > n else None, d_min)
+    search = candidate_pairs if points.dim == 2 else candidate_pairs_d
+    k, l = search(position, reaches, np.arange(m) // n if m > n else None, d_min)
     src, dst = np.concatenate([k, l]), np.concatenate([l, k])
     if owners is not None:  # only the receiver decides in its row; the others are beliefs
         deciding = np.zeros(m, dtype=bool)
@@ -330,10 +335,10 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         recovering = None
 
     def accepts(pairs, inputs):
-        """Whether ``inputs`` (``(P,)`` or ``(P, C)``) of the recovering directed pairs ``pairs`` pass recovery."""
+        """Whether ``inputs`` (``(P,)`` or ``(P, C)`` points) of the recovering directed pairs ``pairs`` pass recovery."""
         i, j = src[pairs], dst[pairs]
         return recovery_accepts(position[i] - position[j], velocity[i], a_max[i], inputs, i < j, dt, recover_speed,
-                                slack)
+                                slack, points)
 
     steps = braking_steps(speed[src] + a_max[src] * dt, a_max[src], dt)
     certified = timed_certified if engine == "numpy" else compiled_timed_certified  # the same primitive
@@ -350,8 +355,9 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         # follows the right-of-way rule even where its own input passes, so that a jam keeps turning.
         length = PRIMITIVE["corridor_length"](speed, a_max, dt)  # the corridor's, as in shield.robust.stopping
         rho = uncertainty_radius(speed, a_max, dt)
-        end = PRIMITIVE["segment_end"](position, velocity, length)
-        inside = segment_distance(position[src], end[src], position[dst], end[dst]) < d_min + rho[src] + rho[dst]
+        end = points["segment_end"](position, velocity, length)
+        inside = points["segment_distance"](position[src], end[src], position[dst], end[dst]) < (
+            d_min + rho[src] + rho[dst])
         active |= (np.bincount(src[inside], minlength=m) > 0) & (speed < creep_speed)
     if not active.any():
         return result, active, threats
@@ -363,19 +369,22 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
     owner = slot[src]
     a = a_max[vehicles]
     base = steer[vehicles]
-    brake = PRIMITIVE["brake"](velocity[vehicles], a, dt)
-    heading = right_of_way_heading(base, a, velocity, vehicles, owner, src, dst, position)
-    desired = PRIMITIVE["scaled"](a, heading, right_of_way_turn(turn))
+    brake = points["brake"](velocity[vehicles], a, dt)
+    heading = right_of_way_heading(base, a, velocity, vehicles, owner, src, dst, position, points)
+    if points.dim == 2:
+        desired = PRIMITIVE["scaled"](a, heading, right_of_way_turn(turn))
+    else:  # the aim in the heading's frame, as under the stopping certificate (docs/robust-law.md, "In D dimensions")
+        desired = points["turned"](a, heading, aim_coefficients(right_of_way_turn(turn)))
     if recovering is not None:
         recovering = recovering[mine]
     # As under the stopping certificate (shield.robust.primitives.rescue_column).
-    rescue = rescue_column(recovering, owner, src, dst, position, vehicles.size)
+    rescue = rescue_column(recovering, owner, src, dst, position, vehicles.size, points)
     rescuing = None if rescue is None else rescue[0]
     # The robust law's candidate table (shield.robust.primitives.candidate_table), each vehicle's own speed limit
     # as the compiled loops take it (-1: none).
     limit = -1.0 if v_max is None else (v_max if np.ndim(v_max) == 0 else v_max[vehicles][:, None])
     candidates, cost = candidate_table(base, heading, desired, brake, a, velocity[vehicles], limit, dt, fan,
-                                       keep_moving, rescue)
+                                       keep_moving, rescue, points)
     rows = None if rescuing is None else np.flatnonzero(recovering)
     accepted = None if rows is None else accepts(rows, candidates[owner[rows]])
     if engine == "compiled":
@@ -396,8 +405,9 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         safe = failures == 0
         choice, found = tie_break(np.where(safe, cost, np.inf), a, vehicles % n)
     chosen = candidates[np.arange(vehicles.size), choice]
-    result[vehicles] = np.where(found, chosen, brake)
-    return result, result != steer, threats
+    result[vehicles] = points.where(found, chosen, brake)
+    changed = result != steer
+    return result, (changed if points.dim == 2 else changed.any(axis=-1)), threats
 
 
 class TimedCertificate:
@@ -411,9 +421,10 @@ class TimedCertificate:
         """The rule of the module docstring on the flat state (:class:`shield.robust.options.Certificate`); ``free``
         must be None (not covered: :data:`shield.robust.options.UNCOVERED`), and the sets' ``radii`` replace the
         corridors' ``blur`` and ``rho_speed``."""
+        fan = FAN if position.dtype.kind == "c" else FAN_SPACE  # the plane's fan, or the sphere's (dim 3)
         result, active, threats = timed_law(position, velocity, steer, a_max, v_max, n, d_min=d_min, dt=dt,
                                             turn=options.turn, keep_moving=options.keep_moving,
-                                            creep_speed=options.creep_speed, fan=FAN, slack=SLACK,
+                                            creep_speed=options.creep_speed, fan=fan, slack=SLACK,
                                             engine=options.engine, owners=owners, radii=radii,
                                             recover_speed=options.recover_speed)
         return Decision(result, active, threats, NO_REGIONS)
