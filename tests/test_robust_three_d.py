@@ -189,7 +189,6 @@ def test_bad_3d_arrays_are_refused_naming_the_argument(change, match):
 
 
 @pytest.mark.parametrize("options, match", [
-    ({"certificate": "timed"}, "certificate='timed' is planar"),
     ({"separate": True}, "separate is planar"),
     ({"separate_moving": True}, "separate_moving is planar"),
     ({"non_cooperative": (True, False, False)}, "non_cooperative is planar"),

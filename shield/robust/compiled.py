@@ -1291,6 +1291,15 @@ for _name in ("norm_d_kernel", "dot_d_kernel", "point_segment_square_d_kernel", 
     globals()[_name] = _jit(globals()[_name])
 
 
+def _origin_gap_d(origin, a, b):  # pragma: no cover - compiled
+    # The distance from the origin (a zero vector) to the relative chord [a, b], m: the timed kernels' chord test, the
+    # planar kernels' segment distance from [0, 0] (a point, so no skew case: the point-to-segment distance).
+    return np.sqrt(point_segment_square_d_kernel(origin, a, b))
+
+
+_origin_gap_d = _jit(_origin_gap_d)
+
+
 def braked_d_kernel(start_i, line_i, travel_i, start_j, line_j, travel_j, out):  # pragma: no cover - compiled
     """The relative position ``(start_j + line_j travel_j) - (start_i + line_i travel_i)`` of two vehicles braking
     along their lines (unit ``line``, ``travel`` m along it), into ``out``: the timed kernels' braking step, the
@@ -1315,7 +1324,7 @@ def timed_pass_d_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, 
         previous[c] = p_j[c] - p_i[c]
         relative[c] = start_j[c] - start_i[c]
     gap = d_min + slack
-    if segment_distance_d_kernel(origin, origin, previous, relative) < timed_during_kernel(
+    if _origin_gap_d(origin, previous, relative) < timed_during_kernel(
             gap, a_j, norm_d_kernel(u), dt, rp_j, rv_j):
         return False
     for c in range(d):
@@ -1342,7 +1351,7 @@ def timed_pass_d_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, 
             travel_j += braking_advance_kernel(sigma_j, next_j, dt)
             sigma_i, sigma_j = next_i, next_j
         braked_d_kernel(start_i, line_i, travel_i, start_j, line_j, travel_j, relative)
-        if segment_distance_d_kernel(origin, origin, before, relative) < timed_braking_clearance_kernel(
+        if _origin_gap_d(origin, before, relative) < timed_braking_clearance_kernel(
                 gap, a_i, a_j, dt, tube_kernel(probe * dt, speed_j, a_j, dt, rp_j, rv_j)):
             return False
         travel_i = travel_j = 0.0
@@ -1359,13 +1368,15 @@ def timed_pass_d_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, 
         braked_d_kernel(start_i, line_i, travel_i, start_j, line_j, travel_j, relative)
         if skip == 1:  # the last known step: its chord passes, its end starts the next chord
             skip = 0
-        elif segment_distance_d_kernel(origin, origin, previous, relative) < timed_braking_clearance_kernel(
+        elif _origin_gap_d(origin, previous, relative) < timed_braking_clearance_kernel(
                 gap, a_i, a_j, dt, tube_kernel(k * dt, speed_j, a_j, dt, rp_j, rv_j)):
             return False
         distance = norm_d_kernel(relative)
         if distance - max(stop_i - travel_i, 0.0) - max(stop_j - travel_j, 0.0) >= clear:
             return True
-        ahead = min((distance - clear) / max((sigma_i + sigma_j) * dt, 1e-300), steps + 1.0)
+        # Bounded below by 0 as well: int() of a huge negative ratio (both at rest, inside the clearance), which LLVM
+        # converts ahead of the test below, raised numpy's "invalid value" flag in the generalized ufunc.
+        ahead = min(max((distance - clear) / max((sigma_i + sigma_j) * dt, 1e-300), 0.0), steps + 1.0)
         if ahead >= 2.0:
             skip = int(ahead)
         for c in range(d):
@@ -1395,7 +1406,7 @@ def timed_probe_d_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, sl
         previous[c] = p_j[c] - p_i[c]
         relative[c] = start_j[c] - start_i[c]
     gap = d_min + slack
-    if segment_distance_d_kernel(origin, origin, previous, relative) + a_i * (0.5 * dt * dt) < timed_during_kernel(
+    if _origin_gap_d(origin, previous, relative) + a_i * (0.5 * dt * dt) < timed_during_kernel(
             gap, a_j, 0.0, dt, rp_j, rv_j):
         return -1
     speed_i, speed_j = norm_d_kernel(v_i), norm_d_kernel(v_j)
@@ -1414,7 +1425,7 @@ def timed_probe_d_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, sl
         travel_j += braking_advance_kernel(sigma_j, next_j, dt)
         sigma_i, sigma_j = next_i, next_j
         braked_d_kernel(start_i, line_i, travel_i, start_j, line_j, travel_j, relative)
-        margin = segment_distance_d_kernel(origin, origin, previous, relative) - timed_braking_clearance_kernel(
+        margin = _origin_gap_d(origin, previous, relative) - timed_braking_clearance_kernel(
             gap, a_i, a_j, dt, tube_kernel(k * dt, speed_j, a_j, dt, rp_j, rv_j))
         if margin + tube_kernel(k * dt, speed_i, a_i, dt, 0.0, 0.0) < 0.0:
             return -1
