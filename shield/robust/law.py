@@ -46,7 +46,7 @@ def robust_law(
 
     Args:
         positions, velocities, nominal_accelerations: ``(..., N, D)`` m, m/s, m/s^2, D = 2 (the plane) or 3
-            (space: docs/robust-law.md, "In D dimensions"; the stopping certificate, without ``separate``,
+            (space: docs/robust-law.md, "In D dimensions"; either certificate, without ``separate``,
             ``separate_moving`` and non-cooperative vehicles, which refuse dim 3 in one line); positions within
             :data:`shield.robust.options.POSITION_RANGE` of the origin (beyond it ``ValueError``: the slack no longer covers rounding).
         d_min: m.
@@ -89,7 +89,8 @@ def robust_law(
             experiment: the weaker, time-aware invariant "if both brake from now on, they stay
             d_min apart" with its own certificate and safety argument (:mod:`shield.robust.timed`), for exact
             states and received views (:func:`shield.robust.robust_view_law`) with the options ``turn``, ``keep_moving``,
-            ``creep_speed``, ``recover_speed``, ``v_max`` and ``engine`` (others raise ``ValueError``); it
+            ``creep_speed``, ``recover_speed``, ``v_max`` and ``engine`` (others raise ``ValueError``), in the
+            plane and in space (:mod:`shield.robust.timed`, "In D dimensions"; not with ``ground``); it
             recovers as this one does, at the same threshold (:mod:`shield.robust.timed`, "Recovery").
         ground: None (default: no ground), or the altitude of a ground plane, m (dim 3 only; the plane refuses it):
             every vehicle's centre stays at ``z >= ground`` (docs/robust-law.md, "In D dimensions", "The ground

@@ -135,6 +135,37 @@ neighbour that failed the last candidate. These change which checks run and in w
 in exact arithmetic (the bounds they rest on hold with margins far above rounding; the applied inputs stayed
 bit-identical over 100 recorded states of ``random``, N = 200, and in tests/test_timed.py).
 
+**In D dimensions** (dim 3; docs/robust-law.md, "In D dimensions"). Every bound above is one of the Euclidean norm
+between points, lines and segments, none of the plane, so the certificate and its argument hold in any D as stated:
+
+* *the tube's bound* (the planar proof used the plane only through the Jacobian): ``F_t(w) = w/|w| s(|w|, t)`` has
+  the Jacobian ``(s / sigma) (I - w w^T / |w|^2) + (ds/dsigma) w w^T / |w|^2``, symmetric, with the eigenvalue
+  ``s / sigma`` on the ``D - 1`` directions across the line and ``ds/dsigma`` along it. The convexity argument is on
+  the speed ``sigma`` alone, so its norm is ``ds/dsigma <= min(t, T_j)`` in any D; the segment from ``v_j`` to ``w``
+  meets 0 only where the two are opposite on one line, where ``F_t`` is continuous, as in the plane. So the tube
+  ``r_j(t)`` is the same (:func:`tube_radius`, one primitive for every D);
+* *the sags and the step*: a curve whose acceleration is at most ``A`` stays within ``A dt^2 / 8`` of its chord, and
+  an input of the ball ``|u| <= a`` moves a step's end at most ``a dt^2 / 2``, in any D; each braking moves along
+  the fixed line of its velocity, so over a braking step the relative curve keeps within ``(a_i + a_j) dt^2 / 8`` of
+  its chord, and the rests are segments, as in the plane;
+* *the engines' shortcuts*: the disks of "Engines" (the early pass, the skipped chords, the coasting pre-test's
+  Hausdorff bound) are balls of the same radii;
+* *recovery* is measured along ``u``, one-dimensional; *received views*' sets are balls (:mod:`ca_env.comms`), so the
+  widening is the same; *candidate pairs*: a pair within reach in space is within reach on the horizontal
+  projection, where the sweep runs (:func:`shield.robust.compiled.candidate_pairs_d`).
+
+What changes is how points are stored and which candidates the rule draws. Points are real ``(M, D)`` vectors; the
+test and the probe are D-dimensional twins of the planar kernels (:func:`shield.robust.compiled.timed_pass_d_kernel`,
+:func:`~shield.robust.compiled.timed_probe_d_kernel`: the same checks in the same order, every bound from the same
+scalar kernels: the tube, the clearances :func:`~shield.robust.compiled.timed_during_kernel` and
+:func:`~shield.robust.compiled.timed_braking_clearance_kernel`, the braking's speeds and advances, the stopping
+length; the vector formulas from the D-dimensional primitives). The candidates are the stopping certificate's in space:
+the right-of-way aim in the heading's frame and the fan on the sphere (:data:`shield.robust.options.FAN_SPACE`). The
+rule only chooses among certified inputs and braking, so the fan does not enter the argument. Both engines call the
+same D-dimensional kernels (the numpy engine through their generalized ufuncs, :data:`shield.robust.primitives.SPACE`;
+the compiled choice loop is the planar one, picking the kernels by the points' type), so they are bit-identical in
+space as in the plane (tests/test_timed_three_d.py). Not covered in space: the ground plane (option ``ground``).
+
 **One source.** The test of one input against one neighbour (:func:`shield.robust.compiled.timed_pass_kernel`),
 the coasting pre-test and probe (:func:`~shield.robust.compiled.timed_probe_kernel`) and the tube
 (:func:`~shield.robust.compiled.tube_kernel`) are scalar primitives, which the compiled loops call and the numpy
@@ -146,7 +177,8 @@ The candidates and their costs are computed once, in numpy,
 for both. So the two engines give bit-identical outputs (tests/test_robust_compiled.py: whole episodes), and
 ``NUMBA_DISABLE_JIT=1`` runs the same source as plain Python.
 
-Points are complex ``x + iy``; arrays are flat ``(M,)`` over ``B`` batch rows of ``n`` vehicles.
+Points are complex ``x + iy`` in the plane and real ``(M, D)`` vectors in space; arrays are flat over ``B`` batch rows
+of ``n`` vehicles (``M = B n``).
 """
 
 from __future__ import annotations
@@ -418,9 +450,10 @@ class TimedCertificate:
 
     def decide(self, position, velocity, steer, a_max, v_max, n: int, *, d_min: float, dt: float,
                options: RobustOptions, free=None, owners=None, blur=None, rho_speed=None, radii=None) -> Decision:
-        """The rule of the module docstring on the flat state (:class:`shield.robust.options.Certificate`); ``free``
-        must be None (not covered: :data:`shield.robust.options.UNCOVERED`), and the sets' ``radii`` replace the
-        corridors' ``blur`` and ``rho_speed``."""
+        """The rule of the module docstring on the flat state (:class:`shield.robust.options.Certificate`), in the
+        plane or in space (module docstring, "In D dimensions"); ``free`` must be None (not covered:
+        :data:`shield.robust.options.UNCOVERED`), and the sets' ``radii`` replace the corridors' ``blur`` and
+        ``rho_speed``."""
         fan = FAN if position.dtype.kind == "c" else FAN_SPACE  # the plane's fan, or the sphere's (dim 3)
         result, active, threats = timed_law(position, velocity, steer, a_max, v_max, n, d_min=d_min, dt=dt,
                                             turn=options.turn, keep_moving=options.keep_moving,
