@@ -89,7 +89,12 @@ def test_below_ground_hand_values():
         True, True, True, True, False]
 
 
-def test_a_dive_that_braking_still_stops_above_the_ground_is_overridden():
+#: Both certificates keep the ground (docs/robust-law.md, "The ground plane"; the timed one since 2026-12-24).
+CERTIFICATES = pytest.mark.parametrize("certificate", ["stopping", "timed"])
+
+
+@CERTIFICATES
+def test_a_dive_that_braking_still_stops_above_the_ground_is_overridden(certificate):
     # 0.7 m up, falling at 1.5 m/s: braking stops 0.7 - l(1.5) = 0.04 m above the ground, but one more step of full
     # downward authority would take the new stopping segment below it. The nominal fails; the law's choice keeps
     # the vehicle's new stopping segment above the ground. Alone, it has no threat.
@@ -98,15 +103,16 @@ def test_a_dive_that_braking_still_stops_above_the_ground_is_overridden():
     dive = np.array([[0.0, 0.0, -A_MAX]])
     new_p, new_v = integrate(position, velocity, dive, DT)
     assert below_ground(new_p, new_v, ground=0.0, a_max=A_MAX, dt=DT)[0]
-    result = _both(position, velocity, dive, ground=0.0)
+    result = _both(position, velocity, dive, ground=0.0, certificate=certificate)
     assert result.active.tolist() == [True] and result.threats.tolist() == [0]
     new_p, new_v = integrate(position, velocity, result.accelerations, DT)
     assert not below_ground(new_p, new_v, ground=0.0, a_max=A_MAX, dt=DT)[0]
     # Without the ground the dive passes.
-    assert not _both(position, velocity, dive).active.any()
+    assert not _both(position, velocity, dive, certificate=certificate).active.any()
 
 
-def test_a_vehicle_moving_down_at_speed_recovers():
+@CERTIFICATES
+def test_a_vehicle_moving_down_at_speed_recovers(certificate):
     # 1 m up, falling at 4 m/s: braking cannot stop it above the ground (l(4) = 4.7 m), so it recovers: straight
     # up at full authority, whatever its nominal, until it moves up; it then climbs back above the ground and
     # stays there. A second vehicle far away is no threat to it.
@@ -116,8 +122,9 @@ def test_a_vehicle_moving_down_at_speed_recovers():
     nominal = np.array([[0.0, 0.0, -A_MAX], [0.0, 0.0, 0.0]])
     lowest, recovered = math.inf, None
     for step in range(400):
-        result = _both(positions, velocities, nominal, ground=0.0) if step < 3 else robust_law(
-            positions, velocities, nominal, d_min=D_MIN, a_max=A_MAX, dt=DT, engine="compiled", ground=0.0)
+        result = _both(positions, velocities, nominal, ground=0.0, certificate=certificate) if step < 3 else robust_law(
+            positions, velocities, nominal, d_min=D_MIN, a_max=A_MAX, dt=DT, engine="compiled", ground=0.0,
+            certificate=certificate)
         if recovered is None and velocities[0, 2] < 0.0:  # recovering and still falling: full authority up
             np.testing.assert_allclose(result.accelerations[0], UP, rtol=0, atol=1e-12)
         positions, velocities = integrate(positions, velocities, result.accelerations, DT)
@@ -131,10 +138,11 @@ def test_a_vehicle_moving_down_at_speed_recovers():
     assert lowest > 1.0 - 16.0 / (2 * A_MAX) - 0.01  # but it was stopped as soon as straight-up braking could
 
 
-def test_a_vehicle_at_rest_on_the_ground_lifts_off():
+@CERTIFICATES
+def test_a_vehicle_at_rest_on_the_ground_lifts_off(certificate):
     positions, velocities, nominal = np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3))
     for _ in range(40):
-        result = _both(positions, velocities, nominal, ground=0.0)
+        result = _both(positions, velocities, nominal, ground=0.0, certificate=certificate)
         positions, velocities = integrate(positions, velocities, result.accelerations, DT)
         assert positions[0, 2] >= 0.0
     assert positions[0, 2] > 0.0 and not below_ground(positions, velocities, ground=0.0, a_max=A_MAX, dt=DT)[0]
@@ -143,24 +151,27 @@ def test_a_vehicle_at_rest_on_the_ground_lifts_off():
 # --- episodes ----------------------------------------------------------------------------------------
 
 
+@CERTIFICATES
 @pytest.mark.parametrize("nominal", ["goal", "diver"])
-def test_the_ground_is_never_crossed_over_many_seeds(nominal):
-    # 16 seeds of the ground scene, random 30 in a box 1 m tall on the plane z = 0 (its floor 1 m up), 20 s each;
-    # counted from the actual positions at every sample. Without the ground the same law, evading its neighbours,
-    # takes GoalSeekers below the plane; the diver flies into it unshielded.
+def test_the_ground_is_never_crossed_over_many_seeds(nominal, certificate):
+    # 16 seeds of the ground scene (6 under the timed certificate), random 30 in a box 1 m tall on the plane z = 0
+    # (its floor 1 m up), 20 s each; counted from the actual positions at every sample. Without the ground the same
+    # law, evading its neighbours, takes GoalSeekers below the plane; the diver flies into it unshielded.
     config = _ground_config(30, 400, scenario_params={"ground": True, "height": 1.0})
     policy = GoalSeeker.for_config(config) if nominal == "goal" else Diver()
-    lowest, closest, outputs = _fly(config, range(16), policy, engine="compiled")
+    seeds = range(16 if certificate == "stopping" else 6)
+    lowest, closest, outputs = _fly(config, seeds, policy, engine="compiled", certificate=certificate)
     assert lowest >= 0.0 and closest >= D_MIN
     assert sum(int(result.active.sum()) for result in outputs) > 100
-    unguarded = _fly(config, range(16), policy, engine="compiled", ground=None) if nominal == "goal" else _fly(
-        config, range(16), policy, law="none")
+    unguarded = _fly(config, seeds, policy, engine="compiled", ground=None, certificate=certificate) \
+        if nominal == "goal" else _fly(config, seeds, policy, law="none")
     assert unguarded[0] < 0.0
 
 
-def test_the_engines_are_identical_on_the_ground():
+@CERTIFICATES
+def test_the_engines_are_identical_on_the_ground(certificate):
     config = _ground_config(12, 120)
-    runs = [_fly(config, (0, 1), Diver(), engine=engine) for engine in ("numpy", "compiled")]
+    runs = [_fly(config, (0, 1), Diver(), engine=engine, certificate=certificate) for engine in ("numpy", "compiled")]
     overrides = 0
     for one, two in zip(runs[0][2], runs[1][2]):
         for field in ("accelerations", "active", "engaged", "threats"):
@@ -169,7 +180,8 @@ def test_the_engines_are_identical_on_the_ground():
     assert overrides > 0 and runs[0][0] >= 0.0
 
 
-def test_received_views_keep_the_ground_in_both_engines():
+@CERTIFICATES
+def test_received_views_keep_the_ground_in_both_engines(certificate):
     rng = np.random.default_rng(4)
     b, n = 2, 5
     truth = rng.uniform(-6.0, 6.0, (b, n, 3))
@@ -185,7 +197,8 @@ def test_received_views_keep_the_ground_in_both_engines():
     ages[:, diagonal, diagonal] = 0.0
     dive = np.tile([0.0, 0.0, -A_MAX], (b, n, 1))
     results = [robust_view_law(views, view_v, ages, dive, d_min=D_MIN, a_max=A_MAX, dt=DT, position_noise=0.05,
-                               velocity_noise=0.05, engine=engine, ground=0.0) for engine in ("numpy", "compiled")]
+                               velocity_noise=0.05, engine=engine, ground=0.0, certificate=certificate)
+               for engine in ("numpy", "compiled")]
     for field in ("accelerations", "active", "engaged", "threats"):
         assert np.array_equal(getattr(results[0], field), getattr(results[1], field)), field
     new_p, new_v = integrate(truth, speed, results[0].accelerations, DT)

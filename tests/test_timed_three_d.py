@@ -323,7 +323,7 @@ def test_a_cluster_of_ten_inside_d_min_in_space_ends_with_no_pair_inside():
 @pytest.mark.parametrize("options, match", [
     ({"separate": True}, "separate is planar"),
     ({"non_cooperative": (True, False, False)}, "non_cooperative is planar"),
-    ({"ground": 0.0}, "certificate='timed' does not cover ground"),
+    ({"separate_moving": True}, "separate_moving is planar"),
 ])
 def test_what_the_timed_certificate_does_not_cover_in_space_is_refused_in_one_line(options, match):
     state = np.array([[0.0, 0.0, 1.0], [5.0, 0.0, 1.0], [0.0, 5.0, 1.0]]), np.zeros((3, 3)), np.zeros((3, 3))
@@ -331,15 +331,18 @@ def test_what_the_timed_certificate_does_not_cover_in_space_is_refused_in_one_li
         with pytest.raises(ValueError, match=match) as error:
             filter_accelerations(*state, d_min=D_MIN, a_max=A, dt=DT, certificate="timed", engine=engine, **options)
         assert "\n" not in str(error.value)
-    # The timed certificate itself runs in space, and a far scene passes every nominal through.
-    result = _both(*state)
-    assert result.accelerations.shape == (3, 3) and not result.active.any()
+    # The timed certificate itself runs in space, with the ground too (tests/test_robust_ground.py), and a far scene
+    # passes every nominal through.
+    for ground in (None, 0.0):
+        result = _both(*state, ground=ground)
+        assert result.accelerations.shape == (3, 3) and not result.active.any()
 
 
 def test_the_plain_python_reference_in_space_runs_the_same_source(engine_runs):
     # NUMBA_DISABLE_JIT=1: the timed kernels in space as plain Python (their generalized ufuncs through
     # numpy.vectorize, the choose loop as written). Both engines agree there, and with the compiled code, bit for bit.
-    config = {"scenario": "antipodal", "n_agents": 4, "max_steps": 40, "dim": 3}
+    # random 6 in a small box: the rule first engages at step 18, so 26 steps give it a few engaged steps.
+    config = {"scenario": "random", "n_agents": 6, "max_steps": 26, "dim": 3, "scenario_params": {"spacing": 3.0}}
     runs = [engine_runs(config, disable, {"certificate": "timed"}, timeout=900) for disable in (True, False)]
     assert runs[0]["identical"] and runs[1]["identical"] and runs[0]["engaged"] > 0
     assert runs[0]["applied"] == runs[1]["applied"]

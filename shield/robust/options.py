@@ -115,9 +115,6 @@ class RobustOptions:
         if asked:
             raise ValueError(f"robust law: {', '.join(asked)} {'is' if len(asked) == 1 else 'are'} planar (dim 2), "
                              f"got dim = {dim}; in dim {dim} the law runs either certificate without them")
-        if self.certificate == "timed" and self.ground is not None:
-            raise ValueError("robust law: certificate='timed' does not cover ground; use certificate='stopping' (the "
-                             "default) with a ground plane")
 
 
 #: What the law covers only in the plane (dim 2): :meth:`RobustOptions.check_dim` refuses these at dim 3.

@@ -228,6 +228,35 @@ def recovery_accepts(away, velocity, a_max, inputs, first, dt: float, recover_sp
                               inputs, np.asarray(first)[columns], dt, recover_speed, slack)
 
 
+def keeps_ground(position, velocity, a_max, src, inputs, middle, end, dt: float, ground: float, grounding,
+                 recover_speed: float, slack: float) -> np.ndarray:
+    """Whether inputs keep vehicles ``src`` above the ground plane ``z = ground``, under both certificates
+    (docs/robust-law.md, "The ground plane"): the ground certificate (:func:`shield.robust.compiled.ground_clear_kernel`:
+    the step and the stopping segment after it at or above ``ground`` plus the slack), or, for the vehicles that
+    recover from the ground (``grounding``), the recovery rule along ``+z`` (:func:`recovery_accepts`).
+
+    Args:
+        position, velocity, a_max: the flat state in space, ``(M, 3)`` m and m/s, ``(M,)`` m/s^2.
+        src: indices into the flat arrays, broadcastable against ``inputs``' leading axes (``(M,)`` or ``(V, 1)``).
+        inputs, middle, end: ``(..., 3)`` the inputs (m/s^2), their step ends and stopping segments' ends (m).
+        dt: s; ground: m; grounding: bool, broadcastable like ``src``; recover_speed: m/s; slack: m.
+
+    Returns:
+        Bool of ``inputs``' leading shape.
+    """
+    clear = PRIMITIVE["ground_clear"](position[src, 2], velocity[src, 2], inputs[..., 2], middle[..., 2], end[..., 2],
+                                      dt, ground + slack)
+    rows = np.flatnonzero(np.reshape(grounding, -1))  # each row is one vehicle, all of it recovering or not
+    if rows.size:
+        own = np.reshape(src, -1)[rows]
+        # The recovery rule of a pair (docs/robust-law.md, "Recovery") with the ground below: u = +z.
+        up = np.broadcast_to(np.array([0.0, 0.0, 1.0]), (rows.size, 3))
+        clear = clear.copy()
+        clear[rows] = recovery_accepts(up, velocity[own], a_max[own], inputs[rows], np.ones(rows.size, dtype=bool), dt,
+                                       recover_speed, slack, SPACE)
+    return clear
+
+
 def rescue_column(recovering, owner, src, dst, position, size: int, points: Points = PLANE):
     """The rescue of :func:`candidate_table` for both certificates: a recovering vehicle aims at its own input (least
     change) and may also escape at full authority away from its recovering neighbours (eq. (13): away from the

@@ -18,9 +18,9 @@ from shield.geometry import pair_mask
 from shield.robust import compiled
 from shield.robust.options import (FAN, FAN_SPACE, SLACK, Decision, RobustOptions, aim_coefficients, check_positions,
                                    checked_ground, flat_mask, per_vehicle)
-from shield.robust.primitives import (PLANE, PRIMITIVE, SPACE, Points, as_complex, candidate_table, direction, points_of,
-                                      recovery_accepts, rescue_column, right_of_way_heading, segment_distance,
-                                      stopping_length, tie_break, uncertainty_radius)
+from shield.robust.primitives import (PLANE, PRIMITIVE, SPACE, Points, as_complex, candidate_table, direction,
+                                      keeps_ground, points_of, recovery_accepts, rescue_column, right_of_way_heading,
+                                      segment_distance, stopping_length, tie_break, uncertainty_radius)
 from shield.robust.regions import NO_REGIONS, CorridorRegions
 from shield.separation import cone_separates
 
@@ -392,31 +392,10 @@ def _recovers(src, dst, inputs, state: "State", dt: float, recover_speed: float,
 
 
 def _keeps_ground(src, inputs, middle, end, state: State, dt: float, ground: float, grounding, recover_speed: float):
-    """Whether inputs keep vehicles ``src`` above the ground plane ``z = ground`` (docs/robust-law.md, "The ground
-    plane"): the ground certificate (:func:`shield.robust.compiled.ground_clear_kernel`: the step and the stopping
-    segment after it at or above ``ground`` plus the slack), or, for the vehicles that recover from the ground
-    (``grounding``), the recovery rule along ``+z`` (:func:`shield.robust.primitives.recovery_accepts`).
-
-    Args:
-        src: indices into the flat arrays, broadcastable against ``inputs``' leading axes (``(M,)`` or ``(V, 1)``).
-        inputs, middle, end: ``(..., 3)`` the inputs (m/s^2), their step ends and stopping segments' ends (m)
-            (:func:`_step_and_stop`).
-        grounding: bool, broadcastable like ``src``.
-
-    Returns:
-        Bool of ``inputs``' leading shape.
-    """
-    clear = PRIMITIVE["ground_clear"](state.position[src, 2], state.velocity[src, 2], inputs[..., 2], middle[..., 2],
-                                      end[..., 2], dt, ground + SLACK)
-    rows = np.flatnonzero(np.reshape(grounding, -1))  # each row is one vehicle, all of it recovering or not
-    if rows.size:
-        own = np.reshape(src, -1)[rows]
-        # The recovery rule of a pair (docs/robust-law.md, "Recovery") with the ground below: u = +z.
-        up = np.broadcast_to(np.array([0.0, 0.0, 1.0]), (rows.size, 3))
-        clear = clear.copy()
-        clear[rows] = recovery_accepts(up, state.velocity[own], state.a_max[own], inputs[rows],
-                                       np.ones(rows.size, dtype=bool), dt, recover_speed, SLACK, SPACE)
-    return clear
+    """Whether inputs keep vehicles ``src`` above the ground plane ``z = ground``: the state's
+    :func:`shield.robust.primitives.keeps_ground` (shared with the timed certificate)."""
+    return keeps_ground(state.position, state.velocity, state.a_max, src, inputs, middle, end, dt, ground, grounding,
+                        recover_speed, SLACK)
 
 
 class StoppingCertificate:

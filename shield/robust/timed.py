@@ -164,7 +164,22 @@ the right-of-way aim in the heading's frame and the fan on the sphere (:data:`sh
 rule only chooses among certified inputs and braking, so the fan does not enter the argument. Both engines call the
 same D-dimensional kernels (the numpy engine through their generalized ufuncs, :data:`shield.robust.primitives.SPACE`;
 the compiled choice loop is the planar one, picking the kernels by the points' type), so they are bit-identical in
-space as in the plane (tests/test_timed_three_d.py). Not covered in space: the ground plane (option ``ground``).
+space as in the plane (tests/test_timed_three_d.py).
+
+**The ground plane** (option ``ground``, dim 3; docs/robust-law.md, "The ground plane"). As under the stopping
+certificate every vehicle also keeps its own invariant ``G_i``, "its stopping segment lies at or above the plane":
+its input, threatened or not, must pass the ground certificate (the step's parabola and the stopping segment after
+it at or above ``ground`` plus the slack: :func:`shield.robust.primitives.keeps_ground`, the stopping certificate's
+own test), and a vehicle outside ``G_i`` recovers upward by the pair rule with the ground in the other's place. An
+applied input passes both the ground's certificate and this one against every neighbour, else the vehicle brakes.
+*Safety*: the two invariants are kept apart. ``G_i`` holds at every sample by the stopping certificate's induction
+(a certified input keeps the step and the new segment above the plane; braking moves along the old segment, whose
+sub-segment is the new one). T holds by the induction of "Safety" above, whose cases need only that each vehicle
+applies an input certified against its neighbours or brakes; the ground only removes candidates, and braking, the
+fallback of both, keeps both. So from a start in T with every ``G_i`` (:func:`shield.robust.certified_start`,
+:func:`shield.robust.below_ground`) no pair comes within ``d_min`` and no centre goes below the plane, sampled or
+not. The candidates get the climb column ``a (0, 0, 1)``; a candidate that fails the ground's test gets an infinite
+cost, so that neither engine takes it (the test is computed once, in numpy, for both).
 
 **One source.** The test of one input against one neighbour (:func:`shield.robust.compiled.timed_pass_kernel`),
 the coasting pre-test and probe (:func:`~shield.robust.compiled.timed_probe_kernel`) and the tube
@@ -189,8 +204,8 @@ from shield.robust.compiled import candidate_pairs, right_of_way_turn, timed_cho
 from shield.robust.compiled import candidate_pairs_d
 from shield.robust.compiled import timed_certified as compiled_timed_certified
 from shield.robust.options import FAN, FAN_SPACE, SLACK, Decision, RobustOptions, aim_coefficients
-from shield.robust.primitives import (PLANE, PRIMITIVE, candidate_table, direction, points_of, recovery_accepts,
-                                      rescue_column, right_of_way_heading, stopping_length, tie_break,
+from shield.robust.primitives import (PLANE, PRIMITIVE, candidate_table, direction, keeps_ground, points_of,
+                                      recovery_accepts, rescue_column, right_of_way_heading, stopping_length, tie_break,
                                       uncertainty_radius)
 from shield.robust.regions import NO_REGIONS
 
@@ -326,7 +341,7 @@ def recovering_pairs(src, dst, position, velocity, d_min: float, slack: float, r
 
 def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, dt: float, turn: float,
               keep_moving: bool, creep_speed: float, fan: np.ndarray, slack: float, engine: str = "numpy",
-              owners=None, radii=None, recover_speed: float = 0.5):
+              owners=None, radii=None, recover_speed: float = 0.5, ground=None):
     """The rule of the module docstring on flat arrays: complex points in the plane, real ``(M, D)`` ones in space.
 
     Args:
@@ -341,6 +356,8 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         radii: received views: ``(r_p, r_v)``, each ``(M,)`` m and m/s, how far each believed state can be from the
             true one (0 for the owners' own); None for exact states or uncompensated views.
         recover_speed: m/s, the away speed a recovering vehicle builds up to (module docstring, "Recovery").
+        ground: None, or in space the altitude of the ground plane every vehicle keeps, m (module docstring, "The
+            ground plane").
 
     Returns:
         ``(result, active, threats)``: the applied inputs (shaped as ``steer``), where they differ from
@@ -360,7 +377,7 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         deciding = np.zeros(m, dtype=bool)
         deciding[owners] = True
         src, dst = src[deciding[src]], dst[deciding[src]]
-    if src.size == 0:
+    if src.size == 0 and ground is None:
         return result, np.zeros(m, dtype=bool), threats
     recovering = recovering_pairs(src, dst, position, velocity, d_min, slack, r_p)
     if not recovering.any():
@@ -391,6 +408,23 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         inside = points["segment_distance"](position[src], end[src], position[dst], end[dst]) < (
             d_min + rho[src] + rho[dst])
         active |= (np.bincount(src[inside], minlength=m) > 0) & (speed < creep_speed)
+    grounding = None  # (M,) bool, the vehicles that recover from the ground, with a ground
+    if ground is not None:
+        # Every vehicle keeps the ground, threatened or not, as under the stopping certificate (module docstring, "The
+        # ground plane"): its input's step and the stopping segment after it stay above the plane.
+        stop_end = points["segment_end"](position, velocity, stopping_length(speed, a_max, dt))
+        grounding = PRIMITIVE["ground_recovering"](position[:, 2], stop_end[:, 2], velocity[:, 2], ground, slack)
+        coast_end = points["coast_end"](position, velocity, dt)
+
+        def grounded(src, inputs):
+            """Whether ``inputs`` of vehicles ``src`` (broadcastable against their leading axes) keep the ground."""
+            middle = points["step_end"](coast_end[src], inputs, dt)
+            end = points["step_stop"](middle, velocity[src], inputs, a_max[src], dt)
+            return keeps_ground(position, velocity, a_max, src, inputs, middle, end, dt, ground, grounding[src],
+                                recover_speed, slack)
+
+        deciding = np.arange(m) if owners is None else owners  # in receiver rows only the receiver decides
+        active[deciding] |= ~grounded(deciding, steer[deciding])
     if not active.any():
         return result, active, threats
     vehicles = np.flatnonzero(active)
@@ -416,7 +450,10 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
     # as the compiled loops take it (-1: none).
     limit = -1.0 if v_max is None else (v_max if np.ndim(v_max) == 0 else v_max[vehicles][:, None])
     candidates, cost = candidate_table(base, heading, desired, brake, a, velocity[vehicles], limit, dt, fan,
-                                       keep_moving, rescue, points)
+                                       keep_moving, rescue, points, climb=ground is not None,
+                                       least_change=None if grounding is None else grounding[vehicles])
+    if ground is not None:  # a candidate that leaves the ground's certificate is never taken (both engines)
+        cost = np.where(grounded(vehicles[:, None], candidates), cost, np.inf)
     rows = None if rescuing is None else np.flatnonzero(recovering)
     accepted = None if rows is None else accepts(rows, candidates[owner[rows]])
     if engine == "compiled":
@@ -459,5 +496,5 @@ class TimedCertificate:
                                             turn=options.turn, keep_moving=options.keep_moving,
                                             creep_speed=options.creep_speed, fan=fan, slack=SLACK,
                                             engine=options.engine, owners=owners, radii=radii,
-                                            recover_speed=options.recover_speed)
+                                            recover_speed=options.recover_speed, ground=options.ground)
         return Decision(result, active, threats, NO_REGIONS)
