@@ -200,8 +200,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from shield.robust.compiled import candidate_pairs, right_of_way_turn, timed_choice
-from shield.robust.compiled import candidate_pairs_d
+from shield.robust.compiled import candidate_pairs, candidate_pairs_d, right_of_way_turn, timed_choice
 from shield.robust.compiled import timed_certified as compiled_timed_certified
 from shield.robust.options import FAN, FAN_SPACE, SLACK, Decision, RobustOptions, aim_coefficients
 from shield.robust.primitives import (PLANE, PRIMITIVE, candidate_table, direction, keeps_ground, points_of,
