@@ -71,12 +71,13 @@ def test_a_neighbours_braking_after_any_step_stays_in_its_tube_in_space(dt):
         assert np.all(np.linalg.norm(after - reference[:, None], axis=-1) <= tube[:, None] + 1e-12)
 
 
-@pytest.mark.parametrize("certified", [timed_certified, robust_compiled.timed_certified], ids=["numpy", "compiled"])
 @pytest.mark.parametrize("dt", [0.1, DT])
-def test_a_certified_input_keeps_d_min_against_every_input_of_the_neighbour_in_space(dt, certified):
+def test_a_certified_input_keeps_d_min_against_every_input_of_the_neighbour_in_space(dt):
     """The certificate's claim pair by pair in 3-D: an input it passes keeps d_min over the step (sampled inside it)
     and the joint braking after it (sampled too), whatever the neighbour applies: the 34 directions of the sphere's
-    fan at full and half authority, and none."""
+    fan at full and half authority, and none. The compiled form only: the numpy one calls the same kernel, and the
+    engines' whole outputs are compared bit for bit below."""
+    certified = robust_compiled.timed_certified
     rng = np.random.default_rng(2)
     grid = np.concatenate([A * FAN_SPACE, np.zeros((1, 3))])  # (69, 3)
     tau = np.linspace(0.0, dt, 9)[:, None, None]
@@ -339,10 +340,12 @@ def test_what_the_timed_certificate_does_not_cover_in_space_is_refused_in_one_li
 
 
 def test_the_plain_python_reference_in_space_runs_the_same_source(engine_runs):
-    # NUMBA_DISABLE_JIT=1: the timed kernels in space as plain Python (their generalized ufuncs through
-    # numpy.vectorize, the choose loop as written). Both engines agree there, and with the compiled code, bit for bit.
-    # random 6 in a small box: the rule first engages at step 18, so 26 steps give it a few engaged steps.
+    # NUMBA_DISABLE_JIT=1 (in a subprocess): the timed kernels in space as plain Python (their generalized ufuncs
+    # through numpy.vectorize, the loops as written). Both engines agree there, and with the compiled code of this
+    # process, bit for bit. random 6 in a small box: the rule first engages at step 18, so 26 steps give it a few
+    # engaged steps.
     config = {"scenario": "random", "n_agents": 6, "max_steps": 26, "dim": 3, "scenario_params": {"spacing": 3.0}}
-    runs = [engine_runs(config, disable, {"certificate": "timed"}, timeout=900) for disable in (True, False)]
-    assert runs[0]["identical"] and runs[1]["identical"] and runs[0]["engaged"] > 0
-    assert runs[0]["applied"] == runs[1]["applied"]
+    reference = engine_runs(config, True, {"certificate": "timed"}, timeout=900)
+    assert reference["identical"] and reference["engaged"] > 0
+    compiled = _fly(EnvConfig(**config), 0, "compiled")[2]
+    assert reference["applied"] == [result.accelerations.tolist() for result in compiled]

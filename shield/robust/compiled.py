@@ -55,6 +55,7 @@ scalar primitives are defined here and only exposed to numpy by :mod:`shield.rob
 from __future__ import annotations
 
 import inspect
+import types
 
 import numba
 import numpy as np
@@ -478,8 +479,10 @@ def timed_braking_clearance_kernel(gap, a_i, a_j, dt, tube):  # pragma: no cover
     return gap + (a_i + a_j) * (dt * dt / 8.0) + tube
 
 
-timed_during_kernel = _jit(timed_during_kernel)
-timed_braking_clearance_kernel = _jit(timed_braking_clearance_kernel)
+# Inlined into their callers at numba's IR (inline="always"): the planar kernels then compile to the code they had
+# when these sums were written out in them.
+timed_during_kernel = numba.njit(inline="always")(timed_during_kernel)
+timed_braking_clearance_kernel = numba.njit(inline="always")(timed_braking_clearance_kernel)
 
 
 def timed_pass_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, slack, steps, probe):  # pragma: no cover
@@ -596,13 +599,13 @@ timed_probe_kernel = _jit(timed_probe_kernel)
 
 
 def _timed_certified(src, dst, inputs, position, velocity, a_max, r_p, r_v, dt, d_min, slack, steps):  # pragma: no cover
-    # In the plane (complex points) and in space (rows of (M, D) arrays): _timed_pass, defined with the dispatchers
-    # below (numba resolves it when this is compiled, at its first call), picks timed_pass_kernel or its D twin.
+    # In the plane (complex points); in space (rows of (M, D) arrays) the same source runs over the D twin of the test,
+    # as _timed_certified_d (_over_kernels, below).
     ok = np.zeros((inputs.shape[0], inputs.shape[1]), dtype=np.bool_)
     for q in range(src.size):
         i, j = src[q], dst[q]
         for c in range(inputs.shape[1]):
-            ok[q, c] = _timed_pass(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j], r_p[j],
+            ok[q, c] = timed_pass_kernel(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j], r_p[j],
                                    r_v[j], inputs[q, c], dt, d_min, slack, steps, 0)
     return ok
 
@@ -616,8 +619,8 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, positi
     # against every neighbour dst[first[v]:first[v + 1]], then of the candidates tied with it (tied_kernel) the one
     # preferred_kernel prefers that passes too: the tie-break of the stopping certificate's loop (docs/robust-law.md,
     # "Ties"); -1 where none passes. A pair with rows[q] >= 0 recovers: its answers are accepted[rows[q]]
-    # (shield.robust.timed, "Recovery"). Points complex (the plane) or rows of (M, D) arrays (space), as in
-    # _timed_certified.
+    # (shield.robust.timed, "Recovery"). Points complex (the plane); in space the same source runs over the D twins
+    # of the test and the probe, as _timed_choose_d (_over_kernels, below).
     choice = np.full(vehicles.size, -1, dtype=np.int64)
     probes = np.zeros(dst.size, dtype=np.int64)
     for v in range(vehicles.size):
@@ -626,8 +629,8 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, positi
         for q in range(first[v], first[v + 1]):
             j = dst[q]
             if rows[q] < 0:
-                probes[q] = _timed_probe(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j],
-                                         r_p[j], r_v[j], dt, d_min, slack, steps)
+                probes[q] = timed_probe_kernel(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j],
+                                               r_p[j], r_v[j], dt, d_min, slack, steps)
                 blocked = probes[q] < 0
                 if blocked:
                     break
@@ -647,7 +650,7 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, positi
                 if rows[q] >= 0:
                     ok = accepted[rows[q], c]
                 else:
-                    ok = _timed_pass(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j], r_p[j],
+                    ok = timed_pass_kernel(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j], r_p[j],
                                      r_v[j], candidates[v, c], dt, d_min, slack, steps, probes[q])
                 if not ok:
                     passed, failed = False, q
@@ -667,10 +670,10 @@ def timed_certified(src, dst, inputs, position, velocity, a_max, dt: float, d_mi
                     steps: int, r_p=None, r_v=None) -> np.ndarray:
     """:func:`shield.robust.timed.timed_certified`, compiled: the same ``(Q, C)`` result, bit for bit (one scalar
     primitive). Points complex ``(M,)`` (inputs ``(Q, C)``) or real ``(M, D)`` (inputs ``(Q, C, D)``)."""
-    return _timed_certified(np.ascontiguousarray(src, dtype=np.int64), np.ascontiguousarray(dst, dtype=np.int64),
-                            _as_points(inputs), _as_points(position), _as_points(velocity),
-                            np.ascontiguousarray(a_max, dtype=float), *_radii(r_p, r_v, position.shape[0]), float(dt),
-                            float(d_min), float(slack), int(steps))
+    loop = _timed_certified if np.iscomplexobj(position) else _timed_certified_d
+    return loop(np.ascontiguousarray(src, dtype=np.int64), np.ascontiguousarray(dst, dtype=np.int64),
+                _as_points(inputs), _as_points(position), _as_points(velocity), np.ascontiguousarray(a_max, dtype=float),
+                *_radii(r_p, r_v, position.shape[0]), float(dt), float(d_min), float(slack), int(steps))
 
 
 def _as_points(values: np.ndarray) -> np.ndarray:
@@ -710,12 +713,12 @@ def timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, a_m
         accepted = np.ascontiguousarray(accepted, dtype=np.bool_)
     else:
         accepted = np.zeros((0, candidates.shape[1]), dtype=np.bool_)
-    return _timed_choose(np.ascontiguousarray(vehicles, dtype=np.int64), _as_points(candidates),
-                         np.ascontiguousarray(cost, dtype=float), first.astype(np.int64),
-                         np.ascontiguousarray(dst[order], dtype=np.int64), row_of[order], accepted,
-                         _as_points(position), _as_points(velocity), np.ascontiguousarray(a_max, dtype=float),
-                         *_radii(r_p, r_v, position.shape[0]), float(dt), float(d_min), float(slack), int(steps),
-                         int(n))
+    loop = _timed_choose if np.iscomplexobj(position) else _timed_choose_d
+    return loop(np.ascontiguousarray(vehicles, dtype=np.int64), _as_points(candidates),
+                np.ascontiguousarray(cost, dtype=float), first.astype(np.int64),
+                np.ascontiguousarray(dst[order], dtype=np.int64), row_of[order], accepted, _as_points(position),
+                _as_points(velocity), np.ascontiguousarray(a_max, dtype=float), *_radii(r_p, r_v, position.shape[0]),
+                float(dt), float(d_min), float(slack), int(steps), int(n))
 
 
 # ---------------------------------------------------------------- the loops' dimension-free steps
@@ -1585,9 +1588,24 @@ _ends = _by_points(_ends_plane, _ends_d, 1, inline=True)
 _apart = _by_points(_apart_plane, _apart_d, 0, inline=True)
 _stop_gap = _by_points(_stop_gap_plane, _stop_gap_d, 2, inline=True)
 _closing = _by_points(_closing_plane, _closing_d, 2, inline=True)
-# The timed certificate's test and probe (_timed_certified and _timed_choose call these, in the plane and in space).
-_timed_pass = _by_points(timed_pass_kernel, timed_pass_d_kernel, 0)
-_timed_probe = _by_points(timed_probe_kernel, timed_probe_d_kernel, 0)
+
+
+def _over_kernels(loop, **kernels):
+    """The compiled ``loop`` of this module run over other kernels: its code (one source) with the globals named in
+    ``kernels`` replaced, as a function of its own (name ``_d`` appended), compiled in each process (its globals are not
+    the module's, so it is not cached on disk). The timed certificate's loops in space: the planar loops over the D
+    twins of the test and the probe, so that the planar loops' machine code stays what it was (not a dispatcher
+    picking the kernels by the points' type inside them)."""
+    function = getattr(loop, "py_func", loop)
+    twin = types.FunctionType(function.__code__, {**function.__globals__, **kernels}, function.__name__ + "_d",
+                              function.__defaults__, function.__closure__)
+    twin.__qualname__ = function.__qualname__ + "_d"
+    return twin if numba.config.DISABLE_JIT else numba.njit(twin)
+
+
+_timed_certified_d = _over_kernels(_timed_certified, timed_pass_kernel=timed_pass_d_kernel)
+_timed_choose_d = _over_kernels(_timed_choose, timed_pass_kernel=timed_pass_d_kernel,
+                                timed_probe_kernel=timed_probe_d_kernel)
 
 
 def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_moving, creep_speed,

@@ -163,8 +163,8 @@ length; the vector formulas from the D-dimensional primitives). The candidates a
 the right-of-way aim in the heading's frame and the fan on the sphere (:data:`shield.robust.options.FAN_SPACE`). The
 rule only chooses among certified inputs and braking, so the fan does not enter the argument. Both engines call the
 same D-dimensional kernels (the numpy engine through their generalized ufuncs, :data:`shield.robust.primitives.SPACE`;
-the compiled choice loop is the planar one, picking the kernels by the points' type), so they are bit-identical in
-space as in the plane (tests/test_timed_three_d.py).
+the compiled engine through the planar loops' own source run over the D twins, so the planar loops' machine code is
+unchanged), so they are bit-identical in space as in the plane (tests/test_timed_three_d.py).
 
 **The ground plane** (option ``ground``, dim 3; docs/robust-law.md, "The ground plane"). As under the stopping
 certificate every vehicle also keeps its own invariant ``G_i``, "its stopping segment lies at or above the plane":
