@@ -135,6 +135,52 @@ neighbour that failed the last candidate. These change which checks run and in w
 in exact arithmetic (the bounds they rest on hold with margins far above rounding; the applied inputs stayed
 bit-identical over 100 recorded states of ``random``, N = 200, and in tests/test_timed.py).
 
+**In D dimensions** (dim 3; docs/robust-law.md, "In D dimensions"). Every bound above is one of the Euclidean norm
+between points, lines and segments, none of the plane, so the certificate and its argument hold in any D as stated:
+
+* *the tube's bound* (the planar proof used the plane only through the Jacobian): ``F_t(w) = w/|w| s(|w|, t)`` has
+  the Jacobian ``(s / sigma) (I - w w^T / |w|^2) + (ds/dsigma) w w^T / |w|^2``, symmetric, with the eigenvalue
+  ``s / sigma`` on the ``D - 1`` directions across the line and ``ds/dsigma`` along it. The convexity argument is on
+  the speed ``sigma`` alone, so its norm is ``ds/dsigma <= min(t, T_j)`` in any D; the segment from ``v_j`` to ``w``
+  meets 0 only where the two are opposite on one line, where ``F_t`` is continuous, as in the plane. So the tube
+  ``r_j(t)`` is the same (:func:`tube_radius`, one primitive for every D);
+* *the sags and the step*: a curve whose acceleration is at most ``A`` stays within ``A dt^2 / 8`` of its chord, and
+  an input of the ball ``|u| <= a`` moves a step's end at most ``a dt^2 / 2``, in any D; each braking moves along
+  the fixed line of its velocity, so over a braking step the relative curve keeps within ``(a_i + a_j) dt^2 / 8`` of
+  its chord, and the rests are segments, as in the plane;
+* *the engines' shortcuts*: the disks of "Engines" (the early pass, the skipped chords, the coasting pre-test's
+  Hausdorff bound) are balls of the same radii;
+* *recovery* is measured along ``u``, one-dimensional; *received views*' sets are balls (:mod:`ca_env.comms`), so the
+  widening is the same; *candidate pairs*: a pair within reach in space is within reach on the horizontal
+  projection, where the sweep runs (:func:`shield.robust.compiled.candidate_pairs_d`).
+
+What changes is how points are stored and which candidates the rule draws. Points are real ``(M, D)`` vectors; the
+test and the probe are D-dimensional twins of the planar kernels (:func:`shield.robust.compiled.timed_pass_d_kernel`,
+:func:`~shield.robust.compiled.timed_probe_d_kernel`: the same checks in the same order, every bound from the same
+scalar kernels: the tube, the clearances :func:`~shield.robust.compiled.timed_during_kernel` and
+:func:`~shield.robust.compiled.timed_braking_clearance_kernel`, the braking's speeds and advances, the stopping
+length; the vector formulas from the D-dimensional primitives). The candidates are the stopping certificate's in space:
+the right-of-way aim in the heading's frame and the fan on the sphere (:data:`shield.robust.options.FAN_SPACE`). The
+rule only chooses among certified inputs and braking, so the fan does not enter the argument. Both engines call the
+same D-dimensional kernels (the numpy engine through their generalized ufuncs, :data:`shield.robust.primitives.SPACE`;
+the compiled engine through the planar loops' own source run over the D twins, so the planar loops' machine code is
+unchanged), so they are bit-identical in space as in the plane (tests/test_timed_three_d.py).
+
+**The ground plane** (option ``ground``, dim 3; docs/robust-law.md, "The ground plane"). As under the stopping
+certificate every vehicle also keeps its own invariant ``G_i``, "its stopping segment lies at or above the plane":
+its input, threatened or not, must pass the ground certificate (the step's parabola and the stopping segment after
+it at or above ``ground`` plus the slack: :func:`shield.robust.primitives.keeps_ground`, the stopping certificate's
+own test), and a vehicle outside ``G_i`` recovers upward by the pair rule with the ground in the other's place. An
+applied input passes both the ground's certificate and this one against every neighbour, else the vehicle brakes.
+*Safety*: the two invariants are kept apart. ``G_i`` holds at every sample by the stopping certificate's induction
+(a certified input keeps the step and the new segment above the plane; braking moves along the old segment, whose
+sub-segment is the new one). T holds by the induction of "Safety" above, whose cases need only that each vehicle
+applies an input certified against its neighbours or brakes; the ground only removes candidates, and braking, the
+fallback of both, keeps both. So from a start in T with every ``G_i`` (:func:`shield.robust.certified_start`,
+:func:`shield.robust.below_ground`) no pair comes within ``d_min`` and no centre goes below the plane, sampled or
+not. The candidates get the climb column ``a (0, 0, 1)``; a candidate that fails the ground's test gets an infinite
+cost, so that neither engine takes it (the test is computed once, in numpy, for both).
+
 **One source.** The test of one input against one neighbour (:func:`shield.robust.compiled.timed_pass_kernel`),
 the coasting pre-test and probe (:func:`~shield.robust.compiled.timed_probe_kernel`) and the tube
 (:func:`~shield.robust.compiled.tube_kernel`) are scalar primitives, which the compiled loops call and the numpy
@@ -146,18 +192,19 @@ The candidates and their costs are computed once, in numpy,
 for both. So the two engines give bit-identical outputs (tests/test_robust_compiled.py: whole episodes), and
 ``NUMBA_DISABLE_JIT=1`` runs the same source as plain Python.
 
-Points are complex ``x + iy``; arrays are flat ``(M,)`` over ``B`` batch rows of ``n`` vehicles.
+Points are complex ``x + iy`` in the plane and real ``(M, D)`` vectors in space; arrays are flat over ``B`` batch rows
+of ``n`` vehicles (``M = B n``).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from shield.robust.compiled import candidate_pairs, right_of_way_turn, timed_choice
+from shield.robust.compiled import candidate_pairs, candidate_pairs_d, right_of_way_turn, timed_choice
 from shield.robust.compiled import timed_certified as compiled_timed_certified
-from shield.robust.options import FAN, SLACK, Decision, RobustOptions
-from shield.robust.primitives import (PRIMITIVE, candidate_table, direction, recovery_accepts, rescue_column,
-                                      right_of_way_heading, segment_distance, stopping_length, tie_break,
+from shield.robust.options import FAN, FAN_SPACE, SLACK, Decision, RobustOptions, aim_coefficients
+from shield.robust.primitives import (PLANE, PRIMITIVE, candidate_table, direction, keeps_ground, points_of,
+                                      recovery_accepts, rescue_column, right_of_way_heading, stopping_length, tie_break,
                                       uncertainty_radius)
 from shield.robust.regions import NO_REGIONS
 
@@ -194,9 +241,9 @@ def tube_radius(t, speed, a_max, dt: float, r_p=0.0, r_v=0.0):
     return PRIMITIVE["tube"](t, speed, a_max, dt, r_p, r_v)
 
 
-def _unit(vectors: np.ndarray) -> np.ndarray:
-    """Unit complex vectors, 0 for 0 (:func:`shield.robust.primitives.direction` with no threshold)."""
-    return direction(vectors, 0.0)[0]
+def _unit(vectors: np.ndarray, points=PLANE) -> np.ndarray:
+    """Unit vectors (points of ``points``), 0 for 0 (:func:`shield.robust.primitives.direction` with no threshold)."""
+    return direction(vectors, 0.0, points)[0]
 
 
 def timed_certified(src, dst, inputs, position, velocity, a_max, dt: float, d_min: float, slack: float,
@@ -209,8 +256,9 @@ def timed_certified(src, dst, inputs, position, velocity, a_max, dt: float, d_mi
 
     Args:
         src, dst: ``(Q,)`` flat indices of the directed pairs.
-        inputs: ``(Q, C)`` complex, m/s^2 (already on the disk and speed-limited).
-        position, velocity, a_max: the flat ``(M,)`` state.
+        inputs: ``(Q, C)`` complex, m/s^2 (already on the disk and speed-limited); in space ``(Q, C, D)`` real.
+        position, velocity, a_max: the flat state: ``(M,)`` complex in the plane, ``(M, D)`` real in space (then the
+            primitive is :func:`shield.robust.compiled.timed_pass_d_kernel`, as a generalized ufunc).
         steps: braking steps to check one by one (:func:`braking_steps`); what is left of both brakings after
             them is checked whole, as the distance between the rest of each one's line.
         r_p, r_v: ``(M,)`` m and m/s, how far each vehicle's true position and velocity can lie from the given
@@ -219,9 +267,9 @@ def timed_certified(src, dst, inputs, position, velocity, a_max, dt: float, d_mi
             which check fails first, not the answer.
     """
     rp_j, rv_j = (0.0, 0.0) if r_p is None else (r_p[dst][:, None], r_v[dst][:, None])
-    return PRIMITIVE["timed_pass"](position[src][:, None], velocity[src][:, None], a_max[src][:, None],
-                                   position[dst][:, None], velocity[dst][:, None], a_max[dst][:, None], rp_j, rv_j,
-                                   inputs, dt, d_min, slack, steps, probe)
+    return points_of(position)["timed_pass"](position[src][:, None], velocity[src][:, None], a_max[src][:, None],
+                                             position[dst][:, None], velocity[dst][:, None], a_max[dst][:, None], rp_j,
+                                             rv_j, inputs, dt, d_min, slack, steps, probe)
 
 
 def timed_probes(src, dst, position, velocity, a_max, dt: float, d_min: float, slack: float, steps: int, r_p=None,
@@ -229,10 +277,10 @@ def timed_probes(src, dst, position, velocity, a_max, dt: float, d_min: float, s
     """``(Q,)`` int64: per directed pair, -1 where coasting shows that no input of ``src`` can pass against ``dst``
     (module docstring, "Engines"), else the braking step where coasting came closest to failing (the ``probe`` of
     :func:`timed_certified`). The scalar primitive :func:`shield.robust.compiled.timed_probe_kernel`, as the
-    compiled loop calls it."""
+    compiled loop calls it (in space its D twin, :func:`~shield.robust.compiled.timed_probe_d_kernel`)."""
     rp_j, rv_j = (0.0, 0.0) if r_p is None else (r_p[dst], r_v[dst])
-    return PRIMITIVE["timed_probe"](position[src], velocity[src], a_max[src], position[dst], velocity[dst], a_max[dst],
-                                    rp_j, rv_j, dt, d_min, slack, steps)
+    return points_of(position)["timed_probe"](position[src], velocity[src], a_max[src], position[dst], velocity[dst],
+                                              a_max[dst], rp_j, rv_j, dt, d_min, slack, steps)
 
 
 def reach(speed: np.ndarray, a_max: np.ndarray, dt: float, r_p=0.0, r_v=0.0) -> np.ndarray:
@@ -272,68 +320,73 @@ def recovering_pairs(src, dst, position, velocity, d_min: float, slack: float, r
     below ``-slack``), or any with uncertain states (``r_p > 0``). Symmetric: ``dst -> src`` recovers with it.
 
     Args:
-        src, dst: ``(Q,)`` flat indices; position, velocity: ``(M,)`` complex, m and m/s.
+        src, dst: ``(Q,)`` flat indices; position, velocity: ``(M,)`` complex, or ``(M, D)`` real, m and m/s.
         d_min: m; slack: m (and m/s for the closing test); r_p: None or ``(M,)`` m.
     """
+    points = points_of(position)
     away = position[src] - position[dst]
-    gap = PRIMITIVE["modulus"](away)
+    gap = points["modulus"](away)
     spread = 0.0 if r_p is None else r_p[src] + r_p[dst]
     if r_p is not None:
         gap = gap + spread
     recover = gap < d_min + slack
     kept = recover & (gap >= d_min)
     if kept.any():
-        u = _unit(away)
-        closing = (PRIMITIVE["along"](velocity[src], u) < -slack) | (PRIMITIVE["along"](velocity[dst], u) > slack)
+        u = _unit(away, points)
+        closing = (points["along"](velocity[src], u) < -slack) | (points["along"](velocity[dst], u) > slack)
         kept &= closing | (np.asarray(spread) > 0.0)
     return recover & ~kept
 
 
 def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, dt: float, turn: float,
               keep_moving: bool, creep_speed: float, fan: np.ndarray, slack: float, engine: str = "numpy",
-              owners=None, radii=None, recover_speed: float = 0.5):
-    """The rule of the module docstring on flat complex arrays.
+              owners=None, radii=None, recover_speed: float = 0.5, ground=None):
+    """The rule of the module docstring on flat arrays: complex points in the plane, real ``(M, D)`` ones in space.
 
     Args:
-        position, velocity: ``(M,)`` complex, m and m/s, ``M = B n``.
-        steer: ``(M,)`` complex, each vehicle's own input (projected and speed-limited), m/s^2.
+        position, velocity: ``(M,)`` complex, m and m/s, ``M = B n``; in space ``(M, D)`` real.
+        steer: each vehicle's own input (projected and speed-limited), m/s^2, shaped as ``velocity``.
         a_max: ``(M,)`` m/s^2; v_max: None, a scalar or ``(M,)`` m/s.
         n: vehicles per batch row; d_min: m; dt: s; turn: rad; keep_moving: as in the robust law.
-        fan: the candidate directions (``shield.robust.options.FAN``); slack: m.
+        fan: the candidate directions (``shield.robust.options.FAN``; in space ``FAN_SPACE``); slack: m.
         engine: ``"numpy"`` or ``"compiled"``: the certificate's form (module docstring, "Engines").
         owners: received views: ``(R,)`` flat indices, the one vehicle of each receiver row that decides (the
             others are its beliefs); None for exact states.
         radii: received views: ``(r_p, r_v)``, each ``(M,)`` m and m/s, how far each believed state can be from the
             true one (0 for the owners' own); None for exact states or uncompensated views.
         recover_speed: m/s, the away speed a recovering vehicle builds up to (module docstring, "Recovery").
+        ground: None, or in space the altitude of the ground plane every vehicle keeps, m (module docstring, "The
+            ground plane").
 
     Returns:
-        ``(result, active, threats)``: the applied inputs ``(M,)`` complex, where they differ from
+        ``(result, active, threats)``: the applied inputs (shaped as ``steer``), where they differ from
         ``steer`` ``(M,)`` bool, and the neighbours against which ``steer`` fails ``(M,)`` int.
     """
-    m = position.size
+    points = points_of(position)  # the plane's complex primitives, or space's generalized ufuncs
+    m = position.shape[0]
     result = steer.copy()
     threats = np.zeros(m, dtype=np.int64)
-    speed = PRIMITIVE["modulus"](velocity)
+    speed = points["modulus"](velocity)
     r_p, r_v = (None, None) if radii is None else radii
     reaches = reach(speed, a_max, dt) if radii is None else reach(speed, a_max, dt, r_p, r_v)
-    k, l = candidate_pairs(position, reaches, np.arange(m) // n if m > n else None, d_min)
+    search = candidate_pairs if points.dim == 2 else candidate_pairs_d
+    k, l = search(position, reaches, np.arange(m) // n if m > n else None, d_min)
     src, dst = np.concatenate([k, l]), np.concatenate([l, k])
     if owners is not None:  # only the receiver decides in its row; the others are beliefs
         deciding = np.zeros(m, dtype=bool)
         deciding[owners] = True
         src, dst = src[deciding[src]], dst[deciding[src]]
-    if src.size == 0:
+    if src.size == 0 and ground is None:
         return result, np.zeros(m, dtype=bool), threats
     recovering = recovering_pairs(src, dst, position, velocity, d_min, slack, r_p)
     if not recovering.any():
         recovering = None
 
     def accepts(pairs, inputs):
-        """Whether ``inputs`` (``(P,)`` or ``(P, C)``) of the recovering directed pairs ``pairs`` pass recovery."""
+        """Whether ``inputs`` (``(P,)`` or ``(P, C)`` points) of the recovering directed pairs ``pairs`` pass recovery."""
         i, j = src[pairs], dst[pairs]
         return recovery_accepts(position[i] - position[j], velocity[i], a_max[i], inputs, i < j, dt, recover_speed,
-                                slack)
+                                slack, points)
 
     steps = braking_steps(speed[src] + a_max[src] * dt, a_max[src], dt)
     certified = timed_certified if engine == "numpy" else compiled_timed_certified  # the same primitive
@@ -350,9 +403,27 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         # follows the right-of-way rule even where its own input passes, so that a jam keeps turning.
         length = PRIMITIVE["corridor_length"](speed, a_max, dt)  # the corridor's, as in shield.robust.stopping
         rho = uncertainty_radius(speed, a_max, dt)
-        end = PRIMITIVE["segment_end"](position, velocity, length)
-        inside = segment_distance(position[src], end[src], position[dst], end[dst]) < d_min + rho[src] + rho[dst]
+        end = points["segment_end"](position, velocity, length)
+        inside = points["segment_distance"](position[src], end[src], position[dst], end[dst]) < (
+            d_min + rho[src] + rho[dst])
         active |= (np.bincount(src[inside], minlength=m) > 0) & (speed < creep_speed)
+    grounding = None  # (M,) bool, the vehicles that recover from the ground, with a ground
+    if ground is not None:
+        # Every vehicle keeps the ground, threatened or not, as under the stopping certificate (module docstring, "The
+        # ground plane"): its input's step and the stopping segment after it stay above the plane.
+        stop_end = points["segment_end"](position, velocity, stopping_length(speed, a_max, dt))
+        grounding = PRIMITIVE["ground_recovering"](position[:, 2], stop_end[:, 2], velocity[:, 2], ground, slack)
+        coast_end = points["coast_end"](position, velocity, dt)
+
+        def grounded(src, inputs):
+            """Whether ``inputs`` of vehicles ``src`` (broadcastable against their leading axes) keep the ground."""
+            middle = points["step_end"](coast_end[src], inputs, dt)
+            end = points["step_stop"](middle, velocity[src], inputs, a_max[src], dt)
+            return keeps_ground(position, velocity, a_max, src, inputs, middle, end, dt, ground, grounding[src],
+                                recover_speed, slack)
+
+        deciding = np.arange(m) if owners is None else owners  # in receiver rows only the receiver decides
+        active[deciding] |= ~grounded(deciding, steer[deciding])
     if not active.any():
         return result, active, threats
     vehicles = np.flatnonzero(active)
@@ -363,19 +434,25 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
     owner = slot[src]
     a = a_max[vehicles]
     base = steer[vehicles]
-    brake = PRIMITIVE["brake"](velocity[vehicles], a, dt)
-    heading = right_of_way_heading(base, a, velocity, vehicles, owner, src, dst, position)
-    desired = PRIMITIVE["scaled"](a, heading, right_of_way_turn(turn))
+    brake = points["brake"](velocity[vehicles], a, dt)
+    heading = right_of_way_heading(base, a, velocity, vehicles, owner, src, dst, position, points)
+    if points.dim == 2:
+        desired = PRIMITIVE["scaled"](a, heading, right_of_way_turn(turn))
+    else:  # the aim in the heading's frame, as under the stopping certificate (docs/robust-law.md, "In D dimensions")
+        desired = points["turned"](a, heading, aim_coefficients(right_of_way_turn(turn)))
     if recovering is not None:
         recovering = recovering[mine]
     # As under the stopping certificate (shield.robust.primitives.rescue_column).
-    rescue = rescue_column(recovering, owner, src, dst, position, vehicles.size)
+    rescue = rescue_column(recovering, owner, src, dst, position, vehicles.size, points)
     rescuing = None if rescue is None else rescue[0]
     # The robust law's candidate table (shield.robust.primitives.candidate_table), each vehicle's own speed limit
     # as the compiled loops take it (-1: none).
     limit = -1.0 if v_max is None else (v_max if np.ndim(v_max) == 0 else v_max[vehicles][:, None])
     candidates, cost = candidate_table(base, heading, desired, brake, a, velocity[vehicles], limit, dt, fan,
-                                       keep_moving, rescue)
+                                       keep_moving, rescue, points, climb=ground is not None,
+                                       least_change=None if grounding is None else grounding[vehicles])
+    if ground is not None:  # a candidate that leaves the ground's certificate is never taken (both engines)
+        cost = np.where(grounded(vehicles[:, None], candidates), cost, np.inf)
     rows = None if rescuing is None else np.flatnonzero(recovering)
     accepted = None if rows is None else accepts(rows, candidates[owner[rows]])
     if engine == "compiled":
@@ -396,8 +473,9 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         safe = failures == 0
         choice, found = tie_break(np.where(safe, cost, np.inf), a, vehicles % n)
     chosen = candidates[np.arange(vehicles.size), choice]
-    result[vehicles] = np.where(found, chosen, brake)
-    return result, result != steer, threats
+    result[vehicles] = points.where(found, chosen, brake)
+    changed = result != steer
+    return result, (changed if points.dim == 2 else changed.any(axis=-1)), threats
 
 
 class TimedCertificate:
@@ -408,12 +486,14 @@ class TimedCertificate:
 
     def decide(self, position, velocity, steer, a_max, v_max, n: int, *, d_min: float, dt: float,
                options: RobustOptions, free=None, owners=None, blur=None, rho_speed=None, radii=None) -> Decision:
-        """The rule of the module docstring on the flat state (:class:`shield.robust.options.Certificate`); ``free``
-        must be None (not covered: :data:`shield.robust.options.UNCOVERED`), and the sets' ``radii`` replace the
-        corridors' ``blur`` and ``rho_speed``."""
+        """The rule of the module docstring on the flat state (:class:`shield.robust.options.Certificate`), in the
+        plane or in space (module docstring, "In D dimensions"); ``free`` must be None (not covered:
+        :data:`shield.robust.options.UNCOVERED`), and the sets' ``radii`` replace the corridors' ``blur`` and
+        ``rho_speed``."""
+        fan = FAN if position.dtype.kind == "c" else FAN_SPACE  # the plane's fan, or the sphere's (dim 3)
         result, active, threats = timed_law(position, velocity, steer, a_max, v_max, n, d_min=d_min, dt=dt,
                                             turn=options.turn, keep_moving=options.keep_moving,
-                                            creep_speed=options.creep_speed, fan=FAN, slack=SLACK,
+                                            creep_speed=options.creep_speed, fan=fan, slack=SLACK,
                                             engine=options.engine, owners=owners, radii=radii,
-                                            recover_speed=options.recover_speed)
+                                            recover_speed=options.recover_speed, ground=options.ground)
         return Decision(result, active, threats, NO_REGIONS)
