@@ -562,8 +562,8 @@ def timed_braking_clearance_kernel(gap, a_i, a_j, dt, tube):  # pragma: no cover
 
 # Inlined into their callers at numba's IR (inline="always"): the planar kernels then compile to the code they had
 # when these sums were written out in them.
-timed_during_kernel = numba.njit(inline="always")(timed_during_kernel)
-timed_braking_clearance_kernel = numba.njit(inline="always")(timed_braking_clearance_kernel)
+timed_during_kernel = numba.njit(inline="always", cache=True)(timed_during_kernel)
+timed_braking_clearance_kernel = numba.njit(inline="always", cache=True)(timed_braking_clearance_kernel)
 
 
 def timed_pass_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, slack, steps, probe):  # pragma: no cover
@@ -1716,15 +1716,16 @@ _closing = _by_points(_closing_plane, _closing_d, 2, inline=True)
 
 def _over_kernels(loop, **kernels):
     """The compiled ``loop`` of this module run over other kernels: its code (one source) with the globals named in
-    ``kernels`` replaced, as a function of its own (name ``_d`` appended), compiled in each process (its globals are not
-    the module's, so it is not cached on disk). The timed certificate's loops in space: the planar loops over the D
+    ``kernels`` replaced, as a function of its own (name ``_d`` appended), its machine code cached on disk as every
+    kernel here (the replacements are this module's own functions, so an edit of any of them changes this file and
+    invalidates the cache, as for the others). The timed certificate's loops in space: the planar loops over the D
     twins of the test and the probe, so that the planar loops' machine code stays what it was (not a dispatcher
     picking the kernels by the points' type inside them)."""
     function = getattr(loop, "py_func", loop)
     twin = types.FunctionType(function.__code__, {**function.__globals__, **kernels}, function.__name__ + "_d",
                               function.__defaults__, function.__closure__)
     twin.__qualname__ = function.__qualname__ + "_d"
-    return twin if numba.config.DISABLE_JIT else numba.njit(twin)
+    return twin if numba.config.DISABLE_JIT else _jit(twin)
 
 
 _timed_certified_d = _over_kernels(_timed_certified, timed_pass_kernel=timed_pass_d_kernel)
