@@ -66,16 +66,18 @@ def _rows(path):
         return list(csv.DictReader(handle))
 
 
-@pytest.mark.slow
-def test_shielded_rllib_training_raises_the_return_and_resumes(local_ray, tmp_path):
+def _train_resume_and_evaluate(tmp_path, dim: int) -> None:
+    """A short shielded RLlib training of random 2 in ``dim`` dimensions, extended from its checkpoint, then
+    evaluated by ca-eval against standing still (the assertions of both training tests below)."""
     run = tmp_path / "run"
     args = TrainArgs(run_dir=str(run), backend="rllib", timesteps=2400, scenarios="random", n_agents=[2], n_envs=4,
                      max_steps=60, n_steps=60, batch_size=120, n_epochs=8, learning_rate=3e-3, shield="robust",
-                     intervention_penalty=0.1, progress=False)
+                     intervention_penalty=0.1, progress=False, dim=dim)
     first = train(args)
     assert first["timesteps"] == 2400 and not first["interrupted"]
     assert {"config.json", "metrics.csv", "tb", "rllib_checkpoint", "checkpoint.json"} <= {p.name for p in run.iterdir()}
-    assert json.loads((run / "config.json").read_text())["args"]["backend"] == "rllib"
+    saved = json.loads((run / "config.json").read_text())["args"]
+    assert saved["backend"] == "rllib" and saved["dim"] == dim
     # Extend the run from its checkpoint: the metrics continue where they stopped.
     second = train(resume_args(str(run), progress=False, timesteps=4800))
     assert second["timesteps"] == 4800
@@ -90,19 +92,34 @@ def test_shielded_rllib_training_raises_the_return_and_resumes(local_ray, tmp_pa
     assert all(float(row["violations_per_1000_agent_steps"]) == 0 for row in rows)
     # ca-eval reads the run's policy (the shared RLModule, acting deterministically): on the training
     # scenario it earns more than standing still, through the same rollouts as an SB3 model.
+    # The run is evaluated at the dim its config.json records; the scripted baseline is told it.
     summaries = {}
     for policy in (str(run), "zero"):
         out = tmp_path / f"eval_{policy == 'zero'}.json"
+        given_dim = ["--dim", str(dim)] if policy == "zero" else []
         assert evaluate.main(["--policy", policy, "--scenario", "random", "--n-agents", "2", "--max-steps", "60",
                               "--neighbors-observed", str(args.neighbors_observed), "--penalty-separation",
                               str(args.penalty_separation), "--episodes", "4", "--shield", "robust", "--json",
-                              str(out), "--no-progress"]) == 0
+                              str(out), "--no-progress", *given_dim]) == 0
         summaries[policy] = json.loads(out.read_text())
+        assert summaries[policy]["config"]["dim"] == dim
     assert summaries[str(run)]["metrics"]["mean_return"] > summaries["zero"]["metrics"]["mean_return"] + 0.5
     assert summaries[str(run)]["policy"] == str(run)
+    assert summaries[str(run)]["metrics"]["violations"] == 0
     # A module trained on other observations is refused before any episode runs.
     assert evaluate.main(["--policy", str(run), "--scenario", "random", "--n-agents", "2", "--neighbors-observed",
                           str(args.neighbors_observed + 1), "--episodes", "1", "--no-progress"]) == 2
+
+
+@pytest.mark.slow
+def test_shielded_rllib_training_raises_the_return_and_resumes(local_ray, tmp_path):
+    _train_resume_and_evaluate(tmp_path, dim=2)
+
+
+@pytest.mark.slow
+def test_shielded_rllib_training_in_space(local_ray, tmp_path):
+    """The same training with the vehicles in 3-D (``--dim 3``): observations of 34, actions in Box(-1, 1, (3,))."""
+    _train_resume_and_evaluate(tmp_path, dim=3)
 
 
 def test_eval_of_a_folder_without_an_rllib_checkpoint_exits_2(tmp_path, capsys):

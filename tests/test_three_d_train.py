@@ -87,8 +87,9 @@ def test_a_planar_law_is_refused_at_dim_3_before_any_training(tmp_path, capsys):
     line = exits_2(parse_args, ["--dim", "3", "--shield", "many-vehicle", "--out", str(tmp_path / "run")], capsys)
     assert "argument --shield" in line and "'many-vehicle' is planar" in line
     assert not (tmp_path / "run").exists()
-    line = exits_2(parse_args, ["--dim", "3", "--backend", "rllib", "--out", str(tmp_path / "r")], capsys)
-    assert "argument --dim" in line and "rllib" in line
+    line = exits_2(parse_args, ["--dim", "3", "--backend", "sb3", "--task", "search", "--out", str(tmp_path / "r")],
+                   capsys)
+    assert "argument --dim" in line and "search task is planar" in line
     out = tmp_path / "compare"
     line = exits_2(compare.main, ["--dim", "3", "--arms", "unshielded,paper-law", "--preset", "tiny", "--out", str(out),
                                   "--no-progress"], capsys)

@@ -72,9 +72,9 @@ def _user_law_for_any_n(law: str) -> bool:
 
 #: Training backends: stable-baselines3 in this process, Ray RLlib (:mod:`train.rllib`), or TorchRL (:mod:`train.mappo`).
 BACKENDS = ("sb3", "rllib", "torchrl")
-#: The backends that train in 3-D (``--dim 3``; the MAPPO actor emits dim-dimensional actions). RLlib's adapter takes
-#: dim 3, but no RLlib training in 3-D has been run yet, so ``--backend rllib --dim 3`` is refused until one is.
-DIM_BACKENDS = ("sb3", "torchrl")
+#: The backends that train in 3-D (``--dim 3``; the MAPPO actor emits dim-dimensional actions, RLlib's shared module
+#: reads its action space from the env, tests/test_rllib.py::test_shielded_rllib_training_in_space).
+DIM_BACKENDS = ("sb3", "torchrl", "rllib")
 #: Algorithms (``--algo``), named as ca-compare's arms: PPO with one shared policy (sb3, rllib), PPO-Lagrangian
 #: with a cost critic (sb3, :mod:`train.lagrangian`), MAPPO with a centralised critic, or MAPPO-L with a centralised
 #: cost critic and the same PID multiplier (torchrl, :mod:`train.mappo`).
