@@ -774,7 +774,70 @@ def plot_separation(times, pair_distances, d_min: float, path, title: str | None
     return path
 
 
-def save_swarm_still(positions, velocities, active, d_min: float, path, *, title: str = "", inset: float = 120.0) -> Path:
+def _still_view(figure, whole, zoom, positions, velocities, active, d_min: float, inset: float, *,
+                axis: str = "y", height: float | None = None, low=None, among=None) -> np.ndarray:
+    """Draw one view of :func:`save_swarm_still`: the density of the whole field on ``whole`` and the inset on
+    ``zoom``, both in the plane of the ``(N, 2)`` projected ``positions`` (m) and ``velocities`` (m/s).
+
+    Args:
+        axis: the name of the second coordinate ("y" for the top view, "z" for the side view).
+        height: the keepout's extent along that coordinate, m (``d_min`` when None: a disk).
+        low: the inset's lower corner ``(2,)`` m; None places it where overriding vehicles are densest.
+        among: ``(N,)`` bool, the vehicles the inset may show (None: all).
+
+    Returns:
+        The inset's lower corner ``(2,)``, m.
+    """
+    from matplotlib.collections import EllipseCollection
+    from matplotlib.colors import LogNorm
+    from matplotlib.patches import Rectangle
+
+    counts, xs, ys = np.histogram2d(positions[:, 0], positions[:, 1], bins=120)
+    shown = whole.imshow(np.where(counts > 0, counts, np.nan).T, origin="lower", extent=(xs[0], xs[-1], ys[0], ys[-1]),
+                         cmap="viridis", norm=LogNorm(vmin=1, vmax=max(2.0, counts.max())), aspect="equal")
+    figure.colorbar(shown, ax=whole, fraction=0.046, pad=0.02, label=f"vehicles per {xs[1] - xs[0]:.0f} m cell")
+    centre = None
+    if np.count_nonzero(active):
+        whole.scatter(positions[active, 0], positions[active, 1], s=1.5, c="red", lw=0, label="overridden this step")
+        whole.legend(loc="upper right", fontsize=8, markerscale=6)
+        if low is None:  # the inset goes where overriding vehicles are densest
+            busy, bx, by = np.histogram2d(positions[active, 0], positions[active, 1],
+                                          bins=max(1, int((xs[-1] - xs[0]) / inset)))
+            i, j = np.unravel_index(np.argmax(busy), busy.shape)
+            centre = np.array([0.5 * (bx[i] + bx[i + 1]), 0.5 * (by[j] + by[j + 1])])
+    elif low is None:
+        centre = positions.mean(axis=0)
+    if low is None:
+        low = centre - 0.5 * inset
+    whole.add_patch(Rectangle(low, inset, inset, fill=False, ec="white", lw=1.2))
+    whole.set_xlabel("x, m")
+    whole.set_ylabel(f"{axis}, m")
+    whole.set_title(f"{len(positions):,} vehicles: density" + ("" if axis == "y" else " (side view, x and z)"),
+                    fontsize=10)
+    height = d_min if height is None else height
+    inside = np.all((positions >= low - d_min) & (positions <= low + inset + d_min), axis=1)
+    if among is not None:
+        inside &= among
+    colours = np.where(active[inside], "tab:red", "tab:blue")
+    zoom.add_collection(EllipseCollection(np.full(inside.sum(), d_min), np.full(inside.sum(), height), 0.0,
+                                          units="xy", offsets=positions[inside], offset_transform=zoom.transData,
+                                          facecolors="none", edgecolors=colours, linewidths=0.8))
+    zoom.quiver(positions[inside, 0], positions[inside, 1], velocities[inside, 0], velocities[inside, 1], color=colours,
+                angles="xy", scale_units="xy", scale=0.5, width=0.002)
+    zoom.set_xlim(low[0], low[0] + inset)
+    zoom.set_ylim(low[1], low[1] + inset)
+    zoom.set_aspect("equal")
+    zoom.set_xlabel("x, m")
+    if axis != "y":
+        zoom.set_ylabel(f"{axis}, m")
+    keepout = (f"d_min disks (diameter {d_min:g} m)" if height == d_min
+               else f"keepout ellipses ({d_min:g} m wide, {height:g} m tall)")
+    zoom.set_title(f"inset {inset:.0f} m: {keepout}, velocity x 2 s; red: overridden", fontsize=10)
+    return low
+
+
+def save_swarm_still(positions, velocities, active, d_min: float, path, *, title: str = "", inset: float = 120.0,
+                     d_min_z: float | None = None) -> Path:
     """A still of a large swarm that stays readable: vehicle density over the whole field, and
     an inset of ``inset`` m square around the most crowded overriding vehicle, with each
     vehicle as a ``d_min`` disk, its velocity and, in red, the vehicles the shield overrode.
@@ -783,11 +846,16 @@ def save_swarm_still(positions, velocities, active, d_min: float, path, *, title
     frame, and at swarm scale they would fill the frame: this still is what ``ca-eval --image``
     and ``ca-bench swarm --image`` draw instead.
 
+    **In space** (``(N, 3)`` positions) the still shows two views side by side, as a 3-D GIF frame does: the top
+    view (x, y) on the left and the side view (x, z) on the right, each a density panel above its inset. The side
+    inset shows the vehicles of the top inset (its x range and its band of y) from the side, so that vehicles far
+    apart in y do not overlap in it; its z range is centred on their median altitude.
+
     Args:
-        positions, velocities: ``(N, 2)`` m, m/s (``(N, 3)`` in space: the still is then the top view, x and y,
-            and the title says so); active: ``(N,)`` bool.
+        positions, velocities: ``(N, 2)`` m, m/s (``(N, 3)`` in space); active: ``(N,)`` bool.
         d_min: m; path: the PNG to write (must end in ``.png``; parent folders are created).
         title: the figure's title; inset: the inset's side, m.
+        d_min_z: in space, the keepout's vertical extent in the side view, m (``EnvConfig.d_min_z``; None: d_min).
 
     Returns:
         The path written.
@@ -799,54 +867,36 @@ def save_swarm_still(positions, velocities, active, d_min: float, path, *, title
             or active.shape != positions.shape[:1]:
         raise ValueError(f"positions and velocities must be (N, 2) or (N, 3) and active (N,), got {positions.shape}, "
                          f"{velocities.shape} and {active.shape}")
-    if positions.shape[-1] == 3:  # space: the top view
-        positions, velocities = positions[:, :2], velocities[:, :2]
-        title = f"{title} (top view)" if title else "top view"
     if not (np.isfinite(d_min) and d_min > 0 and np.isfinite(inset) and inset > 0):
         raise ValueError(f"d_min and inset must be finite and > 0, got {d_min!r} and {inset!r}")
+    if d_min_z is not None and not (positions.shape[-1] == 3 and np.isfinite(d_min_z) and d_min_z > 0):
+        raise ValueError(f"d_min_z must be finite and > 0 with (N, 3) positions, got {d_min_z!r} with "
+                         f"{positions.shape}")
+    if not (np.all(np.isfinite(positions)) and np.all(np.isfinite(velocities))):
+        raise ValueError("positions and velocities must be finite")
     path = _checked_path(path, ".png")
     from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.collections import EllipseCollection
-    from matplotlib.colors import LogNorm
     from matplotlib.figure import Figure
-    from matplotlib.patches import Rectangle
 
-    figure = Figure(figsize=(13, 6.2), dpi=90)
-    FigureCanvasAgg(figure)
-    whole, zoom = figure.subplots(1, 2, gridspec_kw={"width_ratios": [1.15, 1]})
-    counts, xs, ys = np.histogram2d(positions[:, 0], positions[:, 1], bins=120)
-    shown = whole.imshow(np.where(counts > 0, counts, np.nan).T, origin="lower", extent=(xs[0], xs[-1], ys[0], ys[-1]),
-                         cmap="viridis", norm=LogNorm(vmin=1, vmax=max(2.0, counts.max())), aspect="equal")
-    figure.colorbar(shown, ax=whole, fraction=0.046, pad=0.02, label=f"vehicles per {xs[1] - xs[0]:.0f} m cell")
-    if np.count_nonzero(active):
-        whole.scatter(positions[active, 0], positions[active, 1], s=1.5, c="red", lw=0, label="overridden this step")
-        whole.legend(loc="upper right", fontsize=8, markerscale=6)
-        # The inset goes where overriding vehicles are densest.
-        busy, bx, by = np.histogram2d(positions[active, 0], positions[active, 1], bins=max(1, int((xs[-1] - xs[0]) / inset)))
-        i, j = np.unravel_index(np.argmax(busy), busy.shape)
-        centre = np.array([0.5 * (bx[i] + bx[i + 1]), 0.5 * (by[j] + by[j + 1])])
-    else:
-        centre = positions.mean(axis=0)
-    low = centre - 0.5 * inset
-    whole.add_patch(Rectangle(low, inset, inset, fill=False, ec="white", lw=1.2))
-    whole.set_xlabel("x, m")
-    whole.set_ylabel("y, m")
-    whole.set_title(f"{len(positions):,} vehicles: density", fontsize=10)
-    inside = np.all((positions >= low - d_min) & (positions <= low + inset + d_min), axis=1)
-    colours = np.where(active[inside], "tab:red", "tab:blue")
-    zoom.add_collection(EllipseCollection(np.full(inside.sum(), d_min), np.full(inside.sum(), d_min), 0.0, units="xy",
-                                          offsets=positions[inside], offset_transform=zoom.transData, facecolors="none",
-                                          edgecolors=colours, linewidths=0.8))
-    zoom.quiver(positions[inside, 0], positions[inside, 1], velocities[inside, 0], velocities[inside, 1], color=colours,
-                angles="xy", scale_units="xy", scale=0.5, width=0.002)
-    zoom.set_xlim(low[0], low[0] + inset)
-    zoom.set_ylim(low[1], low[1] + inset)
-    zoom.set_aspect("equal")
-    zoom.set_xlabel("x, m")
-    zoom.set_title(f"inset {inset:.0f} m: d_min disks (diameter {d_min:g} m), velocity x 2 s; red: overridden",
-                   fontsize=10)
+    if positions.shape[-1] == 2:
+        figure = Figure(figsize=(13, 6.2), dpi=90)
+        FigureCanvasAgg(figure)
+        whole, zoom = figure.subplots(1, 2, gridspec_kw={"width_ratios": [1.15, 1]})
+        _still_view(figure, whole, zoom, positions, velocities, active, d_min, inset)
+    else:  # space: the top view left, the side view right (class docstring of Renderer)
+        figure = Figure(figsize=(14, 12.4), dpi=90, layout="constrained")  # tight_layout overlaps the colorbars
+        FigureCanvasAgg(figure)
+        (top_whole, side_whole), (top_zoom, side_zoom) = figure.subplots(2, 2)
+        low = _still_view(figure, top_whole, top_zoom, positions[:, :2], velocities[:, :2], active, d_min, inset)
+        band = np.all((positions[:, :2] >= low - d_min) & (positions[:, :2] <= low + inset + d_min), axis=1)
+        side = positions[:, [0, 2]]
+        z_mid = float(np.median(positions[band, 2])) if np.any(band) else float(np.median(positions[:, 2]))
+        _still_view(figure, side_whole, side_zoom, side, velocities[:, [0, 2]], active, d_min, inset, axis="z",
+                    height=d_min_z, low=np.array([low[0], z_mid - 0.5 * inset]), among=band)
+        title = f"{title} (top view left, side view right)" if title else "top view left, side view right"
     figure.suptitle(title, fontsize=11)
-    figure.tight_layout()
+    if positions.shape[-1] == 2:
+        figure.tight_layout()
     figure.savefig(path, format="png")
     return path
 

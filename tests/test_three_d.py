@@ -478,14 +478,32 @@ def test_gif_in_space_has_top_and_side_views(tmp_path):
         config3(render_mode="human")
 
 
-def test_swarm_still_in_space_is_the_top_view(tmp_path):
+def test_swarm_still_in_space_has_top_and_side_views(tmp_path):
+    from matplotlib.image import imread
+
     from ca_env.rendering import save_swarm_still
 
     state = SCENARIOS["random"](300, np.random.default_rng(0), 2.0, dim=3)
     active = np.zeros(300, dtype=bool)
     active[:5] = True
     path = save_swarm_still(state.positions, state.velocities + 0.5, active, 2.0, tmp_path / "still.png", title="x")
-    assert path.stat().st_size > 0
+    planar = save_swarm_still(state.positions[:, :2], state.velocities[:, :2] + 0.5, active, 2.0,
+                              tmp_path / "plane.png", title="x")
+    space, plane = imread(path), imread(planar)
+    # Two rows (density, inset) of two views against the planar still's one row.
+    assert space.shape[0] > 1.8 * plane.shape[0]
+    # The side view shows z: moving the vehicles in altitude only changes the picture (a top view would not).
+    lifted = state.positions.copy()
+    lifted[:, 2] = -lifted[:, 2]
+    other = save_swarm_still(lifted, state.velocities + 0.5, active, 2.0, tmp_path / "lifted.png", title="x")
+    assert imread(other).shape == space.shape and not np.array_equal(imread(other), space)
+    tall = save_swarm_still(state.positions, state.velocities + 0.5, active, 2.0, tmp_path / "tall.png", title="x",
+                            d_min_z=3.0)
+    assert not np.array_equal(imread(tall), space)
+    with pytest.raises(ValueError, match="d_min_z"):
+        save_swarm_still(state.positions[:, :2], state.velocities[:, :2], active, 2.0, tmp_path / "b.png", d_min_z=3.0)
+    with pytest.raises(ValueError, match="finite"):
+        save_swarm_still(np.full((300, 3), np.nan), state.velocities, active, 2.0, tmp_path / "n.png")
     with pytest.raises(ValueError, match=r"\(N, 2\) or \(N, 3\)"):
         save_swarm_still(np.zeros((3, 4)), np.zeros((3, 4)), np.zeros(3, dtype=bool), 2.0, tmp_path / "bad.png")
 

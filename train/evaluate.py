@@ -525,7 +525,7 @@ def evaluate(args: EvalArgs, provenance: dict[str, Any] | None = None) -> dict[s
         last = result.final_state
         with cli.atomic_path(args.image) as tmp:
             save_swarm_still(last["positions"], last["velocities"], last["active"], config.d_min, str(tmp),
-                             title=f"{title}, after {last['steps']} steps of {config.dt:g} s")
+                             title=f"{title}, after {last['steps']} steps of {config.dt:g} s", d_min_z=config.d_min_z)
     if args.gif:
         from ca_env.rendering import save_episode_gif
 
