@@ -71,6 +71,29 @@ minimiser is ``x0``, its projection onto one plane, one line (two planes) or a v
 or the nearest point of the ball on the sphere within one of those sets of at most two planes,
 and :func:`solve_qp_3d` takes the nearest feasible candidate, exactly as in the plane.
 ``solver="osqp"`` is planar (OSQP has no ball constraint) and refuses dim 3.
+
+**The ground** (option ``ground``, the altitude ``g`` of a plane ``z = g``, 3-D only; ours, not the paper's). The
+plane is a static obstacle, and the pair barrier's form covers it through the vehicle's mirror image across the
+plane: for ``dp = (0, 0, 2 (z - g))``, ``dv = (0, 0, 2 v_z)``, ``D_s = 2 margin`` and ``a_pair = a_max_i``,
+:func:`barrier` is ``2 h_g`` with
+
+    h_g = sqrt(2 a_max_i (z - g - margin)) + v_z,
+
+the barrier of one vehicle braking its descent alone at full authority, and the mirror's "own half" of
+:func:`barrier_constraint` is exactly the vehicle's whole constraint ``-a_z <= 4 gamma h_g^3 + a_max_i v_z /
+sqrt(2 a_max_i (z - g - margin))``, i.e. ``dh_g/dt >= -4 gamma h_g^3`` (the image mirrors the vehicle's input,
+so the split gives the vehicle the pair's whole budget). :func:`ground_rows` builds that row; the QP takes it
+with the pair rows. Below ``g + margin`` a vehicle that descends has no feasible input; one that rises is free.
+The plane is kept before the pairs: a vehicle whose QP is infeasible takes the input nearest its braking input
+that meets its ground row, or climbs at full authority where none does (:func:`ground_fallback`).
+
+What this guarantees, as for pairs: in continuous time, with exact states, ``|a| <= a_max_i`` available upward
+and every QP feasible, ``h_g >= 0`` is forward invariant, so a vehicle that starts with ``h_g >= 0`` keeps
+``z >= g + margin``. What it does not: the loop is sampled (the constraint holds at the samples, the input is
+held for ``dt``; the margin absorbs that, without proof); a vehicle whose QP is infeasible keeps the plane's
+row but not its pairs' (as without a ground, the pairs are then not kept); a vehicle that starts with ``h_g < 0``
+(falling faster than it can stop) only climbs at full authority, and may cross the plane first; and received
+views (:mod:`ca_env.comms`) are not covered.
 """
 
 from __future__ import annotations
@@ -268,6 +291,61 @@ def solve_qp_3d(G: np.ndarray, h: np.ndarray, x0: np.ndarray, radius: np.ndarray
     return np.where(found[..., None], x, x0), found
 
 
+def ground_rows(positions: np.ndarray, velocities: np.ndarray, a_max: np.ndarray, ground: float, margin: float,
+                gamma: float):
+    """The ground barrier's row ``n . a_i <= bound`` for every vehicle (module docstring, "The ground"): the pair
+    row of :func:`barrier_constraint` with the vehicle's mirror image across ``z = ground``.
+
+    Args:
+        positions, velocities: ``(..., 3)`` m, m/s; a_max: ``(...)`` m/s^2.
+        ground: the plane's altitude, m; margin: m; gamma: s/m^2.
+
+    Returns:
+        ``(normals (..., 3), bounds (...))``: the normal is ``(0, 0, -1)``; the bound is in m/s^2 (``-inf`` for a
+        vehicle descending within ``margin`` of the plane or below it, ``+inf`` for one rising there).
+    """
+    height = np.maximum(positions[..., 2] - ground, _TINY)  # below the plane: as at it (the image's side is kept)
+    dp = np.zeros(positions.shape)
+    dv = np.zeros(positions.shape)
+    dp[..., 2] = 2.0 * height
+    dv[..., 2] = 2.0 * velocities[..., 2]
+    with np.errstate(over="ignore", invalid="ignore"):
+        b, _ = barrier_constraint(dp, dv, a_max, 2.0 * margin, gamma)
+    bounds = np.where(np.isnan(b), -np.inf, 0.5 * b / dp[..., 2])
+    normals = np.zeros(positions.shape)
+    normals[..., 2] = -1.0
+    return normals, bounds
+
+
+def ground_fallback(brake: np.ndarray, normals: np.ndarray, bounds: np.ndarray, a_max: np.ndarray) -> np.ndarray:
+    """The input of a vehicle whose QP is infeasible, with a ground: the input nearest ``brake`` that meets its
+    ground row within ``|a| <= a_max``, or a climb at full authority where no input meets it.
+
+    Args:
+        brake: ``(M, 3)`` the braking input, m/s^2; normals, bounds: ``(M, 3)``, ``(M,)`` the ground rows
+            (:func:`ground_rows`); a_max: ``(M,)`` m/s^2.
+
+    Returns:
+        ``(M, 3)`` m/s^2.
+    """
+    with np.errstate(over="ignore", invalid="ignore"):
+        x, found = solve_qp_3d(normals[:, None, :], bounds[:, None], brake, a_max)
+    climb = np.zeros_like(brake)
+    climb[:, 2] = a_max
+    return np.where(found[:, None], project_to_disk(x, a_max), climb)
+
+
+def _check_ground(ground, dim: int) -> None:
+    """``ValueError`` unless ``ground`` is None, or a finite altitude with ``dim = 3``."""
+    if ground is None:
+        return
+    if isinstance(ground, bool) or not isinstance(ground, (int, float, np.floating, np.integer)) \
+            or not np.isfinite(ground):
+        raise ValueError(f"shield law 'cbf': ground must be a finite altitude, m (None: no ground), got {ground!r}")
+    if dim != 3:
+        raise ValueError(f"shield law 'cbf': ground is a plane z = ground and needs dim = 3, got dim = {dim}")
+
+
 def _solve_osqp(G: np.ndarray, h: np.ndarray, x0: np.ndarray):
     """:func:`solve_small_qp` through OSQP, one problem per row of the batch (``(K, M, 2)`` etc.)."""
     try:
@@ -308,6 +386,7 @@ def cbf_law(
     sides: int = 16,
     max_neighbors: int = 10,
     solver: str = "exact",
+    ground: float | None = None,
 ) -> ShieldResult:
     """Decentralized safety barrier certificates (module docstring) for any N and batch shape.
 
@@ -321,12 +400,14 @@ def cbf_law(
         sides: sides of the polygon inscribed in the acceleration disk (the plane only).
         max_neighbors: constraints of this many nearest neighbours per vehicle.
         solver: ``"exact"`` or ``"osqp"``.
+        ground: the altitude of a ground plane to stay above, m (3-D only; None: none; module docstring,
+            "The ground").
 
     Returns:
         :class:`ShieldResult` with counter ``cbf_infeasible`` (``(..., N)`` int).
 
     Raises:
-        ValueError: unknown solver.
+        ValueError: unknown solver; a ground that is not a finite number, or in the plane.
         ImportError: ``solver="osqp"`` without OSQP (the message names the extra).
     """
     if solver not in SOLVERS:
@@ -336,6 +417,7 @@ def cbf_law(
     if dim == 3 and solver == "osqp":
         raise ValueError("shield law 'cbf': solver 'osqp' is planar (dim 2; OSQP has no ball constraint), got dim = 3; "
                          "use solver 'exact'")
+    _check_ground(ground, dim)
     n = shape[-2]
     vehicles = shape[:-1]
     a_max = np.broadcast_to(np.asarray(a_max, dtype=float), vehicles)
@@ -344,6 +426,7 @@ def cbf_law(
     infeasible = np.zeros(vehicles, dtype=bool)
     threats = np.zeros(vehicles, dtype=np.int64)
     k = min(int(max_neighbors), n - 1)
+    normals = bounds = None
     if k > 0:
         neighbors = nearest_neighbors(pairwise_distances(positions), k)  # (..., N, k)
         take = lambda x: np.take_along_axis(x[..., None, :, :], neighbors[..., None], axis=-2)  # noqa: E731
@@ -358,6 +441,13 @@ def cbf_law(
         normals = np.where(apart[..., None], -dp / np.where(apart, d, 1.0)[..., None], 0.0)
         bounds = np.where(apart, 0.5 * b / np.where(apart, d, 1.0), -1.0)  # coincident: unsatisfiable
         bounds = np.where(np.isnan(bounds), -np.inf, bounds)
+    if ground is not None:  # the plane's row after the pairs' (module docstring, "The ground")
+        ground_normal, ground_bound = ground_rows(positions, velocities, a_max, float(ground), margin, gamma)
+        normals = ground_normal[..., None, :] if normals is None else np.concatenate(
+            [normals, ground_normal[..., None, :]], axis=-2)
+        bounds = ground_bound[..., None] if bounds is None else np.concatenate([bounds, ground_bound[..., None]], axis=-1)
+    if normals is not None:
+        rows_per_vehicle = normals.shape[-2]
         violated = np.sum(normals * nominal[..., None, :], axis=-1) > bounds
         threats = violated.sum(axis=-1)
         rows = np.flatnonzero(violated.any(axis=-1).reshape(-1))
@@ -365,9 +455,13 @@ def cbf_law(
             x0 = nominal.reshape(-1, 3)[rows]
             a_rows = a_max.reshape(-1)[rows]
             with np.errstate(over="ignore", invalid="ignore"):
-                x, found = solve_qp_3d(normals.reshape(-1, k, 3)[rows], bounds.reshape(-1, k)[rows], x0, a_rows)
+                x, found = solve_qp_3d(normals.reshape(-1, rows_per_vehicle, 3)[rows],
+                                       bounds.reshape(-1, rows_per_vehicle)[rows], x0, a_rows)
             flat = applied.reshape(-1, 3)
             brake = braking_acceleration(velocities.reshape(-1, 3)[rows], a_rows, dt)
+            if ground is not None:  # the fallback keeps the plane (module docstring, "The ground")
+                brake = ground_fallback(brake, ground_normal.reshape(-1, 3)[rows], ground_bound.reshape(-1)[rows],
+                                        a_rows)
             flat[rows] = np.where(found[:, None], project_to_disk(x, a_rows), brake)
             applied = flat.reshape(shape)
             infeasible.reshape(-1)[rows] = ~found

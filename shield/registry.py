@@ -274,8 +274,8 @@ def _bind_robust(config, options: dict) -> dict:
 
 
 def _bind_bvc(config, options: dict) -> dict:
-    """A 3-D scene on the ground (``scenario_params`` ``ground=True``, :mod:`ca_env.scenarios`) gives ``bvc`` its
-    ground plane z = 0 as the ``ground`` option; options the caller names take precedence."""
+    """A 3-D scene on the ground (``scenario_params`` ``ground=True``, :mod:`ca_env.scenarios`) gives ``bvc`` (and
+    ``cbf``) its ground plane z = 0 as the ``ground`` option; options the caller names take precedence."""
     if config.ground_plane is not None:
         options = {"ground": config.ground_plane, **options}
     return options
@@ -328,9 +328,11 @@ _BUILTIN: dict[str, LawSpec] = {
             "sides": Range(3, 1024, low_open=False, high_open=False, integer=True),
             "max_neighbors": Range(1, 1000, low_open=False, high_open=False, integer=True),
             "solver": OneOf(("exact", "osqp")),  # shield.cbf.SOLVERS
+            "ground": Range(-1e9, 1e9, low_open=False, high_open=False, none="no ground plane", unit="m"),
         },
         peer=True,
         dims=(2, 3),
+        bind=_bind_bvc,  # a 3-D scene on the ground: its plane z = 0, as bvc gets it
     ),
     "orca": LawSpec(
         "shield.orca:orca_law",
