@@ -166,8 +166,62 @@ def robust_on_both_engines(positions, velocities, nominal, **options):
     """
     results = [robust_law(np.asarray(positions, float), np.asarray(velocities, float), np.asarray(nominal, float),
                           engine=engine, **options) for engine in ("numpy", "compiled")]
-    for field in ("accelerations", "nominal", "active", "engaged", "threats"):
-        a, b = getattr(results[0], field), getattr(results[1], field)
-        if a.shape != b.shape or not np.array_equal(a, b):
-            raise AssertionError(f"the engines differ in {field}")
+    same_outputs(results[:1], results[1:], ("accelerations", "nominal", "active", "engaged", "threats"))
     return results[0]
+
+
+def same_outputs(first, second, fields=("accelerations", "active", "engaged", "threats")) -> int:
+    """Check two runs' shield results (sequences of :class:`shield.ShieldResult`, one per step) equal bit for bit in
+    ``fields``; returns the engaged vehicle-steps of the first.
+
+    Raises:
+        AssertionError: naming the first step and field whose shape or bits differ, or the runs' lengths.
+    """
+    if len(first) != len(second):
+        raise AssertionError(f"the runs differ in length ({len(first)} and {len(second)} steps)")
+    engaged = 0
+    for step, (one, two) in enumerate(zip(first, second)):
+        for field in fields:
+            a, b = getattr(one, field), getattr(two, field)
+            if a.shape != b.shape or not np.array_equal(a, b):
+                raise AssertionError(f"the engines differ in {field}" + (f" at step {step}" if len(first) > 1 else ""))
+        engaged += int(one.engaged.sum())
+    return engaged
+
+
+def check_pair_recovery(distance, d_min: float, dt: float, within: float = 1.0) -> None:
+    """A recovering pair's distance ``(T + 1,)`` m at each sample: it reaches ``d_min`` after at least one step and
+    within ``within`` s, never gets closer until then, and keeps ``d_min`` afterwards.
+
+    Raises:
+        AssertionError: naming the property that fails.
+    """
+    recovered = int(np.argmax(distance >= d_min))
+    if distance[recovered] < d_min or not 0 < recovered * dt <= within + 1e-9:
+        raise AssertionError(f"the pair does not reach d_min within {within} s")
+    if np.any(np.diff(distance[: recovered + 1]) < 0.0):
+        raise AssertionError("the pair got closer while recovering")
+    if distance[recovered:].min() < d_min:
+        raise AssertionError("the pair went back inside d_min")
+
+
+def check_cluster_recovery(distances, d_min: float) -> None:
+    """A recovering cluster's pair distances ``(T + 1, P)`` m over time: at least 5 pairs start inside ``d_min``; none
+    is inside at the end; once the last of them reaches ``d_min`` no pair is inside again, and pairs that started
+    outside never go inside; and while a pair is inside it never gets closer (1e-12 m rounding).
+
+    Raises:
+        AssertionError: naming the property that fails.
+    """
+    inside = distances[0] < d_min
+    if inside.sum() < 5:
+        raise AssertionError(f"only {int(inside.sum())} pairs start inside d_min")
+    if (distances[-1] < d_min).any():
+        raise AssertionError(f"{int((distances[-1] < d_min).sum())} pairs end inside d_min")
+    recovered = max(int(np.argmax(distances[:, k] >= d_min)) for k in np.flatnonzero(inside))
+    if distances[recovered:].min() < d_min or (~inside).any() and distances[:, ~inside].min() < d_min:
+        raise AssertionError("a pair went inside d_min after the cluster recovered, or from outside")
+    for k in np.flatnonzero(inside):
+        below = distances[: int(np.argmax(distances[:, k] >= d_min)) + 1, k]
+        if np.any(np.diff(below) < -1e-12):
+            raise AssertionError(f"pair {int(k)} got closer while inside d_min")

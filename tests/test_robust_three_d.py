@@ -10,7 +10,7 @@ from shield import Shield
 from shield.robust import certified_start, robust_law, robust_view_law, stopping_gaps, stopping_length
 from shield.robust.options import FAN_SPACE, SLACK
 from shield.robust.primitives import SPACE
-from shield.testing import robust_on_both_engines
+from shield.testing import robust_on_both_engines, same_outputs
 
 D_MIN, A_MAX, DT = 2.0, 1.7, 0.05
 
@@ -135,11 +135,7 @@ def _fly(config, seed, engine, steps=None, check=None):
 def test_the_engines_are_identical_over_a_3d_episode():
     config = EnvConfig(scenario="antipodal", n_agents=12, max_steps=120, dim=3)
     runs = [_fly(config, 0, engine) for engine in ("numpy", "compiled")]
-    engaged = 0
-    for one, two in zip(runs[0][2], runs[1][2]):
-        for field in ("accelerations", "active", "engaged", "threats"):
-            assert np.array_equal(getattr(one, field), getattr(two, field)), field
-        engaged += int(one.engaged.sum())
+    engaged = same_outputs(runs[0][2], runs[1][2])
     np.testing.assert_array_equal(runs[0][3].positions, runs[1][3].positions)
     assert engaged > 20
 

@@ -12,6 +12,7 @@ from agents import GoalSeeker, Pursuer, RandomPolicy
 from ca_env import EnvConfig
 from ca_env.dynamics import braking_acceleration, integrate, pairwise_distances
 from shield import filter_accelerations
+from shield.testing import check_cluster_recovery, check_pair_recovery
 from shield.robust import compiled as robust_compiled
 from shield.robust import SLACK as _SLACK
 from shield.robust.timed import (MAX_BRAKING_STEPS, braking_steps, braking_travel, reach, recovering_pairs, timed_certified,
@@ -397,11 +398,7 @@ def test_a_pair_at_rest_inside_d_min_separates_and_holds(nominal, dt):
     runs = [_fly_timed([[0.0, 0.0], [1.5, 0.0]], push, int(round(10.0 / dt)), engine, dt)
             for engine in ("numpy", "compiled")]
     np.testing.assert_array_equal(runs[1][1], runs[0][1])
-    distance = runs[0][0][:, 0, 1]
-    recovered = int(np.argmax(distance >= D_MIN))
-    assert distance[recovered] >= D_MIN and 0 < recovered * dt <= 1.0 + 1e-9
-    assert np.all(np.diff(distance[: recovered + 1]) >= 0.0)  # never closer while recovering
-    assert distance[recovered:].min() >= D_MIN
+    check_pair_recovery(runs[0][0][:, 0, 1], D_MIN, dt)
 
 
 def test_a_cluster_of_ten_inside_d_min_ends_with_no_pair_inside():
@@ -413,12 +410,4 @@ def test_a_cluster_of_ten_inside_d_min_ends_with_no_pair_inside():
     runs = [_fly_timed(start, to_centre, 300, engine) for engine in ("numpy", "compiled")]
     np.testing.assert_array_equal(runs[1][1], runs[0][1])
     i, j = np.triu_indices(10, k=1)
-    series = runs[0][0][:, i, j]
-    inside = series[0] < D_MIN
-    assert inside.sum() >= 5
-    assert (series[-1] < D_MIN).sum() == 0
-    recovered = max(int(np.argmax(series[:, k] >= D_MIN)) for k in np.flatnonzero(inside))
-    assert series[recovered:].min() >= D_MIN and series[:, ~inside].min() >= D_MIN
-    for k in np.flatnonzero(inside):  # while a pair is inside d_min it never gets closer
-        below = series[: int(np.argmax(series[:, k] >= D_MIN)) + 1, k]
-        assert np.all(np.diff(below) >= -1e-12)
+    check_cluster_recovery(runs[0][0][:, i, j], D_MIN)

@@ -14,7 +14,7 @@ from shield.robust import compiled as robust_compiled
 from shield.robust.options import FAN_SPACE
 from shield.robust.primitives import as_complex
 from shield.robust.timed import braking_steps, timed_certified, timed_probes, tube_radius
-from shield.testing import robust_on_both_engines
+from shield.testing import check_cluster_recovery, check_pair_recovery, robust_on_both_engines, same_outputs
 
 D_MIN, A, DT = 2.0, 1.7, 0.05
 
@@ -235,11 +235,7 @@ def _fly(config, seed, engine, policy=None, steps=None):
 def test_the_engines_are_identical_over_3d_episodes(scenario, n, dt, steps):
     config = EnvConfig(scenario=scenario, n_agents=n, dt=dt, max_steps=steps, dim=3, scenario_params=_DENSE[scenario])
     runs = [_fly(config, 0, engine) for engine in ("numpy", "compiled")]
-    engaged = 0
-    for one, two in zip(runs[0][2], runs[1][2]):
-        for field in ("accelerations", "active", "engaged", "threats"):
-            assert np.array_equal(getattr(one, field), getattr(two, field)), field
-        engaged += int(one.engaged.sum())
+    engaged = same_outputs(runs[0][2], runs[1][2])
     np.testing.assert_array_equal(runs[0][3].positions, runs[1][3].positions)
     assert engaged > 10
 
@@ -291,11 +287,7 @@ def test_a_pair_at_rest_inside_d_min_in_space_separates_and_holds(nominal, dt):
     push = {"zero": lambda p: np.zeros_like(p), "toward": lambda p: np.array([A * axis, -A * axis])}[nominal]
     runs = [_fly_from_rest(start, push, int(round(6.0 / dt)), engine, dt) for engine in ("numpy", "compiled")]
     np.testing.assert_array_equal(runs[1][1], runs[0][1])
-    distance = runs[0][0][:, 0, 1]
-    recovered = int(np.argmax(distance >= D_MIN))
-    assert distance[recovered] >= D_MIN and 0 < recovered * dt <= 1.0 + 1e-9
-    assert np.all(np.diff(distance[: recovered + 1]) >= 0.0)  # never closer while recovering
-    assert distance[recovered:].min() >= D_MIN
+    check_pair_recovery(runs[0][0][:, 0, 1], D_MIN, dt)
 
 
 def test_a_cluster_of_ten_inside_d_min_in_space_ends_with_no_pair_inside():
@@ -307,15 +299,7 @@ def test_a_cluster_of_ten_inside_d_min_in_space_ends_with_no_pair_inside():
     runs = [_fly_from_rest(start, to_centre, 200, engine) for engine in ("numpy", "compiled")]
     np.testing.assert_array_equal(runs[1][1], runs[0][1])
     i, j = np.triu_indices(10, k=1)
-    series = runs[0][0][:, i, j]
-    inside = series[0] < D_MIN
-    assert inside.sum() >= 5
-    assert (series[-1] < D_MIN).sum() == 0
-    recovered = max(int(np.argmax(series[:, k] >= D_MIN)) for k in np.flatnonzero(inside))
-    assert series[recovered:].min() >= D_MIN and series[:, ~inside].min() >= D_MIN
-    for k in np.flatnonzero(inside):  # while a pair is inside d_min it never gets closer
-        below = series[: int(np.argmax(series[:, k] >= D_MIN)) + 1, k]
-        assert np.all(np.diff(below) >= -1e-12)
+    check_cluster_recovery(runs[0][0][:, i, j], D_MIN)
 
 
 # --- options and refusals -----------------------------------------------------------------------------
@@ -349,3 +333,29 @@ def test_the_plain_python_reference_in_space_runs_the_same_source(engine_runs):
     assert reference["identical"] and reference["engaged"] > 0
     compiled = _fly(EnvConfig(**config), 0, "compiled")[2]
     assert reference["applied"] == [result.accelerations.tolist() for result in compiled]
+
+
+def test_the_shared_checks_fail_on_a_difference():
+    """shield.testing's run comparison and cluster check (used above and in tests/test_timed.py) can fail."""
+    from types import SimpleNamespace
+
+    one = SimpleNamespace(accelerations=np.zeros((1, 2, 3)), active=np.zeros((1, 2), bool),
+                          engaged=np.ones((1, 2), bool), threats=np.zeros((1, 2), np.int64))
+    other = SimpleNamespace(**{**vars(one), "accelerations": np.full((1, 2, 3), 1e-300)})
+    assert same_outputs([one, one], [one, one]) == 4
+    with pytest.raises(AssertionError, match="accelerations at step 1"):
+        same_outputs([one, one], [one, other])
+    with pytest.raises(AssertionError, match="length"):
+        same_outputs([one], [one, one])
+    moving_in = np.array([[1.0] * 5 + [3.0], [1.5] * 5 + [3.0], [2.5] * 5 + [1.9]])  # a pair from outside goes in
+    with pytest.raises(AssertionError, match="end inside"):
+        check_cluster_recovery(moving_in, 2.0)
+    closer = np.array([[1.0] * 6, [0.9] * 6, [2.5] * 6])
+    with pytest.raises(AssertionError, match="got closer"):
+        check_cluster_recovery(closer, 2.0)
+    check_cluster_recovery(np.array([[1.0] * 6, [1.5] * 6, [2.5] * 6]), 2.0)
+    check_pair_recovery(np.array([1.5, 1.8, 2.1, 2.3]), 2.0, 0.5)
+    for series, message in (([1.5, 1.4, 2.1, 2.3], "closer"), ([1.5, 1.8, 2.1, 1.9], "back inside"),
+                            ([1.5, 1.6, 1.7, 2.1], "within")):
+        with pytest.raises(AssertionError, match=message):
+            check_pair_recovery(np.array(series), 2.0, 0.5)
