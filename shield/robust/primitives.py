@@ -5,9 +5,9 @@ source"), which the compiled loops call; :data:`PRIMITIVE` exposes the same func
 numpy engine computes every formula with them and both engines round alike. The segment distance
 (:func:`segment_distance`), the robust law's inner loop, is one of them. Its kernel lives with every other numba
 kernel of the shield in :mod:`shield.robust.compiled`, because numba's disk cache notices only a change to a
-kernel's own source file (that module's docstring). The ufuncs are compiled when this module is imported (their
-machine code cached on disk where numba can write): only the robust law needs them, and importing the paper's
-laws does not pay for it.
+kernel's own source file (that module's docstring). Each ufunc is compiled on its first use (its machine code cached
+on disk where numba can write): a process pays only for the primitives it calls, and importing the paper's laws
+does not pay for any.
 
 The sampled braking and the headings that both certificates share (:mod:`shield.robust.stopping`,
 :mod:`shield.robust.timed`) are here too, so that neither certificate imports the other.
@@ -17,6 +17,9 @@ way without a copy.
 """
 
 from __future__ import annotations
+
+import functools
+from collections.abc import Mapping
 
 import numba
 import numpy as np
@@ -48,14 +51,41 @@ def _compile_ufunc(kernel, signature="float64(complex128, complex128, complex128
         return numba.vectorize([signature])(function)
 
 
-#: The segment distance as a ufunc; its scalar kernel is :mod:`shield.robust.compiled`'s (module docstring).
-_segment_distance_kernel = _compile_ufunc(compiled.segment_distance_kernel)
+class _Ufuncs(Mapping):
+    """The ufuncs of :data:`shield.robust.compiled.PRIMITIVES` by the kernel's name less ``_kernel``, each built
+    (:func:`_compile_ufunc`) on its first lookup and kept: a process builds only the primitives it calls (about 30
+    ufuncs cost some 4 s of CPU per process when all were built at import, the wrappers numba does not cache
+    included), and a ufunc is the same whenever it is built."""
+
+    def __init__(self):
+        self._built = {}
+
+    def __getitem__(self, name: str):
+        if name not in self._built:
+            kernel = name + "_kernel"
+            if kernel not in compiled.PRIMITIVES:
+                raise KeyError(name)
+            self._built[name] = _compile_ufunc(getattr(compiled, kernel), compiled.PRIMITIVES[kernel])
+        return self._built[name]
+
+    def __iter__(self):
+        return (kernel[: -len("_kernel")] for kernel in compiled.PRIMITIVES)
+
+    def __len__(self) -> int:
+        return len(compiled.PRIMITIVES)
+
 
 #: The robust law's scalar primitives (:data:`shield.robust.compiled.PRIMITIVES`) as ufuncs, by the kernel's name
 #: less ``_kernel``: ``PRIMITIVE["stopping_length"](speed, a_max, dt)`` and so on. The numpy engine computes every
-#: formula with them, so that it rounds exactly as the compiled loop does (:mod:`shield.robust.compiled`).
-PRIMITIVE = {name[: -len("_kernel")]: _compile_ufunc(getattr(compiled, name), signature)
-             for name, signature in compiled.PRIMITIVES.items()}
+#: formula with them, so that it rounds exactly as the compiled loop does (:mod:`shield.robust.compiled`). A
+#: read-only mapping; each ufunc is compiled on its first lookup.
+PRIMITIVE = _Ufuncs()
+
+
+@functools.cache
+def _segment_distance_ufunc():
+    # The segment distance as a ufunc, built on first use; its scalar kernel is shield.robust.compiled's.
+    return _compile_ufunc(compiled.segment_distance_kernel)
 
 
 def _compile_gufunc(function_name: str, signature: str, layout: str):
@@ -99,7 +129,7 @@ class Points:
 
     def __getitem__(self, name: str):
         if self.dim == 2:
-            return _segment_distance_kernel if name == "segment_distance" else PRIMITIVE[name]
+            return _segment_distance_ufunc() if name == "segment_distance" else PRIMITIVE[name]
         if name not in self._built:
             self._built[name] = _compile_gufunc(*compiled.PRIMITIVES_D[name])
         return self._built[name]
@@ -145,7 +175,7 @@ def segment_distance(a, b, c, e):
     Returns:
         Real distances, m, of the broadcast shape.
     """
-    return _segment_distance_kernel(a, b, c, e)
+    return _segment_distance_ufunc()(a, b, c, e)
 
 
 def segment_segment_distance(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray) -> np.ndarray:
