@@ -371,6 +371,7 @@ _BUILTIN["robust-separating"] = LawSpec(
     certified_start="shield.robust:uncertified_pairs",
     view_law="shield.separating:robust_separating_view_law",
     view_check="shield.robust:check_view_memory",
+    dims=(2, 3),  # in space too (shield.separation, "In D dimensions")
     bind=_bind_robust,
 )
 #: The built-in laws' names, in order.

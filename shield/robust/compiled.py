@@ -1418,6 +1418,61 @@ for _name in ("norm_d_kernel", "dot_d_kernel", "point_segment_square_d_kernel", 
     globals()[_name] = _jit(globals()[_name])
 
 
+# The separating rules in D dimensions (options ``separate`` and ``separate_moving`` in space; shield.separation, "In D
+# dimensions"): the planar rules' tests with the dot product in place of along_kernel. Run on 2-vectors they perform
+# separates_kernel's and cone_separates_kernel's operations in their order (tests/test_robust_three_d.py).
+
+
+def _toward_d(position, point, direction):  # pragma: no cover - compiled
+    """``(position - point) . direction``, the sum in component order (``along_kernel(position - point, direction)``
+    at D = 2)."""
+    total = (position[0] - point[0]) * direction[0]
+    for k in range(1, position.size):
+        total += (position[k] - point[k]) * direction[k]
+    return total
+
+
+def separates_d_kernel(position, inputs, near, far, blur, slack):  # pragma: no cover - compiled
+    """:func:`separates_kernel` in D dimensions: ``u . (p - q) >= blur + slack`` for ``u = inputs / |inputs|`` and
+    both ends ``q`` (``near``, ``far``) of the threat's believed stopping segment; False for no input."""
+    magnitude = norm_d_kernel(inputs)
+    if not magnitude > 0.0:
+        return False
+    low_near = (position[0] - near[0]) * (inputs[0] / magnitude)
+    low_far = (position[0] - far[0]) * (inputs[0] / magnitude)
+    for k in range(1, position.size):
+        low_near += (position[k] - near[k]) * (inputs[k] / magnitude)
+        low_far += (position[k] - far[k]) * (inputs[k] / magnitude)
+    return min(low_near, low_far) >= blur + slack
+
+
+def cone_separates_d_kernel(position, velocity, inputs, dt, near, far, blur, slack):  # pragma: no cover - compiled
+    """:func:`cone_separates_kernel` in D dimensions: every nonzero generator ``g`` of ``{v, v + a dt}`` has
+    ``g . (p - q) >= |g| (blur + slack)`` for both ends ``q`` of the threat's believed stopping segment, and one
+    generator at least is nonzero (the generator ``v + a dt`` summed component by component, no scratch vector)."""
+    margin = blur + slack
+    size = norm_d_kernel(velocity)
+    # `not >=`: a NaN fails the test (fail closed)
+    if size > 0.0 and not min(_toward_d(position, near, velocity), _toward_d(position, far, velocity)) >= size * margin:
+        return False
+    after = np.hypot(velocity[0] + inputs[0] * dt, velocity[1] + inputs[1] * dt)
+    to_near = (position[0] - near[0]) * (velocity[0] + inputs[0] * dt)
+    to_far = (position[0] - far[0]) * (velocity[0] + inputs[0] * dt)
+    for k in range(1, position.size):
+        generator = velocity[k] + inputs[k] * dt
+        if k > 1:
+            after = np.hypot(after, generator)
+        to_near += (position[k] - near[k]) * generator
+        to_far += (position[k] - far[k]) * generator
+    if after > 0.0 and not min(to_near, to_far) >= after * margin:
+        return False
+    return size > 0.0 or after > 0.0
+
+
+for _name in ("_toward_d", "separates_d_kernel", "cone_separates_d_kernel"):
+    globals()[_name] = _jit(globals()[_name])
+
+
 def _origin_gap_d(origin, a, b):  # pragma: no cover - compiled
     # The distance from the origin (a zero vector) to the relative chord [a, b], m: the timed kernels' chord test, the
     # planar kernels' segment distance from [0, 0] (a point, so no skew case: the point-to-segment distance).
@@ -1589,6 +1644,14 @@ def gu_recovers_d(away_from, velocity, a_max, inputs, src_first, dt, recover_spe
     out[0] = recovers_d_kernel(away_from, velocity, a_max, inputs, src_first, dt, recover_speed, slack)
 
 
+def gu_separates_d(position, inputs, near, far, blur, slack, out):  # pragma: no cover - compiled
+    out[0] = separates_d_kernel(position, inputs, near, far, blur, slack)
+
+
+def gu_cone_separates_d(position, velocity, inputs, dt, near, far, blur, slack, out):  # pragma: no cover - compiled
+    out[0] = cone_separates_d_kernel(position, velocity, inputs, dt, near, far, blur, slack)
+
+
 def gu_timed_pass_d(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, slack, steps, probe, out):  # pragma: no cover
     out[0] = timed_pass_d_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, slack, steps, probe)
 
@@ -1617,6 +1680,11 @@ PRIMITIVES_D = {
     "push": ("push_d_kernel", f"void({_V}, {_V})", "(d)->(d)"),
     "scaled": ("scaled_d_kernel", f"void(float64, {_V}, {_V})", "(),(d)->(d)"),
     "turned": ("turned_d_kernel", f"void(float64, {_V}, {_V}, {_V})", "(),(d),(c)->(d)"),
+    # The separating rules (options separate and separate_moving).
+    "separates": ("gu_separates_d", f"void({_V}, {_V}, {_V}, {_V}, float64, float64, boolean[:])",
+                  "(d),(d),(d),(d),(),()->()"),
+    "cone_separates": ("gu_cone_separates_d", f"void({_V}, {_V}, {_V}, float64, {_V}, {_V}, float64, float64, "
+                       "boolean[:])", "(d),(d),(d),(),(d),(d),(),()->()"),
     # The timed certificate's test of one input against one neighbour, and its probe (shield.robust.timed).
     "timed_pass": ("gu_timed_pass_d", f"void({_V}, {_V}, float64, {_V}, {_V}, float64, float64, float64, {_V}, "
                    "float64, float64, float64, int64, int64, boolean[:])",
@@ -1734,12 +1802,15 @@ _timed_choose_d = _over_kernels(_timed_choose, timed_pass_kernel=timed_pass_d_ke
 
 
 def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_moving, creep_speed,
-           recover_speed, fan, slack, owners, blur, rho_speed, grounded, ground):  # pragma: no cover - compiled
+           recover_speed, fan, slack, owners, blur, rho_speed, grounded, ground, separate,
+           separate_moving):  # pragma: no cover - compiled
     # _law in D dimensions: the same steps, comparisons and order on (M, D) real arrays, every number from the
     # D-dimensional primitives above (as shield.robust.stopping computes it with their generalized ufuncs). `aim` is
     # the right-of-way aim's coefficients in the heading's frame (turned_d_kernel), `fan` the (F, 3) candidates'.
     # With `grounded`, every vehicle also keeps the ground plane z >= `ground` (ground_clear_kernel; recovery:
     # ground_recovering_kernel), and the candidates end with the climb a (0, 0, 1).
+    # separate, separate_moving: the options, as in _law (separates_d_kernel at rest, cone_separates_d_kernel for every
+    # vehicle; shield.separation, "In D dimensions").
     #
     # Kept separate from _law (what is not one source with it, and why):
     # * the vector arithmetic: the small per-loop functions (_ends_*, _apart_*, _stop_gap_*, _closing_*) and the
@@ -1787,6 +1858,19 @@ def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_movi
             grounding[i] = ground_recovering_kernel(position[i, d - 1], work[0, d - 1], velocity[i, d - 1], ground,
                                                     slack)
     first, mine, threats = _by_vehicle(src, m)
+    # With separate (at rest: every component of the velocity exactly 0) or separate_moving (every vehicle), a vehicle
+    # may also take an input that separates it from a threat's believed stopping segment [p_j, stop_end_j], as in _law.
+    separating = separate or separate_moving
+    at_rest = np.zeros(m, dtype=np.bool_)
+    stop_end = np.empty((m if separating else 0, d))
+    if separating:
+        for i in range(m):
+            still = True
+            for c in range(d):
+                still = still and velocity[i, c] == 0.0
+            at_rest[i] = separate_moving or still
+            segment_end_d_kernel(position[i], velocity[i], stopping_length_kernel(speed[i], a_max[i], dt), stop_end[i])
+    blurred = blur.size > 0
     middle = np.empty(d)
     end = np.empty(d)
     away = np.empty(d)
@@ -1811,6 +1895,14 @@ def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_movi
                 if not recovers_d_kernel(away, velocity[i], a_max[i], inputs, i < j, dt, recover_speed, slack):
                     return False
                 continue
+            if at_rest[i]:  # _law's `separates`
+                margin = blur[j] if blurred else 0.0
+                if separate_moving:
+                    if cone_separates_d_kernel(position[i], velocity[i], inputs, dt, position[j], stop_end[j], margin,
+                                               slack):
+                        continue
+                elif separates_d_kernel(position[i], inputs, position[j], stop_end[j], margin, slack):
+                    continue
             if segment_distance_d_kernel(middle, end, position[j], corridor_end[j]) < after[p]:
                 return False
             if coast_gap[p] - reach[p] >= during[p]:
@@ -1852,7 +1944,7 @@ def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_movi
         a = a_max[i]
         brake_d_kernel(velocity[i], a, dt, brake)
         blocked, rescuing = _blocked(i, first, mine, recovering, coast_gap, coast_end_gap, reach, during, after)
-        if blocked:
+        if blocked and not at_rest[i]:  # a vehicle that may separate may still do so
             result[i] = brake
             continue
         base = steer[i]
@@ -1925,7 +2017,8 @@ _law_d = _jit(_law_d)
 
 def compiled_law_d(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, dt: float, aim: np.ndarray,
                    keep_moving: bool, creep_speed: float, recover_speed: float, fan: np.ndarray, slack: float,
-                   owners=None, blur=None, rho_speed=None, ground=None):
+                   owners=None, blur=None, rho_speed=None, ground=None, separate: bool = False,
+                   separate_moving: bool = False):
     """:func:`compiled_law` for ``(M, D)`` real arrays (docs/robust-law.md, "In D dimensions").
 
     Args:
@@ -1935,6 +2028,8 @@ def compiled_law_d(position, velocity, steer, a_max, v_max, n: int, *, d_min: fl
             (``shield.robust.options.FAN_SPACE``).
         ground: the altitude of the ground plane every vehicle keeps, m, or None (docs/robust-law.md, "The ground
             plane").
+        separate, separate_moving: the law's options (:func:`separates_d_kernel`, :func:`cone_separates_d_kernel`;
+            :mod:`shield.separation`, "In D dimensions").
         The others as :func:`compiled_law`.
 
     Returns:
@@ -1947,4 +2042,4 @@ def compiled_law_d(position, velocity, steer, a_max, v_max, n: int, *, d_min: fl
                   float(d_min), float(dt), np.ascontiguousarray(aim, dtype=float), bool(keep_moving),
                   float(creep_speed), float(recover_speed), np.ascontiguousarray(fan, dtype=float), float(slack),
                   _flat(owners, np.int64), _flat(blur, float), _flat(rho_speed, float), ground is not None,
-                  0.0 if ground is None else float(ground))
+                  0.0 if ground is None else float(ground), bool(separate), bool(separate_moving))

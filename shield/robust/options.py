@@ -102,22 +102,21 @@ class RobustOptions:
 
     def check_dim(self, dim: int, non_cooperative: bool) -> None:
         """``ValueError`` in one line where an option does not cover vehicles in ``dim`` dimensions
-        (:data:`PLANAR_ONLY`): in space (dim 3) the options ``separate``, ``separate_moving`` and non-cooperative
-        vehicles (``non_cooperative``: some vehicle is marked) are planar (both certificates run in space); in the
-        plane (dim 2) ``ground``, a plane ``z = ground``, has no altitude to keep."""
+        (:data:`PLANAR_ONLY`): in space (dim 3) non-cooperative vehicles (``non_cooperative``: some vehicle is marked)
+        are planar (both certificates run in space, and ``separate`` and ``separate_moving`` under the stopping
+        certificate: :mod:`shield.separation`, "In D dimensions"); in the plane (dim 2) ``ground``, a plane
+        ``z = ground``, has no altitude to keep."""
         if dim == 2:
             if self.ground is not None:
                 raise ValueError(f"robust law: ground is a plane z = ground and needs dim = 3, got dim = {dim}")
             return
-        asked = [name for name, on in (("separate", self.separate), ("separate_moving", self.separate_moving),
-                                       ("non_cooperative", non_cooperative)) if on]
-        if asked:
-            raise ValueError(f"robust law: {', '.join(asked)} {'is' if len(asked) == 1 else 'are'} planar (dim 2), "
-                             f"got dim = {dim}; in dim {dim} the law runs either certificate without them")
+        if non_cooperative:
+            raise ValueError(f"robust law: non_cooperative is planar (dim 2), got dim = {dim}; in dim {dim} the law "
+                             "runs either certificate without it")
 
 
 #: What the law covers only in the plane (dim 2): :meth:`RobustOptions.check_dim` refuses these at dim 3.
-PLANAR_ONLY = ("separate", "separate_moving", "non_cooperative")
+PLANAR_ONLY = ("non_cooperative",)
 
 
 def aim_coefficients(rotation: complex) -> np.ndarray:

@@ -343,27 +343,29 @@ def _stop_far_end(dst, state: "State", dt: float, points: Points = PLANE):
                                  stopping_length(points["modulus"](velocity), state.a_max[dst], dt))
 
 
-def _cone_separates(src, dst, inputs, state: "State", dt: float, blur) -> np.ndarray:
+def _cone_separates(src, dst, inputs, state: "State", dt: float, blur, points: Points = PLANE) -> np.ndarray:
     """Whether vehicle ``src``'s motion cone under ``inputs`` points away from everything ``dst``'s stopping segment
     can be (option ``separate_moving``, :func:`shield.separation.cone_separates`; the primitive
-    :func:`shield.robust.compiled.cone_separates_kernel`); shapes as :func:`_separates`."""
-    wide = np.ndim(inputs) > np.ndim(src)
+    :func:`shield.robust.compiled.cone_separates_kernel`, in space ``cone_separates_d_kernel``); shapes as
+    :func:`_separates`."""
+    wide = points.leading(inputs) > np.ndim(src)
     lift = (lambda values: values[:, None]) if wide else (lambda values: values)  # noqa: E731
     margin = 0.0 if blur is None else lift(blur[dst])
-    return PRIMITIVE["cone_separates"](lift(state.position[src]), lift(state.velocity[src]), inputs, dt,
-                                       lift(state.position[dst]), lift(_stop_far_end(dst, state, dt)), margin, SLACK)
+    return points["cone_separates"](lift(state.position[src]), lift(state.velocity[src]), inputs, dt,
+                                    lift(state.position[dst]), lift(_stop_far_end(dst, state, dt, points)), margin,
+                                    SLACK)
 
 
-def _separates(src, dst, inputs, state: "State", dt: float, blur) -> np.ndarray:
+def _separates(src, dst, inputs, state: "State", dt: float, blur, points: Points = PLANE) -> np.ndarray:
     """Whether vehicle ``src``, at rest, moves straight away from everything ``dst``'s stopping segment can be
-    (docs/robust-law.md, "Separating from rest"; the primitive :func:`shield.robust.compiled.separates_kernel`):
-    ``u . (p_src - q) >= blur_dst`` plus the slack for ``u = a / |a|`` and both ends ``q`` of ``dst``'s (believed)
-    stopping segment. ``inputs``: complex, broadcastable against ``src``."""
-    wide = np.ndim(inputs) > np.ndim(src)
+    (docs/robust-law.md, "Separating from rest"; the primitive :func:`shield.robust.compiled.separates_kernel`, in
+    space ``separates_d_kernel``): ``u . (p_src - q) >= blur_dst`` plus the slack for ``u = a / |a|`` and both ends
+    ``q`` of ``dst``'s (believed) stopping segment. ``inputs``: points of ``points``, broadcastable against ``src``."""
+    wide = points.leading(inputs) > np.ndim(src)
     lift = (lambda values: values[:, None]) if wide else (lambda values: values)  # noqa: E731
     margin = 0.0 if blur is None else lift(blur[dst])
-    return PRIMITIVE["separates"](lift(state.position[src]), inputs, lift(state.position[dst]),
-                                  lift(_stop_far_end(dst, state, dt)), margin, SLACK)
+    return points["separates"](lift(state.position[src]), inputs, lift(state.position[dst]),
+                               lift(_stop_far_end(dst, state, dt, points)), margin, SLACK)
 
 
 def _recovers(src, dst, inputs, state: "State", dt: float, recover_speed: float, points: Points = PLANE) -> np.ndarray:
@@ -419,7 +421,7 @@ class StoppingCertificate:
                 position, velocity, steer, a_max, v_max, n, d_min=d_min, dt=dt,
                 aim=aim_coefficients(compiled.right_of_way_turn(turn)), keep_moving=keep_moving,
                 creep_speed=creep_speed, recover_speed=recover_speed, fan=FAN_SPACE, slack=SLACK, owners=owners,
-                blur=blur, rho_speed=rho_speed, ground=ground)
+                blur=blur, rho_speed=rho_speed, ground=ground, separate=separate, separate_moving=separate_moving)
             return Decision(result, active, threats, regions)
         if options.engine == "compiled":
             # The same steps as below, as one compiled loop (shield.robust.compiled).
@@ -517,8 +519,9 @@ class StoppingCertificate:
         if separate or separate_moving:
             # Exactly at rest (braking brings a vehicle exactly to rest); with separate_moving every vehicle may
             # separate (shield.separation).
-            at_rest = np.ones(m, dtype=bool) if separate_moving else velocity == 0.0
-            fails &= ~(at_rest[src] & separates(src, dst, steer[src], state, dt, blur))
+            at_rest = np.ones(m, dtype=bool) if separate_moving else (
+                velocity == 0.0 if points.dim == 2 else (velocity == 0.0).all(axis=-1))
+            fails &= ~(at_rest[src] & separates(src, dst, steer[src], state, dt, blur, points))
         if recovering is not None:
             fails = np.where(recovering, ~_recovers(src, dst, steer[src], state, dt, recover_speed, points), fails)
         active = np.bincount(src[fails], minlength=m) > 0
@@ -609,7 +612,7 @@ class StoppingCertificate:
             ok = segment_distance(middle, end, position[dst, None], state.corridor_end[dst, None]) >= after[:, None]
             ok &= _chords_clear(src, dst, middle, coast_gap, reach, during, state, points)
             if at_rest is not None:
-                ok |= at_rest[src][:, None] & separates(src, dst, inputs[owner], state, dt, blur)
+                ok |= at_rest[src][:, None] & separates(src, dst, inputs[owner], state, dt, blur, points)
             if rescuing is not None:
                 ok[recovering] = _recovers(src[recovering], dst[recovering], inputs[owner[recovering]], state, dt,
                                            recover_speed, points)

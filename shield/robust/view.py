@@ -117,8 +117,9 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
        holds the env's separation set apart (``d_min >= config.separation_radius``: with ``d_min_z`` the ellipsoid
        is honoured through its enclosing ball of radius ``max(d_min, d_min_z)``, which
        :meth:`shield.Shield.for_config` gives the law; not through the ellipsoid itself), the env has no vertical
-       speed limit (``v_max_z``: the law certifies under the ball ``|v| <= v_max``), and the option
-       ``separate_moving`` is off (planar). The claim then covers the ellipsoid: no pair comes inside it.
+       speed limit (``v_max_z``: the law certifies under the ball ``|v| <= v_max``). The claim then covers the
+       ellipsoid: no pair comes inside it. The option ``separate_moving`` holds in space as in the plane (condition 7;
+       :mod:`shield.separation`, "In D dimensions").
     9. on a scene on the ground (``config.dim = 3`` with ``scenario_params`` ``ground=True``, the plane z = 0;
        docs/robust-law.md, "The ground plane") the law keeps a ground plane at or above z = 0 (``ground >= 0``: the
        law's option ``ground``, which :meth:`shield.Shield.for_config` sets to 0), and no vehicle starts below it
@@ -186,8 +187,6 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
     if config.dim == 3 and config.v_max_z is not None:
         return (f"the env limits the vertical speed (v_max_z = {config.v_max_z:g} m/s) but the law certifies its inputs "
                 "under the ball |v| <= v_max only")
-    if config.dim == 3 and separate_moving:
-        return "the separate_moving option is planar (dim 2); the law refuses it in space"
     if on_ground and (ground is None or ground < 0.0):
         kept_plane = "keeps no ground plane" if ground is None else f"keeps the plane z = {ground:g} m, below it"
         return f"the scene is on the ground plane z = 0 (scenario_params ground=True) but the law {kept_plane}"
