@@ -189,16 +189,12 @@ def test_bad_3d_arrays_are_refused_naming_the_argument(change, match):
 
 
 @pytest.mark.parametrize("options, match", [
-    ({"separate": True}, "separate is planar"),
-    ({"separate_moving": True}, "separate_moving is planar"),
     ({"non_cooperative": (True, False, False)}, "non_cooperative is planar"),
     ({"v_max": -1.0}, "v_max"),
     ({"v_max": [1.0, 2.0]}, "v_max"),
 ])
 def test_planar_options_and_bad_options_are_refused_in_one_line(options, match):
     for engine in ("numpy", "compiled"):
-        if engine == "compiled" and ("separate" in options or "separate_moving" in options):
-            continue
         with pytest.raises(ValueError, match=match) as error:
             robust_law(*_state(), d_min=D_MIN, a_max=A_MAX, dt=DT, engine=engine, **options)
         assert "\n" not in str(error.value)
@@ -233,7 +229,7 @@ def test_the_claim_says_how_the_ellipsoid_is_honoured():
     reason = compensated_claim(tall, d_min=2.0)
     assert "ellipsoid" in reason and "3 m" in reason
     assert "v_max_z" in compensated_claim(EnvConfig(n_agents=4, dim=3, v_max=3.0, v_max_z=1.0))
-    assert "planar" in compensated_claim(EnvConfig(n_agents=4, dim=3), separate_moving=True)
+    assert compensated_claim(EnvConfig(n_agents=4, dim=3), separate_moving=True) is None  # shield.separation in D
     with pytest.raises(ValueError, match="compensated_claim: d_min"):
         compensated_claim(tall, d_min=-1.0)
 

@@ -38,14 +38,14 @@ def test_validate_table_in_three_d(tmp_path, final_shapes):
     assert data["meta"]["settings"]["dim"] == 3
     plan = data["table"]["plan"]
     ran = [c for c in plan if c["status"] == "todo"]
-    assert {c["law"] for c in ran} == {"none", "robust"}  # the suite's other laws are planar
+    assert {c["law"] for c in ran} == {"none", "robust", "robust-separating"}  # the suite's other laws are planar
     assert all(c["dim"] == 3 for c in plan)
-    assert {c["law"] for c in plan if c.get("na") == "dim"} == {"two-vehicle", "many-vehicle", "robust-separating"}
+    assert {c["law"] for c in plan if c.get("na") == "dim"} == {"two-vehicle", "many-vehicle"}
     assert set(data["table"]["rows"]) == {c["key"] for c in ran}
     assert final_shapes and all(shape == (3, (2, 3)) for shape in final_shapes)
     report = (tmp_path / "validation.md").read_text()
     assert "--dim 3" in report and "**dim = 3**" in report
-    assert report.count("n/a: planar law") == 3
+    assert report.count("n/a: planar law") == 2
 
 
 def test_validate_at_dim_two_records_the_plane(tmp_path, final_shapes):

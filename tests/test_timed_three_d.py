@@ -306,9 +306,9 @@ def test_a_cluster_of_ten_inside_d_min_in_space_ends_with_no_pair_inside():
 
 
 @pytest.mark.parametrize("options, match", [
-    ({"separate": True}, "separate is planar"),
+    ({"separate": True}, "timed' does not cover separate"),  # as in the plane (the stopping certificate's options)
     ({"non_cooperative": (True, False, False)}, "non_cooperative is planar"),
-    ({"separate_moving": True}, "separate_moving is planar"),
+    ({"separate_moving": True}, "timed' does not cover separate_moving"),
 ])
 def test_what_the_timed_certificate_does_not_cover_in_space_is_refused_in_one_line(options, match):
     state = np.array([[0.0, 0.0, 1.0], [5.0, 0.0, 1.0], [0.0, 5.0, 1.0]]), np.zeros((3, 3)), np.zeros((3, 3))
