@@ -19,7 +19,9 @@ Its claim (:func:`separating_claim`) is :func:`shield.robust.compensated_claim` 
 vehicle flies a constant input over each step, and every vehicle runs the law); it fails closed where the
 option's argument is not covered: the timed certificate refuses it (:data:`shield.robust.options.UNCOVERED`), as do
 non-cooperative vehicles, each with one ``ValueError`` line. Both engines run it, with bit-identical outputs
-(``engine="compiled"``: :func:`shield.robust.compiled.cone_separates_kernel`, the one source of the rule).
+(``engine="compiled"``: :func:`shield.robust.compiled.cone_separates_kernel`, the one source of the rule), in the
+plane and in space (dim 3: :func:`shield.robust.compiled.cone_separates_d_kernel`; :mod:`shield.separation`, "In D
+dimensions"; measured on the STARMAC link in docs/three-d.md).
 Options: those of the robust law but ``separate`` (the cone rule at rest is that rule) and ``separate_moving``
 (always on).
 """

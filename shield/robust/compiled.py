@@ -3,8 +3,8 @@
 It covers every option of the law, on exact states and on the receiver rows of
 :func:`shield.robust.robust_view_law` (received views, with their blur), ``v_max``, ``separate``,
 ``separate_moving`` and non-cooperative vehicles included (the separating rules: :func:`separates_kernel`,
-:func:`cone_separates_kernel`; the rays of non-cooperative vehicles: :func:`ray_end_kernel`, :func:`ray_length`;
-planar, since 2026-12-24). Its steps, their order and every comparison are those of
+:func:`cone_separates_kernel`, in space :func:`separates_d_kernel`, :func:`cone_separates_d_kernel`; the rays of
+non-cooperative vehicles: :func:`ray_end_kernel`, :func:`ray_length`, planar; since 2026-12-24). Its steps, their order and every comparison are those of
 :class:`shield.robust.stopping.StoppingCertificate`, the numpy form (the default); ``tests/test_robust_compiled.py``
 holds the two together. What changes is the cost: numpy spends about a hundred calls of a few
 microseconds each on every law call, whatever N is, and at N = 200 those calls, not the
@@ -454,8 +454,8 @@ for _name in ("divided_kernel", "stopping_length_kernel", "corridor_length_kerne
 _stopping_length = stopping_length_kernel  # the timed kernels' name for it
 
 
-# The robust law's separating rules (options ``separate`` and ``separate_moving``), planar, under the stopping
-# certificate: one scalar primitive each, which the planar loop (_law) calls compiled and the numpy engine
+# The robust law's separating rules (options ``separate`` and ``separate_moving``), planar (their D-dimensional twins
+# are below, with the other D kernels), under the stopping certificate: one scalar primitive each, which the planar loop (_law) calls compiled and the numpy engine
 # (shield.robust.stopping) and shield.separation.cone_separates call as ufuncs (PRIMITIVES below).
 
 

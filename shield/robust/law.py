@@ -46,8 +46,8 @@ def robust_law(
 
     Args:
         positions, velocities, nominal_accelerations: ``(..., N, D)`` m, m/s, m/s^2, D = 2 (the plane) or 3
-            (space: docs/robust-law.md, "In D dimensions"; either certificate, without ``separate``,
-            ``separate_moving`` and non-cooperative vehicles, which refuse dim 3 in one line); positions within
+            (space: docs/robust-law.md, "In D dimensions"; either certificate, ``separate`` and ``separate_moving``
+            under the stopping certificate, without non-cooperative vehicles, which refuse dim 3 in one line); positions within
             :data:`shield.robust.options.POSITION_RANGE` of the origin (beyond it ``ValueError``: the slack no longer covers rounding).
         d_min: m.
         a_max: ``(..., N)`` m/s^2.
@@ -70,8 +70,9 @@ def robust_law(
             rest"); off by default (the law's outputs as before).
         separate_moving: any vehicle, moving or not, may also take an input whose whole motion over the step and
             new stopping segment point away from everything a threat's stopping segment can be
-            (:mod:`shield.separation`, which gives the argument; issue 24); off by default. Both engines (bit-identical),
-            stopping certificate only, not with non-cooperative vehicles.
+            (:mod:`shield.separation`, which gives the argument, in D dimensions too; issue 24); off by default. Both
+            engines (bit-identical), in the plane and in space, stopping certificate only, not with non-cooperative
+            vehicles.
         non_cooperative: None (default: every vehicle runs the law, outputs as before), or a bool
             mask of vehicles that do not, one bool per vehicle (last axis N, broadcasting to ``(..., N)``; one
             bool marks every vehicle, a sequence of another length is refused) (docs/robust-law.md,
