@@ -127,7 +127,8 @@ def coasting_starts(config, seeds, rng, moving: bool = True) -> dict:
         moving: False leaves every vehicle at rest (static non-cooperative obstacles).
 
     Returns:
-        ``{"positions": (B, N, 2) m, "velocities": (B, N, 2) m/s}``.
+        ``{"positions": (B, N, D) m, "velocities": (B, N, D) m/s}`` (D the config's dim; in space the directions
+        uniform on the sphere).
 
     Raises:
         ValueError: no certified start in 1000 draws for some seed.
@@ -138,12 +139,19 @@ def coasting_starts(config, seeds, rng, moving: bool = True) -> dict:
     free = config.non_cooperative_mask
     core = SwarmCore(config, batch_size=len(seeds))
     core.reset(seeds=seeds)
-    velocities = np.zeros((len(seeds), config.n_agents, 2))
+    dim = core.positions.shape[-1]
+    velocities = np.zeros((len(seeds), config.n_agents, dim))
     for b in range(len(seeds) if moving else 0):
         for _ in range(1000):
-            angle, speed = rng.uniform(0, 2 * np.pi, free.sum()), rng.uniform(0.5, 2.0, free.sum())
-            v = np.zeros((config.n_agents, 2))
-            v[free] = np.stack([np.cos(angle), np.sin(angle)], -1) * speed[:, None]
+            if dim == 2:
+                angle, speed = rng.uniform(0, 2 * np.pi, free.sum()), rng.uniform(0.5, 2.0, free.sum())
+                direction = np.stack([np.cos(angle), np.sin(angle)], -1)
+            else:  # uniform on the sphere
+                direction = rng.normal(size=(free.sum(), dim))
+                direction /= np.linalg.norm(direction, axis=-1, keepdims=True)
+                speed = rng.uniform(0.5, 2.0, free.sum())
+            v = np.zeros((config.n_agents, dim))
+            v[free] = direction * speed[:, None]
             if certified_start(core.positions[b], v, d_min=config.d_min, a_max=core.a_max[b], dt=config.dt,
                                non_cooperative=free).all():
                 velocities[b] = v

@@ -189,7 +189,7 @@ def test_bad_3d_arrays_are_refused_naming_the_argument(change, match):
 
 
 @pytest.mark.parametrize("options, match", [
-    ({"non_cooperative": (True, False, False)}, "non_cooperative is planar"),
+    ({"non_cooperative": (True, False)}, "non_cooperative"),
     ({"v_max": -1.0}, "v_max"),
     ({"v_max": [1.0, 2.0]}, "v_max"),
 ])

@@ -307,7 +307,7 @@ def test_a_cluster_of_ten_inside_d_min_in_space_ends_with_no_pair_inside():
 
 @pytest.mark.parametrize("options, match", [
     ({"separate": True}, "timed' does not cover separate"),  # as in the plane (the stopping certificate's options)
-    ({"non_cooperative": (True, False, False)}, "non_cooperative is planar"),
+    ({"non_cooperative": (True, False, False)}, "timed' does not cover non_cooperative"),
     ({"separate_moving": True}, "timed' does not cover separate_moving"),
 ])
 def test_what_the_timed_certificate_does_not_cover_in_space_is_refused_in_one_line(options, match):

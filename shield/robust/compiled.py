@@ -4,7 +4,8 @@ It covers every option of the law, on exact states and on the receiver rows of
 :func:`shield.robust.robust_view_law` (received views, with their blur), ``v_max``, ``separate``,
 ``separate_moving`` and non-cooperative vehicles included (the separating rules: :func:`separates_kernel`,
 :func:`cone_separates_kernel`, in space :func:`separates_d_kernel`, :func:`cone_separates_d_kernel`; the rays of
-non-cooperative vehicles: :func:`ray_end_kernel`, :func:`ray_length`, planar; since 2026-12-24). Its steps, their order and every comparison are those of
+non-cooperative vehicles: :func:`ray_end_kernel`, :func:`ray_length`, in space :func:`ray_end_d_kernel`,
+:func:`ray_length_d`; since 2026-12-24). Its steps, their order and every comparison are those of
 :class:`shield.robust.stopping.StoppingCertificate`, the numpy form (the default); ``tests/test_robust_compiled.py``
 holds the two together. What changes is the cost: numpy spends about a hundred calls of a few
 microseconds each on every law call, whatever N is, and at N = 200 those calls, not the
@@ -1469,7 +1470,34 @@ def cone_separates_d_kernel(position, velocity, inputs, dt, near, far, blur, sla
     return size > 0.0 or after > 0.0
 
 
-for _name in ("_toward_d", "separates_d_kernel", "cone_separates_d_kernel"):
+# Non-cooperative vehicles in D dimensions (docs/robust-law.md, "Non-cooperative vehicles", "In D dimensions"): the
+# planar ray's end and length with every coordinate in place of x and y.
+
+
+def ray_end_d_kernel(position, velocity, length, out):  # pragma: no cover - compiled
+    """:func:`ray_end_kernel` in D dimensions, into ``out``: ``length`` (m) from ``position`` along ``velocity``,
+    ``position`` itself at rest."""
+    speed = norm_d_kernel(velocity)
+    for k in range(position.size):
+        out[k] = position[k] + velocity[k] / speed * length if speed > 0.0 else position[k]
+
+
+def ray_length_d(position, reach, d_min):  # pragma: no cover - compiled
+    """:func:`ray_length` for ``(M, D)`` real positions: the sum of the coordinates' ranges (at least the positions'
+    diameter) plus twice the largest ``reach`` plus ``d_min`` plus 1 m."""
+    total = 0.0
+    for k in range(position.shape[1]):
+        low = high = position[0, k]
+        for i in range(1, position.shape[0]):
+            low, high = min(low, position[i, k]), max(high, position[i, k])
+        total += high - low
+    widest = reach[0]
+    for i in range(1, reach.size):
+        widest = max(widest, reach[i])
+    return total + 2.0 * widest + d_min + 1.0
+
+
+for _name in ("_toward_d", "separates_d_kernel", "cone_separates_d_kernel", "ray_end_d_kernel", "ray_length_d"):
     globals()[_name] = _jit(globals()[_name])
 
 
@@ -1680,7 +1708,8 @@ PRIMITIVES_D = {
     "push": ("push_d_kernel", f"void({_V}, {_V})", "(d)->(d)"),
     "scaled": ("scaled_d_kernel", f"void(float64, {_V}, {_V})", "(),(d)->(d)"),
     "turned": ("turned_d_kernel", f"void(float64, {_V}, {_V}, {_V})", "(),(d),(c)->(d)"),
-    # The separating rules (options separate and separate_moving).
+    # The separating rules (options separate and separate_moving), and the end of a non-cooperative vehicle's ray.
+    "ray_end": ("ray_end_d_kernel", f"void({_V}, {_V}, float64, {_V})", "(d),(d),()->(d)"),
     "separates": ("gu_separates_d", f"void({_V}, {_V}, {_V}, {_V}, float64, float64, boolean[:])",
                   "(d),(d),(d),(d),(),()->()"),
     "cone_separates": ("gu_cone_separates_d", f"void({_V}, {_V}, {_V}, float64, {_V}, {_V}, float64, float64, "
@@ -1803,14 +1832,15 @@ _timed_choose_d = _over_kernels(_timed_choose, timed_pass_kernel=timed_pass_d_ke
 
 def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_moving, creep_speed,
            recover_speed, fan, slack, owners, blur, rho_speed, grounded, ground, separate,
-           separate_moving):  # pragma: no cover - compiled
+           separate_moving, free):  # pragma: no cover - compiled
     # _law in D dimensions: the same steps, comparisons and order on (M, D) real arrays, every number from the
     # D-dimensional primitives above (as shield.robust.stopping computes it with their generalized ufuncs). `aim` is
     # the right-of-way aim's coefficients in the heading's frame (turned_d_kernel), `fan` the (F, 3) candidates'.
     # With `grounded`, every vehicle also keeps the ground plane z >= `ground` (ground_clear_kernel; recovery:
     # ground_recovering_kernel), and the candidates end with the climb a (0, 0, 1).
     # separate, separate_moving: the options, as in _law (separates_d_kernel at rest, cone_separates_d_kernel for every
-    # vehicle; shield.separation, "In D dimensions").
+    # vehicle; shield.separation, "In D dimensions"). free: the non-cooperative mask (empty: none), as in _law
+    # (ray_end_d_kernel, ray_length_d).
     #
     # Kept separate from _law (what is not one source with it, and why):
     # * the vector arithmetic: the small per-loop functions (_ends_*, _apart_*, _stop_gap_*, _closing_*) and the
@@ -1841,12 +1871,24 @@ def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_movi
         empty = np.zeros(0, dtype=np.int64)
         return result, active, threats, empty, empty
     work = np.empty((2, d))  # scratch vectors of the steps above
-    k_all, l_all = _reach_pairs(position, length + rho, blur, owners, n, d_min, work)
+    pair_reach = length + rho
+    if free.size:
+        ray = ray_length_d(position, pair_reach, d_min)
+        for i in range(m):
+            if free[i]:
+                rho[i] = 0.0
+                pair_reach[i] = ray
+                ray_end_d_kernel(position[i], velocity[i], ray, corridor_end[i])
+    k_all, l_all = _reach_pairs(position, pair_reach, blur, owners, n, d_min, work)
     tk, tl, gap = _threat_pairs(k_all, l_all, position, corridor_end, rho, blur, d_min)
     if tk.size == 0 and not grounded:
         return result, active, threats, tk, tl
     src, dst, coast_gap, coast_end_gap, during, after, reach = _directed_pairs(
         tk, tl, position, coast_end, corridor_end, a_max, rho, blur, d_min, slack, dt)
+    if free.size:
+        for p in range(src.size):
+            if free[dst[p]]:  # a non-cooperative j stays on its ray: no a_j dt^2 / 2 during the step
+                during[p] = during_kernel(d_min + slack, 0.0, a_max[src[p]], dt)
     recovering = _recovering(tk, tl, gap, position, velocity, speed, a_max, blur, d_min, slack, dt, work)
     # The ground (docs/robust-law.md, "The ground plane"): the vehicles whose stopping segment dips below it recover.
     up = np.zeros(d)
@@ -1917,6 +1959,8 @@ def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_movi
     if owners.size:
         deciding[:] = False
         deciding[owners] = True
+    if free.size:
+        deciding &= ~free  # a non-cooperative vehicle flies its nominal
     any_active = False
     for i in range(m):
         if not deciding[i] or (first[i] == first[i + 1] and not grounded):
@@ -2018,7 +2062,7 @@ _law_d = _jit(_law_d)
 def compiled_law_d(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, dt: float, aim: np.ndarray,
                    keep_moving: bool, creep_speed: float, recover_speed: float, fan: np.ndarray, slack: float,
                    owners=None, blur=None, rho_speed=None, ground=None, separate: bool = False,
-                   separate_moving: bool = False):
+                   separate_moving: bool = False, free=None):
     """:func:`compiled_law` for ``(M, D)`` real arrays (docs/robust-law.md, "In D dimensions").
 
     Args:
@@ -2030,6 +2074,7 @@ def compiled_law_d(position, velocity, steer, a_max, v_max, n: int, *, d_min: fl
             plane").
         separate, separate_moving: the law's options (:func:`separates_d_kernel`, :func:`cone_separates_d_kernel`;
             :mod:`shield.separation`, "In D dimensions").
+        free: the non-cooperative mask ``(M,)`` or None (:func:`ray_end_d_kernel`, :func:`ray_length_d`).
         The others as :func:`compiled_law`.
 
     Returns:
@@ -2042,4 +2087,5 @@ def compiled_law_d(position, velocity, steer, a_max, v_max, n: int, *, d_min: fl
                   float(d_min), float(dt), np.ascontiguousarray(aim, dtype=float), bool(keep_moving),
                   float(creep_speed), float(recover_speed), np.ascontiguousarray(fan, dtype=float), float(slack),
                   _flat(owners, np.int64), _flat(blur, float), _flat(rho_speed, float), ground is not None,
-                  0.0 if ground is None else float(ground), bool(separate), bool(separate_moving))
+                  0.0 if ground is None else float(ground), bool(separate), bool(separate_moving),
+                  _flat(free, np.bool_))

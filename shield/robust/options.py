@@ -102,21 +102,17 @@ class RobustOptions:
 
     def check_dim(self, dim: int, non_cooperative: bool) -> None:
         """``ValueError`` in one line where an option does not cover vehicles in ``dim`` dimensions
-        (:data:`PLANAR_ONLY`): in space (dim 3) non-cooperative vehicles (``non_cooperative``: some vehicle is marked)
-        are planar (both certificates run in space, and ``separate`` and ``separate_moving`` under the stopping
-        certificate: :mod:`shield.separation`, "In D dimensions"); in the plane (dim 2) ``ground``, a plane
-        ``z = ground``, has no altitude to keep."""
-        if dim == 2:
-            if self.ground is not None:
-                raise ValueError(f"robust law: ground is a plane z = ground and needs dim = 3, got dim = {dim}")
-            return
-        if non_cooperative:
-            raise ValueError(f"robust law: non_cooperative is planar (dim 2), got dim = {dim}; in dim {dim} the law "
-                             "runs either certificate without it")
+        (:data:`PLANAR_ONLY`, empty since 2026-12-24: in space both certificates run, and under the stopping
+        certificate ``separate``, ``separate_moving`` (:mod:`shield.separation`, "In D dimensions") and non-cooperative
+        vehicles (docs/robust-law.md, "In D dimensions")); in the plane (dim 2) ``ground``, a plane ``z = ground``, has
+        no altitude to keep. ``non_cooperative``: whether some vehicle is marked (unused: nothing is planar)."""
+        if dim == 2 and self.ground is not None:
+            raise ValueError(f"robust law: ground is a plane z = ground and needs dim = 3, got dim = {dim}")
 
 
-#: What the law covers only in the plane (dim 2): :meth:`RobustOptions.check_dim` refuses these at dim 3.
-PLANAR_ONLY = ("non_cooperative",)
+#: What the law covers only in the plane (dim 2): :meth:`RobustOptions.check_dim` refuses these at dim 3 (none since
+#: 2026-12-24).
+PLANAR_ONLY = ()
 
 
 def aim_coefficients(rotation: complex) -> np.ndarray:

@@ -70,7 +70,7 @@ def uncertified_pairs(positions, velocities, *, d_min, a_max, dt, non_cooperativ
     (rays, which have no length bound) the gaps come from :func:`course_gaps`.
 
     Args:
-        positions, velocities: ``(..., N, D)`` m, m/s, D = 2 or 3 (in space without ``non_cooperative``).
+        positions, velocities: ``(..., N, D)`` m, m/s, D = 2 or 3.
         d_min: m.
         a_max: scalar or ``(..., N)`` m/s^2.
         dt: control period, s.
@@ -122,7 +122,7 @@ def certified_start(positions, velocities, *, d_min, a_max, dt, non_cooperative=
     :func:`ca_env.episode.check_starts` calls, through :meth:`shield.Shield.uncertified_pairs`).
 
     Args:
-        positions, velocities: ``(..., N, D)`` m, m/s, D = 2 or 3 (in space without ``non_cooperative``).
+        positions, velocities: ``(..., N, D)`` m, m/s, D = 2 or 3.
         d_min: m.
         a_max: scalar or ``(..., N)`` m/s^2.
         dt: control period, s.
@@ -179,8 +179,6 @@ def _checked_states(where: str, positions, velocities, d_min, a_max, dt, non_coo
     velocities = real_array(f"{where}: velocities", velocities)
     if positions.ndim < 2 or positions.shape[-1] not in (2, 3):
         raise ValueError(f"{where}: positions must have shape (..., N, D) with D = 2 or 3, got {positions.shape}")
-    if positions.shape[-1] == 3 and non_cooperative is not None and np.any(non_cooperative):
-        raise ValueError(f"{where}: non_cooperative is planar (dim 2), got dim = 3 (the courses' gaps are planar)")
     if velocities.shape != positions.shape:
         raise ValueError(f"{where}: velocities has shape {velocities.shape}, expected {positions.shape} like positions")
     check_positions(positions)
@@ -208,7 +206,8 @@ def course_gaps(positions, velocities, non_cooperative, *, a_max, dt) -> np.ndar
     non-cooperative ones their closest approach at constant velocities, ``min_{t >= 0} |dp + dv t|``.
 
     Args:
-        positions, velocities: ``(..., N, 2)`` m, m/s.
+        positions, velocities: ``(..., N, D)`` m, m/s, D = 2 or 3 (in space the same gaps with the D-dimensional
+            segment distance: docs/robust-law.md, "In D dimensions").
         non_cooperative: bool mask broadcasting to ``(..., N)``.
         a_max: scalar or ``(..., N)`` m/s^2.
         dt: control period, s.
@@ -216,6 +215,8 @@ def course_gaps(positions, velocities, non_cooperative, *, a_max, dt) -> np.ndar
     positions = np.asarray(positions, dtype=float)
     a_max = np.broadcast_to(np.asarray(a_max, dtype=float), positions.shape[:-1])
     free = np.broadcast_to(np.asarray(non_cooperative, dtype=bool), positions.shape[:-1])
+    if positions.shape[-1] != 2:
+        return _course_gaps_d(positions, np.asarray(velocities, dtype=float), free, a_max, dt)
     start = as_complex(positions)
     velocity = as_complex(np.asarray(velocities, dtype=float))
     speed = np.abs(velocity)
@@ -236,6 +237,29 @@ def course_gaps(positions, velocities, non_cooperative, *, a_max, dt) -> np.ndar
     approach = segment_distance(origin, origin, relative, relative + (closing / np.where(rate > 0.0, rate, 1.0)) * ray)
     both = free[..., :, None] & free[..., None, :]
     gaps = np.where(both, approach, gaps)
+    n = positions.shape[-2]
+    gaps[..., np.arange(n), np.arange(n)] = np.inf
+    return gaps
+
+
+def _course_gaps_d(positions, velocities, free, a_max, dt):
+    """:func:`course_gaps` for ``(..., N, D)`` real arrays: the same segments and rays, the ray drawn past the sum of
+    the coordinates' ranges (at least the positions' diameter), with the D-dimensional primitives."""
+    speed = SPACE["modulus"](velocities)
+    unit = velocities / np.where(speed > 0.0, speed, 1.0)[..., None]
+    stop = stopping_length(speed, a_max, dt)
+    extent = float(np.ptp(positions.reshape(-1, positions.shape[-1]), axis=0).sum()) if positions.size else 0.0
+    ray = extent + float(np.max(stop, initial=0.0)) + 1.0
+    end = positions + unit * np.where(free, ray, stop)[..., None]
+    rows, columns = (Ellipsis, slice(None), None, slice(None)), (Ellipsis, None, slice(None), slice(None))
+    gaps = SPACE["segment_distance"](positions[rows], end[rows], positions[columns], end[columns])
+    relative = positions[columns] - positions[rows]
+    closing = velocities[columns] - velocities[rows]
+    rate = SPACE["modulus"](closing)
+    origin = np.zeros_like(relative)
+    approach = SPACE["segment_distance"](origin, origin, relative,
+                                         relative + closing / np.where(rate > 0.0, rate, 1.0)[..., None] * ray)
+    gaps = np.where(free[..., :, None] & free[..., None, :], approach, gaps)
     n = positions.shape[-2]
     gaps[..., np.arange(n), np.arange(n)] = np.inf
     return gaps
@@ -421,7 +445,8 @@ class StoppingCertificate:
                 position, velocity, steer, a_max, v_max, n, d_min=d_min, dt=dt,
                 aim=aim_coefficients(compiled.right_of_way_turn(turn)), keep_moving=keep_moving,
                 creep_speed=creep_speed, recover_speed=recover_speed, fan=FAN_SPACE, slack=SLACK, owners=owners,
-                blur=blur, rho_speed=rho_speed, ground=ground, separate=separate, separate_moving=separate_moving)
+                blur=blur, rho_speed=rho_speed, ground=ground, separate=separate, separate_moving=separate_moving,
+                free=free)
             return Decision(result, active, threats, regions)
         if options.engine == "compiled":
             # The same steps as below, as one compiled loop (shield.robust.compiled).
@@ -443,7 +468,7 @@ class StoppingCertificate:
             # a segment of length `ray`, rho = 0. The ray's end lies farther from p_j than any point
             # of any vehicle's step or stopping segment (the positions' extent plus the largest
             # corridor and rho), so every distance to the segment equals the distance to the ray.
-            ray = compiled.ray_length(position, pair_reach, float(d_min))
+            ray = (compiled.ray_length if points.dim == 2 else compiled.ray_length_d)(position, pair_reach, float(d_min))
             rho = np.where(free, 0.0, rho)
             pair_reach = np.where(free, ray, pair_reach)
         if owners is None:
@@ -459,7 +484,7 @@ class StoppingCertificate:
             return Decision(result, active, threats, regions)
         corridor_end = points["segment_end"](position, velocity, length)
         if free is not None:
-            corridor_end = np.where(free, PRIMITIVE["ray_end"](position, velocity, ray), corridor_end)
+            corridor_end = points.where(free, points["ray_end"](position, velocity, ray), corridor_end)
         state = State(position, velocity, points["coast_end"](position, velocity, dt), corridor_end, a_max, rho)
         # Each pair's corridor gap; then, for the threat pairs only and both ways round, one
         # call measures the distances from W_j to vehicle i's coasting chord [p_i, p_i + v_i dt],

@@ -196,9 +196,6 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
     conditions = config.has_conditions
     if mask.any():
         count = int(mask.sum())
-        if config.dim == 3:
-            return (f"{count} non-cooperative vehicle(s): the law's treatment of them is planar (dim 2) and it "
-                    "refuses them in space")
         if separate_moving:
             return (f"{count} non-cooperative vehicle(s): the separate_moving option's argument (shield.separation) "
                     "needs every vehicle to run the law")
