@@ -262,10 +262,12 @@ def _bind_robust(config, options: dict) -> dict:
     (docs/robust-law.md, "Non-cooperative vehicles"), and a 3-D scene on the ground its plane z = 0 as ``ground``
     (docs/robust-law.md, "The ground plane"); options the caller names take precedence."""
     if getattr(config, "v_max_z", None) is not None:
-        # The law certifies its inputs under the ball |v| <= v_max (shield.robust.compiled.limited_d_kernel), not the
-        # env's cylinder: what it certified would not be what flies.
-        raise ValueError("law 'robust' does not cover a vertical speed limit (EnvConfig.v_max_z); "
-                         "use v_max alone (the ball |v| <= v_max) with the robust law")
+        # The law certifies its inputs under the env's cylinder (its option v_max_z, docs/robust-law.md, "A vertical
+        # speed limit"), on exact states only: on received views it would certify under the ball, not what flies.
+        if config.has_conditions:
+            raise ValueError("law 'robust' covers a vertical speed limit (EnvConfig.v_max_z) on exact states only; "
+                             "use no communication and sensing conditions, or v_max alone (the ball |v| <= v_max)")
+        options = {"v_max_z": config.v_max_z, **options}
     if config.v_max is not None:
         options = {"v_max": config.v_max, **options}
     if not config.has_conditions and config.non_cooperative_mask.any():
@@ -313,6 +315,7 @@ _BUILTIN: dict[str, LawSpec] = {
             "engine": OneOf(("numpy", "compiled")),  # shield.robust.ENGINES
             "certificate": OneOf(("stopping", "timed")),  # shield.robust.CERTIFICATES
             "ground": Range(-1e5, 1e5, low_open=False, high_open=False, none="no ground plane", unit="m"),
+            "v_max_z": Range(0.0, math.inf, low_open=True, high_open=True, none="no vertical speed limit", unit="m/s"),
         },
         certified_start="shield.robust:uncertified_pairs",
         view_law="shield.robust:robust_view_law",

@@ -206,8 +206,11 @@ def test_bad_3d_starts_and_a_vertical_speed_limit_are_refused():
         certified_start(positions, np.full((3, 3), np.inf), d_min=D_MIN, a_max=A_MAX, dt=DT)
     with pytest.raises(ValueError, match="positions"):
         certified_start(np.zeros((3, 5)), np.zeros((3, 5)), d_min=D_MIN, a_max=A_MAX, dt=DT)
-    with pytest.raises(ValueError, match="v_max_z"):
-        Shield.for_config("robust", EnvConfig(n_agents=4, dim=3, v_max=3.0, v_max_z=1.0))
+    # A vertical speed limit is bound on exact states (tests/test_separation_three_d.py) and refused on received views.
+    from ca_env.comms import CONDITION_PRESETS
+    with pytest.raises(ValueError, match="v_max_z.*exact states"):
+        Shield.for_config("robust", EnvConfig(n_agents=4, dim=3, v_max=3.0, v_max_z=1.0, **CONDITION_PRESETS["starmac"]))
+    assert Shield.for_config("robust", EnvConfig(n_agents=4, dim=3, v_max=3.0, v_max_z=1.0)).options["v_max_z"] == 1.0
 
 
 def test_random_bad_3d_values_never_pass_a_nominal_through():
@@ -228,7 +231,8 @@ def test_the_claim_says_how_the_ellipsoid_is_honoured():
     assert Shield.for_config("robust", tall).d_min == 3.0 == tall.separation_radius
     reason = compensated_claim(tall, d_min=2.0)
     assert "ellipsoid" in reason and "3 m" in reason
-    assert "v_max_z" in compensated_claim(EnvConfig(n_agents=4, dim=3, v_max=3.0, v_max_z=1.0))
+    assert "v_max_z" in compensated_claim(EnvConfig(n_agents=4, dim=3, v_max=3.0, v_max_z=1.0), v_max_z=None)
+    assert compensated_claim(EnvConfig(n_agents=4, dim=3, v_max=3.0, v_max_z=1.0)) is None  # the law given the env's
     assert compensated_claim(EnvConfig(n_agents=4, dim=3), separate_moving=True) is None  # shield.separation in D
     with pytest.raises(ValueError, match="compensated_claim: d_min"):
         compensated_claim(tall, d_min=-1.0)

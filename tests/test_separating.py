@@ -35,7 +35,7 @@ def test_registered_with_the_robust_options_less_the_fixed_ones():
     assert set(spec.options) == set(robust.options) - set(FIXED_OPTIONS)
     names, any_option = spec.accepted_options
     assert names == set(spec.options) and not any_option
-    assert spec.view_law is not None and not spec.peer and spec.dims == (2,)
+    assert spec.view_law is not None and not spec.peer and spec.dims == (2, 3)  # in space too (shield.separation)
     assert spec.certified_start == robust.certified_start and spec.bind is robust.bind
 
 

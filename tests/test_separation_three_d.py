@@ -234,3 +234,72 @@ def test_robust_separating_runs_in_space_and_its_claim_holds():
         with pytest.raises(ValueError, match=match) as error:
             robust_law(*state, d_min=D_MIN, a_max=A, dt=DT, separate_moving=True, **options)
         assert "\n" not in str(error.value)
+
+
+# --- a vertical speed limit (v_max_z; docs/robust-law.md, "A vertical speed limit") ------------------------------
+
+
+def test_the_cylinder_kernel_is_the_envs_speed_limit_and_what_the_law_applies_flies_unchanged():
+    from ca_env.dynamics import over_speed, speed_limited
+
+    rng = np.random.default_rng(8)
+    n = 3000
+    v = rng.normal(0, 1.0, (n, 3))
+    v[:, 2] = np.clip(v[:, 2], -0.5, 0.5)
+    v[:, :2] *= np.minimum(1.0, 2.9 / np.maximum(np.hypot(v[:, 0], v[:, 1]), 1e-9))[:, None]  # inside the cylinder
+    a = rng.normal(0, 2.0, (n, 3))
+    a *= np.minimum(1.0, A / np.linalg.norm(a, axis=-1))[:, None]
+    for v_max in (3.0, -1.0):
+        limited = SPACE["limited_box"](v, a, v_max, 0.5, A, DT)
+        env = speed_limited(v, a, None if v_max < 0 else v_max, A, DT, 0.5)
+        np.testing.assert_allclose(limited, env, rtol=0, atol=1e-12)
+        assert np.count_nonzero(np.any(limited != a, axis=-1)) > 100  # the limit acts
+        # Idempotent under the env's limit: what the law certifies is what flies.
+        np.testing.assert_array_equal(speed_limited(v, limited, None if v_max < 0 else v_max, A, DT, 0.5), limited)
+        assert not over_speed(v + limited * DT, None if v_max < 0 else v_max, 0.5).any()
+
+
+@pytest.mark.parametrize("law", ["robust", "robust-separating"])
+def test_a_vertical_speed_limit_in_space_is_identical_between_engines_and_kept(law):
+    config = EnvConfig(scenario="antipodal", n_agents=8, max_steps=1000, dim=3, v_max=3.0, v_max_z=0.5)
+    cores, runs = [], []
+    for engine in ("numpy", "compiled"):
+        core = SwarmCore(config)
+        core.reset(seeds=[0])
+        shield = Shield.for_config(law, config, engine=engine)
+        assert shield.options["v_max_z"] == 0.5
+        policy = make_policy("goal", config, seed=0)
+        outputs, closest, fastest = [], np.inf, 0.0
+        for _ in range(250):
+            result = shield(core.positions, core.velocities,
+                            core.commanded_accelerations(policy.act_array(core.observe())), core.a_max)
+            # The law's input flies unchanged: the env's limit leaves it alone.
+            from ca_env.dynamics import speed_limited
+            np.testing.assert_array_equal(speed_limited(core.velocities, result.accelerations, 3.0, core.a_max, config.dt,
+                                                        0.5), result.accelerations)
+            outputs.append(result)
+            core.step(result.accelerations)
+            p = core.positions[0]
+            closest = min(closest, float(np.linalg.norm(p[:, None] - p[None], axis=-1)[np.triu_indices(8, 1)].min()))
+            fastest = max(fastest, float(np.abs(core.velocities[..., 2]).max()))
+        cores.append(core)
+        runs.append((outputs, closest, fastest))
+    assert same_outputs(runs[0][0], runs[1][0]) > 20
+    np.testing.assert_array_equal(cores[0].positions, cores[1].positions)
+    assert runs[0][1] >= config.d_min and runs[0][2] <= 0.5 * (1 + 1e-9)
+
+
+def test_a_vertical_speed_limit_is_refused_where_it_is_not_covered():
+    state = np.array([[0.0, 0.0, 1.0], [5.0, 0.0, 1.0], [0.0, 5.0, 1.0]]), np.zeros((3, 3)), np.zeros((3, 3))
+    for options, match in (({"certificate": "timed"}, "does not cover v_max_z"), ({"v_max_z": -1.0}, "v_max_z"),
+                           ({"v_max_z": float("nan")}, "v_max_z")):
+        with pytest.raises(ValueError, match=match) as error:
+            robust_law(*state, d_min=D_MIN, a_max=A, dt=DT, **{"v_max_z": 0.5, **options})
+        assert "\n" not in str(error.value)
+    with pytest.raises(ValueError, match="v_max_z.*dim = 3"):
+        robust_law(np.zeros((2, 2)), np.zeros((2, 2)), np.zeros((2, 2)), d_min=D_MIN, a_max=A, dt=DT, v_max_z=0.5)
+    views = np.zeros((1, 2, 2, 3))
+    views[:, :, 1, 0] = 5.0
+    with pytest.raises(ValueError, match="v_max_z.*exact states"):
+        robust_view_law(views, np.zeros((1, 2, 2, 3)), np.zeros((1, 2, 2)), np.zeros((1, 2, 3)), d_min=D_MIN, a_max=A,
+                        dt=DT, v_max_z=0.5)

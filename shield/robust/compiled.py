@@ -1337,6 +1337,31 @@ def limited_d_kernel(velocity, acceleration, v_max, a_max, dt, out):  # pragma: 
     to_disk_d_kernel(end, a_max, out)
 
 
+def limited_box_d_kernel(velocity, acceleration, v_max, v_max_z, a_max, dt, out):  # pragma: no cover - compiled
+    """:func:`ca_env.dynamics.speed_limited` under the cylinder ``|v_xy| <= v_max`` (``v_max < 0``: no horizontal
+    limit), ``|v_z| <= v_max_z`` (the env's ``v_max_z``; docs/robust-law.md, "A vertical speed limit") on one vehicle in
+    space, into ``out``: the input itself where ``v + a dt`` stays in the cylinder within a relative 1e-9, else
+    ``(P(v + a dt) - v) / dt`` projected onto ``|a| <= a_max``, ``P`` the projection onto the cylinder (the disk's
+    and the interval's apart)."""
+    size = velocity.size
+    end = np.empty(size)
+    for k in range(size):
+        end[k] = velocity[k] + acceleration[k] * dt
+    across = np.hypot(end[0], end[1])
+    over_across = v_max >= 0.0 and across > v_max * (1.0 + 1e-9)
+    if not over_across and not abs(end[size - 1]) > v_max_z * (1.0 + 1e-9):
+        for k in range(size):
+            out[k] = acceleration[k]
+        return
+    if over_across:
+        scale = v_max / max(across, 1e-300)
+        end[0], end[1] = end[0] * scale, end[1] * scale
+    end[size - 1] = min(max(end[size - 1], -v_max_z), v_max_z)
+    for k in range(size):
+        end[k] = (end[k] - velocity[k]) / dt
+    to_disk_d_kernel(end, a_max, out)
+
+
 def brake_d_kernel(velocity, a_max, dt, out):  # pragma: no cover - compiled
     """:func:`brake_kernel` in D dimensions, into ``out``."""
     rate = np.empty(velocity.size)
@@ -1414,7 +1439,8 @@ def recovers_d_kernel(away_from, velocity, a_max, inputs, src_first, dt, recover
 
 for _name in ("norm_d_kernel", "dot_d_kernel", "point_segment_square_d_kernel", "segment_distance_d_kernel",
               "segment_end_d_kernel", "coast_end_d_kernel", "step_end_d_kernel", "step_stop_d_kernel",
-              "to_disk_d_kernel", "limited_d_kernel", "brake_d_kernel", "unit_d_kernel", "push_d_kernel",
+              "to_disk_d_kernel", "limited_d_kernel", "limited_box_d_kernel", "brake_d_kernel", "unit_d_kernel",
+              "push_d_kernel",
               "scaled_d_kernel", "turned_d_kernel", "cost_d_kernel", "recovers_d_kernel"):
     globals()[_name] = _jit(globals()[_name])
 
@@ -1704,6 +1730,8 @@ PRIMITIVES_D = {
     "step_stop": ("step_stop_d_kernel", f"void({_V}, {_V}, {_V}, float64, float64, {_V})", "(d),(d),(d),(),()->(d)"),
     "limited": ("limited_d_kernel", f"void({_V}, {_V}, float64, float64, float64, {_V})", "(d),(d),(),(),()->(d)"),
     "brake": ("brake_d_kernel", f"void({_V}, float64, float64, {_V})", "(d),(),()->(d)"),
+    "limited_box": ("limited_box_d_kernel", f"void({_V}, {_V}, float64, float64, float64, float64, {_V})",
+                    "(d),(d),(),(),(),()->(d)"),
     "unit": ("unit_d_kernel", f"void({_V}, float64, {_V})", "(d),()->(d)"),
     "push": ("push_d_kernel", f"void({_V}, {_V})", "(d)->(d)"),
     "scaled": ("scaled_d_kernel", f"void(float64, {_V}, {_V})", "(),(d)->(d)"),
@@ -1832,7 +1860,7 @@ _timed_choose_d = _over_kernels(_timed_choose, timed_pass_kernel=timed_pass_d_ke
 
 def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_moving, creep_speed,
            recover_speed, fan, slack, owners, blur, rho_speed, grounded, ground, separate,
-           separate_moving, free):  # pragma: no cover - compiled
+           separate_moving, free, v_max_z):  # pragma: no cover - compiled
     # _law in D dimensions: the same steps, comparisons and order on (M, D) real arrays, every number from the
     # D-dimensional primitives above (as shield.robust.stopping computes it with their generalized ufuncs). `aim` is
     # the right-of-way aim's coefficients in the heading's frame (turned_d_kernel), `fan` the (F, 3) candidates'.
@@ -1840,7 +1868,8 @@ def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_movi
     # ground_recovering_kernel), and the candidates end with the climb a (0, 0, 1).
     # separate, separate_moving: the options, as in _law (separates_d_kernel at rest, cone_separates_d_kernel for every
     # vehicle; shield.separation, "In D dimensions"). free: the non-cooperative mask (empty: none), as in _law
-    # (ray_end_d_kernel, ray_length_d).
+    # (ray_end_d_kernel, ray_length_d). v_max_z: the env's vertical speed limit (< 0: none): the candidates are limited
+    # by the cylinder (limited_box_d_kernel) instead of the ball.
     #
     # Kept separate from _law (what is not one source with it, and why):
     # * the vector arithmetic: the small per-loop functions (_ends_*, _apart_*, _stop_gap_*, _closing_*) and the
@@ -2038,7 +2067,10 @@ def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_movi
         for c in range(columns):
             if c == escape and not rescuing:
                 continue
-            limited_d_kernel(velocity[i], candidates[c], v_max[i], a, dt, term)
+            if v_max_z >= 0.0:
+                limited_box_d_kernel(velocity[i], candidates[c], v_max[i], v_max_z, a, dt, term)
+            else:
+                limited_d_kernel(velocity[i], candidates[c], v_max[i], a, dt, term)
             candidates[c] = term
             cost[c] = cost_d_kernel(candidates[c], desired)
         used = _ranked(cost, columns, -1 if rescuing else escape, 2 + fan.shape[0], keep_moving, a, order)
@@ -2062,7 +2094,7 @@ _law_d = _jit(_law_d)
 def compiled_law_d(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, dt: float, aim: np.ndarray,
                    keep_moving: bool, creep_speed: float, recover_speed: float, fan: np.ndarray, slack: float,
                    owners=None, blur=None, rho_speed=None, ground=None, separate: bool = False,
-                   separate_moving: bool = False, free=None):
+                   separate_moving: bool = False, free=None, v_max_z=None):
     """:func:`compiled_law` for ``(M, D)`` real arrays (docs/robust-law.md, "In D dimensions").
 
     Args:
@@ -2075,6 +2107,7 @@ def compiled_law_d(position, velocity, steer, a_max, v_max, n: int, *, d_min: fl
         separate, separate_moving: the law's options (:func:`separates_d_kernel`, :func:`cone_separates_d_kernel`;
             :mod:`shield.separation`, "In D dimensions").
         free: the non-cooperative mask ``(M,)`` or None (:func:`ray_end_d_kernel`, :func:`ray_length_d`).
+        v_max_z: the env's vertical speed limit, m/s, or None (:func:`limited_box_d_kernel`).
         The others as :func:`compiled_law`.
 
     Returns:
@@ -2088,4 +2121,4 @@ def compiled_law_d(position, velocity, steer, a_max, v_max, n: int, *, d_min: fl
                   float(creep_speed), float(recover_speed), np.ascontiguousarray(fan, dtype=float), float(slack),
                   _flat(owners, np.int64), _flat(blur, float), _flat(rho_speed, float), ground is not None,
                   0.0 if ground is None else float(ground), bool(separate), bool(separate_moving),
-                  _flat(free, np.bool_))
+                  _flat(free, np.bool_), -1.0 if v_max_z is None else float(v_max_z))

@@ -41,6 +41,7 @@ def robust_law(
     engine: str = "numpy",
     certificate: str = "stopping",
     ground: float | None = None,
+    v_max_z: float | None = None,
 ) -> ShieldResult:
     """The robust law (docs/robust-law.md) for any N and leading batch shape.
 
@@ -105,6 +106,10 @@ def robust_law(
             (:func:`shield.robust.compensated_claim`, condition 9). A vehicle whose stopping segment dips below the
             plane recovers upward: while it falls, straight up at full authority. Both engines, exact states and
             received views (own state exact: no noise margin).
+        v_max_z: None (default: the ball ``|v| <= v_max``), or the env's vertical speed limit, m/s (dim 3 only,
+            stopping certificate, exact states: :func:`shield.robust.robust_view_law` refuses it): the law certifies
+            each input as :func:`ca_env.dynamics.speed_limited` flies it under the cylinder ``|v_xy| <= v_max``,
+            ``|v_z| <= v_max_z`` (docs/robust-law.md, "A vertical speed limit").
 
     The options of :data:`shield.robust.options.REMOVED_OPTIONS` raise ``ValueError`` saying they were removed.
 
@@ -115,13 +120,13 @@ def robust_law(
     return run_law(positions, velocities, nominal_accelerations, d_min=d_min, a_max=a_max, dt=dt, turn=turn,
                    keep_moving=keep_moving, creep_speed=creep_speed, recover_speed=recover_speed, v_max=v_max,
                    separate=separate, separate_moving=separate_moving, non_cooperative=non_cooperative, engine=engine,
-                   certificate=certificate, ground=ground)
+                   certificate=certificate, ground=ground, v_max_z=v_max_z)
 
 
 
 def run_law(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, turn, keep_moving, creep_speed,
             recover_speed, v_max, separate=False, separate_moving=False, owners=None, blur=None, rho_speed=None, radii=None,
-            non_cooperative=None, engine="numpy", certificate="stopping", ground=None) -> ShieldResult:
+            non_cooperative=None, engine="numpy", certificate="stopping", ground=None, v_max_z=None) -> ShieldResult:
     """:func:`robust_law`, and its per-receiver form (:func:`shield.robust.robust_view_law`).
 
     Args:
@@ -138,7 +143,7 @@ def run_law(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     """
     options = RobustOptions(turn=turn, keep_moving=keep_moving, creep_speed=creep_speed, recover_speed=recover_speed,
                             separate=separate, separate_moving=separate_moving, engine=engine, certificate=certificate,
-                            ground=ground)
+                            ground=ground, v_max_z=v_max_z)
     shape = positions.shape
     dim = shape[-1] if positions.ndim >= 2 else 0
     if dim not in (2, 3) or velocities.shape != shape or nominal_accelerations.shape != shape:
@@ -161,7 +166,7 @@ def run_law(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     else:
         position, velocity, proposed = (np.ascontiguousarray(values, dtype=float).reshape(-1, dim)
                                         for values in (positions, velocities, nominal_accelerations))
-    proposed = speed_limited(velocity, project_to_disk(proposed, a_max), v_max, a_max, dt)
+    proposed = speed_limited(velocity, project_to_disk(proposed, a_max), v_max, a_max, dt, options.v_max_z)
     steer = proposed  # the input the law certifies as the vehicle's own: its nominal, projected and limited
     if n < 2 and (options.ground is None or n == 0):  # no pairs and no ground: every input passes
         result, regions = steer.copy(), NO_REGIONS

@@ -38,7 +38,7 @@ ENGINES = ("numpy", "compiled")
 CERTIFICATES = ("stopping", "timed")
 #: What each engine and certificate does not cover: ``(option, value) -> options refused with it``. Every other
 #: combination is covered (both engines, both certificates; exact states and received views).
-UNCOVERED = {("certificate", "timed"): ("separate", "separate_moving", "non_cooperative")}
+UNCOVERED = {("certificate", "timed"): ("separate", "separate_moving", "non_cooperative", "v_max_z")}
 #: Options of robust_law that measured worse than the default and were removed from the code on 2026-12-23:
 #: name -> what it did. Passing one raises ``ValueError`` (:func:`check_removed_options`).
 REMOVED_OPTIONS = {name: f"{what}; removed on 2026-12-23: it measured worse than the default (its figures are in "
@@ -65,6 +65,8 @@ class RobustOptions:
         separate_moving: bool (:mod:`shield.separation`; off by default).
         ground: the altitude of the ground plane every vehicle keeps, m, or None (none; docs/robust-law.md, "The
             ground plane"): a finite number within :data:`POSITION_RANGE` of 0, in space only (:meth:`check_dim`).
+        v_max_z: the env's vertical speed limit, m/s, or None (none; docs/robust-law.md, "A vertical speed limit"):
+            a finite speed > 0, in space only, under the stopping certificate, on exact states.
     """
 
     turn: float
@@ -76,6 +78,7 @@ class RobustOptions:
     certificate: str
     separate_moving: bool = False
     ground: float | None = None
+    v_max_z: float | None = None
 
     def __post_init__(self):
         if self.engine not in ENGINES:
@@ -83,11 +86,18 @@ class RobustOptions:
         if self.certificate not in CERTIFICATES:
             raise ValueError(f"certificate must be one of {CERTIFICATES}, got {self.certificate!r}")
         object.__setattr__(self, "ground", checked_ground(self.ground))
+        if self.v_max_z is not None:
+            if isinstance(self.v_max_z, (bool, np.bool_)) or not isinstance(
+                    self.v_max_z, (int, float, np.integer, np.floating)) or not 0.0 < float(self.v_max_z) < np.inf:
+                raise ValueError(f"robust law: v_max_z must be None or a finite vertical speed > 0 m/s, got "
+                                 f"{self.v_max_z!r}")
+            object.__setattr__(self, "v_max_z", float(self.v_max_z))
 
     def check_coverage(self, non_cooperative: bool) -> None:
         """``ValueError`` where the certificate or the engine does not cover ``separate`` or (``non_cooperative``:
         some vehicle is marked) non-cooperative vehicles, or where both are asked for."""
-        asked = {"separate": self.separate, "separate_moving": self.separate_moving, "non_cooperative": non_cooperative}
+        asked = {"separate": self.separate, "separate_moving": self.separate_moving, "non_cooperative": non_cooperative,
+                 "v_max_z": self.v_max_z is not None}
         defaults = {"certificate": "stopping", "engine": "numpy"}
         for (option, value), refused in UNCOVERED.items():
             uncovered = [name for name in refused if asked[name]]
@@ -108,6 +118,8 @@ class RobustOptions:
         no altitude to keep. ``non_cooperative``: whether some vehicle is marked (unused: nothing is planar)."""
         if dim == 2 and self.ground is not None:
             raise ValueError(f"robust law: ground is a plane z = ground and needs dim = 3, got dim = {dim}")
+        if dim == 2 and self.v_max_z is not None:
+            raise ValueError(f"robust law: v_max_z bounds the vertical speed and needs dim = 3, got dim = {dim}")
 
 
 #: What the law covers only in the plane (dim 2): :meth:`RobustOptions.check_dim` refuses these at dim 3 (none since

@@ -280,7 +280,7 @@ def rescue_column(recovering, owner, src, dst, position, size: int, points: Poin
 
 
 def candidate_table(base, heading, desired, brake, a, velocity, limit, dt: float, fan, keep_moving: bool,
-                    rescue=None, points: Points = PLANE, climb: bool = False, least_change=None):
+                    rescue=None, points: Points = PLANE, climb: bool = False, least_change=None, limit_z=None):
     """The right-of-way rule's candidate inputs of overriding vehicles and their costs, one table for both
     certificates (docs/robust-law.md, "Switching law"; :mod:`shield.robust.timed`, "Rule").
 
@@ -303,6 +303,8 @@ def candidate_table(base, heading, desired, brake, a, velocity, limit, dt: float
             on the heading's frame (``shield.robust.options.FAN_SPACE``).
         rescue: None, or ``(rescuing, escape, none)``: ``(V,)`` bool, the recovering vehicles; ``(V,)`` complex, the
             unit direction away from their recovering neighbours; ``(V,)`` bool, where there is none.
+        limit_z: None, or the env's vertical speed limit, m/s (in space): the inputs are limited by the cylinder
+            ``|v_xy| <= limit``, ``|v_z| <= limit_z`` (``shield.robust.compiled.limited_box_d_kernel``).
 
     Returns:
         ``(candidates, cost)``, each ``(V, C)``, ``C = F + 4`` (one more with ``rescue``, one more with ``climb``).
@@ -329,7 +331,11 @@ def candidate_table(base, heading, desired, brake, a, velocity, limit, dt: float
         up = np.broadcast_to(np.eye(points.dim)[points.dim - 1], (base.shape[0], points.dim))
         columns.append(points["scaled"](a, up)[:, None])
     # The inputs as the speed limit lets the vehicle fly them (braking is never changed).
-    candidates = points["limited"](velocity[:, None], np.concatenate(columns, axis=1), limit, a[:, None], dt)
+    if limit_z is None:
+        candidates = points["limited"](velocity[:, None], np.concatenate(columns, axis=1), limit, a[:, None], dt)
+    else:
+        candidates = points["limited_box"](velocity[:, None], np.concatenate(columns, axis=1), limit, limit_z,
+                                           a[:, None], dt)
     cost = points["cost"](candidates, aim[:, None])  # at most 2 a
     if keep_moving:
         coast = 2 + fan.shape[0]  # the coasting column; braking follows it

@@ -446,7 +446,7 @@ class StoppingCertificate:
                 aim=aim_coefficients(compiled.right_of_way_turn(turn)), keep_moving=keep_moving,
                 creep_speed=creep_speed, recover_speed=recover_speed, fan=FAN_SPACE, slack=SLACK, owners=owners,
                 blur=blur, rho_speed=rho_speed, ground=ground, separate=separate, separate_moving=separate_moving,
-                free=free)
+                free=free, v_max_z=options.v_max_z)
             return Decision(result, active, threats, regions)
         if options.engine == "compiled":
             # The same steps as below, as one compiled loop (shield.robust.compiled).
@@ -625,7 +625,8 @@ class StoppingCertificate:
         candidates, cost = candidate_table(base, heading, desired, brake, a, velocity[vehicles], own_limit, dt,
                                            FAN if points.dim == 2 else FAN_SPACE, keep_moving, rescue, points,
                                            climb=ground is not None,
-                                           least_change=None if grounding is None else grounding[vehicles])
+                                           least_change=None if grounding is None else grounding[vehicles],
+                                           limit_z=options.v_max_z)
 
         def certified(inputs: np.ndarray) -> np.ndarray:
             """``(V, C)`` whether each vehicle's inputs ``(V, C)`` pass the certificate against all its threats."""

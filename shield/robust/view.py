@@ -69,7 +69,8 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
                       velocity_noise: float | None = None, v_max: float | None = None,
                       non_cooperative=None, treats_non_cooperative: bool = True,
                       coasting: bool = False, intent_kept: bool = True, separate_moving: bool = False,
-                      d_min: float | None = None, ground: float | str | None = "scene") -> str | None:
+                      d_min: float | None = None, ground: float | str | None = "scene",
+                      v_max_z: float | str | None = "env") -> str | None:
     """Whether the robust law's safety claim holds under ``config``'s conditions: None if it does, else why not.
 
     The claim (docs/robust-law.md, "Received views"): from a start where every pair is
@@ -116,9 +117,10 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
     8. in space (``config.dim = 3``; docs/robust-law.md, "In D dimensions") the law keeps at least the ball that
        holds the env's separation set apart (``d_min >= config.separation_radius``: with ``d_min_z`` the ellipsoid
        is honoured through its enclosing ball of radius ``max(d_min, d_min_z)``, which
-       :meth:`shield.Shield.for_config` gives the law; not through the ellipsoid itself), the env has no vertical
-       speed limit (``v_max_z``: the law certifies under the ball ``|v| <= v_max``). The claim then covers the
-       ellipsoid: no pair comes inside it. The option ``separate_moving`` holds in space as in the plane (condition 7;
+       :meth:`shield.Shield.for_config` gives the law; not through the ellipsoid itself), and where the env has a
+       vertical speed limit (``v_max_z``) the law certifies under the same cylinder (its option ``v_max_z``, which
+       :meth:`shield.Shield.for_config` gives it; exact states only). The claim then covers the ellipsoid: no pair
+       comes inside it. The option ``separate_moving`` holds in space as in the plane (condition 7;
        :mod:`shield.separation`, "In D dimensions").
     9. on a scene on the ground (``config.dim = 3`` with ``scenario_params`` ``ground=True``, the plane z = 0;
        docs/robust-law.md, "The ground plane") the law keeps a ground plane at or above z = 0 (``ground >= 0``: the
@@ -144,6 +146,8 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
             :meth:`shield.Shield.for_config` gives it; condition 8).
         ground: the altitude of the ground plane the law keeps, m, or None (none); ``"scene"`` (default): what
             :meth:`shield.Shield.for_config` gives it, 0 on a scene on the ground and none otherwise (condition 9).
+        v_max_z: the vertical speed limit the law certifies under, m/s, or None (the ball); ``"env"`` (default): the
+            env's, what :meth:`shield.Shield.for_config` gives it (condition 8).
 
     Raises:
         ValueError: naming the argument: ``config`` not an :class:`ca_env.EnvConfig`, a noise bound that is not a
@@ -184,9 +188,19 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
                  f"(d_min {config.d_min:g} m, d_min_z {config.d_min_z:g} m)" if config.d_min_z is not None
                  else f"the env's d_min {config.d_min:g} m")
         return f"the law keeps d_min = {kept:g} m apart, less than {shape}"
+    law_v_max_z = config.v_max_z if isinstance(v_max_z, str) and v_max_z == "env" else v_max_z
+    if isinstance(law_v_max_z, str) or not (law_v_max_z is None or 0.0 < float(law_v_max_z) < math.inf):
+        raise ValueError(f"compensated_claim: v_max_z must be 'env', None or a speed > 0 m/s, got {v_max_z!r}")
     if config.dim == 3 and config.v_max_z is not None:
-        return (f"the env limits the vertical speed (v_max_z = {config.v_max_z:g} m/s) but the law certifies its inputs "
-                "under the ball |v| <= v_max only")
+        if law_v_max_z != config.v_max_z:
+            return (f"the env limits the vertical speed (v_max_z = {config.v_max_z:g} m/s) but the law certifies its "
+                    + ("inputs under the ball |v| <= v_max only" if law_v_max_z is None
+                       else f"inputs under v_max_z = {law_v_max_z:g} m/s"))
+        if config.has_conditions:
+            return (f"the env limits the vertical speed (v_max_z = {config.v_max_z:g} m/s): the law's cylinder needs "
+                    "exact states (no communication and sensing conditions)")
+    elif law_v_max_z is not None:
+        return f"the law certifies under a vertical speed limit v_max_z = {law_v_max_z:g} m/s that the env does not have"
     if on_ground and (ground is None or ground < 0.0):
         kept_plane = "keeps no ground plane" if ground is None else f"keeps the plane z = {ground:g} m, below it"
         return f"the scene is on the ground plane z = 0 (scenario_params ground=True) but the law {kept_plane}"
@@ -292,6 +306,9 @@ def robust_view_law(
     if options["non_cooperative"] is not None and np.any(options["non_cooperative"]):
         raise ValueError("robust law: the non_cooperative option needs exact states; it is not available on "
                          "received views (communication and sensing conditions)")
+    if options["v_max_z"] is not None:
+        raise ValueError("robust law: the v_max_z option (a vertical speed limit) needs exact states; it is not "
+                         "available on received views (communication and sensing conditions)")
     positions, velocities, ages, nominal_accelerations, a_max, v_max = _checked_views(
         positions, velocities, ages, nominal_accelerations, a_max, v_max, position_noise, velocity_noise, compensate)
     b, n = positions.shape[:2]
