@@ -259,8 +259,10 @@ def default_spec(function: Callable[..., Any]) -> LawSpec:
 def _bind_robust(config, options: dict) -> dict:
     """The robust law certifies what the vehicles fly: the env's ``v_max``, and with exact states (no
     communication and sensing conditions) the env's non-cooperative mask as ``non_cooperative``
-    (docs/robust-law.md, "Non-cooperative vehicles"), and a 3-D scene on the ground its plane z = 0 as ``ground``
-    (docs/robust-law.md, "The ground plane"); options the caller names take precedence."""
+    (docs/robust-law.md, "Non-cooperative vehicles"), a 3-D scene on the ground its plane z = 0 as ``ground``
+    (docs/robust-law.md, "The ground plane"), and with exact states the env's vertical speed limit as ``v_max_z``
+    (docs/robust-law.md, "A vertical speed limit"; refused on received views); options the caller names take
+    precedence."""
     if getattr(config, "v_max_z", None) is not None:
         # The law certifies its inputs under the env's cylinder (its option v_max_z, docs/robust-law.md, "A vertical
         # speed limit"), on exact states only: on received views it would certify under the ball, not what flies.
