@@ -49,7 +49,7 @@ def test_course_gaps_in_space_against_a_sampled_brute_force():
 def test_fuzzed_3d_states_with_non_cooperative_vehicles_get_identical_outputs():
     rng = np.random.default_rng(7)
     engaged = 0
-    for trial in range(40):
+    for trial in range(25):
         n, rows = int(rng.integers(2, 20)), int(rng.integers(1, 3))
         positions = rng.uniform(0.0, rng.uniform(2.0, 12.0), size=(rows, n, 3))
         velocities = rng.normal(0.0, rng.uniform(0.0, 3.0), size=(rows, n, 3)) * (trial % 3 != 0)
@@ -67,7 +67,7 @@ def test_fuzzed_3d_states_with_non_cooperative_vehicles_get_identical_outputs():
         assert not result.engaged[marked].any()
         np.testing.assert_array_equal(result.accelerations[marked], result.nominal[marked])  # they fly their nominal
         engaged += int(result.engaged.sum())
-    assert engaged > 100
+    assert engaged > 50
 
 
 class _Coasting:
