@@ -1187,18 +1187,122 @@ def compiled_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: floa
         ``(M,)`` complex; where the rule chose the input ``(M,)`` bool; threats per vehicle
         ``(M,)`` int64; the threat pairs ``(T,)``; and the law's per-vehicle arrays for its regions.
     """
-    limit = np.full(position.size, -1.0) if v_max is None else np.broadcast_to(
-        np.asarray(v_max, dtype=float), position.shape).astype(float)
-    return _law(position, velocity, np.ascontiguousarray(steer), np.ascontiguousarray(a_max, dtype=float), limit, int(n),
-                float(d_min), float(dt), right_of_way_turn(turn), bool(keep_moving), float(creep_speed),
-                float(recover_speed), np.ascontiguousarray(fan, dtype=np.complex128), float(slack),
-                _flat(owners, np.int64), _flat(blur, float), _flat(rho_speed, float), bool(separate),
-                bool(separate_moving), _flat(free, np.bool_))
+    return _law(position, velocity, np.ascontiguousarray(steer), np.ascontiguousarray(a_max, dtype=float),
+                speed_limits(v_max, position.shape), int(n), float(d_min), float(dt), turn_factor(turn),
+                bool(keep_moving), float(creep_speed), float(recover_speed),
+                np.ascontiguousarray(fan, dtype=np.complex128), float(slack), _flat(owners, np.int64),
+                _flat(blur, float), _flat(rho_speed, float), bool(separate), bool(separate_moving),
+                _flat(free, np.bool_))
+
+
+#: The empty arrays the loops read as "not given" (:func:`_flat` of None), one per dtype: the loops only read them,
+#: so one of each serves every call (a law call at N = 200 made four of them for nothing).
+_NOT_GIVEN = {np.dtype(dtype): np.zeros(0, dtype=dtype) for dtype in (np.int64, float, np.bool_)}
 
 
 def _flat(values, dtype) -> np.ndarray:
     """``values`` as a contiguous 1-D array of ``dtype``; empty for None (what the loop reads as "not given")."""
-    return np.zeros(0, dtype=dtype) if values is None else np.ascontiguousarray(values, dtype=dtype).reshape(-1)
+    return _NOT_GIVEN[np.dtype(dtype)] if values is None else np.ascontiguousarray(values, dtype=dtype).reshape(-1)
+
+
+def speed_limits(v_max, shape) -> np.ndarray:
+    """The loops' per-vehicle speed limits, ``shape`` (``(M,)``) m/s, from the law's ``v_max`` (None, a scalar or
+    ``(M,)``): ``-1`` for no limit (:func:`limited_kernel`). A fresh array each call (its caller may keep it)."""
+    if v_max is None:
+        return np.full(shape, -1.0)
+    return np.broadcast_to(np.asarray(v_max, dtype=float), shape).astype(float)
+
+
+#: The right-of-way factors of the turns seen so far, by the turn's exact bits (:func:`float.hex`: ``-0.0`` is not
+#: ``0.0``), so that a law call does not evaluate a complex exponential each step.
+_TURN_FACTORS: dict[str, complex] = {}
+
+
+def turn_factor(turn) -> complex:
+    """:func:`right_of_way_turn` of ``turn``, kept by its bits (the same value, computed once per turn)."""
+    key = float(turn).hex()
+    factor = _TURN_FACTORS.get(key)
+    if factor is None:
+        if len(_TURN_FACTORS) > 64:  # a caller sweeping turns: do not grow without bound
+            _TURN_FACTORS.clear()
+        factor = _TURN_FACTORS[key] = right_of_way_turn(turn)
+    return factor
+
+
+def _planar_call(positions, velocities, nominal, length, a_max, n, d_min, dt, rotation, keep_moving, creep_speed,
+                 recover_speed, fan, slack, separate, separate_moving, position_range):  # pragma: no cover - compiled
+    # The whole planar law call on exact states without a speed limit (planar_law): the positions' check, the complex
+    # points, the nominal's projection onto the disk, the loop (_law) and where the applied input differs from it.
+    m = positions.shape[0]
+    worst = 0.0  # the largest coordinate magnitude; NaN as soon as one is NaN (shield.robust.options.check_positions)
+    for i in range(m):
+        for c in range(2):
+            x = abs(positions[i, c])
+            if x != x:
+                worst = x
+                break
+            worst = max(worst, x)
+        if worst != worst:
+            break
+    empty_int = np.zeros(0, dtype=np.int64)
+    empty_point = np.zeros(0, dtype=np.complex128)
+    if not worst <= position_range:  # the caller refuses it: nothing is computed on such positions
+        return (worst, empty_point, empty_point, np.zeros(0, dtype=np.bool_), np.zeros(0, dtype=np.bool_), empty_int,
+                empty_int, empty_int, empty_point, empty_point, np.zeros(0), empty_point, empty_point)
+    position = np.empty(m, dtype=np.complex128)
+    velocity = np.empty(m, dtype=np.complex128)
+    steer = np.empty(m, dtype=np.complex128)
+    for i in range(m):
+        position[i] = complex(positions[i, 0], positions[i, 1])
+        velocity[i] = complex(velocities[i, 0], velocities[i, 1])
+        # ca_env.dynamics.project_to_disk on complex points, operation for operation: its scale is a_max / |a| outside
+        # the disk, else 1 (|a| is numpy's, `length`), and numpy multiplies the point by it as by the complex number
+        # scale + 0i: (x s - y 0) + (x 0 + y s) i (so the signs of zero parts come out as there).
+        scale = a_max[i] / length[i] if length[i] > a_max[i] else 1.0
+        x, y = nominal[i, 0], nominal[i, 1]
+        steer[i] = complex(x * scale - y * 0.0, x * 0.0 + y * scale)
+    no_limit = np.full(m, -1.0)
+    result, active, threats, k, l, coast_end, corridor_end, rho = _law(
+        position, velocity, steer, a_max, no_limit, n, d_min, dt, rotation, keep_moving, creep_speed, recover_speed,
+        fan, slack, empty_int, np.zeros(0), np.zeros(0), separate, separate_moving, np.zeros(0, dtype=np.bool_))
+    overridden = np.empty(m, dtype=np.bool_)
+    for i in range(m):
+        overridden[i] = result[i] != steer[i]
+    return (worst, result, steer, overridden, active, threats, k, l, coast_end, corridor_end, rho, position, velocity)
+
+
+_planar_call = _jit(_planar_call)
+
+
+def planar_law(positions, velocities, nominal, a_max, n: int, *, d_min: float, dt: float, turn: float,
+               keep_moving: bool, creep_speed: float, recover_speed: float, fan: np.ndarray, slack: float,
+               separate: bool, separate_moving: bool, position_range: float):
+    """The stopping certificate's whole planar law call on exact states without a speed limit, as one compiled call:
+    what :func:`shield.robust.law.run_law` does around :func:`compiled_law` (the positions' range check, the complex
+    points, the nominal's projection onto the disk of :func:`ca_env.dynamics.project_to_disk`, where the applied
+    input differs from it), bit for bit, without its dozen numpy calls.
+
+    Args:
+        positions, velocities, nominal: ``(M, 2)`` float, m, m/s, m/s^2 (``M = B n``).
+        a_max: ``(M,)`` m/s^2.
+        n, d_min, dt, turn, keep_moving, creep_speed, recover_speed, fan, slack, separate, separate_moving: as in
+            :func:`compiled_law`.
+        position_range: m, the largest coordinate magnitude accepted (:data:`shield.robust.options.POSITION_RANGE`).
+
+    Returns:
+        ``(worst, result, steer, overridden, active, threats, k, l, coast_end, corridor_end, rho, position,
+        velocity)``: the positions' largest coordinate magnitude (NaN if one is NaN; beyond ``position_range`` the
+        other entries are empty and nothing was computed); the applied and the projected inputs ``(M,)`` complex;
+        where they differ and where the rule chose the input ``(M,)`` bool; then as :func:`compiled_law`, and the
+        complex points.
+    """
+    nominal = np.ascontiguousarray(nominal, dtype=float)
+    length = np.abs(nominal.view(np.complex128)[:, 0])  # numpy's modulus, as project_to_disk takes it
+    return _planar_call(np.ascontiguousarray(positions, dtype=float), np.ascontiguousarray(velocities, dtype=float),
+                        nominal, length, np.ascontiguousarray(a_max, dtype=float), int(n), float(d_min), float(dt),
+                        turn_factor(turn), bool(keep_moving), float(creep_speed), float(recover_speed),
+                        np.ascontiguousarray(fan, dtype=np.complex128), float(slack), bool(separate),
+                        bool(separate_moving), float(position_range))
 
 
 # ---------------------------------------------------------------- the primitives in D dimensions

@@ -9,10 +9,12 @@ import numpy as np
 
 from ca_env.dynamics import project_to_disk, speed_limited
 from shield.result import ShieldResult
-from shield.robust.options import Certificate, RobustOptions, check_positions, flat_limit, flat_mask, refusing_removed
+from shield.robust import compiled
+from shield.robust.options import (FAN, POSITION_RANGE, SLACK, Certificate, RobustOptions, check_positions, flat_limit,
+                                   flat_mask, refusing_removed)
 from shield.robust.primitives import as_complex
-from shield.robust.regions import NO_REGIONS
-from shield.robust.stopping import StoppingCertificate
+from shield.robust.regions import NO_REGIONS, CorridorRegions
+from shield.robust.stopping import State, StoppingCertificate
 from shield.robust.timed import TimedCertificate
 
 #: The certificates by name (:data:`shield.robust.options.CERTIFICATES`), each a
@@ -143,6 +145,12 @@ def run_law(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     if dim not in (2, 3) or velocities.shape != shape or nominal_accelerations.shape != shape:
         raise ValueError(f"robust law: positions, velocities and nominal_accelerations must have one shape (..., N, D) "
                          f"with D = 2 or 3, got {shape}, {np.shape(velocities)}, {np.shape(nominal_accelerations)}")
+    if (dim == 2 and options.engine == "compiled" and options.certificate == "stopping" and options.ground is None
+            and v_max is None and non_cooperative is None and owners is None and blur is None and rho_speed is None
+            and shape[-2] >= 2):
+        # The default law's common case (exact states, no speed limit, no non-cooperative vehicles) as one compiled
+        # call: the same steps as below, bit for bit (the checks below cannot refuse these options).
+        return _planar_stopping(positions, velocities, nominal_accelerations, a_max, options, d_min, dt)
     check_positions(positions)
     v_max = flat_limit(v_max, shape[:-1])
     free = flat_mask(non_cooperative, shape[:-1])  # non-cooperative vehicles, or None
@@ -175,3 +183,30 @@ def run_law(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     overridden = ((result != proposed) if dim == 2 else (result != proposed).any(axis=-1)).reshape(shape[:-1])
     return ShieldResult(as_vectors(result), overridden, threats.reshape(shape[:-1]), as_vectors(proposed),
                         regions, engaged=active.reshape(shape[:-1]))
+
+
+def _planar_stopping(positions, velocities, nominal_accelerations, a_max, options: RobustOptions, d_min, dt
+                     ) -> ShieldResult:
+    """:func:`run_law` for the stopping certificate on the compiled engine in the plane, on exact states without
+    ``v_max`` and non-cooperative vehicles (``positions`` ``(..., N, 2)``, N >= 2):
+    :func:`shield.robust.compiled.planar_law` does the positions' check, the projection, the loop and the comparison
+    in one call; the result is what the general path gives, bit for bit."""
+    shape = positions.shape
+    vehicles = shape[:-1]
+    a_max = np.asarray(a_max, dtype=float)
+    a_max = (a_max if a_max.shape == vehicles else np.broadcast_to(a_max, vehicles)).reshape(-1)
+    n = shape[-2]
+    (worst, result, steer, overridden, active, threats, k, l, coast_end, corridor_end, rho, position,
+     velocity) = compiled.planar_law(
+        positions.reshape(-1, 2), velocities.reshape(-1, 2), nominal_accelerations.reshape(-1, 2), a_max, n,
+        d_min=d_min, dt=dt, turn=options.turn, keep_moving=options.keep_moving, creep_speed=options.creep_speed,
+        recover_speed=options.recover_speed, fan=FAN, slack=SLACK, separate=options.separate,
+        separate_moving=options.separate_moving, position_range=POSITION_RANGE)
+    if not worst <= POSITION_RANGE:
+        check_positions(positions)  # raises, naming the positions (the loop computed nothing)
+        raise AssertionError("check_positions accepted positions beyond POSITION_RANGE")  # pragma: no cover
+    regions = NO_REGIONS
+    if k.size:
+        regions = CorridorRegions(State(position, velocity, coast_end, corridor_end, a_max, rho), k, l, threats, n, d_min)
+    return ShieldResult(result.view(float).reshape(shape), overridden.reshape(vehicles), threats.reshape(vehicles),
+                        steer.view(float).reshape(shape), regions, engaged=active.reshape(vehicles))

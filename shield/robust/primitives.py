@@ -43,9 +43,18 @@ def _compile_ufunc(kernel, signature="float64(complex128, complex128, complex128
         return np.vectorize(lambda *values: function(*(cast(value) for cast, value in zip(casts, values))),
                             otypes=[types[result]])
     try:
-        return numba.vectorize([signature], cache=True)(function)
+        built = numba.vectorize([signature], cache=True)(function)
     except RuntimeError:  # no writable cache location (read-only install and home): compile each time
-        return numba.vectorize([signature])(function)
+        built = numba.vectorize([signature])(function)
+    # The numpy ufunc inside numba's DUFunc: the same compiled loop, called without the DUFunc's Python-level
+    # __call__ (about 3 us a call, some fifteen calls a step under certificate="timed"). Its inputs are cast to the
+    # signature's types as by any ufunc. The DUFunc is kept alive: it owns the loop's machine code.
+    _BUILT.append(built)
+    return built.ufunc
+
+
+#: The DUFuncs whose ufuncs :func:`_compile_ufunc` hands out (they own the compiled loops).
+_BUILT: list = []
 
 
 #: The segment distance as a ufunc; its scalar kernel is :mod:`shield.robust.compiled`'s (module docstring).

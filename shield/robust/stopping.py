@@ -406,10 +406,6 @@ class StoppingCertificate:
         turn, keep_moving, creep_speed = options.turn, options.keep_moving, options.creep_speed
         recover_speed, separate, separate_moving = options.recover_speed, options.separate, options.separate_moving
         ground = options.ground  # None, or the plane z = ground every vehicle keeps (dim 3; docs/robust-law.md)
-        m = position.shape[0]
-        active = np.zeros(m, dtype=bool)
-        threats = np.zeros(m, dtype=np.int64)
-        result = steer.copy()
         regions = NO_REGIONS
         points = points_of(position)  # complex in the plane, real (M, 3) in space
         if options.engine == "compiled" and points.dim == 3:
@@ -431,6 +427,10 @@ class StoppingCertificate:
                 regions = CorridorRegions(State(position, velocity, coast_end, corridor_end, a_max, rho), k, l, threats,
                                           n, d_min)
             return Decision(result, active, threats, regions)
+        m = position.shape[0]
+        active = np.zeros(m, dtype=bool)
+        threats = np.zeros(m, dtype=np.int64)
+        result = steer.copy()
         # Every number from here on comes from the law's primitives (PRIMITIVE), as in the compiled loop.
         speed = points["modulus"](velocity)
         length = PRIMITIVE["corridor_length"](speed, a_max, dt)
