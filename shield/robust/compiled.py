@@ -747,6 +747,101 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, positi
 _timed_choose = _jit(_timed_choose)
 
 
+def _timed_front(position, velocity, steer, a_max, n, d_min, dt, slack, recover_speed, creep_speed,
+                 max_steps):  # pragma: no cover - compiled
+    # shield.robust.timed.timed_law up to the choice, planar, exact states, no ground (timed_front's docstring): the
+    # same primitives in the same order, so the same bits.
+    m = position.size
+    speed = np.empty(m)
+    reaches = np.empty(m)
+    for i in range(m):
+        speed[i] = modulus_kernel(velocity[i])
+        a = a_max[i]
+        # shield.robust.timed.reach, sum for sum
+        stopping = stopping_length_kernel(speed[i] + a * dt, a, dt)
+        reaches[i] = (speed[i] * dt + a * (0.5 * dt * dt) + stopping + tube_kernel(np.inf, speed[i], a, dt, 0.0, 0.0)
+                      + a * (dt * dt / 8.0) + 1e-6)
+    batch = np.arange(m) // n if m > n else np.zeros(0, dtype=np.int64)
+    k, l = _candidate_pairs(position, reaches, batch, d_min)
+    src = np.concatenate((k, l))
+    dst = np.concatenate((l, k))
+    pairs = src.size
+    recovering = np.zeros(pairs, dtype=np.bool_)
+    threats = np.zeros(m, dtype=np.int64)
+    active = np.zeros(m, dtype=np.bool_)
+    if pairs == 0:
+        return src, dst, recovering, 1, threats, active
+    # shield.robust.timed.recovering_pairs (exact states)
+    threshold = d_min + slack
+    for q in range(pairs):
+        i, j = src[q], dst[q]
+        away = position[i] - position[j]
+        gap = modulus_kernel(away)
+        if gap < threshold:
+            recovering[q] = True
+            if gap >= d_min:  # may still hold T: a pair whose vehicles close on each other does not recover
+                u = unit_kernel(away, 0.0)
+                recovering[q] = not (along_kernel(velocity[i], u) < -slack or along_kernel(velocity[j], u) > slack)
+    # shield.robust.timed.braking_steps
+    most = -np.inf
+    for q in range(pairs):
+        i = src[q]
+        most = max(most, np.ceil((speed[i] + a_max[i] * dt) / (a_max[i] * dt)))
+    steps = int(min(most + 2, max_steps))
+    for q in range(pairs):
+        i, j = src[q], dst[q]
+        if recovering[q]:
+            ok = recovers_kernel(position[i] - position[j], velocity[i], a_max[i], steer[i], i < j, dt, recover_speed,
+                                 slack)
+        else:
+            ok = timed_pass_kernel(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j], 0.0, 0.0,
+                                   steer[i], dt, d_min, slack, steps, 0)
+        if not ok:
+            threats[i] += 1
+    for i in range(m):
+        active[i] = threats[i] > 0
+    if creep_speed > 0:
+        # The creep rule on the stopping certificate's avoid sets (shield.robust.timed.timed_law).
+        rho = np.empty(m)
+        end = np.empty(m, dtype=np.complex128)
+        for i in range(m):
+            rho[i] = rho_kernel(speed[i], a_max[i], dt)
+            end[i] = segment_end_kernel(position[i], velocity[i], corridor_length_kernel(speed[i], a_max[i], dt))
+        inside = np.zeros(m, dtype=np.bool_)
+        for q in range(pairs):
+            i, j = src[q], dst[q]
+            if scalar_segment_distance(position[i], end[i], position[j], end[j]) < d_min + rho[i] + rho[j]:
+                inside[i] = True
+        for i in range(m):
+            active[i] |= inside[i] and speed[i] < creep_speed
+    return src, dst, recovering, steps, threats, active
+
+
+_timed_front = _jit(_timed_front)
+
+
+def timed_front(position, velocity, steer, a_max, n: int, *, d_min: float, dt: float, slack: float,
+                recover_speed: float, creep_speed: float, max_steps: int):
+    """:func:`shield.robust.timed.timed_law` up to the choice, as one compiled call, for planar exact states without a
+    ground (``engine="compiled"``): bit for bit what its numpy steps give there.
+
+    Args:
+        position, velocity, steer: ``(M,)`` complex, m, m/s, m/s^2; a_max: ``(M,)`` m/s^2; n: vehicles per row.
+        d_min: m; dt: s; slack: m; recover_speed, creep_speed: m/s; max_steps: the most braking steps measured
+            (:data:`shield.robust.timed.MAX_BRAKING_STEPS`).
+
+    Returns:
+        ``(src, dst, recovering, steps, threats, active)``: the directed pairs ``(Q,)`` int64, which recover ``(Q,)``
+        bool, the braking steps to measure, the neighbours against which each vehicle's ``steer`` fails ``(M,)``
+        int64, and the vehicles that choose ``(M,)`` bool (before the creep rule's pairs, after its own).
+    """
+    return _timed_front(np.ascontiguousarray(position, dtype=np.complex128),
+                        np.ascontiguousarray(velocity, dtype=np.complex128),
+                        np.ascontiguousarray(steer, dtype=np.complex128), np.ascontiguousarray(a_max, dtype=float),
+                        int(n), float(d_min), float(dt), float(slack), float(recover_speed), float(creep_speed),
+                        int(max_steps))
+
+
 def timed_certified(src, dst, inputs, position, velocity, a_max, dt: float, d_min: float, slack: float,
                     steps: int, r_p=None, r_v=None) -> np.ndarray:
     """:func:`shield.robust.timed.timed_certified`, compiled: the same ``(Q, C)`` result, bit for bit (one scalar

@@ -202,6 +202,7 @@ import numpy as np
 
 from shield.robust.compiled import candidate_pairs, candidate_pairs_d, right_of_way_turn, timed_choice
 from shield.robust.compiled import timed_certified as compiled_timed_certified
+from shield.robust.compiled import timed_front as compiled_timed_front
 from shield.robust.options import FAN, FAN_SPACE, SLACK, Decision, RobustOptions, aim_coefficients
 from shield.robust.primitives import (PLANE, PRIMITIVE, candidate_table, direction, keeps_ground, points_of,
                                       recovery_accepts, rescue_column, right_of_way_heading, stopping_length, tie_break,
@@ -366,21 +367,6 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
     m = position.shape[0]
     result = steer.copy()
     threats = np.zeros(m, dtype=np.int64)
-    speed = points["modulus"](velocity)
-    r_p, r_v = (None, None) if radii is None else radii
-    reaches = reach(speed, a_max, dt) if radii is None else reach(speed, a_max, dt, r_p, r_v)
-    search = candidate_pairs if points.dim == 2 else candidate_pairs_d
-    k, l = search(position, reaches, np.arange(m) // n if m > n else None, d_min)
-    src, dst = np.concatenate([k, l]), np.concatenate([l, k])
-    if owners is not None:  # only the receiver decides in its row; the others are beliefs
-        deciding = np.zeros(m, dtype=bool)
-        deciding[owners] = True
-        src, dst = src[deciding[src]], dst[deciding[src]]
-    if src.size == 0 and ground is None:
-        return result, np.zeros(m, dtype=bool), threats
-    recovering = recovering_pairs(src, dst, position, velocity, d_min, slack, r_p)
-    if not recovering.any():
-        recovering = None
 
     def accepts(pairs, inputs):
         """Whether ``inputs`` (``(P,)`` or ``(P, C)`` points) of the recovering directed pairs ``pairs`` pass recovery."""
@@ -388,25 +374,51 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         return recovery_accepts(position[i] - position[j], velocity[i], a_max[i], inputs, i < j, dt, recover_speed,
                                 slack, points)
 
-    steps = braking_steps(speed[src] + a_max[src] * dt, a_max[src], dt)
-    certified = timed_certified if engine == "numpy" else compiled_timed_certified  # the same primitive
-    passes = certified(src, dst, steer[src][:, None], position, velocity, a_max, dt, d_min, slack, steps, r_p,
-                       r_v)[:, 0]
-    if recovering is not None:
-        rows = np.flatnonzero(recovering)
-        passes[rows] = accepts(rows, steer[src[rows]])
-    fails = ~passes
-    threats = np.bincount(src[fails], minlength=m)
-    active = threats > 0
-    if creep_speed > 0:
-        # The robust law's creep rule, on its own avoid sets (docs/robust-law.md): a vehicle nearly at rest inside one
-        # follows the right-of-way rule even where its own input passes, so that a jam keeps turning.
-        length = PRIMITIVE["corridor_length"](speed, a_max, dt)  # the corridor's, as in shield.robust.stopping
-        rho = uncertainty_radius(speed, a_max, dt)
-        end = points["segment_end"](position, velocity, length)
-        inside = points["segment_distance"](position[src], end[src], position[dst], end[dst]) < (
-            d_min + rho[src] + rho[dst])
-        active |= (np.bincount(src[inside], minlength=m) > 0) & (speed < creep_speed)
+    if engine == "compiled" and points.dim == 2 and radii is None and owners is None and ground is None:
+        # The steps below up to the choice, as one compiled pass (the same primitives in the same order: the same bits).
+        r_p = r_v = None
+        src, dst, recovering, steps, threats, active = compiled_timed_front(
+            position, velocity, steer, a_max, n, d_min=d_min, dt=dt, slack=slack, recover_speed=recover_speed,
+            creep_speed=creep_speed, max_steps=MAX_BRAKING_STEPS)
+        if src.size == 0:
+            return result, active, threats
+        if not recovering.any():
+            recovering = None
+    else:
+        speed = points["modulus"](velocity)
+        r_p, r_v = (None, None) if radii is None else radii
+        reaches = reach(speed, a_max, dt) if radii is None else reach(speed, a_max, dt, r_p, r_v)
+        search = candidate_pairs if points.dim == 2 else candidate_pairs_d
+        k, l = search(position, reaches, np.arange(m) // n if m > n else None, d_min)
+        src, dst = np.concatenate([k, l]), np.concatenate([l, k])
+        if owners is not None:  # only the receiver decides in its row; the others are beliefs
+            deciding = np.zeros(m, dtype=bool)
+            deciding[owners] = True
+            src, dst = src[deciding[src]], dst[deciding[src]]
+        if src.size == 0 and ground is None:
+            return result, np.zeros(m, dtype=bool), threats
+        recovering = recovering_pairs(src, dst, position, velocity, d_min, slack, r_p)
+        if not recovering.any():
+            recovering = None
+        steps = braking_steps(speed[src] + a_max[src] * dt, a_max[src], dt)
+        certified = timed_certified if engine == "numpy" else compiled_timed_certified  # the same primitive
+        passes = certified(src, dst, steer[src][:, None], position, velocity, a_max, dt, d_min, slack, steps, r_p,
+                           r_v)[:, 0]
+        if recovering is not None:
+            rows = np.flatnonzero(recovering)
+            passes[rows] = accepts(rows, steer[src[rows]])
+        fails = ~passes
+        threats = np.bincount(src[fails], minlength=m)
+        active = threats > 0
+        if creep_speed > 0:
+            # The robust law's creep rule, on its own avoid sets (docs/robust-law.md): a vehicle nearly at rest inside one
+            # follows the right-of-way rule even where its own input passes, so that a jam keeps turning.
+            length = PRIMITIVE["corridor_length"](speed, a_max, dt)  # the corridor's, as in shield.robust.stopping
+            rho = uncertainty_radius(speed, a_max, dt)
+            end = points["segment_end"](position, velocity, length)
+            inside = points["segment_distance"](position[src], end[src], position[dst], end[dst]) < (
+                d_min + rho[src] + rho[dst])
+            active |= (np.bincount(src[inside], minlength=m) > 0) & (speed < creep_speed)
     grounding = None  # (M,) bool, the vehicles that recover from the ground, with a ground
     if ground is not None:
         # Every vehicle keeps the ground, threatened or not, as under the stopping certificate (module docstring, "The
