@@ -83,6 +83,76 @@ def test_fuzzed_states_get_identical_outputs():
     assert engaged > 0.4 * vehicles  # the states keep the certificate busy
 
 
+def _fuzzed_state(rng, trial):
+    """A random planar state ``(positions, velocities, nominal, a_max)``: rows of 2 to 12 vehicles, some pairs inside
+    d_min = 1 m (they recover), some at rest, some nominal inputs exactly 0 or -0 (signed zeros must survive)."""
+    rows, n = int(rng.integers(1, 3)), int(rng.integers(2, 12))
+    positions = rng.normal(0.0, 3.0, (rows, n, 2))
+    if trial % 4 == 0:
+        positions[:, 1] = positions[:, 0] + rng.normal(0.0, 0.5, (rows, 2))
+    velocities = rng.normal(0.0, 2.0, (rows, n, 2)) * (rng.random((rows, n, 1)) > 0.3)
+    nominal = rng.normal(0.0, 3.0, (rows, n, 2))
+    nominal[rng.random((rows, n, 2)) < 0.2] = 0.0
+    nominal[rng.random((rows, n, 2)) < 0.1] = -0.0
+    return positions, velocities, nominal, (rng.uniform(0.5, 3.0, (rows, n)) if trial % 2 else 2.0)
+
+
+def test_the_one_call_planar_path_gives_the_general_paths_bits():
+    # The stopping certificate on the compiled engine, planar exact states without v_max, runs as one compiled call
+    # (shield.robust.compiled.planar_law); an all-False non_cooperative mask marks no vehicle (the outputs are those
+    # without it) but sends the same call down the general path (checks, projection and loop in numpy and Python). The
+    # two must agree byte for byte (signed zeros included: np.array_equal would not see them) and draw the same regions.
+    rng = np.random.default_rng(5)
+    engaged = 0
+    for trial in range(120):
+        positions, velocities, nominal, a_max = _fuzzed_state(rng, trial)
+        options = [{}, {"separate": True}, {"separate_moving": True}, {"keep_moving": False, "creep_speed": 0.0}][trial % 4]
+        kw = dict(d_min=1.0, a_max=a_max, dt=0.1, engine="compiled", **options)
+        one_call = robust_law(positions, velocities, nominal, **kw)
+        general = robust_law(positions, velocities, nominal, non_cooperative=np.zeros(positions.shape[:-1], bool), **kw)
+        for field in ("accelerations", "nominal", "active", "engaged", "threats"):
+            a, b = getattr(one_call, field), getattr(general, field)
+            assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes(), (trial, field)
+        assert type(one_call.regions) is type(general.regions)
+        if hasattr(general.regions, "capsules"):
+            drawn, expected = one_call.regions.capsules(), general.regions.capsules()
+            for field in ("copy", "start", "end", "radius", "pair_copy", "pairs"):
+                assert np.array_equal(getattr(drawn, field), getattr(expected, field)), (trial, field)
+        engaged += int(general.engaged.sum())
+    assert engaged > 50  # the states keep the certificate busy
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, 2e5])
+def test_the_one_call_planar_path_refuses_bad_positions(bad):
+    # Its positions' check is the general path's (shield.robust.options.check_positions): the same ValueError naming
+    # the positions, and no output.
+    positions = np.random.default_rng(0).normal(0.0, 4.0, (5, 2))
+    positions[3, 1] = bad
+    messages = []
+    for extra in ({}, {"non_cooperative": np.zeros(5, bool)}):
+        with pytest.raises(ValueError, match="positions") as error:
+            robust_law(positions, np.zeros((5, 2)), np.zeros((5, 2)), d_min=1.0, a_max=1.0, dt=0.1, engine="compiled",
+                       **extra)
+        messages.append(str(error.value))
+    assert messages[0] == messages[1]
+
+
+def test_the_timed_certificates_compiled_front_gives_the_numpy_bits():
+    # certificate="timed" on the compiled engine runs its steps up to the choice as one compiled pass
+    # (shield.robust.compiled.timed_front) on planar exact states: byte for byte the numpy engine's outputs, with pairs
+    # that recover, the creep rule on and off, and a speed limit (which the front does not read: the steer is limited).
+    rng = np.random.default_rng(6)
+    for trial in range(120):
+        positions, velocities, nominal, a_max = _fuzzed_state(rng, trial)
+        options = [{}, {"keep_moving": False, "creep_speed": 0.0}, {"v_max": 3.0}, {"creep_speed": 2.0}][trial % 4]
+        kw = dict(d_min=1.0, a_max=a_max, dt=0.1, certificate="timed", **options)
+        compiled_result = robust_law(positions, velocities, nominal, engine="compiled", **kw)
+        numpy_result = robust_law(positions, velocities, nominal, engine="numpy", **kw)
+        for field in ("accelerations", "nominal", "active", "engaged", "threats"):
+            a, b = getattr(compiled_result, field), getattr(numpy_result, field)
+            assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes(), (trial, field)
+
+
 @pytest.mark.parametrize("certificate", ["stopping", "timed"])
 def test_mirrored_ties_are_broken_by_the_vehicles_parity(certificate):
     # A vehicle at 0.5 m/s straight at a vehicle at rest 2.1 m ahead, aiming at its own nominal (turn 0): the
