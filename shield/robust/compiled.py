@@ -43,7 +43,10 @@ column) until the first certified one and those tied with it are known, not all 
 stops at its first failing pair.
 
 The time-aware certificate (:mod:`shield.robust.timed`) has its own compiled form here too,
-:func:`timed_certified` and :func:`timed_choice` (that module's docstring, "Engines").
+:func:`timed_front` (its steps up to the choice, planar exact states), :func:`timed_certified` and
+:func:`timed_choice` (that module's docstring, "Engines"). The stopping certificate's common planar case (exact
+states, no ``v_max``, no non-cooperative vehicles) runs as one call, :func:`planar_law`, checks and projection
+included (docs/robust-selection.md, 2026-12-24, "The compiled engine's Python layer cut").
 
 Points are complex ``x + iy``, as in :mod:`shield.robust.stopping`; every array is flat ``(M,)`` over
 ``B`` batch rows of ``n`` vehicles (row ``i // n``).
@@ -748,6 +751,101 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, positi
 _timed_choose = _jit(_timed_choose)
 
 
+def _timed_front(position, velocity, steer, a_max, n, d_min, dt, slack, recover_speed, creep_speed,
+                 max_steps):  # pragma: no cover - compiled
+    # shield.robust.timed.timed_law up to the choice, planar, exact states, no ground (timed_front's docstring): the
+    # same primitives in the same order, so the same bits.
+    m = position.size
+    speed = np.empty(m)
+    reaches = np.empty(m)
+    for i in range(m):
+        speed[i] = modulus_kernel(velocity[i])
+        a = a_max[i]
+        # shield.robust.timed.reach, sum for sum
+        stopping = stopping_length_kernel(speed[i] + a * dt, a, dt)
+        reaches[i] = (speed[i] * dt + a * (0.5 * dt * dt) + stopping + tube_kernel(np.inf, speed[i], a, dt, 0.0, 0.0)
+                      + a * (dt * dt / 8.0) + 1e-6)
+    batch = np.arange(m) // n if m > n else np.zeros(0, dtype=np.int64)
+    k, l = _candidate_pairs(position, reaches, batch, d_min)
+    src = np.concatenate((k, l))
+    dst = np.concatenate((l, k))
+    pairs = src.size
+    recovering = np.zeros(pairs, dtype=np.bool_)
+    threats = np.zeros(m, dtype=np.int64)
+    active = np.zeros(m, dtype=np.bool_)
+    if pairs == 0:
+        return src, dst, recovering, 1, threats, active
+    # shield.robust.timed.recovering_pairs (exact states)
+    threshold = d_min + slack
+    for q in range(pairs):
+        i, j = src[q], dst[q]
+        away = position[i] - position[j]
+        gap = modulus_kernel(away)
+        if gap < threshold:
+            recovering[q] = True
+            if gap >= d_min:  # may still hold T: a pair whose vehicles close on each other does not recover
+                u = unit_kernel(away, 0.0)
+                recovering[q] = not (along_kernel(velocity[i], u) < -slack or along_kernel(velocity[j], u) > slack)
+    # shield.robust.timed.braking_steps
+    most = -np.inf
+    for q in range(pairs):
+        i = src[q]
+        most = max(most, np.ceil((speed[i] + a_max[i] * dt) / (a_max[i] * dt)))
+    steps = int(min(most + 2, max_steps))
+    for q in range(pairs):
+        i, j = src[q], dst[q]
+        if recovering[q]:
+            ok = recovers_kernel(position[i] - position[j], velocity[i], a_max[i], steer[i], i < j, dt, recover_speed,
+                                 slack)
+        else:
+            ok = timed_pass_kernel(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j], 0.0, 0.0,
+                                   steer[i], dt, d_min, slack, steps, 0)
+        if not ok:
+            threats[i] += 1
+    for i in range(m):
+        active[i] = threats[i] > 0
+    if creep_speed > 0:
+        # The creep rule on the stopping certificate's avoid sets (shield.robust.timed.timed_law).
+        rho = np.empty(m)
+        end = np.empty(m, dtype=np.complex128)
+        for i in range(m):
+            rho[i] = rho_kernel(speed[i], a_max[i], dt)
+            end[i] = segment_end_kernel(position[i], velocity[i], corridor_length_kernel(speed[i], a_max[i], dt))
+        inside = np.zeros(m, dtype=np.bool_)
+        for q in range(pairs):
+            i, j = src[q], dst[q]
+            if scalar_segment_distance(position[i], end[i], position[j], end[j]) < d_min + rho[i] + rho[j]:
+                inside[i] = True
+        for i in range(m):
+            active[i] |= inside[i] and speed[i] < creep_speed
+    return src, dst, recovering, steps, threats, active
+
+
+_timed_front = _jit(_timed_front)
+
+
+def timed_front(position, velocity, steer, a_max, n: int, *, d_min: float, dt: float, slack: float,
+                recover_speed: float, creep_speed: float, max_steps: int):
+    """:func:`shield.robust.timed.timed_law` up to the choice, as one compiled call, for planar exact states without a
+    ground (``engine="compiled"``): bit for bit what its numpy steps give there.
+
+    Args:
+        position, velocity, steer: ``(M,)`` complex, m, m/s, m/s^2; a_max: ``(M,)`` m/s^2; n: vehicles per row.
+        d_min: m; dt: s; slack: m; recover_speed, creep_speed: m/s; max_steps: the most braking steps measured
+            (:data:`shield.robust.timed.MAX_BRAKING_STEPS`).
+
+    Returns:
+        ``(src, dst, recovering, steps, threats, active)``: the directed pairs ``(Q,)`` int64, which recover ``(Q,)``
+        bool, the braking steps to measure, the neighbours against which each vehicle's ``steer`` fails ``(M,)``
+        int64, and the vehicles that choose ``(M,)`` bool (before the creep rule's pairs, after its own).
+    """
+    return _timed_front(np.ascontiguousarray(position, dtype=np.complex128),
+                        np.ascontiguousarray(velocity, dtype=np.complex128),
+                        np.ascontiguousarray(steer, dtype=np.complex128), np.ascontiguousarray(a_max, dtype=float),
+                        int(n), float(d_min), float(dt), float(slack), float(recover_speed), float(creep_speed),
+                        int(max_steps))
+
+
 def timed_certified(src, dst, inputs, position, velocity, a_max, dt: float, d_min: float, slack: float,
                     steps: int, r_p=None, r_v=None) -> np.ndarray:
     """:func:`shield.robust.timed.timed_certified`, compiled: the same ``(Q, C)`` result, bit for bit (one scalar
@@ -1188,18 +1286,122 @@ def compiled_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: floa
         ``(M,)`` complex; where the rule chose the input ``(M,)`` bool; threats per vehicle
         ``(M,)`` int64; the threat pairs ``(T,)``; and the law's per-vehicle arrays for its regions.
     """
-    limit = np.full(position.size, -1.0) if v_max is None else np.broadcast_to(
-        np.asarray(v_max, dtype=float), position.shape).astype(float)
-    return _law(position, velocity, np.ascontiguousarray(steer), np.ascontiguousarray(a_max, dtype=float), limit, int(n),
-                float(d_min), float(dt), right_of_way_turn(turn), bool(keep_moving), float(creep_speed),
-                float(recover_speed), np.ascontiguousarray(fan, dtype=np.complex128), float(slack),
-                _flat(owners, np.int64), _flat(blur, float), _flat(rho_speed, float), bool(separate),
-                bool(separate_moving), _flat(free, np.bool_))
+    return _law(position, velocity, np.ascontiguousarray(steer), np.ascontiguousarray(a_max, dtype=float),
+                speed_limits(v_max, position.shape), int(n), float(d_min), float(dt), turn_factor(turn),
+                bool(keep_moving), float(creep_speed), float(recover_speed),
+                np.ascontiguousarray(fan, dtype=np.complex128), float(slack), _flat(owners, np.int64),
+                _flat(blur, float), _flat(rho_speed, float), bool(separate), bool(separate_moving),
+                _flat(free, np.bool_))
+
+
+#: The empty arrays the loops read as "not given" (:func:`_flat` of None), one per dtype: the loops only read them,
+#: so one of each serves every call (a law call at N = 200 made four of them for nothing).
+_NOT_GIVEN = {np.dtype(dtype): np.zeros(0, dtype=dtype) for dtype in (np.int64, float, np.bool_)}
 
 
 def _flat(values, dtype) -> np.ndarray:
     """``values`` as a contiguous 1-D array of ``dtype``; empty for None (what the loop reads as "not given")."""
-    return np.zeros(0, dtype=dtype) if values is None else np.ascontiguousarray(values, dtype=dtype).reshape(-1)
+    return _NOT_GIVEN[np.dtype(dtype)] if values is None else np.ascontiguousarray(values, dtype=dtype).reshape(-1)
+
+
+def speed_limits(v_max, shape) -> np.ndarray:
+    """The loops' per-vehicle speed limits, ``shape`` (``(M,)``) m/s, from the law's ``v_max`` (None, a scalar or
+    ``(M,)``): ``-1`` for no limit (:func:`limited_kernel`). A fresh array each call (its caller may keep it)."""
+    if v_max is None:
+        return np.full(shape, -1.0)
+    return np.broadcast_to(np.asarray(v_max, dtype=float), shape).astype(float)
+
+
+#: The right-of-way factors of the turns seen so far, by the turn's exact bits (:func:`float.hex`: ``-0.0`` is not
+#: ``0.0``), so that a law call does not evaluate a complex exponential each step.
+_TURN_FACTORS: dict[str, complex] = {}
+
+
+def turn_factor(turn) -> complex:
+    """:func:`right_of_way_turn` of ``turn``, kept by its bits (the same value, computed once per turn)."""
+    key = float(turn).hex()
+    factor = _TURN_FACTORS.get(key)
+    if factor is None:
+        if len(_TURN_FACTORS) > 64:  # a caller sweeping turns: do not grow without bound
+            _TURN_FACTORS.clear()
+        factor = _TURN_FACTORS[key] = right_of_way_turn(turn)
+    return factor
+
+
+def _planar_call(positions, velocities, nominal, length, a_max, n, d_min, dt, rotation, keep_moving, creep_speed,
+                 recover_speed, fan, slack, separate, separate_moving, position_range):  # pragma: no cover - compiled
+    # The whole planar law call on exact states without a speed limit (planar_law): the positions' check, the complex
+    # points, the nominal's projection onto the disk, the loop (_law) and where the applied input differs from it.
+    m = positions.shape[0]
+    worst = 0.0  # the largest coordinate magnitude; NaN as soon as one is NaN (shield.robust.options.check_positions)
+    for i in range(m):
+        for c in range(2):
+            x = abs(positions[i, c])
+            if x != x:
+                worst = x
+                break
+            worst = max(worst, x)
+        if worst != worst:
+            break
+    empty_int = np.zeros(0, dtype=np.int64)
+    empty_point = np.zeros(0, dtype=np.complex128)
+    if not worst <= position_range:  # the caller refuses it: nothing is computed on such positions
+        return (worst, empty_point, empty_point, np.zeros(0, dtype=np.bool_), np.zeros(0, dtype=np.bool_), empty_int,
+                empty_int, empty_int, empty_point, empty_point, np.zeros(0), empty_point, empty_point)
+    position = np.empty(m, dtype=np.complex128)
+    velocity = np.empty(m, dtype=np.complex128)
+    steer = np.empty(m, dtype=np.complex128)
+    for i in range(m):
+        position[i] = complex(positions[i, 0], positions[i, 1])
+        velocity[i] = complex(velocities[i, 0], velocities[i, 1])
+        # ca_env.dynamics.project_to_disk on complex points, operation for operation: its scale is a_max / |a| outside
+        # the disk, else 1 (|a| is numpy's, `length`), and numpy multiplies the point by it as by the complex number
+        # scale + 0i: (x s - y 0) + (x 0 + y s) i (so the signs of zero parts come out as there).
+        scale = a_max[i] / length[i] if length[i] > a_max[i] else 1.0
+        x, y = nominal[i, 0], nominal[i, 1]
+        steer[i] = complex(x * scale - y * 0.0, x * 0.0 + y * scale)
+    no_limit = np.full(m, -1.0)
+    result, active, threats, k, l, coast_end, corridor_end, rho = _law(
+        position, velocity, steer, a_max, no_limit, n, d_min, dt, rotation, keep_moving, creep_speed, recover_speed,
+        fan, slack, empty_int, np.zeros(0), np.zeros(0), separate, separate_moving, np.zeros(0, dtype=np.bool_))
+    overridden = np.empty(m, dtype=np.bool_)
+    for i in range(m):
+        overridden[i] = result[i] != steer[i]
+    return (worst, result, steer, overridden, active, threats, k, l, coast_end, corridor_end, rho, position, velocity)
+
+
+_planar_call = _jit(_planar_call)
+
+
+def planar_law(positions, velocities, nominal, a_max, n: int, *, d_min: float, dt: float, turn: float,
+               keep_moving: bool, creep_speed: float, recover_speed: float, fan: np.ndarray, slack: float,
+               separate: bool, separate_moving: bool, position_range: float):
+    """The stopping certificate's whole planar law call on exact states without a speed limit, as one compiled call:
+    what :func:`shield.robust.law.run_law` does around :func:`compiled_law` (the positions' range check, the complex
+    points, the nominal's projection onto the disk of :func:`ca_env.dynamics.project_to_disk`, where the applied
+    input differs from it), bit for bit, without its dozen numpy calls.
+
+    Args:
+        positions, velocities, nominal: ``(M, 2)`` float, m, m/s, m/s^2 (``M = B n``).
+        a_max: ``(M,)`` m/s^2.
+        n, d_min, dt, turn, keep_moving, creep_speed, recover_speed, fan, slack, separate, separate_moving: as in
+            :func:`compiled_law`.
+        position_range: m, the largest coordinate magnitude accepted (:data:`shield.robust.options.POSITION_RANGE`).
+
+    Returns:
+        ``(worst, result, steer, overridden, active, threats, k, l, coast_end, corridor_end, rho, position,
+        velocity)``: the positions' largest coordinate magnitude (NaN if one is NaN; beyond ``position_range`` the
+        other entries are empty and nothing was computed); the applied and the projected inputs ``(M,)`` complex;
+        where they differ and where the rule chose the input ``(M,)`` bool; then as :func:`compiled_law`, and the
+        complex points.
+    """
+    nominal = np.ascontiguousarray(nominal, dtype=float)
+    length = np.abs(nominal.view(np.complex128)[:, 0])  # numpy's modulus, as project_to_disk takes it
+    return _planar_call(np.ascontiguousarray(positions, dtype=float), np.ascontiguousarray(velocities, dtype=float),
+                        nominal, length, np.ascontiguousarray(a_max, dtype=float), int(n), float(d_min), float(dt),
+                        turn_factor(turn), bool(keep_moving), float(creep_speed), float(recover_speed),
+                        np.ascontiguousarray(fan, dtype=np.complex128), float(slack), bool(separate),
+                        bool(separate_moving), float(position_range))
 
 
 # ---------------------------------------------------------------- the primitives in D dimensions
