@@ -189,16 +189,12 @@ def test_bad_3d_arrays_are_refused_naming_the_argument(change, match):
 
 
 @pytest.mark.parametrize("options, match", [
-    ({"separate": True}, "separate is planar"),
-    ({"separate_moving": True}, "separate_moving is planar"),
-    ({"non_cooperative": (True, False, False)}, "non_cooperative is planar"),
+    ({"non_cooperative": (True, False)}, "non_cooperative"),
     ({"v_max": -1.0}, "v_max"),
     ({"v_max": [1.0, 2.0]}, "v_max"),
 ])
 def test_planar_options_and_bad_options_are_refused_in_one_line(options, match):
     for engine in ("numpy", "compiled"):
-        if engine == "compiled" and ("separate" in options or "separate_moving" in options):
-            continue
         with pytest.raises(ValueError, match=match) as error:
             robust_law(*_state(), d_min=D_MIN, a_max=A_MAX, dt=DT, engine=engine, **options)
         assert "\n" not in str(error.value)
@@ -210,8 +206,11 @@ def test_bad_3d_starts_and_a_vertical_speed_limit_are_refused():
         certified_start(positions, np.full((3, 3), np.inf), d_min=D_MIN, a_max=A_MAX, dt=DT)
     with pytest.raises(ValueError, match="positions"):
         certified_start(np.zeros((3, 5)), np.zeros((3, 5)), d_min=D_MIN, a_max=A_MAX, dt=DT)
-    with pytest.raises(ValueError, match="v_max_z"):
-        Shield.for_config("robust", EnvConfig(n_agents=4, dim=3, v_max=3.0, v_max_z=1.0))
+    # A vertical speed limit is bound on exact states (tests/test_separation_three_d.py) and refused on received views.
+    from ca_env.comms import CONDITION_PRESETS
+    with pytest.raises(ValueError, match="v_max_z.*exact states"):
+        Shield.for_config("robust", EnvConfig(n_agents=4, dim=3, v_max=3.0, v_max_z=1.0, **CONDITION_PRESETS["starmac"]))
+    assert Shield.for_config("robust", EnvConfig(n_agents=4, dim=3, v_max=3.0, v_max_z=1.0)).options["v_max_z"] == 1.0
 
 
 def test_random_bad_3d_values_never_pass_a_nominal_through():
@@ -232,8 +231,9 @@ def test_the_claim_says_how_the_ellipsoid_is_honoured():
     assert Shield.for_config("robust", tall).d_min == 3.0 == tall.separation_radius
     reason = compensated_claim(tall, d_min=2.0)
     assert "ellipsoid" in reason and "3 m" in reason
-    assert "v_max_z" in compensated_claim(EnvConfig(n_agents=4, dim=3, v_max=3.0, v_max_z=1.0))
-    assert "planar" in compensated_claim(EnvConfig(n_agents=4, dim=3), separate_moving=True)
+    assert "v_max_z" in compensated_claim(EnvConfig(n_agents=4, dim=3, v_max=3.0, v_max_z=1.0), v_max_z=None)
+    assert compensated_claim(EnvConfig(n_agents=4, dim=3, v_max=3.0, v_max_z=1.0)) is None  # the law given the env's
+    assert compensated_claim(EnvConfig(n_agents=4, dim=3), separate_moving=True) is None  # shield.separation in D
     with pytest.raises(ValueError, match="compensated_claim: d_min"):
         compensated_claim(tall, d_min=-1.0)
 

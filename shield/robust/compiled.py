@@ -3,8 +3,9 @@
 It covers every option of the law, on exact states and on the receiver rows of
 :func:`shield.robust.robust_view_law` (received views, with their blur), ``v_max``, ``separate``,
 ``separate_moving`` and non-cooperative vehicles included (the separating rules: :func:`separates_kernel`,
-:func:`cone_separates_kernel`; the rays of non-cooperative vehicles: :func:`ray_end_kernel`, :func:`ray_length`;
-planar, since 2026-12-24). Its steps, their order and every comparison are those of
+:func:`cone_separates_kernel`, in space :func:`separates_d_kernel`, :func:`cone_separates_d_kernel`; the rays of
+non-cooperative vehicles: :func:`ray_end_kernel`, :func:`ray_length`, in space :func:`ray_end_d_kernel`,
+:func:`ray_length_d`; since 2026-12-24). Its steps, their order and every comparison are those of
 :class:`shield.robust.stopping.StoppingCertificate`, the numpy form (the default); ``tests/test_robust_compiled.py``
 holds the two together. What changes is the cost: numpy spends about a hundred calls of a few
 microseconds each on every law call, whatever N is, and at N = 200 those calls, not the
@@ -42,7 +43,10 @@ column) until the first certified one and those tied with it are known, not all 
 stops at its first failing pair.
 
 The time-aware certificate (:mod:`shield.robust.timed`) has its own compiled form here too,
-:func:`timed_certified` and :func:`timed_choice` (that module's docstring, "Engines").
+:func:`timed_front` (its steps up to the choice, planar exact states), :func:`timed_certified` and
+:func:`timed_choice` (that module's docstring, "Engines"). The stopping certificate's common planar case (exact
+states, no ``v_max``, no non-cooperative vehicles) runs as one call, :func:`planar_law`, checks and projection
+included (docs/robust-selection.md, 2026-12-24, "The compiled engine's Python layer cut").
 
 Points are complex ``x + iy``, as in :mod:`shield.robust.stopping`; every array is flat ``(M,)`` over
 ``B`` batch rows of ``n`` vehicles (row ``i // n``).
@@ -454,8 +458,8 @@ for _name in ("divided_kernel", "stopping_length_kernel", "corridor_length_kerne
 _stopping_length = stopping_length_kernel  # the timed kernels' name for it
 
 
-# The robust law's separating rules (options ``separate`` and ``separate_moving``), planar, under the stopping
-# certificate: one scalar primitive each, which the planar loop (_law) calls compiled and the numpy engine
+# The robust law's separating rules (options ``separate`` and ``separate_moving``), planar (their D-dimensional twins
+# are below, with the other D kernels), under the stopping certificate: one scalar primitive each, which the planar loop (_law) calls compiled and the numpy engine
 # (shield.robust.stopping) and shield.separation.cone_separates call as ufuncs (PRIMITIVES below).
 
 
@@ -745,6 +749,101 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, positi
 
 
 _timed_choose = _jit(_timed_choose)
+
+
+def _timed_front(position, velocity, steer, a_max, n, d_min, dt, slack, recover_speed, creep_speed,
+                 max_steps):  # pragma: no cover - compiled
+    # shield.robust.timed.timed_law up to the choice, planar, exact states, no ground (timed_front's docstring): the
+    # same primitives in the same order, so the same bits.
+    m = position.size
+    speed = np.empty(m)
+    reaches = np.empty(m)
+    for i in range(m):
+        speed[i] = modulus_kernel(velocity[i])
+        a = a_max[i]
+        # shield.robust.timed.reach, sum for sum
+        stopping = stopping_length_kernel(speed[i] + a * dt, a, dt)
+        reaches[i] = (speed[i] * dt + a * (0.5 * dt * dt) + stopping + tube_kernel(np.inf, speed[i], a, dt, 0.0, 0.0)
+                      + a * (dt * dt / 8.0) + 1e-6)
+    batch = np.arange(m) // n if m > n else np.zeros(0, dtype=np.int64)
+    k, l = _candidate_pairs(position, reaches, batch, d_min)
+    src = np.concatenate((k, l))
+    dst = np.concatenate((l, k))
+    pairs = src.size
+    recovering = np.zeros(pairs, dtype=np.bool_)
+    threats = np.zeros(m, dtype=np.int64)
+    active = np.zeros(m, dtype=np.bool_)
+    if pairs == 0:
+        return src, dst, recovering, 1, threats, active
+    # shield.robust.timed.recovering_pairs (exact states)
+    threshold = d_min + slack
+    for q in range(pairs):
+        i, j = src[q], dst[q]
+        away = position[i] - position[j]
+        gap = modulus_kernel(away)
+        if gap < threshold:
+            recovering[q] = True
+            if gap >= d_min:  # may still hold T: a pair whose vehicles close on each other does not recover
+                u = unit_kernel(away, 0.0)
+                recovering[q] = not (along_kernel(velocity[i], u) < -slack or along_kernel(velocity[j], u) > slack)
+    # shield.robust.timed.braking_steps
+    most = -np.inf
+    for q in range(pairs):
+        i = src[q]
+        most = max(most, np.ceil((speed[i] + a_max[i] * dt) / (a_max[i] * dt)))
+    steps = int(min(most + 2, max_steps))
+    for q in range(pairs):
+        i, j = src[q], dst[q]
+        if recovering[q]:
+            ok = recovers_kernel(position[i] - position[j], velocity[i], a_max[i], steer[i], i < j, dt, recover_speed,
+                                 slack)
+        else:
+            ok = timed_pass_kernel(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j], 0.0, 0.0,
+                                   steer[i], dt, d_min, slack, steps, 0)
+        if not ok:
+            threats[i] += 1
+    for i in range(m):
+        active[i] = threats[i] > 0
+    if creep_speed > 0:
+        # The creep rule on the stopping certificate's avoid sets (shield.robust.timed.timed_law).
+        rho = np.empty(m)
+        end = np.empty(m, dtype=np.complex128)
+        for i in range(m):
+            rho[i] = rho_kernel(speed[i], a_max[i], dt)
+            end[i] = segment_end_kernel(position[i], velocity[i], corridor_length_kernel(speed[i], a_max[i], dt))
+        inside = np.zeros(m, dtype=np.bool_)
+        for q in range(pairs):
+            i, j = src[q], dst[q]
+            if scalar_segment_distance(position[i], end[i], position[j], end[j]) < d_min + rho[i] + rho[j]:
+                inside[i] = True
+        for i in range(m):
+            active[i] |= inside[i] and speed[i] < creep_speed
+    return src, dst, recovering, steps, threats, active
+
+
+_timed_front = _jit(_timed_front)
+
+
+def timed_front(position, velocity, steer, a_max, n: int, *, d_min: float, dt: float, slack: float,
+                recover_speed: float, creep_speed: float, max_steps: int):
+    """:func:`shield.robust.timed.timed_law` up to the choice, as one compiled call, for planar exact states without a
+    ground (``engine="compiled"``): bit for bit what its numpy steps give there.
+
+    Args:
+        position, velocity, steer: ``(M,)`` complex, m, m/s, m/s^2; a_max: ``(M,)`` m/s^2; n: vehicles per row.
+        d_min: m; dt: s; slack: m; recover_speed, creep_speed: m/s; max_steps: the most braking steps measured
+            (:data:`shield.robust.timed.MAX_BRAKING_STEPS`).
+
+    Returns:
+        ``(src, dst, recovering, steps, threats, active)``: the directed pairs ``(Q,)`` int64, which recover ``(Q,)``
+        bool, the braking steps to measure, the neighbours against which each vehicle's ``steer`` fails ``(M,)``
+        int64, and the vehicles that choose ``(M,)`` bool (before the creep rule's pairs, after its own).
+    """
+    return _timed_front(np.ascontiguousarray(position, dtype=np.complex128),
+                        np.ascontiguousarray(velocity, dtype=np.complex128),
+                        np.ascontiguousarray(steer, dtype=np.complex128), np.ascontiguousarray(a_max, dtype=float),
+                        int(n), float(d_min), float(dt), float(slack), float(recover_speed), float(creep_speed),
+                        int(max_steps))
 
 
 def timed_certified(src, dst, inputs, position, velocity, a_max, dt: float, d_min: float, slack: float,
@@ -1187,18 +1286,122 @@ def compiled_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: floa
         ``(M,)`` complex; where the rule chose the input ``(M,)`` bool; threats per vehicle
         ``(M,)`` int64; the threat pairs ``(T,)``; and the law's per-vehicle arrays for its regions.
     """
-    limit = np.full(position.size, -1.0) if v_max is None else np.broadcast_to(
-        np.asarray(v_max, dtype=float), position.shape).astype(float)
-    return _law(position, velocity, np.ascontiguousarray(steer), np.ascontiguousarray(a_max, dtype=float), limit, int(n),
-                float(d_min), float(dt), right_of_way_turn(turn), bool(keep_moving), float(creep_speed),
-                float(recover_speed), np.ascontiguousarray(fan, dtype=np.complex128), float(slack),
-                _flat(owners, np.int64), _flat(blur, float), _flat(rho_speed, float), bool(separate),
-                bool(separate_moving), _flat(free, np.bool_))
+    return _law(position, velocity, np.ascontiguousarray(steer), np.ascontiguousarray(a_max, dtype=float),
+                speed_limits(v_max, position.shape), int(n), float(d_min), float(dt), turn_factor(turn),
+                bool(keep_moving), float(creep_speed), float(recover_speed),
+                np.ascontiguousarray(fan, dtype=np.complex128), float(slack), _flat(owners, np.int64),
+                _flat(blur, float), _flat(rho_speed, float), bool(separate), bool(separate_moving),
+                _flat(free, np.bool_))
+
+
+#: The empty arrays the loops read as "not given" (:func:`_flat` of None), one per dtype: the loops only read them,
+#: so one of each serves every call (a law call at N = 200 made four of them for nothing).
+_NOT_GIVEN = {np.dtype(dtype): np.zeros(0, dtype=dtype) for dtype in (np.int64, float, np.bool_)}
 
 
 def _flat(values, dtype) -> np.ndarray:
     """``values`` as a contiguous 1-D array of ``dtype``; empty for None (what the loop reads as "not given")."""
-    return np.zeros(0, dtype=dtype) if values is None else np.ascontiguousarray(values, dtype=dtype).reshape(-1)
+    return _NOT_GIVEN[np.dtype(dtype)] if values is None else np.ascontiguousarray(values, dtype=dtype).reshape(-1)
+
+
+def speed_limits(v_max, shape) -> np.ndarray:
+    """The loops' per-vehicle speed limits, ``shape`` (``(M,)``) m/s, from the law's ``v_max`` (None, a scalar or
+    ``(M,)``): ``-1`` for no limit (:func:`limited_kernel`). A fresh array each call (its caller may keep it)."""
+    if v_max is None:
+        return np.full(shape, -1.0)
+    return np.broadcast_to(np.asarray(v_max, dtype=float), shape).astype(float)
+
+
+#: The right-of-way factors of the turns seen so far, by the turn's exact bits (:func:`float.hex`: ``-0.0`` is not
+#: ``0.0``), so that a law call does not evaluate a complex exponential each step.
+_TURN_FACTORS: dict[str, complex] = {}
+
+
+def turn_factor(turn) -> complex:
+    """:func:`right_of_way_turn` of ``turn``, kept by its bits (the same value, computed once per turn)."""
+    key = float(turn).hex()
+    factor = _TURN_FACTORS.get(key)
+    if factor is None:
+        if len(_TURN_FACTORS) > 64:  # a caller sweeping turns: do not grow without bound
+            _TURN_FACTORS.clear()
+        factor = _TURN_FACTORS[key] = right_of_way_turn(turn)
+    return factor
+
+
+def _planar_call(positions, velocities, nominal, length, a_max, n, d_min, dt, rotation, keep_moving, creep_speed,
+                 recover_speed, fan, slack, separate, separate_moving, position_range):  # pragma: no cover - compiled
+    # The whole planar law call on exact states without a speed limit (planar_law): the positions' check, the complex
+    # points, the nominal's projection onto the disk, the loop (_law) and where the applied input differs from it.
+    m = positions.shape[0]
+    worst = 0.0  # the largest coordinate magnitude; NaN as soon as one is NaN (shield.robust.options.check_positions)
+    for i in range(m):
+        for c in range(2):
+            x = abs(positions[i, c])
+            if x != x:
+                worst = x
+                break
+            worst = max(worst, x)
+        if worst != worst:
+            break
+    empty_int = np.zeros(0, dtype=np.int64)
+    empty_point = np.zeros(0, dtype=np.complex128)
+    if not worst <= position_range:  # the caller refuses it: nothing is computed on such positions
+        return (worst, empty_point, empty_point, np.zeros(0, dtype=np.bool_), np.zeros(0, dtype=np.bool_), empty_int,
+                empty_int, empty_int, empty_point, empty_point, np.zeros(0), empty_point, empty_point)
+    position = np.empty(m, dtype=np.complex128)
+    velocity = np.empty(m, dtype=np.complex128)
+    steer = np.empty(m, dtype=np.complex128)
+    for i in range(m):
+        position[i] = complex(positions[i, 0], positions[i, 1])
+        velocity[i] = complex(velocities[i, 0], velocities[i, 1])
+        # ca_env.dynamics.project_to_disk on complex points, operation for operation: its scale is a_max / |a| outside
+        # the disk, else 1 (|a| is numpy's, `length`), and numpy multiplies the point by it as by the complex number
+        # scale + 0i: (x s - y 0) + (x 0 + y s) i (so the signs of zero parts come out as there).
+        scale = a_max[i] / length[i] if length[i] > a_max[i] else 1.0
+        x, y = nominal[i, 0], nominal[i, 1]
+        steer[i] = complex(x * scale - y * 0.0, x * 0.0 + y * scale)
+    no_limit = np.full(m, -1.0)
+    result, active, threats, k, l, coast_end, corridor_end, rho = _law(
+        position, velocity, steer, a_max, no_limit, n, d_min, dt, rotation, keep_moving, creep_speed, recover_speed,
+        fan, slack, empty_int, np.zeros(0), np.zeros(0), separate, separate_moving, np.zeros(0, dtype=np.bool_))
+    overridden = np.empty(m, dtype=np.bool_)
+    for i in range(m):
+        overridden[i] = result[i] != steer[i]
+    return (worst, result, steer, overridden, active, threats, k, l, coast_end, corridor_end, rho, position, velocity)
+
+
+_planar_call = _jit(_planar_call)
+
+
+def planar_law(positions, velocities, nominal, a_max, n: int, *, d_min: float, dt: float, turn: float,
+               keep_moving: bool, creep_speed: float, recover_speed: float, fan: np.ndarray, slack: float,
+               separate: bool, separate_moving: bool, position_range: float):
+    """The stopping certificate's whole planar law call on exact states without a speed limit, as one compiled call:
+    what :func:`shield.robust.law.run_law` does around :func:`compiled_law` (the positions' range check, the complex
+    points, the nominal's projection onto the disk of :func:`ca_env.dynamics.project_to_disk`, where the applied
+    input differs from it), bit for bit, without its dozen numpy calls.
+
+    Args:
+        positions, velocities, nominal: ``(M, 2)`` float, m, m/s, m/s^2 (``M = B n``).
+        a_max: ``(M,)`` m/s^2.
+        n, d_min, dt, turn, keep_moving, creep_speed, recover_speed, fan, slack, separate, separate_moving: as in
+            :func:`compiled_law`.
+        position_range: m, the largest coordinate magnitude accepted (:data:`shield.robust.options.POSITION_RANGE`).
+
+    Returns:
+        ``(worst, result, steer, overridden, active, threats, k, l, coast_end, corridor_end, rho, position,
+        velocity)``: the positions' largest coordinate magnitude (NaN if one is NaN; beyond ``position_range`` the
+        other entries are empty and nothing was computed); the applied and the projected inputs ``(M,)`` complex;
+        where they differ and where the rule chose the input ``(M,)`` bool; then as :func:`compiled_law`, and the
+        complex points.
+    """
+    nominal = np.ascontiguousarray(nominal, dtype=float)
+    length = np.abs(nominal.view(np.complex128)[:, 0])  # numpy's modulus, as project_to_disk takes it
+    return _planar_call(np.ascontiguousarray(positions, dtype=float), np.ascontiguousarray(velocities, dtype=float),
+                        nominal, length, np.ascontiguousarray(a_max, dtype=float), int(n), float(d_min), float(dt),
+                        turn_factor(turn), bool(keep_moving), float(creep_speed), float(recover_speed),
+                        np.ascontiguousarray(fan, dtype=np.complex128), float(slack), bool(separate),
+                        bool(separate_moving), float(position_range))
 
 
 # ---------------------------------------------------------------- the primitives in D dimensions
@@ -1336,6 +1539,31 @@ def limited_d_kernel(velocity, acceleration, v_max, a_max, dt, out):  # pragma: 
     to_disk_d_kernel(end, a_max, out)
 
 
+def limited_box_d_kernel(velocity, acceleration, v_max, v_max_z, a_max, dt, out):  # pragma: no cover - compiled
+    """:func:`ca_env.dynamics.speed_limited` under the cylinder ``|v_xy| <= v_max`` (``v_max < 0``: no horizontal
+    limit), ``|v_z| <= v_max_z`` (the env's ``v_max_z``; docs/robust-law.md, "A vertical speed limit") on one vehicle in
+    space, into ``out``: the input itself where ``v + a dt`` stays in the cylinder within a relative 1e-9, else
+    ``(P(v + a dt) - v) / dt`` projected onto ``|a| <= a_max``, ``P`` the projection onto the cylinder (the disk's
+    and the interval's apart)."""
+    size = velocity.size
+    end = np.empty(size)
+    for k in range(size):
+        end[k] = velocity[k] + acceleration[k] * dt
+    across = np.hypot(end[0], end[1])
+    over_across = v_max >= 0.0 and across > v_max * (1.0 + 1e-9)
+    if not over_across and not abs(end[size - 1]) > v_max_z * (1.0 + 1e-9):
+        for k in range(size):
+            out[k] = acceleration[k]
+        return
+    if over_across:
+        scale = v_max / max(across, 1e-300)
+        end[0], end[1] = end[0] * scale, end[1] * scale
+    end[size - 1] = min(max(end[size - 1], -v_max_z), v_max_z)
+    for k in range(size):
+        end[k] = (end[k] - velocity[k]) / dt
+    to_disk_d_kernel(end, a_max, out)
+
+
 def brake_d_kernel(velocity, a_max, dt, out):  # pragma: no cover - compiled
     """:func:`brake_kernel` in D dimensions, into ``out``."""
     rate = np.empty(velocity.size)
@@ -1413,8 +1641,91 @@ def recovers_d_kernel(away_from, velocity, a_max, inputs, src_first, dt, recover
 
 for _name in ("norm_d_kernel", "dot_d_kernel", "point_segment_square_d_kernel", "segment_distance_d_kernel",
               "segment_end_d_kernel", "coast_end_d_kernel", "step_end_d_kernel", "step_stop_d_kernel",
-              "to_disk_d_kernel", "limited_d_kernel", "brake_d_kernel", "unit_d_kernel", "push_d_kernel",
+              "to_disk_d_kernel", "limited_d_kernel", "limited_box_d_kernel", "brake_d_kernel", "unit_d_kernel",
+              "push_d_kernel",
               "scaled_d_kernel", "turned_d_kernel", "cost_d_kernel", "recovers_d_kernel"):
+    globals()[_name] = _jit(globals()[_name])
+
+
+# The separating rules in D dimensions (options ``separate`` and ``separate_moving`` in space; shield.separation, "In D
+# dimensions"): the planar rules' tests with the dot product in place of along_kernel. Run on 2-vectors they perform
+# separates_kernel's and cone_separates_kernel's operations in their order (tests/test_robust_three_d.py).
+
+
+def _toward_d(position, point, direction):  # pragma: no cover - compiled
+    """``(position - point) . direction``, the sum in component order (``along_kernel(position - point, direction)``
+    at D = 2)."""
+    total = (position[0] - point[0]) * direction[0]
+    for k in range(1, position.size):
+        total += (position[k] - point[k]) * direction[k]
+    return total
+
+
+def separates_d_kernel(position, inputs, near, far, blur, slack):  # pragma: no cover - compiled
+    """:func:`separates_kernel` in D dimensions: ``u . (p - q) >= blur + slack`` for ``u = inputs / |inputs|`` and
+    both ends ``q`` (``near``, ``far``) of the threat's believed stopping segment; False for no input."""
+    magnitude = norm_d_kernel(inputs)
+    if not magnitude > 0.0:
+        return False
+    low_near = (position[0] - near[0]) * (inputs[0] / magnitude)
+    low_far = (position[0] - far[0]) * (inputs[0] / magnitude)
+    for k in range(1, position.size):
+        low_near += (position[k] - near[k]) * (inputs[k] / magnitude)
+        low_far += (position[k] - far[k]) * (inputs[k] / magnitude)
+    return min(low_near, low_far) >= blur + slack
+
+
+def cone_separates_d_kernel(position, velocity, inputs, dt, near, far, blur, slack):  # pragma: no cover - compiled
+    """:func:`cone_separates_kernel` in D dimensions: every nonzero generator ``g`` of ``{v, v + a dt}`` has
+    ``g . (p - q) >= |g| (blur + slack)`` for both ends ``q`` of the threat's believed stopping segment, and one
+    generator at least is nonzero (the generator ``v + a dt`` summed component by component, no scratch vector)."""
+    margin = blur + slack
+    size = norm_d_kernel(velocity)
+    # `not >=`: a NaN fails the test (fail closed)
+    if size > 0.0 and not min(_toward_d(position, near, velocity), _toward_d(position, far, velocity)) >= size * margin:
+        return False
+    after = np.hypot(velocity[0] + inputs[0] * dt, velocity[1] + inputs[1] * dt)
+    to_near = (position[0] - near[0]) * (velocity[0] + inputs[0] * dt)
+    to_far = (position[0] - far[0]) * (velocity[0] + inputs[0] * dt)
+    for k in range(1, position.size):
+        generator = velocity[k] + inputs[k] * dt
+        if k > 1:
+            after = np.hypot(after, generator)
+        to_near += (position[k] - near[k]) * generator
+        to_far += (position[k] - far[k]) * generator
+    if after > 0.0 and not min(to_near, to_far) >= after * margin:
+        return False
+    return size > 0.0 or after > 0.0
+
+
+# Non-cooperative vehicles in D dimensions (docs/robust-law.md, "Non-cooperative vehicles", "In D dimensions"): the
+# planar ray's end and length with every coordinate in place of x and y.
+
+
+def ray_end_d_kernel(position, velocity, length, out):  # pragma: no cover - compiled
+    """:func:`ray_end_kernel` in D dimensions, into ``out``: ``length`` (m) from ``position`` along ``velocity``,
+    ``position`` itself at rest."""
+    speed = norm_d_kernel(velocity)
+    for k in range(position.size):
+        out[k] = position[k] + velocity[k] / speed * length if speed > 0.0 else position[k]
+
+
+def ray_length_d(position, reach, d_min):  # pragma: no cover - compiled
+    """:func:`ray_length` for ``(M, D)`` real positions: the sum of the coordinates' ranges (at least the positions'
+    diameter) plus twice the largest ``reach`` plus ``d_min`` plus 1 m."""
+    total = 0.0
+    for k in range(position.shape[1]):
+        low = high = position[0, k]
+        for i in range(1, position.shape[0]):
+            low, high = min(low, position[i, k]), max(high, position[i, k])
+        total += high - low
+    widest = reach[0]
+    for i in range(1, reach.size):
+        widest = max(widest, reach[i])
+    return total + 2.0 * widest + d_min + 1.0
+
+
+for _name in ("_toward_d", "separates_d_kernel", "cone_separates_d_kernel", "ray_end_d_kernel", "ray_length_d"):
     globals()[_name] = _jit(globals()[_name])
 
 
@@ -1589,6 +1900,14 @@ def gu_recovers_d(away_from, velocity, a_max, inputs, src_first, dt, recover_spe
     out[0] = recovers_d_kernel(away_from, velocity, a_max, inputs, src_first, dt, recover_speed, slack)
 
 
+def gu_separates_d(position, inputs, near, far, blur, slack, out):  # pragma: no cover - compiled
+    out[0] = separates_d_kernel(position, inputs, near, far, blur, slack)
+
+
+def gu_cone_separates_d(position, velocity, inputs, dt, near, far, blur, slack, out):  # pragma: no cover - compiled
+    out[0] = cone_separates_d_kernel(position, velocity, inputs, dt, near, far, blur, slack)
+
+
 def gu_timed_pass_d(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, slack, steps, probe, out):  # pragma: no cover
     out[0] = timed_pass_d_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, slack, steps, probe)
 
@@ -1613,10 +1932,18 @@ PRIMITIVES_D = {
     "step_stop": ("step_stop_d_kernel", f"void({_V}, {_V}, {_V}, float64, float64, {_V})", "(d),(d),(d),(),()->(d)"),
     "limited": ("limited_d_kernel", f"void({_V}, {_V}, float64, float64, float64, {_V})", "(d),(d),(),(),()->(d)"),
     "brake": ("brake_d_kernel", f"void({_V}, float64, float64, {_V})", "(d),(),()->(d)"),
+    "limited_box": ("limited_box_d_kernel", f"void({_V}, {_V}, float64, float64, float64, float64, {_V})",
+                    "(d),(d),(),(),(),()->(d)"),
     "unit": ("unit_d_kernel", f"void({_V}, float64, {_V})", "(d),()->(d)"),
     "push": ("push_d_kernel", f"void({_V}, {_V})", "(d)->(d)"),
     "scaled": ("scaled_d_kernel", f"void(float64, {_V}, {_V})", "(),(d)->(d)"),
     "turned": ("turned_d_kernel", f"void(float64, {_V}, {_V}, {_V})", "(),(d),(c)->(d)"),
+    # The separating rules (options separate and separate_moving), and the end of a non-cooperative vehicle's ray.
+    "ray_end": ("ray_end_d_kernel", f"void({_V}, {_V}, float64, {_V})", "(d),(d),()->(d)"),
+    "separates": ("gu_separates_d", f"void({_V}, {_V}, {_V}, {_V}, float64, float64, boolean[:])",
+                  "(d),(d),(d),(d),(),()->()"),
+    "cone_separates": ("gu_cone_separates_d", f"void({_V}, {_V}, {_V}, float64, {_V}, {_V}, float64, float64, "
+                       "boolean[:])", "(d),(d),(d),(),(d),(d),(),()->()"),
     # The timed certificate's test of one input against one neighbour, and its probe (shield.robust.timed).
     "timed_pass": ("gu_timed_pass_d", f"void({_V}, {_V}, float64, {_V}, {_V}, float64, float64, float64, {_V}, "
                    "float64, float64, float64, int64, int64, boolean[:])",
@@ -1734,12 +2061,17 @@ _timed_choose_d = _over_kernels(_timed_choose, timed_pass_kernel=timed_pass_d_ke
 
 
 def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_moving, creep_speed,
-           recover_speed, fan, slack, owners, blur, rho_speed, grounded, ground):  # pragma: no cover - compiled
+           recover_speed, fan, slack, owners, blur, rho_speed, grounded, ground, separate,
+           separate_moving, free, v_max_z):  # pragma: no cover - compiled
     # _law in D dimensions: the same steps, comparisons and order on (M, D) real arrays, every number from the
     # D-dimensional primitives above (as shield.robust.stopping computes it with their generalized ufuncs). `aim` is
     # the right-of-way aim's coefficients in the heading's frame (turned_d_kernel), `fan` the (F, 3) candidates'.
     # With `grounded`, every vehicle also keeps the ground plane z >= `ground` (ground_clear_kernel; recovery:
     # ground_recovering_kernel), and the candidates end with the climb a (0, 0, 1).
+    # separate, separate_moving: the options, as in _law (separates_d_kernel at rest, cone_separates_d_kernel for every
+    # vehicle; shield.separation, "In D dimensions"). free: the non-cooperative mask (empty: none), as in _law
+    # (ray_end_d_kernel, ray_length_d). v_max_z: the env's vertical speed limit (< 0: none): the candidates are limited
+    # by the cylinder (limited_box_d_kernel) instead of the ball.
     #
     # Kept separate from _law (what is not one source with it, and why):
     # * the vector arithmetic: the small per-loop functions (_ends_*, _apart_*, _stop_gap_*, _closing_*) and the
@@ -1770,12 +2102,24 @@ def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_movi
         empty = np.zeros(0, dtype=np.int64)
         return result, active, threats, empty, empty
     work = np.empty((2, d))  # scratch vectors of the steps above
-    k_all, l_all = _reach_pairs(position, length + rho, blur, owners, n, d_min, work)
+    pair_reach = length + rho
+    if free.size:
+        ray = ray_length_d(position, pair_reach, d_min)
+        for i in range(m):
+            if free[i]:
+                rho[i] = 0.0
+                pair_reach[i] = ray
+                ray_end_d_kernel(position[i], velocity[i], ray, corridor_end[i])
+    k_all, l_all = _reach_pairs(position, pair_reach, blur, owners, n, d_min, work)
     tk, tl, gap = _threat_pairs(k_all, l_all, position, corridor_end, rho, blur, d_min)
     if tk.size == 0 and not grounded:
         return result, active, threats, tk, tl
     src, dst, coast_gap, coast_end_gap, during, after, reach = _directed_pairs(
         tk, tl, position, coast_end, corridor_end, a_max, rho, blur, d_min, slack, dt)
+    if free.size:
+        for p in range(src.size):
+            if free[dst[p]]:  # a non-cooperative j stays on its ray: no a_j dt^2 / 2 during the step
+                during[p] = during_kernel(d_min + slack, 0.0, a_max[src[p]], dt)
     recovering = _recovering(tk, tl, gap, position, velocity, speed, a_max, blur, d_min, slack, dt, work)
     # The ground (docs/robust-law.md, "The ground plane"): the vehicles whose stopping segment dips below it recover.
     up = np.zeros(d)
@@ -1787,6 +2131,19 @@ def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_movi
             grounding[i] = ground_recovering_kernel(position[i, d - 1], work[0, d - 1], velocity[i, d - 1], ground,
                                                     slack)
     first, mine, threats = _by_vehicle(src, m)
+    # With separate (at rest: every component of the velocity exactly 0) or separate_moving (every vehicle), a vehicle
+    # may also take an input that separates it from a threat's believed stopping segment [p_j, stop_end_j], as in _law.
+    separating = separate or separate_moving
+    at_rest = np.zeros(m, dtype=np.bool_)
+    stop_end = np.empty((m if separating else 0, d))
+    if separating:
+        for i in range(m):
+            still = True
+            for c in range(d):
+                still = still and velocity[i, c] == 0.0
+            at_rest[i] = separate_moving or still
+            segment_end_d_kernel(position[i], velocity[i], stopping_length_kernel(speed[i], a_max[i], dt), stop_end[i])
+    blurred = blur.size > 0
     middle = np.empty(d)
     end = np.empty(d)
     away = np.empty(d)
@@ -1811,6 +2168,14 @@ def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_movi
                 if not recovers_d_kernel(away, velocity[i], a_max[i], inputs, i < j, dt, recover_speed, slack):
                     return False
                 continue
+            if at_rest[i]:  # _law's `separates`
+                margin = blur[j] if blurred else 0.0
+                if separate_moving:
+                    if cone_separates_d_kernel(position[i], velocity[i], inputs, dt, position[j], stop_end[j], margin,
+                                               slack):
+                        continue
+                elif separates_d_kernel(position[i], inputs, position[j], stop_end[j], margin, slack):
+                    continue
             if segment_distance_d_kernel(middle, end, position[j], corridor_end[j]) < after[p]:
                 return False
             if coast_gap[p] - reach[p] >= during[p]:
@@ -1825,6 +2190,8 @@ def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_movi
     if owners.size:
         deciding[:] = False
         deciding[owners] = True
+    if free.size:
+        deciding &= ~free  # a non-cooperative vehicle flies its nominal
     any_active = False
     for i in range(m):
         if not deciding[i] or (first[i] == first[i + 1] and not grounded):
@@ -1852,7 +2219,7 @@ def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_movi
         a = a_max[i]
         brake_d_kernel(velocity[i], a, dt, brake)
         blocked, rescuing = _blocked(i, first, mine, recovering, coast_gap, coast_end_gap, reach, during, after)
-        if blocked:
+        if blocked and not at_rest[i]:  # a vehicle that may separate may still do so
             result[i] = brake
             continue
         base = steer[i]
@@ -1902,7 +2269,10 @@ def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_movi
         for c in range(columns):
             if c == escape and not rescuing:
                 continue
-            limited_d_kernel(velocity[i], candidates[c], v_max[i], a, dt, term)
+            if v_max_z >= 0.0:
+                limited_box_d_kernel(velocity[i], candidates[c], v_max[i], v_max_z, a, dt, term)
+            else:
+                limited_d_kernel(velocity[i], candidates[c], v_max[i], a, dt, term)
             candidates[c] = term
             cost[c] = cost_d_kernel(candidates[c], desired)
         used = _ranked(cost, columns, -1 if rescuing else escape, 2 + fan.shape[0], keep_moving, a, order)
@@ -1925,7 +2295,8 @@ _law_d = _jit(_law_d)
 
 def compiled_law_d(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, dt: float, aim: np.ndarray,
                    keep_moving: bool, creep_speed: float, recover_speed: float, fan: np.ndarray, slack: float,
-                   owners=None, blur=None, rho_speed=None, ground=None):
+                   owners=None, blur=None, rho_speed=None, ground=None, separate: bool = False,
+                   separate_moving: bool = False, free=None, v_max_z=None):
     """:func:`compiled_law` for ``(M, D)`` real arrays (docs/robust-law.md, "In D dimensions").
 
     Args:
@@ -1935,6 +2306,10 @@ def compiled_law_d(position, velocity, steer, a_max, v_max, n: int, *, d_min: fl
             (``shield.robust.options.FAN_SPACE``).
         ground: the altitude of the ground plane every vehicle keeps, m, or None (docs/robust-law.md, "The ground
             plane").
+        separate, separate_moving: the law's options (:func:`separates_d_kernel`, :func:`cone_separates_d_kernel`;
+            :mod:`shield.separation`, "In D dimensions").
+        free: the non-cooperative mask ``(M,)`` or None (:func:`ray_end_d_kernel`, :func:`ray_length_d`).
+        v_max_z: the env's vertical speed limit, m/s, or None (:func:`limited_box_d_kernel`).
         The others as :func:`compiled_law`.
 
     Returns:
@@ -1947,4 +2322,5 @@ def compiled_law_d(position, velocity, steer, a_max, v_max, n: int, *, d_min: fl
                   float(d_min), float(dt), np.ascontiguousarray(aim, dtype=float), bool(keep_moving),
                   float(creep_speed), float(recover_speed), np.ascontiguousarray(fan, dtype=float), float(slack),
                   _flat(owners, np.int64), _flat(blur, float), _flat(rho_speed, float), ground is not None,
-                  0.0 if ground is None else float(ground))
+                  0.0 if ground is None else float(ground), bool(separate), bool(separate_moving),
+                  _flat(free, np.bool_), -1.0 if v_max_z is None else float(v_max_z))

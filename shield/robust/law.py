@@ -9,10 +9,12 @@ import numpy as np
 
 from ca_env.dynamics import project_to_disk, speed_limited
 from shield.result import ShieldResult
-from shield.robust.options import Certificate, RobustOptions, check_positions, flat_limit, flat_mask, refusing_removed
+from shield.robust import compiled
+from shield.robust.options import (FAN, POSITION_RANGE, SLACK, Certificate, RobustOptions, check_positions, flat_limit,
+                                   flat_mask, refusing_removed)
 from shield.robust.primitives import as_complex
-from shield.robust.regions import NO_REGIONS
-from shield.robust.stopping import StoppingCertificate
+from shield.robust.regions import NO_REGIONS, CorridorRegions
+from shield.robust.stopping import State, StoppingCertificate
 from shield.robust.timed import TimedCertificate
 
 #: The certificates by name (:data:`shield.robust.options.CERTIFICATES`), each a
@@ -41,13 +43,14 @@ def robust_law(
     engine: str = "numpy",
     certificate: str = "stopping",
     ground: float | None = None,
+    v_max_z: float | None = None,
 ) -> ShieldResult:
     """The robust law (docs/robust-law.md) for any N and leading batch shape.
 
     Args:
         positions, velocities, nominal_accelerations: ``(..., N, D)`` m, m/s, m/s^2, D = 2 (the plane) or 3
-            (space: docs/robust-law.md, "In D dimensions"; either certificate, without ``separate``,
-            ``separate_moving`` and non-cooperative vehicles, which refuse dim 3 in one line); positions within
+            (space: docs/robust-law.md, "In D dimensions"; either certificate, ``separate`` and ``separate_moving``
+            under the stopping certificate, without non-cooperative vehicles, which refuse dim 3 in one line); positions within
             :data:`shield.robust.options.POSITION_RANGE` of the origin (beyond it ``ValueError``: the slack no longer covers rounding).
         d_min: m.
         a_max: ``(..., N)`` m/s^2.
@@ -70,8 +73,9 @@ def robust_law(
             rest"); off by default (the law's outputs as before).
         separate_moving: any vehicle, moving or not, may also take an input whose whole motion over the step and
             new stopping segment point away from everything a threat's stopping segment can be
-            (:mod:`shield.separation`, which gives the argument; issue 24); off by default. Both engines (bit-identical),
-            stopping certificate only, not with non-cooperative vehicles.
+            (:mod:`shield.separation`, which gives the argument, in D dimensions too; issue 24); off by default. Both
+            engines (bit-identical), in the plane and in space, stopping certificate only, not with non-cooperative
+            vehicles.
         non_cooperative: None (default: every vehicle runs the law, outputs as before), or a bool
             mask of vehicles that do not, one bool per vehicle (last axis N, broadcasting to ``(..., N)``; one
             bool marks every vehicle, a sequence of another length is refused) (docs/robust-law.md,
@@ -104,6 +108,10 @@ def robust_law(
             (:func:`shield.robust.compensated_claim`, condition 9). A vehicle whose stopping segment dips below the
             plane recovers upward: while it falls, straight up at full authority. Both engines, exact states and
             received views (own state exact: no noise margin).
+        v_max_z: None (default: the ball ``|v| <= v_max``), or the env's vertical speed limit, m/s (dim 3 only,
+            stopping certificate, exact states: :func:`shield.robust.robust_view_law` refuses it): the law certifies
+            each input as :func:`ca_env.dynamics.speed_limited` flies it under the cylinder ``|v_xy| <= v_max``,
+            ``|v_z| <= v_max_z`` (docs/robust-law.md, "A vertical speed limit").
 
     The options of :data:`shield.robust.options.REMOVED_OPTIONS` raise ``ValueError`` saying they were removed.
 
@@ -114,13 +122,13 @@ def robust_law(
     return run_law(positions, velocities, nominal_accelerations, d_min=d_min, a_max=a_max, dt=dt, turn=turn,
                    keep_moving=keep_moving, creep_speed=creep_speed, recover_speed=recover_speed, v_max=v_max,
                    separate=separate, separate_moving=separate_moving, non_cooperative=non_cooperative, engine=engine,
-                   certificate=certificate, ground=ground)
+                   certificate=certificate, ground=ground, v_max_z=v_max_z)
 
 
 
 def run_law(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, turn, keep_moving, creep_speed,
             recover_speed, v_max, separate=False, separate_moving=False, owners=None, blur=None, rho_speed=None, radii=None,
-            non_cooperative=None, engine="numpy", certificate="stopping", ground=None) -> ShieldResult:
+            non_cooperative=None, engine="numpy", certificate="stopping", ground=None, v_max_z=None) -> ShieldResult:
     """:func:`robust_law`, and its per-receiver form (:func:`shield.robust.robust_view_law`).
 
     Args:
@@ -137,12 +145,18 @@ def run_law(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     """
     options = RobustOptions(turn=turn, keep_moving=keep_moving, creep_speed=creep_speed, recover_speed=recover_speed,
                             separate=separate, separate_moving=separate_moving, engine=engine, certificate=certificate,
-                            ground=ground)
+                            ground=ground, v_max_z=v_max_z)
     shape = positions.shape
     dim = shape[-1] if positions.ndim >= 2 else 0
     if dim not in (2, 3) or velocities.shape != shape or nominal_accelerations.shape != shape:
         raise ValueError(f"robust law: positions, velocities and nominal_accelerations must have one shape (..., N, D) "
                          f"with D = 2 or 3, got {shape}, {np.shape(velocities)}, {np.shape(nominal_accelerations)}")
+    if (dim == 2 and options.engine == "compiled" and options.certificate == "stopping" and options.ground is None
+            and v_max is None and non_cooperative is None and owners is None and blur is None and rho_speed is None
+            and shape[-2] >= 2):
+        # The default law's common case (exact states, no speed limit, no non-cooperative vehicles) as one compiled
+        # call: the same steps as below, bit for bit (the checks below cannot refuse these options).
+        return _planar_stopping(positions, velocities, nominal_accelerations, a_max, options, d_min, dt)
     check_positions(positions)
     v_max = flat_limit(v_max, shape[:-1])
     free = flat_mask(non_cooperative, shape[:-1])  # non-cooperative vehicles, or None
@@ -160,7 +174,7 @@ def run_law(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     else:
         position, velocity, proposed = (np.ascontiguousarray(values, dtype=float).reshape(-1, dim)
                                         for values in (positions, velocities, nominal_accelerations))
-    proposed = speed_limited(velocity, project_to_disk(proposed, a_max), v_max, a_max, dt)
+    proposed = speed_limited(velocity, project_to_disk(proposed, a_max), v_max, a_max, dt, options.v_max_z)
     steer = proposed  # the input the law certifies as the vehicle's own: its nominal, projected and limited
     if n < 2 and (options.ground is None or n == 0):  # no pairs and no ground: every input passes
         result, regions = steer.copy(), NO_REGIONS
@@ -175,3 +189,30 @@ def run_law(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
     overridden = ((result != proposed) if dim == 2 else (result != proposed).any(axis=-1)).reshape(shape[:-1])
     return ShieldResult(as_vectors(result), overridden, threats.reshape(shape[:-1]), as_vectors(proposed),
                         regions, engaged=active.reshape(shape[:-1]))
+
+
+def _planar_stopping(positions, velocities, nominal_accelerations, a_max, options: RobustOptions, d_min, dt
+                     ) -> ShieldResult:
+    """:func:`run_law` for the stopping certificate on the compiled engine in the plane, on exact states without
+    ``v_max`` and non-cooperative vehicles (``positions`` ``(..., N, 2)``, N >= 2):
+    :func:`shield.robust.compiled.planar_law` does the positions' check, the projection, the loop and the comparison
+    in one call; the result is what the general path gives, bit for bit."""
+    shape = positions.shape
+    vehicles = shape[:-1]
+    a_max = np.asarray(a_max, dtype=float)
+    a_max = (a_max if a_max.shape == vehicles else np.broadcast_to(a_max, vehicles)).reshape(-1)
+    n = shape[-2]
+    (worst, result, steer, overridden, active, threats, k, l, coast_end, corridor_end, rho, position,
+     velocity) = compiled.planar_law(
+        positions.reshape(-1, 2), velocities.reshape(-1, 2), nominal_accelerations.reshape(-1, 2), a_max, n,
+        d_min=d_min, dt=dt, turn=options.turn, keep_moving=options.keep_moving, creep_speed=options.creep_speed,
+        recover_speed=options.recover_speed, fan=FAN, slack=SLACK, separate=options.separate,
+        separate_moving=options.separate_moving, position_range=POSITION_RANGE)
+    if not worst <= POSITION_RANGE:
+        check_positions(positions)  # raises, naming the positions (the loop computed nothing)
+        raise AssertionError("check_positions accepted positions beyond POSITION_RANGE")  # pragma: no cover
+    regions = NO_REGIONS
+    if k.size:
+        regions = CorridorRegions(State(position, velocity, coast_end, corridor_end, a_max, rho), k, l, threats, n, d_min)
+    return ShieldResult(result.view(float).reshape(shape), overridden.reshape(vehicles), threats.reshape(vehicles),
+                        steer.view(float).reshape(shape), regions, engaged=active.reshape(vehicles))
