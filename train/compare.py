@@ -76,7 +76,7 @@ from ca_env.config import DIMS, EnvConfig
 from train import cli
 from train.executor import connect_ray, run_jobs
 from train.grid import Cell, Grid, rollout_cell, run_grid
-from train.provenance import markdown_header, provenance as made_by
+from train.provenance import markdown_header, provenance as made_by, short_commit
 from train.seeds import checked_seeds
 from train.statistics import stat, trace_stat
 from train.train import (BACKEND_ALGOS, COST_LIMIT as TRAIN_COST_LIMIT, FAST_SHAPE, LAGRANGIAN_ALGOS, TRAIN_LAWS,
@@ -488,7 +488,7 @@ def training_args(condition: Condition, seed: int, timesteps: int, out: Path, co
     """The :class:`train.train.TrainArgs` of one condition's training with one seed (a MAPPO arm: the torchrl
     backend and :data:`MAPPO_SHAPE`; the others: SB3 and ``ppo_shape``)."""
     algo = condition.training_algo
-    backend = next(name for name, algos in BACKEND_ALGOS.items() if algo in algos)
+    backend = training_backend(algo)
     shape = MAPPO_SHAPE if backend == "torchrl" else PPO_SHAPES[ppo_shape]
     return TrainArgs(
         run_dir=str(out / "runs" / f"{condition.training_key}-seed{seed}"), seed=seed, timesteps=timesteps,
@@ -497,6 +497,11 @@ def training_args(condition: Condition, seed: int, timesteps: int, out: Path, co
         cost_limit=cost_limit if algo in LAGRANGIAN_ALGOS else None, env_conditions=env_conditions, task=task,
         task_params=dict(task_params or {}), dim=dim, **TRAINING_ENV, **shape,
     )
+
+
+def training_backend(algo: str) -> str:
+    """The ``ca-train --backend`` that trains ``algo`` (:data:`train.train.BACKEND_ALGOS`; sb3 for PPO)."""
+    return next(name for name, algos in BACKEND_ALGOS.items() if algo in algos)
 
 
 def model_path(run_dir: str | Path) -> Path:
@@ -761,6 +766,7 @@ def summarise(args: CompareArgs, trained: dict, evaluated: dict, wall_time: floa
         runs = [trained[(c.training_key, seed)] for seed in seeds]
         entry = {
             "train_law": c.train_law, "eval_law": c.eval_law, "intervention_penalty": c.intervention_penalty,
+            "algo": c.training_algo, "backend": training_backend(c.training_algo),
             "training": {"agent_steps_per_s": stat([r["agent_steps_per_s"] for r in runs]), "runs": [r["run_dir"] for r in runs]},
             "eval": {
                 s.name: {m: stat([evaluated[(c.name, seed)][s.name][m] for seed in seeds]) for m in metrics}
@@ -809,20 +815,130 @@ def table_metrics(summary: dict[str, Any]) -> tuple[tuple[str, str, int], ...]:
     return SEARCH_TABLE_METRICS if summary.get("task", "goal") == "search" else TABLE_METRICS
 
 
+#: Settings two ``summary.json`` objects must share for :func:`merge_summaries` to put their arms on one page
+#: (with any of them different, the same arm need not give the same cells). A key absent from a file has the value
+#: :func:`summarise` writes by default.
+MERGE_KEYS = {"preset": None, "task": "goal", "seeds": None, "timesteps": None, "env_conditions": {},
+              "ppo_shape": "default", "shield_options": {}, "dim": 2, "task_params": {}, "eval_sets": None}
+
+
+def cell_differences(first: dict[str, Any], second: dict[str, Any], arm: str) -> list[str]:
+    """Where two summaries' evaluation cells of ``arm`` differ: one ``"SET METRIC: a -> b"`` per cell whose
+    per-seed values are not equal (exactly: equal seeds and code give equal floats), over the sets and metrics both
+    hold; ``[]``: equal in every value."""
+    one, two = first["conditions"][arm]["eval"], second["conditions"][arm]["eval"]
+    out = []
+    for set_name in one:
+        for metric in one[set_name]:
+            if set_name in two and metric in two[set_name]:
+                a, b = one[set_name][metric].get("values"), two[set_name][metric].get("values")
+                if a != b:
+                    out.append(f"{set_name} {metric}: {a} -> {b}")
+    return out
+
+
+def count_cells(summary: dict[str, Any], arm: str) -> int:
+    """How many (evaluation set, metric) cells the summary holds for ``arm``."""
+    return sum(len(row) for row in summary["conditions"][arm]["eval"].values())
+
+
+def merge_summaries(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
+    """``base`` with the arms of ``extra`` that it lacks added after its own, for one page of both runs.
+
+    The arms both ran (the controls) keep ``base``'s rows; ``merged_runs`` (appended to) records ``extra``'s
+    provenance, wall time, the arms it added and, per control, the cells where the two runs differ
+    (:func:`cell_differences`), so the page says whether the runs agree.
+
+    Args:
+        base, extra: :func:`summarise` objects (``summary.json``) of the same preset and settings.
+
+    Returns:
+        A new summary object (the inputs are not changed).
+
+    Raises:
+        ValueError: the runs' settings differ (:data:`MERGE_KEYS`, naming the first), or ``extra`` adds no arm.
+    """
+    for key, default in MERGE_KEYS.items():
+        if base.get(key, default) != extra.get(key, default):
+            raise ValueError(f"extra: its {key} {extra.get(key, default)!r} differs from the base run's "
+                             f"{base.get(key, default)!r}; the runs' cells would not compare")
+    added = [name for name in extra["conditions"] if name not in base["conditions"]]
+    if not added:
+        raise ValueError("extra: it has no arm the base run lacks")
+    merged = json.loads(json.dumps(base))
+    for name in added:
+        merged["conditions"][name] = json.loads(json.dumps(extra["conditions"][name]))
+    controls = [name for name in extra["conditions"] if name in base["conditions"]]
+    merged.setdefault("merged_runs", []).append({
+        "provenance": extra.get("provenance"), "wall_time_s": extra.get("wall_time_s"), "arms": added,
+        "controls": {name: {"cells": count_cells(base, name), "differences": cell_differences(base, extra, name)}
+                     for name in controls}})
+    return merged
+
+
+def merged_lines(summary: dict[str, Any]) -> list[str]:
+    """The page's paragraph on each run :func:`merge_summaries` added: its arms, what made it, and whether its
+    controls equal the first run's cells (``[]`` for a page of one run)."""
+    lines = []
+    for run in summary.get("merged_runs", ()):
+        made = run.get("provenance")
+        wall = run.get("wall_time_s")
+        arms = ", ".join(f"`{name}`" for name in run["arms"])
+        text = (f"The rows of {arms} come from a second run of the same preset, seeds and settings, "
+                + (f"wall time {wall / 60:.1f} min, " if isinstance(wall, (int, float)) else "")
+                + "merged into this page (train.compare.merge_summaries): " + markdown_header(made).replace("\n", " "))
+        checks = []
+        for name, control in run.get("controls", {}).items():
+            differing = len(control["differences"])
+            checks.append(f"`{name}` equal to the first run's in all {control['cells']} cells (every seed's value)"
+                          if not differing else
+                          f"`{name}` different in {differing} of its {control['cells']} cells (listed under "
+                          "merged_runs in summary.json); its rows here are the first run's")
+        if checks:
+            text += " It also ran the controls, " + "; ".join(checks) + "."
+        if run.get("base_learning_curves"):
+            text += (" `learning_curves.png` draws the second run's trainings (the controls' included), "
+                     f"`{run['base_learning_curves']}` the first run's.")
+        by = run.get("merged_by")
+        if by:
+            text += (f" Merged by `{by.get('command', 'an unrecorded command')}` at commit "
+                     f"{short_commit(str(by.get('commit', 'unknown')))}.")
+        lines += [text, ""]
+    return lines
+
+
+def condition_algo(name: str, condition: dict[str, Any]) -> str | None:
+    """The ca-train ``--algo`` a summary's condition trained with: its ``algo``, or for a summary written before
+    that was recorded, the arm's of :data:`ALL_CONDITIONS`; None for a scripted condition or an unknown arm."""
+    if condition.get("scripted"):
+        return None
+    if condition.get("algo"):
+        return condition["algo"]
+    return ALL_CONDITIONS[name].training_algo if name in ALL_CONDITIONS else None
+
+
 def markdown(summary: dict[str, Any]) -> str:
     search = summary.get("task", "goal") == "search"
     columns = table_metrics(summary)
     scripted = [name for name, c in summary["conditions"].items() if c.get("scripted")]
+    mappo = [name for name, c in summary["conditions"].items()
+             if training_backend(condition_algo(name, c) or "ppo") == "torchrl"]
     lines = [
         f"# Shield comparison ({summary['preset']} preset)" + (", search task" if search else "")
         + (f", in {summary['dim']}-D" if summary.get("dim", 2) != 2 else ""), "",
         markdown_header(summary.get("provenance")), "",
-        f"Seeds {summary['seeds']}, {summary['timesteps']:,} agent-steps of PPO per training, "
-        f"wall time {summary['wall_time_s'] / 60:.1f} min. Cells: mean ± 95% CI over training seeds"
+        f"Seeds {summary['seeds']}, {summary['timesteps']:,} agent-steps "
+        + ("per training (SB3 PPO; TorchRL MAPPO for the MAPPO arms)" if mappo else "of PPO per training")
+        + f", wall time {summary['wall_time_s'] / 60:.1f} min. Cells: mean ± 95% CI over training seeds"
         + (f" (for the scripted {', '.join(scripted)}: over the evaluation episodes, the same starts)" if scripted else "")
         + ".", "",
+        *([f"The MAPPO arms ({', '.join(mappo)}) train with train.compare.MAPPO_SHAPE, {json.dumps(MAPPO_SHAPE)}, "
+           "whatever the PPO shape.", ""] if mappo else []),
+        *merged_lines(summary),
         "Return against cost per arm and evaluation set (mean episode return against violations per 1000 "
-        "agent-steps, 95% CIs as in the tables): `return_cost.png`.", "",
+        "agent-steps, 95% CIs as in the tables): `return_cost.png`. Learning curves (each training's episode return "
+        "and violations per 1000 agent-steps against its agent-steps, from its metrics.csv): `learning_curves.png`.",
+        "",
         *([f"PPO shape `fast` for every training: {json.dumps(FAST_SHAPE)} (train.train.FAST_SHAPE).", ""]
           if summary.get("ppo_shape") == "fast" else []),
         *([f"PPO shape `tiny` for every training: {json.dumps(TINY_SHAPE)} (train.compare.TINY_SHAPE; it learns "
@@ -844,13 +960,16 @@ def markdown(summary: dict[str, Any]) -> str:
         *([f"The robust law with the options {json.dumps(summary['shield_options'])} (`--shield-option`) in every "
            "training and evaluation under it; the other laws at their defaults.", ""]
           if summary.get("shield_options") else []),
-        "| condition | train law | eval law | penalty | training agent-steps/s |", "|---|---|---|---|---|",
+        "| condition | algorithm | train law | eval law | penalty | training agent-steps/s |",
+        "|---|---|---|---|---|---|",
     ]
     for name, c in summary["conditions"].items():
         if c.get("scripted"):
-            lines.append(f"| {name} | scripted ({c['scripted']}) | {c['eval_law']} | - | - |")
+            lines.append(f"| {name} | scripted ({c['scripted']}) | - | {c['eval_law']} | - | - |")
             continue
-        lines.append(f"| {name} | {c['train_law']} | {c['eval_law']} | {c['intervention_penalty']:g} | "
+        algo = condition_algo(name, c)
+        algorithm = f"{algo} ({training_backend(algo)})" if algo else "n/a"
+        lines.append(f"| {name} | {algorithm} | {c['train_law']} | {c['eval_law']} | {c['intervention_penalty']:g} | "
                      f"{_cell(c['training']['agent_steps_per_s'], 0)} |")
     for set_name, info in summary["eval_sets"].items():
         lines += ["", f"## {set_name}: {info['description']} ({info['episodes']} episodes per seed, {info['max_steps']} steps)", "",
@@ -892,14 +1011,40 @@ def plot_bars(summary: dict[str, Any], out: Path) -> list[Path]:
     return paths
 
 
-def plot_learning_curves(summary: dict[str, Any], out: Path) -> Path:
-    """Return and violations per 1000 agent-steps against timesteps, per training."""
+#: The learning curves' third panel: a metrics.csv column written every iteration whether episodes ended or not
+#: (train.mappo.STEP_COLUMNS; SB3's metrics.csv has none). A MAPPO iteration is 32 steps of each copy, so its
+#: 500-step episodes end in about one iteration in 16 and its episode curves have a few points only.
+STEP_RETURN_COLUMN = "step_return_mean"
+
+
+def learning_curve_rows(path: Path) -> list[dict[str, str]]:
+    """The rows of a training's ``metrics.csv`` (``[]`` where the file is missing)."""
     import csv
 
+    if not path.is_file():
+        return []
+    with path.open() as handle:
+        return list(csv.DictReader(handle))
+
+
+def _finite(value: str | None) -> bool:
+    return value not in (None, "", "nan")
+
+
+def learning_curves_figure(summary: dict[str, Any]):
+    """The learning curves of a ``summary.json`` object's trainings, read from each run's ``metrics.csv``.
+
+    Panels: the episode return per agent and the violations per 1000 agent-steps of the episodes that ended in
+    each row, against the agent-steps trained (one line with markers per training, a colour per arm); where a
+    run logs :data:`STEP_RETURN_COLUMN` (the MAPPO arms), a third panel with it, the return per agent-step of each
+    iteration's whole rollout, a point every iteration.
+
+    Returns:
+        A matplotlib ``Figure``; each line is labelled ``"ARM seed S"``.
+    """
     from matplotlib.figure import Figure
 
-    figure = Figure(figsize=(10, 3.8), dpi=100)
-    ax_return, ax_violations = figure.subplots(1, 2)
+    trainings = []  # (label, seed, rows)
     seen = set()
     for name, condition in summary["conditions"].items():
         if condition.get("scripted"):
@@ -910,31 +1055,56 @@ def plot_learning_curves(summary: dict[str, Any], out: Path) -> Path:
         seen.add(key)
         shares = name == "unshielded" and "deploy-only" in summary["conditions"]  # the quick preset has no deploy-only
         label = "unshielded / deploy-only" if shares else name
-        color = None
-        for k, run in enumerate(condition["training"]["runs"]):
-            path = Path(run) / "metrics.csv"
-            if not path.is_file():
-                continue
-            with path.open() as handle:
-                rows = [r for r in csv.DictReader(handle) if r["ep_return_mean"] not in ("", "nan")]
-            if not rows:
-                continue
-            steps = [float(r["timesteps"]) for r in rows]
-            (line,) = ax_return.plot(steps, [float(r["ep_return_mean"]) for r in rows], color=color, lw=1,
-                                     label=label if k == 0 else None)
-            color = line.get_color()
-            ax_violations.plot(steps, [float(r["violations_per_1000_agent_steps"]) for r in rows], color=color, lw=1)
+        for seed, run in zip(summary["seeds"], condition["training"]["runs"]):
+            trainings.append((label, seed, learning_curve_rows(Path(run) / "metrics.csv")))
+    step_panel = any(_finite(r.get(STEP_RETURN_COLUMN)) for _, _, rows in trainings for r in rows)
+    figure = Figure(figsize=(15 if step_panel else 10, 3.8), dpi=100)
+    panels = figure.subplots(1, 3 if step_panel else 2)
+    ax_return, ax_violations = panels[0], panels[1]
+    colors: dict[str, str] = {}
+    for label, seed, rows in trainings:
+        color = colors.setdefault(label, f"C{len(colors) % 10}")
+        episodes = [r for r in rows if _finite(r.get("ep_return_mean"))]
+        style = dict(color=color, lw=1, marker=".", markersize=4)
+        if episodes:
+            steps = [float(r["timesteps"]) for r in episodes]
+            ax_return.plot(steps, [float(r["ep_return_mean"]) for r in episodes], label=f"{label} seed {seed}",
+                           **style)
+            ax_violations.plot(steps, [float(r["violations_per_1000_agent_steps"]) for r in episodes],
+                               label=f"{label} seed {seed}", **style)
+        if step_panel:
+            per_step = [r for r in rows if _finite(r.get(STEP_RETURN_COLUMN))]
+            if per_step:
+                panels[2].plot([float(r["timesteps"]) for r in per_step],
+                               [float(r[STEP_RETURN_COLUMN]) for r in per_step],
+                               label=f"{label} seed {seed}", **style)
     if not ax_return.lines:
         for axes in (ax_return, ax_violations):
             axes.text(0.5, 0.5, "no training episode finished yet\n(budget shorter than one episode)", ha="center",
                       va="center", transform=axes.transAxes)
     ax_return.set(xlabel="timesteps (agent-steps)", ylabel="episode return (per agent)", title="learning curves: return")
     ax_violations.set(xlabel="timesteps (agent-steps)", ylabel="violations / 1000 agent-steps", title="training violations")
-    for axes in (ax_return, ax_violations):
+    if step_panel:
+        panels[2].set(xlabel="timesteps (agent-steps)", ylabel="return per agent-step (rollout)",
+                      title="MAPPO arms: return per agent-step, every iteration")
+    for axes in panels:
         axes.grid(alpha=0.3)
-    if ax_return.lines:
-        ax_return.legend(fontsize=7)
+    handles, labels = [], []
+    for axes in panels:  # one legend entry per arm, from whichever panel drew it first
+        for handle, text in zip(*axes.get_legend_handles_labels()):
+            arm = text.rsplit(" seed ", 1)[0]
+            if arm not in labels:
+                handles.append(handle)
+                labels.append(arm)
+    if handles:
+        ax_return.legend(handles, labels, fontsize=7)
     figure.tight_layout()
+    return figure
+
+
+def plot_learning_curves(summary: dict[str, Any], out: Path) -> Path:
+    """Write :func:`learning_curves_figure` to ``out / "learning_curves.png"`` (atomically) and return its path."""
+    figure = learning_curves_figure(summary)
     path = out / "learning_curves.png"
     with cli.atomic_path(path) as temporary:
         figure.savefig(temporary, format="png")
@@ -944,8 +1114,8 @@ def plot_learning_curves(summary: dict[str, Any], out: Path) -> Path:
 #: The return-against-cost figure's axes: the metrics ca-compare already evaluated (cost: violations counted from
 #: the actual positions, per 1000 agent-steps; return: mean episode return per agent).
 RETURN_COST_METRICS = ("violations_per_1000_agent_steps", "mean_return")
-#: One marker per arm, the same in every panel (cycled past eight arms, the colour still differs).
-RETURN_COST_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
+#: One marker per arm, the same in every panel (cycled past twelve arms, the colour still differs).
+RETURN_COST_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*", "h", "<", ">", "p")
 
 
 def return_cost_figure(summary: dict[str, Any]):

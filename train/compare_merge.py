@@ -1,0 +1,102 @@
+"""One ``ca-compare`` page of two runs: ``python -m train.compare_merge BASE EXTRA --out OUT``.
+
+BASE and EXTRA are ``ca-compare`` results folders of the same preset, seeds and settings; EXTRA ran arms BASE
+lacks, and usually some of BASE's as controls. OUT gets :func:`train.compare.merge_summaries`'s ``summary.json``
+and its ``summary.md`` (which say, per control, whether the two runs' cells are equal), the bar charts and the
+return-against-cost figure of every arm, the learning curves of EXTRA's trainings (``learning_curves.png``, redrawn
+from the run folders its summary names, so run it where those lie) beside BASE's own
+(``learning_curves-COMMIT.png``, copied), and each arm's separation plot and GIF (copied: the controls' from BASE,
+whose rows the page keeps). Nothing is trained or evaluated. Bad input exits 2 with one line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+from pathlib import Path
+from typing import Any, Sequence
+
+from train import cli
+from train.compare import merge_summaries, markdown, plot_bars, plot_learning_curves, plot_return_cost
+from train.provenance import provenance, short_commit
+
+
+def read_summary(folder: Path, what: str) -> dict[str, Any]:
+    """The ``summary.json`` of a results folder; ``ValueError`` naming ``what`` when it is missing or not one."""
+    path = folder / "summary.json"
+    try:
+        summary = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as error:
+        raise ValueError(f"argument {what}: cannot read {path}: {error}") from None
+    if not isinstance(summary, dict) or not isinstance(summary.get("conditions"), dict):
+        raise ValueError(f"argument {what}: {path} is not a ca-compare summary.json")
+    return summary
+
+
+def copy_file(source: Path, target: Path) -> bool:
+    """Copy ``source`` to ``target`` atomically; False (nothing written) where ``source`` is missing."""
+    if not source.is_file():
+        return False
+    with cli.atomic_path(target) as temporary:
+        shutil.copyfile(source, temporary)
+    return True
+
+
+def merge_folders(base_dir: Path, extra_dir: Path, out: Path, argv: Sequence[str] | None = None) -> dict[str, Any]:
+    """Write the merged page of two results folders to ``out`` (module docstring) and return its summary.
+
+    Raises:
+        ValueError: a folder without a readable summary, or runs that :func:`train.compare.merge_summaries`
+            refuses to merge.
+    """
+    base, extra = read_summary(base_dir, "BASE"), read_summary(extra_dir, "EXTRA")
+    try:
+        merged = merge_summaries(base, extra)
+    except ValueError as error:
+        raise ValueError(f"argument EXTRA: {error}") from None
+    out.mkdir(parents=True, exist_ok=True)
+    run = merged["merged_runs"][-1]
+    run["merged_by"] = provenance(argv, prog="python -m train.compare_merge")
+    commit = short_commit(str((base.get("provenance") or {}).get("commit", "base")))
+    base_curves = f"learning_curves-{commit}.png"
+    if copy_file(base_dir / "learning_curves.png", out / base_curves):
+        run["base_learning_curves"] = base_curves
+    for name in merged["conditions"]:
+        source = extra_dir if name in run["arms"] else base_dir
+        for file in (f"separation_{name}.png", f"episode_{name}.gif"):
+            if source.resolve() != out.resolve():
+                copy_file(source / file, out / file)
+    plot_bars(merged, out)
+    plot_return_cost(merged, out)
+    plot_learning_curves(extra, out)
+    cli.atomic_write_text(out / "summary.json", json.dumps(merged, indent=2))
+    cli.atomic_write_text(out / "summary.md", markdown(merged))
+    return merged
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m train.compare_merge", description=__doc__.split("\n\n")[0])
+    parser.add_argument("base", metavar="BASE", help="the first ca-compare results folder (its rows are kept)")
+    parser.add_argument("extra", metavar="EXTRA", help="the second results folder, with the arms BASE lacks")
+    parser.add_argument("--out", required=True, metavar="PATH", help="the merged page's folder")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Exit codes: 0 written, 2 bad arguments (one line on stderr)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        cli.check_output_dir(args.out, "--out")
+        merged = merge_folders(Path(args.base), Path(args.extra), Path(args.out),
+                               list(sys.argv[1:] if argv is None else argv))
+    except ValueError as error:
+        parser.error(str(error))
+    print(f"compare_merge: {len(merged['conditions'])} arms in {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
