@@ -137,7 +137,7 @@ def test_compare_merge_writes_one_page_and_refuses_bad_folders(tmp_path, capsys)
         for name in summary["conditions"]:
             (folder / f"episode_{name}.gif").write_text(f"{folder.name} {name}")
     (base_dir / "learning_curves.png").write_text("base curves")
-    assert compare_merge.main([str(base_dir), str(extra_dir), "--out", str(out)]) == 0
+    assert compare_merge.main([str(base_dir), str(extra_dir), "--out", str(out), "--note", "Checked apart."]) == 0
     merged = json.loads((out / "summary.json").read_text())
     assert list(merged["conditions"]) == ["unshielded", "paper-law", "mappo"]
     assert (out / "episode_mappo.gif").read_text() == "extra mappo"
@@ -148,6 +148,7 @@ def test_compare_merge_writes_one_page_and_refuses_bad_folders(tmp_path, capsys)
     page = (out / "summary.md").read_text()
     assert "`learning_curves-ccccccc.png` the first run's" in page
     assert "Merged by `python -m train.compare_merge" in page
+    assert "the first run's. Checked apart. Merged by" in page
 
     capsys.readouterr()
     with pytest.raises(SystemExit) as exit_info:

@@ -33,6 +33,7 @@ a results folder. Reads top to bottom:
       "conditions": {
         name: {
           "train_law": str | null, "eval_law": str, "intervention_penalty": float,
+          "algo": str, "backend": str,  (trained conditions: ca-train's --algo and --backend; absent from older files)
           "training": {"agent_steps_per_s": STAT, "runs": [str]} | null,  (null: scripted)
           "eval": {eval_set: {metric: STAT}},
           search task only:
@@ -43,6 +44,9 @@ a results folder. Reads top to bottom:
       },
       "provenance": {"command": str, "commit": str, "date": str, "machine": {...}, "versions": {...}}
                     (train.provenance.provenance: what made the file; summary.md starts with it)
+      "merged_runs": [{"provenance": {...}, "wall_time_s": float, "arms": [str],
+                       "controls": {arm: {"cells": int, "differences": [str]}}, ...}]
+                    (only in a page of several runs: merge_summaries, python -m train.compare_merge)
     }
     STAT = {"mean": float | null, "ci95": float | null, "values": [float | null]}
            (one value per training seed; for a scripted condition, one per evaluation episode)
@@ -899,6 +903,8 @@ def merged_lines(summary: dict[str, Any]) -> list[str]:
         if run.get("base_learning_curves"):
             text += (" `learning_curves.png` draws the second run's trainings (the controls' included), "
                      f"`{run['base_learning_curves']}` the first run's.")
+        if run.get("note"):
+            text += " " + run["note"]
         by = run.get("merged_by")
         if by:
             text += (f" Merged by `{by.get('command', 'an unrecorded command')}` at commit "

@@ -44,8 +44,10 @@ def copy_file(source: Path, target: Path) -> bool:
     return True
 
 
-def merge_folders(base_dir: Path, extra_dir: Path, out: Path, argv: Sequence[str] | None = None) -> dict[str, Any]:
-    """Write the merged page of two results folders to ``out`` (module docstring) and return its summary.
+def merge_folders(base_dir: Path, extra_dir: Path, out: Path, argv: Sequence[str] | None = None,
+                  note: str | None = None) -> dict[str, Any]:
+    """Write the merged page of two results folders to ``out`` (module docstring) and return its summary;
+    ``note``: a sentence the page adds to the second run's paragraph (e.g. a control checked outside the runs).
 
     Raises:
         ValueError: a folder without a readable summary, or runs that :func:`train.compare.merge_summaries`
@@ -59,6 +61,8 @@ def merge_folders(base_dir: Path, extra_dir: Path, out: Path, argv: Sequence[str
     out.mkdir(parents=True, exist_ok=True)
     run = merged["merged_runs"][-1]
     run["merged_by"] = provenance(argv, prog="python -m train.compare_merge")
+    if note:
+        run["note"] = note
     commit = short_commit(str((base.get("provenance") or {}).get("commit", "base")))
     base_curves = f"learning_curves-{commit}.png"
     if copy_file(base_dir / "learning_curves.png", out / base_curves):
@@ -81,6 +85,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("base", metavar="BASE", help="the first ca-compare results folder (its rows are kept)")
     parser.add_argument("extra", metavar="EXTRA", help="the second results folder, with the arms BASE lacks")
     parser.add_argument("--out", required=True, metavar="PATH", help="the merged page's folder")
+    parser.add_argument("--note", metavar="TEXT", help="a sentence added to the second run's paragraph on the page")
     return parser
 
 
@@ -91,7 +96,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         cli.check_output_dir(args.out, "--out")
         merged = merge_folders(Path(args.base), Path(args.extra), Path(args.out),
-                               list(sys.argv[1:] if argv is None else argv))
+                               list(sys.argv[1:] if argv is None else argv), args.note)
     except ValueError as error:
         parser.error(str(error))
     print(f"compare_merge: {len(merged['conditions'])} arms in {args.out}")
