@@ -131,6 +131,7 @@ def test_compare_merge_writes_one_page_and_refuses_bad_folders(tmp_path, capsys)
     base = _summary(tmp_path, ["unshielded", "paper-law"])
     base["provenance"] = {"command": "ca-compare base", "commit": "c" * 40}
     extra = _summary(tmp_path, ["unshielded", "mappo"])
+    extra["provenance"] = {"command": "ca-compare extra", "commit": "d" * 40}
     for folder, summary in ((base_dir, base), (extra_dir, extra)):
         folder.mkdir()
         (folder / "summary.json").write_text(json.dumps(summary))
@@ -146,9 +147,24 @@ def test_compare_merge_writes_one_page_and_refuses_bad_folders(tmp_path, capsys)
     assert (out / "return_cost.png").is_file() and (out / "bar_goals_reached.png").is_file()
     assert (out / "learning_curves.png").read_bytes()[:4] == b"\x89PNG"
     page = (out / "summary.md").read_text()
-    assert "`learning_curves-ccccccc.png` the first run's" in page
+    assert "The first run's learning curves: `learning_curves-ccccccc.png`." in page
     assert "Merged by `python -m train.compare_merge" in page
-    assert "the first run's. Checked apart. Merged by" in page
+    assert "(the controls' included): `learning_curves.png`. Checked apart. Merged by" in page
+
+    # a third run merged into that page: the second run's curves move to a file named by its commit
+    third_dir, out3 = tmp_path / "third", tmp_path / "out3"
+    third_dir.mkdir()
+    third = _summary(tmp_path, ["mappo-lagrangian"])
+    (third_dir / "summary.json").write_text(json.dumps(third))
+    (out / "learning_curves.png").write_text("second curves")
+    assert compare_merge.main([str(out), str(third_dir), "--out", str(out3)]) == 0
+    merged = json.loads((out3 / "summary.json").read_text())
+    assert list(merged["conditions"]) == ["unshielded", "paper-law", "mappo", "mappo-lagrangian"]
+    assert (out3 / "learning_curves-ccccccc.png").read_text() == "base curves"
+    assert merged["merged_runs"][0]["learning_curves"] == "learning_curves-ddddddd.png"
+    assert (out3 / "learning_curves-ddddddd.png").read_text() == "second curves"
+    assert merged["merged_runs"][1]["learning_curves"] == "learning_curves.png"
+    assert "(the controls' included): `learning_curves-ddddddd.png`." in (out3 / "summary.md").read_text()
 
     capsys.readouterr()
     with pytest.raises(SystemExit) as exit_info:

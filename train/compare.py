@@ -45,7 +45,7 @@ a results folder. Reads top to bottom:
       "provenance": {"command": str, "commit": str, "date": str, "machine": {...}, "versions": {...}}
                     (train.provenance.provenance: what made the file; summary.md starts with it)
       "merged_runs": [{"provenance": {...}, "wall_time_s": float, "arms": [str],
-                       "controls": {arm: {"cells": int, "differences": [str]}}, ...}]
+                       "controls": {arm: {"cells": int, "differences": [str]}}, "learning_curves": str, ...}]
                     (only in a page of several runs: merge_summaries, python -m train.compare_merge)
     }
     STAT = {"mean": float | null, "ci95": float | null, "values": [float | null]}
@@ -884,6 +884,8 @@ def merged_lines(summary: dict[str, Any]) -> list[str]:
     """The page's paragraph on each run :func:`merge_summaries` added: its arms, what made it, and whether its
     controls equal the first run's cells (``[]`` for a page of one run)."""
     lines = []
+    if summary.get("merged_runs") and summary.get("learning_curves"):
+        lines += [f"The first run's learning curves: `{summary['learning_curves']}`.", ""]
     for run in summary.get("merged_runs", ()):
         made = run.get("provenance")
         wall = run.get("wall_time_s")
@@ -900,9 +902,8 @@ def merged_lines(summary: dict[str, Any]) -> list[str]:
                           "merged_runs in summary.json); its rows here are the first run's")
         if checks:
             text += " It also ran the controls, " + "; ".join(checks) + "."
-        if run.get("base_learning_curves"):
-            text += (" `learning_curves.png` draws the second run's trainings (the controls' included), "
-                     f"`{run['base_learning_curves']}` the first run's.")
+        if run.get("learning_curves"):
+            text += f" Its trainings' learning curves (the controls' included): `{run['learning_curves']}`."
         if run.get("note"):
             text += " " + run["note"]
         by = run.get("merged_by")

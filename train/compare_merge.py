@@ -4,8 +4,8 @@ BASE and EXTRA are ``ca-compare`` results folders of the same preset, seeds and 
 lacks, and usually some of BASE's as controls. OUT gets :func:`train.compare.merge_summaries`'s ``summary.json``
 and its ``summary.md`` (which say, per control, whether the two runs' cells are equal), the bar charts and the
 return-against-cost figure of every arm, the learning curves of EXTRA's trainings (``learning_curves.png``, redrawn
-from the run folders its summary names, so run it where those lie) beside BASE's own
-(``learning_curves-COMMIT.png``, copied), and each arm's separation plot and GIF (copied: the controls' from BASE,
+from the run folders its summary names, so run it where those lie) beside those BASE holds (its own, or those of
+the run merged into it last, copied to ``learning_curves-COMMIT.png``, COMMIT the run's), and each arm's separation plot and GIF (copied: the controls' from BASE,
 whose rows the page keeps). Nothing is trained or evaluated. Bad input exits 2 with one line.
 """
 
@@ -63,10 +63,17 @@ def merge_folders(base_dir: Path, extra_dir: Path, out: Path, argv: Sequence[str
     run["merged_by"] = provenance(argv, prog="python -m train.compare_merge")
     if note:
         run["note"] = note
-    commit = short_commit(str((base.get("provenance") or {}).get("commit", "base")))
-    base_curves = f"learning_curves-{commit}.png"
-    if copy_file(base_dir / "learning_curves.png", out / base_curves):
-        run["base_learning_curves"] = base_curves
+    # Each run's learning curves keep a file of their own: this run's are learning_curves.png, the run whose curves
+    # that name held in BASE (BASE's own, or the run merged into it last) gets learning_curves-COMMIT.png.
+    for earlier in base_dir.glob("learning_curves-*.png"):
+        if base_dir.resolve() != out.resolve():
+            copy_file(earlier, out / earlier.name)
+    previous = merged["merged_runs"][-2] if len(merged["merged_runs"]) > 1 else merged
+    made = (previous.get("provenance") or {}).get("commit", "base")
+    renamed = f"learning_curves-{short_commit(str(made))}.png"
+    if copy_file(base_dir / "learning_curves.png", out / renamed):
+        previous["learning_curves"] = renamed
+    run["learning_curves"] = "learning_curves.png"
     for name in merged["conditions"]:
         source = extra_dir if name in run["arms"] else base_dir
         for file in (f"separation_{name}.png", f"episode_{name}.gif"):
