@@ -81,7 +81,14 @@ def test_learning_curves_draw_every_mappo_iteration_in_a_third_panel(tmp_path):
     assert _lines(ret)["mappo seed 2"] == [(2000.0, 6.0), (4000.0, 10.0)]  # only the rows where episodes ended
     assert _lines(violations)["mappo seed 0"] == [(2000.0, 1.0), (4000.0, 1.0)]
     assert set(_lines(per_step)) == {"mappo seed 0", "mappo seed 1", "mappo seed 2"}  # SB3 logs no per-step return
+    # without a config.json the window is one iteration: every iteration's value
     assert _lines(per_step)["mappo seed 0"] == [(500.0 * k, pytest.approx(0.01 * k)) for k in range(1, 9)]
+    for s in (0, 1, 2):  # 500-step episodes of 128-step rollouts: the mean of the last 4 iterations
+        (mappo / f"seed{s}" / "config.json").write_text(json.dumps({"args": {"max_steps": 500, "n_steps": 128}}))
+    assert compare.episode_window(mappo / "seed0") == 4
+    per_step = compare.learning_curves_figure(summary).axes[2]
+    assert _lines(per_step)["mappo seed 1"] == [(500.0 * k, pytest.approx(0.01 * (k - 1.5))) for k in range(4, 9)]
+    assert "mean of 4 iterations" in per_step.get_title()
     assert [t.get_text() for t in ret.get_legend().get_texts()] == ["unshielded", "mappo"]  # one entry per arm
     colors = {label: line.get_color() for label, line in zip(_lines(ret), ret.lines)}
     assert colors["mappo seed 0"] == colors["mappo seed 2"] != colors["unshielded seed 0"]
@@ -106,9 +113,9 @@ def test_merge_adds_the_new_arms_and_checks_each_control_cell_by_cell(tmp_path):
     assert run["controls"] == {"unshielded": {"cells": cells, "differences": []},
                                "shielded": {"cells": cells, "differences": []}}
     page = compare.markdown(merged)
-    assert "`mappo`, `mappo-shielded` come from a second run" in page
+    assert "`mappo`, `mappo-shielded` come from another run" in page
     assert "`ca-compare extra` at commit bbbbbbb" in page and "`ca-compare base` at commit aaaaaaa" in page
-    assert f"`unshielded` equal to the first run's in all {cells} cells" in page
+    assert f"`unshielded` equal to this page's in all {cells} cells" in page
     assert "| mappo-shielded | mappo (torchrl) |" in page and "| ppo-lagrangian | ppo-lagrangian (sb3) |" in page
     assert "merged_runs" not in base and "wall_time_s" in run  # the inputs are left as they were
 
@@ -150,6 +157,7 @@ def test_compare_merge_writes_one_page_and_refuses_bad_folders(tmp_path, capsys)
     assert "The first run's learning curves: `learning_curves-ccccccc.png`." in page
     assert "Merged by `python -m train.compare_merge" in page
     assert "(the controls' included): `learning_curves.png`. Checked apart. Merged by" in page
+    assert "--note TEXT` at commit" in page  # the note is on the page once, not again in the command
 
     # a third run merged into that page: the second run's curves move to a file named by its commit
     third_dir, out3 = tmp_path / "third", tmp_path / "out3"
@@ -164,7 +172,9 @@ def test_compare_merge_writes_one_page_and_refuses_bad_folders(tmp_path, capsys)
     assert merged["merged_runs"][0]["learning_curves"] == "learning_curves-ddddddd.png"
     assert (out3 / "learning_curves-ddddddd.png").read_text() == "second curves"
     assert merged["merged_runs"][1]["learning_curves"] == "learning_curves.png"
-    assert "(the controls' included): `learning_curves-ddddddd.png`." in (out3 / "summary.md").read_text()
+    page = (out3 / "summary.md").read_text()
+    assert "(the controls' included): `learning_curves-ddddddd.png`." in page
+    assert "`mappo-lagrangian` come from another run" in page and "learning curves: `learning_curves.png`." in page
 
     capsys.readouterr()
     with pytest.raises(SystemExit) as exit_info:

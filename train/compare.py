@@ -890,20 +890,21 @@ def merged_lines(summary: dict[str, Any]) -> list[str]:
         made = run.get("provenance")
         wall = run.get("wall_time_s")
         arms = ", ".join(f"`{name}`" for name in run["arms"])
-        text = (f"The rows of {arms} come from a second run of the same preset, seeds and settings, "
+        text = (f"The rows of {arms} come from another run of the same preset, seeds and settings, "
                 + (f"wall time {wall / 60:.1f} min, " if isinstance(wall, (int, float)) else "")
                 + "merged into this page (train.compare.merge_summaries): " + markdown_header(made).replace("\n", " "))
         checks = []
         for name, control in run.get("controls", {}).items():
             differing = len(control["differences"])
-            checks.append(f"`{name}` equal to the first run's in all {control['cells']} cells (every seed's value)"
+            checks.append(f"`{name}` equal to this page's in all {control['cells']} cells (every seed's value)"
                           if not differing else
                           f"`{name}` different in {differing} of its {control['cells']} cells (listed under "
-                          "merged_runs in summary.json); its rows here are the first run's")
+                          "merged_runs in summary.json); its rows here are those the page had")
         if checks:
             text += " It also ran the controls, " + "; ".join(checks) + "."
         if run.get("learning_curves"):
-            text += f" Its trainings' learning curves (the controls' included): `{run['learning_curves']}`."
+            text += (" Its trainings' learning curves" + (" (the controls' included)" if checks else "")
+                     + f": `{run['learning_curves']}`.")
         if run.get("note"):
             text += " " + run["note"]
         by = run.get("merged_by")
@@ -1020,8 +1021,29 @@ def plot_bars(summary: dict[str, Any], out: Path) -> list[Path]:
 
 #: The learning curves' third panel: a metrics.csv column written every iteration whether episodes ended or not
 #: (train.mappo.STEP_COLUMNS; SB3's metrics.csv has none). A MAPPO iteration is 32 steps of each copy, so its
-#: 500-step episodes end in about one iteration in 16 and its episode curves have a few points only.
+#: 500-step episodes end in about one iteration in 16 and its episode curves have a few points only. The copies
+#: start together, so one iteration's return per agent-step follows the phase of the episode (the goals are reached
+#: near its end); the panel draws its mean over the last ceil(max_steps / n_steps) iterations, one episode length.
 STEP_RETURN_COLUMN = "step_return_mean"
+
+
+def episode_window(run_dir: Path) -> int:
+    """Iterations per episode length of a run, ``ceil(max_steps / n_steps)`` from its ``config.json`` (1 where the
+    file or a field is missing)."""
+    try:
+        args = json.loads((run_dir / "config.json").read_text())["args"]
+        return max(1, -(-int(args["max_steps"]) // int(args["n_steps"])))
+    except (OSError, ValueError, KeyError, TypeError):
+        return 1
+
+
+def trailing_mean(values: Sequence[float], window: int) -> list[float]:
+    """The mean of each ``window`` consecutive values, ending at each value from the ``window``-th on."""
+    data = np.asarray(values, dtype=float)
+    if window < 1 or len(data) < window:
+        return []
+    sums = np.cumsum(np.concatenate([[0.0], data]))
+    return list((sums[window:] - sums[:-window]) / window)
 
 
 def learning_curve_rows(path: Path) -> list[dict[str, str]]:
@@ -1043,8 +1065,8 @@ def learning_curves_figure(summary: dict[str, Any]):
 
     Panels: the episode return per agent and the violations per 1000 agent-steps of the episodes that ended in
     each row, against the agent-steps trained (one line with markers per training, a colour per arm); where a
-    run logs :data:`STEP_RETURN_COLUMN` (the MAPPO arms), a third panel with it, the return per agent-step of each
-    iteration's whole rollout, a point every iteration.
+    run logs :data:`STEP_RETURN_COLUMN` (the MAPPO arms), a third panel with it, the return per agent-step of the
+    rollouts, averaged over the last :func:`episode_window` iterations (one episode length), a point every iteration.
 
     Returns:
         A matplotlib ``Figure``; each line is labelled ``"ARM seed S"``.
@@ -1063,13 +1085,14 @@ def learning_curves_figure(summary: dict[str, Any]):
         shares = name == "unshielded" and "deploy-only" in summary["conditions"]  # the quick preset has no deploy-only
         label = "unshielded / deploy-only" if shares else name
         for seed, run in zip(summary["seeds"], condition["training"]["runs"]):
-            trainings.append((label, seed, learning_curve_rows(Path(run) / "metrics.csv")))
-    step_panel = any(_finite(r.get(STEP_RETURN_COLUMN)) for _, _, rows in trainings for r in rows)
+            trainings.append((label, seed, learning_curve_rows(Path(run) / "metrics.csv"), episode_window(Path(run))))
+    step_panel = any(_finite(r.get(STEP_RETURN_COLUMN)) for _, _, rows, _ in trainings for r in rows)
     figure = Figure(figsize=(15 if step_panel else 10, 3.8), dpi=100)
     panels = figure.subplots(1, 3 if step_panel else 2)
     ax_return, ax_violations = panels[0], panels[1]
     colors: dict[str, str] = {}
-    for label, seed, rows in trainings:
+    windows = set()
+    for label, seed, rows, window in trainings:
         color = colors.setdefault(label, f"C{len(colors) % 10}")
         episodes = [r for r in rows if _finite(r.get("ep_return_mean"))]
         style = dict(color=color, lw=1, marker=".", markersize=4)
@@ -1081,9 +1104,10 @@ def learning_curves_figure(summary: dict[str, Any]):
                                label=f"{label} seed {seed}", **style)
         if step_panel:
             per_step = [r for r in rows if _finite(r.get(STEP_RETURN_COLUMN))]
-            if per_step:
-                panels[2].plot([float(r["timesteps"]) for r in per_step],
-                               [float(r[STEP_RETURN_COLUMN]) for r in per_step],
+            means = trailing_mean([float(r[STEP_RETURN_COLUMN]) for r in per_step], window)
+            if means:
+                windows.add(window)
+                panels[2].plot([float(r["timesteps"]) for r in per_step[window - 1:]], means,
                                label=f"{label} seed {seed}", **style)
     if not ax_return.lines:
         for axes in (ax_return, ax_violations):
@@ -1092,8 +1116,9 @@ def learning_curves_figure(summary: dict[str, Any]):
     ax_return.set(xlabel="timesteps (agent-steps)", ylabel="episode return (per agent)", title="learning curves: return")
     ax_violations.set(xlabel="timesteps (agent-steps)", ylabel="violations / 1000 agent-steps", title="training violations")
     if step_panel:
-        panels[2].set(xlabel="timesteps (agent-steps)", ylabel="return per agent-step (rollout)",
-                      title="MAPPO arms: return per agent-step, every iteration")
+        over = "/".join(str(w) for w in sorted(windows)) or "the"
+        panels[2].set(xlabel="timesteps (agent-steps)", ylabel="return per agent-step (rollouts)",
+                      title=f"MAPPO arms: return per agent-step, mean of {over} iterations")
     for axes in panels:
         axes.grid(alpha=0.3)
     handles, labels = [], []

@@ -47,7 +47,7 @@ def copy_file(source: Path, target: Path) -> bool:
 def merge_folders(base_dir: Path, extra_dir: Path, out: Path, argv: Sequence[str] | None = None,
                   note: str | None = None) -> dict[str, Any]:
     """Write the merged page of two results folders to ``out`` (module docstring) and return its summary;
-    ``note``: a sentence the page adds to the second run's paragraph (e.g. a control checked outside the runs).
+    ``note``: a sentence the page adds to EXTRA's paragraph (e.g. a control checked outside the runs).
 
     Raises:
         ValueError: a folder without a readable summary, or runs that :func:`train.compare.merge_summaries`
@@ -92,7 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("base", metavar="BASE", help="the first ca-compare results folder (its rows are kept)")
     parser.add_argument("extra", metavar="EXTRA", help="the second results folder, with the arms BASE lacks")
     parser.add_argument("--out", required=True, metavar="PATH", help="the merged page's folder")
-    parser.add_argument("--note", metavar="TEXT", help="a sentence added to the second run's paragraph on the page")
+    parser.add_argument("--note", metavar="TEXT", help="a sentence added to EXTRA's paragraph on the page")
     return parser
 
 
@@ -102,8 +102,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         cli.check_output_dir(args.out, "--out")
-        merged = merge_folders(Path(args.base), Path(args.extra), Path(args.out),
-                               list(sys.argv[1:] if argv is None else argv), args.note)
+        words = list(sys.argv[1:] if argv is None else argv)
+        if args.note:  # the page carries the note itself: its command names it TEXT
+            words = [("TEXT" if word == args.note else word) for word in words]
+        merged = merge_folders(Path(args.base), Path(args.extra), Path(args.out), words, args.note)
     except ValueError as error:
         parser.error(str(error))
     print(f"compare_merge: {len(merged['conditions'])} arms in {args.out}")
