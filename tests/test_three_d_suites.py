@@ -85,11 +85,12 @@ def test_leaderboard_in_three_d(tmp_path, final_shapes):
     data = json.loads((tmp_path / "leaderboard.json").read_text())
     assert data["meta"]["settings"]["dim"] == 3
     ran = {c["law"] for c in data["plan"] if c["status"] == "todo"}
-    assert ran == {"none", "robust", "cbf", "bvc"}
-    assert {c["law"] for c in data["plan"] if c.get("na") == "dim"} == {"two-vehicle", "many-vehicle", "orca",
-                                                                        "robust-separating"}
+    # robust-separating runs in space since its separating rule does (shield/separation.py, "In D dimensions").
+    assert ran == {"none", "robust", "cbf", "bvc", "robust-separating"}
+    assert {c["law"] for c in data["plan"] if c.get("na") == "dim"} == {"two-vehicle", "many-vehicle", "orca"}
     assert all(data["rows"][c["key"]]["status"] == "done" for c in data["plan"] if c["status"] == "todo")
-    assert set(data["bench"]["laws"]) == {"none", "robust", "cbf", "bvc"} and data["bench"]["dim"] == 3
+    assert set(data["bench"]["laws"]) == {"none", "robust", "cbf", "bvc", "robust-separating"}
+    assert data["bench"]["dim"] == 3
     assert all(row["dim"] == 3 for rows in data["bench"]["laws"].values() for row in rows)
     assert final_shapes and all(shape == (3, (2, 3)) for shape in final_shapes)
     markdown = (tmp_path / "leaderboard.md").read_text()
