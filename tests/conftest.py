@@ -9,10 +9,6 @@
   name instead of the kernel killing the whole run.
 * The fixture ``engine_runs`` runs the robust law's two engines over one episode in a fresh interpreter, compiled or
   as plain Python (``NUMBA_DISABLE_JIT``), for the tests that hold the plain-Python reference to the compiled code.
-* Under xdist each worker first compiles one family of the robust law's compiled loops (:data:`WARM`: the planar
-  one, the one in space), then waits until every worker has (``pytest_sessionstart``): on a cold numba cache each
-  loop is compiled once, by one worker, and the others load it from the disk cache, instead of every worker
-  compiling every loop (some 40 s of CPU each).
 * The test files run in the order :data:`FIRST` gives, the costliest first, so that under ``-n 2`` neither worker is
   left alone with a long file at the end (``pytest_collection_modifyitems``).
 """
@@ -124,68 +120,3 @@ def pytest_collection_modifyitems(config, items):
     rank = {name: position for position, name in enumerate(FIRST)}
     order = sorted(files, key=lambda path: (rank.get(path.rsplit("/", 1)[-1], len(rank)), -len(files[path])))
     items[:] = [item for path in order for item in files[path]]
-
-
-#: The compiled-loop families the xdist workers compile at the session's start, one each (``pytest_sessionstart``):
-#: the robust law's compiled engine in the plane and in space, both certificates (EnvConfig's ``dim``).
-WARM = (2, 3)
-
-
-def warm(dim: int) -> None:
-    """Run the robust law's compiled engine once in ``dim`` dimensions under both certificates (zero nominal inputs,
-    4 vehicles): numba compiles its loops, or loads them from the disk cache beside the sources."""
-    import numpy as np
-
-    from ca_env import EnvConfig
-    from ca_env.core import SwarmCore
-    from shield import Shield
-
-    config = EnvConfig(scenario="random", n_agents=4, max_steps=3, dim=dim)
-    core = SwarmCore(config, batch_size=1)
-    core.reset(seeds=[0])
-    for certificate in ("stopping", "timed"):
-        shield = Shield.for_config("robust", config, engine="compiled", certificate=certificate)
-        shield(core.positions, core.velocities, np.zeros_like(core.velocities), core.a_max)
-
-
-def _marks(workerinput: dict):
-    """The folder where the workers of this run mark their compiled families (the system's temporary folder)."""
-    import tempfile
-    from pathlib import Path
-
-    return Path(tempfile.gettempdir()) / f"quadswarm-warm-{workerinput['testrunuid']}"
-
-
-def pytest_sessionstart(session):
-    """On an xdist worker: compile the families of :data:`WARM` that fall to this worker (round robin), then wait
-    (at most 10 min) until every worker has written its mark beside the run's others."""
-    workerinput = getattr(session.config, "workerinput", None)
-    if workerinput is None or os.environ.get("NUMBA_DISABLE_JIT") == "1":
-        return
-    import time
-
-    index, count = int(workerinput["workerid"].lstrip("gw")), int(workerinput["workercount"])
-    for dim in WARM[index::count]:
-        try:
-            warm(dim)
-        except Exception:  # noqa: BLE001 - a broken loop fails its own tests, under their names, not the session
-            pass
-    marks = _marks(workerinput)
-    marks.mkdir(exist_ok=True)
-    (marks / str(index)).touch()
-    deadline = time.monotonic() + 600
-    while len(list(marks.iterdir())) < count and time.monotonic() < deadline:
-        time.sleep(0.5)
-
-
-def pytest_sessionfinish(session):
-    """On an xdist worker: remove its mark, and the marks' folder once empty (every worker passed the wait)."""
-    workerinput = getattr(session.config, "workerinput", None)
-    if workerinput is None:
-        return
-    marks = _marks(workerinput)
-    try:
-        (marks / workerinput["workerid"].lstrip("gw")).unlink(missing_ok=True)
-        marks.rmdir()
-    except OSError:  # another worker's mark is still there (it removes the folder), or the folder is gone
-        pass

@@ -73,13 +73,3 @@ def test_the_costliest_files_start_first_in_the_order_conftest_names():
     conftest.pytest_collection_modifyitems(None, items)
     assert [item.nodeid for item in items] == [f"{listed[0]}::y", f"{listed[0]}::z", f"{listed[1]}::x",
                                                f"{unlisted}::a", f"{unlisted}::b", "tests/test_few.py::a"]
-
-
-def test_the_workers_warm_up_runs_each_compiled_family():
-    """The session's warm-up (tests/conftest.py, one family per xdist worker) runs both families: an error there is
-    swallowed so that a broken loop fails its own tests, so this test is what notices a warm-up that broke."""
-    from tests import conftest
-
-    assert set(conftest.WARM) == {2, 3}
-    for dim in conftest.WARM:
-        conftest.warm(dim)
