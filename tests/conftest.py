@@ -9,8 +9,6 @@
   name instead of the kernel killing the whole run.
 * The fixture ``engine_runs`` runs the robust law's two engines over one episode in a fresh interpreter, compiled or
   as plain Python (``NUMBA_DISABLE_JIT``), for the tests that hold the plain-Python reference to the compiled code.
-* The test files run in the order :data:`FIRST` gives, the costliest first, so that under ``-n 2`` neither worker is
-  left alone with a long file at the end (``pytest_collection_modifyitems``).
 """
 
 import json
@@ -91,32 +89,3 @@ def _engine_runs(config: dict, disable_jit: bool, shield: dict | None = None, ti
 def engine_runs():
     """The function that runs both engines of the robust law over one episode in a subprocess (``_engine_runs``)."""
     return _engine_runs
-
-
-#: Test files in the order the suite starts them, the costliest first: the 30 largest sums of a file's test
-#: durations in one run of the whole suite (``--durations=0 -n 2``, 2026-12-24 at 22d96db from a cold numba cache,
-#: beside other jobs; see pytest_collection_modifyitems). Files not listed follow, the most tests first.
-FIRST = (
-    "test_timed.py", "test_robust.py", "test_train.py", "test_rllib.py", "test_robust_three_d.py", "test_conditions.py",
-    "test_timed_three_d.py", "test_vocabulary.py", "test_fuzz.py", "test_lagrangian.py", "test_robust_compiled.py",
-    "test_robust_ground.py", "test_executor.py", "test_bench.py", "test_grid.py", "test_step_identity.py",
-    "test_validate.py", "test_three_d.py", "test_mappo.py", "test_compare_search.py", "test_evaluate.py",
-    "test_separating_compiled.py", "test_bvc.py", "test_two_vehicle.py", "test_quick_learns.py", "test_user_laws.py",
-    "test_leaderboard.py", "test_layers.py", "test_robust_noncoop.py", "test_search.py",
-)
-
-
-def pytest_collection_modifyitems(config, items):
-    """Order the files so that the costliest start first (:data:`FIRST`), then by their number of tests.
-
-    Under ``-n 2`` (pyproject: ``--dist loadfile --no-loadscope-reorder``) xdist hands whole files to the two
-    workers in this order as each finishes one: a long file started last would leave one worker idle while the other
-    finishes it (longest first keeps the two busy to the end). The order within a file is kept, and every worker
-    collects the same order.
-    """
-    files: dict[str, list] = {}
-    for item in items:
-        files.setdefault(item.nodeid.split("::")[0], []).append(item)
-    rank = {name: position for position, name in enumerate(FIRST)}
-    order = sorted(files, key=lambda path: (rank.get(path.rsplit("/", 1)[-1], len(rank)), -len(files[path])))
-    items[:] = [item for path in order for item in files[path]]

@@ -49,27 +49,3 @@ def test_the_test_extra_brings_xdist_and_the_files_go_whole_to_a_worker():
     assert any(re.match(r"pytest-xdist\b", requirement) for requirement in test_extra), test_extra
     addopts = project["tool"]["pytest"]["ini_options"]["addopts"]
     assert " ".join(addopts if isinstance(addopts, list) else [addopts]).replace("=", " ").find("--dist loadfile") >= 0, addopts
-
-
-def test_the_costliest_files_start_first_in_the_order_conftest_names():
-    """xdist keeps the collection's order of files (``--no-loadscope-reorder``), and tests/conftest.py puts the
-    files of its FIRST list first, in that order, then the rest by their number of tests; every name in FIRST is a
-    test file here (a renamed file would silently drop to the back)."""
-    from tests import conftest
-
-    project = tomllib.loads((ROOT / "pyproject.toml").read_text())
-    assert "--no-loadscope-reorder" in project["tool"]["pytest"]["ini_options"]["addopts"]
-    assert conftest.FIRST and len(set(conftest.FIRST)) == len(conftest.FIRST)
-    assert all((ROOT / "tests" / name).is_file() for name in conftest.FIRST), conftest.FIRST
-
-    class Item:
-        def __init__(self, nodeid):
-            self.nodeid = nodeid
-
-    unlisted = "tests/test_zz_unlisted.py"
-    listed = [f"tests/{name}" for name in conftest.FIRST[:2]]
-    items = [Item(f"{unlisted}::a"), Item("tests/test_few.py::a"), Item(f"{listed[1]}::x"), Item(f"{unlisted}::b"),
-             Item(f"{listed[0]}::y"), Item(f"{listed[0]}::z")]
-    conftest.pytest_collection_modifyitems(None, items)
-    assert [item.nodeid for item in items] == [f"{listed[0]}::y", f"{listed[0]}::z", f"{listed[1]}::x",
-                                               f"{unlisted}::a", f"{unlisted}::b", "tests/test_few.py::a"]
