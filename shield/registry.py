@@ -260,15 +260,12 @@ def _bind_robust(config, options: dict) -> dict:
     """The robust law certifies what the vehicles fly: the env's ``v_max``, and with exact states (no
     communication and sensing conditions) the env's non-cooperative mask as ``non_cooperative``
     (docs/robust-law.md, "Non-cooperative vehicles"), a 3-D scene on the ground its plane z = 0 as ``ground``
-    (docs/robust-law.md, "The ground plane"), and with exact states the env's vertical speed limit as ``v_max_z``
-    (docs/robust-law.md, "A vertical speed limit"; refused on received views); options the caller names take
+    (docs/robust-law.md, "The ground plane"), and the env's vertical speed limit as ``v_max_z``
+    (docs/robust-law.md, "A vertical speed limit"; exact states and received views); options the caller names take
     precedence."""
     if getattr(config, "v_max_z", None) is not None:
         # The law certifies its inputs under the env's cylinder (its option v_max_z, docs/robust-law.md, "A vertical
-        # speed limit"), on exact states only: on received views it would certify under the ball, not what flies.
-        if config.has_conditions:
-            raise ValueError("law 'robust' covers a vertical speed limit (EnvConfig.v_max_z) on exact states only; "
-                             "use no communication and sensing conditions, or v_max alone (the ball |v| <= v_max)")
+        # speed limit"), on received views too (shield.robust.robust_view_law: the senders' top speed is the cylinder's).
         options = {"v_max_z": config.v_max_z, **options}
     if config.v_max is not None:
         options = {"v_max": config.v_max, **options}

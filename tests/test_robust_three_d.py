@@ -206,11 +206,12 @@ def test_bad_3d_starts_and_a_vertical_speed_limit_are_refused():
         certified_start(positions, np.full((3, 3), np.inf), d_min=D_MIN, a_max=A_MAX, dt=DT)
     with pytest.raises(ValueError, match="positions"):
         certified_start(np.zeros((3, 5)), np.zeros((3, 5)), d_min=D_MIN, a_max=A_MAX, dt=DT)
-    # A vertical speed limit is bound on exact states (tests/test_separation_three_d.py) and refused on received views.
+    # A vertical speed limit is bound on exact states (tests/test_separation_three_d.py) and on received views
+    # (tests/test_vertical_limit_views.py).
     from ca_env.comms import CONDITION_PRESETS
-    with pytest.raises(ValueError, match="v_max_z.*exact states"):
-        Shield.for_config("robust", EnvConfig(n_agents=4, dim=3, v_max=3.0, v_max_z=1.0, **CONDITION_PRESETS["starmac"]))
-    assert Shield.for_config("robust", EnvConfig(n_agents=4, dim=3, v_max=3.0, v_max_z=1.0)).options["v_max_z"] == 1.0
+    for link in ({}, CONDITION_PRESETS["starmac"]):
+        config = EnvConfig(n_agents=4, dim=3, v_max=3.0, v_max_z=1.0, **link)
+        assert Shield.for_config("robust", config).options["v_max_z"] == 1.0
 
 
 def test_random_bad_3d_values_never_pass_a_nominal_through():

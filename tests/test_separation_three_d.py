@@ -298,8 +298,9 @@ def test_a_vertical_speed_limit_is_refused_where_it_is_not_covered():
         assert "\n" not in str(error.value)
     with pytest.raises(ValueError, match="v_max_z.*dim = 3"):
         robust_law(np.zeros((2, 2)), np.zeros((2, 2)), np.zeros((2, 2)), d_min=D_MIN, a_max=A, dt=DT, v_max_z=0.5)
+    # On received views it runs under the stopping certificate (tests/test_vertical_limit_views.py), not the timed one.
     views = np.zeros((1, 2, 2, 3))
     views[:, :, 1, 0] = 5.0
-    with pytest.raises(ValueError, match="v_max_z.*exact states"):
+    with pytest.raises(ValueError, match="does not cover v_max_z"):
         robust_view_law(views, np.zeros((1, 2, 2, 3)), np.zeros((1, 2, 2)), np.zeros((1, 2, 3)), d_min=D_MIN, a_max=A,
-                        dt=DT, v_max_z=0.5)
+                        dt=DT, v_max_z=0.5, certificate="timed")

@@ -57,7 +57,9 @@ def set_blur(speed, r_p, r_v, a_max, dt, v_max=None):
 
     Args:
         speed: ``(...)`` believed speed, m/s; r_p, r_v: ``(...)`` the set's radii, m, m/s.
-        a_max: ``(...)`` m/s^2; dt: s; v_max: m/s or None, scalar or ``(...)`` (each vehicle's own limit).
+        a_max: ``(...)`` m/s^2; dt: s; v_max: m/s or None, scalar or ``(...)``: a bound on each vehicle's speed
+            ``|v|`` (its own limit; under a vertical limit the cylinder's ``hypot(v_max, v_max_z)``,
+            :func:`robust_view_law`).
     """
     top = speed + r_v
     if v_max is not None:
@@ -119,7 +121,9 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
        is honoured through its enclosing ball of radius ``max(d_min, d_min_z)``, which
        :meth:`shield.Shield.for_config` gives the law; not through the ellipsoid itself), and where the env has a
        vertical speed limit (``v_max_z``) the law certifies under the same cylinder (its option ``v_max_z``, which
-       :meth:`shield.Shield.for_config` gives it; exact states only). The claim then covers the ellipsoid: no pair
+       :meth:`shield.Shield.for_config` gives it; on exact states and, under the stopping certificate, on received
+       views, where the senders' top speed is the cylinder's, :func:`robust_view_law`). The claim then covers the
+       ellipsoid: no pair
        comes inside it. The option ``separate_moving`` holds in space as in the plane (condition 7;
        :mod:`shield.separation`, "In D dimensions").
     9. on a scene on the ground (``config.dim = 3`` with ``scenario_params`` ``ground=True``, the plane z = 0;
@@ -196,9 +200,6 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
             return (f"the env limits the vertical speed (v_max_z = {config.v_max_z:g} m/s) but the law certifies its "
                     + ("inputs under the ball |v| <= v_max only" if law_v_max_z is None
                        else f"inputs under v_max_z = {law_v_max_z:g} m/s"))
-        if config.has_conditions:
-            return (f"the env limits the vertical speed (v_max_z = {config.v_max_z:g} m/s): the law's cylinder needs "
-                    "exact states (no communication and sensing conditions)")
     elif law_v_max_z is not None:
         return f"the law certifies under a vertical speed limit v_max_z = {law_v_max_z:g} m/s that the env does not have"
     if on_ground and (ground is None or ground < 0.0):
@@ -289,7 +290,16 @@ def robust_view_law(
             the messages as exact, current states (for comparison; no claim).
         v_max: the env's speed limit, m/s, or None: a scalar, or one value per vehicle
             (broadcasting to ``(B, N)``); each view takes each sender's own limit.
-        **options: the other options of :func:`shield.robust.robust_law`.
+        **options: the other options of :func:`shield.robust.robust_law`. With ``v_max_z`` (the env's vertical
+            speed limit, m/s; dim 3, stopping certificate; docs/robust-law.md, "A vertical speed limit") each
+            receiver certifies its own input under the env's cylinder ``|v_xy| <= v_max``, ``|v_z| <= v_max_z``
+            (its own state is exact, so this is the exact-state rule), and for the senders the law assumes the
+            worse: their sets stay the balls of :func:`neighbour_sets` (the cylinder does not shrink them; a
+            ball cut by a cylinder is no ball, and the blur and ``rho`` need only a bound on the speed), and
+            their top speed in :func:`set_blur` is capped by the cylinder's largest speed
+            ``hypot(v_max_j, v_max_z)``, not by ``v_max_j`` (which bounds only the horizontal speed there), and
+            not at all without ``v_max``. Every velocity of the cylinder is within that cap, so every set still
+            holds the true state and the blur bounds hold as before.
 
     Returns:
         :class:`ShieldResult` over ``(B, N)`` vehicles, with each vehicle's tested regions
@@ -298,7 +308,8 @@ def robust_view_law(
     Raises:
         ValueError: naming the argument, for views, ages, nominal accelerations, ``a_max`` or ``v_max`` of the
             wrong shape (one value per vehicle, not one broadcast to all), NaN or infinite values, negative ages
-            or noise bounds, per-pair noise bounds not of shape ``(B, N, N)``, positions beyond :data:`shield.robust.POSITION_RANGE`, or a removed option; no nominal input is
+            or noise bounds, per-pair noise bounds not of shape ``(B, N, N)``, positions beyond :data:`shield.robust.POSITION_RANGE`, a
+            ``v_max_z`` that is not None or a finite speed > 0, or a removed option; no nominal input is
             passed through on such input.
     """
     check_removed_options(options)
@@ -306,11 +317,10 @@ def robust_view_law(
     if options["non_cooperative"] is not None and np.any(options["non_cooperative"]):
         raise ValueError("robust law: the non_cooperative option needs exact states; it is not available on "
                          "received views (communication and sensing conditions)")
-    if options["v_max_z"] is not None:
-        raise ValueError("robust law: the v_max_z option (a vertical speed limit) needs exact states; it is not "
-                         "available on received views (communication and sensing conditions)")
     positions, velocities, ages, nominal_accelerations, a_max, v_max = _checked_views(
         positions, velocities, ages, nominal_accelerations, a_max, v_max, position_noise, velocity_noise, compensate)
+    vertical = Range(0.0, math.inf, low_open=True, high_open=True, none="no vertical speed limit", unit="m/s").check(
+        "robust_view_law: v_max_z", options["v_max_z"])
     b, n = positions.shape[:2]
     check_view_memory(b, n)
     senders = np.broadcast_to(a_max[:, None, :], (b, n, n))
@@ -322,6 +332,9 @@ def robust_view_law(
     owners = np.arange(rows) * n + np.tile(diagonal, b)
     if v_max is not None and np.ndim(v_max) > 0:  # per vehicle: in every view, each sender's own limit
         v_max = np.broadcast_to(v_max.reshape(b, n)[:, None, :], (b, n, n))
+    # The senders' top speed (set_blur): under the cylinder (v_max_z) v_max bounds only the horizontal speed, so a
+    # sender's speed is bounded by the cylinder's farthest point, hypot(v_max, v_max_z), and without v_max not at all.
+    top_speed = v_max if vertical is None else None if v_max is None else np.hypot(v_max, vertical)
     blur = rho_speed = radii = None
     if compensate:
         positions, velocities, r_p, r_v = neighbour_sets(positions, velocities, ages, position_noise=position_noise,
@@ -330,7 +343,7 @@ def robust_view_law(
         r_v = r_v.copy()
         r_p[:, diagonal, diagonal] = 0.0  # own state: exact
         r_v[:, diagonal, diagonal] = 0.0
-        blur, rho_speed = set_blur(np.linalg.norm(velocities, axis=-1), r_p, r_v, senders, dt, v_max)
+        blur, rho_speed = set_blur(np.linalg.norm(velocities, axis=-1), r_p, r_v, senders, dt, top_speed)
         blur, rho_speed = blur.reshape(-1), rho_speed.reshape(-1)
         radii = r_p.reshape(-1), r_v.reshape(-1)  # the timed certificate's own widening (shield.robust.timed)
     result = run_law(positions.reshape(rows, n, dim), velocities.reshape(rows, n, dim), nominal.reshape(rows, n, dim),
