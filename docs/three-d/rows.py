@@ -4,13 +4,15 @@ vertical speed limit on the 3-D rows").
 The rows of docs/three-d.md's table (antipodal 8, 32 and 128 on the sphere, random 200 in a box, the stacked rings 48),
 one episode each (seed 0), 120 s (antipodal 128: 240 s), perfect information, robust on the compiled engine. Parts:
 
-* ``vmax``: the env limits the speed to the cylinder |v_xy| <= v_max = 3 m/s, |v_z| <= v_max_z = 1.5 m/s (the law
-  certifies under it: Shield.for_config gives it v_max_z); GoalSeeker and Pursuer nominals.
+* ``vmax``: the env limits the speed to the cylinder |v_xy| <= v_max = 3 m/s, |v_z| <= v_max_z = 1.5 m/s (the rings,
+  which start at 4 m/s: 4 and 2 m/s; the law certifies under it: Shield.for_config gives it v_max_z); GoalSeeker and
+  Pursuer nominals.
 * ``noncoop``: quad_0 is non-cooperative (EnvConfig.non_cooperative = 1) and the others run the law with GoalSeeker
   nominals, the law given the mask (Shield.for_config's default). Cases, as docs/conditions/noncoop_rays.py has them
   in the plane: "coast", quad_0 flies a constant velocity drawn on the sphere (speed 0.5-2 m/s, redrawn until the
   start meets shield.robust.certified_start with the mask: the claim's case); "rest", quad_0 stays at rest (a static
-  obstacle; also the claim's case); "pursuer", quad_0 is a Pursuer from rest (no guarantee).
+  obstacle; also the claim's case); in both the others start at rest at the scene's positions (the rings too, which
+  otherwise start at 4 m/s); "pursuer", quad_0 is a Pursuer from the scene's start (no guarantee).
 
 Counted from the actual positions at every sample (the env's metric): violations and the minimum separation; the
 largest |v_z| and |v_xy| flown (part vmax), from the recorded velocities.
@@ -34,7 +36,10 @@ ROWS = (("antipodal8", "antipodal", 8), ("antipodal32", "antipodal", 32), ("anti
 T_SIM = {"antipodal128": 240.0}  # s; the others 120 s, as the validation rows (train.validation_settings)
 PARTS = ("vmax", "noncoop")
 DTS = (0.05, 0.1)
-V_MAX, V_MAX_Z = 3.0, 1.5  # m/s: GoalSeeker's cruise speed across, half of it vertically
+#: m/s, v_max across, by row: GoalSeeker's cruise speed (3 m/s), and for the rings their start speed (4 m/s, which
+#: the env refuses above v_max); v_max_z is half of it.
+V_MAX = {"rings48": 4.0}
+V_MAX_DEFAULT = 3.0
 CASES = ("coast", "rest", "pursuer")
 
 
@@ -71,7 +76,8 @@ def cells(args: RowsArgs) -> Grid:
                 base = Cell(law="robust", scenario=scenario, n_agents=n, dim=3, dt=dt, seeds=(0,),
                             max_steps=int(round(T_SIM.get(row, 120.0) / dt)), law_options={"engine": "compiled"})
                 if part == "vmax":
-                    out += [base.but(nominal=nominal, env={"v_max": V_MAX, "v_max_z": V_MAX_Z},
+                    v_max = V_MAX.get(row, V_MAX_DEFAULT)
+                    out += [base.but(nominal=nominal, env={"v_max": v_max, "v_max_z": v_max / 2.0},
                                      tags={"part": part, "row": row, "case": nominal}) for nominal in ("goal", "pursuer")]
                 else:
                     out += [base.but(env={"non_cooperative": 1}, tags={"part": part, "row": row, "case": case})
@@ -86,8 +92,9 @@ def run_cell(cell: Cell) -> dict:
     reset = policy = None
     if part == "noncoop":
         policy = Mixed(config, case)
-        if case == "coast":
-            reset = coasting_starts(config, list(cell.seeds), np.random.default_rng(cell.n_agents))
+        if case in ("coast", "rest"):  # the scene's positions, every vehicle at rest but a coasting quad_0
+            reset = coasting_starts(config, list(cell.seeds), np.random.default_rng(cell.n_agents),
+                                    moving=case == "coast")
     result = rollout_cell(cell, policy=policy, record=True, reset_options=reset)
     m, v = result.metrics, result.record.velocities
     row = dict(part=part, row=cell.tags["row"], dt=cell.dt, case=case, steps=cell.max_steps,
@@ -95,7 +102,7 @@ def run_cell(cell: Cell) -> dict:
                deadlocked=m["deadlocked"], intervention_rate=m["intervention_rate"],
                mean_correction=m["mean_correction"], certified_start=m["certified_start"])
     if part == "vmax":
-        row.update(v_max=V_MAX, v_max_z=V_MAX_Z, top_v_z=float(np.abs(v[..., 2]).max()),
+        row.update(v_max=config.v_max, v_max_z=config.v_max_z, top_v_z=float(np.abs(v[..., 2]).max()),
                    top_v_xy=float(np.hypot(v[..., 0], v[..., 1]).max()), top_speed=float(np.linalg.norm(v, axis=-1).max()))
     return row
 
