@@ -15,7 +15,8 @@ one episode each (seed 0), 120 s (antipodal 128: 240 s), perfect information, ro
   otherwise start at 4 m/s); "pursuer", quad_0 is a Pursuer from the scene's start (no guarantee).
 
 Counted from the actual positions at every sample (the env's metric): violations and the minimum separation; the
-largest |v_z| and |v_xy| flown (part vmax), from the recorded velocities.
+largest |v_z| and |v_xy| flown (part vmax), from the recorded velocities; the closest the non-cooperative vehicle came
+to a cooperative one (part noncoop).
 
 Usage: python docs/three-d/rows.py [--out PATH] [--jobs J] [--parts vmax,noncoop] [--dts 0.05,0.1]
 (train.docs_scripts: one JSON line per cell, and the rows with their provenance in --out).
@@ -101,6 +102,10 @@ def run_cell(cell: Cell) -> dict:
                violations=m["violations"], min_separation=m["min_separation"], goals_reached=m["goals_reached"],
                deadlocked=m["deadlocked"], intervention_rate=m["intervention_rate"],
                mean_correction=m["mean_correction"], certified_start=m["certified_start"])
+    if part == "noncoop":  # how close the non-cooperative vehicle came to a cooperative one, m (no ellipsoid here)
+        free, positions = config.non_cooperative_mask, result.record.positions
+        gaps = np.linalg.norm(positions[..., free, None, :] - positions[..., None, ~free, :], axis=-1)
+        row.update(closest_to_non_cooperative=float(gaps.min()))
     if part == "vmax":
         row.update(v_max=config.v_max, v_max_z=config.v_max_z, top_v_z=float(np.abs(v[..., 2]).max()),
                    top_v_xy=float(np.hypot(v[..., 0], v[..., 1]).max()), top_speed=float(np.linalg.norm(v, axis=-1).max()))
