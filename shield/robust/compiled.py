@@ -536,14 +536,29 @@ PRIMITIVES.update({
 })
 
 
+def ray_gap_kernel(a, b, start, velocity):  # pragma: no cover - compiled
+    """The distance, m, from the segment ``[a, b]`` to the ray ``{start + velocity t, t >= 0}`` (the point ``start``
+    at rest): the ray drawn by :func:`ray_end_kernel` as a segment of length ``max(|a - start|, |b - start|) + 1`` m,
+    past the projection of every point of ``[a, b]`` on it, so that the nearest point of the whole ray lies on it
+    (the timed certificate's rest of a non-cooperative vehicle's coasting, :mod:`shield.robust.timed`)."""
+    length = max(abs(a - start), abs(b - start)) + 1.0
+    return scalar_segment_distance(a, b, start, ray_end_kernel(start, velocity, length))
+
+
+ray_gap_kernel = _jit(ray_gap_kernel)
+
+
 def right_of_way_turn(turn: float) -> complex:
     """The unit complex factor that turns a heading clockwise by ``turn`` rad (both engines take it from here)."""
     return complex(np.exp(-1j * float(turn)))
 
 
 def tube_kernel(t, speed, a_max, dt, r_p, r_v):  # pragma: no cover - compiled
-    """The timed certificate's tube radius ``r(t)``, m (:func:`shield.robust.timed.tube_radius`)."""
-    horizon = (speed + r_v + a_max * dt) / a_max + dt
+    """The timed certificate's tube radius ``r(t)``, m (:func:`shield.robust.timed.tube_radius`); 0 plus the believed
+    state's radii for ``a_max = 0``, a vehicle no input moves (a non-cooperative one: its braking is its coasting)."""
+    # a_max = 0: no horizon (1e300 s stands for it; the division, not taken, would still run ahead of the branch in
+    # the ufunc and raise numpy's floating-point flags: its divisor is kept above 0, a_max itself for any a_max > 0).
+    horizon = (speed + r_v + a_max * dt) / max(a_max, 1e-300) + dt if a_max > 0.0 else 1e300
     reach_t = min(t, horizon)
     return a_max * (0.5 * dt * dt) + a_max * dt * reach_t + (r_p + r_v * dt + r_v * reach_t)
 
@@ -589,9 +604,18 @@ def timed_pass_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, sl
     # Every later relative position (the braking steps' ends and the rests) lies within the two brakings'
     # remaining lengths of the current one, the stopping length bounding the sampled travel: once that disk
     # keeps the largest of the later clearances, the rest passes.
-    stop_i, stop_j = _stopping_length(speed_i, a_i, dt), _stopping_length(speed_j, a_j, dt)
+    # A j without authority (a_j = 0: a non-cooperative vehicle, shield.robust.timed) coasts for ever: its braking
+    # has no end (no disk; stop_j is unused, its divisor kept finite because the division runs ahead of the branches
+    # in the ufunc and would raise numpy's floating-point flags); every later relative position is a point of its
+    # ray less one of i's braking segment, and so is every chord between two of them (that set is convex): once the
+    # ray keeps the largest of the later clearances from i's braking segment, the rest passes.
+    coasts = a_j == 0.0
+    stop_i, stop_j = _stopping_length(speed_i, a_i, dt), _stopping_length(speed_j, 1.0 if coasts else a_j, dt)
     clear = timed_braking_clearance_kernel(d_min + slack, a_i, a_j, dt, tube_kernel(np.inf, speed_j, a_j, dt, rp_j, rv_j))
-    if abs(previous) - stop_i - stop_j >= clear:
+    if coasts:
+        if ray_gap_kernel(start_i, start_i + line_i * stop_i, start_j, v_j) >= clear:
+            return True
+    elif abs(previous) - stop_i - stop_j >= clear:
         return True
     if 0 < probe <= steps:  # the same sums as the loop below, so the same chord
         for k in range(1, probe + 1):
@@ -623,7 +647,10 @@ def timed_pass_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, sl
                 d_min + slack, a_i, a_j, dt, tube_kernel(k * dt, speed_j, a_j, dt, rp_j, rv_j)):
             return False
         distance = abs(relative)
-        if distance - max(stop_i - travel_i, 0.0) - max(stop_j - travel_j, 0.0) >= clear:
+        if coasts:
+            if sigma_i == 0.0:  # i at rest from here on: what is left is j's ray against i's rest (below)
+                break
+        elif distance - max(stop_i - travel_i, 0.0) - max(stop_j - travel_j, 0.0) >= clear:
             return True
         # The ends of the next s steps lie within (sigma_i + sigma_j) s dt of this one (the speeds only fall), so
         # their chords keep `clear`, the largest clearance still to check, where that disk does: skip their tests.
@@ -631,9 +658,12 @@ def timed_pass_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, sl
         if ahead >= 2.0:
             skip = int(ahead)
         previous = relative
+    if coasts:  # the rest of i's braking against the rest of j's ray
+        return ray_gap_kernel(start_i + line_i * travel_i, start_i + line_i * stop_i, start_j + line_j * travel_j,
+                              v_j) >= d_min + slack + tube_kernel(np.inf, speed_j, a_j, dt, rp_j, rv_j)
     return scalar_segment_distance(
-        start_i + line_i * travel_i, start_i + line_i * _stopping_length(speed_i, a_i, dt),
-        start_j + line_j * travel_j, start_j + line_j * _stopping_length(speed_j, a_j, dt)) >= (
+        start_i + line_i * travel_i, start_i + line_i * stop_i,
+        start_j + line_j * travel_j, start_j + line_j * stop_j) >= (
         d_min + slack + tube_kernel(np.inf, speed_j, a_j, dt, rp_j, rv_j))
 
 
@@ -655,7 +685,11 @@ def timed_probe_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slac
         return -1
     speed_i, speed_j = abs(v_i), abs(v_j)
     line_i, line_j = _direction(v_i, 0.0)[0], _direction(v_j, 0.0)[0]
-    stop_i, stop_j = _stopping_length(speed_i, a_i, dt), _stopping_length(speed_j, a_j, dt)
+    stop_i = _stopping_length(speed_i, a_i, dt)
+    # a_j = 0: j coasts, its braking has no end (timed_pass_kernel; the divisor kept above 0 for the same reason)
+    stop_j = _stopping_length(speed_j, 1.0 if a_j == 0.0 else a_j, dt)
+    if a_j == 0.0:
+        stop_j = np.inf
     # Past this distance from every later relative position of coasting's braking, no chord can fail by enough.
     clear = timed_braking_clearance_kernel(d_min + slack, a_i, a_j, dt, tube_kernel(np.inf, speed_j, a_j, dt, rp_j, rv_j))
     previous = start_j - start_i
@@ -751,10 +785,10 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, positi
 _timed_choose = _jit(_timed_choose)
 
 
-def _timed_front(position, velocity, steer, a_max, n, d_min, dt, slack, recover_speed, creep_speed,
+def _timed_front(position, velocity, steer, a_max, free, n, d_min, dt, slack, recover_speed, creep_speed,
                  max_steps):  # pragma: no cover - compiled
     # shield.robust.timed.timed_law up to the choice, planar, exact states, no ground (timed_front's docstring): the
-    # same primitives in the same order, so the same bits.
+    # same primitives in the same order, so the same bits. free: (M,) bool, the non-cooperative vehicles, or (0,).
     m = position.size
     speed = np.empty(m)
     reaches = np.empty(m)
@@ -765,10 +799,23 @@ def _timed_front(position, velocity, steer, a_max, n, d_min, dt, slack, recover_
         stopping = stopping_length_kernel(speed[i] + a * dt, a, dt)
         reaches[i] = (speed[i] * dt + a * (0.5 * dt * dt) + stopping + tube_kernel(np.inf, speed[i], a, dt, 0.0, 0.0)
                       + a * (dt * dt / 8.0) + 1e-6)
+    if free.size:  # a non-cooperative vehicle's reach is its ray's (shield.robust.timed.timed_law)
+        ray = ray_length(position, reaches, d_min)
+        for i in range(m):
+            if free[i]:
+                reaches[i] = ray
     batch = np.arange(m) // n if m > n else np.zeros(0, dtype=np.int64)
     k, l = _candidate_pairs(position, reaches, batch, d_min)
     src = np.concatenate((k, l))
     dst = np.concatenate((l, k))
+    authority = a_max
+    if free.size:  # a non-cooperative vehicle decides nothing, and against it the others take a_j = 0 (it coasts)
+        keep = np.zeros(src.size, dtype=np.bool_)
+        for q in range(src.size):
+            keep[q] = not free[src[q]]
+        deciding = np.nonzero(keep)[0]
+        src, dst = src[deciding], dst[deciding]
+        authority = np.where(free, 0.0, a_max)
     pairs = src.size
     recovering = np.zeros(pairs, dtype=np.bool_)
     threats = np.zeros(m, dtype=np.int64)
@@ -798,8 +845,8 @@ def _timed_front(position, velocity, steer, a_max, n, d_min, dt, slack, recover_
             ok = recovers_kernel(position[i] - position[j], velocity[i], a_max[i], steer[i], i < j, dt, recover_speed,
                                  slack)
         else:
-            ok = timed_pass_kernel(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j], 0.0, 0.0,
-                                   steer[i], dt, d_min, slack, steps, 0)
+            ok = timed_pass_kernel(position[i], velocity[i], a_max[i], position[j], velocity[j], authority[j], 0.0,
+                                   0.0, steer[i], dt, d_min, slack, steps, 0)
         if not ok:
             threats[i] += 1
     for i in range(m):
@@ -825,7 +872,7 @@ _timed_front = _jit(_timed_front)
 
 
 def timed_front(position, velocity, steer, a_max, n: int, *, d_min: float, dt: float, slack: float,
-                recover_speed: float, creep_speed: float, max_steps: int):
+                recover_speed: float, creep_speed: float, max_steps: int, free=None):
     """:func:`shield.robust.timed.timed_law` up to the choice, as one compiled call, for planar exact states without a
     ground (``engine="compiled"``): bit for bit what its numpy steps give there.
 
@@ -833,17 +880,21 @@ def timed_front(position, velocity, steer, a_max, n: int, *, d_min: float, dt: f
         position, velocity, steer: ``(M,)`` complex, m, m/s, m/s^2; a_max: ``(M,)`` m/s^2; n: vehicles per row.
         d_min: m; dt: s; slack: m; recover_speed, creep_speed: m/s; max_steps: the most braking steps measured
             (:data:`shield.robust.timed.MAX_BRAKING_STEPS`).
+        free: None, or the non-cooperative vehicles ``(M,)`` bool (:mod:`shield.robust.timed`, "Non-cooperative
+            vehicles"): their reach is their ray's, they decide nothing, and the others certify against them with
+            ``a_j = 0``.
 
     Returns:
-        ``(src, dst, recovering, steps, threats, active)``: the directed pairs ``(Q,)`` int64, which recover ``(Q,)``
+        ``(src, dst, recovering, steps, threats, active)``: the directed pairs ``(Q,)`` int64 (those of deciding
+        vehicles), which recover ``(Q,)``
         bool, the braking steps to measure, the neighbours against which each vehicle's ``steer`` fails ``(M,)``
         int64, and the vehicles that choose ``(M,)`` bool (before the creep rule's pairs, after its own).
     """
     return _timed_front(np.ascontiguousarray(position, dtype=np.complex128),
                         np.ascontiguousarray(velocity, dtype=np.complex128),
                         np.ascontiguousarray(steer, dtype=np.complex128), np.ascontiguousarray(a_max, dtype=float),
-                        int(n), float(d_min), float(dt), float(slack), float(recover_speed), float(creep_speed),
-                        int(max_steps))
+                        _flat(free, np.bool_), int(n), float(d_min), float(dt), float(slack), float(recover_speed),
+                        float(creep_speed), int(max_steps))
 
 
 def timed_certified(src, dst, inputs, position, velocity, a_max, dt: float, d_min: float, slack: float,

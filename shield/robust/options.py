@@ -38,7 +38,7 @@ ENGINES = ("numpy", "compiled")
 CERTIFICATES = ("stopping", "timed")
 #: What each engine and certificate does not cover: ``(option, value) -> options refused with it``. Every other
 #: combination is covered (both engines, both certificates; exact states and received views).
-UNCOVERED = {("certificate", "timed"): ("separate", "separate_moving", "non_cooperative", "v_max_z")}
+UNCOVERED = {("certificate", "timed"): ("separate", "separate_moving", "v_max_z")}
 #: Options of robust_law that measured worse than the default and were removed from the code on 2026-12-23:
 #: name -> what it did. Passing one raises ``ValueError`` (:func:`check_removed_options`).
 REMOVED_OPTIONS = {name: f"{what}; removed on 2026-12-23: it measured worse than the default (its figures are in "
@@ -115,7 +115,11 @@ class RobustOptions:
         (:data:`PLANAR_ONLY`, empty since 2026-12-24: in space both certificates run, and under the stopping
         certificate ``separate``, ``separate_moving`` (:mod:`shield.separation`, "In D dimensions") and non-cooperative
         vehicles (docs/robust-law.md, "In D dimensions")); in the plane (dim 2) ``ground``, a plane ``z = ground``, has
-        no altitude to keep. ``non_cooperative``: whether some vehicle is marked (unused: nothing is planar)."""
+        no altitude to keep. ``non_cooperative``: whether some vehicle is marked: the timed certificate covers
+        non-cooperative vehicles in the plane only (:mod:`shield.robust.timed`, "Non-cooperative vehicles")."""
+        if dim != 2 and non_cooperative and self.certificate == "timed":
+            raise ValueError(f"robust law: certificate='timed' does not cover non_cooperative in dim {dim} (the plane "
+                             "only); use certificate='stopping' (the default) for them")
         if dim == 2 and self.ground is not None:
             raise ValueError(f"robust law: ground is a plane z = ground and needs dim = 3, got dim = {dim}")
         if dim == 2 and self.v_max_z is not None:

@@ -200,7 +200,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from shield.robust.compiled import candidate_pairs, candidate_pairs_d, right_of_way_turn, timed_choice
+from shield.robust.compiled import candidate_pairs, candidate_pairs_d, ray_length, right_of_way_turn, timed_choice
 from shield.robust.compiled import timed_certified as compiled_timed_certified
 from shield.robust.compiled import timed_front as compiled_timed_front
 from shield.robust.options import FAN, FAN_SPACE, SLACK, Decision, RobustOptions, aim_coefficients
@@ -341,7 +341,7 @@ def recovering_pairs(src, dst, position, velocity, d_min: float, slack: float, r
 
 def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, dt: float, turn: float,
               keep_moving: bool, creep_speed: float, fan: np.ndarray, slack: float, engine: str = "numpy",
-              owners=None, radii=None, recover_speed: float = 0.5, ground=None):
+              owners=None, radii=None, recover_speed: float = 0.5, ground=None, free=None):
     """The rule of the module docstring on flat arrays: complex points in the plane, real ``(M, D)`` ones in space.
 
     Args:
@@ -358,6 +358,8 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         recover_speed: m/s, the away speed a recovering vehicle builds up to (module docstring, "Recovery").
         ground: None, or in space the altitude of the ground plane every vehicle keeps, m (module docstring, "The
             ground plane").
+        free: None, or the non-cooperative vehicles ``(M,)`` bool, in the plane on exact states (module docstring,
+            "Non-cooperative vehicles"): they fly ``steer``, and the others certify against them coasting.
 
     Returns:
         ``(result, active, threats)``: the applied inputs (shaped as ``steer``), where they differ from
@@ -365,6 +367,8 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
     """
     points = points_of(position)  # the plane's complex primitives, or space's generalized ufuncs
     m = position.shape[0]
+    # The authority each vehicle is certified against: a non-cooperative one has none (its braking is its coasting).
+    authority = a_max if free is None else np.where(free, 0.0, a_max)
     result = steer.copy()
     threats = np.zeros(m, dtype=np.int64)
 
@@ -379,7 +383,7 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         r_p = r_v = None
         src, dst, recovering, steps, threats, active = compiled_timed_front(
             position, velocity, steer, a_max, n, d_min=d_min, dt=dt, slack=slack, recover_speed=recover_speed,
-            creep_speed=creep_speed, max_steps=MAX_BRAKING_STEPS)
+            creep_speed=creep_speed, max_steps=MAX_BRAKING_STEPS, free=free)
         if src.size == 0:
             return result, active, threats
         if not recovering.any():
@@ -388,9 +392,14 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         speed = points["modulus"](velocity)
         r_p, r_v = (None, None) if radii is None else radii
         reaches = reach(speed, a_max, dt) if radii is None else reach(speed, a_max, dt, r_p, r_v)
+        if free is not None:  # a non-cooperative vehicle's reach is its ray's (module docstring)
+            reaches = np.where(free, ray_length(position, reaches, float(d_min)), reaches)
         search = candidate_pairs if points.dim == 2 else candidate_pairs_d
         k, l = search(position, reaches, np.arange(m) // n if m > n else None, d_min)
         src, dst = np.concatenate([k, l]), np.concatenate([l, k])
+        if free is not None:  # a non-cooperative vehicle decides nothing
+            deciding = ~free[src]
+            src, dst = src[deciding], dst[deciding]
         if owners is not None:  # only the receiver decides in its row; the others are beliefs
             deciding = np.zeros(m, dtype=bool)
             deciding[owners] = True
@@ -402,7 +411,7 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
             recovering = None
         steps = braking_steps(speed[src] + a_max[src] * dt, a_max[src], dt)
         certified = timed_certified if engine == "numpy" else compiled_timed_certified  # the same primitive
-        passes = certified(src, dst, steer[src][:, None], position, velocity, a_max, dt, d_min, slack, steps, r_p,
+        passes = certified(src, dst, steer[src][:, None], position, velocity, authority, dt, d_min, slack, steps, r_p,
                            r_v)[:, 0]
         if recovering is not None:
             rows = np.flatnonzero(recovering)
@@ -468,15 +477,15 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
     rows = None if rescuing is None else np.flatnonzero(recovering)
     accepted = None if rows is None else accepts(rows, candidates[owner[rows]])
     if engine == "compiled":
-        choice = timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, a_max, dt, d_min, slack, steps,
-                              r_p, r_v, rows, accepted, n=n)
+        choice = timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, authority, dt, d_min, slack,
+                              steps, r_p, r_v, rows, accepted, n=n)
         found = choice >= 0
     else:
         # What the compiled loop answers, for every candidate: a pair that coasting shows no input can pass fails
         # them all, the others are tested from the braking step where coasting came closest to failing.
-        probe = timed_probes(src, dst, position, velocity, a_max, dt, d_min, slack, steps, r_p, r_v)
-        ok = timed_certified(src, dst, candidates[owner], position, velocity, a_max, dt, d_min, slack, steps, r_p, r_v,
-                             np.maximum(probe, 0)[:, None]) & (probe >= 0)[:, None]
+        probe = timed_probes(src, dst, position, velocity, authority, dt, d_min, slack, steps, r_p, r_v)
+        ok = timed_certified(src, dst, candidates[owner], position, velocity, authority, dt, d_min, slack, steps, r_p,
+                             r_v, np.maximum(probe, 0)[:, None]) & (probe >= 0)[:, None]
         if rows is not None:
             ok[rows] = accepted
         count = candidates.shape[1]
@@ -499,13 +508,14 @@ class TimedCertificate:
     def decide(self, position, velocity, steer, a_max, v_max, n: int, *, d_min: float, dt: float,
                options: RobustOptions, free=None, owners=None, blur=None, rho_speed=None, radii=None) -> Decision:
         """The rule of the module docstring on the flat state (:class:`shield.robust.options.Certificate`), in the
-        plane or in space (module docstring, "In D dimensions"); ``free`` must be None (not covered:
-        :data:`shield.robust.options.UNCOVERED`), and the sets' ``radii`` replace the corridors' ``blur`` and
-        ``rho_speed``."""
+        plane or in space (module docstring, "In D dimensions"); ``free``, the non-cooperative vehicles, in the
+        plane on exact states only (module docstring, "Non-cooperative vehicles";
+        :meth:`shield.robust.options.RobustOptions.check_dim`), and the sets' ``radii`` replace the corridors'
+        ``blur`` and ``rho_speed``."""
         fan = FAN if position.dtype.kind == "c" else FAN_SPACE  # the plane's fan, or the sphere's (dim 3)
         result, active, threats = timed_law(position, velocity, steer, a_max, v_max, n, d_min=d_min, dt=dt,
                                             turn=options.turn, keep_moving=options.keep_moving,
                                             creep_speed=options.creep_speed, fan=fan, slack=SLACK,
                                             engine=options.engine, owners=owners, radii=radii,
-                                            recover_speed=options.recover_speed, ground=options.ground)
+                                            recover_speed=options.recover_speed, ground=options.ground, free=free)
         return Decision(result, active, threats, NO_REGIONS)
