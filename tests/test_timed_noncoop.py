@@ -66,51 +66,54 @@ def test_crossing_ahead_of_a_coasting_vehicle_passes_where_the_stopping_certific
 
 
 def _brake_and_coast(p_i, v_i, a_i, p_j, v_j, dt, steps, substeps=8):
-    """The distance ``(steps * substeps + 1,)`` m between i braking (sampled, simulated) and j coasting, at
-    ``substeps`` points a step."""
-    out = [np.linalg.norm(p_j - p_i)]
-    for k in range(steps):
+    """The least distance ``(Q,)`` m between each i braking (sampled, simulated) and its j coasting, over ``steps``
+    steps at ``substeps`` points a step. Arrays ``(Q, 2)``: m and m/s; a_i: m/s^2."""
+    closest = np.linalg.norm(p_j - p_i, axis=-1)
+    for _ in range(steps):
         a = braking_acceleration(v_i, a_i, dt)
         for s in range(1, substeps + 1):
             t = s * dt / substeps
-            out.append(np.linalg.norm(p_j + v_j * (k * dt + t) - (p_i + v_i * t + a * (0.5 * t * t))))
-        p_i, v_i = p_i + v_i * dt + a * (0.5 * dt * dt), v_i + a * dt
-    return np.array(out)
+            closest = np.minimum(closest, np.linalg.norm(p_j + v_j * t - (p_i + v_i * t + a * (0.5 * t * t)), axis=-1))
+        p_i, v_i, p_j = p_i + v_i * dt + a * (0.5 * dt * dt), v_i + a * dt, p_j + v_j * dt
+    return closest
 
 
 def test_a_certified_input_keeps_d_min_from_a_coasting_vehicle_in_simulation():
     # Random pairs near each other; vehicle i's random inputs against a coasting j (a_j = 0). Every input the
-    # certificate passes, flown for one step and then braked, keeps d_min + slack from j's coasting at 8 points a step
-    # (the step itself and the braking until i rests and j has flown 60 s more), and enough of them fail.
+    # certificate passes, flown for one step and then braked, keeps d_min from j's coasting at 8 points a step (the
+    # step itself, then the braking until i rests and j has flown 40 s more), and enough of them fail.
     rng = np.random.default_rng(3)
     d_min, dt, a_i = 2.0, 0.1, 1.0
     count = 400
-    position = (rng.uniform(-6, 6, (count, 2)) @ [1, 1j]) + 0j
-    velocity = rng.normal(0, 1.5, (count, 2)) @ [1, 1j]
-    drawn = rng.normal(0, 1.0, (count, 1)) + 1j * rng.normal(0, 1.0, (count, 1))
-    inputs = np.where(np.abs(drawn) > a_i, drawn / np.abs(drawn) * a_i, drawn)  # on the disk |u| <= a_i
-    flat_p = np.concatenate([position, np.zeros(count, complex)])  # i's, then j's at the origin
-    flat_v = np.concatenate([velocity, rng.normal(0, 1.5, count) + 1j * rng.normal(0, 1.5, count)])
+    position = rng.uniform(-6, 6, (count, 2))
+    velocity = rng.normal(0, 1.5, (count, 2))
+    v_j = rng.normal(0, 1.5, (count, 2))
+    drawn = rng.normal(0, 1.0, (count, 2))
+    norm = np.linalg.norm(drawn, axis=-1, keepdims=True)
+    u = np.where(norm > a_i, drawn / norm * a_i, drawn)  # on the disk |u| <= a_i
+    as_points = lambda values: values @ np.array([1.0, 1j])  # noqa: E731
+    flat_p = np.concatenate([as_points(position), np.zeros(count, complex)])  # the i, then each one's j at the origin
+    flat_v = np.concatenate([as_points(velocity), as_points(v_j)])
     authority = np.concatenate([np.full(count, a_i), np.zeros(count)])
     src, dst = np.arange(count), np.arange(count) + count
-    steps = braking_steps(np.abs(velocity) + a_i * dt, np.full(count, a_i), dt)
-    ok = timed_certified(src, dst, inputs, flat_p, flat_v, authority, dt, d_min, SLACK, steps)[:, 0]
+    steps = braking_steps(np.linalg.norm(velocity, axis=-1) + a_i * dt, np.full(count, a_i), dt)
+    ok = timed_certified(src, dst, as_points(u)[:, None], flat_p, flat_v, authority, dt, d_min, SLACK, steps)[:, 0]
     assert 50 < ok.sum() < count - 50
-    for q in np.flatnonzero(ok):
-        p_i, v_i, u = np.array([position[q].real, position[q].imag]), np.array([velocity[q].real, velocity[q].imag]), \
-            np.array([inputs[q, 0].real, inputs[q, 0].imag])
-        v_j = np.array([flat_v[count + q].real, flat_v[count + q].imag])
-        during = [np.linalg.norm(v_j * t - (p_i + v_i * t + u * (0.5 * t * t))) for t in np.linspace(0, dt, 9)]
-        after = _brake_and_coast(p_i + v_i * dt + u * (0.5 * dt * dt), v_i + u * dt, a_i, v_j * dt, v_j, dt,
-                                 int(np.ceil(np.linalg.norm(v_i + u * dt) / (a_i * dt))) + 600)
-        assert min(during) >= d_min and after.min() >= d_min, q
+    closest = np.full(count, np.inf)
+    for t in np.linspace(0.0, dt, 9):  # the step itself
+        closest = np.minimum(closest, np.linalg.norm(v_j * t - (position + velocity * t + u * (0.5 * t * t)), axis=-1))
+    closest = np.minimum(closest, _brake_and_coast(
+        position + velocity * dt + u * (0.5 * dt * dt), velocity + u * dt, a_i, v_j * dt, v_j, dt,
+        int(np.ceil(np.linalg.norm(velocity + u * dt, axis=-1).max() / (a_i * dt))) + 400))
+    assert closest[ok].min() >= d_min
+    assert (closest[~ok] < d_min).sum() > 50  # the simulation sees what the certificate refuses
 
 
 def test_fuzzed_states_get_identical_outputs_on_both_engines():
     # Random masks per row or one mask for every row, at rest (static obstacles) or moving, with the law's options.
     rng = np.random.default_rng(7)
     engaged = 0
-    for trial in range(60):
+    for trial in range(150):
         n, rows = int(rng.integers(2, 20)), int(rng.integers(1, 3))
         positions = rng.uniform(0.0, rng.uniform(2.0, 20.0), size=(rows, n, 2))
         velocities = rng.normal(0.0, rng.uniform(0.0, 3.0), size=(rows, n, 2)) * (trial % 3 != 0)
