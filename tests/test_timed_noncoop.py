@@ -209,3 +209,29 @@ def test_ca_eval_runs_the_timed_certificate_with_a_mask(capsys):
                  "--shield-option", "non_cooperative=[true, false, false, false]"]) == 0
     out = capsys.readouterr().out
     assert "violations" in out
+
+
+def test_the_docs_script_runs_the_option_on_rows_under_both_certificates():
+    # docs/conditions/noncoop_timed.py: the cells of noncoop_rays.py with the option on, once per certificate, in the
+    # order of its committed rows (docs/conditions/noncoop_timed.json).
+    import importlib.util
+    import json
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+
+    def script(name):
+        spec = importlib.util.spec_from_file_location(name, root / "docs" / "conditions" / f"{name}.py")
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        return module
+
+    timed, rays = script("noncoop_timed"), script("noncoop_rays")
+    on = [(c.scenario, c.n_agents, c.env["non_cooperative"], c.tags["case"]) for c in rays.CELLS
+          if c.tags["option"] == "on"]
+    cells = [(c.scenario, c.n_agents, c.env["non_cooperative"], c.tags["case"]) for c in timed.CELLS]
+    assert cells[::2] == cells[1::2] == on
+    assert [c.law_options["certificate"] for c in timed.CELLS] == ["stopping", "timed"] * len(on)
+    rows = json.loads((root / "docs" / "conditions" / "noncoop_timed.json").read_text())["rows"]
+    assert [(r["scenario"], r["n"], r["non_cooperative"], r["case"], r["certificate"]) for r in rows] == \
+        [key + (c.law_options["certificate"],) for key, c in zip(cells, timed.CELLS)]

@@ -43,7 +43,8 @@ column) until the first certified one and those tied with it are known, not all 
 stops at its first failing pair.
 
 The time-aware certificate (:mod:`shield.robust.timed`) has its own compiled form here too,
-:func:`timed_front` (its steps up to the choice, planar exact states), :func:`timed_certified` and
+:func:`timed_front` (its steps up to the choice, planar exact states, non-cooperative vehicles included: a
+neighbour without authority, ``a_j = 0``, coasts, :func:`timed_pass_kernel`), :func:`timed_certified` and
 :func:`timed_choice` (that module's docstring, "Engines"). The stopping certificate's common planar case (exact
 states, no ``v_max``, no non-cooperative vehicles) runs as one call, :func:`planar_law`, checks and projection
 included (docs/robust-selection.md, 2026-12-24, "The compiled engine's Python layer cut").

@@ -94,7 +94,9 @@ def robust_law(
             d_min apart" with its own certificate and safety argument (:mod:`shield.robust.timed`), for exact
             states and received views (:func:`shield.robust.robust_view_law`) with the options ``turn``, ``keep_moving``,
             ``creep_speed``, ``recover_speed``, ``v_max`` and ``engine`` (others raise ``ValueError``), in the
-            plane and in space (:mod:`shield.robust.timed`, "In D dimensions", "The ground plane"); it
+            plane and in space (:mod:`shield.robust.timed`, "In D dimensions", "The ground plane"), and
+            ``non_cooperative`` in the plane on exact states, each such vehicle taken to keep its velocity
+            (:mod:`shield.robust.timed`, "Non-cooperative vehicles"); it
             recovers as this one does, at the same threshold (:mod:`shield.robust.timed`, "Recovery").
         ground: None (default: no ground), or the altitude of a ground plane, m (dim 3 only; the plane refuses it):
             every vehicle's centre stays at ``z >= ground`` (docs/robust-law.md, "In D dimensions", "The ground

@@ -65,7 +65,7 @@ are broken as under the default certificate (docs/robust-law.md, "Ties"; :func:`
 since 2026-12-24: before, every vehicle took the lowest tied column). The rule only chooses among certified inputs
 and braking, so it does not enter the argument below. A vehicle
 slower than ``creep_speed`` inside one of the robust law's avoid sets follows that rule even
-where its own input passes, as under the default certificate. Non-cooperative vehicles are not covered.
+where its own input passes, as under the default certificate. Non-cooperative vehicles: below.
 
 **Recovery** (as under the default certificate, docs/robust-law.md, "Recovery"). A pair outside T (a start
 inside ``d_min``, a fault) certifies no input, and braking would leave two vehicles at rest inside ``d_min``
@@ -99,6 +99,58 @@ recovering vehicle: its input is certified against each of them, or it brakes, s
 turns: recovery, as under the default certificate, is argued only for pairs at rest or separating. With received
 views a pair recovers only when it is closer than the threshold for every state the sets allow (its distance plus
 both position radii), and only without uncertainty (radii 0) may it recover from ``d_min`` to ``d_min + slack``.
+
+**Non-cooperative vehicles** (option ``non_cooperative``: in the plane, exact states, both engines; since
+2026-12-24). A vehicle j that does not run the law breaks the case "both braking": it flies on. As under the stopping
+certificate (docs/robust-law.md, "Non-cooperative vehicles") a cooperative vehicle then takes the whole avoidance of
+a j on a known course, here the one :func:`shield.robust.compensated_claim` declares (``coasting``): j keeps its
+velocity (zero input). For a cooperative i and a non-cooperative j the invariant is
+
+    T_j: if i brakes from now on and j keeps its velocity, they stay at least ``d_min`` apart at every time
+
+(pairs of two cooperative vehicles keep T; two non-cooperative ones are the start's, :func:`shield.robust.course_gaps`).
+A start of :func:`shield.robust.certified_start` with the mask is in T_j: i's braking lies on its stopping segment,
+j's coasting on its ray ``R_j``, and the two are ``d_min`` apart. The certificate is the one above with j's authority
+0 (``a_j = 0``: a vehicle no input moves, whose braking is its coasting; :func:`timed_law` passes the non-cooperative
+vehicles' ``a_max`` as 0 to the test, the same scalar primitives on both engines):
+
+* during the step j moves exactly along ``p_j + v_j t``: the chord keeps ``d_min + |c| dt^2 / 8`` (no
+  ``a_j dt^2 / 2``, as the stopping certificate's in-step clearance for a non-cooperative j);
+* after the step j's reference, its coasting, is exact: the tube is 0 (:func:`tube_radius` with ``a = 0``), and over
+  each braking step the relative curve's acceleration is i's alone, at most ``a_i``: its chord keeps
+  ``d_min + a_i dt^2 / 8``;
+* j's braking has no end: past the measured steps, or once i has stopped, what is left is the rest of i's braking
+  segment against the rest of j's ray ``{q + v_j t, t >= 0}`` (``q``: j's position after the measured steps), which
+  must keep ``d_min`` apart. The distance to the ray is :func:`shield.robust.compiled.ray_gap_kernel`: the ray drawn by
+  :func:`shield.robust.compiled.ray_end_kernel` (the stopping certificate's, one formula) past the projection of
+  both ends of the segment on it, where the ray's nearest point to the segment lies (for each point of the segment
+  the nearest point of the ray is its clamped projection, and the projection is linear along the segment);
+* the early pass: every later relative position is a point of j's ray less a point of i's braking segment, a convex
+  set that holds every chord between two of them, so once the ray keeps the largest clearance
+  ``d_min + a_i dt^2 / 8`` from i's braking segment every later check passes (in place of the disk of the remaining
+  brakings, which j's unbounded coasting has no radius for).
+
+*Safety.* By the induction of "Safety", for a pair of a cooperative i and a non-cooperative j in two cases. i applies
+a certified input: it was certified against j's exact motion over the step (j coasts), and T_j from the exact states
+after it. i brakes: the pair follows i's braking and j's coasting from the previous sample, along which T_j held (the
+sampled braking depends on the current state only, and j's coasting goes on along the same line at the same
+speed), the step included. j decides nothing (its output is its nominal). So from a certified start with the mask,
+no pair with a cooperative vehicle comes within ``d_min``, as long as every non-cooperative vehicle keeps its
+velocity. *Recovery* is as above: a j at rest or separating keeps its away speed (it coasts), so its position along
+``u`` does not decrease, and (1) and (2) hold for the pair as for two cooperative vehicles (at ``d_min`` plus the
+slack, i's braking and j's coasting both keep their positions along ``u`` non-decreasing: T_j holds); a j closing
+inside ``d_min`` is not argued, as (4). *Reach*: a non-cooperative vehicle's reach is its ray's,
+:func:`shield.robust.compiled.ray_length` (as under the stopping certificate), so every vehicle of its batch row is a
+candidate partner of it (``O(N)`` pairs each); a non-cooperative vehicle is never the deciding end of a pair.
+
+*What it covers less than the stopping certificate.* That certificate's argument holds for any j whose ray at every
+sample lies inside its previous one (slowing or speeding along it without reversing, untested); T_j is timed, and
+a j that speeds up or slows down along its ray is somewhere else at a given time than its coasting, so only a
+constant velocity is covered (what ``coasting`` declares and what is tested). *Not covered*: a j that turns or
+accelerates (a Pursuer: no guarantee, as under the stopping certificate), received views (refused by
+:func:`shield.robust.robust_view_law`), space (dim 3: refused in one line by
+:meth:`shield.robust.options.RobustOptions.check_dim`; the D twins of the test have no ``a_j = 0`` case yet), and
+``separate`` and ``separate_moving`` (not covered by this certificate at all).
 
 **Received views** (:func:`shield.robust.robust_view_law`: the communication and sensing conditions
 of :mod:`ca_env.comms`). Vehicle i knows its own state exactly and j's only as a believed state
