@@ -65,7 +65,7 @@ are broken as under the default certificate (docs/robust-law.md, "Ties"; :func:`
 since 2026-12-24: before, every vehicle took the lowest tied column). The rule only chooses among certified inputs
 and braking, so it does not enter the argument below. A vehicle
 slower than ``creep_speed`` inside one of the robust law's avoid sets follows that rule even
-where its own input passes, as under the default certificate. Non-cooperative vehicles are not covered.
+where its own input passes, as under the default certificate. Non-cooperative vehicles: below.
 
 **Recovery** (as under the default certificate, docs/robust-law.md, "Recovery"). A pair outside T (a start
 inside ``d_min``, a fault) certifies no input, and braking would leave two vehicles at rest inside ``d_min``
@@ -99,6 +99,58 @@ recovering vehicle: its input is certified against each of them, or it brakes, s
 turns: recovery, as under the default certificate, is argued only for pairs at rest or separating. With received
 views a pair recovers only when it is closer than the threshold for every state the sets allow (its distance plus
 both position radii), and only without uncertainty (radii 0) may it recover from ``d_min`` to ``d_min + slack``.
+
+**Non-cooperative vehicles** (option ``non_cooperative``: in the plane, exact states, both engines; since
+2026-12-24). A vehicle j that does not run the law breaks the case "both braking": it flies on. As under the stopping
+certificate (docs/robust-law.md, "Non-cooperative vehicles") a cooperative vehicle then takes the whole avoidance of
+a j on a known course, here the one :func:`shield.robust.compensated_claim` declares (``coasting``): j keeps its
+velocity (zero input). For a cooperative i and a non-cooperative j the invariant is
+
+    T_j: if i brakes from now on and j keeps its velocity, they stay at least ``d_min`` apart at every time
+
+(pairs of two cooperative vehicles keep T; two non-cooperative ones are the start's, :func:`shield.robust.course_gaps`).
+A start of :func:`shield.robust.certified_start` with the mask is in T_j: i's braking lies on its stopping segment,
+j's coasting on its ray ``R_j``, and the two are ``d_min`` apart. The certificate is the one above with j's authority
+0 (``a_j = 0``: a vehicle no input moves, whose braking is its coasting; :func:`timed_law` passes the non-cooperative
+vehicles' ``a_max`` as 0 to the test, the same scalar primitives on both engines):
+
+* during the step j moves exactly along ``p_j + v_j t``: the chord keeps ``d_min + |c| dt^2 / 8`` (no
+  ``a_j dt^2 / 2``, as the stopping certificate's in-step clearance for a non-cooperative j);
+* after the step j's reference, its coasting, is exact: the tube is 0 (:func:`tube_radius` with ``a = 0``), and over
+  each braking step the relative curve's acceleration is i's alone, at most ``a_i``: its chord keeps
+  ``d_min + a_i dt^2 / 8``;
+* j's braking has no end: past the measured steps, or once i has stopped, what is left is the rest of i's braking
+  segment against the rest of j's ray ``{q + v_j t, t >= 0}`` (``q``: j's position after the measured steps), which
+  must keep ``d_min`` apart. The distance to the ray is :func:`shield.robust.compiled.ray_gap_kernel`: the ray drawn by
+  :func:`shield.robust.compiled.ray_end_kernel` (the stopping certificate's, one formula) past the projection of
+  both ends of the segment on it, where the ray's nearest point to the segment lies (for each point of the segment
+  the nearest point of the ray is its clamped projection, and the projection is linear along the segment);
+* the early pass: every later relative position is a point of j's ray less a point of i's braking segment, a convex
+  set that holds every chord between two of them, so once the ray keeps the largest clearance
+  ``d_min + a_i dt^2 / 8`` from i's braking segment every later check passes (in place of the disk of the remaining
+  brakings, which j's unbounded coasting has no radius for).
+
+*Safety.* By the induction of "Safety", for a pair of a cooperative i and a non-cooperative j in two cases. i applies
+a certified input: it was certified against j's exact motion over the step (j coasts), and T_j from the exact states
+after it. i brakes: the pair follows i's braking and j's coasting from the previous sample, along which T_j held (the
+sampled braking depends on the current state only, and j's coasting goes on along the same line at the same
+speed), the step included. j decides nothing (its output is its nominal). So from a certified start with the mask,
+no pair with a cooperative vehicle comes within ``d_min``, as long as every non-cooperative vehicle keeps its
+velocity. *Recovery* is as above: a j at rest or separating keeps its away speed (it coasts), so its position along
+``u`` does not decrease, and (1) and (2) hold for the pair as for two cooperative vehicles (at ``d_min`` plus the
+slack, i's braking and j's coasting both keep their positions along ``u`` non-decreasing: T_j holds); a j closing
+inside ``d_min`` is not argued, as (4). *Reach*: a non-cooperative vehicle's reach is its ray's,
+:func:`shield.robust.compiled.ray_length` (as under the stopping certificate), so every vehicle of its batch row is a
+candidate partner of it (``O(N)`` pairs each); a non-cooperative vehicle is never the deciding end of a pair.
+
+*What it covers less than the stopping certificate.* That certificate's argument holds for any j whose ray at every
+sample lies inside its previous one (slowing or speeding along it without reversing, untested); T_j is timed, and
+a j that speeds up or slows down along its ray is somewhere else at a given time than its coasting, so only a
+constant velocity is covered (what ``coasting`` declares and what is tested). *Not covered*: a j that turns or
+accelerates (a Pursuer: no guarantee, as under the stopping certificate), received views (refused by
+:func:`shield.robust.robust_view_law`), space (dim 3: refused in one line by
+:meth:`shield.robust.options.RobustOptions.check_dim`; the D twins of the test have no ``a_j = 0`` case yet), and
+``separate`` and ``separate_moving`` (not covered by this certificate at all).
 
 **Received views** (:func:`shield.robust.robust_view_law`: the communication and sensing conditions
 of :mod:`ca_env.comms`). Vehicle i knows its own state exactly and j's only as a believed state
@@ -200,7 +252,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from shield.robust.compiled import candidate_pairs, candidate_pairs_d, right_of_way_turn, timed_choice
+from shield.robust.compiled import candidate_pairs, candidate_pairs_d, ray_length, right_of_way_turn, timed_choice
 from shield.robust.compiled import timed_certified as compiled_timed_certified
 from shield.robust.compiled import timed_front as compiled_timed_front
 from shield.robust.options import FAN, FAN_SPACE, SLACK, Decision, RobustOptions, aim_coefficients
@@ -341,7 +393,7 @@ def recovering_pairs(src, dst, position, velocity, d_min: float, slack: float, r
 
 def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, dt: float, turn: float,
               keep_moving: bool, creep_speed: float, fan: np.ndarray, slack: float, engine: str = "numpy",
-              owners=None, radii=None, recover_speed: float = 0.5, ground=None):
+              owners=None, radii=None, recover_speed: float = 0.5, ground=None, free=None):
     """The rule of the module docstring on flat arrays: complex points in the plane, real ``(M, D)`` ones in space.
 
     Args:
@@ -358,6 +410,8 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         recover_speed: m/s, the away speed a recovering vehicle builds up to (module docstring, "Recovery").
         ground: None, or in space the altitude of the ground plane every vehicle keeps, m (module docstring, "The
             ground plane").
+        free: None, or the non-cooperative vehicles ``(M,)`` bool, in the plane on exact states (module docstring,
+            "Non-cooperative vehicles"): they fly ``steer``, and the others certify against them coasting.
 
     Returns:
         ``(result, active, threats)``: the applied inputs (shaped as ``steer``), where they differ from
@@ -365,6 +419,8 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
     """
     points = points_of(position)  # the plane's complex primitives, or space's generalized ufuncs
     m = position.shape[0]
+    # The authority each vehicle is certified against: a non-cooperative one has none (its braking is its coasting).
+    authority = a_max if free is None else np.where(free, 0.0, a_max)
     result = steer.copy()
     threats = np.zeros(m, dtype=np.int64)
 
@@ -379,7 +435,7 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         r_p = r_v = None
         src, dst, recovering, steps, threats, active = compiled_timed_front(
             position, velocity, steer, a_max, n, d_min=d_min, dt=dt, slack=slack, recover_speed=recover_speed,
-            creep_speed=creep_speed, max_steps=MAX_BRAKING_STEPS)
+            creep_speed=creep_speed, max_steps=MAX_BRAKING_STEPS, free=free)
         if src.size == 0:
             return result, active, threats
         if not recovering.any():
@@ -388,9 +444,14 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         speed = points["modulus"](velocity)
         r_p, r_v = (None, None) if radii is None else radii
         reaches = reach(speed, a_max, dt) if radii is None else reach(speed, a_max, dt, r_p, r_v)
+        if free is not None:  # a non-cooperative vehicle's reach is its ray's (module docstring)
+            reaches = np.where(free, ray_length(position, reaches, float(d_min)), reaches)
         search = candidate_pairs if points.dim == 2 else candidate_pairs_d
         k, l = search(position, reaches, np.arange(m) // n if m > n else None, d_min)
         src, dst = np.concatenate([k, l]), np.concatenate([l, k])
+        if free is not None:  # a non-cooperative vehicle decides nothing
+            deciding = ~free[src]
+            src, dst = src[deciding], dst[deciding]
         if owners is not None:  # only the receiver decides in its row; the others are beliefs
             deciding = np.zeros(m, dtype=bool)
             deciding[owners] = True
@@ -402,7 +463,7 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
             recovering = None
         steps = braking_steps(speed[src] + a_max[src] * dt, a_max[src], dt)
         certified = timed_certified if engine == "numpy" else compiled_timed_certified  # the same primitive
-        passes = certified(src, dst, steer[src][:, None], position, velocity, a_max, dt, d_min, slack, steps, r_p,
+        passes = certified(src, dst, steer[src][:, None], position, velocity, authority, dt, d_min, slack, steps, r_p,
                            r_v)[:, 0]
         if recovering is not None:
             rows = np.flatnonzero(recovering)
@@ -468,15 +529,15 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
     rows = None if rescuing is None else np.flatnonzero(recovering)
     accepted = None if rows is None else accepts(rows, candidates[owner[rows]])
     if engine == "compiled":
-        choice = timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, a_max, dt, d_min, slack, steps,
-                              r_p, r_v, rows, accepted, n=n)
+        choice = timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, authority, dt, d_min, slack,
+                              steps, r_p, r_v, rows, accepted, n=n)
         found = choice >= 0
     else:
         # What the compiled loop answers, for every candidate: a pair that coasting shows no input can pass fails
         # them all, the others are tested from the braking step where coasting came closest to failing.
-        probe = timed_probes(src, dst, position, velocity, a_max, dt, d_min, slack, steps, r_p, r_v)
-        ok = timed_certified(src, dst, candidates[owner], position, velocity, a_max, dt, d_min, slack, steps, r_p, r_v,
-                             np.maximum(probe, 0)[:, None]) & (probe >= 0)[:, None]
+        probe = timed_probes(src, dst, position, velocity, authority, dt, d_min, slack, steps, r_p, r_v)
+        ok = timed_certified(src, dst, candidates[owner], position, velocity, authority, dt, d_min, slack, steps, r_p,
+                             r_v, np.maximum(probe, 0)[:, None]) & (probe >= 0)[:, None]
         if rows is not None:
             ok[rows] = accepted
         count = candidates.shape[1]
@@ -499,13 +560,14 @@ class TimedCertificate:
     def decide(self, position, velocity, steer, a_max, v_max, n: int, *, d_min: float, dt: float,
                options: RobustOptions, free=None, owners=None, blur=None, rho_speed=None, radii=None) -> Decision:
         """The rule of the module docstring on the flat state (:class:`shield.robust.options.Certificate`), in the
-        plane or in space (module docstring, "In D dimensions"); ``free`` must be None (not covered:
-        :data:`shield.robust.options.UNCOVERED`), and the sets' ``radii`` replace the corridors' ``blur`` and
-        ``rho_speed``."""
+        plane or in space (module docstring, "In D dimensions"); ``free``, the non-cooperative vehicles, in the
+        plane on exact states only (module docstring, "Non-cooperative vehicles";
+        :meth:`shield.robust.options.RobustOptions.check_dim`), and the sets' ``radii`` replace the corridors'
+        ``blur`` and ``rho_speed``."""
         fan = FAN if position.dtype.kind == "c" else FAN_SPACE  # the plane's fan, or the sphere's (dim 3)
         result, active, threats = timed_law(position, velocity, steer, a_max, v_max, n, d_min=d_min, dt=dt,
                                             turn=options.turn, keep_moving=options.keep_moving,
                                             creep_speed=options.creep_speed, fan=fan, slack=SLACK,
                                             engine=options.engine, owners=owners, radii=radii,
-                                            recover_speed=options.recover_speed, ground=options.ground)
+                                            recover_speed=options.recover_speed, ground=options.ground, free=free)
         return Decision(result, active, threats, NO_REGIONS)
