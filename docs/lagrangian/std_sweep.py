@@ -1,0 +1,146 @@
+"""The standard preset's Lagrangian sweep (docs/lagrangian.md, "The standard preset's Lagrangian").
+
+Trains the ``ppo-lagrangian`` arm exactly as ``ca-compare --preset standard`` does (``train.compare.training_args``:
+its env, scene mix and PPO shape), with the cost limit and PID gains given here, and evaluates a trained model as
+ca-compare evaluates it (``train.compare.evaluation_cell``: antipodal-8 and random-8, no shield), on the held-out
+starts ca-compare reports (seeds ``EVAL_SEED_BASE + 100 k + e``, 8 episodes) and on validation starts
+(``VALIDATION_SEED_BASE + 100 k + e``, 16 episodes), which the default is chosen on.
+
+Usage, from the repository root:
+
+    python docs/lagrangian/std_sweep.py train OUT --seed 0 --cost-limit 2.5 --ki 0.001 --kp 0.01 --kd 0.01
+    python docs/lagrangian/std_sweep.py eval RUN [RUN ...]      # writes RUN/eval-std.json
+    python docs/lagrangian/std_sweep.py table RUN [RUN ...] --out results/lagr-std/sweep.json
+
+``table`` prints one markdown row per run (limit, gains, lambda at the end, the training episode cost of the last
+30 % of the rollouts, goals and violations on both sets' validation and held-out starts) and writes them with
+provenance.
+"""
+import argparse
+import csv
+import json
+import math
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+from train import cli, compare
+from train.provenance import provenance
+from train.train import TrainArgs, train
+
+#: Validation starts: far from the held-out ones (10_000 + 100 k + e) and from every training seed.
+VALIDATION_SEED_BASE = 20_000
+VALIDATION_EPISODES = 16
+SETS = ("antipodal-8", "random-8")
+METRICS = ("goals_reached", "violations_per_1000_agent_steps", "mean_return", "episodes_with_violation")
+
+
+def train_run(out: Path, seed: int, limit: float, ki: float, kp: float, kd: float) -> None:
+    """Train the ppo-lagrangian arm's training of ``seed`` with the given limit and gains into ``out``."""
+    condition = compare.ALL_CONDITIONS["ppo-lagrangian"]
+    settings = compare.PRESETS["standard"]
+    args = compare.training_args(condition, seed, settings["timesteps"], out.parent, cost_limit=limit)
+    args = replace(args, run_dir=str(out), lagrange_lr=ki, lagrange_kp=kp, lagrange_kd=kd)
+    result = train(args)
+    if not result["interrupted"]:
+        cli.atomic_write_text(out / "train_result.json", json.dumps(result))
+
+
+def evaluate(run: Path) -> dict:
+    """Held-out and validation metrics of ``run``'s model on :data:`SETS`, ``{split: {set: metrics}}``."""
+    settings = compare.PRESETS["standard"]
+    policy = str(compare.model_path(run))
+    neighbors = TrainArgs().neighbors_observed
+    result = {}
+    for split, base, episodes in (("heldout", compare.EVAL_SEED_BASE, settings["episodes"]),
+                                  ("validation", VALIDATION_SEED_BASE, VALIDATION_EPISODES)):
+        result[split] = {}
+        for k, eval_set in enumerate(compare.EVAL_SETS):
+            if eval_set.name not in SETS:
+                continue
+            cell = compare.evaluation_cell(eval_set, k, policy, "none", {}, episodes, settings["max_steps_scale"],
+                                           neighbors, {}, {}, 2, arm="ppo-lagrangian")
+            cell = replace(cell, seeds=tuple(base + 100 * k + e for e in range(len(cell.seeds))))
+            row = compare.evaluate_cell(cell)
+            result[split][eval_set.name] = {m: row[m] for m in METRICS}
+    return result
+
+
+def training_tail(run: Path, fraction: float = 0.3) -> dict:
+    """Lambda at the end, and the means over the last ``fraction`` of the rollouts of the training episode cost,
+    goals and violations per 1000 agent-steps (metrics.csv; NaN rows, those without a finished episode, skipped)."""
+    rows = list(csv.DictReader((run / "metrics.csv").open()))
+    tail = rows[int(len(rows) * (1 - fraction)):]
+
+    def mean(key: str) -> float | None:
+        values = [float(r[key]) for r in tail if r.get(key) not in (None, "", "nan")]
+        values = [v for v in values if math.isfinite(v)]
+        return sum(values) / len(values) if values else None
+
+    last = rows[-1]
+    return {"timesteps": int(last["timesteps"]), "lambda_end": float(last.get("lagrange_lambda") or "nan"),
+            "lambda_max": max(float(r.get("lagrange_lambda") or "nan") for r in rows),
+            "episode_cost": mean("episode_cost"), "goals": mean("goals_reached"),
+            "violations": mean("violations_per_1000_agent_steps"), "wall_time_s": float(last["wall_time_s"])}
+
+
+def table(runs: list[Path], out: Path | None) -> None:
+    """Print one markdown row per run and write them, with provenance, to ``out``."""
+    rows = []
+    for run in runs:
+        config = json.loads((run / "config.json").read_text())["args"]
+        ev = json.loads((run / "eval-std.json").read_text())
+        rows.append({"run": str(run), "algo": config["algo"], "seed": config["seed"],
+                     "cost_limit": config.get("cost_limit"), "ki": config.get("lagrange_lr"),
+                     "kp": config.get("lagrange_kp"), "kd": config.get("lagrange_kd"),
+                     "training": training_tail(run), "eval": ev})
+
+    def f(x, d=2):
+        return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{d}f}"
+
+    print("| run | limit | ki | kp | lambda end | train ep. cost | val goals A8 | val viol A8 | val goals R8 | "
+          "val viol R8 | held goals A8 | held viol A8 | held goals R8 | held viol R8 |")
+    print("|---" * 14 + "|")
+    for r in rows:
+        lagr = r["algo"] == "ppo-lagrangian"
+        t, v, h = r["training"], r["eval"]["validation"], r["eval"]["heldout"]
+        cells = [Path(r["run"]).name, f(r["cost_limit"], 2) if lagr else "-", f(r["ki"], 4) if lagr else "-",
+                 f(r["kp"], 3) if lagr else "-", f(t["lambda_end"]) if lagr else "-",
+                 f(t["episode_cost"], 1) if lagr else "-"]
+        for split in (v, h):
+            for s in SETS:
+                cells += [f(split[s]["goals_reached"], 3), f(split[s]["violations_per_1000_agent_steps"], 1)]
+        print("| " + " | ".join(cells) + " |")
+    if out is not None:
+        cli.atomic_write_text(out, json.dumps({"provenance": provenance(), "rows": rows}, indent=1))
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description="The standard preset's Lagrangian sweep.")
+    sub = parser.add_subparsers(dest="cmd", required=True)
+    t = sub.add_parser("train")
+    t.add_argument("out", type=Path)
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--cost-limit", type=float, required=True)
+    t.add_argument("--ki", type=float, required=True)
+    t.add_argument("--kp", type=float, required=True)
+    t.add_argument("--kd", type=float, required=True)
+    e = sub.add_parser("eval")
+    e.add_argument("runs", type=Path, nargs="+")
+    tb = sub.add_parser("table")
+    tb.add_argument("runs", type=Path, nargs="+")
+    tb.add_argument("--out", type=Path)
+    a = parser.parse_args(argv)
+    if a.cmd == "train":
+        train_run(a.out, a.seed, a.cost_limit, a.ki, a.kp, a.kd)
+    elif a.cmd == "eval":
+        for run in a.runs:
+            cli.atomic_write_text(run / "eval-std.json", json.dumps(evaluate(run), indent=1))
+            print("evaluated", run, flush=True)
+    else:
+        table(a.runs, a.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
