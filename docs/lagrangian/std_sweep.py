@@ -10,6 +10,7 @@ Usage, from the repository root:
 
     python docs/lagrangian/std_sweep.py train OUT --seed 0 --cost-limit 2.5 --ki 0.001 --kp 0.01 --kd 0.01
     python docs/lagrangian/std_sweep.py eval RUN [RUN ...]      # writes RUN/eval-std.json
+    python docs/lagrangian/std_sweep.py mix RUN [RUN ...]       # writes RUN/eval-mix.json (each training entry)
     python docs/lagrangian/std_sweep.py table RUN [RUN ...] --out results/lagr-std/sweep.json
 
 ``table`` prints one markdown row per run (limit, gains, lambda at the end, the training episode cost of the last
@@ -63,6 +64,25 @@ def evaluate(run: Path) -> dict:
             cell = replace(cell, seeds=tuple(base + 100 * k + e for e in range(len(cell.seeds))))
             row = compare.evaluate_cell(cell)
             result[split][eval_set.name] = {m: row[m] for m in METRICS}
+    return result
+
+
+def evaluate_mix(run: Path, episodes: int = 8) -> dict:
+    """``run``'s model, no shield, on each entry of the standard preset's training mix (random and antipodal,
+    N = 4, 6, 8, 500 steps) from starts apart from the validation and held-out ones: ``{"scenario-N": metrics}``."""
+    from train.train import TRAIN_SCENARIO_PARAMS
+
+    settings = compare.PRESETS["standard"]
+    policy = str(compare.model_path(run))
+    result = {}
+    for scenario in ("random", "antipodal"):
+        for k, n in enumerate((4, 6, 8)):
+            eval_set = compare.EvalSet(f"{scenario}-{n}", scenario, n, 500, TRAIN_SCENARIO_PARAMS[scenario], "mix")
+            cell = compare.evaluation_cell(eval_set, k, policy, "none", {}, episodes, settings["max_steps_scale"],
+                                           TrainArgs().neighbors_observed, {}, {}, 2, arm="ppo-lagrangian")
+            cell = replace(cell, seeds=tuple(VALIDATION_SEED_BASE + 5000 + 100 * k + e for e in range(episodes)))
+            row = compare.evaluate_cell(cell)
+            result[eval_set.name] = {m: row[m] for m in METRICS}
     return result
 
 
@@ -125,6 +145,8 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--ki", type=float, required=True)
     t.add_argument("--kp", type=float, required=True)
     t.add_argument("--kd", type=float, required=True)
+    mx = sub.add_parser("mix")
+    mx.add_argument("runs", type=Path, nargs="+")
     e = sub.add_parser("eval")
     e.add_argument("runs", type=Path, nargs="+")
     tb = sub.add_parser("table")
@@ -136,6 +158,10 @@ def main(argv: list[str] | None = None) -> int:
     elif a.cmd == "eval":
         for run in a.runs:
             cli.atomic_write_text(run / "eval-std.json", json.dumps(evaluate(run), indent=1))
+            print("evaluated", run, flush=True)
+    elif a.cmd == "mix":
+        for run in a.runs:
+            cli.atomic_write_text(run / "eval-mix.json", json.dumps(evaluate_mix(run), indent=1))
             print("evaluated", run, flush=True)
     else:
         table(a.runs, a.out)
