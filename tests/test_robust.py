@@ -74,9 +74,12 @@ def test_head_on_pair_is_overridden_and_far_pair_is_not():
     np.testing.assert_allclose(far.accelerations, np.ones((2, 2)))
 
 
-@pytest.mark.parametrize("engine", ENGINES)
-@pytest.mark.parametrize("dt", [0.01, 0.05, 0.1])
-@pytest.mark.parametrize("nominal", ["goal", "pursuer", "random"])
+# Every period and nominal on the compiled engine; the numpy engine, which flies the same inputs bit for bit
+# (tests/test_robust_compiled.py, tests/test_step_identity.py), at the coarse period only, as in tests/test_timed.py
+# (the numpy engine's runs at 0.01 s and 0.05 s repeated the compiled engine's episodes at about twice the cost).
+@pytest.mark.parametrize("nominal, dt, engine", [(nominal, dt, "compiled") for nominal in ("goal", "pursuer", "random")
+                                                 for dt in (0.01, 0.05, 0.1)]
+                         + [(nominal, 0.1, "numpy") for nominal in ("goal", "pursuer", "random")])
 def test_zero_violations_over_many_seeds(dt, nominal, engine):
     config = EnvConfig(scenario="random", n_agents=12, dt=dt, max_steps=int(25 / dt), scenario_params={"spacing": 6.0})
     policy = {"goal": GoalSeeker.for_config(config), "pursuer": Pursuer(), "random": RandomPolicy(0)}[nominal]
