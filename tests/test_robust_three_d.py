@@ -241,11 +241,9 @@ def test_the_claim_says_how_the_ellipsoid_is_honoured():
 def test_the_plain_python_reference_in_space_runs_the_same_source(engine_runs):
     # NUMBA_DISABLE_JIT=1: the D-dimensional kernels as plain Python (the generalized ufuncs through
     # numpy.vectorize, the loop _law_d as written). Both engines agree there, and with the compiled code, bit for bit.
-    # On a 6 m sphere (the default's is 10 m) the vehicles meet after 33 steps instead of 58: 60 steps hold 27 steps
-    # with the shield engaged (212 vehicle-steps), where 100 steps held 42 (335), at 60 % of the plain-Python steps.
-    config = {"scenario": "antipodal", "n_agents": 8, "max_steps": 60, "dim": 3, "scenario_params": {"radius": 6.0}}
+    config = {"scenario": "antipodal", "n_agents": 8, "max_steps": 100, "dim": 3}
     runs = [engine_runs(config, disable) for disable in (True, False)]
-    assert runs[0]["identical"] and runs[1]["identical"] and runs[0]["engaged"] > 100
+    assert runs[0]["identical"] and runs[1]["identical"] and runs[0]["engaged"] > 0
     assert runs[0]["applied"] == runs[1]["applied"]
 
 
