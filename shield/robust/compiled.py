@@ -841,7 +841,7 @@ def timed_front(position, velocity, steer, a_max, n: int, *, d_min: float, dt: f
     """
     return _timed_front(np.ascontiguousarray(position, dtype=np.complex128),
                         np.ascontiguousarray(velocity, dtype=np.complex128),
-                        np.ascontiguousarray(steer, dtype=np.complex128), np.ascontiguousarray(a_max, dtype=float),
+                        np.ascontiguousarray(steer, dtype=np.complex128), _flat(a_max, float),
                         int(n), float(d_min), float(dt), float(slack), float(recover_speed), float(creep_speed),
                         int(max_steps))
 
@@ -852,7 +852,7 @@ def timed_certified(src, dst, inputs, position, velocity, a_max, dt: float, d_mi
     primitive). Points complex ``(M,)`` (inputs ``(Q, C)``) or real ``(M, D)`` (inputs ``(Q, C, D)``)."""
     loop = _timed_certified if np.iscomplexobj(position) else _timed_certified_d
     return loop(np.ascontiguousarray(src, dtype=np.int64), np.ascontiguousarray(dst, dtype=np.int64),
-                _as_points(inputs), _as_points(position), _as_points(velocity), np.ascontiguousarray(a_max, dtype=float),
+                _as_points(inputs), _as_points(position), _as_points(velocity), _flat(a_max, float),
                 *_radii(r_p, r_v, position.shape[0]), float(dt), float(d_min), float(slack), int(steps))
 
 
@@ -897,7 +897,7 @@ def timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, a_m
     return loop(np.ascontiguousarray(vehicles, dtype=np.int64), _as_points(candidates),
                 np.ascontiguousarray(cost, dtype=float), first.astype(np.int64),
                 np.ascontiguousarray(dst[order], dtype=np.int64), row_of[order], accepted, _as_points(position),
-                _as_points(velocity), np.ascontiguousarray(a_max, dtype=float), *_radii(r_p, r_v, position.shape[0]),
+                _as_points(velocity), _flat(a_max, float), *_radii(r_p, r_v, position.shape[0]),
                 float(dt), float(d_min), float(slack), int(steps), int(n))
 
 
@@ -1286,7 +1286,7 @@ def compiled_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: floa
         ``(M,)`` complex; where the rule chose the input ``(M,)`` bool; threats per vehicle
         ``(M,)`` int64; the threat pairs ``(T,)``; and the law's per-vehicle arrays for its regions.
     """
-    return _law(position, velocity, np.ascontiguousarray(steer), np.ascontiguousarray(a_max, dtype=float),
+    return _law(position, velocity, np.ascontiguousarray(steer), _flat(a_max, float),
                 speed_limits(v_max, position.shape), int(n), float(d_min), float(dt), turn_factor(turn),
                 bool(keep_moving), float(creep_speed), float(recover_speed),
                 np.ascontiguousarray(fan, dtype=np.complex128), float(slack), _flat(owners, np.int64),
@@ -1300,8 +1300,10 @@ _NOT_GIVEN = {np.dtype(dtype): np.zeros(0, dtype=dtype) for dtype in (np.int64, 
 
 
 def _flat(values, dtype) -> np.ndarray:
-    """``values`` as a contiguous 1-D array of ``dtype``; empty for None (what the loop reads as "not given")."""
-    return _NOT_GIVEN[np.dtype(dtype)] if values is None else np.ascontiguousarray(values, dtype=dtype).reshape(-1)
+    """``values`` as a contiguous, writable 1-D array of ``dtype``; empty for None (what the loop reads as "not
+    given"). Writable: numba compiles a loop once more for a read-only array (``np.broadcast_to`` of one vehicle's
+    ``a_max`` is contiguous and read-only), some 50 s for ``_law_d`` on a cold cache; a copy keeps one type."""
+    return _NOT_GIVEN[np.dtype(dtype)] if values is None else np.require(values, dtype, ("C", "W")).reshape(-1)
 
 
 def speed_limits(v_max, shape) -> np.ndarray:
@@ -1398,7 +1400,7 @@ def planar_law(positions, velocities, nominal, a_max, n: int, *, d_min: float, d
     nominal = np.ascontiguousarray(nominal, dtype=float)
     length = np.abs(nominal.view(np.complex128)[:, 0])  # numpy's modulus, as project_to_disk takes it
     return _planar_call(np.ascontiguousarray(positions, dtype=float), np.ascontiguousarray(velocities, dtype=float),
-                        nominal, length, np.ascontiguousarray(a_max, dtype=float), int(n), float(d_min), float(dt),
+                        nominal, length, _flat(a_max, float), int(n), float(d_min), float(dt),
                         turn_factor(turn), bool(keep_moving), float(creep_speed), float(recover_speed),
                         np.ascontiguousarray(fan, dtype=np.complex128), float(slack), bool(separate),
                         bool(separate_moving), float(position_range))
@@ -2318,7 +2320,7 @@ def compiled_law_d(position, velocity, steer, a_max, v_max, n: int, *, d_min: fl
     limit = np.full(position.shape[0], -1.0) if v_max is None else np.broadcast_to(
         np.asarray(v_max, dtype=float), position.shape[:1]).astype(float)
     return _law_d(np.ascontiguousarray(position, dtype=float), np.ascontiguousarray(velocity, dtype=float),
-                  np.ascontiguousarray(steer, dtype=float), np.ascontiguousarray(a_max, dtype=float), limit, int(n),
+                  np.ascontiguousarray(steer, dtype=float), _flat(a_max, float), limit, int(n),
                   float(d_min), float(dt), np.ascontiguousarray(aim, dtype=float), bool(keep_moving),
                   float(creep_speed), float(recover_speed), np.ascontiguousarray(fan, dtype=float), float(slack),
                   _flat(owners, np.int64), _flat(blur, float), _flat(rho_speed, float), ground is not None,
