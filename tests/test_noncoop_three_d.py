@@ -7,12 +7,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from agents import make_policy
 from ca_env import EnvConfig
 from ca_env.core import SwarmCore
 from shield import Shield
 from shield.robust import certified_start, compensated_claim, course_gaps, stopping_length
 from shield.testing import coasting_starts, robust_on_both_engines, same_outputs
+from tests.nominals import Coasting
 
 D_MIN, A, DT = 2.0, 1.7, 0.05
 
@@ -70,18 +70,6 @@ def test_fuzzed_3d_states_with_non_cooperative_vehicles_get_identical_outputs():
     assert engaged > 50
 
 
-class _Coasting:
-    """GoalSeeker for the cooperative vehicles; the non-cooperative ones fly a constant velocity (zero input)."""
-
-    def __init__(self, config):
-        self.seeker, self.free = make_policy("goal", config, seed=0), config.non_cooperative_mask
-
-    def act_array(self, observations):
-        actions = self.seeker.act_array(observations)
-        actions[..., self.free, :] = 0.0
-        return actions
-
-
 @pytest.mark.parametrize("scenario, n, k, steps, params", [
     ("random", 8, 2, 300, {"spacing": 3.0}), ("antipodal", 8, 1, 300, None),
     ("random", 10, 2, 250, {"ground": True, "spacing": 3.0})])
@@ -104,7 +92,7 @@ def test_3d_episodes_with_coasting_vehicles_are_identical_and_safe(scenario, n, 
         cores.append(core)
         shields.append(Shield.for_config("robust", config, engine=engine))
     assert shields[1].options["non_cooperative"] is not None
-    policy = _Coasting(config)
+    policy = Coasting(config)
     engaged, closest, lowest = 0, np.inf, np.inf
     off_diagonal = ~np.eye(n, dtype=bool)
     for _ in range(steps):

@@ -3,12 +3,12 @@ import numpy as np
 import pytest
 
 import ca_env
-from agents import GoalSeeker
 from ca_env.config import EnvConfig
 from shield import Shield, ShieldWrapper
 from shield.robust import certified_start, compensated_claim, course_gaps, robust_law, robust_view_law, stopping_length
 from shield.testing import coasting_starts
 from train.rollout import rollout
+from tests.nominals import Coasting
 
 STARMAC = dict(broadcast_period=0.1, latency=0.05, packet_loss=0.1, position_noise=0.1, velocity_noise=0.1)
 LAW = dict(d_min=2.0, a_max=1.0, dt=0.1)
@@ -105,18 +105,6 @@ def test_claim_names_what_it_needs():
     assert "as cooperative" in compensated_claim(config, coasting=True, treats_non_cooperative=False)
     assert "exact states" in compensated_claim(EnvConfig(non_cooperative=1, **STARMAC), coasting=True)
     assert compensated_claim(EnvConfig(), coasting=False) is None
-
-
-class Coasting:
-    """GoalSeeker for the cooperative vehicles; the non-cooperative ones fly a constant velocity (zero input)."""
-
-    def __init__(self, config):
-        self.seeker, self.free = GoalSeeker.for_config(config), config.non_cooperative_mask
-
-    def act_array(self, observations):
-        actions = self.seeker.act_array(observations)
-        actions[..., self.free, :] = 0.0
-        return actions
 
 
 @pytest.mark.parametrize("scenario, k, moving", [("random", 1, True), ("random", 2, True), ("antipodal", 1, True),

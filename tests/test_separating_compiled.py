@@ -18,6 +18,7 @@ from shield.robust import robust_law, robust_view_law
 from shield.robust.compiled import cone_separates_kernel, separates_kernel
 from shield.robust.primitives import PRIMITIVE
 from shield.separation import cone_separates
+from tests.nominals import Coasting
 
 D_MIN, A, DT = 2.0, 1.7, 0.05
 OPTIONS = [{"separate": True}, {"separate_moving": True}]
@@ -191,18 +192,6 @@ def test_fuzzed_states_with_non_cooperative_vehicles_get_identical_outputs():
     assert engaged > 500
 
 
-class _Coasting:
-    """GoalSeeker for the cooperative vehicles; the non-cooperative ones fly a constant velocity (zero input)."""
-
-    def __init__(self, config):
-        self.seeker, self.free = make_policy("goal", config, seed=0), config.non_cooperative_mask
-
-    def act_array(self, observations):
-        actions = self.seeker.act_array(observations)
-        actions[..., self.free, :] = 0.0
-        return actions
-
-
 @pytest.mark.parametrize("scenario, n, k, steps", [("random", 8, 2, 400), ("antipodal", 8, 1, 400),
                                                    ("random", 32, 2, 300)])
 def test_episodes_with_coasting_vehicles_are_identical_and_safe(scenario, n, k, steps):
@@ -220,7 +209,7 @@ def test_episodes_with_coasting_vehicles_are_identical_and_safe(scenario, n, k, 
         cores.append(core)
         shields.append(Shield.for_config("robust", config, engine=engine))
     assert shields[1].options["non_cooperative"] is not None
-    policy = _Coasting(config)
+    policy = Coasting(config)
     engaged, closest = 0, np.inf
     off_diagonal = ~np.eye(n, dtype=bool)
     for _ in range(steps):

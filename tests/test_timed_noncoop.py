@@ -10,7 +10,6 @@ noncoop scenes.
 import numpy as np
 import pytest
 
-from agents import GoalSeeker
 from ca_env import EnvConfig
 from ca_env.core import SwarmCore
 from ca_env.dynamics import braking_acceleration
@@ -20,6 +19,7 @@ from shield.robust.options import UNCOVERED
 from shield.robust.timed import braking_steps, timed_certified
 from shield.testing import coasting_starts, robust_on_both_engines, same_outputs
 from train.rollout import rollout
+from tests.nominals import Coasting
 
 LAW = dict(d_min=2.0, a_max=1.0, dt=0.1)
 TIMED = dict(certificate="timed", **LAW)
@@ -131,18 +131,6 @@ def test_fuzzed_states_get_identical_outputs_on_both_engines():
     assert engaged > 100
 
 
-class _Coasting:
-    """GoalSeeker for the cooperative vehicles; the non-cooperative ones fly a constant velocity (zero input)."""
-
-    def __init__(self, config):
-        self.seeker, self.free = GoalSeeker.for_config(config), config.non_cooperative_mask
-
-    def act_array(self, observations):
-        actions = self.seeker.act_array(observations)
-        actions[..., self.free, :] = 0.0
-        return actions
-
-
 @pytest.mark.parametrize("scenario, n, k, steps", [("random", 8, 2, 300), ("antipodal", 8, 1, 300)])
 def test_whole_episodes_are_identical_on_both_engines_and_safe(scenario, n, k, steps):
     config = EnvConfig(scenario=scenario, n_agents=n, max_steps=1000, start_check="off", non_cooperative=k)
@@ -155,7 +143,7 @@ def test_whole_episodes_are_identical_on_both_engines_and_safe(scenario, n, k, s
         cores.append(core)
         shields.append(Shield.for_config("robust", config, engine=engine, certificate="timed"))
     assert shields[1].options["non_cooperative"] is not None
-    policy = _Coasting(config)
+    policy = Coasting(config)
     engaged, closest = 0, np.inf
     off_diagonal = ~np.eye(n, dtype=bool)
     for _ in range(steps):
@@ -179,7 +167,7 @@ def test_safe_against_coasting_vehicles_from_certified_starts(scenario, k, movin
     config = EnvConfig(scenario=scenario, n_agents=8, max_steps=600, start_check="off", non_cooperative=k)
     seeds = list(range(20))
     reset = coasting_starts(config, seeds, np.random.default_rng(k), moving)
-    safe = rollout(config, _Coasting(config), seeds, law="robust", reset_options=reset,
+    safe = rollout(config, Coasting(config), seeds, law="robust", reset_options=reset,
                    shield_options={"certificate": "timed", "engine": "compiled"})
     assert safe.metrics["certified_start"]
     assert safe.metrics["violations"] == 0 and safe.metrics["min_separation"] >= config.d_min
