@@ -8,11 +8,9 @@ import numpy as np
 import pytest
 
 from ca_env import EnvConfig
-from ca_env.core import SwarmCore
-from shield import Shield
 from shield.robust import certified_start, compensated_claim, course_gaps, stopping_length
-from shield.testing import coasting_starts, robust_on_both_engines, same_outputs
-from tests.nominals import Coasting
+from shield.testing import coasting_starts, robust_on_both_engines
+from tests.nominals import coasting_on_both_engines
 
 D_MIN, A, DT = 2.0, 1.7, 0.05
 
@@ -85,27 +83,7 @@ def test_3d_episodes_with_coasting_vehicles_are_identical_and_safe(scenario, n, 
     for b in range(3):
         assert certified_start(reset["positions"][b], reset["velocities"][b], d_min=config.d_min, a_max=A, dt=config.dt,
                                non_cooperative=free).all()
-    cores, shields = [], []
-    for engine in ("numpy", "compiled"):
-        core = SwarmCore(config, batch_size=len(seeds))
-        core.reset(seeds=seeds, options=reset)
-        cores.append(core)
-        shields.append(Shield.for_config("robust", config, engine=engine))
-    assert shields[1].options["non_cooperative"] is not None
-    policy = Coasting(config)
-    engaged, closest, lowest = 0, np.inf, np.inf
-    off_diagonal = ~np.eye(n, dtype=bool)
-    for _ in range(steps):
-        results = [[shield(core.positions, core.velocities,
-                           core.commanded_accelerations(policy.act_array(core.observe())), core.a_max)]
-                   for core, shield in zip(cores, shields)]
-        engaged += same_outputs(*results)
-        for core, result in zip(cores, results):
-            core.step(result[0].accelerations)
-        np.testing.assert_array_equal(cores[0].positions, cores[1].positions)
-        gaps = np.linalg.norm(cores[0].positions[:, :, None] - cores[0].positions[:, None], axis=-1)
-        closest = min(closest, float(gaps[:, off_diagonal].min()))
-        lowest = min(lowest, float(cores[0].positions[:, ~free, 2].min()))
+    engaged, closest, lowest = coasting_on_both_engines(config, seeds, reset, steps)
     assert engaged > 20
     assert closest >= config.d_min
     if params and params.get("ground"):

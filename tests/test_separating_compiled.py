@@ -18,7 +18,7 @@ from shield.robust import robust_law, robust_view_law
 from shield.robust.compiled import cone_separates_kernel, separates_kernel
 from shield.robust.primitives import PRIMITIVE
 from shield.separation import cone_separates
-from tests.nominals import Coasting
+from tests.nominals import coasting_on_both_engines
 
 D_MIN, A, DT = 2.0, 1.7, 0.05
 OPTIONS = [{"separate": True}, {"separate_moving": True}]
@@ -202,27 +202,8 @@ def test_episodes_with_coasting_vehicles_are_identical_and_safe(scenario, n, k, 
     config = EnvConfig(scenario=scenario, n_agents=n, max_steps=1000, start_check="off", non_cooperative=k)
     seeds = [0, 1, 2, 3]
     reset = coasting_starts(config, seeds, np.random.default_rng(k))
-    cores, shields = [], []
-    for engine in ("numpy", "compiled"):
-        core = SwarmCore(config, batch_size=len(seeds))
-        core.reset(seeds=seeds, options=reset)
-        cores.append(core)
-        shields.append(Shield.for_config("robust", config, engine=engine))
-    assert shields[1].options["non_cooperative"] is not None
-    policy = Coasting(config)
-    engaged, closest = 0, np.inf
-    off_diagonal = ~np.eye(n, dtype=bool)
-    for _ in range(steps):
-        results = [shield(core.positions, core.velocities,
-                          core.commanded_accelerations(policy.act_array(core.observe())), core.a_max)
-                   for core, shield in zip(cores, shields)]
-        _assert_identical(*results)
-        engaged += int(results[0].engaged.sum())
-        for core, result in zip(cores, results):
-            core.step(result.accelerations)
-        np.testing.assert_array_equal(cores[0].positions, cores[1].positions)
-        gaps = np.linalg.norm(cores[0].positions[:, :, None] - cores[0].positions[:, None], axis=-1)
-        closest = min(closest, float(gaps[:, off_diagonal].min()))
+    engaged, closest, _ = coasting_on_both_engines(
+        config, seeds, reset, steps, fields=("accelerations", "nominal", "active", "engaged", "threats"))
     assert engaged > 20
     assert closest >= config.d_min
 

@@ -11,15 +11,14 @@ import numpy as np
 import pytest
 
 from ca_env import EnvConfig
-from ca_env.core import SwarmCore
 from ca_env.dynamics import braking_acceleration
-from shield import Shield, filter_accelerations
+from shield import filter_accelerations
 from shield.robust import SLACK, robust_law, stopping_length
 from shield.robust.options import UNCOVERED
 from shield.robust.timed import braking_steps, timed_certified
-from shield.testing import coasting_starts, robust_on_both_engines, same_outputs
+from shield.testing import coasting_starts, robust_on_both_engines
 from train.rollout import rollout
-from tests.nominals import Coasting
+from tests.nominals import Coasting, coasting_on_both_engines
 
 LAW = dict(d_min=2.0, a_max=1.0, dt=0.1)
 TIMED = dict(certificate="timed", **LAW)
@@ -136,26 +135,7 @@ def test_whole_episodes_are_identical_on_both_engines_and_safe(scenario, n, k, s
     config = EnvConfig(scenario=scenario, n_agents=n, max_steps=1000, start_check="off", non_cooperative=k)
     seeds = [0, 1, 2, 3]
     reset = coasting_starts(config, seeds, np.random.default_rng(k))
-    cores, shields = [], []
-    for engine in ("numpy", "compiled"):
-        core = SwarmCore(config, batch_size=len(seeds))
-        core.reset(seeds=seeds, options=reset)
-        cores.append(core)
-        shields.append(Shield.for_config("robust", config, engine=engine, certificate="timed"))
-    assert shields[1].options["non_cooperative"] is not None
-    policy = Coasting(config)
-    engaged, closest = 0, np.inf
-    off_diagonal = ~np.eye(n, dtype=bool)
-    for _ in range(steps):
-        results = [[shield(core.positions, core.velocities,
-                           core.commanded_accelerations(policy.act_array(core.observe())), core.a_max)]
-                   for core, shield in zip(cores, shields)]
-        engaged += same_outputs(*results)
-        for core, result in zip(cores, results):
-            core.step(result[0].accelerations)
-        np.testing.assert_array_equal(cores[0].positions, cores[1].positions)
-        gaps = np.linalg.norm(cores[0].positions[:, :, None] - cores[0].positions[:, None], axis=-1)
-        closest = min(closest, float(gaps[:, off_diagonal].min()))
+    engaged, closest, _ = coasting_on_both_engines(config, seeds, reset, steps, certificate="timed")
     assert engaged > 20
     assert closest >= config.d_min
 
