@@ -291,16 +291,16 @@ def test_a_vertical_speed_limit_in_space_is_identical_between_engines_and_kept(l
 
 def test_a_vertical_speed_limit_is_refused_where_it_is_not_covered():
     state = np.array([[0.0, 0.0, 1.0], [5.0, 0.0, 1.0], [0.0, 5.0, 1.0]]), np.zeros((3, 3)), np.zeros((3, 3))
-    for options, match in (({"certificate": "timed"}, "does not cover v_max_z"), ({"v_max_z": -1.0}, "v_max_z"),
-                           ({"v_max_z": float("nan")}, "v_max_z")):
+    for options, match in (({"v_max_z": -1.0}, "v_max_z"), ({"v_max_z": float("nan")}, "v_max_z")):
         with pytest.raises(ValueError, match=match) as error:
             robust_law(*state, d_min=D_MIN, a_max=A, dt=DT, **{"v_max_z": 0.5, **options})
         assert "\n" not in str(error.value)
     with pytest.raises(ValueError, match="v_max_z.*dim = 3"):
         robust_law(np.zeros((2, 2)), np.zeros((2, 2)), np.zeros((2, 2)), d_min=D_MIN, a_max=A, dt=DT, v_max_z=0.5)
-    # On received views it runs under the stopping certificate (tests/test_vertical_limit_views.py), not the timed one.
+    # On received views it runs under both certificates (tests/test_vertical_limit_views.py,
+    # tests/test_timed_vertical_limit.py).
     views = np.zeros((1, 2, 2, 3))
     views[:, :, 1, 0] = 5.0
-    with pytest.raises(ValueError, match="does not cover v_max_z"):
-        robust_view_law(views, np.zeros((1, 2, 2, 3)), np.zeros((1, 2, 2)), np.zeros((1, 2, 3)), d_min=D_MIN, a_max=A,
-                        dt=DT, v_max_z=0.5, certificate="timed")
+    result = robust_view_law(views, np.zeros((1, 2, 2, 3)), np.zeros((1, 2, 2)), np.zeros((1, 2, 3)), d_min=D_MIN,
+                             a_max=A, dt=DT, v_max_z=0.5, certificate="timed")
+    assert result.accelerations.shape == (1, 2, 3) and not result.active.any()

@@ -312,7 +312,7 @@ def test_zero_violations_on_the_symmetric_scenes(scenario, n, options):
         assert metrics["violations"] == 0 and metrics["min_separation"] >= D_MIN
 
 
-@pytest.mark.parametrize("option, value", [("separate", True), ("separate_moving", True)])
+@pytest.mark.parametrize("option, value", [("separate_moving", True)])  # separate: tests/test_timed_separate.py
 def test_options_the_timed_certificate_does_not_cover_are_refused(option, value):
     state = np.array([[0.0, 0.0], [5.0, 0.0]])
     with pytest.raises(ValueError, match=f"certificate='timed' does not cover {option}"):

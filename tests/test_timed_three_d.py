@@ -306,7 +306,6 @@ def test_a_cluster_of_ten_inside_d_min_in_space_ends_with_no_pair_inside():
 
 
 @pytest.mark.parametrize("options, match", [
-    ({"separate": True}, "timed' does not cover separate"),  # as in the plane (the stopping certificate's options)
     ({"non_cooperative": (True, False, False)}, "timed' does not cover non_cooperative"),
     ({"separate_moving": True}, "timed' does not cover separate_moving"),
 ])

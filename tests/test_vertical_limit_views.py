@@ -155,8 +155,7 @@ def test_what_a_vertical_limit_on_views_still_refuses_in_one_line():
     views = np.zeros((1, 2, 2, 3))
     views[:, :, 1, 0] = 5.0
     state = views, np.zeros((1, 2, 2, 3)), np.zeros((1, 2, 2)), np.zeros((1, 2, 3))
-    for options, match in (({"certificate": "timed"}, "does not cover v_max_z"),
-                           ({"v_max_z": -1.0}, "v_max_z"), ({"v_max_z": float("nan")}, "v_max_z"),
+    for options, match in (({"v_max_z": -1.0}, "v_max_z"), ({"v_max_z": float("nan")}, "v_max_z"),
                            ({"v_max_z": "fast"}, "v_max_z"), ({"v_max_z": True}, "v_max_z")):
         with pytest.raises(ValueError, match=match) as error:
             robust_view_law(*state, d_min=D_MIN, a_max=A, dt=DT, **{"v_max_z": 0.5, **options})

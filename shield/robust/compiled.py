@@ -733,16 +733,19 @@ def _timed_certified(src, dst, inputs, position, velocity, a_max, r_p, r_v, dt, 
 _timed_certified = _jit(_timed_certified)
 
 
-def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, position, velocity, a_max, r_p, r_v, dt,
-                  d_min, slack, steps, n):  # pragma: no cover - compiled
+def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, separating, position, velocity, a_max, r_p,
+                  r_v, dt, d_min, slack, steps, n):  # pragma: no cover - compiled
     # For each vehicle vehicles[v], its candidates in the order of their cost (ties by column), the first that passes
     # against every neighbour dst[first[v]:first[v + 1]], then of the candidates tied with it (tied_kernel) the one
     # preferred_kernel prefers that passes too: the tie-break of the stopping certificate's loop (docs/robust-law.md,
     # "Ties"); -1 where none passes. A pair with rows[q] >= 0 recovers: its answers are accepted[rows[q]]
-    # (shield.robust.timed, "Recovery"). Points complex (the plane); in space the same source runs over the D twins
+    # (shield.robust.timed, "Recovery"). With the option separate, separating is (Q, C) bool: where a candidate
+    # separates its vehicle at rest from the pair's neighbour it passes against it (shield.robust.timed, "Separating
+    # from rest"); (0, C) without it. Points complex (the plane); in space the same source runs over the D twins
     # of the test and the probe, as _timed_choose_d (_over_kernels, below).
     choice = np.full(vehicles.size, -1, dtype=np.int64)
     probes = np.zeros(dst.size, dtype=np.int64)
+    parting = separating.shape[0] > 0
     for v in range(vehicles.size):
         i = vehicles[v]
         blocked = False  # a certified pair that no input passes: none of the candidates is tried
@@ -751,7 +754,8 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, positi
             if rows[q] < 0:
                 probes[q] = timed_probe_kernel(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j],
                                                r_p[j], r_v[j], dt, d_min, slack, steps)
-                blocked = probes[q] < 0
+                # blocked unless some candidate separates against it: those still pass there
+                blocked = probes[q] < 0 and not (parting and separating[q].any())
                 if blocked:
                     break
         if blocked:
@@ -769,6 +773,10 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, positi
                 j = dst[q]
                 if rows[q] >= 0:
                     ok = accepted[rows[q], c]
+                elif parting and separating[q, c]:
+                    ok = True
+                elif probes[q] < 0:  # only a separating candidate passes this pair (above)
+                    ok = False
                 else:
                     ok = timed_pass_kernel(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j], r_p[j],
                                      r_v[j], candidates[v, c], dt, d_min, slack, steps, probes[q])
@@ -787,9 +795,10 @@ _timed_choose = _jit(_timed_choose)
 
 
 def _timed_front(position, velocity, steer, a_max, free, n, d_min, dt, slack, recover_speed, creep_speed,
-                 max_steps):  # pragma: no cover - compiled
+                 max_steps, separate):  # pragma: no cover - compiled
     # shield.robust.timed.timed_law up to the choice, planar, exact states, no ground (timed_front's docstring): the
     # same primitives in the same order, so the same bits. free: (M,) bool, the non-cooperative vehicles, or (0,).
+    # separate: the option (a vehicle exactly at rest also passes where separates_kernel says it separates).
     m = position.size
     speed = np.empty(m)
     reaches = np.empty(m)
@@ -840,6 +849,10 @@ def _timed_front(position, velocity, steer, a_max, free, n, d_min, dt, slack, re
         i = src[q]
         most = max(most, np.ceil((speed[i] + a_max[i] * dt) / (a_max[i] * dt)))
     steps = int(min(most + 2, max_steps))
+    stop_end = np.empty(m if separate else 0, dtype=np.complex128)  # the far ends of the stopping segments
+    if separate:
+        for i in range(m):
+            stop_end[i] = segment_end_kernel(position[i], velocity[i], stopping_length_kernel(speed[i], a_max[i], dt))
     for q in range(pairs):
         i, j = src[q], dst[q]
         if recovering[q]:
@@ -848,6 +861,8 @@ def _timed_front(position, velocity, steer, a_max, free, n, d_min, dt, slack, re
         else:
             ok = timed_pass_kernel(position[i], velocity[i], a_max[i], position[j], velocity[j], authority[j], 0.0,
                                    0.0, steer[i], dt, d_min, slack, steps, 0)
+            if separate and not ok and velocity[i] == 0.0:
+                ok = separates_kernel(position[i], steer[i], position[j], stop_end[j], 0.0, slack)
         if not ok:
             threats[i] += 1
     for i in range(m):
@@ -873,7 +888,7 @@ _timed_front = _jit(_timed_front)
 
 
 def timed_front(position, velocity, steer, a_max, n: int, *, d_min: float, dt: float, slack: float,
-                recover_speed: float, creep_speed: float, max_steps: int, free=None):
+                recover_speed: float, creep_speed: float, max_steps: int, free=None, separate: bool = False):
     """:func:`shield.robust.timed.timed_law` up to the choice, as one compiled call, for planar exact states without a
     ground (``engine="compiled"``): bit for bit what its numpy steps give there.
 
@@ -884,6 +899,7 @@ def timed_front(position, velocity, steer, a_max, n: int, *, d_min: float, dt: f
         free: None, or the non-cooperative vehicles ``(M,)`` bool (:mod:`shield.robust.timed`, "Non-cooperative
             vehicles"): their reach is their ray's, they decide nothing, and the others certify against them with
             ``a_j = 0``.
+        separate: the option ``separate`` (:mod:`shield.robust.timed`, "Separating from rest").
 
     Returns:
         ``(src, dst, recovering, steps, threats, active)``: the directed pairs ``(Q,)`` int64 (those of deciding
@@ -895,7 +911,7 @@ def timed_front(position, velocity, steer, a_max, n: int, *, d_min: float, dt: f
                         np.ascontiguousarray(velocity, dtype=np.complex128),
                         np.ascontiguousarray(steer, dtype=np.complex128), _flat(a_max, float),
                         _flat(free, np.bool_), int(n), float(d_min), float(dt), float(slack), float(recover_speed),
-                        float(creep_speed), int(max_steps))
+                        float(creep_speed), int(max_steps), bool(separate))
 
 
 def timed_certified(src, dst, inputs, position, velocity, a_max, dt: float, d_min: float, slack: float,
@@ -921,7 +937,8 @@ def _radii(r_p, r_v, m: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, a_max, dt: float, d_min: float,
-                 slack: float, steps: int, r_p=None, r_v=None, rows=None, accepted=None, *, n: int) -> np.ndarray:
+                 slack: float, steps: int, r_p=None, r_v=None, rows=None, accepted=None, *, n: int,
+                 separating=None) -> np.ndarray:
     """``(V,)`` the column of each vehicle's candidate that passes :func:`shield.robust.timed.timed_certified` against
     all its neighbours and that the law's tie-break picks among the cheapest, -1 where none passes; what
     :func:`shield.robust.primitives.tie_break` over the certified candidates of ``cost`` gives, compiled, each
@@ -936,6 +953,9 @@ def timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, a_m
             owner's candidates passes recovery ``(R, C)`` bool (:func:`shield.robust.primitives.recovery_accepts`); those
             pairs take that answer instead of the certificate's. None: no pair recovers.
         n: vehicles per batch row (a vehicle's index in its row, ``vehicles % n``, breaks ties).
+        separating: None, or with the option ``separate`` ``(Q, C)`` bool: where the owner's candidate separates it,
+            at rest, from the pair's neighbour; there it passes against that neighbour (:mod:`shield.robust.timed`,
+            "Separating from rest"), as recovery's answers take precedence.
     """
     order = np.argsort(owner, kind="stable")
     first = np.searchsorted(owner[order], np.arange(vehicles.size + 1))
@@ -945,10 +965,12 @@ def timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, a_m
         accepted = np.ascontiguousarray(accepted, dtype=np.bool_)
     else:
         accepted = np.zeros((0, candidates.shape[1]), dtype=np.bool_)
+    parted = (np.zeros((0, candidates.shape[1]), dtype=np.bool_) if separating is None
+              else np.ascontiguousarray(separating[order], dtype=np.bool_))
     loop = _timed_choose if np.iscomplexobj(position) else _timed_choose_d
     return loop(np.ascontiguousarray(vehicles, dtype=np.int64), _as_points(candidates),
                 np.ascontiguousarray(cost, dtype=float), first.astype(np.int64),
-                np.ascontiguousarray(dst[order], dtype=np.int64), row_of[order], accepted, _as_points(position),
+                np.ascontiguousarray(dst[order], dtype=np.int64), row_of[order], accepted, parted, _as_points(position),
                 _as_points(velocity), _flat(a_max, float), *_radii(r_p, r_v, position.shape[0]),
                 float(dt), float(d_min), float(slack), int(steps), int(n))
 

@@ -49,7 +49,7 @@ def robust_law(
 
     Args:
         positions, velocities, nominal_accelerations: ``(..., N, D)`` m, m/s, m/s^2, D = 2 (the plane) or 3
-            (space: docs/robust-law.md, "In D dimensions"; either certificate, ``separate`` and ``separate_moving``
+            (space: docs/robust-law.md, "In D dimensions"; either certificate, ``separate`` under either and ``separate_moving``
             under the stopping certificate, without non-cooperative vehicles, which refuse dim 3 in one line); positions within
             :data:`shield.robust.options.POSITION_RANGE` of the origin (beyond it ``ValueError``: the slack no longer covers rounding).
         d_min: m.
@@ -70,7 +70,9 @@ def robust_law(
             own limit.
         separate: a vehicle at rest may also take an input that moves it straight away from
             everything a threat's stopping segment can be (docs/robust-law.md, "Separating from
-            rest"); off by default (the law's outputs as before).
+            rest"); off by default (the law's outputs as before). Under either certificate (the timed one's
+            argument: :mod:`shield.robust.timed`, "Separating from rest"), both engines, exact states and received
+            views, in the plane and in space.
         separate_moving: any vehicle, moving or not, may also take an input whose whole motion over the step and
             new stopping segment point away from everything a threat's stopping segment can be
             (:mod:`shield.separation`, which gives the argument, in D dimensions too; issue 24); off by default. Both
@@ -93,7 +95,7 @@ def robust_law(
             experiment: the weaker, time-aware invariant "if both brake from now on, they stay
             d_min apart" with its own certificate and safety argument (:mod:`shield.robust.timed`), for exact
             states and received views (:func:`shield.robust.robust_view_law`) with the options ``turn``, ``keep_moving``,
-            ``creep_speed``, ``recover_speed``, ``v_max`` and ``engine`` (others raise ``ValueError``), in the
+            ``creep_speed``, ``recover_speed``, ``v_max``, ``separate`` and ``engine`` (others raise ``ValueError``), in the
             plane and in space (:mod:`shield.robust.timed`, "In D dimensions", "The ground plane"), and
             ``non_cooperative`` in the plane on exact states, each such vehicle taken to keep its velocity
             (:mod:`shield.robust.timed`, "Non-cooperative vehicles"); it
@@ -110,8 +112,9 @@ def robust_law(
             (:func:`shield.robust.compensated_claim`, condition 9). A vehicle whose stopping segment dips below the
             plane recovers upward: while it falls, straight up at full authority. Both engines, exact states and
             received views (own state exact: no noise margin).
-        v_max_z: None (default: the ball ``|v| <= v_max``), or the env's vertical speed limit, m/s (dim 3 only,
-            stopping certificate, exact states: :func:`shield.robust.robust_view_law` refuses it): the law certifies
+        v_max_z: None (default: the ball ``|v| <= v_max``), or the env's vertical speed limit, m/s (dim 3 only;
+            either certificate, exact states and received views: :mod:`shield.robust.timed`, "A vertical speed
+            limit"): the law certifies
             each input as :func:`ca_env.dynamics.speed_limited` flies it under the cylinder ``|v_xy| <= v_max``,
             ``|v_z| <= v_max_z`` (docs/robust-law.md, "A vertical speed limit").
 

@@ -38,7 +38,7 @@ ENGINES = ("numpy", "compiled")
 CERTIFICATES = ("stopping", "timed")
 #: What each engine and certificate does not cover: ``(option, value) -> options refused with it``. Every other
 #: combination is covered (both engines, both certificates; exact states and received views).
-UNCOVERED = {("certificate", "timed"): ("separate", "separate_moving", "v_max_z")}
+UNCOVERED = {("certificate", "timed"): ("separate_moving",)}
 #: Options of robust_law that measured worse than the default and were removed from the code on 2026-12-23:
 #: name -> what it did. Passing one raises ``ValueError`` (:func:`check_removed_options`).
 REMOVED_OPTIONS = {name: f"{what}; removed on 2026-12-23: it measured worse than the default (its figures are in "
@@ -66,7 +66,7 @@ class RobustOptions:
         ground: the altitude of the ground plane every vehicle keeps, m, or None (none; docs/robust-law.md, "The
             ground plane"): a finite number within :data:`POSITION_RANGE` of 0, in space only (:meth:`check_dim`).
         v_max_z: the env's vertical speed limit, m/s, or None (none; docs/robust-law.md, "A vertical speed limit"):
-            a finite speed > 0, in space only, under the stopping certificate, on exact states.
+            a finite speed > 0, in space only, under either certificate, on exact states and received views.
     """
 
     turn: float

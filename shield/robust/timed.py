@@ -100,6 +100,52 @@ turns: recovery, as under the default certificate, is argued only for pairs at r
 views a pair recovers only when it is closer than the threshold for every state the sets allow (its distance plus
 both position radii), and only without uncertainty (radii 0) may it recover from ``d_min`` to ``d_min + slack``.
 
+**Separating from rest** (option ``separate``, off by default; both engines, exact states and received views, in the
+plane and in space; since 2026-12-24). Recovery starts below ``d_min + slack``, but the in-step clearance asks
+``d_min + a_j dt^2 / 2 + |c| dt^2 / 8`` from the current relative position, so two vehicles at rest between the two
+(2.001 m for ``d_min = 2``) certify no input and stay braked for ever. As under the stopping certificate
+(docs/robust-law.md, "Separating from rest") a vehicle i exactly at rest (``v_i = 0``; braking stops exactly) may also
+take, against a neighbour j, an input ``a`` that moves it straight away from everything j's stopping segment can be:
+``u . (p_i - q) >= blur_j + slack`` for ``u = a / |a|`` and both ends ``q`` of j's believed stopping segment (the
+stopping certificate's primitive, :func:`shield.robust.compiled.separates_kernel`, in space ``separates_d_kernel``;
+``blur_j`` is :func:`shield.robust.set_blur`'s, 0 on exact states). The test is linear in ``q`` and j's true stopping
+segment ``Sigma_j`` lies within ``blur_j`` of the believed one, so ``u . (p_i - q) >= 0`` for every ``q`` of
+``Sigma_j``. Such an input passes against j where the certificate's own test fails.
+
+*Why T holds.* With i at rest, i's braking is to stay at ``p_i`` and j's runs along the whole of ``Sigma_j`` (the
+sampled braking moves along the line of j's velocity to the segment's far end), so for this pair T is exactly
+``dist(p_i, Sigma_j) >= d_min``. Every point ``x`` of i's motion over the step (``p_i + a t^2 / 2``: the input is
+constant over the step, speed limit included) and of its braking after it (along its velocity ``a dt``) is
+``p_i + s u``, ``s >= 0``, so for every ``q`` of ``Sigma_j``
+``|x - q|^2 = |p_i - q|^2 + 2 s u . (p_i - q) + s^2 >= |p_i - q|^2 >= d_min^2``. Pair by pair, by what j does in the
+same step (the induction of "Safety"):
+
+1. j applies an input certified against i (its own input passes, or a candidate): j's certificate covers every input
+   of i's disk over the step, i's among them, and T after it, as before;
+2. j brakes: during the step j is on ``Sigma_j`` and i on its ray, so the pair keeps ``d_min``; after it j's new
+   stopping segment is the rest of ``Sigma_j`` and i's braking stays on its ray, so joint braking from the next
+   sample keeps ``d_min`` at every time: T holds;
+3. j separates from i too: j is at rest (``Sigma_j = {p_j}``); with ``w = (p_i - p_j) / |p_i - p_j|`` each one's
+   motion and braking lie on its own ray with ``u_i . w >= 0`` and ``u_j . w <= 0`` (each test against the other's
+   position, with blur against every position the other's set allows), so
+   ``|x_i - x_j| >= (x_i - x_j) . w >= |p_i - p_j| >= d_min`` at every time of the step and of the joint braking
+   after it: T holds;
+4. j recovers from i: then i recovers from j too (:func:`recovering_pairs` is symmetric) and takes the recovery
+   rule's inputs against it, not this rule's; "Recovery" covers the pair.
+
+So T holds at every sample and ``d_min`` in every step, as in "Safety". The rule only adds inputs that a vehicle at
+rest may take against a neighbour; which one it takes is the choice of "Rule", unchanged, and braking stays the
+fallback. The argument uses dot products, the triangle inequality and the sampled braking's line only, so it holds in
+any D (the half-space through ``p_i`` normal to ``u`` in place of the half-plane), with the D twin of the test. On
+received views i's own state is exact and case 2 needs only the Hausdorff bound ``blur_j``, the one the stopping
+certificate's rule uses, from the same sets. Not with non-cooperative vehicles (refused: a coasting j is no braking
+j). tests/test_timed_separate.py checks cases 2 and 3 against simulation at the edge (from 1e-6 m to 3 mm beyond
+``d_min``; inputs that the test refuses there come within ``d_min``). *Engines*: the numpy engine ORs the primitive's
+answer into the certificate's for every pair whose vehicle is at rest, before recovery's answers replace a recovering
+pair's; the compiled front calls the same kernel; the choice takes a ``(Q, C)`` table of the primitive's answers
+computed once, in numpy, for both engines (as recovery's), and a pair that the coasting pre-test rules out no longer
+rules out every candidate of a vehicle with a separating candidate against it.
+
 **Non-cooperative vehicles** (option ``non_cooperative``: in the plane, exact states, both engines; since
 2026-12-24). A vehicle j that does not run the law breaks the case "both braking": it flies on. As under the stopping
 certificate (docs/robust-law.md, "Non-cooperative vehicles") a cooperative vehicle then takes the whole avoidance of
@@ -150,7 +196,8 @@ constant velocity is covered (what ``coasting`` declares and what is tested). *N
 accelerates (a Pursuer: no guarantee, as under the stopping certificate), received views (refused by
 :func:`shield.robust.robust_view_law`), space (dim 3: refused in one line by
 :meth:`shield.robust.options.RobustOptions.check_dim`; the D twins of the test have no ``a_j = 0`` case yet), and
-``separate`` and ``separate_moving`` (not covered by this certificate at all).
+``separate`` (refused with non-cooperative vehicles, as under the stopping certificate: its case 2 needs a braking j)
+and ``separate_moving`` (not covered by this certificate at all).
 
 **Received views** (:func:`shield.robust.robust_view_law`: the communication and sensing conditions
 of :mod:`ca_env.comms`). Vehicle i knows its own state exactly and j's only as a believed state
@@ -232,6 +279,24 @@ fallback of both, keeps both. So from a start in T with every ``G_i`` (:func:`sh
 :func:`shield.robust.below_ground`) no pair comes within ``d_min`` and no centre goes below the plane, sampled or
 not. The candidates get the climb column ``a (0, 0, 1)``; a candidate that fails the ground's test gets an infinite
 cost, so that neither engine takes it (the test is computed once, in numpy, for both).
+
+**A vertical speed limit** (option ``v_max_z``, dim 3; docs/robust-law.md, "A vertical speed limit"; both engines,
+exact states and received views; since 2026-12-24). The env flies ``speed_limited`` under the cylinder
+``|v_xy| <= v_max``, ``|v_z| <= v_max_z``: the projection of ``v + a dt`` onto a convex set, then onto the ball
+``|a| <= a_max``, so the applied input is constant over the step and in the ball, and braking from inside the
+cylinder (``v`` scaled by a factor in ``[0, 1)``) is never changed. The argument above uses of the inputs only that:
+j's unknown input is some ``|u_j| <= a_j`` constant over the step (the tube's bound, with the speed after the step at
+most ``|v_j| + a_j dt``), joint braking is the sampled braking, and i's certified input is the one that flies. So the
+certificate needs no change; what changes is that i certifies what flies: its own input comes limited by the
+env's rule (:func:`shield.robust.law.run_law`, ``speed_limited`` with ``v_max_z``) and its candidates by the cylinder's
+limit (:func:`shield.robust.primitives.candidate_table` with ``limit_z``: ``shield.robust.compiled.limited_box_d_kernel``,
+one source for both engines), as under the stopping certificate. On received views the receiver's own state is
+exact, so the same holds for its inputs; a sender's set stays the ball of :func:`shield.robust.neighbour_sets` (the
+cylinder only cuts its inputs down), and this certificate's widening uses the radii and the believed speed only, no
+top speed, so it holds as it is; ``separate``'s ``blur_j`` takes the cylinder's largest speed
+``hypot(v_max_j, v_max_z)`` as the senders' top speed (:func:`shield.robust.robust_view_law`), as under the stopping
+certificate. Recovery accepts the candidates as they fly; where the cylinder keeps a vehicle from building its away
+speed no candidate is accepted and it brakes (liveness, not safety, as under the stopping certificate).
 
 **One source.** The test of one input against one neighbour (:func:`shield.robust.compiled.timed_pass_kernel`),
 the coasting pre-test and probe (:func:`~shield.robust.compiled.timed_probe_kernel`) and the tube
@@ -393,7 +458,8 @@ def recovering_pairs(src, dst, position, velocity, d_min: float, slack: float, r
 
 def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, dt: float, turn: float,
               keep_moving: bool, creep_speed: float, fan: np.ndarray, slack: float, engine: str = "numpy",
-              owners=None, radii=None, recover_speed: float = 0.5, ground=None, free=None):
+              owners=None, radii=None, recover_speed: float = 0.5, ground=None, free=None, separate: bool = False,
+              blur=None, v_max_z=None):
     """The rule of the module docstring on flat arrays: complex points in the plane, real ``(M, D)`` ones in space.
 
     Args:
@@ -412,6 +478,13 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
             ground plane").
         free: None, or the non-cooperative vehicles ``(M,)`` bool, in the plane on exact states (module docstring,
             "Non-cooperative vehicles"): they fly ``steer``, and the others certify against them coasting.
+        separate: a vehicle exactly at rest may also take an input that moves it straight away from everything a
+            neighbour's stopping segment can be (module docstring, "Separating from rest").
+        blur: received views: ``(M,)`` m, how far each believed stopping segment can lie from the true one
+            (:func:`shield.robust.set_blur`), for ``separate``; None for exact states.
+        v_max_z: None, or in space the env's vertical speed limit, m/s: the candidates are limited by the cylinder
+            ``|v_xy| <= v_max``, ``|v_z| <= v_max_z`` as the env flies them (module docstring, "A vertical speed
+            limit"; ``steer`` comes limited so already).
 
     Returns:
         ``(result, active, threats)``: the applied inputs (shaped as ``steer``), where they differ from
@@ -423,6 +496,26 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
     authority = a_max if free is None else np.where(free, 0.0, a_max)
     result = steer.copy()
     threats = np.zeros(m, dtype=np.int64)
+    at_rest = None  # with separate: (M,) bool, the vehicles exactly at rest, which may separate
+    if separate:
+        at_rest = velocity == 0.0 if points.dim == 2 else (velocity == 0.0).all(axis=-1)
+        stop_end = points["segment_end"](position, velocity, stopping_length(points["modulus"](velocity), a_max, dt))
+        margin = np.zeros(m) if blur is None else blur
+
+    def separates(src, dst, inputs):
+        """Whether ``inputs`` (``(P,)`` or ``(P, C)`` points) of the directed pairs ``src -> dst`` move a vehicle at
+        rest straight away from everything the neighbour's stopping segment can be (the stopping certificate's
+        primitive :func:`shield.robust.compiled.separates_kernel`, in space ``separates_d_kernel``); False where
+        ``src`` is not at rest."""
+        wide = points.leading(inputs) > 1
+        lift = (lambda values: values[:, None]) if wide else (lambda values: values)  # noqa: E731
+        ok = np.zeros(inputs.shape[:2] if wide else inputs.shape[:1], dtype=bool)
+        rows = np.flatnonzero(at_rest[src])
+        if rows.size:
+            i, j = src[rows], dst[rows]
+            ok[rows] = points["separates"](lift(position[i]), inputs[rows], lift(position[j]), lift(stop_end[j]),
+                                           lift(margin[j]), slack)
+        return ok
 
     def accepts(pairs, inputs):
         """Whether ``inputs`` (``(P,)`` or ``(P, C)`` points) of the recovering directed pairs ``pairs`` pass recovery."""
@@ -435,7 +528,7 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         r_p = r_v = None
         src, dst, recovering, steps, threats, active = compiled_timed_front(
             position, velocity, steer, a_max, n, d_min=d_min, dt=dt, slack=slack, recover_speed=recover_speed,
-            creep_speed=creep_speed, max_steps=MAX_BRAKING_STEPS, free=free)
+            creep_speed=creep_speed, max_steps=MAX_BRAKING_STEPS, free=free, separate=separate)
         if src.size == 0:
             return result, active, threats
         if not recovering.any():
@@ -465,6 +558,8 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         certified = timed_certified if engine == "numpy" else compiled_timed_certified  # the same primitive
         passes = certified(src, dst, steer[src][:, None], position, velocity, authority, dt, d_min, slack, steps, r_p,
                            r_v)[:, 0]
+        if separate:  # a vehicle at rest also passes where it separates (module docstring, "Separating from rest")
+            passes |= separates(src, dst, steer[src])
         if recovering is not None:
             rows = np.flatnonzero(recovering)
             passes[rows] = accepts(rows, steer[src[rows]])
@@ -523,14 +618,17 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
     limit = -1.0 if v_max is None else (v_max if np.ndim(v_max) == 0 else v_max[vehicles][:, None])
     candidates, cost = candidate_table(base, heading, desired, brake, a, velocity[vehicles], limit, dt, fan,
                                        keep_moving, rescue, points, climb=ground is not None,
-                                       least_change=None if grounding is None else grounding[vehicles])
+                                       least_change=None if grounding is None else grounding[vehicles],
+                                       limit_z=v_max_z)
     if ground is not None:  # a candidate that leaves the ground's certificate is never taken (both engines)
         cost = np.where(grounded(vehicles[:, None], candidates), cost, np.inf)
     rows = None if rescuing is None else np.flatnonzero(recovering)
     accepted = None if rows is None else accepts(rows, candidates[owner[rows]])
+    # With separate: (Q, C) whether each candidate separates its vehicle at rest from the pair's neighbour.
+    parted = None if at_rest is None else separates(src, dst, candidates[owner])
     if engine == "compiled":
         choice = timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, authority, dt, d_min, slack,
-                              steps, r_p, r_v, rows, accepted, n=n)
+                              steps, r_p, r_v, rows, accepted, n=n, separating=parted)
         found = choice >= 0
     else:
         # What the compiled loop answers, for every candidate: a pair that coasting shows no input can pass fails
@@ -538,6 +636,8 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         probe = timed_probes(src, dst, position, velocity, authority, dt, d_min, slack, steps, r_p, r_v)
         ok = timed_certified(src, dst, candidates[owner], position, velocity, authority, dt, d_min, slack, steps, r_p,
                              r_v, np.maximum(probe, 0)[:, None]) & (probe >= 0)[:, None]
+        if parted is not None:
+            ok |= parted
         if rows is not None:
             ok[rows] = accepted
         count = candidates.shape[1]
@@ -569,5 +669,6 @@ class TimedCertificate:
                                             turn=options.turn, keep_moving=options.keep_moving,
                                             creep_speed=options.creep_speed, fan=fan, slack=SLACK,
                                             engine=options.engine, owners=owners, radii=radii,
-                                            recover_speed=options.recover_speed, ground=options.ground, free=free)
+                                            recover_speed=options.recover_speed, ground=options.ground, free=free,
+                                            separate=options.separate, blur=blur, v_max_z=options.v_max_z)
         return Decision(result, active, threats, NO_REGIONS)

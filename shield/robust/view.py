@@ -121,8 +121,8 @@ def compensated_claim(config, *, compensate: bool = True, position_noise: float 
        is honoured through its enclosing ball of radius ``max(d_min, d_min_z)``, which
        :meth:`shield.Shield.for_config` gives the law; not through the ellipsoid itself), and where the env has a
        vertical speed limit (``v_max_z``) the law certifies under the same cylinder (its option ``v_max_z``, which
-       :meth:`shield.Shield.for_config` gives it; on exact states and, under the stopping certificate, on received
-       views, where the senders' top speed is the cylinder's, :func:`robust_view_law`). The claim then covers the
+       :meth:`shield.Shield.for_config` gives it; on exact states and on received views, under either
+       certificate, where the senders' top speed is the cylinder's, :func:`robust_view_law`). The claim then covers the
        ellipsoid: no pair
        comes inside it. The option ``separate_moving`` holds in space as in the plane (condition 7;
        :mod:`shield.separation`, "In D dimensions").
@@ -291,7 +291,7 @@ def robust_view_law(
         v_max: the env's speed limit, m/s, or None: a scalar, or one value per vehicle
             (broadcasting to ``(B, N)``); each view takes each sender's own limit.
         **options: the other options of :func:`shield.robust.robust_law`. With ``v_max_z`` (the env's vertical
-            speed limit, m/s; dim 3, stopping certificate; docs/robust-law.md, "A vertical speed limit") each
+            speed limit, m/s; dim 3, either certificate; docs/robust-law.md, "A vertical speed limit") each
             receiver certifies its own input under the env's cylinder ``|v_xy| <= v_max``, ``|v_z| <= v_max_z``
             (its own state is exact, so this is the exact-state rule), and for the senders the law assumes the
             worse: their sets stay the balls of :func:`neighbour_sets` (the cylinder does not shrink them; a
