@@ -17,8 +17,9 @@ motion-cone test, whose safety argument is :mod:`shield.separation`, "Why it is 
 
 Its claim (:func:`separating_claim`) is :func:`shield.robust.compensated_claim` with its condition 7 (every
 vehicle flies a constant input over each step, and every vehicle runs the law); it fails closed where the
-option's argument is not covered: the timed certificate refuses it (:data:`shield.robust.options.UNCOVERED`), as do
-non-cooperative vehicles, each with one ``ValueError`` line. Both engines run it, with bit-identical outputs
+option's argument is not covered: non-cooperative vehicles, with one ``ValueError`` line (under the timed certificate
+the rule also needs the vehicle ``d_min`` from the threat's whole stopping segment: :mod:`shield.robust.timed`,
+"Separating while moving"). Both engines run it, with bit-identical outputs
 (``engine="compiled"``: :func:`shield.robust.compiled.cone_separates_kernel`, the one source of the rule), in the
 plane and in space (dim 3: :func:`shield.robust.compiled.cone_separates_d_kernel`; :mod:`shield.separation`, "In D
 dimensions"; measured on the STARMAC link in docs/three-d.md).

@@ -70,7 +70,6 @@ def test_it_is_the_robust_law_with_separate_moving_bit_for_bit():
 
 
 @pytest.mark.parametrize("options, message", [
-    ({"certificate": "timed"}, "certificate='timed' does not cover separate_moving"),
     ({"non_cooperative": (True, False)}, "separate_moving option does not cover non-cooperative"),
     ({"separate_moving": False}, "unexpected keyword option"),
     ({"separate": True}, "unexpected keyword option"),

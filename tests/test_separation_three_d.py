@@ -226,11 +226,10 @@ def test_robust_separating_runs_in_space_and_its_claim_holds():
 
     config = EnvConfig(n_agents=4, dim=3, **CONDITION_PRESETS["starmac"], message_intent=True, view_filter=True)
     assert separating_claim(config, intent_kept=True) is None
-    # What the option's argument does not reach is refused in space as in the plane, in one line: the timed
-    # certificate and non-cooperative vehicles.
+    # What the option's argument does not reach is refused in space as in the plane, in one line: non-cooperative
+    # vehicles (the timed certificate covers it since 2026-12-24: tests/test_timed_separate.py).
     state = np.array([[0.0, 0.0, 1.0], [5.0, 0.0, 1.0], [0.0, 5.0, 1.0]]), np.zeros((3, 3)), np.zeros((3, 3))
-    for options, match in (({"certificate": "timed"}, "does not cover separate_moving"),
-                           ({"non_cooperative": (True, False, False)}, "does not cover non-cooperative")):
+    for options, match in (({"non_cooperative": (True, False, False)}, "does not cover non-cooperative"),):
         with pytest.raises(ValueError, match=match) as error:
             robust_law(*state, d_min=D_MIN, a_max=A, dt=DT, separate_moving=True, **options)
         assert "\n" not in str(error.value)

@@ -312,12 +312,9 @@ def test_zero_violations_on_the_symmetric_scenes(scenario, n, options):
         assert metrics["violations"] == 0 and metrics["min_separation"] >= D_MIN
 
 
-@pytest.mark.parametrize("option, value", [("separate_moving", True)])  # separate: tests/test_timed_separate.py
-def test_options_the_timed_certificate_does_not_cover_are_refused(option, value):
+def test_an_unknown_certificate_is_refused():
+    # separate and separate_moving run under this certificate since 2026-12-24: tests/test_timed_separate.py
     state = np.array([[0.0, 0.0], [5.0, 0.0]])
-    with pytest.raises(ValueError, match=f"certificate='timed' does not cover {option}"):
-        filter_accelerations(state, np.zeros((2, 2)), np.zeros((2, 2)), d_min=D_MIN, a_max=A, dt=DT,
-                             certificate="timed", **{option: value})
     with pytest.raises(ValueError, match="certificate"):
         filter_accelerations(state, np.zeros((2, 2)), np.zeros((2, 2)), d_min=D_MIN, a_max=A, dt=DT, certificate="time")
 

@@ -1,6 +1,7 @@
-"""The option ``separate`` under the timed certificate (shield/robust/timed.py, "Separating from rest").
+"""The options ``separate`` and ``separate_moving`` under the timed certificate (shield/robust/timed.py, "Separating
+from rest", "Separating while moving").
 
-The argument is checked against simulation at its edge (a vehicle at rest just beyond d_min of a neighbour's stopping
+The arguments are checked against simulation at their edge (a vehicle just beyond d_min of a neighbour's stopping
 segment), then the law on both engines: the stopped pairs that the timed certificate alone leaves at rest, recovery
 with the option, and seeded scenes whose violations are counted from the vehicles' positions.
 """
@@ -10,12 +11,13 @@ import pytest
 
 from agents import GoalSeeker
 from ca_env import EnvConfig
+from ca_env.comms import CONDITION_PRESETS
 from ca_env.core import SwarmCore
 from ca_env.dynamics import braking_acceleration, integrate, pairwise_distances
 from shield import Shield, filter_accelerations
 from shield.robust import SLACK
 from shield.robust.options import UNCOVERED
-from shield.robust.primitives import PRIMITIVE, stopping_length
+from shield.robust.primitives import PRIMITIVE, segment_distance, stopping_length
 from shield.testing import check_cluster_recovery, check_pair_recovery, same_outputs
 
 D_MIN, A, DT = 2.0, 1.7, 0.05
@@ -83,6 +85,60 @@ def test_an_input_that_separates_from_rest_keeps_d_min_while_the_neighbour_brake
     assert closest[~passed].min() < D_MIN
 
 
+def _cone_passes(p_i, v_i, inputs, p_j, end_j, dt):
+    """The law's test of ``separate_moving`` under the timed certificate on exact states: i at least d_min plus the
+    slack from j's whole stopping segment, and its motion cone pointing away from it (the primitives)."""
+    clear = segment_distance(p_i, p_i, p_j, end_j) >= D_MIN + SLACK
+    return clear & PRIMITIVE["cone_separates"](p_i, v_i, inputs, dt, p_j, end_j, 0.0, SLACK)
+
+
+def _away_from(point, rng, count, spread):
+    """Unit complex directions within ``spread`` rad of the direction from ``point`` (complex) to the origin."""
+    return -point / np.abs(point) * np.exp(1j * rng.uniform(-spread, spread, count))
+
+
+@pytest.mark.parametrize("dt", [0.05, 0.1])
+def test_a_moving_input_whose_cone_separates_keeps_d_min_while_the_neighbour_brakes(dt):
+    """``separate_moving``, case 2 simulated: i moving (up to 3 m/s, mostly away from j's stopping segment) from 1e-6
+    to 3e-3 m beyond d_min of it, with an input of its fan; j brakes. Every input the test passes keeps d_min over the
+    step and the joint braking after it; among those it refuses some come within d_min."""
+    rng = np.random.default_rng(9)
+    count = 400
+    p_j, v_j = _edge_states(rng, count, 1e-6, 3e-3, dt)
+    end_j = _stop_end(p_j, v_j, dt)
+    nearest = segment_distance(0j, 0j, p_j, end_j)
+    assert nearest.min() > D_MIN
+    v_i = rng.uniform(0.0, 3.0, count) * _away_from(0.5 * (p_j + end_j), rng, count, 2.0)  # mostly away from j's
+    fan = A * np.concatenate([np.exp(1j * np.arange(32) * np.pi / 16), 0.5 * np.exp(1j * np.arange(16) * np.pi / 8)])
+    inputs = fan[None, :] * np.exp(1j * rng.uniform(0, 2 * np.pi, (count, 1)))
+    passed = _cone_passes(0j, v_i[:, None], inputs, p_j[:, None], end_j[:, None], dt)
+    steps = int(np.ceil((max(np.abs(v_j).max(), np.abs(v_i).max()) + A * dt) / (A * dt))) + 3
+    path_i = _path(np.zeros(inputs.shape, complex), v_i[:, None] + 0 * inputs, inputs, steps, dt, 8)
+    path_j = _path(p_j[:, None], v_j[:, None] + 0j, None, steps, dt, 8)
+    closest = np.abs(path_i - path_j).min(axis=0)
+    assert passed.sum() > 1000 and (~passed).sum() > 1000
+    assert closest[passed].min() >= D_MIN
+    assert closest[~passed].min() < D_MIN
+
+
+def test_two_moving_vehicles_whose_cones_both_separate_keep_d_min():
+    """``separate_moving``, case 3 simulated: both moving apart-ish, 1e-6 to 3e-3 m beyond d_min of each other's
+    stopping segment, each with an input that its test passes against the other: the step and the joint braking
+    after it keep d_min."""
+    rng = np.random.default_rng(10)
+    count = 3000
+    p_j = (D_MIN + rng.uniform(1e-6, 3e-3, count)) * np.exp(1j * rng.uniform(0, 2 * np.pi, count))
+    v_i = rng.uniform(0.0, 2.0, count) * _away_from(p_j, rng, count, 1.2)
+    v_j = rng.uniform(0.0, 2.0, count) * -_away_from(p_j, rng, count, 1.2)
+    u_i, u_j = (A * rng.uniform(0.2, 1.0, count) * np.exp(1j * rng.uniform(0, 2 * np.pi, count)) for _ in range(2))
+    end_i, end_j = _stop_end(0j * p_j, v_i, DT), _stop_end(p_j, v_j, DT)
+    ok = _cone_passes(0j, v_i, u_i, p_j, end_j, DT) & _cone_passes(p_j, v_j, u_j, 0j * p_j, end_i, DT)
+    steps = int(np.ceil((2.0 + A * DT) / (A * DT))) + 3
+    closest = np.abs(_path(0j * p_j, v_i, u_i, steps, DT, 8) - _path(p_j, v_j, u_j, steps, DT, 8)).min(axis=0)
+    assert ok.sum() > 200
+    assert closest[ok].min() >= D_MIN
+
+
 def test_two_vehicles_at_rest_that_both_separate_keep_d_min():
     """Case 3, simulated: both at rest 1e-6 to 3e-3 m beyond d_min, each with an input that separates it from the
     other (the other's stopping segment is its position): the step and the joint braking after it keep d_min."""
@@ -98,15 +154,14 @@ def test_two_vehicles_at_rest_that_both_separate_keep_d_min():
     assert closest[ok].min() >= D_MIN
 
 
-def test_separate_is_no_longer_refused_under_the_timed_certificate():
-    assert "separate" not in UNCOVERED[("certificate", "timed")]
+def test_the_separating_options_are_no_longer_refused_under_the_timed_certificate():
+    assert UNCOVERED[("certificate", "timed")] == ()
     state = np.array([[0.0, 0.0], [5.0, 0.0]]), np.zeros((2, 2)), np.zeros((2, 2))
-    result = filter_accelerations(*state, **TIMED)
-    assert not result.active.any()
-    with pytest.raises(ValueError, match="separate"):  # still not with non-cooperative vehicles
-        filter_accelerations(*state, non_cooperative=np.array([True, False]), **TIMED)
-    with pytest.raises(ValueError, match="does not cover separate_moving"):
-        filter_accelerations(*state, d_min=D_MIN, a_max=A, dt=DT, certificate="timed", separate_moving=True)
+    moving = dict(TIMED, separate=False, separate_moving=True)
+    for options in (TIMED, moving):
+        assert not filter_accelerations(*state, **options).active.any()
+        with pytest.raises(ValueError, match="separate"):  # still not with non-cooperative vehicles
+            filter_accelerations(*state, non_cooperative=np.array([True, False]), **options)
 
 
 def _fly(positions, nominal, steps, engine, separate=True, dt=DT):
@@ -168,25 +223,28 @@ def test_a_cluster_of_ten_inside_d_min_recovers_with_separate():
     check_cluster_recovery(runs[0][0][:, i, j], D_MIN)
 
 
-def _episodes(config, seeds, steps):
-    """GoalSeeker episodes (one batch row per seed) under the timed certificate with ``separate`` on both engines,
-    checked identical at every step (shield.testing.same_outputs, and the positions). Returns (engaged vehicle-steps,
-    violating pair-samples counted from the positions, the closest distance, the vehicles that moved at all)."""
+def _episodes(config, seeds, steps, option="separate", views=False):
+    """GoalSeeker episodes (one batch row per seed) under the timed certificate with ``option`` on both engines,
+    checked identical at every step (shield.testing.same_outputs, and the positions), on exact states or (``views``)
+    received views. Returns (engaged vehicle-steps, violating pair-samples counted from the positions, the closest
+    distance, the vehicles that moved at all)."""
     cores, shields = [], []
     for engine in ("numpy", "compiled"):
         core = SwarmCore(config, batch_size=len(seeds))
         core.reset(seeds=seeds)
         cores.append(core)
-        shields.append(Shield.for_config("robust", config, engine=engine, certificate="timed", separate=True))
+        shields.append(Shield.for_config("robust", config, engine=engine, certificate="timed", **{option: True}))
     policy = GoalSeeker.for_config(config)
     start = cores[0].positions.copy()
     i, j = np.triu_indices(config.n_agents, k=1)
     engaged = violations = 0
     closest = np.inf
     for _ in range(steps):
-        results = [[shield(core.positions, core.velocities,
-                           core.commanded_accelerations(policy.act_array(core.observe())), core.a_max)]
-                   for core, shield in zip(cores, shields)]
+        results = []
+        for core, shield in zip(cores, shields):
+            nominal = core.commanded_accelerations(policy.act_array(core.observe()))
+            results.append([shield.filter_view(core.received_view(), nominal, core.a_max) if views
+                            else shield(core.positions, core.velocities, nominal, core.a_max)])
         engaged += same_outputs(*results)
         for core, result in zip(cores, results):
             core.step(result[0].accelerations)
@@ -199,13 +257,25 @@ def _episodes(config, seeds, steps):
     return engaged, violations, closest, moved
 
 
+@pytest.mark.parametrize("option", ["separate", "separate_moving"])
 @pytest.mark.parametrize("scenario, n, dim, steps, params", [
     ("antipodal", 8, 2, 400, {"jitter": 0.3, "angle_offset": None}),
     ("random", 12, 2, 300, {"spacing": 4.0}),
     ("antipodal", 8, 3, 300, {"jitter": 0.3, "angle_offset": None}),
 ])
-def test_zero_violations_on_seeded_scenes_on_both_engines(scenario, n, dim, steps, params):
+def test_zero_violations_on_seeded_scenes_on_both_engines(scenario, n, dim, steps, params, option):
     config = EnvConfig(scenario=scenario, n_agents=n, dim=dim, max_steps=steps, scenario_params=params)
-    engaged, violations, closest, moved = _episodes(config, [0, 1, 2], steps)
+    engaged, violations, closest, moved = _episodes(config, [0, 1, 2], steps, option)
+    assert engaged > 0 and moved > 0
+    assert violations == 0 and closest >= D_MIN
+
+
+@pytest.mark.parametrize("option", ["separate", "separate_moving"])
+def test_zero_violations_on_the_starmac_link_on_both_engines(option):
+    """Received views (the STARMAC-like link: 10 Hz, 50 ms, 10 % loss, 0.1 m and 0.1 m/s errors), where position
+    error parks vehicles within d_min plus the blur: both engines identical, 0 violations from the positions."""
+    config = EnvConfig(scenario="antipodal", n_agents=8, max_steps=300, **CONDITION_PRESETS["starmac"],
+                       scenario_params={"jitter": 0.3, "angle_offset": None})
+    engaged, violations, closest, moved = _episodes(config, [0, 1], 250, option, views=True)
     assert engaged > 0 and moved > 0
     assert violations == 0 and closest >= D_MIN

@@ -307,7 +307,6 @@ def test_a_cluster_of_ten_inside_d_min_in_space_ends_with_no_pair_inside():
 
 @pytest.mark.parametrize("options, match", [
     ({"non_cooperative": (True, False, False)}, "timed' does not cover non_cooperative"),
-    ({"separate_moving": True}, "timed' does not cover separate_moving"),
 ])
 def test_what_the_timed_certificate_does_not_cover_in_space_is_refused_in_one_line(options, match):
     state = np.array([[0.0, 0.0, 1.0], [5.0, 0.0, 1.0], [0.0, 5.0, 1.0]]), np.zeros((3, 3)), np.zeros((3, 3))

@@ -20,7 +20,7 @@ V_MAX, V_MAX_Z = 1.0, 0.5
 
 def test_v_max_z_is_no_longer_refused_under_the_timed_certificate():
     assert "v_max_z" not in UNCOVERED[("certificate", "timed")]
-    assert UNCOVERED[("certificate", "timed")] == ("separate_moving",)
+    assert UNCOVERED[("certificate", "timed")] == ()
 
 
 def test_the_inputs_it_certifies_are_the_ones_the_env_flies():

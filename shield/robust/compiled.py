@@ -795,10 +795,12 @@ _timed_choose = _jit(_timed_choose)
 
 
 def _timed_front(position, velocity, steer, a_max, free, n, d_min, dt, slack, recover_speed, creep_speed,
-                 max_steps, separate):  # pragma: no cover - compiled
+                 max_steps, separate, separate_moving):  # pragma: no cover - compiled
     # shield.robust.timed.timed_law up to the choice, planar, exact states, no ground (timed_front's docstring): the
     # same primitives in the same order, so the same bits. free: (M,) bool, the non-cooperative vehicles, or (0,).
-    # separate: the option (a vehicle exactly at rest also passes where separates_kernel says it separates).
+    # separate: the option (a vehicle exactly at rest also passes where separates_kernel says it separates);
+    # separate_moving: any vehicle passes where cone_separates_kernel does from a position d_min plus the slack from the
+    # neighbour's whole stopping segment (shield.robust.timed, "Separating while moving").
     m = position.size
     speed = np.empty(m)
     reaches = np.empty(m)
@@ -849,8 +851,9 @@ def _timed_front(position, velocity, steer, a_max, free, n, d_min, dt, slack, re
         i = src[q]
         most = max(most, np.ceil((speed[i] + a_max[i] * dt) / (a_max[i] * dt)))
     steps = int(min(most + 2, max_steps))
-    stop_end = np.empty(m if separate else 0, dtype=np.complex128)  # the far ends of the stopping segments
-    if separate:
+    separating = separate or separate_moving
+    stop_end = np.empty(m if separating else 0, dtype=np.complex128)  # the far ends of the stopping segments
+    if separating:
         for i in range(m):
             stop_end[i] = segment_end_kernel(position[i], velocity[i], stopping_length_kernel(speed[i], a_max[i], dt))
     for q in range(pairs):
@@ -861,7 +864,11 @@ def _timed_front(position, velocity, steer, a_max, free, n, d_min, dt, slack, re
         else:
             ok = timed_pass_kernel(position[i], velocity[i], a_max[i], position[j], velocity[j], authority[j], 0.0,
                                    0.0, steer[i], dt, d_min, slack, steps, 0)
-            if separate and not ok and velocity[i] == 0.0:
+            if separate_moving and not ok:
+                ok = (scalar_segment_distance(position[i], position[i], position[j], stop_end[j]) >= d_min + 0.0 + slack
+                      and cone_separates_kernel(position[i], velocity[i], steer[i], dt, position[j], stop_end[j], 0.0,
+                                                slack))
+            elif separate and not ok and velocity[i] == 0.0:
                 ok = separates_kernel(position[i], steer[i], position[j], stop_end[j], 0.0, slack)
         if not ok:
             threats[i] += 1
@@ -888,7 +895,8 @@ _timed_front = _jit(_timed_front)
 
 
 def timed_front(position, velocity, steer, a_max, n: int, *, d_min: float, dt: float, slack: float,
-                recover_speed: float, creep_speed: float, max_steps: int, free=None, separate: bool = False):
+                recover_speed: float, creep_speed: float, max_steps: int, free=None, separate: bool = False,
+                separate_moving: bool = False):
     """:func:`shield.robust.timed.timed_law` up to the choice, as one compiled call, for planar exact states without a
     ground (``engine="compiled"``): bit for bit what its numpy steps give there.
 
@@ -899,7 +907,8 @@ def timed_front(position, velocity, steer, a_max, n: int, *, d_min: float, dt: f
         free: None, or the non-cooperative vehicles ``(M,)`` bool (:mod:`shield.robust.timed`, "Non-cooperative
             vehicles"): their reach is their ray's, they decide nothing, and the others certify against them with
             ``a_j = 0``.
-        separate: the option ``separate`` (:mod:`shield.robust.timed`, "Separating from rest").
+        separate, separate_moving: the options of those names (:mod:`shield.robust.timed`, "Separating from rest",
+            "Separating while moving").
 
     Returns:
         ``(src, dst, recovering, steps, threats, active)``: the directed pairs ``(Q,)`` int64 (those of deciding
@@ -911,7 +920,7 @@ def timed_front(position, velocity, steer, a_max, n: int, *, d_min: float, dt: f
                         np.ascontiguousarray(velocity, dtype=np.complex128),
                         np.ascontiguousarray(steer, dtype=np.complex128), _flat(a_max, float),
                         _flat(free, np.bool_), int(n), float(d_min), float(dt), float(slack), float(recover_speed),
-                        float(creep_speed), int(max_steps), bool(separate))
+                        float(creep_speed), int(max_steps), bool(separate), bool(separate_moving))
 
 
 def timed_certified(src, dst, inputs, position, velocity, a_max, dt: float, d_min: float, slack: float,

@@ -49,8 +49,7 @@ def robust_law(
 
     Args:
         positions, velocities, nominal_accelerations: ``(..., N, D)`` m, m/s, m/s^2, D = 2 (the plane) or 3
-            (space: docs/robust-law.md, "In D dimensions"; either certificate, ``separate`` under either and ``separate_moving``
-            under the stopping certificate, without non-cooperative vehicles, which refuse dim 3 in one line); positions within
+            (space: docs/robust-law.md, "In D dimensions"; either certificate, ``separate`` and ``separate_moving`` under either, without non-cooperative vehicles, which refuse dim 3 in one line); positions within
             :data:`shield.robust.options.POSITION_RANGE` of the origin (beyond it ``ValueError``: the slack no longer covers rounding).
         d_min: m.
         a_max: ``(..., N)`` m/s^2.
@@ -76,8 +75,9 @@ def robust_law(
         separate_moving: any vehicle, moving or not, may also take an input whose whole motion over the step and
             new stopping segment point away from everything a threat's stopping segment can be
             (:mod:`shield.separation`, which gives the argument, in D dimensions too; issue 24); off by default. Both
-            engines (bit-identical), in the plane and in space, stopping certificate only, not with non-cooperative
-            vehicles.
+            engines (bit-identical), in the plane and in space, under either certificate (the timed one also asks
+            the vehicle ``d_min`` from the threat's whole stopping segment: :mod:`shield.robust.timed`, "Separating
+            while moving"), not with non-cooperative vehicles.
         non_cooperative: None (default: every vehicle runs the law, outputs as before), or a bool
             mask of vehicles that do not, one bool per vehicle (last axis N, broadcasting to ``(..., N)``; one
             bool marks every vehicle, a sequence of another length is refused) (docs/robust-law.md,
@@ -95,7 +95,7 @@ def robust_law(
             experiment: the weaker, time-aware invariant "if both brake from now on, they stay
             d_min apart" with its own certificate and safety argument (:mod:`shield.robust.timed`), for exact
             states and received views (:func:`shield.robust.robust_view_law`) with the options ``turn``, ``keep_moving``,
-            ``creep_speed``, ``recover_speed``, ``v_max``, ``separate`` and ``engine`` (others raise ``ValueError``), in the
+            ``creep_speed``, ``recover_speed``, ``v_max``, ``separate``, ``separate_moving``, ``v_max_z`` and ``engine``, in the
             plane and in space (:mod:`shield.robust.timed`, "In D dimensions", "The ground plane"), and
             ``non_cooperative`` in the plane on exact states, each such vehicle taken to keep its velocity
             (:mod:`shield.robust.timed`, "Non-cooperative vehicles"); it

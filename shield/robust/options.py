@@ -38,7 +38,7 @@ ENGINES = ("numpy", "compiled")
 CERTIFICATES = ("stopping", "timed")
 #: What each engine and certificate does not cover: ``(option, value) -> options refused with it``. Every other
 #: combination is covered (both engines, both certificates; exact states and received views).
-UNCOVERED = {("certificate", "timed"): ("separate_moving",)}
+UNCOVERED = {("certificate", "timed"): ()}  # nothing since 2026-12-24 (separate, separate_moving, v_max_z: covered)
 #: Options of robust_law that measured worse than the default and were removed from the code on 2026-12-23:
 #: name -> what it did. Passing one raises ``ValueError`` (:func:`check_removed_options`).
 REMOVED_OPTIONS = {name: f"{what}; removed on 2026-12-23: it measured worse than the default (its figures are in "

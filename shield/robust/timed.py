@@ -146,6 +146,36 @@ pair's; the compiled front calls the same kernel; the choice takes a ``(Q, C)`` 
 computed once, in numpy, for both engines (as recovery's), and a pair that the coasting pre-test rules out no longer
 rules out every candidate of a vehicle with a separating candidate against it.
 
+**Separating while moving** (option ``separate_moving``, off by default; both engines, exact states and received
+views, in the plane and in space; since 2026-12-24). Under the stopping certificate any vehicle may take an input whose
+motion cone points away from everything a threat's stopping segment can be (:mod:`shield.separation`, "The test":
+:func:`shield.robust.compiled.cone_separates_kernel`): every point ``x`` of i's motion over the step and of its new
+stopping segment has ``(x - p_i) . (p_i - q) >= 0`` for every ``q`` of ``Sigma_j``, so
+``dist(x, Sigma_j) >= dist(p_i, Sigma_j)``. That argument closes with ``dist(p_i, Sigma_j) >= d_min``, which ``S``
+gives; T does not (a moving i may be nearer than ``d_min`` to a part of ``Sigma_j`` that j reaches only after i has
+gone). So under this certificate the input passes against j when the cone test passes *and* i's position is at least
+``d_min + blur_j + slack`` from j's whole believed stopping segment (the segment distance from ``p_i``, the law's
+primitive; then at least ``d_min`` from the true ``Sigma_j``). *Why T holds*, by what j does in the same step:
+
+1. j applies an input certified against i: it covers every input of i's disk, as before;
+2. j brakes: j is on ``Sigma_j`` during the step and on the rest of it after, i's motion and its braking after the
+   step (on its new stopping segment) are in the cone, so every distance is at least
+   ``dist(p_i, Sigma_j) >= d_min``: the step keeps ``d_min`` and T holds at the next sample;
+3. j separates from i too (by this rule, or from rest by ``separate``): ``p_j`` lies in ``Sigma_j`` and ``p_i`` in
+   ``Sigma_i``, so both tests give ``(x_i - p_i) . w >= 0 >= (x_j - p_j) . w``, ``w = (p_i - p_j) / |p_i - p_j|``, for
+   every point of both motions and both new stopping segments, at any two times, so
+   ``|x_i - x_j| >= |p_i - p_j| >= d_min`` (``p_j`` is a point of ``Sigma_j``) during the step and along the joint
+   braking after it: T holds;
+4. j recovers from i: then i recovers from j too and takes the recovery rule's inputs against it.
+
+As for ``separate``, the rule only adds inputs, the choice and braking are unchanged, the argument is
+dimension-free (the D twins of the primitives), received views need only ``blur_j`` (i's own state is exact), and
+non-cooperative vehicles are refused. Not built: a timed check along the cone's extreme trajectories, which would
+pass inputs whose position is nearer than ``d_min`` to a part of ``Sigma_j`` that j reaches late.
+tests/test_timed_separate.py checks cases 2 and 3 against simulation at the edge (1e-6 m to 3 mm beyond ``d_min``).
+*Engines*: as for ``separate``, with every vehicle allowed to separate; the compiled front calls the same two
+kernels (the segment distance, then the cone test), in the same order.
+
 **Non-cooperative vehicles** (option ``non_cooperative``: in the plane, exact states, both engines; since
 2026-12-24). A vehicle j that does not run the law breaks the case "both braking": it flies on. As under the stopping
 certificate (docs/robust-law.md, "Non-cooperative vehicles") a cooperative vehicle then takes the whole avoidance of
@@ -196,8 +226,8 @@ constant velocity is covered (what ``coasting`` declares and what is tested). *N
 accelerates (a Pursuer: no guarantee, as under the stopping certificate), received views (refused by
 :func:`shield.robust.robust_view_law`), space (dim 3: refused in one line by
 :meth:`shield.robust.options.RobustOptions.check_dim`; the D twins of the test have no ``a_j = 0`` case yet), and
-``separate`` (refused with non-cooperative vehicles, as under the stopping certificate: its case 2 needs a braking j)
-and ``separate_moving`` (not covered by this certificate at all).
+``separate`` and ``separate_moving`` (refused with non-cooperative vehicles, as under the stopping certificate: their
+case 2 needs a braking j).
 
 **Received views** (:func:`shield.robust.robust_view_law`: the communication and sensing conditions
 of :mod:`ca_env.comms`). Vehicle i knows its own state exactly and j's only as a believed state
@@ -459,7 +489,7 @@ def recovering_pairs(src, dst, position, velocity, d_min: float, slack: float, r
 def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, dt: float, turn: float,
               keep_moving: bool, creep_speed: float, fan: np.ndarray, slack: float, engine: str = "numpy",
               owners=None, radii=None, recover_speed: float = 0.5, ground=None, free=None, separate: bool = False,
-              blur=None, v_max_z=None):
+              blur=None, v_max_z=None, separate_moving: bool = False):
     """The rule of the module docstring on flat arrays: complex points in the plane, real ``(M, D)`` ones in space.
 
     Args:
@@ -481,10 +511,13 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         separate: a vehicle exactly at rest may also take an input that moves it straight away from everything a
             neighbour's stopping segment can be (module docstring, "Separating from rest").
         blur: received views: ``(M,)`` m, how far each believed stopping segment can lie from the true one
-            (:func:`shield.robust.set_blur`), for ``separate``; None for exact states.
+            (:func:`shield.robust.set_blur`), for ``separate`` and ``separate_moving``; None for exact states.
         v_max_z: None, or in space the env's vertical speed limit, m/s: the candidates are limited by the cylinder
             ``|v_xy| <= v_max``, ``|v_z| <= v_max_z`` as the env flies them (module docstring, "A vertical speed
             limit"; ``steer`` comes limited so already).
+        separate_moving: any vehicle may also take an input whose motion over the step and new stopping segment point
+            away from everything a neighbour's stopping segment can be, where its position is at least ``d_min`` from
+            all of it (module docstring, "Separating while moving").
 
     Returns:
         ``(result, active, threats)``: the applied inputs (shaped as ``steer``), where they differ from
@@ -496,25 +529,35 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
     authority = a_max if free is None else np.where(free, 0.0, a_max)
     result = steer.copy()
     threats = np.zeros(m, dtype=np.int64)
-    at_rest = None  # with separate: (M,) bool, the vehicles exactly at rest, which may separate
-    if separate:
-        at_rest = velocity == 0.0 if points.dim == 2 else (velocity == 0.0).all(axis=-1)
+    at_rest = None  # with separate (separate_moving): (M,) bool, the vehicles at rest (every one), which may separate
+    if separate or separate_moving:
+        at_rest = np.ones(m, dtype=bool) if separate_moving else (
+            velocity == 0.0 if points.dim == 2 else (velocity == 0.0).all(axis=-1))
         stop_end = points["segment_end"](position, velocity, stopping_length(points["modulus"](velocity), a_max, dt))
         margin = np.zeros(m) if blur is None else blur
 
     def separates(src, dst, inputs):
-        """Whether ``inputs`` (``(P,)`` or ``(P, C)`` points) of the directed pairs ``src -> dst`` move a vehicle at
-        rest straight away from everything the neighbour's stopping segment can be (the stopping certificate's
-        primitive :func:`shield.robust.compiled.separates_kernel`, in space ``separates_d_kernel``); False where
-        ``src`` is not at rest."""
+        """Whether ``inputs`` (``(P,)`` or ``(P, C)`` points) of the directed pairs ``src -> dst`` move the vehicle
+        away from everything the neighbour's stopping segment can be: at rest straight away (the stopping
+        certificate's primitive :func:`shield.robust.compiled.separates_kernel`, in space ``separates_d_kernel``),
+        with ``separate_moving`` its motion cone (:func:`shield.robust.compiled.cone_separates_kernel`, in space
+        ``cone_separates_d_kernel``) from a position at least ``d_min`` plus the blur and the slack from the whole
+        segment (module docstring, "Separating while moving"); False where ``src`` may not separate."""
         wide = points.leading(inputs) > 1
         lift = (lambda values: values[:, None]) if wide else (lambda values: values)  # noqa: E731
         ok = np.zeros(inputs.shape[:2] if wide else inputs.shape[:1], dtype=bool)
         rows = np.flatnonzero(at_rest[src])
         if rows.size:
             i, j = src[rows], dst[rows]
-            ok[rows] = points["separates"](lift(position[i]), inputs[rows], lift(position[j]), lift(stop_end[j]),
-                                           lift(margin[j]), slack)
+            if separate_moving:
+                clear = points["segment_distance"](position[i], position[i], position[j], stop_end[j]) >= (
+                    d_min + margin[j] + slack)
+                ok[rows] = lift(clear) & points["cone_separates"](
+                    lift(position[i]), lift(velocity[i]), inputs[rows], dt, lift(position[j]), lift(stop_end[j]),
+                    lift(margin[j]), slack)
+            else:
+                ok[rows] = points["separates"](lift(position[i]), inputs[rows], lift(position[j]), lift(stop_end[j]),
+                                               lift(margin[j]), slack)
         return ok
 
     def accepts(pairs, inputs):
@@ -528,7 +571,8 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         r_p = r_v = None
         src, dst, recovering, steps, threats, active = compiled_timed_front(
             position, velocity, steer, a_max, n, d_min=d_min, dt=dt, slack=slack, recover_speed=recover_speed,
-            creep_speed=creep_speed, max_steps=MAX_BRAKING_STEPS, free=free, separate=separate)
+            creep_speed=creep_speed, max_steps=MAX_BRAKING_STEPS, free=free, separate=separate,
+            separate_moving=separate_moving)
         if src.size == 0:
             return result, active, threats
         if not recovering.any():
@@ -558,7 +602,7 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         certified = timed_certified if engine == "numpy" else compiled_timed_certified  # the same primitive
         passes = certified(src, dst, steer[src][:, None], position, velocity, authority, dt, d_min, slack, steps, r_p,
                            r_v)[:, 0]
-        if separate:  # a vehicle at rest also passes where it separates (module docstring, "Separating from rest")
+        if at_rest is not None:  # it also passes where it separates (module docstring, "Separating from rest")
             passes |= separates(src, dst, steer[src])
         if recovering is not None:
             rows = np.flatnonzero(recovering)
@@ -624,7 +668,7 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         cost = np.where(grounded(vehicles[:, None], candidates), cost, np.inf)
     rows = None if rescuing is None else np.flatnonzero(recovering)
     accepted = None if rows is None else accepts(rows, candidates[owner[rows]])
-    # With separate: (Q, C) whether each candidate separates its vehicle at rest from the pair's neighbour.
+    # With separate (separate_moving): (Q, C) whether each candidate separates its vehicle from the pair's neighbour.
     parted = None if at_rest is None else separates(src, dst, candidates[owner])
     if engine == "compiled":
         choice = timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, authority, dt, d_min, slack,
@@ -670,5 +714,6 @@ class TimedCertificate:
                                             creep_speed=options.creep_speed, fan=fan, slack=SLACK,
                                             engine=options.engine, owners=owners, radii=radii,
                                             recover_speed=options.recover_speed, ground=options.ground, free=free,
-                                            separate=options.separate, blur=blur, v_max_z=options.v_max_z)
+                                            separate=options.separate, blur=blur, v_max_z=options.v_max_z,
+                                            separate_moving=options.separate_moving)
         return Decision(result, active, threats, NO_REGIONS)
