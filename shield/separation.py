@@ -67,8 +67,10 @@ The D-dimensional test is :func:`shield.robust.compiled.cone_separates_d_kernel`
 :func:`shield.robust.compiled.separates_d_kernel`): the planar kernels' operations with the dot product summed in
 component order, so on 2-vectors they give the planar kernels' bits (tests/test_separation_three_d.py). The 3-D
 loop (``shield.robust.compiled._law_d``) calls them compiled and the numpy engine through their generalized ufuncs
-(:data:`shield.robust.primitives.SPACE`). Not covered in space as in the plane: the timed certificate, and
-non-cooperative vehicles.
+(:data:`shield.robust.primitives.SPACE`). Not covered in space as in the plane: non-cooperative vehicles. Under the
+timed certificate (since 2026-12-24) the test also needs the vehicle at least ``d_min`` from the threat's whole
+stopping segment, because that certificate's invariant does not give it (:mod:`shield.robust.timed`, "Separating
+while moving").
 """
 
 from __future__ import annotations

@@ -460,8 +460,9 @@ _stopping_length = stopping_length_kernel  # the timed kernels' name for it
 
 
 # The robust law's separating rules (options ``separate`` and ``separate_moving``), planar (their D-dimensional twins
-# are below, with the other D kernels), under the stopping certificate: one scalar primitive each, which the planar loop (_law) calls compiled and the numpy engine
-# (shield.robust.stopping) and shield.separation.cone_separates call as ufuncs (PRIMITIVES below).
+# are below, with the other D kernels), under either certificate: one scalar primitive each, which the planar loops
+# (_law, _timed_front) call compiled and the numpy engines (shield.robust.stopping, shield.robust.timed) and
+# shield.separation.cone_separates call as ufuncs (PRIMITIVES below).
 
 
 def separates_kernel(position, inputs, near, far, blur, slack):  # pragma: no cover - compiled
@@ -739,9 +740,9 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, separa
     # against every neighbour dst[first[v]:first[v + 1]], then of the candidates tied with it (tied_kernel) the one
     # preferred_kernel prefers that passes too: the tie-break of the stopping certificate's loop (docs/robust-law.md,
     # "Ties"); -1 where none passes. A pair with rows[q] >= 0 recovers: its answers are accepted[rows[q]]
-    # (shield.robust.timed, "Recovery"). With the option separate, separating is (Q, C) bool: where a candidate
-    # separates its vehicle at rest from the pair's neighbour it passes against it (shield.robust.timed, "Separating
-    # from rest"); (0, C) without it. Points complex (the plane); in space the same source runs over the D twins
+    # (shield.robust.timed, "Recovery"). With the option separate (separate_moving), separating is (Q, C) bool: where
+    # a candidate separates its vehicle (at rest) from the pair's neighbour it passes against it (shield.robust.timed,
+    # "Separating from rest", "Separating while moving"); (0, C) without them. Points complex (the plane); in space the same source runs over the D twins
     # of the test and the probe, as _timed_choose_d (_over_kernels, below).
     choice = np.full(vehicles.size, -1, dtype=np.int64)
     probes = np.zeros(dst.size, dtype=np.int64)
@@ -962,9 +963,10 @@ def timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, a_m
             owner's candidates passes recovery ``(R, C)`` bool (:func:`shield.robust.primitives.recovery_accepts`); those
             pairs take that answer instead of the certificate's. None: no pair recovers.
         n: vehicles per batch row (a vehicle's index in its row, ``vehicles % n``, breaks ties).
-        separating: None, or with the option ``separate`` ``(Q, C)`` bool: where the owner's candidate separates it,
-            at rest, from the pair's neighbour; there it passes against that neighbour (:mod:`shield.robust.timed`,
-            "Separating from rest"), as recovery's answers take precedence.
+        separating: None, or with the option ``separate`` (``separate_moving``) ``(Q, C)`` bool: where the owner's
+            candidate separates it (at rest) from the pair's neighbour; there it passes against that neighbour
+            (:mod:`shield.robust.timed`, "Separating from rest", "Separating while moving"); recovery's answers take
+            precedence.
     """
     order = np.argsort(owner, kind="stable")
     first = np.searchsorted(owner[order], np.arange(vehicles.size + 1))
