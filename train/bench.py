@@ -191,22 +191,45 @@ def solve_check(policy, config: EnvConfig, seeds: Sequence[int], reference_goals
             "solved": bool(goals >= SOLVE_FRACTION * reference_goals and violations == 0)}
 
 
+#: :func:`flattens_at`: goal fractions this close count as level (16 random-8 starts are 128 vehicles: one goal
+#: fraction's standard error is up to about 0.044).
+FLAT_TOLERANCE = 0.05
+
+
+def flattens_at(checks: Sequence[dict[str, Any]], tolerance: float = FLAT_TOLERANCE) -> int | None:
+    """Agent-steps of the first check from which an arm's learning curve is level: no later check has more than
+    ``tolerance`` more goals than it (``goals``: fractions). None with fewer than three checks, or when the curve
+    is still rising at its last two checks (its last is more than ``tolerance`` above the one before)."""
+    if not (isinstance(tolerance, (int, float)) and np.isfinite(tolerance) and tolerance >= 0):
+        raise ValueError(f"tolerance must be a finite number >= 0, got {tolerance!r}")
+    goals = [float(check["goals"]) for check in checks]
+    if len(goals) < 3 or goals[-1] > goals[-2] + tolerance:
+        return None
+    for k, value in enumerate(goals[:-1]):
+        if max(goals[k + 1:]) <= value + tolerance:
+            return int(checks[k]["agent_steps"])
+    return None
+
+
 def bench_to_solve(arms: Sequence[str] = SOLVE_ARMS, budget: int = 1_000_000, eval_every: int = 100_000,
                    seed: int = 0, episodes: int = 16, eval_max_steps: int | None = None, ppo_shape: str = "fast",
-                   folder: str | None = None, progress: bool = False, **overrides) -> list[dict[str, Any]]:
+                   folder: str | None = None, progress: bool = False, full_curve: bool = False,
+                   **overrides) -> list[dict[str, Any]]:
     """Time to solve: wall time and agent-steps of training until each arm's policy is solved (:func:`solve_check`).
 
     Each arm trains as ``ca-compare`` trains it (:func:`train.compare.training_args`: its algorithm, law, mix and
     shape; SB3 arms with ``ppo_shape``, MAPPO arms with :data:`train.compare.MAPPO_SHAPE`; ``overrides``: further
     TrainArgs fields for every arm) in chunks of ``eval_every`` agent-steps, each chunk a ``--resume`` of the run
     to the next multiple (a training stops at the end of the rollout that reaches it). After each chunk its model is
-    checked on ``episodes`` held-out starts of ``ca-compare``'s random-8 set. The arms run one after another.
+    checked on ``episodes`` held-out starts of ``ca-compare``'s random-8 set. The arms run one after another. An
+    arm stops at its first solved check, or with ``full_curve`` goes on to ``budget`` (its checks: its learning curve).
 
     Returns one row per arm: ``arm``, ``algo``, ``train_law``, ``solved``, ``agent_steps`` and ``wall_time_s`` (the
     training's, at the first solved check; None if never), ``budget``, ``trained`` (agent-steps at the end),
     ``train_wall_time_s`` (every train() call: building the envs and saving the model included; the checks not),
     ``reference_goals`` (GoalSeeker's, shielded, on the same starts), ``checks`` (each: agent-steps, training wall
-    time, goals, violations, solved) and ``report`` ("solved at ..." or "not solved at B").
+    time, goals, violations, solved), ``flattens_at`` (:func:`flattens_at` of the checks) and ``report``
+    ("solved at ..." or "not solved at B").
     """
     import dataclasses as dc
     import tempfile
@@ -244,10 +267,9 @@ def bench_to_solve(arms: Sequence[str] = SOLVE_ARMS, budget: int = 1_000_000, ev
                     print(f"ca-bench train --to-solve: {name} at {trained} agent-steps ({wall:.0f} s): goals "
                           f"{check['goals']:.3f} of GoalSeeker's {reference:.3f}, {check['violations']} violations",
                           flush=True)
-                if check["solved"]:
+                if check["solved"] and solved_at is None:
                     solved_at = checks[-1]
-                    break
-                if trained >= budget:
+                if (solved_at is not None and not full_curve) or trained >= budget:
                     break
                 args = dc.replace(args, resume=args.run_dir, force=False,
                                   timesteps=min(budget, (trained // eval_every + 1) * eval_every))
@@ -257,7 +279,7 @@ def bench_to_solve(arms: Sequence[str] = SOLVE_ARMS, budget: int = 1_000_000, ev
                 "wall_time_s": None if solved_at is None else solved_at["train_wall_time_s"], "budget": budget,
                 "trained": trained, "train_wall_time_s": round(wall, 2), "reference_goals": reference,
                 "eval_set": SOLVE_SET, "eval_law": SOLVE_LAW, "episodes": episodes, "eval_max_steps": config.max_steps,
-                "checks": checks,
+                "full_curve": full_curve, "checks": checks, "flattens_at": flattens_at(checks),
                 "report": (f"solved at {solved_at['agent_steps']} agent-steps, {solved_at['train_wall_time_s']:.0f} s"
                            if solved_at is not None else f"not solved at {budget}"),
             })
@@ -701,6 +723,9 @@ class TrainBenchArgs:
                              help="--to-solve: the SB3 arms' PPO shape (as ca-compare --ppo-shape; the MAPPO arms "
                                   "train with train.compare.MAPPO_SHAPE)")
     progress: bool = cli.progress_arg(False, help="--to-solve: one line per check")
+    full_curve: bool = cli.arg(False, help="--to-solve: train every arm to --budget even once it is solved, so that "
+                                           "its checks are its whole learning curve (the time to solve is still its "
+                                           "first solved check's)")
 
     def validate(self) -> None:
         cli.check_output_file(self.json, "--json")
@@ -890,18 +915,20 @@ def _run(args, made_by: dict[str, Any]) -> int:
                   f"{row['cpu_us_per_step']:>12.1f}")
     elif isinstance(args, TrainBenchArgs) and args.to_solve:
         rows = bench_to_solve(args.arms, args.budget, args.eval_every, args.seed, args.episodes, args.eval_max_steps,
-                              args.ppo_shape, progress=args.progress, **args.settings)
+                              args.ppo_shape, progress=args.progress, full_curve=args.full_curve, **args.settings)
         first = rows[0]
         print(f"time to solve: under the {SOLVE_LAW} shield, {SOLVE_FRACTION:g} of GoalSeeker's goals "
               f"({first['reference_goals']:.3f}) on {first['episodes']} held-out {SOLVE_SET} starts "
               f"({first['eval_max_steps']} steps) with 0 violations; wall time: training only, checks left out")
-        print(f"{'arm':>18} {'algo':>17} {'law':>7} {'agent-steps':>12} {'wall s':>8} {'goals':>6} {'viol.':>6}  report")
+        print(f"{'arm':>18} {'algo':>17} {'law':>7} {'agent-steps':>12} {'wall s':>8} {'goals':>6} {'viol.':>6} "
+              f"{'flat from':>10}  report")
         for row in rows:
             last = row["checks"][-1]
             steps = "-" if row["agent_steps"] is None else f"{row['agent_steps']:,}"
             wall = "-" if row["wall_time_s"] is None else f"{row['wall_time_s']:.0f}"
+            flat = "-" if row["flattens_at"] is None else f"{row['flattens_at']:,}"
             print(f"{row['arm']:>18} {row['algo']:>17} {row['train_law']:>7} {steps:>12} {wall:>8} "
-                  f"{last['goals']:>6.3f} {last['violations']:>6}  {row['report']}")
+                  f"{last['goals']:>6.3f} {last['violations']:>6} {flat:>10}  {row['report']}")
     elif isinstance(args, TrainBenchArgs):
         rows = [row for kwargs in _calls(args) for row in bench_train(**kwargs)]
         print("agent-steps/s of ca-train; learn: PPO's rollouts and updates; process: the whole train() call")
