@@ -589,3 +589,12 @@ def test_compare_bad_shield_options_exit_2_naming_the_flag(argv, message, tmp_pa
     assert error.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()[-1]
     assert re.search(message, err), err
+
+
+def test_a_resumed_run_reseeds_its_envs_by_where_it_resumes():
+    # Each chunk of a training in chunks (ca-bench train --to-solve) starts on fresh starts, not the same ones.
+    from train.train import resume_seed
+
+    assert resume_seed(0, 200_000) == resume_seed(0, 200_000)
+    seeds = {resume_seed(seed, trained) for seed in (0, 1) for trained in (0, 200_000, 405_504)}
+    assert len(seeds) == 6 and all(0 <= s < 2**32 for s in seeds)

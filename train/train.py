@@ -519,6 +519,13 @@ def start_run_folder(args: TrainArgs, run_dir: Path) -> None:
     cli.atomic_write_text(run_dir / "config.json", json.dumps(run_metadata(args), indent=2))
 
 
+def resume_seed(seed: int, trained: int) -> int:
+    """The envs' reset seed when a run of ``seed`` resumes after ``trained`` agent-steps: fresh episodes, other than
+    the run's first ones and other than those of a resume at another point (a training in chunks, as ``ca-bench train
+    --to-solve`` runs it, would otherwise start every chunk on the same starts), and the same for the same resume."""
+    return int(np.random.SeedSequence([int(seed), 7, int(trained)]).generate_state(1)[0])
+
+
 def resume_source(run_dir: Path) -> Path:
     """The model a resumed run starts from: its checkpoint, else its finished model (to extend it; a torchrl run's
     ``model.pt`` is both)."""
@@ -647,7 +654,7 @@ def train(args: TrainArgs) -> dict[str, Any]:
         env = make_vec_env(args, seed_offset=0)
         if resuming:
             model = load_checkpoint(run_dir, env, source, args.algo)
-            env.seed(args.seed * 100_000 + 7)  # a resumed run starts fresh episodes
+            env.seed(resume_seed(args.seed, model.num_timesteps))
         else:
             model = new_model(args, env, run_dir)
         logger = MetricsLogger(run_dir / "metrics.csv", args.timesteps, args.progress)
