@@ -76,7 +76,8 @@ in the l2 norm, a sampled loop of period ``dt``), each ours, not the firmware's:
   ``v_max``) adds those four faces. There is no flight-area box.
 
 Counters: ``bvc_outside`` (the vehicle began the step outside its cell), ``bvc_sidestep`` (the
-sidestep moved its pseudo-goal) and ``bvc_infeasible`` (it braked). ``threats`` is the number of
+sidestep moved its pseudo-goal), ``bvc_infeasible`` (it braked) and, with ``ground`` only, ``bvc_ground``
+(the ground's row overrode the input: "The ground" below). ``threats`` is the number of
 faces its pseudo-goal ``horizon v_pref`` lies beyond; ``active`` is exactly "the applied
 acceleration differs from the projected nominal".
 
@@ -85,9 +86,31 @@ six faces; the sidestep moves ``g`` by the firmware's own 3-D direction ``g x z 
 (to its right in plan view, as long as ``g``'s horizontal part); the cell projection is the exact
 3-D QP and the one-step QP keeps the real ball ``|a| <= a_max`` (:func:`shield.cbf.solve_qp_3d`)
 instead of the 16-gon. The firmware's cell is an ellipsoid's (its vehicle radius is larger
-vertically); here it is a ball of radius ``d_min / 2``. With ``ground`` (the altitude of a ground
-plane, m; ours, not the firmware's) every cell also has the face ``z >= ground + margin``, a static
-boundary that the one-step and stopping constraints keep like any other face (:func:`ground_faces`).
+vertically); here it is a ball of radius ``d_min / 2``.
+
+**The ground** (``ground``, the altitude of a ground plane, m; ours, not the firmware's). Every cell
+also has the face ``z >= ground + margin`` (:func:`ground_faces`), so the pseudo-goal stays above it.
+A static face cannot be kept by the moving faces' constraints above: a vehicle falling fast meets
+the stopping constraint of one step and finds that of the next asking for more than ``a_max`` (it is
+not invariant), its QP is infeasible, and braking (against the whole velocity, so with less than
+``a_max`` upwards when it also moves sideways) takes it through the plane. (A lone vehicle 20 m up,
+moving sideways at 2 m/s and diving at full authority, dt = 0.05 s: infeasible from 9.9 m up, falling
+at 5.75 m/s, and 0.04 m below the plane 2.9 s later; random 200 under the Pursuer and the diver
+crossed it in the same way, docs/three-d.md, "The ground plane".) So the ground's face is kept by a
+constraint that is invariant instead (:func:`ground_limit`): with ``b`` the height above
+``ground + margin``, ``c = -v_z`` the closing speed and ``L(c) = max(c, 0)^2 / (2 a_max) + a_max dt^2 / 8``
+(at least the robust law's sampled stopping length, :func:`shield.robust.stopping_length`), the input
+must leave ``b' >= L(c')`` after the step. This is one linear row ``-a_z <= s*`` (``b'`` falls and
+``L(c')`` grows with ``-a_z``). If ``b >= L(c)`` then full authority upwards meets it
+(``L(c - a_max dt) = L(c) - c dt + a_max dt^2 / 2`` for ``c >= a_max dt``; below that ``L(c) >= c dt / 2``
+covers the step), and no point of the step is below the plane. The row holds for every vehicle:
+inside its cell in the QP with the other faces; outside it (where the firmware drops the other
+constraints), and where the QP with the other faces is infeasible, the input is the one nearest the
+firmware's (tracking, braking) that meets the row, or a climb at full authority where none does
+(:func:`shield.cbf.ground_fallback`); counted as ``bvc_ground``. So on exact states a vehicle that
+starts with ``b >= L(c)`` (at rest above ``ground + margin + a_max dt^2 / 8``) never goes below the
+plane, whatever its neighbours do; the pairs may then come closer than ``d_min`` (the plane comes
+first). On received views the same holds: a vehicle's own state is exact.
 """
 
 from __future__ import annotations
@@ -95,7 +118,7 @@ from __future__ import annotations
 import numpy as np
 
 from ca_env.dynamics import braking_acceleration, nearest_neighbors, pairwise_distances, project_to_disk
-from shield.cbf import polygon, solve_qp_3d, solve_small_qp
+from shield.cbf import ground_fallback, polygon, solve_qp_3d, solve_small_qp
 from shield.geometry import norm, safe_normalize
 from shield.result import CapsuleRegions, ShieldResult
 
@@ -188,13 +211,34 @@ def ground_faces(own_positions, ground: float, margin: float):
     return normals, (own_positions[:, 2] - ground - margin)[:, None]
 
 
+def ground_limit(bounds, closing, a_max, dt: float):
+    """The largest ``s = u . a`` on a static face that leaves ``b' >= L(c')`` after the step (module docstring,
+    "The ground"), with ``b' = b - c dt - s dt^2 / 2``, ``c' = c + s dt`` and
+    ``L(c) = max(c, 0)^2 / (2 a_max) + a_max dt^2 / 8``.
+
+    Args:
+        bounds: ``(...)`` the face's distance ``b``, m (negative beyond it).
+        closing: ``(...)`` the closing speed ``c = u . v``, m/s.
+        a_max: ``(...)`` m/s^2. dt: s.
+
+    Returns:
+        ``(...)`` m/s^2: the row ``u . a <= s*`` (below ``-a_max`` where no input keeps the face).
+    """
+    sag = a_max * (dt * dt / 8.0)
+    rest = bounds - 0.5 * closing * dt - sag  # the room left if the step ends at rest (c' = 0)
+    with np.errstate(invalid="ignore"):
+        # c' >= 0: c'^2 / (2 a_max) + c' dt / 2 <= rest, the positive root; c' < 0: b' >= a_max dt^2 / 8.
+        after = -0.5 * a_max * dt + np.sqrt(np.maximum(0.25 * (a_max * dt) ** 2 + 2.0 * a_max * rest, 0.0))
+    return np.where(rest >= 0.0, (after - closing) / dt, 2.0 * (bounds - closing * dt - sag) / (dt * dt))
+
+
 def _bvc_rows(own_p, own_v, nominal, a_max, others, buffer, *, dt, horizon, sidestep_distance, max_speed,
-              faces=None):
+              ground=None):
     """The law on ``M`` vehicles, each with its own ``K`` neighbours ``(M, K, D)`` and buffers ``(M, K)``, and
-    optional static ``faces`` ``(normals (M, F, D), bounds (M, F))`` (the ground)."""
+    the optional ground face ``(normals (M, 1, 3), bounds (M, 1))`` (:func:`ground_faces`), kept last."""
     normals, bounds = buffered_cells(own_p, others, buffer)
-    if faces is not None:
-        normals, bounds = np.concatenate([normals, faces[0]], axis=1), np.concatenate([bounds, faces[1]], axis=1)
+    if ground is not None:
+        normals, bounds = np.concatenate([normals, ground[0]], axis=1), np.concatenate([bounds, ground[1]], axis=1)
     preferred = own_v + nominal * dt
     threats = np.sum(np.einsum("mkc,mc->mk", normals, horizon * preferred) > bounds, axis=-1)
     velocity, moved, inside, sidestepped = cell_velocities(normals, bounds, preferred, horizon=horizon,
@@ -209,6 +253,8 @@ def _bvc_rows(own_p, own_v, nominal, a_max, others, buffer, *, dt, horizon, side
     # sqrt(2 a_max b'), b' the face's distance after the step less the sampled braking's extra distance.
     room = bounds - closing * dt - a_max[:, None] * dt * dt - 0.5 * np.maximum(closing, 0.0) * dt
     limit = np.minimum(limit, (np.sqrt(2.0 * a_max[:, None] * np.maximum(room, 0.0)) - closing) / dt)
+    if ground is not None:  # the static face's invariant row instead (module docstring, "The ground")
+        limit[:, -1] = ground_limit(bounds[:, -1], closing[:, -1], a_max, dt)
     breaks = inside & np.any(np.einsum("mkc,mc->mk", normals, track) > limit + _TOL * (1.0 + np.abs(limit)), axis=-1)
     applied = track.copy()
     infeasible = np.zeros(own_p.shape[0], dtype=bool)
@@ -227,7 +273,17 @@ def _bvc_rows(own_p, own_v, nominal, a_max, others, buffer, *, dt, horizon, side
         applied[rows] = np.where(found[:, None], project_to_disk(x, a_max[rows]), brake)
         infeasible[rows] = ~found
     applied = np.where(np.isfinite(applied).all(axis=-1)[:, None], applied, braking_acceleration(own_v, a_max, dt))
-    return applied, threats, {"bvc_outside": ~inside, "bvc_sidestep": sidestepped, "bvc_infeasible": infeasible}
+    counters = {"bvc_outside": ~inside, "bvc_sidestep": sidestepped, "bvc_infeasible": infeasible}
+    if ground is not None:
+        # The ground's row for every vehicle, outside its cell and braking included: the nearest input that meets
+        # it, or a climb at full authority.
+        row_normals, row_bounds = normals[:, -1], limit[:, -1]
+        falls = np.einsum("mc,mc->m", row_normals, applied) > row_bounds + _TOL * (1.0 + np.abs(row_bounds))
+        rows = np.flatnonzero(falls)
+        if rows.size:
+            applied[rows] = ground_fallback(applied[rows], row_normals[rows], row_bounds[rows], a_max[rows])
+        counters["bvc_ground"] = falls
+    return applied, threats, counters
 
 
 def _check_ground(ground, dim):
@@ -294,8 +350,8 @@ def bvc_law(
         ground: the altitude of a ground plane to stay above, m (3-D only; None: none).
 
     Returns:
-        :class:`ShieldResult` with counters ``bvc_outside``, ``bvc_sidestep``, ``bvc_infeasible``
-        (``(..., N)`` int, 1 where it happened this step).
+        :class:`ShieldResult` with counters ``bvc_outside``, ``bvc_sidestep``, ``bvc_infeasible`` and, with
+        ``ground``, ``bvc_ground`` (``(..., N)`` int, 1 where it happened this step).
 
     Raises:
         ValueError: an option out of range (naming it).
@@ -320,7 +376,7 @@ def bvc_law(
         p.reshape(-1, dim), v.reshape(-1, dim), nominal.reshape(-1, dim), a.reshape(-1),
         p_others.reshape(p.shape[0] * n, k, dim),
         buffer, dt=dt, horizon=horizon, sidestep_distance=sidestep * 0.5 * d_min, max_speed=max_speed,
-        faces=None if ground is None else ground_faces(p.reshape(-1, dim), ground, margin))
+        ground=None if ground is None else ground_faces(p.reshape(-1, dim), ground, margin))
     return _result(applied, threats, counters, nominal, shape)
 
 
@@ -393,5 +449,5 @@ def bvc_view_law(
         own_p.reshape(-1, dim), own_v.reshape(-1, dim), nominal.reshape(-1, dim), a.reshape(-1),
         p_others.reshape(b * n, k, dim), buffer.reshape(b * n, k), dt=dt, horizon=horizon,
         sidestep_distance=sidestep * 0.5 * d_min, max_speed=max_speed,
-        faces=None if ground is None else ground_faces(own_p.reshape(-1, dim), ground, margin))
+        ground=None if ground is None else ground_faces(own_p.reshape(-1, dim), ground, margin))
     return _result(applied, threats, counters, nominal, (b, n, dim))
