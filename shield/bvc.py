@@ -290,7 +290,8 @@ def _check_ground(ground, dim):
     """``ValueError`` unless ``ground`` is None, or a finite altitude with ``dim = 3``."""
     if ground is None:
         return
-    if not np.isfinite(ground):
+    if isinstance(ground, bool) or not isinstance(ground, (int, float, np.floating, np.integer)) \
+            or not np.isfinite(ground):
         raise ValueError(f"shield law 'bvc': ground must be a finite altitude, m (None: no ground), got {ground!r}")
     if dim != 3:
         raise ValueError(f"shield law 'bvc': ground is a plane z = ground and needs dim = 3, got dim = {dim}")

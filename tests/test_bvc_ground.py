@@ -118,6 +118,15 @@ def test_a_vehicle_below_the_plane_climbs_at_full_authority():
     assert result.counters["bvc_ground"].tolist() == [1] and result.counters["bvc_outside"].tolist() == [1]
 
 
+@pytest.mark.parametrize("ground", [np.nan, np.inf, "0", True, [0.0]])
+def test_a_bad_ground_fails_closed(ground):
+    with pytest.raises(ValueError, match="ground must be a finite altitude"):
+        bvc_law(np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)), d_min=D_MIN, a_max=A_MAX, dt=0.05, ground=ground)
+    with pytest.raises(ValueError, match="ground must be a finite altitude"):
+        bvc_view_law(np.zeros((1, 1, 1, 3)), np.zeros((1, 1, 1, 3)), np.zeros((1, 1, 1)), np.zeros((1, 1, 3)),
+                     d_min=D_MIN, a_max=A_MAX, dt=0.05, ground=ground)
+
+
 def test_without_a_ground_there_is_no_ground_counter():
     result = bvc_law(np.zeros((2, 3)) + [[0, 0, 0], [5, 0, 0]], np.zeros((2, 3)), np.zeros((2, 3)), d_min=D_MIN,
                      a_max=A_MAX, dt=0.05)
