@@ -255,16 +255,17 @@ def test_the_ground_script_counts_from_the_actual_positions():
     assert len(cells) == 18 and all(c.env["scenario_params"] == {"ground": True} and c.dim == 3 for c in cells)
     # The committed rows (docs/three-d.md, "The ground plane") are the cells of their runs, in order, with the
     # run's commit and command.
-    for name, laws, dts in (("ground_robust", ["robust"], [0.01, 0.05, 0.1]), ("ground_bvc_005", ["bvc"], [0.05]),
-                            ("ground_bvc_01", ["bvc"], [0.1])):
+    for name, laws, dts, commit in (("ground_robust", ["robust"], [0.01, 0.05, 0.1], "6ffcf28"),
+                                    ("ground_bvc_005", ["bvc"], [0.05], "4a17cd1"),
+                                    ("ground_bvc_01", ["bvc"], [0.1], "4a17cd1")):
         committed = json.loads((Path(GROUND.__file__).parent / f"{name}.json").read_text())
         assert [(r["law"], r["dt"], r["nominal"], r["steps"]) for r in committed["rows"]] == [
             (c.law, c.dt, c.tags["case"], c.max_steps) for c in GROUND.cells(GROUND.GroundArgs(laws=laws, dts=dts))]
-        assert committed["provenance"]["commit"].startswith("6ffcf28") and "docs/ground/ground.py" in \
+        assert committed["provenance"]["commit"].startswith(commit) and "docs/ground/ground.py" in \
             committed["provenance"]["command"]
+        assert all(r["ground_violations"] == 0 and r["lowest"] >= 0.0 for r in committed["rows"])  # bvc since 4a17cd1
         if laws == ["robust"]:
-            assert all(r["violations"] == 0 and r["ground_violations"] == 0 and r["lowest"] >= 0.0
-                       for r in committed["rows"])
+            assert all(r["violations"] == 0 for r in committed["rows"])
     short = cells[-1].but(n_agents=20, max_steps=60, dt=0.05)  # bvc under the diver
     assert (short.law, short.tags["case"]) == ("bvc", "diver")
     unshielded = GROUND.run_cell(short.but(law="none", law_options={}))
