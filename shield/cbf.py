@@ -64,6 +64,9 @@ constraint line, or a vertex of two, so the nearest feasible one of those candid
 is the optimum (:func:`solve_small_qp`; the tests check it against OSQP).
 ``solver="osqp"`` solves each vehicle's QP with OSQP (extra ``peers``).
 
+**On received views** (:func:`cbf_view_law`) each vehicle forms only its own QP from its view,
+instead of the QPs of all N vehicles of the view solved as a swarm: the same output, to the bit.
+
 **In space** (``EnvConfig(dim=3)``, issue 26). The barrier and its certificate are
 dimension-free (norms and dot products), so they are unchanged. The QP keeps the real ball
 ``|a_i| <= a_max_i`` instead of an inscribed polyhedron (``sides`` is then unused): its
@@ -410,29 +413,61 @@ def cbf_law(
         ValueError: unknown solver; a ground that is not a finite number, or in the plane.
         ImportError: ``solver="osqp"`` without OSQP (the message names the extra).
     """
-    if solver not in SOLVERS:
-        raise ValueError(f"shield law 'cbf': solver must be one of {SOLVERS}, got {solver!r}")
     shape = positions.shape
     dim = shape[-1]
-    if dim == 3 and solver == "osqp":
-        raise ValueError("shield law 'cbf': solver 'osqp' is planar (dim 2; OSQP has no ball constraint), got dim = 3; "
-                         "use solver 'exact'")
+    _check_solver(solver, dim)
     _check_ground(ground, dim)
     n = shape[-2]
     vehicles = shape[:-1]
     a_max = np.broadcast_to(np.asarray(a_max, dtype=float), vehicles)
+    k = min(int(max_neighbors), n - 1)
+    others = None
+    if k > 0:
+        neighbors = nearest_neighbors(pairwise_distances(positions), k)  # (..., N, k)
+        take = lambda x: np.take_along_axis(x[..., None, :, :], neighbors[..., None], axis=-2)  # noqa: E731
+        a_other = np.take_along_axis(np.broadcast_to(a_max[..., None, :], vehicles + (n,)), neighbors, axis=-1)
+        others = take(positions), take(velocities), a_other
+    return _certified(positions, velocities, nominal_accelerations, a_max, others, d_min=d_min, dt=dt, gamma=gamma,
+                      margin=margin, sides=sides, solver=solver, ground=ground)
+
+
+def _check_solver(solver: str, dim: int) -> None:
+    """``ValueError`` for an unknown solver, or OSQP in space."""
+    if solver not in SOLVERS:
+        raise ValueError(f"shield law 'cbf': solver must be one of {SOLVERS}, got {solver!r}")
+    if dim == 3 and solver == "osqp":
+        raise ValueError("shield law 'cbf': solver 'osqp' is planar (dim 2; OSQP has no ball constraint), got dim = 3; "
+                         "use solver 'exact'")
+
+
+def _certified(positions, velocities, nominal_accelerations, a_max, others, *, d_min, dt, gamma, margin, sides,
+               solver, ground) -> ShieldResult:
+    """Each vehicle's QP (module docstring) from its own state and its chosen neighbours' states.
+
+    Args:
+        positions, velocities, nominal_accelerations: ``(..., D)`` the deciding vehicles' own states, m, m/s,
+            and nominal inputs, m/s^2.
+        a_max: ``(...)`` m/s^2.
+        others: None (no neighbours), or ``(positions (..., k, D), velocities (..., k, D), a_max (..., k))`` of
+            each vehicle's ``k`` nearest neighbours, nearest first.
+        d_min, dt, gamma, margin, sides, solver, ground: as :func:`cbf_law`.
+
+    Returns:
+        :class:`ShieldResult` over ``(...)`` with counter ``cbf_infeasible``.
+    """
+    shape = positions.shape
+    dim = shape[-1]
+    vehicles = shape[:-1]
     nominal = project_to_disk(nominal_accelerations, a_max)
     applied = nominal.copy()
     infeasible = np.zeros(vehicles, dtype=bool)
     threats = np.zeros(vehicles, dtype=np.int64)
-    k = min(int(max_neighbors), n - 1)
     normals = bounds = None
-    if k > 0:
-        neighbors = nearest_neighbors(pairwise_distances(positions), k)  # (..., N, k)
-        take = lambda x: np.take_along_axis(x[..., None, :, :], neighbors[..., None], axis=-2)  # noqa: E731
-        dp = positions[..., :, None, :] - take(positions)
-        dv = velocities[..., :, None, :] - take(velocities)
-        a_other = np.take_along_axis(np.broadcast_to(a_max[..., None, :], vehicles + (n,)), neighbors, axis=-1)
+    if others is not None:
+        other_p, other_v, a_other = others
+        k = a_other.shape[-1]
+        dp = positions[..., None, :] - other_p
+        dv = velocities[..., None, :] - other_v
         with np.errstate(over="ignore", invalid="ignore"):
             b, _ = barrier_constraint(dp, dv, np.minimum(a_max[..., None], a_other), d_min + margin, gamma)
         d = np.linalg.norm(dp, axis=-1)
@@ -485,3 +520,72 @@ def cbf_law(
     active = np.any(applied != nominal, axis=-1)
     return ShieldResult(applied, active, threats, nominal, _NO_REGIONS,
                         counters={"cbf_infeasible": infeasible.astype(np.int64)})
+
+
+def cbf_view_law(
+    positions,
+    velocities,
+    ages,
+    nominal_accelerations,
+    *,
+    d_min,
+    a_max,
+    dt,
+    position_noise: float = 0.0,
+    velocity_noise: float = 0.0,
+    compensate: bool = True,
+    gamma: float = 1.0,
+    margin: float = 0.1,
+    sides: int = 16,
+    max_neighbors: int = 10,
+    solver: str = "exact",
+    ground: float | None = None,
+) -> ShieldResult:
+    """:func:`cbf_law` where each vehicle decides from its own received view (``LawSpec.view_law``).
+
+    Row ``(b, i)`` is vehicle i's output of :func:`cbf_law` on the swarm of i's view (what i holds of the
+    others, its own state exact), as :meth:`shield.Shield.filter_view` computes it for a law without a view
+    law, but only vehicle i's QP is formed: its distances to the others of its view (the row i of
+    :func:`ca_env.dynamics.pairwise_distances`, the same arithmetic), its ``max_neighbors`` nearest
+    (ties by index) and its constraints, with the same arithmetic per vehicle, so the output is the same
+    to the bit.
+
+    Messages are taken as exact current states, as before: ``ages``, ``position_noise``,
+    ``velocity_noise`` and ``compensate`` are accepted (the view law's signature) and unused.
+
+    Args:
+        positions, velocities: ``(B, N, N, D)`` m, m/s, ``[b, i, j]`` what i holds of j.
+        ages: ``(B, N, N)`` s (unused).
+        nominal_accelerations: ``(B, N, D)`` m/s^2.
+        d_min, a_max ``(B, N)``, dt, and the options: as :func:`cbf_law`.
+
+    Returns:
+        :class:`ShieldResult` over ``(B, N)`` with counter ``cbf_infeasible``.
+
+    Raises:
+        ValueError, ImportError: as :func:`cbf_law`.
+    """
+    positions = np.asarray(positions, dtype=float)
+    velocities = np.asarray(velocities, dtype=float)
+    b, n, dim = positions.shape[0], positions.shape[1], positions.shape[-1]
+    _check_solver(solver, dim)
+    _check_ground(ground, dim)
+    diagonal = np.arange(n)
+    own_p = positions[:, diagonal, diagonal]  # (B, N, D)
+    own_v = velocities[:, diagonal, diagonal]
+    a = np.broadcast_to(np.asarray(a_max, dtype=float), (b, n))
+    k = min(int(max_neighbors), n - 1)
+    others = None
+    if k > 0:
+        offsets = positions - own_p[:, :, None, :]  # [b, i, j] = p_j - p_i, as pairwise_distances forms it
+        squared = offsets[..., 0] * offsets[..., 0] + offsets[..., 1] * offsets[..., 1]
+        for axis in range(2, dim):
+            squared += offsets[..., axis] * offsets[..., axis]
+        distances = np.sqrt(squared, order="C")
+        distances[:, diagonal, diagonal] = np.inf
+        neighbors = nearest_neighbors(distances, k)  # (B, N, k)
+        take = lambda x: np.take_along_axis(x, neighbors[..., None], axis=-2)  # noqa: E731
+        a_other = np.take_along_axis(np.broadcast_to(a[:, None, :], (b, n, n)), neighbors, axis=-1)
+        others = take(positions), take(velocities), a_other
+    return _certified(own_p, own_v, np.asarray(nominal_accelerations, dtype=float), a, others, d_min=d_min, dt=dt,
+                      gamma=gamma, margin=margin, sides=sides, solver=solver, ground=ground)

@@ -41,7 +41,10 @@ violates (the constraints that cut it), as returned by the library. ``active`` i
 "the applied acceleration differs from the projected nominal".
 
 Every swarm of the batch gets its own RVO2 simulator (a loop over batch rows, not pairs;
-RVO2 finds neighbours with its own kd-tree).
+RVO2 finds neighbours with its own kd-tree). On received views (:func:`orca_view_law`) each
+receiver gets one holding itself and its candidate neighbours only, and RVO2 solves the
+receiver alone: the same output as the receiver's row of its view solved as a swarm, at
+the cost of one vehicle instead of N.
 """
 
 from __future__ import annotations
@@ -106,9 +109,7 @@ def orca_law(
     a_max = np.broadcast_to(np.asarray(a_max, dtype=float), shape[:-1]).reshape(-1, n)
     nominal = project_to_disk(nominal_accelerations.reshape(-1, n, 2), a_max)
     preferred = velocities + nominal * dt
-    # Smallest origin-centred disc holding the one-step reachable velocities; the relative
-    # slack keeps float32 rounding of |v_pref| from touching it.
-    max_speed = (np.linalg.norm(velocities, axis=-1) + a_max * dt) * (1.0 + 1e-5) + 1e-6
+    max_speed = _max_speed(velocities, a_max, dt)
     relative = positions - positions.mean(axis=-2, keepdims=True)
     radius = 0.5 * d_min + margin
     new_velocity = np.empty_like(velocities)
@@ -123,15 +124,40 @@ def orca_law(
             simulator.set_agent_pref_velocity(i, w[i])
         simulator.do_step()
         for i in range(n):
-            velocity = simulator.get_agent_velocity(i)
-            new_velocity[b, i] = velocity.x, velocity.y
-            wx, wy = w[i]
-            cuts = 0
-            for k in range(simulator.get_agent_num_orca_lines(i)):
-                (dx, dy), (px, py) = simulator.get_agent_orca_line(i, k)
-                # RVO2's own test of a violated half-plane: det(direction, point - v) > 0.
-                cuts += dx * (py - wy) - dy * (px - wx) > 0.0
-            threats[b, i] = cuts
+            new_velocity[b, i], threats[b, i] = _agent_output(simulator, i, w[i])
+    applied, active, binds, fallbacks = _accelerations(new_velocity, preferred, velocities, nominal, a_max, dt)
+    vehicles = shape[:-1]
+    counters = {"orca_projection_binds": binds.reshape(vehicles).astype(np.int64),
+                "orca_fallbacks": fallbacks.reshape(vehicles).astype(np.int64)}
+    return ShieldResult(applied.reshape(shape), active.reshape(vehicles), threats.reshape(vehicles),
+                        nominal.reshape(shape), _NO_REGIONS, counters=counters)
+
+
+def _max_speed(velocities: np.ndarray, a_max: np.ndarray, dt: float) -> np.ndarray:
+    """``(..., N)`` m/s: the smallest origin-centred disc holding the one-step reachable velocities; the relative
+    slack keeps float32 rounding of ``|v_pref|`` from touching it."""
+    return (np.linalg.norm(velocities, axis=-1) + a_max * dt) * (1.0 + 1e-5) + 1e-6
+
+
+def _agent_output(simulator, i: int, preferred: list) -> tuple[tuple[float, float], int]:
+    """Agent ``i``'s new velocity after ``do_step`` and the number of its ORCA half-planes that its preferred
+    velocity ``(wx, wy)`` violates."""
+    velocity = simulator.get_agent_velocity(i)
+    wx, wy = preferred
+    cuts = 0
+    for k in range(simulator.get_agent_num_orca_lines(i)):
+        (dx, dy), (px, py) = simulator.get_agent_orca_line(i, k)
+        # RVO2's own test of a violated half-plane: det(direction, point - v) > 0.
+        cuts += dx * (py - wy) - dy * (px - wx) > 0.0
+    return (velocity.x, velocity.y), cuts
+
+
+def _accelerations(new_velocity, preferred, velocities, nominal, a_max, dt):
+    """The applied accelerations from RVO2's velocities (module docstring), each array ``(..., 2)`` or ``(...)``.
+
+    Returns:
+        ``(applied (..., 2) m/s^2, active, binds, fallbacks)``, the last three ``(...)`` bool.
+    """
     unchanged = np.all(new_velocity == preferred.astype(np.float32), axis=-1)
     finite = np.all(np.isfinite(new_velocity), axis=-1)
     with np.errstate(over="ignore", invalid="ignore"):
@@ -142,8 +168,96 @@ def orca_law(
     applied = np.where(unchanged[..., None], nominal, applied)
     applied = np.where(finite[..., None], applied, braking_acceleration(velocities, a_max, dt))
     active = np.any(applied != nominal, axis=-1)
-    vehicles = shape[:-1]
-    counters = {"orca_projection_binds": binds.reshape(vehicles).astype(np.int64),
-                "orca_fallbacks": (~finite).reshape(vehicles).astype(np.int64)}
-    return ShieldResult(applied.reshape(shape), active.reshape(vehicles), threats.reshape(vehicles),
-                        nominal.reshape(shape), _NO_REGIONS, counters=counters)
+    return applied, active, binds, ~finite
+
+
+#: Relative slack on the neighbour set a receiver hands RVO2 (:func:`orca_view_law`): float32 rounding of the
+#: positions and of RVO2's squared distances is below 1e-6 of the scene's size, so a vehicle that RVO2 could rank
+#: among the nearest within ``neighbor_dist`` is never left out; one more vehicle costs a little time, nothing else.
+_NEIGHBOR_SLACK = 1e-5
+
+
+def orca_view_law(
+    positions,
+    velocities,
+    ages,
+    nominal_accelerations,
+    *,
+    d_min,
+    a_max,
+    dt,
+    position_noise: float = 0.0,
+    velocity_noise: float = 0.0,
+    compensate: bool = True,
+    margin: float = 0.1,
+    time_horizon: float = 3.0,
+    neighbor_dist: float = 15.0,
+    max_neighbors: int = 10,
+) -> ShieldResult:
+    """:func:`orca_law` where each vehicle decides from its own received view (``LawSpec.view_law``).
+
+    Row ``(b, i)`` is vehicle i's output of :func:`orca_law` on the swarm of i's view (what i holds of
+    the others, its own state exact), as :meth:`shield.Shield.filter_view` computes it for a law without a
+    view law, but RVO2 solves only vehicle i: its simulator holds vehicle i and the vehicles of the view
+    that RVO2 can count among i's ``max_neighbors`` nearest within ``neighbor_dist`` (a superset by a
+    relative slack of 1e-5), and those others search no neighbours of their own. Positions are taken
+    relative to the mean of the whole view, as there, so RVO2's float32 inputs are the same and the
+    output is the same to the bit, except where two of i's candidates tie in float32 at the edge of its
+    neighbour set (RVO2 keeps the one its kd-tree meets first, and the trees differ).
+
+    Messages are taken as exact current states, as before: ``ages``, ``position_noise``,
+    ``velocity_noise`` and ``compensate`` are accepted (the view law's signature) and unused.
+
+    Args:
+        positions, velocities: ``(B, N, N, 2)`` m, m/s, ``[b, i, j]`` what i holds of j.
+        ages: ``(B, N, N)`` s (unused).
+        nominal_accelerations: ``(B, N, 2)`` m/s^2.
+        d_min, a_max ``(B, N)``, dt, and the options: as :func:`orca_law`.
+
+    Returns:
+        :class:`ShieldResult` over ``(B, N)``, with :func:`orca_law`'s counters.
+
+    Raises:
+        ImportError: ``pyrvo`` is missing (the message names the extra).
+    """
+    pyrvo = import_pyrvo()
+    positions = np.ascontiguousarray(positions, dtype=float)
+    velocities = np.ascontiguousarray(velocities, dtype=float)
+    b, n = positions.shape[:2]
+    diagonal = np.arange(n)
+    a = np.broadcast_to(np.asarray(a_max, dtype=float), (b, n))
+    nominal = project_to_disk(np.asarray(nominal_accelerations, dtype=float), a)
+    own_v = velocities[:, diagonal, diagonal]  # (B, N, 2)
+    preferred = own_v + nominal * dt
+    max_speed = _max_speed(velocities, a[:, None, :], dt)  # (B, N, N): each view's vehicles, as orca_law has them
+    relative = positions - positions.reshape(b * n, n, 2).mean(axis=-2, keepdims=True).reshape(b, n, 1, 2)
+    offsets = relative - relative[:, diagonal, diagonal][:, :, None, :]
+    distances = np.sqrt(np.sum(offsets * offsets, axis=-1))  # (B, N, N), 0 on the diagonal
+    distances[:, diagonal, diagonal] = np.inf
+    scale = np.max(np.abs(relative), axis=(-2, -1))  # (B, N): the view's extent about its mean, m
+    radius = 0.5 * d_min + margin
+    new_velocity = np.empty((b, n, 2))
+    threats = np.zeros((b, n), dtype=np.int64)
+    k = int(max_neighbors)
+    for c in range(b):
+        for i in range(n):
+            row = distances[c, i]
+            slack = _NEIGHBOR_SLACK * (scale[c, i] + float(neighbor_dist))
+            near = np.flatnonzero(row <= float(neighbor_dist) + slack) if k > 0 else np.zeros(0, dtype=np.intp)
+            if near.size > k:
+                edge = np.partition(row[near], k - 1)[k - 1]  # the k-th nearest candidate
+                near = near[row[near] <= edge + slack]
+            simulator = pyrvo.RVOSimulator()
+            simulator.set_time_step(float(dt))
+            p, v, s = relative[c, i], velocities[c, i], max_speed[c, i]
+            simulator.add_agent(p[i].tolist(), float(neighbor_dist), k, float(time_horizon), float(time_horizon),
+                                float(radius), float(s[i]), v[i].tolist())
+            simulator.set_agent_pref_velocity(0, preferred[c, i].tolist())
+            for j in near.tolist():  # the others only stand there: no neighbours, so RVO2 solves none of them
+                simulator.add_agent(p[j].tolist(), 0.0, 0, float(time_horizon), float(time_horizon), float(radius),
+                                    float(s[j]), v[j].tolist())
+            simulator.do_step()
+            new_velocity[c, i], threats[c, i] = _agent_output(simulator, 0, preferred[c, i].tolist())
+    applied, active, binds, fallbacks = _accelerations(new_velocity, preferred, own_v, nominal, a, dt)
+    counters = {"orca_projection_binds": binds.astype(np.int64), "orca_fallbacks": fallbacks.astype(np.int64)}
+    return ShieldResult(applied, active, threats, nominal, _NO_REGIONS, counters=counters)

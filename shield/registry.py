@@ -101,6 +101,9 @@ class LawSpec:
             compensate, **options) -> ShieldResult`` over ``(B, N, N, 2)`` views (as
             :func:`shield.robust.robust_view_law`); None: the law runs on each receiver's view as a
             swarm of its own and compensates nothing.
+        view_compensates: with ``view_law``, whether it compensates for the messages' age and error (``robust``,
+            ``bvc``: the envelope runs it compensated); False: it takes the messages as exact current states and
+            only spares computing the other vehicles of each view (``orca``, ``cbf``).
         view_check: with ``view_law``, ``f(copies, n)`` raising ``ValueError`` before the views of
             ``copies`` swarms of ``n`` vehicles are checked or copied (a memory bound), or None.
         peer: a published method of others, implemented to compare ours against (the leaderboard
@@ -123,6 +126,7 @@ class LawSpec:
     certified_start: str | Callable[..., Any] | None = None
     view_law: str | Callable[..., Any] | None = None
     view_check: str | Callable[..., Any] | None = None
+    view_compensates: bool = True
     peer: bool = False
     bind: Callable[[Any, dict], dict] | None = None
     dims: tuple[int, ...] = (2,)
@@ -146,6 +150,8 @@ class LawSpec:
         if self.requires is not None and not (isinstance(self.requires, tuple) and len(self.requires) == 2
                                               and all(isinstance(x, str) and x for x in self.requires)):
             raise ValueError(f"LawSpec.requires must be None or a (module, extra) pair of strings, got {self.requires!r}")
+        if not isinstance(self.view_compensates, bool):
+            raise ValueError(f"LawSpec.view_compensates must be a bool, got {self.view_compensates!r}")
         if not isinstance(self.peer, bool):
             raise ValueError(f"LawSpec.peer must be a bool, got {self.peer!r}")
         if self.bind is not None and not callable(self.bind):
@@ -332,6 +338,8 @@ _BUILTIN: dict[str, LawSpec] = {
             "solver": OneOf(("exact", "osqp")),  # shield.cbf.SOLVERS
             "ground": Range(-1e9, 1e9, low_open=False, high_open=False, none="no ground plane", unit="m"),
         },
+        view_law="shield.cbf:cbf_view_law",  # each receiver's own QP only, the same output as its view's swarm
+        view_compensates=False,
         peer=True,
         dims=(2, 3),
         bind=_bind_bvc,  # a 3-D scene on the ground: its plane z = 0, as bvc gets it
@@ -345,6 +353,8 @@ _BUILTIN: dict[str, LawSpec] = {
             "max_neighbors": Range(0, 1000, low_open=False, high_open=False, integer=True),
         },
         requires=("pyrvo", "peers"),
+        view_law="shield.orca:orca_view_law",  # RVO2 solves each receiver alone, the same output as its view's swarm
+        view_compensates=False,
         peer=True,
     ),
     "bvc": LawSpec(

@@ -301,7 +301,7 @@ def test_the_built_in_specs_and_the_tables_derived_from_them():
     assert robust.resolved("certified_start") is robust_module.uncertified_pairs
     assert robust.resolved("view_check") is robust_module.check_view_memory
     assert all(law_spec(law).view_law is None and law_spec(law).bind is None for law in LAWS
-               if law not in ("robust", "bvc", "robust-separating", "cbf"))
+               if law not in ("robust", "bvc", "robust-separating", "cbf", "orca"))
     from shield import bvc as bvc_module
 
     assert law_spec("bvc").resolved("view_law") is bvc_module.bvc_view_law
@@ -310,7 +310,10 @@ def test_the_built_in_specs_and_the_tables_derived_from_them():
         assert law_spec(law).bind(EnvConfig(n_agents=3, v_max=4.0), {}) == {}
         ground = EnvConfig(n_agents=3, dim=3, scenario="random", scenario_params={"ground": True})
         assert law_spec(law).bind(ground, {}) == {"ground": 0.0}
-    assert law_spec("cbf").view_law is None
+    assert law_spec("cbf").view_law is not None and law_spec("cbf").bind is not None
+    # the peers' view laws spare the others' rows and compensate nothing (the envelope runs them once, on view)
+    assert not law_spec("cbf").view_compensates and not law_spec("orca").view_compensates and law_spec("orca").bind is None
+    assert law_spec("bvc").view_compensates and law_spec("robust").view_compensates
     # robust binds to an EnvConfig: its v_max and, with exact states, its non-cooperative mask; named options win.
     config = EnvConfig(n_agents=3, v_max=4.0, non_cooperative=(True, False, False))
     assert Shield.for_config("robust", config).options == {"v_max": 4.0, "non_cooperative": (True, False, False)}

@@ -55,11 +55,13 @@ def run_cell(cell: Cell) -> dict[str, Any]:
 
 
 def compensates(law: str) -> bool:
-    """Whether ``law`` has a law on received views that compensates (``LawSpec.view_law``: robust)."""
+    """Whether ``law`` has a law on received views that compensates (``LawSpec.view_law`` and
+    ``LawSpec.view_compensates``: robust, bvc; not orca and cbf, whose view laws take messages as exact)."""
     from shield.registry import law_spec
 
     try:
-        return law_spec(law).view_law is not None
+        spec = law_spec(law)
+        return spec.view_law is not None and spec.view_compensates
     except ValueError:  # a user's law of an older file that no longer imports: drawn as it ran, once
         return False
 

@@ -1,0 +1,133 @@
+"""The peers ``orca`` and ``cbf`` on received views: their view laws (``LawSpec.view_law``) solve only each
+receiver's own row, and give what the receiver's row of its view solved as a swarm of N gives, to the bit."""
+
+from __future__ import annotations
+
+import importlib.util
+
+import numpy as np
+import pytest
+
+from ca_env.comms import CONDITION_PRESETS
+from ca_env.config import EnvConfig
+from ca_env.core import SwarmCore
+from shield import Shield, filter_accelerations
+from shield.registry import law_spec
+
+HAVE_PYRVO = importlib.util.find_spec("pyrvo") is not None
+ORCA = pytest.param("orca", marks=pytest.mark.skipif(not HAVE_PYRVO, reason="pyrvo (extra peers) missing"))
+
+
+def _views(scenario: str, n: int, preset: str, steps: int, copies: int = 2, dim: int = 2):
+    """A core after ``steps`` steps of goal seeking (unshielded, so that vehicles crowd) under the preset's link,
+    with its received view ``(copies, N, N, D)`` and goal-seeking nominal accelerations ``(copies, N, D)``."""
+    config = EnvConfig(scenario=scenario, n_agents=n, dim=dim, **CONDITION_PRESETS[preset])
+    core = SwarmCore(config, copies)
+    core.reset(seeds=list(range(copies)))
+    for _ in range(steps):
+        toward = core.goals - core.positions
+        core.step(toward / np.maximum(np.linalg.norm(toward, axis=-1, keepdims=True), 1.0))
+    toward = core.goals - core.positions
+    nominal = core.a_max[..., None] * toward / np.maximum(np.linalg.norm(toward, axis=-1, keepdims=True), 1.0)
+    return config, core, core.received_view(), nominal
+
+
+def _swarm_rows(view, nominal, a_max, law, config, **options):
+    """The reference: every receiver's view as a swarm of N (the path of a law without a view law), its own row
+    kept; ``(accelerations, active, threats, counters)`` over ``(B, N)``."""
+    b, n, d = nominal.shape
+    rows = filter_accelerations(view.positions.reshape(b * n, n, d), view.velocities.reshape(b * n, n, d),
+                                np.broadcast_to(nominal[:, None], (b, n, n, d)).reshape(b * n, n, d),
+                                d_min=config.d_min, a_max=np.broadcast_to(a_max[:, None], (b, n, n)).reshape(b * n, n),
+                                dt=config.dt, law=law, **options)
+    own = np.arange(b * n) * n + np.tile(np.arange(n), b)
+    pick = lambda x: np.asarray(x).reshape((b * n * n,) + np.shape(x)[2:])[own].reshape((b, n) + np.shape(x)[2:])  # noqa: E731
+    return (pick(rows.accelerations), pick(rows.active), pick(rows.threats),
+            {name: pick(values) for name, values in rows.counters.items()})
+
+
+def _assert_same(result, reference):
+    accelerations, active, threats, counters = reference
+    np.testing.assert_array_equal(result.accelerations, accelerations)
+    np.testing.assert_array_equal(result.active, active)
+    np.testing.assert_array_equal(result.threats, threats)
+    assert sorted(result.counters) == sorted(counters)
+    for name in counters:
+        np.testing.assert_array_equal(result.counters[name], counters[name])
+
+
+@pytest.mark.parametrize("law", ["cbf", ORCA])
+@pytest.mark.parametrize("preset", ["starmac", "crazyswarm"])
+@pytest.mark.parametrize("scenario, n, steps", [("antipodal", 16, 80), ("random", 24, 80)])
+def test_view_law_is_the_receivers_row_of_its_view_as_a_swarm(law, preset, scenario, n, steps):
+    config, core, view, nominal = _views(scenario, n, preset, steps)
+    assert view.ages.max() > 0.0 and np.all(np.asarray(view.position_noise) > 0.0)  # a real link: stale, noisy messages
+    reference = _swarm_rows(view, nominal, core.a_max, law, config)
+    shield = Shield.for_config(law, config)
+    result = shield.filter_view(view, nominal, core.a_max)
+    _assert_same(result, reference)
+    assert reference[1].any()  # the law acts on some receivers: the rows compared are not the nominal alone
+    np.testing.assert_allclose(np.linalg.norm(result.nominal, axis=-1), np.minimum(
+        np.linalg.norm(nominal, axis=-1), core.a_max))
+
+
+@pytest.mark.parametrize("options", [{"max_neighbors": 1}, {"max_neighbors": 3, "gamma": 5.0, "margin": 0.5},
+                                     {"solver": "osqp"}])
+def test_cbf_view_law_with_options(options):
+    if options.get("solver") == "osqp" and importlib.util.find_spec("osqp") is None:
+        pytest.skip("osqp (extra peers) missing")
+    config, core, view, nominal = _views("antipodal", 12, "starmac", 80, copies=1)
+    reference = _swarm_rows(view, nominal, core.a_max, "cbf", config, **options)
+    _assert_same(Shield("cbf", config.d_min, config.dt, options).filter_view(view, nominal, core.a_max), reference)
+    assert reference[1].any()
+
+
+@pytest.mark.skipif(not HAVE_PYRVO, reason="pyrvo (extra peers) missing")
+@pytest.mark.parametrize("options", [{"max_neighbors": 0}, {"max_neighbors": 2}, {"neighbor_dist": 4.0},
+                                     {"time_horizon": 6.0, "margin": 0.3}])
+def test_orca_view_law_with_options(options):
+    config, core, view, nominal = _views("antipodal", 12, "crazyswarm", 80, copies=1)
+    reference = _swarm_rows(view, nominal, core.a_max, "orca", config, **options)
+    _assert_same(Shield("orca", config.d_min, config.dt, options).filter_view(view, nominal, core.a_max), reference)
+
+
+def test_cbf_view_law_in_space_with_a_ground():
+    config, core, view, nominal = _views("random", 12, "starmac", 80, copies=1, dim=3)
+    for options in ({}, {"ground": -5.0}):
+        reference = _swarm_rows(view, nominal, core.a_max, "cbf", config, **options)
+        _assert_same(Shield("cbf", config.d_min, config.dt, options, dim=3).filter_view(view, nominal, core.a_max),
+                     reference)
+        assert reference[1].any()
+
+
+@pytest.mark.parametrize("law", ["cbf", ORCA])
+def test_view_laws_are_registered_and_compensate_nothing(law):
+    from shield import cbf, orca
+
+    spec = law_spec(law)
+    assert spec.resolved("view_law") is {"cbf": cbf.cbf_view_law, "orca": orca.orca_view_law}[law]
+    assert spec.view_compensates is False and spec.view_check is None
+    # messages taken as exact current states: compensate, ages and the noise bounds change nothing
+    config, core, view, nominal = _views("antipodal", 8, "starmac", 80, copies=1)
+    plain = Shield(law, config.d_min, config.dt, compensate=False).filter_view(view, nominal, core.a_max)
+    view_law = spec.resolved("view_law")
+    other = view_law(view.positions, view.velocities, view.ages * 0.0 + 1.0, nominal, d_min=config.d_min,
+                     a_max=core.a_max, dt=config.dt, position_noise=0.5, velocity_noise=0.5, compensate=True)
+    assert plain.active.any()
+    np.testing.assert_array_equal(plain.accelerations, other.accelerations)
+
+
+def test_the_envelope_runs_the_peers_once_on_view():
+    from train.envelope import compensates, settings
+
+    assert compensates("robust") and compensates("bvc")
+    assert not compensates("orca") and not compensates("cbf")
+    assert settings(["robust", "cbf", "orca"]) == [("robust", True), ("robust", False), ("cbf", False),
+                                                   ("orca", False)]
+
+
+def test_view_compensates_must_be_a_bool():
+    from shield.registry import LawSpec
+
+    with pytest.raises(ValueError, match="view_compensates"):
+        LawSpec("shield.cbf:cbf_law", view_law="shield.cbf:cbf_view_law", view_compensates="no")
