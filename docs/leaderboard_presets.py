@@ -97,10 +97,12 @@ def other_rows(data: dict, earlier: list[tuple[str, dict]]) -> list[str]:
     if not cells:
         return []
     lines = ["## The other rows: not run for time", "",
-             "Other runs on the same machine, each with --cell-budget, ran the other rows: the first two were stopped "
-             "for time (the largest cells first), the third ran part of the rows for four laws. Per cell of the other rows: the result where a run finished it, else the cost "
-             "its probe measured over its first steps (the cost grows as the vehicles crowd, so for scenes that "
-             "start apart it is a lower bound), and whether it was over that run's budget or stopped before it.", ""]
+             "Other runs on the same machine, each with --cell-budget, ran the other rows, some for part of the laws "
+             "(each run below, with how it ended: stopped for time, the largest cells first, or finished; a later "
+             "run's cell replaces an earlier one's). Per cell of the other rows: the result where a run finished it, "
+             "else the cost its probe measured over its first steps (the cost grows as the vehicles crowd, so for "
+             "scenes that start apart it is a lower bound), and whether it was over that run's budget or stopped "
+             "before it.", ""]
     for label, run in earlier:
         made = run["provenance"]
         commit = made["commit"][:7] + ("+dirty" if made["commit"].endswith("+dirty") else "")
@@ -130,6 +132,35 @@ def other_rows(data: dict, earlier: list[tuple[str, dict]]) -> list[str]:
     return lines + [""]
 
 
+NOTES = "**Notes on these runs.**"  # a paragraph written by hand, kept when the page is made again
+
+
+def same_file(source: Path, target: Path) -> bool:
+    """Whether ``target`` is ``source`` itself (the page made again from the docs copies: nothing to copy)."""
+    return target.exists() and source.samefile(target)
+
+
+def run_folder(run: Path, folder: Path, data: dict) -> str:
+    """The folder the run wrote: ``run``, or where ``run`` is the docs copy itself (the page made again from the
+    copied files), the ``--out`` of the run's command."""
+    if run.resolve() != folder.resolve():
+        return str(run)
+    words = data["provenance"]["command"].split()
+    return words[words.index("--out") + 1] if "--out" in words[:-1] else str(run)
+
+
+def with_notes(page: str, old_page: Path) -> str:
+    """``page`` with the hand-written notes paragraph of ``old_page`` (if it has one) before the page's settings
+    line (``dt = ...``), where the page had it."""
+    if not old_page.exists():
+        return page
+    notes = [p for p in old_page.read_text().split("\n\n") if p.startswith(NOTES)]
+    if not notes or NOTES in page:
+        return page
+    head, marker, tail = page.partition("\n\ndt = ")
+    return f"{head}\n\n{notes[0]}{marker}{tail}" if marker else page
+
+
 def main(argv: list[str]) -> int:
     if len(argv) < 2:
         print("usage: python docs/leaderboard_presets.py NAME RUN_FOLDER [EARLIER_RUN_FOLDER ...]", file=sys.stderr)
@@ -140,21 +171,23 @@ def main(argv: list[str]) -> int:
     folder.mkdir(exist_ok=True)
     data = json.loads((run / "leaderboard.json").read_text())
     for file in ("leaderboard.json", "leaderboard.png"):
-        if (run / file).exists():
+        if (run / file).exists() and not same_file(run / file, folder / file):
             with cli.atomic_path(folder / file) as tmp:
                 shutil.copyfile(run / file, tmp)
     page = render_markdown(data).replace(
         "Raw numbers: `leaderboard.json`; plot: `leaderboard.png`.",
         f"Raw numbers: `leaderboard-{name}/leaderboard.json`; plot: `leaderboard-{name}/leaderboard.png` (copied from "
-        f"the run's folder `{run}`).")
+        f"the run's folder `{run_folder(run, folder, data)}`).")
     title, rest = page.split("\n", 1)
     page = (f"{title} (`--conditions {name}`)\n{rest.rstrip()}\n\n" + "\n".join(invasiveness(data)))
+    page = with_notes(page, docs / f"leaderboard-{name}.md")
     earlier = []
     for k, earlier_run in enumerate(map(Path, argv[2:])):
         label = f"leaderboard-{name}/earlier-{k + 1}/leaderboard.json"
         (docs / label).parent.mkdir(exist_ok=True)
-        with cli.atomic_path(docs / label) as tmp:
-            shutil.copyfile(earlier_run / "leaderboard.json", tmp)
+        if not same_file(earlier_run / "leaderboard.json", docs / label):
+            with cli.atomic_path(docs / label) as tmp:
+                shutil.copyfile(earlier_run / "leaderboard.json", tmp)
         earlier.append((label, json.loads((earlier_run / "leaderboard.json").read_text())))
     if earlier:
         page += "\n" + "\n".join(other_rows(data, earlier))

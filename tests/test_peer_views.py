@@ -4,6 +4,7 @@ receiver's own row, and give what the receiver's row of its view solved as a swa
 from __future__ import annotations
 
 import importlib.util
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -131,3 +132,24 @@ def test_view_compensates_must_be_a_bool():
 
     with pytest.raises(ValueError, match="view_compensates"):
         LawSpec("shield.cbf:cbf_law", view_law="shield.cbf:cbf_view_law", view_compensates="no")
+
+
+def test_the_preset_pages_keep_their_notes_and_name_the_runs_folder(tmp_path):
+    """docs/leaderboard_presets.py made again from the docs copies: the hand-written notes are kept where they
+    were, and the run's folder is its command's --out, not the docs copy."""
+    spec = importlib.util.spec_from_file_location("leaderboard_presets",
+                                                  Path(__file__).resolve().parents[1] / "docs" / "leaderboard_presets.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    old = tmp_path / "old.md"
+    old.write_text("# T\n\nStarted x.\n\n**Notes on these runs.** Kept.\n\ndt = 0.05 s, old.\n")
+    page = "# T\n\nStarted y.\n\ndt = 0.05 s, new.\n"
+    assert module.with_notes(page, old) == "# T\n\nStarted y.\n\n**Notes on these runs.** Kept.\n\ndt = 0.05 s, new.\n"
+    assert module.with_notes(page, tmp_path / "missing.md") == page
+    folder = tmp_path / "docs-copy"
+    folder.mkdir()
+    data = {"provenance": {"command": "ca-bench laws --rows a --out results/run-1"}}
+    assert module.run_folder(folder, folder, data) == "results/run-1"
+    assert module.run_folder(tmp_path / "results", folder, data) == str(tmp_path / "results")
+    (folder / "f").write_text("x")
+    assert module.same_file(folder / "f", folder / "f") and not module.same_file(folder / "f", tmp_path / "g")
