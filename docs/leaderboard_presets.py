@@ -21,24 +21,26 @@ from pathlib import Path
 
 from shield.registry import PEER_LAWS
 from train import cli
-from train.leaderboard import render_markdown
+from train.leaderboard import law_totals, render_markdown
 
 TRAFFIC = ("random", "antipodal")  # the issue's traffic for the invasiveness target
 OURS = ("robust", "robust-separating")
 
 
-def invasiveness(data: dict) -> list[str]:
+def invasiveness(data: dict, title: str = "## The invasiveness target (issue 24) against what was measured",
+                 scope: str = "this run") -> list[str]:
     """Markdown lines: per law, over the random/antipodal cells every law finished, violations, mean correction,
-    deadlocked, goals and timely goals, and whether our laws meet the target."""
+    deadlocked, goals and timely goals, and whether our laws meet the target (``title``: the heading; ``scope``:
+    whose cells, in the text)."""
     laws = data["meta"]["settings"]["laws"]
     plan = [c for c in data["plan"] if c["scenario"] in TRAFFIC and c["status"] == "todo"]
     done = lambda c: data["rows"].get(c["key"], {}).get("status") == "done"  # noqa: E731
     cells = sorted({(c["row"], c["nominal"]) for c in plan})
     common = [rc for rc in cells if all(done(c) for c in plan if (c["row"], c["nominal"]) == rc)]
-    lines = ["## The invasiveness target (issue 24) against what was measured", "",
+    lines = [title, "",
              "The target: on `random` and `antipodal` traffic, the default law or the named law at or below the best "
              "peer's mean correction, with 0 violations and fewer deadlocked vehicles than any peer. Measured over "
-             f"the {len(common)} cells (row x nominal) of those scenes that every law of this run finished"
+             f"the {len(common)} cells (row x nominal) of those scenes that every law of {scope} finished"
              + (f" ({', '.join(f'{r} {n}' for r, n in common)})" if common else "") + "; cells left out or "
              "unfinished for any law are left out for all, so the laws are compared on the same episodes.", ""]
     if not common:
@@ -60,7 +62,7 @@ def invasiveness(data: dict) -> list[str]:
                      f"{timely} |")
     peers = [law for law in laws if law in PEER_LAWS]
     if not peers:
-        return lines + ["", "No peer in this run: the target was not measured.", ""]
+        return lines + ["", f"No peer in {scope}: the target was not measured.", ""]
     best = min(peers, key=lambda law: totals[law]["correction"])
     fewest = min(totals[law]["deadlocked"] for law in peers)
     lines += ["", f"Best peer by mean correction: `{best}` ({totals[best]['correction']:.3f} m/s², "
@@ -84,16 +86,53 @@ def minutes(seconds: float) -> str:
     return f"{seconds:.0f} s" if seconds < 600 else f"{seconds / 60:.0f} min"
 
 
-def other_rows(data: dict, earlier: list[tuple[str, dict]]) -> list[str]:
-    """Markdown lines: the cells of ``earlier`` runs (``(label, data)``, each probed with ``--cell-budget`` and
-    stopped for time; a later one's cells replace an earlier one's on the rows it ran) on rows that ``data`` did
-    not run: the result where a run finished the cell, else the cost its probe measured."""
+def other_cells(data: dict, earlier: list[tuple[str, dict]]) -> tuple[dict, dict]:
+    """The cells of ``earlier`` runs (``(label, data)``) on rows that ``data`` did not run, a later run's cell
+    replacing an earlier one's: ``(cells, source)``, each by cell key (the plan entry; ``(label, run)``)."""
     ran = set(data["meta"]["settings"]["rows"])
     cells, source = {}, {}
     for label, run in earlier:
         for c in run["plan"]:
             if c["row"] in run["meta"]["settings"]["rows"] and c["row"] not in ran and c["status"] == "todo":
                 cells[c["key"]], source[c["key"]] = c, (label, run)
+    return cells, source
+
+
+def whole_page(data: dict, earlier: list[tuple[str, dict]]) -> dict:
+    """``data`` with the other rows' cells of ``earlier`` (:func:`other_cells`) added to its plan and rows: the
+    cells of the whole page, for its per-law summaries."""
+    cells, source = other_cells(data, earlier)
+    rows = dict(data["rows"])
+    rows.update({key: source[key][1]["rows"][key] for key in cells if key in source[key][1]["rows"]})
+    return {"meta": {"settings": {"laws": data["meta"]["settings"]["laws"]}},
+            "plan": list(data["plan"]) + list(cells.values()), "rows": rows}
+
+
+def page_totals(data: dict, earlier: list[tuple[str, dict]]) -> list[str]:
+    """Markdown lines: the per-law summary and the invasiveness target over every finished cell of the page (this
+    run's and the other rows'), the other rows' cells being from other runs on the same machine."""
+    page = whole_page(data, earlier)
+    lines = ["## Per law, over every cell of this page", "",
+             "As \"Per law, over all cells\" above, over this run's cells and the other rows' finished cells "
+             "(below; from the other runs listed there, on the same machine, at their commits). A law's cells "
+             "differ from another's where a cell was not run for one of them: compare the cell counts.", "",
+             "| law | cells | violations | cells with violations | worst min sep. (m) | mean of mean corr. (m/s²) "
+             "| deadlocked | mean timely goals | counters |", "|---|---|---|---|---|---|---|---|---|"]
+    for law, t in law_totals(page).items():
+        counters = ", ".join(f"{k} {v}" for k, v in t["counters"].items()) or "—"
+        timely = "—" if t["timely_goals"] is None else f"{t['timely_goals']:.3f}"
+        lines.append(f"| {law} | {t['cells']} | {t['violations']} | {t['cells_with_violations']} | "
+                     f"{t['worst_min_separation']:.3f} | {t['mean_correction']:.3f} | {t['deadlocked']} | {timely} | "
+                     f"{counters} |")
+    return lines + [""] + invasiveness(page, "## The invasiveness target over every cell of this page",
+                                       "this page (this run and the other rows)")
+
+
+def other_rows(data: dict, earlier: list[tuple[str, dict]]) -> list[str]:
+    """Markdown lines: the cells of ``earlier`` runs (``(label, data)``, each probed with ``--cell-budget`` and
+    stopped for time; a later one's cells replace an earlier one's on the rows it ran) on rows that ``data`` did
+    not run: the result where a run finished the cell, else the cost its probe measured."""
+    cells, source = other_cells(data, earlier)
     if not cells:
         return []
     lines = ["## The other rows: not run for time", "",
@@ -189,8 +228,8 @@ def main(argv: list[str]) -> int:
             with cli.atomic_path(docs / label) as tmp:
                 shutil.copyfile(earlier_run / "leaderboard.json", tmp)
         earlier.append((label, json.loads((earlier_run / "leaderboard.json").read_text())))
-    if earlier:
-        page += "\n" + "\n".join(other_rows(data, earlier))
+    if earlier and other_cells(data, earlier)[0]:
+        page += "\n" + "\n".join(page_totals(data, earlier)) + "\n" + "\n".join(other_rows(data, earlier))
     cli.atomic_write_text(docs / f"leaderboard-{name}.md", page)
     print(f"wrote {docs / f'leaderboard-{name}.md'} and {folder}/")
     return 0
