@@ -153,3 +153,35 @@ def test_the_preset_pages_keep_their_notes_and_name_the_runs_folder(tmp_path):
     assert module.run_folder(tmp_path / "results", folder, data) == str(tmp_path / "results")
     (folder / "f").write_text("x")
     assert module.same_file(folder / "f", folder / "f") and not module.same_file(folder / "f", tmp_path / "g")
+
+
+def test_the_preset_pages_sum_every_cell_of_the_page():
+    """The per-law summary over the whole page takes this run's cells and the other rows' finished cells, a later
+    run's cell replacing an earlier one's."""
+    spec = importlib.util.spec_from_file_location("leaderboard_presets",
+                                                  Path(__file__).resolve().parents[1] / "docs" / "leaderboard_presets.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+
+    def cell(law, row, violations, deadlocked):
+        key = f"{law}|{row}|goal"
+        plan = {"key": key, "law": law, "row": row, "nominal": "goal", "scenario": "antipodal", "status": "todo",
+                "n_agents": 8, "max_steps": 10}
+        result = {"status": "done", "violations": violations, "min_separation": 2.0, "goals_reached": 1.0,
+                  "timely_goals": 1.0, "mean_correction": 0.5, "deadlocked": deadlocked}
+        return plan, result
+
+    def run(rows, cells):
+        return {"meta": {"settings": {"laws": ["robust", "orca"], "rows": rows}},
+                "plan": [p for p, _ in cells], "rows": {p["key"]: r for p, r in cells}}
+
+    data = run(["a8"], [cell("robust", "a8", 0, 1), cell("orca", "a8", 0, 2)])
+    first = run(["a8", "a32"], [cell("robust", "a32", 0, 5), cell("orca", "a32", 7, 9)])
+    later = run(["a32"], [cell("orca", "a32", 3, 4)])
+    page = module.whole_page(data, [("one", first), ("two", later)])
+    assert sorted(c["key"] for c in page["plan"]) == ["orca|a32|goal", "orca|a8|goal", "robust|a32|goal",
+                                                      "robust|a8|goal"]
+    assert page["rows"]["orca|a32|goal"]["violations"] == 3  # the later run's cell
+    text = "\n".join(module.page_totals(data, [("one", first), ("two", later)]))
+    assert "| robust | 2 | 0 | 0 |" in text and "| orca | 2 | 3 | 1 |" in text
+    assert "the 2 cells (row x nominal)" in text
