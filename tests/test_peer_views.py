@@ -185,3 +185,30 @@ def test_the_preset_pages_sum_every_cell_of_the_page():
     text = "\n".join(module.page_totals(data, [("one", first), ("two", later)]))
     assert "| robust | 2 | 0 | 0 |" in text and "| orca | 2 | 3 | 1 |" in text
     assert "the 2 cells (row x nominal)" in text
+
+
+@pytest.mark.slow  # the swarm path is the slow one: about a minute on a shared machine
+@pytest.mark.parametrize("law", ["cbf", ORCA])
+def test_an_episode_on_received_views_is_the_swarm_paths(law):
+    """A whole STARMAC-like episode of GoalSeekers on antipodal 8: the view law's trajectories and metrics are
+    those of the same law run the old way, every receiver's view as a swarm (the law registered without its view
+    law), so the leaderboard's figures on rows run before the view laws stay as they were."""
+    from dataclasses import replace
+
+    from agents import make_policy
+    from shield.registry import register_law, unregister_law
+    from train.rollout import rollout
+
+    config = EnvConfig(scenario="antipodal", n_agents=8, max_steps=300, **CONDITION_PRESETS["starmac"])
+    policy = make_policy("goal", config, seed=0)
+    name = f"{law}-as-swarms"
+    register_law(name, replace(law_spec(law), view_law=None, view_compensates=True))
+    try:
+        old = rollout(config, policy, [0, 1], law=name, record=True)
+    finally:
+        unregister_law(name)
+    new = rollout(config, policy, [0, 1], law=law, record=True)
+    assert old.metrics["intervention_rate"] > 0.0  # the law acted
+    assert {k: v for k, v in new.metrics.items() if k != "law"} == {k: v for k, v in old.metrics.items() if k != "law"}
+    for name in ("positions", "velocities", "active", "threats"):
+        np.testing.assert_array_equal(getattr(new.record, name), getattr(old.record, name))
