@@ -86,15 +86,25 @@ def minutes(seconds: float) -> str:
     return f"{seconds:.0f} s" if seconds < 600 else f"{seconds / 60:.0f} min"
 
 
+def _standing(run: dict, key: str) -> int:
+    """What ``run`` has of cell ``key``: 2 its result, 1 its probe's cost, 0 nothing."""
+    if run["rows"].get(key, {}).get("status") == "done":
+        return 2
+    return 1 if "s_per_step" in (run.get("probes") or {}).get(key, {}) else 0
+
+
 def other_cells(data: dict, earlier: list[tuple[str, dict]]) -> tuple[dict, dict]:
     """The cells of ``earlier`` runs (``(label, data)``) on rows that ``data`` did not run, a later run's cell
-    replacing an earlier one's: ``(cells, source)``, each by cell key (the plan entry; ``(label, run)``)."""
+    replacing an earlier one's unless the later run has less of it (no result where the earlier has one, no cost
+    where the earlier has one): ``(cells, source)``, each by cell key (the plan entry; ``(label, run)``)."""
     ran = set(data["meta"]["settings"]["rows"])
     cells, source = {}, {}
     for label, run in earlier:
         for c in run["plan"]:
-            if c["row"] in run["meta"]["settings"]["rows"] and c["row"] not in ran and c["status"] == "todo":
-                cells[c["key"]], source[c["key"]] = c, (label, run)
+            key = c["key"]
+            if c["row"] in run["meta"]["settings"]["rows"] and c["row"] not in ran and c["status"] == "todo" and (
+                    key not in cells or _standing(run, key) >= _standing(source[key][1], key)):
+                cells[key], source[key] = c, (label, run)
     return cells, source
 
 
@@ -136,9 +146,9 @@ def other_rows(data: dict, earlier: list[tuple[str, dict]]) -> list[str]:
     if not cells:
         return []
     lines = ["## The other rows: not run for time", "",
-             "Other runs on the same machine, each with --cell-budget, ran the other rows, some for part of the laws "
+             "Other runs on the same machine (most with --cell-budget) ran the other rows, some for part of the laws "
              "(each run below, with how it ended: stopped for time, the largest cells first, or finished; a later "
-             "run's cell replaces an earlier one's). Per cell of the other rows: the result where a run finished it, "
+             "run's cell replaces an earlier one's, unless the earlier run finished it and the later did not). Per cell of the other rows: the result where a run finished it, "
              "else the cost its probe measured over its first steps (the cost grows as the vehicles crowd, so for "
              "scenes that start apart it is a lower bound), and whether it was over that run's budget or stopped "
              "before it.", ""]
@@ -148,8 +158,10 @@ def other_rows(data: dict, earlier: list[tuple[str, dict]]) -> list[str]:
         done = sum(r.get("status") == "done" for r in run["rows"].values())
         ending = (f"finished ({done} cells run)" if run["meta"].get("finished")
                   else f"stopped after {done} finished cells (the largest first)")
+        budget = run["meta"]["settings"].get("cell_budget")
+        budget = "no --cell-budget" if budget is None else f"--cell-budget {budget:g} s"
         lines.append(f"* {label}: `{made['command']}` at commit {commit} ({made['date'][:16]} UTC), "
-                     f"--cell-budget {run['meta']['settings'].get('cell_budget'):g} s, {ending}; JSON `{label}`.")
+                     f"{budget}, {ending}; JSON `{label}`.")
     lines += ["", "| row | nominal | law | run | result or cost |", "|---|---|---|---|---|"]
     order = data["meta"]["settings"]["laws"]
     rows_order = earlier[0][1]["meta"]["settings"]["rows"]

@@ -178,7 +178,9 @@ def test_the_preset_pages_sum_every_cell_of_the_page():
     data = run(["a8"], [cell("robust", "a8", 0, 1), cell("orca", "a8", 0, 2)])
     first = run(["a8", "a32"], [cell("robust", "a32", 0, 5), cell("orca", "a32", 7, 9)])
     later = run(["a32"], [cell("orca", "a32", 3, 4)])
-    page = module.whole_page(data, [("one", first), ("two", later)])
+    unfinished = run(["a32"], [cell("orca", "a32", 0, 0)])
+    unfinished["rows"] = {}  # stopped before it: the earlier result stands
+    page = module.whole_page(data, [("one", first), ("two", later), ("three", unfinished)])
     assert sorted(c["key"] for c in page["plan"]) == ["orca|a32|goal", "orca|a8|goal", "robust|a32|goal",
                                                       "robust|a8|goal"]
     assert page["rows"]["orca|a32|goal"]["violations"] == 3  # the later run's cell
