@@ -113,10 +113,13 @@ def test_vehicles_deciding_on_rim_views_keep_d_min_and_the_invariant(n):
 def test_the_option_is_refused_where_its_argument_does_not_reach():
     positions = np.array([[0.0, 0.0], [2.5, 0.0]])
     zeros = np.zeros((2, 2))
-    for option in ({"certificate": "timed"}, {"non_cooperative": [True, False]}):
-        with pytest.raises(ValueError, match="separate_moving|separate option"):
-            robust_law(positions, zeros, zeros, d_min=D_MIN, a_max=np.full(2, A), dt=DT, separate_moving=True,
-                       **option)
+    with pytest.raises(ValueError, match="separate_moving option does not cover non-cooperative vehicles"):
+        robust_law(positions, zeros, zeros, d_min=D_MIN, a_max=np.full(2, A), dt=DT, separate_moving=True,
+                   non_cooperative=[True, False])
+    # The timed certificate covers it since 2026-12-24 (shield/robust/timed.py, "Separating from rest").
+    result = robust_law(positions, zeros, zeros, d_min=D_MIN, a_max=np.full(2, A), dt=DT, separate_moving=True,
+                        certificate="timed")
+    assert np.isfinite(result.accelerations).all()
 
 
 def test_compensated_claim_names_the_separating_condition():

@@ -579,7 +579,7 @@ def test_compare_shield_options_reach_the_robust_trainings_and_evaluations_only(
 @pytest.mark.parametrize("argv, message", [
     (["--shield-option", "engine=fast"], r"argument --shield-option: .*engine"),
     (["--shield-option", "turnn=1"], r"argument --shield-option: .*turnn"),
-    (["--shield-option", "certificate=timed", "--shield-option", "separate=true"], r"argument --shield-option: .*separate"),
+    (["--shield-option", "separate=maybe"], r"argument --shield-option: .*separate must be a bool"),
     (["--shield-option", "horizon=5"], r"argument --shield-option: .*horizon was removed"),
     (["--shield-option", "engine=compiled", "--arms", "unshielded,paper-law"], r"argument --shield-option: none of"),
 ])
