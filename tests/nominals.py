@@ -1,4 +1,4 @@
-"""Nominal policies and the episode loop shared by the tests of non-cooperative vehicles (not a test module)."""
+"""Nominal policies and the two-engine episode loops shared by the tests (not a test module)."""
 
 from __future__ import annotations
 
@@ -56,3 +56,28 @@ def coasting_on_both_engines(config, seeds, reset, steps: int, fields=("accelera
         if config.dim == 3:
             lowest = min(lowest, float(cores[0].positions[:, cooperative, 2].min()))
     return engaged, closest, (lowest if config.dim == 3 else None)
+
+
+def in_lockstep(cores, shields, policy, steps: int, then: int = 0, views: bool = False):
+    """Fly each core under its shield with ``policy``'s nominal, the shields' outputs (shield.testing.same_outputs)
+    and the cores' positions checked identical at every step; after ``steps`` steps only the last core and shield go
+    on, for ``then`` more. ``views``: the shields decide on each core's received views, else on exact states.
+
+    Yields:
+        After each step, the first shield's result and the first core (the last one for the ``then`` steps).
+    """
+    for step in range(steps + then):
+        if step == steps:
+            cores, shields = cores[-1:], shields[-1:]
+        results = []
+        for core, shield in zip(cores, shields):
+            nominal = core.commanded_accelerations(policy.act_array(core.observe()))
+            results.append(shield.filter_view(core.received_view(), nominal, core.a_max) if views
+                           else shield(core.positions, core.velocities, nominal, core.a_max))
+        if len(results) > 1:
+            same_outputs(results[:1], results[1:])
+        for core, result in zip(cores, results):
+            core.step(result.accelerations)
+        for core in cores[1:]:
+            np.testing.assert_array_equal(cores[0].positions, core.positions)
+        yield results[0], cores[0]

@@ -19,6 +19,7 @@ from shield.robust.compiled import cone_separates_d_kernel, separates_d_kernel
 from shield.robust.primitives import PRIMITIVE, SPACE
 from shield.separation import cone_separates
 from shield.testing import robust_on_both_engines, same_outputs
+from tests.nominals import in_lockstep
 
 D_MIN, A, DT = 2.0, 1.7, 0.05
 OPTIONS = [{"separate": True}, {"separate_moving": True}]
@@ -176,28 +177,13 @@ def _episode(config, steps, engines=("numpy", "compiled"), then=0, law="robust-s
     policy = make_policy("goal", config, seed=0)
     engaged, closest, lowest = 0, np.inf, np.inf
     n = config.n_agents
-    for step in range(steps + then):
-        if step == steps:
-            cores, shields = cores[-1:], shields[-1:]
-        results = []
-        for core, shield in zip(cores, shields):
-            nominal = core.commanded_accelerations(policy.act_array(core.observe()))
-            if config.has_conditions:
-                results.append(shield.filter_view(core.received_view(), nominal, core.a_max))
-            else:
-                results.append(shield(core.positions, core.velocities, nominal, core.a_max))
-        if len(results) > 1:
-            same_outputs(results[:1], results[1:])
-        engaged += int(results[0].engaged.sum())
-        for core, result in zip(cores, results):
-            core.step(result.accelerations)
-        for core in cores[1:]:
-            np.testing.assert_array_equal(cores[0].positions, core.positions)
-        p = cores[0].positions[0]
+    for result, core in in_lockstep(cores, shields, policy, steps, then, views=config.has_conditions):
+        engaged += int(result.engaged.sum())
+        p = core.positions[0]
         gaps = np.linalg.norm(p[:, None] - p[None], axis=-1)
         closest = min(closest, float(gaps[~np.eye(n, dtype=bool)].min()))
         lowest = min(lowest, float(p[:, 2].min()))
-    return engaged, closest, lowest, float(cores[0].reached[0].mean())
+    return engaged, closest, lowest, float(core.reached[0].mean())
 
 
 @pytest.mark.parametrize("scenario, n, params", [("antipodal", 8, None), ("random", 12, None),

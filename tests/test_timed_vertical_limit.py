@@ -12,7 +12,8 @@ from ca_env.dynamics import braking_acceleration, speed_limited
 from shield import Shield
 from shield.robust import compensated_claim
 from shield.robust.options import UNCOVERED
-from shield.testing import robust_on_both_engines, same_outputs
+from shield.testing import robust_on_both_engines
+from tests.nominals import in_lockstep
 
 D_MIN, A, DT = 2.0, 1.7, 0.05
 V_MAX, V_MAX_Z = 1.0, 0.5
@@ -64,22 +65,9 @@ def _episodes(config, steps, then, views: bool):
     i, j = np.triu_indices(config.n_agents, k=1)
     engaged = violations = 0
     closest, top = np.inf, np.zeros(3)
-    for step in range(steps + then):
-        if step == steps:
-            cores, shields = cores[-1:], shields[-1:]
-        results = []
-        for core, shield in zip(cores, shields):
-            nominal = core.commanded_accelerations(policy.act_array(core.observe()))
-            results.append(shield.filter_view(core.received_view(), nominal, core.a_max) if views
-                           else shield(core.positions, core.velocities, nominal, core.a_max))
-        if len(results) > 1:
-            same_outputs(results[:1], results[1:])
-        engaged += int(results[0].engaged.sum())
-        for core, result in zip(cores, results):
-            core.step(result.accelerations)
-        for core in cores[1:]:
-            np.testing.assert_array_equal(cores[0].positions, core.positions)
-        p, v = cores[0].positions, cores[0].velocities
+    for result, core in in_lockstep(cores, shields, policy, steps, then, views):
+        engaged += int(result.engaged.sum())
+        p, v = core.positions, core.velocities
         gaps = np.linalg.norm(p[:, i] - p[:, j], axis=-1)
         violations += int((gaps < config.d_min).sum())
         closest = min(closest, float(gaps.min()))

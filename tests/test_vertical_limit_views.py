@@ -17,6 +17,7 @@ from ca_env.dynamics import speed_limited
 from shield import Shield
 from shield.robust import compensated_claim, robust_view_law
 from shield.testing import same_outputs
+from tests.nominals import in_lockstep
 
 D_MIN, A, DT = 2.0, 1.7, 0.05
 
@@ -113,21 +114,9 @@ def _episode(config, law, steps, then):
     policy = make_policy("goal", config, seed=0)
     engaged, closest, top = 0, np.inf, np.zeros(3)
     n = config.n_agents
-    for step in range(steps + then):
-        if step == steps:
-            cores, shields = cores[-1:], shields[-1:]
-        results = []
-        for core, shield in zip(cores, shields):
-            nominal = core.commanded_accelerations(policy.act_array(core.observe()))
-            results.append(shield.filter_view(core.received_view(), nominal, core.a_max))
-        if len(results) > 1:
-            same_outputs(results[:1], results[1:])
-        engaged += int(results[0].engaged.sum())
-        for core, result in zip(cores, results):
-            core.step(result.accelerations)
-        for core in cores[1:]:
-            np.testing.assert_array_equal(cores[0].positions, core.positions)
-        p, v = cores[0].positions[0], cores[0].velocities[0]
+    for result, core in in_lockstep(cores, shields, policy, steps, then, views=True):
+        engaged += int(result.engaged.sum())
+        p, v = core.positions[0], core.velocities[0]
         gaps = np.linalg.norm(p[:, None] - p[None], axis=-1)
         closest = min(closest, float(gaps[~np.eye(n, dtype=bool)].min()))
         top = np.maximum(top, [np.abs(v[:, 2]).max(), np.hypot(v[:, 0], v[:, 1]).max(), np.linalg.norm(v, axis=-1).max()])
