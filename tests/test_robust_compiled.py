@@ -97,17 +97,19 @@ def _fuzzed_state(rng, trial):
     return positions, velocities, nominal, (rng.uniform(0.5, 3.0, (rows, n)) if trial % 2 else 2.0)
 
 
-def test_the_one_call_planar_path_gives_the_general_paths_bits():
-    # The stopping certificate on the compiled engine, planar exact states without v_max, runs as one compiled call
-    # (shield.robust.compiled.planar_law); an all-False non_cooperative mask marks no vehicle (the outputs are those
-    # without it) but sends the same call down the general path (checks, projection and loop in numpy and Python). The
-    # two must agree byte for byte (signed zeros included: np.array_equal would not see them) and draw the same regions.
+@pytest.mark.parametrize("certificate", ["stopping", "timed"])
+def test_the_one_call_planar_path_gives_the_general_paths_bits(certificate):
+    # Either certificate on the compiled engine, planar exact states without v_max, runs as one compiled call
+    # (shield.robust.compiled.planar_law, planar_timed_law); an all-False non_cooperative mask marks no vehicle (the
+    # outputs are those without it) but sends the same call down the general path (checks, projection and loop in
+    # numpy and Python). The two must agree byte for byte (signed zeros included: np.array_equal would not see them)
+    # and draw the same regions.
     rng = np.random.default_rng(5)
     engaged = 0
     for trial in range(120):
         positions, velocities, nominal, a_max = _fuzzed_state(rng, trial)
         options = [{}, {"separate": True}, {"separate_moving": True}, {"keep_moving": False, "creep_speed": 0.0}][trial % 4]
-        kw = dict(d_min=1.0, a_max=a_max, dt=0.1, engine="compiled", **options)
+        kw = dict(d_min=1.0, a_max=a_max, dt=0.1, engine="compiled", certificate=certificate, **options)
         one_call = robust_law(positions, velocities, nominal, **kw)
         general = robust_law(positions, velocities, nominal, non_cooperative=np.zeros(positions.shape[:-1], bool), **kw)
         for field in ("accelerations", "nominal", "active", "engaged", "threats"):
@@ -122,8 +124,9 @@ def test_the_one_call_planar_path_gives_the_general_paths_bits():
     assert engaged > 50  # the states keep the certificate busy
 
 
+@pytest.mark.parametrize("certificate", ["stopping", "timed"])
 @pytest.mark.parametrize("bad", [np.nan, np.inf, 2e5])
-def test_the_one_call_planar_path_refuses_bad_positions(bad):
+def test_the_one_call_planar_path_refuses_bad_positions(bad, certificate):
     # Its positions' check is the general path's (shield.robust.options.check_positions): the same ValueError naming
     # the positions, and no output.
     positions = np.random.default_rng(0).normal(0.0, 4.0, (5, 2))
@@ -132,25 +135,33 @@ def test_the_one_call_planar_path_refuses_bad_positions(bad):
     for extra in ({}, {"non_cooperative": np.zeros(5, bool)}):
         with pytest.raises(ValueError, match="positions") as error:
             robust_law(positions, np.zeros((5, 2)), np.zeros((5, 2)), d_min=1.0, a_max=1.0, dt=0.1, engine="compiled",
-                       **extra)
+                       certificate=certificate, **extra)
         messages.append(str(error.value))
     assert messages[0] == messages[1]
 
 
-def test_the_timed_certificates_compiled_front_gives_the_numpy_bits():
-    # certificate="timed" on the compiled engine runs its steps up to the choice as one compiled pass
-    # (shield.robust.compiled.timed_front) on planar exact states: byte for byte the numpy engine's outputs, with pairs
-    # that recover, the creep rule on and off, and a speed limit (which the front does not read: the steer is limited).
+def test_the_timed_certificates_compiled_rule_gives_the_numpy_bits():
+    # certificate="timed" on the compiled engine runs its whole rule as one compiled pass
+    # (shield.robust.compiled.timed_rule: timed_front, then the heading, the candidate table and the choice) on planar
+    # exact states: byte for byte the numpy engine's outputs, with pairs that recover (the rescue column), the creep
+    # rule on and off, keep_moving off, a speed limit (the candidates are flown under it), separate and separate_moving
+    # (their tables) and a non-cooperative vehicle.
     rng = np.random.default_rng(6)
-    for trial in range(120):
+    engaged = 0
+    for trial in range(140):
         positions, velocities, nominal, a_max = _fuzzed_state(rng, trial)
-        options = [{}, {"keep_moving": False, "creep_speed": 0.0}, {"v_max": 3.0}, {"creep_speed": 2.0}][trial % 4]
+        free = np.zeros(positions.shape[:-1], bool)
+        free[..., 0] = True
+        options = [{}, {"keep_moving": False, "creep_speed": 0.0}, {"v_max": 3.0}, {"creep_speed": 2.0},
+                   {"separate": True}, {"separate_moving": True, "turn": 0.0}, {"non_cooperative": free}][trial % 7]
         kw = dict(d_min=1.0, a_max=a_max, dt=0.1, certificate="timed", **options)
         compiled_result = robust_law(positions, velocities, nominal, engine="compiled", **kw)
         numpy_result = robust_law(positions, velocities, nominal, engine="numpy", **kw)
         for field in ("accelerations", "nominal", "active", "engaged", "threats"):
             a, b = getattr(compiled_result, field), getattr(numpy_result, field)
             assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes(), (trial, field)
+        engaged += int(numpy_result.engaged.sum())
+    assert engaged > 50  # the states keep the choice busy
 
 
 @pytest.mark.parametrize("certificate", ["stopping", "timed"])

@@ -924,6 +924,170 @@ def timed_front(position, velocity, steer, a_max, n: int, *, d_min: float, dt: f
                         float(creep_speed), int(max_steps), bool(separate), bool(separate_moving))
 
 
+def _timed_rule(position, velocity, steer, a_max, v_max, free, n, d_min, dt, slack, recover_speed, creep_speed,
+                max_steps, separate, separate_moving, rotation, fan, keep_moving):  # pragma: no cover - compiled
+    # shield.robust.timed.timed_law whole, planar, exact states, no ground (timed_rule's docstring): _timed_front, then
+    # the choice's steps as timed_law takes them in numpy (right_of_way_heading, rescue_column, candidate_table, the
+    # recovery and separation tables, timed_choice), vehicle by vehicle with the same scalar primitives in the same
+    # order, then _timed_choose itself. v_max: (M,) m/s, -1 for none (limited_kernel).
+    m = position.size
+    result = steer.copy()
+    src, dst, recovering, steps, threats, active = _timed_front(
+        position, velocity, steer, a_max, free, n, d_min, dt, slack, recover_speed, creep_speed, max_steps, separate,
+        separate_moving)
+    vehicles = np.nonzero(active)[0]
+    if src.size == 0 or vehicles.size == 0:
+        return result, np.zeros(m, dtype=np.bool_), threats
+    size = vehicles.size
+    slot = np.full(m, -1, dtype=np.int64)
+    for v in range(size):
+        slot[vehicles[v]] = v
+    # The choosing vehicles' pairs by vehicle, each vehicle's in pair order (timed_choice's stable sort by owner):
+    # vehicle v's are mine[first[v]:first[v + 1]], indices into src.
+    first = np.zeros(size + 1, dtype=np.int64)
+    for q in range(src.size):
+        if active[src[q]]:
+            first[slot[src[q]] + 1] += 1
+    for v in range(size):
+        first[v + 1] += first[v]
+    fill = first[:-1].copy()
+    mine = np.empty(first[size], dtype=np.int64)
+    rescue = False  # some pair of a choosing vehicle recovers: the table has the rescue column
+    for q in range(src.size):
+        if active[src[q]]:
+            v = slot[src[q]]
+            mine[fill[v]] = q
+            fill[v] += 1
+            rescue |= recovering[q]
+    # shield.robust.primitives.candidate_table (with rescue_column's column where a pair recovers), each input as
+    # limited_kernel lets the vehicle fly it; the heading of right_of_way_heading.
+    fans = fan.size
+    coast = 2 + fans  # the coasting column; braking follows it, then the rescue column
+    columns = fans + 5 if rescue else fans + 4
+    candidates = np.empty((size, columns), dtype=np.complex128)
+    cost = np.empty((size, columns))
+    brake = np.empty(size, dtype=np.complex128)
+    for v in range(size):
+        i = vehicles[v]
+        a = a_max[i]
+        base = steer[i]
+        brake[v] = brake_kernel(velocity[i], a, dt)
+        heading = unit_kernel(base, 1e-6 * a)
+        if modulus_kernel(base) <= 1e-6 * a:  # no input: along the velocity, else away from the pairs, else +x
+            if modulus_kernel(velocity[i]) <= 1e-9:
+                push = 0j
+                for p in range(first[v], first[v + 1]):
+                    push += push_kernel(position[i] - position[dst[mine[p]]])
+                heading = complex(1.0, 0.0) if modulus_kernel(push) <= 1e-12 else unit_kernel(push, 1e-12)
+            else:
+                heading = unit_kernel(velocity[i], 1e-9)
+        aim = scaled_kernel(a, heading, rotation)
+        rescuing = False
+        push = 0j  # away from the recovering neighbours
+        for p in range(first[v], first[v + 1]):
+            if recovering[mine[p]]:
+                rescuing = True
+                push += push_kernel(position[i] - position[dst[mine[p]]])
+        if rescuing:
+            aim = base  # least change
+        candidates[v, 0] = aim
+        for c in range(fans):
+            candidates[v, 1 + c] = scaled_kernel(a, heading, fan[c])
+        candidates[v, 1 + fans] = scaled_kernel(0.5, base, 1.0 + 0j)
+        candidates[v, coast] = 0j
+        candidates[v, coast + 1] = brake[v]
+        if rescue:
+            escape = scaled_kernel(a, unit_kernel(push, 1e-300), 1.0 + 0j)
+            candidates[v, coast + 2] = escape if rescuing and not modulus_kernel(push) <= 1e-300 else brake[v]
+        for c in range(columns):
+            candidates[v, c] = limited_kernel(velocity[i], candidates[v, c], v_max[i], a, dt)
+            cost[v, c] = cost_kernel(candidates[v, c], aim)
+        if keep_moving:
+            cost[v, coast] += 2.0 * a
+            cost[v, coast + 1] += 2.0 * a
+            if rescue and not rescuing:
+                cost[v, coast + 2] += 2.0 * a  # the repeated braking column
+    # The pairs as timed_choice hands them to _timed_choose: their neighbours, recovery's answers (the recovering
+    # pairs' rows of `accepted`, -1 for the others) and, with separate or separate_moving, the separation table.
+    pairs = mine.size
+    others = np.empty(pairs, dtype=np.int64)
+    rows = np.full(pairs, -1, dtype=np.int64)
+    recovered = 0
+    for p in range(pairs):
+        others[p] = dst[mine[p]]
+        if recovering[mine[p]]:
+            rows[p] = recovered
+            recovered += 1
+    accepted = np.empty((recovered, columns), dtype=np.bool_)
+    separating = separate or separate_moving
+    parted = np.zeros((pairs if separating else 0, columns), dtype=np.bool_)
+    stop_end = np.empty(m if separating else 0, dtype=np.complex128)
+    if separating:
+        for i in range(m):
+            stop_end[i] = segment_end_kernel(position[i], velocity[i],
+                                             stopping_length_kernel(modulus_kernel(velocity[i]), a_max[i], dt))
+    for p in range(pairs):
+        i, j = src[mine[p]], others[p]
+        v = slot[i]
+        if rows[p] >= 0:
+            for c in range(columns):
+                accepted[rows[p], c] = recovers_kernel(position[i] - position[j], velocity[i], a_max[i],
+                                                       candidates[v, c], i < j, dt, recover_speed, slack)
+        if separate_moving:
+            clear = scalar_segment_distance(position[i], position[i], position[j], stop_end[j]) >= d_min + 0.0 + slack
+            for c in range(columns):
+                parted[p, c] = clear and cone_separates_kernel(position[i], velocity[i], candidates[v, c], dt,
+                                                               position[j], stop_end[j], 0.0, slack)
+        elif separate and velocity[i] == 0.0:
+            for c in range(columns):
+                parted[p, c] = separates_kernel(position[i], candidates[v, c], position[j], stop_end[j], 0.0, slack)
+    authority = a_max.copy()  # a non-cooperative neighbour is certified against with no authority (it coasts)
+    for i in range(free.size):
+        if free[i]:
+            authority[i] = 0.0
+    exact = np.zeros(m)
+    choice = _timed_choose(vehicles, candidates, cost, first, others, rows, accepted, parted, position, velocity,
+                           authority, exact, exact, dt, d_min, slack, steps, n)
+    for v in range(size):
+        result[vehicles[v]] = candidates[v, choice[v]] if choice[v] >= 0 else brake[v]
+    changed = np.empty(m, dtype=np.bool_)
+    for i in range(m):
+        changed[i] = result[i] != steer[i]
+    return result, changed, threats
+
+
+_timed_rule = _jit(_timed_rule)
+
+
+def timed_rule(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, dt: float, slack: float,
+               recover_speed: float, creep_speed: float, max_steps: int, turn: float, fan: np.ndarray,
+               keep_moving: bool, free=None, separate: bool = False, separate_moving: bool = False):
+    """:func:`shield.robust.timed.timed_law` whole, as one compiled call, for planar exact states without a ground
+    (``engine="compiled"``): :func:`timed_front`, then the heading, the candidate table, the recovery and separation
+    tables and the choice of :func:`timed_choice`, vehicle by vehicle with the same scalar primitives in the same
+    order, so bit for bit what the numpy steps of ``timed_law`` give there.
+
+    Args:
+        position, velocity, steer: ``(M,)`` complex, m, m/s, m/s^2; a_max: ``(M,)`` m/s^2.
+        v_max: None, a scalar or ``(M,)`` m/s: the speed limit the candidates are flown under.
+        n, d_min, dt, slack, recover_speed, creep_speed, max_steps, free, separate, separate_moving: as in
+            :func:`timed_front`.
+        turn: rad, the right-of-way turn; fan: ``(F,)`` complex (:data:`shield.robust.options.FAN`); keep_moving: as
+            in the robust law.
+
+    Returns:
+        ``(result, changed, threats)``: the applied inputs ``(M,)`` complex, where they differ from ``steer`` ``(M,)``
+        bool, and the neighbours against which ``steer`` fails ``(M,)`` int64.
+    """
+    m = np.shape(position)[0]
+    return _timed_rule(np.ascontiguousarray(position, dtype=np.complex128),
+                       np.ascontiguousarray(velocity, dtype=np.complex128),
+                       np.ascontiguousarray(steer, dtype=np.complex128), _flat(a_max, float), speed_limits(v_max, (m,)),
+                       _flat(free, np.bool_), int(n), float(d_min), float(dt), float(slack), float(recover_speed),
+                       float(creep_speed), int(max_steps), bool(separate), bool(separate_moving), turn_factor(turn),
+                       np.ascontiguousarray(fan, dtype=np.complex128), bool(keep_moving))
+
+
 def timed_certified(src, dst, inputs, position, velocity, a_max, dt: float, d_min: float, slack: float,
                     steps: int, r_p=None, r_v=None) -> np.ndarray:
     """:func:`shield.robust.timed.timed_certified`, compiled: the same ``(Q, C)`` result, bit for bit (one scalar
@@ -1415,10 +1579,10 @@ def turn_factor(turn) -> complex:
     return factor
 
 
-def _planar_call(positions, velocities, nominal, length, a_max, n, d_min, dt, rotation, keep_moving, creep_speed,
-                 recover_speed, fan, slack, separate, separate_moving, position_range):  # pragma: no cover - compiled
-    # The whole planar law call on exact states without a speed limit (planar_law): the positions' check, the complex
-    # points, the nominal's projection onto the disk, the loop (_law) and where the applied input differs from it.
+def _planar_points(positions, velocities, nominal, length, a_max, position_range):  # pragma: no cover - compiled
+    # The planar law calls' common start on exact states without a speed limit (planar_law, planar_timed_law): the
+    # positions' check, the complex points and the nominal's projection onto the disk. Returns (worst, position,
+    # velocity, steer); beyond position_range (or NaN) the points are empty and nothing else was computed.
     m = positions.shape[0]
     worst = 0.0  # the largest coordinate magnitude; NaN as soon as one is NaN (shield.robust.options.check_positions)
     for i in range(m):
@@ -1430,11 +1594,9 @@ def _planar_call(positions, velocities, nominal, length, a_max, n, d_min, dt, ro
             worst = max(worst, x)
         if worst != worst:
             break
-    empty_int = np.zeros(0, dtype=np.int64)
-    empty_point = np.zeros(0, dtype=np.complex128)
     if not worst <= position_range:  # the caller refuses it: nothing is computed on such positions
-        return (worst, empty_point, empty_point, np.zeros(0, dtype=np.bool_), np.zeros(0, dtype=np.bool_), empty_int,
-                empty_int, empty_int, empty_point, empty_point, np.zeros(0), empty_point, empty_point)
+        empty = np.zeros(0, dtype=np.complex128)
+        return worst, empty, empty, empty
     position = np.empty(m, dtype=np.complex128)
     velocity = np.empty(m, dtype=np.complex128)
     steer = np.empty(m, dtype=np.complex128)
@@ -1447,6 +1609,24 @@ def _planar_call(positions, velocities, nominal, length, a_max, n, d_min, dt, ro
         scale = a_max[i] / length[i] if length[i] > a_max[i] else 1.0
         x, y = nominal[i, 0], nominal[i, 1]
         steer[i] = complex(x * scale - y * 0.0, x * 0.0 + y * scale)
+    return worst, position, velocity, steer
+
+
+_planar_points = _jit(_planar_points)
+
+
+def _planar_call(positions, velocities, nominal, length, a_max, n, d_min, dt, rotation, keep_moving, creep_speed,
+                 recover_speed, fan, slack, separate, separate_moving, position_range):  # pragma: no cover - compiled
+    # The whole planar law call on exact states without a speed limit (planar_law): the positions' check, the complex
+    # points, the nominal's projection onto the disk (_planar_points), the loop (_law) and where the applied input
+    # differs from it.
+    m = positions.shape[0]
+    worst, position, velocity, steer = _planar_points(positions, velocities, nominal, length, a_max, position_range)
+    empty_int = np.zeros(0, dtype=np.int64)
+    empty_point = np.zeros(0, dtype=np.complex128)
+    if not worst <= position_range:  # the caller refuses it: nothing is computed on such positions
+        return (worst, empty_point, empty_point, np.zeros(0, dtype=np.bool_), np.zeros(0, dtype=np.bool_), empty_int,
+                empty_int, empty_int, empty_point, empty_point, np.zeros(0), empty_point, empty_point)
     no_limit = np.full(m, -1.0)
     result, active, threats, k, l, coast_end, corridor_end, rho = _law(
         position, velocity, steer, a_max, no_limit, n, d_min, dt, rotation, keep_moving, creep_speed, recover_speed,
@@ -1489,6 +1669,54 @@ def planar_law(positions, velocities, nominal, a_max, n: int, *, d_min: float, d
                         turn_factor(turn), bool(keep_moving), float(creep_speed), float(recover_speed),
                         np.ascontiguousarray(fan, dtype=np.complex128), float(slack), bool(separate),
                         bool(separate_moving), float(position_range))
+
+
+def _planar_timed_call(positions, velocities, nominal, length, a_max, n, d_min, dt, slack, recover_speed,
+                       creep_speed, max_steps, separate, separate_moving, rotation, fan, keep_moving,
+                       position_range):  # pragma: no cover - compiled
+    # The timed certificate's whole planar law call on exact states without a speed limit (planar_timed_law):
+    # _planar_points, then the rule (_timed_rule).
+    worst, position, velocity, steer = _planar_points(positions, velocities, nominal, length, a_max, position_range)
+    if not worst <= position_range:  # the caller refuses it: nothing is computed on such positions
+        return worst, position, position, np.zeros(0, dtype=np.bool_), np.zeros(0, dtype=np.int64)
+    m = position.size
+    no_limit = np.full(m, -1.0)
+    result, changed, threats = _timed_rule(position, velocity, steer, a_max, no_limit, np.zeros(0, dtype=np.bool_), n,
+                                           d_min, dt, slack, recover_speed, creep_speed, max_steps, separate,
+                                           separate_moving, rotation, fan, keep_moving)
+    return worst, result, steer, changed, threats
+
+
+_planar_timed_call = _jit(_planar_timed_call)
+
+
+def planar_timed_law(positions, velocities, nominal, a_max, n: int, *, d_min: float, dt: float, turn: float,
+                     keep_moving: bool, creep_speed: float, recover_speed: float, fan: np.ndarray, slack: float,
+                     separate: bool, separate_moving: bool, max_steps: int, position_range: float):
+    """The timed certificate's whole planar law call on exact states without a speed limit, as one compiled call
+    (:func:`planar_law`'s twin): the positions' range check, the complex points, the nominal's projection onto the
+    disk of :func:`ca_env.dynamics.project_to_disk`, then :func:`timed_rule`, bit for bit what
+    :func:`shield.robust.law.run_law` gives there through :func:`shield.robust.timed.timed_law`.
+
+    Args:
+        positions, velocities, nominal: ``(M, 2)`` float, m, m/s, m/s^2 (``M = B n``); a_max: ``(M,)`` m/s^2.
+        n, d_min, dt, turn, keep_moving, creep_speed, recover_speed, fan, slack, separate, separate_moving,
+            max_steps: as in :func:`timed_rule`.
+        position_range: m, the largest coordinate magnitude accepted (:data:`shield.robust.options.POSITION_RANGE`).
+
+    Returns:
+        ``(worst, result, steer, changed, threats)``: the positions' largest coordinate magnitude (NaN if one is NaN;
+        beyond ``position_range`` the other entries are empty and nothing was computed); the applied and the
+        projected inputs ``(M,)`` complex; where they differ ``(M,)`` bool; the neighbours against which ``steer``
+        fails ``(M,)`` int64.
+    """
+    nominal = np.ascontiguousarray(nominal, dtype=float)
+    length = np.abs(nominal.view(np.complex128)[:, 0])  # numpy's modulus, as project_to_disk takes it
+    return _planar_timed_call(np.ascontiguousarray(positions, dtype=float),
+                              np.ascontiguousarray(velocities, dtype=float), nominal, length, _flat(a_max, float),
+                              int(n), float(d_min), float(dt), float(slack), float(recover_speed), float(creep_speed),
+                              int(max_steps), bool(separate), bool(separate_moving), turn_factor(turn),
+                              np.ascontiguousarray(fan, dtype=np.complex128), bool(keep_moving), float(position_range))
 
 
 # ---------------------------------------------------------------- the primitives in D dimensions

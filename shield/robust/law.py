@@ -15,7 +15,7 @@ from shield.robust.options import (FAN, POSITION_RANGE, SLACK, Certificate, Robu
 from shield.robust.primitives import as_complex
 from shield.robust.regions import NO_REGIONS, CorridorRegions
 from shield.robust.stopping import State, StoppingCertificate
-from shield.robust.timed import TimedCertificate
+from shield.robust.timed import MAX_BRAKING_STEPS, TimedCertificate
 
 #: The certificates by name (:data:`shield.robust.options.CERTIFICATES`), each a
 #: :class:`shield.robust.options.Certificate`.
@@ -162,6 +162,11 @@ def run_law(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         # The default law's common case (exact states, no speed limit, no non-cooperative vehicles) as one compiled
         # call: the same steps as below, bit for bit (the checks below cannot refuse these options).
         return _planar_stopping(positions, velocities, nominal_accelerations, a_max, options, d_min, dt)
+    if (dim == 2 and options.engine == "compiled" and options.certificate == "timed" and options.ground is None
+            and options.v_max_z is None and v_max is None and non_cooperative is None and owners is None
+            and blur is None and rho_speed is None and radii is None and shape[-2] >= 2):
+        # The same case under the timed certificate, as one compiled call too (the checks below cannot refuse it).
+        return _planar_timed(positions, velocities, nominal_accelerations, a_max, options, d_min, dt)
     check_positions(positions)
     v_max = flat_limit(v_max, shape[:-1])
     free = flat_mask(non_cooperative, shape[:-1])  # non-cooperative vehicles, or None
@@ -221,3 +226,26 @@ def _planar_stopping(positions, velocities, nominal_accelerations, a_max, option
         regions = CorridorRegions(State(position, velocity, coast_end, corridor_end, a_max, rho), k, l, threats, n, d_min)
     return ShieldResult(result.view(float).reshape(shape), overridden.reshape(vehicles), threats.reshape(vehicles),
                         steer.view(float).reshape(shape), regions, engaged=active.reshape(vehicles))
+
+
+def _planar_timed(positions, velocities, nominal_accelerations, a_max, options: RobustOptions, d_min, dt
+                  ) -> ShieldResult:
+    """:func:`run_law` for the timed certificate on the compiled engine in the plane, on exact states without
+    ``v_max`` and non-cooperative vehicles (``positions`` ``(..., N, 2)``, N >= 2), as :func:`_planar_stopping` is for
+    the stopping one: :func:`shield.robust.compiled.planar_timed_law` does the positions' check, the projection, the
+    rule and the comparison in one call; the result is what the general path gives, bit for bit."""
+    shape = positions.shape
+    vehicles = shape[:-1]
+    a_max = np.asarray(a_max, dtype=float)
+    a_max = (a_max if a_max.shape == vehicles else np.broadcast_to(a_max, vehicles)).reshape(-1)
+    worst, result, steer, changed, threats = compiled.planar_timed_law(
+        positions.reshape(-1, 2), velocities.reshape(-1, 2), nominal_accelerations.reshape(-1, 2), a_max, shape[-2],
+        d_min=d_min, dt=dt, turn=options.turn, keep_moving=options.keep_moving, creep_speed=options.creep_speed,
+        recover_speed=options.recover_speed, fan=FAN, slack=SLACK, separate=options.separate,
+        separate_moving=options.separate_moving, max_steps=MAX_BRAKING_STEPS, position_range=POSITION_RANGE)
+    if not worst <= POSITION_RANGE:
+        check_positions(positions)  # raises, naming the positions (the rule computed nothing)
+        raise AssertionError("check_positions accepted positions beyond POSITION_RANGE")  # pragma: no cover
+    overridden = changed.reshape(vehicles)
+    return ShieldResult(result.view(float).reshape(shape), overridden, threats.reshape(vehicles),
+                        steer.view(float).reshape(shape), NO_REGIONS, engaged=overridden.copy())

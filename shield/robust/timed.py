@@ -336,8 +336,12 @@ and :func:`timed_probes`. The numpy engine answers every candidate with them, a 
 failing all of them, and takes :func:`shield.robust.primitives.tie_break` of the certified costs; the compiled one
 tries the candidates in the order of their cost until the first certified one and those tied with it are known.
 The candidates and their costs are computed once, in numpy,
-for both. So the two engines give bit-identical outputs (tests/test_robust_compiled.py: whole episodes), and
-``NUMBA_DISABLE_JIT=1`` runs the same source as plain Python.
+for both, except in the compiled engine's common case (the plane, exact states, no ground:
+:func:`shield.robust.compiled.timed_rule`, since 2026-12-24), where the whole rule is one compiled pass that builds
+the heading, the candidate table and the recovery and separation tables vehicle by vehicle from the same scalar
+primitives in the same order as :func:`shield.robust.primitives.candidate_table` and this module's numpy steps. So the
+two engines give bit-identical outputs (tests/test_robust_compiled.py: whole episodes, and the compiled rule against
+the numpy steps on fuzzed states), and ``NUMBA_DISABLE_JIT=1`` runs the same source as plain Python.
 
 Points are complex ``x + iy`` in the plane and real ``(M, D)`` vectors in space; arrays are flat over ``B`` batch rows
 of ``n`` vehicles (``M = B n``).
@@ -349,7 +353,7 @@ import numpy as np
 
 from shield.robust.compiled import candidate_pairs, candidate_pairs_d, ray_length, right_of_way_turn, timed_choice
 from shield.robust.compiled import timed_certified as compiled_timed_certified
-from shield.robust.compiled import timed_front as compiled_timed_front
+from shield.robust.compiled import timed_rule as compiled_timed_rule
 from shield.robust.options import FAN, FAN_SPACE, SLACK, Decision, RobustOptions, aim_coefficients
 from shield.robust.primitives import (PLANE, PRIMITIVE, candidate_table, direction, keeps_ground, points_of,
                                       recovery_accepts, rescue_column, right_of_way_heading, stopping_length, tie_break,
@@ -524,6 +528,12 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         ``steer`` ``(M,)`` bool, and the neighbours against which ``steer`` fails ``(M,)`` int.
     """
     points = points_of(position)  # the plane's complex primitives, or space's generalized ufuncs
+    if engine == "compiled" and points.dim == 2 and radii is None and owners is None and ground is None:
+        # The steps below, as one compiled call (the same primitives in the same order: the same bits).
+        return compiled_timed_rule(position, velocity, steer, a_max, v_max, n, d_min=d_min, dt=dt, slack=slack,
+                                   recover_speed=recover_speed, creep_speed=creep_speed, max_steps=MAX_BRAKING_STEPS,
+                                   turn=turn, fan=fan, keep_moving=keep_moving, free=free, separate=separate,
+                                   separate_moving=separate_moving)
     m = position.shape[0]
     # The authority each vehicle is certified against: a non-cooperative one has none (its braking is its coasting).
     authority = a_max if free is None else np.where(free, 0.0, a_max)
@@ -566,59 +576,47 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         return recovery_accepts(position[i] - position[j], velocity[i], a_max[i], inputs, i < j, dt, recover_speed,
                                 slack, points)
 
-    if engine == "compiled" and points.dim == 2 and radii is None and owners is None and ground is None:
-        # The steps below up to the choice, as one compiled pass (the same primitives in the same order: the same bits).
-        r_p = r_v = None
-        src, dst, recovering, steps, threats, active = compiled_timed_front(
-            position, velocity, steer, a_max, n, d_min=d_min, dt=dt, slack=slack, recover_speed=recover_speed,
-            creep_speed=creep_speed, max_steps=MAX_BRAKING_STEPS, free=free, separate=separate,
-            separate_moving=separate_moving)
-        if src.size == 0:
-            return result, active, threats
-        if not recovering.any():
-            recovering = None
-    else:
-        speed = points["modulus"](velocity)
-        r_p, r_v = (None, None) if radii is None else radii
-        reaches = reach(speed, a_max, dt) if radii is None else reach(speed, a_max, dt, r_p, r_v)
-        if free is not None:  # a non-cooperative vehicle's reach is its ray's (module docstring)
-            reaches = np.where(free, ray_length(position, reaches, float(d_min)), reaches)
-        search = candidate_pairs if points.dim == 2 else candidate_pairs_d
-        k, l = search(position, reaches, np.arange(m) // n if m > n else None, d_min)
-        src, dst = np.concatenate([k, l]), np.concatenate([l, k])
-        if free is not None:  # a non-cooperative vehicle decides nothing
-            deciding = ~free[src]
-            src, dst = src[deciding], dst[deciding]
-        if owners is not None:  # only the receiver decides in its row; the others are beliefs
-            deciding = np.zeros(m, dtype=bool)
-            deciding[owners] = True
-            src, dst = src[deciding[src]], dst[deciding[src]]
-        if src.size == 0 and ground is None:
-            return result, np.zeros(m, dtype=bool), threats
-        recovering = recovering_pairs(src, dst, position, velocity, d_min, slack, r_p)
-        if not recovering.any():
-            recovering = None
-        steps = braking_steps(speed[src] + a_max[src] * dt, a_max[src], dt)
-        certified = timed_certified if engine == "numpy" else compiled_timed_certified  # the same primitive
-        passes = certified(src, dst, steer[src][:, None], position, velocity, authority, dt, d_min, slack, steps, r_p,
-                           r_v)[:, 0]
-        if at_rest is not None:  # it also passes where it separates (module docstring, "Separating from rest")
-            passes |= separates(src, dst, steer[src])
-        if recovering is not None:
-            rows = np.flatnonzero(recovering)
-            passes[rows] = accepts(rows, steer[src[rows]])
-        fails = ~passes
-        threats = np.bincount(src[fails], minlength=m)
-        active = threats > 0
-        if creep_speed > 0:
-            # The robust law's creep rule, on its own avoid sets (docs/robust-law.md): a vehicle nearly at rest inside one
-            # follows the right-of-way rule even where its own input passes, so that a jam keeps turning.
-            length = PRIMITIVE["corridor_length"](speed, a_max, dt)  # the corridor's, as in shield.robust.stopping
-            rho = uncertainty_radius(speed, a_max, dt)
-            end = points["segment_end"](position, velocity, length)
-            inside = points["segment_distance"](position[src], end[src], position[dst], end[dst]) < (
-                d_min + rho[src] + rho[dst])
-            active |= (np.bincount(src[inside], minlength=m) > 0) & (speed < creep_speed)
+    speed = points["modulus"](velocity)
+    r_p, r_v = (None, None) if radii is None else radii
+    reaches = reach(speed, a_max, dt) if radii is None else reach(speed, a_max, dt, r_p, r_v)
+    if free is not None:  # a non-cooperative vehicle's reach is its ray's (module docstring)
+        reaches = np.where(free, ray_length(position, reaches, float(d_min)), reaches)
+    search = candidate_pairs if points.dim == 2 else candidate_pairs_d
+    k, l = search(position, reaches, np.arange(m) // n if m > n else None, d_min)
+    src, dst = np.concatenate([k, l]), np.concatenate([l, k])
+    if free is not None:  # a non-cooperative vehicle decides nothing
+        deciding = ~free[src]
+        src, dst = src[deciding], dst[deciding]
+    if owners is not None:  # only the receiver decides in its row; the others are beliefs
+        deciding = np.zeros(m, dtype=bool)
+        deciding[owners] = True
+        src, dst = src[deciding[src]], dst[deciding[src]]
+    if src.size == 0 and ground is None:
+        return result, np.zeros(m, dtype=bool), threats
+    recovering = recovering_pairs(src, dst, position, velocity, d_min, slack, r_p)
+    if not recovering.any():
+        recovering = None
+    steps = braking_steps(speed[src] + a_max[src] * dt, a_max[src], dt)
+    certified = timed_certified if engine == "numpy" else compiled_timed_certified  # the same primitive
+    passes = certified(src, dst, steer[src][:, None], position, velocity, authority, dt, d_min, slack, steps, r_p,
+                       r_v)[:, 0]
+    if at_rest is not None:  # it also passes where it separates (module docstring, "Separating from rest")
+        passes |= separates(src, dst, steer[src])
+    if recovering is not None:
+        rows = np.flatnonzero(recovering)
+        passes[rows] = accepts(rows, steer[src[rows]])
+    fails = ~passes
+    threats = np.bincount(src[fails], minlength=m)
+    active = threats > 0
+    if creep_speed > 0:
+        # The robust law's creep rule, on its own avoid sets (docs/robust-law.md): a vehicle nearly at rest inside one
+        # follows the right-of-way rule even where its own input passes, so that a jam keeps turning.
+        length = PRIMITIVE["corridor_length"](speed, a_max, dt)  # the corridor's, as in shield.robust.stopping
+        rho = uncertainty_radius(speed, a_max, dt)
+        end = points["segment_end"](position, velocity, length)
+        inside = points["segment_distance"](position[src], end[src], position[dst], end[dst]) < (
+            d_min + rho[src] + rho[dst])
+        active |= (np.bincount(src[inside], minlength=m) > 0) & (speed < creep_speed)
     grounding = None  # (M,) bool, the vehicles that recover from the ground, with a ground
     if ground is not None:
         # Every vehicle keeps the ground, threatened or not, as under the stopping certificate (module docstring, "The
