@@ -140,6 +140,18 @@ def test_the_one_call_planar_path_refuses_bad_positions(bad, certificate):
     assert messages[0] == messages[1]
 
 
+@pytest.mark.parametrize("certificate", ["stopping", "timed"])
+@pytest.mark.parametrize("engine", ["numpy", "compiled"])
+def test_a_vertical_speed_limit_is_refused_in_the_plane_by_every_path(engine, certificate):
+    # v_max_z bounds a vertical speed (dim 3): the one-call planar paths take the general path's checks with it, so
+    # that both engines and both certificates refuse it in the plane (until 2026-12-24 the stopping certificate's
+    # one-call path accepted it silently).
+    positions = np.array([[0.0, 0.0], [3.0, 0.0]])
+    with pytest.raises(ValueError, match="v_max_z bounds the vertical speed and needs dim = 3, got dim = 2"):
+        robust_law(positions, np.zeros((2, 2)), np.zeros((2, 2)), d_min=1.0, a_max=1.0, dt=0.1, engine=engine,
+                   certificate=certificate, v_max_z=1.0)
+
+
 def test_the_timed_certificates_compiled_rule_gives_the_numpy_bits():
     # certificate="timed" on the compiled engine runs its whole rule as one compiled pass
     # (shield.robust.compiled.timed_rule: timed_front, then the heading, the candidate table and the choice) on planar

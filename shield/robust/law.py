@@ -157,7 +157,7 @@ def run_law(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         raise ValueError(f"robust law: positions, velocities and nominal_accelerations must have one shape (..., N, D) "
                          f"with D = 2 or 3, got {shape}, {np.shape(velocities)}, {np.shape(nominal_accelerations)}")
     if (dim == 2 and options.engine == "compiled" and options.certificate == "stopping" and options.ground is None
-            and v_max is None and non_cooperative is None and owners is None and blur is None and rho_speed is None
+            and options.v_max_z is None and v_max is None and non_cooperative is None and owners is None and blur is None and rho_speed is None
             and shape[-2] >= 2):
         # The default law's common case (exact states, no speed limit, no non-cooperative vehicles) as one compiled
         # call: the same steps as below, bit for bit (the checks below cannot refuse these options).
