@@ -972,36 +972,11 @@ def _timed_rule(position, velocity, steer, a_max, v_max, free, n, d_min, dt, sla
         a = a_max[i]
         base = steer[i]
         brake[v] = brake_kernel(velocity[i], a, dt)
-        heading = unit_kernel(base, 1e-6 * a)
-        if modulus_kernel(base) <= 1e-6 * a:  # no input: along the velocity, else away from the pairs, else +x
-            if modulus_kernel(velocity[i]) <= 1e-9:
-                push = 0j
-                for p in range(first[v], first[v + 1]):
-                    push += push_kernel(position[i] - position[dst[mine[p]]])
-                heading = complex(1.0, 0.0) if modulus_kernel(push) <= 1e-12 else unit_kernel(push, 1e-12)
-            else:
-                heading = unit_kernel(velocity[i], 1e-9)
-        aim = scaled_kernel(a, heading, rotation)
-        rescuing = False
-        push = 0j  # away from the recovering neighbours
-        for p in range(first[v], first[v + 1]):
-            if recovering[mine[p]]:
-                rescuing = True
-                push += push_kernel(position[i] - position[dst[mine[p]]])
-        if rescuing:
-            aim = base  # least change
-        candidates[v, 0] = aim
-        for c in range(fans):
-            candidates[v, 1 + c] = scaled_kernel(a, heading, fan[c])
-        candidates[v, 1 + fans] = scaled_kernel(0.5, base, 1.0 + 0j)
-        candidates[v, coast] = 0j
-        candidates[v, coast + 1] = brake[v]
-        if rescue:
-            escape = scaled_kernel(a, unit_kernel(push, 1e-300), 1.0 + 0j)
-            candidates[v, coast + 2] = escape if rescuing and not modulus_kernel(push) <= 1e-300 else brake[v]
-        for c in range(columns):
-            candidates[v, c] = limited_kernel(velocity[i], candidates[v, c], v_max[i], a, dt)
-            cost[v, c] = cost_kernel(candidates[v, c], aim)
+        heading = _aim_heading(i, base, a, velocity, position, dst, mine, first[v], first[v + 1])
+        rescuing, push = _escape_push(i, position, dst, mine, recovering, first[v], first[v + 1])
+        aim = base if rescuing else scaled_kernel(a, heading, rotation)  # a recovering vehicle: least change
+        _candidate_row(base, a, velocity[i], v_max[i], heading, aim, fan, brake[v], rescuing, push, columns, dt,
+                       candidates[v], cost[v])
         if keep_moving:
             cost[v, coast] += 2.0 * a
             cost[v, coast + 1] += 2.0 * a
@@ -1338,6 +1313,60 @@ def _closing_plane(i, j, position, velocity, slack, work):  # pragma: no cover -
     return along_kernel(velocity[i], u) < -slack or along_kernel(velocity[j], u) > slack
 
 
+def _aim_heading(i, base, a, velocity, position, dst, mine, lo, hi):  # pragma: no cover - compiled
+    # Vehicle i's right-of-way heading (shield.robust.primitives.right_of_way_heading), planar: its input `base`
+    # (none below 1e-6 a), else its velocity (at rest below 1e-9 m/s), else away from its neighbours
+    # dst[mine[lo:hi]] (in pair order), else +x. Both certificates' planar loops (_law, _timed_rule).
+    heading = unit_kernel(base, 1e-6 * a)
+    if modulus_kernel(base) <= 1e-6 * a:
+        if modulus_kernel(velocity[i]) <= 1e-9:
+            push = 0j
+            for q in range(lo, hi):
+                push += push_kernel(position[i] - position[dst[mine[q]]])
+            heading = complex(1.0, 0.0) if modulus_kernel(push) <= 1e-12 else unit_kernel(push, 1e-12)
+        else:
+            heading = unit_kernel(velocity[i], 1e-9)
+    return heading
+
+
+def _escape_push(i, position, dst, mine, recovering, lo, hi):  # pragma: no cover - compiled
+    # (rescuing, push): whether some pair mine[lo:hi] of vehicle i recovers, and the sum of push_kernel away from those
+    # neighbours, in pair order (shield.robust.primitives.rescue_column, planar).
+    rescuing = False
+    push = 0j
+    for q in range(lo, hi):
+        if recovering[mine[q]]:
+            rescuing = True
+            push += push_kernel(position[i] - position[dst[mine[q]]])
+    return rescuing, push
+
+
+def _candidate_row(base, a, velocity, v_max, heading, aim, fan, brake, rescuing, push, width, dt, candidates,
+                   cost):  # pragma: no cover - compiled
+    # shield.robust.primitives.candidate_table for one vehicle, planar, into candidates[:width] and cost[:width]:
+    # the aim, the fan on the heading, half the input, coasting, braking and, where width is fan.size + 5, the rescue
+    # column (the full-authority escape along `push` where the vehicle is `rescuing` and push is not 0, else
+    # braking); each input as limited_kernel lets the vehicle fly it (v_max < 0: no limit), each cost |input - aim|
+    # (keep_moving's surcharge is the caller's). Both certificates' planar loops (_law, _timed_rule).
+    fans = fan.size
+    candidates[0] = aim
+    for c in range(fans):
+        candidates[1 + c] = scaled_kernel(a, heading, fan[c])
+    candidates[1 + fans] = scaled_kernel(0.5, base, 1.0 + 0j)
+    candidates[2 + fans] = 0j
+    candidates[3 + fans] = brake
+    if width > fans + 4:
+        escapes = rescuing and not modulus_kernel(push) <= 1e-300
+        candidates[4 + fans] = scaled_kernel(a, unit_kernel(push, 1e-300), 1.0 + 0j) if escapes else brake
+    for c in range(width):
+        candidates[c] = limited_kernel(velocity, candidates[c], v_max, a, dt)
+        cost[c] = cost_kernel(candidates[c], aim)
+
+
+for _name in ("_aim_heading", "_escape_push", "_candidate_row"):
+    globals()[_name] = _jit(globals()[_name])
+
+
 def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_moving, creep_speed,
          recover_speed, fan, slack, owners, blur, rho_speed, separate, separate_moving, free):  # pragma: no cover
     # owners, blur, rho_speed: empty arrays for exact states; else shield.robust.law.run_law's
@@ -1454,36 +1483,17 @@ def _law(position, velocity, steer, a_max, v_max, n, d_min, dt, rotation, keep_m
             result[i] = brake
             continue
         base = steer[i]
-        heading = unit_kernel(base, 1e-6 * a)
-        if modulus_kernel(base) <= 1e-6 * a:  # no input: along the velocity, else away from the threats, else +x
-            if modulus_kernel(velocity[i]) <= 1e-9:
-                push = 0j
-                for q in range(first[i], first[i + 1]):
-                    push += push_kernel(position[i] - position[dst[mine[q]]])
-                heading = complex(1.0, 0.0) if modulus_kernel(push) <= 1e-12 else unit_kernel(push, 1e-12)
-            else:
-                heading = unit_kernel(velocity[i], 1e-9)
+        # No input: along the velocity, else away from the threats, else +x.
+        heading = _aim_heading(i, base, a, velocity, position, dst, mine, first[i], first[i + 1])
         desired = scaled_kernel(a, heading, rotation)
-        used = columns - 1
+        push = 0j
         if rescuing:
             # Aim at the nominal input; also escape at full authority from the recovering neighbours.
             desired = base
-            push = 0j
-            for q in range(first[i], first[i + 1]):
-                if recovering[mine[q]]:
-                    push += push_kernel(position[i] - position[dst[mine[q]]])
-            none = modulus_kernel(push) <= 1e-300
-            candidates[columns - 1] = brake if none else scaled_kernel(a, unit_kernel(push, 1e-300), 1.0 + 0j)
-            used = columns
-        candidates[0] = desired
-        for c in range(fan.size):
-            candidates[1 + c] = scaled_kernel(a, heading, fan[c])
-        candidates[1 + fan.size] = scaled_kernel(0.5, base, 1.0 + 0j)
-        candidates[2 + fan.size] = 0j
-        candidates[3 + fan.size] = brake
-        for c in range(used):
-            candidates[c] = limited_kernel(velocity[i], candidates[c], v_max[i], a, dt)
-            cost[c] = cost_kernel(candidates[c], desired)
+            rescuing, push = _escape_push(i, position, dst, mine, recovering, first[i], first[i + 1])
+        used = columns if rescuing else columns - 1
+        _candidate_row(base, a, velocity[i], v_max[i], heading, desired, fan, brake, rescuing, push, used, dt,
+                       candidates, cost)
         # Candidates by cost, ties by column. The cheapest certified one is found first; the certified
         # ones tied with it (tied_kernel) then compete by preferred_kernel.
         _ranked(cost, used, -1, 2 + fan.size, keep_moving, a, order)
