@@ -145,7 +145,7 @@ def other_rows(data: dict, earlier: list[tuple[str, dict]]) -> list[str]:
     cells, source = other_cells(data, earlier)
     if not cells:
         return []
-    lines = ["## The other rows: not run for time", "",
+    lines = ["## The other rows, from other runs", "",
              "Other runs on the same machine (most with --cell-budget) ran the other rows, some for part of the laws "
              "(each run below, with how it ended: stopped for time, the largest cells first, or finished; a later "
              "run's cell replaces an earlier one's, unless the earlier run finished it and the later did not). Per cell of the other rows: the result where a run finished it, "
