@@ -1710,8 +1710,7 @@ def planar_timed_law(positions, velocities, nominal, a_max, n: int, *, d_min: fl
 
     Args:
         positions, velocities, nominal: ``(M, 2)`` float, m, m/s, m/s^2 (``M = B n``); a_max: ``(M,)`` m/s^2.
-        n, d_min, dt, turn, keep_moving, creep_speed, recover_speed, fan, slack, separate, separate_moving,
-            max_steps: as in :func:`timed_rule`.
+        n: vehicles per swarm; the other keywords as in :func:`timed_rule`.
         position_range: m, the largest coordinate magnitude accepted (:data:`shield.robust.options.POSITION_RANGE`).
 
     Returns:
