@@ -726,6 +726,9 @@ class TrainBenchArgs:
     full_curve: bool = cli.arg(False, help="--to-solve: train every arm to --budget even once it is solved, so that "
                                            "its checks are its whole learning curve (the time to solve is still its "
                                            "first solved check's)")
+    folder: str | None = cli.arg(None, metavar="DIR", help="--to-solve: keep the arms' run folders (metrics.csv, "
+                                                           "model.zip, config.json) under DIR/runs/ (an arm's earlier "
+                                                           "run there is overwritten); default: a temporary folder")
 
     def validate(self) -> None:
         cli.check_output_file(self.json, "--json")
@@ -742,6 +745,11 @@ class TrainBenchArgs:
                 raise ValueError("argument --against: not with --to-solve (it times one tree)")
             if self.eval_every > self.budget:
                 raise ValueError(f"argument --eval-every: {self.eval_every} is more than --budget {self.budget}")
+        if self.folder is not None:
+            if not self.to_solve:
+                raise ValueError("argument --folder: only with --to-solve")
+            if Path(self.folder).exists() and not Path(self.folder).is_dir():
+                raise ValueError(f"argument --folder: {self.folder} is not a folder")
         from train.train import TrainArgs
 
         known = {f.name for f in dataclasses.fields(TrainArgs)} - {"run_dir", "seed", "timesteps", "shield", "progress",
@@ -915,7 +923,8 @@ def _run(args, made_by: dict[str, Any]) -> int:
                   f"{row['cpu_us_per_step']:>12.1f}")
     elif isinstance(args, TrainBenchArgs) and args.to_solve:
         rows = bench_to_solve(args.arms, args.budget, args.eval_every, args.seed, args.episodes, args.eval_max_steps,
-                              args.ppo_shape, progress=args.progress, full_curve=args.full_curve, **args.settings)
+                              args.ppo_shape, folder=args.folder, progress=args.progress, full_curve=args.full_curve,
+                              **args.settings)
         first = rows[0]
         print(f"time to solve: under the {SOLVE_LAW} shield, {SOLVE_FRACTION:g} of GoalSeeker's goals "
               f"({first['reference_goals']:.3f}) on {first['episodes']} held-out {SOLVE_SET} starts "

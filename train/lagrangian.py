@@ -21,8 +21,10 @@ of one training copy all start and end together (fixed length), so most rollouts
 mean cost of the episodes that ended is only logged (``episode_cost``).
 
 Logged per rollout to ``metrics.csv`` (:data:`COLUMNS`) and TensorBoard (``safety/...``): lambda, the
-estimate, the episode cost of the episodes that ended, and the cost critic's loss (of the update after
-the previous rollout: the row is written before this rollout's update). The PID state is
+estimate, the episode cost of the episodes that ended, the cost critic's loss (of the update after
+the previous rollout: the row is written before this rollout's update), the cost critic's estimate
+against its targets, the raw advantages' scales and the actor's standard deviation and entropy (those
+that collected the rollout). The PID state is
 an attribute of the model, saved in ``model.zip`` / ``checkpoint.zip``, so a resumed run goes on
 with it.
 """
@@ -39,8 +41,14 @@ from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.utils import obs_as_tensor
 from torch.nn import functional
 
-#: metrics.csv columns added by a PPO-Lagrangian run.
-COLUMNS = ("lagrange_lambda", "cost_estimate", "episode_cost", "cost_value_loss")
+#: metrics.csv columns added by a PPO-Lagrangian run: the multiplier and the cost (lambda, ``J_c``'s estimate, the
+#: mean cost of the episodes that ended, the cost critic's loss), the cost critic's estimate against its targets
+#: (:func:`critic_fit`), the two advantages' raw scales and correlation (:func:`advantage_scales`) and the actor's
+#: spread (:func:`policy_spread`).
+COLUMNS = ("lagrange_lambda", "cost_estimate", "episode_cost", "cost_value_loss",
+           "cost_value_mean", "cost_return_mean", "cost_explained_variance",
+           "reward_advantage_std", "cost_advantage_std", "advantage_correlation",
+           "policy_std", "policy_entropy")
 
 
 def episode_cost_estimate(cost_rate: float, episode_steps: int) -> float:
@@ -49,6 +57,50 @@ def episode_cost_estimate(cost_rate: float, episode_steps: int) -> float:
     Every row of the rollout counts every step, so the estimate exists in rollouts where no episode ended.
     """
     return float(cost_rate) * int(episode_steps)
+
+
+def critic_fit(values: np.ndarray, returns: np.ndarray) -> dict[str, float]:
+    """The cost critic against its targets over a rollout: ``cost_value_mean`` (mean ``V_c``), ``cost_return_mean``
+    (mean GAE return, the discounted cost-to-go it regresses on, steps below d_min) and ``cost_explained_variance``
+    (``1 - Var(returns - values) / Var(returns)``: 1 a perfect fit, 0 no better than the mean, NaN when the returns
+    do not vary).
+
+    Args:
+        values, returns: same-shape arrays (any shape).
+    """
+    values, returns = np.asarray(values, dtype=float).ravel(), np.asarray(returns, dtype=float).ravel()
+    spread = float(np.var(returns))
+    explained = float("nan") if spread == 0.0 else 1.0 - float(np.var(returns - values)) / spread
+    return {"cost_value_mean": float(values.mean()), "cost_return_mean": float(returns.mean()),
+            "cost_explained_variance": explained}
+
+
+def advantage_scales(reward_advantages: np.ndarray, cost_advantages: np.ndarray) -> dict[str, float]:
+    """The raw advantages of a rollout before :func:`combine_advantages`: ``reward_advantage_std`` (reward units),
+    ``cost_advantage_std`` (steps below d_min) and ``advantage_correlation`` (Pearson's, NaN when either is
+    constant; positive: the actions that gain reward also gain cost).
+
+    Args:
+        reward_advantages, cost_advantages: same-shape arrays (any shape).
+    """
+    reward, cost = np.asarray(reward_advantages, dtype=float).ravel(), np.asarray(cost_advantages, dtype=float).ravel()
+    reward_std, cost_std = float(reward.std()), float(cost.std())
+    correlation = (float("nan") if reward_std == 0.0 or cost_std == 0.0 else
+                   float(np.mean((reward - reward.mean()) * (cost - cost.mean())) / (reward_std * cost_std)))
+    return {"reward_advantage_std": reward_std, "cost_advantage_std": cost_std, "advantage_correlation": correlation}
+
+
+def policy_spread(policy) -> dict[str, float]:
+    """The actor's exploration: ``policy_std`` (mean of the diagonal Gaussian's standard deviations, action units:
+    m/s^2 before clipping) and ``policy_entropy`` (its differential entropy per agent-step, nats, summed over the
+    action's components); NaN for a policy without SB3's state-independent ``log_std``."""
+    log_std = getattr(policy, "log_std", None)
+    if log_std is None:
+        return {"policy_std": float("nan"), "policy_entropy": float("nan")}
+    with th.no_grad():
+        std = th.exp(log_std.detach().float())
+        entropy = th.distributions.Normal(th.zeros_like(std), std).entropy().sum()
+    return {"policy_std": float(std.mean()), "policy_entropy": float(entropy)}
 
 
 def dual_ascent(multiplier: float, mean_cost: float, limit: float, lr: float) -> float:
@@ -266,11 +318,14 @@ class LagrangianPPO(PPO):
                                                   dones=np.asarray(self._last_episode_starts))
         estimate = episode_cost_estimate(float(self.step_costs.mean()), self.episode_steps)
         multiplier = self.multiplier.update(estimate, self.cost_limit)
+        diagnostics = {**critic_fit(cost_buffer.values, cost_buffer.returns),
+                       **advantage_scales(buffer.advantages, cost_buffer.advantages), **policy_spread(self.policy)}
         buffer.advantages[:] = combine_advantages(buffer.advantages, cost_buffer.advantages, multiplier)
         episode_cost = float(np.mean(self.finished_costs)) if self.finished_costs else float("nan")
         self.lagrangian_stats = {"lagrange_lambda": multiplier, "cost_estimate": estimate,
                                  "episode_cost": episode_cost,
-                                 "cost_value_loss": self.lagrangian_stats.get("cost_value_loss", float("nan"))}
+                                 "cost_value_loss": self.lagrangian_stats.get("cost_value_loss", float("nan")),
+                                 **diagnostics}
         for key, value in self.lagrangian_stats.items():
             self.logger.record(f"safety/{key}", value)
 
