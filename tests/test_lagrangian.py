@@ -8,7 +8,7 @@ import csv
 import numpy as np
 import pytest
 
-from train.lagrangian import PIDLagrangian, combine_advantages, dual_ascent
+from train.lagrangian import PIDLagrangian, advantage_scales, combine_advantages, critic_fit, dual_ascent, policy_spread
 
 
 def test_dual_ascent_by_hand():
@@ -65,6 +65,38 @@ def test_combined_advantages_by_hand():
     np.testing.assert_allclose(combine_advantages(reward, np.zeros(2), 5.0), [-1 / 6, 1 / 6], atol=1e-6)  # no cost
 
 
+def test_critic_fit_by_hand():
+    fit = critic_fit(np.array([[1.0, 1.0], [3.0, 3.0]]), np.array([[0.0, 2.0], [2.0, 4.0]]))
+    assert fit["cost_value_mean"] == pytest.approx(2.0) and fit["cost_return_mean"] == pytest.approx(2.0)
+    # returns - values = [-1, 1, -1, 1]: variance 1; returns' variance 2
+    assert fit["cost_explained_variance"] == pytest.approx(0.5)
+    assert critic_fit(np.array([1.0, 2.0]), np.array([1.0, 2.0]))["cost_explained_variance"] == pytest.approx(1.0)
+    assert np.isnan(critic_fit(np.array([1.0, 2.0]), np.array([0.0, 0.0]))["cost_explained_variance"])
+
+
+def test_advantage_scales_by_hand():
+    scales = advantage_scales(np.array([1.0, 3.0, 5.0, 7.0]), np.array([0.0, 0.0, 0.0, 4.0]))
+    assert scales["reward_advantage_std"] == pytest.approx(np.sqrt(5.0))
+    assert scales["cost_advantage_std"] == pytest.approx(np.sqrt(3.0))
+    # covariance: mean((r - 4)(c - 1)) = (3 + 1 - 1 + 9) / 4 = 3
+    assert scales["advantage_correlation"] == pytest.approx(3.0 / (np.sqrt(5.0) * np.sqrt(3.0)))
+    assert advantage_scales(np.array([1.0, 2.0]), -np.array([1.0, 2.0]))["advantage_correlation"] == pytest.approx(-1.0)
+    assert np.isnan(advantage_scales(np.array([1.0, 2.0]), np.zeros(2))["advantage_correlation"])
+
+
+def test_policy_spread_by_hand():
+    import torch
+
+    class Gaussian:
+        log_std = torch.log(torch.tensor([1.0, 2.0]))
+
+    spread = policy_spread(Gaussian())
+    assert spread["policy_std"] == pytest.approx(1.5)
+    # a normal's entropy: 0.5 log(2 pi e sigma^2), summed over the two components
+    assert spread["policy_entropy"] == pytest.approx(np.log(2 * np.pi * np.e) + np.log(2.0), rel=1e-6)
+    assert np.isnan(policy_spread(object())["policy_std"])
+
+
 def _small_args(tmp_path, **overrides):
     from train.train import TrainArgs
 
@@ -116,6 +148,11 @@ def test_ppo_lagrangian_run_logs_and_saves_its_multiplier(tmp_path):
     assert lambdas == sorted(lambdas) and min(lambdas) >= 0
     assert (lambdas[-1] > 0) == (sum(estimates) > 0)
     assert lambdas[-1] == pytest.approx(0.5 * sum(estimates))  # dual ascent with step 0.5 against limit 0
+    for column in ("cost_value_mean", "cost_return_mean", "reward_advantage_std", "cost_advantage_std",
+                   "policy_std", "policy_entropy"):
+        assert all(np.isfinite(float(row[column])) for row in rows), column
+    assert float(rows[0]["policy_std"]) == pytest.approx(np.exp(-0.5))  # ca-train's --log-std-init -0.5 (first rollout)
+    assert all(float(row["reward_advantage_std"]) > 0 for row in rows)
     model_path = tmp_path / "run" / "model.zip"
     loaded = LagrangianPPO.load(str(model_path), device="cpu")
     assert loaded.multiplier.multiplier == pytest.approx(lambdas[-1])  # a resumed run goes on from it

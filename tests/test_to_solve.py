@@ -56,6 +56,14 @@ def test_bad_to_solve_flags_exit_2_naming_the_flag(flags, flag, capsys):
     assert stop.value.code == 2 and flag in capsys.readouterr().err
 
 
+def test_folder_needs_to_solve_and_a_folder(tmp_path, capsys):
+    for flags in (["--folder", str(tmp_path)], ["--to-solve", "--folder", str(tmp_path / "file")]):
+        (tmp_path / "file").write_text("")
+        with pytest.raises(SystemExit) as stop:
+            bench.main(["train", *flags])
+        assert stop.value.code == 2 and "--folder" in capsys.readouterr().err
+
+
 TINY = dict(n_envs=1, n_steps=8, scenarios="random", n_agents=[3], batch_size=8, n_epochs=1)
 
 
