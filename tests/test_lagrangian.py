@@ -97,6 +97,27 @@ def test_policy_spread_by_hand():
     assert np.isnan(policy_spread(object())["policy_std"])
 
 
+def test_cost_critic_data_pairs_each_observation_with_its_own_return():
+    from gymnasium import spaces
+    from stable_baselines3.common.buffers import RolloutBuffer
+
+    from train.lagrangian import cost_critic_data
+
+    n_steps, n_envs = 3, 2
+    box = spaces.Box(-np.inf, np.inf, shape=(1,), dtype=np.float32)
+    rollout, costs = (RolloutBuffer(n_steps, box, box, device="cpu", n_envs=n_envs) for _ in range(2))
+    tag = (10.0 * np.arange(n_steps)[:, None] + np.arange(n_envs)[None, :]).astype(np.float32)  # 10 t + e
+    rollout.observations[:] = tag[..., None]
+    costs.returns[:] = tag
+    rollout.full = True
+    observations, targets = cost_critic_data(rollout, costs)
+    np.testing.assert_array_equal(observations[:, 0], targets)  # before PPO's update: (n_steps, n_envs)
+    next(rollout.get(batch_size=2))  # PPO's update: the rollout buffer is now env-major, (n_envs * n_steps, 1)
+    observations, targets = cost_critic_data(rollout, costs)
+    np.testing.assert_array_equal(observations[:, 0], [0, 10, 20, 1, 11, 21])
+    np.testing.assert_array_equal(observations[:, 0], targets)
+
+
 def _small_args(tmp_path, **overrides):
     from train.train import TrainArgs
 

@@ -199,6 +199,25 @@ def combine_advantages(reward_advantages: np.ndarray, cost_advantages: np.ndarra
     return (reward - multiplier * cost) / (1.0 + multiplier)
 
 
+def cost_critic_data(rollout_buffer: RolloutBuffer, cost_buffer: RolloutBuffer) -> tuple[np.ndarray, np.ndarray]:
+    """The cost critic's regression data: each observation of the rollout and its own cost return.
+
+    ``cost_buffer`` keeps the rollout's ``(n_steps, n_envs)`` layout; PPO's update (SB3's
+    :meth:`RolloutBuffer.get`) turns ``rollout_buffer``'s arrays into ``(n_envs * n_steps, ...)``, env-major
+    (``swap_and_flatten``). The returns are laid out as the observations are, so that row ``i`` of both is one
+    agent-step. (Before 2026-12-24 the step-major returns met env-major observations after the update: the critic
+    regressed on another step's target and learned only the mean, docs/lagrangian.md.)
+
+    Returns:
+        observations ``(M, D)`` and cost returns ``(M,)``, ``M = n_steps * n_envs``, row for row.
+    """
+    observations = rollout_buffer.observations
+    returns = cost_buffer.returns
+    if rollout_buffer.generator_ready:  # flattened env-major by get()
+        returns = RolloutBuffer.swap_and_flatten(returns)
+    return observations.reshape(-1, observations.shape[-1]), np.asarray(returns).reshape(-1)
+
+
 class _CostTap:
     """Stands between SB3's ``collect_rollouts`` and the run's callback: records each step's cost and the
     terminal observations of truncated episodes (for the cost critic's bootstrap), and runs the
@@ -339,8 +358,7 @@ class LagrangianPPO(PPO):
     def train_cost_critic(self) -> float:
         """``n_epochs`` passes of minibatch regression of ``V_c`` on the rollout's cost returns; returns the mean
         loss. Only the cost critic's parameters receive gradients, so only they move."""
-        observations = self.rollout_buffer.observations.reshape(-1, self.rollout_buffer.observations.shape[-1])
-        targets = self.cost_buffer.returns.reshape(-1)
+        observations, targets = cost_critic_data(self.rollout_buffer, self.cost_buffer)
         size = len(targets)
         losses = []
         for _ in range(self.n_epochs):

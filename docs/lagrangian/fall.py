@@ -1,0 +1,175 @@
+"""Why PPO-Lagrangian fell after its peak (docs/lagrangian.md, "Why it fell after its peak").
+
+``run`` trains the ``ppo-lagrangian`` arm exactly as ``ca-bench train --to-solve --arms ppo-lagrangian --full-curve``
+does (``train.bench.bench_to_solve``: ca-compare's mix, the fast PPO shape, a check under the robust shield on the 16
+held-out random-8 starts after every ``--eval-every`` chunk) and keeps the run folder (its ``metrics.csv``: lambda,
+the cost, the cost critic's fit, the advantages' scales and the actor's std per rollout). Two flags put back, for
+the diagnosis only, what the code did when the fall was seen (2026-12-24, commits 0453dbc / 28da39d):
+
+* ``--old-seeding``: every chunk's ``--resume`` reseeds its envs with the run's seed (before f43eaa3), so every
+  chunk starts on the same starts (``train.train.resume_seed`` replaced by ``seed``);
+* ``--old-pairing``: the cost critic regresses on step-major returns against the env-major observations PPO's
+  update leaves in the rollout buffer (before the fix of ``train.lagrangian.cost_critic_data``), so row ``i``
+  pairs one agent-step's observation with another's target.
+
+``plot`` draws lambda, the cost estimate, the training and held-out goals, the cost critic's explained variance,
+the actor's std and the weight ``1 / (1 + lambda)`` of the reward advantage against agent-steps for one or more
+runs; ``table`` prints, per check, the held-out goals and the means of the rollouts of the chunk before it.
+
+Usage, from the repository root (``PYTHONPATH=$PWD``):
+
+    python docs/lagrangian/fall.py run results/lagfall/old --old-seeding --old-pairing --budget 2000000
+    python docs/lagrangian/fall.py plot LABEL=results/lagfall/old ... --out docs/lagrangian/fall.png
+    python docs/lagrangian/fall.py table LABEL=results/lagfall/old ... --json docs/lagrangian/fall.json
+"""
+import argparse
+import csv
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from train import bench, cli, lagrangian
+from train import train as train_module
+from train.provenance import provenance
+
+RUN = "runs/train-none-lagrangian-seed0"  # bench_to_solve's run folder of the arm, seed 0, under its folder
+#: metrics.csv columns averaged over each chunk by ``table``.
+CHUNK_COLUMNS = ("lagrange_lambda", "cost_estimate", "episode_cost", "goals_reached", "ep_return_mean",
+                 "cost_explained_variance", "cost_value_mean", "cost_return_mean", "reward_advantage_std",
+                 "cost_advantage_std", "advantage_correlation", "policy_std", "policy_entropy")
+
+
+def old_pairing(rollout_buffer, cost_buffer):
+    """The cost critic's data as it was before the fix: returns step-major whatever the observations' layout."""
+    observations = rollout_buffer.observations
+    return observations.reshape(-1, observations.shape[-1]), np.asarray(cost_buffer.returns).reshape(-1)
+
+
+def run(args) -> None:
+    if args.old_seeding:
+        train_module.resume_seed = lambda seed, trained: int(seed)
+    if args.old_pairing:
+        lagrangian.cost_critic_data = old_pairing
+    made_by = provenance(sys.argv, prog="python docs/lagrangian/fall.py")
+    rows = bench.bench_to_solve(["ppo-lagrangian"], args.budget, args.eval_every, args.seed, args.episodes,
+                                folder=str(args.out), progress=True, full_curve=True)
+    out = {"old_seeding": args.old_seeding, "old_pairing": args.old_pairing, "rows": rows, "provenance": made_by}
+    cli.atomic_write_text(Path(args.out) / "solve.json", json.dumps(out, indent=2))
+
+
+def load(spec: str) -> tuple[str, list[dict], list[dict]]:
+    """``LABEL=FOLDER`` -> label, the run's metrics.csv rows (floats) and its checks."""
+    label, _, folder = spec.partition("=")
+    folder = Path(folder or label)
+    with (folder / RUN / "metrics.csv").open() as handle:
+        rows = [{k: float(v) if v not in ("", None) else math.nan for k, v in row.items()} for row in csv.DictReader(handle)]
+    checks = json.loads((folder / "solve.json").read_text())["rows"][0]["checks"]
+    return label, rows, checks
+
+
+def series(rows: list[dict], column: str) -> tuple[np.ndarray, np.ndarray]:
+    steps = np.array([r["timesteps"] for r in rows])
+    return steps, np.array([r.get(column, math.nan) for r in rows])
+
+
+def smooth(values: np.ndarray, width: int = 8) -> np.ndarray:
+    """Trailing mean over ``width`` rollouts (NaNs skipped): the cost estimate swings with the episodes' phase."""
+    out = np.full(len(values), math.nan)
+    for i in range(len(values)):
+        window = values[max(0, i - width + 1):i + 1]
+        window = window[np.isfinite(window)]
+        if len(window):
+            out[i] = window.mean()
+    return out
+
+
+def plot(args) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = [load(spec) for spec in args.runs]
+    fig, axes = plt.subplots(3, 2, figsize=(12, 10), sharex=True)
+    panels = [("lagrange_lambda", "lambda", False), ("cost_estimate", "J_c estimate (8-rollout mean), limit 5", True),
+              (None, "goals: held-out checks (lines), training episodes (dots)", False),
+              ("cost_explained_variance", "cost critic: explained variance (8-rollout mean)", True),
+              ("policy_std", "actor std (m/s^2)", False), ("weight", "weight of A_r: 1 / (1 + lambda)", False)]
+    for ax, (column, title, smoothed) in zip(axes.flat, panels):
+        for k, (label, rows, checks) in enumerate(runs):
+            color = f"C{k}"
+            if column is None:
+                ax.plot([c["agent_steps"] for c in checks], [c["goals"] for c in checks], "-o", color=color, label=label)
+                steps, goals = series(rows, "goals_reached")
+                ax.plot(steps, goals, ".", color=color, alpha=0.4)
+                continue
+            if column == "weight":
+                steps, values = series(rows, "lagrange_lambda")
+                values = 1.0 / (1.0 + values)
+            else:
+                steps, values = series(rows, column)
+            ax.plot(steps, smooth(values) if smoothed else values, color=color, label=label)
+        if column == "cost_estimate":
+            ax.axhline(5.0, color="k", lw=0.8, ls="--")
+        ax.set_title(title, fontsize=10)
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=8)
+    for ax in axes[-1]:
+        ax.set_xlabel("agent-steps")
+    fig.suptitle("ppo-lagrangian, ca-bench train --to-solve --full-curve, seed 0", fontsize=11)
+    fig.tight_layout()
+    with cli.atomic_path(args.out) as temporary:
+        fig.savefig(temporary, dpi=90)
+    plt.close(fig)
+
+
+def table(args) -> None:
+    out = {"runs": {}, "provenance": provenance(sys.argv, prog="python docs/lagrangian/fall.py")}
+    for spec in args.runs:
+        label, rows, checks = load(spec)
+        print(f"\n{label}\n| agent-steps | held-out goals | " + " | ".join(CHUNK_COLUMNS) + " |")
+        print("|---" * (len(CHUNK_COLUMNS) + 2) + "|")
+        lines, start = [], 0
+        for check in checks:
+            chunk = [r for r in rows if start < r["timesteps"] <= check["agent_steps"]]
+            start = check["agent_steps"]
+            means = {}
+            for column in CHUNK_COLUMNS:
+                values = np.array([r.get(column, math.nan) for r in chunk])
+                values = values[np.isfinite(values)]
+                means[column] = float(values.mean()) if len(values) else math.nan
+            lines.append({"agent_steps": check["agent_steps"], "heldout_goals": check["goals"], **means})
+            print(f"| {check['agent_steps']:,} | {check['goals']:.3f} | "
+                  + " | ".join(f"{means[c]:.3g}" for c in CHUNK_COLUMNS) + " |")
+        out["runs"][label] = lines
+    if args.json:
+        cli.atomic_write_text(args.json, json.dumps(out, indent=2))
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="fall.py", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run")
+    r.add_argument("out", type=Path)
+    r.add_argument("--old-seeding", action="store_true")
+    r.add_argument("--old-pairing", action="store_true")
+    r.add_argument("--budget", type=int, default=2_000_000)
+    r.add_argument("--eval-every", type=int, default=200_000)
+    r.add_argument("--episodes", type=int, default=16)
+    r.add_argument("--seed", type=int, default=0)
+    p = sub.add_parser("plot")
+    p.add_argument("runs", nargs="+")
+    p.add_argument("--out", required=True)
+    t = sub.add_parser("table")
+    t.add_argument("runs", nargs="+")
+    t.add_argument("--json")
+    args = parser.parse_args(argv)
+    {"run": run, "plot": plot, "table": table}[args.command](args)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
