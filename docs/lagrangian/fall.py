@@ -7,10 +7,12 @@ the cost, the cost critic's fit, the advantages' scales and the actor's std per 
 the diagnosis only, what the code did when the fall was seen (2026-12-24, commits 0453dbc / 28da39d):
 
 * ``--old-seeding``: every chunk's ``--resume`` reseeds its envs with the run's seed (before f43eaa3), so every
-  chunk starts on the same starts (``train.train.resume_seed`` replaced by ``seed``);
+  chunk starts on the same starts (``train.train.resume_seed`` replaced by its old ``seed * 100000 + 7``);
 * ``--old-pairing``: the cost critic regresses on step-major returns against the env-major observations PPO's
   update leaves in the rollout buffer (before the fix of ``train.lagrangian.cost_critic_data``), so row ``i``
   pairs one agent-step's observation with another's target.
+
+(``ca-bench train --to-solve ... --folder F --json F/solve.json`` makes a folder ``plot`` and ``table`` read as well.)
 
 ``plot`` draws lambda, the cost estimate, the training and held-out goals, the cost critic's explained variance,
 the actor's std and the weight ``1 / (1 + lambda)`` of the reward advantage against agent-steps for one or more
@@ -50,7 +52,7 @@ def old_pairing(rollout_buffer, cost_buffer):
 
 def run(args) -> None:
     if args.old_seeding:
-        train_module.resume_seed = lambda seed, trained: int(seed)
+        train_module.resume_seed = lambda seed, trained: int(seed) * 100_000 + 7  # as before f43eaa3
     if args.old_pairing:
         lagrangian.cost_critic_data = old_pairing
     made_by = provenance(sys.argv, prog="python docs/lagrangian/fall.py")
@@ -66,7 +68,8 @@ def load(spec: str) -> tuple[str, list[dict], list[dict]]:
     folder = Path(folder or label)
     with (folder / RUN / "metrics.csv").open() as handle:
         rows = [{k: float(v) if v not in ("", None) else math.nan for k, v in row.items()} for row in csv.DictReader(handle)]
-    checks = json.loads((folder / "solve.json").read_text())["rows"][0]["checks"]
+    data = json.loads((folder / "solve.json").read_text())  # run's, or ca-bench's own JSON (a list of rows)
+    checks = (data["rows"] if isinstance(data, dict) else data)[0]["checks"]
     return label, rows, checks
 
 
