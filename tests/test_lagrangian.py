@@ -42,6 +42,26 @@ def test_pid_derivative_term_resists_a_rising_cost_and_lambda_is_bounded():
     assert capped.update(100.0, 0.0) == 3.0
 
 
+def test_pid_integral_does_not_wind_up_beyond_the_cap():
+    pid = PIDLagrangian(kp=0.0, ki=1.0, kd=0.0, max_multiplier=3.0)
+    assert pid.update(100.0, 0.0) == 3.0 and pid.integral == 3.0  # not 100: held at the cap (anti-windup)
+    assert pid.update(0.0, 1.0) == pytest.approx(2.0)  # below the limit: falls at once, 3 - 1 (unclamped: 99 -> 3)
+    assert pid.update(0.0, 1.0) == pytest.approx(1.0)
+    held = PIDLagrangian(kp=0.0, ki=0.0, kd=0.0, initial=5.0, max_multiplier=1.0)
+    assert held.multiplier == 1.0 and held.integral == 1.0
+
+
+def test_ca_train_caps_lambda_by_default(tmp_path):
+    from train.lagrangian import pid_from_args
+    from train.train import LAGRANGE_MAX
+
+    assert LAGRANGE_MAX == 1.0
+    assert pid_from_args(_small_args(tmp_path)).max_multiplier == 1.0
+    assert pid_from_args(_small_args(tmp_path, lagrange_max=4.0)).max_multiplier == 4.0
+    with pytest.raises(ValueError, match="--lagrange-max"):
+        _small_args(tmp_path, lagrange_max=0.0).validate()
+
+
 @pytest.mark.parametrize("kwargs", [{"kp": -1.0}, {"ki": float("nan")}, {"kd": float("inf")}, {"d_delay": 0},
                                     {"alpha_p": 1.0}, {"max_multiplier": 0.0}, {"initial": -0.1}])
 def test_pid_refuses_bad_settings(kwargs):
@@ -157,9 +177,9 @@ def test_ppo_lagrangian_run_logs_and_saves_its_multiplier(tmp_path):
     from train.lagrangian import COLUMNS, LagrangianPPO
     from train.train import train
 
-    # limit 0 and only the integral gain: lambda never falls, and rises once a cost is seen
+    # limit 0 and only the integral gain, no cap in reach: lambda never falls, and rises once a cost is seen
     args = _small_args(tmp_path, cost_limit=0.0, lagrange_lr=0.5, lagrange_kp=0.0, lagrange_kd=0.0, max_steps=30,
-                       n_agents=[6])
+                       n_agents=[6], lagrange_max=1e6)
     train(args)
     with (tmp_path / "run" / "metrics.csv").open() as handle:
         rows = list(csv.DictReader(handle))

@@ -14,7 +14,7 @@ pytest.importorskip("torchrl")
 from ca_env import EnvConfig  # noqa: E402
 from train import mappo  # noqa: E402
 from train.rollout import rollout  # noqa: E402
-from train.train import TrainArgs, main, train  # noqa: E402
+from train.train import LAGRANGE_MAX, TrainArgs, main, train  # noqa: E402
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning", "ignore::DeprecationWarning")
 
@@ -161,7 +161,8 @@ def test_mappo_lagrangian_writes_its_cost_critic_and_multiplier(tmp_path):
     assert {"lagrange_lambda", "cost_estimate", "cost_value_loss"} <= set(row)
     # The estimate is the rollout's cost rate times the episode length, and lambda one dual-ascent step on it.
     assert float(row["cost_estimate"]) == pytest.approx(float(row["cost_rate"]) * 5)
-    assert float(row["lagrange_lambda"]) == pytest.approx(0.5 * float(row["cost_estimate"]))
+    # (held at ca-train's default cap, train.train.LAGRANGE_MAX)
+    assert float(row["lagrange_lambda"]) == pytest.approx(min(0.5 * float(row["cost_estimate"]), LAGRANGE_MAX))
     assert np.isfinite(float(row["cost_value_loss"]))
     assert mappo.load_policy(run / "model.pt").act_array(np.zeros((1, 3, D), dtype=np.float32)).shape == (1, 3, 2)
 
@@ -215,7 +216,7 @@ def test_mappo_lagrangian_learns_and_lambda_follows_the_cost(tmp_path):
     rows = rows_of(tmp_path / "run")
     multiplier = 0.0
     for row in rows:
-        multiplier = dual_ascent(multiplier, float(row["cost_estimate"]), 0.5, 0.05)
+        multiplier = min(dual_ascent(multiplier, float(row["cost_estimate"]), 0.5, 0.05), LAGRANGE_MAX)  # the cap
         assert float(row["lagrange_lambda"]) == pytest.approx(multiplier, abs=1e-9)
     lambdas = [float(row["lagrange_lambda"]) for row in rows]
     assert max(lambdas) > 0.0  # the cost went over the limit and lambda rose with it

@@ -524,7 +524,7 @@ def _comparable(args: dict[str, Any]) -> dict[str, Any]:
 
     out = {k: v for k, v in json.loads(json.dumps(args)).items() if k not in NOT_TRAINING_ARGS}
     if out.get("algo", "ppo") not in LAGRANGIAN_ALGOS:  # the multiplier's gains change no training without it
-        for key in ("lagrange_lr", "lagrange_kp", "lagrange_kd"):
+        for key in ("lagrange_lr", "lagrange_kp", "lagrange_kd", "lagrange_max"):
             out.pop(key, None)
     if "n_agents" in out:
         try:

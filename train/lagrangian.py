@@ -114,21 +114,25 @@ class PIDLagrangian:
 
     With ``delta = J_c - limit`` at update ``k``::
 
-        I      <- max(0, I + ki * delta)                       (dual ascent, :func:`dual_ascent`)
+        I      <- min(max_multiplier, max(0, I + ki * delta))   (dual ascent, :func:`dual_ascent`; anti-windup)
         P       = EMA_alpha_p(delta)
         D       = max(0, EMA_alpha_d(J_c) - EMA_alpha_d(J_c) d_delay updates ago)
         lambda  = clip(kp * P + I + kd * D, 0, max_multiplier)
 
     The integral term raises lambda for as long as the cost is over the limit; the proportional
     term answers at once and falls back when the cost does (no overshoot by accumulated integral);
-    the derivative term resists a rising cost. Units: lambda is reward per unit of cost; gains per
-    unit of episode cost over the limit.
+    the derivative term resists a rising cost. The integral is held within ``[0, max_multiplier]``
+    (anti-windup, as OmniSafe's CPPOPID clamps it under ``diff_norm``): while lambda sits at its cap the
+    integral does not wind up beyond it, so lambda falls as soon as the cost comes under the limit.
+    Units: lambda is the weight of the standardised cost advantage against the reward's
+    (:func:`combine_advantages`); gains per unit of episode cost over the limit.
 
     Attributes:
         kp, ki, kd: the gains (>= 0, finite).
         d_delay: updates between the two smoothed costs of the derivative term (>= 1).
         alpha_p, alpha_d: EMA factors of the proportional error and of the cost, in [0, 1).
-        max_multiplier: upper bound on lambda (> 0).
+        max_multiplier: upper bound on lambda and on the integral (> 0; ``ca-train --lagrange-max``,
+            default :data:`train.train.LAGRANGE_MAX`).
         initial: lambda (and the integral) at the start (>= 0).
     """
 
@@ -160,7 +164,7 @@ class PIDLagrangian:
         if not (isinstance(self.max_multiplier, (int, float)) and np.isfinite(self.max_multiplier)
                 and self.max_multiplier > 0):
             raise ValueError(f"max_multiplier must be a finite number > 0, got {self.max_multiplier!r}")
-        self.integral = float(self.initial)
+        self.integral = min(float(self.initial), float(self.max_multiplier))
         self.multiplier = min(float(self.initial), float(self.max_multiplier))
         self.history = [0.0]
 
@@ -173,7 +177,7 @@ class PIDLagrangian:
         if not (np.isfinite(cost) and np.isfinite(limit)):
             raise ValueError(f"cost and limit must be finite, got cost={cost!r}, limit={limit!r}")
         delta = float(cost) - float(limit)
-        self.integral = dual_ascent(self.integral, float(cost), float(limit), self.ki)
+        self.integral = min(dual_ascent(self.integral, float(cost), float(limit), self.ki), self.max_multiplier)
         self.smoothed_error = self.alpha_p * self.smoothed_error + (1.0 - self.alpha_p) * delta
         self.smoothed_cost = self.alpha_d * self.smoothed_cost + (1.0 - self.alpha_d) * float(cost)
         derivative = max(0.0, self.smoothed_cost - self.history[0])
@@ -379,7 +383,8 @@ class LagrangianPPO(PPO):
 
 def pid_from_args(args) -> PIDLagrangian:
     """The :class:`PIDLagrangian` of a :class:`train.train.TrainArgs` (its ``lagrange_*`` fields)."""
-    return PIDLagrangian(kp=args.lagrange_kp, ki=args.lagrange_lr, kd=args.lagrange_kd)
+    return PIDLagrangian(kp=args.lagrange_kp, ki=args.lagrange_lr, kd=args.lagrange_kd,
+                         max_multiplier=args.lagrange_max)
 
 
 def stats_callback(metrics_logger):

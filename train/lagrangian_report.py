@@ -159,7 +159,7 @@ def figures(runs: list[tuple[str, Path]], out: Path) -> list[Path]:
 
 def summarise(runs: list[tuple[str, Path]], evals: Sequence[str]) -> list[dict[str, Any]]:
     """Per run: label, folder, the arguments that matter, the last lambda and each evaluation's metrics."""
-    keys = ("algo", "cost_limit", "lagrange_lr", "lagrange_kp", "lagrange_kd", "timesteps", "seed")
+    keys = ("algo", "cost_limit", "lagrange_lr", "lagrange_kp", "lagrange_kd", "lagrange_max", "timesteps", "seed")
     records = []
     for label, folder in runs:
         rows = read_metrics(folder)

@@ -89,6 +89,11 @@ COST_LIMIT = 5.0
 LAGRANGE_KI = 0.001
 LAGRANGE_KP = 0.01
 LAGRANGE_KD = 0.01
+#: The multiplier's cap (``--lagrange-max``): lambda, and the PID's integral (anti-windup), stay in [0, 1], so the
+#: cost's standardised advantage never weighs more than the reward's ((A_r - lambda A_c) / (1 + lambda): at most
+#: half each). Without it (the cap was 100) a limit the training mix does not reach raised lambda without end and
+#: the policy traded goals for cost (docs/lagrangian.md, "Why it fell after its peak").
+LAGRANGE_MAX = 1.0
 #: Randomised starts of the training distribution (and of its held-out evaluation).
 TRAIN_SCENARIO_PARAMS = {
     "random": {},
@@ -137,6 +142,9 @@ class TrainArgs:
                                   "dual ascent)")
     lagrange_kd: float = arg(LAGRANGE_KD, type=cli.non_negative_float, metavar="KD",
                              help="--algo *-lagrangian: the PID's derivative gain")
+    lagrange_max: float = arg(LAGRANGE_MAX, type=cli.positive_float, metavar="LAMBDA_MAX",
+                              help="--algo *-lagrangian: the cap on lambda and on the PID's integral (anti-windup); "
+                                   "1: the cost never weighs more than the reward")
     scenarios: str = arg("random,antipodal", help="comma-separated training mix")
     n_agents: list[int] = cli.n_agents_arg([4, 6, 8], help="comma-separated swarm sizes of the mix")
     # The PPO shape: these defaults learned more goals on antipodal N = 8 than the faster FAST_SHAPE (above).
@@ -210,6 +218,7 @@ class TrainArgs:
             ("learning_rate", 0.0, True, None), ("clip_range", 0.0, True, None), ("ent_coef", 0.0, False, None),
             ("gamma", 0.0, True, 1.0), ("gae_lambda", 0.0, True, 1.0), ("log_std_init", None, False, None),
             ("lagrange_lr", 0.0, False, None), ("lagrange_kp", 0.0, False, None), ("lagrange_kd", 0.0, False, None),
+            ("lagrange_max", 0.0, True, None),
         ):
             cli.check_finite(getattr(self, name), cli.field_flag(TrainArgs, name), minimum=minimum, min_open=min_open,
                              maximum=maximum)
