@@ -37,9 +37,9 @@ from train import bench, cli, lagrangian
 from train import train as train_module
 from train.provenance import provenance
 
-RUN = "runs/train-none-lagrangian-seed0"  # bench_to_solve's run folder of the arm, seed 0, under its folder
 #: metrics.csv columns averaged over each chunk by ``table``.
 CHUNK_COLUMNS = ("lagrange_lambda", "cost_estimate", "episode_cost", "goals_reached", "ep_return_mean",
+                 "violations_per_1000_agent_steps",
                  "cost_explained_variance", "cost_value_mean", "cost_return_mean", "reward_advantage_std",
                  "cost_advantage_std", "advantage_correlation", "policy_std", "policy_entropy")
 
@@ -64,9 +64,10 @@ def run(args) -> None:
 
 def load(spec: str) -> tuple[str, list[dict], list[dict]]:
     """``LABEL=FOLDER`` -> label, the run's metrics.csv rows (floats) and its checks."""
-    label, _, folder = spec.partition("=")
+    label, _, folder = spec.partition("=")  # (an unshielded PPO folder too: its Lagrangian columns are NaN)
     folder = Path(folder or label)
-    with (folder / RUN / "metrics.csv").open() as handle:
+    runs = sorted((folder / "runs").iterdir())  # the one arm's run folder (bench_to_solve's runs/KEY-seedS)
+    with (runs[0] / "metrics.csv").open() as handle:
         rows = [{k: float(v) if v not in ("", None) else math.nan for k, v in row.items()} for row in csv.DictReader(handle)]
     data = json.loads((folder / "solve.json").read_text())  # run's, or ca-bench's own JSON (a list of rows)
     checks = (data["rows"] if isinstance(data, dict) else data)[0]["checks"]
