@@ -8,6 +8,7 @@ the diagnosis only, what the code did when the fall was seen (2026-12-24, commit
 
 * ``--old-seeding``: every chunk's ``--resume`` reseeds its envs with the run's seed (before f43eaa3), so every
   chunk starts on the same starts (``train.train.resume_seed`` replaced by its old ``seed * 100000 + 7``);
+* ``--lagrange-max 100``: the cap on lambda before 00753cf (now 1, ``train.train.LAGRANGE_MAX``);
 * ``--old-pairing``: the cost critic regresses on step-major returns against the env-major observations PPO's
   update leaves in the rollout buffer (before the fix of ``train.lagrangian.cost_critic_data``), so row ``i``
   pairs one agent-step's observation with another's target.
@@ -20,7 +21,7 @@ runs; ``table`` prints, per check, the held-out goals and the means of the rollo
 
 Usage, from the repository root (``PYTHONPATH=$PWD``):
 
-    python docs/lagrangian/fall.py run results/lagfall/old --old-seeding --old-pairing --budget 2000000
+    python docs/lagrangian/fall.py run results/lagfall/old --old-seeding --old-pairing --lagrange-max 100 --budget 2000000
     python docs/lagrangian/fall.py plot LABEL=results/lagfall/old ... --out docs/lagrangian/fall.png
     python docs/lagrangian/fall.py table LABEL=results/lagfall/old ... --json docs/lagrangian/fall.json
 """
@@ -56,9 +57,11 @@ def run(args) -> None:
     if args.old_pairing:
         lagrangian.cost_critic_data = old_pairing
     made_by = provenance(sys.argv, prog="python docs/lagrangian/fall.py")
+    overrides = {} if args.lagrange_max is None else {"lagrange_max": args.lagrange_max}
     rows = bench.bench_to_solve(["ppo-lagrangian"], args.budget, args.eval_every, args.seed, args.episodes,
-                                folder=str(args.out), progress=True, full_curve=True)
-    out = {"old_seeding": args.old_seeding, "old_pairing": args.old_pairing, "rows": rows, "provenance": made_by}
+                                folder=str(args.out), progress=True, full_curve=True, **overrides)
+    out = {"old_seeding": args.old_seeding, "old_pairing": args.old_pairing, "lagrange_max": args.lagrange_max,
+           "rows": rows, "provenance": made_by}
     cli.atomic_write_text(Path(args.out) / "solve.json", json.dumps(out, indent=2))
 
 
@@ -164,6 +167,8 @@ def main(argv=None) -> int:
     r.add_argument("--eval-every", type=int, default=200_000)
     r.add_argument("--episodes", type=int, default=16)
     r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--lagrange-max", type=float, default=None,
+                   help="the cap on lambda (default: ca-train's, 1; 100 was the cap before 00753cf)")
     p = sub.add_parser("plot")
     p.add_argument("runs", nargs="+")
     p.add_argument("--out", required=True)
