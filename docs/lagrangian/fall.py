@@ -56,7 +56,7 @@ def run(args) -> None:
         train_module.resume_seed = lambda seed, trained: int(seed) * 100_000 + 7  # as before f43eaa3
     if args.old_pairing:
         lagrangian.cost_critic_data = old_pairing
-    made_by = provenance(sys.argv, prog="python docs/lagrangian/fall.py")
+    made_by = provenance(sys.argv[1:], prog="python docs/lagrangian/fall.py")
     overrides = {} if args.lagrange_max is None else {"lagrange_max": args.lagrange_max}
     rows = bench.bench_to_solve(["ppo-lagrangian"], args.budget, args.eval_every, args.seed, args.episodes,
                                 folder=str(args.out), progress=True, full_curve=True, **overrides)
@@ -134,7 +134,7 @@ def plot(args) -> None:
 
 
 def table(args) -> None:
-    out = {"runs": {}, "provenance": provenance(sys.argv, prog="python docs/lagrangian/fall.py")}
+    out = {"runs": {}, "provenance": provenance(sys.argv[1:], prog="python docs/lagrangian/fall.py")}
     for spec in args.runs:
         label, rows, checks = load(spec)
         print(f"\n{label}\n| agent-steps | held-out goals | " + " | ".join(CHUNK_COLUMNS) + " |")
