@@ -24,6 +24,7 @@ Usage, from the repository root (``PYTHONPATH=$PWD``):
     python docs/lagrangian/fall.py run results/lagfall/old --old-seeding --old-pairing --lagrange-max 100 --budget 2000000
     python docs/lagrangian/fall.py plot LABEL=results/lagfall/old ... --out docs/lagrangian/fall.png
     python docs/lagrangian/fall.py table LABEL=results/lagfall/old ... --json docs/lagrangian/fall.json
+    python docs/lagrangian/fall.py evaluate results/lagfall/old ...   # FOLDER/eval-noshield.json: no shield
 """
 import argparse
 import csv
@@ -156,6 +157,28 @@ def table(args) -> None:
         cli.atomic_write_text(args.json, json.dumps(out, indent=2))
 
 
+def evaluate(args) -> None:
+    """The to-solve check's config and starts (held-out random-8, seeds 10100..), the run's final model, no shield:
+    goals and violations (pair-steps closer than d_min per 1000 agent-steps, from the actual positions)."""
+    from agents import make_policy
+    from ca_env import EnvConfig
+    from train import compare
+    from train.rollout import rollout
+
+    eval_set = next(s for s in compare.EVAL_SETS if s.name == bench.SOLVE_SET)
+    config = eval_set.config(EnvConfig.neighbors_observed)
+    seeds = [compare.EVAL_SEED_BASE + 100 * compare.EVAL_SETS.index(eval_set) + e for e in range(args.episodes)]
+    for folder in args.folders:
+        run = sorted((Path(folder) / "runs").iterdir())[0]
+        result = rollout(config, make_policy(str(compare.model_path(run)), config), seeds, law="none")
+        metrics = {k: float(result.metrics[k]) for k in ("goals_reached", "violations_per_1000_agent_steps",
+                                                         "min_separation", "mean_return")}
+        record = {"run": str(run), "seeds": seeds, "law": "none", "metrics": metrics,
+                  "provenance": provenance(sys.argv[1:], prog="python docs/lagrangian/fall.py")}
+        cli.atomic_write_text(Path(folder) / "eval-noshield.json", json.dumps(record, indent=2))
+        print(folder, json.dumps(metrics))
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="fall.py", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -175,8 +198,11 @@ def main(argv=None) -> int:
     t = sub.add_parser("table")
     t.add_argument("runs", nargs="+")
     t.add_argument("--json")
+    e = sub.add_parser("evaluate")
+    e.add_argument("folders", nargs="+")
+    e.add_argument("--episodes", type=int, default=16)
     args = parser.parse_args(argv)
-    {"run": run, "plot": plot, "table": table}[args.command](args)
+    {"run": run, "plot": plot, "table": table, "evaluate": evaluate}[args.command](args)
     return 0
 
 
