@@ -15,7 +15,7 @@ the diagnosis only, what the code did when the fall was seen (2026-12-24, commit
 
 (``ca-bench train --to-solve ... --folder F --json F/solve.json`` makes a folder ``plot`` and ``table`` read as well.)
 
-``plot`` draws lambda, the cost estimate, the training and held-out goals, the cost critic's explained variance,
+``plot`` draws lambda, the cost estimate, the goals at the checks, the cost critic's explained variance,
 the actor's std and the weight ``1 / (1 + lambda)`` of the reward advantage against agent-steps for one or more
 runs; ``table`` prints, per check, the held-out goals and the means of the rollouts of the chunk before it.
 
@@ -67,15 +67,15 @@ def run(args) -> None:
 
 
 def load(spec: str) -> tuple[str, list[dict], list[dict]]:
-    """``LABEL=FOLDER`` -> label, the run's metrics.csv rows (floats) and its checks."""
+    """``LABEL=FOLDER`` -> label, the run's metrics.csv rows (floats) and its bench row (``checks``,
+    ``reference_goals``, ...)."""
     label, _, folder = spec.partition("=")  # (an unshielded PPO folder too: its Lagrangian columns are NaN)
     folder = Path(folder or label)
     runs = sorted((folder / "runs").iterdir())  # the one arm's run folder (bench_to_solve's runs/KEY-seedS)
     with (runs[0] / "metrics.csv").open() as handle:
         rows = [{k: float(v) if v not in ("", None) else math.nan for k, v in row.items()} for row in csv.DictReader(handle)]
     data = json.loads((folder / "solve.json").read_text())  # run's, or ca-bench's own JSON (a list of rows)
-    checks = (data["rows"] if isinstance(data, dict) else data)[0]["checks"]
-    return label, rows, checks
+    return label, rows, (data["rows"] if isinstance(data, dict) else data)[0]
 
 
 def series(rows: list[dict], column: str) -> tuple[np.ndarray, np.ndarray]:
@@ -103,16 +103,14 @@ def plot(args) -> None:
     runs = [load(spec) for spec in args.runs]
     fig, axes = plt.subplots(3, 2, figsize=(12, 10), sharex=True)
     panels = [("lagrange_lambda", "lambda", False), ("cost_estimate", "J_c estimate (8-rollout mean), limit 5", True),
-              (None, "goals: held-out checks (lines), training episodes (dots)", False),
+              (None, "goals at the checks (held-out random-8, robust shield); target 0.928", False),
               ("cost_explained_variance", "cost critic: explained variance (8-rollout mean)", True),
               ("policy_std", "actor std (m/s^2)", False), ("weight", "weight of A_r: 1 / (1 + lambda)", False)]
     for ax, (column, title, smoothed) in zip(axes.flat, panels):
-        for k, (label, rows, checks) in enumerate(runs):
-            color = f"C{k}"
+        for k, (label, rows, row) in enumerate(runs):
+            color, checks = f"C{k}", row["checks"]
             if column is None:
-                ax.plot([c["agent_steps"] for c in checks], [c["goals"] for c in checks], "-o", color=color, label=label)
-                steps, goals = series(rows, "goals_reached")
-                ax.plot(steps, goals, ".", color=color, alpha=0.4)
+                ax.plot([c["agent_steps"] for c in checks], [c["goals"] for c in checks], "-o", color=color, ms=3)
                 continue
             if column == "weight":
                 steps, values = series(rows, "lagrange_lambda")
@@ -122,9 +120,12 @@ def plot(args) -> None:
             ax.plot(steps, smooth(values) if smoothed else values, color=color, label=label)
         if column == "cost_estimate":
             ax.axhline(5.0, color="k", lw=0.8, ls="--")
+        if column is None:
+            ax.axhline(bench.SOLVE_FRACTION * runs[0][2]["reference_goals"], color="k", lw=0.8, ls="--")
         ax.set_title(title, fontsize=10)
         ax.grid(alpha=0.3)
-    axes[0, 0].legend(fontsize=8)
+    handles = [plt.Line2D([], [], color=f"C{k}", label=label) for k, (label, _, _) in enumerate(runs)]
+    axes[0, 0].legend(handles=handles, fontsize=8)
     for ax in axes[-1]:
         ax.set_xlabel("agent-steps")
     fig.suptitle("ppo-lagrangian, ca-bench train --to-solve --full-curve, seed 0", fontsize=11)
@@ -137,7 +138,8 @@ def plot(args) -> None:
 def table(args) -> None:
     out = {"runs": {}, "provenance": provenance(sys.argv[1:], prog="python docs/lagrangian/fall.py")}
     for spec in args.runs:
-        label, rows, checks = load(spec)
+        label, rows, row = load(spec)
+        checks = row["checks"]
         print(f"\n{label}\n| agent-steps | held-out goals | " + " | ".join(CHUNK_COLUMNS) + " |")
         print("|---" * (len(CHUNK_COLUMNS) + 2) + "|")
         lines, start = [], 0
