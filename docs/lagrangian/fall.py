@@ -128,7 +128,7 @@ def plot(args) -> None:
     axes[0, 0].legend(handles=handles, fontsize=8)
     for ax in axes[-1]:
         ax.set_xlabel("agent-steps")
-    fig.suptitle("ppo-lagrangian, ca-bench train --to-solve --full-curve, seed 0", fontsize=11)
+    fig.suptitle("ppo-lagrangian (and unshielded PPO), ca-bench train --to-solve --full-curve; seed 0 unless labelled", fontsize=11)
     fig.tight_layout()
     with cli.atomic_path(args.out) as temporary:
         fig.savefig(temporary, dpi=90)
