@@ -8,7 +8,7 @@ import csv
 import numpy as np
 import pytest
 
-from train.lagrangian import PIDLagrangian, combine_advantages, dual_ascent
+from train.lagrangian import PIDLagrangian, advantage_scales, combine_advantages, critic_fit, dual_ascent, policy_spread
 
 
 def test_dual_ascent_by_hand():
@@ -42,6 +42,26 @@ def test_pid_derivative_term_resists_a_rising_cost_and_lambda_is_bounded():
     assert capped.update(100.0, 0.0) == 3.0
 
 
+def test_pid_integral_does_not_wind_up_beyond_the_cap():
+    pid = PIDLagrangian(kp=0.0, ki=1.0, kd=0.0, max_multiplier=3.0)
+    assert pid.update(100.0, 0.0) == 3.0 and pid.integral == 3.0  # not 100: held at the cap (anti-windup)
+    assert pid.update(0.0, 1.0) == pytest.approx(2.0)  # below the limit: falls at once, 3 - 1 (unclamped: 99 -> 3)
+    assert pid.update(0.0, 1.0) == pytest.approx(1.0)
+    held = PIDLagrangian(kp=0.0, ki=0.0, kd=0.0, initial=5.0, max_multiplier=1.0)
+    assert held.multiplier == 1.0 and held.integral == 1.0
+
+
+def test_ca_train_caps_lambda_by_default(tmp_path):
+    from train.lagrangian import pid_from_args
+    from train.train import LAGRANGE_MAX
+
+    assert LAGRANGE_MAX == 1.0
+    assert pid_from_args(_small_args(tmp_path)).max_multiplier == 1.0
+    assert pid_from_args(_small_args(tmp_path, lagrange_max=4.0)).max_multiplier == 4.0
+    with pytest.raises(ValueError, match="--lagrange-max"):
+        _small_args(tmp_path, lagrange_max=0.0).validate()
+
+
 @pytest.mark.parametrize("kwargs", [{"kp": -1.0}, {"ki": float("nan")}, {"kd": float("inf")}, {"d_delay": 0},
                                     {"alpha_p": 1.0}, {"max_multiplier": 0.0}, {"initial": -0.1}])
 def test_pid_refuses_bad_settings(kwargs):
@@ -63,6 +83,59 @@ def test_combined_advantages_by_hand():
     np.testing.assert_allclose(combine_advantages(reward, 10 * cost, 3.0), [-1.0, 1.0], atol=1e-6)  # scale-free
     np.testing.assert_allclose(combine_advantages(reward, cost, 1e6), [-1.0, 1.0], atol=1e-5)  # -> minus A_c
     np.testing.assert_allclose(combine_advantages(reward, np.zeros(2), 5.0), [-1 / 6, 1 / 6], atol=1e-6)  # no cost
+
+
+def test_critic_fit_by_hand():
+    fit = critic_fit(np.array([[1.0, 1.0], [3.0, 3.0]]), np.array([[0.0, 2.0], [2.0, 4.0]]))
+    assert fit["cost_value_mean"] == pytest.approx(2.0) and fit["cost_return_mean"] == pytest.approx(2.0)
+    # returns - values = [-1, 1, -1, 1]: variance 1; returns' variance 2
+    assert fit["cost_explained_variance"] == pytest.approx(0.5)
+    assert critic_fit(np.array([1.0, 2.0]), np.array([1.0, 2.0]))["cost_explained_variance"] == pytest.approx(1.0)
+    assert np.isnan(critic_fit(np.array([1.0, 2.0]), np.array([0.0, 0.0]))["cost_explained_variance"])
+
+
+def test_advantage_scales_by_hand():
+    scales = advantage_scales(np.array([1.0, 3.0, 5.0, 7.0]), np.array([0.0, 0.0, 0.0, 4.0]))
+    assert scales["reward_advantage_std"] == pytest.approx(np.sqrt(5.0))
+    assert scales["cost_advantage_std"] == pytest.approx(np.sqrt(3.0))
+    # covariance: mean((r - 4)(c - 1)) = (3 + 1 - 1 + 9) / 4 = 3
+    assert scales["advantage_correlation"] == pytest.approx(3.0 / (np.sqrt(5.0) * np.sqrt(3.0)))
+    assert advantage_scales(np.array([1.0, 2.0]), -np.array([1.0, 2.0]))["advantage_correlation"] == pytest.approx(-1.0)
+    assert np.isnan(advantage_scales(np.array([1.0, 2.0]), np.zeros(2))["advantage_correlation"])
+
+
+def test_policy_spread_by_hand():
+    import torch
+
+    class Gaussian:
+        log_std = torch.log(torch.tensor([1.0, 2.0]))
+
+    spread = policy_spread(Gaussian())
+    assert spread["policy_std"] == pytest.approx(1.5)
+    # a normal's entropy: 0.5 log(2 pi e sigma^2), summed over the two components
+    assert spread["policy_entropy"] == pytest.approx(np.log(2 * np.pi * np.e) + np.log(2.0), rel=1e-6)
+    assert np.isnan(policy_spread(object())["policy_std"])
+
+
+def test_cost_critic_data_pairs_each_observation_with_its_own_return():
+    from gymnasium import spaces
+    from stable_baselines3.common.buffers import RolloutBuffer
+
+    from train.lagrangian import cost_critic_data
+
+    n_steps, n_envs = 3, 2
+    box = spaces.Box(-np.inf, np.inf, shape=(1,), dtype=np.float32)
+    rollout, costs = (RolloutBuffer(n_steps, box, box, device="cpu", n_envs=n_envs) for _ in range(2))
+    tag = (10.0 * np.arange(n_steps)[:, None] + np.arange(n_envs)[None, :]).astype(np.float32)  # 10 t + e
+    rollout.observations[:] = tag[..., None]
+    costs.returns[:] = tag
+    rollout.full = True
+    observations, targets = cost_critic_data(rollout, costs)
+    np.testing.assert_array_equal(observations[:, 0], targets)  # before PPO's update: (n_steps, n_envs)
+    next(rollout.get(batch_size=2))  # PPO's update: the rollout buffer is now env-major, (n_envs * n_steps, 1)
+    observations, targets = cost_critic_data(rollout, costs)
+    np.testing.assert_array_equal(observations[:, 0], [0, 10, 20, 1, 11, 21])
+    np.testing.assert_array_equal(observations[:, 0], targets)
 
 
 def _small_args(tmp_path, **overrides):
@@ -104,9 +177,9 @@ def test_ppo_lagrangian_run_logs_and_saves_its_multiplier(tmp_path):
     from train.lagrangian import COLUMNS, LagrangianPPO
     from train.train import train
 
-    # limit 0 and only the integral gain: lambda never falls, and rises once a cost is seen
+    # limit 0 and only the integral gain, no cap in reach: lambda never falls, and rises once a cost is seen
     args = _small_args(tmp_path, cost_limit=0.0, lagrange_lr=0.5, lagrange_kp=0.0, lagrange_kd=0.0, max_steps=30,
-                       n_agents=[6])
+                       n_agents=[6], lagrange_max=1e6)
     train(args)
     with (tmp_path / "run" / "metrics.csv").open() as handle:
         rows = list(csv.DictReader(handle))
@@ -116,6 +189,11 @@ def test_ppo_lagrangian_run_logs_and_saves_its_multiplier(tmp_path):
     assert lambdas == sorted(lambdas) and min(lambdas) >= 0
     assert (lambdas[-1] > 0) == (sum(estimates) > 0)
     assert lambdas[-1] == pytest.approx(0.5 * sum(estimates))  # dual ascent with step 0.5 against limit 0
+    for column in ("cost_value_mean", "cost_return_mean", "reward_advantage_std", "cost_advantage_std",
+                   "policy_std", "policy_entropy"):
+        assert all(np.isfinite(float(row[column])) for row in rows), column
+    assert float(rows[0]["policy_std"]) == pytest.approx(np.exp(-0.5))  # ca-train's --log-std-init -0.5 (first rollout)
+    assert all(float(row["reward_advantage_std"]) > 0 for row in rows)
     model_path = tmp_path / "run" / "model.zip"
     loaded = LagrangianPPO.load(str(model_path), device="cpu")
     assert loaded.multiplier.multiplier == pytest.approx(lambdas[-1])  # a resumed run goes on from it

@@ -21,8 +21,10 @@ of one training copy all start and end together (fixed length), so most rollouts
 mean cost of the episodes that ended is only logged (``episode_cost``).
 
 Logged per rollout to ``metrics.csv`` (:data:`COLUMNS`) and TensorBoard (``safety/...``): lambda, the
-estimate, the episode cost of the episodes that ended, and the cost critic's loss (of the update after
-the previous rollout: the row is written before this rollout's update). The PID state is
+estimate, the episode cost of the episodes that ended, the cost critic's loss (of the update after
+the previous rollout: the row is written before this rollout's update), the cost critic's estimate
+against its targets, the raw advantages' scales and the actor's standard deviation and entropy (those
+that collected the rollout). The PID state is
 an attribute of the model, saved in ``model.zip`` / ``checkpoint.zip``, so a resumed run goes on
 with it.
 """
@@ -39,8 +41,14 @@ from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.utils import obs_as_tensor
 from torch.nn import functional
 
-#: metrics.csv columns added by a PPO-Lagrangian run.
-COLUMNS = ("lagrange_lambda", "cost_estimate", "episode_cost", "cost_value_loss")
+#: metrics.csv columns added by a PPO-Lagrangian run: the multiplier and the cost (lambda, ``J_c``'s estimate, the
+#: mean cost of the episodes that ended, the cost critic's loss), the cost critic's estimate against its targets
+#: (:func:`critic_fit`), the two advantages' raw scales and correlation (:func:`advantage_scales`) and the actor's
+#: spread (:func:`policy_spread`).
+COLUMNS = ("lagrange_lambda", "cost_estimate", "episode_cost", "cost_value_loss",
+           "cost_value_mean", "cost_return_mean", "cost_explained_variance",
+           "reward_advantage_std", "cost_advantage_std", "advantage_correlation",
+           "policy_std", "policy_entropy")
 
 
 def episode_cost_estimate(cost_rate: float, episode_steps: int) -> float:
@@ -49,6 +57,50 @@ def episode_cost_estimate(cost_rate: float, episode_steps: int) -> float:
     Every row of the rollout counts every step, so the estimate exists in rollouts where no episode ended.
     """
     return float(cost_rate) * int(episode_steps)
+
+
+def critic_fit(values: np.ndarray, returns: np.ndarray) -> dict[str, float]:
+    """The cost critic against its targets over a rollout: ``cost_value_mean`` (mean ``V_c``), ``cost_return_mean``
+    (mean GAE return, the discounted cost-to-go it regresses on, steps below d_min) and ``cost_explained_variance``
+    (``1 - Var(returns - values) / Var(returns)``: 1 a perfect fit, 0 no better than the mean, NaN when the returns
+    do not vary).
+
+    Args:
+        values, returns: same-shape arrays (any shape).
+    """
+    values, returns = np.asarray(values, dtype=float).ravel(), np.asarray(returns, dtype=float).ravel()
+    spread = float(np.var(returns))
+    explained = float("nan") if spread == 0.0 else 1.0 - float(np.var(returns - values)) / spread
+    return {"cost_value_mean": float(values.mean()), "cost_return_mean": float(returns.mean()),
+            "cost_explained_variance": explained}
+
+
+def advantage_scales(reward_advantages: np.ndarray, cost_advantages: np.ndarray) -> dict[str, float]:
+    """The raw advantages of a rollout before :func:`combine_advantages`: ``reward_advantage_std`` (reward units),
+    ``cost_advantage_std`` (steps below d_min) and ``advantage_correlation`` (Pearson's, NaN when either is
+    constant; positive: the actions that gain reward also gain cost).
+
+    Args:
+        reward_advantages, cost_advantages: same-shape arrays (any shape).
+    """
+    reward, cost = np.asarray(reward_advantages, dtype=float).ravel(), np.asarray(cost_advantages, dtype=float).ravel()
+    reward_std, cost_std = float(reward.std()), float(cost.std())
+    correlation = (float("nan") if reward_std == 0.0 or cost_std == 0.0 else
+                   float(np.mean((reward - reward.mean()) * (cost - cost.mean())) / (reward_std * cost_std)))
+    return {"reward_advantage_std": reward_std, "cost_advantage_std": cost_std, "advantage_correlation": correlation}
+
+
+def policy_spread(policy) -> dict[str, float]:
+    """The actor's exploration: ``policy_std`` (mean of the diagonal Gaussian's standard deviations, action units:
+    m/s^2 before clipping) and ``policy_entropy`` (its differential entropy per agent-step, nats, summed over the
+    action's components); NaN for a policy without SB3's state-independent ``log_std``."""
+    log_std = getattr(policy, "log_std", None)
+    if log_std is None:
+        return {"policy_std": float("nan"), "policy_entropy": float("nan")}
+    with th.no_grad():
+        std = th.exp(log_std.detach().float())
+        entropy = th.distributions.Normal(th.zeros_like(std), std).entropy().sum()
+    return {"policy_std": float(std.mean()), "policy_entropy": float(entropy)}
 
 
 def dual_ascent(multiplier: float, mean_cost: float, limit: float, lr: float) -> float:
@@ -62,21 +114,25 @@ class PIDLagrangian:
 
     With ``delta = J_c - limit`` at update ``k``::
 
-        I      <- max(0, I + ki * delta)                       (dual ascent, :func:`dual_ascent`)
+        I      <- min(max_multiplier, max(0, I + ki * delta))   (dual ascent, :func:`dual_ascent`; anti-windup)
         P       = EMA_alpha_p(delta)
         D       = max(0, EMA_alpha_d(J_c) - EMA_alpha_d(J_c) d_delay updates ago)
         lambda  = clip(kp * P + I + kd * D, 0, max_multiplier)
 
     The integral term raises lambda for as long as the cost is over the limit; the proportional
     term answers at once and falls back when the cost does (no overshoot by accumulated integral);
-    the derivative term resists a rising cost. Units: lambda is reward per unit of cost; gains per
-    unit of episode cost over the limit.
+    the derivative term resists a rising cost. The integral is held within ``[0, max_multiplier]``
+    (anti-windup, as OmniSafe's CPPOPID clamps it under ``diff_norm``): while lambda sits at its cap the
+    integral does not wind up beyond it, so lambda falls as soon as the cost comes under the limit.
+    Units: lambda is the weight of the standardised cost advantage against the reward's
+    (:func:`combine_advantages`); gains per unit of episode cost over the limit.
 
     Attributes:
         kp, ki, kd: the gains (>= 0, finite).
         d_delay: updates between the two smoothed costs of the derivative term (>= 1).
         alpha_p, alpha_d: EMA factors of the proportional error and of the cost, in [0, 1).
-        max_multiplier: upper bound on lambda (> 0).
+        max_multiplier: upper bound on lambda and on the integral (> 0; ``ca-train --lagrange-max``,
+            default :data:`train.train.LAGRANGE_MAX`).
         initial: lambda (and the integral) at the start (>= 0).
     """
 
@@ -108,7 +164,7 @@ class PIDLagrangian:
         if not (isinstance(self.max_multiplier, (int, float)) and np.isfinite(self.max_multiplier)
                 and self.max_multiplier > 0):
             raise ValueError(f"max_multiplier must be a finite number > 0, got {self.max_multiplier!r}")
-        self.integral = float(self.initial)
+        self.integral = min(float(self.initial), float(self.max_multiplier))
         self.multiplier = min(float(self.initial), float(self.max_multiplier))
         self.history = [0.0]
 
@@ -121,7 +177,7 @@ class PIDLagrangian:
         if not (np.isfinite(cost) and np.isfinite(limit)):
             raise ValueError(f"cost and limit must be finite, got cost={cost!r}, limit={limit!r}")
         delta = float(cost) - float(limit)
-        self.integral = dual_ascent(self.integral, float(cost), float(limit), self.ki)
+        self.integral = min(dual_ascent(self.integral, float(cost), float(limit), self.ki), self.max_multiplier)
         self.smoothed_error = self.alpha_p * self.smoothed_error + (1.0 - self.alpha_p) * delta
         self.smoothed_cost = self.alpha_d * self.smoothed_cost + (1.0 - self.alpha_d) * float(cost)
         derivative = max(0.0, self.smoothed_cost - self.history[0])
@@ -145,6 +201,25 @@ def combine_advantages(reward_advantages: np.ndarray, cost_advantages: np.ndarra
     reward = (reward_advantages - reward_advantages.mean()) / (reward_advantages.std() + 1e-8)
     cost = (cost_advantages - cost_advantages.mean()) / (cost_advantages.std() + 1e-8)
     return (reward - multiplier * cost) / (1.0 + multiplier)
+
+
+def cost_critic_data(rollout_buffer: RolloutBuffer, cost_buffer: RolloutBuffer) -> tuple[np.ndarray, np.ndarray]:
+    """The cost critic's regression data: each observation of the rollout and its own cost return.
+
+    ``cost_buffer`` keeps the rollout's ``(n_steps, n_envs)`` layout; PPO's update (SB3's
+    :meth:`RolloutBuffer.get`) turns ``rollout_buffer``'s arrays into ``(n_envs * n_steps, ...)``, env-major
+    (``swap_and_flatten``). The returns are laid out as the observations are, so that row ``i`` of both is one
+    agent-step. (Before 2026-12-24 the step-major returns met env-major observations after the update: the critic
+    regressed on another step's target and learned only the mean, docs/lagrangian.md.)
+
+    Returns:
+        observations ``(M, D)`` and cost returns ``(M,)``, ``M = n_steps * n_envs``, row for row.
+    """
+    observations = rollout_buffer.observations
+    returns = cost_buffer.returns
+    if rollout_buffer.generator_ready:  # flattened env-major by get()
+        returns = RolloutBuffer.swap_and_flatten(returns)
+    return observations.reshape(-1, observations.shape[-1]), np.asarray(returns).reshape(-1)
 
 
 class _CostTap:
@@ -266,11 +341,14 @@ class LagrangianPPO(PPO):
                                                   dones=np.asarray(self._last_episode_starts))
         estimate = episode_cost_estimate(float(self.step_costs.mean()), self.episode_steps)
         multiplier = self.multiplier.update(estimate, self.cost_limit)
+        diagnostics = {**critic_fit(cost_buffer.values, cost_buffer.returns),
+                       **advantage_scales(buffer.advantages, cost_buffer.advantages), **policy_spread(self.policy)}
         buffer.advantages[:] = combine_advantages(buffer.advantages, cost_buffer.advantages, multiplier)
         episode_cost = float(np.mean(self.finished_costs)) if self.finished_costs else float("nan")
         self.lagrangian_stats = {"lagrange_lambda": multiplier, "cost_estimate": estimate,
                                  "episode_cost": episode_cost,
-                                 "cost_value_loss": self.lagrangian_stats.get("cost_value_loss", float("nan"))}
+                                 "cost_value_loss": self.lagrangian_stats.get("cost_value_loss", float("nan")),
+                                 **diagnostics}
         for key, value in self.lagrangian_stats.items():
             self.logger.record(f"safety/{key}", value)
 
@@ -284,8 +362,7 @@ class LagrangianPPO(PPO):
     def train_cost_critic(self) -> float:
         """``n_epochs`` passes of minibatch regression of ``V_c`` on the rollout's cost returns; returns the mean
         loss. Only the cost critic's parameters receive gradients, so only they move."""
-        observations = self.rollout_buffer.observations.reshape(-1, self.rollout_buffer.observations.shape[-1])
-        targets = self.cost_buffer.returns.reshape(-1)
+        observations, targets = cost_critic_data(self.rollout_buffer, self.cost_buffer)
         size = len(targets)
         losses = []
         for _ in range(self.n_epochs):
@@ -306,7 +383,8 @@ class LagrangianPPO(PPO):
 
 def pid_from_args(args) -> PIDLagrangian:
     """The :class:`PIDLagrangian` of a :class:`train.train.TrainArgs` (its ``lagrange_*`` fields)."""
-    return PIDLagrangian(kp=args.lagrange_kp, ki=args.lagrange_lr, kd=args.lagrange_kd)
+    return PIDLagrangian(kp=args.lagrange_kp, ki=args.lagrange_lr, kd=args.lagrange_kd,
+                         max_multiplier=args.lagrange_max)
 
 
 def stats_callback(metrics_logger):
