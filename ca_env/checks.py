@@ -48,6 +48,32 @@ def format_number(x: float) -> str:
     return f"{x:g}".replace("e+0", "e").replace("e+", "e").replace("e-0", "e-")
 
 
+#: The types besides float whose values :func:`exact_key` keys: equal values of one of these types are the same.
+_KEYED = (str, bool, int, type(None))
+
+
+def exact_key(values) -> tuple | None:
+    """A dict key for ``values`` (a sequence) under which two calls are the same input, bit for bit, or None.
+
+    Each value is keyed with its exact type (``True`` and ``1`` differ) and floats by their bits (``0.0`` and
+    ``-0.0`` differ). None, not a key, for a NaN or a value of any other type (a numpy scalar, a list): the
+    caller then checks the input as always. For memos of pure checks (:func:`shield.filter_accelerations`'
+    accepted options, :func:`shield.robust.options.robust_options`).
+    """
+    key = []
+    for value in values:
+        kind = type(value)
+        if kind is float:
+            if value != value:
+                return None
+            key.append(value.hex())
+        elif kind in _KEYED:
+            key.append((kind, value))
+        else:
+            return None
+    return tuple(key)
+
+
 @dataclass(frozen=True)
 class Range:
     """Accepted values: real numbers (or integers) in an interval, optionally also ``None``.

@@ -29,7 +29,7 @@ DIMS = (2, 3)  #: EnvConfig.dim values (issue 26): the plane, or space
 # The magnitude bounds and the accepted-value classes live in ca_env.checks (re-exported here).
 from ca_env.checks import (  # noqa: F401
     A_MAX_RANGE, D_MIN_RANGE, DT_RANGE, N_AGENTS_LIMIT, NEIGHBORS_LIMIT, NOMINAL_LIMIT, POSITION_LIMIT, VELOCITY_LIMIT,
-    Flag, OneOf, Range, format_number, is_integer, is_real,
+    Flag, OneOf, Range, exact_key, format_number, is_integer, is_real,
 )
 
 

@@ -10,8 +10,8 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from ca_env.config import (
-    A_MAX_RANGE, D_MIN_RANGE, DT_RANGE, NOMINAL_LIMIT, POSITION_LIMIT, VELOCITY_LIMIT, Flag, Range, real_array,
-    within_bound,
+    A_MAX_RANGE, D_MIN_RANGE, DT_RANGE, NOMINAL_LIMIT, POSITION_LIMIT, VELOCITY_LIMIT, Flag, Range, exact_key,
+    real_array, within_bound,
 )
 from ca_env.dynamics import project_to_disk
 from shield.geometry import pair_mask
@@ -37,6 +37,7 @@ _DT = Range(DT_RANGE[0], DT_RANGE[1], low_open=False, high_open=False, unit="s")
 _A_MAX = Range(A_MAX_RANGE[0], A_MAX_RANGE[1], low_open=False, high_open=False, unit="m/s^2")
 _ARRAY_INPUTS = (("positions", POSITION_LIMIT, "m"), ("velocities", VELOCITY_LIMIT, "m/s"),
                  ("nominal_accelerations", NOMINAL_LIMIT, "m/s^2"))
+_ARRAY_NAMES = tuple(name for name, _, _ in _ARRAY_INPUTS)
 
 
 def _check_options(law: str, spec: LawSpec, options: Mapping[str, Any]) -> None:
@@ -65,16 +66,20 @@ def _check_options(law: str, spec: LawSpec, options: Mapping[str, Any]) -> None:
 
 def _checked_arrays(positions, velocities, nominal_accelerations, a_max):
     """The array inputs of :func:`filter_accelerations` as float arrays, or ``ValueError`` naming the input."""
-    arrays = [real_array(name, value) for (name, _, _), value in zip(_ARRAY_INPUTS, (positions, velocities, nominal_accelerations))]
+    names = _ARRAY_NAMES
+    arrays = (real_array(names[0], positions), real_array(names[1], velocities),
+              real_array(names[2], nominal_accelerations))
     positions = arrays[0]
-    if positions.ndim < 2 or positions.shape[-1] not in (2, 3):
-        raise ValueError(f"positions must have shape (..., N, 2) or, in space, (..., N, 3), got {positions.shape}")
+    shape = positions.shape
+    if positions.ndim < 2 or shape[-1] not in (2, 3):
+        raise ValueError(f"positions must have shape (..., N, 2) or, in space, (..., N, 3), got {shape}")
     if positions.size == 0:
-        raise ValueError(f"positions has shape {positions.shape}: need at least one vehicle in at least one copy "
+        raise ValueError(f"positions has shape {shape}: need at least one vehicle in at least one copy "
                          f"(N >= 1, every batch axis >= 1)")
-    for (name, _, _), array in zip(_ARRAY_INPUTS[1:], arrays[1:]):
-        if array.shape != positions.shape:
-            raise ValueError(f"{name} has shape {array.shape}, expected {positions.shape} like positions")
+    if arrays[1].shape != shape or arrays[2].shape != shape:
+        for (name, _, _), array in zip(_ARRAY_INPUTS[1:], arrays[1:]):
+            if array.shape != shape:
+                raise ValueError(f"{name} has shape {array.shape}, expected {shape} like positions")
     for (name, limit, unit), array in zip(_ARRAY_INPUTS, arrays):
         within_bound(name, array, limit, unit)
     a_max = real_array("a_max", a_max)
@@ -143,13 +148,32 @@ def filter_accelerations(
     return _filter(implementation, law, spec, positions, velocities, nominal_accelerations, a_max, d_min, dt, options)
 
 
+#: The built-in laws' accepted inputs of :func:`_checked_law`: ``exact_key(law, d_min, dt, options) -> spec``. The
+#: checks are pure functions of these values, so an input accepted once is accepted again without them (a refused
+#: one is never stored: it is checked, and refused, every time).
+_ACCEPTED: dict[tuple, LawSpec] = {}
+#: The most entries :data:`_ACCEPTED` keeps (a caller sweeping options empties it, not grows it without bound).
+_ACCEPTED_SIZE = 256
+
+
 def _checked_law(law: str, d_min, dt, options: Mapping[str, Any]) -> tuple[LawSpec, Callable[..., ShieldResult]]:
-    """The law's spec and function, once its options, ``d_min`` and ``dt`` are checked (``ValueError`` otherwise)."""
+    """The law's spec and function, once its options, ``d_min`` and ``dt`` are checked (``ValueError`` otherwise).
+
+    A built-in law's options, ``d_min`` and ``dt`` that passed these checks before, exactly (:func:`exact_key`: same
+    types, same bits) and for the same spec, are not checked again.
+    """
     spec = law_spec(law)
+    key = exact_key((law, d_min, dt, *options, *options.values())) if is_builtin(law) else None
+    if key is not None and _ACCEPTED.get(key) is spec:
+        return spec, spec.law_function
     implementation = spec.law_function
     _check_options(law, spec, options)
     _D_MIN.check("d_min", d_min)
     _DT.check("dt", dt)
+    if key is not None:
+        if len(_ACCEPTED) >= _ACCEPTED_SIZE:
+            _ACCEPTED.clear()
+        _ACCEPTED[key] = spec
     return spec, implementation
 
 

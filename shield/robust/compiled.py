@@ -1562,7 +1562,11 @@ def _flat(values, dtype) -> np.ndarray:
     """``values`` as a contiguous, writable 1-D array of ``dtype``; empty for None (what the loop reads as "not
     given"). Writable: numba compiles a loop once more for a read-only array (``np.broadcast_to`` of one vehicle's
     ``a_max`` is contiguous and read-only), some 50 s for ``_law_d`` on a cold cache; a copy keeps one type."""
-    return _NOT_GIVEN[np.dtype(dtype)] if values is None else np.require(values, dtype, ("C", "W")).reshape(-1)
+    if values is None:
+        return _NOT_GIVEN[np.dtype(dtype)]
+    if type(values) is np.ndarray and values.dtype == dtype and values.flags.c_contiguous and values.flags.writeable:
+        return values.reshape(-1)  # what np.require returns for it (the array itself), without its dozen checks
+    return np.require(values, dtype, ("C", "W")).reshape(-1)
 
 
 def speed_limits(v_max, shape) -> np.ndarray:
@@ -1630,21 +1634,35 @@ def _planar_call(positions, velocities, nominal, length, a_max, n, d_min, dt, ro
     # The whole planar law call on exact states without a speed limit (planar_law): the positions' check, the complex
     # points, the nominal's projection onto the disk (_planar_points), the loop (_law) and where the applied input
     # differs from it.
+    # Returns (worst, points, flags, threats, pairs, rho): points (6, M) complex, the rows result, steer, position,
+    # velocity, coast_end, corridor_end; flags (2, M) bool, overridden and active; pairs (2, P) int64, k and l. Six
+    # values, not thirteen: each array numba returns to Python costs about half a microsecond to box.
     m = positions.shape[0]
     worst, position, velocity, steer = _planar_points(positions, velocities, nominal, length, a_max, position_range)
     empty_int = np.zeros(0, dtype=np.int64)
-    empty_point = np.zeros(0, dtype=np.complex128)
     if not worst <= position_range:  # the caller refuses it: nothing is computed on such positions
-        return (worst, empty_point, empty_point, np.zeros(0, dtype=np.bool_), np.zeros(0, dtype=np.bool_), empty_int,
-                empty_int, empty_int, empty_point, empty_point, np.zeros(0), empty_point, empty_point)
+        return (worst, np.zeros((6, 0), dtype=np.complex128), np.zeros((2, 0), dtype=np.bool_), empty_int,
+                np.zeros((2, 0), dtype=np.int64), np.zeros(0))
     no_limit = np.full(m, -1.0)
     result, active, threats, k, l, coast_end, corridor_end, rho = _law(
         position, velocity, steer, a_max, no_limit, n, d_min, dt, rotation, keep_moving, creep_speed, recover_speed,
         fan, slack, empty_int, np.zeros(0), np.zeros(0), separate, separate_moving, np.zeros(0, dtype=np.bool_))
-    overridden = np.empty(m, dtype=np.bool_)
+    points = np.empty((6, m), dtype=np.complex128)
+    flags = np.empty((2, m), dtype=np.bool_)
     for i in range(m):
-        overridden[i] = result[i] != steer[i]
-    return (worst, result, steer, overridden, active, threats, k, l, coast_end, corridor_end, rho, position, velocity)
+        points[0, i] = result[i]
+        points[1, i] = steer[i]
+        points[2, i] = position[i]
+        points[3, i] = velocity[i]
+        points[4, i] = coast_end[i]
+        points[5, i] = corridor_end[i]
+        flags[0, i] = result[i] != steer[i]
+        flags[1, i] = active[i]
+    pairs = np.empty((2, k.size), dtype=np.int64)
+    for p in range(k.size):
+        pairs[0, p] = k[p]
+        pairs[1, p] = l[p]
+    return worst, points, flags, threats, pairs, rho
 
 
 _planar_call = _jit(_planar_call)
@@ -1670,15 +1688,18 @@ def planar_law(positions, velocities, nominal, a_max, n: int, *, d_min: float, d
         velocity)``: the positions' largest coordinate magnitude (NaN if one is NaN; beyond ``position_range`` the
         other entries are empty and nothing was computed); the applied and the projected inputs ``(M,)`` complex;
         where they differ and where the rule chose the input ``(M,)`` bool; then as :func:`compiled_law`, and the
-        complex points.
+        complex points. The arrays are rows of three the compiled call returns (complex, bool and the pairs').
     """
     nominal = np.ascontiguousarray(nominal, dtype=float)
     length = np.abs(nominal.view(np.complex128)[:, 0])  # numpy's modulus, as project_to_disk takes it
-    return _planar_call(np.ascontiguousarray(positions, dtype=float), np.ascontiguousarray(velocities, dtype=float),
-                        nominal, length, _flat(a_max, float), int(n), float(d_min), float(dt),
-                        turn_factor(turn), bool(keep_moving), float(creep_speed), float(recover_speed),
-                        np.ascontiguousarray(fan, dtype=np.complex128), float(slack), bool(separate),
-                        bool(separate_moving), float(position_range))
+    worst, points, flags, threats, pairs, rho = _planar_call(
+        np.ascontiguousarray(positions, dtype=float), np.ascontiguousarray(velocities, dtype=float), nominal, length,
+        _flat(a_max, float), int(n), float(d_min), float(dt), turn_factor(turn), bool(keep_moving), float(creep_speed),
+        float(recover_speed), np.ascontiguousarray(fan, dtype=np.complex128), float(slack), bool(separate),
+        bool(separate_moving), float(position_range))
+    result, steer, position, velocity, coast_end, corridor_end = points
+    return (worst, result, steer, flags[0], flags[1], threats, pairs[0], pairs[1], coast_end, corridor_end, rho,
+            position, velocity)
 
 
 def _planar_timed_call(positions, velocities, nominal, length, a_max, n, d_min, dt, slack, recover_speed,

@@ -1,0 +1,87 @@
+"""The layer around the robust law's compiled kernels: its memos of checked inputs keep every check (issue 22, item 4)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from ca_env.checks import exact_key
+from shield import Shield, filter_accelerations
+from shield.robust.options import RobustOptions, robust_options
+
+
+def _scene(n=6, seed=0):
+    rng = np.random.default_rng(seed)
+    return rng.uniform(-6, 6, (n, 2)), rng.normal(size=(n, 2)), rng.normal(size=(n, 2))
+
+
+def test_exact_key_tells_apart_what_a_check_or_the_law_could():
+    assert exact_key((True,)) != exact_key((1,))  # a Flag accepts one, a Range the other
+    assert exact_key((1,)) != exact_key((1.0,))
+    assert exact_key((0.0,)) != exact_key((-0.0,))  # the turn's sign of zero reaches the law's bits
+    assert exact_key(("0x1.0000000000000p+0",)) != exact_key((1.0,))
+    assert exact_key(("robust", 2.0, None)) == exact_key(("robust", 2.0, None))
+    for unkeyed in (math.nan, np.float64(2.0), np.bool_(True), [1.0], (1.0,)):
+        assert exact_key(("robust", unkeyed)) is None
+
+
+@pytest.mark.parametrize("engine", ["numpy", "compiled"])
+def test_a_refused_option_is_refused_every_time_after_an_accepted_one(engine):
+    p, v, a = _scene()
+    good = dict(d_min=2.0, a_max=1.7, dt=0.05, engine=engine, certificate="timed")
+    filter_accelerations(p, v, a, **good)
+    filter_accelerations(p, v, a, **good)  # the accepted inputs, now memoized
+    for bad, message in ((dict(good, certificate="tiimed"), "certificate"), (dict(good, engine=True), "engine"),
+                         (dict(good, d_min=-2.0), "d_min"), (dict(good, dt=math.nan), "dt"),
+                         (dict(good, turn=math.nan), "turn"), (dict(good, keep_moving=1), "keep_moving"),
+                         (dict(good, creep_speed=-1.0), "creep_speed")):
+        for _ in range(2):
+            with pytest.raises(ValueError, match=message):
+                filter_accelerations(p, v, a, **bad)
+    # The arrays are checked on every call, memo or not.
+    bad_positions = p.copy()
+    bad_positions[2, 1] = math.nan
+    for _ in range(2):
+        with pytest.raises(ValueError, match="positions contains NaN or inf"):
+            filter_accelerations(bad_positions, v, a, **good)
+        with pytest.raises(ValueError, match="velocities contains NaN or inf"):
+            filter_accelerations(p, np.where(bad_positions != bad_positions, np.inf, v), a, **good)
+
+
+def test_true_and_one_are_checked_apart():
+    p, v, a = _scene()
+    filter_accelerations(p, v, a, d_min=2.0, a_max=1.7, dt=0.05, keep_moving=True)
+    with pytest.raises(ValueError, match="keep_moving"):
+        filter_accelerations(p, v, a, d_min=2.0, a_max=1.7, dt=0.05, keep_moving=1)
+    Shield("robust", 2.0, 0.05, {"keep_moving": True})
+    with pytest.raises(ValueError, match="keep_moving"):
+        Shield("robust", 2.0, 0.05, {"keep_moving": 1})
+
+
+def test_robust_options_reuses_only_the_same_arguments_bit_for_bit():
+    args = dict(keep_moving=True, creep_speed=0.3, recover_speed=0.5, separate=False, separate_moving=False,
+                engine="compiled", certificate="stopping")
+    first = robust_options(turn=math.pi / 2, **args)
+    assert robust_options(turn=math.pi / 2, **args) is first
+    assert first == RobustOptions(turn=math.pi / 2, **args)
+    negative = robust_options(turn=-0.0, **args)
+    assert math.copysign(1.0, negative.turn) == -1.0
+    assert math.copysign(1.0, robust_options(turn=0.0, **args).turn) == 1.0
+    assert robust_options(turn=np.float64(math.pi / 2), **args) is not first  # not keyed: built and checked anew
+    for _ in range(2):
+        with pytest.raises(ValueError, match="certificate"):
+            robust_options(turn=0.0, **dict(args, certificate="tiimed"))
+
+
+@pytest.mark.parametrize("certificate", ["stopping", "timed"])
+def test_the_one_call_results_own_their_rows(certificate):
+    """The one compiled call returns its arrays as rows of a few blocks: writing into one output leaves the others."""
+    p, v, a = _scene(12, 3)
+    p *= 0.4
+    result = filter_accelerations(p, v, a, d_min=2.0, a_max=1.7, dt=0.05, engine="compiled", certificate=certificate)
+    assert result.active.any()  # the scene is crowded: the law overrode someone
+    nominal, threats, engaged = result.nominal.copy(), result.threats.copy(), result.engaged.copy()
+    result.accelerations[...] = 0.0
+    result.active[...] = ~result.active
+    assert np.array_equal(result.nominal, nominal) and np.array_equal(result.threats, threats)
+    assert np.array_equal(result.engaged, engaged)
