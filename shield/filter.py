@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import inspect
 import math
+import sys
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
 
@@ -38,6 +39,7 @@ _A_MAX = Range(A_MAX_RANGE[0], A_MAX_RANGE[1], low_open=False, high_open=False, 
 _ARRAY_INPUTS = (("positions", POSITION_LIMIT, "m"), ("velocities", VELOCITY_LIMIT, "m/s"),
                  ("nominal_accelerations", NOMINAL_LIMIT, "m/s^2"))
 _ARRAY_NAMES = tuple(name for name, _, _ in _ARRAY_INPUTS)
+_POSITION_BOUND, _VELOCITY_BOUND, _NOMINAL_BOUND = (float(limit) for _, limit, _ in _ARRAY_INPUTS)
 
 
 def _check_options(law: str, spec: LawSpec, options: Mapping[str, Any]) -> None:
@@ -64,8 +66,72 @@ def _check_options(law: str, spec: LawSpec, options: Mapping[str, Any]) -> None:
             check.check(f"shield law {law!r}: option {name}", value)
 
 
+def _within_bounds(positions, velocities, nominal, a_max, position_limit, velocity_limit, nominal_limit, a_low,
+                   a_high):  # pragma: no cover - compiled by _bounds_kernel
+    # Whether every coordinate is within its limit and every a_max within [a_low, a_high], NaN failing (the predicate
+    # of within_bound and of _checked_arrays' a_max test), over flat float64 arrays: one pass, no numpy reduction.
+    for k in range(positions.size):
+        if not abs(positions[k]) <= position_limit:
+            return False
+    for k in range(velocities.size):
+        if not abs(velocities[k]) <= velocity_limit:
+            return False
+    for k in range(nominal.size):
+        if not abs(nominal[k]) <= nominal_limit:
+            return False
+    for k in range(a_max.size):
+        if not (a_max[k] >= a_low and a_max[k] <= a_high):
+            return False
+    return True
+
+
+_BOUNDS_KERNEL: list = []
+
+
+def _bounds_kernel():
+    """:func:`_within_bounds` compiled (numba, machine code cached on disk where numba can write), on first use."""
+    if not _BOUNDS_KERNEL:
+        import numba
+
+        try:
+            _BOUNDS_KERNEL.append(numba.njit(cache=True)(_within_bounds))
+        except RuntimeError:  # no writable cache location: compile each time
+            _BOUNDS_KERNEL.append(numba.njit(_within_bounds))
+    return _BOUNDS_KERNEL[0]
+
+
+def _accepted_arrays(positions, velocities, nominal_accelerations, a_max):
+    """``(positions, velocities, nominal_accelerations, a_max)`` as :func:`_checked_arrays` returns them where one
+    compiled pass accepts them, else None (then :func:`_checked_arrays`' own checks decide, and name the input).
+
+    Only the common case, which those checks return unchanged: float64 arrays, C-contiguous and writeable (one
+    compiled signature), of the shapes they accept, ``a_max`` of shape ``(..., N)``; and only where numba is already
+    loaded (a law that compiles loaded it: ``import shield`` and the paper's laws do not load it). The pass tests the
+    same predicate as the checks (every ``|x|`` within its limit, each ``a_max`` in :data:`A_MAX_RANGE`, NaN
+    failing), so it accepts exactly what they accept; it only skips their dozen numpy calls.
+    """
+    if "numba" not in sys.modules:
+        return None
+    for array in (positions, velocities, nominal_accelerations, a_max):
+        if (type(array) is not np.ndarray or array.dtype != np.float64 or not array.flags.c_contiguous
+                or not array.flags.writeable):
+            return None
+    shape = positions.shape
+    if (positions.ndim < 2 or shape[-1] not in (2, 3) or positions.size == 0 or velocities.shape != shape
+            or nominal_accelerations.shape != shape or a_max.shape != shape[:-1]):
+        return None
+    if not _bounds_kernel()(positions.reshape(-1), velocities.reshape(-1), nominal_accelerations.reshape(-1),
+                            a_max.reshape(-1), _POSITION_BOUND, _VELOCITY_BOUND, _NOMINAL_BOUND, A_MAX_RANGE[0],
+                            A_MAX_RANGE[1]):
+        return None
+    return positions, velocities, nominal_accelerations, a_max
+
+
 def _checked_arrays(positions, velocities, nominal_accelerations, a_max):
     """The array inputs of :func:`filter_accelerations` as float arrays, or ``ValueError`` naming the input."""
+    accepted = _accepted_arrays(positions, velocities, nominal_accelerations, a_max)
+    if accepted is not None:
+        return accepted
     names = _ARRAY_NAMES
     arrays = (real_array(names[0], positions), real_array(names[1], velocities),
               real_array(names[2], nominal_accelerations))

@@ -85,3 +85,43 @@ def test_the_one_call_results_own_their_rows(certificate):
     result.active[...] = ~result.active
     assert np.array_equal(result.nominal, nominal) and np.array_equal(result.threats, threats)
     assert np.array_equal(result.engaged, engaged)
+
+
+def _outcome(p, v, a, a_max):
+    try:
+        result = filter_accelerations(p, v, a, d_min=2.0, a_max=a_max, dt=0.05, law="none")
+    except ValueError as error:
+        return str(error)
+    return result.accelerations.tobytes()
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_the_compiled_bounds_pass_accepts_and_refuses_as_the_checks_do(dim):
+    """Writeable float64 arrays take the one compiled pass over the bounds; read-only copies of the same arrays take
+    the numpy checks. Every bad value, and each bound itself, gets the same answer (and message) from both."""
+    import shield.robust.compiled  # noqa: F401 -- loads numba, as the robust law does: the compiled pass is on
+
+    rng = np.random.default_rng(7)
+    limits = {0: 1e9, 1: 1e6, 2: 1e9}
+    cases = 0
+    for which in range(4):
+        for bad in (math.nan, math.inf, -math.inf, "above", "at", "below_range", "at_range", "above_range"):
+            arrays = [rng.normal(size=(2, 5, dim)) for _ in range(3)] + [np.full((2, 5), 1.7)]
+            k = tuple(rng.integers(0, s) for s in arrays[which].shape)
+            if bad == "above":
+                bad = np.nextafter(limits[which], np.inf) if which < 3 else np.nextafter(1e6, np.inf)
+            elif bad == "at":
+                bad = -limits[which] if which < 3 else 1e6
+            elif bad == "below_range":
+                bad = np.nextafter(1e-6, 0.0) if which == 3 else 0.5
+            elif bad == "at_range":
+                bad = 1e-6 if which == 3 else -0.0
+            elif bad == "above_range":
+                bad = 2e6 if which == 3 else 3e8
+            arrays[which][k] = bad
+            frozen = [array.copy() for array in arrays]
+            for array in frozen:
+                array.flags.writeable = False
+            assert _outcome(*arrays) == _outcome(*frozen), (which, bad)
+            cases += 1
+    assert cases == 32
