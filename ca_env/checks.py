@@ -58,7 +58,7 @@ def exact_key(values) -> tuple | None:
     Each value is keyed with its exact type (``True`` and ``1`` differ) and floats by their bits (``0.0`` and
     ``-0.0`` differ). None, not a key, for a NaN or a value of any other type (a numpy scalar, a list): the
     caller then checks the input as always. For memos of pure checks (:func:`shield.filter_accelerations`'
-    accepted options, :func:`shield.robust.options.robust_options`).
+    accepted options).
     """
     key = []
     for value in values:

@@ -7,7 +7,6 @@ import pytest
 
 from ca_env.checks import exact_key
 from shield import Shield, filter_accelerations
-from shield.robust.options import RobustOptions, robust_options
 
 
 def _scene(n=6, seed=0):
@@ -56,21 +55,6 @@ def test_true_and_one_are_checked_apart():
     Shield("robust", 2.0, 0.05, {"keep_moving": True})
     with pytest.raises(ValueError, match="keep_moving"):
         Shield("robust", 2.0, 0.05, {"keep_moving": 1})
-
-
-def test_robust_options_reuses_only_the_same_arguments_bit_for_bit():
-    args = dict(keep_moving=True, creep_speed=0.3, recover_speed=0.5, separate=False, separate_moving=False,
-                engine="compiled", certificate="stopping")
-    first = robust_options(turn=math.pi / 2, **args)
-    assert robust_options(turn=math.pi / 2, **args) is first
-    assert first == RobustOptions(turn=math.pi / 2, **args)
-    negative = robust_options(turn=-0.0, **args)
-    assert math.copysign(1.0, negative.turn) == -1.0
-    assert math.copysign(1.0, robust_options(turn=0.0, **args).turn) == 1.0
-    assert robust_options(turn=np.float64(math.pi / 2), **args) is not first  # not keyed: built and checked anew
-    for _ in range(2):
-        with pytest.raises(ValueError, match="certificate"):
-            robust_options(turn=0.0, **dict(args, certificate="tiimed"))
 
 
 @pytest.mark.parametrize("certificate", ["stopping", "timed"])

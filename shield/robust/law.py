@@ -11,7 +11,7 @@ from ca_env.dynamics import project_to_disk, speed_limited
 from shield.result import ShieldResult
 from shield.robust import compiled
 from shield.robust.options import (FAN, POSITION_RANGE, SLACK, Certificate, RobustOptions, check_positions, flat_limit,
-                                   flat_mask, refusing_removed, robust_options)
+                                   flat_mask, refusing_removed)
 from shield.robust.primitives import as_complex
 from shield.robust.regions import NO_REGIONS, CorridorRegions
 from shield.robust.stopping import State, StoppingCertificate
@@ -148,8 +148,9 @@ def run_law(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         non_cooperative: :func:`robust_law`'s option (exact states only: not with ``owners``).
         ground: :func:`robust_law`'s option; each receiver row's own vehicle keeps it (its own state is exact).
     """
-    options = robust_options(turn, keep_moving, creep_speed, recover_speed, separate, separate_moving, engine,
-                             certificate, ground, v_max_z)
+    options = RobustOptions(turn=turn, keep_moving=keep_moving, creep_speed=creep_speed, recover_speed=recover_speed,
+                            separate=separate, separate_moving=separate_moving, engine=engine, certificate=certificate,
+                            ground=ground, v_max_z=v_max_z)
     shape = positions.shape
     dim = shape[-1] if positions.ndim >= 2 else 0
     if dim not in (2, 3) or velocities.shape != shape or nominal_accelerations.shape != shape:

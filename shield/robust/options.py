@@ -15,8 +15,6 @@ from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
-from ca_env.checks import exact_key
-
 # Candidate fan around a vehicle's heading: 16 directions at full and at half authority,
 # as complex factors on the unit heading.
 FAN = np.repeat([1.0, 0.5], 16) * np.exp(1j * np.tile(np.arange(16) * np.pi / 8, 2))
@@ -126,31 +124,6 @@ class RobustOptions:
             raise ValueError(f"robust law: ground is a plane z = ground and needs dim = 3, got dim = {dim}")
         if dim == 2 and self.v_max_z is not None:
             raise ValueError(f"robust law: v_max_z bounds the vertical speed and needs dim = 3, got dim = {dim}")
-
-
-#: :func:`robust_options`' instances by :func:`ca_env.checks.exact_key` of their arguments (a frozen dataclass whose
-#: checks are pure: the same arguments, bit for bit, give an equal instance).
-_OPTIONS: dict[tuple, RobustOptions] = {}
-
-
-def robust_options(turn, keep_moving, creep_speed, recover_speed, separate, separate_moving, engine, certificate,
-                   ground=None, v_max_z=None) -> RobustOptions:
-    """``RobustOptions(...)`` of these arguments, checked once per set of arguments (:func:`ca_env.checks.exact_key`:
-    same types, same bits) and then reused; arguments it does not key (numpy scalars, NaN) build a new instance,
-    checked as always. ``ValueError`` as :class:`RobustOptions` raises it."""
-    arguments = (turn, keep_moving, creep_speed, recover_speed, separate, separate_moving, engine, certificate, ground,
-                 v_max_z)
-    key = exact_key(arguments)
-    options = None if key is None else _OPTIONS.get(key)
-    if options is None:
-        options = RobustOptions(turn=turn, keep_moving=keep_moving, creep_speed=creep_speed,
-                                recover_speed=recover_speed, separate=separate, separate_moving=separate_moving,
-                                engine=engine, certificate=certificate, ground=ground, v_max_z=v_max_z)
-        if key is not None:
-            if len(_OPTIONS) >= 256:  # a caller sweeping options: do not grow without bound
-                _OPTIONS.clear()
-            _OPTIONS[key] = options
-    return options
 
 
 #: What the law covers only in the plane (dim 2): :meth:`RobustOptions.check_dim` refuses these at dim 3 (none since
