@@ -233,3 +233,18 @@ def check_cluster_recovery(distances, d_min: float) -> None:
         below = distances[: int(np.argmax(distances[:, k] >= d_min)) + 1, k]
         if np.any(np.diff(below) < -1e-12):
             raise AssertionError(f"pair {int(k)} got closer while inside d_min")
+
+
+def check_cluster_pushed_to_centre(fly, start, steps: int, a_max: float, d_min: float) -> None:
+    """A cluster at rest ``start`` ``(N, D)`` m, every vehicle pushed to the origin at ``a_max`` m/s^2 for ``steps``:
+    ``fly(start, nominal, steps, engine)`` flies it on each engine and returns ``(distances (T + 1, N, N) m, applied
+    inputs)``; both engines apply the same inputs, and the pair distances pass :func:`check_cluster_recovery`.
+
+    Raises:
+        AssertionError: naming the property that fails.
+    """
+    to_centre = lambda p: -a_max * p / np.maximum(np.linalg.norm(p, axis=-1, keepdims=True), 1e-9)  # noqa: E731
+    runs = [fly(start, to_centre, steps, engine) for engine in ("numpy", "compiled")]
+    np.testing.assert_array_equal(runs[1][1], runs[0][1])
+    i, j = np.triu_indices(len(start), k=1)
+    check_cluster_recovery(runs[0][0][:, i, j], d_min)

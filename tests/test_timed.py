@@ -12,7 +12,7 @@ from agents import GoalSeeker, Pursuer, RandomPolicy
 from ca_env import EnvConfig
 from ca_env.dynamics import braking_acceleration, integrate, pairwise_distances
 from shield import filter_accelerations
-from shield.testing import check_cluster_recovery, check_pair_recovery
+from shield.testing import check_cluster_pushed_to_centre, check_pair_recovery
 from shield.robust import compiled as robust_compiled
 from shield.robust import SLACK as _SLACK
 from shield.robust.timed import (MAX_BRAKING_STEPS, braking_steps, braking_travel, reach, recovering_pairs, timed_certified,
@@ -402,9 +402,4 @@ def test_a_cluster_of_ten_inside_d_min_ends_with_no_pair_inside():
     """Ten vehicles at rest, pairs inside d_min (29 of them stayed there before recovery), pushed to the centre: no
     recovering pair gets closer, every pair reaches d_min and then keeps it, and both engines fly the same inputs."""
     rng = np.random.default_rng(0)
-    start = rng.uniform(-3.0, 3.0, size=(10, 2))
-    to_centre = lambda p: -A * p / np.maximum(np.linalg.norm(p, axis=-1, keepdims=True), 1e-9)  # noqa: E731
-    runs = [_fly_timed(start, to_centre, 300, engine) for engine in ("numpy", "compiled")]
-    np.testing.assert_array_equal(runs[1][1], runs[0][1])
-    i, j = np.triu_indices(10, k=1)
-    check_cluster_recovery(runs[0][0][:, i, j], D_MIN)
+    check_cluster_pushed_to_centre(_fly_timed, rng.uniform(-3.0, 3.0, size=(10, 2)), 300, A, D_MIN)

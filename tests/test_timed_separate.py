@@ -18,7 +18,7 @@ from shield import Shield, filter_accelerations
 from shield.robust import SLACK
 from shield.robust.options import UNCOVERED
 from shield.robust.primitives import PRIMITIVE, segment_distance, stopping_length
-from shield.testing import check_cluster_recovery, check_pair_recovery, same_outputs
+from shield.testing import check_cluster_pushed_to_centre, check_pair_recovery, same_outputs
 
 D_MIN, A, DT = 2.0, 1.7, 0.05
 TIMED = dict(d_min=D_MIN, a_max=A, dt=DT, certificate="timed", separate=True)
@@ -215,12 +215,7 @@ def test_a_cluster_of_ten_inside_d_min_recovers_with_separate():
     """Ten vehicles at rest, pairs inside d_min, pushed to the centre: no recovering pair gets closer, every pair
     reaches d_min and then keeps it; both engines fly the same inputs."""
     rng = np.random.default_rng(0)
-    start = rng.uniform(-3.0, 3.0, size=(10, 2))
-    to_centre = lambda p: -A * p / np.maximum(np.linalg.norm(p, axis=-1, keepdims=True), 1e-9)  # noqa: E731
-    runs = [_fly(start, to_centre, 300, engine) for engine in ("numpy", "compiled")]
-    np.testing.assert_array_equal(runs[1][1], runs[0][1])
-    i, j = np.triu_indices(10, k=1)
-    check_cluster_recovery(runs[0][0][:, i, j], D_MIN)
+    check_cluster_pushed_to_centre(_fly, rng.uniform(-3.0, 3.0, size=(10, 2)), 300, A, D_MIN)
 
 
 def _episodes(config, seeds, steps, option="separate", views=False):

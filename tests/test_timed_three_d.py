@@ -14,7 +14,7 @@ from shield.robust import compiled as robust_compiled
 from shield.robust.options import FAN_SPACE
 from shield.robust.primitives import as_complex
 from shield.robust.timed import braking_steps, timed_certified, timed_probes, tube_radius
-from shield.testing import check_cluster_recovery, check_pair_recovery, robust_on_both_engines, same_outputs
+from shield.testing import check_cluster_pushed_to_centre, check_cluster_recovery, check_pair_recovery, robust_on_both_engines, same_outputs
 
 D_MIN, A, DT = 2.0, 1.7, 0.05
 
@@ -294,12 +294,7 @@ def test_a_cluster_of_ten_inside_d_min_in_space_ends_with_no_pair_inside():
     """Ten vehicles at rest in a small cube, pairs inside d_min, pushed to the centre: no recovering pair gets closer,
     every pair reaches d_min and then keeps it, and both engines fly the same inputs."""
     rng = np.random.default_rng(0)
-    start = rng.uniform(-2.2, 2.2, size=(10, 3))
-    to_centre = lambda p: -A * p / np.maximum(np.linalg.norm(p, axis=-1, keepdims=True), 1e-9)  # noqa: E731
-    runs = [_fly_from_rest(start, to_centre, 200, engine) for engine in ("numpy", "compiled")]
-    np.testing.assert_array_equal(runs[1][1], runs[0][1])
-    i, j = np.triu_indices(10, k=1)
-    check_cluster_recovery(runs[0][0][:, i, j], D_MIN)
+    check_cluster_pushed_to_centre(_fly_from_rest, rng.uniform(-2.2, 2.2, size=(10, 3)), 200, A, D_MIN)
 
 
 # --- options and refusals -----------------------------------------------------------------------------
