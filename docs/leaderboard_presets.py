@@ -66,7 +66,19 @@ def invasiveness(data: dict, title: str = "## The invasiveness target (issue 24)
     best = min(peers, key=lambda law: totals[law]["correction"])
     fewest = min(totals[law]["deadlocked"] for law in peers)
     lines += ["", f"Best peer by mean correction: `{best}` ({totals[best]['correction']:.3f} m/s², "
-              f"{totals[best]['violations']} violations); fewest deadlocked vehicles of any peer: {fewest}.", ""]
+              f"{totals[best]['violations']} violations); fewest deadlocked vehicles of any peer: {fewest}."]
+    # The target compares with the least-correcting peer whatever its violations (the issue's words); a peer that
+    # buys its low correction with collisions is no bar to a safe law, so the best safe peer is named beside it.
+    safe = [law for law in peers if totals[law]["violations"] == 0]
+    if not safe:
+        lines += ["", "No peer kept 0 violations on these cells.", ""]
+    else:
+        best_safe = min(safe, key=lambda law: totals[law]["correction"])
+        lines += ["", f"Best peer with 0 violations by mean correction: `{best_safe}` "
+                  f"({totals[best_safe]['correction']:.3f} m/s²); against it, "
+                  + "; ".join(f"`{law}` {totals[law]['correction']:.3f} "
+                              f"({'at or below' if totals[law]['correction'] <= totals[best_safe]['correction'] else 'above'})"
+                              for law in OURS if law in totals) + ".", ""]
     for law in OURS:
         if law not in totals:
             continue

@@ -189,6 +189,32 @@ def test_the_preset_pages_sum_every_cell_of_the_page():
     assert "the 2 cells (row x nominal)" in text
 
 
+def test_the_invasiveness_target_names_the_best_peer_with_zero_violations():
+    """The target's lines: the least-correcting peer whatever its violations (orca, 3 violations), and beside it
+    the least-correcting peer that kept 0 violations (bvc), with each of our laws against it."""
+    spec = importlib.util.spec_from_file_location("leaderboard_presets",
+                                                  Path(__file__).resolve().parents[1] / "docs" / "leaderboard_presets.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    laws = {"robust": (0, 0.8), "robust-separating": (0, 0.6), "orca": (3, 0.5), "bvc": (0, 0.7), "cbf": (9, 0.9)}
+    plan, rows = [], {}
+    for law, (violations, correction) in laws.items():
+        key = f"{law}|random8|goal"
+        plan.append({"key": key, "law": law, "row": "random8", "nominal": "goal", "scenario": "random",
+                     "status": "todo"})
+        rows[key] = {"status": "done", "violations": violations, "mean_correction": correction, "deadlocked": 1,
+                     "goals_reached": 1.0, "timely_goals": 1.0}
+    text = "\n".join(module.invasiveness({"meta": {"settings": {"laws": list(laws)}}, "plan": plan, "rows": rows}))
+    assert "Best peer by mean correction: `orca` (0.500 m/s², 3 violations)" in text
+    assert ("Best peer with 0 violations by mean correction: `bvc` (0.700 m/s²); against it, `robust` 0.800 "
+            "(above); `robust-separating` 0.600 (at or below).") in text
+    for law in ("robust", "bvc"):
+        rows[f"{law}|random8|goal"]["violations"] = 1
+    rows["robust-separating|random8|goal"]["violations"] = 1
+    text = "\n".join(module.invasiveness({"meta": {"settings": {"laws": list(laws)}}, "plan": plan, "rows": rows}))
+    assert "No peer kept 0 violations on these cells." in text
+
+
 @pytest.mark.slow  # the swarm path is the slow one: about a minute on a shared machine
 @pytest.mark.parametrize("law", ["cbf", ORCA])
 def test_an_episode_on_received_views_is_the_swarm_paths(law):
