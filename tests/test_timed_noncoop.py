@@ -153,15 +153,16 @@ def test_safe_against_coasting_vehicles_from_certified_starts(scenario, k, movin
     assert safe.metrics["violations"] == 0 and safe.metrics["min_separation"] >= config.d_min
 
 
-def test_the_option_is_covered_in_the_plane_and_refused_in_space():
+def test_the_option_is_covered_in_the_plane_and_in_space():
+    # In space since 2026-12-24 (the D twins' a_j = 0 case: tests/test_timed_noncoop_three_d.py).
     assert "non_cooperative" not in UNCOVERED[("certificate", "timed")]
     state = np.array([[0.0, 0.0], [5.0, 0.0]])
     result = filter_accelerations(state, np.zeros((2, 2)), np.zeros((2, 2)), non_cooperative=np.array([True, False]),
                                   **TIMED)
     assert not result.active.any()
-    with pytest.raises(ValueError, match="certificate='timed' does not cover non_cooperative in dim 3"):
-        filter_accelerations(np.zeros((2, 3)) + [[0, 0, 0], [5, 0, 0]], np.zeros((2, 3)), np.zeros((2, 3)),
-                             non_cooperative=np.array([True, False]), **TIMED)
+    result = filter_accelerations(np.zeros((2, 3)) + [[0, 0, 0], [5, 0, 0]], np.zeros((2, 3)), np.zeros((2, 3)),
+                                  non_cooperative=np.array([True, False]), **TIMED)
+    assert result.accelerations.shape == (2, 3) and not result.active.any()
     with pytest.raises(ValueError, match="separate"):  # what stays refused with non-cooperative vehicles
         filter_accelerations(state, np.zeros((2, 2)), np.zeros((2, 2)), non_cooperative=np.array([True, False]),
                              separate=True, d_min=2.0, a_max=1.0, dt=0.1)

@@ -300,20 +300,21 @@ def test_a_cluster_of_ten_inside_d_min_in_space_ends_with_no_pair_inside():
 # --- options and refusals -----------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("options, match", [
-    ({"non_cooperative": (True, False, False)}, "timed' does not cover non_cooperative"),
-])
-def test_what_the_timed_certificate_does_not_cover_in_space_is_refused_in_one_line(options, match):
+def test_what_the_timed_certificate_does_not_cover_in_space_is_refused_in_one_line():
+    # Since 2026-12-24 it covers non-cooperative vehicles in space too (tests/test_timed_noncoop_three_d.py); what stays
+    # refused with them is what the stopping certificate refuses, separate and separate_moving.
     state = np.array([[0.0, 0.0, 1.0], [5.0, 0.0, 1.0], [0.0, 5.0, 1.0]]), np.zeros((3, 3)), np.zeros((3, 3))
     for engine in ("numpy", "compiled"):
-        with pytest.raises(ValueError, match=match) as error:
-            filter_accelerations(*state, d_min=D_MIN, a_max=A, dt=DT, certificate="timed", engine=engine, **options)
+        with pytest.raises(ValueError, match="separate option does not cover non-cooperative") as error:
+            filter_accelerations(*state, d_min=D_MIN, a_max=A, dt=DT, certificate="timed", engine=engine,
+                                 non_cooperative=(True, False, False), separate=True)
         assert "\n" not in str(error.value)
-    # The timed certificate itself runs in space, with the ground too (tests/test_robust_ground.py), and a far scene
-    # passes every nominal through.
+    # The timed certificate itself runs in space, with the ground too (tests/test_robust_ground.py) and with a
+    # non-cooperative vehicle, and a far scene passes every nominal through.
     for ground in (None, 0.0):
-        result = _both(*state, ground=ground)
-        assert result.accelerations.shape == (3, 3) and not result.active.any()
+        for mask in (None, (True, False, False)):
+            result = _both(*state, ground=ground, non_cooperative=mask)
+            assert result.accelerations.shape == (3, 3) and not result.active.any()
 
 
 def test_the_plain_python_reference_in_space_runs_the_same_source(engine_runs):

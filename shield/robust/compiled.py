@@ -2083,6 +2083,24 @@ def _origin_gap_d(origin, a, b):  # pragma: no cover - compiled
 _origin_gap_d = _jit(_origin_gap_d)
 
 
+def ray_gap_d_kernel(a, b, start, velocity, end):  # pragma: no cover - compiled
+    """:func:`ray_gap_kernel` in D dimensions: the distance, m, from the segment ``[a, b]`` to the ray
+    ``{start + velocity t, t >= 0}`` (the point ``start`` at rest), the ray drawn by :func:`ray_end_d_kernel` as a
+    segment of length ``max(|a - start|, |b - start|) + 1`` m, past the projection of every point of ``[a, b]`` on it.
+    ``end``: a scratch vector of the same size (it holds the drawn ray's end on return)."""
+    for k in range(a.size):
+        end[k] = a[k] - start[k]
+    to_a = norm_d_kernel(end)
+    for k in range(a.size):
+        end[k] = b[k] - start[k]
+    length = max(to_a, norm_d_kernel(end)) + 1.0
+    ray_end_d_kernel(start, velocity, length, end)
+    return segment_distance_d_kernel(a, b, start, end)
+
+
+ray_gap_d_kernel = _jit(ray_gap_d_kernel)
+
+
 def braked_d_kernel(start_i, line_i, travel_i, start_j, line_j, travel_j, out):  # pragma: no cover - compiled
     """The relative position ``(start_j + line_j travel_j) - (start_i + line_i travel_i)`` of two vehicles braking
     along their lines (unit ``line``, ``travel`` m along it), into ``out``: the timed kernels' braking step, the
@@ -2095,9 +2113,12 @@ def timed_pass_d_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, 
     """:func:`timed_pass_kernel` in D dimensions (docs/robust-law.md, "In D dimensions"; :mod:`shield.robust.timed`):
     the same checks in the same order on real vectors, every bound from the same scalar kernels (the tube, the
     clearances, the braking's speeds and advances, the stopping length), every vector formula a D-dimensional
-    primitive (the step's end, the segment distance, the norm, the unit direction)."""
+    primitive (the step's end, the segment distance, the norm, the unit direction, the ray's gap). A j without
+    authority (``a_j = 0``, a non-cooperative vehicle) coasts for ever, as in the plane: the early pass against its ray
+    (:func:`ray_gap_d_kernel`), no early pass by the disk in the loop, and the rest of i's braking against the rest of
+    its ray."""
     d = p_i.size
-    work = np.zeros((8, d))  # scratch vectors (row 6, the origin, stays 0 until the last check)
+    work = np.zeros((10, d))  # scratch vectors (row 6, the origin, stays 0 until the last check; rows 8, 9: the ray's)
     start_i, start_j, line_i, line_j = work[0], work[1], work[2], work[3]
     previous, relative, origin, before = work[4], work[5], work[6], work[7]
     coast_end_d_kernel(p_i, v_i, dt, start_i)
@@ -2120,10 +2141,17 @@ def timed_pass_d_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, 
     sigma_i, sigma_j = speed_i, speed_j
     for c in range(d):
         previous[c] = relative[c]
-    # The early pass and the skipped chords of timed_pass_kernel: balls around the current relative position.
-    stop_i, stop_j = stopping_length_kernel(speed_i, a_i, dt), stopping_length_kernel(speed_j, a_j, dt)
+    # The early pass and the skipped chords of timed_pass_kernel: balls around the current relative position; for a j
+    # that coasts (a_j = 0) its ray against i's braking segment (stop_j unused, its divisor kept above 0 as in the plane).
+    coasts = a_j == 0.0
+    stop_i, stop_j = stopping_length_kernel(speed_i, a_i, dt), stopping_length_kernel(speed_j, 1.0 if coasts else a_j, dt)
     clear = timed_braking_clearance_kernel(gap, a_i, a_j, dt, tube_kernel(np.inf, speed_j, a_j, dt, rp_j, rv_j))
-    if norm_d_kernel(previous) - stop_i - stop_j >= clear:
+    if coasts:
+        for c in range(d):
+            work[8, c] = start_i[c] + line_i[c] * stop_i
+        if ray_gap_d_kernel(start_i, work[8], start_j, v_j, work[9]) >= clear:
+            return True
+    elif norm_d_kernel(previous) - stop_i - stop_j >= clear:
         return True
     if 0 < probe <= steps:  # the chord of braking step `probe` first (the same sums as the loop below)
         for k in range(1, probe + 1):
@@ -2155,7 +2183,10 @@ def timed_pass_d_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, 
                 gap, a_i, a_j, dt, tube_kernel(k * dt, speed_j, a_j, dt, rp_j, rv_j)):
             return False
         distance = norm_d_kernel(relative)
-        if distance - max(stop_i - travel_i, 0.0) - max(stop_j - travel_j, 0.0) >= clear:
+        if coasts:
+            if sigma_i == 0.0:  # i at rest from here on: what is left is j's ray against i's rest (below)
+                break
+        elif distance - max(stop_i - travel_i, 0.0) - max(stop_j - travel_j, 0.0) >= clear:
             return True
         # Bounded below by 0 as well: int() of a huge negative ratio (both at rest, inside the clearance), which LLVM
         # converts ahead of the test below, raised numpy's "invalid value" flag in the generalized ufunc.
@@ -2171,6 +2202,9 @@ def timed_pass_d_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, 
         end_i[c] = start_i[c] + line_i[c] * stop_i
         rest_j[c] = start_j[c] + line_j[c] * travel_j
         end_j[c] = start_j[c] + line_j[c] * stop_j
+    if coasts:  # the rest of i's braking against the rest of j's ray (end_j: the ray's scratch)
+        return ray_gap_d_kernel(rest_i, end_i, rest_j, v_j, end_j) >= gap + tube_kernel(np.inf, speed_j, a_j, dt, rp_j,
+                                                                                         rv_j)
     return segment_distance_d_kernel(rest_i, end_i, rest_j, end_j) >= gap + tube_kernel(np.inf, speed_j, a_j, dt, rp_j,
                                                                                          rv_j)
 
@@ -2195,7 +2229,11 @@ def timed_probe_d_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, sl
     speed_i, speed_j = norm_d_kernel(v_i), norm_d_kernel(v_j)
     unit_d_kernel(v_i, 0.0, line_i)
     unit_d_kernel(v_j, 0.0, line_j)
-    stop_i, stop_j = stopping_length_kernel(speed_i, a_i, dt), stopping_length_kernel(speed_j, a_j, dt)
+    # a_j = 0: j coasts, its braking has no end (as timed_probe_kernel; the divisor kept above 0 for the same reason)
+    stop_i, stop_j = stopping_length_kernel(speed_i, a_i, dt), stopping_length_kernel(speed_j, 1.0 if a_j == 0.0 else a_j,
+                                                                                      dt)
+    if a_j == 0.0:
+        stop_j = np.inf
     clear = timed_braking_clearance_kernel(gap, a_i, a_j, dt, tube_kernel(np.inf, speed_j, a_j, dt, rp_j, rv_j))
     for c in range(d):
         previous[c] = relative[c]

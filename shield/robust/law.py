@@ -97,7 +97,7 @@ def robust_law(
             states and received views (:func:`shield.robust.robust_view_law`) with the options ``turn``, ``keep_moving``,
             ``creep_speed``, ``recover_speed``, ``v_max``, ``separate``, ``separate_moving``, ``v_max_z`` and ``engine``, in the
             plane and in space (:mod:`shield.robust.timed`, "In D dimensions", "The ground plane"), and
-            ``non_cooperative`` in the plane on exact states, each such vehicle taken to keep its velocity
+            ``non_cooperative`` on exact states (in the plane and in space), each such vehicle taken to keep its velocity
             (:mod:`shield.robust.timed`, "Non-cooperative vehicles"); it
             recovers as this one does, at the same threshold (:mod:`shield.robust.timed`, "Recovery").
         ground: None (default: no ground), or the altitude of a ground plane, m (dim 3 only; the plane refuses it):

@@ -115,11 +115,8 @@ class RobustOptions:
         (:data:`PLANAR_ONLY`, empty since 2026-12-24: in space both certificates run, and under the stopping
         certificate ``separate``, ``separate_moving`` (:mod:`shield.separation`, "In D dimensions") and non-cooperative
         vehicles (docs/robust-law.md, "In D dimensions")); in the plane (dim 2) ``ground``, a plane ``z = ground``, has
-        no altitude to keep. ``non_cooperative``: whether some vehicle is marked: the timed certificate covers
-        non-cooperative vehicles in the plane only (:mod:`shield.robust.timed`, "Non-cooperative vehicles")."""
-        if dim != 2 and non_cooperative and self.certificate == "timed":
-            raise ValueError(f"robust law: certificate='timed' does not cover non_cooperative in dim {dim} (the plane "
-                             "only); use certificate='stopping' (the default) for them")
+        no altitude to keep. ``non_cooperative``: whether some vehicle is marked (both certificates cover
+        non-cooperative vehicles in the plane and in space: :mod:`shield.robust.timed`, "Non-cooperative vehicles")."""
         if dim == 2 and self.ground is not None:
             raise ValueError(f"robust law: ground is a plane z = ground and needs dim = 3, got dim = {dim}")
         if dim == 2 and self.v_max_z is not None:

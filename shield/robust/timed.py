@@ -176,8 +176,8 @@ tests/test_timed_separate.py checks cases 2 and 3 against simulation at the edge
 *Engines*: as for ``separate``, with every vehicle allowed to separate; the compiled front calls the same two
 kernels (the segment distance, then the cone test), in the same order.
 
-**Non-cooperative vehicles** (option ``non_cooperative``: in the plane, exact states, both engines; since
-2026-12-24). A vehicle j that does not run the law breaks the case "both braking": it flies on. As under the stopping
+**Non-cooperative vehicles** (option ``non_cooperative``: exact states, both engines, in the plane and in space;
+since 2026-12-24). A vehicle j that does not run the law breaks the case "both braking": it flies on. As under the stopping
 certificate (docs/robust-law.md, "Non-cooperative vehicles") a cooperative vehicle then takes the whole avoidance of
 a j on a known course, here the one :func:`shield.robust.compensated_claim` declares (``coasting``): j keeps its
 velocity (zero input). For a cooperative i and a non-cooperative j the invariant is
@@ -224,10 +224,23 @@ sample lies inside its previous one (slowing or speeding along it without revers
 a j that speeds up or slows down along its ray is somewhere else at a given time than its coasting, so only a
 constant velocity is covered (what ``coasting`` declares and what is tested). *Not covered*: a j that turns or
 accelerates (a Pursuer: no guarantee, as under the stopping certificate), received views (refused by
-:func:`shield.robust.robust_view_law`), space (dim 3: refused in one line by
-:meth:`shield.robust.options.RobustOptions.check_dim`; the D twins of the test have no ``a_j = 0`` case yet), and
-``separate`` and ``separate_moving`` (refused with non-cooperative vehicles, as under the stopping certificate: their
-case 2 needs a braking j).
+:func:`shield.robust.robust_view_law`), and ``separate`` and ``separate_moving`` (refused with non-cooperative
+vehicles, as under the stopping certificate: their case 2 needs a braking j).
+
+*In space* (dim 3). The argument measures Euclidean distances between points, chords, segments and a ray, and uses
+that j's coasting stays on its line at its speed and that a point of j's ray less a point of i's braking segment
+ranges over a convex set: nothing names a coordinate, so it holds in any D as stated ("In D dimensions", below). The
+D twins of the test and of the probe (:func:`shield.robust.compiled.timed_pass_d_kernel`,
+:func:`~shield.robust.compiled.timed_probe_d_kernel`) take the ``a_j = 0`` case in the planar kernels' order: the
+tube 0 (:func:`tube_radius`, ``a = 0``), the in-step clearance without ``a_j dt^2 / 2`` and the braking steps' chords
+with ``a_i dt^2 / 8`` (the same scalar clearances with ``a_j = 0``), the early pass against the ray
+(:func:`shield.robust.compiled.ray_gap_d_kernel`: the planar ray gap with the D segment distance and the stopping
+certificate's ``ray_end_d_kernel``), no early pass by the ball of the remaining brakings, the loop left once i has
+stopped, and the rest of i's braking against the rest of j's ray past the measured steps; in the probe j's remaining
+length is infinite. A non-cooperative vehicle's reach is :func:`shield.robust.compiled.ray_length_d`'s; with the
+ground plane only the cooperative vehicles keep it (a non-cooperative one decides nothing). Both engines run these
+kernels, so they are bit-identical (tests/test_timed_noncoop_three_d.py: the twin against simulation and against
+the planar kernel, fuzzed states and whole episodes on both engines, 0 violations from certified starts).
 
 **Received views** (:func:`shield.robust.robust_view_law`: the communication and sensing conditions
 of :mod:`ca_env.comms`). Vehicle i knows its own state exactly and j's only as a believed state
@@ -351,7 +364,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from shield.robust.compiled import candidate_pairs, candidate_pairs_d, ray_length, right_of_way_turn, timed_choice
+from shield.robust.compiled import (candidate_pairs, candidate_pairs_d, ray_length, ray_length_d, right_of_way_turn,
+                                     timed_choice)
 from shield.robust.compiled import timed_certified as compiled_timed_certified
 from shield.robust.compiled import timed_rule as compiled_timed_rule
 from shield.robust.options import FAN, FAN_SPACE, SLACK, Decision, RobustOptions, aim_coefficients
@@ -510,7 +524,7 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         recover_speed: m/s, the away speed a recovering vehicle builds up to (module docstring, "Recovery").
         ground: None, or in space the altitude of the ground plane every vehicle keeps, m (module docstring, "The
             ground plane").
-        free: None, or the non-cooperative vehicles ``(M,)`` bool, in the plane on exact states (module docstring,
+        free: None, or the non-cooperative vehicles ``(M,)`` bool, on exact states (module docstring,
             "Non-cooperative vehicles"): they fly ``steer``, and the others certify against them coasting.
         separate: a vehicle exactly at rest may also take an input that moves it straight away from everything a
             neighbour's stopping segment can be (module docstring, "Separating from rest").
@@ -580,7 +594,8 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
     r_p, r_v = (None, None) if radii is None else radii
     reaches = reach(speed, a_max, dt) if radii is None else reach(speed, a_max, dt, r_p, r_v)
     if free is not None:  # a non-cooperative vehicle's reach is its ray's (module docstring)
-        reaches = np.where(free, ray_length(position, reaches, float(d_min)), reaches)
+        ray = (ray_length if points.dim == 2 else ray_length_d)(position, reaches, float(d_min))
+        reaches = np.where(free, ray, reaches)
     search = candidate_pairs if points.dim == 2 else candidate_pairs_d
     k, l = search(position, reaches, np.arange(m) // n if m > n else None, d_min)
     src, dst = np.concatenate([k, l]), np.concatenate([l, k])
@@ -633,6 +648,8 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
                                 recover_speed, slack)
 
         deciding = np.arange(m) if owners is None else owners  # in receiver rows only the receiver decides
+        if free is not None:  # a non-cooperative vehicle decides nothing (it flies its nominal)
+            deciding = deciding[~free[deciding]]
         active[deciding] |= ~grounded(deciding, steer[deciding])
     if not active.any():
         return result, active, threats
@@ -702,9 +719,8 @@ class TimedCertificate:
     def decide(self, position, velocity, steer, a_max, v_max, n: int, *, d_min: float, dt: float,
                options: RobustOptions, free=None, owners=None, blur=None, rho_speed=None, radii=None) -> Decision:
         """The rule of the module docstring on the flat state (:class:`shield.robust.options.Certificate`), in the
-        plane or in space (module docstring, "In D dimensions"); ``free``, the non-cooperative vehicles, in the
-        plane on exact states only (module docstring, "Non-cooperative vehicles";
-        :meth:`shield.robust.options.RobustOptions.check_dim`), and the sets' ``radii`` replace the corridors'
+        plane or in space (module docstring, "In D dimensions"); ``free``, the non-cooperative vehicles, on exact
+        states only (module docstring, "Non-cooperative vehicles"), and the sets' ``radii`` replace the corridors'
         ``blur`` and ``rho_speed``."""
         fan = FAN if position.dtype.kind == "c" else FAN_SPACE  # the plane's fan, or the sphere's (dim 3)
         result, active, threats = timed_law(position, velocity, steer, a_max, v_max, n, d_min=d_min, dt=dt,
