@@ -25,6 +25,14 @@ plane and in space (dim 3: :func:`shield.robust.compiled.cone_separates_d_kernel
 dimensions"; measured on the STARMAC link in docs/three-d.md).
 Options: those of the robust law but ``separate`` (the cone rule at rest is that rule) and ``separate_moving``
 (always on).
+
+**Its certificate stays the stopping one.** The robust law's default certificate is the timed one since
+h-timeddefault; this law's default stays ``certificate="stopping"`` (``certificate="timed"`` is accepted). Its rule is
+the motion-cone argument of :mod:`shield.separation`, which closes with the stopping invariant ``S``; under the timed
+certificate the rule also asks the vehicle ``d_min`` plus the blur from the threat's whole believed stopping segment
+(:mod:`shield.robust.timed`, "Separating while moving"), a narrower rule, and this law exists to keep swarms moving on
+real links, where the blur is large. Every figure of this law (its leaderboard and envelope rows, docs/three-d.md) was
+measured under the stopping certificate; the timed variant has not been measured on them.
 """
 
 from __future__ import annotations
@@ -38,6 +46,8 @@ from shield.robust import compensated_claim, robust_law, robust_view_law
 NAME = "robust-separating"
 #: Options of the robust law that this law fixes: ``separate_moving`` on, and ``separate`` (which it implies).
 FIXED_OPTIONS = ("separate", "separate_moving")
+#: This law's default certificate (module docstring, "Its certificate stays the stopping one").
+CERTIFICATE = "stopping"
 
 
 def _refuse_fixed(where: str, options: dict[str, Any]) -> None:
@@ -55,22 +65,24 @@ def robust_separating_law(positions, velocities, nominal_accelerations, *, d_min
     Safety: :mod:`shield.separation`, "Why it is safe".
 
     Raises:
-        ValueError: an option this law fixes or does not take (naming it), or any error of the robust law
-            (the timed certificate is refused with ``separate_moving``).
+        ValueError: an option this law fixes or does not take (naming it), or any error of the robust law.
     """
     _refuse_fixed(NAME, options)
     unknown = sorted(set(options) - set(_OPTION_NAMES))
     if unknown:
         raise ValueError(f"shield law {NAME!r}: unexpected keyword option(s) {unknown}; accepted: "
                          f"{', '.join(sorted(_OPTION_NAMES))}")
+    options.setdefault("certificate", CERTIFICATE)
     return robust_law(positions, velocities, nominal_accelerations, d_min=d_min, a_max=a_max, dt=dt,
                       separate_moving=True, **options)
 
 
 _ROBUST_SIGNATURE = inspect.signature(robust_law)
-# The signature the registry reads (LawSpec.accepted_options): the robust law's, less the options fixed here.
+# The signature the registry reads (LawSpec.accepted_options): the robust law's, less the options fixed here, with
+# this law's default certificate.
 robust_separating_law.__signature__ = _ROBUST_SIGNATURE.replace(parameters=[
-    p for name, p in _ROBUST_SIGNATURE.parameters.items() if name not in FIXED_OPTIONS])
+    p.replace(default=CERTIFICATE) if name == "certificate" else p
+    for name, p in _ROBUST_SIGNATURE.parameters.items() if name not in FIXED_OPTIONS])
 _OPTION_NAMES = tuple(name for name, p in robust_separating_law.__signature__.parameters.items()
                       if p.kind is p.KEYWORD_ONLY and name not in ("d_min", "a_max", "dt"))
 
@@ -83,6 +95,7 @@ def robust_separating_view_law(positions, velocities, ages, nominal_acceleration
         ValueError: an option this law fixes, or any error of the robust view law.
     """
     _refuse_fixed(NAME, options)
+    options.setdefault("certificate", CERTIFICATE)
     return robust_view_law(positions, velocities, ages, nominal_accelerations, d_min=d_min, a_max=a_max, dt=dt,
                            separate_moving=True, **options)
 

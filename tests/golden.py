@@ -56,8 +56,10 @@ EPISODES = [
     ("antipodal", 8, "robust", {"engine": "compiled"}, {}, "goal"),
     ("antipodal", 8, "many-vehicle", {}, {}, "goal"),
     ("antipodal", 8, "cbf", {}, {}, "goal"),
-    ("random", 8, "robust", {"certificate": "timed"}, {}, "goal"),
-    ("random", 8, "robust", {"certificate": "timed", "engine": "compiled"}, {}, "goal"),
+    # The stopping certificate, an option since the timed one became the default (h-timeddefault; these two cases
+    # named certificate="timed" before, when the other robust cases ran the stopping certificate).
+    ("random", 8, "robust", {"certificate": "stopping"}, {}, "goal"),
+    ("random", 8, "robust", {"certificate": "stopping", "engine": "compiled"}, {}, "goal"),
     ("line", 6, "robust", {}, {}, "goal"),
     ("rings", 48, "robust", {"engine": "compiled"}, {}, "goal"),
     ("converging_ring", 64, "many-vehicle", {}, {}, "goal"),

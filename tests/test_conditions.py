@@ -555,9 +555,12 @@ def test_the_view_law_returns_each_vehicles_regions_as_it_believes_them():
     velocities = rng.uniform(-1.5, 1.5, (2, 6, 2))
     nominal = rng.uniform(-2.0, 2.0, (2, 6, 2))
     a_max = np.full((2, 6), 1.7)
-    base = robust_law(positions, velocities, nominal, d_min=2.0, a_max=a_max, dt=0.05).regions.capsules()
+    # The regions are the stopping certificate's corridors (the timed certificate, the default, draws none).
+    base = robust_law(positions, velocities, nominal, d_min=2.0, a_max=a_max, dt=0.05,
+                      certificate="stopping").regions.capsules()
     view = perfect_view(positions, velocities)
-    out = robust_view_law(view.positions, view.velocities, view.ages, nominal, d_min=2.0, a_max=a_max, dt=0.05)
+    out = robust_view_law(view.positions, view.velocities, view.ages, nominal, d_min=2.0, a_max=a_max, dt=0.05,
+                          certificate="stopping")
     capsules = out.regions.capsules()
     assert base.pairs.size and capsules.pairs.size
     for b in range(2):
@@ -572,7 +575,7 @@ def test_the_view_law_returns_each_vehicles_regions_as_it_believes_them():
     # compensated, aged messages: a neighbour's capsule grows by its blur, the receiver's own does not
     ages = np.where(np.eye(6, dtype=bool), 0.0, 0.3)[None].repeat(2, axis=0)
     aged = robust_view_law(view.positions, view.velocities, ages, nominal, d_min=2.0, a_max=a_max, dt=0.05,
-                           position_noise=0.1, velocity_noise=0.1).regions
+                           position_noise=0.1, velocity_noise=0.1, certificate="stopping").regions
     own = aged.capsules().radius[np.flatnonzero(aged.rows.threats) % 6 == (np.flatnonzero(aged.rows.threats) // 6) % 6]
     others = aged.capsules().radius[np.flatnonzero(aged.rows.threats) % 6 != (np.flatnonzero(aged.rows.threats) // 6) % 6]
     assert own.size and others.size and others.min() > 1.0 + 0.1 and own.max() < others.max()
@@ -588,7 +591,9 @@ def test_separating_from_rest_by_hand_and_safe_over_seeds():
     positions = np.array([[[0.0, 0.0], [-2.1, 0.0]]])
     view = perfect_view(positions, np.zeros((1, 2, 2)))
     ages = np.array([[[0.0, 0.1], [0.1, 0.0]]])
-    kwargs = dict(d_min=2.0, a_max=np.full((1, 2), 1.7), dt=0.05, position_noise=0.1, velocity_noise=0.1)
+    # The stopping certificate's hand computation (certificate="stopping"; the seeds below run both certificates).
+    kwargs = dict(d_min=2.0, a_max=np.full((1, 2), 1.7), dt=0.05, position_noise=0.1, velocity_noise=0.1,
+                  certificate="stopping")
     nominal = np.array([[[1.7, 0.0], [-1.7, 0.0]]])
     stuck = robust_view_law(view.positions, view.velocities, ages, nominal, **kwargs)
     np.testing.assert_array_equal(stuck.accelerations, 0.0)
@@ -596,12 +601,13 @@ def test_separating_from_rest_by_hand_and_safe_over_seeds():
     turn = np.array([np.cos(3 * np.pi / 8), -np.sin(3 * np.pi / 8)]) * 1.7
     np.testing.assert_allclose(moving.accelerations[0], [turn, -turn], rtol=0, atol=1e-12)
     # Safety over seeds under STARMAC-like conditions, from certified starts, with Pursuers too.
-    for scenario, nominal_name in (("antipodal", "goal"), ("random", "goal"), ("random", "pursuer")):
-        config = EnvConfig(scenario=scenario, n_agents=8, max_steps=400, **STARMAC)
-        out = rollout(config, make_policy(nominal_name, config, seed=0), [0, 1, 2], law="robust",
-                      shield_options={"separate": True})
-        assert out.metrics["certified_start"] and out.metrics["violations"] == 0, (scenario, nominal_name)
-        assert out.metrics["min_separation"] >= config.d_min
+    for certificate in ("stopping", "timed"):
+        for scenario, nominal_name in (("antipodal", "goal"), ("random", "goal"), ("random", "pursuer")):
+            config = EnvConfig(scenario=scenario, n_agents=8, max_steps=400, **STARMAC)
+            out = rollout(config, make_policy(nominal_name, config, seed=0), [0, 1, 2], law="robust",
+                          shield_options={"separate": True, "certificate": certificate})
+            assert out.metrics["certified_start"] and out.metrics["violations"] == 0, (scenario, nominal_name)
+            assert out.metrics["min_separation"] >= config.d_min
 
 
 # --- N x N tables that cannot fit in memory are refused before they are allocated ----------------

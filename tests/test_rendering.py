@@ -88,7 +88,8 @@ def test_overlay_highlights_active_vehicles_and_regions():
     state = PhysicalState(positions, velocities, -positions, np.full(3, 1.7))
     renderer = Renderer(config, size_px=240)
     plain = renderer.draw(state, positions[None])
-    result = filter_accelerations(positions, velocities, np.zeros((3, 2)), d_min=2.0, a_max=1.7, dt=0.05, law="robust")
+    result = filter_accelerations(positions, velocities, np.zeros((3, 2)), d_min=2.0, a_max=1.7, dt=0.05, law="robust",
+                                  certificate="stopping")  # its corridors are the regions drawn
     overlay = overlay_of(result.active, result.regions.select(0), "robust")
     assert isinstance(overlay, AvoidSetOverlay)
     assert {tuple(p) for p in overlay.threat_pairs} == {(0, 1)}

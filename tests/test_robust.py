@@ -157,7 +157,8 @@ def _dense_states(policy_name, n=30, steps=120, seed=0):
     for _ in range(steps):
         nominal = core.commanded_accelerations(policy.act_array(core.observe()))
         yield core.positions[0].copy(), core.velocities[0].copy(), nominal[0].copy(), core.a_max[0].copy()
-        core.step(filter_accelerations(core.positions, core.velocities, nominal, d_min=D_MIN, a_max=core.a_max, dt=DT).accelerations)
+        core.step(filter_accelerations(core.positions, core.velocities, nominal, d_min=D_MIN, a_max=core.a_max, dt=DT,
+                                       certificate="stopping").accelerations)
 
 
 @pytest.mark.parametrize("engine", ENGINES)
@@ -168,7 +169,8 @@ def test_fast_path_equals_the_all_pairs_statement(policy_name, engine):
     # threats, who overrides, and the input chosen.
     checked = overriding = braking = 0
     for positions, velocities, nominal, a_max in _dense_states(policy_name):
-        result = filter_accelerations(positions, velocities, nominal, d_min=D_MIN, a_max=a_max, dt=DT, engine=engine)
+        result = filter_accelerations(positions, velocities, nominal, d_min=D_MIN, a_max=a_max, dt=DT, engine=engine,
+                                      certificate="stopping")  # the stopping certificate's all-pairs statement
         threat, nominal_ok = _all_pairs_certificate(positions, velocities, result.nominal[:, None], a_max, DT)
         np.testing.assert_array_equal(result.threats, threat.sum(axis=1))
         speed = np.linalg.norm(velocities, axis=-1)
@@ -419,9 +421,11 @@ def test_a_cluster_started_inside_d_min_recovers_and_then_keeps_d_min(nominal, e
 
 def test_recovery_leaves_certified_episodes_untouched():
     # From certified starts no pair ever leaves the invariant, so recovery never runs and the
-    # decisions are those of the certificate alone: the engaged vehicles are never recovering.
+    # decisions are those of the certificate alone: the engaged vehicles are never recovering. The stopping
+    # certificate's invariant S (certified_start); the timed one keeps the weaker T, which S implies.
     config = EnvConfig(scenario="random", n_agents=16, scenario_params={"spacing": 5.0}, max_steps=300)
-    result = rollout(config, GoalSeeker.for_config(config), [0, 1, 2], law="robust", record=True)
+    result = rollout(config, GoalSeeker.for_config(config), [0, 1, 2], law="robust", record=True,
+                     shield_options={"certificate": "stopping"})
     assert result.metrics["violations"] == 0
     record = result.record
     for t in range(0, record.positions.shape[0], 10):

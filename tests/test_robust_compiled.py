@@ -275,7 +275,7 @@ def test_batch_rows_are_independent():
 def test_regions_are_the_threat_corridors():
     rng = np.random.default_rng(2)
     positions, velocities = rng.uniform(0, 20, size=(20, 2)), rng.normal(0, 2, size=(20, 2))
-    options = dict(d_min=2.0, a_max=1.7, dt=0.05)
+    options = dict(d_min=2.0, a_max=1.7, dt=0.05, certificate="stopping")  # its corridors (the timed one has none)
     reference = robust_law(positions, velocities, np.zeros((20, 2)), **options).regions.select(0)
     compiled = robust_law(positions, velocities, np.zeros((20, 2)), **options, engine="compiled").regions.select(0)
     assert len(reference[0]) == len(compiled[0]) > 0

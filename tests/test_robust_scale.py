@@ -55,13 +55,17 @@ def _digest(result, regions: bool = True) -> str:
 
 
 def digests(cases=None, seeds=(0, 1)) -> list[dict]:
-    """One row per scene and seed: the digest of the robust law's outputs (and of the view law's, on small scenes)."""
+    """One row per scene and seed: the digest of the robust law's outputs under the stopping certificate, its corridors
+    included (and of the view law's, on small scenes). Pinned to ``certificate="stopping"`` since the default became
+    the timed one (h-timeddefault), so that these 783 digests keep guarding that certificate bit for bit; the default
+    law's whole episodes are :func:`episode_digests` and tests/golden.py's ``episodes``."""
     rows = []
     for index, (n, spacing, speed, batch, mixed, rest, dt, options) in enumerate(CASES if cases is None else cases):
         for seed in seeds:
             positions, velocities, nominal, a_max = _scene(n, 1000 * index + seed, spacing=spacing, speed=speed,
                                                            batch=batch, mixed=mixed, rest=rest)
-            result = robust_law(positions, velocities, nominal, d_min=2.0, a_max=a_max, dt=dt, **options)
+            result = robust_law(positions, velocities, nominal, d_min=2.0, a_max=a_max, dt=dt, certificate="stopping",
+                                **options)
             row = {"case": index, "seed": seed, "law": _digest(result), "active": int(np.count_nonzero(result.active))}
             if n <= 50 and batch is not None:
                 # The per-receiver form: every vehicle's view of the others, aged and noisy.
@@ -70,7 +74,8 @@ def digests(cases=None, seeds=(0, 1)) -> list[dict]:
                     0, 0.05, (batch, n, n, 2))
                 ages = rng.uniform(0, 0.2, (batch, n, n))
                 view = robust_view_law(views(positions), views(velocities), ages, nominal, d_min=2.0, a_max=a_max,
-                                       dt=dt, position_noise=0.2, velocity_noise=0.2, **options)
+                                       dt=dt, position_noise=0.2, velocity_noise=0.2, certificate="stopping",
+                                       **options)
                 row["view"] = _digest(view, regions=False)
             rows.append(row)
     return rows

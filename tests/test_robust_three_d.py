@@ -160,8 +160,8 @@ def test_received_views_in_space_are_identical_between_engines():
     ages = np.full((b, n, n), 0.1)
     nominal = rng.normal(0, 1.0, (b, n, 3))
     results = [robust_view_law(views, view_velocities, ages, nominal, d_min=D_MIN, a_max=np.full((b, n), A_MAX),
-                               dt=DT, position_noise=0.05, velocity_noise=0.05, engine=engine)
-               for engine in ("numpy", "compiled")]
+                               dt=DT, position_noise=0.05, velocity_noise=0.05, engine=engine, certificate="stopping")
+               for engine in ("numpy", "compiled")]  # the stopping certificate (the timed one: tests/test_timed_three_d.py)
     for field in ("accelerations", "active", "engaged", "threats"):
         assert np.array_equal(getattr(results[0], field), getattr(results[1], field)), field
     assert results[0].accelerations.shape == (b, n, 3) and results[0].threats.sum() > 0

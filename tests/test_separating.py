@@ -43,11 +43,16 @@ def test_it_is_the_robust_law_with_separate_moving_bit_for_bit():
     positions, velocities, nominal = _crowd(0)
     a_max = np.full(positions.shape[:2], A)
     kwargs = dict(d_min=D_MIN, a_max=a_max, dt=DT)
+    # Its default certificate is the stopping one (shield/separating.py), the robust law's the timed one since
+    # h-timeddefault; with certificate="timed" it is the robust law's default with the option.
     ours = filter_accelerations(positions, velocities, nominal, law=NAME, **kwargs)
-    theirs = robust_law(positions, velocities, nominal, separate_moving=True, **kwargs)
-    plain = robust_law(positions, velocities, nominal, **kwargs)
+    theirs = robust_law(positions, velocities, nominal, separate_moving=True, certificate="stopping", **kwargs)
+    plain = robust_law(positions, velocities, nominal, certificate="stopping", **kwargs)
     assert np.array_equal(ours.accelerations, theirs.accelerations)
     assert np.array_equal(ours.active, theirs.active)
+    timed = filter_accelerations(positions, velocities, nominal, law=NAME, certificate="timed", **kwargs)
+    default = robust_law(positions, velocities, nominal, separate_moving=True, **kwargs)
+    assert np.array_equal(timed.accelerations, default.accelerations) and np.array_equal(timed.active, default.active)
     # On received views (a noisy view of each receiver, the robust view law with the option).
     b, n = positions.shape[:2]
     rng = np.random.default_rng(1)
@@ -63,8 +68,8 @@ def test_it_is_the_robust_law_with_separate_moving_bit_for_bit():
 
     view = ReceivedView(positions=view_p, velocities=view_v, ages=ages, position_noise=0.1, velocity_noise=0.1)
     ours = shield.filter_view(view, nominal, a_max)
-    theirs = robust_view_law(view_p, view_v, ages, nominal, separate_moving=True, **view_kwargs)
-    plain = robust_view_law(view_p, view_v, ages, nominal, **view_kwargs)
+    theirs = robust_view_law(view_p, view_v, ages, nominal, separate_moving=True, certificate="stopping", **view_kwargs)
+    plain = robust_view_law(view_p, view_v, ages, nominal, certificate="stopping", **view_kwargs)
     assert np.array_equal(ours.accelerations, theirs.accelerations)
     assert not np.array_equal(ours.accelerations, plain.accelerations)  # the option changes something here
 

@@ -93,11 +93,13 @@ def test_fuzzed_received_views_get_identical_outputs(option):
         eye = np.arange(n)
         view_p[:, eye, eye], view_v[:, eye, eye], ages[:, eye, eye] = positions, velocities, 0.0
         nominal = rng.normal(0.0, 2.0, size=(b, n, 2))
-        kwargs = dict(option, d_min=D_MIN, a_max=np.full((b, n), A), dt=DT, position_noise=e_p, velocity_noise=e_v)
+        # The stopping certificate's rules (shield.separation; under the timed one they change fewer outputs here).
+        kwargs = dict(option, d_min=D_MIN, a_max=np.full((b, n), A), dt=DT, position_noise=e_p, velocity_noise=e_v,
+                      certificate="stopping")
         reference = robust_view_law(view_p, view_v, ages, nominal, **kwargs)
         _assert_identical(reference, robust_view_law(view_p, view_v, ages, nominal, **kwargs, engine="compiled"))
         plain = robust_view_law(view_p, view_v, ages, nominal, d_min=D_MIN, a_max=np.full((b, n), A), dt=DT,
-                                position_noise=e_p, velocity_noise=e_v)
+                                position_noise=e_p, velocity_noise=e_v, certificate="stopping")
         changed += int(np.count_nonzero(np.any(reference.accelerations != plain.accelerations, axis=-1)))
     assert changed > 5
 
@@ -140,10 +142,11 @@ def _link_episode(config, steps, then=0, **options):
 def test_whole_episodes_on_the_starmac_link_are_identical_and_safe(scenario, n, steps, then):
     # The STARMAC-like link with intent in the message and the set filter (docs/liveness.md), separate_moving on:
     # where the option keeps the swarm moving. Antipodal 8 reaches every goal within 560 steps (28 s; the last at
-    # step 521), the last 260 on the compiled engine alone (the test's time).
+    # step 521), the last 260 on the compiled engine alone (the test's time). The stopping certificate (the law
+    # robust-separating's default; under the timed one antipodal 8 reached no goal in these 560 steps).
     config = EnvConfig(scenario=scenario, n_agents=n, max_steps=1000, **CONDITION_PRESETS["starmac"],
                        message_intent=True, view_filter=True)
-    engaged, closest, goals = _link_episode(config, steps, then, separate_moving=True)
+    engaged, closest, goals = _link_episode(config, steps, then, separate_moving=True, certificate="stopping")
     assert engaged > 20
     assert closest >= config.d_min
     if n == 8:

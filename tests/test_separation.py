@@ -135,11 +135,12 @@ def test_compensated_claim_names_the_separating_condition():
 
 def test_starmac_with_both_link_options_and_the_rule_brings_antipodal_8_home_safely():
     """The figure of docs/liveness.md: on the STARMAC-like link with intent and the set filter, antipodal-8 parks
-    (0 goals) with the default law and arrives with separate_moving; 0 violations from the actual positions."""
+    (0 goals) with the default law and arrives with separate_moving; 0 violations from the actual positions. The
+    stopping certificate, which that page measured (and the law robust-separating keeps)."""
     config = EnvConfig(scenario="antipodal", n_agents=8, max_steps=1000, **CONDITION_PRESETS["starmac"],
                        message_intent=True, view_filter=True)
     live = rollout(config, make_policy("goal", config, seed=0), [0], law="robust",
-                   shield_options={"separate_moving": True})
+                   shield_options={"separate_moving": True, "certificate": "stopping"})
     assert live.metrics["certified_start"] and live.metrics["violations"] == 0
     assert live.metrics["min_separation"] >= config.d_min
     assert live.metrics["goals_reached"] == 1.0

@@ -154,7 +154,10 @@ def test_fuzzed_3d_received_views_get_identical_outputs(option):
         eye = np.arange(n)
         view_p[:, eye, eye], view_v[:, eye, eye], ages[:, eye, eye] = positions, velocities, 0.0
         nominal = rng.normal(0.0, 2.0, size=(b, n, 3))
-        kwargs = dict(d_min=D_MIN, a_max=np.full((b, n), A), dt=DT, position_noise=e_p, velocity_noise=e_v)
+        # The stopping certificate's rules (shield.separation); under the timed one separate_moving also asks the
+        # vehicle d_min plus the blur from the whole segment, and changes fewer of these outputs.
+        kwargs = dict(d_min=D_MIN, a_max=np.full((b, n), A), dt=DT, position_noise=e_p, velocity_noise=e_v,
+                      certificate="stopping")
         results = [robust_view_law(view_p, view_v, ages, nominal, **kwargs, **option, engine=engine)
                    for engine in ("numpy", "compiled")]
         same_outputs(results[:1], results[1:], ("accelerations", "nominal", "active", "engaged", "threats"))

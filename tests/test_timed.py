@@ -267,12 +267,12 @@ def test_far_pairs_pass_with_any_inputs():
 
 
 def test_a_pair_crossing_apart_in_time_is_left_alone_where_the_stopping_certificate_overrides():
-    """Two vehicles crossing each other's path about 1.5 s apart: their stopping segments cross (the default
+    """Two vehicles crossing each other's path about 1.5 s apart: their stopping segments cross (the stopping
     certificate overrides both), but braking now would keep them apart, and T lets both fly their nominal."""
     positions = np.array([[-0.7, 0.0], [0.0, -5.8]])  # i crosses x = 0 in 0.2 s, j would reach y = 0 in 1.5 s
     velocities = np.array([[3.8, 0.0], [0.0, 3.9]])
     nominal = np.zeros((2, 2))
-    stopping = filter_accelerations(positions, velocities, nominal, d_min=D_MIN, a_max=A, dt=DT)
+    stopping = filter_accelerations(positions, velocities, nominal, d_min=D_MIN, a_max=A, dt=DT, certificate="stopping")
     timed = filter_accelerations(positions, velocities, nominal, d_min=D_MIN, a_max=A, dt=DT, certificate="timed")
     assert stopping.active.all()
     assert not timed.active.any() and (timed.threats == 0).all()

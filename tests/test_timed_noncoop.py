@@ -52,7 +52,8 @@ def test_crossing_ahead_of_a_coasting_vehicle_passes_where_the_stopping_certific
     # y = -18) and rests at x = 13.4, 3.4 m from the line: the timed certificate lets it fly on.
     positions, velocities = np.array([[5.0, 0.0], [10.0, -20.0]]), np.array([[4.0, 0.0], [0.0, 1.0]])
     mask = (False, True)
-    stopping = robust_law(positions, velocities, np.zeros((2, 2)), non_cooperative=mask, engine=engine, **LAW)
+    stopping = robust_law(positions, velocities, np.zeros((2, 2)), non_cooperative=mask, engine=engine,
+                          certificate="stopping", **LAW)
     timed = robust_law(positions, velocities, np.zeros((2, 2)), non_cooperative=mask, engine=engine, **TIMED)
     assert stopping.active[0] and not timed.active[0]
     # Treated as cooperative, vehicle 1 could brake: the pair passes the timed certificate too.

@@ -71,7 +71,8 @@ def test_the_senders_top_speed_under_a_vertical_limit_is_the_cylinders():
     # Slow receivers (no limit binds their own inputs) among fast senders climbing or sinking inside the tall cylinder
     # |v_xy| <= 1, |v_z| <= 3, faster than 1 m/s. The law with v_max 1 and v_max_z 3 must bound the senders' speed
     # by hypot(1, 3), the cylinder's: it decides as the law with the ball v_max = hypot(1, 3) does, and not as the
-    # ball v_max = 1, which the senders' true speed exceeds (that cap would shrink their blur below the truth).
+    # ball v_max = 1, which the senders' true speed exceeds (that cap would shrink their blur below the truth). The
+    # stopping certificate's blur (the timed certificate's widening takes no top speed: shield/robust/timed.py).
     rng = np.random.default_rng(5)
     threats, differ = 0, 0
     for _ in range(40):
@@ -86,7 +87,7 @@ def test_the_senders_top_speed_under_a_vertical_limit_is_the_cylinders():
         nominal = rng.normal(0.0, 0.3, size=(b, n, 3))
         run = lambda **limits: robust_view_law(  # noqa: E731
             view_p, view_v, ages, nominal, d_min=D_MIN, a_max=np.full((b, n), A), dt=DT, position_noise=0.1,
-            velocity_noise=0.1, engine="compiled", **limits)
+            velocity_noise=0.1, engine="compiled", certificate="stopping", **limits)
         with_limit = run(v_max=1.0, v_max_z=3.0)
         as_cylinder = run(v_max=float(np.hypot(1.0, 3.0)))
         as_ball = run(v_max=1.0)

@@ -118,7 +118,7 @@ def test_vecenv_shield_info_has_the_wrapper_schema():
 def test_render_shows_the_robust_corridors():
     config = EnvConfig(scenario="antipodal", n_agents=4, max_steps=400, render_mode="rgb_array",
                        scenario_params={"radius": 6.0})
-    env = ShieldWrapper(ca_env.parallel_env(config), "robust")
+    env = ShieldWrapper(ca_env.parallel_env(config), "robust", certificate="stopping")  # the corridors are its regions
     observations, _ = env.reset(seed=0)
     policy = GoalSeeker.for_config(config)
     base = env.unwrapped

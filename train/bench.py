@@ -611,7 +611,9 @@ class ShieldArgs:
                            help="replay each recorded state this many times, keep the fastest")
     seed: int = cli.seed_arg(0, help="reset seed of the episode")
     shield_options: dict[str, Any] = _shield_option_arg("option of the one law given with --shield (e.g. "
-                                                        "certificate=timed; certificate='[\"stopping\", \"timed\"]' "
+                                                        "certificate=stopping, the robust law's certificate before the "
+                                                        "timed one became its default; "
+                                                        "certificate='[\"timed\", \"stopping\"]' "
                                                         "times both certificates side by side)")
     json: str | None = cli.arg(None, metavar="PATH", help="also write the rows to this JSON file")
     against: str | None = _against_arg()

@@ -316,7 +316,7 @@ class CompareArgs:
                                              type=cli.key_value, metavar="KEY=VALUE",
                                              help="option of the robust law (repeatable), for every training and "
                                                   "evaluation under it: the shielded, deploy-only and shield-aware "
-                                                  "conditions (e.g. engine=compiled, or certificate=timed to "
+                                                  "conditions (e.g. engine=compiled, or certificate=stopping to "
                                                   "compare policies under a variant of the shield); other laws keep their "
                                                   "defaults. VALUE is parsed as JSON when possible")
     dim: int = cli.dim_arg()  # EnvConfig.dim of every training and evaluation (issue 26)

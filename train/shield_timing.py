@@ -34,6 +34,20 @@ def law_spec_fields(law: str | None) -> tuple[int | None, Any]:
     return spec.n_agents, spec.options
 
 
+def default_certificate(law: str) -> str:
+    """The certificate ``law`` runs without a ``certificate`` option (the robust law's is ``"timed"`` since
+    h-timeddefault, ``robust-separating``'s ``"stopping"``): its function's default, or ``"stopping"`` in an older
+    tree (``--against``), whose laws had no other default."""
+    import inspect
+
+    try:
+        from shield.registry import law_spec
+    except ImportError:  # an older tree
+        return "stopping"
+    parameter = inspect.signature(law_spec(law).law_function).parameters.get("certificate")
+    return "stopping" if parameter is None or parameter.default is inspect.Parameter.empty else parameter.default
+
+
 def bench_shield(
     law: str = "robust",
     sizes: Sequence[int] = (2, 8, 32, 64, 100, 200, 1000),
@@ -98,7 +112,8 @@ def bench_shield(
         replay_ms, in_loop_ms = 1e3 * np.asarray(replay), 1e3 * np.asarray(in_loop)
         rows.append({
             "law": law, "engine": options.get("engine", "numpy") if "engine" in law_spec_fields(law)[1] else "-",
-            "certificate": options.get("certificate", "stopping") if "certificate" in law_spec_fields(law)[1] else "-",
+            "certificate": options.get("certificate", default_certificate(law))
+            if "certificate" in law_spec_fields(law)[1] else "-",
             "n_agents": n, **({"dim": dim} if dim != 2 else {}),
             "median_ms": float(np.median(replay_ms)), "mean_ms": float(replay_ms.mean()),
             "cpu_median_ms": float(1e3 * np.median(cpu)), "cpu_mean_ms": float(1e3 * cpu.mean()),

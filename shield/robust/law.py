@@ -10,8 +10,8 @@ import numpy as np
 from ca_env.dynamics import project_to_disk, speed_limited
 from shield.result import ShieldResult
 from shield.robust import compiled
-from shield.robust.options import (FAN, POSITION_RANGE, SLACK, Certificate, RobustOptions, check_positions, flat_limit,
-                                   flat_mask, refusing_removed)
+from shield.robust.options import (DEFAULT_CERTIFICATE, FAN, POSITION_RANGE, SLACK, Certificate, RobustOptions,
+                                   check_positions, flat_limit, flat_mask, refusing_removed)
 from shield.robust.primitives import as_complex
 from shield.robust.regions import NO_REGIONS, CorridorRegions
 from shield.robust.stopping import State, StoppingCertificate
@@ -41,7 +41,7 @@ def robust_law(
     separate_moving: bool = False,
     non_cooperative=None,
     engine: str = "numpy",
-    certificate: str = "stopping",
+    certificate: str = DEFAULT_CERTIFICATE,
     ground: float | None = None,
     v_max_z: float | None = None,
 ) -> ShieldResult:
@@ -49,7 +49,7 @@ def robust_law(
 
     Args:
         positions, velocities, nominal_accelerations: ``(..., N, D)`` m, m/s, m/s^2, D = 2 (the plane) or 3
-            (space: docs/robust-law.md, "In D dimensions"; either certificate, ``separate`` and ``separate_moving`` under either, without non-cooperative vehicles, which refuse dim 3 in one line); positions within
+            (space: docs/robust-law.md, "In D dimensions"; either certificate, ``separate`` and ``separate_moving`` under either, and non-cooperative vehicles under either); positions within
             :data:`shield.robust.options.POSITION_RANGE` of the origin (beyond it ``ValueError``: the slack no longer covers rounding).
         d_min: m.
         a_max: ``(..., N)`` m/s^2.
@@ -91,15 +91,17 @@ def robust_law(
             "Engines"). The two give bit-identical outputs under either certificate (one set of scalar
             primitives, one tie-break: :mod:`shield.robust.compiled`, "One source"; :mod:`shield.robust.timed`,
             "One source").
-        certificate: ``"stopping"`` (default: the stopping corridors above) or ``"timed"``, an
-            experiment: the weaker, time-aware invariant "if both brake from now on, they stay
-            d_min apart" with its own certificate and safety argument (:mod:`shield.robust.timed`), for exact
+        certificate: ``"timed"`` (default since h-timeddefault; before, ``"stopping"``) or ``"stopping"``, the
+            stopping corridors above (:mod:`shield.robust.stopping`; the law's regions, ``ShieldResult.regions``,
+            are its corridors; under ``"timed"`` there are none). ``"timed"``: the weaker, time-aware invariant "if
+            both brake from now on, they stay d_min apart" with its own certificate and safety argument
+            (:mod:`shield.robust.timed`; less correction and fewer deadlocks on the leaderboard), for exact
             states and received views (:func:`shield.robust.robust_view_law`) with the options ``turn``, ``keep_moving``,
             ``creep_speed``, ``recover_speed``, ``v_max``, ``separate``, ``separate_moving``, ``v_max_z`` and ``engine``, in the
             plane and in space (:mod:`shield.robust.timed`, "In D dimensions", "The ground plane"), and
             ``non_cooperative`` on exact states (in the plane and in space), each such vehicle taken to keep its velocity
             (:mod:`shield.robust.timed`, "Non-cooperative vehicles"); it
-            recovers as this one does, at the same threshold (:mod:`shield.robust.timed`, "Recovery").
+            recovers as the stopping one does, at the same threshold (:mod:`shield.robust.timed`, "Recovery").
         ground: None (default: no ground), or the altitude of a ground plane, m (dim 3 only; the plane refuses it):
             every vehicle's centre stays at ``z >= ground`` (docs/robust-law.md, "In D dimensions", "The ground
             plane"). An input is certified only if the vehicle's step and its stopping segment after it stay at or
@@ -133,7 +135,7 @@ def robust_law(
 
 def run_law(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, turn, keep_moving, creep_speed,
             recover_speed, v_max, separate=False, separate_moving=False, owners=None, blur=None, rho_speed=None, radii=None,
-            non_cooperative=None, engine="numpy", certificate="stopping", ground=None, v_max_z=None) -> ShieldResult:
+            non_cooperative=None, engine="numpy", certificate=DEFAULT_CERTIFICATE, ground=None, v_max_z=None) -> ShieldResult:
     """:func:`robust_law`, and its per-receiver form (:func:`shield.robust.robust_view_law`).
 
     Args:

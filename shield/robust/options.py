@@ -33,9 +33,12 @@ FAN_SPACE = np.concatenate([np.stack([FAN.real, -FAN.imag, np.zeros(FAN.size)], 
 SLACK = 1e-9
 #: Which implementation runs the law (robust_law's ``engine``).
 ENGINES = ("numpy", "compiled")
-#: The certificates of ``robust_law(certificate=...)``: the stopping corridors (default) and the
-#: time-aware experiment of :mod:`shield.robust.timed`.
+#: The certificates of ``robust_law(certificate=...)``: the stopping corridors of :mod:`shield.robust.stopping` and
+#: the time-aware certificate of :mod:`shield.robust.timed` (the default since h-timeddefault).
 CERTIFICATES = ("stopping", "timed")
+#: The robust law's default certificate (``robust_law``'s ``certificate``; the law ``robust-separating`` keeps
+#: ``"stopping"``: :mod:`shield.separating`).
+DEFAULT_CERTIFICATE = "timed"
 #: What each engine and certificate does not cover: ``(option, value) -> options refused with it``. Every other
 #: combination is covered (both engines, both certificates; exact states and received views).
 UNCOVERED = {("certificate", "timed"): ()}  # nothing since 2026-12-24 (separate, separate_moving, v_max_z: covered)
@@ -98,12 +101,13 @@ class RobustOptions:
         some vehicle is marked) non-cooperative vehicles, or where both are asked for."""
         asked = {"separate": self.separate, "separate_moving": self.separate_moving, "non_cooperative": non_cooperative,
                  "v_max_z": self.v_max_z is not None}
-        defaults = {"certificate": "stopping", "engine": "numpy"}
+        others = {"certificate": {"stopping": "timed", "timed": "stopping"}, "engine": {"numpy": "compiled",
+                                                                                         "compiled": "numpy"}}
         for (option, value), refused in UNCOVERED.items():
             uncovered = [name for name in refused if asked[name]]
             if getattr(self, option) == value and uncovered:
                 raise ValueError(f"robust law: {option}={value!r} does not cover {', '.join(uncovered)}; "
-                                 f"use {option}={defaults[option]!r} (the default) for them")
+                                 f"use {option}={others[option][value]!r} for them")
         if non_cooperative and (self.separate or self.separate_moving):
             name = "separate_moving" if self.separate_moving else "separate"
             raise ValueError(f"robust law: the {name} option does not cover non-cooperative vehicles; "

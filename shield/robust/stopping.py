@@ -1,5 +1,5 @@
-"""The robust law's stopping-corridor certificate, the default (docs/robust-law.md): its invariant ``S`` and
-start condition (:func:`certified_start`), the certificate's clearances, and the switching rule on top of it
+"""The robust law's stopping-corridor certificate, ``certificate="stopping"`` (the default until h-timeddefault;
+docs/robust-law.md): its invariant ``S`` and start condition (:func:`certified_start`), the certificate's clearances, and the switching rule on top of it
 (:class:`StoppingCertificate`), in numpy; ``engine="compiled"`` runs the same steps as one loop
 (:func:`shield.robust.compiled.compiled_law`).
 
@@ -420,8 +420,8 @@ def _keeps_ground(src, inputs, middle, end, state: State, dt: float, ground: flo
 
 
 class StoppingCertificate:
-    """The stopping-corridor certificate (docs/robust-law.md), the default: :class:`shield.robust.options.Certificate`
-    with the numpy engine below and the compiled loop (:func:`shield.robust.compiled.compiled_law`)."""
+    """The stopping-corridor certificate (docs/robust-law.md), ``certificate="stopping"``:
+    :class:`shield.robust.options.Certificate` with the numpy engine below and the compiled loop (:func:`shield.robust.compiled.compiled_law`)."""
 
     name = "stopping"
 

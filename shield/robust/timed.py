@@ -1,6 +1,7 @@
-"""The robust law with a time-aware certificate: ``robust_law(..., certificate="timed")`` (an experiment).
+"""The robust law with a time-aware certificate: ``robust_law(..., certificate="timed")``, the default since
+h-timeddefault (``certificate="stopping"`` keeps the stopping corridors).
 
-The default certificate (:mod:`shield.robust.stopping`, docs/robust-law.md) keeps every pair's *stopping segments*
+The stopping certificate (:mod:`shield.robust.stopping`, docs/robust-law.md) keeps every pair's *stopping segments*
 ``d_min`` apart: where two vehicles could each stop is kept apart as sets, whenever they
 would get there. Two vehicles crossing each other's path a few seconds apart break it,
 so the law overrides traffic that would pass safely (docs/robust-selection.md: its overrides
@@ -61,13 +62,13 @@ slack, as its certificate does.
 otherwise it takes the certified candidate of the robust law's table closest to its
 right-of-way aim (its nominal direction turned ``turn`` clockwise, at full authority; with
 ``keep_moving``, coasting and braking last), and brakes when none is certified. Ties between certified candidates
-are broken as under the default certificate (docs/robust-law.md, "Ties"; :func:`shield.robust.primitives.tie_break`,
+are broken as under the stopping certificate (docs/robust-law.md, "Ties"; :func:`shield.robust.primitives.tie_break`,
 since 2026-12-24: before, every vehicle took the lowest tied column). The rule only chooses among certified inputs
 and braking, so it does not enter the argument below. A vehicle
 slower than ``creep_speed`` inside one of the robust law's avoid sets follows that rule even
-where its own input passes, as under the default certificate. Non-cooperative vehicles: below.
+where its own input passes, as under the stopping certificate. Non-cooperative vehicles: below.
 
-**Recovery** (as under the default certificate, docs/robust-law.md, "Recovery"). A pair outside T (a start
+**Recovery** (as under the stopping certificate, docs/robust-law.md, "Recovery"). A pair outside T (a start
 inside ``d_min``, a fault) certifies no input, and braking would leave two vehicles at rest inside ``d_min``
 there for ever. Such a pair *recovers* (:func:`recovering_pairs`): it is closer than ``d_min + slack``, the
 certificate's own threshold (:func:`shield.robust.stopping.certified_gap`; every certificate comparison carries the slack,
@@ -96,7 +97,7 @@ without closing recovers again under (1), which never brings it closer, and one 
 braking, which keeps T. (3) The other pairs of a
 recovering vehicle: its input is certified against each of them, or it brakes, so "Safety" covers them as before.
 (4) A pair already closing inside ``d_min`` pushes apart at full authority, but may lose more distance before it
-turns: recovery, as under the default certificate, is argued only for pairs at rest or separating. With received
+turns: recovery, as under the stopping certificate, is argued only for pairs at rest or separating. With received
 views a pair recovers only when it is closer than the threshold for every state the sets allow (its distance plus
 both position radii), and only without uncertainty (radii 0) may it recover from ``d_min`` to ``d_min + slack``.
 
@@ -257,7 +258,7 @@ velocity to the true one after the step, ``|e| <= a_j dt + r_v``, every speed on
 Then i's certified input keeps
 ``d_min`` against every true state of j's set and every input of j, the true one among them, so
 the induction above carries over: T is a property of the true states, and joint braking follows the
-true states from where T held. As under the default certificate the claim needs every vehicle to run
+true states from where T held. As under the stopping certificate the claim needs every vehicle to run
 the compensated law with the env's bounds (:func:`shield.robust.compensated_claim`); only the
 receiver of each view decides in it.
 
