@@ -90,7 +90,8 @@ def merge_rerun(base: dict[str, Any], rerun: dict[str, Any]) -> dict[str, Any]:
 
 
 def rerun_lines(data: dict[str, Any]) -> list[str]:
-    """The report's sentences naming each rerun merged into the table (``merge_rerun``)."""
+    """The report's sentences naming each rerun merged into the table (``merge_rerun``), each with its ``note``
+    where the merged JSON gives one (a sentence written into ``validation.json``'s ``reruns`` entry)."""
     lines = []
     for rerun in data.get("reruns", ()):
         made = rerun.get("provenance") or {}
@@ -98,7 +99,7 @@ def rerun_lines(data: dict[str, Any]) -> list[str]:
                   f"by `{made.get('command', 'an unrecorded command')}` at commit {str(made.get('commit'))[:7]} "
                   f"({str(made.get('date', ''))[:10]}) on {made.get('machine', {}).get('cores', '?')} CPU cores and "
                   "replace the rows of the run above (`ca-validate --report-only --merge`); every other figure is "
-                  "the run above's.", ""]
+                  "the run above's." + (f" {rerun['note']}" if rerun.get("note") else ""), ""]
     return lines
 
 
