@@ -1,6 +1,7 @@
-"""The robust law with a time-aware certificate: ``robust_law(..., certificate="timed")`` (an experiment).
+"""The robust law with a time-aware certificate: ``robust_law(..., certificate="timed")``, the default since
+h-timeddefault (``certificate="stopping"`` keeps the stopping corridors).
 
-The default certificate (:mod:`shield.robust.stopping`, docs/robust-law.md) keeps every pair's *stopping segments*
+The stopping certificate (:mod:`shield.robust.stopping`, docs/robust-law.md) keeps every pair's *stopping segments*
 ``d_min`` apart: where two vehicles could each stop is kept apart as sets, whenever they
 would get there. Two vehicles crossing each other's path a few seconds apart break it,
 so the law overrides traffic that would pass safely (docs/robust-selection.md: its overrides
@@ -61,13 +62,13 @@ slack, as its certificate does.
 otherwise it takes the certified candidate of the robust law's table closest to its
 right-of-way aim (its nominal direction turned ``turn`` clockwise, at full authority; with
 ``keep_moving``, coasting and braking last), and brakes when none is certified. Ties between certified candidates
-are broken as under the default certificate (docs/robust-law.md, "Ties"; :func:`shield.robust.primitives.tie_break`,
+are broken as under the stopping certificate (docs/robust-law.md, "Ties"; :func:`shield.robust.primitives.tie_break`,
 since 2026-12-24: before, every vehicle took the lowest tied column). The rule only chooses among certified inputs
 and braking, so it does not enter the argument below. A vehicle
 slower than ``creep_speed`` inside one of the robust law's avoid sets follows that rule even
-where its own input passes, as under the default certificate. Non-cooperative vehicles: below.
+where its own input passes, as under the stopping certificate. Non-cooperative vehicles: below.
 
-**Recovery** (as under the default certificate, docs/robust-law.md, "Recovery"). A pair outside T (a start
+**Recovery** (as under the stopping certificate, docs/robust-law.md, "Recovery"). A pair outside T (a start
 inside ``d_min``, a fault) certifies no input, and braking would leave two vehicles at rest inside ``d_min``
 there for ever. Such a pair *recovers* (:func:`recovering_pairs`): it is closer than ``d_min + slack``, the
 certificate's own threshold (:func:`shield.robust.stopping.certified_gap`; every certificate comparison carries the slack,
@@ -96,7 +97,7 @@ without closing recovers again under (1), which never brings it closer, and one 
 braking, which keeps T. (3) The other pairs of a
 recovering vehicle: its input is certified against each of them, or it brakes, so "Safety" covers them as before.
 (4) A pair already closing inside ``d_min`` pushes apart at full authority, but may lose more distance before it
-turns: recovery, as under the default certificate, is argued only for pairs at rest or separating. With received
+turns: recovery, as under the stopping certificate, is argued only for pairs at rest or separating. With received
 views a pair recovers only when it is closer than the threshold for every state the sets allow (its distance plus
 both position radii), and only without uncertainty (radii 0) may it recover from ``d_min`` to ``d_min + slack``.
 
@@ -176,8 +177,8 @@ tests/test_timed_separate.py checks cases 2 and 3 against simulation at the edge
 *Engines*: as for ``separate``, with every vehicle allowed to separate; the compiled front calls the same two
 kernels (the segment distance, then the cone test), in the same order.
 
-**Non-cooperative vehicles** (option ``non_cooperative``: in the plane, exact states, both engines; since
-2026-12-24). A vehicle j that does not run the law breaks the case "both braking": it flies on. As under the stopping
+**Non-cooperative vehicles** (option ``non_cooperative``: exact states, both engines, in the plane and in space;
+since 2026-12-24). A vehicle j that does not run the law breaks the case "both braking": it flies on. As under the stopping
 certificate (docs/robust-law.md, "Non-cooperative vehicles") a cooperative vehicle then takes the whole avoidance of
 a j on a known course, here the one :func:`shield.robust.compensated_claim` declares (``coasting``): j keeps its
 velocity (zero input). For a cooperative i and a non-cooperative j the invariant is
@@ -224,10 +225,23 @@ sample lies inside its previous one (slowing or speeding along it without revers
 a j that speeds up or slows down along its ray is somewhere else at a given time than its coasting, so only a
 constant velocity is covered (what ``coasting`` declares and what is tested). *Not covered*: a j that turns or
 accelerates (a Pursuer: no guarantee, as under the stopping certificate), received views (refused by
-:func:`shield.robust.robust_view_law`), space (dim 3: refused in one line by
-:meth:`shield.robust.options.RobustOptions.check_dim`; the D twins of the test have no ``a_j = 0`` case yet), and
-``separate`` and ``separate_moving`` (refused with non-cooperative vehicles, as under the stopping certificate: their
-case 2 needs a braking j).
+:func:`shield.robust.robust_view_law`), and ``separate`` and ``separate_moving`` (refused with non-cooperative
+vehicles, as under the stopping certificate: their case 2 needs a braking j).
+
+*In space* (dim 3). The argument measures Euclidean distances between points, chords, segments and a ray, and uses
+that j's coasting stays on its line at its speed and that a point of j's ray less a point of i's braking segment
+ranges over a convex set: nothing names a coordinate, so it holds in any D as stated ("In D dimensions", below). The
+D twins of the test and of the probe (:func:`shield.robust.compiled.timed_pass_d_kernel`,
+:func:`~shield.robust.compiled.timed_probe_d_kernel`) take the ``a_j = 0`` case in the planar kernels' order: the
+tube 0 (:func:`tube_radius`, ``a = 0``), the in-step clearance without ``a_j dt^2 / 2`` and the braking steps' chords
+with ``a_i dt^2 / 8`` (the same scalar clearances with ``a_j = 0``), the early pass against the ray
+(:func:`shield.robust.compiled.ray_gap_d_kernel`: the planar ray gap with the D segment distance and the stopping
+certificate's ``ray_end_d_kernel``), no early pass by the ball of the remaining brakings, the loop left once i has
+stopped, and the rest of i's braking against the rest of j's ray past the measured steps; in the probe j's remaining
+length is infinite. A non-cooperative vehicle's reach is :func:`shield.robust.compiled.ray_length_d`'s; with the
+ground plane only the cooperative vehicles keep it (a non-cooperative one decides nothing). Both engines run these
+kernels, so they are bit-identical (tests/test_timed_noncoop_three_d.py: the twin against simulation and against
+the planar kernel, fuzzed states and whole episodes on both engines, 0 violations from certified starts).
 
 **Received views** (:func:`shield.robust.robust_view_law`: the communication and sensing conditions
 of :mod:`ca_env.comms`). Vehicle i knows its own state exactly and j's only as a believed state
@@ -244,7 +258,7 @@ velocity to the true one after the step, ``|e| <= a_j dt + r_v``, every speed on
 Then i's certified input keeps
 ``d_min`` against every true state of j's set and every input of j, the true one among them, so
 the induction above carries over: T is a property of the true states, and joint braking follows the
-true states from where T held. As under the default certificate the claim needs every vehicle to run
+true states from where T held. As under the stopping certificate the claim needs every vehicle to run
 the compensated law with the env's bounds (:func:`shield.robust.compensated_claim`); only the
 receiver of each view decides in it.
 
@@ -351,7 +365,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from shield.robust.compiled import candidate_pairs, candidate_pairs_d, ray_length, right_of_way_turn, timed_choice
+from shield.robust.compiled import (candidate_pairs, candidate_pairs_d, ray_length, ray_length_d, right_of_way_turn,
+                                     timed_choice)
 from shield.robust.compiled import timed_certified as compiled_timed_certified
 from shield.robust.compiled import timed_rule as compiled_timed_rule
 from shield.robust.options import FAN, FAN_SPACE, SLACK, Decision, RobustOptions, aim_coefficients
@@ -510,7 +525,7 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
         recover_speed: m/s, the away speed a recovering vehicle builds up to (module docstring, "Recovery").
         ground: None, or in space the altitude of the ground plane every vehicle keeps, m (module docstring, "The
             ground plane").
-        free: None, or the non-cooperative vehicles ``(M,)`` bool, in the plane on exact states (module docstring,
+        free: None, or the non-cooperative vehicles ``(M,)`` bool, on exact states (module docstring,
             "Non-cooperative vehicles"): they fly ``steer``, and the others certify against them coasting.
         separate: a vehicle exactly at rest may also take an input that moves it straight away from everything a
             neighbour's stopping segment can be (module docstring, "Separating from rest").
@@ -580,7 +595,8 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
     r_p, r_v = (None, None) if radii is None else radii
     reaches = reach(speed, a_max, dt) if radii is None else reach(speed, a_max, dt, r_p, r_v)
     if free is not None:  # a non-cooperative vehicle's reach is its ray's (module docstring)
-        reaches = np.where(free, ray_length(position, reaches, float(d_min)), reaches)
+        ray = (ray_length if points.dim == 2 else ray_length_d)(position, reaches, float(d_min))
+        reaches = np.where(free, ray, reaches)
     search = candidate_pairs if points.dim == 2 else candidate_pairs_d
     k, l = search(position, reaches, np.arange(m) // n if m > n else None, d_min)
     src, dst = np.concatenate([k, l]), np.concatenate([l, k])
@@ -633,6 +649,8 @@ def timed_law(position, velocity, steer, a_max, v_max, n: int, *, d_min: float, 
                                 recover_speed, slack)
 
         deciding = np.arange(m) if owners is None else owners  # in receiver rows only the receiver decides
+        if free is not None:  # a non-cooperative vehicle decides nothing (it flies its nominal)
+            deciding = deciding[~free[deciding]]
         active[deciding] |= ~grounded(deciding, steer[deciding])
     if not active.any():
         return result, active, threats
@@ -702,9 +720,8 @@ class TimedCertificate:
     def decide(self, position, velocity, steer, a_max, v_max, n: int, *, d_min: float, dt: float,
                options: RobustOptions, free=None, owners=None, blur=None, rho_speed=None, radii=None) -> Decision:
         """The rule of the module docstring on the flat state (:class:`shield.robust.options.Certificate`), in the
-        plane or in space (module docstring, "In D dimensions"); ``free``, the non-cooperative vehicles, in the
-        plane on exact states only (module docstring, "Non-cooperative vehicles";
-        :meth:`shield.robust.options.RobustOptions.check_dim`), and the sets' ``radii`` replace the corridors'
+        plane or in space (module docstring, "In D dimensions"); ``free``, the non-cooperative vehicles, on exact
+        states only (module docstring, "Non-cooperative vehicles"), and the sets' ``radii`` replace the corridors'
         ``blur`` and ``rho_speed``."""
         fan = FAN if position.dtype.kind == "c" else FAN_SPACE  # the plane's fan, or the sphere's (dim 3)
         result, active, threats = timed_law(position, velocity, steer, a_max, v_max, n, d_min=d_min, dt=dt,
