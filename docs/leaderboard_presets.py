@@ -1,10 +1,13 @@
 """docs/leaderboard-NAME.md from a ``ca-bench laws --conditions NAME`` run's leaderboard.json (issue 24):
 
-    python docs/leaderboard_presets.py starmac results/leaderboard-starmac [EARLIER_RUN_FOLDER ...]
+    python docs/leaderboard_presets.py starmac results/leaderboard-starmac [EARLIER_RUN_FOLDER ...] [--rerun FOLDER ...]
 
 copies the JSON and the plot to docs/leaderboard-starmac/ and writes the page; with earlier runs (each probed with
 --cell-budget and stopped for time; a later one replaces an earlier one's cells on its rows), adds their cells of
 the rows the run left out: results, or measured costs (their JSONs copied to docs/leaderboard-starmac/earlier-K/).
+With ``--rerun`` runs (part of the laws run again, a law whose default changed, say; copied to
+docs/leaderboard-starmac/rerun-K/), their finished cells replace the page's: on the run's own rows by
+:func:`train.leaderboard.merge_reruns` (the page names each rerun), on the other rows as the last of the earlier runs.
 
 The page is :func:`train.leaderboard.render_markdown` of the run (its provenance, every cell, cells left out by
 ``--cell-budget`` with their measured cost), its raw-numbers line pointing at the copied files, followed by the
@@ -21,7 +24,8 @@ from pathlib import Path
 
 from shield.registry import PEER_LAWS
 from train import cli
-from train.leaderboard import law_totals, render_markdown
+from train.provenance import provenance
+from train.leaderboard import law_totals, merge_reruns, plot, render_markdown
 
 TRAFFIC = ("random", "antipodal")  # the issue's traffic for the invasiveness target
 OURS = ("robust", "robust-separating")
@@ -224,34 +228,57 @@ def with_notes(page: str, old_page: Path) -> str:
     return f"{head}\n\n{notes[0]}{marker}{tail}" if marker else page
 
 
+def copied_run(source: Path, docs: Path, label: str) -> dict:
+    """The leaderboard.json of the run folder ``source``, copied (atomically) to ``docs / label`` unless it is that
+    copy itself."""
+    (docs / label).parent.mkdir(exist_ok=True)
+    if not same_file(source / "leaderboard.json", docs / label):
+        with cli.atomic_path(docs / label) as tmp:
+            shutil.copyfile(source / "leaderboard.json", tmp)
+    return json.loads((source / "leaderboard.json").read_text())
+
+
 def main(argv: list[str]) -> int:
+    words = list(argv)
+    reruns = [Path(argv[k + 1]) for k, word in enumerate(argv[:-1]) if word == "--rerun"]
+    argv = [word for k, word in enumerate(argv) if word != "--rerun" and (k == 0 or argv[k - 1] != "--rerun")]
     if len(argv) < 2:
-        print("usage: python docs/leaderboard_presets.py NAME RUN_FOLDER [EARLIER_RUN_FOLDER ...]", file=sys.stderr)
+        print("usage: python docs/leaderboard_presets.py NAME RUN_FOLDER [EARLIER_RUN_FOLDER ...] [--rerun FOLDER ...]",
+              file=sys.stderr)
         return 2
     name, run = argv[0], Path(argv[1])
     docs = Path(__file__).resolve().parent
     folder = docs / f"leaderboard-{name}"
     folder.mkdir(exist_ok=True)
     data = json.loads((run / "leaderboard.json").read_text())
+    rerun_runs = []
+    for k, rerun in enumerate(reruns):
+        label = f"leaderboard-{name}/rerun-{k + 1}/leaderboard.json"
+        rerun_runs.append((label, copied_run(rerun, docs, label)))
+        ran = set(data["meta"]["settings"]["rows"]) & set(rerun_runs[-1][1]["meta"]["settings"]["rows"])
+        if ran:  # its cells on the run's own rows; its other rows go with the earlier runs' below
+            data = merge_reruns(data, rerun_runs[-1][1])
+            data["reruns"][-1]["merged_by"] = provenance(words, prog="python docs/leaderboard_presets.py")
     for file in ("leaderboard.json", "leaderboard.png"):
         if (run / file).exists() and not same_file(run / file, folder / file):
             with cli.atomic_path(folder / file) as tmp:
                 shutil.copyfile(run / file, tmp)
+    plotted = f"plot: `leaderboard-{name}/leaderboard.png` (copied from the run's folder `{run_folder(run, folder, data)}`)"
+    if data.get("reruns"):  # the plot of the run's rows with the reruns' cells in place
+        plot(data, folder / "leaderboard.png")
+        plotted = (f"plot of the run's rows with the reruns' cells: `leaderboard-{name}/leaderboard.png`; the run's folder: "
+                   f"`{run_folder(run, folder, data)}`")
     page = render_markdown(data).replace(
         "Raw numbers: `leaderboard.json`; plot: `leaderboard.png`.",
-        f"Raw numbers: `leaderboard-{name}/leaderboard.json`; plot: `leaderboard-{name}/leaderboard.png` (copied from "
-        f"the run's folder `{run_folder(run, folder, data)}`).")
+        f"Raw numbers: `leaderboard-{name}/leaderboard.json` (the run's){' and the reruns below' if reruns else ''}; "
+        f"{plotted}.")
     title, rest = page.split("\n", 1)
     page = (f"{title} (`--conditions {name}`)\n{rest.rstrip()}\n\n" + "\n".join(invasiveness(data)))
     page = with_notes(page, docs / f"leaderboard-{name}.md")
-    earlier = []
-    for k, earlier_run in enumerate(map(Path, argv[2:])):
-        label = f"leaderboard-{name}/earlier-{k + 1}/leaderboard.json"
-        (docs / label).parent.mkdir(exist_ok=True)
-        if not same_file(earlier_run / "leaderboard.json", docs / label):
-            with cli.atomic_path(docs / label) as tmp:
-                shutil.copyfile(earlier_run / "leaderboard.json", tmp)
-        earlier.append((label, json.loads((earlier_run / "leaderboard.json").read_text())))
+    earlier = [(label, copied_run(earlier_run, docs, label)) for label, earlier_run in (
+        (f"leaderboard-{name}/earlier-{k + 1}/leaderboard.json", earlier_run)
+        for k, earlier_run in enumerate(map(Path, argv[2:])))]
+    earlier += rerun_runs
     if earlier and other_cells(data, earlier)[0]:
         page += "\n" + "\n".join(page_totals(data, earlier)) + "\n" + "\n".join(other_rows(data, earlier))
     cli.atomic_write_text(docs / f"leaderboard-{name}.md", page)

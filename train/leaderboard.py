@@ -39,7 +39,7 @@ from shield.registry import check_law_dim, law_n_agents
 from train import cli
 from train import validate
 from train.grid import Cell, law_takes_dim, run_grid
-from train.provenance import markdown_header, provenance as made_by
+from train.provenance import markdown_header, provenance as made_by, short_commit
 from train.seeds import checked_seeds, recorded_seeds, seeds_text
 
 #: Swarm sizes of the compute-time columns.
@@ -238,6 +238,85 @@ def _seeds_span(seeds: Sequence[int]) -> str:
     return seeds_text(seeds)
 
 
+#: Settings two leaderboard runs must share for one's cells to replace the other's (with their defaults).
+MERGE_SETTINGS = {"d_min": None, "a_max": None, "t_sim": None, "quick": False, "conditions": {}, "compensate": True,
+                  "dim": 2}
+
+
+def merge_reruns(base: dict[str, Any], rerun: dict[str, Any]) -> dict[str, Any]:
+    """``base`` with the finished cells of ``rerun`` in place of its own: a law's row rerun (after a change of its
+    default, say) on a page of many laws, without running the others again.
+
+    Args:
+        base, rerun: ``leaderboard.json`` objects of the same settings (:data:`MERGE_SETTINGS`, and the same
+            episode seeds); ``rerun`` may have run part of the laws and rows.
+
+    Returns:
+        A new object (the inputs are not changed): ``rows`` with the rerun's finished cells of ``base``'s plan, and
+        ``reruns`` (appended to) recording the rerun's provenance, timing, compute-time table and the cells it
+        replaced (``keys``), which :func:`render_markdown` names.
+
+    Raises:
+        ValueError: the settings differ (naming the first), the rerun was merged already, or it finished no cell
+            of ``base``'s plan.
+    """
+    settings, other = base["meta"]["settings"], rerun["meta"]["settings"]
+    for key, default in MERGE_SETTINGS.items():
+        if settings.get(key, default) != other.get(key, default):
+            raise ValueError(f"rerun: its {key} {other.get(key, default)!r} differs from the base run's "
+                             f"{settings.get(key, default)!r}; the cells would not compare")
+    if recorded_seeds(settings) != recorded_seeds(other):
+        raise ValueError(f"rerun: its seeds {recorded_seeds(other)} differ from the base run's "
+                         f"{recorded_seeds(settings)}")
+    made = rerun.get("provenance")
+    if made and any(entry.get("provenance") == made for entry in base.get("reruns", [])):
+        raise ValueError("rerun: it is merged into the base run already")
+    planned = {c["key"] for c in base["plan"] if c["status"] == "todo"}
+    keys = [key for key, row in rerun["rows"].items() if key in planned and row.get("status") == "done"]
+    if not keys:
+        raise ValueError("rerun: it finished no cell of the base run's plan")
+    merged = json.loads(json.dumps(base))
+    merged["rows"].update({key: json.loads(json.dumps(rerun["rows"][key])) for key in keys})
+    meta = rerun["meta"]
+    merged.setdefault("reruns", []).append({
+        "provenance": made, "keys": keys, "laws": sorted({key.split("|")[0] for key in keys}),
+        "shield_options": other.get("shield_options") or {}, "bench": rerun.get("bench"),
+        **{name: meta.get(name) for name in ("started", "finished", "runtime_s", "load_at_start", "load_at_end")}})
+    if "totals" in merged:
+        merged["totals"] = law_totals(merged)
+    return merged
+
+
+def _rerun_lines(data: dict[str, Any]) -> list[str]:
+    """Markdown paragraphs: each rerun merged into the page (:func:`merge_reruns`) and the hand-written notes."""
+    lines = [line for note in data.get("notes", []) for line in (note, "")]
+    for k, entry in enumerate(data.get("reruns", []), 1):
+        made = entry.get("provenance") or {}
+        by_law = Counter(key.split("|")[0] for key in entry["keys"])
+        cells = ", ".join(f"`{law}` ({count})" for law, count in by_law.items())
+        options = "; ".join(f"`{law}` with " + ", ".join(f"{key} = {value}" for key, value in o.items())
+                            for law, o in entry.get("shield_options", {}).items() if o)
+        load = entry.get("load_at_start")
+        text = (f"**Rerun {k}.** The cells of {cells} on this page, and their lines in the summaries, come from "
+                f"`{made.get('command', 'a run without provenance')}` at commit "
+                f"{short_commit(str(made.get('commit', '?')))} ({str(made.get('date', '?'))[:16].replace('T', ' ')} UTC)"
+                + (f", {entry['runtime_s'] / 60:.1f} min" if entry.get("runtime_s") else "")
+                + (f", load average at start {load[0]:.2f}" if load else "")
+                + (f", {options}" if options else "") + ", merged into the run above by "
+                f"`{(entry.get('merged_by') or {}).get('command', 'python -m train.leaderboard_merge')}`"
+                + (f" at commit {short_commit(str(entry['merged_by']['commit']))}"
+                   if (entry.get("merged_by") or {}).get("commit") else "")
+                + ". Every other cell is the run above's.")
+        bench = entry.get("bench") or {}
+        if bench.get("laws"):
+            text += (" Its own compute time per step (ms for all N vehicles, measured as the table below, in its run; "
+                     "the table below is the first run's): " + "; ".join(
+                         f"`{law}` " + ", ".join(f"N = {r['n_agents']} {r['median_ms']:.3f}" for r in rows)
+                         for law, rows in bench["laws"].items()) + ".")
+        lines += [text, ""]
+    return lines
+
+
 def render_markdown(data: dict[str, Any]) -> str:
     """``leaderboard.md`` from ``leaderboard.json``'s contents."""
     s, meta = data["meta"]["settings"], data["meta"]
@@ -269,6 +348,7 @@ def render_markdown(data: dict[str, Any]) -> str:
         f"{meta['cpu_count']} CPU cores, load average at start {meta['load_at_start'][0]:.2f}"
         + (f", at end {meta['load_at_end'][0]:.2f}" if meta.get("load_at_end") else "")
         + " (the machine was shared with other work: compare times only within this run).", "",
+        *_rerun_lines(data),
         f"dt = {DT:g} s, d_min = {s['d_min']:g} m, a_max = {s['a_max']:g} m/s², {len(seeds)} episode(s) per cell "
         f"(seeds {_seeds_span(seeds)}), episodes of {s['t_sim']:g} s "
         + ("" if s["quick"] else f"({', '.join(f'{r} {t:g} s' for r, t in validate.ROW_T_SIM.items())}) ")
