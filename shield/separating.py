@@ -27,7 +27,7 @@ Options: those of the robust law but ``separate`` (the cone rule at rest is that
 (always on).
 
 **Its certificate stays the stopping one.** The robust law's default certificate is the timed one since
-h-timeddefault; this law's default stays ``certificate="stopping"`` (``certificate="timed"`` is accepted). Its rule is
+2026-12-24, commit 8aa497a; this law's default stays ``certificate="stopping"`` (``certificate="timed"`` is accepted). Its rule is
 the motion-cone argument of :mod:`shield.separation`, which closes with the stopping invariant ``S``; under the timed
 certificate the rule also asks the vehicle ``d_min`` plus the blur from the threat's whole believed stopping segment
 (:mod:`shield.robust.timed`, "Separating while moving"), a narrower rule, and this law exists to keep swarms moving on

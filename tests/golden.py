@@ -56,7 +56,7 @@ EPISODES = [
     ("antipodal", 8, "robust", {"engine": "compiled"}, {}, "goal"),
     ("antipodal", 8, "many-vehicle", {}, {}, "goal"),
     ("antipodal", 8, "cbf", {}, {}, "goal"),
-    # The stopping certificate, an option since the timed one became the default (h-timeddefault; these two cases
+    # The stopping certificate, an option since the timed one became the default (2026-12-24, commit 8aa497a; these two cases
     # named certificate="timed" before, when the other robust cases ran the stopping certificate).
     ("random", 8, "robust", {"certificate": "stopping"}, {}, "goal"),
     ("random", 8, "robust", {"certificate": "stopping", "engine": "compiled"}, {}, "goal"),

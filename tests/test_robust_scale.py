@@ -57,7 +57,7 @@ def _digest(result, regions: bool = True) -> str:
 def digests(cases=None, seeds=(0, 1)) -> list[dict]:
     """One row per scene and seed: the digest of the robust law's outputs under the stopping certificate, its corridors
     included (and of the view law's, on small scenes). Pinned to ``certificate="stopping"`` since the default became
-    the timed one (h-timeddefault), so that these 780 digests keep guarding that certificate bit for bit; the default
+    the timed one (2026-12-24, commit 8aa497a), so that these 780 digests keep guarding that certificate bit for bit; the default
     law's whole episodes are :func:`episode_digests` and tests/golden.py's ``episodes``."""
     rows = []
     for index, (n, spacing, speed, batch, mixed, rest, dt, options) in enumerate(CASES if cases is None else cases):

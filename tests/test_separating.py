@@ -44,7 +44,7 @@ def test_it_is_the_robust_law_with_separate_moving_bit_for_bit():
     a_max = np.full(positions.shape[:2], A)
     kwargs = dict(d_min=D_MIN, a_max=a_max, dt=DT)
     # Its default certificate is the stopping one (shield/separating.py), the robust law's the timed one since
-    # h-timeddefault; with certificate="timed" it is the robust law's default with the option.
+    # 2026-12-24, commit 8aa497a; with certificate="timed" it is the robust law's default with the option.
     ours = filter_accelerations(positions, velocities, nominal, law=NAME, **kwargs)
     theirs = robust_law(positions, velocities, nominal, separate_moving=True, certificate="stopping", **kwargs)
     plain = robust_law(positions, velocities, nominal, certificate="stopping", **kwargs)

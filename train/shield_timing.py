@@ -36,7 +36,7 @@ def law_spec_fields(law: str | None) -> tuple[int | None, Any]:
 
 def default_certificate(law: str) -> str:
     """The certificate ``law`` runs without a ``certificate`` option (the robust law's is ``"timed"`` since
-    h-timeddefault, ``robust-separating``'s ``"stopping"``): its function's default, or ``"stopping"`` in an older
+    2026-12-24, commit 8aa497a, ``robust-separating``'s ``"stopping"``): its function's default, or ``"stopping"`` in an older
     tree (``--against``), whose laws had no other default."""
     import inspect
 

@@ -91,7 +91,7 @@ def robust_law(
             "Engines"). The two give bit-identical outputs under either certificate (one set of scalar
             primitives, one tie-break: :mod:`shield.robust.compiled`, "One source"; :mod:`shield.robust.timed`,
             "One source").
-        certificate: ``"timed"`` (default since h-timeddefault; before, ``"stopping"``) or ``"stopping"``, the
+        certificate: ``"timed"`` (default since 2026-12-24, commit 8aa497a; before, ``"stopping"``) or ``"stopping"``, the
             stopping corridors above (:mod:`shield.robust.stopping`; the law's regions, ``ShieldResult.regions``,
             are its corridors; under ``"timed"`` there are none). ``"timed"``: the weaker, time-aware invariant "if
             both brake from now on, they stay d_min apart" with its own certificate and safety argument

@@ -34,7 +34,7 @@ SLACK = 1e-9
 #: Which implementation runs the law (robust_law's ``engine``).
 ENGINES = ("numpy", "compiled")
 #: The certificates of ``robust_law(certificate=...)``: the stopping corridors of :mod:`shield.robust.stopping` and
-#: the time-aware certificate of :mod:`shield.robust.timed` (the default since h-timeddefault).
+#: the time-aware certificate of :mod:`shield.robust.timed` (the default since 2026-12-24 (commit 8aa497a)).
 CERTIFICATES = ("stopping", "timed")
 #: The robust law's default certificate (``robust_law``'s ``certificate``; the law ``robust-separating`` keeps
 #: ``"stopping"``: :mod:`shield.separating`).

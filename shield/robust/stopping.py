@@ -1,4 +1,4 @@
-"""The robust law's stopping-corridor certificate, ``certificate="stopping"`` (the default until h-timeddefault;
+"""The robust law's stopping-corridor certificate, ``certificate="stopping"`` (the default until 2026-12-24, commit 8aa497a;
 docs/robust-law.md): its invariant ``S`` and start condition (:func:`certified_start`), the certificate's clearances, and the switching rule on top of it
 (:class:`StoppingCertificate`), in numpy; ``engine="compiled"`` runs the same steps as one loop
 (:func:`shield.robust.compiled.compiled_law`).

@@ -1,5 +1,5 @@
 """The robust law with a time-aware certificate: ``robust_law(..., certificate="timed")``, the default since
-h-timeddefault (``certificate="stopping"`` keeps the stopping corridors).
+2026-12-24, commit 8aa497a (``certificate="stopping"`` keeps the stopping corridors).
 
 The stopping certificate (:mod:`shield.robust.stopping`, docs/robust-law.md) keeps every pair's *stopping segments*
 ``d_min`` apart: where two vehicles could each stop is kept apart as sets, whenever they
