@@ -36,12 +36,17 @@ SETS = ("antipodal-8", "random-8")
 METRICS = ("goals_reached", "violations_per_1000_agent_steps", "mean_return", "episodes_with_violation")
 
 
-def train_run(out: Path, seed: int, limit: float, ki: float, kp: float, kd: float) -> None:
-    """Train the ppo-lagrangian arm's training of ``seed`` with the given limit and gains into ``out``."""
+def train_run(out: Path, seed: int, limit: float, ki: float, kp: float, kd: float, cap: float | None = None,
+              timesteps: int | None = None) -> None:
+    """Train the ppo-lagrangian arm's training of ``seed`` with the given limit, gains and cap on lambda (``cap``;
+    None: ca-train's default) into ``out``, for ``timesteps`` agent-steps (None: the standard preset's)."""
     condition = compare.ALL_CONDITIONS["ppo-lagrangian"]
     settings = compare.PRESETS["standard"]
-    args = compare.training_args(condition, seed, settings["timesteps"], out.parent, cost_limit=limit)
+    steps = settings["timesteps"] if timesteps is None else timesteps
+    args = compare.training_args(condition, seed, steps, out.parent, cost_limit=limit)
     args = replace(args, run_dir=str(out), lagrange_lr=ki, lagrange_kp=kp, lagrange_kd=kd)
+    if cap is not None:
+        args = replace(args, lagrange_max=cap)
     result = train(args)
     if not result["interrupted"]:
         cli.atomic_write_text(out / "train_result.json", json.dumps(result))
@@ -104,6 +109,50 @@ def training_tail(run: Path, fraction: float = 0.3) -> dict:
             "violations": mean("violations_per_1000_agent_steps"), "wall_time_s": float(last["wall_time_s"])}
 
 
+def cell_name(limit: float, ki: float, cap: float, seed: int) -> str:
+    """The run folder's name of one grid cell, e.g. ``limit5-ki0.001-cap1-seed0``."""
+    return f"limit{limit:g}-ki{ki:g}-cap{cap:g}-seed{seed}"
+
+
+def parse_cell(text: str) -> tuple[float, float, float]:
+    """``LIMIT:KI:CAP`` as three floats (the limit and ki >= 0, the cap > 0).
+
+    Raises:
+        ValueError: naming ``--cell``, for anything else.
+    """
+    parts = text.split(":")
+    try:
+        limit, ki, cap = (float(p) for p in parts)
+    except ValueError:
+        raise ValueError(f"argument --cell: LIMIT:KI:CAP, three numbers, got {text!r}") from None
+    if not all(math.isfinite(v) for v in (limit, ki, cap)) or limit < 0 or ki < 0 or cap <= 0:
+        raise ValueError(f"argument --cell: a limit and ki >= 0 and a cap > 0, got {text!r}")
+    return limit, ki, cap
+
+
+def grid_job(job: tuple) -> str:
+    """Train (unless ``train_result.json`` is there) and evaluate (unless ``eval-std.json`` is) one grid cell;
+    ``job`` is ``(out, seed, limit, ki, kp, kd, cap)``; returns the run folder."""
+    out, seed, limit, ki, kp, kd, cap = job
+    if not (out / "train_result.json").is_file():
+        train_run(out, seed, limit, ki, kp, kd, cap)
+    if not (out / "eval-std.json").is_file():
+        cli.atomic_write_text(out / "eval-std.json", json.dumps(evaluate(out), indent=1))
+    return str(out)
+
+
+def grid(root: Path, cells: list[tuple[float, float, float]], seeds: list[int], kp: float, kd: float,
+         jobs: int) -> None:
+    """Every cell (limit, ki, cap) x seed under ``root``, ``jobs`` processes at a time (train.executor), in the
+    order given (the seeds of a cell together)."""
+    from train.executor import iter_jobs
+
+    todo = [(root / cell_name(limit, ki, cap, seed), seed, limit, ki, kp, kd, cap)
+            for limit, ki, cap in cells for seed in seeds]
+    for _, run in iter_jobs(grid_job, todo, workers=jobs, labels=[j[0].name for j in todo]):
+        print("done", run, flush=True)
+
+
 def table(runs: list[Path], out: Path | None) -> None:
     """Print one markdown row per run and write them, with provenance, to ``out``."""
     rows = []
@@ -112,6 +161,7 @@ def table(runs: list[Path], out: Path | None) -> None:
         ev = json.loads((run / "eval-std.json").read_text())
         rows.append({"run": str(run), "algo": config["algo"], "seed": config["seed"],
                      "cost_limit": config.get("cost_limit"), "ki": config.get("lagrange_lr"),
+                     "cap": config.get("lagrange_max"),
                      "kp": config.get("lagrange_kp"), "kd": config.get("lagrange_kd"),
                      "training": training_tail(run), "eval": ev})
 
@@ -145,16 +195,33 @@ def main(argv: list[str] | None = None) -> int:
     t.add_argument("--ki", type=float, required=True)
     t.add_argument("--kp", type=float, required=True)
     t.add_argument("--kd", type=float, required=True)
+    t.add_argument("--lagrange-max", type=float, default=None, help="lambda's cap (default: ca-train's)")
+    t.add_argument("--timesteps", type=int, default=None, help="agent-steps (default: the standard preset's)")
     mx = sub.add_parser("mix")
     mx.add_argument("runs", type=Path, nargs="+")
     e = sub.add_parser("eval")
     e.add_argument("runs", type=Path, nargs="+")
+    g = sub.add_parser("grid")
+    g.add_argument("root", type=Path)
+    g.add_argument("--cell", action="append", required=True, metavar="LIMIT:KI:CAP")
+    g.add_argument("--seeds", default="0,1")
+    g.add_argument("--kp", type=float, default=0.01)
+    g.add_argument("--kd", type=float, default=0.01)
+    g.add_argument("--jobs", type=int, default=1)
     tb = sub.add_parser("table")
     tb.add_argument("runs", type=Path, nargs="+")
     tb.add_argument("--out", type=Path)
     a = parser.parse_args(argv)
     if a.cmd == "train":
-        train_run(a.out, a.seed, a.cost_limit, a.ki, a.kp, a.kd)
+        train_run(a.out, a.seed, a.cost_limit, a.ki, a.kp, a.kd, a.lagrange_max, a.timesteps)
+    elif a.cmd == "grid":
+        try:
+            cells = [parse_cell(c) for c in a.cell]
+            seeds = [int(x) for x in a.seeds.split(",")]
+        except ValueError as error:
+            print(f"std_sweep.py grid: {error}", file=sys.stderr)
+            return 2
+        grid(a.root, cells, seeds, a.kp, a.kd, a.jobs)
     elif a.cmd == "eval":
         for run in a.runs:
             cli.atomic_write_text(run / "eval-std.json", json.dumps(evaluate(run), indent=1))
