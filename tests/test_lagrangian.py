@@ -51,6 +51,24 @@ def test_pid_integral_does_not_wind_up_beyond_the_cap():
     assert held.multiplier == 1.0 and held.integral == 1.0
 
 
+def test_ca_train_ca_compare_and_the_library_read_one_set_of_defaults(tmp_path):
+    import inspect
+
+    from train import compare, lagrangian_defaults as defaults
+    from train.lagrangian import LagrangianPPO, PIDLagrangian, pid_from_args
+
+    def gains(pid):
+        return pid.kp, pid.ki, pid.kd, pid.max_multiplier
+
+    wanted = (defaults.LAGRANGE_KP, defaults.LAGRANGE_KI, defaults.LAGRANGE_KD, defaults.LAGRANGE_MAX)
+    assert gains(PIDLagrangian()) == wanted  # the library class
+    assert gains(pid_from_args(_small_args(tmp_path))) == wanted  # ca-train's flags
+    arm = compare.training_args(compare.ALL_CONDITIONS["ppo-lagrangian"], 0, 1024, tmp_path)
+    assert gains(pid_from_args(arm)) == wanted and arm.cost_limit == defaults.COST_LIMIT  # ca-compare's arm
+    assert _small_args(tmp_path).effective_cost_limit() == defaults.COST_LIMIT
+    assert inspect.signature(LagrangianPPO).parameters["cost_limit"].default == defaults.COST_LIMIT
+
+
 def test_ca_train_caps_lambda_by_default(tmp_path):
     from train.lagrangian import pid_from_args
     from train.train import LAGRANGE_MAX

@@ -41,6 +41,8 @@ from stable_baselines3.common.buffers import RolloutBuffer
 from stable_baselines3.common.utils import obs_as_tensor
 from torch.nn import functional
 
+from train.lagrangian_defaults import COST_LIMIT, LAGRANGE_KD, LAGRANGE_KI, LAGRANGE_KP, LAGRANGE_MAX
+
 #: metrics.csv columns added by a PPO-Lagrangian run: the multiplier and the cost (lambda, ``J_c``'s estimate, the
 #: mean cost of the episodes that ended, the cost critic's loss), the cost critic's estimate against its targets
 #: (:func:`critic_fit`), the two advantages' raw scales and correlation (:func:`advantage_scales`) and the actor's
@@ -128,21 +130,21 @@ class PIDLagrangian:
     (:func:`combine_advantages`); gains per unit of episode cost over the limit.
 
     Attributes:
-        kp, ki, kd: the gains (>= 0, finite).
+        kp, ki, kd: the gains (>= 0, finite; defaults: :mod:`train.lagrangian_defaults`, ca-train's).
         d_delay: updates between the two smoothed costs of the derivative term (>= 1).
         alpha_p, alpha_d: EMA factors of the proportional error and of the cost, in [0, 1).
         max_multiplier: upper bound on lambda and on the integral (> 0; ``ca-train --lagrange-max``,
-            default :data:`train.train.LAGRANGE_MAX`).
+            default :data:`train.lagrangian_defaults.LAGRANGE_MAX`).
         initial: lambda (and the integral) at the start (>= 0).
     """
 
-    kp: float = 0.0
-    ki: float = 0.01
-    kd: float = 0.0
+    kp: float = LAGRANGE_KP
+    ki: float = LAGRANGE_KI
+    kd: float = LAGRANGE_KD
     d_delay: int = 10
     alpha_p: float = 0.95
     alpha_d: float = 0.95
-    max_multiplier: float = 100.0
+    max_multiplier: float = LAGRANGE_MAX
     initial: float = 0.0
     integral: float = field(default=0.0, init=False)
     smoothed_error: float = field(default=0.0, init=False)
@@ -255,14 +257,15 @@ class LagrangianPPO(PPO):
     Args:
         policy: :class:`agents.cost_policy.CostActorCriticPolicy` (a policy with ``predict_costs``).
         env: the training VecEnv; each row's ``info["cost"]`` is the cost.
-        cost_limit: the limit on ``J_c``, steps below d_min per agent and episode (>= 0).
+        cost_limit: the limit on ``J_c``, steps below d_min per agent and episode (>= 0; default
+            :data:`train.lagrangian_defaults.COST_LIMIT`, ca-train's).
         multiplier: the :class:`PIDLagrangian` (a new one with its defaults when None).
         episode_steps: the training episodes' length, steps (``J_c``'s estimate is the cost rate
             times this).
         **kwargs: PPO's; ``normalize_advantage`` is forced off (:func:`combine_advantages`).
     """
 
-    def __init__(self, policy, env, cost_limit: float = 0.0, multiplier: PIDLagrangian | None = None,
+    def __init__(self, policy, env, cost_limit: float = COST_LIMIT, multiplier: PIDLagrangian | None = None,
                  episode_steps: int = 1, **kwargs):
         if not (np.isfinite(cost_limit) and cost_limit >= 0):
             raise ValueError(f"cost_limit must be a finite number >= 0, got {cost_limit!r}")

@@ -51,6 +51,9 @@ from ca_env.scenarios import SCENARIOS
 from shield.filter import LAW_N_AGENTS, LAWS
 from train import cli
 from train.cli import arg, signal_name
+# PPO-Lagrangian's and MAPPO-L's defaults (--cost-limit, --lagrange-lr, --lagrange-kp, --lagrange-kd,
+# --lagrange-max), defined once in train.lagrangian_defaults (PIDLagrangian reads them too); re-exported here.
+from train.lagrangian_defaults import COST_LIMIT, LAGRANGE_KD, LAGRANGE_KI, LAGRANGE_KP, LAGRANGE_MAX  # noqa: F401
 from train.metrics_csv import METRIC_COLUMNS, truncate_metrics  # METRIC_COLUMNS also re-exported
 
 #: A PPO shape with about 2.5x the agent-steps/s of the defaults on 2 cores (issue 13): 8 copies x 6 mix entries =
@@ -82,18 +85,6 @@ ALGOS = ("ppo", "ppo-lagrangian", "mappo", "mappo-lagrangian")
 #: The algorithms of each backend, and those with a cost limit and a Lagrange multiplier.
 BACKEND_ALGOS = {"sb3": ("ppo", "ppo-lagrangian"), "rllib": ("ppo",), "torchrl": ("mappo", "mappo-lagrangian")}
 LAGRANGIAN_ALGOS = ("ppo-lagrangian", "mappo-lagrangian")
-#: PPO-Lagrangian's defaults (``--cost-limit``, ``--lagrange-lr``, ``--lagrange-kp``, ``--lagrange-kd``), chosen
-#: by the sweep of docs/lagrangian.md: the limit on the mean episode cost (steps below d_min per agent and
-#: episode) and the PID gains of the multiplier (train.lagrangian.PIDLagrangian).
-COST_LIMIT = 5.0
-LAGRANGE_KI = 0.001
-LAGRANGE_KP = 0.01
-LAGRANGE_KD = 0.01
-#: The multiplier's cap (``--lagrange-max``): lambda, and the PID's integral (anti-windup), stay in [0, 1], so the
-#: cost's standardised advantage never weighs more than the reward's ((A_r - lambda A_c) / (1 + lambda): at most
-#: half each). Without it (the cap was 100) a limit the training mix does not reach raised lambda without end and
-#: the policy traded goals for cost (docs/lagrangian.md, "Why it fell after its peak").
-LAGRANGE_MAX = 1.0
 #: Randomised starts of the training distribution (and of its held-out evaluation).
 TRAIN_SCENARIO_PARAMS = {
     "random": {},
