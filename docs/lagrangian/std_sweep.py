@@ -105,7 +105,8 @@ def training_tail(run: Path, fraction: float = 0.3) -> dict:
     last = rows[-1]
     return {"timesteps": int(last["timesteps"]), "lambda_end": float(last.get("lagrange_lambda") or "nan"),
             "lambda_max": max(float(r.get("lagrange_lambda") or "nan") for r in rows),
-            "episode_cost": mean("episode_cost"), "goals": mean("goals_reached"),
+            "episode_cost": mean("episode_cost"), "cost_estimate": mean("cost_estimate"),
+            "goals": mean("goals_reached"),
             "violations": mean("violations_per_1000_agent_steps"), "wall_time_s": float(last["wall_time_s"])}
 
 
@@ -185,6 +186,143 @@ def table(runs: list[Path], out: Path | None) -> None:
         cli.atomic_write_text(out, json.dumps({"provenance": provenance(), "rows": rows}, indent=1))
 
 
+def _mean(values: list) -> float:
+    return sum(values) / len(values)
+
+
+def reference(path: Path) -> dict:
+    """Unshielded PPO's figures, means over the ``algo == "ppo"`` rows of an earlier ``table`` JSON (the
+    trainings of docs/compare, ``std_sweep.json``): ``{"seeds": [...], split: {set: {goals, violations}}}``."""
+    rows = [r for r in json.loads(path.read_text())["rows"] if r["algo"] == "ppo"]
+    if not rows:
+        raise ValueError(f"argument --reference: no unshielded PPO row in {path}")
+    out = {"seeds": [r["seed"] for r in rows]}
+    for split in ("validation", "heldout"):
+        out[split] = {s: {"goals": _mean([r["eval"][split][s]["goals_reached"] for r in rows]),
+                          "violations": _mean([r["eval"][split][s]["violations_per_1000_agent_steps"]
+                                               for r in rows])} for s in SETS}
+    return out
+
+
+def settings(runs: list[Path]) -> list[dict]:
+    """The runs grouped by setting (limit, ki, kp, kd, cap), with the means over each setting's seeds of the
+    validation and held-out goals and violations, lambda at the end and the training tail (:func:`training_tail`).
+    """
+    groups: dict[tuple, list] = {}
+    for run in runs:
+        config = json.loads((run / "config.json").read_text())["args"]
+        key = (config["cost_limit"], config["lagrange_lr"], config["lagrange_kp"], config["lagrange_kd"],
+               config["lagrange_max"])
+        groups.setdefault(key, []).append((config["seed"], training_tail(run),
+                                           json.loads((run / "eval-std.json").read_text()), str(run)))
+    out = []
+    for (limit, ki, kp, kd, cap), members in groups.items():
+        row = {"limit": limit, "ki": ki, "kp": kp, "kd": kd, "cap": cap, "seeds": [m[0] for m in members],
+               "runs": [m[3] for m in members]}
+        for key in ("lambda_end", "lambda_max", "cost_estimate", "episode_cost", "goals", "violations"):
+            row["train_" + key] = _mean([m[1][key] for m in members])
+        for split in ("validation", "heldout"):
+            row[split] = {}
+            for s in SETS:
+                goals = [m[2][split][s]["goals_reached"] for m in members]
+                viol = [m[2][split][s]["violations_per_1000_agent_steps"] for m in members]
+                row[split][s] = {"goals": _mean(goals), "violations": _mean(viol), "goals_per_seed": goals,
+                                 "violations_per_seed": viol}
+        out.append(row)
+    return out
+
+
+def choose(rows: list[dict], ref: dict) -> tuple[dict | None, int]:
+    """The rule of docs/lagrangian/cap_sweep_rule.md on the validation means: ``(chosen row, step)``, the step
+    (1 or 2) that chose it; ``(None, 0)`` when neither step leaves a row. The control (ki = kp = kd = 0: lambda
+    stays 0) is never chosen."""
+    rows = [r for r in rows if (r["ki"], r["kp"], r["kd"]) != (0, 0, 0)]
+
+    def goals(r):
+        return _mean([r["validation"][s]["goals"] for s in SETS])
+
+    for step, bars in ((1, SETS), (2, ("antipodal-8",))):
+        eligible = [r for r in rows
+                    if all(r["validation"][s]["goals"] >= 0.8 for s in SETS)
+                    and all(r["validation"][s]["violations"] < ref["validation"][s]["violations"] for s in bars)]
+        if eligible:
+            best = max(goals(r) for r in eligible)
+            tied = [r for r in eligible if goals(r) >= best - 0.01]
+            return min(tied, key=lambda r: r["validation"]["random-8"]["violations"]), step
+    return None, 0
+
+
+def label(row: dict) -> str:
+    """A setting's short name, e.g. ``limit 5, ki 0.001, cap 1`` (kp and kd when they are not 0.01)."""
+    text = f"limit {row['limit']:g}, ki {row['ki']:g}, cap {row['cap']:g}"
+    if (row["kp"], row["kd"]) != (0.01, 0.01):
+        text += f", kp {row['kp']:g}, kd {row['kd']:g}"
+    return text
+
+
+def summary(runs: list[Path], ref_path: Path, out: Path | None, plot: Path | None) -> None:
+    """Print the per-setting table (means over seeds) with unshielded PPO's row and the rule's choice; write
+    them with provenance to ``out`` and the goals-against-violations figure to ``plot``."""
+    ref = reference(ref_path)
+    rows = settings(runs)
+    chosen, step = choose(rows, ref)
+
+    def f(x, d=2):
+        return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{d}f}"
+
+    print("| setting | seeds | lambda end | J_c est. | train ep. cost | val A8 goals / viol. | val R8 goals / viol. | "
+          "held-out A8 goals / viol. | held-out R8 goals / viol. |")
+    print("|---" * 9 + "|")
+    cells = [f"unshielded PPO (docs/compare's trainings)", ",".join(map(str, ref["seeds"])), "-", "-", "-"]
+    for split in ("validation", "heldout"):
+        cells += [f"{f(ref[split][s]['goals'], 3)} / {f(ref[split][s]['violations'], 1)}" for s in SETS]
+    print("| " + " | ".join(cells) + " |")
+    for r in rows:
+        name = label(r) + (" **(chosen)**" if r is chosen else "")
+        cells = [name, ",".join(map(str, r["seeds"])), f(r["train_lambda_end"]), f(r["train_cost_estimate"], 1),
+                 f(r["train_episode_cost"], 1)]
+        for split in ("validation", "heldout"):
+            cells += [f"{f(r[split][s]['goals'], 3)} / {f(r[split][s]['violations'], 1)}" for s in SETS]
+        print("| " + " | ".join(cells) + " |")
+    print(f"chosen (step {step}):", label(chosen) if chosen else None)
+    if out is not None:
+        cli.atomic_write_text(out, json.dumps({"provenance": provenance(), "reference": ref, "settings": rows,
+                                               "chosen": None if chosen is None else label(chosen),
+                                               "rule_step": step}, indent=1))
+    if plot is not None:
+        plot_settings(rows, ref, chosen, plot)
+
+
+def plot_settings(rows: list[dict], ref: dict, chosen: dict | None, path: Path) -> None:
+    """Goals against violations per 1000 agent-steps, one panel per split and set: each setting's mean (a
+    marker, labelled) and its seeds (small dots), unshielded PPO's mean (a black star)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 2, figsize=(12, 9))
+    colors = plt.get_cmap("tab20")(range(len(rows)))
+    for i, split in enumerate(("validation", "heldout")):
+        for j, s in enumerate(SETS):
+            ax = axes[i][j]
+            for r, c in zip(rows, colors):
+                cell = r[split][s]
+                ax.scatter(cell["violations_per_seed"], cell["goals_per_seed"], s=12, color=c, alpha=0.5)
+                ax.scatter([cell["violations"]], [cell["goals"]], s=90 if r is chosen else 50, color=c,
+                           edgecolor="black" if r is chosen else "none", label=label(r) if (i, j) == (0, 0) else None)
+            ax.scatter([ref[split][s]["violations"]], [ref[split][s]["goals"]], marker="*", s=160, color="black",
+                       label="unshielded PPO" if (i, j) == (0, 0) else None)
+            ax.axhline(0.8, color="grey", lw=0.8, ls="--")
+            ax.axvline(ref[split][s]["violations"], color="grey", lw=0.8, ls=":")
+            ax.set_title(f"{s}, {'validation (chooses)' if split == 'validation' else 'held-out (docs/compare)'}")
+            ax.set_xlabel("violations per 1000 agent-steps (no shield)")
+            ax.set_ylabel("goals reached")
+    fig.legend(loc="lower center", ncol=3, fontsize=8)
+    fig.tight_layout(rect=(0, 0.12, 1, 1))
+    fig.savefig(path, dpi=90)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="The standard preset's Lagrangian sweep.")
     sub = parser.add_subparsers(dest="cmd", required=True)
@@ -211,6 +349,12 @@ def main(argv: list[str] | None = None) -> int:
     tb = sub.add_parser("table")
     tb.add_argument("runs", type=Path, nargs="+")
     tb.add_argument("--out", type=Path)
+    sm = sub.add_parser("summary")
+    sm.add_argument("runs", type=Path, nargs="+")
+    sm.add_argument("--reference", type=Path, default=Path(__file__).with_name("std_sweep.json"),
+                    help="a table JSON with unshielded PPO's rows (default: std_sweep.json)")
+    sm.add_argument("--out", type=Path)
+    sm.add_argument("--plot", type=Path)
     a = parser.parse_args(argv)
     if a.cmd == "train":
         train_run(a.out, a.seed, a.cost_limit, a.ki, a.kp, a.kd, a.lagrange_max, a.timesteps)
@@ -230,6 +374,12 @@ def main(argv: list[str] | None = None) -> int:
         for run in a.runs:
             cli.atomic_write_text(run / "eval-mix.json", json.dumps(evaluate_mix(run), indent=1))
             print("evaluated", run, flush=True)
+    elif a.cmd == "summary":
+        try:
+            summary(a.runs, a.reference, a.out, a.plot)
+        except ValueError as error:
+            print(f"std_sweep.py summary: {error}", file=sys.stderr)
+            return 2
     else:
         table(a.runs, a.out)
     return 0
