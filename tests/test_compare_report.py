@@ -133,6 +133,31 @@ def test_merge_adds_the_new_arms_and_checks_each_control_cell_by_cell(tmp_path):
         compare.merge_summaries(base, _summary(tmp_path, ["shielded"]))
 
 
+def test_merge_replaces_the_named_arms_rows_in_place(tmp_path):
+    base = _summary(tmp_path, ["unshielded", "ppo-lagrangian", "shielded"])
+    first = _summary(tmp_path, ["mappo-lagrangian"])
+    first["provenance"] = {"command": "ca-compare first", "commit": "e" * 40}
+    base = compare.merge_summaries(base, first)
+    rerun = _summary(tmp_path, ["ppo-lagrangian", "unshielded", "mappo-lagrangian"], shift=0.5)  # shifted: the first
+    rerun["provenance"] = {"command": "ca-compare rerun", "commit": "f" * 40}
+    merged = compare.merge_summaries(base, rerun, replace=["ppo-lagrangian", "mappo-lagrangian"])
+    assert list(merged["conditions"]) == ["unshielded", "ppo-lagrangian", "shielded", "mappo-lagrangian"]
+    assert merged["conditions"]["ppo-lagrangian"] == rerun["conditions"]["ppo-lagrangian"] != \
+        base["conditions"]["ppo-lagrangian"]
+    assert merged["conditions"]["mappo-lagrangian"] == rerun["conditions"]["mappo-lagrangian"]
+    assert merged["conditions"]["unshielded"] == base["conditions"]["unshielded"]  # a control keeps base's rows
+    earlier, run = merged["merged_runs"]
+    assert run["arms"] == run["replaced"] == ["ppo-lagrangian", "mappo-lagrangian"]
+    assert list(run["controls"]) == ["unshielded"] and earlier["replaced_later"] == ["mappo-lagrangian"]
+    page = compare.markdown(merged)
+    assert "its rows of `ppo-lagrangian`, `mappo-lagrangian` replace those the page had" in page
+    assert "Its rows of `mappo-lagrangian` were replaced by a later run (below)." in page
+    with pytest.raises(ValueError, match="'paper-law' is not an arm of both runs"):
+        compare.merge_summaries(base, rerun, replace=["paper-law"])
+    with pytest.raises(ValueError, match="no arm the base run lacks"):  # nothing added, nothing replaced
+        compare.merge_summaries(base, _summary(tmp_path, ["unshielded"]))
+
+
 def test_compare_merge_writes_one_page_and_refuses_bad_folders(tmp_path, capsys):
     base_dir, extra_dir, out = tmp_path / "base", tmp_path / "extra", tmp_path / "out"
     base = _summary(tmp_path, ["unshielded", "paper-law"])

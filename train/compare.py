@@ -846,35 +846,48 @@ def count_cells(summary: dict[str, Any], arm: str) -> int:
     return sum(len(row) for row in summary["conditions"][arm]["eval"].values())
 
 
-def merge_summaries(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
+def merge_summaries(base: dict[str, Any], extra: dict[str, Any], replace: Sequence[str] = ()) -> dict[str, Any]:
     """``base`` with the arms of ``extra`` that it lacks added after its own, for one page of both runs.
 
-    The arms both ran (the controls) keep ``base``'s rows; ``merged_runs`` (appended to) records ``extra``'s
-    provenance, wall time, the arms it added and, per control, the cells where the two runs differ
-    (:func:`cell_differences`), so the page says whether the runs agree.
+    The arms both ran (the controls) keep ``base``'s rows, except those named in ``replace``: their rows are
+    ``extra``'s, in ``base``'s place (a rerun of an arm whose code changed). ``merged_runs`` (appended to) records
+    ``extra``'s provenance, wall time, the arms it added or replaced (``arms``; ``replaced``: those of ``replace``),
+    and, per control, the cells where the two runs differ (:func:`cell_differences`), so the page says whether the
+    runs agree; an earlier merged run whose arm is replaced gets it in its ``replaced_later``.
 
     Args:
         base, extra: :func:`summarise` objects (``summary.json``) of the same preset and settings.
+        replace: arms both ran whose rows are to be ``extra``'s.
 
     Returns:
         A new summary object (the inputs are not changed).
 
     Raises:
-        ValueError: the runs' settings differ (:data:`MERGE_KEYS`, naming the first), or ``extra`` adds no arm.
+        ValueError: the runs' settings differ (:data:`MERGE_KEYS`, naming the first), ``extra`` adds and replaces
+            no arm, or an arm of ``replace`` is not in both runs.
     """
     for key, default in MERGE_KEYS.items():
         if base.get(key, default) != extra.get(key, default):
             raise ValueError(f"extra: its {key} {extra.get(key, default)!r} differs from the base run's "
                              f"{base.get(key, default)!r}; the runs' cells would not compare")
+    replace = list(dict.fromkeys(replace))
+    for name in replace:
+        if name not in base["conditions"] or name not in extra["conditions"]:
+            raise ValueError(f"replace: {name!r} is not an arm of both runs")
     added = [name for name in extra["conditions"] if name not in base["conditions"]]
-    if not added:
+    if not added and not replace:
         raise ValueError("extra: it has no arm the base run lacks")
     merged = json.loads(json.dumps(base))
-    for name in added:
+    for name in replace + added:
         merged["conditions"][name] = json.loads(json.dumps(extra["conditions"][name]))
-    controls = [name for name in extra["conditions"] if name in base["conditions"]]
+    for earlier in merged.get("merged_runs", ()):
+        later = [name for name in earlier.get("arms", ()) if name in replace]
+        if later:
+            earlier["replaced_later"] = sorted(set(earlier.get("replaced_later", [])) | set(later))
+    controls = [name for name in extra["conditions"] if name in base["conditions"] and name not in replace]
     merged.setdefault("merged_runs", []).append({
-        "provenance": extra.get("provenance"), "wall_time_s": extra.get("wall_time_s"), "arms": added,
+        "provenance": extra.get("provenance"), "wall_time_s": extra.get("wall_time_s"), "arms": replace + added,
+        "replaced": replace,
         "controls": {name: {"cells": count_cells(base, name), "differences": cell_differences(base, extra, name)}
                      for name in controls}})
     return merged
@@ -890,9 +903,12 @@ def merged_lines(summary: dict[str, Any]) -> list[str]:
         made = run.get("provenance")
         wall = run.get("wall_time_s")
         arms = ", ".join(f"`{name}`" for name in run["arms"])
+        replaced = ", ".join(f"`{name}`" for name in run.get("replaced", ()))
         text = (f"The rows of {arms} come from another run of the same preset, seeds and settings, "
                 + (f"wall time {wall / 60:.1f} min, " if isinstance(wall, (int, float)) else "")
-                + "merged into this page (train.compare.merge_summaries): " + markdown_header(made).replace("\n", " "))
+                + "merged into this page (train.compare.merge_summaries"
+                + (f"; its rows of {replaced} replace those the page had" if replaced else "") + "): "
+                + markdown_header(made).replace("\n", " "))
         checks = []
         for name, control in run.get("controls", {}).items():
             differing = len(control["differences"])
@@ -907,6 +923,9 @@ def merged_lines(summary: dict[str, Any]) -> list[str]:
                      + f": `{run['learning_curves']}`.")
         if run.get("note"):
             text += " " + run["note"]
+        if run.get("replaced_later"):
+            text += (" Its rows of " + ", ".join(f"`{name}`" for name in run["replaced_later"])
+                     + " were replaced by a later run (below).")
         by = run.get("merged_by")
         if by:
             text += (f" Merged by `{by.get('command', 'an unrecorded command')}` at commit "

@@ -1,7 +1,8 @@
 """One ``ca-compare`` page of two runs: ``python -m train.compare_merge BASE EXTRA --out OUT``.
 
 BASE and EXTRA are ``ca-compare`` results folders of the same preset, seeds and settings; EXTRA ran arms BASE
-lacks, and usually some of BASE's as controls. OUT gets :func:`train.compare.merge_summaries`'s ``summary.json``
+lacks, and usually some of BASE's as controls; ``--replace ARMS`` takes those arms' rows from EXTRA instead (a
+rerun of arms whose code changed). OUT gets :func:`train.compare.merge_summaries`'s ``summary.json``
 and its ``summary.md`` (which say, per control, whether the two runs' cells are equal), the bar charts and the
 return-against-cost figure of every arm, the learning curves of EXTRA's trainings (``learning_curves.png``, redrawn
 from the run folders its summary names, so run it where those lie) beside those BASE holds (its own, or those of
@@ -45,9 +46,10 @@ def copy_file(source: Path, target: Path) -> bool:
 
 
 def merge_folders(base_dir: Path, extra_dir: Path, out: Path, argv: Sequence[str] | None = None,
-                  note: str | None = None) -> dict[str, Any]:
+                  note: str | None = None, replace: Sequence[str] = ()) -> dict[str, Any]:
     """Write the merged page of two results folders to ``out`` (module docstring) and return its summary;
-    ``note``: a sentence the page adds to EXTRA's paragraph (e.g. a control checked outside the runs).
+    ``note``: a sentence the page adds to EXTRA's paragraph (e.g. a control checked outside the runs);
+    ``replace``: arms of both runs whose rows (and separation plots and GIFs) are to be EXTRA's.
 
     Raises:
         ValueError: a folder without a readable summary, or runs that :func:`train.compare.merge_summaries`
@@ -55,9 +57,9 @@ def merge_folders(base_dir: Path, extra_dir: Path, out: Path, argv: Sequence[str
     """
     base, extra = read_summary(base_dir, "BASE"), read_summary(extra_dir, "EXTRA")
     try:
-        merged = merge_summaries(base, extra)
+        merged = merge_summaries(base, extra, replace)
     except ValueError as error:
-        raise ValueError(f"argument EXTRA: {error}") from None
+        raise ValueError(f"argument {'--replace' if str(error).startswith('replace') else 'EXTRA'}: {error}") from None
     out.mkdir(parents=True, exist_ok=True)
     run = merged["merged_runs"][-1]
     run["merged_by"] = provenance(argv, prog="python -m train.compare_merge")
@@ -93,6 +95,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("extra", metavar="EXTRA", help="the second results folder, with the arms BASE lacks")
     parser.add_argument("--out", required=True, metavar="PATH", help="the merged page's folder")
     parser.add_argument("--note", metavar="TEXT", help="a sentence added to EXTRA's paragraph on the page")
+    parser.add_argument("--replace", metavar="ARMS", default="",
+                        help="comma-separated arms of both runs whose rows are to be EXTRA's (a rerun)")
     return parser
 
 
@@ -105,7 +109,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         words = list(sys.argv[1:] if argv is None else argv)
         if args.note:  # the page carries the note itself: its command names it TEXT
             words = [("TEXT" if word == args.note else word) for word in words]
-        merged = merge_folders(Path(args.base), Path(args.extra), Path(args.out), words, args.note)
+        replace = [name for name in args.replace.split(",") if name]
+        merged = merge_folders(Path(args.base), Path(args.extra), Path(args.out), words, args.note, replace)
     except ValueError as error:
         parser.error(str(error))
     print(f"compare_merge: {len(merged['conditions'])} arms in {args.out}")

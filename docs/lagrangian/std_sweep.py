@@ -254,6 +254,8 @@ def choose(rows: list[dict], ref: dict) -> tuple[dict | None, int]:
 
 def label(row: dict) -> str:
     """A setting's short name, e.g. ``limit 5, ki 0.001, cap 1`` (kp and kd when they are not 0.01)."""
+    if (row["ki"], row["kp"], row["kd"]) == (0, 0, 0):
+        return "lambda 0 (control: ki = kp = kd = 0)"
     text = f"limit {row['limit']:g}, ki {row['ki']:g}, cap {row['cap']:g}"
     if (row["kp"], row["kd"]) != (0.01, 0.01):
         text += f", kp {row['kp']:g}, kd {row['kd']:g}"
