@@ -135,7 +135,7 @@ class TrainArgs:
                              help="--algo *-lagrangian: the PID's derivative gain")
     lagrange_max: float = arg(LAGRANGE_MAX, type=cli.positive_float, metavar="LAMBDA_MAX",
                               help="--algo *-lagrangian: the cap on lambda and on the PID's integral (anti-windup); "
-                                   "1: the cost never weighs more than the reward")
+                                   "1: the cost's advantage never weighs more than the reward's")
     scenarios: str = arg("random,antipodal", help="comma-separated training mix")
     n_agents: list[int] = cli.n_agents_arg([4, 6, 8], help="comma-separated swarm sizes of the mix")
     # The PPO shape: these defaults learned more goals on antipodal N = 8 than the faster FAST_SHAPE (above).
