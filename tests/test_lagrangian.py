@@ -73,8 +73,8 @@ def test_ca_train_caps_lambda_by_default(tmp_path):
     from train.lagrangian import pid_from_args
     from train.train import LAGRANGE_MAX
 
-    assert LAGRANGE_MAX == 10.0  # docs/lagrangian.md, "The cap sweep"
-    assert pid_from_args(_small_args(tmp_path)).max_multiplier == 10.0
+    assert LAGRANGE_MAX == 0.5  # docs/lagrangian.md, "The cap sweep"
+    assert pid_from_args(_small_args(tmp_path)).max_multiplier == 0.5
     assert pid_from_args(_small_args(tmp_path, lagrange_max=4.0)).max_multiplier == 4.0
     with pytest.raises(ValueError, match="--lagrange-max"):
         _small_args(tmp_path, lagrange_max=0.0).validate()
