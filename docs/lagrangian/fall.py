@@ -8,7 +8,7 @@ the diagnosis only, what the code did when the fall was seen (2026-12-24, commit
 
 * ``--old-seeding``: every chunk's ``--resume`` reseeds its envs with the run's seed (before f43eaa3), so every
   chunk starts on the same starts (``train.train.resume_seed`` replaced by its old ``seed * 100000 + 7``);
-* ``--lagrange-max 100``: the cap on lambda before 00753cf (1 from then, 10 since 461b79d's cap sweep:
+* ``--lagrange-max 100``: the cap on lambda before 00753cf (1 from then, 0.5 since the cap sweep, c55ead9:
   ``train.lagrangian_defaults.LAGRANGE_MAX``; the runs of the page were made at limit 5, ki 0.001, the defaults
   before 461b79d, which ``run`` takes from ca-compare's arm: rerun them at a commit before 461b79d);
 * ``--old-pairing``: the cost critic regresses on step-major returns against the env-major observations PPO's
