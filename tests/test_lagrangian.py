@@ -18,7 +18,7 @@ def test_dual_ascent_by_hand():
 
 
 def test_pid_without_p_and_d_is_dual_ascent():
-    pid = PIDLagrangian(kp=0.0, ki=0.1, kd=0.0)
+    pid = PIDLagrangian(kp=0.0, ki=0.1, kd=0.0, max_multiplier=100.0)  # a cap out of the way (the default is 0.5)
     expected = 0.0
     for cost in (3.0, 5.0, 0.0, 0.0, 0.0, 2.0):
         expected = dual_ascent(expected, cost, 1.0, 0.1)
@@ -26,15 +26,15 @@ def test_pid_without_p_and_d_is_dual_ascent():
 
 
 def test_pid_proportional_term_answers_at_once_and_falls_back():
-    pid = PIDLagrangian(kp=1.0, ki=0.0, kd=0.0, alpha_p=0.0)
+    pid = PIDLagrangian(kp=1.0, ki=0.0, kd=0.0, alpha_p=0.0, max_multiplier=100.0)
     assert pid.update(11.0, 1.0) == pytest.approx(10.0)  # kp * (cost - limit), no smoothing
     assert pid.update(1.0, 1.0) == 0.0  # back to 0 as soon as the cost meets the limit (no integral)
-    smoothed = PIDLagrangian(kp=1.0, ki=0.0, kd=0.0, alpha_p=0.5)
+    smoothed = PIDLagrangian(kp=1.0, ki=0.0, kd=0.0, alpha_p=0.5, max_multiplier=100.0)
     assert smoothed.update(11.0, 1.0) == pytest.approx(5.0)  # EMA: 0.5 * 0 + 0.5 * 10
 
 
 def test_pid_derivative_term_resists_a_rising_cost_and_lambda_is_bounded():
-    pid = PIDLagrangian(kp=0.0, ki=0.0, kd=1.0, alpha_d=0.0, d_delay=1)
+    pid = PIDLagrangian(kp=0.0, ki=0.0, kd=1.0, alpha_d=0.0, d_delay=1, max_multiplier=100.0)
     assert pid.update(2.0, 5.0) == pytest.approx(2.0)  # cost rose from 0 to 2 (below the limit: only D acts)
     assert pid.update(2.0, 5.0) == 0.0  # flat cost: no derivative
     assert pid.update(1.0, 5.0) == 0.0  # a falling cost does not lower lambda below 0
