@@ -18,7 +18,7 @@ def test_dual_ascent_by_hand():
 
 
 def test_pid_without_p_and_d_is_dual_ascent():
-    pid = PIDLagrangian(kp=0.0, ki=0.1, kd=0.0)
+    pid = PIDLagrangian(kp=0.0, ki=0.1, kd=0.0, max_multiplier=100.0)  # a cap out of the way (the default is 0.5)
     expected = 0.0
     for cost in (3.0, 5.0, 0.0, 0.0, 0.0, 2.0):
         expected = dual_ascent(expected, cost, 1.0, 0.1)
@@ -26,15 +26,15 @@ def test_pid_without_p_and_d_is_dual_ascent():
 
 
 def test_pid_proportional_term_answers_at_once_and_falls_back():
-    pid = PIDLagrangian(kp=1.0, ki=0.0, kd=0.0, alpha_p=0.0)
+    pid = PIDLagrangian(kp=1.0, ki=0.0, kd=0.0, alpha_p=0.0, max_multiplier=100.0)
     assert pid.update(11.0, 1.0) == pytest.approx(10.0)  # kp * (cost - limit), no smoothing
     assert pid.update(1.0, 1.0) == 0.0  # back to 0 as soon as the cost meets the limit (no integral)
-    smoothed = PIDLagrangian(kp=1.0, ki=0.0, kd=0.0, alpha_p=0.5)
+    smoothed = PIDLagrangian(kp=1.0, ki=0.0, kd=0.0, alpha_p=0.5, max_multiplier=100.0)
     assert smoothed.update(11.0, 1.0) == pytest.approx(5.0)  # EMA: 0.5 * 0 + 0.5 * 10
 
 
 def test_pid_derivative_term_resists_a_rising_cost_and_lambda_is_bounded():
-    pid = PIDLagrangian(kp=0.0, ki=0.0, kd=1.0, alpha_d=0.0, d_delay=1)
+    pid = PIDLagrangian(kp=0.0, ki=0.0, kd=1.0, alpha_d=0.0, d_delay=1, max_multiplier=100.0)
     assert pid.update(2.0, 5.0) == pytest.approx(2.0)  # cost rose from 0 to 2 (below the limit: only D acts)
     assert pid.update(2.0, 5.0) == 0.0  # flat cost: no derivative
     assert pid.update(1.0, 5.0) == 0.0  # a falling cost does not lower lambda below 0
@@ -51,12 +51,30 @@ def test_pid_integral_does_not_wind_up_beyond_the_cap():
     assert held.multiplier == 1.0 and held.integral == 1.0
 
 
+def test_ca_train_ca_compare_and_the_library_read_one_set_of_defaults(tmp_path):
+    import inspect
+
+    from train import compare, lagrangian_defaults as defaults
+    from train.lagrangian import LagrangianPPO, PIDLagrangian, pid_from_args
+
+    def gains(pid):
+        return pid.kp, pid.ki, pid.kd, pid.max_multiplier
+
+    wanted = (defaults.LAGRANGE_KP, defaults.LAGRANGE_KI, defaults.LAGRANGE_KD, defaults.LAGRANGE_MAX)
+    assert gains(PIDLagrangian()) == wanted  # the library class
+    assert gains(pid_from_args(_small_args(tmp_path))) == wanted  # ca-train's flags
+    arm = compare.training_args(compare.ALL_CONDITIONS["ppo-lagrangian"], 0, 1024, tmp_path)
+    assert gains(pid_from_args(arm)) == wanted and arm.cost_limit == defaults.COST_LIMIT  # ca-compare's arm
+    assert _small_args(tmp_path).effective_cost_limit() == defaults.COST_LIMIT
+    assert inspect.signature(LagrangianPPO).parameters["cost_limit"].default == defaults.COST_LIMIT
+
+
 def test_ca_train_caps_lambda_by_default(tmp_path):
     from train.lagrangian import pid_from_args
     from train.train import LAGRANGE_MAX
 
-    assert LAGRANGE_MAX == 1.0
-    assert pid_from_args(_small_args(tmp_path)).max_multiplier == 1.0
+    assert LAGRANGE_MAX == 0.5  # docs/lagrangian.md, "The cap sweep"
+    assert pid_from_args(_small_args(tmp_path)).max_multiplier == 0.5
     assert pid_from_args(_small_args(tmp_path, lagrange_max=4.0)).max_multiplier == 4.0
     with pytest.raises(ValueError, match="--lagrange-max"):
         _small_args(tmp_path, lagrange_max=0.0).validate()
