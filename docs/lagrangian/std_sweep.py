@@ -358,6 +358,22 @@ def main(argv: list[str] | None = None) -> int:
     sm.add_argument("--out", type=Path)
     sm.add_argument("--plot", type=Path)
     a = parser.parse_args(argv)
+    # SIGINT and SIGTERM end any subcommand in one line, the grid's workers stopped (train.executor), what was
+    # done kept (each cell's files are written atomically; a rerun skips them).
+    guard = cli.SignalGuard("std_sweep.py")
+    with guard:
+        try:
+            return run(a)
+        except KeyboardInterrupt as error:
+            guard.stop()
+            signum = cli.interrupt_signum(error)
+            print(f"std_sweep.py {a.cmd}: interrupted by {cli.signal_name(signum)}; finished cells kept",
+                  file=sys.stderr, flush=True)
+            return cli.exit_code(signum)
+
+
+def run(a: argparse.Namespace) -> int:
+    """One subcommand of the parsed arguments ``a``; its exit code."""
     if a.cmd == "train":
         train_run(a.out, a.seed, a.cost_limit, a.ki, a.kp, a.kd, a.lagrange_max, a.timesteps)
     elif a.cmd == "grid":
