@@ -1,6 +1,6 @@
 """Non-cooperative vehicles in space (docs/robust-law.md, "Non-cooperative vehicles", "In D dimensions"; issue 26): the
 rays' gaps against a sampled brute force, both engines bit for bit on fuzzed 3-D scenes and over whole episodes with
-coasting vehicles, 0 violations from the actual positions, and the claim."""
+coasting vehicles, 0 violations from the actual positions, under both certificates, and the claim."""
 
 from __future__ import annotations
 
@@ -44,7 +44,10 @@ def test_course_gaps_in_space_against_a_sampled_brute_force():
             assert gaps[i, j] <= brute + 1e-9 and brute <= gaps[i, j] + 0.05, (i, j, gaps[i, j], brute)
 
 
-def test_fuzzed_3d_states_with_non_cooperative_vehicles_get_identical_outputs():
+@pytest.mark.parametrize("certificate", ["stopping", "timed"])
+def test_fuzzed_3d_states_with_non_cooperative_vehicles_get_identical_outputs(certificate):
+    # Masks per row or one for every row, static or moving, speed limits, the ground plane; the marked vehicles fly
+    # their nominal, under either certificate (the timed one since commit 850f497).
     rng = np.random.default_rng(7)
     engaged = 0
     for trial in range(25):
@@ -54,7 +57,7 @@ def test_fuzzed_3d_states_with_non_cooperative_vehicles_get_identical_outputs():
         nominal = rng.normal(0.0, 2.0, size=(rows, n, 3))
         mask = rng.random((rows, n)) < rng.uniform(0.05, 0.5)
         options = dict(d_min=D_MIN, a_max=rng.uniform(0.5, 3.0, size=(rows, n)), dt=float(rng.choice([0.02, 0.05, 0.1])),
-                       turn=float(rng.uniform(0, np.pi)), keep_moving=bool(rng.integers(2)),
+                       turn=float(rng.uniform(0, np.pi)), keep_moving=bool(rng.integers(2)), certificate=certificate,
                        creep_speed=float(rng.choice([0.0, 0.3])), non_cooperative=mask[0] if trial % 4 == 0 else mask)
         if trial % 3 == 0:
             options["v_max"] = float(rng.uniform(1.0, 5.0))
@@ -71,7 +74,8 @@ def test_fuzzed_3d_states_with_non_cooperative_vehicles_get_identical_outputs():
 @pytest.mark.parametrize("scenario, n, k, steps, params", [
     ("random", 8, 2, 300, {"spacing": 3.0}), ("antipodal", 8, 1, 300, None),
     ("random", 10, 2, 250, {"ground": True, "spacing": 3.0})])
-def test_3d_episodes_with_coasting_vehicles_are_identical_and_safe(scenario, n, k, steps, params):
+@pytest.mark.parametrize("certificate", ["stopping", "timed"])
+def test_3d_episodes_with_coasting_vehicles_are_identical_and_safe(scenario, n, k, steps, params, certificate):
     # Exact states, k non-cooperative vehicles coasting from certified starts (the case the claim covers), 3 seeds as
     # batch rows: identical outputs and trajectories, 0 violations from the actual positions at the samples.
     config = EnvConfig(scenario=scenario, n_agents=n, max_steps=1000, dim=3, start_check="off", non_cooperative=k,
@@ -83,7 +87,7 @@ def test_3d_episodes_with_coasting_vehicles_are_identical_and_safe(scenario, n, 
     for b in range(3):
         assert certified_start(reset["positions"][b], reset["velocities"][b], d_min=config.d_min, a_max=A, dt=config.dt,
                                non_cooperative=free).all()
-    engaged, closest, lowest = coasting_on_both_engines(config, seeds, reset, steps)
+    engaged, closest, lowest = coasting_on_both_engines(config, seeds, reset, steps, certificate=certificate)
     assert engaged > 20
     assert closest >= config.d_min
     if params and params.get("ground"):

@@ -1,7 +1,8 @@
 """The timed certificate against non-cooperative vehicles in space (shield/robust/timed.py, "Non-cooperative vehicles",
 "In D dimensions"): the D twin of the test with ``a_j = 0`` against a fine simulation of i's braking and j's coasting
-and against the planar kernel, both engines bit for bit on fuzzed 3-D states and over whole episodes, and 0
-violations counted from the actual positions from certified starts."""
+and against the planar kernel, and 0 violations counted from the actual positions from certified starts (both
+engines bit for bit on fuzzed 3-D states and over whole episodes: tests/test_noncoop_three_d.py, under both
+certificates)."""
 
 from __future__ import annotations
 
@@ -10,12 +11,12 @@ import pytest
 
 from ca_env import EnvConfig
 from shield import filter_accelerations
-from shield.robust import SLACK, certified_start, robust_law
+from shield.robust import SLACK, robust_law
 from shield.robust.primitives import as_complex
 from shield.robust.timed import braking_steps, timed_certified, timed_probes
-from shield.testing import coasting_starts, robust_on_both_engines
+from shield.testing import coasting_starts
 from train.rollout import rollout
-from tests.nominals import Coasting, coasting_on_both_engines
+from tests.nominals import Coasting
 from tests.test_timed_noncoop import _brake_and_coast
 
 D_MIN, A, DT = 2.0, 1.7, 0.05
@@ -108,53 +109,6 @@ def test_a_static_obstacle_in_space_hand_computed(engine):
                             certificate="timed", d_min=2.0, a_max=1.0, dt=0.1)
         assert bool(result.active[0]) == overrides and not result.active[1]
         np.testing.assert_array_equal(result.accelerations[1], [0.0, 0.0, 0.0])  # the obstacle's output: its nominal
-
-
-def test_fuzzed_3d_states_with_non_cooperative_vehicles_get_identical_outputs():
-    # The stopping certificate's fuzz (tests/test_noncoop_three_d.py) under the timed certificate: masks per row or
-    # one for every row, static or moving, speed limits, the ground plane; the marked vehicles fly their nominal.
-    rng = np.random.default_rng(7)
-    engaged = 0
-    for trial in range(20):
-        n, rows = int(rng.integers(2, 20)), int(rng.integers(1, 3))
-        positions = rng.uniform(0.0, rng.uniform(2.0, 12.0), size=(rows, n, 3))
-        velocities = rng.normal(0.0, rng.uniform(0.0, 3.0), size=(rows, n, 3)) * (trial % 3 != 0)
-        nominal = rng.normal(0.0, 2.0, size=(rows, n, 3))
-        mask = rng.random((rows, n)) < rng.uniform(0.05, 0.5)
-        options = dict(d_min=D_MIN, a_max=rng.uniform(0.5, 3.0, size=(rows, n)), dt=float(rng.choice([0.02, 0.05, 0.1])),
-                       turn=float(rng.uniform(0, np.pi)), keep_moving=bool(rng.integers(2)), certificate="timed",
-                       creep_speed=float(rng.choice([0.0, 0.3])), non_cooperative=mask[0] if trial % 4 == 0 else mask)
-        if trial % 3 == 0:
-            options["v_max"] = float(rng.uniform(1.0, 5.0))
-        if trial % 5 == 0:
-            options["ground"] = -1.0  # every cooperative vehicle keeps it; the marked ones still fly their nominal
-        result = robust_on_both_engines(positions, velocities, nominal, **options)
-        marked = np.broadcast_to(options["non_cooperative"], result.engaged.shape)
-        assert not result.engaged[marked].any()
-        np.testing.assert_array_equal(result.accelerations[marked], result.nominal[marked])
-        engaged += int(result.engaged.sum())
-    assert engaged > 50
-
-
-@pytest.mark.parametrize("scenario, n, k, steps, params", [
-    ("random", 8, 2, 300, {"spacing": 3.0}), ("antipodal", 8, 1, 300, None),
-    ("random", 10, 2, 250, {"ground": True, "spacing": 3.0})])
-def test_3d_episodes_with_coasting_vehicles_are_identical_and_safe(scenario, n, k, steps, params):
-    # Exact states, k non-cooperative vehicles coasting from certified starts, 3 seeds as batch rows: identical outputs
-    # and trajectories on both engines, 0 violations from the actual positions at the samples.
-    config = EnvConfig(scenario=scenario, n_agents=n, max_steps=1000, dim=3, start_check="off", non_cooperative=k,
-                       scenario_params=params or {})
-    seeds = [0, 1, 2]
-    reset = coasting_starts(config, seeds, np.random.default_rng(k))
-    free = config.non_cooperative_mask
-    for b in range(3):
-        assert certified_start(reset["positions"][b], reset["velocities"][b], d_min=config.d_min, a_max=A, dt=config.dt,
-                               non_cooperative=free).all()
-    engaged, closest, lowest = coasting_on_both_engines(config, seeds, reset, steps, certificate="timed")
-    assert engaged > 20
-    assert closest >= config.d_min
-    if params and params.get("ground"):
-        assert lowest >= 0.0
 
 
 @pytest.mark.parametrize("scenario, k, moving", [("random", 1, True), ("random", 2, True), ("antipodal", 2, True),
