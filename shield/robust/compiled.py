@@ -405,6 +405,11 @@ def preferred_kernel(column, other, vehicle):  # pragma: no cover - compiled
 #: are tied (rounding in the cost is some 1e-16 a_max).
 TIE = 1e-9
 
+#: Margin of the timed certificate's early passes by whole braking segments, m (:func:`timed_pass_kernel`,
+#: :func:`timed_certain_kernel`): far above the rounding of the positions and travels they bound (some 1e-10 m within
+#: :data:`shield.robust.options.POSITION_RANGE`), far below any clearance.
+CERTAIN_MARGIN = 1e-6
+
 #: The primitives, by name, that shield.robust.primitives exposes as numpy ufuncs, with their numba signatures.
 PRIMITIVES = {
     "divided_kernel": "complex128(complex128, float64)",
@@ -438,6 +443,8 @@ PRIMITIVES = {
                          "complex128, float64, float64, float64, int64, int64)",
     "timed_probe_kernel": "int64(complex128, complex128, float64, complex128, complex128, float64, float64, float64, "
                           "float64, float64, float64, int64)",
+    "timed_certain_kernel": "boolean(complex128, complex128, float64, complex128, complex128, float64, float64, "
+                            "float64, float64, float64, float64)",
 }
 
 
@@ -449,12 +456,20 @@ def _direction(vector, threshold):  # pragma: no cover - compiled
     return vector / length, False
 
 
+def _unit_along(vector, length):  # pragma: no cover - compiled
+    # _direction(vector, 0.0)[0] given length = abs(vector) (the same operations, without a second hypot: the timed
+    # kernels already hold the speed)
+    if length <= 0.0:
+        return vector
+    return vector / length
+
+
 # Compiled, for the loops below (the order matters: a kernel is compiled after those it calls).
 for _name in ("divided_kernel", "stopping_length_kernel", "corridor_length_kernel", "rho_kernel", "during_kernel", "modulus_kernel",
               "segment_end_kernel", "coast_end_kernel", "step_end_kernel", "step_stop_kernel", "to_disk_kernel",
               "limited_kernel", "brake_kernel", "braking_speed_kernel", "braking_advance_kernel", "unit_kernel",
               "along_kernel", "push_kernel", "scaled_kernel", "cost_kernel", "recovery_kernel", "recovers_kernel",
-              "ground_clear_kernel", "ground_recovering_kernel", "tied_kernel", "preferred_kernel", "_direction"):
+              "ground_clear_kernel", "ground_recovering_kernel", "tied_kernel", "preferred_kernel", "_direction", "_unit_along"):
     globals()[_name] = _jit(globals()[_name])
 _stopping_length = stopping_length_kernel  # the timed kernels' name for it
 
@@ -598,7 +613,7 @@ def timed_pass_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, sl
         return False
     w_i = v_i + u * dt
     speed_i, speed_j = abs(w_i), abs(v_j)
-    line_i, line_j = _direction(w_i, 0.0)[0], _direction(v_j, 0.0)[0]
+    line_i, line_j = _unit_along(w_i, speed_i), _unit_along(v_j, speed_j)
     step_i, step_j = a_i * dt, a_j * dt
     travel_i = travel_j = 0.0
     sigma_i, sigma_j = speed_i, speed_j
@@ -618,6 +633,13 @@ def timed_pass_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, sl
         if ray_gap_kernel(start_i, start_i + line_i * stop_i, start_j, v_j) >= clear:
             return True
     elif abs(previous) - stop_i - stop_j >= clear:
+        return True
+    elif scalar_segment_distance(start_i, start_i + line_i * stop_i, start_j, start_j + line_j * stop_j) >= (
+            clear + CERTAIN_MARGIN):
+        # Every later relative position is a point of j's braking segment less one of i's (the sampled travel never
+        # exceeds the stopping length), and so is every chord between two of them (that set is convex): two braking
+        # segments `clear` apart (and CERTAIN_MARGIN more for rounding) pass every check below (time-agnostic; the
+        # loop would find the same answer, only later).
         return True
     if 0 < probe <= steps:  # the same sums as the loop below, so the same chord
         for k in range(1, probe + 1):
@@ -686,7 +708,7 @@ def timed_probe_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slac
             d_min + slack, a_j, 0.0, dt, rp_j, rv_j):
         return -1
     speed_i, speed_j = abs(v_i), abs(v_j)
-    line_i, line_j = _direction(v_i, 0.0)[0], _direction(v_j, 0.0)[0]
+    line_i, line_j = _unit_along(v_i, speed_i), _unit_along(v_j, speed_j)
     stop_i = _stopping_length(speed_i, a_i, dt)
     # a_j = 0: j coasts, its braking has no end (timed_pass_kernel; the divisor kept above 0 for the same reason)
     stop_j = _stopping_length(speed_j, 1.0 if a_j == 0.0 else a_j, dt)
@@ -710,13 +732,63 @@ def timed_probe_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slac
             return -1
         if margin < worst_margin:
             worst, worst_margin = k, margin
-        if abs(relative) - max(stop_i - travel_i, 0.0) - max(stop_j - travel_j, 0.0) >= clear:
+        # Every later chord lies within the two brakings' remaining lengths of this relative position, so its margin is
+        # at least `lowest` (its clearance at most `clear`): beyond worst_margin (and CERTAIN_MARGIN more for rounding)
+        # no later step is worse, nor fails by enough for -1 (the tube only grows with k), and `worst` is the answer
+        # the loop would give, at the disk's exit (lowest >= 0) or later.
+        lowest = abs(relative) - max(stop_i - travel_i, 0.0) - max(stop_j - travel_j, 0.0) - clear
+        if lowest >= 0.0 or lowest > worst_margin + CERTAIN_MARGIN:
             return worst
         previous = relative
     return worst
 
 
 timed_probe_kernel = _jit(timed_probe_kernel)
+
+
+def timed_certain_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack):  # pragma: no cover - compiled
+    """Whether every input ``|u| <= a_i`` of vehicle i passes :func:`timed_pass_kernel` against j, told from i's
+    coasting alone: the timed certificate's broad phase for a pair (False where unsure; never True where some input
+    fails).
+
+    The bound (planar; ``s`` m/s the speeds, ``stop`` :func:`stopping_length_kernel`, ``R`` below):
+
+    * the step: an input's step chord (from ``p_j - p_i`` to ``start_j - start_i``) lies within ``a_i dt^2 / 2`` of
+      coasting's (its second end moves by ``u dt^2 / 2``), so coasting's chord ``timed_during_kernel(gap, a_j, a_i)
+      + a_i dt^2 / 2`` from the origin clears every input's in-step clearance (the sag term at ``|u| <= a_i``);
+    * the braking: after input u, i brakes along ``w = v_i + u dt`` from ``start_i + u dt^2 / 2`` over at most
+      ``stop(|w|) <= stop(s_i + a_i dt)`` (the sampled travel never exceeds the stopping length). Each of its points
+      lies within ``R = a_i dt^2 / 2 + min(stop(s_i + a_i dt), 2 a_i dt stop(s_i + a_i dt) / s_i + stop(s_i + a_i dt)
+      - stop(s_i))`` of coasting's braking segment (``|w/|w| - v/|v|| <= 2 |w - v| / |v|``; the disk around its start
+      where ``s_i = 0``). Every relative position and chord the test checks is a point of j's braking segment less one
+      of i's, so the two coasting segments ``clear + R`` apart (``clear`` :func:`timed_pass_kernel`'s largest braking
+      clearance, which does not depend on the input) pass every check of every input.
+
+    Both with :data:`CERTAIN_MARGIN` more for rounding. A j without authority (``a_j = 0``, coasting for ever) is never
+    certain here. tests/test_timed.py checks the bound against :func:`timed_pass_kernel` on random pairs.
+    """
+    if a_j == 0.0:
+        return False
+    start_i = p_i + v_i * dt
+    start_j = p_j + v_j * dt
+    shift = a_i * (0.5 * dt * dt)
+    if scalar_segment_distance(0j, 0j, p_j - p_i, start_j - start_i) < timed_during_kernel(
+            d_min + slack, a_j, a_i, dt, rp_j, rv_j) + shift + CERTAIN_MARGIN:
+        return False
+    speed_i, speed_j = abs(v_i), abs(v_j)
+    coast_i = _stopping_length(speed_i, a_i, dt)
+    longest = _stopping_length(speed_i + a_i * dt, a_i, dt)
+    spread = longest
+    if speed_i > 0.0:
+        spread = min(longest, 2.0 * a_i * dt * longest / speed_i + (longest - coast_i))
+    clear = timed_braking_clearance_kernel(d_min + slack, a_i, a_j, dt, tube_kernel(np.inf, speed_j, a_j, dt, rp_j, rv_j))
+    line_i, line_j = _unit_along(v_i, speed_i), _unit_along(v_j, speed_j)
+    return scalar_segment_distance(start_i, start_i + line_i * coast_i, start_j,
+                                   start_j + line_j * _stopping_length(speed_j, a_j, dt)) >= (
+        clear + shift + spread + CERTAIN_MARGIN)
+
+
+timed_certain_kernel = _jit(timed_certain_kernel)
 
 
 def _timed_certified(src, dst, inputs, position, velocity, a_max, r_p, r_v, dt, d_min, slack, steps):  # pragma: no cover
@@ -744,8 +816,10 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, separa
     # a candidate separates its vehicle (at rest) from the pair's neighbour it passes against it (shield.robust.timed,
     # "Separating from rest", "Separating while moving"); (0, C) without them. Points complex (the plane); in space the same source runs over the D twins
     # of the test and the probe, as _timed_choose_d (_over_kernels, below).
+    # A pair that timed_certain_kernel shows every input to pass (the broad phase) needs neither the probe nor a test.
     choice = np.full(vehicles.size, -1, dtype=np.int64)
     probes = np.zeros(dst.size, dtype=np.int64)
+    certain = np.zeros(dst.size, dtype=np.bool_)
     parting = separating.shape[0] > 0
     for v in range(vehicles.size):
         i = vehicles[v]
@@ -753,6 +827,10 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, separa
         for q in range(first[v], first[v + 1]):
             j = dst[q]
             if rows[q] < 0:
+                certain[q] = timed_certain_kernel(position[i], velocity[i], a_max[i], position[j], velocity[j],
+                                                  a_max[j], r_p[j], r_v[j], dt, d_min, slack)
+                if certain[q]:
+                    continue
                 probes[q] = timed_probe_kernel(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j],
                                                r_p[j], r_v[j], dt, d_min, slack, steps)
                 # blocked unless some candidate separates against it: those still pass there
@@ -774,7 +852,7 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, separa
                 j = dst[q]
                 if rows[q] >= 0:
                     ok = accepted[rows[q], c]
-                elif parting and separating[q, c]:
+                elif (parting and separating[q, c]) or certain[q]:
                     ok = True
                 elif probes[q] < 0:  # only a separating candidate passes this pair (above)
                     ok = False
@@ -2153,6 +2231,12 @@ def timed_pass_d_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, 
             return True
     elif norm_d_kernel(previous) - stop_i - stop_j >= clear:
         return True
+    else:  # the two braking segments far enough apart (timed_pass_kernel's early pass; rows 8, 9 their far ends)
+        for c in range(d):
+            work[8, c] = start_i[c] + line_i[c] * stop_i
+            work[9, c] = start_j[c] + line_j[c] * stop_j
+        if segment_distance_d_kernel(start_i, work[8], start_j, work[9]) >= clear + CERTAIN_MARGIN:
+            return True
     if 0 < probe <= steps:  # the chord of braking step `probe` first (the same sums as the loop below)
         for k in range(1, probe + 1):
             next_i, next_j = braking_speed_kernel(speed_i, step_i, k), braking_speed_kernel(speed_j, step_j, k)
@@ -2252,7 +2336,9 @@ def timed_probe_d_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, sl
             return -1
         if margin < worst_margin:
             worst, worst_margin = k, margin
-        if norm_d_kernel(relative) - max(stop_i - travel_i, 0.0) - max(stop_j - travel_j, 0.0) >= clear:
+        # timed_probe_kernel's exits: the disk's, or no later step worse (its comment)
+        lowest = norm_d_kernel(relative) - max(stop_i - travel_i, 0.0) - max(stop_j - travel_j, 0.0) - clear
+        if lowest >= 0.0 or lowest > worst_margin + CERTAIN_MARGIN:
             return worst
         for c in range(d):
             previous[c] = relative[c]
@@ -2261,6 +2347,41 @@ def timed_probe_d_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, sl
 
 for _name in ("braked_d_kernel", "timed_pass_d_kernel", "timed_probe_d_kernel"):
     globals()[_name] = _jit(globals()[_name])
+
+
+def timed_certain_d_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack):  # pragma: no cover - compiled
+    """:func:`timed_certain_kernel` in D dimensions: the same bound (dimension-free) on real vectors."""
+    if a_j == 0.0:
+        return False
+    d = p_i.size
+    work = np.zeros((7, d))
+    start_i, start_j, end_i, end_j, line_i, line_j, origin = work[0], work[1], work[2], work[3], work[4], work[5], work[6]
+    coast_end_d_kernel(p_i, v_i, dt, start_i)
+    coast_end_d_kernel(p_j, v_j, dt, start_j)
+    for c in range(d):
+        end_i[c] = p_j[c] - p_i[c]
+        end_j[c] = start_j[c] - start_i[c]
+    shift = a_i * (0.5 * dt * dt)
+    if _origin_gap_d(origin, end_i, end_j) < timed_during_kernel(d_min + slack, a_j, a_i, dt, rp_j, rv_j) + shift + (
+            CERTAIN_MARGIN):
+        return False
+    speed_i, speed_j = norm_d_kernel(v_i), norm_d_kernel(v_j)
+    coast_i = stopping_length_kernel(speed_i, a_i, dt)
+    longest = stopping_length_kernel(speed_i + a_i * dt, a_i, dt)
+    spread = longest
+    if speed_i > 0.0:
+        spread = min(longest, 2.0 * a_i * dt * longest / speed_i + (longest - coast_i))
+    clear = timed_braking_clearance_kernel(d_min + slack, a_i, a_j, dt, tube_kernel(np.inf, speed_j, a_j, dt, rp_j, rv_j))
+    unit_d_kernel(v_i, 0.0, line_i)
+    unit_d_kernel(v_j, 0.0, line_j)
+    stop_j = stopping_length_kernel(speed_j, a_j, dt)
+    for c in range(d):
+        end_i[c] = start_i[c] + line_i[c] * coast_i
+        end_j[c] = start_j[c] + line_j[c] * stop_j
+    return segment_distance_d_kernel(start_i, end_i, start_j, end_j) >= clear + shift + spread + CERTAIN_MARGIN
+
+
+timed_certain_d_kernel = _jit(timed_certain_d_kernel)
 
 
 def gu_norm_d(vector, out):  # pragma: no cover - compiled
@@ -2440,7 +2561,7 @@ def _over_kernels(loop, **kernels):
 
 _timed_certified_d = _over_kernels(_timed_certified, timed_pass_kernel=timed_pass_d_kernel)
 _timed_choose_d = _over_kernels(_timed_choose, timed_pass_kernel=timed_pass_d_kernel,
-                                timed_probe_kernel=timed_probe_d_kernel)
+                                timed_probe_kernel=timed_probe_d_kernel, timed_certain_kernel=timed_certain_d_kernel)
 
 
 def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_moving, creep_speed,
