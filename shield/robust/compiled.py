@@ -918,6 +918,10 @@ def _timed_front(position, velocity, steer, a_max, free, n, d_min, dt, slack, re
     for q in range(pairs):
         i, j = src[q], dst[q]
         away = position[i] - position[j]
+        # The squared distance rules out all but a band of relative width 1e-12 around the threshold (its rounding is
+        # below 1e-15, as in sweep_pairs_kernel), so the modulus (a hypot) is taken only there, with the same outcome.
+        if away.real * away.real + away.imag * away.imag > threshold * threshold * (1.0 + 1e-12):
+            continue
         gap = modulus_kernel(away)
         if gap < threshold:
             recovering[q] = True
