@@ -634,13 +634,6 @@ def timed_pass_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, sl
             return True
     elif abs(previous) - stop_i - stop_j >= clear:
         return True
-    elif scalar_segment_distance(start_i, start_i + line_i * stop_i, start_j, start_j + line_j * stop_j) >= (
-            clear + CERTAIN_MARGIN):
-        # Every later relative position is a point of j's braking segment less one of i's (the sampled travel never
-        # exceeds the stopping length), and so is every chord between two of them (that set is convex): two braking
-        # segments `clear` apart (and CERTAIN_MARGIN more for rounding) pass every check below (time-agnostic; the
-        # loop would find the same answer, only later).
-        return True
     if 0 < probe <= steps:  # the same sums as the loop below, so the same chord
         for k in range(1, probe + 1):
             next_i, next_j = braking_speed_kernel(speed_i, step_i, k), braking_speed_kernel(speed_j, step_j, k)
@@ -655,6 +648,13 @@ def timed_pass_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, sl
             return False
         travel_i = travel_j = 0.0
         sigma_i, sigma_j = speed_i, speed_j
+    if not coasts and scalar_segment_distance(start_i, start_i + line_i * stop_i, start_j,
+                                              start_j + line_j * stop_j) >= clear + CERTAIN_MARGIN:
+        # Every later relative position is a point of j's braking segment less one of i's (the sampled travel never
+        # exceeds the stopping length), and so is every chord between two of them (that set is convex): two braking
+        # segments `clear` apart (and CERTAIN_MARGIN more for rounding) pass every check below (time-agnostic; the
+        # loop would find the same answer, only later). After the probe's chord, which fails more often.
+        return True
     skip = 0  # steps ahead whose chords are known to pass
     for k in range(1, steps + 1):
         next_i, next_j = braking_speed_kernel(speed_i, step_i, k), braking_speed_kernel(speed_j, step_j, k)
@@ -2235,12 +2235,6 @@ def timed_pass_d_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, 
             return True
     elif norm_d_kernel(previous) - stop_i - stop_j >= clear:
         return True
-    else:  # the two braking segments far enough apart (timed_pass_kernel's early pass; rows 8, 9 their far ends)
-        for c in range(d):
-            work[8, c] = start_i[c] + line_i[c] * stop_i
-            work[9, c] = start_j[c] + line_j[c] * stop_j
-        if segment_distance_d_kernel(start_i, work[8], start_j, work[9]) >= clear + CERTAIN_MARGIN:
-            return True
     if 0 < probe <= steps:  # the chord of braking step `probe` first (the same sums as the loop below)
         for k in range(1, probe + 1):
             next_i, next_j = braking_speed_kernel(speed_i, step_i, k), braking_speed_kernel(speed_j, step_j, k)
@@ -2255,6 +2249,12 @@ def timed_pass_d_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, 
             return False
         travel_i = travel_j = 0.0
         sigma_i, sigma_j = speed_i, speed_j
+    if not coasts:  # the two braking segments far enough apart (timed_pass_kernel's early pass; rows 8, 9 their ends)
+        for c in range(d):
+            work[8, c] = start_i[c] + line_i[c] * stop_i
+            work[9, c] = start_j[c] + line_j[c] * stop_j
+        if segment_distance_d_kernel(start_i, work[8], start_j, work[9]) >= clear + CERTAIN_MARGIN:
+            return True
     skip = 0  # steps ahead whose chords are known to pass
     for k in range(1, steps + 1):
         next_i, next_j = braking_speed_kernel(speed_i, step_i, k), braking_speed_kernel(speed_j, step_j, k)
