@@ -602,18 +602,44 @@ timed_during_kernel = numba.njit(inline="always", cache=True)(timed_during_kerne
 timed_braking_clearance_kernel = numba.njit(inline="always", cache=True)(timed_braking_clearance_kernel)
 
 
+def timed_input_kernel(p_i, v_i, a_i, u, dt):  # pragma: no cover - compiled
+    """What :func:`timed_pass_kernel` takes of vehicle i under input ``u`` (m/s^2), which its neighbour does not change:
+    ``(start_i, |u|, speed_i, line_i, stop_i)``, the step's end (m), the input's magnitude, the speed after the step
+    (m/s), its unit direction and the stopping length from it (m)."""
+    start_i = p_i + v_i * dt + u * (0.5 * dt * dt)
+    w_i = v_i + u * dt
+    speed_i = abs(w_i)
+    return start_i, abs(u), speed_i, _unit_along(w_i, speed_i), _stopping_length(speed_i, a_i, dt)
+
+
+def timed_neighbour_kernel(p_j, v_j, a_j, rp_j, rv_j, dt):  # pragma: no cover - compiled
+    """What :func:`timed_pass_kernel` takes of the neighbour j, which i's input does not change: ``(start_j, speed_j,
+    line_j, stop_j, tube_j)``, its coasting's end (m), its speed (m/s) and unit direction, its stopping length (m; its
+    divisor kept above 0 for ``a_j = 0``, where it is unused) and its whole tube ``r(inf)`` (m)."""
+    start_j = p_j + v_j * dt  # j coasting, the reference
+    speed_j = abs(v_j)
+    return (start_j, speed_j, _unit_along(v_j, speed_j), _stopping_length(speed_j, 1.0 if a_j == 0.0 else a_j, dt),
+            tube_kernel(np.inf, speed_j, a_j, dt, rp_j, rv_j))
+
+
 def timed_pass_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, slack, steps, probe):  # pragma: no cover
     # shield.robust.timed.timed_certified for one directed pair and one input, stopping at its first failing check; with
-    # probe > 0 the chord of braking step `probe` is checked first (where coasting came closest to failing).
+    # probe > 0 the chord of braking step `probe` is checked first (where coasting came closest to failing): the
+    # parts of i and of j (timed_input_kernel, timed_neighbour_kernel), then the test (timed_pass_from), which the
+    # compiled loops call with those parts computed once per vehicle or input.
+    start_i, size_u, speed_i, line_i, stop_i = timed_input_kernel(p_i, v_i, a_i, u, dt)
+    start_j, speed_j, line_j, stop_j, tube_j = timed_neighbour_kernel(p_j, v_j, a_j, rp_j, rv_j, dt)
+    return timed_pass_from(p_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps, probe, start_i, size_u, speed_i,
+                           line_i, stop_i, start_j, speed_j, line_j, stop_j, tube_j)
+
+
+def timed_pass_from(p_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps, probe, start_i, size_u, speed_i, line_i,
+                    stop_i, start_j, speed_j, line_j, stop_j, tube_j):  # pragma: no cover - compiled
+    # timed_pass_kernel's test given the parts of i (timed_input_kernel) and of j (timed_neighbour_kernel).
     # The sums and products are numpy's, in its order, so that only rounding can part the two.
-    start_i = p_i + v_i * dt + u * (0.5 * dt * dt)
-    start_j = p_j + v_j * dt  # j coasting, the reference
     if scalar_segment_distance(0j, 0j, p_j - p_i, start_j - start_i) < timed_during_kernel(
-            d_min + slack, a_j, abs(u), dt, rp_j, rv_j):
+            d_min + slack, a_j, size_u, dt, rp_j, rv_j):
         return False
-    w_i = v_i + u * dt
-    speed_i, speed_j = abs(w_i), abs(v_j)
-    line_i, line_j = _unit_along(w_i, speed_i), _unit_along(v_j, speed_j)
     step_i, step_j = a_i * dt, a_j * dt
     travel_i = travel_j = 0.0
     sigma_i, sigma_j = speed_i, speed_j
@@ -627,8 +653,7 @@ def timed_pass_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, sl
     # ray less one of i's braking segment, and so is every chord between two of them (that set is convex): once the
     # ray keeps the largest of the later clearances from i's braking segment, the rest passes.
     coasts = a_j == 0.0
-    stop_i, stop_j = _stopping_length(speed_i, a_i, dt), _stopping_length(speed_j, 1.0 if coasts else a_j, dt)
-    clear = timed_braking_clearance_kernel(d_min + slack, a_i, a_j, dt, tube_kernel(np.inf, speed_j, a_j, dt, rp_j, rv_j))
+    clear = timed_braking_clearance_kernel(d_min + slack, a_i, a_j, dt, tube_j)
     if coasts:
         if ray_gap_kernel(start_i, start_i + line_i * stop_i, start_j, v_j) >= clear:
             return True
@@ -684,13 +709,15 @@ def timed_pass_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, sl
         previous = relative
     if coasts:  # the rest of i's braking against the rest of j's ray
         return ray_gap_kernel(start_i + line_i * travel_i, start_i + line_i * stop_i, start_j + line_j * travel_j,
-                              v_j) >= d_min + slack + tube_kernel(np.inf, speed_j, a_j, dt, rp_j, rv_j)
+                              v_j) >= d_min + slack + tube_j
     return scalar_segment_distance(
         start_i + line_i * travel_i, start_i + line_i * stop_i,
         start_j + line_j * travel_j, start_j + line_j * stop_j) >= (
-        d_min + slack + tube_kernel(np.inf, speed_j, a_j, dt, rp_j, rv_j))
+        d_min + slack + tube_j)
 
 
+for _name in ("timed_input_kernel", "timed_neighbour_kernel", "timed_pass_from"):
+    globals()[_name] = _jit(globals()[_name])
 timed_pass_kernel = _jit(timed_pass_kernel)
 
 
@@ -939,14 +966,31 @@ def _timed_front(position, velocity, steer, a_max, free, n, d_min, dt, slack, re
     if separating:
         for i in range(m):
             stop_end[i] = segment_end_kernel(position[i], velocity[i], stopping_length_kernel(speed[i], a_max[i], dt))
+    # timed_pass_kernel's parts of each vehicle, once: under its own input (timed_input_kernel) and as a neighbour
+    # (timed_neighbour_kernel), each the first time a pair needs it.
+    own = np.zeros(m, dtype=np.bool_)
+    seen = np.zeros(m, dtype=np.bool_)
+    i_start, i_line, j_start, j_line = (np.empty(m, dtype=np.complex128), np.empty(m, dtype=np.complex128),
+                                        np.empty(m, dtype=np.complex128), np.empty(m, dtype=np.complex128))
+    i_size, i_speed, i_stop, j_speed, j_stop, j_tube = (np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(m),
+                                                        np.empty(m))
     for q in range(pairs):
         i, j = src[q], dst[q]
         if recovering[q]:
             ok = recovers_kernel(position[i] - position[j], velocity[i], a_max[i], steer[i], i < j, dt, recover_speed,
                                  slack)
         else:
-            ok = timed_pass_kernel(position[i], velocity[i], a_max[i], position[j], velocity[j], authority[j], 0.0,
-                                   0.0, steer[i], dt, d_min, slack, steps, 0)
+            if not own[i]:
+                own[i] = True
+                i_start[i], i_size[i], i_speed[i], i_line[i], i_stop[i] = timed_input_kernel(
+                    position[i], velocity[i], a_max[i], steer[i], dt)
+            if not seen[j]:
+                seen[j] = True
+                j_start[j], j_speed[j], j_line[j], j_stop[j], j_tube[j] = timed_neighbour_kernel(
+                    position[j], velocity[j], authority[j], 0.0, 0.0, dt)
+            ok = timed_pass_from(position[i], a_max[i], position[j], velocity[j], authority[j], 0.0, 0.0, dt, d_min,
+                                 slack, steps, 0, i_start[i], i_size[i], i_speed[i], i_line[i], i_stop[i], j_start[j],
+                                 j_speed[j], j_line[j], j_stop[j], j_tube[j])
             if separate_moving and not ok:
                 ok = (scalar_segment_distance(position[i], position[i], position[j], stop_end[j]) >= d_min + 0.0 + slack
                       and cone_separates_kernel(position[i], velocity[i], steer[i], dt, position[j], stop_end[j], 0.0,
