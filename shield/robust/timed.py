@@ -357,8 +357,9 @@ primitives in the same order as :func:`shield.robust.primitives.candidate_table`
 compiled choice also skips the probe and the tests of a pair that the broad phase
 (:func:`shield.robust.compiled.timed_certain_kernel`) shows every input to pass, and the test and the probe stop as
 soon as their answer is decided (:data:`shield.robust.compiled.CERTAIN_MARGIN`); neither changes an answer
-(tests/test_timed_broad_phase.py, since 2026-12-24). So the two engines give bit-identical outputs (tests/test_robust_compiled.py: whole episodes, and the compiled rule against
-the numpy steps on fuzzed states), and ``NUMBA_DISABLE_JIT=1`` runs the same source as plain Python.
+(tests/test_timed_broad_phase.py, since 2026-12-24). So the two engines give bit-identical outputs
+(tests/test_robust_compiled.py: whole episodes, and the compiled rule against the numpy steps on fuzzed states), and
+``NUMBA_DISABLE_JIT=1`` runs the same source as plain Python.
 
 Points are complex ``x + iy`` in the plane and real ``(M, D)`` vectors in space; arrays are flat over ``B`` batch rows
 of ``n`` vehicles (``M = B n``).
