@@ -794,7 +794,7 @@ def timed_certain_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, sl
       clearance, which does not depend on the input) pass every check of every input.
 
     Both with :data:`CERTAIN_MARGIN` more for rounding. A j without authority (``a_j = 0``, coasting for ever) is never
-    certain here. tests/test_timed.py checks the bound against :func:`timed_pass_kernel` on random pairs.
+    certain here. tests/test_timed_broad_phase.py checks the bound against :func:`timed_pass_kernel` on random pairs.
     """
     if a_j == 0.0:
         return False
