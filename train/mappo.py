@@ -3,7 +3,9 @@
 Reads top to bottom, like cleanrl. The pieces:
 
 * **Env**: one :class:`ca_env.torchrl.SwarmTorchRLEnv` of ``--n-envs`` copies per ``(scenario, N)`` entry of the
-  training mix, shielded or not, the shield inside the env's one episode path.
+  training mix, shielded or not, the shield inside the env's one episode path. Each copy's first episode is cut
+  (truncated, bootstrapped) at a random length (:func:`first_episode_lengths`), so that the copies' episodes do not
+  run in step: without it every rollout held one phase of every episode and the data cycled over the episode.
 * **Actor**, decentralised and shared: one MLP maps each vehicle's own observation ``(..., N, D)`` to the mean of
   a Gaussian over its normalised acceleration ``(..., N, dim)`` (``EnvConfig.dim``: 2, or 3 with ``--dim 3``), with
   a learned, state-independent log standard deviation (as SB3's ``MlpPolicy``). Every vehicle runs the same weights
@@ -61,8 +63,8 @@ EPISODE_COLUMNS = {"ep_return_mean": "mean_return", "goals_reached": "goals_reac
 #: cost it was updated on (steps below d_min per vehicle and episode), and the cost critic's mean loss.
 LAGRANGIAN_COLUMNS = ("lagrange_lambda", "cost_estimate", "cost_value_loss")
 GROUP = "agents"
-__all__ = ["DeepSetsCritic", "GaussianActor", "MappoPolicy", "load_critic", "load_policy", "mlp", "read_model",
-           "save_model", "train_mappo"]
+__all__ = ["DeepSetsCritic", "GaussianActor", "MappoPolicy", "cut_episodes", "first_episode_lengths", "load_critic",
+           "load_policy", "mlp", "read_model", "save_model", "train_mappo"]
 
 
 # --- 1. the networks ---------------------------------------------------------------------------------------------
@@ -242,6 +244,28 @@ def epoch_minibatches(batches: list, batch_size: int, generator: torch.Generator
     return [pairs[k] for k in torch.randperm(len(pairs), generator=generator).tolist()]
 
 
+def first_episode_lengths(copies: int, max_steps: int, generator: torch.Generator) -> torch.Tensor:
+    """``(copies,)`` int64 lengths of each copy's first episode, uniform in ``1 .. max_steps`` (steps).
+
+    Every copy of a :class:`ca_env.torchrl.SwarmTorchRLEnv` starts at once and its episodes last ``max_steps``
+    unless every goal is reached, so without a cut each rollout of ``n_steps`` would hold the same phase of every
+    copy's episode (with 32-step rollouts of 500-step episodes, 16 iterations in a row each trained on one
+    sixteenth of the episode: the training distribution cycled, docs/training.md). Cutting each copy's first
+    episode at a random length spreads the copies over the episode for the rest of the run.
+    """
+    return torch.randint(1, int(max_steps) + 1, (int(copies),), generator=generator)
+
+
+def cut_episodes(step, following, cut: torch.Tensor) -> None:
+    """Mark copies ``cut`` ``(B,)`` bool truncated in a step's ``"next"`` entries and in ``following`` (its
+    :meth:`step_and_maybe_reset` successor), root and group, so that GAE bootstraps them from their value and
+    cuts the trace there and ``env.maybe_reset(following)`` starts them anew (:func:`first_episode_lengths`)."""
+    for data in (step["next"], following):
+        for key in ("truncated", "done"):
+            data.set(key, data.get(key) | cut[:, None])
+            data.set((GROUP, key), data.get((GROUP, key)) | cut[:, None, None])
+
+
 def train_mappo(args) -> dict[str, Any]:
     """Train MAPPO or MAPPO-L as ``args`` (:class:`train.train.TrainArgs`) say; returns what
     :func:`train.train.train` returns.
@@ -304,6 +328,8 @@ def train_mappo(args) -> dict[str, Any]:
     extra = LAGRANGIAN_COLUMNS if lagrangian else ()
 
     states = [env.reset() for env in envs]
+    # Steps left in each copy's first episode (-1: past it): the copies' episodes start spread out.
+    first_left = [first_episode_lengths(env.batch_size[0], args.max_steps, generator) for env in envs]
     rows: list[dict[str, Any]] = read_metrics(run_dir / "metrics.csv", timesteps) if saved is not None else []
     steps0, start, signum = timesteps, time.perf_counter(), None
     guard = cli.SignalGuard("ca-train")
@@ -319,6 +345,14 @@ def train_mappo(args) -> dict[str, Any]:
                         for _ in range(args.n_steps):
                             states[k] = actor(states[k])
                             step, states[k] = env.step_and_maybe_reset(states[k])
+                            if bool((first_left[k] >= 0).any()):
+                                first_left[k] -= 1
+                                ended = step["next", "done"].reshape(-1)
+                                cut = (first_left[k] == 0) & ~ended
+                                if bool(cut.any()):
+                                    cut_episodes(step, states[k], cut)
+                                    states[k] = env.maybe_reset(states[k])
+                                first_left[k][ended | cut] = -1
                             steps.append(step)
                         batch = torch.stack(steps, dim=1)  # (B, T, N, ...)
                         loss.value_estimator(batch, params=loss.critic_network_params,
