@@ -97,11 +97,57 @@ def test_one_iteration_writes_the_run_folder(tmp_path):
     metadata = json.loads((run / "config.json").read_text())
     assert metadata["args"]["algo"] == "mappo" and "torchrl" in metadata["versions"]
     rows = list(csv.DictReader((run / "metrics.csv").open()))
-    assert len(rows) == 1 and rows[0]["timesteps"] == "80" and float(rows[0]["episodes"]) == 2 * 2
+    # Each copy's first episode is cut at a random length L in 1..5 (not logged; L = 5 is the full episode, logged);
+    # its next, of 5 steps, ends within the 8 steps where L <= 3. The lengths come from the run's generator (seed + 0
+    # agent-steps), entry by entry.
+    generator = torch.Generator().manual_seed(args.seed)
+    lengths = torch.cat([mappo.first_episode_lengths(2, 5, generator) for _ in range(2)])
+    assert len(rows) == 1 and rows[0]["timesteps"] == "80"
+    assert float(rows[0]["episodes"]) == int((lengths == 5).sum() + (lengths <= 3).sum())
     assert 0.0 <= float(rows[0]["step_intervention_rate"]) <= 1.0
     policy = mappo.load_policy(run / "model.pt")
     assert policy.act_array(np.zeros((1, 5, D), dtype=np.float32)).shape == (1, 5, 2)
     assert mappo.load_critic(run / "model.pt")(torch.zeros(1, 7, D)).shape == (1, 7, 1)
+
+
+def test_first_episode_lengths_cover_the_episode():
+    lengths = mappo.first_episode_lengths(4000, 50, torch.Generator().manual_seed(0))
+    assert lengths.shape == (4000,) and lengths.dtype == torch.int64
+    assert int(lengths.min()) == 1 and int(lengths.max()) == 50  # every length 1..50, about 80 times each
+    assert torch.bincount(lengths, minlength=51)[1:].min() > 40
+
+
+def test_a_cut_episode_is_truncated_bootstrapped_and_started_anew():
+    from ca_env.torchrl import SwarmTorchRLEnv
+
+    env = SwarmTorchRLEnv(EnvConfig(scenario="random", n_agents=3, max_steps=50), batch_size=[4])
+    env.set_seed(0)
+    state = env.reset()
+    for _ in range(3):
+        state.set(("agents", "action"), torch.full((4, 3, 2), 0.3))
+        step, state = env.step_and_maybe_reset(state)
+    final = step["next", "agents", "observation"].clone()
+    cut = torch.tensor([False, True, False, False])
+    mappo.cut_episodes(step, state, cut)
+    state = env.maybe_reset(state)
+    for key in ("truncated", "done"):
+        assert step["next", key].reshape(-1).equal(cut) and step["next", "agents", key][..., 0].equal(cut[:, None]
+                                                                                                   .expand(4, 3))
+    assert step["next", "agents", "observation"].equal(final)  # GAE bootstraps from the final observation's value
+    assert not bool(step["next", "agents", "terminated"].any())  # truncated, not terminated: the trace bootstraps
+    assert env.core.steps.tolist() == [3, 0, 3, 3]  # copy 1 started anew, the others go on
+    assert not bool(state["done"].any()) and not state["agents", "observation"][1].equal(final[1])
+
+
+def test_the_copies_episodes_do_not_end_in_step(tmp_path):
+    # 16 copies of 20-step episodes, 5-step rollouts: without the first episodes' cut every copy ended its episode in
+    # iterations 4, 8 and 12 only (16 episodes each, none between).
+    args = tiny_args(tmp_path, timesteps=16 * 2 * 5 * 12, n_envs=16, n_steps=5, max_steps=20, n_agents=[2],
+                     batch_size=160, n_epochs=1)
+    train(args)
+    episodes = [int(float(row["episodes"])) for row in rows_of(tmp_path / "run")]
+    assert len(episodes) == 12
+    assert sum(count > 0 for count in episodes[4:]) >= 6 and max(episodes) < 16, episodes
 
 
 def test_load_policy_refuses_what_is_not_a_model(tmp_path):
