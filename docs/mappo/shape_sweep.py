@@ -10,6 +10,7 @@ Usage, from the repository root:
 
     python docs/mappo/shape_sweep.py grid OUT --cells A,B,C,D --seeds 0,1   # train + evaluate every cell x seed
     python docs/mappo/shape_sweep.py table RUN [RUN ...] --out docs/mappo/shape_sweep.json
+    python docs/mappo/shape_sweep.py plot RUN [RUN ...] --out docs/mappo/curves.png  # training curves per run
 """
 import argparse
 import csv
@@ -134,6 +135,39 @@ def table(runs: list[Path], out: Path | None) -> None:
                                                "cell_means": means}, indent=1))
 
 
+def plot(runs: list[Path], out: Path, window: int = 16) -> None:
+    """Each run's training curve: the return per agent-step of its rollouts (``step_return_mean``, a running mean
+    over ``window`` iterations, one 500-step episode of 32-step rollouts) and its iterations' finished episodes."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, axes = plt.subplots(1, 3, figsize=(16, 4.2))
+    colours = {}
+    for run in runs:
+        rows = list(csv.DictReader((run / "metrics.csv").open()))
+        steps = np.array([float(r["timesteps"]) for r in rows])
+        ret = np.array([float(r["step_return_mean"]) for r in rows])
+        cell = run.name.split("-")[0]
+        colour = colours.setdefault(cell, f"C{len(colours)}")
+        label = cell if sum(1 for r in runs if r.name.split("-")[0] == cell and r < run) == 0 else None
+        axes[0].plot(steps, ret, color=colour, lw=0.6, alpha=0.7, label=label)
+        k = min(window, len(ret))
+        smooth = np.convolve(ret, np.ones(k) / k, mode="valid")
+        axes[1].plot(steps[k - 1:], smooth, color=colour, label=label)
+        axes[2].plot(steps, [float(r["episodes"]) for r in rows], color=colour, lw=0.8, label=label)
+    axes[0].set(title="return per agent-step of each rollout", xlabel="agent-steps", ylabel="mean reward per step")
+    axes[1].set(title=f"the same, running mean of {window} iterations", xlabel="agent-steps")
+    axes[2].set(title="training episodes finished per iteration", xlabel="agent-steps", ylabel="episodes")
+    for axis in axes:
+        axis.grid(alpha=0.3)
+        axis.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -144,7 +178,13 @@ def main(argv=None) -> int:
     t = sub.add_parser("table")
     t.add_argument("runs", nargs="+", type=Path)
     t.add_argument("--out", type=Path)
+    pl = sub.add_parser("plot")
+    pl.add_argument("runs", nargs="+", type=Path)
+    pl.add_argument("--out", type=Path, required=True)
     args = parser.parse_args(argv)
+    if args.command == "plot":
+        plot(args.runs, args.out)
+        return 0
     if args.command == "grid":
         cells = [c for c in args.cells.split(",") if c]
         unknown = [c for c in cells if c not in CELLS]
