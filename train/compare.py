@@ -234,12 +234,12 @@ EVAL_SEED_BASE = 10_000
 TINY_SHAPE = {"n_envs": 1, "n_steps": 16, "batch_size": 576, "n_epochs": 1}
 #: ``--ppo-shape``: TrainArgs overrides of every SB3 training (default: ca-train's own defaults).
 PPO_SHAPES = {"default": {}, "fast": FAST_SHAPE, "tiny": TINY_SHAPE}
-#: The shape of every MAPPO arm's training, whatever ``--ppo-shape`` says: 16 copies x 32 steps per mix entry
-#: (18,432 agent-steps per iteration, as FAST_SHAPE's rollout: as many policy updates per agent-step as the SB3
-#: arms; 32 copies, the first shape, made half as many, and that learned less at 400k agent-steps), minibatches of
-#: about 1024 agent-steps, 4 epochs, learning rate 1e-3 (SB3's 5e-4 with FAST_SHAPE learned no more). Chosen from
-#: the short controlled runs of docs/torchrl.md (one or two seeds); not a sweep.
-MAPPO_SHAPE = {"n_envs": 16, "n_steps": 32, "batch_size": 1024, "n_epochs": 4, "learning_rate": 1e-3}
+#: The shape of every MAPPO arm's training, whatever ``--ppo-shape`` says: 8 copies x 64 steps per mix entry
+#: (18,432 agent-steps per iteration), minibatches of about 1152 agent-steps, 10 epochs (8.7 gradient steps per
+#: 1000 agent-steps, SB3's default shape's density), learning rate 5e-4. Chosen by the shape sweep of
+#: docs/mappo (rule: docs/mappo/shape_sweep_rule.md; validation goals 0.980 against 0.920 for the shape before,
+#: 16 x 32, 1024, 4 epochs, 1e-3, both after the first-episode fix of train.mappo; docs/training.md).
+MAPPO_SHAPE = {"n_envs": 8, "n_steps": 64, "batch_size": 1152, "n_epochs": 10, "learning_rate": 5e-4}
 #: The start on which every condition is drawn and plotted (antipodal N = 8; search task: random N = 4).
 SHOWCASE_SEED = 424_242
 
