@@ -1039,10 +1039,11 @@ def plot_bars(summary: dict[str, Any], out: Path) -> list[Path]:
 
 
 #: The learning curves' third panel: a metrics.csv column written every iteration whether episodes ended or not
-#: (train.mappo.STEP_COLUMNS; SB3's metrics.csv has none). A MAPPO iteration is 32 steps of each copy, so its
-#: 500-step episodes end in about one iteration in 16 and its episode curves have a few points only. The copies
-#: start together, so one iteration's return per agent-step follows the phase of the episode (the goals are reached
-#: near its end); the panel draws its mean over the last ceil(max_steps / n_steps) iterations, one episode length.
+#: (train.mappo.STEP_COLUMNS; SB3's metrics.csv has none). Before 9455b64 the copies started and ended their
+#: episodes together, so one iteration's return per agent-step followed the phase of the episode and the episode
+#: curves had a point per episode length only; since then each copy's first episode is cut at a random length
+#: (train.mappo.first_episode_lengths). The panel draws the mean over the last ceil(max_steps / n_steps)
+#: iterations, one episode length.
 STEP_RETURN_COLUMN = "step_return_mean"
 
 
