@@ -83,6 +83,7 @@ nav:
       - The cbf sweep: cbf-sweep.md
       - PPO-Lagrangian runs: lagrangian/report.md
       - "PPO-Lagrangian: the cap sweep's rule": lagrangian/cap_sweep_rule.md
+      - "MAPPO: the shape sweep's rule": mappo/shape_sweep_rule.md
       - Comparison, standard: compare/summary.md
       - Comparison, standard, 2026-12-16: compare-2026-12-16/summary.md
       - "Reproducibility: what reproduces": reproducibility.md
