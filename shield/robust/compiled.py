@@ -775,6 +775,21 @@ def timed_probe_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slac
 timed_probe_kernel = _jit(timed_probe_kernel)
 
 
+def certain_spread_kernel(speed_i, a_i, dt):  # pragma: no cover - compiled
+    """``(coast, R - a_i dt^2 / 2)`` of :func:`timed_certain_kernel`'s bound, m: the stopping length from coasting's
+    speed ``speed_i`` (m/s), and how far any input's braking points can lie from coasting's braking segment beyond
+    the step's shift (its docstring), in the plane and in space alike."""
+    coast = _stopping_length(speed_i, a_i, dt)
+    longest = _stopping_length(speed_i + a_i * dt, a_i, dt)
+    spread = longest
+    if speed_i > 0.0:
+        spread = min(longest, 2.0 * a_i * dt * longest / speed_i + (longest - coast))
+    return coast, spread
+
+
+certain_spread_kernel = _jit(certain_spread_kernel)
+
+
 def timed_certain_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack):  # pragma: no cover - compiled
     """Whether every input ``|u| <= a_i`` of vehicle i passes :func:`timed_pass_kernel` against j, told from i's
     coasting alone: the timed certificate's broad phase for a pair (False where unsure; never True where some input
@@ -805,11 +820,7 @@ def timed_certain_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, sl
             d_min + slack, a_j, a_i, dt, rp_j, rv_j) + shift + CERTAIN_MARGIN:
         return False
     speed_i, speed_j = abs(v_i), abs(v_j)
-    coast_i = _stopping_length(speed_i, a_i, dt)
-    longest = _stopping_length(speed_i + a_i * dt, a_i, dt)
-    spread = longest
-    if speed_i > 0.0:
-        spread = min(longest, 2.0 * a_i * dt * longest / speed_i + (longest - coast_i))
+    coast_i, spread = certain_spread_kernel(speed_i, a_i, dt)
     clear = timed_braking_clearance_kernel(d_min + slack, a_i, a_j, dt, tube_kernel(np.inf, speed_j, a_j, dt, rp_j, rv_j))
     line_i, line_j = _unit_along(v_i, speed_i), _unit_along(v_j, speed_j)
     return scalar_segment_distance(start_i, start_i + line_i * coast_i, start_j,
@@ -2416,11 +2427,7 @@ def timed_certain_d_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, 
             CERTAIN_MARGIN):
         return False
     speed_i, speed_j = norm_d_kernel(v_i), norm_d_kernel(v_j)
-    coast_i = stopping_length_kernel(speed_i, a_i, dt)
-    longest = stopping_length_kernel(speed_i + a_i * dt, a_i, dt)
-    spread = longest
-    if speed_i > 0.0:
-        spread = min(longest, 2.0 * a_i * dt * longest / speed_i + (longest - coast_i))
+    coast_i, spread = certain_spread_kernel(speed_i, a_i, dt)
     clear = timed_braking_clearance_kernel(d_min + slack, a_i, a_j, dt, tube_kernel(np.inf, speed_j, a_j, dt, rp_j, rv_j))
     unit_d_kernel(v_i, 0.0, line_i)
     unit_d_kernel(v_j, 0.0, line_j)
