@@ -211,3 +211,25 @@ def test_compare_merge_writes_one_page_and_refuses_bad_folders(tmp_path, capsys)
         compare_merge.main([str(base_dir), str(base_dir), "--out", str(out)])
     assert exit_info.value.code == 2
     assert "argument EXTRA: extra: it has no arm the base run lacks" in capsys.readouterr().err
+
+
+def test_split_metrics_evaluates_the_held_out_and_the_validation_starts_apart():
+    """train.compare.split_metrics (the sweeps' evaluation): the held-out split is evaluate_cell on ca-compare's own
+    cell, the validation split the same cell on the seeds VALIDATION_SEED_BASE + 100 index + e."""
+    from dataclasses import replace
+
+    from train import compare
+    from train.train import TrainArgs
+
+    got = compare.split_metrics("goal", "probe", sets=("random-8",), metrics=("goals_reached", "mean_return"),
+                                episodes=(2, 3))
+    index = [s.name for s in compare.EVAL_SETS].index("random-8")
+    cell = compare.evaluation_cell(compare.EVAL_SETS[index], index, "goal", "none", {}, 2, 1.0,
+                                   TrainArgs().neighbors_observed)
+    held = compare.evaluate_cell(cell)
+    valid = compare.evaluate_cell(replace(cell, seeds=tuple(compare.VALIDATION_SEED_BASE + 100 * index + e
+                                                            for e in range(3))))
+    assert got == {"heldout": {"random-8": {"goals_reached": held["goals_reached"], "mean_return": held["mean_return"]}},
+                   "validation": {"random-8": {"goals_reached": valid["goals_reached"],
+                                               "mean_return": valid["mean_return"]}}}
+    assert held["mean_return"] != valid["mean_return"]  # other starts

@@ -696,6 +696,42 @@ def evaluate_cell(cell: Cell) -> dict[str, Any]:
     return metrics
 
 
+#: The validation starts of the sweeps that choose a default (docs/lagrangian/std_sweep.py, docs/mappo/shape_sweep.py):
+#: the ``index``-th set's seeds are ``VALIDATION_SEED_BASE + 100 index + e``, apart from the held-out starts
+#: (:data:`EVAL_SEED_BASE`) the pages report, so a choice made on them is not made on what is reported.
+VALIDATION_SEED_BASE = 20_000
+#: The sweeps' sets and metrics (:func:`split_metrics`).
+SWEEP_SETS = ("antipodal-8", "random-8")
+SWEEP_METRICS = ("goals_reached", "violations_per_1000_agent_steps", "mean_return", "episodes_with_violation")
+
+
+def split_metrics(policy: str, arm: str, sets: Sequence[str] = SWEEP_SETS, metrics: Sequence[str] = SWEEP_METRICS,
+                  episodes: tuple[int, int] | None = None) -> dict[str, dict[str, dict[str, Any]]]:
+    """A policy's metrics on the held-out and the validation starts of ``sets``, unshielded, as the standard preset
+    evaluates: ``{"heldout" | "validation": {set: {metric: value}}}``.
+
+    Args:
+        policy: a trained model's path or a scripted policy's name.
+        arm: the cells' ``arm`` tag (a label).
+        sets, metrics: names of :data:`EVAL_SETS` and of the rollout's metrics.
+        episodes: episodes per set of the two splits (default: the standard preset's, and 16 for validation).
+    """
+    settings = PRESETS["standard"]
+    counts = (settings["episodes"], 16) if episodes is None else episodes
+    result: dict[str, dict[str, dict[str, Any]]] = {}
+    for split, base, count in (("heldout", EVAL_SEED_BASE, counts[0]), ("validation", VALIDATION_SEED_BASE, counts[1])):
+        result[split] = {}
+        for k, eval_set in enumerate(EVAL_SETS):
+            if eval_set.name not in sets:
+                continue
+            cell = evaluation_cell(eval_set, k, policy, "none", {}, count, settings["max_steps_scale"],
+                                   TrainArgs().neighbors_observed, arm=arm)
+            cell = replace(cell, seeds=tuple(base + 100 * k + e for e in range(len(cell.seeds))))
+            row = evaluate_cell(cell)
+            result[split][eval_set.name] = {m: row[m] for m in metrics}
+    return result
+
+
 def evaluation_grid(args: CompareArgs, trained: dict) -> Grid:
     """Every evaluation of the comparison as a grid: each (arm, training seed) x evaluation set, tagged ``arm``,
     ``seed`` (None for a scripted arm, which runs once) and ``eval_set``; the policy is the trained model's path

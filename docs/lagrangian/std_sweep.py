@@ -30,10 +30,8 @@ from train.provenance import provenance
 from train.train import TrainArgs, train
 
 #: Validation starts: far from the held-out ones (10_000 + 100 k + e) and from every training seed.
-VALIDATION_SEED_BASE = 20_000
-VALIDATION_EPISODES = 16
-SETS = ("antipodal-8", "random-8")
-METRICS = ("goals_reached", "violations_per_1000_agent_steps", "mean_return", "episodes_with_violation")
+VALIDATION_SEED_BASE = compare.VALIDATION_SEED_BASE
+SETS, METRICS = compare.SWEEP_SETS, compare.SWEEP_METRICS
 
 
 def train_run(out: Path, seed: int, limit: float, ki: float, kp: float, kd: float, cap: float | None = None,
@@ -53,23 +51,9 @@ def train_run(out: Path, seed: int, limit: float, ki: float, kp: float, kd: floa
 
 
 def evaluate(run: Path) -> dict:
-    """Held-out and validation metrics of ``run``'s model on :data:`SETS`, ``{split: {set: metrics}}``."""
-    settings = compare.PRESETS["standard"]
-    policy = str(compare.model_path(run))
-    neighbors = TrainArgs().neighbors_observed
-    result = {}
-    for split, base, episodes in (("heldout", compare.EVAL_SEED_BASE, settings["episodes"]),
-                                  ("validation", VALIDATION_SEED_BASE, VALIDATION_EPISODES)):
-        result[split] = {}
-        for k, eval_set in enumerate(compare.EVAL_SETS):
-            if eval_set.name not in SETS:
-                continue
-            cell = compare.evaluation_cell(eval_set, k, policy, "none", {}, episodes, settings["max_steps_scale"],
-                                           neighbors, {}, {}, 2, arm="ppo-lagrangian")
-            cell = replace(cell, seeds=tuple(base + 100 * k + e for e in range(len(cell.seeds))))
-            row = compare.evaluate_cell(cell)
-            result[split][eval_set.name] = {m: row[m] for m in METRICS}
-    return result
+    """Held-out and validation metrics of ``run``'s model on :data:`SETS`, ``{split: {set: metrics}}``
+    (:func:`train.compare.split_metrics`)."""
+    return compare.split_metrics(str(compare.model_path(run)), "ppo-lagrangian", SETS, METRICS)
 
 
 def evaluate_mix(run: Path, episodes: int = 8) -> dict:

@@ -22,12 +22,9 @@ from pathlib import Path
 
 from train import cli, compare
 from train.provenance import provenance
-from train.train import TrainArgs, train
+from train.train import train
 
-VALIDATION_SEED_BASE = 20_000
-VALIDATION_EPISODES = 16
-SETS = ("antipodal-8", "random-8")
-METRICS = ("goals_reached", "violations_per_1000_agent_steps", "mean_return", "episodes_with_violation")
+SETS, METRICS = compare.SWEEP_SETS, compare.SWEEP_METRICS
 #: The cells: MAPPO shapes (TrainArgs overrides). A: train.compare.MAPPO_SHAPE before the sweep; B: the SB3 arms'
 #: own shape in the standard preset (ca-train's defaults); C, D: SB3's update density (about 9 gradient steps per
 #: 1000 agent-steps, against A's 3.9) with many copies per entry.
@@ -51,23 +48,9 @@ def train_run(out: Path, seed: int, shape: dict, timesteps: int | None = None) -
 
 
 def evaluate(run: Path) -> dict:
-    """Held-out and validation metrics of ``run``'s model on :data:`SETS`, ``{split: {set: metrics}}``."""
-    settings = compare.PRESETS["standard"]
-    policy = str(compare.model_path(run))
-    neighbors = TrainArgs().neighbors_observed
-    result = {}
-    for split, base, episodes in (("heldout", compare.EVAL_SEED_BASE, settings["episodes"]),
-                                  ("validation", VALIDATION_SEED_BASE, VALIDATION_EPISODES)):
-        result[split] = {}
-        for k, eval_set in enumerate(compare.EVAL_SETS):
-            if eval_set.name not in SETS:
-                continue
-            cell = compare.evaluation_cell(eval_set, k, policy, "none", {}, episodes, settings["max_steps_scale"],
-                                           neighbors, {}, {}, 2, arm="mappo")
-            cell = replace(cell, seeds=tuple(base + 100 * k + e for e in range(len(cell.seeds))))
-            row = compare.evaluate_cell(cell)
-            result[split][eval_set.name] = {m: row[m] for m in METRICS}
-    return result
+    """Held-out and validation metrics of ``run``'s model on :data:`SETS`, ``{split: {set: metrics}}``
+    (:func:`train.compare.split_metrics`)."""
+    return compare.split_metrics(str(compare.model_path(run)), "mappo", SETS, METRICS)
 
 
 def curve(run: Path, parts: int = 10) -> list[dict]:
