@@ -453,3 +453,19 @@ def test_given_dests_sees_only_the_flags_on_the_command_line():
     assert cli.given_dests(parser, ["--timesteps", "5", "--no-progress"]) == {"timesteps", "progress"}
     assert cli.given_dests(parser, []) == set()
     assert parser.parse_args([]).timesteps == 300_000  # defaults restored
+
+
+def test_read_json_names_the_flag_and_shown_command_hides_free_text(tmp_path):
+    from train import cli
+
+    good = tmp_path / "a.json"
+    good.write_text('{"k": [1, 2]}')
+    assert cli.read_json(good, "BASE") == {"k": [1, 2]}
+    for bad in (tmp_path / "missing.json", tmp_path / "bad.json"):
+        if bad.name == "bad.json":
+            bad.write_text("{not json")
+        with pytest.raises(ValueError, match=r"^argument BASE: cannot read .*" + bad.name):
+            cli.read_json(bad, "BASE")
+    words = ["a", "--note", "a long note", "--out", "a long note2"]
+    assert cli.shown_command(words, ["a long note"]) == ["a", "--note", "TEXT", "--out", "a long note2"]
+    assert cli.shown_command(words, []) == words

@@ -766,6 +766,22 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
         handle.write(data)
 
 
+def read_json(path: str | os.PathLike, flag: str) -> Any:
+    """The JSON value of the file at ``path``, or ``ValueError`` naming ``flag`` where it cannot be read or parsed."""
+    try:
+        return json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as error:
+        raise ValueError(f"argument {flag}: cannot read {path}: {error}") from None
+
+
+def shown_command(argv: Sequence[str] | None, texts: Sequence[str]) -> list[str]:
+    """The words of a command line (``sys.argv[1:]`` where ``argv`` is None) with each word that is one of ``texts``
+    (free text the page prints itself, such as a note) shown as ``TEXT``: the provenance names the command, not
+    the paragraph twice."""
+    words = list(sys.argv[1:] if argv is None else argv)
+    return [("TEXT" if word in texts else word) for word in words]
+
+
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     """:func:`atomic_write_bytes` of UTF-8 text."""
     atomic_write_bytes(path, text.encode("utf-8"))

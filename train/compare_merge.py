@@ -27,10 +27,7 @@ from train.provenance import provenance, short_commit
 def read_summary(folder: Path, what: str) -> dict[str, Any]:
     """The ``summary.json`` of a results folder; ``ValueError`` naming ``what`` when it is missing or not one."""
     path = folder / "summary.json"
-    try:
-        summary = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError) as error:
-        raise ValueError(f"argument {what}: cannot read {path}: {error}") from None
+    summary = cli.read_json(path, what)
     if not isinstance(summary, dict) or not isinstance(summary.get("conditions"), dict):
         raise ValueError(f"argument {what}: {path} is not a ca-compare summary.json")
     return summary
@@ -106,9 +103,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         cli.check_output_dir(args.out, "--out")
-        words = list(sys.argv[1:] if argv is None else argv)
-        if args.note:  # the page carries the note itself: its command names it TEXT
-            words = [("TEXT" if word == args.note else word) for word in words]
+        words = cli.shown_command(argv, [args.note] if args.note else [])
         replace = [name for name in args.replace.split(",") if name]
         merged = merge_folders(Path(args.base), Path(args.extra), Path(args.out), words, args.note, replace)
     except ValueError as error:

@@ -24,10 +24,7 @@ from train.provenance import provenance
 def read_leaderboard(folder: Path, what: str) -> dict[str, Any]:
     """The ``leaderboard.json`` of a results folder; ``ValueError`` naming ``what`` when it is missing or not one."""
     path = folder / "leaderboard.json"
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError) as error:
-        raise ValueError(f"argument {what}: cannot read {path}: {error}") from None
+    data = cli.read_json(path, what)
     if not isinstance(data, dict) or not all(isinstance(data.get(key), dict) for key in ("meta", "rows")) \
             or not isinstance(data.get("plan"), list):
         raise ValueError(f"argument {what}: {path} is not a ca-bench laws leaderboard.json")
@@ -78,8 +75,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         cli.check_output_dir(args.out, "--out")
-        words = list(sys.argv[1:] if argv is None else argv)
-        words = [("TEXT" if word in args.note else word) for word in words]  # the page carries the notes itself
+        words = cli.shown_command(argv, args.note)
         notes = args.note or read_leaderboard(Path(args.base), "BASE").get("notes", [])
         merged = merge_folders(Path(args.base), [Path(r) for r in args.reruns], Path(args.out), words, notes)
     except ValueError as error:
