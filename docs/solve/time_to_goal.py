@@ -9,8 +9,8 @@ Usage, from the repository root, after ``ca-bench train --to-solve`` has saved s
 
 Each policy (GoalSeeker, the scripted ``goal``, then every MODEL) flies ca-compare's evaluation sets
 (:data:`train.compare.EVAL_SETS`, the same held-out reset seeds, :func:`train.compare.evaluation_cell`) under the
-``robust`` law at its default options, under the ideal link or ``--conditions``'s, E episodes per set scaled as ca-compare scales them. A row is one (set,
-policy) cell with every episode's figures; ``docs/solve/table.py`` turns the rows into the page's table
+``robust`` law at its default options, under the ideal link or ``--conditions``'s, E episodes per set scaled as
+ca-compare scales them. A row is one (set, policy) cell with every episode's figures; ``docs/solve/table.py`` turns the rows into the page's table
 (:func:`paired`: a figure a policy cannot win by reaching fewer goals).
 """
 from __future__ import annotations
@@ -46,7 +46,7 @@ class TimeToGoalArgs(ScriptArgs):
     conditions: str | None = cli.conditions_arg(help="the link every episode flies under")
 
     def validate(self) -> None:
-        """``ValueError`` naming the flag: no model, or a model that is not a file."""
+        """``ValueError`` naming the flag: a link out of EnvConfig's ranges, no model, or a model that is not a file."""
         super().validate()
         cli.check_conditions(cli.env_conditions(self.conditions, "--conditions"), "--conditions")
         if not self.models:
