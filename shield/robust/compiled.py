@@ -466,12 +466,38 @@ def _unit_along(vector, length):  # pragma: no cover - compiled
     return vector / length
 
 
+#: The relative width of the band in which a test on a modulus takes the modulus exactly: numba's complex ``abs``
+#: (glibc's ``hypot``, about 20 ns here) against ``sqrt(x^2 + y^2)`` (about 3 ns, :func:`rough_modulus_kernel`). The two
+#: differ by under 2 ulp of the modulus, and the few sums after it round within 1e-15 of their terms, so a test whose
+#: rough value lies farther than ``BAND`` times the terms from its threshold orders as the exact one does. Those
+#: tests give the same answers, and the exact modulus is taken only in the band, where the rough one cannot tell.
+BAND = 1e-12
+
+
+def rough_modulus_kernel(vector):  # pragma: no cover - compiled
+    # sqrt(x^2 + y^2): within 2 ulp of abs(vector) for the magnitudes the law sees (no overflow below 1e150 m), for
+    # tests that decide outside BAND only (exceeds_kernel); never a value that enters a sum
+    return np.sqrt(vector.real * vector.real + vector.imag * vector.imag)
+
+
+def exceeds_kernel(vector, less_a, less_b, bound):  # pragma: no cover - compiled
+    """``abs(vector) - less_a - less_b >= bound``, answered as that expression answers it, with the exact modulus
+    taken only where the rough one lies within :data:`BAND` of deciding (a NaN anywhere falls there, and answers as
+    the exact expression does)."""
+    rough = rough_modulus_kernel(vector)
+    value = rough - less_a - less_b
+    if not abs(value - bound) > BAND * (rough + abs(less_a) + abs(less_b) + abs(bound)):
+        value = abs(vector) - less_a - less_b
+    return value >= bound
+
+
 # Compiled, for the loops below (the order matters: a kernel is compiled after those it calls).
 for _name in ("divided_kernel", "stopping_length_kernel", "corridor_length_kernel", "rho_kernel", "during_kernel", "modulus_kernel",
               "segment_end_kernel", "coast_end_kernel", "step_end_kernel", "step_stop_kernel", "to_disk_kernel",
               "limited_kernel", "brake_kernel", "braking_speed_kernel", "braking_advance_kernel", "unit_kernel",
               "along_kernel", "push_kernel", "scaled_kernel", "cost_kernel", "recovery_kernel", "recovers_kernel",
-              "ground_clear_kernel", "ground_recovering_kernel", "tied_kernel", "preferred_kernel", "_direction", "_unit_along"):
+              "ground_clear_kernel", "ground_recovering_kernel", "tied_kernel", "preferred_kernel", "_direction", "_unit_along",
+              "rough_modulus_kernel", "exceeds_kernel"):
     globals()[_name] = _jit(globals()[_name])
 _stopping_length = stopping_length_kernel  # the timed kernels' name for it
 
@@ -659,7 +685,7 @@ def timed_pass_from(p_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps
     if coasts:
         if ray_gap_kernel(start_i, start_i + line_i * stop_i, start_j, v_j) >= clear:
             return True
-    elif abs(previous) - stop_i - stop_j >= clear:
+    elif exceeds_kernel(previous, stop_i, stop_j, clear):
         return True
     if 0 < probe <= steps:  # the same sums as the loop below, so the same chord
         for k in range(1, probe + 1):
@@ -697,15 +723,20 @@ def timed_pass_from(p_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps
         elif scalar_segment_distance(0j, 0j, previous, relative) < timed_braking_clearance_kernel(
                 d_min + slack, a_i, a_j, dt, tube_kernel(k * dt, speed_j, a_j, dt, rp_j, rv_j)):
             return False
-        distance = abs(relative)
         if coasts:
             if sigma_i == 0.0:  # i at rest from here on: what is left is j's ray against i's rest (below)
                 break
-        elif distance - max(stop_i - travel_i, 0.0) - max(stop_j - travel_j, 0.0) >= clear:
+        elif exceeds_kernel(relative, max(stop_i - travel_i, 0.0), max(stop_j - travel_j, 0.0), clear):
             return True
         # The ends of the next s steps lie within (sigma_i + sigma_j) s dt of this one (the speeds only fall), so
         # their chords keep `clear`, the largest clearance still to check, where that disk does: skip their tests.
-        ahead = min((distance - clear) / max((sigma_i + sigma_j) * dt, 1e-300), steps + 1.0)
+        # The count from the rough modulus, or the exact one where an integer lies within BAND of it.
+        reach = max((sigma_i + sigma_j) * dt, 1e-300)
+        rough = rough_modulus_kernel(relative)
+        ahead = min((rough - clear) / reach, steps + 1.0)
+        error = BAND * ((rough + abs(clear)) / reach + abs(ahead))
+        if not (ahead + error < 2.0 or np.floor(ahead - error) == np.floor(ahead + error)):  # NaN: exact
+            ahead = min((abs(relative) - clear) / reach, steps + 1.0)
         if ahead >= 2.0:
             skip = int(ahead)
         previous = relative
@@ -721,6 +752,139 @@ def timed_pass_from(p_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps
 for _name in ("timed_input_kernel", "timed_neighbour_kernel", "timed_pass_from"):
     globals()[_name] = _jit(globals()[_name])
 timed_pass_kernel = _jit(timed_pass_kernel)
+
+
+#: The length of a row of :func:`timed_neighbour_row` (the plane; in space the choice keeps none, ``_timed_choose_d``).
+NEIGHBOUR_PARTS = 15
+
+
+def timed_neighbour_row(p_j, v_j, a_j, rp_j, rv_j, a_i, dt, d_min, slack, steps, probe, row):  # pragma: no cover
+    # What _timed_choose's tests of one pair share, written into row (NEIGHBOUR_PARTS floats): the parts of j
+    # (timed_neighbour_kernel: start_j, speed_j, line_j, stop_j, tube_j) and, for the probe's step
+    # (1 <= probe <= steps), j's braking points before and after it and the chord's clearance there, each by
+    # timed_pass_from's own sums in its order (j's travel is a sum of its own terms, whatever i does).
+    start_j, speed_j, line_j, stop_j, tube_j = timed_neighbour_kernel(p_j, v_j, a_j, rp_j, rv_j, dt)
+    row[0], row[1], row[2], row[3], row[4], row[5], row[6] = (start_j.real, start_j.imag, speed_j, line_j.real,
+                                                              line_j.imag, stop_j, tube_j)
+    if 0 < probe <= steps:
+        step_j = a_j * dt
+        travel_j = 0.0
+        sigma_j = speed_j
+        before = start_j
+        for k in range(1, probe + 1):
+            next_j = braking_speed_kernel(speed_j, step_j, k)
+            if k == probe:
+                before = start_j + line_j * travel_j
+            travel_j += braking_advance_kernel(sigma_j, next_j, dt)
+            sigma_j = next_j
+        after = start_j + line_j * travel_j
+        row[7], row[8], row[9], row[10] = before.real, before.imag, after.real, after.imag
+        row[11] = timed_braking_clearance_kernel(d_min + slack, a_i, a_j, dt,
+                                                 tube_kernel(probe * dt, speed_j, a_j, dt, rp_j, rv_j))
+    # For the rough check of timed_pass_row: i's reciprocals 1 / (a_i dt) and 1 / (2 a_i) (0 where a_i = 0, which
+    # no deciding vehicle has), and the disk's clearance.
+    row[12] = 1.0 / (a_i * dt) if a_i * dt > 0.0 else 0.0
+    row[13] = 0.5 / a_i if a_i > 0.0 else 0.0
+    row[14] = timed_braking_clearance_kernel(d_min + slack, a_i, a_j, dt, tube_j)
+
+
+def braking_travels_kernel(speed, step, per_step, k, dt):  # pragma: no cover - compiled
+    """The sampled braking's travel over its first ``k - 1`` and ``k`` steps from ``speed`` (m/s), m, in closed form
+    (``step = a dt > 0`` m/s shed per step, ``per_step`` its reciprocal): the sum of :func:`braking_advance_kernel`
+    over the first ``n`` steps is ``m s dt - step dt m^2 / 2`` for the ``m = min(n, floor(s / step))`` steps before
+    rest, plus ``(s - m step) dt / 2`` if the step that reaches rest is among them. The same numbers as the sums up
+    to rounding (the sum is continuous across ``floor``'s jumps), for tests that allow for it
+    (:func:`rough_chord_error_kernel`), never for a value the law keeps."""
+    rest = np.floor(speed * per_step)
+    early = late = 0.0
+    for n in (k - 1, k):
+        m = min(float(n), rest)
+        travel = m * speed * dt - step * dt * (m * m) * 0.5
+        if n > m:
+            travel += (speed - m * step) * (0.5 * dt)
+        if n == k:
+            late = travel
+        else:
+            early = travel
+    return early, late
+
+
+def rough_chord_error_kernel(start_i, far_j, before, relative, speed_i, step_i, probe, dt):  # pragma: no cover
+    # A bound, m, far above how far the probe chord's distance from braking_travel_kernel can lie from the one
+    # timed_pass_from sums: both travels round within some probe ulps of the largest term they add (at most speed_i
+    # (probe + 1) dt), every point and difference within a few ulps of the magnitudes that enter it, and the segment
+    # distance within a few ulps of its points' (1e-9 against ulps of 2.2e-16 per unit of those magnitudes).
+    scale = (1.0 + abs(start_i.real) + abs(start_i.imag) + abs(far_j.real) + abs(far_j.imag) + abs(before.real)
+             + abs(before.imag) + abs(relative.real) + abs(relative.imag) + (probe + 1.0) * (speed_i + step_i) * dt)
+    return 1e-9 * (probe + 1.0) * scale
+
+
+braking_travels_kernel = _jit(braking_travels_kernel)
+rough_chord_error_kernel = _jit(rough_chord_error_kernel)
+
+
+def timed_pass_row(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, slack, steps, probe, row):  # pragma: no cover
+    # timed_pass_kernel(..., probe) given the pair's row (timed_neighbour_row), with the same answer. timed_pass_from
+    # fails on the step's chord, passes by the disk (or the ray), then fails on the probe's chord; where the probe's
+    # chord fails its answer is "the step's chord and the disk pass". So the probe's chord, where most candidates
+    # fail, is checked first, and first from rough parts of i (no hypot: rough_modulus_kernel; i's travel in closed
+    # form, braking_travel_kernel): where that chord misses its clearance, and the disk its bound, by more than the
+    # rounding that parts them from timed_pass_from's own sums (rough_chord_error_kernel, 1e-9 of their terms),
+    # those fail too, and the answer is False. Everywhere else the exact parts decide, as timed_pass_from would.
+    start_j, speed_j, line_j = complex(row[0], row[1]), row[2], complex(row[3], row[4])
+    stop_j, tube_j = row[5], row[6]
+    probed = 0 < probe <= steps
+    if probed and a_j > 0.0 and row[12] > 0.0:
+        start_i = p_i + v_i * dt + u * (0.5 * dt * dt)  # timed_input_kernel's start_i
+        wx, wy = v_i.real + u.real * dt, v_i.imag + u.imag * dt
+        speed = np.sqrt(wx * wx + wy * wy)
+        per_speed = 1.0 / speed if speed > 0.0 else 0.0
+        lx, ly = wx * per_speed, wy * per_speed  # _unit_along, roughly
+        early, late = braking_travels_kernel(speed, a_i * dt, row[12], probe, dt)
+        bx, by = row[7] - (start_i.real + lx * early), row[8] - (start_i.imag + ly * early)
+        rx, ry = row[9] - (start_i.real + lx * late), row[10] - (start_i.imag + ly * late)
+        # the chord's distance from the origin, squared (the point's distance to the segment, as
+        # scalar_segment_distance(0, 0, before, relative) up to rounding)
+        dx, dy = rx - bx, ry - by
+        length = dx * dx + dy * dy
+        t = min(max(-(bx * dx + by * dy) / length, 0.0), 1.0) if length > 0.0 else 0.0
+        qx, qy = bx + t * dx, by + t * dy
+        limit = row[11] - rough_chord_error_kernel(start_i, complex(row[9], row[10]), complex(bx, by), complex(rx, ry),
+                                                    speed, a_i * dt, probe, dt)
+        if limit > 0.0 and qx * qx + qy * qy < limit * limit:
+            gx, gy = row[0] - start_i.real, row[1] - start_i.imag  # start_j - start_i
+            stop = speed * speed * row[13] + min(a_i * (dt * dt / 8.0), speed * (0.5 * dt))  # _stopping_length
+            bound = row[14] + stop + row[5] - 1e-9 * (1.0 + abs(gx) + abs(gy) + stop + row[5] + abs(row[14]))
+            if bound > 0.0 and gx * gx + gy * gy < bound * bound:
+                return False  # the probe's chord and the disk fail, as they would from the exact parts
+    start_i, size_u, speed_i, line_i, stop_i = timed_input_kernel(p_i, v_i, a_i, u, dt)
+    if probed:
+        step_i = a_i * dt
+        travel_i = 0.0
+        sigma_i = speed_i
+        before_i = start_i
+        for k in range(1, probe + 1):  # i's part of timed_pass_from's sums to the probe's step
+            next_i = braking_speed_kernel(speed_i, step_i, k)
+            if k == probe:
+                before_i = start_i + line_i * travel_i
+            travel_i += braking_advance_kernel(sigma_i, next_i, dt)
+            sigma_i = next_i
+        before = complex(row[7], row[8]) - before_i
+        relative = complex(row[9], row[10]) - (start_i + line_i * travel_i)
+        if scalar_segment_distance(0j, 0j, before, relative) < row[11]:
+            clear = timed_braking_clearance_kernel(d_min + slack, a_i, a_j, dt, tube_j)
+            if a_j == 0.0:
+                passes = ray_gap_kernel(start_i, start_i + line_i * stop_i, start_j, v_j) >= clear
+            else:
+                passes = exceeds_kernel(start_j - start_i, stop_i, stop_j, clear)
+            return passes and not scalar_segment_distance(0j, 0j, p_j - p_i, start_j - start_i) < timed_during_kernel(
+                d_min + slack, a_j, size_u, dt, rp_j, rv_j)
+    return timed_pass_from(p_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps, probe, start_i, size_u, speed_i,
+                           line_i, stop_i, start_j, speed_j, line_j, stop_j, tube_j)
+
+
+timed_neighbour_row = _jit(timed_neighbour_row)
+timed_pass_row = _jit(timed_pass_row)
 
 
 def timed_probe_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps):  # pragma: no cover
@@ -765,7 +929,12 @@ def timed_probe_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slac
         # at least `lowest` (its clearance at most `clear`): beyond worst_margin (and CERTAIN_MARGIN more for rounding)
         # no later step is worse, nor fails by enough for -1 (the tube only grows with k), and `worst` is the answer
         # the loop would give, at the disk's exit (lowest >= 0) or later.
-        lowest = abs(relative) - max(stop_i - travel_i, 0.0) - max(stop_j - travel_j, 0.0) - clear
+        rest_i, rest_j = max(stop_i - travel_i, 0.0), max(stop_j - travel_j, 0.0)
+        rough = rough_modulus_kernel(relative)
+        lowest = rough - rest_i - rest_j - clear
+        band = BAND * (rough + rest_i + rest_j + abs(clear))
+        if not (abs(lowest) > band and abs(lowest - (worst_margin + CERTAIN_MARGIN)) > band):  # NaN: exact
+            lowest = abs(relative) - rest_i - rest_j - clear  # the exact modulus only where the rough one is unsure
         if lowest >= 0.0 or lowest > worst_margin + CERTAIN_MARGIN:
             return worst
         previous = relative
@@ -861,6 +1030,9 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, separa
     probes = np.zeros(dst.size, dtype=np.int64)
     certain = np.zeros(dst.size, dtype=np.bool_)
     parting = separating.shape[0] > 0
+    parts = np.empty((dst.size, NEIGHBOUR_PARTS))  # what the tests of a pair share (timed_neighbour_row)
+    columns = cost.shape[1]
+    order = np.empty(columns, dtype=np.int64)
     for v in range(vehicles.size):
         i = vehicles[v]
         blocked = False  # a certified pair that no input passes: none of the candidates is tried
@@ -877,11 +1049,21 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, separa
                 blocked = probes[q] < 0 and not (parting and separating[q].any())
                 if blocked:
                     break
+                timed_neighbour_row(position[j], velocity[j], a_max[j], r_p[j], r_v[j], a_max[i], dt, d_min, slack,
+                                    steps, probes[q], parts[q])
         if blocked:
             continue
         failed = first[v]  # the neighbour that failed the last candidate is tried first (the answer is the same)
         chosen, best = -1, 0.0
-        for c in np.argsort(cost[v], kind="mergesort"):
+        # The columns by cost, ties by column (a stable insertion sort: what argsort's mergesort gives, without
+        # its allocations on a row of a few dozen).
+        for a in range(columns):
+            c, key = a, cost[v, a]
+            while c > 0 and (cost[v, order[c - 1]] > key or (np.isnan(cost[v, order[c - 1]]) and not np.isnan(key))):
+                order[c] = order[c - 1]  # NaN after every number, as numpy sorts it
+                c -= 1
+            order[c] = a
+        for c in order:
             if not np.isfinite(cost[v, c]) or (chosen >= 0 and not tied_kernel(cost[v, c], best, a_max[i])):
                 break
             if chosen >= 0 and not preferred_kernel(c, chosen, i % n):
@@ -897,8 +1079,8 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, separa
                 elif probes[q] < 0:  # only a separating candidate passes this pair (above)
                     ok = False
                 else:
-                    ok = timed_pass_kernel(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j], r_p[j],
-                                     r_v[j], candidates[v, c], dt, d_min, slack, steps, probes[q])
+                    ok = timed_pass_row(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j], r_p[j],
+                                        r_v[j], candidates[v, c], dt, d_min, slack, steps, probes[q], parts[q])
                 if not ok:
                     passed, failed = False, q
                     break
@@ -1015,19 +1197,23 @@ def _timed_front(position, velocity, steer, a_max, free, n, d_min, dt, slack, re
     for i in range(m):
         active[i] = threats[i] > 0
     if creep_speed > 0:
-        # The creep rule on the stopping certificate's avoid sets (shield.robust.timed.timed_law).
+        # The creep rule on the stopping certificate's avoid sets (shield.robust.timed.timed_law). It can only add a
+        # vehicle slower than creep_speed that does not choose already, so only those vehicles' pairs are tested, and
+        # each corridor is drawn the first time one of them needs it (the same sums: the same answers).
         rho = np.empty(m)
         end = np.empty(m, dtype=np.complex128)
-        for i in range(m):
-            rho[i] = rho_kernel(speed[i], a_max[i], dt)
-            end[i] = segment_end_kernel(position[i], velocity[i], corridor_length_kernel(speed[i], a_max[i], dt))
-        inside = np.zeros(m, dtype=np.bool_)
+        drawn = np.zeros(m, dtype=np.bool_)
         for q in range(pairs):
             i, j = src[q], dst[q]
+            if active[i] or not speed[i] < creep_speed:
+                continue
+            for o in (i, j):
+                if not drawn[o]:
+                    drawn[o] = True
+                    rho[o] = rho_kernel(speed[o], a_max[o], dt)
+                    end[o] = segment_end_kernel(position[o], velocity[o], corridor_length_kernel(speed[o], a_max[o], dt))
             if scalar_segment_distance(position[i], end[i], position[j], end[j]) < d_min + rho[i] + rho[j]:
-                inside[i] = True
-        for i in range(m):
-            active[i] |= inside[i] and speed[i] < creep_speed
+                active[i] = True
     return src, dst, recovering, steps, threats, active
 
 
@@ -2617,8 +2803,21 @@ def _over_kernels(loop, **kernels):
 
 
 _timed_certified_d = _over_kernels(_timed_certified, timed_pass_kernel=timed_pass_d_kernel)
-_timed_choose_d = _over_kernels(_timed_choose, timed_pass_kernel=timed_pass_d_kernel,
-                                timed_probe_kernel=timed_probe_d_kernel, timed_certain_kernel=timed_certain_d_kernel)
+def timed_neighbour_row_d(p_j, v_j, a_j, rp_j, rv_j, a_i, dt, d_min, slack, steps, probe, row):  # pragma: no cover
+    # In space the choice keeps nothing of a pair (its rows have no entries): each test is timed_pass_d_kernel whole.
+    return
+
+
+def timed_pass_row_d(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, slack, steps, probe, row):  # pragma: no cover
+    # timed_pass_row in space: timed_pass_d_kernel itself (the row is empty, timed_neighbour_row_d)
+    return timed_pass_d_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, slack, steps, probe)
+
+
+timed_neighbour_row_d = _jit(timed_neighbour_row_d)
+timed_pass_row_d = _jit(timed_pass_row_d)
+_timed_choose_d = _over_kernels(_timed_choose, timed_pass_row=timed_pass_row_d, timed_neighbour_row=timed_neighbour_row_d,
+                                NEIGHBOUR_PARTS=0, timed_probe_kernel=timed_probe_d_kernel,
+                                timed_certain_kernel=timed_certain_d_kernel)
 
 
 def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_moving, creep_speed,
