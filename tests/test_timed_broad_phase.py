@@ -1,9 +1,11 @@
-"""The timed certificate's broad phase and early exits (shield/robust/compiled.py): they only save work.
+"""The timed certificate's broad phase, early exits and rough checks (shield/robust/compiled.py): they only save work.
 
 ``timed_certain_kernel`` (and its D twin) may call a pair certain only where every input ``|u| <= a_i`` passes the
-exact test, ``timed_pass_kernel``; the early passes of ``timed_pass_kernel`` by whole braking segments and the probe's
-early return must give the answers of the loops without them (``CERTAIN_MARGIN`` set to inf turns them off in the
-plain-Python form of the same source).
+exact test, ``timed_pass_kernel``; the early passes of ``timed_pass_kernel`` by whole braking segments, the probe's
+early return and the tests that take a modulus only near their threshold must give the answers of the loops without
+them (``CERTAIN_MARGIN`` and ``BAND`` set to inf turn them off in the plain-Python form of the same source). The
+choice's test from a pair's row (``timed_pass_row``), which rejects most candidates from rough parts first, must
+answer as ``timed_pass_kernel`` for every probe.
 """
 
 import numpy as np
@@ -114,8 +116,119 @@ def test_the_early_exits_give_the_answers_of_the_loops_without_them(monkeypatch)
             start_j + v_j_ / max(abs(v_j_), 1e-300) * stop_j) > D_MIN + 0.5
     assert early > 20
     monkeypatch.setattr(compiled, "CERTAIN_MARGIN", np.inf)  # the plain-Python form, without the early exits
+    monkeypatch.setattr(compiled, "BAND", np.inf)  # and every modulus taken exactly
+    monkeypatch.setattr(compiled, "BAND_FLOOR", np.inf)
     slow_pass = [bool(compiled.timed_pass_kernel.py_func(*scalars(case), np.int64(0))) for case in cases]
     slow_probe = [int(compiled.timed_probe_kernel.py_func(*scalars(case[:8] + case[9:]))) for case in cases[::8]]
     assert fast_pass == slow_pass
     assert fast_probe == slow_probe
     assert 0 < sum(fast_pass) < len(fast_pass)
+
+
+def _row_cases(rng, size, spread, far=0.0):
+    """Directed pairs (a few with a non-cooperative j, a few with a believed state's radii) and candidate inputs, with
+    the probe of each pair and other probes (0, 1, the last step, past it), for timed_pass_row."""
+    p_i, v_i, a_i, p_j, v_j, a_j, dt, steps = _pairs(rng, size, spread=spread)
+    a_j[: size // 10] = 0.0
+    p_i, v_i, p_j, v_j = map(_complex, (p_i, v_i, p_j, v_j))
+    p_i, p_j = p_i + far, p_j + far
+    r_p, r_v = np.zeros(size), np.zeros(size)
+    r_p[-size // 10:], r_v[-size // 10:] = rng.uniform(0.0, 0.3, (2, size // 10))
+    cases = []
+    for q in range(size):
+        probe = int(compiled.timed_probe_kernel(p_i[q], v_i[q], a_i[q], p_j[q], v_j[q], a_j[q], r_p[q], r_v[q], dt[q],
+                                                D_MIN, SLACK, steps[q]))
+        for k in {probe, 0, 1, int(steps[q]), int(steps[q]) + 1, int(rng.integers(1, steps[q] + 1))}:
+            row = np.empty(compiled.NEIGHBOUR_PARTS)
+            compiled.timed_neighbour_row(p_j[q], v_j[q], a_j[q], r_p[q], r_v[q], a_i[q], dt[q], D_MIN, SLACK,
+                                         steps[q], k, row)
+            for u in _complex(_inputs(rng, a_i[q], 2, count=40))[::3]:
+                cases.append(((p_i[q], v_i[q], a_i[q], p_j[q], v_j[q], a_j[q], r_p[q], r_v[q], u, dt[q], D_MIN, SLACK,
+                               steps[q], k), row))
+    return cases
+
+
+@pytest.mark.parametrize("far", [0.0, 9e4 + 7e4j])
+def test_the_row_test_answers_as_the_whole_test(far):
+    # near the origin and near POSITION_RANGE (where a coordinate's ulp is 1.5e-11 m): the rough check's allowance
+    # for rounding must hold at both
+    rng = np.random.default_rng(6)
+    cases = _row_cases(rng, 150, spread=9.0, far=far)
+    whole = np.array([compiled.timed_pass_kernel(*case) for case, _ in cases])
+    by_row = np.array([compiled.timed_pass_row(*case, row) for case, row in cases])
+    assert np.array_equal(whole, by_row)
+    probed = np.array([0 < case[-1] <= case[-2] for case, _ in cases])
+    assert 0.2 < whole[probed].mean() < 0.9  # both answers, where the rough check runs
+    assert len(cases) > 8000
+
+
+def test_the_rough_check_rejects_only_where_the_whole_test_fails(monkeypatch):
+    # timed_pass_row's first stage: where it answers, the exact parts (timed_input_kernel) are never computed. Run in
+    # its plain-Python form with that kernel counted: every case answered without it fails the whole test, and those
+    # are most of the failures (what makes the stage worth running).
+    rng = np.random.default_rng(7)
+    cases = [(case, row) for case, row in _row_cases(rng, 80, spread=7.0) if 0 < case[-1] <= case[-2]]
+    exact_parts = compiled.timed_input_kernel
+    calls = []
+    monkeypatch.setattr(compiled, "timed_input_kernel", lambda *args: calls.append(1) or exact_parts(*args))
+    rough = failed = 0
+    for case, row in cases:
+        before = len(calls)
+        answer = compiled.timed_pass_row.py_func(*case, row)
+        whole = compiled.timed_pass_kernel(*case)
+        assert answer == whole
+        failed += not whole
+        if len(calls) == before:
+            rough += 1
+            assert not whole
+    assert failed > 500
+    assert rough > 0.3 * failed
+
+
+def test_the_closed_form_travel_is_the_sum_up_to_rounding():
+    rng = np.random.default_rng(8)
+    for _ in range(4000):
+        a, dt = rng.uniform(0.5, 3.0), rng.choice([0.05, 0.1])
+        step = a * dt
+        speed = rng.choice([rng.uniform(0.0, 4.0), step * rng.integers(0, 40), 0.0])  # some exactly at a step's end
+        k = int(rng.integers(1, 60))
+        travel, sigma, sums = 0.0, speed, []
+        for n in range(1, k + 1):
+            following = compiled.braking_speed_kernel(speed, step, n)
+            travel += compiled.braking_advance_kernel(sigma, following, dt)
+            sigma = following
+            sums.append(travel)
+        early, late = compiled.braking_travels_kernel(speed, step, 1.0 / step, k, dt)
+        assert abs(late - sums[-1]) <= 1e-13 * (1.0 + sums[-1])
+        assert abs(early - (sums[-2] if k > 1 else 0.0)) <= 1e-13 * (1.0 + sums[-1])
+
+
+def test_a_test_on_a_modulus_answers_as_the_exact_expression():
+    rng = np.random.default_rng(9)
+    exceeds = compiled.exceeds_kernel
+    checked = 0
+    for _ in range(20000):
+        vector = complex(*rng.normal(size=2)) * 10.0 ** rng.uniform(-6, 5)
+        less_a, less_b = rng.uniform(0.0, 5.0, 2) * (rng.random(2) > 0.2)
+        # bounds at the exact value and within a few ulps of it, where the rough modulus cannot tell
+        exact = abs(vector) - less_a - less_b
+        for bound in (exact, np.nextafter(exact, np.inf), np.nextafter(exact, -np.inf), exact + 1e-13 * abs(exact),
+                      exact * (1 - 1e-13), rng.uniform(-5, 5)):
+            assert exceeds(vector, less_a, less_b, bound) == (abs(vector) - less_a - less_b >= bound)
+            checked += 1
+    for vector, bound in ((complex(np.nan, 0.0), 1.0), (complex(3.0, 4.0), np.nan), (0j, 0.0), (0j, -0.0),
+                          (complex(1e-160, 1e-160), 0.0), (complex(1e-160, 0.0), 1e-160),
+                          (complex(3e-170, 4e-170), 5e-170), (complex(1e200, 1e200), 1.4e200)):
+        assert exceeds(vector, 0.0, 0.0, bound) == (abs(vector) - 0.0 - 0.0 >= bound)
+    assert checked == 120000
+
+
+def test_the_cost_order_is_numpys_stable_order():
+    rng = np.random.default_rng(10)
+    for _ in range(3000):
+        size = int(rng.integers(1, 45))
+        values = (rng.choice([0.0, 1.0, 2.0, np.inf, np.nan, -np.inf, 0.5], size) if rng.random() < 0.5
+                  else rng.normal(size=size))
+        order = np.empty(size, dtype=np.int64)
+        compiled.stable_order_kernel(values, order)
+        assert np.array_equal(order, np.argsort(values, kind="mergesort"))

@@ -472,11 +472,15 @@ def _unit_along(vector, length):  # pragma: no cover - compiled
 #: rough value lies farther than ``BAND`` times the terms from its threshold orders as the exact one does. Those
 #: tests give the same answers, and the exact modulus is taken only in the band, where the rough one cannot tell.
 BAND = 1e-12
+#: The band's floor, m: far above the error of ``sqrt(x^2 + y^2)`` where the squares underflow (under 1e-161 m), so
+#: that a test on vectors that small takes the exact modulus.
+BAND_FLOOR = 1e-150
 
 
 def rough_modulus_kernel(vector):  # pragma: no cover - compiled
-    # sqrt(x^2 + y^2): within 2 ulp of abs(vector) for the magnitudes the law sees (no overflow below 1e150 m), for
-    # tests that decide outside BAND only (exceeds_kernel); never a value that enters a sum
+    # sqrt(x^2 + y^2): within 2 ulp of abs(vector) from 1e-154 to 1e154 (below, the squares underflow: BAND_FLOOR
+    # covers that error; above, they overflow to inf, and the tests take the exact modulus), for tests that decide
+    # outside the band only (exceeds_kernel); never a value that enters a sum
     return np.sqrt(vector.real * vector.real + vector.imag * vector.imag)
 
 
@@ -486,7 +490,7 @@ def exceeds_kernel(vector, less_a, less_b, bound):  # pragma: no cover - compile
     the exact expression does)."""
     rough = rough_modulus_kernel(vector)
     value = rough - less_a - less_b
-    if not abs(value - bound) > BAND * (rough + abs(less_a) + abs(less_b) + abs(bound)):
+    if not abs(value - bound) > BAND * (rough + abs(less_a) + abs(less_b) + abs(bound)) + BAND_FLOOR:
         value = abs(vector) - less_a - less_b
     return value >= bound
 
@@ -644,8 +648,12 @@ def timed_neighbour_kernel(p_j, v_j, a_j, rp_j, rv_j, dt):  # pragma: no cover -
     """What :func:`timed_pass_kernel` takes of the neighbour j, which i's input does not change: ``(start_j, speed_j,
     line_j, stop_j, tube_j)``, its coasting's end (m), its speed (m/s) and unit direction, its stopping length (m; its
     divisor kept above 0 for ``a_j = 0``, where it is unused) and its whole tube ``r(inf)`` (m)."""
+    return timed_neighbour_from(p_j, v_j, abs(v_j), a_j, rp_j, rv_j, dt)
+
+
+def timed_neighbour_from(p_j, v_j, speed_j, a_j, rp_j, rv_j, dt):  # pragma: no cover - compiled
+    # timed_neighbour_kernel given j's speed abs(v_j) (the front holds it already)
     start_j = p_j + v_j * dt  # j coasting, the reference
-    speed_j = abs(v_j)
     return (start_j, speed_j, _unit_along(v_j, speed_j), _stopping_length(speed_j, 1.0 if a_j == 0.0 else a_j, dt),
             tube_kernel(np.inf, speed_j, a_j, dt, rp_j, rv_j))
 
@@ -734,7 +742,7 @@ def timed_pass_from(p_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps
         reach = max((sigma_i + sigma_j) * dt, 1e-300)
         rough = rough_modulus_kernel(relative)
         ahead = min((rough - clear) / reach, steps + 1.0)
-        error = BAND * ((rough + abs(clear)) / reach + abs(ahead))
+        error = BAND * ((rough + abs(clear)) / reach + abs(ahead)) + BAND_FLOOR / reach
         if not (ahead + error < 2.0 or np.floor(ahead - error) == np.floor(ahead + error)):  # NaN: exact
             ahead = min((abs(relative) - clear) / reach, steps + 1.0)
         if ahead >= 2.0:
@@ -749,7 +757,7 @@ def timed_pass_from(p_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps
         d_min + slack + tube_j)
 
 
-for _name in ("timed_input_kernel", "timed_neighbour_kernel", "timed_pass_from"):
+for _name in ("timed_input_kernel", "timed_neighbour_from", "timed_neighbour_kernel", "timed_pass_from"):
     globals()[_name] = _jit(globals()[_name])
 timed_pass_kernel = _jit(timed_pass_kernel)
 
@@ -932,7 +940,7 @@ def timed_probe_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slac
         rest_i, rest_j = max(stop_i - travel_i, 0.0), max(stop_j - travel_j, 0.0)
         rough = rough_modulus_kernel(relative)
         lowest = rough - rest_i - rest_j - clear
-        band = BAND * (rough + rest_i + rest_j + abs(clear))
+        band = BAND * (rough + rest_i + rest_j + abs(clear)) + BAND_FLOOR
         if not (abs(lowest) > band and abs(lowest - (worst_margin + CERTAIN_MARGIN)) > band):  # NaN: exact
             lowest = abs(relative) - rest_i - rest_j - clear  # the exact modulus only where the rough one is unsure
         if lowest >= 0.0 or lowest > worst_margin + CERTAIN_MARGIN:
@@ -1015,6 +1023,21 @@ def _timed_certified(src, dst, inputs, position, velocity, a_max, r_p, r_v, dt, 
 _timed_certified = _jit(_timed_certified)
 
 
+def stable_order_kernel(values, order):  # pragma: no cover - compiled
+    """Write into ``order`` (int64, ``values.size``) the indices of the float ``values`` in ascending order, ties by
+    index and NaN after every number: ``np.argsort(values, kind="mergesort")``, by an insertion sort that allocates
+    nothing (the choice sorts each vehicle's few dozen candidate costs)."""
+    for a in range(values.size):
+        c, key = a, values[a]
+        while c > 0 and (values[order[c - 1]] > key or (np.isnan(values[order[c - 1]]) and not np.isnan(key))):
+            order[c] = order[c - 1]
+            c -= 1
+        order[c] = a
+
+
+stable_order_kernel = _jit(stable_order_kernel)
+
+
 def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, separating, position, velocity, a_max, r_p,
                   r_v, dt, d_min, slack, steps, n):  # pragma: no cover - compiled
     # For each vehicle vehicles[v], its candidates in the order of their cost (ties by column), the first that passes
@@ -1055,14 +1078,7 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, separa
             continue
         failed = first[v]  # the neighbour that failed the last candidate is tried first (the answer is the same)
         chosen, best = -1, 0.0
-        # The columns by cost, ties by column (a stable insertion sort: what argsort's mergesort gives, without
-        # its allocations on a row of a few dozen).
-        for a in range(columns):
-            c, key = a, cost[v, a]
-            while c > 0 and (cost[v, order[c - 1]] > key or (np.isnan(cost[v, order[c - 1]]) and not np.isnan(key))):
-                order[c] = order[c - 1]  # NaN after every number, as numpy sorts it
-                c -= 1
-            order[c] = a
+        stable_order_kernel(cost[v], order)  # the columns by cost, ties by column
         for c in order:
             if not np.isfinite(cost[v, c]) or (chosen >= 0 and not tied_kernel(cost[v, c], best, a_max[i])):
                 break
@@ -1181,8 +1197,8 @@ def _timed_front(position, velocity, steer, a_max, free, n, d_min, dt, slack, re
                     position[i], velocity[i], a_max[i], steer[i], dt)
             if not seen[j]:
                 seen[j] = True
-                j_start[j], j_speed[j], j_line[j], j_stop[j], j_tube[j] = timed_neighbour_kernel(
-                    position[j], velocity[j], authority[j], 0.0, 0.0, dt)
+                j_start[j], j_speed[j], j_line[j], j_stop[j], j_tube[j] = timed_neighbour_from(
+                    position[j], velocity[j], speed[j], authority[j], 0.0, 0.0, dt)
             ok = timed_pass_from(position[i], a_max[i], position[j], velocity[j], authority[j], 0.0, 0.0, dt, d_min,
                                  slack, steps, 0, i_start[i], i_size[i], i_speed[i], i_line[i], i_stop[i], j_start[j],
                                  j_speed[j], j_line[j], j_stop[j], j_tube[j])
