@@ -13,7 +13,6 @@ import pytest
 
 from shield.robust import SLACK
 from shield.robust import compiled
-from shield.robust.options import FAN
 from shield.robust.primitives import PRIMITIVE
 
 D_MIN = 2.0
@@ -233,54 +232,3 @@ def test_the_cost_order_is_numpys_stable_order():
         order = np.empty(size, dtype=np.int64)
         compiled.stable_order_kernel(values, order)
         assert np.array_equal(order, np.argsort(values, kind="mergesort"))
-
-
-def _cost_rows(rng, rows=400):
-    """Candidate rows as the timed rule builds them (an aim, the fan on a heading at two magnitudes, half the input,
-    coasting, braking), whose exact costs tie often (the fan is symmetric about the aim), with keep_moving's
-    surcharge on some columns; a few rows with inf and NaN candidates."""
-    out = []
-    for row in range(rows):
-        a = rng.uniform(0.5, 3.0)
-        heading = np.exp(1j * rng.choice([0.0, np.pi / 2, rng.uniform(0, 2 * np.pi)]))
-        aim = a * heading * np.exp(-1j * np.pi / 2) if row % 3 else a * heading * rng.uniform(0.0, 1.0)
-        candidates = np.concatenate([[aim], a * heading * FAN, [0.5 * aim, 0j, -a * heading * rng.uniform(0, 1)]])
-        extra = np.zeros(candidates.size)
-        if row % 2:
-            extra[-2:] = 2.0 * a
-        if row % 50 == 7:
-            candidates[5] = np.nan
-        if row % 50 == 9:
-            candidates[6] = complex(np.inf, 0.0)
-        out.append((candidates, aim, extra))
-    return out
-
-
-def test_the_order_and_ties_from_rough_costs_are_those_of_the_exact_costs():
-    rng = np.random.default_rng(11)
-    rows = _cost_rows(rng)
-    candidates = np.array([c for c, _, _ in rows])
-    aims = np.array([a for _, a, _ in rows])
-    extra = np.array([e for _, _, e in rows])
-    exact = np.array([[compiled.cost_kernel(c, aim) for c in row] for row, aim in zip(candidates, aims)]) + extra
-    rough = np.array([[compiled.rough_modulus_kernel(c - aim) for c in row] for row, aim in zip(candidates, aims)]) + extra
-    assert (rough != exact).any()  # the rough costs do differ, in the last bits
-    order = np.empty(candidates.shape[1], dtype=np.int64)
-    scratch = np.empty(candidates.shape[1])
-    ties = 0
-    for v in range(len(rows)):
-        compiled.cost_order_kernel(rough, candidates, aims, extra, v, order, scratch)
-        assert np.array_equal(order, np.argsort(exact[v], kind="mergesort")), v
-        assert compiled.exact_cost_kernel(rough, candidates, aims, extra, v, 3) == exact[v, 3] or np.isnan(exact[v, 3])
-        finite = exact[v][np.isfinite(exact[v])]
-        best = finite.min()
-        a = abs(candidates[v, 1])
-        for c in range(candidates.shape[1]):
-            tied = compiled.tied_cost_kernel(rough, candidates, aims, extra, v, c, best, a)
-            assert tied == compiled.tied_kernel(exact[v, c], best, a), (v, c)
-            ties += tied
-        # exact costs (aims empty): the plain order and tie of cost itself
-        empty = np.zeros(0, dtype=np.complex128)
-        compiled.cost_order_kernel(exact, candidates, empty, np.zeros((0, 1)), v, order, scratch)
-        assert np.array_equal(order, np.argsort(exact[v], kind="mergesort"))
-    assert ties > len(rows)  # ties beyond the cheapest candidate itself

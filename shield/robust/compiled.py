@@ -1038,67 +1038,8 @@ def stable_order_kernel(values, order):  # pragma: no cover - compiled
 stable_order_kernel = _jit(stable_order_kernel)
 
 
-def exact_cost_kernel(cost, candidates, aims, extra, v, c):  # pragma: no cover - compiled
-    # The cost of vehicle v's candidate c as cost_kernel gives it, with its surcharge: cost[v, c] itself where the
-    # costs are exact (aims empty), else cost_kernel(candidate, aim) + extra (+ 0.0 leaves a cost as it is).
-    if aims.shape[0] == 0:
-        return cost[v, c]
-    return cost_kernel(candidates[v, c], aims[v]) + extra[v, c]
-
-
-def _cost_close(a, b):  # pragma: no cover - compiled
-    # Whether two rough costs may order otherwise than their exact values (within BAND of each other; NaN, inf too)
-    return not abs(a - b) > BAND * (abs(a) + abs(b)) + BAND_FLOOR
-
-
-def cost_order_kernel(cost, candidates, aims, extra, v, order, exact):  # pragma: no cover - compiled
-    """Write into ``order`` vehicle ``v``'s columns by cost, ties by column, NaN last: ``np.argsort`` (mergesort) of
-    its exact costs. With rough costs (``aims`` not empty: :func:`rough_modulus_kernel` plus the surcharge ``extra``),
-    the rough order is exact wherever neighbouring costs lie farther apart than :data:`BAND`; each run of closer
-    ones is sorted again by its exact costs (:func:`exact_cost_kernel`, into the scratch ``exact``)."""
-    stable_order_kernel(cost[v], order)
-    if aims.shape[0] == 0:
-        return
-    columns = order.size
-    start = 0
-    while start < columns:
-        end = start + 1
-        while end < columns and _cost_close(cost[v, order[end - 1]], cost[v, order[end]]):
-            end += 1
-        if end - start > 1:
-            for a in range(start, end):
-                exact[order[a]] = exact_cost_kernel(cost, candidates, aims, extra, v, order[a])
-            for a in range(start + 1, end):  # insertion sort of the run by (exact cost, column), NaN last
-                b, key = a, order[a]
-                while b > start:
-                    other = order[b - 1]
-                    if not (exact[other] > exact[key] or (np.isnan(exact[other]) and not np.isnan(exact[key]))
-                            or ((exact[other] == exact[key] or (np.isnan(exact[other]) and np.isnan(exact[key])))
-                                and other > key)):
-                        break
-                    order[b] = other
-                    b -= 1
-                order[b] = key
-        start = end
-
-
-def tied_cost_kernel(cost, candidates, aims, extra, v, c, best, a_max):  # pragma: no cover - compiled
-    # tied_kernel(exact cost of v's candidate c, best, a_max), the exact cost taken only where the rough one cannot
-    # tell (within BAND of the limit)
-    value = cost[v, c]
-    if aims.shape[0] > 0:
-        limit = best + TIE * a_max
-        if not abs(value - limit) > BAND * (abs(value) + abs(limit)) + BAND_FLOOR:
-            value = exact_cost_kernel(cost, candidates, aims, extra, v, c)
-    return tied_kernel(value, best, a_max)
-
-
-for _name in ("exact_cost_kernel", "_cost_close", "cost_order_kernel", "tied_cost_kernel"):
-    globals()[_name] = _jit(globals()[_name])
-
-
 def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, separating, position, velocity, a_max, r_p,
-                  r_v, dt, d_min, slack, steps, n, aims, extra):  # pragma: no cover - compiled
+                  r_v, dt, d_min, slack, steps, n):  # pragma: no cover - compiled
     # For each vehicle vehicles[v], its candidates in the order of their cost (ties by column), the first that passes
     # against every neighbour dst[first[v]:first[v + 1]], then of the candidates tied with it (tied_kernel) the one
     # preferred_kernel prefers that passes too: the tie-break of the stopping certificate's loop (docs/robust-law.md,
@@ -1108,9 +1049,6 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, separa
     # "Separating from rest", "Separating while moving"); (0, C) without them. Points complex (the plane); in space the same source runs over the D twins
     # of the test and the probe, as _timed_choose_d (_over_kernels, below).
     # A pair that timed_certain_kernel shows every input to pass (the broad phase) needs neither the probe nor a test.
-    # aims (V,) and extra (V, C): empty where cost is exact; else cost is rough (rough_modulus_kernel of candidate
-    # less aim, plus the surcharge extra) and the exact cost is taken only where the rough one cannot order or tie
-    # (cost_order_kernel, tied_cost_kernel, exact_cost_kernel): the same choice.
     choice = np.full(vehicles.size, -1, dtype=np.int64)
     probes = np.zeros(dst.size, dtype=np.int64)
     certain = np.zeros(dst.size, dtype=np.bool_)
@@ -1118,7 +1056,6 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, separa
     parts = np.empty((dst.size, NEIGHBOUR_PARTS))  # what the tests of a pair share (timed_neighbour_row)
     columns = cost.shape[1]
     order = np.empty(columns, dtype=np.int64)
-    exact = np.empty(columns)
     for v in range(vehicles.size):
         i = vehicles[v]
         blocked = False  # a certified pair that no input passes: none of the candidates is tried
@@ -1141,11 +1078,9 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, separa
             continue
         failed = first[v]  # the neighbour that failed the last candidate is tried first (the answer is the same)
         chosen, best = -1, 0.0
-        cost_order_kernel(cost, candidates, aims, extra, v, order, exact)  # the columns by cost, ties by column
+        stable_order_kernel(cost[v], order)  # the columns by cost, ties by column
         for c in order:
-            if not np.isfinite(cost[v, c]) and not np.isfinite(exact_cost_kernel(cost, candidates, aims, extra, v, c)):
-                break
-            if chosen >= 0 and not tied_cost_kernel(cost, candidates, aims, extra, v, c, best, a_max[i]):
+            if not np.isfinite(cost[v, c]) or (chosen >= 0 and not tied_kernel(cost[v, c], best, a_max[i])):
                 break
             if chosen >= 0 and not preferred_kernel(c, chosen, i % n):
                 continue
@@ -1167,7 +1102,7 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, separa
                     break
             if passed:
                 if chosen < 0:
-                    best = exact_cost_kernel(cost, candidates, aims, extra, v, c)
+                    best = cost[v, c]
                 chosen = c
         choice[v] = chosen
     return choice
@@ -1371,9 +1306,7 @@ def _timed_rule(position, velocity, steer, a_max, v_max, free, n, d_min, dt, sla
     coast = 2 + fans  # the coasting column; braking follows it, then the rescue column
     columns = fans + 5 if rescue else fans + 4
     candidates = np.empty((size, columns), dtype=np.complex128)
-    cost = np.empty((size, columns))  # rough (_candidate_row's rough): _timed_choose takes the exact ones from aims, extra
-    aims = np.empty(size, dtype=np.complex128)
-    extra = np.zeros((size, columns))  # keep_moving's surcharges
+    cost = np.empty((size, columns))
     brake = np.empty(size, dtype=np.complex128)
     for v in range(size):
         i = vehicles[v]
@@ -1383,15 +1316,13 @@ def _timed_rule(position, velocity, steer, a_max, v_max, free, n, d_min, dt, sla
         heading = _aim_heading(i, base, a, velocity, position, dst, mine, first[v], first[v + 1])
         rescuing, push = _escape_push(i, position, dst, mine, recovering, first[v], first[v + 1])
         aim = base if rescuing else scaled_kernel(a, heading, rotation)  # a recovering vehicle: least change
-        aims[v] = aim
         _candidate_row(base, a, velocity[i], v_max[i], heading, aim, fan, brake[v], rescuing, push, columns, dt,
-                       candidates[v], cost[v], True)
+                       candidates[v], cost[v])
         if keep_moving:
-            extra[v, coast] = extra[v, coast + 1] = 2.0 * a
+            cost[v, coast] += 2.0 * a
+            cost[v, coast + 1] += 2.0 * a
             if rescue and not rescuing:
-                extra[v, coast + 2] = 2.0 * a  # the repeated braking column
-            for c in range(coast, min(coast + 3, columns)):
-                cost[v, c] += extra[v, c]
+                cost[v, coast + 2] += 2.0 * a  # the repeated braking column
     # The pairs as timed_choice hands them to _timed_choose: their neighbours, recovery's answers (the recovering
     # pairs' rows of `accepted`, -1 for the others) and, with separate or separate_moving, the separation table.
     pairs = mine.size
@@ -1432,7 +1363,7 @@ def _timed_rule(position, velocity, steer, a_max, v_max, free, n, d_min, dt, sla
             authority[i] = 0.0
     exact = np.zeros(m)
     choice = _timed_choose(vehicles, candidates, cost, first, others, rows, accepted, parted, position, velocity,
-                           authority, exact, exact, dt, d_min, slack, steps, n, aims, extra)
+                           authority, exact, exact, dt, d_min, slack, steps, n)
     for v in range(size):
         result[vehicles[v]] = candidates[v, choice[v]] if choice[v] >= 0 else brake[v]
     changed = np.empty(m, dtype=np.bool_)
@@ -1495,13 +1426,6 @@ def _radii(r_p, r_v, m: int) -> tuple[np.ndarray, np.ndarray]:
     return np.ascontiguousarray(r_p, dtype=float), np.ascontiguousarray(r_v, dtype=float)
 
 
-def _exact_costs(position, columns: int) -> tuple[np.ndarray, np.ndarray]:
-    """The empty ``(aims, extra)`` of :func:`_timed_choose`: its costs are exact (the plane: complex aims; space:
-    ``(0, D)`` rows)."""
-    aims = np.zeros(0, dtype=np.complex128) if np.iscomplexobj(position) else np.zeros((0, position.shape[1]))
-    return aims, np.zeros((0, columns))
-
-
 def timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, a_max, dt: float, d_min: float,
                  slack: float, steps: int, r_p=None, r_v=None, rows=None, accepted=None, *, n: int,
                  separating=None) -> np.ndarray:
@@ -1539,8 +1463,7 @@ def timed_choice(vehicles, candidates, cost, owner, dst, position, velocity, a_m
                 np.ascontiguousarray(cost, dtype=float), first.astype(np.int64),
                 np.ascontiguousarray(dst[order], dtype=np.int64), row_of[order], accepted, parted, _as_points(position),
                 _as_points(velocity), _flat(a_max, float), *_radii(r_p, r_v, position.shape[0]),
-                float(dt), float(d_min), float(slack), int(steps), int(n),
-                *_exact_costs(position, candidates.shape[1]))
+                float(dt), float(d_min), float(slack), int(steps), int(n))
 
 
 # ---------------------------------------------------------------- the loops' dimension-free steps
@@ -1760,13 +1683,12 @@ def _escape_push(i, position, dst, mine, recovering, lo, hi):  # pragma: no cove
 
 
 def _candidate_row(base, a, velocity, v_max, heading, aim, fan, brake, rescuing, push, width, dt, candidates,
-                   cost, rough=False):  # pragma: no cover - compiled
+                   cost):  # pragma: no cover - compiled
     # shield.robust.primitives.candidate_table for one vehicle, planar, into candidates[:width] and cost[:width]:
     # the aim, the fan on the heading, half the input, coasting, braking and, where width is fan.size + 5, the rescue
     # column (the full-authority escape along `push` where the vehicle is `rescuing` and push is not 0, else
     # braking); each input as limited_kernel lets the vehicle fly it (v_max < 0: no limit), each cost |input - aim|
-    # (keep_moving's surcharge is the caller's; rough: rough_modulus_kernel's, for _timed_choose's rough costs). Both
-    # certificates' planar loops (_law, _timed_rule).
+    # (keep_moving's surcharge is the caller's). Both certificates' planar loops (_law, _timed_rule).
     fans = fan.size
     candidates[0] = aim
     for c in range(fans):
@@ -1779,7 +1701,7 @@ def _candidate_row(base, a, velocity, v_max, heading, aim, fan, brake, rescuing,
         candidates[4 + fans] = scaled_kernel(a, unit_kernel(push, 1e-300), 1.0 + 0j) if escapes else brake
     for c in range(width):
         candidates[c] = limited_kernel(velocity, candidates[c], v_max, a, dt)
-        cost[c] = rough_modulus_kernel(candidates[c] - aim) if rough else cost_kernel(candidates[c], aim)
+        cost[c] = cost_kernel(candidates[c], aim)
 
 
 for _name in ("_aim_heading", "_escape_push", "_candidate_row"):
@@ -2909,15 +2831,9 @@ def timed_pass_row_d(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, sla
 
 timed_neighbour_row_d = _jit(timed_neighbour_row_d)
 timed_pass_row_d = _jit(timed_pass_row_d)
-# The cost helpers over the D twin of the cost (in space the choice is given exact costs: their rough branch is
-# compiled, never taken).
-exact_cost_d_kernel = _over_kernels(exact_cost_kernel, cost_kernel=cost_d_kernel)
-cost_order_d_kernel = _over_kernels(cost_order_kernel, exact_cost_kernel=exact_cost_d_kernel)
-tied_cost_d_kernel = _over_kernels(tied_cost_kernel, exact_cost_kernel=exact_cost_d_kernel)
 _timed_choose_d = _over_kernels(_timed_choose, timed_pass_row=timed_pass_row_d, timed_neighbour_row=timed_neighbour_row_d,
                                 NEIGHBOUR_PARTS=0, timed_probe_kernel=timed_probe_d_kernel,
-                                timed_certain_kernel=timed_certain_d_kernel, exact_cost_kernel=exact_cost_d_kernel,
-                                cost_order_kernel=cost_order_d_kernel, tied_cost_kernel=tied_cost_d_kernel)
+                                timed_certain_kernel=timed_certain_d_kernel)
 
 
 def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_moving, creep_speed,
