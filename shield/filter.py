@@ -86,6 +86,7 @@ def _within_bounds(positions, velocities, nominal, a_max, position_limit, veloci
 
 
 _BOUNDS_KERNEL: list = []
+_FLOAT64 = np.dtype(np.float64)
 
 
 def _bounds_kernel():
@@ -113,8 +114,12 @@ def _accepted_arrays(positions, velocities, nominal_accelerations, a_max):
     if "numba" not in sys.modules:
         return None
     for array in (positions, velocities, nominal_accelerations, a_max):
-        if (type(array) is not np.ndarray or array.dtype != np.float64 or not array.flags.c_contiguous
-                or not array.flags.writeable):
+        # numpy's own float64 descriptor (an equal one of another identity takes the checks below); flags once, since
+        # each access builds a flags object
+        if type(array) is not np.ndarray or array.dtype is not _FLOAT64:
+            return None
+        flags = array.flags
+        if not (flags.c_contiguous and flags.writeable):
             return None
     shape = positions.shape
     if (positions.ndim < 2 or shape[-1] not in (2, 3) or positions.size == 0 or velocities.shape != shape
