@@ -232,3 +232,23 @@ def test_the_cost_order_is_numpys_stable_order():
         order = np.empty(size, dtype=np.int64)
         compiled.stable_order_kernel(values, order)
         assert np.array_equal(order, np.argsort(values, kind="mergesort"))
+
+
+def test_the_origin_segment_distance_is_the_general_one_bit_for_bit():
+    # origin_segment_distance(c, e) stands for scalar_segment_distance(0j, 0j, c, e) in the timed kernels: the same
+    # bits for every point, degenerate segments, signed zeros and non-finite points included
+    rng = np.random.default_rng(12)
+    checked = 0
+    for scale in (1e-3, 1.0, 10.0, 1e4, 1e5):
+        c = (rng.normal(size=4000) + 1j * rng.normal(size=4000)) * scale
+        e = c + (rng.normal(size=4000) + 1j * rng.normal(size=4000)) * scale * rng.choice([0.0, 1e-12, 1e-3, 1.0], 4000)
+        for x, y in zip(c, e):
+            assert compiled.origin_segment_distance(x, y) == compiled.scalar_segment_distance(0j, 0j, x, y)
+            checked += 1
+    special = [0j, complex(0.0, -0.0), complex(-0.0, 0.0), 1 + 0j, -2j, complex(np.nan, 0.0), complex(np.inf, 1.0),
+               complex(1e200, 1e200)]
+    for x in special:
+        for y in special:
+            fast, general = compiled.origin_segment_distance(x, y), compiled.scalar_segment_distance(0j, 0j, x, y)
+            assert fast == general or (np.isnan(fast) and np.isnan(general)), (x, y)
+    assert checked == 20000

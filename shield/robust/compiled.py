@@ -112,6 +112,25 @@ def segment_distance_kernel(a, b, c, e):  # pragma: no cover - compiled
 scalar_segment_distance = _jit(segment_distance_kernel)
 
 
+def origin_segment_distance_kernel(c, e):  # pragma: no cover - compiled
+    # scalar_segment_distance(0j, 0j, c, e), the distance from the origin to the segment [c, e], with its bits: its
+    # point [a, b] = [0, 0] has u = 0, so the crossing test never fires, the projections of c and e onto it are c and
+    # e themselves, and b's onto [c, e] repeats a's (b - c = -c exactly): the same operations that are left, in the
+    # same order. Non-finite points take the general function.
+    cx, cy, ex, ey = c.real, c.imag, e.real, e.imag
+    if not np.isfinite(cx + cy + ex + ey):
+        return scalar_segment_distance(0j, 0j, c, e)
+    wx, wy = ex - cx, ey - cy
+    w_sq = max(wx * wx + wy * wy, 1e-300)
+    best = min(cx ** 2 + cy ** 2, ex ** 2 + ey ** 2)
+    t = min(max(-(cx * wx + cy * wy) / w_sq, 0.0), 1.0)  # the origin onto [c, e]
+    return np.sqrt(min(best, (cx + t * wx) ** 2 + (cy + t * wy) ** 2))
+
+
+#: The distance from the origin to a segment, compiled, for the timed kernels' chords.
+origin_segment_distance = _jit(origin_segment_distance_kernel)
+
+
 def sweep_pairs_kernel(key, order, position, reach, d_min, reach_x, span):  # pragma: no cover - compiled
     """The close pairs of a sweep over sorted keys (the loop of :func:`shield.robust.stopping.candidate_pairs`).
 
@@ -673,7 +692,7 @@ def timed_pass_from(p_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps
                     stop_i, start_j, speed_j, line_j, stop_j, tube_j):  # pragma: no cover - compiled
     # timed_pass_kernel's test given the parts of i (timed_input_kernel) and of j (timed_neighbour_kernel).
     # The sums and products are numpy's, in its order, so that only rounding can part the two.
-    if scalar_segment_distance(0j, 0j, p_j - p_i, start_j - start_i) < timed_during_kernel(
+    if origin_segment_distance(p_j - p_i, start_j - start_i) < timed_during_kernel(
             d_min + slack, a_j, size_u, dt, rp_j, rv_j):
         return False
     step_i, step_j = a_i * dt, a_j * dt
@@ -704,7 +723,7 @@ def timed_pass_from(p_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps
             travel_j += braking_advance_kernel(sigma_j, next_j, dt)
             sigma_i, sigma_j = next_i, next_j
         relative = (start_j + line_j * travel_j) - (start_i + line_i * travel_i)
-        if scalar_segment_distance(0j, 0j, before, relative) < timed_braking_clearance_kernel(
+        if origin_segment_distance(before, relative) < timed_braking_clearance_kernel(
                 d_min + slack, a_i, a_j, dt, tube_kernel(probe * dt, speed_j, a_j, dt, rp_j, rv_j)):
             return False
         travel_i = travel_j = 0.0
@@ -728,7 +747,7 @@ def timed_pass_from(p_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps
         relative = (start_j + line_j * travel_j) - (start_i + line_i * travel_i)
         if skip == 1:  # the last known step: its chord passes, its end starts the next chord
             skip = 0
-        elif scalar_segment_distance(0j, 0j, previous, relative) < timed_braking_clearance_kernel(
+        elif origin_segment_distance(previous, relative) < timed_braking_clearance_kernel(
                 d_min + slack, a_i, a_j, dt, tube_kernel(k * dt, speed_j, a_j, dt, rp_j, rv_j)):
             return False
         if coasts:
@@ -879,13 +898,13 @@ def timed_pass_row(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, slack
             sigma_i = next_i
         before = complex(row[7], row[8]) - before_i
         relative = complex(row[9], row[10]) - (start_i + line_i * travel_i)
-        if scalar_segment_distance(0j, 0j, before, relative) < row[11]:
+        if origin_segment_distance(before, relative) < row[11]:
             clear = timed_braking_clearance_kernel(d_min + slack, a_i, a_j, dt, tube_j)
             if a_j == 0.0:
                 passes = ray_gap_kernel(start_i, start_i + line_i * stop_i, start_j, v_j) >= clear
             else:
                 passes = exceeds_kernel(start_j - start_i, stop_i, stop_j, clear)
-            return passes and not scalar_segment_distance(0j, 0j, p_j - p_i, start_j - start_i) < timed_during_kernel(
+            return passes and not origin_segment_distance(p_j - p_i, start_j - start_i) < timed_during_kernel(
                 d_min + slack, a_j, size_u, dt, rp_j, rv_j)
     return timed_pass_from(p_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps, probe, start_i, size_u, speed_i,
                            line_i, stop_i, start_j, speed_j, line_j, stop_j, tube_j)
@@ -905,7 +924,7 @@ def timed_probe_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slac
     # probe of timed_pass_kernel.
     start_i = p_i + v_i * dt
     start_j = p_j + v_j * dt
-    if scalar_segment_distance(0j, 0j, p_j - p_i, start_j - start_i) + a_i * (0.5 * dt * dt) < timed_during_kernel(
+    if origin_segment_distance(p_j - p_i, start_j - start_i) + a_i * (0.5 * dt * dt) < timed_during_kernel(
             d_min + slack, a_j, 0.0, dt, rp_j, rv_j):
         return -1
     speed_i, speed_j = abs(v_i), abs(v_j)
@@ -927,7 +946,7 @@ def timed_probe_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slac
         travel_j += braking_advance_kernel(sigma_j, next_j, dt)
         sigma_i, sigma_j = next_i, next_j
         relative = (start_j + line_j * travel_j) - (start_i + line_i * travel_i)
-        margin = scalar_segment_distance(0j, 0j, previous, relative) - timed_braking_clearance_kernel(
+        margin = origin_segment_distance(previous, relative) - timed_braking_clearance_kernel(
             d_min + slack, a_i, a_j, dt, tube_kernel(k * dt, speed_j, a_j, dt, rp_j, rv_j))
         if margin + tube_kernel(k * dt, speed_i, a_i, dt, 0.0, 0.0) < 0.0:
             return -1
@@ -993,7 +1012,7 @@ def timed_certain_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, sl
     start_i = p_i + v_i * dt
     start_j = p_j + v_j * dt
     shift = a_i * (0.5 * dt * dt)
-    if scalar_segment_distance(0j, 0j, p_j - p_i, start_j - start_i) < timed_during_kernel(
+    if origin_segment_distance(p_j - p_i, start_j - start_i) < timed_during_kernel(
             d_min + slack, a_j, a_i, dt, rp_j, rv_j) + shift + CERTAIN_MARGIN:
         return False
     speed_i, speed_j = abs(v_i), abs(v_j)
