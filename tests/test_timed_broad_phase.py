@@ -198,7 +198,7 @@ def test_the_closed_form_travel_is_the_sum_up_to_rounding():
             travel += compiled.braking_advance_kernel(sigma, following, dt)
             sigma = following
             sums.append(travel)
-        early, late = compiled.braking_travels_kernel(speed, step, 1.0 / step, k, dt)
+        early, late = compiled.braking_travels_kernel(speed, step, k, dt)
         assert abs(late - sums[-1]) <= 1e-13 * (1.0 + sums[-1])
         assert abs(early - (sums[-2] if k > 1 else 0.0)) <= 1e-13 * (1.0 + sums[-1])
 

@@ -677,6 +677,26 @@ def timed_neighbour_from(p_j, v_j, speed_j, a_j, rp_j, rv_j, dt):  # pragma: no 
             tube_kernel(np.inf, speed_j, a_j, dt, rp_j, rv_j))
 
 
+def braking_points_kernel(start, line, speed, step, probe, dt):  # pragma: no cover - compiled
+    """One vehicle's points of the sampled braking before and after braking step ``probe`` (>= 1), m: ``start +
+    line travel`` for its travel over ``probe - 1`` and ``probe`` steps, summed step by step as the timed test sums it
+    (:func:`braking_speed_kernel`, :func:`braking_advance_kernel`; each vehicle's travel is a sum of its own
+    terms). ``start``: the step's end, m; ``line``: the unit direction; ``speed``: m/s; ``step``: ``a dt``, m/s."""
+    travel = 0.0
+    sigma = speed
+    before = start
+    for k in range(1, probe + 1):
+        following = braking_speed_kernel(speed, step, k)
+        if k == probe:
+            before = start + line * travel
+        travel += braking_advance_kernel(sigma, following, dt)
+        sigma = following
+    return before, start + line * travel
+
+
+braking_points_kernel = _jit(braking_points_kernel)
+
+
 def timed_pass_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, slack, steps, probe):  # pragma: no cover
     # shield.robust.timed.timed_certified for one directed pair and one input, stopping at its first failing check; with
     # probe > 0 the chord of braking step `probe` is checked first (where coasting came closest to failing): the
@@ -715,19 +735,11 @@ def timed_pass_from(p_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps
     elif exceeds_kernel(previous, stop_i, stop_j, clear):
         return True
     if 0 < probe <= steps:  # the same sums as the loop below, so the same chord
-        for k in range(1, probe + 1):
-            next_i, next_j = braking_speed_kernel(speed_i, step_i, k), braking_speed_kernel(speed_j, step_j, k)
-            if k == probe:
-                before = (start_j + line_j * travel_j) - (start_i + line_i * travel_i)
-            travel_i += braking_advance_kernel(sigma_i, next_i, dt)
-            travel_j += braking_advance_kernel(sigma_j, next_j, dt)
-            sigma_i, sigma_j = next_i, next_j
-        relative = (start_j + line_j * travel_j) - (start_i + line_i * travel_i)
-        if origin_segment_distance(before, relative) < timed_braking_clearance_kernel(
+        before_i, after_i = braking_points_kernel(start_i, line_i, speed_i, step_i, probe, dt)
+        before_j, after_j = braking_points_kernel(start_j, line_j, speed_j, step_j, probe, dt)
+        if origin_segment_distance(before_j - before_i, after_j - after_i) < timed_braking_clearance_kernel(
                 d_min + slack, a_i, a_j, dt, tube_kernel(probe * dt, speed_j, a_j, dt, rp_j, rv_j)):
             return False
-        travel_i = travel_j = 0.0
-        sigma_i, sigma_j = speed_i, speed_j
     if not coasts and scalar_segment_distance(start_i, start_i + line_i * stop_i, start_j,
                                               start_j + line_j * stop_j) >= clear + CERTAIN_MARGIN:
         # Every later relative position is a point of j's braking segment less one of i's (the sampled travel never
@@ -782,47 +794,33 @@ timed_pass_kernel = _jit(timed_pass_kernel)
 
 
 #: The length of a row of :func:`timed_neighbour_row` (the plane; in space the choice keeps none, ``_timed_choose_d``).
-NEIGHBOUR_PARTS = 15
+NEIGHBOUR_PARTS = 13
 
 
 def timed_neighbour_row(p_j, v_j, a_j, rp_j, rv_j, a_i, dt, d_min, slack, steps, probe, row):  # pragma: no cover
     # What _timed_choose's tests of one pair share, written into row (NEIGHBOUR_PARTS floats): the parts of j
-    # (timed_neighbour_kernel: start_j, speed_j, line_j, stop_j, tube_j) and, for the probe's step
-    # (1 <= probe <= steps), j's braking points before and after it and the chord's clearance there, each by
-    # timed_pass_from's own sums in its order (j's travel is a sum of its own terms, whatever i does).
+    # (timed_neighbour_kernel: start_j, speed_j, line_j, stop_j, tube_j); for the probe's step (1 <= probe <= steps),
+    # j's braking points before and after it (braking_points_kernel) and the chord's clearance there; and the disk's
+    # clearance (timed_pass_from's `clear`).
     start_j, speed_j, line_j, stop_j, tube_j = timed_neighbour_kernel(p_j, v_j, a_j, rp_j, rv_j, dt)
     row[0], row[1], row[2], row[3], row[4], row[5], row[6] = (start_j.real, start_j.imag, speed_j, line_j.real,
                                                               line_j.imag, stop_j, tube_j)
     if 0 < probe <= steps:
-        step_j = a_j * dt
-        travel_j = 0.0
-        sigma_j = speed_j
-        before = start_j
-        for k in range(1, probe + 1):
-            next_j = braking_speed_kernel(speed_j, step_j, k)
-            if k == probe:
-                before = start_j + line_j * travel_j
-            travel_j += braking_advance_kernel(sigma_j, next_j, dt)
-            sigma_j = next_j
-        after = start_j + line_j * travel_j
+        before, after = braking_points_kernel(start_j, line_j, speed_j, a_j * dt, probe, dt)
         row[7], row[8], row[9], row[10] = before.real, before.imag, after.real, after.imag
         row[11] = timed_braking_clearance_kernel(d_min + slack, a_i, a_j, dt,
                                                  tube_kernel(probe * dt, speed_j, a_j, dt, rp_j, rv_j))
-    # For the rough check of timed_pass_row: i's reciprocals 1 / (a_i dt) and 1 / (2 a_i) (0 where a_i = 0, which
-    # no deciding vehicle has), and the disk's clearance.
-    row[12] = 1.0 / (a_i * dt) if a_i * dt > 0.0 else 0.0
-    row[13] = 0.5 / a_i if a_i > 0.0 else 0.0
-    row[14] = timed_braking_clearance_kernel(d_min + slack, a_i, a_j, dt, tube_j)
+    row[12] = timed_braking_clearance_kernel(d_min + slack, a_i, a_j, dt, tube_j)  # the disk's
 
 
-def braking_travels_kernel(speed, step, per_step, k, dt):  # pragma: no cover - compiled
+def braking_travels_kernel(speed, step, k, dt):  # pragma: no cover - compiled
     """The sampled braking's travel over its first ``k - 1`` and ``k`` steps from ``speed`` (m/s), m, in closed form
-    (``step = a dt > 0`` m/s shed per step, ``per_step`` its reciprocal): the sum of :func:`braking_advance_kernel`
+    (``step = a dt > 0``, m/s shed per step): the sum of :func:`braking_advance_kernel`
     over the first ``n`` steps is ``m s dt - step dt m^2 / 2`` for the ``m = min(n, floor(s / step))`` steps before
     rest, plus ``(s - m step) dt / 2`` if the step that reaches rest is among them. The same numbers as the sums up
     to rounding (the sum is continuous across ``floor``'s jumps), for tests that allow for it
     (:func:`rough_chord_error_kernel`), never for a value the law keeps."""
-    rest = np.floor(speed * per_step)
+    rest = np.floor(speed / step)
     early = late = 0.0
     for n in (k - 1, k):
         m = min(float(n), rest)
@@ -837,7 +835,7 @@ def braking_travels_kernel(speed, step, per_step, k, dt):  # pragma: no cover - 
 
 
 def rough_chord_error_kernel(start_i, far_j, before, relative, speed_i, step_i, probe, dt):  # pragma: no cover
-    # A bound, m, far above how far the probe chord's distance from braking_travel_kernel can lie from the one
+    # A bound, m, far above how far the probe chord's distance from braking_travels_kernel can lie from the one
     # timed_pass_from sums: both travels round within some probe ulps of the largest term they add (at most speed_i
     # (probe + 1) dt), every point and difference within a few ulps of the magnitudes that enter it, and the segment
     # distance within a few ulps of its points' (1e-9 against ulps of 2.2e-16 per unit of those magnitudes).
@@ -855,51 +853,38 @@ def timed_pass_row(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, slack
     # fails on the step's chord, passes by the disk (or the ray), then fails on the probe's chord; where the probe's
     # chord fails its answer is "the step's chord and the disk pass". So the probe's chord, where most candidates
     # fail, is checked first, and first from rough parts of i (no hypot: rough_modulus_kernel; i's travel in closed
-    # form, braking_travel_kernel): where that chord misses its clearance, and the disk its bound, by more than the
+    # form, braking_travels_kernel): where that chord misses its clearance, and the disk its bound, by more than the
     # rounding that parts them from timed_pass_from's own sums (rough_chord_error_kernel, 1e-9 of their terms),
     # those fail too, and the answer is False. Everywhere else the exact parts decide, as timed_pass_from would.
     start_j, speed_j, line_j = complex(row[0], row[1]), row[2], complex(row[3], row[4])
-    stop_j, tube_j = row[5], row[6]
+    stop_j, tube_j, clear = row[5], row[6], row[12]
     probed = 0 < probe <= steps
-    if probed and a_j > 0.0 and row[12] > 0.0:
+    if probed and a_j > 0.0 and a_i > 0.0:
         start_i = p_i + v_i * dt + u * (0.5 * dt * dt)  # timed_input_kernel's start_i
-        wx, wy = v_i.real + u.real * dt, v_i.imag + u.imag * dt
-        speed = np.sqrt(wx * wx + wy * wy)
-        per_speed = 1.0 / speed if speed > 0.0 else 0.0
-        lx, ly = wx * per_speed, wy * per_speed  # _unit_along, roughly
-        early, late = braking_travels_kernel(speed, a_i * dt, row[12], probe, dt)
-        bx, by = row[7] - (start_i.real + lx * early), row[8] - (start_i.imag + ly * early)
-        rx, ry = row[9] - (start_i.real + lx * late), row[10] - (start_i.imag + ly * late)
-        # the chord's distance from the origin, squared (the point's distance to the segment, as
-        # scalar_segment_distance(0, 0, before, relative) up to rounding)
-        dx, dy = rx - bx, ry - by
+        w_i = v_i + u * dt
+        speed = rough_modulus_kernel(w_i)
+        per_speed = 1.0 / speed if speed > 0.0 else 1.0
+        line = complex(w_i.real * per_speed, w_i.imag * per_speed)  # _unit_along, roughly (a product, not a quotient)
+        early, late = braking_travels_kernel(speed, a_i * dt, probe, dt)
+        before = complex(row[7], row[8]) - (start_i + line * early)
+        relative = complex(row[9], row[10]) - (start_i + line * late)
+        # the chord's squared distance from the origin (origin_segment_distance up to rounding, without its root)
+        bx, by, dx, dy = before.real, before.imag, relative.real - before.real, relative.imag - before.imag
         length = dx * dx + dy * dy
         t = min(max(-(bx * dx + by * dy) / length, 0.0), 1.0) if length > 0.0 else 0.0
         qx, qy = bx + t * dx, by + t * dy
-        limit = row[11] - rough_chord_error_kernel(start_i, complex(row[9], row[10]), complex(bx, by), complex(rx, ry),
-                                                    speed, a_i * dt, probe, dt)
+        limit = row[11] - rough_chord_error_kernel(start_i, complex(row[9], row[10]), before, relative, speed,
+                                                    a_i * dt, probe, dt)
         if limit > 0.0 and qx * qx + qy * qy < limit * limit:
-            gx, gy = row[0] - start_i.real, row[1] - start_i.imag  # start_j - start_i
-            stop = speed * speed * row[13] + min(a_i * (dt * dt / 8.0), speed * (0.5 * dt))  # _stopping_length
-            bound = row[14] + stop + row[5] - 1e-9 * (1.0 + abs(gx) + abs(gy) + stop + row[5] + abs(row[14]))
-            if bound > 0.0 and gx * gx + gy * gy < bound * bound:
+            gap = start_j - start_i
+            stop = _stopping_length(speed, a_i, dt)
+            if rough_modulus_kernel(gap) - stop - stop_j < clear - 1e-9 * (
+                    1.0 + abs(gap.real) + abs(gap.imag) + stop + stop_j + abs(clear)):
                 return False  # the probe's chord and the disk fail, as they would from the exact parts
     start_i, size_u, speed_i, line_i, stop_i = timed_input_kernel(p_i, v_i, a_i, u, dt)
     if probed:
-        step_i = a_i * dt
-        travel_i = 0.0
-        sigma_i = speed_i
-        before_i = start_i
-        for k in range(1, probe + 1):  # i's part of timed_pass_from's sums to the probe's step
-            next_i = braking_speed_kernel(speed_i, step_i, k)
-            if k == probe:
-                before_i = start_i + line_i * travel_i
-            travel_i += braking_advance_kernel(sigma_i, next_i, dt)
-            sigma_i = next_i
-        before = complex(row[7], row[8]) - before_i
-        relative = complex(row[9], row[10]) - (start_i + line_i * travel_i)
-        if origin_segment_distance(before, relative) < row[11]:
-            clear = timed_braking_clearance_kernel(d_min + slack, a_i, a_j, dt, tube_j)
+        before_i, after_i = braking_points_kernel(start_i, line_i, speed_i, a_i * dt, probe, dt)
+        if origin_segment_distance(complex(row[7], row[8]) - before_i, complex(row[9], row[10]) - after_i) < row[11]:
             if a_j == 0.0:
                 passes = ray_gap_kernel(start_i, start_i + line_i * stop_i, start_j, v_j) >= clear
             else:
