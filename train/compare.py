@@ -585,8 +585,6 @@ def all_training_args(args: CompareArgs, out: Path) -> list[TrainArgs]:
 
 
 def _train_one(job: tuple[TrainArgs, bool]) -> dict[str, Any]:
-    from train.train import train
-
     args, force = job if isinstance(job, tuple) else (job, False)
     done = Path(args.run_dir) / ("model.pt" if args.backend == "torchrl" else "model.zip")
     info = Path(args.run_dir) / "train_result.json"
@@ -597,9 +595,17 @@ def _train_one(job: tuple[TrainArgs, bool]) -> dict[str, Any]:
         return {**json.loads(info.read_text()), "run_dir": args.run_dir}
     if not force and same and (Path(args.run_dir) / "checkpoint.zip").is_file():
         args = replace(args, resume=args.run_dir, force=False)
+    return train_and_record(args)
+
+
+def train_and_record(args: TrainArgs) -> dict[str, Any]:
+    """Run the training ``args`` and, unless it was interrupted, write its result to ``run_dir/train_result.json``
+    (atomically): what the comparison reuses a finished training by, and the sweeps in docs/ train through."""
+    from train.train import train
+
     result = train(args)
     if not result["interrupted"]:
-        cli.atomic_write_text(info, json.dumps(result))
+        cli.atomic_write_text(Path(args.run_dir) / "train_result.json", json.dumps(result))
     return result
 
 

@@ -27,7 +27,7 @@ from pathlib import Path
 
 from train import cli, compare
 from train.provenance import provenance
-from train.train import TrainArgs, train
+from train.train import TrainArgs
 
 #: Validation starts: far from the held-out ones (10_000 + 100 k + e) and from every training seed.
 VALIDATION_SEED_BASE = compare.VALIDATION_SEED_BASE
@@ -45,9 +45,7 @@ def train_run(out: Path, seed: int, limit: float, ki: float, kp: float, kd: floa
     args = replace(args, run_dir=str(out), lagrange_lr=ki, lagrange_kp=kp, lagrange_kd=kd)
     if cap is not None:
         args = replace(args, lagrange_max=cap)
-    result = train(args)
-    if not result["interrupted"]:
-        cli.atomic_write_text(out / "train_result.json", json.dumps(result))
+    compare.train_and_record(args)
 
 
 def evaluate(run: Path) -> dict:

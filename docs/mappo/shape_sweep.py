@@ -22,7 +22,7 @@ from pathlib import Path
 
 from train import cli, compare
 from train.provenance import provenance
-from train.train import train
+
 
 SETS, METRICS = compare.SWEEP_SETS, compare.SWEEP_METRICS
 #: The cells: MAPPO shapes (TrainArgs overrides). A: train.compare.MAPPO_SHAPE before the sweep; B: the SB3 arms'
@@ -42,9 +42,7 @@ def train_run(out: Path, seed: int, shape: dict, timesteps: int | None = None) -
     steps = compare.PRESETS["standard"]["timesteps"] if timesteps is None else timesteps
     args = replace(compare.training_args(condition, seed, steps, out.parent), run_dir=str(out), **shape)
     args.validate()
-    result = train(args)
-    if not result["interrupted"]:
-        cli.atomic_write_text(out / "train_result.json", json.dumps(result))
+    compare.train_and_record(args)
 
 
 def evaluate(run: Path) -> dict:
