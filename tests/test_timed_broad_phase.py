@@ -163,14 +163,14 @@ def test_the_row_test_answers_as_the_whole_test(far):
 
 
 def test_the_rough_check_rejects_only_where_the_whole_test_fails(monkeypatch):
-    # timed_pass_row's first stage: where it answers, the exact parts (timed_input_kernel) are never computed. Run in
-    # its plain-Python form with that kernel counted: every case answered without it fails the whole test, and those
+    # timed_pass_row's first stage: where it answers, the exact stage (timed_pass_row_exact) is never called. Run in
+    # its plain-Python form with that stage counted: every case answered without it fails the whole test, and those
     # are most of the failures (what makes the stage worth running).
     rng = np.random.default_rng(7)
     cases = [(case, row) for case, row in _row_cases(rng, 80, spread=7.0) if 0 < case[-1] <= case[-2]]
-    exact_parts = compiled.timed_input_kernel
+    exact_stage = compiled.timed_pass_row_exact
     calls = []
-    monkeypatch.setattr(compiled, "timed_input_kernel", lambda *args: calls.append(1) or exact_parts(*args))
+    monkeypatch.setattr(compiled, "timed_pass_row_exact", lambda *args: calls.append(1) or exact_stage(*args))
     rough = failed = 0
     for case, row in cases:
         before = len(calls)
@@ -183,6 +183,33 @@ def test_the_rough_check_rejects_only_where_the_whole_test_fails(monkeypatch):
             assert not whole
     assert failed > 500
     assert rough > 0.3 * failed
+
+
+@pytest.mark.parametrize("far", [0.0, 9e4 + 7e4j])
+def test_the_rough_row_is_the_rough_check_of_each_candidate(far):
+    # rough_probe_row, the vector code the choice runs over a vehicle's candidates, answers as timed_pass_row's rough
+    # check (rough_probe_fails_kernel, compiled as a scalar kernel) for each of them, and fails only candidates whose
+    # whole test fails
+    rng = np.random.default_rng(9)
+    by_pair = {}
+    for case, row in _row_cases(rng, 60, spread=8.0, far=far):
+        p_i, v_i, a_i, p_j, v_j, a_j, r_p, r_v, u, dt, d_min, slack, steps, probe = case
+        if 0 < probe <= steps and a_j > 0.0:
+            by_pair.setdefault((p_i, v_i, a_i, p_j, v_j, a_j, r_p, r_v, dt, steps, probe), (row, []))[1].append(u)
+    rejected = 0
+    for (p_i, v_i, a_i, p_j, v_j, a_j, r_p, r_v, dt, steps, probe), (row, inputs) in by_pair.items():
+        inputs = np.array(inputs, dtype=np.complex128)
+        fails = np.zeros(inputs.size, dtype=np.bool_)
+        compiled.rough_probe_row(p_i, v_i, a_i, inputs, dt, probe, row, fails)
+        scalar = [compiled.rough_probe_fails_kernel(p_i, v_i, a_i, u, dt, float(probe), complex(row[0], row[1]), row[5],
+                                                    complex(row[7], row[8]), complex(row[9], row[10]), row[11], row[12])
+                  for u in inputs]
+        assert fails.tolist() == scalar
+        for u in inputs[fails]:
+            assert not compiled.timed_pass_kernel(p_i, v_i, a_i, p_j, v_j, a_j, r_p, r_v, u, dt, D_MIN, SLACK, steps,
+                                                  probe)
+        rejected += fails.sum()
+    assert len(by_pair) > 100 and rejected > 250  # 149 pairs, 466 candidates rejected (2026-12-25)
 
 
 def test_the_closed_form_travel_is_the_sum_up_to_rounding():

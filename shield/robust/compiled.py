@@ -813,25 +813,24 @@ def timed_neighbour_row(p_j, v_j, a_j, rp_j, rv_j, a_i, dt, d_min, slack, steps,
     row[12] = timed_braking_clearance_kernel(d_min + slack, a_i, a_j, dt, tube_j)  # the disk's
 
 
+def braking_travel_kernel(speed, step, count, rest, dt):  # pragma: no cover - compiled
+    """The sampled braking's travel over its first ``count`` steps (a float) from ``speed`` (m/s), m, in closed form
+    (:func:`braking_travels_kernel`; ``rest = floor(speed / step)``, the steps before rest)."""
+    m = min(count, rest)
+    travel = m * speed * dt - step * dt * (m * m) * 0.5
+    # the step that reaches rest, if it is among them (a select, not a branch: the rough rows are vectorized)
+    return travel + ((speed - m * step) * (0.5 * dt) if count > m else 0.0)
+
+
 def braking_travels_kernel(speed, step, k, dt):  # pragma: no cover - compiled
     """The sampled braking's travel over its first ``k - 1`` and ``k`` steps from ``speed`` (m/s), m, in closed form
     (``step = a dt > 0``, m/s shed per step): the sum of :func:`braking_advance_kernel`
     over the first ``n`` steps is ``m s dt - step dt m^2 / 2`` for the ``m = min(n, floor(s / step))`` steps before
-    rest, plus ``(s - m step) dt / 2`` if the step that reaches rest is among them. The same numbers as the sums up
-    to rounding (the sum is continuous across ``floor``'s jumps), for tests that allow for it
-    (:func:`rough_chord_error_kernel`), never for a value the law keeps."""
+    rest, plus ``(s - m step) dt / 2`` if the step that reaches rest is among them (:func:`braking_travel_kernel`).
+    The same numbers as the sums up to rounding (the sum is continuous across ``floor``'s jumps), for tests that allow
+    for it (:func:`rough_chord_error_kernel`), never for a value the law keeps."""
     rest = np.floor(speed / step)
-    early = late = 0.0
-    for n in (k - 1, k):
-        m = min(float(n), rest)
-        travel = m * speed * dt - step * dt * (m * m) * 0.5
-        if n > m:
-            travel += (speed - m * step) * (0.5 * dt)
-        if n == k:
-            late = travel
-        else:
-            early = travel
-    return early, late
+    return (braking_travel_kernel(speed, step, k - 1.0, rest, dt), braking_travel_kernel(speed, step, k * 1.0, rest, dt))
 
 
 def rough_chord_error_kernel(start_i, far_j, before, relative, speed_i, step_i, probe, dt):  # pragma: no cover
@@ -844,45 +843,71 @@ def rough_chord_error_kernel(start_i, far_j, before, relative, speed_i, step_i, 
     return 1e-9 * (probe + 1.0) * scale
 
 
-braking_travels_kernel = _jit(braking_travels_kernel)
-rough_chord_error_kernel = _jit(rough_chord_error_kernel)
+def rough_probe_fails_kernel(p_i, v_i, a_i, u, dt, probe, start_j, stop_j, before_j, after_j, chord_clear,
+                             clear):  # pragma: no cover - compiled
+    """Whether :func:`timed_pass_row`'s rough stage shows that input ``u`` fails against the pair's neighbour j
+    (never True where the test passes; False where unsure): the probe's chord (braking step ``probe >= 1``) misses
+    ``chord_clear`` and the disk of the two stopping lengths misses ``clear``, each by more than the rounding that
+    parts these rough parts from :func:`timed_pass_from`'s own sums (:func:`rough_chord_error_kernel`, 1e-9 of their
+    terms). From i's state (``p_i``, ``v_i``, ``a_i > 0``), and j's parts of :func:`timed_neighbour_row`: its step end
+    ``start_j``, stopping length ``stop_j`` (``a_j > 0``) and braking points ``before_j``, ``after_j`` around the
+    probe's step. The rough parts: no hypot (:func:`rough_modulus_kernel`), i's travel in closed form
+    (:func:`braking_travels_kernel`), a product for the unit direction. No branch (selects and ``&``), so that
+    :func:`rough_probe_row` runs as vector code over a vehicle's candidates."""
+    start_i = p_i + v_i * dt + u * (0.5 * dt * dt)  # timed_input_kernel's start_i
+    w_i = v_i + u * dt
+    speed = rough_modulus_kernel(w_i)
+    per_speed = 1.0 / (speed if speed > 0.0 else 1.0)
+    line = complex(w_i.real * per_speed, w_i.imag * per_speed)  # _unit_along, roughly (a product, not a quotient)
+    early, late = braking_travels_kernel(speed, a_i * dt, probe, dt)
+    before = before_j - (start_i + line * early)
+    relative = after_j - (start_i + line * late)
+    # the chord's squared distance from the origin (origin_segment_distance up to rounding, without its root)
+    bx, by, dx, dy = before.real, before.imag, relative.real - before.real, relative.imag - before.imag
+    length = dx * dx + dy * dy
+    t = min(max(-(bx * dx + by * dy) / (length if length > 0.0 else 1.0), 0.0), 1.0) if length > 0.0 else 0.0
+    qx, qy = bx + t * dx, by + t * dy
+    limit = chord_clear - rough_chord_error_kernel(start_i, after_j, before, relative, speed, a_i * dt, probe, dt)
+    gap = start_j - start_i
+    stop = _stopping_length(speed, a_i, dt)
+    return ((limit > 0.0) & (qx * qx + qy * qy < limit * limit)
+            & (rough_modulus_kernel(gap) - stop - stop_j < clear - 1e-9 * (
+                1.0 + abs(gap.real) + abs(gap.imag) + stop + stop_j + abs(clear))))
+
+
+def rough_probe_row(p_i, v_i, a_i, candidates, dt, probe, row, fails):  # pragma: no cover - compiled
+    # rough_probe_fails_kernel of each of vehicle i's candidates (C,) against one pair, from the pair's row
+    # (timed_neighbour_row), into fails (C,) bool. The row's parts are read before the loop, so that the loop, with
+    # the kernel inlined and no branch, compiles to vector code (four candidates at a time on AVX2).
+    start_j, stop_j, clear = complex(row[0], row[1]), row[5], row[12]
+    before_j, after_j, chord_clear = complex(row[7], row[8]), complex(row[9], row[10]), row[11]
+    k = probe * 1.0
+    for c in range(candidates.size):
+        fails[c] = rough_probe_fails_kernel(p_i, v_i, a_i, candidates[c], dt, k, start_j, stop_j, before_j, after_j,
+                                            chord_clear, clear)
 
 
 def timed_pass_row(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, slack, steps, probe, row):  # pragma: no cover
     # timed_pass_kernel(..., probe) given the pair's row (timed_neighbour_row), with the same answer. timed_pass_from
     # fails on the step's chord, passes by the disk (or the ray), then fails on the probe's chord; where the probe's
     # chord fails its answer is "the step's chord and the disk pass". So the probe's chord, where most candidates
-    # fail, is checked first, and first from rough parts of i (no hypot: rough_modulus_kernel; i's travel in closed
-    # form, braking_travels_kernel): where that chord misses its clearance, and the disk its bound, by more than the
-    # rounding that parts them from timed_pass_from's own sums (rough_chord_error_kernel, 1e-9 of their terms),
-    # those fail too, and the answer is False. Everywhere else the exact parts decide, as timed_pass_from would.
+    # fail, is checked first, and first from rough parts of i (rough_probe_fails_kernel), whose True is the answer
+    # False; everywhere else the exact parts decide, as timed_pass_from would (timed_pass_row_exact). _timed_pick runs
+    # the rough stage for all of a vehicle's candidates at once (rough_probe_row), then the exact one.
+    if (0 < probe <= steps and a_j > 0.0 and a_i > 0.0
+            and rough_probe_fails_kernel(p_i, v_i, a_i, u, dt, probe * 1.0, complex(row[0], row[1]), row[5],
+                                         complex(row[7], row[8]), complex(row[9], row[10]), row[11], row[12])):
+        return False  # the probe's chord and the disk fail, as they would from the exact parts
+    return timed_pass_row_exact(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, slack, steps, probe, row)
+
+
+def timed_pass_row_exact(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, slack, steps, probe,
+                         row):  # pragma: no cover - compiled
+    # timed_pass_row after its rough stage: the exact parts of i, the probe's chord from them, then timed_pass_from.
     start_j, speed_j, line_j = complex(row[0], row[1]), row[2], complex(row[3], row[4])
     stop_j, tube_j, clear = row[5], row[6], row[12]
-    probed = 0 < probe <= steps
-    if probed and a_j > 0.0 and a_i > 0.0:
-        start_i = p_i + v_i * dt + u * (0.5 * dt * dt)  # timed_input_kernel's start_i
-        w_i = v_i + u * dt
-        speed = rough_modulus_kernel(w_i)
-        per_speed = 1.0 / speed if speed > 0.0 else 1.0
-        line = complex(w_i.real * per_speed, w_i.imag * per_speed)  # _unit_along, roughly (a product, not a quotient)
-        early, late = braking_travels_kernel(speed, a_i * dt, probe, dt)
-        before = complex(row[7], row[8]) - (start_i + line * early)
-        relative = complex(row[9], row[10]) - (start_i + line * late)
-        # the chord's squared distance from the origin (origin_segment_distance up to rounding, without its root)
-        bx, by, dx, dy = before.real, before.imag, relative.real - before.real, relative.imag - before.imag
-        length = dx * dx + dy * dy
-        t = min(max(-(bx * dx + by * dy) / length, 0.0), 1.0) if length > 0.0 else 0.0
-        qx, qy = bx + t * dx, by + t * dy
-        limit = row[11] - rough_chord_error_kernel(start_i, complex(row[9], row[10]), before, relative, speed,
-                                                    a_i * dt, probe, dt)
-        if limit > 0.0 and qx * qx + qy * qy < limit * limit:
-            gap = start_j - start_i
-            stop = _stopping_length(speed, a_i, dt)
-            if rough_modulus_kernel(gap) - stop - stop_j < clear - 1e-9 * (
-                    1.0 + abs(gap.real) + abs(gap.imag) + stop + stop_j + abs(clear)):
-                return False  # the probe's chord and the disk fail, as they would from the exact parts
     start_i, size_u, speed_i, line_i, stop_i = timed_input_kernel(p_i, v_i, a_i, u, dt)
-    if probed:
+    if 0 < probe <= steps:
         before_i, after_i = braking_points_kernel(start_i, line_i, speed_i, a_i * dt, probe, dt)
         if origin_segment_distance(complex(row[7], row[8]) - before_i, complex(row[9], row[10]) - after_i) < row[11]:
             if a_j == 0.0:
@@ -895,8 +920,31 @@ def timed_pass_row(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, slack
                            line_i, stop_i, start_j, speed_j, line_j, stop_j, tube_j)
 
 
-timed_neighbour_row = _jit(timed_neighbour_row)
-timed_pass_row = _jit(timed_pass_row)
+def _vector_twin(function, **kernels):
+    """``function`` (its code, one source) compiled for vector code, as a function of its own (name ``_vector``
+    appended, so that its machine code is cached apart from the scalar kernel's), with the globals named in
+    ``kernels`` replaced by their vector twins: inlined at numba's IR into its caller, and with numpy's division
+    semantics (no zero-division check, whose branch would keep the loop scalar; every divisor here is kept above 0).
+    Plain Python under ``NUMBA_DISABLE_JIT=1``."""
+    function = getattr(function, "py_func", function)
+    twin = types.FunctionType(function.__code__, {**function.__globals__, **kernels}, function.__name__ + "_vector",
+                              function.__defaults__, function.__closure__)
+    twin.__qualname__ = function.__qualname__ + "_vector"
+    return numba.njit(inline="always", error_model="numpy", cache=True)(twin)
+
+
+# The rough stage's kernels once as vector code, inlined into rough_probe_row (the same source: the same operations
+# in the same order), and once as the other kernels are, for the scalar callers.
+_rough = {name: _vector_twin(globals()[name]) for name in ("rough_modulus_kernel", "braking_travel_kernel",
+                                                            "rough_chord_error_kernel")}
+_rough["_stopping_length"] = _vector_twin(stopping_length_kernel)
+_rough["braking_travels_kernel"] = _vector_twin(braking_travels_kernel, **_rough)
+rough_probe_row = numba.njit(error_model="numpy", cache=True)(types.FunctionType(
+    rough_probe_row.__code__, {**globals(), "rough_probe_fails_kernel": _vector_twin(rough_probe_fails_kernel, **_rough)},
+    "rough_probe_row"))
+for _name in ("braking_travel_kernel", "braking_travels_kernel", "rough_chord_error_kernel", "rough_probe_fails_kernel",
+              "timed_neighbour_row", "timed_pass_row_exact", "timed_pass_row"):
+    globals()[_name] = _jit(globals()[_name])
 
 
 def timed_probe_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps):  # pragma: no cover
@@ -1042,27 +1090,17 @@ def stable_order_kernel(values, order):  # pragma: no cover - compiled
 stable_order_kernel = _jit(stable_order_kernel)
 
 
-def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, separating, position, velocity, a_max, r_p,
-                  r_v, dt, d_min, slack, steps, n):  # pragma: no cover - compiled
-    # For each vehicle vehicles[v], its candidates in the order of their cost (ties by column), the first that passes
-    # against every neighbour dst[first[v]:first[v + 1]], then of the candidates tied with it (tied_kernel) the one
-    # preferred_kernel prefers that passes too: the tie-break of the stopping certificate's loop (docs/robust-law.md,
-    # "Ties"); -1 where none passes. A pair with rows[q] >= 0 recovers: its answers are accepted[rows[q]]
-    # (shield.robust.timed, "Recovery"). With the option separate (separate_moving), separating is (Q, C) bool: where
-    # a candidate separates its vehicle (at rest) from the pair's neighbour it passes against it (shield.robust.timed,
-    # "Separating from rest", "Separating while moving"); (0, C) without them. Points complex (the plane); in space the same source runs over the D twins
-    # of the test and the probe, as _timed_choose_d (_over_kernels, below).
-    # A pair that timed_certain_kernel shows every input to pass (the broad phase) needs neither the probe nor a test.
-    choice = np.full(vehicles.size, -1, dtype=np.int64)
-    probes = np.zeros(dst.size, dtype=np.int64)
-    certain = np.zeros(dst.size, dtype=np.bool_)
+def _timed_screen(vehicles, first, dst, rows, separating, position, velocity, a_max, r_p, r_v, dt, d_min, slack, steps,
+                  certain, probes, parts, blocked):  # pragma: no cover - compiled
+    # The choice's first stage, pair by pair (_timed_choose): certain[q] where timed_certain_kernel shows every input to
+    # pass (the broad phase: neither the probe nor a test is needed), else the probe's step probes[q] and the row of
+    # what the pair's tests share, parts[q] (timed_neighbour_row); blocked[v] where a pair that no input passes
+    # (probes[q] < 0) leaves vehicle v no candidate: then none is tried, and its later pairs are not screened. A pair
+    # with rows[q] >= 0 recovers (its answers are recovery's) and is not screened. separating as in _timed_choose:
+    # (0, C) without the options, and then no candidate is needed here (_timed_rule screens before it draws them).
     parting = separating.shape[0] > 0
-    parts = np.empty((dst.size, NEIGHBOUR_PARTS))  # what the tests of a pair share (timed_neighbour_row)
-    columns = cost.shape[1]
-    order = np.empty(columns, dtype=np.int64)
     for v in range(vehicles.size):
         i = vehicles[v]
-        blocked = False  # a certified pair that no input passes: none of the candidates is tried
         for q in range(first[v], first[v + 1]):
             j = dst[q]
             if rows[q] < 0:
@@ -1073,13 +1111,41 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, separa
                 probes[q] = timed_probe_kernel(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j],
                                                r_p[j], r_v[j], dt, d_min, slack, steps)
                 # blocked unless some candidate separates against it: those still pass there
-                blocked = probes[q] < 0 and not (parting and separating[q].any())
-                if blocked:
+                blocked[v] = probes[q] < 0 and not (parting and separating[q].any())
+                if blocked[v]:
                     break
                 timed_neighbour_row(position[j], velocity[j], a_max[j], r_p[j], r_v[j], a_max[i], dt, d_min, slack,
                                     steps, probes[q], parts[q])
-        if blocked:
+
+
+_timed_screen = _jit(_timed_screen)
+
+
+def _timed_pick(vehicles, candidates, cost, first, dst, rows, accepted, separating, position, velocity, a_max, r_p,
+                r_v, dt, d_min, slack, steps, n, certain, probes, parts, blocked):  # pragma: no cover - compiled
+    # The choice's second stage (_timed_choose), on _timed_screen's answers: for each vehicle that is not blocked, its
+    # candidates in the order of their cost (ties by column), the first that passes against every neighbour, then of
+    # those tied with it the one preferred_kernel prefers that passes too; -1 for the others. A blocked vehicle's
+    # candidates are not read (_timed_rule does not draw them).
+    choice = np.full(vehicles.size, -1, dtype=np.int64)
+    parting = separating.shape[0] > 0
+    columns = cost.shape[1]
+    order = np.empty(columns, dtype=np.int64)
+    doomed = np.zeros(columns, dtype=np.bool_)  # the candidates that some pair's rough stage fails
+    fails = np.zeros(columns, dtype=np.bool_)
+    for v in range(vehicles.size):
+        if blocked[v]:
             continue
+        i = vehicles[v]
+        # timed_pass_row's rough stage for every candidate and probed pair at once (rough_probe_row, vector code):
+        # a candidate it fails against some pair fails (a separating one passes that pair all the same); for the
+        # others the exact stage alone gives timed_pass_row's answer.
+        doomed[:] = False
+        for q in range(first[v], first[v + 1]):
+            if rows[q] < 0 and not certain[q] and 0 < probes[q] <= steps and a_max[dst[q]] > 0.0 and a_max[i] > 0.0:
+                rough_probe_row(position[i], velocity[i], a_max[i], candidates[v], dt, probes[q], parts[q], fails)
+                for c in range(columns):
+                    doomed[c] |= fails[c] and not (parting and separating[q, c])
         failed = first[v]  # the neighbour that failed the last candidate is tried first (the answer is the same)
         chosen, best = -1, 0.0
         stable_order_kernel(cost[v], order)  # the columns by cost, ties by column
@@ -1087,6 +1153,8 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, separa
             if not np.isfinite(cost[v, c]) or (chosen >= 0 and not tied_kernel(cost[v, c], best, a_max[i])):
                 break
             if chosen >= 0 and not preferred_kernel(c, chosen, i % n):
+                continue
+            if doomed[c]:  # it fails
                 continue
             passed = True
             for rank in range(first[v], first[v + 1]):
@@ -1096,11 +1164,12 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, separa
                     ok = accepted[rows[q], c]
                 elif (parting and separating[q, c]) or certain[q]:
                     ok = True
-                elif probes[q] < 0:  # only a separating candidate passes this pair (above)
+                elif probes[q] < 0:  # only a separating candidate passes this pair (_timed_screen)
                     ok = False
                 else:
-                    ok = timed_pass_row(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j], r_p[j],
-                                        r_v[j], candidates[v, c], dt, d_min, slack, steps, probes[q], parts[q])
+                    ok = timed_pass_row_exact(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j],
+                                              r_p[j], r_v[j], candidates[v, c], dt, d_min, slack, steps, probes[q],
+                                              parts[q])
                 if not ok:
                     passed, failed = False, q
                     break
@@ -1110,6 +1179,31 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, separa
                 chosen = c
         choice[v] = chosen
     return choice
+
+
+_timed_pick = _jit(_timed_pick)
+
+
+def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, separating, position, velocity, a_max, r_p,
+                  r_v, dt, d_min, slack, steps, n):  # pragma: no cover - compiled
+    # For each vehicle vehicles[v], its candidates in the order of their cost (ties by column), the first that passes
+    # against every neighbour dst[first[v]:first[v + 1]], then of the candidates tied with it (tied_kernel) the one
+    # preferred_kernel prefers that passes too: the tie-break of the stopping certificate's loop (docs/robust-law.md,
+    # "Ties"); -1 where none passes. A pair with rows[q] >= 0 recovers: its answers are accepted[rows[q]]
+    # (shield.robust.timed, "Recovery"). With the option separate (separate_moving), separating is (Q, C) bool: where
+    # a candidate separates its vehicle (at rest) from the pair's neighbour it passes against it (shield.robust.timed,
+    # "Separating from rest", "Separating while moving"); (0, C) without them. Points complex (the plane); in space the
+    # same source runs over the D twins of the test and the probe, as _timed_choose_d (_over_kernels, below).
+    # Two stages: _timed_screen (the broad phase, the probes, the blocked vehicles), then _timed_pick (the candidates);
+    # _timed_rule calls them apart, to draw no candidates for a blocked vehicle.
+    certain = np.zeros(dst.size, dtype=np.bool_)
+    probes = np.zeros(dst.size, dtype=np.int64)
+    parts = np.empty((dst.size, NEIGHBOUR_PARTS))  # what the tests of a pair share (timed_neighbour_row)
+    blocked = np.zeros(vehicles.size, dtype=np.bool_)
+    _timed_screen(vehicles, first, dst, rows, separating, position, velocity, a_max, r_p, r_v, dt, d_min, slack, steps,
+                  certain, probes, parts, blocked)
+    return _timed_pick(vehicles, candidates, cost, first, dst, rows, accepted, separating, position, velocity, a_max,
+                       r_p, r_v, dt, d_min, slack, steps, n, certain, probes, parts, blocked)
 
 
 _timed_choose = _jit(_timed_choose)
@@ -1274,7 +1368,8 @@ def _timed_rule(position, velocity, steer, a_max, v_max, free, n, d_min, dt, sla
     # shield.robust.timed.timed_law whole, planar, exact states, no ground (timed_rule's docstring): _timed_front, then
     # the choice's steps as timed_law takes them in numpy (right_of_way_heading, rescue_column, candidate_table, the
     # recovery and separation tables, timed_choice), vehicle by vehicle with the same scalar primitives in the same
-    # order, then _timed_choose itself. v_max: (M,) m/s, -1 for none (limited_kernel).
+    # order, then _timed_choose's two stages (without the separating options the screen first, so that a blocked
+    # vehicle draws no candidates). v_max: (M,) m/s, -1 for none (limited_kernel).
     m = position.size
     result = steer.copy()
     src, dst, recovering, steps, threats, active = _timed_front(
@@ -1304,6 +1399,34 @@ def _timed_rule(position, velocity, steer, a_max, v_max, free, n, d_min, dt, sla
             mine[fill[v]] = q
             fill[v] += 1
             rescue |= recovering[q]
+    # The pairs as timed_choice hands them to _timed_choose: their neighbours and recovery's rows (the recovering
+    # pairs' rows of `accepted`, -1 for the others).
+    pairs = mine.size
+    others = np.empty(pairs, dtype=np.int64)
+    rows = np.full(pairs, -1, dtype=np.int64)
+    recovered = 0
+    for p in range(pairs):
+        others[p] = dst[mine[p]]
+        if recovering[mine[p]]:
+            rows[p] = recovered
+            recovered += 1
+    authority = a_max.copy()  # a non-cooperative neighbour is certified against with no authority (it coasts)
+    for i in range(free.size):
+        if free[i]:
+            authority[i] = 0.0
+    exact = np.zeros(m)
+    # _timed_choose in its two stages. Without separate and separate_moving the screen needs no candidate, so it runs
+    # first, and a blocked vehicle (it brakes: a pair that no input passes) gets no candidate table; with them it
+    # needs the separation table, drawn from the candidates, so it runs after the tables (every vehicle's).
+    separating = separate or separate_moving
+    certain = np.zeros(pairs, dtype=np.bool_)
+    probes = np.zeros(pairs, dtype=np.int64)
+    parts = np.empty((pairs, NEIGHBOUR_PARTS))
+    blocked = np.zeros(size, dtype=np.bool_)
+    parted = np.zeros((pairs if separating else 0, fan.size + 5 if rescue else fan.size + 4), dtype=np.bool_)
+    if not separating:
+        _timed_screen(vehicles, first, others, rows, parted, position, velocity, authority, exact, exact, dt, d_min,
+                      slack, steps, certain, probes, parts, blocked)
     # shield.robust.primitives.candidate_table (with rescue_column's column where a pair recovers), each input as
     # limited_kernel lets the vehicle fly it; the heading of right_of_way_heading.
     fans = fan.size
@@ -1317,6 +1440,8 @@ def _timed_rule(position, velocity, steer, a_max, v_max, free, n, d_min, dt, sla
         a = a_max[i]
         base = steer[i]
         brake[v] = brake_kernel(velocity[i], a, dt)
+        if blocked[v]:  # it brakes: its candidates are never read (_timed_pick)
+            continue
         heading = _aim_heading(i, base, a, velocity, position, dst, mine, first[v], first[v + 1])
         rescuing, push = _escape_push(i, position, dst, mine, recovering, first[v], first[v + 1])
         aim = base if rescuing else scaled_kernel(a, heading, rotation)  # a recovering vehicle: least change
@@ -1327,20 +1452,8 @@ def _timed_rule(position, velocity, steer, a_max, v_max, free, n, d_min, dt, sla
             cost[v, coast + 1] += 2.0 * a
             if rescue and not rescuing:
                 cost[v, coast + 2] += 2.0 * a  # the repeated braking column
-    # The pairs as timed_choice hands them to _timed_choose: their neighbours, recovery's answers (the recovering
-    # pairs' rows of `accepted`, -1 for the others) and, with separate or separate_moving, the separation table.
-    pairs = mine.size
-    others = np.empty(pairs, dtype=np.int64)
-    rows = np.full(pairs, -1, dtype=np.int64)
-    recovered = 0
-    for p in range(pairs):
-        others[p] = dst[mine[p]]
-        if recovering[mine[p]]:
-            rows[p] = recovered
-            recovered += 1
+    # Recovery's answers and, with separate or separate_moving, the separation table.
     accepted = np.empty((recovered, columns), dtype=np.bool_)
-    separating = separate or separate_moving
-    parted = np.zeros((pairs if separating else 0, columns), dtype=np.bool_)
     stop_end = np.empty(m if separating else 0, dtype=np.complex128)
     if separating:
         for i in range(m):
@@ -1349,6 +1462,8 @@ def _timed_rule(position, velocity, steer, a_max, v_max, free, n, d_min, dt, sla
     for p in range(pairs):
         i, j = src[mine[p]], others[p]
         v = slot[i]
+        if blocked[v]:
+            continue
         if rows[p] >= 0:
             for c in range(columns):
                 accepted[rows[p], c] = recovers_kernel(position[i] - position[j], velocity[i], a_max[i],
@@ -1361,13 +1476,11 @@ def _timed_rule(position, velocity, steer, a_max, v_max, free, n, d_min, dt, sla
         elif separate and velocity[i] == 0.0:
             for c in range(columns):
                 parted[p, c] = separates_kernel(position[i], candidates[v, c], position[j], stop_end[j], 0.0, slack)
-    authority = a_max.copy()  # a non-cooperative neighbour is certified against with no authority (it coasts)
-    for i in range(free.size):
-        if free[i]:
-            authority[i] = 0.0
-    exact = np.zeros(m)
-    choice = _timed_choose(vehicles, candidates, cost, first, others, rows, accepted, parted, position, velocity,
-                           authority, exact, exact, dt, d_min, slack, steps, n)
+    if separating:
+        _timed_screen(vehicles, first, others, rows, parted, position, velocity, authority, exact, exact, dt, d_min,
+                      slack, steps, certain, probes, parts, blocked)
+    choice = _timed_pick(vehicles, candidates, cost, first, others, rows, accepted, parted, position, velocity,
+                         authority, exact, exact, dt, d_min, slack, steps, n, certain, probes, parts, blocked)
     for v in range(size):
         result[vehicles[v]] = candidates[v, choice[v]] if choice[v] >= 0 else brake[v]
     changed = np.empty(m, dtype=np.bool_)
@@ -2833,11 +2946,19 @@ def timed_pass_row_d(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, sla
     return timed_pass_d_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, slack, steps, probe)
 
 
+def rough_probe_row_d(p_i, v_i, a_i, candidates, dt, probe, row, fails):  # pragma: no cover - compiled
+    # In space the choice has no rough stage (the rows are empty): no candidate is failed here.
+    fails[:] = False
+
+
 timed_neighbour_row_d = _jit(timed_neighbour_row_d)
 timed_pass_row_d = _jit(timed_pass_row_d)
-_timed_choose_d = _over_kernels(_timed_choose, timed_pass_row=timed_pass_row_d, timed_neighbour_row=timed_neighbour_row_d,
-                                NEIGHBOUR_PARTS=0, timed_probe_kernel=timed_probe_d_kernel,
-                                timed_certain_kernel=timed_certain_d_kernel)
+rough_probe_row_d = _jit(rough_probe_row_d)
+_timed_screen_d = _over_kernels(_timed_screen, timed_neighbour_row=timed_neighbour_row_d,
+                                timed_probe_kernel=timed_probe_d_kernel, timed_certain_kernel=timed_certain_d_kernel)
+_timed_pick_d = _over_kernels(_timed_pick, timed_pass_row_exact=timed_pass_row_d, rough_probe_row=rough_probe_row_d)
+_timed_choose_d = _over_kernels(_timed_choose, _timed_screen=_timed_screen_d, _timed_pick=_timed_pick_d,
+                                NEIGHBOUR_PARTS=0)
 
 
 def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_moving, creep_speed,
