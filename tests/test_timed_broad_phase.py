@@ -282,3 +282,38 @@ def test_the_origin_segment_distance_is_the_general_one_bit_for_bit():
             fast, general = compiled.origin_segment_distance(x, y), compiled.scalar_segment_distance(0j, 0j, x, y)
             assert fast == general or (np.isnan(fast) and np.isnan(general)), (x, y)
     assert checked == 20000
+
+
+def test_the_bucketed_order_is_numpys_stable_order():
+    # the candidate search's sort: keys rising with their strip (bucket), ties, rows of strips, and the inputs where
+    # it falls back to the merge sort (keys that do not rise with their bucket, a bucket too full, too many buckets)
+    rng = np.random.default_rng(11)
+    for trial in range(600):
+        size = int(rng.integers(0, 300))
+        buckets = int(rng.integers(1, 40))
+        bucket = rng.integers(0, buckets, size).astype(np.int64)
+        x = rng.choice([rng.uniform(0.0, 9.0, size), rng.integers(0, 4, size) * 1.5])  # ties in some
+        key = bucket * 10.0 + x
+        if trial % 7 == 0 and size > 1:
+            bucket = rng.permutation(bucket)  # keys that do not rise with their bucket
+        count = buckets if trial % 11 else 4 * size + 17  # too many buckets
+        order = compiled.bucketed_order_kernel(key, bucket, count)
+        assert np.array_equal(order, np.argsort(key, kind="mergesort")), trial
+    full = np.zeros(100, dtype=np.int64)  # one bucket of 100 keys
+    key = rng.uniform(0.0, 1.0, 100)
+    assert np.array_equal(compiled.bucketed_order_kernel(key, full, 1), np.argsort(key, kind="mergesort"))
+
+
+def test_segments_apart_only_where_their_distance_keeps_the_bound():
+    rng = np.random.default_rng(12)
+    start_a, start_b = _complex(rng.uniform(-6.0, 6.0, (2, 20000, 2)))
+    angles = rng.uniform(0.0, 2.0 * np.pi, (2, 20000))
+    line_a, line_b = np.exp(1j * angles)
+    length_a, length_b = rng.uniform(0.0, 5.0, (2, 20000)) * (rng.random((2, 20000)) > 0.1)
+    bound = rng.uniform(0.5, 4.0, 20000)
+    apart = np.array([compiled.segments_apart_kernel(*case) for case in
+                      zip(start_a, line_a, length_a, start_b, line_b, length_b, bound)])
+    distance = np.array([compiled.scalar_segment_distance(a, a + u * s, b, b + w * t) for a, u, s, b, w, t in
+                         zip(start_a, line_a, length_a, start_b, line_b, length_b)])
+    assert (distance[apart] >= bound[apart]).all()
+    assert 0.1 < apart.mean() < 0.9 and apart.sum() > 0.5 * (distance >= bound + 3.0).sum()

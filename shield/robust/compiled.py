@@ -198,6 +198,47 @@ def sweep_pairs_kernel(key, order, position, reach, d_min, reach_x, span):  # pr
 sweep_pairs_kernel = _jit(sweep_pairs_kernel)
 
 
+def bucketed_order_kernel(key, bucket, buckets):  # pragma: no cover - compiled
+    """``np.argsort(key, kind="mergesort")`` (int64) for float keys that rise with their int ``bucket`` (every key of a
+    bucket below every key of the next; ``0 <= bucket < buckets``): a counting sort by bucket, then an insertion sort
+    by key within each (a strip of the candidate search holds a few dozen vehicles: about 2 us for 200 keys here,
+    against 10 us for numba's merge sort). The result is checked to rise, strictly from one bucket to the next, so that
+    equal keys share a bucket and keep their index order: it is the stable order. Where the check fails, or a bucket
+    holds too many keys for an insertion sort, the merge sort answers."""
+    size = key.size
+    order = np.empty(size, dtype=np.int64)
+    if buckets > 4 * size + 16:
+        return np.argsort(key, kind="mergesort")
+    start = np.zeros(buckets + 1, dtype=np.int64)
+    for i in range(size):
+        start[bucket[i] + 1] += 1
+    for b in range(buckets):
+        if start[b + 1] > 64:
+            return np.argsort(key, kind="mergesort")
+        start[b + 1] += start[b]
+    fill = start[:-1].copy()
+    for i in range(size):
+        order[fill[bucket[i]]] = i
+        fill[bucket[i]] += 1
+    for b in range(buckets):
+        for a in range(start[b] + 1, start[b + 1]):
+            moving = order[a]
+            value = key[moving]
+            c = a
+            while c > start[b] and key[order[c - 1]] > value:
+                order[c] = order[c - 1]
+                c -= 1
+            order[c] = moving
+    for r in range(1, size):
+        low, high = order[r - 1], order[r]
+        if not (key[low] < key[high] or (key[low] == key[high] and bucket[low] == bucket[high])):
+            return np.argsort(key, kind="mergesort")
+    return order
+
+
+bucketed_order_kernel = _jit(bucketed_order_kernel)
+
+
 def _candidate_pairs(position, reach, batch, d_min):  # pragma: no cover - compiled
     # shield.robust.stopping.candidate_pairs (its docstring): strips one window high, sorted by
     # (strip, x), then the sweep. `batch` is empty for a single row.
@@ -215,11 +256,17 @@ def _candidate_pairs(position, reach, batch, d_min):  # pragma: no cover - compi
         strip[i] = np.floor((position[i].imag - low_y) * (1.0 / window))
     span = x.max() + 2.0 * window + 1.0
     key = strip * span + x
+    bucket = np.empty(size, dtype=np.int64)  # each vehicle's strip (and row): the keys rise with it
+    strips = strip.max() + 2.0
+    buckets = (batch.max() + 1.0) * strips if batch.size else strips
+    if buckets <= 4.0 * size + 16.0:  # else bucketed_order_kernel takes the merge sort (the count is not needed)
+        for i in range(size):
+            bucket[i] = int(strip[i]) + (int(batch[i] * strips) if batch.size else 0)
     if batch.size:
         row_span = (strip.max() + 2.0) * span  # an empty strip between rows
         for i in range(size):
             key[i] += batch[i] * row_span
-    order = np.argsort(key, kind="mergesort")  # stable
+    order = bucketed_order_kernel(key, bucket, int(buckets) if buckets <= 4.0 * size + 16.0 else 4 * size + 17)
     key = key[order]
     reach_x = window + 8.0 * np.finfo(np.float64).eps * key[-1]  # rounding in the keys cannot drop a pair
     return sweep_pairs_kernel(key, order, position, reach, d_min, reach_x, span)
@@ -514,13 +561,23 @@ def exceeds_kernel(vector, less_a, less_b, bound):  # pragma: no cover - compile
     return value >= bound
 
 
+def segments_apart_kernel(start_a, line_a, length_a, start_b, line_b, length_b, bound):  # pragma: no cover
+    """Whether the segments ``[start, start + line length]`` (``line`` a unit direction, ``length`` m) lie ``bound``
+    (m) apart, told from their midpoints: every point of a segment lies within half its length of its midpoint, so
+    ``|m_a - m_b| - (length_a + length_b) / 2 >= bound`` bounds the segment distance from below. False where unsure
+    (it may be False where the segments are that far apart); its rounding, a few ulps of the points, lies far below
+    :data:`CERTAIN_MARGIN`, which its callers add to ``bound``."""
+    gap = (start_b + line_b * (0.5 * length_b)) - (start_a + line_a * (0.5 * length_a))
+    return rough_modulus_kernel(gap) - 0.5 * (length_a + length_b) >= bound
+
+
 # Compiled, for the loops below (the order matters: a kernel is compiled after those it calls).
 for _name in ("divided_kernel", "stopping_length_kernel", "corridor_length_kernel", "rho_kernel", "during_kernel", "modulus_kernel",
               "segment_end_kernel", "coast_end_kernel", "step_end_kernel", "step_stop_kernel", "to_disk_kernel",
               "limited_kernel", "brake_kernel", "braking_speed_kernel", "braking_advance_kernel", "unit_kernel",
               "along_kernel", "push_kernel", "scaled_kernel", "cost_kernel", "recovery_kernel", "recovers_kernel",
               "ground_clear_kernel", "ground_recovering_kernel", "tied_kernel", "preferred_kernel", "_direction", "_unit_along",
-              "rough_modulus_kernel", "exceeds_kernel"):
+              "rough_modulus_kernel", "exceeds_kernel", "segments_apart_kernel"):
     globals()[_name] = _jit(globals()[_name])
 _stopping_length = stopping_length_kernel  # the timed kernels' name for it
 
@@ -740,12 +797,15 @@ def timed_pass_from(p_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps
         if origin_segment_distance(before_j - before_i, after_j - after_i) < timed_braking_clearance_kernel(
                 d_min + slack, a_i, a_j, dt, tube_kernel(probe * dt, speed_j, a_j, dt, rp_j, rv_j)):
             return False
-    if not coasts and scalar_segment_distance(start_i, start_i + line_i * stop_i, start_j,
-                                              start_j + line_j * stop_j) >= clear + CERTAIN_MARGIN:
+    if not coasts and (segments_apart_kernel(start_i, line_i, stop_i, start_j, line_j, stop_j,
+                                             clear + 2.0 * CERTAIN_MARGIN)
+                       or scalar_segment_distance(start_i, start_i + line_i * stop_i, start_j,
+                                                  start_j + line_j * stop_j) >= clear + CERTAIN_MARGIN):
         # Every later relative position is a point of j's braking segment less one of i's (the sampled travel never
         # exceeds the stopping length), and so is every chord between two of them (that set is convex): two braking
         # segments `clear` apart (and CERTAIN_MARGIN more for rounding) pass every check below (time-agnostic; the
-        # loop would find the same answer, only later). After the probe's chord, which fails more often.
+        # loop would find the same answer, only later). After the probe's chord, which fails more often. The
+        # midpoints' bound first (segments_apart_kernel: no division, a third of the segment passes here).
         return True
     skip = 0  # steps ahead whose chords are known to pass
     for k in range(1, steps + 1):
@@ -1052,9 +1112,11 @@ def timed_certain_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, sl
     coast_i, spread = certain_spread_kernel(speed_i, a_i, dt)
     clear = timed_braking_clearance_kernel(d_min + slack, a_i, a_j, dt, tube_kernel(np.inf, speed_j, a_j, dt, rp_j, rv_j))
     line_i, line_j = _unit_along(v_i, speed_i), _unit_along(v_j, speed_j)
-    return scalar_segment_distance(start_i, start_i + line_i * coast_i, start_j,
-                                   start_j + line_j * _stopping_length(speed_j, a_j, dt)) >= (
-        clear + shift + spread + CERTAIN_MARGIN)
+    stop_j = _stopping_length(speed_j, a_j, dt)
+    bound = clear + shift + spread + CERTAIN_MARGIN
+    # the midpoints' bound first (segments_apart_kernel, with CERTAIN_MARGIN more), then the segment distance
+    return (segments_apart_kernel(start_i, line_i, coast_i, start_j, line_j, stop_j, bound + CERTAIN_MARGIN)
+            or scalar_segment_distance(start_i, start_i + line_i * coast_i, start_j, start_j + line_j * stop_j) >= bound)
 
 
 timed_certain_kernel = _jit(timed_certain_kernel)
@@ -2072,8 +2134,10 @@ def _flat(values, dtype) -> np.ndarray:
     ``a_max`` is contiguous and read-only), some 50 s for ``_law_d`` on a cold cache; a copy keeps one type."""
     if values is None:
         return _NOT_GIVEN[np.dtype(dtype)]
-    if type(values) is np.ndarray and values.dtype == dtype and values.flags.c_contiguous and values.flags.writeable:
-        return values.reshape(-1)  # what np.require returns for it (the array itself), without its dozen checks
+    if type(values) is np.ndarray and values.dtype == dtype:
+        flags = values.flags  # once: each access builds a flags object
+        if flags.c_contiguous and flags.writeable:
+            return values.reshape(-1)  # what np.require returns for it (the array itself), without its dozen checks
     return np.require(values, dtype, ("C", "W")).reshape(-1)
 
 

@@ -150,25 +150,28 @@ def run_law(positions, velocities, nominal_accelerations, *, d_min, a_max, dt, t
         non_cooperative: :func:`robust_law`'s option (exact states only: not with ``owners``).
         ground: :func:`robust_law`'s option; each receiver row's own vehicle keeps it (its own state is exact).
     """
-    options = RobustOptions(turn=turn, keep_moving=keep_moving, creep_speed=creep_speed, recover_speed=recover_speed,
-                            separate=separate, separate_moving=separate_moving, engine=engine, certificate=certificate,
-                            ground=ground, v_max_z=v_max_z)
     shape = positions.shape
     dim = shape[-1] if positions.ndim >= 2 else 0
     if dim not in (2, 3) or velocities.shape != shape or nominal_accelerations.shape != shape:
         raise ValueError(f"robust law: positions, velocities and nominal_accelerations must have one shape (..., N, D) "
                          f"with D = 2 or 3, got {shape}, {np.shape(velocities)}, {np.shape(nominal_accelerations)}")
+    if (dim == 2 and engine == "compiled" and certificate == "timed" and ground is None and v_max_z is None
+            and v_max is None and non_cooperative is None and owners is None and blur is None and rho_speed is None
+            and radii is None and shape[-2] >= 2):
+        # The default law's common case under the timed certificate (exact states, no speed limit, no
+        # non-cooperative vehicles) as one compiled call: the same steps as below, bit for bit (RobustOptions and
+        # the checks below cannot refuse these options; they are not built, which the call's time shows).
+        return _planar_timed(positions, velocities, nominal_accelerations, a_max, turn, keep_moving, creep_speed,
+                             recover_speed, separate, separate_moving, d_min, dt)
+    options = RobustOptions(turn=turn, keep_moving=keep_moving, creep_speed=creep_speed, recover_speed=recover_speed,
+                            separate=separate, separate_moving=separate_moving, engine=engine, certificate=certificate,
+                            ground=ground, v_max_z=v_max_z)
     if (dim == 2 and options.engine == "compiled" and options.certificate == "stopping" and options.ground is None
             and options.v_max_z is None and v_max is None and non_cooperative is None and owners is None and blur is None and rho_speed is None
             and shape[-2] >= 2):
         # The default law's common case (exact states, no speed limit, no non-cooperative vehicles) as one compiled
         # call: the same steps as below, bit for bit (the checks below cannot refuse these options).
         return _planar_stopping(positions, velocities, nominal_accelerations, a_max, options, d_min, dt)
-    if (dim == 2 and options.engine == "compiled" and options.certificate == "timed" and options.ground is None
-            and options.v_max_z is None and v_max is None and non_cooperative is None and owners is None
-            and blur is None and rho_speed is None and radii is None and shape[-2] >= 2):
-        # The same case under the timed certificate, as one compiled call too (the checks below cannot refuse it).
-        return _planar_timed(positions, velocities, nominal_accelerations, a_max, options, d_min, dt)
     check_positions(positions)
     v_max = flat_limit(v_max, shape[:-1])
     free = flat_mask(non_cooperative, shape[:-1])  # non-cooperative vehicles, or None
@@ -230,8 +233,8 @@ def _planar_stopping(positions, velocities, nominal_accelerations, a_max, option
                         steer.view(float).reshape(shape), regions, engaged=active.reshape(vehicles))
 
 
-def _planar_timed(positions, velocities, nominal_accelerations, a_max, options: RobustOptions, d_min, dt
-                  ) -> ShieldResult:
+def _planar_timed(positions, velocities, nominal_accelerations, a_max, turn, keep_moving, creep_speed, recover_speed,
+                  separate, separate_moving, d_min, dt) -> ShieldResult:
     """:func:`run_law` for the timed certificate on the compiled engine in the plane, on exact states without
     ``v_max`` and non-cooperative vehicles (``positions`` ``(..., N, 2)``, N >= 2), as :func:`_planar_stopping` is for
     the stopping one: :func:`shield.robust.compiled.planar_timed_law` does the positions' check, the projection, the
@@ -242,9 +245,9 @@ def _planar_timed(positions, velocities, nominal_accelerations, a_max, options: 
     a_max = (a_max if a_max.shape == vehicles else np.broadcast_to(a_max, vehicles)).reshape(-1)
     worst, result, steer, changed, threats = compiled.planar_timed_law(
         positions.reshape(-1, 2), velocities.reshape(-1, 2), nominal_accelerations.reshape(-1, 2), a_max, shape[-2],
-        d_min=d_min, dt=dt, turn=options.turn, keep_moving=options.keep_moving, creep_speed=options.creep_speed,
-        recover_speed=options.recover_speed, fan=FAN, slack=SLACK, separate=options.separate,
-        separate_moving=options.separate_moving, max_steps=MAX_BRAKING_STEPS, position_range=POSITION_RANGE)
+        d_min=d_min, dt=dt, turn=turn, keep_moving=keep_moving, creep_speed=creep_speed, recover_speed=recover_speed,
+        fan=FAN, slack=SLACK, separate=separate, separate_moving=separate_moving, max_steps=MAX_BRAKING_STEPS,
+        position_range=POSITION_RANGE)
     if not worst <= POSITION_RANGE:
         check_positions(positions)  # raises, naming the positions (the rule computed nothing)
         raise AssertionError("check_positions accepted positions beyond POSITION_RANGE")  # pragma: no cover
