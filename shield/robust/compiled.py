@@ -678,16 +678,28 @@ def right_of_way_turn(turn: float) -> complex:
     return complex(np.exp(-1j * float(turn)))
 
 
-def tube_kernel(t, speed, a_max, dt, r_p, r_v):  # pragma: no cover - compiled
-    """The timed certificate's tube radius ``r(t)``, m (:func:`shield.robust.timed.tube_radius`); 0 plus the believed
-    state's radii for ``a_max = 0``, a vehicle no input moves (a non-cooperative one: its braking is its coasting)."""
+def tube_horizon_kernel(speed, a_max, dt, r_v):  # pragma: no cover - compiled
+    """When the timed certificate's tube stops growing, s (:func:`tube_kernel`): 1e300 for ``a_max = 0``."""
     # a_max = 0: no horizon (1e300 s stands for it; the division, not taken, would still run ahead of the branch in
     # the ufunc and raise numpy's floating-point flags: its divisor is kept above 0, a_max itself for any a_max > 0).
-    horizon = (speed + r_v + a_max * dt) / max(a_max, 1e-300) + dt if a_max > 0.0 else 1e300
+    return (speed + r_v + a_max * dt) / max(a_max, 1e-300) + dt if a_max > 0.0 else 1e300
+
+
+def tube_at_kernel(t, horizon, a_max, dt, r_p, r_v):  # pragma: no cover - compiled
+    """:func:`tube_kernel` at ``t`` (s) given its horizon (:func:`tube_horizon_kernel`), m: the loops over braking
+    steps take the horizon, a division, once per pair."""
     reach_t = min(t, horizon)
     return a_max * (0.5 * dt * dt) + a_max * dt * reach_t + (r_p + r_v * dt + r_v * reach_t)
 
 
+def tube_kernel(t, speed, a_max, dt, r_p, r_v):  # pragma: no cover - compiled
+    """The timed certificate's tube radius ``r(t)``, m (:func:`shield.robust.timed.tube_radius`); 0 plus the believed
+    state's radii for ``a_max = 0``, a vehicle no input moves (a non-cooperative one: its braking is its coasting)."""
+    return tube_at_kernel(t, tube_horizon_kernel(speed, a_max, dt, r_v), a_max, dt, r_p, r_v)
+
+
+tube_horizon_kernel = _jit(tube_horizon_kernel)
+tube_at_kernel = _jit(tube_at_kernel)
 tube_kernel = _jit(tube_kernel)
 
 
@@ -808,6 +820,7 @@ def timed_pass_from(p_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps
         # midpoints' bound first (segments_apart_kernel: no division, a third of the segment passes here).
         return True
     skip = 0  # steps ahead whose chords are known to pass
+    horizon_j = tube_horizon_kernel(speed_j, a_j, dt, rv_j)
     for k in range(1, steps + 1):
         next_i, next_j = braking_speed_kernel(speed_i, step_i, k), braking_speed_kernel(speed_j, step_j, k)
         travel_i += braking_advance_kernel(sigma_i, next_i, dt)
@@ -820,7 +833,7 @@ def timed_pass_from(p_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps
         if skip == 1:  # the last known step: its chord passes, its end starts the next chord
             skip = 0
         elif origin_segment_distance(previous, relative) < timed_braking_clearance_kernel(
-                d_min + slack, a_i, a_j, dt, tube_kernel(k * dt, speed_j, a_j, dt, rp_j, rv_j)):
+                d_min + slack, a_i, a_j, dt, tube_at_kernel(k * dt, horizon_j, a_j, dt, rp_j, rv_j)):
             return False
         if coasts:
             if sigma_i == 0.0:  # i at rest from here on: what is left is j's ray against i's rest (below)
@@ -1033,6 +1046,7 @@ def timed_probe_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slac
     travel_i = travel_j = 0.0
     sigma_i, sigma_j = speed_i, speed_j
     worst, worst_margin = 0, np.inf
+    horizon_i, horizon_j = tube_horizon_kernel(speed_i, a_i, dt, 0.0), tube_horizon_kernel(speed_j, a_j, dt, rv_j)
     for k in range(1, steps + 1):
         next_i, next_j = braking_speed_kernel(speed_i, a_i * dt, k), braking_speed_kernel(speed_j, a_j * dt, k)
         travel_i += braking_advance_kernel(sigma_i, next_i, dt)
@@ -1040,8 +1054,8 @@ def timed_probe_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slac
         sigma_i, sigma_j = next_i, next_j
         relative = (start_j + line_j * travel_j) - (start_i + line_i * travel_i)
         margin = origin_segment_distance(previous, relative) - timed_braking_clearance_kernel(
-            d_min + slack, a_i, a_j, dt, tube_kernel(k * dt, speed_j, a_j, dt, rp_j, rv_j))
-        if margin + tube_kernel(k * dt, speed_i, a_i, dt, 0.0, 0.0) < 0.0:
+            d_min + slack, a_i, a_j, dt, tube_at_kernel(k * dt, horizon_j, a_j, dt, rp_j, rv_j))
+        if margin + tube_at_kernel(k * dt, horizon_i, a_i, dt, 0.0, 0.0) < 0.0:
             return -1
         if margin < worst_margin:
             worst, worst_margin = k, margin
