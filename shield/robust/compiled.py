@@ -1246,32 +1246,46 @@ def _timed_screen(vehicles, first, dst, rows, separating, position, velocity, a_
 _timed_screen = _jit(_timed_screen)
 
 
-def _timed_pick(vehicles, candidates, cost, first, dst, rows, accepted, separating, position, velocity, a_max, r_p,
-                r_v, dt, d_min, slack, steps, n, certain, probes, parts, blocked):  # pragma: no cover - compiled
-    # The choice's second stage (_timed_choose), on _timed_screen's answers: for each vehicle that is not blocked, its
-    # candidates in the order of their cost (ties by column), the first that passes against every neighbour, then of
-    # those tied with it the one preferred_kernel prefers that passes too; -1 for the others. A blocked vehicle's
-    # candidates are not read (_timed_rule does not draw them).
-    choice = np.full(vehicles.size, -1, dtype=np.int64)
+def _timed_doom(vehicles, candidates, first, dst, rows, separating, position, velocity, a_max, dt, steps, certain,
+                probes, parts, blocked, doomed):  # pragma: no cover - compiled
+    # The choice's rough stage (_timed_choose), on _timed_screen's answers: doomed[v, c] where timed_pass_row's rough
+    # stage fails candidate c of vehicle vehicles[v] against some probed pair (rough_probe_row, vector code over the
+    # vehicle's candidates); a candidate that separates from that pair's neighbour passes it all the same. A doomed
+    # candidate fails its test; for the others the exact stage alone gives timed_pass_row's answer (_timed_pick).
+    # Blocked vehicles are skipped (their candidates are not drawn).
     parting = separating.shape[0] > 0
-    columns = cost.shape[1]
-    order, spare, bounds = (np.empty(columns, dtype=np.int64), np.empty(columns, dtype=np.int64),
-                            np.empty(columns + 1, dtype=np.int64))
-    doomed = np.zeros(columns, dtype=np.bool_)  # the candidates that some pair's rough stage fails
+    columns = doomed.shape[1]
     fails = np.zeros(columns, dtype=np.bool_)
     for v in range(vehicles.size):
         if blocked[v]:
             continue
         i = vehicles[v]
-        # timed_pass_row's rough stage for every candidate and probed pair at once (rough_probe_row, vector code):
-        # a candidate it fails against some pair fails (a separating one passes that pair all the same); for the
-        # others the exact stage alone gives timed_pass_row's answer.
-        doomed[:] = False
         for q in range(first[v], first[v + 1]):
             if rows[q] < 0 and not certain[q] and 0 < probes[q] <= steps and a_max[dst[q]] > 0.0 and a_max[i] > 0.0:
                 rough_probe_row(position[i], velocity[i], a_max[i], candidates[v], dt, probes[q], parts[q], fails)
                 for c in range(columns):
-                    doomed[c] |= fails[c] and not (parting and separating[q, c])
+                    doomed[v, c] |= fails[c] and not (parting and separating[q, c])
+
+
+_timed_doom = _jit(_timed_doom)
+
+
+def _timed_pick(vehicles, candidates, cost, first, dst, rows, accepted, separating, position, velocity, a_max, r_p,
+                r_v, dt, d_min, slack, steps, n, certain, probes, parts, blocked, doomed):  # pragma: no cover - compiled
+    # The choice's last stage (_timed_choose), on the screen's and the rough stage's answers: for each vehicle that is
+    # not blocked, its candidates in the order of their cost (ties by column), the first that passes against every
+    # neighbour, then of those tied with it the one preferred_kernel prefers that passes too; -1 for the others. A
+    # doomed candidate fails (_timed_doom), so its cost is not read (_timed_rule does not take it: inf); a blocked
+    # vehicle's candidates are not read at all (_timed_rule does not draw them).
+    choice = np.full(vehicles.size, -1, dtype=np.int64)
+    parting = separating.shape[0] > 0
+    columns = cost.shape[1]
+    order, spare, bounds = (np.empty(columns, dtype=np.int64), np.empty(columns, dtype=np.int64),
+                            np.empty(columns + 1, dtype=np.int64))
+    for v in range(vehicles.size):
+        if blocked[v]:
+            continue
+        i = vehicles[v]
         failed = first[v]  # the neighbour that failed the last candidate is tried first (the answer is the same)
         chosen, best = -1, 0.0
         stable_order_kernel(cost[v], order, spare, bounds)  # the columns by cost, ties by column
@@ -1280,7 +1294,7 @@ def _timed_pick(vehicles, candidates, cost, first, dst, rows, accepted, separati
                 break
             if chosen >= 0 and not preferred_kernel(c, chosen, i % n):
                 continue
-            if doomed[c]:  # it fails
+            if doomed[v, c]:  # it fails
                 continue
             passed = True
             for rank in range(first[v], first[v + 1]):
@@ -1320,16 +1334,20 @@ def _timed_choose(vehicles, candidates, cost, first, dst, rows, accepted, separa
     # a candidate separates its vehicle (at rest) from the pair's neighbour it passes against it (shield.robust.timed,
     # "Separating from rest", "Separating while moving"); (0, C) without them. Points complex (the plane); in space the
     # same source runs over the D twins of the test and the probe, as _timed_choose_d (_over_kernels, below).
-    # Two stages: _timed_screen (the broad phase, the probes, the blocked vehicles), then _timed_pick (the candidates);
-    # _timed_rule calls them apart, to draw no candidates for a blocked vehicle.
+    # Three stages: _timed_screen (the broad phase, the probes, the blocked vehicles), _timed_doom (the rough stage of
+    # every candidate's tests), then _timed_pick (the candidates' exact tests, in the order of their cost);
+    # _timed_rule calls them apart, to draw no candidates for a blocked vehicle and to cost no doomed candidate.
     certain = np.zeros(dst.size, dtype=np.bool_)
     probes = np.zeros(dst.size, dtype=np.int64)
     parts = np.empty((dst.size, NEIGHBOUR_PARTS))  # what the tests of a pair share (timed_neighbour_row)
     blocked = np.zeros(vehicles.size, dtype=np.bool_)
+    doomed = np.zeros((vehicles.size, cost.shape[1]), dtype=np.bool_)
     _timed_screen(vehicles, first, dst, rows, separating, position, velocity, a_max, r_p, r_v, dt, d_min, slack, steps,
                   certain, probes, parts, blocked)
+    _timed_doom(vehicles, candidates, first, dst, rows, separating, position, velocity, a_max, dt, steps, certain,
+                probes, parts, blocked, doomed)
     return _timed_pick(vehicles, candidates, cost, first, dst, rows, accepted, separating, position, velocity, a_max,
-                       r_p, r_v, dt, d_min, slack, steps, n, certain, probes, parts, blocked)
+                       r_p, r_v, dt, d_min, slack, steps, n, certain, probes, parts, blocked, doomed)
 
 
 _timed_choose = _jit(_timed_choose)
@@ -1561,6 +1579,8 @@ def _timed_rule(position, velocity, steer, a_max, v_max, free, n, d_min, dt, sla
     candidates = np.empty((size, columns), dtype=np.complex128)
     cost = np.empty((size, columns))
     brake = np.empty(size, dtype=np.complex128)
+    aims = np.empty(size, dtype=np.complex128)
+    rescuings = np.zeros(size, dtype=np.bool_)
     for v in range(size):
         i = vehicles[v]
         a = a_max[i]
@@ -1570,14 +1590,10 @@ def _timed_rule(position, velocity, steer, a_max, v_max, free, n, d_min, dt, sla
             continue
         heading = _aim_heading(i, base, a, velocity, position, dst, mine, first[v], first[v + 1])
         rescuing, push = _escape_push(i, position, dst, mine, recovering, first[v], first[v + 1])
-        aim = base if rescuing else scaled_kernel(a, heading, rotation)  # a recovering vehicle: least change
-        _candidate_row(base, a, velocity[i], v_max[i], heading, aim, fan, brake[v], rescuing, push, columns, dt,
-                       candidates[v], cost[v])
-        if keep_moving:
-            cost[v, coast] += 2.0 * a
-            cost[v, coast + 1] += 2.0 * a
-            if rescue and not rescuing:
-                cost[v, coast + 2] += 2.0 * a  # the repeated braking column
+        aims[v] = base if rescuing else scaled_kernel(a, heading, rotation)  # a recovering vehicle: least change
+        rescuings[v] = rescuing
+        _candidate_inputs(base, a, velocity[i], v_max[i], heading, aims[v], fan, brake[v], rescuing, push, columns, dt,
+                          candidates[v])
     # Recovery's answers and, with separate or separate_moving, the separation table.
     accepted = np.empty((recovered, columns), dtype=np.bool_)
     stop_end = np.empty(m if separating else 0, dtype=np.complex128)
@@ -1605,8 +1621,24 @@ def _timed_rule(position, velocity, steer, a_max, v_max, free, n, d_min, dt, sla
     if separating:
         _timed_screen(vehicles, first, others, rows, parted, position, velocity, authority, exact, exact, dt, d_min,
                       slack, steps, certain, probes, parts, blocked)
+    doomed = np.zeros((size, columns), dtype=np.bool_)
+    _timed_doom(vehicles, candidates, first, others, rows, parted, position, velocity, authority, dt, steps, certain,
+                probes, parts, blocked, doomed)
+    # The costs (candidate_table's, with keep_moving's surcharge), of the candidates that are not doomed only: a doomed
+    # one fails, so where it stands in the order does not change the choice (inf: last, never taken; _timed_pick).
+    for v in range(size):
+        if blocked[v]:
+            continue
+        a = a_max[vehicles[v]]
+        for c in range(columns):
+            cost[v, c] = np.inf if doomed[v, c] else cost_kernel(candidates[v, c], aims[v])
+        if keep_moving:
+            cost[v, coast] += 2.0 * a
+            cost[v, coast + 1] += 2.0 * a
+            if rescue and not rescuings[v]:
+                cost[v, coast + 2] += 2.0 * a  # the repeated braking column
     choice = _timed_pick(vehicles, candidates, cost, first, others, rows, accepted, parted, position, velocity,
-                         authority, exact, exact, dt, d_min, slack, steps, n, certain, probes, parts, blocked)
+                         authority, exact, exact, dt, d_min, slack, steps, n, certain, probes, parts, blocked, doomed)
     for v in range(size):
         result[vehicles[v]] = candidates[v, choice[v]] if choice[v] >= 0 else brake[v]
     changed = np.empty(m, dtype=np.bool_)
@@ -1932,6 +1964,14 @@ def _candidate_row(base, a, velocity, v_max, heading, aim, fan, brake, rescuing,
     # column (the full-authority escape along `push` where the vehicle is `rescuing` and push is not 0, else
     # braking); each input as limited_kernel lets the vehicle fly it (v_max < 0: no limit), each cost |input - aim|
     # (keep_moving's surcharge is the caller's). Both certificates' planar loops (_law, _timed_rule).
+    _candidate_inputs(base, a, velocity, v_max, heading, aim, fan, brake, rescuing, push, width, dt, candidates)
+    for c in range(width):
+        cost[c] = cost_kernel(candidates[c], aim)
+
+
+def _candidate_inputs(base, a, velocity, v_max, heading, aim, fan, brake, rescuing, push, width, dt,
+                      candidates):  # pragma: no cover - compiled
+    # _candidate_row's inputs without their costs (the timed rule costs only the candidates its rough stage leaves).
     fans = fan.size
     candidates[0] = aim
     for c in range(fans):
@@ -1944,10 +1984,9 @@ def _candidate_row(base, a, velocity, v_max, heading, aim, fan, brake, rescuing,
         candidates[4 + fans] = scaled_kernel(a, unit_kernel(push, 1e-300), 1.0 + 0j) if escapes else brake
     for c in range(width):
         candidates[c] = limited_kernel(velocity, candidates[c], v_max, a, dt)
-        cost[c] = cost_kernel(candidates[c], aim)
 
 
-for _name in ("_aim_heading", "_escape_push", "_candidate_row"):
+for _name in ("_aim_heading", "_escape_push", "_candidate_inputs", "_candidate_row"):
     globals()[_name] = _jit(globals()[_name])
 
 
@@ -3084,9 +3123,10 @@ timed_pass_row_d = _jit(timed_pass_row_d)
 rough_probe_row_d = _jit(rough_probe_row_d)
 _timed_screen_d = _over_kernels(_timed_screen, timed_neighbour_row=timed_neighbour_row_d,
                                 timed_probe_kernel=timed_probe_d_kernel, timed_certain_kernel=timed_certain_d_kernel)
-_timed_pick_d = _over_kernels(_timed_pick, timed_pass_row_exact=timed_pass_row_d, rough_probe_row=rough_probe_row_d)
-_timed_choose_d = _over_kernels(_timed_choose, _timed_screen=_timed_screen_d, _timed_pick=_timed_pick_d,
-                                NEIGHBOUR_PARTS=0)
+_timed_doom_d = _over_kernels(_timed_doom, rough_probe_row=rough_probe_row_d)
+_timed_pick_d = _over_kernels(_timed_pick, timed_pass_row_exact=timed_pass_row_d)
+_timed_choose_d = _over_kernels(_timed_choose, _timed_screen=_timed_screen_d, _timed_doom=_timed_doom_d,
+                                _timed_pick=_timed_pick_d, NEIGHBOUR_PARTS=0)
 
 
 def _law_d(position, velocity, steer, a_max, v_max, n, d_min, dt, aim, keep_moving, creep_speed,
