@@ -41,7 +41,8 @@ code's bits (tested on a small scene). Complex division by a real is written par
 Where the two still differ, in cost only: a vehicle's candidates are tried in the order of their cost (ties by
 column) until the first certified one and those tied with it are known, not all of them; and a candidate's test
 stops at its first failing pair. Under the timed certificate the compiled choice also skips the pairs that
-:func:`timed_certain_kernel` shows every input to pass (a broad phase, its bound in its docstring), and the front
+:func:`timed_certain_kernel` shows every input to pass (a broad phase, its bound in its docstring), fails the
+candidates whose rough check fails (:func:`rough_probe_row`, vector code) before any exact test, and the front
 computes each vehicle's parts of the test once (:func:`timed_input_kernel`, :func:`timed_neighbour_kernel`).
 
 The time-aware certificate (:mod:`shield.robust.timed`) has its own compiled form here too,

@@ -357,7 +357,10 @@ primitives in the same order as :func:`shield.robust.primitives.candidate_table`
 compiled choice also skips the probe and the tests of a pair that the broad phase
 (:func:`shield.robust.compiled.timed_certain_kernel`) shows every input to pass, and the test and the probe stop as
 soon as their answer is decided (:data:`shield.robust.compiled.CERTAIN_MARGIN`); neither changes an answer
-(tests/test_timed_broad_phase.py, since 2026-12-24). So the two engines give bit-identical outputs
+(tests/test_timed_broad_phase.py, since 2026-12-24). In the plane it also fails, before any exact test, the
+candidates that a rough check of the probe's chord and the disk fails (:func:`shield.robust.compiled.rough_probe_row`,
+vector code, since 2026-12-25), and its common case neither draws the candidates of a vehicle that a probe shows
+blocked nor costs those that the rough check fails; these change no answer either. So the two engines give bit-identical outputs
 (tests/test_robust_compiled.py: whole episodes, and the compiled rule against the numpy steps on fuzzed states), and
 ``NUMBA_DISABLE_JIT=1`` runs the same source as plain Python.
 
