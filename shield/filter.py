@@ -114,9 +114,9 @@ def _accepted_arrays(positions, velocities, nominal_accelerations, a_max):
     if "numba" not in sys.modules:
         return None
     for array in (positions, velocities, nominal_accelerations, a_max):
-        # numpy's own float64 descriptor (an equal one of another identity takes the checks below); flags once, since
-        # each access builds a flags object
-        if type(array) is not np.ndarray or array.dtype is not _FLOAT64:
+        # float64 in native byte order: numpy's own descriptor, or an equal one of another identity (an unpickled
+        # array's); flags once, since each access builds a flags object
+        if type(array) is not np.ndarray or (array.dtype is not _FLOAT64 and array.dtype != _FLOAT64):
             return None
         flags = array.flags
         if not (flags.c_contiguous and flags.writeable):

@@ -109,3 +109,21 @@ def test_the_compiled_bounds_pass_accepts_and_refuses_as_the_checks_do(dim):
             assert _outcome(*arrays) == _outcome(*frozen), (which, bad)
             cases += 1
     assert cases == 32
+
+
+def test_unpickled_arrays_are_checked_and_filtered_as_the_originals():
+    # an unpickled float64 array carries a dtype equal to numpy's own but of another identity: the fast check takes it
+    # (same answers), and a bad value in it is still refused by name
+    import pickle
+
+    p, v, a = _scene(n=8, seed=3)
+    copies = pickle.loads(pickle.dumps((p, v, a)))
+    assert copies[0].dtype == p.dtype  # of another identity here (numpy 2.4)
+    for engine in ("numpy", "compiled"):
+        kw = dict(d_min=2.0, a_max=1.7, dt=0.05, engine=engine)
+        ours, theirs = filter_accelerations(p, v, a, **kw), filter_accelerations(*copies, **kw)
+        assert np.array_equal(ours.accelerations, theirs.accelerations)
+        bad = copies[1].copy()
+        bad[2, 1] = np.nan
+        with pytest.raises(ValueError, match="velocities"):
+            filter_accelerations(copies[0], bad, copies[2], **kw)
