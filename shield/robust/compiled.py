@@ -202,10 +202,10 @@ sweep_pairs_kernel = _jit(sweep_pairs_kernel)
 def bucketed_order_kernel(key, bucket, buckets):  # pragma: no cover - compiled
     """``np.argsort(key, kind="mergesort")`` (int64) for float keys that rise with their int ``bucket`` (every key of a
     bucket below every key of the next; ``0 <= bucket < buckets``): a counting sort by bucket, then an insertion sort
-    by key within each (a strip of the candidate search holds a few dozen vehicles: about 2 us for 200 keys here,
-    against 10 us for numba's merge sort). The result is checked to rise, strictly from one bucket to the next, so that
-    equal keys share a bucket and keep their index order: it is the stable order. Where the check fails, or a bucket
-    holds too many keys for an insertion sort, the merge sort answers."""
+    by key within each (a strip of the candidate search holds a few dozen vehicles; at N = 200 the search took about
+    2 us less than with numba's merge sort, of some 18 us). The result is checked to rise, strictly from one bucket to
+    the next, so that equal keys share a bucket and keep their index order: it is the stable order. Where the check
+    fails, or a bucket holds too many keys for an insertion sort, the merge sort answers."""
     size = key.size
     order = np.empty(size, dtype=np.int64)
     if buckets > 4 * size + 16:
@@ -818,7 +818,8 @@ def timed_pass_from(p_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps
         # exceeds the stopping length), and so is every chord between two of them (that set is convex): two braking
         # segments `clear` apart (and CERTAIN_MARGIN more for rounding) pass every check below (time-agnostic; the
         # loop would find the same answer, only later). After the probe's chord, which fails more often. The
-        # midpoints' bound first (segments_apart_kernel: no division, a third of the segment passes here).
+        # midpoints' bound first (segments_apart_kernel: no division; in the front it answers about three quarters of
+        # the pairs that pass here, on the bench's states).
         return True
     skip = 0  # steps ahead whose chords are known to pass
     horizon_j = tube_horizon_kernel(speed_j, a_j, dt, rv_j)
