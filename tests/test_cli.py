@@ -411,6 +411,43 @@ def test_signal_guard_defers_and_restores(monkeypatch):
     assert cli.exit_code(signal.SIGINT) == 130
 
 
+def test_a_signal_while_compiled_code_runs_stops_as_the_interrupt_not_a_system_error():
+    """A signal that arrives inside a compiled function is handled at the first Python line, which is numba's
+    call back into Python while it boxes the returned arrays; raised there, the interrupt came out of the
+    function as a SystemError (a pooled training then died without its checkpoint). The guard acts on it at
+    the first call outside the callback instead."""
+    import ctypes
+    import signal
+    import sys
+
+    import numba
+    import numpy as np
+
+    send = ctypes.CDLL(None)["raise"]  # C's raise(): the signal arrives while the compiled code runs
+    send.argtypes, send.restype = [ctypes.c_int], ctypes.c_int
+
+    @numba.njit
+    def two_arrays(n, signum):
+        if signum:
+            send(signum)
+        return np.zeros(n), np.ones(n)
+
+    two_arrays(1, 0)  # compiled before the guard
+    after = []
+    with pytest.raises(cli.Interrupted) as caught:
+        with cli.SignalGuard("test"):
+            two_arrays(3, int(signal.SIGTERM))
+            after.append(1)
+    assert caught.value.signum == signal.SIGTERM and not isinstance(caught.value.__context__, SystemError)
+    assert after == [] and sys.getprofile() is None
+    with cli.SignalGuard("test") as guard:  # while saving: held back, then raised after the save
+        with pytest.raises(cli.Interrupted):
+            with guard.deferring():
+                zeros, ones = two_arrays(2, int(signal.SIGINT))
+                after.append(float(ones.sum()))
+    assert after == [2.0] and sys.getprofile() is None
+
+
 def test_a_signal_whose_exception_python_dropped_still_stops_the_next_write(tmp_path, monkeypatch):
     """A SIGTERM whose handler runs inside a weakref callback: Python drops the Interrupted ("Exception
     ignored in ..."), so the guard raises it again at the next atomic write, which writes nothing."""

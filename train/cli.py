@@ -906,6 +906,23 @@ def signal_name(signum: int) -> str:
 _ACTIVE_GUARDS: list["SignalGuard"] = []
 
 
+def _inside_numba_callback(frame) -> bool:
+    """Whether ``frame`` runs inside numba's call from compiled code back into Python.
+
+    Compiled code calls ``numba.core.serialize`` for a Python object it needs (the array class when it
+    returns arrays, an exception to raise). A signal that arrives while compiled code runs is handled at
+    the first Python line, which is there; an exception raised there comes out of the compiled function
+    as a ``SystemError`` ("returned a result with an exception set"), not as the interrupt.
+    """
+    module = sys.modules.get("numba.core.serialize")
+    callback = getattr(module, "__file__", None)
+    while callback is not None and frame is not None:
+        if frame.f_code.co_filename == callback:
+            return True
+        frame = frame.f_back
+    return False
+
+
 def check_interrupted() -> None:
     """:meth:`SignalGuard.check` of every active guard: ``Interrupted`` if a signal was raised and its exception lost."""
     for guard in reversed(_ACTIVE_GUARDS):
@@ -920,6 +937,11 @@ class SignalGuard:
     when the save has finished. After :meth:`stop` (the work was interrupted and what it
     did is being saved), every further signal is ignored, with a note on stderr. Outside
     the main thread, where Python cannot set handlers, the guard does nothing.
+
+    A signal that arrives while compiled (numba) code runs is raised at the first Python call
+    after numba's callback into Python (:func:`_inside_numba_callback`), through a profile hook
+    (not when another profiler is set); one still waiting when the block ends goes to the
+    handler outside it.
     """
 
     def __init__(self, name: str):
@@ -928,11 +950,30 @@ class SignalGuard:
         self._mode = "raise"  # "raise" | "defer" | "ignore"
         self._pending: int | None = None
         self._raised: int | None = None  # the signal raised as Interrupted, in case Python dropped it (check)
+        self._waiting: int | None = None  # a signal received inside numba's callback, acted on once out of it
         self._unraisable_hook = None
         self._previous: dict[int, Any] = {}
 
     def _handler(self, signum, frame):
         self.received.append(int(signum))
+        if self._mode == "raise" and _inside_numba_callback(frame) and sys.getprofile() in (None, self._after_callback):
+            # Not here (it would come out as a SystemError): at the first call or return outside the callback.
+            if self._waiting is None:
+                self._waiting = int(signum)
+                sys.setprofile(self._after_callback)
+            return
+        self._act(int(signum))
+
+    def _after_callback(self, frame, event, arg) -> None:
+        """Profile hook while a signal waits for numba's callback to end: acts on it at the first event outside."""
+        if _inside_numba_callback(frame):
+            return
+        sys.setprofile(None)
+        signum, self._waiting = self._waiting, None
+        if signum is not None:
+            self._act(signum)
+
+    def _act(self, signum: int) -> None:
         if self._mode == "raise":
             self._raised = int(signum)
             raise Interrupted(signum)
@@ -959,6 +1000,9 @@ class SignalGuard:
             self._unraisable_hook(unraisable)
 
     def __exit__(self, *exc) -> None:
+        waiting, self._waiting = self._waiting, None
+        if waiting is not None and sys.getprofile() == self._after_callback:
+            sys.setprofile(None)
         for s, old in self._previous.items():
             signal.signal(s, old)
         self._previous = {}
@@ -966,6 +1010,8 @@ class SignalGuard:
             _ACTIVE_GUARDS.remove(self)
         if getattr(self, "_unraisable_hook", None) is not None:
             sys.unraisablehook, self._unraisable_hook = self._unraisable_hook, None
+        if waiting is not None:  # the block ended before the signal could act: it goes to the handler outside
+            signal.raise_signal(waiting)
 
     def check(self) -> None:
         """Raise :class:`Interrupted` again for a signal whose exception was lost.
