@@ -1,5 +1,7 @@
-"""Suite-wide settings: reproducible fuzzing and a memory ceiling.
+"""Suite-wide settings: numpy's vector code at the golden digests' level, reproducible fuzzing and a memory ceiling.
 
+* numpy's dispatch is capped at AVX2 before anything imports numpy (:mod:`tests.numerics`): on a CPU with AVX-512
+  numpy's transcendental functions round otherwise, and the golden digests are made at AVX2.
 * Hypothesis runs **derandomized** by default (examples are a function of the test), so
   the suite CI runs is the suite that ran here. ``pytest --hypothesis-profile=fuzz``
   draws fresh random examples on every run, for a fuzzing campaign.
@@ -17,8 +19,12 @@ import resource
 import subprocess
 import sys
 
-import pytest
-from hypothesis import settings
+from tests.numerics import cap_numpy_dispatch
+
+cap_numpy_dispatch()  # first: before hypothesis, pytest's plugins or a test imports numpy
+
+import pytest  # noqa: E402
+from hypothesis import settings  # noqa: E402
 
 settings.register_profile("default", derandomize=True, database=None)
 settings.register_profile("fuzz", derandomize=False, max_examples=1000)

@@ -25,8 +25,10 @@ and says so in its commit. The sets:
 What is digested is what the code computes, never a wall-clock time or anything that
 depends on the thread count; numpy and numba give the same bits for the same inputs on the
 same build. A CPU with other vector instructions may round transcendental functions
-differently in numpy, so the file records where it was made (:func:`environment`), and a
-mismatch names both.
+differently in numpy: on x86-64 the digests are made and checked with numpy's vector code
+capped at AVX2 (:mod:`tests.numerics`; the suite's conftest and this command set it), so an
+AVX-512 machine gives the same digests. The file records where it was made
+(:func:`environment`), and a mismatch names both (another architecture, ARM, differs).
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ import hashlib
 import json
 import os
 import platform
+import subprocess
 import sys
 import tempfile
 import time
@@ -43,6 +46,8 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
+
+from tests import numerics
 
 PATH = Path(__file__).resolve().parent / "golden" / "episodes.json"
 COMMAND = "PYTHONPATH=. python -m tests.golden --update"
@@ -204,6 +209,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--set", dest="names", action="append", choices=sorted(_sets()),
                         help="only this set (repeatable; with --update the others are kept)")
     args = parser.parse_args(argv)
+    if os.environ.get(numerics.VARIABLE) is None and numerics.targets_above_avx2():
+        # numpy is imported already, above AVX2: again in a fresh interpreter with the cap (tests.numerics)
+        env = {**os.environ, numerics.VARIABLE: numerics.targets_above_avx2()}
+        return subprocess.run([sys.executable, "-m", "tests.golden", *(sys.argv[1:] if argv is None else argv)],
+                              env=env).returncode
     sets = compute(args.names, progress=True)
     if args.update:
         merged = {**(load()["sets"] if args.names and PATH.is_file() else {}), **sets}

@@ -159,6 +159,25 @@ def test_digests_are_deterministic_and_see_the_outputs():
     assert digest.hexdigest() != other.hexdigest()
 
 
+def test_numpy_runs_at_the_golden_digests_level():
+    """The suite's numpy has no vector target above AVX2 on (tests.numerics): the golden digests are made there,
+    and an AVX-512 machine rounds some transcendental functions otherwise. (On an AVX2 machine there is none to
+    turn off; the cap is then empty.)"""
+    import os
+    import platform
+
+    from tests import numerics
+
+    try:
+        from numpy._core._multiarray_umath import __cpu_dispatch__ as dispatch, __cpu_features__ as features
+    except ImportError:  # numpy 1.x
+        from numpy.core._multiarray_umath import __cpu_dispatch__ as dispatch, __cpu_features__ as features
+    above = [name for name in dispatch if name == "X86_V4" or name.startswith("AVX512")]
+    if platform.machine().lower() in ("x86_64", "amd64"):
+        assert [name for name in above if features.get(name)] == [], os.environ.get(numerics.VARIABLE)
+        assert numerics.targets_above_avx2() == os.environ.get(numerics.VARIABLE, "")  # what a fresh one would turn off
+
+
 def test_stepping_path_equals_the_golden_digests():
     """Every PettingZoo and batched case, bit for bit as committed in tests/golden/episodes.json."""
     from tests import golden
