@@ -20,6 +20,7 @@ import os
 import platform
 import subprocess
 import sys
+import warnings
 
 VARIABLE = "NPY_DISABLE_CPU_FEATURES"
 
@@ -46,14 +47,17 @@ def targets_above_avx2() -> str:
 
 def cap_numpy_dispatch() -> str | None:
     """Set ``NPY_DISABLE_CPU_FEATURES`` to this machine's targets above AVX2, for this process and its children;
-    the value set, or None where nothing was set (the variable is set already, another architecture, or no such
-    target). Raises RuntimeError if numpy was imported already (the cap would then hold only in children)."""
+    the value set, or None where nothing was set (the variable is set already, another architecture, no such
+    target, or numpy imported already: then the cap would hold only in child processes, so it is not set, with a
+    warning; the golden tests then fail and say where their file was made)."""
     if VARIABLE in os.environ or platform.machine().lower() not in ("x86_64", "amd64"):
         return None
     names = targets_above_avx2()
     if not names:
         return None
     if "numpy" in sys.modules:
-        raise RuntimeError("tests.numerics.cap_numpy_dispatch must run before numpy is imported")
+        warnings.warn(f"numpy was imported before tests.numerics could cap its vector code at AVX2 (this machine has "
+                      f"{names}): the golden digests will differ; run with {VARIABLE}='{names}'", stacklevel=2)
+        return None
     os.environ[VARIABLE] = names
     return names
