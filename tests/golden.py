@@ -209,9 +209,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--set", dest="names", action="append", choices=sorted(_sets()),
                         help="only this set (repeatable; with --update the others are kept)")
     args = parser.parse_args(argv)
-    if os.environ.get(numerics.VARIABLE) is None and numerics.targets_above_avx2():
-        # numpy is imported already, above AVX2: again in a fresh interpreter with the cap (tests.numerics)
-        env = {**os.environ, numerics.VARIABLE: numerics.targets_above_avx2()}
+    above = "" if numerics.VARIABLE in os.environ else numerics.targets_above_avx2()
+    if above:  # numpy is imported already, above AVX2: again in a fresh interpreter with the cap (tests.numerics)
+        env = {**os.environ, numerics.VARIABLE: above}
         return subprocess.run([sys.executable, "-m", "tests.golden", *(sys.argv[1:] if argv is None else argv)],
                               env=env).returncode
     sets = compute(args.names, progress=True)
