@@ -178,6 +178,25 @@ def test_numpy_runs_at_the_golden_digests_level():
         assert numerics.targets_above_avx2() == os.environ.get(numerics.VARIABLE, "")  # what a fresh one would turn off
 
 
+def test_the_golden_command_compares_under_the_cap_from_a_bare_environment():
+    """``python -m tests.golden`` run without the cap (as a developer runs it, not under pytest) caps numpy itself:
+    the ``episodes`` set, whose search, cbf and two-vehicle rows differ on an AVX-512 machine without it, compares
+    equal and exits 0."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from tests import numerics
+
+    root = Path(__file__).resolve().parents[1]
+    env = {key: value for key, value in os.environ.items() if key != numerics.VARIABLE}
+    done = subprocess.run([sys.executable, "-m", "tests.golden", "--set", "episodes"], cwd=root, capture_output=True,
+                          text=True, timeout=600, env={**env, "PYTHONPATH": str(root)})
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "18 digests equal" in done.stdout, done.stdout[-2000:]
+
+
 def test_stepping_path_equals_the_golden_digests():
     """Every PettingZoo and batched case, bit for bit as committed in tests/golden/episodes.json."""
     from tests import golden
