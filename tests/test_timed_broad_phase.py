@@ -8,6 +8,11 @@ choice's test from a pair's row (``timed_pass_row``), which rejects most candida
 answer as ``timed_pass_kernel`` for every probe.
 """
 
+import os
+import pickle
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -91,7 +96,24 @@ def test_a_non_cooperative_neighbour_is_never_certain():
                                                    D_MIN, SLACK) for q in range(50))
 
 
-def test_the_early_exits_give_the_answers_of_the_loops_without_them(monkeypatch):
+#: The plain-Python form of the timed test and probe with their early exits turned off (CERTAIN_MARGIN and BAND inf):
+#: run under NUMBA_DISABLE_JIT=1, where every kernel is a Python function reading the module's globals at each call.
+#: In a compiled process a kernel's py_func would call the compiled kernels below it, whose constants were fixed when
+#: they were compiled (timed_pass_kernel's py_func reaches the loop only through timed_pass_from), and the comparison
+#: could not fail.
+_WITHOUT_EARLY_EXITS = """
+import pickle, sys
+import numpy as np
+from shield.robust import compiled
+compiled.CERTAIN_MARGIN = compiled.BAND = compiled.BAND_FLOOR = np.inf
+passes, probes = pickle.load(open(sys.argv[1], "rb"))
+answers = ([bool(compiled.timed_pass_kernel(*case, np.int64(0))) for case in passes],
+           [int(compiled.timed_probe_kernel(*case)) for case in probes])
+pickle.dump(answers, open(sys.argv[1], "wb"))
+"""
+
+
+def test_the_early_exits_give_the_answers_of_the_loops_without_them(tmp_path):
     rng = np.random.default_rng(5)
     p_i, v_i, a_i, p_j, v_j, a_j, dt, steps = _pairs(rng, 120, spread=9.0)
     a_j[:10] = 0.0  # a few non-cooperative neighbours
@@ -100,10 +122,12 @@ def test_the_early_exits_give_the_answers_of_the_loops_without_them(monkeypatch)
     for q in range(p_i.size):
         for u in _complex(_inputs(rng, a_i[q], 2, count=40))[::5]:
             cases.append((p_i[q], v_i[q], a_i[q], p_j[q], v_j[q], a_j[q], 0.0, 0.0, u, dt[q], D_MIN, SLACK, steps[q]))
-    scalars = lambda values: [np.complex128(x) if np.iscomplexobj(x) else np.int64(x) if isinstance(x, np.integer)  # noqa: E731
-                              else np.float64(x) for x in values]
+    scalars = lambda values: tuple(np.complex128(x) if np.iscomplexobj(x) else np.int64(x)  # noqa: E731
+                                   if isinstance(x, (int, np.integer)) else np.float64(x) for x in values)
+    cases = [scalars(case) for case in cases]
+    probe_cases = [case[:8] + case[9:] for case in cases[::8]]
     fast_pass = [bool(compiled.timed_pass_kernel(*case, 0)) for case in cases]
-    fast_probe = [int(compiled.timed_probe_kernel(*case[:8], *case[9:])) for case in cases[::8]]
+    fast_probe = [int(compiled.timed_probe_kernel(*case)) for case in probe_cases]
     early = 0
     for case in cases:  # the segments' early pass fires on some of these
         p_i_, v_i_, a_i_, p_j_, v_j_, a_j_, _, _, u, dt_ = case[:10]
@@ -115,14 +139,46 @@ def test_the_early_exits_give_the_answers_of_the_loops_without_them(monkeypatch)
             start_i, start_i + w / max(abs(w), 1e-300) * stop_i, start_j,
             start_j + v_j_ / max(abs(v_j_), 1e-300) * stop_j) > D_MIN + 0.5
     assert early > 20
-    monkeypatch.setattr(compiled, "CERTAIN_MARGIN", np.inf)  # the plain-Python form, without the early exits
-    monkeypatch.setattr(compiled, "BAND", np.inf)  # and every modulus taken exactly
-    monkeypatch.setattr(compiled, "BAND_FLOOR", np.inf)
-    slow_pass = [bool(compiled.timed_pass_kernel.py_func(*scalars(case), np.int64(0))) for case in cases]
-    slow_probe = [int(compiled.timed_probe_kernel.py_func(*scalars(case[:8] + case[9:]))) for case in cases[::8]]
+    exchange = tmp_path / "cases.pickle"
+    exchange.write_bytes(pickle.dumps((cases, probe_cases)))
+    done = subprocess.run([sys.executable, "-c", _WITHOUT_EARLY_EXITS, str(exchange)], capture_output=True, text=True,
+                          timeout=600, env={**os.environ, "NUMBA_DISABLE_JIT": "1"})
+    assert done.returncode == 0, done.stderr[-2000:]
+    slow_pass, slow_probe = pickle.loads(exchange.read_bytes())
     assert fast_pass == slow_pass
     assert fast_probe == slow_probe
     assert 0 < sum(fast_pass) < len(fast_pass)
+    assert len(set(fast_probe)) > 5  # -1, and several steps
+
+
+def test_the_fronts_first_checks_answer_as_the_whole_test():
+    # timed_front_early_kernel: 0 only where timed_pass_kernel fails, 1 only where it passes, 2 where timed_pass_tail
+    # gives its answer, 3 for a neighbour without authority; each outcome met, near the origin and far from it
+    rng = np.random.default_rng(13)
+    outcomes = np.zeros(4, dtype=int)
+    for far in (0.0, 9e4 + 7e4j):
+        p_i, v_i, a_i, p_j, v_j, a_j, dt, steps = _pairs(rng, 3000, spread=12.0)
+        a_j[:200] = 0.0
+        p_i, v_i, p_j, v_j = map(_complex, (p_i, v_i, p_j, v_j))
+        p_i, p_j = p_i + far, p_j + far
+        for q in range(p_i.size):
+            u = _complex(_inputs(rng, a_i[q], 2, count=40))[rng.integers(0, 40)]
+            start_i, size_u, speed_i, line_i, stop_i = compiled.timed_input_kernel(p_i[q], v_i[q], a_i[q], u, dt[q])
+            start_j, speed_j, line_j, stop_j, tube_j = compiled.timed_neighbour_kernel(p_j[q], v_j[q], a_j[q], 0.0, 0.0,
+                                                                                       dt[q])
+            early = compiled.timed_front_early_kernel(p_i[q], a_i[q], p_j[q], a_j[q], 0.0, 0.0, dt[q], D_MIN, SLACK,
+                                                      start_i, size_u, line_i, stop_i, start_j, line_j, stop_j, tube_j)
+            whole = compiled.timed_pass_kernel(p_i[q], v_i[q], a_i[q], p_j[q], v_j[q], a_j[q], 0.0, 0.0, u, dt[q], D_MIN,
+                                               SLACK, steps[q], 0)
+            outcomes[early] += 1
+            assert (early == 3) == (a_j[q] == 0.0), q
+            if early < 2:
+                assert whole == (early == 1), q
+            elif early == 2:
+                assert whole == compiled.timed_pass_tail(p_i[q], a_i[q], p_j[q], v_j[q], a_j[q], 0.0, 0.0, dt[q], D_MIN,
+                                                         SLACK, steps[q], start_i, speed_i, line_i, stop_i, start_j,
+                                                         speed_j, line_j, stop_j, tube_j), q
+    assert (outcomes > 100).all(), outcomes
 
 
 def _row_cases(rng, size, spread, far=0.0):

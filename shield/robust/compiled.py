@@ -121,6 +121,12 @@ def origin_segment_distance_kernel(c, e):  # pragma: no cover - compiled
     cx, cy, ex, ey = c.real, c.imag, e.real, e.imag
     if not np.isfinite(cx + cy + ex + ey):
         return scalar_segment_distance(0j, 0j, c, e)
+    return finite_origin_segment_distance(cx, cy, ex, ey)
+
+
+def finite_origin_segment_distance(cx, cy, ex, ey):  # pragma: no cover - compiled
+    # origin_segment_distance_kernel for finite points, from their parts, without a branch (the timed probe runs it
+    # as vector code over its steps)
     wx, wy = ex - cx, ey - cy
     w_sq = max(wx * wx + wy * wy, 1e-300)
     best = min(cx ** 2 + cy ** 2, ex ** 2 + ey ** 2)
@@ -129,6 +135,7 @@ def origin_segment_distance_kernel(c, e):  # pragma: no cover - compiled
 
 
 #: The distance from the origin to a segment, compiled, for the timed kernels' chords.
+finite_origin_segment_distance = _jit(finite_origin_segment_distance)
 origin_segment_distance = _jit(origin_segment_distance_kernel)
 
 
@@ -151,51 +158,65 @@ def sweep_pairs_kernel(key, order, position, reach, d_min, reach_x, span):  # pr
         ``(k, l)`` int64 index arrays.
     """
     size = key.size
-    # Where each vehicle's partners end (within reach_x after it, in its strip) and where
-    # they begin and end in the strip above (key + span -+ reach_x). Each query grows with
-    # the rank, so one forward pointer per bound finds what key.searchsorted would.
-    own_end = np.empty(size, dtype=np.int64)
-    above_start = np.empty(size, dtype=np.int64)
-    above_end = np.empty(size, dtype=np.int64)
-    a = b = c = 0
+    # In sweep order, so that the loop reads memory in sequence, and one key more, inf, which ends every scan.
+    ends = np.empty(size + 1)
+    x = np.empty(size + 1)
+    y = np.empty(size + 1)
+    r = np.empty(size + 1)
     for i in range(size):
-        while a < size and key[a] < key[i] + reach_x:
-            a += 1
-        while b < size and key[b] < key[i] + (span - reach_x):
-            b += 1
-        while c < size and key[c] < key[i] + (span + reach_x):
-            c += 1
-        own_end[i], above_start[i], above_end[i] = a, b, c
-    total = 0
-    for i in range(size):
-        total += own_end[i] - (i + 1) + above_end[i] - above_start[i]
-    # In sweep order, so that the loop below reads memory in sequence.
-    x = np.empty(size)
-    y = np.empty(size)
-    r = np.empty(size)
-    for i in range(size):
-        x[i], y[i], r[i] = position[order[i]].real, position[order[i]].imag, reach[order[i]]
-    k = np.empty(total, dtype=np.int64)
-    l = np.empty(total, dtype=np.int64)
+        ends[i], x[i], y[i], r[i] = key[i], position[order[i]].real, position[order[i]].imag, reach[order[i]]
+    ends[size], x[size], y[size], r[size] = np.inf, 0.0, 0.0, 0.0
+    k = np.empty(4 * size + 16, dtype=np.int64)
+    l = np.empty(4 * size + 16, dtype=np.int64)
+    count = _swept_pairs(key, ends, order, x, y, r, d_min, reach_x, span, k, l)
+    if count > k.size - 1:  # more pairs than room (and a spare entry for the last write): again, with room for all
+        k = np.empty(count + 1, dtype=np.int64)
+        l = np.empty(count + 1, dtype=np.int64)
+        count = _swept_pairs(key, ends, order, x, y, r, d_min, reach_x, span, k, l)
+    return k[:count], l[:count]
+
+
+def _swept_pairs(key, ends, order, x, y, r, d_min, reach_x, span, k, l):  # pragma: no cover - compiled
+    # sweep_pairs_kernel's pairs, written into k and l while they fit; returns how many there are. Each vehicle's
+    # partners are scanned until a key ends them (a sorted run: the first key past the bound ends it), the strip
+    # above's from a pointer that only moves forward; every scanned pair is written and counted where it is kept,
+    # without a branch on the outcome. Which of them are kept, and where a scan ends, follow no pattern a branch
+    # predictor learns: on the bench's states (N = 200) this took about 2 us less than three forward pointers per
+    # vehicle and a branch on each outcome, for the same pairs in the same order.
+    size = key.size
+    room = k.size
     count = 0
     for strip_above in range(2):  # all pairs within a strip first, then those with the strip above
+        b = 0
         for i in range(size):
-            first, last = (above_start[i], above_end[i]) if strip_above else (i + 1, own_end[i])
-            for j in range(first, last):
-                dx, dy = x[i] - x[j], y[i] - y[j]
-                limit = d_min + r[i] + r[j]
+            if strip_above:
+                low = key[i] + (span - reach_x)
+                while ends[b] < low:
+                    b += 1
+                j, high = b, key[i] + (span + reach_x)
+            else:
+                j, high = i + 1, key[i] + reach_x
+            xi, yi, base, vehicle = x[i], y[i], d_min + r[i], order[i]
+            while ends[j] < high:
+                dx, dy = xi - x[j], yi - y[j]
+                limit = base + r[j]
                 # The test is |p_k - p_l| < limit with |.| the hypotenuse numpy's abs takes
                 # (np.hypot); the squared distance decides all but a band of relative width
                 # 1e-12 around the limit (its rounding errors are below 1e-15), so hypot is
                 # called only there and the outcome is the same.
                 square, bound = dx * dx + dy * dy, limit * limit
-                if square < bound * (1.0 - 1e-12) or (square <= bound * (1.0 + 1e-12) and np.hypot(dx, dy) < limit):
-                    k[count] = order[i]
+                keep = square < bound * (1.0 - 1e-12)
+                if not keep and square <= bound * (1.0 + 1e-12):
+                    keep = np.hypot(dx, dy) < limit
+                if count < room:
+                    k[count] = vehicle
                     l[count] = order[j]
-                    count += 1
-    return k[:count], l[:count]
+                count += keep
+                j += 1
+    return count
 
 
+_swept_pairs = _jit(_swept_pairs)
 sweep_pairs_kernel = _jit(sweep_pairs_kernel)
 
 
@@ -786,8 +807,6 @@ def timed_pass_from(p_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps
             d_min + slack, a_j, size_u, dt, rp_j, rv_j):
         return False
     step_i, step_j = a_i * dt, a_j * dt
-    travel_i = travel_j = 0.0
-    sigma_i, sigma_j = speed_i, speed_j
     previous = start_j - start_i
     # Every later relative position (the braking steps' ends and the rests) lies within the two brakings'
     # remaining lengths of the current one, the stopping length bounding the sampled travel: once that disk
@@ -810,17 +829,33 @@ def timed_pass_from(p_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps
         if origin_segment_distance(before_j - before_i, after_j - after_i) < timed_braking_clearance_kernel(
                 d_min + slack, a_i, a_j, dt, tube_kernel(probe * dt, speed_j, a_j, dt, rp_j, rv_j)):
             return False
-    if not coasts and (segments_apart_kernel(start_i, line_i, stop_i, start_j, line_j, stop_j,
-                                             clear + 2.0 * CERTAIN_MARGIN)
-                       or scalar_segment_distance(start_i, start_i + line_i * stop_i, start_j,
-                                                  start_j + line_j * stop_j) >= clear + CERTAIN_MARGIN):
+    if not coasts and segments_apart_kernel(start_i, line_i, stop_i, start_j, line_j, stop_j,
+                                            clear + 2.0 * CERTAIN_MARGIN):
         # Every later relative position is a point of j's braking segment less one of i's (the sampled travel never
         # exceeds the stopping length), and so is every chord between two of them (that set is convex): two braking
         # segments `clear` apart (and CERTAIN_MARGIN more for rounding) pass every check below (time-agnostic; the
         # loop would find the same answer, only later). After the probe's chord, which fails more often. The
         # midpoints' bound first (segments_apart_kernel: no division; in the front it answers about three quarters of
-        # the pairs that pass here, on the bench's states).
+        # the pairs that pass here, on the bench's states), then the segments' distance (timed_pass_tail).
         return True
+    return timed_pass_tail(p_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps, start_i, speed_i, line_i,
+                           stop_i, start_j, speed_j, line_j, stop_j, tube_j)
+
+
+def timed_pass_tail(p_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps, start_i, speed_i, line_i, stop_i,
+                    start_j, speed_j, line_j, stop_j, tube_j):  # pragma: no cover - compiled
+    # timed_pass_from after its step's chord, its disk (or ray), its probe's chord and its midpoints' bound have
+    # neither failed nor passed: the braking segments' distance (the same early pass as the midpoints'), then the
+    # loop over braking steps. The front calls it where timed_front_early_kernel left a pair unsure.
+    coasts = a_j == 0.0
+    clear = timed_braking_clearance_kernel(d_min + slack, a_i, a_j, dt, tube_j)
+    if not coasts and scalar_segment_distance(start_i, start_i + line_i * stop_i, start_j,
+                                              start_j + line_j * stop_j) >= clear + CERTAIN_MARGIN:
+        return True
+    step_i, step_j = a_i * dt, a_j * dt
+    travel_i = travel_j = 0.0
+    sigma_i, sigma_j = speed_i, speed_j
+    previous = start_j - start_i
     skip = 0  # steps ahead whose chords are known to pass
     horizon_j = tube_horizon_kernel(speed_j, a_j, dt, rv_j)
     for k in range(1, steps + 1):
@@ -863,7 +898,25 @@ def timed_pass_from(p_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps
         d_min + slack + tube_j)
 
 
-for _name in ("timed_input_kernel", "timed_neighbour_from", "timed_neighbour_kernel", "timed_pass_from"):
+def timed_front_early_kernel(p_i, a_i, p_j, a_j, rp_j, rv_j, dt, d_min, slack, start_i, size_u, line_i, stop_i,
+                             start_j, line_j, stop_j, tube_j):  # pragma: no cover - compiled
+    """:func:`timed_pass_from`'s first checks without a probe (``probe = 0``, as the front tests each vehicle's own
+    input), all taken, without a branch between them: 0 where the step's chord fails (the test fails), 1 where it
+    keeps its clearance and the disk of the two stopping lengths or the midpoints' bound passes (the test passes), 2
+    where neither tells (:func:`timed_pass_tail` answers as :func:`timed_pass_from` would), 3 for a neighbour without
+    authority (``a_j = 0``: :func:`timed_pass_from` answers, by its ray). The same primitives on the same parts, so
+    the same answers; the front runs it over all its pairs, whose outcomes no branch predictor foresees (on the
+    bench's states, a pair's first checks cost about 20 ns more where each was a branch)."""
+    fails = origin_segment_distance(p_j - p_i, start_j - start_i) < timed_during_kernel(
+        d_min + slack, a_j, size_u, dt, rp_j, rv_j)
+    clear = timed_braking_clearance_kernel(d_min + slack, a_i, a_j, dt, tube_j)
+    passes = exceeds_kernel(start_j - start_i, stop_i, stop_j, clear) | segments_apart_kernel(
+        start_i, line_i, stop_i, start_j, line_j, stop_j, clear + 2.0 * CERTAIN_MARGIN)
+    return np.int64(3) if a_j == 0.0 else np.int64(0) if fails else np.int64(1) if passes else np.int64(2)
+
+
+for _name in ("timed_input_kernel", "timed_neighbour_from", "timed_neighbour_kernel", "timed_pass_tail",
+              "timed_pass_from", "timed_front_early_kernel"):
     globals()[_name] = _jit(globals()[_name])
 timed_pass_kernel = _jit(timed_pass_kernel)
 
@@ -1029,7 +1082,22 @@ def timed_probe_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slac
     # of its chords lies within those of coasting's (Hausdorff), and a coasting chord that misses its clearance by
     # more fails for every input. Where unsure (and past the steps measured) it returns instead the step whose
     # chord comes closest to failing for coasting (0: the step itself), where a candidate most likely fails: the
-    # probe of timed_pass_kernel.
+    # probe of timed_pass_kernel. With its own scratch (timed_probe_from; the compiled screen passes one for all).
+    return timed_probe_from(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps,
+                            np.empty((PROBE_ROWS, steps + 1)))
+
+
+#: The rows of timed_probe_from's scratch: each step's relative position (two rows), the two brakings' remaining
+#: lengths, the chord's margin, i's tube and the position's rough modulus.
+PROBE_ROWS = 7
+
+
+def timed_probe_from(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps, scratch):  # pragma: no cover
+    # timed_probe_kernel given a scratch of at least (PROBE_ROWS, steps + 1) floats, in three passes over the steps:
+    # the brakings' travels (sums, step by step), each chord's margin (no branch: vector code), then the loop's
+    # tests in step order with its exits. The same operations on the same numbers as one loop that takes each step
+    # whole, so the same answers; on the bench's states (N = 200) a probe took about a quarter less, the exits
+    # coming near step 30 of 41 while the margins cost less for all 41 at once.
     start_i = p_i + v_i * dt
     start_j = p_j + v_j * dt
     if origin_segment_distance(p_j - p_i, start_j - start_i) + a_i * (0.5 * dt * dt) < timed_during_kernel(
@@ -1044,39 +1112,54 @@ def timed_probe_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slac
         stop_j = np.inf
     # Past this distance from every later relative position of coasting's braking, no chord can fail by enough.
     clear = timed_braking_clearance_kernel(d_min + slack, a_i, a_j, dt, tube_kernel(np.inf, speed_j, a_j, dt, rp_j, rv_j))
+    horizon_i, horizon_j = tube_horizon_kernel(speed_i, a_i, dt, 0.0), tube_horizon_kernel(speed_j, a_j, dt, rv_j)
+    rx, ry, rest_i, rest_j, margin, tube_i, rough = (scratch[0], scratch[1], scratch[2], scratch[3], scratch[4],
+                                                     scratch[5], scratch[6])
     previous = start_j - start_i
+    rx[0], ry[0] = previous.real, previous.imag
+    finite = True
     travel_i = travel_j = 0.0
     sigma_i, sigma_j = speed_i, speed_j
-    worst, worst_margin = 0, np.inf
-    horizon_i, horizon_j = tube_horizon_kernel(speed_i, a_i, dt, 0.0), tube_horizon_kernel(speed_j, a_j, dt, rv_j)
     for k in range(1, steps + 1):
         next_i, next_j = braking_speed_kernel(speed_i, a_i * dt, k), braking_speed_kernel(speed_j, a_j * dt, k)
         travel_i += braking_advance_kernel(sigma_i, next_i, dt)
         travel_j += braking_advance_kernel(sigma_j, next_j, dt)
         sigma_i, sigma_j = next_i, next_j
         relative = (start_j + line_j * travel_j) - (start_i + line_i * travel_i)
-        margin = origin_segment_distance(previous, relative) - timed_braking_clearance_kernel(
-            d_min + slack, a_i, a_j, dt, tube_at_kernel(k * dt, horizon_j, a_j, dt, rp_j, rv_j))
-        if margin + tube_at_kernel(k * dt, horizon_i, a_i, dt, 0.0, 0.0) < 0.0:
+        rx[k], ry[k] = relative.real, relative.imag
+        finite &= np.isfinite(rx[k - 1] + ry[k - 1] + rx[k] + ry[k])  # origin_segment_distance's own test
+        rest_i[k], rest_j[k] = max(stop_i - travel_i, 0.0), max(stop_j - travel_j, 0.0)
+    for k in range(1, steps + 1):
+        tube_i[k] = tube_at_kernel(k * dt, horizon_i, a_i, dt, 0.0, 0.0)
+        rough[k] = rough_modulus_kernel(complex(rx[k], ry[k]))
+        margin[k] = -timed_braking_clearance_kernel(d_min + slack, a_i, a_j, dt,
+                                                    tube_at_kernel(k * dt, horizon_j, a_j, dt, rp_j, rv_j))
+    if finite:  # origin_segment_distance's points are finite: its branch-free form
+        for k in range(1, steps + 1):
+            margin[k] = finite_origin_segment_distance(rx[k - 1], ry[k - 1], rx[k], ry[k]) + margin[k]
+    else:
+        for k in range(1, steps + 1):
+            margin[k] = origin_segment_distance(complex(rx[k - 1], ry[k - 1]), complex(rx[k], ry[k])) + margin[k]
+    worst, worst_margin = 0, np.inf
+    for k in range(1, steps + 1):
+        if margin[k] + tube_i[k] < 0.0:
             return -1
-        if margin < worst_margin:
-            worst, worst_margin = k, margin
+        if margin[k] < worst_margin:
+            worst, worst_margin = k, margin[k]
         # Every later chord lies within the two brakings' remaining lengths of this relative position, so its margin is
         # at least `lowest` (its clearance at most `clear`): beyond worst_margin (and CERTAIN_MARGIN more for rounding)
         # no later step is worse, nor fails by enough for -1 (the tube only grows with k), and `worst` is the answer
         # the loop would give, at the disk's exit (lowest >= 0) or later.
-        rest_i, rest_j = max(stop_i - travel_i, 0.0), max(stop_j - travel_j, 0.0)
-        rough = rough_modulus_kernel(relative)
-        lowest = rough - rest_i - rest_j - clear
-        band = BAND * (rough + rest_i + rest_j + abs(clear)) + BAND_FLOOR
+        lowest = rough[k] - rest_i[k] - rest_j[k] - clear
+        band = BAND * (rough[k] + rest_i[k] + rest_j[k] + abs(clear)) + BAND_FLOOR
         if not (abs(lowest) > band and abs(lowest - (worst_margin + CERTAIN_MARGIN)) > band):  # NaN: exact
-            lowest = abs(relative) - rest_i - rest_j - clear  # the exact modulus only where the rough one is unsure
+            lowest = abs(complex(rx[k], ry[k])) - rest_i[k] - rest_j[k] - clear  # the exact modulus only where unsure
         if lowest >= 0.0 or lowest > worst_margin + CERTAIN_MARGIN:
             return worst
-        previous = relative
     return worst
 
 
+timed_probe_from = _jit(timed_probe_from)
 timed_probe_kernel = _jit(timed_probe_kernel)
 
 
@@ -1226,6 +1309,7 @@ def _timed_screen(vehicles, first, dst, rows, separating, position, velocity, a_
     # with rows[q] >= 0 recovers (its answers are recovery's) and is not screened. separating as in _timed_choose:
     # (0, C) without the options, and then no candidate is needed here (_timed_rule screens before it draws them).
     parting = separating.shape[0] > 0
+    scratch = np.empty((PROBE_ROWS, steps + 1))  # the probes' (timed_probe_from)
     for v in range(vehicles.size):
         i = vehicles[v]
         for q in range(first[v], first[v + 1]):
@@ -1235,8 +1319,8 @@ def _timed_screen(vehicles, first, dst, rows, separating, position, velocity, a_
                                                   a_max[j], r_p[j], r_v[j], dt, d_min, slack)
                 if certain[q]:
                     continue
-                probes[q] = timed_probe_kernel(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j],
-                                               r_p[j], r_v[j], dt, d_min, slack, steps)
+                probes[q] = timed_probe_from(position[i], velocity[i], a_max[i], position[j], velocity[j], a_max[j],
+                                             r_p[j], r_v[j], dt, d_min, slack, steps, scratch)
                 # blocked unless some candidate separates against it: those still pass there
                 blocked[v] = probes[q] < 0 and not (parting and separating[q].any())
                 if blocked[v]:
@@ -1421,31 +1505,52 @@ def _timed_front(position, velocity, steer, a_max, free, n, d_min, dt, slack, re
     if separating:
         for i in range(m):
             stop_end[i] = segment_end_kernel(position[i], velocity[i], stopping_length_kernel(speed[i], a_max[i], dt))
-    # timed_pass_kernel's parts of each vehicle, once: under its own input (timed_input_kernel) and as a neighbour
-    # (timed_neighbour_kernel), each the first time a pair needs it.
-    own = np.zeros(m, dtype=np.bool_)
-    seen = np.zeros(m, dtype=np.bool_)
+    # timed_pass_kernel's parts of each vehicle in a pair, once: under its own input (timed_input_kernel) and as a
+    # neighbour (timed_neighbour_kernel). Then every pair's first checks (timed_front_early_kernel), and the rest of
+    # the test only where those do not tell. Without a branch in the first two loops: which vehicles are in pairs, and
+    # how a pair's first checks end, follow no pattern (on the bench's states, N = 200, this took 4 to 6 us less than
+    # drawing the parts lazily and taking the checks one by one in timed_pass_from).
     i_start, i_line, j_start, j_line = (np.empty(m, dtype=np.complex128), np.empty(m, dtype=np.complex128),
                                         np.empty(m, dtype=np.complex128), np.empty(m, dtype=np.complex128))
     i_size, i_speed, i_stop, j_speed, j_stop, j_tube = (np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(m),
                                                         np.empty(m))
+    paired = np.zeros(m, dtype=np.bool_)  # src and dst hold the same vehicles but for non-cooperative ones (dst only)
+    for q in range(pairs):
+        paired[src[q]] = True
+        paired[dst[q]] = True
+    listed = np.empty(m, dtype=np.int64)
+    count = 0
+    for i in range(m):
+        listed[count] = i
+        count += paired[i]
+    for c in range(count):
+        i = listed[c]
+        i_start[i], i_size[i], i_speed[i], i_line[i], i_stop[i] = timed_input_kernel(position[i], velocity[i], a_max[i],
+                                                                                     steer[i], dt)
+        j_start[i], j_speed[i], j_line[i], j_stop[i], j_tube[i] = timed_neighbour_from(
+            position[i], velocity[i], speed[i], authority[i], 0.0, 0.0, dt)
+    early = np.empty(pairs, dtype=np.int64)
+    for q in range(pairs):
+        i, j = src[q], dst[q]
+        early[q] = timed_front_early_kernel(position[i], a_max[i], position[j], authority[j], 0.0, 0.0, dt, d_min, slack,
+                                            i_start[i], i_size[i], i_line[i], i_stop[i], j_start[j], j_line[j],
+                                            j_stop[j], j_tube[j])
     for q in range(pairs):
         i, j = src[q], dst[q]
         if recovering[q]:
             ok = recovers_kernel(position[i] - position[j], velocity[i], a_max[i], steer[i], i < j, dt, recover_speed,
                                  slack)
         else:
-            if not own[i]:
-                own[i] = True
-                i_start[i], i_size[i], i_speed[i], i_line[i], i_stop[i] = timed_input_kernel(
-                    position[i], velocity[i], a_max[i], steer[i], dt)
-            if not seen[j]:
-                seen[j] = True
-                j_start[j], j_speed[j], j_line[j], j_stop[j], j_tube[j] = timed_neighbour_from(
-                    position[j], velocity[j], speed[j], authority[j], 0.0, 0.0, dt)
-            ok = timed_pass_from(position[i], a_max[i], position[j], velocity[j], authority[j], 0.0, 0.0, dt, d_min,
-                                 slack, steps, 0, i_start[i], i_size[i], i_speed[i], i_line[i], i_stop[i], j_start[j],
-                                 j_speed[j], j_line[j], j_stop[j], j_tube[j])
+            if early[q] < 2:
+                ok = early[q] == 1
+            elif early[q] == 2:
+                ok = timed_pass_tail(position[i], a_max[i], position[j], velocity[j], authority[j], 0.0, 0.0, dt, d_min,
+                                     slack, steps, i_start[i], i_speed[i], i_line[i], i_stop[i], j_start[j],
+                                     j_speed[j], j_line[j], j_stop[j], j_tube[j])
+            else:
+                ok = timed_pass_from(position[i], a_max[i], position[j], velocity[j], authority[j], 0.0, 0.0, dt,
+                                     d_min, slack, steps, 0, i_start[i], i_size[i], i_speed[i], i_line[i], i_stop[i],
+                                     j_start[j], j_speed[j], j_line[j], j_stop[j], j_tube[j])
             if separate_moving and not ok:
                 ok = (scalar_segment_distance(position[i], position[i], position[j], stop_end[j]) >= d_min + 0.0 + slack
                       and cone_separates_kernel(position[i], velocity[i], steer[i], dt, position[j], stop_end[j], 0.0,
@@ -3115,6 +3220,11 @@ def timed_pass_row_d(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, sla
     return timed_pass_d_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, slack, steps, probe)
 
 
+def timed_probe_from_d(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps, scratch):  # pragma: no cover
+    # the screen's probe in space: timed_probe_d_kernel itself (no scratch)
+    return timed_probe_d_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps)
+
+
 def rough_probe_row_d(p_i, v_i, a_i, candidates, dt, probe, row, fails):  # pragma: no cover - compiled
     # In space the choice has no rough stage (the rows are empty): no candidate is failed here.
     fails[:] = False
@@ -3122,9 +3232,10 @@ def rough_probe_row_d(p_i, v_i, a_i, candidates, dt, probe, row, fails):  # prag
 
 timed_neighbour_row_d = _jit(timed_neighbour_row_d)
 timed_pass_row_d = _jit(timed_pass_row_d)
+timed_probe_from_d = _jit(timed_probe_from_d)
 rough_probe_row_d = _jit(rough_probe_row_d)
 _timed_screen_d = _over_kernels(_timed_screen, timed_neighbour_row=timed_neighbour_row_d,
-                                timed_probe_kernel=timed_probe_d_kernel, timed_certain_kernel=timed_certain_d_kernel)
+                                timed_probe_from=timed_probe_from_d, timed_certain_kernel=timed_certain_d_kernel)
 _timed_doom_d = _over_kernels(_timed_doom, rough_probe_row=rough_probe_row_d)
 _timed_pick_d = _over_kernels(_timed_pick, timed_pass_row_exact=timed_pass_row_d)
 _timed_choose_d = _over_kernels(_timed_choose, _timed_screen=_timed_screen_d, _timed_doom=_timed_doom_d,
