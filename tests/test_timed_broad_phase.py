@@ -307,17 +307,21 @@ def test_a_test_on_a_modulus_answers_as_the_exact_expression():
 
 
 def test_the_cost_order_is_numpys_stable_order():
+    # cheapest_kernel taken one after another: numpy's stable order of the entries below inf, ties by index
     rng = np.random.default_rng(10)
     for _ in range(3000):
         size = int(rng.integers(0, 45))
-        values = (rng.choice([0.0, 1.0, 2.0, np.inf, np.nan, -np.inf, 0.5], size) if rng.random() < 0.5
+        values = (rng.choice([0.0, 1.0, 2.0, np.inf, np.nan, -np.inf, 0.5, -0.0], size) if rng.random() < 0.5
                   else rng.normal(size=size))
         if rng.random() < 0.3:  # runs, as a ring of candidates' costs has them
             values = np.concatenate([np.sort(part)[::rng.choice([1, -1])] for part in np.array_split(values, 3)])
-        order, spare, bounds = (np.empty(size, dtype=np.int64), np.empty(size, dtype=np.int64),
-                                np.empty(size + 1, dtype=np.int64))
-        compiled.stable_order_kernel(values, order, spare, bounds)
-        assert np.array_equal(order, np.argsort(values, kind="mergesort"))
+        taken = np.zeros(size, dtype=bool)
+        order = []
+        while (column := compiled.cheapest_kernel(values, taken)) >= 0:
+            order.append(column)
+            taken[column] = True
+        expected = [column for column in np.argsort(values, kind="mergesort") if values[column] < np.inf]
+        assert order == expected, values
 
 
 def test_the_origin_segment_distance_is_the_general_one_bit_for_bit():

@@ -576,7 +576,11 @@ def exceeds_kernel(vector, less_a, less_b, bound):  # pragma: no cover - compile
     """``abs(vector) - less_a - less_b >= bound``, answered as that expression answers it, with the exact modulus
     taken only where the rough one lies within :data:`BAND` of deciding (a NaN anywhere falls there, and answers as
     the exact expression does)."""
-    rough = rough_modulus_kernel(vector)
+    return exceeds_from(rough_modulus_kernel(vector), vector, less_a, less_b, bound)
+
+
+def exceeds_from(rough, vector, less_a, less_b, bound):  # pragma: no cover - compiled
+    # exceeds_kernel given rough = rough_modulus_kernel(vector) (the timed test's loop holds it already)
     value = rough - less_a - less_b
     if not abs(value - bound) > BAND * (rough + abs(less_a) + abs(less_b) + abs(bound)) + BAND_FLOOR:
         value = abs(vector) - less_a - less_b
@@ -599,7 +603,7 @@ for _name in ("divided_kernel", "stopping_length_kernel", "corridor_length_kerne
               "limited_kernel", "brake_kernel", "braking_speed_kernel", "braking_advance_kernel", "unit_kernel",
               "along_kernel", "push_kernel", "scaled_kernel", "cost_kernel", "recovery_kernel", "recovers_kernel",
               "ground_clear_kernel", "ground_recovering_kernel", "tied_kernel", "preferred_kernel", "_direction", "_unit_along",
-              "rough_modulus_kernel", "exceeds_kernel", "segments_apart_kernel"):
+              "rough_modulus_kernel", "exceeds_from", "exceeds_kernel", "segments_apart_kernel"):
     globals()[_name] = _jit(globals()[_name])
 _stopping_length = stopping_length_kernel  # the timed kernels' name for it
 
@@ -875,13 +879,14 @@ def timed_pass_tail(p_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps
         if coasts:
             if sigma_i == 0.0:  # i at rest from here on: what is left is j's ray against i's rest (below)
                 break
-        elif exceeds_kernel(relative, max(stop_i - travel_i, 0.0), max(stop_j - travel_j, 0.0), clear):
+        rough = rough_modulus_kernel(relative)
+        if not coasts and exceeds_from(rough, relative, max(stop_i - travel_i, 0.0), max(stop_j - travel_j, 0.0),
+                                       clear):
             return True
         # The ends of the next s steps lie within (sigma_i + sigma_j) s dt of this one (the speeds only fall), so
         # their chords keep `clear`, the largest clearance still to check, where that disk does: skip their tests.
         # The count from the rough modulus, or the exact one where an integer lies within BAND of it.
         reach = max((sigma_i + sigma_j) * dt, 1e-300)
-        rough = rough_modulus_kernel(relative)
         ahead = min((rough - clear) / reach, steps + 1.0)
         error = BAND * ((rough + abs(clear)) / reach + abs(ahead)) + BAND_FLOOR / reach
         if not (ahead + error < 2.0 or np.floor(ahead - error) == np.floor(ahead + error)):  # NaN: exact
@@ -1236,68 +1241,23 @@ def _timed_certified(src, dst, inputs, position, velocity, a_max, r_p, r_v, dt, 
 _timed_certified = _jit(_timed_certified)
 
 
-def _sorts_after(a, b):  # pragma: no cover - compiled
-    # whether float a comes after b in numpy's order: a > b, NaN after every number
-    return a > b or (np.isnan(a) and not np.isnan(b))
+def cheapest_kernel(values, taken):  # pragma: no cover - compiled
+    """The index of the least entry below inf of ``values`` (float) not yet ``taken`` (bool, as many), ties by index,
+    or -1 where none is left: taken one after another, these are the entries below inf of ``np.argsort(values,
+    kind="mergesort")`` in its order (inf and NaN, which that order puts last, never come). The choice takes each
+    vehicle's candidates in the order of their cost only up to the first that passes and those tied with it (and
+    stops at the first that is not finite), most often one or two of a dozen or more: a pass over the costs for each,
+    without a branch on them, took about 6 us less a step than sorting them all (a natural merge sort) on the bench's
+    states (N = 200)."""
+    best, lowest = -1, np.inf
+    for x in range(values.size):
+        better = values[x] < lowest and not taken[x]
+        best = x if better else best
+        lowest = values[x] if better else lowest
+    return best
 
 
-_sorts_after = numba.njit(inline="always", cache=True)(_sorts_after)
-
-
-def stable_order_kernel(values, order, spare, bounds):  # pragma: no cover - compiled
-    """Write into ``order`` (int64, ``values.size``) the indices of the float ``values`` in ascending order, ties by
-    index and NaN after every number: ``np.argsort(values, kind="mergesort")``, by a natural merge sort that
-    allocates nothing (``spare``: int64, ``values.size``; ``bounds``: int64, ``values.size + 1``). The choice sorts each
-    vehicle's few dozen candidate costs, and those of a ring of candidates fall then rise around it: the runs
-    (rising ones, and strictly falling ones reversed, which keeps ties in index order) are few, and merging them
-    costs little (about 0.34 us for 36 costs here, against 0.57 us for an insertion sort)."""
-    size = values.size
-    runs = 0
-    start = 0
-    while start < size:
-        end = start + 1
-        if end < size and _sorts_after(values[start], values[end]):  # strictly falling: no ties to keep in order
-            while end + 1 < size and _sorts_after(values[end], values[end + 1]):
-                end += 1
-            end += 1
-            for k in range(end - start):
-                order[start + k] = end - 1 - k
-        else:
-            while end < size and not _sorts_after(values[end - 1], values[end]):
-                end += 1
-            for k in range(start, end):
-                order[k] = k
-        bounds[runs] = start
-        runs += 1
-        start = end
-    bounds[runs] = size
-    source, target = order, spare
-    passes = 0
-    while runs > 1:  # merge neighbouring runs, the left one first where they tie
-        merged = 0
-        for r in range(0, runs, 2):
-            low = bounds[r]
-            middle = bounds[r + 1]
-            high = bounds[r + 2] if r + 1 < runs else middle
-            a, b = low, middle
-            for out in range(low, high):
-                if a < middle and (b >= high or not _sorts_after(values[source[a]], values[source[b]])):
-                    target[out] = source[a]
-                    a += 1
-                else:
-                    target[out] = source[b]
-                    b += 1
-            bounds[merged] = low
-            merged += 1
-        bounds[merged] = size
-        runs = merged
-        source, target = target, source
-        passes += 1
-    if passes % 2:  # the last pass wrote into spare
-        order[:] = spare
-
-
-stable_order_kernel = _jit(stable_order_kernel)
+cheapest_kernel = _jit(cheapest_kernel)
 
 
 def _timed_screen(vehicles, first, dst, rows, separating, position, velocity, a_max, r_p, r_v, dt, d_min, slack, steps,
@@ -1365,19 +1325,19 @@ def _timed_pick(vehicles, candidates, cost, first, dst, rows, accepted, separati
     # vehicle's candidates are not read at all (_timed_rule does not draw them).
     choice = np.full(vehicles.size, -1, dtype=np.int64)
     parting = separating.shape[0] > 0
-    columns = cost.shape[1]
-    order, spare, bounds = (np.empty(columns, dtype=np.int64), np.empty(columns, dtype=np.int64),
-                            np.empty(columns + 1, dtype=np.int64))
+    taken = np.zeros(cost.shape[1], dtype=np.bool_)
     for v in range(vehicles.size):
         if blocked[v]:
             continue
         i = vehicles[v]
         failed = first[v]  # the neighbour that failed the last candidate is tried first (the answer is the same)
         chosen, best = -1, 0.0
-        stable_order_kernel(cost[v], order, spare, bounds)  # the columns by cost, ties by column
-        for c in order:
-            if not np.isfinite(cost[v, c]) or (chosen >= 0 and not tied_kernel(cost[v, c], best, a_max[i])):
+        taken[:] = False
+        while True:  # the columns by cost, ties by column, up to the first that is not finite (cheapest_kernel)
+            c = cheapest_kernel(cost[v], taken)
+            if c < 0 or not np.isfinite(cost[v, c]) or (chosen >= 0 and not tied_kernel(cost[v, c], best, a_max[i])):
                 break
+            taken[c] = True
             if chosen >= 0 and not preferred_kernel(c, chosen, i % n):
                 continue
             if doomed[v, c]:  # it fails
