@@ -278,12 +278,20 @@ def _candidate_pairs(position, reach, batch, d_min):  # pragma: no cover - compi
         strip[i] = np.floor((position[i].imag - low_y) * (1.0 / window))
     span = x.max() + 2.0 * window + 1.0
     key = strip * span + x
-    bucket = np.empty(size, dtype=np.int64)  # each vehicle's strip (and row): the keys rise with it
+    # Each vehicle's bucket: its strip (and row), split into `bins` runs of x, about one vehicle to a bucket: the keys
+    # rise with it, and the insertion sort within a bucket has next to nothing to do (on the bench's states, N = 200,
+    # the sort took about 2 us less than with one bucket a strip, whose dozen keys each it orders by branches no
+    # predictor foresees).
+    bucket = np.empty(size, dtype=np.int64)
     strips = strip.max() + 2.0
     buckets = (batch.max() + 1.0) * strips if batch.size else strips
     if buckets <= 4.0 * size + 16.0:  # else bucketed_order_kernel takes the merge sort (the count is not needed)
+        bins = max(1.0, min(64.0, np.floor(size / buckets)))
+        per_x = bins / (x.max() + 1.0)
         for i in range(size):
-            bucket[i] = int(strip[i]) + (int(batch[i] * strips) if batch.size else 0)
+            run = min(np.floor(x[i] * per_x), bins - 1.0)
+            bucket[i] = int((strip[i] + (batch[i] * strips if batch.size else 0.0)) * bins + run)
+        buckets *= bins
     if batch.size:
         row_span = (strip.max() + 2.0) * span  # an empty strip between rows
         for i in range(size):
