@@ -1057,7 +1057,9 @@ def timed_pass_row_exact(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min,
                 passes = exceeds_kernel(start_j - start_i, stop_i, stop_j, clear)
             return passes and not origin_segment_distance(p_j - p_i, start_j - start_i) < timed_during_kernel(
                 d_min + slack, a_j, size_u, dt, rp_j, rv_j)
-    return timed_pass_from(p_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps, probe, start_i, size_u, speed_i,
+    # The probe's chord passes here (or there is none): timed_pass_from's own check of it, from the same sums, would
+    # pass too, so it is left out (probe 0), and with it both brakings' sums up to the probe.
+    return timed_pass_from(p_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps, 0, start_i, size_u, speed_i,
                            line_i, stop_i, start_j, speed_j, line_j, stop_j, tube_j)
 
 
