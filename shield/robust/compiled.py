@@ -1135,16 +1135,18 @@ def timed_probe_from(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack,
     finite = True
     travel_i = travel_j = 0.0
     sigma_i, sigma_j = speed_i, speed_j
-    for k in range(1, steps + 1):
+    for k in range(1, steps + 1):  # the travels (into rest_i and rest_j for now): sums, one step after the other
         next_i, next_j = braking_speed_kernel(speed_i, a_i * dt, k), braking_speed_kernel(speed_j, a_j * dt, k)
         travel_i += braking_advance_kernel(sigma_i, next_i, dt)
         travel_j += braking_advance_kernel(sigma_j, next_j, dt)
         sigma_i, sigma_j = next_i, next_j
-        relative = (start_j + line_j * travel_j) - (start_i + line_i * travel_i)
+        rest_i[k], rest_j[k] = travel_i, travel_j
+    for k in range(1, steps + 1):  # what each step's travels give: no step waits on another
+        relative = (start_j + line_j * rest_j[k]) - (start_i + line_i * rest_i[k])
         rx[k], ry[k] = relative.real, relative.imag
-        finite &= np.isfinite(rx[k - 1] + ry[k - 1] + rx[k] + ry[k])  # origin_segment_distance's own test
-        rest_i[k], rest_j[k] = max(stop_i - travel_i, 0.0), max(stop_j - travel_j, 0.0)
+        rest_i[k], rest_j[k] = max(stop_i - rest_i[k], 0.0), max(stop_j - rest_j[k], 0.0)
     for k in range(1, steps + 1):
+        finite &= np.isfinite(rx[k - 1] + ry[k - 1] + rx[k] + ry[k])  # origin_segment_distance's own test
         tube_i[k] = tube_at_kernel(k * dt, horizon_i, a_i, dt, 0.0, 0.0)
         rough[k] = rough_modulus_kernel(complex(rx[k], ry[k]))
         margin[k] = -timed_braking_clearance_kernel(d_min + slack, a_i, a_j, dt,
