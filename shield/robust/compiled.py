@@ -223,8 +223,9 @@ sweep_pairs_kernel = _jit(sweep_pairs_kernel)
 def bucketed_order_kernel(key, bucket, buckets):  # pragma: no cover - compiled
     """``np.argsort(key, kind="mergesort")`` (int64) for float keys that rise with their int ``bucket`` (every key of a
     bucket below every key of the next; ``0 <= bucket < buckets``): a counting sort by bucket, then an insertion sort
-    by key within each (a strip of the candidate search holds a few dozen vehicles; at N = 200 the search took about
-    2 us less than with numba's merge sort, of some 18 us). The result is checked to rise, strictly from one bucket to
+    by key within each (a bucket of the candidate search is a run of x in a strip, about one vehicle; at N = 200, with
+    a strip a bucket, the search took about 2 us less than with numba's merge sort, of some 18 us, and the runs took
+    about 2 us less again). The result is checked to rise, strictly from one bucket to
     the next, so that equal keys share a bucket and keep their index order: it is the stable order. Where the check
     fails, or a bucket holds too many keys for an insertion sort, the merge sort answers."""
     size = key.size
