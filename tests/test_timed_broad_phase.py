@@ -152,10 +152,11 @@ def test_the_early_exits_give_the_answers_of_the_loops_without_them(tmp_path):
 
 
 def test_the_fronts_first_checks_answer_as_the_whole_test():
-    # timed_front_early_kernel: 0 only where timed_pass_kernel fails, 1 only where it passes, 2 where timed_pass_tail
-    # gives its answer, 3 for a neighbour without authority; each outcome met, near the origin and far from it
+    # timed_first_checks_kernel (probe 0): FIRST_FAILS only where timed_pass_kernel fails, FIRST_DISK and
+    # FIRST_MIDPOINTS only where it passes, FIRST_UNSURE where timed_pass_tail gives its answer, FIRST_COASTS for
+    # (only for) a neighbour without authority; each outcome met, near the origin and far from it
     rng = np.random.default_rng(13)
-    outcomes = np.zeros(4, dtype=int)
+    outcomes = np.zeros(5, dtype=int)
     for far in (0.0, 9e4 + 7e4j):
         p_i, v_i, a_i, p_j, v_j, a_j, dt, steps = _pairs(rng, 3000, spread=12.0)
         a_j[:200] = 0.0
@@ -166,15 +167,15 @@ def test_the_fronts_first_checks_answer_as_the_whole_test():
             start_i, size_u, speed_i, line_i, stop_i = compiled.timed_input_kernel(p_i[q], v_i[q], a_i[q], u, dt[q])
             start_j, speed_j, line_j, stop_j, tube_j = compiled.timed_neighbour_kernel(p_j[q], v_j[q], a_j[q], 0.0, 0.0,
                                                                                        dt[q])
-            early = compiled.timed_front_early_kernel(p_i[q], a_i[q], p_j[q], a_j[q], 0.0, 0.0, dt[q], D_MIN, SLACK,
-                                                      start_i, size_u, line_i, stop_i, start_j, line_j, stop_j, tube_j)
+            early = compiled.timed_first_checks_kernel(p_i[q], a_i[q], p_j[q], a_j[q], 0.0, 0.0, dt[q], D_MIN, SLACK,
+                                                       start_i, size_u, line_i, stop_i, start_j, line_j, stop_j, tube_j)
             whole = compiled.timed_pass_kernel(p_i[q], v_i[q], a_i[q], p_j[q], v_j[q], a_j[q], 0.0, 0.0, u, dt[q], D_MIN,
                                                SLACK, steps[q], 0)
             outcomes[early] += 1
-            assert (early == 3) == (a_j[q] == 0.0), q
-            if early < 2:
-                assert whole == (early == 1), q
-            elif early == 2:
+            assert early == compiled.FIRST_FAILS or (early == compiled.FIRST_COASTS) == (a_j[q] == 0.0), q
+            if early < compiled.FIRST_UNSURE:
+                assert whole == (early != compiled.FIRST_FAILS), q
+            elif early == compiled.FIRST_UNSURE:
                 assert whole == compiled.timed_pass_tail(p_i[q], a_i[q], p_j[q], v_j[q], a_j[q], 0.0, 0.0, dt[q], D_MIN,
                                                          SLACK, steps[q], start_i, speed_i, line_i, stop_i, start_j,
                                                          speed_j, line_j, stop_j, tube_j), q

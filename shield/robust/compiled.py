@@ -815,41 +815,30 @@ def timed_pass_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min, sl
 def timed_pass_from(p_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps, probe, start_i, size_u, speed_i, line_i,
                     stop_i, start_j, speed_j, line_j, stop_j, tube_j):  # pragma: no cover - compiled
     # timed_pass_kernel's test given the parts of i (timed_input_kernel) and of j (timed_neighbour_kernel).
-    # The sums and products are numpy's, in its order, so that only rounding can part the two.
-    if origin_segment_distance(p_j - p_i, start_j - start_i) < timed_during_kernel(
-            d_min + slack, a_j, size_u, dt, rp_j, rv_j):
+    # The sums and products are numpy's, in its order, so that only rounding can part the two. Its first checks
+    # (timed_first_checks_kernel), in their order with the probe's chord between the disk and the midpoints' bound
+    # (after the disk, before the bound: it fails more often than the bound passes), then timed_pass_tail.
+    first = timed_first_checks_kernel(p_i, a_i, p_j, a_j, rp_j, rv_j, dt, d_min, slack, start_i, size_u, line_i, stop_i,
+                                      start_j, line_j, stop_j, tube_j)
+    if first == FIRST_FAILS:
         return False
-    step_i, step_j = a_i * dt, a_j * dt
-    previous = start_j - start_i
-    # Every later relative position (the braking steps' ends and the rests) lies within the two brakings'
-    # remaining lengths of the current one, the stopping length bounding the sampled travel: once that disk
-    # keeps the largest of the later clearances, the rest passes.
-    # A j without authority (a_j = 0: a non-cooperative vehicle, shield.robust.timed) coasts for ever: its braking
-    # has no end (no disk; stop_j is unused, its divisor kept finite because the division runs ahead of the branches
-    # in the ufunc and would raise numpy's floating-point flags); every later relative position is a point of its
-    # ray less one of i's braking segment, and so is every chord between two of them (that set is convex): once the
-    # ray keeps the largest of the later clearances from i's braking segment, the rest passes.
-    coasts = a_j == 0.0
-    clear = timed_braking_clearance_kernel(d_min + slack, a_i, a_j, dt, tube_j)
-    if coasts:
-        if ray_gap_kernel(start_i, start_i + line_i * stop_i, start_j, v_j) >= clear:
+    if first == FIRST_COASTS:
+        # A j without authority (a_j = 0: a non-cooperative vehicle, shield.robust.timed) coasts for ever: its braking
+        # has no end (no disk); every later relative position is a point of its ray less one of i's braking segment,
+        # and so is every chord between two of them (that set is convex): once the ray keeps the largest of the later
+        # clearances from i's braking segment, the rest passes.
+        if ray_gap_kernel(start_i, start_i + line_i * stop_i, start_j, v_j) >= timed_braking_clearance_kernel(
+                d_min + slack, a_i, a_j, dt, tube_j):
             return True
-    elif exceeds_kernel(previous, stop_i, stop_j, clear):
+    elif first == FIRST_DISK:
         return True
-    if 0 < probe <= steps:  # the same sums as the loop below, so the same chord
-        before_i, after_i = braking_points_kernel(start_i, line_i, speed_i, step_i, probe, dt)
-        before_j, after_j = braking_points_kernel(start_j, line_j, speed_j, step_j, probe, dt)
+    if 0 < probe <= steps:  # the same sums as the loop of timed_pass_tail, so the same chord
+        before_i, after_i = braking_points_kernel(start_i, line_i, speed_i, a_i * dt, probe, dt)
+        before_j, after_j = braking_points_kernel(start_j, line_j, speed_j, a_j * dt, probe, dt)
         if origin_segment_distance(before_j - before_i, after_j - after_i) < timed_braking_clearance_kernel(
                 d_min + slack, a_i, a_j, dt, tube_kernel(probe * dt, speed_j, a_j, dt, rp_j, rv_j)):
             return False
-    if not coasts and segments_apart_kernel(start_i, line_i, stop_i, start_j, line_j, stop_j,
-                                            clear + 2.0 * CERTAIN_MARGIN):
-        # Every later relative position is a point of j's braking segment less one of i's (the sampled travel never
-        # exceeds the stopping length), and so is every chord between two of them (that set is convex): two braking
-        # segments `clear` apart (and CERTAIN_MARGIN more for rounding) pass every check below (time-agnostic; the
-        # loop would find the same answer, only later). After the probe's chord, which fails more often. The
-        # midpoints' bound first (segments_apart_kernel: no division; in the front it answers about three quarters of
-        # the pairs that pass here, on the bench's states), then the segments' distance (timed_pass_tail).
+    if first == FIRST_MIDPOINTS:
         return True
     return timed_pass_tail(p_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps, start_i, speed_i, line_i,
                            stop_i, start_j, speed_j, line_j, stop_j, tube_j)
@@ -859,7 +848,7 @@ def timed_pass_tail(p_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps
                     start_j, speed_j, line_j, stop_j, tube_j):  # pragma: no cover - compiled
     # timed_pass_from after its step's chord, its disk (or ray), its probe's chord and its midpoints' bound have
     # neither failed nor passed: the braking segments' distance (the same early pass as the midpoints'), then the
-    # loop over braking steps. The front calls it where timed_front_early_kernel left a pair unsure.
+    # loop over braking steps. The front calls it where timed_first_checks_kernel left a pair unsure.
     coasts = a_j == 0.0
     clear = timed_braking_clearance_kernel(d_min + slack, a_i, a_j, dt, tube_j)
     if not coasts and scalar_segment_distance(start_i, start_i + line_i * stop_i, start_j,
@@ -912,25 +901,39 @@ def timed_pass_tail(p_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps
         d_min + slack + tube_j)
 
 
-def timed_front_early_kernel(p_i, a_i, p_j, a_j, rp_j, rv_j, dt, d_min, slack, start_i, size_u, line_i, stop_i,
-                             start_j, line_j, stop_j, tube_j):  # pragma: no cover - compiled
-    """:func:`timed_pass_from`'s first checks without a probe (``probe = 0``, as the front tests each vehicle's own
-    input), all taken, without a branch between them: 0 where the step's chord fails (the test fails), 1 where it
-    keeps its clearance and the disk of the two stopping lengths or the midpoints' bound passes (the test passes), 2
-    where neither tells (:func:`timed_pass_tail` answers as :func:`timed_pass_from` would), 3 for a neighbour without
-    authority (``a_j = 0``: :func:`timed_pass_from` answers, by its ray). The same primitives on the same parts, so
-    the same answers; the front runs it over all its pairs, whose outcomes no branch predictor foresees (on the
-    bench's states, a pair's first checks cost about 20 ns more where each was a branch)."""
+#: The outcomes of timed_first_checks_kernel.
+FIRST_FAILS, FIRST_DISK, FIRST_MIDPOINTS, FIRST_UNSURE, FIRST_COASTS = 0, 1, 2, 3, 4
+
+
+def timed_first_checks_kernel(p_i, a_i, p_j, a_j, rp_j, rv_j, dt, d_min, slack, start_i, size_u, line_i, stop_i,
+                              start_j, line_j, stop_j, tube_j):  # pragma: no cover - compiled
+    """:func:`timed_pass_from`'s first checks, all taken, without a branch between them:
+
+    * ``FIRST_FAILS``: the step's chord misses its clearance (the test fails);
+    * ``FIRST_COASTS``: it keeps it, and j has no authority (``a_j = 0``: its ray decides, in timed_pass_from);
+    * ``FIRST_DISK``: it keeps it, and every later relative position (the braking steps' ends and the rests) lies
+      within the two brakings' remaining lengths of the step's end, the stopping length bounding the sampled travel:
+      that disk keeps the largest of the later clearances, so the rest passes;
+    * ``FIRST_MIDPOINTS``: not the disk, but the braking segments lie ``clear`` apart (and :data:`CERTAIN_MARGIN`
+      more for rounding), told from their midpoints (``segments_apart_kernel``: no division). Every later relative
+      position is a point of j's braking segment less one of i's, and so is every chord between two of them (that
+      set is convex), so every later check passes, unless a probe's chord fails first (``timed_pass_from``);
+    * ``FIRST_UNSURE``: none of these (``timed_pass_tail`` answers).
+
+    The front runs it over all its pairs (probe 0: the four outcomes are the test's answer, or the tail's), whose
+    outcomes no branch predictor foresees; on the bench's states a pair's first checks cost about 20 ns more where
+    each was a branch. stop_j: for ``a_j = 0`` finite (timed_neighbour_kernel's divisor is kept above 0) and unused."""
     fails = origin_segment_distance(p_j - p_i, start_j - start_i) < timed_during_kernel(
         d_min + slack, a_j, size_u, dt, rp_j, rv_j)
     clear = timed_braking_clearance_kernel(d_min + slack, a_i, a_j, dt, tube_j)
-    passes = exceeds_kernel(start_j - start_i, stop_i, stop_j, clear) | segments_apart_kernel(
-        start_i, line_i, stop_i, start_j, line_j, stop_j, clear + 2.0 * CERTAIN_MARGIN)
-    return np.int64(3) if a_j == 0.0 else np.int64(0) if fails else np.int64(1) if passes else np.int64(2)
+    disk = exceeds_kernel(start_j - start_i, stop_i, stop_j, clear)
+    apart = segments_apart_kernel(start_i, line_i, stop_i, start_j, line_j, stop_j, clear + 2.0 * CERTAIN_MARGIN)
+    return (np.int64(FIRST_FAILS) if fails else np.int64(FIRST_COASTS) if a_j == 0.0 else np.int64(FIRST_DISK)
+            if disk else np.int64(FIRST_MIDPOINTS) if apart else np.int64(FIRST_UNSURE))
 
 
 for _name in ("timed_input_kernel", "timed_neighbour_from", "timed_neighbour_kernel", "timed_pass_tail",
-              "timed_pass_from", "timed_front_early_kernel"):
+              "timed_first_checks_kernel", "timed_pass_from"):
     globals()[_name] = _jit(globals()[_name])
 timed_pass_kernel = _jit(timed_pass_kernel)
 
@@ -1052,12 +1055,12 @@ def timed_pass_row_exact(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, u, dt, d_min,
     if 0 < probe <= steps:
         before_i, after_i = braking_points_kernel(start_i, line_i, speed_i, a_i * dt, probe, dt)
         if origin_segment_distance(complex(row[7], row[8]) - before_i, complex(row[9], row[10]) - after_i) < row[11]:
-            if a_j == 0.0:
-                passes = ray_gap_kernel(start_i, start_i + line_i * stop_i, start_j, v_j) >= clear
-            else:
-                passes = exceeds_kernel(start_j - start_i, stop_i, stop_j, clear)
-            return passes and not origin_segment_distance(p_j - p_i, start_j - start_i) < timed_during_kernel(
-                d_min + slack, a_j, size_u, dt, rp_j, rv_j)
+            # the probe's chord fails: only the step's chord and the disk (or the ray) before it can pass
+            first = timed_first_checks_kernel(p_i, a_i, p_j, a_j, rp_j, rv_j, dt, d_min, slack, start_i, size_u, line_i,
+                                              stop_i, start_j, line_j, stop_j, tube_j)
+            if first == FIRST_COASTS:
+                return ray_gap_kernel(start_i, start_i + line_i * stop_i, start_j, v_j) >= clear
+            return first == FIRST_DISK
     # The probe's chord passes here (or there is none): timed_pass_from's own check of it, from the same sums, would
     # pass too, so it is left out (probe 0), and with it both brakings' sums up to the probe.
     return timed_pass_from(p_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps, 0, start_i, size_u, speed_i,
@@ -1479,7 +1482,7 @@ def _timed_front(position, velocity, steer, a_max, free, n, d_min, dt, slack, re
         for i in range(m):
             stop_end[i] = segment_end_kernel(position[i], velocity[i], stopping_length_kernel(speed[i], a_max[i], dt))
     # timed_pass_kernel's parts of each vehicle in a pair, once: under its own input (timed_input_kernel) and as a
-    # neighbour (timed_neighbour_kernel). Then every pair's first checks (timed_front_early_kernel), and the rest of
+    # neighbour (timed_neighbour_kernel). Then every pair's first checks (timed_first_checks_kernel), and the rest of
     # the test only where those do not tell. Without a branch in the first two loops: which vehicles are in pairs, and
     # how a pair's first checks end, follow no pattern (on the bench's states, N = 200, this took 4 to 6 us less than
     # drawing the parts lazily and taking the checks one by one in timed_pass_from).
@@ -1505,18 +1508,18 @@ def _timed_front(position, velocity, steer, a_max, free, n, d_min, dt, slack, re
     early = np.empty(pairs, dtype=np.int64)
     for q in range(pairs):
         i, j = src[q], dst[q]
-        early[q] = timed_front_early_kernel(position[i], a_max[i], position[j], authority[j], 0.0, 0.0, dt, d_min, slack,
-                                            i_start[i], i_size[i], i_line[i], i_stop[i], j_start[j], j_line[j],
-                                            j_stop[j], j_tube[j])
+        early[q] = timed_first_checks_kernel(position[i], a_max[i], position[j], authority[j], 0.0, 0.0, dt, d_min,
+                                             slack, i_start[i], i_size[i], i_line[i], i_stop[i], j_start[j], j_line[j],
+                                             j_stop[j], j_tube[j])
     for q in range(pairs):
         i, j = src[q], dst[q]
         if recovering[q]:
             ok = recovers_kernel(position[i] - position[j], velocity[i], a_max[i], steer[i], i < j, dt, recover_speed,
                                  slack)
         else:
-            if early[q] < 2:
-                ok = early[q] == 1
-            elif early[q] == 2:
+            if early[q] < FIRST_UNSURE:
+                ok = early[q] != FIRST_FAILS
+            elif early[q] == FIRST_UNSURE:
                 ok = timed_pass_tail(position[i], a_max[i], position[j], velocity[j], authority[j], 0.0, 0.0, dt, d_min,
                                      slack, steps, i_start[i], i_speed[i], i_line[i], i_stop[i], j_start[j],
                                      j_speed[j], j_line[j], j_stop[j], j_tube[j])
