@@ -96,8 +96,8 @@ def test_a_non_cooperative_neighbour_is_never_certain():
                                                    D_MIN, SLACK) for q in range(50))
 
 
-#: The plain-Python form of the timed test and probe with their early exits turned off (CERTAIN_MARGIN and BAND inf):
-#: run under NUMBA_DISABLE_JIT=1, where every kernel is a Python function reading the module's globals at each call.
+#: The plain-Python form of the timed test and probe with their early exits turned off (CERTAIN_MARGIN and BAND inf,
+#: the tail's closed forms unsure): run under NUMBA_DISABLE_JIT=1, where every kernel is a Python function reading the module's globals at each call.
 #: In a compiled process a kernel's py_func would call the compiled kernels below it, whose constants were fixed when
 #: they were compiled (timed_pass_kernel's py_func reaches the loop only through timed_pass_from), and the comparison
 #: could not fail.
@@ -106,6 +106,7 @@ import pickle, sys
 import numpy as np
 from shield.robust import compiled
 compiled.CERTAIN_MARGIN = compiled.BAND = compiled.BAND_FLOOR = np.inf
+compiled.rough_tail_kernel = lambda *args: compiled.TAIL_UNSURE
 passes, probes = pickle.load(open(sys.argv[1], "rb"))
 answers = ([bool(compiled.timed_pass_kernel(*case, np.int64(0))) for case in passes],
            [int(compiled.timed_probe_kernel(*case)) for case in probes])
@@ -149,6 +150,53 @@ def test_the_early_exits_give_the_answers_of_the_loops_without_them(tmp_path):
     assert fast_probe == slow_probe
     assert 0 < sum(fast_pass) < len(fast_pass)
     assert len(set(fast_probe)) > 5  # -1, and several steps
+
+
+#: The plain-Python form of timed_pass_tail with its closed forms (rough_tail_kernel) unsure: its loop alone.
+_TAIL_LOOP = """
+import pickle, sys
+from shield.robust import compiled
+compiled.rough_tail_kernel = lambda *args: compiled.TAIL_UNSURE
+cases = pickle.load(open(sys.argv[1], "rb"))
+pickle.dump([bool(compiled.timed_pass_tail(*case)) for case in cases], open(sys.argv[1], "wb"))
+"""
+
+
+def test_the_tails_closed_forms_answer_as_its_loop(tmp_path):
+    # rough_tail_kernel's sure answers are the loop's, on the pairs the front leaves unsure (timed_first_checks_kernel),
+    # with believed states' radii on some, near the origin and far from it (where more of them are unsure)
+    rng = np.random.default_rng(17)
+    cases, rough = [], []
+    for far in (0.0, 9e4 + 7e4j):
+        p_i, v_i, a_i, p_j, v_j, a_j, dt, steps = _pairs(rng, 6000, spread=9.0)
+        p_i, v_i, p_j, v_j = map(_complex, (p_i, v_i, p_j, v_j))
+        r_p, r_v = rng.uniform(0.0, 0.3, (2, 6000)) * (rng.random((2, 6000)) < 0.2)
+        for q in range(p_i.size):
+            u = _complex(_inputs(rng, a_i[q], 2, count=40))[rng.integers(0, 40)]
+            start_i, size_u, speed_i, line_i, stop_i = compiled.timed_input_kernel(p_i[q] + far, v_i[q], a_i[q], u,
+                                                                                   dt[q])
+            start_j, speed_j, line_j, stop_j, tube_j = compiled.timed_neighbour_kernel(p_j[q] + far, v_j[q], a_j[q],
+                                                                                       r_p[q], r_v[q], dt[q])
+            if compiled.timed_first_checks_kernel(p_i[q] + far, a_i[q], p_j[q] + far, a_j[q], r_p[q], r_v[q], dt[q],
+                                                  D_MIN, SLACK, start_i, size_u, line_i, stop_i, start_j, line_j,
+                                                  stop_j, tube_j) != compiled.FIRST_UNSURE:
+                continue
+            cases.append((p_i[q] + far, a_i[q], p_j[q] + far, v_j[q], a_j[q], r_p[q], r_v[q], dt[q], D_MIN, SLACK,
+                          np.int64(steps[q] + rng.integers(0, 20)), start_i, speed_i, line_i, stop_i, start_j, speed_j,
+                          line_j, stop_j, tube_j))
+            rough.append(int(compiled.rough_tail_kernel(*cases[-1][1:2], *cases[-1][4:])))
+    fast = [bool(compiled.timed_pass_tail(*case)) for case in cases]
+    exchange = tmp_path / "tails.pickle"
+    exchange.write_bytes(pickle.dumps(cases))
+    done = subprocess.run([sys.executable, "-c", _TAIL_LOOP, str(exchange)], capture_output=True, text=True,
+                          timeout=600, env={**os.environ, "NUMBA_DISABLE_JIT": "1"})
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert fast == pickle.loads(exchange.read_bytes())
+    rough = np.array(rough)
+    # each outcome met: fails, passes, and unsure (the loop answers)
+    assert [(rough == outcome).sum() > 20 for outcome in (compiled.TAIL_FAILS, compiled.TAIL_PASSES,
+                                                           compiled.TAIL_UNSURE)] == [True] * 3, np.bincount(rough + 1)
+    assert ((rough == compiled.TAIL_UNSURE) | ((rough == compiled.TAIL_PASSES) == np.array(fast))).all()
 
 
 def test_the_fronts_first_checks_answer_as_the_whole_test():

@@ -854,6 +854,11 @@ def timed_pass_tail(p_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps
     if not coasts and scalar_segment_distance(start_i, start_i + line_i * stop_i, start_j,
                                               start_j + line_j * stop_j) >= clear + CERTAIN_MARGIN:
         return True
+    if not coasts and a_i > 0.0:  # the loop's answer from closed forms, where they are sure of it
+        rough = rough_tail_kernel(a_i, a_j, rp_j, rv_j, dt, d_min, slack, steps, start_i, speed_i, line_i, stop_i,
+                                  start_j, speed_j, line_j, stop_j, tube_j)
+        if rough != TAIL_UNSURE:
+            return rough == TAIL_PASSES
     step_i, step_j = a_i * dt, a_j * dt
     travel_i = travel_j = 0.0
     sigma_i, sigma_j = speed_i, speed_j
@@ -901,6 +906,85 @@ def timed_pass_tail(p_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps
         d_min + slack + tube_j)
 
 
+#: The outcomes of rough_tail_kernel.
+TAIL_FAILS, TAIL_PASSES, TAIL_UNSURE = 0, 1, -1
+#: Steps of rough_tail_kernel's blocks (a vector of doubles on AVX-512).
+TAIL_BLOCK = 8
+
+
+def rough_tail_kernel(a_i, a_j, rp_j, rv_j, dt, d_min, slack, steps, start_i, speed_i, line_i, stop_i, start_j, speed_j,
+                      line_j, stop_j, tube_j):  # pragma: no cover - compiled
+    """:func:`timed_pass_tail`'s loop answered from closed forms, where they are sure of it: ``TAIL_FAILS``,
+    ``TAIL_PASSES`` or ``TAIL_UNSURE`` (the loop answers). For ``a_i > 0`` and ``a_j > 0``; the arguments are the
+    tail's.
+
+    Each braking step's relative position comes from the travels in closed form (:func:`braking_travel_kernel`), not
+    from the loop's sums, and each chord is tested without a division or a root: its squared distance from the origin
+    is the smaller squared end where the origin's foot falls outside the chord, else ``cross^2 / length^2``, compared
+    as ``cross^2`` against ``clearance^2 length^2``. A chord fails for sure where it misses its clearance less ``e``,
+    and passes for sure where it keeps it plus ``e``; ``e`` is 1e-9 of the magnitudes that enter (the points, the
+    travels, over ``last + 1`` steps), far above the rounding that parts these numbers from the loop's (as for
+    :func:`rough_chord_error_kernel`). The loop's skips and early passes are bounds that hold exactly, so the loop
+    fails wherever a chord fails for sure, and passes wherever every chord and the rests pass for sure. After both
+    brakings have stopped (step ``last``) the relative position stays, and only the largest clearance still to check,
+    at step ``steps``, is taken; then the rests, by the disk of the remaining lengths (the loop's last check, the
+    segments' distance, is no smaller). Any NaN or infinity answers ``TAIL_UNSURE``.
+
+    The steps go in blocks of :data:`TAIL_BLOCK` without a branch inside, so that they compile to vector code; the
+    loop over a pair's steps is its cost, ~200 ns a pair against ~90 here on the bench's states."""
+    step_i, step_j = a_i * dt, a_j * dt
+    if not (step_i > 0.0 and step_j > 0.0):  # (a product of tiny factors may round to 0)
+        return np.int64(TAIL_UNSURE)
+    rest_i, rest_j = np.floor(speed_i / step_i), np.floor(speed_j / step_j)
+    horizon_j = tube_horizon_kernel(speed_j, a_j, dt, rv_j)
+    gap = d_min + slack
+    ox, oy = start_j.real - start_i.real, start_j.imag - start_i.imag
+    lix, liy, ljx, ljy = line_i.real, line_i.imag, line_j.real, line_j.imag
+    top = max(rest_i, rest_j) + 2.0  # both at rest from this step on
+    last = int(top) if top < steps else steps  # (NaN: steps)
+    e = 1e-9 * (last + 1.0) * (1.0 + abs(start_i.real) + abs(start_i.imag) + abs(start_j.real) + abs(start_j.imag)
+                               + (last + 1.0) * (speed_i + speed_j + step_i + step_j) * dt)
+    fails = unsure = 0
+    for block in range((last + TAIL_BLOCK - 1) // TAIL_BLOCK):
+        for u in range(TAIL_BLOCK):
+            k = block * TAIL_BLOCK + u + 1.0
+            travel_i = braking_travel_kernel(speed_i, step_i, k - 1.0, rest_i, dt)
+            travel_j = braking_travel_kernel(speed_j, step_j, k - 1.0, rest_j, dt)
+            bx, by = ox + ljx * travel_j - lix * travel_i, oy + ljy * travel_j - liy * travel_i
+            travel_i = braking_travel_kernel(speed_i, step_i, k, rest_i, dt)
+            travel_j = braking_travel_kernel(speed_j, step_j, k, rest_j, dt)
+            rx, ry = ox + ljx * travel_j - lix * travel_i, oy + ljy * travel_j - liy * travel_i
+            dx, dy = rx - bx, ry - by
+            length = dx * dx + dy * dy
+            foot = -(bx * dx + by * dy)
+            cross = bx * dy - by * dx
+            inside = (foot > 0.0) & (foot < length)
+            ends = min(bx * bx + by * by, rx * rx + ry * ry)
+            c = timed_braking_clearance_kernel(gap, a_i, a_j, dt, tube_at_kernel(k * dt, horizon_j, a_j, dt, rp_j, rv_j))
+            lo, hi = c - e, c + e
+            counted = k <= last
+            fails += counted & (lo > 0.0) & ((ends < lo * lo) | (inside & (cross * cross < lo * lo * length)))
+            unsure += counted & ~((ends > hi * hi) & (~inside | (cross * cross > hi * hi * length)))
+        if fails > 0:
+            return np.int64(TAIL_FAILS)
+    if unsure > 0:
+        return np.int64(TAIL_UNSURE)
+    travel_i = braking_travel_kernel(speed_i, step_i, steps * 1.0, rest_i, dt)
+    travel_j = braking_travel_kernel(speed_j, step_j, steps * 1.0, rest_j, dt)
+    rx, ry = ox + ljx * travel_j - lix * travel_i, oy + ljy * travel_j - liy * travel_i
+    r = np.sqrt(rx * rx + ry * ry)
+    if last < steps:  # the steps at rest: their largest clearance
+        c = timed_braking_clearance_kernel(gap, a_i, a_j, dt, tube_at_kernel(steps * dt, horizon_j, a_j, dt, rp_j,
+                                                                             rv_j))
+        if r < c - e:
+            return np.int64(TAIL_FAILS)
+        if not r > c + e:
+            return np.int64(TAIL_UNSURE)
+    if r - max(stop_i - travel_i, 0.0) - max(stop_j - travel_j, 0.0) > gap + tube_j + e:
+        return np.int64(TAIL_PASSES)
+    return np.int64(TAIL_UNSURE)
+
+
 #: The outcomes of timed_first_checks_kernel.
 FIRST_FAILS, FIRST_DISK, FIRST_MIDPOINTS, FIRST_UNSURE, FIRST_COASTS = 0, 1, 2, 3, 4
 
@@ -932,8 +1016,8 @@ def timed_first_checks_kernel(p_i, a_i, p_j, a_j, rp_j, rv_j, dt, d_min, slack, 
             if disk else np.int64(FIRST_MIDPOINTS) if apart else np.int64(FIRST_UNSURE))
 
 
-for _name in ("timed_input_kernel", "timed_neighbour_from", "timed_neighbour_kernel", "timed_pass_tail",
-              "timed_first_checks_kernel", "timed_pass_from"):
+for _name in ("timed_input_kernel", "timed_neighbour_from", "timed_neighbour_kernel", "rough_tail_kernel",
+              "timed_pass_tail", "timed_first_checks_kernel", "timed_pass_from"):
     globals()[_name] = _jit(globals()[_name])
 timed_pass_kernel = _jit(timed_pass_kernel)
 
