@@ -96,6 +96,30 @@ def test_a_non_cooperative_neighbour_is_never_certain():
                                                    D_MIN, SLACK) for q in range(50))
 
 
+def test_the_probe_blocks_only_pairs_that_every_input_fails():
+    # timed_probe_kernel's -1 (the screen then tries no candidate against the pair) only where every input |u| <= a_i
+    # fails timed_pass_kernel; its other answers are steps 0 to steps. Non-cooperative neighbours and believed
+    # states' radii among the pairs, near the origin and far from it.
+    rng = np.random.default_rng(19)
+    blocked = 0
+    for far in (0.0, 9e4 + 7e4j):
+        p_i, v_i, a_i, p_j, v_j, a_j, dt, steps = _pairs(rng, 1500, spread=7.0)
+        a_j[:150] = 0.0
+        r_p, r_v = rng.uniform(0.0, 0.3, (2, 1500)) * (rng.random((2, 1500)) < 0.2)
+        p_i, v_i, p_j, v_j = map(_complex, (p_i, v_i, p_j, v_j))
+        p_i, p_j = p_i + far, p_j + far
+        for q in range(1500):
+            probe = compiled.timed_probe_kernel(p_i[q], v_i[q], a_i[q], p_j[q], v_j[q], a_j[q], r_p[q], r_v[q], dt[q],
+                                                D_MIN, SLACK, steps[q])
+            assert -1 <= probe <= steps[q], q
+            if probe < 0:
+                blocked += 1
+                inputs = _complex(_inputs(rng, a_i[q], 2))
+                assert not PRIMITIVE["timed_pass"](p_i[q], v_i[q], a_i[q], p_j[q], v_j[q], a_j[q], r_p[q], r_v[q],
+                                                   inputs, dt[q], D_MIN, SLACK, steps[q], 0).any(), q
+    assert blocked > 300, blocked
+
+
 #: The plain-Python form of the timed test and probe with their early exits turned off (CERTAIN_MARGIN and BAND inf,
 #: the tail's closed forms unsure): run under NUMBA_DISABLE_JIT=1, where every kernel is a Python function reading the module's globals at each call.
 #: In a compiled process a kernel's py_func would call the compiled kernels below it, whose constants were fixed when

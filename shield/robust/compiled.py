@@ -906,6 +906,16 @@ def timed_pass_tail(p_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps
         d_min + slack + tube_j)
 
 
+def closed_form_error_kernel(size, speed_i, speed_j, step_i, step_j, dt, steps):  # pragma: no cover - compiled
+    """A bound, m, far above how far a chord's distance from the closed-form travels (:func:`braking_travel_kernel`)
+    over ``steps`` braking steps lies from the one the timed test's sums give: 1e-9 of the magnitudes that enter,
+    ``size`` (1 plus the step ends' coordinates' magnitudes, m) and the travels, against rounding of a few ulps
+    (2.2e-16) of them a step. For :func:`rough_tail_kernel` and :func:`timed_probe_from` (and its twin in space)."""
+    return 1e-9 * (steps + 1.0) * (size + (steps + 1.0) * (speed_i + speed_j + step_i + step_j) * dt)
+
+
+closed_form_error_kernel = _jit(closed_form_error_kernel)
+
 #: The outcomes of rough_tail_kernel.
 TAIL_FAILS, TAIL_PASSES, TAIL_UNSURE = 0, 1, -1
 #: Steps of rough_tail_kernel's blocks (a vector of doubles on AVX-512).
@@ -920,11 +930,10 @@ def rough_tail_kernel(a_i, a_j, rp_j, rv_j, dt, d_min, slack, steps, start_i, sp
 
     Each braking step's relative position comes from the travels in closed form (:func:`braking_travel_kernel`), not
     from the loop's sums, and each chord is tested without a division or a root: its squared distance from the origin
-    is the smaller squared end where the origin's foot falls outside the chord, else ``cross^2 / length^2``, compared
-    as ``cross^2`` against ``clearance^2 length^2``. A chord fails for sure where it misses its clearance less ``e``,
-    and passes for sure where it keeps it plus ``e``; ``e`` is 1e-9 of the magnitudes that enter (the points, the
-    travels, over ``last + 1`` steps), far above the rounding that parts these numbers from the loop's (as for
-    :func:`rough_chord_error_kernel`). The loop's skips and early passes are bounds that hold exactly, so the loop
+    is the smaller squared end where the origin's foot falls outside the chord, else ``cross^2 / |chord|^2``,
+    compared as ``cross^2`` against ``clearance^2 |chord|^2``. A chord fails for sure where it misses its clearance
+    less ``e``, and passes for sure where it keeps it plus ``e``; ``e`` (:func:`closed_form_error_kernel`, over the
+    ``last`` steps) is far above the rounding that parts these numbers from the loop's. The loop's skips and early passes are bounds that hold exactly, so the loop
     fails wherever a chord fails for sure, and passes wherever every chord and the rests pass for sure. After both
     brakings have stopped (step ``last``) the relative position stays, and only the largest clearance still to check,
     at step ``steps``, is taken; then the rests, by the disk of the remaining lengths (the loop's last check, the
@@ -942,8 +951,8 @@ def rough_tail_kernel(a_i, a_j, rp_j, rv_j, dt, d_min, slack, steps, start_i, sp
     lix, liy, ljx, ljy = line_i.real, line_i.imag, line_j.real, line_j.imag
     top = max(rest_i, rest_j) + 2.0  # both at rest from this step on
     last = int(top) if top < steps else steps  # (NaN: steps)
-    e = 1e-9 * (last + 1.0) * (1.0 + abs(start_i.real) + abs(start_i.imag) + abs(start_j.real) + abs(start_j.imag)
-                               + (last + 1.0) * (speed_i + speed_j + step_i + step_j) * dt)
+    e = closed_form_error_kernel(1.0 + abs(start_i.real) + abs(start_i.imag) + abs(start_j.real) + abs(start_j.imag),
+                                 speed_i, speed_j, step_i, step_j, dt, last)
     fails = unsure = 0
     for block in range((last + TAIL_BLOCK - 1) // TAIL_BLOCK):
         for u in range(TAIL_BLOCK):
@@ -1183,24 +1192,27 @@ def timed_probe_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slac
     # input's step ends within a_i dt^2 / 2 of coasting, and its braking after the step within i's own tube
     # r_i(t) (shield.robust.timed.tube_radius, whose bound holds for any vehicle) of the braking after coasting, so each
     # of its chords lies within those of coasting's (Hausdorff), and a coasting chord that misses its clearance by
-    # more fails for every input. Where unsure (and past the steps measured) it returns instead the step whose
-    # chord comes closest to failing for coasting (0: the step itself), where a candidate most likely fails: the
-    # probe of timed_pass_kernel. With its own scratch (timed_probe_from; the compiled screen passes one for all).
+    # more fails for every input. Otherwise the step whose chord comes closest to failing for coasting (0: none of
+    # the steps measured), where a candidate most likely fails: the probe of timed_pass_kernel, whose answers do not
+    # depend on it (it only orders the checks). With its own scratch (timed_probe_from; the compiled screen passes one
+    # for all).
     return timed_probe_from(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps,
                             np.empty((PROBE_ROWS, steps + 1)))
 
 
-#: The rows of timed_probe_from's scratch: each step's relative position (two rows), the two brakings' remaining
-#: lengths, the chord's margin, i's tube and the position's rough modulus.
-PROBE_ROWS = 7
+#: The rows of timed_probe_from's scratch: each step's relative position (two rows), the chord's margin and what is
+#: left of it with i's tube.
+PROBE_ROWS = 4
 
 
 def timed_probe_from(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps, scratch):  # pragma: no cover
-    # timed_probe_kernel given a scratch of at least (PROBE_ROWS, steps + 1) floats, in three passes over the steps:
-    # the brakings' travels (sums, step by step), each chord's margin (no branch: vector code), then the loop's
-    # tests in step order with its exits. The same operations on the same numbers as one loop that takes each step
-    # whole, so the same answers; on the bench's states (N = 200) a probe took about a quarter less, the exits
-    # coming near step 30 of 41 while the margins cost less for all 41 at once.
+    # timed_probe_kernel given a scratch of at least (PROBE_ROWS, steps + 1) floats. Coasting's braking from closed
+    # forms (braking_travel_kernel, as rough_tail_kernel takes it), each step's relative position, then each chord's
+    # margin and what i's tube leaves of it, as vector code over all the steps (no step waits on another, and no
+    # exit): -1 where one misses by more than closed_form_error_kernel's bound (far above how far these numbers lie
+    # from the test's own sums), else the first step of the smallest margin. The scratch
+    # is 4 rows: the positions, the margins and what is left. On the bench's states 230 against 350 ns a probe (the
+    # summed travels, the margins, then the tests with the disk's exits, before).
     start_i = p_i + v_i * dt
     start_j = p_j + v_j * dt
     if origin_segment_distance(p_j - p_i, start_j - start_i) + a_i * (0.5 * dt * dt) < timed_during_kernel(
@@ -1208,59 +1220,43 @@ def timed_probe_from(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack,
         return -1
     speed_i, speed_j = abs(v_i), abs(v_j)
     line_i, line_j = _unit_along(v_i, speed_i), _unit_along(v_j, speed_j)
-    stop_i = _stopping_length(speed_i, a_i, dt)
-    # a_j = 0: j coasts, its braking has no end (timed_pass_kernel; the divisor kept above 0 for the same reason)
-    stop_j = _stopping_length(speed_j, 1.0 if a_j == 0.0 else a_j, dt)
-    if a_j == 0.0:
-        stop_j = np.inf
-    # Past this distance from every later relative position of coasting's braking, no chord can fail by enough.
-    clear = timed_braking_clearance_kernel(d_min + slack, a_i, a_j, dt, tube_kernel(np.inf, speed_j, a_j, dt, rp_j, rv_j))
     horizon_i, horizon_j = tube_horizon_kernel(speed_i, a_i, dt, 0.0), tube_horizon_kernel(speed_j, a_j, dt, rv_j)
-    rx, ry, rest_i, rest_j, margin, tube_i, rough = (scratch[0], scratch[1], scratch[2], scratch[3], scratch[4],
-                                                     scratch[5], scratch[6])
-    previous = start_j - start_i
-    rx[0], ry[0] = previous.real, previous.imag
+    step_i, step_j = a_i * dt, a_j * dt
+    # The steps before rest; none for a_j = 0 (j coasts for ever: its travel is k speed_j dt). The divisor is kept
+    # above 0, as tube_horizon_kernel's: the ufunc runs the division ahead of the select (numpy's floating-point flags).
+    rest_i = np.floor(speed_i / max(step_i, 1e-300)) if step_i > 0.0 else np.inf
+    rest_j = np.floor(speed_j / max(step_j, 1e-300)) if step_j > 0.0 else np.inf
+    bound = closed_form_error_kernel(1.0 + abs(start_i.real) + abs(start_i.imag) + abs(start_j.real) + abs(start_j.imag),
+                                     speed_i, speed_j, step_i, step_j, dt, steps)
+    ox, oy = start_j.real - start_i.real, start_j.imag - start_i.imag
+    lix, liy, ljx, ljy = line_i.real, line_i.imag, line_j.real, line_j.imag
+    x, y, margin, left = scratch[0], scratch[1], scratch[2], scratch[3]
+    for k in range(steps + 1):
+        travel_i = braking_travel_kernel(speed_i, step_i, k * 1.0, rest_i, dt)
+        travel_j = braking_travel_kernel(speed_j, step_j, k * 1.0, rest_j, dt)
+        x[k], y[k] = ox + ljx * travel_j - lix * travel_i, oy + ljy * travel_j - liy * travel_i
     finite = True
-    travel_i = travel_j = 0.0
-    sigma_i, sigma_j = speed_i, speed_j
-    for k in range(1, steps + 1):  # the travels (into rest_i and rest_j for now): sums, one step after the other
-        next_i, next_j = braking_speed_kernel(speed_i, a_i * dt, k), braking_speed_kernel(speed_j, a_j * dt, k)
-        travel_i += braking_advance_kernel(sigma_i, next_i, dt)
-        travel_j += braking_advance_kernel(sigma_j, next_j, dt)
-        sigma_i, sigma_j = next_i, next_j
-        rest_i[k], rest_j[k] = travel_i, travel_j
-    for k in range(1, steps + 1):  # what each step's travels give: no step waits on another
-        relative = (start_j + line_j * rest_j[k]) - (start_i + line_i * rest_i[k])
-        rx[k], ry[k] = relative.real, relative.imag
-        rest_i[k], rest_j[k] = max(stop_i - rest_i[k], 0.0), max(stop_j - rest_j[k], 0.0)
     for k in range(1, steps + 1):
-        finite &= np.isfinite(rx[k - 1] + ry[k - 1] + rx[k] + ry[k])  # origin_segment_distance's own test
-        tube_i[k] = tube_at_kernel(k * dt, horizon_i, a_i, dt, 0.0, 0.0)
-        rough[k] = rough_modulus_kernel(complex(rx[k], ry[k]))
-        margin[k] = -timed_braking_clearance_kernel(d_min + slack, a_i, a_j, dt,
-                                                    tube_at_kernel(k * dt, horizon_j, a_j, dt, rp_j, rv_j))
-    if finite:  # origin_segment_distance's points are finite: its branch-free form
+        finite &= np.isfinite(x[k - 1] + y[k - 1] + x[k] + y[k])  # origin_segment_distance's own test
+    if finite:  # its branch-free form
         for k in range(1, steps + 1):
-            margin[k] = finite_origin_segment_distance(rx[k - 1], ry[k - 1], rx[k], ry[k]) + margin[k]
+            margin[k] = finite_origin_segment_distance(x[k - 1], y[k - 1], x[k], y[k])
     else:
         for k in range(1, steps + 1):
-            margin[k] = origin_segment_distance(complex(rx[k - 1], ry[k - 1]), complex(rx[k], ry[k])) + margin[k]
+            margin[k] = origin_segment_distance(complex(x[k - 1], y[k - 1]), complex(x[k], y[k]))
+    for k in range(1, steps + 1):
+        margin[k] -= timed_braking_clearance_kernel(d_min + slack, a_i, a_j, dt,
+                                                    tube_at_kernel(k * dt, horizon_j, a_j, dt, rp_j, rv_j))
+        left[k] = margin[k] + tube_at_kernel(k * dt, horizon_i, a_i, dt, 0.0, 0.0)
+    fails = 0
+    for k in range(1, steps + 1):
+        fails += left[k] < -bound
+    if fails > 0:
+        return -1
     worst, worst_margin = 0, np.inf
     for k in range(1, steps + 1):
-        if margin[k] + tube_i[k] < 0.0:
-            return -1
         if margin[k] < worst_margin:
             worst, worst_margin = k, margin[k]
-        # Every later chord lies within the two brakings' remaining lengths of this relative position, so its margin is
-        # at least `lowest` (its clearance at most `clear`): beyond worst_margin (and CERTAIN_MARGIN more for rounding)
-        # no later step is worse, nor fails by enough for -1 (the tube only grows with k), and `worst` is the answer
-        # the loop would give, at the disk's exit (lowest >= 0) or later.
-        lowest = rough[k] - rest_i[k] - rest_j[k] - clear
-        band = BAND * (rough[k] + rest_i[k] + rest_j[k] + abs(clear)) + BAND_FLOOR
-        if not (abs(lowest) > band and abs(lowest - (worst_margin + CERTAIN_MARGIN)) > band):  # NaN: exact
-            lowest = abs(complex(rx[k], ry[k])) - rest_i[k] - rest_j[k] - clear  # the exact modulus only where unsure
-        if lowest >= 0.0 or lowest > worst_margin + CERTAIN_MARGIN:
-            return worst
     return worst
 
 
@@ -3024,39 +3020,36 @@ def timed_probe_d_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, sl
     if _origin_gap_d(origin, previous, relative) + a_i * (0.5 * dt * dt) < timed_during_kernel(
             gap, a_j, 0.0, dt, rp_j, rv_j):
         return -1
+    for c in range(d):
+        previous[c] = relative[c]
     speed_i, speed_j = norm_d_kernel(v_i), norm_d_kernel(v_j)
     unit_d_kernel(v_i, 0.0, line_i)
     unit_d_kernel(v_j, 0.0, line_j)
-    # a_j = 0: j coasts, its braking has no end (as timed_probe_kernel; the divisor kept above 0 for the same reason)
-    stop_i, stop_j = stopping_length_kernel(speed_i, a_i, dt), stopping_length_kernel(speed_j, 1.0 if a_j == 0.0 else a_j,
-                                                                                      dt)
-    if a_j == 0.0:
-        stop_j = np.inf
-    clear = timed_braking_clearance_kernel(gap, a_i, a_j, dt, tube_kernel(np.inf, speed_j, a_j, dt, rp_j, rv_j))
+    step_i, step_j = a_i * dt, a_j * dt
+    # timed_probe_from's closed forms, margins and answer, one step after the other (the same numbers)
+    rest_i = np.floor(speed_i / max(step_i, 1e-300)) if step_i > 0.0 else np.inf
+    rest_j = np.floor(speed_j / max(step_j, 1e-300)) if step_j > 0.0 else np.inf
+    size = 1.0
     for c in range(d):
-        previous[c] = relative[c]
-    travel_i = travel_j = 0.0
-    sigma_i, sigma_j = speed_i, speed_j
+        size += abs(start_i[c])
+    for c in range(d):
+        size += abs(start_j[c])
+    bound = closed_form_error_kernel(size, speed_i, speed_j, step_i, step_j, dt, steps)
+    fails = False
     worst, worst_margin = 0, np.inf
     for k in range(1, steps + 1):
-        next_i, next_j = braking_speed_kernel(speed_i, a_i * dt, k), braking_speed_kernel(speed_j, a_j * dt, k)
-        travel_i += braking_advance_kernel(sigma_i, next_i, dt)
-        travel_j += braking_advance_kernel(sigma_j, next_j, dt)
-        sigma_i, sigma_j = next_i, next_j
-        braked_d_kernel(start_i, line_i, travel_i, start_j, line_j, travel_j, relative)
+        travel_i = braking_travel_kernel(speed_i, step_i, k * 1.0, rest_i, dt)
+        travel_j = braking_travel_kernel(speed_j, step_j, k * 1.0, rest_j, dt)
+        for c in range(d):
+            relative[c] = (start_j[c] - start_i[c]) + line_j[c] * travel_j - line_i[c] * travel_i
         margin = _origin_gap_d(origin, previous, relative) - timed_braking_clearance_kernel(
             gap, a_i, a_j, dt, tube_kernel(k * dt, speed_j, a_j, dt, rp_j, rv_j))
-        if margin + tube_kernel(k * dt, speed_i, a_i, dt, 0.0, 0.0) < 0.0:
-            return -1
+        fails |= margin + tube_kernel(k * dt, speed_i, a_i, dt, 0.0, 0.0) < -bound
         if margin < worst_margin:
             worst, worst_margin = k, margin
-        # timed_probe_kernel's exits: the disk's, or no later step worse (its comment)
-        lowest = norm_d_kernel(relative) - max(stop_i - travel_i, 0.0) - max(stop_j - travel_j, 0.0) - clear
-        if lowest >= 0.0 or lowest > worst_margin + CERTAIN_MARGIN:
-            return worst
         for c in range(d):
             previous[c] = relative[c]
-    return worst
+    return -1 if fails else worst
 
 
 for _name in ("braked_d_kernel", "timed_pass_d_kernel", "timed_probe_d_kernel"):

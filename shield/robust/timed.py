@@ -237,8 +237,8 @@ tube 0 (:func:`tube_radius`, ``a = 0``), the in-step clearance without ``a_j dt^
 with ``a_i dt^2 / 8`` (the same scalar clearances with ``a_j = 0``), the early pass against the ray
 (:func:`shield.robust.compiled.ray_gap_d_kernel`: the planar ray gap with the D segment distance and the stopping
 certificate's ``ray_end_d_kernel``), no early pass by the ball of the remaining brakings, the loop left once i has
-stopped, and the rest of i's braking against the rest of j's ray past the measured steps; in the probe j's remaining
-length is infinite. A non-cooperative vehicle's reach is :func:`shield.robust.compiled.ray_length_d`'s; with the
+stopped, and the rest of i's braking against the rest of j's ray past the measured steps; in the probe j's travel
+is ``k v_j dt`` (no rest). A non-cooperative vehicle's reach is :func:`shield.robust.compiled.ray_length_d`'s; with the
 ground plane only the cooperative vehicles keep it (a non-cooperative one decides nothing). Both engines run these
 kernels, so they are bit-identical (tests/test_timed_noncoop_three_d.py: the twin against simulation and against
 the planar kernel, fuzzed states and whole episodes on both engines, 0 violations from certified starts).
@@ -355,9 +355,13 @@ for both, except in the compiled engine's common case (the plane, exact states, 
 the heading, the candidate table and the recovery and separation tables vehicle by vehicle from the same scalar
 primitives in the same order as :func:`shield.robust.primitives.candidate_table` and this module's numpy steps. The
 compiled choice also skips the probe and the tests of a pair that the broad phase
-(:func:`shield.robust.compiled.timed_certain_kernel`) shows every input to pass, and the test and the probe stop as
-soon as their answer is decided (:data:`shield.robust.compiled.CERTAIN_MARGIN`); neither changes an answer
-(tests/test_timed_broad_phase.py, since 2026-12-24). In the plane it also fails, before any exact test, the
+(:func:`shield.robust.compiled.timed_certain_kernel`) shows every input to pass, and the test stops as soon as its
+answer is decided (:data:`shield.robust.compiled.CERTAIN_MARGIN`) and answers its loop from closed forms of the
+brakings where they are sure of it (:func:`shield.robust.compiled.rough_tail_kernel`, since 2026-12-25); neither
+changes an answer (tests/test_timed_broad_phase.py, since 2026-12-24). The probe takes coasting's braking in closed
+form too (since 2026-12-25): it calls a pair blocked only where the chord misses by more than the rounding that
+parts those numbers from the test's (:func:`shield.robust.compiled.closed_form_error_kernel`), and its step, which
+only orders the checks, is the first of the smallest margin. In the plane it also fails, before any exact test, the
 candidates that a rough check of the probe's chord and the disk fails (:func:`shield.robust.compiled.rough_probe_row`,
 vector code, since 2026-12-25), and its common case neither draws the candidates of a vehicle that a probe shows
 blocked nor costs those that the rough check fails; these change no answer either. So the two engines give bit-identical outputs
