@@ -121,8 +121,8 @@ def test_the_probe_blocks_only_pairs_that_every_input_fails():
 
 
 #: The plain-Python form of the timed test and probe with their early exits turned off (CERTAIN_MARGIN and BAND inf,
-#: the tail's closed forms unsure): run under NUMBA_DISABLE_JIT=1, where every kernel is a Python function reading the module's globals at each call.
-#: In a compiled process a kernel's py_func would call the compiled kernels below it, whose constants were fixed when
+#: the tail's closed forms unsure): run under NUMBA_DISABLE_JIT=1, where every kernel is a Python function reading
+#: the module's globals at each call. In a compiled process a kernel's py_func would call the compiled kernels below it, whose constants were fixed when
 #: they were compiled (timed_pass_kernel's py_func reaches the loop only through timed_pass_from), and the comparison
 #: could not fail.
 _WITHOUT_EARLY_EXITS = """

@@ -933,8 +933,9 @@ def rough_tail_kernel(a_i, a_j, rp_j, rv_j, dt, d_min, slack, steps, start_i, sp
     is the smaller squared end where the origin's foot falls outside the chord, else ``cross^2 / |chord|^2``,
     compared as ``cross^2`` against ``clearance^2 |chord|^2``. A chord fails for sure where it misses its clearance
     less ``e``, and passes for sure where it keeps it plus ``e``; ``e`` (:func:`closed_form_error_kernel`, over the
-    ``last`` steps) is far above the rounding that parts these numbers from the loop's. The loop's skips and early passes are bounds that hold exactly, so the loop
-    fails wherever a chord fails for sure, and passes wherever every chord and the rests pass for sure. After both
+    ``last`` steps) is far above the rounding that parts these numbers from the loop's. The loop's skips and early
+    passes are bounds that hold exactly, so the loop fails wherever a chord fails for sure, and passes wherever every
+    chord and the rests pass for sure. After both
     brakings have stopped (step ``last``) the relative position stays, and only the largest clearance still to check,
     at step ``steps``, is taken; then the rests, by the disk of the remaining lengths (the loop's last check, the
     segments' distance, is no smaller). Any NaN or infinity answers ``TAIL_UNSURE``.
@@ -1210,9 +1211,9 @@ def timed_probe_from(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack,
     # forms (braking_travel_kernel, as rough_tail_kernel takes it), each step's relative position, then each chord's
     # margin and what i's tube leaves of it, as vector code over all the steps (no step waits on another, and no
     # exit): -1 where one misses by more than closed_form_error_kernel's bound (far above how far these numbers lie
-    # from the test's own sums), else the first step of the smallest margin. The scratch
-    # is 4 rows: the positions, the margins and what is left. On the bench's states 230 against 350 ns a probe (the
-    # summed travels, the margins, then the tests with the disk's exits, before).
+    # from the test's own sums), else the first step of the smallest margin. The scratch is 4 rows: the positions,
+    # the margins and what is left. On the bench's states 230 against 350 ns a probe (the summed travels, the
+    # margins, then the tests with the disk's exits, before).
     start_i = p_i + v_i * dt
     start_j = p_j + v_j * dt
     if origin_segment_distance(p_j - p_i, start_j - start_i) + a_i * (0.5 * dt * dt) < timed_during_kernel(
