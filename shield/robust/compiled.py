@@ -914,7 +914,23 @@ def closed_form_error_kernel(size, speed_i, speed_j, step_i, step_j, dt, steps):
     return 1e-9 * (steps + 1.0) * (size + (steps + 1.0) * (speed_i + speed_j + step_i + step_j) * dt)
 
 
-closed_form_error_kernel = _jit(closed_form_error_kernel)
+def rest_steps_kernel(speed, step):  # pragma: no cover - compiled
+    """The sampled braking's whole steps before rest from ``speed`` (m/s), shedding ``step = a dt`` (m/s) a step:
+    ``floor(speed / step)`` (:func:`braking_travel_kernel`'s ``rest``); inf for ``step = 0`` (a vehicle without
+    authority coasts for ever). The divisor is kept above 0, as :func:`tube_horizon_kernel`'s: a ufunc runs the
+    division ahead of the select (numpy's floating-point flags)."""
+    return np.floor(speed / max(step, 1e-300)) if step > 0.0 else np.inf
+
+
+def planar_error_kernel(start_i, start_j, speed_i, speed_j, step_i, step_j, dt, steps):  # pragma: no cover
+    # closed_form_error_kernel of two planar step ends (complex, m): the size from their coordinates' magnitudes in
+    # the order the twin in space sums them
+    return closed_form_error_kernel(1.0 + abs(start_i.real) + abs(start_i.imag) + abs(start_j.real)
+                                    + abs(start_j.imag), speed_i, speed_j, step_i, step_j, dt, steps)
+
+
+for _name in ("closed_form_error_kernel", "rest_steps_kernel", "planar_error_kernel"):
+    globals()[_name] = _jit(globals()[_name])
 
 #: The outcomes of rough_tail_kernel.
 TAIL_FAILS, TAIL_PASSES, TAIL_UNSURE = 0, 1, -1
@@ -935,25 +951,24 @@ def rough_tail_kernel(a_i, a_j, rp_j, rv_j, dt, d_min, slack, steps, start_i, sp
     less ``e``, and passes for sure where it keeps it plus ``e``; ``e`` (:func:`closed_form_error_kernel`, over the
     ``last`` steps) is far above the rounding that parts these numbers from the loop's. The loop's skips and early
     passes are bounds that hold exactly, so the loop fails wherever a chord fails for sure, and passes wherever every
-    chord and the rests pass for sure. After both
-    brakings have stopped (step ``last``) the relative position stays, and only the largest clearance still to check,
-    at step ``steps``, is taken; then the rests, by the disk of the remaining lengths (the loop's last check, the
-    segments' distance, is no smaller). Any NaN or infinity answers ``TAIL_UNSURE``.
+    chord and the rests pass for sure. After both brakings have stopped (step ``last``) the relative position stays,
+    and only the largest clearance still to check, at step ``steps``, is taken; then the rests, by the disk of the
+    remaining lengths (the loop's last check, the segments' distance, is no smaller). Any NaN or infinity answers
+    ``TAIL_UNSURE``.
 
     The steps go in blocks of :data:`TAIL_BLOCK` without a branch inside, so that they compile to vector code; the
     loop over a pair's steps is its cost, ~200 ns a pair against ~90 here on the bench's states."""
     step_i, step_j = a_i * dt, a_j * dt
     if not (step_i > 0.0 and step_j > 0.0):  # (a product of tiny factors may round to 0)
         return np.int64(TAIL_UNSURE)
-    rest_i, rest_j = np.floor(speed_i / step_i), np.floor(speed_j / step_j)
+    rest_i, rest_j = rest_steps_kernel(speed_i, step_i), rest_steps_kernel(speed_j, step_j)
     horizon_j = tube_horizon_kernel(speed_j, a_j, dt, rv_j)
     gap = d_min + slack
     ox, oy = start_j.real - start_i.real, start_j.imag - start_i.imag
     lix, liy, ljx, ljy = line_i.real, line_i.imag, line_j.real, line_j.imag
     top = max(rest_i, rest_j) + 2.0  # both at rest from this step on
     last = int(top) if top < steps else steps  # (NaN: steps)
-    e = closed_form_error_kernel(1.0 + abs(start_i.real) + abs(start_i.imag) + abs(start_j.real) + abs(start_j.imag),
-                                 speed_i, speed_j, step_i, step_j, dt, last)
+    e = planar_error_kernel(start_i, start_j, speed_i, speed_j, step_i, step_j, dt, last)
     fails = unsure = 0
     for block in range((last + TAIL_BLOCK - 1) // TAIL_BLOCK):
         for u in range(TAIL_BLOCK):
@@ -1201,9 +1216,8 @@ def timed_probe_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slac
                             np.empty((PROBE_ROWS, steps + 1)))
 
 
-#: The rows of timed_probe_from's scratch: each step's relative position (two rows), the chord's margin and what is
-#: left of it with i's tube.
-PROBE_ROWS = 4
+#: The rows of timed_probe_from's scratch: each step's relative position (two rows) and the chord's margin.
+PROBE_ROWS = 3
 
 
 def timed_probe_from(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack, steps, scratch):  # pragma: no cover
@@ -1211,9 +1225,8 @@ def timed_probe_from(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack,
     # forms (braking_travel_kernel, as rough_tail_kernel takes it), each step's relative position, then each chord's
     # margin and what i's tube leaves of it, as vector code over all the steps (no step waits on another, and no
     # exit): -1 where one misses by more than closed_form_error_kernel's bound (far above how far these numbers lie
-    # from the test's own sums), else the first step of the smallest margin. The scratch is 4 rows: the positions,
-    # the margins and what is left. On the bench's states 230 against 350 ns a probe (the summed travels, the
-    # margins, then the tests with the disk's exits, before).
+    # from the test's own sums), else the first step of the smallest margin. On the bench's states 230 against 350 ns
+    # a probe (the summed travels, the margins, then the tests with the disk's exits, before).
     start_i = p_i + v_i * dt
     start_j = p_j + v_j * dt
     if origin_segment_distance(p_j - p_i, start_j - start_i) + a_i * (0.5 * dt * dt) < timed_during_kernel(
@@ -1223,15 +1236,12 @@ def timed_probe_from(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack,
     line_i, line_j = _unit_along(v_i, speed_i), _unit_along(v_j, speed_j)
     horizon_i, horizon_j = tube_horizon_kernel(speed_i, a_i, dt, 0.0), tube_horizon_kernel(speed_j, a_j, dt, rv_j)
     step_i, step_j = a_i * dt, a_j * dt
-    # The steps before rest; none for a_j = 0 (j coasts for ever: its travel is k speed_j dt). The divisor is kept
-    # above 0, as tube_horizon_kernel's: the ufunc runs the division ahead of the select (numpy's floating-point flags).
-    rest_i = np.floor(speed_i / max(step_i, 1e-300)) if step_i > 0.0 else np.inf
-    rest_j = np.floor(speed_j / max(step_j, 1e-300)) if step_j > 0.0 else np.inf
-    bound = closed_form_error_kernel(1.0 + abs(start_i.real) + abs(start_i.imag) + abs(start_j.real) + abs(start_j.imag),
-                                     speed_i, speed_j, step_i, step_j, dt, steps)
+    # the steps before rest; none for a_j = 0 (j coasts for ever: its travel is k speed_j dt)
+    rest_i, rest_j = rest_steps_kernel(speed_i, step_i), rest_steps_kernel(speed_j, step_j)
+    bound = planar_error_kernel(start_i, start_j, speed_i, speed_j, step_i, step_j, dt, steps)
     ox, oy = start_j.real - start_i.real, start_j.imag - start_i.imag
     lix, liy, ljx, ljy = line_i.real, line_i.imag, line_j.real, line_j.imag
-    x, y, margin, left = scratch[0], scratch[1], scratch[2], scratch[3]
+    x, y, margin = scratch[0], scratch[1], scratch[2]
     for k in range(steps + 1):
         travel_i = braking_travel_kernel(speed_i, step_i, k * 1.0, rest_i, dt)
         travel_j = braking_travel_kernel(speed_j, step_j, k * 1.0, rest_j, dt)
@@ -1245,13 +1255,11 @@ def timed_probe_from(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, slack,
     else:
         for k in range(1, steps + 1):
             margin[k] = origin_segment_distance(complex(x[k - 1], y[k - 1]), complex(x[k], y[k]))
+    fails = 0
     for k in range(1, steps + 1):
         margin[k] -= timed_braking_clearance_kernel(d_min + slack, a_i, a_j, dt,
                                                     tube_at_kernel(k * dt, horizon_j, a_j, dt, rp_j, rv_j))
-        left[k] = margin[k] + tube_at_kernel(k * dt, horizon_i, a_i, dt, 0.0, 0.0)
-    fails = 0
-    for k in range(1, steps + 1):
-        fails += left[k] < -bound
+        fails += margin[k] + tube_at_kernel(k * dt, horizon_i, a_i, dt, 0.0, 0.0) < -bound
     if fails > 0:
         return -1
     worst, worst_margin = 0, np.inf
@@ -3028,8 +3036,7 @@ def timed_probe_d_kernel(p_i, v_i, a_i, p_j, v_j, a_j, rp_j, rv_j, dt, d_min, sl
     unit_d_kernel(v_j, 0.0, line_j)
     step_i, step_j = a_i * dt, a_j * dt
     # timed_probe_from's closed forms, margins and answer, one step after the other (the same numbers)
-    rest_i = np.floor(speed_i / max(step_i, 1e-300)) if step_i > 0.0 else np.inf
-    rest_j = np.floor(speed_j / max(step_j, 1e-300)) if step_j > 0.0 else np.inf
+    rest_i, rest_j = rest_steps_kernel(speed_i, step_i), rest_steps_kernel(speed_j, step_j)
     size = 1.0
     for c in range(d):
         size += abs(start_i[c])
